@@ -1,0 +1,42 @@
+"""Force convergence acceleration controller (FCAC), eq. (18).
+
+The printed ``K·(F^df−F^e)^m·SIGN(F^df−F^e)^{m+1}`` equals ``K·sign(e)·|e|^m``
+for integer m; the ``|e|^m`` form is defined for every real m ≥ 0 (m = 0 is a
+relay).  ``e`` is saturated before the power: at K = 4.5e-5, m = 3 the feed is
+152 N at e = 150 N but 9.7 kN at e = 600 N.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .params import FCACParams
+
+
+def feed(p: FCACParams, error: np.ndarray) -> np.ndarray:
+    """Feed(e) [N] for the error e [N] (e > 0: the contact force is too low)."""
+    e = error if p.error_saturation is None else np.clip(error, -p.error_saturation, p.error_saturation)
+    if p.form == "power":
+        return p.K * np.sign(e) * np.abs(e) ** p.m
+    if p.form == "log":
+        return p.K * np.sign(e) * np.log1p(np.abs(e))
+    if p.form == "linear":
+        return p.K * e
+    raise ValueError(f"fcac.form = {p.form!r}: must be 'power', 'log' or 'linear'")
+
+
+def frozen_gain(p: FCACParams, error: float) -> float:
+    """d(F^e − F^di)/dF^e = 1 + dFeed/de at the error e (the loop gain the sampling sees)."""
+    e = abs(error) if p.error_saturation is None else min(abs(error), p.error_saturation)
+    if p.form == "power":
+        if p.m == 0:
+            slope = 0.0  # a relay has zero slope away from e = 0
+        elif e == 0 and p.m < 1:
+            slope = float("inf")
+        else:
+            slope = p.K * p.m * e ** (p.m - 1)
+    elif p.form == "log":
+        slope = p.K / (1.0 + e)
+    else:
+        slope = p.K
+    return 1.0 + slope

@@ -1,0 +1,151 @@
+"""Controller parameters: the one source of defaults for every controller option.
+
+Each ambiguity of the paper is a named option here.  The docstring of each
+field says what the paper prints, and why the default was chosen; see
+``docs/controller.md`` and ``shared/spec/reconstruction.md`` for the derivations.
+All values are SI: forces [N], times [s], speeds [m/s], angles [rad].
+"""
+
+from __future__ import annotations
+
+from typing import Literal, Optional
+
+from ..validation import Params, field
+
+
+class ImpedanceParams(Params):
+    """Velocity-level impedance law, eq. (1)/(17): ``M·X⃛ + B·Ẍ + K·Ẋ = F^e − F^di``.
+
+    The output is the commanded foot velocity Ẋ^c (Z up).  The paper calls B
+    "stiffness" and K "damping"; the names are swapped, the numbers kept.
+    """
+
+    M_d: float = field(2.0, unit="kg·s", gt=0, doc="jerk coefficient M^d")
+    B_d: float = field(500.0, unit="N·s²/m", gt=0, doc="acceleration coefficient B^d")
+    K_d: float = field(8.0, unit="N·s/m", ge=0, doc="velocity coefficient K^d")
+    discretisation: Literal["euler", "zoh"] = field(
+        "euler", doc="'euler': explicit Euler as printed in (17) (stable only for "
+        "T < 2M/(B+m^e) ≈ 7 ms); 'zoh': exact zero-order-hold discretisation of the linear law")
+    velocity_limit: float = field(1.0, unit="m/s", gt=0, doc="|Ẋ^c| limit (§3.3), with anti-windup")
+
+
+class SlopeParams(Params):
+    """Where the slope angle θ_t of eq. (4)–(7) comes from."""
+
+    source: Literal["foot-path", "terrain-observer", "oracle"] = field(
+        "terrain-observer",
+        doc="'foot-path': eq. (7) as printed, the slope of the foot's own path "
+        "(tanθ = ΔX^a/(v0·T)) — positive velocity feedback, the paper's flaw; "
+        "'terrain-observer': invert the contact model from the measured force "
+        "(δ̂ from F^e, X̂^e = X^a + δ̂), re-initialised after every flight phase; "
+        "'oracle': the true terrain slope from the measurement (analysis only)")
+    observer_model: Literal["P1", "P2"] = field(
+        "P1", doc="contact model the terrain observer inverts: 'P1' m^e·δ̈ + b^e·δ̇ + k^e·δ = F^e "
+        "(the paper's eq. 2), 'P2' without the mass term; match it to the terrain")
+    contact_threshold: float = field(
+        0.0, unit="N", ge=0, doc="q^f = 1 when F^e > this (eq. 6 prints > 0)")
+    max_angle: float = field(
+        1.4, unit="rad", gt=0, le=1.5607,
+        doc="|θ| is limited to this below π/2 so tanθ and 1/cosθ stay finite")
+
+
+class PredictorParams(Params):
+    """One-step-ahead slope prediction θ̂_{t+1}, eq. (8) ("ARIMA", order not given)."""
+
+    kind: Literal["arima-rls", "kalman", "hold", "linear"] = field(
+        "arima-rls", doc="'arima-rls': AR(p) on the differenced series fitted online by "
+        "recursive least squares (an online ARIMA(p,1,0)); 'kalman': level+rate Kalman "
+        "filter (≈ ARIMA(0,2,2)); 'hold': θ̂ = θ_t; 'linear': θ̂ = 2θ_t − θ_{t−1}")
+    ar_order: int = field(2, unit="", ge=1, le=8, doc="p of the AR part (arima-rls)")
+    forgetting: float = field(0.995, unit="", gt=0.5, le=1.0, doc="RLS forgetting factor λ")
+    initial_covariance: float = field(1e3, unit="", gt=0, doc="RLS P(0) = this·I")
+    covariance_trace_cap: float = field(
+        1e6, unit="", gt=0, doc="tr(P) is scaled back to this (guards the wind-up on a constant series)")
+    coefficient_bound: float = field(
+        2.0, unit="", gt=0, doc="|AR coefficient| bound; a larger estimate is rejected for this step")
+    kalman_q_level: float = field(1e-8, unit="rad²", ge=0, doc="Kalman process noise on the level")
+    kalman_q_rate: float = field(1e-8, unit="rad²", ge=0, doc="Kalman process noise on the per-step rate")
+    kalman_r: float = field(1e-6, unit="rad²", gt=0, doc="Kalman measurement noise")
+
+
+class ContactModelParams(Params):
+    """The controller's model of the foot-terrain contact, eq. (2) and (9)–(11)."""
+
+    m_e: float = field(66.7, unit="kg", ge=0, doc="m^e (robot mass per leg)")
+    b_e: float = field(4000.0, unit="N·s/m", gt=0, doc="terrain damping b^e")
+    k_e: float = field(5000.0, unit="N/m", gt=0, doc="terrain stiffness k^e")
+
+
+class ImpactParams(Params):
+    """Impact force F^incline = y(ΔT) of eq. (9)–(11), closed form."""
+
+    v_hit: Literal["normal", "paper", "relative"] = field(
+        "normal", doc="v_hit0: 'normal' v0·sinθ (the normal velocity component); "
+        "'paper' v0/sinθ as printed (singular at θ = 0: guarded by min_sin); "
+        "'relative' v0·sinθ − Ẋ^a·cosθ (normal approach speed of a moving foot)")
+    gravity_feedthrough: bool = field(
+        False, doc="add the printed [0 m]·u = m^e·g·cosθ of eq. (10) (≈ 640 N even on flat "
+        "ground: the weight is already in F^d, so off by default)")
+    min_sin: float = field(
+        1e-6, unit="", gt=0, lt=0.1,
+        doc="'paper' v_hit: |sinθ| below this gives v_hit0 = 0, so v0/sinθ is never inf/NaN")
+    horizon: Optional[float] = field(
+        None, unit="s", gt=0, doc="ΔT at which y(ΔT) is evaluated; None = the control period")
+
+
+class TriggerParams(Params):
+    """Event trigger Γ, eq. (16), made causal: a past window (t − W, t]."""
+
+    enabled: bool = field(True, doc="off: Γ = 1 always")
+    delta_f_max: float = field(150.0, unit="N", gt=0, doc="ΔF_max")
+    window: Optional[float] = field(
+        0.02, unit="s", gt=0,
+        doc="W: Γ_t = 1 if |F^e − F^d| ≥ ΔF_max or |F^dis| ≥ ΔF_max at any sample in "
+        "(t − W, t]. None = one control period (the instantaneous test). The printed "
+        "window (t, t+ΔT) is non-causal.")
+
+
+class FDFEParams(Params):
+    """Foot-end disturbance force estimator (§3.2): F^df = F^d ∓ Γ·q^f·F^dis."""
+
+    enabled: bool = field(False, doc="off: F^df = F^d")
+    slope: SlopeParams = SlopeParams()
+    predictor: PredictorParams = PredictorParams()
+    contact: ContactModelParams = ContactModelParams()
+    impact: ImpactParams = ImpactParams()
+    trigger: TriggerParams = TriggerParams()
+    force_form: Literal["printed", "relative-impact", "ff"] = field(
+        "relative-impact",
+        doc="'printed' (15)/(17): F^inc·cosθ + B^d(v0/cosθ − v0·cosθ)·sinθ + K^d·Ẋ^a; "
+        "'relative-impact': F^inc(v0·sinθ − Ẋ^a·cosθ)·cosθ + B^d(v0/cosθ − v0·cosθ)·sinθ "
+        "(the foot's own motion enters only through the approach speed); "
+        "'ff': K^d·v̂_z + B^d·â_z with v̂_z = v0·tanθ̂_{t+1}, â_z = (v̂_z − v0·tanθ_t)/T, "
+        "the force the impedance law needs to move the foot along the terrain")
+    target_sign: Literal["minus", "plus"] = field(
+        "minus", doc="F^df = F^d − F^dis as in (17) ('minus'), or F^d + F^dis as in §3.1 ('plus')")
+    gate_on_contact: bool = field(True, doc="multiply the whole F^dis by q^f (not only θ)")
+
+
+class FCACParams(Params):
+    """Force convergence acceleration controller, eq. (18): F^di = F^df + feed(e)."""
+
+    enabled: bool = field(False, doc="off: F^di = F^df")
+    form: Literal["power", "log", "linear"] = field(
+        "power", doc="'power' K·sign(e)·|e|^m (eq. 18 for any real m ≥ 0; m = 0 is a relay); "
+        "'log' K·sign(e)·ln(1+|e|) (Fig. 10); 'linear' K·e")
+    K: float = field(4.5e-5, unit="N^(1−m)", ge=0, doc="feed-forward gain K")
+    m: float = field(3.0, unit="", ge=0, le=8, doc="power m")
+    error_saturation: Optional[float] = field(
+        500.0, unit="N", gt=0, doc="|e| is saturated at this before the power; None = no saturation")
+    error: Literal["df", "d"] = field(
+        "df", doc="e = F^df − F^e (paper) or F^d − F^e (needed with the sustained 'ff' form)")
+
+
+class ControllerParams(Params):
+    """Everything a VTFIC-family controller needs.  Presets live in :mod:`vtfic.control.presets`."""
+
+    target_force: float = field(600.0, unit="N", gt=0, doc="nominal target F^d")
+    period: float = field(1e-3, unit="s", gt=0, le=0.1, doc="control period T")
+    impedance: ImpedanceParams = ImpedanceParams()
+    fdfe: FDFEParams = FDFEParams()
+    fcac: FCACParams = FCACParams()

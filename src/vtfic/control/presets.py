@@ -1,0 +1,60 @@
+"""Named controller presets, each a documented set of options over :class:`ControllerParams`.
+
+``ic``           plain impedance control: FDFE and FCAC off.
+``fcac``         IC plus the power feed-forward (18) only.
+``vtfic-paper``  the paper as printed, only made finite: slope of the foot's own
+                 path (7), v_hit0 = v0/sinθ (guarded), the m^e·g·cosθ feed-through
+                 of (10), the printed force form (15)/(17) with K^d·Ẋ^a, an
+                 instantaneous trigger (window = one period), FCAC on F^df − F^e
+                 without error saturation.  Positive velocity feedback: it fails.
+``vtfic``        the project's default repair, closest to the paper that works:
+                 terrain-slope observer, v_hit0 from the normal approach speed
+                 (relative-impact form), ΔF_max trigger on a 20 ms past window,
+                 FCAC with |e| saturated at 500 N.
+``vtfic-ff``     terrain-slope observer with the velocity-level feed-forward form
+                 F^dis = K^d·v̂_z + B^d·â_z, FCAC acting on F^d − F^e.
+
+With FDFE and FCAC switched off, every preset reduces to ``ic`` exactly.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ..validation import ConfigError, merge, validated
+from .params import ControllerParams
+
+PRESET_OPTIONS: dict[str, dict[str, Any]] = {
+    "ic": {},
+    "fcac": {"fcac": {"enabled": True}},
+    "vtfic-paper": {
+        "fdfe": {"enabled": True, "slope": {"source": "foot-path"}, "force_form": "printed",
+                 "impact": {"v_hit": "paper", "gravity_feedthrough": True},
+                 "trigger": {"window": None}},
+        "fcac": {"enabled": True, "error_saturation": None},
+    },
+    "vtfic": {
+        "fdfe": {"enabled": True, "slope": {"source": "terrain-observer"}, "force_form": "relative-impact"},
+        "fcac": {"enabled": True},
+    },
+    "vtfic-ff": {
+        "fdfe": {"enabled": True, "slope": {"source": "terrain-observer"}, "force_form": "ff"},
+        "fcac": {"enabled": True, "error": "d"},
+    },
+}
+
+PRESET_SUMMARY = {
+    "ic": "plain impedance control (constant target force)",
+    "fcac": "IC + power feed-forward (18) only",
+    "vtfic-paper": "the paper as printed, only made finite (foot-path slope: fails)",
+    "vtfic": "repaired VTFIC: terrain-slope observer, relative impact, trigger, FCAC",
+    "vtfic-ff": "VTFIC with the velocity-level feed-forward disturbance force",
+}
+
+
+def preset(name: str, **overrides: Any) -> ControllerParams:
+    """The :class:`ControllerParams` of a named preset, with nested ``overrides`` applied."""
+    if name not in PRESET_OPTIONS:
+        raise ConfigError(f"controller preset = {name!r}: must be one of {', '.join(PRESET_OPTIONS)}")
+    return validated(ControllerParams, merge(merge(ControllerParams().model_dump(), PRESET_OPTIONS[name]),
+                                             overrides))

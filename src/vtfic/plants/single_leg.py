@@ -1,0 +1,131 @@
+"""Single-leg plant: a body moving forward at v0, fixed in height, one wheel on soft terrain.
+
+Foot (wheel hub) height X^a [m], Z up.  The foot follows the commanded leg
+motion through an actuator model:
+
+* ``ideal`` — the foot velocity ramps linearly over each control period to the
+  commanded velocity (constant acceleration within the period), so the foot's
+  acceleration at a sample is that of the period just ended;
+* ``servo`` — a second-order position servo, ``Ẍ = ω²(X^c − X) + 2ζω(Ẋ^c − Ẋ)`` with
+  ω = 2π·bandwidth, tracking the command interpolated over the period, with a
+  velocity limit and stroke end stops (leg length between ``stroke``).
+
+Contact with the terrain under the foot (δ = X^e − X^a > 0 in contact, eq. 2):
+
+* ``P1`` — ``F^e = m^e(Ẍ^e − Ẍ^a) + b^e(Ẋ^e − Ẋ^a) + k^e·δ`` (the paper's model);
+* ``P2`` — Kelvin–Voigt ``F^e = b^e(Ẋ^e − Ẋ^a) + k^e·δ``;
+
+unilateral: F^e = 0 out of contact and F^e ≥ 0 always.  Ẋ^e = h'(x)·v0 and
+Ẍ^e = h''(x)·v0² at the foot's x.  The plant integrates on ``dt`` (a whole
+fraction of the control period).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..control import Command, Measurement
+from ..terrain import Profile
+from .base import substeps
+
+
+class SingleLegPlant:
+    leg_names = ("RM",)
+
+    def __init__(self, terrain: Profile, speed: float, *, contact_model: str = "P1", m_e: float = 66.7,
+                 b_e: float = 4000.0, k_e: float = 5000.0, dt: float = 2.5e-4, x_start: float = 0.0,
+                 actuator: str = "ideal", bandwidth_hz: float = 20.0, damping_ratio: float = 0.9,
+                 velocity_limit: float = 1.0, body_height: float = 0.8, stroke: tuple[float, float] = (0.4, 1.2),
+                 initial_force: float = 600.0):
+        self.terrain, self.speed = terrain, float(speed)
+        self.contact_model = contact_model
+        self.m_e, self.b_e, self.k_e = m_e, b_e, k_e
+        self.dt = dt
+        self.x_start = x_start
+        self.actuator = actuator
+        self.omega = 2 * math.pi * bandwidth_hz
+        self.zeta = damping_ratio
+        self.velocity_limit = velocity_limit
+        self.body_height = body_height
+        self.stroke = stroke  # leg length range [m]: foot height in [body − max, body − min]
+        self.initial_force = initial_force
+        self.reset()
+
+    # -- state -----------------------------------------------------------
+    def reset(self) -> Measurement:
+        self.t = 0.0
+        x = self.x_start
+        h = float(self.terrain.height(np.array(x)))
+        # start at the static deflection that carries initial_force
+        self.z = h - self.initial_force / self.k_e
+        self.zd = 0.0
+        self.zdd = 0.0
+        self.cmd_pos = self.z
+        self.cmd_vel = 0.0
+        self.stroke_hits = 0
+        self._force = self._contact_force(x, self.z, self.zd, self.zdd)
+        return self._measurement()
+
+    @property
+    def x(self) -> float:
+        return self.x_start + self.speed * self.t
+
+    def _contact_force(self, x: float, z: float, zd: float, zdd: float) -> float:
+        xs = np.array(x)
+        h = float(self.terrain.height(xs))
+        delta = h - z
+        if delta <= 0.0:
+            return 0.0
+        hd = float(self.terrain.slope(xs)) * self.speed
+        f = self.k_e * delta + self.b_e * (hd - zd)
+        if self.contact_model == "P1":
+            hdd = float(self.terrain.curvature(xs)) * self.speed**2
+            f += self.m_e * (hdd - zdd)
+        return max(f, 0.0)
+
+    def _measurement(self) -> Measurement:
+        x = np.array(self.x)
+        return Measurement(force=np.array([self._force]), foot_height=np.array([self.z]),
+                           foot_velocity=np.array([self.zd]), speed=self.speed, time=self.t,
+                           terrain_slope=np.array([float(self.terrain.slope(x))]))
+
+    def signals(self) -> dict:
+        x = np.array(self.x)
+        return {"foot_x": np.array([self.x]), "terrain_height": np.array([float(self.terrain.height(x))])}
+
+    # -- dynamics --------------------------------------------------------
+    def step(self, command: Command, period: float) -> Measurement:
+        n = substeps(period, self.dt)
+        dt = self.dt
+        v_cmd = float(np.asarray(command.velocity).reshape(-1)[0])
+        p_cmd = float(np.asarray(command.position).reshape(-1)[0])
+        lo = self.body_height - self.stroke[1]
+        hi = self.body_height - self.stroke[0]
+        if self.actuator == "ideal":
+            acc = (v_cmd - self.zd) / period
+            for _ in range(n):
+                self.z += self.zd * dt + 0.5 * acc * dt * dt
+                self.zd += acc * dt
+                self.t += dt
+            self.zd = v_cmd  # remove round-off: the ramp ends exactly at the command
+            self.zdd = acc
+        else:
+            p0 = self.cmd_pos
+            w, zeta, vlim = self.omega, self.zeta, self.velocity_limit
+            for i in range(1, n + 1):
+                ref = p0 + (p_cmd - p0) * i / n
+                acc = w * w * (ref - self.z) + 2 * zeta * w * (v_cmd - self.zd)
+                zd = min(max(self.zd + acc * dt, -vlim), vlim)
+                z = self.z + zd * dt
+                if z < lo or z > hi:
+                    z = min(max(z, lo), hi)
+                    zd = 0.0
+                    self.stroke_hits += 1
+                self.zdd = (zd - self.zd) / dt
+                self.z, self.zd = z, zd
+                self.t += dt
+        self.cmd_pos, self.cmd_vel = p_cmd, v_cmd
+        self._force = self._contact_force(self.x, self.z, self.zd, self.zdd)
+        return self._measurement()
