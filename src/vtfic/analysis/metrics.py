@@ -1,0 +1,87 @@
+"""Metrics of a run (public names, stable; see ``docs/metrics.md``).
+
+* ``dev_f`` → {leg → {phase → N}}: eq. (23) ``sqrt(mean((F^e − F^d)²))`` over the
+  control-rate samples (1 kHz by default) of the **true** contact force whose foot
+  x lies in the phase, always against the constant nominal F^d (never F^df/F^di);
+* ``suspension_s`` → {leg → {phase → s}}: time with F^e = 0 (foot off the ground);
+* ``max_pos_err_m`` → {leg → m}: max |X^a − (X^e − F^d/k^e)|, the foot's distance
+  from the path that holds the static target deflection on the true terrain;
+* ``settling_s``, ``overshoot_pct``: for a run whose target changes (a step at
+  t_s, or a start from zero contact force): the last time |F^e − F_final| exceeds
+  10 % of the step size, measured from t_s; overshoot beyond F_final in % of the
+  step size.  ``null`` where the run has no step or never settles;
+* ``non_finite_commands`` (int), ``max_abs_cmd_velocity`` [m/s].
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+import numpy as np
+
+from ..sim.runner import Result
+from ..terrain import Profile
+
+
+def dev(x: np.ndarray, ref: float) -> float:
+    """Root-mean-square deviation from ``ref``; NaN for an empty window."""
+    return float(np.sqrt(np.mean((x - ref) ** 2))) if x.size else float("nan")
+
+
+def step_response(time: np.ndarray, force: np.ndarray, t_step: float, f_before: float, f_after: float,
+                  band: float = 0.1) -> tuple[Optional[float], float]:
+    """(settling time [s] to the ``band``·|step| band around f_after, overshoot [% of step])."""
+    sel = time >= t_step - 1e-12
+    t, f = time[sel] - t_step, force[sel]
+    step = f_after - f_before
+    if step == 0 or t.size == 0:
+        return None, 0.0
+    outside = np.abs(f - f_after) > band * abs(step)
+    if outside[-1]:
+        settling = None
+    elif not outside.any():
+        settling = 0.0
+    else:
+        settling = float(t[np.nonzero(outside)[0][-1] + 1])
+    over = max(0.0, float(np.max(np.sign(step) * (f - f_after))))
+    return settling, 100.0 * over / abs(step)
+
+
+def compute(result: Result, terrain: Profile, x_range: tuple[float, float], target_force: float,
+            k_e: float, step: Optional[tuple[float, float, float]] = None) -> dict:
+    """All metrics of one run.  ``step`` = (t_step, F_before, F_after) for step scenarios."""
+    period = float(result.time[1] - result.time[0]) if result.time.size > 1 else 0.0
+    phases = terrain.phases(*x_range)
+    out: dict = {"dev_f": {}, "suspension_s": {}, "max_pos_err_m": {}}
+    for i, leg in enumerate(result.leg_names):
+        f = result.signals["F_e"][:, i]
+        x = result.signals["foot_x"][:, i]
+        out["dev_f"][leg], out["suspension_s"][leg] = {}, {}
+        for ph in phases:
+            sel = (x >= ph.x_start) & (x < ph.x_end)
+            if ph.x_end == x_range[1]:
+                sel |= x >= ph.x_end  # the last sample belongs to the last phase
+            out["dev_f"][leg][ph.name] = dev(f[sel], target_force)
+            out["suspension_s"][leg][ph.name] = float(np.count_nonzero(f[sel] <= 0.0) * period)
+        ideal = result.signals["terrain_height"][:, i] - target_force / k_e
+        out["max_pos_err_m"][leg] = float(np.max(np.abs(result.signals["foot_height"][:, i] - ideal)))
+    if step is not None:
+        t_s, before, after = step
+        f0 = result.signals["F_e"][:, 0]
+        settling, over = step_response(result.time, f0, t_s, before, after)
+        out["settling_s"], out["overshoot_pct"] = settling, over
+    else:
+        out["settling_s"], out["overshoot_pct"] = None, None
+    out["non_finite_commands"] = int(result.counters.get("non_finite_commands", 0))
+    out["max_abs_cmd_velocity"] = float(np.max(np.abs(result.signals["cmd_velocity"])))
+    return _finite_or_none(out)
+
+
+def _finite_or_none(obj):
+    """JSON has no NaN: an empty window is reported as null."""
+    if isinstance(obj, dict):
+        return {k: _finite_or_none(v) for k, v in obj.items()}
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj

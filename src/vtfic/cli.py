@@ -1,0 +1,140 @@
+"""Command-line interface: a thin layer over the library.  Exit codes: 0 ok, 2 bad input, 1 failure."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import click
+
+from .validation import ConfigError
+
+
+def _progress(msg: str) -> None:
+    click.echo(f"  … {msg}", err=True)
+
+
+class _Group(click.Group):
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except ConfigError as exc:
+            click.echo(f"error: {exc}", err=True)
+            sys.exit(2)
+
+
+@click.group(cls=_Group)
+@click.version_option(package_name="vtfic")
+def main() -> None:
+    """vtfic — variable target force impedance control: run, analyse, reproduce."""
+
+
+@main.command("list")
+def list_cmd() -> None:
+    """List built-in scenarios, controller presets and experiments."""
+    from .control import PRESET_SUMMARY
+    from .experiments.registry import EXPERIMENTS
+    from .sim.scenario import _read_yaml, builtin_names
+    click.echo("scenarios:")
+    for name in builtin_names():
+        click.echo(f"  {name:16s} {_read_yaml(name).get('description', '').strip()[:90]}")
+    click.echo("presets:")
+    for name, text in PRESET_SUMMARY.items():
+        click.echo(f"  {name:16s} {text}")
+    click.echo("experiments:")
+    for name, (text, _) in EXPERIMENTS.items():
+        click.echo(f"  {name:16s} {text}")
+
+
+@main.command()
+@click.argument("scenario")
+@click.option("--plant", default=None, type=click.Choice(["leg"]), help="plant (default: the scenario's)")
+@click.option("--controller", "preset", default=None, help="controller preset (default: the scenario's)")
+@click.option("--out", type=click.Path(path_type=Path), required=True, help="result directory")
+@click.option("--set", "sets", multiple=True, metavar="KEY=VALUE",
+              help="override a scenario key (dotted keys reach nested fields), e.g. speed=1.5")
+def run(scenario: str, plant: str | None, preset: str | None, out: Path, sets: tuple[str, ...]) -> None:
+    """Run SCENARIO (a built-in name or a YAML path) and write a result directory."""
+    from .sim.api import run_scenario
+    from .sim.scenario import load_scenario
+    overrides = {"control": {"preset": preset}} if preset else {}
+    sc = load_scenario(scenario, sets, **overrides)
+    t0 = time.perf_counter()
+    r = run_scenario(sc, out, plant,
+                     progress=lambda f: click.echo(f"\r  {100 * f:5.1f} %", nl=False, err=True))
+    click.echo("", err=True)
+    click.echo(f"{sc.name} / {sc.control.preset} at {sc.speed:g} m/s: {time.perf_counter() - t0:.2f} s wall, "
+               f"written to {out}")
+    for leg, phases in r.metrics["dev_f"].items():
+        click.echo(f"  dev_f {leg}: " + ", ".join(f"{k} {v:.1f} N" for k, v in phases.items() if v is not None))
+    if r.metrics["settling_s"] is not None or r.metrics["overshoot_pct"] is not None:
+        click.echo(f"  settling {r.metrics['settling_s']} s, overshoot {r.metrics['overshoot_pct']:.2f} %")
+    if r.metrics["non_finite_commands"]:
+        click.echo(f"  non-finite commands: {r.metrics['non_finite_commands']}", err=True)
+        sys.exit(1)
+
+
+@main.command()
+@click.argument("name")
+@click.option("--out", type=click.Path(path_type=Path), required=True)
+@click.option("--fast", is_flag=True, help="smaller sweep (CI)")
+def experiment(name: str, out: Path, fast: bool) -> None:
+    """Run one experiment (see `vtfic list`) and write its report."""
+    from .experiments import registry
+    if name not in registry.EXPERIMENTS:
+        raise ConfigError(f"experiment = {name!r}: must be one of {', '.join(registry.EXPERIMENTS)}")
+    path = registry.run([name], out, fast, _progress, command=f"experiment {name}")
+    click.echo(f"report: {path}")
+
+
+@main.command()
+@click.option("--out", type=click.Path(path_type=Path), default=Path("results/reproduction"), show_default=True)
+@click.option("--fast", is_flag=True, help="smaller sweep (CI)")
+def reproduce(out: Path, fast: bool) -> None:
+    """Run every experiment of the paper and write report.md and results.json."""
+    from .experiments import registry
+    t0 = time.perf_counter()
+    path = registry.run(list(registry.EXPERIMENTS), out, fast, _progress, command="reproduce")
+    click.echo(f"reproduction finished in {time.perf_counter() - t0:.1f} s; report: {path}")
+
+
+@main.command()
+@click.option("--period-ms", "periods", multiple=True, type=float, default=(1.0, 2.0, 5.0, 7.0, 10.0),
+              show_default=True, help="control periods T [ms]")
+@click.option("--error", type=float, default=600.0, show_default=True, help="force error |e| for K_max [N]")
+@click.option("--power", type=float, default=3.0, show_default=True, help="FCAC power m")
+@click.option("--gain", "gains", multiple=True, type=float, default=(1.0,), show_default=True,
+              help="frozen loop gains g for the spectral radius")
+@click.option("--json", "as_json", is_flag=True, help="print JSON")
+def stability(periods, error, power, gains, as_json) -> None:
+    """Poles, Popov/circle check and sampled-loop stability (K_max) of the in-contact loop."""
+    from .analysis import stability as st
+    from .control import ContactModelParams, ImpedanceParams
+    for name, value, lo in (("--period-ms", min(periods), 0.0), ("--error", error, 0.0)):
+        if not value > lo:
+            raise ConfigError(f"{name} = {value}: must be > {lo}")
+    if power < 0:
+        raise ConfigError(f"--power = {power}: must be ≥ 0")
+    res = st.analysis_table(ImpedanceParams(), ContactModelParams(), [p * 1e-3 for p in periods], gains,
+                            error, power)
+    if as_json:
+        click.echo(json.dumps(res, indent=2))
+        return
+    for model in ("P1", "P2"):
+        pop = res["popov"][model]
+        click.echo(f"{model}: continuous poles {res['continuous'][model]} 1/s; Popov holds: {pop['holds']} "
+                   f"(q = {pop['q']:.3g}); circle: {pop['circle_holds']}")
+    click.echo(f"{'contact':8s}{'disc.':7s}{'T [ms]':>8s}" + "".join(f"{'rho(g=' + format(g, 'g') + ')':>14s}"
+                                                                     for g in gains)
+               + f"{'g_max':>12s}{'K_max':>12s}")
+    for row in res["sampled"]:
+        click.echo(f"{row['model']:8s}{row['discretisation']:7s}{row['period_s'] * 1e3:8g}"
+                   + "".join(f"{row['rho'][str(g)]:14.4f}" for g in gains)
+                   + f"{row['g_max']:12.4g}{row['K_max']:12.3g}")
+    click.echo(f"(K_max at |e| = {error:g} N, m = {power:g})")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

@@ -1,0 +1,172 @@
+"""Single-leg experiments of the paper: FCAC comparison (C8), slope table (C1–C3), literal failure.
+
+Each function runs its simulations and returns ``(results, figures)``: a
+JSON-ready dict and {file name → PNG bytes}.  ``fast=True`` shrinks the sweep
+for CI (fewer speeds and K values), never the physics.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Optional
+
+import numpy as np
+
+from ..control import PRESET_OPTIONS
+from ..report import plots
+from ..sim.api import run_scenario
+from ..sim.scenario import load_scenario
+from . import paper
+
+Progress = Optional[Callable[[str], None]]
+
+SPEEDS = (0.5, 1.0, 1.5, 2.0)
+CONTACT_MODELS = ("P1", "P2")
+PRESETS = tuple(PRESET_OPTIONS)
+
+#: FCAC cases: name → (form, m, K at the paper's setting)
+FCAC_CASES = {
+    "none": None,
+    "m=0 (relay)": ("power", 0.0, paper.PAPER_K),
+    "linear (m=1)": ("power", 1.0, paper.PAPER_K),
+    "log": ("log", 1.0, 1.0),
+    "quadratic (m=2)": ("power", 2.0, paper.PAPER_K),
+    "cubic (m=3)": ("power", 3.0, paper.PAPER_K),
+    "m=4": ("power", 4.0, paper.PAPER_K),
+}
+#: chatter test: after the run has settled, F^e must stay within this fraction of F^d over the last second
+CHATTER_BAND = 0.02
+
+
+def _observer_for(contact_model: str) -> dict:
+    """The controller's terrain observer inverts the plant's own contact model."""
+    return {"fdfe": {"slope": {"observer_model": contact_model}}}
+
+
+def _fcac_run(form: str | None, m: float, K: float, duration: float):
+    options = {} if form is None else {"fcac": {"enabled": True, "form": form, "m": m, "K": K}}
+    sc = load_scenario("fcac-step", [f"run.duration={duration}"], control={"preset": "ic", "options": options})
+    run = run_scenario(sc)
+    t, f = run.result.time, run.result.leg("F_e", "RM")
+    tail = t >= t[-1] - 1.0
+    chatter = bool(np.max(np.abs(f[tail] - sc.control.target_force)) > CHATTER_BAND * sc.control.target_force)
+    return run, chatter
+
+
+def fcac_comparison(fast: bool = False, progress: Progress = None) -> tuple[dict, dict]:
+    """Claim C8: settling to the 10 % band, target 600 N from zero, each feed-forward.
+
+    Once with the paper's K for every power (the log case has no K in the paper:
+    K = 1), and once with K tuned per case: the K on a log grid that settles
+    fastest while the force stays within ±2 % of F^d over the last second
+    (no chatter) and no command is non-finite.
+    """
+    duration = 3.0
+    grid_n = 5 if fast else 13
+    results: dict = {"paper_K": {}, "tuned_K": {}, "duration_s": duration, "chatter_band": CHATTER_BAND}
+    curves_paper, curves_tuned = {}, {}
+    for name, case in FCAC_CASES.items():
+        if progress:
+            progress(f"fcac: {name}")
+        form, m, K = case if case else (None, 0.0, 0.0)
+        run, chatter = _fcac_run(form, m, K, duration)
+        results["paper_K"][name] = {"K": K if case else None, "settling_s": run.metrics["settling_s"],
+                                    "overshoot_pct": run.metrics["overshoot_pct"], "chatter": chatter}
+        curves_paper[name] = (run.result.time, run.result.leg("F_e", "RM"))
+        if case is None:
+            results["tuned_K"][name] = results["paper_K"][name]
+            curves_tuned[name] = curves_paper[name]
+            continue
+        # K whose feed at e = 600 N spans 1e-2 … 1e2 times the error itself
+        scale = 600.0 / (np.log1p(600.0) if form == "log" else 600.0 ** m)
+        best = None
+        for k_try in scale * np.logspace(-2, 2, grid_n):
+            r, ch = _fcac_run(form, m, float(k_try), duration)
+            s = r.metrics["settling_s"]
+            if ch or s is None or r.metrics["non_finite_commands"]:
+                continue
+            if best is None or s < best[1]:
+                best = (float(k_try), s, r)
+        if best is None:
+            results["tuned_K"][name] = {"K": None, "settling_s": None, "overshoot_pct": None, "chatter": True}
+            continue
+        results["tuned_K"][name] = {"K": best[0], "settling_s": best[1],
+                                    "overshoot_pct": best[2].metrics["overshoot_pct"], "chatter": False}
+        curves_tuned[name] = (best[2].result.time, best[2].result.leg("F_e", "RM"))
+    figs = {
+        "fcac_paper_K.png": plots.overlay(curves_paper, "time [s]", "$F^e$ [N]",
+                                          "FCAC step 0 → 600 N, paper's K", 600.0, 60.0),
+        "fcac_tuned_K.png": plots.overlay(curves_tuned, "time [s]", "$F^e$ [N]",
+                                          "FCAC step 0 → 600 N, K tuned per case", 600.0, 60.0),
+    }
+    results["paper_fig10_s"] = paper.FIG10_SETTLING
+    results["paper_fig11_s"] = {str(k): v for k, v in paper.FIG11_SETTLING.items()}
+    return results, figs
+
+
+def slope_table(fast: bool = False, progress: Progress = None) -> tuple[dict, dict]:
+    """Claims C1–C3: every preset × speed × contact model on the single slope, dev_f per phase."""
+    speeds = (1.0, 2.0) if fast else SPEEDS
+    results: dict = {"speeds": list(speeds), "presets": list(PRESETS), "table": {}}
+    figs: dict = {}
+    for cm in CONTACT_MODELS:
+        results["table"][cm] = {}
+        for v in speeds:
+            row = {}
+            for name in PRESETS:
+                if progress:
+                    progress(f"slope table: {cm} {v} m/s {name}")
+                sc = load_scenario("single-slope", [f"speed={v}", f"plant.contact_model={cm}"],
+                                   control={"preset": name, "options": _observer_for(cm)})
+                run = run_scenario(sc)
+                m = run.metrics
+                row[name] = {"dev_f": m["dev_f"]["RM"], "suspension_s": m["suspension_s"]["RM"],
+                             "max_pos_err_m": m["max_pos_err_m"]["RM"],
+                             "non_finite_commands": m["non_finite_commands"],
+                             "max_abs_cmd_velocity": m["max_abs_cmd_velocity"]}
+                if cm == "P1" and v in (1.0, 2.0) and name in ("ic", "vtfic", "vtfic-ff"):
+                    tag = f"{name}_{v:g}mps"
+                    figs[f"slope_force_{tag}.png"] = plots.force_tracking(
+                        run.result, "RM", f"single slope, {name}, {v:g} m/s (P1)")
+                    figs[f"slope_position_{tag}.png"] = plots.foot_position(
+                        run.result, "RM", sc.plant.k_e, sc.control.target_force,
+                        f"single slope, {name}, {v:g} m/s (P1)")
+            ic = row["ic"]["dev_f"]
+            for name in PRESETS:
+                row[name]["ratio_to_ic"] = {ph: (row[name]["dev_f"][ph] / ic[ph] if ic[ph] else None)
+                                            for ph in paper.PHASES}
+            results["table"][cm][str(v)] = row
+    results["paper_table2"] = {str(v): {k: dict(zip(paper.PHASES, vals)) for k, vals in d.items()}
+                               for v, d in paper.TABLE2.items()}
+    return results, figs
+
+
+def literal_failure(fast: bool = False, progress: Progress = None) -> tuple[dict, dict]:
+    """The paper-literal FDFE at 1 m/s (P1) beside IC and the foot-path slope alone.
+
+    ``vtfic-paper`` is the paper as printed.  ``foot-path + printed form`` isolates
+    the flaw: the printed force form with v_hit0 = v0·sinθ and no feed-through,
+    only the slope taken from the foot's own path — F^dis ≈ 0.94·b^e·Ẋ^a, a
+    positive velocity feedback.  ``foot-path + relative impact`` shows why the
+    relative form is no repair on its own: with the foot-path slope its approach
+    speed v0·sinθ − Ẋ^a·cosθ is zero by construction, leaving FCAC to do the work.
+    """
+    foot_path = {"slope": {"source": "foot-path"}}
+    cases = {"ic": ("ic", {}), "vtfic-paper": ("vtfic-paper", {}),
+             "foot-path + printed form": ("vtfic", {"fdfe": {**foot_path, "force_form": "printed"}}),
+             "foot-path + relative impact": ("vtfic", {"fdfe": foot_path})}
+    results, figs = {}, {}
+    for label, (name, options) in cases.items():
+        if progress:
+            progress(f"literal failure: {label}")
+        sc = load_scenario("single-slope", ["speed=1.0"], control={"preset": name, "options": options})
+        run = run_scenario(sc)
+        m = run.metrics
+        results[label] = {"dev_f": m["dev_f"]["RM"], "suspension_s": m["suspension_s"]["RM"],
+                          "max_pos_err_m": m["max_pos_err_m"]["RM"],
+                          "max_abs_cmd_velocity": m["max_abs_cmd_velocity"]}
+        if name != "ic":
+            slug = label.replace(" + ", "_").replace(" ", "-")
+            figs[f"literal_force_{slug}.png"] = plots.force_tracking(run.result, "RM", f"{label}, 1 m/s (P1)")
+            figs[f"literal_position_{slug}.png"] = plots.foot_position(
+                run.result, "RM", sc.plant.k_e, sc.control.target_force, f"{label}, 1 m/s (P1)")
+    return results, figs

@@ -1,0 +1,76 @@
+"""Figures (PNG bytes) in the style of the paper's.  Never runs a simulation."""
+
+from __future__ import annotations
+
+import io
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def png(fig) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def force_tracking(result, leg: str, title: str = "") -> bytes:
+    """F^e, F^d, F^df, F^di against time, with the event-trigger output Γ."""
+    t = result.time
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    ax.plot(t, result.leg("F_e", leg), label="$F^e$ contact force", lw=1.4)
+    ax.plot(t, result.leg("F_d", leg), "k--", label="$F^d$ target", lw=1)
+    ax.plot(t, result.leg("F_df", leg), label="$F^{df}$ (FDFE)", lw=0.9, alpha=0.8)
+    ax.plot(t, result.leg("F_di", leg), label="$F^{di}$ (FCAC)", lw=0.7, alpha=0.6)
+    f = result.leg("F_e", leg)
+    lo, hi = min(np.min(f), 0.0), np.max(f)
+    ax.set_ylim(lo - 0.1 * (hi - lo + 1), hi + 0.25 * (hi - lo + 1))
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("force [N]")
+    ax2 = ax.twinx()
+    ax2.fill_between(t, 0, result.leg("gamma", leg), color="tab:red", alpha=0.12, step="post", label="Γ")
+    ax2.set_ylim(0, 4)
+    ax2.set_yticks([0, 1])
+    ax2.set_ylabel("Γ")
+    ax.legend(loc="upper right", fontsize=7, ncol=2)
+    ax.set_title(title or f"foot force, leg {leg}")
+    ax.grid(alpha=0.3)
+    return png(fig)
+
+
+def foot_position(result, leg: str, k_e: float, target_force: float, title: str = "") -> bytes:
+    """Foot height and terrain against the foot's x (Fig. 17 style)."""
+    x = result.leg("foot_x", leg)
+    fig, ax = plt.subplots(figsize=(8, 3.2))
+    ax.plot(x, result.leg("terrain_height", leg), "k-", label="terrain $X^e$", lw=1.2)
+    ax.plot(x, result.leg("terrain_height", leg) - target_force / k_e, "k:",
+            label="ideal foot path ($X^e - F^d/k^e$)", lw=1)
+    ax.plot(x, result.leg("foot_height", leg), label="foot $X^a$", lw=1.4)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("height [m]")
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    ax.set_title(title or f"foot position vs terrain, leg {leg}")
+    return png(fig)
+
+
+def overlay(curves: dict[str, tuple[np.ndarray, np.ndarray]], xlabel: str, ylabel: str, title: str,
+            hline: float | None = None, band: float | None = None) -> bytes:
+    """Several labelled curves on one axis (e.g. FCAC orders)."""
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    for label, (x, y) in curves.items():
+        ax.plot(x, y, label=label, lw=1.2)
+    if hline is not None:
+        ax.axhline(hline, color="k", ls="--", lw=0.8)
+        if band is not None:
+            ax.axhspan(hline - band, hline + band, color="k", alpha=0.07)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(fontsize=7, ncol=2)
+    ax.grid(alpha=0.3)
+    return png(fig)

@@ -1,0 +1,135 @@
+"""The single-leg report (Markdown + figures + results.json).  Never runs a simulation."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..experiments import paper
+from ..sim.results import write_atomic, write_json
+
+
+def _f(x, nd: int = 1) -> str:
+    if x is None:
+        return "—"
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    if isinstance(x, float):
+        if abs(x) >= 1e4 or (0 < abs(x) < 1e-3):
+            return f"{x:.3g}"
+        return f"{x:.{nd}f}"
+    return str(x)
+
+
+def _table(header: list[str], rows: list[list]) -> str:
+    out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    out += ["| " + " | ".join(_f(c) if not isinstance(c, str) else c for c in r) + " |" for r in rows]
+    return "\n".join(out)
+
+
+def slope_section(res: dict) -> str:
+    lines = ["## Single slope, leg RM (claims C1–C3)", "",
+             "dev_f [N] per phase (eq. 23, true contact force at 1 kHz, against the constant "
+             "F^d = 600 N; phases by foot x: flat1 [0, 0.57), upslope [0.57, 0.995), downslope "
+             "[0.995, 1.42), flat2 [1.42, 2.42] m). Ratio = preset / IC in the same phase.", ""]
+    for cm, by_speed in res["table"].items():
+        lines.append(f"### Contact model {cm}")
+        lines.append("")
+        rows = []
+        for v, row in by_speed.items():
+            for name, r in row.items():
+                d, q = r["dev_f"], r["ratio_to_ic"]
+                rows.append([f"{float(v):g}", name] + [d[p] for p in paper.PHASES]
+                            + [q[p] for p in paper.PHASES] + [r["non_finite_commands"]])
+        lines.append(_table(["v0 [m/s]", "preset"] + [f"dev_f {p}" for p in paper.PHASES]
+                            + [f"ratio {p}" for p in paper.PHASES] + ["non-finite cmds"], rows))
+        lines.append("")
+    lines += ["### Beside the paper's Table 2 (P1)", ""]
+    rows = []
+    for v, d in paper.TABLE2.items():
+        ours = res["table"]["P1"].get(str(v))
+        if ours is None:
+            continue
+        for ours_name in ("ic", "vtfic", "vtfic-ff"):
+            paper_vals = d["ic"] if ours_name == "ic" else d["vtfic"]
+            rows.append([f"{v:g}", ours_name] + [f"{paper_vals[i]:.1f} / {_f(ours[ours_name]['dev_f'][p])}"
+                                                 for i, p in enumerate(paper.PHASES)])
+    lines.append(_table(["v0 [m/s]", "ours (paper: IC or VTFIC)"] + [f"{p}: paper / ours" for p in paper.PHASES],
+                        rows))
+    lines.append("")
+    return "\n".join(lines)
+
+
+def fcac_section(res: dict) -> str:
+    lines = ["## FCAC: target 600 N from zero contact force (claim C8)", "",
+             "Settling time to the 10 % band (±60 N), overshoot in % of the step. Paper's K = 4.5e-5 "
+             "for every power (log: K = 1, the paper prints no K); tuned K: fastest settling on a log "
+             f"grid with |F^e − F^d| ≤ {100 * res['chatter_band']:g} % over the last second (no chatter).", ""]
+    paper_map = {"none": "6.3 (Fig. 10/11)", "linear (m=1)": "2.3 (Fig. 10)", "log": "5.0 (Fig. 10)",
+                 "quadratic (m=2)": "5.4 (Fig. 10) / 2.3 (Fig. 11)", "cubic (m=3)": "1.3 (Fig. 11)",
+                 "m=4": "3.4 (Fig. 11)", "m=0 (relay)": "6.3 (Fig. 11)"}
+    rows = []
+    for name in res["paper_K"]:
+        a, b = res["paper_K"][name], res["tuned_K"][name]
+        rows.append([name, paper_map.get(name, "—"), a["settling_s"], a["overshoot_pct"], a["chatter"],
+                     b["K"], b["settling_s"], b["overshoot_pct"]])
+    lines.append(_table(["feed-forward", "paper settling [s]", "ours, paper K: settling [s]", "overshoot [%]",
+                         "chatter", "tuned K", "tuned: settling [s]", "overshoot [%]"], rows))
+    lines.append("")
+    lines.append("![FCAC, paper K](figures/fcac_paper_K.png)\n\n![FCAC, tuned K](figures/fcac_tuned_K.png)\n")
+    return "\n".join(lines)
+
+
+def stability_section(st: dict) -> str:
+    lines = ["## Stability of the FCAC loop (claim C9)", "",
+             "The paper's Lyapunov proof (22) is invalid (V̇ is indefinite); in continuous time the loop is "
+             "nevertheless stable for every K ≥ 0 (Popov), and the real limit is the sampling.", ""]
+    for model, poles in st["continuous"].items():
+        pop = st["popov"][model]
+        lines.append(f"- {model}: continuous poles {', '.join(_f(p, 3) if isinstance(p, float) else p for p in poles)} "
+                     f"1/s; Popov holds: {_f(pop['holds'])} (q = {pop['q']:.3g}), circle: {_f(pop['circle_holds'])}")
+    lines.append("")
+    rows = [[r["model"], r["discretisation"], f"{r['period_s'] * 1e3:g}", r["rho"].get("1.0"), r["g_max"], r["K_max"]]
+            for r in st["sampled"]]
+    lines.append(_table(["contact", "discretisation", "T [ms]", "spectral radius (g = 1)", "g_max",
+                         f"K_max (|e| = {st['error_N']:g} N, m = {st['power']:g})"], rows))
+    lines.append("")
+    return "\n".join(lines)
+
+
+def literal_section(res: dict) -> str:
+    lines = ["## The paper-literal FDFE fails", "",
+             "Eq. (7) takes the slope of the foot's own path, so F^dis ≈ 0.94·b^e·Ẋ^a: positive velocity "
+             "feedback that cancels the terrain damping. At 1 m/s on P1:", ""]
+    rows = [[label] + [r["dev_f"][p] for p in paper.PHASES] + [sum(r["suspension_s"].values()), r["max_pos_err_m"]]
+            for label, r in res.items()]
+    lines.append(_table(["controller"] + [f"dev_f {p} [N]" for p in paper.PHASES]
+                        + ["suspension [s]", "max pos err [m]"], rows))
+    lines.append("")
+    lines.append("![paper-literal force](figures/literal_force_vtfic-paper.png)\n\n"
+                 "![paper-literal position](figures/literal_position_vtfic-paper.png)\n")
+    return "\n".join(lines)
+
+
+def write(out: Path, results: dict, figures: dict[str, bytes], meta: dict) -> Path:
+    out = Path(out)
+    for name, data in figures.items():
+        write_atomic(out / "figures" / name, data)
+    parts = ["# vtfic — single-leg reproduction of the VTFIC paper", "",
+             f"Generated by `vtfic {meta.get('command', 'reproduce')}` (vtfic {meta.get('version')}), "
+             f"wall time {meta.get('wall_s', 0):.1f} s. Reduced single-leg plant: body at constant height "
+             "moving at v0, ideal actuator, rounded single slope (see docs/terrain.md), control period 1 ms, "
+             "plant step 0.25 ms. Every number here is also in `results.json`.", ""]
+    if "literal_failure" in results:
+        parts.append(literal_section(results["literal_failure"]))
+    if "slope_table" in results:
+        parts.append(slope_section(results["slope_table"]))
+        parts.append("Force traces: " + ", ".join(f"[{n}](figures/{n})" for n in sorted(figures)
+                                                  if n.startswith("slope_")) + "\n")
+    if "fcac" in results:
+        parts.append(fcac_section(results["fcac"]))
+    if "stability" in results:
+        parts.append(stability_section(results["stability"]))
+    write_json(out / "results.json", {"meta": meta, **results})
+    report = out / "report.md"
+    write_atomic(report, "\n".join(parts))
+    return report
