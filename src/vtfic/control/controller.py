@@ -119,6 +119,11 @@ class VTFICController:
         return arr
 
     def step(self, m: Measurement, target_force=None) -> Command:
+        # overflow to inf is possible in the paper-literal options; the output guard below catches it
+        with np.errstate(over="ignore", invalid="ignore"):
+            return self._step(m, target_force)
+
+    def _step(self, m: Measurement, target_force) -> Command:
         p = self.params
         fd = p.fdfe
         st = self.state

@@ -1,0 +1,17 @@
+import numpy as np
+import pytest
+
+from vtfic.control import Measurement
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(12345)
+
+
+def measurement(force, height, velocity=0.0, speed=1.0, slope=None, t=0.0):
+    force = np.atleast_1d(np.asarray(force, float))
+    return Measurement(force=force, foot_height=np.broadcast_to(np.asarray(height, float), force.shape).copy(),
+                       foot_velocity=np.broadcast_to(np.asarray(velocity, float), force.shape).copy(),
+                       speed=speed, time=t,
+                       terrain_slope=None if slope is None else np.broadcast_to(slope, force.shape).copy())

@@ -1,0 +1,94 @@
+"""Every CLI command end to end (fast mode), with exit codes and written files."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+from click.testing import CliRunner
+
+from vtfic.cli import main
+
+
+def invoke(*args):
+    return CliRunner().invoke(main, list(args), catch_exceptions=False)
+
+
+def test_list():
+    r = invoke("list")
+    assert r.exit_code == 0
+    for name in ("single-slope", "fcac-step", "force-step", "vtfic-paper", "vtfic-ff", "slope-table"):
+        assert name in r.output
+
+
+def test_run_writes_a_complete_result_directory(tmp_path):
+    out = tmp_path / "run"
+    r = invoke("run", "single-slope", "--plant", "leg", "--controller", "vtfic-ff", "--out", str(out),
+               "--set", "speed=1.5", "--set", "run.x_end=1.6")
+    assert r.exit_code == 0, r.output
+    for name in ("scenario.yaml", "metrics.json", "timeseries.csv", "force_RM.png", "position_RM.png"):
+        assert (out / name).stat().st_size > 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert set(metrics) >= {"dev_f", "settling_s", "overshoot_pct", "suspension_s", "max_pos_err_m",
+                            "non_finite_commands", "max_abs_cmd_velocity"}
+    assert metrics["max_abs_cmd_velocity"] <= 1.0
+    header = (out / "timeseries.csv").read_text().splitlines()[0].split(",")
+    for col in ("time", "F_e_RM", "F_d_RM", "F_df_RM", "F_di_RM", "F_dis_RM", "theta_RM", "theta_hat_RM",
+                "gamma_RM", "foot_height_RM", "terrain_height_RM", "cmd_velocity_RM"):
+        assert col in header
+    assert "speed: 1.5" in (out / "scenario.yaml").read_text()
+    assert not list(out.glob(".*.tmp"))
+
+
+def test_run_yaml_path(tmp_path):
+    path = tmp_path / "mine.yaml"
+    path.write_text("name: mine\nspeed: 0\nterrain: {kind: flat}\ncontrol: {preset: fcac}\n"
+                    "run: {duration: 0.5, initial_contact: touching}\n")
+    r = invoke("run", str(path), "--out", str(tmp_path / "o"))
+    assert r.exit_code == 0, r.output
+    assert "settling" in r.output
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["run", "single-slope", "--out", "X", "--set", "speed=-2"], "speed = -2"),
+    (["run", "nope", "--out", "X"], "not a built-in scenario"),
+    (["run", "single-slope", "--out", "X", "--controller", "pid"], "preset"),
+    (["experiment", "nope", "--out", "X"], "experiment = 'nope'"),
+    (["stability", "--period-ms", "0"], "--period-ms = 0"),
+])
+def test_bad_input_exits_2_with_message(args, needle, tmp_path):
+    r = CliRunner().invoke(main, [a.replace("X", str(tmp_path / "x")) for a in args])
+    assert r.exit_code == 2
+    assert needle in r.output
+
+
+def test_stability_json():
+    r = invoke("stability", "--json", "--period-ms", "1", "--period-ms", "5")
+    assert r.exit_code == 0
+    res = json.loads(r.output)
+    p1 = [row for row in res["sampled"] if row["model"] == "P1" and row["discretisation"] == "euler"]
+    assert p1[0]["K_max"] == pytest.approx(4.6e-5, rel=0.03)
+    assert res["popov"]["P1"]["holds"] is True
+
+
+def test_experiment_fast(tmp_path):
+    r = invoke("experiment", "literal-failure", "--out", str(tmp_path / "e"), "--fast")
+    assert r.exit_code == 0, r.output
+    res = json.loads((tmp_path / "e" / "results.json").read_text())
+    assert res["literal_failure"]["vtfic-paper"]["dev_f"]["downslope"] > res["literal_failure"]["ic"]["dev_f"]["downslope"]
+
+
+def test_reproduce_fast_report_agrees_with_results(tmp_path):
+    """The console script, end to end: report.md shows the numbers of results.json."""
+    out = tmp_path / "rep"
+    proc = subprocess.run([sys.executable, "-m", "vtfic.cli", "reproduce", "--fast", "--out", str(out)],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    report = (out / "report.md").read_text()
+    res = json.loads((out / "results.json").read_text())
+    row = res["slope_table"]["table"]["P1"]["1.0"]["ic"]["dev_f"]
+    assert f"| 1 | ic | {row['flat1']:.1f} | {row['upslope']:.1f} | {row['downslope']:.1f} | {row['flat2']:.1f} |" in report
+    cubic = res["fcac"]["paper_K"]["cubic (m=3)"]["settling_s"]
+    assert f"{cubic:.1f}" in report
+    for fig in ("fcac_paper_K.png", "literal_force_vtfic-paper.png"):
+        assert (out / "figures" / fig).stat().st_size > 0
