@@ -89,6 +89,6 @@ def test_reproduce_fast_report_agrees_with_results(tmp_path):
     row = res["slope_table"]["table"]["P1"]["1.0"]["ic"]["dev_f"]
     assert f"| 1 | ic | {row['flat1']:.1f} | {row['upslope']:.1f} | {row['downslope']:.1f} | {row['flat2']:.1f} |" in report
     cubic = res["fcac"]["paper_K"]["cubic (m=3)"]["settling_s"]
-    assert f"{cubic:.1f}" in report
+    assert f"| {cubic:.3f} |" in report
     for fig in ("fcac_paper_K.png", "literal_force_vtfic-paper.png"):
         assert (out / "figures" / fig).stat().st_size > 0

@@ -8,15 +8,14 @@ from ..experiments import paper
 from ..sim.results import write_atomic, write_json
 
 
-def _f(x, nd: int = 1) -> str:
+def _f(x, fmt: str = ".1f") -> str:
+    """A table cell: None → "—", bools → yes/no, numbers with ``fmt`` (large ones in %g)."""
     if x is None:
         return "—"
     if isinstance(x, bool):
         return "yes" if x else "no"
     if isinstance(x, float):
-        if abs(x) >= 1e4 or (0 < abs(x) < 1e-3):
-            return f"{x:.3g}"
-        return f"{x:.{nd}f}"
+        return f"{x:.3g}" if abs(x) >= 1e4 else format(x, fmt)
     return str(x)
 
 
@@ -39,7 +38,7 @@ def slope_section(res: dict) -> str:
             for name, r in row.items():
                 d, q = r["dev_f"], r["ratio_to_ic"]
                 rows.append([f"{float(v):g}", name] + [d[p] for p in paper.PHASES]
-                            + [q[p] for p in paper.PHASES] + [r["non_finite_commands"]])
+                            + [_f(q[p], ".2f") for p in paper.PHASES] + [r["non_finite_commands"]])
         lines.append(_table(["v0 [m/s]", "preset"] + [f"dev_f {p}" for p in paper.PHASES]
                             + [f"ratio {p}" for p in paper.PHASES] + ["non-finite cmds"], rows))
         lines.append("")
@@ -70,8 +69,8 @@ def fcac_section(res: dict) -> str:
     rows = []
     for name in res["paper_K"]:
         a, b = res["paper_K"][name], res["tuned_K"][name]
-        rows.append([name, paper_map.get(name, "—"), a["settling_s"], a["overshoot_pct"], a["chatter"],
-                     b["K"], b["settling_s"], b["overshoot_pct"]])
+        rows.append([name, paper_map.get(name, "—"), _f(a["settling_s"], ".3f"), a["overshoot_pct"],
+                     a["chatter"], _f(b["K"], ".3g"), _f(b["settling_s"], ".3f"), b["overshoot_pct"]])
     lines.append(_table(["feed-forward", "paper settling [s]", "ours, paper K: settling [s]", "overshoot [%]",
                          "chatter", "tuned K", "tuned: settling [s]", "overshoot [%]"], rows))
     lines.append("")
@@ -85,11 +84,11 @@ def stability_section(st: dict) -> str:
              "nevertheless stable for every K ≥ 0 (Popov), and the real limit is the sampling.", ""]
     for model, poles in st["continuous"].items():
         pop = st["popov"][model]
-        lines.append(f"- {model}: continuous poles {', '.join(_f(p, 3) if isinstance(p, float) else p for p in poles)} "
+        lines.append(f"- {model}: continuous poles {', '.join(_f(p, '.3f') if isinstance(p, float) else p for p in poles)} "
                      f"1/s; Popov holds: {_f(pop['holds'])} (q = {pop['q']:.3g}), circle: {_f(pop['circle_holds'])}")
     lines.append("")
-    rows = [[r["model"], r["discretisation"], f"{r['period_s'] * 1e3:g}", r["rho"].get("1.0"), r["g_max"], r["K_max"]]
-            for r in st["sampled"]]
+    rows = [[r["model"], r["discretisation"], f"{r['period_s'] * 1e3:g}", _f(r["rho"].get("1.0"), ".4f"),
+             _f(r["g_max"], ".4g"), _f(r["K_max"], ".3g")] for r in st["sampled"]]
     lines.append(_table(["contact", "discretisation", "T [ms]", "spectral radius (g = 1)", "g_max",
                          f"K_max (|e| = {st['error_N']:g} N, m = {st['power']:g})"], rows))
     lines.append("")
@@ -100,7 +99,8 @@ def literal_section(res: dict) -> str:
     lines = ["## The paper-literal FDFE fails", "",
              "Eq. (7) takes the slope of the foot's own path, so F^dis ≈ 0.94·b^e·Ẋ^a: positive velocity "
              "feedback that cancels the terrain damping. At 1 m/s on P1:", ""]
-    rows = [[label] + [r["dev_f"][p] for p in paper.PHASES] + [sum(r["suspension_s"].values()), r["max_pos_err_m"]]
+    rows = [[label] + [r["dev_f"][p] for p in paper.PHASES]
+            + [_f(sum(r["suspension_s"].values()), ".3f"), _f(r["max_pos_err_m"], ".3f")]
             for label, r in res.items()]
     lines.append(_table(["controller"] + [f"dev_f {p} [N]" for p in paper.PHASES]
                         + ["suspension [s]", "max pos err [m]"], rows))
