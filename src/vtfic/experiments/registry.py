@@ -15,7 +15,7 @@ from . import single_leg
 EXPERIMENTS: dict[str, tuple[str, Callable]] = {
     "fcac": ("FCAC comparison, 600 N step from zero (C8)", single_leg.fcac_comparison),
     "slope-table": ("every preset × speed × contact model on the single slope (C1–C3)", single_leg.slope_table),
-    "literal-failure": ("the paper-literal FDFE beside IC (runaway lift-off)", single_leg.literal_failure),
+    "literal-failure": ("the paper-literal FDFE beside IC, and the flaw isolated", single_leg.literal_failure),
 }
 STABILITY_PERIODS = (1e-3, 2e-3, 5e-3, 7e-3, 10e-3)
 

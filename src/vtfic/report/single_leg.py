@@ -97,8 +97,13 @@ def stability_section(st: dict) -> str:
 
 def literal_section(res: dict) -> str:
     lines = ["## The paper-literal FDFE fails", "",
-             "Eq. (7) takes the slope of the foot's own path, so F^dis ≈ 0.94·b^e·Ẋ^a: positive velocity "
-             "feedback that cancels the terrain damping. At 1 m/s on P1:", ""]
+             "Eq. (7) takes the slope of the foot's own path, so with the printed force form "
+             "F^dis ≈ 0.94·b^e·Ẋ^a: positive velocity feedback that cancels the terrain damping. At 1 m/s on P1: "
+             "`vtfic-paper` is the paper as printed (v0/sinθ, m^e·g·cosθ feed-through): its target force runs "
+             "away to kilonewtons and the foot is driven into the terrain; `foot-path + printed form` isolates "
+             "the flaw (v0·sinθ, no feed-through, only the slope source left literal) and is worse than IC in "
+             "every non-flat phase; `foot-path + relative impact` has an approach speed of zero by construction, "
+             "so F^dis ≈ 0 and FCAC alone does the work (compare the `fcac` rows below).", ""]
     rows = [[label] + [r["dev_f"][p] for p in paper.PHASES]
             + [_f(sum(r["suspension_s"].values()), ".3f"), _f(r["max_pos_err_m"], ".3f")]
             for label, r in res.items()]
