@@ -231,3 +231,11 @@ def test_params_reject_bad_values_with_key_and_unit():
     with pytest.raises(ConfigError, match="preset"):
         preset("nope")
     assert ControllerParams().with_path("fdfe.trigger.window", 0.05).fdfe.trigger.window == 0.05
+
+
+def test_replace_is_validated():
+    p = ControllerParams()
+    assert p.replace(target_force=650.0, fcac={"m": 2.0}).fcac.m == 2.0
+    assert p.replace(fcac={"m": 2.0}).fcac.K == p.fcac.K  # nested dicts merge
+    with pytest.raises(ConfigError, match=r"period = -1.*s\]"):
+        p.replace(period=-1)

@@ -24,7 +24,7 @@ and the event is counted in ``non_finite_commands``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field as dc_field
+from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np

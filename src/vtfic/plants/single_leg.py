@@ -63,7 +63,6 @@ class SingleLegPlant:
         self.zd = 0.0
         self.zdd = 0.0
         self.cmd_pos = self.z
-        self.cmd_vel = 0.0
         self.stroke_hits = 0
         self._force = self._contact_force(x, self.z, self.zd, self.zdd)
         return self._measurement()
@@ -126,6 +125,6 @@ class SingleLegPlant:
                 self.zdd = (zd - self.zd) / dt
                 self.z, self.zd = z, zd
                 self.t += dt
-        self.cmd_pos, self.cmd_vel = p_cmd, v_cmd
+        self.cmd_pos = p_cmd
         self._force = self._contact_force(self.x, self.z, self.zd, self.zdd)
         return self._measurement()
