@@ -116,12 +116,12 @@ def test_servo_actuator_respects_stroke_and_velocity():
 
 
 def test_runs_are_deterministic_and_single_slope_metrics_complete():
-    a = run_scenario(load_scenario("single-slope", ["run.x_end=1.6"]))
-    b = run_scenario(load_scenario("single-slope", ["run.x_end=1.6"]))
+    a = run_scenario(load_scenario("single-slope", ["run.x_end=1.6", "plant.kind=leg"]))
+    b = run_scenario(load_scenario("single-slope", ["run.x_end=1.6", "plant.kind=leg"]))
     for name in a.result.signals:
         np.testing.assert_array_equal(a.result.signals[name], b.result.signals[name])
     m = a.metrics
-    assert set(m["dev_f"]["RM"]) == {"flat1", "upslope", "downslope", "flat2"}
+    assert set(m["dev_f"]["RM"]) == {"flat1", "upslope", "downslope", "flat2", "all"}
     assert m["non_finite_commands"] == 0 and m["max_abs_cmd_velocity"] <= 1.0
 
 
@@ -129,8 +129,8 @@ def test_paper_literal_fails_and_repairs_beat_ic_on_the_slope():
     """Claims C1/C2 in the single-leg model: the literal FDFE is worse than IC; the repairs are better."""
     devs = {}
     for name in ("ic", "vtfic-paper", "vtfic", "vtfic-ff"):
-        sc = load_scenario("single-slope", ["plant.contact_model=P2"],
-                           control={"preset": name, "options": {"fdfe": {"slope": {"observer_model": "P2"}}}})
+        sc = load_scenario("single-slope", ["plant.kind=leg", "plant.contact_model=P2"],
+                           control={"preset": name})
         devs[name] = run_scenario(sc).metrics["dev_f"]["RM"]
     for ph in ("upslope", "downslope"):
         assert devs["vtfic-paper"][ph] > devs["ic"][ph]

@@ -1,8 +1,13 @@
 """Metrics of a run (public names, stable; see ``docs/metrics.md``).
 
 * ``dev_f`` → {leg → {phase → N}}: eq. (23) ``sqrt(mean((F^e − F^d)²))`` over the
-  control-rate samples (1 kHz by default) of the **true** contact force whose foot
-  x lies in the phase, always against the constant nominal F^d (never F^df/F^di);
+  control-rate samples (1 kHz by default) of the **true** contact force, always
+  against the constant nominal F^d (never F^df/F^di).  Phases are time windows
+  chosen by the foot x of the reference leg RM (the paper's phases are RM's), the
+  same windows for every leg; ``all`` is the whole run;
+* ``dev_roll_deg``, ``dev_pitch_deg`` → {phase → deg}: eq. (24) against 0 (six legs);
+  ``max_abs_roll_deg``, ``max_abs_pitch_deg`` [deg];
+* ``target_swing_N`` → {leg → N}: max − min of the variable target F^df;
 * ``suspension_s`` → {leg → {phase → s}}: time with F^e = 0 (foot off the ground);
 * ``max_pos_err_m`` → {leg → m}: max |X^a − (X^e − F^d/k^e)|, the foot's distance
   from the path that holds the static target deflection on the true terrain;
@@ -21,7 +26,6 @@ from typing import Optional
 import numpy as np
 
 from ..sim.runner import Result
-from ..terrain import Profile
 
 
 def dev(x: np.ndarray, ref: float) -> float:
@@ -48,27 +52,40 @@ def step_response(time: np.ndarray, force: np.ndarray, t_step: float, f_before: 
     return settling, 100.0 * over / abs(step)
 
 
-def compute(result: Result, terrain: Profile, x_range: tuple[float, float], target_force: float,
+REFERENCE_LEG = "RM"
+
+
+def compute(result: Result, terrain, x_range: tuple[float, float], target_force: float,
             k_e: float, step: Optional[tuple[float, float, float]] = None) -> dict:
     """All metrics of one run.  ``step`` = (t_step, F_before, F_after) for step scenarios."""
     period = float(result.time[1] - result.time[0]) if result.time.size > 1 else 0.0
-    phases = terrain.phases(*x_range)
-    out: dict = {"dev_f": {}, "suspension_s": {}, "max_pos_err_m": {}}
+    ref = result.leg_names.index(REFERENCE_LEG) if REFERENCE_LEG in result.leg_names else 0
+    x_ref = result.signals["foot_x"][:, ref]
+    windows = {}
+    for ph in terrain.phases(*x_range):
+        sel = (x_ref >= ph.x_start) & (x_ref < ph.x_end)
+        if ph.x_end == x_range[1]:
+            sel |= x_ref >= ph.x_end  # the last sample belongs to the last phase
+        windows[ph.name] = sel
+    windows["all"] = np.ones(x_ref.shape, dtype=bool)
+    out: dict = {"dev_f": {}, "suspension_s": {}, "max_pos_err_m": {}, "target_swing_N": {}}
     for i, leg in enumerate(result.leg_names):
         f = result.signals["F_e"][:, i]
-        x = result.signals["foot_x"][:, i]
-        out["dev_f"][leg], out["suspension_s"][leg] = {}, {}
-        for ph in phases:
-            sel = (x >= ph.x_start) & (x < ph.x_end)
-            if ph.x_end == x_range[1]:
-                sel |= x >= ph.x_end  # the last sample belongs to the last phase
-            out["dev_f"][leg][ph.name] = dev(f[sel], target_force)
-            out["suspension_s"][leg][ph.name] = float(np.count_nonzero(f[sel] <= 0.0) * period)
+        out["dev_f"][leg] = {name: dev(f[sel], target_force) for name, sel in windows.items()}
+        out["suspension_s"][leg] = {name: float(np.count_nonzero(f[sel] <= 0.0) * period)
+                                    for name, sel in windows.items()}
         ideal = result.signals["terrain_height"][:, i] - target_force / k_e
         out["max_pos_err_m"][leg] = float(np.max(np.abs(result.signals["foot_height"][:, i] - ideal)))
+        f_df = result.signals["F_df"][:, i]
+        out["target_swing_N"][leg] = float(np.max(f_df) - np.min(f_df))
+    if "roll" in result.body:
+        for name in ("roll", "pitch"):
+            deg = np.degrees(result.body[name])
+            out[f"dev_{name}_deg"] = {ph: dev(deg[sel], 0.0) for ph, sel in windows.items()}
+            out[f"max_abs_{name}_deg"] = float(np.max(np.abs(deg)))
     if step is not None:
         t_s, before, after = step
-        f0 = result.signals["F_e"][:, 0]
+        f0 = result.signals["F_e"][:, ref]
         settling, over = step_response(result.time, f0, t_s, before, after)
         out["settling_s"], out["overshoot_pct"] = settling, over
     else:

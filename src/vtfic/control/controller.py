@@ -33,11 +33,19 @@ from . import fcac, fdfe, predictors
 from .impedance import ImpedanceLaw
 from .params import ControllerParams
 
+_Q_BETA = np.array([1.0, 0.0, -1.0, -1.0, 0.0, 1.0])
+_Q_ALPHA = {"geometric": np.array([1.0, 2.0, 1.0, -1.0, -2.0, -1.0]),
+            "printed": np.array([1.0, 3.0, 1.0, -1.0, -3.0, -1.0])}
+
 
 @dataclass(frozen=True)
 class Measurement:
     """What a plant reports each control period (SI; leg arrays ``(..., n_legs)``).
 
+    ``foot_height`` is the foot's height relative to the body (the hip plane, Z up)
+    where the body moves; on the single-leg plant, whose body does not move, it is
+    the world height.  With ``body_height``, ``pitch`` and ``roll`` given (six legs),
+    the foot's world height is ``z + x_i·sinβ + y_i·sinα + foot_height`` (eq. 7).
     ``terrain_slope`` (dh/dx under the foot) is read only by the 'oracle' slope
     source; a real robot leaves it None.
     """
@@ -48,6 +56,11 @@ class Measurement:
     speed: np.ndarray | float           # v0 [m/s], forward speed (batch-broadcastable)
     time: float = 0.0                   # [s]
     terrain_slope: Optional[np.ndarray] = None  # dh/dx [-] (analysis only)
+    body_height: Optional[np.ndarray | float] = None  # z [m], six-leg plants (batch-broadcastable)
+    pitch: Optional[np.ndarray | float] = None        # β [rad], nose up
+    roll: Optional[np.ndarray | float] = None         # α [rad], left side up
+    pitch_rate: Optional[np.ndarray | float] = None   # [rad/s]
+    roll_rate: Optional[np.ndarray | float] = None    # [rad/s]
 
 
 @dataclass(frozen=True)
@@ -75,19 +88,66 @@ class VTFICController:
         self.observer = fdfe.TerrainObserver(fd.contact, fd.slope.observer_model, params.period)
         window = fd.trigger.window if fd.trigger.window is not None else params.period
         self.window_steps = max(1, int(round(window / params.period)))
+        geo = params.geometry
+        self.leg_x = 0.5 * geo.spacing * _Q_BETA                       # [LF, LM, LH, RH, RM, RF]
+        self.leg_y = np.sqrt(3.0) * geo.spacing / 6.0 * _Q_ALPHA["geometric"]
+        self.slope_y = np.sqrt(3.0) * geo.spacing / 6.0 * _Q_ALPHA[geo.q_alpha]
         self.state: dict[str, np.ndarray | dict] = {}
         self.diagnostics: dict[str, np.ndarray] = {}
         self.non_finite_commands = 0
         self.rejected_samples = 0
 
+    # -- body terms (six legs) ---------------------------------------------
+    def _has_body(self, m: Measurement) -> bool:
+        if m.body_height is None or m.pitch is None or m.roll is None:
+            return False
+        if self.shape[-1] != 6:
+            raise ValueError(f"a measurement with body attitude needs six legs, the controller has {self.shape[-1]}")
+        return True
+
+    @staticmethod
+    def _batch(value) -> np.ndarray:
+        arr = np.asarray(value, dtype=float)
+        return arr[..., None] if arr.ndim else arr
+
+    def _world_height(self, m: Measurement, rel: np.ndarray) -> np.ndarray:
+        """Foot world height for the slope model (4)–(7): Δz + x·Δsinβ + y·Δsinα + ΔX^a (+ΔX^att)."""
+        if not self._has_body(m):
+            return rel
+        z, b, a = (np.nan_to_num(self._batch(v)) for v in (m.body_height, m.pitch, m.roll))
+        return rel + z + self.leg_x * np.sin(b) + self.slope_y * np.sin(a)
+
+    def _attitude(self, m: Measurement, st: dict) -> tuple[np.ndarray, dict]:
+        """ΔX^att per leg [m] and the new integrator state."""
+        p = self.params.attitude
+        if not (p.enabled and self._has_body(m)):
+            return np.zeros(self.shape), {}
+        T = self.params.period
+        z, b, a = (np.nan_to_num(self._batch(v)) for v in (m.body_height, m.pitch, m.roll))
+        e_z = z - st["z_ref"]
+        i_z, i_b, i_a = st["int_z"] + T * e_z, st["int_b"] + T * b, st["int_a"] + T * a
+        rb = np.nan_to_num(self._batch(m.pitch_rate)) if m.pitch_rate is not None else 0.0
+        ra = np.nan_to_num(self._batch(m.roll_rate)) if m.roll_rate is not None else 0.0
+        c_z = p.kp_height * e_z + p.ki_height * i_z
+        c_b = p.kp_angle * b + p.ki_angle * i_b + p.kd_angle * rb
+        c_a = p.kp_angle * a + p.ki_angle * i_a + p.kd_angle * ra
+        att = c_z + self.leg_x * c_b + self.leg_y * c_a
+        return att, {"int_z": i_z, "int_b": i_b, "int_a": i_a}
+
     # -- lifecycle -------------------------------------------------------
     def reset(self, m: Measurement) -> None:
         z = np.zeros(self.shape)
         force = np.broadcast_to(np.nan_to_num(np.asarray(m.force, float)), self.shape).copy()
-        height = np.broadcast_to(np.nan_to_num(np.asarray(m.foot_height, float)), self.shape).copy()
+        rel = np.broadcast_to(np.nan_to_num(np.asarray(m.foot_height, float)), self.shape).copy()
+        height = np.broadcast_to(self._world_height(m, rel), self.shape).copy()
+        batch = self.shape[:-1] + (1,)
+        z_ref = np.broadcast_to(np.nan_to_num(self._batch(m.body_height)), batch).copy() \
+            if m.body_height is not None else np.zeros(batch)
         self.state = {
-            "x": height.copy(), "v": z.copy(), "a": z.copy(),
+            "x": rel.copy(), "v": z.copy(), "a": z.copy(), "rel": rel,
             "force": force, "height": height, "foot_velocity": z.copy(),
+            "att": z.copy(), "z_ref": z_ref, "int_z": np.zeros(batch), "int_b": np.zeros(batch),
+            "int_a": np.zeros(batch),
             # a leg already in contact starts from the static deflection F^e/k^e
             "deflection": force / self.params.fdfe.contact.k_e, "deflection_rate": z.copy(),
             "terrain_est": height + force / self.params.fdfe.contact.k_e,
@@ -131,13 +191,14 @@ class VTFICController:
         f_d = np.broadcast_to(np.asarray(p.target_force if target_force is None else target_force,
                                          dtype=float), self.shape)
         force = self._sanitise(m.force, "force")
-        height = self._sanitise(m.foot_height, "height")
+        rel = self._sanitise(m.foot_height, "rel")
+        height = self._world_height(m, rel)
         foot_vel = self._sanitise(m.foot_velocity, "foot_velocity")
         speed = np.asarray(m.speed, dtype=float)
         if speed.ndim:
             speed = speed[..., None]  # one speed per batch element, shared by its legs
 
-        new = {"force": force, "height": height, "foot_velocity": foot_vel}
+        new = {"force": force, "height": height, "rel": rel, "foot_velocity": foot_vel}
         z = np.zeros(self.shape)
         if fd.enabled:
             contact = fdfe.contact_flag(force, fd.slope.contact_threshold)
@@ -191,9 +252,12 @@ class VTFICController:
             x = np.where(bad, st["x"], x)
             v = np.where(bad, 0.0, v)
             a = np.where(bad, 0.0, a)
-        new.update(x=x, v=v, a=a)
+        att, integrators = self._attitude(m, st)
+        new.update(x=x, v=v, a=a, att=att, **integrators)
         self.state = {**st, **new}
+        lim = p.impedance.velocity_limit
+        v_out = np.clip(v + (att - st["att"]) / T, -lim, lim)
         self.diagnostics = {"theta": theta, "theta_hat": theta_hat, "F_dis": dis,
                             "gamma": np.asarray(gamma, dtype=float), "F_df": f_df, "F_di": f_di,
                             "contact": np.asarray(contact, dtype=float)}
-        return Command(velocity=v.copy(), position=x.copy(), acceleration=a.copy())
+        return Command(velocity=v_out, position=x + att, acceleration=a.copy())

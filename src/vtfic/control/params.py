@@ -141,6 +141,35 @@ class FCACParams(Params):
         "df", doc="e = F^df − F^e (paper) or F^d − F^e (needed with the sustained 'ff' form)")
 
 
+class GeometryParams(Params):
+    """Leg geometry used by the slope model (4)–(7) and the attitude controller (six legs)."""
+
+    spacing: float = field(1.2, unit="m", gt=0, le=10, doc="front–hind leg spacing l of the hexagon")
+    q_alpha: Literal["geometric", "printed"] = field(
+        "geometric", doc="Q^α of the slope model: 'geometric' [1,2,1,−1,−2,−1] (consistent with the "
+        "paper's distances) or 'printed' [1,3,1,−1,−3,−1]; the attitude controller always uses the geometry")
+
+
+class AttitudeParams(Params):
+    """Body roll, pitch and height controller (six legs), distributed through the leg positions.
+
+    ΔX^att_i = c_z + x_i·c_β + y_i·c_α with c = kp·e + ki·∫e (+ kd·ė for the angles), e the
+    measured roll α, pitch β [rad] and height z − z_ref [m] (z_ref: height at reset).
+    The leg's command is X^c_i + ΔX^att_i; its velocity adds ΔẊ^att_i.  The integral
+    action is what holds the neutral body modes (reconstruction.md §3): a
+    proportional term alone only divides the drift by 1 + kp.  Active only when the
+    measurement carries the body's attitude and height.
+    """
+
+    enabled: bool = field(True, doc="off: ΔX^att = 0 (the body pose is then neutral)")
+    kp_height: float = field(0.5, unit="-", ge=0, le=100)
+    ki_height: float = field(2.0, unit="1/s", ge=0, le=1000)
+    kp_angle: float = field(0.5, unit="1/rad", ge=0, le=100, doc="per metre of lever arm")
+    ki_angle: float = field(2.0, unit="1/(rad·s)", ge=0, le=1000)
+    kd_angle: float = field(0.0, unit="s/rad", ge=0, le=10,
+                            doc="rate term (through the tyre damper with a period of delay: keep small)")
+
+
 class ControllerParams(Params):
     """Everything a VTFIC-family controller needs.  Presets live in :mod:`vtfic.control.presets`."""
 
@@ -149,3 +178,5 @@ class ControllerParams(Params):
     impedance: ImpedanceParams = ImpedanceParams()
     fdfe: FDFEParams = FDFEParams()
     fcac: FCACParams = FCACParams()
+    geometry: GeometryParams = GeometryParams()
+    attitude: AttitudeParams = AttitudeParams()

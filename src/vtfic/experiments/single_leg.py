@@ -37,11 +37,6 @@ FCAC_CASES = {
 CHATTER_BAND = 0.02
 
 
-def _observer_for(contact_model: str) -> dict:
-    """The controller's terrain observer inverts the plant's own contact model."""
-    return {"fdfe": {"slope": {"observer_model": contact_model}}}
-
-
 def _fcac_run(form: str | None, m: float, K: float, duration: float):
     options = {} if form is None else {"fcac": {"enabled": True, "form": form, "m": m, "K": K}}
     sc = load_scenario("fcac-step", [f"run.duration={duration}"], control={"preset": "ic", "options": options})
@@ -115,8 +110,8 @@ def slope_table(fast: bool = False, progress: Progress = None) -> tuple[dict, di
             for name in PRESETS:
                 if progress:
                     progress(f"slope table: {cm} {v} m/s {name}")
-                sc = load_scenario("single-slope", [f"speed={v}", f"plant.contact_model={cm}"],
-                                   control={"preset": name, "options": _observer_for(cm)})
+                sc = load_scenario("single-slope", [f"speed={v}", "plant.kind=leg", f"plant.contact_model={cm}"],
+                                   control={"preset": name})
                 run = run_scenario(sc)
                 m = run.metrics
                 row[name] = {"dev_f": m["dev_f"]["RM"], "suspension_s": m["suspension_s"]["RM"],
@@ -158,7 +153,8 @@ def literal_failure(fast: bool = False, progress: Progress = None) -> tuple[dict
     for label, (name, options) in cases.items():
         if progress:
             progress(f"literal failure: {label}")
-        sc = load_scenario("single-slope", ["speed=1.0"], control={"preset": name, "options": options})
+        sc = load_scenario("single-slope", ["speed=1.0", "plant.kind=leg"],
+                           control={"preset": name, "options": options})
         run = run_scenario(sc)
         m = run.metrics
         results[label] = {"dev_f": m["dev_f"]["RM"], "suspension_s": m["suspension_s"]["RM"],

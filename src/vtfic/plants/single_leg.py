@@ -92,7 +92,8 @@ class SingleLegPlant:
 
     def signals(self) -> dict:
         x = np.array(self.x)
-        return {"foot_x": np.array([self.x]), "terrain_height": np.array([float(self.terrain.height(x))])}
+        return {"foot_x": np.array([self.x]), "terrain_height": np.array([float(self.terrain.height(x))]),
+                "foot_height": np.array([self.z])}
 
     # -- dynamics --------------------------------------------------------
     def step(self, command: Command, period: float) -> Measurement:

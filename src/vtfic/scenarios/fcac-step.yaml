@@ -3,7 +3,7 @@ name: fcac-step
 description: Target 600 N from zero contact force (foot touching the ground), flat ground, at rest.
 speed: 0.0
 plant:
-  kind: leg
+  kind: leg             # a single-leg experiment
   contact_model: P1
 terrain:
   kind: flat

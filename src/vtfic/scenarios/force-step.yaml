@@ -3,7 +3,7 @@ name: force-step
 description: Flat ground, settled at 600 N, target stepped by +100 N at t = 0.5 s.
 speed: 0.0
 plant:
-  kind: leg
+  kind: leg             # a single-leg experiment
   contact_model: P2
 terrain:
   kind: flat

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from .runner import SIGNALS, Result
+from .runner import BODY_SIGNALS, SIGNALS, Result
 
 
 def write_atomic(path: Path, data: bytes | str) -> None:
@@ -48,6 +48,10 @@ def timeseries_csv(result: Result) -> str:
         for i, leg in enumerate(result.leg_names):
             cols.append(f"{name}_{leg}")
             data.append(result.signals[name][:, i])
+    for name in BODY_SIGNALS:
+        if name in result.body:
+            cols.append(name)
+            data.append(result.body[name])
     buf = io.StringIO()
     np.savetxt(buf, np.column_stack(data), delimiter=",", header=",".join(cols), comments="", fmt="%.9g")
     return buf.getvalue()

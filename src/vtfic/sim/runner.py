@@ -26,21 +26,27 @@ SIGNALS = {
     "theta_hat": ("predicted slope θ̂_{t+1}", "rad"),
     "gamma": ("event trigger Γ", "-"),
     "contact": ("contact flag q^f", "-"),
-    "foot_height": ("foot height X^a", "m"),
+    "foot_height": ("foot height X^a (world; wheel's lowest point on the six-leg plant)", "m"),
     "terrain_height": ("terrain height X^e under the foot", "m"),
     "foot_x": ("foot x along the track", "m"),
     "cmd_velocity": ("commanded foot velocity Ẋ^c", "m/s"),
 }
 
 
+#: body signals (six-leg plants), each (N,)
+BODY_SIGNALS = {"body_height": ("body height z", "m"), "pitch": ("pitch β, nose up", "rad"),
+                "roll": ("roll α, left side up", "rad")}
+
+
 @dataclass
 class Result:
-    """A simulated trajectory: ``time`` (N,), each signal (N, n_legs)."""
+    """A simulated trajectory: ``time`` (N,), each leg signal (N, n_legs), body signals (N,)."""
 
     time: np.ndarray
     leg_names: tuple[str, ...]
     signals: dict[str, np.ndarray]
     counters: dict[str, int] = field(default_factory=dict)
+    body: dict[str, np.ndarray] = field(default_factory=dict)
 
     def leg(self, name: str, leg: str) -> np.ndarray:
         return self.signals[name][:, self.leg_names.index(leg)]
@@ -57,6 +63,8 @@ def simulate(plant: Plant, controller: VTFICController, duration: float,
     log = {name: np.empty((n, legs)) for name in SIGNALS}
     time = np.empty(n)
     meas = plant.reset()
+    body_names = [b for b in BODY_SIGNALS if b in plant.signals()]
+    body = {b: np.empty(n) for b in body_names}
     controller.reset(meas)
     f_d0 = controller.params.target_force
     for k in range(n):
@@ -67,13 +75,15 @@ def simulate(plant: Plant, controller: VTFICController, duration: float,
         time[k] = t
         log["F_e"][k] = meas.force
         log["F_d"][k] = f_d
-        log["foot_height"][k] = meas.foot_height
         log["cmd_velocity"][k] = cmd.velocity
         for name in ("F_df", "F_di", "F_dis", "theta", "theta_hat", "gamma", "contact"):
             log[name][k] = diag[name]
         sig = plant.signals()
         log["terrain_height"][k] = sig["terrain_height"]
         log["foot_x"][k] = sig["foot_x"]
+        log["foot_height"][k] = sig["foot_height"]
+        for b in body_names:
+            body[b][k] = sig[b]
         if progress is not None and k % 500 == 0:
             progress(k / n)
         if k < n - 1:
@@ -81,4 +91,4 @@ def simulate(plant: Plant, controller: VTFICController, duration: float,
     counters = {"non_finite_commands": controller.non_finite_commands,
                 "rejected_samples": controller.rejected_samples,
                 "stroke_hits": int(getattr(plant, "stroke_hits", 0))}
-    return Result(time=time, leg_names=tuple(plant.leg_names), signals=log, counters=counters)
+    return Result(time=time, leg_names=tuple(plant.leg_names), signals=log, counters=counters, body=body)

@@ -10,91 +10,28 @@ from __future__ import annotations
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Annotated, Any, Callable, Literal, Optional, Union
+from typing import Any, Callable, Literal, Optional
 
+import numpy as np
 import yaml
-from pydantic import Field, model_validator
+from pydantic import model_validator
 
 from ..control import ControllerParams, PRESET_OPTIONS, VTFICController, preset
 from ..plants.base import substeps
+from ..plants.geometry import track_y
+from ..plants.hexapod import GRAVITY, HexapodPlant
 from ..plants.single_leg import SingleLegPlant
-from ..terrain import CosineBump, Flat, Profile, paper_single_slope, ridge, trapezoid
+from ..terrain.field import TrackProfile
 from ..validation import ConfigError, Params, field, merge, nest, validated
-
-
-# -- terrain ------------------------------------------------------------------
-class FlatSpec(Params):
-    kind: Literal["flat"] = "flat"
-    level: float = field(0.0, unit="m", ge=-1, le=1, doc="ground height")
-
-    def build(self) -> Profile:
-        return Flat(self.level)
-
-
-class SingleSlopeSpec(Params):
-    """The paper's single slope (§4.1), corners rounded (see :mod:`vtfic.terrain.profiles`)."""
-
-    kind: Literal["single-slope"] = "single-slope"
-    height: float = field(0.1, unit="m", gt=0, le=0.5)
-    length: float = field(0.725, unit="m", gt=0, le=10)
-    meet_x: float = field(0.57, unit="m", ge=0, le=50, doc="x where the foot meets the slope")
-    leave_x: float = field(1.42, unit="m", gt=0, le=60, doc="x where the foot leaves it")
-    apex_radius: float = field(0.1, unit="m", ge=0, le=2)
-
-    @model_validator(mode="after")
-    def _fits(self):
-        if self.leave_x - self.meet_x < self.length:
-            raise ValueError(f"leave_x − meet_x = {self.leave_x - self.meet_x:.3f} m must be ≥ length "
-                             f"= {self.length} m [m]")
-        return self
-
-    def build(self) -> Profile:
-        return paper_single_slope(self.height, self.length, self.meet_x, self.leave_x, self.apex_radius)
-
-
-class RidgeSpec(Params):
-    kind: Literal["ridge"] = "ridge"
-    start: float = field(0.6, unit="m", ge=0, le=50)
-    length: float = field(0.725, unit="m", gt=0, le=10)
-    height: float = field(0.1, unit="m", gt=0, le=0.5)
-    base_radius: float = field(0.0, unit="m", ge=0, le=5)
-    apex_radius: float = field(0.0, unit="m", ge=0, le=5)
-
-    def build(self) -> Profile:
-        return ridge(self.start, self.length, self.height, self.base_radius, self.apex_radius)
-
-
-class TrapezoidSpec(Params):
-    kind: Literal["trapezoid"] = "trapezoid"
-    start: float = field(0.4, unit="m", ge=0, le=50)
-    rise: float = field(0.44, unit="m", gt=0, le=10)
-    top: float = field(0.1, unit="m", gt=0, le=10)
-    fall: float = field(0.44, unit="m", gt=0, le=10)
-    height: float = field(0.12, unit="m", gt=0, le=0.5)
-    corner_radius: float = field(0.05, unit="m", ge=0, le=5)
-
-    def build(self) -> Profile:
-        return trapezoid(self.start, self.rise, self.top, self.fall, self.height, self.corner_radius)
-
-
-class CosineSpec(Params):
-    kind: Literal["cosine"] = "cosine"
-    start: float = field(0.5, unit="m", ge=0, le=50)
-    length: float = field(0.8, unit="m", gt=0, le=10)
-    height: float = field(0.1, unit="m", gt=0, le=0.5)
-
-    def build(self) -> Profile:
-        return CosineBump(self.start, self.length, self.height)
-
-
-TerrainSpec = Annotated[Union[FlatSpec, SingleSlopeSpec, RidgeSpec, TrapezoidSpec, CosineSpec],
-                        Field(discriminator="kind")]
+from .terrain_specs import FlatSpec, TerrainSpec
 
 
 # -- plant ----------------------------------------------------------------------
 class ActuatorSpec(Params):
-    kind: Literal["ideal", "servo"] = field("ideal", doc="ideal velocity follower or position servo")
-    bandwidth_hz: float = field(20.0, unit="Hz", gt=0, le=1000)
+    kind: Optional[Literal["ideal", "servo"]] = field(
+        None, doc="ideal velocity follower, or servo (leg: 2nd-order position servo; hexapod: first-order "
+        "velocity lag); null: ideal on the leg, servo on the hexapod")
+    bandwidth_hz: float = field(50.0, unit="Hz", gt=0, le=1000)
     damping_ratio: float = field(0.9, unit="-", gt=0, le=5)
     velocity_limit: float = field(1.0, unit="m/s", gt=0, le=10)
     stroke_mm: tuple[float, float] = field((400.0, 1200.0), unit="mm", doc="leg length range (min, max)")
@@ -107,16 +44,41 @@ class ActuatorSpec(Params):
         return self
 
 
-class LegPlantSpec(Params):
-    kind: Literal["leg"] = "leg"
-    contact_model: Literal["P1", "P2"] = field("P1", doc="P1 with the m^e term, P2 spring-damper")
-    m_e: float = field(66.7, unit="kg", ge=0, le=1e4)
+class PlantSpec(Params):
+    """The plant: ``leg`` (single leg, body at fixed height) or ``hexapod`` (six-leg body, the default)."""
+
+    kind: Literal["leg", "hexapod"] = field("hexapod", doc="plant; `--plant` on the CLI overrides it")
+    contact_model: Optional[Literal["P1", "P2"]] = field(
+        None, doc="P1 with the m^e term (single leg only), P2 spring-damper; null: P1 on the leg, P2 on the "
+        "hexapod (whose body mass is explicit)")
+    m_e: float = field(66.7, unit="kg", ge=0, le=1e4, doc="P1 mass term (single leg)")
     b_e: float = field(4000.0, unit="N·s/m", gt=0, le=1e7)
     k_e: float = field(5000.0, unit="N/m", gt=0, le=1e8)
-    step_ms: float = field(0.25, unit="ms", gt=0, le=10, doc="integration step; the control period "
-                           "must be a whole multiple of it")
-    body_height: float = field(0.8, unit="m", gt=0, le=5)
+    step_ms: Optional[float] = field(None, unit="ms", gt=0, le=10, doc="integration step; null: 0.25 ms (leg), "
+                                     "0.5 ms (hexapod); the control period must be a whole multiple of it")
+    body_height: float = field(0.8, unit="m", gt=0, le=5, doc="single leg: hip height")
     actuator: ActuatorSpec = ActuatorSpec()
+    mass: Optional[float] = field(None, unit="kg", gt=0, le=1e5,
+                                  doc="hexapod body mass; null: m = 6·F^d/g so that Σ F^d = m·g")
+    inertia_roll: float = field(70.0, unit="kg·m²", gt=0, le=1e5)
+    inertia_pitch: float = field(125.0, unit="kg·m²", gt=0, le=1e5)
+    spacing: float = field(1.2, unit="m", gt=0, le=10, doc="front–hind leg spacing l (also sets RM's track)")
+    wheel_radius: float = field(0.2, unit="m", ge=0, le=2)
+    leg_length: float = field(0.8, unit="m", gt=0, le=5, doc="hexapod nominal leg length")
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        if self.kind == "hexapod" and self.contact_model == "P1":
+            raise ValueError("contact_model = 'P1' with kind = 'hexapod': the m^e term double-counts the "
+                             "explicit body mass; use 'P2' or null")
+        return self
+
+    def resolved_contact(self) -> str:
+        return self.contact_model or ("P1" if self.kind == "leg" else "P2")
+
+    def step(self) -> float:
+        """Integration step [s]."""
+        return (self.step_ms if self.step_ms is not None else (0.25 if self.kind == "leg" else 0.5)) * 1e-3
 
 
 # -- control and run ----------------------------------------------------------------
@@ -152,7 +114,7 @@ class Scenario(Params):
     description: str = ""
     seed: int = field(0, ge=0, doc="random seed (for random terrains and faults)")
     speed: float = field(1.0, unit="m/s", ge=0, le=10, doc="forward speed v0")
-    plant: LegPlantSpec = LegPlantSpec()
+    plant: PlantSpec = PlantSpec()
     terrain: TerrainSpec = FlatSpec()
     control: ControlSpec = ControlSpec()
     run: RunSpec = RunSpec()
@@ -169,8 +131,14 @@ class Scenario(Params):
             if run.x_end <= run.x_start:
                 raise ValueError(f"run.x_end = {run.x_end}: must be > run.x_start = {run.x_start} [m]")
         period = self.control.period_ms * 1e-3
+        if self.plant.kind == "hexapod" and self.plant.mass is not None:
+            weight = self.plant.mass * GRAVITY
+            if abs(6 * self.control.target_force - weight) > 1e-6 * weight:
+                raise ValueError(f"control.target_force = {self.control.target_force} N: six legs carry "
+                                 f"{6 * self.control.target_force:.1f} N but plant.mass = {self.plant.mass} kg "
+                                 f"weighs {weight:.1f} N; Σ F^d must equal m·g (set plant.mass: null to derive it) [N]")
         try:
-            substeps(period, self.plant.step_ms * 1e-3)
+            substeps(period, self.plant.step())
         except ConfigError as exc:
             raise ValueError(f"control.period_ms / plant.step_ms: {exc}") from None
         total = self.duration()
@@ -193,9 +161,16 @@ class Scenario(Params):
 
     def controller_params(self) -> ControllerParams:
         c = self.control
+        geo = c.options.get("geometry", {}) if isinstance(c.options.get("geometry", {}), dict) else {}
+        if "spacing" in geo and geo["spacing"] != self.plant.spacing:
+            raise ConfigError(f"control.options.geometry.spacing = {geo['spacing']}: must equal plant.spacing "
+                              f"= {self.plant.spacing} (it is taken from the plant) [m]")
         try:
-            return preset(c.preset, **merge(c.options, {"period": c.period_ms * 1e-3,
-                                                        "target_force": c.target_force}))
+            return preset(c.preset, **merge(c.options, {
+                "period": c.period_ms * 1e-3, "target_force": c.target_force,
+                "geometry": {"spacing": self.plant.spacing},
+                "fdfe": {"slope": {"observer_model": c.options.get("fdfe", {}).get("slope", {}).get(
+                    "observer_model", self.plant.resolved_contact())}}}))
         except ConfigError as exc:
             raise ConfigError(f"control.options: {exc}") from None
 
@@ -258,35 +233,49 @@ def load_scenario(source: str, sets: tuple[str, ...] | list[str] = (), **overrid
 class Built:
     plant: Any
     controller: VTFICController
-    terrain: Profile
+    terrain: Any
     duration: float
     target: Callable[[float], float]
     x_range: tuple[float, float]
+    scenario: Any = None
 
 
 def build(scenario: Scenario, plant_kind: str | None = None) -> Built:
-    """Plant, controller, terrain and target schedule for a scenario."""
-    kind = plant_kind or scenario.plant.kind
-    if kind != "leg":
-        raise ConfigError(f"plant = {kind!r}: must be one of 'leg'")
+    """Plant, controller, terrain and target schedule for a scenario (``plant_kind`` overrides its plant)."""
+    if plant_kind is not None and plant_kind != scenario.plant.kind:
+        if plant_kind not in ("leg", "hexapod"):
+            raise ConfigError(f"plant = {plant_kind!r}: must be one of 'leg', 'hexapod'")
+        data = scenario.model_dump()
+        data["plant"]["kind"] = plant_kind
+        scenario = validated(Scenario, data)
     params = scenario.controller_params()
-    terrain = scenario.terrain.build()
     ps = scenario.plant
+    terrain = scenario.terrain.build(ps.spacing, np.random.default_rng(scenario.seed))
     act = ps.actuator
-    initial = params.target_force if scenario.run.initial_contact == "settled" else 0.0
-    plant = SingleLegPlant(
-        terrain, scenario.speed, contact_model=ps.contact_model, m_e=ps.m_e, b_e=ps.b_e, k_e=ps.k_e,
-        dt=ps.step_ms * 1e-3, x_start=scenario.run.x_start, actuator=act.kind,
-        bandwidth_hz=act.bandwidth_hz, damping_ratio=act.damping_ratio, velocity_limit=act.velocity_limit,
-        body_height=ps.body_height, stroke=(act.stroke_mm[0] * 1e-3, act.stroke_mm[1] * 1e-3),
-        initial_force=initial)
+    f0 = params.target_force if scenario.run.initial_contact == "settled" else 0.0
+    stroke = (act.stroke_mm[0] * 1e-3, act.stroke_mm[1] * 1e-3)
+    if ps.kind == "leg":
+        y = track_y("RM", ps.spacing)
+        plant = SingleLegPlant(
+            TrackProfile(terrain, y), scenario.speed, contact_model=ps.resolved_contact(), m_e=ps.m_e,
+            b_e=terrain.ground.b_e or ps.b_e, k_e=terrain.ground.k_e or ps.k_e, dt=ps.step(),
+            x_start=scenario.run.x_start, actuator=act.kind or "ideal", bandwidth_hz=act.bandwidth_hz,
+            damping_ratio=act.damping_ratio, velocity_limit=act.velocity_limit, body_height=ps.body_height,
+            stroke=stroke, initial_force=f0)
+    else:
+        mass = ps.mass if ps.mass is not None else 6.0 * params.target_force / GRAVITY
+        plant = HexapodPlant(
+            terrain, scenario.speed, mass=mass, inertia_roll=ps.inertia_roll, inertia_pitch=ps.inertia_pitch,
+            spacing=ps.spacing, wheel_radius=ps.wheel_radius, k_e=ps.k_e, b_e=ps.b_e, dt=ps.step(),
+            x_start=scenario.run.x_start, bandwidth_hz=None if act.kind == "ideal" else act.bandwidth_hz,
+            velocity_limit=act.velocity_limit, stroke=stroke, leg_length=ps.leg_length, initial_force=f0)
     steps = sorted((s.time, s.delta) for s in scenario.target_steps)
-    f0 = params.target_force
+    f_nominal = params.target_force
 
     def target(t: float) -> float:
-        return f0 + sum(d for ts, d in steps if t >= ts - 1e-12)
+        return f_nominal + sum(d for ts, d in steps if t >= ts - 1e-12)
 
     duration = scenario.duration()
     x_end = scenario.run.x_start + scenario.speed * duration
     return Built(plant, VTFICController(params, (len(plant.leg_names),)), terrain, duration, target,
-                 (scenario.run.x_start, x_end))
+                 (scenario.run.x_start, x_end), scenario)

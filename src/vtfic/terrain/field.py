@@ -1,0 +1,172 @@
+"""Terrain as a height field over (x, y): a base ground plus features that each lie on a lateral band.
+
+Legs keep a constant lateral position y, so every query is "height and dh/dx at
+(x_i, y_i)".  A feature is a 1-D :class:`~vtfic.terrain.profiles.Profile` along x
+applied on the band ``|y − y_c| ≤ width/2`` (sharp lateral edges: on the hexagon
+a 0.3 m or 0.42 m wide feature lies under one track only, see
+reconstruction.md §3).  The base ground is flat or a set of random road
+profiles, one per track, interpolated on a grid (ISO 8608, :mod:`vtfic.terrain.iso8608`).
+
+``ground`` optionally overrides the contact stiffness/damping (the muddy road).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Optional
+
+import numpy as np
+
+from .profiles import Phase, Profile
+
+
+@dataclass(frozen=True)
+class Feature:
+    profile: Profile
+    y_center: float   # [m]
+    width: float      # [m]
+    name: str = "feature"
+    defines_phases: bool = True   # False for clutter such as stones
+
+    def covers(self, y: np.ndarray) -> np.ndarray:
+        return np.abs(np.asarray(y, float) - self.y_center) <= 0.5 * self.width
+
+
+@dataclass(frozen=True)
+class TrackRoad:
+    """Random base profiles, one per track y, sampled on a common x grid [m]."""
+
+    x: np.ndarray
+    tracks: dict[float, np.ndarray]   # y → heights on x
+
+    def _for(self, y: float) -> np.ndarray:
+        key = min(self.tracks, key=lambda k: abs(k - y))
+        return self.tracks[key]
+
+    def height(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        return np.array([np.interp(xi, self.x, self._for(yi)) for xi, yi in zip(np.ravel(x), np.ravel(y))]
+                        ).reshape(np.shape(x))
+
+    def slope(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        dx = self.x[1] - self.x[0]
+        out = []
+        for xi, yi in zip(np.ravel(x), np.ravel(y)):
+            z = self._for(yi)
+            k = int(np.clip((xi - self.x[0]) // dx, 0, len(self.x) - 2))
+            out.append((z[k + 1] - z[k]) / dx)
+        return np.array(out).reshape(np.shape(x))
+
+    def mirrored(self) -> "TrackRoad":
+        return TrackRoad(self.x, {-y: z for y, z in self.tracks.items()})
+
+
+@dataclass(frozen=True)
+class Ground:
+    """Contact parameters of soft ground (None: the plant's own)."""
+
+    k_e: Optional[float] = None   # [N/m]
+    b_e: Optional[float] = None   # [N·s/m]
+
+
+@dataclass(frozen=True)
+class TrackTerrain:
+    features: tuple[Feature, ...] = ()
+    road: Optional[TrackRoad] = None
+    ground: Ground = field(default_factory=Ground)
+    reference_y: float = 0.0      # track whose features define the phases [m]
+
+    def height(self, x, y) -> np.ndarray:
+        x = np.asarray(x, float)
+        y = np.broadcast_to(np.asarray(y, float), x.shape)
+        h = np.zeros(x.shape) if self.road is None else self.road.height(x, y)
+        for f in self.features:
+            cov = f.covers(y)
+            if np.any(cov):
+                h = h + np.where(cov, f.profile.height(x), 0.0)
+        return h
+
+    def slope(self, x, y) -> np.ndarray:
+        """dh/dx [-] at (x, y)."""
+        x = np.asarray(x, float)
+        y = np.broadcast_to(np.asarray(y, float), x.shape)
+        s = np.zeros(x.shape) if self.road is None else self.road.slope(x, y)
+        for f in self.features:
+            cov = f.covers(y)
+            if np.any(cov):
+                s = s + np.where(cov, f.profile.slope(x), 0.0)
+        return s
+
+    def curvature(self, x, y) -> np.ndarray:
+        """d²h/dx² [1/m] (features only; the random road contributes none)."""
+        x = np.asarray(x, float)
+        y = np.broadcast_to(np.asarray(y, float), x.shape)
+        c = np.zeros(x.shape)
+        for f in self.features:
+            c = c + np.where(f.covers(y), f.profile.curvature(x), 0.0)
+        return c
+
+    def phases(self, x_start: float, x_end: float) -> list[Phase]:
+        """Phases along the reference track (the first feature on it), else one 'flat' phase."""
+        on_ref = [f for f in self.features if f.defines_phases and f.covers(np.array(self.reference_y))]
+        if not on_ref:
+            return [Phase("flat", x_start, x_end)]
+        return on_ref[0].profile.phases(x_start, x_end)
+
+    def mirrored(self) -> "TrackTerrain":
+        """The same terrain reflected left-to-right (y → −y)."""
+        return replace(self, features=tuple(replace(f, y_center=-f.y_center) for f in self.features),
+                       road=None if self.road is None else self.road.mirrored(), reference_y=-self.reference_y)
+
+
+class LegSampler:
+    """Fast height/slope/curvature under legs at fixed lateral positions (the plants' hot path)."""
+
+    def __init__(self, terrain: TrackTerrain, ys: np.ndarray):
+        self.ys = np.asarray(ys, float)
+        self.features = [(f.profile, np.nonzero(f.covers(self.ys))[0]) for f in terrain.features]
+        self.features = [(p, idx) for p, idx in self.features if idx.size]
+        road = terrain.road
+        if road is not None:
+            self._x0 = float(road.x[0])
+            self._dx = float(road.x[1] - road.x[0])
+            self._z = np.array([road._for(y) for y in self.ys])
+            self._rows = np.arange(len(self.ys))
+        self.road = road
+
+    def sample(self, x: np.ndarray, curvature: bool = False):
+        """(h, dh/dx, d²h/dx²) at the legs' x [m] (curvature zeros unless asked)."""
+        n = len(self.ys)
+        h, s, c = np.zeros(n), np.zeros(n), np.zeros(n)
+        if self.road is not None:
+            u = (x - self._x0) / self._dx
+            k = np.clip(np.floor(u).astype(int), 0, self._z.shape[1] - 2)
+            frac = np.clip(u - k, 0.0, 1.0)
+            z0, z1 = self._z[self._rows, k], self._z[self._rows, k + 1]
+            h += z0 + frac * (z1 - z0)
+            s += (z1 - z0) / self._dx
+        for prof, idx in self.features:
+            xi = x[idx]
+            h[idx] += prof.height(xi)
+            s[idx] += prof.slope(xi)
+            if curvature:
+                c[idx] += prof.curvature(xi)
+        return h, s, c
+
+
+class TrackProfile:
+    """A :class:`TrackTerrain` seen along one track y, with the 1-D profile interface (single-leg plant)."""
+
+    def __init__(self, terrain: TrackTerrain, y: float):
+        self.terrain, self.y = terrain, float(y)
+
+    def height(self, x):
+        return self.terrain.height(x, self.y)
+
+    def slope(self, x):
+        return self.terrain.slope(x, self.y)
+
+    def curvature(self, x):
+        return self.terrain.curvature(x, self.y)
+
+    def phases(self, x_start: float, x_end: float):
+        return self.terrain.phases(x_start, x_end)
