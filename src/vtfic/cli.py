@@ -44,13 +44,13 @@ def list_cmd() -> None:
     for name, text in PRESET_SUMMARY.items():
         click.echo(f"  {name:16s} {text}")
     click.echo("experiments:")
-    for name, (text, _) in EXPERIMENTS.items():
+    for name, (_, text, _) in EXPERIMENTS.items():
         click.echo(f"  {name:16s} {text}")
 
 
 @main.command()
 @click.argument("scenario")
-@click.option("--plant", default=None, type=click.Choice(["leg"]), help="plant (default: the scenario's)")
+@click.option("--plant", default=None, type=click.Choice(["leg", "hexapod"]), help="plant (default: the scenario's)")
 @click.option("--controller", "preset", default=None, help="controller preset (default: the scenario's)")
 @click.option("--out", type=click.Path(path_type=Path), required=True, help="result directory")
 @click.option("--set", "sets", multiple=True, metavar="KEY=VALUE",
@@ -76,28 +76,35 @@ def run(scenario: str, plant: str | None, preset: str | None, out: Path, sets: t
         sys.exit(1)
 
 
+_WORKERS = click.option("--workers", type=click.IntRange(1, 64), default=None,
+                        help="parallel simulation processes (default: CPU count, at most 4)")
+
+
 @main.command()
 @click.argument("name")
 @click.option("--out", type=click.Path(path_type=Path), required=True)
 @click.option("--fast", is_flag=True, help="smaller sweep (CI)")
-def experiment(name: str, out: Path, fast: bool) -> None:
+@_WORKERS
+def experiment(name: str, out: Path, fast: bool, workers: int | None) -> None:
     """Run one experiment (see `vtfic list`) and write its report."""
     from .experiments import registry
     if name not in registry.EXPERIMENTS:
         raise ConfigError(f"experiment = {name!r}: must be one of {', '.join(registry.EXPERIMENTS)}")
-    path = registry.run([name], out, fast, _progress, command=f"experiment {name}")
+    path = registry.run([name], out, fast, _progress, command=f"experiment {name}", workers=workers)
     click.echo(f"report: {path}")
 
 
 @main.command()
 @click.option("--out", type=click.Path(path_type=Path), default=Path("results/reproduction"), show_default=True)
 @click.option("--fast", is_flag=True, help="smaller sweep (CI)")
-def reproduce(out: Path, fast: bool) -> None:
-    """Run every experiment of the paper and write report.md and results.json."""
+@_WORKERS
+def reproduce(out: Path, fast: bool, workers: int | None) -> None:
+    """Run every experiment of the paper; write report.md, report.html, results.json and figures/."""
     from .experiments import registry
     t0 = time.perf_counter()
-    path = registry.run(list(registry.EXPERIMENTS), out, fast, _progress, command="reproduce")
-    click.echo(f"reproduction finished in {time.perf_counter() - t0:.1f} s; report: {path}")
+    path = registry.run(list(registry.EXPERIMENTS), out, fast, _progress, command="reproduce", workers=workers)
+    click.echo(f"reproduction finished in {time.perf_counter() - t0:.1f} s; report: {path} "
+               f"(and {path.with_suffix('.html')})")
 
 
 @main.command()

@@ -102,3 +102,10 @@ def _finite_or_none(obj):
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
     return obj
+
+
+def ratio(num: Optional[float], den: Optional[float], floor: float = 1e-6) -> Optional[float]:
+    """num/den, or None where the denominator is missing or below ``floor`` (e.g. IC's 0 N on a quiet phase)."""
+    if num is None or den is None or abs(den) < floor:
+        return None
+    return num / den

@@ -1,7 +1,8 @@
-"""Named experiments (``vtfic experiment NAME``) and the single-leg reproduction."""
+"""Named experiments (``vtfic experiment NAME``) and the full reproduction (``vtfic reproduce``)."""
 
 from __future__ import annotations
 
+import platform
 import time
 from pathlib import Path
 from typing import Callable, Optional
@@ -9,13 +10,22 @@ from typing import Callable, Optional
 from .. import __version__
 from ..analysis import stability
 from ..control import ContactModelParams, ImpedanceParams
-from ..report import single_leg as report
-from . import single_leg
+from ..report import reproduction as report
+from . import claims, hexapod, single_leg
 
-EXPERIMENTS: dict[str, tuple[str, Callable]] = {
-    "fcac": ("FCAC comparison, 600 N step from zero (C8)", single_leg.fcac_comparison),
-    "slope-table": ("every preset × speed × contact model on the single slope (C1–C3)", single_leg.slope_table),
-    "literal-failure": ("the paper-literal FDFE beside IC, and the flaw isolated", single_leg.literal_failure),
+#: name → (results key, description, function)
+EXPERIMENTS: dict[str, tuple[str, str, Callable]] = {
+    "single-slope": ("hexapod_single_slope", "six-leg robot, single slope, every preset × 4 speeds "
+                     "(Tables 2–3, Figs. 17–19)", hexapod.single_slope),
+    "muddy-road": ("hexapod_muddy_road", "six-leg robot, muddy road with/without event trigger (Figs. 13–14)",
+                   hexapod.muddy_road),
+    "multi-slope": ("hexapod_multi_slope", "six-leg robot, multi-slope course at 1 m/s (Table 4, Figs. 21–23)",
+                    hexapod.multi_slope),
+    "literal-failure": ("literal_failure", "single leg: the paper-literal FDFE beside IC, and the flaw isolated",
+                        single_leg.literal_failure),
+    "slope-table": ("slope_table", "single leg: every preset × speed × contact model on the single slope",
+                    single_leg.slope_table),
+    "fcac": ("fcac", "single leg: FCAC comparison, 600 N step from zero (C8)", single_leg.fcac_comparison),
 }
 STABILITY_PERIODS = (1e-3, 2e-3, 5e-3, 7e-3, 10e-3)
 
@@ -26,17 +36,22 @@ def stability_results(error: float = 600.0, power: float = 3.0) -> dict:
     return res
 
 
-def run(names: list[str], out: Path, fast: bool = False,
-        progress: Optional[Callable[[str], None]] = None, command: str = "reproduce") -> Path:
+def run(names: list[str], out: Path, fast: bool = False, progress: Optional[Callable[[str], None]] = None,
+        command: str = "reproduce", workers: int | None = None) -> Path:
     """Run the named experiments and write the report into ``out``."""
     t0 = time.perf_counter()
-    results, figures = {}, {}
+    results, figures, walls = {}, {}, {}
     for name in names:
-        key = name.replace("-", "_")
-        key = "slope_table" if name == "slope-table" else key
-        res, figs = EXPERIMENTS[name][1](fast=fast, progress=progress)
-        results[key] = res
+        key, _, fn = EXPERIMENTS[name]
+        t1 = time.perf_counter()
+        results[key], figs = fn(fast=fast, progress=progress, workers=workers)
+        walls[name] = time.perf_counter() - t1
         figures.update(figs)
+        if progress:
+            progress(f"{name} done in {walls[name]:.1f} s")
     results["stability"] = stability_results()
-    meta = {"command": command, "version": __version__, "fast": fast, "wall_s": time.perf_counter() - t0}
+    results["claims"] = claims.evaluate(results)
+    meta = {"command": command, "version": __version__, "fast": fast, "wall_s": time.perf_counter() - t0,
+            "experiment_wall_s": walls,
+            "python": platform.python_version(), "machine": platform.machine()}
     return report.write(out, results, figures, meta)

@@ -11,10 +11,10 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from ..analysis.metrics import ratio
 from ..control import PRESET_OPTIONS
 from ..report import plots
-from ..sim.api import run_scenario
-from ..sim.scenario import load_scenario
+from ..sim.api import RunSpec, run_many
 from . import paper
 
 Progress = Optional[Callable[[str], None]]
@@ -37,17 +37,19 @@ FCAC_CASES = {
 CHATTER_BAND = 0.02
 
 
-def _fcac_run(form: str | None, m: float, K: float, duration: float):
-    options = {} if form is None else {"fcac": {"enabled": True, "form": form, "m": m, "K": K}}
-    sc = load_scenario("fcac-step", [f"run.duration={duration}"], control={"preset": "ic", "options": options})
-    run = run_scenario(sc)
+def _fcac_spec(form: str | None, m: float, K: float, duration: float) -> RunSpec:
+    over = () if form is None else (("control.options.fcac", {"enabled": True, "form": form, "m": m, "K": K}),)
+    return RunSpec("fcac-step", (f"run.duration={duration}", "control.preset=ic"), over)
+
+
+def _chatter(run) -> bool:
     t, f = run.result.time, run.result.leg("F_e", "RM")
     tail = t >= t[-1] - 1.0
-    chatter = bool(np.max(np.abs(f[tail] - sc.control.target_force)) > CHATTER_BAND * sc.control.target_force)
-    return run, chatter
+    target = run.scenario.control.target_force
+    return bool(np.max(np.abs(f[tail] - target)) > CHATTER_BAND * target)
 
 
-def fcac_comparison(fast: bool = False, progress: Progress = None) -> tuple[dict, dict]:
+def fcac_comparison(fast: bool = False, progress: Progress = None, workers: int | None = None) -> tuple[dict, dict]:
     """Claim C8: settling to the 10 % band, target 600 N from zero, each feed-forward.
 
     Once with the paper's K for every power (the log case has no K in the paper:
@@ -57,36 +59,46 @@ def fcac_comparison(fast: bool = False, progress: Progress = None) -> tuple[dict
     """
     duration = 3.0
     grid_n = 5 if fast else 13
-    results: dict = {"paper_K": {}, "tuned_K": {}, "duration_s": duration, "chatter_band": CHATTER_BAND}
-    curves_paper, curves_tuned = {}, {}
+    specs, keys = [], []
     for name, case in FCAC_CASES.items():
-        if progress:
-            progress(f"fcac: {name}")
         form, m, K = case if case else (None, 0.0, 0.0)
-        run, chatter = _fcac_run(form, m, K, duration)
-        results["paper_K"][name] = {"K": K if case else None, "settling_s": run.metrics["settling_s"],
-                                    "overshoot_pct": run.metrics["overshoot_pct"], "chatter": chatter}
-        curves_paper[name] = (run.result.time, run.result.leg("F_e", "RM"))
+        specs.append(_fcac_spec(form, m, K, duration))
+        keys.append((name, "paper"))
         if case is None:
-            results["tuned_K"][name] = results["paper_K"][name]
-            curves_tuned[name] = curves_paper[name]
             continue
         # K whose feed at e = 600 N spans 1e-2 … 1e2 times the error itself
         scale = 600.0 / (np.log1p(600.0) if form == "log" else 600.0 ** m)
-        best = None
         for k_try in scale * np.logspace(-2, 2, grid_n):
-            r, ch = _fcac_run(form, m, float(k_try), duration)
-            s = r.metrics["settling_s"]
-            if ch or s is None or r.metrics["non_finite_commands"]:
-                continue
-            if best is None or s < best[1]:
-                best = (float(k_try), s, r)
-        if best is None:
-            results["tuned_K"][name] = {"K": None, "settling_s": None, "overshoot_pct": None, "chatter": True}
+            specs.append(_fcac_spec(form, m, float(k_try), duration))
+            keys.append((name, float(k_try)))
+    if progress:
+        progress(f"fcac: {len(specs)} runs")
+    runs = run_many(specs, workers, progress)
+    results: dict = {"paper_K": {}, "tuned_K": {}, "duration_s": duration, "chatter_band": CHATTER_BAND}
+    curves_paper, curves_tuned, best = {}, {}, {}
+    for (name, which), run in zip(keys, runs):
+        entry = {"K": FCAC_CASES[name][2] if FCAC_CASES[name] else None, "settling_s": run.metrics["settling_s"],
+                 "overshoot_pct": run.metrics["overshoot_pct"], "chatter": _chatter(run)}
+        if which == "paper":
+            results["paper_K"][name] = entry
+            curves_paper[name] = (run.result.time, run.result.leg("F_e", "RM"))
             continue
-        results["tuned_K"][name] = {"K": best[0], "settling_s": best[1],
-                                    "overshoot_pct": best[2].metrics["overshoot_pct"], "chatter": False}
-        curves_tuned[name] = (best[2].result.time, best[2].result.leg("F_e", "RM"))
+        s = entry["settling_s"]
+        if entry["chatter"] or s is None or run.metrics["non_finite_commands"]:
+            continue
+        if name not in best or s < best[name][1]:
+            best[name] = (which, s, run)
+    for name in FCAC_CASES:
+        if FCAC_CASES[name] is None:
+            results["tuned_K"][name] = results["paper_K"][name]
+            curves_tuned[name] = curves_paper[name]
+        elif name in best:
+            k, s, run = best[name]
+            results["tuned_K"][name] = {"K": k, "settling_s": s, "overshoot_pct": run.metrics["overshoot_pct"],
+                                        "chatter": False}
+            curves_tuned[name] = (run.result.time, run.result.leg("F_e", "RM"))
+        else:
+            results["tuned_K"][name] = {"K": None, "settling_s": None, "overshoot_pct": None, "chatter": True}
     figs = {
         "fcac_paper_K.png": plots.overlay(curves_paper, "time [s]", "$F^e$ [N]",
                                           "FCAC step 0 → 600 N, paper's K", 600.0, 60.0),
@@ -98,44 +110,41 @@ def fcac_comparison(fast: bool = False, progress: Progress = None) -> tuple[dict
     return results, figs
 
 
-def slope_table(fast: bool = False, progress: Progress = None) -> tuple[dict, dict]:
-    """Claims C1–C3: every preset × speed × contact model on the single slope, dev_f per phase."""
+def slope_table(fast: bool = False, progress: Progress = None, workers: int | None = None) -> tuple[dict, dict]:
+    """Claims C1–C3 on one leg: every preset × speed × contact model on the single slope, dev_f per phase."""
     speeds = (1.0, 2.0) if fast else SPEEDS
+    keys = [(cm, v, name) for cm in CONTACT_MODELS for v in speeds for name in PRESETS]
+    specs = [RunSpec("single-slope", (f"speed={v}", "plant.kind=leg", f"plant.contact_model={cm}",
+                                      f"control.preset={name}")) for cm, v, name in keys]
+    if progress:
+        progress(f"single-leg slope table: {len(specs)} runs")
+    runs = dict(zip(keys, run_many(specs, workers, progress)))
     results: dict = {"speeds": list(speeds), "presets": list(PRESETS), "table": {}}
     figs: dict = {}
-    for cm in CONTACT_MODELS:
-        results["table"][cm] = {}
-        for v in speeds:
-            row = {}
-            for name in PRESETS:
-                if progress:
-                    progress(f"slope table: {cm} {v} m/s {name}")
-                sc = load_scenario("single-slope", [f"speed={v}", "plant.kind=leg", f"plant.contact_model={cm}"],
-                                   control={"preset": name})
-                run = run_scenario(sc)
-                m = run.metrics
-                row[name] = {"dev_f": m["dev_f"]["RM"], "suspension_s": m["suspension_s"]["RM"],
-                             "max_pos_err_m": m["max_pos_err_m"]["RM"],
-                             "non_finite_commands": m["non_finite_commands"],
-                             "max_abs_cmd_velocity": m["max_abs_cmd_velocity"]}
-                if cm == "P1" and v in (1.0, 2.0) and name in ("ic", "vtfic", "vtfic-ff"):
-                    tag = f"{name}_{v:g}mps"
-                    figs[f"slope_force_{tag}.png"] = plots.force_tracking(
-                        run.result, "RM", f"single slope, {name}, {v:g} m/s (P1)")
-                    figs[f"slope_position_{tag}.png"] = plots.foot_position(
-                        run.result, "RM", sc.plant.k_e, sc.control.target_force,
-                        f"single slope, {name}, {v:g} m/s (P1)")
+    for (cm, v, name), run in runs.items():
+        m = run.metrics
+        row = results["table"].setdefault(cm, {}).setdefault(str(v), {})
+        row[name] = {"dev_f": m["dev_f"]["RM"], "suspension_s": m["suspension_s"]["RM"],
+                     "max_pos_err_m": m["max_pos_err_m"]["RM"], "non_finite_commands": m["non_finite_commands"],
+                     "max_abs_cmd_velocity": m["max_abs_cmd_velocity"]}
+        if cm == "P1" and v in (1.0, 2.0) and name in ("ic", "vtfic", "vtfic-ff"):
+            tag = f"{name}_{v:g}mps"
+            sc = run.scenario
+            figs[f"slope_force_{tag}.png"] = plots.force_tracking(run.result, "RM",
+                                                                  f"single slope, {name}, {v:g} m/s (P1)")
+            figs[f"slope_position_{tag}.png"] = plots.foot_position(
+                run.result, "RM", sc.plant.k_e, sc.control.target_force, f"single slope, {name}, {v:g} m/s (P1)")
+    for cm, by_speed in results["table"].items():
+        for row in by_speed.values():
             ic = row["ic"]["dev_f"]
             for name in PRESETS:
-                row[name]["ratio_to_ic"] = {ph: (row[name]["dev_f"][ph] / ic[ph] if ic[ph] else None)
-                                            for ph in paper.PHASES}
-            results["table"][cm][str(v)] = row
+                row[name]["ratio_to_ic"] = {ph: ratio(row[name]["dev_f"][ph], ic[ph]) for ph in paper.PHASES}
     results["paper_table2"] = {str(v): {k: dict(zip(paper.PHASES, vals)) for k, vals in d.items()}
                                for v, d in paper.TABLE2.items()}
     return results, figs
 
 
-def literal_failure(fast: bool = False, progress: Progress = None) -> tuple[dict, dict]:
+def literal_failure(fast: bool = False, progress: Progress = None, workers: int | None = None) -> tuple[dict, dict]:
     """The paper-literal FDFE at 1 m/s (P1) beside IC and the foot-path slope alone.
 
     ``vtfic-paper`` is the paper as printed.  ``foot-path + printed form`` isolates
@@ -150,12 +159,12 @@ def literal_failure(fast: bool = False, progress: Progress = None) -> tuple[dict
              "foot-path + printed form": ("vtfic", {"fdfe": {**foot_path, "force_form": "printed"}}),
              "foot-path + relative impact": ("vtfic", {"fdfe": foot_path})}
     results, figs = {}, {}
-    for label, (name, options) in cases.items():
-        if progress:
-            progress(f"literal failure: {label}")
-        sc = load_scenario("single-slope", ["speed=1.0", "plant.kind=leg"],
-                           control={"preset": name, "options": options})
-        run = run_scenario(sc)
+    specs = [RunSpec("single-slope", ("speed=1.0", "plant.kind=leg", f"control.preset={name}"),
+                     (("control.options", options),)) for name, options in cases.values()]
+    if progress:
+        progress(f"literal failure: {len(specs)} runs")
+    for (label, (name, _)), run in zip(cases.items(), run_many(specs, workers, progress)):
+        sc = run.scenario
         m = run.metrics
         results[label] = {"dev_f": m["dev_f"]["RM"], "suspension_s": m["suspension_s"]["RM"],
                           "max_pos_err_m": m["max_pos_err_m"]["RM"],

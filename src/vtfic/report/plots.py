@@ -74,3 +74,21 @@ def overlay(curves: dict[str, tuple[np.ndarray, np.ndarray]], xlabel: str, ylabe
     ax.legend(fontsize=7, ncol=2)
     ax.grid(alpha=0.3)
     return png(fig)
+
+
+def panels(rows: list[tuple[str, dict[str, tuple[np.ndarray, np.ndarray]]]], xlabel: str, ylabel: str,
+           hline: float | None = None, styles: dict[str, str] | None = None) -> bytes:
+    """Stacked panels sharing x, each with labelled curves (paper-style comparison figures)."""
+    fig, axes = plt.subplots(len(rows), 1, figsize=(8, 2.3 * len(rows) + 0.6), sharex=True, squeeze=False)
+    for ax, (title, curves) in zip(axes[:, 0], rows):
+        for label, (x, y) in curves.items():
+            ax.plot(x, y, (styles or {}).get(label, "-"), label=label, lw=1.1)
+        if hline is not None:
+            ax.axhline(hline, color="k", ls="--", lw=0.7)
+        ax.set_title(title, fontsize=9)
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, ncol=3)
+    axes[-1, 0].set_xlabel(xlabel)
+    fig.tight_layout()
+    return png(fig)

@@ -1,6 +1,6 @@
 # Figs. 13–14: soft ground with small stones at random (seeded) positions; event trigger on/off.
 name: muddy-road
-description: Soft ground (k^e = 2500 N/m, b^e = 2000 N·s/m) with small stones 1–3 cm high, 1 m/s.
+description: Soft ground (k^e = 2500 N/m, b^e = 2000 N·s/m) with small stones 5–15 mm high, 10–25 cm long, 1 m/s.
 seed: 7
 speed: 1.0
 terrain:

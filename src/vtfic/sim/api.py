@@ -54,3 +54,54 @@ def write_run_dir(run: Run, out: Path) -> None:
             run.result, leg, sc.plant.k_e, sc.control.target_force,
             f"{sc.name}, {sc.control.preset}, {sc.speed:g} m/s — leg {leg}")
     write_run(out, sc.model_dump(mode="json"), run.metrics, run.result, figs)
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One simulation of a batch: a scenario name or path, ``--set`` strings, nested overrides."""
+
+    scenario: str
+    sets: tuple[str, ...] = ()
+    overrides: tuple[tuple[str, object], ...] = ()   # (dotted key, value)
+
+    def load(self) -> Scenario:
+        from .scenario import load_scenario
+        from ..validation import merge, nest
+        extra: dict = {}
+        for key, value in self.overrides:
+            extra = merge(extra, nest(key, value))
+        return load_scenario(self.scenario, self.sets, **extra)
+
+
+def _run_spec(spec: RunSpec) -> Run:
+    return run_scenario(spec.load())
+
+
+def run_many(specs: list[RunSpec], workers: int | None = None,
+             progress: Optional[Callable[[str], None]] = None) -> list[Run]:
+    """Run independent simulations, in parallel processes when ``workers`` > 1 (default: CPU count, ≤ 4).
+
+    Results come back in the order of ``specs``; each run is deterministic, so the
+    output does not depend on the number of workers.
+    """
+    import multiprocessing as mp
+    import os
+    specs = list(specs)
+    for spec in specs:  # reject bad input before starting any process
+        spec.load()
+    n = workers if workers is not None else min(4, os.cpu_count() or 1)
+    if n <= 1 or len(specs) <= 1:
+        out = []
+        for i, spec in enumerate(specs):
+            out.append(_run_spec(spec))
+            if progress:
+                progress(f"{i + 1}/{len(specs)} runs")
+        return out
+    ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else mp.get_context()
+    with ctx.Pool(n) as pool:
+        out = []
+        for i, run in enumerate(pool.imap(_run_spec, specs)):
+            out.append(run)
+            if progress and (i + 1) % 5 == 0 or (progress and i + 1 == len(specs)):
+                progress(f"{i + 1}/{len(specs)} runs")
+        return out

@@ -143,8 +143,8 @@ class MuddyRoadSpec(Params):
     k_e: float = field(2500.0, unit="N/m", gt=0, le=1e7, doc="soft-ground stiffness")
     b_e: float = field(2000.0, unit="N·s/m", gt=0, le=1e7, doc="soft-ground damping")
     stones_per_m: float = field(2.0, unit="1/m", ge=0, le=50, doc="per track")
-    height_range: tuple[float, float] = field((0.01, 0.03), unit="m")
-    length_range: tuple[float, float] = field((0.05, 0.15), unit="m")
+    height_range: tuple[float, float] = field((0.005, 0.015), unit="m")
+    length_range: tuple[float, float] = field((0.1, 0.25), unit="m")
     x_range: tuple[float, float] = field((0.3, 3.5), unit="m")
 
     @model_validator(mode="after")

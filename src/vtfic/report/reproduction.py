@@ -1,0 +1,231 @@
+"""The reproduction report: report.md, report.html (self-contained), results.json, figures/.
+
+Never runs a simulation: it formats the experiments' results.  Every number in
+the tables comes from ``results`` and is written to results.json as well.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import re
+from pathlib import Path
+
+from ..experiments import paper
+from ..sim.results import write_atomic, write_json
+from . import single_leg as sl
+from .single_leg import _f, _table
+
+VTFIC_PRESETS = ("ic", "fcac", "vtfic-paper", "vtfic", "vtfic-ff")
+
+
+def claims_section(rows: list[dict]) -> str:
+    lines = ["## Claims of the paper (C1–C11)", "",
+             "Judged on the six-leg reduced-order plant with the project's default repair `vtfic` "
+             "(single-leg results for C8–C9). The rules are in `src/vtfic/experiments/claims.py`.", ""]
+    lines.append(_table(["id", "claim", "paper", "ours", "verdict", "why"],
+                        [[r["id"], r["claim"], r["paper"], r["ours"], f"**{r['verdict']}**", r["why"]] for r in rows]))
+    lines.append("")
+    return "\n".join(lines)
+
+
+def hex_single_slope_section(res: dict) -> str:
+    lines = ["## Six-leg robot, single slope (Tables 2 and 3, Figs. 17–19)", "",
+             "Reduced-order hexapod (l = 1.2 m, m = 6·F^d/g = 367 kg, I_roll = 70, I_pitch = 125 kg·m², "
+             "spring-damper contact k^e = 5000 N/m, b^e = 4000 N·s/m, 50 Hz leg actuators, attitude PI control), "
+             "slope 0.3 m wide on RM's track. dev_f of RM [N] per phase (phases by RM's foot x); ratio = preset/IC.", ""]
+    rows = []
+    for v, row in res["table"].items():
+        for name in VTFIC_PRESETS:
+            r = row[name]
+            d, q = r["dev_f"]["RM"], r["ratio_to_ic"]
+            rows.append([f"{float(v):g}", name] + [d[p] for p in paper.PHASES] + [_f(q[p], ".2f") for p in paper.PHASES])
+    lines.append(_table(["v0 [m/s]", "preset"] + [f"dev_f {p}" for p in paper.PHASES]
+                        + [f"ratio {p}" for p in paper.PHASES], rows))
+    lines += ["", "### Beside the paper's Table 2", ""]
+    rows = []
+    for v, d in paper.TABLE2.items():
+        ours = res["table"].get(str(v))
+        if ours:
+            for name, pk in (("ic", "ic"), ("vtfic", "vtfic"), ("vtfic-ff", "vtfic")):
+                rows.append([f"{v:g}", name] + [f"{d[pk][i]:.1f} / {_f(ours[name]['dev_f']['RM'][p])}"
+                                                for i, p in enumerate(paper.PHASES)])
+    lines.append(_table(["v0 [m/s]", "ours (paper: IC or VTFIC)"] + [f"{p}: paper / ours" for p in paper.PHASES],
+                        rows))
+    t3 = paper.TABLE3_TEXT
+    lines += ["", "### Body attitude (Table 3; its body is lost — the paper's text: IC dev_α ≥ "
+              f"{t3['ic_dev_min_deg']}° (max {t3['ic_dev_max_deg']}°), VTFIC < {t3['vtfic_dev_max_deg']}°; "
+              f"IC beyond ±{t3['ic_peak_deg']}°, VTFIC within ±{t3['vtfic_peak_deg']}°)", ""]
+    rows = []
+    for v, row in res["table"].items():
+        for name in VTFIC_PRESETS:
+            r = row[name]
+            rows.append([f"{float(v):g}", name, _f(r["dev_roll_deg"]["all"], ".3f"), _f(r["dev_pitch_deg"]["all"], ".3f"),
+                         _f(r["max_abs_roll_deg"], ".3f"), _f(r["max_abs_pitch_deg"], ".3f"),
+                         _f(r["attitude_ratio_to_ic"]["roll"], ".2f"), r["non_finite_commands"]])
+    lines.append(_table(["v0 [m/s]", "preset", "dev roll [deg]", "dev pitch [deg]", "max |roll| [deg]",
+                         "max |pitch| [deg]", "roll ratio", "non-finite cmds"], rows))
+    lines += ["", "### Attitude control off (1 m/s)", "",
+              "Without the attitude controller the body's heave, pitch and roll are neutral modes "
+              "(reconstruction.md §3): any net impulse of the target modifications shifts the pose.", ""]
+    rows = [[name, r["dev_f"]["RM"]["upslope"], r["dev_f"]["RM"]["downslope"], r["dev_f"]["RM"]["flat2"],
+             _f(r["max_abs_roll_deg"], ".3f"), _f(r["dev_roll_deg"]["all"], ".3f")] for name, r in res["no_attitude"].items()]
+    lines.append(_table(["preset", "dev_f upslope", "dev_f downslope", "dev_f flat2", "max |roll| [deg]",
+                         "dev roll [deg]"], rows))
+    lines.append("")
+    for v in res["speeds"]:
+        lines.append(f"![RM position {v:g} m/s](figures/hex_fig17_position_{v:g}mps.png)\n")
+        lines.append(f"![RM force {v:g} m/s](figures/hex_fig18_force_{v:g}mps.png)\n")
+        lines.append(f"![attitude {v:g} m/s](figures/hex_fig19_attitude_{v:g}mps.png)\n")
+    lines.append("![attitude control off](figures/hex_attitude_off_1mps.png)\n")
+    return "\n".join(lines)
+
+
+def muddy_section(res: dict) -> str:
+    lines = ["## Six-leg robot, muddy road (Figs. 13–14)", "",
+             "Soft ground with small stones (seeded), 1 m/s. Target swing = max − min of F^df; the paper reports "
+             f"±{paper.FIG14_SWING_N:g} N without the trigger and small swings with it.", ""]
+    rows = [[label, r["max_target_swing_N"], r["target_swing_N"]["RM"], r["mean_dev_f_N"], _f(r["max_abs_roll_deg"], ".2f")]
+            for label, r in res.items()]
+    lines.append(_table(["controller", "max target swing [N]", "RM target swing [N]", "mean dev_f (6 legs) [N]",
+                         "max |roll| [deg]"], rows))
+    lines.append("\n![muddy road](figures/hex_fig14_muddy.png)\n")
+    return "\n".join(lines)
+
+
+def multi_section(res: dict) -> str:
+    lines = ["## Six-leg robot, multi-slope course (Table 4, Figs. 21–23)", "",
+             "1 m/s, F^d = 650 N (m = 397.6 kg); bumps on RM (12 cm), RF (7 cm), LM (12 cm) — the paper does not "
+             "say which bump has which height. dev over the whole run; force dev = mean of the six legs' dev_f.", ""]
+    rows = []
+    p4 = paper.TABLE4
+    for name in VTFIC_PRESETS:
+        r = res["table"][name]
+        q = r["ratio_to_ic"]
+        rows.append([name, _f(r["dev_roll_deg"]["all"], ".3f"), _f(r["dev_pitch_deg"]["all"], ".3f"), r["mean_dev_f_N"],
+                     _f(r["peak_attitude_deg"], ".2f"), _f(r["max_pos_err_bump_legs_m"], ".4f"), r["max_abs_force_error_N"],
+                     _f(r["max_suspension_s"], ".3f"), _f(q["mean_dev_f_N"], ".2f"), _f(q["peak_attitude_deg"], ".2f")])
+    for name in ("ic", "vtfic"):
+        t = p4[name]
+        rows.append([f"paper {name}", _f(t["dev_roll_deg"], ".2f"), _f(t["dev_pitch_deg"], ".2f"), t["dev_f_N"],
+                     _f(t["peak_attitude_deg"], ".2f"), _f(t["max_pos_err_m"], ".4f"), "—", "—",
+                     _f(p4[name]["dev_f_N"] / p4["ic"]["dev_f_N"], ".2f"),
+                     _f(p4[name]["peak_attitude_deg"] / p4["ic"]["peak_attitude_deg"], ".2f")])
+    lines.append(_table(["preset", "dev roll [deg]", "dev pitch [deg]", "force dev [N]", "peak attitude [deg]",
+                         "max foot Z err RM/RF/LM [m]", "max |F^e − F^d| [N]", "max suspension [s]",
+                         "force ratio", "peak ratio"], rows))
+    lines.append("\n![positions](figures/hex_fig21_positions.png)\n\n![forces](figures/hex_fig22_forces.png)\n\n"
+                 "![attitude](figures/hex_fig23_attitude.png)\n")
+    return "\n".join(lines)
+
+
+def markdown(results: dict, figures: dict, meta: dict) -> str:
+    parts = ["# vtfic — reproduction of the VTFIC paper", "",
+             f"Generated by `vtfic {meta.get('command', 'reproduce')}` (vtfic {meta.get('version')}, Python "
+             f"{meta.get('python', '?')}), wall time {meta.get('wall_s', 0):.1f} s"
+             + (" — **fast mode** (fewer speeds and K values)" if meta.get("fast") else "") + ". Control period "
+             "1 ms. Every number here is also in `results.json`; the option choices are in docs/controller.md, the "
+             "terrain shapes in docs/terrain.md.", ""]
+    if "claims" in results and results["claims"]:
+        parts.append(claims_section(results["claims"]))
+    if "hexapod_single_slope" in results:
+        parts.append(hex_single_slope_section(results["hexapod_single_slope"]))
+    if "hexapod_muddy_road" in results:
+        parts.append(muddy_section(results["hexapod_muddy_road"]))
+    if "hexapod_multi_slope" in results:
+        parts.append(multi_section(results["hexapod_multi_slope"]))
+    parts.append("# Single-leg experiments\n\nReduced single-leg plant: body at constant height moving at v0, ideal "
+                 "actuator, plant step 0.25 ms.\n")
+    if "literal_failure" in results:
+        parts.append(sl.literal_section(results["literal_failure"]))
+    if "slope_table" in results:
+        parts.append(sl.slope_section(results["slope_table"]))
+        parts.append("Force traces: " + ", ".join(f"[{n}](figures/{n})" for n in sorted(figures)
+                                                  if n.startswith("slope_")) + "\n")
+    if "fcac" in results:
+        parts.append(sl.fcac_section(results["fcac"]))
+    if "stability" in results:
+        parts.append(sl.stability_section(results["stability"]))
+    return "\n".join(parts)
+
+
+_INLINE = [(re.compile(r"\*\*(.+?)\*\*"), r"<b>\1</b>"), (re.compile(r"`([^`]+)`"), r"<code>\1</code>")]
+
+
+def _inline(text: str, figures: dict[str, bytes]) -> str:
+    def img(m):
+        name = m.group(2).split("/")[-1]
+        data = figures.get(name)
+        src = f"data:image/png;base64,{base64.b64encode(data).decode()}" if data else m.group(2)
+        return f'<img alt="{html.escape(m.group(1))}" src="{src}">'
+
+    def link(m):
+        name = m.group(2).split("/")[-1]
+        data = figures.get(name)
+        href = f"data:image/png;base64,{base64.b64encode(data).decode()}" if data else m.group(2)
+        return f'<a href="{href}">{html.escape(m.group(1))}</a>'
+
+    out = html.escape(text, quote=False)
+    out = re.sub(r"!\[([^\]]*)\]\(([^)]+)\)", img, out)
+    out = re.sub(r"\[([^\]]*)\]\(([^)]+)\)", link, out)
+    for pat, rep in _INLINE:
+        out = pat.sub(rep, out)
+    return out
+
+
+def to_html(md: str, figures: dict[str, bytes]) -> str:
+    """A self-contained HTML page of the report's Markdown (figures embedded as data URIs)."""
+    body, table, para = [], [], []
+
+    def flush_para():
+        if para:
+            body.append("<p>" + " ".join(_inline(p, figures) for p in para) + "</p>")
+            para.clear()
+
+    def flush_table():
+        if table:
+            rows = [r for r in table if not re.fullmatch(r"\|(---\|)+", r.strip())]
+            cells = [[c.strip() for c in r.strip().strip("|").split(" | ")] for r in rows]
+            h = "".join(f"<th>{_inline(c, figures)}</th>" for c in cells[0])
+            b = "".join("<tr>" + "".join(f"<td>{_inline(c, figures)}</td>" for c in r) + "</tr>" for r in cells[1:])
+            body.append(f"<table><thead><tr>{h}</tr></thead><tbody>{b}</tbody></table>")
+            table.clear()
+
+    for line in md.splitlines():
+        if line.startswith("|"):
+            flush_para()
+            table.append(line)
+            continue
+        flush_table()
+        m = re.match(r"(#{1,4}) (.*)", line)
+        if m:
+            flush_para()
+            level = len(m.group(1))
+            body.append(f"<h{level}>{_inline(m.group(2), figures)}</h{level}>")
+        elif line.startswith("- "):
+            flush_para()
+            body.append(f"<ul><li>{_inline(line[2:], figures)}</li></ul>")
+        elif not line.strip():
+            flush_para()
+        else:
+            para.append(line)
+    flush_para()
+    flush_table()
+    style = ("body{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;line-height:1.4}"
+             "table{border-collapse:collapse;margin:1em 0;font-size:85%}td,th{border:1px solid #bbb;"
+             "padding:2px 6px;text-align:right}th{background:#eee}td:first-child,td:nth-child(2){text-align:left}"
+             "img{max-width:100%}code{background:#f4f4f4}")
+    return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>vtfic reproduction</title>"
+            f"<style>{style}</style></head><body>{''.join(body)}</body></html>\n")
+
+
+def write(out: Path, results: dict, figures: dict[str, bytes], meta: dict) -> Path:
+    out = Path(out)
+    for name, data in figures.items():
+        write_atomic(out / "figures" / name, data)
+    md = markdown(results, figures, meta)
+    write_json(out / "results.json", {"meta": meta, **results})
+    write_atomic(out / "report.html", to_html(md, figures))
+    report = out / "report.md"
+    write_atomic(report, md)
+    return report
