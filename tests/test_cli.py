@@ -17,7 +17,8 @@ def invoke(*args):
 def test_list():
     r = invoke("list")
     assert r.exit_code == 0
-    for name in ("single-slope", "fcac-step", "force-step", "vtfic-paper", "vtfic-ff", "slope-table"):
+    for name in ("single-slope", "multi-slope", "muddy-road", "iso8608-road", "flat", "fcac-step", "force-step",
+                 "vtfic-paper", "vtfic-ff", "slope-table"):
         assert name in r.output
 
 
@@ -79,16 +80,29 @@ def test_experiment_fast(tmp_path):
 
 
 def test_reproduce_fast_report_agrees_with_results(tmp_path):
-    """The console script, end to end: report.md shows the numbers of results.json."""
+    """The console script, end to end: report.md and report.html show the numbers of results.json."""
     out = tmp_path / "rep"
     proc = subprocess.run([sys.executable, "-m", "vtfic.cli", "reproduce", "--fast", "--out", str(out)],
-                          capture_output=True, text=True, timeout=600)
+                          capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr
     report = (out / "report.md").read_text()
     res = json.loads((out / "results.json").read_text())
+    # single leg, Table 2 row
     row = res["slope_table"]["table"]["P1"]["1.0"]["ic"]["dev_f"]
     assert f"| 1 | ic | {row['flat1']:.1f} | {row['upslope']:.1f} | {row['downslope']:.1f} | {row['flat2']:.1f} |" in report
+    # six legs, Table 2 and Table 4 rows
+    hx = res["hexapod_single_slope"]["table"]["2.0"]["vtfic"]["dev_f"]["RM"]
+    assert f"| 2 | vtfic | {hx['flat1']:.1f} | {hx['upslope']:.1f} | {hx['downslope']:.1f} | {hx['flat2']:.1f} |" in report
+    t4 = res["hexapod_multi_slope"]["table"]["vtfic"]
+    assert f"| vtfic | {t4['dev_roll_deg']['all']:.3f} | {t4['dev_pitch_deg']['all']:.3f} | {t4['mean_dev_f_N']:.1f} |" in report
     cubic = res["fcac"]["paper_K"]["cubic (m=3)"]["settling_s"]
     assert f"| {cubic:.3f} |" in report
-    for fig in ("fcac_paper_K.png", "literal_force_vtfic-paper.png"):
+    # one claims row per claim, each with a verdict
+    assert [c["id"] for c in res["claims"]] == [f"C{i}" for i in range(1, 12)]
+    for c in res["claims"]:
+        assert c["verdict"] in ("holds", "partly", "does not hold")
+        assert f"| {c['id']} | {c['claim']} |" in report and f"**{c['verdict']}**" in report
+    page = (out / "report.html").read_text()
+    assert page.count("data:image/png;base64,") >= 10 and "<table>" in page
+    for fig in ("fcac_paper_K.png", "literal_force_vtfic-paper.png", "hex_fig14_muddy.png", "hex_fig23_attitude.png"):
         assert (out / "figures" / fig).stat().st_size > 0

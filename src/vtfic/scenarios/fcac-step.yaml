@@ -4,7 +4,6 @@ description: Target 600 N from zero contact force (foot touching the ground), fl
 speed: 0.0
 plant:
   kind: leg             # a single-leg experiment
-  contact_model: P1
 terrain:
   kind: flat
 control:
