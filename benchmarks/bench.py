@@ -4,7 +4,7 @@
 
 * controller step time per preset, single leg (shape (1,)) and six legs (shape (6,));
 * online predictor update against statsmodels ``extend()`` and a full refit on the same series;
-* single-leg simulation real-time factor (simulated time / wall time) per preset.
+* simulation real-time factor (simulated time / wall time) per preset, single leg and six legs.
 """
 
 from __future__ import annotations
@@ -69,16 +69,20 @@ def predictor_vs_statsmodels(repeats: int) -> None:
 
 
 def realtime_factor(repeats: int) -> None:
-    print("single-leg simulation real-time factor (single slope 1 m/s, 2.42 s simulated, T = 1 ms, dt = 0.25 ms)")
+    print("simulation real-time factor, single slope 1 m/s (2.42 s simulated, T = 1 ms; "
+          "leg dt = 0.25 ms, hexapod dt = 0.5 ms)")
+    print(f"  {'preset':12s}{'leg':>10s}{'hexapod':>10s}")
     for name in PRESET_OPTIONS:
-        sc = load_scenario("single-slope", control={"preset": name})
-        walls = []
-        for _ in range(max(3, repeats // 2)):
-            t0 = time.perf_counter()
-            run_scenario(sc)
-            walls.append(time.perf_counter() - t0)
-        wall = statistics.median(walls)
-        print(f"  {name:12s} {sc.duration() / wall:6.2f}× real time  ({wall:.2f} s wall)")
+        row = []
+        for plant in ("leg", "hexapod"):
+            sc = load_scenario("single-slope", [f"plant.kind={plant}"], control={"preset": name})
+            walls = []
+            for _ in range(max(3, repeats // 2)):
+                t0 = time.perf_counter()
+                run_scenario(sc)
+                walls.append(time.perf_counter() - t0)
+            row.append(sc.duration() / statistics.median(walls))
+        print(f"  {name:12s}{row[0]:9.2f}×{row[1]:9.2f}×")
 
 
 def main() -> None:
