@@ -1,25 +1,28 @@
-"""The composed VTFIC-family controller: FDFE → FCAC → impedance law (eq. 17).
+"""The composed VTFIC-family controller: checks → FDFE → FCAC → impedance law (eq. 17) → guard.
 
 ``VTFICController(params, shape)`` keeps its state as a dict of arrays shaped
 ``shape`` (batch axes first, legs last).  ``reset(measurement)`` starts it from
 a measurement; ``step(measurement, target_force)`` returns a :class:`Command`.
 Every step builds new arrays (nothing is modified in place), so
 ``snapshot()``/``restore()`` are cheap and a returned array never aliases the
-controller's state.  ``diagnostics`` holds θ, θ̂, F^dis, Γ, F^df, F^di, q^f of
-the last step.
+controller's state.  ``diagnostics`` holds θ, θ̂, F^dis, Γ, F^df, F^di, q^f, the
+mode and the rejected-sample flags of the last step.
 
 Order within one period t (the paper's (17), with the target computed from the
 current sample so the law sees it without an extra period of delay):
 
+0. measurement checks (:mod:`vtfic.control.supervisor`): a non-finite or
+   out-of-range sample is rejected and the last good value stands in;
 1. contact q^f (6); slope θ_t from the chosen source (4)/(7), gated by q^f;
 2. θ̂_{t+1} from the predictor (8);
 3. F^dis (9)–(15) or the 'ff' form; gated by q^f; event trigger Γ (16);
 4. F^df = F^d ∓ Γ·F^dis; F^di = F^df + Feed(e) (18);
-5. impedance update with u = F^e − F^di, velocity limit with anti-windup.
-
-Non-finite measurement values are replaced by the last good value of that
-leg (and counted); a non-finite command never leaves: the leg holds (Ẋ^c = 0)
-and the event is counted in ``non_finite_commands``.
+5. degraded modes: a leg in ``ic`` uses F^di = F^d, a leg in ``hold`` (or the
+   robot in ``stop``) holds its position;
+6. impedance update with u = F^e − F^di, velocity limit with anti-windup;
+   attitude/height correction ΔX^att (six legs);
+7. output guard: finite, |Ẋ^c| ≤ limit, |ΔẊ^c| ≤ a_max·T, within the stroke.
+   The step never raises on bad data; what the guard changed is counted.
 """
 
 from __future__ import annotations
@@ -32,10 +35,12 @@ import numpy as np
 from . import fcac, fdfe, predictors
 from .impedance import ImpedanceLaw
 from .params import ControllerParams
+from .supervisor import HOLD, IC, MODE_NAMES, STOP, VTFIC, Supervisor
 
 _Q_BETA = np.array([1.0, 0.0, -1.0, -1.0, 0.0, 1.0])
 _Q_ALPHA = {"geometric": np.array([1.0, 2.0, 1.0, -1.0, -2.0, -1.0]),
             "printed": np.array([1.0, 3.0, 1.0, -1.0, -3.0, -1.0])}
+SIX_LEGS = ("LF", "LM", "LH", "RH", "RM", "RF")
 
 
 @dataclass(frozen=True)
@@ -46,12 +51,13 @@ class Measurement:
     where the body moves; on the single-leg plant, whose body does not move, it is
     the world height.  With ``body_height``, ``pitch`` and ``roll`` given (six legs),
     the foot's world height is ``z + x_i·sinβ + y_i·sinα + foot_height`` (eq. 7).
-    ``terrain_slope`` (dh/dx under the foot) is read only by the 'oracle' slope
-    source; a real robot leaves it None.
+    ``time`` must advance with every fresh sample: a repeated time marks a lost or
+    delayed packet.  ``terrain_slope`` (dh/dx under the foot) is read only by the
+    'oracle' slope source; a real robot leaves it None.
     """
 
     force: np.ndarray                   # F^e [N], compressive > 0
-    foot_height: np.ndarray             # X^a [m], world Z up
+    foot_height: np.ndarray             # X^a [m], Z up
     foot_velocity: np.ndarray           # Ẋ^a [m/s]
     speed: np.ndarray | float           # v0 [m/s], forward speed (batch-broadcastable)
     time: float = 0.0                   # [s]
@@ -70,15 +76,17 @@ class Command:
     velocity: np.ndarray                # Ẋ^c [m/s], |·| ≤ velocity limit
     position: np.ndarray                # X^c [m]
     acceleration: np.ndarray            # Ẍ^c [m/s²]
+    stop: bool = False                  # controlled stop of the robot requested
 
 
-DIAGNOSTICS = ("theta", "theta_hat", "F_dis", "gamma", "F_df", "F_di", "contact")
+DIAGNOSTICS = ("theta", "theta_hat", "F_dis", "gamma", "F_df", "F_di", "contact", "mode", "rejected")
 
 
 class VTFICController:
     """IC, FCAC and every VTFIC variant, chosen by :class:`ControllerParams`."""
 
-    def __init__(self, params: ControllerParams, shape: tuple[int, ...] = (1,)):
+    def __init__(self, params: ControllerParams, shape: tuple[int, ...] = (1,),
+                 leg_names: tuple[str, ...] | None = None):
         self.params = params
         self.shape = tuple(shape)
         self.law = ImpedanceLaw(params.impedance, params.period)
@@ -92,172 +100,212 @@ class VTFICController:
         self.leg_x = 0.5 * geo.spacing * _Q_BETA                       # [LF, LM, LH, RH, RM, RF]
         self.leg_y = np.sqrt(3.0) * geo.spacing / 6.0 * _Q_ALPHA["geometric"]
         self.slope_y = np.sqrt(3.0) * geo.spacing / 6.0 * _Q_ALPHA[geo.q_alpha]
+        n = self.shape[-1]
+        names = leg_names or (SIX_LEGS if n == 6 else ("RM",) if n == 1 else tuple(f"leg{i}" for i in range(n)))
+        self.supervisor = Supervisor(params.safety, self.shape, params.period, names)
         self.state: dict[str, np.ndarray | dict] = {}
         self.diagnostics: dict[str, np.ndarray] = {}
-        self.non_finite_commands = 0
-        self.rejected_samples = 0
 
-    # -- body terms (six legs) ---------------------------------------------
-    def _has_body(self, m: Measurement) -> bool:
+    # -- counters (the supervisor's) ---------------------------------------------
+    @property
+    def non_finite_commands(self) -> int:
+        """Non-finite commands caught by the output guard (before it acted)."""
+        return self.supervisor.non_finite_commands
+
+    @property
+    def rejected_samples(self) -> int:
+        return self.supervisor.rejected_samples
+
+    @property
+    def mode_changes(self) -> list[dict]:
+        """Every mode change: time, leg, from, to, reason."""
+        return list(self.supervisor.events)
+
+    @property
+    def guard_trips(self) -> dict[str, int]:
+        return dict(self.supervisor.guard_trips)
+
+    # -- body terms (six legs) -------------------------------------------------
+    def _body(self, m: Measurement):
         if m.body_height is None or m.pitch is None or m.roll is None:
-            return False
+            return None
         if self.shape[-1] != 6:
             raise ValueError(f"a measurement with body attitude needs six legs, the controller has {self.shape[-1]}")
-        return True
+        return tuple(np.asarray(0.0 if v is None else v, dtype=float)[..., None] if np.ndim(v) else
+                     np.asarray(0.0 if v is None else v, dtype=float)
+                     for v in (m.body_height, m.pitch, m.roll, m.pitch_rate, m.roll_rate))
 
-    @staticmethod
-    def _batch(value) -> np.ndarray:
-        arr = np.asarray(value, dtype=float)
-        return arr[..., None] if arr.ndim else arr
-
-    def _world_height(self, m: Measurement, rel: np.ndarray) -> np.ndarray:
+    def _world_height(self, body, rel: np.ndarray) -> np.ndarray:
         """Foot world height for the slope model (4)–(7): Δz + x·Δsinβ + y·Δsinα + ΔX^a (+ΔX^att)."""
-        if not self._has_body(m):
+        if body is None:
             return rel
-        z, b, a = (np.nan_to_num(self._batch(v)) for v in (m.body_height, m.pitch, m.roll))
+        z, b, a = body[:3]
         return rel + z + self.leg_x * np.sin(b) + self.slope_y * np.sin(a)
 
-    def _attitude(self, m: Measurement, st: dict) -> tuple[np.ndarray, dict]:
-        """ΔX^att per leg [m] and the new integrator state."""
+    def _attitude(self, body, st: dict, frozen: np.ndarray) -> tuple[np.ndarray, dict]:
+        """ΔX^att per leg [m] and the new integrator state (legs in hold keep theirs)."""
         p = self.params.attitude
-        if not (p.enabled and self._has_body(m)):
+        if not (p.enabled and body is not None):
             return np.zeros(self.shape), {}
         T = self.params.period
-        z, b, a = (np.nan_to_num(self._batch(v)) for v in (m.body_height, m.pitch, m.roll))
+        z, b, a, rb, ra = body
         e_z = z - st["z_ref"]
         i_z, i_b, i_a = st["int_z"] + T * e_z, st["int_b"] + T * b, st["int_a"] + T * a
-        rb = np.nan_to_num(self._batch(m.pitch_rate)) if m.pitch_rate is not None else 0.0
-        ra = np.nan_to_num(self._batch(m.roll_rate)) if m.roll_rate is not None else 0.0
         c_z = p.kp_height * e_z + p.ki_height * i_z
         c_b = p.kp_angle * b + p.ki_angle * i_b + p.kd_angle * rb
         c_a = p.kp_angle * a + p.ki_angle * i_a + p.kd_angle * ra
-        att = c_z + self.leg_x * c_b + self.leg_y * c_a
+        step = p.rate_limit * T
+        desired = c_z + self.leg_x * c_b + self.leg_y * c_a
+        att = np.where(frozen, st["att"], st["att"] + np.clip(desired - st["att"], -step, step))
         return att, {"int_z": i_z, "int_b": i_b, "int_a": i_a}
 
-    # -- lifecycle -------------------------------------------------------
+    # -- lifecycle -------------------------------------------------------------
     def reset(self, m: Measurement) -> None:
         z = np.zeros(self.shape)
         force = np.broadcast_to(np.nan_to_num(np.asarray(m.force, float)), self.shape).copy()
         rel = np.broadcast_to(np.nan_to_num(np.asarray(m.foot_height, float)), self.shape).copy()
-        height = np.broadcast_to(self._world_height(m, rel), self.shape).copy()
+        vel = np.broadcast_to(np.nan_to_num(np.asarray(m.foot_velocity, float)), self.shape).copy()
+        body = self._body(m)
+        if body is not None:
+            body = tuple(np.broadcast_to(np.nan_to_num(v), self.shape[:-1] + (1,)).copy() for v in body)
+        height = np.broadcast_to(self._world_height(body, rel), self.shape).copy()
         batch = self.shape[:-1] + (1,)
-        z_ref = np.broadcast_to(np.nan_to_num(self._batch(m.body_height)), batch).copy() \
-            if m.body_height is not None else np.zeros(batch)
+        z_ref = body[0].copy() if body is not None else np.zeros(batch)
+        k_e = self.params.fdfe.contact.k_e
         self.state = {
-            "x": rel.copy(), "v": z.copy(), "a": z.copy(), "rel": rel,
-            "force": force, "height": height, "foot_velocity": z.copy(),
-            "att": z.copy(), "z_ref": z_ref, "int_z": np.zeros(batch), "int_b": np.zeros(batch),
-            "int_a": np.zeros(batch),
+            "x": rel.copy(), "v": z.copy(), "a": z.copy(), "x_out": rel.copy(), "v_out": z.copy(),
+            "force": force, "height": height,
             # a leg already in contact starts from the static deflection F^e/k^e
-            "deflection": force / self.params.fdfe.contact.k_e, "deflection_rate": z.copy(),
-            "terrain_est": height + force / self.params.fdfe.contact.k_e,
+            "deflection": force / k_e, "deflection_rate": z.copy(), "terrain_est": height + force / k_e,
             "contact": force > self.params.fdfe.slope.contact_threshold,
             "theta": z.copy(), "counter": np.zeros(self.shape, dtype=int),
             "predictor": predictors.init_state(self.params.fdfe.predictor, self.shape),
+            "att": z.copy(), "z_ref": z_ref, "int_z": np.zeros(batch), "int_b": np.zeros(batch),
+            "int_a": np.zeros(batch),
         }
-        self.non_finite_commands = 0
-        self.rejected_samples = 0
+        speed = np.nan_to_num(np.asarray(m.speed, float))
+        self.supervisor.reset(force, rel, vel, body, speed[..., None] if speed.ndim else speed, m.time)
         self.diagnostics = {k: z.copy() for k in DIAGNOSTICS}
 
     def snapshot(self) -> dict:
         """A copy of the state that :meth:`restore` can bring back (arrays are never mutated)."""
-        return {**self.state, "predictor": dict(self.state["predictor"]),
-                "_counts": (self.non_finite_commands, self.rejected_samples)}
+        import copy
+        return {"state": {**self.state, "predictor": dict(self.state["predictor"])},
+                "supervisor": copy.deepcopy(self.supervisor.__dict__)}
 
     def restore(self, snap: dict) -> None:
-        snap = dict(snap)
-        self.non_finite_commands, self.rejected_samples = snap.pop("_counts")
-        self.state = {**snap, "predictor": dict(snap["predictor"])}
+        import copy
+        self.state = {**snap["state"], "predictor": dict(snap["state"]["predictor"])}
+        self.supervisor.__dict__.update(copy.deepcopy(snap["supervisor"]))
 
-    # -- one control period ----------------------------------------------
-    def _sanitise(self, value, key: str) -> np.ndarray:
-        arr = np.broadcast_to(np.asarray(value, dtype=float), self.shape)
-        bad = ~np.isfinite(arr)
-        if bad.any():
-            self.rejected_samples += int(bad.sum())
-            return np.where(bad, self.state[key], arr)
-        return arr
-
+    # -- one control period ----------------------------------------------------
     def step(self, m: Measurement, target_force=None) -> Command:
-        # overflow to inf is possible in the paper-literal options; the output guard below catches it
-        with np.errstate(over="ignore", invalid="ignore"):
+        # overflow to inf is possible in the paper-literal options; the output guard catches it
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             return self._step(m, target_force)
+
+    def _estimate(self, m, st, force, height, foot_vel, speed, f_d):
+        """FDFE (steps 1–4): returns (θ, θ̂, F^dis, Γ, F^df, new state entries, estimator ok)."""
+        p, fd, T = self.params, self.params.fdfe, self.params.period
+        new = {}
+        contact = fdfe.contact_flag(force, fd.slope.contact_threshold)
+        was = st["contact"]
+        if fd.slope.source == "foot-path":
+            increment = height - st["height"]
+        elif fd.slope.source == "terrain-observer":
+            obs = self.observer
+            prev_defl = np.where(was, st["deflection"], 0.0)
+            prev_rate = np.where(was, st["deflection_rate"], obs.touchdown_rate(force))
+            prev_force = np.where(was, st["force"], 0.0)
+            defl, rate = obs.update(prev_defl, prev_rate, 0.5 * (prev_force + force))
+            defl, rate = np.where(contact, defl, 0.0), np.where(contact, rate, 0.0)
+            terrain = height + defl
+            # re-initialised after flight: the first contact sample has no previous estimate
+            increment = np.where(was, terrain - st["terrain_est"], 0.0)
+            new.update(deflection=defl, deflection_rate=rate, terrain_est=terrain)
+        else:  # oracle
+            if m.terrain_slope is None:
+                raise ValueError("fdfe.slope.source = 'oracle' needs Measurement.terrain_slope")
+            increment = np.broadcast_to(np.asarray(m.terrain_slope, float), self.shape) * speed * T
+        theta = np.where(contact, fdfe.slope_from_increment(increment, speed, T, fd.slope.max_angle), 0.0)
+        pstate = dict(st["predictor"])
+        theta_hat = predictors.update(fd.predictor, pstate, theta)
+        ok = np.isfinite(theta_hat) & np.isfinite(theta)
+        if not ok.all():  # a broken predictor is re-initialised for that leg
+            fresh = predictors.init_state(fd.predictor, self.shape)
+            for key, val in pstate.items():
+                mask = ok.reshape(ok.shape + (1,) * (val.ndim - ok.ndim))
+                pstate[key] = np.where(mask, val, fresh[key])
+            theta_hat = np.where(ok, theta_hat, 0.0)
+            theta = np.where(ok, theta, 0.0)
+        theta_hat = np.clip(theta_hat, -fd.slope.max_angle, fd.slope.max_angle)
+        dis = fdfe.disturbance_force(fd, p.impedance.B_d, p.impedance.K_d, self.impact_coeff,
+                                     theta, theta_hat, speed, foot_vel, T)
+        if fd.gate_on_contact:
+            dis = np.where(contact, dis, 0.0)
+        ok &= np.isfinite(dis)
+        dis = np.where(np.isfinite(dis), dis, 0.0)
+        if fd.trigger.enabled:
+            gamma, counter = fdfe.trigger(st["counter"], force - f_d, dis, fd.trigger.delta_f_max, self.window_steps)
+        else:
+            gamma, counter = np.ones(self.shape, dtype=bool), st["counter"]
+        applied = np.where(gamma, dis, 0.0)
+        f_df = f_d - applied if fd.target_sign == "minus" else f_d + applied
+        new.update(contact=contact, theta=theta, counter=counter, predictor=pstate)
+        return theta, theta_hat, dis, gamma, f_df, new, ok
 
     def _step(self, m: Measurement, target_force) -> Command:
         p = self.params
-        fd = p.fdfe
         st = self.state
         T = p.period
+        sup = self.supervisor
         f_d = np.broadcast_to(np.asarray(p.target_force if target_force is None else target_force,
                                          dtype=float), self.shape)
-        force = self._sanitise(m.force, "force")
-        rel = self._sanitise(m.foot_height, "rel")
-        height = self._world_height(m, rel)
-        foot_vel = self._sanitise(m.foot_velocity, "foot_velocity")
-        speed = np.asarray(m.speed, dtype=float)
-        if speed.ndim:
-            speed = speed[..., None]  # one speed per batch element, shared by its legs
-
-        new = {"force": force, "height": height, "rel": rel, "foot_velocity": foot_vel}
+        raw_speed = np.asarray(m.speed, dtype=float)
+        inp = sup.inputs(np.broadcast_to(np.asarray(m.force, float), self.shape),
+                         np.broadcast_to(np.asarray(m.foot_height, float), self.shape),
+                         np.broadcast_to(np.asarray(m.foot_velocity, float), self.shape),
+                         self._body(m), raw_speed[..., None] if raw_speed.ndim else raw_speed, m.time)
+        force, rel, foot_vel, body = inp.force, inp.rel, inp.foot_velocity, inp.body
+        speed = inp.speed if raw_speed.ndim else float(np.asarray(inp.speed).reshape(-1)[0])
+        height = self._world_height(body, rel)
+        new = {"force": force, "height": height}
         z = np.zeros(self.shape)
-        if fd.enabled:
-            contact = fdfe.contact_flag(force, fd.slope.contact_threshold)
-            was = st["contact"]
-            if fd.slope.source == "foot-path":
-                increment = height - st["height"]
-            elif fd.slope.source == "terrain-observer":
-                obs = self.observer
-                prev_defl = np.where(was, st["deflection"], 0.0)
-                prev_rate = np.where(was, st["deflection_rate"], obs.touchdown_rate(force))
-                prev_force = np.where(was, st["force"], 0.0)
-                defl, rate = obs.update(prev_defl, prev_rate, 0.5 * (prev_force + force))
-                defl, rate = np.where(contact, defl, 0.0), np.where(contact, rate, 0.0)
-                terrain = height + defl
-                # re-initialised after flight: the first contact sample has no previous estimate
-                increment = np.where(was, terrain - st["terrain_est"], 0.0)
-                new.update(deflection=defl, deflection_rate=rate, terrain_est=terrain)
-            else:  # oracle
-                if m.terrain_slope is None:
-                    raise ValueError("fdfe.slope.source = 'oracle' needs Measurement.terrain_slope")
-                increment = np.broadcast_to(np.asarray(m.terrain_slope, float), self.shape) * speed * T
-            theta = np.where(contact, fdfe.slope_from_increment(increment, speed, T, fd.slope.max_angle), 0.0)
-            pstate = dict(st["predictor"])
-            theta_hat = np.clip(predictors.update(fd.predictor, pstate, theta),
-                                -fd.slope.max_angle, fd.slope.max_angle)
-            dis = fdfe.disturbance_force(fd, p.impedance.B_d, p.impedance.K_d, self.impact_coeff,
-                                         theta, theta_hat, speed, foot_vel, T)
-            if fd.gate_on_contact:
-                dis = np.where(contact, dis, 0.0)
-            if fd.trigger.enabled:
-                gamma, counter = fdfe.trigger(st["counter"], force - f_d, dis,
-                                              fd.trigger.delta_f_max, self.window_steps)
-            else:
-                gamma, counter = np.ones(self.shape, dtype=bool), st["counter"]
-            applied = np.where(gamma, dis, 0.0)
-            f_df = f_d - applied if fd.target_sign == "minus" else f_d + applied
-            new.update(contact=contact, theta=theta, counter=counter, predictor=pstate)
+        if p.fdfe.enabled:
+            theta, theta_hat, dis, gamma, f_df, est, ok = self._estimate(m, st, force, height, foot_vel, speed, f_d)
+            new.update(est)
         else:
-            contact, theta, theta_hat, dis, gamma, f_df = (force > 0.0), z, z, z, z, f_d
-
+            theta, theta_hat, dis, gamma, f_df, ok = z, z, z, z, f_d, np.ones(self.shape, dtype=bool)
+            contact = force > 0.0
         if p.fcac.enabled:
             ref = f_df if p.fcac.error == "df" else f_d
             f_di = f_df + fcac.feed(p.fcac, ref - force)
         else:
             f_di = f_df
-
+        mode = sup.update_modes(m.time, ok)
+        f_di = np.where(mode == VTFIC, f_di, f_d)          # a leg in IC (or worse) runs plain IC
+        frozen = mode >= HOLD
         x, v, a, _ = self.law.step(st["x"], st["v"], st["a"], force - f_di)
-        bad = ~(np.isfinite(x) & np.isfinite(v) & np.isfinite(a))
-        if bad.any():
-            self.non_finite_commands += int(bad.sum())
-            x = np.where(bad, st["x"], x)
-            v = np.where(bad, 0.0, v)
-            a = np.where(bad, 0.0, a)
-        att, integrators = self._attitude(m, st)
-        new.update(x=x, v=v, a=a, att=att, **integrators)
+        x, v, a = np.where(frozen, st["x"], x), np.where(frozen, 0.0, v), np.where(frozen, 0.0, a)
+        att, integrators = self._attitude(body, st, frozen)
+        att_rate = (att - st["att"]) / T
+        v_cand = np.where(frozen, 0.0, v + att_rate)
+        x_cand = np.where(frozen, st["x_out"], x + att)
+        v_out, x_out, changed = sup.guard(v_cand, x_cand, st["v_out"], st["x_out"], p.impedance.velocity_limit)
+        # what the guard removed is taken from the attitude correction actually delivered (the
+        # impedance chain has its own anti-windup); a stroke clamp moves the chain's position
+        fix = changed & ~frozen
+        att = np.where(fix, st["att"] + T * (v_out - v), att)
+        x = np.where(fix, x_out - att, x)
+        new.update(x=x, v=v, a=a, att=att, x_out=x_out, v_out=v_out, **integrators)
         self.state = {**st, **new}
-        lim = p.impedance.velocity_limit
-        v_out = np.clip(v + (att - st["att"]) / T, -lim, lim)
+        contact = self.state["contact"] if p.fdfe.enabled else force > 0.0
         self.diagnostics = {"theta": theta, "theta_hat": theta_hat, "F_dis": dis,
                             "gamma": np.asarray(gamma, dtype=float), "F_df": f_df, "F_di": f_di,
-                            "contact": np.asarray(contact, dtype=float)}
-        return Command(velocity=v_out, position=x + att, acceleration=a.copy())
+                            "contact": np.asarray(contact, dtype=float), "mode": mode.astype(float),
+                            "rejected": inp.rejected.astype(float)}
+        stop = bool(np.any(mode == STOP))
+        return Command(velocity=v_out.copy(), position=x_out.copy(), acceleration=a.copy(), stop=stop)
+
+
+__all__ = ["Command", "Measurement", "VTFICController", "DIAGNOSTICS", "MODE_NAMES", "VTFIC", "IC", "HOLD", "STOP"]

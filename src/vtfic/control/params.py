@@ -168,6 +168,43 @@ class AttitudeParams(Params):
     ki_angle: float = field(2.0, unit="1/(rad·s)", ge=0, le=1000)
     kd_angle: float = field(0.0, unit="s/rad", ge=0, le=10,
                             doc="rate term (through the tyre damper with a period of delay: keep small)")
+    rate_limit: float = field(0.2, unit="m/s", gt=0, le=10,
+                              doc="|dΔX^att/dt| limit: the correction ramps, it never steps the command")
+
+
+class SafetyParams(Params):
+    """Measurement checks, degraded modes and the output guard (``vtfic.control.supervisor``).
+
+    Every cycle, per leg: a non-finite or out-of-range sample is rejected before
+    anything else uses it (clamping would not remove NaN); the last good value
+    stands in for at most ``hold_cycles``, then the leg degrades:
+    VTFIC → IC (estimator inputs lost: attitude, speed) → hold position (force or
+    foot position lost) → controlled stop of the robot (more than
+    ``max_legs_in_hold`` legs in hold, or no fresh measurement for ``stall_time``).
+    A leg steps back up one mode after its inputs are good for ``recovery_time``;
+    the stop is latched.
+    """
+
+    force_min: float = field(-500.0, unit="N", le=0, doc="a reading below this is invalid")
+    force_max: float = field(20000.0, unit="N", gt=0, doc="a reading above this is invalid")
+    force_jump_max: float = field(5000.0, unit="N", gt=0, doc="a change larger than this in one cycle is a spike")
+    foot_limit: float = field(5.0, unit="m", gt=0, doc="|foot position| above this is invalid")
+    foot_velocity_limit: float = field(20.0, unit="m/s", gt=0)
+    attitude_limit: float = field(0.7, unit="rad", gt=0, le=1.5, doc="|roll|, |pitch| above this is invalid")
+    body_height_limit: float = field(10.0, unit="m", gt=0)
+    speed_max: float = field(10.0, unit="m/s", gt=0)
+    stuck_cycles: int = field(50, unit="cycles", ge=2, doc="identical force readings while the foot moves "
+                              "more than stuck_motion mean a stuck sensor")
+    stuck_motion: float = field(1e-3, unit="m")
+    stuck_min_force: float = field(5.0, unit="N", ge=0, doc="readings at or below this (foot in the air) "
+                                   "are never called stuck")
+    hold_cycles: int = field(20, unit="cycles", ge=0, doc="how long the last good value may stand in")
+    recovery_time: float = field(0.2, unit="s", ge=0)
+    max_legs_in_hold: int = field(2, unit="legs", ge=0)
+    stall_time: float = field(0.05, unit="s", gt=0, doc="no fresh measurement for this long: stop")
+    acceleration_limit: float = field(200.0, unit="m/s²", gt=0, doc="|ΔẊ^c|/T limit of the output guard")
+    stroke: Optional[tuple[float, float]] = field(
+        None, unit="m", doc="commanded foot position range (leg frame); null: unlimited. Set from the plant")
 
 
 class ControllerParams(Params):
@@ -180,3 +217,4 @@ class ControllerParams(Params):
     fcac: FCACParams = FCACParams()
     geometry: GeometryParams = GeometryParams()
     attitude: AttitudeParams = AttitudeParams()
+    safety: SafetyParams = SafetyParams()

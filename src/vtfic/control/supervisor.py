@@ -1,0 +1,186 @@
+"""Supervisor: per-cycle measurement checks, degraded modes with hysteresis, and the output guard.
+
+Pure numpy on leg arrays (batch axes first).  :class:`Supervisor` keeps its
+counters in plain arrays; the controller calls :meth:`Supervisor.inputs` first in
+every cycle and :meth:`Supervisor.guard` last.  Nothing here raises during a
+step: every problem becomes a substituted value, a mode change (logged with its
+reason) or a guard trip (counted).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .params import SafetyParams
+
+VTFIC, IC, HOLD, STOP = 0, 1, 2, 3
+MODE_NAMES = ("vtfic", "ic", "hold", "stop")
+
+
+@dataclass
+class Inputs:
+    """Checked measurement values (finite, in range) and what was rejected this cycle."""
+
+    force: np.ndarray
+    rel: np.ndarray
+    foot_velocity: np.ndarray
+    body: tuple | None          # (z, pitch, roll, pitch_rate, roll_rate) with shape (..., 1), or None
+    speed: np.ndarray
+    rejected: np.ndarray        # bool per leg: a sample of this leg was rejected this cycle
+    fresh: bool
+
+
+class Supervisor:
+    def __init__(self, p: SafetyParams, shape: tuple[int, ...], period: float, leg_names: tuple[str, ...]):
+        self.p, self.shape, self.period = p, shape, period
+        self.leg_names = leg_names
+        self.recovery_cycles = max(1, int(round(p.recovery_time / period)))
+        self.stall_cycles = max(1, int(round(p.stall_time / period)))
+
+    # -- state ---------------------------------------------------------------
+    def reset(self, force, rel, foot_velocity, body, speed, time: float) -> None:
+        b = self.shape[:-1] + (1,)
+        z = np.zeros(self.shape, dtype=int)
+        self.last = {"force": force.copy(), "rel": rel.copy(), "foot_velocity": foot_velocity.copy(),
+                     "body": body, "speed": np.broadcast_to(speed, b).copy()}
+        self.bad = {"force": z.copy(), "foot": z.copy(), "body": np.zeros(b, dtype=int),
+                    "speed": np.zeros(b, dtype=int)}
+        self.same = z.copy()
+        self.motion = np.zeros(self.shape)
+        self.stuck = np.zeros(self.shape, dtype=bool)
+        self.mode = np.zeros(self.shape, dtype=int)
+        self.good_run = z.copy()
+        self.stale = 0
+        self.last_time = -np.inf  # the reset sample itself is the first fresh one
+        self.events: list[dict] = []
+        self.guard_trips = {"non_finite": 0, "velocity": 0, "acceleration": 0, "stroke": 0}
+        self.non_finite_commands = 0
+        self.rejected_samples = 0
+
+    # -- inputs -------------------------------------------------------------------
+    def _take(self, key: str, value: np.ndarray, bad: np.ndarray) -> np.ndarray:
+        out = np.where(bad, self.last[key], value)
+        self.last[key] = out
+        return out
+
+    def _count(self, counter: str, bad: np.ndarray) -> None:
+        self.bad[counter] = np.where(bad, self.bad[counter] + 1, 0)
+        self.rejected_samples += int(np.count_nonzero(bad))
+
+    def inputs(self, force, rel, foot_velocity, body, speed, time: float) -> Inputs:
+        """Reject bad samples (same cycle) and stand in the last good value."""
+        p = self.p
+        fresh = time > self.last_time
+        self.stale = 0 if fresh else self.stale + 1
+        self.last_time = max(self.last_time, time)
+        with np.errstate(invalid="ignore"):
+            f_bad = ~np.isfinite(force) | (force < p.force_min) | (force > p.force_max)
+            f_bad |= np.abs(force - self.last["force"]) > p.force_jump_max
+            foot_bad = ~(np.isfinite(rel) & np.isfinite(foot_velocity)) | (np.abs(rel) > p.foot_limit)
+            foot_bad |= np.abs(foot_velocity) > p.foot_velocity_limit
+        if not fresh:  # a repeated (lost or delayed) packet carries no new information
+            f_bad = foot_bad = np.ones(self.shape, dtype=bool)
+        # stuck force sensor: identical readings while the foot keeps moving
+        moved = np.abs(np.nan_to_num(rel) - self.last["rel"])
+        same = fresh & (force == self.last["force"]) & ~f_bad & (force > p.stuck_min_force)
+        self.same = np.where(same, self.same + 1, 0)
+        self.motion = np.where(same, self.motion + moved, 0.0)
+        self.stuck = (self.same >= p.stuck_cycles) & (self.motion > p.stuck_motion) | (self.stuck & same)
+        f_bad = f_bad | self.stuck
+        rej = f_bad | foot_bad
+        self._count("force", f_bad)
+        self._count("foot", foot_bad)
+        force = self._take("force", force, f_bad)
+        rel = self._take("rel", rel, foot_bad)
+        foot_velocity = self._take("foot_velocity", foot_velocity, foot_bad)
+        sp = np.broadcast_to(np.asarray(speed, float), self.shape[:-1] + (1,))
+        with np.errstate(invalid="ignore"):
+            s_bad = ~np.isfinite(sp) | (sp < 0) | (sp > p.speed_max) | (not fresh)
+        self._count("speed", s_bad)
+        speed = self._take("speed", sp, s_bad)
+        if body is not None:
+            arrs = [np.broadcast_to(np.asarray(v, float), self.shape[:-1] + (1,)) for v in body]
+            z, pitch, roll = arrs[:3]
+            with np.errstate(invalid="ignore"):
+                b_bad = ~np.all([np.isfinite(a) for a in arrs], axis=0)
+                b_bad |= (np.abs(np.nan_to_num(pitch)) > p.attitude_limit) | (np.abs(np.nan_to_num(roll)) > p.attitude_limit)
+                b_bad |= np.abs(np.nan_to_num(z)) > p.body_height_limit
+            b_bad |= not fresh
+            self._count("body", b_bad)
+            last = self.last["body"]
+            body = tuple(np.where(b_bad, lv, a) for lv, a in zip(last, arrs)) if last is not None else tuple(arrs)
+            self.last["body"] = body
+            rej = rej | b_bad
+        return Inputs(force, rel, foot_velocity, body, speed, rej, fresh)
+
+    # -- modes -----------------------------------------------------------------
+    def update_modes(self, time: float, estimator_ok: np.ndarray) -> np.ndarray:
+        """Required mode from the budgets, degrade at once, recover one step after ``recovery_time``."""
+        p, h = self.p, self.p.hold_cycles
+        req = np.zeros(self.shape, dtype=int)
+        reason = np.full(self.shape, "", dtype=object)
+
+        def need(level, cond, why):
+            nonlocal req
+            hit = cond & (level > req)
+            reason[hit] = why
+            req = np.where(hit, level, req)
+
+        need(IC, ~estimator_ok, "estimator invalid")
+        need(IC, np.broadcast_to(self.bad["speed"] > h, self.shape), "speed measurement lost")
+        need(IC, np.broadcast_to(self.bad["body"] > h, self.shape), "attitude sensor lost")
+        need(HOLD, self.bad["foot"] > h, "foot position lost")
+        need(HOLD, (self.bad["force"] > h) & ~self.stuck, "force sensor lost")
+        need(HOLD, self.stuck, "force sensor stuck")
+        need(HOLD, np.full(self.shape, self.stale > h), "measurements stale (link)")
+        n_hold = np.sum(np.maximum(req, self.mode) >= HOLD, axis=-1, keepdims=True)
+        need(STOP, np.broadcast_to(n_hold > p.max_legs_in_hold, self.shape), "too many legs in hold")
+        need(STOP, np.full(self.shape, self.stale > self.stall_cycles), "supervisor stalled: no fresh data")
+        need(STOP, np.broadcast_to(np.any(self.mode == STOP, axis=-1, keepdims=True), self.shape), "stop latched")
+        old = self.mode
+        self.good_run = np.where(req < old, self.good_run + 1, 0)
+        up = (self.good_run >= self.recovery_cycles) & (old != STOP)
+        new = np.where(req > old, req, np.where(up, old - 1, old))
+        self.good_run = np.where(new != old, 0, self.good_run)
+        for idx in zip(*np.nonzero(new != old)):
+            why = reason[idx] if new[idx] > old[idx] else "inputs good again"
+            self.events.append({"time": round(float(time), 6), "leg": self._leg(idx), "from": MODE_NAMES[old[idx]],
+                                "to": MODE_NAMES[new[idx]], "reason": why})
+        self.mode = new
+        return new
+
+    def _leg(self, idx: tuple) -> str:
+        name = self.leg_names[idx[-1]] if idx[-1] < len(self.leg_names) else f"leg{idx[-1]}"
+        return name if len(idx) == 1 else f"{list(idx[:-1])}:{name}"
+
+    # -- output guard ------------------------------------------------------------------
+    def guard(self, v: np.ndarray, x: np.ndarray, v_prev: np.ndarray, x_prev: np.ndarray, v_limit: float
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Last check of every command: finite, |v| ≤ limit, |Δv| ≤ a_max·T, inside the stroke.
+
+        Returns (velocity, position, modified) — ``modified`` marks the legs it changed.
+        """
+        p = self.p
+        bad = ~(np.isfinite(v) & np.isfinite(x))
+        self.non_finite_commands += int(np.count_nonzero(bad))
+        self.guard_trips["non_finite"] += int(np.count_nonzero(bad))
+        v = np.where(bad, 0.0, v)
+        x = np.where(bad, x_prev, x)
+        over = np.abs(v) > v_limit
+        self.guard_trips["velocity"] += int(np.count_nonzero(over))
+        v = np.clip(v, -v_limit, v_limit)
+        dv = p.acceleration_limit * self.period
+        jump = np.abs(v - v_prev) > dv * (1 + 1e-12)
+        self.guard_trips["acceleration"] += int(np.count_nonzero(jump))
+        v = np.clip(v, v_prev - dv, v_prev + dv)
+        out = np.zeros(self.shape, dtype=bool)
+        if p.stroke is not None:
+            lo, hi = p.stroke
+            out = (x < lo) | (x > hi)
+            self.guard_trips["stroke"] += int(np.count_nonzero(out))
+            outward = ((x < lo) & (v < 0)) | ((x > hi) & (v > 0))
+            v = np.where(outward, 0.0, v)
+            x = np.clip(x, lo, hi)
+        return v, x, bad | over | jump | out
