@@ -56,8 +56,13 @@ REFERENCE_LEG = "RM"
 
 
 def compute(result: Result, terrain, x_range: tuple[float, float], target_force: float,
-            k_e: float, step: Optional[tuple[float, float, float]] = None) -> dict:
-    """All metrics of one run.  ``step`` = (t_step, F_before, F_after) for step scenarios."""
+            k_e: float, step: Optional[tuple[float, float, float]] = None, velocity_limit: float = np.inf,
+            stroke: Optional[tuple[float, float]] = None) -> dict:
+    """All metrics of one run.  ``step`` = (t_step, F_before, F_after) for step scenarios.
+
+    ``commands_beyond_limits`` counts logged commands with |Ẋ^c| above ``velocity_limit`` [m/s]
+    or X^c outside ``stroke`` [m] (the output guard should make it 0).
+    """
     period = float(result.time[1] - result.time[0]) if result.time.size > 1 else 0.0
     ref = result.leg_names.index(REFERENCE_LEG) if REFERENCE_LEG in result.leg_names else 0
     x_ref = result.signals["foot_x"][:, ref]
@@ -90,8 +95,20 @@ def compute(result: Result, terrain, x_range: tuple[float, float], target_force:
         out["settling_s"], out["overshoot_pct"] = settling, over
     else:
         out["settling_s"], out["overshoot_pct"] = None, None
-    out["non_finite_commands"] = int(result.counters.get("non_finite_commands", 0))
+    c = result.counters
+    out["non_finite_commands"] = int(c.get("non_finite_commands", 0))
     out["max_abs_cmd_velocity"] = float(np.max(np.abs(result.signals["cmd_velocity"])))
+    out["mode_changes"] = list(c.get("mode_changes", []))
+    trips = dict(c.get("guard_trips", {}))
+    out["guard_trips"] = int(sum(trips.values()))
+    out["guard_trips_by_kind"] = trips
+    out["faults_injected"] = int(c.get("faults_injected", 0))
+    out["rejected_samples"] = int(c.get("rejected_samples", 0))
+    v, x = result.signals["cmd_velocity"], result.signals["cmd_position"]
+    beyond = np.abs(v) > velocity_limit * (1 + 1e-9)
+    if stroke is not None:
+        beyond |= (x < stroke[0] - 1e-9) | (x > stroke[1] + 1e-9)
+    out["commands_beyond_limits"] = int(np.count_nonzero(beyond))
     return _finite_or_none(out)
 
 

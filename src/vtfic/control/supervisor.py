@@ -50,6 +50,8 @@ class Supervisor:
         self.same = z.copy()
         self.motion = np.zeros(self.shape)
         self.stuck = np.zeros(self.shape, dtype=bool)
+        self.drop = np.zeros(self.shape)
+        self.dead = np.zeros(self.shape, dtype=bool)
         self.mode = np.zeros(self.shape, dtype=int)
         self.good_run = z.copy()
         self.stale = 0
@@ -88,7 +90,12 @@ class Supervisor:
         self.same = np.where(same, self.same + 1, 0)
         self.motion = np.where(same, self.motion + moved, 0.0)
         self.stuck = (self.same >= p.stuck_cycles) & (self.motion > p.stuck_motion) | (self.stuck & same)
-        f_bad = f_bad | self.stuck
+        # dead sensor: "no contact" for longer than the foot can fall before it meets the ground
+        airborne = fresh & ~f_bad & (np.nan_to_num(force) <= p.stuck_min_force)
+        down = np.maximum(self.last["rel"] - np.nan_to_num(rel), 0.0)
+        self.drop = np.where(airborne, self.drop + down, 0.0)
+        self.dead = (self.drop > p.dead_drop) | (self.dead & airborne)
+        f_bad = f_bad | self.stuck | self.dead
         rej = f_bad | foot_bad
         self._count("force", f_bad)
         self._count("foot", foot_bad)
@@ -132,8 +139,9 @@ class Supervisor:
         need(IC, np.broadcast_to(self.bad["speed"] > h, self.shape), "speed measurement lost")
         need(IC, np.broadcast_to(self.bad["body"] > h, self.shape), "attitude sensor lost")
         need(HOLD, self.bad["foot"] > h, "foot position lost")
-        need(HOLD, (self.bad["force"] > h) & ~self.stuck, "force sensor lost")
+        need(HOLD, (self.bad["force"] > h) & ~self.stuck & ~self.dead, "force sensor lost")
         need(HOLD, self.stuck, "force sensor stuck")
+        need(HOLD, self.dead, "force sensor dead (reads no contact while the foot descends)")
         need(HOLD, np.full(self.shape, self.stale > h), "measurements stale (link)")
         n_hold = np.sum(np.maximum(req, self.mode) >= HOLD, axis=-1, keepdims=True)
         need(STOP, np.broadcast_to(n_hold > p.max_legs_in_hold, self.shape), "too many legs in hold")

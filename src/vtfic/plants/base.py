@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from typing import Protocol
 
+import numpy as np
+
 from ..control import Command, Measurement
 from ..validation import ConfigError
 
@@ -37,3 +39,20 @@ def substeps(period: float, dt: float) -> int:
         raise ConfigError(f"control period = {period * 1e3:g} ms is not a whole multiple of the plant "
                           f"step = {dt * 1e3:g} ms (allowed: period = n·step, n ≥ 1) [ms]")
     return n
+
+
+STOP_DECELERATION = 2.0  # [m/s²] forward deceleration of a controlled stop
+
+
+class PlantFaults:
+    """Plant-side fault state, set by :mod:`vtfic.sim.faults` (everything off by default).
+
+    ``stuck``: the leg's actuator does not move; ``velocity_limit``: a saturated
+    actuator's reduced limit [m/s] (inf: none); ``no_contact``: the ground under
+    the leg has dropped away (a hole) — no contact force.
+    """
+
+    def __init__(self, n_legs: int):
+        self.stuck = np.zeros(n_legs, dtype=bool)
+        self.velocity_limit = np.full(n_legs, np.inf)
+        self.no_contact = np.zeros(n_legs, dtype=bool)

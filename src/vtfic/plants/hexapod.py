@@ -31,7 +31,7 @@ import numpy as np
 
 from ..control import Command, Measurement
 from ..terrain.field import LegSampler, TrackTerrain
-from .base import substeps
+from .base import STOP_DECELERATION, PlantFaults, substeps
 from .geometry import LEGS, leg_positions
 
 GRAVITY = 9.80665
@@ -46,7 +46,7 @@ class HexapodPlant:
                  bandwidth_hz: float | None = 50.0, velocity_limit: float = 1.0,
                  stroke: tuple[float, float] = (0.5, 1.1), leg_length: float = 0.8,
                  initial_force: float | None = None, initial_attitude: tuple[float, float] = (0.0, 0.0)):
-        self.terrain, self.speed = terrain, float(speed)
+        self.terrain, self.nominal_speed = terrain, float(speed)
         self.mass, self.i_roll, self.i_pitch = mass, inertia_roll, inertia_pitch
         self.px, self.py = leg_positions(spacing)
         self.r = wheel_radius
@@ -65,10 +65,13 @@ class HexapodPlant:
     # -- state ----------------------------------------------------------------
     @property
     def foot_x(self) -> np.ndarray:
-        return self.x_start + self.speed * self.t + self.px
+        return self.xb + self.px
 
     def reset(self) -> Measurement:
         self.t = 0.0
+        self.speed = self.nominal_speed
+        self.xb = self.x_start
+        self.faults = PlantFaults(6)
         h, _, _ = self.sampler.sample(self.foot_x)
         self.roll, self.pitch = self.initial_attitude
         self.roll_rate = self.pitch_rate = 0.0
@@ -94,7 +97,7 @@ class HexapodPlant:
         self._h, self._s = h, s
         delta = h - self._foot_world()
         f = self.k_e * delta + self.b_e * (s * self.speed - self._foot_world_rate())
-        self.force = np.where(delta > 0.0, np.maximum(f, 0.0), 0.0)
+        self.force = np.where((delta > 0.0) & ~self.faults.no_contact, np.maximum(f, 0.0), 0.0)
 
     def _measurement(self) -> Measurement:
         return Measurement(force=self.force.copy(), foot_height=self.u - self.r, foot_velocity=self.ud.copy(),
@@ -110,7 +113,10 @@ class HexapodPlant:
     def step(self, command: Command, period: float) -> Measurement:
         n = substeps(period, self.dt)
         dt = self.dt
-        v_cmd = np.asarray(command.velocity, float).reshape(6)
+        flt = self.faults
+        v_cmd = np.clip(np.asarray(command.velocity, float).reshape(6), -flt.velocity_limit, flt.velocity_limit)
+        v_cmd = np.where(flt.stuck, 0.0, v_cmd)
+        stop = bool(command.stop)
         lo, hi = -self.stroke[1], -self.stroke[0]
         if self.bandwidth is None:
             acc = (v_cmd - self.ud) / period
@@ -127,7 +133,7 @@ class HexapodPlant:
                 ud = self.ud + acc * dt
             else:
                 ud = self.ud + alpha * (v_cmd - self.ud)
-            ud = np.clip(ud, -vlim, vlim)
+            ud = np.where(flt.stuck, 0.0, np.clip(ud, -vlim, vlim))
             u = self.u + dt * ud
             hit = (u < lo) | (u > hi)
             if hit.any():
@@ -138,6 +144,9 @@ class HexapodPlant:
             self.z += dt * self.z_rate
             self.pitch += dt * self.pitch_rate
             self.roll += dt * self.roll_rate
+            if stop:
+                self.speed = max(0.0, self.speed - STOP_DECELERATION * dt)
+            self.xb += self.speed * dt
             self.t += dt
             self._update_force()
         return self._measurement()

@@ -28,7 +28,7 @@ import numpy as np
 
 from ..control import Command, Measurement
 from ..terrain import Profile
-from .base import substeps
+from .base import STOP_DECELERATION, PlantFaults, substeps
 
 
 class SingleLegPlant:
@@ -39,7 +39,7 @@ class SingleLegPlant:
                  actuator: str = "ideal", bandwidth_hz: float = 20.0, damping_ratio: float = 0.9,
                  velocity_limit: float = 1.0, body_height: float = 0.8, stroke: tuple[float, float] = (0.4, 1.2),
                  initial_force: float = 600.0):
-        self.terrain, self.speed = terrain, float(speed)
+        self.terrain, self.nominal_speed = terrain, float(speed)
         self.contact_model = contact_model
         self.m_e, self.b_e, self.k_e = m_e, b_e, k_e
         self.dt = dt
@@ -56,6 +56,9 @@ class SingleLegPlant:
     # -- state -----------------------------------------------------------
     def reset(self) -> Measurement:
         self.t = 0.0
+        self.speed = self.nominal_speed
+        self.xb = self.x_start
+        self.faults = PlantFaults(1)
         x = self.x_start
         h = float(self.terrain.height(np.array(x)))
         # start at the static deflection that carries initial_force
@@ -69,13 +72,13 @@ class SingleLegPlant:
 
     @property
     def x(self) -> float:
-        return self.x_start + self.speed * self.t
+        return self.xb
 
     def _contact_force(self, x: float, z: float, zd: float, zdd: float) -> float:
         xs = np.array(x)
         h = float(self.terrain.height(xs))
         delta = h - z
-        if delta <= 0.0:
+        if delta <= 0.0 or self.faults.no_contact[0]:
             return 0.0
         hd = float(self.terrain.slope(xs)) * self.speed
         f = self.k_e * delta + self.b_e * (hd - zd)
@@ -96,6 +99,14 @@ class SingleLegPlant:
                 "foot_height": np.array([self.z])}
 
     # -- dynamics --------------------------------------------------------
+    def _advance(self, n: int, dt: float, stop: bool) -> None:
+        """Forward motion over the period (a stop decelerates at STOP_DECELERATION)."""
+        for _ in range(n):
+            if stop:
+                self.speed = max(0.0, self.speed - STOP_DECELERATION * dt)
+            self.xb += self.speed * dt
+            self.t += dt
+
     def step(self, command: Command, period: float) -> Measurement:
         n = substeps(period, self.dt)
         dt = self.dt
@@ -103,12 +114,16 @@ class SingleLegPlant:
         p_cmd = float(np.asarray(command.position).reshape(-1)[0])
         lo = self.body_height - self.stroke[1]
         hi = self.body_height - self.stroke[0]
+        flt = self.faults
+        if flt.stuck[0]:
+            v_cmd, p_cmd = 0.0, self.z
+        v_cmd = float(np.clip(v_cmd, -flt.velocity_limit[0], flt.velocity_limit[0]))
+        self._advance(n, dt, bool(command.stop))
         if self.actuator == "ideal":
             acc = (v_cmd - self.zd) / period
             for _ in range(n):
                 self.z += self.zd * dt + 0.5 * acc * dt * dt
                 self.zd += acc * dt
-                self.t += dt
             self.zd = v_cmd  # remove round-off: the ramp ends exactly at the command
             self.zdd = acc
         else:
@@ -125,7 +140,6 @@ class SingleLegPlant:
                     self.stroke_hits += 1
                 self.zdd = (zd - self.zd) / dt
                 self.z, self.zd = z, zd
-                self.t += dt
         self.cmd_pos = p_cmd
         self._force = self._contact_force(self.x, self.z, self.zd, self.zdd)
         return self._measurement()

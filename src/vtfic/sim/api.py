@@ -33,9 +33,10 @@ def step_of(scenario: Scenario) -> Optional[tuple[float, float, float]]:
 def run_scenario(scenario: Scenario, out: Optional[Path] = None, plant: Optional[str] = None,
                  progress: Optional[Callable[[float], None]] = None) -> Run:
     built = build(scenario, plant)
-    result = simulate(built.plant, built.controller, built.duration, built.target, progress)
+    result = simulate(built.plant, built.controller, built.duration, built.target, progress, built.faults)
+    cp = built.controller.params
     metrics = metrics_mod.compute(result, built.terrain, built.x_range, scenario.control.target_force,
-                                  scenario.plant.k_e, step_of(scenario))
+                                  built.plant.k_e, step_of(scenario), cp.impedance.velocity_limit, cp.safety.stroke)
     run = Run(scenario, result, metrics, built.terrain)
     if out is not None:
         write_run_dir(run, Path(out))

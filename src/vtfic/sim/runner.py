@@ -30,6 +30,10 @@ SIGNALS = {
     "terrain_height": ("terrain height X^e under the foot", "m"),
     "foot_x": ("foot x along the track", "m"),
     "cmd_velocity": ("commanded foot velocity Ẋ^c", "m/s"),
+    "cmd_position": ("commanded foot position X^c (the leg's frame)", "m"),
+    "F_sensor": ("force reading the controller saw (after injected faults)", "N"),
+    "mode": ("supervisor mode: 0 vtfic, 1 ic, 2 hold, 3 stop", "-"),
+    "rejected": ("a sample of this leg was rejected this cycle", "-"),
 }
 
 
@@ -54,8 +58,11 @@ class Result:
 
 def simulate(plant: Plant, controller: VTFICController, duration: float,
              target: Optional[Callable[[float], float]] = None,
-             progress: Optional[Callable[[float], None]] = None) -> Result:
-    """Run ``duration`` [s] of closed loop; ``target(t)`` gives F^d [N] (default: the params' F^d)."""
+             progress: Optional[Callable[[float], None]] = None, faults=None) -> Result:
+    """Run ``duration`` [s] of closed loop; ``target(t)`` gives F^d [N] (default: the params' F^d).
+
+    ``faults`` (a :class:`vtfic.sim.faults.FaultInjector`) sits between plant and controller.
+    """
     period = controller.params.period
     substeps(period, plant.dt)  # fails early on a period that is not a whole multiple
     n = int(round(duration / period)) + 1
@@ -70,13 +77,20 @@ def simulate(plant: Plant, controller: VTFICController, duration: float,
     for k in range(n):
         t = meas.time
         f_d = f_d0 if target is None else target(t)
-        cmd = controller.step(meas, f_d)
+        if faults is not None:
+            faults.apply_plant(t, plant)
+            seen = faults.measure(meas)
+        else:
+            seen = meas
+        cmd = controller.step(seen, f_d)
         diag = controller.diagnostics
         time[k] = t
         log["F_e"][k] = meas.force
         log["F_d"][k] = f_d
         log["cmd_velocity"][k] = cmd.velocity
-        for name in ("F_df", "F_di", "F_dis", "theta", "theta_hat", "gamma", "contact"):
+        log["cmd_position"][k] = cmd.position
+        log["F_sensor"][k] = seen.force
+        for name in ("F_df", "F_di", "F_dis", "theta", "theta_hat", "gamma", "contact", "mode", "rejected"):
             log[name][k] = diag[name]
         sig = plant.signals()
         log["terrain_height"][k] = sig["terrain_height"]
@@ -87,8 +101,11 @@ def simulate(plant: Plant, controller: VTFICController, duration: float,
         if progress is not None and k % 500 == 0:
             progress(k / n)
         if k < n - 1:
-            meas = plant.step(cmd, period)
+            meas = plant.step(cmd, period if faults is None else faults.period_for(t))
     counters = {"non_finite_commands": controller.non_finite_commands,
                 "rejected_samples": controller.rejected_samples,
-                "stroke_hits": int(getattr(plant, "stroke_hits", 0))}
+                "stroke_hits": int(getattr(plant, "stroke_hits", 0)),
+                "mode_changes": controller.mode_changes,
+                "guard_trips": controller.guard_trips,
+                "faults_injected": 0 if faults is None else faults.injected}
     return Result(time=time, leg_names=tuple(plant.leg_names), signals=log, counters=counters, body=body)

@@ -23,6 +23,7 @@ from ..plants.hexapod import GRAVITY, HexapodPlant
 from ..plants.single_leg import SingleLegPlant
 from ..terrain.field import TrackProfile
 from ..validation import ConfigError, Params, field, merge, nest, validated
+from .faults import FaultInjector, FaultSpec
 from .terrain_specs import FlatSpec, TerrainSpec
 
 
@@ -119,6 +120,7 @@ class Scenario(Params):
     control: ControlSpec = ControlSpec()
     run: RunSpec = RunSpec()
     target_steps: list[TargetStep] = field([], doc="steps of F^d during the run")
+    faults: list[FaultSpec] = field([], doc="injected faults (docs/faults.md); none by default")
 
     @model_validator(mode="after")
     def _consistent(self):
@@ -151,6 +153,17 @@ class Scenario(Params):
             if level <= 0:
                 raise ValueError(f"target_steps.{i}.delta = {st.delta}: the target force would reach "
                                  f"{level} N, must stay > 0 [N]")
+        legs = ("RM", "all") if self.plant.kind == "leg" else ("LF", "LM", "LH", "RH", "RM", "RF", "all")
+        for i, f in enumerate(self.faults):
+            if f.start >= total:
+                raise ValueError(f"faults.{i}.start = {f.start}: the fault window must begin inside the run "
+                                 f"(duration {total:.3f} s) [s]")
+            if getattr(f, "leg", "all") not in legs:
+                raise ValueError(f"faults.{i}.leg = {f.leg!r}: the {self.plant.kind} plant has legs "
+                                 f"{', '.join(legs)}")
+            if f.kind == "jitter" and f.max_steps >= round(self.control.period_ms / (self.plant.step() * 1e3)):
+                raise ValueError(f"faults.{i}.max_steps = {f.max_steps}: must be below the plant steps per "
+                                 f"control period ({round(self.control.period_ms / (self.plant.step() * 1e3))})")
         return self
 
     def duration(self) -> float:
@@ -158,6 +171,14 @@ class Scenario(Params):
         if self.run.duration is not None:
             return self.run.duration
         return (self.run.x_end - self.run.x_start) / self.speed
+
+    def _stroke(self) -> list[float]:
+        """The commanded foot position range in the controller's frame [m], from the leg's stroke."""
+        lo, hi = (v * 1e-3 for v in self.plant.actuator.stroke_mm)
+        if self.plant.kind == "leg":   # world foot height = hip height − leg length
+            return [self.plant.body_height - hi, self.plant.body_height - lo]
+        r = self.plant.wheel_radius    # foot relative to the hip plane = −leg length − r
+        return [-hi - r, -lo - r]
 
     def controller_params(self) -> ControllerParams:
         c = self.control
@@ -169,6 +190,7 @@ class Scenario(Params):
             return preset(c.preset, **merge(c.options, {
                 "period": c.period_ms * 1e-3, "target_force": c.target_force,
                 "geometry": {"spacing": self.plant.spacing},
+                "safety": {"stroke": self._stroke(), **c.options.get("safety", {})},
                 "fdfe": {"slope": {"observer_model": c.options.get("fdfe", {}).get("slope", {}).get(
                     "observer_model", self.plant.resolved_contact())}}}))
         except ConfigError as exc:
@@ -238,6 +260,7 @@ class Built:
     target: Callable[[float], float]
     x_range: tuple[float, float]
     scenario: Any = None
+    faults: Optional[FaultInjector] = None
 
 
 def build(scenario: Scenario, plant_kind: str | None = None) -> Built:
@@ -277,5 +300,7 @@ def build(scenario: Scenario, plant_kind: str | None = None) -> Built:
 
     duration = scenario.duration()
     x_end = scenario.run.x_start + scenario.speed * duration
-    return Built(plant, VTFICController(params, (len(plant.leg_names),)), terrain, duration, target,
-                 (scenario.run.x_start, x_end), scenario)
+    injector = (FaultInjector(scenario.faults, scenario.seed, tuple(plant.leg_names), params.period, plant.dt)
+                if scenario.faults else None)
+    return Built(plant, VTFICController(params, (len(plant.leg_names),), tuple(plant.leg_names)), terrain,
+                 duration, target, (scenario.run.x_start, x_end), scenario, injector)
