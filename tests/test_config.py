@@ -5,42 +5,7 @@ import pytest
 from vtfic.sim.scenario import builtin_names, load_scenario
 from vtfic.validation import ConfigError
 
-# (override, substrings the message must contain: key path, value/range, unit)
-CASES = [
-    ("speed=-1", ["speed", "-1", ">= 0", "m/s"]),
-    ("speed=fast", ["speed", "'fast'", "m/s"]),
-    ("seed=-3", ["seed", "-3", ">= 0"]),
-    ("foo=1", ["unknown key foo"]),
-    ("terrain.heigth=0.1", ["unknown key terrain.heigth", "height"]),
-    ("terrain.height=-0.1", ["terrain.height", "-0.1", "> 0", "[m]"]),
-    ("terrain.height=2", ["terrain.height", "<= 0.5", "[m]"]),
-    ("terrain.kind=bogus", ["terrain", "bogus", "single-slope"]),
-    ("terrain.leave_x=1.0", ["leave_x", "length", "[m]"]),
-    ("plant.contact_model=P3", ["plant.contact_model", "'P3'", "'P1', 'P2'"]),
-    ("plant.step_ms=0.3", ["whole multiple", "0.3 ms", "[ms]"]),
-    ("plant.step_ms=0", ["plant.step_ms", "> 0", "ms"]),
-    ("plant.k_e=-5", ["plant.k_e", "> 0", "N/m"]),
-    ("plant.actuator.kind=hydraulic", ["plant.actuator.kind", "'ideal', 'servo'"]),
-    ("plant.actuator.stroke_mm=[900, 400]", ["stroke_mm", "min < max", "mm"]),
-    ("plant.actuator.bandwidth_hz=0", ["plant.actuator.bandwidth_hz", "> 0", "Hz"]),
-    ("control.period_ms=0", ["control.period_ms", "> 0", "ms"]),
-    ("control.period_ms=1.1", ["whole multiple", "1.1 ms"]),
-    ("control.target_force=0", ["control.target_force", "> 0", "[N]"]),
-    ("control.preset=pid", ["preset", "'pid'", "vtfic-ff"]),
-    ("control.options.fcac.K=-1", ["fcac.K", "-1", ">= 0"]),
-    ("control.options.fcac.form=exp", ["fcac.form", "'exp'", "'power'"]),
-    ("control.options.fdfe.trigger.delta_f_max=0", ["fdfe.trigger.delta_f_max", "> 0", "[N]"]),
-    ("control.options.fdfe.predictor.ar_order=20", ["ar_order", "<= 8"]),
-    ("control.options.fdfe.slope.source=gps", ["fdfe.slope.source", "'gps'", "terrain-observer"]),
-    ("control.options.impedance.velocity_limit=0", ["impedance.velocity_limit", "> 0", "m/s"]),
-    ("control.options.bogus=1", ["unknown key bogus"]),
-    ("run.x_end=null", ["exactly one of x_end", "duration"]),
-    ("run.x_end=-1", ["run.x_end", "x_start", "[m]"]),
-    ("run.initial_contact=floating", ["run.initial_contact", "'settled', 'touching'"]),
-    ("target_steps=[{time: 100, delta: 5}]", ["target_steps.0.time", "100", "duration", "[s]"]),
-    ("target_steps=[{time: 0.1, delta: -900}]", ["target_steps.0.delta", "> 0", "[N]"]),
-    ("target_steps=[{time: 0.1, delat: 5}]", ["unknown key target_steps.0.delat"]),
-]
+from vtfic.experiments.config_cases import CASES
 
 
 @pytest.mark.parametrize("override, needles", CASES, ids=[c[0] for c in CASES])

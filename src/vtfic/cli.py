@@ -90,7 +90,8 @@ def experiment(name: str, out: Path, fast: bool, workers: int | None) -> None:
     from .experiments import registry
     if name not in registry.EXPERIMENTS:
         raise ConfigError(f"experiment = {name!r}: must be one of {', '.join(registry.EXPERIMENTS)}")
-    path = registry.run([name], out, fast, _progress, command=f"experiment {name}", workers=workers)
+    path = registry.run([name], out, fast, _progress, command=f"experiment {name}", workers=workers,
+                        fault_matrix=(name == "faults"))
     click.echo(f"report: {path}")
 
 
@@ -105,6 +106,36 @@ def reproduce(out: Path, fast: bool, workers: int | None) -> None:
     path = registry.run(list(registry.EXPERIMENTS), out, fast, _progress, command="reproduce", workers=workers)
     click.echo(f"reproduction finished in {time.perf_counter() - t0:.1f} s; report: {path} "
                f"(and {path.with_suffix('.html')})")
+
+
+@main.command("report")
+@click.argument("runs", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.option("--out", type=click.Path(path_type=Path), required=True, help="summary Markdown file")
+@click.option("--allow-incomplete", is_flag=True, help="list incomplete or corrupt runs instead of refusing")
+def report_cmd(runs: tuple[Path, ...], out: Path, allow_incomplete: bool) -> None:
+    """Verify run directories (manifest, checksums) and summarise their metrics in one table."""
+    from .sim.results import load_run, write_atomic
+    records = [load_run(p) for p in runs]
+    bad = [r for r in records if not r.ok]
+    for r in bad:
+        click.echo(f"{r.path}: {r.status}: {r.reason}", err=True)
+    if bad and not allow_incomplete:
+        click.echo(f"refusing to report {len(bad)} incomplete or corrupt run(s); use --allow-incomplete", err=True)
+        sys.exit(1)
+    lines = ["| run | status | scenario | preset | speed [m/s] | dev_f RM all [N] | max roll [deg] | mode changes "
+             "| guard trips | faults injected |", "|" + "---|" * 10]
+    for r in records:
+        if not r.ok:
+            lines.append(f"| {r.path} | {r.status}: {r.reason} |" + " |" * 8)
+            continue
+        m, sc = r.metrics, r.scenario
+        dev = m["dev_f"].get("RM", next(iter(m["dev_f"].values())))["all"]
+        roll = m.get("max_abs_roll_deg")
+        lines.append(f"| {r.path} | complete | {sc['name']} | {sc['control']['preset']} | {sc['speed']:g} | "
+                     f"{dev:.1f} | {'—' if roll is None else f'{roll:.2f}'} | {len(m['mode_changes'])} | "
+                     f"{m['guard_trips']} | {m['faults_injected']} |")
+    write_atomic(out, "\n".join(lines) + "\n")
+    click.echo(f"{len(records) - len(bad)} complete run(s) summarised in {out}")
 
 
 @main.command()

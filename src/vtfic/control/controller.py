@@ -283,10 +283,14 @@ class VTFICController:
         else:
             f_di = f_df
         mode = sup.update_modes(m.time, ok)
-        f_di = np.where(mode == VTFIC, f_di, f_d)          # a leg in IC (or worse) runs plain IC
-        frozen = mode >= HOLD
         x, v, a, _ = self.law.step(st["x"], st["v"], st["a"], force - f_di)
-        x, v, a = np.where(frozen, st["x"], x), np.where(frozen, 0.0, v), np.where(frozen, 0.0, a)
+        if mode.any():
+            f_di = np.where(mode == VTFIC, f_di, f_d)      # a leg in IC (or worse) runs plain IC
+            x, v, a, _ = self.law.step(st["x"], st["v"], st["a"], force - f_di)
+            frozen = mode >= HOLD
+            x, v, a = np.where(frozen, st["x"], x), np.where(frozen, 0.0, v), np.where(frozen, 0.0, a)
+        else:
+            frozen = np.zeros(self.shape, dtype=bool)
         att, integrators = self._attitude(body, st, frozen)
         att_rate = (att - st["att"]) / T
         v_cand = np.where(frozen, 0.0, v + att_rate)
@@ -295,8 +299,9 @@ class VTFICController:
         # what the guard removed is taken from the attitude correction actually delivered (the
         # impedance chain has its own anti-windup); a stroke clamp moves the chain's position
         fix = changed & ~frozen
-        att = np.where(fix, st["att"] + T * (v_out - v), att)
-        x = np.where(fix, x_out - att, x)
+        if fix.any():
+            att = np.where(fix, st["att"] + T * (v_out - v), att)
+            x = np.where(fix, x_out - att, x)
         new.update(x=x, v=v, a=a, att=att, x_out=x_out, v_out=v_out, **integrators)
         self.state = {**st, **new}
         contact = self.state["contact"] if p.fdfe.enabled else force > 0.0

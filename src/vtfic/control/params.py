@@ -198,8 +198,8 @@ class SafetyParams(Params):
     stuck_motion: float = field(1e-3, unit="m")
     stuck_min_force: float = field(5.0, unit="N", ge=0, doc="readings at or below this (foot in the air) "
                                    "are never called stuck")
-    dead_drop: float = field(0.3, unit="m", gt=0, doc="a reading of no contact while the foot descends more "
-                             "than this is a dead sensor (no terrain drops that far under a wheel)")
+    dead_drop: float = field(0.1, unit="m", gt=0, doc="a reading of no contact while the foot descends more "
+                             "than this is a dead sensor (56 fault-free runs of every scenario never exceeded 0.08 m)")
     hold_cycles: int = field(20, unit="cycles", ge=0, doc="how long the last good value may stand in")
     recovery_time: float = field(0.2, unit="s", ge=0)
     max_legs_in_hold: int = field(2, unit="legs", ge=0)

@@ -84,17 +84,17 @@ class Supervisor:
             foot_bad |= np.abs(foot_velocity) > p.foot_velocity_limit
         if not fresh:  # a repeated (lost or delayed) packet carries no new information
             f_bad = foot_bad = np.ones(self.shape, dtype=bool)
-        # stuck force sensor: identical readings while the foot keeps moving
-        moved = np.abs(np.nan_to_num(rel) - self.last["rel"])
-        same = fresh & (force == self.last["force"]) & ~f_bad & (force > p.stuck_min_force)
-        self.same = np.where(same, self.same + 1, 0)
-        self.motion = np.where(same, self.motion + moved, 0.0)
-        self.stuck = (self.same >= p.stuck_cycles) & (self.motion > p.stuck_motion) | (self.stuck & same)
-        # dead sensor: "no contact" for longer than the foot can fall before it meets the ground
-        airborne = fresh & ~f_bad & (np.nan_to_num(force) <= p.stuck_min_force)
-        down = np.maximum(self.last["rel"] - np.nan_to_num(rel), 0.0)
-        self.drop = np.where(airborne, self.drop + down, 0.0)
-        self.dead = (self.drop > p.dead_drop) | (self.dead & airborne)
+        with np.errstate(invalid="ignore"):
+            # stuck force sensor: identical readings while the foot keeps moving
+            step = np.where(foot_bad, 0.0, rel - self.last["rel"])
+            same = (force == self.last["force"]) & ~f_bad & (force > p.stuck_min_force)
+            self.same = np.where(same, self.same + 1, 0)
+            self.motion = np.where(same, self.motion + np.abs(step), 0.0)
+            self.stuck = ((self.same >= p.stuck_cycles) & (self.motion > p.stuck_motion)) | (self.stuck & same)
+            # dead sensor: "no contact" for longer than the foot can fall before it meets the ground
+            airborne = ~f_bad & (force <= p.stuck_min_force)
+            self.drop = np.where(airborne, self.drop + np.maximum(-step, 0.0), 0.0)
+            self.dead = (self.drop > p.dead_drop) | (self.dead & airborne)
         f_bad = f_bad | self.stuck | self.dead
         rej = f_bad | foot_bad
         self._count("force", f_bad)
@@ -108,13 +108,14 @@ class Supervisor:
         self._count("speed", s_bad)
         speed = self._take("speed", sp, s_bad)
         if body is not None:
-            arrs = [np.broadcast_to(np.asarray(v, float), self.shape[:-1] + (1,)) for v in body]
+            bshape = self.shape[:-1] + (1,)
+            arrs = [np.broadcast_to(np.asarray(v, float), bshape) for v in body]
             z, pitch, roll = arrs[:3]
             with np.errstate(invalid="ignore"):
-                b_bad = ~np.all([np.isfinite(a) for a in arrs], axis=0)
-                b_bad |= (np.abs(np.nan_to_num(pitch)) > p.attitude_limit) | (np.abs(np.nan_to_num(roll)) > p.attitude_limit)
-                b_bad |= np.abs(np.nan_to_num(z)) > p.body_height_limit
-            b_bad |= not fresh
+                b_ok = np.isfinite(arrs[0] + arrs[1] + arrs[2] + arrs[3] + arrs[4])
+                b_ok &= (np.abs(pitch) <= p.attitude_limit) & (np.abs(roll) <= p.attitude_limit)
+                b_ok &= np.abs(z) <= p.body_height_limit
+            b_bad = ~b_ok | (not fresh)
             self._count("body", b_bad)
             last = self.last["body"]
             body = tuple(np.where(b_bad, lv, a) for lv, a in zip(last, arrs)) if last is not None else tuple(arrs)
@@ -126,6 +127,10 @@ class Supervisor:
     def update_modes(self, time: float, estimator_ok: np.ndarray) -> np.ndarray:
         """Required mode from the budgets, degrade at once, recover one step after ``recovery_time``."""
         p, h = self.p, self.p.hold_cycles
+        quiet = (self.stale == 0 and not self.mode.any() and estimator_ok.all() and not self.stuck.any()
+                 and not self.dead.any() and not any(b.any() for b in self.bad.values()))
+        if quiet:  # the common case: nothing wrong, nothing degraded
+            return self.mode
         req = np.zeros(self.shape, dtype=int)
         reason = np.full(self.shape, "", dtype=object)
 

@@ -30,6 +30,9 @@ def _summary(run, legs=("RM",)) -> dict:
     out["suspension_s"] = {leg: m["suspension_s"][leg] for leg in legs}
     out["max_pos_err_m"] = {leg: m["max_pos_err_m"][leg] for leg in legs}
     out["target_swing_N"] = {leg: m["target_swing_N"][leg] for leg in legs}
+    out["mode_changes"] = len(m["mode_changes"])
+    out["guard_trips"] = m["guard_trips"]
+    out["commands_beyond_limits"] = m["commands_beyond_limits"]
     return out
 
 

@@ -11,7 +11,7 @@ from .. import __version__
 from ..analysis import stability
 from ..control import ContactModelParams, ImpedanceParams
 from ..report import reproduction as report
-from . import claims, hexapod, single_leg
+from . import claims, faults, hexapod, single_leg
 
 #: name → (results key, description, function)
 EXPERIMENTS: dict[str, tuple[str, str, Callable]] = {
@@ -26,6 +26,8 @@ EXPERIMENTS: dict[str, tuple[str, str, Callable]] = {
     "slope-table": ("slope_table", "single leg: every preset × speed × contact model on the single slope",
                     single_leg.slope_table),
     "fcac": ("fcac", "single leg: FCAC comparison, 600 N step from zero (C8)", single_leg.fcac_comparison),
+    "faults": ("faults", "six-leg robot: sensor, link and actuator faults, degraded modes, SIGKILL test "
+               "(`vtfic experiment faults` runs every fault in every phase)", faults.faults_experiment),
 }
 STABILITY_PERIODS = (1e-3, 2e-3, 5e-3, 7e-3, 10e-3)
 
@@ -36,21 +38,39 @@ def stability_results(error: float = 600.0, power: float = 3.0) -> dict:
     return res
 
 
+def false_mode_changes(results: dict) -> dict:
+    """Mode changes in the fault-free runs of every paper scenario and speed, per preset (should be 0)."""
+    out: dict = {}
+    ss = results.get("hexapod_single_slope", {})
+    for v, row in ss.get("table", {}).items():
+        for name, r in row.items():
+            out.setdefault(name, 0)
+            out[name] += r.get("mode_changes", 0)
+    for name, r in results.get("hexapod_multi_slope", {}).get("table", {}).items():
+        out[name] = out.get(name, 0) + r.get("mode_changes", 0)
+    for label, r in results.get("hexapod_muddy_road", {}).items():
+        key = label.split(",")[0]
+        out[key] = out.get(key, 0) + r.get("mode_changes", 0)
+    return out
+
+
 def run(names: list[str], out: Path, fast: bool = False, progress: Optional[Callable[[str], None]] = None,
-        command: str = "reproduce", workers: int | None = None) -> Path:
-    """Run the named experiments and write the report into ``out``."""
+        command: str = "reproduce", workers: int | None = None, fault_matrix: bool = False) -> Path:
+    """Run the named experiments and write the report into ``out`` (``fault_matrix``: faults × phases)."""
     t0 = time.perf_counter()
     results, figures, walls = {}, {}, {}
     for name in names:
         key, _, fn = EXPERIMENTS[name]
         t1 = time.perf_counter()
-        results[key], figs = fn(fast=fast, progress=progress, workers=workers)
+        extra = {"matrix": fault_matrix} if name == "faults" else {}
+        results[key], figs = fn(fast=fast, progress=progress, workers=workers, **extra)
         walls[name] = time.perf_counter() - t1
         figures.update(figs)
         if progress:
             progress(f"{name} done in {walls[name]:.1f} s")
     results["stability"] = stability_results()
     results["claims"] = claims.evaluate(results)
+    results["false_mode_changes"] = false_mode_changes(results)
     meta = {"command": command, "version": __version__, "fast": fast, "wall_s": time.perf_counter() - t0,
             "experiment_wall_s": walls,
             "python": platform.python_version(), "machine": platform.machine()}

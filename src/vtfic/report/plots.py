@@ -77,7 +77,8 @@ def overlay(curves: dict[str, tuple[np.ndarray, np.ndarray]], xlabel: str, ylabe
 
 
 def panels(rows: list[tuple[str, dict[str, tuple[np.ndarray, np.ndarray]]]], xlabel: str, ylabel: str,
-           hline: float | None = None, styles: dict[str, str] | None = None) -> bytes:
+           hline: float | None = None, styles: dict[str, str] | None = None,
+           vlines: dict[str, float] | None = None) -> bytes:
     """Stacked panels sharing x, each with labelled curves (paper-style comparison figures)."""
     fig, axes = plt.subplots(len(rows), 1, figsize=(8, 2.3 * len(rows) + 0.6), sharex=True, squeeze=False)
     for ax, (title, curves) in zip(axes[:, 0], rows):
@@ -85,6 +86,8 @@ def panels(rows: list[tuple[str, dict[str, tuple[np.ndarray, np.ndarray]]]], xla
             ax.plot(x, y, (styles or {}).get(label, "-"), label=label, lw=1.1)
         if hline is not None:
             ax.axhline(hline, color="k", ls="--", lw=0.7)
+        for i, (label, xv) in enumerate((vlines or {}).items()):
+            ax.axvline(xv, color=f"C{i + 3}", ls=":", lw=1, label=label if ax is axes[0, 0] else None)
         ax.set_title(title, fontsize=9)
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)

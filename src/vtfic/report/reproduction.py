@@ -134,6 +134,8 @@ def markdown(results: dict, figures: dict, meta: dict) -> str:
         parts.append(muddy_section(results["hexapod_muddy_road"]))
     if "hexapod_multi_slope" in results:
         parts.append(multi_section(results["hexapod_multi_slope"]))
+    if "faults" in results:
+        parts.append(faults_section(results["faults"], results.get("false_mode_changes", {})))
     parts.append("# Single-leg experiments\n\nReduced single-leg plant: body at constant height moving at v0, ideal "
                  "actuator, plant step 0.25 ms.\n")
     if "literal_failure" in results:
@@ -229,3 +231,52 @@ def write(out: Path, results: dict, figures: dict[str, bytes], meta: dict) -> Pa
     report = out / "report.md"
     write_atomic(report, md)
     return report
+
+
+def faults_section(res: dict, false_modes: dict) -> str:
+    t = res["totals"]
+    sf = res["sensor_failed"]
+    cr = res["config_rejection"]
+    kt = res.get("kill_test")
+    worst_other = max((v for v in sf["other_legs_dev_ratio"].values() if v is not None), default=None)
+    lines = ["## Reliability: faults, degraded modes, results that are never lost", "",
+             "Six-leg robot, single slope, 1 m/s, `vtfic`; each fault lasts 0.3 s and starts in the phase named "
+             "(leg faults on RM). Latency: first rejected sample or mode change of the faulty leg after onset "
+             "(— : never detected); recovery: back to `vtfic` after the fault ends. The supervisor's rules are in "
+             "docs/faults.md.", "",
+             "| figure | value |", "|---|---|",
+             f"| non-finite commands, all {t['cases']} fault cases | {t['non_finite_commands']} |",
+             f"| commands beyond the velocity or stroke limit, all fault cases | {t['commands_beyond_limits']} |",
+             f"| runs that completed | {'all' if t['all_completed'] else 'not all'} |",
+             "| false mode changes in the fault-free runs (per preset) | "
+             + ", ".join(f"{k} {v}" for k, v in false_modes.items()) + " |",
+             f"| RM force sensor failed from 0.3 s: run completes, max attitude | {sf['max_abs_attitude_deg']:.2f}° "
+             f"({'within' if sf['max_abs_attitude_deg'] <= 5 else 'beyond'} ±5°) |",
+             f"| … other legs' dev_f / fault-free (worst) | {_f(worst_other, '.2f')} "
+             f"({'within' if worst_other is not None and worst_other <= 1.25 else 'beyond'} 1.25×) |",
+             f"| config rejection cases rejected with a message naming the key | {cr['rejected_with_key']}/{cr['cases']} |"]
+    if kt:
+        lines.append(f"| SIGKILL at random moments ({kt['trials']} runs) | {kt['complete']} complete and verified, "
+                     f"{kt['incomplete']} marked incomplete, {kt['corrupt']} corrupt |")
+    lines += ["", "### Fault cases", ""]
+    rows = []
+    for name, r in res["cases"].items():
+        rows.append([name, _f(None if r.get("latency_s") is None else 1e3 * r["latency_s"], ".0f"),
+                     _f(None if r.get("recovery_s") is None else 1e3 * r["recovery_s"], ".0f"),
+                     r.get("max_mode", 0), r["non_finite_commands"], r["commands_beyond_limits"], r["guard_trips"],
+                     _f(r["max_abs_roll_deg"], ".2f"), r["dev_f_RM_N"]])
+    lines.append(_table(["case", "latency [ms]", "recovery [ms]", "worst mode", "non-finite cmds",
+                         "beyond limits", "guard trips", "max |roll| [deg]", "dev_f RM [N]"], rows))
+    lines += ["", "Worst mode: 0 vtfic, 1 ic, 2 hold, 3 stop.", "", "### Packet loss and control-period jitter", ""]
+    rows = []
+    for preset, d in res["sweeps"]["packet_loss"].items():
+        for rate, v in d.items():
+            rows.append([preset, f"loss {100 * float(rate):g} %", v["dev_f_RM_N"], _f(v["dev_roll_deg"], ".3f")])
+    for preset, d in res["sweeps"]["jitter"].items():
+        for j, v in d.items():
+            rows.append([preset, f"jitter ±{j} × 0.25 ms", v["dev_f_RM_N"], _f(v["dev_roll_deg"], ".3f")])
+    lines.append(_table(["preset", "link", "dev_f RM [N]", "dev roll [deg]"], rows))
+    lines.append("")
+    for name in ("force-nan", "force-stuck", "force-dropout", "imu-nan"):
+        lines.append(f"![{name} timeline](figures/faults_timeline_{name}.png)\n")
+    return "\n".join(lines)

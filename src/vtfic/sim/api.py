@@ -33,17 +33,21 @@ def step_of(scenario: Scenario) -> Optional[tuple[float, float, float]]:
 def run_scenario(scenario: Scenario, out: Optional[Path] = None, plant: Optional[str] = None,
                  progress: Optional[Callable[[float], None]] = None) -> Run:
     built = build(scenario, plant)
+    manifest = None
+    if out is not None:
+        from .results import start_run
+        manifest = start_run(Path(out), built.scenario.model_dump(mode="json"))
     result = simulate(built.plant, built.controller, built.duration, built.target, progress, built.faults)
     cp = built.controller.params
     metrics = metrics_mod.compute(result, built.terrain, built.x_range, scenario.control.target_force,
                                   built.plant.k_e, step_of(scenario), cp.impedance.velocity_limit, cp.safety.stroke)
-    run = Run(scenario, result, metrics, built.terrain)
+    run = Run(built.scenario, result, metrics, built.terrain)
     if out is not None:
-        write_run_dir(run, Path(out))
+        write_run_dir(run, Path(out), manifest)
     return run
 
 
-def write_run_dir(run: Run, out: Path) -> None:
+def write_run_dir(run: Run, out: Path, manifest: Optional[dict] = None) -> None:
     from ..report import plots
     from .results import write_run
     sc = run.scenario
@@ -54,7 +58,7 @@ def write_run_dir(run: Run, out: Path) -> None:
         figs[f"position_{leg}.png"] = plots.foot_position(
             run.result, leg, sc.plant.k_e, sc.control.target_force,
             f"{sc.name}, {sc.control.preset}, {sc.speed:g} m/s — leg {leg}")
-    write_run(out, sc.model_dump(mode="json"), run.metrics, run.result, figs)
+    write_run(out, sc.model_dump(mode="json"), run.metrics, run.result, figs, manifest)
 
 
 @dataclass(frozen=True)

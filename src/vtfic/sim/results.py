@@ -1,17 +1,31 @@
-"""Writing a run's result directory; every file is written atomically.
+"""Writing and reading a run's result directory; every file is written atomically.
 
 Layout of ``DIR``: ``scenario.yaml`` (resolved), ``metrics.json``,
 ``timeseries.csv`` (``time`` then ``<signal>_<leg>`` columns, SI units, see
-:data:`vtfic.sim.runner.SIGNALS`), ``force.png``, ``position.png``.
+:data:`vtfic.sim.runner.SIGNALS`), PNG plots, and ``manifest.json``.
+
+The manifest is written first with ``status: running`` (before simulating) and
+last with ``status: complete``: resolved scenario and its SHA-256, seed,
+package and dependency versions, start and end time, every output file with
+its size and SHA-256, and the counters (faults injected, mode changes, guard
+trips).  A run killed at any point therefore leaves either a complete,
+verifiable directory or one whose manifest says it is not complete;
+:func:`load_run` checks all of it and never returns a corrupt run as good.
 """
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import os
+import platform
 import tempfile
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from importlib import metadata
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 import yaml
@@ -62,11 +76,107 @@ def timeseries_csv(result: Result) -> str:
     return buf.getvalue()
 
 
-def write_run(out: Path, scenario_dict: dict, metrics: dict, result: Result, figures: dict[str, bytes]) -> None:
+MANIFEST = "manifest.json"
+DEPENDENCIES = ("numpy", "scipy", "pydantic", "pyyaml", "click", "matplotlib", "statsmodels")
+
+
+def sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def scenario_hash(scenario_dict: dict) -> str:
+    return sha256(json.dumps(scenario_dict, sort_keys=True, separators=(",", ":")).encode())
+
+
+def versions() -> dict:
+    out = {"python": platform.python_version()}
+    for name in ("vtfic",) + DEPENDENCIES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def _now() -> str:
+    return datetime.now(timezone.utc).isoformat(timespec="milliseconds")
+
+
+def start_run(out: Path, scenario_dict: dict) -> dict:
+    """Mark ``out`` as a run in progress (before anything is simulated); returns the manifest."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    write_atomic(out / "scenario.yaml", yaml.safe_dump(scenario_dict, sort_keys=False, allow_unicode=True))
-    write_atomic(out / "timeseries.csv", timeseries_csv(result))
-    for name, png in figures.items():
-        write_atomic(out / name, png)
-    write_json(out / "metrics.json", metrics)  # last: its presence marks a complete run
+    old = out / MANIFEST
+    if old.exists():  # an earlier run's files must not pass as this run's
+        old.unlink()
+    manifest = {"format": 1, "status": "running", "scenario_sha256": scenario_hash(scenario_dict),
+                "seed": scenario_dict.get("seed"), "versions": versions(), "started": _now(), "ended": None,
+                "files": {}, "counters": {}}
+    write_json(out / MANIFEST, manifest)
+    return manifest
+
+
+def write_run(out: Path, scenario_dict: dict, metrics: dict, result: Result, figures: dict[str, bytes],
+              manifest: Optional[dict] = None) -> None:
+    """Write every output file atomically, then the completed manifest (last)."""
+    out = Path(out)
+    manifest = manifest or start_run(out, scenario_dict)
+    files = {"scenario.yaml": yaml.safe_dump(scenario_dict, sort_keys=False, allow_unicode=True).encode(),
+             "timeseries.csv": timeseries_csv(result).encode(),
+             "metrics.json": (json.dumps(metrics, indent=2) + "\n").encode(), **figures}
+    for name, data in files.items():
+        write_atomic(out / name, data)
+    manifest.update(status="complete", ended=_now(),
+                    files={name: {"bytes": len(data), "sha256": sha256(data)} for name, data in files.items()},
+                    counters={"faults_injected": metrics.get("faults_injected", 0),
+                              "mode_changes": len(metrics.get("mode_changes", [])),
+                              "guard_trips": metrics.get("guard_trips", 0),
+                              "non_finite_commands": metrics.get("non_finite_commands", 0)})
+    write_json(out / MANIFEST, manifest)
+
+
+class RunError(Exception):
+    """A run directory that is incomplete or corrupt."""
+
+
+@dataclass
+class RunRecord:
+    path: Path
+    status: str                 # complete | incomplete | corrupt
+    reason: str = ""
+    manifest: dict = field(default_factory=dict)
+    metrics: dict = field(default_factory=dict)
+    scenario: dict = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "complete"
+
+
+def load_run(path: Path) -> RunRecord:
+    """Read and verify a run directory (manifest, every checksum); never raises for bad content."""
+    path = Path(path)
+    try:
+        manifest = json.loads((path / MANIFEST).read_text())
+    except FileNotFoundError:
+        return RunRecord(path, "incomplete", "no manifest.json")
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        return RunRecord(path, "corrupt", f"manifest.json unreadable: {exc}")
+    if manifest.get("status") != "complete":
+        return RunRecord(path, "incomplete", f"status {manifest.get('status')!r} (the run did not finish)",
+                         manifest)
+    for name, info in manifest.get("files", {}).items():
+        f = path / name
+        if not f.exists():
+            return RunRecord(path, "corrupt", f"{name} is missing", manifest)
+        data = f.read_bytes()
+        if len(data) != info.get("bytes") or sha256(data) != info.get("sha256"):
+            return RunRecord(path, "corrupt", f"{name} does not match its checksum", manifest)
+    try:
+        metrics = json.loads((path / "metrics.json").read_text())
+        scenario = yaml.safe_load((path / "scenario.yaml").read_text())
+    except Exception as exc:  # checksums matched, so this is a writer bug: report, do not crash
+        return RunRecord(path, "corrupt", f"unreadable after verification: {exc}", manifest)
+    if scenario_hash(scenario) != manifest.get("scenario_sha256"):
+        return RunRecord(path, "corrupt", "scenario.yaml does not match the manifest's scenario hash", manifest)
+    return RunRecord(path, "complete", "", manifest, metrics, scenario)

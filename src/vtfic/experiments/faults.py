@@ -1,0 +1,187 @@
+"""The faults experiment (``vtfic experiment faults``): sensor, link and actuator faults on the six-leg robot.
+
+Every case runs the single slope at 1 m/s with ``vtfic`` (and IC for the sweeps).
+Measured per case: non-finite commands, commands beyond the velocity or stroke
+limits, the detection latency (first rejected sample or mode change of the
+faulty leg after onset), the recovery time (back to ``vtfic`` after the fault
+ends), guard trips, peak attitude and dev_f.  Also: one leg's force sensor
+failed for the rest of the run, dev_f and dev_α against packet loss and
+control-period jitter, the config rejection catalogue, and a SIGKILL test of
+the result files.
+"""
+
+from __future__ import annotations
+
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Callable, Optional
+
+import numpy as np
+
+from ..report import plots
+from ..sim.api import RunSpec, run_many
+from ..sim.faults import FAULT_KINDS
+from ..sim.results import load_run
+from .config_cases import run_catalogue
+
+Progress = Optional[Callable[[str], None]]
+#: onset times [s] at 1 m/s that put the fault in each phase of RM (flat1, upslope, downslope, flat2)
+PHASE_ONSET = {"flat1": 0.2, "upslope": 0.62, "downslope": 1.05, "flat2": 1.6}
+WINDOW = 0.3  # [s]
+ROBOT_WIDE = ("imu-bias", "imu-drift", "imu-nan", "packet-loss", "packet-delay", "jitter")
+
+
+def fault_case(kind: str, start: float, duration: float = WINDOW, leg: str = "RM", **params) -> dict:
+    f = {"kind": kind, "start": start, "end": start + duration, **params}
+    if kind not in ROBOT_WIDE:
+        f["leg"] = leg
+    if kind == "packet-loss":
+        f.setdefault("rate", 0.2)
+    return f
+
+
+def case_spec(faults: list[dict], preset: str = "vtfic", sets: tuple[str, ...] = ()) -> RunSpec:
+    return RunSpec("single-slope", ("speed=1.0", f"control.preset={preset}") + sets, (("faults", faults),))
+
+
+def detection(run, fault: dict) -> dict:
+    """Detection latency and recovery of one fault case, from the logged flags and modes."""
+    r = run.result
+    legs = r.leg_names
+    cols = [legs.index(fault["leg"])] if fault.get("leg") in legs else list(range(len(legs)))
+    t = r.time
+    after = t >= fault["start"] - 1e-12
+    flagged = (r.signals["rejected"][:, cols] > 0).any(axis=1) | (r.signals["mode"][:, cols] > 0).any(axis=1)
+    hits = np.nonzero(after & flagged)[0]
+    latency = float(t[hits[0]] - fault["start"]) if hits.size else None
+    mode = r.signals["mode"][:, cols].max(axis=1)
+    end = t >= fault["end"]
+    back = np.nonzero(end & (mode == 0))[0]
+    degraded = bool((mode > 0).any())
+    recovery = (float(t[back[0]] - fault["end"]) if back.size else None) if degraded else 0.0
+    return {"latency_s": latency, "recovery_s": recovery, "degraded": degraded,
+            "max_mode": int(r.signals["mode"].max())}
+
+
+def _row(run, fault: Optional[dict]) -> dict:
+    m = run.metrics
+    row = {"non_finite_commands": m["non_finite_commands"], "commands_beyond_limits": m["commands_beyond_limits"],
+           "guard_trips": m["guard_trips"], "mode_changes": len(m["mode_changes"]),
+           "max_abs_roll_deg": m["max_abs_roll_deg"], "max_abs_pitch_deg": m["max_abs_pitch_deg"],
+           "dev_f_RM_N": m["dev_f"]["RM"]["all"], "faults_injected": m["faults_injected"],
+           "dev_f_N": {leg: d["all"] for leg, d in m["dev_f"].items()},
+           "dev_roll_deg": m["dev_roll_deg"]["all"], "completed": True}
+    if fault is not None:
+        row.update(detection(run, fault))
+    return row
+
+
+def kill_test(trials: int = 4, seed: int = 11) -> dict:
+    """Start ``vtfic run`` in a subprocess, SIGKILL it at a random moment, verify what it left."""
+    rng = random.Random(seed)
+    outcome = {"complete": 0, "incomplete": 0, "corrupt": 0, "trials": trials, "details": []}
+    for i in range(trials):
+        with tempfile.TemporaryDirectory() as tmp:
+            out = Path(tmp) / "run"
+            proc = subprocess.Popen([sys.executable, "-m", "vtfic.cli", "run", "single-slope", "--out", str(out),
+                                     "--set", "run.x_end=1.2"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            delay = rng.uniform(0.5, 4.0)
+            try:
+                proc.wait(timeout=delay)
+            except subprocess.TimeoutExpired:
+                proc.send_signal(signal.SIGKILL)
+                proc.wait()
+            rec = load_run(out)
+            outcome[rec.status] += 1
+            outcome["details"].append({"kill_after_s": round(delay, 2), "status": rec.status, "reason": rec.reason})
+    return outcome
+
+
+def faults_experiment(fast: bool = False, progress: Progress = None, workers: int | None = None,
+                      matrix: bool = False) -> tuple[dict, dict]:
+    """``matrix``: every fault in every terrain phase (else each fault once, on the upslope)."""
+    kinds = FAULT_KINDS
+    phases = tuple(PHASE_ONSET) if matrix else ("upslope",)
+    specs, keys = [case_spec([])], [("baseline", None)]
+    for kind in kinds:
+        for ph in phases:
+            f = fault_case(kind, PHASE_ONSET[ph])
+            specs.append(case_spec([f]))
+            keys.append((f"{kind}@{ph}", f))
+    failed = fault_case("force-nan", 0.3, duration=10.0)
+    specs.append(case_spec([failed]))
+    keys.append(("RM force sensor failed", failed))
+    rates = (0.0, 0.1, 0.2)
+    jitters = (0, 1, 2)
+    for preset in ("ic", "vtfic"):
+        for rate in rates:
+            fl = [fault_case("packet-loss", 0.0, 10.0, rate=rate)] if rate else []
+            specs.append(case_spec(fl, preset))
+            keys.append((f"loss {rate:g} {preset}", None))
+        for j in jitters:
+            fl = [fault_case("jitter", 0.0, 10.0, max_steps=j)] if j else []
+            specs.append(case_spec(fl, preset, ("plant.step_ms=0.25",)))
+            keys.append((f"jitter {j} {preset}", None))
+    if progress:
+        progress(f"faults: {len(specs)} runs")
+    runs = dict(zip([k for k, _ in keys], run_many(specs, workers, progress)))
+    faults_of = dict(keys)
+    res: dict = {"cases": {}, "sweeps": {"packet_loss": {}, "jitter": {}}}
+    for name, run in runs.items():
+        if name.startswith(("loss", "jitter")):
+            continue
+        res["cases"][name] = _row(run, faults_of[name])
+    base, failed_row = res["cases"]["baseline"], res["cases"]["RM force sensor failed"]
+    others = [leg for leg in base["dev_f_N"] if leg != "RM"]
+    res["sensor_failed"] = {
+        "completed": True, "max_abs_attitude_deg": max(failed_row["max_abs_roll_deg"], failed_row["max_abs_pitch_deg"]),
+        "other_legs_dev_ratio": {leg: failed_row["dev_f_N"][leg] / base["dev_f_N"][leg] if base["dev_f_N"][leg] > 1e-6
+                                 else None for leg in others}}
+    for preset in ("ic", "vtfic"):
+        res["sweeps"]["packet_loss"][preset] = {str(r): {"dev_f_RM_N": runs[f"loss {r:g} {preset}"].metrics["dev_f"]["RM"]["all"],
+                                                       "dev_roll_deg": runs[f"loss {r:g} {preset}"].metrics["dev_roll_deg"]["all"]}
+                                                for r in rates}
+        res["sweeps"]["jitter"][preset] = {str(j): {"dev_f_RM_N": runs[f"jitter {j} {preset}"].metrics["dev_f"]["RM"]["all"],
+                                                  "dev_roll_deg": runs[f"jitter {j} {preset}"].metrics["dev_roll_deg"]["all"]}
+                                           for j in jitters}
+    fault_rows = [r for n, r in res["cases"].items() if n != "baseline"]
+    res["totals"] = {"cases": len(fault_rows),
+                     "non_finite_commands": sum(r["non_finite_commands"] for r in fault_rows),
+                     "commands_beyond_limits": sum(r["commands_beyond_limits"] for r in fault_rows),
+                     "all_completed": all(r["completed"] for r in fault_rows)}
+    if progress:
+        progress("faults: config rejection catalogue")
+    res["config_rejection"] = run_catalogue()
+    if progress:
+        progress("faults: SIGKILL test")
+    res["kill_test"] = kill_test(trials=2 if fast else 3)
+    figs = {}
+    for name in ("force-nan@upslope", "force-stuck@upslope", "force-dropout@upslope", "imu-nan@upslope"):
+        if name in runs:
+            figs[f"faults_timeline_{name.split('@')[0]}.png"] = timeline(runs[name], faults_of[name], res["cases"][name])
+    return res, figs
+
+
+def timeline(run, fault: dict, row: dict) -> bytes:
+    """Force (true, reading, target), mode, command and roll of the faulty leg, with onset/detection/recovery."""
+    r = run.result
+    leg = fault.get("leg", "RM")
+    t = r.time
+    marks = {"onset": fault["start"], "end": fault["end"]}
+    if row.get("latency_s") is not None:
+        marks["detected"] = fault["start"] + row["latency_s"]
+    if row.get("recovery_s"):
+        marks["recovered"] = fault["end"] + row["recovery_s"]
+    reading = np.where(np.isfinite(r.leg("F_sensor", leg)), r.leg("F_sensor", leg), np.nan)
+    return plots.panels(
+        [(f"{fault['kind']} on {leg}: force", {"$F^e$ (true)": (t, r.leg("F_e", leg)), "reading": (t, reading),
+                                                "$F^{df}$": (t, r.leg("F_df", leg))}),
+         ("mode (0 vtfic, 1 ic, 2 hold, 3 stop)", {"mode": (t, r.leg("mode", leg))}),
+         ("commanded foot velocity [m/s]", {"$\\dot X^c$": (t, r.leg("cmd_velocity", leg))}),
+         ("roll [deg]", {"roll": (t, np.degrees(r.body["roll"]))})],
+        "time [s]", "", vlines=marks)
