@@ -173,7 +173,11 @@ class Supervisor:
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Last check of every command: finite, |v| ≤ limit, |Δv| ≤ a_max·T, inside the stroke.
 
-        Returns (velocity, position, modified) — ``modified`` marks the legs it changed.
+        A non-finite command becomes "hold" (v → 0 within the acceleration limit, last
+        position).  At a stroke end the position is clamped and an outward velocity
+        zeroed, even where that exceeds the acceleration limit: the end stop is the
+        harder limit.  Returns (velocity, position, modified) — ``modified`` marks the
+        legs it changed.
         """
         p = self.p
         bad = ~(np.isfinite(v) & np.isfinite(x))

@@ -1,0 +1,191 @@
+"""Reliability: measurement checks, degraded modes, output guard, faults, manifests, SIGKILL."""
+
+import json
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from conftest import measurement
+from vtfic.control import VTFICController, preset
+from vtfic.control.params import SafetyParams
+from vtfic.control.supervisor import HOLD, IC, STOP, VTFIC, Supervisor
+from vtfic.experiments.faults import PHASE_ONSET, WINDOW, detection, fault_case, kill_test
+from vtfic.sim.api import RunSpec, run_many, run_scenario
+from vtfic.sim.faults import FAULT_KINDS
+from vtfic.sim.results import load_run
+from vtfic.sim.scenario import load_scenario
+
+floats = st.floats(allow_nan=True, allow_infinity=True, width=64)
+
+
+@settings(max_examples=200, deadline=None)
+@given(v=st.lists(floats, min_size=6, max_size=6), x=st.lists(floats, min_size=6, max_size=6),
+       v_prev=st.lists(st.floats(-1, 1), min_size=6, max_size=6),
+       x_prev=st.lists(st.floats(-1.3, -0.7), min_size=6, max_size=6))
+def test_guard_output_is_always_finite_and_within_limits(v, x, v_prev, x_prev):
+    p = SafetyParams(stroke=(-1.4, -0.6), acceleration_limit=200.0)
+    sup = Supervisor(p, (6,), 1e-3, ("LF", "LM", "LH", "RH", "RM", "RF"))
+    z = np.zeros(6)
+    sup.reset(z, z, z, None, 1.0, 0.0)
+    with np.errstate(invalid="ignore", over="ignore"):
+        vo, xo, _ = sup.guard(np.array(v), np.array(x), np.array(v_prev), np.array(x_prev), 1.0)
+    assert np.all(np.isfinite(vo)) and np.all(np.isfinite(xo))
+    assert np.all(np.abs(vo) <= 1.0)
+    xin = np.array(x)
+    with np.errstate(invalid="ignore"):
+        at_end = np.isfinite(xin) & np.isfinite(np.array(v)) & ((xin < -1.4) | (xin > -0.6))
+    # the acceleration limit holds, except where the stroke end stopped an outward motion
+    assert np.all((np.abs(vo - np.array(v_prev)) <= 0.2 + 1e-12) | (at_end & (vo == 0.0)))
+    assert np.all((xo >= -1.4) & (xo <= -0.6))
+
+
+@settings(max_examples=40, deadline=None)
+@given(seq=st.lists(st.tuples(floats, floats, floats, floats, floats), min_size=1, max_size=30),
+       name=st.sampled_from(["ic", "vtfic", "vtfic-ff", "vtfic-paper"]))
+def test_six_leg_controller_never_emits_bad_commands(seq, name):
+    params = preset(name, safety={"stroke": (-1.4, -0.6)})
+    c = VTFICController(params, (6,))
+    c.reset(measurement(np.full(6, 600.0), -1.0, 0.0, 1.0))
+    for k, (f, h, vel, roll, speed) in enumerate(seq):
+        m = measurement(np.array([f, 600, 600, 600, 600, 600.0]), np.array([h, -1, -1, -1, -1, -1.0]), vel,
+                        speed, t=1e-3 * (k + 1))
+        m = type(m)(**{**m.__dict__, "body_height": 0.9, "pitch": 0.0, "roll": roll})
+        cmd = c.step(m)
+        assert np.all(np.isfinite(cmd.velocity)) and np.all(np.isfinite(cmd.position))
+        assert np.all(np.abs(cmd.velocity) <= 1.0)
+        assert np.all((cmd.position >= -1.4) & (cmd.position <= -0.6))
+
+
+def _controller(n=1, **safety):
+    c = VTFICController(preset("vtfic", safety=safety), (n,))
+    c.reset(measurement(np.full(n, 600.0), -0.12, 0.0, 1.0))
+    return c
+
+
+def test_bad_sample_rejected_in_the_same_cycle_and_last_good_stands_in():
+    c = _controller()
+    c.step(measurement([610.0], -0.12, t=1e-3))
+    for bad in (np.nan, np.inf, 1e6, -3000.0):
+        c.step(measurement([bad], -0.12, t=c.supervisor.last_time + 1e-3))
+        assert c.diagnostics["rejected"][0] == 1.0
+        assert c.supervisor.last["force"][0] == 610.0
+        assert c.diagnostics["mode"][0] == VTFIC   # within the hold budget
+
+
+def test_force_lost_degrades_to_hold_then_recovers_one_mode_at_a_time():
+    c = _controller(hold_cycles=5, recovery_time=0.01)
+    t = 0.0
+    for k in range(6):
+        t += 1e-3
+        c.step(measurement([np.nan], -0.12, t=t))
+    assert c.diagnostics["mode"][0] == HOLD
+    assert c.mode_changes[-1]["reason"] == "force sensor lost" and c.mode_changes[-1]["time"] == pytest.approx(t)
+    modes = []
+    for k in range(40):
+        t += 1e-3
+        c.step(measurement([600.0], -0.12, t=t))
+        modes.append(int(c.diagnostics["mode"][0]))
+    assert modes[0] == HOLD and IC in modes and modes[-1] == VTFIC
+    assert [e["to"] for e in c.mode_changes] == ["hold", "ic", "vtfic"]
+
+
+def test_attitude_lost_limits_every_leg_to_ic_and_too_many_holds_stop():
+    c = VTFICController(preset("vtfic", safety={"hold_cycles": 2}), (6,))
+    base = dict(body_height=0.9, pitch=0.0, roll=0.0)
+    m0 = measurement(np.full(6, 600.0), -1.0)
+    c.reset(type(m0)(**{**m0.__dict__, **base}))
+    for k in range(4):
+        m = measurement(np.full(6, 600.0), -1.0, t=1e-3 * (k + 1))
+        cmd = c.step(type(m)(**{**m.__dict__, **base, "roll": np.nan}))
+    np.testing.assert_array_equal(c.diagnostics["mode"], IC)
+    assert {e["reason"] for e in c.mode_changes} == {"attitude sensor lost"}
+    for k in range(4, 8):
+        m = measurement(np.array([np.nan, np.nan, np.nan, 600, 600, 600]), -1.0, t=1e-3 * (k + 1))
+        cmd = c.step(type(m)(**{**m.__dict__, **base}))
+    np.testing.assert_array_equal(c.diagnostics["mode"], STOP)
+    assert cmd.stop is True and np.all(np.abs(cmd.velocity) <= 1.0)
+    for k in range(8, 400):  # the stop is latched
+        m = measurement(np.full(6, 600.0), -1.0, t=1e-3 * (k + 1))
+        cmd = c.step(type(m)(**{**m.__dict__, **base}))
+    assert cmd.stop is True
+
+
+def test_stale_packets_hold_then_stop():
+    c = _controller(hold_cycles=3, stall_time=0.01)
+    m = measurement([600.0], -0.12, t=1e-3)
+    c.step(m)
+    for _ in range(20):
+        cmd = c.step(m)          # the same packet again: no fresh data
+    assert c.diagnostics["mode"][0] == STOP and cmd.stop
+    reasons = [e["reason"] for e in c.mode_changes]
+    assert "supervisor stalled: no fresh data" in reasons or "measurements stale (link)" in reasons
+
+
+def test_stop_decelerates_the_robot():
+    sc = load_scenario("single-slope", faults=[{"kind": "force-nan", "leg": "all", "start": 0.3, "end": 2.0}])
+    run = run_scenario(sc)
+    x = run.result.leg("foot_x", "RM")
+    speed_end = (x[-1] - x[-101]) / 0.1
+    assert speed_end < 0.05
+    assert any(e["to"] == "stop" for e in run.metrics["mode_changes"])
+
+
+def test_no_false_mode_changes_in_fault_free_runs():
+    specs = [RunSpec("single-slope", (f"speed={v}", f"control.preset={p}")) for v in (0.5, 1.0, 1.5, 2.0)
+             for p in ("ic", "vtfic", "vtfic-ff")]
+    specs += [RunSpec(s, (f"control.preset={p}",)) for s in ("multi-slope", "muddy-road") for p in ("ic", "vtfic")]
+    for spec, run in zip(specs, run_many(specs)):
+        assert run.metrics["mode_changes"] == [], spec
+        assert run.metrics["commands_beyond_limits"] == 0
+
+
+# -- the fault matrix: each fault × each terrain phase ------------------------------------
+SAME_CYCLE = {"force-nan", "imu-nan", "packet-delay"}  # a packet loss is random: its first loss comes later
+
+
+@pytest.mark.parametrize("phase", list(PHASE_ONSET))
+@pytest.mark.parametrize("kind", FAULT_KINDS)
+def test_fault_matrix(kind, phase):
+    params = {"amplitude": 9000.0, "probability": 1.0} if kind == "force-spike" else {}
+    f = fault_case(kind, PHASE_ONSET[phase], **params)
+    end = min(2.42, f["end"] + 0.3)
+    run = run_scenario(load_scenario("single-slope", [f"run.x_end={end}"], faults=[f]))
+    m = run.metrics
+    assert m["non_finite_commands"] == 0
+    assert m["commands_beyond_limits"] == 0
+    assert m["faults_injected"] > 0
+    assert np.all(np.isfinite(run.result.signals["cmd_velocity"]))
+    det = detection(run, f)
+    if kind in SAME_CYCLE or kind == "force-spike":
+        assert det["latency_s"] is not None and det["latency_s"] <= 1e-3 + 1e-9
+    if kind in ("force-stuck",) and phase in ("upslope", "downslope"):
+        assert det["latency_s"] is not None and det["latency_s"] < WINDOW  # the foot moves: stuck is seen
+
+
+# -- results that are never lost ---------------------------------------------------------------
+def test_manifest_verifies_and_detects_corruption(tmp_path):
+    out = tmp_path / "run"
+    run_scenario(load_scenario("single-slope", ["run.x_end=0.5"]), out)
+    rec = load_run(out)
+    assert rec.ok and rec.manifest["status"] == "complete" and rec.metrics["dev_f"]
+    assert set(rec.manifest["files"]) >= {"metrics.json", "timeseries.csv", "scenario.yaml"}
+    assert rec.manifest["versions"]["numpy"] and rec.manifest["seed"] == 0
+    data = (out / "timeseries.csv").read_bytes()
+    (out / "timeseries.csv").write_bytes(data[:-10])
+    assert load_run(out).status == "corrupt"
+    (out / "timeseries.csv").unlink()
+    assert load_run(out).status == "corrupt"
+    manifest = json.loads((out / "manifest.json").read_text())
+    manifest["status"] = "running"
+    (out / "manifest.json").write_text(json.dumps(manifest))
+    assert load_run(out).status == "incomplete"
+    (out / "manifest.json").write_text("{not json")
+    assert load_run(out).status == "corrupt"
+    assert load_run(tmp_path / "nothing").status == "incomplete"
+
+
+def test_sigkill_never_leaves_a_corrupt_run_that_loads():
+    res = kill_test(trials=3, seed=5)
+    assert res["corrupt"] == 0
+    assert res["complete"] + res["incomplete"] == 3
