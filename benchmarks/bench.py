@@ -42,10 +42,14 @@ def controller_steps(repeats: int) -> None:
         for n in (1, 6):
             c = VTFICController(preset(name), (n,))
             ms = [Measurement(force=600 + 50 * rng.standard_normal(n), foot_height=-0.12 + 1e-4 * k * np.ones(n),
-                              foot_velocity=0.1 * np.ones(n), speed=1.0) for k in range(200)]
+                              foot_velocity=0.1 * np.ones(n), speed=1.0, time=1e-3 * k) for k in range(200)]
             c.reset(ms[0])
-            it = iter(range(10**9))
-            row.append(median_time(lambda: c.step(ms[next(it) % 200]), repeats, 2000))
+            it = iter(range(1, 10**9))
+
+            def step():  # fresh, advancing time stamps: the supervisor's normal (quiet) path
+                k = next(it)
+                c.step(Measurement(**{**ms[k % 200].__dict__, "time": 1e-3 * k}))
+            row.append(median_time(step, repeats, 2000))
         print(f"  {name:12s}{row[0] * 1e6:10.1f}{row[1] * 1e6:10.1f}{row[1] / row[0]:8.2f}")
 
 

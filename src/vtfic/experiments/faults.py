@@ -133,7 +133,7 @@ def faults_experiment(fast: bool = False, progress: Progress = None, workers: in
     faults_of = dict(keys)
     res: dict = {"cases": {}, "sweeps": {"packet_loss": {}, "jitter": {}}}
     for name, run in runs.items():
-        if name.startswith(("loss", "jitter")):
+        if name.startswith(("loss ", "jitter ")):
             continue
         res["cases"][name] = _row(run, faults_of[name])
     base, failed_row = res["cases"]["baseline"], res["cases"]["RM force sensor failed"]
