@@ -102,6 +102,7 @@ def compute(result: Result, terrain, x_range: tuple[float, float], target_force:
     trips = dict(c.get("guard_trips", {}))
     out["guard_trips"] = int(sum(trips.values()))
     out["guard_trips_by_kind"] = trips
+    out["guard_trip_log"] = list(c.get("guard_log", []))
     out["faults_injected"] = int(c.get("faults_injected", 0))
     out["rejected_samples"] = int(c.get("rejected_samples", 0))
     v, x = result.signals["cmd_velocity"], result.signals["cmd_position"]

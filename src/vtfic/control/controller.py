@@ -125,6 +125,11 @@ class VTFICController:
     def guard_trips(self) -> dict[str, int]:
         return dict(self.supervisor.guard_trips)
 
+    @property
+    def guard_log(self) -> list[dict]:
+        """The first guard trips (time, leg, kind); the counts cover all of them."""
+        return list(self.supervisor.guard_log)
+
     # -- body terms (six legs) -------------------------------------------------
     def _body(self, m: Measurement):
         if m.body_height is None or m.pitch is None or m.roll is None:
@@ -295,7 +300,8 @@ class VTFICController:
         att_rate = (att - st["att"]) / T
         v_cand = np.where(frozen, 0.0, v + att_rate)
         x_cand = np.where(frozen, st["x_out"], x + att)
-        v_out, x_out, changed = sup.guard(v_cand, x_cand, st["v_out"], st["x_out"], p.impedance.velocity_limit)
+        v_out, x_out, changed = sup.guard(v_cand, x_cand, st["v_out"], st["x_out"], p.impedance.velocity_limit,
+                                          m.time)
         # what the guard removed is taken from the attitude correction actually delivered (the
         # impedance chain has its own anti-windup); a stroke clamp moves the chain's position
         fix = changed & ~frozen

@@ -17,6 +17,7 @@ from .params import SafetyParams
 
 VTFIC, IC, HOLD, STOP = 0, 1, 2, 3
 MODE_NAMES = ("vtfic", "ic", "hold", "stop")
+GUARD_LOG_MAX = 200
 
 
 @dataclass
@@ -58,6 +59,7 @@ class Supervisor:
         self.last_time = -np.inf  # the reset sample itself is the first fresh one
         self.events: list[dict] = []
         self.guard_trips = {"non_finite": 0, "velocity": 0, "acceleration": 0, "stroke": 0}
+        self.guard_log: list[dict] = []   # the first GUARD_LOG_MAX trips: time, leg, kind
         self.non_finite_commands = 0
         self.rejected_samples = 0
 
@@ -169,8 +171,15 @@ class Supervisor:
         return name if len(idx) == 1 else f"{list(idx[:-1])}:{name}"
 
     # -- output guard ------------------------------------------------------------------
-    def guard(self, v: np.ndarray, x: np.ndarray, v_prev: np.ndarray, x_prev: np.ndarray, v_limit: float
-              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _log_trips(self, kind: str, mask: np.ndarray, time: float) -> None:
+        n = int(np.count_nonzero(mask))
+        self.guard_trips[kind] += n
+        if n and len(self.guard_log) < GUARD_LOG_MAX:
+            for idx in zip(*np.nonzero(mask)):
+                self.guard_log.append({"time": round(float(time), 6), "leg": self._leg(idx), "kind": kind})
+
+    def guard(self, v: np.ndarray, x: np.ndarray, v_prev: np.ndarray, x_prev: np.ndarray, v_limit: float,
+              time: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Last check of every command: finite, |v| ≤ limit, |Δv| ≤ a_max·T, inside the stroke.
 
         A non-finite command becomes "hold" (v → 0 within the acceleration limit, last
@@ -182,21 +191,21 @@ class Supervisor:
         p = self.p
         bad = ~(np.isfinite(v) & np.isfinite(x))
         self.non_finite_commands += int(np.count_nonzero(bad))
-        self.guard_trips["non_finite"] += int(np.count_nonzero(bad))
+        self._log_trips("non_finite", bad, time)
         v = np.where(bad, 0.0, v)
         x = np.where(bad, x_prev, x)
         over = np.abs(v) > v_limit
-        self.guard_trips["velocity"] += int(np.count_nonzero(over))
+        self._log_trips("velocity", over, time)
         v = np.clip(v, -v_limit, v_limit)
         dv = p.acceleration_limit * self.period
         jump = np.abs(v - v_prev) > dv * (1 + 1e-12)
-        self.guard_trips["acceleration"] += int(np.count_nonzero(jump))
+        self._log_trips("acceleration", jump, time)
         v = np.clip(v, v_prev - dv, v_prev + dv)
         out = np.zeros(self.shape, dtype=bool)
         if p.stroke is not None:
             lo, hi = p.stroke
             out = (x < lo) | (x > hi)
-            self.guard_trips["stroke"] += int(np.count_nonzero(out))
+            self._log_trips("stroke", out, time)
             outward = ((x < lo) & (v < 0)) | ((x > hi) & (v > 0))
             v = np.where(outward, 0.0, v)
             x = np.clip(x, lo, hi)

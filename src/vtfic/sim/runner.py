@@ -107,5 +107,6 @@ def simulate(plant: Plant, controller: VTFICController, duration: float,
                 "stroke_hits": int(getattr(plant, "stroke_hits", 0)),
                 "mode_changes": controller.mode_changes,
                 "guard_trips": controller.guard_trips,
+                "guard_log": controller.guard_log,
                 "faults_injected": 0 if faults is None else faults.injected}
     return Result(time=time, leg_names=tuple(plant.leg_names), signals=log, counters=counters, body=body)
