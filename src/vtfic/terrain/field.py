@@ -75,35 +75,29 @@ class TrackTerrain:
     ground: Ground = field(default_factory=Ground)
     reference_y: float = 0.0      # track whose features define the phases [m]
 
-    def height(self, x, y) -> np.ndarray:
+    def _sum(self, what: str, x, y) -> np.ndarray:
+        """Base road plus every feature covering y, for one of height / slope / curvature."""
         x = np.asarray(x, float)
         y = np.broadcast_to(np.asarray(y, float), x.shape)
-        h = np.zeros(x.shape) if self.road is None else self.road.height(x, y)
+        road = self.road is not None and what != "curvature"   # the road's curvature is not modelled
+        out = getattr(self.road, what)(x, y) if road else np.zeros(x.shape)
         for f in self.features:
             cov = f.covers(y)
             if np.any(cov):
-                h = h + np.where(cov, f.profile.height(x), 0.0)
-        return h
+                out = out + np.where(cov, getattr(f.profile, what)(x), 0.0)
+        return out
+
+    def height(self, x, y) -> np.ndarray:
+        """h [m] at (x, y)."""
+        return self._sum("height", x, y)
 
     def slope(self, x, y) -> np.ndarray:
         """dh/dx [-] at (x, y)."""
-        x = np.asarray(x, float)
-        y = np.broadcast_to(np.asarray(y, float), x.shape)
-        s = np.zeros(x.shape) if self.road is None else self.road.slope(x, y)
-        for f in self.features:
-            cov = f.covers(y)
-            if np.any(cov):
-                s = s + np.where(cov, f.profile.slope(x), 0.0)
-        return s
+        return self._sum("slope", x, y)
 
     def curvature(self, x, y) -> np.ndarray:
         """d²h/dx² [1/m] (features only; the random road contributes none)."""
-        x = np.asarray(x, float)
-        y = np.broadcast_to(np.asarray(y, float), x.shape)
-        c = np.zeros(x.shape)
-        for f in self.features:
-            c = c + np.where(f.covers(y), f.profile.curvature(x), 0.0)
-        return c
+        return self._sum("curvature", x, y)
 
     def phases(self, x_start: float, x_end: float) -> list[Phase]:
         """Phases along the reference track (the first feature on it), else one 'flat' phase."""
