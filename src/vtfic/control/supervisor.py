@@ -65,13 +65,16 @@ class Supervisor:
 
     # -- inputs -------------------------------------------------------------------
     def _take(self, key: str, value: np.ndarray, bad: np.ndarray) -> np.ndarray:
-        out = np.where(bad, self.last[key], value)
+        out = np.where(bad, self.last[key], value) if bad.any() else value
         self.last[key] = out
         return out
 
     def _count(self, counter: str, bad: np.ndarray) -> None:
-        self.bad[counter] = np.where(bad, self.bad[counter] + 1, 0)
-        self.rejected_samples += int(np.count_nonzero(bad))
+        if bad.any():
+            self.bad[counter] = np.where(bad, self.bad[counter] + 1, 0)
+            self.rejected_samples += int(np.count_nonzero(bad))
+        elif self.bad[counter].any():
+            self.bad[counter] = np.zeros_like(self.bad[counter])
 
     def inputs(self, force, rel, foot_velocity, body, speed, time: float) -> Inputs:
         """Reject bad samples (same cycle) and stand in the last good value."""

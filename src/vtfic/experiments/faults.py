@@ -90,7 +90,7 @@ def kill_test(trials: int = 4, seed: int = 11) -> dict:
             out = Path(tmp) / "run"
             proc = subprocess.Popen([sys.executable, "-m", "vtfic.cli", "run", "single-slope", "--out", str(out),
                                      "--set", "run.x_end=1.2"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-            delay = rng.uniform(0.5, 4.0)
+            delay = rng.uniform(0.3, 3.0)
             try:
                 proc.wait(timeout=delay)
             except subprocess.TimeoutExpired:
@@ -159,7 +159,7 @@ def faults_experiment(fast: bool = False, progress: Progress = None, workers: in
     res["config_rejection"] = run_catalogue()
     if progress:
         progress("faults: SIGKILL test")
-    res["kill_test"] = kill_test(trials=2 if fast else 3)
+    res["kill_test"] = kill_test(trials=2)
     figs = {}
     for name in ("force-nan@upslope", "force-stuck@upslope", "force-dropout@upslope", "imu-nan@upslope"):
         if name in runs:

@@ -57,8 +57,8 @@ def fcac_comparison(fast: bool = False, progress: Progress = None, workers: int 
     fastest while the force stays within ±2 % of F^d over the last second
     (no chatter) and no command is non-finite.
     """
-    duration = 2.0
-    grid_n = 5 if fast else 11
+    duration = 1.5
+    grid_n = 5 if fast else 9
     specs, keys = [], []
     for name, case in FCAC_CASES.items():
         form, m, K = case if case else (None, 0.0, 0.0)

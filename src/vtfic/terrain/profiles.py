@@ -118,10 +118,9 @@ class FilletedPolyline(Profile):
         x = np.asarray(x, float)
         idx = np.searchsorted(self._breaks, x, side="right")
         out = np.zeros(x.shape)
-        for j, (_, kind, prm) in enumerate(self._segments):
+        for j in set(idx.ravel().tolist()):  # only the segments that hold a query point
+            _, kind, prm = self._segments[j]
             sel = idx == j
-            if not np.any(sel):
-                continue
             xx = x[sel]
             if kind == "line":
                 x0, y0, k = prm
