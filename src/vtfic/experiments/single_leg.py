@@ -33,8 +33,8 @@ FCAC_CASES = {
     "cubic (m=3)": ("power", 3.0, paper.PAPER_K),
     "m=4": ("power", 4.0, paper.PAPER_K),
 }
-#: chatter test: after the run has settled, F^e must stay within this fraction of F^d over the last second
-CHATTER_BAND = 0.02
+#: chatter test: more than this many local extrema of F^e in the last second is a limit cycle, not settling
+CHATTER_EXTREMA = 10
 
 
 def _fcac_spec(form: str | None, m: float, K: float, duration: float) -> RunSpec:
@@ -43,10 +43,11 @@ def _fcac_spec(form: str | None, m: float, K: float, duration: float) -> RunSpec
 
 
 def _chatter(run) -> bool:
+    """Oscillation (not slow creep) in the last second: count the sign changes of ΔF^e above 1 mN."""
     t, f = run.result.time, run.result.leg("F_e", "RM")
-    tail = t >= t[-1] - 1.0
-    target = run.scenario.control.target_force
-    return bool(np.max(np.abs(f[tail] - target)) > CHATTER_BAND * target)
+    d = np.diff(f[t >= t[-1] - 1.0])
+    d = d[np.abs(d) > 1e-3]
+    return bool(np.count_nonzero(np.diff(np.sign(d))) > CHATTER_EXTREMA)
 
 
 def fcac_comparison(fast: bool = False, progress: Progress = None, workers: int | None = None) -> tuple[dict, dict]:
@@ -54,8 +55,9 @@ def fcac_comparison(fast: bool = False, progress: Progress = None, workers: int 
 
     Once with the paper's K for every power (the log case has no K in the paper:
     K = 1), and once with K tuned per case: the K on a log grid that settles
-    fastest while the force stays within ±2 % of F^d over the last second
-    (no chatter) and no command is non-finite.
+    fastest without chatter (at most CHATTER_EXTREMA local extrema of F^e in
+    the last second: a limit cycle, not the slow creep of the terrain mode) and
+    with no non-finite command.
     """
     duration = 1.5
     grid_n = 5 if fast else 9
@@ -74,7 +76,7 @@ def fcac_comparison(fast: bool = False, progress: Progress = None, workers: int 
     if progress:
         progress(f"fcac: {len(specs)} runs")
     runs = run_many(specs, workers, progress)
-    results: dict = {"paper_K": {}, "tuned_K": {}, "duration_s": duration, "chatter_band": CHATTER_BAND}
+    results: dict = {"paper_K": {}, "tuned_K": {}, "duration_s": duration, "chatter_extrema": CHATTER_EXTREMA}
     curves_paper, curves_tuned, best = {}, {}, {}
     for (name, which), run in zip(keys, runs):
         entry = {"K": FCAC_CASES[name][2] if FCAC_CASES[name] else None, "settling_s": run.metrics["settling_s"],

@@ -59,7 +59,7 @@ def fcac_section(res: dict) -> str:
     lines = ["## FCAC: target 600 N from zero contact force (claim C8)", "",
              "Settling time to the 10 % band (±60 N), overshoot in % of the step. Paper's K = 4.5e-5 "
              "for every power (log: K = 1, the paper prints no K); tuned K: fastest settling on a log "
-             f"grid with |F^e − F^d| ≤ {100 * res['chatter_band']:g} % over the last second (no chatter).", ""]
+             f"grid without chatter (at most {res['chatter_extrema']} local extrema of F^e in the last second).", ""]
     paper_map = {"none": "6.3 (Fig. 10/11)", "linear (m=1)": "2.3 (Fig. 10)", "log": "5.0 (Fig. 10)",
                  "quadratic (m=2)": "5.4 (Fig. 10) / 2.3 (Fig. 11)", "cubic (m=3)": "1.3 (Fig. 11)",
                  "m=4": "3.4 (Fig. 11)", "m=0 (relay)": "6.3 (Fig. 11)"}
