@@ -187,7 +187,8 @@ def to_html(md: str, figures: dict[str, bytes]) -> str:
     def flush_table():
         if table:
             rows = [r for r in table if not re.fullmatch(r"\|(---\|)+", r.strip())]
-            cells = [[c.strip() for c in r.strip().strip("|").split(" | ")] for r in rows]
+            cells = [[c.strip().replace("\\|", "|") for c in re.split(r"(?<!\\) \| ", r.strip()[2:-2])]
+                     for r in rows]
             h = "".join(f"<th>{_inline(c, figures)}</th>" for c in cells[0])
             b = "".join("<tr>" + "".join(f"<td>{_inline(c, figures)}</td>" for c in r) + "</tr>" for r in cells[1:])
             body.append(f"<table><thead><tr>{h}</tr></thead><tbody>{b}</tbody></table>")

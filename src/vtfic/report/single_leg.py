@@ -16,9 +16,14 @@ def _f(x, fmt: str = ".1f") -> str:
     return str(x)
 
 
+def _cell(c) -> str:
+    text = _f(c) if not isinstance(c, str) else c
+    return text.replace("|", "\\|")  # a literal pipe must not split the Markdown row
+
+
 def _table(header: list[str], rows: list[list]) -> str:
-    out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    out += ["| " + " | ".join(_f(c) if not isinstance(c, str) else c for c in r) + " |" for r in rows]
+    out = ["| " + " | ".join(_cell(h) for h in header) + " |", "|" + "---|" * len(header)]
+    out += ["| " + " | ".join(_cell(c) for c in r) + " |" for r in rows]
     return "\n".join(out)
 
 
