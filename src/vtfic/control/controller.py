@@ -33,14 +33,11 @@ from typing import Optional
 import numpy as np
 
 from . import fcac, fdfe, predictors
+from .geometry import LEGS, leg_positions
 from .impedance import ImpedanceLaw
 from .params import ControllerParams
 from .supervisor import HOLD, IC, MODE_NAMES, STOP, VTFIC, Supervisor
 
-_Q_BETA = np.array([1.0, 0.0, -1.0, -1.0, 0.0, 1.0])
-_Q_ALPHA = {"geometric": np.array([1.0, 2.0, 1.0, -1.0, -2.0, -1.0]),
-            "printed": np.array([1.0, 3.0, 1.0, -1.0, -3.0, -1.0])}
-SIX_LEGS = ("LF", "LM", "LH", "RH", "RM", "RF")
 
 
 @dataclass(frozen=True)
@@ -97,11 +94,10 @@ class VTFICController:
         window = fd.trigger.window if fd.trigger.window is not None else params.period
         self.window_steps = max(1, int(round(window / params.period)))
         geo = params.geometry
-        self.leg_x = 0.5 * geo.spacing * _Q_BETA                       # [LF, LM, LH, RH, RM, RF]
-        self.leg_y = np.sqrt(3.0) * geo.spacing / 6.0 * _Q_ALPHA["geometric"]
-        self.slope_y = np.sqrt(3.0) * geo.spacing / 6.0 * _Q_ALPHA[geo.q_alpha]
+        self.leg_x, self.leg_y = leg_positions(geo.spacing)          # [LF, LM, LH, RH, RM, RF]
+        self.slope_y = leg_positions(geo.spacing, geo.q_alpha)[1]
         n = self.shape[-1]
-        names = leg_names or (SIX_LEGS if n == 6 else ("RM",) if n == 1 else tuple(f"leg{i}" for i in range(n)))
+        names = leg_names or (LEGS if n == 6 else ("RM",) if n == 1 else tuple(f"leg{i}" for i in range(n)))
         self.supervisor = Supervisor(params.safety, self.shape, params.period, names)
         self.state: dict[str, np.ndarray | dict] = {}
         self.diagnostics: dict[str, np.ndarray] = {}
@@ -136,9 +132,9 @@ class VTFICController:
             return None
         if self.shape[-1] != 6:
             raise ValueError(f"a measurement with body attitude needs six legs, the controller has {self.shape[-1]}")
-        return tuple(np.asarray(0.0 if v is None else v, dtype=float)[..., None] if np.ndim(v) else
-                     np.asarray(0.0 if v is None else v, dtype=float)
-                     for v in (m.body_height, m.pitch, m.roll, m.pitch_rate, m.roll_rate))
+        arrs = (np.asarray(0.0 if v is None else v, dtype=float)
+                for v in (m.body_height, m.pitch, m.roll, m.pitch_rate, m.roll_rate))
+        return tuple(a[..., None] if a.ndim else a for a in arrs)   # batch values broadcast over the legs
 
     def _world_height(self, body, rel: np.ndarray) -> np.ndarray:
         """Foot world height for the slope model (4)–(7): Δz + x·Δsinβ + y·Δsinα + ΔX^a (+ΔX^att)."""
@@ -288,14 +284,13 @@ class VTFICController:
         else:
             f_di = f_df
         mode = sup.update_modes(m.time, ok)
-        x, v, a, _ = self.law.step(st["x"], st["v"], st["a"], force - f_di)
-        if mode.any():
+        degraded = mode.any()
+        if degraded:
             f_di = np.where(mode == VTFIC, f_di, f_d)      # a leg in IC (or worse) runs plain IC
-            x, v, a, _ = self.law.step(st["x"], st["v"], st["a"], force - f_di)
-            frozen = mode >= HOLD
+        x, v, a, _ = self.law.step(st["x"], st["v"], st["a"], force - f_di)
+        frozen = mode >= HOLD
+        if degraded:
             x, v, a = np.where(frozen, st["x"], x), np.where(frozen, 0.0, v), np.where(frozen, 0.0, a)
-        else:
-            frozen = np.zeros(self.shape, dtype=bool)
         att, integrators = self._attitude(body, st, frozen)
         att_rate = (att - st["att"]) / T
         v_cand = np.where(frozen, 0.0, v + att_rate)

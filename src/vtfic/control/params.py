@@ -11,6 +11,7 @@ from __future__ import annotations
 from typing import Literal, Optional
 
 from ..validation import Params, field
+from .geometry import DEFAULT_SPACING
 
 
 class ImpedanceParams(Params):
@@ -144,7 +145,7 @@ class FCACParams(Params):
 class GeometryParams(Params):
     """Leg geometry used by the slope model (4)–(7) and the attitude controller (six legs)."""
 
-    spacing: float = field(1.2, unit="m", gt=0, le=10, doc="front–hind leg spacing l of the hexagon")
+    spacing: float = field(DEFAULT_SPACING, unit="m", gt=0, le=10, doc="front–hind leg spacing l of the hexagon")
     q_alpha: Literal["geometric", "printed"] = field(
         "geometric", doc="Q^α of the slope model: 'geometric' [1,2,1,−1,−2,−1] (consistent with the "
         "paper's distances) or 'printed' [1,3,1,−1,−3,−1]; the attitude controller always uses the geometry")

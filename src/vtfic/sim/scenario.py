@@ -18,7 +18,7 @@ from pydantic import model_validator
 
 from ..control import ControllerParams, PRESET_OPTIONS, VTFICController, preset
 from ..plants.base import substeps
-from ..plants.geometry import track_y
+from ..plants.geometry import DEFAULT_SPACING, track_y
 from ..plants.hexapod import GRAVITY, HexapodPlant
 from ..plants.single_leg import SingleLegPlant
 from ..terrain.field import TrackProfile
@@ -63,7 +63,7 @@ class PlantSpec(Params):
                                   doc="hexapod body mass; null: m = 6·F^d/g so that Σ F^d = m·g")
     inertia_roll: float = field(70.0, unit="kg·m²", gt=0, le=1e5)
     inertia_pitch: float = field(125.0, unit="kg·m²", gt=0, le=1e5)
-    spacing: float = field(1.2, unit="m", gt=0, le=10, doc="front–hind leg spacing l (also sets RM's track)")
+    spacing: float = field(DEFAULT_SPACING, unit="m", gt=0, le=10, doc="front–hind leg spacing l (also sets RM's track)")
     wheel_radius: float = field(0.2, unit="m", ge=0, le=2)
     leg_length: float = field(0.8, unit="m", gt=0, le=5, doc="hexapod nominal leg length")
 
