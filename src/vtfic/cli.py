@@ -50,7 +50,8 @@ def list_cmd() -> None:
 
 @main.command()
 @click.argument("scenario")
-@click.option("--plant", default=None, type=click.Choice(["leg", "hexapod"]), help="plant (default: the scenario's)")
+@click.option("--plant", default=None, type=click.Choice(["leg", "hexapod", "mujoco"]),
+              help="plant (default: the scenario's; mujoco needs the vtfic[mujoco] extra)")
 @click.option("--controller", "preset", default=None, help="controller preset (default: the scenario's)")
 @click.option("--out", type=click.Path(path_type=Path), required=True, help="result directory")
 @click.option("--set", "sets", multiple=True, metavar="KEY=VALUE",

@@ -17,6 +17,7 @@ import yaml
 from pydantic import model_validator
 
 from ..control import ControllerParams, PRESET_OPTIONS, VTFICController, preset
+from ..mujoco.params import MujocoParams
 from ..plants.base import substeps
 from ..plants.geometry import DEFAULT_SPACING, track_y
 from ..plants.hexapod import GRAVITY, HexapodPlant
@@ -46,9 +47,10 @@ class ActuatorSpec(Params):
 
 
 class PlantSpec(Params):
-    """The plant: ``leg`` (single leg, body at fixed height) or ``hexapod`` (six-leg body, the default)."""
+    """The plant: ``leg`` (single leg, body at fixed height), ``hexapod`` (the reduced six-leg body, the
+    default) or ``mujoco`` (the 3D robot with Stewart legs; needs ``pip install vtfic[mujoco]``)."""
 
-    kind: Literal["leg", "hexapod"] = field("hexapod", doc="plant; `--plant` on the CLI overrides it")
+    kind: Literal["leg", "hexapod", "mujoco"] = field("hexapod", doc="plant; `--plant` on the CLI overrides it")
     contact_model: Optional[Literal["P1", "P2"]] = field(
         None, doc="P1 with the m^e term (single leg only), P2 spring-damper; null: P1 on the leg, P2 on the "
         "hexapod (whose body mass is explicit)")
@@ -66,11 +68,12 @@ class PlantSpec(Params):
     spacing: float = field(DEFAULT_SPACING, unit="m", gt=0, le=10, doc="front–hind leg spacing l (also sets RM's track)")
     wheel_radius: float = field(0.2, unit="m", ge=0, le=2)
     leg_length: float = field(0.8, unit="m", gt=0, le=5, doc="hexapod nominal leg length")
+    mujoco: MujocoParams = field(MujocoParams(), doc="the MuJoCo robot (kind: mujoco), docs/mujoco.md")
 
     @model_validator(mode="after")
     def _consistent(self):
-        if self.kind == "hexapod" and self.contact_model == "P1":
-            raise ValueError("contact_model = 'P1' with kind = 'hexapod': the m^e term double-counts the "
+        if self.kind != "leg" and self.contact_model == "P1":
+            raise ValueError(f"contact_model = 'P1' with kind = {self.kind!r}: the m^e term double-counts the "
                              "explicit body mass; use 'P2' or null")
         return self
 
@@ -79,7 +82,9 @@ class PlantSpec(Params):
 
     def step(self) -> float:
         """Integration step [s]."""
-        return (self.step_ms if self.step_ms is not None else (0.25 if self.kind == "leg" else 0.5)) * 1e-3
+        if self.step_ms is not None:
+            return self.step_ms * 1e-3
+        return {"leg": 0.25, "hexapod": 0.5, "mujoco": 1.0}[self.kind] * 1e-3
 
 
 # -- control and run ----------------------------------------------------------------
@@ -133,7 +138,7 @@ class Scenario(Params):
             if run.x_end <= run.x_start:
                 raise ValueError(f"run.x_end = {run.x_end}: must be > run.x_start = {run.x_start} [m]")
         period = self.control.period_ms * 1e-3
-        if self.plant.kind == "hexapod" and self.plant.mass is not None:
+        if self.plant.kind != "leg" and self.plant.mass is not None:
             weight = self.plant.mass * GRAVITY
             if abs(6 * self.control.target_force - weight) > 1e-6 * weight:
                 raise ValueError(f"control.target_force = {self.control.target_force} N: six legs carry "
@@ -177,6 +182,11 @@ class Scenario(Params):
         lo, hi = (v * 1e-3 for v in self.plant.actuator.stroke_mm)
         if self.plant.kind == "leg":   # world foot height = hip height − leg length
             return [self.plant.body_height - hi, self.plant.body_height - lo]
+        if self.plant.kind == "mujoco":   # the Stewart leg's level-plate range, not actuator.stroke_mm
+            geo = self.plant.mujoco.geometry
+            dmin, dmax = geo.level_depth_range()
+            off = geo.fork_length + self.plant.wheel_radius
+            return [-(dmax + off), -(dmin + off)]
         r = self.plant.wheel_radius    # foot relative to the hip plane = −leg length − r
         return [-hi - r, -lo - r]
 
@@ -251,6 +261,14 @@ def load_scenario(source: str, sets: tuple[str, ...] | list[str] = (), **overrid
 
 
 # -- building a simulation -----------------------------------------------------------
+PLANT_KINDS = ("leg", "hexapod", "mujoco")
+
+
+def _mass(ps: PlantSpec, params: ControllerParams) -> float:
+    """The six-leg robot's mass [kg]: given, or m = 6·F^d/g."""
+    return ps.mass if ps.mass is not None else 6.0 * params.target_force / GRAVITY
+
+
 @dataclass
 class Built:
     plant: Any
@@ -266,8 +284,8 @@ class Built:
 def build(scenario: Scenario, plant_kind: str | None = None) -> Built:
     """Plant, controller, terrain and target schedule for a scenario (``plant_kind`` overrides its plant)."""
     if plant_kind is not None and plant_kind != scenario.plant.kind:
-        if plant_kind not in ("leg", "hexapod"):
-            raise ConfigError(f"plant = {plant_kind!r}: must be one of 'leg', 'hexapod'")
+        if plant_kind not in PLANT_KINDS:
+            raise ConfigError(f"plant = {plant_kind!r}: must be one of {', '.join(map(repr, PLANT_KINDS))}")
         data = scenario.model_dump()
         data["plant"]["kind"] = plant_kind
         scenario = validated(Scenario, data)
@@ -285,10 +303,20 @@ def build(scenario: Scenario, plant_kind: str | None = None) -> Built:
             x_start=scenario.run.x_start, actuator=act.kind or "ideal", bandwidth_hz=act.bandwidth_hz,
             damping_ratio=act.damping_ratio, velocity_limit=act.velocity_limit, body_height=ps.body_height,
             stroke=stroke, initial_force=f0)
+    elif ps.kind == "mujoco":
+        try:
+            from ..mujoco.plant import MujocoPlant
+        except ImportError as exc:
+            raise ConfigError(f"plant = 'mujoco' needs the MuJoCo extra: pip install 'vtfic[mujoco]' ({exc})") from None
+        plant = MujocoPlant(
+            terrain, scenario.speed, params=ps.mujoco, mass=_mass(ps, params), spacing=ps.spacing,
+            wheel_radius=ps.wheel_radius, k_e=ps.k_e, b_e=ps.b_e, dt=ps.step(), x_start=scenario.run.x_start,
+            x_end=scenario.run.x_start + scenario.speed * scenario.duration(), velocity_limit=act.velocity_limit,
+            bandwidth_hz=None if act.kind == "ideal" else act.bandwidth_hz,
+            initial_force=f0, period=params.period)
     else:
-        mass = ps.mass if ps.mass is not None else 6.0 * params.target_force / GRAVITY
         plant = HexapodPlant(
-            terrain, scenario.speed, mass=mass, inertia_roll=ps.inertia_roll, inertia_pitch=ps.inertia_pitch,
+            terrain, scenario.speed, mass=_mass(ps, params), inertia_roll=ps.inertia_roll, inertia_pitch=ps.inertia_pitch,
             spacing=ps.spacing, wheel_radius=ps.wheel_radius, k_e=ps.k_e, b_e=ps.b_e, dt=ps.step(),
             x_start=scenario.run.x_start, bandwidth_hz=None if act.kind == "ideal" else act.bandwidth_hz,
             velocity_limit=act.velocity_limit, stroke=stroke, leg_length=ps.leg_length, initial_force=f0)

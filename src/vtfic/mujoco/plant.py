@@ -1,0 +1,272 @@
+"""The MuJoCo plant: the :class:`~vtfic.plants.base.Plant` protocol over the 3D model.
+
+Each control period the leg's commanded vertical foot velocity Ẋ^c is
+integrated into a foot reference (as on the reduced plant, which follows the
+velocity), turned into a level-plate pose, and through the inverse kinematics
+into six cylinder lengths and rates for the servos.  The measurement comes back
+the other way (MuJoCo's sensors are evaluated at the start of each physics step,
+so a measurement describes the state one step, 1 ms, earlier — a one-sample
+sensor latency): cylinder lengths (slide or tendon sensors) → forward kinematics
+(warm-started Newton) → plate pose → foot height in the leg frame; the foot
+force is the wheel's contact force (sensor, the ground's push on the wheel)
+along the body's z axis; attitude and rates from the IMU site.
+
+The foot is the *undeflected* wheel's lowest point, as on the reduced plant:
+the soft ground's deflection δ lives in the passive slide below the plate, so
+``foot_height`` (world) = carrier height − slide deflection − r lies δ below
+the ground under load.  Any MuJoCo warning (solver, contact buffer, bad qacc, …)
+raises :class:`MujocoWarning` at the step where it appeared.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Optional
+
+import mujoco
+import numpy as np
+
+from ..control import Command, Measurement
+from ..control.geometry import LEGS, leg_positions
+from ..kinematics import StewartKinematics
+from ..plants.base import STOP_DECELERATION, PlantFaults, substeps
+from ..terrain.field import LegSampler, TrackTerrain
+from . import model as M
+from .params import MujocoParams
+from .servo import ADRC
+
+
+CLOSURE_EVERY = 10   # control periods between loop-closure residual samples
+SETTLE_TIME = 0.3    # [s] at rest before t = 0, so the run starts from a static state
+
+
+class MujocoWarning(RuntimeError):
+    """MuJoCo raised a warning during the run (the run fails)."""
+
+
+WARNING_NAMES = sorted(mujoco.mjtWarning.__members__, key=lambda k: int(mujoco.mjtWarning.__members__[k]))[: len(mujoco.MjData(mujoco.MjModel.from_xml_string("<mujoco/>")).warning)]
+
+
+class MujocoPlant:
+    leg_names = LEGS
+
+    def __init__(self, terrain: TrackTerrain, speed: float, *, params: MujocoParams = MujocoParams(),
+                 mass: float = 367.1, spacing: float = 1.2, wheel_radius: float = 0.2, k_e: float = 5000.0,
+                 b_e: float = 4000.0, dt: float = 1e-3, x_start: float = 0.0, x_end: float = 5.0,
+                 velocity_limit: float = 1.0, bandwidth_hz: Optional[float] = 50.0, initial_force: Optional[float] = None, period: float = 1e-3):
+        self.terrain, self.nominal_speed = terrain, float(speed)
+        self.params = params
+        self.k_e = terrain.ground.k_e if terrain.ground.k_e is not None else k_e
+        self.b_e = terrain.ground.b_e if terrain.ground.b_e is not None else b_e
+        self.r, self.dt, self.x_start, self.mass = wheel_radius, dt, x_start, mass
+        self.velocity_limit = velocity_limit
+        self.bandwidth = bandwidth_hz
+        self.initial_force = mass * M.GRAVITY / 6.0 if initial_force is None else initial_force
+        self.px, self.py = leg_positions(spacing)
+        self.kin = StewartKinematics(params.geometry)
+        self.fork = params.geometry.fork_length
+        dmin, dmax = params.geometry.level_depth_range()
+        self.foot_range = (-(dmax + self.fork + self.r), -(dmin + self.fork + self.r))   # foot in the leg frame
+        self.spec = M.build_spec(params, terrain, (x_start, x_end), mass=mass, leg_x=self.px, leg_y=self.py,
+                                 wheel_radius=wheel_radius, k_e=self.k_e, b_e=self.b_e, dt=dt)
+        self.model = self.spec.compile()
+        self.data = mujoco.MjData(self.model)
+        self.layout = M.layout(self.model)
+        self.sampler = LegSampler(terrain, self.py)
+        self.closed = params.legs == "closed"
+        self.adrc = ADRC(params.servo, period, 36) if params.servo.kind == "adrc" else None
+        self.adrc_period = period
+        self.video = None
+        self.reset()
+
+    # -- reset ------------------------------------------------------------------------
+    def reset(self) -> Measurement:
+        m, d, lay = self.model, self.data, self.layout
+        mujoco.mj_resetData(m, d)
+        self.t = 0.0
+        self.speed_ref = self.nominal_speed
+        self.faults = PlantFaults(6)
+        self._no_contact = np.zeros(6, dtype=bool)
+        m.geom_contype[lay.wheel_geoms] = 1
+        m.geom_conaffinity[lay.wheel_geoms] = 1
+        h, _, _ = self.sampler.sample(self.x_start + self.px)
+        unsprung = (self.params.carrier_mass + self.params.wheel_mass) * M.GRAVITY
+        d0 = max(self.initial_force - unsprung, 0.0) / self.k_e   # the spring carries all but the wheel
+        depth0 = self.params.geometry.nominal_depth
+        z0 = float(np.mean(h)) + self.r + self.fork + depth0 - d0
+        d.qpos[:3] = [self.x_start, 0.0, z0]
+        d.qpos[3:7] = [1.0, 0.0, 0.0, 0.0]
+        d.qpos[lay.carrier_qpos] = d0 + (h - np.mean(h))
+        mujoco.mj_forward(m, d)
+        R0, p0 = self.kin.geometry.level_pose(np.full(6, depth0))
+        lengths = self._lengths().copy()
+        self._R, self._p, _, _ = self.kin.forward(lengths, R0, p0)
+        self.ref_foot = self._foot_from_pose()
+        self.ref_rate = np.zeros(6)
+        if self.adrc is not None:
+            self.adrc.reset(lengths.ravel(), self._static_strut_forces().ravel())
+        self._ell_ref = None
+        self._servo(0.0)
+        # settle at rest with the servos holding the nominal legs, then start at v0 from x_start at
+        # t = 0.  The settled trunk keeps a tilt of a few 0.01° (stiff legs on the ground share the load
+        # unevenly); the controller's attitude loop answers it with a 1 ms velocity blip that the
+        # ground's damper b^e turns into a force kick of a few 100 N in the first milliseconds.
+        for _ in range(int(round(SETTLE_TIME / self.dt))):
+            mujoco.mj_step(m, d)
+        d.qpos[0] = self.x_start
+        d.qvel[0] = self.nominal_speed
+        spin = m.jnt_dofadr[[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"{leg}_spin") for leg in LEGS]]
+        d.qvel[spin] = self.nominal_speed / self.r
+        d.ctrl[lay.wheel_actuators] = self.nominal_speed / self.r
+        d.time = 0.0
+        mujoco.mj_forward(m, d)
+        self.stroke_hits = 0
+        self._steps = 0
+        self.closure_max = 0.0
+        self._closure_sum, self._closure_n = 0.0, 0
+        self._warnings = np.zeros(len(WARNING_NAMES), int)
+        self._meas = self._measure()
+        return self._meas
+
+    def _static_strut_forces(self) -> np.ndarray:
+        """Strut forces [N] (6, 6) that hold each leg's share of the weight at the current pose."""
+        J = self.kin.jacobian(self._R, self._p)
+        wrench = np.zeros((6, 6))
+        wrench[:, 2] = self.initial_force
+        return np.linalg.solve(np.swapaxes(J, -1, -2), wrench[..., None])[..., 0]
+
+    # -- sensors --------------------------------------------------------------------------
+    def _lengths(self) -> np.ndarray:
+        a = self.layout.length_adr
+        return self.data.sensordata[a:a + 36].reshape(6, 6)
+
+    def _rates(self) -> np.ndarray:
+        a = self.layout.rate_adr
+        return self.data.sensordata[a:a + 36].reshape(6, 6)
+
+    def _foot_from_pose(self) -> np.ndarray:
+        """Foot height in the leg frame [m]: plate centre, fork along the plate's −z, minus r."""
+        return self._p[:, 2] - self.fork * self._R[:, 2, 2] - self.r
+
+    def _measure(self) -> Measurement:
+        d, lay = self.data, self.layout
+        sd = d.sensordata
+        self._R, self._p, _, J = self.kin.forward(self._lengths(), self._R, self._p)
+        foot = self._foot_from_pose()
+        rate = self.kin.twist(J, self._rates())[:, 2]
+        R_WB = np.zeros(9)
+        mujoco.mju_quat2Mat(R_WB, sd[lay.quat_adr:lay.quat_adr + 4])
+        R_WB = R_WB.reshape(3, 3)
+        force_w = sd[lay.force_adr[:, None] + np.arange(3)]           # (6, 3) ground push on each wheel
+        force = force_w @ R_WB[:, 2]
+        gyro = sd[lay.gyro_adr:lay.gyro_adr + 3]
+        self._R_WB = R_WB
+        hub_x = d.xpos[lay.wheel_bodies, 0]
+        h, s, _ = self.sampler.sample(hub_x)
+        self._h, self._hub_x = h, hub_x
+        return Measurement(force=force, foot_height=foot, foot_velocity=rate,
+                           speed=float(sd[lay.linvel_adr]), time=self.t, terrain_slope=s,
+                           body_height=float(sd[lay.pos_adr + 2]), pitch=math.asin(R_WB[2, 0]),
+                           roll=math.asin(R_WB[2, 1]), pitch_rate=-float(gyro[1]), roll_rate=float(gyro[0]))
+
+    def signals(self) -> dict:
+        d, lay = self.data, self.layout
+        deflection = d.qpos[lay.carrier_qpos]
+        axis_z = d.xmat[lay.carrier_bodies, 8]
+        foot_world = d.xpos[lay.carrier_bodies, 2] - deflection * axis_z - self.r
+        m = self._meas
+        return {"foot_x": self._hub_x.copy(), "terrain_height": self._h.copy(), "foot_height": foot_world,
+                "body_height": m.body_height, "pitch": m.pitch, "roll": m.roll}
+
+    def closure_residual(self) -> float:
+        """Largest distance [m] between a strut's rod end and its ball on the plate, now (closed legs)."""
+        if not self.closed:
+            return 0.0
+        d, lay = self.data, self.layout
+        rods = d.xpos[lay.rod_bodies].reshape(6, 6, 3)
+        plate_R = d.xmat[lay.plate_bodies].reshape(6, 3, 3)
+        balls = d.xpos[lay.plate_bodies][:, None, :] + np.einsum("lij,kj->lki", plate_R, self.kin.p_PB_P)
+        return float(np.max(np.linalg.norm(rods - balls, axis=-1)))
+
+    def closure_stats(self) -> dict:
+        """Loop-closure residual over the run so far: mean and max [m]."""
+        mean = self._closure_sum / self._closure_n if self._closure_n else 0.0
+        return {"mean_m": mean, "max_m": self.closure_max}
+
+    # -- control ------------------------------------------------------------------------------
+    def _servo(self, period: float) -> None:
+        """Cylinder set-points from the foot reference: level plate → IK lengths; the rates are the
+        change of those lengths over the period (exact for the piecewise-linear reference)."""
+        d, lay, p = self.data, self.layout, self.params.servo
+        depth = -(self.ref_foot + self.r + self.fork)
+        ell_ref = self.kin.inverse(*self.kin.geometry.level_pose(depth))
+        rate_ref = np.zeros_like(ell_ref) if period == 0 else (ell_ref - self._ell_ref) / period
+        self._ell_ref = ell_ref
+        if self.adrc is None:
+            d.ctrl[lay.strut_actuators] = (ell_ref + (p.kv / p.kp) * rate_ref).ravel()
+        else:
+            d.ctrl[lay.strut_actuators] = self.adrc.update(self._lengths().ravel(), ell_ref.ravel(),
+                                                           rate_ref.ravel())
+
+    def _apply_faults(self) -> None:
+        f, lay, m = self.faults, self.layout, self.model
+        if not np.array_equal(f.no_contact, self._no_contact):
+            self._no_contact = f.no_contact.copy()
+            on = (~self._no_contact).astype(m.geom_contype.dtype)
+            m.geom_contype[lay.wheel_geoms] = on
+            m.geom_conaffinity[lay.wheel_geoms] = on
+
+    def step(self, command: Command, period: float) -> Measurement:
+        n = substeps(period, self.dt)
+        m, d, lay, flt = self.model, self.data, self.layout, self.faults
+        self._apply_faults()
+        v = np.clip(np.asarray(command.velocity, float).reshape(6), -flt.velocity_limit, flt.velocity_limit)
+        v = np.clip(np.where(flt.stuck, 0.0, v), -self.velocity_limit, self.velocity_limit)
+        if self.bandwidth is not None:   # the leg's velocity follows the command through a first-order lag
+            v = self.ref_rate + (1.0 - math.exp(-2 * math.pi * self.bandwidth * period)) * (v - self.ref_rate)
+            v = np.where(flt.stuck, 0.0, v)
+        self.ref_rate = v
+        ref = self.ref_foot + v * period
+        lo, hi = self.foot_range
+        hit = (ref < lo) | (ref > hi)
+        if hit.any():
+            self.stroke_hits += int(hit.sum())
+            ref, self.ref_rate = np.clip(ref, lo, hi), np.where(hit, 0.0, v)
+        self.ref_foot = ref
+        self._servo(period)
+        if command.stop:
+            self.speed_ref = max(0.0, self.speed_ref - STOP_DECELERATION * period)
+        d.ctrl[lay.wheel_actuators] = self.speed_ref / self.r
+        for _ in range(n):
+            mujoco.mj_step(m, d)
+        self.t += n * self.dt
+        self._steps += 1
+        self._check_warnings()
+        if self.closed and self._steps % CLOSURE_EVERY == 0:
+            c = self.closure_residual()
+            self.closure_max = max(self.closure_max, c)
+            self._closure_sum += c
+            self._closure_n += 1
+        self._meas = self._measure()
+        if self.video is not None:
+            self.video.maybe_capture(self)
+        return self._meas
+
+    def _check_warnings(self) -> None:
+        counts = self.data.warning.number
+        if np.any(counts != self._warnings):
+            new = [WARNING_NAMES[k] for k in np.nonzero(counts != self._warnings)[0]]
+            raise MujocoWarning(f"MuJoCo warning at t = {self.t:.3f} s: {', '.join(new)} "
+                                f"(the run fails on any MuJoCo warning)")
+
+    # -- video ------------------------------------------------------------------------------------
+    def attach_video(self, path: Path, fps: float = 30.0, width: int = 640, height: int = 480) -> None:
+        from .video import Recorder
+        self.video = Recorder(self, Path(path), fps, width, height)
+
+    def close(self) -> None:
+        """Finish the video, if any (written atomically)."""
+        if self.video is not None:
+            self.video.finish()
+            self.video = None
