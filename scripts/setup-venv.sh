@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Create .venv (Python ≥ 3.11) and install vtfic with its test extras; idempotent.
+# Create .venv (Python ≥ 3.11) and install vtfic with its test and MuJoCo extras; idempotent.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-}
@@ -17,6 +17,6 @@ fi
 stamp=.venv/.vtfic-installed
 if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
   .venv/bin/python -m pip install -q --upgrade pip >/dev/null
-  .venv/bin/python -m pip install -q -e ".[test]"
+  .venv/bin/python -m pip install -q -e ".[test,mujoco]"
   touch "$stamp"
 fi

@@ -1,4 +1,6 @@
 import numpy as np
+import os
+os.environ.setdefault("MUJOCO_GL", "egl")   # before any test imports MuJoCo (offscreen video)
 import pytest
 
 from vtfic.control import Measurement

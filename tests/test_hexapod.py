@@ -1,4 +1,4 @@
-"""Six-leg plant, attitude control, terrain library and the conformance suite over both plants."""
+"""Six-leg plant, attitude control, terrain library and the conformance suite over every plant (mujoco included)."""
 
 import numpy as np
 import pytest
@@ -114,7 +114,7 @@ def test_weight_must_be_carried():
 
 
 # -- conformance suite over both plants ------------------------------------------------------
-PLANTS = ["leg", "hexapod"]
+PLANTS = ["leg", "hexapod", "mujoco"]
 
 
 @pytest.mark.parametrize("plant", PLANTS)

@@ -56,7 +56,10 @@ def list_cmd() -> None:
 @click.option("--out", type=click.Path(path_type=Path), required=True, help="result directory")
 @click.option("--set", "sets", multiple=True, metavar="KEY=VALUE",
               help="override a scenario key (dotted keys reach nested fields), e.g. speed=1.5")
-def run(scenario: str, plant: str | None, preset: str | None, out: Path, sets: tuple[str, ...]) -> None:
+@click.option("--video", type=click.Path(path_type=Path), default=None,
+              help="MuJoCo plant: render an MP4 (or .gif) offscreen (MUJOCO_GL=egl or osmesa)")
+def run(scenario: str, plant: str | None, preset: str | None, out: Path, sets: tuple[str, ...],
+        video: Path | None) -> None:
     """Run SCENARIO (a built-in name or a YAML path) and write a result directory."""
     from .sim.api import run_scenario
     from .sim.scenario import load_scenario
@@ -64,7 +67,7 @@ def run(scenario: str, plant: str | None, preset: str | None, out: Path, sets: t
     sc = load_scenario(scenario, sets, **overrides)
     t0 = time.perf_counter()
     r = run_scenario(sc, out, plant,
-                     progress=lambda f: click.echo(f"\r  {100 * f:5.1f} %", nl=False, err=True))
+                     progress=lambda f: click.echo(f"\r  {100 * f:5.1f} %", nl=False, err=True), video=video)
     click.echo("", err=True)
     click.echo(f"{sc.name} / {sc.control.preset} at {sc.speed:g} m/s: {time.perf_counter() - t0:.2f} s wall, "
                f"written to {out}")

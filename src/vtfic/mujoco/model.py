@@ -147,6 +147,8 @@ def build_spec(p: MujocoParams, terrain: TrackTerrain, x_range: tuple[float, flo
     spec.visual.map.force = 2e-4        # contact-force arrows: 0.2 m per kN
     spec.stat.extent = 2.5
     _terrain(spec, terrain, x_range, p.friction)
+    spec.worldbody.add_light(name="sun", pos=[0, 0, 6], dir=[0.2, 0.3, -1], diffuse=[0.9, 0.9, 0.9],
+                             type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, castshadow=False)
 
     closed = p.legs == "closed"
     housing, rod = p.housing_mass, p.rod_mass
@@ -167,7 +169,7 @@ def build_spec(p: MujocoParams, terrain: TrackTerrain, x_range: tuple[float, flo
                      trunk_mass * (a * a + b * b) / 12]
     trunk.explicitinertial = True
     trunk.add_geom(name="trunk_box", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(TRUNK_HALF_SIZE), pos=[0, 0, 0.1],
-                   contype=0, conaffinity=0, mass=0, rgba=[0.25, 0.35, 0.55, 0.9])
+                   contype=0, conaffinity=0, mass=0, rgba=[0.25, 0.35, 0.55, 0.45])
     trunk.add_site(name="imu", pos=[0, 0, 0])
     A, Bp = geo.base_anchors(), geo.plate_anchors()
     no_collide = dict(contype=0, conaffinity=0)

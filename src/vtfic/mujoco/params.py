@@ -37,15 +37,18 @@ class ServoParams(Params):
 class MujocoParams(Params):
     """The MuJoCo robot: legs, soft ground, wheels, solver settings.
 
-    ``legs = 'closed'`` (default): each strut is a body chain (universal joint,
-    actuated slide, ball) closed on the lower plate by ``connect`` equalities —
-    the mechanism itself, with the struts' mass and the loop's compliance.
-    ``legs = 'tendon'``: the plate floats on six massless tendon struts — the same
-    interface, about 3× faster, no closure error (the struts' mass is lumped into
-    the body and the plate).
+    ``legs = 'tendon'`` (default): the plate floats on six massless tendon struts
+    (the struts' mass lumped half into the body, half into the plate); no closure
+    error.  ``legs = 'closed'``: each strut is a body chain (universal joint,
+    actuated slide, ball) closed on the lower plate by ``connect`` equalities — the
+    mechanism itself, with the struts' mass and the loop's compliance.  The tendon
+    legs are the default because under the force controllers the closed-chain robot
+    develops a slow roll/pitch divergence that we have not yet explained (a few
+    degrees after 3 s standing still, docs/mujoco.md); the tendon robot holds
+    m·g/6 per wheel exactly.
     """
 
-    legs: Literal["closed", "tendon"] = field("closed", doc="leg model")
+    legs: Literal["closed", "tendon"] = field("tendon", doc="leg model")
     geometry: StewartGeometry = StewartGeometry()
     servo: ServoParams = ServoParams()
     closure_solref: float = field(0.002, unit="s", ge=0.001, le=0.1, doc="connect equality time constant")

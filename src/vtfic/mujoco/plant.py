@@ -76,7 +76,7 @@ class MujocoPlant:
         self.sampler = LegSampler(terrain, self.py)
         self.closed = params.legs == "closed"
         self.adrc = ADRC(params.servo, period, 36) if params.servo.kind == "adrc" else None
-        self.adrc_period = period
+        self.period = period
         self.video = None
         self.reset()
 
@@ -112,8 +112,11 @@ class MujocoPlant:
         # t = 0.  The settled trunk keeps a tilt of a few 0.01° (stiff legs on the ground share the load
         # unevenly); the controller's attitude loop answers it with a 1 ms velocity blip that the
         # ground's damper b^e turns into a force kick of a few 100 N in the first milliseconds.
-        for _ in range(int(round(SETTLE_TIME / self.dt))):
-            mujoco.mj_step(m, d)
+        n = substeps(self.period, self.dt)
+        for _ in range(int(round(SETTLE_TIME / self.period))):
+            self._servo(0.0)       # the ADRC needs its updates; the PD set-points stay
+            for _ in range(n):
+                mujoco.mj_step(m, d)
         d.qpos[0] = self.x_start
         d.qvel[0] = self.nominal_speed
         spin = m.jnt_dofadr[[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"{leg}_spin") for leg in LEGS]]
@@ -134,7 +137,8 @@ class MujocoPlant:
         J = self.kin.jacobian(self._R, self._p)
         wrench = np.zeros((6, 6))
         wrench[:, 2] = self.initial_force
-        return np.linalg.solve(np.swapaxes(J, -1, -2), wrench[..., None])[..., 0]
+        # Jᵀ·f is the wrench the struts put on the plate; it balances the ground's push: Jᵀ·f = −W
+        return np.linalg.solve(np.swapaxes(J, -1, -2), -wrench[..., None])[..., 0]
 
     # -- sensors --------------------------------------------------------------------------
     def _lengths(self) -> np.ndarray:

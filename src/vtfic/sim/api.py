@@ -31,16 +31,27 @@ def step_of(scenario: Scenario) -> Optional[tuple[float, float, float]]:
 
 
 def run_scenario(scenario: Scenario, out: Optional[Path] = None, plant: Optional[str] = None,
-                 progress: Optional[Callable[[float], None]] = None) -> Run:
+                 progress: Optional[Callable[[float], None]] = None, video: Optional[Path] = None) -> Run:
+    """Build, simulate and measure a scenario; ``video`` (MuJoCo plant only): an MP4/GIF path."""
     built = build(scenario, plant)
+    if video is not None:
+        if not hasattr(built.plant, "attach_video"):
+            from ..validation import ConfigError
+            raise ConfigError(f"--video {video}: only the mujoco plant renders video (plant = "
+                              f"{built.scenario.plant.kind!r})")
+        built.plant.attach_video(Path(video))
     manifest = None
     if out is not None:
         from .results import start_run
         manifest = start_run(Path(out), built.scenario.model_dump(mode="json"))
     result = simulate(built.plant, built.controller, built.duration, built.target, progress, built.faults)
+    if hasattr(built.plant, "close"):
+        built.plant.close()
     cp = built.controller.params
     metrics = metrics_mod.compute(result, built.terrain, built.x_range, scenario.control.target_force,
                                   built.plant.k_e, step_of(scenario), cp.impedance.velocity_limit, cp.safety.stroke)
+    if hasattr(built.plant, "closure_stats"):
+        metrics["loop_closure_m"] = built.plant.closure_stats()
     run = Run(built.scenario, result, metrics, built.terrain)
     if out is not None:
         write_run_dir(run, Path(out), manifest)

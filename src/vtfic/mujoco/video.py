@@ -1,0 +1,71 @@
+"""Offscreen video of a MuJoCo run, with each leg's foot force shown.
+
+Rendering needs an OpenGL context without a display: ``MUJOCO_GL=egl`` (Mesa's
+EGL, Debian package ``libegl1`` with ``libgl1-mesa-dri``) or ``MUJOCO_GL=osmesa``
+(``libosmesa6``); EGL is the default here.  Each frame shows MuJoCo's contact-force
+arrows and, along the bottom, one bar per leg (LF … RF) whose height is F^e
+(the full bar is 2·F^d ≈ 1200 N; the white tick marks 600 N).  Frames go to an
+MP4 (or GIF, by the suffix) through imageio, written to a temporary file and
+renamed, so a half-written video never appears.  ``MUJOCO_GL`` is set by
+:mod:`vtfic.mujoco` before MuJoCo is imported.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+FULL_SCALE = 1200.0   # [N] bar height
+COLOURS = np.array([[230, 80, 60], [240, 160, 40], [220, 210, 60], [80, 190, 90], [60, 150, 230], [170, 90, 220]],
+                   np.uint8)
+
+
+class Recorder:
+    def __init__(self, plant, path: Path, fps: float, width: int, height: int):
+        self.path, self.fps = path, fps
+        self.renderer = mujoco.Renderer(plant.model, height, width)
+        self.option = mujoco.MjvOption()
+        self.option.flags[mujoco.mjtVisFlag.mjVIS_CONTACTFORCE] = True
+        self.camera = mujoco.MjvCamera()
+        self.camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
+        self.camera.trackbodyid = plant.layout.trunk
+        self.camera.distance, self.camera.elevation, self.camera.azimuth = 3.6, -12.0, 125.0
+        self.frames: list[np.ndarray] = []
+        self.next_t = 0.0
+        self.maybe_capture(plant)
+
+    def maybe_capture(self, plant) -> None:
+        if plant.t + 1e-9 < self.next_t:
+            return
+        self.next_t += 1.0 / self.fps
+        self.renderer.update_scene(plant.data, self.camera, self.option)
+        img = self.renderer.render().copy()
+        self._bars(img, plant._meas.force)
+        self.frames.append(img)
+
+    @staticmethod
+    def _bars(img: np.ndarray, force: np.ndarray) -> None:
+        h, w, _ = img.shape
+        bar_w, top = w // 16, int(h * 0.72)
+        for i, f in enumerate(np.nan_to_num(force)):
+            x0 = int(w * 0.05) + i * int(bar_w * 1.5)
+            height = int(np.clip(f / FULL_SCALE, 0, 1) * (h - top - 6))
+            img[top:h - 4, x0:x0 + bar_w] = (img[top:h - 4, x0:x0 + bar_w] * 0.4).astype(np.uint8)
+            if height:
+                img[h - 4 - height:h - 4, x0:x0 + bar_w] = COLOURS[i]
+            tick = h - 4 - int(600.0 / FULL_SCALE * (h - top - 6))
+            img[tick:tick + 2, x0 - 2:x0 + bar_w + 2] = 255
+
+    def finish(self) -> None:
+        import imageio.v2 as imageio
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = self.path.with_name(self.path.name + ".part" + self.path.suffix)
+        if self.path.suffix.lower() == ".gif":
+            imageio.mimsave(tmp, self.frames, duration=1.0 / self.fps, loop=0)
+        else:
+            imageio.mimsave(tmp, self.frames, fps=self.fps, macro_block_size=8)
+        os.replace(tmp, self.path)
+        self.renderer.close()

@@ -1,0 +1,249 @@
+"""Stewart-leg kinematics and the MuJoCo backend (the extra is installed by scripts/setup-venv.sh)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from vtfic.kinematics import (KinematicsError, StewartGeometry, StewartKinematics, WorkspaceError,
+                              rotation_from_vector)
+
+KIN = StewartKinematics()
+GEO = KIN.geometry
+
+
+def _random_poses(rng, n):
+    w = rng.uniform(-0.08, 0.08, (n, 3))
+    p = np.column_stack([rng.uniform(-0.03, 0.03, (n, 2)), -rng.uniform(0.58, 0.85, n)])
+    return rotation_from_vector(w), p
+
+
+# -- kinematics (numpy only) --------------------------------------------------------------
+def test_rotation_from_vector_matches_scipy():
+    from scipy.spatial.transform import Rotation
+    w = np.random.default_rng(0).normal(size=(20, 3))
+    np.testing.assert_allclose(rotation_from_vector(w), Rotation.from_rotvec(w).as_matrix(), atol=1e-12)
+    np.testing.assert_allclose(rotation_from_vector(np.zeros(3)), np.eye(3))
+
+
+def test_forward_inverts_inverse_from_a_cold_start():
+    R, p = _random_poses(np.random.default_rng(1), 50)
+    lengths = KIN.inverse(R, p)
+    R0, p0 = GEO.level_pose(np.full(50, GEO.nominal_depth))
+    Rf, pf, it, _ = KIN.forward(lengths, R0, p0, tol=1e-12)
+    np.testing.assert_allclose(pf, p, atol=1e-10)
+    np.testing.assert_allclose(Rf, R, atol=1e-9)
+    assert it <= 8
+    np.testing.assert_allclose(Rf @ np.swapaxes(Rf, -1, -2), np.broadcast_to(np.eye(3), Rf.shape), atol=1e-12)
+
+
+def test_warm_started_forward_takes_one_iteration():
+    R, p = GEO.level_pose(0.7)
+    lengths = KIN.inverse(R, p + [0.0, 0.0, 0.001])      # 1 mm move in a 1 ms period at 1 m/s
+    _, pf, it, _ = KIN.forward(lengths, R, p)
+    assert it <= 2 and pf[2] == pytest.approx(-0.699, abs=1e-7)
+
+
+def test_forward_fails_clearly_when_it_cannot_converge():
+    R, p = GEO.level_pose(0.7)
+    with pytest.raises(KinematicsError, match="did not converge in 1 iterations"):
+        KIN.forward(KIN.inverse(R, p) + 0.05, R, p, tol=1e-12, max_iter=1)
+
+
+def test_jacobian_matches_finite_differences():
+    R, p = _random_poses(np.random.default_rng(2), 1)
+    R, p = R[0], p[0]
+    J = KIN.jacobian(R, p)
+    h = 1e-7
+    for k in range(6):
+        d = np.zeros(6)
+        d[k] = h
+        Rp, pp = rotation_from_vector(d[3:]) @ R, p + d[:3]
+        Rm, pm = rotation_from_vector(-d[3:]) @ R, p - d[:3]
+        fd = (KIN.inverse(Rp, pp) - KIN.inverse(Rm, pm)) / (2 * h)
+        np.testing.assert_allclose(J[:, k], fd, atol=1e-7)
+
+
+def test_stroke_limits_reject_a_pose_with_the_strut_length_and_range():
+    lo, hi = GEO.level_depth_range()
+    R, p = GEO.level_pose(np.array([0.7, hi + 0.01]))
+    with pytest.raises(WorkspaceError, match=r"leg RM strut 0: commanded length = 0\.9\d+ m is outside the stroke "
+                                             r"\[0\.52, 0\.94\] m"):
+        KIN.check_workspace(R, p, legs=("LF", "RM"))
+    ok = KIN.check_workspace(*GEO.level_pose(np.array([lo + 1e-6, hi - 1e-6])))
+    assert ok.min() >= GEO.stroke[0] and ok.max() <= GEO.stroke[1]
+
+
+def test_geometry_rejects_a_stroke_the_anchors_cannot_reach():
+    from vtfic.validation import ConfigError
+    with pytest.raises(ConfigError, match="shorter than the anchors' horizontal offset"):
+        StewartGeometry(stroke=(0.1, 0.9)).level_depth_range()
+
+
+# -- the MuJoCo model -------------------------------------------------------------------------
+mujoco = pytest.importorskip("mujoco")
+
+from vtfic.control import Command, VTFICController, preset  # noqa: E402
+from vtfic.mujoco import model as M  # noqa: E402
+from vtfic.mujoco.params import MujocoParams  # noqa: E402
+from vtfic.mujoco.plant import MujocoPlant, MujocoWarning  # noqa: E402
+from vtfic.sim.api import run_scenario  # noqa: E402
+from vtfic.sim.runner import simulate  # noqa: E402
+from vtfic.sim.scenario import load_scenario  # noqa: E402
+from vtfic.terrain.field import TrackTerrain  # noqa: E402
+
+G = 9.80665
+MASS = 6 * 600.0 / G
+
+# pinned counts (src/vtfic/mujoco/README.md): bodies incl. world, joints, dofs, actuators, sensors, equalities, tendons
+COUNTS = {"closed": dict(nbody=92, njnt=127, nv=144, nu=42, nsensor=82, neq=30, ntendon=0),
+          "tendon": dict(nbody=20, njnt=37, nv=54, nu=42, nsensor=82, neq=0, ntendon=36)}
+
+
+def _plant(legs="tendon", speed=0.0, terrain=None, **kw):
+    return MujocoPlant(terrain or TrackTerrain(), speed, params=MujocoParams(legs=legs), mass=MASS, **kw)
+
+
+@pytest.mark.parametrize("legs", ["closed", "tendon"])
+def test_model_counts_are_pinned(legs):
+    m = _plant(legs).model
+    assert {k: int(getattr(m, k)) for k in COUNTS[legs]} == COUNTS[legs]
+    assert m.body_subtreemass[1] == pytest.approx(MASS)
+
+
+@pytest.mark.parametrize("legs", ["closed", "tendon"])
+def test_kinematics_agree_with_mujocos_geometry(legs):
+    """After 0.3 s of motion, the struts' lengths in MuJoCo equal the IK of the plate's MuJoCo pose."""
+    pl = _plant(legs)
+    pl.reset()
+    v = np.array([0.05, -0.05, 0.03, -0.03, 0.04, 0.0])
+    for _ in range(300):
+        pl.step(Command(v, np.zeros(6), np.zeros(6)), 1e-3)
+    d, lay = pl.data, pl.layout
+    mujoco.mj_forward(pl.model, d)
+    R_WB = d.xmat[lay.trunk].reshape(3, 3)
+    hips = d.xpos[lay.trunk] + (R_WB @ np.column_stack([pl.px, pl.py, np.zeros(6)]).T).T
+    R_LP = np.einsum("ji,ljk->lik", R_WB, d.xmat[lay.plate_bodies].reshape(6, 3, 3))
+    p_LP = (d.xpos[lay.plate_bodies] - hips) @ R_WB
+    sensed = pl._lengths()
+    ik = KIN.inverse(R_LP, p_LP)
+    tol = 1e-9 if legs == "tendon" else 2e-3   # closed: the slide differs from the strut by the closure error
+    np.testing.assert_allclose(sensed, ik, atol=tol)
+    assert np.ptp(p_LP[:, 2]) > 0.005                      # the legs did move differently
+
+
+def test_standing_still_every_wheel_carries_a_sixth_of_the_weight():
+    """IC at rest on flat ground for 3 s (default tendon legs): each wheel within 1 % of m·g/6."""
+    pl = _plant()
+    ctl = VTFICController(preset("ic", target_force=600.0), (6,))
+    r = simulate(pl, ctl, 3.0)
+    f = r.signals["F_e"][-500:].mean(0)
+    np.testing.assert_allclose(f, MASS * G / 6, rtol=0.01)
+    assert f.sum() == pytest.approx(MASS * G, rel=0.002)
+
+
+def test_closed_chain_loop_closure_residual_stays_small():
+    """Closed legs, IC at rest for 1 s: loop-closure residual below 0.5 mm mean and 2 mm max."""
+    pl = _plant("closed")
+    simulate(pl, VTFICController(preset("ic", target_force=600.0), (6,)), 1.0)
+    stats = pl.closure_stats()
+    assert 0 < stats["mean_m"] < 5e-4 and stats["max_m"] < 2e-3
+
+
+@pytest.mark.parametrize("k_e,b_e", [(5000.0, 4000.0), (2500.0, 2000.0)])
+def test_soft_ground_deflects_and_damps_like_the_reduced_contact(k_e, b_e):
+    """Crossing the slope at 0.5 m/s, the sensed ground force equals k^e·δ + b^e·δ̇ + m_u·(g + δ̈-free)
+    of the passive slide (δ its compression), i.e. the reduced plant's P2 law, within 3 % RMS."""
+    sc = load_scenario("single-slope", ["speed=0.5", "run.x_end=1.6", f"plant.k_e={k_e}", f"plant.b_e={b_e}",
+                                        f"control.options.fdfe.contact.k_e={k_e}",
+                                        f"control.options.fdfe.contact.b_e={b_e}"])
+    from vtfic.sim.scenario import build
+    built = build(sc, "mujoco")
+    pl = built.plant
+    pl.reset()
+    ctl = built.controller
+    ctl.reset(pl._meas)
+    lay, p = pl.layout, pl.params
+    unsprung = (p.carrier_mass + p.wheel_mass) * G
+    dof = pl.model.jnt_dofadr[[mujoco.mj_name2id(pl.model, mujoco.mjtObj.mjOBJ_JOINT, f"{leg}_ground")
+                               for leg in pl.leg_names]]
+    sensed, law = [], []
+    meas = pl._meas
+    for _ in range(int(built.duration / 1e-3)):
+        # the sensor describes the state at the start of the step: record the law before stepping
+        law.append(k_e * pl.data.qpos[lay.carrier_qpos] + b_e * pl.data.qvel[dof] + unsprung)
+        meas = pl.step(ctl.step(meas, 600.0), 1e-3)
+        sensed.append(meas.force)
+    sensed, law = np.array(sensed[50:]), np.array(law[50:])
+    contact = sensed > 50
+    err = (sensed - law)[contact]
+    assert np.sqrt(np.mean(err ** 2)) < 0.03 * 600.0
+    assert np.mean(pl.data.qpos[lay.carrier_qpos]) == pytest.approx((600.0 - unsprung) / k_e, rel=0.15)
+
+
+def test_any_mujoco_warning_fails_the_run():
+    pl = _plant("tendon")
+    pl.reset()
+    pl.data.qvel[0] = np.nan       # MuJoCo warns (bad qvel) and resets the data
+    with pytest.raises(MujocoWarning, match="mjWARN_BAD"):
+        pl.step(Command(np.zeros(6), np.zeros(6), np.zeros(6)), 1e-3)
+
+
+def test_cross_check_with_the_reduced_plant_on_flat_ground_and_the_single_slope():
+    """Same scenario, same controller (IC), reduced plant given MuJoCo's composite inertia.
+
+    Tolerances and why: static leg loads within 3 % (both carry m·g/6 through the
+    same force law; MuJoCo's stiff legs share it slightly unevenly); RM's force
+    deviation on the slope within a factor 1.6 each way (MuJoCo has a real wheel
+    rolling over rounded box edges, leg inertia and 1 ms sensor latency, the reduced
+    plant a massless foot point).  Peak roll: see the xfail below.
+    """
+    from vtfic.sim.scenario import build
+    probe = build(load_scenario("flat", ["plant.kind=mujoco"])).plant
+    I = M.composite_inertia(probe.model, probe.data)
+    inertia = [f"plant.inertia_roll={I[0, 0]:.1f}", f"plant.inertia_pitch={I[1, 1]:.1f}"]
+    out = {}
+    for plant in ("hexapod", "mujoco"):
+        flat = run_scenario(load_scenario("flat", ["speed=0.5", "run.x_end=1.5", "control.preset=ic"] + inertia),
+                            plant=plant)
+        slope = run_scenario(load_scenario("single-slope", ["speed=0.5", "control.preset=ic"] + inertia),
+                             plant=plant)
+        out[plant] = (flat.result.signals["F_e"][-300:].mean(0), slope.metrics["dev_f"]["RM"],
+                      slope.metrics["max_abs_roll_deg"])
+    np.testing.assert_allclose(out["mujoco"][0], out["hexapod"][0], rtol=0.03)
+    for phase in ("upslope", "downslope"):
+        ratio = out["mujoco"][1][phase] / out["hexapod"][1][phase]
+        assert 1 / 1.6 < ratio < 1.6, (phase, ratio)
+    CROSS_CHECK_ROLL.update(mujoco=out["mujoco"][2], hexapod=out["hexapod"][2])
+
+
+CROSS_CHECK_ROLL: dict = {}
+
+
+@pytest.mark.xfail(strict=True, reason="open finding: on the single slope at 0.5 m/s MuJoCo's peak roll is "
+                   "≈ 9.6° against the reduced plant's ≈ 1.0° (unexplained; docs/mujoco.md)")
+def test_cross_check_peak_roll_within_a_factor_two():
+    if not CROSS_CHECK_ROLL:
+        pytest.skip("needs the cross-check test to run first")
+    assert 0.5 < CROSS_CHECK_ROLL["mujoco"] / CROSS_CHECK_ROLL["hexapod"] < 2.0
+
+
+def test_video_is_rendered_offscreen(tmp_path):
+    from vtfic.cli import main
+    from click.testing import CliRunner
+    video = tmp_path / "clip.mp4"
+    res = CliRunner().invoke(main, ["run", "flat", "--plant", "mujoco", "--out", str(tmp_path / "run"),
+                                    "--set", "run.x_end=0.4", "--video", str(video)])
+    assert res.exit_code == 0, res.output
+    import imageio.v2 as imageio
+    frames = imageio.mimread(video)
+    assert len(frames) >= 10 and frames[0].shape == (480, 640, 3)
+    assert not list(tmp_path.glob("*.part*"))
+
+
+def test_video_is_refused_on_a_plant_that_cannot_render(tmp_path):
+    from vtfic.cli import main
+    from click.testing import CliRunner
+    res = CliRunner().invoke(main, ["run", "flat", "--out", str(tmp_path / "run"), "--set", "run.x_end=0.2",
+                                    "--video", str(tmp_path / "x.mp4")])
+    assert res.exit_code == 2 and "only the mujoco plant renders video" in res.output
