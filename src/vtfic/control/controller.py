@@ -20,7 +20,7 @@ current sample so the law sees it without an extra period of delay):
 5. degraded modes: a leg in ``ic`` uses F^di = F^d, a leg in ``hold`` (or the
    robot in ``stop``) holds its position;
 6. impedance update with u = F^e − F^di, velocity limit with anti-windup;
-   attitude/height correction ΔX^att (six legs);
+   attitude/height correction ΔX^att and the attitude moment's target forces ΔF^att (six legs);
 7. output guard: finite, |Ẋ^c| ≤ limit, |ΔẊ^c| ≤ a_max·T, within the stroke.
    The step never raises on bad data; what the guard changed is counted.
 """
@@ -96,6 +96,7 @@ class VTFICController:
         geo = params.geometry
         self.leg_x, self.leg_y = leg_positions(geo.spacing)          # [LF, LM, LH, RH, RM, RF]
         self.slope_y = leg_positions(geo.spacing, geo.q_alpha)[1]
+        self._sum_x2, self._sum_y2 = float(self.leg_x @ self.leg_x), float(self.leg_y @ self.leg_y)
         n = self.shape[-1]
         names = leg_names or (LEGS if n == 6 else ("RM",) if n == 1 else tuple(f"leg{i}" for i in range(n)))
         self.supervisor = Supervisor(params.safety, self.shape, params.period, names)
@@ -159,6 +160,17 @@ class VTFICController:
         desired = c_z + self.leg_x * c_b + self.leg_y * c_a
         att = np.where(frozen, st["att"], st["att"] + np.clip(desired - st["att"], -step, step))
         return att, {"int_z": i_z, "int_b": i_b, "int_a": i_a}
+
+    def _moment_forces(self, body) -> np.ndarray:
+        """ΔF^att per leg [N]: the force-level attitude term (AttitudeParams)."""
+        p = self.params.attitude
+        if not (p.enabled and p.moment_stiffness > 0 and body is not None):
+            return 0.0
+        _, b, a, rb, ra = body
+        m_b = p.moment_stiffness * b + p.moment_damping * rb
+        m_a = p.moment_stiffness * a + p.moment_damping * ra
+        df = -m_b * self.leg_x / self._sum_x2 - m_a * self.leg_y / self._sum_y2
+        return np.clip(df, -p.moment_force_limit, p.moment_force_limit)
 
     # -- lifecycle -------------------------------------------------------------
     def reset(self, m: Measurement) -> None:
@@ -287,6 +299,7 @@ class VTFICController:
         degraded = mode.any()
         if degraded:
             f_di = np.where(mode == VTFIC, f_di, f_d)      # a leg in IC (or worse) runs plain IC
+        f_di = f_di + self._moment_forces(body)
         x, v, a, _ = self.law.step(st["x"], st["v"], st["a"], force - f_di)
         frozen = mode >= HOLD
         if degraded:

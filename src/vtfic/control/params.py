@@ -160,6 +160,14 @@ class AttitudeParams(Params):
     action is what holds the neutral body modes (reconstruction.md §3): a
     proportional term alone only divides the drift by 1 + kp.  Active only when the
     measurement carries the body's attitude and height.
+
+    Position corrections alone cannot hold a *moment*: under force control a leg
+    yields until its force is back at target (the impedance law turns a lasting
+    force error into a ramp).  A robot whose centre of mass sits h above the
+    ground (the MuJoCo robot: ≈ 0.9 m) tips like an inverted pendulum with
+    stiffness m·g·h once tilted, so the target forces also get
+    ΔF_i = −M_β·x_i/Σx² − M_α·y_i/Σy² with M = K·angle + D·rate (Σ ΔF = 0, the
+    weight is unchanged), |ΔF_i| ≤ ``moment_force_limit``.
     """
 
     enabled: bool = field(True, doc="off: ΔX^att = 0 (the body pose is then neutral)")
@@ -171,6 +179,12 @@ class AttitudeParams(Params):
                             doc="rate term (through the tyre damper with a period of delay: keep small)")
     rate_limit: float = field(0.2, unit="m/s", gt=0, le=10,
                               doc="|dΔX^att/dt| limit: the correction ramps, it never steps the command")
+    moment_stiffness: float = field(6000.0, unit="N·m/rad", ge=0, le=1e7,
+                                    doc="force-level attitude term: target forces shifted to give the moment "
+                                    "−(K·angle + D·rate) (0: off); must exceed m·g·h_CoM to hold a body whose "
+                                    "centre of mass is h_CoM above the ground")
+    moment_damping: float = field(1500.0, unit="N·m·s/rad", ge=0, le=1e7)
+    moment_force_limit: float = field(150.0, unit="N", gt=0, le=1e5, doc="|ΔF| per leg of that term")
 
 
 class SafetyParams(Params):

@@ -27,6 +27,7 @@ from .params import MujocoParams
 
 GRAVITY = 9.80665
 TERRAIN_DX = 0.02      # [m] box length along x on curved parts of features
+NOSLIP = 3
 MERGE_SLOPE = 1e-4     # [-] neighbouring boxes whose slopes differ less are one box
 BOX_THICKNESS = 0.06   # [m]
 TRUNK_HALF_SIZE = (0.75, 0.55, 0.08)   # [m] the trunk drawn and its inertia (a solid box)
@@ -144,6 +145,7 @@ def build_spec(p: MujocoParams, terrain: TrackTerrain, x_range: tuple[float, flo
     opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
     opt.iterations, opt.ls_iterations = 50, 20
+    opt.noslip_iterations = NOSLIP
     spec.visual.map.force = 2e-4        # contact-force arrows: 0.2 m per kN
     spec.stat.extent = 2.5
     _terrain(spec, terrain, x_range, p.friction)
@@ -163,11 +165,9 @@ def build_spec(p: MujocoParams, terrain: TrackTerrain, x_range: tuple[float, flo
     depth0 = geo.nominal_depth
     trunk = spec.worldbody.add_body(name="trunk", pos=[0, 0, 1.0])
     trunk.add_freejoint(name="root")
-    trunk.mass = trunk_mass
     a, b, c = 2 * np.array(TRUNK_HALF_SIZE)   # a solid box of the trunk's mass
-    trunk.inertia = [trunk_mass * (b * b + c * c) / 12, trunk_mass * (a * a + c * c) / 12,
-                     trunk_mass * (a * a + b * b) / 12]
-    trunk.explicitinertial = True
+    _inertial(trunk, trunk_mass, [trunk_mass * (b * b + c * c) / 12, trunk_mass * (a * a + c * c) / 12,
+                                  trunk_mass * (a * a + b * b) / 12])
     trunk.add_geom(name="trunk_box", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(TRUNK_HALF_SIZE), pos=[0, 0, 0.1],
                    contype=0, conaffinity=0, mass=0, rgba=[0.25, 0.35, 0.55, 0.45])
     trunk.add_site(name="imu", pos=[0, 0, 0])
@@ -192,7 +192,8 @@ def build_spec(p: MujocoParams, terrain: TrackTerrain, x_range: tuple[float, flo
                              mass=housing, rgba=[0.8, 0.8, 0.82, 1], **no_collide)
                 rbody = cyl.add_body(name=f"{leg}_rod{j}", pos=[0, 0, -length])
                 rbody.add_joint(name=f"{leg}_slide{j}", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, -1],
-                                ref=length, range=list(geo.stroke), limited=mujoco.mjtLimited.mjLIMITED_TRUE)
+                                ref=length, range=list(geo.stroke), limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+                                armature=p.cylinder_armature)
                 rbody.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[0, 0, 0, 0, 0, 0.35], size=[0.018, 0, 0],
                                mass=rod, rgba=[0.3, 0.3, 0.3, 1], **no_collide)
                 if j == 0:   # the plate hangs on strut 0's ball; struts 1–5 close on it by connect
@@ -218,26 +219,21 @@ def build_spec(p: MujocoParams, terrain: TrackTerrain, x_range: tuple[float, flo
                 plate.add_site(name=f"{leg}_b{j}", pos=Bp[j])
                 ten = spec.add_tendon(name=f"{leg}_strut{j}", range=list(geo.stroke),
                                       limited=mujoco.mjtLimited.mjLIMITED_TRUE, width=0.02,
+                                      armature=p.cylinder_armature,
                                       rgba=[0.8, 0.8, 0.82, 1])
                 ten.wrap_site(f"{leg}_a{j}")
                 ten.wrap_site(f"{leg}_b{j}")
-        plate.mass = plate_mass
-        plate.inertia = [0.03, 0.03, 0.05]
-        plate.explicitinertial = True
+        _inertial(plate, plate_mass, [0.03, 0.03, 0.05])
         plate.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[geo.plate_radius + 0.02, 0.012], mass=0,
                        rgba=[0.6, 0.6, 0.65, 1], **no_collide)
         carrier = plate.add_body(name=f"{leg}_carrier", pos=[0, 0, -geo.fork_length])
         carrier.add_joint(name=f"{leg}_ground", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1],
                           stiffness=[k_e, 0, 0], damping=[b_e, 0, 0], springref=0.0)
-        carrier.mass = p.carrier_mass
-        carrier.inertia = [0.005, 0.005, 0.005]
-        carrier.explicitinertial = True
+        _inertial(carrier, p.carrier_mass, [0.005, 0.005, 0.005])
         wheel = carrier.add_body(name=f"{leg}_wheel")
         wheel.add_joint(name=f"{leg}_spin", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0])
-        wheel.mass = p.wheel_mass
         iw = 0.5 * p.wheel_mass * wheel_radius ** 2
-        wheel.inertia = [0.5 * iw, iw, 0.5 * iw]
-        wheel.explicitinertial = True
+        _inertial(wheel, p.wheel_mass, [0.5 * iw, iw, 0.5 * iw])
         wheel.add_geom(name=f"{leg}_wheel", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[wheel_radius, 0, 0],
                        friction=[p.friction, 0.005, 0.0001], solref=[p.contact_solref, 1.0], priority=1,
                        mass=0, group=3, rgba=[0.1, 0.1, 0.1, 0.0])
@@ -246,6 +242,14 @@ def build_spec(p: MujocoParams, terrain: TrackTerrain, x_range: tuple[float, flo
                        rgba=[0.12, 0.12, 0.12, 1], **no_collide)
     _actuators_and_sensors(spec, p, closed, wheel_radius)
     return spec
+
+
+def _inertial(body, mass: float, inertia) -> None:
+    """Explicit mass [kg] and principal inertia [kg·m²] at the body's origin (an unset ``ipos`` is not
+    the origin: it must be given)."""
+    body.mass, body.inertia = mass, list(inertia)
+    body.ipos, body.iquat = [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]
+    body.explicitinertial = True
 
 
 def _mat_quat(R: np.ndarray) -> np.ndarray:
