@@ -106,3 +106,18 @@ def test_reproduce_fast_report_agrees_with_results(tmp_path):
     assert page.count("data:image/png;base64,") >= 10 and "<table>" in page
     for fig in ("fcac_paper_K.png", "literal_force_vtfic-paper.png", "hex_fig14_muddy.png", "hex_fig23_attitude.png"):
         assert (out / "figures" / fig).stat().st_size > 0
+    # the MuJoCo column (the extra is installed): same claim rules, verdicts beside the reduced plant's
+    mj = {c["id"]: c for c in res["mujoco_claims"]}
+    assert sorted(mj, key=lambda k: int(k[1:])) == ["C1", "C2", "C3", "C4", "C5", "C6", "C7", "C10", "C11"]
+    for c in res["claims"]:
+        if c["id"] in mj:
+            assert f"| {c['id']} | {c['claim']} |" in report and f"**{mj[c['id']]['verdict']}**" in report
+    mx = res["mujoco_single_slope"]["table"]["2.0"]["vtfic"]["dev_f"]["RM"]
+    assert f"| 2 | vtfic | {mx['flat1']:.1f} | {mx['upslope']:.1f} | {mx['downslope']:.1f} | {mx['flat2']:.1f} |" in report
+    assert "## MuJoCo, multi-slope course" in report and "## MuJoCo backend" in report
+    for fig in ("mj_hex_fig14_muddy.png", "mj_hex_fig23_attitude.png", "mj_servo_response.png"):
+        assert (out / "figures" / fig).stat().st_size > 0
+    clip = res["mujoco_backend"]["clip"]
+    assert "path" in clip, clip
+    assert (out / "figures" / "mj_clip_single_slope_vtfic_1mps.mp4").stat().st_size > 10_000
+    assert "(figures/mj_clip_single_slope_vtfic_1mps.mp4)" in report

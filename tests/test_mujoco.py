@@ -84,7 +84,6 @@ def test_geometry_rejects_a_stroke_the_anchors_cannot_reach():
 mujoco = pytest.importorskip("mujoco")
 
 from vtfic.control import Command, VTFICController, preset  # noqa: E402
-from vtfic.mujoco import model as M  # noqa: E402
 from vtfic.mujoco.params import MujocoParams  # noqa: E402
 from vtfic.mujoco.plant import MujocoPlant, MujocoWarning  # noqa: E402
 from vtfic.sim.api import run_scenario  # noqa: E402
@@ -132,14 +131,16 @@ def test_kinematics_agree_with_mujocos_geometry(legs):
     assert np.ptp(p_LP[:, 2]) > 0.005                      # the legs did move differently
 
 
-def test_standing_still_every_wheel_carries_a_sixth_of_the_weight():
-    """IC at rest on flat ground for 3 s (default tendon legs): each wheel within 1 % of m·g/6."""
-    pl = _plant()
+@pytest.mark.parametrize("legs", ["closed", "tendon"])
+def test_standing_still_every_wheel_carries_a_sixth_of_the_weight(legs):
+    """IC at rest on flat ground for 3 s: each wheel within 1 % of m·g/6, the body level within 0.05°."""
+    pl = _plant(legs)
     ctl = VTFICController(preset("ic", target_force=600.0), (6,))
     r = simulate(pl, ctl, 3.0)
     f = r.signals["F_e"][-500:].mean(0)
     np.testing.assert_allclose(f, MASS * G / 6, rtol=0.01)
     assert f.sum() == pytest.approx(MASS * G, rel=0.002)
+    assert np.degrees(np.max(np.abs(r.body["roll"]))) < 0.05 and np.degrees(np.max(np.abs(r.body["pitch"]))) < 0.05
 
 
 def test_closed_chain_loop_closure_residual_stays_small():
@@ -186,46 +187,40 @@ def test_any_mujoco_warning_fails_the_run():
     pl.reset()
     pl.data.qvel[0] = np.nan       # MuJoCo warns (bad qvel) and resets the data
     with pytest.raises(MujocoWarning, match="mjWARN_BAD"):
-        pl.step(Command(np.zeros(6), np.zeros(6), np.zeros(6)), 1e-3)
+        for _ in range(10):        # counters are checked every 10 periods
+            pl.step(Command(np.zeros(6), np.zeros(6), np.zeros(6)), 1e-3)
+
+
+def test_a_warning_in_the_last_periods_is_caught_at_close():
+    pl = _plant("tendon")
+    pl.reset()
+    pl.step(Command(np.zeros(6), np.zeros(6), np.zeros(6)), 1e-3)
+    pl.data.qvel[0] = np.nan
+    pl.step(Command(np.zeros(6), np.zeros(6), np.zeros(6)), 1e-3)
+    with pytest.raises(MujocoWarning, match="mjWARN_BAD"):
+        pl.close()
 
 
 def test_cross_check_with_the_reduced_plant_on_flat_ground_and_the_single_slope():
-    """Same scenario, same controller (IC), reduced plant given MuJoCo's composite inertia.
+    """Flat ground and the single slope at 0.5 m/s, IC and VTFIC, on both plants (the reduced one given
+    MuJoCo's composite inertia) — tolerances and why:
 
-    Tolerances and why: static leg loads within 3 % (both carry m·g/6 through the
-    same force law; MuJoCo's stiff legs share it slightly unevenly); RM's force
-    deviation on the slope within a factor 1.6 each way (MuJoCo has a real wheel
-    rolling over rounded box edges, leg inertia and 1 ms sensor latency, the reduced
-    plant a massless foot point).  Peak roll: see the xfail below.
+    * static leg loads within 3 %: both carry m·g/6 through the same force law;
+    * RM's dev_f on the up- and downslope within a factor 1.6 each way: MuJoCo has a real wheel
+      rolling over the profile, leg inertia and a 1 ms sensor latency, the reduced plant a point foot;
+    * peak roll within a factor 2; peak pitch below 1° (the reduced plant's foot moves at exactly v0
+      and feels no slope reaction, MuJoCo's wheels drive the robot, so only MuJoCo pitches at all).
     """
-    from vtfic.sim.scenario import build
-    probe = build(load_scenario("flat", ["plant.kind=mujoco"])).plant
-    I = M.composite_inertia(probe.model, probe.data)
-    inertia = [f"plant.inertia_roll={I[0, 0]:.1f}", f"plant.inertia_pitch={I[1, 1]:.1f}"]
-    out = {}
-    for plant in ("hexapod", "mujoco"):
-        flat = run_scenario(load_scenario("flat", ["speed=0.5", "run.x_end=1.5", "control.preset=ic"] + inertia),
-                            plant=plant)
-        slope = run_scenario(load_scenario("single-slope", ["speed=0.5", "control.preset=ic"] + inertia),
-                             plant=plant)
-        out[plant] = (flat.result.signals["F_e"][-300:].mean(0), slope.metrics["dev_f"]["RM"],
-                      slope.metrics["max_abs_roll_deg"])
-    np.testing.assert_allclose(out["mujoco"][0], out["hexapod"][0], rtol=0.03)
-    for phase in ("upslope", "downslope"):
-        ratio = out["mujoco"][1][phase] / out["hexapod"][1][phase]
-        assert 1 / 1.6 < ratio < 1.6, (phase, ratio)
-    CROSS_CHECK_ROLL.update(mujoco=out["mujoco"][2], hexapod=out["hexapod"][2])
-
-
-CROSS_CHECK_ROLL: dict = {}
-
-
-@pytest.mark.xfail(strict=True, reason="open finding: on the single slope at 0.5 m/s MuJoCo's peak roll is "
-                   "≈ 9.6° against the reduced plant's ≈ 1.0° (unexplained; docs/mujoco.md)")
-def test_cross_check_peak_roll_within_a_factor_two():
-    if not CROSS_CHECK_ROLL:
-        pytest.skip("needs the cross-check test to run first")
-    assert 0.5 < CROSS_CHECK_ROLL["mujoco"] / CROSS_CHECK_ROLL["hexapod"] < 2.0
+    from vtfic.experiments.mujoco import cross_check
+    res = cross_check(workers=1)
+    for name, case in res["cases"].items():
+        assert case["static_load_rel_diff"] < 0.03, name
+        if name.startswith("single-slope"):
+            for phase in ("upslope", "downslope"):
+                assert 1 / 1.6 < case["dev_f_ratio"][phase] < 1.6, (name, phase, case["dev_f_ratio"])
+            h, j = case["hexapod"], case["mujoco"]
+            assert 0.5 < j["max_abs_roll_deg"] / h["max_abs_roll_deg"] < 2.0, name
+            assert j["max_abs_pitch_deg"] < 1.0, name
 
 
 def test_video_is_rendered_offscreen(tmp_path):

@@ -88,26 +88,41 @@ _WORKERS = click.option("--workers", type=click.IntRange(1, 64), default=None,
 @click.argument("name")
 @click.option("--out", type=click.Path(path_type=Path), required=True)
 @click.option("--fast", is_flag=True, help="smaller sweep (CI)")
+@click.option("--plant", type=click.Choice(["hexapod", "mujoco", "both"]), default="hexapod", show_default=True,
+              help="six-leg experiments: on the reduced hexapod, on MuJoCo, or both")
 @_WORKERS
-def experiment(name: str, out: Path, fast: bool, workers: int | None) -> None:
+def experiment(name: str, out: Path, fast: bool, plant: str, workers: int | None) -> None:
     """Run one experiment (see `vtfic list`) and write its report."""
     from .experiments import registry
     if name not in registry.EXPERIMENTS:
         raise ConfigError(f"experiment = {name!r}: must be one of {', '.join(registry.EXPERIMENTS)}")
     path = registry.run([name], out, fast, _progress, command=f"experiment {name}", workers=workers,
-                        fault_matrix=(name == "faults"))
+                        fault_matrix=(name == "faults"), plant=plant)
     click.echo(f"report: {path}")
+
+
+def _default_plant() -> str:
+    """'both' when the MuJoCo extra is installed, else 'hexapod'."""
+    import importlib.util
+    return "both" if importlib.util.find_spec("mujoco") is not None else "hexapod"
+
+
+_SIX_LEG_PLANT = click.option("--plant", type=click.Choice(["hexapod", "mujoco", "both"]), default=None,
+                              help="six-leg experiments on the reduced hexapod, on MuJoCo, or both "
+                              "(default: both when vtfic[mujoco] is installed)")
 
 
 @main.command()
 @click.option("--out", type=click.Path(path_type=Path), default=Path("results/reproduction"), show_default=True)
 @click.option("--fast", is_flag=True, help="smaller sweep (CI)")
+@_SIX_LEG_PLANT
 @_WORKERS
-def reproduce(out: Path, fast: bool, workers: int | None) -> None:
+def reproduce(out: Path, fast: bool, plant: str | None, workers: int | None) -> None:
     """Run every experiment of the paper; write report.md, report.html, results.json and figures/."""
     from .experiments import registry
     t0 = time.perf_counter()
-    path = registry.run(list(registry.EXPERIMENTS), out, fast, _progress, command="reproduce", workers=workers)
+    path = registry.run(list(registry.EXPERIMENTS), out, fast, _progress, command="reproduce", workers=workers,
+                        plant=plant or _default_plant())
     click.echo(f"reproduction finished in {time.perf_counter() - t0:.1f} s; report: {path} "
                f"(and {path.with_suffix('.html')})")
 

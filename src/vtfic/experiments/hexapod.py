@@ -1,4 +1,5 @@
-"""Six-leg experiments of the paper on the reduced-order hexapod (Tables 2–4, Figs. 13–14, 17–19, 21–23).
+"""Six-leg experiments of the paper (Tables 2–4, Figs. 13–14, 17–19, 21–23) on the reduced-order hexapod
+or, with ``plant="mujoco"``, on the MuJoCo robot (figure names then start with ``mj_``).
 
 The paper's VTFIC is compared through every preset; claims are judged on the
 project's default repair ``vtfic`` (the other variants are shown beside it).
@@ -36,20 +37,27 @@ def _summary(run, legs=("RM",)) -> dict:
     return out
 
 
-def single_slope(fast: bool = False, progress: Progress = None, workers: int | None = None) -> tuple[dict, dict]:
-    """Tables 2 and 3 on the six-leg plant: every preset × speed, plus attitude control off at 1 m/s."""
+def _plant(plant: str) -> tuple[tuple[str, ...], str]:
+    """(--set strings, figure-name prefix) for a six-leg plant: the reduced hexapod or MuJoCo."""
+    return (("plant.kind=mujoco",), "mj_") if plant == "mujoco" else ((), "")
+
+
+def single_slope(fast: bool = False, progress: Progress = None, workers: int | None = None,
+                 plant: str = "hexapod") -> tuple[dict, dict]:
+    """Tables 2 and 3 on a six-leg plant: every preset × speed, plus attitude control off at 1 m/s."""
     speeds = (1.0, 2.0) if fast else SPEEDS
+    extra, fig = _plant(plant)
     specs, keys = [], []
     for v in speeds:
         for name in PRESETS:
-            specs.append(RunSpec("single-slope", (f"speed={v}", f"control.preset={name}")))
+            specs.append(RunSpec("single-slope", (f"speed={v}", f"control.preset={name}") + extra))
             keys.append((v, name, True))
     for name in NO_ATTITUDE:
         specs.append(RunSpec("single-slope", ("speed=1.0", f"control.preset={name}",
-                                              "control.options.attitude.enabled=false")))
+                                              "control.options.attitude.enabled=false") + extra))
         keys.append((1.0, name, False))
     if progress:
-        progress(f"six-leg single slope: {len(specs)} runs")
+        progress(f"six-leg single slope ({plant}): {len(specs)} runs")
     runs = run_many(specs, workers, progress)
     res: dict = {"speeds": list(speeds), "presets": list(PRESETS), "table": {}, "no_attitude": {}}
     by_key = dict(zip(keys, runs))
@@ -68,22 +76,22 @@ def single_slope(fast: bool = False, progress: Progress = None, workers: int | N
     for v in speeds:
         ic, vt = by_key[(v, "ic", True)].result, by_key[(v, "vtfic", True)].result
         x = ic.leg("foot_x", "RM")
-        figs[f"hex_fig17_position_{v:g}mps.png"] = plots.panels(
+        figs[f"{fig}hex_fig17_position_{v:g}mps.png"] = plots.panels(
             [(f"RM foot position, {v:g} m/s", {
                 "terrain": (x, ic.leg("terrain_height", "RM")),
                 "ideal ($X^e - F^d/k^e$)": (x, ic.leg("terrain_height", "RM") - 600.0 / 5000.0),
                 "IC": (x, ic.leg("foot_height", "RM")), "VTFIC": (vt.leg("foot_x", "RM"), vt.leg("foot_height", "RM"))})],
             "x [m]", "height [m]", styles={"terrain": "k-", "ideal ($X^e - F^d/k^e$)": "k:"})
-        figs[f"hex_fig18_force_{v:g}mps.png"] = plots.panels(
+        figs[f"{fig}hex_fig18_force_{v:g}mps.png"] = plots.panels(
             [(f"RM foot force, {name}, {v:g} m/s", {
                 "$F^e$": (r.time, r.leg("F_e", "RM")), "$F^{df}$": (r.time, r.leg("F_df", "RM")),
                 "Γ·100 N": (r.time, 100 * r.leg("gamma", "RM"))}) for name, r in (("IC", ic), ("VTFIC", vt))],
             "time [s]", "force [N]", hline=600.0)
-        figs[f"hex_fig19_attitude_{v:g}mps.png"] = plots.panels(
+        figs[f"{fig}hex_fig19_attitude_{v:g}mps.png"] = plots.panels(
             [(f"{a}, {v:g} m/s", {"IC": (ic.time, np.degrees(ic.body[a])), "VTFIC": (vt.time, np.degrees(vt.body[a]))})
              for a in ("roll", "pitch")], "time [s]", "angle [deg]", hline=0.0)
     noatt = {name: by_key[(1.0, name, False)].result for name in NO_ATTITUDE}
-    figs["hex_attitude_off_1mps.png"] = plots.panels(
+    figs[f"{fig}hex_attitude_off_1mps.png"] = plots.panels(
         [("roll, attitude control off, 1 m/s", {n: (r.time, np.degrees(r.body["roll"])) for n, r in noatt.items()})],
         "time [s]", "roll [deg]", hline=0.0)
     res["paper_table2"] = {str(v): {k: dict(zip(paper.PHASES, vals)) for k, vals in d.items()}
@@ -91,11 +99,13 @@ def single_slope(fast: bool = False, progress: Progress = None, workers: int | N
     return res, figs
 
 
-def muddy_road(fast: bool = False, progress: Progress = None, workers: int | None = None) -> tuple[dict, dict]:
+def muddy_road(fast: bool = False, progress: Progress = None, workers: int | None = None,
+               plant: str = "hexapod") -> tuple[dict, dict]:
     """Figs. 13–14: VTFIC on the muddy road at 1 m/s with and without the event trigger (and IC)."""
     cases = {"vtfic, trigger on": ("vtfic", "true"), "vtfic, trigger off": ("vtfic", "false"),
              "ic": ("ic", "true")}
-    specs = [RunSpec("muddy-road", (f"control.preset={p}", f"control.options.fdfe.trigger.enabled={t}"))
+    extra, fig = _plant(plant)
+    specs = [RunSpec("muddy-road", (f"control.preset={p}", f"control.options.fdfe.trigger.enabled={t}") + extra)
              for p, t in cases.values()]
     if progress:
         progress("muddy road: 3 runs")
@@ -107,15 +117,17 @@ def muddy_road(fast: bool = False, progress: Progress = None, workers: int | Non
         s["mean_dev_f_N"] = float(np.mean([d["all"] for d in run.metrics["dev_f"].values()]))
         res[label] = s
     on, off = runs[0].result, runs[1].result
-    figs = {"hex_fig14_muddy.png": plots.panels(
+    figs = {f"{fig}hex_fig14_muddy.png": plots.panels(
         [(f"RM, {label}", {"$F^e$": (r.time, r.leg("F_e", "RM")), "$F^{df}$": (r.time, r.leg("F_df", "RM"))})
          for label, r in (("trigger on", on), ("trigger off", off))], "time [s]", "force [N]", hline=600.0)}
     return res, figs
 
 
-def multi_slope(fast: bool = False, progress: Progress = None, workers: int | None = None) -> tuple[dict, dict]:
+def multi_slope(fast: bool = False, progress: Progress = None, workers: int | None = None,
+                plant: str = "hexapod") -> tuple[dict, dict]:
     """Table 4, Figs. 21–23: the multi-slope course at 1 m/s, F^d = 650 N, every preset."""
-    specs = [RunSpec("multi-slope", (f"control.preset={name}",)) for name in PRESETS]
+    extra, fig = _plant(plant)
+    specs = [RunSpec("multi-slope", (f"control.preset={name}",) + extra) for name in PRESETS]
     if progress:
         progress(f"multi-slope: {len(specs)} runs")
     runs = run_many(specs, workers, progress)
@@ -139,15 +151,15 @@ def multi_slope(fast: bool = False, progress: Progress = None, workers: int | No
             t["ratio_to_ic"][a] = ratio(t[a]["all"], ic[a]["all"], 1e-9)
     ic_r, vt_r = by["ic"].result, by["vtfic"].result
     figs = {
-        "hex_fig21_positions.png": plots.panels(
+        f"{fig}hex_fig21_positions.png": plots.panels(
             [(f"{leg} foot position", {"terrain": (r.leg("foot_x", leg), r.leg("terrain_height", leg)),
                                        "IC": (ic_r.leg("foot_x", leg), ic_r.leg("foot_height", leg)),
                                        "VTFIC": (vt_r.leg("foot_x", leg), vt_r.leg("foot_height", leg))})
              for leg in ("RM", "RF", "LM") for r in (ic_r,)], "x [m]", "height [m]", styles={"terrain": "k-"}),
-        "hex_fig22_forces.png": plots.panels(
+        f"{fig}hex_fig22_forces.png": plots.panels(
             [(name, {leg: (r.time, r.leg("F_e", leg)) for leg in r.leg_names}) for name, r in
              (("IC", ic_r), ("VTFIC", vt_r))], "time [s]", "$F^e$ [N]", hline=650.0),
-        "hex_fig23_attitude.png": plots.panels(
+        f"{fig}hex_fig23_attitude.png": plots.panels(
             [(a, {"IC": (ic_r.time, np.degrees(ic_r.body[a])), "VTFIC": (vt_r.time, np.degrees(vt_r.body[a]))})
              for a in ("roll", "pitch")], "time [s]", "angle [deg]", hline=0.0),
     }

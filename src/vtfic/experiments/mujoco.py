@@ -53,3 +53,107 @@ def servo_response(legs: str = "tendon", servo: str = "pd", freqs=BANDWIDTH_FREQ
             bw = freqs[k - 1] + (g0 - 1 / math.sqrt(2)) / (g0 - g1) * (freqs[k] - freqs[k - 1])
             break
     return {"freq_hz": list(freqs), "gain": gains, "phase_deg": phases, "bandwidth_hz": bw}
+
+
+def cross_check(progress=None, workers: int | None = None) -> dict:
+    """The same scenarios and controllers on the reduced hexapod (given MuJoCo's composite inertia) and on
+    MuJoCo: flat ground and the single slope at 0.5 m/s, IC and VTFIC."""
+    from ..mujoco import model as M
+    from ..sim.api import RunSpec, run_many
+    from ..sim.scenario import build, load_scenario
+    probe = build(load_scenario("flat", ["plant.kind=mujoco"])).plant
+    inertia = np.diag(M.composite_inertia(probe.model, probe.data))
+    common = (f"plant.inertia_roll={inertia[0]:.2f}", f"plant.inertia_pitch={inertia[1]:.2f}")
+    cases = [(sc, pr, plant) for sc in ("flat", "single-slope") for pr in ("ic", "vtfic")
+             for plant in ("hexapod", "mujoco")]
+    specs = [RunSpec(sc, ("speed=0.5", f"control.preset={pr}", f"plant.kind={plant}") + common
+                     + (("run.x_end=1.5",) if sc == "flat" else ())) for sc, pr, plant in cases]
+    if progress:
+        progress(f"MuJoCo cross-check: {len(specs)} runs")
+    runs = run_many(specs, workers, progress)
+    out: dict = {"composite_inertia_kgm2": inertia.tolist(), "cases": {}}
+    for (sc, pr, plant), run in zip(cases, runs):
+        m, r = run.metrics, run.result
+        out["cases"].setdefault(f"{sc} {pr}", {})[plant] = {
+            "static_load_N": r.signals["F_e"][-300:].mean(0).tolist(),
+            "dev_f_RM": m["dev_f"]["RM"], "max_abs_roll_deg": m["max_abs_roll_deg"],
+            "max_abs_pitch_deg": m["max_abs_pitch_deg"], "dev_roll_deg": m["dev_roll_deg"]["all"],
+            "dev_pitch_deg": m["dev_pitch_deg"]["all"], "loop_closure_m": m.get("loop_closure_m")}
+    for case in out["cases"].values():
+        h, j = case["hexapod"], case["mujoco"]
+        case["static_load_rel_diff"] = float(np.max(np.abs(np.subtract(j["static_load_N"], h["static_load_N"]))
+                                                    / np.asarray(h["static_load_N"])))
+        case["dev_f_ratio"] = {ph: (j["dev_f_RM"][ph] / h["dev_f_RM"][ph] if h["dev_f_RM"][ph] else None)
+                               for ph in h["dev_f_RM"] if h["dev_f_RM"][ph] is not None}
+    return out
+
+
+def realtime_factors(duration: float = 1.0) -> dict:
+    """Real-time factor (simulated / wall time) on the single slope at 1 m/s, per leg model: MuJoCo's step
+    alone, the plant (MuJoCo + IK/FK/servo/sensors, zero command), and the closed loop with IC and VTFIC."""
+    from ..control import VTFICController
+    from ..sim.runner import simulate
+    from ..sim.scenario import build, load_scenario
+    import mujoco
+    out = {}
+    for legs in ("closed", "tendon"):
+        sc = load_scenario("single-slope", ["plant.kind=mujoco", f"plant.mujoco.legs={legs}"])
+        b = build(sc)
+        n = int(round(duration / 1e-3))
+        m, d = b.plant.model, b.plant.data
+        b.plant.reset()
+        t0 = time.perf_counter()
+        for _ in range(n):
+            mujoco.mj_step(m, d)
+        row = {"mujoco_step": duration / (time.perf_counter() - t0)}
+        b.plant.reset()
+        cmd = Command(np.zeros(6), np.zeros(6), np.zeros(6))
+        t0 = time.perf_counter()
+        for _ in range(n):
+            b.plant.step(cmd, 1e-3)
+        row["plant"] = duration / (time.perf_counter() - t0)
+        for preset in ("ic", "vtfic"):
+            sc2 = load_scenario("single-slope", ["plant.kind=mujoco", f"plant.mujoco.legs={legs}",
+                                                 f"control.preset={preset}"])
+            b2 = build(sc2)
+            ctl = VTFICController(b2.controller.params, (6,), b2.plant.leg_names)
+            t0 = time.perf_counter()
+            simulate(b2.plant, ctl, duration, b2.target)
+            row[f"closed_loop_{preset}"] = duration / (time.perf_counter() - t0)
+        out[legs] = row
+    return out
+
+
+def clip(path, scenario: str = "single-slope", sets: tuple[str, ...] = ("control.preset=vtfic",)) -> dict:
+    """Render a short clip of a MuJoCo run; returns {"path", "frames"} or {"error"} when no OpenGL is available."""
+    from ..sim.api import run_scenario
+    from ..sim.scenario import load_scenario
+    try:
+        run_scenario(load_scenario(scenario, list(sets) + ["plant.kind=mujoco"]), video=path)
+    except Exception as exc:   # no EGL/OSMesa on this machine: the report says so
+        return {"error": f"{type(exc).__name__}: {exc}"}
+    return {"path": str(path)}
+
+
+def backend(fast: bool = False, progress=None, workers: int | None = None) -> tuple[dict, dict]:
+    """The MuJoCo backend's own figures: servo frequency responses, cross-check, real-time factors."""
+    from ..report import plots
+    res: dict = {"servo": {}}
+    freqs = BANDWIDTH_FREQS[::2] if fast else BANDWIDTH_FREQS
+    for legs, servo in (("tendon", "pd"), ("closed", "pd"), ("tendon", "adrc"), ("closed", "adrc")):
+        if progress:
+            progress(f"servo response: {legs} legs, {servo}")
+        try:
+            res["servo"][f"{legs} {servo}"] = servo_response(legs, servo, freqs)
+        except Exception as exc:     # an unstable servo fails the kinematics: reported, not hidden
+            res["servo"][f"{legs} {servo}"] = {"error": f"{type(exc).__name__}: {exc}"}
+    res["cross_check"] = cross_check(progress, workers)
+    if progress:
+        progress("real-time factors")
+    res["realtime_factor"] = realtime_factors(0.5 if fast else 1.0)
+    ok = {k: v for k, v in res["servo"].items() if "gain" in v}
+    figs = {"mj_servo_response.png": plots.panels(
+        [("gain of the foot height", {k: (v["freq_hz"], v["gain"]) for k, v in ok.items()}),
+         ("phase [deg]", {k: (v["freq_hz"], v["phase_deg"]) for k, v in ok.items()})],
+        "frequency [Hz]", "gain [-] / phase [deg]", hline=1 / math.sqrt(2))}
+    return res, figs

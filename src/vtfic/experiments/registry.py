@@ -54,22 +54,61 @@ def false_mode_changes(results: dict) -> dict:
     return out
 
 
+#: six-leg experiments that also run on MuJoCo; their results key there is ``mujoco_…``
+SIX_LEG = ("single-slope", "muddy-road", "multi-slope")
+PLANT_CHOICES = ("hexapod", "mujoco", "both")
+
+
+def mujoco_key(key: str) -> str:
+    return "mujoco_" + key.removeprefix("hexapod_")
+
+
+def as_hexapod(results: dict) -> dict:
+    """The MuJoCo results under the reduced plant's keys (so the same claim rules judge them)."""
+    return {key: results[mujoco_key(key)] for key, _, _ in EXPERIMENTS.values() if mujoco_key(key) in results}
+
+
 def run(names: list[str], out: Path, fast: bool = False, progress: Optional[Callable[[str], None]] = None,
-        command: str = "reproduce", workers: int | None = None, fault_matrix: bool = False) -> Path:
-    """Run the named experiments and write the report into ``out`` (``fault_matrix``: faults × phases)."""
+        command: str = "reproduce", workers: int | None = None, fault_matrix: bool = False,
+        plant: str = "hexapod") -> Path:
+    """Run the named experiments and write the report into ``out`` (``fault_matrix``: faults × phases).
+
+    ``plant``: the six-leg experiments run on the reduced ``hexapod``, on ``mujoco``, or on ``both``
+    (the report then has a MuJoCo column and the MuJoCo backend's own section).
+    """
+    if plant not in PLANT_CHOICES:
+        from ..validation import ConfigError
+        raise ConfigError(f"plant = {plant!r}: must be one of {', '.join(PLANT_CHOICES)}")
     t0 = time.perf_counter()
     results, figures, walls = {}, {}, {}
+    six_leg_plants = {"hexapod": ("hexapod",), "mujoco": ("mujoco",), "both": ("hexapod", "mujoco")}[plant]
     for name in names:
         key, _, fn = EXPERIMENTS[name]
+        for pl in (six_leg_plants if name in SIX_LEG else ("hexapod",)):
+            t1 = time.perf_counter()
+            extra = {"matrix": fault_matrix} if name == "faults" else {}
+            if name in SIX_LEG:
+                extra["plant"] = pl
+            rkey = mujoco_key(key) if pl == "mujoco" else key
+            results[rkey], figs = fn(fast=fast, progress=progress, workers=workers, **extra)
+            label = f"{name} ({pl})" if name in SIX_LEG else name
+            walls[label] = time.perf_counter() - t1
+            figures.update(figs)
+            if progress:
+                progress(f"{label} done in {walls[label]:.1f} s")
+    if "mujoco" in six_leg_plants:
+        from . import mujoco as mj
         t1 = time.perf_counter()
-        extra = {"matrix": fault_matrix} if name == "faults" else {}
-        results[key], figs = fn(fast=fast, progress=progress, workers=workers, **extra)
-        walls[name] = time.perf_counter() - t1
+        results["mujoco_backend"], figs = mj.backend(fast, progress, workers)
         figures.update(figs)
-        if progress:
-            progress(f"{name} done in {walls[name]:.1f} s")
+        clip_path = Path(out) / "figures" / "mj_clip_single_slope_vtfic_1mps.mp4"
+        results["mujoco_backend"]["clip"] = mj.clip(clip_path)
+        walls["mujoco backend"] = time.perf_counter() - t1
     results["stability"] = stability_results()
-    results["claims"] = claims.evaluate(results)
+    results["claims"] = claims.evaluate({k: v for k, v in results.items() if not k.startswith("mujoco_")})
+    if "mujoco" in six_leg_plants:
+        results["mujoco_claims"] = claims.evaluate(as_hexapod(results))
+        results["mujoco_false_mode_changes"] = false_mode_changes(as_hexapod(results))
     results["false_mode_changes"] = false_mode_changes(results)
     meta = {"command": command, "version": __version__, "fast": fast, "wall_s": time.perf_counter() - t0,
             "experiment_wall_s": walls,

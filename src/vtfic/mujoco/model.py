@@ -27,7 +27,6 @@ from .params import MujocoParams
 
 GRAVITY = 9.80665
 TERRAIN_DX = 0.02      # [m] box length along x on curved parts of features
-NOSLIP = 3
 MERGE_SLOPE = 1e-4     # [-] neighbouring boxes whose slopes differ less are one box
 BOX_THICKNESS = 0.06   # [m]
 TRUNK_HALF_SIZE = (0.75, 0.55, 0.08)   # [m] the trunk drawn and its inertia (a solid box)
@@ -145,7 +144,6 @@ def build_spec(p: MujocoParams, terrain: TrackTerrain, x_range: tuple[float, flo
     opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
     opt.iterations, opt.ls_iterations = 50, 20
-    opt.noslip_iterations = NOSLIP
     spec.visual.map.force = 2e-4        # contact-force arrows: 0.2 m per kN
     spec.stat.extent = 2.5
     _terrain(spec, terrain, x_range, p.friction)

@@ -15,7 +15,9 @@ The foot is the *undeflected* wheel's lowest point, as on the reduced plant:
 the soft ground's deflection δ lives in the passive slide below the plate, so
 ``foot_height`` (world) = carrier height − slide deflection − r lies δ below
 the ground under load.  Any MuJoCo warning (solver, contact buffer, bad qacc, …)
-raises :class:`MujocoWarning` at the step where it appeared.
+raises :class:`MujocoWarning`: the cumulative counters are checked every
+``WARNING_EVERY`` periods and in :meth:`close` (the runner's end), so a warning
+is reported at most 10 ms after it appeared and never missed.
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ from .servo import ADRC
 
 
 CLOSURE_EVERY = 10   # control periods between loop-closure residual samples
+WARNING_EVERY = 10   # control periods between checks of MuJoCo's (cumulative) warning counters
 SETTLE_TIME = 0.3    # [s] at rest before t = 0, so the run starts from a static state
 
 
@@ -62,6 +65,7 @@ class MujocoPlant:
         self.r, self.dt, self.x_start, self.mass = wheel_radius, dt, x_start, mass
         self.velocity_limit = velocity_limit
         self.bandwidth = bandwidth_hz
+        self._lag_period, self._lag = None, 0.0
         self.initial_force = mass * M.GRAVITY / 6.0 if initial_force is None else initial_force
         self.px, self.py = leg_positions(spacing)
         self.kin = StewartKinematics(params.geometry)
@@ -204,7 +208,7 @@ class MujocoPlant:
         change of those lengths over the period (exact for the piecewise-linear reference)."""
         d, lay, p = self.data, self.layout, self.params.servo
         depth = -(self.ref_foot + self.r + self.fork)
-        ell_ref = self.kin.inverse(*self.kin.geometry.level_pose(depth))
+        ell_ref = self.kin.level_lengths(depth)
         rate_ref = np.zeros_like(ell_ref) if period == 0 else (ell_ref - self._ell_ref) / period
         self._ell_ref = ell_ref
         if self.adrc is None:
@@ -225,11 +229,17 @@ class MujocoPlant:
         n = substeps(period, self.dt)
         m, d, lay, flt = self.model, self.data, self.layout, self.faults
         self._apply_faults()
-        v = np.clip(np.asarray(command.velocity, float).reshape(6), -flt.velocity_limit, flt.velocity_limit)
-        v = np.clip(np.where(flt.stuck, 0.0, v), -self.velocity_limit, self.velocity_limit)
+        vl = self.velocity_limit
+        v = np.minimum(np.maximum(np.asarray(command.velocity, float).reshape(6), -vl), vl)
+        faulty = flt.stuck.any() or np.isfinite(flt.velocity_limit).any()
+        if faulty:
+            v = np.where(flt.stuck, 0.0, np.clip(v, -flt.velocity_limit, flt.velocity_limit))
         if self.bandwidth is not None:   # the leg's velocity follows the command through a first-order lag
-            v = self.ref_rate + (1.0 - math.exp(-2 * math.pi * self.bandwidth * period)) * (v - self.ref_rate)
-            v = np.where(flt.stuck, 0.0, v)
+            if period != self._lag_period:
+                self._lag_period, self._lag = period, 1.0 - math.exp(-2 * math.pi * self.bandwidth * period)
+            v = self.ref_rate + self._lag * (v - self.ref_rate)
+            if faulty:
+                v = np.where(flt.stuck, 0.0, v)
         self.ref_rate = v
         ref = self.ref_foot + v * period
         lo, hi = self.foot_range
@@ -246,7 +256,8 @@ class MujocoPlant:
             mujoco.mj_step(m, d)
         self.t += n * self.dt
         self._steps += 1
-        self._check_warnings()
+        if self._steps % WARNING_EVERY == 0:
+            self._check_warnings()
         if self.closed and self._steps % CLOSURE_EVERY == 0:
             c = self.closure_residual()
             self.closure_max = max(self.closure_max, c)
@@ -270,7 +281,8 @@ class MujocoPlant:
         self.video = Recorder(self, Path(path), fps, width, height)
 
     def close(self) -> None:
-        """Finish the video, if any (written atomically)."""
+        """Check the warning counters a last time; finish the video, if any (written atomically)."""
+        self._check_warnings()
         if self.video is not None:
             self.video.finish()
             self.video = None

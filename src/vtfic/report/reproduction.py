@@ -19,21 +19,45 @@ from .single_leg import _f, _table
 VTFIC_PRESETS = ("ic", "fcac", "vtfic-paper", "vtfic", "vtfic-ff")
 
 
-def claims_section(rows: list[dict]) -> str:
+def claims_section(rows: list[dict], mujoco_rows: list[dict] | None = None) -> str:
     lines = ["## Claims of the paper (C1–C11)", "",
              "Judged on the six-leg reduced-order plant with the project's default repair `vtfic` "
-             "(single-leg results for C8–C9). The rules are in `src/vtfic/experiments/claims.py`.", ""]
-    lines.append(_table(["id", "claim", "paper", "ours", "verdict", "why"],
-                        [[r["id"], r["claim"], r["paper"], r["ours"], f"**{r['verdict']}**", r["why"]] for r in rows]))
+             "(single-leg results for C8–C9). The rules are in `src/vtfic/experiments/claims.py`."
+             + (" The MuJoCo columns apply the same rules to the same experiments on the 3D robot "
+                "(C8–C9 are single-leg and analytical: not run there)." if mujoco_rows is not None else ""), ""]
+    if mujoco_rows is None:
+        lines.append(_table(["id", "claim", "paper", "ours", "verdict", "why"],
+                            [[r["id"], r["claim"], r["paper"], r["ours"], f"**{r['verdict']}**", r["why"]]
+                             for r in rows]))
+    else:
+        mj = {r["id"]: r for r in mujoco_rows}
+        lines.append(_table(["id", "claim", "paper", "ours (reduced)", "verdict (reduced)", "ours (MuJoCo)",
+                             "verdict (MuJoCo)", "why (reduced)"],
+                            [[r["id"], r["claim"], r["paper"], r["ours"], f"**{r['verdict']}**",
+                              mj[r["id"]]["ours"] if r["id"] in mj else "not run (single-leg / analysis)",
+                              f"**{mj[r['id']]['verdict']}**" if r["id"] in mj else "—", r["why"]] for r in rows]))
     lines.append("")
     return "\n".join(lines)
 
 
-def hex_single_slope_section(res: dict) -> str:
-    lines = ["## Six-leg robot, single slope (Tables 2 and 3, Figs. 17–19)", "",
-             "Reduced-order hexapod (l = 1.2 m, m = 6·F^d/g = 367 kg, I_roll = 70, I_pitch = 125 kg·m², "
-             "spring-damper contact k^e = 5000 N/m, b^e = 4000 N·s/m, 50 Hz leg actuators, attitude PI control), "
-             "slope 0.3 m wide on RM's track. dev_f of RM [N] per phase (phases by RM's foot x); ratio = preset/IC.", ""]
+PLANT_TEXT = {
+    "hexapod": ("", "Reduced-order hexapod (l = 1.2 m, m = 6·F^d/g = 367 kg, I_roll = 70, I_pitch = 125 kg·m², "
+                    "spring-damper contact k^e = 5000 N/m, b^e = 4000 N·s/m, 50 Hz leg actuators, attitude control)"),
+    "mujoco": ("mj_", "MuJoCo robot (docs/mujoco.md: six inverted Stewart legs of six cylinders, tendon struts, "
+                      "PD cylinder servos, soft ground as a passive k^e/b^e slide per wheel, wheels driven at v0, "
+                      "same controller and attitude control)"),
+}
+
+
+def _title(plant: str) -> str:
+    return "MuJoCo" if plant == "mujoco" else "Six-leg robot"
+
+
+def hex_single_slope_section(res: dict, plant: str = "hexapod") -> str:
+    fig, text = PLANT_TEXT[plant]
+    lines = [f"## {_title(plant)}, single slope (Tables 2 and 3, Figs. 17–19)", "",
+             f"{text}, slope 0.3 m wide on RM's track. dev_f of RM [N] per phase (phases by RM's foot x); "
+             "ratio = preset/IC.", ""]
     rows = []
     for v, row in res["table"].items():
         for name in VTFIC_PRESETS:
@@ -74,27 +98,29 @@ def hex_single_slope_section(res: dict) -> str:
                          "dev roll [deg]"], rows))
     lines.append("")
     for v in res["speeds"]:
-        lines.append(f"![RM position {v:g} m/s](figures/hex_fig17_position_{v:g}mps.png)\n")
-        lines.append(f"![RM force {v:g} m/s](figures/hex_fig18_force_{v:g}mps.png)\n")
-        lines.append(f"![attitude {v:g} m/s](figures/hex_fig19_attitude_{v:g}mps.png)\n")
-    lines.append("![attitude control off](figures/hex_attitude_off_1mps.png)\n")
+        lines.append(f"![RM position {v:g} m/s](figures/{fig}hex_fig17_position_{v:g}mps.png)\n")
+        lines.append(f"![RM force {v:g} m/s](figures/{fig}hex_fig18_force_{v:g}mps.png)\n")
+        lines.append(f"![attitude {v:g} m/s](figures/{fig}hex_fig19_attitude_{v:g}mps.png)\n")
+    lines.append(f"![attitude control off](figures/{fig}hex_attitude_off_1mps.png)\n")
     return "\n".join(lines)
 
 
-def muddy_section(res: dict) -> str:
-    lines = ["## Six-leg robot, muddy road (Figs. 13–14)", "",
+def muddy_section(res: dict, plant: str = "hexapod") -> str:
+    fig = PLANT_TEXT[plant][0]
+    lines = [f"## {_title(plant)}, muddy road (Figs. 13–14)", "",
              "Soft ground with small stones (seeded), 1 m/s. Target swing = max − min of F^df; the paper reports "
              f"±{paper.FIG14_SWING_N:g} N without the trigger and small swings with it.", ""]
     rows = [[label, r["max_target_swing_N"], r["target_swing_N"]["RM"], r["mean_dev_f_N"], _f(r["max_abs_roll_deg"], ".2f")]
             for label, r in res.items()]
     lines.append(_table(["controller", "max target swing [N]", "RM target swing [N]", "mean dev_f (6 legs) [N]",
                          "max |roll| [deg]"], rows))
-    lines.append("\n![muddy road](figures/hex_fig14_muddy.png)\n")
+    lines.append(f"\n![muddy road](figures/{fig}hex_fig14_muddy.png)\n")
     return "\n".join(lines)
 
 
-def multi_section(res: dict) -> str:
-    lines = ["## Six-leg robot, multi-slope course (Table 4, Figs. 21–23)", "",
+def multi_section(res: dict, plant: str = "hexapod") -> str:
+    fig = PLANT_TEXT[plant][0]
+    lines = [f"## {_title(plant)}, multi-slope course (Table 4, Figs. 21–23)", "",
              "1 m/s, F^d = 650 N (m = 397.6 kg); bumps on RM (12 cm), RF (7 cm), LM (12 cm) — the paper does not "
              "say which bump has which height. dev over the whole run; force dev = mean of the six legs' dev_f.", ""]
     rows = []
@@ -114,8 +140,8 @@ def multi_section(res: dict) -> str:
     lines.append(_table(["preset", "dev roll [deg]", "dev pitch [deg]", "force dev [N]", "peak attitude [deg]",
                          "max foot Z err RM/RF/LM [m]", "max |F^e − F^d| [N]", "max suspension [s]",
                          "force ratio", "peak ratio"], rows))
-    lines.append("\n![positions](figures/hex_fig21_positions.png)\n\n![forces](figures/hex_fig22_forces.png)\n\n"
-                 "![attitude](figures/hex_fig23_attitude.png)\n")
+    lines.append(f"\n![positions](figures/{fig}hex_fig21_positions.png)\n\n![forces](figures/{fig}hex_fig22_forces.png)"
+                 f"\n\n![attitude](figures/{fig}hex_fig23_attitude.png)\n")
     return "\n".join(lines)
 
 
@@ -127,7 +153,7 @@ def markdown(results: dict, figures: dict, meta: dict) -> str:
              "1 ms. Every number here is also in `results.json`; the option choices are in docs/controller.md, the "
              "terrain shapes in docs/terrain.md.", ""]
     if "claims" in results and results["claims"]:
-        parts.append(claims_section(results["claims"]))
+        parts.append(claims_section(results["claims"], results.get("mujoco_claims")))
     if "hexapod_single_slope" in results:
         parts.append(hex_single_slope_section(results["hexapod_single_slope"]))
     if "hexapod_muddy_road" in results:
@@ -136,6 +162,12 @@ def markdown(results: dict, figures: dict, meta: dict) -> str:
         parts.append(multi_section(results["hexapod_multi_slope"]))
     if "faults" in results:
         parts.append(faults_section(results["faults"], results.get("false_mode_changes", {})))
+    if "mujoco_backend" in results:
+        parts.append(mujoco_backend_section(results["mujoco_backend"]))
+    for key, section in (("mujoco_single_slope", hex_single_slope_section), ("mujoco_muddy_road", muddy_section),
+                         ("mujoco_multi_slope", multi_section)):
+        if key in results:
+            parts.append(section(results[key], "mujoco"))
     parts.append("# Single-leg experiments\n\nReduced single-leg plant: body at constant height moving at v0, ideal "
                  "actuator, plant step 0.25 ms.\n")
     if "literal_failure" in results:
@@ -163,7 +195,7 @@ def _inline(text: str, figures: dict[str, bytes]) -> str:
 
     def link(m):
         name = m.group(2).split("/")[-1]
-        data = figures.get(name)
+        data = figures.get(name) if name.endswith(".png") else None
         href = f"data:image/png;base64,{base64.b64encode(data).decode()}" if data else m.group(2)
         return f'<a href="{href}">{html.escape(m.group(1))}</a>'
 
@@ -280,4 +312,52 @@ def faults_section(res: dict, false_modes: dict) -> str:
     lines.append("")
     for name in ("force-nan", "force-stuck", "force-dropout", "imu-nan"):
         lines.append(f"![{name} timeline](figures/faults_timeline_{name}.png)\n")
+    return "\n".join(lines)
+
+
+def mujoco_backend_section(res: dict) -> str:
+    """Servo bandwidths, the cross-check against the reduced plant, real-time factors, the clip."""
+    lines = ["## MuJoCo backend: servos, cross-check, speed", "",
+             "The 3D robot of docs/mujoco.md (model counts in src/vtfic/mujoco/README.md). Foot height measured "
+             "through the forward kinematics of the sensed cylinder lengths; the servo response is that of all six "
+             "legs' feet to a 2 mm sinusoidal reference, robot standing on the soft ground.", ""]
+    rows = []
+    for name, r in res["servo"].items():
+        if "error" in r:
+            rows.append([name, "fails: " + r["error"][:90], "—", "—"])
+        else:
+            k10 = r["freq_hz"].index(10.0) if 10.0 in r["freq_hz"] else 0
+            rows.append([name, _f(r["bandwidth_hz"], ".1f") if r["bandwidth_hz"] else f"> {r['freq_hz'][-1]:g}",
+                         _f(max(r["gain"]), ".2f"), _f(r["phase_deg"][k10], ".0f")])
+    lines.append(_table(["legs, servo", "−3 dB bandwidth [Hz]", "peak gain", "phase at 10 Hz [deg]"], rows))
+    lines.append("\n![servo response](figures/mj_servo_response.png)\n")
+    cc = res["cross_check"]
+    inertia = ", ".join(f"{x:.1f}" for x in cc["composite_inertia_kgm2"])
+    lines += ["### Cross-check against the reduced plant (0.5 m/s)", "",
+              f"The reduced hexapod runs with MuJoCo's composite inertia (roll, pitch, yaw: {inertia} kg·m²). "
+              "Tolerances (tests/test_mujoco.py): static loads within 3 %, RM's dev_f on the up- and downslope "
+              "within a factor 1.6, peak roll within a factor 2. Where they differ by design: MuJoCo's wheel is a "
+              "sphere rolling over the profile (its hub path rounds corners), the legs have inertia, the "
+              "measurement is one step (1 ms) old, and the wheels drive the robot (traction and slope reactions "
+              "pitch it); the reduced plant's foot is a point moved at exactly v0.", ""]
+    rows = []
+    for case, d in cc["cases"].items():
+        for plant in ("hexapod", "mujoco"):
+            r = d[plant]
+            rows.append([case, plant, " / ".join(f"{x:.0f}" for x in r["static_load_N"])]
+                        + [_f(r["dev_f_RM"].get(p), ".1f") for p in ("upslope", "downslope", "flat2")]
+                        + [_f(r["max_abs_roll_deg"], ".2f"), _f(r["max_abs_pitch_deg"], ".2f")])
+    lines.append(_table(["case", "plant", "static loads (last 0.3 s) [N]", "dev_f RM upslope", "dev_f RM downslope",
+                         "dev_f RM flat2", "max |roll| [deg]", "max |pitch| [deg]"], rows))
+    rtf = res["realtime_factor"]
+    lines += ["", "### Real-time factor (simulated time / wall time, control period 1 ms)", "",
+              "Goals: ≥ 5× for the closed-chain legs, ≥ 15× for the tendon legs, with the controller in the loop.", ""]
+    lines.append(_table(["legs", "MuJoCo step alone", "plant (zero command)", "closed loop, IC", "closed loop, VTFIC"],
+                        [[legs, *(f"{r[k]:.2f}×" for k in ("mujoco_step", "plant", "closed_loop_ic",
+                                                            "closed_loop_vtfic"))] for legs, r in rtf.items()]))
+    c = res.get("clip", {})
+    lines += ["", "### Clip", "",
+              (f"[Single slope, VTFIC, 1 m/s, MuJoCo (MP4)](figures/{Path(c['path']).name}): contact-force arrows and "
+               "one force bar per leg (LF, LM, LH, RH, RM, RF; full bar 1200 N, tick at 600 N)."
+               if "path" in c else f"Not rendered on this machine: {c.get('error', 'no clip requested')}."), ""]
     return "\n".join(lines)

@@ -45,8 +45,6 @@ def run_scenario(scenario: Scenario, out: Optional[Path] = None, plant: Optional
         from .results import start_run
         manifest = start_run(Path(out), built.scenario.model_dump(mode="json"))
     result = simulate(built.plant, built.controller, built.duration, built.target, progress, built.faults)
-    if hasattr(built.plant, "close"):
-        built.plant.close()
     cp = built.controller.params
     metrics = metrics_mod.compute(result, built.terrain, built.x_range, scenario.control.target_force,
                                   built.plant.k_e, step_of(scenario), cp.impedance.velocity_limit, cp.safety.stroke)

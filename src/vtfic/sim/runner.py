@@ -102,6 +102,8 @@ def simulate(plant: Plant, controller: VTFICController, duration: float,
             progress(k / n)
         if k < n - 1:
             meas = plant.step(cmd, period if faults is None else faults.period_for(t))
+    if hasattr(plant, "close"):   # a plant's end-of-run checks and outputs (MuJoCo: warnings, video)
+        plant.close()
     counters = {"non_finite_commands": controller.non_finite_commands,
                 "rejected_samples": controller.rejected_samples,
                 "stroke_hits": int(getattr(plant, "stroke_hits", 0)),
