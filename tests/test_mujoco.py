@@ -242,3 +242,25 @@ def test_video_is_refused_on_a_plant_that_cannot_render(tmp_path):
     res = CliRunner().invoke(main, ["run", "flat", "--out", str(tmp_path / "run"), "--set", "run.x_end=0.2",
                                     "--video", str(tmp_path / "x.mp4")])
     assert res.exit_code == 2 and "only the mujoco plant renders video" in res.output
+
+
+@pytest.mark.parametrize("scenario,sets", [("single-slope", []), ("multi-slope", []), ("iso8608-road", [])])
+def test_mujoco_ground_is_the_terrain_librarys(scenario, sets):
+    """A ray cast down onto the MuJoCo ground finds the terrain library's height: boxes on features
+    (within 1 mm, the 2 cm chords of the curved parts), the heightfield of a random road within 3 mm
+    (its 0–1 rescaling undone; bilinear cells vs the road's own interpolation)."""
+    from vtfic.sim.scenario import build
+    built = build(load_scenario(scenario, sets + ["plant.kind=mujoco"]))
+    pl, terr = built.plant, built.terrain
+    m, d = pl.model, pl.data
+    d.qpos[0] -= 10.0                                       # the robot out of the rays' way
+    mujoco.mj_forward(m, d)
+    wheel_group = np.array([1, 1, 1, 0, 1, 1], np.uint8)   # the wheels' collision spheres are group 3
+    tol = 3e-3 if terr.road is not None else 1e-3
+    geomid = np.zeros(1, np.int32)
+    for y in pl.py[[1, 4, 5]]:
+        for x in np.linspace(0.3, 3.0, 37):
+            dist = mujoco.mj_ray(m, d, np.array([x, y, 2.0]), np.array([0.0, 0.0, -1.0]), wheel_group, 1, pl.layout.trunk,
+                                 geomid)
+            assert dist > 0, (x, y)
+            assert 2.0 - dist == pytest.approx(float(terr.height(np.array(x), np.array(y))), abs=tol), (x, y)

@@ -88,6 +88,21 @@ def cross_check(progress=None, workers: int | None = None) -> dict:
     return out
 
 
+def leg_models(progress=None, workers: int | None = None) -> dict:
+    """Closed-chain against tendon legs: single slope, VTFIC, 1 m/s — RM's dev_f, attitude, loop closure."""
+    from ..sim.api import RunSpec, run_many
+    specs = [RunSpec("single-slope", ("plant.kind=mujoco", f"plant.mujoco.legs={legs}"))
+             for legs in ("closed", "tendon")]
+    if progress:
+        progress("MuJoCo leg models: 2 runs")
+    out = {}
+    for legs, run in zip(("closed", "tendon"), run_many(specs, workers, progress)):
+        m = run.metrics
+        out[legs] = {"dev_f_RM": m["dev_f"]["RM"], "max_abs_roll_deg": m["max_abs_roll_deg"],
+                     "max_abs_pitch_deg": m["max_abs_pitch_deg"], "loop_closure_m": m.get("loop_closure_m")}
+    return out
+
+
 def realtime_factors(duration: float = 1.0) -> dict:
     """Real-time factor (simulated / wall time) on the single slope at 1 m/s, per leg model: MuJoCo's step
     alone, the plant (MuJoCo + IK/FK/servo/sensors, zero command), and the closed loop with IC and VTFIC."""
@@ -148,6 +163,7 @@ def backend(fast: bool = False, progress=None, workers: int | None = None) -> tu
         except Exception as exc:     # an unstable servo fails the kinematics: reported, not hidden
             res["servo"][f"{legs} {servo}"] = {"error": f"{type(exc).__name__}: {exc}"}
     res["cross_check"] = cross_check(progress, workers)
+    res["leg_models"] = leg_models(progress, workers)
     if progress:
         progress("real-time factors")
     res["realtime_factor"] = realtime_factors(0.5 if fast else 1.0)

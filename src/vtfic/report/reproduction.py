@@ -349,6 +349,18 @@ def mujoco_backend_section(res: dict) -> str:
                         + [_f(r["max_abs_roll_deg"], ".2f"), _f(r["max_abs_pitch_deg"], ".2f")])
     lines.append(_table(["case", "plant", "static loads (last 0.3 s) [N]", "dev_f RM upslope", "dev_f RM downslope",
                          "dev_f RM flat2", "max |roll| [deg]", "max |pitch| [deg]"], rows))
+    lm = res["leg_models"]
+    lines += ["", "### Closed-chain against tendon legs (single slope, VTFIC, 1 m/s)", "",
+              "Loop-closure residual: distance between each rod's end and its ball on the plate, sampled every "
+              "10 ms (the tendon legs have none).", ""]
+    lines.append(_table(["legs", "dev_f RM upslope", "dev_f RM downslope", "dev_f RM flat2", "max |roll| [deg]",
+                         "max |pitch| [deg]", "closure mean [mm]", "closure max [mm]"],
+                        [[legs, _f(r["dev_f_RM"]["upslope"], ".1f"), _f(r["dev_f_RM"]["downslope"], ".1f"),
+                          _f(r["dev_f_RM"]["flat2"], ".1f"), _f(r["max_abs_roll_deg"], ".2f"),
+                          _f(r["max_abs_pitch_deg"], ".2f"),
+                          _f(1e3 * r["loop_closure_m"]["mean_m"], ".3f") if legs == "closed" else "—",
+                          _f(1e3 * r["loop_closure_m"]["max_m"], ".3f") if legs == "closed" else "—"]
+                         for legs, r in lm.items()]))
     rtf = res["realtime_factor"]
     lines += ["", "### Real-time factor (simulated time / wall time, control period 1 ms)", "",
               "Goals: ≥ 5× for the closed-chain legs, ≥ 15× for the tendon legs, with the controller in the loop.", ""]
