@@ -4,7 +4,8 @@
 
 * controller step time per preset, single leg (shape (1,)) and six legs (shape (6,));
 * online predictor update against statsmodels ``extend()`` and a full refit on the same series;
-* simulation real-time factor (simulated time / wall time) per preset, single leg and six legs.
+* simulation real-time factor (simulated time / wall time) per preset, single leg and six legs;
+* the MuJoCo plant's real-time factor per leg model: physics alone, plant, closed loop.
 """
 
 from __future__ import annotations
@@ -89,6 +90,22 @@ def realtime_factor(repeats: int) -> None:
         print(f"  {name:12s}{row[0]:9.2f}×{row[1]:9.2f}×")
 
 
+def mujoco_realtime_factor(repeats: int) -> None:
+    """MuJoCo plant, single slope 1 m/s, 1 s simulated: physics alone, plant, closed loop (median of repeats)."""
+    import importlib.util
+    if importlib.util.find_spec("mujoco") is None:
+        print("MuJoCo real-time factor: skipped (pip install 'vtfic[mujoco]')")
+        return
+    from vtfic.experiments.mujoco import realtime_factors
+    runs = [realtime_factors(1.0) for _ in range(max(3, repeats // 2))]
+    print("MuJoCo real-time factor (single slope 1 m/s, dt = T = 1 ms; goals: closed ≥ 5×, tendon ≥ 15× in closed loop)")
+    cols = ("mujoco_step", "plant", "closed_loop_ic", "closed_loop_vtfic")
+    print(f"  {'legs':8s}" + "".join(f"{c:>20s}" for c in cols))
+    for legs in ("closed", "tendon"):
+        med = [statistics.median(r[legs][c] for r in runs) for c in cols]
+        print(f"  {legs:8s}" + "".join(f"{v:19.2f}×" for v in med))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--repeats", type=int, default=7)
@@ -96,6 +113,7 @@ def main() -> None:
     controller_steps(args.repeats)
     predictor_vs_statsmodels(args.repeats)
     realtime_factor(args.repeats)
+    mujoco_realtime_factor(args.repeats)
 
 
 if __name__ == "__main__":

@@ -255,7 +255,7 @@ def test_mujoco_ground_is_the_terrain_librarys(scenario, sets):
     m, d = pl.model, pl.data
     d.qpos[0] -= 10.0                                       # the robot out of the rays' way
     mujoco.mj_forward(m, d)
-    wheel_group = np.array([1, 1, 1, 0, 1, 1], np.uint8)   # the wheels' collision spheres are group 3
+    wheel_group = np.array([1, 1, 1, 0, 1, 1], np.uint8)   # the wheels' collision shapes are group 3
     tol = 3e-3 if terr.road is not None else 1e-3
     geomid = np.zeros(1, np.int32)
     for y in pl.py[[1, 4, 5]]:

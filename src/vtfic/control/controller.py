@@ -227,14 +227,19 @@ class VTFICController:
             increment = height - st["height"]
         elif fd.slope.source == "terrain-observer":
             obs = self.observer
-            prev_defl = np.where(was, st["deflection"], 0.0)
-            prev_rate = np.where(was, st["deflection_rate"], obs.touchdown_rate(force))
-            prev_force = np.where(was, st["force"], 0.0)
-            defl, rate = obs.update(prev_defl, prev_rate, 0.5 * (prev_force + force))
-            defl, rate = np.where(contact, defl, 0.0), np.where(contact, rate, 0.0)
-            terrain = height + defl
-            # re-initialised after flight: the first contact sample has no previous estimate
-            increment = np.where(was, terrain - st["terrain_est"], 0.0)
+            if fd.slope.observer_flight == "coast":   # one filter through contact and flight
+                defl, rate = obs.update(st["deflection"], st["deflection_rate"], 0.5 * (st["force"] + force))
+                terrain = height + defl
+                increment = terrain - st["terrain_est"]
+            else:
+                prev_defl = np.where(was, st["deflection"], 0.0)
+                prev_rate = np.where(was, st["deflection_rate"], obs.touchdown_rate(force))
+                prev_force = np.where(was, st["force"], 0.0)
+                defl, rate = obs.update(prev_defl, prev_rate, 0.5 * (prev_force + force))
+                defl, rate = np.where(contact, defl, 0.0), np.where(contact, rate, 0.0)
+                terrain = height + defl
+                # re-initialised after flight: the first contact sample has no previous estimate
+                increment = np.where(was, terrain - st["terrain_est"], 0.0)
             new.update(deflection=defl, deflection_rate=rate, terrain_est=terrain)
         else:  # oracle
             if m.terrain_slope is None:

@@ -59,9 +59,10 @@ class TerrainObserver:
     In contact ``m·δ̈ + b·δ̇ + k·δ = F^e`` (P1; m = 0 gives the P2 model
     ``b·δ̇ + k·δ = F^e``) holds whatever the terrain does, so δ is the output of
     a stable filter driven by F^e.  The filter is discretised exactly (zero-order
-    hold on the mean of the two force samples of the period).  A leg that
-    touches down starts from δ = 0, δ̇ = F/b (no memory across a flight phase);
-    a leg in contact at reset starts from the static deflection F/k.
+    hold on the mean of the two force samples of the period).  Across a flight
+    phase (``slope.observer_flight``) the filter either coasts on with F = 0
+    (default) or restarts at touchdown from δ = 0, δ̇ = F/b; a leg in contact at
+    reset starts from the static deflection F/k.
     """
 
     def __init__(self, contact: ContactModelParams, model: str, period: float):

@@ -38,11 +38,18 @@ class SlopeParams(Params):
         doc="'foot-path': eq. (7) as printed, the slope of the foot's own path "
         "(tanθ = ΔX^a/(v0·T)) — positive velocity feedback, the paper's flaw; "
         "'terrain-observer': invert the contact model from the measured force "
-        "(δ̂ from F^e, X̂^e = X^a + δ̂), re-initialised after every flight phase; "
+        "(δ̂ from F^e, X̂^e = X^a + δ̂; across flight see observer_flight); "
         "'oracle': the true terrain slope from the measurement (analysis only)")
     observer_model: Literal["P1", "P2"] = field(
         "P1", doc="contact model the terrain observer inverts: 'P1' m^e·δ̈ + b^e·δ̇ + k^e·δ = F^e "
         "(the paper's eq. 2), 'P2' without the mass term; match it to the terrain")
+    observer_flight: Literal["coast", "reset"] = field(
+        "coast", doc="terrain observer across a flight phase: 'coast' (default) — the filter runs on through the "
+        "flight with F^e = 0, so δ̂ relaxes as an unloaded spring-damper does (a compliance that keeps its "
+        "deflection through a short bounce, as the MuJoCo robot's wheel suspension); 'reset' — a touchdown "
+        "starts from δ̂ = 0 (a ground without memory, the reduced plants' contact; the earlier default). On "
+        "MuJoCo 'reset' read each stone's bounce as a 0.2 m drop and then a climb (θ ≈ +11° on average, the "
+        "muddy road pitched the body 9°); 'coast' is as good or better on every paper scenario on both plants")
     contact_threshold: float = field(
         0.0, unit="N", ge=0, doc="q^f = 1 when F^e > this (eq. 6 prints > 0)")
     max_angle: float = field(

@@ -5,8 +5,9 @@ One free-floating trunk; on each of the six hexagon positions
 carries a lower plate; below the plate a vertical *passive slide* with
 stiffness k^e and damping b^e (the paper's soft ground, made explicit because
 MuJoCo's contact parameters cannot express it), a carrier, and a wheel on a
-velocity-driven hinge.  The wheel's collision shape is a sphere of the wheel's
-radius (one contact point, the foot; a cylinder is drawn).  Terrain comes from
+velocity-driven hinge.  The wheel's collision shape is a thin ellipsoid (radius r
+in the rolling plane, half the wheel's width across: one contact point, the foot;
+a cylinder is drawn).  Terrain comes from
 the same :class:`~vtfic.terrain.field.TrackTerrain` as the reduced plant: each
 feature becomes a row of thin boxes whose top faces follow the profile every
 ``terrain_dx`` (the rounded corners included); a random road becomes a
@@ -232,7 +233,11 @@ def build_spec(p: MujocoParams, terrain: TrackTerrain, x_range: tuple[float, flo
         wheel.add_joint(name=f"{leg}_spin", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0])
         iw = 0.5 * p.wheel_mass * wheel_radius ** 2
         _inertial(wheel, p.wheel_mass, [0.5 * iw, iw, 0.5 * iw])
-        wheel.add_geom(name=f"{leg}_wheel", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[wheel_radius, 0, 0],
+        # collision: a thin ellipsoid — round (radius r) in the rolling plane, w/2 across.  A sphere is
+        # 2r = 0.4 m wide and touched the features on the neighbouring track; a cylinder chattered on
+        # the boxes' edges (many contacts, the robot pitched by tens of degrees).
+        wheel.add_geom(name=f"{leg}_wheel", type=mujoco.mjtGeom.mjGEOM_ELLIPSOID,
+                       size=[wheel_radius, 0.5 * p.wheel_width, wheel_radius],
                        friction=[p.friction, 0.005, 0.0001], solref=[p.contact_solref, 1.0], priority=1,
                        mass=0, group=3, rgba=[0.1, 0.1, 0.1, 0.0])
         wheel.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[wheel_radius, 0.5 * p.wheel_width, 0],

@@ -337,7 +337,7 @@ def mujoco_backend_section(res: dict) -> str:
               f"The reduced hexapod runs with MuJoCo's composite inertia (roll, pitch, yaw: {inertia} kg·m²). "
               "Tolerances (tests/test_mujoco.py): static loads within 3 %, RM's dev_f on the up- and downslope "
               "within a factor 1.6, peak roll within a factor 2. Where they differ by design: MuJoCo's wheel is a "
-              "sphere rolling over the profile (its hub path rounds corners), the legs have inertia, the "
+              "wheel rolling over the profile (its hub path rounds corners), the legs have inertia, the "
               "measurement is one step (1 ms) old, and the wheels drive the robot (traction and slope reactions "
               "pitch it); the reduced plant's foot is a point moved at exactly v0.", ""]
     rows = []
