@@ -83,8 +83,9 @@ def cross_check(progress=None, workers: int | None = None) -> dict:
         h, j = case["hexapod"], case["mujoco"]
         case["static_load_rel_diff"] = float(np.max(np.abs(np.subtract(j["static_load_N"], h["static_load_N"]))
                                                     / np.asarray(h["static_load_N"])))
-        case["dev_f_ratio"] = {ph: (j["dev_f_RM"][ph] / h["dev_f_RM"][ph] if h["dev_f_RM"][ph] else None)
-                               for ph in h["dev_f_RM"] if h["dev_f_RM"][ph] is not None}
+        # a ratio only where the reduced plant deviates at all (≥ 1 N; flat ground is exactly quiet there)
+        case["dev_f_ratio"] = {ph: j["dev_f_RM"][ph] / h["dev_f_RM"][ph] for ph in h["dev_f_RM"]
+                               if h["dev_f_RM"][ph] is not None and h["dev_f_RM"][ph] >= 1.0}
     return out
 
 
