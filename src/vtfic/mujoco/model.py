@@ -124,7 +124,8 @@ def _terrain(spec: mujoco.MjSpec, terrain: TrackTerrain, x_range: tuple[float, f
             world.add_geom(name=f"feature{k}_box{i}", type=mujoco.mjtGeom.mjGEOM_BOX,
                            size=[0.5 * length, 0.5 * feat.width, 0.5 * BOX_THICKNESS],
                            pos=mid - 0.5 * BOX_THICKNESS * normal,
-                           quat=[math.cos(-phi / 2), 0.0, math.sin(-phi / 2), 0.0], **ground)
+                           quat=[math.cos(-phi / 2), 0.0, math.sin(-phi / 2), 0.0],
+                           **{**ground, "rgba": [0.75, 0.6, 0.35, 1]})
 
 
 def build_spec(p: MujocoParams, terrain: TrackTerrain, x_range: tuple[float, float], *, mass: float,

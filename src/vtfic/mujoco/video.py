@@ -3,7 +3,7 @@
 Rendering needs an OpenGL context without a display: ``MUJOCO_GL=egl`` (Mesa's
 EGL, Debian package ``libegl1`` with ``libgl1-mesa-dri``) or ``MUJOCO_GL=osmesa``
 (``libosmesa6``); EGL is the default here.  Each frame shows MuJoCo's contact-force
-arrows and, along the bottom, one bar per leg (LF … RF) whose height is F^e
+arrows and, in the top-left corner, one bar per leg (LF … RF) whose height is F^e
 (the full bar is 2·F^d ≈ 1200 N; the white tick marks 600 N).  Frames go to an
 MP4 (or GIF, by the suffix) through imageio, written to a temporary file and
 renamed, so a half-written video never appears.  ``MUJOCO_GL`` is set by
@@ -32,7 +32,7 @@ class Recorder:
         self.camera = mujoco.MjvCamera()
         self.camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
         self.camera.trackbodyid = plant.layout.trunk
-        self.camera.distance, self.camera.elevation, self.camera.azimuth = 3.6, -12.0, 125.0
+        self.camera.distance, self.camera.elevation, self.camera.azimuth = 3.8, -14.0, -55.0   # from the right: RM's slope in view
         self.frames: list[np.ndarray] = []
         self.next_t = 0.0
         self.maybe_capture(plant)
@@ -49,14 +49,15 @@ class Recorder:
     @staticmethod
     def _bars(img: np.ndarray, force: np.ndarray) -> None:
         h, w, _ = img.shape
-        bar_w, top = w // 16, int(h * 0.72)
+        bar_w, top, bottom = w // 24, 6, int(h * 0.24)   # top-left corner, over the sky
+        span = bottom - top
         for i, f in enumerate(np.nan_to_num(force)):
-            x0 = int(w * 0.05) + i * int(bar_w * 1.5)
-            height = int(np.clip(f / FULL_SCALE, 0, 1) * (h - top - 6))
-            img[top:h - 4, x0:x0 + bar_w] = (img[top:h - 4, x0:x0 + bar_w] * 0.4).astype(np.uint8)
+            x0 = int(w * 0.03) + i * int(bar_w * 1.5)
+            height = int(np.clip(f / FULL_SCALE, 0, 1) * span)
+            img[top:bottom, x0:x0 + bar_w] = (img[top:bottom, x0:x0 + bar_w] * 0.4 + 30).astype(np.uint8)
             if height:
-                img[h - 4 - height:h - 4, x0:x0 + bar_w] = COLOURS[i]
-            tick = h - 4 - int(600.0 / FULL_SCALE * (h - top - 6))
+                img[bottom - height:bottom, x0:x0 + bar_w] = COLOURS[i]
+            tick = bottom - int(600.0 / FULL_SCALE * span)
             img[tick:tick + 2, x0 - 2:x0 + bar_w + 2] = 255
 
     def finish(self) -> None:
