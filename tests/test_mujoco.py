@@ -264,3 +264,28 @@ def test_mujoco_ground_is_the_terrain_librarys(scenario, sets):
                                  geomid)
             assert dist > 0, (x, y)
             assert 2.0 - dist == pytest.approx(float(terr.height(np.array(x), np.array(y))), abs=tol), (x, y)
+
+
+def test_servo_bandwidths():
+    """Foot-height response to a 2 mm sinusoid, robot standing: PD beyond 40 Hz, ADRC beyond its design
+    bandwidth ω_c/2π = 15 Hz, both without a resonance above 1.5× (frequency response in the report)."""
+    from vtfic.experiments.mujoco import servo_response
+    freqs = (5.0, 15.0, 30.0, 40.0, 60.0, 80.0, 120.0)
+    pd = servo_response("tendon", "pd", freqs)
+    adrc = servo_response("tendon", "adrc", freqs)
+    assert pd["bandwidth_hz"] is not None and pd["bandwidth_hz"] > 40.0
+    assert adrc["bandwidth_hz"] is not None and adrc["bandwidth_hz"] > 15.0
+    assert max(pd["gain"]) < 1.5 and max(adrc["gain"]) < 1.5
+
+
+@pytest.mark.parametrize("scenario,sets", [("single-slope", ["speed=2.0"]), ("muddy-road", ["run.x_end=2.0"])])
+def test_adrc_servo_holds_the_legs_like_the_pd_servo(scenario, sets):
+    """The ADRC option on paper scenarios: no guard trips, RM's dev_f within 20 % of the PD servo's."""
+    out = {}
+    for servo in ("pd", "adrc"):
+        r = run_scenario(load_scenario(scenario, sets + ["plant.kind=mujoco", f"plant.mujoco.servo.kind={servo}"]))
+        out[servo] = r.metrics
+    assert sum(out["adrc"]["guard_trips_by_kind"].values()) == 0
+    for phase, v in out["pd"]["dev_f"]["RM"].items():
+        if v is not None and v > 20:
+            assert out["adrc"]["dev_f"]["RM"][phase] == pytest.approx(v, rel=0.2), phase
