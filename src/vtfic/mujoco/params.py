@@ -43,10 +43,10 @@ class MujocoParams(Params):
     error.  ``legs = 'closed'``: each strut is a body chain (universal joint,
     actuated slide, ball) closed on the lower plate by ``connect`` equalities — the
     mechanism itself, with the struts' mass and the loop's compliance.  The tendon
-    legs are the default because under the force controllers the closed-chain robot
-    develops a slow roll/pitch divergence that we have not yet explained (a few
-    degrees after 3 s standing still, docs/mujoco.md); the tendon robot holds
-    m·g/6 per wheel exactly.
+    legs are the default because their step is ≈ 1.5× cheaper (no closure
+    constraints) and they have no closure error; both stand at m·g/6 per wheel and
+    agree with each other on the single slope (the report's leg-model table,
+    docs/mujoco.md).
     """
 
     legs: Literal["closed", "tendon"] = field("tendon", doc="leg model")
