@@ -289,3 +289,21 @@ def test_adrc_servo_holds_the_legs_like_the_pd_servo(scenario, sets):
     for phase, v in out["pd"]["dev_f"]["RM"].items():
         if v is not None and v > 20:
             assert out["adrc"]["dev_f"]["RM"][phase] == pytest.approx(v, rel=0.2), phase
+
+
+def test_every_builtin_scenario_and_preset_runs_on_mujoco():
+    """`--plant mujoco` takes every built-in scenario with every preset: 0.2 s each through the one runner,
+    commands finite and within the velocity limit."""
+    pytest.importorskip("mujoco")
+    from vtfic.control import PRESET_OPTIONS
+    from vtfic.sim.runner import simulate
+    from vtfic.sim.scenario import build, builtin_names, load_scenario
+    for name in builtin_names():
+        for preset in PRESET_OPTIONS:
+            b = build(load_scenario(name, [f"control.preset={preset}"]), "mujoco")
+            res = simulate(b.plant, b.controller, 0.2, b.target)
+            v = res.signals["cmd_velocity"]
+            limit = b.controller.params.impedance.velocity_limit
+            assert v.shape == (201, 6) and np.all(np.isfinite(v)), (name, preset)
+            assert np.max(np.abs(v)) <= limit * (1 + 1e-12), (name, preset)
+            assert np.all(np.isfinite(res.signals["F_e"])), (name, preset)

@@ -74,7 +74,10 @@ def run(scenario: str, plant: str | None, preset: str | None, out: Path, sets: t
     for leg, phases in r.metrics["dev_f"].items():
         click.echo(f"  dev_f {leg}: " + ", ".join(f"{k} {v:.1f} N" for k, v in phases.items() if v is not None))
     if r.metrics["settling_s"] is not None or r.metrics["overshoot_pct"] is not None:
-        click.echo(f"  settling {r.metrics['settling_s']} s, overshoot {r.metrics['overshoot_pct']:.2f} %")
+        ts, ov = r.metrics["settling_s"], r.metrics["overshoot_pct"]
+        settling = "none (never within 10 % of the step)" if ts is None else f"{ts:.3f} s"
+        overshoot = "—" if ov is None else f"{ov:.2f} %"
+        click.echo(f"  settling {settling}, overshoot {overshoot}")
     if r.metrics["non_finite_commands"]:
         click.echo(f"  non-finite commands: {r.metrics['non_finite_commands']}", err=True)
         sys.exit(1)
