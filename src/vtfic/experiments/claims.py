@@ -49,14 +49,17 @@ def evaluate(res: dict) -> list[dict]:
         # C2: ratio < 0.8 everywhere
         rat = {(v, ph): tab[v]["vtfic"]["ratio_to_ic"][ph] for v in speeds for ph in paper.PHASES}
         defined = {k: r for k, r in rat.items() if r is not None}
-        worst = max(defined.values()) if defined else None
+        disturbed = [r for (v, ph), r in defined.items() if ph != "flat1"]
+        flat1 = [r for (v, ph), r in defined.items() if ph == "flat1"]
         nonflat_ok = all(rat[(v, ph)] is not None and rat[(v, ph)] < 0.8 for v in speeds for ph in NON_FLAT)
         all_ok = all(r < 0.8 for r in defined.values()) and len(defined) == len(rat)
-        out.append(_row("C2", "VTFIC/IC < 0.8 in every phase and speed", "< 0.8 everywhere",
-                        f"worst ratio {worst:.2f}" if worst is not None else "—",
+        ours = (f"worst ratio {max(disturbed):.2f} over upslope, downslope, flat2; flat road 1 "
+                + (f"up to {max(flat1):.2f}" if flat1 else "undefined (IC 0 N)")) if disturbed else "—"
+        out.append(_row("C2", "VTFIC/IC < 0.8 in every phase and speed", "< 0.8 everywhere", ours,
                         "holds" if all_ok else ("partly" if nonflat_ok else "does not hold"),
-                        "flat road 1 has no disturbance (IC's dev_f ≈ 0, ratio undefined)" if not all_ok and nonflat_ok
-                        else f"ratios: " + ", ".join(f"{v} {ph} {r:.2f}" for (v, ph), r in defined.items() if r >= 0.8)))
+                        "flat road 1 has no disturbance: IC's dev_f ≈ 0 (ratio undefined) or both controllers act "
+                        "alike there (ratio ≈ 1)" if not all_ok and nonflat_ok
+                        else "ratios ≥ 0.8: " + ", ".join(f"{v} {ph} {r:.2f}" for (v, ph), r in defined.items() if r >= 0.8)))
         # C3: largest gain on the downslope at 1 m/s
         best = min(defined, key=defined.get) if defined else None
         down1 = rat.get(("1.0", "downslope"))
