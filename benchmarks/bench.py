@@ -97,14 +97,13 @@ def mujoco_realtime_factor(repeats: int) -> None:
         print("MuJoCo real-time factor: skipped (pip install 'vtfic[mujoco]')")
         return
     from vtfic.experiments.mujoco import realtime_factors
-    runs = [realtime_factors(1.0) for _ in range(max(3, repeats // 2))]
-    print("MuJoCo real-time factor (single slope 1 m/s, dt = T = 1 ms; goals: closed ≥ 5×, tendon ≥ 15× in closed loop)")
+    med = realtime_factors(1.0, max(3, repeats // 2))
+    print("MuJoCo real-time factor (single slope 1 m/s, dt = T = 1 ms, median; goals: closed ≥ 5×, tendon ≥ 15× "
+          "in closed loop)")
     cols = ("mujoco_step", "plant", "closed_loop_ic", "closed_loop_vtfic")
     print(f"  {'legs':8s}" + "".join(f"{c:>20s}" for c in cols))
     for legs in ("closed", "tendon"):
-        med = [statistics.median(r[legs][c] for r in runs) for c in cols]
-        print(f"  {legs:8s}" + "".join(f"{v:19.2f}×" for v in med))
-
+        print(f"  {legs:8s}" + "".join(f"{med[legs][c]:19.2f}×" for c in cols))
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)

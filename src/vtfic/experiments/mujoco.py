@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import statistics
 import time
 
 import numpy as np
@@ -104,40 +105,45 @@ def leg_models(progress=None, workers: int | None = None) -> dict:
     return out
 
 
-def realtime_factors(duration: float = 1.0) -> dict:
+def realtime_factors(duration: float = 1.0, repeats: int = 3) -> dict:
     """Real-time factor (simulated / wall time) on the single slope at 1 m/s, per leg model: MuJoCo's step
-    alone, the plant (MuJoCo + IK/FK/servo/sensors, zero command), and the closed loop with IC and VTFIC."""
+    alone, the plant (MuJoCo + IK/FK/servo/sensors, zero command), and the closed loop with IC and VTFIC.
+
+    Median over ``repeats``, the leg models interleaved within each repeat (the machine is shared and noisy).
+    The closed loop's time excludes the plant's settling (its reset, timed apart and subtracted)."""
     from ..control import VTFICController
     from ..sim.runner import simulate
     from ..sim.scenario import build, load_scenario
     import mujoco
-    out = {}
-    for legs in ("closed", "tendon"):
-        sc = load_scenario("single-slope", ["plant.kind=mujoco", f"plant.mujoco.legs={legs}"])
-        b = build(sc)
-        n = int(round(duration / 1e-3))
-        m, d = b.plant.model, b.plant.data
-        b.plant.reset()
-        t0 = time.perf_counter()
-        for _ in range(n):
-            mujoco.mj_step(m, d)
-        row = {"mujoco_step": duration / (time.perf_counter() - t0)}
-        b.plant.reset()
-        cmd = Command(np.zeros(6), np.zeros(6), np.zeros(6))
-        t0 = time.perf_counter()
-        for _ in range(n):
-            b.plant.step(cmd, 1e-3)
-        row["plant"] = duration / (time.perf_counter() - t0)
-        for preset in ("ic", "vtfic"):
-            sc2 = load_scenario("single-slope", ["plant.kind=mujoco", f"plant.mujoco.legs={legs}",
-                                                 f"control.preset={preset}"])
-            b2 = build(sc2)
-            ctl = VTFICController(b2.controller.params, (6,), b2.plant.leg_names)
+    n = int(round(duration / 1e-3))
+    samples: dict = {}
+    for _ in range(repeats):
+        for legs in ("closed", "tendon"):
+            row = samples.setdefault(legs, {})
+            b = build(load_scenario("single-slope", ["plant.kind=mujoco", f"plant.mujoco.legs={legs}"]))
+            m, d = b.plant.model, b.plant.data
+            b.plant.reset()
             t0 = time.perf_counter()
-            simulate(b2.plant, ctl, duration, b2.target)
-            row[f"closed_loop_{preset}"] = duration / (time.perf_counter() - t0)
-        out[legs] = row
-    return out
+            for _ in range(n):
+                mujoco.mj_step(m, d)
+            row.setdefault("mujoco_step", []).append(duration / (time.perf_counter() - t0))
+            b.plant.reset()
+            cmd = Command(np.zeros(6), np.zeros(6), np.zeros(6))
+            t0 = time.perf_counter()
+            for _ in range(n):
+                b.plant.step(cmd, 1e-3)
+            row.setdefault("plant", []).append(duration / (time.perf_counter() - t0))
+            for preset in ("ic", "vtfic"):
+                b2 = build(load_scenario("single-slope", ["plant.kind=mujoco", f"plant.mujoco.legs={legs}",
+                                                          f"control.preset={preset}"]))
+                ctl = VTFICController(b2.controller.params, (6,), b2.plant.leg_names)
+                t0 = time.perf_counter()
+                b2.plant.reset()
+                settle = time.perf_counter() - t0
+                t0 = time.perf_counter()
+                simulate(b2.plant, ctl, duration, b2.target)
+                row.setdefault(f"closed_loop_{preset}", []).append(duration / (time.perf_counter() - t0 - settle))
+    return {legs: {k: statistics.median(v) for k, v in row.items()} for legs, row in samples.items()}
 
 
 def clip(path, scenario: str = "single-slope", sets: tuple[str, ...] = ("control.preset=vtfic",)) -> dict:
@@ -167,7 +173,7 @@ def backend(fast: bool = False, progress=None, workers: int | None = None) -> tu
     res["leg_models"] = leg_models(progress, workers)
     if progress:
         progress("real-time factors")
-    res["realtime_factor"] = realtime_factors(0.5 if fast else 1.0)
+    res["realtime_factor"] = realtime_factors(0.5 if fast else 1.0, 1 if fast else 3)
     ok = {k: v for k, v in res["servo"].items() if "gain" in v}
     figs = {"mj_servo_response.png": plots.panels(
         [("gain of the foot height", {k: (v["freq_hz"], v["gain"]) for k, v in ok.items()}),

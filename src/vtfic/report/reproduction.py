@@ -363,7 +363,9 @@ def mujoco_backend_section(res: dict) -> str:
                          for legs, r in lm.items()]))
     rtf = res["realtime_factor"]
     lines += ["", "### Real-time factor (simulated time / wall time, control period 1 ms)", "",
-              "Goals: ≥ 5× for the closed-chain legs, ≥ 15× for the tendon legs, with the controller in the loop.", ""]
+              "Goals: ≥ 5× for the closed-chain legs, ≥ 15× for the tendon legs, with the controller in the loop "
+              "(not met: docs/mujoco.md, Speed).  Median of 3 repeats (1 with --fast), leg models interleaved, "
+              "in the main process with no other run going; the closed loop excludes the plant's 0.3 s settling.", ""]
     lines.append(_table(["legs", "MuJoCo step alone", "plant (zero command)", "closed loop, IC", "closed loop, VTFIC"],
                         [[legs, *(f"{r[k]:.2f}×" for k in ("mujoco_step", "plant", "closed_loop_ic",
                                                             "closed_loop_vtfic"))] for legs, r in rtf.items()]))
