@@ -105,6 +105,7 @@ def mujoco_realtime_factor(repeats: int) -> None:
     for legs in ("closed", "tendon"):
         print(f"  {legs:8s}" + "".join(f"{med[legs][c]:19.2f}×" for c in cols))
 
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--repeats", type=int, default=7)

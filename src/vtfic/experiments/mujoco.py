@@ -110,38 +110,40 @@ def realtime_factors(duration: float = 1.0, repeats: int = 3) -> dict:
     alone, the plant (MuJoCo + IK/FK/servo/sensors, zero command), and the closed loop with IC and VTFIC.
 
     Median over ``repeats``, the leg models interleaved within each repeat (the machine is shared and noisy).
-    The closed loop's time excludes the plant's settling (its reset, timed apart and subtracted)."""
+    The closed loop's time excludes the plant's settling (a reset of the same model, timed apart and
+    subtracted)."""
     from ..control import VTFICController
     from ..sim.runner import simulate
     from ..sim.scenario import build, load_scenario
     import mujoco
     n = int(round(duration / 1e-3))
+    builds = {(legs, preset): build(load_scenario("single-slope", ["plant.kind=mujoco", f"plant.mujoco.legs={legs}",
+                                                                   f"control.preset={preset}"]))
+              for legs in ("closed", "tendon") for preset in ("ic", "vtfic")}
     samples: dict = {}
     for _ in range(repeats):
         for legs in ("closed", "tendon"):
             row = samples.setdefault(legs, {})
-            b = build(load_scenario("single-slope", ["plant.kind=mujoco", f"plant.mujoco.legs={legs}"]))
-            m, d = b.plant.model, b.plant.data
-            b.plant.reset()
+            plant = builds[(legs, "ic")].plant   # the plant alone: the controller does not matter
+            m, d = plant.model, plant.data
+            plant.reset()
             t0 = time.perf_counter()
             for _ in range(n):
                 mujoco.mj_step(m, d)
             row.setdefault("mujoco_step", []).append(duration / (time.perf_counter() - t0))
-            b.plant.reset()
+            t0 = time.perf_counter()
+            plant.reset()
+            settle = time.perf_counter() - t0   # the settling every run starts with (simulate resets the plant)
             cmd = Command(np.zeros(6), np.zeros(6), np.zeros(6))
             t0 = time.perf_counter()
             for _ in range(n):
-                b.plant.step(cmd, 1e-3)
+                plant.step(cmd, 1e-3)
             row.setdefault("plant", []).append(duration / (time.perf_counter() - t0))
             for preset in ("ic", "vtfic"):
-                b2 = build(load_scenario("single-slope", ["plant.kind=mujoco", f"plant.mujoco.legs={legs}",
-                                                          f"control.preset={preset}"]))
-                ctl = VTFICController(b2.controller.params, (6,), b2.plant.leg_names)
+                b = builds[(legs, preset)]
+                ctl = VTFICController(b.controller.params, (6,), b.plant.leg_names)
                 t0 = time.perf_counter()
-                b2.plant.reset()
-                settle = time.perf_counter() - t0
-                t0 = time.perf_counter()
-                simulate(b2.plant, ctl, duration, b2.target)
+                simulate(b.plant, ctl, duration, b.target)
                 row.setdefault(f"closed_loop_{preset}", []).append(duration / (time.perf_counter() - t0 - settle))
     return {legs: {k: statistics.median(v) for k, v in row.items()} for legs, row in samples.items()}
 
