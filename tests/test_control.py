@@ -184,20 +184,28 @@ def test_batch_equals_loop(name, predictor, rng):
             np.testing.assert_array_equal(cmd.position, batch[k][1][b])
 
 
-def test_commands_never_alias_state_and_snapshot_replays(rng):
-    c = VTFICController(preset("vtfic"), (2,))
-    c.reset(measurement([600, 600], [-0.12, -0.12]))
-    for k in range(50):
-        c.step(measurement(600 + 10 * rng.standard_normal(2), -0.12 + 1e-3 * k, 0.05))
-    snap = c.snapshot()
-    m1 = measurement([700, 500], [-0.07, -0.07], 0.05)
-    cmd = c.step(m1)
-    cmd.velocity[:] = 99.0  # the caller mutating its command must not touch the controller
-    again_state = c.state["v"]
-    assert np.all(np.abs(again_state) < 1.0)
-    c.restore(snap)
-    cmd2 = c.step(m1)
-    np.testing.assert_array_equal(cmd2.velocity, again_state)
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_commands_never_alias_state_and_snapshot_replays(rng, backend):
+    """A caller that overwrites its command (velocity, position, acceleration) changes nothing in the
+    controller: its twin, stepped alike but left alone, gives the same next command."""
+    a, b = (VTFICController(preset("vtfic"), (2,), backend=backend) for _ in range(2))
+    m0 = measurement([600, 600], [-0.12, -0.12])
+    a.reset(m0)
+    b.reset(m0)
+    ms = [measurement(600 + 10 * rng.standard_normal(2), -0.12 + 1e-3 * k, 0.05, t=1e-3 * (k + 1))
+          for k in range(50)]
+    for m in ms:
+        cmd = a.step(m)
+        b.step(m)
+        for arr in (cmd.velocity, cmd.position, cmd.acceleration):
+            arr[:] = 99.0
+    m1 = measurement([700, 500], [-0.07, -0.07], 0.05, t=0.06)
+    snap = a.snapshot()
+    ca, cb = a.step(m1), b.step(m1)
+    for field in ("velocity", "position", "acceleration"):
+        np.testing.assert_array_equal(getattr(ca, field), getattr(cb, field))
+    a.restore(snap)
+    np.testing.assert_array_equal(a.step(m1).velocity, cb.velocity)
 
 
 def test_non_finite_inputs_never_give_non_finite_commands():

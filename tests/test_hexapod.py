@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from vtfic.control import Command, VTFICController, preset
-from vtfic.plants.geometry import LEGS, leg_positions, track_y
+from vtfic.interfaces import LEGS, leg_positions, track_y
 from vtfic.plants.hexapod import GRAVITY, HexapodPlant
 from vtfic.sim.api import run_scenario
 from vtfic.sim.runner import simulate

@@ -9,12 +9,14 @@ from hypothesis import given, settings, strategies as st
 from conftest import measurement
 from vtfic.control import VTFICController, preset
 from vtfic.control.params import SafetyParams
-from vtfic.control.supervisor import HOLD, IC, STOP, VTFIC, Supervisor
+from vtfic.control.supervisor import Supervisor
+from vtfic.interfaces import HOLD, IC, STOP, VTFIC
 from vtfic.experiments.faults import PHASE_ONSET, WINDOW, detection, fault_case, kill_test
-from vtfic.sim.api import RunSpec, run_many, run_scenario
+from vtfic.runs import run_to_dir
+from vtfic.sim.api import run_many, run_scenario
 from vtfic.sim.faults import FAULT_KINDS
 from vtfic.sim.results import load_run
-from vtfic.sim.scenario import load_scenario
+from vtfic.sim.scenario import load_scenario, scenario
 
 floats = st.floats(allow_nan=True, allow_infinity=True, width=64)
 
@@ -132,9 +134,9 @@ def test_stop_decelerates_the_robot():
 
 
 def test_no_false_mode_changes_in_fault_free_runs():
-    specs = [RunSpec("single-slope", (f"speed={v}", f"control.preset={p}")) for v in (0.5, 1.0, 1.5, 2.0)
+    specs = [scenario("single-slope").replace(speed=v, control={"preset": p}) for v in (0.5, 1.0, 1.5, 2.0)
              for p in ("ic", "vtfic", "vtfic-ff")]
-    specs += [RunSpec(s, (f"control.preset={p}",)) for s in ("multi-slope", "muddy-road") for p in ("ic", "vtfic")]
+    specs += [scenario(s).replace(control={"preset": p}) for s in ("multi-slope", "muddy-road") for p in ("ic", "vtfic")]
     for spec, run in zip(specs, run_many(specs)):
         assert run.metrics["mode_changes"] == [], spec
         assert run.metrics["commands_beyond_limits"] == 0
@@ -166,7 +168,7 @@ def test_fault_matrix(kind, phase):
 # -- results that are never lost ---------------------------------------------------------------
 def test_manifest_verifies_and_detects_corruption(tmp_path):
     out = tmp_path / "run"
-    run_scenario(load_scenario("single-slope", ["run.x_end=0.5"]), out)
+    run_to_dir(load_scenario("single-slope", ["run.x_end=0.5"]), out)
     rec = load_run(out)
     assert rec.ok and rec.manifest["status"] == "complete" and rec.metrics["dev_f"]
     assert set(rec.manifest["files"]) >= {"metrics.json", "timeseries.csv", "scenario.yaml"}
@@ -185,7 +187,25 @@ def test_manifest_verifies_and_detects_corruption(tmp_path):
     assert load_run(tmp_path / "nothing").status == "incomplete"
 
 
-def test_sigkill_never_leaves_a_corrupt_run_that_loads():
-    res = kill_test(trials=3, seed=5)
+@pytest.mark.parametrize("victim", ["manifest.json", "scenario.yaml", "timeseries.csv", "metrics.json"])
+def test_a_kill_while_a_result_file_is_written_leaves_an_incomplete_run(tmp_path, victim):
+    """SIGKILL lands while ``victim`` is being written (proved: the process dies with -9 and its temporary
+    file is left behind, open); the directory then loads as incomplete, never as complete or corrupt."""
+    import os
+    import subprocess
+    import sys
+    out = tmp_path / "run"
+    env = {**os.environ, "VTFIC_KILL_ON_WRITE": victim}
+    proc = subprocess.run([sys.executable, "-m", "vtfic.cli", "run", "single-slope", "--out", str(out),
+                           "--set", "run.x_end=0.4"], env=env, capture_output=True, timeout=120)
+    assert proc.returncode == -9, proc.stderr.decode()[-2000:]
+    assert list(out.glob(f".{victim}.*.tmp")), "the kill did not land during the write"
+    assert not (out / victim).exists() or victim == "manifest.json"
+    rec = load_run(out)
+    assert rec.status == "incomplete", rec.reason
+
+
+def test_random_kills_never_leave_a_corrupt_run_that_loads():
+    res = kill_test(trials=2, seed=5)
     assert res["corrupt"] == 0
-    assert res["complete"] + res["incomplete"] == 3
+    assert res["complete"] + res["incomplete"] == 2

@@ -48,6 +48,17 @@ def list_cmd() -> None:
         click.echo(f"  {name:16s} {text}")
 
 
+_BACKEND = click.option("--backend", type=click.Choice(["numpy", "numba"]), default=None,
+                        help="controller and reduced plants: numba (compiled, the default) or numpy (the reference)")
+
+
+def _use_backend(backend: str | None) -> None:
+    """Every run of an experiment takes this backend (``VTFIC_BACKEND``, inherited by worker processes)."""
+    import os
+    if backend:
+        os.environ["VTFIC_BACKEND"] = backend
+
+
 @main.command()
 @click.argument("scenario")
 @click.option("--plant", default=None, type=click.Choice(["leg", "hexapod", "mujoco"]),
@@ -58,16 +69,19 @@ def list_cmd() -> None:
               help="override a scenario key (dotted keys reach nested fields), e.g. speed=1.5")
 @click.option("--video", type=click.Path(path_type=Path), default=None,
               help="MuJoCo plant: render an MP4 (or .gif) offscreen (MUJOCO_GL=egl or osmesa)")
+@_BACKEND
 def run(scenario: str, plant: str | None, preset: str | None, out: Path, sets: tuple[str, ...],
-        video: Path | None) -> None:
+        video: Path | None, backend: str | None) -> None:
     """Run SCENARIO (a built-in name or a YAML path) and write a result directory."""
-    from .sim.api import run_scenario
+    from .runs import run_to_dir
     from .sim.scenario import load_scenario
     overrides = {"control": {"preset": preset}} if preset else {}
+    if backend:
+        overrides["run"] = {"backend": backend}
     sc = load_scenario(scenario, sets, **overrides)
     t0 = time.perf_counter()
-    r = run_scenario(sc, out, plant,
-                     progress=lambda f: click.echo(f"\r  {100 * f:5.1f} %", nl=False, err=True), video=video)
+    r = run_to_dir(sc, out, plant,
+                   progress=lambda f: click.echo(f"\r  {100 * f:5.1f} %", nl=False, err=True), video=video)
     click.echo("", err=True)
     click.echo(f"{sc.name} / {sc.control.preset} at {sc.speed:g} m/s: {time.perf_counter() - t0:.2f} s wall, "
                f"written to {out}")
@@ -94,9 +108,11 @@ _WORKERS = click.option("--workers", type=click.IntRange(1, 64), default=None,
 @click.option("--plant", type=click.Choice(["hexapod", "mujoco", "both"]), default="hexapod", show_default=True,
               help="six-leg experiments: on the reduced hexapod, on MuJoCo, or both")
 @_WORKERS
-def experiment(name: str, out: Path, fast: bool, plant: str, workers: int | None) -> None:
+@_BACKEND
+def experiment(name: str, out: Path, fast: bool, plant: str, workers: int | None, backend: str | None) -> None:
     """Run one experiment (see `vtfic list`) and write its report."""
     from .experiments import registry
+    _use_backend(backend)
     if name not in registry.EXPERIMENTS:
         raise ConfigError(f"experiment = {name!r}: must be one of {', '.join(registry.EXPERIMENTS)}")
     path = registry.run([name], out, fast, _progress, command=f"experiment {name}", workers=workers,
@@ -120,9 +136,11 @@ _SIX_LEG_PLANT = click.option("--plant", type=click.Choice(["hexapod", "mujoco",
 @click.option("--fast", is_flag=True, help="smaller sweep (CI)")
 @_SIX_LEG_PLANT
 @_WORKERS
-def reproduce(out: Path, fast: bool, plant: str | None, workers: int | None) -> None:
+@_BACKEND
+def reproduce(out: Path, fast: bool, plant: str | None, workers: int | None, backend: str | None) -> None:
     """Run every experiment of the paper; write report.md, report.html, results.json and figures/."""
     from .experiments import registry
+    _use_backend(backend)
     t0 = time.perf_counter()
     path = registry.run(list(registry.EXPERIMENTS), out, fast, _progress, command="reproduce", workers=workers,
                         plant=plant or _default_plant())
@@ -136,7 +154,8 @@ def reproduce(out: Path, fast: bool, plant: str | None, workers: int | None) -> 
 @click.option("--allow-incomplete", is_flag=True, help="list incomplete or corrupt runs instead of refusing")
 def report_cmd(runs: tuple[Path, ...], out: Path, allow_incomplete: bool) -> None:
     """Verify run directories (manifest, checksums) and summarise their metrics in one table."""
-    from .sim.results import load_run, write_atomic
+    from .io import write_atomic
+    from .sim.results import load_run
     records = [load_run(p) for p in runs]
     bad = [r for r in records if not r.ok]
     for r in bad:

@@ -25,7 +25,7 @@ from typing import Optional
 
 import numpy as np
 
-from ..sim.runner import Result
+from ..trajectory import Result
 
 
 def dev(x: np.ndarray, ref: float) -> float:

@@ -27,53 +27,14 @@ current sample so the law sees it without an extra period of delay):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Optional
-
 import numpy as np
 
 from . import fcac, fdfe, predictors
-from .geometry import LEGS, leg_positions
+from ..interfaces import HOLD, IC, LEGS, MODE_NAMES, STOP, VTFIC, Command, Measurement, leg_positions
 from .impedance import ImpedanceLaw
 from .params import ControllerParams
-from .supervisor import HOLD, IC, MODE_NAMES, STOP, VTFIC, Supervisor
+from .supervisor import Supervisor
 
-
-
-@dataclass(frozen=True)
-class Measurement:
-    """What a plant reports each control period (SI; leg arrays ``(..., n_legs)``).
-
-    ``foot_height`` is the foot's height relative to the body (the hip plane, Z up)
-    where the body moves; on the single-leg plant, whose body does not move, it is
-    the world height.  With ``body_height``, ``pitch`` and ``roll`` given (six legs),
-    the foot's world height is ``z + x_i·sinβ + y_i·sinα + foot_height`` (eq. 7).
-    ``time`` must advance with every fresh sample: a repeated time marks a lost or
-    delayed packet.  ``terrain_slope`` (dh/dx under the foot) is read only by the
-    'oracle' slope source; a real robot leaves it None.
-    """
-
-    force: np.ndarray                   # F^e [N], compressive > 0
-    foot_height: np.ndarray             # X^a [m], Z up
-    foot_velocity: np.ndarray           # Ẋ^a [m/s]
-    speed: np.ndarray | float           # v0 [m/s], forward speed (batch-broadcastable)
-    time: float = 0.0                   # [s]
-    terrain_slope: Optional[np.ndarray] = None  # dh/dx [-] (analysis only)
-    body_height: Optional[np.ndarray | float] = None  # z [m], six-leg plants (batch-broadcastable)
-    pitch: Optional[np.ndarray | float] = None        # β [rad], nose up
-    roll: Optional[np.ndarray | float] = None         # α [rad], left side up
-    pitch_rate: Optional[np.ndarray | float] = None   # [rad/s]
-    roll_rate: Optional[np.ndarray | float] = None    # [rad/s]
-
-
-@dataclass(frozen=True)
-class Command:
-    """Commanded foot motion for one period (Z up)."""
-
-    velocity: np.ndarray                # Ẋ^c [m/s], |·| ≤ velocity limit
-    position: np.ndarray                # X^c [m]
-    acceleration: np.ndarray            # Ẍ^c [m/s²]
-    stop: bool = False                  # controlled stop of the robot requested
 
 
 DIAGNOSTICS = ("theta", "theta_hat", "F_dis", "gamma", "F_df", "F_di", "contact", "mode", "rejected")
@@ -83,9 +44,12 @@ class VTFICController:
     """IC, FCAC and every VTFIC variant, chosen by :class:`ControllerParams`."""
 
     def __init__(self, params: ControllerParams, shape: tuple[int, ...] = (1,),
-                 leg_names: tuple[str, ...] | None = None):
+                 leg_names: tuple[str, ...] | None = None, backend: str = "numpy"):
         self.params = params
         self.shape = tuple(shape)
+        if backend not in ("numpy", "numba"):
+            raise ValueError(f"backend = {backend!r}: must be 'numpy' or 'numba'")
+        self.backend = backend
         self.law = ImpedanceLaw(params.impedance, params.period)
         fd = params.fdfe
         horizon = fd.impact.horizon or params.period
@@ -102,30 +66,34 @@ class VTFICController:
         self.supervisor = Supervisor(params.safety, self.shape, params.period, names)
         self.state: dict[str, np.ndarray | dict] = {}
         self.diagnostics: dict[str, np.ndarray] = {}
+        self.compiled = None
+        if backend == "numba":   # the compiled core does the work; this class keeps the documented API
+            from .compiled import CompiledController
+            self.compiled = CompiledController(params, self.shape, names)
 
     # -- counters (the supervisor's) ---------------------------------------------
     @property
     def non_finite_commands(self) -> int:
         """Non-finite commands caught by the output guard (before it acted)."""
-        return self.supervisor.non_finite_commands
+        return (self.compiled or self.supervisor).non_finite_commands
 
     @property
     def rejected_samples(self) -> int:
-        return self.supervisor.rejected_samples
+        return (self.compiled or self.supervisor).rejected_samples
 
     @property
     def mode_changes(self) -> list[dict]:
         """Every mode change: time, leg, from, to, reason."""
-        return list(self.supervisor.events)
+        return self.compiled.mode_changes if self.compiled else list(self.supervisor.events)
 
     @property
     def guard_trips(self) -> dict[str, int]:
-        return dict(self.supervisor.guard_trips)
+        return self.compiled.guard_trips if self.compiled else dict(self.supervisor.guard_trips)
 
     @property
     def guard_log(self) -> list[dict]:
         """The first guard trips (time, leg, kind); the counts cover all of them."""
-        return list(self.supervisor.guard_log)
+        return self.compiled.guard_log if self.compiled else list(self.supervisor.guard_log)
 
     # -- body terms (six legs) -------------------------------------------------
     def _body(self, m: Measurement):
@@ -174,6 +142,10 @@ class VTFICController:
 
     # -- lifecycle -------------------------------------------------------------
     def reset(self, m: Measurement) -> None:
+        if self.compiled:
+            self.compiled.reset(m)
+            self.diagnostics = self.compiled.diagnostics
+            return
         z = np.zeros(self.shape)
         force = np.broadcast_to(np.nan_to_num(np.asarray(m.force, float)), self.shape).copy()
         rel = np.broadcast_to(np.nan_to_num(np.asarray(m.foot_height, float)), self.shape).copy()
@@ -203,16 +175,25 @@ class VTFICController:
     def snapshot(self) -> dict:
         """A copy of the state that :meth:`restore` can bring back (arrays are never mutated)."""
         import copy
+        if self.compiled:
+            return {"compiled": self.compiled.snapshot()}
         return {"state": {**self.state, "predictor": dict(self.state["predictor"])},
                 "supervisor": copy.deepcopy(self.supervisor.__dict__)}
 
     def restore(self, snap: dict) -> None:
         import copy
+        if self.compiled:
+            self.compiled.restore(snap["compiled"])
+            return
         self.state = {**snap["state"], "predictor": dict(snap["state"]["predictor"])}
         self.supervisor.__dict__.update(copy.deepcopy(snap["supervisor"]))
 
     # -- one control period ----------------------------------------------------
     def step(self, m: Measurement, target_force=None) -> Command:
+        if self.compiled:
+            cmd = self.compiled.step(m, target_force)
+            self.diagnostics = self.compiled.diagnostics
+            return cmd
         # overflow to inf is possible in the paper-literal options; the output guard catches it
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             return self._step(m, target_force)

@@ -11,10 +11,9 @@ import math
 
 import numpy as np
 
+from ..interfaces import GRAVITY
 from .impedance import expm as _expm
 from .params import ContactModelParams, FDFEParams
-
-GRAVITY = 9.80665  # [m/s²]
 
 
 def impact_coefficient(contact: ContactModelParams, horizon: float) -> float:

@@ -11,7 +11,7 @@ from __future__ import annotations
 from typing import Literal, Optional
 
 from ..validation import Params, field
-from .geometry import DEFAULT_SPACING
+from ..interfaces import DEFAULT_SPACING
 
 
 class ImpedanceParams(Params):

@@ -13,10 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..interfaces import HOLD, IC, MODE_NAMES, STOP
 from .params import SafetyParams
-
-VTFIC, IC, HOLD, STOP = 0, 1, 2, 3
-MODE_NAMES = ("vtfic", "ic", "hold", "stop")
 GUARD_LOG_MAX = 200
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import paper
+from .. import reference as paper
 
 NON_FLAT = ("upslope", "downslope")
 

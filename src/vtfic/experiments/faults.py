@@ -24,7 +24,8 @@ from typing import Callable, Optional
 import numpy as np
 
 from ..report import plots
-from ..sim.api import RunSpec, run_many
+from ..sim.api import run_many
+from ..sim.scenario import Scenario, scenario
 from ..sim.faults import FAULT_KINDS
 from ..sim.results import load_run
 from .config_cases import run_catalogue
@@ -45,8 +46,9 @@ def fault_case(kind: str, start: float, duration: float = WINDOW, leg: str = "RM
     return f
 
 
-def case_spec(faults: list[dict], preset: str = "vtfic", sets: tuple[str, ...] = ()) -> RunSpec:
-    return RunSpec("single-slope", ("speed=1.0", f"control.preset={preset}") + sets, (("faults", faults),))
+def case_spec(faults: list[dict], preset: str = "vtfic", edits: dict | None = None) -> Scenario:
+    return scenario("single-slope").replace({"speed": 1.0, "control.preset": preset, "faults": faults,
+                                             **(edits or {})})
 
 
 def detection(run, fault: dict) -> dict:
@@ -125,7 +127,7 @@ def faults_experiment(fast: bool = False, progress: Progress = None, workers: in
             keys.append((f"loss {rate:g} {preset}", None))
         for j in jitters:
             fl = [fault_case("jitter", 0.0, 10.0, max_steps=j)] if j else []
-            specs.append(case_spec(fl, preset, ("plant.step_ms=0.25",)))
+            specs.append(case_spec(fl, preset, {"plant.step_ms": 0.25}))
             keys.append((f"jitter {j} {preset}", None))
     if progress:
         progress(f"faults: {len(specs)} runs")

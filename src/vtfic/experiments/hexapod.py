@@ -14,8 +14,9 @@ import numpy as np
 from ..analysis.metrics import ratio
 from ..control import PRESET_OPTIONS
 from ..report import plots
-from ..sim.api import RunSpec, run_many
-from . import paper
+from ..sim.api import run_many
+from ..sim.scenario import scenario
+from .. import reference as paper
 
 Progress = Optional[Callable[[str], None]]
 PRESETS = tuple(PRESET_OPTIONS)
@@ -37,9 +38,9 @@ def _summary(run, legs=("RM",)) -> dict:
     return out
 
 
-def _plant(plant: str) -> tuple[tuple[str, ...], str]:
-    """(--set strings, figure-name prefix) for a six-leg plant: the reduced hexapod or MuJoCo."""
-    return (("plant.kind=mujoco",), "mj_") if plant == "mujoco" else ((), "")
+def _plant(plant: str) -> tuple[dict, str]:
+    """(scenario edits, figure-name prefix) for a six-leg plant: the reduced hexapod or MuJoCo."""
+    return ({"plant.kind": "mujoco"}, "mj_") if plant == "mujoco" else ({}, "")
 
 
 def single_slope(fast: bool = False, progress: Progress = None, workers: int | None = None,
@@ -50,11 +51,11 @@ def single_slope(fast: bool = False, progress: Progress = None, workers: int | N
     specs, keys = [], []
     for v in speeds:
         for name in PRESETS:
-            specs.append(RunSpec("single-slope", (f"speed={v}", f"control.preset={name}") + extra))
+            specs.append(scenario("single-slope").replace({**extra, "speed": v, "control.preset": name}))
             keys.append((v, name, True))
     for name in NO_ATTITUDE:
-        specs.append(RunSpec("single-slope", ("speed=1.0", f"control.preset={name}",
-                                              "control.options.attitude.enabled=false") + extra))
+        specs.append(scenario("single-slope").replace({**extra, "speed": 1.0, "control.preset": name,
+                                                       "control.options.attitude.enabled": False}))
         keys.append((1.0, name, False))
     if progress:
         progress(f"six-leg single slope ({plant}): {len(specs)} runs")
@@ -102,10 +103,10 @@ def single_slope(fast: bool = False, progress: Progress = None, workers: int | N
 def muddy_road(fast: bool = False, progress: Progress = None, workers: int | None = None,
                plant: str = "hexapod") -> tuple[dict, dict]:
     """Figs. 13–14: VTFIC on the muddy road at 1 m/s with and without the event trigger (and IC)."""
-    cases = {"vtfic, trigger on": ("vtfic", "true"), "vtfic, trigger off": ("vtfic", "false"),
-             "ic": ("ic", "true")}
+    cases = {"vtfic, trigger on": ("vtfic", True), "vtfic, trigger off": ("vtfic", False),
+             "ic": ("ic", True)}
     extra, fig = _plant(plant)
-    specs = [RunSpec("muddy-road", (f"control.preset={p}", f"control.options.fdfe.trigger.enabled={t}") + extra)
+    specs = [scenario("muddy-road").replace({**extra, "control.preset": p, "control.options.fdfe.trigger.enabled": t})
              for p, t in cases.values()]
     if progress:
         progress("muddy road: 3 runs")
@@ -127,7 +128,7 @@ def multi_slope(fast: bool = False, progress: Progress = None, workers: int | No
                 plant: str = "hexapod") -> tuple[dict, dict]:
     """Table 4, Figs. 21–23: the multi-slope course at 1 m/s, F^d = 650 N, every preset."""
     extra, fig = _plant(plant)
-    specs = [RunSpec("multi-slope", (f"control.preset={name}",) + extra) for name in PRESETS]
+    specs = [scenario("multi-slope").replace({**extra, "control.preset": name}) for name in PRESETS]
     if progress:
         progress(f"multi-slope: {len(specs)} runs")
     runs = run_many(specs, workers, progress)

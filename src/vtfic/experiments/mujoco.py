@@ -60,15 +60,15 @@ def cross_check(progress=None, workers: int | None = None) -> dict:
     """The same scenarios and controllers on the reduced hexapod (given MuJoCo's composite inertia) and on
     MuJoCo: flat ground and the single slope at 0.5 m/s, IC and VTFIC."""
     from ..mujoco import model as M
-    from ..sim.api import RunSpec, run_many
-    from ..sim.scenario import build, load_scenario
-    probe = build(load_scenario("flat", ["plant.kind=mujoco"])).plant
+    from ..sim.api import run_many
+    from ..sim.scenario import build, scenario
+    probe = build(scenario("flat").with_plant("mujoco")).plant
     inertia = np.diag(M.composite_inertia(probe.model, probe.data))
-    common = (f"plant.inertia_roll={inertia[0]:.2f}", f"plant.inertia_pitch={inertia[1]:.2f}")
+    common = {"plant.inertia_roll": round(float(inertia[0]), 2), "plant.inertia_pitch": round(float(inertia[1]), 2)}
     cases = [(sc, pr, plant) for sc in ("flat", "single-slope") for pr in ("ic", "vtfic")
              for plant in ("hexapod", "mujoco")]
-    specs = [RunSpec(sc, ("speed=0.5", f"control.preset={pr}", f"plant.kind={plant}") + common
-                     + (("run.x_end=1.5",) if sc == "flat" else ())) for sc, pr, plant in cases]
+    specs = [scenario(sc).replace({"speed": 0.5, "control.preset": pr, "plant.kind": plant, **common,
+                                   **({"run.x_end": 1.5} if sc == "flat" else {})}) for sc, pr, plant in cases]
     if progress:
         progress(f"MuJoCo cross-check: {len(specs)} runs")
     runs = run_many(specs, workers, progress)
@@ -92,8 +92,9 @@ def cross_check(progress=None, workers: int | None = None) -> dict:
 
 def leg_models(progress=None, workers: int | None = None) -> dict:
     """Closed-chain against tendon legs: single slope, VTFIC, 1 m/s — RM's dev_f, attitude, loop closure."""
-    from ..sim.api import RunSpec, run_many
-    specs = [RunSpec("single-slope", ("plant.kind=mujoco", f"plant.mujoco.legs={legs}"))
+    from ..sim.api import run_many
+    from ..sim.scenario import scenario
+    specs = [scenario("single-slope").replace({"plant.kind": "mujoco", "plant.mujoco.legs": legs})
              for legs in ("closed", "tendon")]
     if progress:
         progress("MuJoCo leg models: 2 runs")
@@ -114,11 +115,11 @@ def realtime_factors(duration: float = 1.0, repeats: int = 3) -> dict:
     subtracted)."""
     from ..control import VTFICController
     from ..sim.runner import simulate
-    from ..sim.scenario import build, load_scenario
-    import mujoco
+    from ..sim.scenario import build, scenario
+    from ..mujoco.engine import mujoco
     n = int(round(duration / 1e-3))
-    builds = {(legs, preset): build(load_scenario("single-slope", ["plant.kind=mujoco", f"plant.mujoco.legs={legs}",
-                                                                   f"control.preset={preset}"]))
+    builds = {(legs, preset): build(scenario("single-slope").replace(
+                  {"plant.kind": "mujoco", "plant.mujoco.legs": legs, "control.preset": preset}))
               for legs in ("closed", "tendon") for preset in ("ic", "vtfic")}
     samples: dict = {}
     for _ in range(repeats):
@@ -141,19 +142,19 @@ def realtime_factors(duration: float = 1.0, repeats: int = 3) -> dict:
             row.setdefault("plant", []).append(duration / (time.perf_counter() - t0))
             for preset in ("ic", "vtfic"):
                 b = builds[(legs, preset)]
-                ctl = VTFICController(b.controller.params, (6,), b.plant.leg_names)
+                ctl = VTFICController(b.controller.params, (6,), b.plant.leg_names, backend=b.resolved.backend)
                 t0 = time.perf_counter()
-                simulate(b.plant, ctl, duration, b.target)
+                simulate(b.plant, ctl, duration, b.resolved.target)
                 row.setdefault(f"closed_loop_{preset}", []).append(duration / (time.perf_counter() - t0 - settle))
     return {legs: {k: statistics.median(v) for k, v in row.items()} for legs, row in samples.items()}
 
 
-def clip(path, scenario: str = "single-slope", sets: tuple[str, ...] = ("control.preset=vtfic",)) -> dict:
+def clip(path, name: str = "single-slope", preset: str = "vtfic") -> dict:
     """Render a short clip of a MuJoCo run; returns {"path", "frames"} or {"error"} when no OpenGL is available."""
     from ..sim.api import run_scenario
-    from ..sim.scenario import load_scenario
+    from ..sim.scenario import scenario
     try:
-        run_scenario(load_scenario(scenario, list(sets) + ["plant.kind=mujoco"]), video=path)
+        run_scenario(scenario(name).replace({"plant.kind": "mujoco", "control.preset": preset}), video=path)
     except Exception as exc:   # no EGL/OSMesa on this machine: the report says so
         return {"error": f"{type(exc).__name__}: {exc}"}
     return {"path": str(path)}

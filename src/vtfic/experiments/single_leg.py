@@ -14,8 +14,9 @@ import numpy as np
 from ..analysis.metrics import ratio
 from ..control import PRESET_OPTIONS
 from ..report import plots
-from ..sim.api import RunSpec, run_many
-from . import paper
+from ..sim.api import run_many
+from ..sim.scenario import Scenario, scenario
+from .. import reference as paper
 
 Progress = Optional[Callable[[str], None]]
 
@@ -37,9 +38,11 @@ FCAC_CASES = {
 CHATTER_EXTREMA = 10
 
 
-def _fcac_spec(form: str | None, m: float, K: float, duration: float) -> RunSpec:
-    over = () if form is None else (("control.options.fcac", {"enabled": True, "form": form, "m": m, "K": K}),)
-    return RunSpec("fcac-step", (f"run.duration={duration}", "control.preset=ic"), over)
+def _fcac_spec(form: str | None, m: float, K: float, duration: float) -> Scenario:
+    edits = {"run.duration": duration, "control.preset": "ic"}
+    if form is not None:
+        edits["control.options.fcac"] = {"enabled": True, "form": form, "m": m, "K": K}
+    return scenario("fcac-step").replace(edits)
 
 
 def _chatter(run) -> bool:
@@ -116,8 +119,8 @@ def slope_table(fast: bool = False, progress: Progress = None, workers: int | No
     """Claims C1–C3 on one leg: every preset × speed × contact model on the single slope, dev_f per phase."""
     speeds = (1.0, 2.0) if fast else SPEEDS
     keys = [(cm, v, name) for cm in CONTACT_MODELS for v in speeds for name in PRESETS]
-    specs = [RunSpec("single-slope", (f"speed={v}", "plant.kind=leg", f"plant.contact_model={cm}",
-                                      f"control.preset={name}")) for cm, v, name in keys]
+    specs = [scenario("single-slope").replace({"speed": v, "plant.kind": "leg", "plant.contact_model": cm,
+                                                "control.preset": name}) for cm, v, name in keys]
     if progress:
         progress(f"single-leg slope table: {len(specs)} runs")
     runs = dict(zip(keys, run_many(specs, workers, progress)))
@@ -161,8 +164,8 @@ def literal_failure(fast: bool = False, progress: Progress = None, workers: int 
              "foot-path + printed form": ("vtfic", {"fdfe": {**foot_path, "force_form": "printed"}}),
              "foot-path + relative impact": ("vtfic", {"fdfe": foot_path})}
     results, figs = {}, {}
-    specs = [RunSpec("single-slope", ("speed=1.0", "plant.kind=leg", f"control.preset={name}"),
-                     (("control.options", options),)) for name, options in cases.values()]
+    specs = [scenario("single-slope").replace({"speed": 1.0, "plant.kind": "leg", "control.preset": name,
+                                                "control.options": options}) for name, options in cases.values()]
     if progress:
         progress(f"literal failure: {len(specs)} runs")
     for (label, (name, _)), run in zip(cases.items(), run_many(specs, workers, progress)):

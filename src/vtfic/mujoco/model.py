@@ -19,14 +19,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import mujoco
+from .engine import mujoco
 import numpy as np
 
-from ..control.geometry import LEGS
+from ..interfaces import LEGS
 from ..terrain.field import TrackTerrain
 from .params import MujocoParams
 
-GRAVITY = 9.80665
 TERRAIN_DX = 0.02      # [m] box length along x on curved parts of features
 MERGE_SLOPE = 1e-4     # [-] neighbouring boxes whose slopes differ less are one box
 BOX_THICKNESS = 0.06   # [m]

@@ -26,13 +26,12 @@ import math
 from pathlib import Path
 from typing import Optional
 
-import mujoco
+from .engine import mujoco
 import numpy as np
 
-from ..control import Command, Measurement
-from ..control.geometry import LEGS, leg_positions
+from ..interfaces import GRAVITY, LEGS, Command, Measurement, leg_positions
 from ..kinematics import StewartKinematics
-from ..plants.base import STOP_DECELERATION, PlantFaults, substeps
+from ..plants.base import STOP_DECELERATION, PlantBase, PlantFaults, substeps
 from ..terrain.field import LegSampler, TrackTerrain
 from . import model as M
 from .params import MujocoParams
@@ -48,11 +47,15 @@ class MujocoWarning(RuntimeError):
     """MuJoCo raised a warning during the run (the run fails)."""
 
 
-WARNING_NAMES = sorted(mujoco.mjtWarning.__members__, key=lambda k: int(mujoco.mjtWarning.__members__[k]))[: len(mujoco.MjData(mujoco.MjModel.from_xml_string("<mujoco/>")).warning)]
+def warning_names(count: int) -> list[str]:
+    """Names of MuJoCo's warning counters, in the order of ``MjData.warning`` (its first ``count``)."""
+    members = mujoco.mjtWarning.__members__
+    return sorted(members, key=lambda k: int(members[k]))[:count]
 
 
-class MujocoPlant:
+class MujocoPlant(PlantBase):
     leg_names = LEGS
+    supports_video = True
 
     def __init__(self, terrain: TrackTerrain, speed: float, *, params: MujocoParams = MujocoParams(),
                  mass: float = 367.1, spacing: float = 1.2, wheel_radius: float = 0.2, k_e: float = 5000.0,
@@ -66,7 +69,7 @@ class MujocoPlant:
         self.velocity_limit = velocity_limit
         self.bandwidth = bandwidth_hz
         self._lag_period, self._lag = None, 0.0
-        self.initial_force = mass * M.GRAVITY / 6.0 if initial_force is None else initial_force
+        self.initial_force = mass * GRAVITY / 6.0 if initial_force is None else initial_force
         self.px, self.py = leg_positions(spacing)
         self.kin = StewartKinematics(params.geometry)
         self.fork = params.geometry.fork_length
@@ -95,7 +98,7 @@ class MujocoPlant:
         m.geom_contype[lay.wheel_geoms] = 1
         m.geom_conaffinity[lay.wheel_geoms] = 1
         h, _, _ = self.sampler.sample(self.x_start + self.px)
-        unsprung = (self.params.carrier_mass + self.params.wheel_mass) * M.GRAVITY
+        unsprung = (self.params.carrier_mass + self.params.wheel_mass) * GRAVITY
         d0 = max(self.initial_force - unsprung, 0.0) / self.k_e   # the spring carries all but the wheel
         depth0 = self.params.geometry.nominal_depth
         z0 = float(np.mean(h)) + self.r + self.fork + depth0 - d0
@@ -132,7 +135,7 @@ class MujocoPlant:
         self._steps = 0
         self.closure_max = 0.0
         self._closure_sum, self._closure_n = 0.0, 0
-        self._warnings = np.zeros(len(WARNING_NAMES), int)
+        self._warnings = np.zeros(len(self.data.warning), int)
         self._meas = self._measure()
         return self._meas
 
@@ -201,6 +204,10 @@ class MujocoPlant:
         """Loop-closure residual over the run so far: mean and max [m]."""
         mean = self._closure_sum / self._closure_n if self._closure_n else 0.0
         return {"mean_m": mean, "max_m": self.closure_max}
+
+    def extra_metrics(self) -> dict:
+        """``loop_closure_m``: the loop-closure residual (zero for tendon legs, which have no closure)."""
+        return {"loop_closure_m": self.closure_stats()}
 
     # -- control ------------------------------------------------------------------------------
     def _servo(self, period: float) -> None:
@@ -271,7 +278,8 @@ class MujocoPlant:
     def _check_warnings(self) -> None:
         counts = self.data.warning.number
         if np.any(counts != self._warnings):
-            new = [WARNING_NAMES[k] for k in np.nonzero(counts != self._warnings)[0]]
+            names = warning_names(len(counts))
+            new = [names[k] for k in np.nonzero(counts != self._warnings)[0]]
             raise MujocoWarning(f"MuJoCo warning at t = {self.t:.3f} s: {', '.join(new)} "
                                 f"(the run fails on any MuJoCo warning)")
 

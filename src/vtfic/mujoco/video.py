@@ -15,7 +15,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import mujoco
+from .engine import mujoco
 import numpy as np
 
 FULL_SCALE = 1200.0   # [N] bar height

@@ -6,28 +6,53 @@ from typing import Protocol
 
 import numpy as np
 
-from ..control import Command, Measurement
+from ..interfaces import Command, Measurement
 from ..validation import ConfigError
 
 
 class Plant(Protocol):
-    """Anything that turns commands into measurements.
+    """Anything that turns commands into measurements: the reduced plants, MuJoCo, compiled plants.
 
-    ``dt`` is the integration step [s]; ``leg_names`` names the leg axis.
-    ``reset()`` returns the first measurement; ``step(command, period)``
-    advances by one control period (a whole number of ``dt``) and returns the
-    next one.  ``signals()`` gives plant-side values to log (true terrain
-    height under each foot, foot x, …) as arrays of the leg shape.
+    ``dt`` is the integration step [s]; ``leg_names`` names the leg axis; ``k_e`` is
+    the ground stiffness the plant simulates [N/m]; ``stroke_hits`` counts the
+    integration steps a leg spent against an end stop; ``faults`` is the plant-side
+    fault state (:class:`PlantFaults`) the fault injector sets.  ``reset()`` returns
+    the first measurement; ``step(command, period)`` advances by one control period
+    (a whole number of ``dt``) and returns the next one.  ``signals()`` gives
+    plant-side values to log (true terrain height under each foot, foot x, …) as
+    arrays of the leg shape; ``close()`` runs the end-of-run checks and writes any
+    outputs; ``extra_metrics()`` adds plant-specific metrics; ``supports_video``
+    says whether ``attach_video(path)`` renders the run.
     """
 
     dt: float
     leg_names: tuple[str, ...]
+    k_e: float
+    stroke_hits: int
+    faults: "PlantFaults"
+    supports_video: bool
 
     def reset(self) -> Measurement: ...
 
     def step(self, command: Command, period: float) -> Measurement: ...
 
     def signals(self) -> dict: ...
+
+    def close(self) -> None: ...
+
+    def extra_metrics(self) -> dict: ...
+
+
+class PlantBase:
+    """Defaults of the optional parts of :class:`Plant`: nothing to close, no extra metrics, no video."""
+
+    supports_video = False
+
+    def close(self) -> None:
+        """Nothing to check or write at the end of a run."""
+
+    def extra_metrics(self) -> dict:
+        return {}
 
 
 def substeps(period: float, dt: float) -> int:

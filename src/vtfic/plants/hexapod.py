@@ -29,15 +29,12 @@ import math
 
 import numpy as np
 
-from ..control import Command, Measurement
+from ..interfaces import GRAVITY, LEGS, Command, Measurement, leg_positions
 from ..terrain.field import LegSampler, TrackTerrain
-from .base import STOP_DECELERATION, PlantFaults, substeps
-from .geometry import LEGS, leg_positions
-
-GRAVITY = 9.80665
+from .base import STOP_DECELERATION, PlantBase, PlantFaults, substeps
 
 
-class HexapodPlant:
+class HexapodPlant(PlantBase):
     leg_names = LEGS
 
     def __init__(self, terrain: TrackTerrain, speed: float, *, mass: float = 400.0, inertia_roll: float = 70.0,

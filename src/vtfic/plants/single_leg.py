@@ -26,12 +26,12 @@ import math
 
 import numpy as np
 
-from ..control import Command, Measurement
+from ..interfaces import Command, Measurement
 from ..terrain import Profile
-from .base import STOP_DECELERATION, PlantFaults, substeps
+from .base import STOP_DECELERATION, PlantBase, PlantFaults, substeps
 
 
-class SingleLegPlant:
+class SingleLegPlant(PlantBase):
     leg_names = ("RM",)
 
     def __init__(self, terrain: Profile, speed: float, *, contact_model: str = "P1", m_e: float = 66.7,

@@ -11,8 +11,8 @@ import html
 import re
 from pathlib import Path
 
-from ..experiments import paper
-from ..sim.results import write_atomic, write_json
+from .. import reference as paper
+from ..io import write_atomic, write_json
 from . import single_leg as sl
 from .single_leg import _f, _table
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ..experiments import paper
+from .. import reference as paper
 
 
 def _f(x, fmt: str = ".1f") -> str:

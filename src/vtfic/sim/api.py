@@ -1,4 +1,4 @@
-"""Run a scenario end to end: build, simulate, compute metrics, optionally write the result directory."""
+"""Run a scenario end to end: build, simulate, measure.  Writing a run directory is :mod:`vtfic.runs`."""
 
 from __future__ import annotations
 
@@ -7,16 +7,36 @@ from pathlib import Path
 from typing import Callable, Optional
 
 from ..analysis import metrics as metrics_mod
-from .runner import Result, simulate
-from .scenario import Scenario, build
+from ..trajectory import Result
+from ..validation import ConfigError
+from .runner import simulate
+from .scenario import Resolved, Scenario, build
 
 
 @dataclass
 class Run:
-    scenario: Scenario
+    """A finished run: the resolved scenario, its trajectory and its metrics."""
+
+    resolved: Resolved
     result: Result
     metrics: dict
-    terrain: object
+
+    @property
+    def scenario(self) -> Scenario:
+        return self.resolved.scenario
+
+    @property
+    def terrain(self):
+        return self.resolved.terrain
+
+    @property
+    def k_e(self) -> float:
+        """Ground stiffness of the run [N/m] (the terrain's where it overrides the plant's)."""
+        return self.resolved.k_e
+
+    @property
+    def target_force(self) -> float:
+        return self.resolved.params.target_force
 
 
 def step_of(scenario: Scenario) -> Optional[tuple[float, float, float]]:
@@ -30,92 +50,60 @@ def step_of(scenario: Scenario) -> Optional[tuple[float, float, float]]:
     return None
 
 
-def run_scenario(scenario: Scenario, out: Optional[Path] = None, plant: Optional[str] = None,
-                 progress: Optional[Callable[[float], None]] = None, video: Optional[Path] = None) -> Run:
-    """Build, simulate and measure a scenario; ``video`` (MuJoCo plant only): an MP4/GIF path."""
-    built = build(scenario, plant)
+def run_scenario(scenario: Scenario, plant: Optional[str] = None,
+                 progress: Optional[Callable[[float], None]] = None, video: Optional[Path] = None,
+                 backend: Optional[str] = None) -> Run:
+    """Build, simulate and measure a scenario.
+
+    ``plant`` overrides the scenario's plant kind, ``backend`` its ``run.backend``;
+    ``video`` (MuJoCo plant only): an MP4/GIF path.
+    """
+    built = build(scenario, plant, backend)
     if video is not None:
-        if not hasattr(built.plant, "attach_video"):
-            from ..validation import ConfigError
+        if not built.plant.supports_video:
             raise ConfigError(f"--video {video}: only the mujoco plant renders video (plant = "
                               f"{built.scenario.plant.kind!r})")
         built.plant.attach_video(Path(video))
-    manifest = None
-    if out is not None:
-        from .results import start_run
-        manifest = start_run(Path(out), built.scenario.model_dump(mode="json"))
-    result = simulate(built.plant, built.controller, built.duration, built.target, progress, built.faults)
-    cp = built.controller.params
-    metrics = metrics_mod.compute(result, built.terrain, built.x_range, scenario.control.target_force,
-                                  built.plant.k_e, step_of(scenario), cp.impedance.velocity_limit, cp.safety.stroke)
-    if hasattr(built.plant, "closure_stats"):
-        metrics["loop_closure_m"] = built.plant.closure_stats()
-    run = Run(built.scenario, result, metrics, built.terrain)
-    if out is not None:
-        write_run_dir(run, Path(out), manifest)
-    return run
+    r = built.resolved
+    if built.faults is None and built.compiled_loop:
+        from .compiled import run_compiled
+        result = run_compiled(built.plant, built.controller, r.duration, r, progress)
+    else:   # the reference loop (numpy, MuJoCo, and every run with injected faults)
+        result = simulate(built.plant, built.controller, r.duration, r.target, progress, built.faults)
+    cp = r.params
+    metrics = metrics_mod.compute(result, r.terrain, r.x_range, cp.target_force, r.k_e, step_of(r.scenario),
+                                  cp.impedance.velocity_limit, cp.safety.stroke)
+    metrics.update(built.plant.extra_metrics())
+    return Run(r, result, metrics)
 
 
-def write_run_dir(run: Run, out: Path, manifest: Optional[dict] = None) -> None:
-    from ..report import plots
-    from .results import write_run
-    sc = run.scenario
-    figs = {}
-    for leg in run.result.leg_names:
-        figs[f"force_{leg}.png"] = plots.force_tracking(
-            run.result, leg, f"{sc.name}, {sc.control.preset}, {sc.speed:g} m/s — leg {leg}")
-        figs[f"position_{leg}.png"] = plots.foot_position(
-            run.result, leg, sc.plant.k_e, sc.control.target_force,
-            f"{sc.name}, {sc.control.preset}, {sc.speed:g} m/s — leg {leg}")
-    write_run(out, sc.model_dump(mode="json"), run.metrics, run.result, figs, manifest)
+def _run_one(scenario: Scenario) -> Run:
+    return run_scenario(scenario)
 
 
-@dataclass(frozen=True)
-class RunSpec:
-    """One simulation of a batch: a scenario name or path, ``--set`` strings, nested overrides."""
-
-    scenario: str
-    sets: tuple[str, ...] = ()
-    overrides: tuple[tuple[str, object], ...] = ()   # (dotted key, value)
-
-    def load(self) -> Scenario:
-        from .scenario import load_scenario
-        from ..validation import merge, nest
-        extra: dict = {}
-        for key, value in self.overrides:
-            extra = merge(extra, nest(key, value))
-        return load_scenario(self.scenario, self.sets, **extra)
-
-
-def _run_spec(spec: RunSpec) -> Run:
-    return run_scenario(spec.load())
-
-
-def run_many(specs: list[RunSpec], workers: int | None = None,
+def run_many(scenarios: list[Scenario], workers: int | None = None,
              progress: Optional[Callable[[str], None]] = None) -> list[Run]:
     """Run independent simulations, in parallel processes when ``workers`` > 1 (default: CPU count, ≤ 4).
 
-    Results come back in the order of ``specs``; each run is deterministic, so the
+    Results come back in the order of ``scenarios``; each run is deterministic, so the
     output does not depend on the number of workers.
     """
     import multiprocessing as mp
     import os
-    specs = list(specs)
-    for spec in specs:  # reject bad input before starting any process
-        spec.load()
+    scenarios = list(scenarios)
     n = workers if workers is not None else min(4, os.cpu_count() or 1)
-    if n <= 1 or len(specs) <= 1:
+    if n <= 1 or len(scenarios) <= 1:
         out = []
-        for i, spec in enumerate(specs):
-            out.append(_run_spec(spec))
+        for i, sc in enumerate(scenarios):
+            out.append(_run_one(sc))
             if progress:
-                progress(f"{i + 1}/{len(specs)} runs")
+                progress(f"{i + 1}/{len(scenarios)} runs")
         return out
     ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else mp.get_context()
     with ctx.Pool(n) as pool:
         out = []
-        for i, run in enumerate(pool.imap(_run_spec, specs)):
+        for i, run in enumerate(pool.imap(_run_one, scenarios)):
             out.append(run)
-            if progress and (i + 1) % 5 == 0 or (progress and i + 1 == len(specs)):
-                progress(f"{i + 1}/{len(specs)} runs")
+            if progress and ((i + 1) % 5 == 0 or i + 1 == len(scenarios)):
+                progress(f"{i + 1}/{len(scenarios)} runs")
         return out

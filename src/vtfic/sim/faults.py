@@ -22,7 +22,7 @@ from typing import Annotated, Literal, Optional, Union
 import numpy as np
 from pydantic import Field, model_validator
 
-from ..control import Measurement
+from ..interfaces import Measurement
 from ..validation import Params, field
 
 LEG = Literal["LF", "LM", "LH", "RH", "RM", "RF", "all"]

@@ -15,12 +15,9 @@ verifiable directory or one whose manifest says it is not complete;
 
 from __future__ import annotations
 
-import hashlib
 import io
 import json
-import os
 import platform
-import tempfile
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from importlib import metadata
@@ -30,34 +27,8 @@ from typing import Optional
 import numpy as np
 import yaml
 
-from .runner import BODY_SIGNALS, SIGNALS, Result
-
-
-_UMASK = os.umask(0)
-os.umask(_UMASK)
-
-
-def write_atomic(path: Path, data: bytes | str) -> None:
-    """Write via a temporary file in the same folder, flush, fsync, rename: never half-written."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    raw = data.encode() if isinstance(data, str) else data
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        os.fchmod(fd, 0o666 & ~_UMASK)  # mkstemp makes 0600; results are ordinary files
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(raw)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def write_json(path: Path, obj) -> None:
-    write_atomic(path, json.dumps(obj, indent=2, sort_keys=False) + "\n")
+from ..io import json_hash, sha256, write_atomic, write_json
+from ..trajectory import BODY_SIGNALS, SIGNALS, Result
 
 
 def timeseries_csv(result: Result) -> str:
@@ -80,12 +51,8 @@ MANIFEST = "manifest.json"
 DEPENDENCIES = ("numpy", "scipy", "pydantic", "pyyaml", "click", "matplotlib", "statsmodels")
 
 
-def sha256(data: bytes) -> str:
-    return hashlib.sha256(data).hexdigest()
-
-
 def scenario_hash(scenario_dict: dict) -> str:
-    return sha256(json.dumps(scenario_dict, sort_keys=True, separators=(",", ":")).encode())
+    return json_hash(scenario_dict)
 
 
 def versions() -> dict:

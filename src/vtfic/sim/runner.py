@@ -7,54 +7,13 @@ measurement at t_k and what the controller computed from it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from typing import Callable, Optional
 
 import numpy as np
 
 from ..control import VTFICController
 from ..plants.base import Plant, substeps
-
-#: signals logged per leg: name → (description, unit)
-SIGNALS = {
-    "F_e": ("contact force F^e (true, at the sample)", "N"),
-    "F_d": ("nominal target force F^d", "N"),
-    "F_df": ("1st updated target F^df (FDFE output)", "N"),
-    "F_di": ("2nd updated target F^di (FCAC output, impedance input)", "N"),
-    "F_dis": ("disturbance force estimate F^dis (before Γ)", "N"),
-    "theta": ("slope estimate θ_t", "rad"),
-    "theta_hat": ("predicted slope θ̂_{t+1}", "rad"),
-    "gamma": ("event trigger Γ", "-"),
-    "contact": ("contact flag q^f", "-"),
-    "foot_height": ("foot height X^a (world; wheel's lowest point on the six-leg plant)", "m"),
-    "terrain_height": ("terrain height X^e under the foot", "m"),
-    "foot_x": ("foot x along the track", "m"),
-    "cmd_velocity": ("commanded foot velocity Ẋ^c", "m/s"),
-    "cmd_position": ("commanded foot position X^c (the leg's frame)", "m"),
-    "F_sensor": ("force reading the controller saw (after injected faults)", "N"),
-    "mode": ("supervisor mode: 0 vtfic, 1 ic, 2 hold, 3 stop", "-"),
-    "rejected": ("a sample of this leg was rejected this cycle", "-"),
-}
-
-
-#: body signals (six-leg plants), each (N,)
-BODY_SIGNALS = {"body_height": ("body height z", "m"), "pitch": ("pitch β, nose up", "rad"),
-                "roll": ("roll α, left side up", "rad")}
-
-
-@dataclass
-class Result:
-    """A simulated trajectory: ``time`` (N,), each leg signal (N, n_legs), body signals (N,)."""
-
-    time: np.ndarray
-    leg_names: tuple[str, ...]
-    signals: dict[str, np.ndarray]
-    counters: dict[str, int] = field(default_factory=dict)
-    body: dict[str, np.ndarray] = field(default_factory=dict)
-
-    def leg(self, name: str, leg: str) -> np.ndarray:
-        return self.signals[name][:, self.leg_names.index(leg)]
-
+from ..trajectory import BODY_SIGNALS, SIGNALS, Result
 
 def simulate(plant: Plant, controller: VTFICController, duration: float,
              target: Optional[Callable[[float], float]] = None,
@@ -102,11 +61,10 @@ def simulate(plant: Plant, controller: VTFICController, duration: float,
             progress(k / n)
         if k < n - 1:
             meas = plant.step(cmd, period if faults is None else faults.period_for(t))
-    if hasattr(plant, "close"):   # a plant's end-of-run checks and outputs (MuJoCo: warnings, video)
-        plant.close()
+    plant.close()   # a plant's end-of-run checks and outputs (MuJoCo: warnings, video)
     counters = {"non_finite_commands": controller.non_finite_commands,
                 "rejected_samples": controller.rejected_samples,
-                "stroke_hits": int(getattr(plant, "stroke_hits", 0)),
+                "stroke_hits": int(plant.stroke_hits),
                 "mode_changes": controller.mode_changes,
                 "guard_trips": controller.guard_trips,
                 "guard_log": controller.guard_log,

@@ -8,6 +8,7 @@ edited by people; values are converted to SI here, at the edge.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from importlib import resources
 from pathlib import Path
 from typing import Any, Callable, Literal, Optional
@@ -19,8 +20,8 @@ from pydantic import model_validator
 from ..control import ControllerParams, PRESET_OPTIONS, VTFICController, preset
 from ..mujoco.params import MujocoParams
 from ..plants.base import substeps
-from ..plants.geometry import DEFAULT_SPACING, track_y
-from ..plants.hexapod import GRAVITY, HexapodPlant
+from ..interfaces import DEFAULT_SPACING, GRAVITY, track_y
+from ..plants.hexapod import HexapodPlant
 from ..plants.single_leg import SingleLegPlant
 from ..terrain.field import TrackProfile
 from ..validation import ConfigError, Params, field, merge, nest, validated
@@ -113,6 +114,10 @@ class RunSpec(Params):
     initial_contact: Literal["settled", "touching"] = field(
         "settled", doc="'settled': start at the static deflection that carries F^d; "
         "'touching': foot on the surface with zero contact force")
+    backend: Literal["numpy", "numba"] = field(
+        "numba", doc="'numba': controller, reduced plants and terrain compiled, one compiled loop per run "
+        "(the default); 'numpy': the reference implementation, equal to round-off (tests/test_backends.py). "
+        "MuJoCo always steps its own physics; its controller follows this key")
 
 
 class Scenario(Params):
@@ -170,6 +175,27 @@ class Scenario(Params):
                 raise ValueError(f"faults.{i}.max_steps = {f.max_steps}: must be below the plant steps per "
                                  f"control period ({round(self.control.period_ms / (self.plant.step() * 1e3))})")
         return self
+
+    def replace(self, changes: dict[str, Any] | None = None, **nested: Any) -> "Scenario":
+        """A validated copy with edits: dotted keys in ``changes`` and/or nested keyword values.
+
+        ``sc.replace(speed=1.5, control={"preset": "ic"})`` or ``sc.replace({"plant.kind": "mujoco"})``;
+        the result is validated as a whole (controller options included), so a bad edit raises
+        :class:`ConfigError` naming the key.
+        """
+        data = self.model_dump()
+        for key, value in (changes or {}).items():
+            data = merge(data, nest(key, value))
+        data = merge(data, nested)
+        out = validated(Scenario, data)
+        out.controller_params()
+        return out
+
+    def with_plant(self, kind: str) -> "Scenario":
+        """The same scenario on another plant kind."""
+        if kind not in PLANT_KINDS:
+            raise ConfigError(f"plant = {kind!r}: must be one of {', '.join(map(repr, PLANT_KINDS))}")
+        return self if kind == self.plant.kind else self.replace(plant={"kind": kind})
 
     def duration(self) -> float:
         """Run length [s]."""
@@ -246,6 +272,16 @@ def parse_set(assignment: str) -> dict:
     return nest(key.strip(), value)
 
 
+@lru_cache(maxsize=64)
+def _builtin(name: str) -> Scenario:
+    return load_scenario(name)
+
+
+def scenario(source: str) -> Scenario:
+    """A validated scenario by built-in name or YAML path, to edit with :meth:`Scenario.replace`."""
+    return _builtin(source) if source in builtin_names() else load_scenario(source)
+
+
 def load_scenario(source: str, sets: tuple[str, ...] | list[str] = (), **overrides: Any) -> Scenario:
     """A validated scenario from a built-in name or a YAML path, with ``--set`` overrides applied.
 
@@ -262,73 +298,138 @@ def load_scenario(source: str, sets: tuple[str, ...] | list[str] = (), **overrid
 
 # -- building a simulation -----------------------------------------------------------
 PLANT_KINDS = ("leg", "hexapod", "mujoco")
+BACKENDS = ("numpy", "numba")
 
 
-def _mass(ps: PlantSpec, params: ControllerParams) -> float:
-    """The six-leg robot's mass [kg]: given, or m = 6·F^d/g."""
-    return ps.mass if ps.mass is not None else 6.0 * params.target_force / GRAVITY
+@dataclass(frozen=True)
+class Resolved:
+    """Every parameter of a scenario, resolved once: what plants, controller, metrics and figures read.
+
+    The ground's contact parameters are those of the terrain where it overrides them
+    (soft ground: the muddy road), else the plant's; nothing downstream resolves them again.
+    """
+
+    scenario: Scenario
+    params: ControllerParams
+    terrain: Any
+    k_e: float                       # [N/m] ground stiffness under the wheels
+    b_e: float                       # [N·s/m] ground damping
+    mass: float                      # [kg] six-leg body mass (m = 6·F^d/g unless given)
+    initial_force: float             # [N] per leg at t = 0 (F^d when settled, 0 when touching)
+    stroke: tuple[float, float]      # [m] leg length range (min, max)
+    duration: float                  # [s]
+    x_range: tuple[float, float]     # [m] foot x of the reference leg at start and end
+    target_steps: tuple[tuple[float, float], ...]   # (time [s], ΔF^d [N]), sorted
+    backend: str
+
+    def target(self, t: float) -> float:
+        """F^d(t) [N]: the nominal target plus every step that has happened by t."""
+        return self.params.target_force + sum(d for ts, d in self.target_steps if t >= ts - 1e-12)
+
+
+def resolve(scenario: Scenario, backend: Optional[str] = None) -> Resolved:
+    """Resolve a validated scenario.
+
+    The backend is ``backend`` if given, else ``VTFIC_BACKEND`` (set by ``--backend`` on
+    ``vtfic experiment`` and ``vtfic reproduce`` for all their runs), else ``run.backend``.
+    """
+    import os
+    backend = backend or os.environ.get("VTFIC_BACKEND") or scenario.run.backend
+    if backend not in BACKENDS:
+        raise ConfigError(f"backend = {backend!r}: must be one of {', '.join(BACKENDS)}")
+    params = scenario.controller_params()
+    ps = scenario.plant
+    terrain = scenario.terrain.build(ps.spacing, np.random.default_rng(scenario.seed))
+    ground = terrain.ground
+    k_e = ground.k_e if ground.k_e is not None else ps.k_e
+    b_e = ground.b_e if ground.b_e is not None else ps.b_e
+    mass = ps.mass if ps.mass is not None else 6.0 * params.target_force / GRAVITY
+    f0 = params.target_force if scenario.run.initial_contact == "settled" else 0.0
+    lo, hi = scenario.plant.actuator.stroke_mm
+    duration = scenario.duration()
+    x_start = scenario.run.x_start
+    steps = tuple(sorted((float(s.time), float(s.delta)) for s in scenario.target_steps))
+    return Resolved(scenario, params, terrain, float(k_e), float(b_e), float(mass), f0, (lo * 1e-3, hi * 1e-3),
+                    duration, (x_start, x_start + scenario.speed * duration), steps, backend)
+
+
+def _leg_plant(r: Resolved):
+    sc, ps = r.scenario, r.scenario.plant
+    act = ps.actuator
+    return SingleLegPlant(
+        TrackProfile(r.terrain, track_y("RM", ps.spacing)), sc.speed, contact_model=ps.resolved_contact(),
+        m_e=ps.m_e, b_e=r.b_e, k_e=r.k_e, dt=ps.step(), x_start=sc.run.x_start, actuator=act.kind or "ideal",
+        bandwidth_hz=act.bandwidth_hz, damping_ratio=act.damping_ratio, velocity_limit=act.velocity_limit,
+        body_height=ps.body_height, stroke=r.stroke, initial_force=r.initial_force)
+
+
+def _hexapod_plant(r: Resolved):
+    sc, ps = r.scenario, r.scenario.plant
+    act = ps.actuator
+    return HexapodPlant(
+        r.terrain, sc.speed, mass=r.mass, inertia_roll=ps.inertia_roll, inertia_pitch=ps.inertia_pitch,
+        spacing=ps.spacing, wheel_radius=ps.wheel_radius, k_e=r.k_e, b_e=r.b_e, dt=ps.step(),
+        x_start=sc.run.x_start, bandwidth_hz=None if act.kind == "ideal" else act.bandwidth_hz,
+        velocity_limit=act.velocity_limit, stroke=r.stroke, leg_length=ps.leg_length,
+        initial_force=r.initial_force)
+
+
+def _mujoco_plant(r: Resolved):
+    try:
+        from ..mujoco.plant import MujocoPlant
+    except ImportError as exc:
+        raise ConfigError(f"plant = 'mujoco' needs the MuJoCo extra: pip install 'vtfic[mujoco]' ({exc})") from None
+    sc, ps = r.scenario, r.scenario.plant
+    act = ps.actuator
+    return MujocoPlant(
+        r.terrain, sc.speed, params=ps.mujoco, mass=r.mass, spacing=ps.spacing, wheel_radius=ps.wheel_radius,
+        k_e=r.k_e, b_e=r.b_e, dt=ps.step(), x_start=sc.run.x_start, x_end=r.x_range[1],
+        velocity_limit=act.velocity_limit, bandwidth_hz=None if act.kind == "ideal" else act.bandwidth_hz,
+        initial_force=r.initial_force, period=r.params.period)
+
+
+#: the one plant registry: kind → builder from the resolved scenario
+PLANTS: dict[str, Callable[[Resolved], Any]] = {"leg": _leg_plant, "hexapod": _hexapod_plant,
+                                                "mujoco": _mujoco_plant}
 
 
 @dataclass
 class Built:
     plant: Any
-    controller: VTFICController
-    terrain: Any
-    duration: float
-    target: Callable[[float], float]
-    x_range: tuple[float, float]
-    scenario: Any = None
+    controller: Any
+    resolved: Resolved
     faults: Optional[FaultInjector] = None
+    compiled_loop: bool = False   # plant and controller compiled: a fault-free run is one compiled loop
+
+    @property
+    def scenario(self) -> Scenario:
+        return self.resolved.scenario
+
+    @property
+    def terrain(self):
+        return self.resolved.terrain
+
+    @property
+    def duration(self) -> float:
+        return self.resolved.duration
+
+    def target(self, t: float) -> float:
+        return self.resolved.target(t)
 
 
-def build(scenario: Scenario, plant_kind: str | None = None) -> Built:
-    """Plant, controller, terrain and target schedule for a scenario (``plant_kind`` overrides its plant)."""
-    if plant_kind is not None and plant_kind != scenario.plant.kind:
-        if plant_kind not in PLANT_KINDS:
-            raise ConfigError(f"plant = {plant_kind!r}: must be one of {', '.join(map(repr, PLANT_KINDS))}")
-        data = scenario.model_dump()
-        data["plant"]["kind"] = plant_kind
-        scenario = validated(Scenario, data)
-    params = scenario.controller_params()
-    ps = scenario.plant
-    terrain = scenario.terrain.build(ps.spacing, np.random.default_rng(scenario.seed))
-    act = ps.actuator
-    f0 = params.target_force if scenario.run.initial_contact == "settled" else 0.0
-    stroke = (act.stroke_mm[0] * 1e-3, act.stroke_mm[1] * 1e-3)
-    if ps.kind == "leg":
-        y = track_y("RM", ps.spacing)
-        plant = SingleLegPlant(
-            TrackProfile(terrain, y), scenario.speed, contact_model=ps.resolved_contact(), m_e=ps.m_e,
-            b_e=terrain.ground.b_e or ps.b_e, k_e=terrain.ground.k_e or ps.k_e, dt=ps.step(),
-            x_start=scenario.run.x_start, actuator=act.kind or "ideal", bandwidth_hz=act.bandwidth_hz,
-            damping_ratio=act.damping_ratio, velocity_limit=act.velocity_limit, body_height=ps.body_height,
-            stroke=stroke, initial_force=f0)
-    elif ps.kind == "mujoco":
-        try:
-            from ..mujoco.plant import MujocoPlant
-        except ImportError as exc:
-            raise ConfigError(f"plant = 'mujoco' needs the MuJoCo extra: pip install 'vtfic[mujoco]' ({exc})") from None
-        plant = MujocoPlant(
-            terrain, scenario.speed, params=ps.mujoco, mass=_mass(ps, params), spacing=ps.spacing,
-            wheel_radius=ps.wheel_radius, k_e=ps.k_e, b_e=ps.b_e, dt=ps.step(), x_start=scenario.run.x_start,
-            x_end=scenario.run.x_start + scenario.speed * scenario.duration(), velocity_limit=act.velocity_limit,
-            bandwidth_hz=None if act.kind == "ideal" else act.bandwidth_hz,
-            initial_force=f0, period=params.period)
+def build(scenario: Scenario, plant_kind: str | None = None, backend: str | None = None) -> Built:
+    """Plant, controller and fault injector of a scenario (``plant_kind`` overrides its plant)."""
+    if plant_kind is not None:
+        scenario = scenario.with_plant(plant_kind)
+    r = resolve(scenario, backend)
+    compiled = r.backend == "numba" and scenario.plant.kind != "mujoco"
+    if compiled:
+        from .compiled import compiled_plant
+        plant = compiled_plant(r, PLANTS[scenario.plant.kind](r))
     else:
-        plant = HexapodPlant(
-            terrain, scenario.speed, mass=_mass(ps, params), inertia_roll=ps.inertia_roll, inertia_pitch=ps.inertia_pitch,
-            spacing=ps.spacing, wheel_radius=ps.wheel_radius, k_e=ps.k_e, b_e=ps.b_e, dt=ps.step(),
-            x_start=scenario.run.x_start, bandwidth_hz=None if act.kind == "ideal" else act.bandwidth_hz,
-            velocity_limit=act.velocity_limit, stroke=stroke, leg_length=ps.leg_length, initial_force=f0)
-    steps = sorted((s.time, s.delta) for s in scenario.target_steps)
-    f_nominal = params.target_force
-
-    def target(t: float) -> float:
-        return f_nominal + sum(d for ts, d in steps if t >= ts - 1e-12)
-
-    duration = scenario.duration()
-    x_end = scenario.run.x_start + scenario.speed * duration
-    injector = (FaultInjector(scenario.faults, scenario.seed, tuple(plant.leg_names), params.period, plant.dt)
+        plant = PLANTS[scenario.plant.kind](r)
+    legs = tuple(plant.leg_names)
+    controller = VTFICController(r.params, (len(legs),), legs, backend=r.backend)
+    injector = (FaultInjector(scenario.faults, scenario.seed, legs, r.params.period, plant.dt)
                 if scenario.faults else None)
-    return Built(plant, VTFICController(params, (len(plant.leg_names),), tuple(plant.leg_names)), terrain,
-                 duration, target, (scenario.run.x_start, x_end), scenario, injector)
+    return Built(plant, controller, r, injector, compiled)

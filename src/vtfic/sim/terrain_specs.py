@@ -14,7 +14,7 @@ from typing import Annotated, Literal, Optional, Union
 import numpy as np
 from pydantic import Field, model_validator
 
-from ..plants.geometry import LEGS, leg_positions, track_y
+from ..interfaces import LEGS, leg_positions, track_y
 from ..terrain import CosineBump, Flat, paper_single_slope, ridge, trapezoid
 from ..terrain import iso8608
 from ..terrain.field import Feature, Ground, TrackRoad, TrackTerrain

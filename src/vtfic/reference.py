@@ -1,4 +1,4 @@
-"""The paper's printed numbers, for side-by-side tables (never used to tune anything)."""
+"""The paper's printed numbers, for side-by-side tables (never used to tune anything); a leaf module."""
 
 PHASES = ("flat1", "upslope", "downslope", "flat2")
 

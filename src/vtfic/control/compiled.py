@@ -1,0 +1,876 @@
+"""The compiled controller: one step of IC/FCAC/VTFIC (every preset and option) over explicit, typed state.
+
+:class:`ControllerState` holds every piece of the controller's state as a named
+array — the impedance chain, the FDFE estimator and predictor, the attitude
+integrators, and the supervisor's last good values, counters, budgets, modes and
+logs — shaped ``(B, n_legs)`` (or ``(B,)`` for body-level values) for a batch of
+B robots.  :func:`init` builds it from a first measurement, :func:`step` is the
+pure step ``(params, state, measurement, target) -> (state, command, diagnostics)``;
+the loops use :func:`step_into`, which advances the state in place.
+
+The arithmetic is the reference numpy implementation's (:mod:`.controller`,
+:mod:`.supervisor`, :mod:`.fdfe`, :mod:`.predictors`, :mod:`.fcac`,
+:mod:`.impedance`), transcribed leg by leg in the same order of operations, so
+the two agree to round-off (``tests/test_backends.py``).  One deliberate
+difference: every batch row is an independent robot (its own stale counter and
+logs), where the numpy controller shares one supervisor across a batch.
+
+Options are packed once into a float vector and an integer vector
+(:class:`Packed`); strings become the integer codes below.  Mode changes and
+guard trips are written into fixed-size logs (``EVENT_MAX`` / ``GUARD_LOG_MAX``
+per robot; the counts cover everything) and turned back into the numpy
+controller's dictionaries by :func:`events` and :func:`guard_log`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from ..interfaces import GRAVITY, HOLD, MODE_NAMES, STOP, VTFIC, leg_positions
+from .fdfe import TerrainObserver, impact_coefficient
+from .impedance import discrete_matrices
+from .params import ControllerParams
+
+EVENT_MAX = 4096
+GUARD_LOG_MAX = 200
+GUARD_KINDS = ("non_finite", "velocity", "acceleration", "stroke")
+#: mode-change reasons, in the order the supervisor weighs them (index 0: recovery)
+REASONS = ("inputs good again", "estimator invalid", "speed measurement lost", "attitude sensor lost",
+           "foot position lost", "force sensor lost", "force sensor stuck",
+           "force sensor dead (reads no contact while the foot descends)", "measurements stale (link)",
+           "too many legs in hold", "supervisor stalled: no fresh data", "stop latched")
+DIAGNOSTICS = ("theta", "theta_hat", "F_dis", "gamma", "F_df", "F_di", "contact", "mode", "rejected")
+
+# -- float parameters (index into Packed.f) -----------------------------------------------------------
+(F_T, F_CONTACT, F_MAX_ANGLE, F_OBS00, F_OBS01, F_OBS10, F_OBS11, F_OBSG0, F_OBSG1, F_OBS_K, F_OBS_B,
+ F_IMPACT, F_M_E, F_MIN_SIN, F_B_D, F_K_D, F_DF_MAX, F_FCAC_K, F_FCAC_M, F_FCAC_SAT, F_VLIM, F_SUM_X2,
+ F_SUM_Y2, F_KP_H, F_KI_H, F_KP_A, F_KI_A, F_KD_A, F_RATE_LIM, F_MOM_K, F_MOM_D, F_MOM_LIM, F_LAMBDA, F_P0,
+ F_TRACE_CAP, F_COEF_BOUND, F_KQ_LEVEL, F_KQ_RATE, F_K_R, F_FMIN, F_FMAX, F_FJUMP, F_FOOT_LIM, F_FOOT_VLIM,
+ F_ATT_LIM, F_BODY_LIM, F_SPEED_MAX, F_STUCK_MOTION, F_STUCK_MIN_F, F_DEAD_DROP, F_A_MAX, F_STROKE_LO,
+ F_STROKE_HI, F_K_E) = range(54)
+F_IMP = 54          # 9 entries: Φ row-major
+F_IMP_G = 63        # 3 entries: γ
+F_LEG_X = 66        # 6 entries
+F_LEG_Y = 72
+F_SLOPE_Y = 78
+N_FLOAT = 84
+# -- integer parameters (index into Packed.i) ---------------------------------------------------------
+(I_FDFE, I_SOURCE, I_FLIGHT, I_FIRST_ORDER, I_PRED, I_AR_ORDER, I_FORM, I_VHIT, I_GRAVITY_FT, I_TRIGGER,
+ I_WINDOW, I_SIGN, I_GATE, I_FCAC, I_FCAC_FORM, I_FCAC_ERR, I_FCAC_HAS_SAT, I_ATT, I_STUCK_CYCLES,
+ I_HOLD_CYCLES, I_RECOVERY, I_STALL, I_MAX_HOLD, I_HAS_STROKE, I_MOMENT) = range(25)
+N_INT = 25
+
+SOURCES = ("foot-path", "terrain-observer", "oracle")
+FLIGHT = ("coast", "reset")
+PREDICTORS = ("arima-rls", "kalman", "hold", "linear")
+FORMS = ("printed", "relative-impact", "ff")
+V_HIT = ("normal", "paper", "relative")
+FCAC_FORMS = ("power", "log", "linear")
+
+
+class Packed(NamedTuple):
+    """A :class:`ControllerParams` as the kernel reads it: floats ``f`` and integer codes ``i``."""
+
+    f: np.ndarray
+    i: np.ndarray
+
+
+def pack(p: ControllerParams) -> Packed:
+    """Pack the parameters (and what the reference controller precomputes from them) for the kernel."""
+    f = np.zeros(N_FLOAT)
+    i = np.zeros(N_INT, dtype=np.int64)
+    fd, T = p.fdfe, p.period
+    f[F_T] = T
+    f[F_CONTACT] = fd.slope.contact_threshold
+    f[F_MAX_ANGLE] = fd.slope.max_angle
+    obs = TerrainObserver(fd.contact, fd.slope.observer_model, T)
+    f[F_OBS00], f[F_OBS01], f[F_OBS10], f[F_OBS11] = obs.phi.ravel()
+    f[F_OBSG0], f[F_OBSG1] = obs.gamma
+    f[F_OBS_K], f[F_OBS_B] = obs.k, obs.b
+    f[F_IMPACT] = impact_coefficient(fd.contact, fd.impact.horizon or T)
+    f[F_M_E] = fd.contact.m_e
+    f[F_K_E] = fd.contact.k_e
+    f[F_MIN_SIN] = fd.impact.min_sin
+    f[F_B_D], f[F_K_D] = p.impedance.B_d, p.impedance.K_d
+    f[F_DF_MAX] = fd.trigger.delta_f_max
+    f[F_FCAC_K], f[F_FCAC_M] = p.fcac.K, p.fcac.m
+    f[F_FCAC_SAT] = p.fcac.error_saturation if p.fcac.error_saturation is not None else np.inf
+    f[F_VLIM] = p.impedance.velocity_limit
+    phi, gamma = discrete_matrices(p.impedance, T)
+    f[F_IMP:F_IMP + 9] = phi.ravel()
+    f[F_IMP_G:F_IMP_G + 3] = gamma
+    x, y = leg_positions(p.geometry.spacing)
+    f[F_LEG_X:F_LEG_X + 6], f[F_LEG_Y:F_LEG_Y + 6] = x, y
+    f[F_SLOPE_Y:F_SLOPE_Y + 6] = leg_positions(p.geometry.spacing, p.geometry.q_alpha)[1]
+    f[F_SUM_X2], f[F_SUM_Y2] = float(x @ x), float(y @ y)
+    a = p.attitude
+    f[F_KP_H], f[F_KI_H], f[F_KP_A], f[F_KI_A], f[F_KD_A] = (a.kp_height, a.ki_height, a.kp_angle, a.ki_angle,
+                                                             a.kd_angle)
+    f[F_RATE_LIM], f[F_MOM_K], f[F_MOM_D], f[F_MOM_LIM] = (a.rate_limit, a.moment_stiffness, a.moment_damping,
+                                                           a.moment_force_limit)
+    pr = fd.predictor
+    f[F_LAMBDA], f[F_P0], f[F_TRACE_CAP], f[F_COEF_BOUND] = (pr.forgetting, pr.initial_covariance,
+                                                             pr.covariance_trace_cap, pr.coefficient_bound)
+    f[F_KQ_LEVEL], f[F_KQ_RATE], f[F_K_R] = pr.kalman_q_level, pr.kalman_q_rate, pr.kalman_r
+    s = p.safety
+    f[F_FMIN], f[F_FMAX], f[F_FJUMP] = s.force_min, s.force_max, s.force_jump_max
+    f[F_FOOT_LIM], f[F_FOOT_VLIM], f[F_ATT_LIM] = s.foot_limit, s.foot_velocity_limit, s.attitude_limit
+    f[F_BODY_LIM], f[F_SPEED_MAX] = s.body_height_limit, s.speed_max
+    f[F_STUCK_MOTION], f[F_STUCK_MIN_F], f[F_DEAD_DROP] = s.stuck_motion, s.stuck_min_force, s.dead_drop
+    f[F_A_MAX] = s.acceleration_limit
+    f[F_STROKE_LO], f[F_STROKE_HI] = s.stroke if s.stroke is not None else (-np.inf, np.inf)
+    i[I_FDFE] = fd.enabled
+    i[I_SOURCE] = SOURCES.index(fd.slope.source)
+    i[I_FLIGHT] = FLIGHT.index(fd.slope.observer_flight)
+    i[I_FIRST_ORDER] = obs.first_order
+    i[I_PRED] = PREDICTORS.index(pr.kind)
+    i[I_AR_ORDER] = pr.ar_order
+    i[I_FORM] = FORMS.index(fd.force_form)
+    i[I_VHIT] = V_HIT.index(fd.impact.v_hit)
+    i[I_GRAVITY_FT] = fd.impact.gravity_feedthrough
+    i[I_TRIGGER] = fd.trigger.enabled
+    window = fd.trigger.window if fd.trigger.window is not None else T
+    i[I_WINDOW] = max(1, int(round(window / T)))
+    i[I_SIGN] = 0 if fd.target_sign == "minus" else 1
+    i[I_GATE] = fd.gate_on_contact
+    i[I_FCAC] = p.fcac.enabled
+    i[I_FCAC_FORM] = FCAC_FORMS.index(p.fcac.form)
+    i[I_FCAC_ERR] = 0 if p.fcac.error == "df" else 1
+    i[I_FCAC_HAS_SAT] = p.fcac.error_saturation is not None
+    i[I_ATT] = a.enabled
+    i[I_MOMENT] = a.enabled and a.moment_stiffness > 0
+    i[I_STUCK_CYCLES], i[I_HOLD_CYCLES] = s.stuck_cycles, s.hold_cycles
+    i[I_RECOVERY] = max(1, int(round(s.recovery_time / T)))
+    i[I_STALL] = max(1, int(round(s.stall_time / T)))
+    i[I_MAX_HOLD] = s.max_legs_in_hold
+    i[I_HAS_STROKE] = s.stroke is not None
+    return Packed(f, i)
+
+
+class ControllerState(NamedTuple):
+    """Every piece of the controller's state; leg arrays ``(B, n)``, body arrays ``(B,)``."""
+
+    # impedance chain and command
+    x: np.ndarray                 # X^c of the impedance chain [m]
+    v: np.ndarray                 # Ẋ^c [m/s]
+    a: np.ndarray                 # Ẍ^c [m/s²]
+    x_out: np.ndarray             # commanded position after attitude and guard [m]
+    v_out: np.ndarray             # commanded velocity after attitude and guard [m/s]
+    # FDFE
+    force: np.ndarray             # last checked F^e [N]
+    height: np.ndarray            # last foot world height [m]
+    deflection: np.ndarray        # δ̂ [m]
+    deflection_rate: np.ndarray   # δ̂̇ [m/s]
+    terrain_est: np.ndarray       # X̂^e [m]
+    contact: np.ndarray           # q^f (bool)
+    theta: np.ndarray             # θ_t [rad]
+    counter: np.ndarray           # event-trigger window counter (int)
+    pred_last: np.ndarray         # predictor: last θ [rad]
+    pred_started: np.ndarray      # predictor has a previous sample (bool)
+    pred_level: np.ndarray        # kalman level [rad]
+    pred_rate: np.ndarray         # kalman rate [rad/step]
+    pred_w: np.ndarray            # AR coefficients (B, n, p)
+    pred_lags: np.ndarray         # [Δθ_t, Δθ_{t−1}, …] (B, n, p)
+    pred_P: np.ndarray            # RLS or Kalman covariance (B, n, q, q)
+    # attitude (body)
+    att: np.ndarray               # ΔX^att per leg [m]
+    z_ref: np.ndarray             # body height at reset [m] (B,)
+    int_z: np.ndarray             # ∫ height error [m·s] (B,)
+    int_b: np.ndarray             # ∫ pitch [rad·s] (B,)
+    int_a: np.ndarray             # ∫ roll [rad·s] (B,)
+    # supervisor: last good values
+    last_force: np.ndarray
+    last_rel: np.ndarray
+    last_vel: np.ndarray
+    last_speed: np.ndarray        # (B,)
+    last_body: np.ndarray         # (B, 5): z, pitch, roll, pitch rate, roll rate
+    # supervisor: budgets and detectors
+    bad_force: np.ndarray         # consecutive rejected force samples (int)
+    bad_foot: np.ndarray          # consecutive rejected foot samples (int)
+    bad_body: np.ndarray          # (B,) int
+    bad_speed: np.ndarray         # (B,) int
+    same: np.ndarray              # identical force readings in a row (int)
+    motion: np.ndarray            # foot travel during them [m]
+    stuck: np.ndarray             # bool
+    drop: np.ndarray              # descent while reading no contact [m]
+    dead: np.ndarray              # bool
+    mode: np.ndarray              # VTFIC / IC / HOLD / STOP (int)
+    good_run: np.ndarray          # cycles the inputs have been good (int)
+    stale: np.ndarray             # (B,) int: periods without a fresh sample
+    last_time: np.ndarray         # (B,) [s]
+    # counters and logs
+    rejected_samples: np.ndarray  # (B,) int
+    non_finite_commands: np.ndarray   # (B,) int
+    guard_trips: np.ndarray       # (B, 4) int, GUARD_KINDS
+    n_events: np.ndarray          # (B,) int (may exceed EVENT_MAX: the log keeps the first ones)
+    event_log: np.ndarray         # (B, EVENT_MAX, 5): time, leg, from, to, reason
+    n_guard_log: np.ndarray       # (B,) int
+    guard_log_buf: np.ndarray     # (B, GUARD_LOG_MAX + n, 3): time, leg, kind
+
+
+class MeasurementArrays(NamedTuple):
+    """A measurement as the kernel reads it (batch-first; body values zero when ``has_body`` is 0)."""
+
+    force: np.ndarray        # (B, n) [N]
+    rel: np.ndarray          # (B, n) foot height [m]
+    vel: np.ndarray          # (B, n) foot velocity [m/s]
+    slope: np.ndarray        # (B, n) terrain slope dh/dx (oracle only; zeros otherwise)
+    speed: np.ndarray        # (B,) [m/s]
+    body: np.ndarray         # (B, 5) z, pitch, roll, pitch rate, roll rate
+    time: np.ndarray         # (B,) [s]
+
+
+def init(packed: Packed, m: MeasurementArrays, has_body: bool) -> ControllerState:
+    """The state after a reset from the first measurement ``m`` (reference: ``VTFICController.reset``)."""
+    f, i = packed
+    force = np.nan_to_num(np.asarray(m.force, float)).copy()
+    rel = np.nan_to_num(np.asarray(m.rel, float)).copy()
+    vel = np.nan_to_num(np.asarray(m.vel, float)).copy()
+    B, n = force.shape
+    body = np.nan_to_num(np.asarray(m.body, float)).copy() if has_body else np.zeros((B, 5))
+    height = rel.copy()
+    if has_body:
+        lx, sy = f[F_LEG_X:F_LEG_X + n], f[F_SLOPE_Y:F_SLOPE_Y + n]
+        height = rel + body[:, 0:1] + lx * np.sin(body[:, 1:2]) + sy * np.sin(body[:, 2:3])
+    z = np.zeros((B, n))
+    zi = np.zeros((B, n), dtype=np.int64)
+    zb = np.zeros((B, n), dtype=bool)
+    order = int(i[I_AR_ORDER]) if i[I_PRED] == 0 else 1
+    q = order if i[I_PRED] == 0 else 2
+    P0 = f[F_P0] if i[I_PRED] == 0 else 1.0
+    k_e = f[F_K_E]
+    return ControllerState(
+        x=rel.copy(), v=z.copy(), a=z.copy(), x_out=rel.copy(), v_out=z.copy(), force=force, height=height,
+        deflection=force / k_e, deflection_rate=z.copy(), terrain_est=height + force / k_e,
+        contact=force > f[F_CONTACT], theta=z.copy(), counter=zi.copy(), pred_last=z.copy(),
+        pred_started=zb.copy(), pred_level=z.copy(), pred_rate=z.copy(), pred_w=np.zeros((B, n, order)),
+        pred_lags=np.zeros((B, n, order)), pred_P=np.broadcast_to(np.eye(q) * P0, (B, n, q, q)).copy(),
+        att=z.copy(), z_ref=body[:, 0].copy() if has_body else np.zeros(B), int_z=np.zeros(B),
+        int_b=np.zeros(B), int_a=np.zeros(B), last_force=force.copy(), last_rel=rel.copy(), last_vel=vel.copy(),
+        last_speed=np.nan_to_num(np.asarray(m.speed, float)).copy(), last_body=body.copy(),
+        bad_force=zi.copy(), bad_foot=zi.copy(), bad_body=np.zeros(B, dtype=np.int64),
+        bad_speed=np.zeros(B, dtype=np.int64), same=zi.copy(), motion=z.copy(), stuck=zb.copy(), drop=z.copy(),
+        dead=zb.copy(), mode=zi.copy(), good_run=zi.copy(), stale=np.zeros(B, dtype=np.int64),
+        last_time=np.full(B, -np.inf), rejected_samples=np.zeros(B, dtype=np.int64),
+        non_finite_commands=np.zeros(B, dtype=np.int64), guard_trips=np.zeros((B, 4), dtype=np.int64),
+        n_events=np.zeros(B, dtype=np.int64), event_log=np.zeros((B, EVENT_MAX, 5)),
+        n_guard_log=np.zeros(B, dtype=np.int64), guard_log_buf=np.zeros((B, GUARD_LOG_MAX + n, 3)))
+
+
+def copy_state(s: ControllerState) -> ControllerState:
+    return ControllerState(*(a.copy() for a in s))
+
+
+def new_outputs(B: int, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Output buffers of one step: velocity, position, acceleration (B, n), stop (B,), diagnostics (9, B, n)."""
+    return np.zeros((B, n)), np.zeros((B, n)), np.zeros((B, n)), np.zeros(B, dtype=np.bool_), np.zeros((9, B, n))
+
+
+def step(packed: Packed, state: ControllerState, m: MeasurementArrays, target: np.ndarray, has_body: bool):
+    """The pure step: returns (new state, (velocity, position, acceleration, stop), diagnostics (9, B, n))."""
+    new = copy_state(state)
+    B, n = new.x.shape
+    v, x, a, stop, diag = new_outputs(B, n)
+    step_into(packed.f, packed.i, new, m.force, m.rel, m.vel, m.slope, m.speed, m.body, m.time,
+              np.asarray(target, float), has_body, v, x, a, stop, diag)
+    return new, (v, x, a, stop), diag
+
+
+# -- the kernel --------------------------------------------------------------------------------------------
+@njit(cache=True)
+def _clip(x, lo, hi):
+    return min(max(x, lo), hi)
+
+
+@njit(cache=True)
+def _log_event(s, b, time, leg, old, new, reason):
+    k = s.n_events[b]
+    if k < EVENT_MAX:
+        s.event_log[b, k, 0] = time
+        s.event_log[b, k, 1] = leg
+        s.event_log[b, k, 2] = old
+        s.event_log[b, k, 3] = new
+        s.event_log[b, k, 4] = reason
+    s.n_events[b] = k + 1
+
+
+@njit(cache=True)
+def _log_trips(s, b, tripped, time):
+    """Count and log the guard's trips kind by kind, as the reference does: a kind's trips are all
+    logged while fewer than GUARD_LOG_MAX entries are in the log (so it may end a few entries over)."""
+    n = tripped.shape[0]
+    for kind in range(4):
+        count = 0
+        for j in range(n):
+            if tripped[j, kind]:
+                count += 1
+        s.guard_trips[b, kind] += count
+        if count and s.n_guard_log[b] < GUARD_LOG_MAX:
+            for j in range(n):
+                if tripped[j, kind]:
+                    k = s.n_guard_log[b]
+                    s.guard_log_buf[b, k, 0] = time
+                    s.guard_log_buf[b, k, 1] = j
+                    s.guard_log_buf[b, k, 2] = kind
+                    s.n_guard_log[b] = k + 1
+
+
+@njit(cache=True)
+def _predict(f, ip, s, b, j, theta):
+    """Predictor update with θ_t (reference: predictors.update); returns θ̂_{t+1}."""
+    started = s.pred_started[b, j]
+    last = s.pred_last[b, j]
+    d = theta - last if started else 0.0
+    kind = ip[I_PRED]
+    if kind == 2:
+        pred = theta
+    elif kind == 3:
+        pred = theta + d
+    elif kind == 0:
+        p = s.pred_w.shape[2]
+        w = s.pred_w[b, j]
+        phi = s.pred_lags[b, j]
+        P = s.pred_P[b, j]
+        lam = f[F_LAMBDA]
+        p_phi = np.zeros(p)
+        for r in range(p):
+            acc = 0.0
+            for c in range(p):
+                acc += P[r, c] * phi[c]
+            p_phi[r] = acc
+        denom = 0.0
+        for r in range(p):
+            denom += phi[r] * p_phi[r]
+        denom = lam + denom
+        wphi = 0.0
+        for r in range(p):
+            wphi += w[r] * phi[r]
+        err = d - wphi
+        w_new = np.empty(p)
+        ok = True
+        for r in range(p):
+            w_new[r] = w[r] + (p_phi[r] / denom) * err
+            if not (math.isfinite(w_new[r]) and abs(w_new[r]) <= f[F_COEF_BOUND]):
+                ok = False
+        P_new = np.empty((p, p))
+        for r in range(p):
+            for c in range(p):
+                P_new[r, c] = (P[r, c] - (p_phi[r] / denom) * p_phi[c]) / lam
+        P_sym = np.empty((p, p))
+        trace = 0.0
+        for r in range(p):
+            for c in range(p):
+                P_sym[r, c] = 0.5 * (P_new[r, c] + P_new[c, r])
+            trace += P_sym[r, r]
+        scale = f[F_TRACE_CAP] / max(trace, 1e-300) if trace > f[F_TRACE_CAP] else 1.0
+        for r in range(p):
+            for c in range(p):
+                P_sym[r, c] = P_sym[r, c] * scale
+                if not math.isfinite(P_sym[r, c]):
+                    ok = False
+        if ok:
+            for r in range(p):
+                w[r] = w_new[r]
+                for c in range(p):
+                    P[r, c] = P_sym[r, c]
+        for r in range(p - 1, 0, -1):
+            phi[r] = phi[r - 1]
+        phi[0] = d
+        acc = 0.0
+        for r in range(p):
+            acc += w[r] * phi[r]
+        pred = theta + acc
+    else:   # kalman, constant-rate model
+        P = s.pred_P[b, j]
+        lvl_p = s.pred_level[b, j] + s.pred_rate[b, j]
+        p00 = P[0, 0] + 2 * P[0, 1] + P[1, 1] + f[F_KQ_LEVEL]
+        p01 = P[0, 1] + P[1, 1]
+        p11 = P[1, 1] + f[F_KQ_RATE]
+        sv = p00 + f[F_K_R]
+        k0, k1 = p00 / sv, p01 / sv
+        innov = theta - lvl_p
+        if started:
+            s.pred_level[b, j] = lvl_p + k0 * innov
+            s.pred_rate[b, j] = s.pred_rate[b, j] + k1 * innov
+            P[0, 0] = (1 - k0) * p00
+            P[0, 1] = (1 - k0) * p01
+            P[1, 0] = (1 - k0) * p01
+            P[1, 1] = p11 - k1 * p01
+        else:
+            s.pred_level[b, j] = theta
+            s.pred_rate[b, j] = 0.0
+        pred = s.pred_level[b, j] + s.pred_rate[b, j]
+    s.pred_last[b, j] = theta
+    s.pred_started[b, j] = True
+    return pred
+
+
+@njit(cache=True)
+def _reset_predictor(f, ip, s, b, j):
+    s.pred_last[b, j] = 0.0
+    s.pred_started[b, j] = False
+    s.pred_level[b, j] = 0.0
+    s.pred_rate[b, j] = 0.0
+    q = s.pred_P.shape[2]
+    p0 = f[F_P0] if ip[I_PRED] == 0 else 1.0
+    for r in range(s.pred_w.shape[2]):
+        s.pred_w[b, j, r] = 0.0
+        s.pred_lags[b, j, r] = 0.0
+    for r in range(q):
+        for c in range(q):
+            s.pred_P[b, j, r, c] = p0 if r == c else 0.0
+
+
+@njit(cache=True)
+def _disturbance(f, ip, theta, theta_hat, speed, foot_vel, T):
+    """F^dis [N] before gating (reference: fdfe.disturbance_force)."""
+    if ip[I_FORM] == 2:
+        v_hat = speed * math.tan(theta_hat)
+        a_hat = (v_hat - speed * math.tan(theta)) / T
+        return f[F_K_D] * v_hat + f[F_B_D] * a_hat
+    cos = math.cos(theta_hat)
+    sin = math.sin(theta_hat)
+    kind = 2 if ip[I_FORM] == 1 else ip[I_VHIT]
+    if kind == 0:
+        hit = speed * sin
+    elif kind == 2:
+        hit = speed * sin - foot_vel * math.cos(theta_hat)
+    else:
+        hit = speed / sin if abs(sin) >= f[F_MIN_SIN] else 0.0
+    incline = f[F_IMPACT] * hit
+    if ip[I_GRAVITY_FT]:
+        incline = incline + f[F_M_E] * GRAVITY * cos
+    speed_difference = f[F_B_D] * (speed / cos - speed * cos) * sin
+    force = incline * cos + speed_difference
+    if ip[I_FORM] == 0:
+        force = force + f[F_K_D] * foot_vel
+    return force
+
+
+@njit(cache=True)
+def _feed(f, ip, error):
+    """FCAC feed(e) [N] (reference: fcac.feed)."""
+    e = error
+    if ip[I_FCAC_HAS_SAT]:
+        e = _clip(e, -f[F_FCAC_SAT], f[F_FCAC_SAT])
+    sgn = 1.0 if e > 0 else (-1.0 if e < 0 else 0.0)
+    form = ip[I_FCAC_FORM]
+    if form == 0:
+        return f[F_FCAC_K] * sgn * abs(e) ** f[F_FCAC_M]
+    if form == 1:
+        return f[F_FCAC_K] * sgn * math.log1p(abs(e))
+    return f[F_FCAC_K] * e
+
+
+@njit(cache=True)
+def step_into(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, time_in, target, has_body,
+              out_v, out_x, out_a, out_stop, diag):
+    """One control period for every robot of the batch, the state advanced in place."""
+    B, n = s.x.shape
+    T = f[F_T]
+    h = ip[I_HOLD_CYCLES]
+    force = np.empty(n)
+    rel = np.empty(n)
+    vel = np.empty(n)
+    rej = np.empty(n, dtype=np.bool_)
+    ok = np.empty(n, dtype=np.bool_)
+    f_di = np.empty(n)
+    f_d_leg = np.empty(n)
+    req = np.empty(n, dtype=np.int64)
+    reason = np.empty(n, dtype=np.int64)
+    frozen = np.empty(n, dtype=np.bool_)
+    tripped = np.empty((n, 4), dtype=np.bool_)
+    body = np.zeros(5)
+    for b in range(B):
+        time = time_in[b]
+        # -- 0. measurement checks (supervisor.inputs) -------------------------------------------------------
+        fresh = time > s.last_time[b]
+        s.stale[b] = 0 if fresh else s.stale[b] + 1
+        s.last_time[b] = max(s.last_time[b], time)
+        for j in range(n):
+            fv, rv, vv = force_in[b, j], rel_in[b, j], vel_in[b, j]
+            f_bad = (not math.isfinite(fv)) or fv < f[F_FMIN] or fv > f[F_FMAX] \
+                or abs(fv - s.last_force[b, j]) > f[F_FJUMP]
+            foot_bad = (not (math.isfinite(rv) and math.isfinite(vv))) or abs(rv) > f[F_FOOT_LIM] \
+                or abs(vv) > f[F_FOOT_VLIM]
+            if not fresh:
+                f_bad = True
+                foot_bad = True
+            stp = 0.0 if foot_bad else rv - s.last_rel[b, j]
+            same = (fv == s.last_force[b, j]) and (not f_bad) and fv > f[F_STUCK_MIN_F]
+            if same:
+                s.same[b, j] += 1
+                s.motion[b, j] = s.motion[b, j] + abs(stp)
+            else:
+                s.same[b, j] = 0
+                s.motion[b, j] = 0.0
+            s.stuck[b, j] = (s.same[b, j] >= ip[I_STUCK_CYCLES] and s.motion[b, j] > f[F_STUCK_MOTION]) \
+                or (s.stuck[b, j] and same)
+            airborne = (not f_bad) and fv <= f[F_STUCK_MIN_F]
+            s.drop[b, j] = s.drop[b, j] + max(-stp, 0.0) if airborne else 0.0
+            s.dead[b, j] = s.drop[b, j] > f[F_DEAD_DROP] or (s.dead[b, j] and airborne)
+            f_bad = f_bad or s.stuck[b, j] or s.dead[b, j]
+            rej[j] = f_bad or foot_bad
+            if f_bad:
+                s.bad_force[b, j] += 1
+                s.rejected_samples[b] += 1
+                fv = s.last_force[b, j]
+            else:
+                s.bad_force[b, j] = 0
+            if foot_bad:
+                s.bad_foot[b, j] += 1
+                s.rejected_samples[b] += 1
+                rv, vv = s.last_rel[b, j], s.last_vel[b, j]
+            else:
+                s.bad_foot[b, j] = 0
+            s.last_force[b, j], s.last_rel[b, j], s.last_vel[b, j] = fv, rv, vv
+            force[j], rel[j], vel[j] = fv, rv, vv
+        sp = speed_in[b]
+        s_bad = (not math.isfinite(sp)) or sp < 0 or sp > f[F_SPEED_MAX] or (not fresh)
+        if s_bad:
+            s.bad_speed[b] += 1
+            s.rejected_samples[b] += 1
+            sp = s.last_speed[b]
+        else:
+            s.bad_speed[b] = 0
+        s.last_speed[b] = sp
+        speed = sp
+        if has_body:
+            zb, pb, ab = body_in[b, 0], body_in[b, 1], body_in[b, 2]
+            b_ok = math.isfinite(body_in[b, 0] + body_in[b, 1] + body_in[b, 2] + body_in[b, 3] + body_in[b, 4])
+            b_ok = b_ok and abs(pb) <= f[F_ATT_LIM] and abs(ab) <= f[F_ATT_LIM] and abs(zb) <= f[F_BODY_LIM]
+            b_bad = (not b_ok) or (not fresh)
+            if b_bad:
+                s.bad_body[b] += 1
+                s.rejected_samples[b] += 1
+            else:
+                s.bad_body[b] = 0
+                for k in range(5):
+                    s.last_body[b, k] = body_in[b, k]
+            for k in range(5):
+                body[k] = s.last_body[b, k]
+            for j in range(n):
+                rej[j] = rej[j] or b_bad
+        f_d = target[b]
+        # -- 1.–4. FDFE and FCAC, per leg ------------------------------------------------------------------------
+        for j in range(n):
+            height = rel[j]
+            if has_body:
+                height = rel[j] + body[0] + f[F_LEG_X + j] * math.sin(body[1]) + f[F_SLOPE_Y + j] * math.sin(body[2])
+            fv = force[j]
+            theta = 0.0
+            theta_hat = 0.0
+            dis = 0.0
+            gamma = 0.0
+            f_df = f_d
+            ok[j] = True
+            if ip[I_FDFE]:
+                contact = fv > f[F_CONTACT]
+                was = s.contact[b, j]
+                src = ip[I_SOURCE]
+                if src == 0:
+                    increment = height - s.height[b, j]
+                elif src == 1:
+                    if ip[I_FLIGHT] == 0:
+                        d0, r0, fm = s.deflection[b, j], s.deflection_rate[b, j], 0.5 * (s.force[b, j] + fv)
+                    else:
+                        d0 = s.deflection[b, j] if was else 0.0
+                        r0 = s.deflection_rate[b, j] if was else fv / f[F_OBS_B]
+                        fm = 0.5 * ((s.force[b, j] if was else 0.0) + fv)
+                    defl = f[F_OBS00] * d0 + f[F_OBS01] * r0 + f[F_OBSG0] * fm
+                    if ip[I_FIRST_ORDER]:
+                        rate = (fm - f[F_OBS_K] * defl) / f[F_OBS_B]
+                    else:
+                        rate = f[F_OBS10] * d0 + f[F_OBS11] * r0 + f[F_OBSG1] * fm
+                    if ip[I_FLIGHT] == 1 and not contact:
+                        defl, rate = 0.0, 0.0
+                    terrain = height + defl
+                    if ip[I_FLIGHT] == 0 or was:
+                        increment = terrain - s.terrain_est[b, j]
+                    else:
+                        increment = 0.0
+                    s.deflection[b, j], s.deflection_rate[b, j], s.terrain_est[b, j] = defl, rate, terrain
+                else:
+                    increment = slope_in[b, j] * speed * T
+                if contact:
+                    run = speed * T
+                    tan = increment / run if run > 1e-9 else 0.0
+                    theta = _clip(math.atan(tan), -f[F_MAX_ANGLE], f[F_MAX_ANGLE])
+                theta_hat = _predict(f, ip, s, b, j, theta)
+                okj = math.isfinite(theta_hat) and math.isfinite(theta)
+                if not okj:
+                    _reset_predictor(f, ip, s, b, j)
+                    theta_hat, theta = 0.0, 0.0
+                theta_hat = _clip(theta_hat, -f[F_MAX_ANGLE], f[F_MAX_ANGLE])
+                dis = _disturbance(f, ip, theta, theta_hat, speed, vel[j], T)
+                if ip[I_GATE] and not contact:
+                    dis = 0.0
+                if not math.isfinite(dis):
+                    okj = False
+                    dis = 0.0
+                ok[j] = okj
+                if ip[I_TRIGGER]:
+                    hit = abs(fv - f_d) >= f[F_DF_MAX] or abs(dis) >= f[F_DF_MAX]
+                    s.counter[b, j] = ip[I_WINDOW] if hit else max(s.counter[b, j] - 1, 0)
+                    g_on = s.counter[b, j] > 0
+                else:
+                    g_on = True
+                gamma = 1.0 if g_on else 0.0
+                applied = dis if g_on else 0.0
+                f_df = f_d - applied if ip[I_SIGN] == 0 else f_d + applied
+                s.contact[b, j] = contact
+                s.theta[b, j] = theta
+                diag[6, b, j] = 1.0 if contact else 0.0
+            else:
+                diag[6, b, j] = 1.0 if fv > 0.0 else 0.0
+            fi = f_df
+            if ip[I_FCAC]:
+                ref = f_df if ip[I_FCAC_ERR] == 0 else f_d
+                fi = f_df + _feed(f, ip, ref - fv)
+            f_di[j] = fi
+            f_d_leg[j] = f_d
+            s.force[b, j] = fv
+            s.height[b, j] = height
+            diag[0, b, j], diag[1, b, j], diag[2, b, j], diag[3, b, j], diag[4, b, j] = theta, theta_hat, dis, \
+                gamma, f_df
+            diag[8, b, j] = 1.0 if rej[j] else 0.0
+        # -- 5. modes (supervisor.update_modes) --------------------------------------------------------------
+        quiet = s.stale[b] == 0 and s.bad_body[b] == 0 and s.bad_speed[b] == 0
+        if quiet:
+            for j in range(n):
+                if s.mode[b, j] != 0 or (not ok[j]) or s.stuck[b, j] or s.dead[b, j] or s.bad_force[b, j] > 0 \
+                        or s.bad_foot[b, j] > 0:
+                    quiet = False
+                    break
+        if not quiet:
+            latched = False
+            for j in range(n):
+                latched = latched or s.mode[b, j] == STOP
+            for j in range(n):
+                r, why = 0, 0
+                if (not ok[j]) and 1 > r:
+                    r, why = 1, 1
+                if s.bad_speed[b] > h and 1 > r:
+                    r, why = 1, 2
+                if s.bad_body[b] > h and 1 > r:
+                    r, why = 1, 3
+                if s.bad_foot[b, j] > h and 2 > r:
+                    r, why = 2, 4
+                if s.bad_force[b, j] > h and not s.stuck[b, j] and not s.dead[b, j] and 2 > r:
+                    r, why = 2, 5
+                if s.stuck[b, j] and 2 > r:
+                    r, why = 2, 6
+                if s.dead[b, j] and 2 > r:
+                    r, why = 2, 7
+                if s.stale[b] > h and 2 > r:
+                    r, why = 2, 8
+                req[j], reason[j] = r, why
+            n_hold = 0
+            for j in range(n):
+                if max(req[j], s.mode[b, j]) >= HOLD:
+                    n_hold += 1
+            for j in range(n):
+                if n_hold > ip[I_MAX_HOLD] and 3 > req[j]:
+                    req[j], reason[j] = 3, 9
+                if s.stale[b] > ip[I_STALL] and 3 > req[j]:
+                    req[j], reason[j] = 3, 10
+                if latched and 3 > req[j]:
+                    req[j], reason[j] = 3, 11
+            for j in range(n):
+                old = s.mode[b, j]
+                gr = s.good_run[b, j] + 1 if req[j] < old else 0
+                up = gr >= ip[I_RECOVERY] and old != STOP
+                new = req[j] if req[j] > old else (old - 1 if up else old)
+                s.good_run[b, j] = 0 if new != old else gr
+                if new != old:
+                    _log_event(s, b, time, j, old, new, reason[j] if new > old else 0)
+                s.mode[b, j] = new
+        degraded = False
+        stop = False
+        for j in range(n):
+            mode = s.mode[b, j]
+            degraded = degraded or mode != 0
+            stop = stop or mode == STOP
+            frozen[j] = mode >= HOLD
+            diag[7, b, j] = mode
+        out_stop[b] = stop
+        # moment forces and the attitude controller (six legs with a body measurement)
+        m_b = 0.0
+        m_a = 0.0
+        moment = has_body and ip[I_MOMENT]
+        if moment:
+            m_b = f[F_MOM_K] * body[1] + f[F_MOM_D] * body[3]
+            m_a = f[F_MOM_K] * body[2] + f[F_MOM_D] * body[4]
+        attitude = has_body and ip[I_ATT]
+        if attitude:
+            e_z = body[0] - s.z_ref[b]
+            i_z = s.int_z[b] + T * e_z
+            i_b = s.int_b[b] + T * body[1]
+            i_a = s.int_a[b] + T * body[2]
+            c_z = f[F_KP_H] * e_z + f[F_KI_H] * i_z
+            c_b = f[F_KP_A] * body[1] + f[F_KI_A] * i_b + f[F_KD_A] * body[3]
+            c_a = f[F_KP_A] * body[2] + f[F_KI_A] * i_a + f[F_KD_A] * body[4]
+            s.int_z[b], s.int_b[b], s.int_a[b] = i_z, i_b, i_a
+        rate_step = f[F_RATE_LIM] * T
+        vlim = f[F_VLIM]
+        dv = f[F_A_MAX] * T
+        for j in range(n):
+            fi = f_di[j]
+            if degraded and s.mode[b, j] != VTFIC:
+                fi = f_d_leg[j]
+            if moment:
+                df = -m_b * f[F_LEG_X + j] / f[F_SUM_X2] - m_a * f[F_LEG_Y + j] / f[F_SUM_Y2]
+                fi = fi + _clip(df, -f[F_MOM_LIM], f[F_MOM_LIM])
+            diag[5, b, j] = fi
+            # -- 6. impedance law with anti-windup (impedance.ImpedanceLaw.step)
+            u = force[j] - fi
+            x0, v0, a0 = s.x[b, j], s.v[b, j], s.a[b, j]
+            xn = f[F_IMP + 0] * x0 + f[F_IMP + 1] * v0 + f[F_IMP + 2] * a0 + f[F_IMP_G + 0] * u
+            vn = f[F_IMP + 4] * v0 + f[F_IMP + 5] * a0 + f[F_IMP_G + 1] * u
+            an = f[F_IMP + 7] * v0 + f[F_IMP + 8] * a0 + f[F_IMP_G + 2] * u
+            if abs(vn) > vlim:
+                v_clip = _clip(vn, -vlim, vlim)
+                xn = x0 + 0.5 * T * (v0 + v_clip)
+                if an * v_clip > 0:
+                    an = 0.0
+                vn = v_clip
+            fr = frozen[j]
+            if degraded and fr:
+                xn, vn, an = x0, 0.0, 0.0
+            att_old = s.att[b, j]
+            att = 0.0
+            if attitude:
+                desired = c_z + f[F_LEG_X + j] * c_b + f[F_LEG_Y + j] * c_a
+                att = att_old if fr else att_old + _clip(desired - att_old, -rate_step, rate_step)
+            att_rate = (att - att_old) / T
+            v_cand = 0.0 if fr else vn + att_rate
+            x_cand = s.x_out[b, j] if fr else xn + att
+            # -- 7. output guard (supervisor.guard)
+            v_prev, x_prev = s.v_out[b, j], s.x_out[b, j]
+            vg, xg = v_cand, x_cand
+            bad = not (math.isfinite(vg) and math.isfinite(xg))
+            if bad:
+                s.non_finite_commands[b] += 1
+                vg, xg = 0.0, x_prev
+            over = abs(vg) > vlim
+            vg = _clip(vg, -vlim, vlim)
+            jump = abs(vg - v_prev) > dv * (1 + 1e-12)
+            vg = _clip(vg, v_prev - dv, v_prev + dv)
+            out = False
+            if ip[I_HAS_STROKE]:
+                lo, hi = f[F_STROKE_LO], f[F_STROKE_HI]
+                out = xg < lo or xg > hi
+                if (xg < lo and vg < 0) or (xg > hi and vg > 0):
+                    vg = 0.0
+                xg = _clip(xg, lo, hi)
+            tripped[j, 0], tripped[j, 1], tripped[j, 2], tripped[j, 3] = bad, over, jump, out
+            changed = bad or over or jump or out
+            if changed and not fr:
+                att = att_old + T * (vg - vn)
+                xn = xg - att
+            s.x[b, j], s.v[b, j], s.a[b, j], s.att[b, j] = xn, vn, an, att
+            s.x_out[b, j], s.v_out[b, j] = xg, vg
+            out_v[b, j], out_x[b, j], out_a[b, j] = vg, xg, an
+        _log_trips(s, b, tripped, time)
+
+
+def events(state: ControllerState, row: int, leg_names: tuple[str, ...]) -> list[dict]:
+    """The mode-change log of one robot, as the numpy controller reports it."""
+    out = []
+    for t, leg, old, new, why in state.event_log[row, :min(int(state.n_events[row]), EVENT_MAX)]:
+        out.append({"time": round(float(t), 6), "leg": leg_names[int(leg)], "from": MODE_NAMES[int(old)],
+                    "to": MODE_NAMES[int(new)], "reason": REASONS[int(why)]})
+    return out
+
+
+def guard_log(state: ControllerState, row: int, leg_names: tuple[str, ...]) -> list[dict]:
+    """The first guard trips of one robot (time, leg, kind)."""
+    return [{"time": round(float(t), 6), "leg": leg_names[int(leg)], "kind": GUARD_KINDS[int(k)]}
+            for t, leg, k in state.guard_log_buf[row, :int(state.n_guard_log[row])]]
+
+
+def measurement_arrays(m, batch: int, n: int) -> tuple[MeasurementArrays, bool]:
+    """A :class:`~vtfic.interfaces.Measurement` as kernel arrays ``(B, n)`` / ``(B,)``; and whether it has a body."""
+    def legs(v):
+        return np.ascontiguousarray(np.broadcast_to(np.asarray(v, float), (batch, n)))
+
+    def per_robot(v):
+        return np.ascontiguousarray(np.broadcast_to(np.asarray(0.0 if v is None else v, float).reshape(-1)
+                                                    if np.ndim(v) else np.asarray(0.0 if v is None else v, float),
+                                                    (batch,)))
+    has_body = m.body_height is not None and m.pitch is not None and m.roll is not None
+    if has_body and n != 6:
+        raise ValueError(f"a measurement with body attitude needs six legs, the controller has {n}")
+    body = np.zeros((batch, 5))
+    if has_body:
+        for k, v in enumerate((m.body_height, m.pitch, m.roll, m.pitch_rate, m.roll_rate)):
+            body[:, k] = per_robot(v)
+    slope = legs(m.terrain_slope) if m.terrain_slope is not None else np.zeros((batch, n))
+    return MeasurementArrays(legs(m.force), legs(m.foot_height), legs(m.foot_velocity), slope, per_robot(m.speed),
+                             body, np.full(batch, float(m.time))), has_body
+
+
+class CompiledController:
+    """The compiled backend behind :class:`~vtfic.control.controller.VTFICController` (same interface)."""
+
+    def __init__(self, params: ControllerParams, shape: tuple[int, ...], leg_names: tuple[str, ...]):
+        if len(shape) not in (1, 2):
+            raise ValueError(f"the numba controller takes shape (n_legs,) or (batch, n_legs), got {shape}")
+        self.params, self.shape, self.leg_names = params, tuple(shape), leg_names
+        self.batch, self.n = (1, shape[0]) if len(shape) == 1 else shape
+        self.packed = pack(params)
+        self.state: ControllerState | None = None
+        self.diagnostics: dict[str, np.ndarray] = {}
+        self._out = new_outputs(self.batch, self.n)
+
+    def reset(self, m) -> None:
+        arrays, self.has_body = measurement_arrays(m, self.batch, self.n)
+        self.state = init(self.packed, arrays, self.has_body)
+        self.diagnostics = {k: np.zeros(self.shape) for k in DIAGNOSTICS}
+
+    def step(self, m, target_force=None):
+        from ..interfaces import Command
+        p = self.params
+        if p.fdfe.enabled and p.fdfe.slope.source == "oracle" and m.terrain_slope is None:
+            raise ValueError("fdfe.slope.source = 'oracle' needs Measurement.terrain_slope")
+        arrays, has_body = measurement_arrays(m, self.batch, self.n)
+        target = np.ascontiguousarray(np.broadcast_to(np.asarray(
+            p.target_force if target_force is None else target_force, float), (self.batch,)))
+        v, x, a, stop, diag = new_outputs(self.batch, self.n)
+        step_into(self.packed.f, self.packed.i, self.state, arrays.force, arrays.rel, arrays.vel, arrays.slope,
+                  arrays.speed, arrays.body, arrays.time, target, has_body, v, x, a, stop, diag)
+        shape = self.shape
+        self.diagnostics = {k: diag[i].reshape(shape) for i, k in enumerate(DIAGNOSTICS)}
+        return Command(velocity=v.reshape(shape), position=x.reshape(shape), acceleration=a.reshape(shape),
+                       stop=bool(stop.any()))
+
+    # counters, as the numpy controller reports them (summed over a batch)
+    @property
+    def non_finite_commands(self) -> int:
+        return int(self.state.non_finite_commands.sum())
+
+    @property
+    def rejected_samples(self) -> int:
+        return int(self.state.rejected_samples.sum())
+
+    @property
+    def guard_trips(self) -> dict[str, int]:
+        return {k: int(self.state.guard_trips[:, i].sum()) for i, k in enumerate(GUARD_KINDS)}
+
+    @property
+    def mode_changes(self) -> list[dict]:
+        return [e for b in range(self.batch) for e in events(self.state, b, self.leg_names)]
+
+    @property
+    def guard_log(self) -> list[dict]:
+        return [e for b in range(self.batch) for e in guard_log(self.state, b, self.leg_names)]
+
+    def snapshot(self) -> ControllerState:
+        return copy_state(self.state)
+
+    def restore(self, snap: ControllerState) -> None:
+        self.state = copy_state(snap)

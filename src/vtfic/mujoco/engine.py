@@ -1,0 +1,14 @@
+"""MuJoCo, imported once, with the offscreen OpenGL backend chosen first.
+
+MuJoCo reads ``MUJOCO_GL`` when it is first imported, so the choice is made here, the
+only module that imports it: ``egl`` (Mesa's EGL) unless the user set another.  This
+happens when a MuJoCo plant is first built, never when scenarios are loaded.
+"""
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import mujoco  # noqa: E402
+
+__all__ = ["mujoco"]

@@ -1,0 +1,539 @@
+"""The compiled backend of the reduced plants: terrain look-up, single-leg and six-leg plant steps, and
+one compiled closed loop per run.
+
+The arithmetic is the reference plants' (:mod:`vtfic.plants.single_leg`, :mod:`vtfic.plants.hexapod`,
+:class:`vtfic.terrain.field.LegSampler` and :class:`~vtfic.terrain.field.TrackTerrain`), transcribed in
+the same order of operations; ``tests/test_backends.py`` checks every preset, plant, built-in scenario
+and fault kind against the numpy backend.
+
+* :func:`compiled_plant` wraps a reference plant: its ``reset`` (run once) sets the initial state, then
+  every ``step`` is one kernel call.  With faults, the runner's Python loop drives this plant and the
+  compiled controller (the fault injector stays the reference one).
+* :func:`run_compiled` runs a whole fault-free run as one compiled loop: plant, controller, target
+  schedule and logging (in chunks, so progress can be reported).
+
+A terrain is packed into flat tables (:class:`TerrainTables`): features (filleted polylines, cosine
+bumps, flat levels) with the legs they cover, and the random road's rows, one per leg.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from ..control import compiled as core
+from ..interfaces import GRAVITY, Measurement
+from ..plants.base import STOP_DECELERATION, PlantBase, substeps
+from ..plants.hexapod import HexapodPlant
+from ..plants.single_leg import SingleLegPlant
+from ..terrain.field import TrackProfile, TrackTerrain
+from ..terrain.profiles import CosineBump, FilletedPolyline, Flat
+from ..trajectory import BODY_SIGNALS, SIGNALS, Result
+
+POLYLINE, COSINE, FLAT = 0, 1, 2
+LINE, ARC = 0, 1
+#: road interpolation: the hexapod's LegSampler formula, or np.interp as TrackTerrain.height does (single leg)
+ROAD_SAMPLER, ROAD_INTERP = 0, 1
+
+
+class TerrainTables(NamedTuple):
+    kind: np.ndarray        # (F,) POLYLINE / COSINE / FLAT
+    cover: np.ndarray       # (F, n) the feature lies under leg j
+    par: np.ndarray         # (F, 3) cosine: start, length, height; flat: level
+    seg0: np.ndarray        # (F,) first segment of a polyline
+    nseg: np.ndarray        # (F,)
+    seg_start: np.ndarray   # (S,) x where the segment begins (the first is −inf)
+    seg_kind: np.ndarray    # (S,) LINE / ARC
+    seg_par: np.ndarray     # (S, 4) line: x0, y0, k; arc: cx, cy, r, sign
+    road: np.ndarray        # (n, nx) road heights under each leg's track (0 × 0 without a road)
+    road_x: np.ndarray      # (nx,) the road's x grid
+    road_mode: int
+
+
+def terrain_tables(terrain: TrackTerrain, ys: np.ndarray, road_mode: int) -> TerrainTables:
+    """Pack a terrain for legs at lateral positions ``ys`` [m]."""
+    ys = np.asarray(ys, float)
+    kinds, covers, pars, seg0, nseg = [], [], [], [], []
+    seg_start, seg_kind, seg_par = [], [], []
+    for f in terrain.features:
+        cov = f.covers(ys)
+        if not cov.any():
+            continue
+        prof = f.profile
+        par = np.zeros(3)
+        s0, ns = len(seg_start), 0
+        if isinstance(prof, FilletedPolyline):
+            kind = POLYLINE
+            for start, sk, prm in prof._segments:
+                seg_start.append(start)
+                seg_kind.append(LINE if sk == "line" else ARC)
+                seg_par.append(list(prm) + [0.0] * (4 - len(prm)))
+                ns += 1
+        elif isinstance(prof, CosineBump):
+            kind = COSINE
+            par[:] = prof.start, prof.length, prof.height_
+        elif isinstance(prof, Flat):
+            kind = FLAT
+            par[0] = prof.level
+        else:   # a new profile kind needs its compiled form here
+            raise TypeError(f"the numba backend has no compiled form of terrain profile {type(prof).__name__}")
+        kinds.append(kind)
+        covers.append(cov)
+        pars.append(par)
+        seg0.append(s0)
+        nseg.append(ns)
+    road = terrain.road
+    if road is not None:
+        rows = np.array([road._for(y) for y in ys], float)
+        road_x = np.asarray(road.x, float)
+    else:
+        rows, road_x = np.zeros((0, 0)), np.zeros(0)
+    n = len(ys)
+    return TerrainTables(np.array(kinds, np.int64), np.array(covers, bool).reshape(len(kinds), n),
+                         np.array(pars, float).reshape(len(kinds), 3), np.array(seg0, np.int64),
+                         np.array(nseg, np.int64), np.array(seg_start, float), np.array(seg_kind, np.int64),
+                         np.array(seg_par, float).reshape(len(seg_start), 4), rows, road_x, road_mode)
+
+
+@njit(cache=True)
+def sample(tt, j, x, out):
+    """(h, dh/dx, d²h/dx²) under leg j at x [m] into ``out`` (the road adds no curvature)."""
+    h = 0.0
+    s = 0.0
+    c = 0.0
+    if tt.road.shape[0] > 0:
+        z = tt.road[j]
+        xs = tt.road_x
+        nx = xs.shape[0]
+        dx = xs[1] - xs[0]
+        if tt.road_mode == ROAD_SAMPLER:
+            u = (x - xs[0]) / dx
+            k = min(max(int(math.floor(u)), 0), nx - 2)
+            frac = min(max(u - k, 0.0), 1.0)
+            h += z[k] + frac * (z[k + 1] - z[k])
+            s += (z[k + 1] - z[k]) / dx
+        else:
+            h += np.interp(x, xs, z)
+            k = int(min(max((x - xs[0]) // dx, 0), nx - 2))
+            s += (z[k + 1] - z[k]) / dx
+    for fi in range(tt.kind.shape[0]):
+        if not tt.cover[fi, j]:
+            continue
+        kind = tt.kind[fi]
+        if kind == POLYLINE:
+            s0, ns = tt.seg0[fi], tt.nseg[fi]
+            q = 0
+            while q < ns - 1 and tt.seg_start[s0 + q + 1] <= x:
+                q += 1
+            p = tt.seg_par[s0 + q]
+            if tt.seg_kind[s0 + q] == LINE:
+                h += p[1] + p[2] * (x - p[0])
+                s += p[2]
+            else:
+                d = x - p[0]
+                r = p[2]
+                root = math.sqrt(max(r * r - d * d, 1e-18))
+                h += p[1] - p[3] * root
+                s += p[3] * d / root
+                c += p[3] * r * r / root ** 3
+        elif kind == COSINE:
+            start, length, height = tt.par[fi, 0], tt.par[fi, 1], tt.par[fi, 2]
+            if start <= x <= start + length:
+                u = 2 * np.pi * (x - start) / length
+                h += 0.5 * height * (1 - math.cos(u))
+                s += 0.5 * height * math.sin(u) * 2 * np.pi / length
+                c += 0.5 * height * math.cos(u) * (2 * np.pi / length) ** 2
+        else:
+            h += tt.par[fi, 0]
+    out[0], out[1], out[2] = h, s, c
+
+
+# -- six-leg reduced plant ---------------------------------------------------------------------------------
+(H_T, H_SPEED, H_XB, H_Z, H_ZR, H_PITCH, H_PR, H_ROLL, H_RR, H_HITS) = range(10)
+(HP_MASS, HP_IR, HP_IP, HP_R, HP_KE, HP_BE, HP_DT, HP_BW, HP_VLIM, HP_LO, HP_HI) = range(11)
+
+
+@njit(cache=True)
+def _hex_force(sc, legs, hp, px, py, no_contact, tt, tmp):
+    """Contact forces and the terrain under the wheels (HexapodPlant._update_force)."""
+    speed = sc[H_SPEED]
+    sp, cp = math.sin(sc[H_PITCH]), math.cos(sc[H_PITCH])
+    sr, cr = math.sin(sc[H_ROLL]), math.cos(sc[H_ROLL])
+    for j in range(6):
+        sample(tt, j, sc[H_XB] + px[j], tmp)
+        legs[3, j], legs[4, j] = tmp[0], tmp[1]
+        world = sc[H_Z] + px[j] * sp + py[j] * sr + legs[0, j] - hp[HP_R]
+        rate = sc[H_ZR] + px[j] * cp * sc[H_PR] + py[j] * cr * sc[H_RR] + legs[1, j]
+        delta = tmp[0] - world
+        f = hp[HP_KE] * delta + hp[HP_BE] * (tmp[1] * speed - rate)
+        legs[2, j] = max(f, 0.0) if (delta > 0.0 and not no_contact[j]) else 0.0
+
+
+@njit(cache=True)
+def hex_step(sc, legs, hp, px, py, tt, v_in, stop, period, stuck, vlimit, no_contact):
+    """One control period of the six-leg plant (HexapodPlant.step); ``legs`` rows: u, u̇, F, h, dh/dx."""
+    dt = hp[HP_DT]
+    n = int(round(period / dt))
+    v_cmd = np.empty(6)
+    acc = np.empty(6)
+    for j in range(6):
+        v = min(max(v_in[j], -vlimit[j]), vlimit[j])
+        v_cmd[j] = 0.0 if stuck[j] else v
+        acc[j] = (v_cmd[j] - legs[1, j]) / period
+    ideal = math.isnan(hp[HP_BW])
+    alpha = 0.0 if ideal else 1.0 - math.exp(-2 * math.pi * hp[HP_BW] * dt)
+    vlim = hp[HP_VLIM]
+    tmp = np.empty(3)
+    for _ in range(n):
+        f = legs[2]
+        fsum = 0.0
+        for j in range(6):
+            fsum += f[j]
+        mx = np.dot(px, f)     # BLAS, as the reference's px @ f (the same rounding)
+        my = np.dot(py, f)
+        sc[H_ZR] += dt * (fsum / hp[HP_MASS] - GRAVITY)
+        sc[H_PR] += dt * mx / hp[HP_IP]
+        sc[H_RR] += dt * my / hp[HP_IR]
+        for j in range(6):
+            ud = legs[1, j] + acc[j] * dt if ideal else legs[1, j] + alpha * (v_cmd[j] - legs[1, j])
+            ud = 0.0 if stuck[j] else min(max(ud, -vlim), vlim)
+            u = legs[0, j] + dt * ud
+            if u < hp[HP_LO] or u > hp[HP_HI]:
+                sc[H_HITS] += 1
+                u = min(max(u, hp[HP_LO]), hp[HP_HI])
+                ud = 0.0
+            legs[0, j], legs[1, j] = u, ud
+        sc[H_Z] += dt * sc[H_ZR]
+        sc[H_PITCH] += dt * sc[H_PR]
+        sc[H_ROLL] += dt * sc[H_RR]
+        if stop:
+            sc[H_SPEED] = max(0.0, sc[H_SPEED] - STOP_DECELERATION * dt)
+        sc[H_XB] += sc[H_SPEED] * dt
+        sc[H_T] += dt
+        _hex_force(sc, legs, hp, px, py, no_contact, tt, tmp)
+
+
+# -- single-leg plant -----------------------------------------------------------------------------------------
+(L_T, L_SPEED, L_XB, L_Z, L_ZD, L_ZDD, L_CMD, L_F, L_HITS) = range(9)
+(LP_KE, LP_BE, LP_ME, LP_P1, LP_DT, LP_SERVO, LP_W, LP_ZETA, LP_VLIM, LP_BODY, LP_SMIN, LP_SMAX) = range(12)
+
+
+@njit(cache=True)
+def _leg_force(sc, lp, tt, no_contact, tmp):
+    sample(tt, 0, sc[L_XB], tmp)
+    delta = tmp[0] - sc[L_Z]
+    if delta <= 0.0 or no_contact:
+        return 0.0
+    f = lp[LP_KE] * delta + lp[LP_BE] * (tmp[1] * sc[L_SPEED] - sc[L_ZD])
+    if lp[LP_P1]:
+        f += lp[LP_ME] * (tmp[2] * sc[L_SPEED] ** 2 - sc[L_ZDD])
+    return max(f, 0.0)
+
+
+@njit(cache=True)
+def leg_step(sc, lp, tt, v_in, p_in, stop, period, stuck, vlimit, no_contact):
+    """One control period of the single-leg plant (SingleLegPlant.step)."""
+    dt = lp[LP_DT]
+    n = int(round(period / dt))
+    v_cmd, p_cmd = v_in, p_in
+    lo = lp[LP_BODY] - lp[LP_SMAX]
+    hi = lp[LP_BODY] - lp[LP_SMIN]
+    if stuck:
+        v_cmd, p_cmd = 0.0, sc[L_Z]
+    v_cmd = min(max(v_cmd, -vlimit), vlimit)
+    for _ in range(n):
+        if stop:
+            sc[L_SPEED] = max(0.0, sc[L_SPEED] - STOP_DECELERATION * dt)
+        sc[L_XB] += sc[L_SPEED] * dt
+        sc[L_T] += dt
+    if lp[LP_SERVO] == 0:
+        acc = (v_cmd - sc[L_ZD]) / period
+        for _ in range(n):
+            sc[L_Z] += sc[L_ZD] * dt + 0.5 * acc * dt * dt
+            sc[L_ZD] += acc * dt
+        sc[L_ZD] = v_cmd
+        sc[L_ZDD] = acc
+    else:
+        p0 = sc[L_CMD]
+        w, zeta, vlim = lp[LP_W], lp[LP_ZETA], lp[LP_VLIM]
+        for i in range(1, n + 1):
+            ref = p0 + (p_cmd - p0) * i / n
+            acc = w * w * (ref - sc[L_Z]) + 2 * zeta * w * (v_cmd - sc[L_ZD])
+            zd = min(max(sc[L_ZD] + acc * dt, -vlim), vlim)
+            z = sc[L_Z] + zd * dt
+            if z < lo or z > hi:
+                z = min(max(z, lo), hi)
+                zd = 0.0
+                sc[L_HITS] += 1
+            sc[L_ZDD] = (zd - sc[L_ZD]) / dt
+            sc[L_Z], sc[L_ZD] = z, zd
+    sc[L_CMD] = p_cmd
+    tmp = np.empty(3)
+    sc[L_F] = _leg_force(sc, lp, tt, no_contact, tmp)
+
+
+class _Compiled(PlantBase):
+    """A reference plant whose steps run compiled; ``reset`` (once per run) stays the reference's."""
+
+    def __init__(self, ref):
+        self.ref = ref
+        self.leg_names, self.dt, self.k_e = ref.leg_names, ref.dt, ref.k_e
+        self.faults = ref.faults
+
+    @property
+    def stroke_hits(self) -> int:
+        return int(self.sc[self.HITS])
+
+
+class CompiledHexapod(_Compiled):
+    HITS = H_HITS
+
+    def __init__(self, ref: HexapodPlant):
+        super().__init__(ref)
+        self.tt = terrain_tables(ref.terrain, ref.py, ROAD_SAMPLER)
+        self.hp = np.array([ref.mass, ref.i_roll, ref.i_pitch, ref.r, ref.k_e, ref.b_e, ref.dt,
+                            np.nan if ref.bandwidth is None else ref.bandwidth, ref.velocity_limit,
+                            -ref.stroke[1], -ref.stroke[0]])
+        self.px, self.py = ref.px.copy(), ref.py.copy()
+
+    def reset(self) -> Measurement:
+        r = self.ref
+        r.reset()
+        self.faults = r.faults
+        self.sc = np.array([r.t, r.speed, r.xb, r.z, r.z_rate, r.pitch, r.pitch_rate, r.roll, r.roll_rate,
+                            r.stroke_hits], float)
+        self.legs = np.array([r.u, r.ud, r.force, r._h, r._s], float)
+        return self._measurement()
+
+    def _measurement(self) -> Measurement:
+        sc, legs = self.sc, self.legs
+        return Measurement(force=legs[2].copy(), foot_height=legs[0] - self.hp[HP_R], foot_velocity=legs[1].copy(),
+                           speed=float(sc[H_SPEED]), time=float(sc[H_T]), terrain_slope=legs[4].copy(),
+                           body_height=float(sc[H_Z]), pitch=float(sc[H_PITCH]), roll=float(sc[H_ROLL]),
+                           pitch_rate=float(sc[H_PR]), roll_rate=float(sc[H_RR]))
+
+    def step(self, command, period: float) -> Measurement:
+        substeps(period, self.dt)
+        f = self.faults
+        hex_step(self.sc, self.legs, self.hp, self.px, self.py, self.tt,
+                 np.ascontiguousarray(np.asarray(command.velocity, float).reshape(6)), bool(command.stop), period,
+                 f.stuck, np.asarray(f.velocity_limit, float), f.no_contact)
+        return self._measurement()
+
+    def signals(self) -> dict:
+        sc, legs = self.sc, self.legs
+        world = sc[H_Z] + self.px * math.sin(sc[H_PITCH]) + self.py * math.sin(sc[H_ROLL]) + legs[0] - self.hp[HP_R]
+        return {"foot_x": sc[H_XB] + self.px, "terrain_height": legs[3].copy(), "foot_height": world,
+                "body_height": float(sc[H_Z]), "pitch": float(sc[H_PITCH]), "roll": float(sc[H_ROLL])}
+
+
+class CompiledSingleLeg(_Compiled):
+    HITS = L_HITS
+
+    def __init__(self, ref: SingleLegPlant):
+        super().__init__(ref)
+        prof = ref.terrain
+        if not isinstance(prof, TrackProfile):
+            raise TypeError("the numba single-leg plant samples a TrackTerrain along one track (TrackProfile)")
+        self.tt = terrain_tables(prof.terrain, np.array([prof.y]), ROAD_INTERP)
+        self.lp = np.array([ref.k_e, ref.b_e, ref.m_e, ref.contact_model == "P1", ref.dt, ref.actuator == "servo",
+                            ref.omega, ref.zeta, ref.velocity_limit, ref.body_height, ref.stroke[0], ref.stroke[1]],
+                           float)
+
+    def reset(self) -> Measurement:
+        r = self.ref
+        r.reset()
+        self.faults = r.faults
+        self.sc = np.array([r.t, r.speed, r.xb, r.z, r.zd, r.zdd, r.cmd_pos, r._force, r.stroke_hits], float)
+        return self._measurement()
+
+    def _terrain(self) -> np.ndarray:
+        out = np.empty(3)
+        sample(self.tt, 0, self.sc[L_XB], out)
+        return out
+
+    def _measurement(self) -> Measurement:
+        sc = self.sc
+        return Measurement(force=np.array([sc[L_F]]), foot_height=np.array([sc[L_Z]]),
+                           foot_velocity=np.array([sc[L_ZD]]), speed=float(sc[L_SPEED]), time=float(sc[L_T]),
+                           terrain_slope=np.array([self._terrain()[1]]))
+
+    def step(self, command, period: float) -> Measurement:
+        substeps(period, self.dt)
+        f = self.faults
+        leg_step(self.sc, self.lp, self.tt, float(np.asarray(command.velocity).reshape(-1)[0]),
+                 float(np.asarray(command.position).reshape(-1)[0]), bool(command.stop), period,
+                 bool(f.stuck[0]), float(f.velocity_limit[0]), bool(f.no_contact[0]))
+        return self._measurement()
+
+    def signals(self) -> dict:
+        sc = self.sc
+        return {"foot_x": np.array([sc[L_XB]]), "terrain_height": np.array([self._terrain()[0]]),
+                "foot_height": np.array([sc[L_Z]])}
+
+
+def compiled_plant(resolved, ref):
+    """The compiled form of a reference reduced plant."""
+    if isinstance(ref, HexapodPlant):
+        return CompiledHexapod(ref)
+    if isinstance(ref, SingleLegPlant):
+        return CompiledSingleLeg(ref)
+    raise TypeError(f"no compiled form of {type(ref).__name__}")
+
+
+# -- one compiled closed loop -----------------------------------------------------------------------------------
+LOG_ORDER = ("F_e", "F_d", "F_df", "F_di", "F_dis", "theta", "theta_hat", "gamma", "contact", "foot_height",
+             "terrain_height", "foot_x", "cmd_velocity", "cmd_position", "F_sensor", "mode", "rejected")
+assert set(LOG_ORDER) == set(SIGNALS)
+_DIAG_ROWS = {name: core.DIAGNOSTICS.index(name) for name in core.DIAGNOSTICS}
+
+
+@njit(cache=True)
+def _target(t, f0, step_t, step_d):
+    out = f0
+    for k in range(step_t.shape[0]):
+        if t >= step_t[k] - 1e-12:
+            out += step_d[k]
+    return out
+
+
+@njit(cache=True)
+def _log_common(k, log, time, t, force, f_d, v, x, diag):
+    time[k] = t
+    n = force.shape[0]
+    for j in range(n):
+        log[0, k, j] = force[j]
+        log[1, k, j] = f_d
+        log[2, k, j] = diag[4, 0, j]     # F_df
+        log[3, k, j] = diag[5, 0, j]     # F_di
+        log[4, k, j] = diag[2, 0, j]     # F_dis
+        log[5, k, j] = diag[0, 0, j]     # theta
+        log[6, k, j] = diag[1, 0, j]     # theta_hat
+        log[7, k, j] = diag[3, 0, j]     # gamma
+        log[8, k, j] = diag[6, 0, j]     # contact
+        log[12, k, j] = v[0, j]
+        log[13, k, j] = x[0, j]
+        log[14, k, j] = force[j]         # no faults in the compiled loop: the reading is the force
+        log[15, k, j] = diag[7, 0, j]
+        log[16, k, j] = diag[8, 0, j]
+
+
+@njit(cache=True)
+def hex_loop(k0, k1, n_total, cf, ci, cs, sc, legs, hp, px, py, tt, f0, step_t, step_d, period, log, body_log,
+             time, stuck, vlimit, no_contact):
+    """Control periods k0…k1−1 of a fault-free six-leg run (runner.simulate, compiled)."""
+    force = np.empty((1, 6))
+    rel = np.empty((1, 6))
+    vel = np.empty((1, 6))
+    slope = np.empty((1, 6))
+    speed = np.empty(1)
+    body = np.empty((1, 5))
+    tm = np.empty(1)
+    tgt = np.empty(1)
+    v = np.empty((1, 6))
+    x = np.empty((1, 6))
+    a = np.empty((1, 6))
+    stop = np.zeros(1, dtype=np.bool_)
+    diag = np.empty((9, 1, 6))
+    for k in range(k0, k1):
+        t = sc[H_T]
+        f_d = _target(t, f0, step_t, step_d)
+        for j in range(6):
+            force[0, j], rel[0, j], vel[0, j], slope[0, j] = legs[2, j], legs[0, j] - hp[HP_R], legs[1, j], legs[4, j]
+        speed[0] = sc[H_SPEED]
+        body[0, 0], body[0, 1], body[0, 2], body[0, 3], body[0, 4] = sc[H_Z], sc[H_PITCH], sc[H_ROLL], sc[H_PR], \
+            sc[H_RR]
+        tm[0] = t
+        tgt[0] = f_d
+        core.step_into(cf, ci, cs, force, rel, vel, slope, speed, body, tm, tgt, True, v, x, a, stop, diag)
+        _log_common(k, log, time, t, force[0], f_d, v, x, diag)
+        sp, sr = math.sin(sc[H_PITCH]), math.sin(sc[H_ROLL])
+        for j in range(6):
+            log[9, k, j] = sc[H_Z] + px[j] * sp + py[j] * sr + legs[0, j] - hp[HP_R]
+            log[10, k, j] = legs[3, j]
+            log[11, k, j] = sc[H_XB] + px[j]
+        body_log[0, k], body_log[1, k], body_log[2, k] = sc[H_Z], sc[H_PITCH], sc[H_ROLL]
+        if k < n_total - 1:
+            hex_step(sc, legs, hp, px, py, tt, v[0], stop[0], period, stuck, vlimit, no_contact)
+
+
+@njit(cache=True)
+def leg_loop(k0, k1, n_total, cf, ci, cs, sc, lp, tt, f0, step_t, step_d, period, log, time):
+    """Control periods k0…k1−1 of a fault-free single-leg run (runner.simulate, compiled)."""
+    force = np.empty((1, 1))
+    rel = np.empty((1, 1))
+    vel = np.empty((1, 1))
+    slope = np.empty((1, 1))
+    speed = np.empty(1)
+    body = np.zeros((1, 5))
+    tm = np.empty(1)
+    tgt = np.empty(1)
+    v = np.empty((1, 1))
+    x = np.empty((1, 1))
+    a = np.empty((1, 1))
+    stop = np.zeros(1, dtype=np.bool_)
+    diag = np.empty((9, 1, 1))
+    tmp = np.empty(3)
+    for k in range(k0, k1):
+        t = sc[L_T]
+        f_d = _target(t, f0, step_t, step_d)
+        sample(tt, 0, sc[L_XB], tmp)
+        force[0, 0], rel[0, 0], vel[0, 0], slope[0, 0] = sc[L_F], sc[L_Z], sc[L_ZD], tmp[1]
+        speed[0] = sc[L_SPEED]
+        tm[0] = t
+        tgt[0] = f_d
+        core.step_into(cf, ci, cs, force, rel, vel, slope, speed, body, tm, tgt, False, v, x, a, stop, diag)
+        _log_common(k, log, time, t, force[0], f_d, v, x, diag)
+        log[9, k, 0] = sc[L_Z]
+        log[10, k, 0] = tmp[0]
+        log[11, k, 0] = sc[L_XB]
+        if k < n_total - 1:
+            leg_step(sc, lp, tt, v[0, 0], x[0, 0], stop[0], period, False, np.inf, False)
+
+
+CHUNK = 500   # control periods between progress reports
+
+
+def run_compiled(plant: _Compiled, controller, duration: float, resolved, progress=None) -> Result:
+    """A fault-free run as one compiled loop (equal to ``simulate`` with the same plant and controller)."""
+    period = controller.params.period
+    substeps(period, plant.dt)
+    n = int(round(duration / period)) + 1
+    meas = plant.reset()
+    controller.reset(meas)
+    cc = controller.compiled
+    legs = len(plant.leg_names)
+    log = np.empty((len(LOG_ORDER), n, legs))
+    time = np.empty(n)
+    steps = resolved.target_steps
+    step_t = np.array([s[0] for s in steps], float)
+    step_d = np.array([s[1] for s in steps], float)
+    f0 = float(resolved.params.target_force)
+    f = plant.faults
+    six = isinstance(plant, CompiledHexapod)
+    body_log = np.empty((3, n))
+    for k0 in range(0, n, CHUNK):
+        k1 = min(n, k0 + CHUNK)
+        if six:
+            hex_loop(k0, k1, n, cc.packed.f, cc.packed.i, cc.state, plant.sc, plant.legs, plant.hp, plant.px,
+                     plant.py, plant.tt, f0, step_t, step_d, period, log, body_log, time, f.stuck,
+                     np.asarray(f.velocity_limit, float), f.no_contact)
+        else:
+            leg_loop(k0, k1, n, cc.packed.f, cc.packed.i, cc.state, plant.sc, plant.lp, plant.tt, f0, step_t,
+                     step_d, period, log, time)
+        if progress is not None:
+            progress(k0 / n)
+    plant.close()
+    signals = {name: log[i] for i, name in enumerate(LOG_ORDER)}
+    body = {name: body_log[i] for i, name in enumerate(BODY_SIGNALS)} if six else {}
+    counters = {"non_finite_commands": controller.non_finite_commands,
+                "rejected_samples": controller.rejected_samples,
+                "stroke_hits": int(plant.stroke_hits),
+                "mode_changes": controller.mode_changes,
+                "guard_trips": controller.guard_trips,
+                "guard_log": controller.guard_log,
+                "faults_injected": 0}
+    return Result(time=time, leg_names=tuple(plant.leg_names), signals=signals, counters=counters, body=body)

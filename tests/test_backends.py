@@ -1,0 +1,91 @@
+"""The compiled backend equals the numpy reference: every preset × both reduced plants × every built-in
+scenario, and every fault kind, compared metric by metric; the mode-change logs must be identical.
+
+Tolerance: relative 1e-9.  Quantities that are zero by symmetry (the pitch of a robot whose only
+disturbance is under RM, at x = 0) are pure round-off, about 1e-16 of their unit, in both backends; the
+two roundings differ, so an absolute floor of 1e-9 in the metric's own unit (N, deg, m, s) is allowed.
+"""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from vtfic.control import PRESET_OPTIONS
+from vtfic.sim.api import run_scenario
+from vtfic.sim.faults import FAULT_KINDS
+from vtfic.sim.scenario import builtin_names, scenario
+
+RTOL, ATOL = 1e-9, 1e-9
+SHORT = 1.2   # [s] of simulated time is enough to pass every feature that matters for equality
+
+
+def _flat(d, prefix=""):
+    if isinstance(d, dict):
+        out = {}
+        for k, v in d.items():
+            out.update(_flat(v, f"{prefix}.{k}" if prefix else str(k)))
+        return out
+    return {prefix: d}
+
+
+def assert_metrics_equal(a: dict, b: dict) -> None:
+    fa, fb = _flat(a), _flat(b)
+    assert fa.keys() == fb.keys()
+    for key in fa:
+        x, y = fa[key], fb[key]
+        if isinstance(x, float) and isinstance(y, float):
+            assert math.isclose(x, y, rel_tol=RTOL, abs_tol=ATOL), f"{key}: numpy {x!r} vs numba {y!r}"
+        else:   # counts, logs (mode changes with times, legs and reasons) and nulls: identical
+            assert x == y, f"{key}: numpy {json.dumps(x)[:300]} vs numba {json.dumps(y)[:300]}"
+
+
+def _short(sc):
+    if sc.duration() <= SHORT:
+        return sc
+    if sc.run.x_end is not None:
+        return sc.replace({"run.x_end": sc.run.x_start + SHORT * sc.speed})
+    return sc.replace({"run.duration": SHORT})
+
+
+def _both(sc):
+    return run_scenario(sc, backend="numpy"), run_scenario(sc, backend="numba")
+
+
+@pytest.mark.parametrize("plant", ["hexapod", "leg"])
+@pytest.mark.parametrize("name", builtin_names())
+def test_every_preset_and_scenario_equal_on_both_backends(name, plant):
+    for preset in PRESET_OPTIONS:
+        sc = _short(scenario(name).replace({"plant.kind": plant, "control.preset": preset}))
+        a, b = _both(sc)
+        assert_metrics_equal(a.metrics, b.metrics)
+        np.testing.assert_allclose(b.result.signals["F_e"], a.result.signals["F_e"], rtol=1e-7, atol=1e-6)
+        assert b.result.counters["mode_changes"] == a.result.counters["mode_changes"]
+
+
+@pytest.mark.parametrize("kind", FAULT_KINDS)
+def test_every_fault_kind_equal_on_both_backends(kind):
+    from vtfic.experiments.faults import fault_case
+    sc = scenario("single-slope").replace({"run.x_end": 1.4, "control.preset": "vtfic",
+                                           "faults": [fault_case(kind, 0.6)]})
+    a, b = _both(sc)
+    assert a.metrics["faults_injected"] > 0
+    assert_metrics_equal(a.metrics, b.metrics)
+    assert b.result.counters["mode_changes"] == a.result.counters["mode_changes"]
+
+
+def test_a_fault_free_run_is_one_compiled_loop_and_equals_the_stepwise_compiled_run():
+    """The compiled loop (run_compiled) and the runner's Python loop over the same compiled parts agree."""
+    from vtfic.sim.compiled import run_compiled
+    from vtfic.sim.runner import simulate
+    from vtfic.sim.scenario import build
+    sc = scenario("multi-slope").replace({"run.x_end": 2.0})
+    b1, b2 = build(sc, backend="numba"), build(sc, backend="numba")
+    assert b1.compiled_loop
+    r = b1.resolved
+    loop = run_compiled(b1.plant, b1.controller, r.duration, r)
+    stepwise = simulate(b2.plant, b2.controller, r.duration, r.target)
+    for key in loop.signals:
+        np.testing.assert_array_equal(loop.signals[key], stepwise.signals[key], err_msg=key)
+    np.testing.assert_array_equal(loop.time, stepwise.time)
