@@ -79,6 +79,7 @@ def test_experiment_fast(tmp_path):
     assert res["literal_failure"]["vtfic-paper"]["dev_f"]["downslope"] > res["literal_failure"]["ic"]["dev_f"]["downslope"]
 
 
+@pytest.mark.slow
 def test_reproduce_fast_report_agrees_with_results(tmp_path):
     """The console script, end to end: report.md and report.html show the numbers of results.json."""
     out = tmp_path / "rep"
