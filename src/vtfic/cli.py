@@ -215,5 +215,16 @@ def stability(periods, error, power, gains, as_json) -> None:
     click.echo(f"(K_max at |e| = {error:g} N, m = {power:g})")
 
 
+@main.command()
+@click.option("--out", type=click.Path(path_type=Path), default=None, help="write the figures as JSON")
+@click.option("--quick", is_flag=True, help="fewer presets and repeats (a minute)")
+@click.option("--reproduce", "with_reproduce", is_flag=True, help="also time one `vtfic reproduce`")
+@click.option("--repeats", type=click.IntRange(1, 100), default=None, help="repeats per figure (median)")
+def bench(out: Path | None, quick: bool, with_reproduce: bool, repeats: int | None) -> None:
+    """Benchmark: controller steps, real-time factors, batches, MuJoCo, peers (medians, side by side)."""
+    from . import bench as b
+    b.run(out, quick, with_reproduce, repeats, echo=click.echo)
+
+
 if __name__ == "__main__":  # pragma: no cover
     main()

@@ -320,8 +320,10 @@ def _log_trips(s, b, tripped, time):
 
 
 @njit(cache=True)
-def _predict(f, ip, s, b, j, theta):
-    """Predictor update with θ_t (reference: predictors.update); returns θ̂_{t+1}."""
+def _predict(f, ip, s, b, j, theta, p_phi, w_new, P_new, P_sym):
+    """Predictor update with θ_t (reference: predictors.update); returns θ̂_{t+1}.
+
+    ``p_phi``, ``w_new`` (p,) and ``P_new``, ``P_sym`` (p, p) are scratch buffers (no allocation per leg)."""
     started = s.pred_started[b, j]
     last = s.pred_last[b, j]
     d = theta - last if started else 0.0
@@ -336,7 +338,6 @@ def _predict(f, ip, s, b, j, theta):
         phi = s.pred_lags[b, j]
         P = s.pred_P[b, j]
         lam = f[F_LAMBDA]
-        p_phi = np.zeros(p)
         for r in range(p):
             acc = 0.0
             for c in range(p):
@@ -350,17 +351,14 @@ def _predict(f, ip, s, b, j, theta):
         for r in range(p):
             wphi += w[r] * phi[r]
         err = d - wphi
-        w_new = np.empty(p)
         ok = True
         for r in range(p):
             w_new[r] = w[r] + (p_phi[r] / denom) * err
             if not (math.isfinite(w_new[r]) and abs(w_new[r]) <= f[F_COEF_BOUND]):
                 ok = False
-        P_new = np.empty((p, p))
         for r in range(p):
             for c in range(p):
                 P_new[r, c] = (P[r, c] - (p_phi[r] / denom) * p_phi[c]) / lam
-        P_sym = np.empty((p, p))
         trace = 0.0
         for r in range(p):
             for c in range(p):
@@ -467,24 +465,33 @@ def _feed(f, ip, error):
 
 
 @njit(cache=True)
+def scratch(n, p):
+    """Work buffers of one step for n legs and a predictor of order p (allocated once per loop)."""
+    return (np.empty((5, n)), np.empty((3, n), dtype=np.bool_), np.empty((2, n), dtype=np.int64),
+            np.empty((n, 4), dtype=np.bool_), np.zeros(5), np.empty((2, p)), np.empty((2, p, p)))
+
+
+@njit(cache=True)
 def step_into(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, time_in, target, has_body,
               out_v, out_x, out_a, out_stop, diag):
     """One control period for every robot of the batch, the state advanced in place."""
+    step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, time_in, target, has_body,
+              out_v, out_x, out_a, out_stop, diag, scratch(s.x.shape[1], s.pred_w.shape[2]))
+
+
+@njit(cache=True)
+def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, time_in, target, has_body,
+              out_v, out_x, out_a, out_stop, diag, work):
+    """:func:`step_into` with the work buffers of :func:`scratch` passed in."""
     B, n = s.x.shape
     T = f[F_T]
     h = ip[I_HOLD_CYCLES]
-    force = np.empty(n)
-    rel = np.empty(n)
-    vel = np.empty(n)
-    rej = np.empty(n, dtype=np.bool_)
-    ok = np.empty(n, dtype=np.bool_)
-    f_di = np.empty(n)
-    f_d_leg = np.empty(n)
-    req = np.empty(n, dtype=np.int64)
-    reason = np.empty(n, dtype=np.int64)
-    frozen = np.empty(n, dtype=np.bool_)
-    tripped = np.empty((n, 4), dtype=np.bool_)
-    body = np.zeros(5)
+    fl, bl, il, tripped, body, pv, pm = work
+    force, rel, vel, f_di, f_d_leg = fl[0], fl[1], fl[2], fl[3], fl[4]
+    rej, ok, frozen = bl[0], bl[1], bl[2]
+    req, reason = il[0], il[1]
+    p_phi, w_new = pv[0], pv[1]
+    P_new, P_sym = pm[0], pm[1]
     for b in range(B):
         time = time_in[b]
         # -- 0. measurement checks (supervisor.inputs) -------------------------------------------------------
@@ -600,7 +607,7 @@ def step_into(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                     run = speed * T
                     tan = increment / run if run > 1e-9 else 0.0
                     theta = _clip(math.atan(tan), -f[F_MAX_ANGLE], f[F_MAX_ANGLE])
-                theta_hat = _predict(f, ip, s, b, j, theta)
+                theta_hat = _predict(f, ip, s, b, j, theta, p_phi, w_new, P_new, P_sym)
                 okj = math.isfinite(theta_hat) and math.isfinite(theta)
                 if not okj:
                     _reset_predictor(f, ip, s, b, j)

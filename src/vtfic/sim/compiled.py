@@ -438,6 +438,7 @@ def hex_loop(k0, k1, n_total, cf, ci, cs, sc, legs, hp, px, py, tt, f0, step_t, 
     a = np.empty((1, 6))
     stop = np.zeros(1, dtype=np.bool_)
     diag = np.empty((9, 1, 6))
+    work = core.scratch(6, cs.pred_w.shape[2])
     for k in range(k0, k1):
         t = sc[H_T]
         f_d = _target(t, f0, step_t, step_d)
@@ -448,7 +449,7 @@ def hex_loop(k0, k1, n_total, cf, ci, cs, sc, legs, hp, px, py, tt, f0, step_t, 
             sc[H_RR]
         tm[0] = t
         tgt[0] = f_d
-        core.step_into(cf, ci, cs, force, rel, vel, slope, speed, body, tm, tgt, True, v, x, a, stop, diag)
+        core.step_with(cf, ci, cs, force, rel, vel, slope, speed, body, tm, tgt, True, v, x, a, stop, diag, work)
         _log_common(k, log, time, t, force[0], f_d, v, x, diag)
         sp, sr = math.sin(sc[H_PITCH]), math.sin(sc[H_ROLL])
         for j in range(6):
@@ -476,6 +477,7 @@ def leg_loop(k0, k1, n_total, cf, ci, cs, sc, lp, tt, f0, step_t, step_d, period
     a = np.empty((1, 1))
     stop = np.zeros(1, dtype=np.bool_)
     diag = np.empty((9, 1, 1))
+    work = core.scratch(1, cs.pred_w.shape[2])
     tmp = np.empty(3)
     for k in range(k0, k1):
         t = sc[L_T]
@@ -485,7 +487,7 @@ def leg_loop(k0, k1, n_total, cf, ci, cs, sc, lp, tt, f0, step_t, step_d, period
         speed[0] = sc[L_SPEED]
         tm[0] = t
         tgt[0] = f_d
-        core.step_into(cf, ci, cs, force, rel, vel, slope, speed, body, tm, tgt, False, v, x, a, stop, diag)
+        core.step_with(cf, ci, cs, force, rel, vel, slope, speed, body, tm, tgt, False, v, x, a, stop, diag, work)
         _log_common(k, log, time, t, force[0], f_d, v, x, diag)
         log[9, k, 0] = sc[L_Z]
         log[10, k, 0] = tmp[0]

@@ -1,0 +1,277 @@
+"""``vtfic bench``: the benchmark (never a test).  Medians over repeats, measured side by side in one run.
+
+JSON keys (``--out FILE.json``):
+
+* ``controller_step_us.<preset>.<backend>.<shape>``: one controller step [µs per call], shapes ``6`` (one
+  robot) and ``1000x6`` (a batch of 1000 robots in one call).  numpy: ``VTFICController.step``;
+  numba: the compiled step as the compiled loops run it (``step_with`` called from compiled code);
+* ``controller_call_us.<preset>``: the compiled step called from Python on one robot (what a Python loop
+  pays: the dispatch, mostly unboxing the state's ~50 arrays, is most of it);
+* ``controller_batch_robot_periods_per_s.<N>``: robot·periods per second of the compiled vtfic step on
+  a batch of N six-leg robots (controller only, one core);
+* ``rtf.<plant>.<preset>.<backend>``: simulated ÷ wall time of one single-slope run at 1 m/s (2.42 s
+  simulated), start-up excluded; ``startup_s.<backend>``: the first run's extra time (numba: loading the
+  compiled functions from the on-disk cache, or compiling them when it is cold);
+* ``mujoco.<legs>.<step|plant|closed_loop_ic|closed_loop_vtfic>``: MuJoCo real-time factors;
+* ``peers.predictor``: statsmodels ``extend()`` against the online predictor on the same series;
+* ``reproduce_wall_s`` (``--reproduce``): one ``vtfic reproduce`` (both plants where MuJoCo is installed);
+* ``machine``: CPU model, core count, Python, numpy and numba versions, date.
+"""
+
+from __future__ import annotations
+
+import datetime
+import json
+import os
+import platform
+import statistics
+import time
+import warnings
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from .control import PRESET_OPTIONS, Measurement, VTFICController, preset
+from .control import compiled as core
+from .io import write_json
+
+
+def _kernel_loop_factory():
+    from numba import njit
+
+    @njit(cache=True)
+    def loop(f, ip, s, force, rel, vel, slope, speed, body, target, count, v, x, a, stop, diag):
+        work = core.scratch(s.x.shape[1], s.pred_w.shape[2])
+        tm = np.empty(speed.shape[0])
+        for k in range(count):
+            tm[:] = 1e-3 * (k + 1) + s.last_time[0]
+            core.step_with(f, ip, s, force[k % force.shape[0]], rel[k % rel.shape[0]], vel, slope, speed, body, tm,
+                           target, True, v, x, a, stop, diag, work)
+    return loop
+
+
+_KERNEL_LOOP = None
+
+
+def kernel_step_us(name: str, batch: int, repeats: int, count: int) -> float:
+    """The compiled step's cost inside compiled code [µs per step of the whole batch]."""
+    global _KERNEL_LOOP
+    if _KERNEL_LOOP is None:
+        _KERNEL_LOOP = _kernel_loop_factory()
+    shape = (6,) if batch == 1 else (batch, 6)
+    ms = _measurements(batch, 20)
+    c = VTFICController(preset(name), shape, backend="numba")
+    c.reset(ms[0])
+    cc = c.compiled
+    arrs = [core.measurement_arrays(m, cc.batch, 6)[0] for m in ms]
+    force = np.stack([a.force for a in arrs])
+    rel = np.stack([a.rel for a in arrs])
+    a0 = arrs[0]
+    target = np.full(cc.batch, 600.0)
+    bufs = core.new_outputs(cc.batch, 6)
+    args = (cc.packed.f, cc.packed.i, cc.state, force, rel, a0.vel, a0.slope, a0.speed, a0.body, target)
+    _KERNEL_LOOP(*args, 2, *bufs)   # compile / load once
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        _KERNEL_LOOP(*args, count, *bufs)
+        out.append((time.perf_counter() - t0) / count)
+    return 1e6 * statistics.median(out)
+
+
+def _median_us(fn: Callable[[], None], repeats: int, inner: int) -> float:
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(inner):
+            fn()
+        out.append((time.perf_counter() - t0) / inner)
+    return 1e6 * statistics.median(out)
+
+
+def machine() -> dict:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import numba
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__,
+            "numba": numba.__version__, "date": datetime.date.today().isoformat()}
+
+
+def _measurements(batch: int, count: int = 200) -> list[Measurement]:
+    rng = np.random.default_rng(0)
+    shape = (6,) if batch == 1 else (batch, 6)
+    return [Measurement(force=600 + 50 * rng.standard_normal(shape), foot_height=np.full(shape, -1.12 + 1e-4 * k),
+                        foot_velocity=np.full(shape, 0.1), speed=1.0, time=1e-3 * (k + 1),
+                        body_height=0.0, pitch=1e-3, roll=-1e-3, pitch_rate=0.0, roll_rate=0.0)
+            for k in range(count)]
+
+
+def controller_steps(repeats: int, quick: bool) -> tuple[dict, dict]:
+    out: dict = {}
+    calls: dict = {}
+    for name in PRESET_OPTIONS:
+        for batch, label in ((1, "6"), (1000, "1000x6")):
+            shape = (6,) if batch == 1 else (batch, 6)
+            ms = _measurements(batch)
+            count = 200 if batch > 1 else 20000
+            out.setdefault(name, {}).setdefault("numba", {})[label] = kernel_step_us(
+                name, batch, repeats, max(20, count // (5 if quick else 1)))
+            for backend in ("numpy", "numba"):
+                if backend == "numba" and batch > 1:
+                    continue
+                c = VTFICController(preset(name), shape, backend=backend)
+                c.reset(ms[0])
+                k = iter(range(1, 10**9))
+                if backend == "numba":
+                    cc = c.compiled
+                    arrays = [core.measurement_arrays(m, cc.batch, 6)[0] for m in ms]
+                    target = np.full(cc.batch, 600.0)
+                    bufs = core.new_outputs(cc.batch, 6)
+
+                    def step():
+                        i = next(k)
+                        a = arrays[i % len(arrays)]
+                        core.step_into(cc.packed.f, cc.packed.i, cc.state, a.force, a.rel, a.vel, a.slope, a.speed,
+                                       a.body, np.full(cc.batch, 1e-3 * i), target, True, *bufs)
+                else:
+                    def step():
+                        i = next(k)
+                        m = ms[i % len(ms)]
+                        c.step(Measurement(**{**m.__dict__, "time": 1e-3 * i}))
+                inner = (20 if batch > 1 else 300) if backend == "numpy" else (50 if batch > 1 else 3000)
+                if quick:
+                    inner = max(5, inner // 5)
+                us = _median_us(step, repeats, inner)
+                if backend == "numpy":
+                    out[name].setdefault("numpy", {})[label] = us
+                else:
+                    calls[name] = us
+    return out, calls
+
+
+def controller_batch(repeats: int, quick: bool) -> dict:
+    out = {}
+    for n in (1, 10, 100, 1000, 10000):
+        if quick and n > 1000:
+            continue
+        us = kernel_step_us("vtfic", n, repeats, max(5, 20000 // n))
+        out[str(n)] = n / (us * 1e-6)
+    return out
+
+
+def realtime_factors(repeats: int, quick: bool) -> tuple[dict, dict]:
+    from .sim.api import run_scenario
+    from .sim.scenario import scenario
+    out: dict = {}
+    startup: dict = {}
+    presets = ("ic", "vtfic") if quick else tuple(PRESET_OPTIONS)
+    for backend in ("numba", "numpy"):
+        for plant in ("hexapod", "leg"):
+            for name in presets:
+                sc = scenario("single-slope").replace({"plant.kind": plant, "control.preset": name,
+                                                       "run.backend": backend})
+                walls = []
+                for r in range(max(1, repeats if backend == "numba" else min(repeats, 3))):
+                    t0 = time.perf_counter()
+                    run_scenario(sc)
+                    walls.append(time.perf_counter() - t0)
+                if backend not in startup:   # the first run of a backend pays its start-up
+                    startup[backend] = walls[0] - (statistics.median(walls[1:]) if len(walls) > 1 else 0.0)
+                    walls = walls[1:] or walls
+                out.setdefault(plant, {}).setdefault(name, {})[backend] = sc.duration() / statistics.median(walls)
+    return out, startup
+
+
+def predictor_peer(repeats: int) -> dict:
+    from .analysis import arima_oracle
+    from .control import PredictorParams, predictors
+    rng = np.random.default_rng(1)
+    series = np.cumsum(np.cumsum(rng.normal(scale=1e-4, size=600)))
+    p = PredictorParams(kind="arima-rls")
+    state = predictors.init_state(p, (1,))
+    for s in series[:-1]:
+        predictors.update(p, state, np.array([s]))
+    online = _median_us(lambda: predictors.update(p, state, np.array([series[-1]])), repeats, 2000)
+    res = arima_oracle.fit(series[:-1], (2, 1, 0))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        extend = _median_us(lambda: res.extend(series[-1:]).forecast(1), repeats, 5)
+    return {"online_arima_rls_us": online, "statsmodels_extend_us": extend, "ratio": extend / online}
+
+
+def mujoco_factors(repeats: int) -> dict | None:
+    import importlib.util
+    if importlib.util.find_spec("mujoco") is None:
+        return None
+    from .experiments.mujoco import realtime_factors as mj
+    med = mj(1.0, repeats)
+    return {legs: {"step": r["mujoco_step"], "plant": r["plant"], "closed_loop_ic": r["closed_loop_ic"],
+                   "closed_loop_vtfic": r["closed_loop_vtfic"]} for legs, r in med.items()}
+
+
+def run(out: Path | None = None, quick: bool = False, reproduce: bool = False, repeats: int | None = None,
+        echo: Callable[[str], None] = print) -> dict:
+    repeats = repeats or (3 if quick else 5)
+    res: dict = {"machine": machine(), "quick": quick, "repeats": repeats}
+    t0 = time.perf_counter()
+    res["rtf"], res["startup_s"] = realtime_factors(repeats, quick)   # first: it measures the start-up
+    res["controller_step_us"], res["controller_call_us"] = controller_steps(repeats, quick)
+    res["controller_batch_robot_periods_per_s"] = controller_batch(repeats, quick)
+    res["peers"] = {"predictor": predictor_peer(repeats)}
+    res["mujoco"] = mujoco_factors(max(1, min(repeats, 3)))
+    if reproduce:
+        import subprocess
+        import sys
+        import tempfile
+        with tempfile.TemporaryDirectory() as tmp:
+            t1 = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "vtfic.cli", "reproduce", "--out", tmp], check=True,
+                           stdout=subprocess.DEVNULL)
+            res["reproduce_wall_s"] = time.perf_counter() - t1
+    res["bench_wall_s"] = time.perf_counter() - t0
+    echo(table(res))
+    if out is not None:
+        write_json(Path(out), res)
+    return res
+
+
+def table(res: dict) -> str:
+    m = res["machine"]
+    lines = [f"vtfic bench — {m['date']}, {m['cpu']}, {m['cores']} cores, Python {m['python']}, "
+             f"numpy {m['numpy']}, numba {m['numba']} (medians of {res['repeats']})", "",
+             "controller step [µs per call]      numpy 6   numba 6   ratio   numpy 1000x6  numba 1000x6"]
+    for name, row in res["controller_step_us"].items():
+        a, b = row["numpy"], row["numba"]
+        lines.append(f"  {name:30s}{a['6']:9.1f}{b['6']:10.2f}{a['6'] / b['6']:8.0f}×{a['1000x6']:14.0f}"
+                     f"{b['1000x6']:14.1f}")
+    lines.append("  compiled step called from Python, one robot [µs]: " + ", ".join(
+        f"{k} {v:.1f}" for k, v in res["controller_call_us"].items()))
+    lines += ["", "real-time factor, single slope 1 m/s       numpy      numba    ratio"]
+    for plant, rows in res["rtf"].items():
+        for name, r in rows.items():
+            lines.append(f"  {plant:8s} {name:28s}{r['numpy']:9.2f}×{r['numba']:10.1f}×{r['numba'] / r['numpy']:8.0f}×")
+    lines.append(f"  start-up: " + ", ".join(f"{k} {v:.2f} s" for k, v in res["startup_s"].items()))
+    lines += ["", "compiled vtfic controller, batch of N six-leg robots [robot·periods/s, one core]"]
+    lines.append("  " + "  ".join(f"N={n}: {v:.3g}" for n, v in res["controller_batch_robot_periods_per_s"].items()))
+    p = res["peers"]["predictor"]
+    lines += ["", f"predictor: online arima-rls {p['online_arima_rls_us']:.1f} µs, statsmodels extend() "
+              f"{p['statsmodels_extend_us']:.0f} µs ({p['ratio']:.0f}×)"]
+    if res.get("mujoco"):
+        lines += ["", "MuJoCo real-time factor (single slope 1 m/s)   step     plant   loop IC  loop VTFIC"]
+        for legs, r in res["mujoco"].items():
+            lines.append(f"  {legs:44s}{r['step']:6.1f}×{r['plant']:8.1f}×{r['closed_loop_ic']:8.1f}×"
+                         f"{r['closed_loop_vtfic']:9.1f}×")
+    if "reproduce_wall_s" in res:
+        lines += ["", f"vtfic reproduce: {res['reproduce_wall_s']:.1f} s"]
+    return "\n".join(lines)
+
+
+def main_json(path: str) -> None:   # pragma: no cover - convenience for re-printing a stored result
+    print(table(json.loads(Path(path).read_text())))
