@@ -10,29 +10,16 @@ from ..analysis import metrics as metrics_mod
 from ..trajectory import Result
 from ..validation import ConfigError
 from .runner import simulate
-from .scenario import Resolved, Scenario, build
+from .scenario import Resolved, ResolvedView, Scenario, build
 
 
 @dataclass
-class Run:
+class Run(ResolvedView):
     """A finished run: the resolved scenario, its trajectory and its metrics."""
 
     resolved: Resolved
     result: Result
     metrics: dict
-
-    @property
-    def scenario(self) -> Scenario:
-        return self.resolved.scenario
-
-    @property
-    def terrain(self):
-        return self.resolved.terrain
-
-    @property
-    def k_e(self) -> float:
-        """Ground stiffness of the run [N/m] (the terrain's where it overrides the plant's)."""
-        return self.resolved.k_e
 
     @property
     def target_force(self) -> float:

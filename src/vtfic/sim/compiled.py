@@ -32,6 +32,7 @@ from ..plants.single_leg import SingleLegPlant
 from ..terrain.field import TrackProfile, TrackTerrain
 from ..terrain.profiles import CosineBump, FilletedPolyline, Flat
 from ..trajectory import BODY_SIGNALS, SIGNALS, Result
+from .runner import run_counters
 
 POLYLINE, COSINE, FLAT = 0, 1, 2
 LINE, ARC = 0, 1
@@ -531,11 +532,5 @@ def run_compiled(plant: _Compiled, controller, duration: float, resolved, progre
     plant.close()
     signals = {name: log[i] for i, name in enumerate(LOG_ORDER)}
     body = {name: body_log[i] for i, name in enumerate(BODY_SIGNALS)} if six else {}
-    counters = {"non_finite_commands": controller.non_finite_commands,
-                "rejected_samples": controller.rejected_samples,
-                "stroke_hits": int(plant.stroke_hits),
-                "mode_changes": controller.mode_changes,
-                "guard_trips": controller.guard_trips,
-                "guard_log": controller.guard_log,
-                "faults_injected": 0}
+    counters = run_counters(controller, plant, 0)
     return Result(time=time, leg_names=tuple(plant.leg_names), signals=signals, counters=counters, body=body)

@@ -62,11 +62,16 @@ def simulate(plant: Plant, controller: VTFICController, duration: float,
         if k < n - 1:
             meas = plant.step(cmd, period if faults is None else faults.period_for(t))
     plant.close()   # a plant's end-of-run checks and outputs (MuJoCo: warnings, video)
-    counters = {"non_finite_commands": controller.non_finite_commands,
-                "rejected_samples": controller.rejected_samples,
-                "stroke_hits": int(plant.stroke_hits),
-                "mode_changes": controller.mode_changes,
-                "guard_trips": controller.guard_trips,
-                "guard_log": controller.guard_log,
-                "faults_injected": 0 if faults is None else faults.injected}
+    counters = run_counters(controller, plant, 0 if faults is None else faults.injected)
     return Result(time=time, leg_names=tuple(plant.leg_names), signals=log, counters=counters, body=body)
+
+
+def run_counters(controller, plant, faults_injected: int) -> dict:
+    """The counters of a finished run (the controller's, the plant's end stops, the faults injected)."""
+    return {"non_finite_commands": controller.non_finite_commands,
+            "rejected_samples": controller.rejected_samples,
+            "stroke_hits": int(plant.stroke_hits),
+            "mode_changes": controller.mode_changes,
+            "guard_trips": controller.guard_trips,
+            "guard_log": controller.guard_log,
+            "faults_injected": faults_injected}

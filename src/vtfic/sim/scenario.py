@@ -393,13 +393,10 @@ PLANTS: dict[str, Callable[[Resolved], Any]] = {"leg": _leg_plant, "hexapod": _h
                                                 "mujoco": _mujoco_plant}
 
 
-@dataclass
-class Built:
-    plant: Any
-    controller: Any
+class ResolvedView:
+    """What a built simulation and a finished run both expose from their :class:`Resolved`."""
+
     resolved: Resolved
-    faults: Optional[FaultInjector] = None
-    compiled_loop: bool = False   # plant and controller compiled: a fault-free run is one compiled loop
 
     @property
     def scenario(self) -> Scenario:
@@ -408,6 +405,20 @@ class Built:
     @property
     def terrain(self):
         return self.resolved.terrain
+
+    @property
+    def k_e(self) -> float:
+        """Ground stiffness of the run [N/m] (the terrain's where it overrides the plant's)."""
+        return self.resolved.k_e
+
+
+@dataclass
+class Built(ResolvedView):
+    plant: Any
+    controller: Any
+    resolved: Resolved
+    faults: Optional[FaultInjector] = None
+    compiled_loop: bool = False   # plant and controller compiled: a fault-free run is one compiled loop
 
     @property
     def duration(self) -> float:
