@@ -84,7 +84,7 @@ def test_a_fault_free_run_is_one_compiled_loop_and_equals_the_stepwise_compiled_
     b1, b2 = build(sc, backend="numba"), build(sc, backend="numba")
     assert b1.compiled_loop
     r = b1.resolved
-    loop = run_compiled(b1.plant, b1.controller, r.duration, r)
+    loop = run_compiled(b1.plant, b1.controller, r)
     stepwise = simulate(b2.plant, b2.controller, r.duration, r.target)
     for key in loop.signals:
         np.testing.assert_array_equal(loop.signals[key], stepwise.signals[key], err_msg=key)

@@ -107,7 +107,7 @@ def test_soft_ground_deflects_and_damps_like_the_reduced_contact(k_e, b_e):
                                for leg in pl.leg_names]]
     sensed, law = [], []
     meas = pl._meas
-    for _ in range(int(built.duration / 1e-3)):
+    for _ in range(int(built.resolved.duration / 1e-3)):
         # the sensor describes the state at the start of the step: record the law before stepping
         law.append(k_e * pl.data.qpos[lay.carrier_qpos] + b_e * pl.data.qvel[dof] + unsprung)
         meas = pl.step(ctl.step(meas, 600.0), 1e-3)
@@ -238,7 +238,7 @@ def test_every_builtin_scenario_and_preset_runs_on_mujoco():
     for name in builtin_names():
         for preset in PRESET_OPTIONS:
             b = build(load_scenario(name, [f"control.preset={preset}"]), "mujoco")
-            res = simulate(b.plant, b.controller, 0.2, b.target)
+            res = simulate(b.plant, b.controller, 0.2, b.resolved.target)
             v = res.signals["cmd_velocity"]
             limit = b.controller.params.impedance.velocity_limit
             assert v.shape == (201, 6) and np.all(np.isfinite(v)), (name, preset)

@@ -21,7 +21,6 @@ JSON keys (``--out FILE.json``):
 from __future__ import annotations
 
 import datetime
-import json
 import os
 import platform
 import statistics
@@ -31,56 +30,15 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
+from numba import njit
 
 from .control import PRESET_OPTIONS, Measurement, VTFICController, preset
 from .control import compiled as core
 from .io import write_json
 
 
-def _kernel_loop_factory():
-    from numba import njit
-
-    @njit(cache=True)
-    def loop(f, ip, s, force, rel, vel, slope, speed, body, target, count, v, x, a, stop, diag):
-        work = core.scratch(s.x.shape[1], s.pred_w.shape[2])
-        tm = np.empty(speed.shape[0])
-        for k in range(count):
-            tm[:] = 1e-3 * (k + 1) + s.last_time[0]
-            core.step_with(f, ip, s, force[k % force.shape[0]], rel[k % rel.shape[0]], vel, slope, speed, body, tm,
-                           target, True, v, x, a, stop, diag, work)
-    return loop
-
-
-_KERNEL_LOOP = None
-
-
-def kernel_step_us(name: str, batch: int, repeats: int, count: int) -> float:
-    """The compiled step's cost inside compiled code [µs per step of the whole batch]."""
-    global _KERNEL_LOOP
-    if _KERNEL_LOOP is None:
-        _KERNEL_LOOP = _kernel_loop_factory()
-    shape = (6,) if batch == 1 else (batch, 6)
-    ms = _measurements(batch, 20)
-    c = VTFICController(preset(name), shape, backend="numba")
-    c.reset(ms[0])
-    cc = c.compiled
-    arrs = [core.measurement_arrays(m, cc.batch, 6)[0] for m in ms]
-    force = np.stack([a.force for a in arrs])
-    rel = np.stack([a.rel for a in arrs])
-    a0 = arrs[0]
-    target = np.full(cc.batch, 600.0)
-    bufs = core.new_outputs(cc.batch, 6)
-    args = (cc.packed.f, cc.packed.i, cc.state, force, rel, a0.vel, a0.slope, a0.speed, a0.body, target)
-    _KERNEL_LOOP(*args, 2, *bufs)   # compile / load once
-    out = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        _KERNEL_LOOP(*args, count, *bufs)
-        out.append((time.perf_counter() - t0) / count)
-    return 1e6 * statistics.median(out)
-
-
 def _median_us(fn: Callable[[], None], repeats: int, inner: int) -> float:
+    """Median over ``repeats`` of the mean time of ``inner`` calls [µs]."""
     out = []
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -88,6 +46,72 @@ def _median_us(fn: Callable[[], None], repeats: int, inner: int) -> float:
             fn()
         out.append((time.perf_counter() - t0) / inner)
     return 1e6 * statistics.median(out)
+
+
+@njit(cache=True)
+def _kernel_loop(f, ip, s, force, rel, vel, slope, speed, body, target, count, v, x, a, stop, diag):
+    """``count`` compiled steps as the compiled loops run them (fresh time stamps, measurements cycled)."""
+    work = core.scratch(s.x.shape[1], s.pred_w.shape[2])
+    tm = np.empty(speed.shape[0])
+    for k in range(count):
+        tm[:] = 1e-3 * (k + 1) + s.last_time[0]
+        core.step_with(f, ip, s, force[k % force.shape[0]], rel[k % rel.shape[0]], vel, slope, speed, body, tm,
+                       target, True, v, x, a, stop, diag, work)
+
+
+def _compiled_setup(name: str, batch: int, count: int = 20):
+    """A reset compiled controller for ``batch`` six-leg robots, its measurements as kernel arrays, target
+    and output buffers."""
+    shape = (6,) if batch == 1 else (batch, 6)
+    ms = _measurements(batch, count)
+    c = VTFICController(preset(name), shape, backend="numba")
+    c.reset(ms[0])
+    cc = c.compiled
+    arrays = [core.measurement_arrays(m, cc.batch, 6)[0] for m in ms]
+    return cc, arrays, np.full(cc.batch, 600.0), core.new_outputs(cc.batch, 6)
+
+
+def kernel_step_us(name: str, batch: int, repeats: int, count: int) -> float:
+    """The compiled step's cost inside compiled code [µs per step of the whole batch]."""
+    cc, arrays, target, bufs = _compiled_setup(name, batch)
+    force = np.stack([a.force for a in arrays])
+    rel = np.stack([a.rel for a in arrays])
+    a0 = arrays[0]
+    args = (cc.packed.f, cc.packed.i, cc.state, force, rel, a0.vel, a0.slope, a0.speed, a0.body, target)
+    _kernel_loop(*args, 2, *bufs)   # compile or load once
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        _kernel_loop(*args, count, *bufs)
+        out.append((time.perf_counter() - t0) / count)
+    return 1e6 * statistics.median(out)
+
+
+def python_call_us(name: str, repeats: int, inner: int) -> float:
+    """The compiled step called from Python on one robot [µs per call]."""
+    cc, arrays, target, bufs = _compiled_setup(name, 1, 200)
+    k = iter(range(1, 10**9))
+
+    def step():
+        i = next(k)
+        a = arrays[i % len(arrays)]
+        core.step_into(cc.packed.f, cc.packed.i, cc.state, a.force, a.rel, a.vel, a.slope, a.speed, a.body,
+                       np.full(cc.batch, 1e-3 * i), target, True, *bufs)
+    return _median_us(step, repeats, inner)
+
+
+def numpy_step_us(name: str, batch: int, repeats: int, inner: int) -> float:
+    """The reference controller's step [µs per call]."""
+    shape = (6,) if batch == 1 else (batch, 6)
+    ms = _measurements(batch)
+    c = VTFICController(preset(name), shape, backend="numpy")
+    c.reset(ms[0])
+    k = iter(range(1, 10**9))
+
+    def step():   # fresh, advancing time stamps: the supervisor's normal (quiet) path
+        i = next(k)
+        c.step(Measurement(**{**ms[i % len(ms)].__dict__, "time": 1e-3 * i}))
+    return _median_us(step, repeats, inner)
 
 
 def machine() -> dict:
@@ -114,45 +138,16 @@ def _measurements(batch: int, count: int = 200) -> list[Measurement]:
 
 
 def controller_steps(repeats: int, quick: bool) -> tuple[dict, dict]:
+    """(controller_step_us, controller_call_us)."""
+    scale = 5 if quick else 1
     out: dict = {}
     calls: dict = {}
     for name in PRESET_OPTIONS:
-        for batch, label in ((1, "6"), (1000, "1000x6")):
-            shape = (6,) if batch == 1 else (batch, 6)
-            ms = _measurements(batch)
-            count = 200 if batch > 1 else 20000
-            out.setdefault(name, {}).setdefault("numba", {})[label] = kernel_step_us(
-                name, batch, repeats, max(20, count // (5 if quick else 1)))
-            for backend in ("numpy", "numba"):
-                if backend == "numba" and batch > 1:
-                    continue
-                c = VTFICController(preset(name), shape, backend=backend)
-                c.reset(ms[0])
-                k = iter(range(1, 10**9))
-                if backend == "numba":
-                    cc = c.compiled
-                    arrays = [core.measurement_arrays(m, cc.batch, 6)[0] for m in ms]
-                    target = np.full(cc.batch, 600.0)
-                    bufs = core.new_outputs(cc.batch, 6)
-
-                    def step():
-                        i = next(k)
-                        a = arrays[i % len(arrays)]
-                        core.step_into(cc.packed.f, cc.packed.i, cc.state, a.force, a.rel, a.vel, a.slope, a.speed,
-                                       a.body, np.full(cc.batch, 1e-3 * i), target, True, *bufs)
-                else:
-                    def step():
-                        i = next(k)
-                        m = ms[i % len(ms)]
-                        c.step(Measurement(**{**m.__dict__, "time": 1e-3 * i}))
-                inner = (20 if batch > 1 else 300) if backend == "numpy" else (50 if batch > 1 else 3000)
-                if quick:
-                    inner = max(5, inner // 5)
-                us = _median_us(step, repeats, inner)
-                if backend == "numpy":
-                    out[name].setdefault("numpy", {})[label] = us
-                else:
-                    calls[name] = us
+        row = out.setdefault(name, {"numpy": {}, "numba": {}})
+        for batch, label, numpy_inner, kernel_count in ((1, "6", 300, 20000), (1000, "1000x6", 20, 200)):
+            row["numpy"][label] = numpy_step_us(name, batch, repeats, max(5, numpy_inner // scale))
+            row["numba"][label] = kernel_step_us(name, batch, repeats, max(20, kernel_count // scale))
+        calls[name] = python_call_us(name, repeats, max(5, 3000 // scale))
     return out, calls
 
 
@@ -272,6 +267,3 @@ def table(res: dict) -> str:
         lines += ["", f"vtfic reproduce: {res['reproduce_wall_s']:.1f} s"]
     return "\n".join(lines)
 
-
-def main_json(path: str) -> None:   # pragma: no cover - convenience for re-printing a stored result
-    print(table(json.loads(Path(path).read_text())))

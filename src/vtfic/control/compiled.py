@@ -275,8 +275,7 @@ def step(packed: Packed, state: ControllerState, m: MeasurementArrays, target: n
     new = copy_state(state)
     B, n = new.x.shape
     v, x, a, stop, diag = new_outputs(B, n)
-    step_into(packed.f, packed.i, new, m.force, m.rel, m.vel, m.slope, m.speed, m.body, m.time,
-              np.asarray(target, float), has_body, v, x, a, stop, diag)
+    step_into(packed.f, packed.i, new, *m, np.asarray(target, float), has_body, v, x, a, stop, diag)
     return new, (v, x, a, stop), diag
 
 
@@ -805,9 +804,8 @@ def measurement_arrays(m, batch: int, n: int) -> tuple[MeasurementArrays, bool]:
     def legs(v):
         return np.ascontiguousarray(np.broadcast_to(np.asarray(v, float), (batch, n)))
 
-    def per_robot(v):
-        return np.ascontiguousarray(np.broadcast_to(np.asarray(0.0 if v is None else v, float).reshape(-1)
-                                                    if np.ndim(v) else np.asarray(0.0 if v is None else v, float),
+    def per_robot(v):   # None (a rate the plant does not report) reads as 0, as in the reference
+        return np.ascontiguousarray(np.broadcast_to(np.asarray(0.0 if v is None else v, float).reshape(-1),
                                                     (batch,)))
     has_body = m.body_height is not None and m.pitch is not None and m.roll is not None
     if has_body and n != 6:
@@ -830,26 +828,26 @@ class CompiledController:
         self.params, self.shape, self.leg_names = params, tuple(shape), leg_names
         self.batch, self.n = (1, shape[0]) if len(shape) == 1 else shape
         self.packed = pack(params)
+        fd = params.fdfe
+        self.needs_slope = fd.enabled and fd.slope.source == "oracle"
         self.state: ControllerState | None = None
         self.diagnostics: dict[str, np.ndarray] = {}
         self._out = new_outputs(self.batch, self.n)
 
     def reset(self, m) -> None:
-        arrays, self.has_body = measurement_arrays(m, self.batch, self.n)
-        self.state = init(self.packed, arrays, self.has_body)
+        arrays, has_body = measurement_arrays(m, self.batch, self.n)
+        self.state = init(self.packed, arrays, has_body)
         self.diagnostics = {k: np.zeros(self.shape) for k in DIAGNOSTICS}
 
     def step(self, m, target_force=None):
         from ..interfaces import Command
-        p = self.params
-        if p.fdfe.enabled and p.fdfe.slope.source == "oracle" and m.terrain_slope is None:
+        if self.needs_slope and m.terrain_slope is None:
             raise ValueError("fdfe.slope.source = 'oracle' needs Measurement.terrain_slope")
         arrays, has_body = measurement_arrays(m, self.batch, self.n)
         target = np.ascontiguousarray(np.broadcast_to(np.asarray(
-            p.target_force if target_force is None else target_force, float), (self.batch,)))
+            self.params.target_force if target_force is None else target_force, float), (self.batch,)))
         v, x, a, stop, diag = new_outputs(self.batch, self.n)
-        step_into(self.packed.f, self.packed.i, self.state, arrays.force, arrays.rel, arrays.vel, arrays.slope,
-                  arrays.speed, arrays.body, arrays.time, target, has_body, v, x, a, stop, diag)
+        step_into(self.packed.f, self.packed.i, self.state, *arrays, target, has_body, v, x, a, stop, diag)
         shape = self.shape
         self.diagnostics = {k: diag[i].reshape(shape) for i, k in enumerate(DIAGNOSTICS)}
         return Command(velocity=v.reshape(shape), position=x.reshape(shape), acceleration=a.reshape(shape),

@@ -63,8 +63,7 @@ class MujocoPlant(PlantBase):
                  velocity_limit: float = 1.0, bandwidth_hz: Optional[float] = 50.0, initial_force: Optional[float] = None, period: float = 1e-3):
         self.terrain, self.nominal_speed = terrain, float(speed)
         self.params = params
-        self.k_e = terrain.ground.k_e if terrain.ground.k_e is not None else k_e
-        self.b_e = terrain.ground.b_e if terrain.ground.b_e is not None else b_e
+        self.k_e, self.b_e = k_e, b_e   # as given: sim.scenario.resolve applies a terrain's soft ground
         self.r, self.dt, self.x_start, self.mass = wheel_radius, dt, x_start, mass
         self.velocity_limit = velocity_limit
         self.bandwidth = bandwidth_hz

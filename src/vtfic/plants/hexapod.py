@@ -15,8 +15,9 @@ velocity limit and stroke end stops.  The wheel's lowest point is the foot:
     X^a_i = z + x_i·sinβ + y_i·sinα + u_i − r_wheel.
 
 Contact: unilateral spring-damper ``F_i = k^e·δ_i + b^e·(ḣ_i − Ẋ^a_i)``, δ_i = h(x_i, y_i) − X^a_i,
-F_i ≥ 0, 0 when δ_i ≤ 0 — no m^e term, the body mass is explicit.  A terrain's
-``ground`` overrides k^e and b^e (soft ground).  Semi-implicit Euler on ``dt``.
+F_i ≥ 0, 0 when δ_i ≤ 0 — no m^e term, the body mass is explicit.  k^e and b^e are taken
+as given: a scenario resolves a terrain's soft ``ground`` into them (``sim.scenario.resolve``).
+Semi-implicit Euler on ``dt``.
 
 Measurements: force F_i, foot_height = u_i − r (relative to the hip plane),
 foot_velocity = u̇_i, body_height z, pitch β, roll α (and their rates), the
@@ -47,8 +48,7 @@ class HexapodPlant(PlantBase):
         self.mass, self.i_roll, self.i_pitch = mass, inertia_roll, inertia_pitch
         self.px, self.py = leg_positions(spacing)
         self.r = wheel_radius
-        self.k_e = terrain.ground.k_e if terrain.ground.k_e is not None else k_e
-        self.b_e = terrain.ground.b_e if terrain.ground.b_e is not None else b_e
+        self.k_e, self.b_e = k_e, b_e
         self.dt, self.x_start = dt, x_start
         self.bandwidth = bandwidth_hz
         self.velocity_limit = velocity_limit

@@ -54,7 +54,7 @@ def run_scenario(scenario: Scenario, plant: Optional[str] = None,
     r = built.resolved
     if built.faults is None and built.compiled_loop:
         from .compiled import run_compiled
-        result = run_compiled(built.plant, built.controller, r.duration, r, progress)
+        result = run_compiled(built.plant, built.controller, r, progress)
     else:   # the reference loop (numpy, MuJoCo, and every run with injected faults)
         result = simulate(built.plant, built.controller, r.duration, r.target, progress, built.faults)
     cp = r.params

@@ -376,7 +376,7 @@ class CompiledSingleLeg(_Compiled):
                 "foot_height": np.array([sc[L_Z]])}
 
 
-def compiled_plant(resolved, ref):
+def compiled_plant(ref):
     """The compiled form of a reference reduced plant."""
     if isinstance(ref, HexapodPlant):
         return CompiledHexapod(ref)
@@ -423,23 +423,20 @@ def _log_common(k, log, time, t, force, f_d, v, x, diag):
 
 
 @njit(cache=True)
+def _loop_buffers(n, order):
+    """One robot's measurement, target, output and work buffers for a compiled loop over n legs
+    (the body measurement starts at zero: the single leg never fills it)."""
+    m = (np.empty((1, n)), np.empty((1, n)), np.empty((1, n)), np.empty((1, n)), np.empty(1), np.zeros((1, 5)),
+         np.empty(1), np.empty(1))
+    out = (np.empty((1, n)), np.empty((1, n)), np.empty((1, n)), np.zeros(1, dtype=np.bool_), np.empty((9, 1, n)))
+    return m + out + (core.scratch(n, order),)
+
+
+@njit(cache=True)
 def hex_loop(k0, k1, n_total, cf, ci, cs, sc, legs, hp, px, py, tt, f0, step_t, step_d, period, log, body_log,
              time, stuck, vlimit, no_contact):
     """Control periods k0…k1−1 of a fault-free six-leg run (runner.simulate, compiled)."""
-    force = np.empty((1, 6))
-    rel = np.empty((1, 6))
-    vel = np.empty((1, 6))
-    slope = np.empty((1, 6))
-    speed = np.empty(1)
-    body = np.empty((1, 5))
-    tm = np.empty(1)
-    tgt = np.empty(1)
-    v = np.empty((1, 6))
-    x = np.empty((1, 6))
-    a = np.empty((1, 6))
-    stop = np.zeros(1, dtype=np.bool_)
-    diag = np.empty((9, 1, 6))
-    work = core.scratch(6, cs.pred_w.shape[2])
+    force, rel, vel, slope, speed, body, tm, tgt, v, x, a, stop, diag, work = _loop_buffers(6, cs.pred_w.shape[2])
     for k in range(k0, k1):
         t = sc[H_T]
         f_d = _target(t, f0, step_t, step_d)
@@ -465,20 +462,7 @@ def hex_loop(k0, k1, n_total, cf, ci, cs, sc, legs, hp, px, py, tt, f0, step_t, 
 @njit(cache=True)
 def leg_loop(k0, k1, n_total, cf, ci, cs, sc, lp, tt, f0, step_t, step_d, period, log, time):
     """Control periods k0…k1−1 of a fault-free single-leg run (runner.simulate, compiled)."""
-    force = np.empty((1, 1))
-    rel = np.empty((1, 1))
-    vel = np.empty((1, 1))
-    slope = np.empty((1, 1))
-    speed = np.empty(1)
-    body = np.zeros((1, 5))
-    tm = np.empty(1)
-    tgt = np.empty(1)
-    v = np.empty((1, 1))
-    x = np.empty((1, 1))
-    a = np.empty((1, 1))
-    stop = np.zeros(1, dtype=np.bool_)
-    diag = np.empty((9, 1, 1))
-    work = core.scratch(1, cs.pred_w.shape[2])
+    force, rel, vel, slope, speed, body, tm, tgt, v, x, a, stop, diag, work = _loop_buffers(1, cs.pred_w.shape[2])
     tmp = np.empty(3)
     for k in range(k0, k1):
         t = sc[L_T]
@@ -500,11 +484,11 @@ def leg_loop(k0, k1, n_total, cf, ci, cs, sc, lp, tt, f0, step_t, step_d, period
 CHUNK = 500   # control periods between progress reports
 
 
-def run_compiled(plant: _Compiled, controller, duration: float, resolved, progress=None) -> Result:
+def run_compiled(plant: _Compiled, controller, resolved, progress=None) -> Result:
     """A fault-free run as one compiled loop (equal to ``simulate`` with the same plant and controller)."""
     period = controller.params.period
     substeps(period, plant.dt)
-    n = int(round(duration / period)) + 1
+    n = int(round(resolved.duration / period)) + 1
     meas = plant.reset()
     controller.reset(meas)
     cc = controller.compiled

@@ -420,13 +420,6 @@ class Built(ResolvedView):
     faults: Optional[FaultInjector] = None
     compiled_loop: bool = False   # plant and controller compiled: a fault-free run is one compiled loop
 
-    @property
-    def duration(self) -> float:
-        return self.resolved.duration
-
-    def target(self, t: float) -> float:
-        return self.resolved.target(t)
-
 
 def build(scenario: Scenario, plant_kind: str | None = None, backend: str | None = None) -> Built:
     """Plant, controller and fault injector of a scenario (``plant_kind`` overrides its plant)."""
@@ -436,7 +429,7 @@ def build(scenario: Scenario, plant_kind: str | None = None, backend: str | None
     compiled = r.backend == "numba" and scenario.plant.kind != "mujoco"
     if compiled:
         from .compiled import compiled_plant
-        plant = compiled_plant(r, PLANTS[scenario.plant.kind](r))
+        plant = compiled_plant(PLANTS[scenario.plant.kind](r))
     else:
         plant = PLANTS[scenario.plant.kind](r)
     legs = tuple(plant.leg_names)
