@@ -9,7 +9,7 @@ from pathlib import Path
 import vtfic
 
 ROOT = Path(vtfic.__file__).parent
-LEAVES = {"interfaces", "trajectory", "io", "reference", "validation"}
+LEAVES = {"interfaces", "trajectory", "io", "reference", "validation", "kernels"}
 
 #: layer → the vtfic layers it must never import
 FORBIDDEN = {

@@ -9,6 +9,9 @@ JSON keys (``--out FILE.json``):
   pays: the dispatch, mostly unboxing the state's ~50 arrays, is most of it);
 * ``controller_batch_robot_periods_per_s.<N>``: robot·periods per second of the compiled vtfic step on
   a batch of N six-leg robots (controller only, one core);
+* ``batch_robot_periods_per_s.<1_core|2_cores>.<N>``: robot·periods per second of N whole six-leg vtfic
+  runs (0.2 s of the single slope at 1 m/s each: plant, controller and logging) in one compiled loop
+  (``vtfic.sim.compiled.run_robots``, what ``run_batch`` runs), on one thread and on two;
 * ``rtf.<plant>.<preset>.<backend>``: simulated ÷ wall time of one single-slope run at 1 m/s (2.42 s
   simulated), start-up excluded; ``startup_s.<backend>``: the first run's extra time (numba: loading the
   compiled functions from the on-disk cache, or compiling them when it is cold);
@@ -30,11 +33,11 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
-from numba import njit
 
 from .control import PRESET_OPTIONS, Measurement, VTFICController, preset
 from .control import compiled as core
 from .io import write_json
+from .kernels import kernel
 
 
 def _median_us(fn: Callable[[], None], repeats: int, inner: int) -> float:
@@ -48,7 +51,7 @@ def _median_us(fn: Callable[[], None], repeats: int, inner: int) -> float:
     return 1e6 * statistics.median(out)
 
 
-@njit(cache=True)
+@kernel
 def _kernel_loop(f, ip, s, force, rel, vel, slope, speed, body, target, count, v, x, a, stop, diag):
     """``count`` compiled steps as the compiled loops run them (fresh time stamps, measurements cycled)."""
     work = core.scratch(s.x.shape[1], s.pred_w.shape[2])
@@ -161,6 +164,48 @@ def controller_batch(repeats: int, quick: bool) -> dict:
     return out
 
 
+BATCH_RUN_S = 0.2   # [s] simulated per robot in the batch benchmark (200 control periods)
+
+
+def batch_robots(n: int, workers: int) -> list:
+    """n identical, reset six-leg vtfic robots on the single slope at 1 m/s, ready for ``run_robots``.
+
+    Each robot has its own controller and plant state; robots that one thread runs share a log buffer
+    (what they write there is not read), so 10,000 robots fit in memory."""
+    from .control.compiled import copy_state
+    from .sim.compiled import prepare
+    from .sim.scenario import build, scenario
+    b = build(scenario("single-slope").replace({"plant.kind": "hexapod", "control.preset": "vtfic",
+                                                "run.backend": "numba", "run.x_end": None,
+                                                "run.duration": BATCH_RUN_S}))
+    proto = prepare(b.plant, b.controller, b.resolved)
+    logs = [(np.empty_like(proto.log), np.empty_like(proto.body_log), np.empty_like(proto.time))
+            for _ in range(workers)]
+    return [proto._replace(cs=copy_state(proto.cs), sc=proto.sc.copy(), legs=proto.legs.copy(),
+                           log=logs[i % workers][0], body_log=logs[i % workers][1], time=logs[i % workers][2])
+            for i in range(n)]
+
+
+def batch_throughput(repeats: int, quick: bool) -> dict:
+    """Robot·periods per second of whole six-leg runs (plant, controller, logging) batched in one compiled
+    loop, on one and on two cores (``batch_robot_periods_per_s.<cores>.<N>``)."""
+    from .sim.compiled import run_robots
+    out: dict = {}
+    for workers in (1, 2):
+        for n in (1, 10, 100, 1000, 10000):
+            if quick and n > 1000:
+                continue
+            walls = []
+            for _ in range(repeats if n <= 1000 else 1):
+                robots = batch_robots(n, workers)
+                t0 = time.perf_counter()
+                run_robots(robots, workers)
+                walls.append(time.perf_counter() - t0)
+            out.setdefault(f"{workers}_core" + ("s" if workers > 1 else ""), {})[str(n)] = \
+                n * robots[0].n / statistics.median(walls)
+    return out
+
+
 def realtime_factors(repeats: int, quick: bool) -> tuple[dict, dict]:
     from .sim.api import run_scenario
     from .sim.scenario import scenario
@@ -219,6 +264,7 @@ def run(out: Path | None = None, quick: bool = False, reproduce: bool = False, r
     res["rtf"], res["startup_s"] = realtime_factors(repeats, quick)   # first: it measures the start-up
     res["controller_step_us"], res["controller_call_us"] = controller_steps(repeats, quick)
     res["controller_batch_robot_periods_per_s"] = controller_batch(repeats, quick)
+    res["batch_robot_periods_per_s"] = batch_throughput(repeats, quick)
     res["peers"] = {"predictor": predictor_peer(repeats)}
     res["mujoco"] = mujoco_factors(max(1, min(repeats, 3)))
     if reproduce:
@@ -255,6 +301,10 @@ def table(res: dict) -> str:
     lines.append(f"  start-up: " + ", ".join(f"{k} {v:.2f} s" for k, v in res["startup_s"].items()))
     lines += ["", "compiled vtfic controller, batch of N six-leg robots [robot·periods/s, one core]"]
     lines.append("  " + "  ".join(f"N={n}: {v:.3g}" for n, v in res["controller_batch_robot_periods_per_s"].items()))
+    lines += ["", f"batched whole six-leg vtfic runs ({BATCH_RUN_S:g} s each), N robots in one compiled loop "
+              "[robot·periods/s]"]
+    for cores, row in res["batch_robot_periods_per_s"].items():
+        lines.append(f"  {cores:8s}" + "  ".join(f"N={n}: {v:.3g}" for n, v in row.items()))
     p = res["peers"]["predictor"]
     lines += ["", f"predictor: online arima-rls {p['online_arima_rls_us']:.1f} µs, statsmodels extend() "
               f"{p['statsmodels_extend_us']:.0f} µs ({p['ratio']:.0f}×)"]

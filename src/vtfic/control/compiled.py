@@ -28,9 +28,9 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
 from ..interfaces import GRAVITY, HOLD, MODE_NAMES, STOP, VTFIC, leg_positions
+from ..kernels import kernel
 from .fdfe import TerrainObserver, impact_coefficient
 from .impedance import discrete_matrices
 from .params import ControllerParams
@@ -280,12 +280,12 @@ def step(packed: Packed, state: ControllerState, m: MeasurementArrays, target: n
 
 
 # -- the kernel --------------------------------------------------------------------------------------------
-@njit(cache=True)
+@kernel
 def _clip(x, lo, hi):
     return min(max(x, lo), hi)
 
 
-@njit(cache=True)
+@kernel
 def _log_event(s, b, time, leg, old, new, reason):
     k = s.n_events[b]
     if k < EVENT_MAX:
@@ -297,7 +297,7 @@ def _log_event(s, b, time, leg, old, new, reason):
     s.n_events[b] = k + 1
 
 
-@njit(cache=True)
+@kernel
 def _log_trips(s, b, tripped, time):
     """Count and log the guard's trips kind by kind, as the reference does: a kind's trips are all
     logged while fewer than GUARD_LOG_MAX entries are in the log (so it may end a few entries over)."""
@@ -318,13 +318,14 @@ def _log_trips(s, b, tripped, time):
                     s.n_guard_log[b] = k + 1
 
 
-@njit(cache=True)
-def _predict(f, ip, s, b, j, theta, p_phi, w_new, P_new, P_sym):
+@kernel
+def _predict(f, ip, pred_started, pred_last, pred_w, pred_lags, pred_P, pred_level, pred_rate, b, j, theta,
+             p_phi, w_new, P_new, P_sym):
     """Predictor update with θ_t (reference: predictors.update); returns θ̂_{t+1}.
 
     ``p_phi``, ``w_new`` (p,) and ``P_new``, ``P_sym`` (p, p) are scratch buffers (no allocation per leg)."""
-    started = s.pred_started[b, j]
-    last = s.pred_last[b, j]
+    started = pred_started[b, j]
+    last = pred_last[b, j]
     d = theta - last if started else 0.0
     kind = ip[I_PRED]
     if kind == 2:
@@ -332,10 +333,10 @@ def _predict(f, ip, s, b, j, theta, p_phi, w_new, P_new, P_sym):
     elif kind == 3:
         pred = theta + d
     elif kind == 0:
-        p = s.pred_w.shape[2]
-        w = s.pred_w[b, j]
-        phi = s.pred_lags[b, j]
-        P = s.pred_P[b, j]
+        p = pred_w.shape[2]
+        w = pred_w[b, j]
+        phi = pred_lags[b, j]
+        P = pred_P[b, j]
         lam = f[F_LAMBDA]
         for r in range(p):
             acc = 0.0
@@ -382,8 +383,8 @@ def _predict(f, ip, s, b, j, theta, p_phi, w_new, P_new, P_sym):
             acc += w[r] * phi[r]
         pred = theta + acc
     else:   # kalman, constant-rate model
-        P = s.pred_P[b, j]
-        lvl_p = s.pred_level[b, j] + s.pred_rate[b, j]
+        P = pred_P[b, j]
+        lvl_p = pred_level[b, j] + pred_rate[b, j]
         p00 = P[0, 0] + 2 * P[0, 1] + P[1, 1] + f[F_KQ_LEVEL]
         p01 = P[0, 1] + P[1, 1]
         p11 = P[1, 1] + f[F_KQ_RATE]
@@ -391,22 +392,22 @@ def _predict(f, ip, s, b, j, theta, p_phi, w_new, P_new, P_sym):
         k0, k1 = p00 / sv, p01 / sv
         innov = theta - lvl_p
         if started:
-            s.pred_level[b, j] = lvl_p + k0 * innov
-            s.pred_rate[b, j] = s.pred_rate[b, j] + k1 * innov
+            pred_level[b, j] = lvl_p + k0 * innov
+            pred_rate[b, j] = pred_rate[b, j] + k1 * innov
             P[0, 0] = (1 - k0) * p00
             P[0, 1] = (1 - k0) * p01
             P[1, 0] = (1 - k0) * p01
             P[1, 1] = p11 - k1 * p01
         else:
-            s.pred_level[b, j] = theta
-            s.pred_rate[b, j] = 0.0
-        pred = s.pred_level[b, j] + s.pred_rate[b, j]
-    s.pred_last[b, j] = theta
-    s.pred_started[b, j] = True
+            pred_level[b, j] = theta
+            pred_rate[b, j] = 0.0
+        pred = pred_level[b, j] + pred_rate[b, j]
+    pred_last[b, j] = theta
+    pred_started[b, j] = True
     return pred
 
 
-@njit(cache=True)
+@kernel
 def _reset_predictor(f, ip, s, b, j):
     s.pred_last[b, j] = 0.0
     s.pred_started[b, j] = False
@@ -422,7 +423,7 @@ def _reset_predictor(f, ip, s, b, j):
             s.pred_P[b, j, r, c] = p0 if r == c else 0.0
 
 
-@njit(cache=True)
+@kernel
 def _disturbance(f, ip, theta, theta_hat, speed, foot_vel, T):
     """F^dis [N] before gating (reference: fdfe.disturbance_force)."""
     if ip[I_FORM] == 2:
@@ -448,7 +449,7 @@ def _disturbance(f, ip, theta, theta_hat, speed, foot_vel, T):
     return force
 
 
-@njit(cache=True)
+@kernel
 def _feed(f, ip, error):
     """FCAC feed(e) [N] (reference: fcac.feed)."""
     e = error
@@ -463,14 +464,14 @@ def _feed(f, ip, error):
     return f[F_FCAC_K] * e
 
 
-@njit(cache=True)
+@kernel
 def scratch(n, p):
     """Work buffers of one step for n legs and a predictor of order p (allocated once per loop)."""
     return (np.empty((5, n)), np.empty((3, n), dtype=np.bool_), np.empty((2, n), dtype=np.int64),
             np.empty((n, 4), dtype=np.bool_), np.zeros(5), np.empty((2, p)), np.empty((2, p, p)))
 
 
-@njit(cache=True)
+@kernel
 def step_into(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, time_in, target, has_body,
               out_v, out_x, out_a, out_stop, diag):
     """One control period for every robot of the batch, the state advanced in place."""
@@ -478,7 +479,7 @@ def step_into(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
               out_v, out_x, out_a, out_stop, diag, scratch(s.x.shape[1], s.pred_w.shape[2]))
 
 
-@njit(cache=True)
+@kernel
 def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, time_in, target, has_body,
               out_v, out_x, out_a, out_stop, diag, work):
     """:func:`step_into` with the work buffers of :func:`scratch` passed in."""
@@ -606,7 +607,8 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                     run = speed * T
                     tan = increment / run if run > 1e-9 else 0.0
                     theta = _clip(math.atan(tan), -f[F_MAX_ANGLE], f[F_MAX_ANGLE])
-                theta_hat = _predict(f, ip, s, b, j, theta, p_phi, w_new, P_new, P_sym)
+                theta_hat = _predict(f, ip, s.pred_started, s.pred_last, s.pred_w, s.pred_lags, s.pred_P, s.pred_level,
+                                     s.pred_rate, b, j, theta, p_phi, w_new, P_new, P_sym)
                 okj = math.isfinite(theta_hat) and math.isfinite(theta)
                 if not okj:
                     _reset_predictor(f, ip, s, b, j)

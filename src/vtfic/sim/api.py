@@ -10,7 +10,7 @@ from ..analysis import metrics as metrics_mod
 from ..trajectory import Result
 from ..validation import ConfigError
 from .runner import simulate
-from .scenario import Resolved, ResolvedView, Scenario, build
+from .scenario import Built, Resolved, ResolvedView, Scenario, build, one_compiled_loop
 
 
 @dataclass
@@ -52,11 +52,16 @@ def run_scenario(scenario: Scenario, plant: Optional[str] = None,
                               f"{built.scenario.plant.kind!r})")
         built.plant.attach_video(Path(video))
     r = built.resolved
-    if built.faults is None and built.compiled_loop:
+    if built.compiled_loop:
         from .compiled import run_compiled
         result = run_compiled(built.plant, built.controller, r, progress)
     else:   # the reference loop (numpy, MuJoCo, and every run with injected faults)
         result = simulate(built.plant, built.controller, r.duration, r.target, progress, built.faults)
+    return _measured(built, result)
+
+
+def _measured(built: Built, result: Result) -> Run:
+    r = built.resolved
     cp = r.params
     metrics = metrics_mod.compute(result, r.terrain, r.x_range, cp.target_force, r.k_e, step_of(r.scenario),
                                   cp.impedance.velocity_limit, cp.safety.stroke)
@@ -94,3 +99,54 @@ def run_many(scenarios: list[Scenario], workers: int | None = None,
             if progress and ((i + 1) % 5 == 0 or i + 1 == len(scenarios)):
                 progress(f"{i + 1}/{len(scenarios)} runs")
         return out
+
+
+BATCH_GROUP = 256   # robots built and logged at a time (a six-leg robot's log is ~0.3 MB per simulated second)
+
+
+def run_batch(scenarios: list[Scenario], workers: int | None = None,
+              progress: Optional[Callable[[str], None]] = None) -> list[Run]:
+    """Run many scenarios, the reduced-plant ones as batched compiled loops; results in input order.
+
+    Scenarios may differ in anything (speed, terrain, seed, gains, plant kind, faults).  Those that are one
+    compiled loop (leg or hexapod plant, ``numba`` backend, no ``faults:``) are built and run
+    ``BATCH_GROUP`` at a time per plant kind, each group one compiled loop over its robots on ``workers``
+    threads (default: every core).  The rest (MuJoCo, ``numpy``, injected faults, whose fault injector is
+    Python) go to :func:`run_many`'s process pool.  Each result equals :func:`run_scenario` of the same
+    scenario exactly (``tests/test_batch.py``): a robot's loop is the single run's loop.
+    """
+    import os
+    from .compiled import finish, prepare, run_robots
+    scenarios = list(scenarios)
+    workers = workers if workers is not None else (os.cpu_count() or 1)
+    out: list[Optional[Run]] = [None] * len(scenarios)
+    done = 0
+
+    def report():
+        if progress:
+            progress(f"{done}/{len(scenarios)} runs")
+
+    by_kind: dict[str, list[int]] = {}
+    rest: list[int] = []
+    for i, sc in enumerate(scenarios):
+        if one_compiled_loop(sc):
+            by_kind.setdefault(sc.plant.kind, []).append(i)
+        else:
+            rest.append(i)
+    for idx in by_kind.values():
+        for g in range(0, len(idx), BATCH_GROUP):
+            part = idx[g:g + BATCH_GROUP]
+            builts = [build(scenarios[i]) for i in part]
+            robots = [prepare(b.plant, b.controller, b.resolved) for b in builts]
+            run_robots(robots, workers)
+            for i, b, robot in zip(part, builts, robots):
+                out[i] = _measured(b, finish(robot, b.plant, b.controller))
+            done += len(part)
+            report()
+    if rest:
+        for i, run in zip(rest, run_many([scenarios[i] for i in rest], workers)):
+            out[i] = run
+        done += len(rest)
+        report()
+    return out
+

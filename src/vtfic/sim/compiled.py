@@ -22,10 +22,10 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
 from ..control import compiled as core
 from ..interfaces import GRAVITY, Measurement
+from ..kernels import kernel
 from ..plants.base import STOP_DECELERATION, PlantBase, substeps
 from ..plants.hexapod import HexapodPlant
 from ..plants.single_leg import SingleLegPlant
@@ -99,7 +99,7 @@ def terrain_tables(terrain: TrackTerrain, ys: np.ndarray, road_mode: int) -> Ter
                          np.array(seg_par, float).reshape(len(seg_start), 4), rows, road_x, road_mode)
 
 
-@njit(cache=True)
+@kernel
 def sample(tt, j, x, out):
     """(h, dh/dx, d²h/dx²) under leg j at x [m] into ``out`` (the road adds no curvature)."""
     h = 0.0
@@ -157,7 +157,7 @@ def sample(tt, j, x, out):
 (HP_MASS, HP_IR, HP_IP, HP_R, HP_KE, HP_BE, HP_DT, HP_BW, HP_VLIM, HP_LO, HP_HI) = range(11)
 
 
-@njit(cache=True)
+@kernel
 def _hex_force(sc, legs, hp, px, py, no_contact, tt, tmp):
     """Contact forces and the terrain under the wheels (HexapodPlant._update_force)."""
     speed = sc[H_SPEED]
@@ -173,7 +173,7 @@ def _hex_force(sc, legs, hp, px, py, no_contact, tt, tmp):
         legs[2, j] = max(f, 0.0) if (delta > 0.0 and not no_contact[j]) else 0.0
 
 
-@njit(cache=True)
+@kernel
 def hex_step(sc, legs, hp, px, py, tt, v_in, stop, period, stuck, vlimit, no_contact):
     """One control period of the six-leg plant (HexapodPlant.step); ``legs`` rows: u, u̇, F, h, dh/dx."""
     dt = hp[HP_DT]
@@ -222,7 +222,7 @@ def hex_step(sc, legs, hp, px, py, tt, v_in, stop, period, stuck, vlimit, no_con
 (LP_KE, LP_BE, LP_ME, LP_P1, LP_DT, LP_SERVO, LP_W, LP_ZETA, LP_VLIM, LP_BODY, LP_SMIN, LP_SMAX) = range(12)
 
 
-@njit(cache=True)
+@kernel
 def _leg_force(sc, lp, tt, no_contact, tmp):
     sample(tt, 0, sc[L_XB], tmp)
     delta = tmp[0] - sc[L_Z]
@@ -234,7 +234,7 @@ def _leg_force(sc, lp, tt, no_contact, tmp):
     return max(f, 0.0)
 
 
-@njit(cache=True)
+@kernel
 def leg_step(sc, lp, tt, v_in, p_in, stop, period, stuck, vlimit, no_contact):
     """One control period of the single-leg plant (SingleLegPlant.step)."""
     dt = lp[LP_DT]
@@ -392,7 +392,7 @@ assert set(LOG_ORDER) == set(SIGNALS)
 _DIAG_ROWS = {name: core.DIAGNOSTICS.index(name) for name in core.DIAGNOSTICS}
 
 
-@njit(cache=True)
+@kernel
 def _target(t, f0, step_t, step_d):
     out = f0
     for k in range(step_t.shape[0]):
@@ -401,7 +401,7 @@ def _target(t, f0, step_t, step_d):
     return out
 
 
-@njit(cache=True)
+@kernel
 def _log_common(k, log, time, t, force, f_d, v, x, diag):
     time[k] = t
     n = force.shape[0]
@@ -422,7 +422,7 @@ def _log_common(k, log, time, t, force, f_d, v, x, diag):
         log[16, k, j] = diag[8, 0, j]
 
 
-@njit(cache=True)
+@kernel
 def _loop_buffers(n, order):
     """One robot's measurement, target, output and work buffers for a compiled loop over n legs
     (the body measurement starts at zero: the single leg never fills it)."""
@@ -432,7 +432,7 @@ def _loop_buffers(n, order):
     return m + out + (core.scratch(n, order),)
 
 
-@njit(cache=True)
+@kernel
 def hex_loop(k0, k1, n_total, cf, ci, cs, sc, legs, hp, px, py, tt, f0, step_t, step_d, period, log, body_log,
              time, stuck, vlimit, no_contact):
     """Control periods k0…k1−1 of a fault-free six-leg run (runner.simulate, compiled)."""
@@ -459,7 +459,7 @@ def hex_loop(k0, k1, n_total, cf, ci, cs, sc, legs, hp, px, py, tt, f0, step_t, 
             hex_step(sc, legs, hp, px, py, tt, v[0], stop[0], period, stuck, vlimit, no_contact)
 
 
-@njit(cache=True)
+@kernel
 def leg_loop(k0, k1, n_total, cf, ci, cs, sc, lp, tt, f0, step_t, step_d, period, log, time):
     """Control periods k0…k1−1 of a fault-free single-leg run (runner.simulate, compiled)."""
     force, rel, vel, slope, speed, body, tm, tgt, v, x, a, stop, diag, work = _loop_buffers(1, cs.pred_w.shape[2])
@@ -484,8 +484,76 @@ def leg_loop(k0, k1, n_total, cf, ci, cs, sc, lp, tt, f0, step_t, step_d, period
 CHUNK = 500   # control periods between progress reports
 
 
-def run_compiled(plant: _Compiled, controller, resolved, progress=None) -> Result:
-    """A fault-free run as one compiled loop (equal to ``simulate`` with the same plant and controller)."""
+class HexRobot(NamedTuple):
+    """Everything one six-leg robot's compiled loop reads and writes (the arguments of :func:`hex_loop`)."""
+    n: int
+    cf: np.ndarray
+    ci: np.ndarray
+    cs: core.ControllerState
+    sc: np.ndarray
+    legs: np.ndarray
+    hp: np.ndarray
+    px: np.ndarray
+    py: np.ndarray
+    tt: TerrainTables
+    f0: float
+    step_t: np.ndarray
+    step_d: np.ndarray
+    period: float
+    log: np.ndarray
+    body_log: np.ndarray
+    time: np.ndarray
+    stuck: np.ndarray
+    vlimit: np.ndarray
+    no_contact: np.ndarray
+
+
+class LegRobot(NamedTuple):
+    """Everything one single-leg compiled loop reads and writes (the arguments of :func:`leg_loop`)."""
+    n: int
+    cf: np.ndarray
+    ci: np.ndarray
+    cs: core.ControllerState
+    sc: np.ndarray
+    lp: np.ndarray
+    tt: TerrainTables
+    f0: float
+    step_t: np.ndarray
+    step_d: np.ndarray
+    period: float
+    log: np.ndarray
+    time: np.ndarray
+
+
+@kernel
+def hex_span(r, k0, k1):
+    hex_loop(k0, k1, r.n, r.cf, r.ci, r.cs, r.sc, r.legs, r.hp, r.px, r.py, r.tt, r.f0, r.step_t, r.step_d,
+             r.period, r.log, r.body_log, r.time, r.stuck, r.vlimit, r.no_contact)
+
+
+@kernel
+def leg_span(r, k0, k1):
+    leg_loop(k0, k1, r.n, r.cf, r.ci, r.cs, r.sc, r.lp, r.tt, r.f0, r.step_t, r.step_d, r.period, r.log, r.time)
+
+
+@kernel(nogil=True)
+def hex_batch(robots, first, stride):
+    """Whole runs of robots first, first + stride, … (one thread's share of a batch; the GIL released)."""
+    for i in range(first, len(robots), stride):
+        r = robots[i]
+        hex_span(r, 0, r.n)
+
+
+@kernel(nogil=True)
+def leg_batch(robots, first, stride):
+    """:func:`hex_batch` for single-leg robots."""
+    for i in range(first, len(robots), stride):
+        r = robots[i]
+        leg_span(r, 0, r.n)
+
+
+def prepare(plant: _Compiled, controller, resolved) -> HexRobot | LegRobot:
+    """Reset a compiled plant and controller and allocate the logs of one run (``simulate``'s start)."""
     period = controller.params.period
     substeps(period, plant.dt)
     n = int(round(resolved.duration / period)) + 1
@@ -499,22 +567,52 @@ def run_compiled(plant: _Compiled, controller, resolved, progress=None) -> Resul
     step_t = np.array([s[0] for s in steps], float)
     step_d = np.array([s[1] for s in steps], float)
     f0 = float(resolved.params.target_force)
-    f = plant.faults
-    six = isinstance(plant, CompiledHexapod)
-    body_log = np.empty((3, n))
-    for k0 in range(0, n, CHUNK):
-        k1 = min(n, k0 + CHUNK)
-        if six:
-            hex_loop(k0, k1, n, cc.packed.f, cc.packed.i, cc.state, plant.sc, plant.legs, plant.hp, plant.px,
-                     plant.py, plant.tt, f0, step_t, step_d, period, log, body_log, time, f.stuck,
-                     np.asarray(f.velocity_limit, float), f.no_contact)
-        else:
-            leg_loop(k0, k1, n, cc.packed.f, cc.packed.i, cc.state, plant.sc, plant.lp, plant.tt, f0, step_t,
-                     step_d, period, log, time)
-        if progress is not None:
-            progress(k0 / n)
+    if isinstance(plant, CompiledHexapod):
+        f = plant.faults
+        return HexRobot(n, cc.packed.f, cc.packed.i, cc.state, plant.sc, plant.legs, plant.hp, plant.px,
+                        plant.py, plant.tt, f0, step_t, step_d, period, log, np.empty((3, n)), time,
+                        f.stuck, np.asarray(f.velocity_limit, float), f.no_contact)
+    return LegRobot(n, cc.packed.f, cc.packed.i, cc.state, plant.sc, plant.lp, plant.tt, f0, step_t, step_d,
+                    period, log, time)
+
+
+def finish(robot: HexRobot | LegRobot, plant: _Compiled, controller) -> Result:
+    """The trajectory of a run whose loop has finished (``simulate``'s end)."""
     plant.close()
-    signals = {name: log[i] for i, name in enumerate(LOG_ORDER)}
-    body = {name: body_log[i] for i, name in enumerate(BODY_SIGNALS)} if six else {}
-    counters = run_counters(controller, plant, 0)
-    return Result(time=time, leg_names=tuple(plant.leg_names), signals=signals, counters=counters, body=body)
+    signals = {name: robot.log[i] for i, name in enumerate(LOG_ORDER)}
+    six = isinstance(robot, HexRobot)
+    body = {name: robot.body_log[i] for i, name in enumerate(BODY_SIGNALS)} if six else {}
+    return Result(time=robot.time, leg_names=tuple(plant.leg_names), signals=signals,
+                  counters=run_counters(controller, plant, 0), body=body)
+
+
+def run_compiled(plant: _Compiled, controller, resolved, progress=None) -> Result:
+    """A fault-free run as one compiled loop (equal to ``simulate`` with the same plant and controller)."""
+    robot = prepare(plant, controller, resolved)
+    span = hex_span if isinstance(robot, HexRobot) else leg_span
+    for k0 in range(0, robot.n, CHUNK):
+        span(robot, k0, min(robot.n, k0 + CHUNK))
+        if progress is not None:
+            progress(k0 / robot.n)
+    return finish(robot, plant, controller)
+
+
+def run_robots(robots: list, workers: int = 1) -> None:
+    """Run the whole loops of prepared robots of one kind, on ``workers`` threads (each a compiled loop
+    over its share of the robots, the GIL released, so the threads run on separate cores)."""
+    if not robots:
+        return
+    from numba.typed import List
+    kind = type(robots[0])
+    if any(type(r) is not kind for r in robots):
+        raise TypeError("run_robots: every robot of one batch must be of one plant kind")
+    typed = List(robots)
+    kernel = hex_batch if kind is HexRobot else leg_batch
+    workers = max(1, min(int(workers), len(robots)))
+    if workers == 1:
+        kernel(typed, 0, 1)
+        return
+    from concurrent.futures import ThreadPoolExecutor
+    with ThreadPoolExecutor(workers) as pool:
+        for fut in [pool.submit(kernel, typed, w, workers) for w in range(workers)]:
+            fut.result()

@@ -327,16 +327,28 @@ class Resolved:
         return self.params.target_force + sum(d for ts, d in self.target_steps if t >= ts - 1e-12)
 
 
+def backend_of(scenario: Scenario, backend: Optional[str] = None) -> str:
+    """The backend a scenario runs on: ``backend`` if given, else ``VTFIC_BACKEND``, else ``run.backend``."""
+    import os
+    backend = backend or os.environ.get("VTFIC_BACKEND") or scenario.run.backend
+    if backend not in BACKENDS:
+        raise ConfigError(f"backend = {backend!r}: must be one of {', '.join(BACKENDS)}")
+    return backend
+
+
+def one_compiled_loop(scenario: Scenario, backend: Optional[str] = None) -> bool:
+    """Whether a run of ``scenario`` is one compiled loop: a reduced plant on ``numba`` without faults
+    (a fault injector is Python, so a faulty run is the runner's loop over compiled parts)."""
+    return backend_of(scenario, backend) == "numba" and scenario.plant.kind != "mujoco" and not scenario.faults
+
+
 def resolve(scenario: Scenario, backend: Optional[str] = None) -> Resolved:
     """Resolve a validated scenario.
 
     The backend is ``backend`` if given, else ``VTFIC_BACKEND`` (set by ``--backend`` on
     ``vtfic experiment`` and ``vtfic reproduce`` for all their runs), else ``run.backend``.
     """
-    import os
-    backend = backend or os.environ.get("VTFIC_BACKEND") or scenario.run.backend
-    if backend not in BACKENDS:
-        raise ConfigError(f"backend = {backend!r}: must be one of {', '.join(BACKENDS)}")
+    backend = backend_of(scenario, backend)
     params = scenario.controller_params()
     ps = scenario.plant
     terrain = scenario.terrain.build(ps.spacing, np.random.default_rng(scenario.seed))
@@ -418,7 +430,7 @@ class Built(ResolvedView):
     controller: Any
     resolved: Resolved
     faults: Optional[FaultInjector] = None
-    compiled_loop: bool = False   # plant and controller compiled: a fault-free run is one compiled loop
+    compiled_loop: bool = False   # the run is one compiled loop (:func:`one_compiled_loop`)
 
 
 def build(scenario: Scenario, plant_kind: str | None = None, backend: str | None = None) -> Built:
@@ -436,4 +448,4 @@ def build(scenario: Scenario, plant_kind: str | None = None, backend: str | None
     controller = VTFICController(r.params, (len(legs),), legs, backend=r.backend)
     injector = (FaultInjector(scenario.faults, scenario.seed, legs, r.params.period, plant.dt)
                 if scenario.faults else None)
-    return Built(plant, controller, r, injector, compiled)
+    return Built(plant, controller, r, injector, one_compiled_loop(scenario, r.backend))

@@ -1,0 +1,84 @@
+"""``kernel``: numba's ``njit`` with an on-disk cache that knows the kernels depend on each other.
+
+numba keys a cached function on the content of the one file that defines it.  A compiled caller
+carries its callees' machine code, so after an edit of ``control/compiled.py`` the cached loops of
+``sim/compiled.py`` would go on running the old controller step, silently.  Every vtfic kernel is
+therefore cached under one stamp, the SHA-256 of all the kernel sources (:data:`SOURCES`) together:
+editing any of them recompiles them all on next use (about 20 s on the 2-core machine), and an
+installed package compiles once.
+
+The cache lives where numba puts it (``__pycache__`` beside the source, or ``NUMBA_CACHE_DIR``); this
+module changes no numba setting and no environment variable.  It uses numba's caching classes
+(``numba.core.caching``), which are stable since numba 0.49; ``tests/test_kernels.py`` checks them.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+from pathlib import Path
+
+from numba import njit
+from numba.core import caching
+
+ROOT = Path(__file__).parent
+#: every module that defines a kernel (a kernel may call any other): one stamp covers them all
+SOURCES = ("control/compiled.py", "sim/compiled.py", "bench.py")
+
+
+@functools.lru_cache(maxsize=None)
+def _stamp(stats: tuple) -> str:
+    digest = hashlib.sha256()
+    for rel, _mtime, _size in stats:
+        digest.update(rel.encode())
+        digest.update((ROOT / rel).read_bytes())
+    return digest.hexdigest()
+
+
+def sources_stamp() -> str:
+    """SHA-256 of the kernel sources (re-read when a file's mtime or size changes)."""
+    stats = []
+    for rel in SOURCES:
+        st = (ROOT / rel).stat()
+        stats.append((rel, st.st_mtime_ns, st.st_size))
+    return _stamp(tuple(stats))
+
+
+class _JointStamp:
+    """A locator mixin: the source stamp of every kernel source, not of the defining file alone."""
+
+    def get_source_stamp(self):
+        return ("vtfic-kernels", sources_stamp())
+
+
+class _UserDirLocator(_JointStamp, caching.UserProvidedCacheLocator):
+    pass
+
+
+class _InTreeLocator(_JointStamp, caching.InTreeCacheLocator):
+    pass
+
+
+class _UserWideLocator(_JointStamp, caching.UserWideCacheLocator):
+    pass
+
+
+class _Impl(caching.CompileResultCacheImpl):
+    _locator_classes = [_UserDirLocator, _InTreeLocator, _UserWideLocator]
+
+
+class KernelCache(caching.FunctionCache):
+    _impl_class = _Impl
+
+
+def kernel(fn=None, **options):
+    """``@kernel`` or ``@kernel(nogil=True, …)``: ``njit(**options)`` cached under the joint stamp."""
+    def wrap(f):
+        source = Path(f.__code__.co_filename).resolve()
+        if source not in {(ROOT / rel).resolve() for rel in SOURCES}:
+            raise RuntimeError(f"{f.__module__}.{f.__qualname__}: a kernel outside kernels.SOURCES would be "
+                               "cached without its dependants knowing; add its module there")
+        dispatcher = njit(**options)(f)
+        dispatcher._cache = KernelCache(f)   # what njit(cache=True) does, with the joint stamp
+        return dispatcher
+    return wrap(fn) if fn is not None else wrap

@@ -1,0 +1,57 @@
+"""Every compiled kernel is cached under one stamp of all kernel sources, so an edit of one kernel module
+recompiles the kernels of the others that carry its code (numba alone would keep running stale code)."""
+
+import ast
+import shutil
+
+import pytest
+
+import vtfic.kernels as kernels
+from vtfic.control import compiled as control_compiled
+from vtfic.sim import compiled as sim_compiled
+
+
+def _dispatchers(module):
+    from numba.core.registry import CPUDispatcher
+    return [v for v in vars(module).values() if isinstance(v, CPUDispatcher)]
+
+
+def test_every_kernel_is_cached_under_the_joint_stamp():
+    import vtfic.bench as bench
+    found = 0
+    for module in (control_compiled, sim_compiled, bench):
+        for d in _dispatchers(module):
+            assert isinstance(d._cache, kernels.KernelCache), d.py_func.__qualname__
+            assert d._cache._impl.locator.get_source_stamp() == ("vtfic-kernels", kernels.sources_stamp())
+            found += 1
+    assert found > 20
+
+
+def test_no_module_calls_njit_itself():
+    offenders = []
+    for path in kernels.ROOT.rglob("*.py"):
+        if path.name == "kernels.py":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("numba"):
+                if any(a.name in ("njit", "jit") for a in node.names):
+                    offenders.append(str(path.relative_to(kernels.ROOT)))
+    assert not offenders, offenders
+
+
+def test_editing_any_kernel_source_changes_the_stamp(tmp_path, monkeypatch):
+    for rel in kernels.SOURCES:
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(kernels.ROOT / rel, tmp_path / rel)
+    monkeypatch.setattr(kernels, "ROOT", tmp_path)
+    seen = {kernels.sources_stamp()}
+    for rel in kernels.SOURCES:
+        with open(tmp_path / rel, "a") as fh:
+            fh.write("\n# edited\n")
+        seen.add(kernels.sources_stamp())
+    assert len(seen) == len(kernels.SOURCES) + 1
+
+
+def test_a_kernel_outside_the_listed_sources_is_refused():
+    with pytest.raises(RuntimeError, match="kernels.SOURCES"):
+        kernels.kernel(lambda x: x)
