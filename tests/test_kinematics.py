@@ -1,6 +1,5 @@
 """Stewart-leg kinematics (numpy only: runs without the MuJoCo extra)."""
 
-import math
 
 import numpy as np
 import pytest

@@ -2,7 +2,6 @@
 ``mujoco`` and skips with a reason where the extra is absent."""
 
 import importlib.util
-import math
 
 import numpy as np
 import pytest
@@ -236,11 +235,11 @@ def test_every_builtin_scenario_and_preset_runs_on_mujoco():
     from vtfic.sim.runner import simulate
     from vtfic.sim.scenario import build, builtin_names, load_scenario
     for name in builtin_names():
-        for preset in PRESET_OPTIONS:
-            b = build(load_scenario(name, [f"control.preset={preset}"]), "mujoco")
+        for name_of_preset in PRESET_OPTIONS:
+            b = build(load_scenario(name, [f"control.preset={name_of_preset}"]), "mujoco")
             res = simulate(b.plant, b.controller, 0.2, b.resolved.target)
             v = res.signals["cmd_velocity"]
             limit = b.controller.params.impedance.velocity_limit
-            assert v.shape == (201, 6) and np.all(np.isfinite(v)), (name, preset)
-            assert np.max(np.abs(v)) <= limit * (1 + 1e-12), (name, preset)
-            assert np.all(np.isfinite(res.signals["F_e"])), (name, preset)
+            assert v.shape == (201, 6) and np.all(np.isfinite(v)), (name, name_of_preset)
+            assert np.max(np.abs(v)) <= limit * (1 + 1e-12), (name, name_of_preset)
+            assert np.all(np.isfinite(res.signals["F_e"])), (name, name_of_preset)

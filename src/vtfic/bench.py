@@ -298,7 +298,7 @@ def table(res: dict) -> str:
     for plant, rows in res["rtf"].items():
         for name, r in rows.items():
             lines.append(f"  {plant:8s} {name:28s}{r['numpy']:9.2f}×{r['numba']:10.1f}×{r['numba'] / r['numpy']:8.0f}×")
-    lines.append(f"  start-up: " + ", ".join(f"{k} {v:.2f} s" for k, v in res["startup_s"].items()))
+    lines.append("  start-up: " + ", ".join(f"{k} {v:.2f} s" for k, v in res["startup_s"].items()))
     lines += ["", "compiled vtfic controller, batch of N six-leg robots [robot·periods/s, one core]"]
     lines.append("  " + "  ".join(f"N={n}: {v:.3g}" for n, v in res["controller_batch_robot_periods_per_s"].items()))
     lines += ["", f"batched whole six-leg vtfic runs ({BATCH_RUN_S:g} s each), N robots in one compiled loop "

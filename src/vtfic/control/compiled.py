@@ -801,24 +801,44 @@ def guard_log(state: ControllerState, row: int, leg_names: tuple[str, ...]) -> l
             for t, leg, k in state.guard_log_buf[row, :int(state.n_guard_log[row])]]
 
 
-def measurement_arrays(m, batch: int, n: int) -> tuple[MeasurementArrays, bool]:
-    """A :class:`~vtfic.interfaces.Measurement` as kernel arrays ``(B, n)`` / ``(B,)``; and whether it has a body."""
-    def legs(v):
-        return np.ascontiguousarray(np.broadcast_to(np.asarray(v, float), (batch, n)))
+def measurement_buffers(batch: int, n: int) -> MeasurementArrays:
+    """Kernel measurement arrays for ``batch`` robots of ``n`` legs (the body at zero)."""
+    return MeasurementArrays(np.empty((batch, n)), np.empty((batch, n)), np.empty((batch, n)), np.zeros((batch, n)),
+                             np.empty(batch), np.zeros((batch, 5)), np.empty(batch))
 
-    def per_robot(v):   # None (a rate the plant does not report) reads as 0, as in the reference
-        return np.ascontiguousarray(np.broadcast_to(np.asarray(0.0 if v is None else v, float).reshape(-1),
-                                                    (batch,)))
+
+def _per_robot(v):
+    """A robot value: a number, or an array of one per robot (any shape with B elements)."""
+    return v if isinstance(v, (float, int)) else np.reshape(v, -1)
+
+
+def load_measurement(m, out: MeasurementArrays) -> bool:
+    """Copy a :class:`~vtfic.interfaces.Measurement` into kernel arrays (legs broadcast to ``(B, n)``, robot
+    values to ``(B,)``); returns whether it has a body.  A rate the plant does not report (None) reads as
+    0, as in the reference."""
+    out.force[...] = m.force
+    out.rel[...] = m.foot_height
+    out.vel[...] = m.foot_velocity
+    if m.terrain_slope is not None:
+        out.slope[...] = m.terrain_slope
+    else:
+        out.slope.fill(0.0)
+    out.speed[...] = _per_robot(m.speed)
+    out.time.fill(float(m.time))
     has_body = m.body_height is not None and m.pitch is not None and m.roll is not None
-    if has_body and n != 6:
-        raise ValueError(f"a measurement with body attitude needs six legs, the controller has {n}")
-    body = np.zeros((batch, 5))
     if has_body:
+        if out.force.shape[1] != 6:
+            raise ValueError(f"a measurement with body attitude needs six legs, the controller has "
+                             f"{out.force.shape[1]}")
         for k, v in enumerate((m.body_height, m.pitch, m.roll, m.pitch_rate, m.roll_rate)):
-            body[:, k] = per_robot(v)
-    slope = legs(m.terrain_slope) if m.terrain_slope is not None else np.zeros((batch, n))
-    return MeasurementArrays(legs(m.force), legs(m.foot_height), legs(m.foot_velocity), slope, per_robot(m.speed),
-                             body, np.full(batch, float(m.time))), has_body
+            out.body[:, k] = _per_robot(0.0 if v is None else v)
+    return has_body
+
+
+def measurement_arrays(m, batch: int, n: int) -> tuple[MeasurementArrays, bool]:
+    """A :class:`~vtfic.interfaces.Measurement` as new kernel arrays; and whether it has a body."""
+    out = measurement_buffers(batch, n)
+    return out, load_measurement(m, out)
 
 
 class CompiledController:
@@ -834,22 +854,23 @@ class CompiledController:
         self.needs_slope = fd.enabled and fd.slope.source == "oracle"
         self.state: ControllerState | None = None
         self.diagnostics: dict[str, np.ndarray] = {}
-        self._out = new_outputs(self.batch, self.n)
+        self._in = measurement_buffers(self.batch, self.n)   # refilled every step (the kernel copies them)
+        self._target = np.empty(self.batch)
 
     def reset(self, m) -> None:
-        arrays, has_body = measurement_arrays(m, self.batch, self.n)
-        self.state = init(self.packed, arrays, has_body)
+        has_body = load_measurement(m, self._in)
+        self.state = init(self.packed, self._in, has_body)
         self.diagnostics = {k: np.zeros(self.shape) for k in DIAGNOSTICS}
 
     def step(self, m, target_force=None):
         from ..interfaces import Command
         if self.needs_slope and m.terrain_slope is None:
             raise ValueError("fdfe.slope.source = 'oracle' needs Measurement.terrain_slope")
-        arrays, has_body = measurement_arrays(m, self.batch, self.n)
-        target = np.ascontiguousarray(np.broadcast_to(np.asarray(
-            self.params.target_force if target_force is None else target_force, float), (self.batch,)))
-        v, x, a, stop, diag = new_outputs(self.batch, self.n)
-        step_into(self.packed.f, self.packed.i, self.state, *arrays, target, has_body, v, x, a, stop, diag)
+        has_body = load_measurement(m, self._in)
+        target = self._target
+        target[...] = self.params.target_force if target_force is None else target_force
+        v, x, a, stop, diag = new_outputs(self.batch, self.n)   # fresh: a caller may keep the command
+        step_into(self.packed.f, self.packed.i, self.state, *self._in, target, has_body, v, x, a, stop, diag)
         shape = self.shape
         self.diagnostics = {k: diag[i].reshape(shape) for i, k in enumerate(DIAGNOSTICS)}
         return Command(velocity=v.reshape(shape), position=x.reshape(shape), acceleration=a.reshape(shape),

@@ -149,6 +149,86 @@ def realtime_factors(duration: float = 1.0, repeats: int = 3) -> dict:
     return {legs: {k: statistics.median(v) for k, v in row.items()} for legs, row in samples.items()}
 
 
+STEP_PARTS = ("physics", "measure", "servo", "controller", "runner")
+
+
+class _TimedEngine:
+    """The ``mujoco`` module as the plant sees it, with ``mj_step`` timed into ``spent["physics"]``."""
+
+    def __init__(self, engine, spent: dict):
+        self._engine, self._spent = engine, spent
+
+    def __getattr__(self, name):
+        return getattr(self._engine, name)
+
+    def mj_step(self, m, d):
+        t = time.perf_counter()
+        self._engine.mj_step(m, d)
+        self._spent["physics"] += time.perf_counter() - t
+
+
+def step_profile(duration: float = 1.0, repeats: int = 3, preset: str = "vtfic") -> dict:
+    """Where one 1 ms control period of the MuJoCo closed loop goes [µs], per leg model (single slope, 1 m/s).
+
+    ``physics``: ``mj_step``; ``measure``: sensors → measurement (forward kinematics, plate twist,
+    attitude, wheel forces, terrain under the hubs); ``servo``: the rest of the plant's step (velocity
+    lag, foot reference, inverse kinematics, set-points, warning and loop-closure checks);
+    ``controller``: the controller call; ``runner``: the rest of the runner's loop (logging, the plant's
+    signals).  Each part is timed by wrapping its function (about 0.3 µs each); ``total`` is the loop's
+    wall time per period, settling excluded.  Medians over ``repeats``."""
+    from ..mujoco import plant as plant_module
+    from ..sim.runner import simulate
+    from ..sim.scenario import build, scenario
+    n = int(round(duration / 1e-3))
+    samples: dict = {}
+    for _ in range(repeats):
+        for legs in ("closed", "tendon"):
+            b = build(scenario("single-slope").replace({"plant.kind": "mujoco", "plant.mujoco.legs": legs,
+                                                        "control.preset": preset}))
+            plant, ctl = b.plant, b.controller
+            spent = dict.fromkeys(("physics", "measure", "step", "controller"), 0.0)
+
+            def timed(obj, name, key):
+                inner = getattr(obj, name)
+
+                def wrapper(*a, **k):
+                    t = time.perf_counter()
+                    out = inner(*a, **k)
+                    spent[key] += time.perf_counter() - t
+                    return out
+                setattr(obj, name, wrapper)
+            simulate(plant, ctl, 0.01, b.resolved.target)   # warm: the first call of each piece
+            timed(plant, "_measure", "measure")
+            timed(plant, "step", "step")
+            timed(ctl, "step", "controller")
+            t0 = time.perf_counter()
+            plant.reset()
+            settle = time.perf_counter() - t0
+            engine = plant_module.mujoco
+            plant_module.mujoco = _TimedEngine(engine, spent)
+            try:
+                plant.reset()
+                spent.update(dict.fromkeys(spent, 0.0))
+                simulate_start = time.perf_counter()
+                simulate(plant, ctl, duration, b.resolved.target)
+                total = (time.perf_counter() - simulate_start - settle) / n
+                steps = spent["physics"]   # the settling's steps come out below, as in total
+                plant.reset()
+                settle_physics = spent["physics"] - steps
+            finally:
+                plant_module.mujoco = engine
+            physics = (steps - settle_physics) / n
+            measure = spent["measure"] / n
+            parts = {"physics": physics, "measure": measure,
+                     "servo": max(spent["step"] / n - physics - measure, 0.0), "controller": spent["controller"] / n}
+            parts["runner"] = max(total - spent["step"] / n - parts["controller"], 0.0)
+            parts["total"] = total
+            row = samples.setdefault(legs, {})
+            for k, v in parts.items():
+                row.setdefault(k, []).append(1e6 * v)
+    return {legs: {k: statistics.median(v) for k, v in row.items()} for legs, row in samples.items()}
+
+
 def clip(path, name: str = "single-slope", preset: str = "vtfic") -> dict:
     """Render a short clip of a MuJoCo run; returns {"path", "frames"} or {"error"} when no OpenGL is available."""
     from ..sim.api import run_scenario

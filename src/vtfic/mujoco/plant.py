@@ -32,8 +32,10 @@ import numpy as np
 from ..interfaces import GRAVITY, LEGS, Command, Measurement, leg_positions
 from ..kinematics import StewartKinematics
 from ..plants.base import STOP_DECELERATION, PlantBase, PlantFaults, substeps
+from ..terrain.compiled import ROAD_SAMPLER, terrain_tables
 from ..terrain.field import LegSampler, TrackTerrain
 from . import model as M
+from .compiled import sense
 from .params import MujocoParams
 from .servo import ADRC
 
@@ -60,7 +62,8 @@ class MujocoPlant(PlantBase):
     def __init__(self, terrain: TrackTerrain, speed: float, *, params: MujocoParams = MujocoParams(),
                  mass: float = 367.1, spacing: float = 1.2, wheel_radius: float = 0.2, k_e: float = 5000.0,
                  b_e: float = 4000.0, dt: float = 1e-3, x_start: float = 0.0, x_end: float = 5.0,
-                 velocity_limit: float = 1.0, bandwidth_hz: Optional[float] = 50.0, initial_force: Optional[float] = None, period: float = 1e-3):
+                 velocity_limit: float = 1.0, bandwidth_hz: Optional[float] = 50.0,
+                 initial_force: Optional[float] = None, period: float = 1e-3, compiled: bool = False):
         self.terrain, self.nominal_speed = terrain, float(speed)
         self.params = params
         self.k_e, self.b_e = k_e, b_e   # as given: sim.scenario.resolve applies a terrain's soft ground
@@ -80,6 +83,15 @@ class MujocoPlant(PlantBase):
         self.data = mujoco.MjData(self.model)
         self.layout = M.layout(self.model)
         self.sampler = LegSampler(terrain, self.py)
+        # compiled: forward kinematics, plate twist and the terrain under the hubs in kernels
+        # (mujoco.compiled, terrain.compiled), equal to the numpy path to round-off
+        self.compiled = compiled
+        if compiled:
+            self._tables = terrain_tables(terrain, self.py, ROAD_SAMPLER)
+            self._J = np.empty((6, 6, 6))
+            lay = self.layout
+            self._adr = np.array([lay.length_adr, lay.rate_adr, lay.quat_adr, lay.gyro_adr, lay.pos_adr,
+                                  lay.linvel_adr], np.int64)
         self.closed = params.legs == "closed"
         self.adrc = ADRC(params.servo, period, 36) if params.servo.kind == "adrc" else None
         self.period = period
@@ -160,11 +172,13 @@ class MujocoPlant(PlantBase):
         return self._p[:, 2] - self.fork * self._R[:, 2, 2] - self.r
 
     def _measure(self) -> Measurement:
+        if self.compiled:
+            return self._measure_compiled()
         d, lay = self.data, self.layout
         sd = d.sensordata
         self._R, self._p, _, J = self.kin.forward(self._lengths(), self._R, self._p)
-        foot = self._foot_from_pose()
         rate = self.kin.twist(J, self._rates())[:, 2]
+        foot = self._foot_from_pose()
         R_WB = np.zeros(9)
         mujoco.mju_quat2Mat(R_WB, sd[lay.quat_adr:lay.quat_adr + 4])
         R_WB = R_WB.reshape(3, 3)
@@ -179,6 +193,24 @@ class MujocoPlant(PlantBase):
                            speed=float(sd[lay.linvel_adr]), time=self.t, terrain_slope=s,
                            body_height=float(sd[lay.pos_adr + 2]), pitch=math.asin(R_WB[2, 0]),
                            roll=math.asin(R_WB[2, 1]), pitch_rate=-float(gyro[1]), roll_rate=float(gyro[0]))
+
+    def _measure_compiled(self) -> Measurement:
+        """:meth:`_measure` as one kernel (mujoco.compiled.sense); a failed forward kinematics is re-run on
+        the numpy path from the same warm start, which raises its own error."""
+        d, lay, kin = self.data, self.layout, self.kin
+        foot, rate, force, hub_x, h, s = (np.empty(6) for _ in range(6))
+        body, R_WB = np.empty(6), np.empty((3, 3))
+        R0, p0 = self._R.copy(), self._p.copy()
+        if sense(d.sensordata, d.xpos, self._adr, lay.force_adr, lay.wheel_bodies, self._R, self._p, kin.p_LA_L,
+                 kin.p_PB_P, self.fork, self.r, self._tables, self._J, R_WB, foot, rate, force, hub_x, h, s,
+                 body) < 0:
+            kin.forward(self._lengths(), R0, p0)   # raises KinematicsError
+            raise AssertionError("the compiled forward kinematics failed where the numpy one converged")
+        self._R_WB, self._h, self._hub_x = R_WB, h, hub_x
+        speed, height, pitch, roll, pitch_rate, roll_rate = body.tolist()
+        return Measurement(force=force, foot_height=foot, foot_velocity=rate, speed=speed, time=self.t,
+                           terrain_slope=s, body_height=height, pitch=pitch, roll=roll, pitch_rate=pitch_rate,
+                           roll_rate=roll_rate)
 
     def signals(self) -> dict:
         d, lay = self.data, self.layout
