@@ -9,7 +9,7 @@ from pathlib import Path
 import vtfic
 
 ROOT = Path(vtfic.__file__).parent
-LEAVES = {"interfaces", "trajectory", "io", "reference", "validation", "kernels"}
+LEAVES = {"interfaces", "trajectory", "io", "reference", "validation", "kernels", "parallel"}
 
 #: layer → the vtfic layers it must never import
 FORBIDDEN = {

@@ -9,6 +9,7 @@ import time
 import numpy as np
 
 from ..control import Command
+from ..parallel import parallel_map
 
 BANDWIDTH_FREQS = (2.0, 5.0, 10.0, 15.0, 20.0, 30.0, 40.0, 60.0, 80.0, 120.0, 160.0, 200.0)   # [Hz]
 
@@ -27,9 +28,9 @@ def servo_response(legs: str = "tendon", servo: str = "pd", freqs=BANDWIDTH_FREQ
     from ..terrain.field import TrackTerrain
     params = MujocoParams(legs=legs, servo={"kind": servo, **(servo_options or {})})
     gains, phases = [], []
+    plant = MujocoPlant(TrackTerrain(), 0.0, params=params, bandwidth_hz=None)
     for f in freqs:
-        plant = MujocoPlant(TrackTerrain(), 0.0, params=params, bandwidth_hz=None)
-        m = plant.reset()
+        m = plant.reset()   # a reset restores the whole state: each frequency starts from the same rest
         base = np.asarray(m.foot_height, float).copy()
         T = 1e-3
         cycles = max(3, int(math.ceil(0.3 * f)))
@@ -54,6 +55,15 @@ def servo_response(legs: str = "tendon", servo: str = "pd", freqs=BANDWIDTH_FREQ
             bw = freqs[k - 1] + (g0 - 1 / math.sqrt(2)) / (g0 - g1) * (freqs[k] - freqs[k - 1])
             break
     return {"freq_hz": list(freqs), "gain": gains, "phase_deg": phases, "bandwidth_hz": bw}
+
+
+def _servo_or_error(config: tuple) -> dict:
+    """servo_response(legs, servo, freqs), or the error of an unstable servo (reported, not hidden)."""
+    legs, servo, freqs = config
+    try:
+        return servo_response(legs, servo, freqs)
+    except Exception as exc:
+        return {"error": f"{type(exc).__name__}: {exc}"}
 
 
 def cross_check(progress=None, workers: int | None = None) -> dict:
@@ -245,13 +255,11 @@ def backend(fast: bool = False, progress=None, workers: int | None = None) -> tu
     from ..report import plots
     res: dict = {"servo": {}}
     freqs = BANDWIDTH_FREQS[::2] if fast else BANDWIDTH_FREQS
-    for legs, servo in (("tendon", "pd"), ("closed", "pd"), ("tendon", "adrc"), ("closed", "adrc")):
-        if progress:
-            progress(f"servo response: {legs} legs, {servo}")
-        try:
-            res["servo"][f"{legs} {servo}"] = servo_response(legs, servo, freqs)
-        except Exception as exc:     # an unstable servo fails the kinematics: reported, not hidden
-            res["servo"][f"{legs} {servo}"] = {"error": f"{type(exc).__name__}: {exc}"}
+    configs = [("tendon", "pd", freqs), ("closed", "pd", freqs), ("tendon", "adrc", freqs), ("closed", "adrc", freqs)]
+    if progress:
+        progress(f"servo responses: {len(configs)} leg and servo models")
+    for (legs, servo, _), response in zip(configs, parallel_map(_servo_or_error, configs, workers)):
+        res["servo"][f"{legs} {servo}"] = response
     res["cross_check"] = cross_check(progress, workers)
     res["leg_models"] = leg_models(progress, workers)
     if progress:

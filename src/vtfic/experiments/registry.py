@@ -10,6 +10,7 @@ from typing import Callable, Optional
 from .. import __version__
 from ..analysis import stability
 from ..control import ContactModelParams, ImpedanceParams
+from ..report import plots
 from ..report import reproduction as report
 from . import claims, faults, hexapod, single_leg
 
@@ -68,20 +69,9 @@ def as_hexapod(results: dict) -> dict:
     return {key: results[mujoco_key(key)] for key, _, _ in EXPERIMENTS.values() if mujoco_key(key) in results}
 
 
-def run(names: list[str], out: Path, fast: bool = False, progress: Optional[Callable[[str], None]] = None,
-        command: str = "reproduce", workers: int | None = None, fault_matrix: bool = False,
-        plant: str = "hexapod") -> Path:
-    """Run the named experiments and write the report into ``out`` (``fault_matrix``: faults × phases).
-
-    ``plant``: the six-leg experiments run on the reduced ``hexapod``, on ``mujoco``, or on ``both``
-    (the report then has a MuJoCo column and the MuJoCo backend's own section).
-    """
-    if plant not in PLANT_CHOICES:
-        from ..validation import ConfigError
-        raise ConfigError(f"plant = {plant!r}: must be one of {', '.join(PLANT_CHOICES)}")
-    t0 = time.perf_counter()
+def _run_experiments(names, out, fast, progress, workers, fault_matrix, six_leg_plants):
+    """(results, figures, wall times) of the named experiments, on each six-leg plant asked for."""
     results, figures, walls = {}, {}, {}
-    six_leg_plants = {"hexapod": ("hexapod",), "mujoco": ("mujoco",), "both": ("hexapod", "mujoco")}[plant]
     for name in names:
         key, _, fn = EXPERIMENTS[name]
         for pl in (six_leg_plants if name in SIX_LEG else ("hexapod",)):
@@ -104,6 +94,28 @@ def run(names: list[str], out: Path, fast: bool = False, progress: Optional[Call
         clip_path = Path(out) / "figures" / "mj_clip_single_slope_vtfic_1mps.mp4"
         results["mujoco_backend"]["clip"] = mj.clip(clip_path)
         walls["mujoco backend"] = time.perf_counter() - t1
+    return results, figures, walls
+
+
+def run(names: list[str], out: Path, fast: bool = False, progress: Optional[Callable[[str], None]] = None,
+        command: str = "reproduce", workers: int | None = None, fault_matrix: bool = False,
+        plant: str = "hexapod") -> Path:
+    """Run the named experiments and write the report into ``out`` (``fault_matrix``: faults × phases).
+
+    ``plant``: the six-leg experiments run on the reduced ``hexapod``, on ``mujoco``, or on ``both``
+    (the report then has a MuJoCo column and the MuJoCo backend's own section).
+    """
+    if plant not in PLANT_CHOICES:
+        from ..validation import ConfigError
+        raise ConfigError(f"plant = {plant!r}: must be one of {', '.join(PLANT_CHOICES)}")
+    t0 = time.perf_counter()
+    six_leg_plants = {"hexapod": ("hexapod",), "mujoco": ("mujoco",), "both": ("hexapod", "mujoco")}[plant]
+    with plots.deferred():   # every figure is rendered at the end, on every core
+        results, figures, walls = _run_experiments(names, out, fast, progress, workers, fault_matrix,
+                                                   six_leg_plants)
+    t1 = time.perf_counter()
+    figures = plots.render(figures, workers)
+    walls["figures"] = time.perf_counter() - t1
     results["stability"] = stability_results()
     results["claims"] = claims.evaluate({k: v for k, v in results.items() if not k.startswith("mujoco_")})
     if "mujoco" in six_leg_plants:

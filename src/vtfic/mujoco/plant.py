@@ -63,7 +63,7 @@ class MujocoPlant(PlantBase):
                  mass: float = 367.1, spacing: float = 1.2, wheel_radius: float = 0.2, k_e: float = 5000.0,
                  b_e: float = 4000.0, dt: float = 1e-3, x_start: float = 0.0, x_end: float = 5.0,
                  velocity_limit: float = 1.0, bandwidth_hz: Optional[float] = 50.0,
-                 initial_force: Optional[float] = None, period: float = 1e-3, compiled: bool = False):
+                 initial_force: Optional[float] = None, period: float = 1e-3, backend: str = "numba"):
         self.terrain, self.nominal_speed = terrain, float(speed)
         self.params = params
         self.k_e, self.b_e = k_e, b_e   # as given: sim.scenario.resolve applies a terrain's soft ground
@@ -83,10 +83,12 @@ class MujocoPlant(PlantBase):
         self.data = mujoco.MjData(self.model)
         self.layout = M.layout(self.model)
         self.sampler = LegSampler(terrain, self.py)
-        # compiled: forward kinematics, plate twist and the terrain under the hubs in kernels
-        # (mujoco.compiled, terrain.compiled), equal to the numpy path to round-off
-        self.compiled = compiled
-        if compiled:
+        # numba: the measurement (forward kinematics, plate twist, forces, attitude, terrain under the hubs)
+        # is one kernel (mujoco.compiled.sense), equal to the numpy path to round-off
+        if backend not in ("numba", "numpy"):
+            raise ValueError(f"backend = {backend!r}: must be 'numba' or 'numpy'")
+        self.compiled = backend == "numba"
+        if self.compiled:
             self._tables = terrain_tables(terrain, self.py, ROAD_SAMPLER)
             self._J = np.empty((6, 6, 6))
             lay = self.layout

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import io
+from contextlib import contextmanager
+from typing import Optional
 
 import matplotlib
 
@@ -10,12 +12,67 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ..parallel import parallel_map  # noqa: E402
 
-def png(fig) -> bytes:
+
+def _render(fig) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
     plt.close(fig)
     return buf.getvalue()
+
+
+class PendingFigure:
+    """A figure drawn inside :func:`deferred`, its PNG rendered later with the others (:func:`render`)."""
+
+    def __init__(self, fig):
+        self.fig = fig
+
+
+_pending: Optional[list] = None   # inside deferred(): the figures still to render
+
+
+def png(fig):
+    """The figure's PNG bytes; inside :func:`deferred`, a :class:`PendingFigure` for :func:`render`."""
+    if _pending is None:
+        return _render(fig)
+    item = PendingFigure(fig)
+    _pending.append(item)
+    return item
+
+
+@contextmanager
+def deferred():
+    """Figures drawn in this block are rendered by :func:`render`, on every core at once: saving a PNG is
+    most of a figure's cost (about 0.2 s), and the reproduction draws about 60."""
+    global _pending
+    outer, _pending = _pending, []
+    try:
+        with matplotlib.rc_context({"figure.max_open_warning": 0}):   # they stay open until render()
+            yield
+    finally:
+        _pending = outer
+
+
+_to_render: list = []
+
+
+def _render_one(index: int) -> bytes:
+    return _render(_to_render[index].fig)   # a forked worker sees the parent's figures
+
+
+def render(figures: dict, workers: Optional[int] = None) -> dict:
+    """``figures`` with every :class:`PendingFigure` rendered to PNG bytes (in worker processes)."""
+    global _to_render
+    names = [k for k, v in figures.items() if isinstance(v, PendingFigure)]
+    _to_render = [figures[k] for k in names]
+    try:
+        pngs = parallel_map(_render_one, range(len(names)), workers)
+    finally:
+        for item in _to_render:
+            plt.close(item.fig)
+        _to_render = []
+    return {**figures, **dict(zip(names, pngs))}
 
 
 def force_tracking(result, leg: str, title: str = "") -> bytes:

@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Callable, Optional
 
 from ..analysis import metrics as metrics_mod
+from ..parallel import parallel_map
 from ..trajectory import Result
 from ..validation import ConfigError
 from .runner import simulate
@@ -80,25 +81,13 @@ def run_many(scenarios: list[Scenario], workers: int | None = None,
     Results come back in the order of ``scenarios``; each run is deterministic, so the
     output does not depend on the number of workers.
     """
-    import multiprocessing as mp
-    import os
     scenarios = list(scenarios)
-    n = workers if workers is not None else min(4, os.cpu_count() or 1)
-    if n <= 1 or len(scenarios) <= 1:
-        out = []
-        for i, sc in enumerate(scenarios):
-            out.append(_run_one(sc))
-            if progress:
-                progress(f"{i + 1}/{len(scenarios)} runs")
-        return out
-    ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else mp.get_context()
-    with ctx.Pool(n) as pool:
-        out = []
-        for i, run in enumerate(pool.imap(_run_one, scenarios)):
-            out.append(run)
-            if progress and ((i + 1) % 5 == 0 or i + 1 == len(scenarios)):
-                progress(f"{i + 1}/{len(scenarios)} runs")
-        return out
+    total = len(scenarios)
+
+    def report(done: int) -> None:
+        if progress and (done % 5 == 0 or done == total):
+            progress(f"{done}/{total} runs")
+    return parallel_map(_run_one, scenarios, workers, report)
 
 
 BATCH_GROUP = 256   # robots built and logged at a time (a six-leg robot's log is ~0.3 MB per simulated second)
