@@ -298,24 +298,27 @@ def _log_event(s, b, time, leg, old, new, reason):
 
 
 @kernel
-def _log_trips(s, b, tripped, time):
+def _log_trips(guard_trips, n_guard_log, guard_log_buf, b, tripped, time):
     """Count and log the guard's trips kind by kind, as the reference does: a kind's trips are all
-    logged while fewer than GUARD_LOG_MAX entries are in the log (so it may end a few entries over)."""
+    logged while fewer than GUARD_LOG_MAX entries are in the log (so it may end a few entries over).
+
+    It takes the three arrays it writes, not the state: numba increfs and decrefs every array of a
+    function's arguments on each call (two atomic operations each), and this runs every period."""
     n = tripped.shape[0]
     for kind in range(4):
         count = 0
         for j in range(n):
             if tripped[j, kind]:
                 count += 1
-        s.guard_trips[b, kind] += count
-        if count and s.n_guard_log[b] < GUARD_LOG_MAX:
+        guard_trips[b, kind] += count
+        if count and n_guard_log[b] < GUARD_LOG_MAX:
             for j in range(n):
                 if tripped[j, kind]:
-                    k = s.n_guard_log[b]
-                    s.guard_log_buf[b, k, 0] = time
-                    s.guard_log_buf[b, k, 1] = j
-                    s.guard_log_buf[b, k, 2] = kind
-                    s.n_guard_log[b] = k + 1
+                    k = n_guard_log[b]
+                    guard_log_buf[b, k, 0] = time
+                    guard_log_buf[b, k, 1] = j
+                    guard_log_buf[b, k, 2] = kind
+                    n_guard_log[b] = k + 1
 
 
 @kernel
@@ -483,7 +486,16 @@ def step_into(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
 def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, time_in, target, has_body,
               out_v, out_x, out_a, out_stop, diag, work):
     """:func:`step_into` with the work buffers of :func:`scratch` passed in."""
-    B, n = s.x.shape
+    # the state's arrays, bound once: an array taken from the state tuple costs numba a reference
+    # count at every use, a local one only once per call
+    (st_x, st_v, st_a, st_x_out, st_v_out, st_force, st_height, st_deflection, st_deflection_rate,
+     st_terrain_est, st_contact, st_theta, st_counter, st_pred_last, st_pred_started, st_pred_level,
+     st_pred_rate, st_pred_w, st_pred_lags, st_pred_P, st_att, st_z_ref, st_int_z, st_int_b, st_int_a,
+     st_last_force, st_last_rel, st_last_vel, st_last_speed, st_last_body, st_bad_force, st_bad_foot,
+     st_bad_body, st_bad_speed, st_same, st_motion, st_stuck, st_drop, st_dead, st_mode, st_good_run, st_stale,
+     st_last_time, st_rejected_samples, st_non_finite_commands, st_guard_trips, st_n_events, st_event_log,
+     st_n_guard_log, st_guard_log_buf) = s
+    B, n = st_x.shape
     T = f[F_T]
     h = ip[I_HOLD_CYCLES]
     fl, bl, il, tripped, body, pv, pm = work
@@ -495,56 +507,56 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
     for b in range(B):
         time = time_in[b]
         # -- 0. measurement checks (supervisor.inputs) -------------------------------------------------------
-        fresh = time > s.last_time[b]
-        s.stale[b] = 0 if fresh else s.stale[b] + 1
-        s.last_time[b] = max(s.last_time[b], time)
+        fresh = time > st_last_time[b]
+        st_stale[b] = 0 if fresh else st_stale[b] + 1
+        st_last_time[b] = max(st_last_time[b], time)
         for j in range(n):
             fv, rv, vv = force_in[b, j], rel_in[b, j], vel_in[b, j]
             f_bad = (not math.isfinite(fv)) or fv < f[F_FMIN] or fv > f[F_FMAX] \
-                or abs(fv - s.last_force[b, j]) > f[F_FJUMP]
+                or abs(fv - st_last_force[b, j]) > f[F_FJUMP]
             foot_bad = (not (math.isfinite(rv) and math.isfinite(vv))) or abs(rv) > f[F_FOOT_LIM] \
                 or abs(vv) > f[F_FOOT_VLIM]
             if not fresh:
                 f_bad = True
                 foot_bad = True
-            stp = 0.0 if foot_bad else rv - s.last_rel[b, j]
-            same = (fv == s.last_force[b, j]) and (not f_bad) and fv > f[F_STUCK_MIN_F]
+            stp = 0.0 if foot_bad else rv - st_last_rel[b, j]
+            same = (fv == st_last_force[b, j]) and (not f_bad) and fv > f[F_STUCK_MIN_F]
             if same:
-                s.same[b, j] += 1
-                s.motion[b, j] = s.motion[b, j] + abs(stp)
+                st_same[b, j] += 1
+                st_motion[b, j] = st_motion[b, j] + abs(stp)
             else:
-                s.same[b, j] = 0
-                s.motion[b, j] = 0.0
-            s.stuck[b, j] = (s.same[b, j] >= ip[I_STUCK_CYCLES] and s.motion[b, j] > f[F_STUCK_MOTION]) \
-                or (s.stuck[b, j] and same)
+                st_same[b, j] = 0
+                st_motion[b, j] = 0.0
+            st_stuck[b, j] = (st_same[b, j] >= ip[I_STUCK_CYCLES] and st_motion[b, j] > f[F_STUCK_MOTION]) \
+                or (st_stuck[b, j] and same)
             airborne = (not f_bad) and fv <= f[F_STUCK_MIN_F]
-            s.drop[b, j] = s.drop[b, j] + max(-stp, 0.0) if airborne else 0.0
-            s.dead[b, j] = s.drop[b, j] > f[F_DEAD_DROP] or (s.dead[b, j] and airborne)
-            f_bad = f_bad or s.stuck[b, j] or s.dead[b, j]
+            st_drop[b, j] = st_drop[b, j] + max(-stp, 0.0) if airborne else 0.0
+            st_dead[b, j] = st_drop[b, j] > f[F_DEAD_DROP] or (st_dead[b, j] and airborne)
+            f_bad = f_bad or st_stuck[b, j] or st_dead[b, j]
             rej[j] = f_bad or foot_bad
             if f_bad:
-                s.bad_force[b, j] += 1
-                s.rejected_samples[b] += 1
-                fv = s.last_force[b, j]
+                st_bad_force[b, j] += 1
+                st_rejected_samples[b] += 1
+                fv = st_last_force[b, j]
             else:
-                s.bad_force[b, j] = 0
+                st_bad_force[b, j] = 0
             if foot_bad:
-                s.bad_foot[b, j] += 1
-                s.rejected_samples[b] += 1
-                rv, vv = s.last_rel[b, j], s.last_vel[b, j]
+                st_bad_foot[b, j] += 1
+                st_rejected_samples[b] += 1
+                rv, vv = st_last_rel[b, j], st_last_vel[b, j]
             else:
-                s.bad_foot[b, j] = 0
-            s.last_force[b, j], s.last_rel[b, j], s.last_vel[b, j] = fv, rv, vv
+                st_bad_foot[b, j] = 0
+            st_last_force[b, j], st_last_rel[b, j], st_last_vel[b, j] = fv, rv, vv
             force[j], rel[j], vel[j] = fv, rv, vv
         sp = speed_in[b]
         s_bad = (not math.isfinite(sp)) or sp < 0 or sp > f[F_SPEED_MAX] or (not fresh)
         if s_bad:
-            s.bad_speed[b] += 1
-            s.rejected_samples[b] += 1
-            sp = s.last_speed[b]
+            st_bad_speed[b] += 1
+            st_rejected_samples[b] += 1
+            sp = st_last_speed[b]
         else:
-            s.bad_speed[b] = 0
-        s.last_speed[b] = sp
+            st_bad_speed[b] = 0
+        st_last_speed[b] = sp
         speed = sp
         if has_body:
             zb, pb, ab = body_in[b, 0], body_in[b, 1], body_in[b, 2]
@@ -552,14 +564,14 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
             b_ok = b_ok and abs(pb) <= f[F_ATT_LIM] and abs(ab) <= f[F_ATT_LIM] and abs(zb) <= f[F_BODY_LIM]
             b_bad = (not b_ok) or (not fresh)
             if b_bad:
-                s.bad_body[b] += 1
-                s.rejected_samples[b] += 1
+                st_bad_body[b] += 1
+                st_rejected_samples[b] += 1
             else:
-                s.bad_body[b] = 0
+                st_bad_body[b] = 0
                 for k in range(5):
-                    s.last_body[b, k] = body_in[b, k]
+                    st_last_body[b, k] = body_in[b, k]
             for k in range(5):
-                body[k] = s.last_body[b, k]
+                body[k] = st_last_body[b, k]
             for j in range(n):
                 rej[j] = rej[j] or b_bad
         f_d = target[b]
@@ -577,17 +589,17 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
             ok[j] = True
             if ip[I_FDFE]:
                 contact = fv > f[F_CONTACT]
-                was = s.contact[b, j]
+                was = st_contact[b, j]
                 src = ip[I_SOURCE]
                 if src == 0:
-                    increment = height - s.height[b, j]
+                    increment = height - st_height[b, j]
                 elif src == 1:
                     if ip[I_FLIGHT] == 0:
-                        d0, r0, fm = s.deflection[b, j], s.deflection_rate[b, j], 0.5 * (s.force[b, j] + fv)
+                        d0, r0, fm = st_deflection[b, j], st_deflection_rate[b, j], 0.5 * (st_force[b, j] + fv)
                     else:
-                        d0 = s.deflection[b, j] if was else 0.0
-                        r0 = s.deflection_rate[b, j] if was else fv / f[F_OBS_B]
-                        fm = 0.5 * ((s.force[b, j] if was else 0.0) + fv)
+                        d0 = st_deflection[b, j] if was else 0.0
+                        r0 = st_deflection_rate[b, j] if was else fv / f[F_OBS_B]
+                        fm = 0.5 * ((st_force[b, j] if was else 0.0) + fv)
                     defl = f[F_OBS00] * d0 + f[F_OBS01] * r0 + f[F_OBSG0] * fm
                     if ip[I_FIRST_ORDER]:
                         rate = (fm - f[F_OBS_K] * defl) / f[F_OBS_B]
@@ -597,18 +609,18 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                         defl, rate = 0.0, 0.0
                     terrain = height + defl
                     if ip[I_FLIGHT] == 0 or was:
-                        increment = terrain - s.terrain_est[b, j]
+                        increment = terrain - st_terrain_est[b, j]
                     else:
                         increment = 0.0
-                    s.deflection[b, j], s.deflection_rate[b, j], s.terrain_est[b, j] = defl, rate, terrain
+                    st_deflection[b, j], st_deflection_rate[b, j], st_terrain_est[b, j] = defl, rate, terrain
                 else:
                     increment = slope_in[b, j] * speed * T
                 if contact:
                     run = speed * T
                     tan = increment / run if run > 1e-9 else 0.0
                     theta = _clip(math.atan(tan), -f[F_MAX_ANGLE], f[F_MAX_ANGLE])
-                theta_hat = _predict(f, ip, s.pred_started, s.pred_last, s.pred_w, s.pred_lags, s.pred_P, s.pred_level,
-                                     s.pred_rate, b, j, theta, p_phi, w_new, P_new, P_sym)
+                theta_hat = _predict(f, ip, st_pred_started, st_pred_last, st_pred_w, st_pred_lags, st_pred_P, st_pred_level,
+                                     st_pred_rate, b, j, theta, p_phi, w_new, P_new, P_sym)
                 okj = math.isfinite(theta_hat) and math.isfinite(theta)
                 if not okj:
                     _reset_predictor(f, ip, s, b, j)
@@ -623,15 +635,15 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                 ok[j] = okj
                 if ip[I_TRIGGER]:
                     hit = abs(fv - f_d) >= f[F_DF_MAX] or abs(dis) >= f[F_DF_MAX]
-                    s.counter[b, j] = ip[I_WINDOW] if hit else max(s.counter[b, j] - 1, 0)
-                    g_on = s.counter[b, j] > 0
+                    st_counter[b, j] = ip[I_WINDOW] if hit else max(st_counter[b, j] - 1, 0)
+                    g_on = st_counter[b, j] > 0
                 else:
                     g_on = True
                 gamma = 1.0 if g_on else 0.0
                 applied = dis if g_on else 0.0
                 f_df = f_d - applied if ip[I_SIGN] == 0 else f_d + applied
-                s.contact[b, j] = contact
-                s.theta[b, j] = theta
+                st_contact[b, j] = contact
+                st_theta[b, j] = theta
                 diag[6, b, j] = 1.0 if contact else 0.0
             else:
                 diag[6, b, j] = 1.0 if fv > 0.0 else 0.0
@@ -641,66 +653,66 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                 fi = f_df + _feed(f, ip, ref - fv)
             f_di[j] = fi
             f_d_leg[j] = f_d
-            s.force[b, j] = fv
-            s.height[b, j] = height
+            st_force[b, j] = fv
+            st_height[b, j] = height
             diag[0, b, j], diag[1, b, j], diag[2, b, j], diag[3, b, j], diag[4, b, j] = theta, theta_hat, dis, \
                 gamma, f_df
             diag[8, b, j] = 1.0 if rej[j] else 0.0
         # -- 5. modes (supervisor.update_modes) --------------------------------------------------------------
-        quiet = s.stale[b] == 0 and s.bad_body[b] == 0 and s.bad_speed[b] == 0
+        quiet = st_stale[b] == 0 and st_bad_body[b] == 0 and st_bad_speed[b] == 0
         if quiet:
             for j in range(n):
-                if s.mode[b, j] != 0 or (not ok[j]) or s.stuck[b, j] or s.dead[b, j] or s.bad_force[b, j] > 0 \
-                        or s.bad_foot[b, j] > 0:
+                if st_mode[b, j] != 0 or (not ok[j]) or st_stuck[b, j] or st_dead[b, j] or st_bad_force[b, j] > 0 \
+                        or st_bad_foot[b, j] > 0:
                     quiet = False
                     break
         if not quiet:
             latched = False
             for j in range(n):
-                latched = latched or s.mode[b, j] == STOP
+                latched = latched or st_mode[b, j] == STOP
             for j in range(n):
                 r, why = 0, 0
                 if (not ok[j]) and 1 > r:
                     r, why = 1, 1
-                if s.bad_speed[b] > h and 1 > r:
+                if st_bad_speed[b] > h and 1 > r:
                     r, why = 1, 2
-                if s.bad_body[b] > h and 1 > r:
+                if st_bad_body[b] > h and 1 > r:
                     r, why = 1, 3
-                if s.bad_foot[b, j] > h and 2 > r:
+                if st_bad_foot[b, j] > h and 2 > r:
                     r, why = 2, 4
-                if s.bad_force[b, j] > h and not s.stuck[b, j] and not s.dead[b, j] and 2 > r:
+                if st_bad_force[b, j] > h and not st_stuck[b, j] and not st_dead[b, j] and 2 > r:
                     r, why = 2, 5
-                if s.stuck[b, j] and 2 > r:
+                if st_stuck[b, j] and 2 > r:
                     r, why = 2, 6
-                if s.dead[b, j] and 2 > r:
+                if st_dead[b, j] and 2 > r:
                     r, why = 2, 7
-                if s.stale[b] > h and 2 > r:
+                if st_stale[b] > h and 2 > r:
                     r, why = 2, 8
                 req[j], reason[j] = r, why
             n_hold = 0
             for j in range(n):
-                if max(req[j], s.mode[b, j]) >= HOLD:
+                if max(req[j], st_mode[b, j]) >= HOLD:
                     n_hold += 1
             for j in range(n):
                 if n_hold > ip[I_MAX_HOLD] and 3 > req[j]:
                     req[j], reason[j] = 3, 9
-                if s.stale[b] > ip[I_STALL] and 3 > req[j]:
+                if st_stale[b] > ip[I_STALL] and 3 > req[j]:
                     req[j], reason[j] = 3, 10
                 if latched and 3 > req[j]:
                     req[j], reason[j] = 3, 11
             for j in range(n):
-                old = s.mode[b, j]
-                gr = s.good_run[b, j] + 1 if req[j] < old else 0
+                old = st_mode[b, j]
+                gr = st_good_run[b, j] + 1 if req[j] < old else 0
                 up = gr >= ip[I_RECOVERY] and old != STOP
                 new = req[j] if req[j] > old else (old - 1 if up else old)
-                s.good_run[b, j] = 0 if new != old else gr
+                st_good_run[b, j] = 0 if new != old else gr
                 if new != old:
                     _log_event(s, b, time, j, old, new, reason[j] if new > old else 0)
-                s.mode[b, j] = new
+                st_mode[b, j] = new
         degraded = False
         stop = False
         for j in range(n):
-            mode = s.mode[b, j]
+            mode = st_mode[b, j]
             degraded = degraded or mode != 0
             stop = stop or mode == STOP
             frozen[j] = mode >= HOLD
@@ -715,20 +727,20 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
             m_a = f[F_MOM_K] * body[2] + f[F_MOM_D] * body[4]
         attitude = has_body and ip[I_ATT]
         if attitude:
-            e_z = body[0] - s.z_ref[b]
-            i_z = s.int_z[b] + T * e_z
-            i_b = s.int_b[b] + T * body[1]
-            i_a = s.int_a[b] + T * body[2]
+            e_z = body[0] - st_z_ref[b]
+            i_z = st_int_z[b] + T * e_z
+            i_b = st_int_b[b] + T * body[1]
+            i_a = st_int_a[b] + T * body[2]
             c_z = f[F_KP_H] * e_z + f[F_KI_H] * i_z
             c_b = f[F_KP_A] * body[1] + f[F_KI_A] * i_b + f[F_KD_A] * body[3]
             c_a = f[F_KP_A] * body[2] + f[F_KI_A] * i_a + f[F_KD_A] * body[4]
-            s.int_z[b], s.int_b[b], s.int_a[b] = i_z, i_b, i_a
+            st_int_z[b], st_int_b[b], st_int_a[b] = i_z, i_b, i_a
         rate_step = f[F_RATE_LIM] * T
         vlim = f[F_VLIM]
         dv = f[F_A_MAX] * T
         for j in range(n):
             fi = f_di[j]
-            if degraded and s.mode[b, j] != VTFIC:
+            if degraded and st_mode[b, j] != VTFIC:
                 fi = f_d_leg[j]
             if moment:
                 df = -m_b * f[F_LEG_X + j] / f[F_SUM_X2] - m_a * f[F_LEG_Y + j] / f[F_SUM_Y2]
@@ -736,7 +748,7 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
             diag[5, b, j] = fi
             # -- 6. impedance law with anti-windup (impedance.ImpedanceLaw.step)
             u = force[j] - fi
-            x0, v0, a0 = s.x[b, j], s.v[b, j], s.a[b, j]
+            x0, v0, a0 = st_x[b, j], st_v[b, j], st_a[b, j]
             xn = f[F_IMP + 0] * x0 + f[F_IMP + 1] * v0 + f[F_IMP + 2] * a0 + f[F_IMP_G + 0] * u
             vn = f[F_IMP + 4] * v0 + f[F_IMP + 5] * a0 + f[F_IMP_G + 1] * u
             an = f[F_IMP + 7] * v0 + f[F_IMP + 8] * a0 + f[F_IMP_G + 2] * u
@@ -749,20 +761,20 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
             fr = frozen[j]
             if degraded and fr:
                 xn, vn, an = x0, 0.0, 0.0
-            att_old = s.att[b, j]
+            att_old = st_att[b, j]
             att = 0.0
             if attitude:
                 desired = c_z + f[F_LEG_X + j] * c_b + f[F_LEG_Y + j] * c_a
                 att = att_old if fr else att_old + _clip(desired - att_old, -rate_step, rate_step)
             att_rate = (att - att_old) / T
             v_cand = 0.0 if fr else vn + att_rate
-            x_cand = s.x_out[b, j] if fr else xn + att
+            x_cand = st_x_out[b, j] if fr else xn + att
             # -- 7. output guard (supervisor.guard)
-            v_prev, x_prev = s.v_out[b, j], s.x_out[b, j]
+            v_prev, x_prev = st_v_out[b, j], st_x_out[b, j]
             vg, xg = v_cand, x_cand
             bad = not (math.isfinite(vg) and math.isfinite(xg))
             if bad:
-                s.non_finite_commands[b] += 1
+                st_non_finite_commands[b] += 1
                 vg, xg = 0.0, x_prev
             over = abs(vg) > vlim
             vg = _clip(vg, -vlim, vlim)
@@ -780,10 +792,10 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
             if changed and not fr:
                 att = att_old + T * (vg - vn)
                 xn = xg - att
-            s.x[b, j], s.v[b, j], s.a[b, j], s.att[b, j] = xn, vn, an, att
-            s.x_out[b, j], s.v_out[b, j] = xg, vg
+            st_x[b, j], st_v[b, j], st_a[b, j], st_att[b, j] = xn, vn, an, att
+            st_x_out[b, j], st_v_out[b, j] = xg, vg
             out_v[b, j], out_x[b, j], out_a[b, j] = vg, xg, an
-        _log_trips(s, b, tripped, time)
+        _log_trips(st_guard_trips, st_n_guard_log, st_guard_log_buf, b, tripped, time)
 
 
 def events(state: ControllerState, row: int, leg_names: tuple[str, ...]) -> list[dict]:
