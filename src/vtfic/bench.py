@@ -17,6 +17,7 @@ JSON keys (``--out FILE.json``):
   compiled functions from the on-disk cache, or compiling them when it is cold);
 * ``mujoco.<legs>.<step|plant|closed_loop_ic|closed_loop_vtfic>``: MuJoCo real-time factors;
 * ``peers.predictor``: statsmodels ``extend()`` against the online predictor on the same series;
+  ``peers.ic_loop``: python-control ``forced_response`` against our run of the same linear IC loop;
 * ``reproduce_wall_s`` (``--reproduce``): one ``vtfic reproduce`` (both plants where MuJoCo is installed);
 * ``machine``: CPU model, core count, Python, numpy and numba versions, date.
 """
@@ -191,6 +192,7 @@ def batch_throughput(repeats: int, quick: bool) -> dict:
     loop, on one and on two cores (``batch_robot_periods_per_s.<cores>.<N>``)."""
     from .sim.compiled import run_robots
     out: dict = {}
+    run_robots(batch_robots(2, 2), 2)   # load the batch kernels (a typed list's first use compiles them)
     for workers in (1, 2):
         for n in (1, 10, 100, 1000, 10000):
             if quick and n > 1000:
@@ -246,6 +248,30 @@ def predictor_peer(repeats: int) -> dict:
     return {"online_arima_rls_us": online, "statsmodels_extend_us": extend, "ratio": extend / online}
 
 
+def ic_loop_peer(repeats: int) -> dict | None:
+    """python-control's ``forced_response`` of the sampled IC loop (``analysis.stability.ic_loop``) against
+    our run of the same loop (``force-step``: 4 s, 4001 periods, one leg); the two trajectories are equal
+    to 1e-9 (tests/test_oracles.py).  None without python-control."""
+    import importlib.util
+    if importlib.util.find_spec("control") is None:
+        return None
+    import control
+    from .analysis.stability import ic_loop
+    from .sim.api import run_scenario
+    from .sim.scenario import scenario
+    sc = scenario("force-step")
+    run = run_scenario(sc)
+    cp, r = run.resolved.params, run.resolved
+    t = run.result.time
+    u = np.vstack([[r.target(tk) for tk in t], np.zeros_like(t)])
+    z0 = -cp.target_force / r.k_e
+    sys = control.ss(*ic_loop(cp.impedance, r.k_e, r.b_e, cp.period), dt=cp.period)
+    ours = _median_us(lambda: run_scenario(sc), repeats, 3)
+    theirs = _median_us(lambda: control.forced_response(sys, T=t, U=u, X0=[z0, 0, 0, z0, 0]), repeats, 3)
+    return {"periods": len(t), "python_control_forced_response_ms": theirs / 1e3, "vtfic_run_ms": ours / 1e3,
+            "ratio": theirs / ours}
+
+
 def mujoco_factors(repeats: int) -> dict | None:
     import importlib.util
     if importlib.util.find_spec("mujoco") is None:
@@ -265,7 +291,7 @@ def run(out: Path | None = None, quick: bool = False, reproduce: bool = False, r
     res["controller_step_us"], res["controller_call_us"] = controller_steps(repeats, quick)
     res["controller_batch_robot_periods_per_s"] = controller_batch(repeats, quick)
     res["batch_robot_periods_per_s"] = batch_throughput(repeats, quick)
-    res["peers"] = {"predictor": predictor_peer(repeats)}
+    res["peers"] = {"predictor": predictor_peer(repeats), "ic_loop": ic_loop_peer(repeats)}
     res["mujoco"] = mujoco_factors(max(1, min(repeats, 3)))
     if reproduce:
         import subprocess
@@ -308,6 +334,11 @@ def table(res: dict) -> str:
     p = res["peers"]["predictor"]
     lines += ["", f"predictor: online arima-rls {p['online_arima_rls_us']:.1f} µs, statsmodels extend() "
               f"{p['statsmodels_extend_us']:.0f} µs ({p['ratio']:.0f}×)"]
+    q = res["peers"].get("ic_loop")
+    if q:
+        lines.append(f"linear IC loop, {q['periods']} periods: python-control forced_response "
+                     f"{q['python_control_forced_response_ms']:.1f} ms, vtfic run (controller, plant, metrics) "
+                     f"{q['vtfic_run_ms']:.1f} ms ({q['ratio']:.1f}×)")
     if res.get("mujoco"):
         lines += ["", "MuJoCo real-time factor (single slope 1 m/s)   step     plant   loop IC  loop VTFIC"]
         for legs, r in res["mujoco"].items():

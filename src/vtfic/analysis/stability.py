@@ -120,6 +120,31 @@ def k_max(imp, contact, period: float, error: float, power: float = 3.0, model: 
     return (g - 1.0) / (power * error ** (power - 1.0))
 
 
+def ic_loop(imp: ImpedanceParams, k_e: float, b_e: float, period: float,
+            discretisation: str = "euler") -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(A, B, C, D) of the sampled IC loop as the single-leg simulation runs it: flat ground in permanent
+    contact, Kelvin–Voigt contact (P2), the ideal actuator (the foot velocity ramps over each period to
+    the command, so the foot moves by T·(Ẋ^a + Ẋ^c)/2), no limit reached.
+
+    State (X^c, Ẋ^c, Ẍ^c, X^a, Ẋ^a) [m, m/s, m/s², m, m/s]; inputs (F^d [N], ground height h [m]);
+    output F^e = k^e·(h − X^a) − b^e·Ẋ^a [N] at the sample.  The oracle of ``tests/test_oracles.py``
+    (python-control's ``forced_response`` against the simulation) and of the bench's peer."""
+    phi, gamma = discrete_matrices(imp, period, discretisation)
+    c_force = np.array([0.0, 0.0, 0.0, -k_e, -b_e])     # F^e from the state
+    d_force = np.array([0.0, k_e])                        # … and from the inputs (h)
+    A = np.zeros((5, 5))
+    B = np.zeros((5, 2))
+    # impedance chain s⁺ = Φ·s + γ·(F^e − F^d)
+    A[:3, :3] = phi
+    A[:3] += np.outer(gamma, c_force)
+    B[:3] += np.outer(gamma, d_force - np.array([1.0, 0.0]))
+    # the foot: Ẋ^a⁺ = Ẋ^c⁺, X^a⁺ = X^a + T·(Ẋ^a + Ẋ^c⁺)/2
+    A[4], B[4] = A[1], B[1]
+    A[3] = 0.5 * period * (A[1] + np.eye(5)[4]) + np.eye(5)[3]
+    B[3] = 0.5 * period * B[1]
+    return A, B, c_force[None, :], d_force[None, :]
+
+
 def analysis_table(imp, contact, periods, gains, error: float, power: float) -> dict:
     """Everything the ``vtfic stability`` command prints, as a dict (JSON-ready)."""
     out: dict = {"continuous": {}, "popov": {}, "sampled": []}
