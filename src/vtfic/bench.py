@@ -16,6 +16,7 @@ JSON keys (``--out FILE.json``):
   simulated), start-up excluded; ``startup_s.<backend>``: the first run's extra time (numba: loading the
   compiled functions from the on-disk cache, or compiling them when it is cold);
 * ``mujoco.<legs>.<step|plant|closed_loop_ic|closed_loop_vtfic>``: MuJoCo real-time factors;
+  ``mujoco.<legs>.profile_us.<part>``: where one vtfic period goes (``experiments.mujoco.step_profile``);
 * ``peers.predictor``: statsmodels ``extend()`` against the online predictor on the same series;
   ``peers.ic_loop``: python-control ``forced_response`` against our run of the same linear IC loop;
 * ``reproduce_wall_s`` (``--reproduce``): one ``vtfic reproduce`` (both plants where MuJoCo is installed);
@@ -277,9 +278,12 @@ def mujoco_factors(repeats: int) -> dict | None:
     if importlib.util.find_spec("mujoco") is None:
         return None
     from .experiments.mujoco import realtime_factors as mj
+    from .experiments.mujoco import step_profile
     med = mj(1.0, repeats)
+    parts = step_profile(1.0, repeats)
     return {legs: {"step": r["mujoco_step"], "plant": r["plant"], "closed_loop_ic": r["closed_loop_ic"],
-                   "closed_loop_vtfic": r["closed_loop_vtfic"]} for legs, r in med.items()}
+                   "closed_loop_vtfic": r["closed_loop_vtfic"], "profile_us": parts[legs]}
+            for legs, r in med.items()}
 
 
 def run(out: Path | None = None, quick: bool = False, reproduce: bool = False, repeats: int | None = None,
@@ -344,6 +348,9 @@ def table(res: dict) -> str:
         for legs, r in res["mujoco"].items():
             lines.append(f"  {legs:44s}{r['step']:6.1f}×{r['plant']:8.1f}×{r['closed_loop_ic']:8.1f}×"
                          f"{r['closed_loop_vtfic']:9.1f}×")
+        lines.append("  one vtfic period [µs]: " + "; ".join(
+            f"{legs} " + ", ".join(f"{k} {v:.0f}" for k, v in r["profile_us"].items())
+            for legs, r in res["mujoco"].items()))
     if "reproduce_wall_s" in res:
         lines += ["", f"vtfic reproduce: {res['reproduce_wall_s']:.1f} s"]
     return "\n".join(lines)
