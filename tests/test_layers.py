@@ -23,6 +23,7 @@ FORBIDDEN = {
     "report": {"sim", "experiments", "runs", "cli", "plants", "mujoco", "control"},
     "experiments": {"cli"},
     "runs": {"experiments", "cli"},
+    "sweep": {"experiments", "cli"},
 }
 
 

@@ -132,6 +132,41 @@ _SIX_LEG_PLANT = click.option("--plant", type=click.Choice(["hexapod", "mujoco",
 
 
 @main.command()
+@click.argument("spec", type=click.Path(path_type=Path))
+@click.option("--out", type=click.Path(path_type=Path), required=True, help="sweep directory (resumable)")
+@click.option("--workers", type=int, default=None, help="processes (local) or CPUs (--ray auto); default: every core")
+@click.option("--ray", "ray_address", default=None, metavar="auto|HOST:PORT",
+              help="run the chunks on Ray: auto starts a local instance on 127.0.0.1, HOST:PORT joins a cluster")
+@click.option("--plot", "heat_maps", multiple=True, metavar="METRIC:X:Y", help="a heat map of METRIC over two swept keys")
+@click.option("--quiet", is_flag=True, help="no progress bar")
+def sweep(spec: Path, out: Path, workers: int | None, ray_address: str | None, heat_maps: tuple[str, ...],
+          quiet: bool) -> None:
+    """Run a sweep SPEC (YAML: scenario, set, grid, random, metrics) into --out; docs/sweeps.md."""
+    from . import sweep as sweeps
+    parsed = sweeps.load_spec(spec)
+    bar = None
+
+    def progress(done: int, failed: int, total: int) -> None:
+        nonlocal bar
+        if quiet:
+            return
+        if bar is None:
+            from tqdm import tqdm
+            bar = tqdm(total=total, initial=done, unit="run", file=sys.stderr, dynamic_ncols=True)
+        bar.update(done - bar.n)
+        bar.set_postfix(failed=failed, refresh=True)
+    try:
+        res = sweeps.run(parsed, out, workers, ray_address, progress, heat_maps)
+    finally:
+        if bar is not None:
+            bar.close()
+    click.echo(f"{res['runs']} runs ({res['done_before']} from before), {res['failed']} failed, "
+               f"{res['wall_s']:.1f} s; table: {out / 'runs.csv'}, summary: {out / 'summary.md'}")
+    if res["failed"]:
+        sys.exit(1)
+
+
+@main.command()
 @click.option("--out", type=click.Path(path_type=Path), default=Path("results/reproduction"), show_default=True)
 @click.option("--fast", is_flag=True, help="smaller sweep (CI)")
 @_SIX_LEG_PLANT

@@ -1,0 +1,110 @@
+"""A sweep's ``summary.md`` and figures: each metric against each swept key, and heat maps.
+
+Renders from the rows alone (never runs a simulation).  A numeric key is the x axis of a scatter of
+every ok run with the mean per value on top; a key of names (a preset) gets one box per value.  A heat
+map (``--plot METRIC:X:Y``) shows the mean of the metric over the runs in each (X, Y) cell.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from ..io import write_atomic
+from . import plots
+
+plt = plots.plt
+
+
+def _numeric(values: list) -> bool:
+    return all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
+
+
+def _slug(text: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_" else "_" for c in text)
+
+
+def metric_against_key(rows: list[dict], metric: str, key: str) -> bytes:
+    ok = [r for r in rows if r["status"] == "ok" and isinstance(r.get(metric), (int, float))]
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    xs = [r[key] for r in ok]
+    ys = [r[metric] for r in ok]
+    if xs and _numeric(xs):
+        ax.plot(xs, ys, ".", alpha=0.35, label="runs")
+        groups = defaultdict(list)
+        for x, y in zip(xs, ys):
+            groups[x].append(y)
+        if len(groups) < len(xs):   # repeated values: a grid key, show the mean per value
+            gx = sorted(groups)
+            ax.plot(gx, [float(np.mean(groups[x])) for x in gx], "o-", label="mean")
+        ax.legend(fontsize=8)
+    elif xs:
+        names = sorted({str(x) for x in xs})
+        ax.boxplot([[y for x, y in zip(xs, ys) if str(x) == n] for n in names], tick_labels=names)
+    ax.set_xlabel(key)
+    ax.set_ylabel(metric)
+    ax.set_title(f"{metric} against {key} ({len(ok)} runs)")
+    ax.grid(alpha=0.3)
+    return plots.png(fig)
+
+
+def heat_map(rows: list[dict], metric: str, x: str, y: str) -> bytes:
+    ok = [r for r in rows if r["status"] == "ok" and isinstance(r.get(metric), (int, float))]
+    xs = sorted({r[x] for r in ok}, key=lambda v: (str(type(v)), v))
+    ys = sorted({r[y] for r in ok}, key=lambda v: (str(type(v)), v))
+    cells = defaultdict(list)
+    for r in ok:
+        cells[(r[x], r[y])].append(r[metric])
+    grid = np.full((len(ys), len(xs)), np.nan)
+    for (a, b), vals in cells.items():
+        grid[ys.index(b), xs.index(a)] = float(np.mean(vals))
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis")
+    ax.set_xticks(range(len(xs)), [f"{v:g}" if isinstance(v, float) else str(v) for v in xs], rotation=45)
+    ax.set_yticks(range(len(ys)), [f"{v:g}" if isinstance(v, float) else str(v) for v in ys])
+    for i in range(len(ys)):
+        for j in range(len(xs)):
+            if np.isfinite(grid[i, j]):
+                ax.text(j, i, f"{grid[i, j]:.3g}", ha="center", va="center", fontsize=7, color="w")
+    fig.colorbar(im, ax=ax, label=metric)
+    ax.set_xlabel(x)
+    ax.set_ylabel(y)
+    ax.set_title(f"mean {metric}")
+    return plots.png(fig)
+
+
+def write_summary(out: Path, spec, rows: list[dict], heat_maps: tuple[str, ...] = ()) -> None:
+    """``summary.md`` and ``figures/`` of a finished sweep (every file written atomically)."""
+    out = Path(out)
+    ok = [r for r in rows if r["status"] == "ok"]
+    failed = [r for r in rows if r["status"] != "ok"]
+    lines = [f"# Sweep of `{spec.scenario}`", "",
+             f"{len(rows)} runs: {len(ok)} ok, {len(failed)} failed.  Swept: "
+             + (", ".join(f"`{k}`" for k in spec.swept) or "nothing") + ".  Rows: `runs.csv`, `runs.parquet`.",
+             "", "| metric | min | median | max |", "|---|---|---|---|"]
+    for m in spec.metrics:
+        vals = [r[m] for r in ok if isinstance(r.get(m), (int, float))]
+        if vals:
+            lines.append(f"| `{m}` | {min(vals):.4g} | {float(np.median(vals)):.4g} | {max(vals):.4g} |")
+        else:
+            lines.append(f"| `{m}` | — | — | — |")
+    figures = {}
+    for m in spec.metrics:
+        for k in spec.swept:
+            name = f"{_slug(m)}__{_slug(k)}.png"
+            figures[name] = metric_against_key(rows, m, k)
+    for text in heat_maps:
+        m, x, y = text.split(":")
+        figures[f"heat_{_slug(m)}__{_slug(x)}__{_slug(y)}.png"] = heat_map(rows, m, x, y)
+    if figures:
+        lines += ["", "## Figures", ""] + [f"![{n}](figures/{n})" for n in figures]
+    if failed:
+        lines += ["", "## Failed runs", "", "| run | error |", "|---|---|"]
+        lines += [f"| {r['run_id']} | {str(r['error']).replace('|', '/')[:300]} |" for r in failed[:200]]
+        if len(failed) > 200:
+            lines.append(f"| … | {len(failed) - 200} more in runs.csv |")
+    for name, data in figures.items():
+        write_atomic(out / "figures" / name, data)
+    write_atomic(out / "summary.md", "\n".join(lines) + "\n")

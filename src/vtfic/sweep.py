@@ -1,0 +1,484 @@
+"""``vtfic sweep SPEC.yaml --out DIR``: many runs of one scenario over a grid and Monte Carlo draws.
+
+The spec (:class:`SweepSpec`, validated like a scenario: unknown keys, wrong types and bad ranges are a
+:class:`~vtfic.validation.ConfigError` naming the key, CLI exit code 2)::
+
+    scenario: single-slope        # built-in name or a path
+    plant: hexapod                # optional; overrides the scenario's plant
+    set: {run.x_end: 2.42}        # fixed overrides, dotted keys as in --set
+    grid:                         # cartesian product, in the order written
+      speed: [0.5, 1.0, 1.5, 2.0]
+      control.preset: [ic, vtfic]
+    random:                       # optional: `samples` draws for every grid point
+      samples: 10
+      seed: 0
+      params:
+        terrain.height: {uniform: [0.05, 0.15]}
+        plant.k_e: {loguniform: [2000, 20000]}
+        seed: {integers: [0, 1000]}          # inclusive bounds
+        control.preset: {choice: [ic, vtfic]}
+    metrics: [dev_f.RM.upslope, max_abs_roll_deg]   # dotted paths into metrics.json
+    keep: metrics                 # or `run`: every run directory as `vtfic run` writes it
+
+Runs are the grid points × ``samples`` in a fixed order (the grid's last key varies fastest, then the
+sample); a run's id is its zero-padded index, and its draws come from a generator seeded by
+``(random.seed, index)``, so a run's row depends neither on the engine nor on the number of workers.
+
+Files in ``DIR``, each written atomically: ``sweep.yaml`` (the resolved spec, first), ``chunks/*.json``
+(the rows of each finished chunk of runs, as soon as it finishes), then ``runs.csv`` and
+``runs.parquet`` (one row per run, sorted by id), ``summary.md`` with its figures, and
+``manifest.json`` (last).  Running the same command again does only the runs that have no row; a
+different spec in the same directory is refused.  A sweep killed at any moment and resumed gives the
+same ``runs.csv`` as an uninterrupted one, apart from ``wall_s``.
+
+Engines: local (default), chunks of runs on ``workers`` processes, each chunk through
+:func:`vtfic.sim.api.run_batch` (one compiled loop for the reduced-plant runs); or Ray
+(``ray="auto"``: a local instance bound to 127.0.0.1 with the dashboard off; ``"HOST:PORT"``: a running
+cluster), one task per chunk, retried when its worker dies; the driver alone writes files.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any, Callable, Iterator, Literal, Optional
+
+import numpy as np
+import yaml
+from pydantic import field_validator, model_validator
+
+from .io import json_hash, sha256, write_atomic, write_json
+from .validation import ConfigError, Params, field, validated
+
+DISTRIBUTIONS = ("uniform", "loguniform", "integers", "choice")
+SPEC_FILE, MANIFEST = "sweep.yaml", "manifest.json"
+ROW_FIXED = ("run_id", "scenario_sha256")
+ROW_TAIL = ("status", "error", "wall_s")
+
+
+class RandomSpec(Params):
+    samples: int = field(1, unit="runs", ge=1, le=10_000_000, doc="draws for every grid point")
+    seed: int = field(0, ge=0, doc="seed of the draws (with the run index)")
+    params: dict[str, dict[str, list]] = field({}, doc="dotted key → {uniform|loguniform|integers|choice: …}")
+
+    @field_validator("params")
+    @classmethod
+    def _distributions(cls, params: dict) -> dict:
+        for key, dist in params.items():
+            if len(dist) != 1 or next(iter(dist)) not in DISTRIBUTIONS:
+                raise ValueError(f"random.params.{key} = {dist!r}: give one of {', '.join(DISTRIBUTIONS)}")
+            kind, arg = next(iter(dist.items()))
+            if kind == "choice":
+                if not arg:
+                    raise ValueError(f"random.params.{key}.choice: must list at least one value")
+                continue
+            if len(arg) != 2 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in arg):
+                raise ValueError(f"random.params.{key}.{kind} = {arg!r}: must be [low, high], two numbers")
+            lo, hi = arg
+            if kind == "integers" and not (float(lo).is_integer() and float(hi).is_integer()):
+                raise ValueError(f"random.params.{key}.integers = {arg!r}: bounds must be integers")
+            if (hi < lo) if kind == "integers" else (hi <= lo):
+                raise ValueError(f"random.params.{key}.{kind} = {arg!r}: high must be "
+                                 f"{'≥' if kind == 'integers' else '>'} low")
+            if kind == "loguniform" and lo <= 0:
+                raise ValueError(f"random.params.{key}.loguniform = {arg!r}: low must be > 0")
+        return params
+
+
+class SweepSpec(Params):
+    scenario: str = field(..., doc="built-in scenario name or a YAML path")
+    plant: Optional[Literal["leg", "hexapod", "mujoco"]] = field(None, doc="overrides the scenario's plant")
+    set: dict[str, Any] = field({}, doc="fixed overrides, dotted keys")
+    grid: dict[str, list] = field({}, doc="dotted key → values (cartesian product)")
+    random: Optional[RandomSpec] = None
+    metrics: list[str] = field(..., min_length=1, doc="dotted paths into metrics.json")
+    keep: Literal["metrics", "run"] = field("metrics", doc="'run': keep every run directory")
+    chunk: int = field(64, unit="runs", ge=1, le=100_000, doc="runs per task (one batched loop each)")
+
+    @field_validator("grid")
+    @classmethod
+    def _grid(cls, grid: dict) -> dict:
+        for key, values in grid.items():
+            if not values:
+                raise ValueError(f"grid.{key}: must list at least one value")
+        return grid
+
+    @model_validator(mode="after")
+    def _keys(self):
+        swept = list(self.grid) + list(self.random.params if self.random else {})
+        twice = sorted({k for k in swept if swept.count(k) > 1})
+        if twice:
+            raise ValueError(f"{', '.join(twice)}: swept both in grid and in random.params")
+        fixed = sorted(set(self.set) & set(swept))
+        if fixed:
+            raise ValueError(f"{', '.join(fixed)}: both fixed in set and swept")
+        return self
+
+    @property
+    def swept(self) -> list[str]:
+        """The swept keys, in column order: grid keys, then random keys."""
+        return list(self.grid) + list(self.random.params if self.random else {})
+
+    @property
+    def samples(self) -> int:
+        return self.random.samples if self.random else 1
+
+    def size(self) -> int:
+        return math.prod(len(v) for v in self.grid.values()) * self.samples
+
+
+def load_spec(path: Path) -> SweepSpec:
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"sweep spec {str(path)!r}: no such file")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"sweep spec {str(path)!r}: malformed YAML: {exc}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"sweep spec {str(path)!r}: the top level must be a mapping of keys")
+    if isinstance(data.get("scenario"), str) and not os.path.isabs(data["scenario"]):
+        beside = path.parent / data["scenario"]   # a scenario path is relative to the spec
+        if beside.suffix in (".yaml", ".yml") and beside.exists():
+            data["scenario"] = str(beside.resolve())
+    return validated(SweepSpec, data)
+
+
+# -- runs ---------------------------------------------------------------------------------------------------
+def run_id(index: int, total: int) -> str:
+    return str(index).zfill(max(1, len(str(max(total - 1, 0)))))
+
+
+def draw(spec: SweepSpec, index: int) -> dict:
+    """The random values of run ``index`` (a generator seeded by the spec's seed and the index)."""
+    if spec.random is None or not spec.random.params:
+        return {}
+    rng = np.random.default_rng(np.random.SeedSequence([spec.random.seed, index]))
+    out = {}
+    for key, dist in spec.random.params.items():
+        kind, arg = next(iter(dist.items()))
+        if kind == "uniform":
+            out[key] = float(rng.uniform(arg[0], arg[1]))
+        elif kind == "loguniform":
+            out[key] = float(math.exp(rng.uniform(math.log(arg[0]), math.log(arg[1]))))
+        elif kind == "integers":
+            out[key] = int(rng.integers(int(arg[0]), int(arg[1]) + 1))
+        else:
+            choice = arg[int(rng.integers(len(arg)))]
+            out[key] = choice.item() if isinstance(choice, np.generic) else choice
+    return out
+
+
+def values(spec: SweepSpec, index: int) -> dict:
+    """Swept key → value of run ``index``."""
+    g = index // spec.samples
+    point = {}
+    for key in reversed(list(spec.grid)):   # mixed radix: the last key varies fastest, as a product's
+        options = spec.grid[key]
+        point[key] = options[g % len(options)]
+        g //= len(options)
+    return {**{k: point[k] for k in spec.grid}, **draw(spec, index)}
+
+
+def base_scenario(spec: SweepSpec):
+    from .sim.scenario import scenario
+    base = scenario(spec.scenario)
+    if spec.plant is not None:
+        base = base.with_plant(spec.plant)
+    return base.replace(dict(spec.set)) if spec.set else base
+
+
+def scenario_of(base, vals: dict):
+    """The scenario of one run: the base with the run's swept values (validated as a whole)."""
+    return base.replace(vals) if vals else base
+
+
+def metric(metrics: dict, path: str) -> Any:
+    node: Any = metrics
+    for part in path.split("."):
+        if not isinstance(node, dict) or part not in node:
+            raise KeyError(path)
+        node = node[part]
+    if isinstance(node, dict):
+        raise KeyError(path)
+    return node
+
+
+def check(spec: SweepSpec) -> None:
+    """Validate what the model cannot: every grid point's scenario (with its first draw) and the metric
+    paths (against a 50 ms run of the first scenario)."""
+    from .sim.api import run_batch
+    base = base_scenario(spec)
+    for g in range(max(1, spec.size() // spec.samples)):
+        index = g * spec.samples
+        try:
+            scenario_of(base, values(spec, index))
+        except ConfigError as exc:
+            raise ConfigError(f"run {run_id(index, spec.size())} ({_describe(values(spec, index))}): {exc}") \
+                from None
+    first = scenario_of(base, values(spec, 0))
+    short = first.replace({"run.x_end": None, "run.duration": 0.05}) if first.duration() > 0.05 else first
+    metrics = run_batch([short], workers=1)[0].metrics   # also loads the batch kernels before workers fork
+    for path in spec.metrics:
+        try:
+            metric(metrics, path)
+        except KeyError:
+            raise ConfigError(f"metrics: {path!r} is not a number in metrics.json (top-level keys: "
+                              f"{', '.join(sorted(metrics))})") from None
+
+
+def _describe(vals: dict) -> str:
+    return ", ".join(f"{k}={v!r}" for k, v in vals.items()) or "the base scenario"
+
+
+def run_chunk(job: dict) -> list[dict]:
+    """Rows of one chunk of runs (a task: module-level, so it pickles to a worker process or Ray).
+
+    ``job``: the spec's dict, the run indices, the total, and whether to return the runs themselves."""
+    from .sim.api import run_batch
+    spec = SweepSpec(**job["spec"])
+    base = base_scenario(spec)
+    rows: dict[int, dict] = {}
+    ready: list[tuple[int, Any, dict]] = []
+    t0 = time.perf_counter()
+    for index in job["indices"]:
+        vals = values(spec, index)
+        rows[index] = {"run_id": run_id(index, job["total"]), "scenario_sha256": None, **vals,
+                       **dict.fromkeys(spec.metrics), "status": "failed", "error": None, "wall_s": None}
+        try:
+            sc = scenario_of(base, vals)
+        except Exception as exc:   # a draw the scenario refuses: this run fails, the others go on
+            rows[index]["error"] = f"{type(exc).__name__}: {exc}"
+            continue
+        rows[index]["scenario_sha256"] = json_hash(sc.model_dump(mode="json"))
+        ready.append((index, sc, vals))
+    runs: dict[int, Any] = {}
+    try:
+        for (index, _, _), run in zip(ready, run_batch([sc for _, sc, _ in ready], workers=1)):
+            runs[index] = run
+    except Exception:   # one run raised inside the batch: run them one by one to find it
+        from .sim.api import run_scenario
+        for index, sc, _ in ready:
+            if index in runs:
+                continue
+            try:
+                runs[index] = run_scenario(sc)
+            except Exception as exc:
+                rows[index]["error"] = f"{type(exc).__name__}: {exc}"
+    wall = (time.perf_counter() - t0) / max(1, len(job["indices"]))
+    for index, run in runs.items():
+        row = rows[index]
+        try:
+            for path in spec.metrics:
+                row[path] = metric(run.metrics, path)
+            row["status"], row["error"] = "ok", None
+        except KeyError as exc:
+            row["error"] = f"metric {exc.args[0]!r} missing from this run's metrics"
+    for row in rows.values():
+        row["wall_s"] = wall
+    out = [rows[i] for i in job["indices"]]
+    if job.get("keep_runs"):
+        return [{"row": row, "run": runs.get(i)} for i, row in zip(job["indices"], out)]
+    return out
+
+
+# -- engines ------------------------------------------------------------------------------------------------
+def _local(jobs: list[dict], workers: int) -> Iterator[list]:
+    import multiprocessing as mp
+    if workers <= 1 or len(jobs) <= 1:
+        for job in jobs:
+            yield run_chunk(job)
+        return
+    ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else mp.get_context()
+    with ctx.Pool(min(workers, len(jobs))) as pool:
+        yield from pool.imap_unordered(run_chunk, jobs)
+
+
+LOCAL_RAY = dict(include_dashboard=False, _node_ip_address="127.0.0.1", log_to_driver=False,
+                 configure_logging=False)
+#: Ray on Linux advertises the machine's routable address and binds its gRPC servers on every interface;
+#: with "clusters" off it takes the loopback address and binds there only (checked in tests/test_sweep.py)
+LOCAL_ONLY_ENV = ("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
+
+
+def ray_init(address: str, workers: int) -> bool:
+    """Connect to Ray; returns whether this call started the instance.  ``auto`` starts a local instance
+    on 127.0.0.1 only (Ray's dashboard and job API are unauthenticated): node address, GCS, raylet,
+    workers and object transfer all listen on the loopback, the dashboard is off.  ``HOST:PORT`` joins a
+    running cluster."""
+    if address != "auto" and ":" not in address:
+        raise ConfigError(f"--ray {address!r}: expected auto or HOST:PORT")
+    if address == "auto":
+        import sys
+        name, value = LOCAL_ONLY_ENV
+        os.environ[name] = value   # read by ray at import, and by the processes it starts
+        if "ray._private.ray_constants" in sys.modules:
+            sys.modules["ray._private.ray_constants"].ENABLE_RAY_CLUSTER = False
+    try:
+        import ray
+    except ImportError:
+        raise ConfigError("--ray needs Ray: pip install 'vtfic[ray]'") from None
+    if ray.is_initialized():
+        return False
+    if address == "auto":
+        ray.init(num_cpus=workers, **LOCAL_RAY)
+    else:
+        ray.init(address=address, log_to_driver=False)
+    return True
+
+
+def _ray(jobs: list[dict]) -> Iterator[list]:
+    import ray
+    task = ray.remote(max_retries=3, retry_exceptions=False)(run_chunk)
+    pending = [task.remote(job) for job in jobs]
+    while pending:
+        done, pending = ray.wait(pending, num_returns=1)
+        for ref in done:
+            yield ray.get(ref)
+
+
+# -- the sweep ----------------------------------------------------------------------------------------------
+def _chunk_name(indices: list[int], total: int) -> str:
+    return f"{run_id(indices[0], total)}-{run_id(indices[-1], total)}.json"
+
+
+def _done_rows(out: Path) -> dict[str, dict]:
+    import json
+    rows: dict[str, dict] = {}
+    for path in sorted((out / "chunks").glob("*.json")):
+        for row in json.loads(path.read_text())["rows"]:
+            rows[row["run_id"]] = row
+    return rows
+
+
+def _resolved_text(spec: SweepSpec) -> str:
+    return yaml.safe_dump(spec.model_dump(mode="json"), sort_keys=False)
+
+
+def run(spec: SweepSpec, out: Path, workers: Optional[int] = None, ray: Optional[str] = None,
+        progress: Optional[Callable[[int, int, int], None]] = None, plots: tuple[str, ...] = ()) -> dict:
+    """Run (or resume) a sweep into ``out``; returns {"runs", "failed", "done_before", "wall_s"}.
+
+    ``progress(done, failed, total)`` after every chunk; ``plots``: ``METRIC:X:Y`` heat maps."""
+    out = Path(out)
+    t0 = time.perf_counter()
+    workers = workers or (os.cpu_count() or 1)
+    text = _resolved_text(spec)
+    old = out / SPEC_FILE
+    if old.exists() and old.read_text() != text:
+        raise ConfigError(f"--out {str(out)!r} holds a sweep of another spec ({SPEC_FILE} differs); use a new "
+                          "directory, or the same spec to resume")
+    for p in plots:
+        _plot_keys(spec, p)
+    check(spec)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "chunks").mkdir(exist_ok=True)
+    manifest = out / MANIFEST
+    if manifest.exists():   # a finished sweep's manifest must not stand for a resumed one in progress
+        manifest.unlink()
+    write_atomic(old, text.encode())
+    total = spec.size()
+    started = datetime.now(timezone.utc).isoformat(timespec="milliseconds")
+    done = _done_rows(out)
+    before = len(done)
+    todo = [i for i in range(total) if run_id(i, total) not in done]
+    jobs = [{"spec": spec.model_dump(mode="json"), "indices": todo[k:k + spec.chunk], "total": total,
+             "keep_runs": spec.keep == "run"} for k in range(0, len(todo), spec.chunk)]
+    failed = sum(r["status"] != "ok" for r in done.values())
+    if progress:
+        progress(len(done), failed, total)
+    started_ray = ray_init(ray, workers) if ray is not None else False
+    try:
+        _collect(_ray(jobs) if ray is not None else _local(jobs, workers), spec, out, total, done, failed, progress)
+    finally:
+        if started_ray:
+            import ray as ray_module
+            ray_module.shutdown()
+    rows = [done[run_id(i, total)] for i in range(total)]
+    failed = sum(r["status"] != "ok" for r in rows)
+    _write_tables(out, spec, rows)
+    from .report.sweep import write_summary
+    write_summary(out, spec, rows, plots)
+    _write_manifest(out, spec, text, started, total, failed)
+    return {"runs": total, "failed": failed, "done_before": before, "wall_s": time.perf_counter() - t0}
+
+
+def _collect(results: Iterator[list], spec: SweepSpec, out: Path, total: int, done: dict, failed: int,
+             progress) -> None:
+    """Store each finished chunk's rows (and kept run directories) as it arrives."""
+    for chunk in results:
+        if spec.keep == "run":
+            from .runs import write_run_dir
+            for item in chunk:
+                if item["run"] is not None:
+                    write_run_dir(item["run"], out / "runs" / item["row"]["run_id"])
+            chunk = [item["row"] for item in chunk]
+        ids = [int(r["run_id"]) for r in chunk]
+        write_json(out / "chunks" / _chunk_name(ids, total), {"rows": chunk})
+        for r in chunk:
+            done[r["run_id"]] = r
+            failed += r["status"] != "ok"
+        if progress:
+            progress(len(done), failed, total)
+
+
+def columns(spec: SweepSpec) -> list[str]:
+    return list(ROW_FIXED) + spec.swept + list(spec.metrics) + list(ROW_TAIL)
+
+
+def _csv_value(v: Any) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+def _write_tables(out: Path, spec: SweepSpec, rows: list[dict]) -> None:
+    cols = columns(spec)
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(cols)
+    for r in rows:
+        writer.writerow([_csv_value(r.get(c)) for c in cols])
+    write_atomic(out / "runs.csv", buf.getvalue().encode())
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    table = pa.Table.from_pylist([{c: r.get(c) for c in cols} for r in rows])
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink)
+    write_atomic(out / "runs.parquet", sink.getvalue().to_pybytes())
+
+
+def _plot_keys(spec: SweepSpec, text: str) -> tuple[str, str, str]:
+    parts = text.split(":")
+    if len(parts) != 3:
+        raise ConfigError(f"--plot {text!r}: expected METRIC:X:Y")
+    m, x, y = parts
+    if m not in spec.metrics:
+        raise ConfigError(f"--plot {text!r}: {m!r} is not one of the spec's metrics ({', '.join(spec.metrics)})")
+    for k in (x, y):
+        if k not in spec.swept:
+            raise ConfigError(f"--plot {text!r}: {k!r} is not a swept key ({', '.join(spec.swept)})")
+    return m, x, y
+
+
+def _write_manifest(out: Path, spec: SweepSpec, text: str, started: str, total: int, failed: int) -> None:
+    from .sim.results import versions
+    files = {}
+    for path in sorted(out.rglob("*")):
+        if path.is_file() and path.name != MANIFEST and "chunks" not in path.relative_to(out).parts[:1]:
+            rel = path.relative_to(out).as_posix()
+            if rel.startswith("runs/"):
+                continue   # a kept run directory has its own manifest
+            files[rel] = {"bytes": path.stat().st_size, "sha256": sha256(path.read_bytes())}
+    write_json(out / MANIFEST, {"format": 1, "kind": "sweep", "status": "complete",
+                                "spec_sha256": sha256(text.encode()), "runs": total, "failed": failed,
+                                "versions": versions(), "started": started,
+                                "ended": datetime.now(timezone.utc).isoformat(timespec="milliseconds"),
+                                "files": files})

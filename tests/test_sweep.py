@@ -1,0 +1,220 @@
+"""``vtfic sweep``: spec validation, rows equal to single runs, resume after SIGKILL, failures, outputs, and
+a two-worker local Ray instance that listens on the loopback only."""
+
+import csv
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from click.testing import CliRunner
+
+from vtfic import sweep
+from vtfic.cli import main
+from vtfic.sim.api import run_many
+from vtfic.validation import ConfigError, validated
+
+SMALL = {
+    "scenario": "single-slope", "plant": "hexapod", "set": {"run.x_end": 0.5},
+    "grid": {"speed": [1.0, 2.0], "control.preset": ["ic", "vtfic"]},
+    "random": {"samples": 2, "seed": 3, "params": {"plant.k_e": {"loguniform": [3000, 9000]},
+                                                   "seed": {"integers": [0, 50]}}},
+    "metrics": ["dev_f.RM.upslope", "dev_f.RM.all", "max_abs_roll_deg"],
+    "chunk": 3,
+}
+
+
+def _spec(**changes) -> sweep.SweepSpec:
+    return sweep.SweepSpec(**{**SMALL, **changes})
+
+
+def _write(tmp_path: Path, data: dict, name: str = "spec.yaml") -> Path:
+    path = tmp_path / name
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def _rows(path: Path, drop=("wall_s",)) -> list[dict]:
+    with open(path) as fh:
+        return [{k: v for k, v in row.items() if k not in drop} for row in csv.DictReader(fh)]
+
+
+@pytest.mark.parametrize("changes, words", [
+    ({"grdi": {"speed": [1.0]}}, ["grdi"]),
+    ({"grid": {"speed": []}}, ["grid.speed", "at least one"]),
+    ({"metrics": []}, ["metrics"]),
+    ({"random": {"samples": 0, "params": {}}}, ["random.samples", ">= 1"]),
+    ({"random": {"params": {"plant.k_e": {"loguniform": [0, 10]}}}}, ["plant.k_e", "low must be > 0"]),
+    ({"random": {"params": {"plant.k_e": {"normal": [0, 1]}}}}, ["plant.k_e", "uniform"]),
+    ({"random": {"params": {"speed": {"uniform": [1, 2]}}}}, ["speed", "both in grid and in random"]),
+    ({"set": {"speed": 1.0}}, ["speed", "both fixed in set and swept"]),
+    ({"keep": "everything"}, ["keep", "'metrics'"]),
+])
+def test_bad_specs_are_refused_naming_the_key(changes, words):
+    with pytest.raises(ConfigError) as exc:
+        validated(sweep.SweepSpec, {**SMALL, **changes})
+    for w in words:
+        assert w in str(exc.value), str(exc.value)
+
+
+@pytest.mark.parametrize("changes, words", [
+    ({"grid": {"speed": [1.0, -2.0]}}, ["speed", "-2.0"]),
+    ({"grid": {"plant.k_ee": [1.0]}}, ["k_ee"]),
+    ({"metrics": ["dev_f.RM.sideways"]}, ["dev_f.RM.sideways", "metrics.json"]),
+])
+def test_bad_values_and_metric_paths_exit_with_code_2(tmp_path, changes, words):
+    spec = _write(tmp_path, {**SMALL, **changes})
+    r = CliRunner().invoke(main, ["sweep", str(spec), "--out", str(tmp_path / "out"), "--quiet"])
+    assert r.exit_code == 2, r.output
+    for w in words:
+        assert w in r.output, r.output
+    assert not (tmp_path / "out" / "runs.csv").exists()
+
+
+def test_runs_ids_and_draws_are_fixed_by_the_spec():
+    spec = _spec()
+    assert spec.size() == 8 and sweep.run_id(7, 8) == "7" and sweep.run_id(7, 100) == "07"
+    vals = [sweep.values(spec, i) for i in range(spec.size())]
+    assert [(v["speed"], v["control.preset"]) for v in vals[::2]] == [(1.0, "ic"), (1.0, "vtfic"), (2.0, "ic"),
+                                                                     (2.0, "vtfic")]
+    assert vals == [sweep.values(spec, i) for i in range(spec.size())]   # deterministic
+    assert len({v["plant.k_e"] for v in vals}) == 8 and all(3000 <= v["plant.k_e"] <= 9000 for v in vals)
+    assert all(isinstance(v["seed"], int) and 0 <= v["seed"] <= 50 for v in vals)
+
+
+def test_local_rows_equal_single_runs_and_every_output_is_written(tmp_path):
+    spec = _spec()
+    res = sweep.run(spec, tmp_path / "out", workers=2, plots=("dev_f.RM.all:speed:control.preset",))
+    assert res == {**res, "runs": 8, "failed": 0, "done_before": 0}
+    out = tmp_path / "out"
+    rows = _rows(out / "runs.csv", drop=())
+    assert [r["run_id"] for r in rows] == [str(i) for i in range(8)]
+    assert list(rows[0]) == sweep.columns(spec)
+    base = sweep.base_scenario(spec)
+    scenarios = [sweep.scenario_of(base, sweep.values(spec, i)) for i in range(8)]
+    for row, run in zip(rows, run_many(scenarios, workers=1)):
+        assert row["status"] == "ok" and row["error"] == ""
+        for m in spec.metrics:
+            assert row[m] == sweep._csv_value(sweep.metric(run.metrics, m))   # repr round-trips: exact
+    import pyarrow.parquet as pq
+    table = pq.read_table(out / "runs.parquet").to_pylist()
+    assert [t["run_id"] for t in table] == [r["run_id"] for r in rows]
+    assert [t["dev_f.RM.all"] for t in table] == [float(r["dev_f.RM.all"]) for r in rows]
+    assert any(r["dev_f.RM.all"] != "" for r in rows)
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["status"] == "complete" and manifest["runs"] == 8
+    for name in ("runs.csv", "runs.parquet", "sweep.yaml", "summary.md",
+                 "figures/heat_dev_f_RM_all__speed__control_preset.png"):
+        assert name in manifest["files"], name
+    assert "8 runs: 8 ok, 0 failed" in (out / "summary.md").read_text()
+
+
+def test_the_same_spec_resumes_and_another_is_refused(tmp_path):
+    out = tmp_path / "out"
+    sweep.run(_spec(), out, workers=1)
+    first = (out / "runs.csv").read_text()
+    res = sweep.run(_spec(), out, workers=1)
+    assert res["done_before"] == 8
+    assert _rows(out / "runs.csv") == [{k: v for k, v in r.items() if k != "wall_s"}
+                                        for r in csv.DictReader(first.splitlines())]
+    with pytest.raises(ConfigError, match="another spec"):
+        sweep.run(_spec(metrics=["dev_f.RM.all"]), out, workers=1)
+
+
+@pytest.mark.slow
+def test_a_sweep_killed_at_any_moment_and_resumed_gives_the_same_table(tmp_path):
+    spec = _write(tmp_path, {**SMALL, "chunk": 1})
+    ref = tmp_path / "ref"
+    cmd = [sys.executable, "-m", "vtfic.cli", "sweep", str(spec), "--quiet", "--workers", "1", "--out"]
+    subprocess.run(cmd + [str(ref)], check=True, capture_output=True)
+    expected = _rows(ref / "runs.csv")
+    for trial, wait_for in enumerate((0, 3)):   # killed before any chunk is stored, and after three
+        out = tmp_path / f"killed{trial}"
+        proc = subprocess.Popen(cmd + [str(out)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and proc.poll() is None:
+            if len(list((out / "chunks").glob("*.json"))) >= wait_for and (wait_for or (out / "sweep.yaml").exists()):
+                break
+            time.sleep(0.01)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        assert proc.returncode == -signal.SIGKILL, "the kill must land while the sweep runs"
+        assert not (out / "manifest.json").exists()
+        subprocess.run(cmd + [str(out)], check=True, capture_output=True)
+        assert _rows(out / "runs.csv") == expected, trial
+        assert json.loads((out / "manifest.json").read_text())["status"] == "complete"
+
+
+def test_failed_runs_are_recorded_with_their_error_and_exit_1(tmp_path):
+    data = {**SMALL, "grid": {"speed": [1.0]}, "random": {"samples": 6, "seed": 0, "params": {
+        "control.target_force": {"uniform": [-400.0, 800.0]}}}}
+    seed = next(s for s in range(100) if sweep.draw(sweep.SweepSpec(**{
+        **data, "random": {**data["random"], "seed": s}}), 0)["control.target_force"] > 100)
+    data["random"]["seed"] = seed
+    spec = sweep.SweepSpec(**data)
+    bad = [i for i in range(6) if sweep.values(spec, i)["control.target_force"] <= 0]
+    assert bad, "the draws must include a refused target force"
+    path = _write(tmp_path, data)
+    r = CliRunner().invoke(main, ["sweep", str(path), "--out", str(tmp_path / "out"), "--quiet"])
+    assert r.exit_code == 1, r.output
+    rows = _rows(tmp_path / "out" / "runs.csv")
+    assert [i for i, row in enumerate(rows) if row["status"] == "failed"] == bad
+    assert all("target_force" in rows[i]["error"] for i in bad)
+    assert all(rows[i]["status"] == "ok" for i in range(6) if i not in bad)
+
+
+def test_keep_run_writes_every_run_directory(tmp_path):
+    from vtfic.sim.results import load_run
+    spec = _spec(grid={"speed": [1.0]}, random=None, keep="run")
+    sweep.run(spec, tmp_path / "out", workers=1)
+    rec = load_run(tmp_path / "out" / "runs" / "0")
+    assert rec.status == "complete", rec.reason
+
+
+def _listening() -> set:
+    out = set()
+    for fam, path in ((socket.AF_INET, "/proc/net/tcp"), (socket.AF_INET6, "/proc/net/tcp6")):
+        for line in Path(path).read_text().splitlines()[1:]:
+            parts = line.split()
+            if parts[3] != "0A":   # LISTEN
+                continue
+            addr, port = parts[1].split(":")
+            raw = bytes.fromhex(addr)
+            if fam == socket.AF_INET:
+                ip = socket.inet_ntop(fam, raw[::-1])
+            else:
+                ip = socket.inet_ntop(fam, b"".join(raw[i:i + 4][::-1] for i in range(0, 16, 4)))
+            out.add((ip, int(port, 16)))
+    return out
+
+
+@pytest.mark.slow
+def test_a_local_ray_instance_gives_the_local_rows_and_listens_on_the_loopback_only(tmp_path):
+    ray = pytest.importorskip("ray", reason="Ray is not installed (pip install 'vtfic[ray]')")
+    if not Path("/proc/net/tcp").exists():
+        pytest.skip("needs /proc/net/tcp to list listening sockets")
+    sweep.run(_spec(), tmp_path / "local", workers=2)
+    before = _listening()
+    saved = os.environ.get(sweep.LOCAL_ONLY_ENV[0])
+    try:
+        assert sweep.ray_init("auto", 2)
+        sweep.run(_spec(), tmp_path / "ray", workers=2, ray="auto")
+        opened = _listening() - before
+        assert opened, "Ray listens somewhere"
+        loopback = {"127.0.0.1", "::1", "::ffff:127.0.0.1"}
+        assert {ip for ip, _ in opened} <= loopback, sorted(opened)
+    finally:
+        ray.shutdown()
+        if saved is None:
+            os.environ.pop(sweep.LOCAL_ONLY_ENV[0], None)
+        else:
+            os.environ[sweep.LOCAL_ONLY_ENV[0]] = saved
+    assert _rows(tmp_path / "ray" / "runs.csv") == _rows(tmp_path / "local" / "runs.csv")
+    assert np.isfinite([float(r["dev_f.RM.all"]) for r in _rows(tmp_path / "ray" / "runs.csv")]).all()
