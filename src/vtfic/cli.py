@@ -133,6 +133,35 @@ _SIX_LEG_PLANT = click.option("--plant", type=click.Choice(["hexapod", "mujoco",
 
 @main.command()
 @click.argument("spec", type=click.Path(path_type=Path))
+@click.option("--out", type=click.Path(path_type=Path), required=True, help="tune directory (resumable)")
+@click.option("--trials", type=int, default=None, help="trials in all, resumed ones included (default: the spec's)")
+@click.option("--workers", type=int, default=1, show_default=True, help="processes sharing the study")
+@click.option("--quiet", is_flag=True, help="no progress bar")
+def tune(spec: Path, out: Path, trials: int | None, workers: int, quiet: bool) -> None:
+    """Tune a preset's options with Optuna over SPEC's scenarios (docs/sweeps.md)."""
+    from . import tune as tuning
+    parsed = tuning.load_spec(spec)
+    bar = None
+
+    def progress(done: int, total: int) -> None:
+        nonlocal bar
+        if quiet:
+            return
+        if bar is None:
+            from tqdm import tqdm
+            bar = tqdm(total=total, initial=done, unit="trial", file=sys.stderr, dynamic_ncols=True)
+        bar.update(done - bar.n)
+    try:
+        res = tuning.run(parsed, out, trials, workers, progress)
+    finally:
+        if bar is not None:
+            bar.close()
+    click.echo(f"{res['trials']} trials ({res['complete']} complete); best objective {res['best_value']:.6g} "
+               f"with {res['best_params']}; {res['wall_s']:.1f} s; report: {out / 'report.md'}")
+
+
+@main.command()
+@click.argument("spec", type=click.Path(path_type=Path))
 @click.option("--out", type=click.Path(path_type=Path), required=True, help="sweep directory (resumable)")
 @click.option("--workers", type=int, default=None, help="processes (local) or CPUs (--ray auto); default: every core")
 @click.option("--ray", "ray_address", default=None, metavar="auto|HOST:PORT",

@@ -1,0 +1,453 @@
+"""``vtfic tune SPEC.yaml --out DIR``: controller gains by Optuna, over several scenarios at once.
+
+The spec (:class:`TuneSpec`)::
+
+    scenarios: [single-slope, multi-slope]     # every trial runs all of them (× the grid points)
+    plant: hexapod                             # optional, as in a sweep
+    set: {}                                    # fixed overrides for every scenario
+    grid: {speed: [1.0, 2.0]}                  # optional: every trial runs every point too
+    controller: vtfic                          # the preset whose options are tuned
+    params:                                    # keys under control.options
+      fcac.K: {loguniform: [1.0e-6, 1.0e-3]}
+      fdfe.trigger.delta_f_max: {uniform: [50, 300]}
+    objective: mean(dev_f.*.all) + 50 * max_abs_roll_deg    # minimised; averaged over the runs
+    constraints: [max_abs_roll_deg < 5, guard_trips == 0]   # must hold in every run
+    validate: [{scenario: single-slope, set: {speed: 1.75}}] # held-out runs, reported for the best trial
+    trials: 100
+    seed: 0
+
+Expressions (:class:`Expression`) are arithmetic (``+ - * / **``, unary minus, numbers) over metric
+paths (dotted paths into ``metrics.json``; ``*`` matches every key at its level, e.g. every leg) and
+``mean``, ``min``, ``max``, ``sum``, ``abs``; a path with ``*`` gives a list and must sit inside one of
+the reducing functions.  A constraint is one comparison (``< <= > >= == !=``).  Nothing else is
+evaluated: the expression is parsed into a tree and walked, never passed to ``eval``.
+
+The study lives in ``DIR/study.db`` (SQLite), so a killed tune resumes and several processes share it.
+Its first trial is the preset's own values, so the best trial is never worse than the start.  Each
+trial's FCAC gain is checked first against the sampled loop's bound ``K_max(T, e)``
+(:func:`vtfic.analysis.stability.k_max`, with e the FCAC error saturation): a gain beyond it is
+pruned and recorded as unstable, not simulated.  A trial that breaks a constraint is pruned with the
+constraint recorded.  Outputs: ``best.yaml`` (a scenario file, ``vtfic run DIR/best.yaml``),
+``trials.parquet``, ``report.md`` with figures (history, parameter importances, the best trial
+against the preset, the validation runs), and ``manifest.json``.
+"""
+
+from __future__ import annotations
+
+import ast
+import re
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any, Optional
+
+import yaml
+from pydantic import field_validator, model_validator
+
+from .io import sha256, write_atomic, write_json
+from .sweep import RandomSpec, metric
+from .validation import ConfigError, Params, field, validated
+
+FUNCTIONS = {"mean": lambda v: sum(v) / len(v), "min": min, "max": max, "sum": sum, "abs": abs}
+_PATH = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(?:\.(?:\*|[A-Za-z0-9_]+))*")
+_OPS = {ast.Add: lambda a, b: a + b, ast.Sub: lambda a, b: a - b, ast.Mult: lambda a, b: a * b,
+        ast.Div: lambda a, b: a / b, ast.Pow: lambda a, b: a ** b}
+_CMP = {ast.Lt: lambda a, b: a < b, ast.LtE: lambda a, b: a <= b, ast.Gt: lambda a, b: a > b,
+        ast.GtE: lambda a, b: a >= b, ast.Eq: lambda a, b: a == b, ast.NotEq: lambda a, b: a != b}
+
+
+class Expression:
+    """An objective or a constraint over a run's metrics (see the module docstring)."""
+
+    def __init__(self, text: str, where: str, comparison: bool = False):
+        self.text, self.where = text, where
+        self.paths: list[str] = []
+
+        def placeholder(m: re.Match) -> str:
+            word = m.group(0)
+            after = text[m.end():].lstrip()
+            if word in FUNCTIONS and after.startswith("("):
+                return word
+            self.paths.append(word)
+            return f"_m{len(self.paths) - 1}"
+        source = _PATH.sub(placeholder, text)
+        try:
+            tree = ast.parse(source, mode="eval").body
+        except SyntaxError:
+            raise ConfigError(f"{where} = {text!r}: not an expression (metric paths, numbers, + - * / **, "
+                              f"{', '.join(FUNCTIONS)})") from None
+        if comparison != isinstance(tree, ast.Compare):
+            raise ConfigError(f"{where} = {text!r}: " + ("a constraint is one comparison, e.g. max_abs_roll_deg < 5"
+                                                        if comparison else "the objective is a number, not a comparison"))
+        self._check(tree)
+        self.tree = tree
+
+    def _check(self, node) -> None:
+        ok = (ast.BinOp, ast.UnaryOp, ast.Call, ast.Constant, ast.Name, ast.Compare, ast.Load, ast.USub, ast.UAdd,
+              *_OPS, *_CMP)
+        for sub in ast.walk(node):
+            if not isinstance(sub, ok):
+                raise ConfigError(f"{self.where} = {self.text!r}: {type(sub).__name__} is not allowed")
+            if isinstance(sub, ast.Call) and not (isinstance(sub.func, ast.Name) and sub.func.id in FUNCTIONS
+                                                  and len(sub.args) == 1 and not sub.keywords):
+                raise ConfigError(f"{self.where} = {self.text!r}: functions are {', '.join(FUNCTIONS)} of one "
+                                  "argument")
+            if isinstance(sub, ast.Constant) and not isinstance(sub.value, (int, float)):
+                raise ConfigError(f"{self.where} = {self.text!r}: {sub.value!r} is not a number")
+            if isinstance(sub, ast.Compare) and len(sub.ops) != 1:
+                raise ConfigError(f"{self.where} = {self.text!r}: one comparison only")
+
+    def value(self, metrics: dict) -> Any:
+        return self._eval(self.tree, metrics)
+
+    def _lookup(self, path: str, metrics: dict):
+        if "*" not in path:
+            return metric(metrics, path)
+        nodes = [metrics]
+        for part in path.split("."):
+            nxt = []
+            for n in nodes:
+                if not isinstance(n, dict):
+                    raise KeyError(path)
+                nxt += list(n.values()) if part == "*" else ([n[part]] if part in n else [])
+            nodes = nxt
+        if not nodes or any(isinstance(n, dict) for n in nodes):
+            raise KeyError(path)
+        return nodes
+
+    def _eval(self, node, metrics):
+        if isinstance(node, ast.Constant):
+            return node.value
+        if isinstance(node, ast.Name):
+            return self._lookup(self.paths[int(node.id[2:])], metrics)
+        if isinstance(node, ast.UnaryOp):
+            v = self._number(self._eval(node.operand, metrics))
+            return -v if isinstance(node.op, ast.USub) else v
+        if isinstance(node, ast.BinOp):
+            return _OPS[type(node.op)](self._number(self._eval(node.left, metrics)),
+                                       self._number(self._eval(node.right, metrics)))
+        if isinstance(node, ast.Call):
+            arg = self._eval(node.args[0], metrics)
+            if node.func.id == "abs":
+                return abs(self._number(arg))
+            values = [self._number(v) for v in (arg if isinstance(arg, list) else [arg])]
+            return FUNCTIONS[node.func.id](values)
+        return _CMP[type(node.ops[0])](self._number(self._eval(node.left, metrics)),
+                                       self._number(self._eval(node.comparators[0], metrics)))
+
+    def _number(self, v) -> float:
+        if isinstance(v, list):
+            raise ValueError(f"{self.where}: a path with * gives several values; reduce it with mean, min, max "
+                             "or sum")
+        if v is None or isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ValueError(f"{self.where}: a metric is {v!r}, not a number")
+        return float(v)
+
+
+class ValidateCase(Params):
+    scenario: str = field(..., doc="built-in scenario name or a YAML path")
+    set: dict[str, Any] = field({}, doc="overrides, dotted keys")
+
+
+class TuneSpec(Params):
+    scenarios: list[str] = field(..., min_length=1, doc="every trial runs all of them")
+    plant: Optional[str] = field(None, doc="overrides the scenarios' plant")
+    set: dict[str, Any] = field({}, doc="fixed overrides for every scenario, dotted keys")
+    grid: dict[str, list] = field({}, doc="every trial runs every point of this grid too")
+    controller: str = field(..., doc="the preset whose control.options are tuned")
+    params: dict[str, dict[str, list]] = field(..., min_length=1, doc="keys under control.options")
+    objective: str = field(..., doc="minimised, averaged over the trial's runs")
+    constraints: list[str] = field([], doc="each must hold in every run of a trial")
+    held_out: list[ValidateCase] = field([], alias="validate", doc="key `validate`: held-out runs for the best "
+                                         "trial and the preset")
+    trials: int = field(100, unit="trials", ge=1, le=100_000)
+    seed: int = field(0, ge=0, doc="the sampler's seed")
+
+    @field_validator("params")
+    @classmethod
+    def _params(cls, params: dict) -> dict:
+        RandomSpec(params=params)   # the sweep's distributions and their checks
+        return params
+
+    @field_validator("controller")
+    @classmethod
+    def _controller(cls, name: str) -> str:
+        from .control import PRESET_OPTIONS
+        if name not in PRESET_OPTIONS:
+            raise ValueError(f"controller = {name!r}: must be one of {', '.join(PRESET_OPTIONS)}")
+        return name
+
+    @model_validator(mode="after")
+    def _expressions(self):
+        Expression(self.objective, "objective")
+        for i, c in enumerate(self.constraints):
+            Expression(c, f"constraints.{i}", comparison=True)
+        return self
+
+
+def load_spec(path: Path) -> TuneSpec:
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"tune spec {str(path)!r}: no such file")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"tune spec {str(path)!r}: malformed YAML: {exc}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"tune spec {str(path)!r}: the top level must be a mapping of keys")
+    return validated(TuneSpec, data)
+
+
+# -- cases and trials ---------------------------------------------------------------------------------------
+def _base(spec: TuneSpec, name: str, extra: dict | None = None):
+    from .sim.scenario import scenario
+    sc = scenario(name)
+    if spec.plant is not None:
+        sc = sc.with_plant(spec.plant)
+    changes = {**spec.set, **(extra or {}), "control.preset": spec.controller}
+    return sc.replace(changes)
+
+
+def cases(spec: TuneSpec) -> list:
+    """The base scenarios of every trial: each scenario × each grid point."""
+    import itertools
+    points = [dict(zip(spec.grid, p)) for p in itertools.product(*spec.grid.values())] or [{}]
+    return [_base(spec, name, point) for name in spec.scenarios for point in points]
+
+
+def with_options(sc, options: dict):
+    """The scenario with the trial's control.options (dotted keys under control.options)."""
+    return sc.replace({f"control.options.{k}": v for k, v in options.items()})
+
+
+def preset_values(spec: TuneSpec) -> dict:
+    """The preset's own value of every tuned key (the first trial)."""
+    from .control import preset
+    p = preset(spec.controller)
+    out = {}
+    for key in spec.params:
+        node: Any = p
+        for part in key.split("."):
+            if not hasattr(node, part):
+                raise ConfigError(f"params.{key}: not a controller option of preset {spec.controller!r}")
+            node = getattr(node, part)
+        out[key] = node
+    return out
+
+
+def unstable_gain(sc) -> Optional[str]:
+    """Why the scenario's FCAC gain makes the sampled loop unstable (K > K_max(T, e)), or None."""
+    from .analysis.stability import k_max
+    p = sc.controller_params()
+    fc = p.fcac
+    if not fc.enabled or fc.form != "power" or fc.K == 0:
+        return None
+    error = fc.error_saturation if fc.error_saturation is not None else 10 * p.target_force
+    bound = k_max(p.impedance, p.fdfe.contact, p.period, error, fc.m, sc.plant.resolved_contact(),
+                  p.impedance.discretisation)
+    if fc.K > bound:
+        return f"fcac.K = {fc.K:.3g} > K_max(T = {p.period:g} s, e = {error:g} N) = {bound:.3g}"
+    return None
+
+
+def evaluate(spec: TuneSpec, options: dict, scenarios: list | None = None) -> dict:
+    """Run one trial's runs: {"objective", "violated", "unstable", "runs": [metrics …]}."""
+    from .sim.api import run_batch
+    objective = Expression(spec.objective, "objective")
+    constraints = [Expression(c, f"constraints.{i}", comparison=True) for i, c in enumerate(spec.constraints)]
+    scs = [with_options(sc, options) for sc in (scenarios if scenarios is not None else cases(spec))]
+    for sc in scs:
+        why = unstable_gain(sc)
+        if why:
+            return {"objective": None, "violated": [], "unstable": why, "runs": []}
+    runs = run_batch(scs, workers=1)
+    values, violated = [], []
+    for run in runs:
+        values.append(objective.value(run.metrics))
+        for c in constraints:
+            if not c.value(run.metrics) and c.text not in violated:
+                violated.append(c.text)
+    return {"objective": sum(values) / len(values), "violated": violated, "unstable": None,
+            "runs": [run.metrics for run in runs]}
+
+
+def check(spec: TuneSpec) -> None:
+    """Validate what the model cannot: the tuned keys, every case with the preset's values, and the
+    expressions' metric paths (against a 50 ms run of the first case)."""
+    start = preset_values(spec)
+    base = cases(spec)
+    for sc in base:
+        with_options(sc, start)
+    first = with_options(base[0], start)
+    short = first.replace({"run.x_end": None, "run.duration": 0.05}) if first.duration() > 0.05 else first
+    from .sim.api import run_batch
+    metrics = run_batch([short], workers=1)[0].metrics
+    for i, text in enumerate([spec.objective] + list(spec.constraints)):
+        expr = Expression(text, "objective" if i == 0 else f"constraints.{i - 1}", comparison=i > 0)
+        for path in expr.paths:
+            try:
+                expr._lookup(path, metrics)
+            except KeyError:
+                raise ConfigError(f"{expr.where}: {path!r} is not a metric (top-level keys: "
+                                  f"{', '.join(sorted(metrics))})") from None
+
+
+def _suggest(trial, spec: TuneSpec) -> dict:
+    out = {}
+    for key, dist in spec.params.items():
+        kind, arg = next(iter(dist.items()))
+        if kind == "uniform":
+            out[key] = trial.suggest_float(key, float(arg[0]), float(arg[1]))
+        elif kind == "loguniform":
+            out[key] = trial.suggest_float(key, float(arg[0]), float(arg[1]), log=True)
+        elif kind == "integers":
+            out[key] = trial.suggest_int(key, int(arg[0]), int(arg[1]))
+        else:
+            out[key] = trial.suggest_categorical(key, list(arg))
+    return out
+
+
+def _objective(spec: TuneSpec, base: list):
+    import optuna
+
+    def fn(trial):
+        options = _suggest(trial, spec)
+        res = evaluate(spec, options, base)
+        if res["unstable"]:
+            trial.set_user_attr("unstable", res["unstable"])
+            raise optuna.TrialPruned(res["unstable"])
+        trial.set_user_attr("objective", res["objective"])
+        if res["violated"]:
+            trial.set_user_attr("violated", res["violated"])
+            raise optuna.TrialPruned("violated: " + "; ".join(res["violated"]))
+        return res["objective"]
+    return fn
+
+
+def _study(spec: TuneSpec, out: Path):
+    import optuna
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    storage = f"sqlite:///{(out / 'study.db').resolve()}"
+    sampler = optuna.samplers.TPESampler(seed=spec.seed)
+    return optuna.create_study(study_name="vtfic", storage=storage, sampler=sampler, direction="minimize",
+                               load_if_exists=True)
+
+
+def _worker(job: dict) -> int:
+    """One process's share of the trials on the shared study (module-level: it pickles to a pool)."""
+    spec = TuneSpec(**job["spec"])
+    study = _study(spec, Path(job["out"]))
+    study.optimize(_objective(spec, cases(spec)), n_trials=job["trials"], catch=(ValueError,))
+    return job["trials"]
+
+
+def run(spec: TuneSpec, out: Path, trials: Optional[int] = None, workers: int = 1,
+        progress=None) -> dict:
+    """Run (or resume) a tune into ``out``; returns {"trials", "complete", "best_value", "wall_s"}."""
+    import optuna
+    out = Path(out)
+    t0 = time.perf_counter()
+    text = yaml.safe_dump(spec.model_dump(mode="json", by_alias=True), sort_keys=False)
+    old = out / "tune.yaml"
+    if old.exists() and old.read_text() != text:
+        raise ConfigError(f"--out {str(out)!r} holds a tune of another spec (tune.yaml differs); use a new "
+                          "directory, or the same spec to resume")
+    check(spec)
+    out.mkdir(parents=True, exist_ok=True)
+    if (out / "manifest.json").exists():
+        (out / "manifest.json").unlink()
+    write_atomic(old, text.encode())
+    started = datetime.now(timezone.utc).isoformat(timespec="milliseconds")
+    study = _study(spec, out)
+    if not study.trials:
+        study.enqueue_trial(preset_values(spec), user_attrs={"start": "the preset's own values"})
+    target = trials if trials is not None else spec.trials
+    waiting = optuna.trial.TrialState.WAITING   # the enqueued start runs as one of the trials asked for
+    todo = max(0, target - sum(t.state != waiting for t in study.trials))
+    if todo:
+        shares = [todo // workers + (1 if i < todo % workers else 0) for i in range(max(1, workers))]
+        jobs = [{"spec": spec.model_dump(mode="json", by_alias=True), "out": str(out), "trials": n}
+                for n in shares if n]
+        if len(jobs) == 1:
+            study.optimize(_objective(spec, cases(spec)), n_trials=jobs[0]["trials"], catch=(ValueError,),
+                           callbacks=[lambda s, t: progress(len(s.trials), target)] if progress else None)
+        else:
+            from .parallel import parallel_map
+            parallel_map(_worker, jobs, len(jobs))
+    study = _study(spec, out)
+    complete = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
+    if not complete:
+        raise RuntimeError("no trial completed: every trial was pruned (unstable or a constraint broken)")
+    best = study.best_trial
+    _write_outputs(out, spec, study, best)
+    _write_manifest(out, text, started, len(study.trials), len(complete))
+    return {"trials": len(study.trials), "complete": len(complete), "best_value": best.value,
+            "best_params": best.params, "wall_s": time.perf_counter() - t0}
+
+
+def best_scenario(spec: TuneSpec, params: dict):
+    """The first scenario with the best trial's options: what ``best.yaml`` holds."""
+    return with_options(cases(spec)[0], params)
+
+
+def _write_outputs(out: Path, spec: TuneSpec, study, best) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    rows = []
+    for t in study.trials:
+        rows.append({"number": t.number, "state": t.state.name.lower(), "value": t.value,
+                     **{f"param.{k}": t.params.get(k) for k in spec.params},
+                     "unstable": t.user_attrs.get("unstable"),
+                     "violated": "; ".join(t.user_attrs.get("violated", [])) or None,
+                     "duration_s": t.duration.total_seconds() if t.duration else None})
+    sink = pa.BufferOutputStream()
+    pq.write_table(pa.Table.from_pylist(rows), sink)
+    write_atomic(out / "trials.parquet", sink.getvalue().to_pybytes())
+    sc = best_scenario(spec, best.params)
+    write_atomic(out / "best.yaml", yaml.safe_dump(sc.model_dump(mode="json"), sort_keys=False))
+    start = preset_values(spec)
+    from .report.tune import write_report
+    write_report(out, spec, rows, best, study.trials[0], start, _validation(spec, start, best.params),
+                 _importances(study))
+
+
+def _validation(spec: TuneSpec, start: dict, best: dict) -> Optional[dict]:
+    """The held-out runs with the preset's values and the best: one objective per run, and notes."""
+    if not spec.held_out:
+        return None
+    held_out = [_base(spec, v.scenario, v.set) for v in spec.held_out]
+    objective = Expression(spec.objective, "objective")
+    results = {"preset": evaluate(spec, start, held_out), "best": evaluate(spec, best, held_out)}
+    per_run = {}
+    notes = []
+    for name, res in results.items():
+        values = []
+        for m in res["runs"] or [None] * len(held_out):
+            try:
+                values.append(objective.value(m) if m is not None else None)
+            except ValueError:
+                values.append(None)
+        per_run[name] = values
+        if res["unstable"] or res["violated"]:
+            notes.append(f"{name}: " + (res["unstable"] or "violated " + "; ".join(res["violated"])))
+    labels = [f"`{v.scenario}` " + ", ".join(f"{k}={x}" for k, x in v.set.items()) for v in spec.held_out]
+    return {"rows": list(zip(labels, per_run["preset"], per_run["best"])), "notes": notes}
+
+
+def _importances(study) -> dict:
+    import optuna
+    try:
+        return dict(optuna.importance.get_param_importances(study))
+    except (RuntimeError, ValueError, ImportError) as exc:   # too few trials, or one parameter only
+        return {"error": str(exc)}
+
+
+def _write_manifest(out: Path, text: str, started: str, trials: int, complete: int) -> None:
+    from .sim.results import versions
+    files = {p.relative_to(out).as_posix(): {"bytes": p.stat().st_size, "sha256": sha256(p.read_bytes())}
+             for p in sorted(out.rglob("*")) if p.is_file() and p.name not in ("manifest.json", "study.db")}
+    write_json(out / "manifest.json", {"format": 1, "kind": "tune", "status": "complete",
+                                       "spec_sha256": sha256(text.encode()), "trials": trials,
+                                       "complete": complete, "versions": versions(), "started": started,
+                                       "ended": datetime.now(timezone.utc).isoformat(timespec="milliseconds"),
+                                       "files": files})
