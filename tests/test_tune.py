@@ -139,3 +139,12 @@ def test_best_yaml_runs_with_the_best_options(tmp_path):
     r = CliRunner().invoke(main, ["run", str(out / "best.yaml"), "--out", str(tmp_path / "run")])
     assert r.exit_code == 0, r.output
     assert (tmp_path / "run" / "metrics.json").exists()
+
+
+def test_two_worker_processes_share_one_study(tmp_path):
+    spec = _spec(validate=[])
+    res = tune.run(spec, tmp_path / "out", trials=5, workers=2)
+    study = tune._study(spec, tmp_path / "out")
+    assert res["trials"] == len(study.trials) == 5
+    assert study.trials[0].params == tune.preset_values(spec)
+    assert len({tuple(sorted(t.params.items())) for t in study.trials}) == 5   # no trial drawn twice

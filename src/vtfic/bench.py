@@ -19,6 +19,10 @@ JSON keys (``--out FILE.json``):
   ``mujoco.<legs>.profile_us.<part>``: where one vtfic period goes (``experiments.mujoco.step_profile``);
 * ``peers.predictor``: statsmodels ``extend()`` against the online predictor on the same series;
   ``peers.ic_loop``: python-control ``forced_response`` against our run of the same linear IC loop;
+* ``sweep`` (``--sweeps``): ``local_s`` and ``ray_s`` of a sweep of 10⁴ six-leg single-slope runs on two
+  cores (local engine, two-worker local Ray), ``overhead_ms_per_run_core`` (the cost of one more run
+  outside the simulation: the slope between sweeps of 500 and 4000 runs of 11 periods) and
+  ``tune_200_trials_s`` (a 200-trial tune of vtfic-ff over the single slope and the multi-slope);
 * ``reproduce_wall_s`` (``--reproduce``): one ``vtfic reproduce`` (both plants where MuJoCo is installed);
 * ``machine``: CPU model, core count, Python, numpy and numba versions, date.
 """
@@ -286,8 +290,60 @@ def mujoco_factors(repeats: int) -> dict | None:
             for legs, r in med.items()}
 
 
+SWEEP_RUNS = 10_000        # six-leg single-slope runs (2.42 s simulated each) in the sweep benchmark
+TUNE_TRIALS = 200
+
+
+def _sweep_wall(spec, workers: int, ray: str | None = None) -> float:
+    import tempfile
+    from . import sweep
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        res = sweep.run(spec, Path(tmp) / "out", workers, ray)
+        wall = time.perf_counter() - t0
+    if res["failed"]:
+        raise RuntimeError(f"the benchmark sweep had {res['failed']} failed runs")
+    return wall
+
+
+def sweep_figures(workers: int = 2) -> dict:
+    """``sweep.*``: the 10⁴-run sweep on the local engine and on a two-worker local Ray instance, the
+    per-run overhead outside the simulation, and a 200-trial tune over two scenarios (``--sweeps``)."""
+    import importlib.util
+    import tempfile
+    from . import sweep, tune
+    base = {"scenario": "single-slope", "plant": "hexapod", "set": {"control.preset": "vtfic"},
+            "random": {"samples": SWEEP_RUNS, "seed": 0, "params": {"plant.k_e": {"loguniform": [2000, 20000]}}},
+            "metrics": ["dev_f.RM.upslope", "dev_f.RM.downslope", "max_abs_roll_deg"], "chunk": 256}
+    out: dict = {"runs": SWEEP_RUNS, "workers": workers}
+    out["local_s"] = _sweep_wall(sweep.SweepSpec(**base), workers)
+    if importlib.util.find_spec("ray") is not None:
+        out["ray_s"] = _sweep_wall(sweep.SweepSpec(**base), workers, "auto")
+        out["ray_over_local"] = out["ray_s"] / out["local_s"]
+    # overhead: the same sweep of 11-period runs at two sizes; the slope is the cost of one more run
+    tiny = {**base, "set": {**base["set"], "run.x_end": 0.01}}
+    small, large = 500, 4000
+    walls = [_sweep_wall(sweep.SweepSpec(**{**tiny, "random": {**tiny["random"], "samples": n}}), workers)
+             for n in (small, large)]
+    per_run = (walls[1] - walls[0]) / (large - small)
+    out["overhead_ms_per_run_wall"] = 1e3 * per_run
+    out["overhead_ms_per_run_core"] = 1e3 * per_run * workers
+    if importlib.util.find_spec("optuna") is not None:
+        spec = tune.TuneSpec(**{"scenarios": ["single-slope", "multi-slope"], "plant": "hexapod",
+                                "controller": "vtfic-ff", "params": {
+                                    "fcac.K": {"loguniform": [1.0e-6, 1.0e-3]},
+                                    "fdfe.trigger.delta_f_max": {"uniform": [50, 300]}},
+                                "objective": "mean(dev_f.*.all) + 50 * max_abs_roll_deg",
+                                "constraints": ["max_abs_roll_deg < 5"], "trials": TUNE_TRIALS})
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            tune.run(spec, Path(tmp) / "out", workers=1)
+            out["tune_200_trials_s"] = time.perf_counter() - t0
+    return out
+
+
 def run(out: Path | None = None, quick: bool = False, reproduce: bool = False, repeats: int | None = None,
-        echo: Callable[[str], None] = print) -> dict:
+        echo: Callable[[str], None] = print, sweeps: bool = False) -> dict:
     repeats = repeats or (3 if quick else 5)
     res: dict = {"machine": machine(), "quick": quick, "repeats": repeats}
     t0 = time.perf_counter()
@@ -297,6 +353,8 @@ def run(out: Path | None = None, quick: bool = False, reproduce: bool = False, r
     res["batch_robot_periods_per_s"] = batch_throughput(repeats, quick)
     res["peers"] = {"predictor": predictor_peer(repeats), "ic_loop": ic_loop_peer(repeats)}
     res["mujoco"] = mujoco_factors(max(1, min(repeats, 3)))
+    if sweeps:
+        res["sweep"] = sweep_figures()
     if reproduce:
         import subprocess
         import sys
@@ -351,6 +409,14 @@ def table(res: dict) -> str:
         lines.append("  one vtfic period [µs]: " + "; ".join(
             f"{legs} " + ", ".join(f"{k} {v:.0f}" for k, v in r["profile_us"].items())
             for legs, r in res["mujoco"].items()))
+    if "sweep" in res:
+        w = res["sweep"]
+        lines += ["", f"sweep of {w['runs']} six-leg single-slope runs on {w['workers']} cores: local {w['local_s']:.1f} s"
+                  + (f", Ray {w['ray_s']:.1f} s ({w['ray_over_local']:.2f}×)" if "ray_s" in w else "")
+                  + f"; overhead outside the simulation {w['overhead_ms_per_run_core']:.2f} ms per run "
+                  f"({w['overhead_ms_per_run_wall']:.2f} ms of wall time)"
+                  + (f"; {TUNE_TRIALS}-trial tune over two scenarios {w['tune_200_trials_s']:.0f} s"
+                     if "tune_200_trials_s" in w else "")]
     if "reproduce_wall_s" in res:
         lines += ["", f"vtfic reproduce: {res['reproduce_wall_s']:.1f} s"]
     return "\n".join(lines)

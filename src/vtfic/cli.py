@@ -135,9 +135,11 @@ _SIX_LEG_PLANT = click.option("--plant", type=click.Choice(["hexapod", "mujoco",
 @click.argument("spec", type=click.Path(path_type=Path))
 @click.option("--out", type=click.Path(path_type=Path), required=True, help="tune directory (resumable)")
 @click.option("--trials", type=int, default=None, help="trials in all, resumed ones included (default: the spec's)")
-@click.option("--workers", type=int, default=1, show_default=True, help="processes sharing the study")
+@click.option("--workers", type=int, default=1, show_default=True, help="processes (or Ray tasks) sharing the study")
+@click.option("--ray", "ray_address", default=None, metavar="auto|HOST:PORT",
+              help="run the workers as Ray tasks (they share DIR/study.db: one machine or a shared file system)")
 @click.option("--quiet", is_flag=True, help="no progress bar")
-def tune(spec: Path, out: Path, trials: int | None, workers: int, quiet: bool) -> None:
+def tune(spec: Path, out: Path, trials: int | None, workers: int, ray_address: str | None, quiet: bool) -> None:
     """Tune a preset's options with Optuna over SPEC's scenarios (docs/sweeps.md)."""
     from . import tune as tuning
     parsed = tuning.load_spec(spec)
@@ -152,7 +154,7 @@ def tune(spec: Path, out: Path, trials: int | None, workers: int, quiet: bool) -
             bar = tqdm(total=total, initial=done, unit="trial", file=sys.stderr, dynamic_ncols=True)
         bar.update(done - bar.n)
     try:
-        res = tuning.run(parsed, out, trials, workers, progress)
+        res = tuning.run(parsed, out, trials, workers, progress, ray_address)
     finally:
         if bar is not None:
             bar.close()
@@ -284,10 +286,11 @@ def stability(periods, error, power, gains, as_json) -> None:
 @click.option("--quick", is_flag=True, help="fewer presets and repeats (a minute)")
 @click.option("--reproduce", "with_reproduce", is_flag=True, help="also time one `vtfic reproduce`")
 @click.option("--repeats", type=click.IntRange(1, 100), default=None, help="repeats per figure (median)")
-def bench(out: Path | None, quick: bool, with_reproduce: bool, repeats: int | None) -> None:
+@click.option("--sweeps", is_flag=True, help="also time a 10⁴-run sweep (local and Ray) and a 200-trial tune (minutes)")
+def bench(out: Path | None, quick: bool, with_reproduce: bool, repeats: int | None, sweeps: bool) -> None:
     """Benchmark: controller steps, real-time factors, batches, MuJoCo, peers (medians, side by side)."""
     from . import bench as b
-    b.run(out, quick, with_reproduce, repeats, echo=click.echo)
+    b.run(out, quick, with_reproduce, repeats, echo=click.echo, sweeps=sweeps)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -324,11 +324,13 @@ def _objective(spec: TuneSpec, base: list):
     return fn
 
 
-def _study(spec: TuneSpec, out: Path):
+def _study(spec: TuneSpec, out: Path, worker: int = 0):
+    """The study in ``out/study.db``; worker k samples with seed ``spec.seed + k`` (the same seed in two
+    processes would draw the same trials)."""
     import optuna
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     storage = f"sqlite:///{(out / 'study.db').resolve()}"
-    sampler = optuna.samplers.TPESampler(seed=spec.seed)
+    sampler = optuna.samplers.TPESampler(seed=spec.seed + worker)
     return optuna.create_study(study_name="vtfic", storage=storage, sampler=sampler, direction="minimize",
                                load_if_exists=True)
 
@@ -336,14 +338,18 @@ def _study(spec: TuneSpec, out: Path):
 def _worker(job: dict) -> int:
     """One process's share of the trials on the shared study (module-level: it pickles to a pool)."""
     spec = TuneSpec(**job["spec"])
-    study = _study(spec, Path(job["out"]))
+    study = _study(spec, Path(job["out"]), job["worker"])
     study.optimize(_objective(spec, cases(spec)), n_trials=job["trials"], catch=(ValueError,))
     return job["trials"]
 
 
 def run(spec: TuneSpec, out: Path, trials: Optional[int] = None, workers: int = 1,
-        progress=None) -> dict:
-    """Run (or resume) a tune into ``out``; returns {"trials", "complete", "best_value", "wall_s"}."""
+        progress=None, ray: Optional[str] = None) -> dict:
+    """Run (or resume) a tune into ``out``; returns {"trials", "complete", "best_value", "wall_s"}.
+
+    ``workers`` processes (or, with ``ray``, Ray tasks) share the study: each runs its share of the
+    trials against ``study.db``, so with Ray the workers must see ``out`` (one machine, or a shared
+    file system)."""
     import optuna
     out = Path(out)
     t0 = time.perf_counter()
@@ -366,9 +372,19 @@ def run(spec: TuneSpec, out: Path, trials: Optional[int] = None, workers: int = 
     todo = max(0, target - sum(t.state != waiting for t in study.trials))
     if todo:
         shares = [todo // workers + (1 if i < todo % workers else 0) for i in range(max(1, workers))]
-        jobs = [{"spec": spec.model_dump(mode="json", by_alias=True), "out": str(out), "trials": n}
-                for n in shares if n]
-        if len(jobs) == 1:
+        jobs = [{"spec": spec.model_dump(mode="json", by_alias=True), "out": str(out), "trials": n, "worker": k}
+                for k, n in enumerate(shares) if n]
+        if ray is not None:
+            from .sweep import ray_init
+            started = ray_init(ray, workers)
+            import ray as ray_module
+            try:
+                task = ray_module.remote(max_retries=3)(_worker)
+                ray_module.get([task.remote(job) for job in jobs])
+            finally:
+                if started:
+                    ray_module.shutdown()
+        elif len(jobs) == 1:
             study.optimize(_objective(spec, cases(spec)), n_trials=jobs[0]["trials"], catch=(ValueError,),
                            callbacks=[lambda s, t: progress(len(s.trials), target)] if progress else None)
         else:

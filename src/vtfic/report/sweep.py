@@ -2,7 +2,8 @@
 
 Renders from the rows alone (never runs a simulation).  A numeric key is the x axis of a scatter of
 every ok run with the mean per value on top; a key of names (a preset) gets one box per value.  A heat
-map (``--plot METRIC:X:Y``) shows the mean of the metric over the runs in each (X, Y) cell.
+map (``--plot METRIC:X:Y``) shows the mean of the metric over the runs in each (X, Y) cell, one panel per
+value of the other grid keys (say, one per preset).
 """
 
 from __future__ import annotations
@@ -50,28 +51,40 @@ def metric_against_key(rows: list[dict], metric: str, key: str) -> bytes:
     return plots.png(fig)
 
 
-def heat_map(rows: list[dict], metric: str, x: str, y: str) -> bytes:
+def heat_map(rows: list[dict], metric: str, x: str, y: str, facets: list[str] = ()) -> bytes:
+    """The mean of ``metric`` in each (x, y) cell; one panel per combination of the ``facets`` keys'
+    values (the other grid keys, e.g. one panel per preset)."""
     ok = [r for r in rows if r["status"] == "ok" and isinstance(r.get(metric), (int, float))]
-    xs = sorted({r[x] for r in ok}, key=lambda v: (str(type(v)), v))
-    ys = sorted({r[y] for r in ok}, key=lambda v: (str(type(v)), v))
-    cells = defaultdict(list)
-    for r in ok:
-        cells[(r[x], r[y])].append(r[metric])
-    grid = np.full((len(ys), len(xs)), np.nan)
-    for (a, b), vals in cells.items():
-        grid[ys.index(b), xs.index(a)] = float(np.mean(vals))
-    fig, ax = plt.subplots(figsize=(6.4, 4.2))
-    im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis")
-    ax.set_xticks(range(len(xs)), [f"{v:g}" if isinstance(v, float) else str(v) for v in xs], rotation=45)
-    ax.set_yticks(range(len(ys)), [f"{v:g}" if isinstance(v, float) else str(v) for v in ys])
-    for i in range(len(ys)):
-        for j in range(len(xs)):
-            if np.isfinite(grid[i, j]):
-                ax.text(j, i, f"{grid[i, j]:.3g}", ha="center", va="center", fontsize=7, color="w")
-    fig.colorbar(im, ax=ax, label=metric)
-    ax.set_xlabel(x)
-    ax.set_ylabel(y)
-    ax.set_title(f"mean {metric}")
+    order = lambda v: (str(type(v)), v)   # noqa: E731
+    xs = sorted({r[x] for r in ok}, key=order)
+    ys = sorted({r[y] for r in ok}, key=order)
+    groups = sorted({tuple(r[f] for f in facets) for r in ok}, key=lambda t: tuple(map(order, t))) or [()]
+    fig, axes = plt.subplots(1, len(groups), figsize=(5.2 * len(groups) + 0.8, 4.2), squeeze=False)
+    grids = []
+    for g in groups:
+        cells = defaultdict(list)
+        for r in ok:
+            if tuple(r[f] for f in facets) == g:
+                cells[(r[x], r[y])].append(r[metric])
+        grid = np.full((len(ys), len(xs)), np.nan)
+        for (a, b), vals in cells.items():
+            grid[ys.index(b), xs.index(a)] = float(np.mean(vals))
+        grids.append(grid)
+    finite = [v for grid in grids for v in grid[np.isfinite(grid)]]
+    lo, hi = (min(finite), max(finite)) if finite else (0.0, 1.0)
+    label = lambda v: f"{v:g}" if isinstance(v, float) else str(v)   # noqa: E731
+    for ax, g, grid in zip(axes[0], groups, grids):
+        im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis", vmin=lo, vmax=hi)
+        ax.set_xticks(range(len(xs)), [label(v) for v in xs], rotation=45)
+        ax.set_yticks(range(len(ys)), [label(v) for v in ys])
+        for i in range(len(ys)):
+            for j in range(len(xs)):
+                if np.isfinite(grid[i, j]):
+                    ax.text(j, i, f"{grid[i, j]:.3g}", ha="center", va="center", fontsize=7, color="w")
+        ax.set_xlabel(x)
+        ax.set_ylabel(y)
+        ax.set_title(", ".join(f"{f} = {label(v)}" for f, v in zip(facets, g)) or f"mean {metric}", fontsize=9)
+    fig.colorbar(im, ax=list(axes[0]), label=f"mean {metric}")
     return plots.png(fig)
 
 
@@ -97,7 +110,8 @@ def write_summary(out: Path, spec, rows: list[dict], heat_maps: tuple[str, ...] 
             figures[name] = metric_against_key(rows, m, k)
     for text in heat_maps:
         m, x, y = text.split(":")
-        figures[f"heat_{_slug(m)}__{_slug(x)}__{_slug(y)}.png"] = heat_map(rows, m, x, y)
+        facets = [k for k in spec.grid if k not in (x, y) and len(spec.grid[k]) > 1]
+        figures[f"heat_{_slug(m)}__{_slug(x)}__{_slug(y)}.png"] = heat_map(rows, m, x, y, facets)
     if figures:
         lines += ["", "## Figures", ""] + [f"![{n}](figures/{n})" for n in figures]
     if failed:
