@@ -48,6 +48,30 @@ def list_cmd() -> None:
         click.echo(f"  {name:16s} {text}")
 
 
+class _Bar:
+    """A progress bar on stderr (tqdm: done, rate, ETA, and any counts given), or nothing when quiet."""
+
+    def __init__(self, unit: str, quiet: bool):
+        self.unit, self.quiet, self.bar = unit, quiet, None
+
+    def show(self, done: int, total: int, **counts) -> None:
+        if self.quiet:
+            return
+        if self.bar is None:
+            from tqdm import tqdm
+            self.bar = tqdm(total=total, initial=done, unit=self.unit, file=sys.stderr, dynamic_ncols=True)
+        self.bar.update(done - self.bar.n)
+        if counts:
+            self.bar.set_postfix(**counts, refresh=True)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
 _BACKEND = click.option("--backend", type=click.Choice(["numpy", "numba"]), default=None,
                         help="controller and reduced plants: numba (compiled, the default) or numpy (the reference)")
 
@@ -143,21 +167,8 @@ def tune(spec: Path, out: Path, trials: int | None, workers: int, ray_address: s
     """Tune a preset's options with Optuna over SPEC's scenarios (docs/sweeps.md)."""
     from . import tune as tuning
     parsed = tuning.load_spec(spec)
-    bar = None
-
-    def progress(done: int, total: int) -> None:
-        nonlocal bar
-        if quiet:
-            return
-        if bar is None:
-            from tqdm import tqdm
-            bar = tqdm(total=total, initial=done, unit="trial", file=sys.stderr, dynamic_ncols=True)
-        bar.update(done - bar.n)
-    try:
-        res = tuning.run(parsed, out, trials, workers, progress, ray_address)
-    finally:
-        if bar is not None:
-            bar.close()
+    with _Bar("trial", quiet) as bar:
+        res = tuning.run(parsed, out, trials, workers, lambda done, total: bar.show(done, total), ray_address)
     click.echo(f"{res['trials']} trials ({res['complete']} complete); best objective {res['best_value']:.6g} "
                f"with {res['best_params']}; {res['wall_s']:.1f} s; report: {out / 'report.md'}")
 
@@ -175,22 +186,9 @@ def sweep(spec: Path, out: Path, workers: int | None, ray_address: str | None, h
     """Run a sweep SPEC (YAML: scenario, set, grid, random, metrics) into --out; docs/sweeps.md."""
     from . import sweep as sweeps
     parsed = sweeps.load_spec(spec)
-    bar = None
-
-    def progress(done: int, failed: int, total: int) -> None:
-        nonlocal bar
-        if quiet:
-            return
-        if bar is None:
-            from tqdm import tqdm
-            bar = tqdm(total=total, initial=done, unit="run", file=sys.stderr, dynamic_ncols=True)
-        bar.update(done - bar.n)
-        bar.set_postfix(failed=failed, refresh=True)
-    try:
-        res = sweeps.run(parsed, out, workers, ray_address, progress, heat_maps)
-    finally:
-        if bar is not None:
-            bar.close()
+    with _Bar("run", quiet) as bar:
+        res = sweeps.run(parsed, out, workers, ray_address,
+                         lambda done, failed, total: bar.show(done, total, failed=failed), heat_maps)
     click.echo(f"{res['runs']} runs ({res['done_before']} from before), {res['failed']} failed, "
                f"{res['wall_s']:.1f} s; table: {out / 'runs.csv'}, summary: {out / 'summary.md'}")
     if res["failed"]:

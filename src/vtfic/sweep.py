@@ -132,16 +132,23 @@ class SweepSpec(Params):
         return math.prod(len(v) for v in self.grid.values()) * self.samples
 
 
-def load_spec(path: Path) -> SweepSpec:
+def read_spec(path: Path, what: str) -> dict:
+    """A spec file's mapping (``what``: "sweep" or "tune"), or a ConfigError that says what is wrong."""
     path = Path(path)
     if not path.is_file():
-        raise ConfigError(f"sweep spec {str(path)!r}: no such file")
+        raise ConfigError(f"{what} spec {str(path)!r}: no such file")
     try:
         data = yaml.safe_load(path.read_text())
     except yaml.YAMLError as exc:
-        raise ConfigError(f"sweep spec {str(path)!r}: malformed YAML: {exc}") from None
+        raise ConfigError(f"{what} spec {str(path)!r}: malformed YAML: {exc}") from None
     if not isinstance(data, dict):
-        raise ConfigError(f"sweep spec {str(path)!r}: the top level must be a mapping of keys")
+        raise ConfigError(f"{what} spec {str(path)!r}: the top level must be a mapping of keys")
+    return data
+
+
+def load_spec(path: Path) -> SweepSpec:
+    path = Path(path)
+    data = read_spec(path, "sweep")
     if isinstance(data.get("scenario"), str) and not os.path.isabs(data["scenario"]):
         beside = path.parent / data["scenario"]   # a scenario path is relative to the spec
         if beside.suffix in (".yaml", ".yml") and beside.exists():

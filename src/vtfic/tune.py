@@ -45,7 +45,7 @@ import yaml
 from pydantic import field_validator, model_validator
 
 from .io import sha256, write_atomic, write_json
-from .sweep import RandomSpec, metric
+from .sweep import RandomSpec, metric, read_spec
 from .validation import ConfigError, Params, field, validated
 
 FUNCTIONS = {"mean": lambda v: sum(v) / len(v), "min": min, "max": max, "sum": sum, "abs": abs}
@@ -186,16 +186,7 @@ class TuneSpec(Params):
 
 
 def load_spec(path: Path) -> TuneSpec:
-    path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"tune spec {str(path)!r}: no such file")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"tune spec {str(path)!r}: malformed YAML: {exc}") from None
-    if not isinstance(data, dict):
-        raise ConfigError(f"tune spec {str(path)!r}: the top level must be a mapping of keys")
-    return validated(TuneSpec, data)
+    return validated(TuneSpec, read_spec(path, "tune"))
 
 
 # -- cases and trials ---------------------------------------------------------------------------------------
