@@ -196,25 +196,36 @@ def _listening() -> set:
 
 
 @pytest.mark.slow
-def test_a_local_ray_instance_gives_the_local_rows_and_listens_on_the_loopback_only(tmp_path):
+def test_a_local_ray_instance_gives_the_local_rows_retries_a_dead_worker_and_listens_on_the_loopback(tmp_path):
     ray = pytest.importorskip("ray", reason="Ray is not installed (pip install 'vtfic[ray]')")
     if not Path("/proc/net/tcp").exists():
         pytest.skip("needs /proc/net/tcp to list listening sockets")
     sweep.run(_spec(), tmp_path / "local", workers=2)
     before = _listening()
     saved = os.environ.get(sweep.LOCAL_ONLY_ENV[0])
+    os.environ[sweep.DIE_ONCE_ENV] = str(tmp_path)   # the worker taking run 1's chunk dies once
     try:
         assert sweep.ray_init("auto", 2)
         sweep.run(_spec(), tmp_path / "ray", workers=2, ray="auto")
+        assert (tmp_path / "died").exists(), "a worker died mid-task and its task was retried"
         opened = _listening() - before
         assert opened, "Ray listens somewhere"
         loopback = {"127.0.0.1", "::1", "::ffff:127.0.0.1"}
         assert {ip for ip, _ in opened} <= loopback, sorted(opened)
     finally:
         ray.shutdown()
+        os.environ.pop(sweep.DIE_ONCE_ENV, None)
         if saved is None:
             os.environ.pop(sweep.LOCAL_ONLY_ENV[0], None)
         else:
             os.environ[sweep.LOCAL_ONLY_ENV[0]] = saved
     assert _rows(tmp_path / "ray" / "runs.csv") == _rows(tmp_path / "local" / "runs.csv")
     assert np.isfinite([float(r["dev_f.RM.all"]) for r in _rows(tmp_path / "ray" / "runs.csv")]).all()
+
+
+def test_a_local_worker_that_dies_mid_task_has_its_chunk_retried(tmp_path, monkeypatch):
+    sweep.run(_spec(), tmp_path / "ref", workers=1)
+    monkeypatch.setenv(sweep.DIE_ONCE_ENV, str(tmp_path))
+    sweep.run(_spec(), tmp_path / "out", workers=2)
+    assert (tmp_path / "died").exists()
+    assert _rows(tmp_path / "out" / "runs.csv") == _rows(tmp_path / "ref" / "runs.csv")

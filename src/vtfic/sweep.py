@@ -31,8 +31,9 @@ Files in ``DIR``, each written atomically: ``sweep.yaml`` (the resolved spec, fi
 different spec in the same directory is refused.  A sweep killed at any moment and resumed gives the
 same ``runs.csv`` as an uninterrupted one, apart from ``wall_s``.
 
-Engines: local (default), chunks of runs on ``workers`` processes, each chunk through
-:func:`vtfic.sim.api.run_batch` (one compiled loop for the reduced-plant runs); or Ray
+Engines: local (default), chunks of runs on ``workers`` processes (a chunk whose worker dies is run
+again), each chunk through :func:`vtfic.sim.api.run_batch` (one compiled loop for the reduced-plant
+runs); or Ray
 (``ray="auto"``: a local instance bound to 127.0.0.1 with the dashboard off; ``"HOST:PORT"``: a running
 cluster), one task per chunk, retried when its worker dies; the driver alone writes files.
 """
@@ -243,11 +244,30 @@ def _describe(vals: dict) -> str:
     return ", ".join(f"{k}={v!r}" for k, v in vals.items()) or "the base scenario"
 
 
+DIE_ONCE_ENV = "VTFIC_SWEEP_DIE_ONCE"
+
+
+def _die_once_for_tests(job: dict) -> None:
+    """Test hook: with ``VTFIC_SWEEP_DIE_ONCE=DIR`` set, the worker that first takes the chunk holding run
+    1 dies on the spot (``os._exit``), once (a marker file in DIR), so the retry path can be tested."""
+    marker_dir = os.environ.get(DIE_ONCE_ENV)
+    if not marker_dir or 1 not in job["indices"]:
+        return
+    marker = Path(marker_dir) / "died"
+    try:
+        fd = os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+    except FileExistsError:
+        return
+    os.close(fd)
+    os._exit(17)
+
+
 def run_chunk(job: dict) -> list[dict]:
     """Rows of one chunk of runs (a task: module-level, so it pickles to a worker process or Ray).
 
     ``job``: the spec's dict, the run indices, the total, and whether to return the runs themselves."""
     from .sim.api import run_batch
+    _die_once_for_tests(job)
     spec = SweepSpec(**job["spec"])
     base = base_scenario(spec)
     rows: dict[int, dict] = {}
@@ -295,15 +315,42 @@ def run_chunk(job: dict) -> list[dict]:
 
 
 # -- engines ------------------------------------------------------------------------------------------------
+RETRIES = 3   # a chunk whose worker process dies is run again, at most this many times
+
+
 def _local(jobs: list[dict], workers: int) -> Iterator[list]:
+    """Chunks on ``workers`` forked processes, as they finish.  A worker that dies (killed, out of
+    memory) breaks the pool: the chunks without a result go to a fresh pool, up to RETRIES times."""
     import multiprocessing as mp
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
     if workers <= 1 or len(jobs) <= 1:
         for job in jobs:
             yield run_chunk(job)
         return
     ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else mp.get_context()
-    with ctx.Pool(min(workers, len(jobs))) as pool:
-        yield from pool.imap_unordered(run_chunk, jobs)
+    todo = list(range(len(jobs)))
+    tries = dict.fromkeys(todo, 0)
+    while todo:
+        with ProcessPoolExecutor(min(workers, len(todo)), mp_context=ctx) as pool:
+            futures = {pool.submit(run_chunk, jobs[k]): k for k in todo}
+            broken = False
+            while futures and not broken:
+                finished, _ = wait(futures, return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    k = futures.pop(fut)
+                    try:
+                        rows = fut.result()
+                    except BrokenProcessPool:
+                        broken = True
+                        continue
+                    todo.remove(k)
+                    yield rows
+        for k in todo:
+            tries[k] += 1
+            if tries[k] > RETRIES:
+                raise RuntimeError(f"chunk of runs {jobs[k]['indices'][0]}…{jobs[k]['indices'][-1]}: its worker "
+                                   f"died {RETRIES + 1} times")
 
 
 LOCAL_RAY = dict(include_dashboard=False, _node_ip_address="127.0.0.1", log_to_driver=False,
