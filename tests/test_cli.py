@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
@@ -122,3 +123,29 @@ def test_reproduce_fast_report_agrees_with_results(tmp_path):
     assert "path" in clip, clip
     assert (out / "figures" / "mj_clip_single_slope_vtfic_1mps.mp4").stat().st_size > 10_000
     assert "(figures/mj_clip_single_slope_vtfic_1mps.mp4)" in report
+
+
+def test_run_without_out_writes_a_timestamped_directory_under_runs():
+    runner = CliRunner()
+    with runner.isolated_filesystem():
+        r = runner.invoke(main, ["run", "flat", "--set", "run.x_end=null", "--set", "run.duration=0.05",
+                                 "--plant", "leg"])
+        assert r.exit_code == 0, r.output
+        made = list(Path("runs").iterdir())
+        assert len(made) == 1 and made[0].name.startswith("flat-vtfic-") and made[0].name.endswith("Z")
+        assert f"written to {made[0]}" in r.output
+        assert (made[0] / "manifest.json").exists()
+
+
+def test_a_misspelt_scenario_is_the_first_error_with_a_suggestion():
+    r = CliRunner().invoke(main, ["run", "single-slop"])   # no --out either: the name is checked first
+    assert r.exit_code == 2
+    assert "did you mean 'single-slope'?" in r.output
+    assert "did you mean" not in CliRunner().invoke(main, ["run", "zzzz"]).output
+
+
+def test_version_names_the_dependencies_that_change_results():
+    r = CliRunner().invoke(main, ["--version"])
+    assert r.exit_code == 0
+    for name in ("vtfic", "numpy", "numba", "mujoco"):
+        assert name in r.output

@@ -25,8 +25,24 @@ class _Group(click.Group):
             sys.exit(2)
 
 
+def _print_versions(ctx, _param, value) -> None:
+    """``--version``: vtfic and the dependencies that change results (numpy, numba, MuJoCo)."""
+    if not value or ctx.resilient_parsing:
+        return
+    from importlib import metadata
+    parts = []
+    for name in ("vtfic", "numpy", "numba", "mujoco"):
+        try:
+            parts.append(f"{name} {metadata.version(name)}")
+        except metadata.PackageNotFoundError:
+            parts.append(f"{name} (not installed)")
+    click.echo(", ".join(parts))
+    ctx.exit()
+
+
 @click.group(cls=_Group)
-@click.version_option(package_name="vtfic")
+@click.option("--version", is_flag=True, expose_value=False, is_eager=True, callback=_print_versions,
+              help="vtfic's version and those of numpy, numba and MuJoCo")
 def main() -> None:
     """vtfic — variable target force impedance control: run, analyse, reproduce."""
 
@@ -52,7 +68,8 @@ class _Bar:
     """A progress bar on stderr (tqdm: done, rate, ETA, and any counts given), or nothing when quiet."""
 
     def __init__(self, unit: str, quiet: bool):
-        self.unit, self.quiet, self.bar = unit, quiet, None
+        self.unit, self.bar = unit, None
+        self.quiet = quiet or not sys.stderr.isatty()   # no bar in logs and pipes
 
     def show(self, done: int, total: int, **counts) -> None:
         if self.quiet:
@@ -88,25 +105,30 @@ def _use_backend(backend: str | None) -> None:
 @click.option("--plant", default=None, type=click.Choice(["leg", "hexapod", "mujoco"]),
               help="plant (default: the scenario's; mujoco needs the vtfic[mujoco] extra)")
 @click.option("--controller", "preset", default=None, help="controller preset (default: the scenario's)")
-@click.option("--out", type=click.Path(path_type=Path), required=True, help="result directory")
+@click.option("--out", type=click.Path(path_type=Path), default=None,
+              help="result directory (default: runs/<scenario>-<preset>-<UTC time>/)")
 @click.option("--set", "sets", multiple=True, metavar="KEY=VALUE",
               help="override a scenario key (dotted keys reach nested fields), e.g. speed=1.5")
 @click.option("--video", type=click.Path(path_type=Path), default=None,
               help="MuJoCo plant: render an MP4 (or .gif) offscreen (MUJOCO_GL=egl or osmesa)")
+@click.option("--quiet", is_flag=True, help="no progress bar")
 @_BACKEND
-def run(scenario: str, plant: str | None, preset: str | None, out: Path, sets: tuple[str, ...],
-        video: Path | None, backend: str | None) -> None:
+def run(scenario: str, plant: str | None, preset: str | None, out: Path | None, sets: tuple[str, ...],
+        video: Path | None, quiet: bool, backend: str | None) -> None:
     """Run SCENARIO (a built-in name or a YAML path) and write a result directory."""
     from .runs import run_to_dir
     from .sim.scenario import load_scenario
     overrides = {"control": {"preset": preset}} if preset else {}
     if backend:
         overrides["run"] = {"backend": backend}
-    sc = load_scenario(scenario, sets, **overrides)
+    sc = load_scenario(scenario, sets, **overrides)   # first: a misspelt scenario is the first error
+    if out is None:
+        from datetime import datetime, timezone
+        stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+        out = Path("runs") / f"{sc.name}-{sc.control.preset}-{stamp}"
     t0 = time.perf_counter()
-    r = run_to_dir(sc, out, plant,
-                   progress=lambda f: click.echo(f"\r  {100 * f:5.1f} %", nl=False, err=True), video=video)
-    click.echo("", err=True)
+    with _Bar("%", quiet) as bar:
+        r = run_to_dir(sc, out, plant, progress=lambda f: bar.show(round(100 * f), 100), video=video)
     click.echo(f"{sc.name} / {sc.control.preset} at {sc.speed:g} m/s: {time.perf_counter() - t0:.2f} s wall, "
                f"written to {out}")
     for leg, phases in r.metrics["dev_f"].items():
@@ -153,46 +175,6 @@ def _default_plant() -> str:
 _SIX_LEG_PLANT = click.option("--plant", type=click.Choice(["hexapod", "mujoco", "both"]), default=None,
                               help="six-leg experiments on the reduced hexapod, on MuJoCo, or both "
                               "(default: both when vtfic[mujoco] is installed)")
-
-
-@main.command()
-@click.argument("spec", type=click.Path(path_type=Path))
-@click.option("--out", type=click.Path(path_type=Path), required=True, help="tune directory (resumable)")
-@click.option("--trials", type=int, default=None, help="trials in all, resumed ones included (default: the spec's)")
-@click.option("--workers", type=int, default=1, show_default=True, help="processes (or Ray tasks) sharing the study")
-@click.option("--ray", "ray_address", default=None, metavar="auto|HOST:PORT",
-              help="run the workers as Ray tasks (they share DIR/study.db: one machine or a shared file system)")
-@click.option("--quiet", is_flag=True, help="no progress bar")
-def tune(spec: Path, out: Path, trials: int | None, workers: int, ray_address: str | None, quiet: bool) -> None:
-    """Tune a preset's options with Optuna over SPEC's scenarios (docs/sweeps.md)."""
-    from . import tune as tuning
-    parsed = tuning.load_spec(spec)
-    with _Bar("trial", quiet) as bar:
-        res = tuning.run(parsed, out, trials, workers, lambda done, total: bar.show(done, total), ray_address)
-    click.echo(f"{res['trials']} trials ({res['complete']} complete); best objective {res['best_value']:.6g} "
-               f"with {res['best_params']}; {res['wall_s']:.1f} s; report: {out / 'report.md'}")
-
-
-@main.command()
-@click.argument("spec", type=click.Path(path_type=Path))
-@click.option("--out", type=click.Path(path_type=Path), required=True, help="sweep directory (resumable)")
-@click.option("--workers", type=int, default=None, help="processes (local) or CPUs (--ray auto); default: every core")
-@click.option("--ray", "ray_address", default=None, metavar="auto|HOST:PORT",
-              help="run the chunks on Ray: auto starts a local instance on 127.0.0.1, HOST:PORT joins a cluster")
-@click.option("--plot", "heat_maps", multiple=True, metavar="METRIC:X:Y", help="a heat map of METRIC over two swept keys")
-@click.option("--quiet", is_flag=True, help="no progress bar")
-def sweep(spec: Path, out: Path, workers: int | None, ray_address: str | None, heat_maps: tuple[str, ...],
-          quiet: bool) -> None:
-    """Run a sweep SPEC (YAML: scenario, set, grid, random, metrics) into --out; docs/sweeps.md."""
-    from . import sweep as sweeps
-    parsed = sweeps.load_spec(spec)
-    with _Bar("run", quiet) as bar:
-        res = sweeps.run(parsed, out, workers, ray_address,
-                         lambda done, failed, total: bar.show(done, total, failed=failed), heat_maps)
-    click.echo(f"{res['runs']} runs ({res['done_before']} from before), {res['failed']} failed, "
-               f"{res['wall_s']:.1f} s; table: {out / 'runs.csv'}, summary: {out / 'summary.md'}")
-    if res["failed"]:
-        sys.exit(1)
 
 
 @main.command()
@@ -289,6 +271,46 @@ def bench(out: Path | None, quick: bool, with_reproduce: bool, repeats: int | No
     """Benchmark: controller steps, real-time factors, batches, MuJoCo, peers (medians, side by side)."""
     from . import bench as b
     b.run(out, quick, with_reproduce, repeats, echo=click.echo, sweeps=sweeps)
+
+
+@main.command()
+@click.argument("spec", type=click.Path(path_type=Path))
+@click.option("--out", type=click.Path(path_type=Path), required=True, help="tune directory (resumable)")
+@click.option("--trials", type=int, default=None, help="trials in all, resumed ones included (default: the spec's)")
+@click.option("--workers", type=int, default=1, show_default=True, help="processes (or Ray tasks) sharing the study")
+@click.option("--ray", "ray_address", default=None, metavar="auto|HOST:PORT",
+              help="run the workers as Ray tasks (they share DIR/study.db: one machine or a shared file system)")
+@click.option("--quiet", is_flag=True, help="no progress bar")
+def tune(spec: Path, out: Path, trials: int | None, workers: int, ray_address: str | None, quiet: bool) -> None:
+    """Tune a preset's options with Optuna over SPEC's scenarios (docs/sweeps.md)."""
+    from . import tune as tuning
+    parsed = tuning.load_spec(spec)
+    with _Bar("trial", quiet) as bar:
+        res = tuning.run(parsed, out, trials, workers, lambda done, total: bar.show(done, total), ray_address)
+    click.echo(f"{res['trials']} trials ({res['complete']} complete); best objective {res['best_value']:.6g} "
+               f"with {res['best_params']}; {res['wall_s']:.1f} s; report: {out / 'report.md'}")
+
+
+@main.command()
+@click.argument("spec", type=click.Path(path_type=Path))
+@click.option("--out", type=click.Path(path_type=Path), required=True, help="sweep directory (resumable)")
+@click.option("--workers", type=int, default=None, help="processes (local) or CPUs (--ray auto); default: every core")
+@click.option("--ray", "ray_address", default=None, metavar="auto|HOST:PORT",
+              help="run the chunks on Ray: auto starts a local instance on 127.0.0.1, HOST:PORT joins a cluster")
+@click.option("--plot", "heat_maps", multiple=True, metavar="METRIC:X:Y", help="a heat map of METRIC over two swept keys")
+@click.option("--quiet", is_flag=True, help="no progress bar")
+def sweep(spec: Path, out: Path, workers: int | None, ray_address: str | None, heat_maps: tuple[str, ...],
+          quiet: bool) -> None:
+    """Run a sweep SPEC (YAML: scenario, set, grid, random, metrics) into --out; docs/sweeps.md."""
+    from . import sweep as sweeps
+    parsed = sweeps.load_spec(spec)
+    with _Bar("run", quiet) as bar:
+        res = sweeps.run(parsed, out, workers, ray_address,
+                         lambda done, failed, total: bar.show(done, total, failed=failed), heat_maps)
+    click.echo(f"{res['runs']} runs ({res['done_before']} from before), {res['failed']} failed, "
+               f"{res['wall_s']:.1f} s; table: {out / 'runs.csv'}, summary: {out / 'summary.md'}")
+    if res["failed"]:
+        sys.exit(1)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -246,8 +246,11 @@ def _read_yaml(source: str) -> dict:
     elif path.suffix in (".yaml", ".yml") and path.exists():
         text = path.read_text()
     else:
+        import difflib
+        near = difflib.get_close_matches(source, builtin_names(), n=1, cutoff=0.6)
+        hint = f"; did you mean {near[0]!r}?" if near else ""
         raise ConfigError(f"scenario = {source!r}: not a built-in scenario ({', '.join(builtin_names())}) "
-                          "nor an existing .yaml file")
+                          f"nor an existing .yaml file{hint}")
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
