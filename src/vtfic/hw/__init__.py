@@ -1,0 +1,1 @@
+"""vtfic.hw: the path to a real robot (wire protocol first; docs/hardware.md)."""
