@@ -19,7 +19,7 @@ EXAMPLES = {
     "leg_state": (p.LegState(600.0, -0.875, 0.0625, (0.75, 0.5, 0.625, 0.75, 0.5, 0.625),
                              (0.0, 0.25, -0.25, 0.125, -0.125, 0.0), (0x27, 0x27, 0x27, 0x27, 0x27, 0x1237),
                              0x80000001, 1), 4, p.FLAG_ENABLE),
-    "body_state": (p.BodyState(0.015625, -0.03125, 0.5, -0.25, 0.0, 9.8125), p.BODY_LEG, 0),
+    "body_state": (p.BodyState(0.015625, -0.03125, 0.5, -0.25, 0.0, 9.8125, 1.5), p.BODY_LEG, 0),
     "heartbeat": (p.Heartbeat(1), p.BODY_LEG, 0),
     "estop": (p.EStop(1), p.BODY_LEG, p.FLAG_ESTOP),
     "reset": (p.Reset(), p.BODY_LEG, 0),
@@ -66,7 +66,7 @@ def test_the_header_layout_is_the_documented_one():
     assert struct.unpack_from("<Q", frame, 16)[0] == 1_234_567_890_123
     assert struct.unpack_from("<HH", frame, 24) == (80, 0)
     assert len(frame) == p.HEADER_SIZE + 80 + p.TRAILER_SIZE == 112
-    assert {k: p.payload_size(m) for k, m in p.MESSAGES.items()} == {1: 24, 2: 80, 3: 24, 4: 4, 5: 4, 6: 0, 7: 36}
+    assert {k: p.payload_size(m) for k, m in p.MESSAGES.items()} == {1: 24, 2: 80, 3: 28, 4: 4, 5: 4, 6: 0, 7: 36}
 
 
 f32 = st.floats(width=32, allow_nan=False, allow_infinity=False)
@@ -138,7 +138,7 @@ def test_random_bytes_never_raise_and_are_never_accepted(data):
 
 def test_nothing_unusable_is_ever_sent():
     with pytest.raises(p.ProtocolError, match="not finite"):
-        p.encode(p.BodyState(float("nan"), 0, 0, 0, 0, 0), sequence=0)
+        p.encode(p.BodyState(float("nan"), 0, 0, 0, 0, 0, 0), sequence=0)
     with pytest.raises(p.ProtocolError, match="must be 6"):
         p.encode(p.LegState(0.0, 0.0, 0.0, (0.0,) * 5, (0.0,) * 6, (0,) * 6, 0, 0), sequence=0)
     with pytest.raises(p.ProtocolError, match="32"):

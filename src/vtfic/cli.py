@@ -102,8 +102,11 @@ def _use_backend(backend: str | None) -> None:
 
 @main.command()
 @click.argument("scenario")
-@click.option("--plant", default=None, type=click.Choice(["leg", "hexapod", "mujoco"]),
-              help="plant (default: the scenario's; mujoco needs the vtfic[mujoco] extra)")
+@click.option("--plant", default=None, type=click.Choice(["leg", "hexapod", "mujoco", "hw"]),
+              help="plant (default: the scenario's; mujoco needs the vtfic[mujoco] extra; hw: the robot or "
+                   "the fake hardware at --hw)")
+@click.option("--hw", "hw_url", default=None, metavar="udp://HOST:PORT",
+              help="with --plant hw: where the leg side listens (vtfic fake-hw prints it)")
 @click.option("--controller", "preset", default=None, help="controller preset (default: the scenario's)")
 @click.option("--out", type=click.Path(path_type=Path), default=None,
               help="result directory (default: runs/<scenario>-<preset>-<UTC time>/)")
@@ -113,8 +116,8 @@ def _use_backend(backend: str | None) -> None:
               help="MuJoCo plant: render an MP4 (or .gif) offscreen (MUJOCO_GL=egl or osmesa)")
 @click.option("--quiet", is_flag=True, help="no progress bar")
 @_BACKEND
-def run(scenario: str, plant: str | None, preset: str | None, out: Path | None, sets: tuple[str, ...],
-        video: Path | None, quiet: bool, backend: str | None) -> None:
+def run(scenario: str, plant: str | None, hw_url: str | None, preset: str | None, out: Path | None,
+        sets: tuple[str, ...], video: Path | None, quiet: bool, backend: str | None) -> None:
     """Run SCENARIO (a built-in name or a YAML path) and write a result directory."""
     from .runs import run_to_dir
     from .sim.scenario import load_scenario
@@ -127,8 +130,13 @@ def run(scenario: str, plant: str | None, preset: str | None, out: Path | None, 
         stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
         out = Path("runs") / f"{sc.name}-{sc.control.preset}-{stamp}"
     t0 = time.perf_counter()
-    with _Bar("%", quiet) as bar:
-        r = run_to_dir(sc, out, plant, progress=lambda f: bar.show(round(100 * f), 100), video=video)
+    if (plant == "hw") != (hw_url is not None):
+        raise ConfigError("--plant hw and --hw udp://HOST:PORT go together")
+    if plant == "hw":
+        r = _run_hw(sc, hw_url, out)
+    else:
+        with _Bar("%", quiet) as bar:
+            r = run_to_dir(sc, out, plant, progress=lambda f: bar.show(round(100 * f), 100), video=video)
     click.echo(f"{sc.name} / {sc.control.preset} at {sc.speed:g} m/s: {time.perf_counter() - t0:.2f} s wall, "
                f"written to {out}")
     for leg, phases in r.metrics["dev_f"].items():
@@ -141,6 +149,72 @@ def run(scenario: str, plant: str | None, preset: str | None, out: Path | None, 
     if r.metrics["non_finite_commands"]:
         click.echo(f"  non-finite commands: {r.metrics['non_finite_commands']}", err=True)
         sys.exit(1)
+
+
+def _udp_address(url: str, option: str) -> tuple[str, int]:
+    """``udp://HOST:PORT`` (or ``HOST:PORT`` with ``option`` --bind) → (host, port)."""
+    rest = url.removeprefix("udp://") if option == "--hw" else url
+    if option == "--hw" and not url.startswith("udp://"):
+        raise ConfigError(f"--hw {url!r}: expected udp://HOST:PORT (canopen:// is not built yet)")
+    host, _, port = rest.rpartition(":")
+    if not host or not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise ConfigError(f"{option} {url!r}: expected HOST:PORT with a port 0…65535")
+    return host, int(port)
+
+
+def _run_hw(sc, url: str, out: Path):
+    """The controller against the leg side at ``url``: the run directory as for any plant."""
+    from .hw.lockstep import run_on_host
+    from .hw.protocol import ProtocolError
+    from .hw.transport import Link, UdpTransport
+    from .runs import write_run_dir
+    from .sim.results import start_run
+    sc = sc.with_plant("hexapod")   # the controller's and the metrics' six-leg geometry
+    try:
+        link = Link(UdpTransport(peer=_udp_address(url, "--hw")))
+    except ProtocolError as exc:
+        raise ConfigError(f"--hw {url!r}: {exc}") from None
+    manifest = start_run(out, sc.model_dump(mode="json"))
+    try:
+        r = run_on_host(sc, link)
+    finally:
+        link.close()
+    write_run_dir(r, out, manifest)
+    return r
+
+
+@main.command("fake-hw")
+@click.argument("scenario")
+@click.option("--plant", type=click.Choice(["hexapod", "mujoco"]), default="hexapod", show_default=True)
+@click.option("--bind", "bind", default="127.0.0.1:0", show_default=True, metavar="HOST:PORT",
+              help="where to listen (port 0: any free port; loopback only)")
+@click.option("--lockstep", is_flag=True, required=True, help="one control period per round of commands "
+              "(deterministic, for CI; --realtime is not built yet)")
+@click.option("--port-file", type=click.Path(path_type=Path), default=None, help="write the port here (atomically)")
+@click.option("--set", "sets", multiple=True, metavar="KEY=VALUE", help="override a scenario key")
+def fake_hw(scenario: str, plant: str, bind: str, lockstep: bool, port_file: Path | None,
+            sets: tuple[str, ...]) -> None:
+    """Serve SCENARIO's robot over the wire protocol (docs/hardware.md) until the host says goodbye."""
+    from .hw.lockstep import FakeHardware
+    from .hw.protocol import ProtocolError
+    from .hw.transport import Link, UdpTransport
+    from .io import write_atomic
+    from .sim.scenario import load_scenario
+    sc = load_scenario(scenario, sets).with_plant("hexapod")
+    try:
+        transport = UdpTransport(_udp_address(bind, "--bind"))
+    except ProtocolError as exc:
+        raise ConfigError(f"--bind {bind!r}: {exc}") from None
+    host, port = transport.address
+    fake = FakeHardware(sc, Link(transport), plant)
+    click.echo(f"fake hardware ({plant}, lockstep) listening on {host}:{port}")
+    if port_file is not None:
+        write_atomic(port_file, str(port))
+    try:
+        why = fake.serve()
+    finally:
+        transport.close()
+    click.echo(f"stopped: {why} after {fake.steps} periods")
 
 
 _WORKERS = click.option("--workers", type=click.IntRange(1, 64), default=None,

@@ -75,15 +75,17 @@ class LegState:
 
 @dataclass(frozen=True)
 class BodyState:
-    """The IMU: attitude, rates, height and vertical acceleration."""
+    """The IMU: attitude, rates, height and vertical acceleration; and the forward speed from the wheels'
+    odometry (the estimator needs v0, and no other message carries it)."""
     TYPE: ClassVar[int] = 3
-    FORMAT: ClassVar[str] = "<6f"
+    FORMAT: ClassVar[str] = "<7f"
     roll: float               # [rad]
     pitch: float              # [rad]
     roll_rate: float          # [rad/s]
     pitch_rate: float         # [rad/s]
     height: float             # [m]
     vertical_acceleration: float   # [m/s²]
+    speed: float              # forward speed [m/s]
 
 
 @dataclass(frozen=True)

@@ -58,10 +58,11 @@ def run_scenario(scenario: Scenario, plant: Optional[str] = None,
         result = run_compiled(built.plant, built.controller, r, progress)
     else:   # the reference loop (numpy, MuJoCo, and every run with injected faults)
         result = simulate(built.plant, built.controller, r.duration, r.target, progress, built.faults)
-    return _measured(built, result)
+    return measure_run(built, result)
 
 
-def _measured(built: Built, result: Result) -> Run:
+def measure_run(built: Built, result: Result) -> Run:
+    """The run of a simulated trajectory: its metrics (and the plant's own) beside the resolved scenario."""
     r = built.resolved
     cp = r.params
     metrics = metrics_mod.compute(result, r.terrain, r.x_range, cp.target_force, r.k_e, step_of(r.scenario),
@@ -129,7 +130,7 @@ def run_batch(scenarios: list[Scenario], workers: int | None = None,
             robots = [prepare(b.plant, b.controller, b.resolved) for b in builts]
             run_robots(robots, workers)
             for i, b, robot in zip(part, builts, robots):
-                out[i] = _measured(b, finish(robot, b.plant, b.controller))
+                out[i] = measure_run(b, finish(robot, b.plant, b.controller))
             done += len(part)
             report()
     if rest:

@@ -1,0 +1,202 @@
+"""A plant behind the wire protocol, in lockstep: the fake hardware and the host's plant.
+
+:class:`FakeHardware` serves a simulated robot (a scenario's plant) over a :class:`~vtfic.hw.transport.Link`:
+after the host's ``Hello`` (same protocol, same configuration hash) it answers with its own ``Hello`` and
+the first measurement (six ``LegState`` and a ``BodyState``), then advances one control period for each
+full round of six ``LegCommand`` and answers with the next measurement.  A ``Heartbeat`` with state 3
+(goodbye) ends it, as does the end of the scenario's run or a silent host.
+
+:class:`HostPlant` is the host's side: the plant protocol (``reset``, ``step``, ``signals``…) over the same
+link, so the one runner, the controller and the supervisor drive it as any plant.  A measurement that does
+not arrive by the deadline is the previous one again, with its old time stamp: the supervisor sees a
+stale sample, which leads to hold and then stop.
+
+Values cross the wire as float32, so a lockstep run equals the in-process run to float32 rounding
+(``tests/test_hw_lockstep.py``).  Real-time pacing, the leg-side watchdog and the UDP/CANopen hardware
+plants build on this; they are not done yet (docs/hardware.md).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Optional
+
+import numpy as np
+
+from ..interfaces import LEGS, Command, Measurement, leg_positions
+from ..io import json_hash
+from ..plants.base import PlantBase, PlantFaults
+from . import protocol as p
+from .transport import Link
+
+ROLE_HOST, ROLE_LEG, ROLE_FAKE = 0, 1, 2
+GOODBYE = 3            # Heartbeat.state
+STATUS_ENABLED = 0x27  # CiA 402 "operation enabled"
+
+
+def config_hash(scenario) -> bytes:
+    """SHA-256 of the scenario both sides run (its resolved dictionary)."""
+    return bytes.fromhex(json_hash(scenario.model_dump(mode="json")))
+
+
+def _states(m: Measurement) -> list[tuple[p.Message, int]]:
+    """A measurement as six LegState and one BodyState (the reduced plants have no cylinders: zeros)."""
+    out = []
+    for j in range(6):
+        force = float(m.force[j])
+        out.append((p.LegState(force, float(m.foot_height[j]), float(m.foot_velocity[j]), (0.0,) * 6, (0.0,) * 6,
+                               (STATUS_ENABLED,) * 6, 0, int(force > 0.0)), j))
+    out.append((p.BodyState(float(m.roll), float(m.pitch), float(m.roll_rate or 0.0), float(m.pitch_rate or 0.0),
+                            float(m.body_height), 0.0, float(m.speed)), p.BODY_LEG))
+    return out
+
+
+class FakeHardware:
+    """A scenario's six-leg plant served over a link, one period per round of commands."""
+
+    def __init__(self, scenario, link: Link, plant_kind: Optional[str] = None):
+        from ..sim.scenario import build
+        built = build(scenario, plant_kind)
+        if len(built.plant.leg_names) != 6:
+            raise p.ProtocolError(f"the fake hardware serves a six-leg plant, not {built.scenario.plant.kind!r}")
+        self.plant, self.resolved, self.link = built.plant, built.resolved, link
+        self.hash = config_hash(scenario)
+        self.period = self.resolved.params.period
+        self.periods = int(round(self.resolved.duration / self.period))
+        self.steps = 0
+
+    def _send_states(self, m: Measurement) -> None:
+        for message, leg in _states(m):
+            self.link.send(message, leg=leg, flags=p.FLAG_ENABLE)
+
+    def serve(self, silence: float = 10.0) -> str:
+        """Serve until goodbye, the end of the run, or ``silence`` [s] without a frame; returns why."""
+        pending: dict[int, p.LegCommand] = {}
+        started = False
+        while True:
+            frames = self.link.receive(time.monotonic() + silence)
+            if not frames:
+                return "the host fell silent"
+            for frame in frames:
+                msg = frame.message
+                if isinstance(msg, p.Hello):
+                    p.check_hello(msg, self.hash)
+                    self.link.send(p.Hello(p.VERSION, ROLE_FAKE, self.hash))
+                    self._send_states(self.plant.reset())
+                    started, self.steps = True, 0
+                elif isinstance(msg, p.Heartbeat) and msg.state == GOODBYE:
+                    return "goodbye"
+                elif isinstance(msg, p.LegCommand) and started and 0 <= frame.header.leg < 6:
+                    pending[frame.header.leg] = msg
+                    if len(pending) == 6:
+                        cmds = [pending[j] for j in range(6)]
+                        command = Command(velocity=np.array([c.velocity for c in cmds]),
+                                          position=np.array([c.position for c in cmds]),
+                                          acceleration=np.array([c.acceleration for c in cmds]),
+                                          stop=any(c.mode == p.MODE_QUICK_STOP for c in cmds))
+                        pending.clear()
+                        self._send_states(self.plant.step(command, self.period))
+                        self.steps += 1
+                        if self.steps > self.periods + 1:
+                            return "the run ended"
+
+
+class HostPlant(PlantBase):
+    """The host's side of the protocol as a plant (see the module docstring)."""
+
+    leg_names = LEGS
+
+    def __init__(self, link: Link, resolved, deadline: float = 5.0):
+        self.link, self.resolved = link, resolved
+        self.deadline = deadline                      # [s] a measurement may take before it counts as missed
+        self.period = resolved.params.period
+        self.dt = self.period                         # one exchange per control period
+        self.k_e = resolved.k_e
+        sc = resolved.scenario
+        self.px, self.py = leg_positions(sc.plant.spacing)
+        self.r = sc.plant.wheel_radius
+        from ..terrain.field import LegSampler
+        self.sampler = LegSampler(resolved.terrain, self.py)
+        self.hash = config_hash(sc)
+        self.faults = PlantFaults(6)
+        self.stroke_hits = 0
+        self.missed = 0
+        self._meas: Optional[Measurement] = None
+
+    def _collect(self) -> Optional[Measurement]:
+        legs: dict[int, p.LegState] = {}
+        body: Optional[p.BodyState] = None
+        end = time.monotonic() + self.deadline
+        while (len(legs) < 6 or body is None) and time.monotonic() < end:
+            for frame in self.link.receive(end):
+                msg = frame.message
+                if isinstance(msg, p.LegState) and 0 <= frame.header.leg < 6:
+                    legs[frame.header.leg] = msg
+                elif isinstance(msg, p.BodyState):
+                    body = msg
+                elif isinstance(msg, p.Hello):
+                    p.check_hello(msg, self.hash)
+        if len(legs) < 6 or body is None:
+            return None
+        ls = [legs[j] for j in range(6)]
+        return Measurement(force=np.array([s.force for s in ls]), foot_height=np.array([s.foot_position for s in ls]),
+                           foot_velocity=np.array([s.foot_velocity for s in ls]), speed=body.speed,
+                           time=self.t, body_height=body.height, pitch=body.pitch, roll=body.roll,
+                           pitch_rate=body.pitch_rate, roll_rate=body.roll_rate)
+
+    def reset(self) -> Measurement:
+        self.t, self.xb, self.steps = 0.0, self.resolved.scenario.run.x_start, 0
+        self.link.send(p.Hello(p.VERSION, ROLE_HOST, self.hash))
+        m = self._collect()
+        if m is None:
+            raise p.ProtocolError(f"no answer to Hello within {self.deadline} s (is the fake hardware running, "
+                                  "with the same scenario?)")
+        self._meas = m
+        return m
+
+    def step(self, command: Command, period: float) -> Measurement:
+        v = np.asarray(command.velocity, float).reshape(6)
+        x = np.asarray(command.position, float).reshape(6)
+        a = np.asarray(command.acceleration, float).reshape(6)
+        mode = p.MODE_QUICK_STOP if command.stop else p.MODE_VELOCITY
+        limit = float(self.resolved.params.impedance.velocity_limit)
+        for j in range(6):
+            self.link.send(p.LegCommand(mode, float(v[j]), float(x[j]), float(a[j]), limit, 10 * period),
+                           leg=j, flags=p.FLAG_ENABLE)
+        self.steps += 1
+        self.t = self.steps * period
+        m = self._collect()
+        if m is None:   # missed: the last measurement again, with its old time stamp (a stale sample)
+            self.missed += 1
+            return self._meas
+        self.xb += 0.5 * (self._meas.speed + m.speed) * period   # odometry (exact at constant speed)
+        self._meas = m
+        return m
+
+    def signals(self) -> dict:
+        m = self._meas
+        foot_x = self.xb + self.px
+        h, _, _ = self.sampler.sample(foot_x)
+        world = m.body_height + self.px * math.sin(m.pitch) + self.py * math.sin(m.roll) + m.foot_height
+        return {"foot_x": foot_x, "terrain_height": h, "foot_height": world, "body_height": m.body_height,
+                "pitch": m.pitch, "roll": m.roll}
+
+    def extra_metrics(self) -> dict:
+        return {"link": {**self.link.counters, "missed_measurements": self.missed}}
+
+    def close(self) -> None:
+        self.link.send(p.Heartbeat(GOODBYE))
+
+
+def run_on_host(scenario, link: Link, deadline: float = 5.0):
+    """The scenario's controller against the plant on the far side of ``link``; returns the :class:`Run`."""
+    from ..control import VTFICController
+    from ..sim.api import measure_run
+    from ..sim.runner import simulate
+    from ..sim.scenario import Built, resolve
+    r = resolve(scenario)
+    plant = HostPlant(link, r, deadline)
+    controller = VTFICController(r.params, (6,), LEGS, backend=r.backend)
+    result = simulate(plant, controller, r.duration, r.target)
+    return measure_run(Built(plant, controller, r), result)

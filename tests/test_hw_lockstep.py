@@ -1,0 +1,105 @@
+"""The fake hardware in lockstep over loopback UDP: the host's run equals the in-process run with every
+value rounded to float32 on its way, exactly; and `vtfic fake-hw` with `vtfic run --plant hw`."""
+
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+from click.testing import CliRunner
+
+from vtfic.cli import main
+from vtfic.control import VTFICController
+from vtfic.hw.lockstep import FakeHardware, run_on_host
+from vtfic.hw.transport import Link, UdpTransport
+from vtfic.interfaces import LEGS, Command, Measurement
+from vtfic.plants.base import PlantBase
+from vtfic.sim.runner import simulate
+from vtfic.sim.scenario import build, scenario
+
+SC = scenario("single-slope").replace({"plant.kind": "hexapod", "run.x_end": 0.7})
+
+
+def f32(v):
+    return np.asarray(v, float).astype(np.float32).astype(float)
+
+
+class Float32Wire(PlantBase):
+    """The in-process plant with what a wire does to values: commands and measurements in float32, and
+    the host's clock (k periods) for the time stamp."""
+
+    leg_names = LEGS
+
+    def __init__(self, plant, period):
+        self.plant, self.period = plant, period
+        self.dt, self.k_e, self.faults, self.stroke_hits = period, plant.k_e, plant.faults, 0
+
+    def _wire(self, m: Measurement) -> Measurement:
+        scalar = lambda v: float(f32(0.0 if v is None else v))   # noqa: E731
+        return Measurement(force=f32(m.force), foot_height=f32(m.foot_height), foot_velocity=f32(m.foot_velocity),
+                           speed=scalar(m.speed), time=self.k * self.period, body_height=scalar(m.body_height),
+                           pitch=scalar(m.pitch), roll=scalar(m.roll), pitch_rate=scalar(m.pitch_rate),
+                           roll_rate=scalar(m.roll_rate))
+
+    def reset(self):
+        self.k = 0
+        return self._wire(self.plant.reset())
+
+    def step(self, command, period):
+        self.k += 1
+        cmd = Command(f32(command.velocity), f32(command.position), f32(command.acceleration), command.stop)
+        return self._wire(self.plant.step(cmd, period))
+
+    def signals(self):
+        return self.plant.signals()
+
+
+def test_a_lockstep_run_equals_the_in_process_run_through_float32():
+    fake_end = UdpTransport()
+    host_end = UdpTransport(peer=fake_end.address)
+    fake = FakeHardware(SC, Link(fake_end))
+    why = []
+    server = threading.Thread(target=lambda: why.append(fake.serve(10.0)))
+    server.start()
+    try:
+        run = run_on_host(SC, Link(host_end))
+    finally:
+        server.join(20)
+        fake_end.close()
+        host_end.close()
+    assert why == ["goodbye"]
+    link = run.metrics["link"]
+    assert link["missed_measurements"] == 0 and link["lost"] == 0 and link["bad_crc"] == 0
+    b = build(SC)
+    wire = Float32Wire(b.plant, b.resolved.params.period)
+    ref = simulate(wire, VTFICController(b.resolved.params, (6,), LEGS, backend="numba"), b.resolved.duration,
+                   b.resolved.target)
+    for name in ("F_e", "cmd_velocity", "cmd_position", "F_df", "mode"):
+        np.testing.assert_array_equal(run.result.signals[name], ref.signals[name], err_msg=name)
+    exact = build(SC)
+    direct = simulate(exact.plant, exact.controller, exact.resolved.duration, exact.resolved.target)
+    assert np.max(np.abs(direct.signals["F_e"] - ref.signals["F_e"])) > 0   # float32 does change the run
+
+
+def test_fake_hw_and_run_with_the_hw_plant_from_the_command_line(tmp_path):
+    port_file = tmp_path / "port"
+    spec = ["single-slope", "--set", "run.x_end=0.4"]
+    fake = subprocess.Popen([sys.executable, "-m", "vtfic.cli", "fake-hw", *spec, "--plant", "hexapod",
+                             "--bind", "127.0.0.1:0", "--lockstep", "--port-file", str(port_file)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while not port_file.exists() and time.monotonic() < deadline and fake.poll() is None:
+            time.sleep(0.05)
+        port = int(port_file.read_text())
+        r = CliRunner().invoke(main, ["run", *spec, "--plant", "hw", "--hw", f"udp://127.0.0.1:{port}",
+                                      "--out", str(tmp_path / "run"), "--quiet"])
+        assert r.exit_code == 0, r.output
+        assert fake.wait(30) == 0
+    finally:
+        if fake.poll() is None:
+            fake.kill()
+    assert f"127.0.0.1:{port}" in fake.stdout.read()
+    from vtfic.sim.results import load_run
+    assert load_run(tmp_path / "run").status == "complete"
