@@ -115,9 +115,11 @@ def _use_backend(backend: str | None) -> None:
 @click.option("--video", type=click.Path(path_type=Path), default=None,
               help="MuJoCo plant: render an MP4 (or .gif) offscreen (MUJOCO_GL=egl or osmesa)")
 @click.option("--quiet", is_flag=True, help="no progress bar")
+@click.option("--realtime", is_flag=True, help="with --plant hw: pace the loop on the clock (SCHED_FIFO where "
+              "permitted); metrics.json gets the timing")
 @_BACKEND
 def run(scenario: str, plant: str | None, hw_url: str | None, preset: str | None, out: Path | None,
-        sets: tuple[str, ...], video: Path | None, quiet: bool, backend: str | None) -> None:
+        sets: tuple[str, ...], video: Path | None, quiet: bool, realtime: bool, backend: str | None) -> None:
     """Run SCENARIO (a built-in name or a YAML path) and write a result directory."""
     from .runs import run_to_dir
     from .sim.scenario import load_scenario
@@ -132,8 +134,11 @@ def run(scenario: str, plant: str | None, hw_url: str | None, preset: str | None
     t0 = time.perf_counter()
     if (plant == "hw") != (hw_url is not None):
         raise ConfigError("--plant hw and --hw udp://HOST:PORT go together")
+    if realtime and plant != "hw":
+        raise ConfigError("--realtime paces a hardware run: it needs --plant hw (a simulation runs as fast as it can)")
     if plant == "hw":
-        r = _run_hw(sc, hw_url, out)
+        r = _run_hw(sc, hw_url, out, realtime)
+        click.echo(_timing_line(r.metrics), err=True)
     else:
         with _Bar("%", quiet) as bar:
             r = run_to_dir(sc, out, plant, progress=lambda f: bar.show(round(100 * f), 100), video=video)
@@ -162,7 +167,19 @@ def _udp_address(url: str, option: str) -> tuple[str, int]:
     return host, int(port)
 
 
-def _run_hw(sc, url: str, out: Path):
+def _timing_line(metrics: dict) -> str:
+    t, link = metrics["timing"], metrics["link"]
+    line = f"  link: {link['received']} frames in, {link['lost']} lost, {link['missed_measurements']} missed"
+    if t.get("realtime"):
+        lat = t["lateness_us"]
+        line += (f"; lateness p50 {lat['p50']:.0f} µs, p99 {lat['p99']:.0f} µs, p99.9 {lat['p99.9']:.0f} µs, "
+                 f"max {lat['max']:.0f} µs; {t['missed_deadlines']} missed deadlines ({t['scheduler']})")
+    if metrics.get("stopped_at_s") is not None:
+        line += f"; the robot stopped at {metrics['stopped_at_s']:.3f} s"
+    return line
+
+
+def _run_hw(sc, url: str, out: Path, realtime: bool = False):
     """The controller against the leg side at ``url``: the run directory as for any plant."""
     from .hw.lockstep import run_on_host
     from .hw.protocol import ProtocolError
@@ -176,7 +193,7 @@ def _run_hw(sc, url: str, out: Path):
         raise ConfigError(f"--hw {url!r}: {exc}") from None
     manifest = start_run(out, sc.model_dump(mode="json"))
     try:
-        r = run_on_host(sc, link)
+        r = run_on_host(sc, link, realtime=realtime)
     finally:
         link.close()
     write_run_dir(r, out, manifest)
@@ -188,11 +205,12 @@ def _run_hw(sc, url: str, out: Path):
 @click.option("--plant", type=click.Choice(["hexapod", "mujoco"]), default="hexapod", show_default=True)
 @click.option("--bind", "bind", default="127.0.0.1:0", show_default=True, metavar="HOST:PORT",
               help="where to listen (port 0: any free port; loopback only)")
-@click.option("--lockstep", is_flag=True, required=True, help="one control period per round of commands "
-              "(deterministic, for CI; --realtime is not built yet)")
+@click.option("--lockstep", "mode", flag_value="lockstep", help="one control period per round of commands "
+              "(deterministic, faster than real time, for CI)")
+@click.option("--realtime", "mode", flag_value="realtime", help="on its own 1/T clock, with the leg-side watchdog")
 @click.option("--port-file", type=click.Path(path_type=Path), default=None, help="write the port here (atomically)")
 @click.option("--set", "sets", multiple=True, metavar="KEY=VALUE", help="override a scenario key")
-def fake_hw(scenario: str, plant: str, bind: str, lockstep: bool, port_file: Path | None,
+def fake_hw(scenario: str, plant: str, bind: str, mode: str | None, port_file: Path | None,
             sets: tuple[str, ...]) -> None:
     """Serve SCENARIO's robot over the wire protocol (docs/hardware.md) until the host says goodbye."""
     from .hw.lockstep import FakeHardware
@@ -200,6 +218,8 @@ def fake_hw(scenario: str, plant: str, bind: str, lockstep: bool, port_file: Pat
     from .hw.transport import Link, UdpTransport
     from .io import write_atomic
     from .sim.scenario import load_scenario
+    if mode is None:
+        raise ConfigError("fake-hw: give --lockstep or --realtime")
     sc = load_scenario(scenario, sets).with_plant("hexapod")
     try:
         transport = UdpTransport(_udp_address(bind, "--bind"))
@@ -207,14 +227,16 @@ def fake_hw(scenario: str, plant: str, bind: str, lockstep: bool, port_file: Pat
         raise ConfigError(f"--bind {bind!r}: {exc}") from None
     host, port = transport.address
     fake = FakeHardware(sc, Link(transport), plant)
-    click.echo(f"fake hardware ({plant}, lockstep) listening on {host}:{port}")
+    click.echo(f"fake hardware ({plant}, {mode}) listening on {host}:{port}", nl=True)
+    sys.stdout.flush()
     if port_file is not None:
         write_atomic(port_file, str(port))
     try:
-        why = fake.serve()
+        why = fake.serve() if mode == "lockstep" else fake.serve_realtime()
     finally:
         transport.close()
-    click.echo(f"stopped: {why} after {fake.steps} periods")
+    click.echo(f"stopped: {why} after {fake.steps} periods; link {fake.link.counters}"
+               + (f"; {fake.answered} command rounds answered" if mode == "realtime" else ""))
 
 
 _WORKERS = click.option("--workers", type=click.IntRange(1, 64), default=None,

@@ -12,8 +12,8 @@ not arrive by the deadline is the previous one again, with its old time stamp: t
 stale sample, which leads to hold and then stop.
 
 Values cross the wire as float32, so a lockstep run equals the in-process run to float32 rounding
-(``tests/test_hw_lockstep.py``).  Real-time pacing, the leg-side watchdog and the UDP/CANopen hardware
-plants build on this; they are not done yet (docs/hardware.md).
+(``tests/test_hw_lockstep.py``).  With ``realtime=True`` the host paces its periods on the clock and the
+fake runs on its own (:mod:`vtfic.hw.realtime`, with the leg-side watchdog).
 """
 
 from __future__ import annotations
@@ -32,6 +32,7 @@ from .transport import Link
 
 ROLE_HOST, ROLE_LEG, ROLE_FAKE = 0, 1, 2
 GOODBYE = 3            # Heartbeat.state
+ANSWER_WITHIN = 0.8    # real time: the leg side's answer is due within this fraction of the period
 STATUS_ENABLED = 0x27  # CiA 402 "operation enabled"
 
 
@@ -65,10 +66,19 @@ class FakeHardware:
         self.period = self.resolved.params.period
         self.periods = int(round(self.resolved.duration / self.period))
         self.steps = 0
+        self.plant.reset()   # load the compiled kernels now: a first call later would stall the clock
+        self.plant.step(Command(np.zeros(6), np.zeros(6), np.zeros(6)), self.period)
+
+    states = staticmethod(_states)
 
     def _send_states(self, m: Measurement) -> None:
         for message, leg in _states(m):
             self.link.send(message, leg=leg, flags=p.FLAG_ENABLE)
+
+    def serve_realtime(self, **kw) -> str:
+        """The plant on its own clock with the leg-side watchdog (:func:`vtfic.hw.realtime.serve_realtime`)."""
+        from .realtime import serve_realtime
+        return serve_realtime(self, **kw)
 
     def serve(self, silence: float = 10.0) -> str:
         """Serve until goodbye, the end of the run, or ``silence`` [s] without a frame; returns why."""
@@ -107,9 +117,13 @@ class HostPlant(PlantBase):
 
     leg_names = LEGS
 
-    def __init__(self, link: Link, resolved, deadline: float = 5.0):
+    def __init__(self, link: Link, resolved, deadline: float = 5.0, realtime: bool = False):
         self.link, self.resolved = link, resolved
         self.deadline = deadline                      # [s] a measurement may take before it counts as missed
+        self.pacer = None
+        if realtime:   # each period starts on the clock; a measurement must arrive before the next one
+            from .realtime import Pacer
+            self.pacer = Pacer(resolved.params.period)
         self.period = resolved.params.period
         self.dt = self.period                         # one exchange per control period
         self.k_e = resolved.k_e
@@ -124,21 +138,26 @@ class HostPlant(PlantBase):
         self.missed = 0
         self._meas: Optional[Measurement] = None
 
-    def _collect(self) -> Optional[Measurement]:
+    def _collect(self, end: Optional[float] = None) -> Optional[Measurement]:
         legs: dict[int, p.LegState] = {}
-        body: Optional[p.BodyState] = None
-        end = time.monotonic() + self.deadline
-        while (len(legs) < 6 or body is None) and time.monotonic() < end:
+        end = time.monotonic() + self.deadline if end is None else end
+        complete: Optional[tuple[dict, p.BodyState]] = None
+        polled = False
+        while complete is None and (not polled or time.monotonic() < end):
+            polled = True   # a deadline already passed still takes what has arrived
             for frame in self.link.receive(end):
                 msg = frame.message
                 if isinstance(msg, p.LegState) and 0 <= frame.header.leg < 6:
                     legs[frame.header.leg] = msg
-                elif isinstance(msg, p.BodyState):
-                    body = msg
+                elif isinstance(msg, p.BodyState):   # the last frame of a cycle: the set is whole or dropped
+                    if len(legs) == 6:
+                        complete = (legs, msg)       # a newer whole set in the same batch replaces it
+                    legs = {}
                 elif isinstance(msg, p.Hello):
                     p.check_hello(msg, self.hash)
-        if len(legs) < 6 or body is None:
+        if complete is None:
             return None
+        legs, body = complete
         ls = [legs[j] for j in range(6)]
         return Measurement(force=np.array([s.force for s in ls]), foot_height=np.array([s.foot_position for s in ls]),
                            foot_velocity=np.array([s.foot_velocity for s in ls]), speed=body.speed,
@@ -161,17 +180,25 @@ class HostPlant(PlantBase):
         a = np.asarray(command.acceleration, float).reshape(6)
         mode = p.MODE_QUICK_STOP if command.stop else p.MODE_VELOCITY
         limit = float(self.resolved.params.impedance.velocity_limit)
+        end = None
+        if self.pacer is not None:   # real time: the period starts on the clock; the answer is due within it
+            end = self.pacer.wait() + ANSWER_WITHIN * period
         for j in range(6):
             self.link.send(p.LegCommand(mode, float(v[j]), float(x[j]), float(a[j]), limit, 10 * period),
                            leg=j, flags=p.FLAG_ENABLE)
         self.steps += 1
         self.t = self.steps * period
-        m = self._collect()
+        m = self._collect(end)
         if m is None:   # missed: the last measurement again, with its old time stamp (a stale sample)
             self.missed += 1
+            if self.pacer is not None:
+                self.pacer.missed += 1
+                self.pacer.returned()
             return self._meas
         self.xb += 0.5 * (self._meas.speed + m.speed) * period   # odometry (exact at constant speed)
         self._meas = m
+        if self.pacer is not None:
+            self.pacer.returned()
         return m
 
     def signals(self) -> dict:
@@ -183,20 +210,44 @@ class HostPlant(PlantBase):
                 "pitch": m.pitch, "roll": m.roll}
 
     def extra_metrics(self) -> dict:
-        return {"link": {**self.link.counters, "missed_measurements": self.missed}}
+        timing = self.pacer.timing() if self.pacer is not None else {"realtime": False}
+        return {"link": {**self.link.counters, "missed_measurements": self.missed}, "timing": timing}
 
     def close(self) -> None:
         self.link.send(p.Heartbeat(GOODBYE))
+        if self.pacer is not None:
+            self.pacer.close()
 
 
-def run_on_host(scenario, link: Link, deadline: float = 5.0):
-    """The scenario's controller against the plant on the far side of ``link``; returns the :class:`Run`."""
+def _warm_up(controller) -> None:
+    """Load the controller's compiled kernels (a first call takes a few 100 ms), then reset it."""
+    m = Measurement(force=np.full(6, 600.0), foot_height=np.full(6, -1.0), foot_velocity=np.zeros(6), speed=1.0,
+                    time=0.0, body_height=0.0, pitch=0.0, roll=0.0, pitch_rate=0.0, roll_rate=0.0)
+    controller.reset(m)
+    controller.step(m)
+
+
+def run_on_host(scenario, link: Link, deadline: float = 5.0, realtime: bool = False):
+    """The scenario's controller against the plant on the far side of ``link``; returns the :class:`Run`.
+
+    Its metrics gain ``link`` (the counters), ``timing`` (real-time figures, :class:`~vtfic.hw.realtime.Pacer`)
+    and ``stopped_at_s``: when the first leg reached STOP [s, the host's clock k·T], or None."""
     from ..control import VTFICController
+    from ..interfaces import STOP
     from ..sim.api import measure_run
     from ..sim.runner import simulate
     from ..sim.scenario import Built, resolve
     r = resolve(scenario)
-    plant = HostPlant(link, r, deadline)
     controller = VTFICController(r.params, (6,), LEGS, backend=r.backend)
-    result = simulate(plant, controller, r.duration, r.target)
-    return measure_run(Built(plant, controller, r), result)
+    _warm_up(controller)   # before the Hello: the leg side's clock starts with it
+    plant = HostPlant(link, r, deadline, realtime)
+    try:
+        result = simulate(plant, controller, r.duration, r.target)
+    finally:
+        if plant.pacer is not None:
+            plant.pacer.close()
+    run = measure_run(Built(plant, controller, r), result)
+    stopped = np.nonzero((result.signals["mode"] == STOP).any(axis=1))[0]
+    # on the host's clock (k·T): a stale sample keeps the time stamp of the last fresh one
+    run.metrics["stopped_at_s"] = float(stopped[0] * r.params.period) if stopped.size else None
+    return run

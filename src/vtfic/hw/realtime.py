@@ -1,0 +1,198 @@
+"""Real time: the host's paced loop and the fake hardware on its own clock, with the leg-side watchdog.
+
+Host side (:class:`Pacer`, used by :class:`~vtfic.hw.lockstep.HostPlant` with ``realtime=True``): each
+control period starts at ``t0 + k·T`` on the monotonic clock.  The pacer sleeps until shortly before,
+then spins for the last ``SPIN`` seconds, and records how late the period started.  It asks for
+SCHED_FIFO (priority 50) and falls back to the normal scheduler, saying so, where that is refused.  The
+``timing`` block reports the lateness percentiles (p50, p99, p99.9, max), the missed deadlines (a
+period that started more than a period late, or whose measurement did not arrive in time) and the time
+the controller and runner take between two periods.
+
+Leg side (:meth:`FakeHardware.serve_realtime <vtfic.hw.realtime.serve_realtime>`): the plant advances
+one period every T on its own clock and applies the newest command of each leg; a whole round of six
+commands is answered at once with the newest state (so the two clocks need no common phase).  The
+watchdog:
+
+* a command older than its ``expiry`` makes the leg hold (zero velocity), re-applied every cycle as
+  the fail-safe command until a fresh one arrives;
+* ``SILENCE`` without any frame from the host makes the robot quick-stop;
+* ``EStop`` latches a quick stop until ``Reset``.  A reset clears every stored command, so nothing
+  queued before it is ever replayed.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from typing import Optional
+
+import numpy as np
+
+from ..interfaces import Command
+from . import protocol as p
+
+SPIN = 150e-6      # [s] spun at the end of each wait (sleep is too coarse below this)
+SILENCE = 0.05     # [s] without a frame from the host: quick stop
+FIFO_PRIORITY = 50
+RUN_MARGIN = 2.0   # [s] the fake runs this long past the scenario's end unless the host says goodbye first
+
+
+class Pacer:
+    """Starts control periods on the monotonic clock and measures their lateness."""
+
+    def __init__(self, period: float, fifo: bool = True):
+        self.period = period
+        self.t0: Optional[float] = None
+        self.k = 0
+        self.lateness: list[float] = []
+        self.controller: list[float] = []
+        self.missed = 0
+        self._returned: Optional[float] = None
+        self.fifo, self.fifo_note, self._old_policy = False, "not asked", None
+        if fifo:
+            self._enter_fifo()
+
+    def _enter_fifo(self) -> None:
+        if not hasattr(os, "sched_setscheduler"):
+            self.fifo_note = "SCHED_FIFO is not available on this system"
+            return
+        try:
+            self._old_policy = (os.sched_getscheduler(0), os.sched_getparam(0))
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(FIFO_PRIORITY))
+            self.fifo, self.fifo_note = True, f"SCHED_FIFO priority {FIFO_PRIORITY}"
+        except (PermissionError, OSError) as exc:
+            self.fifo_note = f"SCHED_FIFO refused ({exc.strerror or exc}); the normal scheduler paces the loop"
+
+    def wait(self) -> float:
+        """Block until the next period starts; returns its scheduled start."""
+        now = time.monotonic()
+        if self._returned is not None:
+            self.controller.append(now - self._returned)
+        if self.t0 is None:
+            self.t0 = now
+        start = self.t0 + self.k * self.period
+        while True:
+            left = start - time.monotonic()
+            if left <= SPIN:
+                break
+            time.sleep(left - SPIN)
+        while time.monotonic() < start:
+            pass
+        late = time.monotonic() - start
+        self.lateness.append(late)
+        if late > self.period:
+            self.missed += 1
+        self.k += 1
+        return start
+
+    def returned(self) -> None:
+        """The period's exchange is over: the controller's time starts."""
+        self._returned = time.monotonic()
+
+    def close(self) -> None:
+        if self.fifo and self._old_policy is not None:
+            policy, param = self._old_policy
+            os.sched_setscheduler(0, policy, param)
+            self.fifo = False
+
+    def timing(self) -> dict:
+        def pct(values, q):
+            return float(np.percentile(values, q)) * 1e6 if values else None
+        return {"realtime": True, "scheduler": self.fifo_note, "periods": len(self.lateness),
+                "lateness_us": {"p50": pct(self.lateness, 50), "p99": pct(self.lateness, 99),
+                                "p99.9": pct(self.lateness, 99.9), "max": pct(self.lateness, 100)},
+                "missed_deadlines": self.missed,
+                "controller_us": {"p50": pct(self.controller, 50), "p99": pct(self.controller, 99),
+                                  "max": pct(self.controller, 100)}}
+
+
+class _LegSide:
+    """The fake's real-time state: the newest command per leg, the EStop latch, the round being heard."""
+
+    def __init__(self, fake):
+        self.fake, self.link = fake, fake.link
+        self.newest: dict[int, tuple[p.LegCommand, float]] = {}   # leg → (command, arrival time)
+        self.round: set[int] = set()      # legs heard since the last answer
+        self.latest = None                # the newest measurement: the answer to a whole round
+        self.flags = p.FLAG_ENABLE
+        self.estop = self.started = False
+        self.last_heard = time.monotonic()
+        self.begin, self.k = time.monotonic(), 0
+        self.ended: Optional[str] = None
+
+    def handle(self, frame: p.Frame) -> None:
+        fake, msg = self.fake, frame.message
+        self.last_heard = time.monotonic()
+        if isinstance(msg, p.Hello):
+            p.check_hello(msg, fake.hash)
+            self.link.send(p.Hello(p.VERSION, 2, fake.hash))
+            self.latest = fake.plant.reset()
+            fake._send_states(self.latest)
+            self.started, self.begin, self.k, fake.steps = True, time.monotonic(), 1, 0
+            self.newest.clear()
+            self.round.clear()
+        elif isinstance(msg, p.Heartbeat) and msg.state == 3:
+            self.ended = "goodbye"
+        elif isinstance(msg, p.EStop):
+            self.estop = True
+        elif isinstance(msg, p.Reset):
+            self.estop = False
+            self.newest.clear()   # nothing queued before the reset is replayed
+        elif isinstance(msg, p.LegCommand) and 0 <= frame.header.leg < 6:
+            if not self.estop:
+                self.newest[frame.header.leg] = (msg, self.last_heard)
+            self.round.add(frame.header.leg)
+            if len(self.round) == 6 and self.latest is not None:   # a whole round: answer at once
+                self.round.clear()
+                fake.answered += 1
+                for message, leg in fake.states(self.latest):
+                    self.link.send(message, leg=leg, flags=self.flags)
+
+
+def serve_realtime(fake, silence: float = SILENCE, idle_timeout: float = 10.0) -> str:
+    """Run ``fake``'s plant on its own clock with the watchdog (module docstring); returns why it ended.
+
+    ``fake.actions`` records each period's decision: "command", "hold" (expired), "stop" (silent or
+    EStop)."""
+    period = fake.period
+    leg = _LegSide(fake)
+    fake.actions, fake.answered = [], 0
+    while True:
+        target = leg.begin + leg.k * period
+        while True:   # sleep in select() until shortly before the period's start, handling frames as they come
+            deadline = target - SPIN if leg.started else time.monotonic() + idle_timeout
+            for frame in fake.link.receive(deadline):
+                leg.handle(frame)
+            if leg.ended:
+                return leg.ended
+            if leg.started:
+                target = leg.begin + leg.k * period
+            if time.monotonic() >= (target - SPIN if leg.started else deadline):
+                break
+        if not leg.started:
+            if time.monotonic() - leg.last_heard > idle_timeout:
+                return "no host"
+            continue
+        while time.monotonic() < target:   # the last SPIN seconds: spin
+            pass
+        now = time.monotonic()
+        silent = now - leg.last_heard > silence
+        velocity, position, acceleration = np.zeros(6), np.zeros(6), np.zeros(6)
+        held = False
+        for j in range(6):
+            entry = leg.newest.get(j)
+            if entry is None or now - entry[1] > entry[0].expiry:
+                held = True       # the fail-safe: hold this leg
+                continue
+            c = entry[0]
+            velocity[j], position[j], acceleration[j] = c.velocity, c.position, c.acceleration
+        stop = leg.estop or silent or any(e[0].mode == p.MODE_QUICK_STOP for e in leg.newest.values())
+        fake.actions.append("stop" if stop else ("hold" if held else "command"))
+        leg.latest = fake.plant.step(Command(velocity, position, acceleration, stop=stop), period)
+        leg.flags = p.FLAG_ENABLE | (p.FLAG_FAILSAFE if held or silent else 0) | (p.FLAG_ESTOP if leg.estop else 0)
+        fake.steps += 1
+        leg.k += 1
+        if fake.steps > fake.periods + int(round(RUN_MARGIN / period)):   # the host starts later than we do
+            return "the run ended"
+        if silent and now - leg.last_heard > idle_timeout:
+            return "the host fell silent"

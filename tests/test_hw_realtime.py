@@ -1,0 +1,143 @@
+"""Real time against the fake hardware: the paced host loop and its timing block, a fake killed mid-run
+(the host stops within the supervisor's stall time), and the leg-side watchdog (hold, quick stop, EStop
+latched until a Reset that replays nothing)."""
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from vtfic.hw import protocol as p
+from vtfic.hw.lockstep import FakeHardware, config_hash, run_on_host
+from vtfic.hw.realtime import SILENCE
+from vtfic.hw.transport import Link, UdpTransport
+from vtfic.sim.scenario import scenario
+
+pytestmark = pytest.mark.slow
+
+
+def _start_fake(tmp_path, x_end: float):
+    port_file = tmp_path / "port"
+    proc = subprocess.Popen([sys.executable, "-m", "vtfic.cli", "fake-hw", "single-slope", "--set",
+                             f"run.x_end={x_end}", "--realtime", "--port-file", str(port_file)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 60
+    while not port_file.exists() and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    return proc, int(port_file.read_text())
+
+
+def _scenario(x_end: float):
+    return scenario("single-slope").replace({"plant.kind": "hexapod", "run.x_end": x_end})
+
+
+def test_a_paced_run_against_the_real_time_fake_reports_its_timing(tmp_path):
+    proc, port = _start_fake(tmp_path, 0.4)
+    try:
+        run = run_on_host(_scenario(0.4), Link(UdpTransport(peer=("127.0.0.1", port))), realtime=True)
+    finally:
+        proc.wait(20)
+    t = run.metrics["timing"]
+    assert t["realtime"] is True and t["periods"] == len(run.result.time) - 1
+    lat = t["lateness_us"]
+    assert 0 <= lat["p50"] <= lat["p99"] <= lat["p99.9"] <= lat["max"] < 1e6
+    assert isinstance(t["missed_deadlines"], int) and t["controller_us"]["p50"] > 0
+    assert "SCHED_FIFO" in t["scheduler"]
+    assert os.sched_getscheduler(0) != os.SCHED_FIFO   # given back after the run
+    assert run.metrics["link"]["received"] > 0
+
+
+def test_killing_the_fake_mid_run_stops_the_robot_within_the_stall_time(tmp_path):
+    proc, port = _start_fake(tmp_path, 2.0)
+    killer = threading.Timer(1.2, lambda: proc.send_signal(signal.SIGKILL))   # after the host's start-up
+    killer.start()
+    try:
+        run = run_on_host(_scenario(2.0), Link(UdpTransport(peer=("127.0.0.1", port))), realtime=True)
+    finally:
+        killer.cancel()
+        proc.wait(20)
+    t = run.result.time   # a missed measurement repeats the last one, with its time stamp
+    fresh = np.nonzero(np.diff(t) > 0)[0]
+    last_fresh = (fresh[-1] + 1) * 1e-3   # on the host's clock, as stopped_at_s
+    assert 0.1 < last_fresh < 1.9
+    assert run.metrics["link"]["missed_measurements"] > 100
+    stop = run.metrics["stopped_at_s"]
+    assert stop is not None and 0 < stop - last_fresh <= 0.05 + 0.003, (last_fresh, stop)
+
+
+def _manual_host(fake_addr):
+    host = Link(UdpTransport(peer=fake_addr))
+    return host
+
+
+def test_the_legs_hold_after_the_expiry_then_quick_stop_after_silence():
+    sc = _scenario(0.3)
+    fake_end = UdpTransport()
+    fake = FakeHardware(sc, Link(fake_end))
+    server = threading.Thread(target=lambda: fake.serve_realtime())
+    server.start()
+    host = _manual_host(fake_end.address)
+    try:
+        host.send(p.Hello(p.VERSION, 0, config_hash(sc)))
+        time.sleep(0.02)
+        for _ in range(3):   # three rounds of commands, then the host goes silent
+            for j in range(6):
+                host.send(p.LegCommand(p.MODE_VELOCITY, 0.0, -0.9, 0.0, 1.0, 0.01), leg=j)
+            time.sleep(0.001)
+    finally:
+        server.join(20)
+        fake_end.close()
+        host.close()
+    from itertools import groupby
+    runs = [(a, len(list(g))) for a, g in groupby(fake.actions)]
+    # held before the first command, commanded while fresh (the last one lives its 10 ms expiry), held
+    # (the fail-safe) until the host has been silent for SILENCE, then quick-stopped to the end
+    assert [a for a, _ in runs] == ["hold", "command", "hold", "stop"], runs
+    commanded, held = runs[1][1], runs[2][1]
+    assert 10 <= commanded <= 10 + 3 + 5                      # three rounds 1 ms apart, then the expiry
+    assert abs(held - (SILENCE - 0.01) * 1e3) <= 5             # silence minus the expiry
+    assert fake.plant.sc[1] < sc.speed   # the quick stop slowed the robot
+
+
+def test_an_estop_is_latched_until_a_reset_that_replays_nothing():
+    sc = _scenario(0.2)
+    fake_end = UdpTransport()
+    fake = FakeHardware(sc, Link(fake_end))
+    server = threading.Thread(target=lambda: fake.serve_realtime(silence=10.0))
+    server.start()
+    host = _manual_host(fake_end.address)
+
+    def round_of_commands():
+        for j in range(6):
+            host.send(p.LegCommand(p.MODE_VELOCITY, 0.0, -0.9, 0.0, 1.0, 1.0), leg=j)
+    try:
+        host.send(p.Hello(p.VERSION, 0, config_hash(sc)))
+        time.sleep(0.02)
+        round_of_commands()
+        time.sleep(0.02)
+        host.send(p.EStop(0))
+        time.sleep(0.005)
+        mark_estop = len(fake.actions)
+        round_of_commands()            # fresh commands do not lift the EStop
+        time.sleep(0.02)
+        mark_commands = len(fake.actions)
+        host.send(p.Reset())
+        time.sleep(0.02)
+        mark_reset = len(fake.actions)
+        round_of_commands()
+        time.sleep(0.02)
+    finally:
+        server.join(20)
+        fake_end.close()
+        host.close()
+    acts = fake.actions
+    assert "command" in acts[:mark_estop]
+    assert set(acts[mark_estop + 2:mark_commands]) == {"stop"}
+    after_reset = acts[mark_commands + 3:mark_reset]
+    assert after_reset and set(after_reset) == {"hold"}   # the commands queued before the reset are gone
+    assert "command" in acts[mark_reset + 3:]
