@@ -14,16 +14,17 @@ LEAVES = {"interfaces", "trajectory", "io", "reference", "validation", "kernels"
 #: layer → the vtfic layers it must never import
 FORBIDDEN = {
     "control": {"sim", "plants", "mujoco", "terrain", "analysis", "experiments", "report", "runs", "cli", "io",
-                "trajectory", "kinematics"},
+                "trajectory", "kinematics", "hw", "sweep", "tune"},
     "plants": {"control", "sim", "mujoco", "analysis", "experiments", "report", "runs", "cli"},
     "mujoco": {"control", "sim", "plants_except_base", "analysis", "experiments", "report", "runs", "cli"},
     "terrain": {"control", "sim", "plants", "mujoco", "analysis", "experiments", "report", "runs", "cli"},
     "analysis": {"sim", "plants", "mujoco", "experiments", "report", "runs", "cli"},
-    "sim": {"experiments", "report", "runs", "cli"},
+    "sim": {"experiments", "report", "runs", "cli", "hw", "sweep", "tune"},
     "report": {"sim", "experiments", "runs", "cli", "plants", "mujoco", "control"},
     "experiments": {"cli"},
     "runs": {"experiments", "cli"},
     "sweep": {"experiments", "cli"},
+    "hw": {"experiments", "report", "runs", "cli", "sweep", "tune"},
 }
 
 
