@@ -117,9 +117,12 @@ def _use_backend(backend: str | None) -> None:
 @click.option("--quiet", is_flag=True, help="no progress bar")
 @click.option("--realtime", is_flag=True, help="with --plant hw: pace the loop on the clock (SCHED_FIFO where "
               "permitted); metrics.json gets the timing")
+@click.option("--mcap", "mcap_path", type=click.Path(path_type=Path), default=None,
+              help="also write the run as an MCAP file for Foxglove/Lichtblick (extra vtfic[hw]; docs/hardware.md)")
 @_BACKEND
 def run(scenario: str, plant: str | None, hw_url: str | None, preset: str | None, out: Path | None,
-        sets: tuple[str, ...], video: Path | None, quiet: bool, realtime: bool, backend: str | None) -> None:
+        sets: tuple[str, ...], video: Path | None, quiet: bool, realtime: bool, mcap_path: Path | None,
+        backend: str | None) -> None:
     """Run SCENARIO (a built-in name or a YAML path) and write a result directory."""
     from .runs import run_to_dir
     from .sim.scenario import load_scenario
@@ -144,6 +147,12 @@ def run(scenario: str, plant: str | None, hw_url: str | None, preset: str | None
             r = run_to_dir(sc, out, plant, progress=lambda f: bar.show(round(100 * f), 100), video=video)
     click.echo(f"{sc.name} / {sc.control.preset} at {sc.speed:g} m/s: {time.perf_counter() - t0:.2f} s wall, "
                f"written to {out}")
+    if mcap_path is not None:
+        from .interfaces import LEGS, leg_positions
+        from .mcap_log import write_run
+        px, py = leg_positions(r.scenario.plant.spacing)
+        idx = [LEGS.index(leg) for leg in r.result.leg_names]
+        click.echo(f"  MCAP: {write_run(mcap_path, r.result, r.scenario, r.metrics, px[idx], py[idx])}")
     for leg, phases in r.metrics["dev_f"].items():
         click.echo(f"  dev_f {leg}: " + ", ".join(f"{k} {v:.1f} N" for k, v in phases.items() if v is not None))
     if r.metrics["settling_s"] is not None or r.metrics["overshoot_pct"] is not None:

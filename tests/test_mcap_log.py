@@ -1,0 +1,42 @@
+"""`vtfic run --mcap FILE`: read back with the mcap reader; schemas, channels and message counts as
+documented (one message per control period on the per-period channels)."""
+
+import json
+
+import pytest
+from click.testing import CliRunner
+
+from vtfic.cli import main
+
+mcap_reader = pytest.importorskip("mcap.reader", reason="mcap is not installed (pip install 'vtfic[hw]')")
+pytest.importorskip("foxglove", reason="foxglove-sdk is not installed (pip install 'vtfic[hw]')")
+
+PER_PERIOD = {"/legs/LF": "vtfic.Leg", "/legs/LM": "vtfic.Leg", "/legs/LH": "vtfic.Leg", "/legs/RH": "vtfic.Leg",
+              "/legs/RM": "vtfic.Leg", "/legs/RF": "vtfic.Leg", "/body": "vtfic.Body",
+              "/tf": "foxglove.FrameTransforms"}
+ONCE = {"/scene": "foxglove.SceneUpdate", "/timing": "vtfic.Timing"}
+
+
+def test_a_run_as_mcap_has_the_documented_channels_and_one_message_per_period(tmp_path):
+    path = tmp_path / "run.mcap"
+    r = CliRunner().invoke(main, ["run", "single-slope", "--plant", "hexapod", "--set", "run.x_end=0.5",
+                                  "--out", str(tmp_path / "run"), "--mcap", str(path), "--quiet"])
+    assert r.exit_code == 0, r.output
+    periods = len((tmp_path / "run" / "timeseries.csv").read_text().splitlines()) - 1   # rows after the header
+    with open(path, "rb") as fh:
+        reader = mcap_reader.make_reader(fh)
+        summary = reader.get_summary()
+        topics = {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
+        counts = {summary.channels[k].topic: n for k, n in summary.statistics.channel_message_counts.items()}
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+    assert topics == {**PER_PERIOD, **ONCE, "/log": "foxglove.Log"}
+    assert all(counts[t] == periods for t in PER_PERIOD), counts
+    assert counts["/scene"] == counts["/timing"] == 1 and counts["/log"] >= 2
+    assert "single-slope" in meta["vtfic"]["scenario"] and len(meta["vtfic"]["scenario_sha256"]) == 64
+    with open(path, "rb") as fh:
+        for schema, channel, message in mcap_reader.make_reader(fh).iter_messages(topics=["/legs/RM"]):
+            row = json.loads(message.data)
+            assert set(row) == {"F_e", "F_d", "F_df", "F_di", "F_dis", "theta_hat", "mode", "cmd_velocity",
+                                "cmd_position"}
+            break
+    assert not list(tmp_path.glob(".run.mcap.*.part"))
