@@ -149,3 +149,14 @@ def test_version_names_the_dependencies_that_change_results():
     assert r.exit_code == 0
     for name in ("vtfic", "numpy", "numba", "mujoco"):
         assert name in r.output
+
+
+def test_quiet_silences_an_experiments_progress_and_steps_are_counted(tmp_path):
+    from vtfic.experiments import registry
+    loud = CliRunner().invoke(main, ["experiment", "fcac", "--out", str(tmp_path / "a")])
+    quiet = CliRunner().invoke(main, ["experiment", "fcac", "--out", str(tmp_path / "b"), "--quiet"])
+    assert loud.exit_code == quiet.exit_code == 0
+    done = [line for line in loud.output.splitlines() if " done in " in line]
+    assert len(done) == registry.step_count(["fcac"], "hexapod") == 2
+    assert "…" not in quiet.output and "report:" in quiet.output
+    assert registry.step_count(list(registry.EXPERIMENTS), "both") == 3 * 2 + 4 + 1 + 1

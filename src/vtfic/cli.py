@@ -16,6 +16,31 @@ def _progress(msg: str) -> None:
     click.echo(f"  … {msg}", err=True)
 
 
+class _Steps:
+    """Progress of an experiment or the reproduction: a bar over its steps (each "… done" message), with
+    the latest message beside it, on a terminal; the messages as lines elsewhere; nothing when quiet."""
+
+    def __init__(self, total: int, quiet: bool):
+        self.bar = _Bar("step", quiet)
+        self.total, self.done, self.quiet = total, 0, quiet
+
+    def __call__(self, msg: str) -> None:
+        if " done in " in msg:
+            self.done += 1
+        if self.bar.quiet:
+            if not self.quiet:
+                _progress(msg)
+            return
+        self.bar.show(self.done, self.total)
+        self.bar.bar.set_description_str(msg[:60], refresh=True)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.bar.__exit__(*exc)
+
+
 class _Group(click.Group):
     def invoke(self, ctx):
         try:
@@ -260,14 +285,20 @@ _WORKERS = click.option("--workers", type=click.IntRange(1, 64), default=None,
               help="six-leg experiments: on the reduced hexapod, on MuJoCo, or both")
 @_WORKERS
 @_BACKEND
-def experiment(name: str, out: Path, fast: bool, plant: str, workers: int | None, backend: str | None) -> None:
+@click.option("--quiet", is_flag=True, help="no progress")
+def experiment(name: str, out: Path, fast: bool, plant: str, workers: int | None, backend: str | None,
+               quiet: bool) -> None:
     """Run one experiment (see `vtfic list`) and write its report."""
     from .experiments import registry
     _use_backend(backend)
     if name not in registry.EXPERIMENTS:
-        raise ConfigError(f"experiment = {name!r}: must be one of {', '.join(registry.EXPERIMENTS)}")
-    path = registry.run([name], out, fast, _progress, command=f"experiment {name}", workers=workers,
-                        fault_matrix=(name == "faults"), plant=plant)
+        import difflib
+        near = difflib.get_close_matches(name, list(registry.EXPERIMENTS), n=1)
+        raise ConfigError(f"experiment = {name!r}: must be one of {', '.join(registry.EXPERIMENTS)}"
+                          + (f"; did you mean {near[0]!r}?" if near else ""))
+    with _Steps(registry.step_count([name], plant), quiet) as steps:
+        path = registry.run([name], out, fast, steps, command=f"experiment {name}", workers=workers,
+                            fault_matrix=(name == "faults"), plant=plant)
     click.echo(f"report: {path}")
 
 
@@ -288,13 +319,16 @@ _SIX_LEG_PLANT = click.option("--plant", type=click.Choice(["hexapod", "mujoco",
 @_SIX_LEG_PLANT
 @_WORKERS
 @_BACKEND
-def reproduce(out: Path, fast: bool, plant: str | None, workers: int | None, backend: str | None) -> None:
+@click.option("--quiet", is_flag=True, help="no progress")
+def reproduce(out: Path, fast: bool, plant: str | None, workers: int | None, backend: str | None,
+              quiet: bool) -> None:
     """Run every experiment of the paper; write report.md, report.html, results.json and figures/."""
     from .experiments import registry
     _use_backend(backend)
     t0 = time.perf_counter()
-    path = registry.run(list(registry.EXPERIMENTS), out, fast, _progress, command="reproduce", workers=workers,
-                        plant=plant or _default_plant())
+    names, plant = list(registry.EXPERIMENTS), plant or _default_plant()
+    with _Steps(registry.step_count(names, plant), quiet) as steps:
+        path = registry.run(names, out, fast, steps, command="reproduce", workers=workers, plant=plant)
     click.echo(f"reproduction finished in {time.perf_counter() - t0:.1f} s; report: {path} "
                f"(and {path.with_suffix('.html')})")
 

@@ -69,6 +69,14 @@ def as_hexapod(results: dict) -> dict:
     return {key: results[mujoco_key(key)] for key, _, _ in EXPERIMENTS.values() if mujoco_key(key) in results}
 
 
+def step_count(names: list[str], plant: str) -> int:
+    """How many "… done" progress messages ``run`` sends: one per experiment and six-leg plant, one for the
+    MuJoCo backend's own section, one for the figures."""
+    plants = 2 if plant == "both" else 1
+    n = sum(plants if name in SIX_LEG else 1 for name in names)
+    return n + (1 if plant in ("mujoco", "both") else 0) + 1
+
+
 def _run_experiments(names, out, fast, progress, workers, fault_matrix, six_leg_plants):
     """(results, figures, wall times) of the named experiments, on each six-leg plant asked for."""
     results, figures, walls = {}, {}, {}
@@ -94,6 +102,8 @@ def _run_experiments(names, out, fast, progress, workers, fault_matrix, six_leg_
         clip_path = Path(out) / "figures" / "mj_clip_single_slope_vtfic_1mps.mp4"
         results["mujoco_backend"]["clip"] = mj.clip(clip_path)
         walls["mujoco backend"] = time.perf_counter() - t1
+        if progress:
+            progress(f"mujoco backend done in {walls['mujoco backend']:.1f} s")
     return results, figures, walls
 
 
@@ -116,6 +126,8 @@ def run(names: list[str], out: Path, fast: bool = False, progress: Optional[Call
     t1 = time.perf_counter()
     figures = plots.render(figures, workers)
     walls["figures"] = time.perf_counter() - t1
+    if progress:
+        progress(f"figures done in {walls['figures']:.1f} s")
     results["stability"] = stability_results()
     results["claims"] = claims.evaluate({k: v for k, v in results.items() if not k.startswith("mujoco_")})
     if "mujoco" in six_leg_plants:
