@@ -23,6 +23,8 @@ JSON keys (``--out FILE.json``):
   cores (local engine, two-worker local Ray), ``overhead_ms_per_run_core`` (the cost of one more run
   outside the simulation: the slope between sweeps of 500 and 4000 runs of 11 periods) and
   ``tune_200_trials_s`` (a 200-trial tune of vtfic-ff over the single slope and the multi-slope);
+* ``hw.lockstep_rtf``: a single-slope run against ``vtfic fake-hw --lockstep`` over loopback UDP;
+  ``hw.mcap_us_per_period``: the MCAP writer's cost per control period;
 * ``reproduce_wall_s`` (``--reproduce``): one ``vtfic reproduce`` (both plants where MuJoCo is installed);
 * ``machine``: CPU model, core count, Python, numpy and numba versions, date.
 """
@@ -342,6 +344,44 @@ def sweep_figures(workers: int = 2) -> dict:
     return out
 
 
+def hw_figures() -> dict | None:
+    """``hw.*``: a lockstep run of the single slope against ``vtfic fake-hw`` (another process, loopback
+    UDP) as simulated ÷ wall time, and the MCAP log's cost per control period (``mcap_log.write_run``:
+    the writer thread's work; a loop logging live would pay a queue put).  None without foxglove-sdk."""
+    import importlib.util
+    import subprocess
+    import sys
+    import tempfile
+    from .hw.lockstep import run_on_host
+    from .hw.transport import Link, UdpTransport
+    from .sim.scenario import scenario
+    out: dict = {}
+    sc = scenario("single-slope").replace({"plant.kind": "hexapod", "run.x_end": 1.0})
+    with tempfile.TemporaryDirectory() as tmp:
+        port_file = Path(tmp) / "port"
+        fake = subprocess.Popen([sys.executable, "-m", "vtfic.cli", "fake-hw", "single-slope", "--set",
+                                 "run.x_end=1.0", "--lockstep", "--port-file", str(port_file)],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        try:
+            while not port_file.exists() and fake.poll() is None:
+                time.sleep(0.05)
+            link = Link(UdpTransport(peer=("127.0.0.1", int(port_file.read_text()))))
+            t0 = time.perf_counter()
+            run = run_on_host(sc, link)
+            out["lockstep_rtf"] = sc.duration() / (time.perf_counter() - t0)
+            link.close()
+        finally:
+            fake.wait(30)
+        if importlib.util.find_spec("foxglove") is not None:
+            from .interfaces import leg_positions
+            from .mcap_log import write_run
+            px, py = leg_positions(sc.plant.spacing)
+            t0 = time.perf_counter()
+            write_run(Path(tmp) / "run.mcap", run.result, run.scenario, run.metrics, px, py)
+            out["mcap_us_per_period"] = 1e6 * (time.perf_counter() - t0) / len(run.result.time)
+    return out
+
+
 def run(out: Path | None = None, quick: bool = False, reproduce: bool = False, repeats: int | None = None,
         echo: Callable[[str], None] = print, sweeps: bool = False) -> dict:
     repeats = repeats or (3 if quick else 5)
@@ -353,6 +393,7 @@ def run(out: Path | None = None, quick: bool = False, reproduce: bool = False, r
     res["batch_robot_periods_per_s"] = batch_throughput(repeats, quick)
     res["peers"] = {"predictor": predictor_peer(repeats), "ic_loop": ic_loop_peer(repeats)}
     res["mujoco"] = mujoco_factors(max(1, min(repeats, 3)))
+    res["hw"] = hw_figures()
     if sweeps:
         res["sweep"] = sweep_figures()
     if reproduce:
@@ -409,6 +450,11 @@ def table(res: dict) -> str:
         lines.append("  one vtfic period [µs]: " + "; ".join(
             f"{legs} " + ", ".join(f"{k} {v:.0f}" for k, v in r["profile_us"].items())
             for legs, r in res["mujoco"].items()))
+    if res.get("hw"):
+        h = res["hw"]
+        lines += ["", f"hardware path: lockstep run against vtfic fake-hw over loopback UDP {h['lockstep_rtf']:.1f}× "
+                  "real time" + (f"; MCAP log {h['mcap_us_per_period']:.0f} µs per period (writer thread)"
+                                 if "mcap_us_per_period" in h else "")]
     if "sweep" in res:
         w = res["sweep"]
         lines += ["", f"sweep of {w['runs']} six-leg single-slope runs on {w['workers']} cores: local {w['local_s']:.1f} s"

@@ -80,12 +80,13 @@ class FakeHardware:
         from .realtime import serve_realtime
         return serve_realtime(self, **kw)
 
-    def serve(self, silence: float = 10.0) -> str:
-        """Serve until goodbye, the end of the run, or ``silence`` [s] without a frame; returns why."""
+    def serve(self, silence: float = 10.0, first_contact: float = 120.0) -> str:
+        """Serve until goodbye, the end of the run, or ``silence`` [s] without a frame (``first_contact`` [s]
+        before the first Hello: a host may be compiling its kernels); returns why."""
         pending: dict[int, p.LegCommand] = {}
         started = False
         while True:
-            frames = self.link.receive(time.monotonic() + silence)
+            frames = self.link.receive(time.monotonic() + (silence if started else first_contact))
             if not frames:
                 return "the host fell silent"
             for frame in frames:

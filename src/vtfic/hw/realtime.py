@@ -149,7 +149,7 @@ class _LegSide:
                     self.link.send(message, leg=leg, flags=self.flags)
 
 
-def serve_realtime(fake, silence: float = SILENCE, idle_timeout: float = 10.0) -> str:
+def serve_realtime(fake, silence: float = SILENCE, idle_timeout: float = 120.0) -> str:
     """Run ``fake``'s plant on its own clock with the watchdog (module docstring); returns why it ended.
 
     ``fake.actions`` records each period's decision: "command", "hold" (expired), "stop" (silent or
