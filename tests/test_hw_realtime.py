@@ -52,7 +52,18 @@ def test_a_paced_run_against_the_real_time_fake_reports_its_timing(tmp_path):
     assert run.metrics["link"]["received"] > 0
 
 
+def _warm_host():
+    """Compile or load the host's controller kernels now, so that a timed kill lands mid-run."""
+    from vtfic.control import VTFICController
+    from vtfic.hw.lockstep import _warm_up
+    from vtfic.interfaces import LEGS
+    from vtfic.sim.scenario import resolve
+    r = resolve(_scenario(0.2))
+    _warm_up(VTFICController(r.params, (6,), LEGS, backend=r.backend))
+
+
 def test_killing_the_fake_mid_run_stops_the_robot_within_the_stall_time(tmp_path):
+    _warm_host()
     proc, port = _start_fake(tmp_path, 2.0)
     killer = threading.Timer(1.2, lambda: proc.send_signal(signal.SIGKILL))   # after the host's start-up
     killer.start()
