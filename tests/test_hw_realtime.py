@@ -1,5 +1,5 @@
 """Real time against the fake hardware: the paced host loop and its timing block, a fake killed mid-run
-(the host stops within the supervisor's stall time), and the leg-side watchdog (hold, quick stop, EStop
+(the host stops within 50 ms: the supervisor's hold and stop rules), and the leg-side watchdog (hold, quick stop, EStop
 latched until a Reset that replays nothing)."""
 
 import os
@@ -73,12 +73,22 @@ def test_killing_the_fake_mid_run_stops_the_robot_within_the_stall_time(tmp_path
         killer.cancel()
         proc.wait(20)
     t = run.result.time   # a missed measurement repeats the last one, with its time stamp
-    fresh = np.nonzero(np.diff(t) > 0)[0]
-    last_fresh = (fresh[-1] + 1) * 1e-3   # on the host's clock, as stopped_at_s
-    assert 0.1 < last_fresh < 1.9
-    assert run.metrics["link"]["missed_measurements"] > 100
+    stale = np.concatenate([[False], np.diff(t) == 0])          # period k brought no fresh measurement
+    fresh = np.nonzero(~stale)[0]
+    assert 0.1 < fresh[-1] * 1e-3 < 1.9 and stale[fresh[-1] + 1:].all()   # the link died mid-run, for good
     stop = run.metrics["stopped_at_s"]
-    assert stop is not None and 0 < stop - last_fresh <= 0.05 + 0.003, (last_fresh, stop)
+    assert stop is not None
+    k = int(round(stop / 1e-3))
+    # STOP comes with the first stretch of stale samples the supervisor will not bridge: every leg's force
+    # goes bad, after hold_cycles (20) every leg holds, and more than two legs in hold is a stop.  That is
+    # the kill's stretch, or an earlier one if this loaded machine starved the loop first; never later.
+    hold = run.resolved.params.safety.hold_cycles
+    run_of_stale = k - max(i for i in fresh if i <= k)
+    assert run_of_stale == hold + 1, (stop, run_of_stale)
+    assert run_of_stale * 1e-3 <= 0.05                               # within 50 ms of the last fresh sample
+    longest_before = max((int(np.sum(g)) for g in np.split(stale[:k - run_of_stale], fresh[fresh < k - run_of_stale])),
+                         default=0)
+    assert longest_before <= hold
 
 
 def _manual_host(fake_addr):

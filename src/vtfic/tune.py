@@ -361,6 +361,10 @@ def run(spec: TuneSpec, out: Path, trials: Optional[int] = None, workers: int = 
     target = trials if trials is not None else spec.trials
     waiting = optuna.trial.TrialState.WAITING   # the enqueued start runs as one of the trials asked for
     todo = max(0, target - sum(t.state != waiting for t in study.trials))
+    if todo and any(t.state == waiting for t in study.trials):
+        # the start first, here: two processes may both take one waiting trial (Optuna's RDB storage)
+        study.optimize(_objective(spec, cases(spec)), n_trials=1, catch=(ValueError,))
+        todo -= 1
     if todo:
         shares = [todo // workers + (1 if i < todo % workers else 0) for i in range(max(1, workers))]
         jobs = [{"spec": spec.model_dump(mode="json", by_alias=True), "out": str(out), "trials": n, "worker": k}
