@@ -132,9 +132,9 @@ def test_the_same_spec_resumes_and_another_is_refused(tmp_path):
 def test_a_sweep_killed_at_any_moment_and_resumed_gives_the_same_table(tmp_path):
     spec = _write(tmp_path, {**SMALL, "chunk": 1})
     ref = tmp_path / "ref"
-    cmd = [sys.executable, "-m", "vtfic.cli", "sweep", str(spec), "--quiet", "--workers", "1", "--out"]
-    subprocess.run(cmd + [str(ref)], check=True, capture_output=True)
+    sweep.run(sweep.load_spec(spec), ref, workers=1)   # the uninterrupted sweep, in this process
     expected = _rows(ref / "runs.csv")
+    cmd = [sys.executable, "-m", "vtfic.cli", "sweep", str(spec), "--quiet", "--workers", "1", "--out"]
     for trial, wait_for in enumerate((0, 3)):   # killed before any chunk is stored, and after three
         out = tmp_path / f"killed{trial}"
         proc = subprocess.Popen(cmd + [str(out)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
