@@ -103,3 +103,48 @@ def test_fake_hw_and_run_with_the_hw_plant_from_the_command_line(tmp_path):
     assert f"127.0.0.1:{port}" in fake.stdout.read()
     from vtfic.sim.results import load_run
     assert load_run(tmp_path / "run").status == "complete"
+
+
+def _lockstep(sc):
+    fake_end = UdpTransport()
+    host_end = UdpTransport(peer=fake_end.address)
+    fake = FakeHardware(sc, Link(fake_end))
+    server = threading.Thread(target=fake.serve, kwargs={"silence": 10.0})
+    server.start()
+    try:
+        return run_on_host(sc, Link(host_end))
+    finally:
+        server.join(20)
+        fake_end.close()
+        host_end.close()
+
+
+def test_the_fake_injects_the_scenarios_sensor_faults():
+    from vtfic.experiments.faults import fault_case
+    biased = SC.replace(faults=[fault_case("force-bias", 0.3, duration=10.0, bias=200.0)])
+    a, b = _lockstep(SC), _lockstep(biased)
+    rm = LEGS.index("RM")
+    onset = int(np.argmax(a.result.time >= 0.3 - 1e-9))
+    diff = b.result.signals["F_sensor"][:, rm] - a.result.signals["F_sensor"][:, rm]
+    assert onset > 0 and np.all(diff[:onset] == 0)
+    assert np.isclose(diff[onset], 200.0, atol=1e-3)   # the reading the host gets carries the bias
+    assert b.metrics["link"]["missed_measurements"] == 0
+
+
+def test_link_faults_need_the_real_time_fake_and_only_the_fake_injects():
+    import pytest
+    from vtfic.experiments.faults import fault_case
+    from vtfic.hw import protocol as p
+    from vtfic.hw.lockstep import HostPlant, config_hash
+    from vtfic.hw.transport import InprocTransport
+    from vtfic.sim.scenario import resolve
+    from vtfic.validation import ConfigError
+    lossy = SC.replace(faults=[fault_case("packet-loss", 0.1)])
+    with pytest.raises(ConfigError, match="need fake-hw --realtime"):
+        FakeHardware(lossy, Link(InprocTransport.pair()[0])).serve(silence=0.1)
+    faulty = SC.replace(faults=[fault_case("force-bias", 0.1)])
+    host_end, robot_end = InprocTransport.pair()
+    robot = Link(robot_end)
+    robot.send(p.Hello(p.VERSION, 1, config_hash(faulty)))   # a leg computer, not the fake
+    with pytest.raises(p.ProtocolError, match="only the fake hardware"):
+        HostPlant(Link(host_end), resolve(faulty), deadline=0.2).reset()

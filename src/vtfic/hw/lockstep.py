@@ -31,6 +31,7 @@ from . import protocol as p
 from .transport import Link
 
 ROLE_HOST, ROLE_LEG, ROLE_FAKE = 0, 1, 2
+LINK_FAULTS = {"packet-loss", "packet-delay", "jitter"}
 GOODBYE = 3            # Heartbeat.state
 ANSWER_WITHIN = 0.8    # real time: the leg side's answer is due within this fraction of the period
 STATUS_ENABLED = 0x27  # CiA 402 "operation enabled"
@@ -62,6 +63,7 @@ class FakeHardware:
         if len(built.plant.leg_names) != 6:
             raise p.ProtocolError(f"the fake hardware serves a six-leg plant, not {built.scenario.plant.kind!r}")
         self.plant, self.resolved, self.link = built.plant, built.resolved, link
+        self.injector = built.faults   # the scenario's faults: the fake injects them, never the host
         self.hash = config_hash(scenario)
         self.period = self.resolved.params.period
         self.periods = int(round(self.resolved.duration / self.period))
@@ -70,6 +72,19 @@ class FakeHardware:
         self.plant.step(Command(np.zeros(6), np.zeros(6), np.zeros(6)), self.period)
 
     states = staticmethod(_states)
+
+    def advance(self, command: Command, period: float, now: float) -> Optional[Measurement]:
+        """One period of the plant with the scenario's faults: actuator faults inside the plant, sensor and
+        link faults on what is sent.  None when the link fault loses this period's state."""
+        inj = self.injector
+        if inj is not None:
+            inj.apply_plant(now, self.plant)
+        m = self.plant.step(command, period)
+        if inj is None:
+            return m
+        before = inj._last_seen
+        seen = inj.measure(m)
+        return None if before is not None and seen is before else seen
 
     def _send_states(self, m: Measurement) -> None:
         for message, leg in _states(m):
@@ -83,8 +98,14 @@ class FakeHardware:
     def serve(self, silence: float = 10.0, first_contact: float = 120.0) -> str:
         """Serve until goodbye, the end of the run, or ``silence`` [s] without a frame (``first_contact`` [s]
         before the first Hello: a host may be compiling its kernels); returns why."""
+        link_faults = sorted({f.kind for f in (self.injector.faults if self.injector else [])} & LINK_FAULTS)
+        if link_faults:
+            from ..validation import ConfigError
+            raise ConfigError(f"faults: {', '.join(link_faults)} act on timing and packets; in lockstep every "
+                              "period waits for its answer, so they need fake-hw --realtime")
         pending: dict[int, p.LegCommand] = {}
         started = False
+        now = 0.0
         while True:
             frames = self.link.receive(time.monotonic() + (silence if started else first_contact))
             if not frames:
@@ -94,7 +115,9 @@ class FakeHardware:
                 if isinstance(msg, p.Hello):
                     p.check_hello(msg, self.hash)
                     self.link.send(p.Hello(p.VERSION, ROLE_FAKE, self.hash))
-                    self._send_states(self.plant.reset())
+                    first = self.plant.reset()
+                    now = first.time
+                    self._send_states(self.injector.measure(first) if self.injector else first)
                     started, self.steps = True, 0
                 elif isinstance(msg, p.Heartbeat) and msg.state == GOODBYE:
                     return "goodbye"
@@ -107,7 +130,9 @@ class FakeHardware:
                                           acceleration=np.array([c.acceleration for c in cmds]),
                                           stop=any(c.mode == p.MODE_QUICK_STOP for c in cmds))
                         pending.clear()
-                        self._send_states(self.plant.step(command, self.period))
+                        m = self.advance(command, self.period, now)
+                        now += self.period
+                        self._send_states(m)
                         self.steps += 1
                         if self.steps > self.periods + 1:
                             return "the run ended"
@@ -156,6 +181,9 @@ class HostPlant(PlantBase):
                     legs = {}
                 elif isinstance(msg, p.Hello):
                     p.check_hello(msg, self.hash)
+                    if self.resolved.scenario.faults and msg.role != ROLE_FAKE:
+                        raise p.ProtocolError("the scenario injects faults (faults:), and only the fake hardware "
+                                              f"injects them; the peer is role {msg.role}, not the fake")
         if complete is None:
             return None
         legs, body = complete

@@ -119,6 +119,8 @@ class _LegSide:
         self.last_heard = time.monotonic()
         self.begin, self.k = time.monotonic(), 0
         self.ended: Optional[str] = None
+        self.now = 0.0                    # the plant's time [s]
+        self.lost = False                 # the newest period's state was lost (a link fault)
 
     def handle(self, frame: p.Frame) -> None:
         fake, msg = self.fake, frame.message
@@ -127,7 +129,8 @@ class _LegSide:
             p.check_hello(msg, fake.hash)
             self.link.send(p.Hello(p.VERSION, 2, fake.hash))
             self.latest = fake.plant.reset()
-            fake._send_states(self.latest)
+            self.now = self.latest.time
+            fake._send_states(fake.injector.measure(self.latest) if fake.injector else self.latest)
             self.started, self.begin, self.k, fake.steps = True, time.monotonic(), 1, 0
             self.newest.clear()
             self.round.clear()
@@ -144,6 +147,9 @@ class _LegSide:
             self.round.add(frame.header.leg)
             if len(self.round) == 6 and self.latest is not None:   # a whole round: answer at once
                 self.round.clear()
+                if self.lost:   # the link fault lost this period's state: no answer
+                    self.lost = False
+                    return
                 fake.answered += 1
                 for message, leg in fake.states(self.latest):
                     self.link.send(message, leg=leg, flags=self.flags)
@@ -188,7 +194,13 @@ def serve_realtime(fake, silence: float = SILENCE, idle_timeout: float = 120.0) 
             velocity[j], position[j], acceleration[j] = c.velocity, c.position, c.acceleration
         stop = leg.estop or silent or any(e[0].mode == p.MODE_QUICK_STOP for e in leg.newest.values())
         fake.actions.append("stop" if stop else ("hold" if held else "command"))
-        leg.latest = fake.plant.step(Command(velocity, position, acceleration, stop=stop), period)
+        inj = fake.injector
+        step = inj.period_for(leg.now) if inj is not None else period   # jitter: a period of whole plant steps
+        state = fake.advance(Command(velocity, position, acceleration, stop=stop), step, leg.now)
+        leg.now += step
+        leg.lost = state is None   # a lost packet: the host gets nothing for this period
+        if state is not None:
+            leg.latest = state
         leg.flags = p.FLAG_ENABLE | (p.FLAG_FAILSAFE if held or silent else 0) | (p.FLAG_ESTOP if leg.estop else 0)
         fake.steps += 1
         leg.k += 1
