@@ -160,3 +160,23 @@ def test_quiet_silences_an_experiments_progress_and_steps_are_counted(tmp_path):
     assert len(done) == registry.step_count(["fcac"], "hexapod") == 2
     assert "…" not in quiet.output and "report:" in quiet.output
     assert registry.step_count(list(registry.EXPERIMENTS), "both") == 3 * 2 + 4 + 1 + 1
+
+
+def test_compare_puts_runs_side_by_side_and_refuses_an_incomplete_one(tmp_path):
+    pytest.importorskip("plotly", reason="plotly is not installed (pip install 'vtfic[report]')")
+    pytest.importorskip("jinja2", reason="jinja2 is not installed (pip install 'vtfic[report]')")
+    for name, speed in (("a", 1.0), ("b", 1.5)):
+        r = invoke("run", "single-slope", "--set", f"speed={speed}", "--set", "run.x_end=0.4", "--out",
+                   str(tmp_path / name), "--quiet")
+        assert r.exit_code == 0, r.output
+    page = tmp_path / "cmp.html"
+    r = invoke("compare", str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(page))
+    assert r.exit_code == 0, r.output
+    html = page.read_text()
+    assert html.count("plotly.js v") == 1                       # the library embedded once
+    assert html.count('class="plotly-graph-div"') == 6          # one zoomable figure per leg
+    assert "-speed: 1.0" in html and "+speed: 1.5" in html       # the scenarios' difference
+    assert "dev_f.RM.all" in html and "×)" in html              # metrics with ratios to run 1
+    (tmp_path / "b" / "metrics.json").write_text("{}")          # now corrupt
+    r = CliRunner().invoke(main, ["compare", str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(page)])
+    assert r.exit_code == 1 and "refusing" in r.output

@@ -365,6 +365,24 @@ def report_cmd(runs: tuple[Path, ...], out: Path, allow_incomplete: bool) -> Non
 
 
 @main.command()
+@click.argument("runs", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.option("--out", type=click.Path(path_type=Path), required=True, help="the page (self-contained HTML)")
+def compare(runs: tuple[Path, ...], out: Path) -> None:
+    """Put run directories side by side: metrics with ratios, forces per leg, scenario differences."""
+    from .report import compare as cmp
+    from .sim.results import load_run
+    records = [load_run(p) for p in runs]
+    bad = [r for r in records if not r.ok]
+    for r in bad:
+        click.echo(f"{r.path}: {r.status}: {r.reason}", err=True)
+    if bad:
+        click.echo(f"refusing to compare {len(bad)} incomplete or corrupt run(s)", err=True)
+        sys.exit(1)
+    path = cmp.write(records, out)
+    click.echo(f"{len(records)} runs compared in {path} ({path.stat().st_size / 1e6:.1f} MB)")
+
+
+@main.command()
 @click.option("--period-ms", "periods", multiple=True, type=float, default=(1.0, 2.0, 5.0, 7.0, 10.0),
               show_default=True, help="control periods T [ms]")
 @click.option("--error", type=float, default=600.0, show_default=True, help="force error |e| for K_max [N]")
