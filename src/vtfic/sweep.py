@@ -45,7 +45,6 @@ import io
 import math
 import os
 import time
-from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Callable, Iterator, Literal, Optional
 
@@ -217,10 +216,21 @@ def metric(metrics: dict, path: str) -> Any:
     return node
 
 
+PROBE_S = 0.05   # [s] simulated by the run whose metrics show which metric paths exist
+
+
+def probe_metrics(scenario) -> dict:
+    """The metrics of a 50 ms run of ``scenario``: which paths a spec may name.  Run through ``run_batch``,
+    so that it also loads the batch kernels before any worker process forks."""
+    from .sim.api import run_batch
+    short = scenario.replace({"run.x_end": None, "run.duration": PROBE_S}) if scenario.duration() > PROBE_S \
+        else scenario
+    return run_batch([short], workers=1)[0].metrics
+
+
 def check(spec: SweepSpec) -> None:
     """Validate what the model cannot: every grid point's scenario (with its first draw) and the metric
     paths (against a 50 ms run of the first scenario)."""
-    from .sim.api import run_batch
     base = base_scenario(spec)
     for g in range(max(1, spec.size() // spec.samples)):
         index = g * spec.samples
@@ -229,9 +239,7 @@ def check(spec: SweepSpec) -> None:
         except ConfigError as exc:
             raise ConfigError(f"run {run_id(index, spec.size())} ({_describe(values(spec, index))}): {exc}") \
                 from None
-    first = scenario_of(base, values(spec, 0))
-    short = first.replace({"run.x_end": None, "run.duration": 0.05}) if first.duration() > 0.05 else first
-    metrics = run_batch([short], workers=1)[0].metrics   # also loads the batch kernels before workers fork
+    metrics = probe_metrics(scenario_of(base, values(spec, 0)))
     for path in spec.metrics:
         try:
             metric(metrics, path)
@@ -437,7 +445,8 @@ def run(spec: SweepSpec, out: Path, workers: Optional[int] = None, ray: Optional
         manifest.unlink()
     write_atomic(old, text.encode())
     total = spec.size()
-    started = datetime.now(timezone.utc).isoformat(timespec="milliseconds")
+    from .sim.results import utc_now
+    started = utc_now()
     done = _done_rows(out)
     before = len(done)
     todo = [i for i in range(total) if run_id(i, total) not in done]
@@ -458,7 +467,7 @@ def run(spec: SweepSpec, out: Path, workers: Optional[int] = None, ray: Optional
     _write_tables(out, spec, rows)
     from .report.sweep import write_summary
     write_summary(out, spec, rows, plots)
-    _write_manifest(out, spec, text, started, total, failed)
+    write_manifest(out, "sweep", text, started, {"runs": total, "failed": failed}, skip=("chunks", "runs"))
     return {"runs": total, "failed": failed, "done_before": before, "wall_s": time.perf_counter() - t0}
 
 
@@ -522,17 +531,16 @@ def _plot_keys(spec: SweepSpec, text: str) -> tuple[str, str, str]:
     return m, x, y
 
 
-def _write_manifest(out: Path, spec: SweepSpec, text: str, started: str, total: int, failed: int) -> None:
-    from .sim.results import versions
+def write_manifest(out: Path, kind: str, spec_text: str, started: str, counts: dict, skip: tuple[str, ...]) -> None:
+    """``manifest.json`` of a sweep or tune directory, written last: its kind, the spec's SHA-256, the
+    counts, versions, times, and every file's size and SHA-256 except those under the top-level names in
+    ``skip`` (a kept run directory has its own manifest; chunks and studies are working state)."""
+    from .sim.results import utc_now, versions
     files = {}
     for path in sorted(out.rglob("*")):
-        if path.is_file() and path.name != MANIFEST and "chunks" not in path.relative_to(out).parts[:1]:
-            rel = path.relative_to(out).as_posix()
-            if rel.startswith("runs/"):
-                continue   # a kept run directory has its own manifest
-            files[rel] = {"bytes": path.stat().st_size, "sha256": sha256(path.read_bytes())}
-    write_json(out / MANIFEST, {"format": 1, "kind": "sweep", "status": "complete",
-                                "spec_sha256": sha256(text.encode()), "runs": total, "failed": failed,
-                                "versions": versions(), "started": started,
-                                "ended": datetime.now(timezone.utc).isoformat(timespec="milliseconds"),
-                                "files": files})
+        rel = path.relative_to(out)
+        if path.is_file() and path.name != MANIFEST and rel.parts[0] not in skip:
+            files[rel.as_posix()] = {"bytes": path.stat().st_size, "sha256": sha256(path.read_bytes())}
+    write_json(out / MANIFEST, {"format": 1, "kind": kind, "status": "complete",
+                                "spec_sha256": sha256(spec_text.encode()), **counts, "versions": versions(),
+                                "started": started, "ended": utc_now(), "files": files})

@@ -37,15 +37,14 @@ from __future__ import annotations
 import ast
 import re
 import time
-from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Optional
 
 import yaml
 from pydantic import field_validator, model_validator
 
-from .io import sha256, write_atomic, write_json
-from .sweep import RandomSpec, metric, read_spec
+from .io import write_atomic
+from .sweep import RandomSpec, metric, probe_metrics, read_spec, write_manifest
 from .validation import ConfigError, Params, field, validated
 
 FUNCTIONS = {"mean": lambda v: sum(v) / len(v), "min": min, "max": max, "sum": sum, "abs": abs}
@@ -269,10 +268,7 @@ def check(spec: TuneSpec) -> None:
     base = cases(spec)
     for sc in base:
         with_options(sc, start)
-    first = with_options(base[0], start)
-    short = first.replace({"run.x_end": None, "run.duration": 0.05}) if first.duration() > 0.05 else first
-    from .sim.api import run_batch
-    metrics = run_batch([short], workers=1)[0].metrics
+    metrics = probe_metrics(with_options(base[0], start))
     for i, text in enumerate([spec.objective] + list(spec.constraints)):
         expr = Expression(text, "objective" if i == 0 else f"constraints.{i - 1}", comparison=i > 0)
         for path in expr.paths:
@@ -354,7 +350,8 @@ def run(spec: TuneSpec, out: Path, trials: Optional[int] = None, workers: int = 
     if (out / "manifest.json").exists():
         (out / "manifest.json").unlink()
     write_atomic(old, text.encode())
-    started = datetime.now(timezone.utc).isoformat(timespec="milliseconds")
+    from .sim.results import utc_now
+    started = utc_now()
     study = _study(spec, out)
     if not study.trials:
         study.enqueue_trial(preset_values(spec), user_attrs={"start": "the preset's own values"})
@@ -391,7 +388,8 @@ def run(spec: TuneSpec, out: Path, trials: Optional[int] = None, workers: int = 
         raise RuntimeError("no trial completed: every trial was pruned (unstable or a constraint broken)")
     best = study.best_trial
     _write_outputs(out, spec, study, best)
-    _write_manifest(out, text, started, len(study.trials), len(complete))
+    write_manifest(out, "tune", text, started, {"trials": len(study.trials), "complete": len(complete)},
+                   skip=("study.db",))
     return {"trials": len(study.trials), "complete": len(complete), "best_value": best.value,
             "best_params": best.params, "wall_s": time.perf_counter() - t0}
 
@@ -451,14 +449,3 @@ def _importances(study) -> dict:
         return dict(optuna.importance.get_param_importances(study))
     except (RuntimeError, ValueError, ImportError) as exc:   # too few trials, or one parameter only
         return {"error": str(exc)}
-
-
-def _write_manifest(out: Path, text: str, started: str, trials: int, complete: int) -> None:
-    from .sim.results import versions
-    files = {p.relative_to(out).as_posix(): {"bytes": p.stat().st_size, "sha256": sha256(p.read_bytes())}
-             for p in sorted(out.rglob("*")) if p.is_file() and p.name not in ("manifest.json", "study.db")}
-    write_json(out / "manifest.json", {"format": 1, "kind": "tune", "status": "complete",
-                                       "spec_sha256": sha256(text.encode()), "trials": trials,
-                                       "complete": complete, "versions": versions(), "started": started,
-                                       "ended": datetime.now(timezone.utc).isoformat(timespec="milliseconds"),
-                                       "files": files})

@@ -71,8 +71,6 @@ class FakeHardware:
         self.plant.reset()   # load the compiled kernels now: a first call later would stall the clock
         self.plant.step(Command(np.zeros(6), np.zeros(6), np.zeros(6)), self.period)
 
-    states = staticmethod(_states)
-
     def advance(self, command: Command, period: float, now: float) -> Optional[Measurement]:
         """One period of the plant with the scenario's faults: actuator faults inside the plant, sensor and
         link faults on what is sent.  None when the link fault loses this period's state."""
@@ -86,9 +84,19 @@ class FakeHardware:
         seen = inj.measure(m)
         return None if before is not None and seen is before else seen
 
-    def _send_states(self, m: Measurement) -> None:
+    def greet(self, hello: p.Hello) -> Measurement:
+        """Answer a host's Hello (refused unless protocol and configuration match): our Hello, a reset plant,
+        its first state sent (through the sensor faults); returns the plant's own first measurement."""
+        p.check_hello(hello, self.hash)
+        self.link.send(p.Hello(p.VERSION, ROLE_FAKE, self.hash))
+        first = self.plant.reset()
+        self.send_states(self.injector.measure(first) if self.injector else first)
+        self.steps = 0
+        return first
+
+    def send_states(self, m: Measurement, flags: int = p.FLAG_ENABLE) -> None:
         for message, leg in _states(m):
-            self.link.send(message, leg=leg, flags=p.FLAG_ENABLE)
+            self.link.send(message, leg=leg, flags=flags)
 
     def serve_realtime(self, **kw) -> str:
         """The plant on its own clock with the leg-side watchdog (:func:`vtfic.hw.realtime.serve_realtime`)."""
@@ -113,12 +121,8 @@ class FakeHardware:
             for frame in frames:
                 msg = frame.message
                 if isinstance(msg, p.Hello):
-                    p.check_hello(msg, self.hash)
-                    self.link.send(p.Hello(p.VERSION, ROLE_FAKE, self.hash))
-                    first = self.plant.reset()
-                    now = first.time
-                    self._send_states(self.injector.measure(first) if self.injector else first)
-                    started, self.steps = True, 0
+                    now = self.greet(msg).time
+                    started = True
                 elif isinstance(msg, p.Heartbeat) and msg.state == GOODBYE:
                     return "goodbye"
                 elif isinstance(msg, p.LegCommand) and started and 0 <= frame.header.leg < 6:
@@ -132,7 +136,7 @@ class FakeHardware:
                         pending.clear()
                         m = self.advance(command, self.period, now)
                         now += self.period
-                        self._send_states(m)
+                        self.send_states(m)
                         self.steps += 1
                         if self.steps > self.periods + 1:
                             return "the run ended"

@@ -30,6 +30,7 @@ import numpy as np
 
 from ..interfaces import Command
 from . import protocol as p
+from .lockstep import GOODBYE
 
 SPIN = 150e-6      # [s] spun at the end of each wait (sleep is too coarse below this)
 SILENCE = 0.05     # [s] without a frame from the host: quick stop
@@ -126,15 +127,12 @@ class _LegSide:
         fake, msg = self.fake, frame.message
         self.last_heard = time.monotonic()
         if isinstance(msg, p.Hello):
-            p.check_hello(msg, fake.hash)
-            self.link.send(p.Hello(p.VERSION, 2, fake.hash))
-            self.latest = fake.plant.reset()
+            self.latest = fake.greet(msg)
             self.now = self.latest.time
-            fake._send_states(fake.injector.measure(self.latest) if fake.injector else self.latest)
-            self.started, self.begin, self.k, fake.steps = True, time.monotonic(), 1, 0
+            self.started, self.begin, self.k = True, time.monotonic(), 1
             self.newest.clear()
             self.round.clear()
-        elif isinstance(msg, p.Heartbeat) and msg.state == 3:
+        elif isinstance(msg, p.Heartbeat) and msg.state == GOODBYE:
             self.ended = "goodbye"
         elif isinstance(msg, p.EStop):
             self.estop = True
@@ -151,8 +149,7 @@ class _LegSide:
                     self.lost = False
                     return
                 fake.answered += 1
-                for message, leg in fake.states(self.latest):
-                    self.link.send(message, leg=leg, flags=self.flags)
+                fake.send_states(self.latest, self.flags)
 
 
 def serve_realtime(fake, silence: float = SILENCE, idle_timeout: float = 120.0) -> str:

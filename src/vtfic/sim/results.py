@@ -65,7 +65,8 @@ def versions() -> dict:
     return out
 
 
-def _now() -> str:
+def utc_now() -> str:
+    """The current UTC time, ISO 8601 with milliseconds (manifests)."""
     return datetime.now(timezone.utc).isoformat(timespec="milliseconds")
 
 
@@ -77,7 +78,7 @@ def start_run(out: Path, scenario_dict: dict) -> dict:
     if old.exists():  # an earlier run's files must not pass as this run's
         old.unlink()
     manifest = {"format": 1, "status": "running", "scenario_sha256": scenario_hash(scenario_dict),
-                "seed": scenario_dict.get("seed"), "versions": versions(), "started": _now(), "ended": None,
+                "seed": scenario_dict.get("seed"), "versions": versions(), "started": utc_now(), "ended": None,
                 "files": {}, "counters": {}}
     write_json(out / MANIFEST, manifest)
     return manifest
@@ -93,7 +94,7 @@ def write_run(out: Path, scenario_dict: dict, metrics: dict, result: Result, fig
              "metrics.json": (json.dumps(metrics, indent=2) + "\n").encode(), **figures}
     for name, data in files.items():
         write_atomic(out / name, data)
-    manifest.update(status="complete", ended=_now(),
+    manifest.update(status="complete", ended=utc_now(),
                     files={name: {"bytes": len(data), "sha256": sha256(data)} for name, data in files.items()},
                     counters={"faults_injected": metrics.get("faults_injected", 0),
                               "mode_changes": len(metrics.get("mode_changes", [])),
