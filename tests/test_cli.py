@@ -6,6 +6,8 @@ import sys
 from pathlib import Path
 
 import pytest
+
+import browser
 from click.testing import CliRunner
 
 from vtfic.cli import main
@@ -105,7 +107,10 @@ def test_reproduce_fast_report_agrees_with_results(tmp_path):
         assert c["verdict"] in ("holds", "partly", "does not hold")
         assert f"| {c['id']} | {c['claim']} |" in report and f"**{c['verdict']}**" in report
     page = (out / "report.html").read_text()
-    assert page.count("data:image/png;base64,") >= 10 and "<table>" in page
+    figures = sorted(p.name for p in (out / "figures").glob("*.json"))   # every figure drawn with its traces
+    assert page.count('class="plotly-graph-div"') == len(figures) >= 20 and "<table>" in page
+    assert page.count("plotly.js v") == 1 and page.count("data:image/png;base64,") >= 4   # the other PNGs
+    assert "hex_forces_2mps.json" in figures and "mj_hex_fig18_force_2mps.json" in figures
     for fig in ("fcac_paper_K.png", "literal_force_vtfic-paper.png", "hex_fig14_muddy.png", "hex_fig23_attitude.png"):
         assert (out / "figures" / fig).stat().st_size > 0
     # the MuJoCo column (the extra is installed): same claim rules, verdicts beside the reduced plant's
@@ -123,6 +128,10 @@ def test_reproduce_fast_report_agrees_with_results(tmp_path):
     assert "path" in clip, clip
     assert (out / "figures" / "mj_clip_single_slope_vtfic_1mps.mp4").stat().st_size > 10_000
     assert "(figures/mj_clip_single_slope_vtfic_1mps.mp4)" in report
+    # the page in headless Chromium: every figure drawn, every image decoded, every claim linked
+    found = browser.inspect(out / "report.html", screenshot="reproduction-report.png")
+    browser.assert_clean(found)
+    assert found["figures"] == len(figures) and found["claim_links"] == 11 + 11 + 9   # ids, badges, MuJoCo badges (C8–C9 not there)
 
 
 def test_run_without_out_writes_a_timestamped_directory_under_runs():
@@ -177,6 +186,22 @@ def test_compare_puts_runs_side_by_side_and_refuses_an_incomplete_one(tmp_path):
     assert html.count('class="plotly-graph-div"') == 6          # one zoomable figure per leg
     assert "-speed: 1.0" in html and "+speed: 1.5" in html       # the scenarios' difference
     assert "dev_f.RM.all" in html and "×)" in html              # metrics with ratios to run 1
+    found = browser.inspect(page, screenshot="compare.png")       # and in a real browser
+    browser.assert_clean(found)
+    assert found["figures"] == 6
     (tmp_path / "b" / "metrics.json").write_text("{}")          # now corrupt
     r = CliRunner().invoke(main, ["compare", str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(page)])
     assert r.exit_code == 1 and "refusing" in r.output
+
+
+def test_shell_completion_offers_commands_scenarios_and_experiments():
+    """click's own completion, with the scenario and experiment names filled in."""
+    def complete(words: str, cword: int) -> list[str]:
+        env = {**__import__("os").environ, "COMP_WORDS": words, "COMP_CWORD": str(cword),
+               "_VTFIC_COMPLETE": "bash_complete"}
+        proc = subprocess.run([sys.executable, "-c", "from vtfic.cli import main; main(prog_name='vtfic')"],
+                              env=env, capture_output=True, text=True, timeout=60)
+        return proc.stdout.split()
+    assert complete("vtfic rep", 1) == ["plain,report", "plain,reproduce"]
+    assert "plain,single-slope" in complete("vtfic run single-s", 2)
+    assert complete("vtfic experiment mu", 2) == ["plain,muddy-road", "plain,multi-slope"]

@@ -65,11 +65,28 @@ def _print_versions(ctx, _param, value) -> None:
     ctx.exit()
 
 
+def _complete_scenario(ctx, param, incomplete: str):
+    """Shell completion of a scenario argument: the built-in names, then YAML files."""
+    from click.shell_completion import CompletionItem
+    from .sim.scenario import builtin_names
+    names = [CompletionItem(n) for n in builtin_names() if n.startswith(incomplete)]
+    return names + [CompletionItem(incomplete, type="file")]
+
+
+def _complete_experiment(ctx, param, incomplete: str):
+    from .experiments.registry import EXPERIMENTS
+    return [n for n in EXPERIMENTS if n.startswith(incomplete)]
+
+
 @click.group(cls=_Group)
 @click.option("--version", is_flag=True, expose_value=False, is_eager=True, callback=_print_versions,
               help="vtfic's version and those of numpy, numba and MuJoCo")
 def main() -> None:
-    """vtfic — variable target force impedance control: run, analyse, reproduce."""
+    """vtfic — variable target force impedance control: run, analyse, reproduce.
+
+    Shell completion (commands, options, scenario and experiment names): add
+    eval "$(_VTFIC_COMPLETE=bash_source vtfic)" to ~/.bashrc (zsh_source, fish_source for those shells).
+    """
 
 
 @main.command("list")
@@ -126,7 +143,7 @@ def _use_backend(backend: str | None) -> None:
 
 
 @main.command()
-@click.argument("scenario")
+@click.argument("scenario", shell_complete=_complete_scenario)
 @click.option("--plant", default=None, type=click.Choice(["leg", "hexapod", "mujoco", "hw"]),
               help="plant (default: the scenario's; mujoco needs the vtfic[mujoco] extra; hw: the robot or "
                    "the fake hardware at --hw)")
@@ -235,7 +252,7 @@ def _run_hw(sc, url: str, out: Path, realtime: bool = False):
 
 
 @main.command("fake-hw")
-@click.argument("scenario")
+@click.argument("scenario", shell_complete=_complete_scenario)
 @click.option("--plant", type=click.Choice(["hexapod", "mujoco"]), default="hexapod", show_default=True)
 @click.option("--bind", "bind", default="127.0.0.1:0", show_default=True, metavar="HOST:PORT",
               help="where to listen (port 0: any free port; loopback only)")
@@ -278,7 +295,7 @@ _WORKERS = click.option("--workers", type=click.IntRange(1, 64), default=None,
 
 
 @main.command()
-@click.argument("name")
+@click.argument("name", shell_complete=_complete_experiment)
 @click.option("--out", type=click.Path(path_type=Path), required=True)
 @click.option("--fast", is_flag=True, help="smaller sweep (CI)")
 @click.option("--plant", type=click.Choice(["hexapod", "mujoco", "both"]), default="hexapod", show_default=True,
@@ -334,13 +351,27 @@ def reproduce(out: Path, fast: bool, plant: str | None, workers: int | None, bac
 
 
 @main.command("report")
-@click.argument("runs", nargs=-1, required=True, type=click.Path(path_type=Path))
-@click.option("--out", type=click.Path(path_type=Path), required=True, help="summary Markdown file")
+@click.argument("runs", nargs=-1, type=click.Path(path_type=Path))
+@click.option("--out", type=click.Path(path_type=Path), default=None,
+              help="summary Markdown file (RUNS); the folder for report.md and report.html (--from)")
+@click.option("--from", "from_results", type=click.Path(path_type=Path), default=None, metavar="RESULTS_JSON",
+              help="re-render a reproduction's report.md and report.html from its results.json and figures/")
 @click.option("--allow-incomplete", is_flag=True, help="list incomplete or corrupt runs instead of refusing")
-def report_cmd(runs: tuple[Path, ...], out: Path, allow_incomplete: bool) -> None:
-    """Verify run directories (manifest, checksums) and summarise their metrics in one table."""
+def report_cmd(runs: tuple[Path, ...], out: Path | None, from_results: Path | None, allow_incomplete: bool) -> None:
+    """Verify run directories (manifest, checksums) and summarise their metrics in one table; or, with
+    --from, re-render a reproduction's report without simulating."""
     from .io import write_atomic
     from .sim.results import load_run
+    if from_results is not None:
+        if runs:
+            raise ConfigError("report: give either RUNS or --from RESULTS_JSON, not both")
+        from .report import reproduction
+        path = reproduction.render_from(from_results, out)
+        click.echo(f"report: {path} (and {path.with_suffix('.html')}, "
+                   f"{path.with_suffix('.html').stat().st_size / 1e6:.1f} MB)")
+        return
+    if not runs or out is None:
+        raise ConfigError("report: give run directories and --out FILE, or --from RESULTS_JSON")
     records = [load_run(p) for p in runs]
     bad = [r for r in records if not r.ok]
     for r in bad:

@@ -15,8 +15,14 @@ from .. import reference as paper
 NON_FLAT = ("upslope", "downslope")
 
 
+#: the results key of the experiment that holds each claim's evidence (the report links the claim there)
+EVIDENCE = {**{f"C{i}": "hexapod_single_slope" for i in range(1, 7)}, "C7": "hexapod_muddy_road",
+            "C8": "fcac", "C9": "stability", "C10": "hexapod_multi_slope", "C11": "hexapod_multi_slope"}
+
+
 def _row(cid, claim, paper_value, ours, verdict, why):
-    return {"id": cid, "claim": claim, "paper": paper_value, "ours": ours, "verdict": verdict, "why": why}
+    return {"id": cid, "claim": claim, "paper": paper_value, "ours": ours, "verdict": verdict, "why": why,
+            "evidence": EVIDENCE[cid]}
 
 
 def evaluate(res: dict) -> list[dict]:

@@ -88,6 +88,10 @@ def single_slope(fast: bool = False, progress: Progress = None, workers: int | N
                 "$F^e$": (r.time, r.leg("F_e", "RM")), "$F^{df}$": (r.time, r.leg("F_df", "RM")),
                 "Γ·100 N": (r.time, 100 * r.leg("gamma", "RM"))}) for name, r in (("IC", ic), ("VTFIC", vt))],
             "time [s]", "force [N]", hline=600.0)
+        figs[f"{fig}hex_forces_{v:g}mps.png"] = plots.panels(
+            [(f"{leg}, VTFIC, {v:g} m/s", {"$F^e$": (vt.time, vt.leg("F_e", leg)),
+                                          "target $F^{di}$": (vt.time, vt.leg("F_di", leg))})
+             for leg in vt.leg_names], "time [s]", "force [N]", hline=600.0)
         figs[f"{fig}hex_fig19_attitude_{v:g}mps.png"] = plots.panels(
             [(f"{a}, {v:g} m/s", {"IC": (ic.time, np.degrees(ic.body[a])), "VTFIC": (vt.time, np.degrees(vt.body[a]))})
              for a in ("roll", "pitch")], "time [s]", "angle [deg]", hline=0.0)

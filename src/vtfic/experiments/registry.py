@@ -12,6 +12,7 @@ from ..analysis import stability
 from ..control import ContactModelParams, ImpedanceParams
 from ..report import plots
 from ..report import reproduction as report
+from ..report.reproduction import mujoco_key
 from . import claims, faults, hexapod, single_leg
 
 #: name → (results key, description, function)
@@ -58,10 +59,6 @@ def false_mode_changes(results: dict) -> dict:
 #: six-leg experiments that also run on MuJoCo; their results key there is ``mujoco_…``
 SIX_LEG = ("single-slope", "muddy-road", "multi-slope")
 PLANT_CHOICES = ("hexapod", "mujoco", "both")
-
-
-def mujoco_key(key: str) -> str:
-    return "mujoco_" + key.removeprefix("hexapod_")
 
 
 def as_hexapod(results: dict) -> dict:
@@ -124,6 +121,7 @@ def run(names: list[str], out: Path, fast: bool = False, progress: Optional[Call
         results, figures, walls = _run_experiments(names, out, fast, progress, workers, fault_matrix,
                                                    six_leg_plants)
     t1 = time.perf_counter()
+    traces = plots.interactive(figures)
     figures = plots.render(figures, workers)
     walls["figures"] = time.perf_counter() - t1
     if progress:
@@ -137,4 +135,4 @@ def run(names: list[str], out: Path, fast: bool = False, progress: Optional[Call
     meta = {"command": command, "version": __version__, "fast": fast, "wall_s": time.perf_counter() - t0,
             "experiment_wall_s": walls,
             "python": platform.python_version(), "machine": platform.machine()}
-    return report.write(out, results, figures, meta)
+    return report.write(out, results, figures, meta, traces)

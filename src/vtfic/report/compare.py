@@ -5,8 +5,8 @@ The page holds:
 - each leg's contact force and target, the runs overlaid in one zoomable Plotly figure per leg;
 - the differences of the runs' resolved scenarios, as unified diffs of their YAML against the first.
 
-Plotly's JavaScript is embedded once, so the page works offline.  The traces are decimated to at most
-``MAX_POINTS`` points for display; the run directories keep the full data.  The page is rendered from
+Plotly's JavaScript is embedded once, so the page works offline.  The traces are decimated (peaks kept,
+:func:`vtfic.report.plots.decimate`) to at most ``MAX_POINTS`` points for display; the run directories keep the full data.  The page is rendered from
 the run directories alone (a Jinja2 template), never by simulating.
 """
 
@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 import yaml
+
+from .plots import decimate
 
 MAX_POINTS = 2000
 
@@ -95,11 +97,10 @@ def page(records) -> str:
         for i, (r, s) in enumerate(zip(runs, series)):
             if f"F_e_{leg}" not in s:
                 continue
-            step = max(1, len(s["time"]) // MAX_POINTS)
-            fig.add_trace(go.Scattergl(x=s["time"][::step], y=s[f"F_e_{leg}"][::step], mode="lines",
-                                       name=f"run {i + 1} F^e"))
-            fig.add_trace(go.Scattergl(x=s["time"][::step], y=s[f"F_d_{leg}"][::step], mode="lines",
-                                       line={"dash": "dot"}, name=f"run {i + 1} F^d"))
+            for signal, line in (("F_e", {}), ("F_d", {"dash": "dot"})):
+                x, y = decimate(s["time"], s[f"{signal}_{leg}"], MAX_POINTS)
+                fig.add_trace(go.Scatter(x=x, y=y, mode="lines", line=line,
+                                         name=f"run {i + 1} {signal.replace('_', '^')}"))
         fig.update_layout(title=f"leg {leg}: contact force and target [N]", xaxis_title="time [s]",
                           yaxis_title="force [N]", height=360, margin={"l": 50, "r": 20, "t": 40, "b": 40})
         figures.append(fig.to_html(full_html=False, include_plotlyjs=False))

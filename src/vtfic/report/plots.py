@@ -23,20 +23,25 @@ def _render(fig) -> bytes:
 
 
 class PendingFigure:
-    """A figure drawn inside :func:`deferred`, its PNG rendered later with the others (:func:`render`)."""
+    """A figure drawn inside :func:`deferred`, its PNG rendered later with the others (:func:`render`).
 
-    def __init__(self, fig):
+    ``traces``: the figure's data for an interactive version (:func:`interactive`), or None.
+    """
+
+    def __init__(self, fig, traces: Optional[dict] = None):
         self.fig = fig
+        self.traces = traces
 
 
 _pending: Optional[list] = None   # inside deferred(): the figures still to render
 
 
-def png(fig):
-    """The figure's PNG bytes; inside :func:`deferred`, a :class:`PendingFigure` for :func:`render`."""
+def png(fig, traces: Optional[dict] = None):
+    """The figure's PNG bytes; inside :func:`deferred`, a :class:`PendingFigure` for :func:`render` that also
+    keeps ``traces`` (the data behind the figure, for the report's interactive version)."""
     if _pending is None:
         return _render(fig)
-    item = PendingFigure(fig)
+    item = PendingFigure(fig, traces)
     _pending.append(item)
     return item
 
@@ -73,6 +78,38 @@ def render(figures: dict, workers: Optional[int] = None) -> dict:
             plt.close(item.fig)
         _to_render = []
     return {**figures, **dict(zip(names, pngs))}
+
+
+#: at most this many points per curve in an interactive figure; the run directories keep the full data
+DISPLAY_POINTS = 1200
+
+
+def decimate(x: np.ndarray, y: np.ndarray, points: int = DISPLAY_POINTS) -> tuple[np.ndarray, np.ndarray]:
+    """At most ``points`` samples of the curve (x, y) for display: each of ``points // 2`` equal runs of
+    samples keeps its smallest and its largest y, in their order, so that peaks and spikes survive."""
+    n = len(y)
+    if n <= points:
+        return np.asarray(x), np.asarray(y)
+    bounds = np.linspace(0, n, points // 2 + 1).astype(int)
+    keep = []
+    for lo, hi in zip(bounds[:-1], bounds[1:]):
+        seg = y[lo:hi]
+        a, b = lo + int(np.argmin(seg)), lo + int(np.argmax(seg))
+        keep.extend((a, b) if a <= b else (b, a))
+    idx = np.array(keep)
+    return np.asarray(x)[idx], np.asarray(y)[idx]
+
+
+def _round(values: np.ndarray) -> list:
+    """Five significant digits (the display's precision), NaN as None: the JSON of an interactive figure."""
+    return [None if not np.isfinite(v) else float(f"{v:.5g}") for v in np.asarray(values, float)]
+
+
+def interactive(figures: dict) -> dict[str, dict]:
+    """name → traces of every figure in ``figures`` drawn with its data kept (:func:`panels`), with
+    ``.json`` in place of ``.png``: what the report's interactive figures are drawn from."""
+    return {name.removesuffix(".png") + ".json": v.traces for name, v in figures.items()
+            if isinstance(v, PendingFigure) and v.traces is not None}
 
 
 def force_tracking(result, leg: str, title: str = "") -> bytes:
@@ -151,4 +188,9 @@ def panels(rows: list[tuple[str, dict[str, tuple[np.ndarray, np.ndarray]]]], xla
         ax.legend(fontsize=7, ncol=3)
     axes[-1, 0].set_xlabel(xlabel)
     fig.tight_layout()
-    return png(fig)
+    traces = {"xlabel": xlabel, "ylabel": ylabel, "hline": hline, "vlines": vlines or {},
+              "rows": [{"title": title, "curves": [
+                  {"label": label, "style": (styles or {}).get(label, "-"),
+                   **dict(zip(("x", "y"), map(_round, decimate(np.asarray(x), np.asarray(y)))))}
+                  for label, (x, y) in curves.items()]} for title, curves in rows]}
+    return png(fig, traces)
