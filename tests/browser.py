@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import shutil
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -18,15 +19,20 @@ ARTIFACTS = Path(os.environ.get("VTFIC_TEST_ARTIFACTS", Path(__file__).resolve()
 FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
          "--disable-background-networking", "--disable-component-update", "--disable-sync"]
 
+#: whether a Plotly figure is drawn: its SVG laid out, and a line with points or a heat map's raster in it
+DRAWN = """p => {
+    const svg = p.querySelector('svg.main-svg');
+    const lines = Array.from(p.querySelectorAll('.scatterlayer path.js-line'));
+    const rasters = Array.from(p.querySelectorAll('.heatmaplayer image'));
+    return !!svg && svg.getBoundingClientRect().width > 0 &&
+           (lines.some(l => (l.getAttribute('d') || '').length > 20) ||
+            rasters.some(i => (i.getAttribute('href') || '').length > 100));
+  }"""
+
 #: what the page is asked, once it has loaded; each entry a list of what is wrong (empty: all well)
 PROBE = """() => {
   const plots = Array.from(document.querySelectorAll('.plotly-graph-div'));
-  const drawn = p => {
-    const svg = p.querySelector('svg.main-svg');
-    const lines = Array.from(p.querySelectorAll('.scatterlayer path.js-line'));
-    return svg && svg.getBoundingClientRect().width > 0 &&
-           lines.some(l => (l.getAttribute('d') || '').length > 20);
-  };
+  const drawn = """ + DRAWN + """;
   const anchors = sel => Array.from(document.querySelectorAll(sel))
       .map(a => a.getAttribute('href')).filter(h => h && h.startsWith('#'));
   return {
@@ -52,43 +58,69 @@ def chromium() -> str:
     return path
 
 
+@contextmanager
+def _page(page_path: Path):
+    """A browser page with ``page_path`` loaded; console errors, uncaught exceptions and refused requests
+    are collected in ``page.vtfic_errors`` and ``page.vtfic_requests``."""
+    from playwright.sync_api import sync_playwright
+    exe = chromium()
+    url = Path(page_path).resolve().as_uri()
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=exe, args=FLAGS)
+        try:
+            page = browser.new_page(viewport={"width": 1280, "height": 900})
+            page.vtfic_errors, page.vtfic_requests = [], []
+            page.on("console", lambda m: page.vtfic_errors.append(m.text) if m.type == "error" else None)
+            page.on("pageerror", lambda exc: page.vtfic_errors.append(f"uncaught: {exc}"))
+
+            def route(r):
+                if r.request.url == url or r.request.url.startswith("data:"):
+                    return r.continue_()
+                page.vtfic_requests.append(r.request.url)
+                return r.abort()
+            page.route("**/*", route)
+            page.goto(url, wait_until="load", timeout=120_000)
+            yield page
+        finally:
+            browser.close()
+
+
 def inspect(page_path: Path, screenshot: str | None = None, wait_for_figures: bool = True) -> dict:
     """Load ``page_path`` and return the probe's findings plus ``console_errors`` (console messages of
     type error and uncaught exceptions) and ``requests`` (every request beyond the page's own file);
     ``screenshot``: a file name under ``ARTIFACTS`` for a full-page PNG."""
     from playwright.sync_api import TimeoutError as PlaywrightTimeout
-    from playwright.sync_api import sync_playwright
-    exe = chromium()
-    url = Path(page_path).resolve().as_uri()
-    errors, requests = [], []
-    with sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=exe, args=FLAGS)
-        try:
-            page = browser.new_page(viewport={"width": 1280, "height": 900})
-            page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
-            page.on("pageerror", lambda exc: errors.append(f"uncaught: {exc}"))
+    with _page(page_path) as page:
+        if wait_for_figures:   # Plotly draws as it loads; a figure still blank after this is undrawn
+            try:
+                page.wait_for_function("() => Array.from(document.querySelectorAll('.plotly-graph-div'))"
+                                       f".every({DRAWN})", timeout=30_000)
+            except PlaywrightTimeout:
+                pass
+        found = page.evaluate(PROBE)
+        if screenshot:
+            ARTIFACTS.mkdir(parents=True, exist_ok=True)
+            page.screenshot(path=str(ARTIFACTS / screenshot), full_page=True)
+            found["screenshot"] = str(ARTIFACTS / screenshot)
+        return {**found, "console_errors": page.vtfic_errors, "requests": page.vtfic_requests}
 
-            def route(r):
-                if r.request.url == url or r.request.url.startswith("data:"):
-                    return r.continue_()
-                requests.append(r.request.url)
-                return r.abort()
-            page.route("**/*", route)
-            page.goto(url, wait_until="load", timeout=120_000)
-            if wait_for_figures:   # Plotly draws as it loads; a figure still blank after this is undrawn
-                try:
-                    page.wait_for_function("""() => Array.from(document.querySelectorAll('.plotly-graph-div'))
-                        .every(p => p.querySelector('.scatterlayer path.js-line'))""", timeout=30_000)
-                except PlaywrightTimeout:
-                    pass
-            found = page.evaluate(PROBE)
-            if screenshot:
-                ARTIFACTS.mkdir(parents=True, exist_ok=True)
-                page.screenshot(path=str(ARTIFACTS / screenshot), full_page=True)
-                found["screenshot"] = str(ARTIFACTS / screenshot)
-        finally:
-            browser.close()
-    return {**found, "console_errors": errors, "requests": requests}
+
+def zoom(page_path: Path, div_id: str) -> tuple[list, list]:
+    """Drag across the middle fifth of a figure's first panel, as a user zooms; its x range before and after."""
+    with _page(page_path) as page:
+        plot = page.locator(f"#{div_id} .nsewdrag").first
+        plot.scroll_into_view_if_needed()
+        before = page.evaluate(f"() => document.getElementById('{div_id}')._fullLayout.xaxis.range.slice()")
+        box = plot.bounding_box()
+        y = box["y"] + box["height"] / 2
+        page.mouse.move(box["x"] + 0.4 * box["width"], y)
+        page.mouse.down()
+        page.mouse.move(box["x"] + 0.5 * box["width"], y, steps=5)
+        page.mouse.move(box["x"] + 0.6 * box["width"], y, steps=5)
+        page.mouse.up()
+        page.wait_for_timeout(300)
+        after = page.evaluate(f"() => document.getElementById('{div_id}')._fullLayout.xaxis.range.slice()")
+    return before, after
 
 
 def assert_clean(found: dict) -> None:

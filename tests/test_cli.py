@@ -134,16 +134,15 @@ def test_reproduce_fast_report_agrees_with_results(tmp_path):
     assert found["figures"] == len(figures) and found["claim_links"] == 11 + 11 + 9   # ids, badges, MuJoCo badges (C8–C9 not there)
 
 
-def test_run_without_out_writes_a_timestamped_directory_under_runs():
-    runner = CliRunner()
-    with runner.isolated_filesystem():
-        r = runner.invoke(main, ["run", "flat", "--set", "run.x_end=null", "--set", "run.duration=0.05",
-                                 "--plant", "leg"])
-        assert r.exit_code == 0, r.output
-        made = list(Path("runs").iterdir())
-        assert len(made) == 1 and made[0].name.startswith("flat-vtfic-") and made[0].name.endswith("Z")
-        assert f"written to {made[0]}" in r.output
-        assert (made[0] / "manifest.json").exists()
+def test_run_without_out_writes_a_timestamped_directory_under_runs(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    r = CliRunner().invoke(main, ["run", "flat", "--set", "run.x_end=null", "--set", "run.duration=0.05",
+                                  "--plant", "leg"])
+    assert r.exit_code == 0, r.output
+    made = list(Path("runs").iterdir())
+    assert len(made) == 1 and made[0].name.startswith("flat-vtfic-") and made[0].name.endswith("Z")
+    assert f"written to {made[0]}" in r.output
+    assert (made[0] / "manifest.json").exists()
 
 
 def test_a_misspelt_scenario_is_the_first_error_with_a_suggestion():

@@ -113,6 +113,8 @@ def test_an_experiments_report_renders_again_from_results_json_and_is_clean_in_c
     found = browser.inspect(out / "report.html", screenshot="experiment-report.png")
     browser.assert_clean(found)
     assert found["figures"] == 1 and found["claim_links"] == 4     # 2 claims × (id, badge)
+    before, after = browser.zoom(out / "report.html", "plot-hex_fig14_muddy")   # a user zooms in
+    assert after[1] - after[0] < 0.5 * (before[1] - before[0]), (before, after)
 
 
 def test_report_from_refuses_what_is_not_a_results_json(tmp_path):

@@ -2,6 +2,7 @@
 a two-worker local Ray instance that listens on the loopback only."""
 
 import csv
+import importlib.util
 import json
 import os
 import signal
@@ -15,6 +16,8 @@ import numpy as np
 import pytest
 import yaml
 from click.testing import CliRunner
+
+import browser
 
 from vtfic import sweep
 from vtfic.cli import main
@@ -114,6 +117,17 @@ def test_local_rows_equal_single_runs_and_every_output_is_written(tmp_path):
                  "figures/heat_dev_f_RM_all__speed__control_preset.png"):
         assert name in manifest["files"], name
     assert "8 runs: 8 ok, 0 failed" in (out / "summary.md").read_text()
+    assert "summary.html" in manifest["files"] and "figures/heat_dev_f_RM_all__speed__control_preset.json" in \
+        manifest["files"]
+    grids = json.loads((out / "figures" / "heat_dev_f_RM_all__speed__control_preset.json").read_text())
+    cells = [v for p in grids["panels"] for row in p["z"] for v in row]
+    means = [np.mean([float(r["dev_f.RM.all"]) for r in rows if (r["speed"], r["control.preset"]) == key])
+             for key in {(r["speed"], r["control.preset"]) for r in rows}]
+    assert sorted(cells) == pytest.approx(sorted(means), abs=1e-12)   # each cell the mean of its draws
+    if importlib.util.find_spec("plotly"):                        # the heat map, interactive, in a browser
+        found = browser.inspect(out / "summary.html", screenshot="sweep-summary.png")
+        browser.assert_clean(found)
+        assert found["figures"] == 1
 
 
 def test_the_same_spec_resumes_and_another_is_refused(tmp_path):

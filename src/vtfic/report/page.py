@@ -114,9 +114,35 @@ def _array(values: list) -> np.ndarray:
     return np.array([np.nan if v is None else v for v in values], dtype=np.float32)
 
 
+def _heat_map(traces: dict):
+    """The Plotly figure of a sweep's heat map (``vtfic.report.sweep.heat_map_grids``): one panel per facet,
+    one colour scale, a cell's value on hover and written in it."""
+    import plotly.graph_objects as go
+    from plotly.subplots import make_subplots
+    panels = traces["panels"]
+    z = [[[np.nan if v is None else v for v in row] for row in p["z"]] for p in panels]
+    finite = [v for grid in z for row in grid for v in row if np.isfinite(v)]
+    lo, hi = (min(finite), max(finite)) if finite else (0.0, 1.0)
+    fig = make_subplots(rows=1, cols=len(panels), subplot_titles=[p["title"] for p in panels])
+    for k, grid in enumerate(z, start=1):
+        fig.add_trace(go.Heatmap(z=grid, x=traces["x"], y=traces["y"], zmin=lo, zmax=hi, colorscale="Viridis",
+                                 showscale=k == 1, colorbar={"title": {"text": traces["zlabel"]}},
+                                 texttemplate="%{z:.3g}", hovertemplate=f"{traces['xlabel']} = %{{x}}<br>"
+                                 f"{traces['ylabel']} = %{{y}}<br>{traces['zlabel']} = %{{z:.4g}}<extra></extra>"),
+                      row=1, col=k)
+        fig.update_xaxes(title_text=traces["xlabel"], type="category", row=1, col=k)
+        fig.update_yaxes(title_text=traces["ylabel"] if k == 1 else None, type="category", row=1, col=k)
+    fig.update_layout(height=460, margin={"l": 60, "r": 20, "t": 40, "b": 60}, template="plotly_white")
+    return fig
+
+
 def figure_html(name: str, traces: dict) -> str:
-    """One interactive figure (a Plotly ``<div>`` and its script) of a figure's traces: one panel per row,
-    sharing x, with the reference lines of the PNG."""
+    """One interactive figure (a Plotly ``<div>`` and its script) of a figure's traces: for curves
+    (:func:`vtfic.report.plots.panels`) one panel per row, sharing x, with the reference lines of the
+    PNG; for a heat map (``"kind": "heatmap"``) one panel per facet."""
+    if traces.get("kind") == "heatmap":
+        return _heat_map(traces).to_html(full_html=False, include_plotlyjs=False, div_id="plot-" + slug(name),
+                                         config={"displaylogo": False, "responsive": True})
     import plotly.graph_objects as go
     from plotly.subplots import make_subplots
     rows = traces["rows"]
@@ -178,7 +204,7 @@ class _Renderer:
         alt = "".join(t.content for t in (token.children or [])) or token.content
         traces = self.traces.get(name.removesuffix(".png") + ".json") if self.interactive else None
         if traces is not None:
-            return (f'<div class="plot">{figure_html(name, traces)}'
+            return (f'<div class="plot">{figure_html(name.removesuffix(".png"), traces)}'
                     f'<a class="png-link" href="{src}">PNG: {name}</a></div>')
         if name in self.figures:
             return f'<img alt="{self.md.utils.escapeHtml(alt)}" src="{_data_uri(self.figures[name])}">'

@@ -1,9 +1,11 @@
-"""A sweep's ``summary.md`` and figures: each metric against each swept key, and heat maps.
+"""A sweep's ``summary.md``, ``summary.html`` and figures: each metric against each swept key, and heat maps.
 
 Renders from the rows alone (never runs a simulation).  A numeric key is the x axis of a scatter of
 every ok run with the mean per value on top; a key of names (a preset) gets one box per value.  A heat
 map (``--plot METRIC:X:Y``) shows the mean of the metric over the runs in each (X, Y) cell, one panel per
-value of the other grid keys (say, one per preset).
+value of the other grid keys (say, one per preset).  ``summary.html`` is the same summary as one
+self-contained page (:mod:`vtfic.report.page`) whose heat maps are interactive (hover for a cell's value),
+drawn from ``figures/heat_….json``.
 """
 
 from __future__ import annotations
@@ -13,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..io import write_atomic
-from . import plots
+from ..io import write_atomic, write_json
+from . import page, plots
 
 plt = plots.plt
 
@@ -51,16 +53,16 @@ def metric_against_key(rows: list[dict], metric: str, key: str) -> bytes:
     return plots.png(fig)
 
 
-def heat_map(rows: list[dict], metric: str, x: str, y: str, facets: list[str] = ()) -> bytes:
-    """The mean of ``metric`` in each (x, y) cell; one panel per combination of the ``facets`` keys'
-    values (the other grid keys, e.g. one panel per preset)."""
+def heat_map_grids(rows: list[dict], metric: str, x: str, y: str, facets: list[str] = ()) -> dict:
+    """The mean of ``metric`` in each (x, y) cell, one grid per combination of the ``facets`` keys' values
+    (the other grid keys, e.g. one per preset): what the PNG and the interactive heat map show."""
     ok = [r for r in rows if r["status"] == "ok" and isinstance(r.get(metric), (int, float))]
     order = lambda v: (str(type(v)), v)   # noqa: E731
     xs = sorted({r[x] for r in ok}, key=order)
     ys = sorted({r[y] for r in ok}, key=order)
     groups = sorted({tuple(r[f] for f in facets) for r in ok}, key=lambda t: tuple(map(order, t))) or [()]
-    fig, axes = plt.subplots(1, len(groups), figsize=(5.2 * len(groups) + 0.8, 4.2), squeeze=False)
-    grids = []
+    label = lambda v: f"{v:g}" if isinstance(v, float) else str(v)   # noqa: E731
+    panels = []
     for g in groups:
         cells = defaultdict(list)
         for r in ok:
@@ -69,22 +71,32 @@ def heat_map(rows: list[dict], metric: str, x: str, y: str, facets: list[str] = 
         grid = np.full((len(ys), len(xs)), np.nan)
         for (a, b), vals in cells.items():
             grid[ys.index(b), xs.index(a)] = float(np.mean(vals))
-        grids.append(grid)
-    finite = [v for grid in grids for v in grid[np.isfinite(grid)]]
+        panels.append({"title": ", ".join(f"{f} = {label(v)}" for f, v in zip(facets, g)) or f"mean {metric}",
+                       "z": [[None if not np.isfinite(v) else float(v) for v in row] for row in grid]})
+    return {"kind": "heatmap", "x": [label(v) for v in xs], "y": [label(v) for v in ys], "xlabel": x,
+            "ylabel": y, "zlabel": f"mean {metric}", "panels": panels}
+
+
+def heat_map(grids: dict) -> bytes:
+    """The PNG of :func:`heat_map_grids`: one panel per facet, every cell's value written in it."""
+    xs, ys, panels = grids["x"], grids["y"], grids["panels"]
+    arrays = [np.array([[np.nan if v is None else v for v in row] for row in p["z"]], float).reshape(len(ys), len(xs))
+              for p in panels]
+    finite = [v for grid in arrays for v in grid[np.isfinite(grid)]]
     lo, hi = (min(finite), max(finite)) if finite else (0.0, 1.0)
-    label = lambda v: f"{v:g}" if isinstance(v, float) else str(v)   # noqa: E731
-    for ax, g, grid in zip(axes[0], groups, grids):
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels) + 0.8, 4.2), squeeze=False)
+    for ax, panel, grid in zip(axes[0], panels, arrays):
         im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis", vmin=lo, vmax=hi)
-        ax.set_xticks(range(len(xs)), [label(v) for v in xs], rotation=45)
-        ax.set_yticks(range(len(ys)), [label(v) for v in ys])
+        ax.set_xticks(range(len(xs)), xs, rotation=45)
+        ax.set_yticks(range(len(ys)), ys)
         for i in range(len(ys)):
             for j in range(len(xs)):
                 if np.isfinite(grid[i, j]):
                     ax.text(j, i, f"{grid[i, j]:.3g}", ha="center", va="center", fontsize=7, color="w")
-        ax.set_xlabel(x)
-        ax.set_ylabel(y)
-        ax.set_title(", ".join(f"{f} = {label(v)}" for f, v in zip(facets, g)) or f"mean {metric}", fontsize=9)
-    fig.colorbar(im, ax=list(axes[0]), label=f"mean {metric}")
+        ax.set_xlabel(grids["xlabel"])
+        ax.set_ylabel(grids["ylabel"])
+        ax.set_title(panel["title"], fontsize=9)
+    fig.colorbar(im, ax=list(axes[0]), label=grids["zlabel"])
     return plots.png(fig)
 
 
@@ -108,10 +120,13 @@ def write_summary(out: Path, spec, rows: list[dict], heat_maps: tuple[str, ...] 
         for k in spec.swept:
             name = f"{_slug(m)}__{_slug(k)}.png"
             figures[name] = metric_against_key(rows, m, k)
+    traces = {}
     for text in heat_maps:
         m, x, y = text.split(":")
         facets = [k for k in spec.grid if k not in (x, y) and len(spec.grid[k]) > 1]
-        figures[f"heat_{_slug(m)}__{_slug(x)}__{_slug(y)}.png"] = heat_map(rows, m, x, y, facets)
+        name = f"heat_{_slug(m)}__{_slug(x)}__{_slug(y)}"
+        traces[f"{name}.json"] = heat_map_grids(rows, m, x, y, facets)
+        figures[f"{name}.png"] = heat_map(traces[f"{name}.json"])
     if figures:
         lines += ["", "## Figures", ""] + [f"![{n}](figures/{n})" for n in figures]
     if failed:
@@ -121,4 +136,8 @@ def write_summary(out: Path, spec, rows: list[dict], heat_maps: tuple[str, ...] 
             lines.append(f"| … | {len(failed) - 200} more in runs.csv |")
     for name, data in figures.items():
         write_atomic(out / "figures" / name, data)
-    write_atomic(out / "summary.md", "\n".join(lines) + "\n")
+    for name, data in traces.items():
+        write_json(out / "figures" / name, data)
+    md = "\n".join(lines) + "\n"
+    write_atomic(out / "summary.html", page.render([("top", md)], None, figures, traces, f"sweep of {spec.scenario}"))
+    write_atomic(out / "summary.md", md)
