@@ -147,8 +147,11 @@ def _use_backend(backend: str | None) -> None:
 @click.option("--plant", default=None, type=click.Choice(["leg", "hexapod", "mujoco", "hw"]),
               help="plant (default: the scenario's; mujoco needs the vtfic[mujoco] extra; hw: the robot or "
                    "the fake hardware at --hw)")
-@click.option("--hw", "hw_url", default=None, metavar="udp://HOST:PORT",
-              help="with --plant hw: where the leg side listens (vtfic fake-hw prints it)")
+@click.option("--hw", "hw_url", default=None, metavar="URL",
+              help="with --plant hw: udp://HOST:PORT (the leg side; vtfic fake-hw prints it), canopen://CHANNEL "
+                   "(a CAN interface) or canopen+virtual://CHANNEL (simulated CiA 402 drives)")
+@click.option("--hw-config", type=click.Path(path_type=Path), default=None,
+              help="with --hw canopen…: the CAN configuration (default: vtfic/hw/canopen.yaml)")
 @click.option("--controller", "preset", default=None, help="controller preset (default: the scenario's)")
 @click.option("--out", type=click.Path(path_type=Path), default=None,
               help="result directory (default: runs/<scenario>-<preset>-<UTC time>/)")
@@ -162,7 +165,8 @@ def _use_backend(backend: str | None) -> None:
 @click.option("--mcap", "mcap_path", type=click.Path(path_type=Path), default=None,
               help="also write the run as an MCAP file for Foxglove/Lichtblick (extra vtfic[hw]; docs/hardware.md)")
 @_BACKEND
-def run(scenario: str, plant: str | None, hw_url: str | None, preset: str | None, out: Path | None,
+def run(scenario: str, plant: str | None, hw_url: str | None, hw_config: Path | None, preset: str | None,
+        out: Path | None,
         sets: tuple[str, ...], video: Path | None, quiet: bool, realtime: bool, mcap_path: Path | None,
         backend: str | None) -> None:
     """Run SCENARIO (a built-in name or a YAML path) and write a result directory."""
@@ -178,11 +182,11 @@ def run(scenario: str, plant: str | None, hw_url: str | None, preset: str | None
         out = Path("runs") / f"{sc.name}-{sc.control.preset}-{stamp}"
     t0 = time.perf_counter()
     if (plant == "hw") != (hw_url is not None):
-        raise ConfigError("--plant hw and --hw udp://HOST:PORT go together")
+        raise ConfigError("--plant hw and --hw URL go together")
     if realtime and plant != "hw":
         raise ConfigError("--realtime paces a hardware run: it needs --plant hw (a simulation runs as fast as it can)")
     if plant == "hw":
-        r = _run_hw(sc, hw_url, out, realtime)
+        r = _run_hw(sc, hw_url, out, realtime, hw_config)
         click.echo(_timing_line(r.metrics), err=True)
     else:
         with _Bar("%", quiet) as bar:
@@ -207,20 +211,15 @@ def run(scenario: str, plant: str | None, hw_url: str | None, preset: str | None
         sys.exit(1)
 
 
-def _udp_address(url: str, option: str) -> tuple[str, int]:
-    """``udp://HOST:PORT`` (or ``HOST:PORT`` with ``option`` --bind) → (host, port)."""
-    rest = url.removeprefix("udp://") if option == "--hw" else url
-    if option == "--hw" and not url.startswith("udp://"):
-        raise ConfigError(f"--hw {url!r}: expected udp://HOST:PORT (canopen:// is not built yet)")
-    host, _, port = rest.rpartition(":")
-    if not host or not port.isdigit() or not 0 <= int(port) <= 65535:
-        raise ConfigError(f"{option} {url!r}: expected HOST:PORT with a port 0…65535")
-    return host, int(port)
-
-
 def _timing_line(metrics: dict) -> str:
-    t, link = metrics["timing"], metrics["link"]
-    line = f"  link: {link['received']} frames in, {link['lost']} lost, {link['missed_measurements']} missed"
+    t = metrics["timing"]
+    if "link" in metrics:
+        link = metrics["link"]
+        line = f"  link: {link['received']} frames in, {link['lost']} lost, {link['missed_measurements']} missed"
+    else:
+        can = metrics["can"]
+        line = (f"  CAN: {can['sync']} SYNC, {can['missed_cycles']} missed cycles, {can['emcy']} EMCY, "
+                f"{can['heartbeat_losses']} heartbeat losses")
     if t.get("realtime"):
         lat = t["lateness_us"]
         line += (f"; lateness p50 {lat['p50']:.0f} µs, p99 {lat['p99']:.0f} µs, p99.9 {lat['p99.9']:.0f} µs, "
@@ -230,23 +229,17 @@ def _timing_line(metrics: dict) -> str:
     return line
 
 
-def _run_hw(sc, url: str, out: Path, realtime: bool = False):
-    """The controller against the leg side at ``url``: the run directory as for any plant."""
-    from .hw.lockstep import run_on_host
-    from .hw.protocol import ProtocolError
-    from .hw.transport import Link, UdpTransport
+def _run_hw(sc, url: str, out: Path, realtime: bool = False, hw_config: Path | None = None):
+    """The controller against the hardware at ``url`` (:mod:`vtfic.hw.connect`): the run directory as for
+    any plant."""
+    from .hw.connect import hardware
+    from .hw.lockstep import run_against
     from .runs import write_run_dir
     from .sim.results import start_run
     sc = sc.with_plant("hexapod")   # the controller's and the metrics' six-leg geometry
-    try:
-        link = Link(UdpTransport(peer=_udp_address(url, "--hw")))
-    except ProtocolError as exc:
-        raise ConfigError(f"--hw {url!r}: {exc}") from None
-    manifest = start_run(out, sc.model_dump(mode="json"))
-    try:
-        r = run_on_host(sc, link, realtime=realtime)
-    finally:
-        link.close()
+    with hardware(url, realtime, hw_config) as make_plant:
+        manifest = start_run(out, sc.model_dump(mode="json"))
+        r = run_against(sc, make_plant)
     write_run_dir(r, out, manifest)
     return r
 
@@ -264,6 +257,7 @@ def _run_hw(sc, url: str, out: Path, realtime: bool = False):
 def fake_hw(scenario: str, plant: str, bind: str, mode: str | None, port_file: Path | None,
             sets: tuple[str, ...]) -> None:
     """Serve SCENARIO's robot over the wire protocol (docs/hardware.md) until the host says goodbye."""
+    from .hw.connect import udp_address
     from .hw.lockstep import FakeHardware
     from .hw.protocol import ProtocolError
     from .hw.transport import Link, UdpTransport
@@ -273,7 +267,7 @@ def fake_hw(scenario: str, plant: str, bind: str, mode: str | None, port_file: P
         raise ConfigError("fake-hw: give --lockstep or --realtime")
     sc = load_scenario(scenario, sets).with_plant("hexapod")
     try:
-        transport = UdpTransport(_udp_address(bind, "--bind"))
+        transport = UdpTransport(udp_address(bind, "--bind"))
     except ProtocolError as exc:
         raise ConfigError(f"--bind {bind!r}: {exc}") from None
     host, port = transport.address

@@ -69,8 +69,8 @@ def compute(result: Result, terrain, x_range: tuple[float, float], target_force:
     windows = {}
     for ph in terrain.phases(*x_range):
         sel = (x_ref >= ph.x_start) & (x_ref < ph.x_end)
-        if ph.x_end == x_range[1]:
-            sel |= x_ref >= ph.x_end  # the last sample belongs to the last phase
+        if ph.x_end == x_range[1] and ph.x_start < ph.x_end:
+            sel |= x_ref >= ph.x_end  # the last sample belongs to the last phase (if the run reaches it)
         windows[ph.name] = sel
     windows["all"] = np.ones(x_ref.shape, dtype=bool)
     out: dict = {"dev_f": {}, "suspension_s": {}, "max_pos_err_m": {}, "target_swing_N": {}}

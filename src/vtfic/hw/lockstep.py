@@ -261,10 +261,18 @@ def _warm_up(controller) -> None:
 
 
 def run_on_host(scenario, link: Link, deadline: float = 5.0, realtime: bool = False):
-    """The scenario's controller against the plant on the far side of ``link``; returns the :class:`Run`.
+    """The scenario's controller against the plant on the far side of ``link`` (:func:`run_against`)."""
+    return run_against(scenario, lambda r: HostPlant(link, r, deadline, realtime))
 
-    Its metrics gain ``link`` (the counters), ``timing`` (real-time figures, :class:`~vtfic.hw.realtime.Pacer`)
-    and ``stopped_at_s``: when the first leg reached STOP [s, the host's clock k·T], or None."""
+
+def run_against(scenario, make_plant):
+    """The scenario's controller against ``make_plant(resolved)``, a plant on real or fake hardware
+    (:class:`HostPlant` over a link, :class:`~vtfic.hw.canopen_plant.CanopenPlant` on a CAN bus);
+    returns the :class:`Run`.
+
+    Its metrics gain the plant's own blocks (``link`` or ``can``; ``timing``, real-time figures of
+    :class:`~vtfic.hw.realtime.Pacer`) and ``stopped_at_s``: when the first leg reached STOP [s, the host's
+    clock k·T], or None."""
     from ..control import VTFICController
     from ..interfaces import STOP
     from ..sim.api import measure_run
@@ -272,13 +280,13 @@ def run_on_host(scenario, link: Link, deadline: float = 5.0, realtime: bool = Fa
     from ..sim.scenario import Built, resolve
     r = resolve(scenario)
     controller = VTFICController(r.params, (6,), LEGS, backend=r.backend)
-    _warm_up(controller)   # before the Hello: the leg side's clock starts with it
-    plant = HostPlant(link, r, deadline, realtime)
+    _warm_up(controller)   # before the first exchange: the leg side's clock starts with it
+    plant = make_plant(r)
     try:
-        result = simulate(plant, controller, r.duration, r.target)
-    finally:
-        if plant.pacer is not None:
-            plant.pacer.close()
+        result = simulate(plant, controller, r.duration, r.target)   # closes the plant at the end
+    except BaseException:
+        plant.close()   # the far side learns that the host is gone; buses and clocks are released
+        raise
     run = measure_run(Built(plant, controller, r), result)
     stopped = np.nonzero((result.signals["mode"] == STOP).any(axis=1))[0]
     # on the host's clock (k·T): a stale sample keeps the time stamp of the last fresh one
