@@ -32,10 +32,10 @@ from urllib.parse import urlparse
 
 import numpy as np
 
-from ..interfaces import LEGS, Command, Measurement, leg_positions
-from ..plants.base import PlantBase, PlantFaults
+from ..interfaces import LEGS, Command, Measurement
 from ..validation import ConfigError
 from . import cia402 as c
+from .plant import HardwarePlant
 
 
 def parse_url(url: str) -> tuple[str, str]:
@@ -47,28 +47,15 @@ def parse_url(url: str) -> tuple[str, str]:
     return u.scheme, (u.netloc + u.path).strip("/")
 
 
-class CanopenPlant(PlantBase):
+class CanopenPlant(HardwarePlant):
     """The CANopen master as a plant (see the module docstring)."""
-
-    leg_names = LEGS
 
     def __init__(self, resolved, cfg: c.CanConfig, channel: str, interface: str, realtime: bool = False,
                  deadline: float = 1.0):
         import canopen
-        self.resolved, self.cfg = resolved, cfg
-        self.period = self.dt = resolved.params.period
-        self.deadline = deadline                   # [s] a period's TPDOs may take (lockstep-like, not real time)
-        self.pacer = None
-        if realtime:
-            from .realtime import Pacer
-            self.pacer = Pacer(self.period)
-        sc = resolved.scenario
-        self.k_e = resolved.k_e
-        self.px, self.py = leg_positions(sc.plant.spacing)
-        from ..terrain.field import LegSampler
-        self.sampler = LegSampler(resolved.terrain, self.py)
-        self.faults = PlantFaults(6)
-        self.stroke_hits = 0
+        super().__init__(resolved, realtime)
+        self.cfg = cfg
+        self.deadline = deadline                   # [s] a period's TPDOs may take (not real time)
         self.network = canopen.Network()
         self.network.NOTIFIER_CYCLE = 0.05   # [s] the receive thread's poll: a quick disconnect
         try:
@@ -88,8 +75,6 @@ class CanopenPlant(PlantBase):
         self._reset_requested = [False] * 6
         self._heartbeat_task = None
         self._closed = False
-        self._meas: Optional[Measurement] = None
-        self.t = 0.0
         for j, node in enumerate(self.drives + [self.imu]):   # heartbeats and EMCY are watched from the start
             node.nmt.add_heartbeat_callback(lambda _s, j=j: self._heartbeat(j))
             if j < 6:
@@ -140,7 +125,7 @@ class CanopenPlant(PlantBase):
                 raise ConfigError(f"--hw: the leg drives did not reach OPERATION ENABLED within "
                                   f"{3 * self.cfg.state_timeout_s:g} s: {states}")
             self._cycle(np.zeros(6), stop=False)
-        self.t, self.xb, self.steps = 0.0, self.resolved.scenario.run.x_start, 0
+        self._start_odometry()
         m = self._measurement()
         if m is None:
             raise ConfigError("--hw: no measurement from the drives after enabling them")
@@ -251,18 +236,9 @@ class CanopenPlant(PlantBase):
         if m is None:   # nothing whole arrived: the last measurement again, with its old time stamp
             self.counters["missed_cycles"] += 1
             return self._meas
-        if np.isfinite(m.speed) and np.isfinite(self._meas.speed):
-            self.xb += 0.5 * (self._meas.speed + m.speed) * period   # odometry (exact at constant speed)
+        self._advance_odometry(m, period)
         self._meas = m
         return m
-
-    def signals(self) -> dict:
-        m = self._meas
-        foot_x = self.xb + self.px
-        h, _, _ = self.sampler.sample(foot_x)
-        world = m.body_height + self.px * math.sin(m.pitch) + self.py * math.sin(m.roll) + m.foot_height
-        return {"foot_x": foot_x, "terrain_height": h, "foot_height": world, "body_height": m.body_height,
-                "pitch": m.pitch, "roll": m.roll}
 
     def extra_metrics(self) -> dict:
         timing = self.pacer.timing() if self.pacer is not None else {"realtime": False}

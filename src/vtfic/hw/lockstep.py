@@ -18,16 +18,15 @@ fake runs on its own (:mod:`vtfic.hw.realtime`, with the leg-side watchdog).
 
 from __future__ import annotations
 
-import math
 import time
 from typing import Optional
 
 import numpy as np
 
-from ..interfaces import LEGS, Command, Measurement, leg_positions
+from ..interfaces import LEGS, Command, Measurement
 from ..io import json_hash
-from ..plants.base import PlantBase, PlantFaults
 from . import protocol as p
+from .plant import HardwarePlant
 from .transport import Link
 
 ROLE_HOST, ROLE_LEG, ROLE_FAKE = 0, 1, 2
@@ -142,31 +141,15 @@ class FakeHardware:
                             return "the run ended"
 
 
-class HostPlant(PlantBase):
+class HostPlant(HardwarePlant):
     """The host's side of the protocol as a plant (see the module docstring)."""
 
-    leg_names = LEGS
-
     def __init__(self, link: Link, resolved, deadline: float = 5.0, realtime: bool = False):
-        self.link, self.resolved = link, resolved
+        super().__init__(resolved, realtime)
+        self.link = link
         self.deadline = deadline                      # [s] a measurement may take before it counts as missed
-        self.pacer = None
-        if realtime:   # each period starts on the clock; a measurement must arrive before the next one
-            from .realtime import Pacer
-            self.pacer = Pacer(resolved.params.period)
-        self.period = resolved.params.period
-        self.dt = self.period                         # one exchange per control period
-        self.k_e = resolved.k_e
-        sc = resolved.scenario
-        self.px, self.py = leg_positions(sc.plant.spacing)
-        self.r = sc.plant.wheel_radius
-        from ..terrain.field import LegSampler
-        self.sampler = LegSampler(resolved.terrain, self.py)
-        self.hash = config_hash(sc)
-        self.faults = PlantFaults(6)
-        self.stroke_hits = 0
+        self.hash = config_hash(resolved.scenario)
         self.missed = 0
-        self._meas: Optional[Measurement] = None
 
     def _collect(self, end: Optional[float] = None) -> Optional[Measurement]:
         legs: dict[int, p.LegState] = {}
@@ -198,7 +181,7 @@ class HostPlant(PlantBase):
                            pitch_rate=body.pitch_rate, roll_rate=body.roll_rate)
 
     def reset(self) -> Measurement:
-        self.t, self.xb, self.steps = 0.0, self.resolved.scenario.run.x_start, 0
+        self._start_odometry()
         self.link.send(p.Hello(p.VERSION, ROLE_HOST, self.hash))
         m = self._collect()
         if m is None:
@@ -228,19 +211,11 @@ class HostPlant(PlantBase):
                 self.pacer.missed += 1
                 self.pacer.returned()
             return self._meas
-        self.xb += 0.5 * (self._meas.speed + m.speed) * period   # odometry (exact at constant speed)
+        self._advance_odometry(m, period)
         self._meas = m
         if self.pacer is not None:
             self.pacer.returned()
         return m
-
-    def signals(self) -> dict:
-        m = self._meas
-        foot_x = self.xb + self.px
-        h, _, _ = self.sampler.sample(foot_x)
-        world = m.body_height + self.px * math.sin(m.pitch) + self.py * math.sin(m.roll) + m.foot_height
-        return {"foot_x": foot_x, "terrain_height": h, "foot_height": world, "body_height": m.body_height,
-                "pitch": m.pitch, "roll": m.roll}
 
     def extra_metrics(self) -> dict:
         timing = self.pacer.timing() if self.pacer is not None else {"realtime": False}

@@ -1,0 +1,53 @@
+"""What every plant on real or fake hardware shares: the host's own view of where the robot is.
+
+The hardware reports forces, the feet under the hips and the body's attitude, height and speed; the
+runner's logs also want each foot's x and the terrain under it, which only the host can know, from
+odometry (the speed integrated) and the scenario's terrain.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+from ..interfaces import LEGS, Measurement, leg_positions
+from ..plants.base import PlantBase, PlantFaults
+
+
+class HardwarePlant(PlantBase):
+    """Base of :class:`~vtfic.hw.lockstep.HostPlant` and :class:`~vtfic.hw.canopen_plant.CanopenPlant`."""
+
+    leg_names = LEGS
+
+    def __init__(self, resolved, realtime: bool = False):
+        from ..terrain.field import LegSampler
+        self.resolved = resolved
+        self.period = self.dt = resolved.params.period   # one exchange per control period
+        self.pacer = None
+        if realtime:   # each period starts on the clock; its measurement must arrive before the next one
+            from .realtime import Pacer
+            self.pacer = Pacer(self.period)
+        sc = resolved.scenario
+        self.k_e = resolved.k_e
+        self.px, self.py = leg_positions(sc.plant.spacing)
+        self.sampler = LegSampler(resolved.terrain, self.py)
+        self.faults = PlantFaults(6)
+        self.stroke_hits = 0
+        self.t = 0.0
+        self._meas: Optional[Measurement] = None
+
+    def _start_odometry(self) -> None:
+        self.t, self.xb, self.steps = 0.0, self.resolved.scenario.run.x_start, 0
+
+    def _advance_odometry(self, m: Measurement, period: float) -> None:
+        """The body's x from the reported speed (trapezoid: exact at constant speed)."""
+        if math.isfinite(m.speed) and math.isfinite(self._meas.speed):
+            self.xb += 0.5 * (self._meas.speed + m.speed) * period
+
+    def signals(self) -> dict:
+        m = self._meas
+        foot_x = self.xb + self.px
+        h, _, _ = self.sampler.sample(foot_x)
+        world = m.body_height + self.px * math.sin(m.pitch) + self.py * math.sin(m.roll) + m.foot_height
+        return {"foot_x": foot_x, "terrain_height": h, "foot_height": world, "body_height": m.body_height,
+                "pitch": m.pitch, "roll": m.roll}
