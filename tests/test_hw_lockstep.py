@@ -1,12 +1,15 @@
 """The fake hardware in lockstep over loopback UDP: the host's run equals the in-process run with every
 value rounded to float32 on its way, exactly; and `vtfic fake-hw` with `vtfic run --plant hw`."""
 
+import importlib.util
+import json
 import subprocess
 import sys
 import threading
 import time
 
 import numpy as np
+import pytest
 from click.testing import CliRunner
 
 from vtfic.cli import main
@@ -83,10 +86,13 @@ def test_a_lockstep_run_equals_the_in_process_run_through_float32():
 
 
 def test_fake_hw_and_run_with_the_hw_plant_from_the_command_line(tmp_path):
+    """Both sides from the command line, each logging its side as MCAP while it runs (with the hw extra)."""
     port_file = tmp_path / "port"
     spec = ["single-slope", "--set", "run.x_end=0.4"]
+    mcap = importlib.util.find_spec("foxglove") is not None and importlib.util.find_spec("mcap") is not None
     fake = subprocess.Popen([sys.executable, "-m", "vtfic.cli", "fake-hw", *spec, "--plant", "hexapod",
-                             "--bind", "127.0.0.1:0", "--lockstep", "--port-file", str(port_file)],
+                             "--bind", "127.0.0.1:0", "--lockstep", "--port-file", str(port_file)]
+                            + (["--mcap", str(tmp_path / "fake.mcap")] if mcap else []),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 60
@@ -94,7 +100,8 @@ def test_fake_hw_and_run_with_the_hw_plant_from_the_command_line(tmp_path):
             time.sleep(0.05)
         port = int(port_file.read_text())
         r = CliRunner().invoke(main, ["run", *spec, "--plant", "hw", "--hw", f"udp://127.0.0.1:{port}",
-                                      "--out", str(tmp_path / "run"), "--quiet"])
+                                      "--out", str(tmp_path / "run"), "--quiet"]
+                               + (["--mcap", str(tmp_path / "host.mcap")] if mcap else []))
         assert r.exit_code == 0, r.output
         assert fake.wait(30) == 0
     finally:
@@ -103,6 +110,20 @@ def test_fake_hw_and_run_with_the_hw_plant_from_the_command_line(tmp_path):
     assert f"127.0.0.1:{port}" in fake.stdout.read()
     from vtfic.sim.results import load_run
     assert load_run(tmp_path / "run").status == "complete"
+    if not mcap:
+        return
+    import csv
+    from mcap.reader import make_reader
+    with open(tmp_path / "run" / "timeseries.csv") as fh:
+        rows = list(csv.DictReader(fh))
+
+    def forces(path):
+        with open(path, "rb") as fh:
+            return [json.loads(m.data)["F_e"] for _, _, m in make_reader(fh).iter_messages(topics=["/legs/RM"])]
+    host, fake_side = forces(tmp_path / "host.mcap"), forces(tmp_path / "fake.mcap")
+    assert len(host) == len(rows) and len(fake_side) == len(rows) - 1   # one advance per command round
+    assert host == pytest.approx([float(r["F_e_RM"]) for r in rows], rel=1e-9)
+    assert host[1:] == pytest.approx(fake_side, rel=1e-6)              # what the fake sent, as float32
 
 
 def _lockstep(sc):

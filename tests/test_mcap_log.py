@@ -3,6 +3,8 @@ documented (one message per control period on the per-period channels)."""
 
 import json
 
+import numpy as np
+
 import pytest
 from click.testing import CliRunner
 
@@ -40,3 +42,39 @@ def test_a_run_as_mcap_has_the_documented_channels_and_one_message_per_period(tm
                                 "cmd_position"}
             break
     assert not list(tmp_path.glob(".run.mcap.*.part"))
+
+
+def test_foxglove_serves_the_channels_live_on_the_loopback():
+    """--foxglove: a Foxglove client on ws://127.0.0.1 sees the channels advertised and one /body message per
+    control period while the run runs (paced at real time)."""
+    import threading
+    ws_client = pytest.importorskip("websockets.sync.client", reason="websockets is not installed (test extra)")
+    from vtfic.mcap_log import LiveLog
+    from vtfic.sim.api import run_scenario
+    from vtfic.sim.scenario import load_scenario, resolve
+    sc = load_scenario("single-slope", ["run.x_end=0.2"]).with_plant("hexapod")
+    live = LiveLog(resolve(sc), None, serve_port=0, pace=True)
+    out = {}
+    with ws_client.connect(f"ws://127.0.0.1:{live.port}", subprotocols=["foxglove.sdk.v1"]) as ws:
+        channels = {}
+        while "/body" not in channels:
+            msg = json.loads(ws.recv(timeout=5))
+            if msg["op"] == "advertise":
+                channels.update({c["topic"]: c["id"] for c in msg["channels"]})
+        assert {"/body", "/tf", "/scene", "/log", "/timing"} <= set(channels)
+        ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 1, "channelId": channels["/body"]}]}))
+        runner = threading.Thread(target=lambda: out.setdefault("run", run_scenario(sc, observer=live)))
+        runner.start()
+        bodies = []
+        try:
+            while True:
+                frame = ws.recv(timeout=1.0)
+                if isinstance(frame, bytes) and frame[0] == 1:   # a message: op, subscription, time, payload
+                    bodies.append(json.loads(frame[13:]))
+        except TimeoutError:
+            pass
+        runner.join()
+    live.finish(out["run"].result, out["run"].metrics)
+    roll = out["run"].result.body["roll"]
+    assert len(bodies) == len(roll)
+    assert [b["roll_deg"] for b in bodies] == pytest.approx(list(np.degrees(roll)), abs=1e-12)

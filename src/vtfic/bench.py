@@ -24,7 +24,11 @@ JSON keys (``--out FILE.json``):
   outside the simulation: the slope between sweeps of 500 and 4000 runs of 11 periods) and
   ``tune_200_trials_s`` (a 200-trial tune of vtfic-ff over the single slope and the multi-slope);
 * ``hw.lockstep_rtf``: a single-slope run against ``vtfic fake-hw --lockstep`` over loopback UDP;
-  ``hw.mcap_us_per_period``: the MCAP writer's cost per control period;
+  ``hw.canopen_virtual_rtf``: the same run on the CANopen virtual bus; ``hw.mcap_loop_us_per_period``:
+  what a live MCAP log adds to a control period of the loop; ``hw.mcap_writer_us_per_period``: the
+  writer thread's work per period;
+* ``hw_realtime`` (``--hw-realtime SECONDS``): a real-time run against ``vtfic fake-hw --realtime``,
+  with SCHED_FIFO and without: lateness percentiles, missed deadlines;
 * ``reproduce_wall_s`` (``--reproduce``): one ``vtfic reproduce`` (both plants where MuJoCo is installed);
 * ``machine``: CPU model, core count, Python, numpy and numba versions, date.
 """
@@ -38,7 +42,7 @@ import statistics
 import time
 import warnings
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Optional
 
 import numpy as np
 
@@ -344,13 +348,26 @@ def sweep_figures(workers: int = 2) -> dict:
     return out
 
 
-def hw_figures() -> dict | None:
-    """``hw.*``: a lockstep run of the single slope against ``vtfic fake-hw`` (another process, loopback
-    UDP) as simulated ÷ wall time, and the MCAP log's cost per control period (``mcap_log.write_run``:
-    the writer thread's work; a loop logging live would pay a queue put).  None without foxglove-sdk."""
-    import importlib.util
+def _spawn_fake(sets: list[str], mode: str, tmp: Path, env: Optional[dict] = None):
+    """``vtfic fake-hw flat|single-slope …`` in another process; (process, port)."""
     import subprocess
     import sys
+    port_file = tmp / "port"
+    port_file.unlink(missing_ok=True)
+    fake = subprocess.Popen([sys.executable, "-m", "vtfic.cli", "fake-hw", *sets, f"--{mode}", "--port-file",
+                             str(port_file)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            env=None if env is None else {**os.environ, **env})
+    while not port_file.exists() and fake.poll() is None:
+        time.sleep(0.05)
+    return fake, int(port_file.read_text())
+
+
+def hw_figures(repeats: int = 3) -> dict | None:
+    """``hw.*``: a lockstep run of the single slope against ``vtfic fake-hw`` (another process, loopback
+    UDP) and a run on the CANopen virtual bus, as simulated ÷ wall time; the MCAP log's cost per control
+    period: in the loop (the time of each ``LiveLog.period`` call: percentiles
+    of the calls in a run paced at real time) and in the writer process (a finished run replayed)."""
+    import importlib.util
     import tempfile
     from .hw.lockstep import run_on_host
     from .hw.transport import Link, UdpTransport
@@ -358,32 +375,94 @@ def hw_figures() -> dict | None:
     out: dict = {}
     sc = scenario("single-slope").replace({"plant.kind": "hexapod", "run.x_end": 1.0})
     with tempfile.TemporaryDirectory() as tmp:
-        port_file = Path(tmp) / "port"
-        fake = subprocess.Popen([sys.executable, "-m", "vtfic.cli", "fake-hw", "single-slope", "--set",
-                                 "run.x_end=1.0", "--lockstep", "--port-file", str(port_file)],
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        fake, port = _spawn_fake(["single-slope", "--set", "run.x_end=1.0"], "lockstep", Path(tmp))
         try:
-            while not port_file.exists() and fake.poll() is None:
-                time.sleep(0.05)
-            link = Link(UdpTransport(peer=("127.0.0.1", int(port_file.read_text()))))
+            link = Link(UdpTransport(peer=("127.0.0.1", port)))
             t0 = time.perf_counter()
             run = run_on_host(sc, link)
             out["lockstep_rtf"] = sc.duration() / (time.perf_counter() - t0)
             link.close()
         finally:
             fake.wait(30)
+        if importlib.util.find_spec("canopen") is not None:
+            from .hw.connect import hardware
+            from .hw.lockstep import run_against
+            with hardware("canopen+virtual://vtfic-bench") as make_plant:
+                t0 = time.perf_counter()
+                run_against(sc, make_plant)
+                out["canopen_virtual_rtf"] = sc.duration() / (time.perf_counter() - t0)
         if importlib.util.find_spec("foxglove") is not None:
-            from .interfaces import leg_positions
-            from .mcap_log import write_run
-            px, py = leg_positions(sc.plant.spacing)
+            from .mcap_log import LiveLog, write_run
+            from .sim.api import run_scenario
+            from .sim.scenario import resolve
             t0 = time.perf_counter()
-            write_run(Path(tmp) / "run.mcap", run.result, run.scenario, run.metrics, px, py)
-            out["mcap_us_per_period"] = 1e6 * (time.perf_counter() - t0) / len(run.result.time)
+            write_run(Path(tmp) / "run.mcap", run)
+            out["mcap_writer_us_per_period"] = 1e6 * (time.perf_counter() - t0) / len(run.result.time)
+            r = resolve(sc)
+            timed = _TimedObserver(LiveLog(r, Path(tmp) / "live.mcap"), r.params.period)
+            r = run_scenario(sc, observer=timed)   # at real time, as on hardware: the writer keeps up
+            timed.live.finish(r.result, r.metrics)
+            cost = np.array(timed.cost) * 1e6
+            out["mcap_loop_us_per_period"] = {"p50": float(np.percentile(cost, 50)),
+                                              "p99": float(np.percentile(cost, 99)), "max": float(cost.max())}
+    return out
+
+
+class _TimedObserver:
+    """A live log's cost in the loop, call by call, with the loop paced at real time (as a hardware run
+    is), so that the writer process keeps up as it would there."""
+
+    def __init__(self, live, period: float):
+        self.live, self.period_s, self.cost = live, period, []
+
+    def allocate(self, name: str, shape: tuple) -> np.ndarray:
+        return self.live.allocate(name, shape)
+
+    def start(self, *args) -> None:
+        self.live.start(*args)
+        self.t0 = time.perf_counter()
+
+    def period(self, k: int) -> None:
+        t = time.perf_counter()
+        self.live.period(k)
+        self.cost.append(time.perf_counter() - t)
+        time.sleep(max(0.0, self.t0 + (k + 1) * self.period_s - time.perf_counter()))
+
+
+def hw_realtime(seconds: float) -> dict:
+    """``hw_realtime``: a real-time run of ``seconds`` at 1 kHz against ``vtfic fake-hw --realtime`` over
+    loopback UDP, with SCHED_FIFO asked for on both sides and without (``VTFIC_SCHED_FIFO=0``): the
+    host's timing block (lateness percentiles, missed deadlines, controller time) for each."""
+    import tempfile
+    from .hw.lockstep import run_on_host
+    from .hw.transport import Link, UdpTransport
+    from .sim.scenario import load_scenario
+    sets = ["--set", "run.x_end=null", "--set", f"run.duration={seconds:g}"]
+    sc = load_scenario("flat", [s for s in sets if s != "--set"]).with_plant("hexapod")
+    out = {}
+    for label, fifo in (("fifo", "1"), ("normal", "0")):
+        old = os.environ.get("VTFIC_SCHED_FIFO")
+        os.environ["VTFIC_SCHED_FIFO"] = fifo
+        try:
+            with tempfile.TemporaryDirectory() as tmp:
+                fake, port = _spawn_fake(["flat", *sets], "realtime", Path(tmp), {"VTFIC_SCHED_FIFO": fifo})
+                try:
+                    link = Link(UdpTransport(peer=("127.0.0.1", port)))
+                    run = run_on_host(sc, link, realtime=True)
+                    link.close()
+                finally:
+                    fake.wait(30)
+        finally:
+            if old is None:
+                os.environ.pop("VTFIC_SCHED_FIFO", None)
+            else:
+                os.environ["VTFIC_SCHED_FIFO"] = old
+        out[label] = {**run.metrics["timing"], "missed_measurements": run.metrics["link"]["missed_measurements"]}
     return out
 
 
 def run(out: Path | None = None, quick: bool = False, reproduce: bool = False, repeats: int | None = None,
-        echo: Callable[[str], None] = print, sweeps: bool = False) -> dict:
+        echo: Callable[[str], None] = print, sweeps: bool = False, hw_realtime_s: float | None = None) -> dict:
     repeats = repeats or (3 if quick else 5)
     res: dict = {"machine": machine(), "quick": quick, "repeats": repeats}
     t0 = time.perf_counter()
@@ -393,7 +472,9 @@ def run(out: Path | None = None, quick: bool = False, reproduce: bool = False, r
     res["batch_robot_periods_per_s"] = batch_throughput(repeats, quick)
     res["peers"] = {"predictor": predictor_peer(repeats), "ic_loop": ic_loop_peer(repeats)}
     res["mujoco"] = mujoco_factors(max(1, min(repeats, 3)))
-    res["hw"] = hw_figures()
+    res["hw"] = hw_figures(repeats)
+    if hw_realtime_s:
+        res["hw_realtime"] = hw_realtime(hw_realtime_s)
     if sweeps:
         res["sweep"] = sweep_figures()
     if reproduce:
@@ -452,9 +533,16 @@ def table(res: dict) -> str:
             for legs, r in res["mujoco"].items()))
     if res.get("hw"):
         h = res["hw"]
-        lines += ["", f"hardware path: lockstep run against vtfic fake-hw over loopback UDP {h['lockstep_rtf']:.1f}× "
-                  "real time" + (f"; MCAP log {h['mcap_us_per_period']:.0f} µs per period (writer thread)"
-                                 if "mcap_us_per_period" in h else "")]
+        lines += ["", f"hardware path: lockstep against vtfic fake-hw over loopback UDP {h['lockstep_rtf']:.1f}× real time"
+                  + (f", CANopen virtual bus {h['canopen_virtual_rtf']:.2f}×" if "canopen_virtual_rtf" in h else "")
+                  + (f"; live MCAP log in the loop p50 {h['mcap_loop_us_per_period']['p50']:.1f} µs, p99 "
+                     f"{h['mcap_loop_us_per_period']['p99']:.1f} µs per period, writer process "
+                     f"{h['mcap_writer_us_per_period']:.0f} µs per period" if "mcap_loop_us_per_period" in h else "")]
+    for label, t in (res.get("hw_realtime") or {}).items():
+        lat = t["lateness_us"]
+        lines.append(f"real time, {t['periods']} periods ({t['scheduler']}): lateness p50 {lat['p50']:.0f} µs, "
+                     f"p99 {lat['p99']:.0f} µs, p99.9 {lat['p99.9']:.0f} µs, max {lat['max']:.0f} µs; "
+                     f"{t['missed_deadlines']} missed deadlines")
     if "sweep" in res:
         w = res["sweep"]
         lines += ["", f"sweep of {w['runs']} six-leg single-slope runs on {w['workers']} cores: local {w['local_s']:.1f} s"

@@ -164,11 +164,14 @@ def _use_backend(backend: str | None) -> None:
               "permitted); metrics.json gets the timing")
 @click.option("--mcap", "mcap_path", type=click.Path(path_type=Path), default=None,
               help="also write the run as an MCAP file for Foxglove/Lichtblick (extra vtfic[hw]; docs/hardware.md)")
+@click.option("--foxglove", "foxglove_port", type=click.IntRange(0, 65535), default=None, metavar="PORT",
+              help="serve the run live to Foxglove/Lichtblick on ws://127.0.0.1:PORT (0: any free port); a "
+                   "simulation is then paced at real time so it can be watched")
 @_BACKEND
 def run(scenario: str, plant: str | None, hw_url: str | None, hw_config: Path | None, preset: str | None,
         out: Path | None,
         sets: tuple[str, ...], video: Path | None, quiet: bool, realtime: bool, mcap_path: Path | None,
-        backend: str | None) -> None:
+        foxglove_port: int | None, backend: str | None) -> None:
     """Run SCENARIO (a built-in name or a YAML path) and write a result directory."""
     from .runs import run_to_dir
     from .sim.scenario import load_scenario
@@ -185,20 +188,32 @@ def run(scenario: str, plant: str | None, hw_url: str | None, hw_config: Path | 
         raise ConfigError("--plant hw and --hw URL go together")
     if realtime and plant != "hw":
         raise ConfigError("--realtime paces a hardware run: it needs --plant hw (a simulation runs as fast as it can)")
+    # live: a hardware run logs as it runs, and --foxglove serves any run as it runs; a simulation's MCAP
+    # alone is written from the finished run (the compiled loops have no observer)
+    live = None
+    if foxglove_port is not None or (mcap_path is not None and plant == "hw"):
+        from .mcap_log import LiveLog
+        from .sim.scenario import resolve
+        live = LiveLog(resolve(sc.with_plant("hexapod") if plant == "hw" else sc.with_plant(plant or sc.plant.kind)),
+                       mcap_path, foxglove_port, pace=plant != "hw")
+        if live.port is not None:
+            click.echo(f"serving the run live on ws://127.0.0.1:{live.port} (Foxglove: open connection)", err=True)
     if plant == "hw":
-        r = _run_hw(sc, hw_url, out, realtime, hw_config)
+        r = _run_hw(sc, hw_url, out, realtime, hw_config, live)
         click.echo(_timing_line(r.metrics), err=True)
     else:
         with _Bar("%", quiet) as bar:
-            r = run_to_dir(sc, out, plant, progress=lambda f: bar.show(round(100 * f), 100), video=video)
+            r = run_to_dir(sc, out, plant, progress=lambda f: bar.show(round(100 * f), 100), video=video,
+                           observer=live)
     click.echo(f"{sc.name} / {sc.control.preset} at {sc.speed:g} m/s: {time.perf_counter() - t0:.2f} s wall, "
                f"written to {out}")
-    if mcap_path is not None:
-        from .interfaces import LEGS, leg_positions
+    if live is not None:
+        path = live.finish(r.result, r.metrics)
+        if path is not None:
+            click.echo(f"  MCAP: {path} (written as the run ran)")
+    elif mcap_path is not None:
         from .mcap_log import write_run
-        px, py = leg_positions(r.scenario.plant.spacing)
-        idx = [LEGS.index(leg) for leg in r.result.leg_names]
-        click.echo(f"  MCAP: {write_run(mcap_path, r.result, r.scenario, r.metrics, px[idx], py[idx])}")
+        click.echo(f"  MCAP: {write_run(mcap_path, r)}")
     for leg, phases in r.metrics["dev_f"].items():
         click.echo(f"  dev_f {leg}: " + ", ".join(f"{k} {v:.1f} N" for k, v in phases.items() if v is not None))
     if r.metrics["settling_s"] is not None or r.metrics["overshoot_pct"] is not None:
@@ -229,9 +244,9 @@ def _timing_line(metrics: dict) -> str:
     return line
 
 
-def _run_hw(sc, url: str, out: Path, realtime: bool = False, hw_config: Path | None = None):
+def _run_hw(sc, url: str, out: Path, realtime: bool = False, hw_config: Path | None = None, observer=None):
     """The controller against the hardware at ``url`` (:mod:`vtfic.hw.connect`): the run directory as for
-    any plant."""
+    any plant; ``observer``: a live log."""
     from .hw.connect import hardware
     from .hw.lockstep import run_against
     from .runs import write_run_dir
@@ -239,7 +254,7 @@ def _run_hw(sc, url: str, out: Path, realtime: bool = False, hw_config: Path | N
     sc = sc.with_plant("hexapod")   # the controller's and the metrics' six-leg geometry
     with hardware(url, realtime, hw_config) as make_plant:
         manifest = start_run(out, sc.model_dump(mode="json"))
-        r = run_against(sc, make_plant)
+        r = run_against(sc, make_plant, observer)
     write_run_dir(r, out, manifest)
     return r
 
@@ -254,8 +269,10 @@ def _run_hw(sc, url: str, out: Path, realtime: bool = False, hw_config: Path | N
 @click.option("--realtime", "mode", flag_value="realtime", help="on its own 1/T clock, with the leg-side watchdog")
 @click.option("--port-file", type=click.Path(path_type=Path), default=None, help="write the port here (atomically)")
 @click.option("--set", "sets", multiple=True, metavar="KEY=VALUE", help="override a scenario key")
+@click.option("--mcap", "mcap_path", type=click.Path(path_type=Path), default=None,
+              help="log the fake's side (its plant, the commands it applied) as MCAP while it serves")
 def fake_hw(scenario: str, plant: str, bind: str, mode: str | None, port_file: Path | None,
-            sets: tuple[str, ...]) -> None:
+            sets: tuple[str, ...], mcap_path: Path | None) -> None:
     """Serve SCENARIO's robot over the wire protocol (docs/hardware.md) until the host says goodbye."""
     from .hw.connect import udp_address
     from .hw.lockstep import FakeHardware
@@ -271,7 +288,12 @@ def fake_hw(scenario: str, plant: str, bind: str, mode: str | None, port_file: P
     except ProtocolError as exc:
         raise ConfigError(f"--bind {bind!r}: {exc}") from None
     host, port = transport.address
-    fake = FakeHardware(sc, Link(transport), plant)
+    live = None
+    if mcap_path is not None:
+        from .mcap_log import LiveLog
+        from .sim.scenario import resolve
+        live = LiveLog(resolve(sc), mcap_path)
+    fake = FakeHardware(sc, Link(transport), plant, log=live)
     click.echo(f"fake hardware ({plant}, {mode}) listening on {host}:{port}", nl=True)
     sys.stdout.flush()
     if port_file is not None:
@@ -280,6 +302,8 @@ def fake_hw(scenario: str, plant: str, bind: str, mode: str | None, port_file: P
         why = fake.serve() if mode == "lockstep" else fake.serve_realtime()
     finally:
         transport.close()
+        if fake.log is not None:
+            click.echo(f"MCAP: {fake.log.finish()}")
     click.echo(f"stopped: {why} after {fake.steps} periods; link {fake.link.counters}"
                + (f"; {fake.answered} command rounds answered" if mode == "realtime" else ""))
 
@@ -449,10 +473,13 @@ def stability(periods, error, power, gains, as_json) -> None:
 @click.option("--reproduce", "with_reproduce", is_flag=True, help="also time one `vtfic reproduce`")
 @click.option("--repeats", type=click.IntRange(1, 100), default=None, help="repeats per figure (median)")
 @click.option("--sweeps", is_flag=True, help="also time a 10⁴-run sweep (local and Ray) and a 200-trial tune (minutes)")
-def bench(out: Path | None, quick: bool, with_reproduce: bool, repeats: int | None, sweeps: bool) -> None:
+@click.option("--hw-realtime", "hw_realtime_s", type=click.FloatRange(1, 3600), default=None, metavar="SECONDS",
+              help="also run SECONDS of real time against the fake hardware, with SCHED_FIFO and without")
+def bench(out: Path | None, quick: bool, with_reproduce: bool, repeats: int | None, sweeps: bool,
+          hw_realtime_s: float | None) -> None:
     """Benchmark: controller steps, real-time factors, batches, MuJoCo, peers (medians, side by side)."""
     from . import bench as b
-    b.run(out, quick, with_reproduce, repeats, echo=click.echo, sweeps=sweeps)
+    b.run(out, quick, with_reproduce, repeats, echo=click.echo, sweeps=sweeps, hw_realtime_s=hw_realtime_s)
 
 
 @main.command()

@@ -19,12 +19,13 @@ from .sim.scenario import Scenario
 
 def run_to_dir(scenario: Scenario, out: Path, plant: Optional[str] = None,
                progress: Optional[Callable[[float], None]] = None, video: Optional[Path] = None,
-               backend: Optional[str] = None) -> Run:
-    """Simulate ``scenario`` and write its result directory ``out``; returns the run."""
+               backend: Optional[str] = None, observer=None) -> Run:
+    """Simulate ``scenario`` and write its result directory ``out``; returns the run (``observer``:
+    :func:`vtfic.sim.api.run_scenario`)."""
     out = Path(out)
     resolved = scenario if plant is None else scenario.with_plant(plant)
     manifest = start_run(out, resolved.model_dump(mode="json"))
-    run = run_scenario(resolved, progress=progress, video=video, backend=backend)
+    run = run_scenario(resolved, progress=progress, video=video, backend=backend, observer=observer)
     write_run_dir(run, out, manifest)
     return run
 

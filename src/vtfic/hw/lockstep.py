@@ -56,7 +56,7 @@ def _states(m: Measurement) -> list[tuple[p.Message, int]]:
 class FakeHardware:
     """A scenario's six-leg plant served over a link, one period per round of commands."""
 
-    def __init__(self, scenario, link: Link, plant_kind: Optional[str] = None):
+    def __init__(self, scenario, link: Link, plant_kind: Optional[str] = None, log=None):
         from ..sim.scenario import build
         built = build(scenario, plant_kind)
         if len(built.plant.leg_names) != 6:
@@ -69,6 +69,7 @@ class FakeHardware:
         self.steps = 0
         self.plant.reset()   # load the compiled kernels now: a first call later would stall the clock
         self.plant.step(Command(np.zeros(6), np.zeros(6), np.zeros(6)), self.period)
+        self.log = None if log is None else _FakeRows(self, log)
 
     def advance(self, command: Command, period: float, now: float) -> Optional[Measurement]:
         """One period of the plant with the scenario's faults: actuator faults inside the plant, sensor and
@@ -77,6 +78,8 @@ class FakeHardware:
         if inj is not None:
             inj.apply_plant(now, self.plant)
         m = self.plant.step(command, period)
+        if self.log is not None:
+            self.log.record(m, command)
         if inj is None:
             return m
         before = inj._last_seen
@@ -139,6 +142,44 @@ class FakeHardware:
                         self.steps += 1
                         if self.steps > self.periods + 1:
                             return "the run ended"
+
+
+class _FakeRows:
+    """The fake's side of a run as rows for a live log (``vtfic fake-hw --mcap``): its plant's forces, feet
+    and attitude, and the commands it applied; the controller's own signals are the host's (NaN here)."""
+
+    def __init__(self, fake: FakeHardware, log):
+        from ..mcap_log import ROW_LEG
+        n = fake.periods + int(2.0 / fake.period) + 2   # the run, and the margin a real-time fake may serve
+        self.log, self.fake, self.n, self.k = log, fake, n, 0
+        self.time = log.allocate("time", (n,))
+        self.rows = {f: log.allocate(f, (n, 6)) for f in ROW_LEG}
+        for values in self.rows.values():
+            values[:] = np.nan
+        self.body = {b: log.allocate(b, (n,)) for b in ("roll", "pitch", "body_height")}
+        log.start(self.time, self.rows, self.body, LEGS)
+
+    def record(self, m: Measurement, command: Command) -> None:
+        k = self.k
+        if k >= self.n:
+            return
+        sig = self.fake.plant.signals()
+        self.time[k] = m.time
+        self.rows["F_e"][k] = m.force
+        self.rows["cmd_velocity"][k] = command.velocity
+        self.rows["cmd_position"][k] = command.position
+        self.rows["mode"][k] = float(command.stop)
+        self.rows["foot_x"][k] = sig["foot_x"]
+        self.rows["foot_height"][k] = sig["foot_height"]
+        for b in self.body:
+            self.body[b][k] = sig[b]
+        self.log.period(k)
+        self.k += 1
+
+    def finish(self) -> Optional[object]:
+        from types import SimpleNamespace
+        done = SimpleNamespace(time=self.time[:self.k], counters={"periods": self.k})
+        return self.log.finish(done, {"link": self.fake.link.counters})
 
 
 class HostPlant(HardwarePlant):
@@ -240,14 +281,14 @@ def run_on_host(scenario, link: Link, deadline: float = 5.0, realtime: bool = Fa
     return run_against(scenario, lambda r: HostPlant(link, r, deadline, realtime))
 
 
-def run_against(scenario, make_plant):
+def run_against(scenario, make_plant, observer=None):
     """The scenario's controller against ``make_plant(resolved)``, a plant on real or fake hardware
     (:class:`HostPlant` over a link, :class:`~vtfic.hw.canopen_plant.CanopenPlant` on a CAN bus);
     returns the :class:`Run`.
 
     Its metrics gain the plant's own blocks (``link`` or ``can``; ``timing``, real-time figures of
     :class:`~vtfic.hw.realtime.Pacer`) and ``stopped_at_s``: when the first leg reached STOP [s, the host's
-    clock k·T], or None."""
+    clock k·T], or None.  ``observer``: :func:`vtfic.sim.runner.simulate`'s (a live log)."""
     from ..control import VTFICController
     from ..interfaces import STOP
     from ..sim.api import measure_run
@@ -258,7 +299,7 @@ def run_against(scenario, make_plant):
     _warm_up(controller)   # before the first exchange: the leg side's clock starts with it
     plant = make_plant(r)
     try:
-        result = simulate(plant, controller, r.duration, r.target)   # closes the plant at the end
+        result = simulate(plant, controller, r.duration, r.target, observer=observer)   # closes the plant
     except BaseException:
         plant.close()   # the far side learns that the host is gone; buses and clocks are released
         raise

@@ -22,6 +22,7 @@ watchdog:
 
 from __future__ import annotations
 
+import gc
 import os
 import time
 from typing import Optional
@@ -38,10 +39,48 @@ FIFO_PRIORITY = 50
 RUN_MARGIN = 2.0   # [s] the fake runs this long past the scenario's end unless the host says goodbye first
 
 
+def fifo_wanted() -> bool:
+    """SCHED_FIFO is asked for unless ``VTFIC_SCHED_FIFO=0`` (the benchmark's "without" case)."""
+    return os.environ.get("VTFIC_SCHED_FIFO", "1") != "0"
+
+
+class RealtimeThread:
+    """The calling thread at SCHED_FIFO (where permitted) with Python's cyclic garbage collector paused (a
+    collection is a pause of milliseconds); :meth:`close` restores both.  ``note`` says what was granted."""
+
+    def __init__(self, fifo: bool = True):
+        self.fifo, self.note, self._old_policy = False, "not asked", None
+        self._gc_was_enabled = gc.isenabled()
+        gc.collect()
+        gc.freeze()     # what exists now is never scanned again
+        gc.disable()
+        if not fifo:
+            self.note = "normal scheduler (SCHED_FIFO not asked)"
+            return
+        if not hasattr(os, "sched_setscheduler"):
+            self.note = "SCHED_FIFO is not available on this system"
+            return
+        try:
+            self._old_policy = (os.sched_getscheduler(0), os.sched_getparam(0))
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(FIFO_PRIORITY))
+            self.fifo, self.note = True, f"SCHED_FIFO priority {FIFO_PRIORITY}"
+        except (PermissionError, OSError) as exc:
+            self.note = f"SCHED_FIFO refused ({exc.strerror or exc}); the normal scheduler paces the loop"
+
+    def close(self) -> None:
+        if self.fifo and self._old_policy is not None:
+            policy, param = self._old_policy
+            os.sched_setscheduler(0, policy, param)
+            self.fifo = False
+        if self._gc_was_enabled and not gc.isenabled():
+            gc.unfreeze()
+            gc.enable()
+
+
 class Pacer:
     """Starts control periods on the monotonic clock and measures their lateness."""
 
-    def __init__(self, period: float, fifo: bool = True):
+    def __init__(self, period: float, fifo: Optional[bool] = None):
         self.period = period
         self.t0: Optional[float] = None
         self.k = 0
@@ -49,20 +88,8 @@ class Pacer:
         self.controller: list[float] = []
         self.missed = 0
         self._returned: Optional[float] = None
-        self.fifo, self.fifo_note, self._old_policy = False, "not asked", None
-        if fifo:
-            self._enter_fifo()
-
-    def _enter_fifo(self) -> None:
-        if not hasattr(os, "sched_setscheduler"):
-            self.fifo_note = "SCHED_FIFO is not available on this system"
-            return
-        try:
-            self._old_policy = (os.sched_getscheduler(0), os.sched_getparam(0))
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(FIFO_PRIORITY))
-            self.fifo, self.fifo_note = True, f"SCHED_FIFO priority {FIFO_PRIORITY}"
-        except (PermissionError, OSError) as exc:
-            self.fifo_note = f"SCHED_FIFO refused ({exc.strerror or exc}); the normal scheduler paces the loop"
+        self.rt = RealtimeThread(fifo_wanted() if fifo is None else fifo)
+        self.fifo_note = self.rt.note
 
     def wait(self) -> float:
         """Block until the next period starts; returns its scheduled start."""
@@ -91,10 +118,7 @@ class Pacer:
         self._returned = time.monotonic()
 
     def close(self) -> None:
-        if self.fifo and self._old_policy is not None:
-            policy, param = self._old_policy
-            os.sched_setscheduler(0, policy, param)
-            self.fifo = False
+        self.rt.close()
 
     def timing(self) -> dict:
         def pct(values, q):
@@ -160,6 +184,15 @@ def serve_realtime(fake, silence: float = SILENCE, idle_timeout: float = 120.0) 
     period = fake.period
     leg = _LegSide(fake)
     fake.actions, fake.answered = [], 0
+    rt = RealtimeThread(fifo_wanted())   # the leg side keeps its own clock: it gets the same priority
+    fake.scheduler = rt.note
+    try:
+        return _serve(fake, leg, period, silence, idle_timeout)
+    finally:
+        rt.close()
+
+
+def _serve(fake, leg: "_LegSide", period: float, silence: float, idle_timeout: float) -> str:
     while True:
         target = leg.begin + leg.k * period
         while True:   # sleep in select() until shortly before the period's start, handling frames as they come

@@ -40,11 +40,12 @@ def step_of(scenario: Scenario) -> Optional[tuple[float, float, float]]:
 
 def run_scenario(scenario: Scenario, plant: Optional[str] = None,
                  progress: Optional[Callable[[float], None]] = None, video: Optional[Path] = None,
-                 backend: Optional[str] = None) -> Run:
+                 backend: Optional[str] = None, observer=None) -> Run:
     """Build, simulate and measure a scenario.
 
     ``plant`` overrides the scenario's plant kind, ``backend`` its ``run.backend``;
-    ``video`` (MuJoCo plant only): an MP4/GIF path.
+    ``video`` (MuJoCo plant only): an MP4/GIF path; ``observer``: watches every period as it is
+    computed (:class:`vtfic.mcap_log.LiveLog`; the run then takes the reference loop, which has the hook).
     """
     built = build(scenario, plant, backend)
     if video is not None:
@@ -53,11 +54,11 @@ def run_scenario(scenario: Scenario, plant: Optional[str] = None,
                               f"{built.scenario.plant.kind!r})")
         built.plant.attach_video(Path(video))
     r = built.resolved
-    if built.compiled_loop:
+    if built.compiled_loop and observer is None:
         from .compiled import run_compiled
         result = run_compiled(built.plant, built.controller, r, progress)
     else:   # the reference loop (numpy, MuJoCo, and every run with injected faults)
-        result = simulate(built.plant, built.controller, r.duration, r.target, progress, built.faults)
+        result = simulate(built.plant, built.controller, r.duration, r.target, progress, built.faults, observer)
     return measure_run(built, result)
 
 

@@ -17,21 +17,27 @@ from ..trajectory import BODY_SIGNALS, SIGNALS, Result
 
 def simulate(plant: Plant, controller: VTFICController, duration: float,
              target: Optional[Callable[[float], float]] = None,
-             progress: Optional[Callable[[float], None]] = None, faults=None) -> Result:
+             progress: Optional[Callable[[float], None]] = None, faults=None, observer=None) -> Result:
     """Run ``duration`` [s] of closed loop; ``target(t)`` gives F^d [N] (default: the params' F^d).
 
     ``faults`` (a :class:`vtfic.sim.faults.FaultInjector`) sits between plant and controller.
+    ``observer`` (a :class:`vtfic.mcap_log.LiveLog`) may provide the trajectory's arrays (``allocate``),
+    is shown them at the start (``start``) and is told each row's index once it is written (``period``).
     """
     period = controller.params.period
     substeps(period, plant.dt)  # fails early on a period that is not a whole multiple
     n = int(round(duration / period)) + 1
     legs = len(plant.leg_names)
-    log = {name: np.empty((n, legs)) for name in SIGNALS}
-    time = np.empty(n)
+    # an observer may own the arrays (a live log shares them with its writer process)
+    empty = getattr(observer, "allocate", None) or (lambda name, shape: np.empty(shape))
+    log = {name: empty(name, (n, legs)) for name in SIGNALS}
+    time = empty("time", (n,))
     meas = plant.reset()
     body_names = [b for b in BODY_SIGNALS if b in plant.signals()]
-    body = {b: np.empty(n) for b in body_names}
+    body = {b: empty(b, (n,)) for b in body_names}
     controller.reset(meas)
+    if observer is not None:
+        observer.start(time, log, body, tuple(plant.leg_names))
     f_d0 = controller.params.target_force
     for k in range(n):
         t = meas.time
@@ -57,6 +63,8 @@ def simulate(plant: Plant, controller: VTFICController, duration: float,
         log["foot_height"][k] = sig["foot_height"]
         for b in body_names:
             body[b][k] = sig[b]
+        if observer is not None:
+            observer.period(k)
         if progress is not None and k % 500 == 0:
             progress(k / n)
         if k < n - 1:
