@@ -247,3 +247,28 @@ def test_replace_is_validated():
     assert p.replace(fcac={"m": 2.0}).fcac.K == p.fcac.K  # nested dicts merge
     with pytest.raises(ConfigError, match=r"period = -1.*s\]"):
         p.replace(period=-1)
+
+
+def test_the_dob_q_filter_recovers_the_terrain_velocity_and_acceleration():
+    """fdfe.dob_filter on a terrain ramp then a parabola: after the transient, ẏ is the ramp's slope (the
+    parabola's, less Q's lag) and ÿ the parabola's curvature; a constant terrain gives no feed-forward."""
+    from vtfic.control import fdfe
+    from vtfic.control.params import DobParams
+    p, T = DobParams(), 1e-3
+    t = np.arange(0, 0.2, T)
+    lag = 2 * p.zeta / p.omega   # [s] Q's velocity lag behind a steady acceleration
+    for terrain, v_true, a_true in ((0.3 * t, 0.3, 0.0), (2.5 * t * t, 5.0 * (t[-1] - lag), 5.0)):
+        y, v = terrain[0], 0.0
+        for u in terrain:
+            y, v, a = fdfe.dob_filter(p, y, v, u, T)
+        assert v == pytest.approx(v_true, rel=0.02, abs=1e-3) and a == pytest.approx(a_true, abs=0.05)
+    y, v, a = fdfe.dob_filter(p, 0.1, 0.0, 0.1, T)
+    assert fdfe.dob_force(p, 8.0, 500.0, v, a) == 0.0
+    assert fdfe.dob_force(p, 8.0, 500.0, 5.0, 1e4) == pytest.approx(8.0 * 1.0 + 500.0 * 200.0)   # saturated
+
+
+def test_dob_needs_the_terrain_observer():
+    from vtfic.control import preset
+    from vtfic.validation import ConfigError
+    with pytest.raises(ConfigError, match="slope.source must be 'terrain-observer'"):
+        preset("dob", fdfe={"slope": {"source": "foot-path"}})

@@ -57,7 +57,8 @@ F_IMP_G = 63        # 3 entries: γ
 F_LEG_X = 66        # 6 entries
 F_LEG_Y = 72
 F_SLOPE_Y = 78
-N_FLOAT = 84
+F_DOB_W, F_DOB_Z, F_DOB_VMAX, F_DOB_AMAX, F_DOB_LEAD = range(84, 89)   # the 'dob' force form
+N_FLOAT = 89
 # -- integer parameters (index into Packed.i) ---------------------------------------------------------
 (I_FDFE, I_SOURCE, I_FLIGHT, I_FIRST_ORDER, I_PRED, I_AR_ORDER, I_FORM, I_VHIT, I_GRAVITY_FT, I_TRIGGER,
  I_WINDOW, I_SIGN, I_GATE, I_FCAC, I_FCAC_FORM, I_FCAC_ERR, I_FCAC_HAS_SAT, I_ATT, I_STUCK_CYCLES,
@@ -67,7 +68,7 @@ N_INT = 25
 SOURCES = ("foot-path", "terrain-observer", "oracle")
 FLIGHT = ("coast", "reset")
 PREDICTORS = ("arima-rls", "kalman", "hold", "linear")
-FORMS = ("printed", "relative-impact", "ff")
+FORMS = ("printed", "relative-impact", "ff", "dob")
 V_HIT = ("normal", "paper", "relative")
 FCAC_FORMS = ("power", "log", "linear")
 
@@ -94,6 +95,9 @@ def pack(p: ControllerParams) -> Packed:
     f[F_IMPACT] = impact_coefficient(fd.contact, fd.impact.horizon or T)
     f[F_M_E] = fd.contact.m_e
     f[F_K_E] = fd.contact.k_e
+    dob = fd.dob
+    f[F_DOB_W], f[F_DOB_Z], f[F_DOB_VMAX], f[F_DOB_AMAX], f[F_DOB_LEAD] = (
+        dob.omega, dob.zeta, dob.velocity_max, dob.acceleration_max, dob.lead)
     f[F_MIN_SIN] = fd.impact.min_sin
     f[F_B_D], f[F_K_D] = p.impedance.B_d, p.impedance.K_d
     f[F_DF_MAX] = fd.trigger.delta_f_max
@@ -166,6 +170,8 @@ class ControllerState(NamedTuple):
     deflection: np.ndarray        # δ̂ [m]
     deflection_rate: np.ndarray   # δ̂̇ [m/s]
     terrain_est: np.ndarray       # X̂^e [m]
+    dob_y: np.ndarray             # the 'dob' Q filter: filtered X̂^e [m]
+    dob_v: np.ndarray             # its velocity [m/s]
     contact: np.ndarray           # q^f (bool)
     theta: np.ndarray             # θ_t [rad]
     counter: np.ndarray           # event-trigger window counter (int)
@@ -246,7 +252,7 @@ def init(packed: Packed, m: MeasurementArrays, has_body: bool) -> ControllerStat
     return ControllerState(
         x=rel.copy(), v=z.copy(), a=z.copy(), x_out=rel.copy(), v_out=z.copy(), force=force, height=height,
         deflection=force / k_e, deflection_rate=z.copy(), terrain_est=height + force / k_e,
-        contact=force > f[F_CONTACT], theta=z.copy(), counter=zi.copy(), pred_last=z.copy(),
+        dob_y=height + force / k_e, dob_v=z.copy(), contact=force > f[F_CONTACT], theta=z.copy(), counter=zi.copy(), pred_last=z.copy(),
         pred_started=zb.copy(), pred_level=z.copy(), pred_rate=z.copy(), pred_w=np.zeros((B, n, order)),
         pred_lags=np.zeros((B, n, order)), pred_P=np.broadcast_to(np.eye(q) * P0, (B, n, q, q)).copy(),
         att=z.copy(), z_ref=body[:, 0].copy() if has_body else np.zeros(B), int_z=np.zeros(B),
@@ -489,7 +495,7 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
     # the state's arrays, bound once: an array taken from the state tuple costs numba a reference
     # count at every use, a local one only once per call
     (st_x, st_v, st_a, st_x_out, st_v_out, st_force, st_height, st_deflection, st_deflection_rate,
-     st_terrain_est, st_contact, st_theta, st_counter, st_pred_last, st_pred_started, st_pred_level,
+     st_terrain_est, st_dob_y, st_dob_v, st_contact, st_theta, st_counter, st_pred_last, st_pred_started, st_pred_level,
      st_pred_rate, st_pred_w, st_pred_lags, st_pred_P, st_att, st_z_ref, st_int_z, st_int_b, st_int_a,
      st_last_force, st_last_rel, st_last_vel, st_last_speed, st_last_body, st_bad_force, st_bad_foot,
      st_bad_body, st_bad_speed, st_same, st_motion, st_stuck, st_drop, st_dead, st_mode, st_good_run, st_stale,
@@ -584,6 +590,7 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
             theta = 0.0
             theta_hat = 0.0
             dis = 0.0
+            dob_a, dob_v = 0.0, 0.0
             gamma = 0.0
             f_df = f_d
             ok[j] = True
@@ -613,6 +620,14 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                     else:
                         increment = 0.0
                     st_deflection[b, j], st_deflection_rate[b, j], st_terrain_est[b, j] = defl, rate, terrain
+                    if ip[I_FORM] == 3:   # the Q filter on X̂^e (reference: fdfe.dob_filter)
+                        fresh = ip[I_FLIGHT] == 1 and not was
+                        y0 = terrain if fresh else st_dob_y[b, j]
+                        v0 = 0.0 if fresh else st_dob_v[b, j]
+                        w = f[F_DOB_W]
+                        dob_a = w * w * (terrain - y0) - 2.0 * f[F_DOB_Z] * w * v0
+                        dob_v = v0 + T * dob_a
+                        st_dob_y[b, j], st_dob_v[b, j] = y0 + T * dob_v, dob_v
                 else:
                     increment = slope_in[b, j] * speed * T
                 if contact:
@@ -626,7 +641,12 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                     _reset_predictor(f, ip, s, b, j)
                     theta_hat, theta = 0.0, 0.0
                 theta_hat = _clip(theta_hat, -f[F_MAX_ANGLE], f[F_MAX_ANGLE])
-                dis = _disturbance(f, ip, theta, theta_hat, speed, vel[j], T)
+                if ip[I_FORM] == 3:   # reference: fdfe.dob_force
+                    a_sat = _clip(dob_a, -f[F_DOB_AMAX], f[F_DOB_AMAX])
+                    dis = (f[F_K_D] * (_clip(dob_v, -f[F_DOB_VMAX], f[F_DOB_VMAX]) + f[F_DOB_LEAD] * a_sat)
+                           + f[F_B_D] * a_sat)
+                else:
+                    dis = _disturbance(f, ip, theta, theta_hat, speed, vel[j], T)
                 if ip[I_GATE] and not contact:
                     dis = 0.0
                 if not math.isfinite(dis):

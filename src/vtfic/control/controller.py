@@ -162,6 +162,7 @@ class VTFICController:
             "force": force, "height": height,
             # a leg already in contact starts from the static deflection F^e/k^e
             "deflection": force / k_e, "deflection_rate": z.copy(), "terrain_est": height + force / k_e,
+            "dob_y": height + force / k_e, "dob_v": z.copy(),   # the Q filter starts on the terrain, at rest
             "contact": force > self.params.fdfe.slope.contact_threshold,
             "theta": z.copy(), "counter": np.zeros(self.shape, dtype=int),
             "predictor": predictors.init_state(self.params.fdfe.predictor, self.shape),
@@ -222,6 +223,11 @@ class VTFICController:
                 # re-initialised after flight: the first contact sample has no previous estimate
                 increment = np.where(was, terrain - st["terrain_est"], 0.0)
             new.update(deflection=defl, deflection_rate=rate, terrain_est=terrain)
+            if fd.force_form == "dob":   # the Q filter on X̂^e, restarted at touchdown unless it coasts
+                fresh = ~was if fd.slope.observer_flight != "coast" else np.zeros(self.shape, dtype=bool)
+                dob_y, dob_v, dob_a = fdfe.dob_filter(fd.dob, np.where(fresh, terrain, st["dob_y"]),
+                                                      np.where(fresh, 0.0, st["dob_v"]), terrain, T)
+                new.update(dob_y=dob_y, dob_v=dob_v)
         else:  # oracle
             if m.terrain_slope is None:
                 raise ValueError("fdfe.slope.source = 'oracle' needs Measurement.terrain_slope")
@@ -238,8 +244,11 @@ class VTFICController:
             theta_hat = np.where(ok, theta_hat, 0.0)
             theta = np.where(ok, theta, 0.0)
         theta_hat = np.clip(theta_hat, -fd.slope.max_angle, fd.slope.max_angle)
-        dis = fdfe.disturbance_force(fd, p.impedance.B_d, p.impedance.K_d, self.impact_coeff,
-                                     theta, theta_hat, speed, foot_vel, T)
+        if fd.force_form == "dob":
+            dis = fdfe.dob_force(fd.dob, p.impedance.K_d, p.impedance.B_d, dob_v, dob_a)
+        else:
+            dis = fdfe.disturbance_force(fd, p.impedance.B_d, p.impedance.K_d, self.impact_coeff,
+                                         theta, theta_hat, speed, foot_vel, T)
         if fd.gate_on_contact:
             dis = np.where(contact, dis, 0.0)
         ok &= np.isfinite(dis)

@@ -126,6 +126,24 @@ def disturbance_force(p: FDFEParams, impedance_B: float, impedance_K: float, coe
     return force
 
 
+def dob_filter(p, y: np.ndarray, v: np.ndarray, terrain: np.ndarray, period: float
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One period of the Q filter of :class:`~vtfic.control.params.DobParams` on the terrain estimate X̂^e:
+    ÿ = ω_q²·(X̂^e − y) − 2ζω_q·ẏ, then ẏ⁺ = ẏ + T·ÿ, y⁺ = y + T·ẏ⁺ (semi-implicit Euler, stable for
+    ω_q·T < 2).  Returns (y⁺, ẏ⁺, ÿ): the filtered terrain [m], its velocity [m/s], its acceleration [m/s²]."""
+    w = p.omega
+    acc = w * w * (terrain - y) - 2.0 * p.zeta * w * v
+    v_new = v + period * acc
+    return y + period * v_new, v_new, acc
+
+
+def dob_force(p, impedance_K: float, impedance_B: float, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """F^dis = K^d·(v̂ + τ·â) + B^d·â [N] with v̂, â the Q filter's velocity and acceleration, saturated,
+    and τ the lead (``DobParams.lead``)."""
+    a = np.clip(a, -p.acceleration_max, p.acceleration_max)
+    return impedance_K * (np.clip(v, -p.velocity_max, p.velocity_max) + p.lead * a) + impedance_B * a
+
+
 def trigger(counter: np.ndarray, force_error: np.ndarray, dis: np.ndarray, delta_f_max: float,
             window_steps: int) -> tuple[np.ndarray, np.ndarray]:
     """Event trigger (16) on the past window: returns (Γ, new counter).

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from typing import Literal, Optional
 
+from pydantic import model_validator
+
 from ..validation import Params, field
 from ..interfaces import DEFAULT_SPACING
 
@@ -113,6 +115,24 @@ class TriggerParams(Params):
         "window (t, t+ΔT) is non-causal.")
 
 
+class DobParams(Params):
+    """Disturbance observer of the terrain's motion under the foot (force form ``'dob'``).
+
+    The terrain observer's X̂^e (the foot's height plus the contact deflection the force implies) passes
+    a second-order Q filter Q(s) = ω_q²/(s² + 2ζω_q·s + ω_q²) in state-variable form, whose states give
+    the terrain's velocity v̂ and acceleration â directly (no difference quotient), each saturated;
+    F^dis = K^d·v̂ + B^d·â.  It is the filtered form of what ``'ff'`` attempts with v0·tanθ̂ and a
+    one-period difference (Ohnishi's DOB; Q sets the bandwidth against the noise it passes)."""
+
+    omega: float = field(250.0, unit="rad/s", gt=0, le=1900,
+                         doc="ω_q, the Q filter's natural frequency (ω_q·T < 2 keeps the filter stable at T = 1 ms)")
+    zeta: float = field(0.7, unit="", gt=0, le=5, doc="ζ, its damping ratio")
+    velocity_max: float = field(1.0, unit="m/s", gt=0, doc="|v̂| saturation (the leg's velocity limit)")
+    acceleration_max: float = field(200.0, unit="m/s²", gt=0, doc="|â| saturation (the output guard's limit)")
+    lead: float = field(0.0, unit="s", ge=0, le=0.05,
+                        doc="τ: the velocity fed forward is v̂ + τ·â, a lead over the actuator's lag")
+
+
 class FDFEParams(Params):
     """Foot-end disturbance force estimator (§3.2): F^df = F^d ∓ Γ·q^f·F^dis."""
 
@@ -122,16 +142,25 @@ class FDFEParams(Params):
     contact: ContactModelParams = ContactModelParams()
     impact: ImpactParams = ImpactParams()
     trigger: TriggerParams = TriggerParams()
-    force_form: Literal["printed", "relative-impact", "ff"] = field(
+    dob: DobParams = DobParams()
+    force_form: Literal["printed", "relative-impact", "ff", "dob"] = field(
         "relative-impact",
         doc="'printed' (15)/(17): F^inc·cosθ + B^d(v0/cosθ − v0·cosθ)·sinθ + K^d·Ẋ^a; "
         "'relative-impact': F^inc(v0·sinθ − Ẋ^a·cosθ)·cosθ + B^d(v0/cosθ − v0·cosθ)·sinθ "
         "(the foot's own motion enters only through the approach speed); "
         "'ff': K^d·v̂_z + B^d·â_z with v̂_z = v0·tanθ̂_{t+1}, â_z = (v̂_z − v0·tanθ_t)/T, "
-        "the force the impedance law needs to move the foot along the terrain")
+        "the force the impedance law needs to move the foot along the terrain; "
+        "'dob': K^d·v̂ + B^d·â from the Q-filtered terrain estimate (DobParams; needs the terrain observer)")
     target_sign: Literal["minus", "plus"] = field(
         "minus", doc="F^df = F^d − F^dis as in (17) ('minus'), or F^d + F^dis as in §3.1 ('plus')")
     gate_on_contact: bool = field(True, doc="multiply the whole F^dis by q^f (not only θ)")
+
+    @model_validator(mode="after")
+    def _dob_needs_the_terrain(self):
+        if self.force_form == "dob" and self.slope.source != "terrain-observer":
+            raise ValueError(f"force_form = 'dob' filters the terrain observer's estimate: slope.source must be "
+                             f"'terrain-observer', not {self.slope.source!r}")
+        return self
 
 
 class FCACParams(Params):

@@ -13,6 +13,9 @@
                  FCAC with |e| saturated at 500 N.
 ``vtfic-ff``     terrain-slope observer with the velocity-level feed-forward form
                  F^dis = K^d·v̂_z + B^d·â_z, FCAC acting on F^d − F^e.
+``dob``          baseline (issue 11): the terrain observer's X̂^e through a second-order Q
+                 filter whose states give v̂ and â, F^dis = K^d·v̂ + B^d·â, always on (no
+                 trigger), FCAC acting on F^d − F^e (docs/controller.md, "dob").
 
 With FDFE and FCAC switched off, every preset reduces to ``ic`` exactly.
 """
@@ -41,6 +44,11 @@ PRESET_OPTIONS: dict[str, dict[str, Any]] = {
         "fdfe": {"enabled": True, "slope": {"source": "terrain-observer"}, "force_form": "ff"},
         "fcac": {"enabled": True, "error": "d"},
     },
+    "dob": {
+        "fdfe": {"enabled": True, "slope": {"source": "terrain-observer"}, "force_form": "dob",
+                 "trigger": {"enabled": False}},
+        "fcac": {"enabled": True, "error": "d"},
+    },
 }
 
 PRESET_SUMMARY = {
@@ -49,6 +57,7 @@ PRESET_SUMMARY = {
     "vtfic-paper": "the paper as printed, only made finite (foot-path slope: fails)",
     "vtfic": "repaired VTFIC: terrain-slope observer, relative impact, trigger, FCAC",
     "vtfic-ff": "VTFIC with the velocity-level feed-forward disturbance force",
+    "dob": "baseline: disturbance observer — the terrain's motion through a Q filter, fed forward",
 }
 
 
