@@ -483,6 +483,23 @@ def bench(out: Path | None, quick: bool, with_reproduce: bool, repeats: int | No
 
 
 @main.command()
+@click.option("--out", type=click.Path(path_type=Path), required=True, help="leaderboard directory (resumable)")
+@click.option("--plant", type=click.Choice(["hexapod", "mujoco", "both"]), default="hexapod", show_default=True)
+@click.option("--fast", is_flag=True, help="fewer speeds, road classes, seeds and random terrains")
+@_WORKERS
+@click.option("--quiet", is_flag=True, help="no progress")
+def leaderboard(out: Path, plant: str, fast: bool, workers: int | None, quiet: bool) -> None:
+    """Every preset on the leaderboard's terrains, ranked (docs/leaderboard.md)."""
+    from . import leaderboard as lb
+    plants = ("hexapod", "mujoco") if plant == "both" else (plant,)
+    with _Steps(len(plants) * len(lb.families(fast)), quiet) as steps:
+        res = lb.run(out, plants, fast, workers, progress=lambda msg: steps(msg.replace(" done", " done in 0 s")))
+    from .report.leaderboard import markdown
+    click.echo(markdown(res))
+    click.echo(f"leaderboard in {res['wall_s']:.1f} s: {out / 'leaderboard.md'}, {out / 'leaderboard.json'}")
+
+
+@main.command()
 @click.argument("spec", type=click.Path(path_type=Path))
 @click.option("--out", type=click.Path(path_type=Path), required=True, help="tune directory (resumable)")
 @click.option("--trials", type=int, default=None, help="trials in all, resumed ones included (default: the spec's)")

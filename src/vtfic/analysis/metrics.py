@@ -110,7 +110,50 @@ def compute(result: Result, terrain, x_range: tuple[float, float], target_force:
     if stroke is not None:
         beyond |= (x < stroke[0] - 1e-9) | (x > stroke[1] + 1e-9)
     out["commands_beyond_limits"] = int(np.count_nonzero(beyond))
+    out["summary"] = summary(result, out, period, stroke)
     return _finite_or_none(out)
+
+
+FRONT, HIND = ("LF", "RF"), ("LH", "RH")
+
+
+def summary(result: Result, out: dict, period: float, stroke: Optional[tuple[float, float]]) -> dict:
+    """The leaderboard's figures of one run (docs/leaderboard.md), from the trajectory and ``out``:
+
+    * ``dev_f_mean_N``: the mean over legs of dev_f (whole run); ``dev_f_front_N``/``dev_f_hind_N``: over
+      LF, RF and over LH, RH (six legs only);
+    * ``peak_attitude_deg``: max(|roll|, |pitch|); ``rms_heave_acc``: RMS of the body height's second
+      difference [m/s²] (six legs);
+    * ``liftoff_s``: the longest total time a leg's force was ≤ 0 [s];
+    * ``stroke_max_m``: the largest |X^c − X^c(0)| [m]; ``stroke_end_s``: time any leg's command spent within
+      1 mm of a stroke end [s];
+    * ``rms_cmd_acc``: RMS of the commanded acceleration ΔẊ^c/T [m/s²]; ``power_abs_J``: Σ ∫|F^e·Ẋ^a| dt over
+      the legs [J], the work the actuators exchange with the ground.
+    """
+    legs = result.leg_names
+    dev = {leg: out["dev_f"][leg]["all"] for leg in legs}
+    valid = [v for v in dev.values() if v is not None]
+    res: dict = {"dev_f_mean_N": float(np.mean(valid)) if valid else None}
+    if set(FRONT + HIND) <= set(legs):
+        res["dev_f_front_N"] = float(np.mean([dev[leg] for leg in FRONT]))
+        res["dev_f_hind_N"] = float(np.mean([dev[leg] for leg in HIND]))
+    if "roll" in result.body:
+        res["peak_attitude_deg"] = max(out["max_abs_roll_deg"], out["max_abs_pitch_deg"])
+        z = result.body.get("body_height")
+        if z is not None and len(z) > 2 and period > 0:
+            res["rms_heave_acc"] = float(np.sqrt(np.mean((np.diff(z, 2) / period**2) ** 2)))
+    res["liftoff_s"] = max(out["suspension_s"][leg]["all"] for leg in legs)
+    x = result.signals["cmd_position"]
+    res["stroke_max_m"] = float(np.max(np.abs(x - x[0]))) if len(x) else 0.0
+    if stroke is not None and len(x):
+        near = (x <= stroke[0] + 1e-3) | (x >= stroke[1] - 1e-3)
+        res["stroke_end_s"] = float(np.count_nonzero(near.any(axis=1)) * period)
+    v = result.signals["cmd_velocity"]
+    if len(v) > 1 and period > 0:
+        res["rms_cmd_acc"] = float(np.sqrt(np.mean((np.diff(v, axis=0) / period) ** 2)))
+        foot_v = np.diff(result.signals["foot_height"], axis=0) / period
+        res["power_abs_J"] = float(np.sum(np.abs(result.signals["F_e"][1:] * foot_v)) * period)
+    return res
 
 
 def _finite_or_none(obj):

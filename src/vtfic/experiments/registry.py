@@ -15,6 +15,15 @@ from ..report import reproduction as report
 from ..report.reproduction import mujoco_key
 from . import claims, faults, hexapod, single_leg
 
+
+def leaderboard(fast: bool, progress, workers, plants: tuple[str, ...], out: Path) -> tuple[dict, dict]:
+    """The leaderboard's fast set on ``plants`` (with ``fast``, the reproduction's own fast mode: the single
+    slope with three presets), into ``out/leaderboard/``."""
+    from .. import leaderboard as lb
+    small = {"only": ("single-slope",), "presets": ("ic", "vtfic", "dob")} if fast else {}
+    return lb.run(Path(out) / "leaderboard", plants, fast=True, workers=workers, progress=progress, **small), {}
+
+
 #: name → (results key, description, function)
 EXPERIMENTS: dict[str, tuple[str, str, Callable]] = {
     "single-slope": ("hexapod_single_slope", "six-leg robot, single slope, every preset × 4 speeds "
@@ -30,7 +39,10 @@ EXPERIMENTS: dict[str, tuple[str, str, Callable]] = {
     "fcac": ("fcac", "single leg: FCAC comparison, 600 N step from zero (C8)", single_leg.fcac_comparison),
     "faults": ("faults", "six-leg robot: sensor, link and actuator faults, degraded modes, SIGKILL test "
                "(`vtfic experiment faults` runs every fault in every phase)", faults.faults_experiment),
+    "leaderboard": ("leaderboard", "every preset on the leaderboard's terrains, on the six-leg plants "
+                    "(`vtfic leaderboard --fast`; docs/leaderboard.md)", leaderboard),
 }
+
 STABILITY_PERIODS = (1e-3, 2e-3, 5e-3, 7e-3, 10e-3)
 
 
@@ -82,6 +94,8 @@ def _run_experiments(names, out, fast, progress, workers, fault_matrix, six_leg_
         for pl in (six_leg_plants if name in SIX_LEG else ("hexapod",)):
             t1 = time.perf_counter()
             extra = {"matrix": fault_matrix} if name == "faults" else {}
+            if name == "leaderboard":   # it runs on every six-leg plant itself
+                extra = {"plants": six_leg_plants, "out": out}
             if name in SIX_LEG:
                 extra["plant"] = pl
             rkey = mujoco_key(key) if pl == "mujoco" else key

@@ -59,6 +59,18 @@ def deferred():
         _pending = outer
 
 
+@contextmanager
+def immediate():
+    """Figures drawn in this block are rendered at once, even inside :func:`deferred` (a sweep run by an
+    experiment writes its own files)."""
+    global _pending
+    outer, _pending = _pending, None
+    try:
+        yield
+    finally:
+        _pending = outer
+
+
 _to_render: list = []
 
 

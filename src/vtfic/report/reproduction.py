@@ -188,6 +188,11 @@ def sections(results: dict, figures: dict, meta: dict) -> list[tuple[str, str]]:
     for key, section in six_leg:
         if key in results:
             out.append((key, section(results[key])))
+    if "leaderboard" in results:
+        from .leaderboard import markdown as leaderboard_markdown
+        out.append(("leaderboard", leaderboard_markdown(results["leaderboard"], heading="##")
+                    + "\nThe terrains, columns and score are defined in docs/leaderboard.md; every run is in "
+                    "`leaderboard/` beside this report.\n"))
     if "faults" in results:
         out.append(("faults", faults_section(results["faults"], results.get("false_mode_changes", {}))))
     if "mujoco_backend" in results:

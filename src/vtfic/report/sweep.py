@@ -115,6 +115,18 @@ def write_summary(out: Path, spec, rows: list[dict], heat_maps: tuple[str, ...] 
             lines.append(f"| `{m}` | {min(vals):.4g} | {float(np.median(vals)):.4g} | {max(vals):.4g} |")
         else:
             lines.append(f"| `{m}` | — | — | — |")
+    with plots.immediate():
+        figures, traces = _figures(spec, rows, heat_maps)
+    for name, data in figures.items():
+        write_atomic(out / "figures" / name, data)
+    for name, data in traces.items():
+        write_json(out / "figures" / name, data)
+    md = "\n".join(lines + _figure_lines(figures, failed)) + "\n"
+    write_atomic(out / "summary.html", page.render([("top", md)], None, figures, traces, f"sweep of {spec.scenario}"))
+    write_atomic(out / "summary.md", md)
+
+
+def _figures(spec, rows: list[dict], heat_maps: tuple[str, ...]) -> tuple[dict, dict]:
     figures = {}
     for m in spec.metrics:
         for k in spec.swept:
@@ -127,6 +139,11 @@ def write_summary(out: Path, spec, rows: list[dict], heat_maps: tuple[str, ...] 
         name = f"heat_{_slug(m)}__{_slug(x)}__{_slug(y)}"
         traces[f"{name}.json"] = heat_map_grids(rows, m, x, y, facets)
         figures[f"{name}.png"] = heat_map(traces[f"{name}.json"])
+    return figures, traces
+
+
+def _figure_lines(figures: dict, failed: list[dict]) -> list[str]:
+    lines = []
     if figures:
         lines += ["", "## Figures", ""] + [f"![{n}](figures/{n})" for n in figures]
     if failed:
@@ -134,10 +151,4 @@ def write_summary(out: Path, spec, rows: list[dict], heat_maps: tuple[str, ...] 
         lines += [f"| {r['run_id']} | {str(r['error']).replace('|', '/')[:300]} |" for r in failed[:200]]
         if len(failed) > 200:
             lines.append(f"| … | {len(failed) - 200} more in runs.csv |")
-    for name, data in figures.items():
-        write_atomic(out / "figures" / name, data)
-    for name, data in traces.items():
-        write_json(out / "figures" / name, data)
-    md = "\n".join(lines) + "\n"
-    write_atomic(out / "summary.html", page.render([("top", md)], None, figures, traces, f"sweep of {spec.scenario}"))
-    write_atomic(out / "summary.md", md)
+    return lines

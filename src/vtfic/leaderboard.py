@@ -1,0 +1,177 @@
+"""``vtfic leaderboard``: every preset on a family of terrains, through the sweep engine (docs/leaderboard.md).
+
+Each terrain family is one sweep (:mod:`vtfic.sweep`) whose grid holds the presets, so every preset
+meets exactly the same terrains, seeds and speeds; the random family is one sweep per draw for the
+same reason.  The leaderboard reads the sweeps' rows back and aggregates them per plant and preset.
+
+Ranking: the **score** of a preset on a plant is the geometric mean over the terrains of
+(dev_f_mean + 1 N) / (IC's dev_f_mean + 1 N), with dev_f_mean the mean of the six legs' force
+deviation over the whole run; lower is better, IC scores 1.  The 1 N keeps a quiet terrain (a flat
+road where both are near 0 N) from deciding the rank.  The paper's reported VTFIC is a fixed row with
+the numbers it printed (RM's phases on the single slope at 1 and 2 m/s, Table 2; the multi-slope mean
+force deviation, Table 4); it has no score, since it printed nothing else.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import time
+from pathlib import Path
+from typing import Callable, Optional
+
+import numpy as np
+
+from . import reference as paper
+from .io import write_atomic, write_json
+
+PRESETS = ("ic", "fcac", "vtfic", "vtfic-ff", "dob")
+SUMMARY = ("dev_f_mean_N", "dev_f_front_N", "dev_f_hind_N", "peak_attitude_deg", "rms_heave_acc", "liftoff_s",
+           "stroke_max_m", "stroke_end_s", "rms_cmd_acc", "power_abs_J")
+BASE_METRICS = [f"summary.{k}" for k in SUMMARY] + ["dev_roll_deg.all", "dev_pitch_deg.all", "guard_trips"]
+RM_PHASES = [f"dev_f.RM.{ph}" for ph in paper.PHASES]
+FLOOR_N = 1.0   # [N] added to dev_f before the ratio of the score
+RANDOM_SEED = 2026
+
+
+def families(fast: bool) -> list[dict]:
+    """The terrain families: each a sweep spec without its preset grid, and the keys that name a terrain."""
+    speeds = [1.0, 2.0] if fast else [0.5, 1.0, 1.5, 2.0]
+    classes = ["A", "C", "E"] if fast else ["A", "B", "C", "D", "E"]
+    seeds = [1] if fast else [1, 2, 3, 4, 5]
+    out = [
+        {"id": "single-slope", "scenario": "single-slope", "grid": {"speed": speeds}, "metrics": RM_PHASES,
+         "label": lambda v: f"single slope {v['speed']:g} m/s"},
+        {"id": "multi-slope", "scenario": "multi-slope", "grid": {}, "label": lambda v: "multi-slope course"},
+        {"id": "muddy-road", "scenario": "muddy-road", "grid": {}, "label": lambda v: "muddy road"},
+        {"id": "iso8608", "scenario": "iso8608-road", "set": {"run.x_end": 3.0 if fast else 6.0},
+         "grid": {"terrain.road_class": classes, "seed": seeds},
+         "label": lambda v: f"ISO 8608 class {v['terrain.road_class']} seed {v['seed']}"},
+        {"id": "robustness", "scenario": "single-slope",
+         "grid": {"plant.k_e": [2500.0, 10000.0], "plant.b_e": [2000.0, 8000.0]}, "metrics": RM_PHASES,
+         "label": lambda v: f"single slope 1 m/s, ground k^e {v['plant.k_e']:g}, b^e {v['plant.b_e']:g}",
+         "robustness": True},
+    ]
+    rng = np.random.default_rng(RANDOM_SEED)
+    for k in range(4 if fast else 12):   # random slopes and bumps: heights, lengths and speeds drawn once
+        kind = "ridge" if k % 2 == 0 else "cosine"
+        height, length, speed = rng.uniform(0.03, 0.15), rng.uniform(0.3, 1.2), rng.uniform(0.5, 2.0)
+        terrain = {"kind": kind, "start": 0.5, "length": round(float(length), 3), "height": round(float(height), 3),
+                   **({"base_radius": 0.1, "apex_radius": 0.05} if kind == "ridge" else {})}
+        out.append({"id": f"random-{k}", "scenario": "flat", "grid": {}, "terrain": terrain,
+                    "set": {"speed": round(float(speed), 2), "run.x_end": 0.5 + round(float(length), 3) + 1.0},
+                    "label": (lambda v, d=(kind, height, length, speed):
+                              f"random {'bump' if d[0] == 'cosine' else 'ridge'} {100 * d[1]:.0f} cm × "
+                              f"{d[2]:.2f} m at {d[3]:.2f} m/s")})
+    return out
+
+
+def _scenario_file(family: dict, folder: Path) -> str:
+    """A family's base scenario: a built-in name, or (a drawn terrain) a YAML file written into ``folder``:
+    a terrain of another kind cannot be set key by key over the built-in one's."""
+    if "terrain" not in family:
+        return family["scenario"]
+    import yaml
+    from .sim.scenario import scenario
+    data = scenario(family["scenario"]).model_dump(mode="json")
+    data.update(name=f"leaderboard-{family['id']}", terrain=family["terrain"])
+    path = folder / f"{family['id']}.yaml"
+    write_atomic(path, yaml.safe_dump(data, sort_keys=False))
+    return str(path)
+
+
+def _spec(family: dict, plant: str, presets: tuple[str, ...], base: str):
+    from .sweep import SweepSpec
+    return SweepSpec(scenario=base, plant=plant, set=family.get("set", {}),
+                     grid={**family["grid"], "control.preset": list(presets)},
+                     metrics=BASE_METRICS + family.get("metrics", []), chunk=256)
+
+
+def _rows(path: Path) -> list[dict]:
+    def num(v: str):
+        try:
+            return float(v)
+        except ValueError:
+            return v if v != "" else None
+    with open(path) as fh:
+        return [{k: num(v) for k, v in row.items()} for row in csv.DictReader(fh)]
+
+
+def run(out: Path, plants: tuple[str, ...] = ("hexapod",), fast: bool = False, workers: Optional[int] = None,
+        presets: tuple[str, ...] = PRESETS, progress: Optional[Callable[[str], None]] = None,
+        only: Optional[tuple[str, ...]] = None) -> dict:
+    """Run (or resume: each family is a resumable sweep) the leaderboard into ``out``; returns its results,
+    also written as ``leaderboard.json`` and ``leaderboard.md``.  ``only``: these families' ids alone."""
+    if "ic" not in presets:
+        from .validation import ConfigError
+        raise ConfigError(f"presets = {list(presets)}: must include 'ic', the score's reference")
+    from . import sweep
+    out = Path(out)
+    t0 = time.perf_counter()
+    res: dict = {"fast": fast, "presets": list(presets), "plants": {}, "score": "geometric mean over terrains "
+                 f"of (dev_f_mean + {FLOOR_N:g} N) / (IC's + {FLOOR_N:g} N)"}
+    for plant in plants:
+        terrains: dict = {}
+        for fam in (f for f in families(fast) if only is None or f["id"] in only):
+            spec = _spec(fam, plant, presets, _scenario_file(fam, out / "scenarios"))
+            sweep.run(spec, out / plant / fam["id"], workers)
+            for row in _rows(out / plant / fam["id"] / "runs.csv"):
+                key = {k: row[k] for k in fam["grid"]}
+                name = fam["label"](key)
+                entry = terrains.setdefault(name, {"family": fam["id"], "robustness": fam.get("robustness", False),
+                                                   "presets": {}})
+                entry["presets"][row["control.preset"]] = {k: row.get(k) for k in spec.metrics} | {
+                    "status": row["status"]}
+            if progress:
+                progress(f"leaderboard {plant}: {fam['id']} done")
+        res["plants"][plant] = {"terrains": terrains, "table": _table(terrains, presets)}
+    res["paper"] = paper_row()
+    res["wall_s"] = time.perf_counter() - t0
+    write_json(out / "leaderboard.json", res)
+    from .report.leaderboard import markdown
+    write_atomic(out / "leaderboard.md", markdown(res))
+    return res
+
+
+def _table(terrains: dict, presets: tuple[str, ...]) -> dict:
+    """Per preset: the score and the columns aggregated over the (non-robustness) terrains."""
+    main = {n: t for n, t in terrains.items() if not t["robustness"]}
+    robust = {n: t for n, t in terrains.items() if t["robustness"]}
+    table = {}
+    for p in presets:
+        def values(key, pool=main):
+            return [t["presets"][p].get(key) for t in pool.values()
+                    if p in t["presets"] and t["presets"][p].get(key) is not None]
+        ratios = [(t["presets"][p]["summary.dev_f_mean_N"] + FLOOR_N) / (t["presets"]["ic"]["summary.dev_f_mean_N"]
+                                                                        + FLOOR_N)
+                  for t in main.values() if p in t["presets"] and "ic" in t["presets"]
+                  and t["presets"][p].get("summary.dev_f_mean_N") is not None
+                  and t["presets"]["ic"].get("summary.dev_f_mean_N") is not None]
+        slope2 = main.get("single slope 2 m/s", {}).get("presets", {}).get(p, {})
+        slope1 = main.get("single slope 1 m/s", {}).get("presets", {}).get(p, {})
+        mean = (lambda v: float(np.mean(v)) if v else None)
+        table[p] = {
+            "score": float(math.exp(np.mean(np.log(ratios)))) if ratios else None,
+            "dev_f_mean_N": mean(values("summary.dev_f_mean_N")),
+            "dev_f_front_N": mean(values("summary.dev_f_front_N")),
+            "dev_f_hind_N": mean(values("summary.dev_f_hind_N")),
+            "RM_1mps": [slope1.get(f"dev_f.RM.{ph}") for ph in paper.PHASES],
+            "RM_2mps": [slope2.get(f"dev_f.RM.{ph}") for ph in paper.PHASES],
+            "dev_roll_deg": mean(values("dev_roll_deg.all")), "dev_pitch_deg": mean(values("dev_pitch_deg.all")),
+            "peak_attitude_deg": max(values("summary.peak_attitude_deg"), default=None),
+            "rms_heave_acc": mean(values("summary.rms_heave_acc")),
+            "liftoff_s": max(values("summary.liftoff_s"), default=None),
+            "stroke_max_m": max(values("summary.stroke_max_m"), default=None),
+            "stroke_end_s": float(np.sum(values("summary.stroke_end_s"))) if values("summary.stroke_end_s") else None,
+            "rms_cmd_acc": mean(values("summary.rms_cmd_acc")),
+            "power_abs_J": mean(values("summary.power_abs_J")),
+            "guard_trips": int(np.sum(values("guard_trips"))),
+            "robust_dev_f_mean_N": mean(values("summary.dev_f_mean_N", robust)),
+            "oracle_gap": None,   # no oracle preset yet (docs/leaderboard.md)
+        }
+    return table
+
+
+def paper_row() -> dict:
+    return {"RM_1mps": list(paper.TABLE2[1.0]["vtfic"]), "RM_2mps": list(paper.TABLE2[2.0]["vtfic"]),
+            "multi_slope_dev_f_N": paper.TABLE4["vtfic"]["dev_f_N"]}

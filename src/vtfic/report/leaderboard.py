@@ -1,0 +1,40 @@
+"""The leaderboard's Markdown (``leaderboard.md`` and the reproduction report's section).  Never runs a
+simulation: it formats :func:`vtfic.leaderboard.run`'s results."""
+
+from __future__ import annotations
+
+
+def _f(v, fmt=".1f") -> str:
+    return "—" if v is None else format(v, fmt)
+
+
+def markdown(res: dict, heading: str = "#") -> str:
+    """The leaderboard's tables: one per plant, presets ranked by score, the paper's row last."""
+    lines = [f"{heading} Leaderboard" + (" (fast)" if res["fast"] else ""), "",
+             f"Score: {res['score']} (lower is better; docs/leaderboard.md). dev_f [N] is the six-leg mean "
+             "over the run, averaged over the terrains; RM's columns are flat1 / upslope / downslope / flat2 "
+             "on the single slope; attitude [deg]; heave [m/s²]; lift-off: the longest time a wheel was off the "
+             "ground [s]; effort: RMS commanded acceleration [m/s²]; robustness: dev_f on the single slope "
+             "with the ground's k^e, b^e halved and doubled.", ""]
+    for plant, data in res["plants"].items():
+        t = data["table"]
+        lines += [f"{heading}# {plant} ({len(data['terrains'])} terrains)", "",
+                  "| rank | preset | score | dev_f | front / hind | RM 1 m/s | RM 2 m/s | dev roll / pitch | peak att. "
+                  "| heave | lift-off | stroke max [m] | effort | guard trips | robustness dev_f | gap to oracle |",
+                  "|" + "---|" * 16]
+        ranked = sorted(t, key=lambda p: (t[p]["score"] is None, t[p]["score"] or 0.0))
+        for rank, p in enumerate(ranked, start=1):
+            r = t[p]
+            lines.append(f"| {rank} | {p} | {_f(r['score'], '.3f')} | {_f(r['dev_f_mean_N'])} | "
+                         f"{_f(r['dev_f_front_N'])} / {_f(r['dev_f_hind_N'])} | "
+                         f"{' / '.join(_f(v, '.0f') for v in r['RM_1mps'])} | {' / '.join(_f(v, '.0f') for v in r['RM_2mps'])} | "
+                         f"{_f(r['dev_roll_deg'], '.3f')} / {_f(r['dev_pitch_deg'], '.3f')} | "
+                         f"{_f(r['peak_attitude_deg'], '.2f')} | {_f(r['rms_heave_acc'], '.3f')} | "
+                         f"{_f(r['liftoff_s'], '.3f')} | {_f(r['stroke_max_m'], '.3f')} | {_f(r['rms_cmd_acc'], '.2f')} | "
+                         f"{r['guard_trips']} | {_f(r['robust_dev_f_mean_N'])} | — |")
+        pr = res["paper"]
+        lines.append(f"| — | paper's VTFIC (printed) | — | multi-slope {pr['multi_slope_dev_f_N']:g} | — | "
+                     f"{' / '.join(f'{v:g}' for v in pr['RM_1mps'])} | {' / '.join(f'{v:g}' for v in pr['RM_2mps'])} "
+                     "| — | — | — | — | — | — | — | — | — |")
+        lines.append("")
+    return "\n".join(lines) + "\n"
