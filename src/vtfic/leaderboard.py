@@ -51,6 +51,12 @@ def families(fast: bool) -> list[dict]:
          "grid": {"plant.k_e": [2500.0, 10000.0], "plant.b_e": [2000.0, 8000.0]}, "metrics": RM_PHASES,
          "label": lambda v: f"single slope 1 m/s, ground k^e {v['plant.k_e']:g}, b^e {v['plant.b_e']:g}",
          "robustness": True},
+        {"id": "latency", "scenario": "single-slope", "grid": {}, "metrics": RM_PHASES, "robustness": True,
+         "set": {"faults": [{"kind": "packet-delay", "start": 0.0, "end": 1e3, "delay_ms": 1.0}]},
+         "label": lambda v: "single slope 1 m/s, one period of sensor latency"},
+        {"id": "force-noise", "scenario": "single-slope", "grid": {}, "metrics": RM_PHASES, "robustness": True,
+         "set": {"faults": [{"kind": "force-noise", "start": 0.0, "end": 1e3, "leg": "all", "std": 30.0}]},
+         "label": lambda v: "single slope 1 m/s, force noise σ = 30 N on every leg"},
     ]
     rng = np.random.default_rng(RANDOM_SEED)
     for k in range(4 if fast else 12):   # random slopes and bumps: heights, lengths and speeds drawn once
