@@ -199,7 +199,8 @@ def run(scenario: str, plant: str | None, hw_url: str | None, hw_config: Path | 
         if live.port is not None:
             click.echo(f"serving the run live on ws://127.0.0.1:{live.port} (Foxglove: open connection)", err=True)
     if plant == "hw":
-        r = _run_hw(sc, hw_url, out, realtime, hw_config, live)
+        from .runs import run_hw_to_dir
+        r = run_hw_to_dir(sc, hw_url, out, realtime, hw_config, live)
         click.echo(_timing_line(r.metrics), err=True)
     else:
         with _Bar("%", quiet) as bar:
@@ -242,21 +243,6 @@ def _timing_line(metrics: dict) -> str:
     if metrics.get("stopped_at_s") is not None:
         line += f"; the robot stopped at {metrics['stopped_at_s']:.3f} s"
     return line
-
-
-def _run_hw(sc, url: str, out: Path, realtime: bool = False, hw_config: Path | None = None, observer=None):
-    """The controller against the hardware at ``url`` (:mod:`vtfic.hw.connect`): the run directory as for
-    any plant; ``observer``: a live log."""
-    from .hw.connect import hardware
-    from .hw.lockstep import run_against
-    from .runs import write_run_dir
-    from .sim.results import start_run
-    sc = sc.with_plant("hexapod")   # the controller's and the metrics' six-leg geometry
-    with hardware(url, realtime, hw_config) as make_plant:
-        manifest = start_run(out, sc.model_dump(mode="json"))
-        r = run_against(sc, make_plant, observer)
-    write_run_dir(r, out, manifest)
-    return r
 
 
 @main.command("fake-hw")
