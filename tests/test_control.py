@@ -159,7 +159,8 @@ def _drive(params, shape, steps, rng, slope=False):
 
 @pytest.mark.parametrize("name", list(PRESET_OPTIONS))
 def test_every_preset_with_fdfe_and_fcac_off_equals_ic(name, rng):
-    off = preset(name, fdfe={"enabled": False}, fcac={"enabled": False})
+    """Apart from its impedance (the oracle shortens M^d), a preset is FDFE and FCAC options over IC."""
+    off = preset(name, fdfe={"enabled": False}, fcac={"enabled": False}, impedance=ImpedanceParams().model_dump())
     seed = rng.integers(1 << 30)
     a, _ = _drive(off, (1,), 300, np.random.default_rng(seed))
     b, _ = _drive(preset("ic"), (1,), 300, np.random.default_rng(seed))

@@ -9,7 +9,9 @@ Ranking: the **score** of a preset on a plant is the geometric mean over the ter
 deviation over the whole run; lower is better, IC scores 1.  The 1 N keeps a quiet terrain (a flat
 road where both are near 0 N) from deciding the rank.  The paper's reported VTFIC is a fixed row with
 the numbers it printed (RM's phases on the single slope at 1 and 2 m/s, Table 2; the multi-slope mean
-force deviation, Table 4); it has no score, since it printed nothing else.
+force deviation, Table 4); it has no score, since it printed nothing else.  The **gap to oracle** is
+the same geometric mean against the ``oracle`` preset instead of IC (the reduced plant only: there the
+oracle's terrain is exact).
 """
 
 from __future__ import annotations
@@ -25,7 +27,9 @@ import numpy as np
 from . import reference as paper
 from .io import write_atomic, write_json
 
-PRESETS = ("ic", "fcac", "vtfic", "vtfic-ff", "dob")
+PRESETS = ("ic", "fcac", "vtfic", "vtfic-ff", "dob", "oracle")
+#: the bound is exact only where the foot is a point: on MuJoCo the slope under the hub is not the wheel's path
+BOUND_PLANTS = ("hexapod",)
 SUMMARY = ("dev_f_mean_N", "dev_f_front_N", "dev_f_hind_N", "peak_attitude_deg", "rms_heave_acc", "liftoff_s",
            "stroke_max_m", "stroke_end_s", "rms_cmd_acc", "power_abs_J")
 BASE_METRICS = [f"summary.{k}" for k in SUMMARY] + ["dev_roll_deg.all", "dev_pitch_deg.all", "guard_trips"]
@@ -118,8 +122,9 @@ def run(out: Path, plants: tuple[str, ...] = ("hexapod",), fast: bool = False, w
                  f"of (dev_f_mean + {FLOOR_N:g} N) / (IC's + {FLOOR_N:g} N)"}
     for plant in plants:
         terrains: dict = {}
+        here = tuple(p for p in presets if p != "oracle" or plant in BOUND_PLANTS)
         for fam in (f for f in families(fast) if only is None or f["id"] in only):
-            spec = _spec(fam, plant, presets, _scenario_file(fam, out / "scenarios"))
+            spec = _spec(fam, plant, here, _scenario_file(fam, out / "scenarios"))
             sweep.run(spec, out / plant / fam["id"], workers)
             for row in _rows(out / plant / fam["id"] / "runs.csv"):
                 key = {k: row[k] for k in fam["grid"]}
@@ -130,7 +135,7 @@ def run(out: Path, plants: tuple[str, ...] = ("hexapod",), fast: bool = False, w
                     "status": row["status"]}
             if progress:
                 progress(f"leaderboard {plant}: {fam['id']} done")
-        res["plants"][plant] = {"terrains": terrains, "table": _table(terrains, presets)}
+        res["plants"][plant] = {"terrains": terrains, "table": _table(terrains, here)}
     res["paper"] = paper_row()
     res["wall_s"] = time.perf_counter() - t0
     write_json(out / "leaderboard.json", res)
@@ -148,11 +153,8 @@ def _table(terrains: dict, presets: tuple[str, ...]) -> dict:
         def values(key, pool=main):
             return [t["presets"][p].get(key) for t in pool.values()
                     if p in t["presets"] and t["presets"][p].get(key) is not None]
-        ratios = [(t["presets"][p]["summary.dev_f_mean_N"] + FLOOR_N) / (t["presets"]["ic"]["summary.dev_f_mean_N"]
-                                                                        + FLOOR_N)
-                  for t in main.values() if p in t["presets"] and "ic" in t["presets"]
-                  and t["presets"][p].get("summary.dev_f_mean_N") is not None
-                  and t["presets"]["ic"].get("summary.dev_f_mean_N") is not None]
+        ratios = _ratios(main, p, "ic")
+        gap = _ratios(main, p, "oracle")
         slope2 = main.get("single slope 2 m/s", {}).get("presets", {}).get(p, {})
         slope1 = main.get("single slope 1 m/s", {}).get("presets", {}).get(p, {})
         mean = (lambda v: float(np.mean(v)) if v else None)
@@ -173,9 +175,17 @@ def _table(terrains: dict, presets: tuple[str, ...]) -> dict:
             "power_abs_J": mean(values("summary.power_abs_J")),
             "guard_trips": int(np.sum(values("guard_trips"))),
             "robust_dev_f_mean_N": mean(values("summary.dev_f_mean_N", robust)),
-            "oracle_gap": None,   # no oracle preset yet (docs/leaderboard.md)
+            "oracle_gap": float(math.exp(np.mean(np.log(gap)))) if gap else None,
         }
     return table
+
+
+def _ratios(terrains: dict, preset: str, reference: str) -> list[float]:
+    """(dev_f + 1 N)/(the reference's + 1 N) on every terrain where both ran."""
+    key = "summary.dev_f_mean_N"
+    return [(t["presets"][preset][key] + FLOOR_N) / (t["presets"][reference][key] + FLOOR_N)
+            for t in terrains.values() if preset in t["presets"] and reference in t["presets"]
+            and t["presets"][preset].get(key) is not None and t["presets"][reference].get(key) is not None]
 
 
 def paper_row() -> dict:

@@ -16,8 +16,14 @@
 ``dob``          baseline (issue 11): the terrain observer's X̂^e through a second-order Q
                  filter whose states give v̂ and â, F^dis = K^d·v̂ + B^d·â, always on (no
                  trigger), FCAC acting on F^d − F^e (docs/controller.md, "dob").
+``oracle``       not deployable: the true slope under the foot (``slope.source = 'oracle'``) in the
+                 ``ff`` form with the ``linear`` predictor, so â is the exact change of the terrain's
+                 velocity one period ahead, and M^d = 0.5 kg·s (M^d/B^d = 1 ms) to shorten the chain's
+                 lag.  A bound on the reduced plants, where the foot is a point; on MuJoCo the slope
+                 under the hub is not the wheel centre's path (docs/controller.md).
 
-With FDFE and FCAC switched off, every preset reduces to ``ic`` exactly.
+With FDFE and FCAC switched off (and the default impedance: ``oracle`` shortens M^d), every preset
+reduces to ``ic`` exactly.
 """
 
 from __future__ import annotations
@@ -49,6 +55,12 @@ PRESET_OPTIONS: dict[str, dict[str, Any]] = {
                  "trigger": {"enabled": False}},
         "fcac": {"enabled": True, "error": "d"},
     },
+    "oracle": {
+        "impedance": {"M_d": 0.5},
+        "fdfe": {"enabled": True, "slope": {"source": "oracle"}, "force_form": "ff", "predictor": {"kind": "linear"},
+                 "trigger": {"enabled": False}},
+        "fcac": {"enabled": True, "error": "d"},
+    },
 }
 
 PRESET_SUMMARY = {
@@ -58,6 +70,7 @@ PRESET_SUMMARY = {
     "vtfic": "repaired VTFIC: terrain-slope observer, relative impact, trigger, FCAC",
     "vtfic-ff": "VTFIC with the velocity-level feed-forward disturbance force",
     "dob": "baseline: disturbance observer — the terrain's motion through a Q filter, fed forward",
+    "oracle": "not deployable: the true slope under the foot fed forward, a faster law (a bound, reduced plants)",
 }
 
 

@@ -31,7 +31,7 @@ def markdown(res: dict, heading: str = "#") -> str:
                          f"{_f(r['dev_roll_deg'], '.3f')} / {_f(r['dev_pitch_deg'], '.3f')} | "
                          f"{_f(r['peak_attitude_deg'], '.2f')} | {_f(r['rms_heave_acc'], '.3f')} | "
                          f"{_f(r['liftoff_s'], '.3f')} | {_f(r['stroke_max_m'], '.3f')} | {_f(r['rms_cmd_acc'], '.2f')} | "
-                         f"{r['guard_trips']} | {_f(r['robust_dev_f_mean_N'])} | — |")
+                         f"{r['guard_trips']} | {_f(r['robust_dev_f_mean_N'])} | {_f(r['oracle_gap'], '.2f')} |")
         pr = res["paper"]
         lines.append(f"| — | paper's VTFIC (printed) | — | multi-slope {pr['multi_slope_dev_f_N']:g} | — | "
                      f"{' / '.join(f'{v:g}' for v in pr['RM_1mps'])} | {' / '.join(f'{v:g}' for v in pr['RM_2mps'])} "
