@@ -148,6 +148,7 @@ def _measurements(batch: int, count: int = 200) -> list[Measurement]:
     shape = (6,) if batch == 1 else (batch, 6)
     return [Measurement(force=600 + 50 * rng.standard_normal(shape), foot_height=np.full(shape, -1.12 + 1e-4 * k),
                         foot_velocity=np.full(shape, 0.1), speed=1.0, time=1e-3 * (k + 1),
+                        terrain_slope=np.full(shape, 0.05),   # read by the oracle's slope source only
                         body_height=0.0, pitch=1e-3, roll=-1e-3, pitch_rate=0.0, roll_rate=0.0)
             for k in range(count)]
 
