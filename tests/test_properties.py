@@ -16,10 +16,11 @@ samples = st.lists(st.tuples(values, values, values), min_size=1, max_size=40)
        speed=st.floats(min_value=0.0, max_value=5.0))
 def test_commands_finite_and_limited(name, seq, speed):
     c = VTFICController(preset(name), (1,))
-    c.reset(measurement([600.0], [-0.12], 0.0, speed))
+    slope = 0.1 if c.params.fdfe.slope.source == "oracle" else None   # the oracle reads the true slope
+    c.reset(measurement([600.0], [-0.12], 0.0, speed, slope=slope))
     limit = c.params.impedance.velocity_limit
     for f, h, v in seq:
-        cmd = c.step(measurement([f], [h], v, speed))
+        cmd = c.step(measurement([f], [h], v, speed, slope=slope))
         for arr in (cmd.velocity, cmd.position, cmd.acceleration):
             assert np.all(np.isfinite(arr))
         assert np.all(np.abs(cmd.velocity) <= limit)
