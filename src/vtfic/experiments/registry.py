@@ -18,9 +18,12 @@ from . import claims, faults, hexapod, single_leg
 
 def leaderboard(fast: bool, progress, workers, plants: tuple[str, ...], out: Path) -> tuple[dict, dict]:
     """The leaderboard's fast set on ``plants`` (with ``fast``, the reproduction's own fast mode: the single
-    slope with three presets), into ``out/leaderboard/``."""
+    slope with three presets on the reduced robot), into ``out/leaderboard/``."""
     from .. import leaderboard as lb
-    small = {"only": ("single-slope",), "presets": ("ic", "vtfic", "dob")} if fast else {}
+    if fast:
+        plants, small = plants[:1], {"only": ("single-slope",), "presets": ("ic", "vtfic", "dob")}
+    else:
+        small = {}
     return lb.run(Path(out) / "leaderboard", plants, fast=True, workers=workers, progress=progress, **small), {}
 
 
