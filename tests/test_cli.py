@@ -206,3 +206,15 @@ def test_shell_completion_offers_commands_scenarios_and_experiments():
     assert complete("vtfic rep", 1) == ["plain,report", "plain,reproduce"]
     assert "plain,single-slope" in complete("vtfic run single-s", 2)
     assert complete("vtfic experiment mu", 2) == ["plain,muddy-road", "plain,multi-slope"]
+
+
+def test_stability_takes_a_presets_impedance():
+    """--preset: the oracle's shorter M^d lowers the sampled loop's K_max on P1 below FCAC's K."""
+    def k_max(*extra):
+        r = invoke("stability", "--period-ms", "1", "--json", *extra)
+        rows = json.loads(r.output)["sampled"]
+        return next(x["K_max"] for x in rows if x["model"] == "P1" and x["discretisation"] == "euler")
+    from vtfic.control import preset
+    assert k_max("--preset", "oracle") < preset("oracle").fcac.K < k_max()
+    r = CliRunner().invoke(main, ["stability", "--preset", "nope"])
+    assert r.exit_code == 2 and "nope" in r.output

@@ -424,18 +424,20 @@ def compare(runs: tuple[Path, ...], out: Path) -> None:
 @click.option("--power", type=float, default=3.0, show_default=True, help="FCAC power m")
 @click.option("--gain", "gains", multiple=True, type=float, default=(1.0,), show_default=True,
               help="frozen loop gains g for the spectral radius")
+@click.option("--preset", "preset_name", default=None, help="take the impedance (M^d, B^d, K^d) of this preset")
 @click.option("--json", "as_json", is_flag=True, help="print JSON")
-def stability(periods, error, power, gains, as_json) -> None:
-    """Poles, Popov/circle check and sampled-loop stability (K_max) of the in-contact loop."""
+def stability(periods, error, power, gains, preset_name, as_json) -> None:
+    """Poles, Popov/circle check and sampled-loop stability (K_max) of the in-contact loop (the IC loop
+    with FCAC's power feed-forward; a preset's own feed-forward terms are not part of it)."""
     from .analysis import stability as st
-    from .control import ContactModelParams, ImpedanceParams
+    from .control import ContactModelParams, ImpedanceParams, preset
     for name, value, lo in (("--period-ms", min(periods), 0.0), ("--error", error, 0.0)):
         if not value > lo:
             raise ConfigError(f"{name} = {value}: must be > {lo}")
     if power < 0:
         raise ConfigError(f"--power = {power}: must be ≥ 0")
-    res = st.analysis_table(ImpedanceParams(), ContactModelParams(), [p * 1e-3 for p in periods], gains,
-                            error, power)
+    imp = preset(preset_name).impedance if preset_name else ImpedanceParams()
+    res = st.analysis_table(imp, ContactModelParams(), [p * 1e-3 for p in periods], gains, error, power)
     if as_json:
         click.echo(json.dumps(res, indent=2))
         return
