@@ -18,7 +18,7 @@ from vtfic.sim.faults import FAULT_KINDS
 from vtfic.sim.scenario import builtin_names, scenario
 
 RTOL, ATOL = 1e-9, 1e-9
-SHORT = 1.2   # [s] of simulated time is enough to pass every feature that matters for equality
+SHORT = 1.0   # [s] of simulated time passes every feature that matters for equality (the slope up to its apex)
 
 
 def _flat(d, prefix=""):
