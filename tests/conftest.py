@@ -17,9 +17,3 @@ def measurement(force, height, velocity=0.0, speed=1.0, slope=None, t=0.0):
                        foot_velocity=np.broadcast_to(np.asarray(velocity, float), force.shape).copy(),
                        speed=speed, time=t,
                        terrain_slope=None if slope is None else np.broadcast_to(slope, force.shape).copy())
-
-
-def pytest_collection_modifyitems(session, config, items):
-    """The slow tests first: xdist hands tests out in collection order, so a long one collected late
-    would start late and set the suite's wall time alone."""
-    items.sort(key=lambda item: item.get_closest_marker("slow") is None)   # stable: the rest keep their order
