@@ -24,7 +24,10 @@ def leaderboard(fast: bool, progress, workers, plants: tuple[str, ...], out: Pat
         plants, small = plants[:1], {"only": ("single-slope",), "presets": ("ic", "vtfic", "dob")}
     else:
         small = {}
-    return lb.run(Path(out) / "leaderboard", plants, fast=True, workers=workers, progress=progress, **small), {}
+    res = lb.run(Path(out) / "leaderboard", plants, fast=True, workers=workers, progress=progress, **small)
+    from ..report.leaderboard import ratio_grids
+    from ..report.sweep import heat_map
+    return res, {f"leaderboard_{plant}.png": heat_map(ratio_grids(res, plant)) for plant in res["plants"]}
 
 
 #: name → (results key, description, function)

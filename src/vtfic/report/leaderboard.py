@@ -38,3 +38,19 @@ def markdown(res: dict, heading: str = "#") -> str:
                      "| — | — | — | — | — | — | — | — | — |")
         lines.append("")
     return "\n".join(lines) + "\n"
+
+
+def ratio_grids(res: dict, plant: str) -> dict:
+    """A heat map's grids (``vtfic.report.sweep.heat_map``): each preset's dev_f over IC's, terrain by
+    terrain ((dev_f + 1 N)/(IC's + 1 N), the score's ratio)."""
+    data = res["plants"][plant]
+    presets = [p for p in res["presets"] if p in data["table"]]
+    names = list(data["terrains"])
+    z = []
+    for name in names:
+        cells = data["terrains"][name]["presets"]
+        ic = cells.get("ic", {}).get("summary.dev_f_mean_N")
+        z.append([None if ic is None or cells.get(p, {}).get("summary.dev_f_mean_N") is None
+                  else (cells[p]["summary.dev_f_mean_N"] + 1.0) / (ic + 1.0) for p in presets])
+    return {"kind": "heatmap", "x": presets, "y": names, "xlabel": "preset", "ylabel": "terrain",
+            "zlabel": "dev_f / IC's", "panels": [{"title": f"{plant}: six-leg dev_f against IC's", "z": z}]}

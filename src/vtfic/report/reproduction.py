@@ -192,7 +192,9 @@ def sections(results: dict, figures: dict, meta: dict) -> list[tuple[str, str]]:
         from .leaderboard import markdown as leaderboard_markdown
         out.append(("leaderboard", leaderboard_markdown(results["leaderboard"], heading="##")
                     + "\nThe terrains, columns and score are defined in docs/leaderboard.md; every run is in "
-                    "`leaderboard/` beside this report.\n"))
+                    "`leaderboard/` beside this report. Terrain by terrain, each preset's dev_f against IC's:\n\n"
+                    + "\n".join(f"![leaderboard {plant}](figures/leaderboard_{plant}.png)\n"
+                                 for plant in results["leaderboard"]["plants"])))
     if "faults" in results:
         out.append(("faults", faults_section(results["faults"], results.get("false_mode_changes", {}))))
     if "mujoco_backend" in results:

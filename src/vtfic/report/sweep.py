@@ -97,7 +97,7 @@ def heat_map(grids: dict) -> bytes:
         ax.set_ylabel(grids["ylabel"])
         ax.set_title(panel["title"], fontsize=9)
     fig.colorbar(im, ax=list(axes[0]), label=grids["zlabel"])
-    return plots.png(fig)
+    return plots.png(fig, grids)   # inside plots.deferred() the grids come along for the interactive page
 
 
 def write_summary(out: Path, spec, rows: list[dict], heat_maps: tuple[str, ...] = ()) -> None:
