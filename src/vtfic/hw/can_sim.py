@@ -132,18 +132,11 @@ class SimulatedDrive:
         u = self.cfg.units
         t1, t2 = self.node.tpdo[1], self.node.tpdo[2]
         t1["Statusword"].raw = self.statusword()
-        t1["Velocity actual value"].raw = _count(foot_velocity, u.velocity)
-        t2["Position actual value"].raw = _count(foot_height, u.position)
-        t2["Foot force"].raw = _count(force, u.force)
+        t1["Velocity actual value"].raw = c.counts(foot_velocity, u.velocity)
+        t2["Position actual value"].raw = c.counts(foot_height, u.position)
+        t2["Foot force"].raw = c.counts(force, u.force)
         t1.transmit()
         t2.transmit()
-
-
-def _count(value: float, unit: float) -> int:
-    """An SI value in the drive's integer units, saturated to INTEGER32 (NaN → 0)."""
-    if not np.isfinite(value):
-        return 0
-    return int(max(-2**31, min(2**31 - 1, round(value / unit))))
 
 
 class VirtualRobot:
@@ -211,7 +204,7 @@ class VirtualRobot:
             tp = imu.tpdo[k]
             for name in pair:
                 value, unit = values[name]
-                tp[name].raw = _count(float(value or 0.0), unit)
+                tp[name].raw = c.counts(float(value or 0.0), unit)
             tp.transmit()
 
     def close(self) -> None:

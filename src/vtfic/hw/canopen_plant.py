@@ -174,7 +174,7 @@ class CanopenPlant(HardwarePlant):
         for j, node in enumerate(self.drives):
             rp = node.rpdo[1]
             rp["Controlword"].raw = self._controlword(j, stop)
-            rp["Target velocity"].raw = int(max(-2**31, min(2**31 - 1, round(float(velocity[j]) / unit))))
+            rp["Target velocity"].raw = c.counts(float(velocity[j]), unit)
             rp.transmit()
         with self._cond:
             self._fresh.clear()
@@ -204,7 +204,7 @@ class CanopenPlant(HardwarePlant):
                 self.counters["heartbeat_losses"] += 1
             self._lost[j] = lost
             valid = ((j, 1) in fresh and (j, 2) in fresh and not lost
-                     and c.state_of(int(t1["Statusword"].raw)) == c.OPERATION_ENABLED)
+                     and self._state(j) == c.OPERATION_ENABLED)
             velocity[j] = int(t1["Velocity actual value"].raw) * u.velocity
             height[j] = int(t2["Position actual value"].raw) * u.position
             force[j] = int(t2["Foot force"].raw) * u.force if valid else math.nan

@@ -23,6 +23,7 @@ are below; :func:`state_of` decodes a statusword.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Optional
 
@@ -54,6 +55,13 @@ CW_QUICK_STOP, CW_DISABLE_VOLTAGE, CW_FAULT_RESET = 0x02, 0x00, 0x80
 #: EMCY error codes (CiA 301 / 402) the simulated drives send
 EMCY_HEARTBEAT = 0x8130       # life guard or heartbeat error
 EMCY_FOLLOWING_ERROR = 0x8611
+
+
+def counts(value: float, unit: float) -> int:
+    """An SI value in a drive's integer units (``unit`` SI per count), saturated to INTEGER32; NaN → 0."""
+    if not math.isfinite(value):
+        return 0
+    return int(max(-2**31, min(2**31 - 1, round(value / unit))))
 
 
 def state_of(statusword: int) -> str:
