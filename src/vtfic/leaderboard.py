@@ -170,7 +170,7 @@ def _table(terrains: dict, presets: tuple[str, ...]) -> dict:
             "rms_heave_acc": mean(values("summary.rms_heave_acc")),
             "liftoff_s": max(values("summary.liftoff_s"), default=None),
             "stroke_max_m": max(values("summary.stroke_max_m"), default=None),
-            "stroke_end_s": float(np.sum(values("summary.stroke_end_s"))) if values("summary.stroke_end_s") else None,
+            "stroke_end_s": _sum_or_none(values("summary.stroke_end_s")),
             "rms_cmd_acc": mean(values("summary.rms_cmd_acc")),
             "power_abs_J": mean(values("summary.power_abs_J")),
             "guard_trips": int(np.sum(values("guard_trips"))),
@@ -178,6 +178,10 @@ def _table(terrains: dict, presets: tuple[str, ...]) -> dict:
             "oracle_gap": float(math.exp(np.mean(np.log(gap)))) if gap else None,
         }
     return table
+
+
+def _sum_or_none(v: list) -> Optional[float]:
+    return float(np.sum(v)) if v else None
 
 
 def _ratios(terrains: dict, preset: str, reference: str) -> list[float]:
