@@ -29,9 +29,11 @@ Q_ALPHA = {"geometric": np.array([1.0, 2.0, 1.0, -1.0, -2.0, -1.0]),
            "printed": np.array([1.0, 3.0, 1.0, -1.0, -3.0, -1.0])}
 DEFAULT_SPACING = 1.2  # [m], front–hind spacing l (not given in the paper; ≈ 2 m long robot)
 
-#: supervisor modes, in order of severity (a leg array of these is the ``mode`` diagnostic)
-VTFIC, IC, HOLD, STOP = 0, 1, 2, 3
-MODE_NAMES = ("vtfic", "ic", "hold", "stop")
+#: supervisor modes, in order of severity (a leg array of these is the ``mode`` diagnostic).  ESTIMATED:
+#: the leg's force reading is judged wrong and replaced by the body equations' estimate; the leg stays in
+#: force control (IC's law) rather than holding its position (:mod:`vtfic.control.redundancy`)
+VTFIC, IC, ESTIMATED, HOLD, STOP = 0, 1, 2, 3, 4
+MODE_NAMES = ("vtfic", "ic", "estimated", "hold", "stop")
 
 
 def leg_positions(spacing: float = DEFAULT_SPACING, q_alpha: str = "geometric") -> tuple[np.ndarray, np.ndarray]:
@@ -52,7 +54,8 @@ class Measurement:
     where the body moves; on the single-leg plant, whose body does not move, it is
     the world height.  With ``body_height``, ``pitch`` and ``roll`` given (six legs),
     the foot's world height is ``z + x_i·sinβ + y_i·sinα + foot_height`` (eq. 7).
-    ``time`` must advance with every fresh sample: a repeated time marks a lost or
+    ``heave_acceleration`` is what an accelerometer on the body reads along body z: the
+    specific force z̈ + g (so m·f_z = Σ F_i for massless legs).  ``time`` must advance with every fresh sample: a repeated time marks a lost or
     delayed packet.  ``terrain_slope`` (dh/dx under the foot) is read only by the
     'oracle' slope source; a real robot leaves it None.
     """
@@ -68,6 +71,8 @@ class Measurement:
     roll: Optional[np.ndarray | float] = None         # α [rad], left side up
     pitch_rate: Optional[np.ndarray | float] = None   # [rad/s]
     roll_rate: Optional[np.ndarray | float] = None    # [rad/s]
+    heave_acceleration: Optional[np.ndarray | float] = None  # f_z [m/s²]: the IMU's specific force along
+    #                                   body z (≈ +g at rest); None: not measured (no analytical redundancy)
 
 
 @dataclass(frozen=True)

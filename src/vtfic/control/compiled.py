@@ -29,8 +29,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..interfaces import GRAVITY, HOLD, MODE_NAMES, STOP, VTFIC, leg_positions
+from ..interfaces import ESTIMATED, GRAVITY, HOLD, IC, MODE_NAMES, STOP, VTFIC, leg_positions
 from ..kernels import kernel
+from . import redundancy as rd
 from .fdfe import TerrainObserver, impact_coefficient
 from .impedance import discrete_matrices
 from .params import ControllerParams
@@ -42,7 +43,12 @@ GUARD_KINDS = ("non_finite", "velocity", "acceleration", "stroke")
 REASONS = ("inputs good again", "estimator invalid", "speed measurement lost", "attitude sensor lost",
            "foot position lost", "force sensor lost", "force sensor stuck",
            "force sensor dead (reads no contact while the foot descends)", "measurements stale (link)",
-           "too many legs in hold", "supervisor stalled: no fresh data", "stop latched")
+           "too many legs in hold", "supervisor stalled: no fresh data", "stop latched",
+           "force reading wrong (body residuals)", "IMU judged wrong (attitude from the legs)",
+           "attitude envelope", "body residual alarm, no candidate isolated")
+(WHY_RECOVERED, WHY_ESTIMATOR, WHY_SPEED, WHY_BODY, WHY_FOOT, WHY_FORCE_LOST, WHY_STUCK, WHY_DEAD, WHY_STALE,
+ WHY_TOO_MANY, WHY_STALLED, WHY_LATCHED, WHY_WRONG, WHY_IMU, WHY_ENVELOPE, WHY_ALARM) = range(16)
+EVENT_COLUMNS = 5 + len(rd.RESIDUALS)   # time, leg, from, to, reason, then the monitor's residuals
 DIAGNOSTICS = ("theta", "theta_hat", "F_dis", "gamma", "F_df", "F_di", "contact", "mode", "rejected")
 
 # -- float parameters (index into Packed.f) -----------------------------------------------------------
@@ -59,6 +65,7 @@ F_LEG_Y = 72
 F_SLOPE_Y = 78
 F_DOB_W, F_DOB_Z, F_DOB_VMAX, F_DOB_AMAX, F_DOB_LEAD = range(84, 89)   # the 'dob' force form
 N_FLOAT = 89
+F_RD = N_FLOAT     # the body monitor's parameters follow (redundancy.pack)
 # -- integer parameters (index into Packed.i) ---------------------------------------------------------
 (I_FDFE, I_SOURCE, I_FLIGHT, I_FIRST_ORDER, I_PRED, I_AR_ORDER, I_FORM, I_VHIT, I_GRAVITY_FT, I_TRIGGER,
  I_WINDOW, I_SIGN, I_GATE, I_FCAC, I_FCAC_FORM, I_FCAC_ERR, I_FCAC_HAS_SAT, I_ATT, I_STUCK_CYCLES,
@@ -80,7 +87,7 @@ class Packed(NamedTuple):
     i: np.ndarray
 
 
-def pack(p: ControllerParams) -> Packed:
+def pack(p: ControllerParams, n_legs: int = 6) -> Packed:
     """Pack the parameters (and what the reference controller precomputes from them) for the kernel."""
     f = np.zeros(N_FLOAT)
     i = np.zeros(N_INT, dtype=np.int64)
@@ -152,7 +159,7 @@ def pack(p: ControllerParams) -> Packed:
     i[I_STALL] = max(1, int(round(s.stall_time / T)))
     i[I_MAX_HOLD] = s.max_legs_in_hold
     i[I_HAS_STROKE] = s.stroke is not None
-    return Packed(f, i)
+    return Packed(np.concatenate([f, rd.pack(p, n_legs)]), i)
 
 
 class ControllerState(NamedTuple):
@@ -193,7 +200,7 @@ class ControllerState(NamedTuple):
     last_rel: np.ndarray
     last_vel: np.ndarray
     last_speed: np.ndarray        # (B,)
-    last_body: np.ndarray         # (B, 5): z, pitch, roll, pitch rate, roll rate
+    last_body: np.ndarray         # (B, 6): z, pitch, roll, pitch rate, roll rate, f_z
     # supervisor: budgets and detectors
     bad_force: np.ndarray         # consecutive rejected force samples (int)
     bad_foot: np.ndarray          # consecutive rejected foot samples (int)
@@ -204,7 +211,7 @@ class ControllerState(NamedTuple):
     stuck: np.ndarray             # bool
     drop: np.ndarray              # descent while reading no contact [m]
     dead: np.ndarray              # bool
-    mode: np.ndarray              # VTFIC / IC / HOLD / STOP (int)
+    mode: np.ndarray              # VTFIC / IC / ESTIMATED / HOLD / STOP (int)
     good_run: np.ndarray          # cycles the inputs have been good (int)
     stale: np.ndarray             # (B,) int: periods without a fresh sample
     last_time: np.ndarray         # (B,) [s]
@@ -213,9 +220,10 @@ class ControllerState(NamedTuple):
     non_finite_commands: np.ndarray   # (B,) int
     guard_trips: np.ndarray       # (B, 4) int, GUARD_KINDS
     n_events: np.ndarray          # (B,) int (may exceed EVENT_MAX: the log keeps the first ones)
-    event_log: np.ndarray         # (B, EVENT_MAX, 5): time, leg, from, to, reason
+    event_log: np.ndarray         # (B, EVENT_MAX, EVENT_COLUMNS): time, leg, from, to, reason, residuals
     n_guard_log: np.ndarray       # (B,) int
     guard_log_buf: np.ndarray     # (B, GUARD_LOG_MAX + n, 3): time, leg, kind
+    rd: rd.MonitorState           # the body monitor (redundancy.MonitorState)
 
 
 class MeasurementArrays(NamedTuple):
@@ -226,7 +234,7 @@ class MeasurementArrays(NamedTuple):
     vel: np.ndarray          # (B, n) foot velocity [m/s]
     slope: np.ndarray        # (B, n) terrain slope dh/dx (oracle only; zeros otherwise)
     speed: np.ndarray        # (B,) [m/s]
-    body: np.ndarray         # (B, 5) z, pitch, roll, pitch rate, roll rate
+    body: np.ndarray         # (B, 6) z, pitch, roll, pitch rate, roll rate, f_z (NaN: not measured)
     time: np.ndarray         # (B,) [s]
 
 
@@ -237,7 +245,7 @@ def init(packed: Packed, m: MeasurementArrays, has_body: bool) -> ControllerStat
     rel = np.nan_to_num(np.asarray(m.rel, float)).copy()
     vel = np.nan_to_num(np.asarray(m.vel, float)).copy()
     B, n = force.shape
-    body = np.nan_to_num(np.asarray(m.body, float)).copy() if has_body else np.zeros((B, 5))
+    body = np.nan_to_num(np.asarray(m.body, float)).copy() if has_body else np.zeros((B, 6))
     height = rel.copy()
     if has_body:
         lx, sy = f[F_LEG_X:F_LEG_X + n], f[F_SLOPE_Y:F_SLOPE_Y + n]
@@ -263,12 +271,13 @@ def init(packed: Packed, m: MeasurementArrays, has_body: bool) -> ControllerStat
         dead=zb.copy(), mode=zi.copy(), good_run=zi.copy(), stale=np.zeros(B, dtype=np.int64),
         last_time=np.full(B, -np.inf), rejected_samples=np.zeros(B, dtype=np.int64),
         non_finite_commands=np.zeros(B, dtype=np.int64), guard_trips=np.zeros((B, 4), dtype=np.int64),
-        n_events=np.zeros(B, dtype=np.int64), event_log=np.zeros((B, EVENT_MAX, 5)),
-        n_guard_log=np.zeros(B, dtype=np.int64), guard_log_buf=np.zeros((B, GUARD_LOG_MAX + n, 3)))
+        n_events=np.zeros(B, dtype=np.int64), event_log=np.zeros((B, EVENT_MAX, EVENT_COLUMNS)),
+        n_guard_log=np.zeros(B, dtype=np.int64), guard_log_buf=np.zeros((B, GUARD_LOG_MAX + n, 3)),
+        rd=rd.init_state(B, n))
 
 
 def copy_state(s: ControllerState) -> ControllerState:
-    return ControllerState(*(a.copy() for a in s))
+    return ControllerState(*(a.copy() for a in s[:-1]), rd.copy(s.rd))
 
 
 def new_outputs(B: int, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -300,6 +309,8 @@ def _log_event(s, b, time, leg, old, new, reason):
         s.event_log[b, k, 2] = old
         s.event_log[b, k, 3] = new
         s.event_log[b, k, 4] = reason
+        for r in range(EVENT_COLUMNS - 5):
+            s.event_log[b, k, 5 + r] = s.rd.res[b, r]
     s.n_events[b] = k + 1
 
 
@@ -476,8 +487,8 @@ def _feed(f, ip, error):
 @kernel
 def scratch(n, p):
     """Work buffers of one step for n legs and a predictor of order p (allocated once per loop)."""
-    return (np.empty((5, n)), np.empty((3, n), dtype=np.bool_), np.empty((2, n), dtype=np.int64),
-            np.empty((n, 4), dtype=np.bool_), np.zeros(5), np.empty((2, p)), np.empty((2, p, p)))
+    return (np.empty((6, n)), np.empty((4, n), dtype=np.bool_), np.empty((2, n), dtype=np.int64),
+            np.empty((n, 4), dtype=np.bool_), np.zeros(6), np.empty((2, p)), np.empty((2, p, p)))
 
 
 @kernel
@@ -500,13 +511,14 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
      st_last_force, st_last_rel, st_last_vel, st_last_speed, st_last_body, st_bad_force, st_bad_foot,
      st_bad_body, st_bad_speed, st_same, st_motion, st_stuck, st_drop, st_dead, st_mode, st_good_run, st_stale,
      st_last_time, st_rejected_samples, st_non_finite_commands, st_guard_trips, st_n_events, st_event_log,
-     st_n_guard_log, st_guard_log_buf) = s
+     st_n_guard_log, st_guard_log_buf, st_rd) = s
     B, n = st_x.shape
     T = f[F_T]
     h = ip[I_HOLD_CYCLES]
     fl, bl, il, tripped, body, pv, pm = work
-    force, rel, vel, f_di, f_d_leg = fl[0], fl[1], fl[2], fl[3], fl[4]
-    rej, ok, frozen = bl[0], bl[1], bl[2]
+    force, rel, vel, f_di, f_d_leg, est = fl[0], fl[1], fl[2], fl[3], fl[4], fl[5]
+    rej, ok, frozen, lost = bl[0], bl[1], bl[2], bl[3]
+    rp = f[F_RD:]
     req, reason = il[0], il[1]
     p_phi, w_new = pv[0], pv[1]
     P_new, P_sym = pm[0], pm[1]
@@ -539,6 +551,7 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
             st_drop[b, j] = st_drop[b, j] + max(-stp, 0.0) if airborne else 0.0
             st_dead[b, j] = st_drop[b, j] > f[F_DEAD_DROP] or (st_dead[b, j] and airborne)
             f_bad = f_bad or st_stuck[b, j] or st_dead[b, j]
+            lost[j] = f_bad
             rej[j] = f_bad or foot_bad
             if f_bad:
                 st_bad_force[b, j] += 1
@@ -564,6 +577,7 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
             st_bad_speed[b] = 0
         st_last_speed[b] = sp
         speed = sp
+        estimable = False
         if has_body:
             zb, pb, ab = body_in[b, 0], body_in[b, 1], body_in[b, 2]
             b_ok = math.isfinite(body_in[b, 0] + body_in[b, 1] + body_in[b, 2] + body_in[b, 3] + body_in[b, 4])
@@ -574,12 +588,17 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                 st_rejected_samples[b] += 1
             else:
                 st_bad_body[b] = 0
-                for k in range(5):
+                for k in range(6):
                     st_last_body[b, k] = body_in[b, k]
-            for k in range(5):
+            for k in range(6):
                 body[k] = st_last_body[b, k]
             for j in range(n):
                 rej[j] = rej[j] or b_bad
+            # the body monitor (redundancy.monitor): a leg in U uses the body equations' estimate
+            estimable = rd.monitor(rp, st_rd, b, force, rel, body, fresh and not b_bad, lost, est)
+            if estimable:
+                for j in range(n):
+                    force[j] = est[j]
         f_d = target[b]
         # -- 1.–4. FDFE and FCAC, per leg ------------------------------------------------------------------------
         for j in range(n):
@@ -679,55 +698,67 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                 gamma, f_df
             diag[8, b, j] = 1.0 if rej[j] else 0.0
         # -- 5. modes (supervisor.update_modes) --------------------------------------------------------------
-        quiet = st_stale[b] == 0 and st_bad_body[b] == 0 and st_bad_speed[b] == 0
+        busy = st_rd.imu[b] or st_rd.env[b] or st_rd.alarm[b]
+        quiet = st_stale[b] == 0 and st_bad_body[b] == 0 and st_bad_speed[b] == 0 and not busy
         if quiet:
             for j in range(n):
                 if st_mode[b, j] != 0 or (not ok[j]) or st_stuck[b, j] or st_dead[b, j] or st_bad_force[b, j] > 0 \
-                        or st_bad_foot[b, j] > 0:
+                        or st_bad_foot[b, j] > 0 or st_rd.wrong[b, j]:
                     quiet = False
                     break
         if not quiet:
             latched = False
             for j in range(n):
                 latched = latched or st_mode[b, j] == STOP
+            lose = ESTIMATED if estimable else HOLD   # what a wrong or lost force reading costs its leg
             for j in range(n):
-                r, why = 0, 0
-                if (not ok[j]) and 1 > r:
-                    r, why = 1, 1
-                if st_bad_speed[b] > h and 1 > r:
-                    r, why = 1, 2
-                if st_bad_body[b] > h and 1 > r:
-                    r, why = 1, 3
-                if st_bad_foot[b, j] > h and 2 > r:
-                    r, why = 2, 4
-                if st_bad_force[b, j] > h and not st_stuck[b, j] and not st_dead[b, j] and 2 > r:
-                    r, why = 2, 5
-                if st_stuck[b, j] and 2 > r:
-                    r, why = 2, 6
-                if st_dead[b, j] and 2 > r:
-                    r, why = 2, 7
-                if st_stale[b] > h and 2 > r:
-                    r, why = 2, 8
+                r, why = VTFIC, WHY_RECOVERED
+                if (not ok[j]) and IC > r:
+                    r, why = IC, WHY_ESTIMATOR
+                if st_bad_speed[b] > h and IC > r:
+                    r, why = IC, WHY_SPEED
+                if st_bad_body[b] > h and IC > r:
+                    r, why = IC, WHY_BODY
+                if st_rd.imu[b] and IC > r:
+                    r, why = IC, WHY_IMU
+                if st_rd.env[b] and IC > r:
+                    r, why = IC, WHY_ENVELOPE
+                if st_rd.alarm[b] and IC > r:
+                    r, why = IC, WHY_ALARM
+                if st_rd.wrong[b, j] and lose > r:
+                    r, why = lose, WHY_WRONG
+                if st_bad_foot[b, j] > h and HOLD > r:
+                    r, why = HOLD, WHY_FOOT
+                if st_bad_force[b, j] > h and not st_stuck[b, j] and not st_dead[b, j] and lose > r:
+                    r, why = lose, WHY_FORCE_LOST
+                if st_stuck[b, j] and lose > r:
+                    r, why = lose, WHY_STUCK
+                if st_dead[b, j] and lose > r:
+                    r, why = lose, WHY_DEAD
+                if st_stale[b] > h and HOLD > r:
+                    r, why = HOLD, WHY_STALE
                 req[j], reason[j] = r, why
             n_hold = 0
             for j in range(n):
                 if max(req[j], st_mode[b, j]) >= HOLD:
                     n_hold += 1
             for j in range(n):
-                if n_hold > ip[I_MAX_HOLD] and 3 > req[j]:
-                    req[j], reason[j] = 3, 9
-                if st_stale[b] > ip[I_STALL] and 3 > req[j]:
-                    req[j], reason[j] = 3, 10
-                if latched and 3 > req[j]:
-                    req[j], reason[j] = 3, 11
+                if n_hold > ip[I_MAX_HOLD] and STOP > req[j]:
+                    req[j], reason[j] = STOP, WHY_TOO_MANY
+                if st_stale[b] > ip[I_STALL] and STOP > req[j]:
+                    req[j], reason[j] = STOP, WHY_STALLED
+                if latched and STOP > req[j]:
+                    req[j], reason[j] = STOP, WHY_LATCHED
             for j in range(n):
                 old = st_mode[b, j]
                 gr = st_good_run[b, j] + 1 if req[j] < old else 0
                 up = gr >= ip[I_RECOVERY] and old != STOP
                 new = req[j] if req[j] > old else (old - 1 if up else old)
+                if new == ESTIMATED and req[j] < ESTIMATED and old > ESTIMATED:
+                    new = IC   # a held leg whose reading is good again has nothing to estimate
                 st_good_run[b, j] = 0 if new != old else gr
                 if new != old:
-                    _log_event(s, b, time, j, old, new, reason[j] if new > old else 0)
+                    _log_event(s, b, time, j, old, new, reason[j] if new > old else WHY_RECOVERED)
                 st_mode[b, j] = new
         degraded = False
         stop = False
@@ -821,9 +852,10 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
 def events(state: ControllerState, row: int, leg_names: tuple[str, ...]) -> list[dict]:
     """The mode-change log of one robot, as the numpy controller reports it."""
     out = []
-    for t, leg, old, new, why in state.event_log[row, :min(int(state.n_events[row]), EVENT_MAX)]:
+    for t, leg, old, new, why, *res in state.event_log[row, :min(int(state.n_events[row]), EVENT_MAX)]:
         out.append({"time": round(float(t), 6), "leg": leg_names[int(leg)], "from": MODE_NAMES[int(old)],
-                    "to": MODE_NAMES[int(new)], "reason": REASONS[int(why)]})
+                    "to": MODE_NAMES[int(new)], "reason": REASONS[int(why)],
+                    "residuals": {k: round(float(v), 3) for k, v in zip(rd.RESIDUALS, res)}})
     return out
 
 
@@ -836,7 +868,7 @@ def guard_log(state: ControllerState, row: int, leg_names: tuple[str, ...]) -> l
 def measurement_buffers(batch: int, n: int) -> MeasurementArrays:
     """Kernel measurement arrays for ``batch`` robots of ``n`` legs (the body at zero)."""
     return MeasurementArrays(np.empty((batch, n)), np.empty((batch, n)), np.empty((batch, n)), np.zeros((batch, n)),
-                             np.empty(batch), np.zeros((batch, 5)), np.empty(batch))
+                             np.empty(batch), np.zeros((batch, 6)), np.empty(batch))
 
 
 def _per_robot(v):
@@ -864,6 +896,7 @@ def load_measurement(m, out: MeasurementArrays) -> bool:
                              f"{out.force.shape[1]}")
         for k, v in enumerate((m.body_height, m.pitch, m.roll, m.pitch_rate, m.roll_rate)):
             out.body[:, k] = _per_robot(0.0 if v is None else v)
+        out.body[:, 5] = np.nan if m.heave_acceleration is None else _per_robot(m.heave_acceleration)
     return has_body
 
 
@@ -881,7 +914,7 @@ class CompiledController:
             raise ValueError(f"the numba controller takes shape (n_legs,) or (batch, n_legs), got {shape}")
         self.params, self.shape, self.leg_names = params, tuple(shape), leg_names
         self.batch, self.n = (1, shape[0]) if len(shape) == 1 else shape
-        self.packed = pack(params)
+        self.packed = pack(params, self.n)
         fd = params.fdfe
         self.needs_slope = fd.enabled and fd.slope.source == "oracle"
         self.state: ControllerState | None = None
@@ -924,6 +957,10 @@ class CompiledController:
     @property
     def mode_changes(self) -> list[dict]:
         return [e for b in range(self.batch) for e in events(self.state, b, self.leg_names)]
+
+    @property
+    def monitor(self) -> dict:
+        return rd.summary(self.state.rd)
 
     @property
     def guard_log(self) -> list[dict]:

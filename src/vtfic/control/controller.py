@@ -29,8 +29,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import fcac, fdfe, predictors
-from ..interfaces import HOLD, IC, LEGS, MODE_NAMES, STOP, VTFIC, Command, Measurement, leg_positions
+from . import fcac, fdfe, predictors, redundancy
+from ..interfaces import ESTIMATED, HOLD, IC, LEGS, MODE_NAMES, STOP, VTFIC, Command, Measurement, leg_positions
 from .impedance import ImpedanceLaw
 from .params import ControllerParams
 from .supervisor import Supervisor
@@ -63,7 +63,8 @@ class VTFICController:
         self._sum_x2, self._sum_y2 = float(self.leg_x @ self.leg_x), float(self.leg_y @ self.leg_y)
         n = self.shape[-1]
         names = leg_names or (LEGS if n == 6 else ("RM",) if n == 1 else tuple(f"leg{i}" for i in range(n)))
-        self.supervisor = Supervisor(params.safety, self.shape, params.period, names)
+        self.supervisor = Supervisor(params.safety, self.shape, params.period, names,
+                                     redundancy.pack(params, n) if n == 6 else None)
         self.state: dict[str, np.ndarray | dict] = {}
         self.diagnostics: dict[str, np.ndarray] = {}
         self.compiled = None
@@ -87,6 +88,11 @@ class VTFICController:
         return self.compiled.mode_changes if self.compiled else list(self.supervisor.events)
 
     @property
+    def monitor(self) -> dict:
+        """The body monitor's counters (detections, envelope activations, legs isolated) and peak residuals."""
+        return self.compiled.monitor if self.compiled else redundancy.summary(self.supervisor.rd)
+
+    @property
     def guard_trips(self) -> dict[str, int]:
         return self.compiled.guard_trips if self.compiled else dict(self.supervisor.guard_trips)
 
@@ -101,8 +107,9 @@ class VTFICController:
             return None
         if self.shape[-1] != 6:
             raise ValueError(f"a measurement with body attitude needs six legs, the controller has {self.shape[-1]}")
+        heave = np.nan if m.heave_acceleration is None else m.heave_acceleration   # NaN: not measured
         arrs = (np.asarray(0.0 if v is None else v, dtype=float)
-                for v in (m.body_height, m.pitch, m.roll, m.pitch_rate, m.roll_rate))
+                for v in (m.body_height, m.pitch, m.roll, m.pitch_rate, m.roll_rate, heave))
         return tuple(a[..., None] if a.ndim else a for a in arrs)   # batch values broadcast over the legs
 
     def _world_height(self, body, rel: np.ndarray) -> np.ndarray:
@@ -118,7 +125,7 @@ class VTFICController:
         if not (p.enabled and body is not None):
             return np.zeros(self.shape), {}
         T = self.params.period
-        z, b, a, rb, ra = body
+        z, b, a, rb, ra = body[:5]
         e_z = z - st["z_ref"]
         i_z, i_b, i_a = st["int_z"] + T * e_z, st["int_b"] + T * b, st["int_a"] + T * a
         c_z = p.kp_height * e_z + p.ki_height * i_z
@@ -134,7 +141,7 @@ class VTFICController:
         p = self.params.attitude
         if not (p.enabled and p.moment_stiffness > 0 and body is not None):
             return 0.0
-        _, b, a, rb, ra = body
+        _, b, a, rb, ra = body[:5]
         m_b = p.moment_stiffness * b + p.moment_damping * rb
         m_a = p.moment_stiffness * a + p.moment_damping * ra
         df = -m_b * self.leg_x / self._sum_x2 - m_a * self.leg_y / self._sum_y2
@@ -322,4 +329,5 @@ class VTFICController:
         return Command(velocity=v_out.copy(), position=x_out.copy(), acceleration=a.copy(), stop=stop)
 
 
-__all__ = ["Command", "Measurement", "VTFICController", "DIAGNOSTICS", "MODE_NAMES", "VTFIC", "IC", "HOLD", "STOP"]
+__all__ = ["Command", "Measurement", "VTFICController", "DIAGNOSTICS", "MODE_NAMES", "VTFIC", "IC", "ESTIMATED", "HOLD",
+           "STOP"]

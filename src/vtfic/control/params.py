@@ -260,6 +260,65 @@ class SafetyParams(Params):
         None, unit="m", doc="commanded foot position range (leg frame); null: unlimited. Set from the plant")
 
 
+class RedundancyParams(Params):
+    """Analytical redundancy: the six forces, the IMU and the body's equations as one sensor.
+
+    The body (mass m, inertias I_β, I_α; legs at x_i, y_i) obeys
+    ``Σ F_i = m·f_z``, ``Σ x_i·F_i = I_β·β̈`` and ``Σ y_i·F_i = I_α·α̈`` (f_z: the
+    accelerometer's specific force along body z).  The three residuals, low-passed
+    at ``filter_hz`` and divided by their noise levels, feed a two-sided CUSUM
+    each; the IMU's angles against its own integrated rates give two more.  An
+    alarm is isolated to the leg whose signature (1, x_i, y_i) fits the residual
+    best and clearly better than the next (``isolation_ratio``), or to the IMU.
+    Details and the derivation: ``docs/redundancy.md``; code: :mod:`vtfic.control.redundancy`.
+
+    The noise levels are the peak residuals of fault-free motion on a plant, not a
+    per-scenario tuning: a scenario sets them from its plant kind
+    (``vtfic.sim.scenario.REDUNDANCY_NOISE``); the defaults here are the six-leg
+    reduced plant's.  ``mass`` null: m = 6·F^d/g (what the plant uses unless told).
+    """
+
+    enabled: bool = field(True, doc="off: no residuals, a lost force sensor holds its leg as before")
+    mass: Optional[float] = field(None, unit="kg", gt=0, le=1e5, doc="body mass m; null: 6·F^d/g")
+    inertia_roll: float = field(70.0, unit="kg·m²", gt=0, le=1e5, doc="I_α about the body's x axis")
+    inertia_pitch: float = field(125.0, unit="kg·m²", gt=0, le=1e5, doc="I_β about the body's y axis")
+    filter_hz: float = field(20.0, unit="Hz", gt=0, le=500, doc="first-order low-pass of every residual")
+    noise_heave: float = field(10.0, unit="N", gt=0, le=1e5, doc="noise level of Σ F − m·f_z")
+    noise_pitch: float = field(15.0, unit="N·m", gt=0, le=1e5, doc="noise level of Σ x·F − I_β·β̈")
+    noise_roll: float = field(15.0, unit="N·m", gt=0, le=1e5, doc="noise level of Σ y·F − I_α·α̈")
+    noise_attitude: float = field(0.002, unit="rad", gt=0, le=0.5,
+                                  doc="noise level of the IMU's angle against its integrated rate")
+    cusum_drift: float = field(1.5, unit="noise levels", gt=0, le=100,
+                               doc="ν: a residual below ν noise levels never accumulates")
+    cusum_threshold: float = field(5.0, unit="noise levels·periods", gt=0, le=1e6,
+                                   doc="h: the CUSUM alarms when Σ(|r|/σ − ν) exceeds it")
+    isolation_ratio: float = field(0.25, unit="-", gt=0, lt=1,
+                                   doc="a fault is named when its misfit is below this fraction of the next "
+                                   "candidate's")
+    attitude_leak_time: float = field(1.0, unit="s", gt=0, le=100,
+                                      doc="τ of the gyro-integrated attitude's pull towards the IMU's angle")
+
+
+class EnvelopeParams(Params):
+    """Attitude envelope: every leg falls back to IC (attitude controller on) near a roll or pitch bound.
+
+    Fires when |angle| > ``bound`` or |angle + rate·``horizon``| > ``bound`` (roll or
+    pitch); clears once both angles stay below ``recover_bound`` for ``recover_time``.
+    """
+
+    enabled: bool = field(True)
+    bound: float = field(0.0873, unit="rad", gt=0, le=1.0, doc="5°")
+    recover_bound: float = field(0.0524, unit="rad", gt=0, le=1.0, doc="3°")
+    horizon: float = field(0.1, unit="s", ge=0, le=5, doc="how far ahead the rate is projected")
+    recover_time: float = field(0.5, unit="s", ge=0, le=60)
+
+    @model_validator(mode="after")
+    def _hysteresis(self):
+        if self.recover_bound >= self.bound:
+            raise ValueError(f"recover_bound = {self.recover_bound}: must be < bound = {self.bound} [rad]")
+        return self
+
+
 class ControllerParams(Params):
     """Everything a VTFIC-family controller needs.  Presets live in :mod:`vtfic.control.presets`."""
 
@@ -271,3 +330,5 @@ class ControllerParams(Params):
     geometry: GeometryParams = GeometryParams()
     attitude: AttitudeParams = AttitudeParams()
     safety: SafetyParams = SafetyParams()
+    redundancy: RedundancyParams = RedundancyParams()
+    envelope: EnvelopeParams = EnvelopeParams()

@@ -13,8 +13,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..interfaces import HOLD, IC, MODE_NAMES, STOP
+from ..interfaces import ESTIMATED, HOLD, IC, MODE_NAMES, STOP
+from . import redundancy
 from .params import SafetyParams
+
 GUARD_LOG_MAX = 200
 
 
@@ -25,15 +27,19 @@ class Inputs:
     force: np.ndarray
     rel: np.ndarray
     foot_velocity: np.ndarray
-    body: tuple | None          # (z, pitch, roll, pitch_rate, roll_rate) with shape (..., 1), or None
+    body: tuple | None          # (z, pitch, roll, pitch_rate, roll_rate, f_z) with shape (..., 1), or None
     speed: np.ndarray
     rejected: np.ndarray        # bool per leg: a sample of this leg was rejected this cycle
     fresh: bool
 
 
 class Supervisor:
-    def __init__(self, p: SafetyParams, shape: tuple[int, ...], period: float, leg_names: tuple[str, ...]):
+    """``monitor``: the body monitor's parameters (:func:`vtfic.control.redundancy.pack`), or None for none."""
+
+    def __init__(self, p: SafetyParams, shape: tuple[int, ...], period: float, leg_names: tuple[str, ...],
+                 monitor: np.ndarray | None = None):
         self.p, self.shape, self.period = p, shape, period
+        self.monitor = monitor
         self.leg_names = leg_names
         self.recovery_cycles = max(1, int(round(p.recovery_time / period)))
         self.stall_cycles = max(1, int(round(p.stall_time / period)))
@@ -60,6 +66,9 @@ class Supervisor:
         self.guard_log: list[dict] = []   # the first GUARD_LOG_MAX trips: time, leg, kind
         self.non_finite_commands = 0
         self.rejected_samples = 0
+        rows = int(np.prod(self.shape[:-1], dtype=int))
+        self.rd = redundancy.init_state(rows, self.shape[-1])
+        self.estimable = np.zeros(self.shape[:-1] + (1,), dtype=bool)
 
     # -- inputs -------------------------------------------------------------------
     def _take(self, key: str, value: np.ndarray, bad: np.ndarray) -> np.ndarray:
@@ -99,6 +108,7 @@ class Supervisor:
             self.drop = np.where(airborne, self.drop + np.maximum(-step, 0.0), 0.0)
             self.dead = (self.drop > p.dead_drop) | (self.dead & airborne)
         f_bad = f_bad | self.stuck | self.dead
+        lost = f_bad
         rej = f_bad | foot_bad
         self._count("force", f_bad)
         self._count("foot", foot_bad)
@@ -124,14 +134,36 @@ class Supervisor:
             body = tuple(np.where(b_bad, lv, a) for lv, a in zip(last, arrs)) if last is not None else tuple(arrs)
             self.last["body"] = body
             rej = rej | b_bad
+            if self.monitor is not None:
+                force, body = self._monitor(force, rel, body, fresh & ~b_bad, lost)
         return Inputs(force, rel, foot_velocity, body, speed, rej, fresh)
+
+    def _monitor(self, force, rel, body, usable, lost):
+        """The body monitor (:func:`vtfic.control.redundancy.monitor`): estimates for the legs in U, and the
+        attitude from the legs while the IMU is judged wrong."""
+        n = self.shape[-1]
+        rows = self.rd.started.shape[0]
+        f2 = np.ascontiguousarray(np.reshape(force, (rows, n)), dtype=float)
+        b2 = np.ascontiguousarray(np.concatenate([np.reshape(v, (rows, 1)) for v in body], axis=1), dtype=float)
+        est = np.empty((rows, n))
+        ok = np.empty(rows, dtype=np.bool_)
+        redundancy.monitor_batch(self.monitor, self.rd, f2, np.ascontiguousarray(np.reshape(rel, (rows, n)), float),
+                                 b2, np.ascontiguousarray(np.broadcast_to(usable, (rows,)).reshape(rows)),
+                                 np.ascontiguousarray(np.reshape(lost, (rows, n))), est, ok)
+        bshape = self.shape[:-1] + (1,)
+        self.estimable = ok.reshape(bshape)
+        force = np.where(self.estimable, est.reshape(self.shape), force)
+        body = tuple(b2[:, k].reshape(bshape) for k in range(6))
+        return force, body
 
     # -- modes -----------------------------------------------------------------
     def update_modes(self, time: float, estimator_ok: np.ndarray) -> np.ndarray:
         """Required mode from the budgets, degrade at once, recover one step after ``recovery_time``."""
         p, h = self.p, self.p.hold_cycles
+        rd, bshape = self.rd, self.shape[:-1] + (1,)
         quiet = (self.stale == 0 and not self.mode.any() and estimator_ok.all() and not self.stuck.any()
-                 and not self.dead.any() and not any(b.any() for b in self.bad.values()))
+                 and not self.dead.any() and not any(b.any() for b in self.bad.values())
+                 and not (rd.imu.any() or rd.env.any() or rd.alarm.any() or rd.wrong.any()))
         if quiet:  # the common case: nothing wrong, nothing degraded
             return self.mode
         req = np.zeros(self.shape, dtype=int)
@@ -146,10 +178,19 @@ class Supervisor:
         need(IC, ~estimator_ok, "estimator invalid")
         need(IC, np.broadcast_to(self.bad["speed"] > h, self.shape), "speed measurement lost")
         need(IC, np.broadcast_to(self.bad["body"] > h, self.shape), "attitude sensor lost")
+
+        def robot(flag):
+            return np.broadcast_to(flag.reshape(bshape), self.shape)
+        need(IC, robot(rd.imu), "IMU judged wrong (attitude from the legs)")
+        need(IC, robot(rd.env), "attitude envelope")
+        need(IC, robot(rd.alarm), "body residual alarm, no candidate isolated")
+        # a wrong or lost force reading: estimated from the body equations where they can be, else hold
+        lose = np.where(np.broadcast_to(self.estimable, self.shape), ESTIMATED, HOLD)
+        need(lose, rd.wrong.reshape(self.shape), "force reading wrong (body residuals)")
         need(HOLD, self.bad["foot"] > h, "foot position lost")
-        need(HOLD, (self.bad["force"] > h) & ~self.stuck & ~self.dead, "force sensor lost")
-        need(HOLD, self.stuck, "force sensor stuck")
-        need(HOLD, self.dead, "force sensor dead (reads no contact while the foot descends)")
+        need(lose, (self.bad["force"] > h) & ~self.stuck & ~self.dead, "force sensor lost")
+        need(lose, self.stuck, "force sensor stuck")
+        need(lose, self.dead, "force sensor dead (reads no contact while the foot descends)")
         need(HOLD, np.full(self.shape, self.stale > h), "measurements stale (link)")
         n_hold = np.sum(np.maximum(req, self.mode) >= HOLD, axis=-1, keepdims=True)
         need(STOP, np.broadcast_to(n_hold > p.max_legs_in_hold, self.shape), "too many legs in hold")
@@ -159,11 +200,16 @@ class Supervisor:
         self.good_run = np.where(req < old, self.good_run + 1, 0)
         up = (self.good_run >= self.recovery_cycles) & (old != STOP)
         new = np.where(req > old, req, np.where(up, old - 1, old))
+        # a held leg whose reading is good again has nothing to estimate
+        new = np.where((new == ESTIMATED) & (req < ESTIMATED) & (old > ESTIMATED), IC, new)
         self.good_run = np.where(new != old, 0, self.good_run)
         for idx in zip(*np.nonzero(new != old)):
             why = reason[idx] if new[idx] > old[idx] else "inputs good again"
+            row = int(np.ravel_multi_index(idx[:-1], self.shape[:-1])) if len(idx) > 1 else 0
             self.events.append({"time": round(float(time), 6), "leg": self._leg(idx), "from": MODE_NAMES[old[idx]],
-                                "to": MODE_NAMES[new[idx]], "reason": why})
+                                "to": MODE_NAMES[new[idx]], "reason": why,
+                                "residuals": {k: round(float(v), 3) for k, v in zip(redundancy.RESIDUALS,
+                                                                                   rd.res[row])}})
         self.mode = new
         return new
 

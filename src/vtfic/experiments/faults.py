@@ -182,7 +182,7 @@ def timeline(run, fault: dict, row: dict) -> bytes:
     return plots.panels(
         [(f"{fault['kind']} on {leg}: force", {"$F^e$ (true)": (t, r.leg("F_e", leg)), "reading": (t, reading),
                                                 "$F^{df}$": (t, r.leg("F_df", leg))}),
-         ("mode (0 vtfic, 1 ic, 2 hold, 3 stop)", {"mode": (t, r.leg("mode", leg))}),
+         ("mode (0 vtfic, 1 ic, 2 estimated, 3 hold, 4 stop)", {"mode": (t, r.leg("mode", leg))}),
          ("commanded foot velocity [m/s]", {"$\\dot X^c$": (t, r.leg("cmd_velocity", leg))}),
          ("roll [deg]", {"roll": (t, np.degrees(r.body["roll"]))})],
         "time [s]", "", vlines=marks)

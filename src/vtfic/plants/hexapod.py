@@ -20,8 +20,10 @@ as given: a scenario resolves a terrain's soft ``ground`` into them (``sim.scena
 Semi-implicit Euler on ``dt``.
 
 Measurements: force F_i, foot_height = u_i − r (relative to the hip plane),
-foot_velocity = u̇_i, body_height z, pitch β, roll α (and their rates), the
-terrain slope under each foot (oracle only).
+foot_velocity = u̇_i, body_height z, pitch β, roll α (and their rates), an ideal
+accelerometer's specific force f_z = z̈ + g = Σ F_i / m (the body equation itself:
+on this plant the heave residual of :mod:`vtfic.control.redundancy` is exactly the
+sensor error), the terrain slope under each foot (oracle only).
 """
 
 from __future__ import annotations
@@ -100,7 +102,8 @@ class HexapodPlant(PlantBase):
         return Measurement(force=self.force.copy(), foot_height=self.u - self.r, foot_velocity=self.ud.copy(),
                            speed=self.speed, time=self.t, terrain_slope=self._s.copy(),
                            body_height=self.z, pitch=self.pitch, roll=self.roll,
-                           pitch_rate=self.pitch_rate, roll_rate=self.roll_rate)
+                           pitch_rate=self.pitch_rate, roll_rate=self.roll_rate,
+                           heave_acceleration=float(np.sum(self.force)) / self.mass)
 
     def signals(self) -> dict:
         return {"foot_x": self.foot_x, "terrain_height": self._h.copy(), "foot_height": self._foot_world(),

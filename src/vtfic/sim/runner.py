@@ -82,4 +82,5 @@ def run_counters(controller, plant, faults_injected: int) -> dict:
             "mode_changes": controller.mode_changes,
             "guard_trips": controller.guard_trips,
             "guard_log": controller.guard_log,
+            "monitor": controller.monitor,
             "faults_injected": faults_injected}

@@ -216,6 +216,13 @@ class Scenario(Params):
         r = self.plant.wheel_radius    # foot relative to the hip plane = −leg length − r
         return [-hi - r, -lo - r]
 
+    def _body_equations(self) -> dict:
+        """The body monitor's mass, inertias and noise levels, from the plant (``REDUNDANCY_NOISE``)."""
+        if self.plant.kind == "leg":
+            return {}
+        return {"mass": self.plant.mass, "inertia_roll": self.plant.inertia_roll,
+                "inertia_pitch": self.plant.inertia_pitch, **REDUNDANCY_NOISE[self.plant.kind]}
+
     def controller_params(self) -> ControllerParams:
         c = self.control
         geo = c.options.get("geometry", {}) if isinstance(c.options.get("geometry", {}), dict) else {}
@@ -227,10 +234,19 @@ class Scenario(Params):
                 "period": c.period_ms * 1e-3, "target_force": c.target_force,
                 "geometry": {"spacing": self.plant.spacing},
                 "safety": {"stroke": self._stroke(), **c.options.get("safety", {})},
+                "redundancy": {**self._body_equations(), **c.options.get("redundancy", {})},
                 "fdfe": {"slope": {"observer_model": c.options.get("fdfe", {}).get("slope", {}).get(
                     "observer_model", self.plant.resolved_contact())}}}))
         except ConfigError as exc:
             raise ConfigError(f"control.options: {exc}") from None
+
+
+#: noise levels of the body monitor's residuals per plant kind: the peaks of fault-free motion over the
+#: calibration runs (``vtfic.experiments.redundancy.calibrate``; docs/redundancy.md), never tuned per scenario
+REDUNDANCY_NOISE = {
+    "hexapod": {"noise_heave": 10.0, "noise_pitch": 15.0, "noise_roll": 15.0, "noise_attitude": 0.002},
+    "mujoco": {"noise_heave": 10.0, "noise_pitch": 15.0, "noise_roll": 15.0, "noise_attitude": 0.002},
+}
 
 
 # -- loading ------------------------------------------------------------------------

@@ -1,0 +1,437 @@
+"""The body monitor: six force sensors, the IMU and the body's equations as one sensor.
+
+Analytical redundancy in the style of flight controllers.  Each period, for one robot:
+
+1. **Body equations.**  With the accelerometer's specific force f_z along body z
+   (≈ g at rest) and the gyro rates β̇, α̇, a rigid body on massless legs obeys::
+
+       Σ F_i = m·f_z,      Σ x_i·F_i = I_β·β̈,      Σ y_i·F_i = I_α·α̈
+
+   Every term is low-passed by one first-order filter at ``filter_hz`` (β̈ and α̈ are
+   the filter's derivative of the rates, ``a·(ω − ω_f)/T``, so no raw difference is
+   taken).  That derivative is centred half a period back, so the moment equations
+   take the mid-period forces ½(F_k + F_k−1).  The three residuals ``e = b − Σ a_i·F_i`` with a_i = (1, x_i, y_i) are
+   divided by their noise levels σ (peak residuals of fault-free motion on the
+   plant, ``RedundancyParams``).  A bias δ on leg i moves them along −W·a_i·δ.
+2. **The IMU against itself.**  Each angle is compared with the integral of its own
+   gyro rate, pulled towards the angle with time constant ``attitude_leak_time``:
+   a step or a drift of the angle that the rate does not show leaves a residual.
+3. **Detection.**  A two-sided CUSUM per normalised residual r:
+   ``g⁺ ← max(0, g⁺ + r − ν)``, ``g⁻ ← max(0, g⁻ − r − ν)``; alarm at g > h
+   (ν = ``cusum_drift``, h = ``cusum_threshold``).  A constant residual below ν
+   noise levels never alarms; one of c > ν alarms after about h/(c − ν) periods.
+4. **Isolation.**  The residual is projected onto the parity space left once the
+   legs already judged wrong (set U) are fitted out.  Each candidate — a leg
+   outside U, or the accelerometer, signature (1, 0, 0) — is fitted to it; the best
+   is named when its misfit is below ``isolation_ratio`` of the next one's.  An
+   alarm of the IMU's own residuals names the IMU.  An alarm that no candidate
+   explains leaves every leg in IC until it has stayed quiet for the recovery time.
+5. **Estimates.**  A leg in U (judged wrong here, or rejected by the supervisor:
+   stuck, dead, lost) gets its force from the equations and the other legs, by
+   weighted least squares: with one leg from the heave equation alone (exact and
+   instantaneous), with two from the heave and the filtered moment equations.
+   With more than two the equations no longer determine them.
+6. **Recovery.**  A leg leaves U once its reading has agreed with its estimate
+   (|filtered difference| < ν·σ_heave) for the supervisor's recovery time; the IMU
+   once its angles agree with its integrated rates for as long.
+7. **Attitude envelope.**  |angle| > bound, or |angle + rate·horizon| > bound, for
+   roll or pitch puts every leg in IC (the attitude controller stays on); it
+   clears after both angles stayed below the recovery bound for the recovery time.
+
+While the IMU is judged wrong the body residuals are not evaluated (the
+accelerometer is part of it), U's legs cannot be estimated, and the attitude
+handed to the controller is the plane through the feet (relative to the ground
+under them) with its filtered rates.
+
+The monitor is one kernel shared by both controller backends: the compiled step
+calls it inside its loop, the numpy controller once per robot
+(:func:`monitor_batch`); ``tests/test_redundancy.py`` checks it against its own
+uncompiled form.  Its parameters travel as one float vector (:func:`pack`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from ..interfaces import GRAVITY, leg_positions
+from ..kernels import kernel
+from .params import ControllerParams
+
+# -- the parameter vector ------------------------------------------------------------------------------------
+(R_ENABLED, R_ENVELOPE, R_MASS, R_IP, R_IR, R_ALPHA, R_SH, R_SP, R_SR, R_SA, R_NU, R_H, R_RATIO, R_LEAK,
+ R_ENV_BOUND, R_ENV_RECOVER, R_ENV_HORIZON, R_ENV_CYCLES, R_RECOVERY, R_FMAX, R_T, R_WARMUP) = range(22)
+R_X = 22          # n entries: x_i [m]
+R_Y = 28          # n entries: y_i [m]
+N_R = 34
+#: the filters start from the first sample, whose body accelerations they cannot know: nothing is judged for
+#: this many filter time constants
+WARMUP_TIME_CONSTANTS = 5.0
+#: the residuals, in the order of :attr:`MonitorState.res` (normalised by their noise levels)
+RESIDUALS = ("heave", "pitch", "roll", "imu_pitch", "imu_roll")
+#: what isolation can name besides a leg
+ACCELEROMETER = -2
+NOBODY = -1
+
+
+def pack(params: ControllerParams, n_legs: int) -> np.ndarray:
+    """The monitor's parameters as the kernel reads them (off unless six legs)."""
+    rd, env, T = params.redundancy, params.envelope, params.period
+    r = np.zeros(N_R)
+    r[R_ENABLED] = 1.0 if (rd.enabled and n_legs == 6) else 0.0
+    r[R_ENVELOPE] = 1.0 if (env.enabled and n_legs == 6) else 0.0
+    r[R_MASS] = rd.mass if rd.mass is not None else 6.0 * params.target_force / GRAVITY
+    r[R_IP], r[R_IR] = rd.inertia_pitch, rd.inertia_roll
+    r[R_ALPHA] = 1.0 - math.exp(-2.0 * math.pi * rd.filter_hz * T)
+    r[R_SH], r[R_SP], r[R_SR], r[R_SA] = rd.noise_heave, rd.noise_pitch, rd.noise_roll, rd.noise_attitude
+    r[R_NU], r[R_H], r[R_RATIO], r[R_LEAK] = rd.cusum_drift, rd.cusum_threshold, rd.isolation_ratio, \
+        rd.attitude_leak_time
+    r[R_ENV_BOUND], r[R_ENV_RECOVER], r[R_ENV_HORIZON] = env.bound, env.recover_bound, env.horizon
+    r[R_ENV_CYCLES] = max(1, int(round(env.recover_time / T)))
+    r[R_RECOVERY] = max(1, int(round(params.safety.recovery_time / T)))
+    r[R_FMAX], r[R_T] = params.safety.force_max, T
+    r[R_WARMUP] = math.ceil(WARMUP_TIME_CONSTANTS / (2.0 * math.pi * rd.filter_hz * T))
+    if n_legs == 6:
+        x, y = leg_positions(params.geometry.spacing)
+        r[R_X:R_X + 6], r[R_Y:R_Y + 6] = x, y
+    return r
+
+
+def detectable_bias(params: ControllerParams, leg: int) -> float:
+    """The smallest constant force bias [N] on ``leg`` that the CUSUM alarms on (noise-free).
+
+    A bias δ settles the normalised residuals at δ·(1/σ_h, x_i/σ_β, y_i/σ_α); the
+    CUSUM accumulates only a component above ν, so δ_min = ν / max_k |W_k·a_ik|.
+    """
+    rd = params.redundancy
+    x, y = leg_positions(params.geometry.spacing)
+    gain = max(1.0 / rd.noise_heave, abs(x[leg]) / rd.noise_pitch, abs(y[leg]) / rd.noise_roll)
+    return rd.cusum_drift / gain
+
+
+class MonitorState(NamedTuple):
+    """The monitor's state for a batch of B robots of n legs."""
+
+    started: np.ndarray      # (B,) bool: the filters hold a first sample
+    lf: np.ndarray           # (B, n) low-passed leg forces [N] (heave equation)
+    lfm: np.ndarray          # (B, n) low-passed mid-period leg forces ½(F_k + F_k−1) [N] (moment equations)
+    prev_force: np.ndarray   # (B, n) last readings [N]
+    lb: np.ndarray           # (B,) low-passed m·f_z [N]
+    wf: np.ndarray           # (B, 2) low-passed gyro rates (pitch, roll) [rad/s]
+    prev_rate: np.ndarray    # (B, 2) last gyro rates [rad/s]
+    att_int: np.ndarray      # (B, 2) gyro-integrated attitude [rad]
+    kin: np.ndarray          # (B, 2) last kinematic attitude [rad]
+    kin_rate: np.ndarray     # (B, 2) its filtered rate [rad/s]
+    g: np.ndarray            # (B, 5, 2) CUSUM sums (+, −) per residual
+    res: np.ndarray          # (B, 5) the latest normalised residuals (RESIDUALS)
+    wrong: np.ndarray        # (B, n) bool: reading judged wrong by the residuals
+    dev: np.ndarray          # (B, n) low-passed reading − estimate of the legs in U [N]
+    good: np.ndarray         # (B, n) periods a wrong leg's reading has agreed with its estimate
+    last_est: np.ndarray     # (B, n) the last estimates [N]
+    imu: np.ndarray          # (B,) bool: the IMU judged wrong
+    imu_good: np.ndarray     # (B,) int
+    alarm: np.ndarray        # (B,) bool: an alarm no candidate explained
+    alarm_good: np.ndarray   # (B,) int
+    env: np.ndarray          # (B,) bool: the attitude envelope holds every leg in IC
+    env_quiet: np.ndarray    # (B,) int
+    counts: np.ndarray       # (B, 3) int: detections (alarms), envelope activations, legs named
+    estimable: np.ndarray    # (B,) bool: the last usable period's verdict (stands while samples are unusable)
+    peak: np.ndarray         # (B, 5) the largest |normalised residual| so far (calibration, false-alarm margin)
+    age: np.ndarray          # (B,) int: usable periods seen
+
+
+COUNTS = ("detections", "envelope", "isolated")
+
+
+def init_state(B: int, n: int) -> MonitorState:
+    zb, z2 = np.zeros(B, dtype=np.bool_), np.zeros((B, 2))
+    return MonitorState(zb.copy(), np.zeros((B, n)), np.zeros((B, n)), np.zeros((B, n)), np.zeros(B), z2.copy(), z2.copy(), z2.copy(), z2.copy(),
+                        z2.copy(), np.zeros((B, 5, 2)), np.zeros((B, 5)), np.zeros((B, n), dtype=np.bool_),
+                        np.zeros((B, n)), np.zeros((B, n), dtype=np.int64), np.zeros((B, n)), zb.copy(),
+                        np.zeros(B, dtype=np.int64), zb.copy(), np.zeros(B, dtype=np.int64), zb.copy(),
+                        np.zeros(B, dtype=np.int64), np.zeros((B, 3), dtype=np.int64), zb.copy(),
+                        np.zeros((B, 5)), np.zeros(B, dtype=np.int64))
+
+
+def copy(s: MonitorState) -> MonitorState:
+    return MonitorState(*(a.copy() for a in s))
+
+
+def summary(s: MonitorState) -> dict:
+    """The run's monitor counters (summed over a batch) and its peak residuals [noise levels]."""
+    out = {k: int(s.counts[:, i].sum()) for i, k in enumerate(COUNTS)}
+    out["peak_residuals"] = {k: round(float(s.peak[:, i].max()), 4) for i, k in enumerate(RESIDUALS)}
+    return out
+
+
+# -- the kernel ----------------------------------------------------------------------------------------------
+@kernel
+def _project(G, nu, v, out):
+    """``out`` = v minus its least-squares fit by the first ``nu`` columns of G (3 × 2), nu ≤ 2."""
+    for k in range(3):
+        out[k] = v[k]
+    if nu == 1:
+        gg = G[0, 0] * G[0, 0] + G[1, 0] * G[1, 0] + G[2, 0] * G[2, 0]
+        if gg > 0.0:
+            c = (G[0, 0] * v[0] + G[1, 0] * v[1] + G[2, 0] * v[2]) / gg
+            for k in range(3):
+                out[k] = v[k] - c * G[k, 0]
+    elif nu == 2:
+        c0, c1 = _solve2(G, v)
+        for k in range(3):
+            out[k] = v[k] - c0 * G[k, 0] - c1 * G[k, 1]
+
+
+@kernel
+def _solve2(G, v):
+    """Least-squares coefficients of v on the two columns of G (0, 0 where they are parallel)."""
+    a00 = G[0, 0] * G[0, 0] + G[1, 0] * G[1, 0] + G[2, 0] * G[2, 0]
+    a01 = G[0, 0] * G[0, 1] + G[1, 0] * G[1, 1] + G[2, 0] * G[2, 1]
+    a11 = G[0, 1] * G[0, 1] + G[1, 1] * G[1, 1] + G[2, 1] * G[2, 1]
+    b0 = G[0, 0] * v[0] + G[1, 0] * v[1] + G[2, 0] * v[2]
+    b1 = G[0, 1] * v[0] + G[1, 1] * v[1] + G[2, 1] * v[2]
+    det = a00 * a11 - a01 * a01
+    if abs(det) <= 1e-12 * (a00 * a11 + 1e-300):
+        return 0.0, 0.0
+    return (a11 * b0 - a01 * b1) / det, (a00 * b1 - a01 * b0) / det
+
+
+@kernel
+def monitor(rp, s, b, force, rel, body, usable, lost, est):
+    """One period of robot ``b``; returns whether the legs in U can be estimated.
+
+    ``force`` (n,): the supervisor-checked readings [N]; ``rel`` (n,): foot heights
+    relative to the body [m]; ``body`` (6,): z, pitch, roll, pitch rate, roll rate,
+    f_z — its angles and rates are replaced by the kinematic ones while the IMU is
+    judged wrong; ``usable``: a fresh sample with a good body measurement;
+    ``lost`` (n,) bool: readings the supervisor rejects.  ``est`` (n,) receives
+    the force each leg should use: its reading, or for a leg in U its estimate.
+    """
+    n = force.shape[0]
+    for j in range(n):
+        est[j] = force[j]
+    if rp[R_ENABLED] == 0.0:
+        return False
+    nu = 0
+    for j in range(n):
+        if s.wrong[b, j] or lost[j]:
+            nu += 1
+    if not (usable and math.isfinite(body[5])):   # nothing new to judge: the last estimates stand in
+        for j in range(n):
+            if s.wrong[b, j] or lost[j]:
+                est[j] = s.last_est[b, j]
+        return s.estimable[b]
+    T, a = rp[R_T], rp[R_ALPHA]
+    m, sh, sp, sr, sa = rp[R_MASS], rp[R_SH], rp[R_SP], rp[R_SR], rp[R_SA]
+    nu_d, h = rp[R_NU], rp[R_H]
+    recovery = int(rp[R_RECOVERY])
+    # the plane through the feet: −rel_i = c + x_i·sinβ + y_i·sinα (Σx = Σy = Σxy = 0 on the hexagon)
+    sxx, syy, sxr, syr = 0.0, 0.0, 0.0, 0.0
+    for j in range(n):
+        x, y = rp[R_X + j], rp[R_Y + j]
+        sxx += x * x
+        syy += y * y
+        sxr -= x * rel[j]
+        syr -= y * rel[j]
+    kin_p = math.asin(min(max(sxr / sxx, -1.0), 1.0))
+    kin_r = math.asin(min(max(syr / syy, -1.0), 1.0))
+    if not s.started[b]:   # the first sample starts every filter: each residual starts at zero
+        s.started[b] = True
+        for j in range(n):
+            s.lf[b, j], s.lfm[b, j], s.prev_force[b, j] = force[j], force[j], force[j]
+        s.lb[b] = m * body[5]
+        for k in range(2):
+            s.wf[b, k] = body[3 + k]
+            s.prev_rate[b, k] = body[3 + k]
+            s.att_int[b, k] = body[1 + k]
+            s.kin_rate[b, k] = 0.0
+        s.kin[b, 0], s.kin[b, 1] = kin_p, kin_r
+    # -- the kinematic attitude's filtered rate
+    kin = (kin_p, kin_r)
+    for k in range(2):
+        s.kin_rate[b, k] += a * ((kin[k] - s.kin[b, k]) / T - s.kin_rate[b, k])
+        s.kin[b, k] = kin[k]
+    # -- the IMU against its own rates
+    imu_ok = True
+    for k in range(2):
+        s.att_int[b, k] += 0.5 * T * (body[3 + k] + s.prev_rate[b, k])
+        if not s.imu[b]:
+            s.att_int[b, k] += (T / rp[R_LEAK]) * (body[1 + k] - s.att_int[b, k])
+        s.res[b, 3 + k] = (body[1 + k] - s.att_int[b, k]) / sa
+        imu_ok = imu_ok and abs(s.res[b, 3 + k]) < nu_d
+    if s.imu[b]:
+        s.imu_good[b] = s.imu_good[b] + 1 if imu_ok else 0
+        if s.imu_good[b] >= recovery:
+            s.imu[b], s.imu_good[b] = False, 0
+            s.att_int[b, 0], s.att_int[b, 1] = body[1], body[2]
+    # -- the body equations, filtered
+    for j in range(n):   # the rates' difference quotient is centred half a period back: so are the moments' forces
+        s.lf[b, j] += a * (force[j] - s.lf[b, j])
+        s.lfm[b, j] += a * (0.5 * (force[j] + s.prev_force[b, j]) - s.lfm[b, j])
+        s.prev_force[b, j] = force[j]
+    s.lb[b] += a * (m * body[5] - s.lb[b])
+    dp = a * (body[3] - s.wf[b, 0]) / T
+    dr = a * (body[4] - s.wf[b, 1]) / T
+    s.wf[b, 0] += a * (body[3] - s.wf[b, 0])
+    s.wf[b, 1] += a * (body[4] - s.wf[b, 1])
+    e = np.empty(3)
+    e[0], e[1], e[2] = s.lb[b], rp[R_IP] * dp, rp[R_IR] * dr
+    G = np.zeros((3, 2))
+    cols = np.empty(2, dtype=np.int64)
+    c = 0
+    for j in range(n):
+        x, y = rp[R_X + j], rp[R_Y + j]
+        if s.wrong[b, j] or lost[j]:
+            if c < 2:
+                G[0, c], G[1, c], G[2, c] = 1.0 / sh, x / sp, y / sr
+                cols[c] = j
+            c += 1
+        else:
+            e[0] -= s.lf[b, j]
+            e[1] -= x * s.lfm[b, j]
+            e[2] -= y * s.lfm[b, j]
+    e[0], e[1], e[2] = e[0] / sh, e[1] / sp, e[2] / sr
+    rho = np.empty(3)
+    _project(G, min(nu, 2), e, rho)
+    s.age[b] += 1
+    warm = s.age[b] > rp[R_WARMUP]
+    judge = (not s.imu[b]) and nu <= 2 and warm
+    for k in range(3):
+        s.res[b, k] = rho[k] if judge else 0.0
+    # -- CUSUM, then isolation
+    body_alarm, imu_alarm = False, False
+    for k in range(5):
+        if (k < 3 and not judge) or (k >= 3 and (s.imu[b] or not warm)):
+            s.g[b, k, 0], s.g[b, k, 1] = 0.0, 0.0
+            continue
+        r = s.res[b, k]
+        s.peak[b, k] = max(s.peak[b, k], abs(r))
+        s.g[b, k, 0] = max(0.0, s.g[b, k, 0] + r - nu_d)
+        s.g[b, k, 1] = max(0.0, s.g[b, k, 1] - r - nu_d)
+        if s.g[b, k, 0] > h or s.g[b, k, 1] > h:
+            if k < 3:
+                body_alarm = True
+            else:
+                imu_alarm = True
+    if imu_alarm or body_alarm:
+        s.counts[b, 0] += 1
+        for k in range(5):
+            s.g[b, k, 0], s.g[b, k, 1] = 0.0, 0.0
+    if imu_alarm:
+        s.imu[b], s.imu_good[b] = True, 0
+    elif body_alarm:
+        named = _isolate(rp, s, b, lost, G, min(nu, 2), rho, n)
+        if named == ACCELEROMETER:
+            s.imu[b], s.imu_good[b] = True, 0
+        elif named >= 0:
+            s.wrong[b, named] = True
+            s.good[b, named] = 0
+            s.counts[b, 2] += 1
+            if c < 2:
+                x, y = rp[R_X + named], rp[R_Y + named]
+                G[0, c], G[1, c], G[2, c] = 1.0 / sh, x / sp, y / sr
+                cols[c] = named
+            c += 1
+            nu += 1
+        else:
+            s.alarm[b] = True
+        s.alarm_good[b] = 0
+    elif s.alarm[b]:
+        s.alarm_good[b] += 1
+        if s.alarm_good[b] >= recovery:
+            s.alarm[b] = False
+    # -- estimates of the legs in U: heave instantaneous, moments filtered
+    estimable = nu <= 2 and not s.imu[b]
+    if estimable and nu > 0:
+        y0 = m * body[5]
+        y1 = rp[R_IP] * dp
+        y2 = rp[R_IR] * dr
+        for j in range(n):
+            if not (s.wrong[b, j] or lost[j]):
+                x, y = rp[R_X + j], rp[R_Y + j]
+                y0 -= force[j]
+                y1 -= x * s.lfm[b, j]
+                y2 -= y * s.lfm[b, j]
+        v = np.empty(3)
+        v[0], v[1], v[2] = y0 / sh, y1 / sp, y2 / sr
+        if nu == 1:
+            est[cols[0]] = y0
+        else:
+            c0, c1 = _solve2(G, v)
+            est[cols[0]], est[cols[1]] = c0, c1
+        for k in range(nu):
+            j = cols[k]
+            est[j] = min(max(est[j], 0.0), rp[R_FMAX])
+            s.dev[b, j] += a * ((force[j] - est[j]) - s.dev[b, j])
+            s.last_est[b, j] = est[j]
+            if s.wrong[b, j]:
+                s.good[b, j] = s.good[b, j] + 1 if abs(s.dev[b, j]) < nu_d * sh else 0
+                if s.good[b, j] >= recovery:
+                    s.wrong[b, j], s.good[b, j], s.dev[b, j] = False, 0, 0.0
+    for j in range(n):
+        if not (s.wrong[b, j] or lost[j]):
+            s.dev[b, j] = 0.0
+    for k in range(2):
+        s.prev_rate[b, k] = body[3 + k]
+    s.estimable[b] = estimable
+    # -- while the IMU is wrong the attitude comes from the legs
+    if s.imu[b]:
+        body[1], body[2], body[3], body[4] = kin_p, kin_r, s.kin_rate[b, 0], s.kin_rate[b, 1]
+    # -- the attitude envelope
+    if rp[R_ENVELOPE] != 0.0:
+        over, under = False, True
+        for k in range(2):
+            ang, rate = body[1 + k], body[3 + k]
+            over = over or abs(ang) > rp[R_ENV_BOUND] or abs(ang + rate * rp[R_ENV_HORIZON]) > rp[R_ENV_BOUND]
+            under = under and abs(ang) < rp[R_ENV_RECOVER]
+        if over:
+            if not s.env[b]:
+                s.counts[b, 1] += 1
+            s.env[b], s.env_quiet[b] = True, 0
+        elif s.env[b]:
+            s.env_quiet[b] = s.env_quiet[b] + 1 if under else 0
+            if s.env_quiet[b] >= rp[R_ENV_CYCLES]:
+                s.env[b], s.env_quiet[b] = False, 0
+    return estimable
+
+
+@kernel
+def _isolate(rp, s, b, lost, G, nu, rho, n):
+    """The candidate that explains ``rho`` (a leg index, ACCELEROMETER) or NOBODY."""
+    if nu >= 2:   # one parity direction left: every signature is parallel to it
+        return NOBODY
+    rr = rho[0] * rho[0] + rho[1] * rho[1] + rho[2] * rho[2]
+    best, second, named = np.inf, np.inf, NOBODY
+    w = np.empty(3)
+    sig = np.empty(3)
+    for cand in range(-1, n):
+        if cand == -1:
+            w[0], w[1], w[2] = 1.0 / rp[R_SH], 0.0, 0.0
+        else:
+            if s.wrong[b, cand] or lost[cand]:
+                continue
+            w[0], w[1], w[2] = 1.0 / rp[R_SH], rp[R_X + cand] / rp[R_SP], rp[R_Y + cand] / rp[R_SR]
+        _project(G, nu, w, sig)
+        ss = sig[0] * sig[0] + sig[1] * sig[1] + sig[2] * sig[2]
+        misfit = rr
+        if ss > 1e-12 * (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]):
+            proj = rho[0] * sig[0] + rho[1] * sig[1] + rho[2] * sig[2]
+            misfit = rr - proj * proj / ss
+        if misfit < best:
+            second, best = best, misfit
+            named = ACCELEROMETER if cand == -1 else cand
+        elif misfit < second:
+            second = misfit
+    if best <= rp[R_RATIO] * second:
+        return named
+    return NOBODY
+
+
+@kernel
+def monitor_batch(rp, s, force, rel, body, usable, lost, est, estimable):
+    """:func:`monitor` for every robot of a batch: ``force``, ``rel``, ``lost``, ``est`` (B, n); ``body`` (B, 6);
+    ``usable``, ``estimable`` (B,)."""
+    for b in range(force.shape[0]):
+        estimable[b] = monitor(rp, s, b, force[b], rel[b], body[b], usable[b], lost[b], est[b])
