@@ -54,8 +54,9 @@ class Measurement:
     where the body moves; on the single-leg plant, whose body does not move, it is
     the world height.  With ``body_height``, ``pitch`` and ``roll`` given (six legs),
     the foot's world height is ``z + x_i·sinβ + y_i·sinα + foot_height`` (eq. 7).
-    ``heave_acceleration`` is what an accelerometer on the body reads along body z: the
-    specific force z̈ + g (so m·f_z = Σ F_i for massless legs).  ``time`` must advance with every fresh sample: a repeated time marks a lost or
+    ``specific_force`` is what an accelerometer on the body reads, in body axes
+    (x forward, y left, z up): a − g, ≈ (0, 0, g) at rest — the contact forces'
+    sum divided by the mass.  ``time`` must advance with every fresh sample: a repeated time marks a lost or
     delayed packet.  ``terrain_slope`` (dh/dx under the foot) is read only by the
     'oracle' slope source; a real robot leaves it None.
     """
@@ -71,8 +72,8 @@ class Measurement:
     roll: Optional[np.ndarray | float] = None         # α [rad], left side up
     pitch_rate: Optional[np.ndarray | float] = None   # [rad/s]
     roll_rate: Optional[np.ndarray | float] = None    # [rad/s]
-    heave_acceleration: Optional[np.ndarray | float] = None  # f_z [m/s²]: the IMU's specific force along
-    #                                   body z (≈ +g at rest); None: not measured (no analytical redundancy)
+    specific_force: Optional[np.ndarray] = None       # (f_x, f_y, f_z) [m/s²], batch axes first; None: not
+    #                                   measured (the body monitor then has no equations to check)
 
 
 @dataclass(frozen=True)

@@ -105,6 +105,8 @@ def compute(result: Result, terrain, x_range: tuple[float, float], target_force:
     out["guard_trip_log"] = list(c.get("guard_log", []))
     out["faults_injected"] = int(c.get("faults_injected", 0))
     out["rejected_samples"] = int(c.get("rejected_samples", 0))
+    if "monitor" in c:   # the body monitor: alarms, envelope activations, legs named, peak residuals
+        out["monitor"] = c["monitor"]
     v, x = result.signals["cmd_velocity"], result.signals["cmd_position"]
     beyond = np.abs(v) > velocity_limit * (1 + 1e-9)
     if stroke is not None:

@@ -200,7 +200,7 @@ class ControllerState(NamedTuple):
     last_rel: np.ndarray
     last_vel: np.ndarray
     last_speed: np.ndarray        # (B,)
-    last_body: np.ndarray         # (B, 6): z, pitch, roll, pitch rate, roll rate, f_z
+    last_body: np.ndarray         # (B, 8): z, pitch, roll, pitch rate, roll rate, f_x, f_y, f_z
     # supervisor: budgets and detectors
     bad_force: np.ndarray         # consecutive rejected force samples (int)
     bad_foot: np.ndarray          # consecutive rejected foot samples (int)
@@ -234,7 +234,7 @@ class MeasurementArrays(NamedTuple):
     vel: np.ndarray          # (B, n) foot velocity [m/s]
     slope: np.ndarray        # (B, n) terrain slope dh/dx (oracle only; zeros otherwise)
     speed: np.ndarray        # (B,) [m/s]
-    body: np.ndarray         # (B, 6) z, pitch, roll, pitch rate, roll rate, f_z (NaN: not measured)
+    body: np.ndarray         # (B, 8) z, pitch, roll, pitch rate, roll rate, specific force (NaN: not measured)
     time: np.ndarray         # (B,) [s]
 
 
@@ -245,7 +245,7 @@ def init(packed: Packed, m: MeasurementArrays, has_body: bool) -> ControllerStat
     rel = np.nan_to_num(np.asarray(m.rel, float)).copy()
     vel = np.nan_to_num(np.asarray(m.vel, float)).copy()
     B, n = force.shape
-    body = np.nan_to_num(np.asarray(m.body, float)).copy() if has_body else np.zeros((B, 6))
+    body = np.nan_to_num(np.asarray(m.body, float)).copy() if has_body else np.zeros((B, 8))
     height = rel.copy()
     if has_body:
         lx, sy = f[F_LEG_X:F_LEG_X + n], f[F_SLOPE_Y:F_SLOPE_Y + n]
@@ -488,7 +488,7 @@ def _feed(f, ip, error):
 def scratch(n, p):
     """Work buffers of one step for n legs and a predictor of order p (allocated once per loop)."""
     return (np.empty((6, n)), np.empty((4, n), dtype=np.bool_), np.empty((2, n), dtype=np.int64),
-            np.empty((n, 4), dtype=np.bool_), np.zeros(6), np.empty((2, p)), np.empty((2, p, p)))
+            np.empty((n, 4), dtype=np.bool_), np.zeros(8), np.empty((2, p)), np.empty((2, p, p)))
 
 
 @kernel
@@ -588,14 +588,14 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                 st_rejected_samples[b] += 1
             else:
                 st_bad_body[b] = 0
-                for k in range(6):
+                for k in range(8):
                     st_last_body[b, k] = body_in[b, k]
-            for k in range(6):
+            for k in range(8):
                 body[k] = st_last_body[b, k]
             for j in range(n):
                 rej[j] = rej[j] or b_bad
             # the body monitor (redundancy.monitor): a leg in U uses the body equations' estimate
-            estimable = rd.monitor(rp, st_rd, b, force, rel, body, fresh and not b_bad, lost, est)
+            estimable = rd.monitor(rp, st_rd, b, force, rel, vel, body, fresh and not b_bad, lost, est)
             if estimable:
                 for j in range(n):
                     force[j] = est[j]
@@ -725,6 +725,7 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                     r, why = IC, WHY_ENVELOPE
                 if st_rd.alarm[b] and IC > r:
                     r, why = IC, WHY_ALARM
+                lost[j] = r == IC   # from here on: the leg must run IC's law, whatever its reading
                 if st_rd.wrong[b, j] and lose > r:
                     r, why = lose, WHY_WRONG
                 if st_bad_foot[b, j] > h and HOLD > r:
@@ -760,6 +761,9 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                 if new != old:
                     _log_event(s, b, time, j, old, new, reason[j] if new > old else WHY_RECOVERED)
                 st_mode[b, j] = new
+        if quiet:
+            for j in range(n):
+                lost[j] = False
         degraded = False
         stop = False
         for j in range(n):
@@ -791,8 +795,8 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
         dv = f[F_A_MAX] * T
         for j in range(n):
             fi = f_di[j]
-            if degraded and st_mode[b, j] != VTFIC:
-                fi = f_d_leg[j]
+            if degraded and st_mode[b, j] != VTFIC and not (st_mode[b, j] == ESTIMATED and not lost[j]):
+                fi = f_d_leg[j]   # IC's law; an estimated leg keeps VTFIC's unless IC is required of it
             if moment:
                 df = -m_b * f[F_LEG_X + j] / f[F_SUM_X2] - m_a * f[F_LEG_Y + j] / f[F_SUM_Y2]
                 fi = fi + _clip(df, -f[F_MOM_LIM], f[F_MOM_LIM])
@@ -868,7 +872,7 @@ def guard_log(state: ControllerState, row: int, leg_names: tuple[str, ...]) -> l
 def measurement_buffers(batch: int, n: int) -> MeasurementArrays:
     """Kernel measurement arrays for ``batch`` robots of ``n`` legs (the body at zero)."""
     return MeasurementArrays(np.empty((batch, n)), np.empty((batch, n)), np.empty((batch, n)), np.zeros((batch, n)),
-                             np.empty(batch), np.zeros((batch, 6)), np.empty(batch))
+                             np.empty(batch), np.zeros((batch, 8)), np.empty(batch))
 
 
 def _per_robot(v):
@@ -896,7 +900,10 @@ def load_measurement(m, out: MeasurementArrays) -> bool:
                              f"{out.force.shape[1]}")
         for k, v in enumerate((m.body_height, m.pitch, m.roll, m.pitch_rate, m.roll_rate)):
             out.body[:, k] = _per_robot(0.0 if v is None else v)
-        out.body[:, 5] = np.nan if m.heave_acceleration is None else _per_robot(m.heave_acceleration)
+        if m.specific_force is None:
+            out.body[:, 5:8] = np.nan
+        else:
+            out.body[:, 5:8] = np.reshape(m.specific_force, (-1, 3))
     return has_body
 
 

@@ -107,9 +107,10 @@ class VTFICController:
             return None
         if self.shape[-1] != 6:
             raise ValueError(f"a measurement with body attitude needs six legs, the controller has {self.shape[-1]}")
-        heave = np.nan if m.heave_acceleration is None else m.heave_acceleration   # NaN: not measured
-        arrs = (np.asarray(0.0 if v is None else v, dtype=float)
-                for v in (m.body_height, m.pitch, m.roll, m.pitch_rate, m.roll_rate, heave))
+        arrs = [np.asarray(0.0 if v is None else v, dtype=float)
+                for v in (m.body_height, m.pitch, m.roll, m.pitch_rate, m.roll_rate)]
+        f = np.full(3, np.nan) if m.specific_force is None else np.asarray(m.specific_force, float)   # NaN: none
+        arrs += [f[..., k] for k in range(3)]
         return tuple(a[..., None] if a.ndim else a for a in arrs)   # batch values broadcast over the legs
 
     def _world_height(self, body, rel: np.ndarray) -> np.ndarray:
@@ -300,7 +301,9 @@ class VTFICController:
         mode = sup.update_modes(m.time, ok)
         degraded = mode.any()
         if degraded:
-            f_di = np.where(mode == VTFIC, f_di, f_d)      # a leg in IC (or worse) runs plain IC
+            # a leg in IC (or worse) runs plain IC; an estimated leg keeps VTFIC's law unless IC is required
+            vtfic_law = (mode == VTFIC) | ((mode == ESTIMATED) & ~sup.ic_required)
+            f_di = np.where(vtfic_law, f_di, f_d)
         f_di = f_di + self._moment_forces(body)
         x, v, a, _ = self.law.step(st["x"], st["v"], st["a"], force - f_di)
         frozen = mode >= HOLD

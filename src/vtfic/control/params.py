@@ -273,8 +273,8 @@ class RedundancyParams(Params):
     Details and the derivation: ``docs/redundancy.md``; code: :mod:`vtfic.control.redundancy`.
 
     The noise levels are the peak residuals of fault-free motion on a plant, not a
-    per-scenario tuning: a scenario sets them from its plant kind
-    (``vtfic.sim.scenario.REDUNDANCY_NOISE``); the defaults here are the six-leg
+    per-scenario tuning: a scenario sets them, and the filter, from its plant kind
+    (``vtfic.sim.scenario.REDUNDANCY``); the defaults here are the six-leg
     reduced plant's.  ``mass`` null: m = 6·F^d/g (what the plant uses unless told).
     """
 
@@ -282,7 +282,14 @@ class RedundancyParams(Params):
     mass: Optional[float] = field(None, unit="kg", gt=0, le=1e5, doc="body mass m; null: 6·F^d/g")
     inertia_roll: float = field(70.0, unit="kg·m²", gt=0, le=1e5, doc="I_α about the body's x axis")
     inertia_pitch: float = field(125.0, unit="kg·m²", gt=0, le=1e5, doc="I_β about the body's y axis")
+    contact_depth: float = field(0.0, unit="m", ge=0, le=100, doc="h: the wheel contacts' depth below the "
+                                 "centre of mass, the lever of the horizontal contact forces (from the plant)")
+    leg_mass: float = field(0.0, unit="kg", ge=0, le=1e4, doc="m_l: mass that moves with each foot relative "
+                            "to the body (set from the plant: 0 for massless legs)")
     filter_hz: float = field(20.0, unit="Hz", gt=0, le=500, doc="first-order low-pass of every residual")
+    sampling_slack: float = field(0.5, unit="-", ge=0, le=10,
+                                  doc="κ: a residual within κ·(filtered Σ|a_i|·|ΔF_i| per period) of zero is no "
+                                  "evidence (a force that jumps within a period reaches the rates only in part)")
     noise_heave: float = field(10.0, unit="N", gt=0, le=1e5, doc="noise level of Σ F − m·f_z")
     noise_pitch: float = field(15.0, unit="N·m", gt=0, le=1e5, doc="noise level of Σ x·F − I_β·β̈")
     noise_roll: float = field(15.0, unit="N·m", gt=0, le=1e5, doc="noise level of Σ y·F − I_α·α̈")
@@ -295,6 +302,9 @@ class RedundancyParams(Params):
     isolation_ratio: float = field(0.25, unit="-", gt=0, lt=1,
                                    doc="a fault is named when its misfit is below this fraction of the next "
                                    "candidate's")
+    isolation_time: float = field(0.05, unit="s", gt=0, le=10,
+                                  doc="how long an alarm may wait for one candidate to stand out before it "
+                                  "counts as not isolated")
     attitude_leak_time: float = field(1.0, unit="s", gt=0, le=100,
                                       doc="τ of the gyro-integrated attitude's pull towards the IMU's angle")
 

@@ -2,16 +2,29 @@
 
 Analytical redundancy in the style of flight controllers.  Each period, for one robot:
 
-1. **Body equations.**  With the accelerometer's specific force f_z along body z
-   (≈ g at rest) and the gyro rates β̇, α̇, a rigid body on massless legs obeys::
+1. **Body equations.**  With the accelerometer's specific force f = (f_x, f_y, f_z)
+   in body axes (≈ (0, 0, g) at rest), the gyro rates β̇, α̇, and each foot's
+   acceleration relative to the body ü_i (from its measured velocity), a robot of
+   mass m whose feet carry a moving mass m_l each, with its wheel contacts h below
+   its centre of mass, obeys::
 
-       Σ F_i = m·f_z,      Σ x_i·F_i = I_β·β̈,      Σ y_i·F_i = I_α·α̈
+       Σ F_i       = m·f_z + m_l·Σ ü_i
+       Σ x_i·F_i   = I_β·β̈ − h·m·f_x + m_l·Σ x_i·ü_i
+       Σ y_i·F_i   = I_α·α̈ − h·m·f_y + m_l·Σ y_i·ü_i
+
+   F_i is the contact force's body-z component (what the leg measures); the
+   horizontal contact forces, whose sum m·(f_x, f_y) the accelerometer gives, act
+   h below the centre of mass (r_i = (x_i, y_i, −h), M = Σ r_i × F_i, nose-up
+   pitch = −rotation about y).  On the reduced plant m_l = 0 and f_x = f_y = 0.
 
    Every term is low-passed by one first-order filter at ``filter_hz`` (β̈ and α̈ are
    the filter's derivative of the rates, ``a·(ω − ω_f)/T``, so no raw difference is
    taken).  That derivative is centred half a period back, so the moment equations
-   take the mid-period forces ½(F_k + F_k−1).  The three residuals ``e = b − Σ a_i·F_i`` with a_i = (1, x_i, y_i) are
-   divided by their noise levels σ (peak residuals of fault-free motion on the
+   take the mid-period forces ½(F_k + F_k−1).  The three residuals
+   ``e = b − Σ a_i·F_i`` with a_i = (1, x_i, y_i) lose what sampling can explain —
+   ``sampling_slack`` times the filtered Σ |a_i|·|ΔF_i| per period: a force that
+   jumps within a period (a touchdown, a kink) reaches the rates' difference
+   quotient only in part — and are then divided by their noise levels σ (peak residuals of fault-free motion on the
    plant, ``RedundancyParams``).  A bias δ on leg i moves them along −W·a_i·δ.
 2. **The IMU against itself.**  Each angle is compared with the integral of its own
    gyro rate, pulled towards the angle with time constant ``attitude_leak_time``:
@@ -23,9 +36,12 @@ Analytical redundancy in the style of flight controllers.  Each period, for one 
 4. **Isolation.**  The residual is projected onto the parity space left once the
    legs already judged wrong (set U) are fitted out.  Each candidate — a leg
    outside U, or the accelerometer, signature (1, 0, 0) — is fitted to it; the best
-   is named when its misfit is below ``isolation_ratio`` of the next one's.  An
-   alarm of the IMU's own residuals names the IMU.  An alarm that no candidate
-   explains leaves every leg in IC until it has stayed quiet for the recovery time.
+   is named when its misfit is below ``isolation_ratio`` of the next one's; an
+   alarm waits up to ``isolation_time`` for that (the filtered residual turns into
+   the fault's direction over a few filter time constants), the readings still in
+   use.  An alarm of the IMU's own residuals names the IMU.  An alarm that no
+   candidate explains in time leaves every leg in IC until it has stayed quiet for
+   the recovery time.
 5. **Estimates.**  A leg in U (judged wrong here, or rejected by the supervisor:
    stuck, dead, lost) gets its force from the equations and the other legs, by
    weighted least squares: with one leg from the heave equation alone (exact and
@@ -39,9 +55,13 @@ Analytical redundancy in the style of flight controllers.  Each period, for one 
    clears after both angles stayed below the recovery bound for the recovery time.
 
 While the IMU is judged wrong the body residuals are not evaluated (the
-accelerometer is part of it), U's legs cannot be estimated, and the attitude
-handed to the controller is the plane through the feet (relative to the ground
-under them) with its filtered rates.
+accelerometer is part of it) and U's legs cannot be estimated.  The attitude
+handed to the controller is then taken from the leg kinematics: the plane
+through the feet (relative to the ground under them), through the gyro's
+integral — that plane anchors the integral with the time constant
+``attitude_leak_time`` in place of the IMU's own angles, so a bump under one
+wheel does not tilt the estimate at once.  The gyro's rates are kept: the fault
+the IMU residual finds is in the angles.
 
 The monitor is one kernel shared by both controller backends: the compiled step
 calls it inside its loop, the numpy controller once per robot
@@ -62,10 +82,11 @@ from .params import ControllerParams
 
 # -- the parameter vector ------------------------------------------------------------------------------------
 (R_ENABLED, R_ENVELOPE, R_MASS, R_IP, R_IR, R_ALPHA, R_SH, R_SP, R_SR, R_SA, R_NU, R_H, R_RATIO, R_LEAK,
- R_ENV_BOUND, R_ENV_RECOVER, R_ENV_HORIZON, R_ENV_CYCLES, R_RECOVERY, R_FMAX, R_T, R_WARMUP) = range(22)
-R_X = 22          # n entries: x_i [m]
-R_Y = 28          # n entries: y_i [m]
-N_R = 34
+ R_ENV_BOUND, R_ENV_RECOVER, R_ENV_HORIZON, R_ENV_CYCLES, R_RECOVERY, R_FMAX, R_T, R_WARMUP,
+ R_ISO_CYCLES, R_LEG_MASS, R_DEPTH, R_KAPPA) = range(26)
+R_X = 26          # n entries: x_i [m]
+R_Y = 32          # n entries: y_i [m]
+N_R = 38
 #: the filters start from the first sample, whose body accelerations they cannot know: nothing is judged for
 #: this many filter time constants
 WARMUP_TIME_CONSTANTS = 5.0
@@ -92,6 +113,8 @@ def pack(params: ControllerParams, n_legs: int) -> np.ndarray:
     r[R_ENV_CYCLES] = max(1, int(round(env.recover_time / T)))
     r[R_RECOVERY] = max(1, int(round(params.safety.recovery_time / T)))
     r[R_FMAX], r[R_T] = params.safety.force_max, T
+    r[R_LEG_MASS], r[R_DEPTH], r[R_KAPPA] = rd.leg_mass, rd.contact_depth, rd.sampling_slack
+    r[R_ISO_CYCLES] = max(1, int(round(rd.isolation_time / T)))
     r[R_WARMUP] = math.ceil(WARMUP_TIME_CONSTANTS / (2.0 * math.pi * rd.filter_hz * T))
     if n_legs == 6:
         x, y = leg_positions(params.geometry.spacing)
@@ -118,12 +141,13 @@ class MonitorState(NamedTuple):
     lf: np.ndarray           # (B, n) low-passed leg forces [N] (heave equation)
     lfm: np.ndarray          # (B, n) low-passed mid-period leg forces ½(F_k + F_k−1) [N] (moment equations)
     prev_force: np.ndarray   # (B, n) last readings [N]
-    lb: np.ndarray           # (B,) low-passed m·f_z [N]
+    lv: np.ndarray           # (B, n) low-passed foot velocities relative to the body [m/s]
+    lu: np.ndarray           # (B, 3) low-passed Σ |a_i|·|ΔF_i| per period, per equation [N, N·m, N·m]
+    prev_vel: np.ndarray     # (B, n) last foot velocities [m/s]
+    lb: np.ndarray           # (B, 3) low-passed m·f [N] (body axes)
     wf: np.ndarray           # (B, 2) low-passed gyro rates (pitch, roll) [rad/s]
     prev_rate: np.ndarray    # (B, 2) last gyro rates [rad/s]
     att_int: np.ndarray      # (B, 2) gyro-integrated attitude [rad]
-    kin: np.ndarray          # (B, 2) last kinematic attitude [rad]
-    kin_rate: np.ndarray     # (B, 2) its filtered rate [rad/s]
     g: np.ndarray            # (B, 5, 2) CUSUM sums (+, −) per residual
     res: np.ndarray          # (B, 5) the latest normalised residuals (RESIDUALS)
     wrong: np.ndarray        # (B, n) bool: reading judged wrong by the residuals
@@ -140,19 +164,23 @@ class MonitorState(NamedTuple):
     estimable: np.ndarray    # (B,) bool: the last usable period's verdict (stands while samples are unusable)
     peak: np.ndarray         # (B, 5) the largest |normalised residual| so far (calibration, false-alarm margin)
     age: np.ndarray          # (B,) int: usable periods seen
+    pending: np.ndarray      # (B,) int: periods an alarm has waited for a candidate to stand out (0: none)
 
 
 COUNTS = ("detections", "envelope", "isolated")
 
 
 def init_state(B: int, n: int) -> MonitorState:
-    zb, z2 = np.zeros(B, dtype=np.bool_), np.zeros((B, 2))
-    return MonitorState(zb.copy(), np.zeros((B, n)), np.zeros((B, n)), np.zeros((B, n)), np.zeros(B), z2.copy(), z2.copy(), z2.copy(), z2.copy(),
-                        z2.copy(), np.zeros((B, 5, 2)), np.zeros((B, 5)), np.zeros((B, n), dtype=np.bool_),
-                        np.zeros((B, n)), np.zeros((B, n), dtype=np.int64), np.zeros((B, n)), zb.copy(),
-                        np.zeros(B, dtype=np.int64), zb.copy(), np.zeros(B, dtype=np.int64), zb.copy(),
-                        np.zeros(B, dtype=np.int64), np.zeros((B, 3), dtype=np.int64), zb.copy(),
-                        np.zeros((B, 5)), np.zeros(B, dtype=np.int64))
+    def z(*shape, dtype=float):
+        return np.zeros(shape, dtype=dtype)
+    return MonitorState(
+        started=z(B, dtype=np.bool_), lf=z(B, n), lfm=z(B, n), prev_force=z(B, n), lv=z(B, n), lu=z(B, 3),
+        prev_vel=z(B, n), lb=z(B, 3), wf=z(B, 2), prev_rate=z(B, 2), att_int=z(B, 2), g=z(B, 5, 2), res=z(B, 5),
+        wrong=z(B, n, dtype=np.bool_), dev=z(B, n), good=z(B, n, dtype=np.int64), last_est=z(B, n),
+        imu=z(B, dtype=np.bool_), imu_good=z(B, dtype=np.int64), alarm=z(B, dtype=np.bool_),
+        alarm_good=z(B, dtype=np.int64), env=z(B, dtype=np.bool_), env_quiet=z(B, dtype=np.int64),
+        counts=z(B, 3, dtype=np.int64), estimable=z(B, dtype=np.bool_), peak=z(B, 5), age=z(B, dtype=np.int64),
+        pending=z(B, dtype=np.int64))
 
 
 def copy(s: MonitorState) -> MonitorState:
@@ -199,16 +227,25 @@ def _solve2(G, v):
 
 
 @kernel
-def monitor(rp, s, b, force, rel, body, usable, lost, est):
+def monitor(rp, s, b, force, rel, vel, body, usable, lost, est):
     """One period of robot ``b``; returns whether the legs in U can be estimated.
 
-    ``force`` (n,): the supervisor-checked readings [N]; ``rel`` (n,): foot heights
-    relative to the body [m]; ``body`` (6,): z, pitch, roll, pitch rate, roll rate,
-    f_z — its angles and rates are replaced by the kinematic ones while the IMU is
+    ``force`` (n,): the supervisor-checked readings [N]; ``rel``, ``vel`` (n,): foot
+    heights [m] and velocities [m/s] relative to the body; ``body`` (8,): z, pitch, roll, pitch rate, roll rate,
+    f_x, f_y, f_z — its angles and rates are replaced by the kinematic ones while the IMU is
     judged wrong; ``usable``: a fresh sample with a good body measurement;
     ``lost`` (n,) bool: readings the supervisor rejects.  ``est`` (n,) receives
     the force each leg should use: its reading, or for a leg in U its estimate.
     """
+    ok = _equations(rp, s, b, force, rel, vel, body, usable, lost, est)
+    if usable and rp[R_ENVELOPE] != 0.0:   # the envelope needs the angles only, not the accelerometer
+        _envelope(rp, s, b, body)
+    return ok
+
+
+@kernel
+def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
+    """Steps 1–6 of the module docstring (:func:`monitor`'s arguments)."""
     n = force.shape[0]
     for j in range(n):
         est[j] = force[j]
@@ -218,7 +255,7 @@ def monitor(rp, s, b, force, rel, body, usable, lost, est):
     for j in range(n):
         if s.wrong[b, j] or lost[j]:
             nu += 1
-    if not (usable and math.isfinite(body[5])):   # nothing new to judge: the last estimates stand in
+    if not (usable and math.isfinite(body[5] + body[6] + body[7])):   # nothing new to judge: the last estimates stand in
         for j in range(n):
             if s.wrong[b, j] or lost[j]:
                 est[j] = s.last_est[b, j]
@@ -241,24 +278,20 @@ def monitor(rp, s, b, force, rel, body, usable, lost, est):
         s.started[b] = True
         for j in range(n):
             s.lf[b, j], s.lfm[b, j], s.prev_force[b, j] = force[j], force[j], force[j]
-        s.lb[b] = m * body[5]
+            s.lv[b, j], s.prev_vel[b, j] = vel[j], vel[j]
+        for k in range(3):
+            s.lb[b, k] = m * body[5 + k]
         for k in range(2):
             s.wf[b, k] = body[3 + k]
             s.prev_rate[b, k] = body[3 + k]
             s.att_int[b, k] = body[1 + k]
-            s.kin_rate[b, k] = 0.0
-        s.kin[b, 0], s.kin[b, 1] = kin_p, kin_r
-    # -- the kinematic attitude's filtered rate
     kin = (kin_p, kin_r)
-    for k in range(2):
-        s.kin_rate[b, k] += a * ((kin[k] - s.kin[b, k]) / T - s.kin_rate[b, k])
-        s.kin[b, k] = kin[k]
     # -- the IMU against its own rates
     imu_ok = True
     for k in range(2):
         s.att_int[b, k] += 0.5 * T * (body[3 + k] + s.prev_rate[b, k])
-        if not s.imu[b]:
-            s.att_int[b, k] += (T / rp[R_LEAK]) * (body[1 + k] - s.att_int[b, k])
+        toward = kin[k] if s.imu[b] else body[1 + k]   # a wrong IMU angle no longer anchors the integral
+        s.att_int[b, k] += (T / rp[R_LEAK]) * (toward - s.att_int[b, k])
         s.res[b, 3 + k] = (body[1 + k] - s.att_int[b, k]) / sa
         imu_ok = imu_ok and abs(s.res[b, 3 + k]) < nu_d
     if s.imu[b]:
@@ -267,17 +300,30 @@ def monitor(rp, s, b, force, rel, body, usable, lost, est):
             s.imu[b], s.imu_good[b] = False, 0
             s.att_int[b, 0], s.att_int[b, 1] = body[1], body[2]
     # -- the body equations, filtered
+    ml = rp[R_LEG_MASS]
+    leg_h, leg_p, leg_r = 0.0, 0.0, 0.0   # the feet's moving mass: m_l·Σ ü, m_l·Σ x·ü, m_l·Σ y·ü (filtered)
+    leg_now = 0.0                         # m_l·Σ ü over the last period (the instantaneous estimate's)
     for j in range(n):   # the rates' difference quotient is centred half a period back: so are the moments' forces
         s.lf[b, j] += a * (force[j] - s.lf[b, j])
         s.lfm[b, j] += a * (0.5 * (force[j] + s.prev_force[b, j]) - s.lfm[b, j])
-        s.prev_force[b, j] = force[j]
-    s.lb[b] += a * (m * body[5] - s.lb[b])
+        acc = ml * a * (vel[j] - s.lv[b, j]) / T
+        s.lv[b, j] += a * (vel[j] - s.lv[b, j])
+        leg_now += ml * (vel[j] - s.prev_vel[b, j]) / T
+        s.prev_vel[b, j] = vel[j]
+        leg_h += acc
+        leg_p += rp[R_X + j] * acc
+        leg_r += rp[R_Y + j] * acc
+    for k in range(3):
+        s.lb[b, k] += a * (m * body[5 + k] - s.lb[b, k])
+    h_c = rp[R_DEPTH]
     dp = a * (body[3] - s.wf[b, 0]) / T
     dr = a * (body[4] - s.wf[b, 1]) / T
     s.wf[b, 0] += a * (body[3] - s.wf[b, 0])
     s.wf[b, 1] += a * (body[4] - s.wf[b, 1])
     e = np.empty(3)
-    e[0], e[1], e[2] = s.lb[b], rp[R_IP] * dp, rp[R_IR] * dr
+    e[0] = s.lb[b, 2] + leg_h
+    e[1] = rp[R_IP] * dp - h_c * s.lb[b, 0] + leg_p
+    e[2] = rp[R_IR] * dr - h_c * s.lb[b, 1] + leg_r
     G = np.zeros((3, 2))
     cols = np.empty(2, dtype=np.int64)
     c = 0
@@ -292,6 +338,22 @@ def monitor(rp, s, b, force, rel, body, usable, lost, est):
             e[0] -= s.lf[b, j]
             e[1] -= x * s.lfm[b, j]
             e[2] -= y * s.lfm[b, j]
+    # what sampling can explain: within a period a force may change by |ΔF|, which the rates' difference
+    # quotient sees only in part (a touchdown, a kink); that share of the filtered change is not evidence
+    du0, du1, du2 = 0.0, 0.0, 0.0
+    for j in range(n):
+        if not (s.wrong[b, j] or lost[j]):
+            step = abs(force[j] - s.prev_force[b, j])
+            du0 += step
+            du1 += abs(rp[R_X + j]) * step
+            du2 += abs(rp[R_Y + j]) * step
+        s.prev_force[b, j] = force[j]
+    s.lu[b, 0] += a * (du0 - s.lu[b, 0])
+    s.lu[b, 1] += a * (du1 - s.lu[b, 1])
+    s.lu[b, 2] += a * (du2 - s.lu[b, 2])
+    for k in range(3):
+        slack = rp[R_KAPPA] * s.lu[b, k]
+        e[k] = math.copysign(max(abs(e[k]) - slack, 0.0), e[k])
     e[0], e[1], e[2] = e[0] / sh, e[1] / sp, e[2] / sr
     rho = np.empty(3)
     _project(G, min(nu, 2), e, rho)
@@ -315,14 +377,25 @@ def monitor(rp, s, b, force, rel, body, usable, lost, est):
                 body_alarm = True
             else:
                 imu_alarm = True
-    if imu_alarm or body_alarm:
+    if (imu_alarm or body_alarm) and s.pending[b] == 0:
         s.counts[b, 0] += 1
+    named = NOBODY
+    if not body_alarm:
+        s.pending[b] = 0   # the residual fell back before anything stood out: that alarm is over
+    if body_alarm and not imu_alarm:
+        named = _isolate(rp, s, b, lost, G, min(nu, 2), rho, n)
+        # the filtered residual turns into the fault's direction over a few filter time constants:
+        # an alarm waits up to isolation_time for one candidate to stand out
+        if named == NOBODY and s.pending[b] < rp[R_ISO_CYCLES]:
+            s.pending[b] += 1
+            body_alarm = False
+    if imu_alarm or body_alarm:
+        s.pending[b] = 0
         for k in range(5):
             s.g[b, k, 0], s.g[b, k, 1] = 0.0, 0.0
     if imu_alarm:
         s.imu[b], s.imu_good[b] = True, 0
     elif body_alarm:
-        named = _isolate(rp, s, b, lost, G, min(nu, 2), rho, n)
         if named == ACCELEROMETER:
             s.imu[b], s.imu_good[b] = True, 0
         elif named >= 0:
@@ -345,9 +418,9 @@ def monitor(rp, s, b, force, rel, body, usable, lost, est):
     # -- estimates of the legs in U: heave instantaneous, moments filtered
     estimable = nu <= 2 and not s.imu[b]
     if estimable and nu > 0:
-        y0 = m * body[5]
-        y1 = rp[R_IP] * dp
-        y2 = rp[R_IR] * dr
+        y0 = m * body[7] + leg_now
+        y1 = rp[R_IP] * dp - h_c * s.lb[b, 0] + leg_p
+        y2 = rp[R_IR] * dr - h_c * s.lb[b, 1] + leg_r
         for j in range(n):
             if not (s.wrong[b, j] or lost[j]):
                 x, y = rp[R_X + j], rp[R_Y + j]
@@ -376,25 +449,28 @@ def monitor(rp, s, b, force, rel, body, usable, lost, est):
     for k in range(2):
         s.prev_rate[b, k] = body[3 + k]
     s.estimable[b] = estimable
-    # -- while the IMU is wrong the attitude comes from the legs
+    # -- while the IMU's angles are wrong the attitude is the gyro's integral, anchored to the legs' plane
     if s.imu[b]:
-        body[1], body[2], body[3], body[4] = kin_p, kin_r, s.kin_rate[b, 0], s.kin_rate[b, 1]
-    # -- the attitude envelope
-    if rp[R_ENVELOPE] != 0.0:
-        over, under = False, True
-        for k in range(2):
-            ang, rate = body[1 + k], body[3 + k]
-            over = over or abs(ang) > rp[R_ENV_BOUND] or abs(ang + rate * rp[R_ENV_HORIZON]) > rp[R_ENV_BOUND]
-            under = under and abs(ang) < rp[R_ENV_RECOVER]
-        if over:
-            if not s.env[b]:
-                s.counts[b, 1] += 1
-            s.env[b], s.env_quiet[b] = True, 0
-        elif s.env[b]:
-            s.env_quiet[b] = s.env_quiet[b] + 1 if under else 0
-            if s.env_quiet[b] >= rp[R_ENV_CYCLES]:
-                s.env[b], s.env_quiet[b] = False, 0
+        body[1], body[2] = s.att_int[b, 0], s.att_int[b, 1]
     return estimable
+
+
+@kernel
+def _envelope(rp, s, b, body):
+    """Step 7: the attitude envelope on the angles and rates the controller will use."""
+    over, under = False, True
+    for k in range(2):
+        ang, rate = body[1 + k], body[3 + k]
+        over = over or abs(ang) > rp[R_ENV_BOUND] or abs(ang + rate * rp[R_ENV_HORIZON]) > rp[R_ENV_BOUND]
+        under = under and abs(ang) < rp[R_ENV_RECOVER]
+    if over:
+        if not s.env[b]:
+            s.counts[b, 1] += 1
+        s.env[b], s.env_quiet[b] = True, 0
+    elif s.env[b]:
+        s.env_quiet[b] = s.env_quiet[b] + 1 if under else 0
+        if s.env_quiet[b] >= rp[R_ENV_CYCLES]:
+            s.env[b], s.env_quiet[b] = False, 0
 
 
 @kernel
@@ -430,8 +506,8 @@ def _isolate(rp, s, b, lost, G, nu, rho, n):
 
 
 @kernel
-def monitor_batch(rp, s, force, rel, body, usable, lost, est, estimable):
-    """:func:`monitor` for every robot of a batch: ``force``, ``rel``, ``lost``, ``est`` (B, n); ``body`` (B, 6);
-    ``usable``, ``estimable`` (B,)."""
+def monitor_batch(rp, s, force, rel, vel, body, usable, lost, est, estimable):
+    """:func:`monitor` for every robot of a batch: ``force``, ``rel``, ``vel``, ``lost``, ``est`` (B, n);
+    ``body`` (B, 6); ``usable``, ``estimable`` (B,)."""
     for b in range(force.shape[0]):
-        estimable[b] = monitor(rp, s, b, force[b], rel[b], body[b], usable[b], lost[b], est[b])
+        estimable[b] = monitor(rp, s, b, force[b], rel[b], vel[b], body[b], usable[b], lost[b], est[b])

@@ -27,7 +27,7 @@ class Inputs:
     force: np.ndarray
     rel: np.ndarray
     foot_velocity: np.ndarray
-    body: tuple | None          # (z, pitch, roll, pitch_rate, roll_rate, f_z) with shape (..., 1), or None
+    body: tuple | None          # (z, pitch, roll, pitch_rate, roll_rate, f_x, f_y, f_z) with shape (..., 1), or None
     speed: np.ndarray
     rejected: np.ndarray        # bool per leg: a sample of this leg was rejected this cycle
     fresh: bool
@@ -69,6 +69,7 @@ class Supervisor:
         rows = int(np.prod(self.shape[:-1], dtype=int))
         self.rd = redundancy.init_state(rows, self.shape[-1])
         self.estimable = np.zeros(self.shape[:-1] + (1,), dtype=bool)
+        self.ic_required = np.zeros(self.shape, dtype=bool)
 
     # -- inputs -------------------------------------------------------------------
     def _take(self, key: str, value: np.ndarray, bad: np.ndarray) -> np.ndarray:
@@ -135,10 +136,10 @@ class Supervisor:
             self.last["body"] = body
             rej = rej | b_bad
             if self.monitor is not None:
-                force, body = self._monitor(force, rel, body, fresh & ~b_bad, lost)
+                force, body = self._monitor(force, rel, foot_velocity, body, fresh & ~b_bad, lost)
         return Inputs(force, rel, foot_velocity, body, speed, rej, fresh)
 
-    def _monitor(self, force, rel, body, usable, lost):
+    def _monitor(self, force, rel, vel, body, usable, lost):
         """The body monitor (:func:`vtfic.control.redundancy.monitor`): estimates for the legs in U, and the
         attitude from the legs while the IMU is judged wrong."""
         n = self.shape[-1]
@@ -147,13 +148,13 @@ class Supervisor:
         b2 = np.ascontiguousarray(np.concatenate([np.reshape(v, (rows, 1)) for v in body], axis=1), dtype=float)
         est = np.empty((rows, n))
         ok = np.empty(rows, dtype=np.bool_)
-        redundancy.monitor_batch(self.monitor, self.rd, f2, np.ascontiguousarray(np.reshape(rel, (rows, n)), float),
-                                 b2, np.ascontiguousarray(np.broadcast_to(usable, (rows,)).reshape(rows)),
+        legs = [np.ascontiguousarray(np.reshape(v, (rows, n)), float) for v in (rel, vel)]
+        redundancy.monitor_batch(self.monitor, self.rd, f2, *legs, b2, np.ascontiguousarray(np.broadcast_to(usable, (rows,)).reshape(rows)),
                                  np.ascontiguousarray(np.reshape(lost, (rows, n))), est, ok)
         bshape = self.shape[:-1] + (1,)
         self.estimable = ok.reshape(bshape)
         force = np.where(self.estimable, est.reshape(self.shape), force)
-        body = tuple(b2[:, k].reshape(bshape) for k in range(6))
+        body = tuple(b2[:, k].reshape(bshape) for k in range(b2.shape[1]))
         return force, body
 
     # -- modes -----------------------------------------------------------------
@@ -165,6 +166,7 @@ class Supervisor:
                  and not self.dead.any() and not any(b.any() for b in self.bad.values())
                  and not (rd.imu.any() or rd.env.any() or rd.alarm.any() or rd.wrong.any()))
         if quiet:  # the common case: nothing wrong, nothing degraded
+            self.ic_required = np.zeros(self.shape, dtype=bool)
             return self.mode
         req = np.zeros(self.shape, dtype=int)
         reason = np.full(self.shape, "", dtype=object)
@@ -184,6 +186,7 @@ class Supervisor:
         need(IC, robot(rd.imu), "IMU judged wrong (attitude from the legs)")
         need(IC, robot(rd.env), "attitude envelope")
         need(IC, robot(rd.alarm), "body residual alarm, no candidate isolated")
+        self.ic_required = req == IC   # such a leg runs IC's law even while its force is estimated
         # a wrong or lost force reading: estimated from the body equations where they can be, else hold
         lose = np.where(np.broadcast_to(self.estimable, self.shape), ESTIMATED, HOLD)
         need(lose, rd.wrong.reshape(self.shape), "force reading wrong (body residuals)")

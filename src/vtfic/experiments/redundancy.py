@@ -3,7 +3,7 @@ cases and its false-detection sweep, on one six-leg plant.
 
 * :func:`calibrate` — the noise levels of the five residuals: their peaks over the fault-free
   calibration runs (:data:`CALIBRATION`), with the floors of :data:`FLOORS`.  These are what
-  ``vtfic.sim.scenario.REDUNDANCY_NOISE`` holds; ``tests/test_redundancy.py`` re-measures them.
+  ``vtfic.sim.scenario.REDUNDANCY`` holds; ``tests/test_redundancy.py`` re-measures them.
 * :func:`fault_cases` — RM's force sensor dead from 0.3 s, a 200 N bias and a 500 N/s drift on each
   leg, a 2° IMU roll bias, all on the single slope at 1 m/s with ``vtfic``: when the fault is
   detected, what is named, and what it costs the other legs.
@@ -32,10 +32,11 @@ NOISE_KEYS = ("noise_heave", "noise_pitch", "noise_roll", "noise_attitude", "noi
 #: that share on a 0.6 m arm; 0.06°), so an ideal plant's zero residual does not make every reading a fault
 FLOORS = {"noise_heave": 6.0, "noise_pitch": 4.0, "noise_roll": 4.0, "noise_attitude": 0.001}
 #: fault-free runs the noise levels are taken from (the paper's scenarios and one rough road, at 1 and 2
-#: m/s); everything else the sweep runs is validation
+#: m/s, with vtfic and ic); everything else the sweep runs is validation
 CALIBRATION = (("single-slope", {}), ("multi-slope", {}), ("muddy-road", {}),
                ("iso8608-road", {"terrain.road_class": "C", "seed": 1}))
 CALIBRATION_SPEEDS = (1.0, 2.0)
+CALIBRATION_PRESETS = ("vtfic", "ic")
 SCENARIOS = ("flat", "single-slope", "multi-slope", "muddy-road", "force-step", "fcac-step", "iso8608-road")
 SPEEDS = (0.5, 1.0, 1.5, 2.0)
 ROAD_CLASSES = ("A", "B", "C", "D", "E")
@@ -44,7 +45,8 @@ FAULT_ONSET = 0.3   # [s]
 
 
 def _unit_noise(plant: str) -> dict:
-    """Edits that make every residual read in its own units and keep the monitor from acting."""
+    """Edits that make every residual read in its own units and keep the monitor from acting (the plant's
+    filter stays)."""
     return {"plant.kind": plant, "control.options.redundancy.noise_heave": 1.0,
             "control.options.redundancy.noise_pitch": 1.0, "control.options.redundancy.noise_roll": 1.0,
             "control.options.redundancy.noise_attitude": 1e-3,
@@ -53,8 +55,8 @@ def _unit_noise(plant: str) -> dict:
 
 def calibrate(plant: str = "hexapod", workers: int | None = None, progress: Progress = None) -> dict:
     """Noise levels {NOISE_KEYS → value} from the calibration runs: peak residual, floored, two digits up."""
-    specs = [scenario(name).replace({**_unit_noise(plant), "speed": v, **edits})
-             for name, edits in CALIBRATION for v in CALIBRATION_SPEEDS]
+    specs = [scenario(name).replace({**_unit_noise(plant), "speed": v, "control.preset": preset, **edits})
+             for name, edits in CALIBRATION for v in CALIBRATION_SPEEDS for preset in CALIBRATION_PRESETS]
     runs = run_batch(specs, workers, progress) if plant == "hexapod" else run_many(specs, workers, progress)
     peak = {k: 0.0 for k in FLOORS}
     for run in runs:

@@ -43,6 +43,7 @@ class Layout:
     rate_adr: int
     quat_adr: int
     gyro_adr: int
+    acc_adr: int                  # accelerometer: specific force in the IMU frame (x, y, z)
     pos_adr: int
     linvel_adr: int
     carrier_qpos: np.ndarray      # (6,) soft-ground slide qpos addresses
@@ -291,6 +292,7 @@ def _actuators_and_sensors(spec: mujoco.MjSpec, p: MujocoParams, closed: bool, w
                                 objname=f"{leg}_slide{j}" if closed else f"{leg}_strut{j}")
     spec.add_sensor(name="imu_quat", type=S.mjSENS_FRAMEQUAT, objtype=mujoco.mjtObj.mjOBJ_SITE, objname="imu")
     spec.add_sensor(name="imu_gyro", type=S.mjSENS_GYRO, objtype=mujoco.mjtObj.mjOBJ_SITE, objname="imu")
+    spec.add_sensor(name="imu_acc", type=S.mjSENS_ACCELEROMETER, objtype=mujoco.mjtObj.mjOBJ_SITE, objname="imu")
     spec.add_sensor(name="trunk_pos", type=S.mjSENS_FRAMEPOS, objtype=mujoco.mjtObj.mjOBJ_SITE, objname="imu")
     spec.add_sensor(name="trunk_vel", type=S.mjSENS_FRAMELINVEL, objtype=mujoco.mjtObj.mjOBJ_SITE, objname="imu")
 
@@ -307,7 +309,7 @@ def layout(m: mujoco.MjModel) -> Layout:
         wheel_actuators=ids(O.mjOBJ_ACTUATOR, [f"{leg}_drive" for leg in LEGS]),
         force_adr=np.array([sadr(f"{leg}_force") + 1 for leg in LEGS]),
         length_adr=sadr("LF_length0"), rate_adr=sadr("LF_rate0"), quat_adr=sadr("imu_quat"),
-        gyro_adr=sadr("imu_gyro"), pos_adr=sadr("trunk_pos"), linvel_adr=sadr("trunk_vel"),
+        gyro_adr=sadr("imu_gyro"), acc_adr=sadr("imu_acc"), pos_adr=sadr("trunk_pos"), linvel_adr=sadr("trunk_vel"),
         carrier_qpos=m.jnt_qposadr[carriers],
         carrier_bodies=ids(O.mjOBJ_BODY, [f"{leg}_carrier" for leg in LEGS]),
         wheel_bodies=ids(O.mjOBJ_BODY, [f"{leg}_wheel" for leg in LEGS]),
@@ -317,6 +319,14 @@ def layout(m: mujoco.MjModel) -> Layout:
         closure_eqs=np.arange(m.neq),
         rod_bodies=ids(O.mjOBJ_BODY, [f"{leg}_rod{j}" for leg in LEGS for j in range(6)]) if closed else
         np.zeros(0, int))
+
+
+def moving_leg_mass(m: mujoco.MjModel) -> float:
+    """Mass [kg] that moves with one foot relative to the trunk: plate, carrier, wheel and the cylinder rods
+    (LF's; the legs are alike)."""
+    names = ["LF_plate", "LF_carrier", "LF_wheel"] + [f"LF_rod{j}" for j in range(6)]
+    ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n) for n in names]
+    return float(sum(m.body_mass[i] for i in ids if i >= 0))
 
 
 def composite_inertia(m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:

@@ -99,6 +99,12 @@ class MujocoPlant(PlantBase):
         self.period = period
         self.video = None
         self.reset()
+        inertia = M.composite_inertia(self.model, self.data)   # level, at rest, after the reset's settling
+        self.body_inertia = (float(inertia[0, 0]), float(inertia[1, 1]))
+        self.leg_mass = M.moving_leg_mass(self.model)
+        mass = self.model.body_mass[1:]
+        com_z = float(mass @ self.data.xipos[1:, 2] / mass.sum())
+        self.contact_depth = com_z - float(np.mean(self.data.xpos[self.layout.wheel_bodies, 2])) + self.r
 
     # -- reset ------------------------------------------------------------------------
     def reset(self) -> Measurement:
@@ -194,7 +200,8 @@ class MujocoPlant(PlantBase):
         return Measurement(force=force, foot_height=foot, foot_velocity=rate,
                            speed=float(sd[lay.linvel_adr]), time=self.t, terrain_slope=s,
                            body_height=float(sd[lay.pos_adr + 2]), pitch=math.asin(R_WB[2, 0]),
-                           roll=math.asin(R_WB[2, 1]), pitch_rate=-float(gyro[1]), roll_rate=float(gyro[0]))
+                           roll=math.asin(R_WB[2, 1]), pitch_rate=-float(gyro[1]), roll_rate=float(gyro[0]),
+                           specific_force=sd[lay.acc_adr:lay.acc_adr + 3].copy())
 
     def _measure_compiled(self) -> Measurement:
         """:meth:`_measure` as one kernel (mujoco.compiled.sense); a failed forward kinematics is re-run on
@@ -212,7 +219,7 @@ class MujocoPlant(PlantBase):
         speed, height, pitch, roll, pitch_rate, roll_rate = body.tolist()
         return Measurement(force=force, foot_height=foot, foot_velocity=rate, speed=speed, time=self.t,
                            terrain_slope=s, body_height=height, pitch=pitch, roll=roll, pitch_rate=pitch_rate,
-                           roll_rate=roll_rate)
+                           roll_rate=roll_rate, specific_force=d.sensordata[lay.acc_adr:lay.acc_adr + 3].copy())
 
     def signals(self) -> dict:
         d, lay = self.data, self.layout

@@ -22,7 +22,11 @@ class Plant(Protocol):
     plant-side values to log (true terrain height under each foot, foot x, …) as
     arrays of the leg shape; ``close()`` runs the end-of-run checks and writes any
     outputs; ``extra_metrics()`` adds plant-specific metrics; ``supports_video``
-    says whether ``attach_video(path)`` renders the run.
+    says whether ``attach_video(path)`` renders the run.  ``body_inertia`` is the
+    six-leg body's (roll, pitch) inertia about its centre of mass [kg·m²] for the
+    controller's body equations (:mod:`vtfic.control.redundancy`), None without a body;
+    ``leg_mass`` the mass that moves with each foot relative to the body [kg];
+    ``contact_depth`` the wheel contacts' depth below the centre of mass [m].
     """
 
     dt: float
@@ -31,6 +35,9 @@ class Plant(Protocol):
     stroke_hits: int
     faults: "PlantFaults"
     supports_video: bool
+    body_inertia: tuple[float, float] | None
+    leg_mass: float
+    contact_depth: float
 
     def reset(self) -> Measurement: ...
 
@@ -47,6 +54,9 @@ class PlantBase:
     """Defaults of the optional parts of :class:`Plant`: nothing to close, no extra metrics, no video."""
 
     supports_video = False
+    body_inertia = None
+    leg_mass = 0.0
+    contact_depth = 0.0
 
     def close(self) -> None:
         """Nothing to check or write at the end of a run."""

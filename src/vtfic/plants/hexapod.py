@@ -21,7 +21,7 @@ Semi-implicit Euler on ``dt``.
 
 Measurements: force F_i, foot_height = u_i − r (relative to the hip plane),
 foot_velocity = u̇_i, body_height z, pitch β, roll α (and their rates), an ideal
-accelerometer's specific force f_z = z̈ + g = Σ F_i / m (the body equation itself:
+accelerometer's specific force (0, 0, z̈ + g = Σ F_i / m) (the body equation itself:
 on this plant the heave residual of :mod:`vtfic.control.redundancy` is exactly the
 sensor error), the terrain slope under each foot (oracle only).
 """
@@ -48,6 +48,7 @@ class HexapodPlant(PlantBase):
                  initial_force: float | None = None, initial_attitude: tuple[float, float] = (0.0, 0.0)):
         self.terrain, self.nominal_speed = terrain, float(speed)
         self.mass, self.i_roll, self.i_pitch = mass, inertia_roll, inertia_pitch
+        self.body_inertia = (inertia_roll, inertia_pitch)
         self.px, self.py = leg_positions(spacing)
         self.r = wheel_radius
         self.k_e, self.b_e = k_e, b_e
@@ -103,7 +104,7 @@ class HexapodPlant(PlantBase):
                            speed=self.speed, time=self.t, terrain_slope=self._s.copy(),
                            body_height=self.z, pitch=self.pitch, roll=self.roll,
                            pitch_rate=self.pitch_rate, roll_rate=self.roll_rate,
-                           heave_acceleration=float(np.sum(self.force)) / self.mass)
+                           specific_force=np.array([0.0, 0.0, float(np.sum(self.force)) / self.mass]))
 
     def signals(self) -> dict:
         return {"foot_x": self.foot_x, "terrain_height": self._h.copy(), "foot_height": self._foot_world(),

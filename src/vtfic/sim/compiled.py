@@ -164,6 +164,7 @@ class _Compiled(PlantBase):
         self.ref = ref
         self.leg_names, self.dt, self.k_e = ref.leg_names, ref.dt, ref.k_e
         self.faults = ref.faults
+        self.body_inertia, self.leg_mass, self.contact_depth = ref.body_inertia, ref.leg_mass, ref.contact_depth
 
     @property
     def stroke_hits(self) -> int:
@@ -196,7 +197,7 @@ class CompiledHexapod(_Compiled):
                            speed=float(sc[H_SPEED]), time=float(sc[H_T]), terrain_slope=legs[4].copy(),
                            body_height=float(sc[H_Z]), pitch=float(sc[H_PITCH]), roll=float(sc[H_ROLL]),
                            pitch_rate=float(sc[H_PR]), roll_rate=float(sc[H_RR]),
-                           heave_acceleration=float(np.sum(legs[2])) / self.hp[HP_MASS])
+                           specific_force=np.array([0.0, 0.0, float(np.sum(legs[2])) / self.hp[HP_MASS]]))
 
     def step(self, command, period: float) -> Measurement:
         substeps(period, self.dt)
@@ -308,7 +309,7 @@ def _log_common(k, log, time, t, force, f_d, v, x, diag):
 def _loop_buffers(n, order):
     """One robot's measurement, target, output and work buffers for a compiled loop over n legs
     (the body measurement starts at zero: the single leg never fills it)."""
-    m = (np.empty((1, n)), np.empty((1, n)), np.empty((1, n)), np.empty((1, n)), np.empty(1), np.zeros((1, 6)),
+    m = (np.empty((1, n)), np.empty((1, n)), np.empty((1, n)), np.empty((1, n)), np.empty(1), np.zeros((1, 8)),
          np.empty(1), np.empty(1))
     out = (np.empty((1, n)), np.empty((1, n)), np.empty((1, n)), np.zeros(1, dtype=np.bool_), np.empty((9, 1, n)))
     return m + out + (core.scratch(n, order),)
@@ -327,7 +328,8 @@ def hex_loop(k0, k1, n_total, cf, ci, cs, sc, legs, hp, px, py, tt, f0, step_t, 
         speed[0] = sc[H_SPEED]
         body[0, 0], body[0, 1], body[0, 2], body[0, 3], body[0, 4] = sc[H_Z], sc[H_PITCH], sc[H_ROLL], sc[H_PR], \
             sc[H_RR]
-        body[0, 5] = np.sum(legs[2]) / hp[HP_MASS]   # the ideal accelerometer (HexapodPlant._measurement)
+        body[0, 5], body[0, 6] = 0.0, 0.0   # the ideal accelerometer (HexapodPlant._measurement)
+        body[0, 7] = np.sum(legs[2]) / hp[HP_MASS]
         tm[0] = t
         tgt[0] = f_d
         core.step_with(cf, ci, cs, force, rel, vel, slope, speed, body, tm, tgt, True, v, x, a, stop, diag, work)

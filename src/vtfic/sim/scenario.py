@@ -7,6 +7,7 @@ edited by people; values are converted to SI here, at the edge.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from functools import lru_cache
 from importlib import resources
@@ -217,11 +218,11 @@ class Scenario(Params):
         return [-hi - r, -lo - r]
 
     def _body_equations(self) -> dict:
-        """The body monitor's mass, inertias and noise levels, from the plant (``REDUNDANCY_NOISE``)."""
+        """The body monitor's mass, filter and noise levels (``REDUNDANCY``); its inertias come from the built
+        plant (:func:`build`)."""
         if self.plant.kind == "leg":
             return {}
-        return {"mass": self.plant.mass, "inertia_roll": self.plant.inertia_roll,
-                "inertia_pitch": self.plant.inertia_pitch, **REDUNDANCY_NOISE[self.plant.kind]}
+        return {"mass": self.plant.mass, **REDUNDANCY[self.plant.kind]}
 
     def controller_params(self) -> ControllerParams:
         c = self.control
@@ -241,11 +242,16 @@ class Scenario(Params):
             raise ConfigError(f"control.options: {exc}") from None
 
 
-#: noise levels of the body monitor's residuals per plant kind: the peaks of fault-free motion over the
-#: calibration runs (``vtfic.experiments.redundancy.calibrate``; docs/redundancy.md), never tuned per scenario
-REDUNDANCY_NOISE = {
-    "hexapod": {"noise_heave": 10.0, "noise_pitch": 15.0, "noise_roll": 15.0, "noise_attitude": 0.002},
-    "mujoco": {"noise_heave": 10.0, "noise_pitch": 15.0, "noise_roll": 15.0, "noise_attitude": 0.002},
+#: the body monitor per plant kind: its residual filter, and the residuals' noise levels — the peaks of
+#: fault-free motion over the calibration runs (``vtfic.experiments.redundancy.calibrate``;
+#: docs/redundancy.md), never tuned per scenario.  Short spikes — a wheel's touchdown within a period on the
+#: reduced plant; MuJoCo's unsprung wheels and tilted contact normals at the terrain's kinks — are spread
+#: by a slow filter below a persistent fault's level.
+REDUNDANCY = {
+    "hexapod": {"filter_hz": 20.0, "noise_heave": 6.0, "noise_pitch": 4.0, "noise_roll": 4.0,
+                "noise_attitude": 0.001},
+    "mujoco": {"filter_hz": 3.0, "noise_heave": 89.0, "noise_pitch": 140.0, "noise_roll": 83.0,
+               "noise_attitude": 0.001},
 }
 
 
@@ -464,6 +470,12 @@ def build(scenario: Scenario, plant_kind: str | None = None, backend: str | None
     else:
         plant = PLANTS[scenario.plant.kind](r)
     legs = tuple(plant.leg_names)
+    given = scenario.control.options.get("redundancy", {})
+    body = dict(zip(("inertia_roll", "inertia_pitch"), plant.body_inertia or ()), leg_mass=plant.leg_mass,
+                contact_depth=plant.contact_depth)
+    inertia = {k: v for k, v in body.items() if k not in given}
+    if inertia:   # the body equations take the plant's own inertia and leg mass unless the scenario gives them
+        r = dataclasses.replace(r, params=r.params.replace(redundancy=inertia))
     controller = VTFICController(r.params, (len(legs),), legs, backend=r.backend)
     injector = (FaultInjector(scenario.faults, scenario.seed, legs, r.params.period, plant.dt)
                 if scenario.faults else None)
