@@ -167,9 +167,11 @@ def test_quiet_silences_an_experiments_progress_and_steps_are_counted(tmp_path):
     done = [line for line in loud.output.splitlines() if " done in " in line]
     assert len(done) == registry.step_count(["fcac"], "hexapod") == 2
     assert "…" not in quiet.output and "report:" in quiet.output
-    # three six-leg experiments on two plants, five others (the leaderboard runs its plants itself), the
-    # MuJoCo backend, the figures
-    assert registry.step_count(list(registry.EXPERIMENTS), "both") == 3 * 2 + 5 + 1 + 1
+    # the reproduction: three six-leg experiments on two plants, five others (the leaderboard runs its plants
+    # itself), the MuJoCo backend, the figures; the redundancy experiment is beyond it
+    names = [n for n in registry.EXPERIMENTS if n not in registry.BEYOND_REPRODUCTION]
+    assert registry.step_count(names, "both") == 3 * 2 + 5 + 1 + 1
+    assert registry.step_count(["redundancy"], "both") == 2 + 1 + 1
 
 
 def test_compare_puts_runs_side_by_side_and_refuses_an_incomplete_one(tmp_path):

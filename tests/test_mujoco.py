@@ -31,8 +31,8 @@ G = 9.80665
 MASS = 6 * 600.0 / G
 
 # pinned counts (src/vtfic/mujoco/README.md): bodies incl. world, joints, dofs, actuators, sensors, equalities, tendons
-COUNTS = {"closed": dict(nbody=92, njnt=127, nv=144, nu=42, nsensor=82, neq=30, ntendon=0),
-          "tendon": dict(nbody=20, njnt=37, nv=54, nu=42, nsensor=82, neq=0, ntendon=36)}
+COUNTS = {"closed": dict(nbody=92, njnt=127, nv=144, nu=42, nsensor=83, neq=30, ntendon=0),
+          "tendon": dict(nbody=20, njnt=37, nv=54, nu=42, nsensor=83, neq=0, ntendon=36)}
 
 
 def _plant(legs="tendon", speed=0.0, terrain=None, **kw):

@@ -9,6 +9,8 @@ JSON keys (``--out FILE.json``):
   pays: the dispatch, mostly unboxing the state's ~50 arrays, is most of it);
 * ``controller_batch_robot_periods_per_s.<N>``: robot·periods per second of the compiled vtfic step on
   a batch of N six-leg robots (controller only, one core);
+* ``monitor_cost.<6|1000x6>``: the compiled vtfic step with the body monitor and the attitude envelope
+  on (``on_us``, the default) and off (``off_us``), measured side by side, and their ratio;
 * ``batch_robot_periods_per_s.<1_core|2_cores>.<N>``: robot·periods per second of N whole six-leg vtfic
   runs (0.2 s of the single slope at 1 m/s each: plant, controller and logging) in one compiled loop
   (``vtfic.sim.compiled.run_robots``, what ``run_batch`` runs), on one thread and on two;
@@ -74,21 +76,22 @@ def _kernel_loop(f, ip, s, force, rel, vel, slope, speed, body, target, count, v
                        target, True, v, x, a, stop, diag, work)
 
 
-def _compiled_setup(name: str, batch: int, count: int = 20):
+def _compiled_setup(name: str, batch: int, count: int = 20, monitor: bool = True):
     """A reset compiled controller for ``batch`` six-leg robots, its measurements as kernel arrays, target
-    and output buffers."""
+    and output buffers (``monitor``: the body monitor and the envelope on, as by default)."""
     shape = (6,) if batch == 1 else (batch, 6)
     ms = _measurements(batch, count)
-    c = VTFICController(preset(name), shape, backend="numba")
+    off = {} if monitor else {"redundancy": {"enabled": False}, "envelope": {"enabled": False}}
+    c = VTFICController(preset(name, **off), shape, backend="numba")
     c.reset(ms[0])
     cc = c.compiled
     arrays = [core.measurement_arrays(m, cc.batch, 6)[0] for m in ms]
     return cc, arrays, np.full(cc.batch, 600.0), core.new_outputs(cc.batch, 6)
 
 
-def kernel_step_us(name: str, batch: int, repeats: int, count: int) -> float:
+def kernel_step_us(name: str, batch: int, repeats: int, count: int, monitor: bool = True) -> float:
     """The compiled step's cost inside compiled code [µs per step of the whole batch]."""
-    cc, arrays, target, bufs = _compiled_setup(name, batch)
+    cc, arrays, target, bufs = _compiled_setup(name, batch, monitor=monitor)
     force = np.stack([a.force for a in arrays])
     rel = np.stack([a.rel for a in arrays])
     a0 = arrays[0]
@@ -144,13 +147,21 @@ def machine() -> dict:
 
 
 def _measurements(batch: int, count: int = 200) -> list[Measurement]:
+    """Measurements the body monitor finds consistent (its quiet path): the legs' forces move together, with
+    1 N of their own, and the accelerometer reads their sum over the mass."""
     rng = np.random.default_rng(0)
     shape = (6,) if batch == 1 else (batch, 6)
-    return [Measurement(force=600 + 50 * rng.standard_normal(shape), foot_height=np.full(shape, -1.12 + 1e-4 * k),
-                        foot_velocity=np.full(shape, 0.1), speed=1.0, time=1e-3 * (k + 1),
-                        terrain_slope=np.full(shape, 0.05),   # read by the oracle's slope source only
-                        body_height=0.0, pitch=1e-3, roll=-1e-3, pitch_rate=0.0, roll_rate=0.0)
-            for k in range(count)]
+    mass = 6 * 600.0 / 9.80665
+    out = []
+    for k in range(count):
+        force = 600 + 50 * rng.standard_normal(shape[:-1] + (1,)) + rng.standard_normal(shape)
+        f_z = force.sum(axis=-1) / mass
+        out.append(Measurement(force=force, foot_height=np.full(shape, -1.12 + 1e-4 * k),
+                               foot_velocity=np.full(shape, 0.1), speed=1.0, time=1e-3 * (k + 1),
+                               terrain_slope=np.full(shape, 0.05),   # read by the oracle's slope source only
+                               body_height=0.0, pitch=1e-3, roll=-1e-3, pitch_rate=0.0, roll_rate=0.0,
+                               specific_force=np.stack([np.zeros_like(f_z), np.zeros_like(f_z), f_z], axis=-1)))
+    return out
 
 
 def controller_steps(repeats: int, quick: bool) -> tuple[dict, dict]:
@@ -165,6 +176,17 @@ def controller_steps(repeats: int, quick: bool) -> tuple[dict, dict]:
             row["numba"][label] = kernel_step_us(name, batch, repeats, max(20, kernel_count // scale))
         calls[name] = python_call_us(name, repeats, max(5, 3000 // scale))
     return out, calls
+
+
+def monitor_cost(repeats: int, quick: bool) -> dict:
+    """The body monitor's share of the compiled step: vtfic with it and without, side by side [µs per step]."""
+    scale = 5 if quick else 1
+    out = {}
+    for batch, label, count in ((1, "6", 20000), (1000, "1000x6", 200)):
+        on = kernel_step_us("vtfic", batch, repeats, max(20, count // scale))
+        off = kernel_step_us("vtfic", batch, repeats, max(20, count // scale), monitor=False)
+        out[label] = {"on_us": on, "off_us": off, "ratio": on / off}
+    return out
 
 
 def controller_batch(repeats: int, quick: bool) -> dict:
@@ -470,6 +492,7 @@ def run(out: Path | None = None, quick: bool = False, reproduce: bool = False, r
     res["rtf"], res["startup_s"] = realtime_factors(repeats, quick)   # first: it measures the start-up
     res["controller_step_us"], res["controller_call_us"] = controller_steps(repeats, quick)
     res["controller_batch_robot_periods_per_s"] = controller_batch(repeats, quick)
+    res["monitor_cost"] = monitor_cost(repeats, quick)
     res["batch_robot_periods_per_s"] = batch_throughput(repeats, quick)
     res["peers"] = {"predictor": predictor_peer(repeats), "ic_loop": ic_loop_peer(repeats)}
     res["mujoco"] = mujoco_factors(max(1, min(repeats, 3)))
@@ -512,6 +535,8 @@ def table(res: dict) -> str:
     lines.append("  start-up: " + ", ".join(f"{k} {v:.2f} s" for k, v in res["startup_s"].items()))
     lines += ["", "compiled vtfic controller, batch of N six-leg robots [robot·periods/s, one core]"]
     lines.append("  " + "  ".join(f"N={n}: {v:.3g}" for n, v in res["controller_batch_robot_periods_per_s"].items()))
+    lines.append("  body monitor and envelope, compiled vtfic step [µs]: " + ", ".join(
+        f"{k}: on {v['on_us']:.2f}, off {v['off_us']:.2f} ({v['ratio']:.2f}×)" for k, v in res["monitor_cost"].items()))
     lines += ["", f"batched whole six-leg vtfic runs ({BATCH_RUN_S:g} s each), N robots in one compiled loop "
               "[robot·periods/s]"]
     for cores, row in res["batch_robot_periods_per_s"].items():

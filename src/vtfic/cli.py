@@ -347,7 +347,8 @@ def reproduce(out: Path, fast: bool, plant: str | None, workers: int | None, bac
     from .experiments import registry
     _use_backend(backend)
     t0 = time.perf_counter()
-    names, plant = list(registry.EXPERIMENTS), plant or _default_plant()
+    names = [n for n in registry.EXPERIMENTS if n not in registry.BEYOND_REPRODUCTION]
+    plant = plant or _default_plant()
     with _Steps(registry.step_count(names, plant), quiet) as steps:
         path = registry.run(names, out, fast, steps, command="reproduce", workers=workers, plant=plant)
     click.echo(f"reproduction finished in {time.perf_counter() - t0:.1f} s; report: {path} "

@@ -23,7 +23,8 @@ from numba.core import caching
 
 ROOT = Path(__file__).parent
 #: every module that defines a kernel (a kernel may call any other): one stamp covers them all
-SOURCES = ("terrain/compiled.py", "control/redundancy.py", "control/compiled.py", "sim/compiled.py", "mujoco/compiled.py", "bench.py")
+SOURCES = ("terrain/compiled.py", "control/redundancy.py", "control/compiled.py", "sim/compiled.py",
+           "mujoco/compiled.py", "bench.py")
 
 
 @functools.lru_cache(maxsize=None)

@@ -255,7 +255,8 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
     for j in range(n):
         if s.wrong[b, j] or lost[j]:
             nu += 1
-    if not (usable and math.isfinite(body[5] + body[6] + body[7])):   # nothing new to judge: the last estimates stand in
+    if not (usable and math.isfinite(body[5] + body[6] + body[7])):
+        # nothing new to judge: the last estimates stand in
         for j in range(n):
             if s.wrong[b, j] or lost[j]:
                 est[j] = s.last_est[b, j]

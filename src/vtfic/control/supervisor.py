@@ -149,7 +149,8 @@ class Supervisor:
         est = np.empty((rows, n))
         ok = np.empty(rows, dtype=np.bool_)
         legs = [np.ascontiguousarray(np.reshape(v, (rows, n)), float) for v in (rel, vel)]
-        redundancy.monitor_batch(self.monitor, self.rd, f2, *legs, b2, np.ascontiguousarray(np.broadcast_to(usable, (rows,)).reshape(rows)),
+        usable = np.ascontiguousarray(np.broadcast_to(usable, (rows,)).reshape(rows))
+        redundancy.monitor_batch(self.monitor, self.rd, f2, *legs, b2, usable,
                                  np.ascontiguousarray(np.reshape(lost, (rows, n))), est, ok)
         bshape = self.shape[:-1] + (1,)
         self.estimable = ok.reshape(bshape)

@@ -66,7 +66,28 @@ def detection(run, fault: dict) -> dict:
     degraded = bool((mode > 0).any())
     recovery = (float(t[back[0]] - fault["end"]) if back.size else None) if degraded else 0.0
     return {"latency_s": latency, "recovery_s": recovery, "degraded": degraded,
-            "max_mode": int(r.signals["mode"].max())}
+            "max_mode": int(r.signals["mode"].max()), "named": named(run, fault["start"])}
+
+
+def named(run, onset: float) -> str:
+    """What the first mode change after ``onset`` blames: a leg, 'IMU', 'robot' (a robot-wide fallback such
+    as the envelope or a lost link), or '—' (nothing changed mode)."""
+    for e in run.result.counters["mode_changes"]:
+        if e["time"] >= onset - 1e-9:
+            if e["reason"].startswith("IMU"):
+                return "IMU"
+            robot_wide = e["reason"] in ("attitude envelope", "body residual alarm, no candidate isolated",
+                                         "speed measurement lost", "attitude sensor lost",
+                                         "measurements stale (link)", "supervisor stalled: no fresh data")
+            return "robot" if robot_wide else e["leg"]
+    return "—"
+
+
+def others_ratio(run, base, leg: str = "RM") -> Optional[float]:
+    """The worst ratio of another leg's dev_f to the fault-free run's."""
+    ratios = [run.metrics["dev_f"][k]["all"] / base.metrics["dev_f"][k]["all"] for k in run.metrics["dev_f"]
+              if k != leg and base.metrics["dev_f"][k]["all"] > 1e-6]
+    return max(ratios) if ratios else None
 
 
 def _row(run, fault: Optional[dict]) -> dict:
@@ -117,6 +138,9 @@ def faults_experiment(fast: bool = False, progress: Progress = None, workers: in
     failed = fault_case("force-nan", 0.3, duration=10.0)
     specs.append(case_spec([failed]))
     keys.append(("RM force sensor failed", failed))
+    dead = fault_case("force-dropout", 0.3, duration=10.0)
+    specs.append(case_spec([dead]))
+    keys.append(("RM force sensor dead", dead))
     rates = (0.0, 0.1, 0.2)
     jitters = (0, 1, 2)
     for preset in ("ic", "vtfic"):
@@ -137,8 +161,13 @@ def faults_experiment(fast: bool = False, progress: Progress = None, workers: in
         if name.startswith(("loss ", "jitter ")):
             continue
         res["cases"][name] = _row(run, faults_of[name])
+        if faults_of[name] is not None:
+            res["cases"][name]["others_dev_ratio"] = others_ratio(run, runs["baseline"], faults_of[name].get("leg", ""))
     base, failed_row = res["cases"]["baseline"], res["cases"]["RM force sensor failed"]
     others = [leg for leg in base["dev_f_N"] if leg != "RM"]
+    dead_row = res["cases"]["RM force sensor dead"]
+    res["sensor_dead"] = {"max_abs_attitude_deg": max(dead_row["max_abs_roll_deg"], dead_row["max_abs_pitch_deg"]),
+                          "worst_mode": dead_row["max_mode"], "other_legs_dev_ratio": dead_row["others_dev_ratio"]}
     res["sensor_failed"] = {
         "completed": True, "max_abs_attitude_deg": max(failed_row["max_abs_roll_deg"], failed_row["max_abs_pitch_deg"]),
         "other_legs_dev_ratio": {leg: failed_row["dev_f_N"][leg] / base["dev_f_N"][leg] if base["dev_f_N"][leg] > 1e-6

@@ -4,8 +4,8 @@ cases and its false-detection sweep, on one six-leg plant.
 * :func:`calibrate` — the noise levels of the five residuals: their peaks over the fault-free
   calibration runs (:data:`CALIBRATION`), with the floors of :data:`FLOORS`.  These are what
   ``vtfic.sim.scenario.REDUNDANCY`` holds; ``tests/test_redundancy.py`` re-measures them.
-* :func:`fault_cases` — RM's force sensor dead from 0.3 s, a 200 N bias and a 500 N/s drift on each
-  leg, a 2° IMU roll bias, all on the single slope at 1 m/s with ``vtfic``: when the fault is
+* :func:`fault_cases` — RM's force sensor dead from 0.3 s, a 200 N bias on each leg, a 500 N/s drift on
+  RM, a 2° IMU roll bias and a 0.6 m/s² accelerometer bias (≈ 220 N of weight), all on the single slope at 1 m/s with ``vtfic``: when the fault is
   detected, what is named, and what it costs the other legs.
 * :func:`false_detections` — every fault-free run of a set of presets over the built-in six-leg
   scenarios at 0.5–2 m/s and ISO 8608 roads A–E with five seeds: alarms, envelope activations, the
@@ -103,6 +103,8 @@ def fault_cases(plant: str = "hexapod", workers: int | None = None, progress: Pr
                                    "end": end}], "RM", WRONG)
     cases["2° IMU roll bias"] = ([{"kind": "imu-bias", "roll_deg": 2.0, "start": FAULT_ONSET, "end": end}], "IMU",
                                  IMU)
+    cases["0.6 m/s² accelerometer bias"] = ([{"kind": "imu-bias", "roll_deg": 0.0, "heave": 0.6,
+                                              "start": FAULT_ONSET, "end": end}], "IMU", IMU)
     names = list(cases)
     runs = dict(zip(names, run_many([_spec(plant, cases[n][0]) for n in names], workers, progress)))
     base = runs["baseline"].metrics

@@ -13,7 +13,7 @@ from ..control import ContactModelParams, ImpedanceParams
 from ..report import plots
 from ..report import reproduction as report
 from ..report.reproduction import mujoco_key
-from . import claims, faults, hexapod, single_leg
+from . import claims, faults, hexapod, redundancy, single_leg
 
 
 def leaderboard(fast: bool, progress, workers, plants: tuple[str, ...], out: Path) -> tuple[dict, dict]:
@@ -47,7 +47,12 @@ EXPERIMENTS: dict[str, tuple[str, str, Callable]] = {
                "(`vtfic experiment faults` runs every fault in every phase)", faults.faults_experiment),
     "leaderboard": ("leaderboard", "every preset on the leaderboard's terrains, on the six-leg plants "
                     "(`vtfic leaderboard --fast`; docs/leaderboard.md)", leaderboard),
+    "redundancy": ("redundancy", "six-leg robot: the body monitor's calibration, fault isolation and "
+                   "false-detection sweep (docs/redundancy.md; not part of `vtfic reproduce`)",
+                   redundancy.redundancy_experiment),
 }
+#: experiments beyond the paper that `vtfic reproduce` leaves out (run them with `vtfic experiment NAME`)
+BEYOND_REPRODUCTION = ("redundancy",)
 
 STABILITY_PERIODS = (1e-3, 2e-3, 5e-3, 7e-3, 10e-3)
 
@@ -75,7 +80,7 @@ def false_mode_changes(results: dict) -> dict:
 
 
 #: six-leg experiments that also run on MuJoCo; their results key there is ``mujoco_…``
-SIX_LEG = ("single-slope", "muddy-road", "multi-slope")
+SIX_LEG = ("single-slope", "muddy-road", "multi-slope", "redundancy")
 PLANT_CHOICES = ("hexapod", "mujoco", "both")
 
 

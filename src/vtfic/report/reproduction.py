@@ -11,6 +11,7 @@ from pathlib import Path
 from .. import reference as paper
 from ..io import write_atomic, write_json
 from . import single_leg as sl
+from ..interfaces import MODE_NAMES
 from .single_leg import _f, _table
 
 VTFIC_PRESETS = ("ic", "fcac", "vtfic-paper", "vtfic", "vtfic-ff")
@@ -197,6 +198,9 @@ def sections(results: dict, figures: dict, meta: dict) -> list[tuple[str, str]]:
                                  for plant in results["leaderboard"]["plants"])))
     if "faults" in results:
         out.append(("faults", faults_section(results["faults"], results.get("false_mode_changes", {}))))
+    for key in ("redundancy", mujoco_key("redundancy")):
+        if key in results:
+            out.append((key, redundancy_section(results[key])))
     if "mujoco_backend" in results:
         out.append(("mujoco_backend", mujoco_backend_section(results["mujoco_backend"])))
     for key, section in six_leg:
@@ -294,6 +298,11 @@ def faults_section(res: dict, false_modes: dict) -> str:
              f"| … other legs' dev_f / fault-free (worst) | {_f(worst_other, '.2f')} "
              f"({'within' if worst_other is not None and worst_other <= 1.25 else 'beyond'} 1.25×) |",
              f"| config rejection cases rejected with a message naming the key | {cr['rejected_with_key']}/{cr['cases']} |"]
+    sd = res.get("sensor_dead")
+    if sd:
+        lines.insert(-1, f"| RM force sensor dead (reads 0 N) from 0.3 s: worst mode, other legs' dev_f / fault-free "
+                     f"(worst) | {MODE_NAMES[sd['worst_mode']]}, {_f(sd['other_legs_dev_ratio'], '.2f')} "
+                     f"({'within' if (sd['other_legs_dev_ratio'] or 0) <= 1.25 else 'beyond'} 1.25×) |")
     if kt:
         lines.append(f"| SIGKILL at random moments ({kt['trials']} runs) | {kt['complete']} complete and verified, "
                      f"{kt['incomplete']} marked incomplete, {kt['corrupt']} corrupt |")
@@ -301,12 +310,17 @@ def faults_section(res: dict, false_modes: dict) -> str:
     rows = []
     for name, r in res["cases"].items():
         rows.append([name, _f(None if r.get("latency_s") is None else 1e3 * r["latency_s"], ".0f"),
+                     r.get("named", "—"),
                      _f(None if r.get("recovery_s") is None else 1e3 * r["recovery_s"], ".0f"),
-                     r.get("max_mode", 0), r["non_finite_commands"], r["commands_beyond_limits"], r["guard_trips"],
-                     _f(r["max_abs_roll_deg"], ".2f"), r["dev_f_RM_N"]])
-    lines.append(_table(["case", "latency [ms]", "recovery [ms]", "worst mode", "non-finite cmds",
-                         "beyond limits", "guard trips", "max |roll| [deg]", "dev_f RM [N]"], rows))
-    lines += ["", "Worst mode: 0 vtfic, 1 ic, 2 hold, 3 stop.", "", "### Packet loss and control-period jitter", ""]
+                     MODE_NAMES[r.get("max_mode", 0)], r["non_finite_commands"], r["commands_beyond_limits"],
+                     r["guard_trips"], _f(r["max_abs_roll_deg"], ".2f"), r["dev_f_RM_N"],
+                     _f(r.get("others_dev_ratio"), ".2f")])
+    lines.append(_table(["case", "latency [ms]", "named", "recovery [ms]", "worst mode", "non-finite cmds",
+                         "beyond limits", "guard trips", "max |roll| [deg]", "dev_f RM [N]",
+                         "other legs' dev_f × (worst)"], rows))
+    lines += ["", "Named: what the first mode change blames (a leg, the IMU, or the whole robot); the body monitor "
+              "(docs/redundancy.md) names biased, drifting and dead sensors the supervisor alone cannot see.", "",
+              "### Packet loss and control-period jitter", ""]
     rows = []
     for preset, d in res["sweeps"]["packet_loss"].items():
         for rate, v in d.items():
@@ -318,6 +332,34 @@ def faults_section(res: dict, false_modes: dict) -> str:
     lines.append("")
     for name in ("force-nan", "force-stuck", "force-dropout", "imu-nan"):
         lines.append(f"![{name} timeline](figures/faults_timeline_{name}.png)\n")
+    return "\n".join(lines)
+
+
+def redundancy_section(res: dict) -> str:
+    """The body monitor: noise levels, the fault cases, the false-detection sweep (docs/redundancy.md)."""
+    cal, fd = res["calibration"], res["false_detections"]
+    lines = [f"## Body monitor on the {res['plant']} plant", "",
+             "Six forces, the IMU and the body equations as one sensor (docs/redundancy.md). Fault cases on the "
+             "single slope at 1 m/s with `vtfic`, each fault from 0.3 s to the end.", "",
+             "Noise levels re-measured over the calibration runs: " + ", ".join(f"{k} {v:g}" for k, v in cal.items())
+             + ".", ""]
+    rows = []
+    for name, r in res["cases"].items():
+        if name == "baseline":
+            continue
+        ratio = max(r["other_legs_dev_ratio"].values()) if r["other_legs_dev_ratio"] else None
+        rows.append([name, _f(None if r["latency_s"] is None else 1e3 * r["latency_s"], ".0f"), r["named"] or "—",
+                     "yes" if r["isolated"] else "no", r["max_mode"], _f(ratio, ".2f"),
+                     _f(r["peak_attitude_deg"], ".2f")])
+    lines.append(_table(["case", "detected after [ms]", "named", "right", "worst mode",
+                         "other legs' dev_f × (worst)", "peak attitude [deg]"], rows))
+    lines += ["", f"Fault-free sweep: {fd['runs']} runs, {fd['detections']} alarms "
+              f"({len(fd['runs_with_detections'])} runs), {fd['envelope']} envelope activations "
+              f"({len(fd['runs_with_envelope'])} runs), largest residual {fd['peak_residual']:.2f} noise levels, "
+              f"peak attitude {fd['peak_attitude_deg']:.1f}°.", ""]
+    if fd["runs_with_detections"] or fd["runs_with_envelope"]:
+        lines.append("Runs with an alarm or an envelope activation: "
+                     + ", ".join(sorted(set(fd["runs_with_detections"]) | set(fd["runs_with_envelope"]))[:40]) + ".")
     return "\n".join(lines)
 
 

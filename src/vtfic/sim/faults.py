@@ -83,12 +83,14 @@ class ImuBias(_Fault):
     kind: Literal["imu-bias"] = "imu-bias"
     roll_deg: float = field(2.0, unit="deg")
     pitch_deg: float = field(0.0, unit="deg")
+    heave: float = field(0.0, unit="m/s²", doc="added to the accelerometer's f_z")
 
 
 class ImuDrift(_Fault):
     kind: Literal["imu-drift"] = "imu-drift"
     roll_deg_per_s: float = field(5.0, unit="deg/s")
     pitch_deg_per_s: float = field(0.0, unit="deg/s")
+    heave_per_s: float = field(0.0, unit="m/s³", doc="the accelerometer's f_z drifts at this rate")
 
 
 class ImuNaN(_Fault):
@@ -177,7 +179,7 @@ class FaultInjector:
         """The measurement the controller sees at time m.time."""
         t = m.time
         force = np.array(m.force, dtype=float)
-        roll, pitch = m.roll, m.pitch
+        roll, pitch, accel = m.roll, m.pitch, m.specific_force
         for i, f in enumerate(self.faults):
             if not f.active(t):
                 if f.kind == "force-stuck":
@@ -205,15 +207,21 @@ class FaultInjector:
                     force = np.where(mask, force + self.rng.normal(0.0, f.std, force.shape), force)
                 self.injected += int(np.count_nonzero(mask))
             elif k.startswith("imu-") and roll is not None:
+                heave = None
                 if k == "imu-bias":
                     roll, pitch = roll + np.radians(f.roll_deg), pitch + np.radians(f.pitch_deg)
+                    heave = f.heave
                 elif k == "imu-drift":
                     roll = roll + np.radians(f.roll_deg_per_s) * (t - f.start)
                     pitch = pitch + np.radians(f.pitch_deg_per_s) * (t - f.start)
+                    heave = f.heave_per_s * (t - f.start)
                 else:
                     roll, pitch = np.nan, np.nan
+                    accel = None if accel is None else np.full_like(np.asarray(accel, float), np.nan)
+                if heave and accel is not None:
+                    accel = np.asarray(accel, float) + np.array([0.0, 0.0, heave])
                 self.injected += 1
-        seen = replace(m, force=force, roll=roll, pitch=pitch)
+        seen = replace(m, force=force, roll=roll, pitch=pitch, specific_force=accel)
         self._history.append(seen)
         for f in self.faults:
             if f.active(t) and f.kind == "packet-delay":
