@@ -290,10 +290,10 @@ class RedundancyParams(Params):
     sampling_slack: float = field(0.5, unit="-", ge=0, le=10,
                                   doc="κ: a residual within κ·(filtered Σ|a_i|·|ΔF_i| per period) of zero is no "
                                   "evidence (a force that jumps within a period reaches the rates only in part)")
-    noise_heave: float = field(10.0, unit="N", gt=0, le=1e5, doc="noise level of Σ F − m·f_z")
-    noise_pitch: float = field(15.0, unit="N·m", gt=0, le=1e5, doc="noise level of Σ x·F − I_β·β̈")
-    noise_roll: float = field(15.0, unit="N·m", gt=0, le=1e5, doc="noise level of Σ y·F − I_α·α̈")
-    noise_attitude: float = field(0.002, unit="rad", gt=0, le=0.5,
+    noise_heave: float = field(6.0, unit="N", gt=0, le=1e5, doc="noise level of Σ F − m·f_z")
+    noise_pitch: float = field(4.0, unit="N·m", gt=0, le=1e5, doc="noise level of Σ x·F − I_β·β̈")
+    noise_roll: float = field(4.0, unit="N·m", gt=0, le=1e5, doc="noise level of Σ y·F − I_α·α̈")
+    noise_attitude: float = field(0.005, unit="rad", gt=0, le=0.5,
                                   doc="noise level of the IMU's angle against its integrated rate")
     cusum_drift: float = field(1.5, unit="noise levels", gt=0, le=100,
                                doc="ν: a residual below ν noise levels never accumulates")
@@ -319,7 +319,7 @@ class EnvelopeParams(Params):
     enabled: bool = field(True)
     bound: float = field(0.0873, unit="rad", gt=0, le=1.0, doc="5°")
     recover_bound: float = field(0.0524, unit="rad", gt=0, le=1.0, doc="3°")
-    horizon: float = field(0.1, unit="s", ge=0, le=5, doc="how far ahead the rate is projected")
+    horizon: float = field(0.2, unit="s", ge=0, le=5, doc="how far ahead the rate is projected")
     recover_time: float = field(0.5, unit="s", ge=0, le=60)
 
     @model_validator(mode="after")

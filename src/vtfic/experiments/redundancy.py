@@ -28,9 +28,11 @@ Progress = Optional[Callable[[str], None]]
 
 #: the noise levels' parameter names, in the order of RESIDUALS
 NOISE_KEYS = ("noise_heave", "noise_pitch", "noise_roll", "noise_attitude", "noise_attitude")
-#: floors of the noise levels: the smallest a real sensor set resolves (1 % of a leg's 600 N share;
-#: that share on a 0.6 m arm; 0.06°), so an ideal plant's zero residual does not make every reading a fault
-FLOORS = {"noise_heave": 6.0, "noise_pitch": 4.0, "noise_roll": 4.0, "noise_attitude": 0.001}
+#: floors of the noise levels, so an ideal plant's zero residual does not make every reading a fault: what a
+#: real sensor set resolves (1 % of a leg's 600 N share; about that share on a 0.6 m arm) and, for the
+#: attitude, 0.29°: the angle against the integral of its own axis's gyro rate leaves out the Euler-rate
+#: coupling (β̇ = ω_y·cos α − ω_z·sin α; the yaw rate is not measured), about 2 mrad at 10° of roll
+FLOORS = {"noise_heave": 6.0, "noise_pitch": 4.0, "noise_roll": 4.0, "noise_attitude": 0.005}
 #: fault-free runs the noise levels are taken from (the paper's scenarios and one rough road, at 1 and 2
 #: m/s, with vtfic and ic); everything else the sweep runs is validation
 CALIBRATION = (("single-slope", {}), ("multi-slope", {}), ("muddy-road", {}),

@@ -249,9 +249,9 @@ class Scenario(Params):
 #: by a slow filter below a persistent fault's level.
 REDUNDANCY = {
     "hexapod": {"filter_hz": 20.0, "noise_heave": 6.0, "noise_pitch": 4.0, "noise_roll": 4.0,
-                "noise_attitude": 0.001},
+                "noise_attitude": 0.005},
     "mujoco": {"filter_hz": 3.0, "noise_heave": 89.0, "noise_pitch": 140.0, "noise_roll": 83.0,
-               "noise_attitude": 0.001},
+               "noise_attitude": 0.005},
 }
 
 
