@@ -49,7 +49,9 @@ Analytical redundancy in the style of flight controllers.  Each period, for one 
    With more than two the equations no longer determine them.
 6. **Recovery.**  A leg leaves U once its reading has agreed with its estimate
    (|filtered difference| < ν·σ_heave) for the supervisor's recovery time; the IMU
-   once its angles agree with its integrated rates for as long.
+   once its angles agree for as long with the gyro's own integral since it was
+   judged wrong (and, if its accelerometer was named, once the heave equation
+   holds again).
 7. **Attitude envelope.**  |angle| > bound, or |angle + rate·horizon| > bound, for
    roll or pitch puts every leg in IC (the attitude controller stays on); it
    clears after both angles stayed below the recovery bound for the recovery time.
@@ -156,6 +158,8 @@ class MonitorState(NamedTuple):
     last_est: np.ndarray     # (B, n) the last estimates [N]
     imu: np.ndarray          # (B,) bool: the IMU judged wrong
     imu_good: np.ndarray     # (B,) int
+    imu_kind: np.ndarray     # (B,) int: what was judged wrong — 1 its angles, 2 its accelerometer (0: nothing)
+    imu_ref: np.ndarray      # (B, 2) the gyro's own integral since the IMU was judged wrong [rad]
     alarm: np.ndarray        # (B,) bool: an alarm no candidate explained
     alarm_good: np.ndarray   # (B,) int
     env: np.ndarray          # (B,) bool: the attitude envelope holds every leg in IC
@@ -177,7 +181,8 @@ def init_state(B: int, n: int) -> MonitorState:
         started=z(B, dtype=np.bool_), lf=z(B, n), lfm=z(B, n), prev_force=z(B, n), lv=z(B, n), lu=z(B, 3),
         prev_vel=z(B, n), lb=z(B, 3), wf=z(B, 2), prev_rate=z(B, 2), att_int=z(B, 2), g=z(B, 5, 2), res=z(B, 5),
         wrong=z(B, n, dtype=np.bool_), dev=z(B, n), good=z(B, n, dtype=np.int64), last_est=z(B, n),
-        imu=z(B, dtype=np.bool_), imu_good=z(B, dtype=np.int64), alarm=z(B, dtype=np.bool_),
+        imu=z(B, dtype=np.bool_), imu_good=z(B, dtype=np.int64), imu_kind=z(B, dtype=np.int64),
+        imu_ref=z(B, 2), alarm=z(B, dtype=np.bool_),
         alarm_good=z(B, dtype=np.int64), env=z(B, dtype=np.bool_), env_quiet=z(B, dtype=np.int64),
         counts=z(B, 3, dtype=np.int64), estimable=z(B, dtype=np.bool_), peak=z(B, 5), age=z(B, dtype=np.int64),
         pending=z(B, dtype=np.int64))
@@ -288,18 +293,15 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
             s.att_int[b, k] = body[1 + k]
     kin = (kin_p, kin_r)
     # -- the IMU against its own rates
-    imu_ok = True
+    imu_ok = True   # recovery: the angles agree with the gyro's own integral since the judgement
     for k in range(2):
-        s.att_int[b, k] += 0.5 * T * (body[3 + k] + s.prev_rate[b, k])
+        step = 0.5 * T * (body[3 + k] + s.prev_rate[b, k])
+        s.att_int[b, k] += step
+        s.imu_ref[b, k] += step
         toward = kin[k] if s.imu[b] else body[1 + k]   # a wrong IMU angle no longer anchors the integral
         s.att_int[b, k] += (T / rp[R_LEAK]) * (toward - s.att_int[b, k])
         s.res[b, 3 + k] = (body[1 + k] - s.att_int[b, k]) / sa
-        imu_ok = imu_ok and abs(s.res[b, 3 + k]) < nu_d
-    if s.imu[b]:
-        s.imu_good[b] = s.imu_good[b] + 1 if imu_ok else 0
-        if s.imu_good[b] >= recovery:
-            s.imu[b], s.imu_good[b] = False, 0
-            s.att_int[b, 0], s.att_int[b, 1] = body[1], body[2]
+        imu_ok = imu_ok and abs(body[1 + k] - s.imu_ref[b, k]) / sa < nu_d
     # -- the body equations, filtered
     ml = rp[R_LEG_MASS]
     leg_h, leg_p, leg_r = 0.0, 0.0, 0.0   # the feet's moving mass: m_l·Σ ü, m_l·Σ x·ü, m_l·Σ y·ü (filtered)
@@ -358,6 +360,13 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
     e[0], e[1], e[2] = e[0] / sh, e[1] / sp, e[2] / sr
     rho = np.empty(3)
     _project(G, min(nu, 2), e, rho)
+    if s.imu[b]:   # an accelerometer judged wrong recovers once the heave equation holds again
+        if s.imu_kind[b] == 2:
+            imu_ok = imu_ok and nu == 0 and abs(e[0]) < nu_d
+        s.imu_good[b] = s.imu_good[b] + 1 if imu_ok else 0
+        if s.imu_good[b] >= recovery:
+            s.imu[b], s.imu_good[b], s.imu_kind[b] = False, 0, 0
+            s.att_int[b, 0], s.att_int[b, 1] = body[1], body[2]
     s.age[b] += 1
     warm = s.age[b] > rp[R_WARMUP]
     judge = (not s.imu[b]) and nu <= 2 and warm
@@ -395,10 +404,10 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
         for k in range(5):
             s.g[b, k, 0], s.g[b, k, 1] = 0.0, 0.0
     if imu_alarm:
-        s.imu[b], s.imu_good[b] = True, 0
+        _judge_imu(s, b, 1)
     elif body_alarm:
         if named == ACCELEROMETER:
-            s.imu[b], s.imu_good[b] = True, 0
+            _judge_imu(s, b, 2)
         elif named >= 0:
             s.wrong[b, named] = True
             s.good[b, named] = 0
@@ -454,6 +463,14 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
     if s.imu[b]:
         body[1], body[2] = s.att_int[b, 0], s.att_int[b, 1]
     return estimable
+
+
+@kernel
+def _judge_imu(s, b, kind):
+    """The IMU judged wrong (``kind`` 1: its angles, 2: its accelerometer); the gyro's own integral starts
+    from the attitude held so far, for the recovery test."""
+    s.imu[b], s.imu_good[b], s.imu_kind[b] = True, 0, kind
+    s.imu_ref[b, 0], s.imu_ref[b, 1] = s.att_int[b, 0], s.att_int[b, 1]
 
 
 @kernel
