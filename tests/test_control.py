@@ -159,8 +159,10 @@ def _drive(params, shape, steps, rng, slope=False):
 
 @pytest.mark.parametrize("name", list(PRESET_OPTIONS))
 def test_every_preset_with_fdfe_and_fcac_off_equals_ic(name, rng):
-    """Apart from its impedance (the oracle shortens M^d), a preset is FDFE and FCAC options over IC."""
-    off = preset(name, fdfe={"enabled": False}, fcac={"enabled": False}, impedance=ImpedanceParams().model_dump())
+    """Apart from its impedance (the oracle and recommended shorten M^d), a preset is FDFE, FCAC and adaptive
+    options over IC."""
+    off = preset(name, fdfe={"enabled": False}, fcac={"enabled": False}, adaptive={"enabled": False},
+                 impedance=ImpedanceParams().model_dump())
     seed = rng.integers(1 << 30)
     a, _ = _drive(off, (1,), 300, np.random.default_rng(seed))
     b, _ = _drive(preset("ic"), (1,), 300, np.random.default_rng(seed))

@@ -148,3 +148,23 @@ def test_two_worker_processes_share_one_study(tmp_path):
     assert res["trials"] == len(study.trials) == 5
     assert study.trials[0].params == tune.preset_values(spec)
     assert len({tuple(sorted(t.params.items())) for t in study.trials}) == 5   # no trial drawn twice
+
+
+def test_a_whole_loop_that_is_unstable_is_pruned_though_its_fcac_gain_is_within_k_max():
+    """The dob Q filter at ω_q = 1300 rad/s with M^d = 0.35 kg·s: FCAC's K is fine, the whole loop is not."""
+    spec = _spec(controller="recommended", params={"fdfe.dob.omega": {"uniform": [1300, 1400]}})
+    trial = optuna.trial.FixedTrial({"fdfe.dob.omega": 1300.0})
+    with pytest.raises(optuna.TrialPruned, match="spectral radius"):
+        tune._objective(spec, tune.cases(spec))(trial)
+    assert "spectral radius" in trial.user_attrs["unstable"]
+    assert tune.unstable_loop(tune.with_options(tune.cases(spec)[0], {"fdfe.dob.omega": 1000.0})) is None
+
+
+def test_a_scenario_may_carry_its_own_overrides():
+    """`scenarios` takes {scenario, set} beside names: the single slope at 2 m/s beside the course at its own."""
+    spec = _spec(scenarios=[{"scenario": "single-slope", "set": {"speed": 2.0}}, "multi-slope"],
+                 grid={"seed": [1, 2]})
+    got = [(sc.name, sc.speed, sc.seed) for sc in tune.cases(spec)]
+    multi = tune.cases(_spec(scenarios=["multi-slope"]))[0].speed
+    assert got == [("single-slope", 2.0, 1), ("single-slope", 2.0, 2), ("multi-slope", multi, 1),
+                   ("multi-slope", multi, 2)]

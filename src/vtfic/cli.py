@@ -425,11 +425,13 @@ def compare(runs: tuple[Path, ...], out: Path) -> None:
 @click.option("--power", type=float, default=3.0, show_default=True, help="FCAC power m")
 @click.option("--gain", "gains", multiple=True, type=float, default=(1.0,), show_default=True,
               help="frozen loop gains g for the spectral radius")
-@click.option("--preset", "preset_name", default=None, help="take the impedance (M^d, B^d, K^d) of this preset")
+@click.option("--preset", "preset_name", default=None,
+              help="take the impedance (M^d, B^d, K^d) of this preset, and check its whole loop")
 @click.option("--json", "as_json", is_flag=True, help="print JSON")
 def stability(periods, error, power, gains, preset_name, as_json) -> None:
     """Poles, Popov/circle check and sampled-loop stability (K_max) of the in-contact loop (the IC loop
-    with FCAC's power feed-forward; a preset's own feed-forward terms are not part of it)."""
+    with FCAC's power feed-forward); with --preset also the spectral radius of that preset's whole loop
+    (the 'dob' observer and Q filter, FCAC, the adaptive tracking) on both actuators and three grounds."""
     from .analysis import stability as st
     from .control import ContactModelParams, ImpedanceParams, preset
     for name, value, lo in (("--period-ms", min(periods), 0.0), ("--error", error, 0.0)):
@@ -437,8 +439,12 @@ def stability(periods, error, power, gains, preset_name, as_json) -> None:
             raise ConfigError(f"{name} = {value}: must be > {lo}")
     if power < 0:
         raise ConfigError(f"--power = {power}: must be ≥ 0")
-    imp = preset(preset_name).impedance if preset_name else ImpedanceParams()
+    cp = preset(preset_name) if preset_name else None
+    imp = cp.impedance if cp else ImpedanceParams()
     res = st.analysis_table(imp, ContactModelParams(), [p * 1e-3 for p in periods], gains, error, power)
+    linear = cp is not None and not (cp.fdfe.enabled and cp.fdfe.force_form != "dob")
+    if linear:
+        res["preset_loop"] = st.preset_loops(cp)
     if as_json:
         click.echo(json.dumps(res, indent=2))
         return
@@ -454,6 +460,16 @@ def stability(periods, error, power, gains, preset_name, as_json) -> None:
                    + "".join(f"{row['rho'][str(g)]:14.4f}" for g in gains)
                    + f"{row['g_max']:12.4g}{row['K_max']:12.3g}")
     click.echo(f"(K_max at |e| = {error:g} N, m = {power:g})")
+    if cp is not None and not linear:
+        click.echo(f"{preset_name}: its FDFE form ({cp.fdfe.force_form}) switches on the slope estimate and "
+                   "the event trigger; its whole loop is not linear and is not analysed")
+    if linear:
+        click.echo(f"{preset_name}: the whole loop at T = {cp.period * 1e3:g} ms on P2 ground (single leg, "
+                   "hip fixed); spectral radius < 1 is stable")
+        for row in res["preset_loop"]:
+            click.echo(f"  {row['actuator']:27s} k^e {row['k_e']:7g} N/m, b^e {row['b_e']:7g} N·s/m, "
+                       f"FCAC error {row['fcac_error']:5g} N: rho = {row['rho']:.5f}"
+                       + ("" if row["rho"] < 1 else "  UNSTABLE"))
 
 
 @main.command()

@@ -26,7 +26,11 @@ The study lives in ``DIR/study.db`` (SQLite), so a killed tune resumes and sever
 Its first trial is the preset's own values, so the best trial is never worse than the start.  Each
 trial's FCAC gain is checked first against the sampled loop's bound ``K_max(T, e)``
 (:func:`vtfic.analysis.stability.k_max`, with e the FCAC error saturation): a gain beyond it is
-pruned and recorded as unstable, not simulated.  A trial that breaks a constraint is pruned with the
+pruned and recorded as unstable, not simulated; so is a trial whose whole linearised loop
+(:func:`vtfic.analysis.stability.loop_radius`: the ``'dob'`` form's observer and Q filter, FCAC, the
+adaptive tracking, the plant's actuator) has a spectral radius ≥ 1, since a training course can
+happen not to excite a growing mode (a Q filter at ω_q = 1272 rad/s passed the single slope and
+oscillates on flat ground).  A trial that breaks a constraint is pruned with the
 constraint recorded.  Outputs: ``best.yaml`` (a scenario file, ``vtfic run DIR/best.yaml``),
 ``trials.parquet``, ``report.md`` with figures (history, parameter importances, the best trial
 against the preset, the validation runs), and ``manifest.json``.
@@ -38,7 +42,7 @@ import ast
 import re
 import time
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any, Optional, Union
 
 import yaml
 from pydantic import field_validator, model_validator
@@ -147,9 +151,14 @@ class ValidateCase(Params):
     scenario: str = field(..., doc="built-in scenario name or a YAML path")
     set: dict[str, Any] = field({}, doc="overrides, dotted keys")
 
+    def label(self) -> str:
+        return f"`{self.scenario}` " + ", ".join(f"{k}={x}" for k, x in self.set.items())
+
 
 class TuneSpec(Params):
-    scenarios: list[str] = field(..., min_length=1, doc="every trial runs all of them")
+    scenarios: list[Union[str, ValidateCase]] = field(
+        ..., min_length=1, doc="every trial runs all of them: a name or YAML path, or {scenario, set} for a "
+        "scenario with its own overrides (the single slope at 2 m/s beside the course at its own speed)")
     plant: Optional[str] = field(None, doc="overrides the scenarios' plant")
     set: dict[str, Any] = field({}, doc="fixed overrides for every scenario, dotted keys")
     grid: dict[str, list] = field({}, doc="every trial runs every point of this grid too")
@@ -202,7 +211,8 @@ def cases(spec: TuneSpec) -> list:
     """The base scenarios of every trial: each scenario × each grid point."""
     import itertools
     points = [dict(zip(spec.grid, p)) for p in itertools.product(*spec.grid.values())] or [{}]
-    return [_base(spec, name, point) for name in spec.scenarios for point in points]
+    return [_base(spec, case.scenario, {**case.set, **point}) if isinstance(case, ValidateCase)
+            else _base(spec, case, point) for case in spec.scenarios for point in points]
 
 
 def with_options(sc, options: dict):
@@ -226,7 +236,8 @@ def preset_values(spec: TuneSpec) -> dict:
 
 
 def unstable_gain(sc) -> Optional[str]:
-    """Why the scenario's FCAC gain makes the sampled loop unstable (K > K_max(T, e)), or None."""
+    """Why the scenario's FCAC gain makes the sampled loop unstable (K > K_max(T, e)), or its whole loop
+    is (:func:`unstable_loop`), or None."""
     from .analysis.stability import k_max
     p = sc.controller_params()
     fc = p.fcac
@@ -237,6 +248,31 @@ def unstable_gain(sc) -> Optional[str]:
                   p.impedance.discretisation)
     if fc.K > bound:
         return f"fcac.K = {fc.K:.3g} > K_max(T = {p.period:g} s, e = {error:g} N) = {bound:.3g}"
+    return unstable_loop(sc)
+
+
+def unstable_loop(sc) -> Optional[str]:
+    """Why the scenario's whole controller loop is unstable on its plant's contact (spectral radius ≥ 1 of
+    the linearised sampled loop at FCAC errors 0 and its saturation), or None; None too where the loop is
+    not linear (FDFE's slope-triggered forms)."""
+    from .analysis.stability import loop_radius
+    from .sim.scenario import resolve
+    p = sc.controller_params()
+    if p.fdfe.enabled and p.fdfe.force_form != "dob":
+        return None
+    act = sc.plant.actuator
+    if sc.plant.kind == "leg":
+        if act.kind == "servo":   # the single leg's second-order position servo is not in the model
+            return None
+        hz = None
+    else:   # the six-leg robots: a first-order velocity lag (MuJoCo's legs taken as the reduced robot's)
+        hz = None if act.kind == "ideal" else act.bandwidth_hz
+    r = resolve(sc)
+    sat = p.fcac.error_saturation if p.fcac.error_saturation is not None else 10 * p.target_force
+    for e in (0.0, sat if p.fcac.enabled else 0.0):
+        rho = loop_radius(p, r.k_e, r.b_e, e, hz)
+        if not rho < 1.0:
+            return f"the sampled loop's spectral radius is {rho:.4g} ≥ 1 (FCAC error {e:g} N)"
     return None
 
 
@@ -439,7 +475,7 @@ def _validation(spec: TuneSpec, start: dict, best: dict) -> Optional[dict]:
         per_run[name] = values
         if res["unstable"] or res["violated"]:
             notes.append(f"{name}: " + (res["unstable"] or "violated " + "; ".join(res["violated"])))
-    labels = [f"`{v.scenario}` " + ", ".join(f"{k}={x}" for k, x in v.set.items()) for v in spec.held_out]
+    labels = [v.label() for v in spec.held_out]
     return {"rows": list(zip(labels, per_run["preset"], per_run["best"])), "notes": notes}
 
 

@@ -129,20 +129,111 @@ def ic_loop(imp: ImpedanceParams, k_e: float, b_e: float, period: float,
     State (X^c, Ẋ^c, Ẍ^c, X^a, Ẋ^a) [m, m/s, m/s², m, m/s]; inputs (F^d [N], ground height h [m]);
     output F^e = k^e·(h − X^a) − b^e·Ẋ^a [N] at the sample.  The oracle of ``tests/test_oracles.py``
     (python-control's ``forced_response`` against the simulation) and of the bench's peer."""
-    phi, gamma = discrete_matrices(imp, period, discretisation)
-    c_force = np.array([0.0, 0.0, 0.0, -k_e, -b_e])     # F^e from the state
-    d_force = np.array([0.0, k_e])                        # … and from the inputs (h)
-    A = np.zeros((5, 5))
-    B = np.zeros((5, 2))
-    # impedance chain s⁺ = Φ·s + γ·(F^e − F^d)
-    A[:3, :3] = phi
-    A[:3] += np.outer(gamma, c_force)
-    B[:3] += np.outer(gamma, d_force - np.array([1.0, 0.0]))
-    # the foot: Ẋ^a⁺ = Ẋ^c⁺, X^a⁺ = X^a + T·(Ẋ^a + Ẋ^c⁺)/2
-    A[4], B[4] = A[1], B[1]
-    A[3] = 0.5 * period * (A[1] + np.eye(5)[4]) + np.eye(5)[3]
-    B[3] = 0.5 * period * B[1]
-    return A, B, c_force[None, :], d_force[None, :]
+    from ..control.params import ControllerParams
+    return force_loop(ControllerParams(impedance=imp.model_copy(update={"discretisation": discretisation}),
+                                       period=period), k_e, b_e)
+
+
+#: the states :func:`force_loop` adds to :func:`ic_loop`'s five, in order, where the controller has them
+LOOP_STATES = ("X_c", "V_c", "A_c", "X_a", "V_a", "deflection", "deflection_rate", "F_prev", "dob_y", "dob_v",
+               "phi_force")
+
+
+def force_loop(cp, k_e: float, b_e: float, fcac_error: float = 0.0, actuator_hz: float | None = None,
+               substep: float = 5e-4) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(A, B, C, D) of the sampled loop of a controller (:class:`ControllerParams` ``cp``) on the single leg
+    of :func:`ic_loop` (flat ground, P2 contact k^e, b^e), linearised in contact with no limit reached.
+    The actuator is ideal (the single leg's), or with ``actuator_hz`` the reduced robot's: the foot
+    velocity follows the command through a first-order lag, integrated on ``substep`` [s] as
+    :class:`~vtfic.plants.hexapod.HexapodPlant` does (its hip held still: the body is 6 legs' mass).
+
+    Beyond IC it carries what closes a loop through the measured force: the ``'dob'`` form's terrain
+    observer (δ̂, its rate and the previous force sample) and Q filter (y, ẏ), F^dis = K^d·(v̂ + τ·â) + B^d·â;
+    FCAC frozen at the error ``fcac_error`` [N] (slope m·K·|e|^{m−1} for the power form, K for ``linear``;
+    at e = 0 the cubic power form adds nothing); and the adaptive force tracking's Φ_F.  The other FDFE
+    forms switch on through the slope estimate and the event trigger and are not linear: refused.
+    States: those of :data:`LOOP_STATES` that apply, in that order; inputs (F^d, h); output F^e."""
+    from ..control.fdfe import TerrainObserver
+    fd, T = cp.fdfe, cp.period
+    dob = fd.enabled
+    if dob and fd.force_form != "dob":
+        raise ValueError(f"fdfe.force_form = {fd.force_form!r}: the linear loop covers IC, FCAC, the adaptive "
+                         "tracking and the 'dob' form only")
+    names = [n for n in LOOP_STATES if n in LOOP_STATES[:5] or (dob and n in LOOP_STATES[5:10])
+             or (cp.adaptive.enabled and n == "phi_force")]
+    idx = {n: k for k, n in enumerate(names)}
+    ns = len(names)
+    width = ns + 2                                           # a row over (state, F^d, h)
+    F_D, H = ns, ns + 1
+
+    def row(**terms) -> np.ndarray:
+        r = np.zeros(width)
+        for key, value in terms.items():
+            r[{"f_d": F_D, "h": H}.get(key, idx.get(key, -1))] += value
+        return r
+
+    force = row(X_a=-k_e, V_a=-b_e, h=k_e)                   # F^e at the sample
+    nxt = {n: row(**{n: 1.0}) for n in names}                # the next state, filled below
+    f_df = row(f_d=1.0)
+    if dob:
+        obs = TerrainObserver(fd.contact, fd.slope.observer_model, T)
+        mean = 0.5 * (row(F_prev=1.0) + force)
+        defl = obs.phi[0, 0] * row(deflection=1.0) + obs.phi[0, 1] * row(deflection_rate=1.0) + obs.gamma[0] * mean
+        rate = ((mean - obs.k * defl) / obs.b if obs.first_order else
+                obs.phi[1, 0] * row(deflection=1.0) + obs.phi[1, 1] * row(deflection_rate=1.0) + obs.gamma[1] * mean)
+        terrain = row(X_a=1.0) + defl                        # X̂^e = X^a + δ̂ (one leg: no body)
+        w, z = fd.dob.omega, fd.dob.zeta
+        acc = w * w * (terrain - row(dob_y=1.0)) - 2.0 * z * w * row(dob_v=1.0)
+        vel = row(dob_v=1.0) + T * acc
+        nxt.update(deflection=defl, deflection_rate=rate, F_prev=force, dob_v=vel, dob_y=row(dob_y=1.0) + T * vel)
+        f_df = f_df - (cp.impedance.K_d * (vel + fd.dob.lead * acc) + cp.impedance.B_d * acc)
+    f_di = f_df
+    fc = cp.fcac
+    if fc.enabled:
+        e = min(abs(fcac_error), fc.error_saturation or np.inf)
+        slope = {"linear": fc.K, "power": fc.m * fc.K * e ** (fc.m - 1) if fc.m != 1 else fc.K,
+                 "log": fc.K / (1.0 + e)}[fc.form]
+        f_di = f_di + slope * ((f_df if fc.error == "df" else row(f_d=1.0)) - force)
+    if cp.adaptive.enabled:
+        nxt["phi_force"] = row(phi_force=1.0) + cp.adaptive.eta * (force - row(f_d=1.0))
+        f_di = f_di - nxt["phi_force"]
+    phi, gamma = discrete_matrices(cp.impedance, T)
+    chain = np.stack([row(X_c=1.0), row(V_c=1.0), row(A_c=1.0)])
+    new_chain = phi @ chain + np.outer(gamma, force - f_di)
+    nxt.update(X_c=new_chain[0], V_c=new_chain[1], A_c=new_chain[2])
+    if actuator_hz is None:   # the velocity ramps to the command within the period
+        nxt.update(V_a=new_chain[1], X_a=row(X_a=1.0) + 0.5 * T * (row(V_a=1.0) + new_chain[1]))
+    else:
+        steps = max(1, int(round(T / substep)))
+        dt = T / steps
+        alpha = 1.0 - np.exp(-2 * np.pi * actuator_hz * dt)
+        vel, pos = row(V_a=1.0), row(X_a=1.0)
+        for _ in range(steps):
+            vel = vel + alpha * (new_chain[1] - vel)
+            pos = pos + dt * vel
+        nxt.update(V_a=vel, X_a=pos)
+    M = np.stack([nxt[n] for n in names])
+    return M[:, :ns], M[:, ns:], force[None, :ns], force[None, ns:]
+
+
+def loop_radius(cp, k_e: float, b_e: float, fcac_error: float = 0.0, actuator_hz: float | None = None) -> float:
+    """Spectral radius of :func:`force_loop`'s A (< 1: the sampled loop is stable), without the chain's
+    position X^c: nothing feeds it back (the law commands velocity), so its eigenvalue 1 says nothing."""
+    A = force_loop(cp, k_e, b_e, fcac_error, actuator_hz)[0][1:, 1:]
+    return float(np.max(np.abs(np.linalg.eigvals(A))))
+
+
+def preset_loops(cp, k_e: float = 5000.0, b_e: float = 4000.0) -> list[dict]:
+    """The spectral radius of a preset's whole loop (:func:`loop_radius`) on both actuators, at the nominal
+    ground and at k^e, b^e × 0.5 and × 2, with FCAC frozen at e = 0 and at its error saturation."""
+    sat = cp.fcac.error_saturation if cp.fcac.error_saturation is not None else 10 * cp.target_force
+    out = []
+    for actuator, hz in (("ideal (single leg)", None), ("50 Hz lag (reduced robot)", 50.0)):
+        for scale in (0.5, 1.0, 2.0):
+            for e in (0.0, sat):
+                out.append({"actuator": actuator, "k_e": k_e * scale, "b_e": b_e * scale, "fcac_error": e,
+                            "rho": loop_radius(cp, k_e * scale, b_e * scale, e, hz)})
+    return out
 
 
 def analysis_table(imp, contact, periods, gains, error: float, power: float) -> dict:

@@ -64,13 +64,14 @@ F_LEG_X = 66        # 6 entries
 F_LEG_Y = 72
 F_SLOPE_Y = 78
 F_DOB_W, F_DOB_Z, F_DOB_VMAX, F_DOB_AMAX, F_DOB_LEAD = range(84, 89)   # the 'dob' force form
-N_FLOAT = 89
+F_ADAPT_ETA, F_ADAPT_LIM = 89, 90   # adaptive force tracking
+N_FLOAT = 91
 F_RD = N_FLOAT     # the body monitor's parameters follow (redundancy.pack)
 # -- integer parameters (index into Packed.i) ---------------------------------------------------------
 (I_FDFE, I_SOURCE, I_FLIGHT, I_FIRST_ORDER, I_PRED, I_AR_ORDER, I_FORM, I_VHIT, I_GRAVITY_FT, I_TRIGGER,
  I_WINDOW, I_SIGN, I_GATE, I_FCAC, I_FCAC_FORM, I_FCAC_ERR, I_FCAC_HAS_SAT, I_ATT, I_STUCK_CYCLES,
- I_HOLD_CYCLES, I_RECOVERY, I_STALL, I_MAX_HOLD, I_HAS_STROKE, I_MOMENT) = range(25)
-N_INT = 25
+ I_HOLD_CYCLES, I_RECOVERY, I_STALL, I_MAX_HOLD, I_HAS_STROKE, I_MOMENT, I_ADAPT) = range(26)
+N_INT = 26
 
 SOURCES = ("foot-path", "terrain-observer", "oracle")
 FLIGHT = ("coast", "reset")
@@ -105,6 +106,8 @@ def pack(p: ControllerParams, n_legs: int = 6) -> Packed:
     dob = fd.dob
     f[F_DOB_W], f[F_DOB_Z], f[F_DOB_VMAX], f[F_DOB_AMAX], f[F_DOB_LEAD] = (
         dob.omega, dob.zeta, dob.velocity_max, dob.acceleration_max, dob.lead)
+    f[F_ADAPT_ETA], f[F_ADAPT_LIM] = p.adaptive.eta, p.adaptive.limit
+    i[I_ADAPT] = p.adaptive.enabled
     f[F_MIN_SIN] = fd.impact.min_sin
     f[F_B_D], f[F_K_D] = p.impedance.B_d, p.impedance.K_d
     f[F_DF_MAX] = fd.trigger.delta_f_max
@@ -179,6 +182,7 @@ class ControllerState(NamedTuple):
     terrain_est: np.ndarray       # X̂^e [m]
     dob_y: np.ndarray             # the 'dob' Q filter: filtered X̂^e [m]
     dob_v: np.ndarray             # its velocity [m/s]
+    adapt: np.ndarray             # Φ_F of the adaptive force tracking [N]
     contact: np.ndarray           # q^f (bool)
     theta: np.ndarray             # θ_t [rad]
     counter: np.ndarray           # event-trigger window counter (int)
@@ -260,7 +264,7 @@ def init(packed: Packed, m: MeasurementArrays, has_body: bool) -> ControllerStat
     return ControllerState(
         x=rel.copy(), v=z.copy(), a=z.copy(), x_out=rel.copy(), v_out=z.copy(), force=force, height=height,
         deflection=force / k_e, deflection_rate=z.copy(), terrain_est=height + force / k_e,
-        dob_y=height + force / k_e, dob_v=z.copy(), contact=force > f[F_CONTACT], theta=z.copy(), counter=zi.copy(), pred_last=z.copy(),
+        dob_y=height + force / k_e, dob_v=z.copy(), adapt=z.copy(), contact=force > f[F_CONTACT], theta=z.copy(), counter=zi.copy(), pred_last=z.copy(),
         pred_started=zb.copy(), pred_level=z.copy(), pred_rate=z.copy(), pred_w=np.zeros((B, n, order)),
         pred_lags=np.zeros((B, n, order)), pred_P=np.broadcast_to(np.eye(q) * P0, (B, n, q, q)).copy(),
         att=z.copy(), z_ref=body[:, 0].copy() if has_body else np.zeros(B), int_z=np.zeros(B),
@@ -506,7 +510,7 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
     # the state's arrays, bound once: an array taken from the state tuple costs numba a reference
     # count at every use, a local one only once per call
     (st_x, st_v, st_a, st_x_out, st_v_out, st_force, st_height, st_deflection, st_deflection_rate,
-     st_terrain_est, st_dob_y, st_dob_v, st_contact, st_theta, st_counter, st_pred_last, st_pred_started, st_pred_level,
+     st_terrain_est, st_dob_y, st_dob_v, st_adapt, st_contact, st_theta, st_counter, st_pred_last, st_pred_started, st_pred_level,
      st_pred_rate, st_pred_w, st_pred_lags, st_pred_P, st_att, st_z_ref, st_int_z, st_int_b, st_int_a,
      st_last_force, st_last_rel, st_last_vel, st_last_speed, st_last_body, st_bad_force, st_bad_foot,
      st_bad_body, st_bad_speed, st_same, st_motion, st_stuck, st_drop, st_dead, st_mode, st_good_run, st_stale,
@@ -690,6 +694,11 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
             if ip[I_FCAC]:
                 ref = f_df if ip[I_FCAC_ERR] == 0 else f_d
                 fi = f_df + _feed(f, ip, ref - fv)
+            if ip[I_ADAPT]:   # reference: adaptive.update
+                if fv > 0.0:
+                    st_adapt[b, j] = _clip(st_adapt[b, j] + f[F_ADAPT_ETA] * (fv - f_d), -f[F_ADAPT_LIM],
+                                           f[F_ADAPT_LIM])
+                fi = fi - st_adapt[b, j]
             f_di[j] = fi
             f_d_leg[j] = f_d
             st_force[b, j] = fv
@@ -797,6 +806,7 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
             fi = f_di[j]
             if degraded and st_mode[b, j] != VTFIC and not (st_mode[b, j] == ESTIMATED and not lost[j]):
                 fi = f_d_leg[j]   # IC's law; an estimated leg keeps VTFIC's unless IC is required of it
+                st_adapt[b, j] = 0.0
             if moment:
                 df = -m_b * f[F_LEG_X + j] / f[F_SUM_X2] - m_a * f[F_LEG_Y + j] / f[F_SUM_Y2]
                 fi = fi + _clip(df, -f[F_MOM_LIM], f[F_MOM_LIM])

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import fcac, fdfe, predictors, redundancy
+from . import adaptive, fcac, fdfe, predictors, redundancy
 from ..interfaces import ESTIMATED, HOLD, IC, LEGS, MODE_NAMES, STOP, VTFIC, Command, Measurement, leg_positions
 from .impedance import ImpedanceLaw
 from .params import ControllerParams
@@ -171,6 +171,7 @@ class VTFICController:
             # a leg already in contact starts from the static deflection F^e/k^e
             "deflection": force / k_e, "deflection_rate": z.copy(), "terrain_est": height + force / k_e,
             "dob_y": height + force / k_e, "dob_v": z.copy(),   # the Q filter starts on the terrain, at rest
+            "adapt": z.copy(),   # Φ_F of the adaptive force tracking [N]
             "contact": force > self.params.fdfe.slope.contact_threshold,
             "theta": z.copy(), "counter": np.zeros(self.shape, dtype=int),
             "predictor": predictors.init_state(self.params.fdfe.predictor, self.shape),
@@ -298,12 +299,19 @@ class VTFICController:
             f_di = f_df + fcac.feed(p.fcac, ref - force)
         else:
             f_di = f_df
+        if p.adaptive.enabled:
+            phi_force = adaptive.update(p.adaptive, st["adapt"], force - f_d, force > 0.0)
+            f_di = f_di - phi_force
         mode = sup.update_modes(m.time, ok)
         degraded = mode.any()
         if degraded:
             # a leg in IC (or worse) runs plain IC; an estimated leg keeps VTFIC's law unless IC is required
             vtfic_law = (mode == VTFIC) | ((mode == ESTIMATED) & ~sup.ic_required)
             f_di = np.where(vtfic_law, f_di, f_d)
+            if p.adaptive.enabled:
+                phi_force = np.where(vtfic_law, phi_force, 0.0)
+        if p.adaptive.enabled:
+            new["adapt"] = phi_force
         f_di = f_di + self._moment_forces(body)
         x, v, a, _ = self.law.step(st["x"], st["v"], st["a"], force - f_di)
         frozen = mode >= HOLD

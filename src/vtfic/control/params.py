@@ -178,6 +178,16 @@ class FCACParams(Params):
         "df", doc="e = F^df − F^e (paper) or F^d − F^e (needed with the sustained 'ff' form)")
 
 
+class AdaptiveParams(Params):
+    """Adaptive force tracking (Jung, Hsia & Bonitz 2004; :mod:`vtfic.control.adaptive`):
+    F^di = F^df − Φ_F with Φ_F⁺ = Φ_F + η·(F^e − F^d) in contact, |Φ_F| ≤ ``limit``."""
+
+    enabled: bool = field(False, doc="off: Φ_F = 0")
+    eta: float = field(0.02, unit="-", gt=0, le=1, doc="η: the fraction of each period's force error added to Φ_F "
+                       "(per period; the sampled loop's bound: vtfic stability --preset ic-adaptive)")
+    limit: float = field(300.0, unit="N", gt=0, le=1e5, doc="|Φ_F| bound (anti-windup)")
+
+
 class GeometryParams(Params):
     """Leg geometry used by the slope model (4)–(7) and the attitude controller (six legs)."""
 
@@ -337,6 +347,7 @@ class ControllerParams(Params):
     impedance: ImpedanceParams = ImpedanceParams()
     fdfe: FDFEParams = FDFEParams()
     fcac: FCACParams = FCACParams()
+    adaptive: AdaptiveParams = AdaptiveParams()
     geometry: GeometryParams = GeometryParams()
     attitude: AttitudeParams = AttitudeParams()
     safety: SafetyParams = SafetyParams()

@@ -2,6 +2,8 @@
 
 ``ic``           plain impedance control: FDFE and FCAC off.
 ``fcac``         IC plus the power feed-forward (18) only.
+``ic-adaptive``  baseline (issue 11): IC with adaptive force tracking in the form of Jung, Hsia &
+                 Bonitz (2004), Φ_F⁺ = Φ_F + η·(F^e − F^d) taken off the target (:mod:`.adaptive`).
 ``vtfic-paper``  the paper as printed, only made finite: slope of the foot's own
                  path (7), v_hit0 = v0/sinθ (guarded), the m^e·g·cosθ feed-through
                  of (10), the printed force form (15)/(17) with K^d·Ẋ^a, an
@@ -16,14 +18,20 @@
 ``dob``          baseline (issue 11): the terrain observer's X̂^e through a second-order Q
                  filter whose states give v̂ and â, F^dis = K^d·v̂ + B^d·â, always on (no
                  trigger), FCAC acting on F^d − F^e (docs/controller.md, "dob").
+``recommended``  the project's best deployable controller on the six-leg robots: ``dob``'s feed-forward
+                 with a faster chain, M^d = 0.34 kg·s (M^d/B^d = 0.7 ms), a Q filter at 360 rad/s, ζ = 0.6,
+                 and FCAC's K = 9·10⁻⁵; tuned with ``vtfic tune`` on the paper's scenarios on both robots
+                 (examples/sweeps/tune-recommended.yaml; docs/controller.md).  Stable on P2 contact; on
+                 the single leg's P1 contact its FCAC gain exceeds K_max (``vtfic stability``).
 ``oracle``       not deployable: the true slope under the foot (``slope.source = 'oracle'``) in the
                  ``ff`` form with the ``linear`` predictor, so â is the exact change of the terrain's
-                 velocity one period ahead, and M^d = 0.5 kg·s (M^d/B^d = 1 ms) to shorten the chain's
-                 lag.  A bound on the reduced plants, where the foot is a point; on MuJoCo the slope
-                 under the hub is not the wheel centre's path (docs/controller.md).
+                 velocity one period ahead, with ``recommended``'s M^d = 0.34 kg·s: exact knowledge of the
+                 terrain at the foot through the best deployable chain.  A bound on the reduced plants,
+                 where the foot is a point; on MuJoCo the slope under the hub is not the wheel centre's
+                 path (docs/controller.md).  It has no preview of the terrain ahead.
 
-With FDFE and FCAC switched off (and the default impedance: ``oracle`` shortens M^d), every preset
-reduces to ``ic`` exactly.
+With FDFE, FCAC and the adaptive tracking switched off (and the default impedance: ``oracle`` and
+``recommended`` shorten M^d), every preset reduces to ``ic`` exactly.
 """
 
 from __future__ import annotations
@@ -36,6 +44,7 @@ from .params import ControllerParams
 PRESET_OPTIONS: dict[str, dict[str, Any]] = {
     "ic": {},
     "fcac": {"fcac": {"enabled": True}},
+    "ic-adaptive": {"adaptive": {"enabled": True}},
     "vtfic-paper": {
         "fdfe": {"enabled": True, "slope": {"source": "foot-path"}, "force_form": "printed",
                  "impact": {"v_hit": "paper", "gravity_feedthrough": True},
@@ -55,8 +64,14 @@ PRESET_OPTIONS: dict[str, dict[str, Any]] = {
                  "trigger": {"enabled": False}},
         "fcac": {"enabled": True, "error": "d"},
     },
+    "recommended": {   # tuned: examples/sweeps/tune-recommended.yaml on both robots (docs/controller.md)
+        "impedance": {"M_d": 0.34},
+        "fdfe": {"enabled": True, "slope": {"source": "terrain-observer"}, "force_form": "dob",
+                 "dob": {"omega": 360.0, "zeta": 0.6}, "trigger": {"enabled": False}},
+        "fcac": {"enabled": True, "error": "d", "K": 9.0e-5},
+    },
     "oracle": {
-        "impedance": {"M_d": 0.5},
+        "impedance": {"M_d": 0.34},   # recommended's: the bound has the best deployable chain's lag
         "fdfe": {"enabled": True, "slope": {"source": "oracle"}, "force_form": "ff", "predictor": {"kind": "linear"},
                  "trigger": {"enabled": False}},
         "fcac": {"enabled": True, "error": "d"},
@@ -66,10 +81,12 @@ PRESET_OPTIONS: dict[str, dict[str, Any]] = {
 PRESET_SUMMARY = {
     "ic": "plain impedance control (constant target force)",
     "fcac": "IC + power feed-forward (18) only",
+    "ic-adaptive": "baseline: adaptive force-tracking impedance control (Jung, Hsia & Bonitz 2004)",
     "vtfic-paper": "the paper as printed, only made finite (foot-path slope: fails)",
     "vtfic": "repaired VTFIC: terrain-slope observer, relative impact, trigger, FCAC",
     "vtfic-ff": "VTFIC with the velocity-level feed-forward disturbance force",
     "dob": "baseline: disturbance observer — the terrain's motion through a Q filter, fed forward",
+    "recommended": "the project's best deployable controller: dob, tuned (docs/controller.md)",
     "oracle": "not deployable: the true slope under the foot fed forward, a faster law (a bound, reduced plants)",
 }
 

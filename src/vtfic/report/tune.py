@@ -55,7 +55,8 @@ def write_report(out: Path, spec, rows: list[dict], best, first, start: dict, va
     done = [r for r in rows if r["state"] == "complete"]
     unstable = sum(1 for r in rows if r["unstable"])
     violated = sum(1 for r in rows if r["violated"])
-    lines = [f"# Tune of `{spec.controller}` over {', '.join(f'`{s}`' for s in spec.scenarios)}", "",
+    over = ", ".join(f"`{s}`" if isinstance(s, str) else s.label() for s in spec.scenarios)
+    lines = [f"# Tune of `{spec.controller}` over {over}", "",
              f"{len(rows)} trials: {len(done)} complete, {unstable} pruned as unstable (FCAC gain beyond "
              f"K_max), {violated} pruned for a broken constraint.", "",
              f"Objective (minimised): `{spec.objective}`" + (f"; constraints: {', '.join(f'`{c}`' for c in spec.constraints)}"
