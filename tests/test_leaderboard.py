@@ -36,3 +36,30 @@ def test_a_small_leaderboard_ranks_by_the_documented_score(tmp_path):
 def test_the_score_needs_ic():
     with pytest.raises(ConfigError, match="must include 'ic'"):
         lb.run("unused", presets=("vtfic",))
+
+
+def _terrain(family, **presets):
+    return {"family": family, "robustness": False, "presets": presets}
+
+
+def _cell(dev=10.0, up=20.0, down=20.0, peak=1.0, trips=0, modes=0):
+    return {"summary.dev_f_mean_N": dev, "dev_f.RM.upslope": up, "dev_f.RM.downslope": down,
+            "dev_f.RM.flat1": 0.0, "dev_f.RM.flat2": 1.0, "summary.peak_attitude_deg": peak, "guard_trips": trips,
+            "summary.mode_changes": modes}
+
+
+def test_the_goals_name_each_miss_with_its_figures():
+    """lb.goals: met when recommended is below IC and the paper everywhere; each broken goal names the terrain."""
+    good = {"single slope 1 m/s": _terrain("single-slope", recommended=_cell(), ic=_cell(50, 200, 300)),
+            "single slope 2 m/s": _terrain("single-slope", recommended=_cell(), ic=_cell(50, 200, 300)),
+            "muddy road": _terrain("muddy-road", recommended=_cell(), ic=_cell(50))}
+    table = lb._table(good, ("ic", "recommended"))
+    res = lb.goals(good, table, "recommended")
+    assert all(res[k]["met"] for k in ("beats_ic", "attitude", "quiet", "paper")) and res["oracle"]["met"] is None
+    bad = {**good, "muddy road": _terrain("muddy-road", recommended=_cell(60, peak=1.6, trips=3), ic=_cell(50))}
+    bad["single slope 2 m/s"] = _terrain("single-slope", recommended=_cell(up=95.0), ic=_cell(50, 200, 300))
+    res = lb.goals(bad, lb._table(bad, ("ic", "recommended")), "recommended")
+    assert res["beats_ic"]["misses"] == ["muddy road: summary.dev_f_mean_N 60.0 N ≥ IC's 50.0 N"]
+    assert res["attitude"]["misses"] == ["muddy road: peak 1.60° > IC's 1.00° + 0.5°"]
+    assert res["quiet"]["misses"] == ["muddy road: 3 guard trips (IC: 0)"]
+    assert res["paper"]["misses"] == ["single slope 2 m/s, RM upslope: 95.0 N ≥ the paper's 91.7 N"]

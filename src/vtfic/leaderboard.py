@@ -27,11 +27,11 @@ import numpy as np
 from . import reference as paper
 from .io import write_atomic, write_json
 
-PRESETS = ("ic", "fcac", "vtfic", "vtfic-ff", "dob", "oracle")
+PRESETS = ("ic", "ic-adaptive", "fcac", "vtfic", "vtfic-ff", "dob", "recommended", "oracle")
 #: the bound is exact only where the foot is a point: on MuJoCo the slope under the hub is not the wheel's path
 BOUND_PLANTS = ("hexapod",)
 SUMMARY = ("dev_f_mean_N", "dev_f_front_N", "dev_f_hind_N", "peak_attitude_deg", "rms_heave_acc", "liftoff_s",
-           "stroke_max_m", "stroke_end_s", "rms_cmd_acc", "power_abs_J")
+           "stroke_max_m", "stroke_end_s", "rms_cmd_acc", "power_abs_J", "mode_changes")
 BASE_METRICS = [f"summary.{k}" for k in SUMMARY] + ["dev_roll_deg.all", "dev_pitch_deg.all", "guard_trips"]
 RM_PHASES = [f"dev_f.RM.{ph}" for ph in paper.PHASES]
 FLOOR_N = 1.0   # [N] added to dev_f before the ratio of the score
@@ -136,6 +136,8 @@ def run(out: Path, plants: tuple[str, ...] = ("hexapod",), fast: bool = False, w
             if progress:
                 progress(f"leaderboard {plant}: {fam['id']} done")
         res["plants"][plant] = {"terrains": terrains, "table": _table(terrains, here)}
+        if GOAL_PRESET in here:
+            res["plants"][plant]["goals"] = goals(terrains, res["plants"][plant]["table"], GOAL_PRESET)
     res["paper"] = paper_row()
     res["wall_s"] = time.perf_counter() - t0
     write_json(out / "leaderboard.json", res)
@@ -190,6 +192,59 @@ def _ratios(terrains: dict, preset: str, reference: str) -> list[float]:
     return [(t["presets"][preset][key] + FLOOR_N) / (t["presets"][reference][key] + FLOOR_N)
             for t in terrains.values() if preset in t["presets"] and reference in t["presets"]
             and t["presets"][preset].get(key) is not None and t["presets"][reference].get(key) is not None]
+
+
+GOAL_PRESET = "recommended"
+ATTITUDE_MARGIN_DEG = 0.5   # [deg] how far the goal lets its peak attitude exceed IC's
+ORACLE_GAP_GOAL = 1.5
+
+
+def goals(terrains: dict, table: dict, preset: str) -> dict:
+    """issue 11's goals for ``preset`` on one plant, each {"met": bool, "misses": [what missed, with figures]}.
+
+    * ``beats_ic``: below IC's dev_f in every non-flat phase (RM's upslope and downslope on the single
+      slope, where the phases are defined) and the six-leg mean elsewhere, on every terrain but the
+      robustness family's;
+    * ``attitude``: its peak attitude at most ATTITUDE_MARGIN_DEG above IC's on each of them;
+    * ``quiet``: no guard trips and no mode changes on them (all fault-free);
+    * ``paper``: below the paper's printed VTFIC in every phase of Table 2 at 1 and 2 m/s, and below
+      Table 4's mean force deviation on the multi-slope course;
+    * ``oracle``: the gap to ``oracle`` (the score's geometric mean of dev_f ratios) at most
+      ORACLE_GAP_GOAL, where the oracle ran."""
+    out = {k: {"met": True, "misses": []} for k in ("beats_ic", "attitude", "quiet", "paper", "oracle")}
+
+    def miss(key, text):
+        out[key]["met"] = False
+        out[key]["misses"].append(text)
+    for name, t in terrains.items():
+        if t["robustness"] or preset not in t["presets"] or "ic" not in t["presets"]:
+            continue
+        me, ic = t["presets"][preset], t["presets"]["ic"]
+        keys = ([f"dev_f.RM.{ph}" for ph in ("upslope", "downslope")] if t["family"] == "single-slope"
+                else ["summary.dev_f_mean_N"])
+        for k in keys:
+            if me.get(k) is not None and ic.get(k) is not None and not me[k] < ic[k]:
+                miss("beats_ic", f"{name}: {k} {me[k]:.1f} N ≥ IC's {ic[k]:.1f} N")
+        a, b = me.get("summary.peak_attitude_deg"), ic.get("summary.peak_attitude_deg")
+        if a is not None and b is not None and a > b + ATTITUDE_MARGIN_DEG:
+            miss("attitude", f"{name}: peak {a:.2f}° > IC's {b:.2f}° + {ATTITUDE_MARGIN_DEG:g}°")
+        for k, what in (("guard_trips", "guard trips"), ("summary.mode_changes", "mode changes")):
+            if me.get(k):
+                miss("quiet", f"{name}: {int(me[k])} {what} (IC: {int(ic.get(k) or 0)})")
+    for speed in (1.0, 2.0):
+        ours = table[preset][f"RM_{speed:g}mps"]
+        for ph, mine, printed in zip(paper.PHASES, ours, paper.TABLE2[speed]["vtfic"]):
+            if mine is not None and not mine < printed:
+                miss("paper", f"single slope {speed:g} m/s, RM {ph}: {mine:.1f} N ≥ the paper's {printed:g} N")
+    multi = terrains.get("multi-slope course", {}).get("presets", {}).get(preset, {}).get("summary.dev_f_mean_N")
+    if multi is not None and not multi < paper.TABLE4["vtfic"]["dev_f_N"]:
+        miss("paper", f"multi-slope mean dev_f {multi:.1f} N ≥ the paper's {paper.TABLE4['vtfic']['dev_f_N']:g} N")
+    gap = table[preset].get("oracle_gap")
+    if gap is None:
+        out["oracle"] = {"met": None, "misses": ["no oracle on this plant"]}
+    elif gap > ORACLE_GAP_GOAL:
+        miss("oracle", f"gap to oracle {gap:.2f} > {ORACLE_GAP_GOAL:g}")
+    return out
 
 
 def paper_row() -> dict:

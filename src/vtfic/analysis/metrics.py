@@ -130,7 +130,8 @@ def summary(result: Result, out: dict, period: float, stroke: Optional[tuple[flo
     * ``stroke_max_m``: the largest |X^c − X^c(0)| [m]; ``stroke_end_s``: time any leg's command spent within
       1 mm of a stroke end [s];
     * ``rms_cmd_acc``: RMS of the commanded acceleration ΔẊ^c/T [m/s²]; ``power_abs_J``: Σ ∫|F^e·Ẋ^a| dt over
-      the legs [J], the work the actuators exchange with the ground.
+      the legs [J], the work the actuators exchange with the ground;
+    * ``mode_changes``: how many mode changes the supervisor logged.
     """
     legs = result.leg_names
     dev = {leg: out["dev_f"][leg]["all"] for leg in legs}
@@ -145,6 +146,7 @@ def summary(result: Result, out: dict, period: float, stroke: Optional[tuple[flo
         if z is not None and len(z) > 2 and period > 0:
             res["rms_heave_acc"] = float(np.sqrt(np.mean((np.diff(z, 2) / period**2) ** 2)))
     res["liftoff_s"] = max(out["suspension_s"][leg]["all"] for leg in legs)
+    res["mode_changes"] = len(out.get("mode_changes", []))
     x = result.signals["cmd_position"]
     res["stroke_max_m"] = float(np.max(np.abs(x - x[0]))) if len(x) else 0.0
     if stroke is not None and len(x):

@@ -8,7 +8,9 @@ level higher (it commands the foot's velocity), so the same term enters at the a
 
     M^d·X⃛ + B^d·(Ẍ − Φ) + K^d·Ẋ = F^e − F^di,    B^d·Φ_t = B^d·Φ_{t−1} + η·(F^e_t − F^d)
 
-with Φ_F = B^d·Φ [N] carried as the state and F^di = F^df − Φ_F.  The current sample enters at once
+with Φ_F = B^d·Φ [N] carried as the state and F^di = F^df − Φ_F.  On the six-leg robot F^d here is the
+leg's target as the attitude moment shifted it (F^d + ΔF^att, docs/controller.md): measured against the
+bare F^d the integral would cancel the moment that holds the body level.  The current sample enters at once
 (the target is computed from the current sample throughout, docs/controller.md).  Φ_F is bounded by
 ``limit`` (anti-windup), held while the wheel is off the ground (there is no force error to learn
 from in flight), and cleared while the leg runs a degraded mode's plain IC.

@@ -694,11 +694,6 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
             if ip[I_FCAC]:
                 ref = f_df if ip[I_FCAC_ERR] == 0 else f_d
                 fi = f_df + _feed(f, ip, ref - fv)
-            if ip[I_ADAPT]:   # reference: adaptive.update
-                if fv > 0.0:
-                    st_adapt[b, j] = _clip(st_adapt[b, j] + f[F_ADAPT_ETA] * (fv - f_d), -f[F_ADAPT_LIM],
-                                           f[F_ADAPT_LIM])
-                fi = fi - st_adapt[b, j]
             f_di[j] = fi
             f_d_leg[j] = f_d
             st_force[b, j] = fv
@@ -804,12 +799,22 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
         dv = f[F_A_MAX] * T
         for j in range(n):
             fi = f_di[j]
-            if degraded and st_mode[b, j] != VTFIC and not (st_mode[b, j] == ESTIMATED and not lost[j]):
+            ic_law = degraded and st_mode[b, j] != VTFIC and not (st_mode[b, j] == ESTIMATED and not lost[j])
+            if ic_law:
                 fi = f_d_leg[j]   # IC's law; an estimated leg keeps VTFIC's unless IC is required of it
-                st_adapt[b, j] = 0.0
+            shift = 0.0
             if moment:
                 df = -m_b * f[F_LEG_X + j] / f[F_SUM_X2] - m_a * f[F_LEG_Y + j] / f[F_SUM_Y2]
-                fi = fi + _clip(df, -f[F_MOM_LIM], f[F_MOM_LIM])
+                shift = _clip(df, -f[F_MOM_LIM], f[F_MOM_LIM])
+                fi = fi + shift
+            if ip[I_ADAPT]:   # reference: adaptive.update, against the target the attitude moment shifted
+                if ic_law:
+                    st_adapt[b, j] = 0.0
+                else:
+                    if force[j] > 0.0:
+                        st_adapt[b, j] = _clip(st_adapt[b, j] + f[F_ADAPT_ETA] * (force[j] - (f_d_leg[j] + shift)),
+                                               -f[F_ADAPT_LIM], f[F_ADAPT_LIM])
+                    fi = fi - st_adapt[b, j]
             diag[5, b, j] = fi
             # -- 6. impedance law with anti-windup (impedance.ImpedanceLaw.step)
             u = force[j] - fi

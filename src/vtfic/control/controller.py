@@ -299,20 +299,20 @@ class VTFICController:
             f_di = f_df + fcac.feed(p.fcac, ref - force)
         else:
             f_di = f_df
-        if p.adaptive.enabled:
-            phi_force = adaptive.update(p.adaptive, st["adapt"], force - f_d, force > 0.0)
-            f_di = f_di - phi_force
         mode = sup.update_modes(m.time, ok)
         degraded = mode.any()
         if degraded:
             # a leg in IC (or worse) runs plain IC; an estimated leg keeps VTFIC's law unless IC is required
             vtfic_law = (mode == VTFIC) | ((mode == ESTIMATED) & ~sup.ic_required)
             f_di = np.where(vtfic_law, f_di, f_d)
-            if p.adaptive.enabled:
+        shift = self._moment_forces(body)
+        f_di = f_di + shift
+        if p.adaptive.enabled:   # against the target the attitude moment shifted, or it would undo the moment
+            phi_force = adaptive.update(p.adaptive, st["adapt"], force - (f_d + shift), force > 0.0)
+            if degraded:
                 phi_force = np.where(vtfic_law, phi_force, 0.0)
-        if p.adaptive.enabled:
+            f_di = f_di - phi_force
             new["adapt"] = phi_force
-        f_di = f_di + self._moment_forces(body)
         x, v, a, _ = self.law.step(st["x"], st["v"], st["a"], force - f_di)
         frozen = mode >= HOLD
         if degraded:

@@ -183,7 +183,7 @@ class AdaptiveParams(Params):
     F^di = F^df − Φ_F with Φ_F⁺ = Φ_F + η·(F^e − F^d) in contact, |Φ_F| ≤ ``limit``."""
 
     enabled: bool = field(False, doc="off: Φ_F = 0")
-    eta: float = field(0.02, unit="-", gt=0, le=1, doc="η: the fraction of each period's force error added to Φ_F "
+    eta: float = field(0.05, unit="-", gt=0, le=1, doc="η: the fraction of each period's force error added to Φ_F "
                        "(per period; the sampled loop's bound: vtfic stability --preset ic-adaptive)")
     limit: float = field(300.0, unit="N", gt=0, le=1e5, doc="|Φ_F| bound (anti-windup)")
 

@@ -14,7 +14,8 @@ from . import single_leg as sl
 from ..interfaces import MODE_NAMES
 from .single_leg import _f, _table
 
-VTFIC_PRESETS = ("ic", "fcac", "vtfic-paper", "vtfic", "vtfic-ff")
+#: the paper's presets and, beside them, the project's recommended controller (the claims stay on vtfic)
+VTFIC_PRESETS = ("ic", "fcac", "vtfic-paper", "vtfic", "vtfic-ff", "recommended")
 
 
 CLAIMS_HEADING = "Claims of the paper (C1–C11)"
@@ -97,7 +98,7 @@ def hex_single_slope_section(res: dict, plant: str = "hexapod") -> str:
     for v, d in paper.TABLE2.items():
         ours = res["table"].get(str(v))
         if ours:
-            for name, pk in (("ic", "ic"), ("vtfic", "vtfic"), ("vtfic-ff", "vtfic")):
+            for name, pk in (("ic", "ic"), ("vtfic", "vtfic"), ("vtfic-ff", "vtfic"), ("recommended", "vtfic")):
                 rows.append([f"{v:g}", name] + [f"{d[pk][i]:.1f} / {_f(ours[name]['dev_f']['RM'][p])}"
                                                 for i, p in enumerate(paper.PHASES)])
     lines.append(_table(["v0 [m/s]", "ours (paper: IC or VTFIC)"] + [f"{p}: paper / ours" for p in paper.PHASES],

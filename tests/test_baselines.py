@@ -1,0 +1,73 @@
+"""The baselines beyond the paper and the recommended controller: ic-adaptive's law, recommended's loop
+and its figures against the paper's Table 2 on the reduced robot."""
+
+import numpy as np
+import pytest
+
+from vtfic import reference as paper
+from vtfic.analysis.stability import loop_radius, preset_loops
+from vtfic.control import VTFICController, preset
+from vtfic.control.adaptive import update
+from vtfic.control.params import AdaptiveParams
+from vtfic.interfaces import Measurement
+from vtfic.sim.api import run_scenario
+from vtfic.sim.scenario import scenario
+from vtfic.validation import ConfigError
+
+
+def test_the_adaptive_offset_integrates_the_error_in_contact_holds_in_flight_and_is_bounded():
+    p = AdaptiveParams(enabled=True, eta=0.1, limit=50.0)
+    phi = update(p, np.zeros(3), np.array([100.0, -100.0, 100.0]), np.array([True, True, False]))
+    np.testing.assert_allclose(phi, [10.0, -10.0, 0.0])
+    for _ in range(20):
+        phi = update(p, phi, np.array([100.0, -100.0, 100.0]), np.array([True, True, False]))
+    np.testing.assert_allclose(phi, [50.0, -50.0, 0.0])     # saturated at the limit; the airborne leg held
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_the_adaptive_offset_removes_a_steady_force_error_that_ic_keeps(backend):
+    """The ground rising steadily under the foot (Kelvin–Voigt contact, the ideal actuator of the single
+    leg): IC's velocity-level law is left with a steady error K^d·v, the adaptive offset integrates it out."""
+    k, b, rate, T = 5000.0, 4000.0, 0.2, 1e-3
+    errors = {}
+    for name in ("ic", "ic-adaptive"):
+        c = VTFICController(preset(name), (1,), backend=backend)
+        z, v, ground = 0.0, 0.0, 600.0 / k
+        force = k * (ground - z)
+        c.reset(Measurement(force=np.array([force]), foot_height=np.array([z]), foot_velocity=np.zeros(1),
+                            speed=1.0, time=0.0))
+        for i in range(1, 6000):
+            cmd = c.step(Measurement(force=np.array([force]), foot_height=np.array([z]), foot_velocity=np.array([v]),
+                                     speed=1.0, time=i * T))
+            v_new = float(cmd.velocity[0])
+            z += 0.5 * T * (v + v_new)
+            v = v_new
+            ground += rate * T
+            force = k * (ground - z) + b * (rate - v)
+        errors[name] = force - 600.0
+    assert errors["ic"] == pytest.approx(8.0 * rate, rel=0.05)   # K^d·v: the law needs F^e − F^d to move
+    assert abs(errors["ic-adaptive"]) < 0.02 * abs(errors["ic"])
+
+
+def test_adaptive_parameters_are_checked_with_their_unit():
+    with pytest.raises(ConfigError, match=r"adaptive\.eta.*1\.5"):
+        preset("ic-adaptive", adaptive={"eta": 1.5})
+
+
+def test_recommended_has_a_stable_sampled_loop_on_every_ground_with_the_robots_actuator():
+    """With the six-leg robot's 50 Hz actuator, at k^e, b^e × 0.5, 1, 2, FCAC frozen at 0 N and at its 500 N
+    saturation.  (With the ideal actuator of the single leg, the stiff ground at the saturated FCAC gain is
+    not: docs/controller.md.)"""
+    rows = [r for r in preset_loops(preset("recommended")) if r["actuator"].startswith("50 Hz")]
+    assert len(rows) == 6 and all(r["rho"] < 1.0 for r in rows)
+    # and the check can fail: the same chain with a Q filter at 1300 rad/s is unstable
+    assert loop_radius(preset("recommended", fdfe={"dob": {"omega": 1300.0}}), 5000.0, 4000.0, 0.0, 50.0) > 1.0
+
+
+def test_recommended_beats_the_papers_table2_at_1_mps_on_the_reduced_robot():
+    """RM's dev_f in every phase below the paper's printed VTFIC, without lift-off or guard trips."""
+    run = run_scenario(scenario("single-slope").replace({"plant.kind": "hexapod", "control.preset": "recommended"}))
+    m = run.metrics
+    for phase, printed in zip(paper.PHASES, paper.TABLE2[1.0]["vtfic"]):
+        assert m["dev_f"]["RM"][phase] < printed, phase
+    assert m["summary"]["liftoff_s"] == 0.0 and m["guard_trips"] == 0 and m["summary"]["mode_changes"] == 0
