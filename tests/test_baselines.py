@@ -71,3 +71,29 @@ def test_recommended_beats_the_papers_table2_at_1_mps_on_the_reduced_robot():
     for phase, printed in zip(paper.PHASES, paper.TABLE2[1.0]["vtfic"]):
         assert m["dev_f"]["RM"][phase] < printed, phase
     assert m["summary"]["liftoff_s"] == 0.0 and m["guard_trips"] == 0 and m["summary"]["mode_changes"] == 0
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_the_heave_skyhook_takes_its_damping_force_off_every_target(backend):
+    """A body rising at a steady 0.1 m/s on level ground: after the rate filter settles every leg's target
+    is F^d − D_z·ż/6, the weight shared equally (no moment: level body)."""
+    params = preset("ic", attitude={"heave_damping": 3000.0, "kp_height": 0.0, "ki_height": 0.0,
+                                    "moment_force_limit": 1000.0})
+    c = VTFICController(params, (6,), backend=backend)
+
+    def m(k):
+        return Measurement(force=np.full(6, 600.0), foot_height=np.full(6, -0.8), foot_velocity=np.zeros(6),
+                           speed=0.0, time=k * 1e-3, body_height=0.9 + 0.1 * k * 1e-3, pitch=0.0, roll=0.0,
+                           pitch_rate=0.0, roll_rate=0.0)
+    c.reset(m(0))
+    for k in range(1, 200):
+        c.step(m(k))
+    np.testing.assert_allclose(c.diagnostics["F_di"], 600.0 - 3000.0 * 0.1 / 6, rtol=1e-6)
+
+
+def test_skyhook_lowers_the_bodys_motion_against_ic_on_the_single_slope():
+    runs = {name: run_scenario(scenario("single-slope").replace({"plant.kind": "hexapod", "control.preset": name}))
+            for name in ("ic", "skyhook")}
+    ic, sky = runs["ic"].metrics, runs["skyhook"].metrics
+    assert sky["dev_roll_deg"]["all"] < 0.9 * ic["dev_roll_deg"]["all"]
+    assert sky["summary"]["peak_attitude_deg"] < ic["summary"]["peak_attitude_deg"]

@@ -168,3 +168,10 @@ def test_a_scenario_may_carry_its_own_overrides():
     multi = tune.cases(_spec(scenarios=["multi-slope"]))[0].speed
     assert got == [("single-slope", 2.0, 1), ("single-slope", 2.0, 2), ("multi-slope", multi, 1),
                    ("multi-slope", multi, 2)]
+
+
+@pytest.mark.parametrize("name", ["tune-vtfic.yaml", "tune-recommended.yaml"])
+def test_the_shipped_tune_specs_are_valid(name):
+    from pathlib import Path
+    spec = tune.load_spec(Path(__file__).parent.parent / "examples" / "sweeps" / name)
+    assert tune.cases(spec)

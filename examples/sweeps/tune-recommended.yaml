@@ -1,13 +1,13 @@
-# How the `recommended` preset's values were chosen: the paper's scenarios only, at the paper's speeds
-# (Table 2: the single slope at 1 and 2 m/s; Table 4: the multi-slope course; the muddy road), and
-# checked on speeds and terrains it never saw:
+# How the `recommended` preset's values were chosen (docs/controller.md): the paper's scenarios only, at
+# the paper's speeds (Table 2: the single slope at 1 and 2 m/s; Table 4: the multi-slope course; the
+# muddy road), each on both robots, and checked on speeds and terrains it never saw:
 #   vtfic tune examples/sweeps/tune-recommended.yaml --out out/tune-recommended --workers 2
 scenarios:
   - {scenario: single-slope, set: {speed: 1.0}}
   - {scenario: single-slope, set: {speed: 2.0}}
   - multi-slope
   - muddy-road
-plant: hexapod
+grid: {plant.kind: [hexapod, mujoco]}     # one preset for both robots: every trial runs on each
 controller: recommended
 params:
   impedance.M_d: {uniform: [0.3, 2.0]}
@@ -20,4 +20,4 @@ validate:
   - {scenario: single-slope, set: {speed: 1.5}}
   - {scenario: iso8608-road, set: {speed: 1.5, terrain.road_class: D}}
   - {scenario: multi-slope, set: {speed: 1.5}}
-trials: 150
+trials: 100

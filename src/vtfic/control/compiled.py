@@ -65,13 +65,14 @@ F_LEG_Y = 72
 F_SLOPE_Y = 78
 F_DOB_W, F_DOB_Z, F_DOB_VMAX, F_DOB_AMAX, F_DOB_LEAD = range(84, 89)   # the 'dob' force form
 F_ADAPT_ETA, F_ADAPT_LIM = 89, 90   # adaptive force tracking
-N_FLOAT = 91
+F_MOM_I, F_HEAVE_K, F_HEAVE_D, F_HEAVE_I, F_HEAVE_TAU = range(91, 96)   # the force-level body terms
+N_FLOAT = 96
 F_RD = N_FLOAT     # the body monitor's parameters follow (redundancy.pack)
 # -- integer parameters (index into Packed.i) ---------------------------------------------------------
 (I_FDFE, I_SOURCE, I_FLIGHT, I_FIRST_ORDER, I_PRED, I_AR_ORDER, I_FORM, I_VHIT, I_GRAVITY_FT, I_TRIGGER,
  I_WINDOW, I_SIGN, I_GATE, I_FCAC, I_FCAC_FORM, I_FCAC_ERR, I_FCAC_HAS_SAT, I_ATT, I_STUCK_CYCLES,
- I_HOLD_CYCLES, I_RECOVERY, I_STALL, I_MAX_HOLD, I_HAS_STROKE, I_MOMENT, I_ADAPT) = range(26)
-N_INT = 26
+ I_HOLD_CYCLES, I_RECOVERY, I_STALL, I_MAX_HOLD, I_HAS_STROKE, I_MOMENT, I_ADAPT, I_HEAVE) = range(27)
+N_INT = 27
 
 SOURCES = ("foot-path", "terrain-observer", "oracle")
 FLIGHT = ("coast", "reset")
@@ -157,6 +158,9 @@ def pack(p: ControllerParams, n_legs: int = 6) -> Packed:
     i[I_FCAC_HAS_SAT] = p.fcac.error_saturation is not None
     i[I_ATT] = a.enabled
     i[I_MOMENT] = a.enabled and a.moment_stiffness > 0
+    i[I_HEAVE] = a.enabled and a.heave_stiffness + a.heave_damping + a.heave_integral > 0
+    f[F_MOM_I], f[F_HEAVE_K], f[F_HEAVE_D], f[F_HEAVE_I], f[F_HEAVE_TAU] = (
+        a.moment_integral, a.heave_stiffness, a.heave_damping, a.heave_integral, a.heave_rate_filter)
     i[I_STUCK_CYCLES], i[I_HOLD_CYCLES] = s.stuck_cycles, s.hold_cycles
     i[I_RECOVERY] = max(1, int(round(s.recovery_time / T)))
     i[I_STALL] = max(1, int(round(s.stall_time / T)))
@@ -199,6 +203,8 @@ class ControllerState(NamedTuple):
     int_z: np.ndarray             # ∫ height error [m·s] (B,)
     int_b: np.ndarray             # ∫ pitch [rad·s] (B,)
     int_a: np.ndarray             # ∫ roll [rad·s] (B,)
+    z_last: np.ndarray            # body height of the last period [m] (B,): the heave-rate filter
+    z_rate: np.ndarray            # filtered ż [m/s] (B,)
     # supervisor: last good values
     last_force: np.ndarray
     last_rel: np.ndarray
@@ -268,7 +274,8 @@ def init(packed: Packed, m: MeasurementArrays, has_body: bool) -> ControllerStat
         pred_started=zb.copy(), pred_level=z.copy(), pred_rate=z.copy(), pred_w=np.zeros((B, n, order)),
         pred_lags=np.zeros((B, n, order)), pred_P=np.broadcast_to(np.eye(q) * P0, (B, n, q, q)).copy(),
         att=z.copy(), z_ref=body[:, 0].copy() if has_body else np.zeros(B), int_z=np.zeros(B),
-        int_b=np.zeros(B), int_a=np.zeros(B), last_force=force.copy(), last_rel=rel.copy(), last_vel=vel.copy(),
+        int_b=np.zeros(B), int_a=np.zeros(B), z_last=body[:, 0].copy() if has_body else np.zeros(B),
+        z_rate=np.zeros(B), last_force=force.copy(), last_rel=rel.copy(), last_vel=vel.copy(),
         last_speed=np.nan_to_num(np.asarray(m.speed, float)).copy(), last_body=body.copy(),
         bad_force=zi.copy(), bad_foot=zi.copy(), bad_body=np.zeros(B, dtype=np.int64),
         bad_speed=np.zeros(B, dtype=np.int64), same=zi.copy(), motion=z.copy(), stuck=zb.copy(), drop=z.copy(),
@@ -511,7 +518,8 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
     # count at every use, a local one only once per call
     (st_x, st_v, st_a, st_x_out, st_v_out, st_force, st_height, st_deflection, st_deflection_rate,
      st_terrain_est, st_dob_y, st_dob_v, st_adapt, st_contact, st_theta, st_counter, st_pred_last, st_pred_started, st_pred_level,
-     st_pred_rate, st_pred_w, st_pred_lags, st_pred_P, st_att, st_z_ref, st_int_z, st_int_b, st_int_a,
+     st_pred_rate, st_pred_w, st_pred_lags, st_pred_P, st_att, st_z_ref, st_int_z, st_int_b, st_int_a, st_z_last,
+     st_z_rate,
      st_last_force, st_last_rel, st_last_vel, st_last_speed, st_last_body, st_bad_force, st_bad_foot,
      st_bad_body, st_bad_speed, st_same, st_motion, st_stuck, st_drop, st_dead, st_mode, st_good_run, st_stale,
      st_last_time, st_rejected_samples, st_non_finite_commands, st_guard_trips, st_n_events, st_event_log,
@@ -781,9 +789,15 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
         m_b = 0.0
         m_a = 0.0
         moment = has_body and ip[I_MOMENT]
-        if moment:
-            m_b = f[F_MOM_K] * body[1] + f[F_MOM_D] * body[3]
-            m_a = f[F_MOM_K] * body[2] + f[F_MOM_D] * body[4]
+        if moment:   # the integrals as they stood before this period (reference: _moment_forces)
+            m_b = f[F_MOM_K] * body[1] + f[F_MOM_D] * body[3] + f[F_MOM_I] * st_int_b[b]
+            m_a = f[F_MOM_K] * body[2] + f[F_MOM_D] * body[4] + f[F_MOM_I] * st_int_a[b]
+        heave = has_body and ip[I_HEAVE]
+        f_z = 0.0
+        if heave:
+            rate = st_z_rate[b] + T / (f[F_HEAVE_TAU] + T) * ((body[0] - st_z_last[b]) / T - st_z_rate[b])
+            f_z = f[F_HEAVE_K] * (body[0] - st_z_ref[b]) + f[F_HEAVE_D] * rate + f[F_HEAVE_I] * st_int_z[b]
+            st_z_last[b], st_z_rate[b] = body[0], rate
         attitude = has_body and ip[I_ATT]
         if attitude:
             e_z = body[0] - st_z_ref[b]
@@ -803,8 +817,12 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
             if ic_law:
                 fi = f_d_leg[j]   # IC's law; an estimated leg keeps VTFIC's unless IC is required of it
             shift = 0.0
-            if moment:
-                df = -m_b * f[F_LEG_X + j] / f[F_SUM_X2] - m_a * f[F_LEG_Y + j] / f[F_SUM_Y2]
+            if moment or heave:
+                df = 0.0
+                if moment:
+                    df = -m_b * f[F_LEG_X + j] / f[F_SUM_X2] - m_a * f[F_LEG_Y + j] / f[F_SUM_Y2]
+                if heave:
+                    df = df - f_z / n
                 shift = _clip(df, -f[F_MOM_LIM], f[F_MOM_LIM])
                 fi = fi + shift
             if ip[I_ADAPT]:   # reference: adaptive.update, against the target the attitude moment shifted

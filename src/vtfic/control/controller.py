@@ -61,6 +61,9 @@ class VTFICController:
         self.leg_x, self.leg_y = leg_positions(geo.spacing)          # [LF, LM, LH, RH, RM, RF]
         self.slope_y = leg_positions(geo.spacing, geo.q_alpha)[1]
         self._sum_x2, self._sum_y2 = float(self.leg_x @ self.leg_x), float(self.leg_y @ self.leg_y)
+        att = params.attitude   # which force-level body terms run: the moment, the heave
+        self._force_terms = (att.enabled and att.moment_stiffness > 0,
+                             att.enabled and att.heave_stiffness + att.heave_damping + att.heave_integral > 0)
         n = self.shape[-1]
         names = leg_names or (LEGS if n == 6 else ("RM",) if n == 1 else tuple(f"leg{i}" for i in range(n)))
         self.supervisor = Supervisor(params.safety, self.shape, params.period, names,
@@ -137,16 +140,27 @@ class VTFICController:
         att = np.where(frozen, st["att"], st["att"] + np.clip(desired - st["att"], -step, step))
         return att, {"int_z": i_z, "int_b": i_b, "int_a": i_a}
 
-    def _moment_forces(self, body) -> np.ndarray:
-        """ΔF^att per leg [N]: the force-level attitude term (AttitudeParams)."""
+    def _moment_forces(self, body, st: dict) -> tuple[np.ndarray, dict]:
+        """ΔF^att per leg [N], the force-level attitude and heave terms (AttitudeParams), and the heave-rate
+        filter's new state.  The integrals are the attitude controller's, as they stood before this period."""
         p = self.params.attitude
-        if not (p.enabled and p.moment_stiffness > 0 and body is not None):
-            return 0.0
-        _, b, a, rb, ra = body[:5]
-        m_b = p.moment_stiffness * b + p.moment_damping * rb
-        m_a = p.moment_stiffness * a + p.moment_damping * ra
-        df = -m_b * self.leg_x / self._sum_x2 - m_a * self.leg_y / self._sum_y2
-        return np.clip(df, -p.moment_force_limit, p.moment_force_limit)
+        moment, heave = self._force_terms
+        if not ((moment or heave) and body is not None):
+            return 0.0, {}
+        z, b, a, rb, ra = body[:5]
+        df = 0.0
+        if moment:
+            m_b = p.moment_stiffness * b + p.moment_damping * rb + p.moment_integral * st["int_b"]
+            m_a = p.moment_stiffness * a + p.moment_damping * ra + p.moment_integral * st["int_a"]
+            df = -m_b * self.leg_x / self._sum_x2 - m_a * self.leg_y / self._sum_y2
+        new = {}
+        if heave:
+            T = self.params.period
+            rate = st["z_rate"] + T / (p.heave_rate_filter + T) * ((z - st["z_last"]) / T - st["z_rate"])
+            f_z = p.heave_stiffness * (z - st["z_ref"]) + p.heave_damping * rate + p.heave_integral * st["int_z"]
+            df = df - f_z / self.shape[-1]
+            new = {"z_last": z, "z_rate": rate}
+        return np.clip(df, -p.moment_force_limit, p.moment_force_limit), new
 
     # -- lifecycle -------------------------------------------------------------
     def reset(self, m: Measurement) -> None:
@@ -177,6 +191,7 @@ class VTFICController:
             "predictor": predictors.init_state(self.params.fdfe.predictor, self.shape),
             "att": z.copy(), "z_ref": z_ref, "int_z": np.zeros(batch), "int_b": np.zeros(batch),
             "int_a": np.zeros(batch),
+            "z_last": z_ref.copy(), "z_rate": np.zeros(batch),   # the heave-rate filter (force-level heave term)
         }
         speed = np.nan_to_num(np.asarray(m.speed, float))
         self.supervisor.reset(force, rel, vel, body, speed[..., None] if speed.ndim else speed, m.time)
@@ -305,7 +320,8 @@ class VTFICController:
             # a leg in IC (or worse) runs plain IC; an estimated leg keeps VTFIC's law unless IC is required
             vtfic_law = (mode == VTFIC) | ((mode == ESTIMATED) & ~sup.ic_required)
             f_di = np.where(vtfic_law, f_di, f_d)
-        shift = self._moment_forces(body)
+        shift, heave_state = self._moment_forces(body, st)
+        new.update(heave_state)
         f_di = f_di + shift
         if p.adaptive.enabled:   # against the target the attitude moment shifted, or it would undo the moment
             phi_force = adaptive.update(p.adaptive, st["adapt"], force - (f_d + shift), force > 0.0)

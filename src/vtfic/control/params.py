@@ -212,8 +212,11 @@ class AttitudeParams(Params):
     force error into a ramp).  A robot whose centre of mass sits h above the
     ground (the MuJoCo robot: ≈ 0.9 m) tips like an inverted pendulum with
     stiffness m·g·h once tilted, so the target forces also get
-    ΔF_i = −M_β·x_i/Σx² − M_α·y_i/Σy² with M = K·angle + D·rate (Σ ΔF = 0, the
-    weight is unchanged), |ΔF_i| ≤ ``moment_force_limit``.
+    ΔF_i = −M_β·x_i/Σx² − M_α·y_i/Σy² with M = K·angle + D·rate (+ K_I·∫angle)
+    (Σ ΔF = 0, the weight is unchanged), |ΔF_i| ≤ ``moment_force_limit``.  With heave gains the
+    targets also carry −F_z/n, F_z = K_z·(z − z_ref) + D_z·ż + K_Iz·∫(z − z_ref): together the body
+    wrench (F_z, M_β, M_α) of modal skyhook control, allocated over the legs by least squares
+    (the ``skyhook`` preset, docs/controller.md).
     """
 
     enabled: bool = field(True, doc="off: ΔX^att = 0 (the body pose is then neutral)")
@@ -230,7 +233,19 @@ class AttitudeParams(Params):
                                     "−(K·angle + D·rate) (0: off); must exceed m·g·h_CoM to hold a body whose "
                                     "centre of mass is h_CoM above the ground")
     moment_damping: float = field(1500.0, unit="N·m·s/rad", ge=0, le=1e7)
-    moment_force_limit: float = field(150.0, unit="N", gt=0, le=1e5, doc="|ΔF| per leg of that term")
+    moment_integral: float = field(0.0, unit="N·m/(rad·s)", ge=0, le=1e7,
+                                   doc="K_I: the moment also gets K_I·∫angle (the skyhook preset's attitude PI)")
+    heave_stiffness: float = field(0.0, unit="N/m", ge=0, le=1e7,
+                                   doc="K_z of the heave force F_z = K_z·(z − z_ref) + D_z·ż + K_Iz·∫(z − z_ref), "
+                                   "taken off every leg's target as F_z/n (0 with D_z and K_Iz: off)")
+    heave_damping: float = field(0.0, unit="N·s/m", ge=0, le=1e7, doc="D_z: skyhook damping of the heave")
+    heave_integral: float = field(0.0, unit="N/(m·s)", ge=0, le=1e8, doc="K_Iz")
+    heave_rate_filter: float = field(0.005, unit="s", gt=0, le=1.0,
+                                     doc="τ of the first-order low-pass on the body height's one-period difference "
+                                     "that gives ż (the measurement has no heave rate)")
+    moment_force_limit: float = field(150.0, unit="N", gt=0, le=1e5,
+                                      doc="|ΔF| per leg of the force-level terms (moment and heave): every "
+                                      "target stays ≥ F^d − this")
 
 
 class SafetyParams(Params):

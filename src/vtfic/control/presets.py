@@ -4,6 +4,9 @@
 ``fcac``         IC plus the power feed-forward (18) only.
 ``ic-adaptive``  baseline (issue 11): IC with adaptive force tracking in the form of Jung, Hsia &
                  Bonitz (2004), Φ_F⁺ = Φ_F + η·(F^e − F^d) taken off the target (:mod:`.adaptive`).
+``skyhook``      baseline (issue 11): IC with modal skyhook damping (Karnopp) on heave, pitch and roll,
+                 the body wrench allocated to the six targets by least squares and tracked by per-leg
+                 IC, beside the attitude controller's height and attitude PI (docs/controller.md).
 ``vtfic-paper``  the paper as printed, only made finite: slope of the foot's own
                  path (7), v_hit0 = v0/sinθ (guarded), the m^e·g·cosθ feed-through
                  of (10), the printed force form (15)/(17) with K^d·Ẋ^a, an
@@ -45,6 +48,7 @@ PRESET_OPTIONS: dict[str, dict[str, Any]] = {
     "ic": {},
     "fcac": {"fcac": {"enabled": True}},
     "ic-adaptive": {"adaptive": {"enabled": True}},
+    "skyhook": {"attitude": {"moment_damping": 3000.0, "heave_damping": 3500.0}},
     "vtfic-paper": {
         "fdfe": {"enabled": True, "slope": {"source": "foot-path"}, "force_form": "printed",
                  "impact": {"v_hit": "paper", "gravity_feedthrough": True},
@@ -82,6 +86,7 @@ PRESET_SUMMARY = {
     "ic": "plain impedance control (constant target force)",
     "fcac": "IC + power feed-forward (18) only",
     "ic-adaptive": "baseline: adaptive force-tracking impedance control (Jung, Hsia & Bonitz 2004)",
+    "skyhook": "baseline: IC with modal skyhook damping of heave, pitch and roll through the targets",
     "vtfic-paper": "the paper as printed, only made finite (foot-path slope: fails)",
     "vtfic": "repaired VTFIC: terrain-slope observer, relative impact, trigger, FCAC",
     "vtfic-ff": "VTFIC with the velocity-level feed-forward disturbance force",
