@@ -97,6 +97,9 @@ def test_reproduce_fast_report_agrees_with_results(tmp_path):
     # six legs, Table 2 and Table 4 rows
     hx = res["hexapod_single_slope"]["table"]["2.0"]["vtfic"]["dev_f"]["RM"]
     assert f"| 2 | vtfic | {hx['flat1']:.1f} | {hx['upslope']:.1f} | {hx['downslope']:.1f} | {hx['flat2']:.1f} |" in report
+    rec = res["hexapod_single_slope"]["table"]["2.0"]["recommended"]["dev_f"]["RM"]   # beside the paper's row
+    assert f"| 2 | recommended | {rec['flat1']:.1f} | {rec['upslope']:.1f} |" in report
+    assert f"| 2 | recommended | 25.8 / {rec['flat1']:.1f} | 91.7 / {rec['upslope']:.1f} |" in report
     t4 = res["hexapod_multi_slope"]["table"]["vtfic"]
     assert f"| vtfic | {t4['dev_roll_deg']['all']:.3f} | {t4['dev_pitch_deg']['all']:.3f} | {t4['mean_dev_f_N']:.1f} |" in report
     cubic = res["fcac"]["paper_K"]["cubic (m=3)"]["settling_s"]

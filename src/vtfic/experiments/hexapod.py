@@ -12,14 +12,15 @@ from typing import Callable, Optional
 import numpy as np
 
 from ..analysis.metrics import ratio
-from ..control import PRESET_OPTIONS
 from ..report import plots
 from ..sim.api import run_many
 from ..sim.scenario import scenario
 from .. import reference as paper
 
 Progress = Optional[Callable[[str], None]]
-PRESETS = tuple(PRESET_OPTIONS)
+#: the paper's presets and, beside them, the project's recommended controller (the claims stay on vtfic);
+#: the baselines and the bound are the leaderboard's
+PRESETS = ("ic", "fcac", "vtfic-paper", "vtfic", "vtfic-ff", "recommended")
 SPEEDS = (0.5, 1.0, 1.5, 2.0)
 NO_ATTITUDE = ("ic", "vtfic", "vtfic-ff")
 

@@ -21,7 +21,7 @@ def leaderboard(fast: bool, progress, workers, plants: tuple[str, ...], out: Pat
     slope with three presets on the reduced robot), into ``out/leaderboard/``."""
     from .. import leaderboard as lb
     if fast:
-        plants, small = plants[:1], {"only": ("single-slope",), "presets": ("ic", "vtfic", "dob")}
+        plants, small = plants[:1], {"only": ("single-slope",), "presets": ("ic", "vtfic", "recommended")}
     else:
         small = {}
     res = lb.run(Path(out) / "leaderboard", plants, fast=True, workers=workers, progress=progress, **small)

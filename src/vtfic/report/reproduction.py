@@ -14,8 +14,6 @@ from . import single_leg as sl
 from ..interfaces import MODE_NAMES
 from .single_leg import _f, _table
 
-#: the paper's presets and, beside them, the project's recommended controller (the claims stay on vtfic)
-VTFIC_PRESETS = ("ic", "fcac", "vtfic-paper", "vtfic", "vtfic-ff", "recommended")
 
 
 CLAIMS_HEADING = "Claims of the paper (C1–C11)"
@@ -87,7 +85,7 @@ def hex_single_slope_section(res: dict, plant: str = "hexapod") -> str:
              "ratio = preset/IC.", ""]
     rows = []
     for v, row in res["table"].items():
-        for name in VTFIC_PRESETS:
+        for name in res["presets"]:
             r = row[name]
             d, q = r["dev_f"]["RM"], r["ratio_to_ic"]
             rows.append([f"{float(v):g}", name] + [d[p] for p in paper.PHASES] + [_f(q[p], ".2f") for p in paper.PHASES])
@@ -109,7 +107,7 @@ def hex_single_slope_section(res: dict, plant: str = "hexapod") -> str:
               f"IC beyond ±{t3['ic_peak_deg']}°, VTFIC within ±{t3['vtfic_peak_deg']}°)", ""]
     rows = []
     for v, row in res["table"].items():
-        for name in VTFIC_PRESETS:
+        for name in res["presets"]:
             r = row[name]
             rows.append([f"{float(v):g}", name, _f(r["dev_roll_deg"]["all"], ".3f"), _f(r["dev_pitch_deg"]["all"], ".3f"),
                          _f(r["max_abs_roll_deg"], ".3f"), _f(r["max_abs_pitch_deg"], ".3f"),
@@ -153,8 +151,7 @@ def multi_section(res: dict, plant: str = "hexapod") -> str:
              "say which bump has which height. dev over the whole run; force dev = mean of the six legs' dev_f.", ""]
     rows = []
     p4 = paper.TABLE4
-    for name in VTFIC_PRESETS:
-        r = res["table"][name]
+    for name, r in res["table"].items():
         q = r["ratio_to_ic"]
         rows.append([name, _f(r["dev_roll_deg"]["all"], ".3f"), _f(r["dev_pitch_deg"]["all"], ".3f"), r["mean_dev_f_N"],
                      _f(r["peak_attitude_deg"], ".2f"), _f(r["max_pos_err_bump_legs_m"], ".4f"), r["max_abs_force_error_N"],
