@@ -97,3 +97,11 @@ def test_skyhook_lowers_the_bodys_motion_against_ic_on_the_single_slope():
     ic, sky = runs["ic"].metrics, runs["skyhook"].metrics
     assert sky["dev_roll_deg"]["all"] < 0.9 * ic["dev_roll_deg"]["all"]
     assert sky["summary"]["peak_attitude_deg"] < ic["summary"]["peak_attitude_deg"]
+
+
+def test_the_linear_loop_refuses_what_is_not_linear():
+    from vtfic.analysis.stability import force_loop, is_linear
+    assert is_linear(preset("dob")) and is_linear(preset("ic-adaptive")) and not is_linear(preset("vtfic"))
+    for params in (preset("vtfic"), preset("dob", fdfe={"trigger": {"enabled": True}})):
+        with pytest.raises(ValueError, match="the linear loop covers"):
+            force_loop(params, 5000.0, 4000.0)

@@ -442,7 +442,7 @@ def stability(periods, error, power, gains, preset_name, as_json) -> None:
     cp = preset(preset_name) if preset_name else None
     imp = cp.impedance if cp else ImpedanceParams()
     res = st.analysis_table(imp, ContactModelParams(), [p * 1e-3 for p in periods], gains, error, power)
-    linear = cp is not None and not (cp.fdfe.enabled and cp.fdfe.force_form != "dob")
+    linear = cp is not None and st.is_linear(cp)
     if linear:
         res["preset_loop"] = st.preset_loops(cp)
     if as_json:
@@ -461,8 +461,9 @@ def stability(periods, error, power, gains, preset_name, as_json) -> None:
                    + f"{row['g_max']:12.4g}{row['K_max']:12.3g}")
     click.echo(f"(K_max at |e| = {error:g} N, m = {power:g})")
     if cp is not None and not linear:
-        click.echo(f"{preset_name}: its FDFE form ({cp.fdfe.force_form}) switches on the slope estimate and "
-                   "the event trigger; its whole loop is not linear and is not analysed")
+        click.echo(f"{preset_name}: its FDFE ({cp.fdfe.force_form} form, trigger "
+                   f"{'on' if cp.fdfe.trigger.enabled else 'off'}) switches on the slope estimate or the event "
+                   "trigger; its whole loop is not linear and is not analysed")
     if linear:
         click.echo(f"{preset_name}: the whole loop at T = {cp.period * 1e3:g} ms on P2 ground (single leg, "
                    "hip fixed); spectral radius < 1 is stable")

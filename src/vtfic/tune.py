@@ -255,10 +255,10 @@ def unstable_loop(sc) -> Optional[str]:
     """Why the scenario's whole controller loop is unstable on its plant's contact (spectral radius ≥ 1 of
     the linearised sampled loop at FCAC errors 0 and its saturation), or None; None too where the loop is
     not linear (FDFE's slope-triggered forms)."""
-    from .analysis.stability import loop_radius
+    from .analysis.stability import is_linear, loop_radius
     from .sim.scenario import resolve
     p = sc.controller_params()
-    if p.fdfe.enabled and p.fdfe.force_form != "dob":
+    if not is_linear(p):
         return None
     act = sc.plant.actuator
     if sc.plant.kind == "leg":

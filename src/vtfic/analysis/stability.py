@@ -139,6 +139,13 @@ LOOP_STATES = ("X_c", "V_c", "A_c", "X_a", "V_a", "deflection", "deflection_rate
                "phi_force")
 
 
+def is_linear(cp) -> bool:
+    """Whether :func:`force_loop` covers the controller: FDFE off, or the ``'dob'`` form without the event
+    trigger (the other forms switch on the slope estimate and the trigger)."""
+    fd = cp.fdfe
+    return not fd.enabled or (fd.force_form == "dob" and not fd.trigger.enabled)
+
+
 def force_loop(cp, k_e: float, b_e: float, fcac_error: float = 0.0, actuator_hz: float | None = None,
                substep: float = 5e-4) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(A, B, C, D) of the sampled loop of a controller (:class:`ControllerParams` ``cp``) on the single leg
@@ -156,9 +163,9 @@ def force_loop(cp, k_e: float, b_e: float, fcac_error: float = 0.0, actuator_hz:
     from ..control.fdfe import TerrainObserver
     fd, T = cp.fdfe, cp.period
     dob = fd.enabled
-    if dob and fd.force_form != "dob":
-        raise ValueError(f"fdfe.force_form = {fd.force_form!r}: the linear loop covers IC, FCAC, the adaptive "
-                         "tracking and the 'dob' form only")
+    if not is_linear(cp):
+        raise ValueError(f"fdfe.force_form = {fd.force_form!r}, trigger.enabled = {fd.trigger.enabled}: the linear "
+                         "loop covers IC, FCAC, the adaptive tracking and the 'dob' form without the event trigger")
     names = [n for n in LOOP_STATES if n in LOOP_STATES[:5] or (dob and n in LOOP_STATES[5:10])
              or (cp.adaptive.enabled and n == "phi_force")]
     idx = {n: k for k, n in enumerate(names)}
