@@ -175,3 +175,12 @@ def test_the_shipped_tune_specs_are_valid(name):
     from pathlib import Path
     spec = tune.load_spec(Path(__file__).parent.parent / "examples" / "sweeps" / name)
     assert tune.cases(spec)
+
+
+def test_the_whole_loop_is_checked_when_fcac_is_off_too():
+    """ic-adaptive has no FCAC: its loop is still checked (η = 0.15 on the softest ground with the 50 Hz
+    actuator has a spectral radius above 1; vtfic stability --preset ic-adaptive)."""
+    sc = tune._base(_spec(controller="ic-adaptive"), "single-slope",
+                    {"plant.k_e": 2500.0, "plant.b_e": 2000.0})
+    assert tune.unstable_gain(tune.with_options(sc, {"adaptive.eta": 0.05})) is None
+    assert "spectral radius" in tune.unstable_gain(tune.with_options(sc, {"adaptive.eta": 0.3}))

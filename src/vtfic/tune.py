@@ -238,16 +238,15 @@ def preset_values(spec: TuneSpec) -> dict:
 def unstable_gain(sc) -> Optional[str]:
     """Why the scenario's FCAC gain makes the sampled loop unstable (K > K_max(T, e)), or its whole loop
     is (:func:`unstable_loop`), or None."""
-    from .analysis.stability import k_max
+    from .analysis.stability import fcac_error_bound, k_max
     p = sc.controller_params()
     fc = p.fcac
-    if not fc.enabled or fc.form != "power" or fc.K == 0:
-        return None
-    error = fc.error_saturation if fc.error_saturation is not None else 10 * p.target_force
-    bound = k_max(p.impedance, p.fdfe.contact, p.period, error, fc.m, sc.plant.resolved_contact(),
-                  p.impedance.discretisation)
-    if fc.K > bound:
-        return f"fcac.K = {fc.K:.3g} > K_max(T = {p.period:g} s, e = {error:g} N) = {bound:.3g}"
+    if fc.enabled and fc.form == "power" and fc.K != 0:
+        error = fcac_error_bound(p)
+        bound = k_max(p.impedance, p.fdfe.contact, p.period, error, fc.m, sc.plant.resolved_contact(),
+                      p.impedance.discretisation)
+        if fc.K > bound:
+            return f"fcac.K = {fc.K:.3g} > K_max(T = {p.period:g} s, e = {error:g} N) = {bound:.3g}"
     return unstable_loop(sc)
 
 
@@ -255,7 +254,7 @@ def unstable_loop(sc) -> Optional[str]:
     """Why the scenario's whole controller loop is unstable on its plant's contact (spectral radius ≥ 1 of
     the linearised sampled loop at FCAC errors 0 and its saturation), or None; None too where the loop is
     not linear (FDFE's slope-triggered forms)."""
-    from .analysis.stability import is_linear, loop_radius
+    from .analysis.stability import fcac_error_bound, is_linear, loop_radius
     from .sim.scenario import resolve
     p = sc.controller_params()
     if not is_linear(p):
@@ -268,8 +267,7 @@ def unstable_loop(sc) -> Optional[str]:
     else:   # the six-leg robots: a first-order velocity lag (MuJoCo's legs taken as the reduced robot's)
         hz = None if act.kind == "ideal" else act.bandwidth_hz
     r = resolve(sc)
-    sat = p.fcac.error_saturation if p.fcac.error_saturation is not None else 10 * p.target_force
-    for e in (0.0, sat if p.fcac.enabled else 0.0):
+    for e in ((0.0, fcac_error_bound(p)) if p.fcac.enabled else (0.0,)):
         rho = loop_radius(p, r.k_e, r.b_e, e, hz)
         if not rho < 1.0:
             return f"the sampled loop's spectral radius is {rho:.4g} ≥ 1 (FCAC error {e:g} N)"

@@ -139,6 +139,12 @@ LOOP_STATES = ("X_c", "V_c", "A_c", "X_a", "V_a", "deflection", "deflection_rate
                "phi_force")
 
 
+def fcac_error_bound(cp) -> float:
+    """The largest FCAC error [N] the loop sees: its saturation, or 10·F^d where it has none."""
+    fc = cp.fcac
+    return fc.error_saturation if fc.error_saturation is not None else 10 * cp.target_force
+
+
 def is_linear(cp) -> bool:
     """Whether :func:`force_loop` covers the controller: FDFE off, or the ``'dob'`` form without the event
     trigger (the other forms switch on the slope estimate and the trigger)."""
@@ -160,6 +166,7 @@ def force_loop(cp, k_e: float, b_e: float, fcac_error: float = 0.0, actuator_hz:
     at e = 0 the cubic power form adds nothing); and the adaptive force tracking's Φ_F.  The other FDFE
     forms switch on through the slope estimate and the event trigger and are not linear: refused.
     States: those of :data:`LOOP_STATES` that apply, in that order; inputs (F^d, h); output F^e."""
+    from ..control.fcac import feed_slope
     from ..control.fdfe import TerrainObserver
     fd, T = cp.fdfe, cp.period
     dob = fd.enabled
@@ -173,10 +180,12 @@ def force_loop(cp, k_e: float, b_e: float, fcac_error: float = 0.0, actuator_hz:
     width = ns + 2                                           # a row over (state, F^d, h)
     F_D, H = ns, ns + 1
 
+    columns = {**idx, "f_d": F_D, "h": H}
+
     def row(**terms) -> np.ndarray:
         r = np.zeros(width)
         for key, value in terms.items():
-            r[{"f_d": F_D, "h": H}.get(key, idx.get(key, -1))] += value
+            r[columns[key]] += value
         return r
 
     force = row(X_a=-k_e, V_a=-b_e, h=k_e)                   # F^e at the sample
@@ -197,10 +206,7 @@ def force_loop(cp, k_e: float, b_e: float, fcac_error: float = 0.0, actuator_hz:
     f_di = f_df
     fc = cp.fcac
     if fc.enabled:
-        e = min(abs(fcac_error), fc.error_saturation or np.inf)
-        slope = {"linear": fc.K, "power": fc.m * fc.K * e ** (fc.m - 1) if fc.m != 1 else fc.K,
-                 "log": fc.K / (1.0 + e)}[fc.form]
-        f_di = f_di + slope * ((f_df if fc.error == "df" else row(f_d=1.0)) - force)
+        f_di = f_di + feed_slope(fc, fcac_error) * ((f_df if fc.error == "df" else row(f_d=1.0)) - force)
     if cp.adaptive.enabled:
         nxt["phi_force"] = row(phi_force=1.0) + cp.adaptive.eta * (force - row(f_d=1.0))
         f_di = f_di - nxt["phi_force"]
@@ -233,7 +239,7 @@ def loop_radius(cp, k_e: float, b_e: float, fcac_error: float = 0.0, actuator_hz
 def preset_loops(cp, k_e: float = 5000.0, b_e: float = 4000.0) -> list[dict]:
     """The spectral radius of a preset's whole loop (:func:`loop_radius`) on both actuators, at the nominal
     ground and at k^e, b^e × 0.5 and × 2, with FCAC frozen at e = 0 and at its error saturation."""
-    sat = cp.fcac.error_saturation if cp.fcac.error_saturation is not None else 10 * cp.target_force
+    sat = fcac_error_bound(cp)
     out = []
     for actuator, hz in (("ideal (single leg)", None), ("50 Hz lag (reduced robot)", 50.0)):
         for scale in (0.5, 1.0, 2.0):

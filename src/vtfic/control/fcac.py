@@ -25,18 +25,20 @@ def feed(p: FCACParams, error: np.ndarray) -> np.ndarray:
     raise ValueError(f"fcac.form = {p.form!r}: must be 'power', 'log' or 'linear'")
 
 
-def frozen_gain(p: FCACParams, error: float) -> float:
-    """d(F^e − F^di)/dF^e = 1 + dFeed/de at the error e (the loop gain the sampling sees)."""
+def feed_slope(p: FCACParams, error: float) -> float:
+    """dFeed/de [1] at the error e [N], the saturation applied."""
     e = abs(error) if p.error_saturation is None else min(abs(error), p.error_saturation)
     if p.form == "power":
         if p.m == 0:
-            slope = 0.0  # a relay has zero slope away from e = 0
-        elif e == 0 and p.m < 1:
-            slope = float("inf")
-        else:
-            slope = p.K * p.m * e ** (p.m - 1)
-    elif p.form == "log":
-        slope = p.K / (1.0 + e)
-    else:
-        slope = p.K
-    return 1.0 + slope
+            return 0.0  # a relay has zero slope away from e = 0
+        if e == 0 and p.m < 1:
+            return float("inf")
+        return p.K * p.m * e ** (p.m - 1)
+    if p.form == "log":
+        return p.K / (1.0 + e)
+    return p.K
+
+
+def frozen_gain(p: FCACParams, error: float) -> float:
+    """d(F^e − F^di)/dF^e = 1 + dFeed/de at the error e (the loop gain the sampling sees)."""
+    return 1.0 + feed_slope(p, error)
