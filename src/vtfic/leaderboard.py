@@ -199,8 +199,16 @@ ATTITUDE_MARGIN_DEG = 0.5   # [deg] how far the goal lets its peak attitude exce
 ORACLE_GAP_GOAL = 1.5
 
 
+GOAL_TEXT = {"beats_ic": "below IC in every non-flat phase of every terrain",
+             "attitude": f"peak attitude within {ATTITUDE_MARGIN_DEG:g}° of IC's",
+             "quiet": "no guard trips, no mode changes",
+             "paper": "below the paper's printed VTFIC (Table 2 at 1 and 2 m/s, Table 4)",
+             "oracle": f"within {ORACLE_GAP_GOAL:g}× of the oracle's dev_f"}
+
+
 def goals(terrains: dict, table: dict, preset: str) -> dict:
-    """issue 11's goals for ``preset`` on one plant, each {"met": bool, "misses": [what missed, with figures]}.
+    """issue 11's goals for ``preset`` on one plant, each {"goal": GOAL_TEXT's line, "met": bool,
+    "misses": [what missed, with figures]}.
 
     * ``beats_ic``: below IC's dev_f in every non-flat phase (RM's upslope and downslope on the single
       slope, where the phases are defined) and the six-leg mean elsewhere, on every terrain but the
@@ -211,7 +219,7 @@ def goals(terrains: dict, table: dict, preset: str) -> dict:
       Table 4's mean force deviation on the multi-slope course;
     * ``oracle``: the gap to ``oracle`` (the score's geometric mean of dev_f ratios) at most
       ORACLE_GAP_GOAL, where the oracle ran."""
-    out = {k: {"met": True, "misses": []} for k in ("beats_ic", "attitude", "quiet", "paper", "oracle")}
+    out = {k: {"goal": text, "met": True, "misses": []} for k, text in GOAL_TEXT.items()}
 
     def miss(key, text):
         out[key]["met"] = False
@@ -241,7 +249,7 @@ def goals(terrains: dict, table: dict, preset: str) -> dict:
         miss("paper", f"multi-slope mean dev_f {multi:.1f} N ≥ the paper's {paper.TABLE4['vtfic']['dev_f_N']:g} N")
     gap = table[preset].get("oracle_gap")
     if gap is None:
-        out["oracle"] = {"met": None, "misses": ["no oracle on this plant"]}
+        out["oracle"].update(met=None, misses=["no oracle on this plant"])
     elif gap > ORACLE_GAP_GOAL:
         miss("oracle", f"gap to oracle {gap:.2f} > {ORACLE_GAP_GOAL:g}")
     return out

@@ -157,8 +157,7 @@ def pack(p: ControllerParams, n_legs: int = 6) -> Packed:
     i[I_FCAC_ERR] = 0 if p.fcac.error == "df" else 1
     i[I_FCAC_HAS_SAT] = p.fcac.error_saturation is not None
     i[I_ATT] = a.enabled
-    i[I_MOMENT] = a.enabled and a.moment_stiffness > 0
-    i[I_HEAVE] = a.enabled and a.heave_stiffness + a.heave_damping + a.heave_integral > 0
+    i[I_MOMENT], i[I_HEAVE] = a.moment_on, a.heave_on
     f[F_MOM_I], f[F_HEAVE_K], f[F_HEAVE_D], f[F_HEAVE_I], f[F_HEAVE_TAU] = (
         a.moment_integral, a.heave_stiffness, a.heave_damping, a.heave_integral, a.heave_rate_filter)
     i[I_STUCK_CYCLES], i[I_HOLD_CYCLES] = s.stuck_cycles, s.hold_cycles
@@ -273,8 +272,8 @@ def init(packed: Packed, m: MeasurementArrays, has_body: bool) -> ControllerStat
         dob_y=height + force / k_e, dob_v=z.copy(), adapt=z.copy(), contact=force > f[F_CONTACT], theta=z.copy(), counter=zi.copy(), pred_last=z.copy(),
         pred_started=zb.copy(), pred_level=z.copy(), pred_rate=z.copy(), pred_w=np.zeros((B, n, order)),
         pred_lags=np.zeros((B, n, order)), pred_P=np.broadcast_to(np.eye(q) * P0, (B, n, q, q)).copy(),
-        att=z.copy(), z_ref=body[:, 0].copy() if has_body else np.zeros(B), int_z=np.zeros(B),
-        int_b=np.zeros(B), int_a=np.zeros(B), z_last=body[:, 0].copy() if has_body else np.zeros(B),
+        att=z.copy(), z_ref=body[:, 0].copy(), int_z=np.zeros(B),   # (body: zeros without one)
+        int_b=np.zeros(B), int_a=np.zeros(B), z_last=body[:, 0].copy(),
         z_rate=np.zeros(B), last_force=force.copy(), last_rel=rel.copy(), last_vel=vel.copy(),
         last_speed=np.nan_to_num(np.asarray(m.speed, float)).copy(), last_body=body.copy(),
         bad_force=zi.copy(), bad_foot=zi.copy(), bad_body=np.zeros(B, dtype=np.int64),
@@ -789,7 +788,7 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
         m_b = 0.0
         m_a = 0.0
         moment = has_body and ip[I_MOMENT]
-        if moment:   # the integrals as they stood before this period (reference: _moment_forces)
+        if moment:   # the integrals as they stood before this period (reference: _body_forces)
             m_b = f[F_MOM_K] * body[1] + f[F_MOM_D] * body[3] + f[F_MOM_I] * st_int_b[b]
             m_a = f[F_MOM_K] * body[2] + f[F_MOM_D] * body[4] + f[F_MOM_I] * st_int_a[b]
         heave = has_body and ip[I_HEAVE]

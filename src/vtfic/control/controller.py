@@ -61,9 +61,6 @@ class VTFICController:
         self.leg_x, self.leg_y = leg_positions(geo.spacing)          # [LF, LM, LH, RH, RM, RF]
         self.slope_y = leg_positions(geo.spacing, geo.q_alpha)[1]
         self._sum_x2, self._sum_y2 = float(self.leg_x @ self.leg_x), float(self.leg_y @ self.leg_y)
-        att = params.attitude   # which force-level body terms run: the moment, the heave
-        self._force_terms = (att.enabled and att.moment_stiffness > 0,
-                             att.enabled and att.heave_stiffness + att.heave_damping + att.heave_integral > 0)
         n = self.shape[-1]
         names = leg_names or (LEGS if n == 6 else ("RM",) if n == 1 else tuple(f"leg{i}" for i in range(n)))
         self.supervisor = Supervisor(params.safety, self.shape, params.period, names,
@@ -140,11 +137,11 @@ class VTFICController:
         att = np.where(frozen, st["att"], st["att"] + np.clip(desired - st["att"], -step, step))
         return att, {"int_z": i_z, "int_b": i_b, "int_a": i_a}
 
-    def _moment_forces(self, body, st: dict) -> tuple[np.ndarray, dict]:
+    def _body_forces(self, body, st: dict) -> tuple[np.ndarray, dict]:
         """ΔF^att per leg [N], the force-level attitude and heave terms (AttitudeParams), and the heave-rate
         filter's new state.  The integrals are the attitude controller's, as they stood before this period."""
         p = self.params.attitude
-        moment, heave = self._force_terms
+        moment, heave = p.moment_on, p.heave_on
         if not ((moment or heave) and body is not None):
             return 0.0, {}
         z, b, a, rb, ra = body[:5]
@@ -320,7 +317,7 @@ class VTFICController:
             # a leg in IC (or worse) runs plain IC; an estimated leg keeps VTFIC's law unless IC is required
             vtfic_law = (mode == VTFIC) | ((mode == ESTIMATED) & ~sup.ic_required)
             f_di = np.where(vtfic_law, f_di, f_d)
-        shift, heave_state = self._moment_forces(body, st)
+        shift, heave_state = self._body_forces(body, st)
         new.update(heave_state)
         f_di = f_di + shift
         if p.adaptive.enabled:   # against the target the attitude moment shifted, or it would undo the moment

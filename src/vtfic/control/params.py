@@ -247,6 +247,16 @@ class AttitudeParams(Params):
                                       doc="|ΔF| per leg of the force-level terms (moment and heave): every "
                                       "target stays ≥ F^d − this")
 
+    @property
+    def moment_on(self) -> bool:
+        """Whether the force-level moment term runs (``moment_stiffness: 0`` is the position-only controller)."""
+        return self.enabled and self.moment_stiffness > 0
+
+    @property
+    def heave_on(self) -> bool:
+        """Whether the force-level heave term runs (any heave gain > 0)."""
+        return self.enabled and self.heave_stiffness + self.heave_damping + self.heave_integral > 0
+
 
 class SafetyParams(Params):
     """Measurement checks, degraded modes and the output guard (``vtfic.control.supervisor``).

@@ -8,12 +8,6 @@ def _f(v, fmt=".1f") -> str:
     return "—" if v is None else format(v, fmt)
 
 
-GOAL_TEXT = {"beats_ic": "below IC in every non-flat phase of every terrain",
-             "attitude": "peak attitude within 0.5° of IC's", "quiet": "no guard trips, no mode changes",
-             "paper": "below the paper's printed VTFIC (Table 2 at 1 and 2 m/s, Table 4)",
-             "oracle": "within 1.5× of the oracle's dev_f"}
-
-
 def markdown(res: dict, heading: str = "#") -> str:
     """The leaderboard's tables: one per plant, presets ranked by score, the paper's row last."""
     lines = [f"{heading} Leaderboard" + (" (fast)" if res["fast"] else ""), "",
@@ -45,11 +39,10 @@ def markdown(res: dict, heading: str = "#") -> str:
         lines.append("")
         if "goals" in data:
             lines += [f"Goals of `recommended` on {plant} (docs/leaderboard.md):", ""]
-            for key, text in GOAL_TEXT.items():
-                g = data["goals"][key]
+            for g in data["goals"].values():
                 verdict = "not judged" if g["met"] is None else ("met" if g["met"] else "**not met**")
                 shown = "; ".join(g["misses"][:4]) + (f"; and {len(g['misses']) - 4} more" if len(g["misses"]) > 4 else "")
-                lines.append(f"- {text}: {verdict}" + (f" ({shown})" if shown else ""))
+                lines.append(f"- {g['goal']}: {verdict}" + (f" ({shown})" if shown else ""))
             lines.append("")
     return "\n".join(lines) + "\n"
 

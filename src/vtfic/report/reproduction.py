@@ -15,7 +15,6 @@ from ..interfaces import MODE_NAMES
 from .single_leg import _f, _table
 
 
-
 CLAIMS_HEADING = "Claims of the paper (C1–C11)"
 
 
