@@ -445,6 +445,10 @@ def stability(periods, error, power, gains, preset_name, as_json) -> None:
     linear = cp is not None and st.is_linear(cp)
     if linear:
         res["preset_loop"] = st.preset_loops(cp)
+    if cp is not None and cp.attitude.lqr.enabled:
+        from .control.lqr import closed_loop_radius, lqr_gains
+        res["body_lqr"] = {"gains": lqr_gains(cp.attitude.lqr, cp.period).tolist(),
+                           "rho": closed_loop_radius(cp.attitude.lqr, cp.period)}
     if as_json:
         click.echo(json.dumps(res, indent=2))
         return
@@ -468,9 +472,15 @@ def stability(periods, error, power, gains, preset_name, as_json) -> None:
         click.echo(f"{preset_name}: the whole loop at T = {cp.period * 1e3:g} ms on P2 ground (single leg, "
                    "hip fixed); spectral radius < 1 is stable")
         for row in res["preset_loop"]:
-            click.echo(f"  {row['actuator']:27s} k^e {row['k_e']:7g} N/m, b^e {row['b_e']:7g} N·s/m, "
+            click.echo(f"  {row['legs']:21s} {row['actuator']:27s} k^e {row['k_e']:7g} N/m, b^e {row['b_e']:7g} N·s/m, "
                        f"FCAC error {row['fcac_error']:5g} N: rho = {row['rho']:.5f}"
                        + ("" if row["rho"] < 1 else "  UNSTABLE"))
+    if "body_lqr" in res:
+        body = res["body_lqr"]
+        click.echo(f"{preset_name}: body LQR (rigid body, ideal force loops), gains [q, q̇, ∫q] heave "
+                   + ", pitch ".join(" ".join(f"{g:.4g}" for g in row) for row in body["gains"][:2])
+                   + ", roll " + " ".join(f"{g:.4g}" for g in body["gains"][2])
+                   + f"; closed-loop rho = {body['rho']:.5f}" + ("" if body["rho"] < 1 else "  UNSTABLE"))
 
 
 @main.command()

@@ -27,7 +27,7 @@ import numpy as np
 from . import reference as paper
 from .io import write_atomic, write_json
 
-PRESETS = ("ic", "ic-adaptive", "skyhook", "fcac", "vtfic", "vtfic-ff", "dob", "recommended", "oracle")
+PRESETS = ("ic", "ic-adaptive", "skyhook", "lqr-preview", "fcac", "vtfic", "vtfic-ff", "dob", "recommended", "oracle")
 #: the bound is exact only where the foot is a point: on MuJoCo the slope under the hub is not the wheel's path
 BOUND_PLANTS = ("hexapod",)
 SUMMARY = ("dev_f_mean_N", "dev_f_front_N", "dev_f_hind_N", "peak_attitude_deg", "rms_heave_acc", "liftoff_s",

@@ -238,14 +238,20 @@ def loop_radius(cp, k_e: float, b_e: float, fcac_error: float = 0.0, actuator_hz
 
 def preset_loops(cp, k_e: float = 5000.0, b_e: float = 4000.0) -> list[dict]:
     """The spectral radius of a preset's whole loop (:func:`loop_radius`) on both actuators, at the nominal
-    ground and at k^e, b^e × 0.5 and × 2, with FCAC frozen at e = 0 and at its error saturation."""
+    ground and at k^e, b^e × 0.5 and × 2, with FCAC frozen at e = 0 and at its error saturation.  With the
+    wheelbase preview the leg behind, while it takes the leg ahead's terrain, has no observer in its loop:
+    those rows (``legs``: 'preview (leg behind)') are the loop without FDFE; the rest are 'own estimate'."""
     sat = fcac_error_bound(cp)
+    loops = [("own estimate", cp)]
+    if cp.fdfe.enabled and cp.fdfe.preview.enabled:   # a leg on the preview takes F^dis from outside its loop
+        loops.append(("preview (leg behind)", cp.replace(fdfe={"enabled": False})))
     out = []
-    for actuator, hz in (("ideal (single leg)", None), ("50 Hz lag (reduced robot)", 50.0)):
-        for scale in (0.5, 1.0, 2.0):
-            for e in (0.0, sat):
-                out.append({"actuator": actuator, "k_e": k_e * scale, "b_e": b_e * scale, "fcac_error": e,
-                            "rho": loop_radius(cp, k_e * scale, b_e * scale, e, hz)})
+    for legs, loop in loops:
+        for actuator, hz in (("ideal (single leg)", None), ("50 Hz lag (reduced robot)", 50.0)):
+            for scale in (0.5, 1.0, 2.0):
+                for e in (0.0, sat):
+                    out.append({"legs": legs, "actuator": actuator, "k_e": k_e * scale, "b_e": b_e * scale,
+                                "fcac_error": e, "rho": loop_radius(loop, k_e * scale, b_e * scale, e, hz)})
     return out
 
 

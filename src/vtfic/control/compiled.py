@@ -34,6 +34,8 @@ from ..kernels import kernel
 from . import redundancy as rd
 from .fdfe import TerrainObserver, impact_coefficient
 from .impedance import discrete_matrices
+from .lqr import body_gains
+from .preview import half_window, legs_ahead, preview_length
 from .params import ControllerParams
 
 EVENT_MAX = 4096
@@ -54,25 +56,30 @@ DIAGNOSTICS = ("theta", "theta_hat", "F_dis", "gamma", "F_df", "F_di", "contact"
 # -- float parameters (index into Packed.f) -----------------------------------------------------------
 (F_T, F_CONTACT, F_MAX_ANGLE, F_OBS00, F_OBS01, F_OBS10, F_OBS11, F_OBSG0, F_OBSG1, F_OBS_K, F_OBS_B,
  F_IMPACT, F_M_E, F_MIN_SIN, F_B_D, F_K_D, F_DF_MAX, F_FCAC_K, F_FCAC_M, F_FCAC_SAT, F_VLIM, F_SUM_X2,
- F_SUM_Y2, F_KP_H, F_KI_H, F_KP_A, F_KI_A, F_KD_A, F_RATE_LIM, F_MOM_K, F_MOM_D, F_MOM_LIM, F_LAMBDA, F_P0,
+ F_SUM_Y2, F_KP_H, F_KI_H, F_KP_A, F_KI_A, F_KD_A, F_RATE_LIM, F_MOM_LIM, F_LAMBDA, F_P0,
  F_TRACE_CAP, F_COEF_BOUND, F_KQ_LEVEL, F_KQ_RATE, F_K_R, F_FMIN, F_FMAX, F_FJUMP, F_FOOT_LIM, F_FOOT_VLIM,
  F_ATT_LIM, F_BODY_LIM, F_SPEED_MAX, F_STUCK_MOTION, F_STUCK_MIN_F, F_DEAD_DROP, F_A_MAX, F_STROKE_LO,
- F_STROKE_HI, F_K_E) = range(54)
-F_IMP = 54          # 9 entries: Φ row-major
-F_IMP_G = 63        # 3 entries: γ
-F_LEG_X = 66        # 6 entries
-F_LEG_Y = 72
-F_SLOPE_Y = 78
-F_DOB_W, F_DOB_Z, F_DOB_VMAX, F_DOB_AMAX, F_DOB_LEAD = range(84, 89)   # the 'dob' force form
-F_ADAPT_ETA, F_ADAPT_LIM = 89, 90   # adaptive force tracking
-F_MOM_I, F_HEAVE_K, F_HEAVE_D, F_HEAVE_I, F_HEAVE_TAU = range(91, 96)   # the force-level body terms
-N_FLOAT = 96
+ F_STROKE_HI, F_K_E) = range(52)
+F_IMP = 52          # 9 entries: Φ row-major
+F_IMP_G = 61        # 3 entries: γ
+F_LEG_X = 64        # 6 entries
+F_LEG_Y = 70
+F_SLOPE_Y = 76
+F_DOB_W, F_DOB_Z, F_DOB_VMAX, F_DOB_AMAX, F_DOB_LEAD = range(82, 87)   # the 'dob' force form
+F_ADAPT_ETA, F_ADAPT_LIM = 87, 88   # adaptive force tracking
+F_BODY = 89         # 9 entries: the force-level body gains (lqr.body_gains), rows heave / pitch / roll
+F_HEAVE_TAU = 98    # the heave-rate filter
+F_PREVIEW_LEAD, F_PREVIEW_MIN_SPEED = 99, 100   # wheelbase preview
+F_PREVIEW_DX = 101  # 6 entries: x offset to the leg ahead on the track [m] (0: none)
+N_FLOAT = 107
 F_RD = N_FLOAT     # the body monitor's parameters follow (redundancy.pack)
 # -- integer parameters (index into Packed.i) ---------------------------------------------------------
 (I_FDFE, I_SOURCE, I_FLIGHT, I_FIRST_ORDER, I_PRED, I_AR_ORDER, I_FORM, I_VHIT, I_GRAVITY_FT, I_TRIGGER,
  I_WINDOW, I_SIGN, I_GATE, I_FCAC, I_FCAC_FORM, I_FCAC_ERR, I_FCAC_HAS_SAT, I_ATT, I_STUCK_CYCLES,
- I_HOLD_CYCLES, I_RECOVERY, I_STALL, I_MAX_HOLD, I_HAS_STROKE, I_MOMENT, I_ADAPT, I_HEAVE) = range(27)
-N_INT = 27
+ I_HOLD_CYCLES, I_RECOVERY, I_STALL, I_MAX_HOLD, I_HAS_STROKE, I_MOMENT, I_ADAPT, I_HEAVE, I_PREVIEW,
+ I_PREVIEW_LEN, I_PREVIEW_W) = range(30)
+I_AHEAD = 30        # 6 entries: index of the leg ahead on the track (−1: none)
+N_INT = 36
 
 SOURCES = ("foot-path", "terrain-observer", "oracle")
 FLIGHT = ("coast", "reset")
@@ -125,8 +132,7 @@ def pack(p: ControllerParams, n_legs: int = 6) -> Packed:
     a = p.attitude
     f[F_KP_H], f[F_KI_H], f[F_KP_A], f[F_KI_A], f[F_KD_A] = (a.kp_height, a.ki_height, a.kp_angle, a.ki_angle,
                                                              a.kd_angle)
-    f[F_RATE_LIM], f[F_MOM_K], f[F_MOM_D], f[F_MOM_LIM] = (a.rate_limit, a.moment_stiffness, a.moment_damping,
-                                                           a.moment_force_limit)
+    f[F_RATE_LIM], f[F_MOM_LIM] = a.rate_limit, a.moment_force_limit
     pr = fd.predictor
     f[F_LAMBDA], f[F_P0], f[F_TRACE_CAP], f[F_COEF_BOUND] = (pr.forgetting, pr.initial_covariance,
                                                              pr.covariance_trace_cap, pr.coefficient_bound)
@@ -158,8 +164,15 @@ def pack(p: ControllerParams, n_legs: int = 6) -> Packed:
     i[I_FCAC_HAS_SAT] = p.fcac.error_saturation is not None
     i[I_ATT] = a.enabled
     i[I_MOMENT], i[I_HEAVE] = a.moment_on, a.heave_on
-    f[F_MOM_I], f[F_HEAVE_K], f[F_HEAVE_D], f[F_HEAVE_I], f[F_HEAVE_TAU] = (
-        a.moment_integral, a.heave_stiffness, a.heave_damping, a.heave_integral, a.heave_rate_filter)
+    f[F_BODY:F_BODY + 9] = body_gains(a, T).ravel()
+    f[F_HEAVE_TAU] = a.heave_rate_filter
+    pv = fd.preview
+    i[I_PREVIEW] = pv.enabled and fd.enabled
+    i[I_PREVIEW_LEN] = preview_length(p)
+    i[I_PREVIEW_W] = half_window(p)
+    f[F_PREVIEW_LEAD], f[F_PREVIEW_MIN_SPEED] = pv.lead, pv.min_speed
+    ahead, dx = legs_ahead(p.geometry.spacing, n_legs)
+    i[I_AHEAD:I_AHEAD + 6], f[F_PREVIEW_DX:F_PREVIEW_DX + 6] = ahead, dx
     i[I_STUCK_CYCLES], i[I_HOLD_CYCLES] = s.stuck_cycles, s.hold_cycles
     i[I_RECOVERY] = max(1, int(round(s.recovery_time / T)))
     i[I_STALL] = max(1, int(round(s.stall_time / T)))
@@ -196,6 +209,10 @@ class ControllerState(NamedTuple):
     pred_w: np.ndarray            # AR coefficients (B, n, p)
     pred_lags: np.ndarray         # [Δθ_t, Δθ_{t−1}, …] (B, n, p)
     pred_P: np.ndarray            # RLS or Kalman covariance (B, n, q, q)
+    # wheelbase preview (control.preview)
+    preview_dis: np.ndarray       # ring buffer of every leg's terrain estimate X̂^e (B, n, L) [m]
+    preview_ok: np.ndarray        # whether that sample was valid (B, n, L) bool
+    preview_at: np.ndarray        # (B,) int: the slot written this period
     # attitude (body)
     att: np.ndarray               # ΔX^att per leg [m]
     z_ref: np.ndarray             # body height at reset [m] (B,)
@@ -272,6 +289,8 @@ def init(packed: Packed, m: MeasurementArrays, has_body: bool) -> ControllerStat
         dob_y=height + force / k_e, dob_v=z.copy(), adapt=z.copy(), contact=force > f[F_CONTACT], theta=z.copy(), counter=zi.copy(), pred_last=z.copy(),
         pred_started=zb.copy(), pred_level=z.copy(), pred_rate=z.copy(), pred_w=np.zeros((B, n, order)),
         pred_lags=np.zeros((B, n, order)), pred_P=np.broadcast_to(np.eye(q) * P0, (B, n, q, q)).copy(),
+        preview_dis=np.zeros((B, n, int(i[I_PREVIEW_LEN]))), preview_ok=np.zeros((B, n, int(i[I_PREVIEW_LEN])), dtype=bool),
+        preview_at=np.zeros(B, dtype=np.int64),
         att=z.copy(), z_ref=body[:, 0].copy(), int_z=np.zeros(B),   # (body: zeros without one)
         int_b=np.zeros(B), int_a=np.zeros(B), z_last=body[:, 0].copy(),
         z_rate=np.zeros(B), last_force=force.copy(), last_rel=rel.copy(), last_vel=vel.copy(),
@@ -480,6 +499,31 @@ def _disturbance(f, ip, theta, theta_hat, speed, foot_vel, T):
 
 
 @kernel
+def _preview_force(f, buf, ok, b, k, centre, w, length, T, own):
+    """F^dis from the quadratic fit to leg k's terrain samples centre − w … centre + w; ``own`` where a sample
+    was not valid (reference: preview.fit and preview.take)."""
+    s2 = 0.0
+    for i in range(-w, w + 1):
+        s2 += i * i
+    mean = s2 / (2 * w + 1)
+    s4 = 0.0
+    for i in range(-w, w + 1):
+        s4 += (i * i - mean) * (i * i - mean)
+    slope, curve, valid = 0.0, 0.0, True
+    for i in range(-w, w + 1):
+        slot = (centre + i) % length
+        valid = valid and ok[b, k, slot]
+        slope += i * buf[b, k, slot]
+        curve += (i * i - mean) * buf[b, k, slot]
+    v = slope / s2 / T
+    a = 2.0 * curve / s4 / (T * T)
+    if not (valid and math.isfinite(v) and math.isfinite(a)):
+        return own
+    a_sat = _clip(a, -f[F_DOB_AMAX], f[F_DOB_AMAX])
+    return f[F_K_D] * (_clip(v, -f[F_DOB_VMAX], f[F_DOB_VMAX]) + f[F_DOB_LEAD] * a_sat) + f[F_B_D] * a_sat
+
+
+@kernel
 def _feed(f, ip, error):
     """FCAC feed(e) [N] (reference: fcac.feed)."""
     e = error
@@ -517,7 +561,7 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
     # count at every use, a local one only once per call
     (st_x, st_v, st_a, st_x_out, st_v_out, st_force, st_height, st_deflection, st_deflection_rate,
      st_terrain_est, st_dob_y, st_dob_v, st_adapt, st_contact, st_theta, st_counter, st_pred_last, st_pred_started, st_pred_level,
-     st_pred_rate, st_pred_w, st_pred_lags, st_pred_P, st_att, st_z_ref, st_int_z, st_int_b, st_int_a, st_z_last,
+     st_pred_rate, st_pred_w, st_pred_lags, st_pred_P, st_preview_dis, st_preview_ok, st_preview_at, st_att, st_z_ref, st_int_z, st_int_b, st_int_a, st_z_last,
      st_z_rate,
      st_last_force, st_last_rel, st_last_vel, st_last_speed, st_last_body, st_bad_force, st_bad_foot,
      st_bad_body, st_bad_speed, st_same, st_motion, st_stuck, st_drop, st_dead, st_mode, st_good_run, st_stale,
@@ -677,6 +721,18 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                            + f[F_B_D] * a_sat)
                 else:
                     dis = _disturbance(f, ip, theta, theta_hat, speed, vel[j], T)
+                if ip[I_PREVIEW]:   # reference: preview.take (own X̂^e stored, the leg ahead's fitted)
+                    at = st_preview_at[b]
+                    length = ip[I_PREVIEW_LEN]
+                    st_preview_dis[b, j, at] = terrain
+                    st_preview_ok[b, j, at] = contact and okj and math.isfinite(terrain) and st_mode[b, j] == VTFIC
+                    k = ip[I_AHEAD + j]
+                    dxj = f[F_PREVIEW_DX + j]
+                    w = ip[I_PREVIEW_W]
+                    if k >= 0 and dxj > 0.0 and speed >= f[F_PREVIEW_MIN_SPEED]:
+                        d = int(math.floor((dxj / speed - f[F_PREVIEW_LEAD]) / T + 0.5))
+                        if d - w >= 1 and d + w < length:
+                            dis = _preview_force(f, st_preview_dis, st_preview_ok, b, k, at - d, w, length, T, dis)
                 if ip[I_GATE] and not contact:
                     dis = 0.0
                 if not math.isfinite(dis):
@@ -789,13 +845,13 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
         m_a = 0.0
         moment = has_body and ip[I_MOMENT]
         if moment:   # the integrals as they stood before this period (reference: _body_forces)
-            m_b = f[F_MOM_K] * body[1] + f[F_MOM_D] * body[3] + f[F_MOM_I] * st_int_b[b]
-            m_a = f[F_MOM_K] * body[2] + f[F_MOM_D] * body[4] + f[F_MOM_I] * st_int_a[b]
+            m_b = f[F_BODY + 3] * body[1] + f[F_BODY + 4] * body[3] + f[F_BODY + 5] * st_int_b[b]
+            m_a = f[F_BODY + 6] * body[2] + f[F_BODY + 7] * body[4] + f[F_BODY + 8] * st_int_a[b]
         heave = has_body and ip[I_HEAVE]
         f_z = 0.0
         if heave:
             rate = st_z_rate[b] + T / (f[F_HEAVE_TAU] + T) * ((body[0] - st_z_last[b]) / T - st_z_rate[b])
-            f_z = f[F_HEAVE_K] * (body[0] - st_z_ref[b]) + f[F_HEAVE_D] * rate + f[F_HEAVE_I] * st_int_z[b]
+            f_z = f[F_BODY] * (body[0] - st_z_ref[b]) + f[F_BODY + 1] * rate + f[F_BODY + 2] * st_int_z[b]
             st_z_last[b], st_z_rate[b] = body[0], rate
         attitude = has_body and ip[I_ATT]
         if attitude:
@@ -883,6 +939,8 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
             st_x_out[b, j], st_v_out[b, j] = xg, vg
             out_v[b, j], out_x[b, j], out_a[b, j] = vg, xg, an
         _log_trips(st_guard_trips, st_n_guard_log, st_guard_log_buf, b, tripped, time)
+        if ip[I_PREVIEW]:
+            st_preview_at[b] = (st_preview_at[b] + 1) % ip[I_PREVIEW_LEN]
 
 
 def events(state: ControllerState, row: int, leg_names: tuple[str, ...]) -> list[dict]:

@@ -29,9 +29,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import adaptive, fcac, fdfe, predictors, redundancy
+from . import adaptive, fcac, fdfe, predictors, preview, redundancy
 from ..interfaces import ESTIMATED, HOLD, IC, LEGS, MODE_NAMES, STOP, VTFIC, Command, Measurement, leg_positions
 from .impedance import ImpedanceLaw
+from .lqr import body_gains
 from .params import ControllerParams
 from .supervisor import Supervisor
 
@@ -61,6 +62,7 @@ class VTFICController:
         self.leg_x, self.leg_y = leg_positions(geo.spacing)          # [LF, LM, LH, RH, RM, RF]
         self.slope_y = leg_positions(geo.spacing, geo.q_alpha)[1]
         self._sum_x2, self._sum_y2 = float(self.leg_x @ self.leg_x), float(self.leg_y @ self.leg_y)
+        self.body_gains = body_gains(params.attitude, params.period)   # heave / pitch / roll (lqr.body_gains)
         n = self.shape[-1]
         names = leg_names or (LEGS if n == 6 else ("RM",) if n == 1 else tuple(f"leg{i}" for i in range(n)))
         self.supervisor = Supervisor(params.safety, self.shape, params.period, names,
@@ -145,16 +147,17 @@ class VTFICController:
         if not ((moment or heave) and body is not None):
             return 0.0, {}
         z, b, a, rb, ra = body[:5]
+        gains = self.body_gains
         df = 0.0
         if moment:
-            m_b = p.moment_stiffness * b + p.moment_damping * rb + p.moment_integral * st["int_b"]
-            m_a = p.moment_stiffness * a + p.moment_damping * ra + p.moment_integral * st["int_a"]
+            m_b = gains[1, 0] * b + gains[1, 1] * rb + gains[1, 2] * st["int_b"]
+            m_a = gains[2, 0] * a + gains[2, 1] * ra + gains[2, 2] * st["int_a"]
             df = -m_b * self.leg_x / self._sum_x2 - m_a * self.leg_y / self._sum_y2
         new = {}
         if heave:
             T = self.params.period
             rate = st["z_rate"] + T / (p.heave_rate_filter + T) * ((z - st["z_last"]) / T - st["z_rate"])
-            f_z = p.heave_stiffness * (z - st["z_ref"]) + p.heave_damping * rate + p.heave_integral * st["int_z"]
+            f_z = gains[0, 0] * (z - st["z_ref"]) + gains[0, 1] * rate + gains[0, 2] * st["int_z"]
             df = df - f_z / self.shape[-1]
             new = {"z_last": z, "z_rate": rate}
         return np.clip(df, -p.moment_force_limit, p.moment_force_limit), new
@@ -189,6 +192,8 @@ class VTFICController:
             "att": z.copy(), "z_ref": z_ref, "int_z": np.zeros(batch), "int_b": np.zeros(batch),
             "int_a": np.zeros(batch),
             "z_last": z_ref.copy(), "z_rate": np.zeros(batch),   # the heave-rate filter (force-level heave term)
+            "preview": np.zeros(self.shape + (preview.preview_length(self.params),)),   # control.preview
+            "preview_ok": np.zeros(self.shape + (preview.preview_length(self.params),), dtype=bool), "preview_at": 0,
         }
         speed = np.nan_to_num(np.asarray(m.speed, float))
         self.supervisor.reset(force, rel, vel, body, speed[..., None] if speed.ndim else speed, m.time)
@@ -270,6 +275,11 @@ class VTFICController:
         else:
             dis = fdfe.disturbance_force(fd, p.impedance.B_d, p.impedance.K_d, self.impact_coeff,
                                          theta, theta_hat, speed, foot_vel, T)
+        if fd.preview.enabled:   # the leg ahead's terrain for the leg behind it on the track (control.preview)
+            valid = contact & ok & np.isfinite(terrain) & (self.supervisor.mode == VTFIC)
+            dis, buf, buf_ok = preview.take(p, dis, terrain, valid, st["preview"], st["preview_ok"], st["preview_at"],
+                                            speed)
+            new.update(preview=buf, preview_ok=buf_ok, preview_at=(st["preview_at"] + 1) % buf.shape[-1])
         if fd.gate_on_contact:
             dis = np.where(contact, dis, 0.0)
         ok &= np.isfinite(dis)

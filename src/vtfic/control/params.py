@@ -133,6 +133,30 @@ class DobParams(Params):
                         doc="τ: the velocity fed forward is v̂ + τ·â, a lead over the actuator's lag")
 
 
+class PreviewParams(Params):
+    """Wheelbase preview (the ``lqr-preview`` preset; :mod:`vtfic.control.preview`): a leg with a leg ahead on
+    its track takes the terrain that leg's observer has seen (X̂^e), delayed by their x offset at the measured
+    speed less a lead, and differentiates it by a zero-phase quadratic fit over a window of the past.
+
+    On the hexagon RF→RH and LF→LH share tracks (Δx = l); RM and LM have no leg ahead and keep their own
+    estimate.  The window's centre is d = round((Δx/v0 − lead)/T) periods old.  The leg falls back to its
+    own F^dis when a sample of the window was not valid (the leg ahead off the ground, its estimate
+    invalid, or that leg not in VTFIC mode), when v0 < ``min_speed``, or when the window does not fit in
+    the buffer's past.  It needs the terrain observer's estimate: force form ``'dob'``."""
+
+    enabled: bool = field(False, doc="off: every leg uses its own estimate")
+    lead: float = field(0.003, unit="s", ge=0, le=0.2,
+                        doc="how much earlier than the leg's own arrival the terrain is taken: the force chain's "
+                        "lag (actuator, impedance law); tuned on the reduced robot (docs/controller.md)")
+    smoothing: float = field(0.02, unit="s", gt=0, le=0.2,
+                             doc="half-width of the quadratic fit's window (w = smoothing/T periods, at least 1): "
+                             "the wheel's own bounce in the force is averaged out at no phase cost")
+    horizon: float = field(4.0, unit="s", gt=0, le=20,
+                           doc="the longest delay kept (the buffer's length): Δx/v0 above it falls back "
+                           "(at l = 1.2 m: speeds below 0.3 m/s)")
+    min_speed: float = field(0.2, unit="m/s", ge=0, le=10, doc="below this the delay is not trusted: own estimate")
+
+
 class FDFEParams(Params):
     """Foot-end disturbance force estimator (§3.2): F^df = F^d ∓ Γ·q^f·F^dis."""
 
@@ -143,6 +167,7 @@ class FDFEParams(Params):
     impact: ImpactParams = ImpactParams()
     trigger: TriggerParams = TriggerParams()
     dob: DobParams = DobParams()
+    preview: PreviewParams = PreviewParams()
     force_form: Literal["printed", "relative-impact", "ff", "dob"] = field(
         "relative-impact",
         doc="'printed' (15)/(17): F^inc·cosθ + B^d(v0/cosθ − v0·cosθ)·sinθ + K^d·Ẋ^a; "
@@ -160,6 +185,9 @@ class FDFEParams(Params):
         if self.force_form == "dob" and self.slope.source != "terrain-observer":
             raise ValueError(f"force_form = 'dob' filters the terrain observer's estimate: slope.source must be "
                              f"'terrain-observer', not {self.slope.source!r}")
+        if self.preview.enabled and self.force_form != "dob":
+            raise ValueError(f"preview.enabled hands the terrain observer's estimate to the leg behind: force_form "
+                             f"must be 'dob', not {self.force_form!r}")
         return self
 
 
@@ -195,6 +223,36 @@ class GeometryParams(Params):
     q_alpha: Literal["geometric", "printed"] = field(
         "geometric", doc="Q^α of the slope model: 'geometric' [1,2,1,−1,−2,−1] (consistent with the "
         "paper's distances) or 'printed' [1,3,1,−1,−3,−1]; the attitude controller always uses the geometry")
+
+
+class BodyLQRParams(Params):
+    """Full-body LQR with integral action for the force-level body terms (the ``lqr-preview`` preset;
+    :mod:`vtfic.control.lqr`).
+
+    Each body mode — heave z, pitch β, roll α — is a mass (or inertia) driven by the wrench the six target
+    shifts give, I·q̈ = u + k_tip·q, with state [q, q̇, ∫q], sampled at the control period (zero-order hold
+    on u, the integral summed as the controller sums it).  The gain minimises Σ xᵀQx + uᵀRu with Bryson's
+    weights Q = diag(1/q_max², 1/q̇_max², 1/∫q_max²), R = 1/u_max² (``scipy.linalg.solve_discrete_are``;
+    python-control's ``dlqr`` is the oracle in the tests).  The legs' force tracking is taken as ideal:
+    the wrench is delivered through the per-leg force loops.  With equal weight on each leg's force the
+    optimal allocation of the wrench over the legs is the least-squares one the moment and heave terms use,
+    so the six-input LQR is these three modal problems.  It replaces the moment_*/heave_* gains."""
+
+    enabled: bool = field(False, doc="on: the moment and heave gains come from the LQR")
+    mass: float = field(400.0, unit="kg", gt=0, le=1e5, doc="body mass (the reduced robot's)")
+    pitch_inertia: float = field(125.0, unit="kg·m²", gt=0, le=1e5)
+    roll_inertia: float = field(70.0, unit="kg·m²", gt=0, le=1e5)
+    com_height: float = field(0.0, unit="m", ge=0, le=5,
+                              doc="h: the centre of mass above the feet; tipping adds k_tip = m·g·h to pitch and "
+                              "roll (0 on the reduced robot, whose legs are vertical forces at the body)")
+    max_height: float = field(0.01, unit="m", gt=0, le=1, doc="Bryson weight: z − z_ref")
+    max_heave_rate: float = field(0.1, unit="m/s", gt=0, le=10)
+    max_height_integral: float = field(0.005, unit="m·s", gt=0, le=10)
+    max_angle: float = field(0.005, unit="rad", gt=0, le=1, doc="Bryson weight: pitch and roll")
+    max_angle_rate: float = field(0.05, unit="rad/s", gt=0, le=10)
+    max_angle_integral: float = field(0.002, unit="rad·s", gt=0, le=10)
+    max_force: float = field(300.0, unit="N", gt=0, le=1e5, doc="Bryson weight: the heave force F_z")
+    max_moment: float = field(300.0, unit="N·m", gt=0, le=1e5, doc="Bryson weight: the moments M_β, M_α")
 
 
 class AttitudeParams(Params):
@@ -246,16 +304,17 @@ class AttitudeParams(Params):
     moment_force_limit: float = field(150.0, unit="N", gt=0, le=1e5,
                                       doc="|ΔF| per leg of the force-level terms (moment and heave): every "
                                       "target stays ≥ F^d − this")
+    lqr: BodyLQRParams = BodyLQRParams()
 
     @property
     def moment_on(self) -> bool:
         """Whether the force-level moment term runs (``moment_stiffness: 0`` is the position-only controller)."""
-        return self.enabled and self.moment_stiffness > 0
+        return self.enabled and (self.moment_stiffness > 0 or self.lqr.enabled)
 
     @property
     def heave_on(self) -> bool:
         """Whether the force-level heave term runs (any heave gain > 0)."""
-        return self.enabled and self.heave_stiffness + self.heave_damping + self.heave_integral > 0
+        return self.enabled and (self.heave_stiffness + self.heave_damping + self.heave_integral > 0 or self.lqr.enabled)
 
 
 class SafetyParams(Params):

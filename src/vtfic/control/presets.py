@@ -7,6 +7,9 @@
 ``skyhook``      baseline (issue 11): IC with modal skyhook damping (Karnopp) on heave, pitch and roll,
                  the body wrench allocated to the six targets by least squares and tracked by per-leg
                  IC, beside the attitude controller's height and attitude PI (docs/controller.md).
+``lqr-preview``  baseline (issue 11): ``recommended``'s leg chain, the body's force-level terms from a full-body
+                 LQR with integral action (:mod:`.lqr`), and wheelbase preview: RH and LH take the terrain RF
+                 and LF saw, delayed by l/v0 less a lead, differentiated by a zero-phase fit (:mod:`.preview`).
 ``vtfic-paper``  the paper as printed, only made finite: slope of the foot's own
                  path (7), v_hit0 = v0/sinθ (guarded), the m^e·g·cosθ feed-through
                  of (10), the printed force form (15)/(17) with K^d·Ẋ^a, an
@@ -74,6 +77,13 @@ PRESET_OPTIONS: dict[str, dict[str, Any]] = {
                  "dob": {"omega": 360.0, "zeta": 0.6}, "trigger": {"enabled": False}},
         "fcac": {"enabled": True, "error": "d", "K": 9.0e-5},
     },
+    "lqr-preview": {   # recommended's leg chain, the wheelbase preview and the body LQR (docs/controller.md)
+        "impedance": {"M_d": 0.34},
+        "fdfe": {"enabled": True, "slope": {"source": "terrain-observer"}, "force_form": "dob",
+                 "dob": {"omega": 360.0, "zeta": 0.6}, "trigger": {"enabled": False}, "preview": {"enabled": True}},
+        "fcac": {"enabled": True, "error": "d", "K": 9.0e-5},
+        "attitude": {"lqr": {"enabled": True}},
+    },
     "oracle": {
         "impedance": {"M_d": 0.34},   # recommended's: the bound has the best deployable chain's lag
         "fdfe": {"enabled": True, "slope": {"source": "oracle"}, "force_form": "ff", "predictor": {"kind": "linear"},
@@ -92,6 +102,7 @@ PRESET_SUMMARY = {
     "vtfic-ff": "VTFIC with the velocity-level feed-forward disturbance force",
     "dob": "baseline: disturbance observer — the terrain's motion through a Q filter, fed forward",
     "recommended": "the project's best deployable controller: dob, tuned (docs/controller.md)",
+    "lqr-preview": "baseline: full-body LQR with integral action and wheelbase preview, on recommended's legs",
     "oracle": "not deployable: the true slope under the foot fed forward, a faster law (a bound, reduced plants)",
 }
 

@@ -476,6 +476,12 @@ def build(scenario: Scenario, plant_kind: str | None = None, backend: str | None
     inertia = {k: v for k, v in body.items() if k not in given}
     if inertia:   # the body equations take the plant's own inertia and leg mass unless the scenario gives them
         r = dataclasses.replace(r, params=r.params.replace(redundancy=inertia))
+    if r.params.attitude.lqr.enabled and plant.body_inertia:   # so does the body LQR's model
+        given = scenario.control.options.get("attitude", {}).get("lqr", {})
+        body = dict(zip(("roll_inertia", "pitch_inertia"), plant.body_inertia), mass=r.mass,
+                    com_height=plant.contact_depth)
+        r = dataclasses.replace(r, params=r.params.replace(
+            attitude={"lqr": {k: v for k, v in body.items() if k not in given}}))
     controller = VTFICController(r.params, (len(legs),), legs, backend=r.backend)
     injector = (FaultInjector(scenario.faults, scenario.seed, legs, r.params.period, plant.dt)
                 if scenario.faults else None)
