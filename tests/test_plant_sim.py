@@ -151,3 +151,24 @@ def test_simulate_rejects_incompatible_period():
     plant = SingleLegPlant(Flat(), 1.0, dt=3e-4)
     with pytest.raises(ConfigError):
         simulate(plant, VTFICController(preset("ic"), (1,)), 0.1)
+
+
+def test_the_wheel_centre_path_follows_the_flanks_and_circles_a_sharp_apex():
+    """A ridge with a sharp apex (radius 1 mm): on the flanks the centre's path has the profile's slope; over
+    the apex it is the wheel's arc, c = h_apex + √(r² − (x − x_apex)²) − r, so its slope there is
+    −(x − x_apex)/√(r² − (x − x_apex)²), where the profile's is a step."""
+    from vtfic.terrain.field import Feature, TrackTerrain, WheelCentrePath
+    from vtfic.terrain.profiles import ridge
+    r, rise, half = 0.2, 0.2, 1.0
+    terrain = TrackTerrain(features=(Feature(ridge(1.0, 2 * half, rise, 0.001, 0.001), 0.0, 1.0),))
+    path = WheelCentrePath(terrain, np.zeros(6), r, (0.0, 4.0), dx=1e-3)
+    flank = np.full(6, 1.4)
+    np.testing.assert_allclose(path.slope(flank), terrain.slope(flank, 0.0), rtol=1e-6)
+    apex = 1.0 + half
+    phi = np.arctan(rise / half)
+    for off in (-0.5, 0.0, 0.5):   # within the arc: |x − x_apex| < r·sin φ
+        x = apex + off * r * np.sin(phi)
+        expected = -(x - apex) / np.sqrt(r ** 2 - (x - apex) ** 2)
+        np.testing.assert_allclose(path.slope(np.full(6, x)), expected, atol=2e-3)
+    with pytest.raises(ValueError, match=r"wheel radius = 0.*> 0 \[m\]"):
+        WheelCentrePath(terrain, np.zeros(6), 0.0, (0.0, 1.0))

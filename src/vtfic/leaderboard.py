@@ -28,7 +28,8 @@ from . import reference as paper
 from .io import write_atomic, write_json
 
 PRESETS = ("ic", "ic-adaptive", "skyhook", "lqr-preview", "fcac", "vtfic", "vtfic-ff", "dob", "recommended", "oracle")
-#: the bound is exact only where the foot is a point: on MuJoCo the slope under the hub is not the wheel's path
+#: the bound holds only where the foot is a point: on MuJoCo the ff form does not model the leg's response
+#: (docs/controller.md, "The bound `oracle`")
 BOUND_PLANTS = ("hexapod",)
 SUMMARY = ("dev_f_mean_N", "dev_f_front_N", "dev_f_hind_N", "peak_attitude_deg", "rms_heave_acc", "liftoff_s",
            "stroke_max_m", "stroke_end_s", "rms_cmd_acc", "power_abs_J", "mode_changes")

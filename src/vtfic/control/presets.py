@@ -33,8 +33,9 @@
                  ``ff`` form with the ``linear`` predictor, so â is the exact change of the terrain's
                  velocity one period ahead, with ``recommended``'s M^d = 0.34 kg·s: exact knowledge of the
                  terrain at the foot through the best deployable chain.  A bound on the reduced plants,
-                 where the foot is a point; on MuJoCo the slope under the hub is not the wheel centre's
-                 path (docs/controller.md).  It has no preview of the terrain ahead.
+                 where the foot is a point; on MuJoCo it is given the wheel centre's path and is still no
+                 bound: the ``ff`` form does not model the leg's response there (docs/controller.md).
+                 It has no preview of the terrain ahead.
 
 With FDFE, FCAC and the adaptive tracking switched off (and the default impedance: ``oracle`` and
 ``recommended`` shorten M^d), every preset reduces to ``ic`` exactly.

@@ -33,7 +33,7 @@ from ..interfaces import GRAVITY, LEGS, Command, Measurement, leg_positions
 from ..kinematics import StewartKinematics
 from ..plants.base import STOP_DECELERATION, PlantBase, PlantFaults, substeps
 from ..terrain.compiled import ROAD_SAMPLER, terrain_tables
-from ..terrain.field import LegSampler, TrackTerrain
+from ..terrain.field import LegSampler, TrackTerrain, WheelCentrePath
 from . import model as M
 from .compiled import sense
 from .params import MujocoParams
@@ -63,7 +63,8 @@ class MujocoPlant(PlantBase):
                  mass: float = 367.1, spacing: float = 1.2, wheel_radius: float = 0.2, k_e: float = 5000.0,
                  b_e: float = 4000.0, dt: float = 1e-3, x_start: float = 0.0, x_end: float = 5.0,
                  velocity_limit: float = 1.0, bandwidth_hz: Optional[float] = 50.0,
-                 initial_force: Optional[float] = None, period: float = 1e-3, backend: str = "numba"):
+                 initial_force: Optional[float] = None, period: float = 1e-3, backend: str = "numba",
+                 centre_path_slope: bool = False):
         self.terrain, self.nominal_speed = terrain, float(speed)
         self.params = params
         self.k_e, self.b_e = k_e, b_e   # as given: sim.scenario.resolve applies a terrain's soft ground
@@ -83,6 +84,10 @@ class MujocoPlant(PlantBase):
         self.data = mujoco.MjData(self.model)
         self.layout = M.layout(self.model)
         self.sampler = LegSampler(terrain, self.py)
+        # the oracle's Measurement.terrain_slope: the wheel centre's path under each hub, not the profile's slope
+        # there (the rolling wheel touches the profile ahead of or behind the hub; docs/controller.md, oracle)
+        self.centre_path = WheelCentrePath(terrain, self.py, wheel_radius, (x_start, x_end)) \
+            if centre_path_slope else None
         # numba: the measurement (forward kinematics, plate twist, forces, attitude, terrain under the hubs)
         # is one kernel (mujoco.compiled.sense), equal to the numpy path to round-off
         if backend not in ("numba", "numpy"):
@@ -196,6 +201,8 @@ class MujocoPlant(PlantBase):
         self._R_WB = R_WB
         hub_x = d.xpos[lay.wheel_bodies, 0]
         h, s, _ = self.sampler.sample(hub_x)
+        if self.centre_path is not None:
+            s = self.centre_path.slope(hub_x)
         self._h, self._hub_x = h, hub_x
         return Measurement(force=force, foot_height=foot, foot_velocity=rate,
                            speed=float(sd[lay.linvel_adr]), time=self.t, terrain_slope=s,
@@ -216,6 +223,8 @@ class MujocoPlant(PlantBase):
             kin.forward(self._lengths(), R0, p0)   # raises KinematicsError
             raise AssertionError("the compiled forward kinematics failed where the numpy one converged")
         self._R_WB, self._h, self._hub_x = R_WB, h, hub_x
+        if self.centre_path is not None:
+            s = self.centre_path.slope(hub_x)
         speed, height, pitch, roll, pitch_rate, roll_rate = body.tolist()
         return Measurement(force=force, foot_height=foot, foot_velocity=rate, speed=speed, time=self.t,
                            terrain_slope=s, body_height=height, pitch=pitch, roll=roll, pitch_rate=pitch_rate,

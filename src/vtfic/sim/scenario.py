@@ -422,7 +422,8 @@ def _mujoco_plant(r: Resolved):
         r.terrain, sc.speed, params=ps.mujoco, mass=r.mass, spacing=ps.spacing, wheel_radius=ps.wheel_radius,
         k_e=r.k_e, b_e=r.b_e, dt=ps.step(), x_start=sc.run.x_start, x_end=r.x_range[1],
         velocity_limit=act.velocity_limit, bandwidth_hz=None if act.kind == "ideal" else act.bandwidth_hz,
-        initial_force=r.initial_force, period=r.params.period, backend=r.backend)
+        initial_force=r.initial_force, period=r.params.period, backend=r.backend,
+        centre_path_slope=r.params.fdfe.enabled and r.params.fdfe.slope.source == "oracle")
 
 
 #: the one plant registry: kind → builder from the resolved scenario

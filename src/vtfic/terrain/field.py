@@ -147,6 +147,43 @@ class LegSampler:
         return h, s, c
 
 
+class WheelCentrePath:
+    """The path of a rolling wheel's centre over the terrain, per leg track: the profile dilated by a disc of
+    radius r, c(x) = max over |u| ≤ r of h(x + u) + √(r² − u²) − r (a wheel that rolls without lifting
+    touches the profile where its rim is lowest above it).  On a slope's kink the centre's path is a circular
+    arc of radius r, where the profile itself turns within a point.  ``slope(x)`` gives dc/dx [−] at the
+    legs' hubs, interpolated on a grid of ``dx`` over ``x_range`` (built once, vectorised)."""
+
+    def __init__(self, terrain: TrackTerrain, ys: np.ndarray, radius: float, x_range: tuple[float, float],
+                 dx: float = 2e-3):
+        if not radius > 0:
+            raise ValueError(f"wheel radius = {radius}: must be > 0 [m]")
+        self.ys = np.asarray(ys, float)
+        lo, hi = x_range[0] - 2 * radius, x_range[1] + 2 * radius
+        self.x = np.arange(lo, hi + dx, dx)
+        u = np.arange(-radius, radius + dx / 2, dx)
+        rim = np.sqrt(np.clip(radius ** 2 - u ** 2, 0.0, None)) - radius
+        self.centre = np.empty((len(self.ys), len(self.x)))
+        for k, y in enumerate(self.ys):
+            h = terrain.height(self.x, np.full_like(self.x, y))
+            # h(x + u) on the grid: shift by whole samples (u is on the same grid)
+            shifts = np.rint(u / dx).astype(int)
+            best = np.full(len(self.x), -np.inf)
+            for shift, lift in zip(shifts, rim):
+                shifted = np.roll(h, -shift)
+                if shift > 0:
+                    shifted[-shift:] = h[-1]
+                elif shift < 0:
+                    shifted[:-shift] = h[0]
+                np.maximum(best, shifted + lift, out=best)
+            self.centre[k] = best
+        self.grad = np.gradient(self.centre, dx, axis=1)
+
+    def slope(self, x: np.ndarray) -> np.ndarray:
+        """dc/dx at each leg's hub x [m]."""
+        return np.array([np.interp(xi, self.x, g) for xi, g in zip(np.asarray(x, float), self.grad)])
+
+
 class TrackProfile:
     """A :class:`TrackTerrain` seen along one track y, with the 1-D profile interface (single-leg plant)."""
 
