@@ -53,8 +53,9 @@ def _both(sc):
     return run_scenario(sc, backend="numpy"), run_scenario(sc, backend="numba")
 
 
-@pytest.mark.parametrize("plant", ["hexapod", "leg"])
-@pytest.mark.parametrize("name", builtin_names())
+@pytest.mark.parametrize("plant", ["hexapod", pytest.param("leg", marks=pytest.mark.slow)])
+@pytest.mark.parametrize("name", [pytest.param(n, marks=() if n == "single-slope" else pytest.mark.slow)
+                                  for n in builtin_names()])   # the quick suite: the single slope, six legs
 def test_every_preset_and_scenario_equal_on_both_backends(name, plant):
     for preset in PRESET_OPTIONS:
         sc = _short(scenario(name).replace({"plant.kind": plant, "control.preset": preset}))

@@ -38,6 +38,7 @@ def _assert_same_run(a, b):
     assert a.result.counters == b.result.counters
 
 
+@pytest.mark.slow
 def test_every_batched_result_equals_its_single_run():
     scs = _mixed()
     assert len({sc.speed for sc in scs}) > 1 and len({sc.seed for sc in scs}) > 1
@@ -58,6 +59,7 @@ def test_a_robot_alone_and_among_others_gives_the_same_trajectory(monkeypatch):
         _assert_same_run(a, b)
 
 
+@pytest.mark.slow
 def test_batched_runs_use_one_compiled_loop_per_group(monkeypatch):
     calls = []
     real = sim_compiled.run_robots

@@ -177,6 +177,7 @@ def test_quiet_silences_an_experiments_progress_and_steps_are_counted(tmp_path):
     assert registry.step_count(["redundancy"], "both") == 2 + 1 + 1
 
 
+@pytest.mark.slow
 def test_compare_puts_runs_side_by_side_and_refuses_an_incomplete_one(tmp_path):
     pytest.importorskip("plotly", reason="plotly is not installed (pip install 'vtfic[report]')")
     pytest.importorskip("jinja2", reason="jinja2 is not installed (pip install 'vtfic[report]')")

@@ -24,6 +24,7 @@ def test_hexagon_geometry_matches_the_papers_distances():
     assert track_y("RM") == pytest.approx(-np.sqrt(3) * 1.2 / 3)
 
 
+@pytest.mark.slow
 def test_robot_at_rest_settles_at_mg_over_6_and_level():
     """Start tilted (1.5° roll, −1° pitch) and under-loaded (500 N per leg): IC + attitude PI must level it."""
     m = 400.0

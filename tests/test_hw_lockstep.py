@@ -85,6 +85,7 @@ def test_a_lockstep_run_equals_the_in_process_run_through_float32():
     assert np.max(np.abs(direct.signals["F_e"] - ref.signals["F_e"])) > 0   # float32 does change the run
 
 
+@pytest.mark.slow
 def test_fake_hw_and_run_with_the_hw_plant_from_the_command_line(tmp_path):
     """Both sides from the command line, each logging its side as MCAP while it runs (with the hw extra)."""
     port_file = tmp_path / "port"

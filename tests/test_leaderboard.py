@@ -11,6 +11,7 @@ from vtfic.sim.scenario import load_scenario
 from vtfic.validation import ConfigError
 
 
+@pytest.mark.slow
 def test_a_small_leaderboard_ranks_by_the_documented_score(tmp_path):
     res = lb.run(tmp_path / "lb", ("hexapod",), fast=True, workers=1, presets=("ic", "vtfic"),
                  only=("single-slope", "multi-slope", "random-0"))

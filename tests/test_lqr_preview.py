@@ -147,14 +147,18 @@ def test_preview_needs_a_terrain_only_feed_forward():
 
 
 def test_the_preview_and_body_lqr_equal_on_both_backends_through_a_whole_run():
-    """The muddy road at 2 m/s to x = 3 m (1.5 s): the hind legs take the front legs' samples from 0.6 s on."""
+    """The muddy road at 2 m/s to x = 2.4 m (1.2 s): the hind legs take the front legs' terrain from 0.6 s on."""
     from test_backends import assert_metrics_equal
     sc = scenario("muddy-road").replace({"plant.kind": "hexapod", "control.preset": "lqr-preview",
-                                         "speed": 2.0, "run.x_end": 3.0})
+                                         "speed": 2.0, "run.x_end": 2.4})
     a, b = run_scenario(sc, backend="numpy"), run_scenario(sc, backend="numba")
     assert_metrics_equal(a.metrics, b.metrics)
+    own = run_scenario(sc.replace({"control.options": {"fdfe": {"preview": {"enabled": False}}}}), backend="numba")
+    assert own.metrics["dev_f"]["RH"]["all"] != pytest.approx(b.metrics["dev_f"]["RH"]["all"], rel=1e-3)   # it took over
+    assert own.metrics["dev_f"]["RM"]["all"] == pytest.approx(b.metrics["dev_f"]["RM"]["all"], rel=0.05)
 
 
+@pytest.mark.slow
 def test_preview_lowers_the_hind_legs_force_deviation_and_the_lqr_the_roll_on_the_muddy_road():
     runs = {name: run_scenario(scenario("muddy-road").replace({"plant.kind": "hexapod", "control.preset": name}))
             for name in ("recommended", "lqr-preview")}

@@ -137,6 +137,7 @@ def test_a_warning_in_the_last_periods_is_caught_at_close():
         pl.close()
 
 
+@pytest.mark.slow
 def test_cross_check_with_the_reduced_plant_on_flat_ground_and_the_single_slope():
     """Flat ground and the single slope at 0.5 m/s, IC and VTFIC, on both plants (the reduced one given
     MuJoCo's composite inertia) — tolerances and why:
@@ -159,6 +160,7 @@ def test_cross_check_with_the_reduced_plant_on_flat_ground_and_the_single_slope(
             assert j["max_abs_pitch_deg"] < 1.0, name
 
 
+@pytest.mark.slow
 def test_video_is_rendered_offscreen(tmp_path):
     from vtfic.cli import main
     from click.testing import CliRunner
@@ -227,6 +229,7 @@ def test_adrc_servo_holds_the_legs_like_the_pd_servo(scenario, sets):
             assert out["adrc"]["dev_f"]["RM"][phase] == pytest.approx(v, rel=0.2), phase
 
 
+@pytest.mark.slow
 def test_every_builtin_scenario_and_preset_runs_on_mujoco():
     """`--plant mujoco` takes every built-in scenario with every preset: 0.2 s each through the one runner,
     commands finite and within the velocity limit."""

@@ -145,6 +145,7 @@ def test_the_monitor_kernel_equals_its_uncompiled_form():
     assert states[0].wrong[0, 2] and states[0].counts[0, 2] == 1     # LH named
 
 
+@pytest.mark.slow
 def test_the_stored_noise_levels_are_what_the_calibration_measures():
     measured = exp.calibrate("hexapod")
     assert measured == {k: REDUNDANCY["hexapod"][k] for k in measured}

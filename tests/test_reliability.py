@@ -45,6 +45,7 @@ def test_guard_output_is_always_finite_and_within_limits(v, x, v_prev, x_prev):
 @settings(max_examples=40, deadline=None)
 @given(seq=st.lists(st.tuples(floats, floats, floats, floats, floats), min_size=1, max_size=30),
        name=st.sampled_from(["ic", "vtfic", "vtfic-ff", "vtfic-paper"]))
+@pytest.mark.slow
 def test_six_leg_controller_never_emits_bad_commands(seq, name):
     params = preset(name, safety={"stroke": (-1.4, -0.6)})
     c = VTFICController(params, (6,))
@@ -187,7 +188,8 @@ def test_manifest_verifies_and_detects_corruption(tmp_path):
     assert load_run(tmp_path / "nothing").status == "incomplete"
 
 
-@pytest.mark.parametrize("victim", ["manifest.json", "scenario.yaml", "timeseries.csv", "metrics.json"])
+@pytest.mark.parametrize("victim", ["manifest.json"] + [pytest.param(v, marks=pytest.mark.slow)
+                                                        for v in ("scenario.yaml", "timeseries.csv", "metrics.json")])
 def test_a_kill_while_a_result_file_is_written_leaves_an_incomplete_run(tmp_path, victim):
     """SIGKILL lands while ``victim`` is being written (proved: the process dies with -9 and its temporary
     file is left behind, open); the directory then loads as incomplete, never as complete or corrupt."""

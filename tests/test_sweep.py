@@ -92,6 +92,7 @@ def test_runs_ids_and_draws_are_fixed_by_the_spec():
     assert all(isinstance(v["seed"], int) and 0 <= v["seed"] <= 50 for v in vals)
 
 
+@pytest.mark.slow
 def test_local_rows_equal_single_runs_and_every_output_is_written(tmp_path):
     spec = _spec()
     res = sweep.run(spec, tmp_path / "out", workers=2, plots=("dev_f.RM.all:speed:control.preset",))
@@ -130,6 +131,7 @@ def test_local_rows_equal_single_runs_and_every_output_is_written(tmp_path):
         assert found["figures"] == 1
 
 
+@pytest.mark.slow
 def test_the_same_spec_resumes_and_another_is_refused(tmp_path):
     out = tmp_path / "out"
     sweep.run(_spec(), out, workers=1)
@@ -237,6 +239,7 @@ def test_a_local_ray_instance_gives_the_local_rows_retries_a_dead_worker_and_lis
     assert np.isfinite([float(r["dev_f.RM.all"]) for r in _rows(tmp_path / "ray" / "runs.csv")]).all()
 
 
+@pytest.mark.slow
 def test_a_local_worker_that_dies_mid_task_has_its_chunk_retried(tmp_path, monkeypatch):
     sweep.run(_spec(), tmp_path / "ref", workers=1)
     monkeypatch.setenv(sweep.DIE_ONCE_ENV, str(tmp_path))
