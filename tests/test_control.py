@@ -275,3 +275,35 @@ def test_dob_needs_the_terrain_observer():
     from vtfic.validation import ConfigError
     with pytest.raises(ConfigError, match="slope.source must be 'terrain-observer'"):
         preset("dob", fdfe={"slope": {"source": "foot-path"}})
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_the_attitude_correction_ramps_its_velocity_and_trips_no_guard_from_a_tilted_start(backend):
+    """A robot that starts pitched by 3° with its legs pressing 30 N above target: the correction's velocity
+    changes by at most attitude.acceleration_limit·T per period and stays within rate_limit, so the output
+    guard has nothing to catch; without the acceleration limit the first period asks 0.2 m/s of correction
+    at once, which with the law's own start trips it."""
+    from vtfic.control import VTFICController, preset
+    from vtfic.interfaces import Measurement
+
+    def drive(**attitude):
+        cp = preset("ic", attitude=attitude)
+        c = VTFICController(cp, (6,), backend=backend)
+        zero = np.zeros(6)
+        def m(t):
+            return Measurement(force=np.full(6, 630.0), foot_height=np.full(6, -0.9), foot_velocity=zero,
+                               speed=1.0, time=t, body_height=0.0, pitch=0.05, roll=0.0, pitch_rate=0.0,
+                               roll_rate=0.0)
+        c.reset(m(0.0))
+        att = [np.zeros(6)]
+        for i in range(1, 300):
+            c.step(m(i * 1e-3))
+            att.append(np.array(c.state["att"] if backend == "numpy" else c.compiled.state.att[0]))
+        return cp, np.diff(np.array(att), axis=0) / 1e-3, sum(c.guard_trips.values())
+
+    cp, rate, trips = drive()
+    a = cp.attitude
+    assert np.abs(rate).max() <= a.rate_limit * (1 + 1e-9) and np.abs(rate).max() > 0.5 * a.rate_limit
+    assert np.abs(np.diff(rate, axis=0, prepend=0.0)).max() <= a.acceleration_limit * 1e-3 * (1 + 1e-9)
+    assert trips == 0
+    assert drive(acceleration_limit=1e4)[2] > 0

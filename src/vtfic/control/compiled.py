@@ -71,7 +71,8 @@ F_BODY = 89         # 9 entries: the force-level body gains (lqr.body_gains), ro
 F_HEAVE_TAU = 98    # the heave-rate filter
 F_PREVIEW_LEAD, F_PREVIEW_MIN_SPEED = 99, 100   # wheelbase preview
 F_PREVIEW_DX = 101  # 6 entries: x offset to the leg ahead on the track [m] (0: none)
-N_FLOAT = 107
+F_ATT_ACC = 107     # the attitude correction's acceleration limit
+N_FLOAT = 108
 F_RD = N_FLOAT     # the body monitor's parameters follow (redundancy.pack)
 # -- integer parameters (index into Packed.i) ---------------------------------------------------------
 (I_FDFE, I_SOURCE, I_FLIGHT, I_FIRST_ORDER, I_PRED, I_AR_ORDER, I_FORM, I_VHIT, I_GRAVITY_FT, I_TRIGGER,
@@ -132,7 +133,7 @@ def pack(p: ControllerParams, n_legs: int = 6) -> Packed:
     a = p.attitude
     f[F_KP_H], f[F_KI_H], f[F_KP_A], f[F_KI_A], f[F_KD_A] = (a.kp_height, a.ki_height, a.kp_angle, a.ki_angle,
                                                              a.kd_angle)
-    f[F_RATE_LIM], f[F_MOM_LIM] = a.rate_limit, a.moment_force_limit
+    f[F_RATE_LIM], f[F_MOM_LIM], f[F_ATT_ACC] = a.rate_limit, a.moment_force_limit, a.acceleration_limit
     pr = fd.predictor
     f[F_LAMBDA], f[F_P0], f[F_TRACE_CAP], f[F_COEF_BOUND] = (pr.forgetting, pr.initial_covariance,
                                                              pr.covariance_trace_cap, pr.coefficient_bound)
@@ -215,6 +216,7 @@ class ControllerState(NamedTuple):
     preview_at: np.ndarray        # (B,) int: the slot written this period
     # attitude (body)
     att: np.ndarray               # ΔX^att per leg [m]
+    att_v: np.ndarray             # its velocity over the last period [m/s]
     z_ref: np.ndarray             # body height at reset [m] (B,)
     int_z: np.ndarray             # ∫ height error [m·s] (B,)
     int_b: np.ndarray             # ∫ pitch [rad·s] (B,)
@@ -291,7 +293,7 @@ def init(packed: Packed, m: MeasurementArrays, has_body: bool) -> ControllerStat
         pred_lags=np.zeros((B, n, order)), pred_P=np.broadcast_to(np.eye(q) * P0, (B, n, q, q)).copy(),
         preview_dis=np.zeros((B, n, int(i[I_PREVIEW_LEN]))), preview_ok=np.zeros((B, n, int(i[I_PREVIEW_LEN])), dtype=bool),
         preview_at=np.zeros(B, dtype=np.int64),
-        att=z.copy(), z_ref=body[:, 0].copy(), int_z=np.zeros(B),   # (body: zeros without one)
+        att=z.copy(), att_v=z.copy(), z_ref=body[:, 0].copy(), int_z=np.zeros(B),   # (body: zeros without one)
         int_b=np.zeros(B), int_a=np.zeros(B), z_last=body[:, 0].copy(),
         z_rate=np.zeros(B), last_force=force.copy(), last_rel=rel.copy(), last_vel=vel.copy(),
         last_speed=np.nan_to_num(np.asarray(m.speed, float)).copy(), last_body=body.copy(),
@@ -561,7 +563,7 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
     # count at every use, a local one only once per call
     (st_x, st_v, st_a, st_x_out, st_v_out, st_force, st_height, st_deflection, st_deflection_rate,
      st_terrain_est, st_dob_y, st_dob_v, st_adapt, st_contact, st_theta, st_counter, st_pred_last, st_pred_started, st_pred_level,
-     st_pred_rate, st_pred_w, st_pred_lags, st_pred_P, st_preview_dis, st_preview_ok, st_preview_at, st_att, st_z_ref, st_int_z, st_int_b, st_int_a, st_z_last,
+     st_pred_rate, st_pred_w, st_pred_lags, st_pred_P, st_preview_dis, st_preview_ok, st_preview_at, st_att, st_att_v, st_z_ref, st_int_z, st_int_b, st_int_a, st_z_last,
      st_z_rate,
      st_last_force, st_last_rel, st_last_vel, st_last_speed, st_last_body, st_bad_force, st_bad_foot,
      st_bad_body, st_bad_speed, st_same, st_motion, st_stuck, st_drop, st_dead, st_mode, st_good_run, st_stale,
@@ -863,7 +865,7 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
             c_b = f[F_KP_A] * body[1] + f[F_KI_A] * i_b + f[F_KD_A] * body[3]
             c_a = f[F_KP_A] * body[2] + f[F_KI_A] * i_a + f[F_KD_A] * body[4]
             st_int_z[b], st_int_b[b], st_int_a[b] = i_z, i_b, i_a
-        rate_step = f[F_RATE_LIM] * T
+        att_dv = f[F_ATT_ACC] * T
         vlim = f[F_VLIM]
         dv = f[F_A_MAX] * T
         for j in range(n):
@@ -906,9 +908,13 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                 xn, vn, an = x0, 0.0, 0.0
             att_old = st_att[b, j]
             att = 0.0
-            if attitude:
+            if attitude:   # reference: VTFICController._attitude
                 desired = c_z + f[F_LEG_X + j] * c_b + f[F_LEG_Y + j] * c_a
-                att = att_old if fr else att_old + _clip(desired - att_old, -rate_step, rate_step)
+                error = desired - att_old
+                reach = min(min(abs(error) / T, f[F_RATE_LIM]), math.sqrt(2.0 * f[F_ATT_ACC] * abs(error)))
+                sign = 1.0 if error > 0 else (-1.0 if error < 0 else 0.0)
+                rate = _clip(sign * reach, st_att_v[b, j] - att_dv, st_att_v[b, j] + att_dv)
+                att = att_old if fr else att_old + T * rate
             att_rate = (att - att_old) / T
             v_cand = 0.0 if fr else vn + att_rate
             x_cand = st_x_out[b, j] if fr else xn + att
@@ -936,6 +942,7 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                 att = att_old + T * (vg - vn)
                 xn = xg - att
             st_x[b, j], st_v[b, j], st_a[b, j], st_att[b, j] = xn, vn, an, att
+            st_att_v[b, j] = (att - att_old) / T
             st_x_out[b, j], st_v_out[b, j] = xg, vg
             out_v[b, j], out_x[b, j], out_a[b, j] = vg, xg, an
         _log_trips(st_guard_trips, st_n_guard_log, st_guard_log_buf, b, tripped, time)

@@ -134,9 +134,14 @@ class VTFICController:
         c_z = p.kp_height * e_z + p.ki_height * i_z
         c_b = p.kp_angle * b + p.ki_angle * i_b + p.kd_angle * rb
         c_a = p.kp_angle * a + p.ki_angle * i_a + p.kd_angle * ra
-        step = p.rate_limit * T
         desired = c_z + self.leg_x * c_b + self.leg_y * c_a
-        att = np.where(frozen, st["att"], st["att"] + np.clip(desired - st["att"], -step, step))
+        error = desired - st["att"]
+        # the fastest approach that can still brake within the acceleration limit, then that limit on its change
+        reach = np.minimum(np.minimum(np.abs(error) / T, p.rate_limit),
+                           np.sqrt(2.0 * p.acceleration_limit * np.abs(error)))
+        dv = p.acceleration_limit * T
+        rate = np.clip(np.sign(error) * reach, st["att_v"] - dv, st["att_v"] + dv)
+        att = np.where(frozen, st["att"], st["att"] + T * rate)
         return att, {"int_z": i_z, "int_b": i_b, "int_a": i_a}
 
     def _body_forces(self, body, st: dict) -> tuple[np.ndarray, dict]:
@@ -189,7 +194,7 @@ class VTFICController:
             "contact": force > self.params.fdfe.slope.contact_threshold,
             "theta": z.copy(), "counter": np.zeros(self.shape, dtype=int),
             "predictor": predictors.init_state(self.params.fdfe.predictor, self.shape),
-            "att": z.copy(), "z_ref": z_ref, "int_z": np.zeros(batch), "int_b": np.zeros(batch),
+            "att": z.copy(), "att_v": z.copy(), "z_ref": z_ref, "int_z": np.zeros(batch), "int_b": np.zeros(batch),
             "int_a": np.zeros(batch),
             "z_last": z_ref.copy(), "z_rate": np.zeros(batch),   # the heave-rate filter (force-level heave term)
             "preview": np.zeros(self.shape + (preview.preview_length(self.params),)),   # control.preview
@@ -352,7 +357,7 @@ class VTFICController:
         if fix.any():
             att = np.where(fix, st["att"] + T * (v_out - v), att)
             x = np.where(fix, x_out - att, x)
-        new.update(x=x, v=v, a=a, att=att, x_out=x_out, v_out=v_out, **integrators)
+        new.update(x=x, v=v, a=a, att=att, att_v=(att - st["att"]) / T, x_out=x_out, v_out=v_out, **integrators)
         self.state = {**st, **new}
         contact = self.state["contact"] if p.fdfe.enabled else force > 0.0
         self.diagnostics = {"theta": theta, "theta_hat": theta_hat, "F_dis": dis,

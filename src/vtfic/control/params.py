@@ -286,6 +286,11 @@ class AttitudeParams(Params):
                             doc="rate term (through the tyre damper with a period of delay: keep small)")
     rate_limit: float = field(0.2, unit="m/s", gt=0, le=10,
                               doc="|dΔX^att/dt| limit: the correction ramps, it never steps the command")
+    acceleration_limit: float = field(50.0, unit="m/s²", gt=0, le=1e4,
+                                      doc="|d²ΔX^att/dt²| limit: the correction's velocity ramps too, and it brakes "
+                                      "in time (|ΔẊ^att| ≤ √(2·a·|e|)) so it does not overshoot; without it the "
+                                      "first period of a correction asks 0.2 m/s in 1 ms, beyond the output "
+                                      "guard's 200 m/s² (safety.acceleration_limit)")
     moment_stiffness: float = field(6000.0, unit="N·m/rad", ge=0, le=1e7,
                                     doc="force-level attitude term: target forces shifted to give the moment "
                                     "−(K·angle + D·rate) (0: off); must exceed m·g·h_CoM to hold a body whose "
