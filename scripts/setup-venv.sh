@@ -20,3 +20,5 @@ if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
   .venv/bin/python -m pip install -q -e ".[test,mujoco]"
   touch "$stamp"
 fi
+# compile the numba kernels once (cached on disk; skipped while the kernel sources are unchanged)
+.venv/bin/python -m vtfic.warm .venv/.vtfic-kernels

@@ -55,3 +55,17 @@ def test_editing_any_kernel_source_changes_the_stamp(tmp_path, monkeypatch):
 def test_a_kernel_outside_the_listed_sources_is_refused():
     with pytest.raises(RuntimeError, match="kernels.SOURCES"):
         kernels.kernel(lambda x: x)
+
+
+def test_the_warm_up_compiles_once_per_stamp_of_the_kernel_sources(tmp_path, monkeypatch):
+    """scripts/setup-venv.sh runs ``python -m vtfic.warm MARKER``: the kernels' first compile happens in the
+    setup, and again only when a kernel source changed (the marker holds the stamp)."""
+    from vtfic import kernels, warm
+    calls = []
+    monkeypatch.setattr(warm, "warm", lambda: calls.append(1))
+    marker = tmp_path / "marker"
+    assert warm.main([str(marker)]) == 0 and calls == [1]
+    assert marker.read_text().strip() == kernels.sources_stamp()
+    assert warm.main([str(marker)]) == 0 and calls == [1]   # unchanged sources: nothing to do
+    marker.write_text("an older stamp\n")
+    assert warm.main([str(marker)]) == 0 and calls == [1, 1]
