@@ -15,7 +15,8 @@ current sample so the law sees it without an extra period of delay):
    out-of-range sample is rejected and the last good value stands in;
 1. contact q^f (6); slope θ_t from the chosen source (4)/(7), gated by q^f;
 2. θ̂_{t+1} from the predictor (8);
-3. F^dis (9)–(15) or the 'ff' form; gated by q^f; event trigger Γ (16);
+3. F^dis (9)–(15) or the 'ff'/'dob' form (with ``fdfe.preview``, a leg behind another on its track
+   fits it from that leg's terrain estimate instead: :mod:`.preview`); gated by q^f; event trigger Γ (16);
 4. F^df = F^d ∓ Γ·F^dis; F^di = F^df + Feed(e) (18);
 5. degraded modes: a leg in ``ic`` uses F^di = F^d, a leg in ``hold`` (or the
    robot in ``stop``) holds its position;
