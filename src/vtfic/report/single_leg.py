@@ -31,9 +31,9 @@ def slope_section(res: dict) -> str:
     lines = ["## Single slope, leg RM (claims C1–C3)", "",
              "dev_f [N] per phase (eq. 23, true contact force at 1 kHz, against the constant "
              "F^d = 600 N; phases by foot x: flat1 [0, 0.57), upslope [0.57, 0.995), downslope "
-             "[0.995, 1.42), flat2 [1.42, 2.42] m). Ratio = preset / IC in the same phase. `recommended` and "
-             "`oracle` are made for the six-leg robots' P2 contact: on P1 their FCAC gain exceeds the sampled "
-             "loop's K_max, and their P1 rows show it (`vtfic stability --preset recommended`, docs/controller.md).", ""]
+             "[0.995, 1.42), flat2 [1.42, 2.42] m). Ratio = preset / IC in the same phase. `recommended`, "
+             "`lqr-preview` (`recommended`'s legs) and `oracle` are made for the six-leg robots' P2 contact: on "
+             "P1 their FCAC gain exceeds the sampled loop's K_max, and their P1 rows show it (`vtfic stability --preset recommended`, docs/controller.md).", ""]
     for cm, by_speed in res["table"].items():
         lines.append(f"### Contact model {cm}")
         lines.append("")
