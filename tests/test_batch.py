@@ -49,6 +49,7 @@ def test_every_batched_result_equals_its_single_run():
         _assert_same_run(run_scenario(sc), b)
 
 
+@pytest.mark.slow
 def test_a_robot_alone_and_among_others_gives_the_same_trajectory(monkeypatch):
     """Threads share nothing: groups smaller than the batch and one or two threads give the same runs."""
     import vtfic.sim.api as api

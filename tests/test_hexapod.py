@@ -36,6 +36,7 @@ def test_robot_at_rest_settles_at_mg_over_6_and_level():
     assert abs(np.degrees(r.body["roll"][-1])) < 0.02 and abs(np.degrees(r.body["pitch"][-1])) < 0.02
 
 
+@pytest.mark.slow
 def test_mirrored_terrain_gives_the_mirrored_response():
     terr = TrackTerrain(features=(Feature(paper_single_slope(), track_y("RM"), 0.3),), reference_y=track_y("RM"))
     out = []

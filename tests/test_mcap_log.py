@@ -19,6 +19,7 @@ PER_PERIOD = {"/legs/LF": "vtfic.Leg", "/legs/LM": "vtfic.Leg", "/legs/LH": "vtf
 ONCE = {"/scene": "foxglove.SceneUpdate", "/timing": "vtfic.Timing"}
 
 
+@pytest.mark.slow
 def test_a_run_as_mcap_has_the_documented_channels_and_one_message_per_period(tmp_path):
     path = tmp_path / "run.mcap"
     r = CliRunner().invoke(main, ["run", "single-slope", "--plant", "hexapod", "--set", "run.x_end=0.5",
