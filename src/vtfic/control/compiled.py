@@ -35,7 +35,7 @@ from . import redundancy as rd
 from .fdfe import TerrainObserver, impact_coefficient
 from .impedance import discrete_matrices
 from .lqr import body_gains
-from .preview import half_window, legs_ahead, preview_length
+from .preview import fit_sums, half_window, legs_ahead, preview_length
 from .params import ControllerParams
 
 EVENT_MAX = 4096
@@ -72,7 +72,8 @@ F_HEAVE_TAU = 98    # the heave-rate filter
 F_PREVIEW_LEAD, F_PREVIEW_MIN_SPEED = 99, 100   # wheelbase preview
 F_PREVIEW_DX = 101  # 6 entries: x offset to the leg ahead on the track [m] (0: none)
 F_ATT_ACC = 107     # the attitude correction's acceleration limit
-N_FLOAT = 108
+F_PREVIEW_S2, F_PREVIEW_MEAN, F_PREVIEW_S4 = 108, 109, 110   # the preview fit's sums (preview.fit_sums)
+N_FLOAT = 111
 F_RD = N_FLOAT     # the body monitor's parameters follow (redundancy.pack)
 # -- integer parameters (index into Packed.i) ---------------------------------------------------------
 (I_FDFE, I_SOURCE, I_FLIGHT, I_FIRST_ORDER, I_PRED, I_AR_ORDER, I_FORM, I_VHIT, I_GRAVITY_FT, I_TRIGGER,
@@ -171,6 +172,7 @@ def pack(p: ControllerParams, n_legs: int = 6) -> Packed:
     i[I_PREVIEW] = pv.enabled and fd.enabled
     i[I_PREVIEW_LEN] = preview_length(p)
     i[I_PREVIEW_W] = half_window(p)
+    f[F_PREVIEW_S2], f[F_PREVIEW_MEAN], f[F_PREVIEW_S4] = fit_sums(half_window(p))
     f[F_PREVIEW_LEAD], f[F_PREVIEW_MIN_SPEED] = pv.lead, pv.min_speed
     ahead, dx = legs_ahead(p.geometry.spacing, n_legs)
     i[I_AHEAD:I_AHEAD + 6], f[F_PREVIEW_DX:F_PREVIEW_DX + 6] = ahead, dx
@@ -211,7 +213,7 @@ class ControllerState(NamedTuple):
     pred_lags: np.ndarray         # [Δθ_t, Δθ_{t−1}, …] (B, n, p)
     pred_P: np.ndarray            # RLS or Kalman covariance (B, n, q, q)
     # wheelbase preview (control.preview)
-    preview_dis: np.ndarray       # ring buffer of every leg's terrain estimate X̂^e (B, n, L) [m]
+    preview_terrain: np.ndarray       # ring buffer of every leg's terrain estimate X̂^e (B, n, L) [m]
     preview_ok: np.ndarray        # whether that sample was valid (B, n, L) bool
     preview_at: np.ndarray        # (B,) int: the slot written this period
     # attitude (body)
@@ -291,7 +293,7 @@ def init(packed: Packed, m: MeasurementArrays, has_body: bool) -> ControllerStat
         dob_y=height + force / k_e, dob_v=z.copy(), adapt=z.copy(), contact=force > f[F_CONTACT], theta=z.copy(), counter=zi.copy(), pred_last=z.copy(),
         pred_started=zb.copy(), pred_level=z.copy(), pred_rate=z.copy(), pred_w=np.zeros((B, n, order)),
         pred_lags=np.zeros((B, n, order)), pred_P=np.broadcast_to(np.eye(q) * P0, (B, n, q, q)).copy(),
-        preview_dis=np.zeros((B, n, int(i[I_PREVIEW_LEN]))), preview_ok=np.zeros((B, n, int(i[I_PREVIEW_LEN])), dtype=bool),
+        preview_terrain=np.zeros((B, n, int(i[I_PREVIEW_LEN]))), preview_ok=np.zeros((B, n, int(i[I_PREVIEW_LEN])), dtype=bool),
         preview_at=np.zeros(B, dtype=np.int64),
         att=z.copy(), att_v=z.copy(), z_ref=body[:, 0].copy(), int_z=np.zeros(B),   # (body: zeros without one)
         int_b=np.zeros(B), int_a=np.zeros(B), z_last=body[:, 0].copy(),
@@ -501,16 +503,17 @@ def _disturbance(f, ip, theta, theta_hat, speed, foot_vel, T):
 
 
 @kernel
+def _dob_force(f, v, a):
+    """F^dis = K^d·(v̂ + τ·â) + B^d·â, v̂ and â saturated (reference: fdfe.dob_force)."""
+    a_sat = _clip(a, -f[F_DOB_AMAX], f[F_DOB_AMAX])
+    return f[F_K_D] * (_clip(v, -f[F_DOB_VMAX], f[F_DOB_VMAX]) + f[F_DOB_LEAD] * a_sat) + f[F_B_D] * a_sat
+
+
+@kernel
 def _preview_force(f, buf, ok, b, k, centre, w, length, T, own):
     """F^dis from the quadratic fit to leg k's terrain samples centre − w … centre + w; ``own`` where a sample
-    was not valid (reference: preview.fit and preview.take)."""
-    s2 = 0.0
-    for i in range(-w, w + 1):
-        s2 += i * i
-    mean = s2 / (2 * w + 1)
-    s4 = 0.0
-    for i in range(-w, w + 1):
-        s4 += (i * i - mean) * (i * i - mean)
+    was not valid (reference: preview.fit and preview.take; the fit's sums are packed, preview.fit_sums)."""
+    s2, mean, s4 = f[F_PREVIEW_S2], f[F_PREVIEW_MEAN], f[F_PREVIEW_S4]
     slope, curve, valid = 0.0, 0.0, True
     for i in range(-w, w + 1):
         slot = (centre + i) % length
@@ -521,8 +524,7 @@ def _preview_force(f, buf, ok, b, k, centre, w, length, T, own):
     a = 2.0 * curve / s4 / (T * T)
     if not (valid and math.isfinite(v) and math.isfinite(a)):
         return own
-    a_sat = _clip(a, -f[F_DOB_AMAX], f[F_DOB_AMAX])
-    return f[F_K_D] * (_clip(v, -f[F_DOB_VMAX], f[F_DOB_VMAX]) + f[F_DOB_LEAD] * a_sat) + f[F_B_D] * a_sat
+    return _dob_force(f, v, a)
 
 
 @kernel
@@ -563,7 +565,7 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
     # count at every use, a local one only once per call
     (st_x, st_v, st_a, st_x_out, st_v_out, st_force, st_height, st_deflection, st_deflection_rate,
      st_terrain_est, st_dob_y, st_dob_v, st_adapt, st_contact, st_theta, st_counter, st_pred_last, st_pred_started, st_pred_level,
-     st_pred_rate, st_pred_w, st_pred_lags, st_pred_P, st_preview_dis, st_preview_ok, st_preview_at, st_att, st_att_v, st_z_ref, st_int_z, st_int_b, st_int_a, st_z_last,
+     st_pred_rate, st_pred_w, st_pred_lags, st_pred_P, st_preview_terrain, st_preview_ok, st_preview_at, st_att, st_att_v, st_z_ref, st_int_z, st_int_b, st_int_a, st_z_last,
      st_z_rate,
      st_last_force, st_last_rel, st_last_vel, st_last_speed, st_last_body, st_bad_force, st_bad_foot,
      st_bad_body, st_bad_speed, st_same, st_motion, st_stuck, st_drop, st_dead, st_mode, st_good_run, st_stale,
@@ -717,16 +719,14 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                     _reset_predictor(f, ip, s, b, j)
                     theta_hat, theta = 0.0, 0.0
                 theta_hat = _clip(theta_hat, -f[F_MAX_ANGLE], f[F_MAX_ANGLE])
-                if ip[I_FORM] == 3:   # reference: fdfe.dob_force
-                    a_sat = _clip(dob_a, -f[F_DOB_AMAX], f[F_DOB_AMAX])
-                    dis = (f[F_K_D] * (_clip(dob_v, -f[F_DOB_VMAX], f[F_DOB_VMAX]) + f[F_DOB_LEAD] * a_sat)
-                           + f[F_B_D] * a_sat)
+                if ip[I_FORM] == 3:
+                    dis = _dob_force(f, dob_v, dob_a)
                 else:
                     dis = _disturbance(f, ip, theta, theta_hat, speed, vel[j], T)
                 if ip[I_PREVIEW]:   # reference: preview.take (own X̂^e stored, the leg ahead's fitted)
                     at = st_preview_at[b]
                     length = ip[I_PREVIEW_LEN]
-                    st_preview_dis[b, j, at] = terrain
+                    st_preview_terrain[b, j, at] = terrain
                     st_preview_ok[b, j, at] = contact and okj and math.isfinite(terrain) and st_mode[b, j] == VTFIC
                     k = ip[I_AHEAD + j]
                     dxj = f[F_PREVIEW_DX + j]
@@ -734,7 +734,7 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                     if k >= 0 and dxj > 0.0 and speed >= f[F_PREVIEW_MIN_SPEED]:
                         d = int(math.floor((dxj / speed - f[F_PREVIEW_LEAD]) / T + 0.5))
                         if d - w >= 1 and d + w < length:
-                            dis = _preview_force(f, st_preview_dis, st_preview_ok, b, k, at - d, w, length, T, dis)
+                            dis = _preview_force(f, st_preview_terrain, st_preview_ok, b, k, at - d, w, length, T, dis)
                 if ip[I_GATE] and not contact:
                     dis = 0.0
                 if not math.isfinite(dis):

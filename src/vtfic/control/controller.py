@@ -185,6 +185,7 @@ class VTFICController:
         batch = self.shape[:-1] + (1,)
         z_ref = body[0].copy() if body is not None else np.zeros(batch)
         k_e = self.params.fdfe.contact.k_e
+        ring = self.shape + (preview.preview_length(self.params),)   # control.preview's buffers
         self.state = {
             "x": rel.copy(), "v": z.copy(), "a": z.copy(), "x_out": rel.copy(), "v_out": z.copy(),
             "force": force, "height": height,
@@ -198,8 +199,7 @@ class VTFICController:
             "att": z.copy(), "att_v": z.copy(), "z_ref": z_ref, "int_z": np.zeros(batch), "int_b": np.zeros(batch),
             "int_a": np.zeros(batch),
             "z_last": z_ref.copy(), "z_rate": np.zeros(batch),   # the heave-rate filter (force-level heave term)
-            "preview": np.zeros(self.shape + (preview.preview_length(self.params),)),   # control.preview
-            "preview_ok": np.zeros(self.shape + (preview.preview_length(self.params),), dtype=bool), "preview_at": 0,
+            "preview_terrain": np.zeros(ring), "preview_ok": np.zeros(ring, dtype=bool), "preview_at": 0,
         }
         speed = np.nan_to_num(np.asarray(m.speed, float))
         self.supervisor.reset(force, rel, vel, body, speed[..., None] if speed.ndim else speed, m.time)
@@ -283,9 +283,9 @@ class VTFICController:
                                          theta, theta_hat, speed, foot_vel, T)
         if fd.preview.enabled:   # the leg ahead's terrain for the leg behind it on the track (control.preview)
             valid = contact & ok & np.isfinite(terrain) & (self.supervisor.mode == VTFIC)
-            dis, buf, buf_ok = preview.take(p, dis, terrain, valid, st["preview"], st["preview_ok"], st["preview_at"],
+            dis, buf, buf_ok = preview.take(p, dis, terrain, valid, st["preview_terrain"], st["preview_ok"], st["preview_at"],
                                             speed)
-            new.update(preview=buf, preview_ok=buf_ok, preview_at=(st["preview_at"] + 1) % buf.shape[-1])
+            new.update(preview_terrain=buf, preview_ok=buf_ok, preview_at=(st["preview_at"] + 1) % buf.shape[-1])
         if fd.gate_on_contact:
             dis = np.where(contact, dis, 0.0)
         ok &= np.isfinite(dis)

@@ -63,10 +63,8 @@ def delay(dx: float, speed: float, p: ControllerParams, length: int) -> int:
     return d if d - w >= 1 and d + w < length else 0
 
 
-def fit(buf: np.ndarray, ok: np.ndarray, centre: int, w: int, T: float) -> tuple[float, float, bool]:
-    """(v̂ [m/s], â [m/s²], valid) of the quadratic least-squares fit to buf[centre − w … centre + w]
-    (ring indices), in the order of operations the compiled kernel uses."""
-    length = buf.shape[-1]
+def fit_sums(w: int) -> tuple[float, float, float]:
+    """(Σi², mean of i², Σ(i² − mean)²) over i = −w … w: the fit's constants (packed once for the kernel)."""
     s2 = 0.0
     for i in range(-w, w + 1):
         s2 += i * i
@@ -74,6 +72,14 @@ def fit(buf: np.ndarray, ok: np.ndarray, centre: int, w: int, T: float) -> tuple
     s4 = 0.0
     for i in range(-w, w + 1):
         s4 += (i * i - mean) * (i * i - mean)
+    return s2, mean, s4
+
+
+def fit(buf: np.ndarray, ok: np.ndarray, centre: int, w: int, T: float) -> tuple[float, float, bool]:
+    """(v̂ [m/s], â [m/s²], valid) of the quadratic least-squares fit to buf[centre − w … centre + w]
+    (ring indices), in the order of operations the compiled kernel uses."""
+    length = buf.shape[-1]
+    s2, mean, s4 = fit_sums(w)
     slope, curve, valid = 0.0, 0.0, True
     for i in range(-w, w + 1):
         slot = (centre + i) % length

@@ -459,6 +459,16 @@ class Built(ResolvedView):
     compiled_loop: bool = False   # the run is one compiled loop (:func:`one_compiled_loop`)
 
 
+def _plant_facts(r: Resolved, section: str, facts: dict) -> Resolved:
+    """``r`` with the controller options at the dotted ``section`` taking the built plant's ``facts``, each
+    one the scenario's ``control.options`` does not give."""
+    given = r.scenario.control.options
+    for key in section.split("."):
+        given = given.get(key, {})
+    missing = {k: v for k, v in facts.items() if k not in given}
+    return dataclasses.replace(r, params=r.params.replace(**nest(section, missing))) if missing else r
+
+
 def build(scenario: Scenario, plant_kind: str | None = None, backend: str | None = None) -> Built:
     """Plant, controller and fault injector of a scenario (``plant_kind`` overrides its plant)."""
     if plant_kind is not None:
@@ -471,18 +481,12 @@ def build(scenario: Scenario, plant_kind: str | None = None, backend: str | None
     else:
         plant = PLANTS[scenario.plant.kind](r)
     legs = tuple(plant.leg_names)
-    given = scenario.control.options.get("redundancy", {})
-    body = dict(zip(("inertia_roll", "inertia_pitch"), plant.body_inertia or ()), leg_mass=plant.leg_mass,
-                contact_depth=plant.contact_depth)
-    inertia = {k: v for k, v in body.items() if k not in given}
-    if inertia:   # the body equations take the plant's own inertia and leg mass unless the scenario gives them
-        r = dataclasses.replace(r, params=r.params.replace(redundancy=inertia))
+    # the body equations take the plant's own inertia and leg mass unless the scenario gives them
+    r = _plant_facts(r, "redundancy", dict(zip(("inertia_roll", "inertia_pitch"), plant.body_inertia or ()),
+                                           leg_mass=plant.leg_mass, contact_depth=plant.contact_depth))
     if r.params.attitude.lqr.enabled and plant.body_inertia:   # so does the body LQR's model
-        given = scenario.control.options.get("attitude", {}).get("lqr", {})
-        body = dict(zip(("roll_inertia", "pitch_inertia"), plant.body_inertia), mass=r.mass,
-                    com_height=plant.contact_depth)
-        r = dataclasses.replace(r, params=r.params.replace(
-            attitude={"lqr": {k: v for k, v in body.items() if k not in given}}))
+        r = _plant_facts(r, "attitude.lqr", dict(zip(("roll_inertia", "pitch_inertia"), plant.body_inertia),
+                                                 mass=r.mass, com_height=plant.contact_depth))
     controller = VTFICController(r.params, (len(legs),), legs, backend=r.backend)
     injector = (FaultInjector(scenario.faults, scenario.seed, legs, r.params.period, plant.dt)
                 if scenario.faults else None)
