@@ -41,13 +41,23 @@ class _Steps:
         self.bar.__exit__(*exc)
 
 
+#: exit codes: 1 a run with non-finite commands or failed runs in a sweep, 2 bad input (one line naming the
+#: field), 3 a controller of the API that failed (it raised, or returned the wrong shape; the run directory
+#: records the stop)
+EXIT_BAD_INPUT, EXIT_CONTROLLER_FAILED = 2, 3
+
+
 class _Group(click.Group):
     def invoke(self, ctx):
+        from .control.api import ControllerFailure
         try:
             return super().invoke(ctx)
         except ConfigError as exc:
             click.echo(f"error: {exc}", err=True)
-            sys.exit(2)
+            sys.exit(EXIT_BAD_INPUT)
+        except ControllerFailure as exc:
+            click.echo(f"error: {exc}", err=True)
+            sys.exit(EXIT_CONTROLLER_FAILED)
 
 
 def _print_versions(ctx, _param, value) -> None:
@@ -101,8 +111,25 @@ def list_cmd() -> None:
     click.echo("presets:")
     for name, text in PRESET_SUMMARY.items():
         click.echo(f"  {name:16s} {text}")
+    _list_installed_controllers()
     click.echo("experiments:")
     for name, (_, text, _) in EXPERIMENTS.items():
+        click.echo(f"  {name:16s} {text}")
+
+
+def _list_installed_controllers() -> None:
+    """The controllers installed packages declare (entry point group vtfic.controllers), each loaded and
+    checked; one that does not load is listed with why."""
+    from .control import api
+    eps = api.entry_points()
+    if not eps:
+        return
+    click.echo(f"installed controllers ({api.ENTRY_POINT_GROUP}):")
+    for name in sorted(eps):
+        try:
+            text = api.describe(api.find(name))
+        except ConfigError as exc:
+            text = f"does not load: {exc}"
         click.echo(f"  {name:16s} {text}")
 
 
@@ -152,7 +179,9 @@ def _use_backend(backend: str | None) -> None:
                    "(a CAN interface) or canopen+virtual://CHANNEL (simulated CiA 402 drives)")
 @click.option("--hw-config", type=click.Path(path_type=Path), default=None,
               help="with --hw canopen…: the CAN configuration (default: vtfic/hw/canopen.yaml)")
-@click.option("--controller", "preset", default=None, help="controller preset (default: the scenario's)")
+@click.option("--controller", "preset", default=None, metavar="NAME",
+              help="a preset, an installed controller, module:Class or file.py:Class (docs/controllers.md; "
+                   "default: the scenario's)")
 @click.option("--out", type=click.Path(path_type=Path), default=None,
               help="result directory (default: runs/<scenario>-<preset>-<UTC time>/)")
 @click.option("--set", "sets", multiple=True, metavar="KEY=VALUE",
@@ -182,7 +211,7 @@ def run(scenario: str, plant: str | None, hw_url: str | None, hw_config: Path | 
     if out is None:
         from datetime import datetime, timezone
         stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
-        out = Path("runs") / f"{sc.name}-{sc.control.preset}-{stamp}"
+        out = Path("runs") / f"{sc.name}-{sc.control.controller.label}-{stamp}"
     t0 = time.perf_counter()
     if (plant == "hw") != (hw_url is not None):
         raise ConfigError("--plant hw and --hw URL go together")
@@ -206,7 +235,12 @@ def run(scenario: str, plant: str | None, hw_url: str | None, hw_config: Path | 
         with _Bar("%", quiet) as bar:
             r = run_to_dir(sc, out, plant, progress=lambda f: bar.show(round(100 * f), 100), video=video,
                            observer=live)
-    click.echo(f"{sc.name} / {sc.control.preset} at {sc.speed:g} m/s: {time.perf_counter() - t0:.2f} s wall, "
+    label = sc.control.controller.label
+    failure = r.result.failure
+    if failure is not None:   # the run directory holds what ran, its manifest the stop (status failed)
+        click.echo(f"error: {failure['message']}; the periods before it are in {out}", err=True)
+        sys.exit(EXIT_CONTROLLER_FAILED)
+    click.echo(f"{sc.name} / {label} at {sc.speed:g} m/s: {time.perf_counter() - t0:.2f} s wall, "
                f"written to {out}")
     if live is not None:
         path = live.finish(r.result, r.metrics)

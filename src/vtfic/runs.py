@@ -49,7 +49,7 @@ def write_run_dir(run: Run, out: Path, manifest: Optional[dict] = None) -> None:
     """Write a finished run's files into ``out`` (figures from the run's own resolved parameters)."""
     sc = run.scenario
     figs = {}
-    for leg in run.result.leg_names:
+    for leg in run.result.leg_names if run.result.failure is None else ():   # a failed run: its data alone
         title = f"{sc.name}, {sc.control.preset}, {sc.speed:g} m/s — leg {leg}"
         figs[f"force_{leg}.png"] = plots.force_tracking(run.result, leg, title)
         figs[f"position_{leg}.png"] = plots.foot_position(run.result, leg, run.k_e, run.target_force, title)

@@ -6,6 +6,7 @@ A leaf module (numpy only), so analysis and reports do not depend on the simulat
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Optional
 
 import numpy as np
 
@@ -38,13 +39,19 @@ BODY_SIGNALS = {"body_height": ("body height z", "m"), "pitch": ("pitch β, nose
 
 @dataclass
 class Result:
-    """A simulated trajectory: ``time`` (N,), each leg signal (N, n_legs), body signals (N,)."""
+    """A simulated trajectory: ``time`` (N,), each leg signal (N, n_legs), body signals (N,).
+
+    ``diagnostics``: a controller of the API's own named diagnostics, each (N, n_legs) (units its own);
+    ``failure``: None, or what stopped the run early (the controller, the period, the time [s], the
+    message), the trajectory then holding the periods before it."""
 
     time: np.ndarray
     leg_names: tuple[str, ...]
     signals: dict[str, np.ndarray]
     counters: dict[str, int] = field(default_factory=dict)
     body: dict[str, np.ndarray] = field(default_factory=dict)
+    diagnostics: dict[str, np.ndarray] = field(default_factory=dict)
+    failure: Optional[dict] = None
 
     def leg(self, name: str, leg: str) -> np.ndarray:
         return self.signals[name][:, self.leg_names.index(leg)]

@@ -7,8 +7,9 @@ from .controller import Command, Measurement, VTFICController, DIAGNOSTICS
 from .params import (ContactModelParams, ControllerParams, FCACParams, FDFEParams, ImpactParams,
                      ImpedanceParams, PredictorParams, SlopeParams, TriggerParams)
 from .presets import PRESET_OPTIONS, PRESET_SUMMARY, preset
+from . import api
 
 __all__ = ["Command", "Measurement", "VTFICController", "DIAGNOSTICS", "ContactModelParams",
            "ControllerParams", "FCACParams", "FDFEParams", "ImpactParams", "ImpedanceParams",
            "PredictorParams", "SlopeParams", "TriggerParams", "PRESET_OPTIONS", "PRESET_SUMMARY",
-           "preset"]
+           "preset", "api"]

@@ -546,7 +546,11 @@ def _feed(f, ip, error):
 def scratch(n, p):
     """Work buffers of one step for n legs and a predictor of order p (allocated once per loop)."""
     return (np.empty((6, n)), np.empty((4, n), dtype=np.bool_), np.empty((2, n), dtype=np.int64),
-            np.empty((n, 4), dtype=np.bool_), np.zeros(8), np.empty((2, p)), np.empty((2, p, p)))
+            np.empty((n, 4), dtype=np.bool_), np.zeros(8), np.empty((2, p)), np.empty((2, p, p)), np.zeros(2))
+
+
+#: what the built-ins pass for an API controller's output (unused at level 0)
+NO_EXTERNAL = np.zeros((1, 1))
 
 
 @kernel
@@ -554,13 +558,39 @@ def step_into(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
               out_v, out_x, out_a, out_stop, diag):
     """One control period for every robot of the batch, the state advanced in place."""
     step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, time_in, target, has_body,
-              out_v, out_x, out_a, out_stop, diag, scratch(s.x.shape[1], s.pred_w.shape[2]))
+              out_v, out_x, out_a, out_stop, diag, scratch(s.x.shape[1], s.pred_w.shape[2]), 0, NO_EXTERNAL, 0)
+
+
+@kernel
+def _external(b, f_d, level, ext, st_force, force, rej, ok, f_di, f_d_leg, diag):
+    """Stages 1–4 for a controller of the API (:mod:`vtfic.control.api`) whose output for robot ``b`` is
+    ``ext[b]``: per-leg target forces [N] (``level`` 1, tracked by the impedance law) or foot velocities
+    [m/s] (``level`` 2, which replace the law).  A non-finite output marks its leg's estimate invalid, so the
+    modes stage hands that leg to IC in the same period and the value never reaches the law."""
+    for j in range(force.shape[0]):
+        out = ext[b, j]
+        good = math.isfinite(out)
+        ok[j] = good
+        f_di[j] = out if (good and level == 1) else f_d
+        f_d_leg[j] = f_d
+        st_force[b, j] = force[j]
+        diag[0, b, j], diag[1, b, j], diag[2, b, j], diag[3, b, j] = 0.0, 0.0, 0.0, 0.0
+        diag[4, b, j] = f_di[j]
+        diag[6, b, j] = 1.0 if force[j] > 0.0 else 0.0
+        diag[8, b, j] = 1.0 if rej[j] else 0.0
 
 
 @kernel
 def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, time_in, target, has_body,
-              out_v, out_x, out_a, out_stop, diag, work):
-    """:func:`step_into` with the work buffers of :func:`scratch` passed in."""
+              out_v, out_x, out_a, out_stop, diag, work, level, ext, phase):
+    """:func:`step_into` with the work buffers of :func:`scratch` passed in; the stages in order.
+
+    ``level`` 0 runs a built-in's stages 1–4 (FDFE, FCAC); 1 and 2 take a controller of the API's output
+    ``ext`` (B, n) instead (:func:`_external`).  ``phase`` 0 runs every stage; phase 1 only stage 0 (the
+    checks: the checked values stay in ``work``, the speed and whether an estimate stands in go to its
+    last buffer), phase 2 the rest, so that an API controller's step in Python runs between them on the
+    checked measurement (one robot).  One function, not one per stage: numba increfs the state's ~60 arrays
+    at every call of a function that takes it, which costs a stage split about 1–2 µs a step today."""
     # the state's arrays, bound once: an array taken from the state tuple costs numba a reference
     # count at every use, a local one only once per call
     (st_x, st_v, st_a, st_x_out, st_v_out, st_force, st_height, st_deflection, st_deflection_rate,
@@ -574,7 +604,7 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
     B, n = st_x.shape
     T = f[F_T]
     h = ip[I_HOLD_CYCLES]
-    fl, bl, il, tripped, body, pv, pm = work
+    fl, bl, il, tripped, body, pv, pm, flags = work
     force, rel, vel, f_di, f_d_leg, est = fl[0], fl[1], fl[2], fl[3], fl[4], fl[5]
     rej, ok, frozen, lost = bl[0], bl[1], bl[2], bl[3]
     rp = f[F_RD:]
@@ -583,189 +613,199 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
     P_new, P_sym = pm[0], pm[1]
     for b in range(B):
         time = time_in[b]
-        # -- 0. measurement checks (supervisor.inputs) -------------------------------------------------------
-        fresh = time > st_last_time[b]
-        st_stale[b] = 0 if fresh else st_stale[b] + 1
-        st_last_time[b] = max(st_last_time[b], time)
-        for j in range(n):
-            fv, rv, vv = force_in[b, j], rel_in[b, j], vel_in[b, j]
-            f_bad = (not math.isfinite(fv)) or fv < f[F_FMIN] or fv > f[F_FMAX] \
-                or abs(fv - st_last_force[b, j]) > f[F_FJUMP]
-            foot_bad = (not (math.isfinite(rv) and math.isfinite(vv))) or abs(rv) > f[F_FOOT_LIM] \
-                or abs(vv) > f[F_FOOT_VLIM]
-            if not fresh:
-                f_bad = True
-                foot_bad = True
-            stp = 0.0 if foot_bad else rv - st_last_rel[b, j]
-            same = (fv == st_last_force[b, j]) and (not f_bad) and fv > f[F_STUCK_MIN_F]
-            if same:
-                st_same[b, j] += 1
-                st_motion[b, j] = st_motion[b, j] + abs(stp)
-            else:
-                st_same[b, j] = 0
-                st_motion[b, j] = 0.0
-            st_stuck[b, j] = (st_same[b, j] >= ip[I_STUCK_CYCLES] and st_motion[b, j] > f[F_STUCK_MOTION]) \
-                or (st_stuck[b, j] and same)
-            airborne = (not f_bad) and fv <= f[F_STUCK_MIN_F]
-            st_drop[b, j] = st_drop[b, j] + max(-stp, 0.0) if airborne else 0.0
-            st_dead[b, j] = st_drop[b, j] > f[F_DEAD_DROP] or (st_dead[b, j] and airborne)
-            f_bad = f_bad or st_stuck[b, j] or st_dead[b, j]
-            lost[j] = f_bad
-            rej[j] = f_bad or foot_bad
-            if f_bad:
-                st_bad_force[b, j] += 1
-                st_rejected_samples[b] += 1
-                fv = st_last_force[b, j]
-            else:
-                st_bad_force[b, j] = 0
-            if foot_bad:
-                st_bad_foot[b, j] += 1
-                st_rejected_samples[b] += 1
-                rv, vv = st_last_rel[b, j], st_last_vel[b, j]
-            else:
-                st_bad_foot[b, j] = 0
-            st_last_force[b, j], st_last_rel[b, j], st_last_vel[b, j] = fv, rv, vv
-            force[j], rel[j], vel[j] = fv, rv, vv
-        sp = speed_in[b]
-        s_bad = (not math.isfinite(sp)) or sp < 0 or sp > f[F_SPEED_MAX] or (not fresh)
-        if s_bad:
-            st_bad_speed[b] += 1
-            st_rejected_samples[b] += 1
-            sp = st_last_speed[b]
-        else:
-            st_bad_speed[b] = 0
-        st_last_speed[b] = sp
-        speed = sp
-        estimable = False
-        if has_body:
-            zb, pb, ab = body_in[b, 0], body_in[b, 1], body_in[b, 2]
-            b_ok = math.isfinite(body_in[b, 0] + body_in[b, 1] + body_in[b, 2] + body_in[b, 3] + body_in[b, 4])
-            b_ok = b_ok and abs(pb) <= f[F_ATT_LIM] and abs(ab) <= f[F_ATT_LIM] and abs(zb) <= f[F_BODY_LIM]
-            b_bad = (not b_ok) or (not fresh)
-            if b_bad:
-                st_bad_body[b] += 1
-                st_rejected_samples[b] += 1
-            else:
-                st_bad_body[b] = 0
-                for k in range(8):
-                    st_last_body[b, k] = body_in[b, k]
-            for k in range(8):
-                body[k] = st_last_body[b, k]
+        speed, estimable = 0.0, False
+        if phase != 2:
+            # -- 0. measurement checks (supervisor.inputs) -------------------------------------------------------
+            fresh = time > st_last_time[b]
+            st_stale[b] = 0 if fresh else st_stale[b] + 1
+            st_last_time[b] = max(st_last_time[b], time)
             for j in range(n):
-                rej[j] = rej[j] or b_bad
-            # the body monitor (redundancy.monitor): a leg in U uses the body equations' estimate
-            estimable = rd.monitor(rp, st_rd, b, force, rel, vel, body, fresh and not b_bad, lost, est)
-            if estimable:
-                for j in range(n):
-                    force[j] = est[j]
-        f_d = target[b]
-        # -- 1.–4. FDFE and FCAC, per leg ------------------------------------------------------------------------
-        for j in range(n):
-            height = rel[j]
-            if has_body:
-                height = rel[j] + body[0] + f[F_LEG_X + j] * math.sin(body[1]) + f[F_SLOPE_Y + j] * math.sin(body[2])
-            fv = force[j]
-            theta = 0.0
-            theta_hat = 0.0
-            dis = 0.0
-            dob_a, dob_v = 0.0, 0.0
-            gamma = 0.0
-            f_df = f_d
-            ok[j] = True
-            if ip[I_FDFE]:
-                contact = fv > f[F_CONTACT]
-                was = st_contact[b, j]
-                src = ip[I_SOURCE]
-                if src == 0:
-                    increment = height - st_height[b, j]
-                elif src == 1:
-                    if ip[I_FLIGHT] == 0:
-                        d0, r0, fm = st_deflection[b, j], st_deflection_rate[b, j], 0.5 * (st_force[b, j] + fv)
-                    else:
-                        d0 = st_deflection[b, j] if was else 0.0
-                        r0 = st_deflection_rate[b, j] if was else fv / f[F_OBS_B]
-                        fm = 0.5 * ((st_force[b, j] if was else 0.0) + fv)
-                    defl = f[F_OBS00] * d0 + f[F_OBS01] * r0 + f[F_OBSG0] * fm
-                    if ip[I_FIRST_ORDER]:
-                        rate = (fm - f[F_OBS_K] * defl) / f[F_OBS_B]
-                    else:
-                        rate = f[F_OBS10] * d0 + f[F_OBS11] * r0 + f[F_OBSG1] * fm
-                    if ip[I_FLIGHT] == 1 and not contact:
-                        defl, rate = 0.0, 0.0
-                    terrain = height + defl
-                    if ip[I_FLIGHT] == 0 or was:
-                        increment = terrain - st_terrain_est[b, j]
-                    else:
-                        increment = 0.0
-                    st_deflection[b, j], st_deflection_rate[b, j], st_terrain_est[b, j] = defl, rate, terrain
-                    if ip[I_FORM] == 3:   # the Q filter on X̂^e (reference: fdfe.dob_filter)
-                        fresh = ip[I_FLIGHT] == 1 and not was
-                        y0 = terrain if fresh else st_dob_y[b, j]
-                        v0 = 0.0 if fresh else st_dob_v[b, j]
-                        w = f[F_DOB_W]
-                        dob_a = w * w * (terrain - y0) - 2.0 * f[F_DOB_Z] * w * v0
-                        dob_v = v0 + T * dob_a
-                        st_dob_y[b, j], st_dob_v[b, j] = y0 + T * dob_v, dob_v
+                fv, rv, vv = force_in[b, j], rel_in[b, j], vel_in[b, j]
+                f_bad = (not math.isfinite(fv)) or fv < f[F_FMIN] or fv > f[F_FMAX] \
+                    or abs(fv - st_last_force[b, j]) > f[F_FJUMP]
+                foot_bad = (not (math.isfinite(rv) and math.isfinite(vv))) or abs(rv) > f[F_FOOT_LIM] \
+                    or abs(vv) > f[F_FOOT_VLIM]
+                if not fresh:
+                    f_bad = True
+                    foot_bad = True
+                stp = 0.0 if foot_bad else rv - st_last_rel[b, j]
+                same = (fv == st_last_force[b, j]) and (not f_bad) and fv > f[F_STUCK_MIN_F]
+                if same:
+                    st_same[b, j] += 1
+                    st_motion[b, j] = st_motion[b, j] + abs(stp)
                 else:
-                    increment = slope_in[b, j] * speed * T
-                if contact:
-                    run = speed * T
-                    tan = increment / run if run > 1e-9 else 0.0
-                    theta = _clip(math.atan(tan), -f[F_MAX_ANGLE], f[F_MAX_ANGLE])
-                theta_hat = _predict(f, ip, st_pred_started, st_pred_last, st_pred_w, st_pred_lags, st_pred_P, st_pred_level,
-                                     st_pred_rate, b, j, theta, p_phi, w_new, P_new, P_sym)
-                okj = math.isfinite(theta_hat) and math.isfinite(theta)
-                if not okj:
-                    _reset_predictor(f, ip, s, b, j)
-                    theta_hat, theta = 0.0, 0.0
-                theta_hat = _clip(theta_hat, -f[F_MAX_ANGLE], f[F_MAX_ANGLE])
-                if ip[I_FORM] == 3:
-                    dis = _dob_force(f, dob_v, dob_a)
+                    st_same[b, j] = 0
+                    st_motion[b, j] = 0.0
+                st_stuck[b, j] = (st_same[b, j] >= ip[I_STUCK_CYCLES] and st_motion[b, j] > f[F_STUCK_MOTION]) \
+                    or (st_stuck[b, j] and same)
+                airborne = (not f_bad) and fv <= f[F_STUCK_MIN_F]
+                st_drop[b, j] = st_drop[b, j] + max(-stp, 0.0) if airborne else 0.0
+                st_dead[b, j] = st_drop[b, j] > f[F_DEAD_DROP] or (st_dead[b, j] and airborne)
+                f_bad = f_bad or st_stuck[b, j] or st_dead[b, j]
+                lost[j] = f_bad
+                rej[j] = f_bad or foot_bad
+                if f_bad:
+                    st_bad_force[b, j] += 1
+                    st_rejected_samples[b] += 1
+                    fv = st_last_force[b, j]
                 else:
-                    dis = _disturbance(f, ip, theta, theta_hat, speed, vel[j], T)
-                if ip[I_PREVIEW]:   # reference: preview.take (own X̂^e stored, the leg ahead's fitted)
-                    at = st_preview_at[b]
-                    length = ip[I_PREVIEW_LEN]
-                    st_preview_terrain[b, j, at] = terrain
-                    st_preview_ok[b, j, at] = contact and okj and math.isfinite(terrain) and st_mode[b, j] == VTFIC
-                    k = ip[I_AHEAD + j]
-                    dxj = f[F_PREVIEW_DX + j]
-                    w = ip[I_PREVIEW_W]
-                    if k >= 0 and dxj > 0.0 and speed >= f[F_PREVIEW_MIN_SPEED]:
-                        d = int(math.floor((dxj / speed - f[F_PREVIEW_LEAD]) / T + 0.5))
-                        if d - w >= 1 and d + w < length:
-                            dis = _preview_force(f, st_preview_terrain, st_preview_ok, b, k, at - d, w, length, T, dis)
-                if ip[I_GATE] and not contact:
-                    dis = 0.0
-                if not math.isfinite(dis):
-                    okj = False
-                    dis = 0.0
-                ok[j] = okj
-                if ip[I_TRIGGER]:
-                    hit = abs(fv - f_d) >= f[F_DF_MAX] or abs(dis) >= f[F_DF_MAX]
-                    st_counter[b, j] = ip[I_WINDOW] if hit else max(st_counter[b, j] - 1, 0)
-                    g_on = st_counter[b, j] > 0
+                    st_bad_force[b, j] = 0
+                if foot_bad:
+                    st_bad_foot[b, j] += 1
+                    st_rejected_samples[b] += 1
+                    rv, vv = st_last_rel[b, j], st_last_vel[b, j]
                 else:
-                    g_on = True
-                gamma = 1.0 if g_on else 0.0
-                applied = dis if g_on else 0.0
-                f_df = f_d - applied if ip[I_SIGN] == 0 else f_d + applied
-                st_contact[b, j] = contact
-                st_theta[b, j] = theta
-                diag[6, b, j] = 1.0 if contact else 0.0
+                    st_bad_foot[b, j] = 0
+                st_last_force[b, j], st_last_rel[b, j], st_last_vel[b, j] = fv, rv, vv
+                force[j], rel[j], vel[j] = fv, rv, vv
+            sp = speed_in[b]
+            s_bad = (not math.isfinite(sp)) or sp < 0 or sp > f[F_SPEED_MAX] or (not fresh)
+            if s_bad:
+                st_bad_speed[b] += 1
+                st_rejected_samples[b] += 1
+                sp = st_last_speed[b]
             else:
-                diag[6, b, j] = 1.0 if fv > 0.0 else 0.0
-            fi = f_df
-            if ip[I_FCAC]:
-                ref = f_df if ip[I_FCAC_ERR] == 0 else f_d
-                fi = f_df + _feed(f, ip, ref - fv)
-            f_di[j] = fi
-            f_d_leg[j] = f_d
-            st_force[b, j] = fv
-            st_height[b, j] = height
-            diag[0, b, j], diag[1, b, j], diag[2, b, j], diag[3, b, j], diag[4, b, j] = theta, theta_hat, dis, \
-                gamma, f_df
-            diag[8, b, j] = 1.0 if rej[j] else 0.0
+                st_bad_speed[b] = 0
+            st_last_speed[b] = sp
+            speed = sp
+            estimable = False
+            if has_body:
+                zb, pb, ab = body_in[b, 0], body_in[b, 1], body_in[b, 2]
+                b_ok = math.isfinite(body_in[b, 0] + body_in[b, 1] + body_in[b, 2] + body_in[b, 3] + body_in[b, 4])
+                b_ok = b_ok and abs(pb) <= f[F_ATT_LIM] and abs(ab) <= f[F_ATT_LIM] and abs(zb) <= f[F_BODY_LIM]
+                b_bad = (not b_ok) or (not fresh)
+                if b_bad:
+                    st_bad_body[b] += 1
+                    st_rejected_samples[b] += 1
+                else:
+                    st_bad_body[b] = 0
+                    for k in range(8):
+                        st_last_body[b, k] = body_in[b, k]
+                for k in range(8):
+                    body[k] = st_last_body[b, k]
+                for j in range(n):
+                    rej[j] = rej[j] or b_bad
+                # the body monitor (redundancy.monitor): a leg in U uses the body equations' estimate
+                estimable = rd.monitor(rp, st_rd, b, force, rel, vel, body, fresh and not b_bad, lost, est)
+                if estimable:
+                    for j in range(n):
+                        force[j] = est[j]
+        if phase == 1:
+            flags[0], flags[1] = speed, 1.0 if estimable else 0.0
+            continue
+        if phase == 2:
+            speed, estimable = flags[0], flags[1] > 0.5
+        f_d = target[b]
+        if level != 0:
+            _external(b, f_d, level, ext, s.force, force, rej, ok, f_di, f_d_leg, diag)
+        else:
+            # -- 1.–4. FDFE and FCAC, per leg ------------------------------------------------------------------------
+            for j in range(n):
+                height = rel[j]
+                if has_body:
+                    height = rel[j] + body[0] + f[F_LEG_X + j] * math.sin(body[1]) + f[F_SLOPE_Y + j] * math.sin(body[2])
+                fv = force[j]
+                theta = 0.0
+                theta_hat = 0.0
+                dis = 0.0
+                dob_a, dob_v = 0.0, 0.0
+                gamma = 0.0
+                f_df = f_d
+                ok[j] = True
+                if ip[I_FDFE]:
+                    contact = fv > f[F_CONTACT]
+                    was = st_contact[b, j]
+                    src = ip[I_SOURCE]
+                    if src == 0:
+                        increment = height - st_height[b, j]
+                    elif src == 1:
+                        if ip[I_FLIGHT] == 0:
+                            d0, r0, fm = st_deflection[b, j], st_deflection_rate[b, j], 0.5 * (st_force[b, j] + fv)
+                        else:
+                            d0 = st_deflection[b, j] if was else 0.0
+                            r0 = st_deflection_rate[b, j] if was else fv / f[F_OBS_B]
+                            fm = 0.5 * ((st_force[b, j] if was else 0.0) + fv)
+                        defl = f[F_OBS00] * d0 + f[F_OBS01] * r0 + f[F_OBSG0] * fm
+                        if ip[I_FIRST_ORDER]:
+                            rate = (fm - f[F_OBS_K] * defl) / f[F_OBS_B]
+                        else:
+                            rate = f[F_OBS10] * d0 + f[F_OBS11] * r0 + f[F_OBSG1] * fm
+                        if ip[I_FLIGHT] == 1 and not contact:
+                            defl, rate = 0.0, 0.0
+                        terrain = height + defl
+                        if ip[I_FLIGHT] == 0 or was:
+                            increment = terrain - st_terrain_est[b, j]
+                        else:
+                            increment = 0.0
+                        st_deflection[b, j], st_deflection_rate[b, j], st_terrain_est[b, j] = defl, rate, terrain
+                        if ip[I_FORM] == 3:   # the Q filter on X̂^e (reference: fdfe.dob_filter)
+                            restart = ip[I_FLIGHT] == 1 and not was
+                            y0 = terrain if restart else st_dob_y[b, j]
+                            v0 = 0.0 if restart else st_dob_v[b, j]
+                            w = f[F_DOB_W]
+                            dob_a = w * w * (terrain - y0) - 2.0 * f[F_DOB_Z] * w * v0
+                            dob_v = v0 + T * dob_a
+                            st_dob_y[b, j], st_dob_v[b, j] = y0 + T * dob_v, dob_v
+                    else:
+                        increment = slope_in[b, j] * speed * T
+                    if contact:
+                        run = speed * T
+                        tan = increment / run if run > 1e-9 else 0.0
+                        theta = _clip(math.atan(tan), -f[F_MAX_ANGLE], f[F_MAX_ANGLE])
+                    theta_hat = _predict(f, ip, st_pred_started, st_pred_last, st_pred_w, st_pred_lags, st_pred_P, st_pred_level,
+                                         st_pred_rate, b, j, theta, p_phi, w_new, P_new, P_sym)
+                    okj = math.isfinite(theta_hat) and math.isfinite(theta)
+                    if not okj:
+                        _reset_predictor(f, ip, s, b, j)
+                        theta_hat, theta = 0.0, 0.0
+                    theta_hat = _clip(theta_hat, -f[F_MAX_ANGLE], f[F_MAX_ANGLE])
+                    if ip[I_FORM] == 3:
+                        dis = _dob_force(f, dob_v, dob_a)
+                    else:
+                        dis = _disturbance(f, ip, theta, theta_hat, speed, vel[j], T)
+                    if ip[I_PREVIEW]:   # reference: preview.take (own X̂^e stored, the leg ahead's fitted)
+                        at = st_preview_at[b]
+                        length = ip[I_PREVIEW_LEN]
+                        st_preview_terrain[b, j, at] = terrain
+                        st_preview_ok[b, j, at] = contact and okj and math.isfinite(terrain) and st_mode[b, j] == VTFIC
+                        k = ip[I_AHEAD + j]
+                        dxj = f[F_PREVIEW_DX + j]
+                        w = ip[I_PREVIEW_W]
+                        if k >= 0 and dxj > 0.0 and speed >= f[F_PREVIEW_MIN_SPEED]:
+                            d = int(math.floor((dxj / speed - f[F_PREVIEW_LEAD]) / T + 0.5))
+                            if d - w >= 1 and d + w < length:
+                                dis = _preview_force(f, st_preview_terrain, st_preview_ok, b, k, at - d, w, length, T, dis)
+                    if ip[I_GATE] and not contact:
+                        dis = 0.0
+                    if not math.isfinite(dis):
+                        okj = False
+                        dis = 0.0
+                    ok[j] = okj
+                    if ip[I_TRIGGER]:
+                        hit = abs(fv - f_d) >= f[F_DF_MAX] or abs(dis) >= f[F_DF_MAX]
+                        st_counter[b, j] = ip[I_WINDOW] if hit else max(st_counter[b, j] - 1, 0)
+                        g_on = st_counter[b, j] > 0
+                    else:
+                        g_on = True
+                    gamma = 1.0 if g_on else 0.0
+                    applied = dis if g_on else 0.0
+                    f_df = f_d - applied if ip[I_SIGN] == 0 else f_d + applied
+                    st_contact[b, j] = contact
+                    st_theta[b, j] = theta
+                    diag[6, b, j] = 1.0 if contact else 0.0
+                else:
+                    diag[6, b, j] = 1.0 if fv > 0.0 else 0.0
+                fi = f_df
+                if ip[I_FCAC]:
+                    ref = f_df if ip[I_FCAC_ERR] == 0 else f_d
+                    fi = f_df + _feed(f, ip, ref - fv)
+                f_di[j] = fi
+                f_d_leg[j] = f_d
+                st_force[b, j] = fv
+                st_height[b, j] = height
+                diag[0, b, j], diag[1, b, j], diag[2, b, j], diag[3, b, j], diag[4, b, j] = theta, theta_hat, dis, \
+                    gamma, f_df
+                diag[8, b, j] = 1.0 if rej[j] else 0.0
         # -- 5. modes (supervisor.update_modes) --------------------------------------------------------------
         busy = st_rd.imu[b] or st_rd.env[b] or st_rd.alarm[b]
         quiet = st_stale[b] == 0 and st_bad_body[b] == 0 and st_bad_speed[b] == 0 and not busy
@@ -897,6 +937,10 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
             xn = f[F_IMP + 0] * x0 + f[F_IMP + 1] * v0 + f[F_IMP + 2] * a0 + f[F_IMP_G + 0] * u
             vn = f[F_IMP + 4] * v0 + f[F_IMP + 5] * a0 + f[F_IMP_G + 1] * u
             an = f[F_IMP + 7] * v0 + f[F_IMP + 8] * a0 + f[F_IMP_G + 2] * u
+            if level == 2 and not ic_law:   # a velocity-level controller's command replaces the law's
+                vn = ext[b, j]
+                an = (vn - v0) / T
+                xn = x0 + T * vn
             if abs(vn) > vlim:
                 v_clip = _clip(vn, -vlim, vlim)
                 xn = x0 + 0.5 * T * (v0 + v_clip)

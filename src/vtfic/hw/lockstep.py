@@ -289,13 +289,11 @@ def run_against(scenario, make_plant, observer=None):
     Its metrics gain the plant's own blocks (``link`` or ``can``; ``timing``, real-time figures of
     :class:`~vtfic.hw.realtime.Pacer`) and ``stopped_at_s``: when the first leg reached STOP [s, the host's
     clock k·T], or None.  ``observer``: :func:`vtfic.sim.runner.simulate`'s (a live log)."""
-    from ..control import VTFICController
     from ..interfaces import STOP
     from ..sim.api import measure_run
     from ..sim.runner import simulate
-    from ..sim.scenario import Built, resolve
-    r = resolve(scenario)
-    controller = VTFICController(r.params, (6,), LEGS, backend=r.backend)
+    from ..sim.scenario import Built, controller_for, resolve
+    r, controller = controller_for(resolve(scenario))   # the facts of the scenario's six-leg plant
     _warm_up(controller)   # before the first exchange: the leg side's clock starts with it
     plant = make_plant(r)
     try:

@@ -66,6 +66,9 @@ def measure_run(built: Built, result: Result) -> Run:
     """The run of a simulated trajectory: its metrics (and the plant's own) beside the resolved scenario."""
     r = built.resolved
     cp = r.params
+    if result.failure is not None:   # a controller that failed: what happened, not metrics of a part-run
+        return Run(r, result, {"controller_failure": result.failure, "periods_run": len(result.time),
+                               "non_finite_commands": result.counters.get("non_finite_commands", 0)})
     metrics = metrics_mod.compute(result, r.terrain, r.x_range, cp.target_force, r.k_e, step_of(r.scenario),
                                   cp.impedance.velocity_limit, cp.safety.stroke)
     metrics.update(built.plant.extra_metrics())

@@ -5,7 +5,7 @@ Layout of ``DIR``: ``scenario.yaml`` (resolved), ``metrics.json``,
 :data:`vtfic.sim.runner.SIGNALS`), PNG plots, and ``manifest.json``.
 
 The manifest is written first with ``status: running`` (before simulating) and
-last with ``status: complete``: resolved scenario and its SHA-256, seed,
+last with ``status: complete`` (or ``failed``, with the ``failure``, when the controller stopped the run): resolved scenario and its SHA-256, seed,
 package and dependency versions, start and end time, every output file with
 its size and SHA-256, and the counters (faults injected, mode changes, guard
 trips).  A run killed at any point therefore leaves either a complete,
@@ -42,6 +42,10 @@ def timeseries_csv(result: Result) -> str:
         if name in result.body:
             cols.append(name)
             data.append(result.body[name])
+    for name, arr in result.diagnostics.items():   # a controller of the API's own, diag.<name>_<leg>
+        for i, leg in enumerate(result.leg_names):
+            cols.append(f"diag.{name}_{leg}")
+            data.append(arr[:, i])
     buf = io.StringIO()
     np.savetxt(buf, np.column_stack(data), delimiter=",", header=",".join(cols), comments="", fmt="%.9g")
     return buf.getvalue()
@@ -94,7 +98,10 @@ def write_run(out: Path, scenario_dict: dict, metrics: dict, result: Result, fig
              "metrics.json": (json.dumps(metrics, indent=2) + "\n").encode(), **figures}
     for name, data in files.items():
         write_atomic(out / name, data)
-    manifest.update(status="complete", ended=utc_now(),
+    failure = metrics.get("controller_failure")
+    if failure is not None:   # the run stopped early: the manifest says why, and it never reads as complete
+        manifest["failure"] = failure
+    manifest.update(status="complete" if failure is None else "failed", ended=utc_now(),
                     files={name: {"bytes": len(data), "sha256": sha256(data)} for name, data in files.items()},
                     counters={"faults_injected": metrics.get("faults_injected", 0),
                               "mode_changes": len(metrics.get("mode_changes", [])),
@@ -130,6 +137,9 @@ def load_run(path: Path) -> RunRecord:
         return RunRecord(path, "incomplete", "no manifest.json")
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         return RunRecord(path, "corrupt", f"manifest.json unreadable: {exc}")
+    if manifest.get("status") == "failed":
+        return RunRecord(path, "incomplete", f"status 'failed': {manifest.get('failure', {}).get('message')}",
+                         manifest)
     if manifest.get("status") != "complete":
         return RunRecord(path, "incomplete", f"status {manifest.get('status')!r} (the run did not finish)",
                          manifest)

@@ -12,6 +12,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from ..control import VTFICController
+from ..control.api import ControllerFailure
 from ..plants.base import Plant, substeps
 from ..trajectory import BODY_SIGNALS, SIGNALS, Result
 
@@ -23,6 +24,11 @@ def simulate(plant: Plant, controller: VTFICController, duration: float,
     ``faults`` (a :class:`vtfic.sim.faults.FaultInjector`) sits between plant and controller.
     ``observer`` (a :class:`vtfic.mcap_log.LiveLog`) may provide the trajectory's arrays (``allocate``),
     is shown them at the start (``start``) and is told each row's index once it is written (``period``).
+
+    A controller of the API's own diagnostics (``diag.<name>`` in its ``diagnostics``) are logged in
+    ``Result.diagnostics``.  A controller that fails (:class:`vtfic.control.api.ControllerFailure`: it
+    raised, or returned the wrong shape) stops the run: the result holds the periods before the failure
+    and ``failure`` says what happened, so that the run directory records the stop.
     """
     period = controller.params.period
     substeps(period, plant.dt)  # fails early on a period that is not a whole multiple
@@ -35,10 +41,15 @@ def simulate(plant: Plant, controller: VTFICController, duration: float,
     meas = plant.reset()
     body_names = [b for b in BODY_SIGNALS if b in plant.signals()]
     body = {b: empty(b, (n,)) for b in body_names}
-    controller.reset(meas)
+    failure = None
+    try:
+        controller.reset(meas)
+    except ControllerFailure as exc:   # its init failed: nothing runs
+        failure, n = _failure(exc), 0
     if observer is not None:
         observer.start(time, log, body, tuple(plant.leg_names))
     f_d0 = controller.params.target_force
+    extra: dict[str, np.ndarray] = {}
     for k in range(n):
         t = meas.time
         f_d = f_d0 if target is None else target(t)
@@ -47,8 +58,16 @@ def simulate(plant: Plant, controller: VTFICController, duration: float,
             seen = faults.measure(meas)
         else:
             seen = meas
-        cmd = controller.step(seen, f_d)
+        try:
+            cmd = controller.step(seen, f_d)
+        except ControllerFailure as exc:
+            failure, n = _failure(exc), k
+            break
         diag = controller.diagnostics
+        if k == 0:
+            extra = {name[len("diag."):]: np.full((n, legs), np.nan) for name in diag if name.startswith("diag.")}
+        for name, arr in extra.items():
+            arr[k] = diag["diag." + name]
         time[k] = t
         log["F_e"][k] = meas.force
         log["F_d"][k] = f_d
@@ -71,7 +90,15 @@ def simulate(plant: Plant, controller: VTFICController, duration: float,
             meas = plant.step(cmd, period if faults is None else faults.period_for(t))
     plant.close()   # a plant's end-of-run checks and outputs (MuJoCo: warnings, video)
     counters = run_counters(controller, plant, 0 if faults is None else faults.injected)
-    return Result(time=time, leg_names=tuple(plant.leg_names), signals=log, counters=counters, body=body)
+    if failure is not None:   # the rows written before the failure
+        time, log, body = time[:n], {k: v[:n] for k, v in log.items()}, {k: v[:n] for k, v in body.items()}
+        extra = {k: v[:n] for k, v in extra.items()}
+    return Result(time=time, leg_names=tuple(plant.leg_names), signals=log, counters=counters, body=body,
+                  diagnostics=extra, failure=failure)
+
+
+def _failure(exc: ControllerFailure) -> dict:
+    return {"controller": exc.controller, "period": exc.period, "time_s": exc.time, "message": str(exc)}
 
 
 def run_counters(controller, plant, faults_injected: int) -> dict:

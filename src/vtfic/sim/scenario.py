@@ -16,12 +16,12 @@ from typing import Any, Callable, Literal, Optional
 
 import numpy as np
 import yaml
-from pydantic import model_validator
+from pydantic import AliasChoices, field_validator, model_validator
 
-from ..control import ControllerParams, PRESET_OPTIONS, VTFICController, preset
+from ..control import ControllerParams, PRESET_OPTIONS, VTFICController, api, preset
 from ..mujoco.params import MujocoParams
 from ..plants.base import substeps
-from ..interfaces import DEFAULT_SPACING, GRAVITY, track_y
+from ..interfaces import DEFAULT_SPACING, GRAVITY, LEGS, leg_positions, track_y
 from ..plants.hexapod import HexapodPlant
 from ..plants.single_leg import SingleLegPlant
 from ..terrain.field import TrackProfile
@@ -91,16 +91,29 @@ class PlantSpec(Params):
 
 # -- control and run ----------------------------------------------------------------
 class ControlSpec(Params):
-    preset: str = field("vtfic", doc="one of: " + ", ".join(PRESET_OPTIONS))
+    preset: str = field("vtfic", validation_alias=AliasChoices("preset", "controller"),
+                        doc="the controller (key `preset` or `controller`): a preset (" + ", ".join(PRESET_OPTIONS)
+                        + "), an installed controller (entry point group vtfic.controllers), module:Class or "
+                        "file.py:Class (vtfic.control.api; docs/controllers.md)")
     period_ms: float = field(1.0, unit="ms", gt=0, le=100)
     target_force: float = field(600.0, unit="N", gt=0, le=1e5, doc="nominal F^d")
-    options: dict[str, Any] = field({}, doc="nested ControllerParams overrides (impedance, fdfe, fcac)")
+    options: dict[str, Any] = field({}, doc="nested ControllerParams overrides (impedance, fdfe, fcac), and a "
+                                    "controller of the API's own fields")
 
-    @model_validator(mode="after")
-    def _preset(self):
-        if self.preset not in PRESET_OPTIONS:
-            raise ValueError(f"preset = {self.preset!r}: must be one of {', '.join(PRESET_OPTIONS)}")
-        return self
+    @field_validator("preset")
+    @classmethod
+    def _controller(cls, name: str) -> str:
+        name = api.canonical(name)
+        try:
+            api.lookup(name)   # refuses an unknown name, a missing file or a class that is no controller
+        except ConfigError as exc:
+            raise ValueError(str(exc)) from None
+        return name
+
+    @property
+    def controller(self) -> "api.ControllerRef":
+        """The controller this names (:func:`vtfic.control.api.find`)."""
+        return api.find(self.preset)
 
 
 class TargetStep(Params):
@@ -190,6 +203,7 @@ class Scenario(Params):
         data = merge(data, nested)
         out = validated(Scenario, data)
         out.controller_params()
+        out.controller_options()
         return out
 
     def with_plant(self, kind: str) -> "Scenario":
@@ -225,21 +239,37 @@ class Scenario(Params):
         return {"mass": self.plant.mass, **REDUNDANCY[self.plant.kind]}
 
     def controller_params(self) -> ControllerParams:
+        """The safety stack's and the built-in chain's parameters: the preset's (``ic``'s under a controller of
+        the API, whose own fields are :meth:`controller_options`) with ``control.options`` and the plant's
+        geometry, stroke, contact model and body equations."""
         c = self.control
-        geo = c.options.get("geometry", {}) if isinstance(c.options.get("geometry", {}), dict) else {}
+        ref = c.controller
+        _, options = api.split_options(ref, c.options)
+        if not ref.builtin and ref.level == "velocity" and "enabled" not in options.get("attitude", {}):
+            options = merge(options, {"attitude": {"enabled": False}})   # the controller owns the foot
+        geo = options.get("geometry", {}) if isinstance(options.get("geometry", {}), dict) else {}
         if "spacing" in geo and geo["spacing"] != self.plant.spacing:
             raise ConfigError(f"control.options.geometry.spacing = {geo['spacing']}: must equal plant.spacing "
                               f"= {self.plant.spacing} (it is taken from the plant) [m]")
         try:
-            return preset(c.preset, **merge(c.options, {
+            return preset(c.preset if ref.builtin else "ic", **merge(options, {
                 "period": c.period_ms * 1e-3, "target_force": c.target_force,
                 "geometry": {"spacing": self.plant.spacing},
-                "safety": {"stroke": self._stroke(), **c.options.get("safety", {})},
-                "redundancy": {**self._body_equations(), **c.options.get("redundancy", {})},
-                "fdfe": {"slope": {"observer_model": c.options.get("fdfe", {}).get("slope", {}).get(
+                "safety": {"stroke": self._stroke(), **options.get("safety", {})},
+                "redundancy": {**self._body_equations(), **options.get("redundancy", {})},
+                "fdfe": {"slope": {"observer_model": options.get("fdfe", {}).get("slope", {}).get(
                     "observer_model", self.plant.resolved_contact())}}}))
         except ConfigError as exc:
             raise ConfigError(f"control.options: {exc}") from None
+
+    def controller_options(self):
+        """A controller of the API's own parameters (its ``Params`` from ``control.options``); None for a
+        preset."""
+        ref = self.control.controller
+        if ref.builtin:
+            return None
+        own, _ = api.split_options(ref, self.control.options)
+        return validated(ref.cls.Params, own, "control.options")
 
 
 #: the body monitor per plant kind: its residual filter, and the residuals' noise levels — the peaks of
@@ -318,6 +348,7 @@ def load_scenario(source: str, sets: tuple[str, ...] | list[str] = (), **overrid
     data = merge(data, overrides)
     scenario = validated(Scenario, data)
     scenario.controller_params()  # validate the controller options now, not at run time
+    scenario.controller_options()
     return scenario
 
 
@@ -364,7 +395,8 @@ def backend_of(scenario: Scenario, backend: Optional[str] = None) -> str:
 def one_compiled_loop(scenario: Scenario, backend: Optional[str] = None) -> bool:
     """Whether a run of ``scenario`` is one compiled loop: a reduced plant on ``numba`` without faults
     (a fault injector is Python, so a faulty run is the runner's loop over compiled parts)."""
-    return backend_of(scenario, backend) == "numba" and scenario.plant.kind != "mujoco" and not scenario.faults
+    return (backend_of(scenario, backend) == "numba" and scenario.plant.kind != "mujoco" and not scenario.faults
+            and scenario.control.controller.builtin)
 
 
 def resolve(scenario: Scenario, backend: Optional[str] = None) -> Resolved:
@@ -469,6 +501,44 @@ def _plant_facts(r: Resolved, section: str, facts: dict) -> Resolved:
     return dataclasses.replace(r, params=r.params.replace(**nest(section, missing))) if missing else r
 
 
+def plant_facts(r: Resolved, plant=None) -> api.PlantFacts:
+    """What a controller may know of its robot (:class:`vtfic.control.api.PlantFacts`): the built plant's own
+    body inertia and contact depth where it has them (MuJoCo computes them from its model), else the
+    scenario's plant section (the reduced robot, and the hardware, which reports none)."""
+    ps, cp = r.scenario.plant, r.params
+    six = ps.kind != "leg"
+    inertia = getattr(plant, "body_inertia", None) or ((ps.inertia_roll, ps.inertia_pitch) if six else None)
+    x, y = leg_positions(ps.spacing) if six else (np.zeros(1), np.zeros(1))
+    return api.PlantFacts(
+        leg_names=LEGS if six else ("RM",), leg_x=x, leg_y=y, period=cp.period, target_force=cp.target_force,
+        mass=r.mass, inertia_roll=inertia[0] if inertia else None, inertia_pitch=inertia[1] if inertia else None,
+        com_height=float(getattr(plant, "contact_depth", 0.0) or 0.0), velocity_limit=cp.impedance.velocity_limit,
+        acceleration_limit=cp.safety.acceleration_limit,
+        stroke=tuple(cp.safety.stroke) if cp.safety.stroke is not None else None,
+        ground_stiffness=cp.fdfe.contact.k_e, ground_damping=cp.fdfe.contact.b_e, stack_params=cp)
+
+
+def controller_for(r: Resolved, plant=None) -> tuple[Resolved, Any]:
+    """The resolved scenario completed by its plant's facts, and its controller: the one place where both
+    simulation (:func:`build`) and the hardware host (:func:`vtfic.hw.lockstep.run_against`) get them.
+
+    The body equations take the plant's inertia, leg mass and contact depth unless the scenario gives them;
+    so does the body LQR's model, with the resolved mass.  ``plant`` None (the hardware host, before the
+    link is up): the scenario's plant section gives the facts."""
+    facts = plant_facts(r, plant)
+    inertia = (facts.inertia_roll, facts.inertia_pitch) if facts.inertia_roll is not None else ()
+    r = _plant_facts(r, "redundancy", dict(zip(("inertia_roll", "inertia_pitch"), inertia),
+                                           leg_mass=getattr(plant, "leg_mass", 0.0), contact_depth=facts.com_height))
+    if r.params.attitude.lqr.enabled and inertia:
+        r = _plant_facts(r, "attitude.lqr", dict(zip(("roll_inertia", "pitch_inertia"), inertia),
+                                                 mass=r.mass, com_height=facts.com_height))
+    legs = facts.leg_names
+    ref = r.scenario.control.controller
+    if ref.builtin:
+        return r, VTFICController(r.params, (len(legs),), legs, backend=r.backend)
+    return r, api.Wrapped(ref, r.scenario.controller_options(), r.params, plant_facts(r, plant))
+
+
 def build(scenario: Scenario, plant_kind: str | None = None, backend: str | None = None) -> Built:
     """Plant, controller and fault injector of a scenario (``plant_kind`` overrides its plant)."""
     if plant_kind is not None:
@@ -480,14 +550,8 @@ def build(scenario: Scenario, plant_kind: str | None = None, backend: str | None
         plant = compiled_plant(PLANTS[scenario.plant.kind](r))
     else:
         plant = PLANTS[scenario.plant.kind](r)
+    r, controller = controller_for(r, plant)
     legs = tuple(plant.leg_names)
-    # the body equations take the plant's own inertia and leg mass unless the scenario gives them
-    r = _plant_facts(r, "redundancy", dict(zip(("inertia_roll", "inertia_pitch"), plant.body_inertia or ()),
-                                           leg_mass=plant.leg_mass, contact_depth=plant.contact_depth))
-    if r.params.attitude.lqr.enabled and plant.body_inertia:   # so does the body LQR's model
-        r = _plant_facts(r, "attitude.lqr", dict(zip(("roll_inertia", "pitch_inertia"), plant.body_inertia),
-                                                 mass=r.mass, com_height=plant.contact_depth))
-    controller = VTFICController(r.params, (len(legs),), legs, backend=r.backend)
     injector = (FaultInjector(scenario.faults, scenario.seed, legs, r.params.period, plant.dt)
                 if scenario.faults else None)
     return Built(plant, controller, r, injector, one_compiled_loop(scenario, r.backend))

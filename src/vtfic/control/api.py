@@ -1,0 +1,403 @@
+"""The controller API: what a controller is, for a user's controller as for the built-ins.
+
+A controller is a class with four things (see ``docs/controllers.md`` for a tutorial):
+
+``Params``
+    a parameter model, a subclass of :class:`vtfic.validation.Params` (pydantic), whose fields carry
+    their units and ranges with :func:`vtfic.validation.field`.  ``--set control.options.<field>=…``
+    sets them, ``vtfic sweep`` and ``vtfic tune`` search over them, and a bad value is refused with the
+    field, the value, the range and the unit.
+``level``
+    ``"target"``: the step returns per-leg target forces [N], which the built-in impedance law (eq. 17)
+    tracks, as FDFE/FCAC and skyhook do; ``"velocity"``: it returns per-leg foot velocity commands [m/s]
+    (Z up), which replace the law.
+``init(params, plant, observation) -> state``
+    the state at the start of a run from the plant's facts (:class:`PlantFacts`) and the first
+    (checked) :class:`Observation`.  The state is anything the controller likes (a dict, an array).
+``step(params, state, observation) -> (state, output, diagnostics)``
+    one control period: ``output`` is one value per leg (shape ``(n_legs,)``), ``diagnostics`` a dict of
+    named per-leg arrays (or scalars), logged with the run (``diag.<name>`` in ``timeseries``).
+
+The safety layer wraps every controller, whoever wrote it (:class:`Wrapped`): the measurement checks and
+the body monitor run before the step, so it sees checked values; the supervisor's degraded modes, the
+attitude envelope, the body terms of the shared stack and the output guard run after it.  A leg the
+supervisor has taken out of normal mode runs IC's law with the nominal target (or holds), whatever the
+controller asked; a non-finite output hands its leg to IC for that period; the guard keeps every command
+within the velocity, acceleration and stroke limits.  So a controller can never command beyond the
+limits, and never emits NaN.
+
+The stack's own options (``safety``, ``redundancy``, ``envelope``, ``attitude``, ``impedance``, …: the
+sections of :class:`vtfic.control.params.ControllerParams`) are set beside the controller's own fields in
+``control.options``; a controller field may not take one of their names.  At the ``"velocity"`` level the
+stack's attitude correction is off unless ``attitude.enabled`` is given: the controller owns the foot.
+
+A controller is named where a preset is named (``--controller``, ``control.controller`` in a scenario):
+``package.module:Class``, ``path/to/file.py:Class``, or the name of an entry point of the group
+``vtfic.controllers`` (:func:`find`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import importlib.metadata
+import importlib.util
+import sys
+from dataclasses import dataclass, field as dc_field
+from pathlib import Path
+from typing import Any, Optional
+
+import numpy as np
+from pydantic import BaseModel
+
+from ..interfaces import LEGS, MODE_NAMES, Command, Measurement
+from ..validation import ConfigError
+from . import compiled as core
+from .params import ControllerParams
+from .presets import PRESET_OPTIONS
+
+LEVELS = {"target": 1, "velocity": 2}
+ENTRY_POINT_GROUP = "vtfic.controllers"
+#: the stack's option sections (ControllerParams' fields): a controller's own field may not take one
+STACK_SECTIONS = tuple(ControllerParams.model_fields)
+
+
+class ControllerFailure(RuntimeError):
+    """A controller of the API raised, or returned an output of the wrong shape: the run stops here.
+
+    The message names the controller and the control period; the runner records the stop."""
+
+    def __init__(self, controller: str, period: int, time: float, why: str):
+        self.controller, self.period, self.time = controller, period, time
+        super().__init__(f"controller {controller} failed at period {period} (t = {time:.3f} s): {why}")
+
+
+@dataclass(frozen=True)
+class PlantFacts:
+    """What a controller may know of the robot it runs on (SI), from the resolved scenario and the plant.
+
+    Leg arrays are in the leg order ``leg_names`` (six legs: ``[LF, LM, LH, RH, RM, RF]``)."""
+
+    leg_names: tuple[str, ...]
+    leg_x: np.ndarray                 # [m] legs' x in the body frame (forward)
+    leg_y: np.ndarray                 # [m] legs' y in the body frame (left)
+    period: float                     # [s] control period T
+    target_force: float               # [N] nominal target F^d per leg at t = 0
+    mass: float                       # [kg] body mass carried by the legs
+    inertia_roll: Optional[float]     # [kg·m²] about x (None: the single leg)
+    inertia_pitch: Optional[float]    # [kg·m²] about y
+    com_height: float                 # [m] the wheel contacts' depth below the centre of mass
+    velocity_limit: float             # [m/s] |Ẋ^c| limit of the guard
+    acceleration_limit: float         # [m/s²] |ΔẊ^c|/T limit of the guard
+    stroke: Optional[tuple[float, float]]   # [m] commanded foot position range (leg frame); None: unlimited
+    ground_stiffness: float           # [N/m] the controller's model of k^e
+    ground_damping: float             # [N·s/m] its b^e
+    stack_params: Optional[ControllerParams] = None   # the safety stack's resolved parameters (BuiltinTargets)
+
+    @property
+    def n_legs(self) -> int:
+        return len(self.leg_names)
+
+
+@dataclass(frozen=True)
+class Observation(Measurement):
+    """What a controller sees each period: the :class:`~vtfic.interfaces.Measurement` after the safety
+    layer's checks (a rejected sample replaced by the last good value, a force judged wrong by the body
+    monitor by its estimate), with the nominal target F^d(t) [N] and the legs' supervisor modes of the last
+    period (:data:`vtfic.interfaces.MODE_NAMES`: 0 normal, 1 IC, 2 estimated, 3 hold, 4 stop)."""
+
+    target_force: float = 0.0
+    modes: Optional[np.ndarray] = None
+
+
+@dataclass(frozen=True)
+class ControllerRef:
+    """A controller by name: a built-in preset (``cls`` None) or a class of this API, and where it came from."""
+
+    name: str
+    cls: Any = None
+    source: str = "preset"            # preset | module | file | entry point
+
+    @property
+    def builtin(self) -> bool:
+        return self.cls is None
+
+    @property
+    def label(self) -> str:
+        """A short name for titles and directory names: the preset's, or the class's."""
+        return self.name if self.cls is None else self.cls.__name__
+
+    @property
+    def level(self) -> str:
+        return "target" if self.cls is None else self.cls.level
+
+
+def _check_class(cls: Any) -> Any:
+    if not isinstance(cls, type):
+        raise ConfigError(f"names {type(cls).__name__}, not a controller class")
+    params = getattr(cls, "Params", None)
+    if not (isinstance(params, type) and issubclass(params, BaseModel)):
+        raise ConfigError(f"the class needs a Params model (a subclass of vtfic.validation.Params)")
+    level = getattr(cls, "level", None)
+    if level not in LEVELS:
+        raise ConfigError(f"level = {level!r}: must be one of {', '.join(map(repr, LEVELS))}")
+    for method in ("init", "step"):
+        if not callable(getattr(cls, method, None)):
+            raise ConfigError(f"the class needs a method {method}(params, …)")
+    clash = sorted(set(params.model_fields) & set(STACK_SECTIONS))
+    if clash:
+        raise ConfigError(f"Params field {clash[0]!r} takes the name of a safety-stack section "
+                          f"({', '.join(STACK_SECTIONS)}); rename it")
+    return cls
+
+
+def _load_file(path: Path) -> Any:
+    key = "vtfic_user_" + hashlib.sha256(str(path).encode()).hexdigest()[:12]
+    if key in sys.modules:
+        return sys.modules[key]
+    spec = importlib.util.spec_from_file_location(key, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[key] = module
+    try:
+        spec.loader.exec_module(module)
+    except BaseException:
+        del sys.modules[key]
+        raise
+    return module
+
+
+def entry_points() -> dict[str, Any]:
+    """The installed controllers: entry point name → its entry point (group ``vtfic.controllers``)."""
+    return {ep.name: ep for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP)}
+
+
+def canonical(name: str) -> str:
+    """A controller name as a scenario keeps it: a file path made absolute (a sweep's workers may start
+    elsewhere), anything else unchanged."""
+    path, sep, attr = name.rpartition(":")
+    if sep and path.endswith(".py"):
+        return f"{Path(path).expanduser().resolve()}:{attr}"
+    return name
+
+
+def find(name: str) -> ControllerRef:
+    """The controller a name gives: a preset, ``module:Class``, ``file.py:Class`` or an entry point's name;
+    a one-line :class:`ConfigError` naming ``control.controller`` otherwise."""
+    try:
+        return lookup(name)
+    except ConfigError as exc:
+        raise ConfigError(f"control.controller = {name!r}: {exc}") from None
+
+
+def lookup(name: str) -> ControllerRef:
+    """:func:`find` with the reason alone (a scenario's validator adds the field)."""
+    if name in PRESET_OPTIONS:
+        return ControllerRef(name)
+    path, sep, attr = name.rpartition(":")
+    if sep:
+        if not attr.isidentifier():
+            raise ConfigError("expected module:Class or file.py:Class, the class name is missing")
+        try:
+            if path.endswith(".py"):
+                file = Path(path).expanduser().resolve()
+                if not file.is_file():
+                    raise ConfigError(f"no such file {file}")
+                module, source = _load_file(file), "file"
+            else:
+                module, source = importlib.import_module(path), "module"
+        except ConfigError:
+            raise
+        except Exception as exc:   # the user's module failed to import: say so in one line
+            raise ConfigError(f"importing {path} failed: {type(exc).__name__}: {exc}") from None
+        if not hasattr(module, attr):
+            raise ConfigError(f"{path} has no attribute {attr!r}")
+        return ControllerRef(name, _check_class(getattr(module, attr)), source)
+    eps = entry_points()
+    if name in eps:
+        try:
+            cls = eps[name].load()
+        except Exception as exc:
+            raise ConfigError(f"loading entry point {eps[name].value} failed: {type(exc).__name__}: {exc}") from None
+        return ControllerRef(name, _check_class(cls), "entry point")
+    choices = ", ".join(list(PRESET_OPTIONS) + sorted(eps))
+    raise ConfigError(f"must be a preset or an installed controller ({choices}), module:Class or file.py:Class")
+
+
+def split_options(ref: ControllerRef, options: dict) -> tuple[dict, dict]:
+    """``control.options`` as (the controller's own fields, the safety stack's sections)."""
+    if ref.builtin:
+        return {}, dict(options)
+    own = {k: v for k, v in options.items() if k in ref.cls.Params.model_fields}
+    stack = {k: v for k, v in options.items() if k not in own}
+    unknown = sorted(set(stack) - set(STACK_SECTIONS))
+    if unknown:
+        fields = ", ".join(list(ref.cls.Params.model_fields) + list(STACK_SECTIONS))
+        raise ConfigError(f"control.options.{unknown[0]}: not a field of {ref.cls.__name__}.Params nor a stack "
+                          f"section (one of: {fields})")
+    return own, stack
+
+
+def option_bounds(ref: ControllerRef, key: str) -> tuple[float, float]:
+    """The declared range of the option ``control.options.<key>``: a field of the controller's own
+    ``Params``, else of the stack (:class:`ControllerParams`); for ``{range: [uniform]}`` in a sweep or a
+    tune."""
+    from ..validation import field_bounds
+    own = ref.cls.Params if not ref.builtin and key.split(".")[0] in ref.cls.Params.model_fields else None
+    return field_bounds(own or ControllerParams, key, f"control.options.{key}")
+
+
+def _as_leg_array(value: Any, n: int) -> Optional[np.ndarray]:
+    arr = np.asarray(value, dtype=float)
+    if arr.shape == ():
+        return np.full(n, float(arr))
+    return arr.reshape(n) if arr.size == n else None
+
+
+class Wrapped:
+    """A controller of the API inside the safety layer, with the interface every runner drives
+    (:class:`vtfic.control.VTFICController`'s: ``reset``, ``step(m, target_force) -> Command``,
+    ``diagnostics`` and the counters).
+
+    The stages around the controller's step are the compiled step the built-ins run
+    (:func:`vtfic.control.compiled.step_with`): its phase 1 (the checks) before the controller's step, its
+    phase 2 (modes, body terms, law, guard) after it, on one robot; the step itself runs in Python."""
+
+    def __init__(self, ref: ControllerRef, params: BaseModel, stack: ControllerParams, facts: PlantFacts):
+        self.ref, self.user_params, self.params, self.facts = ref, params, stack, facts
+        self.name = ref.name
+        self.level = LEVELS[ref.level]
+        self.leg_names = facts.leg_names
+        self.n = facts.n_legs
+        self.inner = core.CompiledController(stack, (self.n,), self.leg_names)
+        self.diagnostic_names: tuple[str, ...] = ()
+        self.diagnostics: dict[str, np.ndarray] = {}
+        self.state: Any = None
+        self.periods = 0
+        self._ext = np.zeros((1, self.n))
+        self._out = core.new_outputs(1, self.n)   # phase 1 writes no output: a scratch set
+        self._work: tuple = ()
+        self._time = 0.0
+
+    # counters: the safety layer's
+    non_finite_commands = property(lambda self: self.inner.non_finite_commands)
+    rejected_samples = property(lambda self: self.inner.rejected_samples)
+    guard_trips = property(lambda self: self.inner.guard_trips)
+    mode_changes = property(lambda self: self.inner.mode_changes)
+    monitor = property(lambda self: self.inner.monitor)
+    guard_log = property(lambda self: self.inner.guard_log)
+
+    def _observe(self, m: Measurement, target: float, has_body: bool) -> Observation:
+        """The checked measurement the stage-0 kernel left in the work buffers."""
+        fl, body = self._work[0], self._work[4]
+        body_kw: dict[str, Any] = {}
+        if has_body:
+            z, pitch, roll, pr, rr = (float(v) for v in body[:5])
+            f = body[5:8]
+            body_kw = dict(body_height=z, pitch=pitch, roll=roll, pitch_rate=pr, roll_rate=rr,
+                           specific_force=None if not np.all(np.isfinite(f)) else f.copy())
+        return Observation(force=fl[0].copy(), foot_height=fl[1].copy(), foot_velocity=fl[2].copy(),
+                           speed=float(self._work[7][0]), time=float(m.time), terrain_slope=m.terrain_slope,
+                           target_force=float(target), modes=self.inner.state.mode[0].copy(), **body_kw)
+
+    def _checked(self, m: Measurement, target: float) -> Observation:
+        inner = self.inner
+        has_body = core.load_measurement(m, inner._in)
+        a = inner._in
+        core.step_with(inner.packed.f, inner.packed.i, inner.state, a.force, a.rel, a.vel, a.slope, a.speed,
+                       a.body, a.time, inner._target, has_body, *self._out, self._work, self.level, self._ext, 1)
+        return self._observe(m, target, has_body), has_body
+
+    def _fail(self, why: str) -> ControllerFailure:
+        return ControllerFailure(self.name, self.periods, self._time, why)
+
+    def reset(self, m: Measurement) -> None:
+        self.inner.reset(m)
+        self._work = core.scratch(self.n, self.inner.state.pred_w.shape[2])
+        self.periods, self._time = 0, float(m.time)
+        # the checks of the first sample see it twice (reset, then the first step) and accept it
+        obs, _ = self._checked(m, self.facts.target_force)
+        try:
+            self.state = self.ref.cls.init(self.user_params, self.facts, obs)
+        except Exception as exc:
+            raise self._fail(f"init raised {type(exc).__name__}: {exc}") from exc
+        self.inner.reset(m)   # the checks' counters start from the first step, as for a built-in
+        self.diagnostics = {k: np.zeros(self.n) for k in core.DIAGNOSTICS}
+
+    def _user_step(self, obs: Observation) -> tuple[np.ndarray, dict]:
+        try:
+            state, output, diag = self.ref.cls.step(self.user_params, self.state, obs)
+        except Exception as exc:
+            raise self._fail(f"step raised {type(exc).__name__}: {exc}") from exc
+        out = _as_leg_array(output, self.n)
+        if out is None:
+            raise self._fail(f"step returned an output of shape {np.shape(output)}, expected ({self.n},) "
+                             f"({'target forces [N]' if self.level == 1 else 'foot velocities [m/s]'} per leg)")
+        diag = dict(diag or {})
+        if self.periods == 0:
+            self.diagnostic_names = tuple(diag)
+        extra = {}
+        for k in self.diagnostic_names:
+            arr = _as_leg_array(diag.get(k, np.nan), self.n)
+            if arr is None:
+                raise self._fail(f"diagnostic {k!r} has shape {np.shape(diag[k])}, expected ({self.n},) or a "
+                                 f"number")
+            extra[k] = arr
+        self.state = state
+        return out, extra
+
+    def step(self, m: Measurement, target_force=None) -> Command:
+        target = self.params.target_force if target_force is None else float(target_force)
+        self._time = float(m.time)
+        obs, has_body = self._checked(m, target)
+        out, extra = self._user_step(obs)
+        inner = self.inner
+        self._ext[0] = out
+        inner._target[0] = target
+        v, x, a, stop, diag = out = core.new_outputs(1, self.n)   # fresh: a caller may keep the command
+        i = inner._in
+        core.step_with(inner.packed.f, inner.packed.i, inner.state, i.force, i.rel, i.vel, i.slope, i.speed,
+                       i.body, i.time, inner._target, has_body, *out, self._work, self.level, self._ext, 2)
+        self.diagnostics = {k: diag[i].reshape(self.n) for i, k in enumerate(core.DIAGNOSTICS)}
+        self.diagnostics.update({f"diag.{k}": val for k, val in extra.items()})
+        self.periods += 1
+        return Command(velocity=v.reshape(self.n), position=x.reshape(self.n), acceleration=a.reshape(self.n),
+                       stop=bool(stop.any()))
+
+
+class BuiltinTargets:
+    """A built-in preset's target chain (FDFE, FCAC, skyhook, …: its per-leg F^di [N]) for a controller of the
+    API that extends a built-in with a term of its own (``examples/controllers/extend_vtfic.py``).
+
+    ``BuiltinTargets("vtfic", plant, **options)`` in ``init``, then ``targets(obs)`` once per period.  The
+    chain takes the scenario's resolved stack (period, target, geometry, stroke, contact model) with the
+    preset's options and ``options`` over them; it sees the observation the wrapper already checked.  Only
+    its targets are used: a preset's body terms (``recommended``'s attitude correction) act on the foot
+    velocity, which the stack of the wrapping controller owns."""
+
+    def __init__(self, name: str, plant: PlantFacts, **options: Any):
+        from ..validation import merge, validated
+        from .controller import VTFICController
+        if name not in PRESET_OPTIONS:
+            raise ConfigError(f"BuiltinTargets: preset = {name!r}: must be one of {', '.join(PRESET_OPTIONS)}")
+        stack = plant.stack_params or ControllerParams()
+        params = validated(ControllerParams, merge(merge(stack.model_dump(), PRESET_OPTIONS[name]), options))
+        self.controller = VTFICController(params, (plant.n_legs,), plant.leg_names)
+        self._started = False
+
+    def targets(self, obs: Observation) -> np.ndarray:
+        """This period's F^di per leg [N] for the nominal target ``obs.target_force``."""
+        if not self._started:
+            self.controller.reset(obs)
+            self._started = True
+        self.controller.step(obs, obs.target_force)
+        return self.controller.diagnostics["F_di"].copy()
+
+
+def describe(ref: ControllerRef) -> str:
+    """One line for ``vtfic list``."""
+    doc = (ref.cls.__doc__ or "").strip().splitlines()
+    return f"{ref.level}-level controller ({ref.source}){': ' + doc[0] if doc else ''}"
+
+
+__all__ = ["BuiltinTargets", "ControllerFailure", "ControllerRef", "LEGS", "MODE_NAMES", "Observation", "PlantFacts", "Wrapped",
+           "canonical", "describe", "entry_points", "find", "lookup", "option_bounds", "split_options"]

@@ -1,0 +1,126 @@
+"""Controllers of the API that misbehave, for tests/test_controller_api.py."""
+
+import numpy as np
+
+from vtfic.validation import Params, field
+
+
+class _NoParams(Params):
+    pass
+
+
+class RaisesAt:
+    """Raises at a given period."""
+
+    level = "target"
+
+    class Params(Params):
+        at: int = field(50, ge=0, le=10**6, doc="the period at which step raises")
+
+    @staticmethod
+    def init(params, plant, obs):
+        return 0
+
+    @staticmethod
+    def step(params, k, obs):
+        if k == params.at:
+            raise ZeroDivisionError("boom")
+        return k + 1, np.full(plant_legs(obs), obs.target_force), {"k": float(k)}
+
+
+def plant_legs(obs):
+    return obs.force.shape[0]
+
+
+class InitRaises:
+    level = "target"
+    Params = _NoParams
+
+    @staticmethod
+    def init(params, plant, obs):
+        raise RuntimeError("no start")
+
+    @staticmethod
+    def step(params, state, obs):   # never reached
+        return state, obs.force, {}
+
+
+class WrongShape:
+    level = "target"
+    Params = _NoParams
+
+    @staticmethod
+    def init(params, plant, obs):
+        return None
+
+    @staticmethod
+    def step(params, state, obs):
+        return state, np.zeros(3), {}
+
+
+class NaNVelocity:
+    """Emits NaN on legs 0 and 2, a sane command elsewhere."""
+
+    level = "velocity"
+    Params = _NoParams
+
+    @staticmethod
+    def init(params, plant, obs):
+        return None
+
+    @staticmethod
+    def step(params, state, obs):
+        v = np.zeros(obs.force.shape[0])
+        v[[0, 2]] = np.nan
+        return state, v, {}
+
+
+class HugeVelocity:
+    level = "velocity"
+    Params = _NoParams
+
+    @staticmethod
+    def init(params, plant, obs):
+        return None
+
+    @staticmethod
+    def step(params, state, obs):
+        return state, np.full(obs.force.shape[0], 1e6), {}
+
+
+class HugeTarget:
+    level = "target"
+    Params = _NoParams
+
+    @staticmethod
+    def init(params, plant, obs):
+        return None
+
+    @staticmethod
+    def step(params, state, obs):
+        return state, np.full(obs.force.shape[0], 1e9), {}
+
+
+class Recorder:
+    """Keeps every observation it was given (class-level, for the test to read)."""
+
+    level = "target"
+    Params = _NoParams
+    seen: list = []
+    facts: list = []
+
+    @staticmethod
+    def init(params, plant, obs):
+        Recorder.seen.clear()
+        Recorder.facts[:] = [plant]
+        return None
+
+    @staticmethod
+    def step(params, state, obs):
+        Recorder.seen.append(obs)
+        return state, np.full(obs.force.shape[0], obs.target_force), {}
+
+
+class NotAController:
+    level = "force"
+    Params = _NoParams

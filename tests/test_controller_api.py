@@ -1,0 +1,190 @@
+"""The controller API (vtfic.control.api): a user's controller named like a preset, wrapped by the same
+safety stack as the built-ins, its failures recorded, its parameters validated, its diagnostics logged."""
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from vtfic.cli import EXIT_CONTROLLER_FAILED, main
+from vtfic.control import api
+from vtfic.interfaces import Measurement
+from vtfic.sim.api import run_scenario
+from vtfic.sim.results import load_run
+from vtfic.sim.scenario import build, controller_for, resolve, scenario
+from vtfic.validation import ConfigError
+
+ROOT = Path(__file__).resolve().parents[1]
+FAULTY = ROOT / "tests" / "controllers" / "faulty.py"
+EXAMPLES = ROOT / "examples" / "controllers"
+PD = f"{EXAMPLES / 'force_pd.py'}:ForcePD"
+FLAT = scenario("flat").replace({"run.x_end": None, "run.duration": 0.3})
+
+
+def faulty(name):
+    return f"{FAULTY}:{name}"
+
+
+def invoke(*args):
+    return CliRunner().invoke(main, list(args), catch_exceptions=False)
+
+
+def with_controller(name, **options):
+    return FLAT.replace({"control.preset": name, "control.options": options})
+
+
+# -- naming a controller ---------------------------------------------------------------------------------------
+def test_a_preset_a_file_and_a_module_name_a_controller(monkeypatch):
+    assert api.find("vtfic").builtin
+    ref = api.find(PD)
+    assert ref.cls.__name__ == "ForcePD" and ref.source == "file" and ref.level == "target"
+    monkeypatch.syspath_prepend(str(EXAMPLES))
+    assert api.find("admittance:Admittance").level == "velocity"
+    assert api.find("admittance:Admittance").source == "module"
+
+
+def test_an_entry_point_names_a_controller_and_vtfic_list_shows_it(monkeypatch):
+    class EntryPoint:
+        name, value = "pd", "force_pd:ForcePD"
+
+        def load(self):
+            return api.find(PD).cls
+    monkeypatch.setattr(api, "entry_points", lambda: {"pd": EntryPoint()})
+    assert api.find("pd").source == "entry point"
+    out = invoke("list").output
+    assert "installed controllers" in out and "pd" in out and "target-level" in out
+
+
+@pytest.mark.parametrize("name, needle", [
+    ("nope", "must be a preset or an installed controller"),
+    ("missing.py:X", "no such file"),
+    (f"{EXAMPLES / 'force_pd.py'}:Nope", "has no attribute 'Nope'"),
+    (f"{FAULTY}:NotAController", "level = 'force'"),
+    ("no_such_module_xyz:C", "importing no_such_module_xyz failed"),
+    (f"{EXAMPLES / 'force_pd.py'}:", "class name is missing"),
+])
+def test_a_bad_controller_name_is_one_line_naming_the_field(name, needle):
+    with pytest.raises(ConfigError) as exc:
+        with_controller(name)
+    assert needle in str(exc.value) and str(exc.value).startswith(f"control.preset = {name!r}: ")
+    assert "\n" not in str(exc.value)
+
+
+def test_the_scenario_key_controller_is_the_key_preset(tmp_path):
+    path = tmp_path / "mine.yaml"
+    path.write_text(f"name: mine\nterrain: {{kind: flat}}\ncontrol: {{controller: '{PD}'}}\n"
+                    "run: {duration: 0.2}\n")
+    r = invoke("run", str(path), "--out", str(tmp_path / "o"), "--quiet")
+    assert r.exit_code == 0, r.output
+    assert "ForcePD" in r.output
+
+
+def test_a_relative_file_name_is_kept_absolute(monkeypatch):
+    monkeypatch.chdir(EXAMPLES)
+    sc = with_controller("force_pd.py:ForcePD")
+    assert sc.control.preset == PD
+
+
+# -- its parameters ----------------------------------------------------------------------------------------------
+def test_its_options_are_validated_with_field_value_range_and_unit(tmp_path):
+    r = invoke("run", "flat", "--controller", PD, "--set", "control.options.k_pitch=-5", "--out", str(tmp_path))
+    assert r.exit_code == 2
+    line = r.output.strip()
+    assert "control.options.k_pitch" in line and "-5" in line and "N·m/rad" in line and "0" in line
+    r = invoke("run", "flat", "--controller", PD, "--set", "control.options.k_yaw=1", "--out", str(tmp_path))
+    assert r.exit_code == 2 and "control.options.k_yaw" in r.output and "ForcePD.Params" in r.output
+
+
+def test_its_options_and_the_stacks_sections_are_set_side_by_side():
+    sc = with_controller(PD, k_pitch=123.0, safety={"acceleration_limit": 20.0}, impedance={"velocity_limit": 0.5})
+    assert sc.controller_options().k_pitch == 123.0
+    assert sc.controller_params().impedance.velocity_limit == 0.5
+
+
+# -- the safety layer wraps it -------------------------------------------------------------------------------------
+def test_it_sees_the_checked_measurement_and_the_plants_facts():
+    Recorder = api.find(faulty("Recorder")).cls
+    r, controller = controller_for(resolve(with_controller(faulty("Recorder"))))
+    m = Measurement(force=np.full(6, 600.0), foot_height=np.zeros(6), foot_velocity=np.zeros(6), speed=1.0,
+                    time=0.0, body_height=0.0, pitch=0.0, roll=0.0, pitch_rate=0.0, roll_rate=0.0)
+    controller.reset(m)
+    bad = np.full(6, 600.0)
+    bad[3] = np.nan
+    controller.step(Measurement(**{**m.__dict__, "force": bad, "time": 0.001}))
+    obs = Recorder.seen[-1]
+    assert isinstance(obs, api.Observation)
+    assert np.all(np.isfinite(obs.force)) and obs.force[3] == 600.0   # the last good value stands in
+    assert obs.target_force == r.params.target_force and obs.modes.shape == (6,)
+    facts = Recorder.facts[0]
+    assert facts.n_legs == 6 and facts.mass == r.mass and facts.period == r.params.period
+    assert facts.inertia_pitch == r.scenario.plant.inertia_pitch and facts.leg_x[0] > 0 > facts.leg_x[2]
+
+
+def test_a_non_finite_output_hands_its_leg_to_ic_and_never_reaches_the_command():
+    run = run_scenario(with_controller(faulty("NaNVelocity")))
+    v = run.result.signals["cmd_velocity"]
+    assert np.all(np.isfinite(v))
+    modes = run.result.signals["mode"]
+    assert np.all(modes[:, [0, 2]] == 1) and np.all(modes[:, [1, 3, 4, 5]] == 0)
+    assert run.metrics["non_finite_commands"] == 0
+
+
+@pytest.mark.parametrize("name", ["HugeVelocity", "HugeTarget"])
+def test_the_guard_keeps_any_output_within_the_limits(name):
+    run = run_scenario(with_controller(faulty(name)))
+    limit = run.resolved.params.impedance.velocity_limit
+    assert np.max(np.abs(run.result.signals["cmd_velocity"])) <= limit + 1e-12
+    assert run.metrics["commands_beyond_limits"] == 0
+
+
+# -- a failing controller --------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("name, period, needle", [
+    ("RaisesAt", 50, "step raised ZeroDivisionError: boom"),
+    ("WrongShape", 0, "output of shape (3,), expected (6,)"),
+    ("InitRaises", 0, "init raised RuntimeError: no start"),
+])
+def test_a_failing_controller_is_named_with_its_period_and_the_run_directory_records_the_stop(tmp_path, name,
+                                                                                           period, needle):
+    out = tmp_path / "run"
+    r = CliRunner().invoke(main, ["run", "flat", "--controller", faulty(name), "--out", str(out), "--set",
+                                  "run.duration=0.3", "--set", "run.x_end=null", "--quiet"])
+    assert r.exit_code == EXIT_CONTROLLER_FAILED
+    line = r.output.strip()
+    assert line.count("\n") == 0 and "Traceback" not in line
+    assert f"controller {faulty(name)} failed at period {period}" in line and needle in line
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["status"] == "failed" and manifest["failure"]["period"] == period
+    assert load_run(out).status == "incomplete" and needle in load_run(out).reason
+    rows = (out / "timeseries.csv").read_text().strip().splitlines()
+    assert len(rows) == 1 + period   # the header, then every period before the failure
+
+
+# -- its diagnostics -------------------------------------------------------------------------------------------------
+def test_its_diagnostics_are_logged_with_the_run(tmp_path):
+    out = tmp_path / "run"
+    r = invoke("run", "flat", "--controller", PD, "--out", str(out), "--set", "run.duration=0.2", "--set",
+               "run.x_end=null", "--quiet")
+    assert r.exit_code == 0, r.output
+    header = (out / "timeseries.csv").read_text().splitlines()[0].split(",")
+    assert {f"diag.shift_{leg}" for leg in ("LF", "LM", "LH", "RH", "RM", "RF")} <= set(header)
+
+
+def test_a_controller_that_returns_the_nominal_targets_runs_as_ic():
+    """The wrapper's two phases around the user's step are IC's step when the step returns F^d on every leg:
+    it adds nothing of its own to the chain."""
+    mine = run_scenario(with_controller(f"{FAULTY}:Recorder"))
+    ic = run_scenario(FLAT.replace({"control.preset": "ic"}))
+    np.testing.assert_allclose(mine.result.signals["cmd_velocity"], ic.result.signals["cmd_velocity"],
+                               rtol=0, atol=1e-12)
+
+
+# -- the hardware host resolves what the simulation resolves --------------------------------------------------------
+@pytest.mark.parametrize("name", ["vtfic", "lqr-preview", PD])
+def test_the_hw_host_and_the_simulation_resolve_the_same_parameters(name):
+    sc = scenario("single-slope").replace({"plant.kind": "hexapod", "control.preset": name})
+    host, _ = controller_for(resolve(sc))          # the hardware host: the plant reports no facts
+    sim = build(sc).resolved
+    assert host.params == sim.params
