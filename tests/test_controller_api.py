@@ -188,3 +188,54 @@ def test_the_hw_host_and_the_simulation_resolve_the_same_parameters(name):
     host, _ = controller_for(resolve(sc))          # the hardware host: the plant reports no facts
     sim = build(sc).resolved
     assert host.params == sim.params
+
+
+def test_any_controller_may_drive_the_same_fake_but_not_at_another_period():
+    from vtfic.hw.lockstep import config_hash
+    sc = scenario("single-slope").replace({"plant.kind": "hexapod"})
+    assert config_hash(sc) == config_hash(sc.replace({"control.preset": PD, "control.options": {"k_pitch": 1.0}}))
+    assert config_hash(sc) != config_hash(sc.replace({"control.period_ms": 2.0}))
+    assert config_hash(sc) != config_hash(sc.replace({"speed": 1.5}))
+
+
+def test_a_lockstep_run_against_the_fake_with_a_user_controller():
+    import threading
+    from vtfic.hw.lockstep import FakeHardware, run_on_host
+    from vtfic.hw.transport import Link, UdpTransport
+    sc = scenario("single-slope").replace({"plant.kind": "hexapod", "run.x_end": 0.3, "control.preset": PD})
+    fake_end = UdpTransport()
+    host_end = UdpTransport(peer=fake_end.address)
+    fake = FakeHardware(sc.replace({"control.preset": "ic"}), Link(fake_end))   # the robot knows no controller
+    server = threading.Thread(target=fake.serve, kwargs={"silence": 10.0})
+    server.start()
+    try:
+        run = run_on_host(sc, Link(host_end))
+    finally:
+        server.join(20)
+        fake_end.close()
+        host_end.close()
+    assert run.metrics["link"]["lost"] == 0 and run.result.failure is None
+    assert run.result.diagnostics["shift"].shape == run.result.signals["F_e"].shape
+
+
+# -- sweep and tune over its own fields ----------------------------------------------------------------------------
+def test_a_sweep_and_a_tune_search_its_fields_over_their_declared_ranges(tmp_path):
+    from vtfic import sweep, tune
+    spec = sweep.load_spec(EXAMPLES / "sweep-force-pd.yaml")
+    assert spec.set["control.controller"] == PD     # relative to the spec
+    assert spec.random.params["control.options.k_pitch"] == {"uniform": [0.0, 1e5]}
+    assert spec.random.params["control.options.d_pitch"] == {"uniform": [0.0, 1e4]}
+    t = tune.load_spec(EXAMPLES / "tune-force-pd.yaml")
+    assert t.controller == PD and t.params["k_roll"] == {"uniform": [0.0, 1e5]}
+    assert tune.preset_values(t) == {"k_pitch": 2000.0, "d_pitch": 200.0, "k_roll": 1000.0}   # its defaults
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(f"scenario: flat\nset: {{control.controller: '{PD}'}}\nrandom:\n  params:\n"
+                   "    control.options.k_pitch: {range: [loguniform]}\nmetrics: [max_abs_pitch_deg]\n")
+    with pytest.raises(ConfigError, match=r"random.params.control.options.k_pitch.range = \[loguniform\]: .*low > 0"):
+        sweep.load_spec(bad)
+    bad.write_text("scenario: flat\nrandom:\n  params:\n    speed: {range: [uniform]}\nmetrics: [max_abs_pitch_deg]\n")
+    assert sweep.load_spec(bad).random.params["speed"] == {"uniform": [0.0, 10.0]}   # a scenario field's range
+    bad.write_text("scenario: flat\nrandom:\n  params:\n    description: {range: [uniform]}\n"
+                   "metrics: [max_abs_pitch_deg]\n")
+    with pytest.raises(ConfigError, match="description: the field has no range on both sides"):
+        sweep.load_spec(bad)

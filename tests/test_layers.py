@@ -95,6 +95,58 @@ def test_the_package_graph_has_no_cycle():
         visit(node, [])
 
 
+def _module_cycle(imports: dict[str, set[str]]) -> list[str] | None:
+    """A cycle among the modules (every import, those inside functions included: a lazy import that closes
+    a loop still ties the modules together), or None.  An import of a name inside a module counts as the
+    module's."""
+    modules = set(imports)
+
+    def owner(target: str) -> str:
+        while target not in modules and "." in target:
+            target = target.rsplit(".", 1)[0]
+        return target
+    graph = {m: sorted({owner(t) for t in ts} & modules - {m}) for m, ts in imports.items()}
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(node):
+        state[node] = 1
+        stack.append(node)
+        for nxt in graph[node]:
+            if state.get(nxt) == 1:
+                return stack[stack.index(nxt):] + [nxt]
+            if nxt not in state:
+                found = visit(nxt)
+                if found:
+                    return found
+        stack.pop()
+        state[node] = 2
+        return None
+
+    for node in sorted(graph):
+        if node not in state:
+            found = visit(node)
+            if found:
+                return found
+    return None
+
+
+def test_the_module_graph_has_no_cycle():
+    """Modules, not only packages: hw.realtime once imported a constant from hw.lockstep, which imports
+    hw.plant, which imports hw.realtime."""
+    cycle = _module_cycle(_imports())
+    assert cycle is None, "module cycle: " + " → ".join(cycle)
+
+
+def test_the_module_cycle_check_finds_a_lazy_loop():
+    imports = {"vtfic.hw.realtime": {"vtfic.hw.lockstep.GOODBYE"}, "vtfic.hw.lockstep": {"vtfic.hw.plant"},
+               "vtfic.hw.plant": {"vtfic.hw.realtime"}, "vtfic.hw.protocol": set()}
+    assert _module_cycle(imports) == ["vtfic.hw.lockstep", "vtfic.hw.plant", "vtfic.hw.realtime",
+                                      "vtfic.hw.lockstep"]
+    imports["vtfic.hw.realtime"] = {"vtfic.hw.protocol"}
+    assert _module_cycle(imports) is None
+
+
 def test_the_layer_check_catches_a_forbidden_edge(tmp_path, monkeypatch):
     """The checker itself works: a control module importing the simulator is reported."""
     fake = tmp_path / "vtfic"

@@ -265,6 +265,42 @@ def realtime_factors(repeats: int, quick: bool) -> tuple[dict, dict]:
     return out, startup
 
 
+#: the controllers of the API timed by :func:`user_controllers` (examples/controllers, from a source checkout)
+USER_EXAMPLES = ("force_pd.py:ForcePD", "admittance.py:Admittance", "extend_vtfic.py:VTFICPlusPitchDamping")
+
+
+def user_controllers(repeats: int) -> dict | None:
+    """``user_controllers``: real-time factors of the single slope at 1 m/s on the reduced six-leg robot for
+    the plain-Python example controllers (their step in the runner's Python loop, between the compiled
+    checks and stages), beside the built-in ``ic`` through the same Python loop (the ``numba`` backend with
+    a fault-free injector-less ``simulate``) and through its compiled loop.  None outside a source checkout
+    (the examples are not installed)."""
+    from .sim.runner import simulate
+    from .sim.scenario import build, scenario
+    examples = Path(__file__).resolve().parents[2] / "examples" / "controllers"
+    if not examples.is_dir():
+        return None
+    base = scenario("single-slope").replace({"plant.kind": "hexapod", "run.backend": "numba"})
+
+    def rtf(name: str, compiled: bool = False) -> float:
+        walls = []
+        sc = base.replace({"control.preset": name})
+        for _ in range(repeats + 1):
+            b = build(sc)
+            t0 = time.perf_counter()
+            if compiled:
+                from .sim.compiled import run_compiled
+                run_compiled(b.plant, b.controller, b.resolved, None)
+            else:
+                simulate(b.plant, b.controller, b.resolved.duration, b.resolved.target)
+            walls.append(time.perf_counter() - t0)
+        return sc.duration() / statistics.median(walls[1:])   # the first run loads the kernels
+    out = {"ic_compiled_loop": rtf("ic", compiled=True), "ic_python_loop": rtf("ic")}
+    for name in USER_EXAMPLES:
+        out[name.split(":")[1]] = rtf(str(examples / name))
+    return out
+
+
 def predictor_peer(repeats: int) -> dict:
     from .analysis import arima_oracle
     from .control import PredictorParams, predictors
@@ -494,6 +530,7 @@ def run(out: Path | None = None, quick: bool = False, reproduce: bool = False, r
     res["controller_batch_robot_periods_per_s"] = controller_batch(repeats, quick)
     res["monitor_cost"] = monitor_cost(repeats, quick)
     res["batch_robot_periods_per_s"] = batch_throughput(repeats, quick)
+    res["user_controllers_rtf"] = user_controllers(max(1, min(repeats, 3)))
     res["peers"] = {"predictor": predictor_peer(repeats), "ic_loop": ic_loop_peer(repeats)}
     res["mujoco"] = mujoco_factors(max(1, min(repeats, 3)))
     res["hw"] = hw_figures(repeats)
@@ -541,6 +578,10 @@ def table(res: dict) -> str:
               "[robot·periods/s]"]
     for cores, row in res["batch_robot_periods_per_s"].items():
         lines.append(f"  {cores:8s}" + "  ".join(f"N={n}: {v:.3g}" for n, v in row.items()))
+    u = res.get("user_controllers_rtf")
+    if u:
+        lines += ["", "controllers of the API in plain Python, single slope 1 m/s, reduced six-leg robot [× real time]",
+                  "  " + ", ".join(f"{k} {v:.1f}×" for k, v in u.items())]
     p = res["peers"]["predictor"]
     lines += ["", f"predictor: online arima-rls {p['online_arima_rls_us']:.1f} µs, statsmodels extend() "
               f"{p['statsmodels_extend_us']:.0f} µs ({p['ratio']:.0f}×)"]

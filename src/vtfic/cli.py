@@ -536,14 +536,29 @@ def bench(out: Path | None, quick: bool, with_reproduce: bool, repeats: int | No
 @click.option("--out", type=click.Path(path_type=Path), required=True, help="leaderboard directory (resumable)")
 @click.option("--plant", type=click.Choice(["hexapod", "mujoco", "both"]), default="hexapod", show_default=True)
 @click.option("--fast", is_flag=True, help="fewer speeds, road classes, seeds and random terrains")
+@click.option("--preset", "presets", multiple=True, metavar="NAME",
+              help="rank these built-in presets only (repeatable; ic, the score's reference, always runs)")
+@click.option("--controller", "controllers", multiple=True, metavar="NAME",
+              help="also rank this controller (repeatable): an installed one, module:Class or file.py:Class "
+                   "(docs/controllers.md)")
 @_WORKERS
 @click.option("--quiet", is_flag=True, help="no progress")
-def leaderboard(out: Path, plant: str, fast: bool, workers: int | None, quiet: bool) -> None:
-    """Every preset on the leaderboard's terrains, ranked (docs/leaderboard.md)."""
+def leaderboard(out: Path, plant: str, fast: bool, presets: tuple[str, ...], controllers: tuple[str, ...],
+                workers: int | None, quiet: bool) -> None:
+    """Every preset (and any --controller) on the leaderboard's terrains, ranked (docs/leaderboard.md)."""
     from . import leaderboard as lb
+    from .control import api
     plants = ("hexapod", "mujoco") if plant == "both" else (plant,)
+    for name in presets:
+        if not api.find(name).builtin:
+            raise ConfigError(f"--preset {name!r}: not a built-in preset (name a controller with --controller)")
+    named = tuple(dict.fromkeys(("ic",) + presets)) if presets else lb.PRESETS
+    for name in controllers:
+        api.find(api.canonical(name))   # a bad name: one line, before anything runs
+    named += tuple(api.canonical(name) for name in controllers)
     with _Steps(len(plants) * len(lb.families(fast)), quiet) as steps:
-        res = lb.run(out, plants, fast, workers, progress=lambda msg: steps(msg.replace(" done", " done in 0 s")))
+        res = lb.run(out, plants, fast, workers, presets=named,
+                     progress=lambda msg: steps(msg.replace(" done", " done in 0 s")))
     from .report.leaderboard import markdown
     click.echo(markdown(res))
     click.echo(f"leaderboard in {res['wall_s']:.1f} s: {out / 'leaderboard.md'}, {out / 'leaderboard.json'}")

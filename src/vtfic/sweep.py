@@ -55,7 +55,9 @@ from pydantic import field_validator, model_validator
 from .io import json_hash, sha256, write_atomic, write_json
 from .validation import ConfigError, Params, field, validated
 
-DISTRIBUTIONS = ("uniform", "loguniform", "integers", "choice")
+DISTRIBUTIONS = ("uniform", "loguniform", "integers", "choice", "range")
+#: ``{range: [uniform|loguniform|integers]}``: a field's own declared range as the bounds (:func:`with_ranges`)
+RANGE_KINDS = ("uniform", "loguniform", "integers")
 SPEC_FILE, MANIFEST = "sweep.yaml", "manifest.json"
 ROW_FIXED = ("run_id", "scenario_sha256")
 ROW_TAIL = ("status", "error", "wall_s")
@@ -76,6 +78,11 @@ class RandomSpec(Params):
             if kind == "choice":
                 if not arg:
                     raise ValueError(f"random.params.{key}.choice: must list at least one value")
+                continue
+            if kind == "range":
+                if len(arg) != 1 or arg[0] not in RANGE_KINDS:
+                    raise ValueError(f"random.params.{key}.range = {arg!r}: must be one of "
+                                     f"{', '.join(f'[{k}]' for k in RANGE_KINDS)} (the field's own range)")
                 continue
             if len(arg) != 2 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in arg):
                 raise ValueError(f"random.params.{key}.{kind} = {arg!r}: must be [low, high], two numbers")
@@ -153,7 +160,46 @@ def load_spec(path: Path) -> SweepSpec:
         beside = path.parent / data["scenario"]   # a scenario path is relative to the spec
         if beside.suffix in (".yaml", ".yml") and beside.exists():
             data["scenario"] = str(beside.resolve())
-    return validated(SweepSpec, data)
+    from .control.api import canonical
+    for key in ("control.controller", "control.preset"):   # a controller file too is relative to the spec
+        if isinstance(data.get("set"), dict) and isinstance(data["set"].get(key), str):
+            data["set"][key] = canonical(data["set"][key], path.parent)
+    spec = validated(SweepSpec, data)
+    if spec.random is not None and any("range" in d for d in spec.random.params.values()):
+        base = base_scenario(spec)
+        params = with_ranges(spec.random.params, lambda key: scenario_bounds(base, key), "random.params.")
+        spec = validated(SweepSpec, {**spec.model_dump(by_alias=True),
+                                     "random": {**spec.random.model_dump(), "params": params}})
+    return spec
+
+
+def with_ranges(params: dict, bounds, where: str = "") -> dict:
+    """``params`` with each ``{range: [kind]}`` replaced by ``{kind: [low, high]}``, the bounds the field
+    declares (``bounds(key)``): a controller's own gains are searched over the range its author gave them."""
+    out = {}
+    for key, dist in params.items():
+        kind, arg = next(iter(dist.items()))
+        if kind != "range":
+            out[key] = dist
+            continue
+        low, high = bounds(key)
+        if arg[0] == "loguniform" and low <= 0:
+            raise ConfigError(f"{where}{key}.range = [loguniform]: the field's range starts at {low:g}; "
+                              f"loguniform needs low > 0")
+        out[key] = {arg[0]: [int(low), int(high)] if arg[0] == "integers" else [low, high]}
+    return out
+
+
+def scenario_bounds(base, key: str) -> tuple[float, float]:
+    """The declared range of a scenario key: a controller option's (:func:`vtfic.control.api.option_bounds`)
+    or a scenario field's."""
+    from .control.api import option_bounds
+    from .sim.scenario import Scenario
+    from .validation import field_bounds
+    prefix = "control.options."
+    if key.startswith(prefix):
+        return option_bounds(base.control.controller, key[len(prefix):])
+    return field_bounds(Scenario, key)
 
 
 # -- runs ---------------------------------------------------------------------------------------------------
@@ -308,6 +354,9 @@ def run_chunk(job: dict) -> list[dict]:
     wall = (time.perf_counter() - t0) / max(1, len(job["indices"]))
     for index, run in runs.items():
         row = rows[index]
+        if "controller_failure" in run.metrics:   # a controller of the API failed: its message is the error
+            row["error"] = run.metrics["controller_failure"]["message"]
+            continue
         try:
             for path in spec.metrics:
                 row[path] = metric(run.metrics, path)

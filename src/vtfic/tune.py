@@ -6,10 +6,12 @@ The spec (:class:`TuneSpec`)::
     plant: hexapod                             # optional, as in a sweep
     set: {}                                    # fixed overrides for every scenario
     grid: {speed: [1.0, 2.0]}                  # optional: every trial runs every point too
-    controller: vtfic                          # the preset whose options are tuned
+    controller: vtfic                          # the preset whose options are tuned, or a controller of
+    #                                            the API (file.py:Class, module:Class, an installed one)
     params:                                    # keys under control.options
       fcac.K: {loguniform: [1.0e-6, 1.0e-3]}
       fdfe.trigger.delta_f_max: {uniform: [50, 300]}
+      # k_pitch: {range: [uniform]}            # a field over the range its model declares
     objective: mean(dev_f.*.all) + 50 * max_abs_roll_deg    # minimised; averaged over the runs
     constraints: [max_abs_roll_deg < 5, guard_trips == 0]   # must hold in every run
     validate: [{scenario: single-slope, set: {speed: 1.75}}] # held-out runs, reported for the best trial
@@ -48,7 +50,7 @@ import yaml
 from pydantic import field_validator, model_validator
 
 from .io import write_atomic
-from .sweep import RandomSpec, metric, probe_metrics, read_spec, write_manifest
+from .sweep import RandomSpec, metric, probe_metrics, read_spec, with_ranges, write_manifest
 from .validation import ConfigError, Params, field, validated
 
 FUNCTIONS = {"mean": lambda v: sum(v) / len(v), "min": min, "max": max, "sum": sum, "abs": abs}
@@ -162,7 +164,8 @@ class TuneSpec(Params):
     plant: Optional[str] = field(None, doc="overrides the scenarios' plant")
     set: dict[str, Any] = field({}, doc="fixed overrides for every scenario, dotted keys")
     grid: dict[str, list] = field({}, doc="every trial runs every point of this grid too")
-    controller: str = field(..., doc="the preset whose control.options are tuned")
+    controller: str = field(..., doc="the controller whose control.options are tuned: a preset or a controller "
+                            "of the API (module:Class, file.py:Class, an installed one)")
     params: dict[str, dict[str, list]] = field(..., min_length=1, doc="keys under control.options")
     objective: str = field(..., doc="minimised, averaged over the trial's runs")
     constraints: list[str] = field([], doc="each must hold in every run of a trial")
@@ -180,9 +183,12 @@ class TuneSpec(Params):
     @field_validator("controller")
     @classmethod
     def _controller(cls, name: str) -> str:
-        from .control import PRESET_OPTIONS
-        if name not in PRESET_OPTIONS:
-            raise ValueError(f"controller = {name!r}: must be one of {', '.join(PRESET_OPTIONS)}")
+        from .control import api
+        name = api.canonical(name)
+        try:
+            api.lookup(name)
+        except ConfigError as exc:
+            raise ValueError(str(exc)) from None
         return name
 
     @model_validator(mode="after")
@@ -194,7 +200,16 @@ class TuneSpec(Params):
 
 
 def load_spec(path: Path) -> TuneSpec:
-    return validated(TuneSpec, read_spec(path, "tune"))
+    from .control import api
+    data = read_spec(path, "tune")
+    if isinstance(data.get("controller"), str):   # a controller file is relative to the spec, as a sweep's scenario
+        data["controller"] = api.canonical(data["controller"], Path(path).parent)
+    spec = validated(TuneSpec, data)
+    if any("range" in d for d in spec.params.values()):   # a field's own range as the bounds
+        ref = api.find(spec.controller)
+        params = with_ranges(spec.params, lambda key: api.option_bounds(ref, key), "params.")
+        spec = validated(TuneSpec, {**spec.model_dump(by_alias=True), "params": params})
+    return spec
 
 
 # -- cases and trials ---------------------------------------------------------------------------------------
@@ -221,15 +236,18 @@ def with_options(sc, options: dict):
 
 
 def preset_values(spec: TuneSpec) -> dict:
-    """The preset's own value of every tuned key (the first trial)."""
-    from .control import preset
-    p = preset(spec.controller)
+    """The controller's own value of every tuned key (the first trial): the preset's, or for a controller
+    of the API its ``Params`` defaults and the stack's (``ic``'s) values."""
+    from .control import api, preset
+    ref = api.find(spec.controller)
+    own = ref.cls.Params() if not ref.builtin else None
+    p = preset(spec.controller if ref.builtin else "ic")
     out = {}
     for key in spec.params:
-        node: Any = p
+        node: Any = own if own is not None and key.split(".")[0] in type(own).model_fields else p
         for part in key.split("."):
             if not hasattr(node, part):
-                raise ConfigError(f"params.{key}: not a controller option of preset {spec.controller!r}")
+                raise ConfigError(f"params.{key}: not a controller option of {ref.label!r}")
             node = getattr(node, part)
         out[key] = node
     return out
@@ -239,6 +257,8 @@ def unstable_gain(sc) -> Optional[str]:
     """Why the scenario's FCAC gain makes the sampled loop unstable (K > K_max(T, e)), or its whole loop
     is (:func:`unstable_loop`), or None."""
     from .analysis.stability import fcac_error_bound, k_max
+    if not sc.control.controller.builtin:   # a controller of the API: the models below are the built-ins'
+        return None
     p = sc.controller_params()
     fc = p.fcac
     if fc.enabled and fc.form == "power" and fc.K != 0:
@@ -285,6 +305,9 @@ def evaluate(spec: TuneSpec, options: dict, scenarios: list | None = None) -> di
         if why:
             return {"objective": None, "violated": [], "unstable": why, "runs": []}
     runs = run_batch(scs, workers=1)
+    failed = [run.metrics["controller_failure"]["message"] for run in runs if "controller_failure" in run.metrics]
+    if failed:   # a controller of the API that fails on a trial's gains: pruned, with why
+        return {"objective": None, "violated": [], "unstable": failed[0], "runs": []}
     values, violated = [], []
     for run in runs:
         values.append(objective.value(run.metrics))

@@ -117,6 +117,26 @@ def _tag_of(model: Any) -> Any:
     return lits[0] if len(lits) == 1 else None
 
 
+def field_bounds(model: type[BaseModel], dotted: str, where: str = "") -> tuple[float, float]:
+    """A numeric field's declared range ``(low, high)`` (its ``ge``/``gt`` and ``le``/``lt``), for a sweep or
+    a tune that searches a field over its own range; a :class:`ConfigError` naming ``where`` if the key is
+    not a field of ``model`` or the field has no finite range on both sides."""
+    _, info = _walk(model, tuple(dotted.split(".")))
+    where = where or dotted
+    if info is None:
+        raise ConfigError(f"{where}: not a field of {model.__name__}")
+    low = high = None
+    for meta in info.metadata:
+        for attr in ("ge", "gt"):
+            low = getattr(meta, attr, None) if getattr(meta, attr, None) is not None else low
+        for attr in ("le", "lt"):
+            high = getattr(meta, attr, None) if getattr(meta, attr, None) is not None else high
+    if low is None or high is None:
+        raise ConfigError(f"{where}: the field has no range on both sides ({describe_allowed(info) or 'none'}); "
+                          f"give the bounds")
+    return float(low), float(high)
+
+
 def describe_allowed(info: Any) -> str:
     """The allowed range or choices of a field, in words, with its unit."""
     if info is None:

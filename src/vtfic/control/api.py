@@ -171,12 +171,16 @@ def entry_points() -> dict[str, Any]:
     return {ep.name: ep for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP)}
 
 
-def canonical(name: str) -> str:
+def canonical(name: str, beside: Optional[Path] = None) -> str:
     """A controller name as a scenario keeps it: a file path made absolute (a sweep's workers may start
-    elsewhere), anything else unchanged."""
+    elsewhere), anything else unchanged.  ``beside``: a spec file's folder, against which a relative path
+    is taken first (as a sweep's scenario path is)."""
     path, sep, attr = name.rpartition(":")
     if sep and path.endswith(".py"):
-        return f"{Path(path).expanduser().resolve()}:{attr}"
+        file = Path(path).expanduser()
+        if beside is not None and not file.is_absolute() and (Path(beside) / file).is_file():
+            file = Path(beside) / file
+        return f"{file.resolve()}:{attr}"
     return name
 
 

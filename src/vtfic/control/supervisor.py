@@ -149,7 +149,8 @@ class Supervisor:
         est = np.empty((rows, n))
         ok = np.empty(rows, dtype=np.bool_)
         legs = [np.ascontiguousarray(np.reshape(v, (rows, n)), float) for v in (rel, vel)]
-        usable = np.ascontiguousarray(np.broadcast_to(usable, (rows,)).reshape(rows))
+        # (batch..., 1) in a batch, a scalar for one robot: one flag per robot's row
+        usable = np.ascontiguousarray(np.broadcast_to(usable, self.shape[:-1] + (1,)).reshape(rows))
         redundancy.monitor_batch(self.monitor, self.rd, f2, *legs, b2, usable,
                                  np.ascontiguousarray(np.reshape(lost, (rows, n))), est, ok)
         bshape = self.shape[:-1] + (1,)

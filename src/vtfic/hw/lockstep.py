@@ -31,14 +31,17 @@ from .transport import Link
 
 ROLE_HOST, ROLE_LEG, ROLE_FAKE = 0, 1, 2
 LINK_FAULTS = {"packet-loss", "packet-delay", "jitter"}
-GOODBYE = 3            # Heartbeat.state
 ANSWER_WITHIN = 0.8    # real time: the leg side's answer is due within this fraction of the period
 STATUS_ENABLED = 0x27  # CiA 402 "operation enabled"
 
 
 def config_hash(scenario) -> bytes:
-    """SHA-256 of the scenario both sides run (its resolved dictionary)."""
-    return bytes.fromhex(json_hash(scenario.model_dump(mode="json")))
+    """SHA-256 of what both sides must agree on: the scenario's resolved dictionary without the host's
+    controller (its name and options; the period stays, both sides run on it).  The robot side does not
+    know which controller drives it, so the host may try any controller against the same fake."""
+    data = scenario.model_dump(mode="json")
+    data["control"] = {"period_ms": data["control"]["period_ms"]}
+    return bytes.fromhex(json_hash(data))
 
 
 def _states(m: Measurement) -> list[tuple[p.Message, int]]:
@@ -125,7 +128,7 @@ class FakeHardware:
                 if isinstance(msg, p.Hello):
                     now = self.greet(msg).time
                     started = True
-                elif isinstance(msg, p.Heartbeat) and msg.state == GOODBYE:
+                elif isinstance(msg, p.Heartbeat) and msg.state == p.GOODBYE:
                     return "goodbye"
                 elif isinstance(msg, p.LegCommand) and started and 0 <= frame.header.leg < 6:
                     pending[frame.header.leg] = msg
@@ -263,7 +266,7 @@ class HostPlant(HardwarePlant):
         return {"link": {**self.link.counters, "missed_measurements": self.missed}, "timing": timing}
 
     def close(self) -> None:
-        self.link.send(p.Heartbeat(GOODBYE))
+        self.link.send(p.Heartbeat(p.GOODBYE))
         if self.pacer is not None:
             self.pacer.close()
 

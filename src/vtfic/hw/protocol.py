@@ -88,6 +88,10 @@ class BodyState:
     speed: float              # forward speed [m/s]
 
 
+#: ``Heartbeat.state`` 3: the sender has stopped; a host's goodbye (the fake then stops serving)
+GOODBYE = 3
+
+
 @dataclass(frozen=True)
 class Heartbeat:
     TYPE: ClassVar[int] = 4

@@ -31,7 +31,6 @@ import numpy as np
 
 from ..interfaces import Command
 from . import protocol as p
-from .lockstep import GOODBYE
 
 SPIN = 150e-6      # [s] spun at the end of each wait (sleep is too coarse below this)
 SILENCE = 0.05     # [s] without a frame from the host: quick stop
@@ -156,7 +155,7 @@ class _LegSide:
             self.started, self.begin, self.k = True, time.monotonic(), 1
             self.newest.clear()
             self.round.clear()
-        elif isinstance(msg, p.Heartbeat) and msg.state == GOODBYE:
+        elif isinstance(msg, p.Heartbeat) and msg.state == p.GOODBYE:
             self.ended = "goodbye"
         elif isinstance(msg, p.EStop):
             self.estop = True

@@ -8,6 +8,11 @@ def _f(v, fmt=".1f") -> str:
     return "—" if v is None else format(v, fmt)
 
 
+def label(name: str) -> str:
+    """A controller's name in a table: a preset's, or the class of ``file.py:Class`` / ``module:Class``."""
+    return name.rpartition(":")[2] if ":" in name else name
+
+
 def markdown(res: dict, heading: str = "#") -> str:
     """The leaderboard's tables: one per plant, presets ranked by score, the paper's row last."""
     lines = [f"{heading} Leaderboard" + (" (fast)" if res["fast"] else ""), "",
@@ -25,7 +30,7 @@ def markdown(res: dict, heading: str = "#") -> str:
         ranked = sorted(t, key=lambda p: (t[p]["score"] is None, t[p]["score"] or 0.0))
         for rank, p in enumerate(ranked, start=1):
             r = t[p]
-            lines.append(f"| {rank} | {p} | {_f(r['score'], '.3f')} | {_f(r['dev_f_mean_N'])} | "
+            lines.append(f"| {rank} | {label(p)} | {_f(r['score'], '.3f')} | {_f(r['dev_f_mean_N'])} | "
                          f"{_f(r['dev_f_front_N'])} / {_f(r['dev_f_hind_N'])} | "
                          f"{' / '.join(_f(v, '.0f') for v in r['RM_1mps'])} | {' / '.join(_f(v, '.0f') for v in r['RM_2mps'])} | "
                          f"{_f(r['dev_roll_deg'], '.3f')} / {_f(r['dev_pitch_deg'], '.3f')} | "
@@ -59,5 +64,5 @@ def ratio_grids(res: dict, plant: str) -> dict:
         ic = cells.get("ic", {}).get("summary.dev_f_mean_N")
         z.append([None if ic is None or cells.get(p, {}).get("summary.dev_f_mean_N") is None
                   else (cells[p]["summary.dev_f_mean_N"] + 1.0) / (ic + 1.0) for p in presets])
-    return {"kind": "heatmap", "x": presets, "y": names, "xlabel": "preset", "ylabel": "terrain",
+    return {"kind": "heatmap", "x": [label(p) for p in presets], "y": names, "xlabel": "preset", "ylabel": "terrain",
             "zlabel": "dev_f / IC's", "panels": [{"title": f"{plant}: six-leg dev_f against IC's", "z": z}]}

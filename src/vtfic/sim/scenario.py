@@ -16,7 +16,7 @@ from typing import Any, Callable, Literal, Optional
 
 import numpy as np
 import yaml
-from pydantic import AliasChoices, field_validator, model_validator
+from pydantic import field_validator, model_validator
 
 from ..control import ControllerParams, PRESET_OPTIONS, VTFICController, api, preset
 from ..mujoco.params import MujocoParams
@@ -91,14 +91,23 @@ class PlantSpec(Params):
 
 # -- control and run ----------------------------------------------------------------
 class ControlSpec(Params):
-    preset: str = field("vtfic", validation_alias=AliasChoices("preset", "controller"),
-                        doc="the controller (key `preset` or `controller`): a preset (" + ", ".join(PRESET_OPTIONS)
+    preset: str = field("vtfic", doc="the controller (key `preset` or `controller`): a preset (" + ", ".join(PRESET_OPTIONS)
                         + "), an installed controller (entry point group vtfic.controllers), module:Class or "
                         "file.py:Class (vtfic.control.api; docs/controllers.md)")
     period_ms: float = field(1.0, unit="ms", gt=0, le=100)
     target_force: float = field(600.0, unit="N", gt=0, le=1e5, doc="nominal F^d")
     options: dict[str, Any] = field({}, doc="nested ControllerParams overrides (impedance, fdfe, fcac), and a "
                                     "controller of the API's own fields")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _controller_key(cls, data: Any) -> Any:
+        """``controller`` is another name of ``preset``; given beside it (a scenario's preset and
+        ``--set control.controller=…``), it wins."""
+        if isinstance(data, dict) and "controller" in data:
+            data = {**data, "preset": data["controller"]}
+            del data["controller"]
+        return data
 
     @field_validator("preset")
     @classmethod

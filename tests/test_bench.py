@@ -1,0 +1,38 @@
+"""`vtfic bench --quick` runs end to end and keeps its JSON's key names (README, docs/backends.md)."""
+
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+
+#: the top-level keys of bench.json today; a change here is a change the README must describe
+KEYS = {"machine", "quick", "repeats", "rtf", "startup_s", "controller_step_us", "controller_call_us",
+        "controller_batch_robot_periods_per_s", "monitor_cost", "batch_robot_periods_per_s", "user_controllers_rtf",
+        "peers", "mujoco", "hw", "bench_wall_s"}
+
+
+def _numbers(node):
+    if isinstance(node, dict):
+        for v in node.values():
+            yield from _numbers(v)
+    elif isinstance(node, (int, float)) and not isinstance(node, bool):
+        yield node
+
+
+@pytest.mark.slow
+def test_bench_quick_runs_and_keeps_its_keys(tmp_path):
+    out = tmp_path / "bench.json"
+    r = subprocess.run([sys.executable, "-m", "vtfic.cli", "bench", "--quick", "--out", str(out)],
+                       capture_output=True, text=True, timeout=1200)
+    assert r.returncode == 0, r.stderr[-3000:]
+    res = json.loads(out.read_text())
+    assert set(res) >= KEYS - {"mujoco"}, sorted(KEYS - set(res))
+    for name in ("ic", "vtfic", "recommended", "lqr-preview"):
+        for backend in ("numpy", "numba"):
+            for label in ("6", "1000x6"):
+                assert res["controller_step_us"][name][backend][label] > 0
+    assert all(math.isfinite(v) for v in _numbers(res["rtf"]))
+    assert set(res["user_controllers_rtf"]) >= {"ic_python_loop", "ForcePD", "Admittance", "VTFICPlusPitchDamping"}
+    assert "controllers of the API in plain Python" in r.stdout
