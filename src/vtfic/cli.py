@@ -261,6 +261,19 @@ def run(scenario: str, plant: str | None, hw_url: str | None, hw_config: Path | 
         sys.exit(1)
 
 
+@main.command("resolve")
+@click.argument("scenario", shell_complete=_complete_scenario)
+@click.option("--plant", default=None, type=click.Choice(["leg", "hexapod", "mujoco"]),
+              help="resolve on this plant (default: the scenario's)")
+@click.option("--controller", default=None, metavar="NAME", help="as vtfic run's --controller")
+@click.option("--set", "sets", multiple=True, metavar="KEY=VALUE", help="override a scenario key, as vtfic run's")
+def resolve_cmd(scenario: str, plant: str | None, controller: str | None, sets: tuple[str, ...]) -> None:
+    """Print every value a run of SCENARIO uses, as YAML, each with where it comes from (user, scenario,
+    preset, plant, plant facts, default)."""
+    from .sim.provenance import explain, to_yaml
+    click.echo(to_yaml(explain(scenario, sets, controller, plant)), nl=False)
+
+
 def _timing_line(metrics: dict) -> str:
     t = metrics["timing"]
     if "link" in metrics:

@@ -83,3 +83,16 @@ def kernel(fn=None, **options):
         dispatcher._cache = KernelCache(f)   # what njit(cache=True) does, with the joint stamp
         return dispatcher
     return wrap(fn) if fn is not None else wrap
+
+
+def entry_point(dispatcher, args: tuple):
+    """The compiled function of ``dispatcher`` for the types of ``args`` (compiled, or loaded from the cache,
+    now), to be called from Python again and again with arguments of exactly these types.
+
+    A call through the dispatcher types every argument in Python first; for a step that takes the
+    controller's state, a tuple of about 60 arrays, that costs about 14 µs a call on the 2-core EPYC,
+    more than the step itself (``vtfic bench``: ``controller_call_us``).  The entry point skips it.  The
+    caller guarantees the types: the same buffers, or fresh arrays of the same dtype, rank and layout."""
+    from numba.core.typing.typeof import Purpose, typeof
+    return dispatcher.compile(tuple(typeof(a, Purpose.argument) for a in args))
+

@@ -51,6 +51,7 @@ import numpy as np
 from pydantic import BaseModel
 
 from ..interfaces import LEGS, MODE_NAMES, Command, Measurement
+from ..kernels import entry_point
 from ..validation import ConfigError
 from . import compiled as core
 from .params import ControllerParams
@@ -281,6 +282,7 @@ class Wrapped:
         self._out = core.new_outputs(1, self.n)   # phase 1 writes no output: a scratch set
         self._work: tuple = ()
         self._time = 0.0
+        self._step_with = None   # the compiled step's entry point for these buffers (kernels.entry_point)
 
     # counters: the safety layer's
     non_finite_commands = property(lambda self: self.inner.non_finite_commands)
@@ -303,12 +305,18 @@ class Wrapped:
                            speed=float(self._work[7][0]), time=float(m.time), terrain_slope=m.terrain_slope,
                            target_force=float(target), modes=self.inner.state.mode[0].copy(), **body_kw)
 
-    def _checked(self, m: Measurement, target: float) -> Observation:
+    def _stages(self, has_body: bool, out: tuple, phase: int) -> None:
+        """The compiled step's phase 1 (checks) or 2 (the rest) on the loaded measurement."""
         inner = self.inner
-        has_body = core.load_measurement(m, inner._in)
-        a = inner._in
-        core.step_with(inner.packed.f, inner.packed.i, inner.state, a.force, a.rel, a.vel, a.slope, a.speed,
-                       a.body, a.time, inner._target, has_body, *self._out, self._work, self.level, self._ext, 1)
+        args = (inner.packed.f, inner.packed.i, inner.state, *inner._in, inner._target, has_body, *out, self._work,
+                self.level, self._ext, phase)
+        if self._step_with is None:
+            self._step_with = entry_point(core.step_with, args)
+        self._step_with(*args)
+
+    def _checked(self, m: Measurement, target: float) -> Observation:
+        has_body = core.load_measurement(m, self.inner._in)
+        self._stages(has_body, self._out, 1)
         return self._observe(m, target, has_body), has_body
 
     def _fail(self, why: str) -> ControllerFailure:
@@ -358,9 +366,7 @@ class Wrapped:
         self._ext[0] = out
         inner._target[0] = target
         v, x, a, stop, diag = out = core.new_outputs(1, self.n)   # fresh: a caller may keep the command
-        i = inner._in
-        core.step_with(inner.packed.f, inner.packed.i, inner.state, i.force, i.rel, i.vel, i.slope, i.speed,
-                       i.body, i.time, inner._target, has_body, *out, self._work, self.level, self._ext, 2)
+        self._stages(has_body, out, 2)
         self.diagnostics = {k: diag[i].reshape(self.n) for i, k in enumerate(core.DIAGNOSTICS)}
         self.diagnostics.update({f"diag.{k}": val for k, val in extra.items()})
         self.periods += 1
@@ -385,7 +391,7 @@ class BuiltinTargets:
             raise ConfigError(f"BuiltinTargets: preset = {name!r}: must be one of {', '.join(PRESET_OPTIONS)}")
         stack = plant.stack_params or ControllerParams()
         params = validated(ControllerParams, merge(merge(stack.model_dump(), PRESET_OPTIONS[name]), options))
-        self.controller = VTFICController(params, (plant.n_legs,), plant.leg_names)
+        self.controller = VTFICController(params, (plant.n_legs,), plant.leg_names, backend="numba")
         self._started = False
 
     def targets(self, obs: Observation) -> np.ndarray:

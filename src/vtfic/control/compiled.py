@@ -30,7 +30,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..interfaces import ESTIMATED, GRAVITY, HOLD, IC, MODE_NAMES, STOP, VTFIC, leg_positions
-from ..kernels import kernel
+from ..kernels import entry_point, kernel
 from . import redundancy as rd
 from .fdfe import TerrainObserver, impact_coefficient
 from .impedance import discrete_matrices
@@ -1069,6 +1069,7 @@ class CompiledController:
         self.diagnostics: dict[str, np.ndarray] = {}
         self._in = measurement_buffers(self.batch, self.n)   # refilled every step (the kernel copies them)
         self._target = np.empty(self.batch)
+        self._step_into = None   # step_into's entry point for these buffers' types (kernels.entry_point)
 
     def reset(self, m) -> None:
         has_body = load_measurement(m, self._in)
@@ -1083,7 +1084,10 @@ class CompiledController:
         target = self._target
         target[...] = self.params.target_force if target_force is None else target_force
         v, x, a, stop, diag = new_outputs(self.batch, self.n)   # fresh: a caller may keep the command
-        step_into(self.packed.f, self.packed.i, self.state, *self._in, target, has_body, v, x, a, stop, diag)
+        args = (self.packed.f, self.packed.i, self.state, *self._in, target, has_body, v, x, a, stop, diag)
+        if self._step_into is None:
+            self._step_into = entry_point(step_into, args)
+        self._step_into(*args)
         shape = self.shape
         self.diagnostics = {k: diag[i].reshape(shape) for i, k in enumerate(DIAGNOSTICS)}
         return Command(velocity=v.reshape(shape), position=x.reshape(shape), acceleration=a.reshape(shape),

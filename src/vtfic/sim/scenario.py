@@ -527,6 +527,11 @@ def plant_facts(r: Resolved, plant=None) -> api.PlantFacts:
         ground_stiffness=cp.fdfe.contact.k_e, ground_damping=cp.fdfe.contact.b_e, stack_params=cp)
 
 
+#: the stack's keys the built plant's facts fill in unless the scenario gives them (:func:`controller_for`)
+PLANT_FACT_KEYS = {"redundancy": ("inertia_roll", "inertia_pitch", "leg_mass", "contact_depth"),
+                   "attitude.lqr": ("roll_inertia", "pitch_inertia", "mass", "com_height")}
+
+
 def controller_for(r: Resolved, plant=None) -> tuple[Resolved, Any]:
     """The resolved scenario completed by its plant's facts, and its controller: the one place where both
     simulation (:func:`build`) and the hardware host (:func:`vtfic.hw.lockstep.run_against`) get them.
@@ -536,8 +541,9 @@ def controller_for(r: Resolved, plant=None) -> tuple[Resolved, Any]:
     link is up): the scenario's plant section gives the facts."""
     facts = plant_facts(r, plant)
     inertia = (facts.inertia_roll, facts.inertia_pitch) if facts.inertia_roll is not None else ()
-    r = _plant_facts(r, "redundancy", dict(zip(("inertia_roll", "inertia_pitch"), inertia),
-                                           leg_mass=getattr(plant, "leg_mass", 0.0), contact_depth=facts.com_height))
+    body = dict(zip(("inertia_roll", "inertia_pitch"), inertia))
+    r = _plant_facts(r, "redundancy", dict(body, leg_mass=getattr(plant, "leg_mass", 0.0),
+                                           contact_depth=facts.com_height))
     if r.params.attitude.lqr.enabled and inertia:
         r = _plant_facts(r, "attitude.lqr", dict(zip(("roll_inertia", "pitch_inertia"), inertia),
                                                  mass=r.mass, com_height=facts.com_height))
