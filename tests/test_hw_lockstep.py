@@ -16,7 +16,7 @@ from vtfic.cli import main
 from vtfic.control import VTFICController
 from vtfic.hw.lockstep import FakeHardware, run_on_host
 from vtfic.hw.transport import Link, UdpTransport
-from vtfic.interfaces import LEGS, Command, Measurement
+from vtfic.interfaces import LEGS, STOP, Command, Measurement
 from vtfic.plants.base import PlantBase
 from vtfic.sim.runner import simulate
 from vtfic.sim.scenario import build, scenario
@@ -170,3 +170,43 @@ def test_link_faults_need_the_real_time_fake_and_only_the_fake_injects():
     robot.send(p.Hello(p.VERSION, 1, config_hash(faulty)))   # a leg computer, not the fake
     with pytest.raises(p.ProtocolError, match="only the fake hardware"):
         HostPlant(Link(host_end), resolve(faulty), deadline=0.2).reset()
+
+
+def test_a_lost_link_ends_the_run_after_the_held_stop_and_the_run_says_so(tmp_path):
+    """The fake dies mid-run: the supervisor stops the robot, the host holds the stop for its linger and
+    ends the run (not 20 s later), with the periods before the end and the stop's time."""
+    from vtfic.hw.plant import STOP_LINGER_S
+    from vtfic.runs import write_run_dir
+    from vtfic.sim.results import load_run
+    sc = SC.replace({"run.x_end": None, "run.duration": 20.0})
+    fake_end = UdpTransport()
+    host_end = UdpTransport(peer=fake_end.address)
+    fake = FakeHardware(sc, Link(fake_end))
+    died = []
+
+    def serve_then_die():
+        try:
+            fake.serve(10.0)
+        except Exception:   # its socket closed under it: the peer is gone
+            pass
+    server = threading.Thread(target=serve_then_die)
+    server.start()
+    killer = threading.Timer(1.5, lambda: (died.append(time.monotonic()), fake_end.close()))
+    killer.start()
+    try:
+        run = run_on_host(sc, Link(host_end), deadline=0.5)
+        ended = time.monotonic()
+    finally:
+        killer.cancel()
+        server.join(20)
+        host_end.close()
+    assert died, "the fake was not killed: the run ended before"
+    assert ended - died[0] < 0.5 + STOP_LINGER_S + 2.0           # the first miss's deadline, the linger, slack
+    stop = run.result.stopped
+    assert stop is not None and "link lost" in stop["reason"]
+    assert run.metrics["stopped_at_s"] is not None and stop["time_s"] >= run.metrics["stopped_at_s"]
+    assert run.result.time[-1] < 19.0 and run.metrics["stopped"]["metrics_cover"].startswith("the periods before")
+    assert (run.result.signals["mode"][-1] == STOP).all()       # every leg held in STOP at the end
+    write_run_dir(run, tmp_path / "run")
+    record = load_run(tmp_path / "run")
+    assert record.status == "incomplete" and "stopped" in record.reason and "link lost" in record.reason

@@ -43,8 +43,8 @@ class _Steps:
 
 #: exit codes: 1 a run with non-finite commands or failed runs in a sweep, 2 bad input (one line naming the
 #: field), 3 a controller of the API that failed (it raised, or returned the wrong shape; the run directory
-#: records the stop)
-EXIT_BAD_INPUT, EXIT_CONTROLLER_FAILED = 2, 3
+#: records the stop), 4 a hardware run ended early by a lost link (status stopped)
+EXIT_BAD_INPUT, EXIT_CONTROLLER_FAILED, EXIT_STOPPED = 2, 3, 4
 
 
 class _Group(click.Group):
@@ -191,6 +191,9 @@ def _use_backend(backend: str | None) -> None:
 @click.option("--quiet", is_flag=True, help="no progress bar")
 @click.option("--realtime", is_flag=True, help="with --plant hw: pace the loop on the clock (SCHED_FIFO where "
               "permitted); metrics.json gets the timing")
+@click.option("--stop-linger", "linger", type=click.FloatRange(0, 60), default=None, metavar="SECONDS",
+              help="with --plant hw: after the supervisor stops the robot for a lost link, hold the stop this long, "
+                   "then end the run (status stopped, exit code 4; default 0.5 s)")
 @click.option("--mcap", "mcap_path", type=click.Path(path_type=Path), default=None,
               help="also write the run as an MCAP file for Foxglove/Lichtblick (extra vtfic[hw]; docs/hardware.md)")
 @click.option("--foxglove", "foxglove_port", type=click.IntRange(0, 65535), default=None, metavar="PORT",
@@ -199,8 +202,8 @@ def _use_backend(backend: str | None) -> None:
 @_BACKEND
 def run(scenario: str, plant: str | None, hw_url: str | None, hw_config: Path | None, preset: str | None,
         out: Path | None,
-        sets: tuple[str, ...], video: Path | None, quiet: bool, realtime: bool, mcap_path: Path | None,
-        foxglove_port: int | None, backend: str | None) -> None:
+        sets: tuple[str, ...], video: Path | None, quiet: bool, realtime: bool, linger: float | None,
+        mcap_path: Path | None, foxglove_port: int | None, backend: str | None) -> None:
     """Run SCENARIO (a built-in name or a YAML path) and write a result directory."""
     from .runs import run_to_dir
     from .sim.scenario import load_scenario
@@ -215,6 +218,8 @@ def run(scenario: str, plant: str | None, hw_url: str | None, hw_config: Path | 
     t0 = time.perf_counter()
     if (plant == "hw") != (hw_url is not None):
         raise ConfigError("--plant hw and --hw URL go together")
+    if linger is not None and plant != "hw":
+        raise ConfigError("--stop-linger holds a hardware run's stop: it needs --plant hw")
     if realtime and plant != "hw":
         raise ConfigError("--realtime paces a hardware run: it needs --plant hw (a simulation runs as fast as it can)")
     # live: a hardware run logs as it runs, and --foxglove serves any run as it runs; a simulation's MCAP
@@ -229,7 +234,7 @@ def run(scenario: str, plant: str | None, hw_url: str | None, hw_config: Path | 
             click.echo(f"serving the run live on ws://127.0.0.1:{live.port} (Foxglove: open connection)", err=True)
     if plant == "hw":
         from .runs import run_hw_to_dir
-        r = run_hw_to_dir(sc, hw_url, out, realtime, hw_config, live)
+        r = run_hw_to_dir(sc, hw_url, out, realtime, hw_config, live, linger)
         click.echo(_timing_line(r.metrics), err=True)
     else:
         with _Bar("%", quiet) as bar:
@@ -240,6 +245,10 @@ def run(scenario: str, plant: str | None, hw_url: str | None, hw_config: Path | 
     if failure is not None:   # the run directory holds what ran, its manifest the stop (status failed)
         click.echo(f"error: {failure['message']}; the periods before it are in {out}", err=True)
         sys.exit(EXIT_CONTROLLER_FAILED)
+    stop = r.result.stopped
+    if stop is not None:   # one line: what happened; the metrics below cover the periods before it
+        click.echo(f"stopped: {stop['reason']}; the robot stopped at t = {stop['time_s']:.3f} s; the metrics "
+                   f"cover the {len(r.result.time)} periods before the end; written to {out}", err=True)
     click.echo(f"{sc.name} / {label} at {sc.speed:g} m/s: {time.perf_counter() - t0:.2f} s wall, "
                f"written to {out}")
     if live is not None:
@@ -259,6 +268,8 @@ def run(scenario: str, plant: str | None, hw_url: str | None, hw_config: Path | 
     if r.metrics["non_finite_commands"]:
         click.echo(f"  non-finite commands: {r.metrics['non_finite_commands']}", err=True)
         sys.exit(1)
+    if r.result.stopped is not None:
+        sys.exit(EXIT_STOPPED)
 
 
 @main.command("resolve")

@@ -31,7 +31,7 @@ def run_to_dir(scenario: Scenario, out: Path, plant: Optional[str] = None,
 
 
 def run_hw_to_dir(scenario: Scenario, url: str, out: Path, realtime: bool = False,
-                  hw_config: Optional[Path] = None, observer=None) -> Run:
+                  hw_config: Optional[Path] = None, observer=None, linger: Optional[float] = None) -> Run:
     """The controller against the hardware at ``url`` (:mod:`vtfic.hw.connect`) and the run directory
     ``out``, as for any plant; ``observer``: a live log (:class:`vtfic.mcap_log.LiveLog`)."""
     from .hw.connect import hardware
@@ -40,7 +40,7 @@ def run_hw_to_dir(scenario: Scenario, url: str, out: Path, realtime: bool = Fals
     sc = scenario.with_plant("hexapod")   # the controller's and the metrics' six-leg geometry
     with hardware(url, realtime, hw_config) as make_plant:
         manifest = start_run(out, sc.model_dump(mode="json"))
-        run = run_against(sc, make_plant, observer)
+        run = run_against(sc, make_plant, observer, linger)
     write_run_dir(run, out, manifest)
     return run
 

@@ -27,7 +27,7 @@ SIGNALS = {
     "cmd_velocity": ("commanded foot velocity Ẋ^c", "m/s"),
     "cmd_position": ("commanded foot position X^c (the leg's frame)", "m"),
     "F_sensor": ("force reading the controller saw (after injected faults)", "N"),
-    "mode": ("supervisor mode: 0 vtfic, 1 ic, 2 hold, 3 stop", "-"),
+    "mode": ("supervisor mode: 0 vtfic, 1 ic, 2 estimated, 3 hold, 4 stop", "-"),
     "rejected": ("a sample of this leg was rejected this cycle", "-"),
 }
 
@@ -43,7 +43,8 @@ class Result:
 
     ``diagnostics``: a controller of the API's own named diagnostics, each (N, n_legs) (units its own);
     ``failure``: None, or what stopped the run early (the controller, the period, the time [s], the
-    message), the trajectory then holding the periods before it."""
+    message), the trajectory then holding the periods before it; ``stopped``: None, or why the plant ended
+    the run early (a lost link: the reason and the time of the stop [s])."""
 
     time: np.ndarray
     leg_names: tuple[str, ...]
@@ -52,6 +53,7 @@ class Result:
     body: dict[str, np.ndarray] = field(default_factory=dict)
     diagnostics: dict[str, np.ndarray] = field(default_factory=dict)
     failure: Optional[dict] = None
+    stopped: Optional[dict] = None
 
     def leg(self, name: str, leg: str) -> np.ndarray:
         return self.signals[name][:, self.leg_names.index(leg)]

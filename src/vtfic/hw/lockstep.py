@@ -33,6 +33,7 @@ ROLE_HOST, ROLE_LEG, ROLE_FAKE = 0, 1, 2
 LINK_FAULTS = {"packet-loss", "packet-delay", "jitter"}
 ANSWER_WITHIN = 0.8    # real time: the leg side's answer is due within this fraction of the period
 STATUS_ENABLED = 0x27  # CiA 402 "operation enabled"
+SILENT_WAIT_S = 0.005  # [s] lockstep: the wait for a measurement once the peer has missed a whole deadline
 
 
 def config_hash(scenario) -> bytes:
@@ -243,12 +244,15 @@ class HostPlant(HardwarePlant):
         end = None
         if self.pacer is not None:   # real time: the period starts on the clock; the answer is due within it
             end = self.pacer.wait() + ANSWER_WITHIN * period
+        elif self.silent:   # lockstep with a peer silent for a whole deadline: it is gone, do not wait again
+            end = time.monotonic() + SILENT_WAIT_S
         for j in range(6):
             self.link.send(p.LegCommand(mode, float(v[j]), float(x[j]), float(a[j]), limit, 10 * period),
                            leg=j, flags=p.FLAG_ENABLE)
         self.steps += 1
         self.t = self.steps * period
         m = self._collect(end)
+        self.hold_stop(command.stop, m is not None)
         if m is None:   # missed: the last measurement again, with its old time stamp (a stale sample)
             self.missed += 1
             if self.pacer is not None:
@@ -284,14 +288,15 @@ def run_on_host(scenario, link: Link, deadline: float = 5.0, realtime: bool = Fa
     return run_against(scenario, lambda r: HostPlant(link, r, deadline, realtime))
 
 
-def run_against(scenario, make_plant, observer=None):
+def run_against(scenario, make_plant, observer=None, linger: Optional[float] = None):
     """The scenario's controller against ``make_plant(resolved)``, a plant on real or fake hardware
     (:class:`HostPlant` over a link, :class:`~vtfic.hw.canopen_plant.CanopenPlant` on a CAN bus);
     returns the :class:`Run`.
 
     Its metrics gain the plant's own blocks (``link`` or ``can``; ``timing``, real-time figures of
     :class:`~vtfic.hw.realtime.Pacer`) and ``stopped_at_s``: when the first leg reached STOP [s, the host's
-    clock k·T], or None.  ``observer``: :func:`vtfic.sim.runner.simulate`'s (a live log)."""
+    clock k·T], or None.  ``observer``: :func:`vtfic.sim.runner.simulate`'s (a live log).  ``linger``: how long a
+    lost link's stop is held before the run ends [s] (default :data:`vtfic.hw.plant.STOP_LINGER_S`)."""
     from ..interfaces import STOP
     from ..sim.api import measure_run
     from ..sim.runner import simulate
@@ -299,6 +304,8 @@ def run_against(scenario, make_plant, observer=None):
     r, controller = controller_for(resolve(scenario))   # the facts of the scenario's six-leg plant
     _warm_up(controller)   # before the first exchange: the leg side's clock starts with it
     plant = make_plant(r)
+    if linger is not None:
+        plant.linger = linger
     try:
         result = simulate(plant, controller, r.duration, r.target, observer=observer)   # closes the plant
     except BaseException:

@@ -3,15 +3,23 @@
 The hardware reports forces, the feet under the hips and the body's attitude, height and speed; the
 runner's logs also want each foot's x and the terrain under it, which only the host can know, from
 odometry (the speed integrated) and the scenario's terrain.
+
+It also ends a run whose link is lost (:meth:`HardwarePlant.hold_stop`): once the supervisor has stopped
+the robot and no measurement comes, the host holds the stop for ``linger`` seconds (default
+:data:`STOP_LINGER_S`), then says why in ``ended``; the runner ends the run there and the run directory
+records the stop.
 """
 
 from __future__ import annotations
 
 import math
+import time
 from typing import Optional
 
 from ..interfaces import LEGS, Measurement, leg_positions
 from ..plants.base import PlantBase, PlantFaults
+
+STOP_LINGER_S = 0.5   # [s] a lost link's stop is held this long (wall clock), then the run ends
 
 
 class HardwarePlant(PlantBase):
@@ -35,6 +43,26 @@ class HardwarePlant(PlantBase):
         self.stroke_hits = 0
         self.t = 0.0
         self._meas: Optional[Measurement] = None
+        self.linger = STOP_LINGER_S
+        self.silent = 0                       # control periods without a measurement, in a row
+        self.ended: Optional[dict] = None     # why the run ends early (the runner reads it), or None
+        self._stop_wall: Optional[float] = None
+        self._stop_t = 0.0
+
+    def hold_stop(self, stop: bool, fresh: bool) -> None:
+        """After one exchange: whether the host commanded the stop and a fresh measurement came.  A stop held
+        ``linger`` seconds with the link silent throughout ends the run (``ended``: the reason and the host's
+        time of the stop [s])."""
+        self.silent = 0 if fresh else self.silent + 1
+        if not (stop and self.silent):
+            self._stop_wall = None
+            return
+        now = time.monotonic()
+        if self._stop_wall is None:
+            self._stop_wall, self._stop_t = now, self.t
+        elif now - self._stop_wall >= self.linger:
+            self.ended = {"reason": f"link lost: no measurement for {self.silent} periods; the robot's stop was "
+                                    f"held {self.linger:g} s", "time_s": self._stop_t}
 
     def _start_odometry(self) -> None:
         self.t, self.xb, self.steps = 0.0, self.resolved.scenario.run.x_start, 0

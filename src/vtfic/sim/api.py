@@ -72,6 +72,9 @@ def measure_run(built: Built, result: Result) -> Run:
     metrics = metrics_mod.compute(result, r.terrain, r.x_range, cp.target_force, r.k_e, step_of(r.scenario),
                                   cp.impedance.velocity_limit, cp.safety.stroke)
     metrics.update(built.plant.extra_metrics())
+    if result.stopped is not None:   # the run ended early: these metrics cover the periods before the stop
+        metrics["stopped"] = {**result.stopped, "periods_run": len(result.time),
+                              "metrics_cover": "the periods before the stop only"}
     return Run(r, result, metrics)
 
 

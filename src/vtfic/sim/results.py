@@ -5,7 +5,8 @@ Layout of ``DIR``: ``scenario.yaml`` (resolved), ``metrics.json``,
 :data:`vtfic.sim.runner.SIGNALS`), PNG plots, and ``manifest.json``.
 
 The manifest is written first with ``status: running`` (before simulating) and
-last with ``status: complete`` (or ``failed``, with the ``failure``, when the controller stopped the run): resolved scenario and its SHA-256, seed,
+last with ``status: complete`` (or ``failed``, with the ``failure``, when the controller stopped the run;
+``stopped``, with the ``stop``, when the hardware's link was lost): resolved scenario and its SHA-256, seed,
 package and dependency versions, start and end time, every output file with
 its size and SHA-256, and the counters (faults injected, mode changes, guard
 trips).  A run killed at any point therefore leaves either a complete,
@@ -98,10 +99,13 @@ def write_run(out: Path, scenario_dict: dict, metrics: dict, result: Result, fig
              "metrics.json": (json.dumps(metrics, indent=2) + "\n").encode(), **figures}
     for name, data in files.items():
         write_atomic(out / name, data)
-    failure = metrics.get("controller_failure")
+    failure, stopped = metrics.get("controller_failure"), metrics.get("stopped")
+    status = "failed" if failure is not None else "stopped" if stopped is not None else "complete"
     if failure is not None:   # the run stopped early: the manifest says why, and it never reads as complete
         manifest["failure"] = failure
-    manifest.update(status="complete" if failure is None else "failed", ended=utc_now(),
+    if stopped is not None:
+        manifest["stop"] = stopped
+    manifest.update(status=status, ended=utc_now(),
                     files={name: {"bytes": len(data), "sha256": sha256(data)} for name, data in files.items()},
                     counters={"faults_injected": metrics.get("faults_injected", 0),
                               "mode_changes": len(metrics.get("mode_changes", [])),
@@ -139,6 +143,10 @@ def load_run(path: Path) -> RunRecord:
         return RunRecord(path, "corrupt", f"manifest.json unreadable: {exc}")
     if manifest.get("status") == "failed":
         return RunRecord(path, "incomplete", f"status 'failed': {manifest.get('failure', {}).get('message')}",
+                         manifest)
+    if manifest.get("status") == "stopped":
+        stop = manifest.get("stop", {})
+        return RunRecord(path, "incomplete", f"status 'stopped' at {stop.get('time_s')} s: {stop.get('reason')}",
                          manifest)
     if manifest.get("status") != "complete":
         return RunRecord(path, "incomplete", f"status {manifest.get('status')!r} (the run did not finish)",

@@ -28,7 +28,8 @@ def simulate(plant: Plant, controller: VTFICController, duration: float,
     A controller of the API's own diagnostics (``diag.<name>`` in its ``diagnostics``) are logged in
     ``Result.diagnostics``.  A controller that fails (:class:`vtfic.control.api.ControllerFailure`: it
     raised, or returned the wrong shape) stops the run: the result holds the periods before the failure
-    and ``failure`` says what happened, so that the run directory records the stop.
+    and ``failure`` says what happened, so that the run directory records the stop.  A plant that ends the
+    run early (``plant.ended``: the hardware, once a lost link's stop has been held) gives ``stopped``.
     """
     period = controller.params.period
     substeps(period, plant.dt)  # fails early on a period that is not a whole multiple
@@ -50,6 +51,7 @@ def simulate(plant: Plant, controller: VTFICController, duration: float,
         observer.start(time, log, body, tuple(plant.leg_names))
     f_d0 = controller.params.target_force
     extra: dict[str, np.ndarray] = {}
+    stopped = None
     for k in range(n):
         t = meas.time
         f_d = f_d0 if target is None else target(t)
@@ -88,13 +90,17 @@ def simulate(plant: Plant, controller: VTFICController, duration: float,
             progress(k / n)
         if k < n - 1:
             meas = plant.step(cmd, period if faults is None else faults.period_for(t))
+            stopped = getattr(plant, "ended", None)   # the hardware ended the run (a lost link's held stop)
+            if stopped is not None:
+                n = k + 1
+                break
     plant.close()   # a plant's end-of-run checks and outputs (MuJoCo: warnings, video)
     counters = run_counters(controller, plant, 0 if faults is None else faults.injected)
-    if failure is not None:   # the rows written before the failure
+    if failure is not None or stopped is not None:   # the rows written before the failure or the end
         time, log, body = time[:n], {k: v[:n] for k, v in log.items()}, {k: v[:n] for k, v in body.items()}
         extra = {k: v[:n] for k, v in extra.items()}
     return Result(time=time, leg_names=tuple(plant.leg_names), signals=log, counters=counters, body=body,
-                  diagnostics=extra, failure=failure)
+                  diagnostics=extra, failure=failure, stopped=stopped)
 
 
 def _failure(exc: ControllerFailure) -> dict:
