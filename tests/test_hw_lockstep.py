@@ -210,3 +210,18 @@ def test_a_lost_link_ends_the_run_after_the_held_stop_and_the_run_says_so(tmp_pa
     write_run_dir(run, tmp_path / "run")
     record = load_run(tmp_path / "run")
     assert record.status == "incomplete" and "stopped" in record.reason and "link lost" in record.reason
+
+
+def test_a_host_without_a_fake_gets_one_line_and_its_exit_code(tmp_path):
+    import socket
+    from vtfic.cli import EXIT_PROTOCOL
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    probe.bind(("127.0.0.1", 0))
+    port = probe.getsockname()[1]
+    probe.close()   # nothing listens there now
+    r = subprocess.run([sys.executable, "-m", "vtfic.cli", "run", "single-slope", "--plant", "hw", "--hw",
+                        f"udp://127.0.0.1:{port}", "--out", str(tmp_path / "run"), "--quiet"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == EXIT_PROTOCOL
+    assert "Traceback" not in r.stderr and r.stderr.strip().count("\n") == 0
+    assert r.stderr.startswith("error: no answer to Hello within 5.0 s")

@@ -43,13 +43,17 @@ class _Steps:
 
 #: exit codes: 1 a run with non-finite commands or failed runs in a sweep, 2 bad input (one line naming the
 #: field), 3 a controller of the API that failed (it raised, or returned the wrong shape; the run directory
-#: records the stop), 4 a hardware run ended early by a lost link (status stopped)
-EXIT_BAD_INPUT, EXIT_CONTROLLER_FAILED, EXIT_STOPPED = 2, 3, 4
+#: records the stop), 4 a hardware run ended early by a lost link (status stopped), 5 the wire protocol refused
+#: the peer or got no answer (hw.protocol.ProtocolError: no fake or robot listening, another configuration)
+EXIT_BAD_INPUT, EXIT_CONTROLLER_FAILED, EXIT_STOPPED, EXIT_PROTOCOL = 2, 3, 4, 5
 
 
 class _Group(click.Group):
+    """The commands, with every foreseen error as one line on stderr and its exit code, never a traceback."""
+
     def invoke(self, ctx):
         from .control.api import ControllerFailure
+        from .hw.protocol import ProtocolError
         try:
             return super().invoke(ctx)
         except ConfigError as exc:
@@ -58,6 +62,9 @@ class _Group(click.Group):
         except ControllerFailure as exc:
             click.echo(f"error: {exc}", err=True)
             sys.exit(EXIT_CONTROLLER_FAILED)
+        except ProtocolError as exc:
+            click.echo(f"error: {exc}", err=True)
+            sys.exit(EXIT_PROTOCOL)
 
 
 def _print_versions(ctx, _param, value) -> None:

@@ -246,4 +246,5 @@ def check_hello(hello: Hello, config_hash: bytes) -> None:
         raise ProtocolError(f"Hello: the peer speaks protocol {hello.protocol}, this side {VERSION}")
     if hello.config_hash != config_hash:
         raise ProtocolError(f"Hello: configuration hash {hello.config_hash.hex()[:16]}… differs from ours "
-                            f"{config_hash.hex()[:16]}… (same scenario and parameters on both sides?)")
+                            f"{config_hash.hex()[:16]}…: the two sides resolve different scenarios (give both the same "
+                            f"scenario and --set keys; the controller and its options may differ)")
