@@ -198,26 +198,6 @@ def test_any_controller_may_drive_the_same_fake_but_not_at_another_period():
     assert config_hash(sc) != config_hash(sc.replace({"speed": 1.5}))
 
 
-def test_a_lockstep_run_against_the_fake_with_a_user_controller():
-    import threading
-    from vtfic.hw.lockstep import FakeHardware, run_on_host
-    from vtfic.hw.transport import Link, UdpTransport
-    sc = scenario("single-slope").replace({"plant.kind": "hexapod", "run.x_end": 0.3, "control.preset": PD})
-    fake_end = UdpTransport()
-    host_end = UdpTransport(peer=fake_end.address)
-    fake = FakeHardware(sc.replace({"control.preset": "ic"}), Link(fake_end))   # the robot knows no controller
-    server = threading.Thread(target=fake.serve, kwargs={"silence": 10.0})
-    server.start()
-    try:
-        run = run_on_host(sc, Link(host_end))
-    finally:
-        server.join(20)
-        fake_end.close()
-        host_end.close()
-    assert run.metrics["link"]["lost"] == 0 and run.result.failure is None
-    assert run.result.diagnostics["shift"].shape == run.result.signals["F_e"].shape
-
-
 # -- sweep and tune over its own fields ----------------------------------------------------------------------------
 def test_a_sweep_and_a_tune_search_its_fields_over_their_declared_ranges(tmp_path):
     from vtfic import sweep, tune

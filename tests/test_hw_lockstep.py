@@ -225,3 +225,13 @@ def test_a_host_without_a_fake_gets_one_line_and_its_exit_code(tmp_path):
     assert r.returncode == EXIT_PROTOCOL
     assert "Traceback" not in r.stderr and r.stderr.strip().count("\n") == 0
     assert r.stderr.startswith("error: no answer to Hello within 5.0 s")
+
+
+def test_a_controller_of_the_api_drives_the_fake():
+    """The fake knows no controller (the Hello's hash leaves it out): a user's controller drives it."""
+    from pathlib import Path
+    pd = f"{Path(__file__).resolve().parents[1] / 'examples' / 'controllers' / 'force_pd.py'}:ForcePD"
+    run = _lockstep(SC.replace({"run.x_end": 0.3, "control.preset": pd}))
+    assert run.metrics["link"]["lost"] == 0 and run.result.failure is None and run.result.stopped is None
+    assert run.result.diagnostics["shift"].shape == run.result.signals["F_e"].shape
+

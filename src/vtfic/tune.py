@@ -184,12 +184,7 @@ class TuneSpec(Params):
     @classmethod
     def _controller(cls, name: str) -> str:
         from .control import api
-        name = api.canonical(name)
-        try:
-            api.lookup(name)
-        except ConfigError as exc:
-            raise ValueError(str(exc)) from None
-        return name
+        return api.checked_name(name)
 
     @model_validator(mode="after")
     def _expressions(self):

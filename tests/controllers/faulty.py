@@ -9,6 +9,16 @@ class _NoParams(Params):
     pass
 
 
+class _Stateless:
+    """No parameters, no state: a subclass gives its level and its step."""
+
+    Params = _NoParams
+
+    @staticmethod
+    def init(params, plant, obs):
+        return None
+
+
 class RaisesAt:
     """Raises at a given period."""
 
@@ -45,28 +55,18 @@ class InitRaises:
         return state, obs.force, {}
 
 
-class WrongShape:
+class WrongShape(_Stateless):
     level = "target"
-    Params = _NoParams
-
-    @staticmethod
-    def init(params, plant, obs):
-        return None
 
     @staticmethod
     def step(params, state, obs):
         return state, np.zeros(3), {}
 
 
-class NaNVelocity:
+class NaNVelocity(_Stateless):
     """Emits NaN on legs 0 and 2, a sane command elsewhere."""
 
     level = "velocity"
-    Params = _NoParams
-
-    @staticmethod
-    def init(params, plant, obs):
-        return None
 
     @staticmethod
     def step(params, state, obs):
@@ -75,26 +75,16 @@ class NaNVelocity:
         return state, v, {}
 
 
-class HugeVelocity:
+class HugeVelocity(_Stateless):
     level = "velocity"
-    Params = _NoParams
-
-    @staticmethod
-    def init(params, plant, obs):
-        return None
 
     @staticmethod
     def step(params, state, obs):
         return state, np.full(obs.force.shape[0], 1e6), {}
 
 
-class HugeTarget:
+class HugeTarget(_Stateless):
     level = "target"
-    Params = _NoParams
-
-    @staticmethod
-    def init(params, plant, obs):
-        return None
 
     @staticmethod
     def step(params, state, obs):

@@ -194,6 +194,17 @@ def find(name: str) -> ControllerRef:
         raise ConfigError(f"control.controller = {name!r}: {exc}") from None
 
 
+def checked_name(name: str) -> str:
+    """A model validator's check of a controller name: the name as a scenario keeps it (:func:`canonical`),
+    or a ``ValueError`` with the reason alone (the model adds the field)."""
+    name = canonical(name)
+    try:
+        lookup(name)   # refuses an unknown name, a missing file or a class that is no controller
+    except ConfigError as exc:
+        raise ValueError(str(exc)) from None
+    return name
+
+
 def lookup(name: str) -> ControllerRef:
     """:func:`find` with the reason alone (a scenario's validator adds the field)."""
     if name in PRESET_OPTIONS:
@@ -410,4 +421,4 @@ def describe(ref: ControllerRef) -> str:
 
 
 __all__ = ["BuiltinTargets", "ControllerFailure", "ControllerRef", "LEGS", "MODE_NAMES", "Observation", "PlantFacts", "Wrapped",
-           "canonical", "describe", "entry_points", "find", "lookup", "option_bounds", "split_options"]
+           "canonical", "checked_name", "describe", "entry_points", "find", "lookup", "option_bounds", "split_options"]

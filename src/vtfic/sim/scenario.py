@@ -112,12 +112,7 @@ class ControlSpec(Params):
     @field_validator("preset")
     @classmethod
     def _controller(cls, name: str) -> str:
-        name = api.canonical(name)
-        try:
-            api.lookup(name)   # refuses an unknown name, a missing file or a class that is no controller
-        except ConfigError as exc:
-            raise ValueError(str(exc)) from None
-        return name
+        return api.checked_name(name)
 
     @property
     def controller(self) -> "api.ControllerRef":
