@@ -219,3 +219,10 @@ def test_a_sweep_and_a_tune_search_its_fields_over_their_declared_ranges(tmp_pat
                    "metrics: [max_abs_pitch_deg]\n")
     with pytest.raises(ConfigError, match="description: the field has no range on both sides"):
         sweep.load_spec(bad)
+
+
+def test_it_runs_on_the_single_leg_without_a_body():
+    sc = scenario("single-slope").replace({"plant.kind": "leg", "run.x_end": 0.3, "control.preset": PD})
+    run = run_scenario(sc)
+    assert run.result.leg_names == ("RM",) and run.result.diagnostics["shift"].shape == (len(run.result.time), 1)
+    assert np.all(np.isfinite(run.result.signals["cmd_velocity"])) and run.result.failure is None
