@@ -226,3 +226,14 @@ def test_it_runs_on_the_single_leg_without_a_body():
     run = run_scenario(sc)
     assert run.result.leg_names == ("RM",) and run.result.diagnostics["shift"].shape == (len(run.result.time), 1)
     assert np.all(np.isfinite(run.result.signals["cmd_velocity"])) and run.result.failure is None
+
+
+def test_compare_shows_its_diagnostics_beside_a_built_in(tmp_path):
+    for name, controller in (("mine", PD), ("ic", "ic")):
+        r = invoke("run", "flat", "--controller", controller, "--out", str(tmp_path / name), "--set",
+                   "run.duration=0.2", "--set", "run.x_end=null", "--quiet")
+        assert r.exit_code == 0, r.output
+    r = invoke("compare", str(tmp_path / "mine"), str(tmp_path / "ic"), "--out", str(tmp_path / "cmp.html"))
+    assert r.exit_code == 0, r.output
+    page = (tmp_path / "cmp.html").read_text()
+    assert "controller diagnostic diag.shift" in page and "run 1 RF" in page

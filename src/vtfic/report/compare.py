@@ -104,6 +104,19 @@ def page(records) -> str:
         fig.update_layout(title=f"leg {leg}: contact force and target [N]", xaxis_title="time [s]",
                           yaxis_title="force [N]", height=360, margin={"l": 50, "r": 20, "t": 40, "b": 40})
         figures.append(fig.to_html(full_html=False, include_plotlyjs=False))
+    # a controller of the API's own diagnostics (diag.<name>_<leg> columns): one figure per name, every run's legs
+    names = sorted({k[len("diag."):].rpartition("_")[0] for s in series for k in s if k.startswith("diag.")})
+    for name in names:
+        fig = go.Figure()
+        for i, s in enumerate(series):
+            for leg in legs:
+                column = f"diag.{name}_{leg}"
+                if column in s:
+                    x, y = decimate(s["time"], s[column], MAX_POINTS)
+                    fig.add_trace(go.Scatter(x=x, y=y, mode="lines", name=f"run {i + 1} {leg}"))
+        fig.update_layout(title=f"controller diagnostic diag.{name} (its own unit)", xaxis_title="time [s]",
+                          height=360, margin={"l": 50, "r": 20, "t": 40, "b": 40})
+        figures.append(fig.to_html(full_html=False, include_plotlyjs=False))
     base = yaml.safe_dump(records[0].scenario, sort_keys=True).splitlines()
     diffs = []
     for i, r in enumerate(records[1:], start=2):
