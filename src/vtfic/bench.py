@@ -73,7 +73,7 @@ def _kernel_loop(f, ip, s, force, rel, vel, slope, speed, body, target, count, v
     for k in range(count):
         tm[:] = 1e-3 * (k + 1) + s.last_time[0]
         core.step_with(f, ip, s, force[k % force.shape[0]], rel[k % rel.shape[0]], vel, slope, speed, body, tm,
-                       target, True, v, x, a, stop, diag, work, 0, core.NO_EXTERNAL, 0)
+                       target, True, v, x, a, stop, diag, work, core.NO_EXTERNAL, None)
 
 
 def _compiled_setup(name: str, batch: int, count: int = 20, monitor: bool = True):

@@ -320,7 +320,7 @@ class Wrapped:
         """The compiled step's phase 1 (checks) or 2 (the rest) on the loaded measurement."""
         inner = self.inner
         args = (inner.packed.f, inner.packed.i, inner.state, *inner._in, inner._target, has_body, *out, self._work,
-                self.level, self._ext, phase)
+                self._ext, (self.level, phase))
         if self._step_with is None:
             self._step_with = entry_point(core.step_with, args)
         self._step_with(*args)

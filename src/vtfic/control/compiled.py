@@ -558,7 +558,7 @@ def step_into(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
               out_v, out_x, out_a, out_stop, diag):
     """One control period for every robot of the batch, the state advanced in place."""
     step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, time_in, target, has_body,
-              out_v, out_x, out_a, out_stop, diag, scratch(s.x.shape[1], s.pred_w.shape[2]), 0, NO_EXTERNAL, 0)
+              out_v, out_x, out_a, out_stop, diag, scratch(s.x.shape[1], s.pred_w.shape[2]), NO_EXTERNAL, None)
 
 
 @kernel
@@ -580,17 +580,22 @@ def _external(b, f_d, level, ext, st_force, force, rej, ok, f_di, f_d_leg, diag)
         diag[8, b, j] = 1.0 if rej[j] else 0.0
 
 
-@kernel
+@kernel(inline="always")
 def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, time_in, target, has_body,
-              out_v, out_x, out_a, out_stop, diag, work, level, ext, phase):
+              out_v, out_x, out_a, out_stop, diag, work, ext, stage):
     """:func:`step_into` with the work buffers of :func:`scratch` passed in; the stages in order.
 
-    ``level`` 0 runs a built-in's stages 1–4 (FDFE, FCAC); 1 and 2 take a controller of the API's output
-    ``ext`` (B, n) instead (:func:`_external`).  ``phase`` 0 runs every stage; phase 1 only stage 0 (the
-    checks: the checked values stay in ``work``, the speed and whether an estimate stands in go to its
-    last buffer), phase 2 the rest, so that an API controller's step in Python runs between them on the
-    checked measurement (one robot).  One function, not one per stage: numba increfs the state's ~60 arrays
-    at every call of a function that takes it, which costs a stage split about 1–2 µs a step today."""
+    ``stage`` None: a built-in's whole step, stages 1–4 its FDFE and FCAC.  ``(level, phase)``: a controller
+    of the API (:mod:`vtfic.control.api`) whose output ``ext`` (B, n) replaces stages 1–4
+    (:func:`_external`; ``level`` 1 targets, 2 foot velocities); ``phase`` 0 runs every stage, 1 only stage
+    0 (the checks: the checked values stay in ``work``, the speed and whether an estimate stands in go to
+    its last buffer), 2 the rest, so that the controller's step in Python runs between them on the checked
+    measurement (one robot).  ``stage`` is None or a tuple by type, so numba compiles the built-ins' step
+    without the API's branches.  One function, not one per stage: numba increfs the state's ~60 arrays at
+    every call of a function that takes it, which costs a stage split about 1–2 µs a step today.  For the
+    same reason it is inlined into the compiled loops (``inline="always"``): with the API's phases it grew
+    past what LLVM inlines by itself, and a call per period cost the built-ins 15–35 % of their step
+    (2-core EPYC, 2026-12-20); inlined, they run as before, for about a minute more of compiling."""
     # the state's arrays, bound once: an array taken from the state tuple costs numba a reference
     # count at every use, a local one only once per call
     (st_x, st_v, st_a, st_x_out, st_v_out, st_force, st_height, st_deflection, st_deflection_rate,
@@ -602,6 +607,10 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
      st_last_time, st_rejected_samples, st_non_finite_commands, st_guard_trips, st_n_events, st_event_log,
      st_n_guard_log, st_guard_log_buf, st_rd) = s
     B, n = st_x.shape
+    if stage is None:   # pruned on the argument's type: level and phase are constants below
+        level, phase = 0, 0
+    else:
+        level, phase = stage
     T = f[F_T]
     h = ip[I_HOLD_CYCLES]
     fl, bl, il, tripped, body, pv, pm, flags = work
@@ -896,6 +905,7 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
             f_z = f[F_BODY] * (body[0] - st_z_ref[b]) + f[F_BODY + 1] * rate + f[F_BODY + 2] * st_int_z[b]
             st_z_last[b], st_z_rate[b] = body[0], rate
         attitude = has_body and ip[I_ATT]
+        c_z, c_b, c_a = 0.0, 0.0, 0.0   # defined on every path: step_with is inlined into loops without a body
         if attitude:
             e_z = body[0] - st_z_ref[b]
             i_z = st_int_z[b] + T * e_z

@@ -333,7 +333,7 @@ def hex_loop(k0, k1, n_total, cf, ci, cs, sc, legs, hp, px, py, tt, f0, step_t, 
         tm[0] = t
         tgt[0] = f_d
         core.step_with(cf, ci, cs, force, rel, vel, slope, speed, body, tm, tgt, True, v, x, a, stop, diag, work,
-                       0, core.NO_EXTERNAL, 0)
+                       core.NO_EXTERNAL, None)
         _log_common(k, log, time, t, force[0], f_d, v, x, diag)
         sp, sr = math.sin(sc[H_PITCH]), math.sin(sc[H_ROLL])
         for j in range(6):
@@ -359,7 +359,7 @@ def leg_loop(k0, k1, n_total, cf, ci, cs, sc, lp, tt, f0, step_t, step_d, period
         tm[0] = t
         tgt[0] = f_d
         core.step_with(cf, ci, cs, force, rel, vel, slope, speed, body, tm, tgt, False, v, x, a, stop, diag, work,
-                       0, core.NO_EXTERNAL, 0)
+                       core.NO_EXTERNAL, None)
         _log_common(k, log, time, t, force[0], f_d, v, x, diag)
         log[9, k, 0] = sc[L_Z]
         log[10, k, 0] = tmp[0]
