@@ -237,3 +237,17 @@ def test_compare_shows_its_diagnostics_beside_a_built_in(tmp_path):
     assert r.exit_code == 0, r.output
     page = (tmp_path / "cmp.html").read_text()
     assert "controller diagnostic diag.shift" in page and "run 1 RF" in page
+
+
+def test_a_sweep_grid_ranks_a_controller_file_beside_a_preset(tmp_path):
+    from vtfic import sweep
+    spec = tmp_path / "grid.yaml"
+    (tmp_path / "mine.py").write_text((EXAMPLES / "force_pd.py").read_text())   # beside the spec
+    spec.write_text("scenario: flat\nset: {run.x_end: null, run.duration: 0.1}\n"
+                    "grid: {control.preset: [ic, 'mine.py:ForcePD']}\nmetrics: [max_abs_pitch_deg]\n")
+    loaded = sweep.load_spec(spec)
+    assert loaded.grid["control.preset"] == ["ic", f"{(tmp_path / 'mine.py').resolve()}:ForcePD"]
+    res = sweep.run(loaded, tmp_path / "out", workers=1)
+    assert res["failed"] == 0
+    rows = (tmp_path / "out" / "runs.csv").read_text().splitlines()
+    assert len(rows) == 3 and "mine.py:ForcePD" in rows[2]

@@ -164,6 +164,8 @@ def load_spec(path: Path) -> SweepSpec:
     for key in ("control.controller", "control.preset"):   # a controller file too is relative to the spec
         if isinstance(data.get("set"), dict) and isinstance(data["set"].get(key), str):
             data["set"][key] = canonical(data["set"][key], path.parent)
+        if isinstance(data.get("grid"), dict) and isinstance(data["grid"].get(key), list):
+            data["grid"][key] = [canonical(v, path.parent) if isinstance(v, str) else v for v in data["grid"][key]]
     spec = validated(SweepSpec, data)
     if spec.random is not None and any("range" in d for d in spec.random.params.values()):
         base = base_scenario(spec)
