@@ -6,7 +6,8 @@ import yaml
 from click.testing import CliRunner
 
 from vtfic.cli import main
-from vtfic.sim.provenance import explain, flat
+from vtfic.sim.provenance import explain
+from vtfic.validation import flat
 from vtfic.sim.scenario import build, load_scenario
 
 PD = f"{Path(__file__).resolve().parents[1] / 'examples' / 'controllers' / 'force_pd.py'}:ForcePD"

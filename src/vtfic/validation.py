@@ -43,6 +43,17 @@ class Params(BaseModel):
         return validated(type(self), merge(self.model_dump(), nest(dotted, value)))
 
 
+def flat(data: Any, prefix: str = "") -> dict[str, Any]:
+    """The inverse of :func:`nest`: a nested dict's leaves under dotted keys (a list or an empty dict is one
+    leaf)."""
+    if not isinstance(data, dict) or not data:
+        return {prefix: data} if prefix else {}
+    out: dict[str, Any] = {}
+    for key, value in data.items():
+        out.update(flat(value, f"{prefix}.{key}" if prefix else str(key)))
+    return out
+
+
 def nest(dotted: str, value: Any) -> dict:
     """``"a.b.c", 1`` → ``{"a": {"b": {"c": 1}}}``."""
     out: Any = value
@@ -125,30 +136,33 @@ def field_bounds(model: type[BaseModel], dotted: str, where: str = "") -> tuple[
     where = where or dotted
     if info is None:
         raise ConfigError(f"{where}: not a field of {model.__name__}")
-    low = high = None
-    for meta in info.metadata:
-        for attr in ("ge", "gt"):
-            low = getattr(meta, attr, None) if getattr(meta, attr, None) is not None else low
-        for attr in ("le", "lt"):
-            high = getattr(meta, attr, None) if getattr(meta, attr, None) is not None else high
+    bounds = dict(_bounds(info))
+    low = bounds.get("ge", bounds.get("gt"))
+    high = bounds.get("le", bounds.get("lt"))
     if low is None or high is None:
         raise ConfigError(f"{where}: the field has no range on both sides ({describe_allowed(info) or 'none'}); "
                           f"give the bounds")
     return float(low), float(high)
 
 
+_SYMBOLS = {"gt": ">", "ge": ">=", "lt": "<", "le": "<="}
+
+
+def _bounds(info: Any) -> list[tuple[str, Any]]:
+    """A field's declared bounds as ``(gt|ge|lt|le, value)``, in declaration order."""
+    out = []
+    for meta in info.metadata:
+        if isinstance(meta, (annotated_types.Gt, annotated_types.Ge, annotated_types.Lt, annotated_types.Le,
+                             annotated_types.Interval)):
+            out += [(attr, getattr(meta, attr)) for attr in _SYMBOLS if getattr(meta, attr, None) is not None]
+    return out
+
+
 def describe_allowed(info: Any) -> str:
     """The allowed range or choices of a field, in words, with its unit."""
     if info is None:
         return ""
-    parts = []
-    for meta in info.metadata:
-        for attr, sym in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")):
-            bound = getattr(meta, attr, None)
-            if bound is not None and isinstance(meta, (annotated_types.Gt, annotated_types.Ge,
-                                                       annotated_types.Lt, annotated_types.Le,
-                                                       annotated_types.Interval)):
-                parts.append(f"{sym} {bound}")
+    parts = [f"{_SYMBOLS[attr]} {bound}" for attr, bound in _bounds(info)]
     ann = info.annotation
     lits = _literals(ann)
     if lits:

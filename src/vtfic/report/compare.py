@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from ..validation import flat
 from .plots import decimate
 
 MAX_POINTS = 2000
@@ -48,14 +49,9 @@ TEMPLATE = """<!doctype html>
 """
 
 
-def _flat(d, prefix=""):
-    out = {}
-    if isinstance(d, dict):
-        for k, v in d.items():
-            out.update(_flat(v, f"{prefix}.{k}" if prefix else str(k)))
-    elif isinstance(d, (int, float)) and not isinstance(d, bool):
-        out[prefix] = float(d)
-    return out
+def _numbers(metrics: dict) -> dict[str, float]:
+    """The metrics' numeric leaves under dotted keys."""
+    return {k: float(v) for k, v in flat(metrics).items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
 
 
 def _fmt(v) -> str:
@@ -78,7 +74,7 @@ def page(records) -> str:
     from plotly.offline import get_plotlyjs
     runs = [{"path": str(r.path), "label": f"{r.scenario['name']} / {r.scenario['control']['preset']} at "
              f"{r.scenario['speed']:g} m/s on {r.scenario['plant']['kind']}"} for r in records]
-    flats = [_flat(r.metrics) for r in records]
+    flats = [_numbers(r.metrics) for r in records]
     names = sorted(set().union(*flats))
     metrics = []
     for name in names:

@@ -31,17 +31,8 @@ import yaml
 from pydantic import BaseModel
 
 from ..control import ControllerParams, PRESET_OPTIONS
+from ..validation import flat
 from .scenario import PLANT_FACT_KEYS, build, load_scenario, resolve
-
-
-def flat(data: Any, prefix: str = "") -> dict[str, Any]:
-    """A nested dict's leaves under dotted keys (a list or an empty dict is one leaf)."""
-    if not isinstance(data, dict) or not data:
-        return {prefix: data} if prefix else {}
-    out: dict[str, Any] = {}
-    for key, value in data.items():
-        out.update(flat(value, f"{prefix}.{key}" if prefix else str(key)))
-    return out
 
 
 def given(model: BaseModel, prefix: str = "") -> set[str]:
