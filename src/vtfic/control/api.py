@@ -305,15 +305,15 @@ class Wrapped:
 
     def _observe(self, m: Measurement, target: float, has_body: bool) -> Observation:
         """The checked measurement the stage-0 kernel left in the work buffers."""
-        fl, body = self._work[0], self._work[4]
+        force, height, velocity, body, speed = core.checked_inputs(self._work)
         body_kw: dict[str, Any] = {}
         if has_body:
             z, pitch, roll, pr, rr = (float(v) for v in body[:5])
             f = body[5:8]
             body_kw = dict(body_height=z, pitch=pitch, roll=roll, pitch_rate=pr, roll_rate=rr,
                            specific_force=None if not np.all(np.isfinite(f)) else f.copy())
-        return Observation(force=fl[0].copy(), foot_height=fl[1].copy(), foot_velocity=fl[2].copy(),
-                           speed=float(self._work[7][0]), time=float(m.time), terrain_slope=m.terrain_slope,
+        return Observation(force=force.copy(), foot_height=height.copy(), foot_velocity=velocity.copy(),
+                           speed=float(speed), time=float(m.time), terrain_slope=m.terrain_slope,
                            target_force=float(target), modes=self.inner.state.mode[0].copy(), **body_kw)
 
     def _stages(self, has_body: bool, out: tuple, phase: int) -> None:
@@ -378,7 +378,7 @@ class Wrapped:
         inner._target[0] = target
         v, x, a, stop, diag = out = core.new_outputs(1, self.n)   # fresh: a caller may keep the command
         self._stages(has_body, out, 2)
-        self.diagnostics = {k: diag[i].reshape(self.n) for i, k in enumerate(core.DIAGNOSTICS)}
+        self.diagnostics = core.named_diagnostics(diag, (self.n,))
         self.diagnostics.update({f"diag.{k}": val for k, val in extra.items()})
         self.periods += 1
         return Command(velocity=v.reshape(self.n), position=x.reshape(self.n), acceleration=a.reshape(self.n),

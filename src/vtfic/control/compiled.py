@@ -549,6 +549,18 @@ def scratch(n, p):
             np.empty((n, 4), dtype=np.bool_), np.zeros(8), np.empty((2, p)), np.empty((2, p, p)), np.zeros(2))
 
 
+def checked_inputs(work):
+    """What phase 1 of :func:`step_with` left in its work buffers (one robot): the checked forces, foot
+    heights and foot velocities (n,), the body measurement (8,) and the checked speed [m/s]."""
+    legs, body, flags = work[0], work[4], work[7]
+    return legs[0], legs[1], legs[2], body, flags[0]
+
+
+def named_diagnostics(diag, shape):
+    """The step's diagnostics (9, B, n) by name (:data:`DIAGNOSTICS`), each shaped ``shape``."""
+    return {k: diag[i].reshape(shape) for i, k in enumerate(DIAGNOSTICS)}
+
+
 #: what the built-ins pass for an API controller's output (unused at level 0)
 NO_EXTERNAL = np.zeros((1, 1))
 
@@ -1099,7 +1111,7 @@ class CompiledController:
             self._step_into = entry_point(step_into, args)
         self._step_into(*args)
         shape = self.shape
-        self.diagnostics = {k: diag[i].reshape(shape) for i, k in enumerate(DIAGNOSTICS)}
+        self.diagnostics = named_diagnostics(diag, shape)
         return Command(velocity=v.reshape(shape), position=x.reshape(shape), acceleration=a.reshape(shape),
                        stop=bool(stop.any()))
 

@@ -546,7 +546,9 @@ def controller_for(r: Resolved, plant=None) -> tuple[Resolved, Any]:
     ref = r.scenario.control.controller
     if ref.builtin:
         return r, VTFICController(r.params, (len(legs),), legs, backend=r.backend)
-    return r, api.Wrapped(ref, r.scenario.controller_options(), r.params, plant_facts(r, plant))
+    # the facts with the stack as completed above (the plant's facts touch no other value they hold)
+    return r, api.Wrapped(ref, r.scenario.controller_options(), r.params,
+                          dataclasses.replace(facts, stack_params=r.params))
 
 
 def build(scenario: Scenario, plant_kind: str | None = None, backend: str | None = None) -> Built:
