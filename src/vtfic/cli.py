@@ -584,9 +584,10 @@ def leaderboard(out: Path, plant: str, fast: bool, presets: tuple[str, ...], con
         if not api.find(name).builtin:
             raise ConfigError(f"--preset {name!r}: not a built-in preset (name a controller with --controller)")
     named = tuple(dict.fromkeys(("ic",) + presets)) if presets else lb.PRESETS
-    for name in controllers:
-        api.find(api.canonical(name))   # a bad name: one line, before anything runs
-    named += tuple(api.canonical(name) for name in controllers)
+    extra = tuple(api.canonical(name) for name in controllers)
+    for name in extra:
+        api.find(name)   # a bad name: one line, before anything runs
+    named += extra
     with _Steps(len(plants) * len(lb.families(fast)), quiet) as steps:
         res = lb.run(out, plants, fast, workers, presets=named,
                      progress=lambda msg: steps(msg.replace(" done", " done in 0 s")))
