@@ -135,7 +135,9 @@ def test_a_silent_host_makes_every_drive_hold(bus):
 
 
 def test_a_silent_drive_makes_its_leg_hold_in_a_run():
-    """RM's drive stops its heartbeat at 0.1 s: the host reports its force as NaN, the supervisor holds RM."""
+    """RM's drive stops its heartbeat at 0.1 s: the host reports its force as NaN.  With the IMU's
+    accelerometer on the bus the body monitor estimates RM's force from the body's equations (as in
+    simulation), so RM goes to estimated, not hold; no other leg changes."""
     channel = f"hb-{uuid.uuid4().hex[:8]}"
     sc = load_scenario("single-slope", ["run.x_end=0.4"]).with_plant("hexapod")
     robot = VirtualRobot(sc, CFG, channel)
@@ -150,8 +152,32 @@ def test_a_silent_drive_makes_its_leg_hold_in_a_run():
     finally:
         robot.close()
     changes = [(m["leg"], m["to"]) for m in run.metrics["mode_changes"]]
-    assert ("RM", "hold") in changes and all(leg == "RM" for leg, _ in changes), changes
+    assert ("RM", "estimated") in changes and all(leg == "RM" for leg, _ in changes), changes
     assert run.metrics["can"]["heartbeat_losses"] == 1 and run.metrics["non_finite_commands"] == 0
+
+
+def test_a_dead_bus_ends_the_run_after_the_held_stop():
+    """The whole robot goes silent at 0.1 s (its bus disconnected): stale samples, the supervisor's stop,
+    the linger, then the run ends with the reason and the stop's time, as on the UDP link."""
+    import time
+    from vtfic.hw.plant import STOP_LINGER_S
+    channel = f"dead-{uuid.uuid4().hex[:8]}"
+    sc = SC.replace({"run.x_end": None, "run.duration": 20.0})
+    robot = VirtualRobot(sc, CFG, channel)
+    died = []
+
+    class DiesAt(CanopenPlant):
+        def step(self, command, period):
+            if not died and self.t >= 0.1:
+                died.append(time.monotonic())
+                robot.close()
+            return super().step(command, period)
+    run = run_against(sc, lambda r: DiesAt(r, CFG, channel, "virtual"))
+    ended = time.monotonic()
+    stop = run.result.stopped
+    assert stop is not None and "link lost" in stop["reason"], stop
+    assert ended - died[0] < 1.0 + STOP_LINGER_S + 2.0    # one whole deadline, the linger, slack
+    assert run.result.time[-1] < 1.0 and run.metrics["stopped_at_s"] is not None
 
 
 def test_the_cyclic_path_never_calls_a_blocking_sdo_service(bus, monkeypatch):

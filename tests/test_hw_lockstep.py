@@ -43,7 +43,8 @@ class Float32Wire(PlantBase):
         return Measurement(force=f32(m.force), foot_height=f32(m.foot_height), foot_velocity=f32(m.foot_velocity),
                            speed=scalar(m.speed), time=self.k * self.period, body_height=scalar(m.body_height),
                            pitch=scalar(m.pitch), roll=scalar(m.roll), pitch_rate=scalar(m.pitch_rate),
-                           roll_rate=scalar(m.roll_rate))
+                           roll_rate=scalar(m.roll_rate),
+                           specific_force=None if m.specific_force is None else f32(m.specific_force))
 
     def reset(self):
         self.k = 0
@@ -157,7 +158,7 @@ def test_link_faults_need_the_real_time_fake_and_only_the_fake_injects():
     import pytest
     from vtfic.experiments.faults import fault_case
     from vtfic.hw import protocol as p
-    from vtfic.hw.lockstep import HostPlant, config_hash
+    from vtfic.hw.lockstep import ROLE_LEG, Greeting, HostPlant
     from vtfic.hw.transport import InprocTransport
     from vtfic.sim.scenario import resolve
     from vtfic.validation import ConfigError
@@ -167,9 +168,18 @@ def test_link_faults_need_the_real_time_fake_and_only_the_fake_injects():
     faulty = SC.replace(faults=[fault_case("force-bias", 0.1)])
     host_end, robot_end = InprocTransport.pair()
     robot = Link(robot_end)
-    robot.send(p.Hello(p.VERSION, 1, config_hash(faulty)))   # a leg computer, not the fake
+    host = HostPlant(Link(host_end), resolve(faulty), deadline=0.2)
+
+    class AnsweringEnd(InprocTransport):   # a leg computer (not the fake) that answers the host's Hello at once
+        def send(self, frame):
+            super().send(frame)
+            for _ in robot.receive(0.0):
+                robot.send(Greeting(faulty, ROLE_LEG, robot).hello())
+    answering = AnsweringEnd()
+    answering.peer, robot_end.peer = robot_end, answering
+    host.link.transport = answering
     with pytest.raises(p.ProtocolError, match="only the fake hardware"):
-        HostPlant(Link(host_end), resolve(faulty), deadline=0.2).reset()
+        host.reset()
 
 
 def test_a_lost_link_ends_the_run_after_the_held_stop_and_the_run_says_so(tmp_path):
@@ -235,3 +245,63 @@ def test_a_controller_of_the_api_drives_the_fake():
     assert run.metrics["link"]["lost"] == 0 and run.result.failure is None and run.result.stopped is None
     assert run.result.diagnostics["shift"].shape == run.result.signals["F_e"].shape
 
+
+
+def _live_host(tmp_path, port_file):
+    """A fake (lockstep, a 120 s run) and a host from the command line; returns both once the host says its
+    run is live."""
+    spec = ["single-slope", "--set", "run.x_end=null", "--set", "run.duration=120"]
+    fake = subprocess.Popen([sys.executable, "-m", "vtfic.cli", "fake-hw", *spec, "--lockstep", "--port-file",
+                             str(port_file)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not port_file.exists() and time.monotonic() < deadline and fake.poll() is None:
+        time.sleep(0.05)
+    host = subprocess.Popen([sys.executable, "-m", "vtfic.cli", "run", *spec, "--plant", "hw", "--hw",
+                             f"udp://127.0.0.1:{port_file.read_text()}", "--out", str(tmp_path / "run"), "--quiet"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    first = host.stderr.readline()
+    assert first.startswith("the hardware run is live"), first
+    time.sleep(0.5)
+    return fake, host
+
+
+def _interrupt(host, fake, times: int) -> tuple[int, float, str]:
+    """Ctrl-C ``times`` to the host (50 ms apart): its exit code, the seconds from the last one to its end,
+    its stderr."""
+    import signal
+    try:
+        for k in range(times):
+            time.sleep(0.05 * k)
+            host.send_signal(signal.SIGINT)
+        t0 = time.monotonic()
+        rc = host.wait(60)
+        return rc, time.monotonic() - t0, host.stderr.read()
+    finally:
+        for proc in (host, fake):
+            if proc.poll() is None:
+                proc.kill()
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_the_robot_and_a_second_quits_at_once(tmp_path):
+    import json
+    from vtfic.cli import EXIT_INTERRUPTED, EXIT_STOPPED
+    (tmp_path / "a").mkdir()
+    fake, host = _live_host(tmp_path / "a", tmp_path / "port_a")
+    rc, waited, err = _interrupt(host, fake, times=1)
+    assert rc == EXIT_STOPPED and "Traceback" not in err, err
+    assert "stopping the robot" in err and "stopped: operator stop (Ctrl-C)" in err
+    manifest = json.loads((tmp_path / "a" / "run" / "manifest.json").read_text())
+    assert manifest["status"] == "stopped" and manifest["stop"]["reason"].startswith("operator stop")
+    assert waited < 30   # the linger, then the run's files (figures of the periods before the stop)
+    assert fake.wait(30) == 0   # the host said goodbye
+
+    (tmp_path / "b").mkdir()
+    fake, host = _live_host(tmp_path / "b", tmp_path / "port_b")
+    rc, waited, err = _interrupt(host, fake, times=2)
+    assert rc == EXIT_INTERRUPTED and "Traceback" not in err, err
+    assert err.strip().splitlines()[-1].startswith("interrupted: quit at once")
+    assert waited < 5
+    manifest = json.loads((tmp_path / "b" / "run" / "manifest.json").read_text())
+    assert manifest["status"] == "interrupted"
+    assert fake.wait(30) == 0

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from vtfic.hw import protocol as p
-from vtfic.hw.lockstep import FakeHardware, config_hash, run_on_host
+from vtfic.hw.lockstep import ROLE_HOST, FakeHardware, Greeting, run_on_host
 from vtfic.hw.realtime import SILENCE
 from vtfic.hw.transport import Link, UdpTransport
 from vtfic.sim.scenario import scenario
@@ -104,7 +104,7 @@ def test_the_legs_hold_after_the_expiry_then_quick_stop_after_silence():
     server.start()
     host = _manual_host(fake_end.address)
     try:
-        host.send(p.Hello(p.VERSION, 0, config_hash(sc)))
+        host.send(Greeting(sc, ROLE_HOST, host).opening())
         time.sleep(0.02)
         for _ in range(3):   # three rounds of commands, then the host goes silent
             for j in range(6):
@@ -137,7 +137,7 @@ def test_an_estop_is_latched_until_a_reset_that_replays_nothing():
         for j in range(6):
             host.send(p.LegCommand(p.MODE_VELOCITY, 0.0, -0.9, 0.0, 1.0, 1.0), leg=j)
     try:
-        host.send(p.Hello(p.VERSION, 0, config_hash(sc)))
+        host.send(Greeting(sc, ROLE_HOST, host).opening())
         time.sleep(0.02)
         round_of_commands()
         time.sleep(0.02)

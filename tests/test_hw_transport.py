@@ -17,10 +17,10 @@ def _frames(n: int) -> list[bytes]:
 def test_an_inproc_pair_carries_frames_both_ways():
     a, b = InprocTransport.pair()
     la, lb = Link(a), Link(b)
-    la.send(p.BodyState(0.0, 0.0, 0.0, 0.0, 0.0, 9.75, 1.0))
+    la.send(p.BodyState(0.0, 0.0, 0.0, 0.0, 0.0, 1.0, (0.0, 0.0, 9.75)))
     la.send(HB)
     got = lb.receive(time.monotonic())
-    assert [f.message for f in got] == [p.BodyState(0.0, 0.0, 0.0, 0.0, 0.0, 9.75, 1.0), HB]
+    assert [f.message for f in got] == [p.BodyState(0.0, 0.0, 0.0, 0.0, 0.0, 1.0, (0.0, 0.0, 9.75)), HB]
     assert [f.header.sequence for f in got] == [0, 1]
     lb.send(HB)
     (back,) = la.receive(time.monotonic())

@@ -407,18 +407,24 @@ def sweep_figures(workers: int = 2) -> dict:
     return out
 
 
-def _spawn_fake(sets: list[str], mode: str, tmp: Path, env: Optional[dict] = None):
-    """``vtfic fake-hw flat|single-slope …`` in another process; (process, port)."""
-    import subprocess
-    import sys
-    port_file = tmp / "port"
-    port_file.unlink(missing_ok=True)
-    fake = subprocess.Popen([sys.executable, "-m", "vtfic.cli", "fake-hw", *sets, f"--{mode}", "--port-file",
-                             str(port_file)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            env=None if env is None else {**os.environ, **env})
-    while not port_file.exists() and fake.poll() is None:
-        time.sleep(0.05)
-    return fake, int(port_file.read_text())
+def frame_costs(repeats: int, inner: int = 20000) -> dict:
+    """``hw.frame_us``: one LegCommand encoded and decoded [µs], untagged and with the authentication tag,
+    measured side by side; ``tag`` is their difference (the HMAC-SHA256 on both sides)."""
+    from .hw import protocol as p
+    auth = p.Auth(bytes(range(32)))
+    auth.begin(bytes(16), bytes(range(16)))
+    plain_decoder, tagged_decoder = p.Decoder(), p.Decoder(auth)
+    command = p.LegCommand(p.MODE_VELOCITY, 0.01, -0.9, 0.5, 1.0, 0.01)
+    sequence = iter(range(10 ** 9))
+
+    def plain() -> None:
+        plain_decoder.decode(p.encode(command, sequence=next(sequence), leg=3))
+
+    def tagged() -> None:
+        tagged_decoder.decode(p.encode(command, sequence=next(sequence), leg=3, auth=auth))
+    out = {"plain": _median_us(plain, repeats, inner), "tagged": _median_us(tagged, repeats, inner)}
+    out["tag"] = out["tagged"] - out["plain"]
+    return out
 
 
 def hw_figures(repeats: int = 3) -> dict | None:
@@ -428,13 +434,14 @@ def hw_figures(repeats: int = 3) -> dict | None:
     of the calls in a run paced at real time) and in the writer process (a finished run replayed)."""
     import importlib.util
     import tempfile
+    from .hw.connect import spawn_fake
     from .hw.lockstep import run_on_host
     from .hw.transport import Link, UdpTransport
     from .sim.scenario import scenario
-    out: dict = {}
+    out: dict = {"frame_us": frame_costs(repeats)}
     sc = scenario("single-slope").replace({"plant.kind": "hexapod", "run.x_end": 1.0})
     with tempfile.TemporaryDirectory() as tmp:
-        fake, port = _spawn_fake(["single-slope", "--set", "run.x_end=1.0"], "lockstep", Path(tmp))
+        fake, port = spawn_fake(["single-slope", "--set", "run.x_end=1.0"], "lockstep", Path(tmp))
         try:
             link = Link(UdpTransport(peer=("127.0.0.1", port)))
             t0 = time.perf_counter()
@@ -493,6 +500,7 @@ def hw_realtime(seconds: float) -> dict:
     loopback UDP, with SCHED_FIFO asked for on both sides and without (``VTFIC_SCHED_FIFO=0``): the
     host's timing block (lateness percentiles, missed deadlines, controller time) for each."""
     import tempfile
+    from .hw.connect import spawn_fake
     from .hw.lockstep import run_on_host
     from .hw.transport import Link, UdpTransport
     from .sim.scenario import load_scenario
@@ -504,7 +512,7 @@ def hw_realtime(seconds: float) -> dict:
         os.environ["VTFIC_SCHED_FIFO"] = fifo
         try:
             with tempfile.TemporaryDirectory() as tmp:
-                fake, port = _spawn_fake(["flat", *sets], "realtime", Path(tmp), {"VTFIC_SCHED_FIFO": fifo})
+                fake, port = spawn_fake(["flat", *sets], "realtime", Path(tmp), {"VTFIC_SCHED_FIFO": fifo})
                 try:
                     link = Link(UdpTransport(peer=("127.0.0.1", port)))
                     run = run_on_host(sc, link, realtime=True)
@@ -604,7 +612,9 @@ def table(res: dict) -> str:
                   + (f", CANopen virtual bus {h['canopen_virtual_rtf']:.2f}×" if "canopen_virtual_rtf" in h else "")
                   + (f"; live MCAP log in the loop p50 {h['mcap_loop_us_per_period']['p50']:.1f} µs, p99 "
                      f"{h['mcap_loop_us_per_period']['p99']:.1f} µs per period, writer process "
-                     f"{h['mcap_writer_us_per_period']:.0f} µs per period" if "mcap_loop_us_per_period" in h else "")]
+                     f"{h['mcap_writer_us_per_period']:.0f} µs per period" if "mcap_loop_us_per_period" in h else ""),
+                  f"  a frame encoded and decoded: {h['frame_us']['plain']:.1f} µs, with its authentication tag "
+                  f"{h['frame_us']['tagged']:.1f} µs (the tag {h['frame_us']['tag']:.1f} µs)"]
     for label, t in (res.get("hw_realtime") or {}).items():
         lat = t["lateness_us"]
         lines.append(f"real time, {t['periods']} periods ({t['scheduler']}): lateness p50 {lat['p50']:.0f} µs, "

@@ -43,9 +43,10 @@ class _Steps:
 
 #: exit codes: 1 a run with non-finite commands or failed runs in a sweep, 2 bad input (one line naming the
 #: field), 3 a controller of the API that failed (it raised, or returned the wrong shape; the run directory
-#: records the stop), 4 a hardware run ended early by a lost link (status stopped), 5 the wire protocol refused
-#: the peer or got no answer (hw.protocol.ProtocolError: no fake or robot listening, another configuration)
-EXIT_BAD_INPUT, EXIT_CONTROLLER_FAILED, EXIT_STOPPED, EXIT_PROTOCOL = 2, 3, 4, 5
+#: records the stop), 4 a hardware run ended early by a lost link or an operator's Ctrl-C (status stopped), 5 the
+#: wire protocol refused the peer or got no answer (hw.protocol.ProtocolError: no fake or robot listening,
+#: another configuration, another key), 130 a second Ctrl-C (quit at once; the robot was sent its stop)
+EXIT_BAD_INPUT, EXIT_CONTROLLER_FAILED, EXIT_STOPPED, EXIT_PROTOCOL, EXIT_INTERRUPTED = 2, 3, 4, 5, 130
 
 
 class _Group(click.Group):
@@ -65,6 +66,10 @@ class _Group(click.Group):
         except ProtocolError as exc:
             click.echo(f"error: {exc}", err=True)
             sys.exit(EXIT_PROTOCOL)
+        except KeyboardInterrupt:
+            click.echo("interrupted: quit at once (a robot on --plant hw was sent its stop and the link closed)",
+                       err=True)
+            sys.exit(EXIT_INTERRUPTED)
 
 
 def _print_versions(ctx, _param, value) -> None:
@@ -176,6 +181,13 @@ def _use_backend(backend: str | None) -> None:
         os.environ["VTFIC_BACKEND"] = backend
 
 
+_KEY = click.option("--key", "key", type=click.Path(path_type=Path), default=None, metavar="FILE",
+                    help="authenticate every frame with this key file (the same on both sides; needed for any "
+                         "address but the loopback; docs/hardware.md)")
+_INSECURE = click.option("--insecure", is_flag=True,
+                         help="allow a non-loopback address without --key (a warning says what that risks)")
+
+
 @main.command()
 @click.argument("scenario", shell_complete=_complete_scenario)
 @click.option("--plant", default=None, type=click.Choice(["leg", "hexapod", "mujoco", "hw"]),
@@ -206,11 +218,14 @@ def _use_backend(backend: str | None) -> None:
 @click.option("--foxglove", "foxglove_port", type=click.IntRange(0, 65535), default=None, metavar="PORT",
               help="serve the run live to Foxglove/Lichtblick on ws://127.0.0.1:PORT (0: any free port); a "
                    "simulation is then paced at real time so it can be watched")
+@_KEY
+@_INSECURE
 @_BACKEND
 def run(scenario: str, plant: str | None, hw_url: str | None, hw_config: Path | None, preset: str | None,
         out: Path | None,
         sets: tuple[str, ...], video: Path | None, quiet: bool, realtime: bool, linger: float | None,
-        mcap_path: Path | None, foxglove_port: int | None, backend: str | None) -> None:
+        mcap_path: Path | None, foxglove_port: int | None, key: Path | None, insecure: bool,
+        backend: str | None) -> None:
     """Run SCENARIO (a built-in name or a YAML path) and write a result directory."""
     from .runs import run_to_dir
     from .sim.scenario import load_scenario
@@ -229,6 +244,8 @@ def run(scenario: str, plant: str | None, hw_url: str | None, hw_config: Path | 
         raise ConfigError("--stop-linger holds a hardware run's stop: it needs --plant hw")
     if realtime and plant != "hw":
         raise ConfigError("--realtime paces a hardware run: it needs --plant hw (a simulation runs as fast as it can)")
+    if (key is not None or insecure) and plant != "hw":
+        raise ConfigError("--key and --insecure are the hardware link's: they need --plant hw")
     # live: a hardware run logs as it runs, and --foxglove serves any run as it runs; a simulation's MCAP
     # alone is written from the finished run (the compiled loops have no observer)
     live = None
@@ -241,7 +258,7 @@ def run(scenario: str, plant: str | None, hw_url: str | None, hw_config: Path | 
             click.echo(f"serving the run live on ws://127.0.0.1:{live.port} (Foxglove: open connection)", err=True)
     if plant == "hw":
         from .runs import run_hw_to_dir
-        r = run_hw_to_dir(sc, hw_url, out, realtime, hw_config, live, linger)
+        r = run_hw_to_dir(sc, hw_url, out, realtime, hw_config, live, linger, key, insecure)
         click.echo(_timing_line(r.metrics), err=True)
     else:
         with _Bar("%", quiet) as bar:
@@ -314,7 +331,8 @@ def _timing_line(metrics: dict) -> str:
 @click.argument("scenario", shell_complete=_complete_scenario)
 @click.option("--plant", type=click.Choice(["hexapod", "mujoco"]), default="hexapod", show_default=True)
 @click.option("--bind", "bind", default="127.0.0.1:0", show_default=True, metavar="HOST:PORT",
-              help="where to listen (port 0: any free port; loopback only)")
+              help="where to listen (port 0: any free port; another address than the loopback needs --key or "
+                   "--insecure)")
 @click.option("--lockstep", "mode", flag_value="lockstep", help="one control period per round of commands "
               "(deterministic, faster than real time, for CI)")
 @click.option("--realtime", "mode", flag_value="realtime", help="on its own 1/T clock, with the leg-side watchdog")
@@ -322,29 +340,27 @@ def _timing_line(metrics: dict) -> str:
 @click.option("--set", "sets", multiple=True, metavar="KEY=VALUE", help="override a scenario key")
 @click.option("--mcap", "mcap_path", type=click.Path(path_type=Path), default=None,
               help="log the fake's side (its plant, the commands it applied) as MCAP while it serves")
+@_KEY
+@_INSECURE
 def fake_hw(scenario: str, plant: str, bind: str, mode: str | None, port_file: Path | None,
-            sets: tuple[str, ...], mcap_path: Path | None) -> None:
+            sets: tuple[str, ...], mcap_path: Path | None, key: Path | None, insecure: bool) -> None:
     """Serve SCENARIO's robot over the wire protocol (docs/hardware.md) until the host says goodbye."""
-    from .hw.connect import udp_address
+    from .hw.connect import udp_address, udp_link
     from .hw.lockstep import FakeHardware
-    from .hw.protocol import ProtocolError
-    from .hw.transport import Link, UdpTransport
     from .io import write_atomic
     from .sim.scenario import load_scenario
     if mode is None:
         raise ConfigError("fake-hw: give --lockstep or --realtime")
     sc = load_scenario(scenario, sets).with_plant("hexapod")
-    try:
-        transport = UdpTransport(udp_address(bind, "--bind"))
-    except ProtocolError as exc:
-        raise ConfigError(f"--bind {bind!r}: {exc}") from None
+    link = udp_link(udp_address(bind, "--bind"), key=key, insecure=insecure, option="--bind")
+    transport = link.transport
     host, port = transport.address
     live = None
     if mcap_path is not None:
         from .mcap_log import LiveLog
         from .sim.scenario import resolve
         live = LiveLog(resolve(sc), mcap_path)
-    fake = FakeHardware(sc, Link(transport), plant, log=live)
+    fake = FakeHardware(sc, link, plant, log=live)
     click.echo(f"fake hardware ({plant}, {mode}) listening on {host}:{port}", nl=True)
     sys.stdout.flush()
     if port_file is not None:
@@ -556,9 +572,22 @@ def stability(periods, error, power, gains, preset_name, as_json) -> None:
 @click.option("--sweeps", is_flag=True, help="also time a 10⁴-run sweep (local and Ray) and a 200-trial tune (minutes)")
 @click.option("--hw-realtime", "hw_realtime_s", type=click.FloatRange(1, 3600), default=None, metavar="SECONDS",
               help="also run SECONDS of real time against the fake hardware, with SCHED_FIFO and without")
+@click.option("--soak", "soak_minutes", type=click.FloatRange(1, 24 * 60), default=None, metavar="MINUTES",
+              help="only the soak: MINUTES of real time against the fake hardware over a link with random loss, "
+                   "reordering, duplicates and stalls (docs/hardware.md)")
 def bench(out: Path | None, quick: bool, with_reproduce: bool, repeats: int | None, sweeps: bool,
-          hw_realtime_s: float | None) -> None:
+          hw_realtime_s: float | None, soak_minutes: float | None) -> None:
     """Benchmark: controller steps, real-time factors, batches, MuJoCo, peers (medians, side by side)."""
+    if soak_minutes is not None:
+        import json
+        from .bench import machine
+        from .hw.soak import soak
+        from .io import write_json
+        res = {"machine": machine(), "soak": soak(soak_minutes, echo=lambda line: click.echo(line, err=True))}
+        click.echo(json.dumps(res, indent=1))
+        if out is not None:
+            write_json(out, res)
+        return
     from . import bench as b
     b.run(out, quick, with_reproduce, repeats, echo=click.echo, sweeps=sweeps, hw_realtime_s=hw_realtime_s)
 

@@ -13,7 +13,7 @@ from typing import Callable, Optional
 
 from .report import plots
 from .sim.api import Run, run_scenario
-from .sim.results import start_run, write_run
+from .sim.results import interrupt_run, start_run, write_run
 from .sim.scenario import Scenario
 
 
@@ -31,16 +31,22 @@ def run_to_dir(scenario: Scenario, out: Path, plant: Optional[str] = None,
 
 
 def run_hw_to_dir(scenario: Scenario, url: str, out: Path, realtime: bool = False,
-                  hw_config: Optional[Path] = None, observer=None, linger: Optional[float] = None) -> Run:
-    """The controller against the hardware at ``url`` (:mod:`vtfic.hw.connect`) and the run directory
-    ``out``, as for any plant; ``observer``: a live log (:class:`vtfic.mcap_log.LiveLog`)."""
+                  hw_config: Optional[Path] = None, observer=None, linger: Optional[float] = None,
+                  key: Optional[Path] = None, insecure: bool = False) -> Run:
+    """The controller against the hardware at ``url`` (:mod:`vtfic.hw.connect`, with ``key`` and
+    ``insecure`` for a UDP link) and the run directory ``out``, as for any plant; ``observer``: a live log
+    (:class:`vtfic.mcap_log.LiveLog`)."""
     from .hw.connect import hardware
     from .hw.lockstep import run_against
     out = Path(out)
     sc = scenario.with_plant("hexapod")   # the controller's and the metrics' six-leg geometry
-    with hardware(url, realtime, hw_config) as make_plant:
+    with hardware(url, realtime, hw_config, key, insecure) as make_plant:
         manifest = start_run(out, sc.model_dump(mode="json"))
-        run = run_against(sc, make_plant, observer, linger)
+        try:
+            run = run_against(sc, make_plant, observer, linger)
+        except KeyboardInterrupt:   # a second Ctrl-C: the robot was stopped and the link closed; no results
+            interrupt_run(out, manifest, "operator interrupt (a second Ctrl-C): quit at once, before any result")
+            raise
     write_run_dir(run, out, manifest)
     return run
 

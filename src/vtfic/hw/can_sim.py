@@ -18,6 +18,9 @@ A drive follows the CiA 402 state machine on its controlword (by RPDO at each SY
 - its heartbeat consumer (0x1016: the host's node id and time-out, written by the host at set-up)
   treats a silent host as a fault: EMCY 0x8130 and QUICK STOP ACTIVE, so the leg holds.
 Every node produces its heartbeat (0x1017) from the start.
+
+The scenario's actuator and sensor faults (``faults:``) act here as in the fake hardware: inside the
+plant, and on the state the drives and the IMU send.
 """
 
 from __future__ import annotations
@@ -149,6 +152,7 @@ class VirtualRobot:
         if len(built.plant.leg_names) != 6:
             raise ValueError(f"the virtual robot is a six-leg plant, not {scenario.plant.kind!r}")
         self.plant, self.cfg = built.plant, cfg
+        self.injector = built.faults   # the scenario's faults, injected here as the fake hardware does
         self.period = built.resolved.params.period
         self.network = canopen.Network()
         self.network.NOTIFIER_CYCLE = 0.05   # [s] the receive thread's poll: a quick disconnect
@@ -178,9 +182,11 @@ class VirtualRobot:
             velocity = np.array([d.on_sync(now) for d in self.drives])
             if self.started:
                 held = np.array([d.state != c.OPERATION_ENABLED for d in self.drives])
+                if self.injector is not None:
+                    self.injector.apply_plant(self.steps * self.period, self.plant)
                 m = self.plant.step(Command(velocity=velocity, position=np.zeros(6), acceleration=np.zeros(6),
                                             stop=bool(held.all())), self.period)
-                self.measurement = m
+                self.measurement = m if self.injector is None else self.injector.measure(m)
                 self.steps += 1
             elif all(d.state == c.OPERATION_ENABLED for d in self.drives):
                 self.started = True   # from the next SYNC on: this one's state is still the reset one
@@ -197,14 +203,16 @@ class VirtualRobot:
             imu.tpdo.read()
             self.imu_mapped = True
         u = self.cfg.units
+        f = np.full(3, np.nan) if m.specific_force is None else np.reshape(m.specific_force, 3)
         values = {"roll": (m.roll, u.angle), "pitch": (m.pitch, u.angle), "roll_rate": (m.roll_rate, u.rate),
                   "pitch_rate": (m.pitch_rate, u.rate), "height": (m.body_height, u.length),
-                  "speed": (m.speed, u.speed)}
-        for k, pair in enumerate(c.IMU_FIELDS, start=1):
+                  "speed": (m.speed, u.speed), "f_x": (f[0], u.acceleration), "f_y": (f[1], u.acceleration),
+                  "f_z": (f[2], u.acceleration)}
+        for k, group in enumerate(c.IMU_FIELDS, start=1):
             tp = imu.tpdo[k]
-            for name in pair:
+            for name in group:
                 value, unit = values[name]
-                tp[name].raw = c.counts(float(value or 0.0), unit)
+                tp[name].raw = c.counts(float(value or 0.0), unit, c.IMU_BITS.get(name, 32))
             tp.transmit()
 
     def close(self) -> None:

@@ -6,7 +6,7 @@ behind the plant protocol, so the one runner, the controller and the supervisor 
 Set-up (:meth:`CanopenPlant.reset`; blocking SDO and NMT services are allowed here and only here):
 1. every node to PRE-OPERATIONAL; on each drive by SDO: CSV mode (0x6060 = 9), the quick-stop option
    (0x605A), the heartbeat consumer of the host (0x1016) and the producer time (0x1017);
-2. the PDO mappings written by SDO (RPDO1, TPDO1, TPDO2; the IMU's three TPDOs), all synchronous;
+2. the PDO mappings written by SDO (RPDO1, TPDO1, TPDO2; the IMU's four TPDOs), all synchronous;
 3. NMT start; the host's heartbeat producer starts;
 4. the enable sequence (shutdown → switch on → enable operation), one step per SYNC, driven by the
    same cyclic state machine as the run, until every drive reports OPERATION ENABLED.
@@ -20,11 +20,18 @@ arrived repeats the last measurement with its old time stamp (a stale sample, as
 frames set the leg's fault bits (the last error code per leg in ``metrics.json`` → ``can``).
 ``Command.stop`` sends quick stop to every drive.  A drive in FAULT stays there until
 :meth:`CanopenPlant.fault_reset`.
+
+A frame that the canopen library cannot parse (an NMT command without its two bytes, a PDO shorter than
+its mapping…) raises inside the bus's receive thread, and an exception there would end that thread: every
+later frame would be lost.  So each frame's dispatch is guarded (:meth:`CanopenPlant._dispatch`): such a
+frame is dropped and counted (``can.malformed_frames``, with the first error), as the wire's decoder
+counts its rejections.  The fuzzer (``tests/fuzz/fuzz_wire.py canopen``) found this.
 """
 
 from __future__ import annotations
 
 import math
+import struct
 import threading
 import time
 from typing import Optional
@@ -33,6 +40,12 @@ from urllib.parse import urlparse
 import numpy as np
 
 from ..interfaces import LEGS, Command, Measurement
+
+try:   # the hw extra; without it, parse_url still answers and the plant says what to install
+    from canopen.objectdictionary import ObjectDictionaryError
+except ImportError:  # pragma: no cover
+    class ObjectDictionaryError(Exception):   # type: ignore[no-redef]
+        """Stands in for canopen's (never raised without it)."""
 from ..validation import ConfigError
 from . import cia402 as c
 from .plant import HardwarePlant
@@ -67,10 +80,16 @@ class CanopenPlant(HardwarePlant):
         self.imu = self.network.add_node(cfg.imu_node_id, c.imu_od(cfg))
         self._cond = threading.Condition()
         self._fresh: set[tuple[int, int]] = set()
-        self._expected = {(j, k) for j in range(6) for k in (1, 2)} | {(6, k) for k in (1, 2, 3)}
+        self._imu_pdos = tuple(range(1, len(c.IMU_FIELDS) + 1))
+        self._expected = {(j, k) for j in range(6) for k in (1, 2)} | {(6, k) for k in self._imu_pdos}
         self.heartbeat_seen = [time.monotonic()] * 7
         self.fault_codes = [0] * 6
-        self.counters = {"sync": 0, "missed_cycles": 0, "emcy": 0, "heartbeat_losses": 0, "legs_invalid": 0}
+        self.counters = {"sync": 0, "missed_cycles": 0, "emcy": 0, "heartbeat_losses": 0, "legs_invalid": 0,
+                         "malformed_frames": 0}
+        self.first_malformed: Optional[str] = None
+        self._good: dict[tuple[int, int], bytes] = {}   # each TPDO's last data of the right length
+        self._notify = self.network.notify
+        self.network.notify = self._dispatch   # the listener looks it up per frame
         self._lost = [False] * 7
         self._reset_requested = [False] * 6
         self._heartbeat_task = None
@@ -79,6 +98,16 @@ class CanopenPlant(HardwarePlant):
             node.nmt.add_heartbeat_callback(lambda _s, j=j: self._heartbeat(j))
             if j < 6:
                 node.emcy.add_callback(lambda entry, j=j: self._emcy(j, entry))
+
+    def _dispatch(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        """One received frame to the library's subscribers; a frame they cannot parse is dropped and counted
+        (module docstring)."""
+        try:
+            self._notify(can_id, data, timestamp)
+        except Exception as exc:   # noqa: BLE001 - any parse error of a foreign frame, in the receive thread
+            self.counters["malformed_frames"] += 1
+            if self.first_malformed is None:
+                self.first_malformed = f"id 0x{can_id:03X}, {len(data)} bytes: {type(exc).__name__}: {exc}"
 
     # -- set-up (blocking services allowed) ---------------------------------------------------------
     def _configure(self) -> None:
@@ -100,10 +129,10 @@ class CanopenPlant(HardwarePlant):
         for k, pair in enumerate(c.IMU_FIELDS, start=1):
             self._map(self.imu.tpdo[k], 0x80 + 0x100 * k + self.imu.id, tuple(getattr(objs, n) for n in pair))
         for j, node in enumerate(self.drives):
-            node.tpdo[1].add_callback(lambda _m, j=j: self._arrived(j, 1))
-            node.tpdo[2].add_callback(lambda _m, j=j: self._arrived(j, 2))
-        for k in (1, 2, 3):
-            self.imu.tpdo[k].add_callback(lambda _m, k=k: self._arrived(6, k))
+            node.tpdo[1].add_callback(lambda m, j=j: self._arrived(j, 1, m))
+            node.tpdo[2].add_callback(lambda m, j=j: self._arrived(j, 2, m))
+        for k in self._imu_pdos:
+            self.imu.tpdo[k].add_callback(lambda m, k=k: self._arrived(6, k, m))
         self.network.nmt.state = "OPERATIONAL"
         self._heartbeat_task = self.network.send_periodic(0x700 + cfg.master_node_id, [0x05], cfg.heartbeat_ms / 1e3)
 
@@ -133,7 +162,17 @@ class CanopenPlant(HardwarePlant):
         return m
 
     # -- callbacks (the network's receive thread) ---------------------------------------------------
-    def _arrived(self, node: int, pdo: int) -> None:
+    def _arrived(self, node: int, pdo: int, pdo_map) -> None:
+        """A TPDO came.  One whose length is not its mapping's is dropped and counted (``malformed_frames``),
+        and the map gets back its last good data: its values must never fail to decode in the loop."""
+        size, got = (pdo_map.length + 7) // 8, len(pdo_map.data)
+        if got != size:
+            pdo_map.data = bytearray(self._good.get((node, pdo), bytes(size)))
+            self.counters["malformed_frames"] += 1
+            if self.first_malformed is None:
+                self.first_malformed = f"TPDO{pdo} of node {node}: {got} bytes, mapped {size}"
+            return
+        self._good[(node, pdo)] = bytes(pdo_map.data)
         with self._cond:
             self._fresh.add((node, pdo))
             if self._fresh >= self._expected:
@@ -150,7 +189,10 @@ class CanopenPlant(HardwarePlant):
     # -- the cyclic path (non-blocking services only) -----------------------------------------------
     def _state(self, leg: int) -> str:
         tp = self.drives[leg].tpdo[1]
-        return c.state_of(int(tp["Statusword"].raw)) if tp.is_received else c.NOT_READY
+        try:
+            return c.state_of(int(tp["Statusword"].raw)) if tp.is_received else c.NOT_READY
+        except (ObjectDictionaryError, struct.error, ValueError):   # see _measurement
+            return c.FAULT
 
     def _controlword(self, leg: int, stop: bool) -> int:
         """The next controlword of a leg's drive: the enable sequence, quick stop, or a requested fault reset."""
@@ -189,6 +231,15 @@ class CanopenPlant(HardwarePlant):
         self._reset_requested[leg] = True
 
     def _measurement(self) -> Optional[Measurement]:
+        """This cycle's measurement, or None (a stale sample) when none came or a map could not be decoded
+        (a malformed TPDO read in the instant before :meth:`_arrived` restored it)."""
+        try:
+            return self._decode_measurement()
+        except (ObjectDictionaryError, struct.error, ValueError):
+            self.counters["malformed_frames"] += 1
+            return None
+
+    def _decode_measurement(self) -> Optional[Measurement]:
         now = time.monotonic()
         with self._cond:
             fresh = set(self._fresh)
@@ -210,25 +261,25 @@ class CanopenPlant(HardwarePlant):
             force[j] = int(t2["Foot force"].raw) * u.force if valid else math.nan
             self.counters["legs_invalid"] += int(not valid)
         imu = {name: int(self.imu.tpdo[k][name].raw) for k, pair in enumerate(c.IMU_FIELDS, start=1) for name in pair}
-        imu_ok = all((6, k) in fresh for k in (1, 2, 3)) and now - self.heartbeat_seen[6] <= timeout
+        imu_ok = all((6, k) in fresh for k in self._imu_pdos) and now - self.heartbeat_seen[6] <= timeout
         nan = math.nan
+        f = np.array([imu[n] * u.acceleration for n in c.ACCELEROMETER]) if imu_ok else None
         return Measurement(force=force, foot_height=height, foot_velocity=velocity,
                            speed=imu["speed"] * u.speed if imu_ok else nan, time=self.t,
                            body_height=imu["height"] * u.length if imu_ok else nan,
                            pitch=imu["pitch"] * u.angle if imu_ok else nan,
                            roll=imu["roll"] * u.angle if imu_ok else nan,
                            pitch_rate=imu["pitch_rate"] * u.rate if imu_ok else nan,
-                           roll_rate=imu["roll_rate"] * u.rate if imu_ok else nan)
+                           roll_rate=imu["roll_rate"] * u.rate if imu_ok else nan, specific_force=f)
 
     def step(self, command: Command, period: float) -> Measurement:
-        end = None
-        if self.pacer is not None:
-            from .lockstep import ANSWER_WITHIN
-            end = self.pacer.wait() + ANSWER_WITHIN * period
-        complete = self._cycle(np.asarray(command.velocity, float).reshape(6), bool(command.stop), end)
+        end = self.answer_due(period)
+        stop = self.stop_commanded(bool(command.stop))
+        complete = self._cycle(np.asarray(command.velocity, float).reshape(6), stop, end)
         self.steps += 1
         self.t = self.steps * period
         m = self._measurement() if complete else None
+        self.hold_stop(stop, m is not None)   # a dead bus: the stop is held, then the run ends
         if self.pacer is not None:
             if m is None:
                 self.pacer.missed += 1
@@ -243,7 +294,8 @@ class CanopenPlant(HardwarePlant):
     def extra_metrics(self) -> dict:
         timing = self.pacer.timing() if self.pacer is not None else {"realtime": False}
         states = {LEGS[j]: self._state(j) for j in range(6)}
-        return {"can": {**self.counters, "fault_codes": dict(zip(LEGS, self.fault_codes)), "states": states},
+        return {"can": {**self.counters, "first_malformed": self.first_malformed,
+                        "fault_codes": dict(zip(LEGS, self.fault_codes)), "states": states},
                 "timing": timing}
 
     def close(self) -> None:

@@ -13,9 +13,12 @@ mode (CSV, 0x6060 = 9; the leg computer turns it into the six cylinders' motion)
 | TPDO1 | 0x180 + id | statusword 0x6041 (16), velocity actual 0x606C (32) |
 | TPDO2 | 0x280 + id | position actual 0x6064 (32), foot force (``force_object``, 32) |
 
-The IMU is one more node with three TPDOs (0x180/0x280/0x380 + id): roll and pitch, their rates,
-the body's height and forward speed (each INTEGER32).  Every TPDO is synchronous (transmission type 1:
-sent after each SYNC) and every RPDO applies at the next SYNC.
+The IMU is one more node with four TPDOs (0x180/0x280/0x380/0x480 + id): roll and pitch, their rates,
+the body's height and forward speed (each INTEGER32), and the accelerometer's specific force f_x, f_y,
+f_z in body axes (INTEGER16 each: an IMU's usual width; the default 2 mm/s² per count reaches ±65 m/s²,
+and a reading beyond saturates, as the sensor itself would).  The body monitor needs the last one.
+Every TPDO is synchronous (transmission type 1: sent after each SYNC) and every RPDO applies at the
+next SYNC.
 
 The drive state machine (CiA 402, Fig. "state machine"): statusword masks and controlword commands
 are below; :func:`state_of` decodes a statusword.
@@ -57,11 +60,13 @@ EMCY_HEARTBEAT = 0x8130       # life guard or heartbeat error
 EMCY_FOLLOWING_ERROR = 0x8611
 
 
-def counts(value: float, unit: float) -> int:
-    """An SI value in a drive's integer units (``unit`` SI per count), saturated to INTEGER32; NaN → 0."""
+def counts(value: float, unit: float, bits: int = 32) -> int:
+    """An SI value in a drive's integer units (``unit`` SI per count), saturated to a signed integer of
+    ``bits``; NaN → 0."""
     if not math.isfinite(value):
         return 0
-    return int(max(-2**31, min(2**31 - 1, round(value / unit))))
+    top = 2 ** (bits - 1)
+    return int(max(-top, min(top - 1, round(value / unit))))
 
 
 def state_of(statusword: int) -> str:
@@ -100,6 +105,7 @@ class Units(Params):
     rate: float = field(1e-6, unit="rad/s per count", gt=0, doc="IMU roll and pitch rates")
     length: float = field(1e-6, unit="m per count", gt=0, doc="IMU body height")
     speed: float = field(1e-6, unit="m/s per count", gt=0, doc="IMU forward speed")
+    acceleration: float = field(2e-3, unit="m/s² per count", gt=0, doc="IMU specific force (INTEGER16)")
 
 
 class ImuObjects(Params):
@@ -109,6 +115,9 @@ class ImuObjects(Params):
     pitch_rate: int = field(0x2103, ge=0x2000, le=0x5FFF)
     height: int = field(0x2104, ge=0x2000, le=0x5FFF)
     speed: int = field(0x2105, ge=0x2000, le=0x5FFF)
+    f_x: int = field(0x2106, ge=0x2000, le=0x5FFF, doc="specific force along the body's x (forward)")
+    f_y: int = field(0x2107, ge=0x2000, le=0x5FFF, doc="… along y (left)")
+    f_z: int = field(0x2108, ge=0x2000, le=0x5FFF, doc="… along z (up): ≈ +9.81 m/s² at rest")
 
 
 class CanConfig(Params):
@@ -255,18 +264,22 @@ def leg_drive_od(node_id: int, cfg: CanConfig):
     return od
 
 
-IMU_FIELDS = (("roll", "pitch"), ("roll_rate", "pitch_rate"), ("height", "speed"))
+#: the IMU's TPDOs 1…4, each a group of readings
+IMU_FIELDS = (("roll", "pitch"), ("roll_rate", "pitch_rate"), ("height", "speed"), ("f_x", "f_y", "f_z"))
+IMU_BITS = {"f_x": 16, "f_y": 16, "f_z": 16}   # the rest are INTEGER32
+ACCELEROMETER = ("f_x", "f_y", "f_z")
 
 
 def imu_od(cfg: CanConfig):
-    """The IMU node's object dictionary: six INTEGER32 readings in three synchronous TPDOs."""
+    """The IMU node's object dictionary: the readings of :data:`IMU_FIELDS` in four synchronous TPDOs."""
     od_mod, ODVariable, _, _ = _od()
     od = od_mod.ObjectDictionary()
     _common(od, cfg.imu_node_id, cfg)
     objs = cfg.imu_objects
-    for name in (n for pair in IMU_FIELDS for n in pair):
-        od.add_object(_var(od_mod, ODVariable, name, getattr(objs, name), 0, od_mod.INTEGER32, "ro", 0))
-    for k, (a, b) in enumerate(IMU_FIELDS, start=1):
+    for name in (n for group in IMU_FIELDS for n in group):
+        datatype = od_mod.INTEGER16 if IMU_BITS.get(name) == 16 else od_mod.INTEGER32
+        od.add_object(_var(od_mod, ODVariable, name, getattr(objs, name), 0, datatype, "ro", 0))
+    for k, group in enumerate(IMU_FIELDS, start=1):
         _pdo_records(od, "tpdo", k, (0x80 + 0x100 * k) + cfg.imu_node_id,
-                     [(getattr(objs, a), 0, 32), (getattr(objs, b), 0, 32)])
+                     [(getattr(objs, n), 0, IMU_BITS.get(n, 32)) for n in group])
     return od

@@ -5,15 +5,23 @@
 | ``udp://HOST:PORT`` | :class:`~vtfic.hw.lockstep.HostPlant`, the wire protocol to a leg side (``vtfic fake-hw``) |
 | ``canopen://CHANNEL`` | :class:`~vtfic.hw.canopen_plant.CanopenPlant` on a real CAN interface (``interface`` of the config) |
 | ``canopen+virtual://CHANNEL`` | the same master on python-can's virtual bus, with the simulated drives and the plant of :class:`~vtfic.hw.can_sim.VirtualRobot` in this process |
+
+The UDP link's address policy (:func:`udp_link`, both sides): the loopback needs nothing; any other
+address needs a key file (``--key FILE``, the same on both sides: every frame is then authenticated,
+:mod:`vtfic.hw.protocol`), or ``--insecure``, which says in a warning that anyone on the network can
+command the robot.
 """
 
 from __future__ import annotations
 
+import sys
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Optional
 
 from ..validation import ConfigError
+
+MIN_KEY_BYTES = 16
 
 
 def udp_address(url: str, option: str = "--hw") -> tuple[str, int]:
@@ -25,19 +33,55 @@ def udp_address(url: str, option: str = "--hw") -> tuple[str, int]:
     return host, int(port)
 
 
+def read_key(path: Path):
+    """The :class:`~vtfic.hw.protocol.Auth` of a key file: its bytes (trailing white space dropped), at least
+    :data:`MIN_KEY_BYTES`; e.g. ``head -c 32 /dev/urandom | base64 > robot.key``."""
+    from .protocol import Auth
+    try:
+        key = Path(path).read_bytes().rstrip()
+    except OSError as exc:
+        raise ConfigError(f"--key = {str(path)!r}: cannot read it ({exc.strerror or exc})") from None
+    if len(key) < MIN_KEY_BYTES:
+        raise ConfigError(f"--key = {str(path)!r}: {len(key)} bytes, must be at least {MIN_KEY_BYTES} "
+                          "(e.g. head -c 32 /dev/urandom | base64 > robot.key)")
+    if Path(path).stat().st_mode & 0o077:
+        print(f"warning: --key {path}: others may read it (chmod 600 {path})", file=sys.stderr)
+    return Auth(key)
+
+
+def udp_link(bind: tuple[str, int] = ("127.0.0.1", 0), peer: Optional[tuple[str, int]] = None,
+             key: Optional[Path] = None, insecure: bool = False, option: str = "--hw"):
+    """A :class:`~vtfic.hw.transport.Link` on UDP under the address policy (module docstring)."""
+    from .protocol import ProtocolError
+    from .transport import Link, UdpTransport, is_loopback
+    try:
+        remote = [host for host in (bind[0], peer[0] if peer else None) if host and not is_loopback(host)]
+    except ProtocolError as exc:
+        raise ConfigError(f"{option}: {exc}") from None
+    if peer is not None and not is_loopback(peer[0]) and bind[0] == "127.0.0.1":
+        bind = ("0.0.0.0", bind[1])   # a robot elsewhere is reached from this machine's network address
+    auth = None if key is None else read_key(key)
+    if remote and auth is None:
+        if not insecure:
+            raise ConfigError(f"{option}: {remote[0]} is not a loopback address, so the frames must be "
+                              "authenticated: give --key FILE (the same file on both sides), or --insecure")
+        print(f"warning: {option} {remote[0]} with --insecure: anyone on that network can send this side "
+              "well-formed frames, commands to the legs included", file=sys.stderr)
+    try:
+        return Link(UdpTransport(bind, peer, allow_remote=bool(remote)), auth=auth)
+    except (ProtocolError, OSError) as exc:
+        raise ConfigError(f"{option}: {exc}") from None
+
+
 @contextmanager
-def hardware(url: str, realtime: bool = False, hw_config: Optional[Path] = None):
+def hardware(url: str, realtime: bool = False, hw_config: Optional[Path] = None, key: Optional[Path] = None,
+             insecure: bool = False):
     """A factory ``resolved → plant`` for :func:`vtfic.hw.lockstep.run_against`; what it opened is closed
-    on exit."""
+    on exit.  ``key``, ``insecure``: the UDP link's (:func:`udp_link`)."""
     opened = []
     if url.startswith("udp://"):
         from .lockstep import HostPlant
-        from .protocol import ProtocolError
-        from .transport import Link, UdpTransport
-        try:
-            link = Link(UdpTransport(peer=udp_address(url)))
-        except ProtocolError as exc:
-            raise ConfigError(f"--hw = {url!r}: {exc}") from None
+        link = udp_link(peer=udp_address(url), key=key, insecure=insecure)
         opened.append(link)
 
         def make(r):
@@ -59,8 +103,28 @@ def hardware(url: str, realtime: bool = False, hw_config: Optional[Path] = None)
         raise ConfigError(f"--hw = {url!r}: allowed udp://HOST:PORT, canopen://CHANNEL, canopen+virtual://CHANNEL")
     if hw_config is not None and not url.startswith("canopen"):
         raise ConfigError("--hw-config is the CAN configuration: it goes with --hw canopen://…")
+    if (key is not None or insecure) and not url.startswith("udp://"):
+        raise ConfigError("--key and --insecure are the UDP link's: they go with --hw udp://…")
     try:
         yield make
     finally:
         for thing in reversed(opened):
             thing.close()
+
+
+def spawn_fake(sets: list[str], mode: str, tmp: Path, env: Optional[dict] = None):
+    """``vtfic fake-hw SCENARIO …`` (``sets``: the scenario and its ``--set`` pairs) in another process, in
+    ``mode`` lockstep or realtime, on a free loopback port; returns (process, port) once it listens."""
+    import os
+    import subprocess
+    import time
+    port_file = Path(tmp) / "port"
+    port_file.unlink(missing_ok=True)
+    fake = subprocess.Popen([sys.executable, "-m", "vtfic.cli", "fake-hw", *sets, f"--{mode}", "--port-file",
+                             str(port_file)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            env=None if env is None else {**os.environ, **env})
+    while not port_file.exists() and fake.poll() is None:
+        time.sleep(0.05)
+    if not port_file.exists():
+        raise ConfigError(f"vtfic fake-hw {' '.join(sets)} --{mode} ended with code {fake.returncode} before listening")
+    return fake, int(port_file.read_text())

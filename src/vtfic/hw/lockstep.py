@@ -1,10 +1,14 @@
 """A plant behind the wire protocol, in lockstep: the fake hardware and the host's plant.
 
 :class:`FakeHardware` serves a simulated robot (a scenario's plant) over a :class:`~vtfic.hw.transport.Link`:
-after the host's ``Hello`` (same protocol, same configuration hash) it answers with its own ``Hello`` and
-the first measurement (six ``LegState`` and a ``BodyState``), then advances one control period for each
-full round of six ``LegCommand`` and answers with the next measurement.  A ``Heartbeat`` with state 3
-(goodbye) ends it, as does the end of the scenario's run or a silent host.
+after the host's ``Hello`` it answers with its own ``Hello`` and, when protocol and configuration hash
+agree, the first measurement (six ``LegState`` and a ``BodyState``), then advances one control period
+for each full round of six ``LegCommand`` and answers with the next measurement.  A ``Heartbeat`` with
+state 3 (goodbye) ends it, as does the end of the scenario's run or a silent host.
+
+When the configurations differ, each side finds the differing sections from the Hellos' digests, sends
+its values of them (``ConfigValues``), and both stop with one line naming each key that differs and
+its two values (:class:`Greeting`).
 
 :class:`HostPlant` is the host's side: the plant protocol (``reset``, ``step``, ``signals``…) over the same
 link, so the one runner, the controller and the supervisor drive it as any plant.  A measurement that does
@@ -18,6 +22,8 @@ fake runs on its own (:mod:`vtfic.hw.realtime`, with the leg-side watchdog).
 
 from __future__ import annotations
 
+import hashlib
+import json
 import time
 from typing import Optional
 
@@ -25,24 +31,111 @@ import numpy as np
 
 from ..interfaces import LEGS, Command, Measurement
 from ..io import json_hash
+from ..validation import flat
 from . import protocol as p
 from .plant import HardwarePlant
 from .transport import Link
 
 ROLE_HOST, ROLE_LEG, ROLE_FAKE = 0, 1, 2
 LINK_FAULTS = {"packet-loss", "packet-delay", "jitter"}
-ANSWER_WITHIN = 0.8    # real time: the leg side's answer is due within this fraction of the period
 STATUS_ENABLED = 0x27  # CiA 402 "operation enabled"
-SILENT_WAIT_S = 0.005  # [s] lockstep: the wait for a measurement once the peer has missed a whole deadline
+
+
+MISMATCH_WAIT_S = 2.0   # [s] after a configuration mismatch: how long a side waits for the peer's values
+HELLO_REPEAT_S = 0.25   # [s] the host repeats its Hello this often until it is answered
+
+
+def config_data(scenario) -> dict:
+    """What both sides must agree on: the scenario's resolved dictionary without the host's controller (its
+    name and options; the period stays, both sides run on it).  The robot side does not know which
+    controller drives it, so the host may try any controller against the same fake."""
+    data = scenario.model_dump(mode="json")
+    data["control"] = {"period_ms": data["control"]["period_ms"]}
+    return data
 
 
 def config_hash(scenario) -> bytes:
-    """SHA-256 of what both sides must agree on: the scenario's resolved dictionary without the host's
-    controller (its name and options; the period stays, both sides run on it).  The robot side does not
-    know which controller drives it, so the host may try any controller against the same fake."""
-    data = scenario.model_dump(mode="json")
-    data["control"] = {"period_ms": data["control"]["period_ms"]}
-    return bytes.fromhex(json_hash(data))
+    """SHA-256 of :func:`config_data`'s canonical JSON."""
+    return bytes.fromhex(json_hash(config_data(scenario)))
+
+
+class Greeting:
+    """One side's part of the handshake: its Hello (configuration hash, a digest per top-level section) and,
+    after a mismatch, the line that names what differs."""
+
+    def __init__(self, scenario, role: int, link: Link):
+        self.data, self.role, self.link = config_data(scenario), role, link
+        self.hash = bytes.fromhex(json_hash(self.data))
+        self.sections = sorted(self.data)
+        if len(self.sections) > p.MAX_SECTIONS:
+            raise p.ProtocolError(f"the configuration has {len(self.sections)} sections, Hello carries at most "
+                                  f"{p.MAX_SECTIONS}")
+        self.digests = [int.from_bytes(bytes.fromhex(json_hash(self.data[name]))[:4], "little")
+                        for name in self.sections]
+
+    def opening(self) -> p.Hello:
+        """The host's first Hello, with a fresh session nonce."""
+        self.link.open_session()
+        return self.hello()
+
+    def hello(self) -> p.Hello:
+        link = self.link
+        digests = tuple(self.digests) + (0,) * (p.MAX_SECTIONS - len(self.digests))
+        return p.Hello(p.VERSION, p.OLDEST, self.role, len(self.sections), self.hash, link.nonce,
+                       link.peer_nonce if link.peer_nonce is not None and self.role != ROLE_HOST else bytes(16),
+                       digests)
+
+    def differing(self, hello: p.Hello) -> list[str]:
+        """The sections whose digests differ (all of them when the peer has other sections)."""
+        if hello.sections != len(self.sections):
+            return list(self.sections)
+        return [name for name, ours, theirs in zip(self.sections, self.digests, hello.digests) if ours != theirs]
+
+    def values(self, sections: list[str]) -> list[p.ConfigValues]:
+        """Our values of ``sections`` as ConfigValues frames (a value too long for one frame goes as its digest)."""
+        pairs = flat({name: self.data[name] for name in sections})
+        chunks, current = [], {}
+        for key, value in sorted(pairs.items()):
+            if len(json.dumps({key: value})) > p.MAX_TEXT // 2:
+                value = {"sha256": hashlib.sha256(json.dumps(value, sort_keys=True).encode()).hexdigest()[:16]}
+            if current and len(json.dumps({"values": {**current, key: value}, "final": False})) > p.MAX_TEXT:
+                chunks.append(current)
+                current = {}
+            current[key] = value
+        chunks.append(current)
+        return [p.ConfigValues(json.dumps({"values": c, "final": k == len(chunks) - 1}))
+                for k, c in enumerate(chunks)]
+
+    def refuse(self, hello: p.Hello, peer: str, pending: list = ()) -> p.ProtocolError:
+        """After a Hello with another configuration hash: send our values of the differing sections, take the
+        peer's (from ``pending``, the frames that came after its Hello, then up to :data:`MISMATCH_WAIT_S`),
+        and return the error that names each key that differs."""
+        sections = self.differing(hello)
+        for message in self.values(sections):
+            self.link.send(message)
+        theirs: dict = {}
+        end, final = time.monotonic() + MISMATCH_WAIT_S, False
+        batch = list(pending)
+        while not final and (batch or time.monotonic() < end):
+            for frame in batch or self.link.receive(end):
+                if isinstance(frame.message, p.ConfigValues):
+                    try:
+                        chunk = json.loads(frame.message.text)
+                        theirs.update(chunk["values"])
+                        final = final or bool(chunk["final"])
+                    except (ValueError, KeyError, TypeError, AttributeError):
+                        continue   # not ours to trust: the keys below say what could be compared
+            batch = []
+        advice = ("give both sides the same scenario and --set keys; the controller and its options may differ")
+        if not theirs:
+            return p.ProtocolError(f"Hello: the configuration differs from the {peer}'s in {', '.join(sections)} "
+                                   f"(it sent no values); {advice}")
+        ours = flat({name: self.data[name] for name in sections})
+        lines = [f"{key} = {json.dumps(ours.get(key))} here, {json.dumps(theirs.get(key))} at the {peer}"
+                 for key in sorted(set(ours) | set(theirs)) if ours.get(key, ()) != theirs.get(key, ())]
+        shown = "; ".join(lines[:8]) + (f"; and {len(lines) - 8} more" if len(lines) > 8 else "")
+        return p.ProtocolError(f"Hello: the configuration differs from the {peer}'s: {shown or ', '.join(sections)}; "
+                               f"{advice}")
 
 
 def _states(m: Measurement) -> list[tuple[p.Message, int]]:
@@ -52,8 +145,12 @@ def _states(m: Measurement) -> list[tuple[p.Message, int]]:
         force = float(m.force[j])
         out.append((p.LegState(force, float(m.foot_height[j]), float(m.foot_velocity[j]), (0.0,) * 6, (0.0,) * 6,
                                (STATUS_ENABLED,) * 6, 0, int(force > 0.0)), j))
+    f = m.specific_force
+    measured = f is not None and bool(np.all(np.isfinite(f)))
     out.append((p.BodyState(float(m.roll), float(m.pitch), float(m.roll_rate or 0.0), float(m.pitch_rate or 0.0),
-                            float(m.body_height), 0.0, float(m.speed)), p.BODY_LEG))
+                            float(m.body_height), float(m.speed),
+                            tuple(float(v) for v in np.reshape(f, 3)) if measured else (0.0, 0.0, 0.0),
+                            int(measured)), p.BODY_LEG))
     return out
 
 
@@ -67,7 +164,10 @@ class FakeHardware:
             raise p.ProtocolError(f"the fake hardware serves a six-leg plant, not {built.scenario.plant.kind!r}")
         self.plant, self.resolved, self.link = built.plant, built.resolved, link
         self.injector = built.faults   # the scenario's faults: the fake injects them, never the host
-        self.hash = config_hash(scenario)
+        self.greeting = Greeting(scenario, ROLE_FAKE, link)
+        self._greeted_nonce: Optional[bytes] = None
+        self._first_sent: Optional[Measurement] = None
+        self.commanded = False   # a command has come since the last greeting
         self.period = self.resolved.params.period
         self.periods = int(round(self.resolved.duration / self.period))
         self.steps = 0
@@ -90,14 +190,26 @@ class FakeHardware:
         seen = inj.measure(m)
         return None if before is not None and seen is before else seen
 
-    def greet(self, hello: p.Hello) -> Measurement:
-        """Answer a host's Hello (refused unless protocol and configuration match): our Hello, a reset plant,
-        its first state sent (through the sensor faults); returns the plant's own first measurement."""
-        p.check_hello(hello, self.hash)
-        self.link.send(p.Hello(p.VERSION, ROLE_FAKE, self.hash))
+    def greet(self, hello: p.Hello) -> Optional[Measurement]:
+        """Answer a host's Hello with ours; unless protocol and configuration match, stop with the reason
+        (:class:`~vtfic.hw.protocol.ProtocolError`).  Then a reset plant, its first state sent (through the
+        sensor faults); returns the plant's own first measurement.
+
+        The same Hello again (the host repeats it until answered: a lossy link may have lost our answer) is
+        answered again, with the same first state, while no command has come; it returns None."""
+        if hello.nonce == self._greeted_nonce:
+            if not self.commanded:
+                self.link.send(self.greeting.hello())
+                self.send_states(self._first_sent)
+            return None
+        self.link.send(self.greeting.hello())
+        p.negotiate(hello)
+        if hello.config_hash != self.greeting.hash:
+            raise self.greeting.refuse(hello, "host")
         first = self.plant.reset()
-        self.send_states(self.injector.measure(first) if self.injector else first)
-        self.steps = 0
+        self._first_sent = self.injector.measure(first) if self.injector else first
+        self.send_states(self._first_sent)
+        self._greeted_nonce, self.commanded, self.steps = hello.nonce, False, 0
         return first
 
     def send_states(self, m: Measurement, flags: int = p.FLAG_ENABLE) -> None:
@@ -122,16 +234,19 @@ class FakeHardware:
         now = 0.0
         while True:
             frames = self.link.receive(time.monotonic() + (silence if started else first_contact))
+            p.refuse_foreign(self.link.decoder)
             if not frames:
-                return "the host fell silent"
+                return "the host fell silent" + ("" if started else self.link.why_silent("host"))
             for frame in frames:
                 msg = frame.message
                 if isinstance(msg, p.Hello):
-                    now = self.greet(msg).time
-                    started = True
+                    first = self.greet(msg)
+                    if first is not None:
+                        now, started = first.time, True
                 elif isinstance(msg, p.Heartbeat) and msg.state == p.GOODBYE:
                     return "goodbye"
                 elif isinstance(msg, p.LegCommand) and started and 0 <= frame.header.leg < 6:
+                    self.commanded = True
                     pending[frame.header.leg] = msg
                     if len(pending) == 6:
                         cmds = [pending[j] for j in range(6)]
@@ -193,7 +308,7 @@ class HostPlant(HardwarePlant):
         super().__init__(resolved, realtime)
         self.link = link
         self.deadline = deadline                      # [s] a measurement may take before it counts as missed
-        self.hash = config_hash(resolved.scenario)
+        self.greeting = Greeting(resolved.scenario, ROLE_HOST, link)
         self.missed = 0
 
     def _collect(self, end: Optional[float] = None) -> Optional[Measurement]:
@@ -203,7 +318,8 @@ class HostPlant(HardwarePlant):
         polled = False
         while complete is None and (not polled or time.monotonic() < end):
             polled = True   # a deadline already passed still takes what has arrived
-            for frame in self.link.receive(end):
+            frames = self.link.receive(end)
+            for k, frame in enumerate(frames):
                 msg = frame.message
                 if isinstance(msg, p.LegState) and 0 <= frame.header.leg < 6:
                     legs[frame.header.leg] = msg
@@ -211,8 +327,10 @@ class HostPlant(HardwarePlant):
                     if len(legs) == 6:
                         complete = (legs, msg)       # a newer whole set in the same batch replaces it
                     legs = {}
-                elif isinstance(msg, p.Hello):
-                    p.check_hello(msg, self.hash)
+                elif isinstance(msg, p.Hello):   # the answer to ours (the link drops any other)
+                    p.negotiate(msg)
+                    if msg.config_hash != self.greeting.hash:
+                        raise self.greeting.refuse(msg, "robot", frames[k + 1:])
                     if self.resolved.scenario.faults and msg.role != ROLE_FAKE:
                         raise p.ProtocolError("the scenario injects faults (faults:), and only the fake hardware "
                                               f"injects them; the peer is role {msg.role}, not the fake")
@@ -223,15 +341,23 @@ class HostPlant(HardwarePlant):
         return Measurement(force=np.array([s.force for s in ls]), foot_height=np.array([s.foot_position for s in ls]),
                            foot_velocity=np.array([s.foot_velocity for s in ls]), speed=body.speed,
                            time=self.t, body_height=body.height, pitch=body.pitch, roll=body.roll,
-                           pitch_rate=body.pitch_rate, roll_rate=body.roll_rate)
+                           pitch_rate=body.pitch_rate, roll_rate=body.roll_rate,
+                           specific_force=np.array(body.specific_force) if body.accelerometer else None)
 
     def reset(self) -> Measurement:
+        """The handshake and the first measurement.  The Hello is sent again every :data:`HELLO_REPEAT_S`
+        until the answer comes or the deadline passes (on a lossy link one Hello may be lost)."""
         self._start_odometry()
-        self.link.send(p.Hello(p.VERSION, ROLE_HOST, self.hash))
-        m = self._collect()
+        hello = self.greeting.opening()
+        end = time.monotonic() + self.deadline
+        while True:
+            self.link.send(hello)
+            m = self._collect(min(end, time.monotonic() + HELLO_REPEAT_S))
+            if m is not None or time.monotonic() >= end:
+                break
         if m is None:
-            raise p.ProtocolError(f"no answer to Hello within {self.deadline} s (is the fake hardware running, "
-                                  "with the same scenario?)")
+            p.refuse_foreign(self.link.decoder)
+            raise p.ProtocolError(f"no answer to Hello within {self.deadline} s{self.link.why_silent()}")
         self._meas = m
         return m
 
@@ -239,20 +365,17 @@ class HostPlant(HardwarePlant):
         v = np.asarray(command.velocity, float).reshape(6)
         x = np.asarray(command.position, float).reshape(6)
         a = np.asarray(command.acceleration, float).reshape(6)
-        mode = p.MODE_QUICK_STOP if command.stop else p.MODE_VELOCITY
+        stop = self.stop_commanded(command.stop)
+        mode = p.MODE_QUICK_STOP if stop else p.MODE_VELOCITY
         limit = float(self.resolved.params.impedance.velocity_limit)
-        end = None
-        if self.pacer is not None:   # real time: the period starts on the clock; the answer is due within it
-            end = self.pacer.wait() + ANSWER_WITHIN * period
-        elif self.silent:   # lockstep with a peer silent for a whole deadline: it is gone, do not wait again
-            end = time.monotonic() + SILENT_WAIT_S
+        end = self.answer_due(period)
         for j in range(6):
             self.link.send(p.LegCommand(mode, float(v[j]), float(x[j]), float(a[j]), limit, 10 * period),
                            leg=j, flags=p.FLAG_ENABLE)
         self.steps += 1
         self.t = self.steps * period
         m = self._collect(end)
-        self.hold_stop(command.stop, m is not None)
+        self.hold_stop(stop, m is not None)
         if m is None:   # missed: the last measurement again, with its old time stamp (a stale sample)
             self.missed += 1
             if self.pacer is not None:
@@ -270,7 +393,8 @@ class HostPlant(HardwarePlant):
         return {"link": {**self.link.counters, "missed_measurements": self.missed}, "timing": timing}
 
     def close(self) -> None:
-        self.link.send(p.Heartbeat(p.GOODBYE))
+        if self.link.auth is None or self.link.auth.session is not None:   # nothing is sent outside a session
+            self.link.send(p.Heartbeat(p.GOODBYE))
         if self.pacer is not None:
             self.pacer.close()
 
@@ -301,13 +425,15 @@ def run_against(scenario, make_plant, observer=None, linger: Optional[float] = N
     from ..sim.api import measure_run
     from ..sim.runner import simulate
     from ..sim.scenario import Built, controller_for, resolve
+    from .plant import operator_stop
     r, controller = controller_for(resolve(scenario))   # the facts of the scenario's six-leg plant
     _warm_up(controller)   # before the first exchange: the leg side's clock starts with it
     plant = make_plant(r)
     if linger is not None:
         plant.linger = linger
     try:
-        result = simulate(plant, controller, r.duration, r.target, observer=observer)   # closes the plant
+        with operator_stop(plant):
+            result = simulate(plant, controller, r.duration, r.target, observer=observer)   # closes the plant
     except BaseException:
         plant.close()   # the far side learns that the host is gone; buses and clocks are released
         raise

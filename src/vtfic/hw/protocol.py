@@ -1,21 +1,37 @@
-"""The wire protocol between the host (controller) and the leg computers: messages, framing, CRC.
+"""The wire protocol between the host (controller) and the leg computers: messages, framing, CRC, tags.
 
-A frame is a 28-byte header, a payload, and a CRC-32 trailer, little-endian throughout
-(``docs/hardware.md`` has the byte tables)::
+A frame is a 28-byte header, a payload, an optional 16-byte authentication tag and a CRC-32 trailer,
+little-endian throughout (``docs/hardware.md`` has the byte tables)::
 
     magic "VTFC" | version u8 | type u8 | leg u8 | flags u8 | sequence u32 | echoed sequence u32
-    | monotonic time stamp u64 [ns] | payload length u16 | reserved u16 (0) | payload | CRC-32 u32
+    | monotonic time stamp u64 [ns] | payload length u16 | reserved u16 (0) | payload
+    | [tag 16 bytes, when flags has FLAG_TAG] | CRC-32 u32
 
 The CRC is zlib's CRC-32 (IEEE 802.3, reflected, init and final XOR 0xFFFFFFFF; "123456789" →
-0xCBF43926) over the header and the payload.  Physical values are float32 in SI units.
+0xCBF43926) over everything before it.  Physical values are float32 in SI units.
+
+Protocol 2 (this one) differs from 1: ``BodyState`` carries the accelerometer's specific force (the body
+monitor's input); ``Hello`` negotiates the version, carries a per-session nonce and a digest of each
+configuration section; ``ConfigValues`` lets both sides name the keys that differ; frames may carry an
+authentication tag.  A peer that speaks only protocol 1 is refused with a message that says so.
+
+**Authentication** (:class:`Auth`, optional; a key file given on both sides): the tag is HMAC-SHA256
+truncated to 16 bytes over header and payload.  A ``Hello`` is tagged with the key itself; every other
+frame with the session key HMAC(key, "vtfic session" ‖ host nonce ‖ robot nonce), so frames recorded in
+an earlier session fail their tag in this one, and within a session the link drops any sequence number
+not newer than the newest (:mod:`vtfic.hw.transport`).  A CRC protects against noise; the tag against
+a sender that does not hold the key.
 
 :class:`Decoder` never raises on bad input: a frame that is truncated, has a wrong magic or version,
-an unknown type, a payload of the wrong length, a bad CRC, a non-zero reserved field or a
-non-finite value is rejected, counted by reason, and never returned.
+an unknown type, a payload of the wrong length, a bad CRC, a non-zero reserved field, a non-finite
+value, a text that is not UTF-8, or (with a key) a missing or wrong tag is rejected, counted by
+reason, and never returned.
 """
 
 from __future__ import annotations
 
+import hashlib
+import hmac
 import math
 import struct
 import zlib
@@ -23,7 +39,10 @@ from dataclasses import dataclass, fields
 from typing import ClassVar, Optional, Union
 
 MAGIC = b"VTFC"
-VERSION = 1
+VERSION = 2              # the newest protocol this side speaks (2: accelerometer, negotiation, tags)
+OLDEST = 2               # the oldest it still accepts: 1 has no accelerometer, so the body monitor is off
+TAG_SIZE = 16            # [bytes] truncated HMAC-SHA256
+MAX_TEXT = 1024          # [bytes] the longest ConfigValues text
 HEADER = struct.Struct("<4sBBBBIIQHH")
 TRAILER = struct.Struct("<I")
 HEADER_SIZE, TRAILER_SIZE = HEADER.size, TRAILER.size   # 28, 4
@@ -34,6 +53,7 @@ LEGS_PER_ROBOT = 6
 FLAG_ENABLE = 0x01       # the sender's drives are (to be) enabled
 FLAG_ESTOP = 0x02        # an emergency stop is latched at the sender
 FLAG_FAILSAFE = 0x04     # the sender is applying its fail-safe command (watchdog)
+FLAG_TAG = 0x80          # an authentication tag follows the payload
 
 # LegCommand.mode
 MODE_IDLE, MODE_VELOCITY, MODE_HOLD, MODE_QUICK_STOP = 0, 1, 2, 3
@@ -75,17 +95,19 @@ class LegState:
 
 @dataclass(frozen=True)
 class BodyState:
-    """The IMU: attitude, rates, height and vertical acceleration; and the forward speed from the wheels'
-    odometry (the estimator needs v0, and no other message carries it)."""
+    """The IMU: attitude, rates, height and the accelerometer's specific force; and the forward speed from
+    the wheels' odometry (the estimator needs v0, and no other message carries it)."""
     TYPE: ClassVar[int] = 3
-    FORMAT: ClassVar[str] = "<7f"
+    FORMAT: ClassVar[str] = "<6f3fB3x"
+    GROUPS: ClassVar[dict] = {"specific_force": 3}
     roll: float               # [rad]
     pitch: float              # [rad]
     roll_rate: float          # [rad/s]
     pitch_rate: float         # [rad/s]
     height: float             # [m]
-    vertical_acceleration: float   # [m/s²]
     speed: float              # forward speed [m/s]
+    specific_force: tuple[float, ...]   # (f_x, f_y, f_z) in body axes [m/s²], a − g: ≈ (0, 0, 9.81) at rest
+    accelerometer: int = 1    # 1: specific_force is measured; 0: this robot has none (sent as zeros)
 
 
 #: ``Heartbeat.state`` 3: the sender has stopped; a host's goodbye (the fake then stops serving)
@@ -113,19 +135,81 @@ class Reset:
     FORMAT: ClassVar[str] = "<"
 
 
+MAX_SECTIONS = 16
+
+
 @dataclass(frozen=True)
 class Hello:
-    """The handshake: protocol version and the SHA-256 of the configuration both sides must share."""
+    """The handshake: the versions the sender speaks, the SHA-256 of the configuration both sides must
+    share and a digest of each of its sections (so a mismatch can be named), and the session's nonces.
+
+    The host's ``peer_nonce`` is zeros; the robot's answer echoes the host's nonce there, so a recorded
+    answer from an earlier session is told apart (and dropped)."""
     TYPE: ClassVar[int] = 7
-    FORMAT: ClassVar[str] = "<HBx32s"
-    protocol: int             # VERSION of the sender
+    FORMAT: ClassVar[str] = "<HHBBxx32s16s16s16I"
+    GROUPS: ClassVar[dict] = {"digests": MAX_SECTIONS}
+    protocol: int             # the newest VERSION the sender speaks
+    oldest: int               # the oldest it accepts
     role: int                 # 0 host, 1 leg computer, 2 fake hardware
+    sections: int             # how many configuration sections ``digests`` covers
     config_hash: bytes        # 32 bytes
+    nonce: bytes              # 16 random bytes of the sender, new each session
+    peer_nonce: bytes         # the nonce of the Hello this one answers (zeros for the first)
+    digests: tuple[int, ...]  # the first 4 bytes of each section's SHA-256, sections in sorted order; 0 past them
 
 
-Message = Union[LegCommand, LegState, BodyState, Heartbeat, EStop, Reset, Hello]
-MESSAGES: dict[int, type] = {m.TYPE: m for m in (LegCommand, LegState, BodyState, Heartbeat, EStop, Reset, Hello)}
-_PAYLOAD = {t: struct.Struct(m.FORMAT) for t, m in MESSAGES.items()}
+@dataclass(frozen=True)
+class ConfigValues:
+    """After a configuration mismatch: the sender's resolved values of the sections that differ, as a JSON
+    object of dotted key → value (several frames when long; ``final`` marks the last)."""
+    TYPE: ClassVar[int] = 8
+    FORMAT: ClassVar[str] = ""   # variable: the UTF-8 text, at most MAX_TEXT bytes
+    text: str
+
+
+Message = Union[LegCommand, LegState, BodyState, Heartbeat, EStop, Reset, Hello, ConfigValues]
+MESSAGES: dict[int, type] = {m.TYPE: m for m in (LegCommand, LegState, BodyState, Heartbeat, EStop, Reset, Hello,
+                                                 ConfigValues)}
+_PAYLOAD = {t: struct.Struct(m.FORMAT) for t, m in MESSAGES.items() if m.FORMAT}
+TEXT_TYPES = {ConfigValues.TYPE}
+
+
+class _Hmac:
+    """HMAC-SHA256 under one key with its padded key blocks hashed once (RFC 2104: H((K⊕opad) ‖ H((K⊕ipad) ‖
+    m))); a tag then costs two hash copies, not a new HMAC context: about 1.7 µs instead of 4.6 µs here."""
+
+    def __init__(self, key: bytes):
+        block = (hashlib.sha256(key).digest() if len(key) > 64 else key).ljust(64, b"\0")
+        self.inner = hashlib.sha256(bytes(b ^ 0x36 for b in block))
+        self.outer = hashlib.sha256(bytes(b ^ 0x5C for b in block))
+
+    def digest(self, data: bytes) -> bytes:
+        inner = self.inner.copy()
+        inner.update(data)
+        outer = self.outer.copy()
+        outer.update(inner.digest())
+        return outer.digest()
+
+
+class Auth:
+    """The tags of one side (module docstring): the shared ``key`` tags Hellos; :meth:`begin` derives the
+    session key from both nonces, which tags everything else."""
+
+    def __init__(self, key: bytes):
+        if len(key) < 16:
+            raise ProtocolError(f"key: {len(key)} bytes, must be at least 16 (e.g. head -c 32 /dev/urandom)")
+        self.key = key
+        self._hello = _Hmac(key)
+        self.session: Optional[_Hmac] = None
+
+    def begin(self, host_nonce: bytes, robot_nonce: bytes) -> None:
+        self.session = _Hmac(self._hello.digest(b"vtfic session" + host_nonce + robot_nonce))
+
+    def tag(self, kind: int, data: bytes) -> Optional[bytes]:
+        """The tag of a frame of type ``kind`` over ``data`` (header and payload); None before a session
+        for anything but a Hello."""
+        mac = self._hello if kind == Hello.TYPE else self.session
+        return None if mac is None else mac.digest(data)[:TAG_SIZE]
 
 
 @dataclass(frozen=True)
@@ -145,6 +229,7 @@ class Frame:
 
 
 def payload_size(kind: type) -> int:
+    """The payload's size [bytes] of a fixed-size message type."""
     return _PAYLOAD[kind.TYPE].size
 
 
@@ -177,38 +262,68 @@ def _unflatten(kind: type, values: tuple) -> Message:
     return kind(*args)
 
 
-def encode(message: Message, *, sequence: int, echo: int = 0, stamp_ns: int = 0, leg: int = BODY_LEG,
-           flags: int = 0) -> bytes:
-    """One frame.  Raises :class:`ProtocolError` for a value that cannot be sent (non-finite, out of
-    its field's range, a wrong-length hash), so nothing unusable ever leaves."""
+_BYTES = {"config_hash": 32, "nonce": 16, "peer_nonce": 16}   # Hello's byte fields and their sizes
+
+
+def _payload(message: Message) -> bytes:
+    if message.TYPE in TEXT_TYPES:
+        text = message.text.encode("utf-8")
+        if len(text) > MAX_TEXT:
+            raise ProtocolError(f"{type(message).__name__}.text: {len(text)} bytes, at most {MAX_TEXT}")
+        return text
     values = _flatten(message)
     for v in values:
         if isinstance(v, float) and not math.isfinite(v):
             raise ProtocolError(f"{type(message).__name__}: {v!r} is not finite; every value sent must be")
-    if isinstance(message, Hello) and len(message.config_hash) != 32:
-        raise ProtocolError(f"Hello.config_hash: {len(message.config_hash)} bytes, must be 32 (SHA-256)")
+    for name, size in _BYTES.items():
+        value = getattr(message, name, None)
+        if value is not None and len(value) != size:
+            raise ProtocolError(f"{type(message).__name__}.{name}: {len(value)} bytes, must be {size}")
+    try:
+        return _PAYLOAD[message.TYPE].pack(*values)
+    except struct.error as exc:
+        raise ProtocolError(f"{type(message).__name__}: {exc}") from None
+
+
+def encode(message: Message, *, sequence: int, echo: int = 0, stamp_ns: int = 0, leg: int = BODY_LEG,
+           flags: int = 0, auth: Optional[Auth] = None) -> bytes:
+    """One frame, tagged when ``auth`` is given.  Raises :class:`ProtocolError` for a value that cannot be
+    sent (non-finite, out of its field's range, a wrong-length byte field, a text too long; with ``auth``,
+    anything but a Hello before the session), so nothing unusable ever leaves."""
     if not 0 <= leg <= 0xFF:
         raise ProtocolError(f"leg = {leg}: must be 0…{LEGS_PER_ROBOT - 1} or {BODY_LEG}")
+    payload = _payload(message)
+    flags = (flags | FLAG_TAG) if auth is not None else (flags & ~FLAG_TAG)
     try:
-        payload = _PAYLOAD[message.TYPE].pack(*values)
         header = HEADER.pack(MAGIC, VERSION, message.TYPE, leg, flags, sequence & 0xFFFFFFFF,
                              echo & 0xFFFFFFFF, stamp_ns, len(payload), 0)
     except struct.error as exc:
         raise ProtocolError(f"{type(message).__name__}: {exc}") from None
     body = header + payload
+    if auth is not None:
+        tag = auth.tag(message.TYPE, body)
+        if tag is None:
+            raise ProtocolError(f"{type(message).__name__}: no session yet; only a Hello may be sent before it")
+        body += tag
     return body + TRAILER.pack(zlib.crc32(body))
 
 
 REJECTIONS = ("truncated", "bad_magic", "bad_version", "bad_type", "bad_length", "bad_crc", "bad_reserved",
-              "non_finite")
+              "non_finite", "bad_text", "no_tag", "bad_tag", "unexpected_tag")
 
 
 class Decoder:
-    """Decodes frames; counts what it rejects (``rejected[reason]``) and what it accepts (``accepted``)."""
+    """Decodes frames; counts what it rejects (``rejected[reason]``) and what it accepts (``accepted``).
 
-    def __init__(self):
+    With ``auth`` every frame must carry a valid tag (``no_tag``, ``bad_tag``); without, a tagged frame
+    cannot be checked and is dropped (``unexpected_tag``: the peer holds a key this side lacks).
+    ``foreign_version``: the version of the last Hello rejected for its version, for the error message."""
+
+    def __init__(self, auth: Optional[Auth] = None):
+        self.auth = auth
         self.accepted = 0
         self.rejected = dict.fromkeys(REJECTIONS, 0)
+        self.foreign_version: Optional[int] = None
 
     def _reject(self, reason: str) -> None:
         self.rejected[reason] += 1
@@ -220,31 +335,62 @@ class Decoder:
         magic, version, kind, leg, flags, seq, echo, stamp, length, reserved = HEADER.unpack_from(data)
         if magic != MAGIC:
             return self._reject("bad_magic")
-        if version != VERSION:
+        if not OLDEST <= version <= VERSION:
+            if kind == Hello.TYPE:
+                self.foreign_version = version
             return self._reject("bad_version")
         if kind not in MESSAGES:
             return self._reject("bad_type")
-        if length != _PAYLOAD[kind].size:
+        if length != _PAYLOAD[kind].size if kind not in TEXT_TYPES else length > MAX_TEXT:
             return self._reject("bad_length")
-        if len(data) != HEADER_SIZE + length + TRAILER_SIZE:
-            return self._reject("truncated" if len(data) < HEADER_SIZE + length + TRAILER_SIZE else "bad_length")
-        (crc,) = TRAILER.unpack_from(data, HEADER_SIZE + length)
-        if crc != zlib.crc32(data[:HEADER_SIZE + length]):
+        tag = TAG_SIZE if flags & FLAG_TAG else 0
+        size = HEADER_SIZE + length + tag + TRAILER_SIZE
+        if len(data) != size:
+            return self._reject("truncated" if len(data) < size else "bad_length")
+        (crc,) = TRAILER.unpack_from(data, size - TRAILER_SIZE)
+        if crc != zlib.crc32(data[:size - TRAILER_SIZE]):
             return self._reject("bad_crc")
         if reserved != 0:
             return self._reject("bad_reserved")
-        values = _PAYLOAD[kind].unpack_from(data, HEADER_SIZE)
-        if any(isinstance(v, float) and not math.isfinite(v) for v in values):
-            return self._reject("non_finite")
+        if self.auth is None:
+            if tag:
+                return self._reject("unexpected_tag")
+        elif not tag:
+            return self._reject("no_tag")
+        else:
+            expected = self.auth.tag(kind, data[:HEADER_SIZE + length])
+            if expected is None or not hmac.compare_digest(expected, data[HEADER_SIZE + length:size - TRAILER_SIZE]):
+                return self._reject("bad_tag")
+        if kind in TEXT_TYPES:
+            try:
+                message: Message = MESSAGES[kind](data[HEADER_SIZE:HEADER_SIZE + length].decode("utf-8"))
+            except UnicodeDecodeError:
+                return self._reject("bad_text")
+        else:
+            values = _PAYLOAD[kind].unpack_from(data, HEADER_SIZE)
+            if any(isinstance(v, float) and not math.isfinite(v) for v in values):
+                return self._reject("non_finite")
+            message = _unflatten(MESSAGES[kind], values)
         self.accepted += 1
-        return Frame(Header(kind, leg, flags, seq, echo, stamp), _unflatten(MESSAGES[kind], values))
+        return Frame(Header(kind, leg, flags, seq, echo, stamp), message)
 
 
-def check_hello(hello: Hello, config_hash: bytes) -> None:
-    """Refuse a peer that speaks another protocol version or runs another configuration."""
-    if hello.protocol != VERSION:
-        raise ProtocolError(f"Hello: the peer speaks protocol {hello.protocol}, this side {VERSION}")
-    if hello.config_hash != config_hash:
-        raise ProtocolError(f"Hello: configuration hash {hello.config_hash.hex()[:16]}… differs from ours "
-                            f"{config_hash.hex()[:16]}…: the two sides resolve different scenarios (give both the same "
-                            f"scenario and --set keys; the controller and its options may differ)")
+def negotiate(hello: Hello) -> int:
+    """The version both sides speak (the newest both know); :class:`ProtocolError` when there is none."""
+    agreed = min(VERSION, hello.protocol)
+    if agreed < max(OLDEST, hello.oldest):
+        raise ProtocolError(f"Hello: the peer speaks protocol {_versions(hello.oldest, hello.protocol)}, this side "
+                            f"{_versions(OLDEST, VERSION)}: update the older side")
+    return agreed
+
+
+def refuse_foreign(decoder: Decoder) -> None:
+    """Raise the clear message for a peer whose Hello was dropped for its version (it cannot read ours)."""
+    v = decoder.foreign_version
+    if v is not None:
+        raise ProtocolError(f"Hello: the peer speaks protocol {v}, this side {_versions(OLDEST, VERSION)} "
+                            f"(protocol 2 carries the accelerometer for the body monitor): update the older side")
+
+
+def _versions(lo: int, hi: int) -> str:
+    return str(hi) if lo == hi else f"{lo}…{hi}"

@@ -150,7 +150,10 @@ class _LegSide:
         fake, msg = self.fake, frame.message
         self.last_heard = time.monotonic()
         if isinstance(msg, p.Hello):
-            self.latest = fake.greet(msg)
+            first = fake.greet(msg)
+            if first is None:   # the same Hello again: answered again, the clock runs on
+                return
+            self.latest = first
             self.now = self.latest.time
             self.started, self.begin, self.k = True, time.monotonic(), 1
             self.newest.clear()
@@ -163,6 +166,7 @@ class _LegSide:
             self.estop = False
             self.newest.clear()   # nothing queued before the reset is replayed
         elif isinstance(msg, p.LegCommand) and 0 <= frame.header.leg < 6:
+            fake.commanded = True
             if not self.estop:
                 self.newest[frame.header.leg] = (msg, self.last_heard)
             self.round.add(frame.header.leg)
@@ -198,6 +202,7 @@ def _serve(fake, leg: "_LegSide", period: float, silence: float, idle_timeout: f
             deadline = target - SPIN if leg.started else time.monotonic() + idle_timeout
             for frame in fake.link.receive(deadline):
                 leg.handle(frame)
+            p.refuse_foreign(fake.link.decoder)
             if leg.ended:
                 return leg.ended
             if leg.started:
@@ -206,7 +211,7 @@ def _serve(fake, leg: "_LegSide", period: float, silence: float, idle_timeout: f
                 break
         if not leg.started:
             if time.monotonic() - leg.last_heard > idle_timeout:
-                return "no host"
+                return "no host" + fake.link.why_silent("host")
             continue
         while time.monotonic() < target:   # the last SPIN seconds: spin
             pass

@@ -11,13 +11,21 @@ polls).  Two transports exist so far:
 A :class:`Link` sits on a transport: it stamps outgoing frames with its sequence number, the last
 sequence it received and the monotonic clock, and it decodes incoming ones.  It drops what must not
 be used and counts it: frames that fail to decode (by reason, :data:`protocol.REJECTIONS`), frames
-older than the newest one seen (``out_of_order``: stale or reordered), frames older than ``max_age``
-(``late``), and the sequence numbers never seen (``lost``).
+older than the newest one seen (``out_of_order``: stale, reordered, duplicated or replayed), frames
+older than ``max_age`` (``late``), the sequence numbers never seen (``lost``), and Hellos that open no
+new session (``replayed``: a nonce seen before, or an answer to a Hello this side did not send).
+
+The link also keeps the session (:mod:`vtfic.hw.protocol`, "Authentication"): the host draws a nonce
+for its opening Hello (:meth:`Link.open_session`); the side that receives an opening Hello draws its
+own and answers with both; from then on both sides know both nonces, and with a key (``auth``) every
+frame after the Hellos carries the session's tag.  Frames are decoded one by one, so a measurement in
+the same datagram batch as the Hello that starts its session is already checked with the session key.
 """
 
 from __future__ import annotations
 
 import ipaddress
+import os
 import select
 import socket
 import time
@@ -59,14 +67,24 @@ class InprocTransport:
         self.peer = None
 
 
-def _check_address(host: str, allow_remote: bool, what: str) -> None:
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` (an IP address) is this machine's loopback; :class:`ProtocolError` for a name or a
+    multicast address (never used)."""
     try:
         ip = ipaddress.ip_address(host)
     except ValueError:
-        raise p.ProtocolError(f"{what} {host!r}: give an IP address (127.0.0.1 for this machine)") from None
+        raise p.ProtocolError(f"{host!r}: give an IP address (127.0.0.1 for this machine)") from None
     if ip.is_multicast:
-        raise p.ProtocolError(f"{what} {host}: multicast is never used")
-    if not ip.is_loopback and not allow_remote:
+        raise p.ProtocolError(f"{host}: multicast is never used")
+    return ip.is_loopback
+
+
+def _check_address(host: str, allow_remote: bool, what: str) -> None:
+    try:
+        loopback = is_loopback(host)
+    except p.ProtocolError as exc:
+        raise p.ProtocolError(f"{what} {exc}") from None
+    if not loopback and not allow_remote:
         raise p.ProtocolError(f"{what} {host}: not a loopback address (allow_remote=True for a real robot)")
 
 
@@ -120,30 +138,81 @@ class UdpTransport:
         self.sock.close()
 
 
-class Link:
-    """Frames over a transport: numbered, stamped, checked and counted (see the module docstring)."""
+NO_NONCE = bytes(16)
+SESSION_HOLD_S = 1.0   # [s] while the session's peer was heard this recently, no opening Hello replaces it
 
-    def __init__(self, transport: Transport, max_age: float = float("inf")):
-        self.transport, self.max_age = transport, max_age
-        self.decoder = p.Decoder()
+
+class Link:
+    """Frames over a transport: numbered, stamped, checked, authenticated with ``auth`` and counted (see
+    the module docstring)."""
+
+    def __init__(self, transport: Transport, max_age: float = float("inf"), auth: Optional[p.Auth] = None):
+        self.transport, self.max_age, self.auth = transport, max_age, auth
+        self.decoder = p.Decoder(auth)
         self.sequence = 0
         self.last_received: Optional[int] = None   # the newest sequence number taken from the peer
-        self.counts = dict.fromkeys(("received", "sent", "out_of_order", "late", "lost"), 0)
+        self.counts = dict.fromkeys(("received", "sent", "out_of_order", "late", "lost", "replayed"), 0)
+        self.nonce: Optional[bytes] = None         # this side's nonce of the session
+        self.peer_nonce: Optional[bytes] = None    # the peer's (None: no session yet)
+        self._seen: set[bytes] = set()             # the nonces of every opening Hello taken
+        self._opener = False                       # this side opens sessions (the host): it answers none
+        self._heard = -float("inf")                # when the last frame was taken [monotonic s]
+
+    def open_session(self) -> bytes:
+        """A fresh nonce for this side's opening Hello (the host); the session begins with the answer."""
+        self.nonce, self.peer_nonce, self._opener = os.urandom(16), None, True
+        return self.nonce
+
+    def _greeted(self, hello: p.Hello) -> bool:
+        """Whether ``hello`` starts a session (the module docstring); the session key follows from it.  An
+        opening Hello is refused by a side that opens sessions itself, when its nonce was seen before, and
+        while the current session's peer is still heard (a recorded Hello must not cut a live session).  The
+        current session's own opening Hello again passes, and leaves the session as it is."""
+        if hello.peer_nonce == NO_NONCE:   # an opening Hello: this side answers it with a nonce of its own
+            if hello.nonce == self.peer_nonce and not self._opener:
+                return True   # the same Hello repeated (our answer may be lost): the session stays
+            live = self.peer_nonce is not None and time.monotonic() - self._heard < SESSION_HOLD_S
+            if self._opener or live or hello.nonce in self._seen:
+                return False
+            self._seen.add(hello.nonce)
+            self.peer_nonce, self.nonce = hello.nonce, os.urandom(16)
+            host, robot = hello.nonce, self.nonce
+        else:                              # an answer: only to this side's newest opening Hello, once
+            if self.nonce is None or self.peer_nonce is not None or hello.peer_nonce != self.nonce:
+                return False
+            self.peer_nonce = hello.nonce
+            host, robot = self.nonce, hello.nonce
+        if self.auth is not None:
+            self.auth.begin(host, robot)
+        self.last_received = None   # the session's numbering starts with this Hello
+        return True
 
     def send(self, message: p.Message, leg: int = p.BODY_LEG, flags: int = 0) -> None:
         frame = p.encode(message, sequence=self.sequence, echo=self.last_received or 0,
-                         stamp_ns=time.monotonic_ns(), leg=leg, flags=flags)
+                         stamp_ns=time.monotonic_ns(), leg=leg, flags=flags, auth=self.auth)
         self.sequence = (self.sequence + 1) & 0xFFFFFFFF
         self.transport.send(frame)
         self.counts["sent"] += 1
 
     def receive(self, deadline: float) -> list[p.Frame]:
-        """The usable frames that arrived by ``deadline``, oldest first."""
+        """The usable frames that arrived by ``deadline``, oldest first.  Datagrams that were all dropped do
+        not end the wait: an empty list means that nothing usable came by the deadline (a corrupt, forged or
+        replayed frame must not look like a silent peer)."""
+        while True:
+            got = self.transport.receive(deadline)
+            out = self._usable(got)
+            if out or not got or time.monotonic() >= deadline:
+                return out
+
+    def _usable(self, datagrams: list[bytes]) -> list[p.Frame]:
         out = []
         now_ns = time.monotonic_ns()
-        for data in self.transport.receive(deadline):
+        for data in datagrams:
             frame = self.decoder.decode(data)
             if frame is None:
+                continue
+            if isinstance(frame.message, p.Hello) and not self._greeted(frame.message):
+                self.counts["replayed"] += 1
                 continue
             seq = frame.header.sequence
             if self.last_received is not None:
@@ -157,8 +226,26 @@ class Link:
                 self.counts["late"] += 1
                 continue
             self.counts["received"] += 1
+            self._heard = time.monotonic()
             out.append(frame)
         return out
+
+    def why_silent(self, peer: str = "robot") -> str:
+        """What the dropped frames say about a peer that never answered (or never spoke): a clause to append
+        to the message, empty when they say nothing."""
+        rejected = self.decoder.rejected
+
+        def frames(n: int) -> str:
+            return f"{n} frame{'' if n == 1 else 's'}"
+        if rejected["unexpected_tag"]:
+            return (f": {frames(rejected['unexpected_tag'])} from the {peer} carried an authentication tag; give "
+                    "this side the same --key")
+        if rejected["no_tag"] or rejected["bad_tag"]:
+            return (f": {frames(rejected['no_tag'] + rejected['bad_tag'])} from the {peer} failed authentication; "
+                    "give both sides the same --key")
+        if peer == "host":
+            return ""
+        return " (is the fake hardware running, with the same scenario and the same --key?)"
 
     @property
     def counters(self) -> dict:

@@ -89,6 +89,13 @@ def start_run(out: Path, scenario_dict: dict) -> dict:
     return manifest
 
 
+def interrupt_run(out: Path, manifest: dict, reason: str) -> None:
+    """Mark the run in ``out`` as interrupted before it had results (status ``interrupted``, never read as
+    complete)."""
+    write_json(Path(out) / MANIFEST, {**manifest, "status": "interrupted", "ended": utc_now(),
+                                      "stop": {"reason": reason}})
+
+
 def write_run(out: Path, scenario_dict: dict, metrics: dict, result: Result, figures: dict[str, bytes],
               manifest: Optional[dict] = None) -> None:
     """Write every output file atomically, then the completed manifest (last)."""
