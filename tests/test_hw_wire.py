@@ -35,7 +35,7 @@ def _kernels_loaded():
     run_scenario(SC)
 
 
-def _lockstep(sc, host_auth=None, fake_auth=None, host_sc=None, wrap=None, deadline=5.0):
+def _lockstep(sc, host_auth=None, fake_auth=None, host_sc=None, wrap=None, deadline=5.0, first_contact=3.0):
     """The fake (``sc``) in a thread and the host (``host_sc``, default ``sc``) here, over UDP on the
     loopback; ``wrap(transport)`` may stand between the host and its socket.  Returns (host's run or
     exception, fake's end or exception, fake)."""
@@ -46,7 +46,7 @@ def _lockstep(sc, host_auth=None, fake_auth=None, host_sc=None, wrap=None, deadl
 
     def serve():
         try:
-            ended.append(fake.serve(silence=2.0, first_contact=3.0))
+            ended.append(fake.serve(silence=2.0, first_contact=first_contact))
         except Exception as exc:   # what the fake's command line prints in one line
             ended.append(exc)
     server = threading.Thread(target=serve)
@@ -76,14 +76,15 @@ def test_an_authenticated_run_equals_the_plain_one_and_rejects_nothing():
 
 def test_a_host_with_another_key_or_none_is_told_so_in_one_line():
     """The robot drops a Hello it cannot authenticate, so only it can say why; the host is told to check the key."""
-    other, why, fake = _lockstep(SC, p.Auth(b"another key, also 32 bytes long!"), p.Auth(KEY), deadline=0.5)
+    quick = {"deadline": 0.5, "first_contact": 1.0}   # the kernels are loaded: the Hello comes at once
+    other, why, fake = _lockstep(SC, p.Auth(b"another key, also 32 bytes long!"), p.Auth(KEY), **quick)
     assert isinstance(other, p.ProtocolError) and "no answer to Hello" in str(other) and "--key" in str(other)
     assert re.fullmatch(r"the host fell silent: \d+ frames? from the host failed authentication; give both sides "
                         r"the same --key", why), why   # each of the host's repeated Hellos
-    none, why, fake = _lockstep(SC, None, p.Auth(KEY), deadline=0.5)
+    none, why, fake = _lockstep(SC, None, p.Auth(KEY), **quick)
     assert isinstance(none, p.ProtocolError) and "no answer to Hello" in str(none)
     assert fake.link.decoder.rejected["no_tag"] >= 1 and "failed authentication" in why
-    keyless_fake, why, _ = _lockstep(SC, p.Auth(KEY), None, deadline=0.5)
+    keyless_fake, why, _ = _lockstep(SC, p.Auth(KEY), None, **quick)
     assert isinstance(keyless_fake, p.ProtocolError)
     assert re.search(r"\d+ frames? from the host carried an authentication tag; give this side the same --key$", why)
 
@@ -239,6 +240,7 @@ def test_a_biased_leg_is_isolated_over_udp_as_in_simulation(monkeypatch):
     assert exp._found(blind, exp.FAULT_ONSET, ("force reading wrong (body residuals)",)) == (None, None)
 
 
+@pytest.mark.slow
 def test_a_biased_leg_is_isolated_over_canopen_within_200ms():
     sc = _bias("RF").with_plant("hexapod")
     with hardware(f"canopen+virtual://bias-{uuid.uuid4().hex[:8]}") as make_plant:

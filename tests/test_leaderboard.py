@@ -64,3 +64,20 @@ def test_the_goals_name_each_miss_with_its_figures():
     assert res["attitude"]["misses"] == ["muddy road: peak 1.60° > IC's 1.00° + 0.5°"]
     assert res["quiet"]["misses"] == ["muddy road: 3 guard trips (IC: 0)"]
     assert res["paper"]["misses"] == ["single slope 2 m/s, RM upslope: 95.0 N ≥ the paper's 91.7 N"]
+
+
+def test_a_preset_with_a_run_above_5_degrees_is_marked_unsafe_and_never_best():
+    """The lowest score does not make a preset best when one of its runs pitched the robot beyond 5°; it is
+    ranked below every safe preset, unnumbered, with the run that made it unsafe."""
+    from vtfic.report.leaderboard import markdown
+    terrains = {"single slope 1 m/s": _terrain("single-slope", ic=_cell(50), vtfic=_cell(20), fcac=_cell(5)),
+                "iso road D": _terrain("iso-road", ic=_cell(50), vtfic=_cell(20), fcac=_cell(5, peak=6.2))}
+    table = lb._table(terrains, ("ic", "vtfic", "fcac"))
+    assert table["fcac"]["score"] < table["vtfic"]["score"] < table["ic"]["score"]
+    assert table["fcac"]["unsafe_runs"] == ["iso road D 6.2°"] and table["vtfic"]["unsafe_runs"] == []
+    assert lb.ranking(table) == ["vtfic", "ic", "fcac"]
+    res = {"fast": True, "score": "s", "paper": lb.paper_row(), "unsafe_deg": lb.UNSAFE_DEG,
+           "plants": {"hexapod": {"terrains": terrains, "table": table, "ranking": lb.ranking(table), "best": "vtfic"}}}
+    md = markdown(res)
+    assert "| 1 | vtfic |" in md and "| 2 | ic |" in md and "| — | fcac **unsafe** (1 runs > 5°) |" in md
+    assert "Best on hexapod: **vtfic**" in md and "fcac is unsafe on hexapod: iso road D 6.2°" in md

@@ -119,7 +119,8 @@ def run(out: Path, plants: tuple[str, ...] = ("hexapod",), fast: bool = False, w
     from . import sweep
     out = Path(out)
     t0 = time.perf_counter()
-    res: dict = {"fast": fast, "presets": list(presets), "plants": {}, "score": "geometric mean over terrains "
+    res: dict = {"fast": fast, "presets": list(presets), "plants": {}, "unsafe_deg": UNSAFE_DEG,
+                 "score": "geometric mean over terrains "
                  f"of (dev_f_mean + {FLOOR_N:g} N) / (IC's + {FLOOR_N:g} N)"}
     for plant in plants:
         terrains: dict = {}
@@ -136,7 +137,10 @@ def run(out: Path, plants: tuple[str, ...] = ("hexapod",), fast: bool = False, w
                     "status": row["status"]}
             if progress:
                 progress(f"leaderboard {plant}: {fam['id']} done")
-        res["plants"][plant] = {"terrains": terrains, "table": _table(terrains, here)}
+        table = _table(terrains, here)
+        safe = [p for p in ranking(table) if not table[p]["unsafe_runs"] and table[p]["score"] is not None]
+        res["plants"][plant] = {"terrains": terrains, "table": table, "ranking": ranking(table),
+                                "best": next((p for p in safe if p != "oracle"), None)}
         if GOAL_PRESET in here:
             res["plants"][plant]["goals"] = goals(terrains, res["plants"][plant]["table"], GOAL_PRESET)
     res["paper"] = paper_row()
@@ -179,6 +183,7 @@ def _table(terrains: dict, presets: tuple[str, ...]) -> dict:
             "guard_trips": int(np.sum(values("guard_trips"))),
             "robust_dev_f_mean_N": mean(values("summary.dev_f_mean_N", robust)),
             "oracle_gap": float(math.exp(np.mean(np.log(gap)))) if gap else None,
+            "unsafe_runs": unsafe_runs(terrains, p),
         }
     return table
 
@@ -193,6 +198,27 @@ def _ratios(terrains: dict, preset: str, reference: str) -> list[float]:
     return [(t["presets"][preset][key] + FLOOR_N) / (t["presets"][reference][key] + FLOOR_N)
             for t in terrains.values() if preset in t["presets"] and reference in t["presets"]
             and t["presets"][preset].get(key) is not None and t["presets"][reference].get(key) is not None]
+
+
+UNSAFE_DEG = 5.0   # [deg] a run whose peak roll or pitch exceeds this is unsafe (issue 25)
+
+
+def unsafe_runs(terrains: dict, preset: str) -> list[str]:
+    """The terrains (every one, the robustness family's too) on which ``preset``'s peak attitude exceeded
+    :data:`UNSAFE_DEG`, each with its peak."""
+    out = []
+    for name, t in terrains.items():
+        peak = t["presets"].get(preset, {}).get("summary.peak_attitude_deg")
+        if peak is not None and peak > UNSAFE_DEG:
+            out.append(f"{name} {peak:.1f}°")
+    return out
+
+
+def ranking(table: dict) -> list[str]:
+    """The presets in the leaderboard's order: those without an unsafe run by score, then the unsafe ones by
+    score (never "best", whatever their score)."""
+    return sorted(table, key=lambda p: (bool(table[p]["unsafe_runs"]), table[p]["score"] is None,
+                                        table[p]["score"] or 0.0))
 
 
 GOAL_PRESET = "recommended"

@@ -78,6 +78,10 @@ def hardware(url: str, realtime: bool = False, hw_config: Optional[Path] = None,
              insecure: bool = False):
     """A factory ``resolved → plant`` for :func:`vtfic.hw.lockstep.run_against`; what it opened is closed
     on exit.  ``key``, ``insecure``: the UDP link's (:func:`udp_link`)."""
+    if hw_config is not None and not url.startswith("canopen"):
+        raise ConfigError("--hw-config is the CAN configuration: it goes with --hw canopen://…")
+    if (key is not None or insecure) and not url.startswith("udp://"):
+        raise ConfigError("--key and --insecure are the UDP link's: they go with --hw udp://…")
     opened = []
     if url.startswith("udp://"):
         from .lockstep import HostPlant
@@ -101,10 +105,6 @@ def hardware(url: str, realtime: bool = False, hw_config: Optional[Path] = None,
             return CanopenPlant(r, cfg, channel, cfg.interface, realtime)
     else:
         raise ConfigError(f"--hw = {url!r}: allowed udp://HOST:PORT, canopen://CHANNEL, canopen+virtual://CHANNEL")
-    if hw_config is not None and not url.startswith("canopen"):
-        raise ConfigError("--hw-config is the CAN configuration: it goes with --hw canopen://…")
-    if (key is not None or insecure) and not url.startswith("udp://"):
-        raise ConfigError("--key and --insecure are the UDP link's: they go with --hw udp://…")
     try:
         yield make
     finally:

@@ -27,10 +27,15 @@ def markdown(res: dict, heading: str = "#") -> str:
                   "| rank | preset | score | dev_f | front / hind | RM 1 m/s | RM 2 m/s | dev roll / pitch | peak att. "
                   "| heave | lift-off | stroke max [m] | effort | guard trips | robustness dev_f | gap to oracle |",
                   "|" + "---|" * 16]
-        ranked = sorted(t, key=lambda p: (t[p]["score"] is None, t[p]["score"] or 0.0))
+        # the order and the bound are the leaderboard's (vtfic.leaderboard.ranking); results written before
+        # they existed are ranked by score alone
+        ranked = data.get("ranking") or sorted(t, key=lambda p: (t[p]["score"] is None, t[p]["score"] or 0.0))
+        bound = res.get("unsafe_deg")
         for rank, p in enumerate(ranked, start=1):
             r = t[p]
-            lines.append(f"| {rank} | {label(p)} | {_f(r['score'], '.3f')} | {_f(r['dev_f_mean_N'])} | "
+            unsafe = r.get("unsafe_runs") or []
+            name = label(p) + (f" **unsafe** ({len(unsafe)} runs > {bound:g}°)" if unsafe else "")
+            lines.append(f"| {'—' if unsafe else rank} | {name} | {_f(r['score'], '.3f')} | {_f(r['dev_f_mean_N'])} | "
                          f"{_f(r['dev_f_front_N'])} / {_f(r['dev_f_hind_N'])} | "
                          f"{' / '.join(_f(v, '.0f') for v in r['RM_1mps'])} | {' / '.join(_f(v, '.0f') for v in r['RM_2mps'])} | "
                          f"{_f(r['dev_roll_deg'], '.3f')} / {_f(r['dev_pitch_deg'], '.3f')} | "
@@ -42,6 +47,17 @@ def markdown(res: dict, heading: str = "#") -> str:
                      f"{' / '.join(f'{v:g}' for v in pr['RM_1mps'])} | {' / '.join(f'{v:g}' for v in pr['RM_2mps'])} "
                      "| — | — | — | — | — | — | — | — | — |")
         lines.append("")
+        if data.get("best") is not None:
+            lines += [f"Best on {plant}: **{label(data['best'])}**, the best score among the deployable presets with "
+                      f"no run above {bound:g}° of roll or pitch (unsafe presets are ranked below, unnumbered).",
+                      ""]
+        for p in ranked:
+            if t[p].get("unsafe_runs"):
+                shown = t[p]["unsafe_runs"]
+                lines.append(f"- {label(p)} is unsafe on {plant}: " + "; ".join(shown[:6])
+                             + (f"; and {len(shown) - 6} more" if len(shown) > 6 else ""))
+        if any(t[p].get("unsafe_runs") for p in ranked):
+            lines.append("")
         if "goals" in data:
             lines += [f"Goals of `recommended` on {plant} (docs/leaderboard.md):", ""]
             for g in data["goals"].values():
