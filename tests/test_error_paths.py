@@ -19,6 +19,7 @@ RUN = ["run", "single-slope", "--out", "OUT", "--quiet"]
     (RUN + ["--plant", "hw", "--hw", "udp://10.0.0.2:9"], "10.0.0.2 is not a loopback address"),
     (RUN + ["--plant", "hw", "--hw", "udp://239.1.1.1:9"], "multicast is never used"),
     (RUN + ["--plant", "hw", "--hw", "udp://localhost"], "expected HOST:PORT"),
+    (RUN + ["--plant", "hw", "--hw", "udp://::1:9"], "IPv4 only"),
     (RUN + ["--plant", "hw", "--hw", "udp://robot.local:9"], "give an IP address"),
     (RUN + ["--plant", "hw", "--hw", "tcp://127.0.0.1:9"], "allowed udp://HOST:PORT"),
     (RUN + ["--plant", "hw", "--hw", "udp://127.0.0.1:9", "--key", "MISSING"], "cannot read it"),

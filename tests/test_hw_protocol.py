@@ -37,10 +37,16 @@ def _frame(name: str, auth=None) -> bytes:
                     auth=auth)
 
 
-def _session(key: bytes = KEY) -> p.Auth:
+def _session(key: bytes = KEY, host: bool = True) -> p.Auth:
+    """A side of the session of HOST_NONCE and ROBOT_NONCE: the host's (it sends the tagged command) or
+    the robot's (it receives it)."""
     auth = p.Auth(key)
-    auth.begin(HOST_NONCE, ROBOT_NONCE)
+    auth.begin(HOST_NONCE, ROBOT_NONCE, host)
     return auth
+
+
+def _robot(key: bytes = KEY) -> p.Auth:
+    return _session(key, host=False)
 
 
 def _vectors() -> dict:
@@ -86,13 +92,14 @@ def test_a_tagged_frame_equals_its_golden_bytes_and_only_its_session_accepts_it(
     assert frame == (GOLDEN / "leg_command_tagged.bin").read_bytes()
     assert frame[7] == p.FLAG_ENABLE | p.FLAG_TAG and len(frame) == p.HEADER_SIZE + 24 + p.TAG_SIZE + p.TRAILER_SIZE
     assert zlib.crc32(frame[:-4]) == _vectors()["leg_command_tagged"]
-    assert p.Decoder(_session()).decode(frame).message == EXAMPLES["leg_command"][0]
+    assert p.Decoder(_robot()).decode(frame).message == EXAMPLES["leg_command"][0]
     other_session = p.Auth(KEY)
-    other_session.begin(HOST_NONCE, bytes(16))   # an earlier session: another robot nonce
+    other_session.begin(HOST_NONCE, bytes(16), host=False)   # an earlier session: another robot nonce
     assert _reject(frame, other_session) == "bad_tag"
-    assert _reject(frame, _session(b"k" * 32)) == "bad_tag"             # another key
+    assert _reject(frame, _robot(b"k" * 32)) == "bad_tag"               # another key
+    assert _reject(frame, _session()) == "bad_tag"                      # sent back to the host: reflected
     assert _reject(frame) == "unexpected_tag"                          # a side without the key
-    assert _reject(_frame("leg_command"), _session()) == "no_tag"      # an untagged frame to a side with one
+    assert _reject(_frame("leg_command"), _robot()) == "no_tag"        # an untagged frame to a side with one
     assert _reject(frame, p.Auth(KEY)) == "bad_tag"                     # before any session
     hello = _frame("hello", p.Auth(KEY))                                # a Hello is tagged with the key itself
     assert p.Decoder(p.Auth(KEY)).decode(hello).message == EXAMPLES["hello"][0]
@@ -104,9 +111,11 @@ def test_the_tag_is_hmac_sha256_as_the_standard_library_computes_it(key, data):
     import hmac
     auth = p.Auth(key)
     assert auth.tag(p.Hello.TYPE, data) == hmac.digest(key, data, "sha256")[:p.TAG_SIZE]
-    auth.begin(HOST_NONCE, ROBOT_NONCE)
-    session = hmac.digest(key, b"vtfic session" + HOST_NONCE + ROBOT_NONCE, "sha256")
-    assert auth.tag(p.LegCommand.TYPE, data) == hmac.digest(session, data, "sha256")[:p.TAG_SIZE]
+    auth.begin(HOST_NONCE, ROBOT_NONCE, host=True)
+    to_robot = hmac.digest(key, b"vtfic host to robot" + HOST_NONCE + ROBOT_NONCE, "sha256")
+    to_host = hmac.digest(key, b"vtfic robot to host" + HOST_NONCE + ROBOT_NONCE, "sha256")
+    assert auth.tag(p.LegCommand.TYPE, data) == hmac.digest(to_robot, data, "sha256")[:p.TAG_SIZE]
+    assert auth.tag(p.LegState.TYPE, data, sending=False) == hmac.digest(to_host, data, "sha256")[:p.TAG_SIZE]
 
 
 def test_a_forged_tag_or_payload_is_always_rejected():
@@ -117,7 +126,7 @@ def test_a_forged_tag_or_payload_is_always_rejected():
         for bit in range(8):
             bad = bytearray(frame[:-4])
             bad[i] ^= 1 << bit
-            assert _reject(_resealed(bytes(bad)), _session()) in p.REJECTIONS
+            assert _reject(_resealed(bytes(bad)), _robot()) in p.REJECTIONS
 
 
 def test_a_peer_of_protocol_1_is_refused_with_a_message_that_says_so():

@@ -98,7 +98,7 @@ class _Attacker:
         self.inner, self.recorded, self.mine = inner, recorded, []
         self.sent = {"replay": 0, "earlier_session": 0, "forged": 0, "hello": 0}
         self.forger = p.Auth(b"not the robot's key, 32 bytes!!!")
-        self.forger.begin(bytes(16), bytes(16))
+        self.forger.begin(bytes(16), bytes(16), host=True)
 
     def send(self, frame: bytes) -> None:
         self.inner.send(frame)
@@ -247,3 +247,70 @@ def test_a_biased_leg_is_isolated_over_canopen_within_200ms():
         run = run_against(sc, make_plant)
     latency, named = exp._found(run, exp.FAULT_ONSET, exp.WRONG)
     assert named == "RF" and latency <= 0.2, (latency, named)
+
+
+class _SlowStart:
+    """The host's socket, deaf for its first 0.6 s: the answer to its Hello comes after it was repeated."""
+
+    def __init__(self, inner):
+        self.inner, self.t0 = inner, time.monotonic()
+
+    def receive(self, deadline):
+        if time.monotonic() - self.t0 < 0.6:
+            time.sleep(max(0.0, min(deadline, self.t0 + 0.6) - time.monotonic()))
+            return []
+        return self.inner.receive(deadline)
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+
+def test_a_repeated_hello_is_answered_once_more_and_never_puts_the_host_a_period_behind():
+    plain, _, _ = _lockstep(SC)
+    late, why, fake = _lockstep(SC, wrap=_SlowStart)
+    assert why == "goodbye" and late.metrics["link"]["replayed"] >= 1   # the answer to the repeat, dropped
+    np.testing.assert_array_equal(late.result.signals["F_e"], plain.result.signals["F_e"])
+
+
+def test_the_fake_answers_whoever_opened_the_session_not_the_first_datagram():
+    fake_end = UdpTransport()
+    stranger, host = UdpTransport(peer=fake_end.address), UdpTransport(peer=fake_end.address)
+    fake_link, host_link = Link(fake_end), Link(host)
+    try:
+        stranger.send(b"not a frame")
+        assert fake_link.receive(time.monotonic() + 0.2) == [] and fake_end.peer is None
+        greeting = lockstep.Greeting(SC, lockstep.ROLE_HOST, host_link)
+        host_link.send(greeting.opening())
+        (frame,) = fake_link.receive(time.monotonic() + 1.0)
+        assert isinstance(frame.message, p.Hello) and fake_end.peer == host.address
+    finally:
+        for t in (fake_end, stranger, host):
+            t.close()
+
+
+def test_a_peers_config_values_of_any_shape_never_raise():
+    a = lockstep.Greeting(SC, lockstep.ROLE_HOST, Link(UdpTransport()))
+    other = SC.replace({"speed": 0.5})
+    hello = lockstep.Greeting(other, lockstep.ROLE_LEG, a.link).hello()
+    odd = [p.ConfigValues(t) for t in ('{"values": [[1, 2]], "final": false}', '[1, 2]', '"x"', "{",
+                                       '{"values": {"speed": 0.5}, "final": true}')]
+    frames = [p.Frame(p.Header(8, 255, 0, k, 0, 0), m) for k, m in enumerate(odd)]
+    error = a.refuse(hello, "robot", frames)
+    assert isinstance(error, p.ProtocolError) and "speed = 1.0 here, 0.5 at the robot" in str(error)
+    a.link.close()
+
+
+def test_a_state_that_echoes_an_earlier_period_is_dropped_as_stale():
+    from vtfic.hw.transport import InprocTransport
+    from vtfic.sim.scenario import build, resolve
+    host_end, robot_end = InprocTransport.pair()
+    host, robot = lockstep.HostPlant(Link(host_end), resolve(SC)), Link(robot_end)
+    first = build(SC).plant.reset()
+
+    def send_states():
+        for message, leg in lockstep._states(first):
+            robot.send(message, leg=leg)
+    send_states()   # echoes 0: older than this period's first command, number 10
+    assert host._collect(time.monotonic() + 0.05, since=10) is None and host.stale_answers == 7
+    send_states()
+    assert host._collect(time.monotonic() + 0.05, since=0) is not None   # echoes 0 ≥ 0: this period's

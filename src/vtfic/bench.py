@@ -411,9 +411,10 @@ def frame_costs(repeats: int, inner: int = 20000) -> dict:
     """``hw.frame_us``: one LegCommand encoded and decoded [µs], untagged and with the authentication tag,
     measured side by side; ``tag`` is their difference (the HMAC-SHA256 on both sides)."""
     from .hw import protocol as p
-    auth = p.Auth(bytes(range(32)))
-    auth.begin(bytes(16), bytes(range(16)))
-    plain_decoder, tagged_decoder = p.Decoder(), p.Decoder(auth)
+    auth, robot = p.Auth(bytes(range(32))), p.Auth(bytes(range(32)))
+    auth.begin(bytes(16), bytes(range(16)), host=True)
+    robot.begin(bytes(16), bytes(range(16)), host=False)
+    plain_decoder, tagged_decoder = p.Decoder(), p.Decoder(robot)
     command = p.LegCommand(p.MODE_VELOCITY, 0.01, -0.9, 0.5, 1.0, 0.01)
     sequence = iter(range(10 ** 9))
 

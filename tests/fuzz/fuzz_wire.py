@@ -41,8 +41,9 @@ def _write(path: Path) -> None:
 
 
 def _decoder_target(stats_path: Path):
-    auth = p.Auth(KEY)
-    auth.begin(bytes(range(16)), bytes(range(16, 32)))
+    auth, sender = p.Auth(KEY), p.Auth(KEY)   # the receiving side, and the peer whose tags the harness forges
+    auth.begin(bytes(range(16)), bytes(range(16, 32)), host=False)
+    sender.begin(bytes(range(16)), bytes(range(16, 32)), host=True)
     plain, keyed = p.Decoder(), p.Decoder(auth)
 
     class Wire:
@@ -64,7 +65,7 @@ def _decoder_target(stats_path: Path):
             body = frame[:-4]
             if mode == 2 and len(body) >= p.HEADER_SIZE + 16:
                 head = body[:-16]
-                tag = auth.tag(head[5], head) or bytes(16)
+                tag = sender.tag(head[5], head) or bytes(16)
                 body = head + tag
             frame = body + struct.pack("<I", zlib.crc32(body))
         for decoder in (plain, keyed):

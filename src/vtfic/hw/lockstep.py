@@ -121,10 +121,12 @@ class Greeting:
                 if isinstance(frame.message, p.ConfigValues):
                     try:
                         chunk = json.loads(frame.message.text)
-                        theirs.update(chunk["values"])
-                        final = final or bool(chunk["final"])
-                    except (ValueError, KeyError, TypeError, AttributeError):
+                        values = chunk["values"]
+                        final = final or chunk["final"] is True
+                    except (ValueError, KeyError, TypeError):
                         continue   # not ours to trust: the keys below say what could be compared
+                    if isinstance(values, dict):
+                        theirs.update((k, v) for k, v in values.items() if isinstance(k, str))
             batch = []
         advice = ("give both sides the same scenario and --set keys; the controller and its options may differ")
         if not theirs:
@@ -241,8 +243,9 @@ class FakeHardware:
                 msg = frame.message
                 if isinstance(msg, p.Hello):
                     first = self.greet(msg)
-                    if first is not None:
+                    if first is not None:   # a new session: nothing of an earlier one's round counts
                         now, started = first.time, True
+                        pending.clear()
                 elif isinstance(msg, p.Heartbeat) and msg.state == p.GOODBYE:
                     return "goodbye"
                 elif isinstance(msg, p.LegCommand) and started and 0 <= frame.header.leg < 6:
@@ -310,8 +313,13 @@ class HostPlant(HardwarePlant):
         self.deadline = deadline                      # [s] a measurement may take before it counts as missed
         self.greeting = Greeting(resolved.scenario, ROLE_HOST, link)
         self.missed = 0
+        self.stale_answers = 0
 
-    def _collect(self, end: Optional[float] = None) -> Optional[Measurement]:
+    def _collect(self, end: Optional[float] = None, since: Optional[int] = None) -> Optional[Measurement]:
+        """The next whole measurement (six LegState, then the BodyState) by ``end``, or None.  ``since``: the
+        sequence number of this period's first command; a state that echoes an older one answers an
+        earlier period (a repeated answer to a repeated Hello, a late one) and is dropped
+        (``stale_answers``), so the host never runs a period behind."""
         legs: dict[int, p.LegState] = {}
         end = time.monotonic() + self.deadline if end is None else end
         complete: Optional[tuple[dict, p.BodyState]] = None
@@ -321,6 +329,10 @@ class HostPlant(HardwarePlant):
             frames = self.link.receive(end)
             for k, frame in enumerate(frames):
                 msg = frame.message
+                if isinstance(msg, (p.LegState, p.BodyState)) and since is not None \
+                        and (frame.header.echo - since) & 0xFFFFFFFF >= 0x80000000:
+                    self.stale_answers += 1
+                    continue
                 if isinstance(msg, p.LegState) and 0 <= frame.header.leg < 6:
                     legs[frame.header.leg] = msg
                 elif isinstance(msg, p.BodyState):   # the last frame of a cycle: the set is whole or dropped
@@ -369,12 +381,13 @@ class HostPlant(HardwarePlant):
         mode = p.MODE_QUICK_STOP if stop else p.MODE_VELOCITY
         limit = float(self.resolved.params.impedance.velocity_limit)
         end = self.answer_due(period)
+        since = self.link.sequence
         for j in range(6):
             self.link.send(p.LegCommand(mode, float(v[j]), float(x[j]), float(a[j]), limit, 10 * period),
                            leg=j, flags=p.FLAG_ENABLE)
         self.steps += 1
         self.t = self.steps * period
-        m = self._collect(end)
+        m = self._collect(end, since)
         self.hold_stop(stop, m is not None)
         if m is None:   # missed: the last measurement again, with its old time stamp (a stale sample)
             self.missed += 1
@@ -390,10 +403,11 @@ class HostPlant(HardwarePlant):
 
     def extra_metrics(self) -> dict:
         timing = self.pacer.timing() if self.pacer is not None else {"realtime": False}
-        return {"link": {**self.link.counters, "missed_measurements": self.missed}, "timing": timing}
+        return {"link": {**self.link.counters, "missed_measurements": self.missed,
+                         "stale_answers": self.stale_answers}, "timing": timing}
 
     def close(self) -> None:
-        if self.link.auth is None or self.link.auth.session is not None:   # nothing is sent outside a session
+        if self.link.auth is None or self.link.auth.in_session:   # nothing is sent outside a session
             self.link.send(p.Heartbeat(p.GOODBYE))
         if self.pacer is not None:
             self.pacer.close()

@@ -17,9 +17,10 @@ authentication tag.  A peer that speaks only protocol 1 is refused with a messag
 
 **Authentication** (:class:`Auth`, optional; a key file given on both sides): the tag is HMAC-SHA256
 truncated to 16 bytes over header and payload.  A ``Hello`` is tagged with the key itself; every other
-frame with the session key HMAC(key, "vtfic session" ‖ host nonce ‖ robot nonce), so frames recorded in
-an earlier session fail their tag in this one, and within a session the link drops any sequence number
-not newer than the newest (:mod:`vtfic.hw.transport`).  A CRC protects against noise; the tag against
+frame with the session key of its direction, HMAC(key, "vtfic host to robot" ‖ host nonce ‖ robot nonce)
+or HMAC(key, "vtfic robot to host" ‖ …), so frames recorded in an earlier session fail their tag in this
+one, a frame sent back to its sender fails it there, and within a session the link drops any sequence
+number not newer than the newest (:mod:`vtfic.hw.transport`).  A CRC protects against noise; the tag against
 a sender that does not hold the key.
 
 :class:`Decoder` never raises on bad input: a frame that is truncated, has a wrong magic or version,
@@ -193,22 +194,32 @@ class _Hmac:
 
 class Auth:
     """The tags of one side (module docstring): the shared ``key`` tags Hellos; :meth:`begin` derives the
-    session key from both nonces, which tags everything else."""
+    session's two keys from both nonces, one per direction, which tag everything else.  Two keys, so that a
+    frame sent back to its own sender (reflected) fails its tag there."""
 
     def __init__(self, key: bytes):
         if len(key) < 16:
             raise ProtocolError(f"key: {len(key)} bytes, must be at least 16 (e.g. head -c 32 /dev/urandom)")
         self.key = key
         self._hello = _Hmac(key)
-        self.session: Optional[_Hmac] = None
+        self.sending: Optional[_Hmac] = None
+        self.receiving: Optional[_Hmac] = None
 
-    def begin(self, host_nonce: bytes, robot_nonce: bytes) -> None:
-        self.session = _Hmac(self._hello.digest(b"vtfic session" + host_nonce + robot_nonce))
+    def begin(self, host_nonce: bytes, robot_nonce: bytes, host: bool) -> None:
+        """The session of these nonces, for the host's side (``host``) or the robot's."""
+        nonces = host_nonce + robot_nonce
+        to_robot = _Hmac(self._hello.digest(b"vtfic host to robot" + nonces))
+        to_host = _Hmac(self._hello.digest(b"vtfic robot to host" + nonces))
+        self.sending, self.receiving = (to_robot, to_host) if host else (to_host, to_robot)
 
-    def tag(self, kind: int, data: bytes) -> Optional[bytes]:
-        """The tag of a frame of type ``kind`` over ``data`` (header and payload); None before a session
-        for anything but a Hello."""
-        mac = self._hello if kind == Hello.TYPE else self.session
+    @property
+    def in_session(self) -> bool:
+        return self.sending is not None
+
+    def tag(self, kind: int, data: bytes, sending: bool = True) -> Optional[bytes]:
+        """The tag of a frame of type ``kind`` over ``data`` (header and payload), one this side sends or (not
+        ``sending``) one it receives; None before a session for anything but a Hello."""
+        mac = self._hello if kind == Hello.TYPE else (self.sending if sending else self.receiving)
         return None if mac is None else mac.digest(data)[:TAG_SIZE]
 
 
@@ -358,7 +369,7 @@ class Decoder:
         elif not tag:
             return self._reject("no_tag")
         else:
-            expected = self.auth.tag(kind, data[:HEADER_SIZE + length])
+            expected = self.auth.tag(kind, data[:HEADER_SIZE + length], sending=False)
             if expected is None or not hmac.compare_digest(expected, data[HEADER_SIZE + length:size - TRAILER_SIZE]):
                 return self._reject("bad_tag")
         if kind in TEXT_TYPES:

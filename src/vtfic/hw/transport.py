@@ -76,6 +76,8 @@ def is_loopback(host: str) -> bool:
         raise p.ProtocolError(f"{host!r}: give an IP address (127.0.0.1 for this machine)") from None
     if ip.is_multicast:
         raise p.ProtocolError(f"{host}: multicast is never used")
+    if ip.version != 4:
+        raise p.ProtocolError(f"{host}: the link speaks IPv4 only (127.0.0.1 for this machine)")
     return ip.is_loopback
 
 
@@ -89,10 +91,15 @@ def _check_address(host: str, allow_remote: bool, what: str) -> None:
 
 
 class UdpTransport:
-    """A non-blocking UDP endpoint bound to ``bind`` = (host, port); frames go to ``peer``, or to the
-    address of the last frame received when ``peer`` is None (the fake hardware's side)."""
+    """A non-blocking UDP endpoint bound to ``bind`` = (host, port); frames go to ``peer``.  With ``peer``
+    None (the fake hardware's side) they go to whoever sent the opening Hello the link accepted
+    (:meth:`adopt`), never merely to the first datagram's sender: anyone may send a datagram.
+
+    A frame that cannot be sent (a full buffer, a peer not listening, a network that is down) is lost, as
+    on a wire, and counted in ``send_errors``.  One receive takes at most :data:`MAX_BATCH` datagrams."""
 
     MAX_FRAME = 2048
+    MAX_BATCH = 256
 
     def __init__(self, bind: tuple[str, int] = ("127.0.0.1", 0), peer: Optional[tuple[str, int]] = None,
                  allow_remote: bool = False):
@@ -104,18 +111,25 @@ class UdpTransport:
         self.sock.bind(bind)
         self.address = self.sock.getsockname()
         self.peer = peer
+        self.senders: list = []   # the sender of each datagram of the last receive
+        self.send_errors = 0
+
+    def adopt(self, index: int) -> None:
+        """Answer from now on the sender of datagram ``index`` of the last receive (the link accepted its
+        opening Hello)."""
+        self.peer = self.senders[index]
 
     def send(self, frame: bytes) -> None:
         if self.peer is None:
-            return   # nobody has spoken yet
+            return   # nobody has opened a session yet
         try:
             self.sock.sendto(frame, self.peer)
-        except (BlockingIOError, ConnectionRefusedError):
-            pass     # a full buffer or a peer not (yet) listening: the frame is lost, as on a wire
+        except OSError:   # full buffer, peer not listening, network down: lost, as on a wire
+            self.send_errors += 1
 
     def receive(self, deadline: float) -> list[bytes]:
-        out = []
-        while True:
+        out, self.senders = [], []
+        while len(out) < self.MAX_BATCH:
             try:
                 data, sender = self.sock.recvfrom(self.MAX_FRAME)
             except BlockingIOError:
@@ -130,9 +144,9 @@ class UdpTransport:
                 continue
             except ConnectionRefusedError:   # an ICMP error from an earlier send
                 continue
-            if self.peer is None:
-                self.peer = sender
             out.append(data)
+            self.senders.append(sender)
+        return out
 
     def close(self) -> None:
         self.sock.close()
@@ -176,14 +190,14 @@ class Link:
                 return False
             self._seen.add(hello.nonce)
             self.peer_nonce, self.nonce = hello.nonce, os.urandom(16)
-            host, robot = hello.nonce, self.nonce
+            host, robot, we_host = hello.nonce, self.nonce, False
         else:                              # an answer: only to this side's newest opening Hello, once
             if self.nonce is None or self.peer_nonce is not None or hello.peer_nonce != self.nonce:
                 return False
             self.peer_nonce = hello.nonce
-            host, robot = self.nonce, hello.nonce
+            host, robot, we_host = self.nonce, hello.nonce, True
         if self.auth is not None:
-            self.auth.begin(host, robot)
+            self.auth.begin(host, robot, we_host)
         self.last_received = None   # the session's numbering starts with this Hello
         return True
 
@@ -207,13 +221,16 @@ class Link:
     def _usable(self, datagrams: list[bytes]) -> list[p.Frame]:
         out = []
         now_ns = time.monotonic_ns()
-        for data in datagrams:
+        for index, data in enumerate(datagrams):
             frame = self.decoder.decode(data)
             if frame is None:
                 continue
-            if isinstance(frame.message, p.Hello) and not self._greeted(frame.message):
-                self.counts["replayed"] += 1
-                continue
+            if isinstance(frame.message, p.Hello):
+                if not self._greeted(frame.message):
+                    self.counts["replayed"] += 1
+                    continue
+                if frame.message.peer_nonce == NO_NONCE and hasattr(self.transport, "adopt"):
+                    self.transport.adopt(index)   # answer the one who opened the session
             seq = frame.header.sequence
             if self.last_received is not None:
                 gap = (seq - self.last_received) & 0xFFFFFFFF

@@ -46,8 +46,8 @@ def main() -> None:
         body = header(kind, leg, flags, len(payload)) + payload
         crcs[name] = zlib.crc32(body)
         (HERE / f"{name}.bin").write_bytes(body + struct.pack("<I", crcs[name]))
-    # a tagged LegCommand in the session of HOST_NONCE and ROBOT_NONCE under KEY
-    session = hmac.digest(KEY, b"vtfic session" + HOST_NONCE + ROBOT_NONCE, "sha256")
+    # a tagged LegCommand from the host in the session of HOST_NONCE and ROBOT_NONCE under KEY
+    session = hmac.digest(KEY, b"vtfic host to robot" + HOST_NONCE + ROBOT_NONCE, "sha256")
     kind, leg, flags, payload = PAYLOADS["leg_command"]
     body = header(kind, leg, flags | 0x80, len(payload)) + payload
     body += hmac.digest(session, body, "sha256")[:16]
