@@ -265,9 +265,9 @@ def _live_host(tmp_path, port_file):
     return fake, host
 
 
-def _interrupt(host, fake, times: int) -> tuple[int, float, str]:
+def _interrupt(host, fake, times: int) -> tuple[int, float, str, int]:
     """Ctrl-C ``times`` to the host (50 ms apart): its exit code, the seconds from the last one to its end,
-    its stderr."""
+    its stderr, and the fake's exit code once it has ended."""
     import signal
     try:
         for k in range(times):
@@ -275,7 +275,8 @@ def _interrupt(host, fake, times: int) -> tuple[int, float, str]:
             host.send_signal(signal.SIGINT)
         t0 = time.monotonic()
         rc = host.wait(60)
-        return rc, time.monotonic() - t0, host.stderr.read()
+        waited = time.monotonic() - t0
+        return rc, waited, host.stderr.read(), fake.wait(30)   # the fake ends on the host's goodbye
     finally:
         for proc in (host, fake):
             if proc.poll() is None:
@@ -288,20 +289,20 @@ def test_ctrl_c_stops_the_robot_and_a_second_quits_at_once(tmp_path):
     from vtfic.cli import EXIT_INTERRUPTED, EXIT_STOPPED
     (tmp_path / "a").mkdir()
     fake, host = _live_host(tmp_path / "a", tmp_path / "port_a")
-    rc, waited, err = _interrupt(host, fake, times=1)
+    rc, waited, err, fake_rc = _interrupt(host, fake, times=1)
     assert rc == EXIT_STOPPED and "Traceback" not in err, err
     assert "stopping the robot" in err and "stopped: operator stop (Ctrl-C)" in err
     manifest = json.loads((tmp_path / "a" / "run" / "manifest.json").read_text())
     assert manifest["status"] == "stopped" and manifest["stop"]["reason"].startswith("operator stop")
     assert waited < 30   # the linger, then the run's files (figures of the periods before the stop)
-    assert fake.wait(30) == 0   # the host said goodbye
+    assert fake_rc == 0   # the host said goodbye
 
     (tmp_path / "b").mkdir()
     fake, host = _live_host(tmp_path / "b", tmp_path / "port_b")
-    rc, waited, err = _interrupt(host, fake, times=2)
+    rc, waited, err, fake_rc = _interrupt(host, fake, times=2)
     assert rc == EXIT_INTERRUPTED and "Traceback" not in err, err
     assert err.strip().splitlines()[-1].startswith("interrupted: quit at once")
     assert waited < 5
     manifest = json.loads((tmp_path / "b" / "run" / "manifest.json").read_text())
     assert manifest["status"] == "interrupted"
-    assert fake.wait(30) == 0
+    assert fake_rc == 0
