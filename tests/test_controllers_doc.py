@@ -49,6 +49,7 @@ def test_the_tutorial_runs(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(900)   # a leaderboard on both plants: about 4 min alone, more beside the other slow tests
 def test_the_three_examples_are_ranked_on_both_plants(tmp_path):
     pytest.importorskip("mujoco")
     from click.testing import CliRunner
