@@ -34,7 +34,7 @@ from ..io import json_hash
 from ..validation import flat
 from . import protocol as p
 from .plant import HardwarePlant
-from .transport import Link
+from .transport import NO_NONCE, Link, older
 
 ROLE_HOST, ROLE_LEG, ROLE_FAKE = 0, 1, 2
 LINK_FAULTS = {"packet-loss", "packet-delay", "jitter"}
@@ -56,7 +56,11 @@ def config_data(scenario) -> dict:
 
 def config_hash(scenario) -> bytes:
     """SHA-256 of :func:`config_data`'s canonical JSON."""
-    return bytes.fromhex(json_hash(config_data(scenario)))
+    return _digest(config_data(scenario))
+
+
+def _digest(data) -> bytes:
+    return bytes.fromhex(json_hash(data))
 
 
 class Greeting:
@@ -65,12 +69,12 @@ class Greeting:
 
     def __init__(self, scenario, role: int, link: Link):
         self.data, self.role, self.link = config_data(scenario), role, link
-        self.hash = bytes.fromhex(json_hash(self.data))
+        self.hash = _digest(self.data)
         self.sections = sorted(self.data)
         if len(self.sections) > p.MAX_SECTIONS:
             raise p.ProtocolError(f"the configuration has {len(self.sections)} sections, Hello carries at most "
                                   f"{p.MAX_SECTIONS}")
-        self.digests = [int.from_bytes(bytes.fromhex(json_hash(self.data[name]))[:4], "little")
+        self.digests = [int.from_bytes(_digest(self.data[name])[:4], "little")
                         for name in self.sections]
 
     def opening(self) -> p.Hello:
@@ -82,7 +86,7 @@ class Greeting:
         link = self.link
         digests = tuple(self.digests) + (0,) * (p.MAX_SECTIONS - len(self.digests))
         return p.Hello(p.VERSION, p.OLDEST, self.role, len(self.sections), self.hash, link.nonce,
-                       link.peer_nonce if link.peer_nonce is not None and self.role != ROLE_HOST else bytes(16),
+                       link.peer_nonce if link.peer_nonce is not None and self.role != ROLE_HOST else NO_NONCE,
                        digests)
 
     def differing(self, hello: p.Hello) -> list[str]:
@@ -329,8 +333,7 @@ class HostPlant(HardwarePlant):
             frames = self.link.receive(end)
             for k, frame in enumerate(frames):
                 msg = frame.message
-                if isinstance(msg, (p.LegState, p.BodyState)) and since is not None \
-                        and (frame.header.echo - since) & 0xFFFFFFFF >= 0x80000000:
+                if isinstance(msg, (p.LegState, p.BodyState)) and since is not None and older(frame.header.echo, since):
                     self.stale_answers += 1
                     continue
                 if isinstance(msg, p.LegState) and 0 <= frame.header.leg < 6:

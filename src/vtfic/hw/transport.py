@@ -153,6 +153,11 @@ class UdpTransport:
 
 
 NO_NONCE = bytes(16)
+
+
+def older(sequence: int, than: int) -> bool:
+    """Whether u32 ``sequence`` comes before ``than`` (serial-number arithmetic: they wrap at 2³²)."""
+    return (sequence - than) & 0xFFFFFFFF >= 0x80000000
 SESSION_HOLD_S = 1.0   # [s] while the session's peer was heard this recently, no opening Hello replaces it
 
 
@@ -234,7 +239,7 @@ class Link:
             seq = frame.header.sequence
             if self.last_received is not None:
                 gap = (seq - self.last_received) & 0xFFFFFFFF
-                if gap == 0 or gap >= 0x80000000:   # not newer than the newest: stale or reordered
+                if gap == 0 or older(seq, self.last_received):   # not newer than the newest: stale or reordered
                     self.counts["out_of_order"] += 1
                     continue
                 self.counts["lost"] += gap - 1
