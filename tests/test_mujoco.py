@@ -246,3 +246,16 @@ def test_every_builtin_scenario_and_preset_runs_on_mujoco():
             assert v.shape == (201, 6) and np.all(np.isfinite(v)), (name, name_of_preset)
             assert np.max(np.abs(v)) <= limit * (1 + 1e-12), (name, name_of_preset)
             assert np.all(np.isfinite(res.signals["F_e"])), (name, name_of_preset)
+
+
+def test_the_envelope_catches_the_paper_literal_preset_on_a_class_e_road():
+    """``vtfic-paper`` on MuJoCo's class E road at 1 m/s (seed 2): its first periods' targets of ±10 kN tip
+    the body.  The envelope hands every leg to IC within milliseconds; with the failed law's leg velocities
+    inherited, IC ran the legs into their stroke limits and the body reached 25°.  IC's law now starts at
+    rest, and the peak stays below the 5° leaderboard mark (docs/redundancy.md)."""
+    run = run_scenario(load_scenario("iso8608-road", ["plant.kind=mujoco", "control.preset=vtfic-paper",
+                                                      "terrain.road_class=E", "speed=1.0", "seed=2",
+                                                      "run.x_end=2.0"]))
+    m = run.metrics
+    assert m["monitor"]["envelope"] >= 1
+    assert max(m["max_abs_pitch_deg"], m["max_abs_roll_deg"]) < 5.0

@@ -83,9 +83,29 @@ def test_two_legs_estimated_keep_going_and_a_third_stops_the_robot():
     assert three.result.signals["mode"].max() == STOP
 
 
+def _level(**fields) -> Measurement:
+    """A level, resting six-leg robot's measurement at 600 N per leg, with ``fields`` changed."""
+    base = dict(force=np.full(6, 600.0), foot_height=np.full(6, -0.9), foot_velocity=np.zeros(6), speed=1.0,
+                time=0.0, body_height=0.9, pitch=0.0, roll=0.0, pitch_rate=0.0, roll_rate=0.0)
+    return Measurement(**{**base, **fields})
+
+
+def _roll_through(c, roll, dt):
+    """Step ``c`` through the roll angles ``roll`` [rad] (gyro: their derivative); the first period of
+    envelope mode (every leg IC), or None."""
+    rate = np.gradient(roll, dt)
+    fired = None
+    for k in range(len(roll)):
+        c.step(_level(time=(k + 1) * dt, roll=roll[k], roll_rate=rate[k]))
+        if fired is None and (c.diagnostics["mode"] == IC).all():
+            fired = k
+    return fired
+
+
 @pytest.mark.parametrize("backend", ["numpy", "numba"])
 def test_the_attitude_envelope_fires_on_a_bound_or_a_fast_rate_and_clears_with_hysteresis(backend):
-    p = preset("vtfic")
+    # the rate-only projection (acceleration_filter 0): the gyro's rate steps here are not physical
+    p = preset("vtfic").replace(envelope={"acceleration_filter": 0.0})
     c = VTFICController(p, (6,), LEGS, backend=backend)
     T, env = p.period, p.envelope
     # no accelerometer: the body equations are off, the envelope (angles and rates only) is not
@@ -96,12 +116,8 @@ def test_the_attitude_envelope_fires_on_a_bound_or_a_fast_rate_and_clears_with_h
         for _ in range(periods):
             state["k"] += 1
             state["roll"] += rate * T
-            c.step(Measurement(force=np.full(6, 600.0), foot_height=np.full(6, -0.9), foot_velocity=np.zeros(6),
-                               speed=1.0, time=state["k"] * T, body_height=0.9, pitch=0.0, roll=state["roll"],
-                               pitch_rate=0.0, roll_rate=rate))
-    c.reset(Measurement(force=np.full(6, 600.0), foot_height=np.full(6, -0.9), foot_velocity=np.zeros(6),
-                        speed=1.0, time=0.0, body_height=0.9, pitch=0.0, roll=0.0, pitch_rate=0.0, roll_rate=0.0,
-                        ))
+            c.step(_level(time=state["k"] * T, roll=state["roll"], roll_rate=rate))
+    c.reset(_level())
     go(0.0, 100)
     assert (c.diagnostics["mode"] == 0).all()
     go(0.6, 50)                      # 1.7°, rolling at 0.6 rad/s: past 5° within 0.1 s
@@ -116,6 +132,90 @@ def test_the_attitude_envelope_fires_on_a_bound_or_a_fast_rate_and_clears_with_h
     go(0.0, hold + int(round(p.safety.recovery_time / T)) + 5)
     assert (c.diagnostics["mode"] == 0).all()
     assert c.monitor["envelope"] == 1 and c.monitor["detections"] == 0
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_the_envelope_acts_on_a_tilt_still_speeding_up_before_the_rate_alone_would(backend):
+    """A roll from rest at a constant 4 rad/s²: the rate-only projection fires at ≈ 89 ms (0.9°).  With the
+    angular acceleration kept for 50 ms it would fire at ≈ 57 ms; the acceleration filter's lag leaves most of
+    those 32 ms."""
+    T = 1e-3
+    t = np.arange(1, 401) * T
+    roll = np.where(t > 0.15, 0.5 * 4.0 * (t - 0.15) ** 2, 0.0)   # after the filter's warm-up
+    when = {}
+    for tau in (0.0, 0.02):
+        c = VTFICController(preset("vtfic").replace(envelope={"acceleration_filter": tau}), (6,), LEGS,
+                            backend=backend)
+        c.reset(_level())
+        when[tau] = _roll_through(c, roll, T)
+    assert when[0.0] is not None and when[0.02] is not None
+    assert abs(t[when[0.0]] - 0.15 - 0.089) < 0.005
+    assert t[when[0.0]] - t[when[0.02]] > 0.02
+    assert roll[when[0.02]] < 0.2 * preset("vtfic").envelope.bound
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_the_envelope_does_not_fire_on_a_braking_tilt_that_turns_within_the_bound(backend):
+    """A 3° roll oscillation at 7 rad/s stays within the 5° bound.  Its rate alone projects it to 5.2°
+    (3°·√(1 + (0.2·7)²)); the projection that knows the tilt is braking keeps it within the bound.  It starts
+    from rest at −3° (the filters settle first), and swings from there."""
+    T = 1e-3
+    t = np.arange(1, 2201) * T
+    amplitude = np.radians(3.0)
+    roll = -amplitude * np.cos(7.0 * np.maximum(t - 0.2, 0.0))
+    fired = {}
+    for tau in (0.0, 0.02):
+        c = VTFICController(preset("vtfic").replace(envelope={"acceleration_filter": tau}), (6,), LEGS,
+                            backend=backend)
+        c.reset(_level(roll=-amplitude))
+        fired[tau] = _roll_through(c, roll, T)
+    assert fired[0.0] is not None
+    assert fired[0.02] is None
+
+
+def test_the_projection_reach_is_the_largest_angle_within_the_horizon():
+    """_reach against a brute-force maximum over a fine grid of t in [0, h] of the projection that keeps the
+    acceleration for h_acc, then the rate it reached: an end of a piece, or the turning point of a braking tilt
+    (whose far end may be back inside the bound)."""
+    rng = np.random.default_rng(3)
+    for _ in range(500):
+        angle, rate, acc = rng.normal(0, 0.05), rng.normal(0, 0.5), rng.normal(0, 10)
+        h = rng.uniform(0, 0.4)
+        h_acc = rng.uniform(0, h)
+        t = np.linspace(0.0, h, 20001)
+        ta = np.minimum(t, h_acc)
+        path = angle + rate * t + 0.5 * acc * ta ** 2 + acc * ta * (t - ta)
+        assert rd._reach(angle, rate, acc, h, h_acc) == pytest.approx(np.max(np.abs(path)), abs=1e-7)
+    assert rd._reach(0.05, 0.5, -10.0, 0.2, 0.2) == pytest.approx(0.0625)   # turns at 50 ms; far end at 0.05
+    assert rd._reach(0.0, 0.0, 10.0, 0.2, 0.05) == pytest.approx(0.5 * 10 * 0.05 ** 2 + 0.5 * 0.15)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_a_leg_handed_to_ic_starts_its_law_at_rest(backend):
+    """A leg whose law runs at the velocity limit when the envelope hands it to IC stops near where it was
+    handed over: IC's law starts at rest, and the command brakes within the guard's and the attitude path's
+    acceleration limits.  Inheriting the momentum, IC's law (B^d/K^d ≈ 6 s here) would carry it on for tenths
+    of a metre."""
+    # the attitude terms at zero gain: the command is the law's, plus the attitude path's return of what the
+    # guard's braking ramp held back
+    p = preset("vtfic").replace(impedance={"B_d": 50.0}, attitude={
+        "kp_angle": 0.0, "ki_angle": 0.0, "kp_height": 0.0, "ki_height": 0.0, "moment_stiffness": 0.0,
+        "moment_damping": 0.0})
+    c = VTFICController(p, (6,), LEGS, backend=backend)
+    T, limit = p.period, p.impedance.velocity_limit
+    c.reset(_level())
+    k = 0
+    for _ in range(600):            # 300 N below target on every leg: the law runs the legs at the limit
+        k += 1
+        cmd = c.step(_level(time=k * T, force=np.full(6, 300.0)))
+    assert (np.abs(cmd.velocity) > 0.95 * limit).all() and (c.diagnostics["mode"] == 0).all()
+    start = cmd.position.copy()
+    for i in range(100):            # tipped past the bound: every leg to IC
+        k += 1
+        cmd = c.step(_level(time=k * T, force=np.full(6, 300.0), roll=0.1))
+        if i == 0:
+            assert (c.diagnostics["mode"] == IC).all()
+    assert (np.abs(cmd.position - start) < 0.02).all(), cmd.position - start
 
 
 def test_the_monitor_kernel_equals_its_uncompiled_form():

@@ -890,6 +890,9 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                 st_good_run[b, j] = 0 if new != old else gr
                 if new != old:
                     _log_event(s, b, time, j, old, new, reason[j] if new > old else WHY_RECOVERED)
+                    if old == VTFIC and not (new == ESTIMATED and not lost[j]):
+                        # the fallback law starts at rest: it does not inherit the failed law's momentum
+                        st_v[b, j], st_a[b, j] = 0.0, 0.0
                 st_mode[b, j] = new
         if quiet:
             for j in range(n):

@@ -327,12 +327,17 @@ class VTFICController:
             f_di = f_df + fcac.feed(p.fcac, ref - force)
         else:
             f_di = f_df
+        was_vtfic = sup.mode == VTFIC
         mode = sup.update_modes(m.time, ok)
         degraded = mode.any()
+        law_v, law_a = st["v"], st["a"]
         if degraded:
             # a leg in IC (or worse) runs plain IC; an estimated leg keeps VTFIC's law unless IC is required
             vtfic_law = (mode == VTFIC) | ((mode == ESTIMATED) & ~sup.ic_required)
             f_di = np.where(vtfic_law, f_di, f_d)
+            # the fallback law starts at rest: it does not inherit the failed law's momentum (handover_reset)
+            handed = was_vtfic & ~vtfic_law
+            law_v, law_a = np.where(handed, 0.0, law_v), np.where(handed, 0.0, law_a)
         shift, heave_state = self._body_forces(body, st)
         new.update(heave_state)
         f_di = f_di + shift
@@ -342,7 +347,7 @@ class VTFICController:
                 phi_force = np.where(vtfic_law, phi_force, 0.0)
             f_di = f_di - phi_force
             new["adapt"] = phi_force
-        x, v, a, _ = self.law.step(st["x"], st["v"], st["a"], force - f_di)
+        x, v, a, _ = self.law.step(st["x"], law_v, law_a, force - f_di)
         frozen = mode >= HOLD
         if degraded:
             x, v, a = np.where(frozen, st["x"], x), np.where(frozen, 0.0, v), np.where(frozen, 0.0, a)

@@ -411,14 +411,26 @@ class RedundancyParams(Params):
 class EnvelopeParams(Params):
     """Attitude envelope: every leg falls back to IC (attitude controller on) near a roll or pitch bound.
 
-    Fires when |angle| > ``bound`` or |angle + rate·``horizon``| > ``bound`` (roll or
-    pitch); clears once both angles stay below ``recover_bound`` for ``recover_time``.
+    Fires when |angle| > ``bound`` or the angle projected ``horizon`` ahead from its rate and angular
+    acceleration exceeds ``bound`` (roll or pitch): the largest angle for t ≤ h of angle + rate·t + ½·acc·t²,
+    the acceleration kept for ``acceleration_horizon`` and the rate it reached after that;
+    clears once both angles stay below ``recover_bound`` for ``recover_time``.  The acceleration term is what
+    makes it act before the bound rather than after: a tilt that is still speeding up is caught while its rate
+    is small.  The legs it hands to IC start IC's law at rest (``supervisor``: the fallback does not inherit
+    the failed law's momentum).
     """
 
     enabled: bool = field(True)
     bound: float = field(0.0873, unit="rad", gt=0, le=1.0, doc="5°")
     recover_bound: float = field(0.0524, unit="rad", gt=0, le=1.0, doc="3°")
-    horizon: float = field(0.2, unit="s", ge=0, le=5, doc="how far ahead the rate is projected")
+    horizon: float = field(0.2, unit="s", ge=0, le=5, doc="how far ahead the attitude is projected")
+    acceleration_filter: float = field(0.02, unit="s", ge=0, le=1,
+                                       doc="τ of the first-order low-pass on the gyro rates' difference quotient "
+                                       "that gives the angular acceleration of the projection (0: the rate only)")
+    acceleration_horizon: float = field(0.05, unit="s", ge=0, le=5,
+                                        doc="how long the projection keeps the angular acceleration (at most "
+                                        "``horizon``; after it, the rate it reached): an impact's short spike "
+                                        "is not extrapolated over the whole horizon")
     recover_time: float = field(0.5, unit="s", ge=0, le=60)
 
     @model_validator(mode="after")

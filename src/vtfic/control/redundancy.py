@@ -52,9 +52,13 @@ Analytical redundancy in the style of flight controllers.  Each period, for one 
    once its angles agree for as long with the gyro's own integral since it was
    judged wrong (and, if its accelerometer was named, once the heave equation
    holds again).
-7. **Attitude envelope.**  |angle| > bound, or |angle + rate·horizon| > bound, for
-   roll or pitch puts every leg in IC (the attitude controller stays on); it
-   clears after both angles stayed below the recovery bound for the recovery time.
+7. **Attitude envelope.**  |angle| > bound, or the attitude projected ``horizon``
+   ahead from its rate and angular acceleration (the largest |angle + rate·t +
+   ½·acc·t²| for t ≤ h, the acceleration kept for ``acceleration_horizon``, then
+   the rate it reached) beyond the bound, for roll or pitch, puts every leg in IC (the attitude
+   controller stays on); it clears after both angles stayed below the recovery
+   bound for the recovery time.  The acceleration is the gyro rates' difference
+   quotient through a first-order low-pass (``acceleration_filter``).
 
 While the IMU is judged wrong the body residuals are not evaluated (the
 accelerometer is part of it) and U's legs cannot be estimated.  The attitude
@@ -85,10 +89,10 @@ from .params import ControllerParams
 # -- the parameter vector ------------------------------------------------------------------------------------
 (R_ENABLED, R_ENVELOPE, R_MASS, R_IP, R_IR, R_ALPHA, R_SH, R_SP, R_SR, R_SA, R_NU, R_H, R_RATIO, R_LEAK,
  R_ENV_BOUND, R_ENV_RECOVER, R_ENV_HORIZON, R_ENV_CYCLES, R_RECOVERY, R_FMAX, R_T, R_WARMUP,
- R_ISO_CYCLES, R_LEG_MASS, R_DEPTH, R_KAPPA) = range(26)
-R_X = 26          # n entries: x_i [m]
-R_Y = 32          # n entries: y_i [m]
-N_R = 38
+ R_ISO_CYCLES, R_LEG_MASS, R_DEPTH, R_KAPPA, R_ENV_ACC_ALPHA, R_ENV_ACC_HORIZON) = range(28)
+R_X = 28          # n entries: x_i [m]
+R_Y = 34          # n entries: y_i [m]
+N_R = 40
 #: the filters start from the first sample, whose body accelerations they cannot know: nothing is judged for
 #: this many filter time constants
 WARMUP_TIME_CONSTANTS = 5.0
@@ -113,6 +117,8 @@ def pack(params: ControllerParams, n_legs: int) -> np.ndarray:
         rd.attitude_leak_time
     r[R_ENV_BOUND], r[R_ENV_RECOVER], r[R_ENV_HORIZON] = env.bound, env.recover_bound, env.horizon
     r[R_ENV_CYCLES] = max(1, int(round(env.recover_time / T)))
+    r[R_ENV_ACC_ALPHA] = T / (env.acceleration_filter + T) if env.acceleration_filter > 0 else 0.0
+    r[R_ENV_ACC_HORIZON] = min(env.acceleration_horizon, env.horizon)
     r[R_RECOVERY] = max(1, int(round(params.safety.recovery_time / T)))
     r[R_FMAX], r[R_T] = params.safety.force_max, T
     r[R_LEG_MASS], r[R_DEPTH], r[R_KAPPA] = rd.leg_mass, rd.contact_depth, rd.sampling_slack
@@ -164,6 +170,9 @@ class MonitorState(NamedTuple):
     alarm_good: np.ndarray   # (B,) int
     env: np.ndarray          # (B,) bool: the attitude envelope holds every leg in IC
     env_quiet: np.ndarray    # (B,) int
+    env_age: np.ndarray      # (B,) int: periods the envelope's acceleration filter has run
+    env_rate: np.ndarray     # (B, 2) the last gyro rates the envelope saw (pitch, roll) [rad/s]
+    env_acc: np.ndarray      # (B, 2) low-passed angular accelerations (pitch, roll) [rad/s²]
     counts: np.ndarray       # (B, 3) int: detections (alarms), envelope activations, legs named
     estimable: np.ndarray    # (B,) bool: the last usable period's verdict (stands while samples are unusable)
     peak: np.ndarray         # (B, 5) the largest |normalised residual| so far (calibration, false-alarm margin)
@@ -184,6 +193,7 @@ def init_state(B: int, n: int) -> MonitorState:
         imu=z(B, dtype=np.bool_), imu_good=z(B, dtype=np.int64), imu_kind=z(B, dtype=np.int64),
         imu_ref=z(B, 2), alarm=z(B, dtype=np.bool_),
         alarm_good=z(B, dtype=np.int64), env=z(B, dtype=np.bool_), env_quiet=z(B, dtype=np.int64),
+        env_age=z(B, dtype=np.int64), env_rate=z(B, 2), env_acc=z(B, 2),
         counts=z(B, 3, dtype=np.int64), estimable=z(B, dtype=np.bool_), peak=z(B, 5), age=z(B, dtype=np.int64),
         pending=z(B, dtype=np.int64))
 
@@ -474,13 +484,37 @@ def _judge_imu(s, b, kind):
 
 
 @kernel
+def _reach(angle, rate, acc, h, h_acc):
+    """The largest |angle| over 0 ≤ t ≤ h [rad] of the projection that keeps the angular acceleration for
+    ``h_acc`` ≤ h and the rate it reaches after that: angle + rate·t + ½·acc·t² up to h_acc, then a straight
+    line.  Its largest value is at an end of a piece, or at the turning point of a braking tilt (so a tilt
+    being stopped is not extrapolated through its stop)."""
+    at_acc = angle + rate * h_acc + 0.5 * acc * h_acc * h_acc
+    far = max(abs(angle), abs(at_acc), abs(at_acc + (rate + acc * h_acc) * (h - h_acc)))
+    if acc * rate < 0.0:
+        turn = -rate / acc
+        if turn < h_acc:
+            far = max(far, abs(angle - 0.5 * rate * rate / acc))
+    return far
+
+
+@kernel
 def _envelope(rp, s, b, body):
-    """Step 7: the attitude envelope on the angles and rates the controller will use."""
+    """Step 7: the attitude envelope on the angles and rates the controller will use, projected ahead."""
     over, under = False, True
+    h, h_acc, alpha, T = rp[R_ENV_HORIZON], rp[R_ENV_ACC_HORIZON], rp[R_ENV_ACC_ALPHA], rp[R_T]
+    # the filter starts from the first rate, so its first time constants are not yet an acceleration
+    settled = alpha > 0.0 and s.env_age[b] * alpha >= WARMUP_TIME_CONSTANTS
     for k in range(2):
         ang, rate = body[1 + k], body[3 + k]
-        over = over or abs(ang) > rp[R_ENV_BOUND] or abs(ang + rate * rp[R_ENV_HORIZON]) > rp[R_ENV_BOUND]
+        if alpha > 0.0 and math.isfinite(rate):
+            if s.env_age[b] > 0:
+                s.env_acc[b, k] += alpha * ((rate - s.env_rate[b, k]) / T - s.env_acc[b, k])
+            s.env_rate[b, k] = rate
+        acc = s.env_acc[b, k] if settled else 0.0
+        over = over or _reach(ang, rate, acc, h, h_acc) > rp[R_ENV_BOUND]
         under = under and abs(ang) < rp[R_ENV_RECOVER]
+    s.env_age[b] += 1
     if over:
         if not s.env[b]:
             s.counts[b, 1] += 1
