@@ -137,8 +137,8 @@ def test_the_attitude_envelope_fires_on_a_bound_or_a_fast_rate_and_clears_with_h
 @pytest.mark.parametrize("backend", ["numpy", "numba"])
 def test_the_envelope_acts_on_a_tilt_still_speeding_up_before_the_rate_alone_would(backend):
     """A roll from rest at a constant 4 rad/s²: the rate-only projection fires at ≈ 89 ms (0.9°).  With the
-    angular acceleration kept for 50 ms it would fire at ≈ 57 ms; the acceleration filter's lag leaves most of
-    those 32 ms."""
+    angular acceleration kept for 30 ms it would fire at ≈ 69 ms; the acceleration filter's lag leaves most of
+    those 20 ms."""
     T = 1e-3
     t = np.arange(1, 401) * T
     roll = np.where(t > 0.15, 0.5 * 4.0 * (t - 0.15) ** 2, 0.0)   # after the filter's warm-up
@@ -150,7 +150,7 @@ def test_the_envelope_acts_on_a_tilt_still_speeding_up_before_the_rate_alone_wou
         when[tau] = _roll_through(c, roll, T)
     assert when[0.0] is not None and when[0.02] is not None
     assert abs(t[when[0.0]] - 0.15 - 0.089) < 0.005
-    assert t[when[0.0]] - t[when[0.02]] > 0.02
+    assert t[when[0.0]] - t[when[0.02]] > 0.015
     assert roll[when[0.02]] < 0.2 * preset("vtfic").envelope.bound
 
 

@@ -427,7 +427,7 @@ class EnvelopeParams(Params):
     acceleration_filter: float = field(0.02, unit="s", ge=0, le=1,
                                        doc="τ of the first-order low-pass on the gyro rates' difference quotient "
                                        "that gives the angular acceleration of the projection (0: the rate only)")
-    acceleration_horizon: float = field(0.05, unit="s", ge=0, le=5,
+    acceleration_horizon: float = field(0.03, unit="s", ge=0, le=5,
                                         doc="how long the projection keeps the angular acceleration (at most "
                                         "``horizon``; after it, the rate it reached): an impact's short spike "
                                         "is not extrapolated over the whole horizon")
