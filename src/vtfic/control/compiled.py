@@ -329,6 +329,13 @@ def step(packed: Packed, state: ControllerState, m: MeasurementArrays, target: n
 
 # -- the kernel --------------------------------------------------------------------------------------------
 @kernel
+def _runs_ic_law(mode, ic_required):
+    """Whether a leg in ``mode`` runs IC's law: any mode but VTFIC, except an estimated leg of which IC is not
+    required (it keeps VTFIC's law on its estimated force)."""
+    return mode != VTFIC and not (mode == ESTIMATED and not ic_required)
+
+
+@kernel
 def _clip(x, lo, hi):
     return min(max(x, lo), hi)
 
@@ -890,7 +897,7 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                 st_good_run[b, j] = 0 if new != old else gr
                 if new != old:
                     _log_event(s, b, time, j, old, new, reason[j] if new > old else WHY_RECOVERED)
-                    if old == VTFIC and not (new == ESTIMATED and not lost[j]):
+                    if old == VTFIC and _runs_ic_law(new, lost[j]):
                         # the fallback law starts at rest: it does not inherit the failed law's momentum
                         st_v[b, j], st_a[b, j] = 0.0, 0.0
                 st_mode[b, j] = new
@@ -935,7 +942,7 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
         dv = f[F_A_MAX] * T
         for j in range(n):
             fi = f_di[j]
-            ic_law = degraded and st_mode[b, j] != VTFIC and not (st_mode[b, j] == ESTIMATED and not lost[j])
+            ic_law = degraded and _runs_ic_law(st_mode[b, j], lost[j])
             if ic_law:
                 fi = f_d_leg[j]   # IC's law; an estimated leg keeps VTFIC's unless IC is required of it
             shift = 0.0

@@ -335,7 +335,7 @@ class VTFICController:
             # a leg in IC (or worse) runs plain IC; an estimated leg keeps VTFIC's law unless IC is required
             vtfic_law = (mode == VTFIC) | ((mode == ESTIMATED) & ~sup.ic_required)
             f_di = np.where(vtfic_law, f_di, f_d)
-            # the fallback law starts at rest: it does not inherit the failed law's momentum (handover_reset)
+            # the fallback law starts at rest: it does not inherit the failed law's momentum
             handed = was_vtfic & ~vtfic_law
             law_v, law_a = np.where(handed, 0.0, law_v), np.where(handed, 0.0, law_a)
         shift, heave_state = self._body_forces(body, st)

@@ -416,8 +416,8 @@ class EnvelopeParams(Params):
     the acceleration kept for ``acceleration_horizon`` and the rate it reached after that;
     clears once both angles stay below ``recover_bound`` for ``recover_time``.  The acceleration term is what
     makes it act before the bound rather than after: a tilt that is still speeding up is caught while its rate
-    is small.  The legs it hands to IC start IC's law at rest (``supervisor``: the fallback does not inherit
-    the failed law's momentum).
+    is small.  The legs it hands to IC start IC's law at rest (the controller's step: the fallback does not
+    inherit the failed law's momentum).
     """
 
     enabled: bool = field(True)

@@ -158,6 +158,8 @@ NO_NONCE = bytes(16)
 def older(sequence: int, than: int) -> bool:
     """Whether u32 ``sequence`` comes before ``than`` (serial-number arithmetic: they wrap at 2³²)."""
     return (sequence - than) & 0xFFFFFFFF >= 0x80000000
+
+
 SESSION_HOLD_S = 1.0   # [s] while the session's peer was heard this recently, no opening Hello replaces it
 
 
