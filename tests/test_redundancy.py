@@ -218,6 +218,44 @@ def test_a_leg_handed_to_ic_starts_its_law_at_rest(backend):
     assert (np.abs(cmd.position - start) < 0.02).all(), cmd.position - start
 
 
+def test_an_airborne_legs_estimate_is_zero_not_round_off_and_gives_fdfe_no_slope():
+    """The hole fault: RM's sensor reads nothing as its foot drops into a hole, so the monitor estimates RM's
+    force from the body equations.  Airborne, that estimate is zero up to round-off of the robot's weight; read
+    as ±1e-13 N it flapped the contact flag (q^f: F > 0), FDFE saw a 53° slope and RM's target went to
+    −1700 N.  The estimate below the equation's round-off is zero, so the slope stays the course's."""
+    from vtfic.experiments.faults import fault_case
+    sc = scenario("single-slope").replace({"run.x_end": 0.8, "control.preset": "vtfic",
+                                           "faults": [fault_case("hole", 0.6)]})
+    run = run_scenario(sc)
+    rm = LEGS.index("RM")
+    estimated = run.result.signals["mode"][:, rm] == ESTIMATED
+    assert estimated.sum() > 40   # the fault is in force: RM runs on its estimate for tens of periods
+    assert np.abs(run.result.signals["theta"][:, rm]).max() < 0.2   # the course rises 0.1 m over 0.725 m: 0.137 rad
+    assert run.result.signals["F_df"][:, rm].min() > 0.0
+
+
+def test_two_candidates_that_both_fit_the_residual_are_a_tie_whatever_the_round_off():
+    """With RM in U, the accelerometer's and LM's signatures are parallel once RM's is projected out, so a
+    residual along them fits both to round-off.  Round-off then chose between them (the accelerometer on one
+    backend, nobody on the other); the isolation now names neither, for any perturbation at round-off."""
+    p = preset("vtfic").replace(redundancy=REDUNDANCY["hexapod"])
+    rp = rd.pack(p, 6)
+    s = rd.init_state(1, 6)
+    rm, n = LEGS.index("RM"), len(LEGS)
+    lost = np.zeros(n, dtype=np.bool_)
+    lost[rm] = True
+    sh, sp, sr = rp[rd.R_SH], rp[rd.R_SP], rp[rd.R_SR]
+    G = np.zeros((3, 2))
+    G[:, 0] = 1.0 / sh, rp[rd.R_X + rm] / sp, rp[rd.R_Y + rm] / sr
+    accel = np.array([1.0 / sh, 0.0, 0.0])
+    along = np.empty(3)
+    rd._project(G, 1, accel, along)
+    rng = np.random.default_rng(3)
+    named = {int(rd._isolate(rp, s, 0, lost, G, 1, 40.0 * along * (1.0 + 1e-15 * rng.standard_normal(3)), n))
+             for _ in range(200)}
+    assert named == {rd.NOBODY}
+
+
 def test_the_monitor_kernel_equals_its_uncompiled_form():
     """The compiled kernel and its Python source, stepped side by side through a bias, an alarm and isolation."""
     p = preset("vtfic").replace(redundancy=REDUNDANCY["hexapod"])

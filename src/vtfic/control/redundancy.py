@@ -441,10 +441,12 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
         y0 = m * body[7] + leg_now
         y1 = rp[R_IP] * dp - h_c * s.lb[b, 0] + leg_p
         y2 = rp[R_IR] * dr - h_c * s.lb[b, 1] + leg_r
+        scale = abs(y0)   # of the heave equation's terms [N]: what its round-off is relative to
         for j in range(n):
             if not (s.wrong[b, j] or lost[j]):
                 x, y = rp[R_X + j], rp[R_Y + j]
                 y0 -= force[j]
+                scale += abs(force[j])
                 y1 -= x * s.lfm[b, j]
                 y2 -= y * s.lfm[b, j]
         v = np.empty(3)
@@ -454,9 +456,15 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
         else:
             c0, c1 = _solve2(G, v)
             est[cols[0]], est[cols[1]] = c0, c1
+        # an airborne leg's estimate is a difference of forces of the robot's weight, zero up to round-off
+        # (±1e-13 N); read as a force it flapped the contact flag (q^f: F > 0) and gave FDFE a 53° slope, so
+        # an estimate within 1e-9 of the equation's scale is zero
+        floor = 1e-9 * scale
         for k in range(nu):
             j = cols[k]
             est[j] = min(max(est[j], 0.0), rp[R_FMAX])
+            if est[j] <= floor:
+                est[j] = 0.0
             s.dev[b, j] += a * ((force[j] - est[j]) - s.dev[b, j])
             s.last_est[b, j] = est[j]
             if s.wrong[b, j]:
@@ -546,7 +554,10 @@ def _isolate(rp, s, b, lost, G, nu, rho, n):
         misfit = rr
         if ss > 1e-12 * (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]):
             proj = rho[0] * sig[0] + rho[1] * sig[1] + rho[2] * sig[2]
-            misfit = rr - proj * proj / ss
+            # a misfit below 1e-9 of the residual is a perfect fit: two candidates whose projected
+            # signatures are parallel (the accelerometer and LM once RM is in U) both fit to round-off
+            # (±5e-13), and round-off must not pick one of them
+            misfit = max(rr - proj * proj / ss, 1e-9 * rr)
         if misfit < best:
             second, best = best, misfit
             named = ACCELEROMETER if cand == -1 else cand
