@@ -5,12 +5,15 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import browser
 from click.testing import CliRunner
 
 from vtfic.cli import main
+from vtfic.sim.results import load_run
+from vtfic.trajectory import read_timeseries
 
 
 def invoke(*args):
@@ -30,13 +33,14 @@ def test_run_writes_a_complete_result_directory(tmp_path):
     r = invoke("run", "single-slope", "--plant", "leg", "--controller", "vtfic-ff", "--out", str(out),
                "--set", "speed=1.5", "--set", "run.x_end=1.6")
     assert r.exit_code == 0, r.output
-    for name in ("scenario.yaml", "metrics.json", "timeseries.csv", "force_RM.png", "position_RM.png"):
+    for name in ("scenario.yaml", "metrics.json", "timeseries.parquet"):
         assert (out / name).stat().st_size > 0
+    assert not list(out.glob("*.png")) and not (out / "timeseries.csv").exists()   # figures and CSV: asked for
     metrics = json.loads((out / "metrics.json").read_text())
     assert set(metrics) >= {"dev_f", "settling_s", "overshoot_pct", "suspension_s", "max_pos_err_m",
                             "non_finite_commands", "max_abs_cmd_velocity"}
     assert metrics["max_abs_cmd_velocity"] <= 1.0
-    header = (out / "timeseries.csv").read_text().splitlines()[0].split(",")
+    header = list(read_timeseries(out))
     for col in ("time", "F_e_RM", "F_d_RM", "F_df_RM", "F_di_RM", "F_dis_RM", "theta_RM", "theta_hat_RM",
                 "gamma_RM", "foot_height_RM", "terrain_height_RM", "cmd_velocity_RM"):
         assert col in header
@@ -137,6 +141,22 @@ def test_reproduce_fast_report_agrees_with_results(tmp_path):
     assert found["figures"] == len(figures) and found["claim_links"] == 11 + 11 + 9   # ids, badges, MuJoCo badges (C8–C9 not there)
 
 
+def test_run_writes_csv_and_the_overview_figure_when_asked_and_both_formats_hold_the_same_series(tmp_path):
+    args = ("run", "single-slope", "--set", "run.x_end=0.3", "--quiet")
+    assert invoke(*args, "--out", str(tmp_path / "p")).exit_code == 0
+    r = invoke(*args, "--out", str(tmp_path / "c"), "--csv", "--plots")
+    assert r.exit_code == 0, r.output
+    assert not (tmp_path / "c" / "timeseries.parquet").exists() and load_run(tmp_path / "c").ok
+    assert (tmp_path / "c" / "overview.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    parquet, csv = read_timeseries(tmp_path / "p"), read_timeseries(tmp_path / "c")
+    assert list(parquet) == list(csv) and len(parquet["time"]) > 100
+    for name, values in parquet.items():   # the CSV keeps 9 significant digits; Parquet every bit
+        np.testing.assert_allclose(csv[name], values, rtol=1e-8, atol=1e-12, err_msg=name)
+    # the same directory written again in the other format: the stale series goes, so no reader mixes them
+    assert invoke(*args, "--out", str(tmp_path / "c")).exit_code == 0
+    assert not (tmp_path / "c" / "timeseries.csv").exists() and load_run(tmp_path / "c").ok
+
+
 def test_run_without_out_writes_a_timestamped_directory_under_runs(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     r = CliRunner().invoke(main, ["run", "flat", "--set", "run.x_end=null", "--set", "run.duration=0.05",
@@ -181,9 +201,9 @@ def test_quiet_silences_an_experiments_progress_and_steps_are_counted(tmp_path):
 def test_compare_puts_runs_side_by_side_and_refuses_an_incomplete_one(tmp_path):
     pytest.importorskip("plotly", reason="plotly is not installed (pip install 'vtfic[report]')")
     pytest.importorskip("jinja2", reason="jinja2 is not installed (pip install 'vtfic[report]')")
-    for name, speed in (("a", 1.0), ("b", 1.5)):
+    for name, speed, form in (("a", 1.0, ()), ("b", 1.5, ("--csv",))):   # compare reads either format
         r = invoke("run", "single-slope", "--set", f"speed={speed}", "--set", "run.x_end=0.4", "--out",
-                   str(tmp_path / name), "--quiet")
+                   str(tmp_path / name), "--quiet", *form)
         assert r.exit_code == 0, r.output
     page = tmp_path / "cmp.html"
     r = invoke("compare", str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(page))

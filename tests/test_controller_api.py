@@ -15,6 +15,7 @@ from vtfic.interfaces import Measurement
 from vtfic.sim.api import run_scenario
 from vtfic.sim.results import load_run
 from vtfic.sim.scenario import build, controller_for, resolve, scenario
+from vtfic.trajectory import read_timeseries
 from vtfic.validation import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -158,8 +159,7 @@ def test_a_failing_controller_is_named_with_its_period_and_the_run_directory_rec
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["status"] == "failed" and manifest["failure"]["period"] == period
     assert load_run(out).status == "incomplete" and needle in load_run(out).reason
-    rows = (out / "timeseries.csv").read_text().strip().splitlines()
-    assert len(rows) == 1 + period   # the header, then every period before the failure
+    assert len(read_timeseries(out)["time"]) == period   # every period before the failure
 
 
 # -- its diagnostics -------------------------------------------------------------------------------------------------
@@ -168,7 +168,7 @@ def test_its_diagnostics_are_logged_with_the_run(tmp_path):
     r = invoke("run", "flat", "--controller", PD, "--out", str(out), "--set", "run.duration=0.2", "--set",
                "run.x_end=null", "--quiet")
     assert r.exit_code == 0, r.output
-    header = (out / "timeseries.csv").read_text().splitlines()[0].split(",")
+    header = read_timeseries(out)
     assert {f"diag.shift_{leg}" for leg in ("LF", "LM", "LH", "RH", "RM", "RF")} <= set(header)
 
 

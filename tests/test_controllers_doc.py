@@ -11,6 +11,8 @@ from pathlib import Path
 
 import pytest
 
+from vtfic.trajectory import read_timeseries
+
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "controllers.md"
 
@@ -41,7 +43,7 @@ def test_the_tutorial_runs(tmp_path):
     out = tmp_path / "out"
     for run in ("pd-run", "pd-mujoco", "pd-best", "pd-hw"):
         assert json.loads((out / run / "manifest.json").read_text())["status"] == "complete", run
-    assert "diag.shift_RF" in (out / "pd-run" / "timeseries.csv").read_text().splitlines()[0]
+    assert "diag.shift_RF" in read_timeseries(out / "pd-run")
     for d in ("pd-sweep", "pd-tune"):
         assert json.loads((out / d / "manifest.json").read_text())["status"] == "complete", d
     board = (out / "pd-leaderboard" / "leaderboard.md").read_text()

@@ -13,6 +13,7 @@ import pytest
 from click.testing import CliRunner
 
 from vtfic.cli import main
+from vtfic.trajectory import read_timeseries
 from vtfic.control import VTFICController
 from vtfic.hw.lockstep import FakeHardware, run_on_host
 from vtfic.hw.transport import Link, UdpTransport
@@ -114,17 +115,15 @@ def test_fake_hw_and_run_with_the_hw_plant_from_the_command_line(tmp_path):
     assert load_run(tmp_path / "run").status == "complete"
     if not mcap:
         return
-    import csv
     from mcap.reader import make_reader
-    with open(tmp_path / "run" / "timeseries.csv") as fh:
-        rows = list(csv.DictReader(fh))
+    host_force = read_timeseries(tmp_path / "run")["F_e_RM"]
 
     def forces(path):
         with open(path, "rb") as fh:
             return [json.loads(m.data)["F_e"] for _, _, m in make_reader(fh).iter_messages(topics=["/legs/RM"])]
     host, fake_side = forces(tmp_path / "host.mcap"), forces(tmp_path / "fake.mcap")
-    assert len(host) == len(rows) and len(fake_side) == len(rows) - 1   # one advance per command round
-    assert host == pytest.approx([float(r["F_e_RM"]) for r in rows], rel=1e-9)
+    assert len(host) == len(host_force) and len(fake_side) == len(host_force) - 1   # one advance per command round
+    assert host == pytest.approx(host_force.tolist(), rel=1e-9)
     assert host[1:] == pytest.approx(fake_side, rel=1e-6)              # what the fake sent, as float32
 
 

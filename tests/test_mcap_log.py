@@ -9,6 +9,7 @@ import pytest
 from click.testing import CliRunner
 
 from vtfic.cli import main
+from vtfic.trajectory import read_timeseries
 
 mcap_reader = pytest.importorskip("mcap.reader", reason="mcap is not installed (pip install 'vtfic[hw]')")
 pytest.importorskip("foxglove", reason="foxglove-sdk is not installed (pip install 'vtfic[hw]')")
@@ -25,7 +26,7 @@ def test_a_run_as_mcap_has_the_documented_channels_and_one_message_per_period(tm
     r = CliRunner().invoke(main, ["run", "single-slope", "--plant", "hexapod", "--set", "run.x_end=0.5",
                                   "--out", str(tmp_path / "run"), "--mcap", str(path), "--quiet"])
     assert r.exit_code == 0, r.output
-    periods = len((tmp_path / "run" / "timeseries.csv").read_text().splitlines()) - 1   # rows after the header
+    periods = len(read_timeseries(tmp_path / "run")["time"])
     with open(path, "rb") as fh:
         reader = mcap_reader.make_reader(fh)
         summary = reader.get_summary()

@@ -172,12 +172,12 @@ def test_manifest_verifies_and_detects_corruption(tmp_path):
     run_to_dir(load_scenario("single-slope", ["run.x_end=0.5"]), out)
     rec = load_run(out)
     assert rec.ok and rec.manifest["status"] == "complete" and rec.metrics["dev_f"]
-    assert set(rec.manifest["files"]) >= {"metrics.json", "timeseries.csv", "scenario.yaml"}
+    assert set(rec.manifest["files"]) >= {"metrics.json", "timeseries.parquet", "scenario.yaml"}
     assert rec.manifest["versions"]["numpy"] and rec.manifest["seed"] == 0
-    data = (out / "timeseries.csv").read_bytes()
-    (out / "timeseries.csv").write_bytes(data[:-10])
+    data = (out / "timeseries.parquet").read_bytes()
+    (out / "timeseries.parquet").write_bytes(data[:-10])
     assert load_run(out).status == "corrupt"
-    (out / "timeseries.csv").unlink()
+    (out / "timeseries.parquet").unlink()
     assert load_run(out).status == "corrupt"
     manifest = json.loads((out / "manifest.json").read_text())
     manifest["status"] = "running"
@@ -189,7 +189,7 @@ def test_manifest_verifies_and_detects_corruption(tmp_path):
 
 
 @pytest.mark.parametrize("victim", ["manifest.json"] + [pytest.param(v, marks=pytest.mark.slow)
-                                                        for v in ("scenario.yaml", "timeseries.csv", "metrics.json")])
+                                                        for v in ("scenario.yaml", "timeseries.parquet", "metrics.json")])
 def test_a_kill_while_a_result_file_is_written_leaves_an_incomplete_run(tmp_path, victim):
     """SIGKILL lands while ``victim`` is being written (proved: the process dies with -9 and its temporary
     file is left behind, open); the directory then loads as incomplete, never as complete or corrupt."""

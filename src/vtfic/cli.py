@@ -208,6 +208,10 @@ _INSECURE = click.option("--insecure", is_flag=True,
 @click.option("--video", type=click.Path(path_type=Path), default=None,
               help="MuJoCo plant: render an MP4 (or .gif) offscreen (MUJOCO_GL=egl or osmesa)")
 @click.option("--quiet", is_flag=True, help="no progress bar")
+@click.option("--plots", is_flag=True, help="also draw overview.png: every leg's force and foot path, and the "
+              "attitude (about 1 s more; compare and report draw from the time series without it)")
+@click.option("--csv", "as_csv", is_flag=True, help="write the time series as timeseries.csv instead of "
+              "timeseries.parquet (about 4× the size and 10× the writing time)")
 @click.option("--realtime", is_flag=True, help="with --plant hw: pace the loop on the clock (SCHED_FIFO where "
               "permitted); metrics.json gets the timing")
 @click.option("--stop-linger", "linger", type=click.FloatRange(0, 60), default=None, metavar="SECONDS",
@@ -223,7 +227,8 @@ _INSECURE = click.option("--insecure", is_flag=True,
 @_BACKEND
 def run(scenario: str, plant: str | None, hw_url: str | None, hw_config: Path | None, preset: str | None,
         out: Path | None,
-        sets: tuple[str, ...], video: Path | None, quiet: bool, realtime: bool, linger: float | None,
+        sets: tuple[str, ...], video: Path | None, quiet: bool, plots: bool, as_csv: bool, realtime: bool,
+        linger: float | None,
         mcap_path: Path | None, foxglove_port: int | None, key: Path | None, insecure: bool,
         backend: str | None) -> None:
     """Run SCENARIO (a built-in name or a YAML path) and write a result directory."""
@@ -258,12 +263,12 @@ def run(scenario: str, plant: str | None, hw_url: str | None, hw_config: Path | 
             click.echo(f"serving the run live on ws://127.0.0.1:{live.port} (Foxglove: open connection)", err=True)
     if plant == "hw":
         from .runs import run_hw_to_dir
-        r = run_hw_to_dir(sc, hw_url, out, realtime, hw_config, live, linger, key, insecure)
+        r = run_hw_to_dir(sc, hw_url, out, realtime, hw_config, live, linger, key, insecure, plots, as_csv)
         click.echo(_timing_line(r.metrics), err=True)
     else:
         with _Bar("%", quiet) as bar:
             r = run_to_dir(sc, out, plant, progress=lambda f: bar.show(round(100 * f), 100), video=video,
-                           observer=live)
+                           observer=live, plots=plots, csv=as_csv)
     label = sc.control.controller.label
     failure = r.result.failure
     if failure is not None:   # the run directory holds what ran, its manifest the stop (status failed)

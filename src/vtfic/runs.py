@@ -1,9 +1,13 @@
 """Run directories: simulate a scenario and write what ``vtfic run`` writes (above ``sim`` and ``report``).
 
 ``sim`` only simulates and measures; this module adds the files: the manifest
-first (``status: running``), then ``scenario.yaml``, ``metrics.json``,
-``timeseries.csv`` and one force and one position figure per leg, each written
-atomically, and the completed manifest last (:mod:`vtfic.sim.results`).
+first (``status: running``), then ``scenario.yaml``, ``metrics.json`` and
+``timeseries.parquet`` (``timeseries.csv`` with ``csv``), with ``plots`` the one
+figure ``overview.png``, each written atomically, and the completed manifest last
+(:mod:`vtfic.sim.results`).
+
+Figures are opt-in: drawing them took most of a run's wall time (12 PNGs, 5 s of a 6 s run), and
+the report, ``compare`` and Foxglove draw from the time series anyway.
 """
 
 from __future__ import annotations
@@ -11,7 +15,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Callable, Optional
 
-from .report import plots
 from .sim.api import Run, run_scenario
 from .sim.results import interrupt_run, start_run, write_run
 from .sim.scenario import Scenario
@@ -19,20 +22,21 @@ from .sim.scenario import Scenario
 
 def run_to_dir(scenario: Scenario, out: Path, plant: Optional[str] = None,
                progress: Optional[Callable[[float], None]] = None, video: Optional[Path] = None,
-               backend: Optional[str] = None, observer=None) -> Run:
+               backend: Optional[str] = None, observer=None, plots: bool = False, csv: bool = False) -> Run:
     """Simulate ``scenario`` and write its result directory ``out``; returns the run (``observer``:
-    :func:`vtfic.sim.api.run_scenario`)."""
+    :func:`vtfic.sim.api.run_scenario`; ``plots``, ``csv``: :func:`write_run_dir`)."""
     out = Path(out)
     resolved = scenario if plant is None else scenario.with_plant(plant)
     manifest = start_run(out, resolved.model_dump(mode="json"))
     run = run_scenario(resolved, progress=progress, video=video, backend=backend, observer=observer)
-    write_run_dir(run, out, manifest)
+    write_run_dir(run, out, manifest, plots, csv)
     return run
 
 
 def run_hw_to_dir(scenario: Scenario, url: str, out: Path, realtime: bool = False,
                   hw_config: Optional[Path] = None, observer=None, linger: Optional[float] = None,
-                  key: Optional[Path] = None, insecure: bool = False) -> Run:
+                  key: Optional[Path] = None, insecure: bool = False, plots: bool = False,
+                  csv: bool = False) -> Run:
     """The controller against the hardware at ``url`` (:mod:`vtfic.hw.connect`, with ``key`` and
     ``insecure`` for a UDP link) and the run directory ``out``, as for any plant; ``observer``: a live log
     (:class:`vtfic.mcap_log.LiveLog`)."""
@@ -47,16 +51,18 @@ def run_hw_to_dir(scenario: Scenario, url: str, out: Path, realtime: bool = Fals
         except KeyboardInterrupt:   # a second Ctrl-C: the robot was stopped and the link closed; no results
             interrupt_run(out, manifest, "operator interrupt (a second Ctrl-C): quit at once, before any result")
             raise
-    write_run_dir(run, out, manifest)
+    write_run_dir(run, out, manifest, plots, csv)
     return run
 
 
-def write_run_dir(run: Run, out: Path, manifest: Optional[dict] = None) -> None:
-    """Write a finished run's files into ``out`` (figures from the run's own resolved parameters)."""
+def write_run_dir(run: Run, out: Path, manifest: Optional[dict] = None, plots: bool = False,
+                  csv: bool = False) -> None:
+    """Write a finished run's files into ``out``: with ``plots`` the figure ``overview.png`` (from the run's
+    own resolved parameters; a failed run gets its data alone), the time series as CSV with ``csv``."""
     sc = run.scenario
     figs = {}
-    for leg in run.result.leg_names if run.result.failure is None else ():   # a failed run: its data alone
-        title = f"{sc.name}, {sc.control.preset}, {sc.speed:g} m/s — leg {leg}"
-        figs[f"force_{leg}.png"] = plots.force_tracking(run.result, leg, title)
-        figs[f"position_{leg}.png"] = plots.foot_position(run.result, leg, run.k_e, run.target_force, title)
-    write_run(out, sc.model_dump(mode="json"), run.metrics, run.result, figs, manifest)
+    if plots and run.result.failure is None:
+        from .report.plots import run_overview   # matplotlib only when a figure is asked for
+        title = f"{sc.name}, {sc.control.controller.label}, {sc.speed:g} m/s"
+        figs["overview.png"] = run_overview(run.result, run.k_e, run.target_force, title)
+    write_run(out, sc.model_dump(mode="json"), run.metrics, run.result, figs, manifest, csv)

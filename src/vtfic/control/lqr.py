@@ -15,7 +15,6 @@ so these three single-input problems are the full-body LQR.
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import expm, solve_discrete_are
 
 from ..interfaces import GRAVITY
 from .params import AttitudeParams, BodyLQRParams
@@ -27,6 +26,8 @@ def mode_model(inertia: float, tip_stiffness: float, period: float) -> tuple[np.
     aug = np.zeros((3, 3))
     aug[:2, :2] = cont
     aug[1, 2] = -1.0 / inertia
+    # scipy.linalg lazily: 0.13 s of every run's start, where only lqr-preview needs it
+    from scipy.linalg import expm
     zoh = expm(aug * period)
     A = np.zeros((3, 3))
     A[:2, :2] = zoh[:2, :2]
@@ -56,6 +57,7 @@ def lqr_gains(p: BodyLQRParams, period: float) -> np.ndarray:
     rows = []
     for mode, (A, B) in enumerate(mode_models(p, period)):
         Q, R = mode_weights(p, mode)
+        from scipy.linalg import solve_discrete_are
         P = solve_discrete_are(A, B, Q, R)
         rows.append(-np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)[0])
     return np.array(rows)

@@ -12,13 +12,13 @@ the run directories alone (a Jinja2 template), never by simulating.
 
 from __future__ import annotations
 
-import csv
 import difflib
 from pathlib import Path
 
 import numpy as np
 import yaml
 
+from ..trajectory import read_timeseries
 from ..validation import flat
 from .plots import decimate
 
@@ -58,14 +58,6 @@ def _fmt(v) -> str:
     return "—" if v is None else f"{v:.4g}"
 
 
-def _series(path: Path) -> dict[str, np.ndarray]:
-    with open(path / "timeseries.csv") as fh:
-        reader = csv.reader(fh)
-        header = next(reader)
-        data = np.array([[float(x) for x in row] for row in reader])
-    return {name: data[:, i] for i, name in enumerate(header)}
-
-
 def page(records) -> str:
     """The comparison page of complete runs (``vtfic.sim.results.RunRecord``)."""
     import jinja2
@@ -85,7 +77,7 @@ def page(records) -> str:
             ratio = f"{v / first:.3g}×" if i and v is not None and first not in (None, 0.0) else ""
             cells.append((_fmt(v), ratio))
         metrics.append((name, cells))
-    series = [_series(r.path) for r in records]
+    series = [read_timeseries(r.path) for r in records]
     legs = [k[len("F_e_"):] for k in series[0] if k.startswith("F_e_")]
     figures = []
     for leg in legs:

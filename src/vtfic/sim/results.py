@@ -1,8 +1,9 @@
 """Writing and reading a run's result directory; every file is written atomically.
 
 Layout of ``DIR``: ``scenario.yaml`` (resolved), ``metrics.json``,
-``timeseries.csv`` (``time`` then ``<signal>_<leg>`` columns, SI units, see
-:data:`vtfic.sim.runner.SIGNALS`), PNG plots, and ``manifest.json``.
+``timeseries.parquet`` (``time`` then ``<signal>_<leg>`` columns, SI units, see
+:func:`timeseries_columns`; ``timeseries.csv`` instead when asked for), the figure ``overview.png`` when
+asked for, and ``manifest.json``.
 
 The manifest is written first with ``status: running`` (before simulating) and
 last with ``status: complete`` (or ``failed``, with the ``failure``, when the controller stopped the run;
@@ -16,7 +17,6 @@ verifiable directory or one whose manifest says it is not complete;
 
 from __future__ import annotations
 
-import io
 import json
 import platform
 from dataclasses import dataclass, field
@@ -25,35 +25,14 @@ from importlib import metadata
 from pathlib import Path
 from typing import Optional
 
-import numpy as np
 import yaml
 
 from ..io import json_hash, sha256, write_atomic, write_json
-from ..trajectory import BODY_SIGNALS, SIGNALS, Result
-
-
-def timeseries_csv(result: Result) -> str:
-    cols = ["time"]
-    data = [result.time]
-    for name in SIGNALS:
-        for i, leg in enumerate(result.leg_names):
-            cols.append(f"{name}_{leg}")
-            data.append(result.signals[name][:, i])
-    for name in BODY_SIGNALS:
-        if name in result.body:
-            cols.append(name)
-            data.append(result.body[name])
-    for name, arr in result.diagnostics.items():   # a controller of the API's own, diag.<name>_<leg>
-        for i, leg in enumerate(result.leg_names):
-            cols.append(f"diag.{name}_{leg}")
-            data.append(arr[:, i])
-    buf = io.StringIO()
-    np.savetxt(buf, np.column_stack(data), delimiter=",", header=",".join(cols), comments="", fmt="%.9g")
-    return buf.getvalue()
+from ..trajectory import TIMESERIES_CSV, TIMESERIES_PARQUET, Result, timeseries_csv, timeseries_parquet
 
 
 MANIFEST = "manifest.json"
-DEPENDENCIES = ("numpy", "scipy", "pydantic", "pyyaml", "click", "matplotlib", "statsmodels")
+DEPENDENCIES = ("numpy", "scipy", "pydantic", "pyyaml", "click", "matplotlib", "statsmodels", "pyarrow")
 
 
 def scenario_hash(scenario_dict: dict) -> str:
@@ -97,15 +76,20 @@ def interrupt_run(out: Path, manifest: dict, reason: str) -> None:
 
 
 def write_run(out: Path, scenario_dict: dict, metrics: dict, result: Result, figures: dict[str, bytes],
-              manifest: Optional[dict] = None) -> None:
-    """Write every output file atomically, then the completed manifest (last)."""
+              manifest: Optional[dict] = None, csv: bool = False) -> None:
+    """Write every output file atomically, then the completed manifest (last); the time series as
+    Parquet, or as CSV with ``csv``."""
     out = Path(out)
     manifest = manifest or start_run(out, scenario_dict)
+    series = {TIMESERIES_CSV: timeseries_csv(result).encode()} if csv else \
+        {TIMESERIES_PARQUET: timeseries_parquet(result)}
     files = {"scenario.yaml": yaml.safe_dump(scenario_dict, sort_keys=False, allow_unicode=True).encode(),
-             "timeseries.csv": timeseries_csv(result).encode(),
+             **series,
              "metrics.json": (json.dumps(metrics, indent=2) + "\n").encode(), **figures}
     for name, data in files.items():
         write_atomic(out / name, data)
+    stale = TIMESERIES_PARQUET if csv else TIMESERIES_CSV   # an earlier run's, in the other format
+    (out / stale).unlink(missing_ok=True)
     failure, stopped = metrics.get("controller_failure"), metrics.get("stopped")
     status = "failed" if failure is not None else "stopped" if stopped is not None else "complete"
     if failure is not None:   # the run stopped early: the manifest says why, and it never reads as complete
