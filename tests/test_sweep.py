@@ -92,10 +92,21 @@ def test_runs_ids_and_draws_are_fixed_by_the_spec():
     assert all(isinstance(v["seed"], int) and 0 <= v["seed"] <= 50 for v in vals)
 
 
+def test_plot_requests_are_checked_and_all_means_every_metric_against_every_key():
+    spec = _spec()
+    assert sweep.plot_requests(spec, ()) == []
+    assert sweep.plot_requests(spec, ("all",)) == [(m, k) for m in spec.metrics for k in spec.swept]
+    assert sweep.plot_requests(spec, ("dev_f.RM.all:speed", "dev_f.RM.all:speed")) == [("dev_f.RM.all", "speed")]
+    for bad, needle in (("dev_f.RM.all", "expected METRIC:KEY"), ("nope:speed", "not one of the spec's metrics"),
+                        ("dev_f.RM.all:k_e", "not a swept key")):
+        with pytest.raises(ConfigError, match=needle):
+            sweep.plot_requests(spec, (bad,))
+
+
 @pytest.mark.slow
 def test_local_rows_equal_single_runs_and_every_output_is_written(tmp_path):
     spec = _spec()
-    res = sweep.run(spec, tmp_path / "out", workers=2, plots=("dev_f.RM.all:speed:control.preset",))
+    res = sweep.run(spec, tmp_path / "out", workers=2, plots=("dev_f.RM.all:speed:control.preset", "dev_f.RM.all:speed"))
     assert res == {**res, "runs": 8, "failed": 0, "done_before": 0}
     out = tmp_path / "out"
     rows = _rows(out / "runs.csv", drop=())
@@ -115,8 +126,10 @@ def test_local_rows_equal_single_runs_and_every_output_is_written(tmp_path):
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["status"] == "complete" and manifest["runs"] == 8
     for name in ("runs.csv", "runs.parquet", "sweep.yaml", "summary.md",
-                 "figures/heat_dev_f_RM_all__speed__control_preset.png"):
+                 "figures/heat_dev_f_RM_all__speed__control_preset.png", "figures/dev_f_RM_all__speed.png"):
         assert name in manifest["files"], name
+    assert sorted((out / "figures").glob("*.png")) == sorted(out / n for n in manifest["files"] if n.endswith(".png"))
+    assert len(list((out / "figures").glob("*.png"))) == 2   # only what --plot asked for
     assert "8 runs: 8 ok, 0 failed" in (out / "summary.md").read_text()
     assert "summary.html" in manifest["files"] and "figures/heat_dev_f_RM_all__speed__control_preset.json" in \
         manifest["files"]

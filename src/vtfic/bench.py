@@ -226,7 +226,7 @@ def batch_throughput(repeats: int, quick: bool) -> dict:
     loop, on one and on two cores (``batch_robot_periods_per_s.<cores>.<N>``)."""
     from .sim.compiled import run_robots
     out: dict = {}
-    run_robots(batch_robots(2, 2), 2)   # load the batch kernels (a typed list's first use compiles them)
+    run_robots(batch_robots(2, 2), 2)   # load the kernels before timing
     for workers in (1, 2):
         for n in (1, 10, 100, 1000, 10000):
             if quick and n > 1000:

@@ -654,16 +654,18 @@ def tune(spec: Path, out: Path, trials: int | None, workers: int, ray_address: s
 @click.option("--workers", type=int, default=None, help="processes (local) or CPUs (--ray auto); default: every core")
 @click.option("--ray", "ray_address", default=None, metavar="auto|HOST:PORT",
               help="run the chunks on Ray: auto starts a local instance on 127.0.0.1, HOST:PORT joins a cluster")
-@click.option("--plot", "heat_maps", multiple=True, metavar="METRIC:X:Y", help="a heat map of METRIC over two swept keys")
+@click.option("--plot", "figures", multiple=True, metavar="METRIC:KEY|METRIC:X:Y|all",
+              help="draw a figure (none by default): METRIC against a swept KEY, a heat map of METRIC over two "
+                   "swept keys, or all: every metric against every swept key; repeatable")
 @click.option("--quiet", is_flag=True, help="no progress bar")
-def sweep(spec: Path, out: Path, workers: int | None, ray_address: str | None, heat_maps: tuple[str, ...],
+def sweep(spec: Path, out: Path, workers: int | None, ray_address: str | None, figures: tuple[str, ...],
           quiet: bool) -> None:
     """Run a sweep SPEC (YAML: scenario, set, grid, random, metrics) into --out; docs/sweeps.md."""
     from . import sweep as sweeps
     parsed = sweeps.load_spec(spec)
     with _Bar("run", quiet) as bar:
         res = sweeps.run(parsed, out, workers, ray_address,
-                         lambda done, failed, total: bar.show(done, total, failed=failed), heat_maps)
+                         lambda done, failed, total: bar.show(done, total, failed=failed), figures)
     click.echo(f"{res['runs']} runs ({res['done_before']} from before), {res['failed']} failed, "
                f"{res['wall_s']:.1f} s; table: {out / 'runs.csv'}, summary: {out / 'summary.md'}")
     if res["failed"]:

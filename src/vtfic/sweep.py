@@ -477,7 +477,8 @@ def run(spec: SweepSpec, out: Path, workers: Optional[int] = None, ray: Optional
         progress: Optional[Callable[[int, int, int], None]] = None, plots: tuple[str, ...] = ()) -> dict:
     """Run (or resume) a sweep into ``out``; returns {"runs", "failed", "done_before", "wall_s"}.
 
-    ``progress(done, failed, total)`` after every chunk; ``plots``: ``METRIC:X:Y`` heat maps."""
+    ``progress(done, failed, total)`` after every chunk; ``plots``: the figures to draw
+    (:func:`plot_requests`; none by default)."""
     out = Path(out)
     t0 = time.perf_counter()
     workers = workers or (os.cpu_count() or 1)
@@ -486,8 +487,7 @@ def run(spec: SweepSpec, out: Path, workers: Optional[int] = None, ray: Optional
     if old.exists() and old.read_text() != text:
         raise ConfigError(f"--out {str(out)!r} holds a sweep of another spec ({SPEC_FILE} differs); use a new "
                           "directory, or the same spec to resume")
-    for p in plots:
-        _plot_keys(spec, p)
+    figures = plot_requests(spec, plots)
     check(spec)
     out.mkdir(parents=True, exist_ok=True)
     (out / "chunks").mkdir(exist_ok=True)
@@ -517,7 +517,7 @@ def run(spec: SweepSpec, out: Path, workers: Optional[int] = None, ray: Optional
     failed = sum(r["status"] != "ok" for r in rows)
     _write_tables(out, spec, rows)
     from .report.sweep import write_summary
-    write_summary(out, spec, rows, plots)
+    write_summary(out, spec, rows, figures)
     write_manifest(out, "sweep", text, started, {"runs": total, "failed": failed}, skip=("chunks", "runs"))
     return {"runs": total, "failed": failed, "done_before": before, "wall_s": time.perf_counter() - t0}
 
@@ -569,17 +569,26 @@ def _write_tables(out: Path, spec: SweepSpec, rows: list[dict]) -> None:
     write_atomic(out / "runs.parquet", sink.getvalue().to_pybytes())
 
 
-def _plot_keys(spec: SweepSpec, text: str) -> tuple[str, str, str]:
-    parts = text.split(":")
-    if len(parts) != 3:
-        raise ConfigError(f"--plot {text!r}: expected METRIC:X:Y")
-    m, x, y = parts
-    if m not in spec.metrics:
-        raise ConfigError(f"--plot {text!r}: {m!r} is not one of the spec's metrics ({', '.join(spec.metrics)})")
-    for k in (x, y):
-        if k not in spec.swept:
-            raise ConfigError(f"--plot {text!r}: {k!r} is not a swept key ({', '.join(spec.swept)})")
-    return m, x, y
+def plot_requests(spec: SweepSpec, texts: tuple[str, ...]) -> list[tuple[str, ...]]:
+    """The figures ``--plot`` asks for, checked against the spec: ``(METRIC, KEY)`` for a metric against a
+    swept key, ``(METRIC, X, Y)`` for a heat map; ``all`` stands for every metric against every swept key.
+    Nothing is drawn unless asked for: the leaderboard's sweeps once drew 252 such PNGs that no report showed."""
+    out: list[tuple[str, ...]] = []
+    for text in texts:
+        if text == "all":
+            out += [(m, k) for m in spec.metrics for k in spec.swept]
+            continue
+        parts = tuple(text.split(":"))
+        if len(parts) not in (2, 3):
+            raise ConfigError(f"--plot {text!r}: expected METRIC:KEY, METRIC:X:Y or all")
+        if parts[0] not in spec.metrics:
+            raise ConfigError(f"--plot {text!r}: {parts[0]!r} is not one of the spec's metrics "
+                              f"({', '.join(spec.metrics)})")
+        for k in parts[1:]:
+            if k not in spec.swept:
+                raise ConfigError(f"--plot {text!r}: {k!r} is not a swept key ({', '.join(spec.swept) or 'none'})")
+        out.append(parts)
+    return list(dict.fromkeys(out))
 
 
 def write_manifest(out: Path, kind: str, spec_text: str, started: str, counts: dict, skip: tuple[str, ...]) -> None:

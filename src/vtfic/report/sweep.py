@@ -1,4 +1,5 @@
-"""A sweep's ``summary.md``, ``summary.html`` and figures: each metric against each swept key, and heat maps.
+"""A sweep's ``summary.md``, ``summary.html`` and the figures ``--plot`` asks for: a metric against a swept
+key (``METRIC:KEY``; ``all``: every metric against every key), and heat maps.
 
 Renders from the rows alone (never runs a simulation).  A numeric key is the x axis of a scatter of
 every ok run with the mean per value on top; a key of names (a preset) gets one box per value.  A heat
@@ -100,8 +101,9 @@ def heat_map(grids: dict) -> bytes:
     return plots.png(fig, grids)   # inside plots.deferred() the grids come along for the interactive page
 
 
-def write_summary(out: Path, spec, rows: list[dict], heat_maps: tuple[str, ...] = ()) -> None:
-    """``summary.md`` and ``figures/`` of a finished sweep (every file written atomically)."""
+def write_summary(out: Path, spec, rows: list[dict], requests: list[tuple[str, ...]] = ()) -> None:
+    """``summary.md`` and ``figures/`` of a finished sweep (every file written atomically); ``requests``:
+    ``(METRIC, KEY)`` and ``(METRIC, X, Y)`` requests (:func:`vtfic.sweep.plot_requests`)."""
     out = Path(out)
     ok = [r for r in rows if r["status"] == "ok"]
     failed = [r for r in rows if r["status"] != "ok"]
@@ -116,7 +118,7 @@ def write_summary(out: Path, spec, rows: list[dict], heat_maps: tuple[str, ...] 
         else:
             lines.append(f"| `{m}` | — | — | — |")
     with plots.immediate():
-        figures, traces = _figures(spec, rows, heat_maps)
+        figures, traces = _figures(spec, rows, requests)
     for name, data in figures.items():
         write_atomic(out / "figures" / name, data)
     for name, data in traces.items():
@@ -126,15 +128,14 @@ def write_summary(out: Path, spec, rows: list[dict], heat_maps: tuple[str, ...] 
     write_atomic(out / "summary.md", md)
 
 
-def _figures(spec, rows: list[dict], heat_maps: tuple[str, ...]) -> tuple[dict, dict]:
-    figures = {}
-    for m in spec.metrics:
-        for k in spec.swept:
-            name = f"{_slug(m)}__{_slug(k)}.png"
-            figures[name] = metric_against_key(rows, m, k)
-    traces = {}
-    for text in heat_maps:
-        m, x, y = text.split(":")
+def _figures(spec, rows: list[dict], requests) -> tuple[dict, dict]:
+    figures, traces = {}, {}
+    for request in requests:
+        if len(request) == 2:
+            m, k = request
+            figures[f"{_slug(m)}__{_slug(k)}.png"] = metric_against_key(rows, m, k)
+            continue
+        m, x, y = request
         facets = [k for k in spec.grid if k not in (x, y) and len(spec.grid[k]) > 1]
         name = f"heat_{_slug(m)}__{_slug(x)}__{_slug(y)}"
         traces[f"{name}.json"] = heat_map_grids(rows, m, x, y, facets)

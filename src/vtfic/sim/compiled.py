@@ -412,31 +412,17 @@ class LegRobot(NamedTuple):
     time: np.ndarray
 
 
-@kernel
+@kernel(nogil=True)
 def hex_span(r, k0, k1):
+    """Periods k0 … k1 − 1 of a six-leg robot's run (the GIL released, so a batch's threads share the cores)."""
     hex_loop(k0, k1, r.n, r.cf, r.ci, r.cs, r.sc, r.legs, r.hp, r.px, r.py, r.tt, r.f0, r.step_t, r.step_d,
              r.period, r.log, r.body_log, r.time, r.stuck, r.vlimit, r.no_contact)
 
 
-@kernel
+@kernel(nogil=True)
 def leg_span(r, k0, k1):
+    """:func:`hex_span` for a single-leg robot."""
     leg_loop(k0, k1, r.n, r.cf, r.ci, r.cs, r.sc, r.lp, r.tt, r.f0, r.step_t, r.step_d, r.period, r.log, r.time)
-
-
-@kernel(nogil=True)
-def hex_batch(robots, first, stride):
-    """Whole runs of robots first, first + stride, … (one thread's share of a batch; the GIL released)."""
-    for i in range(first, len(robots), stride):
-        r = robots[i]
-        hex_span(r, 0, r.n)
-
-
-@kernel(nogil=True)
-def leg_batch(robots, first, stride):
-    """:func:`hex_batch` for single-leg robots."""
-    for i in range(first, len(robots), stride):
-        r = robots[i]
-        leg_span(r, 0, r.n)
 
 
 def prepare(plant: _Compiled, controller, resolved) -> HexRobot | LegRobot:
@@ -485,21 +471,27 @@ def run_compiled(plant: _Compiled, controller, resolved, progress=None) -> Resul
 
 
 def run_robots(robots: list, workers: int = 1) -> None:
-    """Run the whole loops of prepared robots of one kind, on ``workers`` threads (each a compiled loop
-    over its share of the robots, the GIL released, so the threads run on separate cores)."""
+    """Run the whole loops of prepared robots of one kind, on ``workers`` threads (each calls the compiled
+    loop of one robot after another, the GIL released while it runs, so the threads run on separate cores).
+
+    Each robot is one call from Python (about 25 µs to unbox its arrays, against milliseconds of loop), not
+    one compiled call over a ``numba.typed.List`` of robots: the typed list's methods are compiled afresh in
+    every process (numba does not cache them), 5 s of every batch process's start on the 2-core machine."""
     if not robots:
         return
-    from numba.typed import List
     kind = type(robots[0])
     if any(type(r) is not kind for r in robots):
         raise TypeError("run_robots: every robot of one batch must be of one plant kind")
-    typed = List(robots)
-    kernel = hex_batch if kind is HexRobot else leg_batch
+    span = hex_span if kind is HexRobot else leg_span
     workers = max(1, min(int(workers), len(robots)))
+
+    def share(first: int) -> None:
+        for r in robots[first::workers]:
+            span(r, 0, r.n)
     if workers == 1:
-        kernel(typed, 0, 1)
+        share(0)
         return
     from concurrent.futures import ThreadPoolExecutor
     with ThreadPoolExecutor(workers) as pool:
-        for fut in [pool.submit(kernel, typed, w, workers) for w in range(workers)]:
+        for fut in [pool.submit(share, w) for w in range(workers)]:
             fut.result()
