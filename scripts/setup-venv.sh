@@ -1,7 +1,13 @@
 #!/usr/bin/env bash
-# Create .venv (Python ≥ 3.11) and install vtfic with its test and MuJoCo extras; idempotent.
+# Create .venv (Python >= 3.11) with vtfic and its test and MuJoCo extras at the versions in uv.lock; idempotent.
+#
+# The installer is uv (pinned below), kept in its own small venv .uv/ so that syncing .venv never removes
+# the tool doing it.  `uv sync --frozen` installs exactly what uv.lock says (never resolving anew, so a
+# fresh clone gets the versions CI tested) and does nothing when .venv already matches.  After editing the
+# dependencies in pyproject.toml, run `.uv/bin/uv lock` and commit uv.lock; .ci/run refuses a stale lock.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+UV_VERSION=0.13.15
 PY=${PYTHON:-}
 if [ -z "$PY" ]; then
   for cand in python3.11 python3.12 python3.13 python3; do
@@ -11,14 +17,13 @@ if [ -z "$PY" ]; then
   done
 fi
 [ -n "$PY" ] || { echo "error: Python >= 3.11 not found (set PYTHON=...)" >&2; exit 1; }
-if [ ! -x .venv/bin/python ]; then
-  "$PY" -m venv .venv
+if [ ! -x .uv/bin/uv ] || [ "$(.uv/bin/uv --version | cut -d' ' -f2)" != "$UV_VERSION" ]; then
+  rm -rf .uv
+  "$PY" -m venv .uv
+  # (this machine's pip.conf names local folders that may be absent: pip warns of each, harmlessly)
+  .uv/bin/python -m pip install -q --disable-pip-version-check "uv==$UV_VERSION" 2> >(grep -v "^WARNING: Location" >&2)
 fi
-stamp=.venv/.vtfic-installed
-if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
-  .venv/bin/python -m pip install -q --upgrade pip >/dev/null
-  .venv/bin/python -m pip install -q -e ".[test,mujoco]"
-  touch "$stamp"
-fi
+# a .venv made by pip (before the lock) is synced in place; uv never downloads a Python of its own here
+UV_PYTHON_DOWNLOADS=never .uv/bin/uv sync --quiet --frozen --extra test --extra mujoco --python "$PY"
 # compile the numba kernels once (cached on disk; skipped while the kernel sources are unchanged)
 .venv/bin/python -m vtfic.warm .venv/.vtfic-kernels
