@@ -189,6 +189,7 @@ def test_quiet_silences_an_experiments_progress_and_steps_are_counted(tmp_path):
     assert loud.exit_code == quiet.exit_code == 0
     done = [line for line in loud.output.splitlines() if " done in " in line]
     assert len(done) == registry.step_count(["fcac"], "hexapod") == 2
+    assert "[step 1/2, " in done[0] and done[1].endswith("about 0 s left]")   # the count and the ETA
     assert "…" not in quiet.output and "report:" in quiet.output
     # the reproduction: three six-leg experiments on two plants, five others (the leaderboard runs its plants
     # itself), the MuJoCo backend, the figures; the redundancy experiment is beyond it

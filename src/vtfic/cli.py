@@ -18,17 +18,25 @@ def _progress(msg: str) -> None:
 
 class _Steps:
     """Progress of an experiment or the reproduction: a bar over its steps (each "… done" message), with
-    the latest message beside it, on a terminal; the messages as lines elsewhere; nothing when quiet."""
+    the latest message and tqdm's remaining time beside it, on a terminal; elsewhere the messages as lines,
+    each finished step with the count and an ETA (the mean step so far times the steps left: the steps differ
+    in size, so it is a rough one); nothing when quiet."""
 
     def __init__(self, total: int, quiet: bool):
         self.bar = _Bar("step", quiet)
         self.total, self.done, self.quiet = total, 0, quiet
+        self.t0 = time.perf_counter()
 
     def __call__(self, msg: str) -> None:
-        if " done in " in msg:
+        finished = " done in " in msg
+        if finished:
             self.done += 1
         if self.bar.quiet:
-            if not self.quiet:
+            if not self.quiet and finished:
+                elapsed = time.perf_counter() - self.t0
+                left = elapsed / self.done * max(0, self.total - self.done)
+                _progress(f"{msg} [step {self.done}/{self.total}, {elapsed:.0f} s so far, about {left:.0f} s left]")
+            elif not self.quiet:
                 _progress(msg)
             return
         self.bar.show(self.done, self.total)
