@@ -19,6 +19,7 @@ JSON keys (``--out FILE.json``):
   compiled functions from the on-disk cache, or compiling them when it is cold);
 * ``mujoco.<legs>.<step|plant|closed_loop_ic|closed_loop_vtfic>``: MuJoCo real-time factors;
   ``mujoco.<legs>.profile_us.<part>``: where one vtfic period goes (``experiments.mujoco.step_profile``);
+  ``mujoco.<legs>.loop_overhead_pct``: the closed loop's time beyond ``mj_step``, in % of ``mj_step``;
 * ``peers.predictor``: statsmodels ``extend()`` against the online predictor on the same series;
   ``peers.ic_loop``: python-control ``forced_response`` against our run of the same linear IC loop;
 * ``sweep`` (``--sweeps``): ``local_s`` and ``ray_s`` of a sweep of 10⁴ six-leg single-slope runs on two
@@ -43,8 +44,8 @@ import platform
 import statistics
 import time
 import warnings
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable, Optional
 
 import numpy as np
 
@@ -254,7 +255,7 @@ def realtime_factors(repeats: int, quick: bool) -> tuple[dict, dict]:
                 sc = scenario("single-slope").replace({"plant.kind": plant, "control.preset": name,
                                                        "run.backend": backend})
                 walls = []
-                for r in range(max(1, repeats if backend == "numba" else min(repeats, 3))):
+                for _r in range(max(1, repeats if backend == "numba" else min(repeats, 3))):
                     t0 = time.perf_counter()
                     run_scenario(sc)
                     walls.append(time.perf_counter() - t0)
@@ -326,6 +327,7 @@ def ic_loop_peer(repeats: int) -> dict | None:
     if importlib.util.find_spec("control") is None:
         return None
     import control
+
     from .analysis.stability import ic_loop
     from .sim.api import run_scenario
     from .sim.scenario import scenario
@@ -351,7 +353,8 @@ def mujoco_factors(repeats: int) -> dict | None:
     med = mj(1.0, repeats)
     parts = step_profile(1.0, repeats)
     return {legs: {"step": r["mujoco_step"], "plant": r["plant"], "closed_loop_ic": r["closed_loop_ic"],
-                   "closed_loop_vtfic": r["closed_loop_vtfic"], "profile_us": parts[legs]}
+                   "closed_loop_vtfic": r["closed_loop_vtfic"],
+                   "loop_overhead_pct": parts[legs].pop("overhead_pct"), "profile_us": parts[legs]}
             for legs, r in med.items()}
 
 
@@ -361,6 +364,7 @@ TUNE_TRIALS = 200
 
 def _sweep_wall(spec, workers: int, ray: str | None = None) -> float:
     import tempfile
+
     from . import sweep
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
@@ -376,6 +380,7 @@ def sweep_figures(workers: int = 2) -> dict:
     per-run overhead outside the simulation, and a 200-trial tune over two scenarios (``--sweeps``)."""
     import importlib.util
     import tempfile
+
     from . import sweep, tune
     base = {"scenario": "single-slope", "plant": "hexapod", "set": {"control.preset": "vtfic"},
             "random": {"samples": SWEEP_RUNS, "seed": 0, "params": {"plant.k_e": {"loguniform": [2000, 20000]}}},
@@ -435,6 +440,7 @@ def hw_figures(repeats: int = 3) -> dict | None:
     of the calls in a run paced at real time) and in the writer process (a finished run replayed)."""
     import importlib.util
     import tempfile
+
     from .hw.connect import spawn_fake
     from .hw.lockstep import run_on_host
     from .hw.transport import Link, UdpTransport
@@ -501,6 +507,7 @@ def hw_realtime(seconds: float) -> dict:
     loopback UDP, with SCHED_FIFO asked for on both sides and without (``VTFIC_SCHED_FIFO=0``): the
     host's timing block (lateness percentiles, missed deadlines, controller time) for each."""
     import tempfile
+
     from .hw.connect import spawn_fake
     from .hw.lockstep import run_on_host
     from .hw.transport import Link, UdpTransport
@@ -607,23 +614,27 @@ def table(res: dict) -> str:
         lines.append("  one vtfic period [µs]: " + "; ".join(
             f"{legs} " + ", ".join(f"{k} {v:.0f}" for k, v in r["profile_us"].items())
             for legs, r in res["mujoco"].items()))
+        lines.append("  the loop beyond mj_step: " + "; ".join(
+            f"{legs} {r['loop_overhead_pct']:.0f} % of mj_step" for legs, r in res["mujoco"].items()))
     if res.get("hw"):
         h = res["hw"]
-        lines += ["", f"hardware path: lockstep against vtfic fake-hw over loopback UDP {h['lockstep_rtf']:.1f}× real time"
+        lines += ["", "hardware path: lockstep against vtfic fake-hw over loopback UDP "
+                  f"{h['lockstep_rtf']:.1f}× real time"
                   + (f", CANopen virtual bus {h['canopen_virtual_rtf']:.2f}×" if "canopen_virtual_rtf" in h else "")
                   + (f"; live MCAP log in the loop p50 {h['mcap_loop_us_per_period']['p50']:.1f} µs, p99 "
                      f"{h['mcap_loop_us_per_period']['p99']:.1f} µs per period, writer process "
                      f"{h['mcap_writer_us_per_period']:.0f} µs per period" if "mcap_loop_us_per_period" in h else ""),
                   f"  a frame encoded and decoded: {h['frame_us']['plain']:.1f} µs, with its authentication tag "
                   f"{h['frame_us']['tagged']:.1f} µs (the tag {h['frame_us']['tag']:.1f} µs)"]
-    for label, t in (res.get("hw_realtime") or {}).items():
+    for _label, t in (res.get("hw_realtime") or {}).items():
         lat = t["lateness_us"]
         lines.append(f"real time, {t['periods']} periods ({t['scheduler']}): lateness p50 {lat['p50']:.0f} µs, "
                      f"p99 {lat['p99']:.0f} µs, p99.9 {lat['p99.9']:.0f} µs, max {lat['max']:.0f} µs; "
                      f"{t['missed_deadlines']} missed deadlines")
     if "sweep" in res:
         w = res["sweep"]
-        lines += ["", f"sweep of {w['runs']} six-leg single-slope runs on {w['workers']} cores: local {w['local_s']:.1f} s"
+        lines += ["", f"sweep of {w['runs']} six-leg single-slope runs on {w['workers']} cores: "
+                  f"local {w['local_s']:.1f} s"
                   + (f", Ray {w['ray_s']:.1f} s ({w['ray_over_local']:.2f}×)" if "ray_s" in w else "")
                   + f"; overhead outside the simulation {w['overhead_ms_per_run_core']:.2f} ms per run "
                   f"({w['overhead_ms_per_run_wall']:.2f} ms of wall time)"

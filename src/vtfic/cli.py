@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import sys
 import time
+from datetime import UTC
 from pathlib import Path
 
 import click
@@ -98,6 +99,7 @@ def _print_versions(ctx, _param, value) -> None:
 def _complete_scenario(ctx, param, incomplete: str):
     """Shell completion of a scenario argument: the built-in names, then YAML files."""
     from click.shell_completion import CompletionItem
+
     from .sim.scenario import builtin_names
     names = [CompletionItem(n) for n in builtin_names() if n.startswith(incomplete)]
     return names + [CompletionItem(incomplete, type="file")]
@@ -247,8 +249,8 @@ def run(scenario: str, plant: str | None, hw_url: str | None, hw_config: Path | 
         overrides["run"] = {"backend": backend}
     sc = load_scenario(scenario, sets, **overrides)   # first: a misspelt scenario is the first error
     if out is None:
-        from datetime import datetime, timezone
-        stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+        from datetime import datetime
+        stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
         out = Path("runs") / f"{sc.name}-{sc.control.controller.label}-{stamp}"
     t0 = time.perf_counter()
     if (plant == "hw") != (hw_url is not None):
@@ -593,6 +595,7 @@ def bench(out: Path | None, quick: bool, with_reproduce: bool, repeats: int | No
     """Benchmark: controller steps, real-time factors, batches, MuJoCo, peers (medians, side by side)."""
     if soak_minutes is not None:
         import json
+
         from .bench import machine
         from .hw.soak import soak
         from .io import write_json

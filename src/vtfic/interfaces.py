@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Optional
 
 import numpy as np
 
@@ -66,13 +65,13 @@ class Measurement:
     foot_velocity: np.ndarray           # Ẋ^a [m/s]
     speed: np.ndarray | float           # v0 [m/s], forward speed (batch-broadcastable)
     time: float = 0.0                   # [s]
-    terrain_slope: Optional[np.ndarray] = None  # dh/dx [-] (analysis only)
-    body_height: Optional[np.ndarray | float] = None  # z [m], six-leg plants (batch-broadcastable)
-    pitch: Optional[np.ndarray | float] = None        # β [rad], nose up
-    roll: Optional[np.ndarray | float] = None         # α [rad], left side up
-    pitch_rate: Optional[np.ndarray | float] = None   # [rad/s]
-    roll_rate: Optional[np.ndarray | float] = None    # [rad/s]
-    specific_force: Optional[np.ndarray] = None       # (f_x, f_y, f_z) [m/s²], batch axes first; None: not
+    terrain_slope: np.ndarray | None = None  # dh/dx [-] (analysis only)
+    body_height: np.ndarray | float | None = None  # z [m], six-leg plants (batch-broadcastable)
+    pitch: np.ndarray | float | None = None        # β [rad], nose up
+    roll: np.ndarray | float | None = None         # α [rad], left side up
+    pitch_rate: np.ndarray | float | None = None   # [rad/s]
+    roll_rate: np.ndarray | float | None = None    # [rad/s]
+    specific_force: np.ndarray | None = None       # (f_x, f_y, f_z) [m/s²], batch axes first; None: not
     #                                   measured (the body monitor then has no equations to check)
 
 

@@ -27,7 +27,7 @@ SOURCES = ("terrain/compiled.py", "control/redundancy.py", "control/compiled.py"
            "mujoco/compiled.py", "bench.py")
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _stamp(stats: tuple) -> str:
     digest = hashlib.sha256()
     for rel, _mtime, _size in stats:

@@ -24,7 +24,6 @@ six struts; six legs at once is ``(6, 6)``).
 from __future__ import annotations
 
 import math
-from typing import Optional
 
 import numpy as np
 
@@ -178,7 +177,7 @@ class StewartKinematics:
         return np.sqrt(self._offset2 + np.asarray(depth, float)[..., None] ** 2)
 
     def check_workspace(self, R_LP: np.ndarray, p_LP_L: np.ndarray,
-                        legs: Optional[tuple[str, ...]] = None) -> np.ndarray:
+                        legs: tuple[str, ...] | None = None) -> np.ndarray:
         """Strut lengths of a commanded pose, or :class:`WorkspaceError` naming the strut outside the stroke."""
         lengths = self.inverse(R_LP, p_LP_L)
         lo, hi = self.stroke

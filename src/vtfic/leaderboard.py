@@ -19,8 +19,8 @@ from __future__ import annotations
 import csv
 import math
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable, Optional
 
 import numpy as np
 
@@ -83,6 +83,7 @@ def _scenario_file(family: dict, folder: Path) -> str:
     if "terrain" not in family:
         return family["scenario"]
     import yaml
+
     from .sim.scenario import scenario
     data = scenario(family["scenario"]).model_dump(mode="json")
     data.update(name=f"leaderboard-{family['id']}", terrain=family["terrain"])
@@ -108,9 +109,9 @@ def _rows(path: Path) -> list[dict]:
         return [{k: num(v) for k, v in row.items()} for row in csv.DictReader(fh)]
 
 
-def run(out: Path, plants: tuple[str, ...] = ("hexapod",), fast: bool = False, workers: Optional[int] = None,
-        presets: tuple[str, ...] = PRESETS, progress: Optional[Callable[[str], None]] = None,
-        only: Optional[tuple[str, ...]] = None) -> dict:
+def run(out: Path, plants: tuple[str, ...] = ("hexapod",), fast: bool = False, workers: int | None = None,
+        presets: tuple[str, ...] = PRESETS, progress: Callable[[str], None] | None = None,
+        only: tuple[str, ...] | None = None) -> dict:
     """Run (or resume: each family is a resumable sweep) the leaderboard into ``out``; returns its results,
     also written as ``leaderboard.json`` and ``leaderboard.md``.  ``only``: these families' ids alone."""
     if "ic" not in presets:
@@ -151,44 +152,47 @@ def run(out: Path, plants: tuple[str, ...] = ("hexapod",), fast: bool = False, w
     return res
 
 
+def _mean(values: list) -> float | None:
+    return float(np.mean(values)) if values else None
+
+
 def _table(terrains: dict, presets: tuple[str, ...]) -> dict:
     """Per preset: the score and the columns aggregated over the (non-robustness) terrains."""
     main = {n: t for n, t in terrains.items() if not t["robustness"]}
     robust = {n: t for n, t in terrains.items() if t["robustness"]}
     table = {}
     for p in presets:
-        def values(key, pool=main):
+        def values(key, pool=main, p=p):
             return [t["presets"][p].get(key) for t in pool.values()
                     if p in t["presets"] and t["presets"][p].get(key) is not None]
         ratios = _ratios(main, p, "ic")
         gap = _ratios(main, p, "oracle")
         slope2 = main.get("single slope 2 m/s", {}).get("presets", {}).get(p, {})
         slope1 = main.get("single slope 1 m/s", {}).get("presets", {}).get(p, {})
-        mean = (lambda v: float(np.mean(v)) if v else None)
         table[p] = {
             "score": float(math.exp(np.mean(np.log(ratios)))) if ratios else None,
-            "dev_f_mean_N": mean(values("summary.dev_f_mean_N")),
-            "dev_f_front_N": mean(values("summary.dev_f_front_N")),
-            "dev_f_hind_N": mean(values("summary.dev_f_hind_N")),
+            "dev_f_mean_N": _mean(values("summary.dev_f_mean_N")),
+            "dev_f_front_N": _mean(values("summary.dev_f_front_N")),
+            "dev_f_hind_N": _mean(values("summary.dev_f_hind_N")),
             "RM_1mps": [slope1.get(f"dev_f.RM.{ph}") for ph in paper.PHASES],
             "RM_2mps": [slope2.get(f"dev_f.RM.{ph}") for ph in paper.PHASES],
-            "dev_roll_deg": mean(values("dev_roll_deg.all")), "dev_pitch_deg": mean(values("dev_pitch_deg.all")),
+            "dev_roll_deg": _mean(values("dev_roll_deg.all")), "dev_pitch_deg": _mean(values("dev_pitch_deg.all")),
             "peak_attitude_deg": max(values("summary.peak_attitude_deg"), default=None),
-            "rms_heave_acc": mean(values("summary.rms_heave_acc")),
+            "rms_heave_acc": _mean(values("summary.rms_heave_acc")),
             "liftoff_s": max(values("summary.liftoff_s"), default=None),
             "stroke_max_m": max(values("summary.stroke_max_m"), default=None),
             "stroke_end_s": _sum_or_none(values("summary.stroke_end_s")),
-            "rms_cmd_acc": mean(values("summary.rms_cmd_acc")),
-            "power_abs_J": mean(values("summary.power_abs_J")),
+            "rms_cmd_acc": _mean(values("summary.rms_cmd_acc")),
+            "power_abs_J": _mean(values("summary.power_abs_J")),
             "guard_trips": int(np.sum(values("guard_trips"))),
-            "robust_dev_f_mean_N": mean(values("summary.dev_f_mean_N", robust)),
+            "robust_dev_f_mean_N": _mean(values("summary.dev_f_mean_N", robust)),
             "oracle_gap": float(math.exp(np.mean(np.log(gap)))) if gap else None,
             "unsafe_runs": unsafe_runs(terrains, p),
         }
     return table
 
 
-def _sum_or_none(v: list) -> Optional[float]:
+def _sum_or_none(v: list) -> float | None:
     return float(np.sum(v)) if v else None
 
 

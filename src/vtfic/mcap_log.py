@@ -31,7 +31,6 @@ import math
 import os
 import time as _time
 from pathlib import Path
-from typing import Optional
 
 import numpy as np
 
@@ -93,14 +92,14 @@ class LiveLog:
 
     POLL = 1e-3   # [s] the writer's look at the counter
 
-    def __init__(self, resolved, path: Optional[Path] = None, serve_port: Optional[int] = None,
+    def __init__(self, resolved, path: Path | None = None, serve_port: int | None = None,
                  pace: bool = False):
         import multiprocessing as mp
         if path is None and serve_port is None:
             raise ValueError("a LiveLog needs a file, a server port, or both")
         self.path = None if path is None else Path(path)
         self.pace = pace
-        self._clock: Optional[tuple[float, np.ndarray]] = None
+        self._clock: tuple[float, np.ndarray] | None = None
         self._blocks: dict = {}       # name → (file of its shared mapping, shape)
         self._counter, counter_path = _shared((1,), np.int64)
         self._files = [counter_path]
@@ -145,7 +144,7 @@ class LiveLog:
             t0, times = self._clock
             _time.sleep(max(0.0, t0 + float(times[k]) - _time.monotonic()))
 
-    def finish(self, result, metrics: dict) -> Optional[Path]:
+    def finish(self, result, metrics: dict) -> Path | None:
         """Mode changes, counters and the end; then the file gets its name.  Returns the file's path."""
         end = int(round(float(result.time[-1]) * 1e9)) if len(result.time) else 0
         for change in result.counters.get("mode_changes", []):
@@ -159,7 +158,7 @@ class LiveLog:
         self._pipe.send(("log", end, ("Info", "run complete")))
         return self.close()
 
-    def close(self) -> Optional[Path]:
+    def close(self) -> Path | None:
         """Let the writer catch up, finish (metadata, rename) and stop; re-raise what it failed with."""
         try:
             self._pipe.send(("close",))
@@ -180,7 +179,7 @@ class LiveLog:
         self._files = []
 
 
-def _writer_main(pipe, counter_name: str, scenario: dict, path: Optional[str], serve_port: Optional[int],
+def _writer_main(pipe, counter_name: str, scenario: dict, path: str | None, serve_port: int | None,
                  poll: float) -> None:
     """The writer process: channels on one foxglove context (file and/or live server); rows from the
     shared arrays up to the shared counter, events and the close from the pipe."""
@@ -235,9 +234,10 @@ def _writer_main(pipe, counter_name: str, scenario: dict, path: Optional[str], s
 class _Writer:
     """The writer process's side: builds and logs each message."""
 
-    def __init__(self, scenario: dict, path: Optional[str], serve_port: Optional[int]):
+    def __init__(self, scenario: dict, path: str | None, serve_port: int | None):
         import foxglove
         from foxglove import channels
+
         from .interfaces import leg_positions
         from .sim.scenario import Scenario, resolve
         from .validation import validated
@@ -266,7 +266,7 @@ class _Writer:
         self.log_channel = channels.LogChannel("/log", context=self.ctx)
         self.legs: tuple[str, ...] = ()
         self.leg_channels: dict = {}
-        self.arrays: Optional[dict] = None
+        self.arrays: dict | None = None
 
     def attach(self, legs: tuple[str, ...], views: dict) -> None:
         """The shared arrays (``time``, ``leg:<signal>``, ``body:<name>``): the scene and the start."""
@@ -316,10 +316,11 @@ class _Writer:
             self.writer.close()
             self.tmp.unlink(missing_ok=True)
 
-    def close(self) -> Optional[str]:
+    def close(self) -> str | None:
+        import yaml
+
         from . import __version__
         from .io import json_hash
-        import yaml
         if self.server is not None:
             self.server.stop()
         if self.writer is None:
@@ -344,6 +345,7 @@ def _scene(resolved, legs, px, py, points: int = 1500):
     """The terrain under each track over the run (lines in the world frame, sampled from the scenario's
     terrain) and the robot (a body box, a wheel per foot)."""
     from foxglove import messages as fm
+
     from .terrain.field import LegSampler
     x0, x1 = resolved.x_range
     sampler = LegSampler(resolved.terrain, np.asarray(py[:len(legs)]))

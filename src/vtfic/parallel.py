@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
-from typing import Callable, Optional
+from collections.abc import Callable
 
 
 def parallel_map(fn: Callable, items: list, workers: int | None = None,
-                 progress: Optional[Callable[[int], None]] = None) -> list:
+                 progress: Callable[[int], None] | None = None) -> list:
     """``[fn(x) for x in items]`` in forked worker processes when ``workers`` > 1 (default: CPU count,
     ≤ 4), in order; ``progress(done)`` after each item.  ``fn`` must be a module-level function."""
     items = list(items)

@@ -12,17 +12,17 @@ the report, ``compare`` and Foxglove draw from the time series anyway.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable, Optional
 
 from .sim.api import Run, run_scenario
 from .sim.results import interrupt_run, start_run, write_run
 from .sim.scenario import Scenario
 
 
-def run_to_dir(scenario: Scenario, out: Path, plant: Optional[str] = None,
-               progress: Optional[Callable[[float], None]] = None, video: Optional[Path] = None,
-               backend: Optional[str] = None, observer=None, plots: bool = False, csv: bool = False) -> Run:
+def run_to_dir(scenario: Scenario, out: Path, plant: str | None = None,
+               progress: Callable[[float], None] | None = None, video: Path | None = None,
+               backend: str | None = None, observer=None, plots: bool = False, csv: bool = False) -> Run:
     """Simulate ``scenario`` and write its result directory ``out``; returns the run (``observer``:
     :func:`vtfic.sim.api.run_scenario`; ``plots``, ``csv``: :func:`write_run_dir`)."""
     out = Path(out)
@@ -34,8 +34,8 @@ def run_to_dir(scenario: Scenario, out: Path, plant: Optional[str] = None,
 
 
 def run_hw_to_dir(scenario: Scenario, url: str, out: Path, realtime: bool = False,
-                  hw_config: Optional[Path] = None, observer=None, linger: Optional[float] = None,
-                  key: Optional[Path] = None, insecure: bool = False, plots: bool = False,
+                  hw_config: Path | None = None, observer=None, linger: float | None = None,
+                  key: Path | None = None, insecure: bool = False, plots: bool = False,
                   csv: bool = False) -> Run:
     """The controller against the hardware at ``url`` (:mod:`vtfic.hw.connect`, with ``key`` and
     ``insecure`` for a UDP link) and the run directory ``out``, as for any plant; ``observer``: a live log
@@ -55,14 +55,14 @@ def run_hw_to_dir(scenario: Scenario, url: str, out: Path, realtime: bool = Fals
     return run
 
 
-def write_run_dir(run: Run, out: Path, manifest: Optional[dict] = None, plots: bool = False,
+def write_run_dir(run: Run, out: Path, manifest: dict | None = None, plots: bool = False,
                   csv: bool = False) -> None:
     """Write a finished run's files into ``out``: with ``plots`` the figure ``overview.png`` (from the run's
     own resolved parameters; a failed run gets its data alone), the time series as CSV with ``csv``."""
     sc = run.scenario
     figs = {}
     if plots and run.result.failure is None:
-        from .report.plots import run_overview   # matplotlib only when a figure is asked for
+        from .report.plots import run_overview  # matplotlib only when a figure is asked for
         title = f"{sc.name}, {sc.control.controller.label}, {sc.speed:g} m/s"
         figs["overview.png"] = run_overview(run.result, run.k_e, run.target_force, title)
     write_run(out, sc.model_dump(mode="json"), run.metrics, run.result, figs, manifest, csv)

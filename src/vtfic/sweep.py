@@ -45,8 +45,9 @@ import io
 import math
 import os
 import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any, Callable, Iterator, Literal, Optional
+from typing import Any, Literal
 
 import numpy as np
 import yaml
@@ -99,10 +100,10 @@ class RandomSpec(Params):
 
 class SweepSpec(Params):
     scenario: str = field(..., doc="built-in scenario name or a YAML path")
-    plant: Optional[Literal["leg", "hexapod", "mujoco"]] = field(None, doc="overrides the scenario's plant")
+    plant: Literal["leg", "hexapod", "mujoco"] | None = field(None, doc="overrides the scenario's plant")
     set: dict[str, Any] = field({}, doc="fixed overrides, dotted keys")
     grid: dict[str, list] = field({}, doc="dotted key → values (cartesian product)")
-    random: Optional[RandomSpec] = None
+    random: RandomSpec | None = None
     metrics: list[str] = field(..., min_length=1, doc="dotted paths into metrics.json")
     keep: Literal["metrics", "run"] = field("metrics", doc="'run': keep every run directory")
     chunk: int = field(64, unit="runs", ge=1, le=100_000, doc="runs per task (one batched loop each)")
@@ -473,8 +474,8 @@ def _resolved_text(spec: SweepSpec) -> str:
     return yaml.safe_dump(spec.model_dump(mode="json"), sort_keys=False)
 
 
-def run(spec: SweepSpec, out: Path, workers: Optional[int] = None, ray: Optional[str] = None,
-        progress: Optional[Callable[[int, int, int], None]] = None, plots: tuple[str, ...] = ()) -> dict:
+def run(spec: SweepSpec, out: Path, workers: int | None = None, ray: str | None = None,
+        progress: Callable[[int, int, int], None] | None = None, plots: tuple[str, ...] = ()) -> dict:
     """Run (or resume) a sweep into ``out``; returns {"runs", "failed", "done_before", "wall_s"}.
 
     ``progress(done, failed, total)`` after every chunk; ``plots``: the figures to draw

@@ -10,7 +10,6 @@ from __future__ import annotations
 import io
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Optional
 
 import numpy as np
 
@@ -56,8 +55,8 @@ class Result:
     counters: dict[str, int] = field(default_factory=dict)
     body: dict[str, np.ndarray] = field(default_factory=dict)
     diagnostics: dict[str, np.ndarray] = field(default_factory=dict)
-    failure: Optional[dict] = None
-    stopped: Optional[dict] = None
+    failure: dict | None = None
+    stopped: dict | None = None
 
     def leg(self, name: str, leg: str) -> np.ndarray:
         return self.signals[name][:, self.leg_names.index(leg)]
@@ -87,7 +86,7 @@ def timeseries_columns(result: Result) -> dict[str, np.ndarray]:
 def timeseries_parquet(result: Result) -> bytes:
     """The time series as a Parquet file (float64 columns, zstd over byte-stream-split floats: about a
     quarter of the CSV's size, written in a tenth of its time)."""
-    import pyarrow as pa   # lazily: 0.2 s to import, and only a writer or a reader of runs needs it
+    import pyarrow as pa  # lazily: 0.2 s to import, and only a writer or a reader of runs needs it
     import pyarrow.parquet as pq
     cols = {k: np.ascontiguousarray(v, dtype=np.float64) for k, v in timeseries_columns(result).items()}
     # from the arrays' buffers, not pa.array(): that imports pandas (0.3 s) to ask whether it was given a frame

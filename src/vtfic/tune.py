@@ -44,7 +44,7 @@ import ast
 import re
 import time
 from pathlib import Path
-from typing import Any, Optional, Union
+from typing import Any
 
 import yaml
 from pydantic import field_validator, model_validator
@@ -82,8 +82,9 @@ class Expression:
             raise ConfigError(f"{where} = {text!r}: not an expression (metric paths, numbers, + - * / **, "
                               f"{', '.join(FUNCTIONS)})") from None
         if comparison != isinstance(tree, ast.Compare):
-            raise ConfigError(f"{where} = {text!r}: " + ("a constraint is one comparison, e.g. max_abs_roll_deg < 5"
-                                                        if comparison else "the objective is a number, not a comparison"))
+            why = ("a constraint is one comparison, e.g. max_abs_roll_deg < 5" if comparison
+                   else "the objective is a number, not a comparison")
+            raise ConfigError(f"{where} = {text!r}: {why}")
         self._check(tree)
         self.tree = tree
 
@@ -158,10 +159,10 @@ class ValidateCase(Params):
 
 
 class TuneSpec(Params):
-    scenarios: list[Union[str, ValidateCase]] = field(
+    scenarios: list[str | ValidateCase] = field(
         ..., min_length=1, doc="every trial runs all of them: a name or YAML path, or {scenario, set} for a "
         "scenario with its own overrides (the single slope at 2 m/s beside the course at its own speed)")
-    plant: Optional[str] = field(None, doc="overrides the scenarios' plant")
+    plant: str | None = field(None, doc="overrides the scenarios' plant")
     set: dict[str, Any] = field({}, doc="fixed overrides for every scenario, dotted keys")
     grid: dict[str, list] = field({}, doc="every trial runs every point of this grid too")
     controller: str = field(..., doc="the controller whose control.options are tuned: a preset or a controller "
@@ -248,7 +249,7 @@ def preset_values(spec: TuneSpec) -> dict:
     return out
 
 
-def unstable_gain(sc) -> Optional[str]:
+def unstable_gain(sc) -> str | None:
     """Why the scenario's FCAC gain makes the sampled loop unstable (K > K_max(T, e)), or its whole loop
     is (:func:`unstable_loop`), or None."""
     from .analysis.stability import fcac_error_bound, k_max
@@ -265,7 +266,7 @@ def unstable_gain(sc) -> Optional[str]:
     return unstable_loop(sc)
 
 
-def unstable_loop(sc) -> Optional[str]:
+def unstable_loop(sc) -> str | None:
     """Why the scenario's whole controller loop is unstable on its plant's contact (spectral radius ≥ 1 of
     the linearised sampled loop at FCAC errors 0 and its saturation), or None; None too where the loop is
     not linear (FDFE's slope-triggered forms)."""
@@ -382,8 +383,8 @@ def _worker(job: dict) -> int:
     return job["trials"]
 
 
-def run(spec: TuneSpec, out: Path, trials: Optional[int] = None, workers: int = 1,
-        progress=None, ray: Optional[str] = None) -> dict:
+def run(spec: TuneSpec, out: Path, trials: int | None = None, workers: int = 1,
+        progress=None, ray: str | None = None) -> dict:
     """Run (or resume) a tune into ``out``; returns {"trials", "complete", "best_value", "wall_s"}.
 
     ``workers`` processes (or, with ``ray``, Ray tasks) share the study: each runs its share of the
@@ -472,7 +473,7 @@ def _write_outputs(out: Path, spec: TuneSpec, study, best) -> None:
                  _importances(study))
 
 
-def _validation(spec: TuneSpec, start: dict, best: dict) -> Optional[dict]:
+def _validation(spec: TuneSpec, start: dict, best: dict) -> dict | None:
     """The held-out runs with the preset's values and the best: one objective per run, and notes."""
     if not spec.held_out:
         return None

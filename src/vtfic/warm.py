@@ -1,4 +1,5 @@
-"""``python -m vtfic.warm``: compile and cache the numba kernels once, as part of setting up (``scripts/setup-venv.sh``).
+"""``python -m vtfic.warm``: compile and cache the numba kernels once, as part of setting up
+(``scripts/setup-venv.sh``).
 
 The first use of each kernel after an install or an edit of a kernel source compiles it (about a minute
 and a half on the 2-core machine, for every path below); the cache is on disk (:mod:`vtfic.kernels`).

@@ -21,7 +21,6 @@
 from __future__ import annotations
 
 import math
-from typing import Optional
 
 import numpy as np
 
@@ -34,7 +33,7 @@ def dev(x: np.ndarray, ref: float) -> float:
 
 
 def step_response(time: np.ndarray, force: np.ndarray, t_step: float, f_before: float, f_after: float,
-                  band: float = 0.1) -> tuple[Optional[float], float]:
+                  band: float = 0.1) -> tuple[float | None, float]:
     """(settling time [s] to the ``band``·|step| band around f_after, overshoot [% of step])."""
     sel = time >= t_step - 1e-12
     t, f = time[sel] - t_step, force[sel]
@@ -56,8 +55,8 @@ REFERENCE_LEG = "RM"
 
 
 def compute(result: Result, terrain, x_range: tuple[float, float], target_force: float,
-            k_e: float, step: Optional[tuple[float, float, float]] = None, velocity_limit: float = np.inf,
-            stroke: Optional[tuple[float, float]] = None) -> dict:
+            k_e: float, step: tuple[float, float, float] | None = None, velocity_limit: float = np.inf,
+            stroke: tuple[float, float] | None = None) -> dict:
     """All metrics of one run.  ``step`` = (t_step, F_before, F_after) for step scenarios.
 
     ``commands_beyond_limits`` counts logged commands with |Ẋ^c| above ``velocity_limit`` [m/s]
@@ -119,7 +118,7 @@ def compute(result: Result, terrain, x_range: tuple[float, float], target_force:
 FRONT, HIND = ("LF", "RF"), ("LH", "RH")
 
 
-def summary(result: Result, out: dict, period: float, stroke: Optional[tuple[float, float]]) -> dict:
+def summary(result: Result, out: dict, period: float, stroke: tuple[float, float] | None) -> dict:
     """The leaderboard's figures of one run (docs/leaderboard.md), from the trajectory and ``out``:
 
     * ``dev_f_mean_N``: the mean over legs of dev_f (whole run); ``dev_f_front_N``/``dev_f_hind_N``: over
@@ -169,7 +168,7 @@ def _finite_or_none(obj):
     return obj
 
 
-def ratio(num: Optional[float], den: Optional[float], floor: float = 1e-6) -> Optional[float]:
+def ratio(num: float | None, den: float | None, floor: float = 1e-6) -> float | None:
     """num/den, or None where the denominator is missing or below ``floor`` (e.g. IC's 0 N on a quiet phase)."""
     if num is None or den is None or abs(den) < floor:
         return None

@@ -43,9 +43,9 @@ import importlib
 import importlib.metadata
 import importlib.util
 import sys
-from dataclasses import dataclass, field as dc_field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any
 
 import numpy as np
 from pydantic import BaseModel
@@ -85,15 +85,15 @@ class PlantFacts:
     period: float                     # [s] control period T
     target_force: float               # [N] nominal target F^d per leg at t = 0
     mass: float                       # [kg] body mass carried by the legs
-    inertia_roll: Optional[float]     # [kg·m²] about x (None: the single leg)
-    inertia_pitch: Optional[float]    # [kg·m²] about y
+    inertia_roll: float | None     # [kg·m²] about x (None: the single leg)
+    inertia_pitch: float | None    # [kg·m²] about y
     com_height: float                 # [m] the wheel contacts' depth below the centre of mass
     velocity_limit: float             # [m/s] |Ẋ^c| limit of the guard
     acceleration_limit: float         # [m/s²] |ΔẊ^c|/T limit of the guard
-    stroke: Optional[tuple[float, float]]   # [m] commanded foot position range (leg frame); None: unlimited
+    stroke: tuple[float, float] | None   # [m] commanded foot position range (leg frame); None: unlimited
     ground_stiffness: float           # [N/m] the controller's model of k^e
     ground_damping: float             # [N·s/m] its b^e
-    stack_params: Optional[ControllerParams] = None   # the safety stack's resolved parameters (BuiltinTargets)
+    stack_params: ControllerParams | None = None   # the safety stack's resolved parameters (BuiltinTargets)
 
     @property
     def n_legs(self) -> int:
@@ -108,7 +108,7 @@ class Observation(Measurement):
     period (:data:`vtfic.interfaces.MODE_NAMES`: 0 normal, 1 IC, 2 estimated, 3 hold, 4 stop)."""
 
     target_force: float = 0.0
-    modes: Optional[np.ndarray] = None
+    modes: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -138,7 +138,7 @@ def _check_class(cls: Any) -> Any:
         raise ConfigError(f"names {type(cls).__name__}, not a controller class")
     params = getattr(cls, "Params", None)
     if not (isinstance(params, type) and issubclass(params, BaseModel)):
-        raise ConfigError(f"the class needs a Params model (a subclass of vtfic.validation.Params)")
+        raise ConfigError("the class needs a Params model (a subclass of vtfic.validation.Params)")
     level = getattr(cls, "level", None)
     if level not in LEVELS:
         raise ConfigError(f"level = {level!r}: must be one of {', '.join(map(repr, LEVELS))}")
@@ -172,7 +172,7 @@ def entry_points() -> dict[str, Any]:
     return {ep.name: ep for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP)}
 
 
-def canonical(name: str, beside: Optional[Path] = None) -> str:
+def canonical(name: str, beside: Path | None = None) -> str:
     """A controller name as a scenario keeps it: a file path made absolute (a sweep's workers may start
     elsewhere), anything else unchanged.  ``beside``: a spec file's folder, against which a relative path
     is taken first (as a sweep's scenario path is)."""
@@ -262,7 +262,7 @@ def option_bounds(ref: ControllerRef, key: str) -> tuple[float, float]:
     return field_bounds(own or ControllerParams, key, f"control.options.{key}")
 
 
-def _as_leg_array(value: Any, n: int) -> Optional[np.ndarray]:
+def _as_leg_array(value: Any, n: int) -> np.ndarray | None:
     arr = np.asarray(value, dtype=float)
     if arr.shape == ():
         return np.full(n, float(arr))
@@ -420,5 +420,6 @@ def describe(ref: ControllerRef) -> str:
     return f"{ref.level}-level controller ({ref.source}){': ' + doc[0] if doc else ''}"
 
 
-__all__ = ["BuiltinTargets", "ControllerFailure", "ControllerRef", "LEGS", "MODE_NAMES", "Observation", "PlantFacts", "Wrapped",
-           "canonical", "checked_name", "describe", "entry_points", "find", "lookup", "option_bounds", "split_options"]
+__all__ = ["BuiltinTargets", "ControllerFailure", "ControllerRef", "LEGS", "MODE_NAMES", "Observation", "PlantFacts",
+           "Wrapped", "canonical", "checked_name", "describe", "entry_points", "find", "lookup", "option_bounds",
+           "split_options"]

@@ -35,8 +35,8 @@ from . import redundancy as rd
 from .fdfe import TerrainObserver, impact_coefficient
 from .impedance import discrete_matrices
 from .lqr import body_gains
-from .preview import fit_sums, half_window, legs_ahead, preview_length
 from .params import ControllerParams
+from .preview import fit_sums, half_window, legs_ahead, preview_length
 
 EVENT_MAX = 4096
 GUARD_LOG_MAX = 200
@@ -290,10 +290,12 @@ def init(packed: Packed, m: MeasurementArrays, has_body: bool) -> ControllerStat
     return ControllerState(
         x=rel.copy(), v=z.copy(), a=z.copy(), x_out=rel.copy(), v_out=z.copy(), force=force, height=height,
         deflection=force / k_e, deflection_rate=z.copy(), terrain_est=height + force / k_e,
-        dob_y=height + force / k_e, dob_v=z.copy(), adapt=z.copy(), contact=force > f[F_CONTACT], theta=z.copy(), counter=zi.copy(), pred_last=z.copy(),
+        dob_y=height + force / k_e, dob_v=z.copy(), adapt=z.copy(), contact=force > f[F_CONTACT], theta=z.copy(),
+        counter=zi.copy(), pred_last=z.copy(),
         pred_started=zb.copy(), pred_level=z.copy(), pred_rate=z.copy(), pred_w=np.zeros((B, n, order)),
         pred_lags=np.zeros((B, n, order)), pred_P=np.broadcast_to(np.eye(q) * P0, (B, n, q, q)).copy(),
-        preview_terrain=np.zeros((B, n, int(i[I_PREVIEW_LEN]))), preview_ok=np.zeros((B, n, int(i[I_PREVIEW_LEN])), dtype=bool),
+        preview_terrain=np.zeros((B, n, int(i[I_PREVIEW_LEN]))),
+        preview_ok=np.zeros((B, n, int(i[I_PREVIEW_LEN])), dtype=bool),
         preview_at=np.zeros(B, dtype=np.int64),
         att=z.copy(), att_v=z.copy(), z_ref=body[:, 0].copy(), int_z=np.zeros(B),   # (body: zeros without one)
         int_b=np.zeros(B), int_a=np.zeros(B), z_last=body[:, 0].copy(),
@@ -618,8 +620,9 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
     # the state's arrays, bound once: an array taken from the state tuple costs numba a reference
     # count at every use, a local one only once per call
     (st_x, st_v, st_a, st_x_out, st_v_out, st_force, st_height, st_deflection, st_deflection_rate,
-     st_terrain_est, st_dob_y, st_dob_v, st_adapt, st_contact, st_theta, st_counter, st_pred_last, st_pred_started, st_pred_level,
-     st_pred_rate, st_pred_w, st_pred_lags, st_pred_P, st_preview_terrain, st_preview_ok, st_preview_at, st_att, st_att_v, st_z_ref, st_int_z, st_int_b, st_int_a, st_z_last,
+     st_terrain_est, st_dob_y, st_dob_v, st_adapt, st_contact, st_theta, st_counter, st_pred_last, st_pred_started,
+     st_pred_level, st_pred_rate, st_pred_w, st_pred_lags, st_pred_P, st_preview_terrain, st_preview_ok, st_preview_at,
+     st_att, st_att_v, st_z_ref, st_int_z, st_int_b, st_int_a, st_z_last,
      st_z_rate,
      st_last_force, st_last_rel, st_last_vel, st_last_speed, st_last_body, st_bad_force, st_bad_foot,
      st_bad_body, st_bad_speed, st_same, st_motion, st_stuck, st_drop, st_dead, st_mode, st_good_run, st_stale,
@@ -731,7 +734,8 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
             for j in range(n):
                 height = rel[j]
                 if has_body:
-                    height = rel[j] + body[0] + f[F_LEG_X + j] * math.sin(body[1]) + f[F_SLOPE_Y + j] * math.sin(body[2])
+                    height = (rel[j] + body[0] + f[F_LEG_X + j] * math.sin(body[1])
+                              + f[F_SLOPE_Y + j] * math.sin(body[2]))
                 fv = force[j]
                 theta = 0.0
                 theta_hat = 0.0
@@ -780,8 +784,8 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                         run = speed * T
                         tan = increment / run if run > 1e-9 else 0.0
                         theta = _clip(math.atan(tan), -f[F_MAX_ANGLE], f[F_MAX_ANGLE])
-                    theta_hat = _predict(f, ip, st_pred_started, st_pred_last, st_pred_w, st_pred_lags, st_pred_P, st_pred_level,
-                                         st_pred_rate, b, j, theta, p_phi, w_new, P_new, P_sym)
+                    theta_hat = _predict(f, ip, st_pred_started, st_pred_last, st_pred_w, st_pred_lags, st_pred_P,
+                                         st_pred_level, st_pred_rate, b, j, theta, p_phi, w_new, P_new, P_sym)
                     okj = math.isfinite(theta_hat) and math.isfinite(theta)
                     if not okj:
                         _reset_predictor(f, ip, s, b, j)
@@ -802,7 +806,8 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                         if k >= 0 and dxj > 0.0 and speed >= f[F_PREVIEW_MIN_SPEED]:
                             d = int(math.floor((dxj / speed - f[F_PREVIEW_LEAD]) / T + 0.5))
                             if d - w >= 1 and d + w < length:
-                                dis = _preview_force(f, st_preview_terrain, st_preview_ok, b, k, at - d, w, length, T, dis)
+                                dis = _preview_force(f, st_preview_terrain, st_preview_ok, b, k, at - d, w, length, T,
+                                                     dis)
                     if ip[I_GATE] and not contact:
                         dis = 0.0
                     if not math.isfinite(dis):

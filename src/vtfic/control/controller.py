@@ -30,14 +30,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import adaptive, fcac, fdfe, predictors, preview, redundancy
 from ..interfaces import ESTIMATED, HOLD, IC, LEGS, MODE_NAMES, STOP, VTFIC, Command, Measurement, leg_positions
+from . import adaptive, fcac, fdfe, predictors, preview, redundancy
 from .impedance import ImpedanceLaw
 from .lqr import body_gains
 from .params import ControllerParams
 from .supervisor import Supervisor
-
-
 
 DIAGNOSTICS = ("theta", "theta_hat", "F_dis", "gamma", "F_df", "F_di", "contact", "mode", "rejected")
 
@@ -283,8 +281,8 @@ class VTFICController:
                                          theta, theta_hat, speed, foot_vel, T)
         if fd.preview.enabled:   # the leg ahead's terrain for the leg behind it on the track (control.preview)
             valid = contact & ok & np.isfinite(terrain) & (self.supervisor.mode == VTFIC)
-            dis, buf, buf_ok = preview.take(p, dis, terrain, valid, st["preview_terrain"], st["preview_ok"], st["preview_at"],
-                                            speed)
+            dis, buf, buf_ok = preview.take(p, dis, terrain, valid, st["preview_terrain"], st["preview_ok"],
+                                            st["preview_at"], speed)
             new.update(preview_terrain=buf, preview_ok=buf_ok, preview_at=(st["preview_at"] + 1) % buf.shape[-1])
         if fd.gate_on_contact:
             dis = np.where(contact, dis, 0.0)

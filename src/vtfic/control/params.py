@@ -8,12 +8,12 @@ All values are SI: forces [N], times [s], speeds [m/s], angles [rad].
 
 from __future__ import annotations
 
-from typing import Literal, Optional
+from typing import Literal
 
 from pydantic import model_validator
 
-from ..validation import Params, field
 from ..interfaces import DEFAULT_SPACING
+from ..validation import Params, field
 
 
 class ImpedanceParams(Params):
@@ -99,7 +99,7 @@ class ImpactParams(Params):
     min_sin: float = field(
         1e-6, unit="", gt=0, lt=0.1,
         doc="'paper' v_hit: |sinθ| below this gives v_hit0 = 0, so v0/sinθ is never inf/NaN")
-    horizon: Optional[float] = field(
+    horizon: float | None = field(
         None, unit="s", gt=0, doc="ΔT at which y(ΔT) is evaluated; None = the control period")
 
 
@@ -108,7 +108,7 @@ class TriggerParams(Params):
 
     enabled: bool = field(True, doc="off: Γ = 1 always")
     delta_f_max: float = field(150.0, unit="N", gt=0, doc="ΔF_max")
-    window: Optional[float] = field(
+    window: float | None = field(
         0.02, unit="s", gt=0,
         doc="W: Γ_t = 1 if |F^e − F^d| ≥ ΔF_max or |F^dis| ≥ ΔF_max at any sample in "
         "(t − W, t]. None = one control period (the instantaneous test). The printed "
@@ -200,7 +200,7 @@ class FCACParams(Params):
         "'log' K·sign(e)·ln(1+|e|) (Fig. 10); 'linear' K·e")
     K: float = field(4.5e-5, unit="N^(1−m)", ge=0, doc="feed-forward gain K")
     m: float = field(3.0, unit="", ge=0, le=8, doc="power m")
-    error_saturation: Optional[float] = field(
+    error_saturation: float | None = field(
         500.0, unit="N", gt=0, doc="|e| is saturated at this before the power; None = no saturation")
     error: Literal["df", "d"] = field(
         "df", doc="e = F^df − F^e (paper) or F^d − F^e (needed with the sustained 'ff' form)")
@@ -319,7 +319,8 @@ class AttitudeParams(Params):
     @property
     def heave_on(self) -> bool:
         """Whether the force-level heave term runs (any heave gain > 0)."""
-        return self.enabled and (self.heave_stiffness + self.heave_damping + self.heave_integral > 0 or self.lqr.enabled)
+        gains = self.heave_stiffness + self.heave_damping + self.heave_integral
+        return self.enabled and (gains > 0 or self.lqr.enabled)
 
 
 class SafetyParams(Params):
@@ -355,7 +356,7 @@ class SafetyParams(Params):
     max_legs_in_hold: int = field(2, unit="legs", ge=0)
     stall_time: float = field(0.05, unit="s", gt=0, doc="no fresh measurement for this long: stop")
     acceleration_limit: float = field(200.0, unit="m/s²", gt=0, doc="|ΔẊ^c|/T limit of the output guard")
-    stroke: Optional[tuple[float, float]] = field(
+    stroke: tuple[float, float] | None = field(
         None, unit="m", doc="commanded foot position range (leg frame); null: unlimited. Set from the plant")
 
 
@@ -378,7 +379,7 @@ class RedundancyParams(Params):
     """
 
     enabled: bool = field(True, doc="off: no residuals, a lost force sensor holds its leg as before")
-    mass: Optional[float] = field(None, unit="kg", gt=0, le=1e5, doc="body mass m; null: 6·F^d/g")
+    mass: float | None = field(None, unit="kg", gt=0, le=1e5, doc="body mass m; null: 6·F^d/g")
     inertia_roll: float = field(70.0, unit="kg·m²", gt=0, le=1e5, doc="I_α about the body's x axis")
     inertia_pitch: float = field(125.0, unit="kg·m²", gt=0, le=1e5, doc="I_β about the body's y axis")
     contact_depth: float = field(0.0, unit="m", ge=0, le=100, doc="h: the wheel contacts' depth below the "

@@ -65,7 +65,8 @@ def evaluate(res: dict) -> list[dict]:
                         "holds" if all_ok else ("partly" if nonflat_ok else "does not hold"),
                         "flat road 1 has no disturbance: IC's dev_f ≈ 0 (ratio undefined) or both controllers act "
                         "alike there (ratio ≈ 1)" if not all_ok and nonflat_ok
-                        else "ratios ≥ 0.8: " + ", ".join(f"{v} {ph} {r:.2f}" for (v, ph), r in defined.items() if r >= 0.8)))
+                        else "ratios ≥ 0.8: " + ", ".join(f"{v} {ph} {r:.2f}" for (v, ph), r in defined.items()
+                                                          if r >= 0.8)))
         # C3: largest gain on the downslope at 1 m/s
         best = min(defined, key=defined.get) if defined else None
         down1 = rat.get(("1.0", "downslope"))
@@ -73,13 +74,15 @@ def evaluate(res: dict) -> list[dict]:
             "partly" if down1 is not None and down1 == min(rat[("1.0", p)] or 9 for p in NON_FLAT) else "does not hold")
         out.append(_row("C3", "largest gain on the downslope at 1 m/s", "VTFIC/IC = 18.8 %",
                         f"downslope 1 m/s {100 * down1:.1f} %; best {best[1]} {best[0]} m/s {100 * defined[best]:.1f} %"
-                        if down1 is not None and best else "—", verdict, "smallest VTFIC/IC ratio over phases and speeds"))
+                        if down1 is not None and best else "—", verdict,
+                        "smallest VTFIC/IC ratio over phases and speeds"))
         # C4: IC suspended on the downslope, worse with speed; IC fails after the slope at 2 m/s
         susp = [tab[v]["ic"]["suspension_s"]["RM"]["downslope"] for v in speeds]
         grows = all(b >= a for a, b in zip(susp, susp[1:])) and susp[-1] > 0
         fl2 = (tab[speeds[-1]]["ic"]["dev_f"]["RM"]["flat2"], tab[speeds[-1]]["vtfic"]["dev_f"]["RM"]["flat2"])
         verdict = "holds" if grows and fl2[0] > 2 * fl2[1] else ("partly" if susp[-1] > 0 else "does not hold")
-        out.append(_row("C4", "IC: foot suspended on the downslope, worse with speed; no tracking after the slope at 2 m/s",
+        out.append(_row("C4", "IC: foot suspended on the downslope, worse with speed; no tracking after the slope "
+                        "at 2 m/s",
                         "qualitative", "IC downslope suspension " + "/".join(f"{s:.3f}" for s in susp)
                         + f" s; flat2 at {speeds[-1]} m/s IC {fl2[0]:.0f} N vs VTFIC {fl2[1]:.0f} N", verdict,
                         "suspension (F^e = 0) per speed, and flat road 2 deviation at the highest speed"))
@@ -91,7 +94,8 @@ def evaluate(res: dict) -> list[dict]:
         verdict = "holds" if ic_peak > 5.0 and vt_peak < 1.82 else ("partly" if vt_peak < ic_peak else "does not hold")
         out.append(_row("C5", "attitude on the single slope (Fig. 19, Table 3)",
                         "IC beyond ±5°, VTFIC within ±1.82°; dev_α IC ≥ 1.7°, VTFIC < 0.7°",
-                        f"peak IC {ic_peak:.2f}°, VTFIC {vt_peak:.2f}°; dev_α IC ≤ {ic_dev:.2f}°, VTFIC ≤ {vt_dev:.2f}°",
+                        f"peak IC {ic_peak:.2f}°, VTFIC {vt_peak:.2f}°; "
+                        f"dev_α IC ≤ {ic_dev:.2f}°, VTFIC ≤ {vt_dev:.2f}°",
                         verdict, f"IC {'exceeds' if ic_peak > 5 else 'stays inside'} ±5° and VTFIC "
                         f"{'stays inside' if vt_peak < 1.82 else 'exceeds'} ±1.82°; VTFIC's peak is "
                         f"{'below' if vt_peak < ic_peak else 'above'} IC's (the attitude PI levels both; FDFE's net "
@@ -109,11 +113,13 @@ def evaluate(res: dict) -> list[dict]:
     mud = res.get("hexapod_muddy_road")
     if mud:
         on, off = mud["vtfic, trigger on"]["max_target_swing_N"], mud["vtfic, trigger off"]["max_target_swing_N"]
-        verdict = "holds" if off >= 2 * on and off >= paper.FIG14_SWING_N else ("partly" if off > 1.1 * on else "does not hold")
-        out.append(_row("C7", "event trigger removes the target-force swings on a muddy road", "±500 N without, small with",
+        verdict = "holds" if off >= 2 * on and off >= paper.FIG14_SWING_N else (
+            "partly" if off > 1.1 * on else "does not hold")
+        out.append(_row("C7", "event trigger removes the target-force swings on a muddy road",
+                        "±500 N without, small with",
                         f"swing (max − min of F^df, worst leg) without {off:.0f} N, with {on:.0f} N", verdict,
-                        "the trigger passes any |F^dis| ≥ ΔF_max, and stones make both |F^e − F^d| and F^dis exceed it, "
-                        "so it cannot filter them" if verdict != "holds" else "swing removed"))
+                        "the trigger passes any |F^dis| ≥ ΔF_max, and stones make both |F^e − F^d| and F^dis "
+                        "exceed it, so it cannot filter them" if verdict != "holds" else "swing removed"))
     fc = res.get("fcac")
     if fc:
         pk, tk = fc["paper_K"], fc["tuned_K"]
@@ -126,12 +132,14 @@ def evaluate(res: dict) -> list[dict]:
             "partly" if fp == "cubic (m=3)" else "does not hold")
         out.append(_row("C8", "FCAC: m = 3 fastest, no overshoot (Figs. 10–11)", "1.3 s for m = 3 vs 6.3 s without",
                         f"paper K: m = 3 {cubic['settling_s']:.3f} s ({cubic['overshoot_pct']:.1f} % overshoot), none "
-                        f"{pk['none']['settling_s']:.3f} s; tuned K: fastest {ft} {tk[ft]['settling_s']:.3f} s", verdict,
-                        "with K tuned per order another feed-forward is faster; ≈ 9 % overshoot from the terrain's creep "
-                        "mode; settling 10–50× shorter than printed (the paper's plant held something slower)"))
+                        f"{pk['none']['settling_s']:.3f} s; tuned K: fastest {ft} {tk[ft]['settling_s']:.3f} s",
+                        verdict,
+                        "with K tuned per order another feed-forward is faster; ≈ 9 % overshoot from the terrain's "
+                        "creep mode; settling 10–50× shorter than printed (the paper's plant held something slower)"))
     st = res.get("stability")
     if st:
-        p1 = [r for r in st["sampled"] if r["model"] == "P1" and r["discretisation"] == "euler" and r["period_s"] == 1e-3]
+        p1 = [r for r in st["sampled"]
+              if r["model"] == "P1" and r["discretisation"] == "euler" and r["period_s"] == 1e-3]
         out.append(_row("C9", "global asymptotic stability of the FCAC loop by Lyapunov (19)–(22)", "proof",
                         f"Popov holds: {st['popov']['P1']['holds']}; sampled K_max(600 N, 1 ms) = {p1[0]['K_max']:.2e}"
                         if p1 else "—", "partly",
@@ -146,8 +154,10 @@ def evaluate(res: dict) -> list[dict]:
                   and vt["max_abs_force_error_N"] < ic["max_abs_force_error_N"])
         out.append(_row("C10", "multi-slope: foot Z error and force error", "pos err IC 0.02 m vs VTFIC 0.0038 m; "
                         "IC > 1000 N with > 0.2 s suspensions, VTFIC within 650 ± 200 N",
-                        f"pos err IC {ic['max_pos_err_bump_legs_m']:.4f} m vs VTFIC {vt['max_pos_err_bump_legs_m']:.4f} m; "
-                        f"max |F^e − F^d| IC {ic['max_abs_force_error_N']:.0f} N (susp. {ic['max_suspension_s']:.2f} s) "
+                        f"pos err IC {ic['max_pos_err_bump_legs_m']:.4f} m "
+                        f"vs VTFIC {vt['max_pos_err_bump_legs_m']:.4f} m; "
+                        f"max |F^e − F^d| IC {ic['max_abs_force_error_N']:.0f} N "
+                        f"(susp. {ic['max_suspension_s']:.2f} s) "
                         f"vs VTFIC {vt['max_abs_force_error_N']:.0f} N",
                         "holds" if pos_ok and force_ok else ("partly" if better else "does not hold"),
                         "VTFIC is better on both; the absolute numbers differ (reduced model, guessed bump heights)"
@@ -159,8 +169,10 @@ def evaluate(res: dict) -> list[dict]:
                         f"roll {ic['dev_roll_deg']['all']:.2f}→{vt['dev_roll_deg']['all']:.2f}°, pitch "
                         f"{ic['dev_pitch_deg']['all']:.2f}→{vt['dev_pitch_deg']['all']:.2f}°, force "
                         f"{ic['mean_dev_f_N']:.1f}→{vt['mean_dev_f_N']:.1f} N ({100 * r['mean_dev_f_N']:.1f} %), peak "
-                        f"{ic['peak_attitude_deg']:.2f}→{vt['peak_attitude_deg']:.2f}° ({100 * r['peak_attitude_deg']:.1f} %)",
-                        "holds" if all(x < 0.5 for x in vals) else ("partly" if all(x < 1 for x in vals) else "does not hold"),
+                        f"{ic['peak_attitude_deg']:.2f}→{vt['peak_attitude_deg']:.2f}° "
+                        f"({100 * r['peak_attitude_deg']:.1f} %)",
+                        "holds" if all(x < 0.5 for x in vals)
+                        else ("partly" if all(x < 1 for x in vals) else "does not hold"),
                         "every VTFIC/IC ratio below 0.5" if all(x < 0.5 for x in vals) else
                         "VTFIC/IC ratios " + ", ".join(f"{x:.2f}" for x in vals)))
     order = {f"C{i}": i for i in range(1, 12)}

@@ -17,19 +17,19 @@ import signal
 import subprocess
 import sys
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable, Optional
 
 import numpy as np
 
 from ..report import plots
 from ..sim.api import run_many
-from ..sim.scenario import Scenario, scenario
 from ..sim.faults import FAULT_KINDS
 from ..sim.results import load_run
+from ..sim.scenario import Scenario, scenario
 from .config_cases import run_catalogue
 
-Progress = Optional[Callable[[str], None]]
+Progress = Callable[[str], None] | None
 #: onset times [s] at 1 m/s that put the fault in each phase of RM (flat1, upslope, downslope, flat2)
 PHASE_ONSET = {"flat1": 0.2, "upslope": 0.62, "downslope": 1.05, "flat2": 1.6}
 WINDOW = 0.3  # [s]
@@ -83,14 +83,14 @@ def named(run, onset: float) -> str:
     return "—"
 
 
-def others_ratio(run, base, leg: str = "RM") -> Optional[float]:
+def others_ratio(run, base, leg: str = "RM") -> float | None:
     """The worst ratio of another leg's dev_f to the fault-free run's."""
     ratios = [run.metrics["dev_f"][k]["all"] / base.metrics["dev_f"][k]["all"] for k in run.metrics["dev_f"]
               if k != leg and base.metrics["dev_f"][k]["all"] > 1e-6]
     return max(ratios) if ratios else None
 
 
-def _row(run, fault: Optional[dict]) -> dict:
+def _row(run, fault: dict | None) -> dict:
     m = run.metrics
     row = {"non_finite_commands": m["non_finite_commands"], "commands_beyond_limits": m["commands_beyond_limits"],
            "guard_trips": m["guard_trips"], "mode_changes": len(m["mode_changes"]),
@@ -107,7 +107,7 @@ def kill_test(trials: int = 4, seed: int = 11) -> dict:
     """Start ``vtfic run`` in a subprocess, SIGKILL it at a random moment, verify what it left."""
     rng = random.Random(seed)
     outcome = {"complete": 0, "incomplete": 0, "corrupt": 0, "trials": trials, "details": []}
-    for i in range(trials):
+    for _i in range(trials):
         with tempfile.TemporaryDirectory() as tmp:
             out = Path(tmp) / "run"
             proc = subprocess.Popen([sys.executable, "-m", "vtfic.cli", "run", "single-slope", "--out", str(out),
@@ -172,13 +172,12 @@ def faults_experiment(fast: bool = False, progress: Progress = None, workers: in
         "completed": True, "max_abs_attitude_deg": max(failed_row["max_abs_roll_deg"], failed_row["max_abs_pitch_deg"]),
         "other_legs_dev_ratio": {leg: failed_row["dev_f_N"][leg] / base["dev_f_N"][leg] if base["dev_f_N"][leg] > 1e-6
                                  else None for leg in others}}
+    def swept(name: str) -> dict:
+        m = runs[name].metrics
+        return {"dev_f_RM_N": m["dev_f"]["RM"]["all"], "dev_roll_deg": m["dev_roll_deg"]["all"]}
     for preset in ("ic", "vtfic"):
-        res["sweeps"]["packet_loss"][preset] = {str(r): {"dev_f_RM_N": runs[f"loss {r:g} {preset}"].metrics["dev_f"]["RM"]["all"],
-                                                       "dev_roll_deg": runs[f"loss {r:g} {preset}"].metrics["dev_roll_deg"]["all"]}
-                                                for r in rates}
-        res["sweeps"]["jitter"][preset] = {str(j): {"dev_f_RM_N": runs[f"jitter {j} {preset}"].metrics["dev_f"]["RM"]["all"],
-                                                  "dev_roll_deg": runs[f"jitter {j} {preset}"].metrics["dev_roll_deg"]["all"]}
-                                           for j in jitters}
+        res["sweeps"]["packet_loss"][preset] = {str(r): swept(f"loss {r:g} {preset}") for r in rates}
+        res["sweeps"]["jitter"][preset] = {str(j): swept(f"jitter {j} {preset}") for j in jitters}
     fault_rows = [r for n, r in res["cases"].items() if n != "baseline"]
     res["totals"] = {"cases": len(fault_rows),
                      "non_finite_commands": sum(r["non_finite_commands"] for r in fault_rows),
@@ -193,7 +192,8 @@ def faults_experiment(fast: bool = False, progress: Progress = None, workers: in
     figs = {}
     for name in ("force-nan@upslope", "force-stuck@upslope", "force-dropout@upslope", "imu-nan@upslope"):
         if name in runs:
-            figs[f"faults_timeline_{name.split('@')[0]}.png"] = timeline(runs[name], faults_of[name], res["cases"][name])
+            figs[f"faults_timeline_{name.split('@')[0]}.png"] = timeline(runs[name], faults_of[name],
+                                                                         res["cases"][name])
     return res, figs
 
 

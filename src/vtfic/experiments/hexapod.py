@@ -7,17 +7,17 @@ project's default repair ``vtfic`` (the other variants are shown beside it).
 
 from __future__ import annotations
 
-from typing import Callable, Optional
+from collections.abc import Callable
 
 import numpy as np
 
+from .. import reference as paper
 from ..analysis.metrics import ratio
 from ..report import plots
 from ..sim.api import run_many
 from ..sim.scenario import scenario
-from .. import reference as paper
 
-Progress = Optional[Callable[[str], None]]
+Progress = Callable[[str], None] | None
 #: the paper's presets and, beside them, the project's recommended controller (the claims stay on vtfic);
 #: the baselines and the bound are the leaderboard's
 PRESETS = ("ic", "fcac", "vtfic-paper", "vtfic", "vtfic-ff", "recommended")
@@ -82,7 +82,8 @@ def single_slope(fast: bool = False, progress: Progress = None, workers: int | N
             [(f"RM foot position, {v:g} m/s", {
                 "terrain": (x, ic.leg("terrain_height", "RM")),
                 "ideal ($X^e - F^d/k^e$)": (x, ic.leg("terrain_height", "RM") - 600.0 / 5000.0),
-                "IC": (x, ic.leg("foot_height", "RM")), "VTFIC": (vt.leg("foot_x", "RM"), vt.leg("foot_height", "RM"))})],
+                "IC": (x, ic.leg("foot_height", "RM")),
+                "VTFIC": (vt.leg("foot_x", "RM"), vt.leg("foot_height", "RM"))})],
             "x [m]", "height [m]", styles={"terrain": "k-", "ideal ($X^e - F^d/k^e$)": "k:"})
         figs[f"{fig}hex_fig18_force_{v:g}mps.png"] = plots.panels(
             [(f"RM foot force, {name}, {v:g} m/s", {

@@ -124,9 +124,9 @@ def realtime_factors(duration: float = 1.0, repeats: int = 3) -> dict:
     The closed loop's time excludes the plant's settling (a reset of the same model, timed apart and
     subtracted)."""
     from ..control import VTFICController
+    from ..mujoco.engine import mujoco
     from ..sim.runner import simulate
     from ..sim.scenario import build, scenario
-    from ..mujoco.engine import mujoco
     n = int(round(duration / 1e-3))
     builds = {(legs, preset): build(scenario("single-slope").replace(
                   {"plant.kind": "mujoco", "plant.mujoco.legs": legs, "control.preset": preset}))
@@ -177,6 +177,18 @@ class _TimedEngine:
         self._spent["physics"] += time.perf_counter() - t
 
 
+def _timed(obj, name: str, spent: dict, key: str) -> None:
+    """Wrap ``obj.name`` so that each call adds its wall time [s] to ``spent[key]``."""
+    inner = getattr(obj, name)
+
+    def wrapper(*args, **kwargs):
+        t = time.perf_counter()
+        out = inner(*args, **kwargs)
+        spent[key] += time.perf_counter() - t
+        return out
+    setattr(obj, name, wrapper)
+
+
 def step_profile(duration: float = 1.0, repeats: int = 3, preset: str = "vtfic") -> dict:
     """Where one 1 ms control period of the MuJoCo closed loop goes [µs], per leg model (single slope, 1 m/s).
 
@@ -184,8 +196,9 @@ def step_profile(duration: float = 1.0, repeats: int = 3, preset: str = "vtfic")
     attitude, wheel forces, terrain under the hubs); ``servo``: the rest of the plant's step (velocity
     lag, foot reference, inverse kinematics, set-points, warning and loop-closure checks);
     ``controller``: the controller call; ``runner``: the rest of the runner's loop (logging, the plant's
-    signals).  Each part is timed by wrapping its function (about 0.3 µs each); ``total`` is the loop's
-    wall time per period, settling excluded.  Medians over ``repeats``."""
+    signals); ``overhead_pct``: everything but ``physics``, in % of ``physics``.  Each part is timed by
+    wrapping its function (about 0.3 µs each); ``total`` is the loop's wall time per period, settling
+    excluded.  Medians over ``repeats``."""
     from ..mujoco import plant as plant_module
     from ..sim.runner import simulate
     from ..sim.scenario import build, scenario
@@ -198,19 +211,10 @@ def step_profile(duration: float = 1.0, repeats: int = 3, preset: str = "vtfic")
             plant, ctl = b.plant, b.controller
             spent = dict.fromkeys(("physics", "measure", "step", "controller"), 0.0)
 
-            def timed(obj, name, key):
-                inner = getattr(obj, name)
-
-                def wrapper(*a, **k):
-                    t = time.perf_counter()
-                    out = inner(*a, **k)
-                    spent[key] += time.perf_counter() - t
-                    return out
-                setattr(obj, name, wrapper)
             simulate(plant, ctl, 0.01, b.resolved.target)   # warm: the first call of each piece
-            timed(plant, "_measure", "measure")
-            timed(plant, "step", "step")
-            timed(ctl, "step", "controller")
+            _timed(plant, "_measure", spent, "measure")
+            _timed(plant, "step", spent, "step")
+            _timed(ctl, "step", spent, "controller")
             t0 = time.perf_counter()
             plant.reset()
             settle = time.perf_counter() - t0
@@ -236,7 +240,10 @@ def step_profile(duration: float = 1.0, repeats: int = 3, preset: str = "vtfic")
             row = samples.setdefault(legs, {})
             for k, v in parts.items():
                 row.setdefault(k, []).append(1e6 * v)
-    return {legs: {k: statistics.median(v) for k, v in row.items()} for legs, row in samples.items()}
+    out = {legs: {k: statistics.median(v) for k, v in row.items()} for legs, row in samples.items()}
+    for parts in out.values():   # what the loop costs beyond MuJoCo's own mj_step (issue 24's goal: ≤ 25 %)
+        parts["overhead_pct"] = 100.0 * (parts["total"] - parts["physics"]) / parts["physics"]
+    return out
 
 
 def clip(path, name: str = "single-slope", preset: str = "vtfic") -> dict:

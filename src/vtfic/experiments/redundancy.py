@@ -5,8 +5,8 @@ cases and its false-detection sweep, on one six-leg plant.
   calibration runs (:data:`CALIBRATION`), with the floors of :data:`FLOORS`.  These are what
   ``vtfic.sim.scenario.REDUNDANCY`` holds; ``tests/test_redundancy.py`` re-measures them.
 * :func:`fault_cases` — RM's force sensor dead from 0.3 s, a 200 N bias on each leg, a 500 N/s drift on
-  RM, a 2° IMU roll bias and a 0.6 m/s² accelerometer bias (≈ 220 N of weight), all on the single slope at 1 m/s with ``vtfic``: when the fault is
-  detected, what is named, and what it costs the other legs.
+  RM, a 2° IMU roll bias and a 0.6 m/s² accelerometer bias (≈ 220 N of weight), all on the single slope
+  at 1 m/s with ``vtfic``: when the fault is detected, what is named, and what it costs the other legs.
 * :func:`false_detections` — every fault-free run of a set of presets over the built-in six-leg
   scenarios at 0.5–2 m/s and ISO 8608 roads A–E with five seeds: alarms, envelope activations, the
   largest residual [noise levels] and the peak attitude.
@@ -17,14 +17,14 @@ Docs: ``docs/redundancy.md``.
 from __future__ import annotations
 
 import math
-from typing import Callable, Optional
+from collections.abc import Callable
 
 from ..control.redundancy import RESIDUALS
 from ..interfaces import LEGS
 from ..sim.api import run_batch, run_many
 from ..sim.scenario import Scenario, scenario
 
-Progress = Optional[Callable[[str], None]]
+Progress = Callable[[str], None] | None
 
 #: the noise levels' parameter names, in the order of RESIDUALS
 NOISE_KEYS = ("noise_heave", "noise_pitch", "noise_roll", "noise_attitude", "noise_attitude")
@@ -79,7 +79,7 @@ def _spec(plant: str, faults: list, preset: str = "vtfic", **edits) -> Scenario:
                                              "faults": faults, **edits})
 
 
-def _found(run, onset: float, reasons: tuple[str, ...]) -> tuple[Optional[float], Optional[str]]:
+def _found(run, onset: float, reasons: tuple[str, ...]) -> tuple[float | None, str | None]:
     """(latency [s], what was named) of the first mode change after onset for one of ``reasons``."""
     for e in run.result.counters["mode_changes"]:
         if e["time"] >= onset - 1e-9 and e["reason"] in reasons:

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import platform
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable, Optional
 
 from .. import __version__
 from ..analysis import stability
@@ -67,7 +67,7 @@ def false_mode_changes(results: dict) -> dict:
     """Mode changes in the fault-free runs of every paper scenario and speed, per preset (should be 0)."""
     out: dict = {}
     ss = results.get("hexapod_single_slope", {})
-    for v, row in ss.get("table", {}).items():
+    for _v, row in ss.get("table", {}).items():
         for name, r in row.items():
             out.setdefault(name, 0)
             out[name] += r.get("mode_changes", 0)
@@ -129,7 +129,7 @@ def _run_experiments(names, out, fast, progress, workers, fault_matrix, six_leg_
     return results, figures, walls
 
 
-def run(names: list[str], out: Path, fast: bool = False, progress: Optional[Callable[[str], None]] = None,
+def run(names: list[str], out: Path, fast: bool = False, progress: Callable[[str], None] | None = None,
         command: str = "reproduce", workers: int | None = None, fault_matrix: bool = False,
         plant: str = "hexapod") -> Path:
     """Run the named experiments and write the report into ``out`` (``fault_matrix``: faults × phases).

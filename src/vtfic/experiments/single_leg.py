@@ -7,18 +7,18 @@ for CI (fewer speeds and K values), never the physics.
 
 from __future__ import annotations
 
-from typing import Callable, Optional
+from collections.abc import Callable
 
 import numpy as np
 
+from .. import reference as paper
 from ..analysis.metrics import ratio
 from ..control import PRESET_OPTIONS
 from ..report import plots
 from ..sim.api import run_many
 from ..sim.scenario import Scenario, scenario
-from .. import reference as paper
 
-Progress = Optional[Callable[[str], None]]
+Progress = Callable[[str], None] | None
 
 SPEEDS = (0.5, 1.0, 1.5, 2.0)
 CONTACT_MODELS = ("P1", "P2")
@@ -139,7 +139,7 @@ def slope_table(fast: bool = False, progress: Progress = None, workers: int | No
                                                                   f"single slope, {name}, {v:g} m/s (P1)")
             figs[f"slope_position_{tag}.png"] = plots.foot_position(
                 run.result, "RM", sc.plant.k_e, sc.control.target_force, f"single slope, {name}, {v:g} m/s (P1)")
-    for cm, by_speed in results["table"].items():
+    for by_speed in results["table"].values():
         for row in by_speed.values():
             ic = row["ic"]["dev_f"]
             for name in PRESETS:

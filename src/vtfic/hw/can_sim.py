@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import threading
 import time
-from typing import Optional
 
 import numpy as np
 
@@ -50,8 +49,8 @@ class SimulatedDrive:
         self.velocity = 0.0   # [m/s] what the leg was last told to do
         self.fault_code = 0
         self.emcy_sent: list[int] = []
-        self.master_seen: Optional[float] = None
-        self.consumer: Optional[tuple[int, float]] = None   # (node id, time-out [s]) from 0x1016
+        self.master_seen: float | None = None
+        self.consumer: tuple[int, float] | None = None   # (node id, time-out [s]) from 0x1016
         self.mapped = False
         self.node.nmt.state = "PRE-OPERATIONAL"   # boot-up; starts the heartbeat producer (0x1017)
 
@@ -147,6 +146,7 @@ class VirtualRobot:
 
     def __init__(self, scenario, cfg: c.CanConfig, channel: str, interface: str = "virtual"):
         import canopen
+
         from ..sim.scenario import build
         built = build(scenario)
         if len(built.plant.leg_names) != 6:

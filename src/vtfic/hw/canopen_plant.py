@@ -34,7 +34,6 @@ import math
 import struct
 import threading
 import time
-from typing import Optional
 from urllib.parse import urlparse
 
 import numpy as np
@@ -86,7 +85,7 @@ class CanopenPlant(HardwarePlant):
         self.fault_codes = [0] * 6
         self.counters = {"sync": 0, "missed_cycles": 0, "emcy": 0, "heartbeat_losses": 0, "legs_invalid": 0,
                          "malformed_frames": 0}
-        self.first_malformed: Optional[str] = None
+        self.first_malformed: str | None = None
         self._good: dict[tuple[int, int], bytes] = {}   # each TPDO's last data of the right length
         self._notify = self.network.notify
         self.network.notify = self._dispatch   # the listener looks it up per frame
@@ -210,7 +209,7 @@ class CanopenPlant(HardwarePlant):
                 c.OPERATION_ENABLED: c.CW_ENABLE_OPERATION,
                 c.QUICK_STOP_ACTIVE: c.CW_QUICK_STOP}.get(state, c.CW_DISABLE_VOLTAGE)
 
-    def _cycle(self, velocity: np.ndarray, stop: bool, end: Optional[float] = None) -> bool:
+    def _cycle(self, velocity: np.ndarray, stop: bool, end: float | None = None) -> bool:
         """RPDOs, SYNC, and the wait for every TPDO until ``end``; whether all arrived."""
         unit = self.cfg.units.velocity
         for j, node in enumerate(self.drives):
@@ -230,7 +229,7 @@ class CanopenPlant(HardwarePlant):
         """Ask for a fault reset of a leg's drive at the next cycle; the enable sequence follows by itself."""
         self._reset_requested[leg] = True
 
-    def _measurement(self) -> Optional[Measurement]:
+    def _measurement(self) -> Measurement | None:
         """This cycle's measurement, or None (a stale sample) when none came or a map could not be decoded
         (a malformed TPDO read in the instant before :meth:`_arrived` restored it)."""
         try:
@@ -239,7 +238,7 @@ class CanopenPlant(HardwarePlant):
             self.counters["malformed_frames"] += 1
             return None
 
-    def _decode_measurement(self) -> Optional[Measurement]:
+    def _decode_measurement(self) -> Measurement | None:
         now = time.monotonic()
         with self._cond:
             fresh = set(self._fresh)

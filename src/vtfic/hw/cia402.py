@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Optional
 
 import yaml
 from pydantic import model_validator
@@ -77,7 +76,7 @@ def state_of(statusword: int) -> str:
     return NOT_READY
 
 
-def command_of(controlword: int) -> Optional[str]:
+def command_of(controlword: int) -> str | None:
     """The device control command of a controlword (CiA 402 table "command coding"), or None."""
     if controlword & 0x80:
         return "fault reset"
@@ -156,7 +155,7 @@ class CanConfig(Params):
 DEFAULT_CONFIG = Path(__file__).with_name("canopen.yaml")
 
 
-def load_config(path: Optional[Path] = None) -> CanConfig:
+def load_config(path: Path | None = None) -> CanConfig:
     """The CAN configuration from ``path`` (default: the shipped ``canopen.yaml``), validated."""
     path = Path(path) if path is not None else DEFAULT_CONFIG
     try:

@@ -3,8 +3,10 @@
 | URL | plant |
 |---|---|
 | ``udp://HOST:PORT`` | :class:`~vtfic.hw.lockstep.HostPlant`, the wire protocol to a leg side (``vtfic fake-hw``) |
-| ``canopen://CHANNEL`` | :class:`~vtfic.hw.canopen_plant.CanopenPlant` on a real CAN interface (``interface`` of the config) |
-| ``canopen+virtual://CHANNEL`` | the same master on python-can's virtual bus, with the simulated drives and the plant of :class:`~vtfic.hw.can_sim.VirtualRobot` in this process |
+| ``canopen://CHANNEL`` | :class:`~vtfic.hw.canopen_plant.CanopenPlant` on a real CAN interface
+  (``interface`` of the config) |
+| ``canopen+virtual://CHANNEL`` | the same master on python-can's virtual bus, with the simulated drives
+  and the plant of :class:`~vtfic.hw.can_sim.VirtualRobot` in this process |
 
 The UDP link's address policy (:func:`udp_link`, both sides): the loopback needs nothing; any other
 address needs a key file (``--key FILE``, the same on both sides: every frame is then authenticated,
@@ -17,7 +19,6 @@ from __future__ import annotations
 import sys
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Optional
 
 from ..validation import ConfigError
 
@@ -49,8 +50,8 @@ def read_key(path: Path):
     return Auth(key)
 
 
-def udp_link(bind: tuple[str, int] = ("127.0.0.1", 0), peer: Optional[tuple[str, int]] = None,
-             key: Optional[Path] = None, insecure: bool = False, option: str = "--hw"):
+def udp_link(bind: tuple[str, int] = ("127.0.0.1", 0), peer: tuple[str, int] | None = None,
+             key: Path | None = None, insecure: bool = False, option: str = "--hw"):
     """A :class:`~vtfic.hw.transport.Link` on UDP under the address policy (module docstring)."""
     from .protocol import ProtocolError
     from .transport import Link, UdpTransport, is_loopback
@@ -74,7 +75,7 @@ def udp_link(bind: tuple[str, int] = ("127.0.0.1", 0), peer: Optional[tuple[str,
 
 
 @contextmanager
-def hardware(url: str, realtime: bool = False, hw_config: Optional[Path] = None, key: Optional[Path] = None,
+def hardware(url: str, realtime: bool = False, hw_config: Path | None = None, key: Path | None = None,
              insecure: bool = False):
     """A factory ``resolved → plant`` for :func:`vtfic.hw.lockstep.run_against`; what it opened is closed
     on exit.  ``key``, ``insecure``: the UDP link's (:func:`udp_link`)."""
@@ -112,7 +113,7 @@ def hardware(url: str, realtime: bool = False, hw_config: Optional[Path] = None,
             thing.close()
 
 
-def spawn_fake(sets: list[str], mode: str, tmp: Path, env: Optional[dict] = None):
+def spawn_fake(sets: list[str], mode: str, tmp: Path, env: dict | None = None):
     """``vtfic fake-hw SCENARIO …`` (``sets``: the scenario and its ``--set`` pairs) in another process, in
     ``mode`` lockstep or realtime, on a free loopback port; returns (process, port) once it listens."""
     import os

@@ -25,7 +25,6 @@ from __future__ import annotations
 import hashlib
 import json
 import time
-from typing import Optional
 
 import numpy as np
 
@@ -163,7 +162,7 @@ def _states(m: Measurement) -> list[tuple[p.Message, int]]:
 class FakeHardware:
     """A scenario's six-leg plant served over a link, one period per round of commands."""
 
-    def __init__(self, scenario, link: Link, plant_kind: Optional[str] = None, log=None):
+    def __init__(self, scenario, link: Link, plant_kind: str | None = None, log=None):
         from ..sim.scenario import build
         built = build(scenario, plant_kind)
         if len(built.plant.leg_names) != 6:
@@ -171,8 +170,8 @@ class FakeHardware:
         self.plant, self.resolved, self.link = built.plant, built.resolved, link
         self.injector = built.faults   # the scenario's faults: the fake injects them, never the host
         self.greeting = Greeting(scenario, ROLE_FAKE, link)
-        self._greeted_nonce: Optional[bytes] = None
-        self._first_sent: Optional[Measurement] = None
+        self._greeted_nonce: bytes | None = None
+        self._first_sent: Measurement | None = None
         self.commanded = False   # a command has come since the last greeting
         self.period = self.resolved.params.period
         self.periods = int(round(self.resolved.duration / self.period))
@@ -181,7 +180,7 @@ class FakeHardware:
         self.plant.step(Command(np.zeros(6), np.zeros(6), np.zeros(6)), self.period)
         self.log = None if log is None else _FakeRows(self, log)
 
-    def advance(self, command: Command, period: float, now: float) -> Optional[Measurement]:
+    def advance(self, command: Command, period: float, now: float) -> Measurement | None:
         """One period of the plant with the scenario's faults: actuator faults inside the plant, sensor and
         link faults on what is sent.  None when the link fault loses this period's state."""
         inj = self.injector
@@ -196,7 +195,7 @@ class FakeHardware:
         seen = inj.measure(m)
         return None if before is not None and seen is before else seen
 
-    def greet(self, hello: p.Hello) -> Optional[Measurement]:
+    def greet(self, hello: p.Hello) -> Measurement | None:
         """Answer a host's Hello with ours; unless protocol and configuration match, stop with the reason
         (:class:`~vtfic.hw.protocol.ProtocolError`).  Then a reset plant, its first state sent (through the
         sensor faults); returns the plant's own first measurement.
@@ -302,7 +301,7 @@ class _FakeRows:
         self.log.period(k)
         self.k += 1
 
-    def finish(self) -> Optional[object]:
+    def finish(self) -> object | None:
         from types import SimpleNamespace
         done = SimpleNamespace(time=self.time[:self.k], counters={"periods": self.k})
         return self.log.finish(done, {"link": self.fake.link.counters})
@@ -319,14 +318,14 @@ class HostPlant(HardwarePlant):
         self.missed = 0
         self.stale_answers = 0
 
-    def _collect(self, end: Optional[float] = None, since: Optional[int] = None) -> Optional[Measurement]:
+    def _collect(self, end: float | None = None, since: int | None = None) -> Measurement | None:
         """The next whole measurement (six LegState, then the BodyState) by ``end``, or None.  ``since``: the
         sequence number of this period's first command; a state that echoes an older one answers an
         earlier period (a repeated answer to a repeated Hello, a late one) and is dropped
         (``stale_answers``), so the host never runs a period behind."""
         legs: dict[int, p.LegState] = {}
         end = time.monotonic() + self.deadline if end is None else end
-        complete: Optional[tuple[dict, p.BodyState]] = None
+        complete: tuple[dict, p.BodyState] | None = None
         polled = False
         while complete is None and (not polled or time.monotonic() < end):
             polled = True   # a deadline already passed still takes what has arrived
@@ -429,7 +428,7 @@ def run_on_host(scenario, link: Link, deadline: float = 5.0, realtime: bool = Fa
     return run_against(scenario, lambda r: HostPlant(link, r, deadline, realtime))
 
 
-def run_against(scenario, make_plant, observer=None, linger: Optional[float] = None):
+def run_against(scenario, make_plant, observer=None, linger: float | None = None):
     """The scenario's controller against ``make_plant(resolved)``, a plant on real or fake hardware
     (:class:`HostPlant` over a link, :class:`~vtfic.hw.canopen_plant.CanopenPlant` on a CAN bus);
     returns the :class:`Run`.

@@ -22,7 +22,6 @@ import sys
 import threading
 import time
 from contextlib import contextmanager
-from typing import Optional
 
 from ..interfaces import LEGS, Measurement, leg_positions
 from ..plants.base import PlantBase, PlantFaults
@@ -52,13 +51,13 @@ class HardwarePlant(PlantBase):
         self.faults = PlantFaults(6)
         self.stroke_hits = 0
         self.t = 0.0
-        self._meas: Optional[Measurement] = None
+        self._meas: Measurement | None = None
         self.linger = STOP_LINGER_S
         self.silent = 0                       # control periods without a measurement, in a row
-        self.ended: Optional[dict] = None     # why the run ends early (the runner reads it), or None
-        self._stop_wall: Optional[float] = None
+        self.ended: dict | None = None     # why the run ends early (the runner reads it), or None
+        self._stop_wall: float | None = None
         self._stop_t = 0.0
-        self.interrupted: Optional[tuple[float, float]] = None   # an operator's stop: (wall clock, host time)
+        self.interrupted: tuple[float, float] | None = None   # an operator's stop: (wall clock, host time)
         self.announce = False   # say on stderr, after the first exchange, that the run is live (operator_stop)
 
     def interrupt(self) -> None:
@@ -95,7 +94,7 @@ class HardwarePlant(PlantBase):
             self.ended = {"reason": f"link lost: no measurement for {self.silent} periods; the robot's stop was "
                                     f"held {self.linger:g} s", "time_s": self._stop_t}
 
-    def answer_due(self, period: float) -> Optional[float]:
+    def answer_due(self, period: float) -> float | None:
         """When this period's measurement is due (``time.monotonic()``), or None for the plant's own deadline.
         Real time: the period starts on the clock (the pacer waits for it) and the answer is due within
         :data:`ANSWER_WITHIN` of it.  Otherwise, once the robot has been silent for a whole deadline it is

@@ -37,7 +37,7 @@ import math
 import struct
 import zlib
 from dataclasses import dataclass, fields
-from typing import ClassVar, Optional, Union
+from typing import ClassVar
 
 MAGIC = b"VTFC"
 VERSION = 2              # the newest protocol this side speaks (2: accelerometer, negotiation, tags)
@@ -168,7 +168,7 @@ class ConfigValues:
     text: str
 
 
-Message = Union[LegCommand, LegState, BodyState, Heartbeat, EStop, Reset, Hello, ConfigValues]
+Message = LegCommand | LegState | BodyState | Heartbeat | EStop | Reset | Hello | ConfigValues
 MESSAGES: dict[int, type] = {m.TYPE: m for m in (LegCommand, LegState, BodyState, Heartbeat, EStop, Reset, Hello,
                                                  ConfigValues)}
 _PAYLOAD = {t: struct.Struct(m.FORMAT) for t, m in MESSAGES.items() if m.FORMAT}
@@ -202,8 +202,8 @@ class Auth:
             raise ProtocolError(f"key: {len(key)} bytes, must be at least 16 (e.g. head -c 32 /dev/urandom)")
         self.key = key
         self._hello = _Hmac(key)
-        self.sending: Optional[_Hmac] = None
-        self.receiving: Optional[_Hmac] = None
+        self.sending: _Hmac | None = None
+        self.receiving: _Hmac | None = None
 
     def begin(self, host_nonce: bytes, robot_nonce: bytes, host: bool) -> None:
         """The session of these nonces, for the host's side (``host``) or the robot's."""
@@ -216,7 +216,7 @@ class Auth:
     def in_session(self) -> bool:
         return self.sending is not None
 
-    def tag(self, kind: int, data: bytes, sending: bool = True) -> Optional[bytes]:
+    def tag(self, kind: int, data: bytes, sending: bool = True) -> bytes | None:
         """The tag of a frame of type ``kind`` over ``data`` (header and payload), one this side sends or (not
         ``sending``) one it receives; None before a session for anything but a Hello."""
         mac = self._hello if kind == Hello.TYPE else (self.sending if sending else self.receiving)
@@ -297,7 +297,7 @@ def _payload(message: Message) -> bytes:
 
 
 def encode(message: Message, *, sequence: int, echo: int = 0, stamp_ns: int = 0, leg: int = BODY_LEG,
-           flags: int = 0, auth: Optional[Auth] = None) -> bytes:
+           flags: int = 0, auth: Auth | None = None) -> bytes:
     """One frame, tagged when ``auth`` is given.  Raises :class:`ProtocolError` for a value that cannot be
     sent (non-finite, out of its field's range, a wrong-length byte field, a text too long; with ``auth``,
     anything but a Hello before the session), so nothing unusable ever leaves."""
@@ -330,16 +330,16 @@ class Decoder:
     cannot be checked and is dropped (``unexpected_tag``: the peer holds a key this side lacks).
     ``foreign_version``: the version of the last Hello rejected for its version, for the error message."""
 
-    def __init__(self, auth: Optional[Auth] = None):
+    def __init__(self, auth: Auth | None = None):
         self.auth = auth
         self.accepted = 0
         self.rejected = dict.fromkeys(REJECTIONS, 0)
-        self.foreign_version: Optional[int] = None
+        self.foreign_version: int | None = None
 
     def _reject(self, reason: str) -> None:
         self.rejected[reason] += 1
 
-    def decode(self, data: bytes) -> Optional[Frame]:
+    def decode(self, data: bytes) -> Frame | None:
         """The frame in ``data``, or None (counted) when it must not be used."""
         if len(data) < HEADER_SIZE + TRAILER_SIZE:
             return self._reject("truncated")

@@ -25,7 +25,6 @@ from __future__ import annotations
 import gc
 import os
 import time
-from typing import Optional
 
 import numpy as np
 
@@ -79,14 +78,14 @@ class RealtimeThread:
 class Pacer:
     """Starts control periods on the monotonic clock and measures their lateness."""
 
-    def __init__(self, period: float, fifo: Optional[bool] = None):
+    def __init__(self, period: float, fifo: bool | None = None):
         self.period = period
-        self.t0: Optional[float] = None
+        self.t0: float | None = None
         self.k = 0
         self.lateness: list[float] = []
         self.controller: list[float] = []
         self.missed = 0
-        self._returned: Optional[float] = None
+        self._returned: float | None = None
         self.rt = RealtimeThread(fifo_wanted() if fifo is None else fifo)
         self.fifo_note = self.rt.note
 
@@ -142,7 +141,7 @@ class _LegSide:
         self.estop = self.started = False
         self.last_heard = time.monotonic()
         self.begin, self.k = time.monotonic(), 0
-        self.ended: Optional[str] = None
+        self.ended: str | None = None
         self.now = 0.0                    # the plant's time [s]
         self.lost = False                 # the newest period's state was lost (a link fault)
 
@@ -195,7 +194,7 @@ def serve_realtime(fake, silence: float = SILENCE, idle_timeout: float = 120.0) 
         rt.close()
 
 
-def _serve(fake, leg: "_LegSide", period: float, silence: float, idle_timeout: float) -> str:
+def _serve(fake, leg: _LegSide, period: float, silence: float, idle_timeout: float) -> str:
     while True:
         target = leg.begin + leg.k * period
         while True:   # sleep in select() until shortly before the period's start, handling frames as they come

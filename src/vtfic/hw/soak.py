@@ -22,8 +22,8 @@ from __future__ import annotations
 
 import random
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable, Optional
 
 import numpy as np
 
@@ -39,7 +39,7 @@ class FaultyTransport:
         self.inner, self.rng = inner, rng
         self.loss, self.reorder, self.duplicate, self.stall_every = loss, reorder, duplicate, stall_every
         self.counts = {"dropped": 0, "reordered": 0, "duplicated": 0, "stalls": 0}
-        self._held: dict[str, Optional[bytes]] = {"out": None, "in": None}
+        self._held: dict[str, bytes | None] = {"out": None, "in": None}
         self._queued: list[bytes] = []
         self._stall_end = 0.0
         self._next_stall = time.monotonic() + rng.uniform(*stall_every)
@@ -98,7 +98,7 @@ def resident_mib() -> float:
     return float("nan")
 
 
-def _mcap_periods(path: Path) -> Optional[int]:
+def _mcap_periods(path: Path) -> int | None:
     """How many ``/body`` messages (one per period) the MCAP file holds."""
     from mcap.reader import make_reader
     with open(path, "rb") as fh:
@@ -138,7 +138,7 @@ def soak(minutes: float, seed: int = 0, segment_s: float = SEGMENT_S,
                 live = LiveLog(resolve(sc), Path(tmp) / f"segment-{k}.mcap")
             try:
                 link = Link(faulty)
-                run = run_against(sc, lambda r: HostPlant(link, r, realtime=True), observer=live)
+                run = run_against(sc, lambda r, link=link: HostPlant(link, r, realtime=True), observer=live)
             finally:
                 faulty.close()
                 fake.wait(30)

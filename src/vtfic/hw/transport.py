@@ -30,7 +30,7 @@ import select
 import socket
 import time
 from collections import deque
-from typing import Optional, Protocol
+from typing import Protocol
 
 from . import protocol as p
 
@@ -46,10 +46,10 @@ class InprocTransport:
 
     def __init__(self):
         self._inbox: deque[bytes] = deque()
-        self.peer: Optional["InprocTransport"] = None
+        self.peer: InprocTransport | None = None
 
     @classmethod
-    def pair(cls) -> tuple["InprocTransport", "InprocTransport"]:
+    def pair(cls) -> tuple[InprocTransport, InprocTransport]:
         a, b = cls(), cls()
         a.peer, b.peer = b, a
         return a, b
@@ -101,7 +101,7 @@ class UdpTransport:
     MAX_FRAME = 2048
     MAX_BATCH = 256
 
-    def __init__(self, bind: tuple[str, int] = ("127.0.0.1", 0), peer: Optional[tuple[str, int]] = None,
+    def __init__(self, bind: tuple[str, int] = ("127.0.0.1", 0), peer: tuple[str, int] | None = None,
                  allow_remote: bool = False):
         _check_address(bind[0], allow_remote, "bind")
         if peer is not None:
@@ -167,14 +167,14 @@ class Link:
     """Frames over a transport: numbered, stamped, checked, authenticated with ``auth`` and counted (see
     the module docstring)."""
 
-    def __init__(self, transport: Transport, max_age: float = float("inf"), auth: Optional[p.Auth] = None):
+    def __init__(self, transport: Transport, max_age: float = float("inf"), auth: p.Auth | None = None):
         self.transport, self.max_age, self.auth = transport, max_age, auth
         self.decoder = p.Decoder(auth)
         self.sequence = 0
-        self.last_received: Optional[int] = None   # the newest sequence number taken from the peer
+        self.last_received: int | None = None   # the newest sequence number taken from the peer
         self.counts = dict.fromkeys(("received", "sent", "out_of_order", "late", "lost", "replayed"), 0)
-        self.nonce: Optional[bytes] = None         # this side's nonce of the session
-        self.peer_nonce: Optional[bytes] = None    # the peer's (None: no session yet)
+        self.nonce: bytes | None = None         # this side's nonce of the session
+        self.peer_nonce: bytes | None = None    # the peer's (None: no session yet)
         self._seen: set[bytes] = set()             # the nonces of every opening Hello taken
         self._opener = False                       # this side opens sessions (the host): it answers none
         self._heard = -float("inf")                # when the last frame was taken [monotonic s]

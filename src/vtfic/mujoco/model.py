@@ -19,11 +19,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .engine import mujoco
 import numpy as np
 
 from ..interfaces import LEGS
 from ..terrain.field import TrackTerrain
+from .engine import mujoco
 from .params import MujocoParams
 
 TERRAIN_DX = 0.02      # [m] box length along x on curved parts of features
@@ -300,24 +300,26 @@ def _actuators_and_sensors(spec: mujoco.MjSpec, p: MujocoParams, closed: bool, w
 def layout(m: mujoco.MjModel) -> Layout:
     def ids(kind, names):
         return np.array([mujoco.mj_name2id(m, kind, n) for n in names])
-    O = mujoco.mjtObj
-    sadr = lambda name: int(m.sensor_adr[mujoco.mj_name2id(m, O.mjOBJ_SENSOR, name)])  # noqa: E731
+    obj = mujoco.mjtObj
+
+    def sadr(name):
+        return int(m.sensor_adr[mujoco.mj_name2id(m, obj.mjOBJ_SENSOR, name)])
     closed = m.neq > 0
-    carriers = ids(O.mjOBJ_JOINT, [f"{leg}_ground" for leg in LEGS])
+    carriers = ids(obj.mjOBJ_JOINT, [f"{leg}_ground" for leg in LEGS])
     return Layout(
-        strut_actuators=ids(O.mjOBJ_ACTUATOR, [f"{leg}_cyl{j}" for leg in LEGS for j in range(6)]),
-        wheel_actuators=ids(O.mjOBJ_ACTUATOR, [f"{leg}_drive" for leg in LEGS]),
+        strut_actuators=ids(obj.mjOBJ_ACTUATOR, [f"{leg}_cyl{j}" for leg in LEGS for j in range(6)]),
+        wheel_actuators=ids(obj.mjOBJ_ACTUATOR, [f"{leg}_drive" for leg in LEGS]),
         force_adr=np.array([sadr(f"{leg}_force") + 1 for leg in LEGS]),
         length_adr=sadr("LF_length0"), rate_adr=sadr("LF_rate0"), quat_adr=sadr("imu_quat"),
         gyro_adr=sadr("imu_gyro"), acc_adr=sadr("imu_acc"), pos_adr=sadr("trunk_pos"), linvel_adr=sadr("trunk_vel"),
         carrier_qpos=m.jnt_qposadr[carriers],
-        carrier_bodies=ids(O.mjOBJ_BODY, [f"{leg}_carrier" for leg in LEGS]),
-        wheel_bodies=ids(O.mjOBJ_BODY, [f"{leg}_wheel" for leg in LEGS]),
-        wheel_geoms=ids(O.mjOBJ_GEOM, [f"{leg}_wheel" for leg in LEGS]),
-        plate_bodies=ids(O.mjOBJ_BODY, [f"{leg}_plate" for leg in LEGS]),
-        trunk=mujoco.mj_name2id(m, O.mjOBJ_BODY, "trunk"),
+        carrier_bodies=ids(obj.mjOBJ_BODY, [f"{leg}_carrier" for leg in LEGS]),
+        wheel_bodies=ids(obj.mjOBJ_BODY, [f"{leg}_wheel" for leg in LEGS]),
+        wheel_geoms=ids(obj.mjOBJ_GEOM, [f"{leg}_wheel" for leg in LEGS]),
+        plate_bodies=ids(obj.mjOBJ_BODY, [f"{leg}_plate" for leg in LEGS]),
+        trunk=mujoco.mj_name2id(m, obj.mjOBJ_BODY, "trunk"),
         closure_eqs=np.arange(m.neq),
-        rod_bodies=ids(O.mjOBJ_BODY, [f"{leg}_rod{j}" for leg in LEGS for j in range(6)]) if closed else
+        rod_bodies=ids(obj.mjOBJ_BODY, [f"{leg}_rod{j}" for leg in LEGS for j in range(6)]) if closed else
         np.zeros(0, int))
 
 

@@ -24,9 +24,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Optional
 
-from .engine import mujoco
 import numpy as np
 
 from ..interfaces import GRAVITY, LEGS, Command, Measurement, leg_positions
@@ -36,9 +34,9 @@ from ..terrain.compiled import ROAD_SAMPLER, terrain_tables
 from ..terrain.field import LegSampler, TrackTerrain, WheelCentrePath
 from . import model as M
 from .compiled import sense
+from .engine import mujoco
 from .params import MujocoParams
 from .servo import ADRC
-
 
 CLOSURE_EVERY = 10   # control periods between loop-closure residual samples
 WARNING_EVERY = 10   # control periods between checks of MuJoCo's (cumulative) warning counters
@@ -59,14 +57,14 @@ class MujocoPlant(PlantBase):
     leg_names = LEGS
     supports_video = True
 
-    def __init__(self, terrain: TrackTerrain, speed: float, *, params: MujocoParams = MujocoParams(),
+    def __init__(self, terrain: TrackTerrain, speed: float, *, params: MujocoParams | None = None,
                  mass: float = 367.1, spacing: float = 1.2, wheel_radius: float = 0.2, k_e: float = 5000.0,
                  b_e: float = 4000.0, dt: float = 1e-3, x_start: float = 0.0, x_end: float = 5.0,
-                 velocity_limit: float = 1.0, bandwidth_hz: Optional[float] = 50.0,
-                 initial_force: Optional[float] = None, period: float = 1e-3, backend: str = "numba",
+                 velocity_limit: float = 1.0, bandwidth_hz: float | None = 50.0,
+                 initial_force: float | None = None, period: float = 1e-3, backend: str = "numba",
                  centre_path_slope: bool = False):
         self.terrain, self.nominal_speed = terrain, float(speed)
-        self.params = params
+        self.params = params = params if params is not None else MujocoParams()
         self.k_e, self.b_e = k_e, b_e   # as given: sim.scenario.resolve applies a terrain's soft ground
         self.r, self.dt, self.x_start, self.mass = wheel_radius, dt, x_start, mass
         self.velocity_limit = velocity_limit

@@ -15,8 +15,9 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from .engine import mujoco
 import numpy as np
+
+from .engine import mujoco
 
 FULL_SCALE = 1200.0   # [N] bar height
 COLOURS = np.array([[230, 80, 60], [240, 160, 40], [220, 210, 60], [80, 190, 90], [60, 150, 230], [170, 90, 220]],
@@ -32,7 +33,8 @@ class Recorder:
         self.camera = mujoco.MjvCamera()
         self.camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
         self.camera.trackbodyid = plant.layout.trunk
-        self.camera.distance, self.camera.elevation, self.camera.azimuth = 3.8, -14.0, -55.0   # from the right: RM's slope in view
+        # from the right: RM's slope in view
+        self.camera.distance, self.camera.elevation, self.camera.azimuth = 3.8, -14.0, -55.0
         self.frames: list[np.ndarray] = []
         self.next_t = 0.0
         self.maybe_capture(plant)

@@ -33,7 +33,7 @@ class Plant(Protocol):
     leg_names: tuple[str, ...]
     k_e: float
     stroke_hits: int
-    faults: "PlantFaults"
+    faults: PlantFaults
     supports_video: bool
     body_inertia: tuple[float, float] | None
     leg_mass: float

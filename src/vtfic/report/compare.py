@@ -6,8 +6,8 @@ The page holds:
 - the differences of the runs' resolved scenarios, as unified diffs of their YAML against the first.
 
 Plotly's JavaScript is embedded once, so the page works offline.  The traces are decimated (peaks kept,
-:func:`vtfic.report.plots.decimate`) to at most ``MAX_POINTS`` points for display; the run directories keep the full data.  The page is rendered from
-the run directories alone (a Jinja2 template), never by simulating.
+:func:`vtfic.report.plots.decimate`) to at most ``MAX_POINTS`` points for display; the run directories
+keep the full data.  The page is rendered from the run directories alone (a Jinja2 template), never by simulating.
 """
 
 from __future__ import annotations
@@ -15,7 +15,6 @@ from __future__ import annotations
 import difflib
 from pathlib import Path
 
-import numpy as np
 import yaml
 
 from ..trajectory import read_timeseries
@@ -39,12 +38,14 @@ TEMPLATE = """<!doctype html>
 <p>Each run's value, and in grey its ratio to run 1.</p>
 <table><tr><th>metric</th>{% for r in runs %}<th>run {{ loop.index }}</th>{% endfor %}</tr>
 {% for name, cells in metrics %}<tr><td><code>{{ name }}</code></td>
-{% for value, ratio in cells %}<td class="num">{{ value }}{% if ratio %} <span class="ratio">({{ ratio }})</span>{% endif %}</td>{% endfor %}</tr>
+{% for value, ratio in cells %}<td class="num">{{ value }}{% if ratio %} <span class="ratio">({{ ratio }})</span>
+{%- endif %}</td>{% endfor %}</tr>
 {% endfor %}</table>
 <h2 id="traces">Forces per leg</h2>
 {% for div in figures %}{{ div }}{% endfor %}
 <h2 id="scenarios">Scenario differences</h2>
-{% for r in diffs %}<h3>run {{ r.index }} against run 1</h3>{% if r.diff %}<pre>{{ r.diff }}</pre>{% else %}<p>The same resolved scenario.</p>{% endif %}{% endfor %}
+{% for r in diffs %}<h3>run {{ r.index }} against run 1</h3>
+{%- if r.diff %}<pre>{{ r.diff }}</pre>{% else %}<p>The same resolved scenario.</p>{% endif %}{% endfor %}
 </body></html>
 """
 
@@ -82,7 +83,7 @@ def page(records) -> str:
     figures = []
     for leg in legs:
         fig = go.Figure()
-        for i, (r, s) in enumerate(zip(runs, series)):
+        for i, s in enumerate(series):
             if f"F_e_{leg}" not in s:
                 continue
             for signal, line in (("F_e", {}), ("F_d", {"dash": "dot"})):

@@ -37,10 +37,12 @@ def markdown(res: dict, heading: str = "#") -> str:
             name = label(p) + (f" **unsafe** ({len(unsafe)} runs > {bound:g}°)" if unsafe else "")
             lines.append(f"| {'—' if unsafe else rank} | {name} | {_f(r['score'], '.3f')} | {_f(r['dev_f_mean_N'])} | "
                          f"{_f(r['dev_f_front_N'])} / {_f(r['dev_f_hind_N'])} | "
-                         f"{' / '.join(_f(v, '.0f') for v in r['RM_1mps'])} | {' / '.join(_f(v, '.0f') for v in r['RM_2mps'])} | "
+                         f"{' / '.join(_f(v, '.0f') for v in r['RM_1mps'])} | "
+                         f"{' / '.join(_f(v, '.0f') for v in r['RM_2mps'])} | "
                          f"{_f(r['dev_roll_deg'], '.3f')} / {_f(r['dev_pitch_deg'], '.3f')} | "
                          f"{_f(r['peak_attitude_deg'], '.2f')} | {_f(r['rms_heave_acc'], '.3f')} | "
-                         f"{_f(r['liftoff_s'], '.3f')} | {_f(r['stroke_max_m'], '.3f')} | {_f(r['rms_cmd_acc'], '.2f')} | "
+                         f"{_f(r['liftoff_s'], '.3f')} | {_f(r['stroke_max_m'], '.3f')} | "
+                         f"{_f(r['rms_cmd_acc'], '.2f')} | "
                          f"{r['guard_trips']} | {_f(r['robust_dev_f_mean_N'])} | {_f(r['oracle_gap'], '.2f')} |")
         pr = res["paper"]
         lines.append(f"| — | paper's VTFIC (printed) | — | multi-slope {pr['multi_slope_dev_f_N']:g} | — | "
@@ -62,7 +64,8 @@ def markdown(res: dict, heading: str = "#") -> str:
             lines += [f"Goals of `recommended` on {plant} (docs/leaderboard.md):", ""]
             for g in data["goals"].values():
                 verdict = "not judged" if g["met"] is None else ("met" if g["met"] else "**not met**")
-                shown = "; ".join(g["misses"][:4]) + (f"; and {len(g['misses']) - 4} more" if len(g["misses"]) > 4 else "")
+                more = len(g["misses"]) - 4
+                shown = "; ".join(g["misses"][:4]) + (f"; and {more} more" if more > 0 else "")
                 lines.append(f"- {g['goal']}: {verdict}" + (f" ({shown})" if shown else ""))
             lines.append("")
     return "\n".join(lines) + "\n"

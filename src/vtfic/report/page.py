@@ -33,7 +33,8 @@ TEMPLATE = """<!doctype html>
  body { font-family: system-ui, sans-serif; line-height: 1.45; margin: 0; color: #222; }
  main { max-width: 1200px; margin: 0 auto; padding: 1rem 1.5rem 4rem; }
  nav.toc { background: #f7f7f9; border: 1px solid #e2e2e8; padding: 0.5rem 1rem; margin: 1rem 0; }
- nav.toc ul { margin: 0.2rem 0; padding-left: 0.5rem; list-style: none; } nav.toc li.l3 { margin-left: 1.2rem; font-size: 0.9rem; }
+ nav.toc ul { margin: 0.2rem 0; padding-left: 0.5rem; list-style: none; }
+ nav.toc li.l3 { margin-left: 1.2rem; font-size: 0.9rem; }
  table { border-collapse: collapse; margin: 0.8rem 0; font-size: 0.82rem; }
  td, th { border: 1px solid #c8c8c8; padding: 2px 6px; vertical-align: top; }
  th { background: #eee; } td { text-align: right; font-variant-numeric: tabular-nums; }

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import io
 from contextlib import contextmanager
-from typing import Optional
 
 import matplotlib
 
@@ -28,15 +27,15 @@ class PendingFigure:
     ``traces``: the figure's data for an interactive version (:func:`interactive`), or None.
     """
 
-    def __init__(self, fig, traces: Optional[dict] = None):
+    def __init__(self, fig, traces: dict | None = None):
         self.fig = fig
         self.traces = traces
 
 
-_pending: Optional[list] = None   # inside deferred(): the figures still to render
+_pending: list | None = None   # inside deferred(): the figures still to render
 
 
-def png(fig, traces: Optional[dict] = None):
+def png(fig, traces: dict | None = None):
     """The figure's PNG bytes; inside :func:`deferred`, a :class:`PendingFigure` for :func:`render` that also
     keeps ``traces`` (the data behind the figure, for the report's interactive version)."""
     if _pending is None:
@@ -78,7 +77,7 @@ def _render_one(index: int) -> bytes:
     return _render(_to_render[index].fig)   # a forked worker sees the parent's figures
 
 
-def render(figures: dict, workers: Optional[int] = None) -> dict:
+def render(figures: dict, workers: int | None = None) -> dict:
     """``figures`` with every :class:`PendingFigure` rendered to PNG bytes (in worker processes)."""
     global _to_render
     names = [k for k, v in figures.items() if isinstance(v, PendingFigure)]

@@ -9,11 +9,10 @@ from __future__ import annotations
 from pathlib import Path
 
 from .. import reference as paper
+from ..interfaces import MODE_NAMES
 from ..io import write_atomic, write_json
 from . import single_leg as sl
-from ..interfaces import MODE_NAMES
 from .single_leg import _f, _table
-
 
 CLAIMS_HEADING = "Claims of the paper (C1–C11)"
 
@@ -87,7 +86,8 @@ def hex_single_slope_section(res: dict, plant: str = "hexapod") -> str:
         for name in res["presets"]:
             r = row[name]
             d, q = r["dev_f"]["RM"], r["ratio_to_ic"]
-            rows.append([f"{float(v):g}", name] + [d[p] for p in paper.PHASES] + [_f(q[p], ".2f") for p in paper.PHASES])
+            rows.append([f"{float(v):g}", name] + [d[p] for p in paper.PHASES]
+                        + [_f(q[p], ".2f") for p in paper.PHASES])
     lines.append(_table(["v0 [m/s]", "preset"] + [f"dev_f {p}" for p in paper.PHASES]
                         + [f"ratio {p}" for p in paper.PHASES], rows))
     lines += ["", "### Beside the paper's Table 2", ""]
@@ -108,7 +108,8 @@ def hex_single_slope_section(res: dict, plant: str = "hexapod") -> str:
     for v, row in res["table"].items():
         for name in res["presets"]:
             r = row[name]
-            rows.append([f"{float(v):g}", name, _f(r["dev_roll_deg"]["all"], ".3f"), _f(r["dev_pitch_deg"]["all"], ".3f"),
+            rows.append([f"{float(v):g}", name, _f(r["dev_roll_deg"]["all"], ".3f"),
+                         _f(r["dev_pitch_deg"]["all"], ".3f"),
                          _f(r["max_abs_roll_deg"], ".3f"), _f(r["max_abs_pitch_deg"], ".3f"),
                          _f(r["attitude_ratio_to_ic"]["roll"], ".2f"), r["non_finite_commands"]])
     lines.append(_table(["v0 [m/s]", "preset", "dev roll [deg]", "dev pitch [deg]", "max |roll| [deg]",
@@ -117,7 +118,8 @@ def hex_single_slope_section(res: dict, plant: str = "hexapod") -> str:
               "Without the attitude controller the body's heave, pitch and roll are neutral modes "
               "(reconstruction.md §3): any net impulse of the target modifications shifts the pose.", ""]
     rows = [[name, r["dev_f"]["RM"]["upslope"], r["dev_f"]["RM"]["downslope"], r["dev_f"]["RM"]["flat2"],
-             _f(r["max_abs_roll_deg"], ".3f"), _f(r["dev_roll_deg"]["all"], ".3f")] for name, r in res["no_attitude"].items()]
+             _f(r["max_abs_roll_deg"], ".3f"), _f(r["dev_roll_deg"]["all"], ".3f")]
+            for name, r in res["no_attitude"].items()]
     lines.append(_table(["preset", "dev_f upslope", "dev_f downslope", "dev_f flat2", "max |roll| [deg]",
                          "dev roll [deg]"], rows))
     lines.append("")
@@ -135,7 +137,8 @@ def muddy_section(res: dict, plant: str = "hexapod") -> str:
     lines = [f"## {_title(plant)}, muddy road (Figs. 13–14)", "",
              "Soft ground with small stones (seeded), 1 m/s. Target swing = max − min of F^df; the paper reports "
              f"±{paper.FIG14_SWING_N:g} N without the trigger and small swings with it.", ""]
-    rows = [[label, r["max_target_swing_N"], r["target_swing_N"]["RM"], r["mean_dev_f_N"], _f(r["max_abs_roll_deg"], ".2f")]
+    rows = [[label, r["max_target_swing_N"], r["target_swing_N"]["RM"], r["mean_dev_f_N"],
+             _f(r["max_abs_roll_deg"], ".2f")]
             for label, r in res.items()]
     lines.append(_table(["controller", "max target swing [N]", "RM target swing [N]", "mean dev_f (6 legs) [N]",
                          "max |roll| [deg]"], rows))
@@ -153,7 +156,8 @@ def multi_section(res: dict, plant: str = "hexapod") -> str:
     for name, r in res["table"].items():
         q = r["ratio_to_ic"]
         rows.append([name, _f(r["dev_roll_deg"]["all"], ".3f"), _f(r["dev_pitch_deg"]["all"], ".3f"), r["mean_dev_f_N"],
-                     _f(r["peak_attitude_deg"], ".2f"), _f(r["max_pos_err_bump_legs_m"], ".4f"), r["max_abs_force_error_N"],
+                     _f(r["peak_attitude_deg"], ".2f"), _f(r["max_pos_err_bump_legs_m"], ".4f"),
+                     r["max_abs_force_error_N"],
                      _f(r["max_suspension_s"], ".3f"), _f(q["mean_dev_f_N"], ".2f"), _f(q["peak_attitude_deg"], ".2f")])
     for name in ("ic", "vtfic"):
         t = p4[name]
@@ -250,6 +254,7 @@ def render_from(results_path: Path, out: Path | None = None) -> Path:
     that report.md's links hold.  Returns the path of report.md.
     """
     import json
+
     from ..validation import ConfigError
     results_path = Path(results_path)
     try:
@@ -294,7 +299,8 @@ def faults_section(res: dict, false_modes: dict) -> str:
              f"({'within' if sf['max_abs_attitude_deg'] <= 5 else 'beyond'} ±5°) |",
              f"| … other legs' dev_f / fault-free (worst) | {_f(worst_other, '.2f')} "
              f"({'within' if worst_other is not None and worst_other <= 1.25 else 'beyond'} 1.25×) |",
-             f"| config rejection cases rejected with a message naming the key | {cr['rejected_with_key']}/{cr['cases']} |"]
+             "| config rejection cases rejected with a message naming the key | "
+             f"{cr['rejected_with_key']}/{cr['cases']} |"]
     sd = res.get("sensor_dead")
     if sd:
         lines.insert(-1, f"| RM force sensor dead (reads 0 N) from 0.3 s: worst mode, other legs' dev_f / fault-free "

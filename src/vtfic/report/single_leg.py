@@ -33,7 +33,8 @@ def slope_section(res: dict) -> str:
              "F^d = 600 N; phases by foot x: flat1 [0, 0.57), upslope [0.57, 0.995), downslope "
              "[0.995, 1.42), flat2 [1.42, 2.42] m). Ratio = preset / IC in the same phase. `recommended`, "
              "`lqr-preview` (`recommended`'s legs) and `oracle` are made for the six-leg robots' P2 contact: on "
-             "P1 their FCAC gain exceeds the sampled loop's K_max, and their P1 rows show it (`vtfic stability --preset recommended`, docs/controller.md).", ""]
+             "P1 their FCAC gain exceeds the sampled loop's K_max, and their P1 rows show it "
+             "(`vtfic stability --preset recommended`, docs/controller.md).", ""]
     for cm, by_speed in res["table"].items():
         lines.append(f"### Contact model {cm}")
         lines.append("")
@@ -88,7 +89,8 @@ def stability_section(st: dict) -> str:
              "nevertheless stable for every K ≥ 0 (Popov), and the real limit is the sampling.", ""]
     for model, poles in st["continuous"].items():
         pop = st["popov"][model]
-        lines.append(f"- {model}: continuous poles {', '.join(_f(p, '.3f') if isinstance(p, float) else p for p in poles)} "
+        shown = ", ".join(_f(p, ".3f") if isinstance(p, float) else p for p in poles)
+        lines.append(f"- {model}: continuous poles {shown} "
                      f"1/s; Popov holds: {_f(pop['holds'])} (q = {pop['q']:.3g}), circle: {_f(pop['circle_holds'])}")
     lines.append("")
     rows = [[r["model"], r["discretisation"], f"{r['period_s'] * 1e3:g}", _f(r["rho"].get("1.0"), ".4f"),

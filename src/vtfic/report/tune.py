@@ -59,8 +59,9 @@ def write_report(out: Path, spec, rows: list[dict], best, first, start: dict, va
     lines = [f"# Tune of `{spec.controller}` over {over}", "",
              f"{len(rows)} trials: {len(done)} complete, {unstable} pruned as unstable (FCAC gain beyond "
              f"K_max), {violated} pruned for a broken constraint.", "",
-             f"Objective (minimised): `{spec.objective}`" + (f"; constraints: {', '.join(f'`{c}`' for c in spec.constraints)}"
-                                                            if spec.constraints else "") + ".", "",
+             f"Objective (minimised): `{spec.objective}`"
+             + (f"; constraints: {', '.join(f'`{c}`' for c in spec.constraints)}" if spec.constraints else "")
+             + ".", "",
              "| | objective | " + " | ".join(f"`{k}`" for k in spec.params) + " |",
              "|---|---|" + "---|" * len(spec.params),
              f"| the preset (trial {first.number}) | {_fmt(first.value)} | "

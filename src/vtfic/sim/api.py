@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Optional
 
 from ..analysis import metrics as metrics_mod
 from ..parallel import parallel_map
@@ -27,7 +27,7 @@ class Run(ResolvedView):
         return self.resolved.params.target_force
 
 
-def step_of(scenario: Scenario) -> Optional[tuple[float, float, float]]:
+def step_of(scenario: Scenario) -> tuple[float, float, float] | None:
     """(t_step, F_before, F_after) of a step scenario, else None."""
     f0 = scenario.control.target_force
     if scenario.target_steps:
@@ -38,9 +38,9 @@ def step_of(scenario: Scenario) -> Optional[tuple[float, float, float]]:
     return None
 
 
-def run_scenario(scenario: Scenario, plant: Optional[str] = None,
-                 progress: Optional[Callable[[float], None]] = None, video: Optional[Path] = None,
-                 backend: Optional[str] = None, observer=None) -> Run:
+def run_scenario(scenario: Scenario, plant: str | None = None,
+                 progress: Callable[[float], None] | None = None, video: Path | None = None,
+                 backend: str | None = None, observer=None) -> Run:
     """Build, simulate and measure a scenario.
 
     ``plant`` overrides the scenario's plant kind, ``backend`` its ``run.backend``;
@@ -83,7 +83,7 @@ def _run_one(scenario: Scenario) -> Run:
 
 
 def run_many(scenarios: list[Scenario], workers: int | None = None,
-             progress: Optional[Callable[[str], None]] = None) -> list[Run]:
+             progress: Callable[[str], None] | None = None) -> list[Run]:
     """Run independent simulations, in parallel processes when ``workers`` > 1 (default: CPU count, ≤ 4).
 
     Results come back in the order of ``scenarios``; each run is deterministic, so the
@@ -102,7 +102,7 @@ BATCH_GROUP = 256   # robots built and logged at a time (a six-leg robot's log i
 
 
 def run_batch(scenarios: list[Scenario], workers: int | None = None,
-              progress: Optional[Callable[[str], None]] = None) -> list[Run]:
+              progress: Callable[[str], None] | None = None) -> list[Run]:
     """Run many scenarios, the reduced-plant ones as batched compiled loops; results in input order.
 
     Scenarios may differ in anything (speed, terrain, seed, gains, plant kind, faults).  Those that are one
@@ -113,10 +113,11 @@ def run_batch(scenarios: list[Scenario], workers: int | None = None,
     scenario exactly (``tests/test_batch.py``): a robot's loop is the single run's loop.
     """
     import os
+
     from .compiled import finish, prepare, run_robots
     scenarios = list(scenarios)
     workers = workers if workers is not None else (os.cpu_count() or 1)
-    out: list[Optional[Run]] = [None] * len(scenarios)
+    out: list[Run | None] = [None] * len(scenarios)
     done = 0
 
     def report():

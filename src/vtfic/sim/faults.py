@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import replace
-from typing import Annotated, Literal, Optional, Union
+from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import Field, model_validator
@@ -126,9 +126,9 @@ class Hole(_LegFault):
     kind: Literal["hole"] = "hole"                     # sudden loss of contact
 
 
-FaultSpec = Annotated[Union[ForceDropout, ForceNaN, ForceSpike, ForceStuck, ForceBias, ForceDrift, ForceNoise,
-                            ImuBias, ImuDrift, ImuNaN, PacketLoss, PacketDelay, Jitter, ActuatorSaturation,
-                            ActuatorStuck, Hole], Field(discriminator="kind")]
+FaultSpec = Annotated[ForceDropout | ForceNaN | ForceSpike | ForceStuck | ForceBias | ForceDrift | ForceNoise | ImuBias
+                      | ImuDrift | ImuNaN | PacketLoss | PacketDelay | Jitter | ActuatorSaturation | ActuatorStuck
+                      | Hole, Field(discriminator="kind")]
 FAULT_KINDS = ("force-dropout", "force-nan", "force-spike", "force-stuck", "force-bias", "force-drift",
                "force-noise", "imu-bias", "imu-drift", "imu-nan", "packet-loss", "packet-delay", "jitter",
                "actuator-saturation", "actuator-stuck", "hole")
@@ -145,7 +145,7 @@ class FaultInjector:
         self.injected = 0
         self._stuck_value: dict[int, np.ndarray] = {}
         self._history: deque = deque(maxlen=1024)
-        self._last_seen: Optional[Measurement] = None
+        self._last_seen: Measurement | None = None
         self._in_burst = False
 
     def _mask(self, f) -> np.ndarray:

@@ -25,12 +25,12 @@ every leaf value with one of these sources:
 
 from __future__ import annotations
 
-from typing import Any, Optional
+from typing import Any
 
 import yaml
 from pydantic import BaseModel
 
-from ..control import ControllerParams, PRESET_OPTIONS
+from ..control import PRESET_OPTIONS, ControllerParams
 from ..validation import flat
 from .scenario import PLANT_FACT_KEYS, build, load_scenario, resolve
 
@@ -55,8 +55,8 @@ def _under(key: str, keys: set[str]) -> bool:
     return any(".".join(parts[:i]) in keys for i in range(1, len(parts) + 1))
 
 
-def explain(source: str, sets: tuple[str, ...] = (), controller: Optional[str] = None,
-            plant: Optional[str] = None) -> dict[str, dict[str, tuple[Any, str]]]:
+def explain(source: str, sets: tuple[str, ...] = (), controller: str | None = None,
+            plant: str | None = None) -> dict[str, dict[str, tuple[Any, str]]]:
     """The resolved configuration of a run of ``source`` with these overrides, by section, each leaf
     ``(value, source)``: ``scenario`` (the validated scenario), ``controller`` (the safety stack's and the
     built-in chain's :class:`ControllerParams`), ``options`` (a controller of the API's own ``Params``) and

@@ -20,16 +20,14 @@ from __future__ import annotations
 import json
 import platform
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
-from typing import Optional
 
 import yaml
 
 from ..io import json_hash, sha256, write_atomic, write_json
 from ..trajectory import TIMESERIES_CSV, TIMESERIES_PARQUET, Result, timeseries_csv, timeseries_parquet
-
 
 MANIFEST = "manifest.json"
 DEPENDENCIES = ("numpy", "scipy", "pydantic", "pyyaml", "click", "matplotlib", "statsmodels", "pyarrow")
@@ -51,7 +49,7 @@ def versions() -> dict:
 
 def utc_now() -> str:
     """The current UTC time, ISO 8601 with milliseconds (manifests)."""
-    return datetime.now(timezone.utc).isoformat(timespec="milliseconds")
+    return datetime.now(UTC).isoformat(timespec="milliseconds")
 
 
 def start_run(out: Path, scenario_dict: dict) -> dict:
@@ -76,7 +74,7 @@ def interrupt_run(out: Path, manifest: dict, reason: str) -> None:
 
 
 def write_run(out: Path, scenario_dict: dict, metrics: dict, result: Result, figures: dict[str, bytes],
-              manifest: Optional[dict] = None, csv: bool = False) -> None:
+              manifest: dict | None = None, csv: bool = False) -> None:
     """Write every output file atomically, then the completed manifest (last); the time series as
     Parquet, or as CSV with ``csv``."""
     out = Path(out)

@@ -7,7 +7,7 @@ measurement at t_k and what the controller computed from it.
 
 from __future__ import annotations
 
-from typing import Callable, Optional
+from collections.abc import Callable
 
 import numpy as np
 
@@ -16,9 +16,10 @@ from ..control.api import ControllerFailure
 from ..plants.base import Plant, substeps
 from ..trajectory import BODY_SIGNALS, SIGNALS, Result
 
+
 def simulate(plant: Plant, controller: VTFICController, duration: float,
-             target: Optional[Callable[[float], float]] = None,
-             progress: Optional[Callable[[float], None]] = None, faults=None, observer=None) -> Result:
+             target: Callable[[float], float] | None = None,
+             progress: Callable[[float], None] | None = None, faults=None, observer=None) -> Result:
     """Run ``duration`` [s] of closed loop; ``target(t)`` gives F^d [N] (default: the params' F^d).
 
     ``faults`` (a :class:`vtfic.sim.faults.FaultInjector`) sits between plant and controller.

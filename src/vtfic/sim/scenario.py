@@ -8,20 +8,21 @@ edited by people; values are converted to SI here, at the edge.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
-from typing import Any, Callable, Literal, Optional
+from typing import Any, Literal
 
 import numpy as np
 import yaml
 from pydantic import field_validator, model_validator
 
-from ..control import ControllerParams, PRESET_OPTIONS, VTFICController, api, preset
+from ..control import PRESET_OPTIONS, ControllerParams, VTFICController, api, preset
+from ..interfaces import DEFAULT_SPACING, GRAVITY, LEGS, leg_positions, track_y
 from ..mujoco.params import MujocoParams
 from ..plants.base import substeps
-from ..interfaces import DEFAULT_SPACING, GRAVITY, LEGS, leg_positions, track_y
 from ..plants.hexapod import HexapodPlant
 from ..plants.single_leg import SingleLegPlant
 from ..terrain.field import TrackProfile
@@ -32,7 +33,7 @@ from .terrain_specs import FlatSpec, TerrainSpec
 
 # -- plant ----------------------------------------------------------------------
 class ActuatorSpec(Params):
-    kind: Optional[Literal["ideal", "servo"]] = field(
+    kind: Literal["ideal", "servo"] | None = field(
         None, doc="ideal velocity follower, or servo (leg: 2nd-order position servo; hexapod: first-order "
         "velocity lag); null: ideal on the leg, servo on the hexapod")
     bandwidth_hz: float = field(50.0, unit="Hz", gt=0, le=1000)
@@ -53,21 +54,22 @@ class PlantSpec(Params):
     default) or ``mujoco`` (the 3D robot with Stewart legs; needs ``pip install vtfic[mujoco]``)."""
 
     kind: Literal["leg", "hexapod", "mujoco"] = field("hexapod", doc="plant; `--plant` on the CLI overrides it")
-    contact_model: Optional[Literal["P1", "P2"]] = field(
+    contact_model: Literal["P1", "P2"] | None = field(
         None, doc="P1 with the m^e term (single leg only), P2 spring-damper; null: P1 on the leg, P2 on the "
         "hexapod (whose body mass is explicit)")
     m_e: float = field(66.7, unit="kg", ge=0, le=1e4, doc="P1 mass term (single leg)")
     b_e: float = field(4000.0, unit="N·s/m", gt=0, le=1e7)
     k_e: float = field(5000.0, unit="N/m", gt=0, le=1e8)
-    step_ms: Optional[float] = field(None, unit="ms", gt=0, le=10, doc="integration step; null: 0.25 ms (leg), "
+    step_ms: float | None = field(None, unit="ms", gt=0, le=10, doc="integration step; null: 0.25 ms (leg), "
                                      "0.5 ms (hexapod); the control period must be a whole multiple of it")
     body_height: float = field(0.8, unit="m", gt=0, le=5, doc="single leg: hip height")
     actuator: ActuatorSpec = ActuatorSpec()
-    mass: Optional[float] = field(None, unit="kg", gt=0, le=1e5,
+    mass: float | None = field(None, unit="kg", gt=0, le=1e5,
                                   doc="hexapod body mass; null: m = 6·F^d/g so that Σ F^d = m·g")
     inertia_roll: float = field(70.0, unit="kg·m²", gt=0, le=1e5)
     inertia_pitch: float = field(125.0, unit="kg·m²", gt=0, le=1e5)
-    spacing: float = field(DEFAULT_SPACING, unit="m", gt=0, le=10, doc="front–hind leg spacing l (also sets RM's track)")
+    spacing: float = field(DEFAULT_SPACING, unit="m", gt=0, le=10,
+                           doc="front–hind leg spacing l (also sets RM's track)")
     wheel_radius: float = field(0.2, unit="m", ge=0, le=2)
     leg_length: float = field(0.8, unit="m", gt=0, le=5, doc="hexapod nominal leg length")
     mujoco: MujocoParams = field(MujocoParams(), doc="the MuJoCo robot (kind: mujoco), docs/mujoco.md")
@@ -91,9 +93,9 @@ class PlantSpec(Params):
 
 # -- control and run ----------------------------------------------------------------
 class ControlSpec(Params):
-    preset: str = field("vtfic", doc="the controller (key `preset` or `controller`): a preset (" + ", ".join(PRESET_OPTIONS)
-                        + "), an installed controller (entry point group vtfic.controllers), module:Class or "
-                        "file.py:Class (vtfic.control.api; docs/controllers.md)")
+    preset: str = field("vtfic", doc="the controller (key `preset` or `controller`): a preset ("
+                        + ", ".join(PRESET_OPTIONS) + "), an installed controller (entry point group "
+                        "vtfic.controllers), module:Class or file.py:Class (vtfic.control.api; docs/controllers.md)")
     period_ms: float = field(1.0, unit="ms", gt=0, le=100)
     target_force: float = field(600.0, unit="N", gt=0, le=1e5, doc="nominal F^d")
     options: dict[str, Any] = field({}, doc="nested ControllerParams overrides (impedance, fdfe, fcac), and a "
@@ -115,7 +117,7 @@ class ControlSpec(Params):
         return api.checked_name(name)
 
     @property
-    def controller(self) -> "api.ControllerRef":
+    def controller(self) -> api.ControllerRef:
         """The controller this names (:func:`vtfic.control.api.find`)."""
         return api.find(self.preset)
 
@@ -127,8 +129,8 @@ class TargetStep(Params):
 
 class RunSpec(Params):
     x_start: float = field(0.0, unit="m", ge=-10, le=100, doc="foot x at t = 0")
-    x_end: Optional[float] = field(None, unit="m", doc="stop when the foot reaches this x")
-    duration: Optional[float] = field(None, unit="s", gt=0, le=600, doc="or stop after this time")
+    x_end: float | None = field(None, unit="m", doc="stop when the foot reaches this x")
+    duration: float | None = field(None, unit="s", gt=0, le=600, doc="or stop after this time")
     initial_contact: Literal["settled", "touching"] = field(
         "settled", doc="'settled': start at the static deflection that carries F^d; "
         "'touching': foot on the surface with zero contact force")
@@ -194,7 +196,7 @@ class Scenario(Params):
                                  f"control period ({round(self.control.period_ms / (self.plant.step() * 1e3))})")
         return self
 
-    def replace(self, changes: dict[str, Any] | None = None, **nested: Any) -> "Scenario":
+    def replace(self, changes: dict[str, Any] | None = None, **nested: Any) -> Scenario:
         """A validated copy with edits: dotted keys in ``changes`` and/or nested keyword values.
 
         ``sc.replace(speed=1.5, control={"preset": "ic"})`` or ``sc.replace({"plant.kind": "mujoco"})``;
@@ -210,7 +212,7 @@ class Scenario(Params):
         out.controller_options()
         return out
 
-    def with_plant(self, kind: str) -> "Scenario":
+    def with_plant(self, kind: str) -> Scenario:
         """The same scenario on another plant kind."""
         if kind not in PLANT_KINDS:
             raise ConfigError(f"plant = {kind!r}: must be one of {', '.join(map(repr, PLANT_KINDS))}")
@@ -387,7 +389,7 @@ class Resolved:
         return self.params.target_force + sum(d for ts, d in self.target_steps if t >= ts - 1e-12)
 
 
-def backend_of(scenario: Scenario, backend: Optional[str] = None) -> str:
+def backend_of(scenario: Scenario, backend: str | None = None) -> str:
     """The backend a scenario runs on: ``backend`` if given, else ``VTFIC_BACKEND``, else ``run.backend``."""
     import os
     backend = backend or os.environ.get("VTFIC_BACKEND") or scenario.run.backend
@@ -396,14 +398,14 @@ def backend_of(scenario: Scenario, backend: Optional[str] = None) -> str:
     return backend
 
 
-def one_compiled_loop(scenario: Scenario, backend: Optional[str] = None) -> bool:
+def one_compiled_loop(scenario: Scenario, backend: str | None = None) -> bool:
     """Whether a run of ``scenario`` is one compiled loop: a reduced plant on ``numba`` without faults
     (a fault injector is Python, so a faulty run is the runner's loop over compiled parts)."""
     return (backend_of(scenario, backend) == "numba" and scenario.plant.kind != "mujoco" and not scenario.faults
             and scenario.control.controller.builtin)
 
 
-def resolve(scenario: Scenario, backend: Optional[str] = None) -> Resolved:
+def resolve(scenario: Scenario, backend: str | None = None) -> Resolved:
     """Resolve a validated scenario.
 
     The backend is ``backend`` if given, else ``VTFIC_BACKEND`` (set by ``--backend`` on
@@ -491,7 +493,7 @@ class Built(ResolvedView):
     plant: Any
     controller: Any
     resolved: Resolved
-    faults: Optional[FaultInjector] = None
+    faults: FaultInjector | None = None
     compiled_loop: bool = False   # the run is one compiled loop (:func:`one_compiled_loop`)
 
 

@@ -9,14 +9,13 @@ on every plant.  Lengths in m, stiffness in N/m, damping in N·s/m.
 
 from __future__ import annotations
 
-from typing import Annotated, Literal, Optional, Union
+from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import Field, model_validator
 
 from ..interfaces import LEGS, leg_positions, track_y
-from ..terrain import CosineBump, Flat, paper_single_slope, ridge, trapezoid
-from ..terrain import iso8608
+from ..terrain import CosineBump, Flat, iso8608, paper_single_slope, ridge, trapezoid
 from ..terrain.field import Feature, Ground, TrackRoad, TrackTerrain
 from ..validation import Params, field
 
@@ -24,7 +23,7 @@ WIDE = 1e3  # [m] a band wider than the robot
 
 
 class _Band(Params):
-    lateral: Optional[float] = field(None, unit="m", ge=-5, le=5, doc="y of the band centre; null: RM's track")
+    lateral: float | None = field(None, unit="m", ge=-5, le=5, doc="y of the band centre; null: RM's track")
     width: float = field(0.3, unit="m", gt=0, le=WIDE)
 
     def _terrain(self, profile, spacing: float) -> TrackTerrain:
@@ -193,7 +192,7 @@ class ISO8608Spec(Params):
         return TrackTerrain(road=TrackRoad(x - 2.0, tracks), reference_y=track_y("RM", spacing))
 
 
-TerrainSpec = Annotated[Union[FlatSpec, SingleSlopeSpec, RidgeSpec, TrapezoidSpec, CosineSpec, MultiSlopeSpec,
-                              MuddyRoadSpec, ISO8608Spec], Field(discriminator="kind")]
+TerrainSpec = Annotated[FlatSpec | SingleSlopeSpec | RidgeSpec | TrapezoidSpec | CosineSpec | MultiSlopeSpec
+                        | MuddyRoadSpec | ISO8608Spec, Field(discriminator="kind")]
 TERRAIN_KINDS = ("flat", "single-slope", "ridge", "trapezoid", "cosine", "multi-slope", "muddy-road", "iso8608")
 __all__ = ["TerrainSpec", "TERRAIN_KINDS", "LEGS"]

@@ -13,7 +13,6 @@ profiles, one per track, interpolated on a grid (ISO 8608, :mod:`vtfic.terrain.i
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Optional
 
 import numpy as np
 
@@ -56,7 +55,7 @@ class TrackRoad:
             out.append((z[k + 1] - z[k]) / dx)
         return np.array(out).reshape(np.shape(x))
 
-    def mirrored(self) -> "TrackRoad":
+    def mirrored(self) -> TrackRoad:
         return TrackRoad(self.x, {-y: z for y, z in self.tracks.items()})
 
 
@@ -64,14 +63,14 @@ class TrackRoad:
 class Ground:
     """Contact parameters of soft ground (None: the plant's own)."""
 
-    k_e: Optional[float] = None   # [N/m]
-    b_e: Optional[float] = None   # [N·s/m]
+    k_e: float | None = None   # [N/m]
+    b_e: float | None = None   # [N·s/m]
 
 
 @dataclass(frozen=True)
 class TrackTerrain:
     features: tuple[Feature, ...] = ()
-    road: Optional[TrackRoad] = None
+    road: TrackRoad | None = None
     ground: Ground = field(default_factory=Ground)
     reference_y: float = 0.0      # track whose features define the phases [m]
 
@@ -106,7 +105,7 @@ class TrackTerrain:
             return [Phase("flat", x_start, x_end)]
         return on_ref[0].profile.phases(x_start, x_end)
 
-    def mirrored(self) -> "TrackTerrain":
+    def mirrored(self) -> TrackTerrain:
         """The same terrain reflected left-to-right (y → −y)."""
         return replace(self, features=tuple(replace(f, y_center=-f.y_center) for f in self.features),
                        road=None if self.road is None else self.road.mirrored(), reference_y=-self.reference_y)
