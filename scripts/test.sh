@@ -5,4 +5,6 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ./scripts/setup-venv.sh
+# the kernels only the tests use (vtfic.warm --tests): compiled here once, not inside the suite's time
+.venv/bin/python -m vtfic.warm --tests .venv/.vtfic-kernels-tests
 exec .venv/bin/python -m pytest -m "not slow" "$@"

@@ -1,13 +1,16 @@
-"""``python -m vtfic.warm``: compile and cache the numba kernels once, as part of setting up
-(``scripts/setup-venv.sh``).
+"""``python -m vtfic.warm [--tests] MARKER``: compile and cache the numba kernels once, as part of setting up
+(``scripts/setup-venv.sh``; ``scripts/test.sh`` adds ``--tests``).
 
 The first use of each kernel after an install or an edit of a kernel source compiles it (about a minute
 and a half on the 2-core machine, for every path below); the cache is on disk (:mod:`vtfic.kernels`).
-This runs the compiled paths the tools and the tests use on tiny inputs — the controller alone, the
-single-leg and six-leg fused loops, a batch of robots, the MuJoCo measurement when the extra is installed
-— so that the first test run, or the first reproduction, does not pay the compile inside its own time.
-It writes ``.venv/.vtfic-kernels`` with the stamp of the sources it compiled, and does nothing while the
-stamp matches (idempotent).
+This runs the compiled paths the tools use on tiny inputs — the single-leg and six-leg fused loops, a
+batch of robots, the MuJoCo loop with its compiled measurement and the controller called from Python,
+when the extra is installed — so that the first reproduction does not pay the compile inside its own
+time.  ``--tests`` adds the paths only the test suite takes: the runner's loop over compiled parts (a run
+with a fault), the numpy backend's body monitor, and a controller of the API (the wrapped step's two
+phases).  In a fresh clone they took the quick suite's first run about 40 s longer than its second; a
+reproduction does not need them.  Each level writes MARKER with the stamp of the sources it compiled,
+and does nothing while the stamp matches (idempotent).
 """
 
 from __future__ import annotations
@@ -15,9 +18,30 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+import numpy as np
+
+from .validation import Params
+
+
+class NominalTargets:
+    """A controller of the API that returns the nominal target on every leg (warms the wrapped step)."""
+
+    level = "target"
+
+    class Params(Params):
+        pass
+
+    @staticmethod
+    def init(params, plant, obs):
+        return None
+
+    @staticmethod
+    def step(params, state, obs):
+        return state, np.full(np.shape(obs.force), obs.target_force), {}
+
 
 def warm() -> None:
-    """Run every compiled path once on a short scenario (the results are discarded)."""
+    """Run every compiled path of the tools once on a short scenario (the results are discarded)."""
     from .sim.api import run_batch, run_scenario
     from .sim.scenario import scenario
     short = scenario("single-slope").replace({"run.x_end": 0.05})
@@ -30,13 +54,30 @@ def warm() -> None:
     run_scenario(short.replace({"plant.kind": "mujoco"}), backend="numba")
 
 
+def warm_tests() -> None:
+    """The compiled paths the test suite takes beyond :func:`warm`'s."""
+    from .sim.api import run_scenario
+    from .sim.scenario import scenario
+    short = scenario("single-slope").replace({"run.x_end": 0.05})
+    fault = [{"kind": "force-dropout", "leg": "RM", "start": 0.01, "end": 0.03}]
+    for plant in ("leg", "hexapod"):
+        run_scenario(short.replace({"plant.kind": plant, "faults": fault}), backend="numba")
+    run_scenario(short, backend="numpy")
+    run_scenario(short.replace({"control.preset": f"{__name__}:NominalTargets"}), backend="numba")
+
+
 def main(argv: list[str]) -> int:
     from .kernels import sources_stamp
-    marker = Path(argv[0]) if argv else None
+    tests = "--tests" in argv
+    rest = [a for a in argv if a != "--tests"]
+    marker = Path(rest[0]) if rest else None
     stamp = sources_stamp()
     if marker is not None and marker.exists() and marker.read_text().strip() == stamp:
         return 0
-    warm()
+    if tests:
+        warm_tests()
+    else:
+        warm()
     if marker is not None:
         marker.write_text(stamp + "\n")
     return 0
