@@ -10,7 +10,7 @@ import pytest
 #: the top-level keys of bench.json today; a change here is a change the README must describe
 KEYS = {"machine", "quick", "repeats", "rtf", "startup_s", "controller_step_us", "controller_call_us",
         "controller_batch_robot_periods_per_s", "monitor_cost", "batch_robot_periods_per_s", "user_controllers_rtf",
-        "peers", "mujoco", "hw", "bench_wall_s"}
+        "peers", "mujoco", "hw", "run_wall_s", "bench_wall_s"}
 
 
 def _numbers(node):
@@ -36,3 +36,6 @@ def test_bench_quick_runs_and_keeps_its_keys(tmp_path):
     assert all(math.isfinite(v) for v in _numbers(res["rtf"]))
     assert set(res["user_controllers_rtf"]) >= {"ic_python_loop", "ForcePD", "Admittance", "VTFICPlusPitchDamping"}
     assert "controllers of the API in plain Python" in r.stdout
+    for plant in ("hexapod", "leg"):   # a run as a user runs it; 60 s more cost something
+        w = res["run_wall_s"][plant]
+        assert w["single_slope_60s_more_s"] > w["single_slope_s"] > 0 and w["extra_rtf"] > 0

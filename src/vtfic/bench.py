@@ -32,6 +32,9 @@ JSON keys (``--out FILE.json``):
   writer thread's work per period;
 * ``hw_realtime`` (``--hw-realtime SECONDS``): a real-time run against ``vtfic fake-hw --realtime``,
   with SCHED_FIFO and without: lateness percentiles, missed deadlines;
+* ``run_wall_s.<hexapod|leg>``: ``vtfic run single-slope`` as a user runs it, a new process each time
+  (``single_slope_s``), with 60 s more simulated (``single_slope_60s_more_s``), the difference
+  (``extra_60s_s``) and its real-time factor (``extra_rtf``);
 * ``reproduce_wall_s`` (``--reproduce``): one ``vtfic reproduce`` (both plants where MuJoCo is installed);
 * ``machine``: CPU model, core count, Python, numpy and numba versions, date.
 """
@@ -536,6 +539,34 @@ def hw_realtime(seconds: float) -> dict:
     return out
 
 
+def command_walls(repeats: int) -> dict:
+    """Wall time [s] of ``vtfic run`` as a user runs it (a new process each time: start-up, simulation and
+    files), medians over ``repeats``: the single slope on six legs (2.42 s simulated), the same with
+    ``run.x_end=62.42`` (60 s more), and both on one leg; ``extra_60s_s``: what the 60 s more cost, and
+    ``extra_rtf``: 60 s over it.  A first, untimed run of each loads the kernels from the cache."""
+    import subprocess
+    import sys
+    import tempfile
+    out: dict = {}
+    cases = {"hexapod": (), "leg": ("--plant", "leg")}
+    with tempfile.TemporaryDirectory() as tmp:
+        for plant, extra in cases.items():
+            walls = {}
+            for label, sets in (("short", ()), ("long", ("--set", "run.x_end=62.42"))):
+                times = []
+                for k in range(repeats + 1):   # the first loads (or, after an edit, compiles) the kernels
+                    t0 = time.perf_counter()
+                    subprocess.run([sys.executable, "-m", "vtfic.cli", "run", "single-slope", *extra, *sets,
+                                    "--out", f"{tmp}/{plant}-{label}-{k}", "--quiet"], check=True,
+                                   stdout=subprocess.DEVNULL)
+                    times.append(time.perf_counter() - t0)
+                walls[label] = statistics.median(times[1:])
+            more = walls["long"] - walls["short"]
+            out[plant] = {"single_slope_s": walls["short"], "single_slope_60s_more_s": walls["long"],
+                          "extra_60s_s": more, "extra_rtf": 60.0 / more if more > 0 else None}
+    return out
+
+
 def run(out: Path | None = None, quick: bool = False, reproduce: bool = False, repeats: int | None = None,
         echo: Callable[[str], None] = print, sweeps: bool = False, hw_realtime_s: float | None = None) -> dict:
     repeats = repeats or (3 if quick else 5)
@@ -550,6 +581,7 @@ def run(out: Path | None = None, quick: bool = False, reproduce: bool = False, r
     res["peers"] = {"predictor": predictor_peer(repeats), "ic_loop": ic_loop_peer(repeats)}
     res["mujoco"] = mujoco_factors(max(1, min(repeats, 3)))
     res["hw"] = hw_figures(repeats)
+    res["run_wall_s"] = command_walls(max(1, min(repeats, 3)))
     if hw_realtime_s:
         res["hw_realtime"] = hw_realtime(hw_realtime_s)
     if sweeps:
@@ -586,6 +618,10 @@ def table(res: dict) -> str:
         for name, r in rows.items():
             lines.append(f"  {plant:8s} {name:28s}{r['numpy']:9.2f}×{r['numba']:10.1f}×{r['numba'] / r['numpy']:8.0f}×")
     lines.append("  start-up: " + ", ".join(f"{k} {v:.2f} s" for k, v in res["startup_s"].items()))
+    for plant, w in (res.get("run_wall_s") or {}).items():
+        rtf = "—" if w["extra_rtf"] is None else f"{w['extra_rtf']:.0f}×"
+        lines.append(f"  vtfic run single-slope, {plant}, a new process: {w['single_slope_s']:.2f} s; 60 s more "
+                     f"simulated: {w['single_slope_60s_more_s']:.2f} s (+{w['extra_60s_s']:.2f} s, {rtf} real time)")
     lines += ["", "compiled vtfic controller, batch of N six-leg robots [robot·periods/s, one core]"]
     lines.append("  " + "  ".join(f"N={n}: {v:.3g}" for n, v in res["controller_batch_robot_periods_per_s"].items()))
     lines.append("  body monitor and envelope, compiled vtfic step [µs]: " + ", ".join(
