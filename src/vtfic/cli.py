@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import sys
 import time
-from datetime import UTC
 from pathlib import Path
 
 import click
@@ -33,12 +32,13 @@ class _Steps:
         if finished:
             self.done += 1
         if self.bar.quiet:
-            if not self.quiet and finished:
+            if self.quiet:
+                return
+            if finished:
                 elapsed = time.perf_counter() - self.t0
                 left = elapsed / self.done * max(0, self.total - self.done)
-                _progress(f"{msg} [step {self.done}/{self.total}, {elapsed:.0f} s so far, about {left:.0f} s left]")
-            elif not self.quiet:
-                _progress(msg)
+                msg += f" [step {self.done}/{self.total}, {elapsed:.0f} s so far, about {left:.0f} s left]"
+            _progress(msg)
             return
         self.bar.show(self.done, self.total)
         self.bar.bar.set_description_str(msg[:60], refresh=True)
@@ -249,7 +249,7 @@ def run(scenario: str, plant: str | None, hw_url: str | None, hw_config: Path | 
         overrides["run"] = {"backend": backend}
     sc = load_scenario(scenario, sets, **overrides)   # first: a misspelt scenario is the first error
     if out is None:
-        from datetime import datetime
+        from datetime import UTC, datetime
         stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
         out = Path("runs") / f"{sc.name}-{sc.control.controller.label}-{stamp}"
     t0 = time.perf_counter()

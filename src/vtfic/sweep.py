@@ -488,7 +488,7 @@ def run(spec: SweepSpec, out: Path, workers: int | None = None, ray: str | None 
     if old.exists() and old.read_text() != text:
         raise ConfigError(f"--out {str(out)!r} holds a sweep of another spec ({SPEC_FILE} differs); use a new "
                           "directory, or the same spec to resume")
-    figures = plot_requests(spec, plots)
+    requests = plot_requests(spec, plots)
     check(spec)
     out.mkdir(parents=True, exist_ok=True)
     (out / "chunks").mkdir(exist_ok=True)
@@ -518,7 +518,7 @@ def run(spec: SweepSpec, out: Path, workers: int | None = None, ray: str | None 
     failed = sum(r["status"] != "ok" for r in rows)
     _write_tables(out, spec, rows)
     from .report.sweep import write_summary
-    write_summary(out, spec, rows, figures)
+    write_summary(out, spec, rows, requests)
     write_manifest(out, "sweep", text, started, {"runs": total, "failed": failed}, skip=("chunks", "runs"))
     return {"runs": total, "failed": failed, "done_before": before, "wall_s": time.perf_counter() - t0}
 

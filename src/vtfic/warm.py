@@ -8,9 +8,9 @@ batch of robots, the MuJoCo loop with its compiled measurement and the controlle
 when the extra is installed — so that the first reproduction does not pay the compile inside its own
 time.  ``--tests`` adds the paths only the test suite takes: the runner's loop over compiled parts (a run
 with a fault), the numpy backend's body monitor, and a controller of the API (the wrapped step's two
-phases).  In a fresh clone they took the quick suite's first run about 40 s longer than its second; a
-reproduction does not need them.  Each level writes MARKER with the stamp of the sources it compiled,
-and does nothing while the stamp matches (idempotent).
+phases).  Compiled inside it, they made a fresh clone's quick suite take 187 s, against 116–123 s with
+them compiled first; a reproduction does not need them.  Each level writes MARKER with the stamp of the
+sources it compiled, and does nothing while the stamp matches (idempotent).
 """
 
 from __future__ import annotations
@@ -40,11 +40,16 @@ class NominalTargets:
         return state, np.full(np.shape(obs.force), obs.target_force), {}
 
 
+def _short():
+    """The single slope cut to 50 ms: long enough to reach every compiled path."""
+    from .sim.scenario import scenario
+    return scenario("single-slope").replace({"run.x_end": 0.05})
+
+
 def warm() -> None:
     """Run every compiled path of the tools once on a short scenario (the results are discarded)."""
     from .sim.api import run_batch, run_scenario
-    from .sim.scenario import scenario
-    short = scenario("single-slope").replace({"run.x_end": 0.05})
+    short = _short()
     for plant in ("leg", "hexapod"):
         run_scenario(short.replace({"plant.kind": plant}), backend="numba")
     run_batch([short, short.replace({"speed": 1.5})], workers=1)
@@ -57,8 +62,7 @@ def warm() -> None:
 def warm_tests() -> None:
     """The compiled paths the test suite takes beyond :func:`warm`'s."""
     from .sim.api import run_scenario
-    from .sim.scenario import scenario
-    short = scenario("single-slope").replace({"run.x_end": 0.05})
+    short = _short()
     fault = [{"kind": "force-dropout", "leg": "RM", "start": 0.01, "end": 0.03}]
     for plant in ("leg", "hexapod"):
         run_scenario(short.replace({"plant.kind": plant, "faults": fault}), backend="numba")

@@ -168,8 +168,8 @@ def run_overview(result, k_e: float, target_force: float, title: str = "") -> by
     force F^e with its targets F^d and F^di [N] against time [s], and the foot height against the terrain
     and the ideal path X^e − F^d/k^e [m] against the foot's x [m]; then the body's pitch and roll [°] when
     the plant has a body.  Curves are decimated for display (:func:`decimate`, peaks kept)."""
-    t = result.time
-    rows = len(result.leg_names) + (1 if "pitch" in result.body else 0)
+    t, has_body = result.time, "pitch" in result.body
+    rows = len(result.leg_names) + (1 if has_body else 0)
     fig, axes = plt.subplots(rows, 2, figsize=(11, 1.55 * rows + 0.7), squeeze=False)
     for row, leg in enumerate(result.leg_names):
         ax_f, ax_x = axes[row]
@@ -181,7 +181,7 @@ def run_overview(result, k_e: float, target_force: float, title: str = "") -> by
         ax_x.plot(*decimate(x, ground - target_force / k_e), "k:", lw=0.8, label="ideal path")
         ax_x.plot(*decimate(x, result.leg("foot_height", leg)), lw=0.9, label="foot $X^a$")
         ax_x.set_ylabel(f"{leg} [m]", fontsize=8)
-    if "pitch" in result.body:
+    if has_body:
         ax_a, ax_z = axes[-1]
         for name in ("pitch", "roll"):
             ax_a.plot(*decimate(t, np.degrees(result.body[name])), lw=0.9, label=name)
@@ -193,11 +193,11 @@ def run_overview(result, k_e: float, target_force: float, title: str = "") -> by
         ax.tick_params(labelsize=7)
     for ax in axes[0]:
         ax.legend(fontsize=6, ncol=3, loc="upper right")
-    if "pitch" in result.body:
+    if has_body:
         for ax in axes[-1]:
             ax.legend(fontsize=6, ncol=2, loc="upper right")
     axes[-1, 0].set_xlabel("time [s]", fontsize=8)
-    axes[-1 if "pitch" not in result.body else -2, 1].set_xlabel("foot x [m]", fontsize=8)
+    axes[-2 if has_body else -1, 1].set_xlabel("foot x [m]", fontsize=8)
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     return png(fig)
