@@ -2,7 +2,6 @@
 safety stack as the built-ins, its failures recorded, its parameters validated, its diagnostics logged."""
 
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -179,6 +178,24 @@ def test_a_controller_that_returns_the_nominal_targets_runs_as_ic():
     ic = run_scenario(FLAT.replace({"control.preset": "ic"}))
     np.testing.assert_allclose(mine.result.signals["cmd_velocity"], ic.result.signals["cmd_velocity"],
                                rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("base", ["recommended", "vtfic"])
+def test_a_residual_controller_with_zero_offsets_runs_its_base_preset_exactly(base):
+    slope = scenario("single-slope")
+    mine = run_scenario(slope.replace({"control.preset": faulty("ZeroResidual"), "control.options.base": base}))
+    preset = run_scenario(slope.replace({"control.preset": base}))
+    np.testing.assert_array_equal(mine.result.signals["cmd_velocity"], preset.result.signals["cmd_velocity"])
+    assert mine.metrics == preset.metrics
+    offset = run_scenario(slope.replace({"control.preset": faulty("ZeroResidual"), "control.options.offset": 30.0}))
+    # the first period sees the same measurement: the target differs by the offset alone
+    np.testing.assert_allclose(offset.result.signals["F_di"][0] - preset.result.signals["F_di"][0], 30.0, atol=1e-9)
+    assert offset.metrics["dev_f"] != preset.metrics["dev_f"]
+
+
+def test_a_residual_controller_needs_a_base_preset():
+    with pytest.raises(ConfigError, match="field base"):
+        api.find(faulty("ResidualWithoutBase"))
 
 
 # -- the hardware host resolves what the simulation resolves --------------------------------------------------------

@@ -233,11 +233,11 @@ def with_options(sc, options: dict):
 
 def preset_values(spec: TuneSpec) -> dict:
     """The controller's own value of every tuned key (the first trial): the preset's, or for a controller
-    of the API its ``Params`` defaults and the stack's (``ic``'s) values."""
+    of the API its ``Params`` defaults and the stack's values (``ic``'s, or a residual one's base preset's)."""
     from .control import api, preset
     ref = api.find(spec.controller)
     own = ref.cls.Params() if not ref.builtin else None
-    p = preset(spec.controller if ref.builtin else "ic")
+    p = preset(api.stack_preset(ref, own))
     out = {}
     for key in spec.params:
         node: Any = own if own is not None and key.split(".")[0] in type(own).model_fields else p

@@ -114,3 +114,31 @@ class Recorder:
 class NotAController:
     level = "force"
     Params = _NoParams
+
+
+class ZeroResidual:
+    """A residual controller that offsets nothing (its base preset's run, exactly) or every leg by a constant."""
+
+    level = "residual"
+
+    class Params(Params):
+        base: str = field("recommended", doc="the preset whose targets it offsets")
+        offset: float = field(0.0, unit="N", ge=-1000, le=1000, doc="the offset on every leg")
+
+    @staticmethod
+    def init(params, plant, obs):
+        return plant.n_legs
+
+    @staticmethod
+    def step(params, n, obs):
+        return n, np.full(n, params.offset), {}
+
+
+class ResidualWithoutBase(_Stateless):
+    """Residual, but names no base preset."""
+
+    level = "residual"
+
+    @staticmethod
+    def step(params, state, obs):
+        return state, np.zeros(6), {}

@@ -10,7 +10,9 @@ A controller is a class with four things (see ``docs/controllers.md`` for a tuto
 ``level``
     ``"target"``: the step returns per-leg target forces [N], which the built-in impedance law (eq. 17)
     tracks, as FDFE/FCAC and skyhook do; ``"velocity"``: it returns per-leg foot velocity commands [m/s]
-    (Z up), which replace the law.
+    (Z up), which replace the law; ``"residual"``: per-leg offsets [N] added to the target F^di of a built-in
+    preset's chain, the one its ``Params`` field ``base`` names (a residual policy); the stack is then that
+    preset's, so zero offsets run the preset exactly.
 ``init(params, plant, observation) -> state``
     the state at the start of a run from the plant's facts (:class:`PlantFacts`) and the first
     (checked) :class:`Observation`.  The state is anything the controller likes (a dict, an array).
@@ -57,7 +59,7 @@ from . import compiled as core
 from .params import ControllerParams
 from .presets import PRESET_OPTIONS
 
-LEVELS = {"target": 1, "velocity": 2}
+LEVELS = {"target": 1, "velocity": 2, "residual": 3}
 ENTRY_POINT_GROUP = "vtfic.controllers"
 #: the stack's option sections (ControllerParams' fields): a controller's own field may not take one
 STACK_SECTIONS = tuple(ControllerParams.model_fields)
@@ -145,6 +147,8 @@ def _check_class(cls: Any) -> Any:
     for method in ("init", "step"):
         if not callable(getattr(cls, method, None)):
             raise ConfigError(f"the class needs a method {method}(params, …)")
+    if level == "residual" and "base" not in params.model_fields:
+        raise ConfigError("a residual controller's Params needs a field base: the preset whose targets it offsets")
     clash = sorted(set(params.model_fields) & set(STACK_SECTIONS))
     if clash:
         raise ConfigError(f"Params field {clash[0]!r} takes the name of a safety-stack section "
@@ -253,6 +257,14 @@ def split_options(ref: ControllerRef, options: dict) -> tuple[dict, dict]:
     return own, stack
 
 
+def stack_preset(ref: ControllerRef, own: BaseModel | None) -> str:
+    """The preset whose options the safety stack starts from: a built-in's own; for a controller of the API
+    ``ic``'s, except a residual one, whose stack and chain are its ``base`` preset's (``own``: its Params)."""
+    if ref.builtin:
+        return ref.name
+    return own.base if ref.level == "residual" else "ic"
+
+
 def option_bounds(ref: ControllerRef, key: str) -> tuple[float, float]:
     """The declared range of the option ``control.options.<key>``: a field of the controller's own
     ``Params``, else of the stack (:class:`ControllerParams`); for ``{range: [uniform]}`` in a sweep or a
@@ -353,8 +365,9 @@ class Wrapped:
             raise self._fail(f"step raised {type(exc).__name__}: {exc}") from exc
         out = _as_leg_array(output, self.n)
         if out is None:
+            what = {1: "target forces [N]", 2: "foot velocities [m/s]", 3: "target offsets [N]"}[self.level]
             raise self._fail(f"step returned an output of shape {np.shape(output)}, expected ({self.n},) "
-                             f"({'target forces [N]' if self.level == 1 else 'foot velocities [m/s]'} per leg)")
+                             f"({what} per leg)")
         diag = dict(diag or {})
         if self.periods == 0:
             self.diagnostic_names = tuple(diag)
@@ -422,4 +435,4 @@ def describe(ref: ControllerRef) -> str:
 
 __all__ = ["BuiltinTargets", "ControllerFailure", "ControllerRef", "LEGS", "MODE_NAMES", "Observation", "PlantFacts",
            "Wrapped", "canonical", "checked_name", "describe", "entry_points", "find", "lookup", "option_bounds",
-           "split_options"]
+           "split_options", "stack_preset"]

@@ -608,7 +608,8 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
 
     ``stage`` None: a built-in's whole step, stages 1–4 its FDFE and FCAC.  ``(level, phase)``: a controller
     of the API (:mod:`vtfic.control.api`) whose output ``ext`` (B, n) replaces stages 1–4
-    (:func:`_external`; ``level`` 1 targets, 2 foot velocities); ``phase`` 0 runs every stage, 1 only stage
+    (:func:`_external`; ``level`` 1 targets, 2 foot velocities) or, ``level`` 3, is added to their target F^di
+    [N] (a residual on the built-in chain); ``phase`` 0 runs every stage, 1 only stage
     0 (the checks: the checked values stay in ``work``, the speed and whether an estimate stands in go to
     its last buffer), 2 the rest, so that the controller's step in Python runs between them on the checked
     measurement (one robot).  ``stage`` is None or a tuple by type, so numba compiles the built-ins' step
@@ -727,7 +728,7 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
         if phase == 2:
             speed, estimable = flags[0], flags[1] > 0.5
         f_d = target[b]
-        if level != 0:
+        if level == 1 or level == 2:
             _external(b, f_d, level, ext, s.force, force, rej, ok, f_di, f_d_leg, diag)
         else:
             # -- 1.–4. FDFE and FCAC, per leg ------------------------------------------------------------------------
@@ -832,6 +833,12 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                 if ip[I_FCAC]:
                     ref = f_df if ip[I_FCAC_ERR] == 0 else f_d
                     fi = f_df + _feed(f, ip, ref - fv)
+                if level == 3:   # a residual controller's offset on the chain's target; NaN: IC for the leg
+                    offset = ext[b, j]
+                    if math.isfinite(offset):
+                        fi = fi + offset
+                    else:
+                        ok[j] = False
                 f_di[j] = fi
                 f_d_leg[j] = f_d
                 st_force[b, j] = fv

@@ -87,7 +87,7 @@ def explain(source: str, sets: tuple[str, ...] = (), controller: str | None = No
     final = flat(after.params.model_dump(mode="json"))
     first = flat(before.params.model_dump(mode="json"))
     defaults = flat(ControllerParams().model_dump(mode="json"))
-    name = ref.name if ref.builtin else "ic"
+    name = sc.stack_preset()
     preset_keys = set(flat(PRESET_OPTIONS[name]))
     stack_options = set(flat({k: v for k, v in sc.control.options.items()
                               if ref.builtin or k not in ref.cls.Params.model_fields}))

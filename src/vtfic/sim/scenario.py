@@ -258,7 +258,7 @@ class Scenario(Params):
             raise ConfigError(f"control.options.geometry.spacing = {geo['spacing']}: must equal plant.spacing "
                               f"= {self.plant.spacing} (it is taken from the plant) [m]")
         try:
-            return preset(c.preset if ref.builtin else "ic", **merge(options, {
+            return preset(self.stack_preset(), **merge(options, {
                 "period": c.period_ms * 1e-3, "target_force": c.target_force,
                 "geometry": {"spacing": self.plant.spacing},
                 "safety": {"stroke": self._stroke(), **options.get("safety", {})},
@@ -267,6 +267,12 @@ class Scenario(Params):
                     "observer_model", self.plant.resolved_contact())}}}))
         except ConfigError as exc:
             raise ConfigError(f"control.options: {exc}") from None
+
+    def stack_preset(self) -> str:
+        """The preset whose options the safety stack starts from: the named preset's; ``ic``'s under a controller
+        of the API, except a residual one, which runs its ``base`` preset's stack and chain."""
+        ref = self.control.controller
+        return api.stack_preset(ref, None if ref.builtin else self.controller_options())
 
     def controller_options(self):
         """A controller of the API's own parameters (its ``Params`` from ``control.options``); None for a
