@@ -24,8 +24,13 @@ FORBIDDEN = {
     "experiments": {"cli"},
     "runs": {"experiments", "cli"},
     "sweep": {"experiments", "cli"},
-    "hw": {"experiments", "report", "runs", "cli", "sweep", "tune"},
+    "hw": {"experiments", "report", "runs", "cli", "sweep", "tune", "gym"},
+    # the environments sit on the simulation, beside the run directories and the tools
+    "gym": {"experiments", "report", "runs", "cli", "sweep", "tune", "hw", "leaderboard"},
 }
+# nothing the environments build on may import them
+for _layer_below in ("control", "plants", "mujoco", "terrain", "analysis", "sim", "report"):
+    FORBIDDEN[_layer_below] = FORBIDDEN[_layer_below] | {"gym"}
 
 
 def _layer(module: str) -> str:

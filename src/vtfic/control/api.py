@@ -34,8 +34,10 @@ sections of :class:`vtfic.control.params.ControllerParams`) are set beside the c
 stack's attitude correction is off unless ``attitude.enabled`` is given: the controller owns the foot.
 
 A controller is named where a preset is named (``--controller``, ``control.controller`` in a scenario):
-``package.module:Class``, ``path/to/file.py:Class``, or the name of an entry point of the group
-``vtfic.controllers`` (:func:`find`).
+``package.module:Class``, ``path/to/file.py:Class``, the name of an entry point of the group
+``vtfic.controllers`` (:func:`find`), or a file that a loader of the group ``vtfic.controller_files``
+(keyed by the file's suffix) turns into a controller class: ``policy.onnx``, a trained policy
+(:mod:`vtfic.gym.policy`, the gym extra).
 """
 
 from __future__ import annotations
@@ -61,6 +63,8 @@ from .presets import PRESET_OPTIONS
 
 LEVELS = {"target": 1, "velocity": 2, "residual": 3}
 ENTRY_POINT_GROUP = "vtfic.controllers"
+#: suffix (``onnx``) → a function of the file's path that returns a controller class
+FILE_LOADER_GROUP = "vtfic.controller_files"
 #: the stack's option sections (ControllerParams' fields): a controller's own field may not take one
 STACK_SECTIONS = tuple(ControllerParams.model_fields)
 
@@ -176,16 +180,33 @@ def entry_points() -> dict[str, Any]:
     return {ep.name: ep for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP)}
 
 
+def file_loaders() -> dict[str, Any]:
+    """The installed loaders of controller files: suffix → its entry point (group ``vtfic.controller_files``)."""
+    return {ep.name: ep for ep in importlib.metadata.entry_points(group=FILE_LOADER_GROUP)}
+
+
+def _loaded_suffix(name: str) -> str | None:
+    """The suffix of a name that a file loader takes (``policy.onnx`` → ``onnx``), else None."""
+    suffix = Path(name).suffix.lstrip(".")
+    return suffix if suffix and suffix != "py" and ":" not in name and suffix in file_loaders() else None
+
+
+def _absolute(file: str, beside: Path | None) -> Path:
+    path = Path(file).expanduser()
+    if beside is not None and not path.is_absolute() and (Path(beside) / path).is_file():
+        path = Path(beside) / path
+    return path.resolve()
+
+
 def canonical(name: str, beside: Path | None = None) -> str:
     """A controller name as a scenario keeps it: a file path made absolute (a sweep's workers may start
     elsewhere), anything else unchanged.  ``beside``: a spec file's folder, against which a relative path
     is taken first (as a sweep's scenario path is)."""
+    if _loaded_suffix(name):
+        return str(_absolute(name, beside))
     path, sep, attr = name.rpartition(":")
     if sep and path.endswith(".py"):
-        file = Path(path).expanduser()
-        if beside is not None and not file.is_absolute() and (Path(beside) / file).is_file():
-            file = Path(beside) / file
-        return f"{file.resolve()}:{attr}"
+        return f"{_absolute(path, beside)}:{attr}"
     return name
 
 
@@ -213,6 +234,19 @@ def lookup(name: str) -> ControllerRef:
     """:func:`find` with the reason alone (a scenario's validator adds the field)."""
     if name in PRESET_OPTIONS:
         return ControllerRef(name)
+    suffix = _loaded_suffix(name)
+    if suffix:
+        file = Path(name).expanduser().resolve()
+        if not file.is_file():
+            raise ConfigError(f"no such file {file}")
+        loader = file_loaders()[suffix]
+        try:
+            cls = loader.load()(file)
+        except ConfigError:
+            raise
+        except Exception as exc:   # the loader or the file failed: one line
+            raise ConfigError(f"loading {file} with {loader.value} failed: {type(exc).__name__}: {exc}") from None
+        return ControllerRef(name, _check_class(cls), "file")
     path, sep, attr = name.rpartition(":")
     if sep:
         if not attr.isidentifier():
@@ -240,7 +274,8 @@ def lookup(name: str) -> ControllerRef:
             raise ConfigError(f"loading entry point {eps[name].value} failed: {type(exc).__name__}: {exc}") from None
         return ControllerRef(name, _check_class(cls), "entry point")
     choices = ", ".join(list(PRESET_OPTIONS) + sorted(eps))
-    raise ConfigError(f"must be a preset or an installed controller ({choices}), module:Class or file.py:Class")
+    files = "".join(f", file.{s}" for s in sorted(file_loaders()))
+    raise ConfigError(f"must be a preset or an installed controller ({choices}), module:Class, file.py:Class{files}")
 
 
 def split_options(ref: ControllerRef, options: dict) -> tuple[dict, dict]:

@@ -495,3 +495,166 @@ def run_robots(robots: list, workers: int = 1) -> None:
     with ThreadPoolExecutor(workers) as pool:
         for fut in [pool.submit(share, w) for w in range(workers)]:
             fut.result()
+
+
+# -- a batch of robots stepped from outside (vtfic.gym) -----------------------------------------------------------
+#: rows of a batch's per-robot signals at the period's start (what a run logs beside the measurement)
+(SIG_FOOT_HEIGHT, SIG_TERRAIN, SIG_FOOT_X) = range(3)
+#: a batch's per-robot sums over the periods of one step (the reward's terms)
+(SUM_FORCE, SUM_ATTITUDE, SUM_EFFORT) = range(3)
+#: the parameters of a step's outcome (vtfic.gym.config.Layout.outcome_parameters: scales, weights, limits)
+(OP_F0, OP_VLIM, OP_DIAG, OP_W_FORCE, OP_W_ATTITUDE, OP_W_EFFORT, OP_ATT_SCALE, OP_TIP, OP_HEIGHT, OP_ANGLE,
+ OP_RATE, OP_SPEED, OP_THETA, OP_SIZE) = range(14)
+
+
+@kernel
+def _robot_terrain(tf, ti, toff, ioff, b):
+    """Robot ``b``'s terrain tables out of a batch's concatenated ones."""
+    return TerrainTables(tf[toff[b]:toff[b + 1]], ti[ioff[b]:ioff[b + 1]])
+
+
+@kernel
+def step_sums(sums, b, force, f_d, v, pitch, roll, op):
+    """Add one period's reward terms of robot ``b`` to ``sums`` (vtfic.gym.config's reward): the mean squared
+    force deviation (F^e − F^d)/F^d, (β² + α²)/θ_0² and the mean squared foot velocity Ẋ^c/v_lim."""
+    dev = 0.0
+    eff = 0.0
+    n = force.shape[0]
+    for j in range(n):
+        e = (force[j] - f_d) / f_d
+        dev += e * e
+        u = v[j] / op[OP_VLIM]
+        eff += u * u
+    sums[b, SUM_FORCE] += dev / n
+    sums[b, SUM_ATTITUDE] += (pitch * pitch + roll * roll) / (op[OP_ATT_SCALE] * op[OP_ATT_SCALE])
+    sums[b, SUM_EFFORT] += eff / n
+
+
+@kernel
+def outcome(b, op, force, rel, rel0, vel, modes, body, z0, speed, target, diag, stop, sums, periods, obs, reward,
+            done):
+    """Robot ``b``'s observation row, reward and end after a step (the layout of vtfic.gym.config's docstring).
+
+    ``body`` (5,): z, β, α, β̇, α̇ (empty for the single leg); ``diag`` the controller's diagnostics (9, B, n);
+    ``sums`` the reward's terms over the step's ``periods``."""
+    n = force.shape[0]
+    k = 0
+    for j in range(n):
+        obs[b, k] = (force[j] - target) / target
+        obs[b, k + n] = (rel[j] - rel0[j]) / op[OP_HEIGHT]
+        obs[b, k + 2 * n] = vel[j] / op[OP_VLIM]
+        obs[b, k + 3 * n] = modes[j] / 4.0
+        k += 1
+    k = 4 * n
+    tipped = False
+    if body.shape[0] > 0:
+        obs[b, k] = (body[0] - z0) / op[OP_HEIGHT]
+        obs[b, k + 1] = body[1] / op[OP_ANGLE]
+        obs[b, k + 2] = body[2] / op[OP_ANGLE]
+        obs[b, k + 3] = body[3] / op[OP_RATE]
+        obs[b, k + 4] = body[4] / op[OP_RATE]
+        k += 5
+        tipped = abs(body[1]) > op[OP_TIP] or abs(body[2]) > op[OP_TIP]
+    obs[b, k] = speed / op[OP_SPEED]
+    obs[b, k + 1] = (target - op[OP_F0]) / op[OP_F0]
+    k += 2
+    if op[OP_DIAG] > 0.0:
+        for j in range(n):
+            obs[b, k + j] = (diag[5, b, j] - target) / target
+            obs[b, k + n + j] = diag[2, b, j] / target
+            obs[b, k + 2 * n + j] = diag[1, b, j] / op[OP_THETA]
+    reward[b] = -(op[OP_W_FORCE] * sums[b, SUM_FORCE] + op[OP_W_ATTITUDE] * sums[b, SUM_ATTITUDE]
+                  + op[OP_W_EFFORT] * sums[b, SUM_EFFORT]) / periods
+    done[b] = stop or tipped
+
+
+@kernel(nogil=True)
+def hex_batch(cf, ci, cs, sc, legs, hp, px, py, tf, ti, toff, ioff, target, ext, level, period, periods, stuck,
+              vlimit, no_contact, m_force, m_rel, m_vel, m_slope, m_speed, m_body, m_time, out_v, out_x, out_a,
+              out_stop, diag, work, sig, sums, op, reward_periods, rel0, z0, obs_target, obs, reward, done, ahead,
+              view):
+    """``periods`` control periods of B six-leg robots: each period one batch step of the controller, whose
+    per-leg output ``ext`` (B, 6) enters at ``level`` (2 foot velocities, 3 target offsets; see
+    :func:`vtfic.control.compiled.step_with`), then each robot's plant step (:func:`hex_step`); then each
+    robot's :func:`outcome` (its reward over ``reward_periods`` periods of ``sums``, which this adds to; its
+    observation against the target ``obs_target`` (B,) [N] of the time it ends at).
+
+    The measurement buffers ``m_*`` hold what the controller last saw, ``sig`` (B, 3, 6) the foot's world
+    height, the terrain under it and its x [m] at that period's start (a run's logged signals).  ``ahead``
+    (A,) [m]: the terrain's height under each leg that far ahead of the foot, relative to the foot's
+    terrain, into ``view`` (B, 6, A) (the privileged observation)."""
+    B = sc.shape[0]
+    tmp = np.empty(3)
+    for _ in range(periods):
+        for b in range(B):
+            for j in range(6):
+                m_force[b, j], m_rel[b, j] = legs[b, 2, j], legs[b, 0, j] - hp[b, HP_R]
+                m_vel[b, j], m_slope[b, j] = legs[b, 1, j], legs[b, 4, j]
+            m_speed[b] = sc[b, H_SPEED]
+            m_body[b, 0], m_body[b, 1], m_body[b, 2] = sc[b, H_Z], sc[b, H_PITCH], sc[b, H_ROLL]
+            m_body[b, 3], m_body[b, 4] = sc[b, H_PR], sc[b, H_RR]
+            m_body[b, 5], m_body[b, 6] = 0.0, 0.0   # the ideal accelerometer (HexapodPlant._measurement)
+            m_body[b, 7] = np.sum(legs[b, 2]) / hp[b, HP_MASS]
+            m_time[b] = sc[b, H_T]
+            sp, sr = math.sin(sc[b, H_PITCH]), math.sin(sc[b, H_ROLL])
+            for j in range(6):
+                sig[b, SIG_FOOT_HEIGHT, j] = sc[b, H_Z] + px[j] * sp + py[j] * sr + legs[b, 0, j] - hp[b, HP_R]
+                sig[b, SIG_TERRAIN, j] = legs[b, 3, j]
+                sig[b, SIG_FOOT_X, j] = sc[b, H_XB] + px[j]
+        core.step_with(cf, ci, cs, m_force, m_rel, m_vel, m_slope, m_speed, m_body, m_time, target, True, out_v,
+                       out_x, out_a, out_stop, diag, work, ext, (level, 0))
+        for b in range(B):
+            step_sums(sums, b, m_force[b], target[b], out_v[b], m_body[b, 1], m_body[b, 2], op)
+            hex_step(sc[b], legs[b], hp[b], px, py, _robot_terrain(tf, ti, toff, ioff, b), out_v[b], out_stop[b],
+                     period, stuck[b], vlimit[b], no_contact[b])
+    rel = np.empty(6)
+    body = np.empty(5)
+    for b in range(B):
+        for j in range(6):
+            rel[j] = legs[b, 0, j] - hp[b, HP_R]
+        body[0], body[1], body[2], body[3], body[4] = sc[b, H_Z], sc[b, H_PITCH], sc[b, H_ROLL], sc[b, H_PR], \
+            sc[b, H_RR]
+        outcome(b, op, legs[b, 2], rel, rel0[b], legs[b, 1], cs.mode[b], body, z0[b], sc[b, H_SPEED],
+                obs_target[b], diag, out_stop[b], sums, reward_periods, obs, reward, done)
+        tt = _robot_terrain(tf, ti, toff, ioff, b)
+        for j in range(6):
+            x = sc[b, H_XB] + px[j]
+            for q in range(ahead.shape[0]):
+                sample(tt, j, x + ahead[q], tmp)
+                view[b, j, q] = tmp[0] - legs[b, 3, j]
+
+
+@kernel(nogil=True)
+def leg_batch(cf, ci, cs, sc, lp, tf, ti, toff, ioff, target, ext, level, period, periods, m_force, m_rel, m_vel,
+              m_slope, m_speed, m_body, m_time, out_v, out_x, out_a, out_stop, diag, work, sig, sums, op,
+              reward_periods, rel0, z0, obs_target, obs, reward, done, ahead, view):
+    """:func:`hex_batch` for B single-leg robots (no body: no attitude term, no tipping)."""
+    B = sc.shape[0]
+    tmp = np.empty(3)
+    for _ in range(periods):
+        for b in range(B):
+            tt = _robot_terrain(tf, ti, toff, ioff, b)
+            sample(tt, 0, sc[b, L_XB], tmp)
+            m_force[b, 0], m_rel[b, 0], m_vel[b, 0], m_slope[b, 0] = sc[b, L_F], sc[b, L_Z], sc[b, L_ZD], tmp[1]
+            m_speed[b] = sc[b, L_SPEED]
+            m_time[b] = sc[b, L_T]
+            sig[b, SIG_FOOT_HEIGHT, 0], sig[b, SIG_TERRAIN, 0], sig[b, SIG_FOOT_X, 0] = sc[b, L_Z], tmp[0], sc[b, L_XB]
+        core.step_with(cf, ci, cs, m_force, m_rel, m_vel, m_slope, m_speed, m_body, m_time, target, False, out_v,
+                       out_x, out_a, out_stop, diag, work, ext, (level, 0))
+        for b in range(B):
+            step_sums(sums, b, m_force[b], target[b], out_v[b], 0.0, 0.0, op)
+            leg_step(sc[b], lp[b], _robot_terrain(tf, ti, toff, ioff, b), out_v[b, 0], out_x[b, 0], out_stop[b],
+                     period, False, np.inf, False)
+    one = np.empty(1)
+    no_body = np.empty(0)
+    for b in range(B):
+        force, rel, vel = one.copy(), one.copy(), one.copy()
+        force[0], rel[0], vel[0] = sc[b, L_F], sc[b, L_Z], sc[b, L_ZD]
+        outcome(b, op, force, rel, rel0[b], vel, cs.mode[b], no_body, z0[b], sc[b, L_SPEED], obs_target[b], diag,
+                out_stop[b], sums, reward_periods, obs, reward, done)
+        tt = _robot_terrain(tf, ti, toff, ioff, b)
+        sample(tt, 0, sc[b, L_XB], tmp)
+        here = tmp[0]
+        for q in range(ahead.shape[0]):
+            sample(tt, 0, sc[b, L_XB] + ahead[q], tmp)
+            view[b, 0, q] = tmp[0] - here

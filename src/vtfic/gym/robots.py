@@ -1,0 +1,481 @@
+"""The robots behind vtfic's environments: B robots stepped a few control periods at a time, with a policy's
+per-leg output entering the controller of each (its safety layer included) at one of the API's levels.
+
+* :class:`ReducedBatch`: B reduced robots (six legs or one) in one compiled call per step
+  (:func:`vtfic.sim.compiled.hex_batch` / ``leg_batch``), shared across ``threads`` threads, each robot with
+  its own scenario (terrain, speed, ground) and one controller parameter set for all;
+* :class:`PlantLoop`: one robot on any plant object (MuJoCo, or a reduced plant with a fault injector),
+  the plant in Python and the controller's compiled step called once a period.
+
+Both are built from the :class:`~vtfic.sim.scenario.Built` simulations of their robots, so an episode runs
+exactly what ``vtfic run`` builds for its scenario; both expose the same batch arrays (``force``, ``rel``,
+``vel``, ``body``, ``speed``, ``modes``, ``target``, …) that :class:`vtfic.gym.config.Layout` reads, and can
+log an episode as a run does (:meth:`_Batch.result`).
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any
+
+import numpy as np
+
+from ..control import compiled as core
+from ..control.redundancy import summary as monitor_summary
+from ..interfaces import Command
+from ..kernels import entry_point
+from ..sim import compiled as sc_mod
+from ..sim.runner import run_counters
+from ..sim.scenario import Built
+from ..terrain.compiled import ROAD_SAMPLER, sample, terrain_tables
+from ..trajectory import SIGNALS, Result
+from ..validation import ConfigError, flat
+from .config import ACTION_LEVEL, Layout
+
+
+def _rows(dst: Any, src: Any, rows: np.ndarray) -> None:
+    """Copy a one-robot state ``src`` into ``rows`` of a batch state ``dst`` (nested tuples of arrays)."""
+    if isinstance(dst, tuple):
+        for d, s in zip(dst, src):
+            _rows(d, s, rows)
+    else:
+        dst[rows] = src[0]
+
+
+def _shard(state: Any, lo: int, hi: int) -> Any:
+    """Rows lo…hi−1 of a batch state, as views (the same memory)."""
+    if isinstance(state, tuple):
+        return type(state)(*(_shard(s, lo, hi) for s in state))
+    return state[lo:hi]
+
+
+class _Robot:
+    """One robot's counters, in the shape ``run_counters`` reads (a run's ``counters``)."""
+
+    def __init__(self, batch: _Batch, row: int, plant: Any):
+        self.batch, self.row, self.plant = batch, row, plant
+
+    @property
+    def state(self):
+        return self.batch.cs
+
+    non_finite_commands = property(lambda self: int(self.state.non_finite_commands[self.row]))
+    rejected_samples = property(lambda self: int(self.state.rejected_samples[self.row]))
+    guard_trips = property(lambda self: {k: int(self.state.guard_trips[self.row, i])
+                                         for i, k in enumerate(core.GUARD_KINDS)})
+    mode_changes = property(lambda self: core.events(self.state, self.row, self.batch.leg_names))
+    guard_log = property(lambda self: core.guard_log(self.state, self.row, self.batch.leg_names))
+    monitor = property(lambda self: monitor_summary(_shard(self.state.rd, self.row, self.row + 1)))
+
+
+class _Batch:
+    """The controller side of B robots: one parameter set, the batch state, its buffers and the step."""
+
+    def __init__(self, builts: list[Built], layout: Layout):
+        first = builts[0]
+        self.layout = layout
+        self.level = ACTION_LEVEL[layout.cfg.action]
+        self.op = layout.outcome_parameters()
+        self.low, self.high = layout.bounds
+        self.params = first.resolved.params
+        self.leg_names = tuple(first.plant.leg_names)
+        self.B, self.n = len(builts), len(self.leg_names)
+        self.packed = core.pack(self.params, self.n)
+        self.period = float(self.params.period)
+        self.ahead = np.asarray(layout.cfg.ahead if layout.cfg.privileged else (), float)
+        B, n = self.B, self.n
+        self.m = core.measurement_buffers(B, n)
+        self.out = core.new_outputs(B, n)
+        self.work: tuple = ()   # the step's work buffers, once the state's predictor order is known
+        self.ext = np.zeros((B, n))
+        self.target = np.empty(B)        # F^d over the step [N]
+        self.obs_target = np.empty(B)    # F^d at the time the step ends at (the observation's) [N]
+        self.sig = np.zeros((B, 3, n))
+        self.sums = np.zeros((B, 3))
+        self.obs = np.zeros((B, layout.size), np.float32)
+        self.reward = np.zeros(B)
+        self.done = np.zeros(B, bool)
+        self.view = np.zeros((B, n, len(self.ahead)))
+        self.rel0, self.z0 = np.zeros((B, n)), np.zeros(B)
+        self.k_e, self.b_e = np.zeros(B), np.zeros(B)
+        self.f0 = np.zeros(B)                # [N] each robot's nominal target
+        self.stepped = np.zeros(0, int)      # the robots whose scenario steps its target
+        self.builts: list[Built] = list(builts)
+        self.cs: core.ControllerState | None = None
+        self.log: dict[str, list] | None = None
+
+    def check_params(self, built: Built) -> None:
+        """Every robot of a batch shares one controller parameter set: refuse a scenario that changes it."""
+        if built.resolved.params != self.params:
+            mine, theirs = flat(self.params.model_dump()), flat(built.resolved.params.model_dump())
+            key = next(k for k in mine if mine[k] != theirs.get(k))
+            raise ConfigError(f"randomize: scenario {built.scenario.name!r} gives the controller {key} = {theirs[key]} "
+                              f"where the batch's is {mine[key]}; every robot of a batch shares one controller "
+                              "parameter set (draw plant, terrain and speed keys)")
+
+    def init_rows(self, rows: np.ndarray, measurements: list) -> None:
+        """Each row's controller state from its plant's first measurement (``VTFICController.reset``)."""
+        one = core.measurement_buffers(1, self.n)
+        for row, m in zip(rows, measurements):
+            has_body = core.load_measurement(m, one)
+            state = core.init(self.packed, one, has_body)
+            if self.cs is None:   # the first reset: the batch's state, every row then set below
+                self.cs = core.init(self.packed, core.measurement_buffers(self.B, self.n), has_body)
+                self.work = core.scratch(self.n, self.cs.pred_w.shape[2])
+            _rows(self.cs, state, np.array([row]))
+            self.rel0[row] = np.asarray(m.foot_height, float).reshape(self.n)
+            self.z0[row] = float(m.body_height) if m.body_height is not None else 0.0
+            resolved = self.builts[row].resolved
+            self.k_e[row], self.b_e[row] = resolved.k_e, resolved.b_e
+            self.f0[row] = resolved.params.target_force
+        self.stepped = np.array([b for b, built in enumerate(self.builts) if built.resolved.target_steps], int)
+        self.set_targets()
+        self.sums[rows] = 0.0
+        for row in rows:   # the first observation of each restarted robot
+            self.outcome(row, 1)
+
+    def outcome(self, row: int, periods: int) -> None:
+        """Robot ``row``'s observation, reward and end from its plant's measurement now (the compiled
+        :func:`vtfic.sim.compiled.outcome`)."""
+        body = self.body[row] if self.n == 6 else np.empty(0)
+        sc_mod.outcome(row, self.op, np.ascontiguousarray(self.force[row]), np.ascontiguousarray(self.rel[row]),
+                       self.rel0[row], np.ascontiguousarray(self.vel[row]), self.cs.mode[row],
+                       np.ascontiguousarray(body), self.z0[row], float(self.speed[row]), float(self.obs_target[row]),
+                       self.diagnostic_buffer(), bool(self.stop[row]), self.sums, periods, self.obs, self.reward,
+                       self.done)
+
+    def diagnostic_buffer(self) -> np.ndarray:
+        return self.out[4]
+
+    def clip(self, actions: np.ndarray) -> None:
+        """The policy's actions ``(B, n)`` into the controller's external output, clipped to the action box
+        (a NaN stays NaN: the safety layer's to handle)."""
+        np.clip(np.asarray(actions).reshape(self.B, self.n), self.low, self.high, out=self.ext)
+    # -- what the environments read -----------------------------------------------------------------------------
+    @property
+    def modes(self) -> np.ndarray:
+        return self.cs.mode
+
+    @property
+    def stop(self) -> np.ndarray:
+        return (self.cs.mode == core.STOP).any(1)
+
+    @property
+    def diagnostics(self) -> dict[str, np.ndarray]:
+        return core.named_diagnostics(self.diagnostic_buffer(), (self.B, self.n))
+
+    def set_targets(self, periods: int = 0) -> None:
+        """F^d(t) of each robot [N] now, and ``periods`` control periods on: the nominal target, and the
+        scenario's target steps where it has them (``Resolved.target``, robot by robot: few have any)."""
+        self.target[:] = self.f0
+        self.obs_target[:] = self.f0
+        for b in self.stepped:
+            resolved, t = self.builts[b].resolved, float(self.time[b])
+            self.target[b] = resolved.target(t)
+            self.obs_target[b] = resolved.target(t + periods * self.period)
+
+    def info(self) -> dict[str, np.ndarray]:
+        s = self.cs
+        return {"time": self.time.copy(), "modes": s.mode.copy(), "guard_trips": s.guard_trips.copy(),
+                "non_finite_commands": s.non_finite_commands.copy(), "mode_changes": s.n_events.copy(),
+                "rejected_samples": s.rejected_samples.copy()}
+
+    # -- recording one robot's episode as a run -------------------------------------------------------------------
+    def start_log(self) -> None:
+        self.log = {name: [] for name in ("time", *SIGNALS, "body_height", "pitch", "roll")}
+
+    def log_period(self) -> None:
+        """Row k of a run from the buffers of the period just computed (robot 0)."""
+        log, m, (v, x, *_) = self.log, self.m, self.out
+        log["time"].append(float(m.time[0]))
+        log["F_e"].append(self.true_force())
+        log["F_sensor"].append(m.force[0].copy())
+        log["F_d"].append(np.full(self.n, self.target[0]))
+        for name, value in self.diagnostics.items():
+            log[name].append(value[0].copy())
+        log["cmd_velocity"].append(v[0].copy())
+        log["cmd_position"].append(x[0].copy())
+        for i, name in enumerate(("foot_height", "terrain_height", "foot_x")):
+            log[name].append(self.sig[0, i].copy())
+        for i, name in enumerate(("body_height", "pitch", "roll")):
+            log[name].append(float(m.body[0, i]))
+
+    def true_force(self) -> np.ndarray:
+        """Robot 0's true contact forces at the period's start [N] (what the controller saw, without faults)."""
+        return self.m.force[0].copy()
+
+    def result(self, plant: Any, faults_injected: int = 0) -> Result:
+        """The logged episode of robot 0 as a run's trajectory."""
+        log = self.log
+        signals = {name: np.array(log[name]) for name in SIGNALS}
+        body = {name: np.array(log[name]) for name in ("body_height", "pitch", "roll")} if self.n == 6 else {}
+        return Result(time=np.array(log["time"]), leg_names=self.leg_names, signals=signals,
+                      counters=run_counters(_Robot(self, 0, plant), plant, faults_injected), body=body)
+
+
+class ReducedBatch(_Batch):
+    """B reduced robots of one kind (six legs or one), stepped in one compiled call (module docstring)."""
+
+    def __init__(self, builts: list[Built], layout: Layout, threads: int = 1):
+        super().__init__(builts, layout)
+        self.six = self.n == 6
+        B = self.B
+        if self.six:
+            self.sc, self.legs = np.zeros((B, 10)), np.zeros((B, 5, 6))
+            self.hp = np.zeros((B, 11))
+            self.stuck, self.no_contact = np.zeros((B, 6), bool), np.zeros((B, 6), bool)
+            self.vlimit = np.full((B, 6), np.inf)
+            self.px, self.py = builts[0].plant.px.copy(), builts[0].plant.py.copy()
+        else:
+            self.sc, self.lp = np.zeros((B, 9)), np.zeros((B, 12))
+        self.tables: list = [None] * B
+        self.threads = max(1, min(int(threads), B))
+        self._pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
+        self._shards: list[tuple] = []
+        self.out[4].fill(0.0)   # a restarted robot's diagnostics before its first step (the shards hold theirs)
+        self.reset_rows(np.arange(B), builts)
+
+    def reset_rows(self, rows, builts: list[Built]) -> None:
+        """Start ``rows`` afresh on the given simulations (their plants reset, their controllers initialised)."""
+        rows = np.asarray(rows, int)
+        measurements = []
+        for row, built in zip(rows, builts):
+            self.check_params(built)
+            plant = built.plant
+            meas = plant.reset()
+            self.builts[row] = built
+            if self.six:
+                self.sc[row], self.legs[row], self.hp[row] = plant.sc, plant.legs, plant.hp
+                if not np.array_equal(plant.px, self.px) or not np.array_equal(plant.py, self.py):
+                    raise ConfigError("randomize: plant.spacing must be one for every robot of a batch")
+                f = plant.faults
+                self.stuck[row], self.no_contact[row] = f.stuck, f.no_contact
+                self.vlimit[row] = np.asarray(f.velocity_limit, float)
+                plant.sc, plant.legs = self.sc[row], self.legs[row]   # the plant reads the batch's rows
+            else:
+                self.sc[row], self.lp[row] = plant.sc, plant.lp
+                plant.sc = self.sc[row]
+            self.tables[row] = plant.tt
+            measurements.append(meas)
+        self._pack_terrain()
+        self._shards = []
+        self.init_rows(rows, measurements)
+        self._shards = self._make_shards()
+
+    def _pack_terrain(self) -> None:
+        tf = [t.f for t in self.tables]
+        ti = [t.i for t in self.tables]
+        self.tf, self.ti = np.concatenate(tf), np.concatenate(ti)
+        self.toff = np.concatenate([[0], np.cumsum([len(a) for a in tf])]).astype(np.int64)
+        self.ioff = np.concatenate([[0], np.cumsum([len(a) for a in ti])]).astype(np.int64)
+
+    def _make_shards(self) -> list[tuple]:
+        """The kernel's arguments for each thread's rows (views of the batch's arrays)."""
+        cuts = np.linspace(0, self.B, self.threads + 1).astype(int)
+        out = []
+        for lo, hi in zip(cuts[:-1], cuts[1:]):
+            rows = slice(lo, hi)
+            cs = _shard(self.cs, lo, hi)
+            m = core.MeasurementArrays(*(a[rows] for a in self.m))
+            # each thread its own diagnostics, contiguous (a slice of the batch's would compile anew)
+            o = (*(a[rows] for a in self.out[:4]), np.zeros((len(core.DIAGNOSTICS), hi - lo, self.n)))
+            work = core.scratch(self.n, self.cs.pred_w.shape[2]) if lo else self.work
+            toff, ioff = self.toff[lo:hi + 1], self.ioff[lo:hi + 1]
+            common = (self.packed.f, self.packed.i, cs, self.sc[rows])
+            tail = (work, self.sig[rows], self.sums[rows], self.op, 1, self.rel0[rows], self.z0[rows],
+                    self.obs_target[rows], self.obs[rows], self.reward[rows], self.done[rows], self.ahead,
+                    self.view[rows])
+            if self.six:
+                args = common + (self.legs[rows], self.hp[rows], self.px, self.py, self.tf, self.ti, toff, ioff,
+                                 self.target[rows], self.ext[rows], self.level, self.period, 1, self.stuck[rows],
+                                 self.vlimit[rows], self.no_contact[rows], *m, *o, *tail)
+            else:
+                args = common + (self.lp[rows], self.tf, self.ti, toff, ioff, self.target[rows], self.ext[rows],
+                                 self.level, self.period, 1, *m, *o, *tail)
+            out.append(args)
+        kernel = sc_mod.hex_batch if self.six else sc_mod.leg_batch
+        self._kernel = entry_point(kernel, out[0])
+        return out
+
+    # the kernels' argument positions: the periods to run, the diagnostics, the reward's periods
+    _PERIODS = {True: 16, False: 13}
+    _DIAG_ARG = {True: 31, False: 25}
+    _REWARD_PERIODS = {True: 36, False: 30}
+
+    def step(self, actions: np.ndarray, periods: int) -> None:
+        """``periods`` control periods with the policy's per-leg ``actions`` (B, n); then ``obs``, ``reward``
+        and ``done`` hold the step's outcome."""
+        self.clip(actions)
+        self.sums.fill(0.0)
+        if self.log is None:
+            self.set_targets(periods)
+            self._run(periods, periods)
+            return
+        for _ in range(periods):   # a recorded episode: one period a call, each logged
+            self.set_targets(1)
+            self._run(1, periods)
+            self.log_period()
+
+    def diagnostic_buffer(self) -> np.ndarray:
+        if not self._shards:   # while restarting robots: no step of theirs yet
+            return self.out[4]
+        return np.concatenate([args[self._DIAG_ARG[self.six]] for args in self._shards], 1)
+
+    def _run(self, periods: int, reward_periods: int) -> None:
+        k, r = self._PERIODS[self.six], self._REWARD_PERIODS[self.six]
+        calls = []
+        for args in self._shards:
+            a = list(args)
+            a[k], a[r] = periods, reward_periods
+            calls.append(a)
+        if self._pool is None:
+            self._kernel(*calls[0])
+        else:
+            for fut in [self._pool.submit(self._kernel, *a) for a in calls]:
+                fut.result()
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown()
+
+    # -- the plants' state (what they measure now) ----------------------------------------------------------------
+    @property
+    def time(self) -> np.ndarray:
+        return self.sc[:, sc_mod.H_T if self.six else sc_mod.L_T]
+
+    @property
+    def speed(self) -> np.ndarray:
+        return self.sc[:, sc_mod.H_SPEED if self.six else sc_mod.L_SPEED]
+
+    @property
+    def force(self) -> np.ndarray:
+        return self.legs[:, 2] if self.six else self.sc[:, sc_mod.L_F:sc_mod.L_F + 1]
+
+    @property
+    def rel(self) -> np.ndarray:
+        return self.legs[:, 0] - self.hp[:, sc_mod.HP_R:sc_mod.HP_R + 1] if self.six \
+            else self.sc[:, sc_mod.L_Z:sc_mod.L_Z + 1]
+
+    @property
+    def vel(self) -> np.ndarray:
+        return self.legs[:, 1] if self.six else self.sc[:, sc_mod.L_ZD:sc_mod.L_ZD + 1]
+
+    @property
+    def body(self) -> np.ndarray:
+        s = self.sc
+        return s[:, [sc_mod.H_Z, sc_mod.H_PITCH, sc_mod.H_ROLL, sc_mod.H_PR, sc_mod.H_RR]]
+
+
+class PlantLoop(_Batch):
+    """One robot on a plant object (MuJoCo, or a reduced plant with faults): the plant steps in Python, the
+    controller's compiled step once a period with the policy's output, as :func:`vtfic.sim.runner.simulate`
+    runs a scenario."""
+
+    def __init__(self, built: Built, layout: Layout):
+        super().__init__([built], layout)
+        self._step = None
+        self.reset_rows(np.array([0]), [built])
+
+    def reset_rows(self, rows, builts: list[Built]) -> None:
+        built = builts[0]
+        self.check_params(built)
+        self.builts[0] = built
+        self.plant = built.plant
+        self.faults = built.faults
+        self.meas = self.plant.reset()
+        self.init_rows(np.array([0]), [self.meas])
+        terrain = built.resolved.terrain
+        py = getattr(self.plant, "py", None)
+        self.tables = terrain_tables(terrain, np.asarray(py if py is not None else [0.0], float), ROAD_SAMPLER) \
+            if len(self.ahead) else None
+
+    def step(self, actions: np.ndarray, periods: int) -> None:
+        self.clip(actions)
+        self.sums.fill(0.0)
+        v, x, a, stop, diag = self.out
+        for _ in range(periods):
+            self.set_targets()
+            t = float(self.meas.time)
+            seen = self.meas
+            if self.faults is not None:
+                self.faults.apply_plant(t, self.plant)
+                seen = self.faults.measure(self.meas)
+            has_body = core.load_measurement(seen, self.m)
+            sig = self.plant.signals()
+            self.sig[0] = np.array([sig["foot_height"], sig["terrain_height"], sig["foot_x"]])
+            args = (self.packed.f, self.packed.i, self.cs, *self.m, self.target, has_body, v, x, a, stop, diag,
+                    self.work, self.ext, (self.level, 0))
+            if self._step is None:
+                self._step = entry_point(core.step_with, args)
+            self._step(*args)
+            body = self.m.body[0]
+            sc_mod.step_sums(self.sums, 0, np.asarray(self.meas.force, float), self.target[0], v[0],
+                             body[1] if has_body else 0.0, body[2] if has_body else 0.0, self.op)
+            if self.log is not None:
+                self.log_period()
+            cmd = Command(velocity=v.reshape(self.n).copy(), position=x.reshape(self.n).copy(),
+                          acceleration=a.reshape(self.n).copy(), stop=bool(stop.any()))
+            period = self.period if self.faults is None else self.faults.period_for(t)
+            self.meas = self.plant.step(cmd, period)
+        if len(self.ahead):
+            self._look_ahead()
+        self.set_targets()   # the observation's F^d: now's
+        self.outcome(0, periods)
+
+    def true_force(self) -> np.ndarray:
+        return np.asarray(self.meas.force, float).copy()
+
+    def _look_ahead(self) -> None:
+        sig = self.plant.signals()
+        tmp = np.empty(3)
+        for j in range(self.n):
+            x = float(np.asarray(sig["foot_x"]).reshape(-1)[j])
+            here = float(np.asarray(sig["terrain_height"]).reshape(-1)[j])
+            for q, d in enumerate(self.ahead):
+                sample(self.tables, j, x + d, tmp)
+                self.view[0, j, q] = tmp[0] - here
+
+    def close(self) -> None:
+        self.plant.close()
+
+    @property
+    def time(self) -> np.ndarray:
+        return np.array([float(self.meas.time)])
+
+    @property
+    def speed(self) -> np.ndarray:
+        return np.array([float(np.asarray(self.meas.speed).reshape(-1)[0])])
+
+    @property
+    def force(self) -> np.ndarray:
+        return np.asarray(self.meas.force, float).reshape(1, self.n)
+
+    @property
+    def rel(self) -> np.ndarray:
+        return np.asarray(self.meas.foot_height, float).reshape(1, self.n)
+
+    @property
+    def vel(self) -> np.ndarray:
+        return np.asarray(self.meas.foot_velocity, float).reshape(1, self.n)
+
+    @property
+    def body(self) -> np.ndarray:
+        m = self.meas
+        vals = [m.body_height, m.pitch, m.roll, m.pitch_rate, m.roll_rate]
+        return np.array([[0.0 if v is None else float(v) for v in vals]])
+
+
+def engine_for(builts: list[Built], layout: Layout, threads: int = 1) -> _Batch:
+    """The engine of a batch: compiled reduced robots where every robot is one (fault-free, numba), else one
+    robot's plant loop."""
+    compiled = all(b.resolved.backend == "numba" and b.faults is None and b.scenario.plant.kind != "mujoco"
+                   for b in builts)
+    if compiled:
+        return ReducedBatch(builts, layout, threads)
+    if len(builts) != 1:
+        raise ConfigError("a vector environment runs reduced, fault-free robots on the numba backend; use "
+                          "gymnasium.vector.SyncVectorEnv for MuJoCo or faults")
+    return PlantLoop(builts[0], layout)
+
+
+__all__ = ["PlantLoop", "ReducedBatch", "engine_for"]

@@ -1,0 +1,300 @@
+"""vtfic.gym: the environments follow Gymnasium's API, run what `vtfic run` runs, and keep the safety layer
+between the action and the legs."""
+
+import warnings
+
+import numpy as np
+import pytest
+
+gymnasium = pytest.importorskip("gymnasium")
+from gymnasium.utils.env_checker import check_env  # noqa: E402
+from gymnasium.vector import SyncVectorEnv  # noqa: E402
+
+import vtfic.gym  # noqa: E402  (registers the environments)
+from vtfic.sim.api import run_scenario  # noqa: E402
+from vtfic.sim.scenario import scenario  # noqa: E402
+from vtfic.validation import ConfigError  # noqa: E402
+
+pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")   # Gymnasium's advice on unbounded boxes
+SHORT = {"run.x_end": 0.25}   # 0.25 s episodes at 1 m/s: autoresets within a few hundred steps
+
+
+def _episode(env, action, seed=0):
+    obs, info = env.reset(seed=seed)
+    while True:
+        obs, reward, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            return obs, info, terminated
+
+
+@pytest.mark.parametrize("env_id,options", [
+    ("vtfic/Hexapod-v0", {}),
+    ("vtfic/Hexapod-v0", {"action": "velocity", "diagnostics": True}),
+    ("vtfic/Hexapod-v0", {"privileged": True, "periods_per_step": 5}),
+    ("vtfic/Leg-v0", {}),
+])
+def test_check_env_passes(env_id, options):
+    env = gymnasium.make(env_id, **options).unwrapped
+    check_env(env, skip_render_check=True)
+    assert env.observation_space.contains(env.reset(seed=1)[0])
+
+
+@pytest.mark.parametrize("plant,name", [("hexapod", "single-slope"), ("leg", "single-slope"),
+                                        ("hexapod", "force-step")])
+def test_zero_residual_over_recommended_reproduces_vtfic_run_exactly(plant, name):
+    env = gymnasium.make("vtfic/Hexapod-v0" if plant == "hexapod" else "vtfic/Leg-v0", record=True,
+                         scenario=name).unwrapped
+    _, info, terminated = _episode(env, np.zeros(env.action_space.shape, np.float32), seed=3)
+    assert not terminated
+    run = run_scenario(env.built.scenario)
+    assert info["metrics"] == run.metrics
+    assert env.built.scenario.control.preset == "recommended"
+
+
+def test_a_residual_changes_the_run():
+    """The equality above is not vacuous: a constant offset on one leg changes the metrics."""
+    env = gymnasium.make("vtfic/Hexapod-v0", record=True).unwrapped
+    _, info, _ = _episode(env, np.array([0, 0, 0, 0, 50, 0], np.float32), seed=3)
+    run = run_scenario(env.built.scenario)
+    assert info["metrics"]["dev_f"] != run.metrics["dev_f"]
+
+
+def test_n_single_envs_equal_the_vector_env():
+    options = dict(set=SHORT, randomize={"speed": [0.6, 1.4], "plant.k_e": [3000.0, 8000.0],
+                                         "scenario": ["single-slope", "flat"]})
+    n = 3
+    vec = gymnasium.make_vec("vtfic/Hexapod-v0", num_envs=n, vectorization_mode="vector_entry_point", **options)
+    sync = SyncVectorEnv([lambda: gymnasium.make("vtfic/Hexapod-v0", **options) for _ in range(n)])
+    assert vec.metadata["autoreset_mode"] == sync.metadata["autoreset_mode"]
+    o1, _ = vec.reset(seed=7)
+    o2, _ = sync.reset(seed=7)
+    np.testing.assert_array_equal(o1, o2)
+    rng = np.random.default_rng(0)
+    ends = 0
+    for _ in range(700):
+        a = rng.uniform(-100, 100, (n, 6)).astype(np.float32)
+        s1, s2 = vec.step(a), sync.step(a)
+        for x, y in zip(s1[:4], s2[:4]):
+            np.testing.assert_array_equal(x, y)
+        np.testing.assert_array_equal(s1[4]["modes"], s2[4]["modes"])
+        ends += int(np.sum(s1[3]))
+    assert ends >= n   # every robot's episode ended and restarted at least once
+
+
+def test_seeding_is_reproducible_and_draws_differ():
+    env = gymnasium.make("vtfic/Hexapod-v0", randomize={"speed": [0.5, 2.0]}).unwrapped
+    env.reset(seed=11)
+    first = env.built.scenario.speed
+    obs_a = [env.step(np.full(6, 20.0, np.float32))[0] for _ in range(50)]
+    env.reset(seed=11)
+    assert env.built.scenario.speed == first
+    obs_b = [env.step(np.full(6, 20.0, np.float32))[0] for _ in range(50)]
+    np.testing.assert_array_equal(obs_a, obs_b)
+    speeds = {(env.reset(seed=s), env.built.scenario.speed)[1] for s in range(5)}
+    assert len(speeds) == 5 and all(0.5 <= v <= 2.0 for v in speeds)
+    env.reset(seed=1, options={"set": {"speed": 1.25}})
+    assert env.built.scenario.speed == 1.25
+
+
+def test_a_nan_action_hands_its_leg_to_ic_and_never_reaches_the_legs():
+    env = gymnasium.make("vtfic/Hexapod-v0").unwrapped
+    env.reset(seed=0)
+    action = np.zeros(6, np.float32)
+    action[4] = np.nan
+    obs, reward, terminated, truncated, info = env.step(action)
+    assert info["modes"][4] == 1 and np.all(info["modes"][[0, 1, 2, 3, 5]] == 0)
+    assert np.all(np.isfinite(obs)) and np.isfinite(reward)
+    assert np.all(np.isfinite(env.engine.out[0]))
+
+
+def test_velocity_actions_stay_within_the_guards_limits():
+    env = gymnasium.make("vtfic/Hexapod-v0", action="velocity").unwrapped
+    env.reset(seed=0)
+    limit = env.built.resolved.params.impedance.velocity_limit
+    accel = env.built.resolved.params.safety.acceleration_limit
+    period = env.built.resolved.params.period
+    assert env.action_space.high[0] == np.float32(limit)
+    previous = np.zeros(6)
+    info = {}
+    for k in range(40):   # a policy that slams between the box's ends (and beyond it)
+        _, _, terminated, _, info = env.step(np.full(6, 50.0 if k % 2 else -50.0, np.float32))
+        v = env.engine.out[0][0].copy()
+        assert np.all(np.abs(v) <= limit + 1e-12)
+        assert np.all(np.abs(v - previous) <= accel * period * (1 + 1e-9))
+        previous = v
+        if terminated:
+            break
+    assert info["guard_trips"][2] > 0   # the acceleration limit acted, and info says so
+
+
+def test_the_body_tipping_past_its_limit_terminates():
+    env = gymnasium.make("vtfic/Hexapod-v0", action="velocity", tip_limit_deg=0.2).unwrapped
+    env.reset(seed=0)
+    push = np.array([0.2, 0.2, 0.2, -0.2, -0.2, -0.2], np.float32)   # left legs extend, right retract: roll
+    for _ in range(2000):
+        obs, reward, terminated, truncated, info = env.step(push)
+        if terminated or truncated:
+            break
+    assert terminated and not truncated
+    assert abs(env.engine.body[0, 2]) > np.radians(0.2)
+
+
+@pytest.mark.parametrize("options,message", [
+    ({"action": "torque"}, "action = 'torque'"),
+    ({"base": "nope"}, "base = 'nope'"),
+    ({"periods_per_step": 0}, "periods_per_step = 0"),
+    ({"max_offset": -1.0}, "max_offset = -1.0"),
+    ({"set": {"speed": -3}}, "speed"),
+    ({"randomize": {"speed": [2.0, 1.0]}}, "randomize.speed"),
+    ({"colour": "red"}, "colour"),
+])
+def test_bad_options_are_one_line_naming_the_field(options, message):
+    with pytest.raises(ConfigError) as exc:
+        gymnasium.make("vtfic/Hexapod-v0", **options).unwrapped.reset(seed=0)
+    assert message in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_the_vector_env_refuses_what_it_cannot_batch():
+    with pytest.raises(ConfigError, match="SyncVectorEnv"):
+        vtfic.gym.VtficVectorEnv(2, plant="hexapod", set={"faults": [{"kind": "force-dropout", "leg": "RM",
+                                                                      "start": 0.1, "end": 0.2}]})
+
+
+def test_privileged_view_is_the_true_terrain_ahead():
+    env = gymnasium.make("vtfic/Hexapod-v0", privileged=True, ahead=(0.0, 0.3)).unwrapped
+    obs, _ = env.reset(seed=0)
+    terrain = env.built.resolved.terrain
+    rm = 4
+    for _ in range(450):
+        obs, *_ = env.step(np.zeros(6, np.float32))
+    view = obs["privileged"][:12].reshape(6, 2)
+    assert view[rm, 0] == pytest.approx(0.0, abs=1e-6)
+    foot_x = env.engine.sc[0, 2] + env.engine.px[rm]
+    from vtfic.interfaces import track_y
+    y = track_y("RM")
+    expected = (terrain.height(np.array([foot_x + 0.3]), y)[0] - terrain.height(np.array([foot_x]), y)[0]) / 0.1
+    assert view[rm, 1] == pytest.approx(expected, abs=1e-5)
+    assert view[rm, 1] > 0.1   # 0.3 m ahead of RM lies the slope: the view sees it coming
+
+
+@pytest.mark.mujoco
+@pytest.mark.slow
+def test_mujoco_env_passes_check_env_and_reproduces_vtfic_run():
+    pytest.importorskip("mujoco")
+    env = gymnasium.make("vtfic/Hexapod-v0", plant="mujoco", record=True, set={"run.x_end": 0.6}).unwrapped
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        check_env(env, skip_render_check=True)
+    _, info, _ = _episode(env, np.zeros(6, np.float32), seed=2)
+    assert info["metrics"] == run_scenario(env.built.scenario).metrics
+
+
+# -- a policy as a controller ---------------------------------------------------------------------------------------
+def _linear_policy(path, env, seed=0, gain=2000.0):
+    """A random linear policy of the env's observation (small enough to keep the robot upright)."""
+    from vtfic.gym.policy import export_linear
+    rng = np.random.default_rng(seed)
+    size = env.observation_space.shape[0]
+    n = env.action_space.shape[0]
+    export_linear(path, rng.normal(0, gain / size, (n, size)), rng.normal(0, 5.0, n), env.cfg)
+    import onnxruntime
+    session = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    return lambda obs: session.run(None, {"obs": obs.reshape(1, -1)})[0][0]
+
+
+@pytest.mark.parametrize("action", ["target", "velocity"])
+def test_an_onnx_policy_runs_as_a_controller_exactly_as_in_its_env(tmp_path, action):
+    env = gymnasium.make("vtfic/Hexapod-v0", action=action, record=True).unwrapped
+    policy = _linear_policy(tmp_path / "policy.onnx", env, gain=2000.0 if action == "target" else 2.0)
+    obs, _ = env.reset(seed=4)
+    while True:
+        obs, _, terminated, truncated, info = env.step(policy(obs))
+        if terminated or truncated:
+            break
+    assert not terminated
+    run = run_scenario(env.built.scenario.replace({"control.preset": str(tmp_path / "policy.onnx")}))
+    assert info["metrics"] == run.metrics
+    base = run_scenario(env.built.scenario)
+    assert run.metrics["dev_f"] != base.metrics["dev_f"]   # the policy acted
+
+
+def test_a_policy_file_is_refused_with_one_line_when_it_cannot_run(tmp_path):
+    from vtfic.control import api
+    from vtfic.gym.policy import export_linear
+    env = gymnasium.make("vtfic/Hexapod-v0", privileged=True).unwrapped
+    size = env.observation_space["policy"].shape[0]
+    export_linear(tmp_path / "teacher.onnx", np.zeros((6, size)), np.zeros(6), env.cfg)
+    with pytest.raises(ConfigError, match="privileged view") as exc:
+        api.find(str(tmp_path / "teacher.onnx"))
+    assert "\n" not in str(exc.value)
+    (tmp_path / "junk.onnx").write_bytes(b"not a model")
+    with pytest.raises(ConfigError, match="not an ONNX model"):
+        api.find(str(tmp_path / "junk.onnx"))
+    with pytest.raises(ConfigError, match="no such file"):
+        api.find(str(tmp_path / "absent.onnx"))
+
+
+def test_vtfic_run_and_list_take_a_policy_file(tmp_path):
+    from click.testing import CliRunner
+
+    from vtfic.cli import main
+    env = gymnasium.make("vtfic/Hexapod-v0").unwrapped
+    _linear_policy(tmp_path / "mine.onnx", env)
+    r = CliRunner().invoke(main, ["run", "flat", "--set", "run.duration=0.2", "--set", "run.x_end=null",
+                                  "--controller", str(tmp_path / "mine.onnx"), "--out", str(tmp_path / "out")])
+    assert r.exit_code == 0, r.output
+    r = CliRunner().invoke(main, ["list"])
+    assert "onnx-residual" in r.output and "onnx-velocity" in r.output
+
+
+def test_same_step_autoreset_returns_the_next_episodes_first_observation():
+    vec = vtfic.gym.VtficVectorEnv(2, autoreset_mode="SameStep", set=SHORT)
+    assert vec.metadata["autoreset_mode"].value == "SameStep"
+    fresh, _ = vec.reset(seed=3)
+    zero = np.zeros((2, 6), np.float32)
+    for _ in range(400):
+        obs, reward, terminated, truncated, info = vec.step(zero)
+        if truncated.any():
+            break
+    assert truncated.all() and "final_obs" in info
+    np.testing.assert_array_equal(obs, fresh)   # nothing drawn: the next episode starts as the first did
+    assert not np.array_equal(info["final_obs"], fresh)
+
+
+def test_a_policy_drives_the_fake_hardware_through_the_same_safety_layer(tmp_path):
+    import threading
+
+    from vtfic.hw.lockstep import FakeHardware, run_on_host
+    from vtfic.hw.transport import Link, UdpTransport
+    env = gymnasium.make("vtfic/Hexapod-v0").unwrapped
+    _linear_policy(tmp_path / "policy.onnx", env)
+    sc = scenario("single-slope").replace({"plant.kind": "hexapod", "run.x_end": 0.4})
+    fake_end = UdpTransport()
+    host_end = UdpTransport(peer=fake_end.address)
+    assert fake_end.address[0] == "127.0.0.1"
+    fake = FakeHardware(sc, Link(fake_end))
+    why = []
+    server = threading.Thread(target=lambda: why.append(fake.serve(10.0)))
+    server.start()
+    try:
+        run = run_on_host(sc.replace({"control.preset": str(tmp_path / "policy.onnx")}), Link(host_end))
+    finally:
+        server.join(20)
+        fake_end.close()
+        host_end.close()
+    assert why == ["goodbye"]
+    assert "controller_failure" not in run.metrics and run.metrics["link"]["missed_measurements"] == 0
+    assert np.all(np.abs(run.result.signals["cmd_velocity"]) <= run.resolved.params.impedance.velocity_limit)
+
+
+def test_threads_share_the_batch_without_changing_it():
+    options = dict(set=SHORT, randomize={"speed": [0.6, 1.4]})
+    one = vtfic.gym.VtficVectorEnv(5, threads=1, **options)
+    two = vtfic.gym.VtficVectorEnv(5, threads=2, **options)
+    assert two.threads == 2
+    np.testing.assert_array_equal(one.reset(seed=2)[0], two.reset(seed=2)[0])
+    rng = np.random.default_rng(1)
+    for _ in range(300):
+        a = rng.uniform(-80, 80, (5, 6)).astype(np.float32)
+        for x, y in zip(one.step(a)[:4], two.step(a)[:4]):
+            np.testing.assert_array_equal(x, y)
