@@ -10,7 +10,7 @@ import pytest
 #: the top-level keys of bench.json today; a change here is a change the README must describe
 KEYS = {"machine", "quick", "repeats", "rtf", "startup_s", "controller_step_us", "controller_call_us",
         "controller_batch_robot_periods_per_s", "monitor_cost", "batch_robot_periods_per_s", "user_controllers_rtf",
-        "peers", "mujoco", "hw", "run_wall_s", "bench_wall_s"}
+        "peers", "mujoco", "hw", "run_wall_s", "gym", "bench_wall_s"}
 
 
 def _numbers(node):

@@ -567,6 +567,15 @@ def command_walls(repeats: int) -> dict:
     return out
 
 
+def gym_figures(repeats: int, quick: bool) -> dict | None:
+    """The Gymnasium environments' costs (:mod:`vtfic.gym.timing`), where the gym extra is installed."""
+    import importlib.util
+    if importlib.util.find_spec("gymnasium") is None or importlib.util.find_spec("onnxruntime") is None:
+        return None
+    from .gym.timing import figures
+    return figures(repeats, quick)
+
+
 def run(out: Path | None = None, quick: bool = False, reproduce: bool = False, repeats: int | None = None,
         echo: Callable[[str], None] = print, sweeps: bool = False, hw_realtime_s: float | None = None) -> dict:
     repeats = repeats or (3 if quick else 5)
@@ -582,6 +591,7 @@ def run(out: Path | None = None, quick: bool = False, reproduce: bool = False, r
     res["mujoco"] = mujoco_factors(max(1, min(repeats, 3)))
     res["hw"] = hw_figures(repeats)
     res["run_wall_s"] = command_walls(max(1, min(repeats, 3)))
+    res["gym"] = gym_figures(repeats, quick)
     if hw_realtime_s:
         res["hw_realtime"] = hw_realtime(hw_realtime_s)
     if sweeps:
@@ -676,6 +686,9 @@ def table(res: dict) -> str:
                   f"({w['overhead_ms_per_run_wall']:.2f} ms of wall time)"
                   + (f"; {TUNE_TRIALS}-trial tune over two scenarios {w['tune_200_trials_s']:.0f} s"
                      if "tune_200_trials_s" in w else "")]
+    if res.get("gym"):
+        from .gym.timing import table as gym_table
+        lines += gym_table(res["gym"])
     if "reproduce_wall_s" in res:
         lines += ["", f"vtfic reproduce: {res['reproduce_wall_s']:.1f} s"]
     return "\n".join(lines)
