@@ -29,6 +29,7 @@ def _episode(env, action, seed=0):
 
 @pytest.mark.parametrize("env_id,options", [
     ("vtfic/Hexapod-v0", {}),
+    ("vtfic/Hexapod-v0", {"action": "impedance"}),
     ("vtfic/Hexapod-v0", {"action": "velocity", "diagnostics": True}),
     ("vtfic/Hexapod-v0", {"privileged": True, "periods_per_step": 5}),
     ("vtfic/Leg-v0", {}),
@@ -298,3 +299,29 @@ def test_threads_share_the_batch_without_changing_it():
         a = rng.uniform(-80, 80, (5, 6)).astype(np.float32)
         for x, y in zip(one.step(a)[:4], two.step(a)[:4]):
             np.testing.assert_array_equal(x, y)
+
+
+def test_the_base_presets_impedance_as_action_runs_the_preset_exactly():
+    env = gymnasium.make("vtfic/Hexapod-v0", action="impedance", record=True).unwrapped
+    nominal = env.layout.nominal
+    env.reset(seed=3)
+    law = env.built.resolved.params.impedance
+    assert nominal.shape == (18,) and nominal[0] == law.M_d and nominal[6] == law.B_d and nominal[12] == law.K_d
+    _, info, terminated = _episode(env, nominal, seed=3)
+    assert not terminated
+    assert info["metrics"] == run_scenario(env.built.scenario).metrics
+    softer = nominal.copy()
+    softer[6:12] *= 0.5   # half B^d on every leg
+    _, info_soft, _ = _episode(env, softer, seed=3)
+    assert info_soft["metrics"]["dev_f"] != info["metrics"]["dev_f"]
+
+
+def test_an_impedance_that_is_none_hands_its_leg_to_ic():
+    env = gymnasium.make("vtfic/Hexapod-v0", action="impedance").unwrapped
+    env.reset(seed=0)
+    action = env.layout.nominal.copy()
+    action[4] = np.nan   # RM's M^d
+    _, _, _, _, info = env.step(action)
+    assert info["modes"][4] == 1 and np.all(info["modes"][[0, 1, 2, 3, 5]] == 0)
+    low = env.action_space.low
+    assert np.all(low[:6] > 0) and np.all(low[6:12] > 0) and np.all(low[12:] >= 0)

@@ -601,6 +601,25 @@ def _external(b, f_d, level, ext, st_force, force, rej, ok, f_di, f_d_leg, diag)
         diag[8, b, j] = 1.0 if rej[j] else 0.0
 
 
+@kernel
+def _euler_law(T, m_d, b_d, k_d, x0, v0, a0, u):
+    """One period of the impedance law (17) as printed, for one leg's own (M^d, B^d, K^d): the rows of
+    :func:`vtfic.control.impedance.discrete_matrices` ('euler') in its order of operations, so a leg given
+    the packed law's values computes exactly what the packed law does."""
+    acc1 = -T * k_d / m_d
+    acc2 = 1.0 - T * b_d / m_d
+    vel1 = 1.0 + T * acc1
+    vel2 = 0.0 + T * acc2
+    pos0 = 1.0 + T * (0.0 + T * 0.0)
+    pos1 = 0.0 + T * vel1
+    pos2 = 0.0 + T * vel2
+    g_acc = T / m_d
+    xn = pos0 * x0 + pos1 * v0 + pos2 * a0 + T * T * g_acc * u
+    vn = vel1 * v0 + vel2 * a0 + T * g_acc * u
+    an = acc1 * v0 + acc2 * a0 + g_acc * u
+    return xn, vn, an
+
+
 @kernel(inline="always")
 def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, time_in, target, has_body,
               out_v, out_x, out_a, out_stop, diag, work, ext, stage):
@@ -609,7 +628,9 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
     ``stage`` None: a built-in's whole step, stages 1–4 its FDFE and FCAC.  ``(level, phase)``: a controller
     of the API (:mod:`vtfic.control.api`) whose output ``ext`` (B, n) replaces stages 1–4
     (:func:`_external`; ``level`` 1 targets, 2 foot velocities) or, ``level`` 3, is added to their target F^di
-    [N] (a residual on the built-in chain); ``phase`` 0 runs every stage, 1 only stage
+    [N] (a residual on the built-in chain), or, ``level`` 4, gives each leg's impedance ``ext[b, j]``,
+    ``ext[b, n + j]``, ``ext[b, 2n + j]`` = (M^d, B^d, K^d) for the law in its 'euler' form (a variable
+    impedance; ``ext`` (B, 3n)); ``phase`` 0 runs every stage, 1 only stage
     0 (the checks: the checked values stay in ``work``, the speed and whether an estimate stands in go to
     its last buffer), 2 the rest, so that the controller's step in Python runs between them on the checked
     measurement (one robot).  ``stage`` is None or a tuple by type, so numba compiles the built-ins' step
@@ -839,6 +860,10 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                         fi = fi + offset
                     else:
                         ok[j] = False
+                elif level == 4:   # per-leg impedance (M^d, B^d, K^d): a value that is no impedance, IC's law
+                    m_d, b_d, k_d = ext[b, j], ext[b, n + j], ext[b, 2 * n + j]
+                    if not (math.isfinite(m_d + b_d + k_d) and m_d > 0.0 and b_d > 0.0 and k_d >= 0.0):
+                        ok[j] = False
                 f_di[j] = fi
                 f_d_leg[j] = f_d
                 st_force[b, j] = fv
@@ -978,9 +1003,12 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
             # -- 6. impedance law with anti-windup (impedance.ImpedanceLaw.step)
             u = force[j] - fi
             x0, v0, a0 = st_x[b, j], st_v[b, j], st_a[b, j]
-            xn = f[F_IMP + 0] * x0 + f[F_IMP + 1] * v0 + f[F_IMP + 2] * a0 + f[F_IMP_G + 0] * u
-            vn = f[F_IMP + 4] * v0 + f[F_IMP + 5] * a0 + f[F_IMP_G + 1] * u
-            an = f[F_IMP + 7] * v0 + f[F_IMP + 8] * a0 + f[F_IMP_G + 2] * u
+            if level == 4 and not ic_law:
+                xn, vn, an = _euler_law(T, ext[b, j], ext[b, n + j], ext[b, 2 * n + j], x0, v0, a0, u)
+            else:
+                xn = f[F_IMP + 0] * x0 + f[F_IMP + 1] * v0 + f[F_IMP + 2] * a0 + f[F_IMP_G + 0] * u
+                vn = f[F_IMP + 4] * v0 + f[F_IMP + 5] * a0 + f[F_IMP_G + 1] * u
+                an = f[F_IMP + 7] * v0 + f[F_IMP + 8] * a0 + f[F_IMP_G + 2] * u
             if level == 2 and not ic_law:   # a velocity-level controller's command replaces the law's
                 vn = ext[b, j]
                 an = (vn - v0) / T

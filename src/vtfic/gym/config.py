@@ -8,6 +8,9 @@ and the vector environment compute their observations and rewards with the same 
 
 * ``"target"``: offsets [N] on the target force F^di of the ``base`` preset's chain, within
   ``±max_offset`` (a residual policy; zero offsets run the preset exactly);
+* ``"impedance"``: per-leg impedance parameters, ``[M^d × n, B^d × n, K^d × n]`` of the law (17) in its
+  printed 'euler' form, within :data:`IMPEDANCE_RANGE` of the base preset's (a variable impedance, as
+  robosuite's ``variable``; the base preset's values run it exactly);
 * ``"velocity"``: foot velocity commands Ẋ^c [m/s] (Z up) within the guard's velocity limit, which replace
   the impedance law; the safety stack is then IC's, with its attitude correction off unless the scenario
   sets ``control.options.attitude.enabled``, as for a velocity-level controller of the API (``base`` is
@@ -49,9 +52,13 @@ from ..sim.scenario import Scenario
 from ..sim.scenario import scenario as load
 from ..validation import ConfigError, Params, field
 
-ACTIONS = ("target", "velocity")
+ACTIONS = ("target", "velocity", "impedance")
 #: the controller level each action enters at (vtfic.control.compiled.step_with)
-ACTION_LEVEL = {"target": 3, "velocity": 2}
+ACTION_LEVEL = {"target": 3, "velocity": 2, "impedance": 4}
+#: the impedance action's box: (M^d, B^d, K^d) each within these multiples of the base preset's.  Every
+#: point of it keeps the law (17) stable at T = 1 ms with the reduced plant's m^e = 66.7 kg (T < 2M/(B + m^e):
+#: at M = 0.5·2, B = 2·500 it holds with 1.9 ms), so a policy cannot destabilise the law it tunes
+IMPEDANCE_RANGE = {"M_d": (0.5, 4.0), "B_d": (0.25, 2.0), "K_d": (0.0, 4.0)}
 #: the observation's scales (module docstring)
 HEIGHT_SCALE = 0.05       # [m] foot and body height
 ANGLE_SCALE = 0.05        # [rad] pitch, roll
@@ -75,8 +82,10 @@ class EnvConfig(Params):
     plant: Literal["hexapod", "mujoco", "leg"] = field("hexapod", doc="the plant every episode runs on")
     scenario: str = field("single-slope", doc="a built-in scenario or a YAML path: what an episode runs")
     set: dict[str, Any] = field({}, doc="dotted scenario keys set for every episode, as vtfic run --set")
-    action: Literal["target", "velocity"] = field("target", doc="what the action commands (module docstring)")
-    base: str = field("recommended", doc="the preset whose chain and stack the target action offsets")
+    action: Literal["target", "velocity", "impedance"] = field("target",
+                                                               doc="what the action commands (module docstring)")
+    base: str = field("recommended", doc="the preset whose chain and stack the target and impedance actions "
+                                         "act through")
     max_offset: float | None = field(None, unit="N", gt=0, le=1e5,
                                      doc="the target action's bound; None: half the nominal target F^d")
     periods_per_step: int = field(1, unit="periods", ge=1, le=1000, doc="control periods per env step")
@@ -116,7 +125,7 @@ def draw_scenario(cfg: EnvConfig, rng: np.random.Generator, fixed: dict[str, Any
     ``fixed`` (``reset(options={"set": …})``); validated as a whole, so a bad key is one line naming it."""
     draws = {k: _draw(k, v, rng) for k, v in cfg.randomize.items()}
     name = draws.pop("scenario", cfg.scenario)
-    stack = cfg.base if cfg.action == "target" else "ic"   # a velocity-level controller's stack is IC's
+    stack = "ic" if cfg.action == "velocity" else cfg.base   # a velocity-level controller's stack is IC's
     changes: dict[str, Any] = {"plant.kind": cfg.plant, "control.preset": stack,
                                "seed": int(rng.integers(2**31 - 1))}
     changes.update(cfg.set)
@@ -125,6 +134,9 @@ def draw_scenario(cfg: EnvConfig, rng: np.random.Generator, fixed: dict[str, Any
     sc = load(str(name)).replace(changes)
     if cfg.action == "velocity" and "enabled" not in sc.control.options.get("attitude", {}):
         sc = sc.replace({"control.options.attitude.enabled": False})   # the policy owns the foot
+    if cfg.action == "impedance" and sc.controller_params().impedance.discretisation != "euler":
+        raise ConfigError("action = 'impedance' runs the law (17) in its 'euler' form: "
+                          "control.options.impedance.discretisation must be 'euler'")
     return sc
 
 
@@ -136,12 +148,22 @@ def episode_periods(duration: float, period: float) -> int:
 class Layout:
     """The spaces of an environment of ``n_legs`` legs, and its observation and reward from batch arrays."""
 
-    def __init__(self, cfg: EnvConfig, n_legs: int, target_force: float, velocity_limit: float):
+    def __init__(self, cfg: EnvConfig, n_legs: int, target_force: float, velocity_limit: float,
+                 impedance: Any = None):
         self.cfg, self.n = cfg, n_legs
         self.f0, self.vlim = float(target_force), float(velocity_limit)
         self.six = n_legs == 6
-        bound = (cfg.max_offset or 0.5 * self.f0) if cfg.action == "target" else self.vlim
-        self.action_space = spaces.Box(-bound, bound, (n_legs,), np.float32)
+        if cfg.action == "impedance":   # ``impedance``: the base's ImpedanceParams
+            nominal = [getattr(impedance, k) for k in IMPEDANCE_RANGE]
+            low = np.repeat([v * IMPEDANCE_RANGE[k][0] for k, v in zip(IMPEDANCE_RANGE, nominal)], n_legs)
+            high = np.repeat([v * IMPEDANCE_RANGE[k][1] for k, v in zip(IMPEDANCE_RANGE, nominal)], n_legs)
+            # float64: the base's values exactly (their float32 rounding is another impedance, by ~1e-8)
+            self.nominal = np.repeat(nominal, n_legs).astype(float)
+            self.action_space = spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
+        else:
+            bound = (cfg.max_offset or 0.5 * self.f0) if cfg.action == "target" else self.vlim
+            self.nominal = np.zeros(n_legs)
+            self.action_space = spaces.Box(-bound, bound, (n_legs,), np.float32)
         self.size = 4 * n_legs + (5 if self.six else 0) + 2 + (3 * n_legs if cfg.diagnostics else 0)
         policy = spaces.Box(-np.inf, np.inf, (self.size,), np.float32)
         if cfg.privileged:
@@ -152,7 +174,8 @@ class Layout:
             self.observation_space = policy
         self.att_scale = math.radians(cfg.attitude_scale_deg)
         self.tip = math.radians(cfg.tip_limit_deg)
-        self.bounds = (float(self.action_space.low[0]), float(self.action_space.high[0]))
+        # the box in float64, as the controller's output is clipped to it
+        self.bounds = (self.action_space.low.astype(float), self.action_space.high.astype(float))
 
     def outcome_parameters(self) -> np.ndarray:
         """The scales, weights and limits of the compiled outcome (:func:`vtfic.sim.compiled.outcome`, which

@@ -41,7 +41,7 @@ class _Common:
         probe = self._build(np.random.default_rng(0), None)
         r = probe.resolved
         self.layout = Layout(self.cfg, len(probe.plant.leg_names), r.params.target_force,
-                             r.params.impedance.velocity_limit)
+                             r.params.impedance.velocity_limit, r.params.impedance)
         return probe
 
     def _build(self, rng: np.random.Generator, fixed: dict | None) -> Built:

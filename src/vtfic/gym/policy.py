@@ -122,8 +122,12 @@ def load_config(path: str | Path) -> EnvConfig:
 
 def deployable(path: str | Path) -> EnvConfig:
     """A policy file's stamped options, refused in one line where its observation needs what a deployed
-    controller lacks: the privileged view, or the base chain's diagnostics (not in the API's observation)."""
+    controller lacks: the privileged view, or the base chain's diagnostics (not in the API's observation);
+    or where its action has no level of the API (the impedance, three values per leg)."""
     cfg = load_config(path)
+    if cfg.action not in ("target", "velocity"):
+        raise ConfigError(f"control.options.model = {str(path)!r}: a policy of action {cfg.action!r}, which no "
+                          "level of the controller API takes yet (target and velocity policies run as controllers)")
     if cfg.privileged or cfg.diagnostics:
         raise ConfigError(f"control.options.model = {str(path)!r}: its observation has "
                           f"{'the privileged view' if cfg.privileged else 'the base chain diagnostics'}, "

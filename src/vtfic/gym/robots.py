@@ -87,7 +87,7 @@ class _Batch:
         self.m = core.measurement_buffers(B, n)
         self.out = core.new_outputs(B, n)
         self.work: tuple = ()   # the step's work buffers, once the state's predictor order is known
-        self.ext = np.zeros((B, n))
+        self.ext = np.zeros((B, layout.action_space.shape[0]))   # (B, n), or (B, 3n) for the impedance
         self.target = np.empty(B)        # F^d over the step [N]
         self.obs_target = np.empty(B)    # F^d at the time the step ends at (the observation's) [N]
         self.sig = np.zeros((B, 3, n))
@@ -150,7 +150,7 @@ class _Batch:
     def clip(self, actions: np.ndarray) -> None:
         """The policy's actions ``(B, n)`` into the controller's external output, clipped to the action box
         (a NaN stays NaN: the safety layer's to handle)."""
-        np.clip(np.asarray(actions).reshape(self.B, self.n), self.low, self.high, out=self.ext)
+        np.clip(np.asarray(actions).reshape(self.ext.shape), self.low, self.high, out=self.ext)
     # -- what the environments read -----------------------------------------------------------------------------
     @property
     def modes(self) -> np.ndarray:
