@@ -601,25 +601,6 @@ def _external(b, f_d, level, ext, st_force, force, rej, ok, f_di, f_d_leg, diag)
         diag[8, b, j] = 1.0 if rej[j] else 0.0
 
 
-@kernel
-def _euler_law(T, m_d, b_d, k_d, x0, v0, a0, u):
-    """One period of the impedance law (17) as printed, for one leg's own (M^d, B^d, K^d): the rows of
-    :func:`vtfic.control.impedance.discrete_matrices` ('euler') in its order of operations, so a leg given
-    the packed law's values computes exactly what the packed law does."""
-    acc1 = -T * k_d / m_d
-    acc2 = 1.0 - T * b_d / m_d
-    vel1 = 1.0 + T * acc1
-    vel2 = 0.0 + T * acc2
-    pos0 = 1.0 + T * (0.0 + T * 0.0)
-    pos1 = 0.0 + T * vel1
-    pos2 = 0.0 + T * vel2
-    g_acc = T / m_d
-    xn = pos0 * x0 + pos1 * v0 + pos2 * a0 + T * T * g_acc * u
-    vn = vel1 * v0 + vel2 * a0 + T * g_acc * u
-    an = acc1 * v0 + acc2 * a0 + g_acc * u
-    return xn, vn, an
-
-
 @kernel(inline="always")
 def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, time_in, target, has_body,
               out_v, out_x, out_a, out_stop, diag, work, ext, stage):
@@ -1003,12 +984,27 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
             # -- 6. impedance law with anti-windup (impedance.ImpedanceLaw.step)
             u = force[j] - fi
             x0, v0, a0 = st_x[b, j], st_v[b, j], st_a[b, j]
-            if level == 4 and not ic_law:
-                xn, vn, an = _euler_law(T, ext[b, j], ext[b, n + j], ext[b, 2 * n + j], x0, v0, a0, u)
-            else:
-                xn = f[F_IMP + 0] * x0 + f[F_IMP + 1] * v0 + f[F_IMP + 2] * a0 + f[F_IMP_G + 0] * u
-                vn = f[F_IMP + 4] * v0 + f[F_IMP + 5] * a0 + f[F_IMP_G + 1] * u
-                an = f[F_IMP + 7] * v0 + f[F_IMP + 8] * a0 + f[F_IMP_G + 2] * u
+            p0, p1, p2, q1, q2, r1, r2 = f[F_IMP], f[F_IMP + 1], f[F_IMP + 2], f[F_IMP + 4], f[F_IMP + 5], \
+                f[F_IMP + 7], f[F_IMP + 8]
+            g0, g1, g2 = f[F_IMP_G], f[F_IMP_G + 1], f[F_IMP_G + 2]
+            # the law's rows as locals, overwritten for a leg with its own impedance: a kernel call returning
+            # the update instead made the built-ins' inlined step about twice as slow (recommended 13 against
+            # 7 µs a period, 2-core EPYC, 2026-12-23), though the branch is dead for them
+            if level == 4 and not ic_law:   # this leg's own impedance (the euler rows of impedance.py, in order)
+                m_d, b_d, k_d = ext[b, j], ext[b, n + j], ext[b, 2 * n + j]
+                r1 = -T * k_d / m_d
+                r2 = 1.0 - T * b_d / m_d
+                q1 = 1.0 + T * r1
+                q2 = 0.0 + T * r2
+                p0 = 1.0 + T * (0.0 + T * 0.0)
+                p1 = 0.0 + T * q1
+                p2 = 0.0 + T * q2
+                g2 = T / m_d
+                g1 = T * g2
+                g0 = T * T * g2
+            xn = p0 * x0 + p1 * v0 + p2 * a0 + g0 * u
+            vn = q1 * v0 + q2 * a0 + g1 * u
+            an = r1 * v0 + r2 * a0 + g2 * u
             if level == 2 and not ic_law:   # a velocity-level controller's command replaces the law's
                 vn = ext[b, j]
                 an = (vn - v0) / T
