@@ -55,6 +55,9 @@ def _save(model: Any, path: Path) -> None:
     import onnx
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     os.close(fd)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)   # a file's usual mode, not mkstemp's owner-only one
     try:
         onnx.save(model, tmp)
         os.replace(tmp, path)
