@@ -2,6 +2,7 @@
 between the action and the legs."""
 
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,7 +17,8 @@ from vtfic.sim.scenario import scenario  # noqa: E402
 from vtfic.validation import ConfigError  # noqa: E402
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")   # Gymnasium's advice on unbounded boxes
-SHORT = {"run.x_end": 0.25}   # 0.25 s episodes at 1 m/s: autoresets within a few hundred steps
+SHORT = {"run.x_end": 0.25}
+ROOT = Path(__file__).resolve().parents[1]   # 0.25 s episodes at 1 m/s: autoresets within a few hundred steps
 
 
 def _episode(env, action, seed=0):
@@ -203,9 +205,10 @@ def _linear_policy(path, env, seed=0, gain=2000.0):
     return lambda obs: session.run(None, {"obs": obs.reshape(1, -1)})[0][0]
 
 
-@pytest.mark.parametrize("action", ["target", "velocity"])
-def test_an_onnx_policy_runs_as_a_controller_exactly_as_in_its_env(tmp_path, action):
-    env = gymnasium.make("vtfic/Hexapod-v0", action=action, record=True).unwrapped
+@pytest.mark.parametrize("action,every", [("target", 1), ("velocity", 1), ("target", 7)])
+def test_an_onnx_policy_runs_as_a_controller_exactly_as_in_its_env(tmp_path, action, every):
+    """Also when the policy acts every 7 control periods: the controller holds its action between."""
+    env = gymnasium.make("vtfic/Hexapod-v0", action=action, record=True, periods_per_step=every).unwrapped
     policy = _linear_policy(tmp_path / "policy.onnx", env, gain=2000.0 if action == "target" else 2.0)
     obs, _ = env.reset(seed=4)
     while True:
@@ -325,3 +328,11 @@ def test_an_impedance_that_is_none_hands_its_leg_to_ic():
     assert info["modes"][4] == 1 and np.all(info["modes"][[0, 1, 2, 3, 5]] == 0)
     low = env.action_space.low
     assert np.all(low[:6] > 0) and np.all(low[6:12] > 0) and np.all(low[12:] >= 0)
+
+
+def test_the_shipped_example_policy_runs_as_a_controller(tmp_path):
+    from vtfic.gym.policy import load_config
+    policy = ROOT / "examples" / "rl" / "policy.onnx"
+    assert load_config(policy).periods_per_step == 10
+    run = run_scenario(scenario("single-slope").replace({"control.preset": str(policy), "run.x_end": 0.3}))
+    assert "controller_failure" not in run.metrics and np.isfinite(run.metrics["summary"]["dev_f_mean_N"])

@@ -65,7 +65,8 @@ class VtficEnv(_Common, gym.Env):
     ``info`` each step: ``time`` [s], ``modes`` (per leg, :data:`vtfic.interfaces.MODE_NAMES`), the guard's
     trips by kind (``guard_trips``: non-finite, velocity, acceleration, stroke), ``mode_changes``,
     ``non_finite_commands`` and ``rejected_samples`` (counts since reset); with ``record=True``, the last
-    step's ``metrics`` are ``vtfic run``'s for the episode."""
+    step's ``metrics`` are ``vtfic run``'s for the episode (its last step then runs only the scenario's
+    remaining periods, so that the log is the run's rows)."""
 
     metadata = {"render_modes": []}
 
@@ -101,8 +102,11 @@ class VtficEnv(_Common, gym.Env):
         if self.engine is None:
             raise RuntimeError("call reset() before step()")
         engine = self.engine
-        engine.step(action, self.cfg.periods_per_step)
-        self.periods += self.cfg.periods_per_step
+        periods = self.cfg.periods_per_step
+        if self.cfg.record:   # a recorded episode ends with the run's last row, not past it
+            periods = max(1, min(periods, self.total - self.periods))
+        engine.step(action, periods)
+        self.periods += periods
         terminated = bool(engine.done[0])
         truncated = (not terminated) and self.periods >= self.total
         info = self._info()

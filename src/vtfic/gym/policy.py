@@ -169,10 +169,17 @@ class _Onnx:
                 "z0": float(obs.body_height) if obs.body_height is not None else 0.0,
                 "obs": np.zeros((1, layout.size), np.float32), "scratch": (np.zeros((1, 3)), np.zeros(1),
                                                                             np.zeros(1, bool)),
-                "diag": np.zeros((len(DIAGNOSTICS), 1, n))}
+                "diag": np.zeros((len(DIAGNOSTICS), 1, n)), "every": cfg.periods_per_step, "period": 0,
+                "action": np.zeros(n)}
 
     @staticmethod
     def step(params, state, obs):
+        """The policy's action, recomputed every ``periods_per_step`` control periods and held between, as
+        the environment it was trained in applied it."""
+        k = state["period"]
+        state["period"] = k + 1
+        if k % state["every"]:
+            return state, state["action"], {}
         n = state["n"]
         body = np.empty(0)
         if state["six"]:
@@ -186,7 +193,8 @@ class _Onnx:
                         state["diag"], False, sums, 1, state["obs"], reward, done)
         action = state["session"].run(None, {state["input"]: state["obs"]})[0]
         low, high = state["layout"].bounds
-        return state, np.clip(np.asarray(action, float).reshape(n), low, high), {}
+        state["action"] = np.clip(np.asarray(action, float).reshape(n), low, high)
+        return state, state["action"], {}
 
 
 class OnnxResidual(_Onnx):
