@@ -73,15 +73,15 @@ def test_n_single_envs_equal_the_vector_env():
     o2, _ = sync.reset(seed=7)
     np.testing.assert_array_equal(o1, o2)
     rng = np.random.default_rng(0)
-    ends = 0
+    ends = np.zeros(n, int)
     for _ in range(700):
         a = rng.uniform(-100, 100, (n, 6)).astype(np.float32)
         s1, s2 = vec.step(a), sync.step(a)
         for x, y in zip(s1[:4], s2[:4]):
             np.testing.assert_array_equal(x, y)
         np.testing.assert_array_equal(s1[4]["modes"], s2[4]["modes"])
-        ends += int(np.sum(s1[3]))
-    assert ends >= n   # every robot's episode ended and restarted at least once
+        ends += s1[3]
+    assert np.all(ends >= 1)   # every robot's episode ended and restarted at least once
 
 
 def test_seeding_is_reproducible_and_draws_differ():
@@ -139,7 +139,7 @@ def test_the_body_tipping_past_its_limit_terminates():
         if terminated or truncated:
             break
     assert terminated and not truncated
-    assert abs(env.engine.body[0, 2]) > np.radians(0.2)
+    assert abs(env.engine.body[0, 2]) > np.radians(0.2) and np.all(info["modes"] < 4)   # tipped, not stopped
 
 
 @pytest.mark.parametrize("options,message", [
@@ -164,17 +164,20 @@ def test_the_vector_env_refuses_what_it_cannot_batch():
 
 
 def test_privileged_view_is_the_true_terrain_ahead():
-    env = gymnasium.make("vtfic/Hexapod-v0", privileged=True, ahead=(0.0, 0.3)).unwrapped
+    env = gymnasium.make("vtfic/Hexapod-v0", privileged=True, ahead=(0.0, 0.3, 0.9)).unwrapped
     obs, _ = env.reset(seed=0)
     terrain = env.built.resolved.terrain
     rm = 4
-    for _ in range(450):
-        obs, *_ = env.step(np.zeros(6, np.float32))
-    view = obs["privileged"][:12].reshape(6, 2)
-    assert view[rm, 0] == pytest.approx(0.0, abs=1e-6)
-    foot_x = env.engine.sc[0, 2] + env.engine.px[rm]
     from vtfic.interfaces import track_y
     y = track_y("RM")
+    at_reset = obs["privileged"][:18].reshape(6, 3)
+    expected = (terrain.height(np.array([0.9]), y)[0] - terrain.height(np.array([0.0]), y)[0]) / 0.1
+    assert at_reset[rm, 2] == pytest.approx(expected, abs=1e-5) and at_reset[rm, 2] > 0.2   # seen from the start
+    for _ in range(450):
+        obs, *_ = env.step(np.zeros(6, np.float32))
+    view = obs["privileged"][:18].reshape(6, 3)
+    assert view[rm, 0] == pytest.approx(0.0, abs=1e-6)
+    foot_x = env.engine.sc[0, 2] + env.engine.px[rm]
     expected = (terrain.height(np.array([foot_x + 0.3]), y)[0] - terrain.height(np.array([foot_x]), y)[0]) / 0.1
     assert view[rm, 1] == pytest.approx(expected, abs=1e-5)
     assert view[rm, 1] > 0.1   # 0.3 m ahead of RM lies the slope: the view sees it coming
@@ -251,18 +254,27 @@ def test_vtfic_run_and_list_take_a_policy_file(tmp_path):
     assert "onnx-residual" in r.output and "onnx-velocity" in r.output
 
 
-def test_same_step_autoreset_returns_the_next_episodes_first_observation():
-    vec = vtfic.gym.VtficVectorEnv(2, autoreset_mode="SameStep", set=SHORT)
-    assert vec.metadata["autoreset_mode"].value == "SameStep"
-    fresh, _ = vec.reset(seed=3)
-    zero = np.zeros((2, 6), np.float32)
-    for _ in range(400):
-        obs, reward, terminated, truncated, info = vec.step(zero)
-        if truncated.any():
-            break
-    assert truncated.all() and "final_obs" in info
-    np.testing.assert_array_equal(obs, fresh)   # nothing drawn: the next episode starts as the first did
-    assert not np.array_equal(info["final_obs"], fresh)
+def test_same_step_autoreset_equals_sync_vector_envs_same_step():
+    from gymnasium.vector import AutoresetMode
+    options = dict(set=SHORT, randomize={"speed": [0.8, 1.6]})
+    vec = vtfic.gym.VtficVectorEnv(3, autoreset_mode="SameStep", **options)
+    sync = SyncVectorEnv([lambda: gymnasium.make("vtfic/Hexapod-v0", **options) for _ in range(3)],
+                         autoreset_mode=AutoresetMode.SAME_STEP)
+    assert vec.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
+    np.testing.assert_array_equal(vec.reset(seed=3)[0], sync.reset(seed=3)[0])
+    rng = np.random.default_rng(2)
+    ended = 0
+    for _ in range(500):
+        a = rng.uniform(-60, 60, (3, 6)).astype(np.float32)
+        (o1, r1, te1, tr1, i1), (o2, r2, te2, tr2, i2) = vec.step(a), sync.step(a)
+        for x, y in ((o1, o2), (r1, r2), (te1, te2), (tr1, tr2)):
+            np.testing.assert_array_equal(x, y)
+        if (te1 | tr1).any():
+            ended += 1
+            rows = te1 | tr1
+            np.testing.assert_array_equal(i1["final_obs"][rows], np.stack(i2["final_obs"][rows]))
+            np.testing.assert_array_equal(i1["time"][rows], 0.0)   # the info is the new episode's
+    assert ended >= 1
 
 
 def test_a_policy_drives_the_fake_hardware_through_the_same_safety_layer(tmp_path):
@@ -291,16 +303,22 @@ def test_a_policy_drives_the_fake_hardware_through_the_same_safety_layer(tmp_pat
     assert np.all(np.abs(run.result.signals["cmd_velocity"]) <= run.resolved.params.impedance.velocity_limit)
 
 
-def test_threads_share_the_batch_without_changing_it():
-    options = dict(set=SHORT, randomize={"speed": [0.6, 1.4]})
+@pytest.mark.parametrize("plant", ["hexapod", "leg"])
+def test_threads_share_the_batch_without_changing_it(plant):
+    options = dict(set=SHORT, randomize={"speed": [0.6, 1.4]}, plant=plant, diagnostics=True, privileged=True)
     one = vtfic.gym.VtficVectorEnv(5, threads=1, **options)
     two = vtfic.gym.VtficVectorEnv(5, threads=2, **options)
     assert two.threads == 2
-    np.testing.assert_array_equal(one.reset(seed=2)[0], two.reset(seed=2)[0])
+    n = 6 if plant == "hexapod" else 1
+    for key in ("policy", "privileged"):
+        np.testing.assert_array_equal(one.reset(seed=2)[0][key], two.reset(seed=2)[0][key])
     rng = np.random.default_rng(1)
     for _ in range(300):
-        a = rng.uniform(-80, 80, (5, 6)).astype(np.float32)
-        for x, y in zip(one.step(a)[:4], two.step(a)[:4]):
+        a = rng.uniform(-80, 80, (5, n)).astype(np.float32)
+        s1, s2 = one.step(a), two.step(a)
+        for key in ("policy", "privileged"):
+            np.testing.assert_array_equal(s1[0][key], s2[0][key])
+        for x, y in zip(s1[1:4], s2[1:4]):
             np.testing.assert_array_equal(x, y)
 
 
@@ -336,3 +354,14 @@ def test_the_shipped_example_policy_runs_as_a_controller(tmp_path):
     assert load_config(policy).periods_per_step == 10
     run = run_scenario(scenario("single-slope").replace({"control.preset": str(policy), "run.x_end": 0.3}))
     assert "controller_failure" not in run.metrics and np.isfinite(run.metrics["summary"]["dev_f_mean_N"])
+
+
+def test_a_faulty_episode_runs_through_the_fault_injector_as_vtfic_run_does():
+    faults = [{"kind": "force-noise", "leg": "RM", "start": 0.1, "end": 0.6, "std": 20.0},
+              {"kind": "packet-delay", "start": 0.3, "end": 0.4, "delay_ms": 3.0}]
+    env = gymnasium.make("vtfic/Hexapod-v0", record=True, set={"faults": faults, "run.x_end": 0.8}).unwrapped
+    _, info, _ = _episode(env, np.zeros(6, np.float32), seed=5)
+    assert type(env.engine).__name__ == "PlantLoop"
+    run = run_scenario(env.built.scenario)
+    assert info["metrics"] == run.metrics
+    assert run.result.counters["faults_injected"] > 0

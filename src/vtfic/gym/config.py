@@ -10,7 +10,8 @@ and the vector environment compute their observations and rewards with the same 
   ``±max_offset`` (a residual policy; zero offsets run the preset exactly);
 * ``"impedance"``: per-leg impedance parameters, ``[M^d × n, B^d × n, K^d × n]`` of the law (17) in its
   printed 'euler' form, within :data:`IMPEDANCE_RANGE` of the base preset's (a variable impedance, as
-  robosuite's ``variable``; the base preset's values run it exactly);
+  robosuite's ``variable``; the base preset's values run it exactly).  Only the law takes them: FDFE's
+  disturbance force (eq. 11) keeps the base's B^d and K^d, the impedance the chain was designed for;
 * ``"velocity"``: foot velocity commands Ẋ^c [m/s] (Z up) within the guard's velocity limit, which replace
   the impedance law; the safety stack is then IC's, with its attitude correction off unless the scenario
   sets ``control.options.attitude.enabled``, as for a velocity-level controller of the API (``base`` is
@@ -24,7 +25,9 @@ velocity, acceleration and stroke limits.
 per leg ``(F^e − F^d)/F^d``, ``(X^a − X^a_0)/0.05 m`` (the foot height against its value at reset),
 ``Ẋ^a / v_lim``, ``mode / 4``; on six legs the body ``(z − z_0)/0.05 m``, ``β/0.05 rad``, ``α/0.05 rad``,
 ``β̇/0.5 rad/s``, ``α̇/0.5 rad/s``; then ``v0 / 2 m/s`` and ``(F^d(t) − F^d_0)/F^d_0``.  ``diagnostics=True``
-adds the base chain's ``(F^di − F^d)/F^d``, ``F^dis/F^d`` and ``θ̂/0.2 rad`` per leg.  ``privileged=True`` makes
+adds, per leg, ``(F^di − F^d)/F^d`` of the target the law last tracked (the chain's, with the action's
+offset and the body terms), the chain's ``F^dis/F^d`` and ``θ̂/0.2 rad``: zero before the first step, and
+constant under the velocity action, which bypasses the chain.  ``privileged=True`` makes
 the observation a dict: ``"policy"`` (the above) and ``"privileged"``: the true terrain height under each
 leg ``ahead`` m ahead of its foot, relative to the terrain under it, over 0.1 m, and the ground's
 ``k^e/5000 N/m`` and ``b^e/4000 N·s/m`` — for a critic or a teacher, never for a deployable policy.
@@ -52,7 +55,6 @@ from ..sim.scenario import Scenario
 from ..sim.scenario import scenario as load
 from ..validation import ConfigError, Params, field
 
-ACTIONS = ("target", "velocity", "impedance")
 #: the controller level each action enters at (vtfic.control.compiled.step_with)
 ACTION_LEVEL = {"target": 3, "velocity": 2, "impedance": 4}
 #: the impedance action's box: (M^d, B^d, K^d) each within these multiples of the base preset's.  Every
@@ -94,7 +96,7 @@ class EnvConfig(Params):
     reward: RewardWeights = field(RewardWeights(), doc="the reward's weights")
     attitude_scale_deg: float = field(2.0, unit="deg", gt=0, le=90, doc="θ_0 of the reward's attitude term")
     tip_limit_deg: float = field(15.0, unit="deg", gt=0, le=90, doc="|pitch| or |roll| that ends an episode")
-    diagnostics: bool = field(False, doc="add the base chain's diagnostics to the observation")
+    diagnostics: bool = field(False, doc="add the controller's F^di, F^dis and θ̂ to the observation")
     privileged: bool = field(False, doc="a dict observation with the true terrain ahead and ground")
     ahead: tuple[float, ...] = field(DEFAULT_AHEAD, unit="m", doc="distances of the privileged terrain view")
     record: bool = field(False, doc="log the episode as a run does; its metrics in the last step's info")

@@ -123,8 +123,8 @@ class VtficEnv(_Common, gym.Env):
 
 
 class VtficVectorEnv(_Common, VectorEnv):
-    """N reduced robots stepping in one compiled call (on ``threads`` threads; default: the machine's cores,
-    at most 2 per 64 robots), each with its own drawn scenario.  Sub-environment i is seeded ``seed + i``
+    """N reduced robots stepping in one compiled call (on ``threads`` threads; default: one per 64 robots, at
+    most the machine's cores), each with its own drawn scenario.  Sub-environment i is seeded ``seed + i``
     (SyncVectorEnv's convention), so N :class:`VtficEnv` reset with those seeds run the same robots.
 
     ``autoreset_mode`` (declared in ``metadata``): ``NEXT_STEP`` (default, as
@@ -195,13 +195,14 @@ class VtficVectorEnv(_Common, VectorEnv):
         reward, terminated = engine.reward.copy(), engine.done.copy()
         truncated = ~terminated & (self.periods >= self.total)
         if self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP:
-            ended = np.flatnonzero(terminated | truncated)
+            ended = terminated | truncated
+            if not ended.any():
+                return self.layout.observation(engine), reward, terminated, truncated, engine.info()
+            # these start again now: the info is their new episode's, their last step's goes in final_*
+            final_obs, final_info = self.layout.observation(engine), engine.info()
+            self._start(np.flatnonzero(ended), None)
             info = engine.info()
-            if len(ended):   # these start again now; their last observation goes in the info
-                final = self.layout.observation(engine)
-                info["final_obs"], info["_final_obs"] = final, terminated | truncated
-                info["final_info"], info["_final_info"] = dict(info), terminated | truncated
-                self._start(ended, None)
+            info.update(final_obs=final_obs, _final_obs=ended, final_info=final_info, _final_info=ended)
             return self.layout.observation(engine), reward, terminated, truncated, info
         restart = np.flatnonzero(self._autoreset)
         if len(restart):   # the robots whose episode ended last step start again (their step above is void)

@@ -5,8 +5,10 @@ leaderboard, compared in the report and driven against the (fake) hardware like 
 The model's file carries the environment options it was trained with (:func:`stamp`, in the ONNX
 metadata under ``vtfic.env``); the controller rebuilds the same observation from the API's
 :class:`~vtfic.control.api.Observation` with the same compiled code (:func:`vtfic.sim.compiled.outcome`),
-and clips the model's output to the same action box.  So, fault-free, the controller's run and the
-environment's episode of the same scenario are one and the same (``tests/test_gym.py``).
+and clips the model's output to the same action box.  So, while the safety checks change no value (a
+fault-free run), the controller's run and the environment's episode of the same scenario are one and the
+same (``tests/test_gym.py``): the environment observes the plant's raw measurement, the controller the
+checked one.
 
 * :class:`OnnxResidual` (entry point ``onnx-residual``): an ``action="target"`` policy, a residual on its
   base preset (level ``residual``);
@@ -155,6 +157,9 @@ class _Onnx:
         if cfg.action != cls.action:
             raise ConfigError(f"control.options.model = {params.model!r}: a policy of action {cfg.action!r}; run it "
                               f"with the controller onnx-{'residual' if cfg.action == 'target' else 'velocity'}")
+        if (cfg.plant == "leg") != (plant.n_legs == 1):
+            raise ConfigError(f"control.options.model = {params.model!r}: a policy of plant {cfg.plant!r} "
+                              f"({'one leg' if cfg.plant == 'leg' else 'six legs'}); this robot has {plant.n_legs}")
         if cls.action == "target" and cfg.base != params.base:
             raise ConfigError(f"control.options.base = {params.base!r}: the policy was trained on base "
                               f"{cfg.base!r}")

@@ -27,7 +27,8 @@ from ..kernels import entry_point
 from ..sim import compiled as sc_mod
 from ..sim.runner import run_counters
 from ..sim.scenario import Built
-from ..terrain.compiled import ROAD_SAMPLER, sample, terrain_tables
+from ..terrain.compiled import ROAD_INTERP, ROAD_SAMPLER, sample, terrain_tables
+from ..terrain.field import TrackProfile
 from ..trajectory import SIGNALS, Result
 from ..validation import ConfigError, flat
 from .config import ACTION_LEVEL, Layout
@@ -91,6 +92,8 @@ class _Batch:
         self.target = np.empty(B)        # F^d over the step [N]
         self.obs_target = np.empty(B)    # F^d at the time the step ends at (the observation's) [N]
         self.sig = np.zeros((B, 3, n))
+        # what a robot's first observation shows of the diagnostics: no step yet, F^di at the target
+        self.reset_diag = np.zeros((len(core.DIAGNOSTICS), B, n))
         self.sums = np.zeros((B, 3))
         self.obs = np.zeros((B, layout.size), np.float32)
         self.reward = np.zeros(B)
@@ -131,18 +134,30 @@ class _Batch:
         self.stepped = np.array([b for b, built in enumerate(self.builts) if built.resolved.target_steps], int)
         self.set_targets()
         self.sums[rows] = 0.0
-        for row in rows:   # the first observation of each restarted robot
-            self.outcome(row, 1)
+        for row in rows:   # the first observation of each restarted robot, and its view ahead
+            self.reset_diag[:, row] = 0.0
+            self.reset_diag[core.DIAGNOSTICS.index("F_di"), row] = self.obs_target[row]
+            self.outcome(row, 1, self.reset_diag)
+            if len(self.ahead):
+                self.look_ahead(row)
 
-    def outcome(self, row: int, periods: int) -> None:
+    def outcome(self, row: int, periods: int, diag: np.ndarray) -> None:
         """Robot ``row``'s observation, reward and end from its plant's measurement now (the compiled
         :func:`vtfic.sim.compiled.outcome`)."""
         body = self.body[row] if self.n == 6 else np.empty(0)
         sc_mod.outcome(row, self.op, np.ascontiguousarray(self.force[row]), np.ascontiguousarray(self.rel[row]),
                        self.rel0[row], np.ascontiguousarray(self.vel[row]), self.cs.mode[row],
                        np.ascontiguousarray(body), self.z0[row], float(self.speed[row]), float(self.obs_target[row]),
-                       self.diagnostic_buffer(), bool(self.stop[row]), self.sums, periods, self.obs, self.reward,
-                       self.done)
+                       diag, bool(self.stop[row]), self.sums, periods, self.obs, self.reward, self.done)
+
+    def view_row(self, row: int, tables, foot_x: np.ndarray, here: np.ndarray) -> None:
+        """Robot ``row``'s privileged view: the terrain ``ahead`` of each foot, relative to the terrain under it
+        (what the batch kernels compute after a step)."""
+        tmp = np.empty(3)
+        for j in range(self.n):
+            for q, d in enumerate(self.ahead):
+                sample(tables, j, float(foot_x[j]) + d, tmp)
+                self.view[row, j, q] = tmp[0] - here[j]
 
     def diagnostic_buffer(self) -> np.ndarray:
         return self.out[4]
@@ -152,10 +167,6 @@ class _Batch:
         (a NaN stays NaN: the safety layer's to handle)."""
         np.clip(np.asarray(actions).reshape(self.ext.shape), self.low, self.high, out=self.ext)
     # -- what the environments read -----------------------------------------------------------------------------
-    @property
-    def modes(self) -> np.ndarray:
-        return self.cs.mode
-
     @property
     def stop(self) -> np.ndarray:
         return (self.cs.mode == core.STOP).any(1)
@@ -197,12 +208,16 @@ class _Batch:
         log["cmd_position"].append(x[0].copy())
         for i, name in enumerate(("foot_height", "terrain_height", "foot_x")):
             log[name].append(self.sig[0, i].copy())
-        for i, name in enumerate(("body_height", "pitch", "roll")):
-            log[name].append(float(m.body[0, i]))
+        for name, value in zip(("body_height", "pitch", "roll"), self.true_body()):
+            log[name].append(float(value))
 
     def true_force(self) -> np.ndarray:
         """Robot 0's true contact forces at the period's start [N] (what the controller saw, without faults)."""
         return self.m.force[0].copy()
+
+    def true_body(self) -> np.ndarray:
+        """Robot 0's true body height [m], pitch and roll [rad] at the period's start (a run's body log)."""
+        return self.m.body[0, :3].copy()
 
     def result(self, plant: Any, faults_injected: int = 0) -> Result:
         """The logged episode of robot 0 as a run's trajectory."""
@@ -232,7 +247,11 @@ class ReducedBatch(_Batch):
         self.threads = max(1, min(int(threads), B))
         self._pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
         self._shards: list[tuple] = []
-        self.out[4].fill(0.0)   # a restarted robot's diagnostics before its first step (the shards hold theirs)
+        self._cuts = np.linspace(0, B, self.threads + 1).astype(int)
+        # each thread its own diagnostics, contiguous (a slice of the batch's would compile anew), kept across
+        # restarts
+        self._diag = [np.zeros((len(core.DIAGNOSTICS), hi - lo, self.n))
+                      for lo, hi in zip(self._cuts[:-1], self._cuts[1:])]
         self.reset_rows(np.arange(B), builts)
 
     def reset_rows(self, rows, builts: list[Built]) -> None:
@@ -258,7 +277,6 @@ class ReducedBatch(_Batch):
             self.tables[row] = plant.tt
             measurements.append(meas)
         self._pack_terrain()
-        self._shards = []
         self.init_rows(rows, measurements)
         self._shards = self._make_shards()
 
@@ -271,14 +289,12 @@ class ReducedBatch(_Batch):
 
     def _make_shards(self) -> list[tuple]:
         """The kernel's arguments for each thread's rows (views of the batch's arrays)."""
-        cuts = np.linspace(0, self.B, self.threads + 1).astype(int)
         out = []
-        for lo, hi in zip(cuts[:-1], cuts[1:]):
+        for lo, hi, diag in zip(self._cuts[:-1], self._cuts[1:], self._diag):
             rows = slice(lo, hi)
             cs = _shard(self.cs, lo, hi)
             m = core.MeasurementArrays(*(a[rows] for a in self.m))
-            # each thread its own diagnostics, contiguous (a slice of the batch's would compile anew)
-            o = (*(a[rows] for a in self.out[:4]), np.zeros((len(core.DIAGNOSTICS), hi - lo, self.n)))
+            o = (*(a[rows] for a in self.out[:4]), diag)
             work = core.scratch(self.n, self.cs.pred_w.shape[2]) if lo else self.work
             toff, ioff = self.toff[lo:hi + 1], self.ioff[lo:hi + 1]
             common = (self.packed.f, self.packed.i, cs, self.sc[rows])
@@ -299,7 +315,6 @@ class ReducedBatch(_Batch):
 
     # the kernels' argument positions: the periods to run, the diagnostics, the reward's periods
     _PERIODS = {True: 16, False: 13}
-    _DIAG_ARG = {True: 31, False: 25}
     _REWARD_PERIODS = {True: 36, False: 30}
 
     def step(self, actions: np.ndarray, periods: int) -> None:
@@ -307,19 +322,28 @@ class ReducedBatch(_Batch):
         and ``done`` hold the step's outcome."""
         self.clip(actions)
         self.sums.fill(0.0)
-        if self.log is None:
+        if self.log is None and (periods == 1 or not len(self.stepped)):
             self.set_targets(periods)
             self._run(periods, periods)
             return
-        for _ in range(periods):   # a recorded episode: one period a call, each logged
+        # one period a call: a recorded episode logs each, and a target step lands in its own period
+        for _ in range(periods):
             self.set_targets(1)
             self._run(1, periods)
-            self.log_period()
+            if self.log is not None:
+                self.log_period()
 
     def diagnostic_buffer(self) -> np.ndarray:
-        if not self._shards:   # while restarting robots: no step of theirs yet
-            return self.out[4]
-        return np.concatenate([args[self._DIAG_ARG[self.six]] for args in self._shards], 1)
+        return np.concatenate(self._diag, 1)
+
+    def look_ahead(self, row: int) -> None:
+        if self.six:
+            self.view_row(row, self.tables[row], self.sc[row, sc_mod.H_XB] + self.px, self.legs[row, 3])
+            return
+        tmp = np.empty(3)
+        x = self.sc[row, sc_mod.L_XB]
+        sample(self.tables[row], 0, x, tmp)
+        self.view_row(row, self.tables[row], np.array([x]), np.array([tmp[0]]))
 
     def _run(self, periods: int, reward_periods: int) -> None:
         k, r = self._PERIODS[self.six], self._REWARD_PERIODS[self.six]
@@ -383,11 +407,8 @@ class PlantLoop(_Batch):
         self.plant = built.plant
         self.faults = built.faults
         self.meas = self.plant.reset()
+        self.tables = _terrain_of(self.plant) if len(self.ahead) else None
         self.init_rows(np.array([0]), [self.meas])
-        terrain = built.resolved.terrain
-        py = getattr(self.plant, "py", None)
-        self.tables = terrain_tables(terrain, np.asarray(py if py is not None else [0.0], float), ROAD_SAMPLER) \
-            if len(self.ahead) else None
 
     def step(self, actions: np.ndarray, periods: int) -> None:
         self.clip(actions)
@@ -408,9 +429,9 @@ class PlantLoop(_Batch):
             if self._step is None:
                 self._step = entry_point(core.step_with, args)
             self._step(*args)
-            body = self.m.body[0]
-            sc_mod.step_sums(self.sums, 0, np.asarray(self.meas.force, float), self.target[0], v[0],
-                             body[1] if has_body else 0.0, body[2] if has_body else 0.0, self.op)
+            true = self.meas   # the reward's terms are the robot's, not what a faulty sensor shows
+            sc_mod.step_sums(self.sums, 0, np.asarray(true.force, float), self.target[0], v[0],
+                             float(true.pitch or 0.0), float(true.roll or 0.0), self.op)
             if self.log is not None:
                 self.log_period()
             cmd = Command(velocity=v.reshape(self.n).copy(), position=x.reshape(self.n).copy(),
@@ -418,22 +439,21 @@ class PlantLoop(_Batch):
             period = self.period if self.faults is None else self.faults.period_for(t)
             self.meas = self.plant.step(cmd, period)
         if len(self.ahead):
-            self._look_ahead()
+            self.look_ahead(0)
         self.set_targets()   # the observation's F^d: now's
-        self.outcome(0, periods)
+        self.outcome(0, periods, diag)
 
     def true_force(self) -> np.ndarray:
         return np.asarray(self.meas.force, float).copy()
 
-    def _look_ahead(self) -> None:
+    def true_body(self) -> np.ndarray:
         sig = self.plant.signals()
-        tmp = np.empty(3)
-        for j in range(self.n):
-            x = float(np.asarray(sig["foot_x"]).reshape(-1)[j])
-            here = float(np.asarray(sig["terrain_height"]).reshape(-1)[j])
-            for q, d in enumerate(self.ahead):
-                sample(self.tables, j, x + d, tmp)
-                self.view[0, j, q] = tmp[0] - here
+        return np.array([sig.get(k, 0.0) for k in ("body_height", "pitch", "roll")], float)
+
+    def look_ahead(self, row: int) -> None:
+        sig = self.plant.signals()
+        self.view_row(row, self.tables, np.asarray(sig["foot_x"], float).reshape(-1),
+                      np.asarray(sig["terrain_height"], float).reshape(-1))
 
     def close(self) -> None:
         self.plant.close()
@@ -465,13 +485,24 @@ class PlantLoop(_Batch):
         return np.array([[0.0 if v is None else float(v) for v in vals]])
 
 
-def engine_for(builts: list[Built], layout: Layout, threads: int = 1) -> _Batch:
+def _terrain_of(plant: Any):
+    """A plant's terrain as compiled tables (the privileged view's), as the reduced compiled plants pack theirs:
+    the six legs' tracks with the legs' road formula, the single leg's one track with ``np.interp``'s."""
+    if getattr(plant, "tt", None) is not None:
+        return plant.tt
+    terrain = plant.terrain
+    if isinstance(terrain, TrackProfile):   # the single leg's reference plant
+        return terrain_tables(terrain.terrain, np.array([terrain.y]), ROAD_INTERP)
+    return terrain_tables(terrain, np.asarray(plant.py, float), ROAD_SAMPLER)
+
+
+def engine_for(builts: list[Built], layout: Layout) -> _Batch:
     """The engine of a batch: compiled reduced robots where every robot is one (fault-free, numba), else one
     robot's plant loop."""
     compiled = all(b.resolved.backend == "numba" and b.faults is None and b.scenario.plant.kind != "mujoco"
                    for b in builts)
     if compiled:
-        return ReducedBatch(builts, layout, threads)
+        return ReducedBatch(builts, layout)
     if len(builts) != 1:
         raise ConfigError("a vector environment runs reduced, fault-free robots on the numba backend; use "
                           "gymnasium.vector.SyncVectorEnv for MuJoCo or faults")

@@ -31,14 +31,16 @@ def _median(fn, repeats: int) -> float:
 def single_step_us(repeats: int, steps: int = 2000, plant: str = "hexapod") -> float:
     """One :class:`VtficEnv` step from Python [µs] (the reduced robot, a residual over recommended)."""
     env = VtficEnv(plant=plant)
-    env.reset(seed=0)
     actions = [np.zeros(env.action_space.shape, np.float32) for _ in range(steps)]
-
-    def run():
+    walls = []
+    for _ in range(repeats + 1):   # the first: compiles or loads the kernels
         env.reset(seed=0)
+        t0 = time.perf_counter()
         for a in actions:
             env.step(a)
-    return _median(run, repeats) / steps * 1e6
+        walls.append(time.perf_counter() - t0)
+    env.close()
+    return statistics.median(walls[1:]) / steps * 1e6
 
 
 def vector_steps_per_s(robots: int, repeats: int, steps: int = 100, threads: int | None = None) -> dict:
@@ -48,6 +50,7 @@ def vector_steps_per_s(robots: int, repeats: int, steps: int = 100, threads: int
     env = VtficVectorEnv(robots, threads=threads)
     rng = np.random.default_rng(0)
     actions = [rng.uniform(-50, 50, (robots, 6)).astype(np.float32) for _ in range(steps)]
+    env.reset(seed=1)   # untimed: compiles or loads the kernels
     t0 = time.perf_counter()
     env.reset(seed=0)
     reset_ms = (time.perf_counter() - t0) / robots * 1e3
@@ -56,6 +59,7 @@ def vector_steps_per_s(robots: int, repeats: int, steps: int = 100, threads: int
         for a in actions:
             env.step(a)
     wall = _median(run, repeats)   # 2.42 s episodes: 100·(repeats + 1) steps end none of them
+    env.close()
     return {"robots": robots, "threads": env.threads, "env_steps_per_s": robots * steps / wall,
             "reset_ms_per_robot": reset_ms}
 
