@@ -96,7 +96,7 @@ class VtficEnv(_Common, gym.Env):
         return {k: v[0] for k, v in obs.items()} if isinstance(obs, dict) else obs[0]
 
     def _info(self) -> dict[str, Any]:
-        return {k: v[0] for k, v in self.engine.info().items()}
+        return self.engine.info(0)
 
     def step(self, action):
         if self.engine is None:

@@ -164,8 +164,9 @@ class _Batch:
 
     def clip(self, actions: np.ndarray) -> None:
         """The policy's actions ``(B, n)`` into the controller's external output, clipped to the action box
-        (a NaN stays NaN: the safety layer's to handle)."""
-        np.clip(np.asarray(actions).reshape(self.ext.shape), self.low, self.high, out=self.ext)
+        (a NaN stays NaN: the safety layer's to handle; maximum and minimum, about half np.clip's cost)."""
+        np.maximum(np.asarray(actions).reshape(self.ext.shape), self.low, out=self.ext)
+        np.minimum(self.ext, self.high, out=self.ext)
     # -- what the environments read -----------------------------------------------------------------------------
     @property
     def stop(self) -> np.ndarray:
@@ -185,11 +186,15 @@ class _Batch:
             self.target[b] = resolved.target(t)
             self.obs_target[b] = resolved.target(t + periods * self.period)
 
-    def info(self) -> dict[str, np.ndarray]:
+    def info(self, row: int | None = None) -> dict[str, Any]:
+        """The environments' ``info``: arrays over the robots, or robot ``row``'s values."""
         s = self.cs
-        return {"time": self.time.copy(), "modes": s.mode.copy(), "guard_trips": s.guard_trips.copy(),
-                "non_finite_commands": s.non_finite_commands.copy(), "mode_changes": s.n_events.copy(),
-                "rejected_samples": s.rejected_samples.copy()}
+        values = {"time": self.time, "modes": s.mode, "guard_trips": s.guard_trips,
+                  "non_finite_commands": s.non_finite_commands, "mode_changes": s.n_events,
+                  "rejected_samples": s.rejected_samples}
+        if row is None:
+            return {k: v.copy() for k, v in values.items()}
+        return {k: v[row].copy() if v.ndim > 1 else v[row].item() for k, v in values.items()}
 
     # -- recording one robot's episode as a run -------------------------------------------------------------------
     def start_log(self) -> None:
@@ -246,7 +251,7 @@ class ReducedBatch(_Batch):
         self.tables: list = [None] * B
         self.threads = max(1, min(int(threads), B))
         self._pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
-        self._shards: list[tuple] = []
+        self._shards: list[list] = []
         self._cuts = np.linspace(0, B, self.threads + 1).astype(int)
         # each thread its own diagnostics, contiguous (a slice of the batch's would compile anew), kept across
         # restarts
@@ -287,7 +292,7 @@ class ReducedBatch(_Batch):
         self.toff = np.concatenate([[0], np.cumsum([len(a) for a in tf])]).astype(np.int64)
         self.ioff = np.concatenate([[0], np.cumsum([len(a) for a in ti])]).astype(np.int64)
 
-    def _make_shards(self) -> list[tuple]:
+    def _make_shards(self) -> list[list]:
         """The kernel's arguments for each thread's rows (views of the batch's arrays)."""
         out = []
         for lo, hi, diag in zip(self._cuts[:-1], self._cuts[1:], self._diag):
@@ -308,7 +313,7 @@ class ReducedBatch(_Batch):
             else:
                 args = common + (self.lp[rows], self.tf, self.ti, toff, ioff, self.target[rows], self.ext[rows],
                                  self.level, self.period, 1, *m, *o, *tail)
-            out.append(args)
+            out.append(list(args))
         kernel = sc_mod.hex_batch if self.six else sc_mod.leg_batch
         self._kernel = entry_point(kernel, out[0])
         return out
@@ -347,15 +352,12 @@ class ReducedBatch(_Batch):
 
     def _run(self, periods: int, reward_periods: int) -> None:
         k, r = self._PERIODS[self.six], self._REWARD_PERIODS[self.six]
-        calls = []
-        for args in self._shards:
-            a = list(args)
-            a[k], a[r] = periods, reward_periods
-            calls.append(a)
+        for args in self._shards:   # the shards' argument lists, the two counts set in place
+            args[k], args[r] = periods, reward_periods
         if self._pool is None:
-            self._kernel(*calls[0])
+            self._kernel(*self._shards[0])
         else:
-            for fut in [self._pool.submit(self._kernel, *a) for a in calls]:
+            for fut in [self._pool.submit(self._kernel, *a) for a in self._shards]:
                 fut.result()
 
     def close(self) -> None:
