@@ -36,6 +36,12 @@ def test_bench_quick_runs_and_keeps_its_keys(tmp_path):
     assert all(math.isfinite(v) for v in _numbers(res["rtf"]))
     assert set(res["user_controllers_rtf"]) >= {"ic_python_loop", "ForcePD", "Admittance", "VTFICPlusPitchDamping"}
     assert "controllers of the API in plain Python" in r.stdout
-    for plant in ("hexapod", "leg"):   # a run as a user runs it; 60 s more cost something
+    for plant in ("hexapod", "leg"):   # a run as a user runs it, short and 60 s longer: both timed
         w = res["run_wall_s"][plant]
-        assert w["single_slope_60s_more_s"] > w["single_slope_s"] > 0 and w["extra_rtf"] > 0
+        # no order between the two is asserted: under the suite's other workers a longer run can time
+        # shorter (CI, 2026-12-24: 2.97 s against 3.45 s); the figure is the bench's, never a test's
+        assert w["single_slope_60s_more_s"] > 0 and w["single_slope_s"] > 0
+        assert w["extra_rtf"] is None or w["extra_rtf"] > 0
+    g = res["gym"]
+    assert g["single_step_us"]["hexapod"] > 0 and g["vector"][0]["env_steps_per_s"] > 0
+    assert g["onnx_policy"]["inference_us"] > 0 and "Gymnasium environments" in r.stdout

@@ -33,6 +33,9 @@ from ..trajectory import SIGNALS, Result
 from ..validation import ConfigError, flat
 from .config import ACTION_LEVEL, Layout
 
+#: the info's entries that are arrays for one robot (per leg, per guard kind); the others are numbers
+_ROW_ARRAYS = frozenset(("modes", "guard_trips"))
+
 
 def _rows(dst: Any, src: Any, rows: np.ndarray) -> None:
     """Copy a one-robot state ``src`` into ``rows`` of a batch state ``dst`` (nested tuples of arrays)."""
@@ -131,6 +134,7 @@ class _Batch:
             resolved = self.builts[row].resolved
             self.k_e[row], self.b_e[row] = resolved.k_e, resolved.b_e
             self.f0[row] = resolved.params.target_force
+            self.target[row] = self.obs_target[row] = self.f0[row]
         self.stepped = np.array([b for b, built in enumerate(self.builts) if built.resolved.target_steps], int)
         self.set_targets()
         self.sums[rows] = 0.0
@@ -179,8 +183,8 @@ class _Batch:
     def set_targets(self, periods: int = 0) -> None:
         """F^d(t) of each robot [N] now, and ``periods`` control periods on: the nominal target, and the
         scenario's target steps where it has them (``Resolved.target``, robot by robot: few have any)."""
-        self.target[:] = self.f0
-        self.obs_target[:] = self.f0
+        if not len(self.stepped):   # no robot's target moves: init_rows set them once
+            return
         for b in self.stepped:
             resolved, t = self.builts[b].resolved, float(self.time[b])
             self.target[b] = resolved.target(t)
@@ -194,7 +198,7 @@ class _Batch:
                   "rejected_samples": s.rejected_samples}
         if row is None:
             return {k: v.copy() for k, v in values.items()}
-        return {k: v[row].copy() if v.ndim > 1 else v[row].item() for k, v in values.items()}
+        return {k: v[row].copy() if k in _ROW_ARRAYS else v[row].item() for k, v in values.items()}
 
     # -- recording one robot's episode as a run -------------------------------------------------------------------
     def start_log(self) -> None:
