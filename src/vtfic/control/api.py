@@ -236,7 +236,7 @@ def lookup(name: str) -> ControllerRef:
         return ControllerRef(name)
     suffix = _loaded_suffix(name)
     if suffix:
-        file = Path(name).expanduser().resolve()
+        file = _absolute(name, None)
         if not file.is_file():
             raise ConfigError(f"no such file {file}")
         loader = file_loaders()[suffix]

@@ -142,11 +142,6 @@ def draw_scenario(cfg: EnvConfig, rng: np.random.Generator, fixed: dict[str, Any
     return sc
 
 
-def episode_periods(duration: float, period: float) -> int:
-    """Control periods of an episode: the rows of a run of ``duration`` [s] (runner.simulate)."""
-    return int(round(duration / period)) + 1
-
-
 class Layout:
     """The spaces of an environment of ``n_legs`` legs, and its observation and reward from batch arrays."""
 

@@ -17,9 +17,10 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ..sim.api import measure_run
+from ..sim.runner import period_count
 from ..sim.scenario import Built, build
 from ..validation import ConfigError, validated
-from .config import EnvConfig, Layout, draw_scenario, episode_periods
+from .config import EnvConfig, Layout, draw_scenario
 from .robots import PlantLoop, ReducedBatch, engine_for
 
 
@@ -88,7 +89,7 @@ class VtficEnv(_Common, gym.Env):
         if self.cfg.record:
             self.engine.start_log()
         self.periods = 0
-        self.total = episode_periods(self.built.resolved.duration, self.engine.period)
+        self.total = period_count(self.built.resolved.duration, self.engine.period)
         return self._observe(), self._info()
 
     def _observe(self):
@@ -150,7 +151,7 @@ class VtficVectorEnv(_Common, VectorEnv):
         probe = self._setup(options)
         if self.cfg.record:
             raise ConfigError("record = True: a vector environment does not log episodes; use VtficEnv")
-        if probe.scenario.plant.kind == "mujoco" or probe.faults is not None or self.cfg.backend != "numba":
+        if not probe.compiled_loop:
             raise ConfigError("the vector environment runs reduced, fault-free robots on the numba backend "
                               f"(plant = {self.cfg.plant!r}); use gymnasium.vector.SyncVectorEnv over VtficEnv")
         import os
@@ -174,7 +175,7 @@ class VtficVectorEnv(_Common, VectorEnv):
             self.engine.reset_rows(rows, builts)
         for i, b in zip(rows, builts):
             self.periods[i] = 0
-            self.total[i] = episode_periods(b.resolved.duration, self.engine.period)
+            self.total[i] = period_count(b.resolved.duration, self.engine.period)
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
         if seed is not None:

@@ -25,8 +25,6 @@ from __future__ import annotations
 
 import functools
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +33,7 @@ from pydantic import field_validator
 
 from ..control import PRESET_OPTIONS
 from ..control.compiled import DIAGNOSTICS
+from ..io import write_atomic
 from ..sim import compiled as kernels
 from ..validation import ConfigError, Params, field, validated
 from .config import EnvConfig, Layout
@@ -45,27 +44,16 @@ STAMP_KEY = "vtfic.env"
 def stamp(path: str | Path, config: EnvConfig | dict) -> None:
     """Record the environment options a policy was trained with in its ONNX file (rewritten atomically)."""
     import onnx
+    _write(onnx.load(str(path)), config, Path(path))
+
+
+def _write(model: Any, config: EnvConfig | dict, path: Path) -> None:
+    """``model`` stamped with ``config`` (its metadata ``vtfic.env``), written atomically (:func:`write_atomic`)."""
     cfg = config if isinstance(config, EnvConfig) else validated(EnvConfig, config)
-    model = onnx.load(str(path))
     del model.metadata_props[:]
     entry = model.metadata_props.add()
     entry.key, entry.value = STAMP_KEY, cfg.model_dump_json()
-    _save(model, Path(path))
-
-
-def _save(model: Any, path: Path) -> None:
-    import onnx
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)   # a file's usual mode, not mkstemp's owner-only one
-    try:
-        onnx.save(model, tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_atomic(path, model.SerializeToString())
 
 
 def export_mlp(path: str | Path, layers: list[tuple[np.ndarray, np.ndarray]], config: EnvConfig | dict,
@@ -98,9 +86,7 @@ def export_mlp(path: str | Path, layers: list[tuple[np.ndarray, np.ndarray]], co
                               [helper.make_tensor_value_info("action", TensorProto.FLOAT, [1, n_out])], inits)
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
     onnx.checker.check_model(model)
-    path = Path(path)
-    _save(model, path)
-    stamp(path, config)
+    _write(model, config, Path(path))
 
 
 def export_linear(path: str | Path, weight: np.ndarray, bias: np.ndarray, config: EnvConfig | dict) -> None:

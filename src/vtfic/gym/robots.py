@@ -21,7 +21,6 @@ from typing import Any
 import numpy as np
 
 from ..control import compiled as core
-from ..control.redundancy import summary as monitor_summary
 from ..interfaces import Command
 from ..kernels import entry_point
 from ..sim import compiled as sc_mod
@@ -51,25 +50,6 @@ def _shard(state: Any, lo: int, hi: int) -> Any:
     if isinstance(state, tuple):
         return type(state)(*(_shard(s, lo, hi) for s in state))
     return state[lo:hi]
-
-
-class _Robot:
-    """One robot's counters, in the shape ``run_counters`` reads (a run's ``counters``)."""
-
-    def __init__(self, batch: _Batch, row: int, plant: Any):
-        self.batch, self.row, self.plant = batch, row, plant
-
-    @property
-    def state(self):
-        return self.batch.cs
-
-    non_finite_commands = property(lambda self: int(self.state.non_finite_commands[self.row]))
-    rejected_samples = property(lambda self: int(self.state.rejected_samples[self.row]))
-    guard_trips = property(lambda self: {k: int(self.state.guard_trips[self.row, i])
-                                         for i, k in enumerate(core.GUARD_KINDS)})
-    mode_changes = property(lambda self: core.events(self.state, self.row, self.batch.leg_names))
-    guard_log = property(lambda self: core.guard_log(self.state, self.row, self.batch.leg_names))
-    monitor = property(lambda self: monitor_summary(_shard(self.state.rd, self.row, self.row + 1)))
 
 
 class _Batch:
@@ -233,8 +213,10 @@ class _Batch:
         log = self.log
         signals = {name: np.array(log[name]) for name in SIGNALS}
         body = {name: np.array(log[name]) for name in ("body_height", "pitch", "roll")} if self.n == 6 else {}
+        robot = core.CompiledController(self.params, (self.n,), self.leg_names)   # its counters, on robot 0's rows
+        robot.state = _shard(self.cs, 0, 1)
         return Result(time=np.array(log["time"]), leg_names=self.leg_names, signals=signals,
-                      counters=run_counters(_Robot(self, 0, plant), plant, faults_injected), body=body)
+                      counters=run_counters(robot, plant, faults_injected), body=body)
 
 
 class ReducedBatch(_Batch):
@@ -503,11 +485,9 @@ def _terrain_of(plant: Any):
 
 
 def engine_for(builts: list[Built], layout: Layout) -> _Batch:
-    """The engine of a batch: compiled reduced robots where every robot is one (fault-free, numba), else one
-    robot's plant loop."""
-    compiled = all(b.resolved.backend == "numba" and b.faults is None and b.scenario.plant.kind != "mujoco"
-                   for b in builts)
-    if compiled:
+    """The engine of a batch: compiled reduced robots where every robot's run would be one compiled loop
+    (reduced, fault-free, numba: ``Built.compiled_loop``), else one robot's plant loop."""
+    if all(b.compiled_loop for b in builts):
         return ReducedBatch(builts, layout)
     if len(builts) != 1:
         raise ConfigError("a vector environment runs reduced, fault-free robots on the numba backend; use "

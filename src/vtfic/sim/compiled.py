@@ -31,7 +31,7 @@ from ..plants.single_leg import SingleLegPlant
 from ..terrain.compiled import ROAD_INTERP, ROAD_SAMPLER, TerrainTables, sample, terrain_tables
 from ..terrain.field import TrackProfile
 from ..trajectory import BODY_SIGNALS, SIGNALS, Result
-from .runner import run_counters
+from .runner import period_count, run_counters
 
 # -- six-leg reduced plant ---------------------------------------------------------------------------------
 (H_T, H_SPEED, H_XB, H_Z, H_ZR, H_PITCH, H_PR, H_ROLL, H_RR, H_HITS) = range(10)
@@ -429,7 +429,7 @@ def prepare(plant: _Compiled, controller, resolved) -> HexRobot | LegRobot:
     """Reset a compiled plant and controller and allocate the logs of one run (``simulate``'s start)."""
     period = controller.params.period
     substeps(period, plant.dt)
-    n = int(round(resolved.duration / period)) + 1
+    n = period_count(resolved.duration, period)
     meas = plant.reset()
     controller.reset(meas)
     cc = controller.compiled

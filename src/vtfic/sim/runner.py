@@ -34,7 +34,7 @@ def simulate(plant: Plant, controller: VTFICController, duration: float,
     """
     period = controller.params.period
     substeps(period, plant.dt)  # fails early on a period that is not a whole multiple
-    n = int(round(duration / period)) + 1
+    n = period_count(duration, period)
     legs = len(plant.leg_names)
     # an observer may own the arrays (a live log shares them with its writer process)
     empty = getattr(observer, "allocate", None) or (lambda name, shape: np.empty(shape))
@@ -102,6 +102,11 @@ def simulate(plant: Plant, controller: VTFICController, duration: float,
         extra = {k: v[:n] for k, v in extra.items()}
     return Result(time=time, leg_names=tuple(plant.leg_names), signals=log, counters=counters, body=body,
                   diagnostics=extra, failure=failure, stopped=stopped)
+
+
+def period_count(duration: float, period: float) -> int:
+    """The control periods of a run of ``duration`` [s], the rows of its trajectory: t = 0, T, …, duration."""
+    return int(round(duration / period)) + 1
 
 
 def _failure(exc: ControllerFailure) -> dict:
