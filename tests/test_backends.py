@@ -1,5 +1,8 @@
-"""The compiled backend equals the numpy reference: every preset × both reduced plants × every built-in
-scenario, and every fault kind, compared metric by metric; the mode-change logs must be identical.
+"""The compiled kernels equal the same source run uncompiled (the numpy backend: NUMBA_DISABLE_JIT=1 in a
+child process, with the reduced plants' numpy code): every preset × both reduced plants × every built-in
+scenario, and every fault kind, compared metric by metric; the mode-change logs must be identical.  This
+checks the compilation and the plants' two codes, not the controller's arithmetic, whose oracles are
+elsewhere (tests/test_control.py, test_reference.py, test_oracles.py, test_lqr_preview.py).
 
 Tolerance: relative 1e-9.  Quantities that are zero by symmetry (the pitch of a robot whose only
 disturbance is under RM, at x = 0) are pure round-off, about 1e-16 of their unit, in both backends; the
@@ -13,7 +16,7 @@ import numpy as np
 import pytest
 
 from vtfic.control import PRESET_OPTIONS
-from vtfic.sim.api import run_scenario
+from vtfic.sim.api import run_many, run_scenario
 from vtfic.sim.faults import FAULT_KINDS
 from vtfic.sim.scenario import builtin_names, scenario
 
@@ -49,31 +52,32 @@ def _short(sc):
     return sc.replace({"run.duration": SHORT})
 
 
-def _both(sc):
-    return run_scenario(sc, backend="numpy"), run_scenario(sc, backend="numba")
+def _both(scs):
+    """Each scenario on the numpy backend (one uncompiled child for all: run_many) and on numba."""
+    uncompiled = run_many([sc.replace({"run.backend": "numpy"}) for sc in scs], workers=1)
+    return [(a, run_scenario(sc, backend="numba")) for a, sc in zip(uncompiled, scs)]
 
 
 @pytest.mark.parametrize("plant", ["hexapod", pytest.param("leg", marks=pytest.mark.slow)])
 @pytest.mark.parametrize("name", [pytest.param(n, marks=() if n == "single-slope" else pytest.mark.slow)
                                   for n in builtin_names()])   # the quick suite: the single slope, six legs
 def test_every_preset_and_scenario_equal_on_both_backends(name, plant):
-    for preset in PRESET_OPTIONS:
-        sc = _short(scenario(name).replace({"plant.kind": plant, "control.preset": preset}))
-        a, b = _both(sc)
+    scs = [_short(scenario(name).replace({"plant.kind": plant, "control.preset": preset}))
+           for preset in PRESET_OPTIONS]
+    for a, b in _both(scs):
         assert_metrics_equal(a.metrics, b.metrics)
         np.testing.assert_allclose(b.result.signals["F_e"], a.result.signals["F_e"], rtol=1e-7, atol=1e-6)
         assert b.result.counters["mode_changes"] == a.result.counters["mode_changes"]
 
 
-@pytest.mark.parametrize("kind", FAULT_KINDS)
-def test_every_fault_kind_equal_on_both_backends(kind):
+def test_every_fault_kind_equal_on_both_backends():
     from vtfic.experiments.faults import fault_case
-    sc = scenario("single-slope").replace({"run.x_end": 1.4, "control.preset": "vtfic",
-                                           "faults": [fault_case(kind, 0.6)]})
-    a, b = _both(sc)
-    assert a.metrics["faults_injected"] > 0
-    assert_metrics_equal(a.metrics, b.metrics)
-    assert b.result.counters["mode_changes"] == a.result.counters["mode_changes"]
+    scs = [scenario("single-slope").replace({"run.x_end": 1.4, "control.preset": "vtfic",
+                                             "faults": [fault_case(kind, 0.6)]}) for kind in FAULT_KINDS]
+    for kind, (a, b) in zip(FAULT_KINDS, _both(scs)):
+        assert a.metrics["faults_injected"] > 0, kind
+        assert_metrics_equal(a.metrics, b.metrics)
+        assert b.result.counters["mode_changes"] == a.result.counters["mode_changes"], kind
 
 
 def test_a_fault_free_run_is_one_compiled_loop_and_equals_the_stepwise_compiled_run():
@@ -90,3 +94,32 @@ def test_a_fault_free_run_is_one_compiled_loop_and_equals_the_stepwise_compiled_
     for key in loop.signals:
         np.testing.assert_array_equal(loop.signals[key], stepwise.signals[key], err_msg=key)
     np.testing.assert_array_equal(loop.time, stepwise.time)
+
+
+def test_the_numpy_backend_is_the_same_kernels_uncompiled():
+    """--backend numpy sets NUMBA_DISABLE_JIT=1 before numba is imported (the whole command uncompiled); an
+    uncompiled child's kernels are plain Python functions; build() of a numpy scenario in a compiling process
+    is refused in one line, since its controller would be compiled."""
+    import subprocess
+    import sys
+
+    from vtfic import kernels
+    from vtfic.control import compiled as core
+    from vtfic.sim.scenario import build
+    from vtfic.validation import ConfigError
+    code = ("from vtfic.cli import _use_backend; _use_backend('numpy'); "
+            "from vtfic import kernels; print(kernels.compiled())")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"
+    assert kernels.compiled() and not kernels.uncompiled(kernels.compiled)
+    assert kernels.uncompiled(_is_plain_function, "step_with") and not _is_plain_function("step_with")
+    assert hasattr(core.step_with, "py_func")
+    with pytest.raises(ConfigError, match="run.backend = numpy.*NUMBA_DISABLE_JIT=1"):
+        build(scenario("flat").replace({"run.backend": "numpy"}))
+
+
+def _is_plain_function(name: str) -> bool:
+    import types
+
+    from vtfic.control import compiled as core
+    return isinstance(getattr(core, name), types.FunctionType)

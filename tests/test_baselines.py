@@ -4,11 +4,10 @@ and its figures against the paper's Table 2 on the reduced robot."""
 import numpy as np
 import pytest
 
+from conftest import measurement
 from vtfic import reference as paper
 from vtfic.analysis.stability import loop_radius, preset_loops
 from vtfic.control import VTFICController, preset
-from vtfic.control.adaptive import update
-from vtfic.control.params import AdaptiveParams
 from vtfic.interfaces import Measurement
 from vtfic.sim.api import run_scenario
 from vtfic.sim.scenario import scenario
@@ -16,22 +15,26 @@ from vtfic.validation import ConfigError
 
 
 def test_the_adaptive_offset_integrates_the_error_in_contact_holds_in_flight_and_is_bounded():
-    p = AdaptiveParams(enabled=True, eta=0.1, limit=50.0)
-    phi = update(p, np.zeros(3), np.array([100.0, -100.0, 100.0]), np.array([True, True, False]))
-    np.testing.assert_allclose(phi, [10.0, -10.0, 0.0])
-    for _ in range(20):
-        phi = update(p, phi, np.array([100.0, -100.0, 100.0]), np.array([True, True, False]))
-    np.testing.assert_allclose(phi, [50.0, -50.0, 0.0])     # saturated at the limit; the airborne leg held
+    """Φ_F⁺ = Φ_F + η·(F^e − F^d) through the step, on three legs reading F^d + 100 N, F^d − 100 N and 0 N (in
+    flight): the first two integrate to the limit, the airborne one holds."""
+    params = preset("ic-adaptive", adaptive={"eta": 0.1, "limit": 50.0})
+    c = VTFICController(params, (3,))
+    c.reset(measurement([600.0] * 3, [-0.12] * 3))
+    force = [700.0, 500.0, 0.0]
+    c.step(measurement(force, [-0.12] * 3, t=1e-3))
+    np.testing.assert_allclose(c.state.adapt[0], [10.0, -10.0, 0.0])
+    for k in range(20):
+        c.step(measurement(force, [-0.12] * 3, t=1e-3 * (k + 2)))
+    np.testing.assert_allclose(c.state.adapt[0], [50.0, -50.0, 0.0])     # saturated at the limit; the airborne leg held
 
 
-@pytest.mark.parametrize("backend", ["numpy", "numba"])
-def test_the_adaptive_offset_removes_a_steady_force_error_that_ic_keeps(backend):
+def test_the_adaptive_offset_removes_a_steady_force_error_that_ic_keeps():
     """The ground rising steadily under the foot (Kelvin–Voigt contact, the ideal actuator of the single
     leg): IC's velocity-level law is left with a steady error K^d·v, the adaptive offset integrates it out."""
     k, b, rate, T = 5000.0, 4000.0, 0.2, 1e-3
     errors = {}
     for name in ("ic", "ic-adaptive"):
-        c = VTFICController(preset(name), (1,), backend=backend)
+        c = VTFICController(preset(name), (1,))
         z, v, ground = 0.0, 0.0, 600.0 / k
         force = k * (ground - z)
         c.reset(Measurement(force=np.array([force]), foot_height=np.array([z]), foot_velocity=np.zeros(1),
@@ -73,13 +76,12 @@ def test_recommended_beats_the_papers_table2_at_1_mps_on_the_reduced_robot():
     assert m["summary"]["liftoff_s"] == 0.0 and m["guard_trips"] == 0 and m["summary"]["mode_changes"] == 0
 
 
-@pytest.mark.parametrize("backend", ["numpy", "numba"])
-def test_the_heave_skyhook_takes_its_damping_force_off_every_target(backend):
+def test_the_heave_skyhook_takes_its_damping_force_off_every_target():
     """A body rising at a steady 0.1 m/s on level ground: after the rate filter settles every leg's target
     is F^d − D_z·ż/6, the weight shared equally (no moment: level body)."""
     params = preset("ic", attitude={"heave_damping": 3000.0, "kp_height": 0.0, "ki_height": 0.0,
                                     "moment_force_limit": 1000.0})
-    c = VTFICController(params, (6,), backend=backend)
+    c = VTFICController(params, (6,))
 
     def m(k):
         return Measurement(force=np.full(6, 600.0), foot_height=np.full(6, -0.8), foot_velocity=np.zeros(6),

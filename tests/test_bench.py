@@ -30,9 +30,9 @@ def test_bench_quick_runs_and_keeps_its_keys(tmp_path):
     res = json.loads(out.read_text())
     assert set(res) >= KEYS - {"mujoco"}, sorted(KEYS - set(res))
     for name in ("ic", "vtfic", "recommended", "lqr-preview"):
-        for backend in ("numpy", "numba"):
-            for label in ("6", "1000x6"):
-                assert res["controller_step_us"][name][backend][label] > 0
+        steps = res["controller_step_us"][name]
+        assert steps["numba"]["6"] > 0 and steps["numba"]["1000x6"] > 0
+        assert set(steps["numpy"]) == {"6"} and steps["numpy"]["6"] > 0   # uncompiled: one robot only
     assert all(math.isfinite(v) for v in _numbers(res["rtf"]))
     assert set(res["user_controllers_rtf"]) >= {"ic_python_loop", "ForcePD", "Admittance", "VTFICPlusPitchDamping"}
     assert "controllers of the API in plain Python" in r.stdout

@@ -1,4 +1,5 @@
-"""Hand-computed checks of each controller part, equality and batching properties."""
+"""Hand-computed checks of each controller part, on the controllers' one source (the kernels of
+vtfic.control.compiled, called from Python or through the controller's step), and batching properties."""
 
 import numpy as np
 import pytest
@@ -6,22 +7,29 @@ import pytest
 from conftest import measurement
 from vtfic.control import (PRESET_OPTIONS, ControllerParams, FCACParams, ImpedanceParams, PredictorParams,
                            VTFICController, preset)
-from vtfic.control import fcac, fdfe, predictors
-from vtfic.control.impedance import ImpedanceLaw
+from vtfic.control import compiled as core
+from vtfic.control import fcac, fdfe
 from vtfic.validation import ConfigError
+
+
+def _feed(p: FCACParams, errors) -> np.ndarray:
+    f, ip = core.pack(ControllerParams(fcac=p), 1)
+    return np.array([core._feed(f, ip, float(e)) for e in errors])
 
 
 # -- FCAC --------------------------------------------------------------------
 def test_fcac_forms_by_hand():
     e = np.array([-200.0, -1.0, 0.0, 3.0, 800.0])
     relay = FCACParams(enabled=True, m=0.0, K=7.0)
-    np.testing.assert_array_equal(fcac.feed(relay, e), [-7, -7, 0, 7, 7])
+    np.testing.assert_array_equal(_feed(relay, e), [-7, -7, 0, 7, 7])
     log = FCACParams(enabled=True, form="log", K=2.0)
-    np.testing.assert_allclose(fcac.feed(log, e), 2 * np.sign(e) * np.log1p(np.minimum(np.abs(e), 500)))
+    np.testing.assert_allclose(_feed(log, e), 2 * np.sign(e) * np.log1p(np.minimum(np.abs(e), 500)))
     lin = FCACParams(enabled=True, form="linear", K=0.5, error_saturation=None)
-    np.testing.assert_allclose(fcac.feed(lin, e), 0.5 * e)
+    np.testing.assert_allclose(_feed(lin, e), 0.5 * e)
     half = FCACParams(enabled=True, m=0.5, K=1.0)
-    np.testing.assert_allclose(fcac.feed(half, np.array([-4.0, 9.0])), [-2.0, 3.0])
+    np.testing.assert_allclose(_feed(half, [-4.0, 9.0]), [-2.0, 3.0])
+    cubic = FCACParams(enabled=True)   # the paper's K = 4.5e-5, m = 3, |e| saturated at 500 N
+    np.testing.assert_allclose(_feed(cubic, [150.0, -150.0, 600.0]), [151.875, -151.875, 4.5e-5 * 500.0**3])
 
 
 def test_fcac_frozen_gain():
@@ -32,94 +40,122 @@ def test_fcac_frozen_gain():
 
 # -- event trigger ------------------------------------------------------------------
 def test_trigger_threshold_and_window():
-    counter = np.zeros(3, dtype=int)
-    g, counter = fdfe.trigger(counter, np.array([149.9, 150.0, -10.0]), np.array([0.0, 0.0, -151.0]), 150.0, 3)
-    np.testing.assert_array_equal(g, [False, True, True])
-    quiet = np.zeros(3)
+    """Γ (16) through the step: on flat ground (the true slope 0, no foot motion) F^dis = 0, so Γ follows
+    |F^e − F^d| ≥ ΔF_max = 150 N alone, and an exceedance at t keeps Γ = 1 for the window (t − W, t]."""
+    p = preset("vtfic", fdfe={"slope": {"source": "oracle"}, "trigger": {"window": 3e-3}})
+    c = VTFICController(p, (3,))
+    c.reset(measurement([600.0] * 3, [-0.12] * 3))
     seen = []
-    for _ in range(4):
-        g, counter = fdfe.trigger(counter, quiet, quiet, 150.0, 3)
-        seen.append(g.copy())
-    # an exceedance at t keeps Γ = 1 for the samples t+1, t+2 of the window (t − 3, t]…
-    np.testing.assert_array_equal(np.array(seen)[:, 1], [True, True, False, False])
+    for k, force in enumerate(([749.9, 750.0, 600.0], [600.0] * 3, [600.0] * 3, [600.0] * 3, [600.0] * 3)):
+        c.step(measurement(force, [-0.12] * 3, slope=0.0, t=1e-3 * (k + 1)))
+        np.testing.assert_array_equal(c.diagnostics["F_dis"], 0.0)
+        seen.append(c.diagnostics["gamma"].copy())
+    np.testing.assert_array_equal(seen[0], [0.0, 1.0, 0.0])
+    np.testing.assert_array_equal(np.array(seen)[:, 1], [1.0, 1.0, 1.0, 0.0, 0.0])
 
 
 # -- slope and impact -------------------------------------------------------------
-def test_slope_from_increment():
-    th = fdfe.slope_from_increment(np.array([1e-3, -1e-3, 1e-3]), np.array([1.0, 1.0, 0.0]), 1e-3, 1.4)
-    np.testing.assert_allclose(th, [np.pi / 4, -np.pi / 4, 0.0])
+def test_slope_from_the_foot_path_increment():
+    """θ = arctan(ΔZ/(v0·T)) of (4)/(7): a foot rising 1 mm a period at 1 m/s and T = 1 ms is 45°; none at
+    v0 = 0 (no run to divide by)."""
+    p = preset("vtfic", fdfe={"slope": {"source": "foot-path"}})
+    for speed, sign, theta in ((1.0, 1.0, np.pi / 4), (1.0, -1.0, -np.pi / 4), (0.0, 1.0, 0.0)):
+        c = VTFICController(p, (1,))
+        c.reset(measurement([600.0], [-0.12], speed=speed))
+        c.step(measurement([600.0], [-0.12 + sign * 1e-3], speed=speed, t=1e-3))
+        assert c.diagnostics["theta"][0] == pytest.approx(theta, abs=1e-12)
+
+
+def _disturbance(fdfe_options: dict, theta, theta_hat, speed, foot_velocity, impedance=None):
+    params = ControllerParams().replace(fdfe=fdfe_options, **({"impedance": impedance} if impedance else {}))
+    f, ip = core.pack(params, 1)
+    return np.array([core._disturbance(f, ip, float(a), float(b), speed, foot_velocity, params.period)
+                     for a, b in zip(np.atleast_1d(theta), np.atleast_1d(theta_hat))])
 
 
 def test_paper_hit_speed_is_guarded_but_finite():
+    """The printed form (15) with the gravity feed-through off, K^d·Ẋ^a = 0: F^dis = y·v_hit·cosθ +
+    B^d·(v0/cosθ − v0·cosθ)·sinθ, y the impact coefficient (closed form, tests/test_reference.py)."""
     th = np.array([0.0, 1e-12, -1e-12, np.radians(0.5), np.radians(15)])
-    v = fdfe.hit_speed("paper", th, 1.0, np.zeros(5), 1e-6)
-    assert np.all(np.isfinite(v))
-    np.testing.assert_allclose(v[:3], 0.0)
-    assert v[3] == pytest.approx(1 / np.sin(np.radians(0.5)))
-    np.testing.assert_allclose(fdfe.hit_speed("normal", th, 2.0, 0.0, 1e-6), 2 * np.sin(th))
-    np.testing.assert_allclose(fdfe.hit_speed("relative", th, 2.0, 0.5, 1e-6), 2 * np.sin(th) - 0.5 * np.cos(th))
+    base = {"enabled": True, "force_form": "printed", "slope": {"source": "foot-path"}}
+    con = ControllerParams().fdfe.contact
+    y, B = fdfe.impact_coefficient(con, 1e-3), ImpedanceParams().B_d
+
+    def expected(hit, v0):
+        return y * hit * np.cos(th) + B * (v0 / np.cos(th) - v0 * np.cos(th)) * np.sin(th)
+    paper = _disturbance({**base, "impact": {"v_hit": "paper"}}, th, th, 1.0, 0.0)
+    assert np.all(np.isfinite(paper))
+    guarded = np.where(np.abs(np.sin(th)) >= 1e-6, 1.0 / np.where(th == 0, 1.0, np.sin(th)), 0.0)
+    np.testing.assert_allclose(paper, expected(guarded, 1.0), rtol=1e-12, atol=1e-9)
+    assert paper[3] == pytest.approx(y / np.sin(np.radians(0.5)) * np.cos(np.radians(0.5)), rel=1e-3)
+    normal = _disturbance({**base, "impact": {"v_hit": "normal"}}, th, th, 2.0, 0.0)
+    np.testing.assert_allclose(normal, expected(2 * np.sin(th), 2.0), rtol=1e-12, atol=1e-9)
+    relative = _disturbance({**base, "impact": {"v_hit": "relative"}}, th, th, 2.0, 0.5)
+    np.testing.assert_allclose(relative, expected(2 * np.sin(th) - 0.5 * np.cos(th), 2.0) + 8.0 * 0.5,
+                               rtol=1e-12, atol=1e-9)
 
 
 def test_foot_path_slope_feeds_back_the_foot_velocity():
     """The flaw, in numbers: with θ from the foot path, printed F^dis ≈ 0.94·b^e·Ẋ^a."""
     p = preset("vtfic", fdfe={"slope": {"source": "foot-path"}, "force_form": "printed"}).fdfe
-    coeff = fdfe.impact_coefficient(p.contact, 1e-3)
     xdot = 0.05
-    theta = np.arctan(np.array([xdot * 1e-3 / (1.0 * 1e-3)]))
-    dis = fdfe.disturbance_force(p, 500.0, 8.0, coeff, theta, theta, 1.0, np.array([xdot]), 1e-3)
+    theta = np.arctan(xdot * 1e-3 / (1.0 * 1e-3))
+    dis = _disturbance(p.model_dump(), theta, theta, 1.0, xdot, impedance={"B_d": 500.0, "K_d": 8.0})
     assert dis[0] / (p.contact.b_e * xdot) == pytest.approx(0.94, abs=0.01)
 
 
 def test_ff_form_by_hand():
     p = preset("vtfic-ff").fdfe
-    th, th_hat = np.array([0.1]), np.array([0.1 + 1e-4])
-    dis = fdfe.disturbance_force(p, 500.0, 8.0, 0.0, th, th_hat, 2.0, np.zeros(1), 1e-3)
+    th, th_hat = 0.1, 0.1 + 1e-4
+    dis = _disturbance(p.model_dump(), th, th_hat, 2.0, 0.0, impedance={"B_d": 500.0, "K_d": 8.0})
     v_hat = 2.0 * np.tan(th_hat)
     expected = 8.0 * v_hat + 500.0 * (v_hat - 2.0 * np.tan(th)) / 1e-3
-    np.testing.assert_allclose(dis, expected)
+    np.testing.assert_allclose(dis, [expected])
 
 
 # -- impedance law --------------------------------------------------------------------
 def test_velocity_limit_with_anti_windup():
-    law = ImpedanceLaw(ImpedanceParams(), 1e-3)
-    x = v = a = np.zeros(2)
-    for _ in range(200):
-        x, v, a, sat = law.step(x, v, a, np.array([1e5, -1e5]))
-    np.testing.assert_array_equal(v, [1.0, -1.0])
-    assert sat.all()
-    np.testing.assert_array_equal(a, [0.0, 0.0])  # no wind-up into the limit
-    # leaving the limit is immediate once the input reverses
-    x, v2, a, _ = law.step(x, v, a, np.array([-1e3, 1e3]))
-    assert v2[0] < 1.0 and v2[1] > -1.0
+    """IC's law (17) driven by u = F^e − F^d = ∓600 N wants Ẋ = u/K^d = ∓75 m/s, reached at u/B^d = 1.2 m/s²:
+    after 1.2 s the law's velocity has stopped at the 1 m/s limit with no acceleration wound up into it, and
+    it leaves the limit at once when the force error reverses."""
+    c = VTFICController(preset("ic"), (2,))
+    c.reset(measurement([600.0, 600.0], [-0.12, -0.12]))
+    for k in range(1200):
+        c.step(measurement([0.0, 1200.0], [-0.12, -0.12], t=1e-3 * (k + 1)))
+    np.testing.assert_array_equal(c.state.v[0], [-1.0, 1.0])
+    np.testing.assert_array_equal(c.state.a[0], [0.0, 0.0])
+    c.step(measurement([1200.0, 0.0], [-0.12, -0.12], t=1.201))
+    assert c.state.v[0, 0] > -1.0 and c.state.v[0, 1] < 1.0
 
 
 # -- predictors -----------------------------------------------------------------------
-def _run_predictor(p, series):
-    state = predictors.init_state(p, ())
-    return np.array([predictors.update(p, state, np.asarray(s)) for s in series]), state
+def _run_predictor(p, series, n=1):
+    predictor = core.SlopePredictor(p, n)
+    return np.array([predictor.update(s) for s in series]), predictor
 
 
 def test_hold_linear_kalman_on_a_ramp():
     ramp = 0.01 * np.arange(400)
     hold, _ = _run_predictor(PredictorParams(kind="hold"), ramp)
-    np.testing.assert_array_equal(hold, ramp)
+    np.testing.assert_array_equal(hold[:, 0], ramp)
     lin, _ = _run_predictor(PredictorParams(kind="linear"), ramp)
-    np.testing.assert_allclose(lin[1:], ramp[1:] + 0.01)
+    np.testing.assert_allclose(lin[1:, 0], ramp[1:] + 0.01)
     kal, _ = _run_predictor(PredictorParams(kind="kalman"), ramp)
-    assert kal[-1] == pytest.approx(ramp[-1] + 0.01, rel=1e-4)
+    assert kal[-1, 0] == pytest.approx(ramp[-1] + 0.01, rel=1e-4)
     rls, _ = _run_predictor(PredictorParams(kind="arima-rls"), ramp)
-    assert rls[-1] == pytest.approx(ramp[-1] + 0.01, rel=1e-4)
+    assert rls[-1, 0] == pytest.approx(ramp[-1] + 0.01, rel=1e-4)
 
 
 def test_rls_covariance_guard_on_a_constant_series():
     """Without the trace cap P grows by 1/λ per step (e^100 after 20 000 steps) and overflows."""
     p = PredictorParams(kind="arima-rls", forgetting=0.995, covariance_trace_cap=1e4)
-    state = predictors.init_state(p, (2,))
+    predictor = core.SlopePredictor(p, 2)
     for k in range(20000):
-        pred = predictors.update(p, state, np.array([0.2, 0.2 + (k == 10000) * 0.5]))
-    assert np.all(np.isfinite(pred)) and np.all(np.isfinite(state["P"]))
-    assert np.all(np.trace(state["P"], axis1=-2, axis2=-1) <= 1e4 * (1 + 1e-12))
-    np.testing.assert_allclose(state["P"], np.swapaxes(state["P"], -1, -2))
+        pred = predictor.update([0.2, 0.2 + (k == 10000) * 0.5])
+    P = predictor.covariance
+    assert np.all(np.isfinite(pred)) and np.all(np.isfinite(P))
+    assert np.all(np.trace(P, axis1=-2, axis2=-1) <= 1e4 * (1 + 1e-12))
+    np.testing.assert_allclose(P, np.swapaxes(P, -1, -2))
     np.testing.assert_allclose(pred, [0.2, 0.2], atol=1e-9)
 
 
@@ -134,11 +170,11 @@ def test_rls_matches_statsmodels_arima(rng):
     series = np.cumsum(d)
     p = PredictorParams(kind="arima-rls", ar_order=2, forgetting=1.0, covariance_trace_cap=1e12,
                         initial_covariance=1e6)
-    ours, state = _run_predictor(p, series)
+    ours, predictor = _run_predictor(p, series)
     oracle, params = one_step_forecasts(series, order=(2, 1, 0), start=n - 300)
-    np.testing.assert_allclose(state["w"], params, atol=0.02)
+    np.testing.assert_allclose(predictor.weights[0], params, atol=0.02)
     # forecasts of θ_{t+1} made at t = start … n−2 agree far inside the innovation std (0.01)
-    diff = ours[n - 301:n - 1] - oracle
+    diff = ours[n - 301:n - 1, 0] - oracle
     assert np.sqrt(np.mean(diff**2)) < 1e-3
 
 
@@ -187,11 +223,10 @@ def test_batch_equals_loop(name, predictor, rng):
             np.testing.assert_array_equal(cmd.position, batch[k][1][b])
 
 
-@pytest.mark.parametrize("backend", ["numpy", "numba"])
-def test_commands_never_alias_state_and_snapshot_replays(rng, backend):
+def test_commands_never_alias_state_and_snapshot_replays(rng):
     """A caller that overwrites its command (velocity, position, acceleration) changes nothing in the
     controller: its twin, stepped alike but left alone, gives the same next command."""
-    a, b = (VTFICController(preset("vtfic"), (2,), backend=backend) for _ in range(2))
+    a, b = (VTFICController(preset("vtfic"), (2,)) for _ in range(2))
     m0 = measurement([600, 600], [-0.12, -0.12])
     a.reset(m0)
     b.reset(m0)
@@ -253,21 +288,26 @@ def test_replace_is_validated():
 
 
 def test_the_dob_q_filter_recovers_the_terrain_velocity_and_acceleration():
-    """fdfe.dob_filter on a terrain ramp then a parabola: after the transient, ẏ is the ramp's slope (the
-    parabola's, less Q's lag) and ÿ the parabola's curvature; a constant terrain gives no feed-forward."""
-    from vtfic.control import fdfe
-    from vtfic.control.params import DobParams
-    p, T = DobParams(), 1e-3
+    """The 'dob' form's Q filter through the step, on a leg in contact at a constant force (so X̂^e is the
+    foot's own height plus a constant deflection): on a terrain ramp its ẏ settles on the ramp's slope, on a
+    parabola on the slope less Q's lag, with F^dis = K^d·(ẏ + τ·ÿ) + B^d·ÿ giving ÿ = the curvature."""
+    T = 1e-3
+    params = preset("dob")
+    q, imp = params.fdfe.dob, params.impedance
     t = np.arange(0, 0.2, T)
-    lag = 2 * p.zeta / p.omega   # [s] Q's velocity lag behind a steady acceleration
+    lag = 2 * q.zeta / q.omega   # [s] Q's velocity lag behind a steady acceleration
     for terrain, v_true, a_true in ((0.3 * t, 0.3, 0.0), (2.5 * t * t, 5.0 * (t[-1] - lag), 5.0)):
-        y, v = terrain[0], 0.0
-        for u in terrain:
-            y, v, a = fdfe.dob_filter(p, y, v, u, T)
+        c = VTFICController(params, (1,))
+        c.reset(measurement([600.0], [terrain[0]]))
+        for k, u in enumerate(terrain[1:]):
+            c.step(measurement([600.0], [u], t=T * (k + 1)))
+        v = c.state.dob_v[0, 0]
+        a = (c.diagnostics["F_dis"][0] - imp.K_d * v) / (imp.K_d * q.lead + imp.B_d)
         assert v == pytest.approx(v_true, rel=0.02, abs=1e-3) and a == pytest.approx(a_true, abs=0.05)
-    y, v, a = fdfe.dob_filter(p, 0.1, 0.0, 0.1, T)
-    assert fdfe.dob_force(p, 8.0, 500.0, v, a) == 0.0
-    assert fdfe.dob_force(p, 8.0, 500.0, 5.0, 1e4) == pytest.approx(8.0 * 1.0 + 500.0 * 200.0)   # saturated
+    f, _ = core.pack(params, 1)
+    assert core._dob_force(f, 0.0, 0.0) == 0.0
+    v_max, a_max = q.velocity_max, q.acceleration_max
+    assert core._dob_force(f, 5.0, 1e4) == pytest.approx(imp.K_d * (v_max + q.lead * a_max) + imp.B_d * a_max)
 
 
 def test_dob_needs_the_terrain_observer():
@@ -277,8 +317,7 @@ def test_dob_needs_the_terrain_observer():
         preset("dob", fdfe={"slope": {"source": "foot-path"}})
 
 
-@pytest.mark.parametrize("backend", ["numpy", "numba"])
-def test_the_attitude_correction_ramps_its_velocity_and_trips_no_guard_from_a_tilted_start(backend):
+def test_the_attitude_correction_ramps_its_velocity_and_trips_no_guard_from_a_tilted_start():
     """A robot that starts pitched by 3° with its legs pressing 30 N above target: the correction's velocity
     changes by at most attitude.acceleration_limit·T per period and stays within rate_limit, so the output
     guard has nothing to catch; without the acceleration limit the first period asks 0.2 m/s of correction
@@ -288,7 +327,7 @@ def test_the_attitude_correction_ramps_its_velocity_and_trips_no_guard_from_a_ti
 
     def drive(**attitude):
         cp = preset("ic", attitude=attitude)
-        c = VTFICController(cp, (6,), backend=backend)
+        c = VTFICController(cp, (6,))
         zero = np.zeros(6)
         def m(t):
             return Measurement(force=np.full(6, 630.0), foot_height=np.full(6, -0.9), foot_velocity=zero,
@@ -298,7 +337,7 @@ def test_the_attitude_correction_ramps_its_velocity_and_trips_no_guard_from_a_ti
         att = [np.zeros(6)]
         for i in range(1, 300):
             c.step(m(i * 1e-3))
-            att.append(np.array(c.state["att"] if backend == "numpy" else c.compiled.state.att[0]))
+            att.append(c.state.att[0].copy())
         return cp, np.diff(np.array(att), axis=0) / 1e-3, sum(c.guard_trips.values())
 
     cp, rate, trips = drive()

@@ -78,7 +78,7 @@ def test_a_lockstep_run_equals_the_in_process_run_through_float32():
     assert link["missed_measurements"] == 0 and link["lost"] == 0 and link["bad_crc"] == 0
     b = build(SC)
     wire = Float32Wire(b.plant, b.resolved.params.period)
-    ref = simulate(wire, VTFICController(b.resolved.params, (6,), LEGS, backend="numba"), b.resolved.duration,
+    ref = simulate(wire, VTFICController(b.resolved.params, (6,), LEGS), b.resolved.duration,
                    b.resolved.target)
     for name in ("F_e", "cmd_velocity", "cmd_position", "F_df", "mode"):
         np.testing.assert_array_equal(run.result.signals[name], ref.signals[name], err_msg=name)

@@ -59,7 +59,7 @@ def _warm_host():
     from vtfic.interfaces import LEGS
     from vtfic.sim.scenario import resolve
     r = resolve(_scenario(0.2))
-    _warm_up(VTFICController(r.params, (6,), LEGS, backend=r.backend))
+    _warm_up(VTFICController(r.params, (6,), LEGS))
 
 
 def test_killing_the_fake_mid_run_stops_the_robot_within_the_stall_time(tmp_path):

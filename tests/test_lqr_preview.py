@@ -1,11 +1,12 @@
 """The lqr-preview baseline: the body LQR against python-control's dlqr (per mode and as the six-input
-full-body problem), and the wheelbase preview's hand-over, delay and fallback on both backends."""
+full-body problem), and the wheelbase preview's hand-over, delay and fallback, compiled and uncompiled."""
 
 import numpy as np
 import pytest
 
 from vtfic.control import VTFICController, preset
-from vtfic.control import fdfe, lqr
+from vtfic.control import compiled as core
+from vtfic.control import lqr
 from vtfic.control.params import BodyLQRParams
 from vtfic.control.preview import legs_ahead
 from vtfic.interfaces import LEGS, Measurement, leg_positions
@@ -64,12 +65,12 @@ def test_the_tracks_pair_the_front_and_hind_legs():
     assert (legs_ahead(1.2, 1)[0] == -1).all()
 
 
-def _drive(backend: str, preview: bool, speed: float = 2.0, airborne: range = range(0), smoothing: float | None = None):
-    """F^dis of every leg over 900 periods, and RF's terrain estimate (numpy backend; None on numba): RF's
+def _drive(preview: bool, speed: float = 2.0, airborne: range = range(0), smoothing: float | None = None):
+    """F^dis of every leg over 900 periods, and RF's terrain estimate: RF's
     foot follows a 3 Hz terrain wave and RH's its own 5 Hz one (the force constant but for a small ripple,
     so no reading looks stuck); RF is off the ground during ``airborne``."""
     fdfe = {"preview": {"enabled": preview, **({"smoothing": smoothing} if smoothing else {})}}
-    c = VTFICController(preset("lqr-preview", fdfe=fdfe), (6,), backend=backend)
+    c = VTFICController(preset("lqr-preview", fdfe=fdfe), (6,))
     zero = np.zeros(6)
     c.reset(Measurement(force=np.full(6, 650.0), foot_height=zero, foot_velocity=zero, speed=speed, time=0.0))
     out, terrain = [], []
@@ -83,7 +84,7 @@ def _drive(backend: str, preview: bool, speed: float = 2.0, airborne: range = ra
             force[5], height[5], vel[5] = 0.0, 0.0, 0.0
         c.step(Measurement(force=force, foot_height=height, foot_velocity=vel, speed=speed, time=t))
         out.append(c.diagnostics["F_dis"].copy())
-        terrain.append(c.state["terrain_est"][5] if backend == "numpy" else np.nan)
+        terrain.append(c.state.terrain_est[0, 5])
     return np.array(out), np.array(terrain)
 
 
@@ -100,14 +101,15 @@ def test_the_hind_leg_takes_the_front_legs_terrain_delayed_by_wheelbase_over_spe
     terrain estimate over the window centred d = (Δx/v0 − lead)/T periods back."""
     cp = preset("lqr-preview", fdfe={"preview": {"smoothing": smoothing or 0.02}})
     d, w = _delay(), int(round(cp.fdfe.preview.smoothing / T))
-    dis, terrain = _drive("numpy", True, smoothing=smoothing)
-    own, _ = _drive("numpy", False, smoothing=smoothing)
+    dis, terrain = _drive(True, smoothing=smoothing)
+    f, _ = core.pack(cp, 6)
+    own, _ = _drive(False, smoothing=smoothing)
     rf, rh = LEGS.index("RF"), LEGS.index("RH")
     expected = []
     for row in range(d + w, len(dis)):   # row r is step r + 1; its window's centre is row r − d
         window = terrain[row - d - w:row - d + w + 1]
         c2, c1, _ = np.polyfit(np.arange(-w, w + 1) * T, window, 2)
-        expected.append(fdfe.dob_force(cp.fdfe.dob, cp.impedance.K_d, cp.impedance.B_d, c1, 2 * c2))
+        expected.append(core._dob_force(f, c1, 2 * c2))
     np.testing.assert_allclose(dis[d + w:, rh], expected, rtol=1e-6, atol=1e-6)
     assert np.abs(dis[d + w:, rh]).max() > 10.0
     np.testing.assert_allclose(dis[:d - w, rh], own[:d - w, rh], atol=1e-12)   # nothing seen yet: its own
@@ -115,16 +117,23 @@ def test_the_hind_leg_takes_the_front_legs_terrain_delayed_by_wheelbase_over_spe
     np.testing.assert_allclose(dis[:, rf], own[:, rf], atol=1e-12)          # the leg ahead is not changed
 
 
-def test_the_preview_equals_on_both_backends():
-    for kw in ({}, {"airborne": range(100, 180)}, {"speed": 0.1}):
-        a, _ = _drive("numpy", True, **kw)
-        b, _ = _drive("numba", True, **kw)
-        np.testing.assert_allclose(b, a, rtol=1e-9, atol=1e-9)
+PREVIEW_CASES = ({}, {"airborne": range(100, 180)}, {"speed": 0.1})
+
+
+def _drives() -> list:
+    return [_drive(True, **kw)[0] for kw in PREVIEW_CASES]
+
+
+def test_the_preview_compiled_equals_it_run_uncompiled():
+    """The step's preview code compiled here and the same source as plain Python (an uncompiled child)."""
+    from vtfic import kernels
+    for fast, slow in zip(_drives(), kernels.uncompiled(_drives)):
+        np.testing.assert_allclose(fast, slow, rtol=1e-9, atol=1e-9)
 
 
 def test_the_hind_leg_falls_back_to_its_own_estimate_where_the_leg_ahead_was_off_the_ground():
     airborne = range(100, 180)
-    (dis, _), (own, _) = _drive("numpy", True, airborne=airborne), _drive("numpy", False, airborne=airborne)
+    (dis, _), (own, _) = _drive(True, airborne=airborne), _drive(False, airborne=airborne)
     rh, d = LEGS.index("RH"), _delay()
     w = int(round(preset("lqr-preview").fdfe.preview.smoothing / T))
     gap = np.array([i - 1 for i in airborne]) + d   # rows whose window's centre is a step of RF's flight
@@ -135,8 +144,8 @@ def test_the_hind_leg_falls_back_to_its_own_estimate_where_the_leg_ahead_was_off
 
 
 def test_below_the_minimum_speed_every_leg_keeps_its_own_estimate():
-    slow, _ = _drive("numpy", True, speed=0.1)
-    np.testing.assert_allclose(slow, _drive("numpy", False, speed=0.1)[0], atol=1e-12)
+    slow, _ = _drive(True, speed=0.1)
+    np.testing.assert_allclose(slow, _drive(False, speed=0.1)[0], atol=1e-12)
 
 
 def test_preview_needs_a_terrain_only_feed_forward():
@@ -146,12 +155,12 @@ def test_preview_needs_a_terrain_only_feed_forward():
         preset("lqr-preview", fdfe={"preview": {"lead": 0.5}})
 
 
-def test_the_preview_and_body_lqr_equal_on_both_backends_through_a_whole_run():
+def test_the_preview_and_body_lqr_compiled_equal_them_uncompiled_through_a_whole_run():
     """The muddy road at 2 m/s to x = 2.4 m (1.2 s): the hind legs take the front legs' terrain from 0.6 s on."""
     from test_backends import assert_metrics_equal
     sc = scenario("muddy-road").replace({"plant.kind": "hexapod", "control.preset": "lqr-preview",
                                          "speed": 2.0, "run.x_end": 2.4})
-    a, b = run_scenario(sc, backend="numpy"), run_scenario(sc, backend="numba")
+    a, b = run_scenario(sc, backend="numpy"), run_scenario(sc, backend="numba")   # numpy: an uncompiled child
     assert_metrics_equal(a.metrics, b.metrics)
     own = run_scenario(sc.replace({"control.options": {"fdfe": {"preview": {"enabled": False}}}}), backend="numba")
     assert own.metrics["dev_f"]["RH"]["all"] != pytest.approx(b.metrics["dev_f"]["RH"]["all"], rel=1e-3)   # it took over

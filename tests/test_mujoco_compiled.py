@@ -61,9 +61,9 @@ def test_quaternion_to_matrix_is_mujocos(q):
 
 
 def _plant_pair(legs):
-    from vtfic.sim.scenario import build, scenario
+    from vtfic.sim.scenario import PLANTS, resolve, scenario
     sc = scenario("single-slope").replace({"plant.kind": "mujoco", "plant.mujoco.legs": legs})
-    fast, ref = build(sc, backend="numba").plant, build(sc, backend="numpy").plant
+    fast, ref = (PLANTS["mujoco"](resolve(sc, backend)) for backend in ("numba", "numpy"))
     assert fast.compiled and not ref.compiled
     return fast, ref
 

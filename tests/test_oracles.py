@@ -10,13 +10,12 @@ from vtfic.sim.scenario import scenario
 control = pytest.importorskip("control", reason="python-control is not installed (pip install 'vtfic[test]')")
 
 
-@pytest.mark.parametrize("backend", ["numba", "numpy"])
 @pytest.mark.parametrize("discretisation", ["euler", "zoh"])
-def test_the_force_step_equals_python_controls_forced_response(backend, discretisation):
+def test_the_force_step_equals_python_controls_forced_response(discretisation):
     """force-step (single leg, flat, P2, ideal actuator, IC, +100 N at 0.5 s) is a linear loop: our run's
     contact force equals the state-space simulation of the loop by python-control."""
     sc = scenario("force-step").replace({"control.options.impedance.discretisation": discretisation})
-    run = run_scenario(sc, backend=backend)
+    run = run_scenario(sc)
     cp = run.resolved.params
     T, k_e, b_e = cp.period, run.resolved.k_e, run.resolved.b_e
     A, B, C, D = ic_loop(cp.impedance, k_e, b_e, T, discretisation)
@@ -39,9 +38,8 @@ LOOPS = {   # controllers whose loop through the measured force is linear in con
 }
 
 
-@pytest.mark.parametrize("backend", ["numba", "numpy"])
 @pytest.mark.parametrize("case", list(LOOPS))
-def test_the_whole_loop_of_a_baseline_equals_python_controls_forced_response(case, backend):
+def test_the_whole_loop_of_a_baseline_equals_python_controls_forced_response(case):
     """force_loop carries the dob observer and Q filter, FCAC and the adaptive Φ_F: the force step of the
     single leg equals python-control's simulation of it, so the spectral radius the tune prunes on is the
     loop that runs."""
@@ -49,7 +47,7 @@ def test_the_whole_loop_of_a_baseline_equals_python_controls_forced_response(cas
     sc = scenario("force-step").replace({"control.preset": name, **{f"control.options.{k}.{kk}": vv
                                                                      for k, v in options.items()
                                                                      for kk, vv in v.items()}})
-    run = run_scenario(sc, backend=backend)
+    run = run_scenario(sc)
     cp = run.resolved.params
     T, k_e, b_e = cp.period, run.resolved.k_e, run.resolved.b_e
     A, B, C, D = force_loop(cp, k_e, b_e)

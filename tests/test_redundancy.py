@@ -102,11 +102,10 @@ def _roll_through(c, roll, dt):
     return fired
 
 
-@pytest.mark.parametrize("backend", ["numpy", "numba"])
-def test_the_attitude_envelope_fires_on_a_bound_or_a_fast_rate_and_clears_with_hysteresis(backend):
+def test_the_attitude_envelope_fires_on_a_bound_or_a_fast_rate_and_clears_with_hysteresis():
     # the rate-only projection (acceleration_filter 0): the gyro's rate steps here are not physical
     p = preset("vtfic").replace(envelope={"acceleration_filter": 0.0})
-    c = VTFICController(p, (6,), LEGS, backend=backend)
+    c = VTFICController(p, (6,), LEGS)
     T, env = p.period, p.envelope
     # no accelerometer: the body equations are off, the envelope (angles and rates only) is not
     state = {"k": 0, "roll": 0.0}
@@ -134,8 +133,7 @@ def test_the_attitude_envelope_fires_on_a_bound_or_a_fast_rate_and_clears_with_h
     assert c.monitor["envelope"] == 1 and c.monitor["detections"] == 0
 
 
-@pytest.mark.parametrize("backend", ["numpy", "numba"])
-def test_the_envelope_acts_on_a_tilt_still_speeding_up_before_the_rate_alone_would(backend):
+def test_the_envelope_acts_on_a_tilt_still_speeding_up_before_the_rate_alone_would():
     """A roll from rest at a constant 4 rad/s²: the rate-only projection fires at ≈ 89 ms (0.9°).  With the
     angular acceleration kept for 30 ms it would fire at ≈ 69 ms; the acceleration filter's lag leaves most of
     those 20 ms."""
@@ -144,8 +142,7 @@ def test_the_envelope_acts_on_a_tilt_still_speeding_up_before_the_rate_alone_wou
     roll = np.where(t > 0.15, 0.5 * 4.0 * (t - 0.15) ** 2, 0.0)   # after the filter's warm-up
     when = {}
     for tau in (0.0, 0.02):
-        c = VTFICController(preset("vtfic").replace(envelope={"acceleration_filter": tau}), (6,), LEGS,
-                            backend=backend)
+        c = VTFICController(preset("vtfic").replace(envelope={"acceleration_filter": tau}), (6,), LEGS)
         c.reset(_level())
         when[tau] = _roll_through(c, roll, T)
     assert when[0.0] is not None and when[0.02] is not None
@@ -154,8 +151,7 @@ def test_the_envelope_acts_on_a_tilt_still_speeding_up_before_the_rate_alone_wou
     assert roll[when[0.02]] < 0.2 * preset("vtfic").envelope.bound
 
 
-@pytest.mark.parametrize("backend", ["numpy", "numba"])
-def test_the_envelope_does_not_fire_on_a_braking_tilt_that_turns_within_the_bound(backend):
+def test_the_envelope_does_not_fire_on_a_braking_tilt_that_turns_within_the_bound():
     """A 3° roll oscillation at 7 rad/s stays within the 5° bound.  Its rate alone projects it to 5.2°
     (3°·√(1 + (0.2·7)²)); the projection that knows the tilt is braking keeps it within the bound.  It starts
     from rest at −3° (the filters settle first), and swings from there."""
@@ -165,8 +161,7 @@ def test_the_envelope_does_not_fire_on_a_braking_tilt_that_turns_within_the_boun
     roll = -amplitude * np.cos(7.0 * np.maximum(t - 0.2, 0.0))
     fired = {}
     for tau in (0.0, 0.02):
-        c = VTFICController(preset("vtfic").replace(envelope={"acceleration_filter": tau}), (6,), LEGS,
-                            backend=backend)
+        c = VTFICController(preset("vtfic").replace(envelope={"acceleration_filter": tau}), (6,), LEGS)
         c.reset(_level(roll=-amplitude))
         fired[tau] = _roll_through(c, roll, T)
     assert fired[0.0] is not None
@@ -190,8 +185,7 @@ def test_the_projection_reach_is_the_largest_angle_within_the_horizon():
     assert rd._reach(0.0, 0.0, 10.0, 0.2, 0.05) == pytest.approx(0.5 * 10 * 0.05 ** 2 + 0.5 * 0.15)
 
 
-@pytest.mark.parametrize("backend", ["numpy", "numba"])
-def test_a_leg_handed_to_ic_starts_its_law_at_rest(backend):
+def test_a_leg_handed_to_ic_starts_its_law_at_rest():
     """A leg whose law runs at the velocity limit when the envelope hands it to IC stops near where it was
     handed over: IC's law starts at rest, and the command brakes within the guard's and the attitude path's
     acceleration limits.  Inheriting the momentum, IC's law (B^d/K^d ≈ 6 s here) would carry it on for tenths
@@ -201,7 +195,7 @@ def test_a_leg_handed_to_ic_starts_its_law_at_rest(backend):
     p = preset("vtfic").replace(impedance={"B_d": 50.0}, attitude={
         "kp_angle": 0.0, "ki_angle": 0.0, "kp_height": 0.0, "ki_height": 0.0, "moment_stiffness": 0.0,
         "moment_damping": 0.0})
-    c = VTFICController(p, (6,), LEGS, backend=backend)
+    c = VTFICController(p, (6,), LEGS)
     T, limit = p.period, p.impedance.velocity_limit
     c.reset(_level())
     k = 0
@@ -256,12 +250,14 @@ def test_two_candidates_that_both_fit_the_residual_are_a_tie_whatever_the_round_
     assert named == {rd.NOBODY}
 
 
-def test_the_monitor_kernel_equals_its_uncompiled_form():
-    """The compiled kernel and its Python source, stepped side by side through a bias, an alarm and isolation."""
+def _monitor_trace(seed: int):
+    """The monitor stepped through a bias on LH from period 200: every period's (estimable, est, body), and the
+    final state (a module-level function, so that an uncompiled child process can run it)."""
     p = preset("vtfic").replace(redundancy=REDUNDANCY["hexapod"])
     rp = rd.pack(p, 6)
-    rng = np.random.default_rng(5)
-    states = [rd.init_state(1, 6), rd.init_state(1, 6)]
+    rng = np.random.default_rng(seed)
+    s = rd.init_state(1, 6)
+    trace = []
     for k in range(400):
         force = 600.0 + rng.normal(0.0, 2.0, 6)
         if k > 200:
@@ -270,17 +266,25 @@ def test_the_monitor_kernel_equals_its_uncompiled_form():
         vel = rng.normal(0.0, 1e-3, 6)
         true_sum = force.sum() - (150.0 if k > 200 else 0.0)
         body = np.array([0.9, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, true_sum / rp[rd.R_MASS]])
-        lost = np.zeros(6, dtype=np.bool_)
-        outs = []
-        for fn, s in zip((rd.monitor, rd.monitor.py_func), states):
-            est, b = np.empty(6), body.copy()
-            outs.append((fn(rp, s, 0, force, rel, vel, b, True, lost, est), est, b))
-        assert outs[0][0] == outs[1][0]
-        np.testing.assert_array_equal(outs[0][1], outs[1][1])
-        np.testing.assert_array_equal(outs[0][2], outs[1][2])
-    for a, b in zip(*states):
-        np.testing.assert_array_equal(a, b)
-    assert states[0].wrong[0, 2] and states[0].counts[0, 2] == 1     # LH named
+        est = np.empty(6)
+        trace.append((bool(rd.monitor(rp, s, 0, force, rel, vel, body, True, np.zeros(6, dtype=np.bool_), est)),
+                      est, body))
+    return trace, tuple(np.asarray(a) for a in s)
+
+
+def test_the_monitor_kernel_compiled_equals_it_run_uncompiled():
+    """The compiled kernel here and the same source run as plain Python (NUMBA_DISABLE_JIT=1, in a child
+    process: callees included) through a bias, an alarm and isolation."""
+    from vtfic import kernels
+    (fast, fast_state), (slow, slow_state) = _monitor_trace(5), kernels.uncompiled(_monitor_trace, 5)
+    for (ok_a, est_a, body_a), (ok_b, est_b, body_b) in zip(fast, slow):
+        assert ok_a == ok_b
+        np.testing.assert_allclose(est_a, est_b, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(body_a, body_b, rtol=1e-12, atol=1e-12)
+    for a, b in zip(fast_state, slow_state):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+    wrong, counts = fast_state[rd.MonitorState._fields.index("wrong")], fast_state[rd.MonitorState._fields.index("counts")]
+    assert wrong[0, 2] and counts[0, 2] == 1     # LH named
 
 
 @pytest.mark.slow

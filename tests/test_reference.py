@@ -5,8 +5,8 @@ import pytest
 import scipy.linalg
 
 from vtfic.analysis import stability as st
-from vtfic.control import ContactModelParams, FCACParams, ImpedanceParams
-from vtfic.control import fcac, fdfe
+from vtfic.control import ContactModelParams, ImpedanceParams
+from vtfic.control import fdfe
 from vtfic.control.impedance import discrete_matrices, expm
 
 IMP, CON = ImpedanceParams(), ContactModelParams()
@@ -69,13 +69,6 @@ def test_popov_holds_and_frozen_gains_hurwitz():
     assert st.popov(IMP, CON)["holds"]
     for g in (1.0, 10.0, 1e3, 1e6):
         assert np.all(st.continuous_poles(IMP, CON, g).real < 0)
-
-
-def test_fcac_feed_reference():
-    p = FCACParams(enabled=True, error_saturation=None)
-    np.testing.assert_allclose(fcac.feed(p, np.array([150.0, -150.0, 600.0])), [151.875, -151.875, 9720.0])
-    sat = FCACParams(enabled=True, error_saturation=500.0)
-    assert fcac.feed(sat, np.array([600.0]))[0] == pytest.approx(4.5e-5 * 500.0**3)
 
 
 def test_expm_matches_scipy(rng):

@@ -1,6 +1,7 @@
 """Reliability: measurement checks, degraded modes, output guard, faults, manifests, SIGKILL."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -8,38 +9,44 @@ from hypothesis import given, settings, strategies as st
 
 from conftest import measurement
 from vtfic.control import VTFICController, preset
-from vtfic.control.params import SafetyParams
-from vtfic.control.supervisor import Supervisor
-from vtfic.interfaces import HOLD, IC, STOP, VTFIC
+from vtfic.control import api
+from vtfic.interfaces import HOLD, IC, STOP, VTFIC, Measurement
 from vtfic.experiments.faults import PHASE_ONSET, WINDOW, detection, fault_case, kill_test
 from vtfic.runs import run_to_dir
 from vtfic.sim.api import run_many, run_scenario
 from vtfic.sim.faults import FAULT_KINDS
 from vtfic.sim.results import load_run
-from vtfic.sim.scenario import load_scenario, scenario
+from vtfic.sim.scenario import controller_for, load_scenario, resolve, scenario
 
 floats = st.floats(allow_nan=True, allow_infinity=True, width=64)
 
 
-@settings(max_examples=200, deadline=None)
-@given(v=st.lists(floats, min_size=6, max_size=6), x=st.lists(floats, min_size=6, max_size=6),
-       v_prev=st.lists(st.floats(-1, 1), min_size=6, max_size=6),
-       x_prev=st.lists(st.floats(-1.3, -0.7), min_size=6, max_size=6))
-def test_guard_output_is_always_finite_and_within_limits(v, x, v_prev, x_prev):
-    p = SafetyParams(stroke=(-1.4, -0.6), acceleration_limit=200.0)
-    sup = Supervisor(p, (6,), 1e-3, ("LF", "LM", "LH", "RH", "RM", "RF"))
-    z = np.zeros(6)
-    sup.reset(z, z, z, None, 1.0, 0.0)
-    with np.errstate(invalid="ignore", over="ignore"):
-        vo, xo, _ = sup.guard(np.array(v), np.array(x), np.array(v_prev), np.array(x_prev), 1.0)
-    assert np.all(np.isfinite(vo)) and np.all(np.isfinite(xo))
-    assert np.all(np.abs(vo) <= 1.0)
-    xin = np.array(x)
-    with np.errstate(invalid="ignore"):
-        at_end = np.isfinite(xin) & np.isfinite(np.array(v)) & ((xin < -1.4) | (xin > -0.6))
-    # the acceleration limit holds, except where the stroke end stopped an outward motion
-    assert np.all((np.abs(vo - np.array(v_prev)) <= 0.2 + 1e-12) | (at_end & (vo == 0.0)))
-    assert np.all((xo >= -1.4) & (xo <= -0.6))
+SCRIPTED = f"{Path(__file__).parent / 'controllers' / 'faulty.py'}:Scripted"
+
+
+@settings(max_examples=100, deadline=None)
+@given(outputs=st.lists(st.lists(floats, min_size=6, max_size=6), min_size=1, max_size=20))
+def test_the_guard_keeps_any_velocity_command_finite_and_within_every_limit(outputs):
+    """Whatever a velocity-level controller returns (NaN, ±inf, 1e300 or fine), the command the robot gets is
+    finite, within the velocity limit and the stroke, and changes by at most a_max·T per period except
+    where the stroke's end stopped it."""
+    sc = scenario("flat").replace({"control.preset": SCRIPTED, "control.options": {
+        "safety": {"stroke": (-1.4, -0.6), "acceleration_limit": 200.0}}})
+    api.find(SCRIPTED).cls.outputs = outputs
+    _, c = controller_for(resolve(sc))
+    m = Measurement(force=np.full(6, 600.0), foot_height=np.full(6, -1.0), foot_velocity=np.zeros(6), speed=1.0,
+                    time=0.0, body_height=0.9, pitch=0.0, roll=0.0, pitch_rate=0.0, roll_rate=0.0)
+    c.reset(m)
+    v_prev = np.zeros(6)
+    for k in range(len(outputs) + 1):
+        cmd = c.step(Measurement(**{**m.__dict__, "time": 1e-3 * (k + 1)}))
+        v, x = cmd.velocity, cmd.position
+        assert np.all(np.isfinite(v)) and np.all(np.isfinite(x))
+        assert np.all(np.abs(v) <= 1.0)
+        assert np.all((x >= -1.4) & (x <= -0.6))
+        at_end = (x <= -1.4 + 1e-12) | (x >= -0.6 - 1e-12)
+        assert np.all((np.abs(v - v_prev) <= 0.2 + 1e-12) | (at_end & (v == 0.0)))
+        v_prev = v
 
 
 @settings(max_examples=40, deadline=None)
@@ -70,9 +77,9 @@ def test_bad_sample_rejected_in_the_same_cycle_and_last_good_stands_in():
     c = _controller()
     c.step(measurement([610.0], -0.12, t=1e-3))
     for bad in (np.nan, np.inf, 1e6, -3000.0):
-        c.step(measurement([bad], -0.12, t=c.supervisor.last_time + 1e-3))
+        c.step(measurement([bad], -0.12, t=c.state.last_time[0] + 1e-3))
         assert c.diagnostics["rejected"][0] == 1.0
-        assert c.supervisor.last["force"][0] == 610.0
+        assert c.state.last_force[0, 0] == 610.0
         assert c.diagnostics["mode"][0] == VTFIC   # within the hold budget
 
 

@@ -3,8 +3,10 @@
 JSON keys (``--out FILE.json``):
 
 * ``controller_step_us.<preset>.<backend>.<shape>``: one controller step [µs per call], shapes ``6`` (one
-  robot) and ``1000x6`` (a batch of 1000 robots in one call).  numpy: ``VTFICController.step``;
-  numba: the compiled step as the compiled loops run it (``step_with`` called from compiled code);
+  robot) and ``1000x6`` (a batch of 1000 robots in one call).  numpy: ``VTFICController.step`` with the
+  kernels uncompiled (``NUMBA_DISABLE_JIT=1``, in a child process), shape ``6`` only (a batch step
+  uncompiled takes about a second); numba: the compiled step as the compiled loops run it (``step_with``
+  called from compiled code);
 * ``controller_call_us.<preset>``: the compiled step called from Python on one robot (what a Python loop
   pays: the dispatch, mostly unboxing the state's ~50 arrays, is most of it);
 * ``controller_batch_robot_periods_per_s.<N>``: robot·periods per second of the compiled vtfic step on
@@ -42,6 +44,7 @@ JSON keys (``--out FILE.json``):
 from __future__ import annotations
 
 import datetime
+import functools
 import os
 import platform
 import statistics
@@ -52,10 +55,10 @@ from pathlib import Path
 
 import numpy as np
 
+from . import kernels
 from .control import PRESET_OPTIONS, Measurement, VTFICController, preset
 from .control import compiled as core
 from .io import write_json
-from .kernels import kernel
 
 
 def _median_us(fn: Callable[[], None], repeats: int, inner: int) -> float:
@@ -69,26 +72,14 @@ def _median_us(fn: Callable[[], None], repeats: int, inner: int) -> float:
     return 1e6 * statistics.median(out)
 
 
-@kernel
-def _kernel_loop(f, ip, s, force, rel, vel, slope, speed, body, target, count, v, x, a, stop, diag):
-    """``count`` compiled steps as the compiled loops run them (fresh time stamps, measurements cycled)."""
-    work = core.scratch(s.x.shape[1], s.pred_w.shape[2])
-    tm = np.empty(speed.shape[0])
-    for k in range(count):
-        tm[:] = 1e-3 * (k + 1) + s.last_time[0]
-        core.step_with(f, ip, s, force[k % force.shape[0]], rel[k % rel.shape[0]], vel, slope, speed, body, tm,
-                       target, True, v, x, a, stop, diag, work, core.NO_EXTERNAL, None)
-
-
 def _compiled_setup(name: str, batch: int, count: int = 20, monitor: bool = True):
     """A reset compiled controller for ``batch`` six-leg robots, its measurements as kernel arrays, target
     and output buffers (``monitor``: the body monitor and the envelope on, as by default)."""
     shape = (6,) if batch == 1 else (batch, 6)
     ms = _measurements(batch, count)
     off = {} if monitor else {"redundancy": {"enabled": False}, "envelope": {"enabled": False}}
-    c = VTFICController(preset(name, **off), shape, backend="numba")
-    c.reset(ms[0])
-    cc = c.compiled
+    cc = VTFICController(preset(name, **off), shape)
+    cc.reset(ms[0])
     arrays = [core.measurement_arrays(m, cc.batch, 6)[0] for m in ms]
     return cc, arrays, np.full(cc.batch, 600.0), core.new_outputs(cc.batch, 6)
 
@@ -100,11 +91,11 @@ def kernel_step_us(name: str, batch: int, repeats: int, count: int, monitor: boo
     rel = np.stack([a.rel for a in arrays])
     a0 = arrays[0]
     args = (cc.packed.f, cc.packed.i, cc.state, force, rel, a0.vel, a0.slope, a0.speed, a0.body, target)
-    _kernel_loop(*args, 2, *bufs)   # compile or load once
+    core.repeated_steps(*args, 2, *bufs)   # compile or load once
     out = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        _kernel_loop(*args, count, *bufs)
+        core.repeated_steps(*args, count, *bufs)
         out.append((time.perf_counter() - t0) / count)
     return 1e6 * statistics.median(out)
 
@@ -122,18 +113,24 @@ def python_call_us(name: str, repeats: int, inner: int) -> float:
     return _median_us(step, repeats, inner)
 
 
-def numpy_step_us(name: str, batch: int, repeats: int, inner: int) -> float:
-    """The reference controller's step [µs per call]."""
-    shape = (6,) if batch == 1 else (batch, 6)
-    ms = _measurements(batch)
-    c = VTFICController(preset(name), shape, backend="numpy")
-    c.reset(ms[0])
-    k = iter(range(1, 10**9))
+def uncompiled_step_us(repeats: int, inner: int) -> dict[str, float]:
+    """Every preset's step on one robot with the kernels run uncompiled (the ``numpy`` backend) [µs per
+    call]; in this process if it runs uncompiled, else in an uncompiled child (:func:`vtfic.kernels.uncompiled`)."""
+    if kernels.compiled():
+        return kernels.uncompiled(uncompiled_step_us, repeats, inner)
+    ms = _measurements(1)
+    out = {}
+    for name in PRESET_OPTIONS:
+        c = VTFICController(preset(name), (6,))
+        c.reset(ms[0])
+        out[name] = _median_us(functools.partial(_fresh_step, c, ms, iter(range(1, 10**9))), repeats, inner)
+    return out
 
-    def step():   # fresh, advancing time stamps: the supervisor's normal (quiet) path
-        i = next(k)
-        c.step(Measurement(**{**ms[i % len(ms)].__dict__, "time": 1e-3 * i}))
-    return _median_us(step, repeats, inner)
+
+def _fresh_step(c, ms, counter) -> None:
+    """One step with a fresh, advancing time stamp: the supervisor's normal (quiet) path."""
+    i = next(counter)
+    c.step(Measurement(**{**ms[i % len(ms)].__dict__, "time": 1e-3 * i}))
 
 
 def machine() -> dict:
@@ -173,10 +170,10 @@ def controller_steps(repeats: int, quick: bool) -> tuple[dict, dict]:
     scale = 5 if quick else 1
     out: dict = {}
     calls: dict = {}
+    uncompiled = uncompiled_step_us(repeats, max(5, 300 // scale))
     for name in PRESET_OPTIONS:
-        row = out.setdefault(name, {"numpy": {}, "numba": {}})
-        for batch, label, numpy_inner, kernel_count in ((1, "6", 300, 20000), (1000, "1000x6", 20, 200)):
-            row["numpy"][label] = numpy_step_us(name, batch, repeats, max(5, numpy_inner // scale))
+        row = out.setdefault(name, {"numpy": {"6": uncompiled[name]}, "numba": {}})
+        for batch, label, kernel_count in ((1, "6", 20000), (1000, "1000x6", 200)):
             row["numba"][label] = kernel_step_us(name, batch, repeats, max(20, kernel_count // scale))
         calls[name] = python_call_us(name, repeats, max(5, 3000 // scale))
     return out, calls
@@ -247,25 +244,34 @@ def batch_throughput(repeats: int, quick: bool) -> dict:
 
 
 def realtime_factors(repeats: int, quick: bool) -> tuple[dict, dict]:
+    """(rtf, startup_s) of both backends; the numpy backend's in one uncompiled child process."""
+    presets = ("ic", "vtfic") if quick else tuple(PRESET_OPTIONS)
+    out, startup = _backend_rtf("numba", repeats, presets)
+    numpy_rtf, numpy_startup = kernels.uncompiled(_backend_rtf, "numpy", min(repeats, 3), presets)
+    for plant, rows in numpy_rtf.items():
+        for name, by_backend in rows.items():
+            out[plant][name].update(by_backend)
+    return out, {**startup, **numpy_startup}
+
+
+def _backend_rtf(backend: str, repeats: int, presets: tuple[str, ...]) -> tuple[dict, dict]:
     from .sim.api import run_scenario
     from .sim.scenario import scenario
     out: dict = {}
     startup: dict = {}
-    presets = ("ic", "vtfic") if quick else tuple(PRESET_OPTIONS)
-    for backend in ("numba", "numpy"):
-        for plant in ("hexapod", "leg"):
-            for name in presets:
-                sc = scenario("single-slope").replace({"plant.kind": plant, "control.preset": name,
-                                                       "run.backend": backend})
-                walls = []
-                for _r in range(max(1, repeats if backend == "numba" else min(repeats, 3))):
-                    t0 = time.perf_counter()
-                    run_scenario(sc)
-                    walls.append(time.perf_counter() - t0)
-                if backend not in startup:   # the first run of a backend pays its start-up
-                    startup[backend] = walls[0] - (statistics.median(walls[1:]) if len(walls) > 1 else 0.0)
-                    walls = walls[1:] or walls
-                out.setdefault(plant, {}).setdefault(name, {})[backend] = sc.duration() / statistics.median(walls)
+    for plant in ("hexapod", "leg"):
+        for name in presets:
+            sc = scenario("single-slope").replace({"plant.kind": plant, "control.preset": name,
+                                                   "run.backend": backend})
+            walls = []
+            for _r in range(max(1, repeats)):
+                t0 = time.perf_counter()
+                run_scenario(sc)
+                walls.append(time.perf_counter() - t0)
+            if backend not in startup:   # the first run of a backend pays its start-up
+                startup[backend] = walls[0] - (statistics.median(walls[1:]) if len(walls) > 1 else 0.0)
+                walls = walls[1:] or walls
+            out.setdefault(plant, {}).setdefault(name, {})[backend] = sc.duration() / statistics.median(walls)
     return out, startup
 
 
@@ -307,14 +313,13 @@ def user_controllers(repeats: int) -> dict | None:
 
 def predictor_peer(repeats: int) -> dict:
     from .analysis import arima_oracle
-    from .control import PredictorParams, predictors
+    from .control import PredictorParams
     rng = np.random.default_rng(1)
     series = np.cumsum(np.cumsum(rng.normal(scale=1e-4, size=600)))
-    p = PredictorParams(kind="arima-rls")
-    state = predictors.init_state(p, (1,))
+    predictor = core.SlopePredictor(PredictorParams(kind="arima-rls"))
     for s in series[:-1]:
-        predictors.update(p, state, np.array([s]))
-    online = _median_us(lambda: predictors.update(p, state, np.array([series[-1]])), repeats, 2000)
+        predictor.update(s)
+    online = _median_us(lambda: predictor.update(series[-1]), repeats, 2000)
     res = arima_oracle.fit(series[:-1], (2, 1, 0))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -619,8 +624,7 @@ def table(res: dict) -> str:
              "controller step [µs per call]      numpy 6   numba 6   ratio   numpy 1000x6  numba 1000x6"]
     for name, row in res["controller_step_us"].items():
         a, b = row["numpy"], row["numba"]
-        lines.append(f"  {name:30s}{a['6']:9.1f}{b['6']:10.2f}{a['6'] / b['6']:8.0f}×{a['1000x6']:14.0f}"
-                     f"{b['1000x6']:14.1f}")
+        lines.append(f"  {name:30s}{a['6']:9.1f}{b['6']:10.2f}{a['6'] / b['6']:8.0f}×{'—':>14s}{b['1000x6']:14.1f}")
     lines.append("  compiled step called from Python, one robot [µs]: " + ", ".join(
         f"{k} {v:.1f}" for k, v in res["controller_call_us"].items()))
     lines += ["", "real-time factor, single slope 1 m/s       numpy      numba    ratio"]

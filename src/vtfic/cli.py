@@ -181,14 +181,21 @@ class _Bar:
 
 
 _BACKEND = click.option("--backend", type=click.Choice(["numpy", "numba"]), default=None,
-                        help="controller and reduced plants: numba (compiled, the default) or numpy (the reference)")
+                        help="numba (compiled, the default) or numpy (the same kernels uncompiled, for debugging)")
 
 
 def _use_backend(backend: str | None) -> None:
-    """Every run of an experiment takes this backend (``VTFIC_BACKEND``, inherited by worker processes)."""
+    """Every run of this command takes this backend (``VTFIC_BACKEND``, inherited by worker processes).
+
+    numpy is the kernels run uncompiled: before numba is first imported, ``NUMBA_DISABLE_JIT=1`` makes this
+    whole process tree uncompiled; after it (the CLI called in-process), each run goes to an uncompiled
+    child (:func:`vtfic.sim.api.run_scenario`)."""
     import os
+    import sys
     if backend:
         os.environ["VTFIC_BACKEND"] = backend
+    if backend == "numpy" and "numba" not in sys.modules:   # numba reads it when first imported
+        os.environ["NUMBA_DISABLE_JIT"] = "1"
 
 
 _KEY = click.option("--key", "key", type=click.Path(path_type=Path), default=None, metavar="FILE",
@@ -247,6 +254,7 @@ def run(scenario: str, plant: str | None, hw_url: str | None, hw_config: Path | 
     overrides = {"control": {"preset": preset}} if preset else {}
     if backend:
         overrides["run"] = {"backend": backend}
+        _use_backend(backend)
     sc = load_scenario(scenario, sets, **overrides)   # first: a misspelt scenario is the first error
     if out is None:
         from datetime import UTC, datetime

@@ -24,7 +24,7 @@ from numba.core import caching
 ROOT = Path(__file__).parent
 #: every module that defines a kernel (a kernel may call any other): one stamp covers them all
 SOURCES = ("terrain/compiled.py", "control/redundancy.py", "control/compiled.py", "sim/compiled.py",
-           "mujoco/compiled.py", "bench.py")
+           "mujoco/compiled.py")
 
 
 @functools.cache
@@ -99,3 +99,30 @@ def entry_point(dispatcher, args: tuple):
     from numba.core.typing.typeof import Purpose, typeof
     return dispatcher.compile(tuple(typeof(a, Purpose.argument) for a in args))
 
+
+
+def compiled() -> bool:
+    """Whether this process compiles its kernels (False under ``NUMBA_DISABLE_JIT=1``)."""
+    from numba import config
+    return not config.DISABLE_JIT
+
+
+def uncompiled(fn, *args):
+    """``fn(*args)`` in a fresh Python process whose kernels are their plain Python functions
+    (``NUMBA_DISABLE_JIT=1``, read by numba when it is imported): the ``numpy`` backend, which is the
+    kernels' one source run uncompiled.  ``fn`` must be a module-level function and its arguments and
+    result picklable; an exception in the child is raised here."""
+    import multiprocessing
+    import os
+    from concurrent.futures import ProcessPoolExecutor
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        saved = os.environ.get("NUMBA_DISABLE_JIT")
+        os.environ["NUMBA_DISABLE_JIT"] = "1"   # the child inherits it: it is started within submit()
+        try:
+            future = pool.submit(fn, *args)
+        finally:
+            if saved is None:
+                del os.environ["NUMBA_DISABLE_JIT"]
+            else:
+                os.environ["NUMBA_DISABLE_JIT"] = saved
+        return future.result()

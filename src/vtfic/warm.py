@@ -7,7 +7,7 @@ This runs the compiled paths the tools use on tiny inputs — the single-leg and
 batch of robots, the MuJoCo loop with its compiled measurement and the controller called from Python,
 when the extra is installed — so that the first reproduction does not pay the compile inside its own
 time.  ``--tests`` adds the paths only the test suite takes: the runner's loop over compiled parts (a run
-with a fault), the numpy backend's body monitor, a controller of the API (the wrapped step's two phases),
+with a fault), a controller of the API (the wrapped step's two phases),
 and the Gymnasium environments' batch steps where the extra is installed.  Compiled inside it, they made a
 fresh clone's quick suite take 187 s, against 116–123 s with them compiled first; a reproduction does not
 need them.  Each level writes MARKER with the stamp of the sources it compiled, and does nothing while the
@@ -67,7 +67,6 @@ def warm_tests() -> None:
     fault = [{"kind": "force-dropout", "leg": "RM", "start": 0.01, "end": 0.03}]
     for plant in ("leg", "hexapod"):
         run_scenario(short.replace({"plant.kind": plant, "faults": fault}), backend="numba")
-    run_scenario(short, backend="numpy")
     run_scenario(short.replace({"control.preset": f"{__name__}:NominalTargets"}), backend="numba")
     import importlib.util
     if importlib.util.find_spec("gymnasium") is None:   # the gym extra is not installed

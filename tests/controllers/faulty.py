@@ -142,3 +142,16 @@ class ResidualWithoutBase(_Stateless):
     @staticmethod
     def step(params, state, obs):
         return state, np.zeros(6), {}
+
+
+class Scripted(_Stateless):
+    """Velocity level: returns the rows of ``Scripted.outputs`` in turn (set by the test), then zeros."""
+
+    level = "velocity"
+    outputs: list = []
+
+    @staticmethod
+    def step(params, k, obs):
+        k = 0 if k is None else k
+        out = Scripted.outputs[k] if k < len(Scripted.outputs) else np.zeros(plant_legs(obs))
+        return k + 1, np.asarray(out, float), {}

@@ -1,4 +1,5 @@
-"""vtfic.control — pure controller code (numpy + pydantic parameters only).
+"""vtfic.control — the controllers: validated parameters (pydantic), presets, the controller API and the
+compiled step every controller runs on (numba; uncompiled under ``NUMBA_DISABLE_JIT=1``).
 
 A robot can run this package alone: it imports no simulator, plotting or I/O.
 """

@@ -450,7 +450,7 @@ class BuiltinTargets:
             raise ConfigError(f"BuiltinTargets: preset = {name!r}: must be one of {', '.join(PRESET_OPTIONS)}")
         stack = plant.stack_params or ControllerParams()
         params = validated(ControllerParams, merge(merge(stack.model_dump(), PRESET_OPTIONS[name]), options))
-        self.controller = VTFICController(params, (plant.n_legs,), plant.leg_names, backend="numba")
+        self.controller = VTFICController(params, (plant.n_legs,), plant.leg_names)
         self._started = False
 
     def targets(self, obs: Observation) -> np.ndarray:

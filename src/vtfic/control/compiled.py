@@ -8,18 +8,18 @@ B robots.  :func:`init` builds it from a first measurement, :func:`step` is the
 pure step ``(params, state, measurement, target) -> (state, command, diagnostics)``;
 the loops use :func:`step_into`, which advances the state in place.
 
-The arithmetic is the reference numpy implementation's (:mod:`.controller`,
-:mod:`.supervisor`, :mod:`.fdfe`, :mod:`.predictors`, :mod:`.fcac`,
-:mod:`.impedance`), transcribed leg by leg in the same order of operations, so
-the two agree to round-off (``tests/test_backends.py``).  One deliberate
-difference: every batch row is an independent robot (its own stale counter and
-logs), where the numpy controller shares one supervisor across a batch.
+This is the controllers' one source: :class:`~vtfic.control.controller.VTFICController` is
+:class:`CompiledController`, and the ``numpy`` backend runs these same functions uncompiled
+(``NUMBA_DISABLE_JIT=1``, :func:`vtfic.kernels.uncompiled`).  The model constants come from
+:mod:`.fdfe`, :mod:`.impedance`, :mod:`.lqr` and :mod:`.preview`; the tests check each piece against an
+independent oracle (hand values, ``expm``, statsmodels, python-control, ``numpy.polyfit``).  Every batch
+row is an independent robot (its own stale counter and logs).
 
 Options are packed once into a float vector and an integer vector
 (:class:`Packed`); strings become the integer codes below.  Mode changes and
 guard trips are written into fixed-size logs (``EVENT_MAX`` / ``GUARD_LOG_MAX``
-per robot; the counts cover everything) and turned back into the numpy
-controller's dictionaries by :func:`events` and :func:`guard_log`.
+per robot; the counts cover everything) and turned into dictionaries by :func:`events` and
+:func:`guard_log`.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ from . import redundancy as rd
 from .fdfe import TerrainObserver, impact_coefficient
 from .impedance import discrete_matrices
 from .lqr import body_gains
-from .params import ControllerParams
+from .params import ControllerParams, PredictorParams
 from .preview import fit_sums, half_window, legs_ahead, preview_length
 
 EVENT_MAX = 4096
@@ -269,7 +269,8 @@ class MeasurementArrays(NamedTuple):
 
 
 def init(packed: Packed, m: MeasurementArrays, has_body: bool) -> ControllerState:
-    """The state after a reset from the first measurement ``m`` (reference: ``VTFICController.reset``)."""
+    """The state after a reset from the first measurement ``m``: the law at rest at the measured foot
+    position, a leg already in contact at its static deflection F^e/k^e, every counter and log empty."""
     f, i = packed
     force = np.nan_to_num(np.asarray(m.force, float)).copy()
     rel = np.nan_to_num(np.asarray(m.rel, float)).copy()
@@ -383,7 +384,9 @@ def _log_trips(guard_trips, n_guard_log, guard_log_buf, b, tripped, time):
 @kernel
 def _predict(f, ip, pred_started, pred_last, pred_w, pred_lags, pred_P, pred_level, pred_rate, b, j, theta,
              p_phi, w_new, P_new, P_sym):
-    """Predictor update with θ_t (reference: predictors.update); returns θ̂_{t+1}.
+    """Predictor (8) updated with θ_t; returns θ̂_{t+1}.  ``arima-rls``: an ARIMA(p,1,0) on Δθ fitted by
+    recursive least squares (forgetting λ, bounded coefficients, capped covariance trace); ``kalman``: a
+    constant-rate Kalman filter; ``hold``: θ̂ = θ; ``linear``: θ̂ = θ + Δθ.
 
     ``p_phi``, ``w_new`` (p,) and ``P_new``, ``P_sym`` (p, p) are scratch buffers (no allocation per leg)."""
     started = pred_started[b, j]
@@ -487,7 +490,8 @@ def _reset_predictor(f, ip, s, b, j):
 
 @kernel
 def _disturbance(f, ip, theta, theta_hat, speed, foot_vel, T):
-    """F^dis [N] before gating (reference: fdfe.disturbance_force)."""
+    """F^dis [N] before gating: eq. (12)–(15) with the hit speed of ``fdfe.impact.v_hit`` (the 'ff' form:
+    K^d·v̂ + B^d·â from the predicted slope)."""
     if ip[I_FORM] == 2:
         v_hat = speed * math.tan(theta_hat)
         a_hat = (v_hat - speed * math.tan(theta)) / T
@@ -513,7 +517,7 @@ def _disturbance(f, ip, theta, theta_hat, speed, foot_vel, T):
 
 @kernel
 def _dob_force(f, v, a):
-    """F^dis = K^d·(v̂ + τ·â) + B^d·â, v̂ and â saturated (reference: fdfe.dob_force)."""
+    """F^dis = K^d·(v̂ + τ·â) + B^d·â [N], v̂ [m/s] and â [m/s²] saturated (the 'dob' form)."""
     a_sat = _clip(a, -f[F_DOB_AMAX], f[F_DOB_AMAX])
     return f[F_K_D] * (_clip(v, -f[F_DOB_VMAX], f[F_DOB_VMAX]) + f[F_DOB_LEAD] * a_sat) + f[F_B_D] * a_sat
 
@@ -521,7 +525,7 @@ def _dob_force(f, v, a):
 @kernel
 def _preview_force(f, buf, ok, b, k, centre, w, length, T, own):
     """F^dis from the quadratic fit to leg k's terrain samples centre − w … centre + w; ``own`` where a sample
-    was not valid (reference: preview.fit and preview.take; the fit's sums are packed, preview.fit_sums)."""
+    was not valid (:mod:`.preview`; the fit's sums are packed, :func:`.preview.fit_sums`)."""
     s2, mean, s4 = f[F_PREVIEW_S2], f[F_PREVIEW_MEAN], f[F_PREVIEW_S4]
     slope, curve, valid = 0.0, 0.0, True
     for i in range(-w, w + 1):
@@ -538,7 +542,8 @@ def _preview_force(f, buf, ok, b, k, centre, w, length, T, own):
 
 @kernel
 def _feed(f, ip, error):
-    """FCAC feed(e) [N] (reference: fcac.feed)."""
+    """FCAC's Feed(e) [N] of eq. (18) for the force error e [N]: K·sign(e)·|e|^m ('power'), K·sign(e)·ln(1 + |e|)
+    ('log') or K·e ('linear'), e first saturated at ``error_saturation`` where set (:mod:`.fcac`)."""
     e = error
     if ip[I_FCAC_HAS_SAT]:
         e = _clip(e, -f[F_FCAC_SAT], f[F_FCAC_SAT])
@@ -773,7 +778,7 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                         else:
                             increment = 0.0
                         st_deflection[b, j], st_deflection_rate[b, j], st_terrain_est[b, j] = defl, rate, terrain
-                        if ip[I_FORM] == 3:   # the Q filter on X̂^e (reference: fdfe.dob_filter)
+                        if ip[I_FORM] == 3:   # the Q filter on X̂^e: ÿ = ω²(X̂^e − y) − 2ζω·ẏ, euler
                             restart = ip[I_FLIGHT] == 1 and not was
                             y0 = terrain if restart else st_dob_y[b, j]
                             v0 = 0.0 if restart else st_dob_v[b, j]
@@ -798,7 +803,7 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                         dis = _dob_force(f, dob_v, dob_a)
                     else:
                         dis = _disturbance(f, ip, theta, theta_hat, speed, vel[j], T)
-                    if ip[I_PREVIEW]:   # reference: preview.take (own X̂^e stored, the leg ahead's fitted)
+                    if ip[I_PREVIEW]:   # own X̂^e stored, the leg ahead's fitted (.preview)
                         at = st_preview_at[b]
                         length = ip[I_PREVIEW_LEN]
                         st_preview_terrain[b, j, at] = terrain
@@ -935,7 +940,7 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
         m_b = 0.0
         m_a = 0.0
         moment = has_body and ip[I_MOMENT]
-        if moment:   # the integrals as they stood before this period (reference: _body_forces)
+        if moment:   # the integrals as they stood before this period
             m_b = f[F_BODY + 3] * body[1] + f[F_BODY + 4] * body[3] + f[F_BODY + 5] * st_int_b[b]
             m_a = f[F_BODY + 6] * body[2] + f[F_BODY + 7] * body[4] + f[F_BODY + 8] * st_int_a[b]
         heave = has_body and ip[I_HEAVE]
@@ -972,7 +977,8 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                     df = df - f_z / n
                 shift = _clip(df, -f[F_MOM_LIM], f[F_MOM_LIM])
                 fi = fi + shift
-            if ip[I_ADAPT]:   # reference: adaptive.update, against the target the attitude moment shifted
+            if ip[I_ADAPT]:   # Φ_F⁺ = clip(Φ_F + η·(F^e − F^d − ΔF^att)), held in flight: against
+                # the target the attitude moment shifted (docs/controller.md, ic-adaptive)
                 if ic_law:
                     st_adapt[b, j] = 0.0
                 else:
@@ -981,7 +987,8 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                                                -f[F_ADAPT_LIM], f[F_ADAPT_LIM])
                     fi = fi - st_adapt[b, j]
             diag[5, b, j] = fi
-            # -- 6. impedance law with anti-windup (impedance.ImpedanceLaw.step)
+            # -- 6. impedance law (17), x⁺ = Φx + Γu (impedance.discrete_matrices), with anti-windup: a velocity
+            #    beyond the limit is clipped, the position follows the clipped velocity
             u = force[j] - fi
             x0, v0, a0 = st_x[b, j], st_v[b, j], st_a[b, j]
             p0, p1, p2, q1, q2, r1, r2 = f[F_IMP], f[F_IMP + 1], f[F_IMP + 2], f[F_IMP + 4], f[F_IMP + 5], \
@@ -1020,7 +1027,7 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                 xn, vn, an = x0, 0.0, 0.0
             att_old = st_att[b, j]
             att = 0.0
-            if attitude:   # reference: VTFICController._attitude
+            if attitude:   # ΔX^att: PI(D) on height, pitch and roll, rate- and acceleration-limited
                 desired = c_z + f[F_LEG_X + j] * c_b + f[F_LEG_Y + j] * c_a
                 error = desired - att_old
                 reach = min(min(abs(error) / T, f[F_RATE_LIM]), math.sqrt(2.0 * f[F_ATT_ACC] * abs(error)))
@@ -1062,8 +1069,20 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
             st_preview_at[b] = (st_preview_at[b] + 1) % ip[I_PREVIEW_LEN]
 
 
+@kernel
+def repeated_steps(f, ip, s, force, rel, vel, slope, speed, body, target, count, v, x, a, stop, diag):
+    """``count`` steps as the compiled loops run them, fresh time stamps and the measurements ``force``,
+    ``rel`` (k, B, n) cycled: what ``vtfic bench`` times as the compiled step (``kernel_step_us``)."""
+    work = scratch(s.x.shape[1], s.pred_w.shape[2])
+    tm = np.empty(speed.shape[0])
+    for k in range(count):
+        tm[:] = 1e-3 * (k + 1) + s.last_time[0]
+        step_with(f, ip, s, force[k % force.shape[0]], rel[k % rel.shape[0]], vel, slope, speed, body, tm,
+                  target, True, v, x, a, stop, diag, work, NO_EXTERNAL, None)
+
+
 def events(state: ControllerState, row: int, leg_names: tuple[str, ...]) -> list[dict]:
-    """The mode-change log of one robot, as the numpy controller reports it."""
+    """The mode-change log of one robot: time, leg, from, to, reason and the monitor's residuals."""
     out = []
     for t, leg, old, new, why, *res in state.event_log[row, :min(int(state.n_events[row]), EVENT_MAX)]:
         out.append({"time": round(float(t), 6), "leg": leg_names[int(leg)], "from": MODE_NAMES[int(old)],
@@ -1122,12 +1141,45 @@ def measurement_arrays(m, batch: int, n: int) -> tuple[MeasurementArrays, bool]:
     return out, load_measurement(m, out)
 
 
+class SlopePredictor:
+    """The slope predictor (8) of ``n`` legs on its own: ``update(θ_t)`` [rad] returns θ̂_{t+1} [rad], by the
+    step's own :func:`_predict` called from Python (the oracle tests against statsmodels, the benchmark)."""
+
+    def __init__(self, p: PredictorParams, n: int = 1):
+        self.n = n
+        self.packed = pack(ControllerParams().replace(fdfe={"predictor": p.model_dump()}), n)
+        m = measurement_buffers(1, n)
+        for a in (m.force, m.rel, m.vel, m.speed, m.time):
+            a.fill(0.0)
+        self.state = init(self.packed, m, False)
+        order = self.state.pred_w.shape[2]
+        self._scratch = (np.empty(order), np.empty(order), np.empty((order, order)), np.empty((order, order)))
+
+    def update(self, theta) -> np.ndarray:
+        s, (f, ip) = self.state, self.packed
+        theta = np.broadcast_to(np.asarray(theta, float), (self.n,))
+        return np.array([_predict(f, ip, s.pred_started, s.pred_last, s.pred_w, s.pred_lags, s.pred_P, s.pred_level,
+                                  s.pred_rate, 0, j, float(theta[j]), *self._scratch) for j in range(self.n)])
+
+    @property
+    def weights(self) -> np.ndarray:
+        """The ARIMA-RLS coefficients, (n, p)."""
+        return self.state.pred_w[0]
+
+    @property
+    def covariance(self) -> np.ndarray:
+        """The RLS (or Kalman) covariance, (n, q, q)."""
+        return self.state.pred_P[0]
+
+
 class CompiledController:
-    """The compiled backend behind :class:`~vtfic.control.controller.VTFICController` (same interface)."""
+    """Every built-in controller on the kernels of this module (:class:`~vtfic.control.controller.VTFICController`
+    is this class with default leg names): ``reset(m)``, ``step(m, target_force) -> Command``, the counters,
+    ``snapshot``/``restore``; ``shape`` (n_legs,) or (batch, n_legs)."""
 
     def __init__(self, params: ControllerParams, shape: tuple[int, ...], leg_names: tuple[str, ...]):
         if len(shape) not in (1, 2):
-            raise ValueError(f"the numba controller takes shape (n_legs,) or (batch, n_legs), got {shape}")
+            raise ValueError(f"the controller takes shape (n_legs,) or (batch, n_legs), got {shape}")
         self.params, self.shape, self.leg_names = params, tuple(shape), leg_names
         self.batch, self.n = (1, shape[0]) if len(shape) == 1 else shape
         self.packed = pack(params, self.n)
@@ -1161,7 +1213,7 @@ class CompiledController:
         return Command(velocity=v.reshape(shape), position=x.reshape(shape), acceleration=a.reshape(shape),
                        stop=bool(stop.any()))
 
-    # counters, as the numpy controller reports them (summed over a batch)
+    # counters (summed over a batch)
     @property
     def non_finite_commands(self) -> int:
         return int(self.state.non_finite_commands.sum())

@@ -8,21 +8,7 @@ relay).  ``e`` is saturated before the power: at K = 4.5e-5, m = 3 the feed is
 
 from __future__ import annotations
 
-import numpy as np
-
 from .params import FCACParams
-
-
-def feed(p: FCACParams, error: np.ndarray) -> np.ndarray:
-    """Feed(e) [N] for the error e [N] (e > 0: the contact force is too low)."""
-    e = error if p.error_saturation is None else np.clip(error, -p.error_saturation, p.error_saturation)
-    if p.form == "power":
-        return p.K * np.sign(e) * np.abs(e) ** p.m
-    if p.form == "log":
-        return p.K * np.sign(e) * np.log1p(np.abs(e))
-    if p.form == "linear":
-        return p.K * e
-    raise ValueError(f"fcac.form = {p.form!r}: must be 'power', 'log' or 'linear'")
 
 
 def feed_slope(p: FCACParams, error: float) -> float:

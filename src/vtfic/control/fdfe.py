@@ -1,7 +1,9 @@
-"""Foot-end disturbance force estimator (FDFE), §3.2: slope, impact, disturbance force, trigger.
+"""Foot-end disturbance force estimator (FDFE), §3.2: the models' constants.
 
-Pure functions on leg arrays (any shape, elementwise).  Equation numbers refer
-to the paper; the corrections are derived in ``shared/spec/reconstruction.md``.
+The impact model's coefficient (9)–(11) and the terrain observer's discrete filter, computed once per
+parameter set; the per-period arithmetic (slope, predictor, F^dis, trigger) is the compiled step's
+(:mod:`vtfic.control.compiled`), and :mod:`vtfic.analysis.stability` reads the same constants.
+Equation numbers refer to the paper; the corrections are derived in ``docs/controller.md``.
 """
 
 from __future__ import annotations
@@ -11,9 +13,8 @@ import math
 
 import numpy as np
 
-from ..interfaces import GRAVITY
 from .impedance import expm as _expm
-from .params import ContactModelParams, FDFEParams
+from .params import ContactModelParams
 
 
 def impact_coefficient(contact: ContactModelParams, horizon: float) -> float:
@@ -38,20 +39,6 @@ def impact_coefficient(contact: ContactModelParams, horizon: float) -> float:
     return float(y.real)
 
 
-def contact_flag(force: np.ndarray, threshold: float) -> np.ndarray:
-    """q^f of eq. (6): 1 where F^e > threshold [N]."""
-    return force > threshold
-
-
-def slope_from_increment(increment: np.ndarray, speed: np.ndarray, period: float,
-                         max_angle: float) -> np.ndarray:
-    """θ = arctan(ΔZ/(v0·T)) of eq. (4)/(7) [rad]; 0 where v0·T is not positive."""
-    run = np.asarray(speed) * period
-    safe = run > 1e-9
-    tan = np.where(safe, increment / np.where(safe, run, 1.0), 0.0)
-    return np.clip(np.arctan(tan), -max_angle, max_angle)
-
-
 class TerrainObserver:
     """Deflection δ̂ = X̂^e − X^a from the measured force, by inverting the contact model (2).
 
@@ -74,84 +61,3 @@ class TerrainObserver:
         e = _expm(a * period)
         self.phi, self.gamma = e[:2, :2], e[:2, 2]
         self.first_order = m == 0
-
-    def touchdown_rate(self, force):
-        return force / self.b
-
-    def update(self, defl, rate, force_mean):
-        """One period: returns (δ̂⁺, δ̂̇⁺)."""
-        f, g = self.phi, self.gamma
-        d_new = f[0, 0] * defl + f[0, 1] * rate + g[0] * force_mean
-        if self.first_order:
-            return d_new, (force_mean - self.k * d_new) / self.b
-        return d_new, f[1, 0] * defl + f[1, 1] * rate + g[1] * force_mean
-
-
-def hit_speed(kind: str, theta: np.ndarray, speed: np.ndarray, foot_velocity: np.ndarray,
-              min_sin: float) -> np.ndarray:
-    """v_hit0 [m/s]: 'normal' v0·sinθ, 'paper' v0/sinθ (0 where |sinθ| < min_sin), 'relative'."""
-    s = np.sin(theta)
-    if kind == "normal":
-        return speed * s
-    if kind == "relative":
-        return speed * s - foot_velocity * np.cos(theta)
-    if kind == "paper":
-        big = np.abs(s) >= min_sin
-        return np.where(big, speed / np.where(big, s, 1.0), 0.0)
-    raise ValueError(f"fdfe.impact.v_hit = {kind!r}: must be 'normal', 'paper' or 'relative'")
-
-
-def disturbance_force(p: FDFEParams, impedance_B: float, impedance_K: float, coeff: float,
-                      theta: np.ndarray, theta_hat: np.ndarray, speed: np.ndarray,
-                      foot_velocity: np.ndarray, period: float) -> np.ndarray:
-    """F^dis [N] in the chosen ``force_form`` (see :class:`FDFEParams`), before gating.
-
-    ``theta`` is θ_t, ``theta_hat`` is θ̂_{t+1}; ``coeff`` is :func:`impact_coefficient`.
-    (14) ``f^imp/sinθ`` is never formed: (15) multiplies by sinθ again.
-    """
-    if p.force_form == "ff":
-        v_hat = speed * np.tan(theta_hat)
-        a_hat = (v_hat - speed * np.tan(theta)) / period
-        return impedance_K * v_hat + impedance_B * a_hat
-    cos = np.cos(theta_hat)
-    sin = np.sin(theta_hat)
-    kind = "relative" if p.force_form == "relative-impact" else p.impact.v_hit
-    incline = coeff * hit_speed(kind, theta_hat, speed, foot_velocity, p.impact.min_sin)
-    if p.impact.gravity_feedthrough:
-        incline = incline + p.contact.m_e * GRAVITY * cos
-    speed_difference = impedance_B * (speed / cos - speed * cos) * sin  # (12)–(13)
-    force = incline * cos + speed_difference
-    if p.force_form == "printed":
-        force = force + impedance_K * foot_velocity  # (17): K^d·Ẋ^a
-    return force
-
-
-def dob_filter(p, y: np.ndarray, v: np.ndarray, terrain: np.ndarray, period: float
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """One period of the Q filter of :class:`~vtfic.control.params.DobParams` on the terrain estimate X̂^e:
-    ÿ = ω_q²·(X̂^e − y) − 2ζω_q·ẏ, then ẏ⁺ = ẏ + T·ÿ, y⁺ = y + T·ẏ⁺ (semi-implicit Euler, stable for
-    ω_q·T < 2).  Returns (y⁺, ẏ⁺, ÿ): the filtered terrain [m], its velocity [m/s], its acceleration [m/s²]."""
-    w = p.omega
-    acc = w * w * (terrain - y) - 2.0 * p.zeta * w * v
-    v_new = v + period * acc
-    return y + period * v_new, v_new, acc
-
-
-def dob_force(p, impedance_K: float, impedance_B: float, v: np.ndarray, a: np.ndarray) -> np.ndarray:
-    """F^dis = K^d·(v̂ + τ·â) + B^d·â [N] with v̂, â the Q filter's velocity and acceleration, saturated,
-    and τ the lead (``DobParams.lead``)."""
-    a = np.clip(a, -p.acceleration_max, p.acceleration_max)
-    return impedance_K * (np.clip(v, -p.velocity_max, p.velocity_max) + p.lead * a) + impedance_B * a
-
-
-def trigger(counter: np.ndarray, force_error: np.ndarray, dis: np.ndarray, delta_f_max: float,
-            window_steps: int) -> tuple[np.ndarray, np.ndarray]:
-    """Event trigger (16) on the past window: returns (Γ, new counter).
-
-    The counter is set to the window length at every exceedance of ΔF_max by
-    |F^e − F^d| or |F^dis| and counts down otherwise; Γ = 1 while it is positive,
-    i.e. when an exceedance happened at a sample in (t − W, t].
-    """
-    hit = (np.abs(force_error) >= delta_f_max) | (np.abs(dis) >= delta_f_max)
-    new = np.where(hit, window_steps, np.maximum(counter - 1, 0))
-    return new > 0, new

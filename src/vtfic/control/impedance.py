@@ -74,27 +74,3 @@ def discrete_matrices(p: ImpedanceParams, period: float, discretisation: str | N
     raise ValueError(f"impedance.discretisation = {kind!r}: must be one of 'euler', 'zoh'")
 
 
-class ImpedanceLaw:
-    """Precomputed update of the impedance chain for one (params, period)."""
-
-    def __init__(self, p: ImpedanceParams, period: float):
-        self.phi, self.gamma = discrete_matrices(p, period)
-        self.velocity_limit = p.velocity_limit
-        self.period = period
-
-    def step(self, x: np.ndarray, v: np.ndarray, a: np.ndarray, u: np.ndarray
-             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """One period.  Returns (X⁺, Ẋ⁺, Ẍ⁺, saturated) elementwise; inputs are not modified."""
-        f, g = self.phi, self.gamma
-        x_new = f[0, 0] * x + f[0, 1] * v + f[0, 2] * a + g[0] * u
-        v_new = f[1, 1] * v + f[1, 2] * a + g[1] * u
-        a_new = f[2, 1] * v + f[2, 2] * a + g[2] * u
-        lim = self.velocity_limit
-        saturated = np.abs(v_new) > lim
-        if np.any(saturated):
-            v_clip = np.clip(v_new, -lim, lim)
-            # position follows the clipped velocity (trapezoid over the period)
-            x_new = np.where(saturated, x + 0.5 * self.period * (v + v_clip), x_new)
-            a_new = np.where(saturated & (a_new * v_clip > 0), 0.0, a_new)
-            v_new = v_clip
-        return x_new, v_new, a_new, saturated

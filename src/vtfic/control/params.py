@@ -207,7 +207,7 @@ class FCACParams(Params):
 
 
 class AdaptiveParams(Params):
-    """Adaptive force tracking (Jung, Hsia & Bonitz 2004; :mod:`vtfic.control.adaptive`):
+    """Adaptive force tracking (Jung, Hsia & Bonitz 2004; ``docs/controller.md``, baseline ``ic-adaptive``):
     F^di = F^df − Φ_F with Φ_F⁺ = Φ_F + η·(F^e − F^d) in contact, |Φ_F| ≤ ``limit``."""
 
     enabled: bool = field(False, doc="off: Φ_F = 0")
@@ -324,7 +324,7 @@ class AttitudeParams(Params):
 
 
 class SafetyParams(Params):
-    """Measurement checks, degraded modes and the output guard (``vtfic.control.supervisor``).
+    """Measurement checks, degraded modes and the output guard (the compiled step, ``vtfic.control.compiled``).
 
     Every cycle, per leg: a non-finite or out-of-range sample is rejected before
     anything else uses it (clamping would not remove NaN); the last good value

@@ -13,13 +13,12 @@ the leg's own causal Q filter cannot do.  On MuJoCo the force signal carries eac
 (front and hind legs' F^dis correlate at 0.5 sample by sample, 0.9 over 40 ms); the window removes that.
 
 The leg keeps its own F^dis when a sample of its window was not valid, when v0 < ``min_speed``, or when
-the window does not fit in the buffer's past (d − w < 1 or d + w ≥ L).  Both backends follow this module:
-the numpy controller calls :func:`take`, the compiled one transcribes it sample by sample.
+the window does not fit in the buffer's past (d − w < 1 or d + w ≥ L).  This module gives the layout
+(legs ahead, buffer length, window, the fit's sums); the compiled step does the per-period work
+(:func:`vtfic.control.compiled._preview_force`).
 """
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 
@@ -53,16 +52,6 @@ def half_window(p: ControllerParams) -> int:
     return max(1, int(round(p.fdfe.preview.smoothing / p.period)))
 
 
-def delay(dx: float, speed: float, p: ControllerParams, length: int) -> int:
-    """The age in periods of the window's centre, or 0 where the leg must keep its own estimate."""
-    pv, T = p.fdfe.preview, p.period
-    if dx <= 0.0 or not speed >= pv.min_speed:
-        return 0
-    d = int(np.floor((dx / speed - pv.lead) / T + 0.5))   # half up, as the compiled kernel rounds
-    w = half_window(p)
-    return d if d - w >= 1 and d + w < length else 0
-
-
 def fit_sums(w: int) -> tuple[float, float, float]:
     """(Σi², mean of i², Σ(i² − mean)²) over i = −w … w: the fit's constants (packed once for the kernel)."""
     s2 = 0.0
@@ -75,37 +64,3 @@ def fit_sums(w: int) -> tuple[float, float, float]:
     return s2, mean, s4
 
 
-def fit(buf: np.ndarray, ok: np.ndarray, centre: int, w: int, T: float) -> tuple[float, float, bool]:
-    """(v̂ [m/s], â [m/s²], valid) of the quadratic least-squares fit to buf[centre − w … centre + w]
-    (ring indices), in the order of operations the compiled kernel uses."""
-    length = buf.shape[-1]
-    s2, mean, s4 = fit_sums(w)
-    slope, curve, valid = 0.0, 0.0, True
-    for i in range(-w, w + 1):
-        slot = (centre + i) % length
-        valid = valid and bool(ok[slot])
-        slope += i * buf[slot]
-        curve += (i * i - mean) * buf[slot]
-    return slope / s2 / T, 2.0 * curve / s4 / (T * T), valid
-
-
-def take(p: ControllerParams, dis: np.ndarray, terrain: np.ndarray, valid: np.ndarray, buf: np.ndarray,
-         buf_ok: np.ndarray, at: int, speed) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(F^dis per leg with the preview, the new terrain and validity buffers).  ``at`` is the slot written this
-    period; ``dis``/``terrain``/``valid`` are shaped (..., 6), the buffers (..., 6, L); ``speed`` a scalar
-    or (..., 1)."""
-    from .fdfe import dob_force
-    ahead, dx = legs_ahead(p.geometry.spacing, dis.shape[-1])
-    length, w, T = buf.shape[-1], half_window(p), p.period
-    out = dis.copy()
-    speeds = np.broadcast_to(np.asarray(speed, float), dis.shape[:-1] + (1,))
-    for j in np.flatnonzero(ahead >= 0):
-        for idx in np.ndindex(dis.shape[:-1]):
-            d = delay(float(dx[j]), float(speeds[idx][0]), p, length)
-            if d:
-                v, a, ok = fit(buf[idx + (ahead[j],)], buf_ok[idx + (ahead[j],)], at - d, w, T)
-                if ok and math.isfinite(v) and math.isfinite(a):
-                    out[idx + (j,)] = dob_force(p.fdfe.dob, p.impedance.K_d, p.impedance.B_d, v, a)
-    buf, buf_ok = buf.copy(), buf_ok.copy()
-    buf[..., at], buf_ok[..., at] = terrain, valid
-    return out, buf, buf_ok

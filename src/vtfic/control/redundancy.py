@@ -69,10 +69,9 @@ integral — that plane anchors the integral with the time constant
 wheel does not tilt the estimate at once.  The gyro's rates are kept: the fault
 the IMU residual finds is in the angles.
 
-The monitor is one kernel shared by both controller backends: the compiled step
-calls it inside its loop, the numpy controller once per robot
-(:func:`monitor_batch`); ``tests/test_redundancy.py`` checks it against its own
-uncompiled form.  Its parameters travel as one float vector (:func:`pack`).
+The monitor is one kernel, which the controller's step calls inside its loop
+(:mod:`vtfic.control.compiled`).  Its parameters travel as one float vector
+(:func:`pack`).
 """
 
 from __future__ import annotations
@@ -566,11 +565,3 @@ def _isolate(rp, s, b, lost, G, nu, rho, n):
     if best <= rp[R_RATIO] * second:
         return named
     return NOBODY
-
-
-@kernel
-def monitor_batch(rp, s, force, rel, vel, body, usable, lost, est, estimable):
-    """:func:`monitor` for every robot of a batch: ``force``, ``rel``, ``vel``, ``lost``, ``est`` (B, n);
-    ``body`` (B, 6); ``usable``, ``estimable`` (B,)."""
-    for b in range(force.shape[0]):
-        estimable[b] = monitor(rp, s, b, force[b], rel[b], vel[b], body[b], usable[b], lost[b], est[b])

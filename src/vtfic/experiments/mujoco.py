@@ -152,7 +152,7 @@ def realtime_factors(duration: float = 1.0, repeats: int = 3) -> dict:
             row.setdefault("plant", []).append(duration / (time.perf_counter() - t0))
             for preset in ("ic", "vtfic"):
                 b = builds[(legs, preset)]
-                ctl = VTFICController(b.controller.params, (6,), b.plant.leg_names, backend=b.resolved.backend)
+                ctl = VTFICController(b.controller.params, (6,), b.plant.leg_names)
                 t0 = time.perf_counter()
                 simulate(b.plant, ctl, duration, b.resolved.target)
                 row.setdefault(f"closed_loop_{preset}", []).append(duration / (time.perf_counter() - t0 - settle))

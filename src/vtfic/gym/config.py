@@ -100,7 +100,8 @@ class EnvConfig(Params):
     privileged: bool = field(False, doc="a dict observation with the true terrain ahead and ground")
     ahead: tuple[float, ...] = field(DEFAULT_AHEAD, unit="m", doc="distances of the privileged terrain view")
     record: bool = field(False, doc="log the episode as a run does; its metrics in the last step's info")
-    backend: Literal["numba", "numpy"] = field("numba", doc="numpy: the reference loop (slow, for checks)")
+    backend: Literal["numba", "numpy"] = field("numba", doc="numpy: the kernels run uncompiled, for debugging (needs "
+                                                 "NUMBA_DISABLE_JIT=1 in the process)")
 
     def model_post_init(self, _context: Any) -> None:
         if self.base not in PRESET_OPTIONS:

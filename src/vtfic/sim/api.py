@@ -46,7 +46,15 @@ def run_scenario(scenario: Scenario, plant: str | None = None,
     ``plant`` overrides the scenario's plant kind, ``backend`` its ``run.backend``;
     ``video`` (MuJoCo plant only): an MP4/GIF path; ``observer``: watches every period as it is
     computed (:class:`vtfic.mcap_log.LiveLog`; the run then takes the reference loop, which has the hook).
+    On the ``numpy`` backend in a process that compiles its kernels, the run happens in an uncompiled child
+    process (:func:`vtfic.kernels.uncompiled`), without ``progress``.
     """
+    from .. import kernels
+    from .scenario import backend_of
+    if backend_of(scenario, backend) == "numpy" and kernels.compiled():
+        if observer is not None:
+            raise ConfigError("an observed run on the numpy backend needs NUMBA_DISABLE_JIT=1 in this process")
+        return kernels.uncompiled(run_scenario, scenario, plant, None, video, "numpy")
     built = build(scenario, plant, backend)
     if video is not None:
         if not built.plant.supports_video:
@@ -87,9 +95,22 @@ def run_many(scenarios: list[Scenario], workers: int | None = None,
     """Run independent simulations, in parallel processes when ``workers`` > 1 (default: CPU count, ≤ 4).
 
     Results come back in the order of ``scenarios``; each run is deterministic, so the
-    output does not depend on the number of workers.
+    output does not depend on the number of workers.  In a process that compiles its kernels, the
+    scenarios on the ``numpy`` backend go together to one uncompiled child process
+    (:func:`vtfic.kernels.uncompiled`), which runs them on ``workers`` processes of its own.
     """
+    from .. import kernels
+    from .scenario import backend_of
     scenarios = list(scenarios)
+    uncompiled = [i for i, sc in enumerate(scenarios) if backend_of(sc) == "numpy"] if kernels.compiled() else []
+    if uncompiled:
+        runs: list = [None] * len(scenarios)
+        for i, run in zip(uncompiled, kernels.uncompiled(run_many, [scenarios[i] for i in uncompiled], workers)):
+            runs[i] = run
+        rest = [i for i in range(len(scenarios)) if runs[i] is None]
+        for i, run in zip(rest, run_many([scenarios[i] for i in rest], workers, progress)):
+            runs[i] = run
+        return runs
     total = len(scenarios)
 
     def report(done: int) -> None:

@@ -432,7 +432,6 @@ def prepare(plant: _Compiled, controller, resolved) -> HexRobot | LegRobot:
     n = period_count(resolved.duration, period)
     meas = plant.reset()
     controller.reset(meas)
-    cc = controller.compiled
     legs = len(plant.leg_names)
     log = np.empty((len(LOG_ORDER), n, legs))
     time = np.empty(n)
@@ -440,13 +439,13 @@ def prepare(plant: _Compiled, controller, resolved) -> HexRobot | LegRobot:
     step_t = np.array([s[0] for s in steps], float)
     step_d = np.array([s[1] for s in steps], float)
     f0 = float(resolved.params.target_force)
+    cf, ci, cs = controller.packed.f, controller.packed.i, controller.state
     if isinstance(plant, CompiledHexapod):
         f = plant.faults
-        return HexRobot(n, cc.packed.f, cc.packed.i, cc.state, plant.sc, plant.legs, plant.hp, plant.px,
-                        plant.py, plant.tt, f0, step_t, step_d, period, log, np.empty((3, n)), time,
+        return HexRobot(n, cf, ci, cs, plant.sc, plant.legs, plant.hp, plant.px, plant.py, plant.tt, f0, step_t,
+                        step_d, period, log, np.empty((3, n)), time,
                         f.stuck, np.asarray(f.velocity_limit, float), f.no_contact)
-    return LegRobot(n, cc.packed.f, cc.packed.i, cc.state, plant.sc, plant.lp, plant.tt, f0, step_t, step_d,
-                    period, log, time)
+    return LegRobot(n, cf, ci, cs, plant.sc, plant.lp, plant.tt, f0, step_t, step_d, period, log, time)
 
 
 def finish(robot: HexRobot | LegRobot, plant: _Compiled, controller) -> Result:

@@ -19,6 +19,7 @@ import numpy as np
 import yaml
 from pydantic import field_validator, model_validator
 
+from .. import kernels
 from ..control import PRESET_OPTIONS, ControllerParams, VTFICController, api, preset
 from ..interfaces import DEFAULT_SPACING, GRAVITY, LEGS, leg_positions, track_y
 from ..mujoco.params import MujocoParams
@@ -136,8 +137,9 @@ class RunSpec(Params):
         "'touching': foot on the surface with zero contact force")
     backend: Literal["numpy", "numba"] = field(
         "numba", doc="'numba': controller, reduced plants and terrain compiled, one compiled loop per run "
-        "(the default); 'numpy': the reference implementation, equal to round-off (tests/test_backends.py). "
-        "MuJoCo always steps its own physics; its controller follows this key")
+        "(the default); 'numpy': the same kernels run uncompiled (NUMBA_DISABLE_JIT=1) in the runner's Python "
+        "loop, with the reduced plants' numpy code, for debugging (docs/backends.md). MuJoCo always steps its "
+        "own physics")
 
 
 class Scenario(Params):
@@ -553,7 +555,7 @@ def controller_for(r: Resolved, plant=None) -> tuple[Resolved, Any]:
     legs = facts.leg_names
     ref = r.scenario.control.controller
     if ref.builtin:
-        return r, VTFICController(r.params, (len(legs),), legs, backend=r.backend)
+        return r, VTFICController(r.params, (len(legs),), legs)
     # the facts with the stack as completed above (the plant's facts touch no other value they hold)
     return r, api.Wrapped(ref, r.scenario.controller_options(), r.params,
                           dataclasses.replace(facts, stack_params=r.params))
@@ -564,6 +566,10 @@ def build(scenario: Scenario, plant_kind: str | None = None, backend: str | None
     if plant_kind is not None:
         scenario = scenario.with_plant(plant_kind)
     r = resolve(scenario, backend)
+    if r.backend == "numpy" and kernels.compiled():
+        raise ConfigError("run.backend = numpy is the kernels' one source run uncompiled, which needs "
+                          "NUMBA_DISABLE_JIT=1 before Python starts: the CLI's --backend numpy sets it, and "
+                          "vtfic.sim.api.run_scenario runs such a scenario in an uncompiled child process")
     compiled = r.backend == "numba" and scenario.plant.kind != "mujoco"
     if compiled:
         from .compiled import compiled_plant
