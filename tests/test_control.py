@@ -346,3 +346,16 @@ def test_the_attitude_correction_ramps_its_velocity_and_trips_no_guard_from_a_ti
     assert np.abs(np.diff(rate, axis=0, prepend=0.0)).max() <= a.acceleration_limit * 1e-3 * (1 + 1e-9)
     assert trips == 0
     assert drive(acceleration_limit=1e4)[2] > 0
+
+
+def test_a_preset_built_on_another_takes_its_options_and_copies_none():
+    """Presets are data: lqr-preview is recommended's options plus its own two, recommended is dob's plus
+    its tuned values; none repeats its base's options."""
+    from vtfic.control.presets import PRESETS, _options
+    for name, p in PRESETS.items():
+        if p.base:
+            base = _options(p.base)
+            assert all(p.options.get(k) != v for k, v in base.items()), name
+    assert preset("lqr-preview") == preset("recommended", fdfe={"preview": {"enabled": True}},
+                                           attitude={"lqr": {"enabled": True}})
+    assert preset("recommended").fdfe.force_form == "dob" and preset("recommended").impedance.M_d == 0.34

@@ -1,9 +1,10 @@
-"""Named controller presets, each a documented set of options over :class:`ControllerParams`.
+"""Named controller presets, each a documented set of options over :class:`ControllerParams` (a
+:class:`Preset`: data, which may extend another preset, its ``base``).
 
 ``ic``           plain impedance control: FDFE and FCAC off.
 ``fcac``         IC plus the power feed-forward (18) only.
 ``ic-adaptive``  baseline (issue 11): IC with adaptive force tracking in the form of Jung, Hsia &
-                 Bonitz (2004), Φ_F⁺ = Φ_F + η·(F^e − F^d) taken off the target (:mod:`.adaptive`).
+                 Bonitz (2004), Φ_F⁺ = Φ_F + η·(F^e − F^d) taken off the target (docs/controller.md).
 ``skyhook``      baseline (issue 11): IC with modal skyhook damping (Karnopp) on heave, pitch and roll,
                  the body wrench allocated to the six targets by least squares and tracked by per-leg
                  IC, beside the attitude controller's height and attitude PI (docs/controller.md).
@@ -43,69 +44,77 @@ With FDFE, FCAC and the adaptive tracking switched off (and the default impedanc
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from typing import Any
 
 from ..validation import ConfigError, merge, validated
 from .params import ControllerParams
 
-PRESET_OPTIONS: dict[str, dict[str, Any]] = {
-    "ic": {},
-    "fcac": {"fcac": {"enabled": True}},
-    "ic-adaptive": {"adaptive": {"enabled": True}},
-    "skyhook": {"attitude": {"moment_damping": 3000.0, "heave_damping": 3500.0}},
-    "vtfic-paper": {
+
+@dataclass(frozen=True)
+class Preset:
+    """A named set of options over :class:`ControllerParams`: data, not code.  ``base``: the preset whose
+    options these extend (merged under them), so a preset built on another never copies its options."""
+
+    summary: str
+    options: dict[str, Any] = field(default_factory=dict)
+    base: str | None = None
+
+
+PRESETS: dict[str, Preset] = {
+    "ic": Preset("plain impedance control (constant target force)"),
+    "fcac": Preset("IC + power feed-forward (18) only", {"fcac": {"enabled": True}}),
+    "ic-adaptive": Preset("baseline: adaptive force-tracking impedance control (Jung, Hsia & Bonitz 2004)",
+                          {"adaptive": {"enabled": True}}),
+    "skyhook": Preset("baseline: IC with modal skyhook damping of heave, pitch and roll through the targets",
+                      {"attitude": {"moment_damping": 3000.0, "heave_damping": 3500.0}}),
+    "vtfic-paper": Preset("the paper as printed, only made finite (foot-path slope: fails)", {
         "fdfe": {"enabled": True, "slope": {"source": "foot-path"}, "force_form": "printed",
                  "impact": {"v_hit": "paper", "gravity_feedthrough": True},
                  "trigger": {"window": None}},
         "fcac": {"enabled": True, "error_saturation": None},
-    },
-    "vtfic": {
+    }),
+    "vtfic": Preset("repaired VTFIC: terrain-slope observer, relative impact, trigger, FCAC", {
         "fdfe": {"enabled": True, "slope": {"source": "terrain-observer"}, "force_form": "relative-impact"},
         "fcac": {"enabled": True},
-    },
-    "vtfic-ff": {
+    }),
+    "vtfic-ff": Preset("VTFIC with the velocity-level feed-forward disturbance force", {
         "fdfe": {"enabled": True, "slope": {"source": "terrain-observer"}, "force_form": "ff"},
         "fcac": {"enabled": True, "error": "d"},
-    },
-    "dob": {
+    }),
+    "dob": Preset("baseline: disturbance observer — the terrain's motion through a Q filter, fed forward", {
         "fdfe": {"enabled": True, "slope": {"source": "terrain-observer"}, "force_form": "dob",
                  "trigger": {"enabled": False}},
         "fcac": {"enabled": True, "error": "d"},
-    },
-    "recommended": {   # tuned: examples/sweeps/tune-recommended.yaml on both robots (docs/controller.md)
+    }),
+    # tuned: examples/sweeps/tune-recommended.yaml on both robots (docs/controller.md)
+    "recommended": Preset("the project's best deployable controller: dob, tuned (docs/controller.md)", {
         "impedance": {"M_d": 0.34},
-        "fdfe": {"enabled": True, "slope": {"source": "terrain-observer"}, "force_form": "dob",
-                 "dob": {"omega": 360.0, "zeta": 0.6}, "trigger": {"enabled": False}},
-        "fcac": {"enabled": True, "error": "d", "K": 9.0e-5},
-    },
-    "lqr-preview": {   # recommended's leg chain, the wheelbase preview and the body LQR (docs/controller.md)
-        "impedance": {"M_d": 0.34},
-        "fdfe": {"enabled": True, "slope": {"source": "terrain-observer"}, "force_form": "dob",
-                 "dob": {"omega": 360.0, "zeta": 0.6}, "trigger": {"enabled": False}, "preview": {"enabled": True}},
-        "fcac": {"enabled": True, "error": "d", "K": 9.0e-5},
-        "attitude": {"lqr": {"enabled": True}},
-    },
-    "oracle": {
+        "fdfe": {"dob": {"omega": 360.0, "zeta": 0.6}},
+        "fcac": {"K": 9.0e-5},
+    }, base="dob"),
+    "lqr-preview": Preset("baseline: full-body LQR with integral action and wheelbase preview, on recommended's legs",
+                          {"fdfe": {"preview": {"enabled": True}}, "attitude": {"lqr": {"enabled": True}}},
+                          base="recommended"),
+    "oracle": Preset("not deployable: the true slope under the foot fed forward, a faster law (a bound, reduced "
+                     "plants)", {
         "impedance": {"M_d": 0.34},   # recommended's: the bound has the best deployable chain's lag
         "fdfe": {"enabled": True, "slope": {"source": "oracle"}, "force_form": "ff", "predictor": {"kind": "linear"},
                  "trigger": {"enabled": False}},
         "fcac": {"enabled": True, "error": "d"},
-    },
+    }),
 }
 
-PRESET_SUMMARY = {
-    "ic": "plain impedance control (constant target force)",
-    "fcac": "IC + power feed-forward (18) only",
-    "ic-adaptive": "baseline: adaptive force-tracking impedance control (Jung, Hsia & Bonitz 2004)",
-    "skyhook": "baseline: IC with modal skyhook damping of heave, pitch and roll through the targets",
-    "vtfic-paper": "the paper as printed, only made finite (foot-path slope: fails)",
-    "vtfic": "repaired VTFIC: terrain-slope observer, relative impact, trigger, FCAC",
-    "vtfic-ff": "VTFIC with the velocity-level feed-forward disturbance force",
-    "dob": "baseline: disturbance observer — the terrain's motion through a Q filter, fed forward",
-    "recommended": "the project's best deployable controller: dob, tuned (docs/controller.md)",
-    "lqr-preview": "baseline: full-body LQR with integral action and wheelbase preview, on recommended's legs",
-    "oracle": "not deployable: the true slope under the foot fed forward, a faster law (a bound, reduced plants)",
-}
+
+def _options(name: str) -> dict[str, Any]:
+    """A preset's own options over its base's, resolved down the chain of bases."""
+    p = PRESETS[name]
+    return merge(_options(p.base), p.options) if p.base else dict(p.options)
+
+
+#: every preset's options, each resolved through its bases
+PRESET_OPTIONS: dict[str, dict[str, Any]] = {name: _options(name) for name in PRESETS}
+PRESET_SUMMARY: dict[str, str] = {name: p.summary for name, p in PRESETS.items()}
 
 
 def preset(name: str, **overrides: Any) -> ControllerParams:
