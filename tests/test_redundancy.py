@@ -238,9 +238,9 @@ def test_two_candidates_that_both_fit_the_residual_are_a_tie_whatever_the_round_
     rm, n = LEGS.index("RM"), len(LEGS)
     lost = np.zeros(n, dtype=np.bool_)
     lost[rm] = True
-    sh, sp, sr = rp[rd.R_SH], rp[rd.R_SP], rp[rd.R_SR]
+    sh, sp, sr = rp[rd.RP.NOISE_HEAVE], rp[rd.RP.NOISE_PITCH], rp[rd.RP.NOISE_ROLL]
     G = np.zeros((3, 2))
-    G[:, 0] = 1.0 / sh, rp[rd.R_X + rm] / sp, rp[rd.R_Y + rm] / sr
+    G[:, 0] = 1.0 / sh, rp[rd.RP.LEG_X + rm] / sp, rp[rd.RP.LEG_Y + rm] / sr
     accel = np.array([1.0 / sh, 0.0, 0.0])
     along = np.empty(3)
     rd._project(G, 1, accel, along)
@@ -265,7 +265,7 @@ def _monitor_trace(seed: int):
         rel = -0.9 + rng.normal(0.0, 1e-3, 6)
         vel = rng.normal(0.0, 1e-3, 6)
         true_sum = force.sum() - (150.0 if k > 200 else 0.0)
-        body = np.array([0.9, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, true_sum / rp[rd.R_MASS]])
+        body = np.array([0.9, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, true_sum / rp[rd.RP.MASS]])
         est = np.empty(6)
         trace.append((bool(rd.monitor(rp, s, 0, force, rel, vel, body, True, np.zeros(6, dtype=np.bool_), est)),
                       est, body))
@@ -283,8 +283,8 @@ def test_the_monitor_kernel_compiled_equals_it_run_uncompiled():
         np.testing.assert_allclose(body_a, body_b, rtol=1e-12, atol=1e-12)
     for a, b in zip(fast_state, slow_state):
         np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
-    wrong, counts = fast_state[rd.MonitorState._fields.index("wrong")], fast_state[rd.MonitorState._fields.index("counts")]
-    assert wrong[0, 2] and counts[0, 2] == 1     # LH named
+    final = dict(zip(rd.MonitorState._fields, fast_state))
+    assert final["wrong"][0, 2] and final["counts"][0, 2] == 1     # LH named
 
 
 @pytest.mark.slow

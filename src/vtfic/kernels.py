@@ -24,7 +24,9 @@ from numba.core import caching
 ROOT = Path(__file__).parent
 #: every module that defines a kernel (a kernel may call any other): one stamp covers them all
 SOURCES = ("terrain/compiled.py", "control/redundancy.py", "control/compiled.py", "sim/compiled.py",
-           "mujoco/compiled.py")
+           "mujoco/compiled.py",
+           # no kernels, but the packed parameters' offsets, which the kernels compile in (control.packing)
+           "control/params.py", "control/packing.py")
 
 
 @functools.cache

@@ -35,6 +35,7 @@ from . import redundancy as rd
 from .fdfe import TerrainObserver, impact_coefficient
 from .impedance import discrete_matrices
 from .lqr import body_gains
+from .packing import Derived, Layout
 from .params import ControllerParams, PredictorParams
 from .preview import fit_sums, half_window, legs_ahead, preview_length
 
@@ -53,135 +54,74 @@ REASONS = ("inputs good again", "estimator invalid", "speed measurement lost", "
 EVENT_COLUMNS = 5 + len(rd.RESIDUALS)   # time, leg, from, to, reason, then the monitor's residuals
 DIAGNOSTICS = ("theta", "theta_hat", "F_dis", "gamma", "F_df", "F_di", "contact", "mode", "rejected")
 
-# -- float parameters (index into Packed.f) -----------------------------------------------------------
-(F_T, F_CONTACT, F_MAX_ANGLE, F_OBS00, F_OBS01, F_OBS10, F_OBS11, F_OBSG0, F_OBSG1, F_OBS_K, F_OBS_B,
- F_IMPACT, F_M_E, F_MIN_SIN, F_B_D, F_K_D, F_DF_MAX, F_FCAC_K, F_FCAC_M, F_FCAC_SAT, F_VLIM, F_SUM_X2,
- F_SUM_Y2, F_KP_H, F_KI_H, F_KP_A, F_KI_A, F_KD_A, F_RATE_LIM, F_MOM_LIM, F_LAMBDA, F_P0,
- F_TRACE_CAP, F_COEF_BOUND, F_KQ_LEVEL, F_KQ_RATE, F_K_R, F_FMIN, F_FMAX, F_FJUMP, F_FOOT_LIM, F_FOOT_VLIM,
- F_ATT_LIM, F_BODY_LIM, F_SPEED_MAX, F_STUCK_MOTION, F_STUCK_MIN_F, F_DEAD_DROP, F_A_MAX, F_STROKE_LO,
- F_STROKE_HI, F_K_E) = range(52)
-F_IMP = 52          # 9 entries: Φ row-major
-F_IMP_G = 61        # 3 entries: γ
-F_LEG_X = 64        # 6 entries
-F_LEG_Y = 70
-F_SLOPE_Y = 76
-F_DOB_W, F_DOB_Z, F_DOB_VMAX, F_DOB_AMAX, F_DOB_LEAD = range(82, 87)   # the 'dob' force form
-F_ADAPT_ETA, F_ADAPT_LIM = 87, 88   # adaptive force tracking
-F_BODY = 89         # 9 entries: the force-level body gains (lqr.body_gains), rows heave / pitch / roll
-F_HEAVE_TAU = 98    # the heave-rate filter
-F_PREVIEW_LEAD, F_PREVIEW_MIN_SPEED = 99, 100   # wheelbase preview
-F_PREVIEW_DX = 101  # 6 entries: x offset to the leg ahead on the track [m] (0: none)
-F_ATT_ACC = 107     # the attitude correction's acceleration limit
-F_PREVIEW_S2, F_PREVIEW_MEAN, F_PREVIEW_S4 = 108, 109, 110   # the preview fit's sums (preview.fit_sums)
-N_FLOAT = 111
-F_RD = N_FLOAT     # the body monitor's parameters follow (redundancy.pack)
-# -- integer parameters (index into Packed.i) ---------------------------------------------------------
-(I_FDFE, I_SOURCE, I_FLIGHT, I_FIRST_ORDER, I_PRED, I_AR_ORDER, I_FORM, I_VHIT, I_GRAVITY_FT, I_TRIGGER,
- I_WINDOW, I_SIGN, I_GATE, I_FCAC, I_FCAC_FORM, I_FCAC_ERR, I_FCAC_HAS_SAT, I_ATT, I_STUCK_CYCLES,
- I_HOLD_CYCLES, I_RECOVERY, I_STALL, I_MAX_HOLD, I_HAS_STROKE, I_MOMENT, I_ADAPT, I_HEAVE, I_PREVIEW,
- I_PREVIEW_LEN, I_PREVIEW_W) = range(30)
-I_AHEAD = 30        # 6 entries: index of the leg ahead on the track (−1: none)
-N_INT = 36
+def _observer(p: ControllerParams) -> TerrainObserver:
+    return TerrainObserver(p.fdfe.contact, p.fdfe.slope.observer_model, p.period)
 
-SOURCES = ("foot-path", "terrain-observer", "oracle")
-FLIGHT = ("coast", "reset")
-PREDICTORS = ("arima-rls", "kalman", "hold", "linear")
-FORMS = ("printed", "relative-impact", "ff", "dob")
-V_HIT = ("normal", "paper", "relative")
-FCAC_FORMS = ("power", "log", "linear")
+
+def _squares(v: np.ndarray) -> float:
+    return float(v @ v)
+
+
+def _cycles(seconds: float, period: float) -> int:
+    """A time as a whole number of periods, at least one."""
+    return max(1, int(round(seconds / period)))
+
+
+#: the kernels' parameters: every scalar option of ControllerParams by its path (``FP.FDFE_DOB_OMEGA``,
+#: ``IP.FDFE_FORCE_FORM``), then what the step needs computed from them (:mod:`.packing`); ``n`` is the
+#: number of legs
+LAYOUT = Layout("Controller", ControllerParams, skip=("redundancy", "envelope", "attitude.lqr"), derived=(
+    Derived("OBS_PHI", lambda p, n: _observer(p).phi.ravel(), 4),     # the terrain observer, row-major
+    Derived("OBS_GAMMA", lambda p, n: _observer(p).gamma, 2),
+    Derived("IMPACT", lambda p, n: impact_coefficient(p.fdfe.contact, p.fdfe.impact.horizon or p.period)),
+    Derived("FCAC_SATURATION", lambda p, n: p.fcac.error_saturation if p.fcac.error_saturation is not None
+            else np.inf),
+    Derived("IMPEDANCE_PHI", lambda p, n: discrete_matrices(p.impedance, p.period)[0].ravel(), 9),   # row-major
+    Derived("IMPEDANCE_GAMMA", lambda p, n: discrete_matrices(p.impedance, p.period)[1], 3),
+    Derived("LEG_X", lambda p, n: leg_positions(p.geometry.spacing)[0], 6),
+    Derived("LEG_Y", lambda p, n: leg_positions(p.geometry.spacing)[1], 6),
+    Derived("SLOPE_Y", lambda p, n: leg_positions(p.geometry.spacing, p.geometry.q_alpha)[1], 6),
+    Derived("SUM_X2", lambda p, n: _squares(leg_positions(p.geometry.spacing)[0])),   # Σx², Σy² over the legs
+    Derived("SUM_Y2", lambda p, n: _squares(leg_positions(p.geometry.spacing)[1])),
+    Derived("BODY_GAINS", lambda p, n: body_gains(p.attitude, p.period).ravel(), 9),   # rows heave / pitch / roll
+    Derived("STROKE", lambda p, n: p.safety.stroke if p.safety.stroke is not None else (-np.inf, np.inf), 2),
+    Derived("PREVIEW_DX", lambda p, n: legs_ahead(p.geometry.spacing, n)[1], 6),   # x to the leg ahead [m]
+    Derived("PREVIEW_SUMS", lambda p, n: fit_sums(half_window(p)), 3),   # the fit's Σi², mean i², Σ(i² − mean)²
+    Derived("MONITOR", lambda p, n: rd.pack(p, n), rd.N_R),   # the body monitor's own vector (redundancy.pack)
+    Derived("FIRST_ORDER", lambda p, n: _observer(p).first_order, integer=True),
+    Derived("TRIGGER_WINDOW", lambda p, n: _cycles(p.fdfe.trigger.window or p.period, p.period), integer=True),
+    Derived("FCAC_SATURATED", lambda p, n: p.fcac.error_saturation is not None, integer=True),
+    Derived("RECOVERY_CYCLES", lambda p, n: _cycles(p.safety.recovery_time, p.period), integer=True),
+    Derived("STALL_CYCLES", lambda p, n: _cycles(p.safety.stall_time, p.period), integer=True),
+    Derived("HAS_STROKE", lambda p, n: p.safety.stroke is not None, integer=True),
+    Derived("MOMENT_ON", lambda p, n: p.attitude.moment_on, integer=True),
+    Derived("HEAVE_ON", lambda p, n: p.attitude.heave_on, integer=True),
+    Derived("PREVIEW_ON", lambda p, n: p.fdfe.preview.enabled and p.fdfe.enabled, integer=True),
+    Derived("PREVIEW_LENGTH", lambda p, n: preview_length(p), integer=True),
+    Derived("PREVIEW_HALF_WINDOW", lambda p, n: half_window(p), integer=True),
+    Derived("AHEAD", lambda p, n: legs_ahead(p.geometry.spacing, n)[0], 6, integer=True),   # −1: none
+))
+FP, IP = LAYOUT.F, LAYOUT.I   # the offsets of the float and the integer vector
+SOURCE = LAYOUT.codes("fdfe.slope.source")
+FLIGHT = LAYOUT.codes("fdfe.slope.observer_flight")
+PREDICTOR = LAYOUT.codes("fdfe.predictor.kind")
+FORM = LAYOUT.codes("fdfe.force_form")
+V_HIT = LAYOUT.codes("fdfe.impact.v_hit")
+SIGN = LAYOUT.codes("fdfe.target_sign")
+FCAC_FORM = LAYOUT.codes("fcac.form")
+FCAC_ERROR = LAYOUT.codes("fcac.error")
 
 
 class Packed(NamedTuple):
-    """A :class:`ControllerParams` as the kernel reads it: floats ``f`` and integer codes ``i``."""
+    """A :class:`ControllerParams` as the kernel reads it: floats ``f`` and integer codes ``i`` (:data:`LAYOUT`)."""
 
     f: np.ndarray
     i: np.ndarray
 
 
 def pack(p: ControllerParams, n_legs: int = 6) -> Packed:
-    """Pack the parameters (and what the reference controller precomputes from them) for the kernel."""
-    f = np.zeros(N_FLOAT)
-    i = np.zeros(N_INT, dtype=np.int64)
-    fd, T = p.fdfe, p.period
-    f[F_T] = T
-    f[F_CONTACT] = fd.slope.contact_threshold
-    f[F_MAX_ANGLE] = fd.slope.max_angle
-    obs = TerrainObserver(fd.contact, fd.slope.observer_model, T)
-    f[F_OBS00], f[F_OBS01], f[F_OBS10], f[F_OBS11] = obs.phi.ravel()
-    f[F_OBSG0], f[F_OBSG1] = obs.gamma
-    f[F_OBS_K], f[F_OBS_B] = obs.k, obs.b
-    f[F_IMPACT] = impact_coefficient(fd.contact, fd.impact.horizon or T)
-    f[F_M_E] = fd.contact.m_e
-    f[F_K_E] = fd.contact.k_e
-    dob = fd.dob
-    f[F_DOB_W], f[F_DOB_Z], f[F_DOB_VMAX], f[F_DOB_AMAX], f[F_DOB_LEAD] = (
-        dob.omega, dob.zeta, dob.velocity_max, dob.acceleration_max, dob.lead)
-    f[F_ADAPT_ETA], f[F_ADAPT_LIM] = p.adaptive.eta, p.adaptive.limit
-    i[I_ADAPT] = p.adaptive.enabled
-    f[F_MIN_SIN] = fd.impact.min_sin
-    f[F_B_D], f[F_K_D] = p.impedance.B_d, p.impedance.K_d
-    f[F_DF_MAX] = fd.trigger.delta_f_max
-    f[F_FCAC_K], f[F_FCAC_M] = p.fcac.K, p.fcac.m
-    f[F_FCAC_SAT] = p.fcac.error_saturation if p.fcac.error_saturation is not None else np.inf
-    f[F_VLIM] = p.impedance.velocity_limit
-    phi, gamma = discrete_matrices(p.impedance, T)
-    f[F_IMP:F_IMP + 9] = phi.ravel()
-    f[F_IMP_G:F_IMP_G + 3] = gamma
-    x, y = leg_positions(p.geometry.spacing)
-    f[F_LEG_X:F_LEG_X + 6], f[F_LEG_Y:F_LEG_Y + 6] = x, y
-    f[F_SLOPE_Y:F_SLOPE_Y + 6] = leg_positions(p.geometry.spacing, p.geometry.q_alpha)[1]
-    f[F_SUM_X2], f[F_SUM_Y2] = float(x @ x), float(y @ y)
-    a = p.attitude
-    f[F_KP_H], f[F_KI_H], f[F_KP_A], f[F_KI_A], f[F_KD_A] = (a.kp_height, a.ki_height, a.kp_angle, a.ki_angle,
-                                                             a.kd_angle)
-    f[F_RATE_LIM], f[F_MOM_LIM], f[F_ATT_ACC] = a.rate_limit, a.moment_force_limit, a.acceleration_limit
-    pr = fd.predictor
-    f[F_LAMBDA], f[F_P0], f[F_TRACE_CAP], f[F_COEF_BOUND] = (pr.forgetting, pr.initial_covariance,
-                                                             pr.covariance_trace_cap, pr.coefficient_bound)
-    f[F_KQ_LEVEL], f[F_KQ_RATE], f[F_K_R] = pr.kalman_q_level, pr.kalman_q_rate, pr.kalman_r
-    s = p.safety
-    f[F_FMIN], f[F_FMAX], f[F_FJUMP] = s.force_min, s.force_max, s.force_jump_max
-    f[F_FOOT_LIM], f[F_FOOT_VLIM], f[F_ATT_LIM] = s.foot_limit, s.foot_velocity_limit, s.attitude_limit
-    f[F_BODY_LIM], f[F_SPEED_MAX] = s.body_height_limit, s.speed_max
-    f[F_STUCK_MOTION], f[F_STUCK_MIN_F], f[F_DEAD_DROP] = s.stuck_motion, s.stuck_min_force, s.dead_drop
-    f[F_A_MAX] = s.acceleration_limit
-    f[F_STROKE_LO], f[F_STROKE_HI] = s.stroke if s.stroke is not None else (-np.inf, np.inf)
-    i[I_FDFE] = fd.enabled
-    i[I_SOURCE] = SOURCES.index(fd.slope.source)
-    i[I_FLIGHT] = FLIGHT.index(fd.slope.observer_flight)
-    i[I_FIRST_ORDER] = obs.first_order
-    i[I_PRED] = PREDICTORS.index(pr.kind)
-    i[I_AR_ORDER] = pr.ar_order
-    i[I_FORM] = FORMS.index(fd.force_form)
-    i[I_VHIT] = V_HIT.index(fd.impact.v_hit)
-    i[I_GRAVITY_FT] = fd.impact.gravity_feedthrough
-    i[I_TRIGGER] = fd.trigger.enabled
-    window = fd.trigger.window if fd.trigger.window is not None else T
-    i[I_WINDOW] = max(1, int(round(window / T)))
-    i[I_SIGN] = 0 if fd.target_sign == "minus" else 1
-    i[I_GATE] = fd.gate_on_contact
-    i[I_FCAC] = p.fcac.enabled
-    i[I_FCAC_FORM] = FCAC_FORMS.index(p.fcac.form)
-    i[I_FCAC_ERR] = 0 if p.fcac.error == "df" else 1
-    i[I_FCAC_HAS_SAT] = p.fcac.error_saturation is not None
-    i[I_ATT] = a.enabled
-    i[I_MOMENT], i[I_HEAVE] = a.moment_on, a.heave_on
-    f[F_BODY:F_BODY + 9] = body_gains(a, T).ravel()
-    f[F_HEAVE_TAU] = a.heave_rate_filter
-    pv = fd.preview
-    i[I_PREVIEW] = pv.enabled and fd.enabled
-    i[I_PREVIEW_LEN] = preview_length(p)
-    i[I_PREVIEW_W] = half_window(p)
-    f[F_PREVIEW_S2], f[F_PREVIEW_MEAN], f[F_PREVIEW_S4] = fit_sums(half_window(p))
-    f[F_PREVIEW_LEAD], f[F_PREVIEW_MIN_SPEED] = pv.lead, pv.min_speed
-    ahead, dx = legs_ahead(p.geometry.spacing, n_legs)
-    i[I_AHEAD:I_AHEAD + 6], f[F_PREVIEW_DX:F_PREVIEW_DX + 6] = ahead, dx
-    i[I_STUCK_CYCLES], i[I_HOLD_CYCLES] = s.stuck_cycles, s.hold_cycles
-    i[I_RECOVERY] = max(1, int(round(s.recovery_time / T)))
-    i[I_STALL] = max(1, int(round(s.stall_time / T)))
-    i[I_MAX_HOLD] = s.max_legs_in_hold
-    i[I_HAS_STROKE] = s.stroke is not None
-    return Packed(np.concatenate([f, rd.pack(p, n_legs)]), i)
+    """The parameters, and what the step computes once from them, as the kernel reads them."""
+    return Packed(*LAYOUT.pack(p, n_legs))
 
 
 class ControllerState(NamedTuple):
@@ -279,24 +219,25 @@ def init(packed: Packed, m: MeasurementArrays, has_body: bool) -> ControllerStat
     body = np.nan_to_num(np.asarray(m.body, float)).copy() if has_body else np.zeros((B, 8))
     height = rel.copy()
     if has_body:
-        lx, sy = f[F_LEG_X:F_LEG_X + n], f[F_SLOPE_Y:F_SLOPE_Y + n]
+        lx, sy = f[FP.LEG_X:FP.LEG_X + n], f[FP.SLOPE_Y:FP.SLOPE_Y + n]
         height = rel + body[:, 0:1] + lx * np.sin(body[:, 1:2]) + sy * np.sin(body[:, 2:3])
     z = np.zeros((B, n))
     zi = np.zeros((B, n), dtype=np.int64)
     zb = np.zeros((B, n), dtype=bool)
-    order = int(i[I_AR_ORDER]) if i[I_PRED] == 0 else 1
-    q = order if i[I_PRED] == 0 else 2
-    P0 = f[F_P0] if i[I_PRED] == 0 else 1.0
-    k_e = f[F_K_E]
+    order = int(i[IP.FDFE_PREDICTOR_AR_ORDER]) if i[IP.FDFE_PREDICTOR_KIND] == PREDICTOR.ARIMA_RLS else 1
+    q = order if i[IP.FDFE_PREDICTOR_KIND] == PREDICTOR.ARIMA_RLS else 2
+    P0 = f[FP.FDFE_PREDICTOR_INITIAL_COVARIANCE] if i[IP.FDFE_PREDICTOR_KIND] == PREDICTOR.ARIMA_RLS else 1.0
+    k_e = f[FP.FDFE_CONTACT_K_E]
     return ControllerState(
         x=rel.copy(), v=z.copy(), a=z.copy(), x_out=rel.copy(), v_out=z.copy(), force=force, height=height,
         deflection=force / k_e, deflection_rate=z.copy(), terrain_est=height + force / k_e,
-        dob_y=height + force / k_e, dob_v=z.copy(), adapt=z.copy(), contact=force > f[F_CONTACT], theta=z.copy(),
+        dob_y=height + force / k_e, dob_v=z.copy(), adapt=z.copy(),
+        contact=force > f[FP.FDFE_SLOPE_CONTACT_THRESHOLD], theta=z.copy(),
         counter=zi.copy(), pred_last=z.copy(),
         pred_started=zb.copy(), pred_level=z.copy(), pred_rate=z.copy(), pred_w=np.zeros((B, n, order)),
         pred_lags=np.zeros((B, n, order)), pred_P=np.broadcast_to(np.eye(q) * P0, (B, n, q, q)).copy(),
-        preview_terrain=np.zeros((B, n, int(i[I_PREVIEW_LEN]))),
-        preview_ok=np.zeros((B, n, int(i[I_PREVIEW_LEN])), dtype=bool),
+        preview_terrain=np.zeros((B, n, int(i[IP.PREVIEW_LENGTH]))),
+        preview_ok=np.zeros((B, n, int(i[IP.PREVIEW_LENGTH])), dtype=bool),
         preview_at=np.zeros(B, dtype=np.int64),
         att=z.copy(), att_v=z.copy(), z_ref=body[:, 0].copy(), int_z=np.zeros(B),   # (body: zeros without one)
         int_b=np.zeros(B), int_a=np.zeros(B), z_last=body[:, 0].copy(),
@@ -392,17 +333,17 @@ def _predict(f, ip, pred_started, pred_last, pred_w, pred_lags, pred_P, pred_lev
     started = pred_started[b, j]
     last = pred_last[b, j]
     d = theta - last if started else 0.0
-    kind = ip[I_PRED]
-    if kind == 2:
+    kind = ip[IP.FDFE_PREDICTOR_KIND]
+    if kind == PREDICTOR.HOLD:
         pred = theta
-    elif kind == 3:
+    elif kind == PREDICTOR.LINEAR:
         pred = theta + d
-    elif kind == 0:
+    elif kind == PREDICTOR.ARIMA_RLS:
         p = pred_w.shape[2]
         w = pred_w[b, j]
         phi = pred_lags[b, j]
         P = pred_P[b, j]
-        lam = f[F_LAMBDA]
+        lam = f[FP.FDFE_PREDICTOR_FORGETTING]
         for r in range(p):
             acc = 0.0
             for c in range(p):
@@ -419,7 +360,7 @@ def _predict(f, ip, pred_started, pred_last, pred_w, pred_lags, pred_P, pred_lev
         ok = True
         for r in range(p):
             w_new[r] = w[r] + (p_phi[r] / denom) * err
-            if not (math.isfinite(w_new[r]) and abs(w_new[r]) <= f[F_COEF_BOUND]):
+            if not (math.isfinite(w_new[r]) and abs(w_new[r]) <= f[FP.FDFE_PREDICTOR_COEFFICIENT_BOUND]):
                 ok = False
         for r in range(p):
             for c in range(p):
@@ -429,7 +370,8 @@ def _predict(f, ip, pred_started, pred_last, pred_w, pred_lags, pred_P, pred_lev
             for c in range(p):
                 P_sym[r, c] = 0.5 * (P_new[r, c] + P_new[c, r])
             trace += P_sym[r, r]
-        scale = f[F_TRACE_CAP] / max(trace, 1e-300) if trace > f[F_TRACE_CAP] else 1.0
+        cap = f[FP.FDFE_PREDICTOR_COVARIANCE_TRACE_CAP]
+        scale = cap / max(trace, 1e-300) if trace > cap else 1.0
         for r in range(p):
             for c in range(p):
                 P_sym[r, c] = P_sym[r, c] * scale
@@ -450,10 +392,10 @@ def _predict(f, ip, pred_started, pred_last, pred_w, pred_lags, pred_P, pred_lev
     else:   # kalman, constant-rate model
         P = pred_P[b, j]
         lvl_p = pred_level[b, j] + pred_rate[b, j]
-        p00 = P[0, 0] + 2 * P[0, 1] + P[1, 1] + f[F_KQ_LEVEL]
+        p00 = P[0, 0] + 2 * P[0, 1] + P[1, 1] + f[FP.FDFE_PREDICTOR_KALMAN_Q_LEVEL]
         p01 = P[0, 1] + P[1, 1]
-        p11 = P[1, 1] + f[F_KQ_RATE]
-        sv = p00 + f[F_K_R]
+        p11 = P[1, 1] + f[FP.FDFE_PREDICTOR_KALMAN_Q_RATE]
+        sv = p00 + f[FP.FDFE_PREDICTOR_KALMAN_R]
         k0, k1 = p00 / sv, p01 / sv
         innov = theta - lvl_p
         if started:
@@ -479,7 +421,7 @@ def _reset_predictor(f, ip, s, b, j):
     s.pred_level[b, j] = 0.0
     s.pred_rate[b, j] = 0.0
     q = s.pred_P.shape[2]
-    p0 = f[F_P0] if ip[I_PRED] == 0 else 1.0
+    p0 = f[FP.FDFE_PREDICTOR_INITIAL_COVARIANCE] if ip[IP.FDFE_PREDICTOR_KIND] == PREDICTOR.ARIMA_RLS else 1.0
     for r in range(s.pred_w.shape[2]):
         s.pred_w[b, j, r] = 0.0
         s.pred_lags[b, j, r] = 0.0
@@ -492,41 +434,42 @@ def _reset_predictor(f, ip, s, b, j):
 def _disturbance(f, ip, theta, theta_hat, speed, foot_vel, T):
     """F^dis [N] before gating: eq. (12)–(15) with the hit speed of ``fdfe.impact.v_hit`` (the 'ff' form:
     K^d·v̂ + B^d·â from the predicted slope)."""
-    if ip[I_FORM] == 2:
+    if ip[IP.FDFE_FORCE_FORM] == FORM.FF:
         v_hat = speed * math.tan(theta_hat)
         a_hat = (v_hat - speed * math.tan(theta)) / T
-        return f[F_K_D] * v_hat + f[F_B_D] * a_hat
+        return f[FP.IMPEDANCE_K_D] * v_hat + f[FP.IMPEDANCE_B_D] * a_hat
     cos = math.cos(theta_hat)
     sin = math.sin(theta_hat)
-    kind = 2 if ip[I_FORM] == 1 else ip[I_VHIT]
-    if kind == 0:
+    kind = V_HIT.RELATIVE if ip[IP.FDFE_FORCE_FORM] == FORM.RELATIVE_IMPACT else ip[IP.FDFE_IMPACT_V_HIT]
+    if kind == V_HIT.NORMAL:
         hit = speed * sin
-    elif kind == 2:
+    elif kind == V_HIT.RELATIVE:
         hit = speed * sin - foot_vel * math.cos(theta_hat)
     else:
-        hit = speed / sin if abs(sin) >= f[F_MIN_SIN] else 0.0
-    incline = f[F_IMPACT] * hit
-    if ip[I_GRAVITY_FT]:
-        incline = incline + f[F_M_E] * GRAVITY * cos
-    speed_difference = f[F_B_D] * (speed / cos - speed * cos) * sin
+        hit = speed / sin if abs(sin) >= f[FP.FDFE_IMPACT_MIN_SIN] else 0.0
+    incline = f[FP.IMPACT] * hit
+    if ip[IP.FDFE_IMPACT_GRAVITY_FEEDTHROUGH]:
+        incline = incline + f[FP.FDFE_CONTACT_M_E] * GRAVITY * cos
+    speed_difference = f[FP.IMPEDANCE_B_D] * (speed / cos - speed * cos) * sin
     force = incline * cos + speed_difference
-    if ip[I_FORM] == 0:
-        force = force + f[F_K_D] * foot_vel
+    if ip[IP.FDFE_FORCE_FORM] == FORM.PRINTED:
+        force = force + f[FP.IMPEDANCE_K_D] * foot_vel
     return force
 
 
 @kernel
 def _dob_force(f, v, a):
     """F^dis = K^d·(v̂ + τ·â) + B^d·â [N], v̂ [m/s] and â [m/s²] saturated (the 'dob' form)."""
-    a_sat = _clip(a, -f[F_DOB_AMAX], f[F_DOB_AMAX])
-    return f[F_K_D] * (_clip(v, -f[F_DOB_VMAX], f[F_DOB_VMAX]) + f[F_DOB_LEAD] * a_sat) + f[F_B_D] * a_sat
+    a_sat = _clip(a, -f[FP.FDFE_DOB_ACCELERATION_MAX], f[FP.FDFE_DOB_ACCELERATION_MAX])
+    v_sat = _clip(v, -f[FP.FDFE_DOB_VELOCITY_MAX], f[FP.FDFE_DOB_VELOCITY_MAX])
+    return f[FP.IMPEDANCE_K_D] * (v_sat + f[FP.FDFE_DOB_LEAD] * a_sat) + f[FP.IMPEDANCE_B_D] * a_sat
 
 
 @kernel
 def _preview_force(f, buf, ok, b, k, centre, w, length, T, own):
     """F^dis from the quadratic fit to leg k's terrain samples centre − w … centre + w; ``own`` where a sample
     was not valid (:mod:`.preview`; the fit's sums are packed, :func:`.preview.fit_sums`)."""
-    s2, mean, s4 = f[F_PREVIEW_S2], f[F_PREVIEW_MEAN], f[F_PREVIEW_S4]
+    s2, mean, s4 = f[FP.PREVIEW_SUMS], f[FP.PREVIEW_SUMS + 1], f[FP.PREVIEW_SUMS + 2]
     slope, curve, valid = 0.0, 0.0, True
     for i in range(-w, w + 1):
         slot = (centre + i) % length
@@ -545,15 +488,15 @@ def _feed(f, ip, error):
     """FCAC's Feed(e) [N] of eq. (18) for the force error e [N]: K·sign(e)·|e|^m ('power'), K·sign(e)·ln(1 + |e|)
     ('log') or K·e ('linear'), e first saturated at ``error_saturation`` where set (:mod:`.fcac`)."""
     e = error
-    if ip[I_FCAC_HAS_SAT]:
-        e = _clip(e, -f[F_FCAC_SAT], f[F_FCAC_SAT])
+    if ip[IP.FCAC_SATURATED]:
+        e = _clip(e, -f[FP.FCAC_SATURATION], f[FP.FCAC_SATURATION])
     sgn = 1.0 if e > 0 else (-1.0 if e < 0 else 0.0)
-    form = ip[I_FCAC_FORM]
-    if form == 0:
-        return f[F_FCAC_K] * sgn * abs(e) ** f[F_FCAC_M]
-    if form == 1:
-        return f[F_FCAC_K] * sgn * math.log1p(abs(e))
-    return f[F_FCAC_K] * e
+    form = ip[IP.FCAC_FORM]
+    if form == FCAC_FORM.POWER:
+        return f[FP.FCAC_K] * sgn * abs(e) ** f[FP.FCAC_M]
+    if form == FCAC_FORM.LOG:
+        return f[FP.FCAC_K] * sgn * math.log1p(abs(e))
+    return f[FP.FCAC_K] * e
 
 
 @kernel
@@ -641,12 +584,12 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
         level, phase = 0, 0
     else:
         level, phase = stage
-    T = f[F_T]
-    h = ip[I_HOLD_CYCLES]
+    T = f[FP.PERIOD]
+    h = ip[IP.SAFETY_HOLD_CYCLES]
     fl, bl, il, tripped, body, pv, pm, flags = work
     force, rel, vel, f_di, f_d_leg, est = fl[0], fl[1], fl[2], fl[3], fl[4], fl[5]
     rej, ok, frozen, lost = bl[0], bl[1], bl[2], bl[3]
-    rp = f[F_RD:]
+    rp = f[FP.MONITOR:]
     req, reason = il[0], il[1]
     p_phi, w_new = pv[0], pv[1]
     P_new, P_sym = pm[0], pm[1]
@@ -660,26 +603,27 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
             st_last_time[b] = max(st_last_time[b], time)
             for j in range(n):
                 fv, rv, vv = force_in[b, j], rel_in[b, j], vel_in[b, j]
-                f_bad = (not math.isfinite(fv)) or fv < f[F_FMIN] or fv > f[F_FMAX] \
-                    or abs(fv - st_last_force[b, j]) > f[F_FJUMP]
-                foot_bad = (not (math.isfinite(rv) and math.isfinite(vv))) or abs(rv) > f[F_FOOT_LIM] \
-                    or abs(vv) > f[F_FOOT_VLIM]
+                f_bad = (not math.isfinite(fv)) or fv < f[FP.SAFETY_FORCE_MIN] or fv > f[FP.SAFETY_FORCE_MAX] \
+                    or abs(fv - st_last_force[b, j]) > f[FP.SAFETY_FORCE_JUMP_MAX]
+                foot_bad = (not (math.isfinite(rv) and math.isfinite(vv))) or abs(rv) > f[FP.SAFETY_FOOT_LIMIT] \
+                    or abs(vv) > f[FP.SAFETY_FOOT_VELOCITY_LIMIT]
                 if not fresh:
                     f_bad = True
                     foot_bad = True
                 stp = 0.0 if foot_bad else rv - st_last_rel[b, j]
-                same = (fv == st_last_force[b, j]) and (not f_bad) and fv > f[F_STUCK_MIN_F]
+                same = (fv == st_last_force[b, j]) and (not f_bad) and fv > f[FP.SAFETY_STUCK_MIN_FORCE]
                 if same:
                     st_same[b, j] += 1
                     st_motion[b, j] = st_motion[b, j] + abs(stp)
                 else:
                     st_same[b, j] = 0
                     st_motion[b, j] = 0.0
-                st_stuck[b, j] = (st_same[b, j] >= ip[I_STUCK_CYCLES] and st_motion[b, j] > f[F_STUCK_MOTION]) \
+                st_stuck[b, j] = (st_same[b, j] >= ip[IP.SAFETY_STUCK_CYCLES]
+                                  and st_motion[b, j] > f[FP.SAFETY_STUCK_MOTION]) \
                     or (st_stuck[b, j] and same)
-                airborne = (not f_bad) and fv <= f[F_STUCK_MIN_F]
+                airborne = (not f_bad) and fv <= f[FP.SAFETY_STUCK_MIN_FORCE]
                 st_drop[b, j] = st_drop[b, j] + max(-stp, 0.0) if airborne else 0.0
-                st_dead[b, j] = st_drop[b, j] > f[F_DEAD_DROP] or (st_dead[b, j] and airborne)
+                st_dead[b, j] = st_drop[b, j] > f[FP.SAFETY_DEAD_DROP] or (st_dead[b, j] and airborne)
                 f_bad = f_bad or st_stuck[b, j] or st_dead[b, j]
                 lost[j] = f_bad
                 rej[j] = f_bad or foot_bad
@@ -698,7 +642,7 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                 st_last_force[b, j], st_last_rel[b, j], st_last_vel[b, j] = fv, rv, vv
                 force[j], rel[j], vel[j] = fv, rv, vv
             sp = speed_in[b]
-            s_bad = (not math.isfinite(sp)) or sp < 0 or sp > f[F_SPEED_MAX] or (not fresh)
+            s_bad = (not math.isfinite(sp)) or sp < 0 or sp > f[FP.SAFETY_SPEED_MAX] or (not fresh)
             if s_bad:
                 st_bad_speed[b] += 1
                 st_rejected_samples[b] += 1
@@ -711,7 +655,8 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
             if has_body:
                 zb, pb, ab = body_in[b, 0], body_in[b, 1], body_in[b, 2]
                 b_ok = math.isfinite(body_in[b, 0] + body_in[b, 1] + body_in[b, 2] + body_in[b, 3] + body_in[b, 4])
-                b_ok = b_ok and abs(pb) <= f[F_ATT_LIM] and abs(ab) <= f[F_ATT_LIM] and abs(zb) <= f[F_BODY_LIM]
+                b_ok = (b_ok and abs(pb) <= f[FP.SAFETY_ATTITUDE_LIMIT] and abs(ab) <= f[FP.SAFETY_ATTITUDE_LIMIT]
+                        and abs(zb) <= f[FP.SAFETY_BODY_HEIGHT_LIMIT])
                 b_bad = (not b_ok) or (not fresh)
                 if b_bad:
                     st_bad_body[b] += 1
@@ -742,8 +687,8 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
             for j in range(n):
                 height = rel[j]
                 if has_body:
-                    height = (rel[j] + body[0] + f[F_LEG_X + j] * math.sin(body[1])
-                              + f[F_SLOPE_Y + j] * math.sin(body[2]))
+                    height = (rel[j] + body[0] + f[FP.LEG_X + j] * math.sin(body[1])
+                              + f[FP.SLOPE_Y + j] * math.sin(body[2]))
                 fv = force[j]
                 theta = 0.0
                 theta_hat = 0.0
@@ -752,38 +697,39 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                 gamma = 0.0
                 f_df = f_d
                 ok[j] = True
-                if ip[I_FDFE]:
-                    contact = fv > f[F_CONTACT]
+                if ip[IP.FDFE_ENABLED]:
+                    contact = fv > f[FP.FDFE_SLOPE_CONTACT_THRESHOLD]
                     was = st_contact[b, j]
-                    src = ip[I_SOURCE]
-                    if src == 0:
+                    src = ip[IP.FDFE_SLOPE_SOURCE]
+                    if src == SOURCE.FOOT_PATH:
                         increment = height - st_height[b, j]
-                    elif src == 1:
-                        if ip[I_FLIGHT] == 0:
+                    elif src == SOURCE.TERRAIN_OBSERVER:
+                        if ip[IP.FDFE_SLOPE_OBSERVER_FLIGHT] == FLIGHT.COAST:
                             d0, r0, fm = st_deflection[b, j], st_deflection_rate[b, j], 0.5 * (st_force[b, j] + fv)
                         else:
                             d0 = st_deflection[b, j] if was else 0.0
-                            r0 = st_deflection_rate[b, j] if was else fv / f[F_OBS_B]
+                            r0 = st_deflection_rate[b, j] if was else fv / f[FP.FDFE_CONTACT_B_E]
                             fm = 0.5 * ((st_force[b, j] if was else 0.0) + fv)
-                        defl = f[F_OBS00] * d0 + f[F_OBS01] * r0 + f[F_OBSG0] * fm
-                        if ip[I_FIRST_ORDER]:
-                            rate = (fm - f[F_OBS_K] * defl) / f[F_OBS_B]
+                        defl = f[FP.OBS_PHI] * d0 + f[FP.OBS_PHI + 1] * r0 + f[FP.OBS_GAMMA] * fm
+                        if ip[IP.FIRST_ORDER]:
+                            rate = (fm - f[FP.FDFE_CONTACT_K_E] * defl) / f[FP.FDFE_CONTACT_B_E]
                         else:
-                            rate = f[F_OBS10] * d0 + f[F_OBS11] * r0 + f[F_OBSG1] * fm
-                        if ip[I_FLIGHT] == 1 and not contact:
+                            rate = f[FP.OBS_PHI + 2] * d0 + f[FP.OBS_PHI + 3] * r0 + f[FP.OBS_GAMMA + 1] * fm
+                        if ip[IP.FDFE_SLOPE_OBSERVER_FLIGHT] == FLIGHT.RESET and not contact:
                             defl, rate = 0.0, 0.0
                         terrain = height + defl
-                        if ip[I_FLIGHT] == 0 or was:
+                        if ip[IP.FDFE_SLOPE_OBSERVER_FLIGHT] == FLIGHT.COAST or was:
                             increment = terrain - st_terrain_est[b, j]
                         else:
                             increment = 0.0
                         st_deflection[b, j], st_deflection_rate[b, j], st_terrain_est[b, j] = defl, rate, terrain
-                        if ip[I_FORM] == 3:   # the Q filter on X̂^e: ÿ = ω²(X̂^e − y) − 2ζω·ẏ, euler
-                            restart = ip[I_FLIGHT] == 1 and not was
+                        # the Q filter on X̂^e: ÿ = ω²(X̂^e − y) − 2ζω·ẏ, euler
+                        if ip[IP.FDFE_FORCE_FORM] == FORM.DOB:
+                            restart = ip[IP.FDFE_SLOPE_OBSERVER_FLIGHT] == FLIGHT.RESET and not was
                             y0 = terrain if restart else st_dob_y[b, j]
                             v0 = 0.0 if restart else st_dob_v[b, j]
-                            w = f[F_DOB_W]
-                            dob_a = w * w * (terrain - y0) - 2.0 * f[F_DOB_Z] * w * v0
+                            w = f[FP.FDFE_DOB_OMEGA]
+                            dob_a = w * w * (terrain - y0) - 2.0 * f[FP.FDFE_DOB_ZETA] * w * v0
                             dob_v = v0 + T * dob_a
                             st_dob_y[b, j], st_dob_v[b, j] = y0 + T * dob_v, dob_v
                     else:
@@ -791,54 +737,55 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                     if contact:
                         run = speed * T
                         tan = increment / run if run > 1e-9 else 0.0
-                        theta = _clip(math.atan(tan), -f[F_MAX_ANGLE], f[F_MAX_ANGLE])
+                        theta = _clip(math.atan(tan), -f[FP.FDFE_SLOPE_MAX_ANGLE], f[FP.FDFE_SLOPE_MAX_ANGLE])
                     theta_hat = _predict(f, ip, st_pred_started, st_pred_last, st_pred_w, st_pred_lags, st_pred_P,
                                          st_pred_level, st_pred_rate, b, j, theta, p_phi, w_new, P_new, P_sym)
                     okj = math.isfinite(theta_hat) and math.isfinite(theta)
                     if not okj:
                         _reset_predictor(f, ip, s, b, j)
                         theta_hat, theta = 0.0, 0.0
-                    theta_hat = _clip(theta_hat, -f[F_MAX_ANGLE], f[F_MAX_ANGLE])
-                    if ip[I_FORM] == 3:
+                    theta_hat = _clip(theta_hat, -f[FP.FDFE_SLOPE_MAX_ANGLE], f[FP.FDFE_SLOPE_MAX_ANGLE])
+                    if ip[IP.FDFE_FORCE_FORM] == FORM.DOB:
                         dis = _dob_force(f, dob_v, dob_a)
                     else:
                         dis = _disturbance(f, ip, theta, theta_hat, speed, vel[j], T)
-                    if ip[I_PREVIEW]:   # own X̂^e stored, the leg ahead's fitted (.preview)
+                    if ip[IP.PREVIEW_ON]:   # own X̂^e stored, the leg ahead's fitted (.preview)
                         at = st_preview_at[b]
-                        length = ip[I_PREVIEW_LEN]
+                        length = ip[IP.PREVIEW_LENGTH]
                         st_preview_terrain[b, j, at] = terrain
                         st_preview_ok[b, j, at] = contact and okj and math.isfinite(terrain) and st_mode[b, j] == VTFIC
-                        k = ip[I_AHEAD + j]
-                        dxj = f[F_PREVIEW_DX + j]
-                        w = ip[I_PREVIEW_W]
-                        if k >= 0 and dxj > 0.0 and speed >= f[F_PREVIEW_MIN_SPEED]:
-                            d = int(math.floor((dxj / speed - f[F_PREVIEW_LEAD]) / T + 0.5))
+                        k = ip[IP.AHEAD + j]
+                        dxj = f[FP.PREVIEW_DX + j]
+                        w = ip[IP.PREVIEW_HALF_WINDOW]
+                        if k >= 0 and dxj > 0.0 and speed >= f[FP.FDFE_PREVIEW_MIN_SPEED]:
+                            d = int(math.floor((dxj / speed - f[FP.FDFE_PREVIEW_LEAD]) / T + 0.5))
                             if d - w >= 1 and d + w < length:
                                 dis = _preview_force(f, st_preview_terrain, st_preview_ok, b, k, at - d, w, length, T,
                                                      dis)
-                    if ip[I_GATE] and not contact:
+                    if ip[IP.FDFE_GATE_ON_CONTACT] and not contact:
                         dis = 0.0
                     if not math.isfinite(dis):
                         okj = False
                         dis = 0.0
                     ok[j] = okj
-                    if ip[I_TRIGGER]:
-                        hit = abs(fv - f_d) >= f[F_DF_MAX] or abs(dis) >= f[F_DF_MAX]
-                        st_counter[b, j] = ip[I_WINDOW] if hit else max(st_counter[b, j] - 1, 0)
+                    if ip[IP.FDFE_TRIGGER_ENABLED]:
+                        hit = (abs(fv - f_d) >= f[FP.FDFE_TRIGGER_DELTA_F_MAX]
+                               or abs(dis) >= f[FP.FDFE_TRIGGER_DELTA_F_MAX])
+                        st_counter[b, j] = ip[IP.TRIGGER_WINDOW] if hit else max(st_counter[b, j] - 1, 0)
                         g_on = st_counter[b, j] > 0
                     else:
                         g_on = True
                     gamma = 1.0 if g_on else 0.0
                     applied = dis if g_on else 0.0
-                    f_df = f_d - applied if ip[I_SIGN] == 0 else f_d + applied
+                    f_df = f_d - applied if ip[IP.FDFE_TARGET_SIGN] == SIGN.MINUS else f_d + applied
                     st_contact[b, j] = contact
                     st_theta[b, j] = theta
                     diag[6, b, j] = 1.0 if contact else 0.0
                 else:
                     diag[6, b, j] = 1.0 if fv > 0.0 else 0.0
                 fi = f_df
-                if ip[I_FCAC]:
-                    ref = f_df if ip[I_FCAC_ERR] == 0 else f_d
+                if ip[IP.FCAC_ENABLED]:
+                    ref = f_df if ip[IP.FCAC_ERROR] == FCAC_ERROR.DF else f_d
                     fi = f_df + _feed(f, ip, ref - fv)
                 if level == 3:   # a residual controller's offset on the chain's target; NaN: IC for the leg
                     offset = ext[b, j]
@@ -904,16 +851,16 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                 if max(req[j], st_mode[b, j]) >= HOLD:
                     n_hold += 1
             for j in range(n):
-                if n_hold > ip[I_MAX_HOLD] and STOP > req[j]:
+                if n_hold > ip[IP.SAFETY_MAX_LEGS_IN_HOLD] and STOP > req[j]:
                     req[j], reason[j] = STOP, WHY_TOO_MANY
-                if st_stale[b] > ip[I_STALL] and STOP > req[j]:
+                if st_stale[b] > ip[IP.STALL_CYCLES] and STOP > req[j]:
                     req[j], reason[j] = STOP, WHY_STALLED
                 if latched and STOP > req[j]:
                     req[j], reason[j] = STOP, WHY_LATCHED
             for j in range(n):
                 old = st_mode[b, j]
                 gr = st_good_run[b, j] + 1 if req[j] < old else 0
-                up = gr >= ip[I_RECOVERY] and old != STOP
+                up = gr >= ip[IP.RECOVERY_CYCLES] and old != STOP
                 new = req[j] if req[j] > old else (old - 1 if up else old)
                 if new == ESTIMATED and req[j] < ESTIMATED and old > ESTIMATED:
                     new = IC   # a held leg whose reading is good again has nothing to estimate
@@ -939,30 +886,32 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
         # moment forces and the attitude controller (six legs with a body measurement)
         m_b = 0.0
         m_a = 0.0
-        moment = has_body and ip[I_MOMENT]
+        moment = has_body and ip[IP.MOMENT_ON]
         if moment:   # the integrals as they stood before this period
-            m_b = f[F_BODY + 3] * body[1] + f[F_BODY + 4] * body[3] + f[F_BODY + 5] * st_int_b[b]
-            m_a = f[F_BODY + 6] * body[2] + f[F_BODY + 7] * body[4] + f[F_BODY + 8] * st_int_a[b]
-        heave = has_body and ip[I_HEAVE]
+            m_b = f[FP.BODY_GAINS + 3] * body[1] + f[FP.BODY_GAINS + 4] * body[3] + f[FP.BODY_GAINS + 5] * st_int_b[b]
+            m_a = f[FP.BODY_GAINS + 6] * body[2] + f[FP.BODY_GAINS + 7] * body[4] + f[FP.BODY_GAINS + 8] * st_int_a[b]
+        heave = has_body and ip[IP.HEAVE_ON]
         f_z = 0.0
         if heave:
-            rate = st_z_rate[b] + T / (f[F_HEAVE_TAU] + T) * ((body[0] - st_z_last[b]) / T - st_z_rate[b])
-            f_z = f[F_BODY] * (body[0] - st_z_ref[b]) + f[F_BODY + 1] * rate + f[F_BODY + 2] * st_int_z[b]
+            rate = (st_z_rate[b] + T / (f[FP.ATTITUDE_HEAVE_RATE_FILTER] + T)
+                    * ((body[0] - st_z_last[b]) / T - st_z_rate[b]))
+            f_z = (f[FP.BODY_GAINS] * (body[0] - st_z_ref[b]) + f[FP.BODY_GAINS + 1] * rate
+                   + f[FP.BODY_GAINS + 2] * st_int_z[b])
             st_z_last[b], st_z_rate[b] = body[0], rate
-        attitude = has_body and ip[I_ATT]
+        attitude = has_body and ip[IP.ATTITUDE_ENABLED]
         c_z, c_b, c_a = 0.0, 0.0, 0.0   # defined on every path: step_with is inlined into loops without a body
         if attitude:
             e_z = body[0] - st_z_ref[b]
             i_z = st_int_z[b] + T * e_z
             i_b = st_int_b[b] + T * body[1]
             i_a = st_int_a[b] + T * body[2]
-            c_z = f[F_KP_H] * e_z + f[F_KI_H] * i_z
-            c_b = f[F_KP_A] * body[1] + f[F_KI_A] * i_b + f[F_KD_A] * body[3]
-            c_a = f[F_KP_A] * body[2] + f[F_KI_A] * i_a + f[F_KD_A] * body[4]
+            c_z = f[FP.ATTITUDE_KP_HEIGHT] * e_z + f[FP.ATTITUDE_KI_HEIGHT] * i_z
+            c_b = f[FP.ATTITUDE_KP_ANGLE] * body[1] + f[FP.ATTITUDE_KI_ANGLE] * i_b + f[FP.ATTITUDE_KD_ANGLE] * body[3]
+            c_a = f[FP.ATTITUDE_KP_ANGLE] * body[2] + f[FP.ATTITUDE_KI_ANGLE] * i_a + f[FP.ATTITUDE_KD_ANGLE] * body[4]
             st_int_z[b], st_int_b[b], st_int_a[b] = i_z, i_b, i_a
-        att_dv = f[F_ATT_ACC] * T
-        vlim = f[F_VLIM]
-        dv = f[F_A_MAX] * T
+        att_dv = f[FP.ATTITUDE_ACCELERATION_LIMIT] * T
+        vlim = f[FP.IMPEDANCE_VELOCITY_LIMIT]
+        dv = f[FP.SAFETY_ACCELERATION_LIMIT] * T
         for j in range(n):
             fi = f_di[j]
             ic_law = degraded and _runs_ic_law(st_mode[b, j], lost[j])
@@ -972,28 +921,30 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
             if moment or heave:
                 df = 0.0
                 if moment:
-                    df = -m_b * f[F_LEG_X + j] / f[F_SUM_X2] - m_a * f[F_LEG_Y + j] / f[F_SUM_Y2]
+                    df = -m_b * f[FP.LEG_X + j] / f[FP.SUM_X2] - m_a * f[FP.LEG_Y + j] / f[FP.SUM_Y2]
                 if heave:
                     df = df - f_z / n
-                shift = _clip(df, -f[F_MOM_LIM], f[F_MOM_LIM])
+                shift = _clip(df, -f[FP.ATTITUDE_MOMENT_FORCE_LIMIT], f[FP.ATTITUDE_MOMENT_FORCE_LIMIT])
                 fi = fi + shift
-            if ip[I_ADAPT]:   # Φ_F⁺ = clip(Φ_F + η·(F^e − F^d − ΔF^att)), held in flight: against
-                # the target the attitude moment shifted (docs/controller.md, ic-adaptive)
+            # Φ_F⁺ = clip(Φ_F + η·(F^e − F^d − ΔF^att)), held in flight: against the target the attitude
+            # moment shifted (docs/controller.md, ic-adaptive)
+            if ip[IP.ADAPTIVE_ENABLED]:
                 if ic_law:
                     st_adapt[b, j] = 0.0
                 else:
                     if force[j] > 0.0:
-                        st_adapt[b, j] = _clip(st_adapt[b, j] + f[F_ADAPT_ETA] * (force[j] - (f_d_leg[j] + shift)),
-                                               -f[F_ADAPT_LIM], f[F_ADAPT_LIM])
+                        st_adapt[b, j] = _clip(st_adapt[b, j] + f[FP.ADAPTIVE_ETA] * (force[j] - (f_d_leg[j] + shift)),
+                                               -f[FP.ADAPTIVE_LIMIT], f[FP.ADAPTIVE_LIMIT])
                     fi = fi - st_adapt[b, j]
             diag[5, b, j] = fi
             # -- 6. impedance law (17), x⁺ = Φx + Γu (impedance.discrete_matrices), with anti-windup: a velocity
             #    beyond the limit is clipped, the position follows the clipped velocity
             u = force[j] - fi
             x0, v0, a0 = st_x[b, j], st_v[b, j], st_a[b, j]
-            p0, p1, p2, q1, q2, r1, r2 = f[F_IMP], f[F_IMP + 1], f[F_IMP + 2], f[F_IMP + 4], f[F_IMP + 5], \
-                f[F_IMP + 7], f[F_IMP + 8]
-            g0, g1, g2 = f[F_IMP_G], f[F_IMP_G + 1], f[F_IMP_G + 2]
+            phi = FP.IMPEDANCE_PHI   # Φ row-major; Φ[1, 0] = Φ[2, 0] = 0: Ẋ and Ẍ do not depend on X
+            p0, p1, p2 = f[phi], f[phi + 1], f[phi + 2]
+            q1, q2, r1, r2 = f[phi + 4], f[phi + 5], f[phi + 7], f[phi + 8]
+            g0, g1, g2 = f[FP.IMPEDANCE_GAMMA], f[FP.IMPEDANCE_GAMMA + 1], f[FP.IMPEDANCE_GAMMA + 2]
             # the law's rows as locals, overwritten for a leg with its own impedance: a kernel call returning
             # the update instead made the built-ins' inlined step about twice as slow (recommended 13 against
             # 7 µs a period, 2-core EPYC, 2026-12-23), though the branch is dead for them
@@ -1028,9 +979,10 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
             att_old = st_att[b, j]
             att = 0.0
             if attitude:   # ΔX^att: PI(D) on height, pitch and roll, rate- and acceleration-limited
-                desired = c_z + f[F_LEG_X + j] * c_b + f[F_LEG_Y + j] * c_a
+                desired = c_z + f[FP.LEG_X + j] * c_b + f[FP.LEG_Y + j] * c_a
                 error = desired - att_old
-                reach = min(min(abs(error) / T, f[F_RATE_LIM]), math.sqrt(2.0 * f[F_ATT_ACC] * abs(error)))
+                reach = min(min(abs(error) / T, f[FP.ATTITUDE_RATE_LIMIT]),
+                            math.sqrt(2.0 * f[FP.ATTITUDE_ACCELERATION_LIMIT] * abs(error)))
                 sign = 1.0 if error > 0 else (-1.0 if error < 0 else 0.0)
                 rate = _clip(sign * reach, st_att_v[b, j] - att_dv, st_att_v[b, j] + att_dv)
                 att = att_old if fr else att_old + T * rate
@@ -1049,8 +1001,8 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
             jump = abs(vg - v_prev) > dv * (1 + 1e-12)
             vg = _clip(vg, v_prev - dv, v_prev + dv)
             out = False
-            if ip[I_HAS_STROKE]:
-                lo, hi = f[F_STROKE_LO], f[F_STROKE_HI]
+            if ip[IP.HAS_STROKE]:
+                lo, hi = f[FP.STROKE], f[FP.STROKE + 1]
                 out = xg < lo or xg > hi
                 if (xg < lo and vg < 0) or (xg > hi and vg > 0):
                     vg = 0.0
@@ -1065,8 +1017,8 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
             st_x_out[b, j], st_v_out[b, j] = xg, vg
             out_v[b, j], out_x[b, j], out_a[b, j] = vg, xg, an
         _log_trips(st_guard_trips, st_n_guard_log, st_guard_log_buf, b, tripped, time)
-        if ip[I_PREVIEW]:
-            st_preview_at[b] = (st_preview_at[b] + 1) % ip[I_PREVIEW_LEN]
+        if ip[IP.PREVIEW_ON]:
+            st_preview_at[b] = (st_preview_at[b] + 1) % ip[IP.PREVIEW_LENGTH]
 
 
 @kernel

@@ -83,15 +83,9 @@ import numpy as np
 
 from ..interfaces import GRAVITY, leg_positions
 from ..kernels import kernel
+from .packing import Derived, Layout
 from .params import ControllerParams
 
-# -- the parameter vector ------------------------------------------------------------------------------------
-(R_ENABLED, R_ENVELOPE, R_MASS, R_IP, R_IR, R_ALPHA, R_SH, R_SP, R_SR, R_SA, R_NU, R_H, R_RATIO, R_LEAK,
- R_ENV_BOUND, R_ENV_RECOVER, R_ENV_HORIZON, R_ENV_CYCLES, R_RECOVERY, R_FMAX, R_T, R_WARMUP,
- R_ISO_CYCLES, R_LEG_MASS, R_DEPTH, R_KAPPA, R_ENV_ACC_ALPHA, R_ENV_ACC_HORIZON) = range(28)
-R_X = 28          # n entries: x_i [m]
-R_Y = 34          # n entries: y_i [m]
-N_R = 40
 #: the filters start from the first sample, whose body accelerations they cannot know: nothing is judged for
 #: this many filter time constants
 WARMUP_TIME_CONSTANTS = 5.0
@@ -102,31 +96,58 @@ ACCELEROMETER = -2
 NOBODY = -1
 
 
+def _cycles(seconds: float, period: float) -> int:
+    return max(1, int(round(seconds / period)))
+
+
+def _six(n: int) -> bool:
+    return n == 6
+
+
+#: the monitor's parameters as the kernel reads them (:mod:`.packing`: named slots, generated offsets;
+#: ``ctx`` is the number of legs, and the monitor is off unless six)
+LAYOUT = Layout("Monitor", ControllerParams, sections=(), derived=(
+    Derived("ENABLED", lambda p, n: 1.0 if (p.redundancy.enabled and _six(n)) else 0.0),
+    Derived("ENVELOPE", lambda p, n: 1.0 if (p.envelope.enabled and _six(n)) else 0.0),
+    Derived("MASS", lambda p, n: p.redundancy.mass if p.redundancy.mass is not None
+            else 6.0 * p.target_force / GRAVITY),
+    Derived("INERTIA_PITCH", lambda p, n: p.redundancy.inertia_pitch),
+    Derived("INERTIA_ROLL", lambda p, n: p.redundancy.inertia_roll),
+    Derived("ALPHA", lambda p, n: 1.0 - math.exp(-2.0 * math.pi * p.redundancy.filter_hz * p.period)),  # low-pass
+    Derived("NOISE_HEAVE", lambda p, n: p.redundancy.noise_heave),
+    Derived("NOISE_PITCH", lambda p, n: p.redundancy.noise_pitch),
+    Derived("NOISE_ROLL", lambda p, n: p.redundancy.noise_roll),
+    Derived("NOISE_ATTITUDE", lambda p, n: p.redundancy.noise_attitude),
+    Derived("CUSUM_DRIFT", lambda p, n: p.redundancy.cusum_drift),
+    Derived("CUSUM_THRESHOLD", lambda p, n: p.redundancy.cusum_threshold),
+    Derived("ISOLATION_RATIO", lambda p, n: p.redundancy.isolation_ratio),
+    Derived("ATTITUDE_LEAK_TIME", lambda p, n: p.redundancy.attitude_leak_time),
+    Derived("ENV_BOUND", lambda p, n: p.envelope.bound),
+    Derived("ENV_RECOVER", lambda p, n: p.envelope.recover_bound),
+    Derived("ENV_HORIZON", lambda p, n: p.envelope.horizon),
+    Derived("ENV_CYCLES", lambda p, n: _cycles(p.envelope.recover_time, p.period)),
+    Derived("ENV_ACC_ALPHA", lambda p, n: p.period / (p.envelope.acceleration_filter + p.period)
+            if p.envelope.acceleration_filter > 0 else 0.0),
+    Derived("ENV_ACC_HORIZON", lambda p, n: min(p.envelope.acceleration_horizon, p.envelope.horizon)),
+    Derived("RECOVERY", lambda p, n: _cycles(p.safety.recovery_time, p.period)),
+    Derived("FORCE_MAX", lambda p, n: p.safety.force_max),
+    Derived("PERIOD", lambda p, n: p.period),
+    Derived("LEG_MASS", lambda p, n: p.redundancy.leg_mass),
+    Derived("CONTACT_DEPTH", lambda p, n: p.redundancy.contact_depth),
+    Derived("SAMPLING_SLACK", lambda p, n: p.redundancy.sampling_slack),
+    Derived("ISO_CYCLES", lambda p, n: _cycles(p.redundancy.isolation_time, p.period)),
+    Derived("WARMUP", lambda p, n: math.ceil(WARMUP_TIME_CONSTANTS / (2.0 * math.pi * p.redundancy.filter_hz
+                                                                      * p.period))),
+    Derived("LEG_X", lambda p, n: leg_positions(p.geometry.spacing)[0] if _six(n) else np.zeros(6), 6),   # [m]
+    Derived("LEG_Y", lambda p, n: leg_positions(p.geometry.spacing)[1] if _six(n) else np.zeros(6), 6),
+))
+RP = LAYOUT.F   # the offsets into the monitor's vector
+N_R = LAYOUT.sizes[0]
+
+
 def pack(params: ControllerParams, n_legs: int) -> np.ndarray:
     """The monitor's parameters as the kernel reads them (off unless six legs)."""
-    rd, env, T = params.redundancy, params.envelope, params.period
-    r = np.zeros(N_R)
-    r[R_ENABLED] = 1.0 if (rd.enabled and n_legs == 6) else 0.0
-    r[R_ENVELOPE] = 1.0 if (env.enabled and n_legs == 6) else 0.0
-    r[R_MASS] = rd.mass if rd.mass is not None else 6.0 * params.target_force / GRAVITY
-    r[R_IP], r[R_IR] = rd.inertia_pitch, rd.inertia_roll
-    r[R_ALPHA] = 1.0 - math.exp(-2.0 * math.pi * rd.filter_hz * T)
-    r[R_SH], r[R_SP], r[R_SR], r[R_SA] = rd.noise_heave, rd.noise_pitch, rd.noise_roll, rd.noise_attitude
-    r[R_NU], r[R_H], r[R_RATIO], r[R_LEAK] = rd.cusum_drift, rd.cusum_threshold, rd.isolation_ratio, \
-        rd.attitude_leak_time
-    r[R_ENV_BOUND], r[R_ENV_RECOVER], r[R_ENV_HORIZON] = env.bound, env.recover_bound, env.horizon
-    r[R_ENV_CYCLES] = max(1, int(round(env.recover_time / T)))
-    r[R_ENV_ACC_ALPHA] = T / (env.acceleration_filter + T) if env.acceleration_filter > 0 else 0.0
-    r[R_ENV_ACC_HORIZON] = min(env.acceleration_horizon, env.horizon)
-    r[R_RECOVERY] = max(1, int(round(params.safety.recovery_time / T)))
-    r[R_FMAX], r[R_T] = params.safety.force_max, T
-    r[R_LEG_MASS], r[R_DEPTH], r[R_KAPPA] = rd.leg_mass, rd.contact_depth, rd.sampling_slack
-    r[R_ISO_CYCLES] = max(1, int(round(rd.isolation_time / T)))
-    r[R_WARMUP] = math.ceil(WARMUP_TIME_CONSTANTS / (2.0 * math.pi * rd.filter_hz * T))
-    if n_legs == 6:
-        x, y = leg_positions(params.geometry.spacing)
-        r[R_X:R_X + 6], r[R_Y:R_Y + 6] = x, y
-    return r
+    return LAYOUT.pack(params, n_legs)[0]
 
 
 def detectable_bias(params: ControllerParams, leg: int) -> float:
@@ -252,7 +273,7 @@ def monitor(rp, s, b, force, rel, vel, body, usable, lost, est):
     the force each leg should use: its reading, or for a leg in U its estimate.
     """
     ok = _equations(rp, s, b, force, rel, vel, body, usable, lost, est)
-    if usable and rp[R_ENVELOPE] != 0.0:   # the envelope needs the angles only, not the accelerometer
+    if usable and rp[RP.ENVELOPE] != 0.0:   # the envelope needs the angles only, not the accelerometer
         _envelope(rp, s, b, body)
     return ok
 
@@ -263,7 +284,7 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
     n = force.shape[0]
     for j in range(n):
         est[j] = force[j]
-    if rp[R_ENABLED] == 0.0:
+    if rp[RP.ENABLED] == 0.0:
         return False
     nu = 0
     for j in range(n):
@@ -275,14 +296,14 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
             if s.wrong[b, j] or lost[j]:
                 est[j] = s.last_est[b, j]
         return s.estimable[b]
-    T, a = rp[R_T], rp[R_ALPHA]
-    m, sh, sp, sr, sa = rp[R_MASS], rp[R_SH], rp[R_SP], rp[R_SR], rp[R_SA]
-    nu_d, h = rp[R_NU], rp[R_H]
-    recovery = int(rp[R_RECOVERY])
+    T, a = rp[RP.PERIOD], rp[RP.ALPHA]
+    m, sh, sp, sr, sa = rp[RP.MASS], rp[RP.NOISE_HEAVE], rp[RP.NOISE_PITCH], rp[RP.NOISE_ROLL], rp[RP.NOISE_ATTITUDE]
+    nu_d, h = rp[RP.CUSUM_DRIFT], rp[RP.CUSUM_THRESHOLD]
+    recovery = int(rp[RP.RECOVERY])
     # the plane through the feet: −rel_i = c + x_i·sinβ + y_i·sinα (Σx = Σy = Σxy = 0 on the hexagon)
     sxx, syy, sxr, syr = 0.0, 0.0, 0.0, 0.0
     for j in range(n):
-        x, y = rp[R_X + j], rp[R_Y + j]
+        x, y = rp[RP.LEG_X + j], rp[RP.LEG_Y + j]
         sxx += x * x
         syy += y * y
         sxr -= x * rel[j]
@@ -308,11 +329,11 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
         s.att_int[b, k] += step
         s.imu_ref[b, k] += step
         toward = kin[k] if s.imu[b] else body[1 + k]   # a wrong IMU angle no longer anchors the integral
-        s.att_int[b, k] += (T / rp[R_LEAK]) * (toward - s.att_int[b, k])
+        s.att_int[b, k] += (T / rp[RP.ATTITUDE_LEAK_TIME]) * (toward - s.att_int[b, k])
         s.res[b, 3 + k] = (body[1 + k] - s.att_int[b, k]) / sa
         imu_ok = imu_ok and abs(body[1 + k] - s.imu_ref[b, k]) / sa < nu_d
     # -- the body equations, filtered
-    ml = rp[R_LEG_MASS]
+    ml = rp[RP.LEG_MASS]
     leg_h, leg_p, leg_r = 0.0, 0.0, 0.0   # the feet's moving mass: m_l·Σ ü, m_l·Σ x·ü, m_l·Σ y·ü (filtered)
     leg_now = 0.0                         # m_l·Σ ü over the last period (the instantaneous estimate's)
     for j in range(n):   # the rates' difference quotient is centred half a period back: so are the moments' forces
@@ -323,24 +344,24 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
         leg_now += ml * (vel[j] - s.prev_vel[b, j]) / T
         s.prev_vel[b, j] = vel[j]
         leg_h += acc
-        leg_p += rp[R_X + j] * acc
-        leg_r += rp[R_Y + j] * acc
+        leg_p += rp[RP.LEG_X + j] * acc
+        leg_r += rp[RP.LEG_Y + j] * acc
     for k in range(3):
         s.lb[b, k] += a * (m * body[5 + k] - s.lb[b, k])
-    h_c = rp[R_DEPTH]
+    h_c = rp[RP.CONTACT_DEPTH]
     dp = a * (body[3] - s.wf[b, 0]) / T
     dr = a * (body[4] - s.wf[b, 1]) / T
     s.wf[b, 0] += a * (body[3] - s.wf[b, 0])
     s.wf[b, 1] += a * (body[4] - s.wf[b, 1])
     e = np.empty(3)
     e[0] = s.lb[b, 2] + leg_h
-    e[1] = rp[R_IP] * dp - h_c * s.lb[b, 0] + leg_p
-    e[2] = rp[R_IR] * dr - h_c * s.lb[b, 1] + leg_r
+    e[1] = rp[RP.INERTIA_PITCH] * dp - h_c * s.lb[b, 0] + leg_p
+    e[2] = rp[RP.INERTIA_ROLL] * dr - h_c * s.lb[b, 1] + leg_r
     G = np.zeros((3, 2))
     cols = np.empty(2, dtype=np.int64)
     c = 0
     for j in range(n):
-        x, y = rp[R_X + j], rp[R_Y + j]
+        x, y = rp[RP.LEG_X + j], rp[RP.LEG_Y + j]
         if s.wrong[b, j] or lost[j]:
             if c < 2:
                 G[0, c], G[1, c], G[2, c] = 1.0 / sh, x / sp, y / sr
@@ -357,14 +378,14 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
         if not (s.wrong[b, j] or lost[j]):
             step = abs(force[j] - s.prev_force[b, j])
             du0 += step
-            du1 += abs(rp[R_X + j]) * step
-            du2 += abs(rp[R_Y + j]) * step
+            du1 += abs(rp[RP.LEG_X + j]) * step
+            du2 += abs(rp[RP.LEG_Y + j]) * step
         s.prev_force[b, j] = force[j]
     s.lu[b, 0] += a * (du0 - s.lu[b, 0])
     s.lu[b, 1] += a * (du1 - s.lu[b, 1])
     s.lu[b, 2] += a * (du2 - s.lu[b, 2])
     for k in range(3):
-        slack = rp[R_KAPPA] * s.lu[b, k]
+        slack = rp[RP.SAMPLING_SLACK] * s.lu[b, k]
         e[k] = math.copysign(max(abs(e[k]) - slack, 0.0), e[k])
     e[0], e[1], e[2] = e[0] / sh, e[1] / sp, e[2] / sr
     rho = np.empty(3)
@@ -377,7 +398,7 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
             s.imu[b], s.imu_good[b], s.imu_kind[b] = False, 0, 0
             s.att_int[b, 0], s.att_int[b, 1] = body[1], body[2]
     s.age[b] += 1
-    warm = s.age[b] > rp[R_WARMUP]
+    warm = s.age[b] > rp[RP.WARMUP]
     judge = (not s.imu[b]) and nu <= 2 and warm
     for k in range(3):
         s.res[b, k] = rho[k] if judge else 0.0
@@ -405,7 +426,7 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
         named = _isolate(rp, s, b, lost, G, min(nu, 2), rho, n)
         # the filtered residual turns into the fault's direction over a few filter time constants:
         # an alarm waits up to isolation_time for one candidate to stand out
-        if named == NOBODY and s.pending[b] < rp[R_ISO_CYCLES]:
+        if named == NOBODY and s.pending[b] < rp[RP.ISO_CYCLES]:
             s.pending[b] += 1
             body_alarm = False
     if imu_alarm or body_alarm:
@@ -422,7 +443,7 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
             s.good[b, named] = 0
             s.counts[b, 2] += 1
             if c < 2:
-                x, y = rp[R_X + named], rp[R_Y + named]
+                x, y = rp[RP.LEG_X + named], rp[RP.LEG_Y + named]
                 G[0, c], G[1, c], G[2, c] = 1.0 / sh, x / sp, y / sr
                 cols[c] = named
             c += 1
@@ -438,12 +459,12 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
     estimable = nu <= 2 and not s.imu[b]
     if estimable and nu > 0:
         y0 = m * body[7] + leg_now
-        y1 = rp[R_IP] * dp - h_c * s.lb[b, 0] + leg_p
-        y2 = rp[R_IR] * dr - h_c * s.lb[b, 1] + leg_r
+        y1 = rp[RP.INERTIA_PITCH] * dp - h_c * s.lb[b, 0] + leg_p
+        y2 = rp[RP.INERTIA_ROLL] * dr - h_c * s.lb[b, 1] + leg_r
         scale = abs(y0)   # of the heave equation's terms [N]: what its round-off is relative to
         for j in range(n):
             if not (s.wrong[b, j] or lost[j]):
-                x, y = rp[R_X + j], rp[R_Y + j]
+                x, y = rp[RP.LEG_X + j], rp[RP.LEG_Y + j]
                 y0 -= force[j]
                 scale += abs(force[j])
                 y1 -= x * s.lfm[b, j]
@@ -461,7 +482,7 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
         floor = 1e-9 * scale
         for k in range(nu):
             j = cols[k]
-            est[j] = min(max(est[j], 0.0), rp[R_FMAX])
+            est[j] = min(max(est[j], 0.0), rp[RP.FORCE_MAX])
             if est[j] <= floor:
                 est[j] = 0.0
             s.dev[b, j] += a * ((force[j] - est[j]) - s.dev[b, j])
@@ -509,7 +530,7 @@ def _reach(angle, rate, acc, h, h_acc):
 def _envelope(rp, s, b, body):
     """Step 7: the attitude envelope on the angles and rates the controller will use, projected ahead."""
     over, under = False, True
-    h, h_acc, alpha, T = rp[R_ENV_HORIZON], rp[R_ENV_ACC_HORIZON], rp[R_ENV_ACC_ALPHA], rp[R_T]
+    h, h_acc, alpha, T = rp[RP.ENV_HORIZON], rp[RP.ENV_ACC_HORIZON], rp[RP.ENV_ACC_ALPHA], rp[RP.PERIOD]
     # the filter starts from the first rate, so its first time constants are not yet an acceleration
     settled = alpha > 0.0 and s.env_age[b] * alpha >= WARMUP_TIME_CONSTANTS
     for k in range(2):
@@ -519,8 +540,8 @@ def _envelope(rp, s, b, body):
                 s.env_acc[b, k] += alpha * ((rate - s.env_rate[b, k]) / T - s.env_acc[b, k])
             s.env_rate[b, k] = rate
         acc = s.env_acc[b, k] if settled else 0.0
-        over = over or _reach(ang, rate, acc, h, h_acc) > rp[R_ENV_BOUND]
-        under = under and abs(ang) < rp[R_ENV_RECOVER]
+        over = over or _reach(ang, rate, acc, h, h_acc) > rp[RP.ENV_BOUND]
+        under = under and abs(ang) < rp[RP.ENV_RECOVER]
     s.env_age[b] += 1
     if over:
         if not s.env[b]:
@@ -528,7 +549,7 @@ def _envelope(rp, s, b, body):
         s.env[b], s.env_quiet[b] = True, 0
     elif s.env[b]:
         s.env_quiet[b] = s.env_quiet[b] + 1 if under else 0
-        if s.env_quiet[b] >= rp[R_ENV_CYCLES]:
+        if s.env_quiet[b] >= rp[RP.ENV_CYCLES]:
             s.env[b], s.env_quiet[b] = False, 0
 
 
@@ -543,11 +564,13 @@ def _isolate(rp, s, b, lost, G, nu, rho, n):
     sig = np.empty(3)
     for cand in range(-1, n):
         if cand == -1:
-            w[0], w[1], w[2] = 1.0 / rp[R_SH], 0.0, 0.0
+            w[0], w[1], w[2] = 1.0 / rp[RP.NOISE_HEAVE], 0.0, 0.0
         else:
             if s.wrong[b, cand] or lost[cand]:
                 continue
-            w[0], w[1], w[2] = 1.0 / rp[R_SH], rp[R_X + cand] / rp[R_SP], rp[R_Y + cand] / rp[R_SR]
+            w[0] = 1.0 / rp[RP.NOISE_HEAVE]
+            w[1] = rp[RP.LEG_X + cand] / rp[RP.NOISE_PITCH]
+            w[2] = rp[RP.LEG_Y + cand] / rp[RP.NOISE_ROLL]
         _project(G, nu, w, sig)
         ss = sig[0] * sig[0] + sig[1] * sig[1] + sig[2] * sig[2]
         misfit = rr
@@ -562,6 +585,6 @@ def _isolate(rp, s, b, lost, G, nu, rho, n):
             named = ACCELEROMETER if cand == -1 else cand
         elif misfit < second:
             second = misfit
-    if best <= rp[R_RATIO] * second:
+    if best <= rp[RP.ISOLATION_RATIO] * second:
         return named
     return NOBODY
