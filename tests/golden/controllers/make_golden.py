@@ -1,0 +1,58 @@
+"""Write tests/golden/controllers/runs.json: the figures of a sample of runs, to catch a change of any
+controller's behaviour in a refactor (tests/test_golden.py).
+
+    python tests/golden/controllers/make_golden.py
+
+Rerun it only for a change of behaviour that is meant, and say why in the commit.  The file records the
+commit it was made at and the package versions (numpy, numba: round-off may differ across them).
+"""
+
+import json
+import subprocess
+from pathlib import Path
+
+import numba
+import numpy as np
+
+from vtfic.control import PRESET_OPTIONS
+from vtfic.sim.api import run_batch
+from vtfic.sim.scenario import scenario
+
+HERE = Path(__file__).parent
+CASES = [("single-slope", "hexapod"), ("single-slope", "leg"), ("multi-slope", "hexapod"), ("iso8608-road", "hexapod")]
+FIGURES = ("dev_f", "max_abs_pitch_deg", "max_abs_roll_deg", "max_pos_err_m", "guard_trips")
+SECONDS = 1.5
+
+
+def scenarios():
+    """(key, scenario) of every preset over CASES, each cut to its first SECONDS of simulated time."""
+    out = []
+    for name, plant in CASES:
+        for preset in PRESET_OPTIONS:
+            sc = scenario(name).replace({"plant.kind": plant, "control.preset": preset})
+            if sc.run.x_end is not None:
+                sc = sc.replace({"run.x_end": sc.run.x_start + SECONDS * sc.speed})
+            else:
+                sc = sc.replace({"run.duration": SECONDS})
+            out.append((f"{name}/{plant}/{preset}", sc))
+    return out
+
+
+def figures(run) -> dict:
+    """What is compared: dev_f per leg and phase [N], the peak pitch and roll [deg], the largest position
+    error [m], the guard trips, the mode changes and the last command [m/s]."""
+    m = run.metrics
+    out = {k: m[k] for k in FIGURES if k in m}
+    out["mode_changes"] = len(run.result.counters["mode_changes"])
+    out["final_velocity"] = [float(v) for v in run.result.signals["cmd_velocity"][-1]]
+    return out
+
+
+if __name__ == "__main__":
+    cases = scenarios()
+    runs = run_batch([sc for _, sc in cases], workers=1)
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    data = {"made_at": commit, "numpy": np.__version__, "numba": numba.__version__,
+            "runs": {key: figures(run) for (key, _), run in zip(cases, runs)}}
+    (HERE / "runs.json").write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
+    print(f"{len(cases)} runs written to {HERE / 'runs.json'} (commit {commit})")
