@@ -359,3 +359,33 @@ def test_a_preset_built_on_another_takes_its_options_and_copies_none():
     assert preset("lqr-preview") == preset("recommended", fdfe={"preview": {"enabled": True}},
                                            attitude={"lqr": {"enabled": True}})
     assert preset("recommended").fdfe.force_form == "dob" and preset("recommended").impedance.M_d == 0.34
+
+
+def test_a_leg_handed_back_to_vtfics_law_blends_its_target_in_over_the_ramp():
+    """safety.handback_ramp: an estimator failure (a NaN slope for the oracle's source) puts the leg in IC
+    (F^di = F^d); once the inputs are good for recovery_time, VTFIC's target F^di returns linearly over the
+    ramp, not at once (0, the default)."""
+    T, ramp, recovery = 1e-3, 0.05, 0.01
+
+    def targets(handback):
+        p = preset("vtfic", fdfe={"slope": {"source": "oracle"}},
+                   safety={"handback_ramp": handback, "recovery_time": recovery})
+        c = VTFICController(p, (1,))
+        c.reset(measurement([600.0], [-0.12], slope=0.2))
+        out, modes = [], []
+        for k in range(200):
+            slope = np.nan if 20 <= k < 30 else 0.2   # the estimator's input lost for 10 periods
+            c.step(measurement([600.0], [-0.12], velocity=-0.05, slope=slope, t=T * (k + 1)))
+            out.append(c.diagnostics["F_di"][0])
+            modes.append(c.diagnostics["mode"][0])
+        return np.array(out), np.array(modes)
+    at_once, modes = targets(0.0)
+    ramped, modes_r = targets(ramp)
+    np.testing.assert_array_equal(modes, modes_r)
+    back = int(np.flatnonzero((modes[1:] == 0) & (modes[:-1] == 1))[0]) + 1   # the first period back in VTFIC
+    assert modes[back - 1] == 1 and abs(at_once[back] - 600.0) > 20.0   # VTFIC's target differs from F^d
+    np.testing.assert_array_equal(ramped[:back], at_once[:back])   # nothing changes before the hand-back
+    steps = int(round(ramp / T))
+    w = (ramped[back:back + steps] - 600.0) / (at_once[back:back + steps] - 600.0)
+    np.testing.assert_allclose(w, np.arange(1, steps + 1) / steps, atol=1e-9)
+    np.testing.assert_array_equal(ramped[back + steps:], at_once[back + steps:])

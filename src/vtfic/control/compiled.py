@@ -142,6 +142,7 @@ class ControllerState(NamedTuple):
     dob_y: np.ndarray             # the 'dob' Q filter: filtered X̂^e [m]
     dob_v: np.ndarray             # its velocity [m/s]
     adapt: np.ndarray             # Φ_F of the adaptive force tracking [N]
+    law_weight: np.ndarray        # VTFIC's share of the target, 0 in IC's law, ramped back (safety.handback_ramp)
     contact: np.ndarray           # q^f (bool)
     theta: np.ndarray             # θ_t [rad]
     counter: np.ndarray           # event-trigger window counter (int)
@@ -231,7 +232,7 @@ def init(packed: Packed, m: MeasurementArrays, has_body: bool) -> ControllerStat
     return ControllerState(
         x=rel.copy(), v=z.copy(), a=z.copy(), x_out=rel.copy(), v_out=z.copy(), force=force, height=height,
         deflection=force / k_e, deflection_rate=z.copy(), terrain_est=height + force / k_e,
-        dob_y=height + force / k_e, dob_v=z.copy(), adapt=z.copy(),
+        dob_y=height + force / k_e, dob_v=z.copy(), adapt=z.copy(), law_weight=np.ones((B, n)),
         contact=force > f[FP.FDFE_SLOPE_CONTACT_THRESHOLD], theta=z.copy(),
         counter=zi.copy(), pred_last=z.copy(),
         pred_started=zb.copy(), pred_level=z.copy(), pred_rate=z.copy(), pred_w=np.zeros((B, n, order)),
@@ -571,7 +572,8 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
     # the state's arrays, bound once: an array taken from the state tuple costs numba a reference
     # count at every use, a local one only once per call
     (st_x, st_v, st_a, st_x_out, st_v_out, st_force, st_height, st_deflection, st_deflection_rate,
-     st_terrain_est, st_dob_y, st_dob_v, st_adapt, st_contact, st_theta, st_counter, st_pred_last, st_pred_started,
+     st_terrain_est, st_dob_y, st_dob_v, st_adapt, st_law_weight, st_contact, st_theta, st_counter, st_pred_last,
+     st_pred_started,
      st_pred_level, st_pred_rate, st_pred_w, st_pred_lags, st_pred_P, st_preview_terrain, st_preview_ok, st_preview_at,
      st_att, st_att_v, st_z_ref, st_int_z, st_int_b, st_int_a, st_z_last,
      st_z_rate,
@@ -917,6 +919,13 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
             ic_law = degraded and _runs_ic_law(st_mode[b, j], lost[j])
             if ic_law:
                 fi = f_d_leg[j]   # IC's law; an estimated leg keeps VTFIC's unless IC is required of it
+                st_law_weight[b, j] = 0.0
+            elif st_law_weight[b, j] < 1.0:   # handed back from IC's law: VTFIC's target blended in
+                ramp = f[FP.SAFETY_HANDBACK_RAMP]
+                w = min(1.0, st_law_weight[b, j] + T / ramp) if ramp > 0.0 else 1.0
+                st_law_weight[b, j] = w
+                if w < 1.0:
+                    fi = f_d_leg[j] + w * (fi - f_d_leg[j])
             shift = 0.0
             if moment or heave:
                 df = 0.0

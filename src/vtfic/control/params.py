@@ -353,6 +353,9 @@ class SafetyParams(Params):
                              "than this is a dead sensor (56 fault-free runs of every scenario never exceeded 0.08 m)")
     hold_cycles: int = field(20, unit="cycles", ge=0, doc="how long the last good value may stand in")
     recovery_time: float = field(0.2, unit="s", ge=0)
+    handback_ramp: float = field(0.0, unit="s", ge=0, le=5,
+                                 doc="a leg handed back from IC's law to VTFIC's blends its target from F^d to "
+                                 "VTFIC's F^di over this time, so the other legs feel no step (0: at once)")
     max_legs_in_hold: int = field(2, unit="legs", ge=0)
     stall_time: float = field(0.05, unit="s", gt=0, doc="no fresh measurement for this long: stop")
     acceleration_limit: float = field(200.0, unit="m/s²", gt=0, doc="|ΔẊ^c|/T limit of the output guard")
