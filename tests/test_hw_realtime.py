@@ -14,7 +14,7 @@ import pytest
 
 from vtfic.hw import protocol as p
 from vtfic.hw.lockstep import ROLE_HOST, FakeHardware, Greeting, run_on_host
-from vtfic.hw.realtime import SILENCE
+from vtfic.hw.realtime import FIFO_PRIORITY, SILENCE
 from vtfic.hw.transport import Link, UdpTransport
 from vtfic.sim.scenario import scenario
 
@@ -32,6 +32,12 @@ def _start_fake(tmp_path, x_end: float):
     return proc, int(port_file.read_text())
 
 
+def _fifo_permitted() -> bool:
+    """Whether this machine lets a process take SCHED_FIFO at our priority (asked in a child process)."""
+    code = f"import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param({FIFO_PRIORITY}))"
+    return subprocess.run([sys.executable, "-c", code], capture_output=True).returncode == 0
+
+
 def _scenario(x_end: float):
     return scenario("single-slope").replace({"plant.kind": "hexapod", "run.x_end": x_end})
 
@@ -47,7 +53,9 @@ def test_a_paced_run_against_the_real_time_fake_reports_its_timing(tmp_path):
     lat = t["lateness_us"]
     assert 0 <= lat["p50"] <= lat["p99"] <= lat["p99.9"] <= lat["max"] < 1e6
     assert isinstance(t["missed_deadlines"], int) and t["controller_us"]["p50"] > 0
-    assert "SCHED_FIFO" in t["scheduler"]
+    # what the run says it got is what this machine grants a process (probed in a child of our own)
+    granted = f"SCHED_FIFO priority {FIFO_PRIORITY}" if _fifo_permitted() else "SCHED_FIFO refused"
+    assert t["scheduler"].startswith(granted), t["scheduler"]
     assert os.sched_getscheduler(0) != os.SCHED_FIFO   # given back after the run
     assert run.metrics["link"]["received"] > 0
 
