@@ -1,4 +1,4 @@
-"""Reference values of shared/spec/reconstruction.md §5 (tolerances: the printed precision)."""
+"""Reference values of docs/equations.md §5 (tolerances: the printed precision)."""
 
 import numpy as np
 import pytest

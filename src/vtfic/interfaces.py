@@ -7,7 +7,7 @@ plants, MuJoCo, later hardware) meet here, so neither imports the other
 Leg order everywhere: ``[LF, LM, LH, RH, RM, RF]``; x forward, y left.  A regular
 hexagon whose front–hind spacing is l has ``x_i = (l/2)·Q^β_i`` and
 ``y_i = (√3·l/6)·Q^α_i`` with Q^β = [1, 0, −1, −1, 0, 1] and the geometry-consistent
-Q^α = [1, 2, 1, −1, −2, −1] (reconstruction.md §2 (4)–(7), §3).  The paper prints 3 for
+Q^α = [1, 2, 1, −1, −2, −1] (docs/equations.md §2 (4)–(7), §3).  The paper prints 3 for
 the middle legs, which contradicts its own distances RF–RH = l and lateral
 LM–RH = √3·l/2; that reading stays available as ``q_alpha = 'printed'`` in the slope
 model only.

@@ -1,7 +1,7 @@
 """Stability of the in-contact force loop: continuous poles, Popov/circle check, sampled loop.
 
 Permanent contact on flat ground, constant F^df, no velocity saturation
-(reconstruction.md §2 (19)–(22)).  With x = (Ẋ^a, Ẍ^a, F^e − F^df) the loop is
+(docs/equations.md §2 (19)–(22)).  With x = (Ẋ^a, Ẍ^a, F^e − F^df) the loop is
 
     ẋ1 = x2,  ẋ2 = (−K^d·x1 − B^d·x2 + x3 + φ(x3))/M^d,
     ẋ3 = −m^e·ẋ2 − b^e·x2 − k^e·x1            (P1; P2 drops m^e),

@@ -2,7 +2,7 @@
 
 Each ambiguity of the paper is a named option here.  The docstring of each
 field says what the paper prints, and why the default was chosen; see
-``docs/controller.md`` and ``shared/spec/reconstruction.md`` for the derivations.
+``docs/controller.md`` and ``docs/equations.md`` for the derivations.
 All values are SI: forces [N], times [s], speeds [m/s], angles [rad].
 """
 
@@ -261,7 +261,7 @@ class AttitudeParams(Params):
     ΔX^att_i = c_z + x_i·c_β + y_i·c_α with c = kp·e + ki·∫e (+ kd·ė for the angles), e the
     measured roll α, pitch β [rad] and height z − z_ref [m] (z_ref: height at reset).
     The leg's command is X^c_i + ΔX^att_i; its velocity adds ΔẊ^att_i.  The integral
-    action is what holds the neutral body modes (reconstruction.md §3): a
+    action is what holds the neutral body modes (docs/equations.md §3): a
     proportional term alone only divides the drift by 1 + kp.  Active only when the
     measurement carries the body's attitude and height.
 

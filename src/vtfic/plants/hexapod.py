@@ -1,7 +1,7 @@
 """Six-leg reduced-order plant: a rigid body with heave, pitch and roll on six wheeled legs.
 
 The body moves forward at v0 (x_body = x_start + v0·t) and has small-angle
-dynamics (reconstruction.md §3)::
+dynamics (docs/equations.md §3)::
 
     m·z̈ = Σ F_i − m·g,   I_pitch·β̈ = Σ x_i·F_i,   I_roll·α̈ = Σ y_i·F_i
 

@@ -116,7 +116,7 @@ def hex_single_slope_section(res: dict, plant: str = "hexapod") -> str:
                          "max |pitch| [deg]", "roll ratio", "non-finite cmds"], rows))
     lines += ["", "### Attitude control off (1 m/s)", "",
               "Without the attitude controller the body's heave, pitch and roll are neutral modes "
-              "(reconstruction.md §3): any net impulse of the target modifications shifts the pose.", ""]
+              "(docs/equations.md §3): any net impulse of the target modifications shifts the pose.", ""]
     rows = [[name, r["dev_f"]["RM"]["upslope"], r["dev_f"]["RM"]["downslope"], r["dev_f"]["RM"]["flat2"],
              _f(r["max_abs_roll_deg"], ".3f"), _f(r["dev_roll_deg"]["all"], ".3f")]
             for name, r in res["no_attitude"].items()]

@@ -2,7 +2,7 @@
 
 Lateral placement: a feature lies on the band ``|y − lateral| ≤ width/2``;
 ``lateral: null`` (default) centres it on the track of leg RM (on the hexagon
-only RM crosses a 0.3 m wide feature placed there, reconstruction.md §3).  The
+only RM crosses a 0.3 m wide feature placed there, docs/equations.md §3).  The
 single-leg plant samples the terrain on RM's track too, so every terrain runs
 on every plant.  Lengths in m, stiffness in N/m, damping in N·s/m.
 """

@@ -4,7 +4,7 @@ Legs keep a constant lateral position y, so every query is "height and dh/dx at
 (x_i, y_i)".  A feature is a 1-D :class:`~vtfic.terrain.profiles.Profile` along x
 applied on the band ``|y − y_c| ≤ width/2`` (sharp lateral edges: on the hexagon
 a 0.3 m or 0.42 m wide feature lies under one track only, see
-reconstruction.md §3).  The base ground is flat or a set of random road
+docs/equations.md §3).  The base ground is flat or a set of random road
 profiles, one per track, interpolated on a grid (ISO 8608, :mod:`vtfic.terrain.iso8608`).
 
 ``ground`` optionally overrides the contact stiffness/damping (the muddy road).
