@@ -32,6 +32,8 @@ def test_expressions_evaluate_metric_paths_with_wildcards():
     e = tune.Expression("mean(dev_f.*.all) + 50 * max_abs_roll_deg - -1", "objective")
     assert e.value(METRICS) == pytest.approx(3.0 + 25.0 + 1.0)
     assert tune.Expression("max(dev_f.*.all) ** 2 / 4", "objective").value(METRICS) == 4.0
+    # a number's exponent is not a metric path
+    assert tune.Expression("max_abs_roll_deg + 1e-3 * 2.5E2", "objective").value(METRICS) == pytest.approx(0.75)
     assert tune.Expression("guard_trips == 0", "c", comparison=True).value(METRICS) is True
     assert tune.Expression("dev_f.RM.all >= 5", "c", comparison=True).value(METRICS) is False
     with pytest.raises(ValueError, match="reduce it"):

@@ -34,6 +34,11 @@ JSON keys (``--out FILE.json``):
   writer thread's work per period;
 * ``hw_realtime`` (``--hw-realtime SECONDS``): a real-time run against ``vtfic fake-hw --realtime``,
   with SCHED_FIFO and without: lateness percentiles, missed deadlines;
+* ``user_controllers_rtf``: real-time factors of the example controllers of the API beside ``ic`` in the
+  same Python loop and in its compiled loop (:func:`user_controllers`);
+* ``hw.frame_us``: a wire frame encoded and decoded, with and without its authentication tag;
+* ``gym``: the Gymnasium environments' costs (one step, the vector env's env-steps/s, an ONNX policy as a
+  controller; :mod:`vtfic.gym.timing`);
 * ``run_wall_s.<hexapod|leg>``: ``vtfic run single-slope`` as a user runs it, a new process each time
   (``single_slope_s``), with 60 s more simulated (``single_slope_60s_more_s``), the difference
   (``extra_60s_s``) and its real-time factor (``extra_rtf``);
@@ -134,6 +139,8 @@ def _fresh_step(c, ms, counter) -> None:
 
 
 def machine() -> dict:
+    """``machine``: the CPU model (from ``/proc/cpuinfo`` where it is readable), the core count, the Python,
+    numpy and numba versions and today's date."""
     cpu = platform.processor() or platform.machine()
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -191,6 +198,8 @@ def monitor_cost(repeats: int, quick: bool) -> dict:
 
 
 def controller_batch(repeats: int, quick: bool) -> dict:
+    """``controller_batch_robot_periods_per_s``: robot·periods per second of the compiled vtfic step on a batch
+    of N six-leg robots, N = 1, 10, 100, 1000 and 10⁴ (not with ``quick``), keyed by N."""
     out = {}
     for n in (1, 10, 100, 1000, 10000):
         if quick and n > 1000:
@@ -280,7 +289,7 @@ USER_EXAMPLES = ("force_pd.py:ForcePD", "admittance.py:Admittance", "extend_vtfi
 
 
 def user_controllers(repeats: int) -> dict | None:
-    """``user_controllers``: real-time factors of the single slope at 1 m/s on the reduced six-leg robot for
+    """``user_controllers_rtf``: real-time factors of the single slope at 1 m/s on the reduced six-leg robot for
     the plain-Python example controllers (their step in the runner's Python loop, between the compiled
     checks and stages), beside the built-in ``ic`` through the same Python loop (the ``numba`` backend with
     a fault-free injector-less ``simulate``) and through its compiled loop.  None outside a source checkout
@@ -312,6 +321,8 @@ def user_controllers(repeats: int) -> dict | None:
 
 
 def predictor_peer(repeats: int) -> dict:
+    """``peers.predictor``: one update of the online ``arima-rls`` predictor (8) against statsmodels' ``extend()``
+    and one-step forecast of an ARIMA(2,1,0) fitted to the same 600-sample series [µs per call], and their ratio."""
     from .analysis import arima_oracle
     from .control import PredictorParams
     rng = np.random.default_rng(1)
@@ -353,6 +364,9 @@ def ic_loop_peer(repeats: int) -> dict | None:
 
 
 def mujoco_factors(repeats: int) -> dict | None:
+    """``mujoco.<legs>``: per leg model, the real-time factors of MuJoCo's step, of the plant and of the closed
+    loops with ic and vtfic, where one vtfic period goes [µs] and the loop's time beyond ``mj_step`` [%];
+    None without the MuJoCo extra."""
     import importlib.util
     if importlib.util.find_spec("mujoco") is None:
         return None
@@ -583,6 +597,9 @@ def gym_figures(repeats: int, quick: bool) -> dict | None:
 
 def run(out: Path | None = None, quick: bool = False, reproduce: bool = False, repeats: int | None = None,
         echo: Callable[[str], None] = print, sweeps: bool = False, hw_realtime_s: float | None = None) -> dict:
+    """Run the benchmark (the keys of the module docstring; ``sweeps``, ``reproduce`` and ``hw_realtime_s``
+    [s] add theirs), print :func:`table` of it through ``echo`` and write it as JSON to ``out`` when given;
+    returns the results.  ``repeats``: default 3 with ``quick``, else 5."""
     repeats = repeats or (3 if quick else 5)
     res: dict = {"machine": machine(), "quick": quick, "repeats": repeats}
     t0 = time.perf_counter()
@@ -618,6 +635,7 @@ def run(out: Path | None = None, quick: bool = False, reproduce: bool = False, r
 
 
 def table(res: dict) -> str:
+    """The results of :func:`run` as the text table ``vtfic bench`` prints."""
     m = res["machine"]
     lines = [f"vtfic bench — {m['date']}, {m['cpu']}, {m['cores']} cores, Python {m['python']}, "
              f"numpy {m['numpy']}, numba {m['numba']} (medians of {res['repeats']})", "",

@@ -60,10 +60,12 @@ def _on_temporary_open(tmp: str) -> None:
 
 
 def write_json(path: Path, obj) -> None:
+    """Write ``obj`` as JSON (indented by 2, keys in their own order, a final newline) via :func:`write_atomic`."""
     write_atomic(path, json.dumps(obj, indent=2, sort_keys=False) + "\n")
 
 
 def sha256(data: bytes) -> str:
+    """The SHA-256 of ``data`` as 64 hexadecimal digits."""
     return hashlib.sha256(data).hexdigest()
 
 

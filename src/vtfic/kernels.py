@@ -71,6 +71,8 @@ class _Impl(caching.CompileResultCacheImpl):
 
 
 class KernelCache(caching.FunctionCache):
+    """numba's on-disk function cache, keyed on the joint stamp of every kernel source (:func:`sources_stamp`)."""
+
     _impl_class = _Impl
 
 

@@ -287,5 +287,8 @@ def goals(terrains: dict, table: dict, preset: str) -> dict:
 
 
 def paper_row() -> dict:
+    """The paper's printed VTFIC row: RM's force deviation dev_f [N] per phase (flat1, upslope, downslope,
+    flat2) on the single slope at 1 and 2 m/s (Table 2) and the six legs' mean dev_f [N] on the multi-slope
+    course (Table 4)."""
     return {"RM_1mps": list(paper.TABLE2[1.0]["vtfic"]), "RM_2mps": list(paper.TABLE2[2.0]["vtfic"]),
             "multi_slope_dev_f_N": paper.TABLE4["vtfic"]["dev_f_N"]}

@@ -65,6 +65,10 @@ ROW_TAIL = ("status", "error", "wall_s")
 
 
 class RandomSpec(Params):
+    """A sweep's Monte Carlo draws (``random``): ``samples`` draws [runs] for every grid point from a generator
+    seeded by ``seed`` and the run index, and each dotted key's distribution (``uniform``, ``loguniform``,
+    ``integers`` with inclusive bounds, ``choice``, or ``range``: the field's own declared range)."""
+
     samples: int = field(1, unit="runs", ge=1, le=10_000_000, doc="draws for every grid point")
     seed: int = field(0, ge=0, doc="seed of the draws (with the run index)")
     params: dict[str, dict[str, list]] = field({}, doc="dotted key → {uniform|loguniform|integers|choice: …}")
@@ -99,6 +103,10 @@ class RandomSpec(Params):
 
 
 class SweepSpec(Params):
+    """A sweep's spec (the module docstring): the scenario, an optional plant and fixed ``set`` overrides, the
+    ``grid`` and the ``random`` draws, the ``metrics`` each run's row keeps, what to ``keep`` and the runs per
+    ``chunk``; a key is swept at most once and never also fixed."""
+
     scenario: str = field(..., doc="built-in scenario name or a YAML path")
     plant: Literal["leg", "hexapod", "mujoco"] | None = field(None, doc="overrides the scenario's plant")
     set: dict[str, Any] = field({}, doc="fixed overrides, dotted keys")
@@ -134,9 +142,11 @@ class SweepSpec(Params):
 
     @property
     def samples(self) -> int:
+        """Draws per grid point (1 without ``random``)."""
         return self.random.samples if self.random else 1
 
     def size(self) -> int:
+        """The number of runs: the grid's points times :attr:`samples`."""
         return math.prod(len(v) for v in self.grid.values()) * self.samples
 
 
@@ -155,6 +165,9 @@ def read_spec(path: Path, what: str) -> dict:
 
 
 def load_spec(path: Path) -> SweepSpec:
+    """A validated sweep spec from a YAML file: a relative scenario path, and a controller file in ``set`` or
+    ``grid``, taken beside the spec where such a file exists there, and each ``{range: [kind]}`` replaced by
+    the field's declared bounds (:func:`with_ranges`)."""
     path = Path(path)
     data = read_spec(path, "sweep")
     if isinstance(data.get("scenario"), str) and not os.path.isabs(data["scenario"]):
@@ -207,6 +220,7 @@ def scenario_bounds(base, key: str) -> tuple[float, float]:
 
 # -- runs ---------------------------------------------------------------------------------------------------
 def run_id(index: int, total: int) -> str:
+    """The id of run ``index`` of ``total``: the index zero-padded to the width of the largest index."""
     return str(index).zfill(max(1, len(str(max(total - 1, 0)))))
 
 
@@ -242,6 +256,7 @@ def values(spec: SweepSpec, index: int) -> dict:
 
 
 def base_scenario(spec: SweepSpec):
+    """The spec's scenario with its ``plant`` and its fixed ``set`` overrides (validated): every run's base."""
     from .sim.scenario import scenario
     base = scenario(spec.scenario)
     if spec.plant is not None:
@@ -255,6 +270,8 @@ def scenario_of(base, vals: dict):
 
 
 def metric(metrics: dict, path: str) -> Any:
+    """The value at the dotted ``path`` of a run's metrics; ``KeyError(path)`` where it is missing or names a
+    section (a mapping) rather than a value."""
     node: Any = metrics
     for part in path.split("."):
         if not isinstance(node, dict) or part not in node:
@@ -543,6 +560,8 @@ def _collect(results: Iterator[list], spec: SweepSpec, out: Path, total: int, do
 
 
 def columns(spec: SweepSpec) -> list[str]:
+    """The columns of ``runs.csv`` and ``runs.parquet`` in order: ``run_id``, ``scenario_sha256``, the swept
+    keys, the metrics, then ``status``, ``error`` and ``wall_s``."""
     return list(ROW_FIXED) + spec.swept + list(spec.metrics) + list(ROW_TAIL)
 
 

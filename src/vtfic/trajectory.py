@@ -59,6 +59,7 @@ class Result:
     stopped: dict | None = None
 
     def leg(self, name: str, leg: str) -> np.ndarray:
+        """The signal ``name`` of the leg named ``leg``, (N,), in the signal's unit (:data:`SIGNALS`)."""
         return self.signals[name][:, self.leg_names.index(leg)]
 
 

@@ -54,7 +54,8 @@ from .sweep import RandomSpec, metric, probe_metrics, read_spec, with_ranges, wr
 from .validation import ConfigError, Params, field, validated
 
 FUNCTIONS = {"mean": lambda v: sum(v) / len(v), "min": min, "max": max, "sum": sum, "abs": abs}
-_PATH = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(?:\.(?:\*|[A-Za-z0-9_]+))*")
+#: a metric path; not a letter inside a number (the e of 1e-3, 2.5E4), which a digit or a point precedes
+_PATH = re.compile(r"(?<![0-9.])[A-Za-z_][A-Za-z0-9_]*(?:\.(?:\*|[A-Za-z0-9_]+))*")
 _OPS = {ast.Add: lambda a, b: a + b, ast.Sub: lambda a, b: a - b, ast.Mult: lambda a, b: a * b,
         ast.Div: lambda a, b: a / b, ast.Pow: lambda a, b: a ** b}
 _CMP = {ast.Lt: lambda a, b: a < b, ast.LtE: lambda a, b: a <= b, ast.Gt: lambda a, b: a > b,
@@ -104,6 +105,8 @@ class Expression:
                 raise ConfigError(f"{self.where} = {self.text!r}: one comparison only")
 
     def value(self, metrics: dict) -> Any:
+        """The expression on a run's metrics: a number for an objective, a bool for a constraint (``KeyError``
+        for a missing path, ``ValueError`` for a value that is no number or an unreduced ``*`` path)."""
         return self._eval(self.tree, metrics)
 
     def _lookup(self, path: str, metrics: dict):
@@ -151,14 +154,22 @@ class Expression:
 
 
 class ValidateCase(Params):
+    """A scenario with overrides of its own: an entry of ``scenarios`` or a held-out run of ``validate``."""
+
     scenario: str = field(..., doc="built-in scenario name or a YAML path")
     set: dict[str, Any] = field({}, doc="overrides, dotted keys")
 
     def label(self) -> str:
+        """The case in a report's table: the scenario in backticks, then its overrides ``key=value``."""
         return f"`{self.scenario}` " + ", ".join(f"{k}={x}" for k, x in self.set.items())
 
 
 class TuneSpec(Params):
+    """A tune's spec (the module docstring): the scenarios and grid every trial runs, the controller and its
+    tuned ``params`` (keys under ``control.options``, the sweep's distributions), the objective and the
+    constraints (parsed as :class:`Expression`), the held-out runs, the number of trials and the sampler's
+    seed."""
+
     scenarios: list[str | ValidateCase] = field(
         ..., min_length=1, doc="every trial runs all of them: a name or YAML path, or {scenario, set} for a "
         "scenario with its own overrides (the single slope at 2 m/s beside the course at its own speed)")
@@ -196,6 +207,8 @@ class TuneSpec(Params):
 
 
 def load_spec(path: Path) -> TuneSpec:
+    """A validated tune spec from a YAML file: a controller file taken beside the spec where it exists there,
+    and each ``{range: [kind]}`` replaced by the option's declared bounds (:func:`vtfic.sweep.with_ranges`)."""
     from .control import api
     data = read_spec(path, "tune")
     if isinstance(data.get("controller"), str):   # a controller file is relative to the spec, as a sweep's scenario
@@ -421,13 +434,13 @@ def run(spec: TuneSpec, out: Path, trials: int | None = None, workers: int = 1,
                 for k, n in enumerate(shares) if n]
         if ray is not None:
             from .sweep import ray_init
-            started = ray_init(ray, workers)
+            ray_started = ray_init(ray, workers)   # whether this tune started Ray (and so stops it)
             import ray as ray_module
             try:
                 task = ray_module.remote(max_retries=3)(_worker)
                 ray_module.get([task.remote(job) for job in jobs])
             finally:
-                if started:
+                if ray_started:
                     ray_module.shutdown()
         elif len(jobs) == 1:
             study.optimize(_objective(spec, cases(spec)), n_trials=jobs[0]["trials"], catch=(ValueError,),

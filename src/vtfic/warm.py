@@ -34,10 +34,13 @@ class NominalTargets:
 
     @staticmethod
     def init(params, plant, obs):
+        """No state: the step needs none."""
         return None
 
     @staticmethod
     def step(params, state, obs):
+        """The state unchanged, the nominal target ``obs.target_force`` [N] on every leg (the shape of
+        ``obs.force``) and no diagnostics."""
         return state, np.full(np.shape(obs.force), obs.target_force), {}
 
 
@@ -79,6 +82,8 @@ def warm_tests() -> None:
 
 
 def main(argv: list[str]) -> int:
+    """Run :func:`warm` (or :func:`warm_tests` with ``--tests``) unless the marker file, the first other
+    argument, already holds the current stamp of the kernel sources; then write the stamp there.  Returns 0."""
     from .kernels import sources_stamp
     tests = "--tests" in argv
     rest = [a for a in argv if a != "--tests"]

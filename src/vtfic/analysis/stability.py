@@ -75,6 +75,9 @@ def popov(imp, contact, model: str = "P1", q_grid=None, w_grid=None) -> dict:
 
 def sampled_matrix(imp, contact, period: float, gain: float = 1.0, model: str = "P1",
                    discretisation: str = "euler") -> np.ndarray:
+    """The sampled loop's 3×3 matrix Φ + g·γ·c on s = (X, Ẋ, Ẍ) (module docstring): the impedance's (Φ, γ)
+    (:func:`vtfic.control.impedance.discrete_matrices`) at control period ``period`` [s], frozen gain ``gain``,
+    and c = [−k^e, −b^e, −m^e] [N/m, N·s/m, kg] (m^e = 0 for P2)."""
     phi, gamma = discrete_matrices(imp, period, discretisation)
     c = np.array([-contact.k_e, -contact.b_e, -_mass(contact, model)])
     return phi + gain * np.outer(gamma, c)

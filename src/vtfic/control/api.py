@@ -103,6 +103,7 @@ class PlantFacts:
 
     @property
     def n_legs(self) -> int:
+        """The number of legs, ``len(leg_names)``."""
         return len(self.leg_names)
 
 
@@ -127,6 +128,7 @@ class ControllerRef:
 
     @property
     def builtin(self) -> bool:
+        """Whether this is a built-in preset (no class of this API)."""
         return self.cls is None
 
     @property
@@ -136,6 +138,8 @@ class ControllerRef:
 
     @property
     def level(self) -> str:
+        """What the controller's step returns: ``"target"`` (a preset's), ``"velocity"`` or ``"residual"``
+        (its class's ``level``)."""
         return "target" if self.cls is None else self.cls.level
 
 
@@ -372,7 +376,7 @@ class Wrapped:
             self._step_with = entry_point(core.step_with, args)
         self._step_with(*args)
 
-    def _checked(self, m: Measurement, target: float) -> Observation:
+    def _checked(self, m: Measurement, target: float) -> tuple[Observation, bool]:
         has_body = core.load_measurement(m, self.inner._in)
         self._stages(has_body, self._out, 1)
         return self._observe(m, target, has_body), has_body
@@ -381,6 +385,9 @@ class Wrapped:
         return ControllerFailure(self.name, self.periods, self._time, why)
 
     def reset(self, m: Measurement) -> None:
+        """Start a run at the first measurement: reset the safety layer, check ``m`` and give the controller's
+        ``init`` the plant's facts and the checked observation (its exception becomes a
+        :class:`ControllerFailure`)."""
         self.inner.reset(m)
         self._work = core.scratch(self.n, self.inner.state.pred_w.shape[2])
         self.periods, self._time = 0, float(m.time)
@@ -417,6 +424,9 @@ class Wrapped:
         return out, extra
 
     def step(self, m: Measurement, target_force=None) -> Command:
+        """One control period: the checks (phase 1), the controller's step on the checked observation, then
+        phase 2 with its output; returns the guarded command (foot velocity [m/s], position [m], acceleration
+        [m/s²] per leg, and the stop flag).  ``target_force``: F^d(t) [N], default the stack's nominal target."""
         target = self.params.target_force if target_force is None else float(target_force)
         self._time = float(m.time)
         obs, has_body = self._checked(m, target)

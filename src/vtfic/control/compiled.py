@@ -255,6 +255,8 @@ def init(packed: Packed, m: MeasurementArrays, has_body: bool) -> ControllerStat
 
 
 def copy_state(s: ControllerState) -> ControllerState:
+    """An independent copy of ``s``: every array copied, the body monitor's state by
+    :func:`vtfic.control.redundancy.copy`."""
     return ControllerState(*(a.copy() for a in s[:-1]), rd.copy(s.rd))
 
 
@@ -1117,6 +1119,7 @@ class SlopePredictor:
         self._scratch = (np.empty(order), np.empty(order), np.empty((order, order)), np.empty((order, order)))
 
     def update(self, theta) -> np.ndarray:
+        """Feed θ_t [rad] (a number, or one per leg) to every leg's predictor (8); returns θ̂_{t+1} [rad], (n,)."""
         s, (f, ip) = self.state, self.packed
         theta = np.broadcast_to(np.asarray(theta, float), (self.n,))
         return np.array([_predict(f, ip, s.pred_started, s.pred_last, s.pred_w, s.pred_lags, s.pred_P, s.pred_level,
@@ -1153,11 +1156,16 @@ class CompiledController:
         self._step_into = None   # step_into's entry point for these buffers' types (kernels.entry_point)
 
     def reset(self, m) -> None:
+        """Start a run from the first measurement ``m``: the state of :func:`init`, the diagnostics at zero."""
         has_body = load_measurement(m, self._in)
         self.state = init(self.packed, self._in, has_body)
         self.diagnostics = {k: np.zeros(self.shape) for k in DIAGNOSTICS}
 
     def step(self, m, target_force=None):
+        """One control period on the measurement ``m`` for the nominal target F^d(t) ``target_force`` [N]
+        (default ``params.target_force``): the state advances in place (:func:`step_into`) and ``diagnostics``
+        holds the period's named diagnostics; returns the command (foot velocity [m/s], position [m],
+        acceleration [m/s²], each of ``shape``; ``stop`` if any robot stops)."""
         from ..interfaces import Command
         if self.needs_slope and m.terrain_slope is None:
             raise ValueError("fdfe.slope.source = 'oracle' needs Measurement.terrain_slope")
@@ -1177,30 +1185,38 @@ class CompiledController:
     # counters (summed over a batch)
     @property
     def non_finite_commands(self) -> int:
+        """Non-finite commands the guard replaced, summed over the batch."""
         return int(self.state.non_finite_commands.sum())
 
     @property
     def rejected_samples(self) -> int:
+        """Measurement samples the checks rejected, summed over the batch."""
         return int(self.state.rejected_samples.sum())
 
     @property
     def guard_trips(self) -> dict[str, int]:
+        """The guard's trips by kind (:data:`GUARD_KINDS`), summed over the batch."""
         return {k: int(self.state.guard_trips[:, i].sum()) for i, k in enumerate(GUARD_KINDS)}
 
     @property
     def mode_changes(self) -> list[dict]:
+        """The logged mode changes (:func:`events`) of every robot, one robot after another."""
         return [e for b in range(self.batch) for e in events(self.state, b, self.leg_names)]
 
     @property
     def monitor(self) -> dict:
+        """The body monitor's counters and peak residuals (:func:`vtfic.control.redundancy.summary`)."""
         return rd.summary(self.state.rd)
 
     @property
     def guard_log(self) -> list[dict]:
+        """The logged guard trips (:func:`guard_log`) of every robot, one robot after another."""
         return [e for b in range(self.batch) for e in guard_log(self.state, b, self.leg_names)]
 
     def snapshot(self) -> ControllerState:
+        """A copy of the state, for :meth:`restore`."""
         return copy_state(self.state)
 
     def restore(self, snap: ControllerState) -> None:
+        """Go back to a :meth:`snapshot` (a copy of it: the snapshot stays reusable)."""
         self.state = copy_state(snap)

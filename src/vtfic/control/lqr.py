@@ -46,6 +46,9 @@ def mode_weights(p: BodyLQRParams, mode: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def mode_models(p: BodyLQRParams, period: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The discrete (A, B) of heave, pitch and roll (:func:`mode_model`) at the period [s]: heave on the body
+    mass [kg] with no tipping stiffness, pitch and roll on their inertias [kg·m²], each with the tipping
+    stiffness m·g·h [N·m/rad] of the centre of mass at ``com_height`` [m] above the contacts."""
     tip = p.mass * GRAVITY * p.com_height
     return [mode_model(p.mass, 0.0, period), mode_model(p.pitch_inertia, tip, period),
             mode_model(p.roll_inertia, tip, period)]

@@ -204,6 +204,8 @@ COUNTS = ("detections", "envelope", "isolated")
 
 
 def init_state(B: int, n: int) -> MonitorState:
+    """The monitor's state before a run's first period for B robots of n legs: every filter, CUSUM, counter and
+    flag at zero (not started, nothing judged wrong)."""
     def z(*shape, dtype=float):
         return np.zeros(shape, dtype=dtype)
     return MonitorState(
@@ -219,6 +221,7 @@ def init_state(B: int, n: int) -> MonitorState:
 
 
 def copy(s: MonitorState) -> MonitorState:
+    """An independent copy of ``s`` (every array copied)."""
     return MonitorState(*(a.copy() for a in s))
 
 

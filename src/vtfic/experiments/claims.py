@@ -26,6 +26,9 @@ def _row(cid, claim, paper_value, ours, verdict, why):
 
 
 def evaluate(res: dict) -> list[dict]:
+    """The verdicts from the reproduction's results ``res`` (results.json's keys): one row per claim whose
+    experiment is in ``res`` (id, claim, paper, ours, verdict, why and the ``evidence`` results key), sorted
+    C1 → C11.  The rules are the code below, one block per experiment."""
     out = []
     ss = res.get("hexapod_single_slope")
     if ss:

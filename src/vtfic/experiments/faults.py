@@ -37,6 +37,8 @@ ROBOT_WIDE = ("imu-bias", "imu-drift", "imu-nan", "packet-loss", "packet-delay",
 
 
 def fault_case(kind: str, start: float, duration: float = WINDOW, leg: str = "RM", **params) -> dict:
+    """One entry of a scenario's ``faults:``: ``kind`` from ``start`` [s] for ``duration`` [s], on ``leg`` unless
+    the kind is robot-wide (:data:`ROBOT_WIDE`), with ``params``; a packet loss defaults to ``rate`` 0.2."""
     f = {"kind": kind, "start": start, "end": start + duration, **params}
     if kind not in ROBOT_WIDE:
         f["leg"] = leg
@@ -46,6 +48,7 @@ def fault_case(kind: str, start: float, duration: float = WINDOW, leg: str = "RM
 
 
 def case_spec(faults: list[dict], preset: str = "vtfic", edits: dict | None = None) -> Scenario:
+    """The single-slope scenario at 1 m/s with ``preset`` and ``faults``, then the dotted-key ``edits``."""
     return scenario("single-slope").replace({"speed": 1.0, "control.preset": preset, "faults": faults,
                                              **(edits or {})})
 

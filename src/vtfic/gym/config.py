@@ -73,6 +73,8 @@ DEFAULT_AHEAD = (0.02, 0.05, 0.1, 0.2, 0.4)
 
 
 class RewardWeights(Params):
+    """The reward's weights (module docstring): ``force``, ``attitude`` and ``effort`` [-], each within [0, 1e6]."""
+
     force: float = field(1.0, unit="-", ge=0, le=1e6, doc="weight of the normalised squared force deviation")
     attitude: float = field(1.0, unit="-", ge=0, le=1e6, doc="weight of (β² + α²)/θ_0²")
     effort: float = field(0.1, unit="-", ge=0, le=1e6, doc="weight of the normalised squared foot velocity")
@@ -104,6 +106,8 @@ class EnvConfig(Params):
                                                  "NUMBA_DISABLE_JIT=1 in the process)")
 
     def model_post_init(self, _context: Any) -> None:
+        """Check what the field types do not: ``base`` must be one of ``PRESET_OPTIONS`` and each ``ahead`` distance
+        within [0, 5] [m]; a :class:`ConfigError` otherwise."""
         if self.base not in PRESET_OPTIONS:
             raise ConfigError(f"base = {self.base!r}: must be one of {', '.join(PRESET_OPTIONS)}")
         if any(not (0.0 <= d <= 5.0) for d in self.ahead):

@@ -81,6 +81,9 @@ class VtficEnv(_Common, gym.Env):
         self.periods = self.total = 0
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Start an episode: its scenario drawn and built from Gymnasium's ``np_random`` (seeded by ``seed``) and
+        ``options`` (only ``{"set": {dotted key: value}}``), the previous engine closed, the log started with
+        ``record=True``.  Returns ``(observation, info)``."""
         super().reset(seed=seed)
         self.built = self._build(self.np_random, self._fixed(options))
         if self.engine is not None:
@@ -100,6 +103,9 @@ class VtficEnv(_Common, gym.Env):
         return self.engine.info(0)
 
     def step(self, action):
+        """Run ``periods_per_step`` control periods with ``action`` (per leg, clipped to the action box; with
+        ``record=True`` no further than the run's last row) and return ``(observation, reward, terminated, truncated,
+        info)``, the reward averaged over the step's periods.  A :class:`RuntimeError` before :meth:`reset`."""
         if self.engine is None:
             raise RuntimeError("call reset() before step()")
         engine = self.engine
@@ -118,6 +124,8 @@ class VtficEnv(_Common, gym.Env):
         return self._observe(), float(engine.reward[0]), terminated, truncated, info
 
     def close(self):
+        """Close the engine (a plant loop closes its plant: the end-of-run checks and outputs); a second call does
+        nothing."""
         if self.engine is not None:
             self.engine.close()
             self.engine = None
@@ -178,6 +186,9 @@ class VtficVectorEnv(_Common, VectorEnv):
             self.total[i] = period_count(b.resolved.duration, self.engine.period)
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
+        """Start every robot's episode: ``seed`` an int (robot i gets ``seed + i``) or one seed per robot (None: the
+        robots' generators go on), ``options`` as :meth:`VtficEnv.reset`'s.  Returns the batched observations and
+        ``info``."""
         if seed is not None:
             seeds = [seed + i for i in range(self.num_envs)] if isinstance(seed, int) else list(seed)
             if len(seeds) != self.num_envs:
@@ -188,6 +199,9 @@ class VtficVectorEnv(_Common, VectorEnv):
         return self.layout.observation(self.engine), self.engine.info()
 
     def step(self, actions):
+        """Run ``periods_per_step`` control periods of every robot with ``actions`` (one row per robot, clipped to
+        the action box) and return the batched ``(observations, rewards, terminated, truncated, info)``; ended robots
+        restart as ``autoreset_mode`` says (class docstring).  A :class:`RuntimeError` before :meth:`reset`."""
         if self.engine is None:
             raise RuntimeError("call reset() before step()")
         engine = self.engine
@@ -214,6 +228,7 @@ class VtficVectorEnv(_Common, VectorEnv):
         return self.layout.observation(engine), reward, terminated, truncated, engine.info()
 
     def close_extras(self, **kwargs):
+        """Close the engine (its thread pool shut down); a second call does nothing."""
         if self.engine is not None:
             self.engine.close()
             self.engine = None

@@ -325,9 +325,12 @@ class ReducedBatch(_Batch):
                 self.log_period()
 
     def diagnostic_buffer(self) -> np.ndarray:
+        """The controller's diagnostics ``(len(DIAGNOSTICS), B, n)``, joined from the threads' own buffers (a copy)."""
         return np.concatenate(self._diag, 1)
 
     def look_ahead(self, row: int) -> None:
+        """Robot ``row``'s privileged view: the terrain ``ahead`` [m] of each hub, relative to the terrain under it
+        (six legs: the heights the plant sampled last; one leg: sampled now at the body's x)."""
         if self.six:
             self.view_row(row, self.tables[row], self.sc[row, sc_mod.H_XB] + self.px, self.legs[row, 3])
             return
@@ -347,33 +350,40 @@ class ReducedBatch(_Batch):
                 fut.result()
 
     def close(self) -> None:
+        """Shut the thread pool down, if there is one."""
         if self._pool is not None:
             self._pool.shutdown()
 
     # -- the plants' state (what they measure now) ----------------------------------------------------------------
     @property
     def time(self) -> np.ndarray:
+        """Each robot's plant time [s], ``(B,)``."""
         return self.sc[:, sc_mod.H_T if self.six else sc_mod.L_T]
 
     @property
     def speed(self) -> np.ndarray:
+        """Each robot's forward speed [m/s], ``(B,)``."""
         return self.sc[:, sc_mod.H_SPEED if self.six else sc_mod.L_SPEED]
 
     @property
     def force(self) -> np.ndarray:
+        """Contact forces F^e [N], ``(B, n)``."""
         return self.legs[:, 2] if self.six else self.sc[:, sc_mod.L_F:sc_mod.L_F + 1]
 
     @property
     def rel(self) -> np.ndarray:
+        """Foot heights [m], ``(B, n)``: six legs u − r relative to the hip plane, one leg the foot's world height."""
         return self.legs[:, 0] - self.hp[:, sc_mod.HP_R:sc_mod.HP_R + 1] if self.six \
             else self.sc[:, sc_mod.L_Z:sc_mod.L_Z + 1]
 
     @property
     def vel(self) -> np.ndarray:
+        """Foot velocities [m/s], ``(B, n)``."""
         return self.legs[:, 1] if self.six else self.sc[:, sc_mod.L_ZD:sc_mod.L_ZD + 1]
 
     @property
     def body(self) -> np.ndarray:
+        """Body state ``(B, 5)`` (six legs): height z [m], pitch β and roll α [rad], pitch and roll rates [rad/s]."""
         s = self.sc
         return s[:, [sc_mod.H_Z, sc_mod.H_PITCH, sc_mod.H_ROLL, sc_mod.H_PR, sc_mod.H_RR]]
 
@@ -389,6 +399,9 @@ class PlantLoop(_Batch):
         self.reset_rows(np.array([0]), [built])
 
     def reset_rows(self, rows, builts: list[Built]) -> None:
+        """Start the robot afresh on ``builts[0]`` (``rows`` is ignored: the loop has one robot): its plant reset,
+        its fault injector taken, its terrain tables built for the privileged view, its controller initialised from
+        the first measurement."""
         built = builts[0]
         self.check_params(built)
         self.builts[0] = built
@@ -399,6 +412,10 @@ class PlantLoop(_Batch):
         self.init_rows(np.array([0]), [self.meas])
 
     def step(self, actions: np.ndarray, periods: int) -> None:
+        """``periods`` control periods with the policy's per-leg ``actions``: each period the fault injector (if any)
+        sets the plant's faults and alters what the controller sees, the controller's compiled step gives the command
+        and the plant steps (over the injector's period where it changes it).  The reward's terms are the true
+        measurement's; then ``obs``, ``reward`` and ``done`` hold the step's outcome."""
         self.clip(actions)
         self.sums.fill(0.0)
         v, x, a, stop, diag = self.out
@@ -432,42 +449,55 @@ class PlantLoop(_Batch):
         self.outcome(0, periods, diag)
 
     def true_force(self) -> np.ndarray:
+        """The plant's contact forces now [N], ``(n,)`` (before any sensor fault)."""
         return np.asarray(self.meas.force, float).copy()
 
     def true_body(self) -> np.ndarray:
+        """The plant's body height [m], pitch and roll [rad] now, from its ``signals()`` (0 where it has none: the
+        single leg)."""
         sig = self.plant.signals()
         return np.array([sig.get(k, 0.0) for k in ("body_height", "pitch", "roll")], float)
 
     def look_ahead(self, row: int) -> None:
+        """Robot ``row``'s privileged view from the plant's signals: the terrain ``ahead`` [m] of each foot x,
+        relative to the terrain under it."""
         sig = self.plant.signals()
         self.view_row(row, self.tables, np.asarray(sig["foot_x"], float).reshape(-1),
                       np.asarray(sig["terrain_height"], float).reshape(-1))
 
     def close(self) -> None:
+        """Close the plant (its end-of-run checks and outputs, e.g. a MuJoCo video)."""
         self.plant.close()
 
     @property
     def time(self) -> np.ndarray:
+        """The plant's time [s], ``(1,)``."""
         return np.array([float(self.meas.time)])
 
     @property
     def speed(self) -> np.ndarray:
+        """The measured forward speed [m/s], ``(1,)``."""
         return np.array([float(np.asarray(self.meas.speed).reshape(-1)[0])])
 
     @property
     def force(self) -> np.ndarray:
+        """The plant's contact forces [N], ``(1, n)`` (before any sensor fault)."""
         return np.asarray(self.meas.force, float).reshape(1, self.n)
 
     @property
     def rel(self) -> np.ndarray:
+        """The plant's foot heights [m], ``(1, n)`` (relative to the hip plane; the single leg: world)."""
         return np.asarray(self.meas.foot_height, float).reshape(1, self.n)
 
     @property
     def vel(self) -> np.ndarray:
+        """The plant's foot velocities [m/s], ``(1, n)``."""
         return np.asarray(self.meas.foot_velocity, float).reshape(1, self.n)
 
     @property
     def body(self) -> np.ndarray:
+        """The plant's body state ``(1, 5)``: height [m], pitch and roll [rad], pitch and roll rates [rad/s] (0 where
+        not measured)."""
         m = self.meas
         vals = [m.body_height, m.pitch, m.roll, m.pitch_rate, m.roll_rate]
         return np.array([[0.0 if v is None else float(v) for v in vals]])

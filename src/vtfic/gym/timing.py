@@ -110,6 +110,9 @@ def onnx_policy_cost(repeats: int) -> dict:
 
 
 def figures(repeats: int, quick: bool) -> dict:
+    """Every figure of the ``gym`` bench key: one env step from Python per plant [µs], the vector env's env-steps/s
+    over 256 robots (and 1024, and 1024 on one thread, unless ``quick``), the ONNX policy's cost and the MuJoCo ratio
+    (None without MuJoCo); Gymnasium's warnings silenced."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")   # Gymnasium's advice on unbounded boxes
         out = {"single_step_us": {"hexapod": single_step_us(repeats), "leg": single_step_us(repeats, plant="leg")},
@@ -122,6 +125,7 @@ def figures(repeats: int, quick: bool) -> dict:
 
 
 def table(g: dict) -> list[str]:
+    """The figures of :func:`figures` as lines of the bench's text report."""
     lines = ["", "Gymnasium environments (vtfic.gym)",
              "  one env step from Python: " + ", ".join(f"{k} {v:.1f} µs" for k, v in g["single_step_us"].items())]
     for v in g["vector"] + ([g["vector_one_thread"]] if "vector_one_thread" in g else []):

@@ -92,6 +92,7 @@ class SimulatedDrive:
         return int.from_bytes(self.node.get_data(c.QUICK_STOP_OPTION, 0), "little", signed=True)
 
     def statusword(self) -> int:
+        """The CiA 402 statusword (0x6041) of :attr:`state`, with bit 9 (remote) set."""
         return c.STATUS[self.state][1] | 0x0200   # bit 9: remote (controlled over the bus)
 
     def _on_sdo_write(self, index: int, subindex: int, od, data: bytes) -> None:
@@ -129,6 +130,9 @@ class SimulatedDrive:
         return self.velocity
 
     def send_state(self, foot_height: float, foot_velocity: float, force: float) -> None:
+        """Transmit TPDO1 (statusword, velocity actual value) and TPDO2 (position actual value, foot force) of a
+        foot height [m], velocity [m/s] and force [N] in the drive's units (:class:`~vtfic.hw.cia402.Units`);
+        nothing before the host's mapping has been read."""
         if not self.mapped:
             return
         u = self.cfg.units
@@ -216,6 +220,7 @@ class VirtualRobot:
             tp.transmit()
 
     def close(self) -> None:
+        """Stop every node's heartbeat producer and disconnect from the bus."""
         for node in [d.node for d in self.drives] + [self.imu]:
             node.nmt.stop_heartbeat()
         self.network.disconnect()

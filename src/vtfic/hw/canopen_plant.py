@@ -145,6 +145,8 @@ class CanopenPlant(HardwarePlant):
         pdo.save()
 
     def reset(self) -> Measurement:
+        """The set-up of the module docstring (steps 1–4), then the first measurement; :class:`ConfigError` when
+        the drives do not all reach OPERATION ENABLED within 3 × ``state_timeout_s`` [s] or nothing came."""
         self._configure()
         end = time.monotonic() + self.cfg.state_timeout_s * 3
         while not all(self._state(j) == c.OPERATION_ENABLED for j in range(6)):
@@ -272,6 +274,11 @@ class CanopenPlant(HardwarePlant):
                            roll_rate=imu["roll_rate"] * u.rate if imu_ok else nan, specific_force=f)
 
     def step(self, command: Command, period: float) -> Measurement:
+        """One control period of ``period`` [s]: each drive's RPDO1 (its controlword, the quick stop on the
+        controller's or the operator's stop, and the commanded foot velocity [m/s]), SYNC, and the wait for every
+        TPDO until :meth:`~vtfic.hw.plant.HardwarePlant.answer_due` (else ``deadline`` [s] after the SYNC).
+        When not all of them arrived (or a map could not be decoded), the last measurement again with its old
+        time stamp (``missed_cycles``)."""
         end = self.answer_due(period)
         stop = self.stop_commanded(bool(command.stop))
         complete = self._cycle(np.asarray(command.velocity, float).reshape(6), stop, end)
@@ -291,6 +298,9 @@ class CanopenPlant(HardwarePlant):
         return m
 
     def extra_metrics(self) -> dict:
+        """The ``can`` block (the counters, the first malformed frame, each leg's last EMCY code and CiA 402
+        state) and the ``timing`` block (:meth:`Pacer.timing <vtfic.hw.realtime.Pacer.timing>`, or only
+        ``realtime: false`` when not in real time)."""
         timing = self.pacer.timing() if self.pacer is not None else {"realtime": False}
         states = {LEGS[j]: self._state(j) for j in range(6)}
         return {"can": {**self.counters, "first_malformed": self.first_malformed,

@@ -82,6 +82,9 @@ class Greeting:
         return self.hello()
 
     def hello(self) -> p.Hello:
+        """This side's Hello: the versions it speaks, its role, the configuration hash and the section digests
+        (zeros past the last), the link's nonce and, on the robot side of a session, the host's nonce as
+        ``peer_nonce`` (zeros from the host)."""
         link = self.link
         digests = tuple(self.digests) + (0,) * (p.MAX_SECTIONS - len(self.digests))
         return p.Hello(p.VERSION, p.OLDEST, self.role, len(self.sections), self.hash, link.nonce,
@@ -218,6 +221,7 @@ class FakeHardware:
         return first
 
     def send_states(self, m: Measurement, flags: int = p.FLAG_ENABLE) -> None:
+        """Send a measurement as six ``LegState`` frames (legs 0–5) and one ``BodyState``, each with ``flags``."""
         for message, leg in _states(m):
             self.link.send(message, leg=leg, flags=flags)
 
@@ -376,6 +380,11 @@ class HostPlant(HardwarePlant):
         return m
 
     def step(self, command: Command, period: float) -> Measurement:
+        """One control period of ``period`` [s]: six ``LegCommand`` frames (velocity [m/s], position [m],
+        acceleration [m/s²], the impedance's velocity limit [m/s], expiry 10 periods [s]; quick stop on the
+        controller's or the operator's stop), then the next whole measurement by
+        :meth:`~vtfic.hw.plant.HardwarePlant.answer_due` (else ``deadline`` [s]).  A missed one is the previous
+        measurement again, with its old time stamp (``missed_measurements``)."""
         v = np.asarray(command.velocity, float).reshape(6)
         x = np.asarray(command.position, float).reshape(6)
         a = np.asarray(command.acceleration, float).reshape(6)
@@ -404,11 +413,16 @@ class HostPlant(HardwarePlant):
         return m
 
     def extra_metrics(self) -> dict:
+        """The ``link`` block (:attr:`Link.counters <vtfic.hw.transport.Link.counters>`, the missed
+        measurements and the stale answers) and the ``timing`` block (:meth:`Pacer.timing
+        <vtfic.hw.realtime.Pacer.timing>`, or only ``realtime: false`` when not in real time)."""
         timing = self.pacer.timing() if self.pacer is not None else {"realtime": False}
         return {"link": {**self.link.counters, "missed_measurements": self.missed,
                          "stale_answers": self.stale_answers}, "timing": timing}
 
     def close(self) -> None:
+        """Say goodbye (``Heartbeat`` state :data:`~vtfic.hw.protocol.GOODBYE`; with a key only within a session)
+        and close the pacer (scheduler and garbage collector restored); the link itself is not closed."""
         if self.link.auth is None or self.link.auth.in_session:   # nothing is sent outside a session
             self.link.send(p.Heartbeat(p.GOODBYE))
         if self.pacer is not None:

@@ -114,6 +114,9 @@ class HardwarePlant(PlantBase):
             self.xb += 0.5 * (self._meas.speed + m.speed) * period
 
     def signals(self) -> dict:
+        """The host's view for the logs, per leg (6,) unless noted: foot x [m] from odometry, the terrain height
+        under it [m], the foot's height in the world from the last measurement (body height, attitude and the foot
+        in the leg frame) [m], and the body's height [m], pitch and roll [rad] (scalars)."""
         m = self._meas
         foot_x = self.xb + self.px
         h, _, _ = self.sampler.sample(foot_x)

@@ -117,6 +117,7 @@ GOODBYE = 3
 
 @dataclass(frozen=True)
 class Heartbeat:
+    """The sender's state (type 4, 4-byte payload); :data:`GOODBYE` from the host ends the fake hardware's serving."""
     TYPE: ClassVar[int] = 4
     FORMAT: ClassVar[str] = "<B3x"
     state: int                # the sender's state (0 idle, 1 running, 2 fail-safe, 3 stopped)
@@ -124,6 +125,8 @@ class Heartbeat:
 
 @dataclass(frozen=True)
 class EStop:
+    """An emergency stop with its ``reason`` (type 5, 4-byte payload); the real-time leg side latches a quick stop on
+    it until :class:`Reset`."""
     TYPE: ClassVar[int] = 5
     FORMAT: ClassVar[str] = "<B3x"
     reason: int               # 0 operator, 1 host watchdog, 2 leg watchdog, 3 fault
@@ -214,6 +217,7 @@ class Auth:
 
     @property
     def in_session(self) -> bool:
+        """Whether :meth:`begin` has derived the session keys."""
         return self.sending is not None
 
     def tag(self, kind: int, data: bytes, sending: bool = True) -> bytes | None:
@@ -225,6 +229,8 @@ class Auth:
 
 @dataclass(frozen=True)
 class Header:
+    """A decoded frame's header fields; the magic, version, payload length and reserved field were checked and
+    are not kept."""
     type: int
     leg: int
     flags: int
@@ -235,6 +241,7 @@ class Header:
 
 @dataclass(frozen=True)
 class Frame:
+    """One accepted frame: its :class:`Header` and its message."""
     header: Header
     message: Message
 

@@ -66,12 +66,14 @@ class RealtimeThread:
             self.note = f"SCHED_FIFO refused ({exc.strerror or exc}); the normal scheduler paces the loop"
 
     def close(self) -> None:
+        """Restore the scheduling policy from before SCHED_FIFO, unfreeze what the start froze, and re-enable
+        the garbage collector if it was enabled before."""
         if self.fifo and self._old_policy is not None:
             policy, param = self._old_policy
             os.sched_setscheduler(0, policy, param)
             self.fifo = False
+        gc.unfreeze()   # frozen at the start whatever the collector's state
         if self._gc_was_enabled and not gc.isenabled():
-            gc.unfreeze()
             gc.enable()
 
 
@@ -116,9 +118,13 @@ class Pacer:
         self._returned = time.monotonic()
 
     def close(self) -> None:
+        """Give back the real-time settings (:meth:`RealtimeThread.close`)."""
         self.rt.close()
 
     def timing(self) -> dict:
+        """The ``timing`` block of metrics.json: ``realtime: true``, the scheduler note, the number of periods, the
+        lateness percentiles (p50, p99, p99.9, max) [µs], the missed deadlines and the controller's time between
+        two periods (p50, p99, max) [µs]; a percentile of no samples is None."""
         def pct(values, q):
             return float(np.percentile(values, q)) * 1e6 if values else None
         return {"realtime": True, "scheduler": self.fifo_note, "periods": len(self.lateness),

@@ -73,6 +73,8 @@ class FaultyTransport:
         return out
 
     def send(self, frame: bytes) -> None:
+        """During a stall, queue ``frame``; otherwise send the queued frames and ``frame``, through the loss,
+        duplication and reordering of the way out."""
         if self._stalled():
             self._queued.append(frame)
             return
@@ -81,12 +83,15 @@ class FaultyTransport:
         self._queued = []
 
     def receive(self, deadline: float) -> list[bytes]:
+        """During a stall, sleep until its end or ``deadline`` (``time.monotonic()`` [s]) and return nothing (the
+        frames wait in the socket); otherwise the inner transport's frames through the faults of the way in."""
         if self._stalled():   # nothing passes: what arrives waits in the socket until the stall ends
             time.sleep(max(0.0, min(deadline, self._stall_end) - time.monotonic()))
             return []
         return self._mangle(self.inner.receive(deadline), "in")
 
     def close(self) -> None:
+        """Close the inner transport."""
         self.inner.close()
 
 

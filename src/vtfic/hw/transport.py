@@ -36,9 +36,19 @@ from . import protocol as p
 
 
 class Transport(Protocol):
-    def send(self, frame: bytes) -> None: ...
-    def receive(self, deadline: float) -> list[bytes]: ...
-    def close(self) -> None: ...
+    """What moves whole frames (bytes) for a :class:`Link` (module docstring)."""
+
+    def send(self, frame: bytes) -> None:
+        """Send one frame without blocking; a frame that cannot be sent is lost."""
+        ...
+
+    def receive(self, deadline: float) -> list[bytes]:
+        """The frames that arrived by ``deadline`` (``time.monotonic()`` [s]; one in the past polls)."""
+        ...
+
+    def close(self) -> None:
+        """Release the transport."""
+        ...
 
 
 class InprocTransport:
@@ -50,20 +60,24 @@ class InprocTransport:
 
     @classmethod
     def pair(cls) -> tuple[InprocTransport, InprocTransport]:
+        """Two connected ends: what one sends, the other receives."""
         a, b = cls(), cls()
         a.peer, b.peer = b, a
         return a, b
 
     def send(self, frame: bytes) -> None:
+        """Append a copy of ``frame`` to the peer's inbox (nothing once closed)."""
         if self.peer is not None:
             self.peer._inbox.append(bytes(frame))
 
     def receive(self, deadline: float) -> list[bytes]:
+        """Every frame in the inbox, oldest first; it never waits (``deadline`` is ignored)."""
         out = list(self._inbox)
         self._inbox.clear()
         return out
 
     def close(self) -> None:
+        """Disconnect from the peer: later frames from this end go nowhere."""
         self.peer = None
 
 
@@ -120,6 +134,8 @@ class UdpTransport:
         self.peer = self.senders[index]
 
     def send(self, frame: bytes) -> None:
+        """Send ``frame`` to the peer as one datagram; nothing before there is a peer, and a frame that cannot be
+        sent is counted in ``send_errors``."""
         if self.peer is None:
             return   # nobody has opened a session yet
         try:
@@ -128,6 +144,8 @@ class UdpTransport:
             self.send_errors += 1
 
     def receive(self, deadline: float) -> list[bytes]:
+        """The datagrams (at most :data:`MAX_BATCH`, each up to :data:`MAX_FRAME` bytes) waiting now, or else the
+        first ones to come by ``deadline`` (``time.monotonic()`` [s]); their senders go to ``senders``."""
         out, self.senders = [], []
         while len(out) < self.MAX_BATCH:
             try:
@@ -149,6 +167,7 @@ class UdpTransport:
         return out
 
     def close(self) -> None:
+        """Close the socket."""
         self.sock.close()
 
 
@@ -209,6 +228,8 @@ class Link:
         return True
 
     def send(self, message: p.Message, leg: int = p.BODY_LEG, flags: int = 0) -> None:
+        """Encode ``message`` about ``leg`` with ``flags``, this link's next sequence number (u32, wrapping), the
+        last one received and the monotonic clock [ns], tagged with ``auth``; send it and count it."""
         frame = p.encode(message, sequence=self.sequence, echo=self.last_received or 0,
                          stamp_ns=time.monotonic_ns(), leg=leg, flags=flags, auth=self.auth)
         self.sequence = (self.sequence + 1) & 0xFFFFFFFF
@@ -277,4 +298,5 @@ class Link:
         return {**self.counts, **self.decoder.rejected}
 
     def close(self) -> None:
+        """Close the transport."""
         self.transport.close()

@@ -1,7 +1,7 @@
 """The MuJoCo model of the six-leg robot, built in code with ``mujoco.MjSpec``.
 
 One free-floating trunk; on each of the six hexagon positions
-(:mod:`vtfic.control.geometry`) an inverted Stewart leg (:mod:`vtfic.kinematics`)
+(:func:`vtfic.interfaces.leg_positions`) an inverted Stewart leg (:mod:`vtfic.kinematics`)
 carries a lower plate; below the plate a vertical *passive slide* with
 stiffness k^e and damping b^e (the paper's soft ground, made explicit because
 MuJoCo's contact parameters cannot express it), a carrier, and a wheel on a
@@ -298,6 +298,9 @@ def _actuators_and_sensors(spec: mujoco.MjSpec, p: MujocoParams, closed: bool, w
 
 
 def layout(m: mujoco.MjModel) -> Layout:
+    """The :class:`Layout` of a model compiled from :func:`build_spec`: actuator, sensor, joint, body and geom ids
+    looked up by name (each force address past its contact sensor's 'found' entry; rod bodies only for closed legs,
+    ``m.neq > 0``)."""
     def ids(kind, names):
         return np.array([mujoco.mj_name2id(m, kind, n) for n in names])
     obj = mujoco.mjtObj

@@ -54,6 +54,14 @@ def warning_names(count: int) -> list[str]:
 
 
 class MujocoPlant(PlantBase):
+    """The six-leg robot on MuJoCo (module docstring), moving at ``speed`` [m/s] from ``x_start`` over ``terrain``
+    built up to ``x_end`` [m]: total ``mass`` [kg], hexagon ``spacing`` [m], ``wheel_radius`` [m], soft ground
+    ``k_e`` [N/m] and ``b_e`` [N·s/m], physics step ``dt`` [s], control ``period`` [s], each leg carrying
+    ``initial_force`` [N] at the start (None: m·g/6).  Each foot reference follows the commanded velocity through a
+    first-order lag of ``bandwidth_hz`` [Hz] (None: no lag), within ``velocity_limit`` [m/s] and the legs' depth
+    range.  ``body_inertia`` [kg·m²], ``leg_mass`` [kg] and ``contact_depth`` [m] are measured on the model after the
+    first reset's settling."""
+
     leg_names = LEGS
     supports_video = True
 
@@ -111,6 +119,10 @@ class MujocoPlant(PlantBase):
 
     # -- reset ------------------------------------------------------------------------
     def reset(self) -> Measurement:
+        """Back to t = 0: MuJoCo's data reset, faults cleared, the trunk placed at ``x_start`` with each soft-ground
+        slide deflected to carry ``initial_force`` less the carrier's and wheel's weight, ``SETTLE_TIME`` [s] at rest
+        with the servos holding the nominal legs, then forward speed v0 [m/s] set at ``x_start``.  Returns the first
+        measurement."""
         m, d, lay = self.model, self.data, self.layout
         mujoco.mj_resetData(m, d)
         self.t = 0.0
@@ -229,6 +241,9 @@ class MujocoPlant(PlantBase):
                            roll_rate=roll_rate, specific_force=d.sensordata[lay.acc_adr:lay.acc_adr + 3].copy())
 
     def signals(self) -> dict:
+        """Plant-side values to log: hub x [m], the true terrain height under each hub [m] and the foot's world
+        height (carrier − slide deflection − r) [m], each ``(6,)``; the measured body height [m], pitch and roll
+        [rad]."""
         d, lay = self.data, self.layout
         deflection = d.qpos[lay.carrier_qpos]
         axis_z = d.xmat[lay.carrier_bodies, 8]
@@ -280,6 +295,11 @@ class MujocoPlant(PlantBase):
             m.geom_conaffinity[lay.wheel_geoms] = on
 
     def step(self, command: Command, period: float) -> Measurement:
+        """One control ``period`` [s] (a whole number of ``dt``): the commanded foot velocities [m/s], clipped to the
+        velocity and fault limits and lagged, advance the foot references (clipped to the depth range, counted in
+        ``stroke_hits``), the servos get their cylinder set-points and the wheels the forward speed (decelerating on
+        ``command.stop``).  MuJoCo then steps; warnings and the loop closure are checked every 10 periods, a video
+        frame is captured when due, and the new measurement is returned."""
         n = substeps(period, self.dt)
         m, d, lay, flt = self.model, self.data, self.layout, self.faults
         self._apply_faults()
@@ -332,6 +352,8 @@ class MujocoPlant(PlantBase):
 
     # -- video ------------------------------------------------------------------------------------
     def attach_video(self, path: Path, fps: float = 30.0, width: int = 640, height: int = 480) -> None:
+        """Record the run to ``path`` (MP4, or GIF by its suffix) at ``fps`` [frames/s], ``width`` × ``height`` [px];
+        the first frame is captured now, the file written by :meth:`close`."""
         from .video import Recorder
         self.video = Recorder(self, Path(path), fps, width, height)
 

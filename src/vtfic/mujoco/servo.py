@@ -27,6 +27,11 @@ from .params import ServoParams
 
 
 class ADRC:
+    """Linear ADRC of ``n`` struts (module docstring), discretised for the control ``period`` [s]: b0 =
+    1/``effective_mass`` [1/kg], ω_c = 2π·``bandwidth_hz`` [rad/s], ω_o = ``observer_ratio``·ω_c, force limit
+    ``u_max`` = ``force_limit`` [N]; ``z`` ``(n, 3)`` holds the estimates (ℓ [m], ℓ̇ [m/s], f [m/s²]) and ``u``
+    ``(n,)`` the last force command [N]."""
+
     def __init__(self, p: ServoParams, period: float, n: int):
         self.b0 = 1.0 / p.effective_mass
         self.wc = 2 * math.pi * p.bandwidth_hz

@@ -25,6 +25,10 @@ COLOURS = np.array([[230, 80, 60], [240, 160, 40], [220, 210, 60], [80, 190, 90]
 
 
 class Recorder:
+    """Frames of a MuJoCo plant's run at ``fps`` [frames/s], ``width`` × ``height`` [px], from a camera tracking the
+    trunk from the right (RM's side), kept in memory until :meth:`finish` writes them to ``path``; the first frame is
+    captured on construction."""
+
     def __init__(self, plant, path: Path, fps: float, width: int, height: int):
         self.path, self.fps = path, fps
         self.renderer = mujoco.Renderer(plant.model, height, width)
@@ -40,6 +44,8 @@ class Recorder:
         self.maybe_capture(plant)
 
     def maybe_capture(self, plant) -> None:
+        """Capture a frame, with the force bars of the plant's last measurement, once the plant's time has reached
+        the next frame's (every 1/``fps`` [s])."""
         if plant.t + 1e-9 < self.next_t:
             return
         self.next_t += 1.0 / self.fps
@@ -63,6 +69,8 @@ class Recorder:
             img[tick:tick + 2, x0 - 2:x0 + bar_w + 2] = 255
 
     def finish(self) -> None:
+        """Write the frames to ``path`` (a GIF by its suffix, else an MP4) through imageio, into a temporary file
+        renamed into place, and close the renderer."""
         import imageio.v2 as imageio
         self.path.parent.mkdir(parents=True, exist_ok=True)
         tmp = self.path.with_name(self.path.name + ".part" + self.path.suffix)

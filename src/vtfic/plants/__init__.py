@@ -1,0 +1,1 @@
+"""The reduced-order plants (single leg, six legs) and the plant protocol they share."""

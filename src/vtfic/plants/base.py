@@ -39,15 +39,26 @@ class Plant(Protocol):
     leg_mass: float
     contact_depth: float
 
-    def reset(self) -> Measurement: ...
+    def reset(self) -> Measurement:
+        """Reset to the initial state; returns the first measurement."""
+        ...
 
-    def step(self, command: Command, period: float) -> Measurement: ...
+    def step(self, command: Command, period: float) -> Measurement:
+        """Advance by one control ``period`` [s] (a whole number of ``dt``) under ``command``; returns the next
+        measurement."""
+        ...
 
-    def signals(self) -> dict: ...
+    def signals(self) -> dict:
+        """Plant-side values to log (true terrain height under each foot, foot x, …), arrays of the leg shape."""
+        ...
 
-    def close(self) -> None: ...
+    def close(self) -> None:
+        """Run the end-of-run checks and write any outputs."""
+        ...
 
-    def extra_metrics(self) -> dict: ...
+    def extra_metrics(self) -> dict:
+        """Plant-specific metrics, added to the run's."""
+        ...
 
 
 class PlantBase:
@@ -62,6 +73,7 @@ class PlantBase:
         """Nothing to check or write at the end of a run."""
 
     def extra_metrics(self) -> dict:
+        """No plant-specific metrics: an empty dict."""
         return {}
 
 

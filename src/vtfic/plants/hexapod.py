@@ -6,7 +6,7 @@ dynamics (docs/equations.md §3)::
     m·z̈ = Σ F_i − m·g,   I_pitch·β̈ = Σ x_i·F_i,   I_roll·α̈ = Σ y_i·F_i
 
 (x forward, y left, β nose-up, α left-up).  Leg i sits at (x_i, y_i) on the
-hexagon (:mod:`vtfic.plants.geometry`).  Each leg is a vertical actuator: its
+hexagon (:func:`vtfic.interfaces.leg_positions`).  Each leg is a vertical actuator: its
 foot position relative to the hip, u_i (Z up, u = −leg length), follows the
 commanded velocity through a first-order lag of ``bandwidth_hz`` (None: ideal,
 the velocity ramps to the command within a period as on the single leg), with a
@@ -38,6 +38,12 @@ from .base import STOP_DECELERATION, PlantBase, PlantFaults, substeps
 
 
 class HexapodPlant(PlantBase):
+    """The six-leg reduced-order plant (module docstring) moving at ``speed`` [m/s] over ``terrain``: body ``mass``
+    [kg], roll and pitch inertias [kg·m²], hexagon ``spacing`` [m], ``wheel_radius`` [m], ground ``k_e`` [N/m] and
+    ``b_e`` [N·s/m], step ``dt`` [s], actuator lag ``bandwidth_hz`` [Hz] (None: ideal), ``velocity_limit`` [m/s],
+    leg-length ``stroke`` (min, max) [m] and nominal ``leg_length`` [m].  It starts at ``x_start`` [m], each leg
+    carrying ``initial_force`` [N] (None: m·g/6), at ``initial_attitude`` (roll, pitch) [rad]."""
+
     leg_names = LEGS
 
     def __init__(self, terrain: TrackTerrain, speed: float, *, mass: float = 400.0, inertia_roll: float = 70.0,
@@ -65,9 +71,13 @@ class HexapodPlant(PlantBase):
     # -- state ----------------------------------------------------------------
     @property
     def foot_x(self) -> np.ndarray:
+        """Each foot's x [m], ``(6,)``: the body's x plus the leg's x on the hexagon."""
         return self.xb + self.px
 
     def reset(self) -> Measurement:
+        """Back to t = 0 at ``x_start`` and v0, faults cleared: the body at rest at ``initial_attitude``, every foot
+        the static deflection initial_force/k^e [m] below the terrain, the body height such that the legs average
+        ``leg_length``.  Returns the first measurement."""
         self.t = 0.0
         self.speed = self.nominal_speed
         self.xb = self.x_start
@@ -107,11 +117,17 @@ class HexapodPlant(PlantBase):
                            specific_force=np.array([0.0, 0.0, float(np.sum(self.force)) / self.mass]))
 
     def signals(self) -> dict:
+        """Plant-side values to log: foot x [m], the true terrain height under each foot [m] and the foot's world
+        height X^a [m], each ``(6,)``; body height z [m], pitch β and roll α [rad]."""
         return {"foot_x": self.foot_x, "terrain_height": self._h.copy(), "foot_height": self._foot_world(),
                 "body_height": self.z, "pitch": self.pitch, "roll": self.roll}
 
     # -- dynamics ---------------------------------------------------------------
     def step(self, command: Command, period: float) -> Measurement:
+        """One control ``period`` [s] of semi-implicit Euler on ``dt``: heave, pitch and roll from the contact
+        forces, each leg's velocity following the command (clipped to the fault limits; lag or ideal ramp, velocity
+        limit, end stops counted in ``stroke_hits``), the body moving forward (decelerating on ``command.stop``) and
+        the contact forces updated.  Returns the measurement."""
         n = substeps(period, self.dt)
         dt = self.dt
         flt = self.faults

@@ -32,6 +32,12 @@ from .base import STOP_DECELERATION, PlantBase, PlantFaults, substeps
 
 
 class SingleLegPlant(PlantBase):
+    """The single-leg plant (module docstring) moving at ``speed`` [m/s] over ``terrain``: ``contact_model`` ``"P1"``
+    (else P2) with m^e [kg], b^e [N·s/m], k^e [N/m] (eq. 2), step ``dt`` [s], ``actuator`` ``"ideal"`` or else the
+    servo (``bandwidth_hz`` [Hz], ``damping_ratio`` [-], ``velocity_limit`` [m/s], leg-length ``stroke`` (min, max)
+    [m] below the body at ``body_height`` [m]).  It starts at ``x_start`` [m] at the static deflection that carries
+    ``initial_force`` [N]."""
+
     leg_names = ("RM",)
 
     def __init__(self, terrain: Profile, speed: float, *, contact_model: str = "P1", m_e: float = 66.7,
@@ -55,6 +61,8 @@ class SingleLegPlant(PlantBase):
 
     # -- state -----------------------------------------------------------
     def reset(self) -> Measurement:
+        """Back to t = 0 at ``x_start`` and v0, faults cleared, the foot at rest at the static deflection
+        initial_force/k^e [m] below the terrain.  Returns the first measurement."""
         self.t = 0.0
         self.speed = self.nominal_speed
         self.xb = self.x_start
@@ -72,6 +80,7 @@ class SingleLegPlant(PlantBase):
 
     @property
     def x(self) -> float:
+        """The foot's (the body's) x [m]."""
         return self.xb
 
     def _contact_force(self, x: float, z: float, zd: float, zdd: float) -> float:
@@ -94,6 +103,8 @@ class SingleLegPlant(PlantBase):
                            terrain_slope=np.array([float(self.terrain.slope(x))]))
 
     def signals(self) -> dict:
+        """Plant-side values to log, each ``(1,)``: foot x [m], the true terrain height under the foot [m] and the
+        foot height X^a [m]."""
         x = np.array(self.x)
         return {"foot_x": np.array([self.x]), "terrain_height": np.array([float(self.terrain.height(x))]),
                 "foot_height": np.array([self.z])}
@@ -108,6 +119,10 @@ class SingleLegPlant(PlantBase):
             self.t += dt
 
     def step(self, command: Command, period: float) -> Measurement:
+        """One control ``period`` [s]: the body moves forward (decelerating on ``command.stop``), then the foot
+        follows the command over the period's ``dt`` steps (the ideal ramp to the commanded velocity, or the servo
+        tracking the position command interpolated over the period, with its velocity limit and end stops).  The
+        contact force (eq. 2) is evaluated at the period's end; returns the measurement."""
         n = substeps(period, self.dt)
         dt = self.dt
         v_cmd = float(np.asarray(command.velocity).reshape(-1)[0])

@@ -119,6 +119,7 @@ def page(records) -> str:
 
 
 def write(records, out: Path) -> Path:
+    """Write :func:`page` of ``records`` to ``out`` atomically; returns the path."""
     from ..io import write_atomic
     write_atomic(Path(out), page(records))
     return Path(out)

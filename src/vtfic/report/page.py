@@ -178,6 +178,7 @@ def has_plotly() -> bool:
 
 
 def plotly_script() -> str:
+    """Plotly's JavaScript, to embed once in a page (needs the ``report`` extra: :func:`has_plotly`)."""
     from plotly.offline import get_plotlyjs
     return get_plotlyjs()
 

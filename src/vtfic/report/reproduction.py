@@ -25,6 +25,8 @@ def _claims_intro(mujoco: bool) -> str:
 
 
 def claims_section(rows: list[dict], mujoco_rows: list[dict] | None = None) -> str:
+    """report.md's claims section: one table row per claim of :func:`vtfic.experiments.claims.evaluate`, with
+    the MuJoCo robot's result and verdict beside the reduced plant's when ``mujoco_rows`` is given."""
     lines = [f"## {CLAIMS_HEADING}", "", _claims_intro(mujoco_rows is not None), ""]
     if mujoco_rows is None:
         lines.append(_table(["id", "claim", "paper", "ours", "verdict", "why"],
@@ -77,6 +79,9 @@ def _title(plant: str) -> str:
 
 
 def hex_single_slope_section(res: dict, plant: str = "hexapod") -> str:
+    """The six-leg single-slope section (Markdown) on ``plant`` (``hexapod`` or ``mujoco``): RM's dev_f [N] and
+    ratio to IC per phase, speed and preset, beside the paper's Table 2; the attitude [deg] (Table 3); the runs
+    without attitude control; links to the figures."""
     fig, text = PLANT_TEXT[plant]
     lines = [f"## {_title(plant)}, single slope (Tables 2 and 3, Figs. 17–19)", "",
              f"{text}, slope 0.3 m wide on RM's track. dev_f of RM [N] per phase (phases by RM's foot x); "
@@ -133,6 +138,8 @@ def hex_single_slope_section(res: dict, plant: str = "hexapod") -> str:
 
 
 def muddy_section(res: dict, plant: str = "hexapod") -> str:
+    """The muddy-road section (Markdown) on ``plant``: per controller the target-force swings [N] (worst leg and
+    RM), the mean dev_f of the six legs [N] and the largest roll [deg]; a link to the figure."""
     fig = PLANT_TEXT[plant][0]
     lines = [f"## {_title(plant)}, muddy road (Figs. 13–14)", "",
              "Soft ground with small stones (seeded), 1 m/s. Target swing = max − min of F^df; the paper reports "
@@ -147,6 +154,9 @@ def muddy_section(res: dict, plant: str = "hexapod") -> str:
 
 
 def multi_section(res: dict, plant: str = "hexapod") -> str:
+    """The multi-slope section (Markdown) on ``plant``: per preset, and for the paper's Table 4, the attitude
+    deviations and peak [deg], the force deviation [N], the bump legs' foot error [m], the force error [N], the
+    suspension [s] and the ratios to IC; links to the figures."""
     fig = PLANT_TEXT[plant][0]
     lines = [f"## {_title(plant)}, multi-slope course (Table 4, Figs. 21–23)", "",
              "1 m/s, F^d = 650 N (m = 397.6 kg); bumps on RM (12 cm), RF (7 cm), LM (12 cm) — the paper does not "
@@ -222,6 +232,7 @@ def sections(results: dict, figures: dict, meta: dict) -> list[tuple[str, str]]:
 
 
 def markdown(results: dict, figures: dict, meta: dict) -> str:
+    """report.md: every section of :func:`sections`, in order."""
     return "\n".join(text for _, text in sections(results, figures, meta))
 
 
@@ -279,6 +290,10 @@ def render_from(results_path: Path, out: Path | None = None) -> Path:
 
 
 def faults_section(res: dict, false_modes: dict) -> str:
+    """The reliability section (Markdown) of the faults experiment: the summary figures (with ``false_modes``,
+    the fault-free runs' mode changes per preset), a row per fault case (latency and recovery [ms], worst mode,
+    non-finite and out-of-limit commands, guard trips, roll [deg], dev_f [N]), the packet-loss and jitter sweeps,
+    and links to the fault timelines."""
     t = res["totals"]
     sf = res["sensor_failed"]
     cr = res["config_rejection"]

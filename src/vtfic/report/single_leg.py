@@ -28,6 +28,8 @@ def _table(header: list[str], rows: list[list]) -> str:
 
 
 def slope_section(res: dict) -> str:
+    """The single-leg slope table (Markdown): per contact model, RM's dev_f [N] and its ratio to IC per phase,
+    speed and preset, with the non-finite commands; then the P1 rows beside the paper's Table 2."""
     lines = ["## Single slope, leg RM (claims C1–C3)", "",
              "dev_f [N] per phase (eq. 23, true contact force at 1 kHz, against the constant "
              "F^d = 600 N; phases by foot x: flat1 [0, 0.57), upslope [0.57, 0.995), downslope "
@@ -64,6 +66,9 @@ def slope_section(res: dict) -> str:
 
 
 def fcac_section(res: dict) -> str:
+    """The FCAC section (Markdown, claim C8): per feed-forward the paper's settling time [s] beside ours at the
+    paper's K (settling [s], overshoot [%], chatter) and at the tuned K (K, settling [s], overshoot [%]); links
+    to the two figures."""
     lines = ["## FCAC: target 600 N from zero contact force (claim C8)", "",
              "Settling time to the 10 % band (±60 N), overshoot in % of the step. Paper's K = 4.5e-5 "
              "for every power (log: K = 1, the paper prints no K); tuned K: fastest settling on a log "
@@ -84,6 +89,9 @@ def fcac_section(res: dict) -> str:
 
 
 def stability_section(st: dict) -> str:
+    """The stability section (Markdown, claim C9) of :func:`vtfic.analysis.stability.analysis_table`'s dict:
+    the continuous poles [1/s] and the Popov and circle checks per contact model, then per model, discretisation
+    and period [ms] the spectral radius at g = 1, g_max and K_max."""
     lines = ["## Stability of the FCAC loop (claim C9)", "",
              "The paper's Lyapunov proof (22) is invalid (V̇ is indefinite); in continuous time the loop is "
              "nevertheless stable for every K ≥ 0 (Popov), and the real limit is the sampling.", ""]
@@ -102,6 +110,8 @@ def stability_section(st: dict) -> str:
 
 
 def literal_section(res: dict) -> str:
+    """The paper-literal FDFE section (Markdown): per controller dev_f [N] per phase, the total suspension [s]
+    and the largest foot position error [m]; links to the two figures."""
     lines = ["## The paper-literal FDFE fails", "",
              "Eq. (7) takes the slope of the foot's own path, so with the printed force form "
              "F^dis ≈ 0.94·b^e·Ẋ^a: positive velocity feedback that cancels the terrain damping. At 1 m/s on P1: "

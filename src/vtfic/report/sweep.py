@@ -31,6 +31,8 @@ def _slug(text: str) -> str:
 
 
 def metric_against_key(rows: list[dict], metric: str, key: str) -> bytes:
+    """PNG of ``metric`` against the swept ``key`` over the ok runs with a numeric value: a scatter, with the mean
+    per value when values repeat, for a numeric key; one box per value otherwise (module docstring)."""
     ok = [r for r in rows if r["status"] == "ok" and isinstance(r.get(metric), (int, float))]
     fig, ax = plt.subplots(figsize=(6, 3.6))
     xs = [r[key] for r in ok]

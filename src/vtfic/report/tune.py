@@ -14,6 +14,8 @@ plt = plots.plt
 
 
 def history(rows: list[dict]) -> bytes:
+    """PNG of the optimisation history: each complete trial's objective and the best (lowest) so far; pruned
+    trials as crosses at the height of the largest objective."""
     done = [r for r in rows if r["state"] == "complete"]
     fig, ax = plt.subplots(figsize=(7, 3.6))
     if done:
@@ -33,6 +35,7 @@ def history(rows: list[dict]) -> bytes:
 
 
 def importances(values: dict) -> bytes:
+    """PNG of the parameter importances (fANOVA), ``values``: parameter → importance, one bar each, the first on top."""
     fig, ax = plt.subplots(figsize=(6, 0.5 + 0.45 * max(1, len(values))))
     names = list(values)
     ax.barh(names, [values[k] for k in names])

@@ -24,6 +24,7 @@ class Run(ResolvedView):
 
     @property
     def target_force(self) -> float:
+        """The nominal target force F^d [N] of the run's resolved controller parameters."""
         return self.resolved.params.target_force
 
 

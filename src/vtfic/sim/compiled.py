@@ -172,6 +172,10 @@ class _Compiled(PlantBase):
 
 
 class CompiledHexapod(_Compiled):
+    """The six-leg reduced plant (:class:`~vtfic.plants.hexapod.HexapodPlant`) with its steps compiled
+    (:func:`hex_step`): the body's state in ``sc``, the legs' in ``legs`` (5, 6), the terrain as tables along
+    the six legs' tracks."""
+
     HITS = H_HITS
 
     def __init__(self, ref: HexapodPlant):
@@ -183,6 +187,7 @@ class CompiledHexapod(_Compiled):
         self.px, self.py = ref.px.copy(), ref.py.copy()
 
     def reset(self) -> Measurement:
+        """Reset the reference plant, copy its state into the arrays and return the first measurement."""
         r = self.ref
         r.reset()
         self.faults = r.faults
@@ -200,6 +205,8 @@ class CompiledHexapod(_Compiled):
                            specific_force=np.array([0.0, 0.0, float(np.sum(legs[2])) / self.hp[HP_MASS]]))
 
     def step(self, command, period: float) -> Measurement:
+        """One control period [s] (a whole number of plant steps) under the command's foot velocities [m/s]
+        and stop flag, with the plant's faults; returns the measurement at its end."""
         substeps(period, self.dt)
         f = self.faults
         hex_step(self.sc, self.legs, self.hp, self.px, self.py, self.tt,
@@ -208,6 +215,8 @@ class CompiledHexapod(_Compiled):
         return self._measurement()
 
     def signals(self) -> dict:
+        """The plant's logged signals now: per leg (6,) ``foot_x``, ``terrain_height`` and ``foot_height`` (the
+        wheel's lowest point, world) [m]; the body's ``body_height`` [m], ``pitch`` and ``roll`` [rad]."""
         sc, legs = self.sc, self.legs
         world = sc[H_Z] + self.px * math.sin(sc[H_PITCH]) + self.py * math.sin(sc[H_ROLL]) + legs[0] - self.hp[HP_R]
         return {"foot_x": sc[H_XB] + self.px, "terrain_height": legs[3].copy(), "foot_height": world,
@@ -215,6 +224,10 @@ class CompiledHexapod(_Compiled):
 
 
 class CompiledSingleLeg(_Compiled):
+    """The single-leg plant (:class:`~vtfic.plants.single_leg.SingleLegPlant`) with its steps compiled
+    (:func:`leg_step`): its state in ``sc``, the terrain as tables along the one track of its
+    :class:`~vtfic.terrain.field.TrackProfile`."""
+
     HITS = L_HITS
 
     def __init__(self, ref: SingleLegPlant):
@@ -228,6 +241,7 @@ class CompiledSingleLeg(_Compiled):
                            float)
 
     def reset(self) -> Measurement:
+        """Reset the reference plant, copy its state into ``sc`` and return the first measurement."""
         r = self.ref
         r.reset()
         self.faults = r.faults
@@ -246,6 +260,9 @@ class CompiledSingleLeg(_Compiled):
                            terrain_slope=np.array([self._terrain()[1]]))
 
     def step(self, command, period: float) -> Measurement:
+        """One control period [s] (a whole number of plant steps) under the command's foot velocity [m/s],
+        position [m] (the servo's reference) and stop flag, with the plant's faults; returns the measurement at
+        its end."""
         substeps(period, self.dt)
         f = self.faults
         leg_step(self.sc, self.lp, self.tt, float(np.asarray(command.velocity).reshape(-1)[0]),
@@ -254,6 +271,8 @@ class CompiledSingleLeg(_Compiled):
         return self._measurement()
 
     def signals(self) -> dict:
+        """The plant's logged signals now, each (1,): ``foot_x``, ``terrain_height`` under the foot and
+        ``foot_height`` (world) [m]."""
         sc = self.sc
         return {"foot_x": np.array([sc[L_XB]]), "terrain_height": np.array([self._terrain()[0]]),
                 "foot_height": np.array([sc[L_Z]])}

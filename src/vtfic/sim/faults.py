@@ -47,39 +47,60 @@ class _LegFault(_Fault):
 
 
 class ForceDropout(_LegFault):
+    """``force-dropout``: the leg's force reading is 0 N during the window (a dead sensor)."""
+
     kind: Literal["force-dropout"] = "force-dropout"   # a dead sensor reads 0 N
 
 
 class ForceNaN(_LegFault):
+    """``force-nan``: the leg's force reading is NaN during the window."""
+
     kind: Literal["force-nan"] = "force-nan"
 
 
 class ForceSpike(_LegFault):
+    """``force-spike``: each control period, with ``probability`` [-] per leg, ``amplitude`` [N] is added to the
+    leg's force reading."""
+
     kind: Literal["force-spike"] = "force-spike"
     amplitude: float = field(8000.0, unit="N", doc="added to the reading")
     probability: float = field(0.05, unit="-", gt=0, le=1, doc="per cycle")
 
 
 class ForceStuck(_LegFault):
+    """``force-stuck``: the leg's force reading stays at its value of the window's first period (after the faults
+    listed before this one)."""
+
     kind: Literal["force-stuck"] = "force-stuck"       # reading frozen at the onset value
 
 
 class ForceBias(_LegFault):
+    """``force-bias``: ``bias`` [N] is added to the leg's force reading."""
+
     kind: Literal["force-bias"] = "force-bias"
     bias: float = field(200.0, unit="N")
 
 
 class ForceDrift(_LegFault):
+    """``force-drift``: an offset growing at ``rate`` [N/s] from the window's start is added to the leg's force
+    reading."""
+
     kind: Literal["force-drift"] = "force-drift"
     rate: float = field(500.0, unit="N/s")
 
 
 class ForceNoise(_LegFault):
+    """``force-noise``: zero-mean Gaussian noise of standard deviation ``std`` [N], drawn each period, is added to
+    the leg's force reading."""
+
     kind: Literal["force-noise"] = "force-noise"
     std: float = field(30.0, unit="N", gt=0)
 
 
 class ImuBias(_Fault):
+    """``imu-bias``: constant offsets of the roll α and pitch β readings [deg] and of the accelerometer's f_z
+    [m/s²]; only where the measurement has an attitude (the six-leg plants)."""
+
     kind: Literal["imu-bias"] = "imu-bias"
     roll_deg: float = field(2.0, unit="deg")
     pitch_deg: float = field(0.0, unit="deg")
@@ -87,6 +108,9 @@ class ImuBias(_Fault):
 
 
 class ImuDrift(_Fault):
+    """``imu-drift``: offsets of the roll and pitch readings growing at [deg/s] and of f_z at [m/s³] from the
+    window's start; only where the measurement has an attitude."""
+
     kind: Literal["imu-drift"] = "imu-drift"
     roll_deg_per_s: float = field(5.0, unit="deg/s")
     pitch_deg_per_s: float = field(0.0, unit="deg/s")
@@ -94,35 +118,54 @@ class ImuDrift(_Fault):
 
 
 class ImuNaN(_Fault):
+    """``imu-nan``: the roll and pitch readings and the accelerometer's specific force read NaN; only where the
+    measurement has an attitude."""
+
     kind: Literal["imu-nan"] = "imu-nan"
 
 
 class PacketLoss(_Fault):
+    """``packet-loss``: measurement packets are lost, a long-run fraction ``rate`` [-] in bursts of mean length
+    ``burst_length`` [packets] (Gilbert model; 1: independent losses); a lost packet repeats the last one
+    delivered, time stamp included."""
+
     kind: Literal["packet-loss"] = "packet-loss"
     rate: float = field(0.05, unit="-", ge=0, le=1, doc="fraction of packets lost")
     burst_length: float = field(1.0, unit="packets", ge=1, doc="mean burst length (1: Bernoulli losses)")
 
 
 class PacketDelay(_Fault):
+    """``packet-delay``: the controller sees the measurement of ``delay_ms`` [ms] before, rounded to whole
+    control periods (the oldest one kept while the run is younger than that)."""
+
     kind: Literal["packet-delay"] = "packet-delay"
     delay_ms: float = field(5.0, unit="ms", gt=0, le=1000)
 
 
 class Jitter(_Fault):
+    """``jitter``: each control period lasts the nominal period plus a uniformly drawn whole number of plant
+    steps in [−``max_steps``, ``max_steps``] (at least one plant step)."""
+
     kind: Literal["jitter"] = "jitter"
     max_steps: int = field(1, unit="plant steps", ge=1, le=100, doc="period varies by up to ± this many plant steps")
 
 
 class ActuatorSaturation(_LegFault):
+    """``actuator-saturation``: the plant limits the leg's commanded velocity to ``velocity_limit`` [m/s]."""
+
     kind: Literal["actuator-saturation"] = "actuator-saturation"
     velocity_limit: float = field(0.05, unit="m/s", ge=0)
 
 
 class ActuatorStuck(_LegFault):
+    """``actuator-stuck``: the leg's actuator does not move (inside the plant)."""
+
     kind: Literal["actuator-stuck"] = "actuator-stuck"
 
 
 class Hole(_LegFault):
+    """``hole``: the ground under the leg drops away, so the plant gives it no contact force."""
+
     kind: Literal["hole"] = "hole"                     # sudden loss of contact
 
 
@@ -157,6 +200,9 @@ class FaultInjector:
         return np.arange(n) == self.leg_names.index(f.leg)
 
     def apply_plant(self, t: float, plant) -> None:
+        """Set the plant's fault state (``plant.faults``) for time t [s] from the active ``actuator-stuck``,
+        ``actuator-saturation`` (the lowest active limit [m/s]) and ``hole`` faults, each affected leg counted
+        as one injection."""
         flt = plant.faults
         flt.stuck[:] = False
         flt.velocity_limit[:] = np.inf

@@ -34,10 +34,14 @@ DEPENDENCIES = ("numpy", "scipy", "pydantic", "pyyaml", "click", "matplotlib", "
 
 
 def scenario_hash(scenario_dict: dict) -> str:
+    """The SHA-256 of a resolved scenario's canonical JSON (:func:`vtfic.io.json_hash`): the manifest's
+    ``scenario_sha256``."""
     return json_hash(scenario_dict)
 
 
 def versions() -> dict:
+    """The versions of Python, vtfic and each of :data:`DEPENDENCIES` (None where one is not installed), for
+    the manifest."""
     out = {"python": platform.python_version()}
     for name in ("vtfic",) + DEPENDENCIES:
         try:
@@ -109,6 +113,10 @@ class RunError(Exception):
 
 @dataclass
 class RunRecord:
+    """A run directory as :func:`load_run` found it: ``status`` ``complete``, ``incomplete`` or ``corrupt``,
+    with the ``reason`` where it is not complete; ``manifest``, ``metrics`` and ``scenario`` as read (empty
+    where they could not be, or were not verified)."""
+
     path: Path
     status: str                 # complete | incomplete | corrupt
     reason: str = ""
@@ -118,6 +126,7 @@ class RunRecord:
 
     @property
     def ok(self) -> bool:
+        """Whether the run is complete and verified."""
         return self.status == "complete"
 
 

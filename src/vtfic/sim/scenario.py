@@ -34,6 +34,9 @@ from .terrain_specs import FlatSpec, TerrainSpec
 
 # -- plant ----------------------------------------------------------------------
 class ActuatorSpec(Params):
+    """The legs' actuators (``plant.actuator``): an ideal velocity follower or a servo of bandwidth [Hz] and
+    damping ratio [-], the plant's velocity limit [m/s] and the leg length range ``stroke_mm`` [mm]."""
+
     kind: Literal["ideal", "servo"] | None = field(
         None, doc="ideal velocity follower, or servo (leg: 2nd-order position servo; hexapod: first-order "
         "velocity lag); null: ideal on the leg, servo on the hexapod")
@@ -83,6 +86,8 @@ class PlantSpec(Params):
         return self
 
     def resolved_contact(self) -> str:
+        """The contact model in use: ``contact_model``, else ``P1`` (eq. 2 with the m^e term) on the single leg
+        and ``P2`` (the spring-damper) on the others."""
         return self.contact_model or ("P1" if self.kind == "leg" else "P2")
 
     def step(self) -> float:
@@ -94,6 +99,9 @@ class PlantSpec(Params):
 
 # -- control and run ----------------------------------------------------------------
 class ControlSpec(Params):
+    """The controller (``control``): a preset or a controller of the API, the control period T ``period_ms``
+    [ms], the nominal target force F^d [N] and ``options`` over the preset's."""
+
     preset: str = field("vtfic", doc="the controller (key `preset` or `controller`): a preset ("
                         + ", ".join(PRESET_OPTIONS) + "), an installed controller (entry point group "
                         "vtfic.controllers), module:Class or file.py:Class (vtfic.control.api; docs/controllers.md)")
@@ -124,11 +132,16 @@ class ControlSpec(Params):
 
 
 class TargetStep(Params):
+    """A step of the nominal target F^d by ``delta`` [N] at ``time`` [s] (``target_steps``)."""
+
     time: float = field(1.0, unit="s", ge=0)
     delta: float = field(100.0, unit="N", doc="change of F^d at ``time``")
 
 
 class RunSpec(Params):
+    """Where a run starts and when it ends (``run``): the foot's start x [m], an end x [m] or a duration [s]
+    (exactly one, checked by :class:`Scenario`), the initial contact and the backend."""
+
     x_start: float = field(0.0, unit="m", ge=-10, le=100, doc="foot x at t = 0")
     x_end: float | None = field(None, unit="m", doc="stop when the foot reaches this x")
     duration: float | None = field(None, unit="s", gt=0, le=600, doc="or stop after this time")
@@ -143,6 +156,11 @@ class RunSpec(Params):
 
 
 class Scenario(Params):
+    """A whole scenario: seed, forward speed v0 [m/s], plant, terrain, controller, run, steps of F^d and
+    injected faults, validated together (one of ``run.x_end`` and ``run.duration``; on six legs
+    6·F^d = m·g where ``plant.mass`` is given; the control period a whole multiple of the plant step; the
+    target steps and the faults inside the run)."""
+
     name: str = "custom"
     description: str = ""
     seed: int = field(0, ge=0, doc="random seed (for random terrains and faults)")
@@ -301,6 +319,7 @@ REDUNDANCY = {
 
 # -- loading ------------------------------------------------------------------------
 def builtin_names() -> list[str]:
+    """The built-in scenarios' names, sorted: the ``.yaml`` files of :mod:`vtfic.scenarios` without the suffix."""
     files = resources.files("vtfic.scenarios")
     return sorted(p.name[:-5] for p in files.iterdir() if p.name.endswith(".yaml"))
 
@@ -407,8 +426,9 @@ def backend_of(scenario: Scenario, backend: str | None = None) -> str:
 
 
 def one_compiled_loop(scenario: Scenario, backend: str | None = None) -> bool:
-    """Whether a run of ``scenario`` is one compiled loop: a reduced plant on ``numba`` without faults
-    (a fault injector is Python, so a faulty run is the runner's loop over compiled parts)."""
+    """Whether a run of ``scenario`` is one compiled loop: a reduced plant on ``numba`` without faults and
+    with a built-in controller (a fault injector is Python, so a faulty run is the runner's loop over compiled
+    parts; a controller of the API steps in Python between the compiled stages)."""
     return (backend_of(scenario, backend) == "numba" and scenario.plant.kind != "mujoco" and not scenario.faults
             and scenario.control.controller.builtin)
 
@@ -484,10 +504,12 @@ class ResolvedView:
 
     @property
     def scenario(self) -> Scenario:
+        """The validated scenario."""
         return self.resolved.scenario
 
     @property
     def terrain(self):
+        """The built terrain (the scenario's ``terrain`` built for the plant's leg spacing and the seed)."""
         return self.resolved.terrain
 
     @property
@@ -498,6 +520,10 @@ class ResolvedView:
 
 @dataclass
 class Built(ResolvedView):
+    """A simulation ready to run (:func:`build`): the plant, the controller (a built-in's
+    :class:`VTFICController` or a :class:`~vtfic.control.api.Wrapped`), the resolved scenario completed by
+    the plant's facts, the fault injector (None without ``faults:``) and whether the run is one compiled loop."""
+
     plant: Any
     controller: Any
     resolved: Resolved

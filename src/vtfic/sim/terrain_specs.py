@@ -32,10 +32,14 @@ class _Band(Params):
 
 
 class FlatSpec(Params):
+    """Flat ground at height ``level`` [m]."""
+
     kind: Literal["flat"] = "flat"
     level: float = field(0.0, unit="m", ge=-1, le=1, doc="ground height")
 
     def build(self, spacing: float, rng: np.random.Generator) -> TrackTerrain:
+        """The flat terrain: one feature ``level`` [m] high across the whole robot (none at level 0), phases on RM's
+        track; ``rng`` is unused."""
         return TrackTerrain(features=(Feature(Flat(self.level), 0.0, WIDE),) if self.level else (),
                             reference_y=track_y("RM", spacing))
 
@@ -58,11 +62,16 @@ class SingleSlopeSpec(_Band):
         return self
 
     def build(self, spacing: float, rng: np.random.Generator) -> TrackTerrain:
+        """The rounded single slope (:func:`~vtfic.terrain.paper_single_slope`) on the band, phases on RM's track
+        for the hexagon ``spacing`` [m]; ``rng`` is unused."""
         prof = paper_single_slope(self.height, self.length, self.meet_x, self.leave_x, self.apex_radius)
         return self._terrain(prof, spacing)
 
 
 class RidgeSpec(_Band):
+    """A symmetric ridge on a band: ramps from ``start`` [m] joining vertices ``length`` [m] apart, ``height`` [m],
+    base and apex fillet radii [m] (0: sharp corners)."""
+
     kind: Literal["ridge"] = "ridge"
     start: float = field(0.6, unit="m", ge=0, le=50)
     length: float = field(0.725, unit="m", gt=0, le=10)
@@ -71,11 +80,16 @@ class RidgeSpec(_Band):
     apex_radius: float = field(0.0, unit="m", ge=0, le=5)
 
     def build(self, spacing: float, rng: np.random.Generator) -> TrackTerrain:
+        """The ridge (:func:`~vtfic.terrain.ridge`) on the band, phases on RM's track for the hexagon ``spacing``
+        [m]; ``rng`` is unused."""
         return self._terrain(ridge(self.start, self.length, self.height, self.base_radius, self.apex_radius),
                              spacing)
 
 
 class TrapezoidSpec(_Band):
+    """A trapezoidal bump on a band from ``start`` [m]: ramps ``rise`` and ``fall`` [m] long, a flat ``top`` [m]
+    long, ``height`` [m], every corner rounded with ``corner_radius`` [m]."""
+
     kind: Literal["trapezoid"] = "trapezoid"
     start: float = field(0.4, unit="m", ge=0, le=50)
     rise: float = field(0.44, unit="m", gt=0, le=10)
@@ -85,17 +99,23 @@ class TrapezoidSpec(_Band):
     corner_radius: float = field(0.05, unit="m", ge=0, le=5)
 
     def build(self, spacing: float, rng: np.random.Generator) -> TrackTerrain:
+        """The trapezoid (:func:`~vtfic.terrain.trapezoid`) on the band, phases on RM's track for the hexagon
+        ``spacing`` [m]; ``rng`` is unused."""
         return self._terrain(trapezoid(self.start, self.rise, self.top, self.fall, self.height,
                                        self.corner_radius), spacing)
 
 
 class CosineSpec(_Band):
+    """A cosine bump on a band: ``height`` [m] over ``length`` [m] from ``start`` [m]
+    (:class:`~vtfic.terrain.CosineBump`)."""
+
     kind: Literal["cosine"] = "cosine"
     start: float = field(0.5, unit="m", ge=0, le=50)
     length: float = field(0.8, unit="m", gt=0, le=10)
     height: float = field(0.1, unit="m", gt=0, le=0.5)
 
     def build(self, spacing: float, rng: np.random.Generator) -> TrackTerrain:
+        """The cosine bump on the band, phases on RM's track for the hexagon ``spacing`` [m]; ``rng`` is unused."""
         return self._terrain(CosineBump(self.start, self.length, self.height), spacing)
 
 
@@ -130,6 +150,9 @@ class MultiSlopeSpec(Params):
     reference_leg: Literal["LF", "LM", "LH", "RH", "RM", "RF"] = field("RM", doc="leg whose bump defines the phases")
 
     def build(self, spacing: float, rng: np.random.Generator) -> TrackTerrain:
+        """One rounded slope per bump (:func:`~vtfic.terrain.paper_single_slope`: met at ``meet_x``, flat again at
+        ``meet_x + contact_length`` [m]) on its leg's track (hexagon ``spacing`` [m]), phases from
+        ``reference_leg``'s track; ``rng`` is unused."""
         feats = tuple(Feature(paper_single_slope(b.height, b.length, b.meet_x, b.meet_x + b.contact_length),
                               track_y(b.leg, spacing), b.width, name=f"bump {b.leg}") for b in self.bumps)
         return TrackTerrain(features=feats, reference_y=track_y(self.reference_leg, spacing))
@@ -155,6 +178,9 @@ class MuddyRoadSpec(Params):
         return self
 
     def build(self, spacing: float, rng: np.random.Generator) -> TrackTerrain:
+        """Soft ground ``k_e`` [N/m], ``b_e`` [N·s/m] with stones drawn from ``rng`` on each distinct leg track: a
+        Poisson number (``stones_per_m`` over ``x_range``), each a cosine bump of uniform length and height within
+        the ranges [m] on a 0.2 m band, none defining phases."""
         ys = sorted(set(np.round(leg_positions(spacing)[1], 9)))
         feats = []
         x0, x1 = self.x_range
@@ -186,6 +212,9 @@ class ISO8608Spec(Params):
         return self
 
     def build(self, spacing: float, rng: np.random.Generator) -> TrackTerrain:
+        """Correlated ISO 8608 profiles drawn from ``rng``, one per distinct leg track
+        (:func:`vtfic.terrain.iso8608.correlated_tracks`), as a road that starts 2 m behind x = 0 [m]; no features,
+        so one flat phase."""
         ys = list(leg_positions(spacing)[1])
         x, tracks = iso8608.correlated_tracks(self.road_class, ys, self.length, self.dx, rng,
                                               self.correlation_length, n_min=self.n_min, n_max=self.n_max)

@@ -21,6 +21,9 @@ from .profiles import Phase, Profile
 
 @dataclass(frozen=True)
 class Feature:
+    """A 1-D ``profile`` along x applied on the band |y − ``y_center``| ≤ ``width``/2 [m]; ``defines_phases`` is
+    False for clutter (stones) that must not set a run's phases."""
+
     profile: Profile
     y_center: float   # [m]
     width: float      # [m]
@@ -28,6 +31,7 @@ class Feature:
     defines_phases: bool = True   # False for clutter such as stones
 
     def covers(self, y: np.ndarray) -> np.ndarray:
+        """Whether each lateral position ``y`` [m] lies on the band (a bool array of y's shape)."""
         return np.abs(np.asarray(y, float) - self.y_center) <= 0.5 * self.width
 
 
@@ -43,10 +47,14 @@ class TrackRoad:
         return self.tracks[key]
 
     def height(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Road height [m] at each (x, y) [m], linearly interpolated on the track nearest y (constant beyond the
+        grid's ends)."""
         return np.array([np.interp(xi, self.x, self._for(yi)) for xi, yi in zip(np.ravel(x), np.ravel(y))]
                         ).reshape(np.shape(x))
 
     def slope(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Road slope dh/dx [-] at each (x, y) [m]: the difference quotient of the grid interval holding x on the
+        track nearest y (the end interval's beyond the grid)."""
         dx = self.x[1] - self.x[0]
         out = []
         for xi, yi in zip(np.ravel(x), np.ravel(y)):
@@ -56,6 +64,7 @@ class TrackRoad:
         return np.array(out).reshape(np.shape(x))
 
     def mirrored(self) -> TrackRoad:
+        """The same road reflected left-to-right (track y → −y)."""
         return TrackRoad(self.x, {-y: z for y, z in self.tracks.items()})
 
 
@@ -69,6 +78,10 @@ class Ground:
 
 @dataclass(frozen=True)
 class TrackTerrain:
+    """Terrain as a height field (module docstring): the ``road`` (None: flat at 0) plus every feature whose band
+    covers y; ``ground`` the soft ground's contact parameters; phases from the features on the track ``reference_y``
+    [m]."""
+
     features: tuple[Feature, ...] = ()
     road: TrackRoad | None = None
     ground: Ground = field(default_factory=Ground)
@@ -190,13 +203,18 @@ class TrackProfile:
         self.terrain, self.y = terrain, float(y)
 
     def height(self, x):
+        """h [m] at x [m] on the track."""
         return self.terrain.height(x, self.y)
 
     def slope(self, x):
+        """dh/dx [-] at x [m] on the track."""
         return self.terrain.slope(x, self.y)
 
     def curvature(self, x):
+        """d²h/dx² [1/m] at x [m] on the track (features only)."""
         return self.terrain.curvature(x, self.y)
 
     def phases(self, x_start: float, x_end: float):
+        """The terrain's phases between ``x_start`` and ``x_end`` [m] (:meth:`TrackTerrain.phases`: along its
+        reference track, not necessarily this one)."""
         return self.terrain.phases(x_start, x_end)

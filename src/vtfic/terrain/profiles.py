@@ -26,6 +26,8 @@ import numpy as np
 
 @dataclass(frozen=True)
 class Phase:
+    """A named phase of a run (``flat1``, ``upslope``, …): the x-interval [``x_start``, ``x_end``) [m]."""
+
     name: str
     x_start: float  # [m], inclusive
     x_end: float    # [m], exclusive
@@ -35,15 +37,19 @@ class Profile:
     """Base class: a terrain profile along x."""
 
     def height(self, x):
+        """Height h [m] at each x [m] (an array of x's shape)."""
         raise NotImplementedError
 
     def slope(self, x):
+        """Slope dh/dx [-] at each x [m]."""
         raise NotImplementedError
 
     def curvature(self, x):
+        """Curvature d²h/dx² [1/m] at each x [m]."""
         raise NotImplementedError
 
     def phases(self, x_start: float, x_end: float) -> list[Phase]:
+        """The phases between ``x_start`` and ``x_end`` [m]; by default one ``flat`` phase."""
         return [Phase("flat", x_start, x_end)]
 
     def phase_of(self, x, x_start: float, x_end: float) -> np.ndarray:
@@ -56,16 +62,21 @@ class Profile:
 
 
 class Flat(Profile):
+    """Flat ground at height ``level`` [m]."""
+
     def __init__(self, level: float = 0.0):
         self.level = float(level)
 
     def height(self, x):
+        """``level`` [m] at each x [m]."""
         return np.full(np.shape(x), self.level)
 
     def slope(self, x):
+        """Zero slope [-] at each x [m]."""
         return np.zeros(np.shape(x))
 
     def curvature(self, x):
+        """Zero curvature [1/m] at each x [m]."""
         return np.zeros(np.shape(x))
 
 
@@ -138,12 +149,16 @@ class FilletedPolyline(Profile):
         return out
 
     def height(self, x):
+        """h [m] at each x [m], on the straight pieces and the fillet arcs."""
         return self._eval(x, 0)
 
     def slope(self, x):
+        """dh/dx [-] at each x [m] (continuous across the fillets)."""
         return self._eval(x, 1)
 
     def curvature(self, x):
+        """d²h/dx² [1/m] at each x [m]: 0 on the straight pieces, ±r²/(r² − (x − c_x)²)^(3/2) on a fillet of radius r
+        centred at x = c_x (+ on a concave corner)."""
         return self._eval(x, 2)
 
     def feature_breaks(self) -> list[float]:
@@ -152,6 +167,7 @@ class FilletedPolyline(Profile):
         return [self.tangents[0][0]] + inner + [self.tangents[-1][1]]
 
     def phases(self, x_start: float, x_end: float) -> list[Phase]:
+        """``phase_names`` over the intervals between ``x_start``, the :meth:`feature_breaks` and ``x_end`` [m]."""
         b = self.feature_breaks()
         edges = [x_start] + b + [x_end]
         return [Phase(n, lo, hi) for n, lo, hi in zip(self.phase_names, edges[:-1], edges[1:])]
@@ -209,18 +225,23 @@ class CosineBump(Profile):
         return 2 * np.pi * (x - self.start) / self.length, inside
 
     def height(self, x):
+        """h [m] at each x [m]: the bump on [start, start + length], 0 outside."""
         u, inside = self._u(x)
         return np.where(inside, 0.5 * self.height_ * (1 - np.cos(u)), 0.0)
 
     def slope(self, x):
+        """dh/dx [-] = (height/2)·(2π/length)·sin(2π(x − start)/length) on the bump, 0 outside."""
         u, inside = self._u(x)
         return np.where(inside, 0.5 * self.height_ * np.sin(u) * 2 * np.pi / self.length, 0.0)
 
     def curvature(self, x):
+        """d²h/dx² [1/m] = (height/2)·(2π/length)²·cos(2π(x − start)/length) on the bump, 0 outside."""
         u, inside = self._u(x)
         return np.where(inside, 0.5 * self.height_ * np.cos(u) * (2 * np.pi / self.length) ** 2, 0.0)
 
     def phases(self, x_start: float, x_end: float) -> list[Phase]:
+        """``flat1`` up to ``start``, ``upslope`` to the crest, ``downslope`` to ``start + length``, then ``flat2``
+        up to ``x_end`` [m]."""
         mid = self.start + self.length / 2
         edges = [x_start, self.start, mid, self.start + self.length, x_end]
         names = ["flat1", "upslope", "downslope", "flat2"]
