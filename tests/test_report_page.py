@@ -128,8 +128,10 @@ def test_report_from_refuses_what_is_not_a_results_json(tmp_path):
 
 
 def test_claims_table_links_mujoco_verdicts_to_the_mujoco_sections():
-    row = {"id": "C7", "claim": "c", "paper": "p", "ours": "o", "verdict": "holds", "why": "w",
-           "evidence": "hexapod_muddy_road"}
-    table = reproduction.claims_table([row, {**row, "id": "C8", "evidence": "fcac"}], [row])
+    from dataclasses import replace
+
+    from vtfic.analysis.verdict import Verdict
+    row = Verdict(id="C7", claim="c", paper="p", ours="o", verdict="holds", why="w", evidence="hexapod_muddy_road")
+    table = reproduction.claims_table([row, replace(row, id="C8", evidence="fcac")], [row])
     assert [c["evidence"] for c in table["rows"][0]["cells"]] == ["hexapod_muddy_road", "mujoco_muddy_road"]
     assert table["rows"][1]["cells"][1]["verdict"] is None            # C8 is not run on MuJoCo

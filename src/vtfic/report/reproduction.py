@@ -9,6 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from .. import reference as paper
+from ..analysis.verdict import Verdict
 from ..interfaces import MODE_NAMES
 from ..io import write_atomic, write_json
 from . import single_leg as sl
@@ -24,40 +25,45 @@ def _claims_intro(mujoco: bool) -> str:
                "(C8–C9 are single-leg and analytical: not run there)." if mujoco else ""))
 
 
-def claims_section(rows: list[dict], mujoco_rows: list[dict] | None = None) -> str:
-    """report.md's claims section: one table row per claim of :func:`vtfic.experiments.claims.evaluate`, with
-    the MuJoCo robot's result and verdict beside the reduced plant's when ``mujoco_rows`` is given."""
-    lines = [f"## {CLAIMS_HEADING}", "", _claims_intro(mujoco_rows is not None), ""]
-    if mujoco_rows is None:
+def claims_section(verdicts: list[Verdict], mujoco: list[Verdict] | None = None) -> str:
+    """report.md's claims section: one table row per :class:`~vtfic.experiments.claims.Verdict`, with the
+    MuJoCo robot's result and verdict beside the reduced plant's when ``mujoco`` is given."""
+    lines = [f"## {CLAIMS_HEADING}", "", _claims_intro(mujoco is not None), ""]
+    if mujoco is None:
         lines.append(_table(["id", "claim", "paper", "ours", "verdict", "why"],
-                            [[r["id"], r["claim"], r["paper"], r["ours"], f"**{r['verdict']}**", r["why"]]
-                             for r in rows]))
+                            [[v.id, v.claim, v.paper, v.ours, f"**{v.verdict}**", v.why] for v in verdicts]))
     else:
-        mj = {r["id"]: r for r in mujoco_rows}
+        mj = {v.id: v for v in mujoco}
         lines.append(_table(["id", "claim", "paper", "ours (reduced)", "verdict (reduced)", "ours (MuJoCo)",
                              "verdict (MuJoCo)", "why (reduced)"],
-                            [[r["id"], r["claim"], r["paper"], r["ours"], f"**{r['verdict']}**",
-                              mj[r["id"]]["ours"] if r["id"] in mj else "not run (single-leg / analysis)",
-                              f"**{mj[r['id']]['verdict']}**" if r["id"] in mj else "—", r["why"]] for r in rows]))
+                            [[v.id, v.claim, v.paper, v.ours, f"**{v.verdict}**",
+                              mj[v.id].ours if v.id in mj else "not run (single-leg / analysis)",
+                              f"**{mj[v.id].verdict}**" if v.id in mj else "—", v.why] for v in verdicts]))
     lines.append("")
     return "\n".join(lines)
 
 
-def claims_table(rows: list[dict], mujoco_rows: list[dict] | None = None) -> dict:
+def claims_table(verdicts: list[Verdict], mujoco: list[Verdict] | None = None) -> dict:
     """The claims table of report.html (:mod:`vtfic.report.page`): per claim its verdict on each plant and
     the anchor of the section with the evidence (the experiment's results key)."""
-    mj = {r["id"]: r for r in mujoco_rows or []}
+    mj = {v.id: v for v in mujoco or []}
     out = []
-    for r in rows:
-        cells = [{"ours": r["ours"], "verdict": r["verdict"], "evidence": r["evidence"]}]
-        if mujoco_rows is not None:
-            m = mj.get(r["id"])
-            cells.append({"ours": m["ours"], "verdict": m["verdict"], "evidence": mujoco_key(m["evidence"])}
+    for v in verdicts:
+        cells = [{"ours": v.ours, "verdict": v.verdict, "evidence": v.evidence}]
+        if mujoco is not None:
+            m = mj.get(v.id)
+            cells.append({"ours": m.ours, "verdict": m.verdict, "evidence": mujoco_key(m.evidence)}
                          if m else {"ours": "not run (single-leg / analysis)", "verdict": None,
-                                    "evidence": r["evidence"]})
-        out.append({"id": r["id"], "claim": r["claim"], "paper": r["paper"], "why": r["why"], "cells": cells})
-    return {"heading": CLAIMS_HEADING, "intro": _claims_intro(mujoco_rows is not None), "rows": out,
-            "columns": ["ours (reduced)", "ours (MuJoCo)"] if mujoco_rows is not None else ["ours"]}
+                                    "evidence": v.evidence})
+        out.append({"id": v.id, "claim": v.claim, "paper": v.paper, "why": v.why, "cells": cells})
+    return {"heading": CLAIMS_HEADING, "intro": _claims_intro(mujoco is not None), "rows": out,
+            "columns": ["ours (reduced)", "ours (MuJoCo)"] if mujoco is not None else ["ours"]}
+
+
+def stored_verdicts(results: dict, key: str) -> list[Verdict] | None:
+    """The verdicts results.json stores under ``key`` (``claims``, ``mujoco_claims``), or None."""
+    rows = results.get(key)
+    return [Verdict.from_dict(r) for r in rows] if rows else None
 
 
 def mujoco_key(key: str) -> str:
@@ -194,7 +200,8 @@ def sections(results: dict, figures: dict, meta: dict) -> list[tuple[str, str]]:
         "1 ms. Every number here is also in `results.json`; the option choices are in docs/controller.md, the "
         "terrain shapes in docs/terrain.md.", ""]))]
     if results.get("claims"):
-        out.append(("claims", claims_section(results["claims"], results.get("mujoco_claims"))))
+        out.append(("claims", claims_section(stored_verdicts(results, "claims"),
+                                             stored_verdicts(results, "mujoco_claims"))))
     six_leg = (("hexapod_single_slope", hex_single_slope_section), ("hexapod_muddy_road", muddy_section),
                ("hexapod_multi_slope", multi_section))
     for key, section in six_leg:
@@ -241,7 +248,8 @@ def html(results: dict, figures: dict[str, bytes], traces: dict[str, dict], meta
     verdict badges, interactive figures where traces exist."""
     from . import page
     parts = [s for s in sections(results, figures, meta) if s[0] != "claims"]
-    claims = claims_table(results["claims"], results.get("mujoco_claims")) if results.get("claims") else None
+    claims = (claims_table(stored_verdicts(results, "claims"), stored_verdicts(results, "mujoco_claims"))
+              if results.get("claims") else None)
     return page.render(parts, claims, figures, traces, "vtfic reproduction")
 
 
