@@ -17,7 +17,9 @@ JSON keys (``--out FILE.json``):
   runs (0.2 s of the single slope at 1 m/s each: plant, controller and logging) in one compiled loop
   (``vtfic.sim.compiled.run_robots``, what ``run_batch`` runs), on one thread and on two;
 * ``rtf.<plant>.<preset>.<backend>``: simulated ÷ wall time of one single-slope run at 1 m/s (2.42 s
-  simulated), start-up excluded; ``startup_s.<backend>``: the first run's extra time (numba: loading the
+  simulated), start-up excluded (``numpy``: the kernels uncompiled, one run of ``ic`` and ``vtfic``;
+  ``--quick``: ``ic`` on the six legs);
+  ``startup_s.numba``: the first run's extra time (loading the
   compiled functions from the on-disk cache, or compiling them when it is cold);
 * ``mujoco.<legs>.<step|plant|closed_loop_ic|closed_loop_vtfic>``: MuJoCo real-time factors;
   ``mujoco.<legs>.profile_us.<part>``: where one vtfic period goes (``experiments.mujoco.step_profile``);
@@ -57,6 +59,7 @@ import time
 import warnings
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 
@@ -66,7 +69,7 @@ from .control import compiled as core
 from .io import write_json
 
 
-def _median_us(fn: Callable[[], None], repeats: int, inner: int) -> float:
+def _median_us(fn: Callable[[], object], repeats: int, inner: int) -> float:
     """Median over ``repeats`` of the mean time of ``inner`` calls [µs]."""
     out = []
     for _ in range(repeats):
@@ -218,12 +221,12 @@ def batch_robots(n: int, workers: int) -> list:
     Each robot has its own controller and plant state; robots that one thread runs share a log buffer
     (what they write there is not read), so 10,000 robots fit in memory."""
     from .control.compiled import copy_state
-    from .sim.compiled import prepare
+    from .sim.compiled import HexRobot, prepare
     from .sim.scenario import build, scenario
     b = build(scenario("single-slope").replace({"plant.kind": "hexapod", "control.preset": "vtfic",
                                                 "run.backend": "numba", "run.x_end": None,
                                                 "run.duration": BATCH_RUN_S}))
-    proto = prepare(b.plant, b.controller, b.resolved)
+    proto = cast(HexRobot, prepare(b.plant, b.controller, b.resolved))   # plant.kind hexapod: a six-leg robot
     logs = [(np.empty_like(proto.log), np.empty_like(proto.body_log), np.empty_like(proto.time))
             for _ in range(workers)]
     return [proto._replace(cs=copy_state(proto.cs), sc=proto.sc.copy(), legs=proto.legs.copy(),
@@ -252,23 +255,32 @@ def batch_throughput(repeats: int, quick: bool) -> dict:
     return out
 
 
+#: the presets whose uncompiled (numpy backend) real-time factor the bench measures
+UNCOMPILED_PRESETS = ("ic", "vtfic")
+PLANTS = ("hexapod", "leg")   # the reduced plants the real-time factors are measured on
+
+
 def realtime_factors(repeats: int, quick: bool) -> tuple[dict, dict]:
-    """(rtf, startup_s) of both backends; the numpy backend's in one uncompiled child process."""
+    """(rtf, startup_s) of both backends; the numpy backend's in one uncompiled child process, one run each of
+    ``ic`` and ``vtfic`` on both reduced plants (``quick``: ``ic`` on the six legs), since uncompiled a
+    single-slope run takes about 8 s."""
     presets = ("ic", "vtfic") if quick else tuple(PRESET_OPTIONS)
     out, startup = _backend_rtf("numba", repeats, presets)
-    numpy_rtf, numpy_startup = kernels.uncompiled(_backend_rtf, "numpy", min(repeats, 3), presets)
+    numpy_rtf, numpy_startup = kernels.uncompiled(_backend_rtf, "numpy", 1, UNCOMPILED_PRESETS[:1 if quick else 2],
+                                                  ("hexapod",) if quick else PLANTS)
     for plant, rows in numpy_rtf.items():
         for name, by_backend in rows.items():
             out[plant][name].update(by_backend)
     return out, {**startup, **numpy_startup}
 
 
-def _backend_rtf(backend: str, repeats: int, presets: tuple[str, ...]) -> tuple[dict, dict]:
+def _backend_rtf(backend: str, repeats: int, presets: tuple[str, ...],
+                 plants: tuple[str, ...] = PLANTS) -> tuple[dict, dict]:
     from .sim.api import run_scenario
     from .sim.scenario import scenario
     out: dict = {}
     startup: dict = {}
-    for plant in ("hexapod", "leg"):
+    for plant in plants:
         for name in presets:
             sc = scenario("single-slope").replace({"plant.kind": plant, "control.preset": name,
                                                    "run.backend": backend})
@@ -277,9 +289,9 @@ def _backend_rtf(backend: str, repeats: int, presets: tuple[str, ...]) -> tuple[
                 t0 = time.perf_counter()
                 run_scenario(sc)
                 walls.append(time.perf_counter() - t0)
-            if backend not in startup:   # the first run of a backend pays its start-up
-                startup[backend] = walls[0] - (statistics.median(walls[1:]) if len(walls) > 1 else 0.0)
-                walls = walls[1:] or walls
+            if backend not in startup and len(walls) > 1:   # the first run of a backend pays its start-up
+                startup[backend] = walls[0] - statistics.median(walls[1:])
+                walls = walls[1:]
             out.setdefault(plant, {}).setdefault(name, {})[backend] = sc.duration() / statistics.median(walls)
     return out, startup
 
@@ -404,7 +416,7 @@ def sweep_figures(workers: int = 2) -> dict:
     import tempfile
 
     from . import sweep, tune
-    base = {"scenario": "single-slope", "plant": "hexapod", "set": {"control.preset": "vtfic"},
+    base: dict[str, Any] = {"scenario": "single-slope", "plant": "hexapod", "set": {"control.preset": "vtfic"},
             "random": {"samples": SWEEP_RUNS, "seed": 0, "params": {"plant.k_e": {"loguniform": [2000, 20000]}}},
             "metrics": ["dev_f.RM.upslope", "dev_f.RM.downslope", "max_abs_roll_deg"], "chunk": 256}
     out: dict = {"runs": SWEEP_RUNS, "workers": workers}
@@ -421,12 +433,12 @@ def sweep_figures(workers: int = 2) -> dict:
     out["overhead_ms_per_run_wall"] = 1e3 * per_run
     out["overhead_ms_per_run_core"] = 1e3 * per_run * workers
     if importlib.util.find_spec("optuna") is not None:
-        spec = tune.TuneSpec(**{"scenarios": ["single-slope", "multi-slope"], "plant": "hexapod",
-                                "controller": "vtfic-ff", "params": {
-                                    "fcac.K": {"loguniform": [1.0e-6, 1.0e-3]},
-                                    "fdfe.trigger.delta_f_max": {"uniform": [50, 300]}},
-                                "objective": "mean(dev_f.*.all) + 50 * max_abs_roll_deg",
-                                "constraints": ["max_abs_roll_deg < 5"], "trials": TUNE_TRIALS})
+        spec = tune.TuneSpec(**cast("dict[str, Any]", {
+            "scenarios": ["single-slope", "multi-slope"], "plant": "hexapod", "controller": "vtfic-ff", "params": {
+                "fcac.K": {"loguniform": [1.0e-6, 1.0e-3]},
+                "fdfe.trigger.delta_f_max": {"uniform": [50, 300]}},
+            "objective": "mean(dev_f.*.all) + 50 * max_abs_roll_deg",
+            "constraints": ["max_abs_roll_deg < 5"], "trials": TUNE_TRIALS}))
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
             tune.run(spec, Path(tmp) / "out", workers=1)
@@ -493,7 +505,7 @@ def hw_figures(repeats: int = 3) -> dict | None:
             t0 = time.perf_counter()
             write_run(Path(tmp) / "run.mcap", run)
             out["mcap_writer_us_per_period"] = 1e6 * (time.perf_counter() - t0) / len(run.result.time)
-            r = resolve(sc)
+            r: Any = resolve(sc)   # the resolved scenario, then (below) its run
             timed = _TimedObserver(LiveLog(r, Path(tmp) / "live.mcap"), r.params.period)
             r = run_scenario(sc, observer=timed)   # at real time, as on hardware: the writer keeps up
             timed.live.finish(r.result, r.metrics)
@@ -506,6 +518,8 @@ def hw_figures(repeats: int = 3) -> dict | None:
 class _TimedObserver:
     """A live log's cost in the loop, call by call, with the loop paced at real time (as a hardware run
     is), so that the writer process keeps up as it would there."""
+
+    cost: list[float]   # [s] each period's LiveLog.period call
 
     def __init__(self, live, period: float):
         self.live, self.period_s, self.cost = live, period, []
@@ -648,7 +662,11 @@ def table(res: dict) -> str:
     lines += ["", "real-time factor, single slope 1 m/s       numpy      numba    ratio"]
     for plant, rows in res["rtf"].items():
         for name, r in rows.items():
-            lines.append(f"  {plant:8s} {name:28s}{r['numpy']:9.2f}×{r['numba']:10.1f}×{r['numba'] / r['numpy']:8.0f}×")
+            if "numpy" in r:
+                lines.append(f"  {plant:8s} {name:28s}{r['numpy']:9.2f}×{r['numba']:10.1f}×"
+                             f"{r['numba'] / r['numpy']:8.0f}×")
+            else:
+                lines.append(f"  {plant:8s} {name:28s}{'—':>9s} {r['numba']:10.1f}×")
     lines.append("  start-up: " + ", ".join(f"{k} {v:.2f} s" for k, v in res["startup_s"].items()))
     for plant, w in (res.get("run_wall_s") or {}).items():
         rtf = "—" if w["extra_rtf"] is None else f"{w['extra_rtf']:.0f}×"

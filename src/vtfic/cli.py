@@ -6,10 +6,14 @@ import json
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING, cast
 
 import click
 
 from .validation import ConfigError
+
+if TYPE_CHECKING:
+    from tqdm import tqdm
 
 
 def _progress(msg: str) -> None:
@@ -41,7 +45,7 @@ class _Steps:
             _progress(msg)
             return
         self.bar.show(self.done, self.total)
-        self.bar.bar.set_description_str(msg[:60], refresh=True)
+        cast("tqdm", self.bar.bar).set_description_str(msg[:60], refresh=True)   # not quiet: show() made it
 
     def __enter__(self):
         return self
@@ -159,6 +163,7 @@ class _Bar:
     """A progress bar on stderr (tqdm: done, rate, ETA, and any counts given), or nothing when quiet."""
 
     def __init__(self, unit: str, quiet: bool):
+        self.bar: tqdm | None
         self.unit, self.bar = unit, None
         self.quiet = quiet or not sys.stderr.isatty()   # no bar in logs and pipes
 
@@ -281,6 +286,7 @@ def run(scenario: str, plant: str | None, hw_url: str | None, hw_config: Path | 
             click.echo(f"serving the run live on ws://127.0.0.1:{live.port} (Foxglove: open connection)", err=True)
     if plant == "hw":
         from .runs import run_hw_to_dir
+        assert hw_url is not None   # checked above: --plant hw and --hw URL go together
         r = run_hw_to_dir(sc, hw_url, out, realtime, hw_config, live, linger, key, insecure, plots, as_csv)
         click.echo(_timing_line(r.metrics), err=True)
     else:
@@ -573,6 +579,7 @@ def stability(periods, error, power, gains, preset_name, as_json) -> None:
                    f"{'on' if cp.fdfe.trigger.enabled else 'off'}) switches on the slope estimate or the event "
                    "trigger; its whole loop is not linear and is not analysed")
     if linear:
+        assert cp is not None   # linear implies it (linear = cp is not None and …)
         click.echo(f"{preset_name}: the whole loop at T = {cp.period * 1e3:g} ms on P2 ground (single leg, "
                    "hip fixed); spectral radius < 1 is stable")
         for row in res["preset_loop"]:

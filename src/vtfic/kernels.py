@@ -98,7 +98,9 @@ def entry_point(dispatcher, args: tuple):
     more than the step itself (``vtfic bench``: ``controller_call_us``).  The entry point skips it.  The
     caller guarantees the types: the same buffers, or fresh arrays of the same dtype, rank and layout."""
     from numba import config
-    if config.DISABLE_JIT:   # NUMBA_DISABLE_JIT=1: the kernels are the plain Python functions (for debugging)
+    # NUMBA_DISABLE_JIT=1: the kernels are the plain Python functions (for debugging); DISABLE_JIT is set
+    # when numba.config is imported, which mypy does not see
+    if config.DISABLE_JIT:  # type: ignore[attr-defined]
         return dispatcher
     from numba.core.typing.typeof import Purpose, typeof
     return dispatcher.compile(tuple(typeof(a, Purpose.argument) for a in args))
@@ -108,7 +110,7 @@ def entry_point(dispatcher, args: tuple):
 def compiled() -> bool:
     """Whether this process compiles its kernels (False under ``NUMBA_DISABLE_JIT=1``)."""
     from numba import config
-    return not config.DISABLE_JIT
+    return not config.DISABLE_JIT  # type: ignore[attr-defined]  # set at import: mypy does not see it
 
 
 def uncompiled(fn, *args):

@@ -94,7 +94,8 @@ def _scenario_file(family: dict, folder: Path) -> str:
 
 def _spec(family: dict, plant: str, presets: tuple[str, ...], base: str):
     from .sweep import SweepSpec
-    return SweepSpec(scenario=base, plant=plant, set=family.get("set", {}),
+    # pydantic checks plant (a Literal) at run time; its __init__ signature, as mypy reads it, wants the Literal
+    return SweepSpec(scenario=base, plant=plant, set=family.get("set", {}),  # type: ignore[arg-type]
                      grid={**family["grid"], "control.preset": list(presets)},
                      metrics=BASE_METRICS + family.get("metrics", []), chunk=256)
 

@@ -31,6 +31,7 @@ import math
 import os
 import time as _time
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -292,7 +293,7 @@ class _Writer:
     def period(self, k: int) -> None:
         """Row ``k`` of the shared arrays as this period's messages."""
         from foxglove import messages as fm
-        a = self.arrays
+        a = cast(dict, self.arrays)   # _writer_main calls period only once attached (arrays not None)
         ns = int(round(float(a["time"][k]) * 1e9))
         roll = float(a["body:roll"][k]) if "body:roll" in a else 0.0
         pitch = float(a["body:pitch"][k]) if "body:pitch" in a else 0.0
@@ -330,7 +331,7 @@ class _Writer:
                                              "scenario_sha256": json_hash(data), "seed": str(self.scenario.seed),
                                              "version": __version__})
         self.writer.close()
-        os.replace(self.tmp, self.path)
+        os.replace(self.tmp, cast(Path, self.path))   # a writer (checked above) is opened only with a path
         return str(self.path)
 
 
@@ -383,4 +384,4 @@ def write_run(path: Path, run) -> Path:
         body[b][:] = values
     log.start(time, signals, body, result.leg_names)
     log.period(len(time) - 1)
-    return log.finish(result, run.metrics)
+    return cast(Path, log.finish(result, run.metrics))   # a LiveLog with a file: finish returns its path

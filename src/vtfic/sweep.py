@@ -47,7 +47,7 @@ import os
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 import numpy as np
 import yaml
@@ -430,7 +430,7 @@ def _local(jobs: list[dict], workers: int) -> Iterator[list]:
                                    f"died {RETRIES + 1} times")
 
 
-LOCAL_RAY = dict(include_dashboard=False, _node_ip_address="127.0.0.1", log_to_driver=False,
+LOCAL_RAY: dict[str, Any] = dict(include_dashboard=False, _node_ip_address="127.0.0.1", log_to_driver=False,
                  configure_logging=False)
 #: Ray on Linux advertises the machine's routable address and binds its gRPC servers on every interface;
 #: with "clusters" off it takes the loopback address and binds there only (checked in tests/test_sweep.py)
@@ -448,8 +448,8 @@ def ray_init(address: str, workers: int) -> bool:
         import sys
         name, value = LOCAL_ONLY_ENV
         os.environ[name] = value   # read by ray at import, and by the processes it starts
-        if "ray._private.ray_constants" in sys.modules:
-            sys.modules["ray._private.ray_constants"].ENABLE_RAY_CLUSTER = False
+        if "ray._private.ray_constants" in sys.modules:   # (a plain ModuleType to mypy: cast)
+            cast(Any, sys.modules["ray._private.ray_constants"]).ENABLE_RAY_CLUSTER = False
     try:
         import ray
     except ImportError:

@@ -14,7 +14,7 @@ controller parameters, the scenarios and the CLI all report errors alike.
 
 from __future__ import annotations
 
-from typing import Any, Literal, get_args, get_origin
+from typing import Any, Literal, Self, get_args, get_origin
 
 import annotated_types
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
@@ -34,11 +34,11 @@ class Params(BaseModel):
 
     model_config = ConfigDict(frozen=True, extra="forbid", validate_default=True)
 
-    def replace(self, **changes: Any) -> Params:
+    def replace(self, **changes: Any) -> Self:
         """A validated copy with some fields changed (nested dicts merge)."""
         return validated(type(self), merge(self.model_dump(), changes))
 
-    def with_path(self, dotted: str, value: Any) -> Params:
+    def with_path(self, dotted: str, value: Any) -> Self:
         """A validated copy with one dotted key (``fdfe.trigger.window``) set."""
         return validated(type(self), merge(self.model_dump(), nest(dotted, value)))
 

@@ -29,7 +29,9 @@ class NominalTargets:
 
     level = "target"
 
-    class Params(Params):
+    # the base is the module's Params (validation.Params: the class body binds the name only after it);
+    # mypy resolves it to this class itself, a false positive
+    class Params(Params):  # type: ignore[misc]
         pass
 
     @staticmethod

@@ -17,6 +17,8 @@ state s = (X, Ẋ, Ẍ) (deviations from equilibrium).
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 
 from ..control.impedance import discrete_matrices
@@ -61,7 +63,7 @@ def popov(imp, contact, model: str = "P1", q_grid=None, w_grid=None) -> dict:
     eye = np.eye(3)
     G = np.array([c @ np.linalg.solve(1j * wi * eye - a, b_in) for wi in w])
     hurwitz = bool(np.all(np.linalg.eigvals(a).real < 0))
-    best = None
+    best: tuple[float, float] | None = None   # (q, its margin): the best so far
     for q in qs:
         margin = float(np.min(((1 + 1j * w * q) * G).real))
         if best is None or margin > best[1]:
@@ -69,7 +71,9 @@ def popov(imp, contact, model: str = "P1", q_grid=None, w_grid=None) -> dict:
         if margin >= -1e-12 and hurwitz:
             return {"holds": True, "hurwitz": hurwitz, "q": float(q), "min_real": margin,
                     "circle_holds": bool(hurwitz and float(np.min(G.real)) >= -1e-12)}
-    return {"holds": False, "hurwitz": hurwitz, "q": best[0], "min_real": best[1],
+    # best: set by the loop for any non-empty q grid (the default has 62 values; an empty q_grid fails here)
+    return {"holds": False, "hurwitz": hurwitz, "q": cast(tuple[float, float], best)[0],
+            "min_real": cast(tuple[float, float], best)[1],
             "circle_holds": bool(hurwitz and float(np.min(G.real)) >= -1e-12)}
 
 

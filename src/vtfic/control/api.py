@@ -47,9 +47,10 @@ import importlib
 import importlib.metadata
 import importlib.util
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from pydantic import BaseModel
@@ -169,6 +170,8 @@ def _load_file(path: Path) -> Any:
     if key in sys.modules:
         return sys.modules[key]
     spec = importlib.util.spec_from_file_location(key, path)
+    # the caller passes an existing .py file: a spec with a source loader
+    assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     sys.modules[key] = module
     try:
@@ -301,7 +304,9 @@ def stack_preset(ref: ControllerRef, own: BaseModel | None) -> str:
     ``ic``'s, except a residual one, whose stack and chain are its ``base`` preset's (``own``: its Params)."""
     if ref.builtin:
         return ref.name
-    return own.base if ref.level == "residual" else "ic"
+    # a controller of the API passes its Params (None only for a built-in, returned above); a residual
+    # one's has a field base (_check_class)
+    return cast(Any, own).base if ref.level == "residual" else "ic"
 
 
 def option_bounds(ref: ControllerRef, key: str) -> tuple[float, float]:
@@ -344,7 +349,8 @@ class Wrapped:
         self._out = core.new_outputs(1, self.n)   # phase 1 writes no output: a scratch set
         self._work: tuple = ()
         self._time = 0.0
-        self._step_with = None   # the compiled step's entry point for these buffers (kernels.entry_point)
+        # the compiled step's entry point for these buffers (kernels.entry_point)
+        self._step_with: Callable[..., Any] | None = None
 
     # counters: the safety layer's
     non_finite_commands = property(lambda self: self.inner.non_finite_commands)
@@ -365,7 +371,9 @@ class Wrapped:
                            specific_force=None if not np.all(np.isfinite(f)) else f.copy())
         return Observation(force=force.copy(), foot_height=height.copy(), foot_velocity=velocity.copy(),
                            speed=float(speed), time=float(m.time), terrain_slope=m.terrain_slope,
-                           target_force=float(target), modes=self.inner.state.mode[0].copy(), **body_kw)
+                           target_force=float(target),
+                           # inner.state: set by inner.reset(m), which reset() runs before the first check
+                           modes=cast(core.ControllerState, self.inner.state).mode[0].copy(), **body_kw)
 
     def _stages(self, has_body: bool, out: tuple, phase: int) -> None:
         """The compiled step's phase 1 (checks) or 2 (the rest) on the loaded measurement."""
@@ -389,6 +397,7 @@ class Wrapped:
         ``init`` the plant's facts and the checked observation (its exception becomes a
         :class:`ControllerFailure`)."""
         self.inner.reset(m)
+        assert self.inner.state is not None   # inner.reset(m) just above set it
         self._work = core.scratch(self.n, self.inner.state.pred_w.shape[2])
         self.periods, self._time = 0, float(m.time)
         # the checks of the first sample see it twice (reset, then the first step) and accept it
@@ -430,6 +439,7 @@ class Wrapped:
         target = self.params.target_force if target_force is None else float(target_force)
         self._time = float(m.time)
         obs, has_body = self._checked(m, target)
+        out: np.ndarray | tuple   # the controller's output, then the step's output buffers
         out, extra = self._user_step(obs)
         inner = self.inner
         self._ext[0] = out

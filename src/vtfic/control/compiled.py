@@ -25,7 +25,7 @@ per robot; the counts cover everything) and turned into dictionaries by :func:`e
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import numpy as np
 
@@ -257,7 +257,8 @@ def init(packed: Packed, m: MeasurementArrays, has_body: bool) -> ControllerStat
 def copy_state(s: ControllerState) -> ControllerState:
     """An independent copy of ``s``: every array copied, the body monitor's state by
     :func:`vtfic.control.redundancy.copy`."""
-    return ControllerState(*(a.copy() for a in s[:-1]), rd.copy(s.rd))
+    # mypy cannot know the starred generator's length (every field but the last, rd)
+    return ControllerState(*(a.copy() for a in s[:-1]), rd.copy(s.rd))  # type: ignore[call-arg, arg-type]
 
 
 def new_outputs(B: int, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -1186,36 +1187,40 @@ class CompiledController:
     @property
     def non_finite_commands(self) -> int:
         """Non-finite commands the guard replaced, summed over the batch."""
-        return int(self.state.non_finite_commands.sum())
+        return int(cast(ControllerState, self.state).non_finite_commands.sum())   # set by reset()
 
     @property
     def rejected_samples(self) -> int:
         """Measurement samples the checks rejected, summed over the batch."""
-        return int(self.state.rejected_samples.sum())
+        return int(cast(ControllerState, self.state).rejected_samples.sum())   # set by reset()
 
     @property
     def guard_trips(self) -> dict[str, int]:
         """The guard's trips by kind (:data:`GUARD_KINDS`), summed over the batch."""
-        return {k: int(self.state.guard_trips[:, i].sum()) for i, k in enumerate(GUARD_KINDS)}
+        # self.state: set by reset()
+        return {k: int(cast(ControllerState, self.state).guard_trips[:, i].sum()) for i, k in enumerate(GUARD_KINDS)}
 
     @property
     def mode_changes(self) -> list[dict]:
         """The logged mode changes (:func:`events`) of every robot, one robot after another."""
-        return [e for b in range(self.batch) for e in events(self.state, b, self.leg_names)]
+        # self.state: set by reset()
+        return [e for b in range(self.batch) for e in events(cast(ControllerState, self.state), b, self.leg_names)]
 
     @property
     def monitor(self) -> dict:
         """The body monitor's counters and peak residuals (:func:`vtfic.control.redundancy.summary`)."""
-        return rd.summary(self.state.rd)
+        return rd.summary(cast(ControllerState, self.state).rd)   # set by reset()
 
     @property
     def guard_log(self) -> list[dict]:
         """The logged guard trips (:func:`guard_log`) of every robot, one robot after another."""
-        return [e for b in range(self.batch) for e in guard_log(self.state, b, self.leg_names)]
+        # self.state: set by reset()
+        return [e for b in range(self.batch)
+                for e in guard_log(cast(ControllerState, self.state), b, self.leg_names)]
 
     def snapshot(self) -> ControllerState:
         """A copy of the state, for :meth:`restore`."""
-        return copy_state(self.state)
+        return copy_state(cast(ControllerState, self.state))   # set by reset()
 
     def restore(self, snap: ControllerState) -> None:
         """Go back to a :meth:`snapshot` (a copy of it: the snapshot stays reusable)."""

@@ -111,15 +111,17 @@ class Layout:
                 self._int_size += d.size
             else:
                 self._float_size += d.size
-        self.F = enum.IntEnum(f"{name}F", floats)
-        self.I = enum.IntEnum(f"{name}I", ints)
+        # generated at run time: their members are the slots' names, which mypy cannot know (Any); mypy's
+        # functional-Enum analysis wants a literal name and a class, not an attribute: a false positive
+        self.F: Any = enum.IntEnum(f"{name}F", floats)   # type: ignore[misc]
+        self.I: Any = enum.IntEnum(f"{name}I", ints)   # type: ignore[misc]
 
     @property
     def sizes(self) -> tuple[int, int]:
         """(floats, integers)."""
         return self._float_size, self._int_size
 
-    def codes(self, path: str) -> type[enum.IntEnum]:
+    def codes(self, path: str) -> Any:
         """The IntEnum of a ``Literal`` leaf's codes: each value upper-cased, ``-`` as ``_``."""
         values = self._literals[path]
         return enum.IntEnum(slot_name(path), {v.upper().replace("-", "_"): k for k, v in enumerate(values)})

@@ -77,7 +77,7 @@ The monitor is one kernel, which the controller's step calls inside its loop
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -227,7 +227,7 @@ def copy(s: MonitorState) -> MonitorState:
 
 def summary(s: MonitorState) -> dict:
     """The run's monitor counters (summed over a batch) and its peak residuals [noise levels]."""
-    out = {k: int(s.counts[:, i].sum()) for i, k in enumerate(COUNTS)}
+    out: dict[str, Any] = {k: int(s.counts[:, i].sum()) for i, k in enumerate(COUNTS)}
     out["peak_residuals"] = {k: round(float(s.peak[:, i].max()), 4) for i, k in enumerate(RESIDUALS)}
     return out
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any, cast
 
 from .. import reference as paper
 from ..analysis.verdict import Verdict
@@ -95,6 +96,8 @@ def _table2(ss: dict) -> Judgement:
     within = sum(0.5 <= r <= 2.0 for r in ratios) / len(ratios) if ratios else 0.0
     pairs = [(_rm(tab, v, "vtfic")[ph], _rm(tab, v, "ic")[ph]) for v in tab for ph in NON_FLAT]
     better = all(a is not None and b is not None and a < b for a, b in pairs)
+    ic1: Any   # the 1 m/s rows, None without; vt1 is read only where ic1 is not None
+    vt1: Any
     ic1, vt1 = (tab["1.0"][k]["dev_f"]["RM"] if "1.0" in tab else None for k in ("ic", "vtfic"))
     ours = ("1 m/s IC " + "/".join(f"{ic1[p] or 0:.1f}" for p in paper.PHASES) + ", VTFIC "
             + "/".join(f"{vt1[p] or 0:.1f}" for p in paper.PHASES)) if ic1 else "—"
@@ -115,7 +118,8 @@ def _ratio_below(ss: dict) -> Judgement:
     defined = {k: r for k, r in rat.items() if r is not None}
     disturbed = [r for (v, ph), r in defined.items() if ph != "flat1"]
     flat1 = [r for (v, ph), r in defined.items() if ph == "flat1"]
-    nonflat_ok = all(rat[(v, ph)] is not None and rat[(v, ph)] < 0.8 for (v, ph) in rat if ph in NON_FLAT)
+    # rat[(v, ph)]: not None where compared (checked just before)
+    nonflat_ok = all(rat[(v, ph)] is not None and cast(float, rat[(v, ph)]) < 0.8 for (v, ph) in rat if ph in NON_FLAT)
     all_ok = all(r < 0.8 for r in defined.values()) and len(defined) == len(rat)
     ours = (f"worst ratio {max(disturbed):.2f} over upslope, downslope, flat2; flat road 1 "
             + (f"up to {max(flat1):.2f}" if flat1 else "undefined (IC 0 N)")) if disturbed else "—"
@@ -131,12 +135,14 @@ def _largest_gain(ss: dict) -> Judgement:
     smallest at 1 m/s over the non-flat phases)."""
     rat = _ratios(ss["table"])
     defined = {k: r for k, r in rat.items() if r is not None}
-    best = min(defined, key=defined.get) if defined else None
+    # key=defined.get: called on defined's own keys alone, never None (mypy sees get's Optional overload)
+    best = min(defined, key=defined.get) if defined else None  # type: ignore[arg-type]
     down1 = rat.get(("1.0", "downslope"))
     at_1 = [rat[("1.0", p)] for p in NON_FLAT if rat.get(("1.0", p)) is not None]
     ours = (f"downslope 1 m/s {100 * down1:.1f} %; best {best[1]} {best[0]} m/s {100 * defined[best]:.1f} %"
             if down1 is not None and best else "—")
-    return ours, _grade(best == ("1.0", "downslope"), down1 is not None and down1 == min(at_1)), \
+    # at_1: the defined ratios alone (filtered above)
+    return ours, _grade(best == ("1.0", "downslope"), down1 is not None and down1 == min(cast(list[float], at_1))), \
         "smallest VTFIC/IC ratio over phases and speeds"
 
 
@@ -209,7 +215,8 @@ def _trigger(mud: dict) -> Judgement:
 # -- FCAC's settling: C8 -------------------------------------------------------------------------------------------
 def _fastest(cases: dict) -> str | None:
     settled = {k: v["settling_s"] for k, v in cases.items() if v["settling_s"] is not None and k != "none"}
-    return min(settled, key=settled.get) if settled else None
+    # key=settled.get: called on settled's own keys alone, never None (mypy sees get's Optional overload)
+    return min(settled, key=settled.get) if settled else None  # type: ignore[arg-type]
 
 
 @claim("C8", "FCAC: m = 3 fastest, no overshoot (Figs. 10–11)", "1.3 s for m = 3 vs 6.3 s without", "fcac")

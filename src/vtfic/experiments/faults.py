@@ -19,6 +19,7 @@ import sys
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 
@@ -109,7 +110,7 @@ def _row(run, fault: dict | None) -> dict:
 def kill_test(trials: int = 4, seed: int = 11) -> dict:
     """Start ``vtfic run`` in a subprocess, SIGKILL it at a random moment, verify what it left."""
     rng = random.Random(seed)
-    outcome = {"complete": 0, "incomplete": 0, "corrupt": 0, "trials": trials, "details": []}
+    outcome: dict[str, Any] = {"complete": 0, "incomplete": 0, "corrupt": 0, "trials": trials, "details": []}
     for _i in range(trials):
         with tempfile.TemporaryDirectory() as tmp:
             out = Path(tmp) / "run"
@@ -132,6 +133,7 @@ def faults_experiment(fast: bool = False, progress: Progress = None, workers: in
     """``matrix``: every fault in every terrain phase (else each fault once, on the upslope)."""
     kinds = FAULT_KINDS
     phases = tuple(PHASE_ONSET) if matrix else ("upslope",)
+    keys: list[tuple[str, dict | None]]   # (case name, its fault: None for none)
     specs, keys = [case_spec([])], [("baseline", None)]
     for kind in kinds:
         for ph in phases:
@@ -164,8 +166,9 @@ def faults_experiment(fast: bool = False, progress: Progress = None, workers: in
         if name.startswith(("loss ", "jitter ")):
             continue
         res["cases"][name] = _row(run, faults_of[name])
-        if faults_of[name] is not None:
-            res["cases"][name]["others_dev_ratio"] = others_ratio(run, runs["baseline"], faults_of[name].get("leg", ""))
+        if faults_of[name] is not None:   # (so the cast below holds)
+            res["cases"][name]["others_dev_ratio"] = others_ratio(run, runs["baseline"],
+                                                                  cast(dict, faults_of[name]).get("leg", ""))
     base, failed_row = res["cases"]["baseline"], res["cases"]["RM force sensor failed"]
     others = [leg for leg in base["dev_f_N"] if leg != "RM"]
     dead_row = res["cases"]["RM force sensor dead"]
@@ -195,7 +198,8 @@ def faults_experiment(fast: bool = False, progress: Progress = None, workers: in
     figs = {}
     for name in ("force-nan@upslope", "force-stuck@upslope", "force-dropout@upslope", "imu-nan@upslope"):
         if name in runs:
-            figs[f"faults_timeline_{name.split('@')[0]}.png"] = timeline(runs[name], faults_of[name],
+            # a fault case of one fault: faults_of[name] is not None
+            figs[f"faults_timeline_{name.split('@')[0]}.png"] = timeline(runs[name], cast(dict, faults_of[name]),
                                                                          res["cases"][name])
     return res, figs
 

@@ -26,7 +26,9 @@ def servo_response(legs: str = "tendon", servo: str = "pd", freqs=BANDWIDTH_FREQ
     from ..mujoco.params import MujocoParams
     from ..mujoco.plant import MujocoPlant
     from ..terrain.field import TrackTerrain
-    params = MujocoParams(legs=legs, servo={"kind": servo, **(servo_options or {})})
+    # pydantic validates legs (a Literal) and builds ServoParams from the dict at run time; its __init__
+    # signature, as mypy reads it, types each field as the model does
+    params = MujocoParams(legs=legs, servo={"kind": servo, **(servo_options or {})})  # type: ignore[arg-type]
     gains, phases = [], []
     plant = MujocoPlant(TrackTerrain(), 0.0, params=params, bandwidth_hz=None)
     for f in freqs:

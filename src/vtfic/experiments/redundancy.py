@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import Any
 
 from ..control.redundancy import RESIDUALS
 from ..interfaces import LEGS
@@ -35,8 +36,9 @@ NOISE_KEYS = ("noise_heave", "noise_pitch", "noise_roll", "noise_attitude", "noi
 FLOORS = {"noise_heave": 6.0, "noise_pitch": 4.0, "noise_roll": 4.0, "noise_attitude": 0.005}
 #: fault-free runs the noise levels are taken from (the paper's scenarios and one rough road, at 1 and 2
 #: m/s, with vtfic and ic); everything else the sweep runs is validation
-CALIBRATION = (("single-slope", {}), ("multi-slope", {}), ("muddy-road", {}),
-               ("iso8608-road", {"terrain.road_class": "C", "seed": 1}))
+CALIBRATION: tuple[tuple[str, dict[str, Any]], ...] = (
+    ("single-slope", {}), ("multi-slope", {}), ("muddy-road", {}),
+    ("iso8608-road", {"terrain.road_class": "C", "seed": 1}))
 CALIBRATION_SPEEDS = (1.0, 2.0)
 CALIBRATION_PRESETS = ("vtfic", "ic")
 SCENARIOS = ("flat", "single-slope", "multi-slope", "muddy-road", "force-step", "fcac-step", "iso8608-road")
@@ -185,6 +187,7 @@ def redundancy_experiment(fast: bool = False, progress: Progress = None, workers
     from ..control.presets import PRESET_OPTIONS
     res: dict = {"plant": plant, "calibration": calibrate(plant, workers, progress)}
     res["cases"] = fault_cases(plant, workers, progress)
+    presets: tuple[str, ...]
     if fast:
         grid = {"speeds": (1.0, 2.0), "classes": ("C", "E"), "seeds": (1,)}
         presets = ("vtfic", "ic")

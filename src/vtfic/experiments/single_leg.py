@@ -8,6 +8,7 @@ for CI (fewer speeds and K values), never the physics.
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any, cast
 
 import numpy as np
 
@@ -64,6 +65,7 @@ def fcac_comparison(fast: bool = False, progress: Progress = None, workers: int 
     """
     duration = 1.5
     grid_n = 5 if fast else 9
+    keys: list[tuple[str, str | float]]   # (case, "paper" or the K tried)
     specs, keys = [], []
     for name, case in FCAC_CASES.items():
         form, m, K = case if case else (None, 0.0, 0.0)
@@ -80,9 +82,12 @@ def fcac_comparison(fast: bool = False, progress: Progress = None, workers: int 
         progress(f"fcac: {len(specs)} runs")
     runs = run_many(specs, workers, progress)
     results: dict = {"paper_K": {}, "tuned_K": {}, "duration_s": duration, "chatter_extrema": CHATTER_EXTREMA}
+    best: dict[str, tuple[str | float, float, Any]]   # case → (K, settling [s], run)
     curves_paper, curves_tuned, best = {}, {}, {}
     for (name, which), run in zip(keys, runs):
-        entry = {"K": FCAC_CASES[name][2] if FCAC_CASES[name] else None, "settling_s": run.metrics["settling_s"],
+        # FCAC_CASES[name]: not None where indexed (the condition)
+        entry = {"K": cast(tuple, FCAC_CASES[name])[2] if FCAC_CASES[name] else None,
+                 "settling_s": run.metrics["settling_s"],
                  "overshoot_pct": run.metrics["overshoot_pct"], "chatter": _chatter(run)}
         if which == "paper":
             results["paper_K"][name] = entry

@@ -8,7 +8,7 @@ its module's (``docs/gym.md``).
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -100,7 +100,8 @@ class VtficEnv(_Common, gym.Env):
         return {k: v[0] for k, v in obs.items()} if isinstance(obs, dict) else obs[0]
 
     def _info(self) -> dict[str, Any]:
-        return self.engine.info(0)
+        # the engine is there: reset calls this just after making it, step after its None check
+        return cast("ReducedBatch | PlantLoop", self.engine).info(0)
 
     def step(self, action):
         """Run ``periods_per_step`` control periods with ``action`` (per leg, clipped to the action box; with
@@ -196,6 +197,7 @@ class VtficVectorEnv(_Common, VectorEnv):
             self._rngs = [seeding.np_random(s)[0] for s in seeds]
         self._start(np.arange(self.num_envs), self._fixed(options))
         self._autoreset[:] = False
+        assert self.engine is not None   # _start just above made it (or kept the one there)
         return self.layout.observation(self.engine), self.engine.info()
 
     def step(self, actions):

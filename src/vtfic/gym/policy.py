@@ -26,7 +26,7 @@ from __future__ import annotations
 import functools
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from pydantic import field_validator
@@ -222,11 +222,13 @@ def _controller_class(path: str, mtime_ns: int) -> type:
     defaults: dict[str, Any] = {"model": path}
     if cfg.action == "target":
         defaults["base"] = cfg.base
+    # the fields' descriptions and the classes' docstrings are strings: OnnxResidual's and OnnxVelocity's, above
     params = type("Params", (base.Params,), {"__annotations__": {k: str for k in defaults},
-                                              **{k: field(v, doc=base.Params.model_fields[k].description)
+                                              **{k: field(v, doc=cast(str, base.Params.model_fields[k].description))
                                                  for k, v in defaults.items()}})
     name = "".join(c if c.isalnum() else "_" for c in Path(path).stem) or "policy"
-    return type(name, (base,), {"Params": params, "__doc__": f"{base.__doc__.rstrip('.')}: {Path(path).name}."})
+    return type(name, (base,), {"Params": params,
+                                 "__doc__": f"{cast(str, base.__doc__).rstrip('.')}: {Path(path).name}."})
 
 
 def controller_for(path: str | Path) -> type:

@@ -15,8 +15,9 @@ log an episode as a run does (:meth:`_Batch.result`).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -90,6 +91,34 @@ class _Batch:
         self.cs: core.ControllerState | None = None
         self.log: dict[str, list] | None = None
 
+    if TYPE_CHECKING:   # what each engine (ReducedBatch, PlantLoop) provides: its plants' state, its view ahead
+        @property
+        def time(self) -> np.ndarray:
+            """Each robot's plant time [s], ``(B,)``."""
+
+        @property
+        def speed(self) -> np.ndarray:
+            """Each robot's forward speed [m/s], ``(B,)``."""
+
+        @property
+        def force(self) -> np.ndarray:
+            """Contact forces F^e [N], ``(B, n)``."""
+
+        @property
+        def rel(self) -> np.ndarray:
+            """Foot heights [m], ``(B, n)``."""
+
+        @property
+        def vel(self) -> np.ndarray:
+            """Foot velocities [m/s], ``(B, n)``."""
+
+        @property
+        def body(self) -> np.ndarray:
+            """Body state ``(B, 5)``: height [m], pitch and roll [rad], pitch and roll rates [rad/s]."""
+
+        def look_ahead(self, row: int) -> None:
+            """Robot ``row``'s privileged view: the terrain ``ahead`` of each foot, relative to the terrain under it."""
+
     def check_params(self, built: Built) -> None:
         """Every robot of a batch shares one controller parameter set: refuse a scenario that changes it."""
         if built.resolved.params != self.params:
@@ -130,7 +159,8 @@ class _Batch:
         :func:`vtfic.sim.compiled.outcome`)."""
         body = self.body[row] if self.n == 6 else np.empty(0)
         sc_mod.outcome(row, self.op, np.ascontiguousarray(self.force[row]), np.ascontiguousarray(self.rel[row]),
-                       self.rel0[row], np.ascontiguousarray(self.vel[row]), self.cs.mode[row],
+                       self.rel0[row], np.ascontiguousarray(self.vel[row]),
+                       cast(core.ControllerState, self.cs).mode[row],   # init_rows set it (every constructor runs it)
                        np.ascontiguousarray(body), self.z0[row], float(self.speed[row]), float(self.obs_target[row]),
                        diag, bool(self.stop[row]), self.sums, periods, self.obs, self.reward, self.done)
 
@@ -154,7 +184,8 @@ class _Batch:
     # -- what the environments read -----------------------------------------------------------------------------
     @property
     def stop(self) -> np.ndarray:
-        return (self.cs.mode == core.STOP).any(1)
+        # the state: init_rows set it (every engine's constructor runs it)
+        return (cast(core.ControllerState, self.cs).mode == core.STOP).any(1)
 
     @property
     def diagnostics(self) -> dict[str, np.ndarray]:
@@ -172,7 +203,7 @@ class _Batch:
 
     def info(self, row: int | None = None) -> dict[str, Any]:
         """The environments' ``info``: arrays over the robots, or robot ``row``'s values."""
-        s = self.cs
+        s = cast(core.ControllerState, self.cs)   # init_rows set it (every engine's constructor runs it)
         values = {"time": self.time, "modes": s.mode, "guard_trips": s.guard_trips,
                   "non_finite_commands": s.non_finite_commands, "mode_changes": s.n_events,
                   "rejected_samples": s.rejected_samples}
@@ -186,7 +217,8 @@ class _Batch:
 
     def log_period(self) -> None:
         """Row k of a run from the buffers of the period just computed (robot 0)."""
-        log, m, (v, x, *_) = self.log, self.m, self.out
+        # the log: start_log made it (the engines call this only while self.log is not None)
+        log, m, (v, x, *_) = cast("dict[str, list]", self.log), self.m, self.out
         log["time"].append(float(m.time[0]))
         log["F_e"].append(self.true_force())
         log["F_sensor"].append(m.force[0].copy())
@@ -210,7 +242,7 @@ class _Batch:
 
     def result(self, plant: Any, faults_injected: int = 0) -> Result:
         """The logged episode of robot 0 as a run's trajectory."""
-        log = self.log
+        log = cast("dict[str, list]", self.log)   # start_log made it (a recorded episode: EnvConfig.record)
         signals = {name: np.array(log[name]) for name in SIGNALS}
         body = {name: np.array(log[name]) for name in ("body_height", "pitch", "roll")} if self.n == 6 else {}
         robot = core.CompiledController(self.params, (self.n,), self.leg_names)   # its counters, on robot 0's rows
@@ -286,7 +318,8 @@ class ReducedBatch(_Batch):
             cs = _shard(self.cs, lo, hi)
             m = core.MeasurementArrays(*(a[rows] for a in self.m))
             o = (*(a[rows] for a in self.out[:4]), diag)
-            work = core.scratch(self.n, self.cs.pred_w.shape[2]) if lo else self.work
+            # the state: init_rows set it just before (reset_rows)
+            work = core.scratch(self.n, cast(core.ControllerState, self.cs).pred_w.shape[2]) if lo else self.work
             toff, ioff = self.toff[lo:hi + 1], self.ioff[lo:hi + 1]
             common = (self.packed.f, self.packed.i, cs, self.sc[rows])
             tail = (work, self.sig[rows], self.sums[rows], self.op, 1, self.rel0[rows], self.z0[rows],
@@ -301,7 +334,8 @@ class ReducedBatch(_Batch):
                                  self.level, self.period, 1, *m, *o, *tail)
             out.append(list(args))
         kernel = sc_mod.hex_batch if self.six else sc_mod.leg_batch
-        self._kernel = entry_point(kernel, out[0])
+        # entry_point only iterates its arguments: a list does (its annotation in kernels.py says tuple)
+        self._kernel = entry_point(kernel, cast(tuple, out[0]))
         return out
 
     # the kernels' argument positions: the periods to run, the diagnostics, the reward's periods
@@ -395,7 +429,7 @@ class PlantLoop(_Batch):
 
     def __init__(self, built: Built, layout: Layout):
         super().__init__([built], layout)
-        self._step = None
+        self._step: Callable[..., Any] | None = None
         self.reset_rows(np.array([0]), [built])
 
     def reset_rows(self, rows, builts: list[Built]) -> None:
@@ -514,7 +548,7 @@ def _terrain_of(plant: Any):
     return terrain_tables(terrain, np.asarray(plant.py, float), ROAD_SAMPLER)
 
 
-def engine_for(builts: list[Built], layout: Layout) -> _Batch:
+def engine_for(builts: list[Built], layout: Layout) -> ReducedBatch | PlantLoop:
     """The engine of a batch: compiled reduced robots where every robot's run would be one compiled loop
     (reduced, fault-free, numba: ``Built.compiled_loop``), else one robot's plant loop."""
     if all(b.compiled_loop for b in builts):

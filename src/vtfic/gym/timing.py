@@ -11,6 +11,7 @@ import tempfile
 import time
 import warnings
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 
@@ -31,7 +32,8 @@ def _median(fn, repeats: int) -> float:
 def single_step_us(repeats: int, steps: int = 2000, plant: str = "hexapod") -> float:
     """One :class:`VtficEnv` step from Python [µs] (the reduced robot, a residual over recommended)."""
     env = VtficEnv(plant=plant)
-    actions = [np.zeros(env.action_space.shape, np.float32) for _ in range(steps)]
+    # the action space is a Box (Layout.action_space): its shape is a tuple
+    actions = [np.zeros(cast(tuple[int, ...], env.action_space.shape), np.float32) for _ in range(steps)]
     walls = []
     for _ in range(repeats + 1):   # the first: compiles or loads the kernels
         env.reset(seed=0)
@@ -72,6 +74,7 @@ def mujoco_step_ratio(repeats: int) -> dict | None:
         return None
     env = VtficEnv(plant="mujoco", set={"run.x_end": 0.5})
     env.reset(seed=0)
+    assert env.built is not None   # reset just above built it
     sc = env.built.scenario
     periods = env.total
     zero = np.zeros(6, np.float32)
@@ -93,7 +96,8 @@ def onnx_policy_cost(repeats: int) -> dict:
 
     from .policy import export_linear
     env = VtficEnv()
-    size = env.observation_space.shape[0]
+    # the default options' observation space is a Box (not privileged): its shape is a tuple
+    size = cast(tuple[int, ...], env.observation_space.shape)[0]
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "policy.onnx"
         export_linear(path, np.zeros((6, size)), np.zeros(6), env.cfg)
@@ -101,6 +105,7 @@ def onnx_policy_cost(repeats: int) -> dict:
         x = np.zeros((1, size), np.float32)
         inference = _median(lambda: [session.run(None, {"obs": x}) for _ in range(1000)], repeats) / 1000 * 1e6
         env.reset(seed=0)
+        assert env.built is not None   # reset just above built it
         sc = env.built.scenario
         periods = env.total
         policy = _median(lambda: run_scenario(sc.replace({"control.preset": str(path)})), repeats)
@@ -115,9 +120,10 @@ def figures(repeats: int, quick: bool) -> dict:
     (None without MuJoCo); Gymnasium's warnings silenced."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")   # Gymnasium's advice on unbounded boxes
-        out = {"single_step_us": {"hexapod": single_step_us(repeats), "leg": single_step_us(repeats, plant="leg")},
-               "vector": [vector_steps_per_s(n, repeats) for n in ((256,) if quick else (256, 1024))],
-               "onnx_policy": onnx_policy_cost(max(1, min(repeats, 3)))}
+        out: dict[str, Any] = {
+            "single_step_us": {"hexapod": single_step_us(repeats), "leg": single_step_us(repeats, plant="leg")},
+            "vector": [vector_steps_per_s(n, repeats) for n in ((256,) if quick else (256, 1024))],
+            "onnx_policy": onnx_policy_cost(max(1, min(repeats, 3)))}
         if not quick:
             out["vector_one_thread"] = vector_steps_per_s(1024, repeats, threads=1)
         out["mujoco"] = mujoco_step_ratio(max(1, min(repeats, 3)))

@@ -34,6 +34,7 @@ import math
 import struct
 import threading
 import time
+from typing import TYPE_CHECKING, cast
 from urllib.parse import urlparse
 
 import numpy as np
@@ -48,6 +49,9 @@ except ImportError:  # pragma: no cover
 from ..validation import ConfigError
 from . import cia402 as c
 from .plant import HardwarePlant
+
+if TYPE_CHECKING:
+    from canopen.network import PeriodicMessageTask
 
 
 def parse_url(url: str) -> tuple[str, str]:
@@ -88,15 +92,17 @@ class CanopenPlant(HardwarePlant):
         self.first_malformed: str | None = None
         self._good: dict[tuple[int, int], bytes] = {}   # each TPDO's last data of the right length
         self._notify = self.network.notify
-        self.network.notify = self._dispatch   # the listener looks it up per frame
+        # replaced on purpose: the listener looks it up per frame
+        self.network.notify = self._dispatch   # type: ignore[method-assign]  # on purpose
         self._lost = [False] * 7
         self._reset_requested = [False] * 6
-        self._heartbeat_task = None
+        self._heartbeat_task: PeriodicMessageTask | None = None
         self._closed = False
         for j, node in enumerate(self.drives + [self.imu]):   # heartbeats and EMCY are watched from the start
-            node.nmt.add_heartbeat_callback(lambda _s, j=j: self._heartbeat(j))
+            # mypy cannot infer a lambda with a default (j=j); both match their callback types (false positives)
+            node.nmt.add_heartbeat_callback(lambda _s, j=j: self._heartbeat(j))  # type: ignore[misc]  # j=j
             if j < 6:
-                node.emcy.add_callback(lambda entry, j=j: self._emcy(j, entry))
+                node.emcy.add_callback(lambda entry, j=j: self._emcy(j, entry))  # type: ignore[misc]  # j=j
 
     def _dispatch(self, can_id: int, data: bytearray, timestamp: float) -> None:
         """One received frame to the library's subscribers; a frame they cannot parse is dropped and counted
@@ -119,21 +125,25 @@ class CanopenPlant(HardwarePlant):
             node.sdo[0x1016][1].raw = consumer
             node.sdo[0x1017].raw = cfg.heartbeat_ms
             for number, entries in ((1, (c.CONTROLWORD, c.TARGET_VELOCITY)),):
-                self._map(node.rpdo[number], 0x200 + node.id, entries)
-            self._map(node.tpdo[1], 0x180 + node.id, (c.STATUSWORD, c.VELOCITY_ACTUAL))
-            self._map(node.tpdo[2], 0x280 + node.id, (c.POSITION_ACTUAL, cfg.force_object))
+                self._map(node.rpdo[number], 0x200 + cast(int, node.id), entries)   # added with its id (__init__)
+            self._map(node.tpdo[1], 0x180 + cast(int, node.id), (c.STATUSWORD, c.VELOCITY_ACTUAL))
+            self._map(node.tpdo[2], 0x280 + cast(int, node.id), (c.POSITION_ACTUAL, cfg.force_object))
             if node.sdo[c.MODES_DISPLAY].raw != c.CSV:
                 raise ConfigError(f"leg drive {node.id}: refused CSV mode (0x6061 = {node.sdo[c.MODES_DISPLAY].raw})")
         objs = cfg.imu_objects
         for k, pair in enumerate(c.IMU_FIELDS, start=1):
-            self._map(self.imu.tpdo[k], 0x80 + 0x100 * k + self.imu.id, tuple(getattr(objs, n) for n in pair))
+            self._map(self.imu.tpdo[k], 0x80 + 0x100 * k + cast(int, self.imu.id),   # added with its id (__init__)
+                      tuple(getattr(objs, n) for n in pair))
         for j, node in enumerate(self.drives):
             node.tpdo[1].add_callback(lambda m, j=j: self._arrived(j, 1, m))
             node.tpdo[2].add_callback(lambda m, j=j: self._arrived(j, 2, m))
         for k in self._imu_pdos:
             self.imu.tpdo[k].add_callback(lambda m, k=k: self._arrived(6, k, m))
         self.network.nmt.state = "OPERATIONAL"
-        self._heartbeat_task = self.network.send_periodic(0x700 + cfg.master_node_id, [0x05], cfg.heartbeat_ms / 1e3)
+        # canopen annotates data as bytes, but hands it to can.Message, which takes a list of ints too
+        self._heartbeat_task = self.network.send_periodic(0x700 + cfg.master_node_id,
+                                                          [0x05],  # type: ignore[arg-type]  # the stub (above)
+                                                          cfg.heartbeat_ms / 1e3)
 
     @staticmethod
     def _map(pdo, cob_id: int, indices: tuple[int, ...]) -> None:
@@ -292,7 +302,7 @@ class CanopenPlant(HardwarePlant):
             self.pacer.returned()
         if m is None:   # nothing whole arrived: the last measurement again, with its old time stamp
             self.counters["missed_cycles"] += 1
-            return self._meas
+            return cast(Measurement, self._meas)   # set by reset(), which comes first (the plant protocol)
         self._advance_odometry(m, period)
         self._meas = m
         return m

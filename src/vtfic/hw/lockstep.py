@@ -25,6 +25,8 @@ from __future__ import annotations
 import hashlib
 import json
 import time
+from collections.abc import Sequence
+from typing import Any, cast
 
 import numpy as np
 
@@ -87,7 +89,8 @@ class Greeting:
         ``peer_nonce`` (zeros from the host)."""
         link = self.link
         digests = tuple(self.digests) + (0,) * (p.MAX_SECTIONS - len(self.digests))
-        return p.Hello(p.VERSION, p.OLDEST, self.role, len(self.sections), self.hash, link.nonce,
+        # link.nonce: drawn by open_session (opening) or on the peer's opening Hello (greet) before any Hello
+        return p.Hello(p.VERSION, p.OLDEST, self.role, len(self.sections), self.hash, cast(bytes, link.nonce),
                        link.peer_nonce if link.peer_nonce is not None and self.role != ROLE_HOST else NO_NONCE,
                        digests)
 
@@ -100,6 +103,8 @@ class Greeting:
     def values(self, sections: list[str]) -> list[p.ConfigValues]:
         """Our values of ``sections`` as ConfigValues frames (a value too long for one frame goes as its digest)."""
         pairs = flat({name: self.data[name] for name in sections})
+        chunks: list[dict[str, Any]]
+        current: dict[str, Any]
         chunks, current = [], {}
         for key, value in sorted(pairs.items()):
             if len(json.dumps({key: value})) > p.MAX_TEXT // 2:
@@ -112,7 +117,7 @@ class Greeting:
         return [p.ConfigValues(json.dumps({"values": c, "final": k == len(chunks) - 1}))
                 for k, c in enumerate(chunks)]
 
-    def refuse(self, hello: p.Hello, peer: str, pending: list = ()) -> p.ProtocolError:
+    def refuse(self, hello: p.Hello, peer: str, pending: Sequence[p.Frame] = ()) -> p.ProtocolError:
         """After a Hello with another configuration hash: send our values of the differing sections, take the
         peer's (from ``pending``, the frames that came after its Hello, then up to :data:`MISMATCH_WAIT_S`),
         and return the error that names each key that differs."""
@@ -148,22 +153,26 @@ class Greeting:
 
 def _states(m: Measurement) -> list[tuple[p.Message, int]]:
     """A measurement as six LegState and one BodyState (the reduced plants have no cylinders: zeros)."""
-    out = []
+    out: list[tuple[p.Message, int]] = []
     for j in range(6):
         force = float(m.force[j])
         out.append((p.LegState(force, float(m.foot_height[j]), float(m.foot_velocity[j]), (0.0,) * 6, (0.0,) * 6,
                                (STATUS_ENABLED,) * 6, 0, int(force > 0.0)), j))
     f = m.specific_force
     measured = f is not None and bool(np.all(np.isfinite(f)))
-    out.append((p.BodyState(float(m.roll), float(m.pitch), float(m.roll_rate or 0.0), float(m.pitch_rate or 0.0),
-                            float(m.body_height), float(m.speed),
-                            tuple(float(v) for v in np.reshape(f, 3)) if measured else (0.0, 0.0, 0.0),
+    # a six-leg plant (the fake serves no other) reports its attitude and height; f is not None when measured
+    out.append((p.BodyState(float(cast(float, m.roll)), float(cast(float, m.pitch)), float(m.roll_rate or 0.0),
+                            float(m.pitch_rate or 0.0), float(cast(float, m.body_height)), float(m.speed),
+                            tuple(float(v) for v in np.reshape(cast(np.ndarray, f), 3)) if measured
+                            else (0.0, 0.0, 0.0),
                             int(measured)), p.BODY_LEG))
     return out
 
 
 class FakeHardware:
     """A scenario's six-leg plant served over a link, one period per round of commands."""
+
+    answered: int   # the command rounds answered in real time: set by serve_realtime (vtfic.hw.realtime)
 
     def __init__(self, scenario, link: Link, plant_kind: str | None = None, log=None):
         from ..sim.scenario import build
@@ -208,7 +217,8 @@ class FakeHardware:
         if hello.nonce == self._greeted_nonce:
             if not self.commanded:
                 self.link.send(self.greeting.hello())
-                self.send_states(self._first_sent)
+                # a nonce greeted before: _first_sent was set with it (below)
+                self.send_states(cast(Measurement, self._first_sent))
             return None
         self.link.send(self.greeting.hello())
         p.negotiate(hello)
@@ -267,7 +277,8 @@ class FakeHardware:
                         pending.clear()
                         m = self.advance(command, self.period, now)
                         now += self.period
-                        self.send_states(m)
+                        # link faults are refused above, so no state is lost: advance returns one
+                        self.send_states(cast(Measurement, m))
                         self.steps += 1
                         if self.steps > self.periods + 1:
                             return "the run ended"
@@ -405,7 +416,7 @@ class HostPlant(HardwarePlant):
             if self.pacer is not None:
                 self.pacer.missed += 1
                 self.pacer.returned()
-            return self._meas
+            return cast(Measurement, self._meas)   # set by reset(), which comes first (the plant protocol)
         self._advance_odometry(m, period)
         self._meas = m
         if self.pacer is not None:

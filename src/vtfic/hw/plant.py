@@ -22,6 +22,7 @@ import sys
 import threading
 import time
 from contextlib import contextmanager
+from typing import cast
 
 from ..interfaces import LEGS, Measurement, leg_positions
 from ..plants.base import PlantBase, PlantFaults
@@ -110,17 +111,20 @@ class HardwarePlant(PlantBase):
 
     def _advance_odometry(self, m: Measurement, period: float) -> None:
         """The body's x from the reported speed (trapezoid: exact at constant speed)."""
-        if math.isfinite(m.speed) and math.isfinite(self._meas.speed):
-            self.xb += 0.5 * (self._meas.speed + m.speed) * period
+        # self._meas: set by reset(), which comes first (the plant protocol)
+        if math.isfinite(m.speed) and math.isfinite(cast(Measurement, self._meas).speed):
+            self.xb += 0.5 * (cast(Measurement, self._meas).speed + m.speed) * period
 
     def signals(self) -> dict:
         """The host's view for the logs, per leg (6,) unless noted: foot x [m] from odometry, the terrain height
         under it [m], the foot's height in the world from the last measurement (body height, attitude and the foot
         in the leg frame) [m], and the body's height [m], pitch and roll [rad] (scalars)."""
-        m = self._meas
+        m = cast(Measurement, self._meas)   # set by reset(), which comes first (the plant protocol)
         foot_x = self.xb + self.px
         h, _, _ = self.sampler.sample(foot_x)
-        world = m.body_height + self.px * math.sin(m.pitch) + self.py * math.sin(m.roll) + m.foot_height
+        # the hardware always reports the body's attitude (HostPlant, CanopenPlant: a float, NaN when missing)
+        world = (m.body_height + self.px * math.sin(cast(float, m.pitch)) + self.py * math.sin(cast(float, m.roll))
+                 + m.foot_height)
         return {"foot_x": foot_x, "terrain_height": h, "foot_height": world, "body_height": m.body_height,
                 "pitch": m.pitch, "roll": m.roll}
 

@@ -37,7 +37,7 @@ import math
 import struct
 import zlib
 from dataclasses import dataclass, fields
-from typing import ClassVar
+from typing import Any, ClassVar, cast
 
 MAGIC = b"VTFC"
 VERSION = 2              # the newest protocol this side speaks (2: accelerometer, negotiation, tags)
@@ -172,8 +172,8 @@ class ConfigValues:
 
 
 Message = LegCommand | LegState | BodyState | Heartbeat | EStop | Reset | Hello | ConfigValues
-MESSAGES: dict[int, type] = {m.TYPE: m for m in (LegCommand, LegState, BodyState, Heartbeat, EStop, Reset, Hello,
-                                                 ConfigValues)}
+MESSAGES: dict[int, type[Message]] = {m.TYPE: m for m in (LegCommand, LegState, BodyState, Heartbeat, EStop, Reset,
+                                                            Hello, ConfigValues)}
 _PAYLOAD = {t: struct.Struct(m.FORMAT) for t, m in MESSAGES.items() if m.FORMAT}
 TEXT_TYPES = {ConfigValues.TYPE}
 
@@ -246,14 +246,14 @@ class Frame:
     message: Message
 
 
-def payload_size(kind: type) -> int:
+def payload_size(kind: type[Message]) -> int:
     """The payload's size [bytes] of a fixed-size message type."""
     return _PAYLOAD[kind.TYPE].size
 
 
 def _flatten(message: Message) -> tuple:
     groups = getattr(message, "GROUPS", {})
-    out = []
+    out: list[Any] = []
     for f in fields(message):
         v = getattr(message, f.name)
         if f.name in groups:
@@ -285,7 +285,7 @@ _BYTES = {"config_hash": 32, "nonce": 16, "peer_nonce": 16}   # Hello's byte fie
 
 def _payload(message: Message) -> bytes:
     if message.TYPE in TEXT_TYPES:
-        text = message.text.encode("utf-8")
+        text = cast(ConfigValues, message).text.encode("utf-8")   # TEXT_TYPES holds only ConfigValues.TYPE
         if len(text) > MAX_TEXT:
             raise ProtocolError(f"{type(message).__name__}.text: {len(text)} bytes, at most {MAX_TEXT}")
         return text
@@ -349,45 +349,47 @@ class Decoder:
     def decode(self, data: bytes) -> Frame | None:
         """The frame in ``data``, or None (counted) when it must not be used."""
         if len(data) < HEADER_SIZE + TRAILER_SIZE:
-            return self._reject("truncated")
+            return self._reject("truncated")  # type: ignore[func-returns-value]  # None on purpose
         magic, version, kind, leg, flags, seq, echo, stamp, length, reserved = HEADER.unpack_from(data)
         if magic != MAGIC:
-            return self._reject("bad_magic")
+            return self._reject("bad_magic")  # type: ignore[func-returns-value]  # None on purpose
         if not OLDEST <= version <= VERSION:
             if kind == Hello.TYPE:
                 self.foreign_version = version
-            return self._reject("bad_version")
+            return self._reject("bad_version")  # type: ignore[func-returns-value]  # None on purpose
         if kind not in MESSAGES:
-            return self._reject("bad_type")
+            return self._reject("bad_type")  # type: ignore[func-returns-value]  # None on purpose
         if length != _PAYLOAD[kind].size if kind not in TEXT_TYPES else length > MAX_TEXT:
-            return self._reject("bad_length")
+            return self._reject("bad_length")  # type: ignore[func-returns-value]  # None on purpose
         tag = TAG_SIZE if flags & FLAG_TAG else 0
         size = HEADER_SIZE + length + tag + TRAILER_SIZE
         if len(data) != size:
-            return self._reject("truncated" if len(data) < size else "bad_length")
+            return self._reject(  # type: ignore[func-returns-value]  # None on purpose
+                "truncated" if len(data) < size else "bad_length")
         (crc,) = TRAILER.unpack_from(data, size - TRAILER_SIZE)
         if crc != zlib.crc32(data[:size - TRAILER_SIZE]):
-            return self._reject("bad_crc")
+            return self._reject("bad_crc")  # type: ignore[func-returns-value]  # None on purpose
         if reserved != 0:
-            return self._reject("bad_reserved")
+            return self._reject("bad_reserved")  # type: ignore[func-returns-value]  # None on purpose
         if self.auth is None:
             if tag:
-                return self._reject("unexpected_tag")
+                return self._reject("unexpected_tag")  # type: ignore[func-returns-value]  # None on purpose
         elif not tag:
-            return self._reject("no_tag")
+            return self._reject("no_tag")  # type: ignore[func-returns-value]  # None on purpose
         else:
             expected = self.auth.tag(kind, data[:HEADER_SIZE + length], sending=False)
             if expected is None or not hmac.compare_digest(expected, data[HEADER_SIZE + length:size - TRAILER_SIZE]):
-                return self._reject("bad_tag")
+                return self._reject("bad_tag")  # type: ignore[func-returns-value]  # None on purpose
         if kind in TEXT_TYPES:
             try:
-                message: Message = MESSAGES[kind](data[HEADER_SIZE:HEADER_SIZE + length].decode("utf-8"))
+                message: Message = cast("type[ConfigValues]", MESSAGES[kind])(   # TEXT_TYPES: ConfigValues only
+                    data[HEADER_SIZE:HEADER_SIZE + length].decode("utf-8"))
             except UnicodeDecodeError:
-                return self._reject("bad_text")
+                return self._reject("bad_text")  # type: ignore[func-returns-value]  # None on purpose
         else:
             values = _PAYLOAD[kind].unpack_from(data, HEADER_SIZE)
             if any(isinstance(v, float) and not math.isfinite(v) for v in values):
-                return self._reject("non_finite")
+                return self._reject("non_finite")  # type: ignore[func-returns-value]  # None on purpose
             message = _unflatten(MESSAGES[kind], values)
         self.accepted += 1
         return Frame(Header(kind, leg, flags, seq, echo, stamp), message)

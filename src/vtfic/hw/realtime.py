@@ -28,7 +28,7 @@ import time
 
 import numpy as np
 
-from ..interfaces import Command
+from ..interfaces import Command, Measurement
 from . import protocol as p
 
 SPIN = 150e-6      # [s] spun at the end of each wait (sleep is too coarse below this)
@@ -138,11 +138,11 @@ class Pacer:
 class _LegSide:
     """The fake's real-time state: the newest command per leg, the EStop latch, the round being heard."""
 
-    def __init__(self, fake):
+    def __init__(self, fake) -> None:
         self.fake, self.link = fake, fake.link
         self.newest: dict[int, tuple[p.LegCommand, float]] = {}   # leg → (command, arrival time)
         self.round: set[int] = set()      # legs heard since the last answer
-        self.latest = None                # the newest measurement: the answer to a whole round
+        self.latest: Measurement | None = None   # the newest measurement: the answer to a whole round
         self.flags = p.FLAG_ENABLE
         self.estop = self.started = False
         self.last_heard = time.monotonic()

@@ -24,6 +24,7 @@ import random
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -68,7 +69,7 @@ class FaultyTransport:
             else:
                 out.append(frame)
             if self._held[way] is not None:   # the held frame goes after the one that overtook it
-                out.append(self._held[way])
+                out.append(cast(bytes, self._held[way]))   # not None: checked just above
                 self._held[way] = None
         return out
 
@@ -104,10 +105,13 @@ def resident_mib() -> float:
 
 
 def _mcap_periods(path: Path) -> int | None:
-    """How many ``/body`` messages (one per period) the MCAP file holds."""
+    """How many ``/body`` messages (one per period) the MCAP file holds; None when it has no summary or no
+    statistics to count them from (a log cut short: the soak reports it as incomplete)."""
     from mcap.reader import make_reader
     with open(path, "rb") as fh:
         summary = make_reader(fh).get_summary()
+    if summary is None or summary.statistics is None:
+        return None
     channels = {cid: ch.topic for cid, ch in summary.channels.items()}
     return sum(n for cid, n in summary.statistics.channel_message_counts.items() if channels.get(cid) == "/body")
 
@@ -149,7 +153,8 @@ def soak(minutes: float, seed: int = 0, segment_s: float = SEGMENT_S,
                 fake.wait(30)
             if live is not None:
                 path = live.finish(run.result, run.metrics)
-                out["mcap_complete"].append(_mcap_periods(Path(path)) == len(run.result.time))
+                # a LiveLog with a file: finish returns the file's path
+                out["mcap_complete"].append(_mcap_periods(Path(cast(Path, path))) == len(run.result.time))
             v = run.result.signals["cmd_velocity"]
             out["unsafe_commands"] += run.metrics["commands_beyond_limits"] + run.metrics["non_finite_commands"]
             out["largest_velocity_jump_m_s"] = max(out["largest_velocity_jump_m_s"],

@@ -54,7 +54,7 @@ class Transport(Protocol):
 class InprocTransport:
     """One end of an in-process pair (:meth:`pair`)."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self._inbox: deque[bytes] = deque()
         self.peer: InprocTransport | None = None
 
@@ -146,6 +146,7 @@ class UdpTransport:
     def receive(self, deadline: float) -> list[bytes]:
         """The datagrams (at most :data:`MAX_BATCH`, each up to :data:`MAX_FRAME` bytes) waiting now, or else the
         first ones to come by ``deadline`` (``time.monotonic()`` [s]); their senders go to ``senders``."""
+        out: list[bytes]
         out, self.senders = [], []
         while len(out) < self.MAX_BATCH:
             try:

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -89,7 +90,7 @@ def _segments(profile, x0: float, x1: float) -> list[tuple[float, float, float, 
             pieces[-1][2], pieces[-1][3] = xs[i + 1], h[i + 1]
         else:
             pieces.append([xs[i], h[i], xs[i + 1], h[i + 1], slope])
-    return [tuple(p[:4]) for p in pieces]
+    return cast(list[tuple[float, float, float, float]], [tuple(p[:4]) for p in pieces])   # (x_a, h_a, x_b, h_b)
 
 
 def _terrain(spec: mujoco.MjSpec, terrain: TrackTerrain, x_range: tuple[float, float], mu: float) -> None:
@@ -223,6 +224,7 @@ def build_spec(p: MujocoParams, terrain: TrackTerrain, x_range: tuple[float, flo
                                       rgba=[0.8, 0.8, 0.82, 1])
                 ten.wrap_site(f"{leg}_a{j}")
                 ten.wrap_site(f"{leg}_b{j}")
+        assert plate is not None   # closed legs: set at j == 0 of the loop over the six struts
         _inertial(plate, plate_mass, [0.03, 0.03, 0.05])
         plate.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[geo.plate_radius + 0.02, 0.012], mass=0,
                        rgba=[0.6, 0.6, 0.65, 1], **no_collide)

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -37,6 +38,9 @@ from .compiled import sense
 from .engine import mujoco
 from .params import MujocoParams
 from .servo import ADRC
+
+if TYPE_CHECKING:
+    from .video import Recorder
 
 CLOSURE_EVERY = 10   # control periods between loop-closure residual samples
 WARNING_EVERY = 10   # control periods between checks of MuJoCo's (cumulative) warning counters
@@ -77,6 +81,7 @@ class MujocoPlant(PlantBase):
         self.r, self.dt, self.x_start, self.mass = wheel_radius, dt, x_start, mass
         self.velocity_limit = velocity_limit
         self.bandwidth = bandwidth_hz
+        self._lag_period: float | None   # the period the lag was computed for (None: not yet)
         self._lag_period, self._lag = None, 0.0
         self.initial_force = mass * GRAVITY / 6.0 if initial_force is None else initial_force
         self.px, self.py = leg_positions(spacing)
@@ -108,13 +113,14 @@ class MujocoPlant(PlantBase):
         self.closed = params.legs == "closed"
         self.adrc = ADRC(params.servo, period, 36) if params.servo.kind == "adrc" else None
         self.period = period
-        self.video = None
+        self.video: Recorder | None = None
         self.reset()
         inertia = M.composite_inertia(self.model, self.data)   # level, at rest, after the reset's settling
         self.body_inertia = (float(inertia[0, 0]), float(inertia[1, 1]))
         self.leg_mass = M.moving_leg_mass(self.model)
         mass = self.model.body_mass[1:]
-        com_z = float(mass @ self.data.xipos[1:, 2] / mass.sum())
+        # mass: rebound to the model's body masses (an array) just above
+        com_z = float(mass @ self.data.xipos[1:, 2] / cast(Any, mass).sum())
         self.contact_depth = com_z - float(np.mean(self.data.xpos[self.layout.wheel_bodies, 2])) + self.r
 
     # -- reset ------------------------------------------------------------------------
@@ -147,7 +153,7 @@ class MujocoPlant(PlantBase):
         self.ref_rate = np.zeros(6)
         if self.adrc is not None:
             self.adrc.reset(lengths.ravel(), self._static_strut_forces().ravel())
-        self._ell_ref = None
+        self._ell_ref: np.ndarray | None = None
         self._servo(0.0)
         # settle at rest with the servos holding the nominal legs, then start at v0 from x_start at
         # t = 0.  The settled trunk keeps a tilt of a few 0.01° (stiff legs on the ground share the load
@@ -202,7 +208,7 @@ class MujocoPlant(PlantBase):
         self._R, self._p, _, J = self.kin.forward(self._lengths(), self._R, self._p)
         rate = self.kin.twist(J, self._rates())[:, 2]
         foot = self._foot_from_pose()
-        R_WB = np.zeros(9)
+        R_WB: np.ndarray = np.zeros(9)
         mujoco.mju_quat2Mat(R_WB, sd[lay.quat_adr:lay.quat_adr + 4])
         R_WB = R_WB.reshape(3, 3)
         force_w = sd[lay.force_adr[:, None] + np.arange(3)]           # (6, 3) ground push on each wheel

@@ -74,9 +74,10 @@ class Recorder:
         import imageio.v2 as imageio
         self.path.parent.mkdir(parents=True, exist_ok=True)
         tmp = self.path.with_name(self.path.name + ".part" + self.path.suffix)
+        # imageio's stub types the frames as list[ArrayLike], and a list is invariant: a list of arrays is refused
         if self.path.suffix.lower() == ".gif":
-            imageio.mimsave(tmp, self.frames, duration=1.0 / self.fps, loop=0)
+            imageio.mimsave(tmp, self.frames, duration=1.0 / self.fps, loop=0)  # type: ignore[arg-type]
         else:
-            imageio.mimsave(tmp, self.frames, fps=self.fps, macro_block_size=8)
+            imageio.mimsave(tmp, self.frames, fps=self.fps, macro_block_size=8)  # type: ignore[arg-type]
         os.replace(tmp, self.path)
         self.renderer.close()

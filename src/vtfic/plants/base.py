@@ -65,7 +65,7 @@ class PlantBase:
     """Defaults of the optional parts of :class:`Plant`: nothing to close, no extra metrics, no video."""
 
     supports_video = False
-    body_inertia = None
+    body_inertia: tuple[float, float] | None = None
     leg_mass = 0.0
     contact_depth = 0.0
 

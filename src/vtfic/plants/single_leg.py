@@ -23,12 +23,16 @@ fraction of the control period).
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..interfaces import Command, Measurement
 from ..terrain import Profile
 from .base import STOP_DECELERATION, PlantBase, PlantFaults, substeps
+
+if TYPE_CHECKING:
+    from ..terrain.field import TrackProfile
 
 
 class SingleLegPlant(PlantBase):
@@ -40,7 +44,7 @@ class SingleLegPlant(PlantBase):
 
     leg_names = ("RM",)
 
-    def __init__(self, terrain: Profile, speed: float, *, contact_model: str = "P1", m_e: float = 66.7,
+    def __init__(self, terrain: Profile | TrackProfile, speed: float, *, contact_model: str = "P1", m_e: float = 66.7,
                  b_e: float = 4000.0, k_e: float = 5000.0, dt: float = 2.5e-4, x_start: float = 0.0,
                  actuator: str = "ideal", bandwidth_hz: float = 20.0, damping_ratio: float = 0.9,
                  velocity_limit: float = 1.0, body_height: float = 0.8, stroke: tuple[float, float] = (0.4, 1.2),

@@ -102,7 +102,7 @@ def decimate(x: np.ndarray, y: np.ndarray, points: int = DISPLAY_POINTS) -> tupl
     if n <= points:
         return np.asarray(x), np.asarray(y)
     bounds = np.linspace(0, n, points // 2 + 1).astype(int)
-    keep = []
+    keep: list[int] = []
     for lo, hi in zip(bounds[:-1], bounds[1:]):
         seg = y[lo:hi]
         a, b = lo + int(np.argmin(seg)), lo + int(np.argmax(seg))

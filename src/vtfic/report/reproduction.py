@@ -7,6 +7,7 @@ the tables comes from ``results`` and is written to results.json as well.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any, cast
 
 from .. import reference as paper
 from ..analysis.verdict import Verdict
@@ -49,7 +50,7 @@ def claims_table(verdicts: list[Verdict], mujoco: list[Verdict] | None = None) -
     mj = {v.id: v for v in mujoco or []}
     out = []
     for v in verdicts:
-        cells = [{"ours": v.ours, "verdict": v.verdict, "evidence": v.evidence}]
+        cells: list[dict[str, Any]] = [{"ours": v.ours, "verdict": v.verdict, "evidence": v.evidence}]
         if mujoco is not None:
             m = mj.get(v.id)
             cells.append({"ours": m.ours, "verdict": m.verdict, "evidence": mujoco_key(m.evidence)}
@@ -199,8 +200,8 @@ def sections(results: dict, figures: dict, meta: dict) -> list[tuple[str, str]]:
         + (" — **fast mode** (fewer speeds and K values)" if meta.get("fast") else "") + ". Control period "
         "1 ms. Every number here is also in `results.json`; the option choices are in docs/controller.md, the "
         "terrain shapes in docs/terrain.md.", ""]))]
-    if results.get("claims"):
-        out.append(("claims", claims_section(stored_verdicts(results, "claims"),
+    if results.get("claims"):   # so stored_verdicts(results, "claims") is not None
+        out.append(("claims", claims_section(cast(list[Verdict], stored_verdicts(results, "claims")),
                                              stored_verdicts(results, "mujoco_claims"))))
     six_leg = (("hexapod_single_slope", hex_single_slope_section), ("hexapod_muddy_road", muddy_section),
                ("hexapod_multi_slope", multi_section))
@@ -248,7 +249,9 @@ def html(results: dict, figures: dict[str, bytes], traces: dict[str, dict], meta
     verdict badges, interactive figures where traces exist."""
     from . import page
     parts = [s for s in sections(results, figures, meta) if s[0] != "claims"]
-    claims = (claims_table(stored_verdicts(results, "claims"), stored_verdicts(results, "mujoco_claims"))
+    # stored_verdicts(results, "claims") is not None where results.get("claims") is truthy
+    claims = (claims_table(cast(list[Verdict], stored_verdicts(results, "claims")),
+                           stored_verdicts(results, "mujoco_claims"))
               if results.get("claims") else None)
     return page.render(parts, claims, figures, traces, "vtfic reproduction")
 
@@ -258,6 +261,7 @@ def write(out: Path, results: dict, figures: dict[str, bytes], meta: dict,
     """Write figures/ (the PNGs and, for figures drawn with their data, NAME.json traces), results.json,
     then report.md and report.html rendered from them (:func:`render_from`)."""
     out = Path(out)
+    data: bytes | dict   # a figure's PNG, then a trace
     for name, data in figures.items():
         write_atomic(out / "figures" / name, data)
     for name, data in (traces or {}).items():

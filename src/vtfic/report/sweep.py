@@ -12,6 +12,7 @@ drawn from ``figures/heat_….json``.
 from __future__ import annotations
 
 from collections import defaultdict
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -56,7 +57,7 @@ def metric_against_key(rows: list[dict], metric: str, key: str) -> bytes:
     return plots.png(fig)
 
 
-def heat_map_grids(rows: list[dict], metric: str, x: str, y: str, facets: list[str] = ()) -> dict:
+def heat_map_grids(rows: list[dict], metric: str, x: str, y: str, facets: Sequence[str] = ()) -> dict:
     """The mean of ``metric`` in each (x, y) cell, one grid per combination of the ``facets`` keys' values
     (the other grid keys, e.g. one per preset): what the PNG and the interactive heat map show."""
     ok = [r for r in rows if r["status"] == "ok" and isinstance(r.get(metric), (int, float))]
@@ -103,7 +104,7 @@ def heat_map(grids: dict) -> bytes:
     return plots.png(fig, grids)   # inside plots.deferred() the grids come along for the interactive page
 
 
-def write_summary(out: Path, spec, rows: list[dict], requests: list[tuple[str, ...]] = ()) -> None:
+def write_summary(out: Path, spec, rows: list[dict], requests: Sequence[tuple[str, ...]] = ()) -> None:
     """``summary.md`` and ``figures/`` of a finished sweep (every file written atomically); ``requests``:
     ``(METRIC, KEY)`` and ``(METRIC, X, Y)`` requests (:func:`vtfic.sweep.plot_requests`)."""
     out = Path(out)

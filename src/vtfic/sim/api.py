@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import cast
 
 from ..analysis import metrics as metrics_mod
 from ..parallel import parallel_map
@@ -168,5 +169,5 @@ def run_batch(scenarios: list[Scenario], workers: int | None = None,
             out[i] = run
         done += len(rest)
         report()
-    return out
+    return cast(list[Run], out)   # every index filled: each scenario is in by_kind or in rest
 

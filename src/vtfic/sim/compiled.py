@@ -18,7 +18,7 @@ The terrain under the wheels comes from :mod:`vtfic.terrain.compiled`.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import numpy as np
 
@@ -159,6 +159,9 @@ def leg_step(sc, lp, tt, v_in, p_in, stop, period, stuck, vlimit, no_contact):
 
 class _Compiled(PlantBase):
     """A reference plant whose steps run compiled; ``reset`` (once per run) stays the reference's."""
+
+    HITS: int          # the stroke-hit counter's slot in ``sc`` (each subclass's)
+    sc: np.ndarray     # the plant's state, set by each subclass's reset()
 
     def __init__(self, ref):
         self.ref = ref
@@ -444,7 +447,7 @@ def leg_span(r, k0, k1):
     leg_loop(k0, k1, r.n, r.cf, r.ci, r.cs, r.sc, r.lp, r.tt, r.f0, r.step_t, r.step_d, r.period, r.log, r.time)
 
 
-def prepare(plant: _Compiled, controller, resolved) -> HexRobot | LegRobot:
+def prepare(plant: CompiledHexapod | CompiledSingleLeg, controller, resolved) -> HexRobot | LegRobot:
     """Reset a compiled plant and controller and allocate the logs of one run (``simulate``'s start)."""
     period = controller.params.period
     substeps(period, plant.dt)
@@ -472,12 +475,13 @@ def finish(robot: HexRobot | LegRobot, plant: _Compiled, controller) -> Result:
     plant.close()
     signals = {name: robot.log[i] for i, name in enumerate(LOG_ORDER)}
     six = isinstance(robot, HexRobot)
-    body = {name: robot.body_log[i] for i, name in enumerate(BODY_SIGNALS)} if six else {}
+    # six: robot is a HexRobot
+    body = {name: cast(HexRobot, robot).body_log[i] for i, name in enumerate(BODY_SIGNALS)} if six else {}
     return Result(time=robot.time, leg_names=tuple(plant.leg_names), signals=signals,
                   counters=run_counters(controller, plant, 0), body=body)
 
 
-def run_compiled(plant: _Compiled, controller, resolved, progress=None) -> Result:
+def run_compiled(plant: CompiledHexapod | CompiledSingleLeg, controller, resolved, progress=None) -> Result:
     """A fault-free run as one compiled loop (equal to ``simulate`` with the same plant and controller)."""
     robot = prepare(plant, controller, resolved)
     span = hex_span if isinstance(robot, HexRobot) else leg_span

@@ -42,7 +42,7 @@ def scenario_hash(scenario_dict: dict) -> str:
 def versions() -> dict:
     """The versions of Python, vtfic and each of :data:`DEPENDENCIES` (None where one is not installed), for
     the manifest."""
-    out = {"python": platform.python_version()}
+    out: dict[str, str | None] = {"python": platform.python_version()}
     for name in ("vtfic",) + DEPENDENCIES:
         try:
             out[name] = metadata.version(name)

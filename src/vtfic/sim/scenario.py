@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 import numpy as np
 import yaml
@@ -242,7 +242,8 @@ class Scenario(Params):
         """Run length [s]."""
         if self.run.duration is not None:
             return self.run.duration
-        return (self.run.x_end - self.run.x_start) / self.speed
+        # x_end: set when duration is not (the validator: exactly one of them)
+        return (cast(float, self.run.x_end) - self.run.x_start) / self.speed
 
     def _stroke(self) -> list[float]:
         """The commanded foot position range in the controller's frame [m], from the leg's stroke."""
@@ -554,7 +555,7 @@ def plant_facts(r: Resolved, plant=None) -> api.PlantFacts:
         mass=r.mass, inertia_roll=inertia[0] if inertia else None, inertia_pitch=inertia[1] if inertia else None,
         com_height=float(getattr(plant, "contact_depth", 0.0) or 0.0), velocity_limit=cp.impedance.velocity_limit,
         acceleration_limit=cp.safety.acceleration_limit,
-        stroke=tuple(cp.safety.stroke) if cp.safety.stroke is not None else None,
+        stroke=cast(tuple[float, float], tuple(cp.safety.stroke)) if cp.safety.stroke is not None else None,
         ground_stiffness=cp.fdfe.contact.k_e, ground_damping=cp.fdfe.contact.b_e, stack_params=cp)
 
 

@@ -46,6 +46,8 @@ def terrain_tables(terrain: TrackTerrain, ys: np.ndarray, road_mode: int) -> Ter
     """Pack a terrain for legs at lateral positions ``ys`` [m]."""
     ys = np.asarray(ys, float)
     n = len(ys)
+    features: list[tuple[int, int, int, np.ndarray, list[float]]]
+    segments: list[tuple[int, float, list[float]]]
     features, segments = [], []   # (kind, seg0, nseg, cover, par), (kind, start, par)
     for f in terrain.features:
         cov = f.covers(ys)

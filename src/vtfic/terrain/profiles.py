@@ -111,7 +111,7 @@ class FilletedPolyline(Profile):
         for c, d in zip(corners[:-1], corners[1:]):
             if c[1][0] > d[0][0] + 1e-12:
                 raise ValueError("terrain fillet radii too large: rounded corners overlap")
-        segs = []
+        segs: list[tuple[float, str, tuple[float, ...]]] = []   # (start, "line" | "arc", its parameters)
         start = -math.inf
         for p1, p2, cx, cy, r, sign, a_in in corners:
             segs.append((start, "line", (p1[0], p1[1], math.tan(a_in))))
