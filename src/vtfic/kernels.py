@@ -97,14 +97,10 @@ def entry_point(dispatcher, args: tuple):
     controller's state, a tuple of about 60 arrays, that costs about 14 µs a call on the 2-core EPYC,
     more than the step itself (``vtfic bench``: ``controller_call_us``).  The entry point skips it.  The
     caller guarantees the types: the same buffers, or fresh arrays of the same dtype, rank and layout."""
-    from numba import config
-    # NUMBA_DISABLE_JIT=1: the kernels are the plain Python functions (for debugging); DISABLE_JIT is set
-    # when numba.config is imported, which mypy does not see
-    if config.DISABLE_JIT:  # type: ignore[attr-defined]
+    if not compiled():   # NUMBA_DISABLE_JIT=1: the kernels are the plain Python functions (for debugging)
         return dispatcher
     from numba.core.typing.typeof import Purpose, typeof
     return dispatcher.compile(tuple(typeof(a, Purpose.argument) for a in args))
-
 
 
 def compiled() -> bool:

@@ -35,7 +35,7 @@ from . import redundancy as rd
 from .fdfe import TerrainObserver, impact_coefficient
 from .impedance import discrete_matrices
 from .lqr import body_gains
-from .packing import Derived, Layout
+from .packing import Derived, Layout, cycles
 from .params import ControllerParams, PredictorParams
 from .preview import fit_sums, half_window, legs_ahead, preview_length
 
@@ -54,52 +54,59 @@ REASONS = ("inputs good again", "estimator invalid", "speed measurement lost", "
 EVENT_COLUMNS = 5 + len(rd.RESIDUALS)   # time, leg, from, to, reason, then the monitor's residuals
 DIAGNOSTICS = ("theta", "theta_hat", "F_dis", "gamma", "F_df", "F_di", "contact", "mode", "rejected")
 
-def _observer(p: ControllerParams) -> TerrainObserver:
-    return TerrainObserver(p.fdfe.contact, p.fdfe.slope.observer_model, p.period)
+class _Derivation(NamedTuple):
+    """What several derived slots read, computed once per :func:`pack`."""
+
+    n: int                      # legs
+    observer: TerrainObserver   # the terrain observer's discrete filter
+    phi: np.ndarray             # the impedance law's Φ (3, 3) and Γ (3,)
+    gamma: np.ndarray
+    x: np.ndarray               # the legs' positions [m] (6,)
+    y: np.ndarray
+    ahead: np.ndarray           # the leg ahead on each track, and the x to it [m] (preview.legs_ahead)
+    dx: np.ndarray
+    window: int                 # the preview fit's half-width [periods]
 
 
-def _squares(v: np.ndarray) -> float:
-    return float(v @ v)
-
-
-def _cycles(seconds: float, period: float) -> int:
-    """A time as a whole number of periods, at least one."""
-    return max(1, int(round(seconds / period)))
+def _derivation(p: ControllerParams, n: int) -> _Derivation:
+    x, y = leg_positions(p.geometry.spacing)
+    phi, gamma = discrete_matrices(p.impedance, p.period)
+    ahead, dx = legs_ahead(p.geometry.spacing, n)
+    return _Derivation(n, TerrainObserver(p.fdfe.contact, p.fdfe.slope.observer_model, p.period), phi, gamma,
+                       x, y, ahead, dx, half_window(p))
 
 
 #: the kernels' parameters: every scalar option of ControllerParams by its path (``FP.FDFE_DOB_OMEGA``,
-#: ``IP.FDFE_FORCE_FORM``), then what the step needs computed from them (:mod:`.packing`); ``n`` is the
-#: number of legs
+#: ``IP.FDFE_FORCE_FORM``), then what the step needs computed from them (:mod:`.packing`; ``d`` is the
+#: :class:`_Derivation` of the parameters)
 LAYOUT = Layout("Controller", ControllerParams, skip=("redundancy", "envelope", "attitude.lqr"), derived=(
-    Derived("OBS_PHI", lambda p, n: _observer(p).phi.ravel(), 4),     # the terrain observer, row-major
-    Derived("OBS_GAMMA", lambda p, n: _observer(p).gamma, 2),
-    Derived("IMPACT", lambda p, n: impact_coefficient(p.fdfe.contact, p.fdfe.impact.horizon or p.period)),
-    Derived("FCAC_SATURATION", lambda p, n: p.fcac.error_saturation if p.fcac.error_saturation is not None
-            else np.inf),
-    Derived("IMPEDANCE_PHI", lambda p, n: discrete_matrices(p.impedance, p.period)[0].ravel(), 9),   # row-major
-    Derived("IMPEDANCE_GAMMA", lambda p, n: discrete_matrices(p.impedance, p.period)[1], 3),
-    Derived("LEG_X", lambda p, n: leg_positions(p.geometry.spacing)[0], 6),
-    Derived("LEG_Y", lambda p, n: leg_positions(p.geometry.spacing)[1], 6),
-    Derived("SLOPE_Y", lambda p, n: leg_positions(p.geometry.spacing, p.geometry.q_alpha)[1], 6),
-    Derived("SUM_X2", lambda p, n: _squares(leg_positions(p.geometry.spacing)[0])),   # Σx², Σy² over the legs
-    Derived("SUM_Y2", lambda p, n: _squares(leg_positions(p.geometry.spacing)[1])),
-    Derived("BODY_GAINS", lambda p, n: body_gains(p.attitude, p.period).ravel(), 9),   # rows heave / pitch / roll
-    Derived("STROKE", lambda p, n: p.safety.stroke if p.safety.stroke is not None else (-np.inf, np.inf), 2),
-    Derived("PREVIEW_DX", lambda p, n: legs_ahead(p.geometry.spacing, n)[1], 6),   # x to the leg ahead [m]
-    Derived("PREVIEW_SUMS", lambda p, n: fit_sums(half_window(p)), 3),   # the fit's Σi², mean i², Σ(i² − mean)²
-    Derived("MONITOR", lambda p, n: rd.pack(p, n), rd.N_R),   # the body monitor's own vector (redundancy.pack)
-    Derived("FIRST_ORDER", lambda p, n: _observer(p).first_order, integer=True),
-    Derived("TRIGGER_WINDOW", lambda p, n: _cycles(p.fdfe.trigger.window or p.period, p.period), integer=True),
-    Derived("FCAC_SATURATED", lambda p, n: p.fcac.error_saturation is not None, integer=True),
-    Derived("RECOVERY_CYCLES", lambda p, n: _cycles(p.safety.recovery_time, p.period), integer=True),
-    Derived("STALL_CYCLES", lambda p, n: _cycles(p.safety.stall_time, p.period), integer=True),
-    Derived("HAS_STROKE", lambda p, n: p.safety.stroke is not None, integer=True),
-    Derived("MOMENT_ON", lambda p, n: p.attitude.moment_on, integer=True),
-    Derived("HEAVE_ON", lambda p, n: p.attitude.heave_on, integer=True),
-    Derived("PREVIEW_ON", lambda p, n: p.fdfe.preview.enabled and p.fdfe.enabled, integer=True),
-    Derived("PREVIEW_LENGTH", lambda p, n: preview_length(p), integer=True),
-    Derived("PREVIEW_HALF_WINDOW", lambda p, n: half_window(p), integer=True),
-    Derived("AHEAD", lambda p, n: legs_ahead(p.geometry.spacing, n)[0], 6, integer=True),   # −1: none
+    Derived("OBS_PHI", lambda p, d: d.observer.phi.ravel(), 4),     # the terrain observer, row-major
+    Derived("OBS_GAMMA", lambda p, d: d.observer.gamma, 2),
+    Derived("IMPACT", lambda p, d: impact_coefficient(p.fdfe.contact, p.fdfe.impact.horizon or p.period)),
+    Derived("IMPEDANCE_PHI", lambda p, d: d.phi.ravel(), 9),   # row-major
+    Derived("IMPEDANCE_GAMMA", lambda p, d: d.gamma, 3),
+    Derived("LEG_X", lambda p, d: d.x, 6),
+    Derived("LEG_Y", lambda p, d: d.y, 6),
+    Derived("SLOPE_Y", lambda p, d: leg_positions(p.geometry.spacing, p.geometry.q_alpha)[1], 6),
+    Derived("SUM_X2", lambda p, d: float(d.x @ d.x)),   # Σx², Σy² over the legs
+    Derived("SUM_Y2", lambda p, d: float(d.y @ d.y)),
+    Derived("BODY_GAINS", lambda p, d: body_gains(p.attitude, p.period).ravel(), 9),   # rows heave / pitch / roll
+    Derived("STROKE", lambda p, d: p.safety.stroke if p.safety.stroke is not None else (-np.inf, np.inf), 2),
+    Derived("PREVIEW_DX", lambda p, d: d.dx, 6),   # x to the leg ahead [m]
+    Derived("PREVIEW_SUMS", lambda p, d: fit_sums(d.window), 3),   # the fit's Σi², mean i², Σ(i² − mean)²
+    Derived("MONITOR", lambda p, d: rd.pack(p, d.n), rd.N_R),   # the body monitor's own vector (redundancy.pack)
+    Derived("FIRST_ORDER", lambda p, d: d.observer.first_order, integer=True),
+    Derived("TRIGGER_WINDOW", lambda p, d: cycles(p.fdfe.trigger.window or p.period, p.period), integer=True),
+    Derived("FCAC_SATURATED", lambda p, d: p.fcac.error_saturation is not None, integer=True),
+    Derived("RECOVERY_CYCLES", lambda p, d: cycles(p.safety.recovery_time, p.period), integer=True),
+    Derived("STALL_CYCLES", lambda p, d: cycles(p.safety.stall_time, p.period), integer=True),
+    Derived("HAS_STROKE", lambda p, d: p.safety.stroke is not None, integer=True),
+    Derived("MOMENT_ON", lambda p, d: p.attitude.moment_on, integer=True),
+    Derived("HEAVE_ON", lambda p, d: p.attitude.heave_on, integer=True),
+    Derived("PREVIEW_ON", lambda p, d: p.fdfe.preview.enabled and p.fdfe.enabled, integer=True),
+    Derived("PREVIEW_LENGTH", lambda p, d: preview_length(p), integer=True),
+    Derived("PREVIEW_HALF_WINDOW", lambda p, d: d.window, integer=True),
+    Derived("AHEAD", lambda p, d: d.ahead, 6, integer=True),   # −1: none
 ))
 FP, IP = LAYOUT.F, LAYOUT.I   # the offsets of the float and the integer vector
 SOURCE = LAYOUT.codes("fdfe.slope.source")
@@ -121,7 +128,7 @@ class Packed(NamedTuple):
 
 def pack(p: ControllerParams, n_legs: int = 6) -> Packed:
     """The parameters, and what the step computes once from them, as the kernel reads them."""
-    return Packed(*LAYOUT.pack(p, n_legs))
+    return Packed(*LAYOUT.pack(p, _derivation(p, n_legs)))
 
 
 class ControllerState(NamedTuple):
@@ -493,7 +500,7 @@ def _feed(f, ip, error):
     ('log') or K·e ('linear'), e first saturated at ``error_saturation`` where set (:mod:`.fcac`)."""
     e = error
     if ip[IP.FCAC_SATURATED]:
-        e = _clip(e, -f[FP.FCAC_SATURATION], f[FP.FCAC_SATURATION])
+        e = _clip(e, -f[FP.FCAC_ERROR_SATURATION], f[FP.FCAC_ERROR_SATURATION])
     sgn = 1.0 if e > 0 else (-1.0 if e < 0 else 0.0)
     form = ip[IP.FCAC_FORM]
     if form == FCAC_FORM.POWER:

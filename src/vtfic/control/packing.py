@@ -41,6 +41,11 @@ class Derived:
     integer: bool = False
 
 
+def cycles(seconds: float, period: float) -> int:
+    """A time [s] as a whole number of control periods, at least one (for a derived slot)."""
+    return max(1, int(round(seconds / period)))
+
+
 def slot_name(path: str) -> str:
     """``fdfe.trigger.delta_f_max`` → ``FDFE_TRIGGER_DELTA_F_MAX``."""
     return path.replace(".", "_").upper()

@@ -83,7 +83,7 @@ import numpy as np
 
 from ..interfaces import GRAVITY, leg_positions
 from ..kernels import kernel
-from .packing import Derived, Layout
+from .packing import Derived, Layout, cycles
 from .params import ControllerParams
 
 #: the filters start from the first sample, whose body accelerations they cannot know: nothing is judged for
@@ -96,19 +96,11 @@ ACCELEROMETER = -2
 NOBODY = -1
 
 
-def _cycles(seconds: float, period: float) -> int:
-    return max(1, int(round(seconds / period)))
-
-
-def _six(n: int) -> bool:
-    return n == 6
-
-
 #: the monitor's parameters as the kernel reads them (:mod:`.packing`: named slots, generated offsets;
 #: ``ctx`` is the number of legs, and the monitor is off unless six)
 LAYOUT = Layout("Monitor", ControllerParams, sections=(), derived=(
-    Derived("ENABLED", lambda p, n: 1.0 if (p.redundancy.enabled and _six(n)) else 0.0),
-    Derived("ENVELOPE", lambda p, n: 1.0 if (p.envelope.enabled and _six(n)) else 0.0),
+    Derived("ENABLED", lambda p, n: 1.0 if (p.redundancy.enabled and n == 6) else 0.0),
+    Derived("ENVELOPE", lambda p, n: 1.0 if (p.envelope.enabled and n == 6) else 0.0),
     Derived("MASS", lambda p, n: p.redundancy.mass if p.redundancy.mass is not None
             else 6.0 * p.target_force / GRAVITY),
     Derived("INERTIA_PITCH", lambda p, n: p.redundancy.inertia_pitch),
@@ -125,21 +117,21 @@ LAYOUT = Layout("Monitor", ControllerParams, sections=(), derived=(
     Derived("ENV_BOUND", lambda p, n: p.envelope.bound),
     Derived("ENV_RECOVER", lambda p, n: p.envelope.recover_bound),
     Derived("ENV_HORIZON", lambda p, n: p.envelope.horizon),
-    Derived("ENV_CYCLES", lambda p, n: _cycles(p.envelope.recover_time, p.period)),
+    Derived("ENV_CYCLES", lambda p, n: cycles(p.envelope.recover_time, p.period)),
     Derived("ENV_ACC_ALPHA", lambda p, n: p.period / (p.envelope.acceleration_filter + p.period)
             if p.envelope.acceleration_filter > 0 else 0.0),
     Derived("ENV_ACC_HORIZON", lambda p, n: min(p.envelope.acceleration_horizon, p.envelope.horizon)),
-    Derived("RECOVERY", lambda p, n: _cycles(p.safety.recovery_time, p.period)),
+    Derived("RECOVERY", lambda p, n: cycles(p.safety.recovery_time, p.period)),
     Derived("FORCE_MAX", lambda p, n: p.safety.force_max),
     Derived("PERIOD", lambda p, n: p.period),
     Derived("LEG_MASS", lambda p, n: p.redundancy.leg_mass),
     Derived("CONTACT_DEPTH", lambda p, n: p.redundancy.contact_depth),
     Derived("SAMPLING_SLACK", lambda p, n: p.redundancy.sampling_slack),
-    Derived("ISO_CYCLES", lambda p, n: _cycles(p.redundancy.isolation_time, p.period)),
+    Derived("ISO_CYCLES", lambda p, n: cycles(p.redundancy.isolation_time, p.period)),
     Derived("WARMUP", lambda p, n: math.ceil(WARMUP_TIME_CONSTANTS / (2.0 * math.pi * p.redundancy.filter_hz
                                                                       * p.period))),
-    Derived("LEG_X", lambda p, n: leg_positions(p.geometry.spacing)[0] if _six(n) else np.zeros(6), 6),   # [m]
-    Derived("LEG_Y", lambda p, n: leg_positions(p.geometry.spacing)[1] if _six(n) else np.zeros(6), 6),
+    Derived("LEG_X", lambda p, n: leg_positions(p.geometry.spacing)[0] if n == 6 else np.zeros(6), 6),   # [m]
+    Derived("LEG_Y", lambda p, n: leg_positions(p.geometry.spacing)[1] if n == 6 else np.zeros(6), 6),
 ))
 RP = LAYOUT.F   # the offsets into the monitor's vector
 N_R = LAYOUT.sizes[0]
