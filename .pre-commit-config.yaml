@@ -1,4 +1,5 @@
-# The checks .ci/run makes before the tests, on each commit (pip install pre-commit; pre-commit install).
+# The checks .ci/run makes before the tests (lint, format, types, lock), on each commit
+# (pip install pre-commit; pre-commit install).
 # They use the project's own pinned ruff (uv.lock, via ./scripts/setup-venv.sh), so a commit and CI agree.
 repos:
   - repo: local
@@ -6,6 +7,18 @@ repos:
       - id: ruff
         name: ruff check (pyproject.toml [tool.ruff])
         entry: .venv/bin/ruff check src
+        language: system
+        types: [python]
+        pass_filenames: false
+      - id: ruff-format
+        name: ruff format --check (pyproject.toml [tool.ruff])
+        entry: .venv/bin/ruff format --check src
+        language: system
+        types: [python]
+        pass_filenames: false
+      - id: mypy
+        name: mypy (pyproject.toml [tool.mypy])
+        entry: .venv/bin/mypy
         language: system
         types: [python]
         pass_filenames: false

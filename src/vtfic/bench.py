@@ -99,7 +99,7 @@ def kernel_step_us(name: str, batch: int, repeats: int, count: int, monitor: boo
     rel = np.stack([a.rel for a in arrays])
     a0 = arrays[0]
     args = (cc.packed.f, cc.packed.i, cc.state, force, rel, a0.vel, a0.slope, a0.speed, a0.body, target)
-    core.repeated_steps(*args, 2, *bufs)   # compile or load once
+    core.repeated_steps(*args, 2, *bufs)  # compile or load once
     out = []
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -116,8 +116,22 @@ def python_call_us(name: str, repeats: int, inner: int) -> float:
     def step():
         i = next(k)
         a = arrays[i % len(arrays)]
-        core.step_into(cc.packed.f, cc.packed.i, cc.state, a.force, a.rel, a.vel, a.slope, a.speed, a.body,
-                       np.full(cc.batch, 1e-3 * i), target, True, *bufs)
+        core.step_into(
+            cc.packed.f,
+            cc.packed.i,
+            cc.state,
+            a.force,
+            a.rel,
+            a.vel,
+            a.slope,
+            a.speed,
+            a.body,
+            np.full(cc.batch, 1e-3 * i),
+            target,
+            True,
+            *bufs,
+        )
+
     return _median_us(step, repeats, inner)
 
 
@@ -153,8 +167,15 @@ def machine() -> dict:
     except OSError:
         pass
     import numba
-    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__,
-            "numba": numba.__version__, "date": datetime.date.today().isoformat()}
+
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "numba": numba.__version__,
+        "date": datetime.date.today().isoformat(),
+    }
 
 
 def _measurements(batch: int, count: int = 200) -> list[Measurement]:
@@ -167,11 +188,22 @@ def _measurements(batch: int, count: int = 200) -> list[Measurement]:
     for k in range(count):
         force = 600 + 50 * rng.standard_normal(shape[:-1] + (1,)) + rng.standard_normal(shape)
         f_z = force.sum(axis=-1) / mass
-        out.append(Measurement(force=force, foot_height=np.full(shape, -1.12 + 1e-4 * k),
-                               foot_velocity=np.full(shape, 0.1), speed=1.0, time=1e-3 * (k + 1),
-                               terrain_slope=np.full(shape, 0.05),   # read by the oracle's slope source only
-                               body_height=0.0, pitch=1e-3, roll=-1e-3, pitch_rate=0.0, roll_rate=0.0,
-                               specific_force=np.stack([np.zeros_like(f_z), np.zeros_like(f_z), f_z], axis=-1)))
+        out.append(
+            Measurement(
+                force=force,
+                foot_height=np.full(shape, -1.12 + 1e-4 * k),
+                foot_velocity=np.full(shape, 0.1),
+                speed=1.0,
+                time=1e-3 * (k + 1),
+                terrain_slope=np.full(shape, 0.05),  # read by the oracle's slope source only
+                body_height=0.0,
+                pitch=1e-3,
+                roll=-1e-3,
+                pitch_rate=0.0,
+                roll_rate=0.0,
+                specific_force=np.stack([np.zeros_like(f_z), np.zeros_like(f_z), f_z], axis=-1),
+            )
+        )
     return out
 
 
@@ -212,7 +244,7 @@ def controller_batch(repeats: int, quick: bool) -> dict:
     return out
 
 
-BATCH_RUN_S = 0.2   # [s] simulated per robot in the batch benchmark (200 control periods)
+BATCH_RUN_S = 0.2  # [s] simulated per robot in the batch benchmark (200 control periods)
 
 
 def batch_robots(n: int, workers: int) -> list:
@@ -223,23 +255,42 @@ def batch_robots(n: int, workers: int) -> list:
     from .control.compiled import copy_state
     from .sim.compiled import HexRobot, prepare
     from .sim.scenario import build, scenario
-    b = build(scenario("single-slope").replace({"plant.kind": "hexapod", "control.preset": "vtfic",
-                                                "run.backend": "numba", "run.x_end": None,
-                                                "run.duration": BATCH_RUN_S}))
-    proto = cast(HexRobot, prepare(b.plant, b.controller, b.resolved))   # plant.kind hexapod: a six-leg robot
-    logs = [(np.empty_like(proto.log), np.empty_like(proto.body_log), np.empty_like(proto.time))
-            for _ in range(workers)]
-    return [proto._replace(cs=copy_state(proto.cs), sc=proto.sc.copy(), legs=proto.legs.copy(),
-                           log=logs[i % workers][0], body_log=logs[i % workers][1], time=logs[i % workers][2])
-            for i in range(n)]
+
+    b = build(
+        scenario("single-slope").replace(
+            {
+                "plant.kind": "hexapod",
+                "control.preset": "vtfic",
+                "run.backend": "numba",
+                "run.x_end": None,
+                "run.duration": BATCH_RUN_S,
+            }
+        )
+    )
+    proto = cast(HexRobot, prepare(b.plant, b.controller, b.resolved))  # plant.kind hexapod: a six-leg robot
+    logs = [
+        (np.empty_like(proto.log), np.empty_like(proto.body_log), np.empty_like(proto.time)) for _ in range(workers)
+    ]
+    return [
+        proto._replace(
+            cs=copy_state(proto.cs),
+            sc=proto.sc.copy(),
+            legs=proto.legs.copy(),
+            log=logs[i % workers][0],
+            body_log=logs[i % workers][1],
+            time=logs[i % workers][2],
+        )
+        for i in range(n)
+    ]
 
 
 def batch_throughput(repeats: int, quick: bool) -> dict:
     """Robot·periods per second of whole six-leg runs (plant, controller, logging) batched in one compiled
     loop, on one and on two cores (``batch_robot_periods_per_s.<cores>.<N>``)."""
     from .sim.compiled import run_robots
+
     out: dict = {}
-    run_robots(batch_robots(2, 2), 2)   # load the kernels before timing
+    run_robots(batch_robots(2, 2), 2)  # load the kernels before timing
     for workers in (1, 2):
         for n in (1, 10, 100, 1000, 10000):
             if quick and n > 1000:
@@ -250,14 +301,15 @@ def batch_throughput(repeats: int, quick: bool) -> dict:
                 t0 = time.perf_counter()
                 run_robots(robots, workers)
                 walls.append(time.perf_counter() - t0)
-            out.setdefault(f"{workers}_core" + ("s" if workers > 1 else ""), {})[str(n)] = \
+            out.setdefault(f"{workers}_core" + ("s" if workers > 1 else ""), {})[str(n)] = (
                 n * robots[0].n / statistics.median(walls)
+            )
     return out
 
 
 #: the presets whose uncompiled (numpy backend) real-time factor the bench measures
 UNCOMPILED_PRESETS = ("ic", "vtfic")
-PLANTS = ("hexapod", "leg")   # the reduced plants the real-time factors are measured on
+PLANTS = ("hexapod", "leg")  # the reduced plants the real-time factors are measured on
 
 
 def realtime_factors(repeats: int, quick: bool) -> tuple[dict, dict]:
@@ -266,30 +318,32 @@ def realtime_factors(repeats: int, quick: bool) -> tuple[dict, dict]:
     single-slope run takes about 8 s."""
     presets = ("ic", "vtfic") if quick else tuple(PRESET_OPTIONS)
     out, startup = _backend_rtf("numba", repeats, presets)
-    numpy_rtf, numpy_startup = kernels.uncompiled(_backend_rtf, "numpy", 1, UNCOMPILED_PRESETS[:1 if quick else 2],
-                                                  ("hexapod",) if quick else PLANTS)
+    numpy_rtf, numpy_startup = kernels.uncompiled(
+        _backend_rtf, "numpy", 1, UNCOMPILED_PRESETS[: 1 if quick else 2], ("hexapod",) if quick else PLANTS
+    )
     for plant, rows in numpy_rtf.items():
         for name, by_backend in rows.items():
             out[plant][name].update(by_backend)
     return out, {**startup, **numpy_startup}
 
 
-def _backend_rtf(backend: str, repeats: int, presets: tuple[str, ...],
-                 plants: tuple[str, ...] = PLANTS) -> tuple[dict, dict]:
+def _backend_rtf(
+    backend: str, repeats: int, presets: tuple[str, ...], plants: tuple[str, ...] = PLANTS
+) -> tuple[dict, dict]:
     from .sim.api import run_scenario
     from .sim.scenario import scenario
+
     out: dict = {}
     startup: dict = {}
     for plant in plants:
         for name in presets:
-            sc = scenario("single-slope").replace({"plant.kind": plant, "control.preset": name,
-                                                   "run.backend": backend})
+            sc = scenario("single-slope").replace({"plant.kind": plant, "control.preset": name, "run.backend": backend})
             walls = []
             for _r in range(max(1, repeats)):
                 t0 = time.perf_counter()
                 run_scenario(sc)
                 walls.append(time.perf_counter() - t0)
-            if backend not in startup and len(walls) > 1:   # the first run of a backend pays its start-up
+            if backend not in startup and len(walls) > 1:  # the first run of a backend pays its start-up
                 startup[backend] = walls[0] - statistics.median(walls[1:])
                 walls = walls[1:]
             out.setdefault(plant, {}).setdefault(name, {})[backend] = sc.duration() / statistics.median(walls)
@@ -308,6 +362,7 @@ def user_controllers(repeats: int) -> dict | None:
     (the examples are not installed)."""
     from .sim.runner import simulate
     from .sim.scenario import build, scenario
+
     examples = Path(__file__).resolve().parents[2] / "examples" / "controllers"
     if not examples.is_dir():
         return None
@@ -321,11 +376,13 @@ def user_controllers(repeats: int) -> dict | None:
             t0 = time.perf_counter()
             if compiled:
                 from .sim.compiled import run_compiled
+
                 run_compiled(b.plant, b.controller, b.resolved, None)
             else:
                 simulate(b.plant, b.controller, b.resolved.duration, b.resolved.target)
             walls.append(time.perf_counter() - t0)
-        return sc.duration() / statistics.median(walls[1:])   # the first run loads the kernels
+        return sc.duration() / statistics.median(walls[1:])  # the first run loads the kernels
+
     out = {"ic_compiled_loop": rtf("ic", compiled=True), "ic_python_loop": rtf("ic")}
     for name in USER_EXAMPLES:
         out[name.split(":")[1]] = rtf(str(examples / name))
@@ -337,6 +394,7 @@ def predictor_peer(repeats: int) -> dict:
     and one-step forecast of an ARIMA(2,1,0) fitted to the same 600-sample series [µs per call], and their ratio."""
     from .analysis import arima_oracle
     from .control import PredictorParams
+
     rng = np.random.default_rng(1)
     series = np.cumsum(np.cumsum(rng.normal(scale=1e-4, size=600)))
     predictor = core.SlopePredictor(PredictorParams(kind="arima-rls"))
@@ -355,6 +413,7 @@ def ic_loop_peer(repeats: int) -> dict | None:
     our run of the same loop (``force-step``: 4 s, 4001 periods, one leg); the two trajectories are equal
     to 1e-9 (tests/test_oracles.py).  None without python-control."""
     import importlib.util
+
     if importlib.util.find_spec("control") is None:
         return None
     import control
@@ -362,6 +421,7 @@ def ic_loop_peer(repeats: int) -> dict | None:
     from .analysis.stability import ic_loop
     from .sim.api import run_scenario
     from .sim.scenario import scenario
+
     sc = scenario("force-step")
     run = run_scenario(sc)
     cp, r = run.resolved.params, run.resolved
@@ -371,8 +431,12 @@ def ic_loop_peer(repeats: int) -> dict | None:
     sys = control.ss(*ic_loop(cp.impedance, r.k_e, r.b_e, cp.period), dt=cp.period)
     ours = _median_us(lambda: run_scenario(sc), repeats, 3)
     theirs = _median_us(lambda: control.forced_response(sys, T=t, U=u, X0=[z0, 0, 0, z0, 0]), repeats, 3)
-    return {"periods": len(t), "python_control_forced_response_ms": theirs / 1e3, "vtfic_run_ms": ours / 1e3,
-            "ratio": theirs / ours}
+    return {
+        "periods": len(t),
+        "python_control_forced_response_ms": theirs / 1e3,
+        "vtfic_run_ms": ours / 1e3,
+        "ratio": theirs / ours,
+    }
 
 
 def mujoco_factors(repeats: int) -> dict | None:
@@ -380,19 +444,28 @@ def mujoco_factors(repeats: int) -> dict | None:
     loops with ic and vtfic, where one vtfic period goes [µs] and the loop's time beyond ``mj_step`` [%];
     None without the MuJoCo extra."""
     import importlib.util
+
     if importlib.util.find_spec("mujoco") is None:
         return None
     from .experiments.mujoco import realtime_factors as mj
     from .experiments.mujoco import step_profile
+
     med = mj(1.0, repeats)
     parts = step_profile(1.0, repeats)
-    return {legs: {"step": r["mujoco_step"], "plant": r["plant"], "closed_loop_ic": r["closed_loop_ic"],
-                   "closed_loop_vtfic": r["closed_loop_vtfic"],
-                   "loop_overhead_pct": parts[legs].pop("overhead_pct"), "profile_us": parts[legs]}
-            for legs, r in med.items()}
+    return {
+        legs: {
+            "step": r["mujoco_step"],
+            "plant": r["plant"],
+            "closed_loop_ic": r["closed_loop_ic"],
+            "closed_loop_vtfic": r["closed_loop_vtfic"],
+            "loop_overhead_pct": parts[legs].pop("overhead_pct"),
+            "profile_us": parts[legs],
+        }
+        for legs, r in med.items()
+    }
 
 
-SWEEP_RUNS = 10_000        # six-leg single-slope runs (2.42 s simulated each) in the sweep benchmark
+SWEEP_RUNS = 10_000  # six-leg single-slope runs (2.42 s simulated each) in the sweep benchmark
 TUNE_TRIALS = 200
 
 
@@ -400,6 +473,7 @@ def _sweep_wall(spec, workers: int, ray: str | None = None) -> float:
     import tempfile
 
     from . import sweep
+
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         res = sweep.run(spec, Path(tmp) / "out", workers, ray)
@@ -416,9 +490,15 @@ def sweep_figures(workers: int = 2) -> dict:
     import tempfile
 
     from . import sweep, tune
-    base: dict[str, Any] = {"scenario": "single-slope", "plant": "hexapod", "set": {"control.preset": "vtfic"},
-            "random": {"samples": SWEEP_RUNS, "seed": 0, "params": {"plant.k_e": {"loguniform": [2000, 20000]}}},
-            "metrics": ["dev_f.RM.upslope", "dev_f.RM.downslope", "max_abs_roll_deg"], "chunk": 256}
+
+    base: dict[str, Any] = {
+        "scenario": "single-slope",
+        "plant": "hexapod",
+        "set": {"control.preset": "vtfic"},
+        "random": {"samples": SWEEP_RUNS, "seed": 0, "params": {"plant.k_e": {"loguniform": [2000, 20000]}}},
+        "metrics": ["dev_f.RM.upslope", "dev_f.RM.downslope", "max_abs_roll_deg"],
+        "chunk": 256,
+    }
     out: dict = {"runs": SWEEP_RUNS, "workers": workers}
     out["local_s"] = _sweep_wall(sweep.SweepSpec(**base), workers)
     if importlib.util.find_spec("ray") is not None:
@@ -427,18 +507,31 @@ def sweep_figures(workers: int = 2) -> dict:
     # overhead: the same sweep of 11-period runs at two sizes; the slope is the cost of one more run
     tiny = {**base, "set": {**base["set"], "run.x_end": 0.01}}
     small, large = 500, 4000
-    walls = [_sweep_wall(sweep.SweepSpec(**{**tiny, "random": {**tiny["random"], "samples": n}}), workers)
-             for n in (small, large)]
+    walls = [
+        _sweep_wall(sweep.SweepSpec(**{**tiny, "random": {**tiny["random"], "samples": n}}), workers)
+        for n in (small, large)
+    ]
     per_run = (walls[1] - walls[0]) / (large - small)
     out["overhead_ms_per_run_wall"] = 1e3 * per_run
     out["overhead_ms_per_run_core"] = 1e3 * per_run * workers
     if importlib.util.find_spec("optuna") is not None:
-        spec = tune.TuneSpec(**cast("dict[str, Any]", {
-            "scenarios": ["single-slope", "multi-slope"], "plant": "hexapod", "controller": "vtfic-ff", "params": {
-                "fcac.K": {"loguniform": [1.0e-6, 1.0e-3]},
-                "fdfe.trigger.delta_f_max": {"uniform": [50, 300]}},
-            "objective": "mean(dev_f.*.all) + 50 * max_abs_roll_deg",
-            "constraints": ["max_abs_roll_deg < 5"], "trials": TUNE_TRIALS}))
+        spec = tune.TuneSpec(
+            **cast(
+                "dict[str, Any]",
+                {
+                    "scenarios": ["single-slope", "multi-slope"],
+                    "plant": "hexapod",
+                    "controller": "vtfic-ff",
+                    "params": {
+                        "fcac.K": {"loguniform": [1.0e-6, 1.0e-3]},
+                        "fdfe.trigger.delta_f_max": {"uniform": [50, 300]},
+                    },
+                    "objective": "mean(dev_f.*.all) + 50 * max_abs_roll_deg",
+                    "constraints": ["max_abs_roll_deg < 5"],
+                    "trials": TUNE_TRIALS,
+                },
+            )
+        )
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
             tune.run(spec, Path(tmp) / "out", workers=1)
@@ -450,18 +543,20 @@ def frame_costs(repeats: int, inner: int = 20000) -> dict:
     """``hw.frame_us``: one LegCommand encoded and decoded [µs], untagged and with the authentication tag,
     measured side by side; ``tag`` is their difference (the HMAC-SHA256 on both sides)."""
     from .hw import protocol as p
+
     auth, robot = p.Auth(bytes(range(32))), p.Auth(bytes(range(32)))
     auth.begin(bytes(16), bytes(range(16)), host=True)
     robot.begin(bytes(16), bytes(range(16)), host=False)
     plain_decoder, tagged_decoder = p.Decoder(), p.Decoder(robot)
     command = p.LegCommand(p.MODE_VELOCITY, 0.01, -0.9, 0.5, 1.0, 0.01)
-    sequence = iter(range(10 ** 9))
+    sequence = iter(range(10**9))
 
     def plain() -> None:
         plain_decoder.decode(p.encode(command, sequence=next(sequence), leg=3))
 
     def tagged() -> None:
         tagged_decoder.decode(p.encode(command, sequence=next(sequence), leg=3, auth=auth))
+
     out = {"plain": _median_us(plain, repeats, inner), "tagged": _median_us(tagged, repeats, inner)}
     out["tag"] = out["tagged"] - out["plain"]
     return out
@@ -479,6 +574,7 @@ def hw_figures(repeats: int = 3) -> dict | None:
     from .hw.lockstep import run_on_host
     from .hw.transport import Link, UdpTransport
     from .sim.scenario import scenario
+
     out: dict = {"frame_us": frame_costs(repeats)}
     sc = scenario("single-slope").replace({"plant.kind": "hexapod", "run.x_end": 1.0})
     with tempfile.TemporaryDirectory() as tmp:
@@ -494,6 +590,7 @@ def hw_figures(repeats: int = 3) -> dict | None:
         if importlib.util.find_spec("canopen") is not None:
             from .hw.connect import hardware
             from .hw.lockstep import run_against
+
             with hardware("canopen+virtual://vtfic-bench") as make_plant:
                 t0 = time.perf_counter()
                 run_against(sc, make_plant)
@@ -502,16 +599,20 @@ def hw_figures(repeats: int = 3) -> dict | None:
             from .mcap_log import LiveLog, write_run
             from .sim.api import run_scenario
             from .sim.scenario import resolve
+
             t0 = time.perf_counter()
             write_run(Path(tmp) / "run.mcap", run)
             out["mcap_writer_us_per_period"] = 1e6 * (time.perf_counter() - t0) / len(run.result.time)
-            r: Any = resolve(sc)   # the resolved scenario, then (below) its run
+            r: Any = resolve(sc)  # the resolved scenario, then (below) its run
             timed = _TimedObserver(LiveLog(r, Path(tmp) / "live.mcap"), r.params.period)
-            r = run_scenario(sc, observer=timed)   # at real time, as on hardware: the writer keeps up
+            r = run_scenario(sc, observer=timed)  # at real time, as on hardware: the writer keeps up
             timed.live.finish(r.result, r.metrics)
             cost = np.array(timed.cost) * 1e6
-            out["mcap_loop_us_per_period"] = {"p50": float(np.percentile(cost, 50)),
-                                              "p99": float(np.percentile(cost, 99)), "max": float(cost.max())}
+            out["mcap_loop_us_per_period"] = {
+                "p50": float(np.percentile(cost, 50)),
+                "p99": float(np.percentile(cost, 99)),
+                "max": float(cost.max()),
+            }
     return out
 
 
@@ -519,7 +620,7 @@ class _TimedObserver:
     """A live log's cost in the loop, call by call, with the loop paced at real time (as a hardware run
     is), so that the writer process keeps up as it would there."""
 
-    cost: list[float]   # [s] each period's LiveLog.period call
+    cost: list[float]  # [s] each period's LiveLog.period call
 
     def __init__(self, live, period: float):
         self.live, self.period_s, self.cost = live, period, []
@@ -548,6 +649,7 @@ def hw_realtime(seconds: float) -> dict:
     from .hw.lockstep import run_on_host
     from .hw.transport import Link, UdpTransport
     from .sim.scenario import load_scenario
+
     sets = ["--set", "run.x_end=null", "--set", f"run.duration={seconds:g}"]
     sc = load_scenario("flat", [s for s in sets if s != "--set"]).with_plant("hexapod")
     out = {}
@@ -580,6 +682,7 @@ def command_walls(repeats: int) -> dict:
     import subprocess
     import sys
     import tempfile
+
     out: dict = {}
     cases = {"hexapod": (), "leg": ("--plant", "leg")}
     with tempfile.TemporaryDirectory() as tmp:
@@ -587,37 +690,63 @@ def command_walls(repeats: int) -> dict:
             walls = {}
             for label, sets in (("short", ()), ("long", ("--set", "run.x_end=62.42"))):
                 times = []
-                for k in range(repeats + 1):   # the first loads (or, after an edit, compiles) the kernels
+                for k in range(repeats + 1):  # the first loads (or, after an edit, compiles) the kernels
                     t0 = time.perf_counter()
-                    subprocess.run([sys.executable, "-m", "vtfic.cli", "run", "single-slope", *extra, *sets,
-                                    "--out", f"{tmp}/{plant}-{label}-{k}", "--quiet"], check=True,
-                                   stdout=subprocess.DEVNULL)
+                    subprocess.run(
+                        [
+                            sys.executable,
+                            "-m",
+                            "vtfic.cli",
+                            "run",
+                            "single-slope",
+                            *extra,
+                            *sets,
+                            "--out",
+                            f"{tmp}/{plant}-{label}-{k}",
+                            "--quiet",
+                        ],
+                        check=True,
+                        stdout=subprocess.DEVNULL,
+                    )
                     times.append(time.perf_counter() - t0)
                 walls[label] = statistics.median(times[1:])
             more = walls["long"] - walls["short"]
-            out[plant] = {"single_slope_s": walls["short"], "single_slope_60s_more_s": walls["long"],
-                          "extra_60s_s": more, "extra_rtf": 60.0 / more if more > 0 else None}
+            out[plant] = {
+                "single_slope_s": walls["short"],
+                "single_slope_60s_more_s": walls["long"],
+                "extra_60s_s": more,
+                "extra_rtf": 60.0 / more if more > 0 else None,
+            }
     return out
 
 
 def gym_figures(repeats: int, quick: bool) -> dict | None:
     """The Gymnasium environments' costs (:mod:`vtfic.gym.timing`), where the gym extra is installed."""
     import importlib.util
+
     if importlib.util.find_spec("gymnasium") is None or importlib.util.find_spec("onnxruntime") is None:
         return None
     from .gym.timing import figures
+
     return figures(repeats, quick)
 
 
-def run(out: Path | None = None, quick: bool = False, reproduce: bool = False, repeats: int | None = None,
-        echo: Callable[[str], None] = print, sweeps: bool = False, hw_realtime_s: float | None = None) -> dict:
+def run(
+    out: Path | None = None,
+    quick: bool = False,
+    reproduce: bool = False,
+    repeats: int | None = None,
+    echo: Callable[[str], None] = print,
+    sweeps: bool = False,
+    hw_realtime_s: float | None = None,
+) -> dict:
     """Run the benchmark (the keys of the module docstring; ``sweeps``, ``reproduce`` and ``hw_realtime_s``
     [s] add theirs), print :func:`table` of it through ``echo`` and write it as JSON to ``out`` when given;
     returns the results.  ``repeats``: default 3 with ``quick``, else 5."""
     repeats = repeats or (3 if quick else 5)
     res: dict = {"machine": machine(), "quick": quick, "repeats": repeats}
     t0 = time.perf_counter()
-    res["rtf"], res["startup_s"] = realtime_factors(repeats, quick)   # first: it measures the start-up
+    res["rtf"], res["startup_s"] = realtime_factors(repeats, quick)  # first: it measures the start-up
     res["controller_step_us"], res["controller_call_us"] = controller_steps(repeats, quick)
     res["controller_batch_robot_periods_per_s"] = controller_batch(repeats, quick)
     res["monitor_cost"] = monitor_cost(repeats, quick)
@@ -636,10 +765,12 @@ def run(out: Path | None = None, quick: bool = False, reproduce: bool = False, r
         import subprocess
         import sys
         import tempfile
+
         with tempfile.TemporaryDirectory() as tmp:
             t1 = time.perf_counter()
-            subprocess.run([sys.executable, "-m", "vtfic.cli", "reproduce", "--out", tmp], check=True,
-                           stdout=subprocess.DEVNULL)
+            subprocess.run(
+                [sys.executable, "-m", "vtfic.cli", "reproduce", "--out", tmp], check=True, stdout=subprocess.DEVNULL
+            )
             res["reproduce_wall_s"] = time.perf_counter() - t1
     res["bench_wall_s"] = time.perf_counter() - t0
     echo(table(res))
@@ -651,85 +782,131 @@ def run(out: Path | None = None, quick: bool = False, reproduce: bool = False, r
 def table(res: dict) -> str:
     """The results of :func:`run` as the text table ``vtfic bench`` prints."""
     m = res["machine"]
-    lines = [f"vtfic bench — {m['date']}, {m['cpu']}, {m['cores']} cores, Python {m['python']}, "
-             f"numpy {m['numpy']}, numba {m['numba']} (medians of {res['repeats']})", "",
-             "controller step [µs per call]      numpy 6   numba 6   ratio   numpy 1000x6  numba 1000x6"]
+    lines = [
+        f"vtfic bench — {m['date']}, {m['cpu']}, {m['cores']} cores, Python {m['python']}, "
+        f"numpy {m['numpy']}, numba {m['numba']} (medians of {res['repeats']})",
+        "",
+        "controller step [µs per call]      numpy 6   numba 6   ratio   numpy 1000x6  numba 1000x6",
+    ]
     for name, row in res["controller_step_us"].items():
         a, b = row["numpy"], row["numba"]
         lines.append(f"  {name:30s}{a['6']:9.1f}{b['6']:10.2f}{a['6'] / b['6']:8.0f}×{'—':>14s}{b['1000x6']:14.1f}")
-    lines.append("  compiled step called from Python, one robot [µs]: " + ", ".join(
-        f"{k} {v:.1f}" for k, v in res["controller_call_us"].items()))
+    lines.append(
+        "  compiled step called from Python, one robot [µs]: "
+        + ", ".join(f"{k} {v:.1f}" for k, v in res["controller_call_us"].items())
+    )
     lines += ["", "real-time factor, single slope 1 m/s       numpy      numba    ratio"]
     for plant, rows in res["rtf"].items():
         for name, r in rows.items():
             if "numpy" in r:
-                lines.append(f"  {plant:8s} {name:28s}{r['numpy']:9.2f}×{r['numba']:10.1f}×"
-                             f"{r['numba'] / r['numpy']:8.0f}×")
+                lines.append(
+                    f"  {plant:8s} {name:28s}{r['numpy']:9.2f}×{r['numba']:10.1f}×{r['numba'] / r['numpy']:8.0f}×"
+                )
             else:
                 lines.append(f"  {plant:8s} {name:28s}{'—':>9s} {r['numba']:10.1f}×")
     lines.append("  start-up: " + ", ".join(f"{k} {v:.2f} s" for k, v in res["startup_s"].items()))
     for plant, w in (res.get("run_wall_s") or {}).items():
         rtf = "—" if w["extra_rtf"] is None else f"{w['extra_rtf']:.0f}×"
-        lines.append(f"  vtfic run single-slope, {plant}, a new process: {w['single_slope_s']:.2f} s; 60 s more "
-                     f"simulated: {w['single_slope_60s_more_s']:.2f} s (+{w['extra_60s_s']:.2f} s, {rtf} real time)")
+        lines.append(
+            f"  vtfic run single-slope, {plant}, a new process: {w['single_slope_s']:.2f} s; 60 s more "
+            f"simulated: {w['single_slope_60s_more_s']:.2f} s (+{w['extra_60s_s']:.2f} s, {rtf} real time)"
+        )
     lines += ["", "compiled vtfic controller, batch of N six-leg robots [robot·periods/s, one core]"]
     lines.append("  " + "  ".join(f"N={n}: {v:.3g}" for n, v in res["controller_batch_robot_periods_per_s"].items()))
-    lines.append("  body monitor and envelope, compiled vtfic step [µs]: " + ", ".join(
-        f"{k}: on {v['on_us']:.2f}, off {v['off_us']:.2f} ({v['ratio']:.2f}×)" for k, v in res["monitor_cost"].items()))
-    lines += ["", f"batched whole six-leg vtfic runs ({BATCH_RUN_S:g} s each), N robots in one compiled loop "
-              "[robot·periods/s]"]
+    lines.append(
+        "  body monitor and envelope, compiled vtfic step [µs]: "
+        + ", ".join(
+            f"{k}: on {v['on_us']:.2f}, off {v['off_us']:.2f} ({v['ratio']:.2f}×)"
+            for k, v in res["monitor_cost"].items()
+        )
+    )
+    lines += [
+        "",
+        f"batched whole six-leg vtfic runs ({BATCH_RUN_S:g} s each), N robots in one compiled loop [robot·periods/s]",
+    ]
     for cores, row in res["batch_robot_periods_per_s"].items():
         lines.append(f"  {cores:8s}" + "  ".join(f"N={n}: {v:.3g}" for n, v in row.items()))
     u = res.get("user_controllers_rtf")
     if u:
-        lines += ["", "controllers of the API in plain Python, single slope 1 m/s, reduced six-leg robot [× real time]",
-                  "  " + ", ".join(f"{k} {v:.1f}×" for k, v in u.items())]
+        lines += [
+            "",
+            "controllers of the API in plain Python, single slope 1 m/s, reduced six-leg robot [× real time]",
+            "  " + ", ".join(f"{k} {v:.1f}×" for k, v in u.items()),
+        ]
     p = res["peers"]["predictor"]
-    lines += ["", f"predictor: online arima-rls {p['online_arima_rls_us']:.1f} µs, statsmodels extend() "
-              f"{p['statsmodels_extend_us']:.0f} µs ({p['ratio']:.0f}×)"]
+    lines += [
+        "",
+        f"predictor: online arima-rls {p['online_arima_rls_us']:.1f} µs, statsmodels extend() "
+        f"{p['statsmodels_extend_us']:.0f} µs ({p['ratio']:.0f}×)",
+    ]
     q = res["peers"].get("ic_loop")
     if q:
-        lines.append(f"linear IC loop, {q['periods']} periods: python-control forced_response "
-                     f"{q['python_control_forced_response_ms']:.1f} ms, vtfic run (controller, plant, metrics) "
-                     f"{q['vtfic_run_ms']:.1f} ms ({q['ratio']:.1f}×)")
+        lines.append(
+            f"linear IC loop, {q['periods']} periods: python-control forced_response "
+            f"{q['python_control_forced_response_ms']:.1f} ms, vtfic run (controller, plant, metrics) "
+            f"{q['vtfic_run_ms']:.1f} ms ({q['ratio']:.1f}×)"
+        )
     if res.get("mujoco"):
         lines += ["", "MuJoCo real-time factor (single slope 1 m/s)   step     plant   loop IC  loop VTFIC"]
         for legs, r in res["mujoco"].items():
-            lines.append(f"  {legs:44s}{r['step']:6.1f}×{r['plant']:8.1f}×{r['closed_loop_ic']:8.1f}×"
-                         f"{r['closed_loop_vtfic']:9.1f}×")
-        lines.append("  one vtfic period [µs]: " + "; ".join(
-            f"{legs} " + ", ".join(f"{k} {v:.0f}" for k, v in r["profile_us"].items())
-            for legs, r in res["mujoco"].items()))
-        lines.append("  the loop beyond mj_step: " + "; ".join(
-            f"{legs} {r['loop_overhead_pct']:.0f} % of mj_step" for legs, r in res["mujoco"].items()))
+            lines.append(
+                f"  {legs:44s}{r['step']:6.1f}×{r['plant']:8.1f}×{r['closed_loop_ic']:8.1f}×"
+                f"{r['closed_loop_vtfic']:9.1f}×"
+            )
+        lines.append(
+            "  one vtfic period [µs]: "
+            + "; ".join(
+                f"{legs} " + ", ".join(f"{k} {v:.0f}" for k, v in r["profile_us"].items())
+                for legs, r in res["mujoco"].items()
+            )
+        )
+        lines.append(
+            "  the loop beyond mj_step: "
+            + "; ".join(f"{legs} {r['loop_overhead_pct']:.0f} % of mj_step" for legs, r in res["mujoco"].items())
+        )
     if res.get("hw"):
         h = res["hw"]
-        lines += ["", "hardware path: lockstep against vtfic fake-hw over loopback UDP "
-                  f"{h['lockstep_rtf']:.1f}× real time"
-                  + (f", CANopen virtual bus {h['canopen_virtual_rtf']:.2f}×" if "canopen_virtual_rtf" in h else "")
-                  + (f"; live MCAP log in the loop p50 {h['mcap_loop_us_per_period']['p50']:.1f} µs, p99 "
-                     f"{h['mcap_loop_us_per_period']['p99']:.1f} µs per period, writer process "
-                     f"{h['mcap_writer_us_per_period']:.0f} µs per period" if "mcap_loop_us_per_period" in h else ""),
-                  f"  a frame encoded and decoded: {h['frame_us']['plain']:.1f} µs, with its authentication tag "
-                  f"{h['frame_us']['tagged']:.1f} µs (the tag {h['frame_us']['tag']:.1f} µs)"]
+        lines += [
+            "",
+            "hardware path: lockstep against vtfic fake-hw over loopback UDP "
+            f"{h['lockstep_rtf']:.1f}× real time"
+            + (f", CANopen virtual bus {h['canopen_virtual_rtf']:.2f}×" if "canopen_virtual_rtf" in h else "")
+            + (
+                f"; live MCAP log in the loop p50 {h['mcap_loop_us_per_period']['p50']:.1f} µs, p99 "
+                f"{h['mcap_loop_us_per_period']['p99']:.1f} µs per period, writer process "
+                f"{h['mcap_writer_us_per_period']:.0f} µs per period"
+                if "mcap_loop_us_per_period" in h
+                else ""
+            ),
+            f"  a frame encoded and decoded: {h['frame_us']['plain']:.1f} µs, with its authentication tag "
+            f"{h['frame_us']['tagged']:.1f} µs (the tag {h['frame_us']['tag']:.1f} µs)",
+        ]
     for _label, t in (res.get("hw_realtime") or {}).items():
         lat = t["lateness_us"]
-        lines.append(f"real time, {t['periods']} periods ({t['scheduler']}): lateness p50 {lat['p50']:.0f} µs, "
-                     f"p99 {lat['p99']:.0f} µs, p99.9 {lat['p99.9']:.0f} µs, max {lat['max']:.0f} µs; "
-                     f"{t['missed_deadlines']} missed deadlines")
+        lines.append(
+            f"real time, {t['periods']} periods ({t['scheduler']}): lateness p50 {lat['p50']:.0f} µs, "
+            f"p99 {lat['p99']:.0f} µs, p99.9 {lat['p99.9']:.0f} µs, max {lat['max']:.0f} µs; "
+            f"{t['missed_deadlines']} missed deadlines"
+        )
     if "sweep" in res:
         w = res["sweep"]
-        lines += ["", f"sweep of {w['runs']} six-leg single-slope runs on {w['workers']} cores: "
-                  f"local {w['local_s']:.1f} s"
-                  + (f", Ray {w['ray_s']:.1f} s ({w['ray_over_local']:.2f}×)" if "ray_s" in w else "")
-                  + f"; overhead outside the simulation {w['overhead_ms_per_run_core']:.2f} ms per run "
-                  f"({w['overhead_ms_per_run_wall']:.2f} ms of wall time)"
-                  + (f"; {TUNE_TRIALS}-trial tune over two scenarios {w['tune_200_trials_s']:.0f} s"
-                     if "tune_200_trials_s" in w else "")]
+        lines += [
+            "",
+            f"sweep of {w['runs']} six-leg single-slope runs on {w['workers']} cores: "
+            f"local {w['local_s']:.1f} s"
+            + (f", Ray {w['ray_s']:.1f} s ({w['ray_over_local']:.2f}×)" if "ray_s" in w else "")
+            + f"; overhead outside the simulation {w['overhead_ms_per_run_core']:.2f} ms per run "
+            f"({w['overhead_ms_per_run_wall']:.2f} ms of wall time)"
+            + (
+                f"; {TUNE_TRIALS}-trial tune over two scenarios {w['tune_200_trials_s']:.0f} s"
+                if "tune_200_trials_s" in w
+                else ""
+            ),
+        ]
     if res.get("gym"):
         from .gym.timing import table as gym_table
+
         lines += gym_table(res["gym"])
     if "reproduce_wall_s" in res:
         lines += ["", f"vtfic reproduce: {res['reproduce_wall_s']:.1f} s"]
     return "\n".join(lines)
-

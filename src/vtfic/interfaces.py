@@ -24,8 +24,10 @@ GRAVITY = 9.80665  # [m/s²], standard gravity
 
 LEGS = ("LF", "LM", "LH", "RH", "RM", "RF")
 Q_BETA = np.array([1.0, 0.0, -1.0, -1.0, 0.0, 1.0])
-Q_ALPHA = {"geometric": np.array([1.0, 2.0, 1.0, -1.0, -2.0, -1.0]),
-           "printed": np.array([1.0, 3.0, 1.0, -1.0, -3.0, -1.0])}
+Q_ALPHA = {
+    "geometric": np.array([1.0, 2.0, 1.0, -1.0, -2.0, -1.0]),
+    "printed": np.array([1.0, 3.0, 1.0, -1.0, -3.0, -1.0]),
+}
 DEFAULT_SPACING = 1.2  # [m], front–hind spacing l (not given in the paper; ≈ 2 m long robot)
 
 #: supervisor modes, in order of severity (a leg array of these is the ``mode`` diagnostic).  ESTIMATED:
@@ -60,18 +62,18 @@ class Measurement:
     'oracle' slope source; a real robot leaves it None.
     """
 
-    force: np.ndarray                   # F^e [N], compressive > 0
-    foot_height: np.ndarray             # X^a [m], Z up
-    foot_velocity: np.ndarray           # Ẋ^a [m/s]
-    speed: np.ndarray | float           # v0 [m/s], forward speed (batch-broadcastable)
-    time: float = 0.0                   # [s]
+    force: np.ndarray  # F^e [N], compressive > 0
+    foot_height: np.ndarray  # X^a [m], Z up
+    foot_velocity: np.ndarray  # Ẋ^a [m/s]
+    speed: np.ndarray | float  # v0 [m/s], forward speed (batch-broadcastable)
+    time: float = 0.0  # [s]
     terrain_slope: np.ndarray | None = None  # dh/dx [-] (analysis only)
     body_height: np.ndarray | float | None = None  # z [m], six-leg plants (batch-broadcastable)
-    pitch: np.ndarray | float | None = None        # β [rad], nose up
-    roll: np.ndarray | float | None = None         # α [rad], left side up
-    pitch_rate: np.ndarray | float | None = None   # [rad/s]
-    roll_rate: np.ndarray | float | None = None    # [rad/s]
-    specific_force: np.ndarray | None = None       # (f_x, f_y, f_z) [m/s²], batch axes first; None: not
+    pitch: np.ndarray | float | None = None  # β [rad], nose up
+    roll: np.ndarray | float | None = None  # α [rad], left side up
+    pitch_rate: np.ndarray | float | None = None  # [rad/s]
+    roll_rate: np.ndarray | float | None = None  # [rad/s]
+    specific_force: np.ndarray | None = None  # (f_x, f_y, f_z) [m/s²], batch axes first; None: not
     #                                   measured (the body monitor then has no equations to check)
 
 
@@ -79,7 +81,7 @@ class Measurement:
 class Command:
     """Commanded foot motion for one period (Z up)."""
 
-    velocity: np.ndarray                # Ẋ^c [m/s], |·| ≤ velocity limit
-    position: np.ndarray                # X^c [m]
-    acceleration: np.ndarray            # Ẍ^c [m/s²]
-    stop: bool = False                  # controlled stop of the robot requested
+    velocity: np.ndarray  # Ẋ^c [m/s], |·| ≤ velocity limit
+    position: np.ndarray  # X^c [m]
+    acceleration: np.ndarray  # Ẍ^c [m/s²]
+    stop: bool = False  # controlled stop of the robot requested

@@ -30,7 +30,7 @@ def write_atomic(path: Path, data: bytes | str) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     raw = data.encode() if isinstance(data, str) else data
-    mode = 0o666 & ~_process_umask()   # mkstemp makes 0600; results are ordinary files
+    mode = 0o666 & ~_process_umask()  # mkstemp makes 0600; results are ordinary files
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         os.fchmod(fd, mode)
@@ -56,6 +56,7 @@ def _on_temporary_open(tmp: str) -> None:
     target = os.environ.get("VTFIC_KILL_ON_WRITE")
     if target and Path(tmp).name.startswith(f".{target}."):
         import signal
+
         os.kill(os.getpid(), signal.SIGKILL)
 
 

@@ -23,10 +23,16 @@ from numba.core import caching
 
 ROOT = Path(__file__).parent
 #: every module that defines a kernel (a kernel may call any other): one stamp covers them all
-SOURCES = ("terrain/compiled.py", "control/redundancy.py", "control/compiled.py", "sim/compiled.py",
-           "mujoco/compiled.py",
-           # no kernels, but the packed parameters' offsets, which the kernels compile in (control.packing)
-           "control/params.py", "control/packing.py")
+SOURCES = (
+    "terrain/compiled.py",
+    "control/redundancy.py",
+    "control/compiled.py",
+    "sim/compiled.py",
+    "mujoco/compiled.py",
+    # no kernels, but the packed parameters' offsets, which the kernels compile in (control.packing)
+    "control/params.py",
+    "control/packing.py",
+)
 
 
 @functools.cache
@@ -78,14 +84,18 @@ class KernelCache(caching.FunctionCache):
 
 def kernel(fn=None, **options):
     """``@kernel`` or ``@kernel(nogil=True, …)``: ``njit(**options)`` cached under the joint stamp."""
+
     def wrap(f):
         source = Path(f.__code__.co_filename).resolve()
         if source not in {(ROOT / rel).resolve() for rel in SOURCES}:
-            raise RuntimeError(f"{f.__module__}.{f.__qualname__}: a kernel outside kernels.SOURCES would be "
-                               "cached without its dependants knowing; add its module there")
+            raise RuntimeError(
+                f"{f.__module__}.{f.__qualname__}: a kernel outside kernels.SOURCES would be "
+                "cached without its dependants knowing; add its module there"
+            )
         dispatcher = njit(**options)(f)
-        dispatcher._cache = KernelCache(f)   # what njit(cache=True) does, with the joint stamp
+        dispatcher._cache = KernelCache(f)  # what njit(cache=True) does, with the joint stamp
         return dispatcher
+
     return wrap(fn) if fn is not None else wrap
 
 
@@ -97,15 +107,17 @@ def entry_point(dispatcher, args: tuple):
     controller's state, a tuple of about 60 arrays, that costs about 14 µs a call on the 2-core EPYC,
     more than the step itself (``vtfic bench``: ``controller_call_us``).  The entry point skips it.  The
     caller guarantees the types: the same buffers, or fresh arrays of the same dtype, rank and layout."""
-    if not compiled():   # NUMBA_DISABLE_JIT=1: the kernels are the plain Python functions (for debugging)
+    if not compiled():  # NUMBA_DISABLE_JIT=1: the kernels are the plain Python functions (for debugging)
         return dispatcher
     from numba.core.typing.typeof import Purpose, typeof
+
     return dispatcher.compile(tuple(typeof(a, Purpose.argument) for a in args))
 
 
 def compiled() -> bool:
     """Whether this process compiles its kernels (False under ``NUMBA_DISABLE_JIT=1``)."""
     from numba import config
+
     return not config.DISABLE_JIT  # type: ignore[attr-defined]  # set at import: mypy does not see it
 
 
@@ -117,9 +129,10 @@ def uncompiled(fn, *args):
     import multiprocessing
     import os
     from concurrent.futures import ProcessPoolExecutor
+
     with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
         saved = os.environ.get("NUMBA_DISABLE_JIT")
-        os.environ["NUMBA_DISABLE_JIT"] = "1"   # the child inherits it: it is started within submit()
+        os.environ["NUMBA_DISABLE_JIT"] = "1"  # the child inherits it: it is started within submit()
         try:
             future = pool.submit(fn, *args)
         finally:

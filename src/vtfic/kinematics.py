@@ -58,8 +58,9 @@ class StewartGeometry(Params):
     base_radius: float = field(0.25, unit="m", gt=0, le=2, doc="radius of the base anchors on the body")
     plate_radius: float = field(0.15, unit="m", gt=0, le=2, doc="radius of the ball anchors on the lower plate")
     base_half_angle_deg: float = field(10.0, unit="deg", ge=0, lt=60, doc="half the angle between a base pair")
-    strut_twist_deg: float = field(40.0, unit="deg", ge=0, lt=90,
-                                   doc="angle between a strut's base and plate anchors around the axis")
+    strut_twist_deg: float = field(
+        40.0, unit="deg", ge=0, lt=90, doc="angle between a strut's base and plate anchors around the axis"
+    )
     nominal_depth: float = field(0.7, unit="m", gt=0, le=5, doc="plate depth below the hip at the nominal leg length")
     fork_length: float = field(0.1, unit="m", ge=0, le=2, doc="plate centre to wheel hub")
     stroke: tuple[float, float] = field((0.52, 0.94), unit="m", doc="strut (cylinder) length range")
@@ -93,8 +94,10 @@ class StewartGeometry(Params):
         r2 = float(np.sum((self.plate_anchors() - self.base_anchors())[0, :2] ** 2))
         lo, hi = self.stroke
         if r2 >= lo * lo:
-            raise ConfigError(f"stroke = {list(self.stroke)}: the minimum length {lo} m is shorter than the "
-                              f"anchors' horizontal offset {math.sqrt(r2):.3f} m [m]")
+            raise ConfigError(
+                f"stroke = {list(self.stroke)}: the minimum length {lo} m is shorter than the "
+                f"anchors' horizontal offset {math.sqrt(r2):.3f} m [m]"
+            )
         return math.sqrt(lo * lo - r2), math.sqrt(hi * hi - r2)
 
 
@@ -104,7 +107,7 @@ def rotation_from_vector(w: np.ndarray) -> np.ndarray:
     w = np.asarray(w, float)
     th2 = np.sum(w * w, axis=-1)[..., None, None]
     th = np.sqrt(th2)
-    tiny = th2 < 1e-16   # series limits: sinθ/θ → 1, (1 − cosθ)/θ² → 1/2
+    tiny = th2 < 1e-16  # series limits: sinθ/θ → 1, (1 − cosθ)/θ² → 1/2
     a = np.where(tiny, 1.0, np.sin(th) / np.where(tiny, 1.0, th))
     b = np.where(tiny, 0.5, (1.0 - np.cos(th)) / np.where(tiny, 1.0, th2))
     wx = np.zeros(w.shape[:-1] + (3, 3))
@@ -139,14 +142,14 @@ class StewartKinematics:
 
     def __init__(self, geometry: StewartGeometry | None = None):
         self.geometry = geometry or StewartGeometry()
-        self.p_LA_L = self.geometry.base_anchors()      # (6, 3)
-        self.p_PB_P = self.geometry.plate_anchors()     # (6, 3)
+        self.p_LA_L = self.geometry.base_anchors()  # (6, 3)
+        self.p_PB_P = self.geometry.plate_anchors()  # (6, 3)
         self.stroke = self.geometry.stroke
-        self._offset2 = np.sum((self.p_PB_P - self.p_LA_L)[:, :2] ** 2, axis=-1)   # (6,) [m²]
+        self._offset2 = np.sum((self.p_PB_P - self.p_LA_L)[:, :2] ** 2, axis=-1)  # (6,) [m²]
 
     # -- inverse kinematics, Jacobian ---------------------------------------------------
     def _plate_anchors_L(self, R_LP: np.ndarray) -> np.ndarray:
-        return np.matmul(R_LP[..., None, :, :], self.p_PB_P[..., None])[..., 0]     # (..., 6, 3)
+        return np.matmul(R_LP[..., None, :, :], self.p_PB_P[..., None])[..., 0]  # (..., 6, 3)
 
     def strut_vectors(self, R_LP: np.ndarray, p_LP_L: np.ndarray) -> np.ndarray:
         """a_j → b_j [m] in L, (..., 6, 3)."""
@@ -176,8 +179,7 @@ class StewartKinematics:
         with r_j the horizontal anchor offset (the inverse kinematics' level-plate case, no matrices)."""
         return np.sqrt(self._offset2 + np.asarray(depth, float)[..., None] ** 2)
 
-    def check_workspace(self, R_LP: np.ndarray, p_LP_L: np.ndarray,
-                        legs: tuple[str, ...] | None = None) -> np.ndarray:
+    def check_workspace(self, R_LP: np.ndarray, p_LP_L: np.ndarray, legs: tuple[str, ...] | None = None) -> np.ndarray:
         """Strut lengths of a commanded pose, or :class:`WorkspaceError` naming the strut outside the stroke."""
         lengths = self.inverse(R_LP, p_LP_L)
         lo, hi = self.stroke
@@ -185,14 +187,17 @@ class StewartKinematics:
         if bad.size:
             idx = tuple(int(i) for i in bad[0])
             where = (f"leg {legs[idx[0]]} " if legs is not None and len(idx) == 2 else "") + f"strut {idx[-1]}"
-            raise WorkspaceError(f"{where}: commanded length = {lengths[idx]:.4f} m is outside the stroke "
-                                 f"[{lo}, {hi}] m (plate at p_LP_L = "
-                                 f"{np.round(np.asarray(p_LP_L)[idx[:-1]], 4).tolist()} m) [m]")
+            raise WorkspaceError(
+                f"{where}: commanded length = {lengths[idx]:.4f} m is outside the stroke "
+                f"[{lo}, {hi}] m (plate at p_LP_L = "
+                f"{np.round(np.asarray(p_LP_L)[idx[:-1]], 4).tolist()} m) [m]"
+            )
         return lengths
 
     # -- forward kinematics ---------------------------------------------------------------
-    def forward(self, lengths: np.ndarray, R_LP: np.ndarray, p_LP_L: np.ndarray, tol: float = 1e-7,
-                max_iter: int = 20) -> tuple[np.ndarray, np.ndarray, int, np.ndarray]:
+    def forward(
+        self, lengths: np.ndarray, R_LP: np.ndarray, p_LP_L: np.ndarray, tol: float = 1e-7, max_iter: int = 20
+    ) -> tuple[np.ndarray, np.ndarray, int, np.ndarray]:
         """Plate pose from strut lengths [m] by Newton's method from a guess (warm start).
 
         Each iteration solves J·Δ = ℓ − ℓ(X) and updates p += Δv, R = exp([Δω]×)·R.
@@ -216,14 +221,17 @@ class StewartKinematics:
             try:
                 step = np.linalg.solve(J, resid[..., None])[..., 0]
             except np.linalg.LinAlgError:
-                raise KinematicsError("forward kinematics: singular Jacobian at strut lengths "
-                                      f"{np.round(lengths, 4).tolist()} m") from None
+                raise KinematicsError(
+                    f"forward kinematics: singular Jacobian at strut lengths {np.round(lengths, 4).tolist()} m"
+                ) from None
             p = p + step[..., :3]
             R = _rotate_small(step[..., 3:], R)
             if float(np.max(np.abs(step))) <= tol:
                 return R, p, it + 1, J
-        raise KinematicsError(f"forward kinematics did not converge in {max_iter} iterations: residual "
-                              f"{err:.3g} m > tol {tol:g} m at strut lengths {np.round(lengths, 4).tolist()} m")
+        raise KinematicsError(
+            f"forward kinematics did not converge in {max_iter} iterations: residual "
+            f"{err:.3g} m > tol {tol:g} m at strut lengths {np.round(lengths, 4).tolist()} m"
+        )
 
     def twist(self, J: np.ndarray, rates: np.ndarray) -> np.ndarray:
         """The plate's twist [v; ω] [m/s, rad/s], (..., 6), from strut rates ℓ̇ [m/s] and the Jacobian J."""

@@ -31,11 +31,22 @@ PRESETS = ("ic", "ic-adaptive", "skyhook", "lqr-preview", "fcac", "vtfic", "vtfi
 #: the bound holds only where the foot is a point: on MuJoCo the ff form does not model the leg's response
 #: (docs/controller.md, "The bound `oracle`")
 BOUND_PLANTS = ("hexapod",)
-SUMMARY = ("dev_f_mean_N", "dev_f_front_N", "dev_f_hind_N", "peak_attitude_deg", "rms_heave_acc", "liftoff_s",
-           "stroke_max_m", "stroke_end_s", "rms_cmd_acc", "power_abs_J", "mode_changes")
+SUMMARY = (
+    "dev_f_mean_N",
+    "dev_f_front_N",
+    "dev_f_hind_N",
+    "peak_attitude_deg",
+    "rms_heave_acc",
+    "liftoff_s",
+    "stroke_max_m",
+    "stroke_end_s",
+    "rms_cmd_acc",
+    "power_abs_J",
+    "mode_changes",
+)
 BASE_METRICS = [f"summary.{k}" for k in SUMMARY] + ["dev_roll_deg.all", "dev_pitch_deg.all", "guard_trips"]
 RM_PHASES = [f"dev_f.RM.{ph}" for ph in paper.PHASES]
-FLOOR_N = 1.0   # [N] added to dev_f before the ratio of the score
+FLOOR_N = 1.0  # [N] added to dev_f before the ratio of the score
 RANDOM_SEED = 2026
 
 
@@ -45,35 +56,75 @@ def families(fast: bool) -> list[dict]:
     classes = ["A", "C", "E"] if fast else ["A", "B", "C", "D", "E"]
     seeds = [1] if fast else [1, 2, 3, 4, 5]
     out = [
-        {"id": "single-slope", "scenario": "single-slope", "grid": {"speed": speeds}, "metrics": RM_PHASES,
-         "label": lambda v: f"single slope {v['speed']:g} m/s"},
+        {
+            "id": "single-slope",
+            "scenario": "single-slope",
+            "grid": {"speed": speeds},
+            "metrics": RM_PHASES,
+            "label": lambda v: f"single slope {v['speed']:g} m/s",
+        },
         {"id": "multi-slope", "scenario": "multi-slope", "grid": {}, "label": lambda v: "multi-slope course"},
         {"id": "muddy-road", "scenario": "muddy-road", "grid": {}, "label": lambda v: "muddy road"},
-        {"id": "iso8608", "scenario": "iso8608-road", "set": {"run.x_end": 3.0 if fast else 6.0},
-         "grid": {"terrain.road_class": classes, "seed": seeds},
-         "label": lambda v: f"ISO 8608 class {v['terrain.road_class']} seed {v['seed']}"},
-        {"id": "robustness", "scenario": "single-slope",
-         "grid": {"plant.k_e": [2500.0, 10000.0], "plant.b_e": [2000.0, 8000.0]}, "metrics": RM_PHASES,
-         "label": lambda v: f"single slope 1 m/s, ground k^e {v['plant.k_e']:g}, b^e {v['plant.b_e']:g}",
-         "robustness": True},
-        {"id": "latency", "scenario": "single-slope", "grid": {}, "metrics": RM_PHASES, "robustness": True,
-         "set": {"faults": [{"kind": "packet-delay", "start": 0.0, "end": 1e3, "delay_ms": 1.0}]},
-         "label": lambda v: "single slope 1 m/s, one period of sensor latency"},
-        {"id": "force-noise", "scenario": "single-slope", "grid": {}, "metrics": RM_PHASES, "robustness": True,
-         "set": {"faults": [{"kind": "force-noise", "start": 0.0, "end": 1e3, "leg": "all", "std": 30.0}]},
-         "label": lambda v: "single slope 1 m/s, force noise σ = 30 N on every leg"},
+        {
+            "id": "iso8608",
+            "scenario": "iso8608-road",
+            "set": {"run.x_end": 3.0 if fast else 6.0},
+            "grid": {"terrain.road_class": classes, "seed": seeds},
+            "label": lambda v: f"ISO 8608 class {v['terrain.road_class']} seed {v['seed']}",
+        },
+        {
+            "id": "robustness",
+            "scenario": "single-slope",
+            "grid": {"plant.k_e": [2500.0, 10000.0], "plant.b_e": [2000.0, 8000.0]},
+            "metrics": RM_PHASES,
+            "label": lambda v: f"single slope 1 m/s, ground k^e {v['plant.k_e']:g}, b^e {v['plant.b_e']:g}",
+            "robustness": True,
+        },
+        {
+            "id": "latency",
+            "scenario": "single-slope",
+            "grid": {},
+            "metrics": RM_PHASES,
+            "robustness": True,
+            "set": {"faults": [{"kind": "packet-delay", "start": 0.0, "end": 1e3, "delay_ms": 1.0}]},
+            "label": lambda v: "single slope 1 m/s, one period of sensor latency",
+        },
+        {
+            "id": "force-noise",
+            "scenario": "single-slope",
+            "grid": {},
+            "metrics": RM_PHASES,
+            "robustness": True,
+            "set": {"faults": [{"kind": "force-noise", "start": 0.0, "end": 1e3, "leg": "all", "std": 30.0}]},
+            "label": lambda v: "single slope 1 m/s, force noise σ = 30 N on every leg",
+        },
     ]
     rng = np.random.default_rng(RANDOM_SEED)
-    for k in range(4 if fast else 12):   # random slopes and bumps: heights, lengths and speeds drawn once
+    for k in range(4 if fast else 12):  # random slopes and bumps: heights, lengths and speeds drawn once
         kind = "ridge" if k % 2 == 0 else "cosine"
         height, length, speed = rng.uniform(0.03, 0.15), rng.uniform(0.3, 1.2), rng.uniform(0.5, 2.0)
-        terrain = {"kind": kind, "start": 0.5, "length": round(float(length), 3), "height": round(float(height), 3),
-                   **({"base_radius": 0.1, "apex_radius": 0.05} if kind == "ridge" else {})}
-        out.append({"id": f"random-{k}", "scenario": "flat", "grid": {}, "terrain": terrain,
-                    "set": {"speed": round(float(speed), 2), "run.x_end": 0.5 + round(float(length), 3) + 1.0},
-                    "label": (lambda v, d=(kind, height, length, speed):
-                              f"random {'bump' if d[0] == 'cosine' else 'ridge'} {100 * d[1]:.0f} cm × "
-                              f"{d[2]:.2f} m at {d[3]:.2f} m/s")})
+        terrain = {
+            "kind": kind,
+            "start": 0.5,
+            "length": round(float(length), 3),
+            "height": round(float(height), 3),
+            **({"base_radius": 0.1, "apex_radius": 0.05} if kind == "ridge" else {}),
+        }
+        out.append(
+            {
+                "id": f"random-{k}",
+                "scenario": "flat",
+                "grid": {},
+                "terrain": terrain,
+                "set": {"speed": round(float(speed), 2), "run.x_end": 0.5 + round(float(length), 3) + 1.0},
+                "label": (
+                    lambda v, d=(kind, height, length, speed): (
+                        f"random {'bump' if d[0] == 'cosine' else 'ridge'} {100 * d[1]:.0f} cm × "
+                        f"{d[2]:.2f} m at {d[3]:.2f} m/s"
+                    )
+                ),
+            }
+        )
     return out
 
 
@@ -85,6 +136,7 @@ def _scenario_file(family: dict, folder: Path) -> str:
     import yaml
 
     from .sim.scenario import scenario
+
     data = scenario(family["scenario"]).model_dump(mode="json")
     data.update(name=f"leaderboard-{family['id']}", terrain=family["terrain"])
     path = folder / f"{family['id']}.yaml"
@@ -94,10 +146,16 @@ def _scenario_file(family: dict, folder: Path) -> str:
 
 def _spec(family: dict, plant: str, presets: tuple[str, ...], base: str):
     from .sweep import SweepSpec
+
     # pydantic checks plant (a Literal) at run time; its __init__ signature, as mypy reads it, wants the Literal
-    return SweepSpec(scenario=base, plant=plant, set=family.get("set", {}),  # type: ignore[arg-type]
-                     grid={**family["grid"], "control.preset": list(presets)},
-                     metrics=BASE_METRICS + family.get("metrics", []), chunk=256)
+    return SweepSpec(
+        scenario=base,
+        plant=plant,  # type: ignore[arg-type]
+        set=family.get("set", {}),
+        grid={**family["grid"], "control.preset": list(presets)},
+        metrics=BASE_METRICS + family.get("metrics", []),
+        chunk=256,
+    )
 
 
 def _rows(path: Path) -> list[dict]:
@@ -106,24 +164,37 @@ def _rows(path: Path) -> list[dict]:
             return float(v)
         except ValueError:
             return v if v != "" else None
+
     with open(path) as fh:
         return [{k: num(v) for k, v in row.items()} for row in csv.DictReader(fh)]
 
 
-def run(out: Path, plants: tuple[str, ...] = ("hexapod",), fast: bool = False, workers: int | None = None,
-        presets: tuple[str, ...] = PRESETS, progress: Callable[[str], None] | None = None,
-        only: tuple[str, ...] | None = None) -> dict:
+def run(
+    out: Path,
+    plants: tuple[str, ...] = ("hexapod",),
+    fast: bool = False,
+    workers: int | None = None,
+    presets: tuple[str, ...] = PRESETS,
+    progress: Callable[[str], None] | None = None,
+    only: tuple[str, ...] | None = None,
+) -> dict:
     """Run (or resume: each family is a resumable sweep) the leaderboard into ``out``; returns its results,
     also written as ``leaderboard.json`` and ``leaderboard.md``.  ``only``: these families' ids alone."""
     if "ic" not in presets:
         from .validation import ConfigError
+
         raise ConfigError(f"presets = {list(presets)}: must include 'ic', the score's reference")
     from . import sweep
+
     out = Path(out)
     t0 = time.perf_counter()
-    res: dict = {"fast": fast, "presets": list(presets), "plants": {}, "unsafe_deg": UNSAFE_DEG,
-                 "score": "geometric mean over terrains "
-                 f"of (dev_f_mean + {FLOOR_N:g} N) / (IC's + {FLOOR_N:g} N)"}
+    res: dict = {
+        "fast": fast,
+        "presets": list(presets),
+        "plants": {},
+        "unsafe_deg": UNSAFE_DEG,
+        "score": f"geometric mean over terrains of (dev_f_mean + {FLOOR_N:g} N) / (IC's + {FLOOR_N:g} N)",
+    }
     for plant in plants:
         terrains: dict = {}
         here = tuple(p for p in presets if p != "oracle" or plant in BOUND_PLANTS)
@@ -133,22 +204,29 @@ def run(out: Path, plants: tuple[str, ...] = ("hexapod",), fast: bool = False, w
             for row in _rows(out / plant / fam["id"] / "runs.csv"):
                 key = {k: row[k] for k in fam["grid"]}
                 name = fam["label"](key)
-                entry = terrains.setdefault(name, {"family": fam["id"], "robustness": fam.get("robustness", False),
-                                                   "presets": {}})
+                entry = terrains.setdefault(
+                    name, {"family": fam["id"], "robustness": fam.get("robustness", False), "presets": {}}
+                )
                 entry["presets"][row["control.preset"]] = {k: row.get(k) for k in spec.metrics} | {
-                    "status": row["status"]}
+                    "status": row["status"]
+                }
             if progress:
                 progress(f"leaderboard {plant}: {fam['id']} done")
         table = _table(terrains, here)
         safe = [p for p in ranking(table) if not table[p]["unsafe_runs"] and table[p]["score"] is not None]
-        res["plants"][plant] = {"terrains": terrains, "table": table, "ranking": ranking(table),
-                                "best": next((p for p in safe if p != "oracle"), None)}
+        res["plants"][plant] = {
+            "terrains": terrains,
+            "table": table,
+            "ranking": ranking(table),
+            "best": next((p for p in safe if p != "oracle"), None),
+        }
         if GOAL_PRESET in here:
             res["plants"][plant]["goals"] = goals(terrains, res["plants"][plant]["table"], GOAL_PRESET)
     res["paper"] = paper_row()
     res["wall_s"] = time.perf_counter() - t0
     write_json(out / "leaderboard.json", res)
     from .report.leaderboard import markdown
+
     write_atomic(out / "leaderboard.md", markdown(res))
     return res
 
@@ -163,9 +241,14 @@ def _table(terrains: dict, presets: tuple[str, ...]) -> dict:
     robust = {n: t for n, t in terrains.items() if t["robustness"]}
     table = {}
     for p in presets:
+
         def values(key, pool=main, p=p):
-            return [t["presets"][p].get(key) for t in pool.values()
-                    if p in t["presets"] and t["presets"][p].get(key) is not None]
+            return [
+                t["presets"][p].get(key)
+                for t in pool.values()
+                if p in t["presets"] and t["presets"][p].get(key) is not None
+            ]
+
         ratios = _ratios(main, p, "ic")
         gap = _ratios(main, p, "oracle")
         slope2 = main.get("single slope 2 m/s", {}).get("presets", {}).get(p, {})
@@ -177,7 +260,8 @@ def _table(terrains: dict, presets: tuple[str, ...]) -> dict:
             "dev_f_hind_N": _mean(values("summary.dev_f_hind_N")),
             "RM_1mps": [slope1.get(f"dev_f.RM.{ph}") for ph in paper.PHASES],
             "RM_2mps": [slope2.get(f"dev_f.RM.{ph}") for ph in paper.PHASES],
-            "dev_roll_deg": _mean(values("dev_roll_deg.all")), "dev_pitch_deg": _mean(values("dev_pitch_deg.all")),
+            "dev_roll_deg": _mean(values("dev_roll_deg.all")),
+            "dev_pitch_deg": _mean(values("dev_pitch_deg.all")),
             "peak_attitude_deg": max(values("summary.peak_attitude_deg"), default=None),
             "rms_heave_acc": _mean(values("summary.rms_heave_acc")),
             "liftoff_s": max(values("summary.liftoff_s"), default=None),
@@ -200,12 +284,17 @@ def _sum_or_none(v: list) -> float | None:
 def _ratios(terrains: dict, preset: str, reference: str) -> list[float]:
     """(dev_f + 1 N)/(the reference's + 1 N) on every terrain where both ran."""
     key = "summary.dev_f_mean_N"
-    return [(t["presets"][preset][key] + FLOOR_N) / (t["presets"][reference][key] + FLOOR_N)
-            for t in terrains.values() if preset in t["presets"] and reference in t["presets"]
-            and t["presets"][preset].get(key) is not None and t["presets"][reference].get(key) is not None]
+    return [
+        (t["presets"][preset][key] + FLOOR_N) / (t["presets"][reference][key] + FLOOR_N)
+        for t in terrains.values()
+        if preset in t["presets"]
+        and reference in t["presets"]
+        and t["presets"][preset].get(key) is not None
+        and t["presets"][reference].get(key) is not None
+    ]
 
 
-UNSAFE_DEG = 5.0   # [deg] a run whose peak roll or pitch exceeds this is unsafe (issue 25)
+UNSAFE_DEG = 5.0  # [deg] a run whose peak roll or pitch exceeds this is unsafe (issue 25)
 
 
 def unsafe_runs(terrains: dict, preset: str) -> list[str]:
@@ -222,20 +311,23 @@ def unsafe_runs(terrains: dict, preset: str) -> list[str]:
 def ranking(table: dict) -> list[str]:
     """The presets in the leaderboard's order: those without an unsafe run by score, then the unsafe ones by
     score (never "best", whatever their score)."""
-    return sorted(table, key=lambda p: (bool(table[p]["unsafe_runs"]), table[p]["score"] is None,
-                                        table[p]["score"] or 0.0))
+    return sorted(
+        table, key=lambda p: (bool(table[p]["unsafe_runs"]), table[p]["score"] is None, table[p]["score"] or 0.0)
+    )
 
 
 GOAL_PRESET = "recommended"
-ATTITUDE_MARGIN_DEG = 0.5   # [deg] how far the goal lets its peak attitude exceed IC's
+ATTITUDE_MARGIN_DEG = 0.5  # [deg] how far the goal lets its peak attitude exceed IC's
 ORACLE_GAP_GOAL = 1.5
 
 
-GOAL_TEXT = {"beats_ic": "below IC in every non-flat phase of every terrain",
-             "attitude": f"peak attitude within {ATTITUDE_MARGIN_DEG:g}° of IC's",
-             "quiet": "no guard trips, no mode changes",
-             "paper": "below the paper's printed VTFIC (Table 2 at 1 and 2 m/s, Table 4)",
-             "oracle": f"within {ORACLE_GAP_GOAL:g}× of the oracle's dev_f"}
+GOAL_TEXT = {
+    "beats_ic": "below IC in every non-flat phase of every terrain",
+    "attitude": f"peak attitude within {ATTITUDE_MARGIN_DEG:g}° of IC's",
+    "quiet": "no guard trips, no mode changes",
+    "paper": "below the paper's printed VTFIC (Table 2 at 1 and 2 m/s, Table 4)",
+    "oracle": f"within {ORACLE_GAP_GOAL:g}× of the oracle's dev_f",
+}
 
 
 def goals(terrains: dict, table: dict, preset: str) -> dict:
@@ -256,12 +348,16 @@ def goals(terrains: dict, table: dict, preset: str) -> dict:
     def miss(key, text):
         out[key]["met"] = False
         out[key]["misses"].append(text)
+
     for name, t in terrains.items():
         if t["robustness"] or preset not in t["presets"] or "ic" not in t["presets"]:
             continue
         me, ic = t["presets"][preset], t["presets"]["ic"]
-        keys = ([f"dev_f.RM.{ph}" for ph in ("upslope", "downslope")] if t["family"] == "single-slope"
-                else ["summary.dev_f_mean_N"])
+        keys = (
+            [f"dev_f.RM.{ph}" for ph in ("upslope", "downslope")]
+            if t["family"] == "single-slope"
+            else ["summary.dev_f_mean_N"]
+        )
         for k in keys:
             if me.get(k) is not None and ic.get(k) is not None and not me[k] < ic[k]:
                 miss("beats_ic", f"{name}: {k} {me[k]:.1f} N ≥ IC's {ic[k]:.1f} N")
@@ -291,5 +387,8 @@ def paper_row() -> dict:
     """The paper's printed VTFIC row: RM's force deviation dev_f [N] per phase (flat1, upslope, downslope,
     flat2) on the single slope at 1 and 2 m/s (Table 2) and the six legs' mean dev_f [N] on the multi-slope
     course (Table 4)."""
-    return {"RM_1mps": list(paper.TABLE2[1.0]["vtfic"]), "RM_2mps": list(paper.TABLE2[2.0]["vtfic"]),
-            "multi_slope_dev_f_N": paper.TABLE4["vtfic"]["dev_f_N"]}
+    return {
+        "RM_1mps": list(paper.TABLE2[1.0]["vtfic"]),
+        "RM_2mps": list(paper.TABLE2[2.0]["vtfic"]),
+        "multi_slope_dev_f_N": paper.TABLE4["vtfic"]["dev_f_N"],
+    }

@@ -35,11 +35,19 @@ from typing import cast
 
 import numpy as np
 
-LEG_SCHEMA = {"type": "object", "title": "vtfic.Leg", "properties": {
-    k: {"type": "number"} for k in ("F_e", "F_d", "F_df", "F_di", "F_dis", "theta_hat", "mode", "cmd_velocity",
-                                     "cmd_position")}}
-BODY_SCHEMA = {"type": "object", "title": "vtfic.Body",
-               "properties": {k: {"type": "number"} for k in ("roll_deg", "pitch_deg", "height_m")}}
+LEG_SCHEMA = {
+    "type": "object",
+    "title": "vtfic.Leg",
+    "properties": {
+        k: {"type": "number"}
+        for k in ("F_e", "F_d", "F_df", "F_di", "F_dis", "theta_hat", "mode", "cmd_velocity", "cmd_position")
+    },
+}
+BODY_SCHEMA = {
+    "type": "object",
+    "title": "vtfic.Body",
+    "properties": {k: {"type": "number"} for k in ("roll_deg", "pitch_deg", "height_m")},
+}
 TIMING_SCHEMA = {"type": "object", "title": "vtfic.Timing"}
 LEG_FIELDS = ("F_e", "F_d", "F_df", "F_di", "F_dis", "theta_hat", "mode", "cmd_velocity", "cmd_position")
 
@@ -60,6 +68,7 @@ def _shared(shape: tuple[int, ...], dtype=np.float64) -> tuple[np.ndarray, str]:
     array keeps its mapping alive however long it lives, after the file is unlinked too."""
     import mmap
     import tempfile
+
     folder = "/dev/shm" if os.path.isdir("/dev/shm") else None
     fd, path = tempfile.mkstemp(prefix="vtfic-log-", dir=folder)
     size = max(8, np.dtype(dtype).itemsize * int(np.prod(shape)))
@@ -73,6 +82,7 @@ def _shared(shape: tuple[int, ...], dtype=np.float64) -> tuple[np.ndarray, str]:
 
 def _attach(path: str, shape: tuple[int, ...], dtype=np.float64) -> np.ndarray:
     import mmap
+
     with open(path, "r+b") as fh:
         mapping = mmap.mmap(fh.fileno(), 0)
     return np.frombuffer(mapping, dtype=dtype, count=int(np.prod(shape))).reshape(shape)
@@ -91,28 +101,38 @@ class LiveLog:
     counter: the loop's whole cost of logging.  The writer polls the counter every millisecond and
     turns each new row into messages; it may lag behind a fast simulation, never losing a row."""
 
-    POLL = 1e-3   # [s] the writer's look at the counter
+    POLL = 1e-3  # [s] the writer's look at the counter
 
-    def __init__(self, resolved, path: Path | None = None, serve_port: int | None = None,
-                 pace: bool = False):
+    def __init__(self, resolved, path: Path | None = None, serve_port: int | None = None, pace: bool = False):
         import multiprocessing as mp
+
         if path is None and serve_port is None:
             raise ValueError("a LiveLog needs a file, a server port, or both")
         self.path = None if path is None else Path(path)
         self.pace = pace
         self._clock: tuple[float, np.ndarray] | None = None
-        self._blocks: dict = {}       # name → (file of its shared mapping, shape)
+        self._blocks: dict = {}  # name → (file of its shared mapping, shape)
         self._counter, counter_path = _shared((1,), np.int64)
         self._files = [counter_path]
         self._counter[0] = 0
         ctx = mp.get_context("spawn")
         self._pipe, child = ctx.Pipe()
-        self.proc = ctx.Process(target=_writer_main, name="vtfic-log-writer", daemon=True,
-                                args=(child, counter_path, resolved.scenario.model_dump(mode="json"),
-                                      None if self.path is None else str(self.path), serve_port, self.POLL))
+        self.proc = ctx.Process(
+            target=_writer_main,
+            name="vtfic-log-writer",
+            daemon=True,
+            args=(
+                child,
+                counter_path,
+                resolved.scenario.model_dump(mode="json"),
+                None if self.path is None else str(self.path),
+                serve_port,
+                self.POLL,
+            ),
+        )
         self.proc.start()
         child.close()
-        kind, value = self._pipe.recv()   # the writer is ready: its server's port, or why it failed
+        kind, value = self._pipe.recv()  # the writer is ready: its server's port, or why it failed
         if kind == "error":
             self.proc.join(5)
             self._release()
@@ -149,8 +169,13 @@ class LiveLog:
         """Mode changes, counters and the end; then the file gets its name.  Returns the file's path."""
         end = int(round(float(result.time[-1]) * 1e9)) if len(result.time) else 0
         for change in result.counters.get("mode_changes", []):
-            self._pipe.send(("log", int(round(change["time"] * 1e9)),
-                             ("Warning", f"{change['leg']}: {change['from']} → {change['to']} ({change['reason']})")))
+            self._pipe.send(
+                (
+                    "log",
+                    int(round(change["time"] * 1e9)),
+                    ("Warning", f"{change['leg']}: {change['from']} → {change['to']} ({change['reason']})"),
+                )
+            )
         summary = {k: v for k, v in result.counters.items() if k not in ("mode_changes", "guard_log")}
         for key in ("timing", "link", "can", "stopped_at_s"):
             if key in metrics:
@@ -180,8 +205,9 @@ class LiveLog:
         self._files = []
 
 
-def _writer_main(pipe, counter_name: str, scenario: dict, path: str | None, serve_port: int | None,
-                 poll: float) -> None:
+def _writer_main(
+    pipe, counter_name: str, scenario: dict, path: str | None, serve_port: int | None, poll: float
+) -> None:
     """The writer process: channels on one foxglove context (file and/or live server); rows from the
     shared arrays up to the shared counter, events and the close from the pipe."""
     try:
@@ -199,14 +225,14 @@ def _writer_main(pipe, counter_name: str, scenario: dict, path: str | None, serv
                 for k in range(done, ready):
                     try:
                         writer.period(k)
-                    except BaseException as exc:   # reported at close; the rows go on
+                    except BaseException as exc:  # reported at close; the rows go on
                         error = error or exc
                 done = ready
             try:
                 if not pipe.poll(poll):
                     continue
                 message = pipe.recv()
-            except EOFError:   # the run's process is gone without closing: no file under the name asked for
+            except EOFError:  # the run's process is gone without closing: no file under the name asked for
                 writer.abandon()
                 return
             kind, *payload = message
@@ -242,6 +268,7 @@ class _Writer:
         from .interfaces import leg_positions
         from .sim.scenario import Scenario, resolve
         from .validation import validated
+
         self.scenario = validated(Scenario, scenario)
         self.resolved = resolve(self.scenario)
         self.px, self.py = (np.asarray(a) for a in leg_positions(self.scenario.plant.spacing))
@@ -256,9 +283,13 @@ class _Writer:
         self.port = None if self.server is None else self.server.port
 
         def json_channel(topic, schema):
-            return foxglove.Channel(topic, schema=foxglove.Schema(name=schema["title"], encoding="jsonschema",
-                                                                  data=json.dumps(schema).encode()),
-                                    message_encoding="json", context=self.ctx)
+            return foxglove.Channel(
+                topic,
+                schema=foxglove.Schema(name=schema["title"], encoding="jsonschema", data=json.dumps(schema).encode()),
+                message_encoding="json",
+                context=self.ctx,
+            )
+
         self.json_channel = json_channel
         self.body = json_channel("/body", BODY_SCHEMA)
         self.timing = json_channel("/timing", TIMING_SCHEMA)
@@ -287,13 +318,22 @@ class _Writer:
 
     def _log_text(self, ns: int, level: str, text: str) -> None:
         from foxglove import messages as fm
-        self.log_channel.log(fm.Log(level=getattr(fm.LogLevel, level), message=text, name="vtfic",
-                                    timestamp=fm.Timestamp(sec=ns // 10**9, nsec=ns % 10**9)), log_time=ns)
+
+        self.log_channel.log(
+            fm.Log(
+                level=getattr(fm.LogLevel, level),
+                message=text,
+                name="vtfic",
+                timestamp=fm.Timestamp(sec=ns // 10**9, nsec=ns % 10**9),
+            ),
+            log_time=ns,
+        )
 
     def period(self, k: int) -> None:
         """Row ``k`` of the shared arrays as this period's messages."""
         from foxglove import messages as fm
-        a = cast(dict, self.arrays)   # _writer_main calls period only once attached (arrays not None)
+
+        a = cast(dict, self.arrays)  # _writer_main calls period only once attached (arrays not None)
         ns = int(round(float(a["time"][k]) * 1e9))
         roll = float(a["body:roll"][k]) if "body:roll" in a else 0.0
         pitch = float(a["body:pitch"][k]) if "body:pitch" in a else 0.0
@@ -301,13 +341,16 @@ class _Writer:
         rows = {f: a[f"leg:{f}"][k] for f in ROW_LEG}
         for i, leg in enumerate(self.legs):
             self.leg_channels[leg].log({f: float(rows[f][i]) for f in LEG_FIELDS}, log_time=ns)
-        self.body.log({"roll_deg": math.degrees(roll), "pitch_deg": math.degrees(pitch), "height_m": z},
-                      log_time=ns)
+        self.body.log({"roll_deg": math.degrees(roll), "pitch_deg": math.degrees(pitch), "height_m": z}, log_time=ns)
         n = len(self.legs)
         xb = float(np.mean(rows["foot_x"] - self.px[:n]))
         transforms = [_transform("world", "body", (xb, 0.0, z), _quaternion(roll, pitch))]
-        transforms += [_transform("body", f"foot_{leg}", (self.px[i], self.py[i], rows["foot_height"][i] - z),
-                                  (0.0, 0.0, 0.0, 1.0)) for i, leg in enumerate(self.legs)]
+        transforms += [
+            _transform(
+                "body", f"foot_{leg}", (self.px[i], self.py[i], rows["foot_height"][i] - z), (0.0, 0.0, 0.0, 1.0)
+            )
+            for i, leg in enumerate(self.legs)
+        ]
         self.tf.log(fm.FrameTransforms(transforms=transforms), log_time=ns)
 
     def abandon(self) -> None:
@@ -322,24 +365,35 @@ class _Writer:
 
         from . import __version__
         from .io import json_hash
+
         if self.server is not None:
             self.server.stop()
         if self.writer is None:
             return None
         data = self.scenario.model_dump(mode="json")
-        self.writer.write_metadata("vtfic", {"scenario": yaml.safe_dump(data, sort_keys=False),
-                                             "scenario_sha256": json_hash(data), "seed": str(self.scenario.seed),
-                                             "version": __version__})
+        self.writer.write_metadata(
+            "vtfic",
+            {
+                "scenario": yaml.safe_dump(data, sort_keys=False),
+                "scenario_sha256": json_hash(data),
+                "seed": str(self.scenario.seed),
+                "version": __version__,
+            },
+        )
         self.writer.close()
-        os.replace(self.tmp, cast(Path, self.path))   # a writer (checked above) is opened only with a path
+        os.replace(self.tmp, cast(Path, self.path))  # a writer (checked above) is opened only with a path
         return str(self.path)
 
 
 def _transform(parent: str, child: str, xyz, quat):
     from foxglove import messages as fm
-    return fm.FrameTransform(parent_frame_id=parent, child_frame_id=child,
-                             translation=fm.Vector3(x=float(xyz[0]), y=float(xyz[1]), z=float(xyz[2])),
-                             rotation=fm.Quaternion(x=quat[0], y=quat[1], z=quat[2], w=quat[3]))
+
+    return fm.FrameTransform(
+        parent_frame_id=parent,
+        child_frame_id=child,
+        translation=fm.Vector3(x=float(xyz[0]), y=float(xyz[1]), z=float(xyz[2])),
+        rotation=fm.Quaternion(x=quat[0], y=quat[1], z=quat[2], w=quat[3]),
+    )
 
 
 def _scene(resolved, legs, px, py, points: int = 1500):
@@ -348,22 +402,48 @@ def _scene(resolved, legs, px, py, points: int = 1500):
     from foxglove import messages as fm
 
     from .terrain.field import LegSampler
+
     x0, x1 = resolved.x_range
-    sampler = LegSampler(resolved.terrain, np.asarray(py[:len(legs)]))
+    sampler = LegSampler(resolved.terrain, np.asarray(py[: len(legs)]))
     entities = []
     xs = np.linspace(x0 + float(np.min(px)) - 0.5, x1 + float(np.max(px)) + 0.5, points)
-    heights = np.array([sampler.sample(x + np.zeros(len(legs)))[0] for x in xs])   # (points, legs)
+    heights = np.array([sampler.sample(x + np.zeros(len(legs)))[0] for x in xs])  # (points, legs)
     for i, leg in enumerate(legs):
         line = [fm.Point3(x=float(x), y=float(py[i]), z=float(h)) for x, h in zip(xs, heights[:, i])]
-        entities.append(fm.SceneEntity(frame_id="world", id=f"terrain_{leg}", lines=[fm.LinePrimitive(
-            type=fm.LinePrimitiveLineType.LineStrip, thickness=0.02, points=line,
-            color=fm.Color(r=0.4, g=0.3, b=0.2, a=1.0))]))
-        entities.append(fm.SceneEntity(frame_id=f"foot_{leg}", id=f"wheel_{leg}", spheres=[fm.SpherePrimitive(
-            size=fm.Vector3(x=0.4, y=0.1, z=0.4), color=fm.Color(r=0.1, g=0.1, b=0.1, a=1.0))]))
+        entities.append(
+            fm.SceneEntity(
+                frame_id="world",
+                id=f"terrain_{leg}",
+                lines=[
+                    fm.LinePrimitive(
+                        type=fm.LinePrimitiveLineType.LineStrip,
+                        thickness=0.02,
+                        points=line,
+                        color=fm.Color(r=0.4, g=0.3, b=0.2, a=1.0),
+                    )
+                ],
+            )
+        )
+        entities.append(
+            fm.SceneEntity(
+                frame_id=f"foot_{leg}",
+                id=f"wheel_{leg}",
+                spheres=[
+                    fm.SpherePrimitive(size=fm.Vector3(x=0.4, y=0.1, z=0.4), color=fm.Color(r=0.1, g=0.1, b=0.1, a=1.0))
+                ],
+            )
+        )
     span = 2 * max(float(np.max(np.abs(px))), 0.3)
     width = 2 * max(float(np.max(np.abs(py))), 0.3)
-    entities.append(fm.SceneEntity(frame_id="body", id="body", cubes=[fm.CubePrimitive(
-        size=fm.Vector3(x=span, y=width, z=0.15), color=fm.Color(r=0.2, g=0.4, b=0.8, a=0.8))]))
+    entities.append(
+        fm.SceneEntity(
+            frame_id="body",
+            id="body",
+            cubes=[
+                fm.CubePrimitive(size=fm.Vector3(x=span, y=width, z=0.15), color=fm.Color(r=0.2, g=0.4, b=0.8, a=0.8))
+            ],
+        )
+    )
     return fm.SceneUpdate(entities=entities)
 
 
@@ -384,4 +464,4 @@ def write_run(path: Path, run) -> Path:
         body[b][:] = values
     log.start(time, signals, body, result.leg_names)
     log.period(len(time) - 1)
-    return cast(Path, log.finish(result, run.metrics))   # a LiveLog with a file: finish returns its path
+    return cast(Path, log.finish(result, run.metrics))  # a LiveLog with a file: finish returns its path

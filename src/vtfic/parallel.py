@@ -7,8 +7,9 @@ import os
 from collections.abc import Callable, Iterable
 
 
-def parallel_map(fn: Callable, items: Iterable, workers: int | None = None,
-                 progress: Callable[[int], None] | None = None) -> list:
+def parallel_map(
+    fn: Callable, items: Iterable, workers: int | None = None, progress: Callable[[int], None] | None = None
+) -> list:
     """``[fn(x) for x in items]`` in forked worker processes when ``workers`` > 1 (default: CPU count,
     ≤ 4), in order; ``progress(done)`` after each item.  ``fn`` must be a module-level function."""
     items = list(items)

@@ -16,13 +16,31 @@ FIG11_SETTLING = {0: 6.3, 2: 2.3, 3: 1.3, 4: 3.4}
 PAPER_K = 4.5e-5
 
 #: Table 4 (multi-slope, experiment): dev roll/pitch [deg], mean force deviation of six legs [N].
-TABLE4 = {"ic": {"dev_roll_deg": 2.55, "dev_pitch_deg": 1.65, "dev_f_N": 333.1, "peak_attitude_deg": 7.67,
-                 "max_pos_err_m": 0.02},
-          "vtfic": {"dev_roll_deg": 0.92, "dev_pitch_deg": 0.45, "dev_f_N": 122.6, "peak_attitude_deg": 2.2,
-                    "max_pos_err_m": 0.0038}}
+TABLE4 = {
+    "ic": {
+        "dev_roll_deg": 2.55,
+        "dev_pitch_deg": 1.65,
+        "dev_f_N": 333.1,
+        "peak_attitude_deg": 7.67,
+        "max_pos_err_m": 0.02,
+    },
+    "vtfic": {
+        "dev_roll_deg": 0.92,
+        "dev_pitch_deg": 0.45,
+        "dev_f_N": 122.6,
+        "peak_attitude_deg": 2.2,
+        "max_pos_err_m": 0.0038,
+    },
+}
 #: §4.1 text on Table 3 (its body is lost): IC dev_α ≥ 1.7° (max 3.4°), VTFIC < 0.7°, best reduction 79.4 %;
 #: Fig. 19: IC beyond ±5°, VTFIC within ±1.82°.
-TABLE3_TEXT = {"ic_dev_min_deg": 1.7, "ic_dev_max_deg": 3.4, "vtfic_dev_max_deg": 0.7, "best_reduction": 0.794,
-               "ic_peak_deg": 5.0, "vtfic_peak_deg": 1.82}
+TABLE3_TEXT = {
+    "ic_dev_min_deg": 1.7,
+    "ic_dev_max_deg": 3.4,
+    "vtfic_dev_max_deg": 0.7,
+    "best_reduction": 0.794,
+    "ic_peak_deg": 5.0,
+    "vtfic_peak_deg": 1.82,
+}
 #: Fig. 14: target-force swing without the trigger.
 FIG14_SWING_N = 500.0

@@ -20,9 +20,17 @@ from .sim.results import interrupt_run, start_run, write_run
 from .sim.scenario import Scenario
 
 
-def run_to_dir(scenario: Scenario, out: Path, plant: str | None = None,
-               progress: Callable[[float], None] | None = None, video: Path | None = None,
-               backend: str | None = None, observer=None, plots: bool = False, csv: bool = False) -> Run:
+def run_to_dir(
+    scenario: Scenario,
+    out: Path,
+    plant: str | None = None,
+    progress: Callable[[float], None] | None = None,
+    video: Path | None = None,
+    backend: str | None = None,
+    observer=None,
+    plots: bool = False,
+    csv: bool = False,
+) -> Run:
     """Simulate ``scenario`` and write its result directory ``out``; returns the run (``observer``:
     :func:`vtfic.sim.api.run_scenario`; ``plots``, ``csv``: :func:`write_run_dir`)."""
     out = Path(out)
@@ -33,36 +41,46 @@ def run_to_dir(scenario: Scenario, out: Path, plant: str | None = None,
     return run
 
 
-def run_hw_to_dir(scenario: Scenario, url: str, out: Path, realtime: bool = False,
-                  hw_config: Path | None = None, observer=None, linger: float | None = None,
-                  key: Path | None = None, insecure: bool = False, plots: bool = False,
-                  csv: bool = False) -> Run:
+def run_hw_to_dir(
+    scenario: Scenario,
+    url: str,
+    out: Path,
+    realtime: bool = False,
+    hw_config: Path | None = None,
+    observer=None,
+    linger: float | None = None,
+    key: Path | None = None,
+    insecure: bool = False,
+    plots: bool = False,
+    csv: bool = False,
+) -> Run:
     """The controller against the hardware at ``url`` (:mod:`vtfic.hw.connect`, with ``key`` and
     ``insecure`` for a UDP link) and the run directory ``out``, as for any plant; ``observer``: a live log
     (:class:`vtfic.mcap_log.LiveLog`)."""
     from .hw.connect import hardware
     from .hw.lockstep import run_against
+
     out = Path(out)
-    sc = scenario.with_plant("hexapod")   # the controller's and the metrics' six-leg geometry
+    sc = scenario.with_plant("hexapod")  # the controller's and the metrics' six-leg geometry
     with hardware(url, realtime, hw_config, key, insecure) as make_plant:
         manifest = start_run(out, sc.model_dump(mode="json"))
         try:
             run = run_against(sc, make_plant, observer, linger)
-        except KeyboardInterrupt:   # a second Ctrl-C: the robot was stopped and the link closed; no results
+        except KeyboardInterrupt:  # a second Ctrl-C: the robot was stopped and the link closed; no results
             interrupt_run(out, manifest, "operator interrupt (a second Ctrl-C): quit at once, before any result")
             raise
     write_run_dir(run, out, manifest, plots, csv)
     return run
 
 
-def write_run_dir(run: Run, out: Path, manifest: dict | None = None, plots: bool = False,
-                  csv: bool = False) -> None:
+def write_run_dir(run: Run, out: Path, manifest: dict | None = None, plots: bool = False, csv: bool = False) -> None:
     """Write a finished run's files into ``out``: with ``plots`` the figure ``overview.png`` (from the run's
     own resolved parameters; a failed run gets its data alone), the time series as CSV with ``csv``."""
     sc = run.scenario
     figs = {}
     if plots and run.result.failure is None:
         from .report.plots import run_overview  # matplotlib only when a figure is asked for
+
         title = f"{sc.name}, {sc.control.controller.label}, {sc.speed:g} m/s"
         figs["overview.png"] = run_overview(run.result, run.k_e, run.target_force, title)
     write_run(out, sc.model_dump(mode="json"), run.metrics, run.result, figs, manifest, csv)

@@ -86,8 +86,10 @@ class RandomSpec(Params):
                 continue
             if kind == "range":
                 if len(arg) != 1 or arg[0] not in RANGE_KINDS:
-                    raise ValueError(f"random.params.{key}.range = {arg!r}: must be one of "
-                                     f"{', '.join(f'[{k}]' for k in RANGE_KINDS)} (the field's own range)")
+                    raise ValueError(
+                        f"random.params.{key}.range = {arg!r}: must be one of "
+                        f"{', '.join(f'[{k}]' for k in RANGE_KINDS)} (the field's own range)"
+                    )
                 continue
             if len(arg) != 2 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in arg):
                 raise ValueError(f"random.params.{key}.{kind} = {arg!r}: must be [low, high], two numbers")
@@ -95,8 +97,9 @@ class RandomSpec(Params):
             if kind == "integers" and not (float(lo).is_integer() and float(hi).is_integer()):
                 raise ValueError(f"random.params.{key}.integers = {arg!r}: bounds must be integers")
             if (hi < lo) if kind == "integers" else (hi <= lo):
-                raise ValueError(f"random.params.{key}.{kind} = {arg!r}: high must be "
-                                 f"{'≥' if kind == 'integers' else '>'} low")
+                raise ValueError(
+                    f"random.params.{key}.{kind} = {arg!r}: high must be {'≥' if kind == 'integers' else '>'} low"
+                )
             if kind == "loguniform" and lo <= 0:
                 raise ValueError(f"random.params.{key}.loguniform = {arg!r}: low must be > 0")
         return params
@@ -171,11 +174,12 @@ def load_spec(path: Path) -> SweepSpec:
     path = Path(path)
     data = read_spec(path, "sweep")
     if isinstance(data.get("scenario"), str) and not os.path.isabs(data["scenario"]):
-        beside = path.parent / data["scenario"]   # a scenario path is relative to the spec
+        beside = path.parent / data["scenario"]  # a scenario path is relative to the spec
         if beside.suffix in (".yaml", ".yml") and beside.exists():
             data["scenario"] = str(beside.resolve())
     from .control.api import canonical
-    for key in ("control.controller", "control.preset"):   # a controller file too is relative to the spec
+
+    for key in ("control.controller", "control.preset"):  # a controller file too is relative to the spec
         if isinstance(data.get("set"), dict) and isinstance(data["set"].get(key), str):
             data["set"][key] = canonical(data["set"][key], path.parent)
         if isinstance(data.get("grid"), dict) and isinstance(data["grid"].get(key), list):
@@ -184,8 +188,9 @@ def load_spec(path: Path) -> SweepSpec:
     if spec.random is not None and any("range" in d for d in spec.random.params.values()):
         base = base_scenario(spec)
         params = with_ranges(spec.random.params, lambda key: scenario_bounds(base, key), "random.params.")
-        spec = validated(SweepSpec, {**spec.model_dump(by_alias=True),
-                                     "random": {**spec.random.model_dump(), "params": params}})
+        spec = validated(
+            SweepSpec, {**spec.model_dump(by_alias=True), "random": {**spec.random.model_dump(), "params": params}}
+        )
     return spec
 
 
@@ -200,8 +205,9 @@ def with_ranges(params: dict, bounds, where: str = "") -> dict:
             continue
         low, high = bounds(key)
         if arg[0] == "loguniform" and low <= 0:
-            raise ConfigError(f"{where}{key}.range = [loguniform]: the field's range starts at {low:g}; "
-                              f"loguniform needs low > 0")
+            raise ConfigError(
+                f"{where}{key}.range = [loguniform]: the field's range starts at {low:g}; loguniform needs low > 0"
+            )
         out[key] = {arg[0]: [int(low), int(high)] if arg[0] == "integers" else [low, high]}
     return out
 
@@ -212,9 +218,10 @@ def scenario_bounds(base, key: str) -> tuple[float, float]:
     from .control.api import option_bounds
     from .sim.scenario import Scenario
     from .validation import field_bounds
+
     prefix = "control.options."
     if key.startswith(prefix):
-        return option_bounds(base.control.controller, key[len(prefix):])
+        return option_bounds(base.control.controller, key[len(prefix) :])
     return field_bounds(Scenario, key)
 
 
@@ -248,7 +255,7 @@ def values(spec: SweepSpec, index: int) -> dict:
     """Swept key → value of run ``index``."""
     g = index // spec.samples
     point = {}
-    for key in reversed(list(spec.grid)):   # mixed radix: the last key varies fastest, as a product's
+    for key in reversed(list(spec.grid)):  # mixed radix: the last key varies fastest, as a product's
         options = spec.grid[key]
         point[key] = options[g % len(options)]
         g //= len(options)
@@ -258,6 +265,7 @@ def values(spec: SweepSpec, index: int) -> dict:
 def base_scenario(spec: SweepSpec):
     """The spec's scenario with its ``plant`` and its fixed ``set`` overrides (validated): every run's base."""
     from .sim.scenario import scenario
+
     base = scenario(spec.scenario)
     if spec.plant is not None:
         base = base.with_plant(spec.plant)
@@ -282,15 +290,17 @@ def metric(metrics: dict, path: str) -> Any:
     return node
 
 
-PROBE_S = 0.05   # [s] simulated by the run whose metrics show which metric paths exist
+PROBE_S = 0.05  # [s] simulated by the run whose metrics show which metric paths exist
 
 
 def probe_metrics(scenario) -> dict:
     """The metrics of a 50 ms run of ``scenario``: which paths a spec may name.  Run through ``run_batch``,
     so that it also loads the batch kernels before any worker process forks."""
     from .sim.api import run_batch
-    short = scenario.replace({"run.x_end": None, "run.duration": PROBE_S}) if scenario.duration() > PROBE_S \
-        else scenario
+
+    short = (
+        scenario.replace({"run.x_end": None, "run.duration": PROBE_S}) if scenario.duration() > PROBE_S else scenario
+    )
     return run_batch([short], workers=1)[0].metrics
 
 
@@ -303,15 +313,15 @@ def check(spec: SweepSpec) -> None:
         try:
             scenario_of(base, values(spec, index))
         except ConfigError as exc:
-            raise ConfigError(f"run {run_id(index, spec.size())} ({_describe(values(spec, index))}): {exc}") \
-                from None
+            raise ConfigError(f"run {run_id(index, spec.size())} ({_describe(values(spec, index))}): {exc}") from None
     metrics = probe_metrics(scenario_of(base, values(spec, 0)))
     for path in spec.metrics:
         try:
             metric(metrics, path)
         except KeyError:
-            raise ConfigError(f"metrics: {path!r} is not a number in metrics.json (top-level keys: "
-                              f"{', '.join(sorted(metrics))})") from None
+            raise ConfigError(
+                f"metrics: {path!r} is not a number in metrics.json (top-level keys: {', '.join(sorted(metrics))})"
+            ) from None
 
 
 def _describe(vals: dict) -> str:
@@ -341,6 +351,7 @@ def run_chunk(job: dict) -> list[dict]:
 
     ``job``: the spec's dict, the run indices, the total, and whether to return the runs themselves."""
     from .sim.api import run_batch
+
     _die_once_for_tests(job)
     spec = SweepSpec(**job["spec"])
     base = base_scenario(spec)
@@ -349,11 +360,18 @@ def run_chunk(job: dict) -> list[dict]:
     t0 = time.perf_counter()
     for index in job["indices"]:
         vals = values(spec, index)
-        rows[index] = {"run_id": run_id(index, job["total"]), "scenario_sha256": None, **vals,
-                       **dict.fromkeys(spec.metrics), "status": "failed", "error": None, "wall_s": None}
+        rows[index] = {
+            "run_id": run_id(index, job["total"]),
+            "scenario_sha256": None,
+            **vals,
+            **dict.fromkeys(spec.metrics),
+            "status": "failed",
+            "error": None,
+            "wall_s": None,
+        }
         try:
             sc = scenario_of(base, vals)
-        except Exception as exc:   # a draw the scenario refuses: this run fails, the others go on
+        except Exception as exc:  # a draw the scenario refuses: this run fails, the others go on
             rows[index]["error"] = f"{type(exc).__name__}: {exc}"
             continue
         rows[index]["scenario_sha256"] = json_hash(sc.model_dump(mode="json"))
@@ -362,8 +380,9 @@ def run_chunk(job: dict) -> list[dict]:
     try:
         for (index, _, _), run in zip(ready, run_batch([sc for _, sc, _ in ready], workers=1)):
             runs[index] = run
-    except Exception:   # one run raised inside the batch: run them one by one to find it
+    except Exception:  # one run raised inside the batch: run them one by one to find it
         from .sim.api import run_scenario
+
         for index, sc, _ in ready:
             if index in runs:
                 continue
@@ -374,7 +393,7 @@ def run_chunk(job: dict) -> list[dict]:
     wall = (time.perf_counter() - t0) / max(1, len(job["indices"]))
     for index, run in runs.items():
         row = rows[index]
-        if "controller_failure" in run.metrics:   # a controller of the API failed: its message is the error
+        if "controller_failure" in run.metrics:  # a controller of the API failed: its message is the error
             row["error"] = run.metrics["controller_failure"]["message"]
             continue
         try:
@@ -392,7 +411,7 @@ def run_chunk(job: dict) -> list[dict]:
 
 
 # -- engines ------------------------------------------------------------------------------------------------
-RETRIES = 3   # a chunk whose worker process dies is run again, at most this many times
+RETRIES = 3  # a chunk whose worker process dies is run again, at most this many times
 
 
 def _local(jobs: list[dict], workers: int) -> Iterator[list]:
@@ -401,6 +420,7 @@ def _local(jobs: list[dict], workers: int) -> Iterator[list]:
     import multiprocessing as mp
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
+
     if workers <= 1 or len(jobs) <= 1:
         for job in jobs:
             yield run_chunk(job)
@@ -426,12 +446,15 @@ def _local(jobs: list[dict], workers: int) -> Iterator[list]:
         for k in todo:
             tries[k] += 1
             if tries[k] > RETRIES:
-                raise RuntimeError(f"chunk of runs {jobs[k]['indices'][0]}…{jobs[k]['indices'][-1]}: its worker "
-                                   f"died {RETRIES + 1} times")
+                raise RuntimeError(
+                    f"chunk of runs {jobs[k]['indices'][0]}…{jobs[k]['indices'][-1]}: its worker "
+                    f"died {RETRIES + 1} times"
+                )
 
 
-LOCAL_RAY: dict[str, Any] = dict(include_dashboard=False, _node_ip_address="127.0.0.1", log_to_driver=False,
-                 configure_logging=False)
+LOCAL_RAY: dict[str, Any] = dict(
+    include_dashboard=False, _node_ip_address="127.0.0.1", log_to_driver=False, configure_logging=False
+)
 #: Ray on Linux advertises the machine's routable address and binds its gRPC servers on every interface;
 #: with "clusters" off it takes the loopback address and binds there only (checked in tests/test_sweep.py)
 LOCAL_ONLY_ENV = ("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
@@ -446,9 +469,10 @@ def ray_init(address: str, workers: int) -> bool:
         raise ConfigError(f"--ray {address!r}: expected auto or HOST:PORT")
     if address == "auto":
         import sys
+
         name, value = LOCAL_ONLY_ENV
-        os.environ[name] = value   # read by ray at import, and by the processes it starts
-        if "ray._private.ray_constants" in sys.modules:   # (a plain ModuleType to mypy: cast)
+        os.environ[name] = value  # read by ray at import, and by the processes it starts
+        if "ray._private.ray_constants" in sys.modules:  # (a plain ModuleType to mypy: cast)
             cast(Any, sys.modules["ray._private.ray_constants"]).ENABLE_RAY_CLUSTER = False
     try:
         import ray
@@ -465,6 +489,7 @@ def ray_init(address: str, workers: int) -> bool:
 
 def _ray(jobs: list[dict]) -> Iterator[list]:
     import ray
+
     task = ray.remote(max_retries=3, retry_exceptions=False)(run_chunk)
     pending = [task.remote(job) for job in jobs]
     while pending:
@@ -480,6 +505,7 @@ def _chunk_name(indices: list[int], total: int) -> str:
 
 def _done_rows(out: Path) -> dict[str, dict]:
     import json
+
     rows: dict[str, dict] = {}
     for path in sorted((out / "chunks").glob("*.json")):
         for row in json.loads(path.read_text())["rows"]:
@@ -491,8 +517,14 @@ def _resolved_text(spec: SweepSpec) -> str:
     return yaml.safe_dump(spec.model_dump(mode="json"), sort_keys=False)
 
 
-def run(spec: SweepSpec, out: Path, workers: int | None = None, ray: str | None = None,
-        progress: Callable[[int, int, int], None] | None = None, plots: tuple[str, ...] = ()) -> dict:
+def run(
+    spec: SweepSpec,
+    out: Path,
+    workers: int | None = None,
+    ray: str | None = None,
+    progress: Callable[[int, int, int], None] | None = None,
+    plots: tuple[str, ...] = (),
+) -> dict:
     """Run (or resume) a sweep into ``out``; returns {"runs", "failed", "done_before", "wall_s"}.
 
     ``progress(done, failed, total)`` after every chunk; ``plots``: the figures to draw
@@ -503,24 +535,34 @@ def run(spec: SweepSpec, out: Path, workers: int | None = None, ray: str | None 
     text = _resolved_text(spec)
     old = out / SPEC_FILE
     if old.exists() and old.read_text() != text:
-        raise ConfigError(f"--out {str(out)!r} holds a sweep of another spec ({SPEC_FILE} differs); use a new "
-                          "directory, or the same spec to resume")
+        raise ConfigError(
+            f"--out {str(out)!r} holds a sweep of another spec ({SPEC_FILE} differs); use a new "
+            "directory, or the same spec to resume"
+        )
     requests = plot_requests(spec, plots)
     check(spec)
     out.mkdir(parents=True, exist_ok=True)
     (out / "chunks").mkdir(exist_ok=True)
     manifest = out / MANIFEST
-    if manifest.exists():   # a finished sweep's manifest must not stand for a resumed one in progress
+    if manifest.exists():  # a finished sweep's manifest must not stand for a resumed one in progress
         manifest.unlink()
     write_atomic(old, text.encode())
     total = spec.size()
     from .sim.results import utc_now
+
     started = utc_now()
     done = _done_rows(out)
     before = len(done)
     todo = [i for i in range(total) if run_id(i, total) not in done]
-    jobs = [{"spec": spec.model_dump(mode="json"), "indices": todo[k:k + spec.chunk], "total": total,
-             "keep_runs": spec.keep == "run"} for k in range(0, len(todo), spec.chunk)]
+    jobs = [
+        {
+            "spec": spec.model_dump(mode="json"),
+            "indices": todo[k : k + spec.chunk],
+            "total": total,
+            "keep_runs": spec.keep == "run",
+        }
+        for k in range(0, len(todo), spec.chunk)
+    ]
     failed = sum(r["status"] != "ok" for r in done.values())
     if progress:
         progress(len(done), failed, total)
@@ -530,22 +572,26 @@ def run(spec: SweepSpec, out: Path, workers: int | None = None, ray: str | None 
     finally:
         if started_ray:
             import ray as ray_module
+
             ray_module.shutdown()
     rows = [done[run_id(i, total)] for i in range(total)]
     failed = sum(r["status"] != "ok" for r in rows)
     _write_tables(out, spec, rows)
     from .report.sweep import write_summary
+
     write_summary(out, spec, rows, requests)
     write_manifest(out, "sweep", text, started, {"runs": total, "failed": failed}, skip=("chunks", "runs"))
     return {"runs": total, "failed": failed, "done_before": before, "wall_s": time.perf_counter() - t0}
 
 
-def _collect(results: Iterator[list], spec: SweepSpec, out: Path, total: int, done: dict, failed: int,
-             progress) -> None:
+def _collect(
+    results: Iterator[list], spec: SweepSpec, out: Path, total: int, done: dict, failed: int, progress
+) -> None:
     """Store each finished chunk's rows (and kept run directories) as it arrives."""
     for chunk in results:
         if spec.keep == "run":
             from .runs import write_run_dir
+
             for item in chunk:
                 if item["run"] is not None:
                     write_run_dir(item["run"], out / "runs" / item["row"]["run_id"])
@@ -583,6 +629,7 @@ def _write_tables(out: Path, spec: SweepSpec, rows: list[dict]) -> None:
     write_atomic(out / "runs.csv", buf.getvalue().encode())
     import pyarrow as pa
     import pyarrow.parquet as pq
+
     table = pa.Table.from_pylist([{c: r.get(c) for c in cols} for r in rows])
     sink = pa.BufferOutputStream()
     pq.write_table(table, sink)
@@ -602,8 +649,9 @@ def plot_requests(spec: SweepSpec, texts: tuple[str, ...]) -> list[tuple[str, ..
         if len(parts) not in (2, 3):
             raise ConfigError(f"--plot {text!r}: expected METRIC:KEY, METRIC:X:Y or all")
         if parts[0] not in spec.metrics:
-            raise ConfigError(f"--plot {text!r}: {parts[0]!r} is not one of the spec's metrics "
-                              f"({', '.join(spec.metrics)})")
+            raise ConfigError(
+                f"--plot {text!r}: {parts[0]!r} is not one of the spec's metrics ({', '.join(spec.metrics)})"
+            )
         for k in parts[1:]:
             if k not in spec.swept:
                 raise ConfigError(f"--plot {text!r}: {k!r} is not a swept key ({', '.join(spec.swept) or 'none'})")
@@ -616,11 +664,23 @@ def write_manifest(out: Path, kind: str, spec_text: str, started: str, counts: d
     counts, versions, times, and every file's size and SHA-256 except those under the top-level names in
     ``skip`` (a kept run directory has its own manifest; chunks and studies are working state)."""
     from .sim.results import utc_now, versions
+
     files = {}
     for path in sorted(out.rglob("*")):
         rel = path.relative_to(out)
         if path.is_file() and path.name != MANIFEST and rel.parts[0] not in skip:
             files[rel.as_posix()] = {"bytes": path.stat().st_size, "sha256": sha256(path.read_bytes())}
-    write_json(out / MANIFEST, {"format": 1, "kind": kind, "status": "complete",
-                                "spec_sha256": sha256(spec_text.encode()), **counts, "versions": versions(),
-                                "started": started, "ended": utc_now(), "files": files})
+    write_json(
+        out / MANIFEST,
+        {
+            "format": 1,
+            "kind": kind,
+            "status": "complete",
+            "spec_sha256": sha256(spec_text.encode()),
+            **counts,
+            "versions": versions(),
+            "started": started,
+            "ended": utc_now(),
+            "files": files,
+        },
+    )

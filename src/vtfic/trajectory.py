@@ -37,8 +37,11 @@ SIGNALS = {
 
 
 #: body signals (six-leg plants), each (N,)
-BODY_SIGNALS = {"body_height": ("body height z", "m"), "pitch": ("pitch β, nose up", "rad"),
-                "roll": ("roll α, left side up", "rad")}
+BODY_SIGNALS = {
+    "body_height": ("body height z", "m"),
+    "pitch": ("pitch β, nose up", "rad"),
+    "roll": ("roll α, left side up", "rad"),
+}
 
 
 @dataclass
@@ -90,13 +93,16 @@ def timeseries_parquet(result: Result) -> bytes:
     quarter of the CSV's size, written in a tenth of its time)."""
     import pyarrow as pa  # lazily: 0.2 s to import, and only a writer or a reader of runs needs it
     import pyarrow.parquet as pq
+
     cols = {k: np.ascontiguousarray(v, dtype=np.float64) for k, v in timeseries_columns(result).items()}
     # from the arrays' buffers, not pa.array(): that imports pandas (0.3 s) to ask whether it was given a frame
-    table = pa.Table.from_arrays([pa.Array.from_buffers(pa.float64(), len(v), [None, pa.py_buffer(v)])
-                                  for v in cols.values()], names=list(cols))
+    table = pa.Table.from_arrays(
+        [pa.Array.from_buffers(pa.float64(), len(v), [None, pa.py_buffer(v)]) for v in cols.values()], names=list(cols)
+    )
     buf = pa.BufferOutputStream()
-    pq.write_table(table, buf, compression="zstd", compression_level=1, use_dictionary=False,
-                   use_byte_stream_split=True)
+    pq.write_table(
+        table, buf, compression="zstd", compression_level=1, use_dictionary=False, use_byte_stream_split=True
+    )
     return buf.getvalue().to_pybytes()
 
 
@@ -104,8 +110,7 @@ def timeseries_csv(result: Result) -> str:
     """The time series as CSV (``--csv``): a header row, then one row per period, 9 significant digits."""
     cols = timeseries_columns(result)
     buf = io.StringIO()
-    np.savetxt(buf, np.column_stack(list(cols.values())), delimiter=",", header=",".join(cols), comments="",
-               fmt="%.9g")
+    np.savetxt(buf, np.column_stack(list(cols.values())), delimiter=",", header=",".join(cols), comments="", fmt="%.9g")
     return buf.getvalue()
 
 
@@ -115,6 +120,7 @@ def read_timeseries(path: Path) -> dict[str, np.ndarray]:
     path = Path(path)
     if (path / TIMESERIES_PARQUET).exists():
         import pyarrow.parquet as pq
+
         table = pq.read_table(path / TIMESERIES_PARQUET)
         return {name: table.column(name).to_numpy() for name in table.column_names}
     if (path / TIMESERIES_CSV).exists():

@@ -56,10 +56,21 @@ from .validation import ConfigError, Params, field, validated
 FUNCTIONS = {"mean": lambda v: sum(v) / len(v), "min": min, "max": max, "sum": sum, "abs": abs}
 #: a metric path; not a letter inside a number (the e of 1e-3, 2.5E4), which a digit or a point precedes
 _PATH = re.compile(r"(?<![0-9.])[A-Za-z_][A-Za-z0-9_]*(?:\.(?:\*|[A-Za-z0-9_]+))*")
-_OPS = {ast.Add: lambda a, b: a + b, ast.Sub: lambda a, b: a - b, ast.Mult: lambda a, b: a * b,
-        ast.Div: lambda a, b: a / b, ast.Pow: lambda a, b: a ** b}
-_CMP = {ast.Lt: lambda a, b: a < b, ast.LtE: lambda a, b: a <= b, ast.Gt: lambda a, b: a > b,
-        ast.GtE: lambda a, b: a >= b, ast.Eq: lambda a, b: a == b, ast.NotEq: lambda a, b: a != b}
+_OPS = {
+    ast.Add: lambda a, b: a + b,
+    ast.Sub: lambda a, b: a - b,
+    ast.Mult: lambda a, b: a * b,
+    ast.Div: lambda a, b: a / b,
+    ast.Pow: lambda a, b: a**b,
+}
+_CMP = {
+    ast.Lt: lambda a, b: a < b,
+    ast.LtE: lambda a, b: a <= b,
+    ast.Gt: lambda a, b: a > b,
+    ast.GtE: lambda a, b: a >= b,
+    ast.Eq: lambda a, b: a == b,
+    ast.NotEq: lambda a, b: a != b,
+}
 
 
 class Expression:
@@ -71,34 +82,50 @@ class Expression:
 
         def placeholder(m: re.Match) -> str:
             word = m.group(0)
-            after = text[m.end():].lstrip()
+            after = text[m.end() :].lstrip()
             if word in FUNCTIONS and after.startswith("("):
                 return word
             self.paths.append(word)
             return f"_m{len(self.paths) - 1}"
+
         source = _PATH.sub(placeholder, text)
         try:
             tree = ast.parse(source, mode="eval").body
         except SyntaxError:
-            raise ConfigError(f"{where} = {text!r}: not an expression (metric paths, numbers, + - * / **, "
-                              f"{', '.join(FUNCTIONS)})") from None
+            raise ConfigError(
+                f"{where} = {text!r}: not an expression (metric paths, numbers, + - * / **, {', '.join(FUNCTIONS)})"
+            ) from None
         if comparison != isinstance(tree, ast.Compare):
-            why = ("a constraint is one comparison, e.g. max_abs_roll_deg < 5" if comparison
-                   else "the objective is a number, not a comparison")
+            why = (
+                "a constraint is one comparison, e.g. max_abs_roll_deg < 5"
+                if comparison
+                else "the objective is a number, not a comparison"
+            )
             raise ConfigError(f"{where} = {text!r}: {why}")
         self._check(tree)
         self.tree = tree
 
     def _check(self, node) -> None:
-        ok = (ast.BinOp, ast.UnaryOp, ast.Call, ast.Constant, ast.Name, ast.Compare, ast.Load, ast.USub, ast.UAdd,
-              *_OPS, *_CMP)
+        ok = (
+            ast.BinOp,
+            ast.UnaryOp,
+            ast.Call,
+            ast.Constant,
+            ast.Name,
+            ast.Compare,
+            ast.Load,
+            ast.USub,
+            ast.UAdd,
+            *_OPS,
+            *_CMP,
+        )
         for sub in ast.walk(node):
             if not isinstance(sub, ok):
                 raise ConfigError(f"{self.where} = {self.text!r}: {type(sub).__name__} is not allowed")
-            if isinstance(sub, ast.Call) and not (isinstance(sub.func, ast.Name) and sub.func.id in FUNCTIONS
-                                                  and len(sub.args) == 1 and not sub.keywords):
-                raise ConfigError(f"{self.where} = {self.text!r}: functions are {', '.join(FUNCTIONS)} of one "
-                                  "argument")
+            if isinstance(sub, ast.Call) and not (
+                isinstance(sub.func, ast.Name) and sub.func.id in FUNCTIONS and len(sub.args) == 1 and not sub.keywords
+            ):
+                raise ConfigError(f"{self.where} = {self.text!r}: functions are {', '.join(FUNCTIONS)} of one argument")
             if isinstance(sub, ast.Constant) and not isinstance(sub.value, (int, float)):
                 raise ConfigError(f"{self.where} = {self.text!r}: {sub.value!r} is not a number")
             if isinstance(sub, ast.Compare) and len(sub.ops) != 1:
@@ -133,21 +160,22 @@ class Expression:
             v = self._number(self._eval(node.operand, metrics))
             return -v if isinstance(node.op, ast.USub) else v
         if isinstance(node, ast.BinOp):
-            return _OPS[type(node.op)](self._number(self._eval(node.left, metrics)),
-                                       self._number(self._eval(node.right, metrics)))
+            return _OPS[type(node.op)](
+                self._number(self._eval(node.left, metrics)), self._number(self._eval(node.right, metrics))
+            )
         if isinstance(node, ast.Call):
             arg = self._eval(node.args[0], metrics)
             if node.func.id == "abs":
                 return abs(self._number(arg))
             values = [self._number(v) for v in (arg if isinstance(arg, list) else [arg])]
             return FUNCTIONS[node.func.id](values)
-        return _CMP[type(node.ops[0])](self._number(self._eval(node.left, metrics)),
-                                       self._number(self._eval(node.comparators[0], metrics)))
+        return _CMP[type(node.ops[0])](
+            self._number(self._eval(node.left, metrics)), self._number(self._eval(node.comparators[0], metrics))
+        )
 
     def _number(self, v) -> float:
         if isinstance(v, list):
-            raise ValueError(f"{self.where}: a path with * gives several values; reduce it with mean, min, max "
-                             "or sum")
+            raise ValueError(f"{self.where}: a path with * gives several values; reduce it with mean, min, max or sum")
         if v is None or isinstance(v, bool) or not isinstance(v, (int, float)):
             raise ValueError(f"{self.where}: a metric is {v!r}, not a number")
         return float(v)
@@ -171,31 +199,39 @@ class TuneSpec(Params):
     seed."""
 
     scenarios: list[str | ValidateCase] = field(
-        ..., min_length=1, doc="every trial runs all of them: a name or YAML path, or {scenario, set} for a "
-        "scenario with its own overrides (the single slope at 2 m/s beside the course at its own speed)")
+        ...,
+        min_length=1,
+        doc="every trial runs all of them: a name or YAML path, or {scenario, set} for a "
+        "scenario with its own overrides (the single slope at 2 m/s beside the course at its own speed)",
+    )
     plant: str | None = field(None, doc="overrides the scenarios' plant")
     set: dict[str, Any] = field({}, doc="fixed overrides for every scenario, dotted keys")
     grid: dict[str, list] = field({}, doc="every trial runs every point of this grid too")
-    controller: str = field(..., doc="the controller whose control.options are tuned: a preset or a controller "
-                            "of the API (module:Class, file.py:Class, an installed one)")
+    controller: str = field(
+        ...,
+        doc="the controller whose control.options are tuned: a preset or a controller "
+        "of the API (module:Class, file.py:Class, an installed one)",
+    )
     params: dict[str, dict[str, list]] = field(..., min_length=1, doc="keys under control.options")
     objective: str = field(..., doc="minimised, averaged over the trial's runs")
     constraints: list[str] = field([], doc="each must hold in every run of a trial")
-    held_out: list[ValidateCase] = field([], alias="validate", doc="key `validate`: held-out runs for the best "
-                                         "trial and the preset")
+    held_out: list[ValidateCase] = field(
+        [], alias="validate", doc="key `validate`: held-out runs for the best trial and the preset"
+    )
     trials: int = field(100, unit="trials", ge=1, le=100_000)
     seed: int = field(0, ge=0, doc="the sampler's seed")
 
     @field_validator("params")
     @classmethod
     def _params(cls, params: dict) -> dict:
-        RandomSpec(params=params)   # the sweep's distributions and their checks
+        RandomSpec(params=params)  # the sweep's distributions and their checks
         return params
 
     @field_validator("controller")
     @classmethod
     def _controller(cls, name: str) -> str:
         from .control import api
+
         return api.checked_name(name)
 
     @model_validator(mode="after")
@@ -210,11 +246,12 @@ def load_spec(path: Path) -> TuneSpec:
     """A validated tune spec from a YAML file: a controller file taken beside the spec where it exists there,
     and each ``{range: [kind]}`` replaced by the option's declared bounds (:func:`vtfic.sweep.with_ranges`)."""
     from .control import api
+
     data = read_spec(path, "tune")
-    if isinstance(data.get("controller"), str):   # a controller file is relative to the spec, as a sweep's scenario
+    if isinstance(data.get("controller"), str):  # a controller file is relative to the spec, as a sweep's scenario
         data["controller"] = api.canonical(data["controller"], Path(path).parent)
     spec = validated(TuneSpec, data)
-    if any("range" in d for d in spec.params.values()):   # a field's own range as the bounds
+    if any("range" in d for d in spec.params.values()):  # a field's own range as the bounds
         ref = api.find(spec.controller)
         params = with_ranges(spec.params, lambda key: api.option_bounds(ref, key), "params.")
         spec = validated(TuneSpec, {**spec.model_dump(by_alias=True), "params": params})
@@ -224,6 +261,7 @@ def load_spec(path: Path) -> TuneSpec:
 # -- cases and trials ---------------------------------------------------------------------------------------
 def _base(spec: TuneSpec, name: str, extra: dict | None = None):
     from .sim.scenario import scenario
+
     sc = scenario(name)
     if spec.plant is not None:
         sc = sc.with_plant(spec.plant)
@@ -234,9 +272,15 @@ def _base(spec: TuneSpec, name: str, extra: dict | None = None):
 def cases(spec: TuneSpec) -> list:
     """The base scenarios of every trial: each scenario × each grid point."""
     import itertools
+
     points = [dict(zip(spec.grid, p)) for p in itertools.product(*spec.grid.values())] or [{}]
-    return [_base(spec, case.scenario, {**case.set, **point}) if isinstance(case, ValidateCase)
-            else _base(spec, case, point) for case in spec.scenarios for point in points]
+    return [
+        _base(spec, case.scenario, {**case.set, **point})
+        if isinstance(case, ValidateCase)
+        else _base(spec, case, point)
+        for case in spec.scenarios
+        for point in points
+    ]
 
 
 def with_options(sc, options: dict):
@@ -248,6 +292,7 @@ def preset_values(spec: TuneSpec) -> dict:
     """The controller's own value of every tuned key (the first trial): the preset's, or for a controller
     of the API its ``Params`` defaults and the stack's values (``ic``'s, or a residual one's base preset's)."""
     from .control import api, preset
+
     ref = api.find(spec.controller)
     own = ref.cls.Params() if not ref.builtin else None
     p = preset(api.stack_preset(ref, own))
@@ -266,14 +311,16 @@ def unstable_gain(sc) -> str | None:
     """Why the scenario's FCAC gain makes the sampled loop unstable (K > K_max(T, e)), or its whole loop
     is (:func:`unstable_loop`), or None."""
     from .analysis.stability import fcac_error_bound, k_max
-    if not sc.control.controller.builtin:   # a controller of the API: the models below are the built-ins'
+
+    if not sc.control.controller.builtin:  # a controller of the API: the models below are the built-ins'
         return None
     p = sc.controller_params()
     fc = p.fcac
     if fc.enabled and fc.form == "power" and fc.K != 0:
         error = fcac_error_bound(p)
-        bound = k_max(p.impedance, p.fdfe.contact, p.period, error, fc.m, sc.plant.resolved_contact(),
-                      p.impedance.discretisation)
+        bound = k_max(
+            p.impedance, p.fdfe.contact, p.period, error, fc.m, sc.plant.resolved_contact(), p.impedance.discretisation
+        )
         if fc.K > bound:
             return f"fcac.K = {fc.K:.3g} > K_max(T = {p.period:g} s, e = {error:g} N) = {bound:.3g}"
     return unstable_loop(sc)
@@ -285,18 +332,19 @@ def unstable_loop(sc) -> str | None:
     not linear (FDFE's slope-triggered forms)."""
     from .analysis.stability import fcac_error_bound, is_linear, loop_radius
     from .sim.scenario import resolve
+
     p = sc.controller_params()
     if not is_linear(p):
         return None
     act = sc.plant.actuator
     if sc.plant.kind == "leg":
-        if act.kind == "servo":   # the single leg's second-order position servo is not in the model
+        if act.kind == "servo":  # the single leg's second-order position servo is not in the model
             return None
         hz = None
-    else:   # the six-leg robots: a first-order velocity lag (MuJoCo's legs taken as the reduced robot's)
+    else:  # the six-leg robots: a first-order velocity lag (MuJoCo's legs taken as the reduced robot's)
         hz = None if act.kind == "ideal" else act.bandwidth_hz
     r = resolve(sc)
-    for e in ((0.0, fcac_error_bound(p)) if p.fcac.enabled else (0.0,)):
+    for e in (0.0, fcac_error_bound(p)) if p.fcac.enabled else (0.0,):
         rho = loop_radius(p, r.k_e, r.b_e, e, hz)
         if not rho < 1.0:
             return f"the sampled loop's spectral radius is {rho:.4g} ≥ 1 (FCAC error {e:g} N)"
@@ -306,6 +354,7 @@ def unstable_loop(sc) -> str | None:
 def evaluate(spec: TuneSpec, options: dict, scenarios: list | None = None) -> dict:
     """Run one trial's runs: {"objective", "violated", "unstable", "runs": [metrics …]}."""
     from .sim.api import run_batch
+
     objective = Expression(spec.objective, "objective")
     constraints = [Expression(c, f"constraints.{i}", comparison=True) for i, c in enumerate(spec.constraints)]
     scs = [with_options(sc, options) for sc in (scenarios if scenarios is not None else cases(spec))]
@@ -315,7 +364,7 @@ def evaluate(spec: TuneSpec, options: dict, scenarios: list | None = None) -> di
             return {"objective": None, "violated": [], "unstable": why, "runs": []}
     runs = run_batch(scs, workers=1)
     failed = [run.metrics["controller_failure"]["message"] for run in runs if "controller_failure" in run.metrics]
-    if failed:   # a controller of the API that fails on a trial's gains: pruned, with why
+    if failed:  # a controller of the API that fails on a trial's gains: pruned, with why
         return {"objective": None, "violated": [], "unstable": failed[0], "runs": []}
     values, violated = [], []
     for run in runs:
@@ -323,8 +372,12 @@ def evaluate(spec: TuneSpec, options: dict, scenarios: list | None = None) -> di
         for c in constraints:
             if not c.value(run.metrics) and c.text not in violated:
                 violated.append(c.text)
-    return {"objective": sum(values) / len(values), "violated": violated, "unstable": None,
-            "runs": [run.metrics for run in runs]}
+    return {
+        "objective": sum(values) / len(values),
+        "violated": violated,
+        "unstable": None,
+        "runs": [run.metrics for run in runs],
+    }
 
 
 def check(spec: TuneSpec) -> None:
@@ -341,8 +394,9 @@ def check(spec: TuneSpec) -> None:
             try:
                 expr._lookup(path, metrics)
             except KeyError:
-                raise ConfigError(f"{expr.where}: {path!r} is not a metric (top-level keys: "
-                                  f"{', '.join(sorted(metrics))})") from None
+                raise ConfigError(
+                    f"{expr.where}: {path!r} is not a metric (top-level keys: {', '.join(sorted(metrics))})"
+                ) from None
 
 
 def _suggest(trial, spec: TuneSpec) -> dict:
@@ -374,6 +428,7 @@ def _objective(spec: TuneSpec, base: list):
             trial.set_user_attr("violated", res["violated"])
             raise optuna.TrialPruned("violated: " + "; ".join(res["violated"]))
         return res["objective"]
+
     return fn
 
 
@@ -381,11 +436,13 @@ def _study(spec: TuneSpec, out: Path, worker: int = 0):
     """The study in ``out/study.db``; worker k samples with seed ``spec.seed + k`` (the same seed in two
     processes would draw the same trials)."""
     import optuna
+
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     storage = f"sqlite:///{(out / 'study.db').resolve()}"
     sampler = optuna.samplers.TPESampler(seed=spec.seed + worker)
-    return optuna.create_study(study_name="vtfic", storage=storage, sampler=sampler, direction="minimize",
-                               load_if_exists=True)
+    return optuna.create_study(
+        study_name="vtfic", storage=storage, sampler=sampler, direction="minimize", load_if_exists=True
+    )
 
 
 def _worker(job: dict) -> int:
@@ -396,33 +453,38 @@ def _worker(job: dict) -> int:
     return job["trials"]
 
 
-def run(spec: TuneSpec, out: Path, trials: int | None = None, workers: int = 1,
-        progress=None, ray: str | None = None) -> dict:
+def run(
+    spec: TuneSpec, out: Path, trials: int | None = None, workers: int = 1, progress=None, ray: str | None = None
+) -> dict:
     """Run (or resume) a tune into ``out``; returns {"trials", "complete", "best_value", "wall_s"}.
 
     ``workers`` processes (or, with ``ray``, Ray tasks) share the study: each runs its share of the
     trials against ``study.db``, so with Ray the workers must see ``out`` (one machine, or a shared
     file system)."""
     import optuna
+
     out = Path(out)
     t0 = time.perf_counter()
     text = yaml.safe_dump(spec.model_dump(mode="json", by_alias=True), sort_keys=False)
     old = out / "tune.yaml"
     if old.exists() and old.read_text() != text:
-        raise ConfigError(f"--out {str(out)!r} holds a tune of another spec (tune.yaml differs); use a new "
-                          "directory, or the same spec to resume")
+        raise ConfigError(
+            f"--out {str(out)!r} holds a tune of another spec (tune.yaml differs); use a new "
+            "directory, or the same spec to resume"
+        )
     check(spec)
     out.mkdir(parents=True, exist_ok=True)
     if (out / "manifest.json").exists():
         (out / "manifest.json").unlink()
     write_atomic(old, text.encode())
     from .sim.results import utc_now
+
     started = utc_now()
     study = _study(spec, out)
     if not study.trials:
         study.enqueue_trial(preset_values(spec), user_attrs={"start": "the preset's own values"})
     target = trials if trials is not None else spec.trials
-    waiting = optuna.trial.TrialState.WAITING   # the enqueued start runs as one of the trials asked for
+    waiting = optuna.trial.TrialState.WAITING  # the enqueued start runs as one of the trials asked for
     todo = max(0, target - sum(t.state != waiting for t in study.trials))
     if todo and any(t.state == waiting for t in study.trials):
         # the start first, here: two processes may both take one waiting trial (Optuna's RDB storage)
@@ -430,12 +492,17 @@ def run(spec: TuneSpec, out: Path, trials: int | None = None, workers: int = 1,
         todo -= 1
     if todo:
         shares = [todo // workers + (1 if i < todo % workers else 0) for i in range(max(1, workers))]
-        jobs = [{"spec": spec.model_dump(mode="json", by_alias=True), "out": str(out), "trials": n, "worker": k}
-                for k, n in enumerate(shares) if n]
+        jobs = [
+            {"spec": spec.model_dump(mode="json", by_alias=True), "out": str(out), "trials": n, "worker": k}
+            for k, n in enumerate(shares)
+            if n
+        ]
         if ray is not None:
             from .sweep import ray_init
-            ray_started = ray_init(ray, workers)   # whether this tune started Ray (and so stops it)
+
+            ray_started = ray_init(ray, workers)  # whether this tune started Ray (and so stops it)
             import ray as ray_module
+
             try:
                 task = ray_module.remote(max_retries=3)(_worker)
                 ray_module.get([task.remote(job) for job in jobs])
@@ -443,10 +510,15 @@ def run(spec: TuneSpec, out: Path, trials: int | None = None, workers: int = 1,
                 if ray_started:
                     ray_module.shutdown()
         elif len(jobs) == 1:
-            study.optimize(_objective(spec, cases(spec)), n_trials=jobs[0]["trials"], catch=(ValueError,),
-                           callbacks=[lambda s, t: progress(len(s.trials), target)] if progress else None)
+            study.optimize(
+                _objective(spec, cases(spec)),
+                n_trials=jobs[0]["trials"],
+                catch=(ValueError,),
+                callbacks=[lambda s, t: progress(len(s.trials), target)] if progress else None,
+            )
         else:
             from .parallel import parallel_map
+
             parallel_map(_worker, jobs, len(jobs))
     study = _study(spec, out)
     complete = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
@@ -454,10 +526,16 @@ def run(spec: TuneSpec, out: Path, trials: int | None = None, workers: int = 1,
         raise RuntimeError("no trial completed: every trial was pruned (unstable or a constraint broken)")
     best = study.best_trial
     _write_outputs(out, spec, study, best)
-    write_manifest(out, "tune", text, started, {"trials": len(study.trials), "complete": len(complete)},
-                   skip=("study.db",))
-    return {"trials": len(study.trials), "complete": len(complete), "best_value": best.value,
-            "best_params": best.params, "wall_s": time.perf_counter() - t0}
+    write_manifest(
+        out, "tune", text, started, {"trials": len(study.trials), "complete": len(complete)}, skip=("study.db",)
+    )
+    return {
+        "trials": len(study.trials),
+        "complete": len(complete),
+        "best_value": best.value,
+        "best_params": best.params,
+        "wall_s": time.perf_counter() - t0,
+    }
 
 
 def best_scenario(spec: TuneSpec, params: dict):
@@ -468,13 +546,20 @@ def best_scenario(spec: TuneSpec, params: dict):
 def _write_outputs(out: Path, spec: TuneSpec, study, best) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
+
     rows = []
     for t in study.trials:
-        rows.append({"number": t.number, "state": t.state.name.lower(), "value": t.value,
-                     **{f"param.{k}": t.params.get(k) for k in spec.params},
-                     "unstable": t.user_attrs.get("unstable"),
-                     "violated": "; ".join(t.user_attrs.get("violated", [])) or None,
-                     "duration_s": t.duration.total_seconds() if t.duration else None})
+        rows.append(
+            {
+                "number": t.number,
+                "state": t.state.name.lower(),
+                "value": t.value,
+                **{f"param.{k}": t.params.get(k) for k in spec.params},
+                "unstable": t.user_attrs.get("unstable"),
+                "violated": "; ".join(t.user_attrs.get("violated", [])) or None,
+                "duration_s": t.duration.total_seconds() if t.duration else None,
+            }
+        )
     sink = pa.BufferOutputStream()
     pq.write_table(pa.Table.from_pylist(rows), sink)
     write_atomic(out / "trials.parquet", sink.getvalue().to_pybytes())
@@ -482,8 +567,10 @@ def _write_outputs(out: Path, spec: TuneSpec, study, best) -> None:
     write_atomic(out / "best.yaml", yaml.safe_dump(sc.model_dump(mode="json"), sort_keys=False))
     start = preset_values(spec)
     from .report.tune import write_report
-    write_report(out, spec, rows, best, study.trials[0], start, _validation(spec, start, best.params),
-                 _importances(study))
+
+    write_report(
+        out, spec, rows, best, study.trials[0], start, _validation(spec, start, best.params), _importances(study)
+    )
 
 
 def _validation(spec: TuneSpec, start: dict, best: dict) -> dict | None:
@@ -511,7 +598,8 @@ def _validation(spec: TuneSpec, start: dict, best: dict) -> dict | None:
 
 def _importances(study) -> dict:
     import optuna
+
     try:
         return dict(optuna.importance.get_param_importances(study))
-    except (RuntimeError, ValueError, ImportError) as exc:   # too few trials, or one parameter only
+    except (RuntimeError, ValueError, ImportError) as exc:  # too few trials, or one parameter only
         return {"error": str(exc)}

@@ -140,8 +140,9 @@ def field_bounds(model: type[BaseModel], dotted: str, where: str = "") -> tuple[
     low = bounds.get("ge", bounds.get("gt"))
     high = bounds.get("le", bounds.get("lt"))
     if low is None or high is None:
-        raise ConfigError(f"{where}: the field has no range on both sides ({describe_allowed(info) or 'none'}); "
-                          f"give the bounds")
+        raise ConfigError(
+            f"{where}: the field has no range on both sides ({describe_allowed(info) or 'none'}); give the bounds"
+        )
     return float(low), float(high)
 
 
@@ -152,8 +153,10 @@ def _bounds(info: Any) -> list[tuple[str, Any]]:
     """A field's declared bounds as ``(gt|ge|lt|le, value)``, in declaration order."""
     out = []
     for meta in info.metadata:
-        if isinstance(meta, (annotated_types.Gt, annotated_types.Ge, annotated_types.Lt, annotated_types.Le,
-                             annotated_types.Interval)):
+        if isinstance(
+            meta,
+            (annotated_types.Gt, annotated_types.Ge, annotated_types.Lt, annotated_types.Le, annotated_types.Interval),
+        ):
             out += [(attr, getattr(meta, attr)) for attr in _SYMBOLS if getattr(meta, attr, None) is not None]
     return out
 
@@ -213,8 +216,7 @@ def _known_keys(model: Any, loc: tuple) -> set:
         if isinstance(part, int):
             continue
         if not hasattr(current, "model_fields"):
-            current = next((a for a in get_args(current) if hasattr(a, "model_fields") and _tag_of(a) == part),
-                           None)
+            current = next((a for a in get_args(current) if hasattr(a, "model_fields") and _tag_of(a) == part), None)
             if current is not None:
                 continue
             return set()

@@ -49,18 +49,21 @@ class NominalTargets:
 def _short():
     """The single slope cut to 50 ms: long enough to reach every compiled path."""
     from .sim.scenario import scenario
+
     return scenario("single-slope").replace({"run.x_end": 0.05})
 
 
 def warm() -> None:
     """Run every compiled path of the tools once on a short scenario (the results are discarded)."""
     from .sim.api import run_batch, run_scenario
+
     short = _short()
     for plant in ("leg", "hexapod"):
         run_scenario(short.replace({"plant.kind": plant}), backend="numba")
     run_batch([short, short.replace({"speed": 1.5})], workers=1)
     import importlib.util
-    if importlib.util.find_spec("mujoco") is None:   # the MuJoCo extra is not installed
+
+    if importlib.util.find_spec("mujoco") is None:  # the MuJoCo extra is not installed
         return
     run_scenario(short.replace({"plant.kind": "mujoco"}), backend="numba")
 
@@ -68,16 +71,19 @@ def warm() -> None:
 def warm_tests() -> None:
     """The compiled paths the test suite takes beyond :func:`warm`'s."""
     from .sim.api import run_scenario
+
     short = _short()
     fault = [{"kind": "force-dropout", "leg": "RM", "start": 0.01, "end": 0.03}]
     for plant in ("leg", "hexapod"):
         run_scenario(short.replace({"plant.kind": plant, "faults": fault}), backend="numba")
     run_scenario(short.replace({"control.preset": f"{__name__}:NominalTargets"}), backend="numba")
     import importlib.util
-    if importlib.util.find_spec("gymnasium") is None:   # the gym extra is not installed
+
+    if importlib.util.find_spec("gymnasium") is None:  # the gym extra is not installed
         return
     from .gym import VtficEnv
-    for plant in ("leg", "hexapod"):   # the environments' batch steps
+
+    for plant in ("leg", "hexapod"):  # the environments' batch steps
         env = VtficEnv(plant=plant, set={"run.x_end": 0.05})
         env.reset(seed=0)
         env.step(np.zeros(env.action_space.shape, np.float32))
@@ -87,6 +93,7 @@ def main(argv: list[str]) -> int:
     """Run :func:`warm` (or :func:`warm_tests` with ``--tests``) unless the marker file, the first other
     argument, already holds the current stamp of the kernel sources; then write the stamp there.  Returns 0."""
     from .kernels import sources_stamp
+
     tests = "--tests" in argv
     rest = [a for a in argv if a != "--tests"]
     marker = Path(rest[0]) if rest else None

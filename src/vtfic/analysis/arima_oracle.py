@@ -14,13 +14,13 @@ import numpy as np
 def fit(series: np.ndarray, order=(2, 1, 0)):
     """Fit ARIMA(order) without trend; returns the statsmodels results object."""
     from statsmodels.tsa.arima.model import ARIMA
+
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return ARIMA(np.asarray(series, float), order=order, trend="n").fit()
 
 
-def one_step_forecasts(series: np.ndarray, order=(2, 1, 0), start: int | None = None
-                       ) -> tuple[np.ndarray, np.ndarray]:
+def one_step_forecasts(series: np.ndarray, order=(2, 1, 0), start: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """One-step-ahead forecasts of series[start:] from a fit on the whole series, and the AR coefficients.
 
     Element i is the forecast of ``series[start + i]`` made with data up to ``start + i − 1``.

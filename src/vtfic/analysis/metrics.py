@@ -32,8 +32,9 @@ def dev(x: np.ndarray, ref: float) -> float:
     return float(np.sqrt(np.mean((x - ref) ** 2))) if x.size else float("nan")
 
 
-def step_response(time: np.ndarray, force: np.ndarray, t_step: float, f_before: float, f_after: float,
-                  band: float = 0.1) -> tuple[float | None, float]:
+def step_response(
+    time: np.ndarray, force: np.ndarray, t_step: float, f_before: float, f_after: float, band: float = 0.1
+) -> tuple[float | None, float]:
     """(settling time [s] to the ``band``·|step| band around f_after, overshoot [% of step])."""
     sel = time >= t_step - 1e-12
     t, f = time[sel] - t_step, force[sel]
@@ -54,9 +55,16 @@ def step_response(time: np.ndarray, force: np.ndarray, t_step: float, f_before: 
 REFERENCE_LEG = "RM"
 
 
-def compute(result: Result, terrain, x_range: tuple[float, float], target_force: float,
-            k_e: float, step: tuple[float, float, float] | None = None, velocity_limit: float = np.inf,
-            stroke: tuple[float, float] | None = None) -> dict:
+def compute(
+    result: Result,
+    terrain,
+    x_range: tuple[float, float],
+    target_force: float,
+    k_e: float,
+    step: tuple[float, float, float] | None = None,
+    velocity_limit: float = np.inf,
+    stroke: tuple[float, float] | None = None,
+) -> dict:
     """All metrics of one run.  ``step`` = (t_step, F_before, F_after) for step scenarios.
 
     ``commands_beyond_limits`` counts logged commands with |Ẋ^c| above ``velocity_limit`` [m/s]
@@ -76,8 +84,9 @@ def compute(result: Result, terrain, x_range: tuple[float, float], target_force:
     for i, leg in enumerate(result.leg_names):
         f = result.signals["F_e"][:, i]
         out["dev_f"][leg] = {name: dev(f[sel], target_force) for name, sel in windows.items()}
-        out["suspension_s"][leg] = {name: float(np.count_nonzero(f[sel] <= 0.0) * period)
-                                    for name, sel in windows.items()}
+        out["suspension_s"][leg] = {
+            name: float(np.count_nonzero(f[sel] <= 0.0) * period) for name, sel in windows.items()
+        }
         ideal = result.signals["terrain_height"][:, i] - target_force / k_e
         out["max_pos_err_m"][leg] = float(np.max(np.abs(result.signals["foot_height"][:, i] - ideal)))
         f_df = result.signals["F_df"][:, i]
@@ -104,7 +113,7 @@ def compute(result: Result, terrain, x_range: tuple[float, float], target_force:
     out["guard_trip_log"] = list(c.get("guard_log", []))
     out["faults_injected"] = int(c.get("faults_injected", 0))
     out["rejected_samples"] = int(c.get("rejected_samples", 0))
-    if "monitor" in c:   # the body monitor: alarms, envelope activations, legs named, peak residuals
+    if "monitor" in c:  # the body monitor: alarms, envelope activations, legs named, peak residuals
         out["monitor"] = c["monitor"]
     v, x = result.signals["cmd_velocity"], result.signals["cmd_position"]
     beyond = np.abs(v) > velocity_limit * (1 + 1e-9)

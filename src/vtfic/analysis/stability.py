@@ -31,8 +31,9 @@ def _mass(contact: ContactModelParams, model: str) -> float:
     return contact.m_e if model == "P1" else 0.0
 
 
-def continuous_matrix(imp: ImpedanceParams, contact: ContactModelParams, gain: float = 1.0,
-                      model: str = "P1") -> np.ndarray:
+def continuous_matrix(
+    imp: ImpedanceParams, contact: ContactModelParams, gain: float = 1.0, model: str = "P1"
+) -> np.ndarray:
     """A of the linearised loop (19)–(21) at frozen gain ``gain`` = d(F^e − F^di)/dF^e."""
     M, B, K = imp.M_d, imp.B_d, imp.K_d
     m, b, k = _mass(contact, model), contact.b_e, contact.k_e
@@ -63,22 +64,32 @@ def popov(imp, contact, model: str = "P1", q_grid=None, w_grid=None) -> dict:
     eye = np.eye(3)
     G = np.array([c @ np.linalg.solve(1j * wi * eye - a, b_in) for wi in w])
     hurwitz = bool(np.all(np.linalg.eigvals(a).real < 0))
-    best: tuple[float, float] | None = None   # (q, its margin): the best so far
+    best: tuple[float, float] | None = None  # (q, its margin): the best so far
     for q in qs:
         margin = float(np.min(((1 + 1j * w * q) * G).real))
         if best is None or margin > best[1]:
             best = (float(q), margin)
         if margin >= -1e-12 and hurwitz:
-            return {"holds": True, "hurwitz": hurwitz, "q": float(q), "min_real": margin,
-                    "circle_holds": bool(hurwitz and float(np.min(G.real)) >= -1e-12)}
+            return {
+                "holds": True,
+                "hurwitz": hurwitz,
+                "q": float(q),
+                "min_real": margin,
+                "circle_holds": bool(hurwitz and float(np.min(G.real)) >= -1e-12),
+            }
     # best: set by the loop for any non-empty q grid (the default has 62 values; an empty q_grid fails here)
-    return {"holds": False, "hurwitz": hurwitz, "q": cast(tuple[float, float], best)[0],
-            "min_real": cast(tuple[float, float], best)[1],
-            "circle_holds": bool(hurwitz and float(np.min(G.real)) >= -1e-12)}
+    return {
+        "holds": False,
+        "hurwitz": hurwitz,
+        "q": cast(tuple[float, float], best)[0],
+        "min_real": cast(tuple[float, float], best)[1],
+        "circle_holds": bool(hurwitz and float(np.min(G.real)) >= -1e-12),
+    }
 
 
-def sampled_matrix(imp, contact, period: float, gain: float = 1.0, model: str = "P1",
-                   discretisation: str = "euler") -> np.ndarray:
+def sampled_matrix(
+    imp, contact, period: float, gain: float = 1.0, model: str = "P1", discretisation: str = "euler"
+) -> np.ndarray:
     """The sampled loop's 3×3 matrix Φ + g·γ·c on s = (X, Ẋ, Ẍ) (module docstring): the impedance's (Φ, γ)
     (:func:`vtfic.control.impedance.discrete_matrices`) at control period ``period`` [s], frozen gain ``gain``,
     and c = [−k^e, −b^e, −m^e] [N/m, N·s/m, kg] (m^e = 0 for P2)."""
@@ -87,18 +98,21 @@ def sampled_matrix(imp, contact, period: float, gain: float = 1.0, model: str = 
     return phi + gain * np.outer(gamma, c)
 
 
-def spectral_radius(imp, contact, period: float, gain: float = 1.0, model: str = "P1",
-                    discretisation: str = "euler") -> float:
+def spectral_radius(
+    imp, contact, period: float, gain: float = 1.0, model: str = "P1", discretisation: str = "euler"
+) -> float:
     """Spectral radius of the sampled loop (< 1: stable)."""
-    return float(np.max(np.abs(np.linalg.eigvals(sampled_matrix(imp, contact, period, gain, model,
-                                                                 discretisation)))))
+    return float(np.max(np.abs(np.linalg.eigvals(sampled_matrix(imp, contact, period, gain, model, discretisation)))))
 
 
-def max_stable_gain(imp, contact, period: float, model: str = "P1", discretisation: str = "euler",
-                    g_hi: float = 1e7) -> float:
+def max_stable_gain(
+    imp, contact, period: float, model: str = "P1", discretisation: str = "euler", g_hi: float = 1e7
+) -> float:
     """Largest frozen gain g ≥ 1 with spectral radius < 1 (bisection in log g); 0 if g = 1 is unstable."""
+
     def stable(g):
         return spectral_radius(imp, contact, period, g, model, discretisation) < 1.0
+
     if not stable(1.0):
         return 0.0
     if stable(g_hi):
@@ -113,8 +127,9 @@ def max_stable_gain(imp, contact, period: float, model: str = "P1", discretisati
     return float(np.exp(lo))
 
 
-def k_max(imp, contact, period: float, error: float, power: float = 3.0, model: str = "P1",
-          discretisation: str = "euler") -> float:
+def k_max(
+    imp, contact, period: float, error: float, power: float = 3.0, model: str = "P1", discretisation: str = "euler"
+) -> float:
     """Largest FCAC gain K for which the frozen loop at |e| = ``error`` [N] stays stable.
 
     g = 1 + m·K·|e|^{m−1}  ⇒  K_max = (g_max − 1)/(m·|e|^{m−1}).
@@ -127,8 +142,9 @@ def k_max(imp, contact, period: float, error: float, power: float = 3.0, model: 
     return (g - 1.0) / (power * error ** (power - 1.0))
 
 
-def ic_loop(imp: ImpedanceParams, k_e: float, b_e: float, period: float,
-            discretisation: str = "euler") -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def ic_loop(
+    imp: ImpedanceParams, k_e: float, b_e: float, period: float, discretisation: str = "euler"
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(A, B, C, D) of the sampled IC loop as the single-leg simulation runs it: flat ground in permanent
     contact, Kelvin–Voigt contact (P2), the ideal actuator (the foot velocity ramps over each period to
     the command, so the foot moves by T·(Ẋ^a + Ẋ^c)/2), no limit reached.
@@ -137,13 +153,26 @@ def ic_loop(imp: ImpedanceParams, k_e: float, b_e: float, period: float,
     output F^e = k^e·(h − X^a) − b^e·Ẋ^a [N] at the sample.  The oracle of ``tests/test_oracles.py``
     (python-control's ``forced_response`` against the simulation) and of the bench's peer."""
     from ..control.params import ControllerParams
-    return force_loop(ControllerParams(impedance=imp.model_copy(update={"discretisation": discretisation}),
-                                       period=period), k_e, b_e)
+
+    return force_loop(
+        ControllerParams(impedance=imp.model_copy(update={"discretisation": discretisation}), period=period), k_e, b_e
+    )
 
 
 #: the states :func:`force_loop` adds to :func:`ic_loop`'s five, in order, where the controller has them
-LOOP_STATES = ("X_c", "V_c", "A_c", "X_a", "V_a", "deflection", "deflection_rate", "F_prev", "dob_y", "dob_v",
-               "phi_force")
+LOOP_STATES = (
+    "X_c",
+    "V_c",
+    "A_c",
+    "X_a",
+    "V_a",
+    "deflection",
+    "deflection_rate",
+    "F_prev",
+    "dob_y",
+    "dob_v",
+    "phi_force",
+)
 
 
 def fcac_error_bound(cp) -> float:
@@ -159,8 +188,9 @@ def is_linear(cp) -> bool:
     return not fd.enabled or (fd.force_form == "dob" and not fd.trigger.enabled)
 
 
-def force_loop(cp, k_e: float, b_e: float, fcac_error: float = 0.0, actuator_hz: float | None = None,
-               substep: float = 5e-4) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def force_loop(
+    cp, k_e: float, b_e: float, fcac_error: float = 0.0, actuator_hz: float | None = None, substep: float = 5e-4
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(A, B, C, D) of the sampled loop of a controller (:class:`ControllerParams` ``cp``) on the single leg
     of :func:`ic_loop` (flat ground, P2 contact k^e, b^e), linearised in contact with no limit reached.
     The actuator is ideal (the single leg's), or with ``actuator_hz`` the reduced robot's: the foot
@@ -175,16 +205,22 @@ def force_loop(cp, k_e: float, b_e: float, fcac_error: float = 0.0, actuator_hz:
     States: those of :data:`LOOP_STATES` that apply, in that order; inputs (F^d, h); output F^e."""
     from ..control.fcac import feed_slope
     from ..control.fdfe import TerrainObserver
+
     fd, T = cp.fdfe, cp.period
     dob = fd.enabled
     if not is_linear(cp):
-        raise ValueError(f"fdfe.force_form = {fd.force_form!r}, trigger.enabled = {fd.trigger.enabled}: the linear "
-                         "loop covers IC, FCAC, the adaptive tracking and the 'dob' form without the event trigger")
-    names = [n for n in LOOP_STATES if n in LOOP_STATES[:5] or (dob and n in LOOP_STATES[5:10])
-             or (cp.adaptive.enabled and n == "phi_force")]
+        raise ValueError(
+            f"fdfe.force_form = {fd.force_form!r}, trigger.enabled = {fd.trigger.enabled}: the linear "
+            "loop covers IC, FCAC, the adaptive tracking and the 'dob' form without the event trigger"
+        )
+    names = [
+        n
+        for n in LOOP_STATES
+        if n in LOOP_STATES[:5] or (dob and n in LOOP_STATES[5:10]) or (cp.adaptive.enabled and n == "phi_force")
+    ]
     idx = {n: k for k, n in enumerate(names)}
     ns = len(names)
-    width = ns + 2                                           # a row over (state, F^d, h)
+    width = ns + 2  # a row over (state, F^d, h)
     F_D, H = ns, ns + 1
 
     columns = {**idx, "f_d": F_D, "h": H}
@@ -195,16 +231,19 @@ def force_loop(cp, k_e: float, b_e: float, fcac_error: float = 0.0, actuator_hz:
             r[columns[key]] += value
         return r
 
-    force = row(X_a=-k_e, V_a=-b_e, h=k_e)                   # F^e at the sample
-    nxt = {n: row(**{n: 1.0}) for n in names}                # the next state, filled below
+    force = row(X_a=-k_e, V_a=-b_e, h=k_e)  # F^e at the sample
+    nxt = {n: row(**{n: 1.0}) for n in names}  # the next state, filled below
     f_df = row(f_d=1.0)
     if dob:
         obs = TerrainObserver(fd.contact, fd.slope.observer_model, T)
         mean = 0.5 * (row(F_prev=1.0) + force)
         defl = obs.phi[0, 0] * row(deflection=1.0) + obs.phi[0, 1] * row(deflection_rate=1.0) + obs.gamma[0] * mean
-        rate = ((mean - obs.k * defl) / obs.b if obs.first_order else
-                obs.phi[1, 0] * row(deflection=1.0) + obs.phi[1, 1] * row(deflection_rate=1.0) + obs.gamma[1] * mean)
-        terrain = row(X_a=1.0) + defl                        # X̂^e = X^a + δ̂ (one leg: no body)
+        rate = (
+            (mean - obs.k * defl) / obs.b
+            if obs.first_order
+            else obs.phi[1, 0] * row(deflection=1.0) + obs.phi[1, 1] * row(deflection_rate=1.0) + obs.gamma[1] * mean
+        )
+        terrain = row(X_a=1.0) + defl  # X̂^e = X^a + δ̂ (one leg: no body)
         w, z = fd.dob.omega, fd.dob.zeta
         acc = w * w * (terrain - row(dob_y=1.0)) - 2.0 * z * w * row(dob_v=1.0)
         vel = row(dob_v=1.0) + T * acc
@@ -221,7 +260,7 @@ def force_loop(cp, k_e: float, b_e: float, fcac_error: float = 0.0, actuator_hz:
     chain = np.stack([row(X_c=1.0), row(V_c=1.0), row(A_c=1.0)])
     new_chain = phi @ chain + np.outer(gamma, force - f_di)
     nxt.update(X_c=new_chain[0], V_c=new_chain[1], A_c=new_chain[2])
-    if actuator_hz is None:   # the velocity ramps to the command within the period
+    if actuator_hz is None:  # the velocity ramps to the command within the period
         nxt.update(V_a=new_chain[1], X_a=row(X_a=1.0) + 0.5 * T * (row(V_a=1.0) + new_chain[1]))
     else:
         steps = max(1, int(round(T / substep)))
@@ -250,15 +289,23 @@ def preset_loops(cp, k_e: float = 5000.0, b_e: float = 4000.0) -> list[dict]:
     those rows (``legs``: 'preview (leg behind)') are the loop without FDFE; the rest are 'own estimate'."""
     sat = fcac_error_bound(cp)
     loops = [("own estimate", cp)]
-    if cp.fdfe.enabled and cp.fdfe.preview.enabled:   # a leg on the preview takes F^dis from outside its loop
+    if cp.fdfe.enabled and cp.fdfe.preview.enabled:  # a leg on the preview takes F^dis from outside its loop
         loops.append(("preview (leg behind)", cp.replace(fdfe={"enabled": False})))
     out = []
     for legs, loop in loops:
         for actuator, hz in (("ideal (single leg)", None), ("50 Hz lag (reduced robot)", 50.0)):
             for scale in (0.5, 1.0, 2.0):
                 for e in (0.0, sat):
-                    out.append({"legs": legs, "actuator": actuator, "k_e": k_e * scale, "b_e": b_e * scale,
-                                "fcac_error": e, "rho": loop_radius(loop, k_e * scale, b_e * scale, e, hz)})
+                    out.append(
+                        {
+                            "legs": legs,
+                            "actuator": actuator,
+                            "k_e": k_e * scale,
+                            "b_e": b_e * scale,
+                            "fcac_error": e,
+                            "rho": loop_radius(loop, k_e * scale, b_e * scale, e, hz),
+                        }
+                    )
     return out
 
 
@@ -266,15 +313,21 @@ def analysis_table(imp, contact, periods, gains, error: float, power: float) -> 
     """Everything the ``vtfic stability`` command prints, as a dict (JSON-ready)."""
     out: dict = {"continuous": {}, "popov": {}, "sampled": []}
     for model in ("P1", "P2"):
-        out["continuous"][model] = [complex(p).real if abs(complex(p).imag) < 1e-9 else str(p)
-                                    for p in continuous_poles(imp, contact, 1.0, model)]
+        out["continuous"][model] = [
+            complex(p).real if abs(complex(p).imag) < 1e-9 else str(p)
+            for p in continuous_poles(imp, contact, 1.0, model)
+        ]
         out["popov"][model] = popov(imp, contact, model)
     for model in ("P1", "P2"):
         for disc in ("euler", "zoh"):
             for T in periods:
-                row = {"model": model, "discretisation": disc, "period_s": T,
-                       "rho": {str(g): spectral_radius(imp, contact, T, g, model, disc) for g in gains},
-                       "g_max": max_stable_gain(imp, contact, T, model, disc),
-                       "K_max": k_max(imp, contact, T, error, power, model, disc)}
+                row = {
+                    "model": model,
+                    "discretisation": disc,
+                    "period_s": T,
+                    "rho": {str(g): spectral_radius(imp, contact, T, g, model, disc) for g in gains},
+                    "g_max": max_stable_gain(imp, contact, T, model, disc),
+                    "K_max": k_max(imp, contact, T, error, power, model, disc),
+                }
                 out["sampled"].append(row)
     return out

@@ -87,20 +87,20 @@ class PlantFacts:
     Leg arrays are in the leg order ``leg_names`` (six legs: ``[LF, LM, LH, RH, RM, RF]``)."""
 
     leg_names: tuple[str, ...]
-    leg_x: np.ndarray                 # [m] legs' x in the body frame (forward)
-    leg_y: np.ndarray                 # [m] legs' y in the body frame (left)
-    period: float                     # [s] control period T
-    target_force: float               # [N] nominal target F^d per leg at t = 0
-    mass: float                       # [kg] body mass carried by the legs
-    inertia_roll: float | None     # [kg·m²] about x (None: the single leg)
-    inertia_pitch: float | None    # [kg·m²] about y
-    com_height: float                 # [m] the wheel contacts' depth below the centre of mass
-    velocity_limit: float             # [m/s] |Ẋ^c| limit of the guard
-    acceleration_limit: float         # [m/s²] |ΔẊ^c|/T limit of the guard
-    stroke: tuple[float, float] | None   # [m] commanded foot position range (leg frame); None: unlimited
-    ground_stiffness: float           # [N/m] the controller's model of k^e
-    ground_damping: float             # [N·s/m] its b^e
-    stack_params: ControllerParams | None = None   # the safety stack's resolved parameters (BuiltinTargets)
+    leg_x: np.ndarray  # [m] legs' x in the body frame (forward)
+    leg_y: np.ndarray  # [m] legs' y in the body frame (left)
+    period: float  # [s] control period T
+    target_force: float  # [N] nominal target F^d per leg at t = 0
+    mass: float  # [kg] body mass carried by the legs
+    inertia_roll: float | None  # [kg·m²] about x (None: the single leg)
+    inertia_pitch: float | None  # [kg·m²] about y
+    com_height: float  # [m] the wheel contacts' depth below the centre of mass
+    velocity_limit: float  # [m/s] |Ẋ^c| limit of the guard
+    acceleration_limit: float  # [m/s²] |ΔẊ^c|/T limit of the guard
+    stroke: tuple[float, float] | None  # [m] commanded foot position range (leg frame); None: unlimited
+    ground_stiffness: float  # [N/m] the controller's model of k^e
+    ground_damping: float  # [N·s/m] its b^e
+    stack_params: ControllerParams | None = None  # the safety stack's resolved parameters (BuiltinTargets)
 
     @property
     def n_legs(self) -> int:
@@ -125,7 +125,7 @@ class ControllerRef:
 
     name: str
     cls: Any = None
-    source: str = "preset"            # preset | module | file | entry point
+    source: str = "preset"  # preset | module | file | entry point
 
     @property
     def builtin(self) -> bool:
@@ -160,8 +160,10 @@ def _check_class(cls: Any) -> Any:
         raise ConfigError("a residual controller's Params needs a field base: the preset whose targets it offsets")
     clash = sorted(set(params.model_fields) & set(STACK_SECTIONS))
     if clash:
-        raise ConfigError(f"Params field {clash[0]!r} takes the name of a safety-stack section "
-                          f"({', '.join(STACK_SECTIONS)}); rename it")
+        raise ConfigError(
+            f"Params field {clash[0]!r} takes the name of a safety-stack section "
+            f"({', '.join(STACK_SECTIONS)}); rename it"
+        )
     return cls
 
 
@@ -231,7 +233,7 @@ def checked_name(name: str) -> str:
     or a ``ValueError`` with the reason alone (the model adds the field)."""
     name = canonical(name)
     try:
-        lookup(name)   # refuses an unknown name, a missing file or a class that is no controller
+        lookup(name)  # refuses an unknown name, a missing file or a class that is no controller
     except ConfigError as exc:
         raise ValueError(str(exc)) from None
     return name
@@ -251,7 +253,7 @@ def lookup(name: str) -> ControllerRef:
             cls = loader.load()(file)
         except ConfigError:
             raise
-        except Exception as exc:   # the loader or the file failed: one line
+        except Exception as exc:  # the loader or the file failed: one line
             raise ConfigError(f"loading {file} with {loader.value} failed: {type(exc).__name__}: {exc}") from None
         return ControllerRef(name, _check_class(cls), "file")
     path, sep, attr = name.rpartition(":")
@@ -268,7 +270,7 @@ def lookup(name: str) -> ControllerRef:
                 module, source = importlib.import_module(path), "module"
         except ConfigError:
             raise
-        except Exception as exc:   # the user's module failed to import: say so in one line
+        except Exception as exc:  # the user's module failed to import: say so in one line
             raise ConfigError(f"importing {path} failed: {type(exc).__name__}: {exc}") from None
         if not hasattr(module, attr):
             raise ConfigError(f"{path} has no attribute {attr!r}")
@@ -294,8 +296,10 @@ def split_options(ref: ControllerRef, options: dict) -> tuple[dict, dict]:
     unknown = sorted(set(stack) - set(STACK_SECTIONS))
     if unknown:
         fields = ", ".join(list(ref.cls.Params.model_fields) + list(STACK_SECTIONS))
-        raise ConfigError(f"control.options.{unknown[0]}: not a field of {ref.cls.__name__}.Params nor a stack "
-                          f"section (one of: {fields})")
+        raise ConfigError(
+            f"control.options.{unknown[0]}: not a field of {ref.cls.__name__}.Params nor a stack "
+            f"section (one of: {fields})"
+        )
     return own, stack
 
 
@@ -314,6 +318,7 @@ def option_bounds(ref: ControllerRef, key: str) -> tuple[float, float]:
     ``Params``, else of the stack (:class:`ControllerParams`); for ``{range: [uniform]}`` in a sweep or a
     tune."""
     from ..validation import field_bounds
+
     own = ref.cls.Params if not ref.builtin and key.split(".")[0] in ref.cls.Params.model_fields else None
     return field_bounds(own or ControllerParams, key, f"control.options.{key}")
 
@@ -346,7 +351,7 @@ class Wrapped:
         self.state: Any = None
         self.periods = 0
         self._ext = np.zeros((1, self.n))
-        self._out = core.new_outputs(1, self.n)   # phase 1 writes no output: a scratch set
+        self._out = core.new_outputs(1, self.n)  # phase 1 writes no output: a scratch set
         self._work: tuple = ()
         self._time = 0.0
         # the compiled step's entry point for these buffers (kernels.entry_point)
@@ -367,19 +372,42 @@ class Wrapped:
         if has_body:
             z, pitch, roll, pr, rr = (float(v) for v in body[:5])
             f = body[5:8]
-            body_kw = dict(body_height=z, pitch=pitch, roll=roll, pitch_rate=pr, roll_rate=rr,
-                           specific_force=None if not np.all(np.isfinite(f)) else f.copy())
-        return Observation(force=force.copy(), foot_height=height.copy(), foot_velocity=velocity.copy(),
-                           speed=float(speed), time=float(m.time), terrain_slope=m.terrain_slope,
-                           target_force=float(target),
-                           # inner.state: set by inner.reset(m), which reset() runs before the first check
-                           modes=cast(core.ControllerState, self.inner.state).mode[0].copy(), **body_kw)
+            body_kw = dict(
+                body_height=z,
+                pitch=pitch,
+                roll=roll,
+                pitch_rate=pr,
+                roll_rate=rr,
+                specific_force=None if not np.all(np.isfinite(f)) else f.copy(),
+            )
+        return Observation(
+            force=force.copy(),
+            foot_height=height.copy(),
+            foot_velocity=velocity.copy(),
+            speed=float(speed),
+            time=float(m.time),
+            terrain_slope=m.terrain_slope,
+            target_force=float(target),
+            # inner.state: set by inner.reset(m), which reset() runs before the first check
+            modes=cast(core.ControllerState, self.inner.state).mode[0].copy(),
+            **body_kw,
+        )
 
     def _stages(self, has_body: bool, out: tuple, phase: int) -> None:
         """The compiled step's phase 1 (checks) or 2 (the rest) on the loaded measurement."""
         inner = self.inner
-        args = (inner.packed.f, inner.packed.i, inner.state, *inner._in, inner._target, has_body, *out, self._work,
-                self._ext, (self.level, phase))
+        args = (
+            inner.packed.f,
+            inner.packed.i,
+            inner.state,
+            *inner._in,
+            inner._target,
+            has_body,
+            *out,
+            self._work,
+            self._ext,
+            (self.level, phase),
+        )
         if self._step_with is None:
             self._step_with = entry_point(core.step_with, args)
         self._step_with(*args)
@@ -397,7 +425,7 @@ class Wrapped:
         ``init`` the plant's facts and the checked observation (its exception becomes a
         :class:`ControllerFailure`)."""
         self.inner.reset(m)
-        assert self.inner.state is not None   # inner.reset(m) just above set it
+        assert self.inner.state is not None  # inner.reset(m) just above set it
         self._work = core.scratch(self.n, self.inner.state.pred_w.shape[2])
         self.periods, self._time = 0, float(m.time)
         # the checks of the first sample see it twice (reset, then the first step) and accept it
@@ -406,7 +434,7 @@ class Wrapped:
             self.state = self.ref.cls.init(self.user_params, self.facts, obs)
         except Exception as exc:
             raise self._fail(f"init raised {type(exc).__name__}: {exc}") from exc
-        self.inner.reset(m)   # the checks' counters start from the first step, as for a built-in
+        self.inner.reset(m)  # the checks' counters start from the first step, as for a built-in
         self.diagnostics = {k: np.zeros(self.n) for k in core.DIAGNOSTICS}
 
     def _user_step(self, obs: Observation) -> tuple[np.ndarray, dict]:
@@ -417,8 +445,9 @@ class Wrapped:
         out = _as_leg_array(output, self.n)
         if out is None:
             what = {1: "target forces [N]", 2: "foot velocities [m/s]", 3: "target offsets [N]"}[self.level]
-            raise self._fail(f"step returned an output of shape {np.shape(output)}, expected ({self.n},) "
-                             f"({what} per leg)")
+            raise self._fail(
+                f"step returned an output of shape {np.shape(output)}, expected ({self.n},) ({what} per leg)"
+            )
         diag = dict(diag or {})
         if self.periods == 0:
             self.diagnostic_names = tuple(diag)
@@ -426,8 +455,7 @@ class Wrapped:
         for k in self.diagnostic_names:
             arr = _as_leg_array(diag.get(k, np.nan), self.n)
             if arr is None:
-                raise self._fail(f"diagnostic {k!r} has shape {np.shape(diag[k])}, expected ({self.n},) or a "
-                                 f"number")
+                raise self._fail(f"diagnostic {k!r} has shape {np.shape(diag[k])}, expected ({self.n},) or a number")
             extra[k] = arr
         self.state = state
         return out, extra
@@ -439,18 +467,22 @@ class Wrapped:
         target = self.params.target_force if target_force is None else float(target_force)
         self._time = float(m.time)
         obs, has_body = self._checked(m, target)
-        out: np.ndarray | tuple   # the controller's output, then the step's output buffers
+        out: np.ndarray | tuple  # the controller's output, then the step's output buffers
         out, extra = self._user_step(obs)
         inner = self.inner
         self._ext[0] = out
         inner._target[0] = target
-        v, x, a, stop, diag = out = core.new_outputs(1, self.n)   # fresh: a caller may keep the command
+        v, x, a, stop, diag = out = core.new_outputs(1, self.n)  # fresh: a caller may keep the command
         self._stages(has_body, out, 2)
         self.diagnostics = core.named_diagnostics(diag, (self.n,))
         self.diagnostics.update({f"diag.{k}": val for k, val in extra.items()})
         self.periods += 1
-        return Command(velocity=v.reshape(self.n), position=x.reshape(self.n), acceleration=a.reshape(self.n),
-                       stop=bool(stop.any()))
+        return Command(
+            velocity=v.reshape(self.n),
+            position=x.reshape(self.n),
+            acceleration=a.reshape(self.n),
+            stop=bool(stop.any()),
+        )
 
 
 class BuiltinTargets:
@@ -466,6 +498,7 @@ class BuiltinTargets:
     def __init__(self, name: str, plant: PlantFacts, **options: Any):
         from ..validation import merge, validated
         from .controller import VTFICController
+
         if name not in PRESET_OPTIONS:
             raise ConfigError(f"BuiltinTargets: preset = {name!r}: must be one of {', '.join(PRESET_OPTIONS)}")
         stack = plant.stack_params or ControllerParams()
@@ -488,6 +521,22 @@ def describe(ref: ControllerRef) -> str:
     return f"{ref.level}-level controller ({ref.source}){': ' + doc[0] if doc else ''}"
 
 
-__all__ = ["BuiltinTargets", "ControllerFailure", "ControllerRef", "LEGS", "MODE_NAMES", "Observation", "PlantFacts",
-           "Wrapped", "canonical", "checked_name", "describe", "entry_points", "find", "lookup", "option_bounds",
-           "split_options", "stack_preset"]
+__all__ = [
+    "BuiltinTargets",
+    "ControllerFailure",
+    "ControllerRef",
+    "LEGS",
+    "MODE_NAMES",
+    "Observation",
+    "PlantFacts",
+    "Wrapped",
+    "canonical",
+    "checked_name",
+    "describe",
+    "entry_points",
+    "find",
+    "lookup",
+    "option_bounds",
+    "split_options",
+    "stack_preset",
+]

@@ -43,72 +43,115 @@ EVENT_MAX = 4096
 GUARD_LOG_MAX = 200
 GUARD_KINDS = ("non_finite", "velocity", "acceleration", "stroke")
 #: mode-change reasons, in the order the supervisor weighs them (index 0: recovery)
-REASONS = ("inputs good again", "estimator invalid", "speed measurement lost", "attitude sensor lost",
-           "foot position lost", "force sensor lost", "force sensor stuck",
-           "force sensor dead (reads no contact while the foot descends)", "measurements stale (link)",
-           "too many legs in hold", "supervisor stalled: no fresh data", "stop latched",
-           "force reading wrong (body residuals)", "IMU judged wrong (attitude from the legs)",
-           "attitude envelope", "body residual alarm, no candidate isolated")
-(WHY_RECOVERED, WHY_ESTIMATOR, WHY_SPEED, WHY_BODY, WHY_FOOT, WHY_FORCE_LOST, WHY_STUCK, WHY_DEAD, WHY_STALE,
- WHY_TOO_MANY, WHY_STALLED, WHY_LATCHED, WHY_WRONG, WHY_IMU, WHY_ENVELOPE, WHY_ALARM) = range(16)
-EVENT_COLUMNS = 5 + len(rd.RESIDUALS)   # time, leg, from, to, reason, then the monitor's residuals
+REASONS = (
+    "inputs good again",
+    "estimator invalid",
+    "speed measurement lost",
+    "attitude sensor lost",
+    "foot position lost",
+    "force sensor lost",
+    "force sensor stuck",
+    "force sensor dead (reads no contact while the foot descends)",
+    "measurements stale (link)",
+    "too many legs in hold",
+    "supervisor stalled: no fresh data",
+    "stop latched",
+    "force reading wrong (body residuals)",
+    "IMU judged wrong (attitude from the legs)",
+    "attitude envelope",
+    "body residual alarm, no candidate isolated",
+)
+(
+    WHY_RECOVERED,
+    WHY_ESTIMATOR,
+    WHY_SPEED,
+    WHY_BODY,
+    WHY_FOOT,
+    WHY_FORCE_LOST,
+    WHY_STUCK,
+    WHY_DEAD,
+    WHY_STALE,
+    WHY_TOO_MANY,
+    WHY_STALLED,
+    WHY_LATCHED,
+    WHY_WRONG,
+    WHY_IMU,
+    WHY_ENVELOPE,
+    WHY_ALARM,
+) = range(16)
+EVENT_COLUMNS = 5 + len(rd.RESIDUALS)  # time, leg, from, to, reason, then the monitor's residuals
 DIAGNOSTICS = ("theta", "theta_hat", "F_dis", "gamma", "F_df", "F_di", "contact", "mode", "rejected")
+
 
 class _Derivation(NamedTuple):
     """What several derived slots read, computed once per :func:`pack`."""
 
-    n: int                      # legs
-    observer: TerrainObserver   # the terrain observer's discrete filter
-    phi: np.ndarray             # the impedance law's Φ (3, 3) and Γ (3,)
+    n: int  # legs
+    observer: TerrainObserver  # the terrain observer's discrete filter
+    phi: np.ndarray  # the impedance law's Φ (3, 3) and Γ (3,)
     gamma: np.ndarray
-    x: np.ndarray               # the legs' positions [m] (6,)
+    x: np.ndarray  # the legs' positions [m] (6,)
     y: np.ndarray
-    ahead: np.ndarray           # the leg ahead on each track, and the x to it [m] (preview.legs_ahead)
+    ahead: np.ndarray  # the leg ahead on each track, and the x to it [m] (preview.legs_ahead)
     dx: np.ndarray
-    window: int                 # the preview fit's half-width [periods]
+    window: int  # the preview fit's half-width [periods]
 
 
 def _derivation(p: ControllerParams, n: int) -> _Derivation:
     x, y = leg_positions(p.geometry.spacing)
     phi, gamma = discrete_matrices(p.impedance, p.period)
     ahead, dx = legs_ahead(p.geometry.spacing, n)
-    return _Derivation(n, TerrainObserver(p.fdfe.contact, p.fdfe.slope.observer_model, p.period), phi, gamma,
-                       x, y, ahead, dx, half_window(p))
+    return _Derivation(
+        n,
+        TerrainObserver(p.fdfe.contact, p.fdfe.slope.observer_model, p.period),
+        phi,
+        gamma,
+        x,
+        y,
+        ahead,
+        dx,
+        half_window(p),
+    )
 
 
 #: the kernels' parameters: every scalar option of ControllerParams by its path (``FP.FDFE_DOB_OMEGA``,
 #: ``IP.FDFE_FORCE_FORM``), then what the step needs computed from them (:mod:`.packing`; ``d`` is the
 #: :class:`_Derivation` of the parameters)
-LAYOUT = Layout("Controller", ControllerParams, skip=("redundancy", "envelope", "attitude.lqr"), derived=(
-    Derived("OBS_PHI", lambda p, d: d.observer.phi.ravel(), 4),     # the terrain observer, row-major
-    Derived("OBS_GAMMA", lambda p, d: d.observer.gamma, 2),
-    Derived("IMPACT", lambda p, d: impact_coefficient(p.fdfe.contact, p.fdfe.impact.horizon or p.period)),
-    Derived("IMPEDANCE_PHI", lambda p, d: d.phi.ravel(), 9),   # row-major
-    Derived("IMPEDANCE_GAMMA", lambda p, d: d.gamma, 3),
-    Derived("LEG_X", lambda p, d: d.x, 6),
-    Derived("LEG_Y", lambda p, d: d.y, 6),
-    Derived("SLOPE_Y", lambda p, d: leg_positions(p.geometry.spacing, p.geometry.q_alpha)[1], 6),
-    Derived("SUM_X2", lambda p, d: float(d.x @ d.x)),   # Σx², Σy² over the legs
-    Derived("SUM_Y2", lambda p, d: float(d.y @ d.y)),
-    Derived("BODY_GAINS", lambda p, d: body_gains(p.attitude, p.period).ravel(), 9),   # rows heave / pitch / roll
-    Derived("STROKE", lambda p, d: p.safety.stroke if p.safety.stroke is not None else (-np.inf, np.inf), 2),
-    Derived("PREVIEW_DX", lambda p, d: d.dx, 6),   # x to the leg ahead [m]
-    Derived("PREVIEW_SUMS", lambda p, d: fit_sums(d.window), 3),   # the fit's Σi², mean i², Σ(i² − mean)²
-    Derived("MONITOR", lambda p, d: rd.pack(p, d.n), rd.N_R),   # the body monitor's own vector (redundancy.pack)
-    Derived("FIRST_ORDER", lambda p, d: d.observer.first_order, integer=True),
-    Derived("TRIGGER_WINDOW", lambda p, d: cycles(p.fdfe.trigger.window or p.period, p.period), integer=True),
-    Derived("FCAC_SATURATED", lambda p, d: p.fcac.error_saturation is not None, integer=True),
-    Derived("RECOVERY_CYCLES", lambda p, d: cycles(p.safety.recovery_time, p.period), integer=True),
-    Derived("STALL_CYCLES", lambda p, d: cycles(p.safety.stall_time, p.period), integer=True),
-    Derived("HAS_STROKE", lambda p, d: p.safety.stroke is not None, integer=True),
-    Derived("MOMENT_ON", lambda p, d: p.attitude.moment_on, integer=True),
-    Derived("HEAVE_ON", lambda p, d: p.attitude.heave_on, integer=True),
-    Derived("PREVIEW_ON", lambda p, d: p.fdfe.preview.enabled and p.fdfe.enabled, integer=True),
-    Derived("PREVIEW_LENGTH", lambda p, d: preview_length(p), integer=True),
-    Derived("PREVIEW_HALF_WINDOW", lambda p, d: d.window, integer=True),
-    Derived("AHEAD", lambda p, d: d.ahead, 6, integer=True),   # −1: none
-))
-FP, IP = LAYOUT.F, LAYOUT.I   # the offsets of the float and the integer vector
+LAYOUT = Layout(
+    "Controller",
+    ControllerParams,
+    skip=("redundancy", "envelope", "attitude.lqr"),
+    derived=(
+        Derived("OBS_PHI", lambda p, d: d.observer.phi.ravel(), 4),  # the terrain observer, row-major
+        Derived("OBS_GAMMA", lambda p, d: d.observer.gamma, 2),
+        Derived("IMPACT", lambda p, d: impact_coefficient(p.fdfe.contact, p.fdfe.impact.horizon or p.period)),
+        Derived("IMPEDANCE_PHI", lambda p, d: d.phi.ravel(), 9),  # row-major
+        Derived("IMPEDANCE_GAMMA", lambda p, d: d.gamma, 3),
+        Derived("LEG_X", lambda p, d: d.x, 6),
+        Derived("LEG_Y", lambda p, d: d.y, 6),
+        Derived("SLOPE_Y", lambda p, d: leg_positions(p.geometry.spacing, p.geometry.q_alpha)[1], 6),
+        Derived("SUM_X2", lambda p, d: float(d.x @ d.x)),  # Σx², Σy² over the legs
+        Derived("SUM_Y2", lambda p, d: float(d.y @ d.y)),
+        Derived("BODY_GAINS", lambda p, d: body_gains(p.attitude, p.period).ravel(), 9),  # rows heave / pitch / roll
+        Derived("STROKE", lambda p, d: p.safety.stroke if p.safety.stroke is not None else (-np.inf, np.inf), 2),
+        Derived("PREVIEW_DX", lambda p, d: d.dx, 6),  # x to the leg ahead [m]
+        Derived("PREVIEW_SUMS", lambda p, d: fit_sums(d.window), 3),  # the fit's Σi², mean i², Σ(i² − mean)²
+        Derived("MONITOR", lambda p, d: rd.pack(p, d.n), rd.N_R),  # the body monitor's own vector (redundancy.pack)
+        Derived("FIRST_ORDER", lambda p, d: d.observer.first_order, integer=True),
+        Derived("TRIGGER_WINDOW", lambda p, d: cycles(p.fdfe.trigger.window or p.period, p.period), integer=True),
+        Derived("FCAC_SATURATED", lambda p, d: p.fcac.error_saturation is not None, integer=True),
+        Derived("RECOVERY_CYCLES", lambda p, d: cycles(p.safety.recovery_time, p.period), integer=True),
+        Derived("STALL_CYCLES", lambda p, d: cycles(p.safety.stall_time, p.period), integer=True),
+        Derived("HAS_STROKE", lambda p, d: p.safety.stroke is not None, integer=True),
+        Derived("MOMENT_ON", lambda p, d: p.attitude.moment_on, integer=True),
+        Derived("HEAVE_ON", lambda p, d: p.attitude.heave_on, integer=True),
+        Derived("PREVIEW_ON", lambda p, d: p.fdfe.preview.enabled and p.fdfe.enabled, integer=True),
+        Derived("PREVIEW_LENGTH", lambda p, d: preview_length(p), integer=True),
+        Derived("PREVIEW_HALF_WINDOW", lambda p, d: d.window, integer=True),
+        Derived("AHEAD", lambda p, d: d.ahead, 6, integer=True),  # −1: none
+    ),
+)
+FP, IP = LAYOUT.F, LAYOUT.I  # the offsets of the float and the integer vector
 SOURCE = LAYOUT.codes("fdfe.slope.source")
 FLIGHT = LAYOUT.codes("fdfe.slope.observer_flight")
 PREDICTOR = LAYOUT.codes("fdfe.predictor.kind")
@@ -135,85 +178,85 @@ class ControllerState(NamedTuple):
     """Every piece of the controller's state; leg arrays ``(B, n)``, body arrays ``(B,)``."""
 
     # impedance chain and command
-    x: np.ndarray                 # X^c of the impedance chain [m]
-    v: np.ndarray                 # Ẋ^c [m/s]
-    a: np.ndarray                 # Ẍ^c [m/s²]
-    x_out: np.ndarray             # commanded position after attitude and guard [m]
-    v_out: np.ndarray             # commanded velocity after attitude and guard [m/s]
+    x: np.ndarray  # X^c of the impedance chain [m]
+    v: np.ndarray  # Ẋ^c [m/s]
+    a: np.ndarray  # Ẍ^c [m/s²]
+    x_out: np.ndarray  # commanded position after attitude and guard [m]
+    v_out: np.ndarray  # commanded velocity after attitude and guard [m/s]
     # FDFE
-    force: np.ndarray             # last checked F^e [N]
-    height: np.ndarray            # last foot world height [m]
-    deflection: np.ndarray        # δ̂ [m]
-    deflection_rate: np.ndarray   # δ̂̇ [m/s]
-    terrain_est: np.ndarray       # X̂^e [m]
-    dob_y: np.ndarray             # the 'dob' Q filter: filtered X̂^e [m]
-    dob_v: np.ndarray             # its velocity [m/s]
-    adapt: np.ndarray             # Φ_F of the adaptive force tracking [N]
-    law_weight: np.ndarray        # VTFIC's share of the target, 0 in IC's law, ramped back (safety.handback_ramp)
-    contact: np.ndarray           # q^f (bool)
-    theta: np.ndarray             # θ_t [rad]
-    counter: np.ndarray           # event-trigger window counter (int)
-    pred_last: np.ndarray         # predictor: last θ [rad]
-    pred_started: np.ndarray      # predictor has a previous sample (bool)
-    pred_level: np.ndarray        # kalman level [rad]
-    pred_rate: np.ndarray         # kalman rate [rad/step]
-    pred_w: np.ndarray            # AR coefficients (B, n, p)
-    pred_lags: np.ndarray         # [Δθ_t, Δθ_{t−1}, …] (B, n, p)
-    pred_P: np.ndarray            # RLS or Kalman covariance (B, n, q, q)
+    force: np.ndarray  # last checked F^e [N]
+    height: np.ndarray  # last foot world height [m]
+    deflection: np.ndarray  # δ̂ [m]
+    deflection_rate: np.ndarray  # δ̂̇ [m/s]
+    terrain_est: np.ndarray  # X̂^e [m]
+    dob_y: np.ndarray  # the 'dob' Q filter: filtered X̂^e [m]
+    dob_v: np.ndarray  # its velocity [m/s]
+    adapt: np.ndarray  # Φ_F of the adaptive force tracking [N]
+    law_weight: np.ndarray  # VTFIC's share of the target, 0 in IC's law, ramped back (safety.handback_ramp)
+    contact: np.ndarray  # q^f (bool)
+    theta: np.ndarray  # θ_t [rad]
+    counter: np.ndarray  # event-trigger window counter (int)
+    pred_last: np.ndarray  # predictor: last θ [rad]
+    pred_started: np.ndarray  # predictor has a previous sample (bool)
+    pred_level: np.ndarray  # kalman level [rad]
+    pred_rate: np.ndarray  # kalman rate [rad/step]
+    pred_w: np.ndarray  # AR coefficients (B, n, p)
+    pred_lags: np.ndarray  # [Δθ_t, Δθ_{t−1}, …] (B, n, p)
+    pred_P: np.ndarray  # RLS or Kalman covariance (B, n, q, q)
     # wheelbase preview (control.preview)
-    preview_terrain: np.ndarray       # ring buffer of every leg's terrain estimate X̂^e (B, n, L) [m]
-    preview_ok: np.ndarray        # whether that sample was valid (B, n, L) bool
-    preview_at: np.ndarray        # (B,) int: the slot written this period
+    preview_terrain: np.ndarray  # ring buffer of every leg's terrain estimate X̂^e (B, n, L) [m]
+    preview_ok: np.ndarray  # whether that sample was valid (B, n, L) bool
+    preview_at: np.ndarray  # (B,) int: the slot written this period
     # attitude (body)
-    att: np.ndarray               # ΔX^att per leg [m]
-    att_v: np.ndarray             # its velocity over the last period [m/s]
-    z_ref: np.ndarray             # body height at reset [m] (B,)
-    int_z: np.ndarray             # ∫ height error [m·s] (B,)
-    int_b: np.ndarray             # ∫ pitch [rad·s] (B,)
-    int_a: np.ndarray             # ∫ roll [rad·s] (B,)
-    z_last: np.ndarray            # body height of the last period [m] (B,): the heave-rate filter
-    z_rate: np.ndarray            # filtered ż [m/s] (B,)
+    att: np.ndarray  # ΔX^att per leg [m]
+    att_v: np.ndarray  # its velocity over the last period [m/s]
+    z_ref: np.ndarray  # body height at reset [m] (B,)
+    int_z: np.ndarray  # ∫ height error [m·s] (B,)
+    int_b: np.ndarray  # ∫ pitch [rad·s] (B,)
+    int_a: np.ndarray  # ∫ roll [rad·s] (B,)
+    z_last: np.ndarray  # body height of the last period [m] (B,): the heave-rate filter
+    z_rate: np.ndarray  # filtered ż [m/s] (B,)
     # supervisor: last good values
     last_force: np.ndarray
     last_rel: np.ndarray
     last_vel: np.ndarray
-    last_speed: np.ndarray        # (B,)
-    last_body: np.ndarray         # (B, 8): z, pitch, roll, pitch rate, roll rate, f_x, f_y, f_z
+    last_speed: np.ndarray  # (B,)
+    last_body: np.ndarray  # (B, 8): z, pitch, roll, pitch rate, roll rate, f_x, f_y, f_z
     # supervisor: budgets and detectors
-    bad_force: np.ndarray         # consecutive rejected force samples (int)
-    bad_foot: np.ndarray          # consecutive rejected foot samples (int)
-    bad_body: np.ndarray          # (B,) int
-    bad_speed: np.ndarray         # (B,) int
-    same: np.ndarray              # identical force readings in a row (int)
-    motion: np.ndarray            # foot travel during them [m]
-    stuck: np.ndarray             # bool
-    drop: np.ndarray              # descent while reading no contact [m]
-    dead: np.ndarray              # bool
-    mode: np.ndarray              # VTFIC / IC / ESTIMATED / HOLD / STOP (int)
-    good_run: np.ndarray          # cycles the inputs have been good (int)
-    stale: np.ndarray             # (B,) int: periods without a fresh sample
-    last_time: np.ndarray         # (B,) [s]
+    bad_force: np.ndarray  # consecutive rejected force samples (int)
+    bad_foot: np.ndarray  # consecutive rejected foot samples (int)
+    bad_body: np.ndarray  # (B,) int
+    bad_speed: np.ndarray  # (B,) int
+    same: np.ndarray  # identical force readings in a row (int)
+    motion: np.ndarray  # foot travel during them [m]
+    stuck: np.ndarray  # bool
+    drop: np.ndarray  # descent while reading no contact [m]
+    dead: np.ndarray  # bool
+    mode: np.ndarray  # VTFIC / IC / ESTIMATED / HOLD / STOP (int)
+    good_run: np.ndarray  # cycles the inputs have been good (int)
+    stale: np.ndarray  # (B,) int: periods without a fresh sample
+    last_time: np.ndarray  # (B,) [s]
     # counters and logs
     rejected_samples: np.ndarray  # (B,) int
-    non_finite_commands: np.ndarray   # (B,) int
-    guard_trips: np.ndarray       # (B, 4) int, GUARD_KINDS
-    n_events: np.ndarray          # (B,) int (may exceed EVENT_MAX: the log keeps the first ones)
-    event_log: np.ndarray         # (B, EVENT_MAX, EVENT_COLUMNS): time, leg, from, to, reason, residuals
-    n_guard_log: np.ndarray       # (B,) int
-    guard_log_buf: np.ndarray     # (B, GUARD_LOG_MAX + n, 3): time, leg, kind
-    rd: rd.MonitorState           # the body monitor (redundancy.MonitorState)
+    non_finite_commands: np.ndarray  # (B,) int
+    guard_trips: np.ndarray  # (B, 4) int, GUARD_KINDS
+    n_events: np.ndarray  # (B,) int (may exceed EVENT_MAX: the log keeps the first ones)
+    event_log: np.ndarray  # (B, EVENT_MAX, EVENT_COLUMNS): time, leg, from, to, reason, residuals
+    n_guard_log: np.ndarray  # (B,) int
+    guard_log_buf: np.ndarray  # (B, GUARD_LOG_MAX + n, 3): time, leg, kind
+    rd: rd.MonitorState  # the body monitor (redundancy.MonitorState)
 
 
 class MeasurementArrays(NamedTuple):
     """A measurement as the kernel reads it (batch-first; body values zero when ``has_body`` is 0)."""
 
-    force: np.ndarray        # (B, n) [N]
-    rel: np.ndarray          # (B, n) foot height [m]
-    vel: np.ndarray          # (B, n) foot velocity [m/s]
-    slope: np.ndarray        # (B, n) terrain slope dh/dx (oracle only; zeros otherwise)
-    speed: np.ndarray        # (B,) [m/s]
-    body: np.ndarray         # (B, 8) z, pitch, roll, pitch rate, roll rate, specific force (NaN: not measured)
-    time: np.ndarray         # (B,) [s]
+    force: np.ndarray  # (B, n) [N]
+    rel: np.ndarray  # (B, n) foot height [m]
+    vel: np.ndarray  # (B, n) foot velocity [m/s]
+    slope: np.ndarray  # (B, n) terrain slope dh/dx (oracle only; zeros otherwise)
+    speed: np.ndarray  # (B,) [m/s]
+    body: np.ndarray  # (B, 8) z, pitch, roll, pitch rate, roll rate, specific force (NaN: not measured)
+    time: np.ndarray  # (B,) [s]
 
 
 def init(packed: Packed, m: MeasurementArrays, has_body: bool) -> ControllerState:
@@ -227,7 +270,7 @@ def init(packed: Packed, m: MeasurementArrays, has_body: bool) -> ControllerStat
     body = np.nan_to_num(np.asarray(m.body, float)).copy() if has_body else np.zeros((B, 8))
     height = rel.copy()
     if has_body:
-        lx, sy = f[FP.LEG_X:FP.LEG_X + n], f[FP.SLOPE_Y:FP.SLOPE_Y + n]
+        lx, sy = f[FP.LEG_X : FP.LEG_X + n], f[FP.SLOPE_Y : FP.SLOPE_Y + n]
         height = rel + body[:, 0:1] + lx * np.sin(body[:, 1:2]) + sy * np.sin(body[:, 2:3])
     z = np.zeros((B, n))
     zi = np.zeros((B, n), dtype=np.int64)
@@ -237,28 +280,68 @@ def init(packed: Packed, m: MeasurementArrays, has_body: bool) -> ControllerStat
     P0 = f[FP.FDFE_PREDICTOR_INITIAL_COVARIANCE] if i[IP.FDFE_PREDICTOR_KIND] == PREDICTOR.ARIMA_RLS else 1.0
     k_e = f[FP.FDFE_CONTACT_K_E]
     return ControllerState(
-        x=rel.copy(), v=z.copy(), a=z.copy(), x_out=rel.copy(), v_out=z.copy(), force=force, height=height,
-        deflection=force / k_e, deflection_rate=z.copy(), terrain_est=height + force / k_e,
-        dob_y=height + force / k_e, dob_v=z.copy(), adapt=z.copy(), law_weight=np.ones((B, n)),
-        contact=force > f[FP.FDFE_SLOPE_CONTACT_THRESHOLD], theta=z.copy(),
-        counter=zi.copy(), pred_last=z.copy(),
-        pred_started=zb.copy(), pred_level=z.copy(), pred_rate=z.copy(), pred_w=np.zeros((B, n, order)),
-        pred_lags=np.zeros((B, n, order)), pred_P=np.broadcast_to(np.eye(q) * P0, (B, n, q, q)).copy(),
+        x=rel.copy(),
+        v=z.copy(),
+        a=z.copy(),
+        x_out=rel.copy(),
+        v_out=z.copy(),
+        force=force,
+        height=height,
+        deflection=force / k_e,
+        deflection_rate=z.copy(),
+        terrain_est=height + force / k_e,
+        dob_y=height + force / k_e,
+        dob_v=z.copy(),
+        adapt=z.copy(),
+        law_weight=np.ones((B, n)),
+        contact=force > f[FP.FDFE_SLOPE_CONTACT_THRESHOLD],
+        theta=z.copy(),
+        counter=zi.copy(),
+        pred_last=z.copy(),
+        pred_started=zb.copy(),
+        pred_level=z.copy(),
+        pred_rate=z.copy(),
+        pred_w=np.zeros((B, n, order)),
+        pred_lags=np.zeros((B, n, order)),
+        pred_P=np.broadcast_to(np.eye(q) * P0, (B, n, q, q)).copy(),
         preview_terrain=np.zeros((B, n, int(i[IP.PREVIEW_LENGTH]))),
         preview_ok=np.zeros((B, n, int(i[IP.PREVIEW_LENGTH])), dtype=bool),
         preview_at=np.zeros(B, dtype=np.int64),
-        att=z.copy(), att_v=z.copy(), z_ref=body[:, 0].copy(), int_z=np.zeros(B),   # (body: zeros without one)
-        int_b=np.zeros(B), int_a=np.zeros(B), z_last=body[:, 0].copy(),
-        z_rate=np.zeros(B), last_force=force.copy(), last_rel=rel.copy(), last_vel=vel.copy(),
-        last_speed=np.nan_to_num(np.asarray(m.speed, float)).copy(), last_body=body.copy(),
-        bad_force=zi.copy(), bad_foot=zi.copy(), bad_body=np.zeros(B, dtype=np.int64),
-        bad_speed=np.zeros(B, dtype=np.int64), same=zi.copy(), motion=z.copy(), stuck=zb.copy(), drop=z.copy(),
-        dead=zb.copy(), mode=zi.copy(), good_run=zi.copy(), stale=np.zeros(B, dtype=np.int64),
-        last_time=np.full(B, -np.inf), rejected_samples=np.zeros(B, dtype=np.int64),
-        non_finite_commands=np.zeros(B, dtype=np.int64), guard_trips=np.zeros((B, 4), dtype=np.int64),
-        n_events=np.zeros(B, dtype=np.int64), event_log=np.zeros((B, EVENT_MAX, EVENT_COLUMNS)),
-        n_guard_log=np.zeros(B, dtype=np.int64), guard_log_buf=np.zeros((B, GUARD_LOG_MAX + n, 3)),
-        rd=rd.init_state(B, n))
+        att=z.copy(),
+        att_v=z.copy(),
+        z_ref=body[:, 0].copy(),
+        int_z=np.zeros(B),  # (body: zeros without one)
+        int_b=np.zeros(B),
+        int_a=np.zeros(B),
+        z_last=body[:, 0].copy(),
+        z_rate=np.zeros(B),
+        last_force=force.copy(),
+        last_rel=rel.copy(),
+        last_vel=vel.copy(),
+        last_speed=np.nan_to_num(np.asarray(m.speed, float)).copy(),
+        last_body=body.copy(),
+        bad_force=zi.copy(),
+        bad_foot=zi.copy(),
+        bad_body=np.zeros(B, dtype=np.int64),
+        bad_speed=np.zeros(B, dtype=np.int64),
+        same=zi.copy(),
+        motion=z.copy(),
+        stuck=zb.copy(),
+        drop=z.copy(),
+        dead=zb.copy(),
+        mode=zi.copy(),
+        good_run=zi.copy(),
+        stale=np.zeros(B, dtype=np.int64),
+        last_time=np.full(B, -np.inf),
+        rejected_samples=np.zeros(B, dtype=np.int64),
+        non_finite_commands=np.zeros(B, dtype=np.int64),
+        guard_trips=np.zeros((B, 4), dtype=np.int64),
+        n_events=np.zeros(B, dtype=np.int64),
+        event_log=np.zeros((B, EVENT_MAX, EVENT_COLUMNS)),
+        n_guard_log=np.zeros(B, dtype=np.int64),
+        guard_log_buf=np.zeros((B, GUARD_LOG_MAX + n, 3)),
+        rd=rd.init_state(B, n),
+    )
 
 
 def copy_state(s: ControllerState) -> ControllerState:
@@ -334,8 +417,24 @@ def _log_trips(guard_trips, n_guard_log, guard_log_buf, b, tripped, time):
 
 
 @kernel
-def _predict(f, ip, pred_started, pred_last, pred_w, pred_lags, pred_P, pred_level, pred_rate, b, j, theta,
-             p_phi, w_new, P_new, P_sym):
+def _predict(
+    f,
+    ip,
+    pred_started,
+    pred_last,
+    pred_w,
+    pred_lags,
+    pred_P,
+    pred_level,
+    pred_rate,
+    b,
+    j,
+    theta,
+    p_phi,
+    w_new,
+    P_new,
+    P_sym,
+):
     """Predictor (8) updated with θ_t; returns θ̂_{t+1}.  ``arima-rls``: an ARIMA(p,1,0) on Δθ fitted by
     recursive least squares (forgetting λ, bounded coefficients, capped covariance trace); ``kalman``: a
     constant-rate Kalman filter; ``hold``: θ̂ = θ; ``linear``: θ̂ = θ + Δθ.
@@ -400,7 +499,7 @@ def _predict(f, ip, pred_started, pred_last, pred_w, pred_lags, pred_P, pred_lev
         for r in range(p):
             acc += w[r] * phi[r]
         pred = theta + acc
-    else:   # kalman, constant-rate model
+    else:  # kalman, constant-rate model
         P = pred_P[b, j]
         lvl_p = pred_level[b, j] + pred_rate[b, j]
         p00 = P[0, 0] + 2 * P[0, 1] + P[1, 1] + f[FP.FDFE_PREDICTOR_KALMAN_Q_LEVEL]
@@ -513,8 +612,16 @@ def _feed(f, ip, error):
 @kernel
 def scratch(n, p):
     """Work buffers of one step for n legs and a predictor of order p (allocated once per loop)."""
-    return (np.empty((6, n)), np.empty((4, n), dtype=np.bool_), np.empty((2, n), dtype=np.int64),
-            np.empty((n, 4), dtype=np.bool_), np.zeros(8), np.empty((2, p)), np.empty((2, p, p)), np.zeros(2))
+    return (
+        np.empty((6, n)),
+        np.empty((4, n), dtype=np.bool_),
+        np.empty((2, n), dtype=np.int64),
+        np.empty((n, 4), dtype=np.bool_),
+        np.zeros(8),
+        np.empty((2, p)),
+        np.empty((2, p, p)),
+        np.zeros(2),
+    )
 
 
 def checked_inputs(work):
@@ -534,11 +641,48 @@ NO_EXTERNAL = np.zeros((1, 1))
 
 
 @kernel
-def step_into(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, time_in, target, has_body,
-              out_v, out_x, out_a, out_stop, diag):
+def step_into(
+    f,
+    ip,
+    s,
+    force_in,
+    rel_in,
+    vel_in,
+    slope_in,
+    speed_in,
+    body_in,
+    time_in,
+    target,
+    has_body,
+    out_v,
+    out_x,
+    out_a,
+    out_stop,
+    diag,
+):
     """One control period for every robot of the batch, the state advanced in place."""
-    step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, time_in, target, has_body,
-              out_v, out_x, out_a, out_stop, diag, scratch(s.x.shape[1], s.pred_w.shape[2]), NO_EXTERNAL, None)
+    step_with(
+        f,
+        ip,
+        s,
+        force_in,
+        rel_in,
+        vel_in,
+        slope_in,
+        speed_in,
+        body_in,
+        time_in,
+        target,
+        has_body,
+        out_v,
+        out_x,
+        out_a,
+        out_stop,
+        diag,
+        scratch(s.x.shape[1], s.pred_w.shape[2]),
+        NO_EXTERNAL,
+        None,
+    )
 
 
 @kernel
@@ -561,8 +705,28 @@ def _external(b, f_d, level, ext, st_force, force, rej, ok, f_di, f_d_leg, diag)
 
 
 @kernel(inline="always")
-def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, time_in, target, has_body,
-              out_v, out_x, out_a, out_stop, diag, work, ext, stage):
+def step_with(
+    f,
+    ip,
+    s,
+    force_in,
+    rel_in,
+    vel_in,
+    slope_in,
+    speed_in,
+    body_in,
+    time_in,
+    target,
+    has_body,
+    out_v,
+    out_x,
+    out_a,
+    out_stop,
+    diag,
+    work,
+    ext,
+    stage,
+):
     """:func:`step_into` with the work buffers of :func:`scratch` passed in; the stages in order.
 
     ``stage`` None: a built-in's whole step, stages 1–4 its FDFE and FCAC.  ``(level, phase)``: a controller
@@ -581,18 +745,71 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
     (2-core EPYC, 2026-12-20); inlined, they run as before, for about a minute more of compiling."""
     # the state's arrays, bound once: an array taken from the state tuple costs numba a reference
     # count at every use, a local one only once per call
-    (st_x, st_v, st_a, st_x_out, st_v_out, st_force, st_height, st_deflection, st_deflection_rate,
-     st_terrain_est, st_dob_y, st_dob_v, st_adapt, st_law_weight, st_contact, st_theta, st_counter, st_pred_last,
-     st_pred_started,
-     st_pred_level, st_pred_rate, st_pred_w, st_pred_lags, st_pred_P, st_preview_terrain, st_preview_ok, st_preview_at,
-     st_att, st_att_v, st_z_ref, st_int_z, st_int_b, st_int_a, st_z_last,
-     st_z_rate,
-     st_last_force, st_last_rel, st_last_vel, st_last_speed, st_last_body, st_bad_force, st_bad_foot,
-     st_bad_body, st_bad_speed, st_same, st_motion, st_stuck, st_drop, st_dead, st_mode, st_good_run, st_stale,
-     st_last_time, st_rejected_samples, st_non_finite_commands, st_guard_trips, st_n_events, st_event_log,
-     st_n_guard_log, st_guard_log_buf, st_rd) = s
+    (
+        st_x,
+        st_v,
+        st_a,
+        st_x_out,
+        st_v_out,
+        st_force,
+        st_height,
+        st_deflection,
+        st_deflection_rate,
+        st_terrain_est,
+        st_dob_y,
+        st_dob_v,
+        st_adapt,
+        st_law_weight,
+        st_contact,
+        st_theta,
+        st_counter,
+        st_pred_last,
+        st_pred_started,
+        st_pred_level,
+        st_pred_rate,
+        st_pred_w,
+        st_pred_lags,
+        st_pred_P,
+        st_preview_terrain,
+        st_preview_ok,
+        st_preview_at,
+        st_att,
+        st_att_v,
+        st_z_ref,
+        st_int_z,
+        st_int_b,
+        st_int_a,
+        st_z_last,
+        st_z_rate,
+        st_last_force,
+        st_last_rel,
+        st_last_vel,
+        st_last_speed,
+        st_last_body,
+        st_bad_force,
+        st_bad_foot,
+        st_bad_body,
+        st_bad_speed,
+        st_same,
+        st_motion,
+        st_stuck,
+        st_drop,
+        st_dead,
+        st_mode,
+        st_good_run,
+        st_stale,
+        st_last_time,
+        st_rejected_samples,
+        st_non_finite_commands,
+        st_guard_trips,
+        st_n_events,
+        st_event_log,
+        st_n_guard_log,
+        st_guard_log_buf,
+        st_rd,
+    ) = s
     B, n = st_x.shape
-    if stage is None:   # pruned on the argument's type: level and phase are constants below
+    if stage is None:  # pruned on the argument's type: level and phase are constants below
         level, phase = 0, 0
     else:
         level, phase = stage
@@ -601,7 +818,7 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
     fl, bl, il, tripped, body, pv, pm, flags = work
     force, rel, vel, f_di, f_d_leg, est = fl[0], fl[1], fl[2], fl[3], fl[4], fl[5]
     rej, ok, frozen, lost = bl[0], bl[1], bl[2], bl[3]
-    rp = f[FP.MONITOR:]
+    rp = f[FP.MONITOR :]
     req, reason = il[0], il[1]
     p_phi, w_new = pv[0], pv[1]
     P_new, P_sym = pm[0], pm[1]
@@ -615,10 +832,17 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
             st_last_time[b] = max(st_last_time[b], time)
             for j in range(n):
                 fv, rv, vv = force_in[b, j], rel_in[b, j], vel_in[b, j]
-                f_bad = (not math.isfinite(fv)) or fv < f[FP.SAFETY_FORCE_MIN] or fv > f[FP.SAFETY_FORCE_MAX] \
+                f_bad = (
+                    (not math.isfinite(fv))
+                    or fv < f[FP.SAFETY_FORCE_MIN]
+                    or fv > f[FP.SAFETY_FORCE_MAX]
                     or abs(fv - st_last_force[b, j]) > f[FP.SAFETY_FORCE_JUMP_MAX]
-                foot_bad = (not (math.isfinite(rv) and math.isfinite(vv))) or abs(rv) > f[FP.SAFETY_FOOT_LIMIT] \
+                )
+                foot_bad = (
+                    (not (math.isfinite(rv) and math.isfinite(vv)))
+                    or abs(rv) > f[FP.SAFETY_FOOT_LIMIT]
                     or abs(vv) > f[FP.SAFETY_FOOT_VELOCITY_LIMIT]
+                )
                 if not fresh:
                     f_bad = True
                     foot_bad = True
@@ -630,9 +854,9 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                 else:
                     st_same[b, j] = 0
                     st_motion[b, j] = 0.0
-                st_stuck[b, j] = (st_same[b, j] >= ip[IP.SAFETY_STUCK_CYCLES]
-                                  and st_motion[b, j] > f[FP.SAFETY_STUCK_MOTION]) \
-                    or (st_stuck[b, j] and same)
+                st_stuck[b, j] = (
+                    st_same[b, j] >= ip[IP.SAFETY_STUCK_CYCLES] and st_motion[b, j] > f[FP.SAFETY_STUCK_MOTION]
+                ) or (st_stuck[b, j] and same)
                 airborne = (not f_bad) and fv <= f[FP.SAFETY_STUCK_MIN_FORCE]
                 st_drop[b, j] = st_drop[b, j] + max(-stp, 0.0) if airborne else 0.0
                 st_dead[b, j] = st_drop[b, j] > f[FP.SAFETY_DEAD_DROP] or (st_dead[b, j] and airborne)
@@ -667,8 +891,12 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
             if has_body:
                 zb, pb, ab = body_in[b, 0], body_in[b, 1], body_in[b, 2]
                 b_ok = math.isfinite(body_in[b, 0] + body_in[b, 1] + body_in[b, 2] + body_in[b, 3] + body_in[b, 4])
-                b_ok = (b_ok and abs(pb) <= f[FP.SAFETY_ATTITUDE_LIMIT] and abs(ab) <= f[FP.SAFETY_ATTITUDE_LIMIT]
-                        and abs(zb) <= f[FP.SAFETY_BODY_HEIGHT_LIMIT])
+                b_ok = (
+                    b_ok
+                    and abs(pb) <= f[FP.SAFETY_ATTITUDE_LIMIT]
+                    and abs(ab) <= f[FP.SAFETY_ATTITUDE_LIMIT]
+                    and abs(zb) <= f[FP.SAFETY_BODY_HEIGHT_LIMIT]
+                )
                 b_bad = (not b_ok) or (not fresh)
                 if b_bad:
                     st_bad_body[b] += 1
@@ -699,8 +927,9 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
             for j in range(n):
                 height = rel[j]
                 if has_body:
-                    height = (rel[j] + body[0] + f[FP.LEG_X + j] * math.sin(body[1])
-                              + f[FP.SLOPE_Y + j] * math.sin(body[2]))
+                    height = (
+                        rel[j] + body[0] + f[FP.LEG_X + j] * math.sin(body[1]) + f[FP.SLOPE_Y + j] * math.sin(body[2])
+                    )
                 fv = force[j]
                 theta = 0.0
                 theta_hat = 0.0
@@ -750,8 +979,24 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                         run = speed * T
                         tan = increment / run if run > 1e-9 else 0.0
                         theta = _clip(math.atan(tan), -f[FP.FDFE_SLOPE_MAX_ANGLE], f[FP.FDFE_SLOPE_MAX_ANGLE])
-                    theta_hat = _predict(f, ip, st_pred_started, st_pred_last, st_pred_w, st_pred_lags, st_pred_P,
-                                         st_pred_level, st_pred_rate, b, j, theta, p_phi, w_new, P_new, P_sym)
+                    theta_hat = _predict(
+                        f,
+                        ip,
+                        st_pred_started,
+                        st_pred_last,
+                        st_pred_w,
+                        st_pred_lags,
+                        st_pred_P,
+                        st_pred_level,
+                        st_pred_rate,
+                        b,
+                        j,
+                        theta,
+                        p_phi,
+                        w_new,
+                        P_new,
+                        P_sym,
+                    )
                     okj = math.isfinite(theta_hat) and math.isfinite(theta)
                     if not okj:
                         _reset_predictor(f, ip, s, b, j)
@@ -761,7 +1006,7 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                         dis = _dob_force(f, dob_v, dob_a)
                     else:
                         dis = _disturbance(f, ip, theta, theta_hat, speed, vel[j], T)
-                    if ip[IP.PREVIEW_ON]:   # own X̂^e stored, the leg ahead's fitted (.preview)
+                    if ip[IP.PREVIEW_ON]:  # own X̂^e stored, the leg ahead's fitted (.preview)
                         at = st_preview_at[b]
                         length = ip[IP.PREVIEW_LENGTH]
                         st_preview_terrain[b, j, at] = terrain
@@ -772,8 +1017,9 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                         if k >= 0 and dxj > 0.0 and speed >= f[FP.FDFE_PREVIEW_MIN_SPEED]:
                             d = int(math.floor((dxj / speed - f[FP.FDFE_PREVIEW_LEAD]) / T + 0.5))
                             if d - w >= 1 and d + w < length:
-                                dis = _preview_force(f, st_preview_terrain, st_preview_ok, b, k, at - d, w, length, T,
-                                                     dis)
+                                dis = _preview_force(
+                                    f, st_preview_terrain, st_preview_ok, b, k, at - d, w, length, T, dis
+                                )
                     if ip[IP.FDFE_GATE_ON_CONTACT] and not contact:
                         dis = 0.0
                     if not math.isfinite(dis):
@@ -781,8 +1027,10 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                         dis = 0.0
                     ok[j] = okj
                     if ip[IP.FDFE_TRIGGER_ENABLED]:
-                        hit = (abs(fv - f_d) >= f[FP.FDFE_TRIGGER_DELTA_F_MAX]
-                               or abs(dis) >= f[FP.FDFE_TRIGGER_DELTA_F_MAX])
+                        hit = (
+                            abs(fv - f_d) >= f[FP.FDFE_TRIGGER_DELTA_F_MAX]
+                            or abs(dis) >= f[FP.FDFE_TRIGGER_DELTA_F_MAX]
+                        )
                         st_counter[b, j] = ip[IP.TRIGGER_WINDOW] if hit else max(st_counter[b, j] - 1, 0)
                         g_on = st_counter[b, j] > 0
                     else:
@@ -799,13 +1047,13 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                 if ip[IP.FCAC_ENABLED]:
                     ref = f_df if ip[IP.FCAC_ERROR] == FCAC_ERROR.DF else f_d
                     fi = f_df + _feed(f, ip, ref - fv)
-                if level == 3:   # a residual controller's offset on the chain's target; NaN: IC for the leg
+                if level == 3:  # a residual controller's offset on the chain's target; NaN: IC for the leg
                     offset = ext[b, j]
                     if math.isfinite(offset):
                         fi = fi + offset
                     else:
                         ok[j] = False
-                elif level == 4:   # per-leg impedance (M^d, B^d, K^d): a value that is no impedance, IC's law
+                elif level == 4:  # per-leg impedance (M^d, B^d, K^d): a value that is no impedance, IC's law
                     m_d, b_d, k_d = ext[b, j], ext[b, n + j], ext[b, 2 * n + j]
                     if not (math.isfinite(m_d + b_d + k_d) and m_d > 0.0 and b_d > 0.0 and k_d >= 0.0):
                         ok[j] = False
@@ -813,23 +1061,35 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                 f_d_leg[j] = f_d
                 st_force[b, j] = fv
                 st_height[b, j] = height
-                diag[0, b, j], diag[1, b, j], diag[2, b, j], diag[3, b, j], diag[4, b, j] = theta, theta_hat, dis, \
-                    gamma, f_df
+                diag[0, b, j], diag[1, b, j], diag[2, b, j], diag[3, b, j], diag[4, b, j] = (
+                    theta,
+                    theta_hat,
+                    dis,
+                    gamma,
+                    f_df,
+                )
                 diag[8, b, j] = 1.0 if rej[j] else 0.0
         # -- 5. modes (supervisor.update_modes) --------------------------------------------------------------
         busy = st_rd.imu[b] or st_rd.env[b] or st_rd.alarm[b]
         quiet = st_stale[b] == 0 and st_bad_body[b] == 0 and st_bad_speed[b] == 0 and not busy
         if quiet:
             for j in range(n):
-                if st_mode[b, j] != 0 or (not ok[j]) or st_stuck[b, j] or st_dead[b, j] or st_bad_force[b, j] > 0 \
-                        or st_bad_foot[b, j] > 0 or st_rd.wrong[b, j]:
+                if (
+                    st_mode[b, j] != 0
+                    or (not ok[j])
+                    or st_stuck[b, j]
+                    or st_dead[b, j]
+                    or st_bad_force[b, j] > 0
+                    or st_bad_foot[b, j] > 0
+                    or st_rd.wrong[b, j]
+                ):
                     quiet = False
                     break
         if not quiet:
             latched = False
             for j in range(n):
                 latched = latched or st_mode[b, j] == STOP
-            lose = ESTIMATED if estimable else HOLD   # what a wrong or lost force reading costs its leg
+            lose = ESTIMATED if estimable else HOLD  # what a wrong or lost force reading costs its leg
             for j in range(n):
                 r, why = VTFIC, WHY_RECOVERED
                 if (not ok[j]) and IC > r:
@@ -844,7 +1104,7 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                     r, why = IC, WHY_ENVELOPE
                 if st_rd.alarm[b] and IC > r:
                     r, why = IC, WHY_ALARM
-                lost[j] = r == IC   # from here on: the leg must run IC's law, whatever its reading
+                lost[j] = r == IC  # from here on: the leg must run IC's law, whatever its reading
                 if st_rd.wrong[b, j] and lose > r:
                     r, why = lose, WHY_WRONG
                 if st_bad_foot[b, j] > h and HOLD > r:
@@ -875,7 +1135,7 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                 up = gr >= ip[IP.RECOVERY_CYCLES] and old != STOP
                 new = req[j] if req[j] > old else (old - 1 if up else old)
                 if new == ESTIMATED and req[j] < ESTIMATED and old > ESTIMATED:
-                    new = IC   # a held leg whose reading is good again has nothing to estimate
+                    new = IC  # a held leg whose reading is good again has nothing to estimate
                 st_good_run[b, j] = 0 if new != old else gr
                 if new != old:
                     _log_event(s, b, time, j, old, new, reason[j] if new > old else WHY_RECOVERED)
@@ -899,19 +1159,23 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
         m_b = 0.0
         m_a = 0.0
         moment = has_body and ip[IP.MOMENT_ON]
-        if moment:   # the integrals as they stood before this period
+        if moment:  # the integrals as they stood before this period
             m_b = f[FP.BODY_GAINS + 3] * body[1] + f[FP.BODY_GAINS + 4] * body[3] + f[FP.BODY_GAINS + 5] * st_int_b[b]
             m_a = f[FP.BODY_GAINS + 6] * body[2] + f[FP.BODY_GAINS + 7] * body[4] + f[FP.BODY_GAINS + 8] * st_int_a[b]
         heave = has_body and ip[IP.HEAVE_ON]
         f_z = 0.0
         if heave:
-            rate = (st_z_rate[b] + T / (f[FP.ATTITUDE_HEAVE_RATE_FILTER] + T)
-                    * ((body[0] - st_z_last[b]) / T - st_z_rate[b]))
-            f_z = (f[FP.BODY_GAINS] * (body[0] - st_z_ref[b]) + f[FP.BODY_GAINS + 1] * rate
-                   + f[FP.BODY_GAINS + 2] * st_int_z[b])
+            rate = st_z_rate[b] + T / (f[FP.ATTITUDE_HEAVE_RATE_FILTER] + T) * (
+                (body[0] - st_z_last[b]) / T - st_z_rate[b]
+            )
+            f_z = (
+                f[FP.BODY_GAINS] * (body[0] - st_z_ref[b])
+                + f[FP.BODY_GAINS + 1] * rate
+                + f[FP.BODY_GAINS + 2] * st_int_z[b]
+            )
             st_z_last[b], st_z_rate[b] = body[0], rate
         attitude = has_body and ip[IP.ATTITUDE_ENABLED]
-        c_z, c_b, c_a = 0.0, 0.0, 0.0   # defined on every path: step_with is inlined into loops without a body
+        c_z, c_b, c_a = 0.0, 0.0, 0.0  # defined on every path: step_with is inlined into loops without a body
         if attitude:
             e_z = body[0] - st_z_ref[b]
             i_z = st_int_z[b] + T * e_z
@@ -928,9 +1192,9 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
             fi = f_di[j]
             ic_law = degraded and _runs_ic_law(st_mode[b, j], lost[j])
             if ic_law:
-                fi = f_d_leg[j]   # IC's law; an estimated leg keeps VTFIC's unless IC is required of it
+                fi = f_d_leg[j]  # IC's law; an estimated leg keeps VTFIC's unless IC is required of it
                 st_law_weight[b, j] = 0.0
-            elif st_law_weight[b, j] < 1.0:   # handed back from IC's law: VTFIC's target blended in
+            elif st_law_weight[b, j] < 1.0:  # handed back from IC's law: VTFIC's target blended in
                 ramp = f[FP.SAFETY_HANDBACK_RAMP]
                 w = min(1.0, st_law_weight[b, j] + T / ramp) if ramp > 0.0 else 1.0
                 st_law_weight[b, j] = w
@@ -952,22 +1216,25 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                     st_adapt[b, j] = 0.0
                 else:
                     if force[j] > 0.0:
-                        st_adapt[b, j] = _clip(st_adapt[b, j] + f[FP.ADAPTIVE_ETA] * (force[j] - (f_d_leg[j] + shift)),
-                                               -f[FP.ADAPTIVE_LIMIT], f[FP.ADAPTIVE_LIMIT])
+                        st_adapt[b, j] = _clip(
+                            st_adapt[b, j] + f[FP.ADAPTIVE_ETA] * (force[j] - (f_d_leg[j] + shift)),
+                            -f[FP.ADAPTIVE_LIMIT],
+                            f[FP.ADAPTIVE_LIMIT],
+                        )
                     fi = fi - st_adapt[b, j]
             diag[5, b, j] = fi
             # -- 6. impedance law (17), x⁺ = Φx + Γu (impedance.discrete_matrices), with anti-windup: a velocity
             #    beyond the limit is clipped, the position follows the clipped velocity
             u = force[j] - fi
             x0, v0, a0 = st_x[b, j], st_v[b, j], st_a[b, j]
-            phi = FP.IMPEDANCE_PHI   # Φ row-major; Φ[1, 0] = Φ[2, 0] = 0: Ẋ and Ẍ do not depend on X
+            phi = FP.IMPEDANCE_PHI  # Φ row-major; Φ[1, 0] = Φ[2, 0] = 0: Ẋ and Ẍ do not depend on X
             p0, p1, p2 = f[phi], f[phi + 1], f[phi + 2]
             q1, q2, r1, r2 = f[phi + 4], f[phi + 5], f[phi + 7], f[phi + 8]
             g0, g1, g2 = f[FP.IMPEDANCE_GAMMA], f[FP.IMPEDANCE_GAMMA + 1], f[FP.IMPEDANCE_GAMMA + 2]
             # the law's rows as locals, overwritten for a leg with its own impedance: a kernel call returning
             # the update instead made the built-ins' inlined step about twice as slow (recommended 13 against
             # 7 µs a period, 2-core EPYC, 2026-12-23), though the branch is dead for them
-            if level == 4 and not ic_law:   # this leg's own impedance (the euler rows of impedance.py, in order)
+            if level == 4 and not ic_law:  # this leg's own impedance (the euler rows of impedance.py, in order)
                 m_d, b_d, k_d = ext[b, j], ext[b, n + j], ext[b, 2 * n + j]
                 r1 = -T * k_d / m_d
                 r2 = 1.0 - T * b_d / m_d
@@ -982,7 +1249,7 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
             xn = p0 * x0 + p1 * v0 + p2 * a0 + g0 * u
             vn = q1 * v0 + q2 * a0 + g1 * u
             an = r1 * v0 + r2 * a0 + g2 * u
-            if level == 2 and not ic_law:   # a velocity-level controller's command replaces the law's
+            if level == 2 and not ic_law:  # a velocity-level controller's command replaces the law's
                 vn = ext[b, j]
                 an = (vn - v0) / T
                 xn = x0 + T * vn
@@ -997,11 +1264,13 @@ def step_with(f, ip, s, force_in, rel_in, vel_in, slope_in, speed_in, body_in, t
                 xn, vn, an = x0, 0.0, 0.0
             att_old = st_att[b, j]
             att = 0.0
-            if attitude:   # ΔX^att: PI(D) on height, pitch and roll, rate- and acceleration-limited
+            if attitude:  # ΔX^att: PI(D) on height, pitch and roll, rate- and acceleration-limited
                 desired = c_z + f[FP.LEG_X + j] * c_b + f[FP.LEG_Y + j] * c_a
                 error = desired - att_old
-                reach = min(min(abs(error) / T, f[FP.ATTITUDE_RATE_LIMIT]),
-                            math.sqrt(2.0 * f[FP.ATTITUDE_ACCELERATION_LIMIT] * abs(error)))
+                reach = min(
+                    min(abs(error) / T, f[FP.ATTITUDE_RATE_LIMIT]),
+                    math.sqrt(2.0 * f[FP.ATTITUDE_ACCELERATION_LIMIT] * abs(error)),
+                )
                 sign = 1.0 if error > 0 else (-1.0 if error < 0 else 0.0)
                 rate = _clip(sign * reach, st_att_v[b, j] - att_dv, st_att_v[b, j] + att_dv)
                 att = att_old if fr else att_old + T * rate
@@ -1048,30 +1317,66 @@ def repeated_steps(f, ip, s, force, rel, vel, slope, speed, body, target, count,
     tm = np.empty(speed.shape[0])
     for k in range(count):
         tm[:] = 1e-3 * (k + 1) + s.last_time[0]
-        step_with(f, ip, s, force[k % force.shape[0]], rel[k % rel.shape[0]], vel, slope, speed, body, tm,
-                  target, True, v, x, a, stop, diag, work, NO_EXTERNAL, None)
+        step_with(
+            f,
+            ip,
+            s,
+            force[k % force.shape[0]],
+            rel[k % rel.shape[0]],
+            vel,
+            slope,
+            speed,
+            body,
+            tm,
+            target,
+            True,
+            v,
+            x,
+            a,
+            stop,
+            diag,
+            work,
+            NO_EXTERNAL,
+            None,
+        )
 
 
 def events(state: ControllerState, row: int, leg_names: tuple[str, ...]) -> list[dict]:
     """The mode-change log of one robot: time, leg, from, to, reason and the monitor's residuals."""
     out = []
-    for t, leg, old, new, why, *res in state.event_log[row, :min(int(state.n_events[row]), EVENT_MAX)]:
-        out.append({"time": round(float(t), 6), "leg": leg_names[int(leg)], "from": MODE_NAMES[int(old)],
-                    "to": MODE_NAMES[int(new)], "reason": REASONS[int(why)],
-                    "residuals": {k: round(float(v), 3) for k, v in zip(rd.RESIDUALS, res)}})
+    for t, leg, old, new, why, *res in state.event_log[row, : min(int(state.n_events[row]), EVENT_MAX)]:
+        out.append(
+            {
+                "time": round(float(t), 6),
+                "leg": leg_names[int(leg)],
+                "from": MODE_NAMES[int(old)],
+                "to": MODE_NAMES[int(new)],
+                "reason": REASONS[int(why)],
+                "residuals": {k: round(float(v), 3) for k, v in zip(rd.RESIDUALS, res)},
+            }
+        )
     return out
 
 
 def guard_log(state: ControllerState, row: int, leg_names: tuple[str, ...]) -> list[dict]:
     """The first guard trips of one robot (time, leg, kind)."""
-    return [{"time": round(float(t), 6), "leg": leg_names[int(leg)], "kind": GUARD_KINDS[int(k)]}
-            for t, leg, k in state.guard_log_buf[row, :int(state.n_guard_log[row])]]
+    return [
+        {"time": round(float(t), 6), "leg": leg_names[int(leg)], "kind": GUARD_KINDS[int(k)]}
+        for t, leg, k in state.guard_log_buf[row, : int(state.n_guard_log[row])]
+    ]
 
 
 def measurement_buffers(batch: int, n: int) -> MeasurementArrays:
     """Kernel measurement arrays for ``batch`` robots of ``n`` legs (the body at zero)."""
-    return MeasurementArrays(np.empty((batch, n)), np.empty((batch, n)), np.empty((batch, n)), np.zeros((batch, n)),
-                             np.empty(batch), np.zeros((batch, 8)), np.empty(batch))
+    return MeasurementArrays(
+        np.empty((batch, n)),
+        np.empty((batch, n)),
+        np.empty((batch, n)),
+        np.zeros((batch, n)),
+        np.empty(batch),
+        np.zeros((batch, 8)),
+        np.empty(batch),
+    )
 
 
 def _per_robot(v):
@@ -1095,8 +1400,9 @@ def load_measurement(m, out: MeasurementArrays) -> bool:
     has_body = m.body_height is not None and m.pitch is not None and m.roll is not None
     if has_body:
         if out.force.shape[1] != 6:
-            raise ValueError(f"a measurement with body attitude needs six legs, the controller has "
-                             f"{out.force.shape[1]}")
+            raise ValueError(
+                f"a measurement with body attitude needs six legs, the controller has {out.force.shape[1]}"
+            )
         for k, v in enumerate((m.body_height, m.pitch, m.roll, m.pitch_rate, m.roll_rate)):
             out.body[:, k] = _per_robot(0.0 if v is None else v)
         if m.specific_force is None:
@@ -1130,8 +1436,26 @@ class SlopePredictor:
         """Feed θ_t [rad] (a number, or one per leg) to every leg's predictor (8); returns θ̂_{t+1} [rad], (n,)."""
         s, (f, ip) = self.state, self.packed
         theta = np.broadcast_to(np.asarray(theta, float), (self.n,))
-        return np.array([_predict(f, ip, s.pred_started, s.pred_last, s.pred_w, s.pred_lags, s.pred_P, s.pred_level,
-                                  s.pred_rate, 0, j, float(theta[j]), *self._scratch) for j in range(self.n)])
+        return np.array(
+            [
+                _predict(
+                    f,
+                    ip,
+                    s.pred_started,
+                    s.pred_last,
+                    s.pred_w,
+                    s.pred_lags,
+                    s.pred_P,
+                    s.pred_level,
+                    s.pred_rate,
+                    0,
+                    j,
+                    float(theta[j]),
+                    *self._scratch,
+                )
+                for j in range(self.n)
+            ]
+        )
 
     @property
     def weights(self) -> np.ndarray:
@@ -1159,9 +1483,9 @@ class CompiledController:
         self.needs_slope = fd.enabled and fd.slope.source == "oracle"
         self.state: ControllerState | None = None
         self.diagnostics: dict[str, np.ndarray] = {}
-        self._in = measurement_buffers(self.batch, self.n)   # refilled every step (the kernel copies them)
+        self._in = measurement_buffers(self.batch, self.n)  # refilled every step (the kernel copies them)
         self._target = np.empty(self.batch)
-        self._step_into = None   # step_into's entry point for these buffers' types (kernels.entry_point)
+        self._step_into = None  # step_into's entry point for these buffers' types (kernels.entry_point)
 
     def reset(self, m) -> None:
         """Start a run from the first measurement ``m``: the state of :func:`init`, the diagnostics at zero."""
@@ -1175,31 +1499,33 @@ class CompiledController:
         holds the period's named diagnostics; returns the command (foot velocity [m/s], position [m],
         acceleration [m/s²], each of ``shape``; ``stop`` if any robot stops)."""
         from ..interfaces import Command
+
         if self.needs_slope and m.terrain_slope is None:
             raise ValueError("fdfe.slope.source = 'oracle' needs Measurement.terrain_slope")
         has_body = load_measurement(m, self._in)
         target = self._target
         target[...] = self.params.target_force if target_force is None else target_force
-        v, x, a, stop, diag = new_outputs(self.batch, self.n)   # fresh: a caller may keep the command
+        v, x, a, stop, diag = new_outputs(self.batch, self.n)  # fresh: a caller may keep the command
         args = (self.packed.f, self.packed.i, self.state, *self._in, target, has_body, v, x, a, stop, diag)
         if self._step_into is None:
             self._step_into = entry_point(step_into, args)
         self._step_into(*args)
         shape = self.shape
         self.diagnostics = named_diagnostics(diag, shape)
-        return Command(velocity=v.reshape(shape), position=x.reshape(shape), acceleration=a.reshape(shape),
-                       stop=bool(stop.any()))
+        return Command(
+            velocity=v.reshape(shape), position=x.reshape(shape), acceleration=a.reshape(shape), stop=bool(stop.any())
+        )
 
     # counters (summed over a batch)
     @property
     def non_finite_commands(self) -> int:
         """Non-finite commands the guard replaced, summed over the batch."""
-        return int(cast(ControllerState, self.state).non_finite_commands.sum())   # set by reset()
+        return int(cast(ControllerState, self.state).non_finite_commands.sum())  # set by reset()
 
     @property
     def rejected_samples(self) -> int:
         """Measurement samples the checks rejected, summed over the batch."""
-        return int(cast(ControllerState, self.state).rejected_samples.sum())   # set by reset()
+        return int(cast(ControllerState, self.state).rejected_samples.sum())  # set by reset()
 
     @property
     def guard_trips(self) -> dict[str, int]:
@@ -1216,18 +1542,17 @@ class CompiledController:
     @property
     def monitor(self) -> dict:
         """The body monitor's counters and peak residuals (:func:`vtfic.control.redundancy.summary`)."""
-        return rd.summary(cast(ControllerState, self.state).rd)   # set by reset()
+        return rd.summary(cast(ControllerState, self.state).rd)  # set by reset()
 
     @property
     def guard_log(self) -> list[dict]:
         """The logged guard trips (:func:`guard_log`) of every robot, one robot after another."""
         # self.state: set by reset()
-        return [e for b in range(self.batch)
-                for e in guard_log(cast(ControllerState, self.state), b, self.leg_names)]
+        return [e for b in range(self.batch) for e in guard_log(cast(ControllerState, self.state), b, self.leg_names)]
 
     def snapshot(self) -> ControllerState:
         """A copy of the state, for :meth:`restore`."""
-        return copy_state(cast(ControllerState, self.state))   # set by reset()
+        return copy_state(cast(ControllerState, self.state))  # set by reset()
 
     def restore(self, snap: ControllerState) -> None:
         """Go back to a :meth:`snapshot` (a copy of it: the snapshot stays reusable)."""

@@ -45,11 +45,23 @@ class VTFICController(CompiledController):
     """IC, FCAC and every VTFIC variant, chosen by :class:`ControllerParams`; ``shape`` ``(n_legs,)`` or
     ``(batch, n_legs)``, ``leg_names`` the legs' names (default :func:`default_leg_names`)."""
 
-    def __init__(self, params: ControllerParams, shape: tuple[int, ...] = (1,),
-                 leg_names: tuple[str, ...] | None = None):
+    def __init__(
+        self, params: ControllerParams, shape: tuple[int, ...] = (1,), leg_names: tuple[str, ...] | None = None
+    ):
         shape = tuple(shape)
         super().__init__(params, shape, leg_names or default_leg_names(shape[-1]))
 
 
-__all__ = ["Command", "Measurement", "VTFICController", "DIAGNOSTICS", "MODE_NAMES", "VTFIC", "IC", "ESTIMATED", "HOLD",
-           "STOP", "default_leg_names"]
+__all__ = [
+    "Command",
+    "Measurement",
+    "VTFICController",
+    "DIAGNOSTICS",
+    "MODE_NAMES",
+    "VTFIC",
+    "IC",
+    "ESTIMATED",
+    "HOLD",
+    "STOP",
+    "default_leg_names",
+]

@@ -50,8 +50,9 @@ def continuous_matrices(p: ImpedanceParams) -> tuple[np.ndarray, np.ndarray]:
     return a, b
 
 
-def discrete_matrices(p: ImpedanceParams, period: float, discretisation: str | None = None
-                      ) -> tuple[np.ndarray, np.ndarray]:
+def discrete_matrices(
+    p: ImpedanceParams, period: float, discretisation: str | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """(Φ, γ) of ``s⁺ = Φ·s + γ·u`` for the chosen discretisation, period T [s]."""
     kind = discretisation or p.discretisation
     T = period
@@ -72,5 +73,3 @@ def discrete_matrices(p: ImpedanceParams, period: float, discretisation: str | N
         e = expm(aug * T)
         return e[:3, :3].copy(), e[:3, 3].copy()
     raise ValueError(f"impedance.discretisation = {kind!r}: must be one of 'euler', 'zoh'")
-
-

@@ -28,6 +28,7 @@ def mode_model(inertia: float, tip_stiffness: float, period: float) -> tuple[np.
     aug[1, 2] = -1.0 / inertia
     # scipy.linalg lazily: 0.13 s of every run's start, where only lqr-preview needs it
     from scipy.linalg import expm
+
     zoh = expm(aug * period)
     A = np.zeros((3, 3))
     A[:2, :2] = zoh[:2, :2]
@@ -42,7 +43,7 @@ def mode_weights(p: BodyLQRParams, mode: int) -> tuple[np.ndarray, np.ndarray]:
         scales, u_max = (p.max_height, p.max_heave_rate, p.max_height_integral), p.max_force
     else:
         scales, u_max = (p.max_angle, p.max_angle_rate, p.max_angle_integral), p.max_moment
-    return np.diag(1.0 / np.square(scales)), np.array([[1.0 / u_max ** 2]])
+    return np.diag(1.0 / np.square(scales)), np.array([[1.0 / u_max**2]])
 
 
 def mode_models(p: BodyLQRParams, period: float) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -50,8 +51,11 @@ def mode_models(p: BodyLQRParams, period: float) -> list[tuple[np.ndarray, np.nd
     mass [kg] with no tipping stiffness, pitch and roll on their inertias [kg·m²], each with the tipping
     stiffness m·g·h [N·m/rad] of the centre of mass at ``com_height`` [m] above the contacts."""
     tip = p.mass * GRAVITY * p.com_height
-    return [mode_model(p.mass, 0.0, period), mode_model(p.pitch_inertia, tip, period),
-            mode_model(p.roll_inertia, tip, period)]
+    return [
+        mode_model(p.mass, 0.0, period),
+        mode_model(p.pitch_inertia, tip, period),
+        mode_model(p.roll_inertia, tip, period),
+    ]
 
 
 def lqr_gains(p: BodyLQRParams, period: float) -> np.ndarray:
@@ -61,6 +65,7 @@ def lqr_gains(p: BodyLQRParams, period: float) -> np.ndarray:
     for mode, (A, B) in enumerate(mode_models(p, period)):
         Q, R = mode_weights(p, mode)
         from scipy.linalg import solve_discrete_are
+
         P = solve_discrete_are(A, B, Q, R)
         rows.append(-np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)[0])
     return np.array(rows)
@@ -69,8 +74,10 @@ def lqr_gains(p: BodyLQRParams, period: float) -> np.ndarray:
 def closed_loop_radius(p: BodyLQRParams, period: float) -> float:
     """The largest |eigenvalue| of A + B·G over the three modes (< 1: the nominal body loop is stable)."""
     G = lqr_gains(p, period)
-    return max(float(np.max(np.abs(np.linalg.eigvals(A + B @ G[m:m + 1]))))
-               for m, (A, B) in enumerate(mode_models(p, period)))
+    return max(
+        float(np.max(np.abs(np.linalg.eigvals(A + B @ G[m : m + 1]))))
+        for m, (A, B) in enumerate(mode_models(p, period))
+    )
 
 
 def body_gains(attitude: AttitudeParams, period: float) -> np.ndarray:

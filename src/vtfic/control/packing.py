@@ -92,11 +92,20 @@ class Layout:
     under these are (``()``: none, the derived slots alone).  ``F`` and ``I`` are the IntEnums of the two
     vectors' offsets; :meth:`pack` fills them."""
 
-    def __init__(self, name: str, model: type[BaseModel], derived: tuple[Derived, ...] = (),
-                 skip: tuple[str, ...] = (), sections: tuple[str, ...] | None = None):
+    def __init__(
+        self,
+        name: str,
+        model: type[BaseModel],
+        derived: tuple[Derived, ...] = (),
+        skip: tuple[str, ...] = (),
+        sections: tuple[str, ...] | None = None,
+    ):
         self.model = model
-        self._leaves = [leaf for leaf in leaves(model, skip=skip)
-                        if sections is None or any(leaf[0].startswith(s + ".") for s in sections)]
+        self._leaves = [
+            leaf
+            for leaf in leaves(model, skip=skip)
+            if sections is None or any(leaf[0].startswith(s + ".") for s in sections)
+        ]
         self._derived = derived
         floats: dict[str, int] = {}
         ints: dict[str, int] = {}
@@ -118,8 +127,8 @@ class Layout:
                 self._float_size += d.size
         # generated at run time: their members are the slots' names, which mypy cannot know (Any); mypy's
         # functional-Enum analysis wants a literal name and a class, not an attribute: a false positive
-        self.F: Any = enum.IntEnum(f"{name}F", floats)   # type: ignore[misc]
-        self.I: Any = enum.IntEnum(f"{name}I", ints)   # type: ignore[misc]
+        self.F: Any = enum.IntEnum(f"{name}F", floats)  # type: ignore[misc]
+        self.I: Any = enum.IntEnum(f"{name}I", ints)  # type: ignore[misc]
 
     @property
     def sizes(self) -> tuple[int, int]:
@@ -146,5 +155,5 @@ class Layout:
                 i[self.I[name]] = value
         for d in self._derived:
             vector, at = (i, self.I[d.name]) if d.integer else (f, self.F[d.name])
-            vector[at:at + d.size] = d.value(params, ctx)
+            vector[at : at + d.size] = d.value(params, ctx)
         return f, i

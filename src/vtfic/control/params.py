@@ -27,8 +27,10 @@ class ImpedanceParams(Params):
     B_d: float = field(500.0, unit="N·s²/m", gt=0, doc="acceleration coefficient B^d")
     K_d: float = field(8.0, unit="N·s/m", ge=0, doc="velocity coefficient K^d")
     discretisation: Literal["euler", "zoh"] = field(
-        "euler", doc="'euler': explicit Euler as printed in (17) (stable only for "
-        "T < 2M/(B+m^e) ≈ 7 ms); 'zoh': exact zero-order-hold discretisation of the linear law")
+        "euler",
+        doc="'euler': explicit Euler as printed in (17) (stable only for "
+        "T < 2M/(B+m^e) ≈ 7 ms); 'zoh': exact zero-order-hold discretisation of the linear law",
+    )
     velocity_limit: float = field(1.0, unit="m/s", gt=0, doc="|Ẋ^c| limit (§3.3), with anti-windup")
 
 
@@ -41,38 +43,46 @@ class SlopeParams(Params):
         "(tanθ = ΔX^a/(v0·T)) — positive velocity feedback, the paper's flaw; "
         "'terrain-observer': invert the contact model from the measured force "
         "(δ̂ from F^e, X̂^e = X^a + δ̂; across flight see observer_flight); "
-        "'oracle': the true terrain slope from the measurement (analysis only)")
+        "'oracle': the true terrain slope from the measurement (analysis only)",
+    )
     observer_model: Literal["P1", "P2"] = field(
-        "P1", doc="contact model the terrain observer inverts: 'P1' m^e·δ̈ + b^e·δ̇ + k^e·δ = F^e "
-        "(the paper's eq. 2), 'P2' without the mass term; match it to the terrain")
+        "P1",
+        doc="contact model the terrain observer inverts: 'P1' m^e·δ̈ + b^e·δ̇ + k^e·δ = F^e "
+        "(the paper's eq. 2), 'P2' without the mass term; match it to the terrain",
+    )
     observer_flight: Literal["coast", "reset"] = field(
-        "coast", doc="terrain observer across a flight phase: 'coast' (default) — the filter runs on through the "
+        "coast",
+        doc="terrain observer across a flight phase: 'coast' (default) — the filter runs on through the "
         "flight with F^e = 0, so δ̂ relaxes as an unloaded spring-damper does (a compliance that keeps its "
         "deflection through a short bounce, as the MuJoCo robot's wheel suspension); 'reset' — a touchdown "
         "starts from δ̂ = 0 (a ground without memory, the reduced plants' contact; the earlier default). On "
         "MuJoCo 'reset' read each stone's bounce as a 0.2 m drop and then a climb (θ ≈ +11° on average, the "
-        "muddy road pitched the body 9°); 'coast' is as good or better on every paper scenario on both plants")
-    contact_threshold: float = field(
-        0.0, unit="N", ge=0, doc="q^f = 1 when F^e > this (eq. 6 prints > 0)")
+        "muddy road pitched the body 9°); 'coast' is as good or better on every paper scenario on both plants",
+    )
+    contact_threshold: float = field(0.0, unit="N", ge=0, doc="q^f = 1 when F^e > this (eq. 6 prints > 0)")
     max_angle: float = field(
-        1.4, unit="rad", gt=0, le=1.5607,
-        doc="|θ| is limited to this below π/2 so tanθ and 1/cosθ stay finite")
+        1.4, unit="rad", gt=0, le=1.5607, doc="|θ| is limited to this below π/2 so tanθ and 1/cosθ stay finite"
+    )
 
 
 class PredictorParams(Params):
     """One-step-ahead slope prediction θ̂_{t+1}, eq. (8) ("ARIMA", order not given)."""
 
     kind: Literal["arima-rls", "kalman", "hold", "linear"] = field(
-        "arima-rls", doc="'arima-rls': AR(p) on the differenced series fitted online by "
+        "arima-rls",
+        doc="'arima-rls': AR(p) on the differenced series fitted online by "
         "recursive least squares (an online ARIMA(p,1,0)); 'kalman': level+rate Kalman "
-        "filter (≈ ARIMA(0,2,2)); 'hold': θ̂ = θ_t; 'linear': θ̂ = 2θ_t − θ_{t−1}")
+        "filter (≈ ARIMA(0,2,2)); 'hold': θ̂ = θ_t; 'linear': θ̂ = 2θ_t − θ_{t−1}",
+    )
     ar_order: int = field(2, unit="", ge=1, le=8, doc="p of the AR part (arima-rls)")
     forgetting: float = field(0.995, unit="", gt=0.5, le=1.0, doc="RLS forgetting factor λ")
     initial_covariance: float = field(1e3, unit="", gt=0, doc="RLS P(0) = this·I")
     covariance_trace_cap: float = field(
-        1e6, unit="", gt=0, doc="tr(P) is scaled back to this (guards the wind-up on a constant series)")
+        1e6, unit="", gt=0, doc="tr(P) is scaled back to this (guards the wind-up on a constant series)"
+    )
     coefficient_bound: float = field(
-        2.0, unit="", gt=0, doc="|AR coefficient| bound; a larger estimate is rejected for this step")
+        2.0, unit="", gt=0, doc="|AR coefficient| bound; a larger estimate is rejected for this step"
+    )
     kalman_q_level: float = field(1e-8, unit="rad²", ge=0, doc="Kalman process noise on the level")
     kalman_q_rate: float = field(1e-8, unit="rad²", ge=0, doc="Kalman process noise on the per-step rate")
     kalman_r: float = field(1e-6, unit="rad²", gt=0, doc="Kalman measurement noise")
@@ -90,17 +100,24 @@ class ImpactParams(Params):
     """Impact force F^incline = y(ΔT) of eq. (9)–(11), closed form."""
 
     v_hit: Literal["normal", "paper", "relative"] = field(
-        "normal", doc="v_hit0: 'normal' v0·sinθ (the normal velocity component); "
+        "normal",
+        doc="v_hit0: 'normal' v0·sinθ (the normal velocity component); "
         "'paper' v0/sinθ as printed (singular at θ = 0: guarded by min_sin); "
-        "'relative' v0·sinθ − Ẋ^a·cosθ (normal approach speed of a moving foot)")
+        "'relative' v0·sinθ − Ẋ^a·cosθ (normal approach speed of a moving foot)",
+    )
     gravity_feedthrough: bool = field(
-        False, doc="add the printed [0 m]·u = m^e·g·cosθ of eq. (10) (≈ 640 N even on flat "
-        "ground: the weight is already in F^d, so off by default)")
+        False,
+        doc="add the printed [0 m]·u = m^e·g·cosθ of eq. (10) (≈ 640 N even on flat "
+        "ground: the weight is already in F^d, so off by default)",
+    )
     min_sin: float = field(
-        1e-6, unit="", gt=0, lt=0.1,
-        doc="'paper' v_hit: |sinθ| below this gives v_hit0 = 0, so v0/sinθ is never inf/NaN")
-    horizon: float | None = field(
-        None, unit="s", gt=0, doc="ΔT at which y(ΔT) is evaluated; None = the control period")
+        1e-6,
+        unit="",
+        gt=0,
+        lt=0.1,
+        doc="'paper' v_hit: |sinθ| below this gives v_hit0 = 0, so v0/sinθ is never inf/NaN",
+    )
+    horizon: float | None = field(None, unit="s", gt=0, doc="ΔT at which y(ΔT) is evaluated; None = the control period")
 
 
 class TriggerParams(Params):
@@ -109,10 +126,13 @@ class TriggerParams(Params):
     enabled: bool = field(True, doc="off: Γ = 1 always")
     delta_f_max: float = field(150.0, unit="N", gt=0, doc="ΔF_max")
     window: float | None = field(
-        0.02, unit="s", gt=0,
+        0.02,
+        unit="s",
+        gt=0,
         doc="W: Γ_t = 1 if |F^e − F^d| ≥ ΔF_max or |F^dis| ≥ ΔF_max at any sample in "
         "(t − W, t]. None = one control period (the instantaneous test). The printed "
-        "window (t, t+ΔT) is non-causal.")
+        "window (t, t+ΔT) is non-causal.",
+    )
 
 
 class DobParams(Params):
@@ -124,13 +144,19 @@ class DobParams(Params):
     F^dis = K^d·v̂ + B^d·â.  It is the filtered form of what ``'ff'`` attempts with v0·tanθ̂ and a
     one-period difference (Ohnishi's DOB; Q sets the bandwidth against the noise it passes)."""
 
-    omega: float = field(250.0, unit="rad/s", gt=0, le=1900,
-                         doc="ω_q, the Q filter's natural frequency (ω_q·T < 2 keeps the filter stable at T = 1 ms)")
+    omega: float = field(
+        250.0,
+        unit="rad/s",
+        gt=0,
+        le=1900,
+        doc="ω_q, the Q filter's natural frequency (ω_q·T < 2 keeps the filter stable at T = 1 ms)",
+    )
     zeta: float = field(0.7, unit="", gt=0, le=5, doc="ζ, its damping ratio")
     velocity_max: float = field(1.0, unit="m/s", gt=0, doc="|v̂| saturation (the leg's velocity limit)")
     acceleration_max: float = field(200.0, unit="m/s²", gt=0, doc="|â| saturation (the output guard's limit)")
-    lead: float = field(0.0, unit="s", ge=0, le=0.05,
-                        doc="τ: the velocity fed forward is v̂ + τ·â, a lead over the actuator's lag")
+    lead: float = field(
+        0.0, unit="s", ge=0, le=0.05, doc="τ: the velocity fed forward is v̂ + τ·â, a lead over the actuator's lag"
+    )
 
 
 class PreviewParams(Params):
@@ -145,15 +171,30 @@ class PreviewParams(Params):
     the buffer's past.  It needs the terrain observer's estimate: force form ``'dob'``."""
 
     enabled: bool = field(False, doc="off: every leg uses its own estimate")
-    lead: float = field(0.003, unit="s", ge=0, le=0.2,
-                        doc="how much earlier than the leg's own arrival the terrain is taken: the force chain's "
-                        "lag (actuator, impedance law); tuned on the reduced robot (docs/controller.md)")
-    smoothing: float = field(0.02, unit="s", gt=0, le=0.2,
-                             doc="half-width of the quadratic fit's window (w = smoothing/T periods, at least 1): "
-                             "the wheel's own bounce in the force is averaged out at no phase cost")
-    horizon: float = field(4.0, unit="s", gt=0, le=20,
-                           doc="the longest delay kept (the buffer's length): Δx/v0 above it falls back "
-                           "(at l = 1.2 m: speeds below 0.3 m/s)")
+    lead: float = field(
+        0.003,
+        unit="s",
+        ge=0,
+        le=0.2,
+        doc="how much earlier than the leg's own arrival the terrain is taken: the force chain's "
+        "lag (actuator, impedance law); tuned on the reduced robot (docs/controller.md)",
+    )
+    smoothing: float = field(
+        0.02,
+        unit="s",
+        gt=0,
+        le=0.2,
+        doc="half-width of the quadratic fit's window (w = smoothing/T periods, at least 1): "
+        "the wheel's own bounce in the force is averaged out at no phase cost",
+    )
+    horizon: float = field(
+        4.0,
+        unit="s",
+        gt=0,
+        le=20,
+        doc="the longest delay kept (the buffer's length): Δx/v0 above it falls back "
+        "(at l = 1.2 m: speeds below 0.3 m/s)",
+    )
     min_speed: float = field(0.2, unit="m/s", ge=0, le=10, doc="below this the delay is not trusted: own estimate")
 
 
@@ -175,19 +216,25 @@ class FDFEParams(Params):
         "(the foot's own motion enters only through the approach speed); "
         "'ff': K^d·v̂_z + B^d·â_z with v̂_z = v0·tanθ̂_{t+1}, â_z = (v̂_z − v0·tanθ_t)/T, "
         "the force the impedance law needs to move the foot along the terrain; "
-        "'dob': K^d·v̂ + B^d·â from the Q-filtered terrain estimate (DobParams; needs the terrain observer)")
+        "'dob': K^d·v̂ + B^d·â from the Q-filtered terrain estimate (DobParams; needs the terrain observer)",
+    )
     target_sign: Literal["minus", "plus"] = field(
-        "minus", doc="F^df = F^d − F^dis as in (17) ('minus'), or F^d + F^dis as in §3.1 ('plus')")
+        "minus", doc="F^df = F^d − F^dis as in (17) ('minus'), or F^d + F^dis as in §3.1 ('plus')"
+    )
     gate_on_contact: bool = field(True, doc="multiply the whole F^dis by q^f (not only θ)")
 
     @model_validator(mode="after")
     def _dob_needs_the_terrain(self):
         if self.force_form == "dob" and self.slope.source != "terrain-observer":
-            raise ValueError(f"force_form = 'dob' filters the terrain observer's estimate: slope.source must be "
-                             f"'terrain-observer', not {self.slope.source!r}")
+            raise ValueError(
+                f"force_form = 'dob' filters the terrain observer's estimate: slope.source must be "
+                f"'terrain-observer', not {self.slope.source!r}"
+            )
         if self.preview.enabled and self.force_form != "dob":
-            raise ValueError(f"preview.enabled hands the terrain observer's estimate to the leg behind: force_form "
-                             f"must be 'dob', not {self.force_form!r}")
+            raise ValueError(
+                f"preview.enabled hands the terrain observer's estimate to the leg behind: force_form "
+                f"must be 'dob', not {self.force_form!r}"
+            )
         return self
 
 
@@ -196,14 +243,18 @@ class FCACParams(Params):
 
     enabled: bool = field(False, doc="off: F^di = F^df")
     form: Literal["power", "log", "linear"] = field(
-        "power", doc="'power' K·sign(e)·|e|^m (eq. 18 for any real m ≥ 0; m = 0 is a relay); "
-        "'log' K·sign(e)·ln(1+|e|) (Fig. 10); 'linear' K·e")
+        "power",
+        doc="'power' K·sign(e)·|e|^m (eq. 18 for any real m ≥ 0; m = 0 is a relay); "
+        "'log' K·sign(e)·ln(1+|e|) (Fig. 10); 'linear' K·e",
+    )
     K: float = field(4.5e-5, unit="N^(1−m)", ge=0, doc="feed-forward gain K")
     m: float = field(3.0, unit="", ge=0, le=8, doc="power m")
     error_saturation: float | None = field(
-        500.0, unit="N", gt=0, doc="|e| is saturated at this before the power; None = no saturation")
+        500.0, unit="N", gt=0, doc="|e| is saturated at this before the power; None = no saturation"
+    )
     error: Literal["df", "d"] = field(
-        "df", doc="e = F^df − F^e (paper) or F^d − F^e (needed with the sustained 'ff' form)")
+        "df", doc="e = F^df − F^e (paper) or F^d − F^e (needed with the sustained 'ff' form)"
+    )
 
 
 class AdaptiveParams(Params):
@@ -211,8 +262,14 @@ class AdaptiveParams(Params):
     F^di = F^df − Φ_F with Φ_F⁺ = Φ_F + η·(F^e − F^d) in contact, |Φ_F| ≤ ``limit``."""
 
     enabled: bool = field(False, doc="off: Φ_F = 0")
-    eta: float = field(0.05, unit="-", gt=0, le=1, doc="η: the fraction of each period's force error added to Φ_F "
-                       "(per period; the sampled loop's bound: vtfic stability --preset ic-adaptive)")
+    eta: float = field(
+        0.05,
+        unit="-",
+        gt=0,
+        le=1,
+        doc="η: the fraction of each period's force error added to Φ_F "
+        "(per period; the sampled loop's bound: vtfic stability --preset ic-adaptive)",
+    )
     limit: float = field(300.0, unit="N", gt=0, le=1e5, doc="|Φ_F| bound (anti-windup)")
 
 
@@ -221,8 +278,10 @@ class GeometryParams(Params):
 
     spacing: float = field(DEFAULT_SPACING, unit="m", gt=0, le=10, doc="front–hind leg spacing l of the hexagon")
     q_alpha: Literal["geometric", "printed"] = field(
-        "geometric", doc="Q^α of the slope model: 'geometric' [1,2,1,−1,−2,−1] (consistent with the "
-        "paper's distances) or 'printed' [1,3,1,−1,−3,−1]; the attitude controller always uses the geometry")
+        "geometric",
+        doc="Q^α of the slope model: 'geometric' [1,2,1,−1,−2,−1] (consistent with the "
+        "paper's distances) or 'printed' [1,3,1,−1,−3,−1]; the attitude controller always uses the geometry",
+    )
 
 
 class BodyLQRParams(Params):
@@ -242,9 +301,14 @@ class BodyLQRParams(Params):
     mass: float = field(400.0, unit="kg", gt=0, le=1e5, doc="body mass (the reduced robot's)")
     pitch_inertia: float = field(125.0, unit="kg·m²", gt=0, le=1e5)
     roll_inertia: float = field(70.0, unit="kg·m²", gt=0, le=1e5)
-    com_height: float = field(0.0, unit="m", ge=0, le=5,
-                              doc="h: the centre of mass above the feet; tipping adds k_tip = m·g·h to pitch and "
-                              "roll (0 on the reduced robot, whose legs are vertical forces at the body)")
+    com_height: float = field(
+        0.0,
+        unit="m",
+        ge=0,
+        le=5,
+        doc="h: the centre of mass above the feet; tipping adds k_tip = m·g·h to pitch and "
+        "roll (0 on the reduced robot, whose legs are vertical forces at the body)",
+    )
     max_height: float = field(0.01, unit="m", gt=0, le=1, doc="Bryson weight: z − z_ref")
     max_heave_rate: float = field(0.1, unit="m/s", gt=0, le=10)
     max_height_integral: float = field(0.005, unit="m·s", gt=0, le=10)
@@ -282,33 +346,64 @@ class AttitudeParams(Params):
     ki_height: float = field(2.0, unit="1/s", ge=0, le=1000)
     kp_angle: float = field(0.5, unit="1/rad", ge=0, le=100, doc="per metre of lever arm")
     ki_angle: float = field(2.0, unit="1/(rad·s)", ge=0, le=1000)
-    kd_angle: float = field(0.0, unit="s/rad", ge=0, le=10,
-                            doc="rate term (through the tyre damper with a period of delay: keep small)")
-    rate_limit: float = field(0.2, unit="m/s", gt=0, le=10,
-                              doc="|dΔX^att/dt| limit: the correction ramps, it never steps the command")
-    acceleration_limit: float = field(50.0, unit="m/s²", gt=0, le=1e4,
-                                      doc="|d²ΔX^att/dt²| limit: the correction's velocity ramps too, and it brakes "
-                                      "in time (|ΔẊ^att| ≤ √(2·a·|e|)) so it does not overshoot; without it the "
-                                      "first period of a correction asks 0.2 m/s in 1 ms, beyond the output "
-                                      "guard's 200 m/s² (safety.acceleration_limit)")
-    moment_stiffness: float = field(6000.0, unit="N·m/rad", ge=0, le=1e7,
-                                    doc="force-level attitude term: target forces shifted to give the moment "
-                                    "−(K·angle + D·rate) (0: off); must exceed m·g·h_CoM to hold a body whose "
-                                    "centre of mass is h_CoM above the ground")
+    kd_angle: float = field(
+        0.0, unit="s/rad", ge=0, le=10, doc="rate term (through the tyre damper with a period of delay: keep small)"
+    )
+    rate_limit: float = field(
+        0.2, unit="m/s", gt=0, le=10, doc="|dΔX^att/dt| limit: the correction ramps, it never steps the command"
+    )
+    acceleration_limit: float = field(
+        50.0,
+        unit="m/s²",
+        gt=0,
+        le=1e4,
+        doc="|d²ΔX^att/dt²| limit: the correction's velocity ramps too, and it brakes "
+        "in time (|ΔẊ^att| ≤ √(2·a·|e|)) so it does not overshoot; without it the "
+        "first period of a correction asks 0.2 m/s in 1 ms, beyond the output "
+        "guard's 200 m/s² (safety.acceleration_limit)",
+    )
+    moment_stiffness: float = field(
+        6000.0,
+        unit="N·m/rad",
+        ge=0,
+        le=1e7,
+        doc="force-level attitude term: target forces shifted to give the moment "
+        "−(K·angle + D·rate) (0: off); must exceed m·g·h_CoM to hold a body whose "
+        "centre of mass is h_CoM above the ground",
+    )
     moment_damping: float = field(1500.0, unit="N·m·s/rad", ge=0, le=1e7)
-    moment_integral: float = field(0.0, unit="N·m/(rad·s)", ge=0, le=1e7,
-                                   doc="K_I: the moment also gets K_I·∫angle (the skyhook preset's attitude PI)")
-    heave_stiffness: float = field(0.0, unit="N/m", ge=0, le=1e7,
-                                   doc="K_z of the heave force F_z = K_z·(z − z_ref) + D_z·ż + K_Iz·∫(z − z_ref), "
-                                   "taken off every leg's target as F_z/n (0 with D_z and K_Iz: off)")
+    moment_integral: float = field(
+        0.0,
+        unit="N·m/(rad·s)",
+        ge=0,
+        le=1e7,
+        doc="K_I: the moment also gets K_I·∫angle (the skyhook preset's attitude PI)",
+    )
+    heave_stiffness: float = field(
+        0.0,
+        unit="N/m",
+        ge=0,
+        le=1e7,
+        doc="K_z of the heave force F_z = K_z·(z − z_ref) + D_z·ż + K_Iz·∫(z − z_ref), "
+        "taken off every leg's target as F_z/n (0 with D_z and K_Iz: off)",
+    )
     heave_damping: float = field(0.0, unit="N·s/m", ge=0, le=1e7, doc="D_z: skyhook damping of the heave")
     heave_integral: float = field(0.0, unit="N/(m·s)", ge=0, le=1e8, doc="K_Iz")
-    heave_rate_filter: float = field(0.005, unit="s", gt=0, le=1.0,
-                                     doc="τ of the first-order low-pass on the body height's one-period difference "
-                                     "that gives ż (the measurement has no heave rate)")
-    moment_force_limit: float = field(150.0, unit="N", gt=0, le=1e5,
-                                      doc="|ΔF| per leg of the force-level terms (moment and heave): every "
-                                      "target stays ≥ F^d − this")
+    heave_rate_filter: float = field(
+        0.005,
+        unit="s",
+        gt=0,
+        le=1.0,
+        doc="τ of the first-order low-pass on the body height's one-period difference "
+        "that gives ż (the measurement has no heave rate)",
+    )
+    moment_force_limit: float = field(
+        150.0,
+        unit="N",
+        gt=0,
+        le=1e5,
+        doc="|ΔF| per leg of the force-level terms (moment and heave): every target stays ≥ F^d − this",
+    )
     lqr: BodyLQRParams = BodyLQRParams()
 
     @property
@@ -344,23 +439,39 @@ class SafetyParams(Params):
     attitude_limit: float = field(0.7, unit="rad", gt=0, le=1.5, doc="|roll|, |pitch| above this is invalid")
     body_height_limit: float = field(10.0, unit="m", gt=0)
     speed_max: float = field(10.0, unit="m/s", gt=0)
-    stuck_cycles: int = field(50, unit="cycles", ge=2, doc="identical force readings while the foot moves "
-                              "more than stuck_motion mean a stuck sensor")
+    stuck_cycles: int = field(
+        50,
+        unit="cycles",
+        ge=2,
+        doc="identical force readings while the foot moves more than stuck_motion mean a stuck sensor",
+    )
     stuck_motion: float = field(1e-3, unit="m")
-    stuck_min_force: float = field(5.0, unit="N", ge=0, doc="readings at or below this (foot in the air) "
-                                   "are never called stuck")
-    dead_drop: float = field(0.1, unit="m", gt=0, doc="a reading of no contact while the foot descends more "
-                             "than this is a dead sensor (56 fault-free runs of every scenario never exceeded 0.08 m)")
+    stuck_min_force: float = field(
+        5.0, unit="N", ge=0, doc="readings at or below this (foot in the air) are never called stuck"
+    )
+    dead_drop: float = field(
+        0.1,
+        unit="m",
+        gt=0,
+        doc="a reading of no contact while the foot descends more "
+        "than this is a dead sensor (56 fault-free runs of every scenario never exceeded 0.08 m)",
+    )
     hold_cycles: int = field(20, unit="cycles", ge=0, doc="how long the last good value may stand in")
     recovery_time: float = field(0.2, unit="s", ge=0)
-    handback_ramp: float = field(0.0, unit="s", ge=0, le=5,
-                                 doc="a leg handed back from IC's law to VTFIC's blends its target from F^d to "
-                                 "VTFIC's F^di over this time, so the other legs feel no step (0: at once)")
+    handback_ramp: float = field(
+        0.0,
+        unit="s",
+        ge=0,
+        le=5,
+        doc="a leg handed back from IC's law to VTFIC's blends its target from F^d to "
+        "VTFIC's F^di over this time, so the other legs feel no step (0: at once)",
+    )
     max_legs_in_hold: int = field(2, unit="legs", ge=0)
     stall_time: float = field(0.05, unit="s", gt=0, doc="no fresh measurement for this long: stop")
     acceleration_limit: float = field(200.0, unit="m/s²", gt=0, doc="|ΔẊ^c|/T limit of the output guard")
     stroke: tuple[float, float] | None = field(
-        None, unit="m", doc="commanded foot position range (leg frame); null: unlimited. Set from the plant")
+        None, unit="m", doc="commanded foot position range (leg frame); null: unlimited. Set from the plant"
+    )
 
 
 class RedundancyParams(Params):
@@ -385,31 +496,59 @@ class RedundancyParams(Params):
     mass: float | None = field(None, unit="kg", gt=0, le=1e5, doc="body mass m; null: 6·F^d/g")
     inertia_roll: float = field(70.0, unit="kg·m²", gt=0, le=1e5, doc="I_α about the body's x axis")
     inertia_pitch: float = field(125.0, unit="kg·m²", gt=0, le=1e5, doc="I_β about the body's y axis")
-    contact_depth: float = field(0.0, unit="m", ge=0, le=100, doc="h: the wheel contacts' depth below the "
-                                 "centre of mass, the lever of the horizontal contact forces (from the plant)")
-    leg_mass: float = field(0.0, unit="kg", ge=0, le=1e4, doc="m_l: mass that moves with each foot relative "
-                            "to the body (set from the plant: 0 for massless legs)")
+    contact_depth: float = field(
+        0.0,
+        unit="m",
+        ge=0,
+        le=100,
+        doc="h: the wheel contacts' depth below the "
+        "centre of mass, the lever of the horizontal contact forces (from the plant)",
+    )
+    leg_mass: float = field(
+        0.0,
+        unit="kg",
+        ge=0,
+        le=1e4,
+        doc="m_l: mass that moves with each foot relative to the body (set from the plant: 0 for massless legs)",
+    )
     filter_hz: float = field(20.0, unit="Hz", gt=0, le=500, doc="first-order low-pass of every residual")
-    sampling_slack: float = field(0.5, unit="-", ge=0, le=10,
-                                  doc="κ: a residual within κ·(filtered Σ|a_i|·|ΔF_i| per period) of zero is no "
-                                  "evidence (a force that jumps within a period reaches the rates only in part)")
+    sampling_slack: float = field(
+        0.5,
+        unit="-",
+        ge=0,
+        le=10,
+        doc="κ: a residual within κ·(filtered Σ|a_i|·|ΔF_i| per period) of zero is no "
+        "evidence (a force that jumps within a period reaches the rates only in part)",
+    )
     noise_heave: float = field(6.0, unit="N", gt=0, le=1e5, doc="noise level of Σ F − m·f_z")
     noise_pitch: float = field(4.0, unit="N·m", gt=0, le=1e5, doc="noise level of Σ x·F − I_β·β̈")
     noise_roll: float = field(4.0, unit="N·m", gt=0, le=1e5, doc="noise level of Σ y·F − I_α·α̈")
-    noise_attitude: float = field(0.005, unit="rad", gt=0, le=0.5,
-                                  doc="noise level of the IMU's angle against its integrated rate")
-    cusum_drift: float = field(1.5, unit="noise levels", gt=0, le=100,
-                               doc="ν: a residual below ν noise levels never accumulates")
-    cusum_threshold: float = field(5.0, unit="noise levels·periods", gt=0, le=1e6,
-                                   doc="h: the CUSUM alarms when Σ(|r|/σ − ν) exceeds it")
-    isolation_ratio: float = field(0.25, unit="-", gt=0, lt=1,
-                                   doc="a fault is named when its misfit is below this fraction of the next "
-                                   "candidate's")
-    isolation_time: float = field(0.05, unit="s", gt=0, le=10,
-                                  doc="how long an alarm may wait for one candidate to stand out before it "
-                                  "counts as not isolated")
-    attitude_leak_time: float = field(1.0, unit="s", gt=0, le=100,
-                                      doc="τ of the gyro-integrated attitude's pull towards the IMU's angle")
+    noise_attitude: float = field(
+        0.005, unit="rad", gt=0, le=0.5, doc="noise level of the IMU's angle against its integrated rate"
+    )
+    cusum_drift: float = field(
+        1.5, unit="noise levels", gt=0, le=100, doc="ν: a residual below ν noise levels never accumulates"
+    )
+    cusum_threshold: float = field(
+        5.0, unit="noise levels·periods", gt=0, le=1e6, doc="h: the CUSUM alarms when Σ(|r|/σ − ν) exceeds it"
+    )
+    isolation_ratio: float = field(
+        0.25,
+        unit="-",
+        gt=0,
+        lt=1,
+        doc="a fault is named when its misfit is below this fraction of the next candidate's",
+    )
+    isolation_time: float = field(
+        0.05,
+        unit="s",
+        gt=0,
+        le=10,
+        doc="how long an alarm may wait for one candidate to stand out before it counts as not isolated",
+    )
+    attitude_leak_time: float = field(
+        1.0, unit="s", gt=0, le=100, doc="τ of the gyro-integrated attitude's pull towards the IMU's angle"
+    )
 
 
 class EnvelopeParams(Params):
@@ -428,13 +567,23 @@ class EnvelopeParams(Params):
     bound: float = field(0.0873, unit="rad", gt=0, le=1.0, doc="5°")
     recover_bound: float = field(0.0524, unit="rad", gt=0, le=1.0, doc="3°")
     horizon: float = field(0.2, unit="s", ge=0, le=5, doc="how far ahead the attitude is projected")
-    acceleration_filter: float = field(0.02, unit="s", ge=0, le=1,
-                                       doc="τ of the first-order low-pass on the gyro rates' difference quotient "
-                                       "that gives the angular acceleration of the projection (0: the rate only)")
-    acceleration_horizon: float = field(0.03, unit="s", ge=0, le=5,
-                                        doc="how long the projection keeps the angular acceleration (at most "
-                                        "``horizon``; after it, the rate it reached): an impact's short spike "
-                                        "is not extrapolated over the whole horizon")
+    acceleration_filter: float = field(
+        0.02,
+        unit="s",
+        ge=0,
+        le=1,
+        doc="τ of the first-order low-pass on the gyro rates' difference quotient "
+        "that gives the angular acceleration of the projection (0: the rate only)",
+    )
+    acceleration_horizon: float = field(
+        0.03,
+        unit="s",
+        ge=0,
+        le=5,
+        doc="how long the projection keeps the angular acceleration (at most "
+        "``horizon``; after it, the rate it reached): an impact's short spike "
+        "is not extrapolated over the whole horizon",
+    )
     recover_time: float = field(0.5, unit="s", ge=0, le=60)
 
     @model_validator(mode="after")

@@ -64,45 +64,82 @@ class Preset:
 PRESETS: dict[str, Preset] = {
     "ic": Preset("plain impedance control (constant target force)"),
     "fcac": Preset("IC + power feed-forward (18) only", {"fcac": {"enabled": True}}),
-    "ic-adaptive": Preset("baseline: adaptive force-tracking impedance control (Jung, Hsia & Bonitz 2004)",
-                          {"adaptive": {"enabled": True}}),
-    "skyhook": Preset("baseline: IC with modal skyhook damping of heave, pitch and roll through the targets",
-                      {"attitude": {"moment_damping": 3000.0, "heave_damping": 3500.0}}),
-    "vtfic-paper": Preset("the paper as printed, only made finite (foot-path slope: fails)", {
-        "fdfe": {"enabled": True, "slope": {"source": "foot-path"}, "force_form": "printed",
-                 "impact": {"v_hit": "paper", "gravity_feedthrough": True},
-                 "trigger": {"window": None}},
-        "fcac": {"enabled": True, "error_saturation": None},
-    }),
-    "vtfic": Preset("repaired VTFIC: terrain-slope observer, relative impact, trigger, FCAC", {
-        "fdfe": {"enabled": True, "slope": {"source": "terrain-observer"}, "force_form": "relative-impact"},
-        "fcac": {"enabled": True},
-    }),
-    "vtfic-ff": Preset("VTFIC with the velocity-level feed-forward disturbance force", {
-        "fdfe": {"enabled": True, "slope": {"source": "terrain-observer"}, "force_form": "ff"},
-        "fcac": {"enabled": True, "error": "d"},
-    }),
-    "dob": Preset("baseline: disturbance observer — the terrain's motion through a Q filter, fed forward", {
-        "fdfe": {"enabled": True, "slope": {"source": "terrain-observer"}, "force_form": "dob",
-                 "trigger": {"enabled": False}},
-        "fcac": {"enabled": True, "error": "d"},
-    }),
+    "ic-adaptive": Preset(
+        "baseline: adaptive force-tracking impedance control (Jung, Hsia & Bonitz 2004)",
+        {"adaptive": {"enabled": True}},
+    ),
+    "skyhook": Preset(
+        "baseline: IC with modal skyhook damping of heave, pitch and roll through the targets",
+        {"attitude": {"moment_damping": 3000.0, "heave_damping": 3500.0}},
+    ),
+    "vtfic-paper": Preset(
+        "the paper as printed, only made finite (foot-path slope: fails)",
+        {
+            "fdfe": {
+                "enabled": True,
+                "slope": {"source": "foot-path"},
+                "force_form": "printed",
+                "impact": {"v_hit": "paper", "gravity_feedthrough": True},
+                "trigger": {"window": None},
+            },
+            "fcac": {"enabled": True, "error_saturation": None},
+        },
+    ),
+    "vtfic": Preset(
+        "repaired VTFIC: terrain-slope observer, relative impact, trigger, FCAC",
+        {
+            "fdfe": {"enabled": True, "slope": {"source": "terrain-observer"}, "force_form": "relative-impact"},
+            "fcac": {"enabled": True},
+        },
+    ),
+    "vtfic-ff": Preset(
+        "VTFIC with the velocity-level feed-forward disturbance force",
+        {
+            "fdfe": {"enabled": True, "slope": {"source": "terrain-observer"}, "force_form": "ff"},
+            "fcac": {"enabled": True, "error": "d"},
+        },
+    ),
+    "dob": Preset(
+        "baseline: disturbance observer — the terrain's motion through a Q filter, fed forward",
+        {
+            "fdfe": {
+                "enabled": True,
+                "slope": {"source": "terrain-observer"},
+                "force_form": "dob",
+                "trigger": {"enabled": False},
+            },
+            "fcac": {"enabled": True, "error": "d"},
+        },
+    ),
     # tuned: examples/sweeps/tune-recommended.yaml on both robots (docs/controller.md)
-    "recommended": Preset("the project's best deployable controller: dob, tuned (docs/controller.md)", {
-        "impedance": {"M_d": 0.34},
-        "fdfe": {"dob": {"omega": 360.0, "zeta": 0.6}},
-        "fcac": {"K": 9.0e-5},
-    }, base="dob"),
-    "lqr-preview": Preset("baseline: full-body LQR with integral action and wheelbase preview, on recommended's legs",
-                          {"fdfe": {"preview": {"enabled": True}}, "attitude": {"lqr": {"enabled": True}}},
-                          base="recommended"),
-    "oracle": Preset("not deployable: the true slope under the foot fed forward, a faster law (a bound, reduced "
-                     "plants)", {
-        "impedance": {"M_d": 0.34},   # recommended's: the bound has the best deployable chain's lag
-        "fdfe": {"enabled": True, "slope": {"source": "oracle"}, "force_form": "ff", "predictor": {"kind": "linear"},
-                 "trigger": {"enabled": False}},
-        "fcac": {"enabled": True, "error": "d"},
-    }),
+    "recommended": Preset(
+        "the project's best deployable controller: dob, tuned (docs/controller.md)",
+        {
+            "impedance": {"M_d": 0.34},
+            "fdfe": {"dob": {"omega": 360.0, "zeta": 0.6}},
+            "fcac": {"K": 9.0e-5},
+        },
+        base="dob",
+    ),
+    "lqr-preview": Preset(
+        "baseline: full-body LQR with integral action and wheelbase preview, on recommended's legs",
+        {"fdfe": {"preview": {"enabled": True}}, "attitude": {"lqr": {"enabled": True}}},
+        base="recommended",
+    ),
+    "oracle": Preset(
+        "not deployable: the true slope under the foot fed forward, a faster law (a bound, reduced plants)",
+        {
+            "impedance": {"M_d": 0.34},  # recommended's: the bound has the best deployable chain's lag
+            "fdfe": {
+                "enabled": True,
+                "slope": {"source": "oracle"},
+                "force_form": "ff",
+                "predictor": {"kind": "linear"},
+                "trigger": {"enabled": False},
+            },
+            "fcac": {"enabled": True, "error": "d"},
+        },
+    ),
 }
 
 
@@ -121,5 +158,4 @@ def preset(name: str, **overrides: Any) -> ControllerParams:
     """The :class:`ControllerParams` of a named preset, with nested ``overrides`` applied."""
     if name not in PRESET_OPTIONS:
         raise ConfigError(f"controller preset = {name!r}: must be one of {', '.join(PRESET_OPTIONS)}")
-    return validated(ControllerParams, merge(merge(ControllerParams().model_dump(), PRESET_OPTIONS[name]),
-                                             overrides))
+    return validated(ControllerParams, merge(merge(ControllerParams().model_dump(), PRESET_OPTIONS[name]), overrides))

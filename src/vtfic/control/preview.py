@@ -62,5 +62,3 @@ def fit_sums(w: int) -> tuple[float, float, float]:
     for i in range(-w, w + 1):
         s4 += (i * i - mean) * (i * i - mean)
     return s2, mean, s4
-
-

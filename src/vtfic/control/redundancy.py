@@ -98,42 +98,54 @@ NOBODY = -1
 
 #: the monitor's parameters as the kernel reads them (:mod:`.packing`: named slots, generated offsets;
 #: ``ctx`` is the number of legs, and the monitor is off unless six)
-LAYOUT = Layout("Monitor", ControllerParams, sections=(), derived=(
-    Derived("ENABLED", lambda p, n: 1.0 if (p.redundancy.enabled and n == 6) else 0.0),
-    Derived("ENVELOPE", lambda p, n: 1.0 if (p.envelope.enabled and n == 6) else 0.0),
-    Derived("MASS", lambda p, n: p.redundancy.mass if p.redundancy.mass is not None
-            else 6.0 * p.target_force / GRAVITY),
-    Derived("INERTIA_PITCH", lambda p, n: p.redundancy.inertia_pitch),
-    Derived("INERTIA_ROLL", lambda p, n: p.redundancy.inertia_roll),
-    Derived("ALPHA", lambda p, n: 1.0 - math.exp(-2.0 * math.pi * p.redundancy.filter_hz * p.period)),  # low-pass
-    Derived("NOISE_HEAVE", lambda p, n: p.redundancy.noise_heave),
-    Derived("NOISE_PITCH", lambda p, n: p.redundancy.noise_pitch),
-    Derived("NOISE_ROLL", lambda p, n: p.redundancy.noise_roll),
-    Derived("NOISE_ATTITUDE", lambda p, n: p.redundancy.noise_attitude),
-    Derived("CUSUM_DRIFT", lambda p, n: p.redundancy.cusum_drift),
-    Derived("CUSUM_THRESHOLD", lambda p, n: p.redundancy.cusum_threshold),
-    Derived("ISOLATION_RATIO", lambda p, n: p.redundancy.isolation_ratio),
-    Derived("ATTITUDE_LEAK_TIME", lambda p, n: p.redundancy.attitude_leak_time),
-    Derived("ENV_BOUND", lambda p, n: p.envelope.bound),
-    Derived("ENV_RECOVER", lambda p, n: p.envelope.recover_bound),
-    Derived("ENV_HORIZON", lambda p, n: p.envelope.horizon),
-    Derived("ENV_CYCLES", lambda p, n: cycles(p.envelope.recover_time, p.period)),
-    Derived("ENV_ACC_ALPHA", lambda p, n: p.period / (p.envelope.acceleration_filter + p.period)
-            if p.envelope.acceleration_filter > 0 else 0.0),
-    Derived("ENV_ACC_HORIZON", lambda p, n: min(p.envelope.acceleration_horizon, p.envelope.horizon)),
-    Derived("RECOVERY", lambda p, n: cycles(p.safety.recovery_time, p.period)),
-    Derived("FORCE_MAX", lambda p, n: p.safety.force_max),
-    Derived("PERIOD", lambda p, n: p.period),
-    Derived("LEG_MASS", lambda p, n: p.redundancy.leg_mass),
-    Derived("CONTACT_DEPTH", lambda p, n: p.redundancy.contact_depth),
-    Derived("SAMPLING_SLACK", lambda p, n: p.redundancy.sampling_slack),
-    Derived("ISO_CYCLES", lambda p, n: cycles(p.redundancy.isolation_time, p.period)),
-    Derived("WARMUP", lambda p, n: math.ceil(WARMUP_TIME_CONSTANTS / (2.0 * math.pi * p.redundancy.filter_hz
-                                                                      * p.period))),
-    Derived("LEG_X", lambda p, n: leg_positions(p.geometry.spacing)[0] if n == 6 else np.zeros(6), 6),   # [m]
-    Derived("LEG_Y", lambda p, n: leg_positions(p.geometry.spacing)[1] if n == 6 else np.zeros(6), 6),
-))
-RP = LAYOUT.F   # the offsets into the monitor's vector
+LAYOUT = Layout(
+    "Monitor",
+    ControllerParams,
+    sections=(),
+    derived=(
+        Derived("ENABLED", lambda p, n: 1.0 if (p.redundancy.enabled and n == 6) else 0.0),
+        Derived("ENVELOPE", lambda p, n: 1.0 if (p.envelope.enabled and n == 6) else 0.0),
+        Derived(
+            "MASS", lambda p, n: p.redundancy.mass if p.redundancy.mass is not None else 6.0 * p.target_force / GRAVITY
+        ),
+        Derived("INERTIA_PITCH", lambda p, n: p.redundancy.inertia_pitch),
+        Derived("INERTIA_ROLL", lambda p, n: p.redundancy.inertia_roll),
+        Derived("ALPHA", lambda p, n: 1.0 - math.exp(-2.0 * math.pi * p.redundancy.filter_hz * p.period)),  # low-pass
+        Derived("NOISE_HEAVE", lambda p, n: p.redundancy.noise_heave),
+        Derived("NOISE_PITCH", lambda p, n: p.redundancy.noise_pitch),
+        Derived("NOISE_ROLL", lambda p, n: p.redundancy.noise_roll),
+        Derived("NOISE_ATTITUDE", lambda p, n: p.redundancy.noise_attitude),
+        Derived("CUSUM_DRIFT", lambda p, n: p.redundancy.cusum_drift),
+        Derived("CUSUM_THRESHOLD", lambda p, n: p.redundancy.cusum_threshold),
+        Derived("ISOLATION_RATIO", lambda p, n: p.redundancy.isolation_ratio),
+        Derived("ATTITUDE_LEAK_TIME", lambda p, n: p.redundancy.attitude_leak_time),
+        Derived("ENV_BOUND", lambda p, n: p.envelope.bound),
+        Derived("ENV_RECOVER", lambda p, n: p.envelope.recover_bound),
+        Derived("ENV_HORIZON", lambda p, n: p.envelope.horizon),
+        Derived("ENV_CYCLES", lambda p, n: cycles(p.envelope.recover_time, p.period)),
+        Derived(
+            "ENV_ACC_ALPHA",
+            lambda p, n: (
+                p.period / (p.envelope.acceleration_filter + p.period) if p.envelope.acceleration_filter > 0 else 0.0
+            ),
+        ),
+        Derived("ENV_ACC_HORIZON", lambda p, n: min(p.envelope.acceleration_horizon, p.envelope.horizon)),
+        Derived("RECOVERY", lambda p, n: cycles(p.safety.recovery_time, p.period)),
+        Derived("FORCE_MAX", lambda p, n: p.safety.force_max),
+        Derived("PERIOD", lambda p, n: p.period),
+        Derived("LEG_MASS", lambda p, n: p.redundancy.leg_mass),
+        Derived("CONTACT_DEPTH", lambda p, n: p.redundancy.contact_depth),
+        Derived("SAMPLING_SLACK", lambda p, n: p.redundancy.sampling_slack),
+        Derived("ISO_CYCLES", lambda p, n: cycles(p.redundancy.isolation_time, p.period)),
+        Derived(
+            "WARMUP",
+            lambda p, n: math.ceil(WARMUP_TIME_CONSTANTS / (2.0 * math.pi * p.redundancy.filter_hz * p.period)),
+        ),
+        Derived("LEG_X", lambda p, n: leg_positions(p.geometry.spacing)[0] if n == 6 else np.zeros(6), 6),  # [m]
+        Derived("LEG_Y", lambda p, n: leg_positions(p.geometry.spacing)[1] if n == 6 else np.zeros(6), 6),
+    ),
+)
+RP = LAYOUT.F  # the offsets into the monitor's vector
 N_R = LAYOUT.sizes[0]
 
 
@@ -157,39 +169,39 @@ def detectable_bias(params: ControllerParams, leg: int) -> float:
 class MonitorState(NamedTuple):
     """The monitor's state for a batch of B robots of n legs."""
 
-    started: np.ndarray      # (B,) bool: the filters hold a first sample
-    lf: np.ndarray           # (B, n) low-passed leg forces [N] (heave equation)
-    lfm: np.ndarray          # (B, n) low-passed mid-period leg forces ½(F_k + F_k−1) [N] (moment equations)
-    prev_force: np.ndarray   # (B, n) last readings [N]
-    lv: np.ndarray           # (B, n) low-passed foot velocities relative to the body [m/s]
-    lu: np.ndarray           # (B, 3) low-passed Σ |a_i|·|ΔF_i| per period, per equation [N, N·m, N·m]
-    prev_vel: np.ndarray     # (B, n) last foot velocities [m/s]
-    lb: np.ndarray           # (B, 3) low-passed m·f [N] (body axes)
-    wf: np.ndarray           # (B, 2) low-passed gyro rates (pitch, roll) [rad/s]
-    prev_rate: np.ndarray    # (B, 2) last gyro rates [rad/s]
-    att_int: np.ndarray      # (B, 2) gyro-integrated attitude [rad]
-    g: np.ndarray            # (B, 5, 2) CUSUM sums (+, −) per residual
-    res: np.ndarray          # (B, 5) the latest normalised residuals (RESIDUALS)
-    wrong: np.ndarray        # (B, n) bool: reading judged wrong by the residuals
-    dev: np.ndarray          # (B, n) low-passed reading − estimate of the legs in U [N]
-    good: np.ndarray         # (B, n) periods a wrong leg's reading has agreed with its estimate
-    last_est: np.ndarray     # (B, n) the last estimates [N]
-    imu: np.ndarray          # (B,) bool: the IMU judged wrong
-    imu_good: np.ndarray     # (B,) int
-    imu_kind: np.ndarray     # (B,) int: what was judged wrong — 1 its angles, 2 its accelerometer (0: nothing)
-    imu_ref: np.ndarray      # (B, 2) the gyro's own integral since the IMU was judged wrong [rad]
-    alarm: np.ndarray        # (B,) bool: an alarm no candidate explained
-    alarm_good: np.ndarray   # (B,) int
-    env: np.ndarray          # (B,) bool: the attitude envelope holds every leg in IC
-    env_quiet: np.ndarray    # (B,) int
-    env_age: np.ndarray      # (B,) int: periods the envelope's acceleration filter has run
-    env_rate: np.ndarray     # (B, 2) the last gyro rates the envelope saw (pitch, roll) [rad/s]
-    env_acc: np.ndarray      # (B, 2) low-passed angular accelerations (pitch, roll) [rad/s²]
-    counts: np.ndarray       # (B, 3) int: detections (alarms), envelope activations, legs named
-    estimable: np.ndarray    # (B,) bool: the last usable period's verdict (stands while samples are unusable)
-    peak: np.ndarray         # (B, 5) the largest |normalised residual| so far (calibration, false-alarm margin)
-    age: np.ndarray          # (B,) int: usable periods seen
-    pending: np.ndarray      # (B,) int: periods an alarm has waited for a candidate to stand out (0: none)
+    started: np.ndarray  # (B,) bool: the filters hold a first sample
+    lf: np.ndarray  # (B, n) low-passed leg forces [N] (heave equation)
+    lfm: np.ndarray  # (B, n) low-passed mid-period leg forces ½(F_k + F_k−1) [N] (moment equations)
+    prev_force: np.ndarray  # (B, n) last readings [N]
+    lv: np.ndarray  # (B, n) low-passed foot velocities relative to the body [m/s]
+    lu: np.ndarray  # (B, 3) low-passed Σ |a_i|·|ΔF_i| per period, per equation [N, N·m, N·m]
+    prev_vel: np.ndarray  # (B, n) last foot velocities [m/s]
+    lb: np.ndarray  # (B, 3) low-passed m·f [N] (body axes)
+    wf: np.ndarray  # (B, 2) low-passed gyro rates (pitch, roll) [rad/s]
+    prev_rate: np.ndarray  # (B, 2) last gyro rates [rad/s]
+    att_int: np.ndarray  # (B, 2) gyro-integrated attitude [rad]
+    g: np.ndarray  # (B, 5, 2) CUSUM sums (+, −) per residual
+    res: np.ndarray  # (B, 5) the latest normalised residuals (RESIDUALS)
+    wrong: np.ndarray  # (B, n) bool: reading judged wrong by the residuals
+    dev: np.ndarray  # (B, n) low-passed reading − estimate of the legs in U [N]
+    good: np.ndarray  # (B, n) periods a wrong leg's reading has agreed with its estimate
+    last_est: np.ndarray  # (B, n) the last estimates [N]
+    imu: np.ndarray  # (B,) bool: the IMU judged wrong
+    imu_good: np.ndarray  # (B,) int
+    imu_kind: np.ndarray  # (B,) int: what was judged wrong — 1 its angles, 2 its accelerometer (0: nothing)
+    imu_ref: np.ndarray  # (B, 2) the gyro's own integral since the IMU was judged wrong [rad]
+    alarm: np.ndarray  # (B,) bool: an alarm no candidate explained
+    alarm_good: np.ndarray  # (B,) int
+    env: np.ndarray  # (B,) bool: the attitude envelope holds every leg in IC
+    env_quiet: np.ndarray  # (B,) int
+    env_age: np.ndarray  # (B,) int: periods the envelope's acceleration filter has run
+    env_rate: np.ndarray  # (B, 2) the last gyro rates the envelope saw (pitch, roll) [rad/s]
+    env_acc: np.ndarray  # (B, 2) low-passed angular accelerations (pitch, roll) [rad/s²]
+    counts: np.ndarray  # (B, 3) int: detections (alarms), envelope activations, legs named
+    estimable: np.ndarray  # (B,) bool: the last usable period's verdict (stands while samples are unusable)
+    peak: np.ndarray  # (B, 5) the largest |normalised residual| so far (calibration, false-alarm margin)
+    age: np.ndarray  # (B,) int: usable periods seen
+    pending: np.ndarray  # (B,) int: periods an alarm has waited for a candidate to stand out (0: none)
 
 
 COUNTS = ("detections", "envelope", "isolated")
@@ -198,18 +210,45 @@ COUNTS = ("detections", "envelope", "isolated")
 def init_state(B: int, n: int) -> MonitorState:
     """The monitor's state before a run's first period for B robots of n legs: every filter, CUSUM, counter and
     flag at zero (not started, nothing judged wrong)."""
+
     def z(*shape, dtype=float):
         return np.zeros(shape, dtype=dtype)
+
     return MonitorState(
-        started=z(B, dtype=np.bool_), lf=z(B, n), lfm=z(B, n), prev_force=z(B, n), lv=z(B, n), lu=z(B, 3),
-        prev_vel=z(B, n), lb=z(B, 3), wf=z(B, 2), prev_rate=z(B, 2), att_int=z(B, 2), g=z(B, 5, 2), res=z(B, 5),
-        wrong=z(B, n, dtype=np.bool_), dev=z(B, n), good=z(B, n, dtype=np.int64), last_est=z(B, n),
-        imu=z(B, dtype=np.bool_), imu_good=z(B, dtype=np.int64), imu_kind=z(B, dtype=np.int64),
-        imu_ref=z(B, 2), alarm=z(B, dtype=np.bool_),
-        alarm_good=z(B, dtype=np.int64), env=z(B, dtype=np.bool_), env_quiet=z(B, dtype=np.int64),
-        env_age=z(B, dtype=np.int64), env_rate=z(B, 2), env_acc=z(B, 2),
-        counts=z(B, 3, dtype=np.int64), estimable=z(B, dtype=np.bool_), peak=z(B, 5), age=z(B, dtype=np.int64),
-        pending=z(B, dtype=np.int64))
+        started=z(B, dtype=np.bool_),
+        lf=z(B, n),
+        lfm=z(B, n),
+        prev_force=z(B, n),
+        lv=z(B, n),
+        lu=z(B, 3),
+        prev_vel=z(B, n),
+        lb=z(B, 3),
+        wf=z(B, 2),
+        prev_rate=z(B, 2),
+        att_int=z(B, 2),
+        g=z(B, 5, 2),
+        res=z(B, 5),
+        wrong=z(B, n, dtype=np.bool_),
+        dev=z(B, n),
+        good=z(B, n, dtype=np.int64),
+        last_est=z(B, n),
+        imu=z(B, dtype=np.bool_),
+        imu_good=z(B, dtype=np.int64),
+        imu_kind=z(B, dtype=np.int64),
+        imu_ref=z(B, 2),
+        alarm=z(B, dtype=np.bool_),
+        alarm_good=z(B, dtype=np.int64),
+        env=z(B, dtype=np.bool_),
+        env_quiet=z(B, dtype=np.int64),
+        env_age=z(B, dtype=np.int64),
+        env_rate=z(B, 2),
+        env_acc=z(B, 2),
+        counts=z(B, 3, dtype=np.int64),
+        estimable=z(B, dtype=np.bool_),
+        peak=z(B, 5),
+        age=z(B, dtype=np.int64),
+        pending=z(B, dtype=np.int64),
+    )
 
 
 def copy(s: MonitorState) -> MonitorState:
@@ -268,7 +307,7 @@ def monitor(rp, s, b, force, rel, vel, body, usable, lost, est):
     the force each leg should use: its reading, or for a leg in U its estimate.
     """
     ok = _equations(rp, s, b, force, rel, vel, body, usable, lost, est)
-    if usable and rp[RP.ENVELOPE] != 0.0:   # the envelope needs the angles only, not the accelerometer
+    if usable and rp[RP.ENVELOPE] != 0.0:  # the envelope needs the angles only, not the accelerometer
         _envelope(rp, s, b, body)
     return ok
 
@@ -305,7 +344,7 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
         syr -= y * rel[j]
     kin_p = math.asin(min(max(sxr / sxx, -1.0), 1.0))
     kin_r = math.asin(min(max(syr / syy, -1.0), 1.0))
-    if not s.started[b]:   # the first sample starts every filter: each residual starts at zero
+    if not s.started[b]:  # the first sample starts every filter: each residual starts at zero
         s.started[b] = True
         for j in range(n):
             s.lf[b, j], s.lfm[b, j], s.prev_force[b, j] = force[j], force[j], force[j]
@@ -318,20 +357,20 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
             s.att_int[b, k] = body[1 + k]
     kin = (kin_p, kin_r)
     # -- the IMU against its own rates
-    imu_ok = True   # recovery: the angles agree with the gyro's own integral since the judgement
+    imu_ok = True  # recovery: the angles agree with the gyro's own integral since the judgement
     for k in range(2):
         step = 0.5 * T * (body[3 + k] + s.prev_rate[b, k])
         s.att_int[b, k] += step
         s.imu_ref[b, k] += step
-        toward = kin[k] if s.imu[b] else body[1 + k]   # a wrong IMU angle no longer anchors the integral
+        toward = kin[k] if s.imu[b] else body[1 + k]  # a wrong IMU angle no longer anchors the integral
         s.att_int[b, k] += (T / rp[RP.ATTITUDE_LEAK_TIME]) * (toward - s.att_int[b, k])
         s.res[b, 3 + k] = (body[1 + k] - s.att_int[b, k]) / sa
         imu_ok = imu_ok and abs(body[1 + k] - s.imu_ref[b, k]) / sa < nu_d
     # -- the body equations, filtered
     ml = rp[RP.LEG_MASS]
-    leg_h, leg_p, leg_r = 0.0, 0.0, 0.0   # the feet's moving mass: m_l·Σ ü, m_l·Σ x·ü, m_l·Σ y·ü (filtered)
-    leg_now = 0.0                         # m_l·Σ ü over the last period (the instantaneous estimate's)
-    for j in range(n):   # the rates' difference quotient is centred half a period back: so are the moments' forces
+    leg_h, leg_p, leg_r = 0.0, 0.0, 0.0  # the feet's moving mass: m_l·Σ ü, m_l·Σ x·ü, m_l·Σ y·ü (filtered)
+    leg_now = 0.0  # m_l·Σ ü over the last period (the instantaneous estimate's)
+    for j in range(n):  # the rates' difference quotient is centred half a period back: so are the moments' forces
         s.lf[b, j] += a * (force[j] - s.lf[b, j])
         s.lfm[b, j] += a * (0.5 * (force[j] + s.prev_force[b, j]) - s.lfm[b, j])
         acc = ml * a * (vel[j] - s.lv[b, j]) / T
@@ -385,7 +424,7 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
     e[0], e[1], e[2] = e[0] / sh, e[1] / sp, e[2] / sr
     rho = np.empty(3)
     _project(G, min(nu, 2), e, rho)
-    if s.imu[b]:   # an accelerometer judged wrong recovers once the heave equation holds again
+    if s.imu[b]:  # an accelerometer judged wrong recovers once the heave equation holds again
         if s.imu_kind[b] == 2:
             imu_ok = imu_ok and nu == 0 and abs(e[0]) < nu_d
         s.imu_good[b] = s.imu_good[b] + 1 if imu_ok else 0
@@ -416,7 +455,7 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
         s.counts[b, 0] += 1
     named = NOBODY
     if not body_alarm:
-        s.pending[b] = 0   # the residual fell back before anything stood out: that alarm is over
+        s.pending[b] = 0  # the residual fell back before anything stood out: that alarm is over
     if body_alarm and not imu_alarm:
         named = _isolate(rp, s, b, lost, G, min(nu, 2), rho, n)
         # the filtered residual turns into the fault's direction over a few filter time constants:
@@ -456,7 +495,7 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
         y0 = m * body[7] + leg_now
         y1 = rp[RP.INERTIA_PITCH] * dp - h_c * s.lb[b, 0] + leg_p
         y2 = rp[RP.INERTIA_ROLL] * dr - h_c * s.lb[b, 1] + leg_r
-        scale = abs(y0)   # of the heave equation's terms [N]: what its round-off is relative to
+        scale = abs(y0)  # of the heave equation's terms [N]: what its round-off is relative to
         for j in range(n):
             if not (s.wrong[b, j] or lost[j]):
                 x, y = rp[RP.LEG_X + j], rp[RP.LEG_Y + j]
@@ -551,7 +590,7 @@ def _envelope(rp, s, b, body):
 @kernel
 def _isolate(rp, s, b, lost, G, nu, rho, n):
     """The candidate that explains ``rho`` (a leg index, ACCELEROMETER) or NOBODY."""
-    if nu >= 2:   # one parity direction left: every signature is parallel to it
+    if nu >= 2:  # one parity direction left: every signature is parallel to it
         return NOBODY
     rr = rho[0] * rho[0] + rho[1] * rho[1] + rho[2] * rho[2]
     best, second, named = np.inf, np.inf, NOBODY

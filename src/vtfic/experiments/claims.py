@@ -57,9 +57,11 @@ CLAIMS: dict[str, Claim] = {}
 
 def claim(cid: str, text: str, paper_value: str, evidence: str):
     """Register the decorated rule as claim ``cid`` (its text, the paper's figure, its evidence's key)."""
+
     def register(rule: Callable[[dict], Judgement]) -> Callable[[dict], Judgement]:
         CLAIMS[cid] = Claim(cid, text, paper_value, evidence, rule)
         return rule
+
     return register
 
 
@@ -83,28 +85,49 @@ def _rm(tab: dict, speed: str, preset: str) -> dict:
     return tab[speed][preset]["dev_f"]["RM"]
 
 
-@claim("C1", "dev_f per phase, RM, single slope (Table 2)",
-       "1 m/s IC 34.7/166.3/553.1/181.3, VTFIC 25.6/71.2/104.2/66.3", "hexapod_single_slope")
+@claim(
+    "C1",
+    "dev_f per phase, RM, single slope (Table 2)",
+    "1 m/s IC 34.7/166.3/553.1/181.3, VTFIC 25.6/71.2/104.2/66.3",
+    "hexapod_single_slope",
+)
 def _table2(ss: dict) -> Judgement:
     """C1: at least 75 % of the Table 2 cells we have lie within 0.5–2× the paper's, and VTFIC < IC in every
     non-flat phase at every speed (partly: the second alone)."""
     tab = ss["table"]
-    ratios = [_rm(tab, str(v), k)[ph] / d[k][i]
-              for v, d in paper.TABLE2.items() if str(v) in tab
-              for k in ("ic", "vtfic") for i, ph in enumerate(paper.PHASES)
-              if _rm(tab, str(v), k)[ph] is not None]
+    ratios = [
+        _rm(tab, str(v), k)[ph] / d[k][i]
+        for v, d in paper.TABLE2.items()
+        if str(v) in tab
+        for k in ("ic", "vtfic")
+        for i, ph in enumerate(paper.PHASES)
+        if _rm(tab, str(v), k)[ph] is not None
+    ]
     within = sum(0.5 <= r <= 2.0 for r in ratios) / len(ratios) if ratios else 0.0
     pairs = [(_rm(tab, v, "vtfic")[ph], _rm(tab, v, "ic")[ph]) for v in tab for ph in NON_FLAT]
     better = all(a is not None and b is not None and a < b for a, b in pairs)
-    ic1: Any   # the 1 m/s rows, None without; vt1 is read only where ic1 is not None
+    ic1: Any  # the 1 m/s rows, None without; vt1 is read only where ic1 is not None
     vt1: Any
     ic1, vt1 = (tab["1.0"][k]["dev_f"]["RM"] if "1.0" in tab else None for k in ("ic", "vtfic"))
-    ours = ("1 m/s IC " + "/".join(f"{ic1[p] or 0:.1f}" for p in paper.PHASES) + ", VTFIC "
-            + "/".join(f"{vt1[p] or 0:.1f}" for p in paper.PHASES)) if ic1 else "—"
-    return ours, _grade(within > 0.75 and better, better), (
-        f"{100 * within:.0f} % of our Table 2 cells lie within 0.5–2× the paper's; VTFIC < IC in every non-flat "
-        f"phase: {'yes' if better else 'no'}; flat road 1 is quiet in our model (the paper's 25–43 N are not "
-        "explained by the method)")
+    ours = (
+        (
+            "1 m/s IC "
+            + "/".join(f"{ic1[p] or 0:.1f}" for p in paper.PHASES)
+            + ", VTFIC "
+            + "/".join(f"{vt1[p] or 0:.1f}" for p in paper.PHASES)
+        )
+        if ic1
+        else "—"
+    )
+    return (
+        ours,
+        _grade(within > 0.75 and better, better),
+        (
+            f"{100 * within:.0f} % of our Table 2 cells lie within 0.5–2× the paper's; VTFIC < IC in every non-flat "
+            f"phase: {'yes' if better else 'no'}; flat road 1 is quiet in our model (the paper's 25–43 N are not "
+            "explained by the method)"
+        ),
+    )
 
 
 def _ratios(tab: dict) -> dict[tuple[str, str], float | None]:
@@ -121,11 +144,20 @@ def _ratio_below(ss: dict) -> Judgement:
     # rat[(v, ph)]: not None where compared (checked just before)
     nonflat_ok = all(rat[(v, ph)] is not None and cast(float, rat[(v, ph)]) < 0.8 for (v, ph) in rat if ph in NON_FLAT)
     all_ok = all(r < 0.8 for r in defined.values()) and len(defined) == len(rat)
-    ours = (f"worst ratio {max(disturbed):.2f} over upslope, downslope, flat2; flat road 1 "
-            + (f"up to {max(flat1):.2f}" if flat1 else "undefined (IC 0 N)")) if disturbed else "—"
-    why = ("flat road 1 has no disturbance: IC's dev_f ≈ 0 (ratio undefined) or both controllers act alike "
-           "there (ratio ≈ 1)" if not all_ok and nonflat_ok
-           else "ratios ≥ 0.8: " + ", ".join(f"{v} {ph} {r:.2f}" for (v, ph), r in defined.items() if r >= 0.8))
+    ours = (
+        (
+            f"worst ratio {max(disturbed):.2f} over upslope, downslope, flat2; flat road 1 "
+            + (f"up to {max(flat1):.2f}" if flat1 else "undefined (IC 0 N)")
+        )
+        if disturbed
+        else "—"
+    )
+    why = (
+        "flat road 1 has no disturbance: IC's dev_f ≈ 0 (ratio undefined) or both controllers act alike "
+        "there (ratio ≈ 1)"
+        if not all_ok and nonflat_ok
+        else "ratios ≥ 0.8: " + ", ".join(f"{v} {ph} {r:.2f}" for (v, ph), r in defined.items() if r >= 0.8)
+    )
     return ours, _grade(all_ok, nonflat_ok), why
 
 
@@ -139,15 +171,25 @@ def _largest_gain(ss: dict) -> Judgement:
     best = min(defined, key=defined.get) if defined else None  # type: ignore[arg-type]
     down1 = rat.get(("1.0", "downslope"))
     at_1 = [rat[("1.0", p)] for p in NON_FLAT if rat.get(("1.0", p)) is not None]
-    ours = (f"downslope 1 m/s {100 * down1:.1f} %; best {best[1]} {best[0]} m/s {100 * defined[best]:.1f} %"
-            if down1 is not None and best else "—")
+    ours = (
+        f"downslope 1 m/s {100 * down1:.1f} %; best {best[1]} {best[0]} m/s {100 * defined[best]:.1f} %"
+        if down1 is not None and best
+        else "—"
+    )
     # at_1: the defined ratios alone (filtered above)
-    return ours, _grade(best == ("1.0", "downslope"), down1 is not None and down1 == min(cast(list[float], at_1))), \
-        "smallest VTFIC/IC ratio over phases and speeds"
+    return (
+        ours,
+        _grade(best == ("1.0", "downslope"), down1 is not None and down1 == min(cast(list[float], at_1))),
+        "smallest VTFIC/IC ratio over phases and speeds",
+    )
 
 
-@claim("C4", "IC: foot suspended on the downslope, worse with speed; no tracking after the slope at 2 m/s",
-       "qualitative", "hexapod_single_slope")
+@claim(
+    "C4",
+    "IC: foot suspended on the downslope, worse with speed; no tracking after the slope at 2 m/s",
+    "qualitative",
+    "hexapod_single_slope",
+)
 def _suspension(ss: dict) -> Judgement:
     """C4: IC's downslope suspension grows with speed and is non-zero, and at the highest speed IC's flat
     road 2 deviation is over twice VTFIC's (partly: any suspension at the highest speed)."""
@@ -156,14 +198,24 @@ def _suspension(ss: dict) -> Judgement:
     susp = [tab[v]["ic"]["suspension_s"]["RM"]["downslope"] for v in speeds]
     grows = all(b >= a for a, b in zip(susp, susp[1:])) and susp[-1] > 0
     fl2 = (_rm(tab, speeds[-1], "ic")["flat2"], _rm(tab, speeds[-1], "vtfic")["flat2"])
-    ours = ("IC downslope suspension " + "/".join(f"{s:.3f}" for s in susp)
-            + f" s; flat2 at {speeds[-1]} m/s IC {fl2[0]:.0f} N vs VTFIC {fl2[1]:.0f} N")
-    return ours, _grade(grows and fl2[0] > 2 * fl2[1], susp[-1] > 0), \
-        "suspension (F^e = 0) per speed, and flat road 2 deviation at the highest speed"
+    ours = (
+        "IC downslope suspension "
+        + "/".join(f"{s:.3f}" for s in susp)
+        + f" s; flat2 at {speeds[-1]} m/s IC {fl2[0]:.0f} N vs VTFIC {fl2[1]:.0f} N"
+    )
+    return (
+        ours,
+        _grade(grows and fl2[0] > 2 * fl2[1], susp[-1] > 0),
+        "suspension (F^e = 0) per speed, and flat road 2 deviation at the highest speed",
+    )
 
 
-@claim("C5", "attitude on the single slope (Fig. 19, Table 3)",
-       "IC beyond ±5°, VTFIC within ±1.82°; dev_α IC ≥ 1.7°, VTFIC < 0.7°", "hexapod_single_slope")
+@claim(
+    "C5",
+    "attitude on the single slope (Fig. 19, Table 3)",
+    "IC beyond ±5°, VTFIC within ±1.82°; dev_α IC ≥ 1.7°, VTFIC < 0.7°",
+    "hexapod_single_slope",
+)
 def _attitude(ss: dict) -> Judgement:
     """C5: IC's peak attitude beyond 5° and VTFIC's within 1.82° (partly: VTFIC's peak below IC's)."""
     tab = ss["table"]
@@ -173,18 +225,24 @@ def _attitude(ss: dict) -> Judgement:
 
     def dev(k):
         return max(max(tab[v][k][f"dev_{a}_deg"]["all"] for a in ("roll", "pitch")) for v in tab)
+
     ic_peak, vt_peak = peak("ic"), peak("vtfic")
-    ours = (f"peak IC {ic_peak:.2f}°, VTFIC {vt_peak:.2f}°; "
-            f"dev_α IC ≤ {dev('ic'):.2f}°, VTFIC ≤ {dev('vtfic'):.2f}°")
-    why = (f"IC {'exceeds' if ic_peak > 5 else 'stays inside'} ±5° and VTFIC "
-           f"{'stays inside' if vt_peak < 1.82 else 'exceeds'} ±1.82°; VTFIC's peak is "
-           f"{'below' if vt_peak < ic_peak else 'above'} IC's (the attitude PI levels both; FDFE's net "
-           "target impulse rolls the body)")
+    ours = f"peak IC {ic_peak:.2f}°, VTFIC {vt_peak:.2f}°; dev_α IC ≤ {dev('ic'):.2f}°, VTFIC ≤ {dev('vtfic'):.2f}°"
+    why = (
+        f"IC {'exceeds' if ic_peak > 5 else 'stays inside'} ±5° and VTFIC "
+        f"{'stays inside' if vt_peak < 1.82 else 'exceeds'} ±1.82°; VTFIC's peak is "
+        f"{'below' if vt_peak < ic_peak else 'above'} IC's (the attitude PI levels both; FDFE's net "
+        "target impulse rolls the body)"
+    )
     return ours, _grade(ic_peak > 5.0 and vt_peak < 1.82, vt_peak < ic_peak), why
 
 
-@claim("C6", "foot position tracks the slope under VTFIC, not under IC, worse with speed", "qualitative",
-       "hexapod_single_slope")
+@claim(
+    "C6",
+    "foot position tracks the slope under VTFIC, not under IC, worse with speed",
+    "qualitative",
+    "hexapod_single_slope",
+)
 def _position(ss: dict) -> Judgement:
     """C6: VTFIC's largest foot error below IC's at every speed, and IC's growing with speed (partly: the
     first alone)."""
@@ -193,22 +251,34 @@ def _position(ss: dict) -> Judgement:
     vt_err = [tab[v]["vtfic"]["max_pos_err_m"]["RM"] for v in tab]
     ok = all(b < a for a, b in zip(ic_err, vt_err))
     grows = all(b >= a for a, b in zip(ic_err, ic_err[1:]))
-    ours = ("max foot error IC " + "/".join(f"{e * 1e3:.0f}" for e in ic_err) + " mm, VTFIC "
-            + "/".join(f"{e * 1e3:.0f}" for e in vt_err) + " mm")
+    ours = (
+        "max foot error IC "
+        + "/".join(f"{e * 1e3:.0f}" for e in ic_err)
+        + " mm, VTFIC "
+        + "/".join(f"{e * 1e3:.0f}" for e in vt_err)
+        + " mm"
+    )
     return ours, _grade(ok and grows, ok), "max |X^a − (X^e − F^d/k^e)| of RM per speed"
 
 
 # -- the muddy road: C7 --------------------------------------------------------------------------------------------
-@claim("C7", "event trigger removes the target-force swings on a muddy road", "±500 N without, small with",
-       "hexapod_muddy_road")
+@claim(
+    "C7",
+    "event trigger removes the target-force swings on a muddy road",
+    "±500 N without, small with",
+    "hexapod_muddy_road",
+)
 def _trigger(mud: dict) -> Judgement:
     """C7: without the trigger the target swings at least twice as much as with it, and at least the
     paper's Fig. 14 swing (partly: 10 % more)."""
     on, off = mud["vtfic, trigger on"]["max_target_swing_N"], mud["vtfic, trigger off"]["max_target_swing_N"]
     verdict = _grade(off >= 2 * on and off >= paper.FIG14_SWING_N, off > 1.1 * on)
-    why = ("swing removed" if verdict == "holds" else
-           "the trigger passes any |F^dis| ≥ ΔF_max, and stones make both |F^e − F^d| and F^dis exceed it, so "
-           "it cannot filter them")
+    why = (
+        "swing removed"
+        if verdict == "holds"
+        else "the trigger passes any |F^dis| ≥ ΔF_max, and stones make both |F^e − F^d| and F^dis exceed it, so "
+        "it cannot filter them"
+    )
     return f"swing (max − min of F^df, worst leg) without {off:.0f} N, with {on:.0f} N", verdict, why
 
 
@@ -228,11 +298,19 @@ def _fcac(fc: dict) -> Judgement:
     cubic = pk["cubic (m=3)"]
     tuned = f"fastest {ft} {tk[ft]['settling_s']:.3f} s" if ft else "none settles"
     none = pk["none"]["settling_s"]
-    ours = (f"paper K: m = 3 {cubic['settling_s']:.3f} s ({cubic['overshoot_pct']:.1f} % overshoot), none "
-            + (f"{none:.3f} s" if none is not None else "does not settle") + f"; tuned K: {tuned}")
-    return ours, _grade(fp == ft == "cubic (m=3)" and cubic["overshoot_pct"] < 1, fp == "cubic (m=3)"), (
-        "with K tuned per order another feed-forward is faster; ≈ 9 % overshoot from the terrain's creep mode; "
-        "settling 10–50× shorter than printed (the paper's plant held something slower)")
+    ours = (
+        f"paper K: m = 3 {cubic['settling_s']:.3f} s ({cubic['overshoot_pct']:.1f} % overshoot), none "
+        + (f"{none:.3f} s" if none is not None else "does not settle")
+        + f"; tuned K: {tuned}"
+    )
+    return (
+        ours,
+        _grade(fp == ft == "cubic (m=3)" and cubic["overshoot_pct"] < 1, fp == "cubic (m=3)"),
+        (
+            "with K tuned per order another feed-forward is faster; ≈ 9 % overshoot from the terrain's creep mode; "
+            "settling 10–50× shorter than printed (the paper's plant held something slower)"
+        ),
+    )
 
 
 # -- the stability analysis: C9 ------------------------------------------------------------------------------------
@@ -244,54 +322,77 @@ def _stability(st: dict) -> Judgement:
     beyond a bound.  The Lyapunov argument itself (22) is invalid, V̇ being indefinite
     (:mod:`vtfic.analysis.stability`); the verdict judges the conclusion."""
     popov = all(m["holds"] for m in st["popov"].values())
-    bounds = {r["model"]: r["K_max"] for r in st["sampled"]
-              if r["discretisation"] == "euler" and r["period_s"] == PERIOD_S and r["K_max"] is not None}
+    bounds = {
+        r["model"]: r["K_max"]
+        for r in st["sampled"]
+        if r["discretisation"] == "euler" and r["period_s"] == PERIOD_S and r["K_max"] is not None
+    }
     bounded = [k for k in bounds.values() if math.isfinite(k)]
     under = all(paper.PAPER_K < k for k in bounded)
-    ours = (f"Popov holds: {popov}; sampled K_max({st['error_N']:.0f} N, {PERIOD_S * 1e3:g} ms) = "
-            + (", ".join(f"{m} {k:.2e}" for m, k in bounds.items()) or "—"))
+    ours = f"Popov holds: {popov}; sampled K_max({st['error_N']:.0f} N, {PERIOD_S * 1e3:g} ms) = " + (
+        ", ".join(f"{m} {k:.2e}" for m, k in bounds.items()) or "—"
+    )
     verdict = "does not hold" if not (popov and under) else ("partly" if bounded else "holds")
-    why = ("the proof is invalid (V̇ indefinite), the conclusion holds in continuous time (Popov), and sampling "
-           f"bounds K (the paper's {paper.PAPER_K:g} sits under K_max at {PERIOD_S * 1e3:g} ms)"
-           if verdict == "partly" else
-           "Popov fails on a contact model, or the paper's K is beyond the sampled bound"
-           if verdict == "does not hold" else "Popov holds and no sampling bound limits K")
+    why = (
+        "the proof is invalid (V̇ indefinite), the conclusion holds in continuous time (Popov), and sampling "
+        f"bounds K (the paper's {paper.PAPER_K:g} sits under K_max at {PERIOD_S * 1e3:g} ms)"
+        if verdict == "partly"
+        else "Popov fails on a contact model, or the paper's K is beyond the sampled bound"
+        if verdict == "does not hold"
+        else "Popov holds and no sampling bound limits K"
+    )
     return ours, verdict, why
 
 
 # -- the multi-slope course: C10, C11 ------------------------------------------------------------------------------
-@claim("C10", "multi-slope: foot Z error and force error",
-       "pos err IC 0.02 m vs VTFIC 0.0038 m; IC > 1000 N with > 0.2 s suspensions, VTFIC within 650 ± 200 N",
-       "hexapod_multi_slope")
+@claim(
+    "C10",
+    "multi-slope: foot Z error and force error",
+    "pos err IC 0.02 m vs VTFIC 0.0038 m; IC > 1000 N with > 0.2 s suspensions, VTFIC within 650 ± 200 N",
+    "hexapod_multi_slope",
+)
 def _multi_errors(ms: dict) -> Judgement:
     """C10: VTFIC's bump-leg position error at most 0.3 of IC's, and IC's force error over 1000 N where
     VTFIC's stays under 200 N (partly: VTFIC better on both)."""
     ic, vt = ms["table"]["ic"], ms["table"]["vtfic"]
     pos_ok = vt["max_pos_err_bump_legs_m"] <= 0.3 * ic["max_pos_err_bump_legs_m"]
     force_ok = ic["max_abs_force_error_N"] > 1000 and vt["max_abs_force_error_N"] < 200
-    better = (vt["max_pos_err_bump_legs_m"] < ic["max_pos_err_bump_legs_m"]
-              and vt["max_abs_force_error_N"] < ic["max_abs_force_error_N"])
-    ours = (f"pos err IC {ic['max_pos_err_bump_legs_m']:.4f} m vs VTFIC {vt['max_pos_err_bump_legs_m']:.4f} m; "
-            f"max |F^e − F^d| IC {ic['max_abs_force_error_N']:.0f} N (susp. {ic['max_suspension_s']:.2f} s) "
-            f"vs VTFIC {vt['max_abs_force_error_N']:.0f} N")
-    why = ("as printed" if pos_ok and force_ok else
-           "VTFIC is better on both; the absolute numbers differ (reduced model, guessed bump heights)" if better
-           else "worse")
+    better = (
+        vt["max_pos_err_bump_legs_m"] < ic["max_pos_err_bump_legs_m"]
+        and vt["max_abs_force_error_N"] < ic["max_abs_force_error_N"]
+    )
+    ours = (
+        f"pos err IC {ic['max_pos_err_bump_legs_m']:.4f} m vs VTFIC {vt['max_pos_err_bump_legs_m']:.4f} m; "
+        f"max |F^e − F^d| IC {ic['max_abs_force_error_N']:.0f} N (susp. {ic['max_suspension_s']:.2f} s) "
+        f"vs VTFIC {vt['max_abs_force_error_N']:.0f} N"
+    )
+    why = (
+        "as printed"
+        if pos_ok and force_ok
+        else "VTFIC is better on both; the absolute numbers differ (reduced model, guessed bump heights)"
+        if better
+        else "worse"
+    )
     return ours, _grade(pos_ok and force_ok, better), why
 
 
-@claim("C11", "multi-slope deviations (Table 4)",
-       "roll 2.55→0.92°, pitch 1.65→0.45°, force 333.1→122.6 N (36.8 %), peak 7.67→2.2° (28.7 %)",
-       "hexapod_multi_slope")
+@claim(
+    "C11",
+    "multi-slope deviations (Table 4)",
+    "roll 2.55→0.92°, pitch 1.65→0.45°, force 333.1→122.6 N (36.8 %), peak 7.67→2.2° (28.7 %)",
+    "hexapod_multi_slope",
+)
 def _multi_table(ms: dict) -> Judgement:
     """C11: every VTFIC/IC ratio of Table 4 below 0.5 (partly: below 1)."""
     ic, vt = ms["table"]["ic"], ms["table"]["vtfic"]
     r = vt["ratio_to_ic"]
     vals = [r["dev_roll_deg"], r["dev_pitch_deg"], r["mean_dev_f_N"], r["peak_attitude_deg"]]
-    ours = (f"roll {ic['dev_roll_deg']['all']:.2f}→{vt['dev_roll_deg']['all']:.2f}°, pitch "
-            f"{ic['dev_pitch_deg']['all']:.2f}→{vt['dev_pitch_deg']['all']:.2f}°, force "
-            f"{ic['mean_dev_f_N']:.1f}→{vt['mean_dev_f_N']:.1f} N ({100 * r['mean_dev_f_N']:.1f} %), peak "
-            f"{ic['peak_attitude_deg']:.2f}→{vt['peak_attitude_deg']:.2f}° ({100 * r['peak_attitude_deg']:.1f} %)")
+    ours = (
+        f"roll {ic['dev_roll_deg']['all']:.2f}→{vt['dev_roll_deg']['all']:.2f}°, pitch "
+        f"{ic['dev_pitch_deg']['all']:.2f}→{vt['dev_pitch_deg']['all']:.2f}°, force "
+        f"{ic['mean_dev_f_N']:.1f}→{vt['mean_dev_f_N']:.1f} N ({100 * r['mean_dev_f_N']:.1f} %), peak "
+        f"{ic['peak_attitude_deg']:.2f}→{vt['peak_attitude_deg']:.2f}° ({100 * r['peak_attitude_deg']:.1f} %)"
+    )
     holds = all(x < 0.5 for x in vals)
     why = "every VTFIC/IC ratio below 0.5" if holds else "VTFIC/IC ratios " + ", ".join(f"{x:.2f}" for x in vals)
     return ours, _grade(holds, all(x < 1 for x in vals)), why

@@ -54,8 +54,6 @@ CASES = [
 ]
 
 
-
-
 def run_catalogue() -> dict:
     """Try every case; returns counts and the cases whose message missed a needle (or were accepted)."""
     failures = []

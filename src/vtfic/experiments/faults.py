@@ -50,8 +50,7 @@ def fault_case(kind: str, start: float, duration: float = WINDOW, leg: str = "RM
 
 def case_spec(faults: list[dict], preset: str = "vtfic", edits: dict | None = None) -> Scenario:
     """The single-slope scenario at 1 m/s with ``preset`` and ``faults``, then the dotted-key ``edits``."""
-    return scenario("single-slope").replace({"speed": 1.0, "control.preset": preset, "faults": faults,
-                                             **(edits or {})})
+    return scenario("single-slope").replace({"speed": 1.0, "control.preset": preset, "faults": faults, **(edits or {})})
 
 
 def detection(run, fault: dict) -> dict:
@@ -69,8 +68,13 @@ def detection(run, fault: dict) -> dict:
     back = np.nonzero(end & (mode == 0))[0]
     degraded = bool((mode > 0).any())
     recovery = (float(t[back[0]] - fault["end"]) if back.size else None) if degraded else 0.0
-    return {"latency_s": latency, "recovery_s": recovery, "degraded": degraded,
-            "max_mode": int(r.signals["mode"].max()), "named": named(run, fault["start"])}
+    return {
+        "latency_s": latency,
+        "recovery_s": recovery,
+        "degraded": degraded,
+        "max_mode": int(r.signals["mode"].max()),
+        "named": named(run, fault["start"]),
+    }
 
 
 def named(run, onset: float) -> str:
@@ -80,28 +84,43 @@ def named(run, onset: float) -> str:
         if e["time"] >= onset - 1e-9:
             if e["reason"].startswith("IMU"):
                 return "IMU"
-            robot_wide = e["reason"] in ("attitude envelope", "body residual alarm, no candidate isolated",
-                                         "speed measurement lost", "attitude sensor lost",
-                                         "measurements stale (link)", "supervisor stalled: no fresh data")
+            robot_wide = e["reason"] in (
+                "attitude envelope",
+                "body residual alarm, no candidate isolated",
+                "speed measurement lost",
+                "attitude sensor lost",
+                "measurements stale (link)",
+                "supervisor stalled: no fresh data",
+            )
             return "robot" if robot_wide else e["leg"]
     return "—"
 
 
 def others_ratio(run, base, leg: str = "RM") -> float | None:
     """The worst ratio of another leg's dev_f to the fault-free run's."""
-    ratios = [run.metrics["dev_f"][k]["all"] / base.metrics["dev_f"][k]["all"] for k in run.metrics["dev_f"]
-              if k != leg and base.metrics["dev_f"][k]["all"] > 1e-6]
+    ratios = [
+        run.metrics["dev_f"][k]["all"] / base.metrics["dev_f"][k]["all"]
+        for k in run.metrics["dev_f"]
+        if k != leg and base.metrics["dev_f"][k]["all"] > 1e-6
+    ]
     return max(ratios) if ratios else None
 
 
 def _row(run, fault: dict | None) -> dict:
     m = run.metrics
-    row = {"non_finite_commands": m["non_finite_commands"], "commands_beyond_limits": m["commands_beyond_limits"],
-           "guard_trips": m["guard_trips"], "mode_changes": len(m["mode_changes"]),
-           "max_abs_roll_deg": m["max_abs_roll_deg"], "max_abs_pitch_deg": m["max_abs_pitch_deg"],
-           "dev_f_RM_N": m["dev_f"]["RM"]["all"], "faults_injected": m["faults_injected"],
-           "dev_f_N": {leg: d["all"] for leg, d in m["dev_f"].items()},
-           "dev_roll_deg": m["dev_roll_deg"]["all"], "completed": True}
+    row = {
+        "non_finite_commands": m["non_finite_commands"],
+        "commands_beyond_limits": m["commands_beyond_limits"],
+        "guard_trips": m["guard_trips"],
+        "mode_changes": len(m["mode_changes"]),
+        "max_abs_roll_deg": m["max_abs_roll_deg"],
+        "max_abs_pitch_deg": m["max_abs_pitch_deg"],
+        "dev_f_RM_N": m["dev_f"]["RM"]["all"],
+        "faults_injected": m["faults_injected"],
+        "dev_f_N": {leg: d["all"] for leg, d in m["dev_f"].items()},
+        "dev_roll_deg": m["dev_roll_deg"]["all"],
+        "completed": True,
+    }
     if fault is not None:
         row.update(detection(run, fault))
     return row
@@ -114,8 +133,11 @@ def kill_test(trials: int = 4, seed: int = 11) -> dict:
     for _i in range(trials):
         with tempfile.TemporaryDirectory() as tmp:
             out = Path(tmp) / "run"
-            proc = subprocess.Popen([sys.executable, "-m", "vtfic.cli", "run", "single-slope", "--out", str(out),
-                                     "--set", "run.x_end=1.2"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            proc = subprocess.Popen(
+                [sys.executable, "-m", "vtfic.cli", "run", "single-slope", "--out", str(out), "--set", "run.x_end=1.2"],
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+            )
             delay = rng.uniform(0.3, 3.0)
             try:
                 proc.wait(timeout=delay)
@@ -128,12 +150,13 @@ def kill_test(trials: int = 4, seed: int = 11) -> dict:
     return outcome
 
 
-def faults_experiment(fast: bool = False, progress: Progress = None, workers: int | None = None,
-                      matrix: bool = False) -> tuple[dict, dict]:
+def faults_experiment(
+    fast: bool = False, progress: Progress = None, workers: int | None = None, matrix: bool = False
+) -> tuple[dict, dict]:
     """``matrix``: every fault in every terrain phase (else each fault once, on the upslope)."""
     kinds = FAULT_KINDS
     phases = tuple(PHASE_ONSET) if matrix else ("upslope",)
-    keys: list[tuple[str, dict | None]]   # (case name, its fault: None for none)
+    keys: list[tuple[str, dict | None]]  # (case name, its fault: None for none)
     specs, keys = [case_spec([])], [("baseline", None)]
     for kind in kinds:
         for ph in phases:
@@ -166,29 +189,41 @@ def faults_experiment(fast: bool = False, progress: Progress = None, workers: in
         if name.startswith(("loss ", "jitter ")):
             continue
         res["cases"][name] = _row(run, faults_of[name])
-        if faults_of[name] is not None:   # (so the cast below holds)
-            res["cases"][name]["others_dev_ratio"] = others_ratio(run, runs["baseline"],
-                                                                  cast(dict, faults_of[name]).get("leg", ""))
+        if faults_of[name] is not None:  # (so the cast below holds)
+            res["cases"][name]["others_dev_ratio"] = others_ratio(
+                run, runs["baseline"], cast(dict, faults_of[name]).get("leg", "")
+            )
     base, failed_row = res["cases"]["baseline"], res["cases"]["RM force sensor failed"]
     others = [leg for leg in base["dev_f_N"] if leg != "RM"]
     dead_row = res["cases"]["RM force sensor dead"]
-    res["sensor_dead"] = {"max_abs_attitude_deg": max(dead_row["max_abs_roll_deg"], dead_row["max_abs_pitch_deg"]),
-                          "worst_mode": dead_row["max_mode"], "other_legs_dev_ratio": dead_row["others_dev_ratio"]}
+    res["sensor_dead"] = {
+        "max_abs_attitude_deg": max(dead_row["max_abs_roll_deg"], dead_row["max_abs_pitch_deg"]),
+        "worst_mode": dead_row["max_mode"],
+        "other_legs_dev_ratio": dead_row["others_dev_ratio"],
+    }
     res["sensor_failed"] = {
-        "completed": True, "max_abs_attitude_deg": max(failed_row["max_abs_roll_deg"], failed_row["max_abs_pitch_deg"]),
-        "other_legs_dev_ratio": {leg: failed_row["dev_f_N"][leg] / base["dev_f_N"][leg] if base["dev_f_N"][leg] > 1e-6
-                                 else None for leg in others}}
+        "completed": True,
+        "max_abs_attitude_deg": max(failed_row["max_abs_roll_deg"], failed_row["max_abs_pitch_deg"]),
+        "other_legs_dev_ratio": {
+            leg: failed_row["dev_f_N"][leg] / base["dev_f_N"][leg] if base["dev_f_N"][leg] > 1e-6 else None
+            for leg in others
+        },
+    }
+
     def swept(name: str) -> dict:
         m = runs[name].metrics
         return {"dev_f_RM_N": m["dev_f"]["RM"]["all"], "dev_roll_deg": m["dev_roll_deg"]["all"]}
+
     for preset in ("ic", "vtfic"):
         res["sweeps"]["packet_loss"][preset] = {str(r): swept(f"loss {r:g} {preset}") for r in rates}
         res["sweeps"]["jitter"][preset] = {str(j): swept(f"jitter {j} {preset}") for j in jitters}
     fault_rows = [r for n, r in res["cases"].items() if n != "baseline"]
-    res["totals"] = {"cases": len(fault_rows),
-                     "non_finite_commands": sum(r["non_finite_commands"] for r in fault_rows),
-                     "commands_beyond_limits": sum(r["commands_beyond_limits"] for r in fault_rows),
-                     "all_completed": all(r["completed"] for r in fault_rows)}
+    res["totals"] = {
+        "cases": len(fault_rows),
+        "non_finite_commands": sum(r["non_finite_commands"] for r in fault_rows),
+        "commands_beyond_limits": sum(r["commands_beyond_limits"] for r in fault_rows),
+        "all_completed": all(r["completed"] for r in fault_rows),
+    }
     if progress:
         progress("faults: config rejection catalogue")
     res["config_rejection"] = run_catalogue()
@@ -199,8 +234,9 @@ def faults_experiment(fast: bool = False, progress: Progress = None, workers: in
     for name in ("force-nan@upslope", "force-stuck@upslope", "force-dropout@upslope", "imu-nan@upslope"):
         if name in runs:
             # a fault case of one fault: faults_of[name] is not None
-            figs[f"faults_timeline_{name.split('@')[0]}.png"] = timeline(runs[name], cast(dict, faults_of[name]),
-                                                                         res["cases"][name])
+            figs[f"faults_timeline_{name.split('@')[0]}.png"] = timeline(
+                runs[name], cast(dict, faults_of[name]), res["cases"][name]
+            )
     return res, figs
 
 
@@ -216,9 +252,16 @@ def timeline(run, fault: dict, row: dict) -> bytes:
         marks["recovered"] = fault["end"] + row["recovery_s"]
     reading = np.where(np.isfinite(r.leg("F_sensor", leg)), r.leg("F_sensor", leg), np.nan)
     return plots.panels(
-        [(f"{fault['kind']} on {leg}: force", {"$F^e$ (true)": (t, r.leg("F_e", leg)), "reading": (t, reading),
-                                                "$F^{df}$": (t, r.leg("F_df", leg))}),
-         ("mode (0 vtfic, 1 ic, 2 estimated, 3 hold, 4 stop)", {"mode": (t, r.leg("mode", leg))}),
-         ("commanded foot velocity [m/s]", {"$\\dot X^c$": (t, r.leg("cmd_velocity", leg))}),
-         ("roll [deg]", {"roll": (t, np.degrees(r.body["roll"]))})],
-        "time [s]", "", vlines=marks)
+        [
+            (
+                f"{fault['kind']} on {leg}: force",
+                {"$F^e$ (true)": (t, r.leg("F_e", leg)), "reading": (t, reading), "$F^{df}$": (t, r.leg("F_df", leg))},
+            ),
+            ("mode (0 vtfic, 1 ic, 2 estimated, 3 hold, 4 stop)", {"mode": (t, r.leg("mode", leg))}),
+            ("commanded foot velocity [m/s]", {"$\\dot X^c$": (t, r.leg("cmd_velocity", leg))}),
+            ("roll [deg]", {"roll": (t, np.degrees(r.body["roll"]))}),
+        ],
+        "time [s]",
+        "",
+        vlines=marks,
+    )

@@ -27,8 +27,17 @@ NO_ATTITUDE = ("ic", "vtfic", "vtfic-ff")
 
 def _summary(run, legs=("RM",)) -> dict:
     m = run.metrics
-    out = {k: m[k] for k in ("dev_roll_deg", "dev_pitch_deg", "max_abs_roll_deg", "max_abs_pitch_deg",
-                             "non_finite_commands", "max_abs_cmd_velocity")}
+    out = {
+        k: m[k]
+        for k in (
+            "dev_roll_deg",
+            "dev_pitch_deg",
+            "max_abs_roll_deg",
+            "max_abs_pitch_deg",
+            "non_finite_commands",
+            "max_abs_cmd_velocity",
+        )
+    }
     out["dev_f"] = {leg: m["dev_f"][leg] for leg in legs}
     out["suspension_s"] = {leg: m["suspension_s"][leg] for leg in legs}
     out["max_pos_err_m"] = {leg: m["max_pos_err_m"][leg] for leg in legs}
@@ -44,8 +53,9 @@ def _plant(plant: str) -> tuple[dict, str]:
     return ({"plant.kind": "mujoco"}, "mj_") if plant == "mujoco" else ({}, "")
 
 
-def single_slope(fast: bool = False, progress: Progress = None, workers: int | None = None,
-                 plant: str = "hexapod") -> tuple[dict, dict]:
+def single_slope(
+    fast: bool = False, progress: Progress = None, workers: int | None = None, plant: str = "hexapod"
+) -> tuple[dict, dict]:
     """Tables 2 and 3 on a six-leg plant: every preset × speed, plus attitude control off at 1 m/s."""
     speeds = (1.0, 2.0) if fast else SPEEDS
     extra, fig = _plant(plant)
@@ -55,8 +65,11 @@ def single_slope(fast: bool = False, progress: Progress = None, workers: int | N
             specs.append(scenario("single-slope").replace({**extra, "speed": v, "control.preset": name}))
             keys.append((v, name, True))
     for name in NO_ATTITUDE:
-        specs.append(scenario("single-slope").replace({**extra, "speed": 1.0, "control.preset": name,
-                                                       "control.options.attitude.enabled": False}))
+        specs.append(
+            scenario("single-slope").replace(
+                {**extra, "speed": 1.0, "control.preset": name, "control.options.attitude.enabled": False}
+            )
+        )
         keys.append((1.0, name, False))
     if progress:
         progress(f"six-leg single slope ({plant}): {len(specs)} runs")
@@ -70,50 +83,95 @@ def single_slope(fast: bool = False, progress: Progress = None, workers: int | N
         row = res["table"][str(v)]
         ic = row["ic"]
         for name in PRESETS:
-            row[name]["ratio_to_ic"] = {ph: ratio(row[name]["dev_f"]["RM"][ph], ic["dev_f"]["RM"][ph])
-                                        for ph in paper.PHASES}
+            row[name]["ratio_to_ic"] = {
+                ph: ratio(row[name]["dev_f"]["RM"][ph], ic["dev_f"]["RM"][ph]) for ph in paper.PHASES
+            }
             row[name]["attitude_ratio_to_ic"] = {
-                a: ratio(row[name][f"dev_{a}_deg"]["all"], ic[f"dev_{a}_deg"]["all"], 1e-9) for a in ("roll", "pitch")}
+                a: ratio(row[name][f"dev_{a}_deg"]["all"], ic[f"dev_{a}_deg"]["all"], 1e-9) for a in ("roll", "pitch")
+            }
     figs = {}
     for v in speeds:
         ic, vt = by_key[(v, "ic", True)].result, by_key[(v, "vtfic", True)].result
         x = ic.leg("foot_x", "RM")
         figs[f"{fig}hex_fig17_position_{v:g}mps.png"] = plots.panels(
-            [(f"RM foot position, {v:g} m/s", {
-                "terrain": (x, ic.leg("terrain_height", "RM")),
-                "ideal ($X^e - F^d/k^e$)": (x, ic.leg("terrain_height", "RM") - 600.0 / 5000.0),
-                "IC": (x, ic.leg("foot_height", "RM")),
-                "VTFIC": (vt.leg("foot_x", "RM"), vt.leg("foot_height", "RM"))})],
-            "x [m]", "height [m]", styles={"terrain": "k-", "ideal ($X^e - F^d/k^e$)": "k:"})
+            [
+                (
+                    f"RM foot position, {v:g} m/s",
+                    {
+                        "terrain": (x, ic.leg("terrain_height", "RM")),
+                        "ideal ($X^e - F^d/k^e$)": (x, ic.leg("terrain_height", "RM") - 600.0 / 5000.0),
+                        "IC": (x, ic.leg("foot_height", "RM")),
+                        "VTFIC": (vt.leg("foot_x", "RM"), vt.leg("foot_height", "RM")),
+                    },
+                )
+            ],
+            "x [m]",
+            "height [m]",
+            styles={"terrain": "k-", "ideal ($X^e - F^d/k^e$)": "k:"},
+        )
         figs[f"{fig}hex_fig18_force_{v:g}mps.png"] = plots.panels(
-            [(f"RM foot force, {name}, {v:g} m/s", {
-                "$F^e$": (r.time, r.leg("F_e", "RM")), "$F^{df}$": (r.time, r.leg("F_df", "RM")),
-                "Γ·100 N": (r.time, 100 * r.leg("gamma", "RM"))}) for name, r in (("IC", ic), ("VTFIC", vt))],
-            "time [s]", "force [N]", hline=600.0)
+            [
+                (
+                    f"RM foot force, {name}, {v:g} m/s",
+                    {
+                        "$F^e$": (r.time, r.leg("F_e", "RM")),
+                        "$F^{df}$": (r.time, r.leg("F_df", "RM")),
+                        "Γ·100 N": (r.time, 100 * r.leg("gamma", "RM")),
+                    },
+                )
+                for name, r in (("IC", ic), ("VTFIC", vt))
+            ],
+            "time [s]",
+            "force [N]",
+            hline=600.0,
+        )
         figs[f"{fig}hex_forces_{v:g}mps.png"] = plots.panels(
-            [(f"{leg}, VTFIC, {v:g} m/s", {"$F^e$": (vt.time, vt.leg("F_e", leg)),
-                                          "target $F^{di}$": (vt.time, vt.leg("F_di", leg))})
-             for leg in vt.leg_names], "time [s]", "force [N]", hline=600.0)
+            [
+                (
+                    f"{leg}, VTFIC, {v:g} m/s",
+                    {"$F^e$": (vt.time, vt.leg("F_e", leg)), "target $F^{di}$": (vt.time, vt.leg("F_di", leg))},
+                )
+                for leg in vt.leg_names
+            ],
+            "time [s]",
+            "force [N]",
+            hline=600.0,
+        )
         figs[f"{fig}hex_fig19_attitude_{v:g}mps.png"] = plots.panels(
-            [(f"{a}, {v:g} m/s", {"IC": (ic.time, np.degrees(ic.body[a])), "VTFIC": (vt.time, np.degrees(vt.body[a]))})
-             for a in ("roll", "pitch")], "time [s]", "angle [deg]", hline=0.0)
+            [
+                (
+                    f"{a}, {v:g} m/s",
+                    {"IC": (ic.time, np.degrees(ic.body[a])), "VTFIC": (vt.time, np.degrees(vt.body[a]))},
+                )
+                for a in ("roll", "pitch")
+            ],
+            "time [s]",
+            "angle [deg]",
+            hline=0.0,
+        )
     noatt = {name: by_key[(1.0, name, False)].result for name in NO_ATTITUDE}
     figs[f"{fig}hex_attitude_off_1mps.png"] = plots.panels(
         [("roll, attitude control off, 1 m/s", {n: (r.time, np.degrees(r.body["roll"])) for n, r in noatt.items()})],
-        "time [s]", "roll [deg]", hline=0.0)
-    res["paper_table2"] = {str(v): {k: dict(zip(paper.PHASES, vals)) for k, vals in d.items()}
-                           for v, d in paper.TABLE2.items()}
+        "time [s]",
+        "roll [deg]",
+        hline=0.0,
+    )
+    res["paper_table2"] = {
+        str(v): {k: dict(zip(paper.PHASES, vals)) for k, vals in d.items()} for v, d in paper.TABLE2.items()
+    }
     return res, figs
 
 
-def muddy_road(fast: bool = False, progress: Progress = None, workers: int | None = None,
-               plant: str = "hexapod") -> tuple[dict, dict]:
+def muddy_road(
+    fast: bool = False, progress: Progress = None, workers: int | None = None, plant: str = "hexapod"
+) -> tuple[dict, dict]:
     """Figs. 13–14: VTFIC on the muddy road at 1 m/s with and without the event trigger (and IC)."""
-    cases = {"vtfic, trigger on": ("vtfic", True), "vtfic, trigger off": ("vtfic", False),
-             "ic": ("ic", True)}
+    cases = {"vtfic, trigger on": ("vtfic", True), "vtfic, trigger off": ("vtfic", False), "ic": ("ic", True)}
     extra, fig = _plant(plant)
-    specs = [scenario("muddy-road").replace({**extra, "control.preset": p, "control.options.fdfe.trigger.enabled": t})
-             for p, t in cases.values()]
+    specs = [
+        scenario("muddy-road").replace({**extra, "control.preset": p, "control.options.fdfe.trigger.enabled": t})
+        for p, t in cases.values()
+    ]
     if progress:
         progress("muddy road: 3 runs")
     runs = run_many(specs, workers, progress)
@@ -124,14 +182,23 @@ def muddy_road(fast: bool = False, progress: Progress = None, workers: int | Non
         s["mean_dev_f_N"] = float(np.mean([d["all"] for d in run.metrics["dev_f"].values()]))
         res[label] = s
     on, off = runs[0].result, runs[1].result
-    figs = {f"{fig}hex_fig14_muddy.png": plots.panels(
-        [(f"RM, {label}", {"$F^e$": (r.time, r.leg("F_e", "RM")), "$F^{df}$": (r.time, r.leg("F_df", "RM"))})
-         for label, r in (("trigger on", on), ("trigger off", off))], "time [s]", "force [N]", hline=600.0)}
+    figs = {
+        f"{fig}hex_fig14_muddy.png": plots.panels(
+            [
+                (f"RM, {label}", {"$F^e$": (r.time, r.leg("F_e", "RM")), "$F^{df}$": (r.time, r.leg("F_df", "RM"))})
+                for label, r in (("trigger on", on), ("trigger off", off))
+            ],
+            "time [s]",
+            "force [N]",
+            hline=600.0,
+        )
+    }
     return res, figs
 
 
-def multi_slope(fast: bool = False, progress: Progress = None, workers: int | None = None,
-                plant: str = "hexapod") -> tuple[dict, dict]:
+def multi_slope(
+    fast: bool = False, progress: Progress = None, workers: int | None = None, plant: str = "hexapod"
+) -> tuple[dict, dict]:
     """Table 4, Figs. 21–23: the multi-slope course at 1 m/s, F^d = 650 N, every preset."""
     extra, fig = _plant(plant)
     specs = [scenario("multi-slope").replace({**extra, "control.preset": name}) for name in PRESETS]
@@ -152,23 +219,48 @@ def multi_slope(fast: bool = False, progress: Progress = None, workers: int | No
     ic = res["table"]["ic"]
     for name in PRESETS:
         t = res["table"][name]
-        t["ratio_to_ic"] = {k: ratio(t[k], ic[k], 1e-9) for k in
-                            ("mean_dev_f_N", "peak_attitude_deg", "max_pos_err_bump_legs_m")}
+        t["ratio_to_ic"] = {
+            k: ratio(t[k], ic[k], 1e-9) for k in ("mean_dev_f_N", "peak_attitude_deg", "max_pos_err_bump_legs_m")
+        }
         for a in ("dev_roll_deg", "dev_pitch_deg"):
             t["ratio_to_ic"][a] = ratio(t[a]["all"], ic[a]["all"], 1e-9)
     ic_r, vt_r = by["ic"].result, by["vtfic"].result
     figs = {
         f"{fig}hex_fig21_positions.png": plots.panels(
-            [(f"{leg} foot position", {"terrain": (r.leg("foot_x", leg), r.leg("terrain_height", leg)),
-                                       "IC": (ic_r.leg("foot_x", leg), ic_r.leg("foot_height", leg)),
-                                       "VTFIC": (vt_r.leg("foot_x", leg), vt_r.leg("foot_height", leg))})
-             for leg in ("RM", "RF", "LM") for r in (ic_r,)], "x [m]", "height [m]", styles={"terrain": "k-"}),
+            [
+                (
+                    f"{leg} foot position",
+                    {
+                        "terrain": (r.leg("foot_x", leg), r.leg("terrain_height", leg)),
+                        "IC": (ic_r.leg("foot_x", leg), ic_r.leg("foot_height", leg)),
+                        "VTFIC": (vt_r.leg("foot_x", leg), vt_r.leg("foot_height", leg)),
+                    },
+                )
+                for leg in ("RM", "RF", "LM")
+                for r in (ic_r,)
+            ],
+            "x [m]",
+            "height [m]",
+            styles={"terrain": "k-"},
+        ),
         f"{fig}hex_fig22_forces.png": plots.panels(
-            [(name, {leg: (r.time, r.leg("F_e", leg)) for leg in r.leg_names}) for name, r in
-             (("IC", ic_r), ("VTFIC", vt_r))], "time [s]", "$F^e$ [N]", hline=650.0),
+            [
+                (name, {leg: (r.time, r.leg("F_e", leg)) for leg in r.leg_names})
+                for name, r in (("IC", ic_r), ("VTFIC", vt_r))
+            ],
+            "time [s]",
+            "$F^e$ [N]",
+            hline=650.0,
+        ),
         f"{fig}hex_fig23_attitude.png": plots.panels(
-            [(a, {"IC": (ic_r.time, np.degrees(ic_r.body[a])), "VTFIC": (vt_r.time, np.degrees(vt_r.body[a]))})
-             for a in ("roll", "pitch")], "time [s]", "angle [deg]", hline=0.0),
+            [
+                (a, {"IC": (ic_r.time, np.degrees(ic_r.body[a])), "VTFIC": (vt_r.time, np.degrees(vt_r.body[a]))})
+                for a in ("roll", "pitch")
+            ],
+            "time [s]",
+            "angle [deg]",
+            hline=0.0,
+        ),
     }
     res["paper_table4"] = paper.TABLE4
     return res, figs

@@ -11,11 +11,16 @@ import numpy as np
 from ..control import Command
 from ..parallel import parallel_map
 
-BANDWIDTH_FREQS = (2.0, 5.0, 10.0, 15.0, 20.0, 30.0, 40.0, 60.0, 80.0, 120.0, 160.0, 200.0)   # [Hz]
+BANDWIDTH_FREQS = (2.0, 5.0, 10.0, 15.0, 20.0, 30.0, 40.0, 60.0, 80.0, 120.0, 160.0, 200.0)  # [Hz]
 
 
-def servo_response(legs: str = "tendon", servo: str = "pd", freqs=BANDWIDTH_FREQS, amplitude: float = 0.002,
-                   servo_options: dict | None = None) -> dict:
+def servo_response(
+    legs: str = "tendon",
+    servo: str = "pd",
+    freqs=BANDWIDTH_FREQS,
+    amplitude: float = 0.002,
+    servo_options: dict | None = None,
+) -> dict:
     """Gain and phase of the measured foot height (FK of the sensed cylinder lengths) against a
     sinusoidal foot reference of ``amplitude`` [m], all six legs at once, robot standing on flat
     ground (the legs loaded by the ground's spring-damper), at each frequency [Hz].
@@ -26,13 +31,14 @@ def servo_response(legs: str = "tendon", servo: str = "pd", freqs=BANDWIDTH_FREQ
     from ..mujoco.params import MujocoParams
     from ..mujoco.plant import MujocoPlant
     from ..terrain.field import TrackTerrain
+
     # pydantic validates legs (a Literal) and builds ServoParams from the dict at run time; its __init__
     # signature, as mypy reads it, types each field as the model does
     params = MujocoParams(legs=legs, servo={"kind": servo, **(servo_options or {})})  # type: ignore[arg-type]
     gains, phases = [], []
     plant = MujocoPlant(TrackTerrain(), 0.0, params=params, bandwidth_hz=None)
     for f in freqs:
-        m = plant.reset()   # a reset restores the whole state: each frequency starts from the same rest
+        m = plant.reset()  # a reset restores the whole state: each frequency starts from the same rest
         base = np.asarray(m.foot_height, float).copy()
         T = 1e-3
         cycles = max(3, int(math.ceil(0.3 * f)))
@@ -44,7 +50,7 @@ def servo_response(legs: str = "tendon", servo: str = "pd", freqs=BANDWIDTH_FREQ
         for k in range(n):
             m = plant.step(Command(np.full(6, vel[k]), base + ref[k], np.zeros(6)), T)
             meas[k] = float(np.mean(m.foot_height - base))
-        keep = t >= 2.0 / f                       # skip two periods of transient
+        keep = t >= 2.0 / f  # skip two periods of transient
         s, c = np.sin(2 * math.pi * f * t[keep]), np.cos(2 * math.pi * f * t[keep])
         y = meas[keep] - meas[keep].mean()
         a, b = 2 * np.mean(y * s), 2 * np.mean(y * c)
@@ -74,13 +80,25 @@ def cross_check(progress=None, workers: int | None = None) -> dict:
     from ..mujoco import model as M
     from ..sim.api import run_many
     from ..sim.scenario import build, scenario
+
     probe = build(scenario("flat").with_plant("mujoco")).plant
     inertia = np.diag(M.composite_inertia(probe.model, probe.data))
     common = {"plant.inertia_roll": round(float(inertia[0]), 2), "plant.inertia_pitch": round(float(inertia[1]), 2)}
-    cases = [(sc, pr, plant) for sc in ("flat", "single-slope") for pr in ("ic", "vtfic")
-             for plant in ("hexapod", "mujoco")]
-    specs = [scenario(sc).replace({"speed": 0.5, "control.preset": pr, "plant.kind": plant, **common,
-                                   **({"run.x_end": 1.5} if sc == "flat" else {})}) for sc, pr, plant in cases]
+    cases = [
+        (sc, pr, plant) for sc in ("flat", "single-slope") for pr in ("ic", "vtfic") for plant in ("hexapod", "mujoco")
+    ]
+    specs = [
+        scenario(sc).replace(
+            {
+                "speed": 0.5,
+                "control.preset": pr,
+                "plant.kind": plant,
+                **common,
+                **({"run.x_end": 1.5} if sc == "flat" else {}),
+            }
+        )
+        for sc, pr, plant in cases
+    ]
     if progress:
         progress(f"MuJoCo cross-check: {len(specs)} runs")
     runs = run_many(specs, workers, progress)
@@ -89,16 +107,24 @@ def cross_check(progress=None, workers: int | None = None) -> dict:
         m, r = run.metrics, run.result
         out["cases"].setdefault(f"{sc} {pr}", {})[plant] = {
             "static_load_N": r.signals["F_e"][-300:].mean(0).tolist(),
-            "dev_f_RM": m["dev_f"]["RM"], "max_abs_roll_deg": m["max_abs_roll_deg"],
-            "max_abs_pitch_deg": m["max_abs_pitch_deg"], "dev_roll_deg": m["dev_roll_deg"]["all"],
-            "dev_pitch_deg": m["dev_pitch_deg"]["all"], "loop_closure_m": m.get("loop_closure_m")}
+            "dev_f_RM": m["dev_f"]["RM"],
+            "max_abs_roll_deg": m["max_abs_roll_deg"],
+            "max_abs_pitch_deg": m["max_abs_pitch_deg"],
+            "dev_roll_deg": m["dev_roll_deg"]["all"],
+            "dev_pitch_deg": m["dev_pitch_deg"]["all"],
+            "loop_closure_m": m.get("loop_closure_m"),
+        }
     for case in out["cases"].values():
         h, j = case["hexapod"], case["mujoco"]
-        case["static_load_rel_diff"] = float(np.max(np.abs(np.subtract(j["static_load_N"], h["static_load_N"]))
-                                                    / np.asarray(h["static_load_N"])))
+        case["static_load_rel_diff"] = float(
+            np.max(np.abs(np.subtract(j["static_load_N"], h["static_load_N"])) / np.asarray(h["static_load_N"]))
+        )
         # a ratio only where the reduced plant deviates at all (≥ 1 N; flat ground is exactly quiet there)
-        case["dev_f_ratio"] = {ph: j["dev_f_RM"][ph] / h["dev_f_RM"][ph] for ph in h["dev_f_RM"]
-                               if h["dev_f_RM"][ph] is not None and h["dev_f_RM"][ph] >= 1.0}
+        case["dev_f_ratio"] = {
+            ph: j["dev_f_RM"][ph] / h["dev_f_RM"][ph]
+            for ph in h["dev_f_RM"]
+            if h["dev_f_RM"][ph] is not None and h["dev_f_RM"][ph] >= 1.0
+        }
     return out
 
 
@@ -106,15 +132,22 @@ def leg_models(progress=None, workers: int | None = None) -> dict:
     """Closed-chain against tendon legs: single slope, VTFIC, 1 m/s — RM's dev_f, attitude, loop closure."""
     from ..sim.api import run_many
     from ..sim.scenario import scenario
-    specs = [scenario("single-slope").replace({"plant.kind": "mujoco", "plant.mujoco.legs": legs})
-             for legs in ("closed", "tendon")]
+
+    specs = [
+        scenario("single-slope").replace({"plant.kind": "mujoco", "plant.mujoco.legs": legs})
+        for legs in ("closed", "tendon")
+    ]
     if progress:
         progress("MuJoCo leg models: 2 runs")
     out = {}
     for legs, run in zip(("closed", "tendon"), run_many(specs, workers, progress)):
         m = run.metrics
-        out[legs] = {"dev_f_RM": m["dev_f"]["RM"], "max_abs_roll_deg": m["max_abs_roll_deg"],
-                     "max_abs_pitch_deg": m["max_abs_pitch_deg"], "loop_closure_m": m.get("loop_closure_m")}
+        out[legs] = {
+            "dev_f_RM": m["dev_f"]["RM"],
+            "max_abs_roll_deg": m["max_abs_roll_deg"],
+            "max_abs_pitch_deg": m["max_abs_pitch_deg"],
+            "loop_closure_m": m.get("loop_closure_m"),
+        }
     return out
 
 
@@ -129,15 +162,22 @@ def realtime_factors(duration: float = 1.0, repeats: int = 3) -> dict:
     from ..mujoco.engine import mujoco
     from ..sim.runner import simulate
     from ..sim.scenario import build, scenario
+
     n = int(round(duration / 1e-3))
-    builds = {(legs, preset): build(scenario("single-slope").replace(
-                  {"plant.kind": "mujoco", "plant.mujoco.legs": legs, "control.preset": preset}))
-              for legs in ("closed", "tendon") for preset in ("ic", "vtfic")}
+    builds = {
+        (legs, preset): build(
+            scenario("single-slope").replace(
+                {"plant.kind": "mujoco", "plant.mujoco.legs": legs, "control.preset": preset}
+            )
+        )
+        for legs in ("closed", "tendon")
+        for preset in ("ic", "vtfic")
+    }
     samples: dict = {}
     for _ in range(repeats):
         for legs in ("closed", "tendon"):
             row = samples.setdefault(legs, {})
-            plant = builds[(legs, "ic")].plant   # the plant alone: the controller does not matter
+            plant = builds[(legs, "ic")].plant  # the plant alone: the controller does not matter
             m, d = plant.model, plant.data
             plant.reset()
             t0 = time.perf_counter()
@@ -146,7 +186,7 @@ def realtime_factors(duration: float = 1.0, repeats: int = 3) -> dict:
             row.setdefault("mujoco_step", []).append(duration / (time.perf_counter() - t0))
             t0 = time.perf_counter()
             plant.reset()
-            settle = time.perf_counter() - t0   # the settling every run starts with (simulate resets the plant)
+            settle = time.perf_counter() - t0  # the settling every run starts with (simulate resets the plant)
             cmd = Command(np.zeros(6), np.zeros(6), np.zeros(6))
             t0 = time.perf_counter()
             for _ in range(n):
@@ -188,6 +228,7 @@ def _timed(obj, name: str, spent: dict, key: str) -> None:
         out = inner(*args, **kwargs)
         spent[key] += time.perf_counter() - t
         return out
+
     setattr(obj, name, wrapper)
 
 
@@ -204,16 +245,20 @@ def step_profile(duration: float = 1.0, repeats: int = 3, preset: str = "vtfic")
     from ..mujoco import plant as plant_module
     from ..sim.runner import simulate
     from ..sim.scenario import build, scenario
+
     n = int(round(duration / 1e-3))
     samples: dict = {}
     for _ in range(repeats):
         for legs in ("closed", "tendon"):
-            b = build(scenario("single-slope").replace({"plant.kind": "mujoco", "plant.mujoco.legs": legs,
-                                                        "control.preset": preset}))
+            b = build(
+                scenario("single-slope").replace(
+                    {"plant.kind": "mujoco", "plant.mujoco.legs": legs, "control.preset": preset}
+                )
+            )
             plant, ctl = b.plant, b.controller
             spent = dict.fromkeys(("physics", "measure", "step", "controller"), 0.0)
 
-            simulate(plant, ctl, 0.01, b.resolved.target)   # warm: the first call of each piece
+            simulate(plant, ctl, 0.01, b.resolved.target)  # warm: the first call of each piece
             _timed(plant, "_measure", spent, "measure")
             _timed(plant, "step", spent, "step")
             _timed(ctl, "step", spent, "controller")
@@ -228,22 +273,26 @@ def step_profile(duration: float = 1.0, repeats: int = 3, preset: str = "vtfic")
                 simulate_start = time.perf_counter()
                 simulate(plant, ctl, duration, b.resolved.target)
                 total = (time.perf_counter() - simulate_start - settle) / n
-                steps = spent["physics"]   # the settling's steps come out below, as in total
+                steps = spent["physics"]  # the settling's steps come out below, as in total
                 plant.reset()
                 settle_physics = spent["physics"] - steps
             finally:
                 plant_module.mujoco = engine
             physics = (steps - settle_physics) / n
             measure = spent["measure"] / n
-            parts = {"physics": physics, "measure": measure,
-                     "servo": max(spent["step"] / n - physics - measure, 0.0), "controller": spent["controller"] / n}
+            parts = {
+                "physics": physics,
+                "measure": measure,
+                "servo": max(spent["step"] / n - physics - measure, 0.0),
+                "controller": spent["controller"] / n,
+            }
             parts["runner"] = max(total - spent["step"] / n - parts["controller"], 0.0)
             parts["total"] = total
             row = samples.setdefault(legs, {})
             for k, v in parts.items():
                 row.setdefault(k, []).append(1e6 * v)
     out = {legs: {k: statistics.median(v) for k, v in row.items()} for legs, row in samples.items()}
-    for parts in out.values():   # what the loop costs beyond MuJoCo's own mj_step (issue 24's goal: ≤ 25 %)
+    for parts in out.values():  # what the loop costs beyond MuJoCo's own mj_step (issue 24's goal: ≤ 25 %)
         parts["overhead_pct"] = 100.0 * (parts["total"] - parts["physics"]) / parts["physics"]
     return out
 
@@ -252,9 +301,10 @@ def clip(path, name: str = "single-slope", preset: str = "vtfic") -> dict:
     """Render a short clip of a MuJoCo run; returns {"path", "frames"} or {"error"} when no OpenGL is available."""
     from ..sim.api import run_scenario
     from ..sim.scenario import scenario
+
     try:
         run_scenario(scenario(name).replace({"plant.kind": "mujoco", "control.preset": preset}), video=path)
-    except Exception as exc:   # no EGL/OSMesa on this machine: the report says so
+    except Exception as exc:  # no EGL/OSMesa on this machine: the report says so
         return {"error": f"{type(exc).__name__}: {exc}"}
     return {"path": str(path)}
 
@@ -262,6 +312,7 @@ def clip(path, name: str = "single-slope", preset: str = "vtfic") -> dict:
 def backend(fast: bool = False, progress=None, workers: int | None = None) -> tuple[dict, dict]:
     """The MuJoCo backend's own figures: servo frequency responses, cross-check, real-time factors."""
     from ..report import plots
+
     res: dict = {"servo": {}}
     freqs = BANDWIDTH_FREQS[::2] if fast else BANDWIDTH_FREQS
     configs = [("tendon", "pd", freqs), ("closed", "pd", freqs), ("tendon", "adrc", freqs), ("closed", "adrc", freqs)]
@@ -275,8 +326,15 @@ def backend(fast: bool = False, progress=None, workers: int | None = None) -> tu
         progress("real-time factors")
     res["realtime_factor"] = realtime_factors(0.5 if fast else 1.0, 1 if fast else 3)
     ok = {k: v for k, v in res["servo"].items() if "gain" in v}
-    figs = {"mj_servo_response.png": plots.panels(
-        [("gain of the foot height", {k: (v["freq_hz"], v["gain"]) for k, v in ok.items()}),
-         ("phase [deg]", {k: (v["freq_hz"], v["phase_deg"]) for k, v in ok.items()})],
-        "frequency [Hz]", "gain [-] / phase [deg]", hline=1 / math.sqrt(2))}
+    figs = {
+        "mj_servo_response.png": plots.panels(
+            [
+                ("gain of the foot height", {k: (v["freq_hz"], v["gain"]) for k, v in ok.items()}),
+                ("phase [deg]", {k: (v["freq_hz"], v["phase_deg"]) for k, v in ok.items()}),
+            ],
+            "frequency [Hz]",
+            "gain [-] / phase [deg]",
+            hline=1 / math.sqrt(2),
+        )
+    }
     return res, figs

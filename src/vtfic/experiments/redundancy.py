@@ -37,30 +37,42 @@ FLOORS = {"noise_heave": 6.0, "noise_pitch": 4.0, "noise_roll": 4.0, "noise_atti
 #: fault-free runs the noise levels are taken from (the paper's scenarios and one rough road, at 1 and 2
 #: m/s, with vtfic and ic); everything else the sweep runs is validation
 CALIBRATION: tuple[tuple[str, dict[str, Any]], ...] = (
-    ("single-slope", {}), ("multi-slope", {}), ("muddy-road", {}),
-    ("iso8608-road", {"terrain.road_class": "C", "seed": 1}))
+    ("single-slope", {}),
+    ("multi-slope", {}),
+    ("muddy-road", {}),
+    ("iso8608-road", {"terrain.road_class": "C", "seed": 1}),
+)
 CALIBRATION_SPEEDS = (1.0, 2.0)
 CALIBRATION_PRESETS = ("vtfic", "ic")
 SCENARIOS = ("flat", "single-slope", "multi-slope", "muddy-road", "force-step", "fcac-step", "iso8608-road")
 SPEEDS = (0.5, 1.0, 1.5, 2.0)
 ROAD_CLASSES = ("A", "B", "C", "D", "E")
 SEEDS = (1, 2, 3, 4, 5)
-FAULT_ONSET = 0.3   # [s]
+FAULT_ONSET = 0.3  # [s]
 
 
 def _unit_noise(plant: str) -> dict:
     """Edits that make every residual read in its own units and keep the monitor from acting (the plant's
     filter stays)."""
-    return {"plant.kind": plant, "control.options.redundancy.noise_heave": 1.0,
-            "control.options.redundancy.noise_pitch": 1.0, "control.options.redundancy.noise_roll": 1.0,
-            "control.options.redundancy.noise_attitude": 1e-3,
-            "control.options.redundancy.cusum_threshold": 1e6, "control.options.envelope.enabled": False}
+    return {
+        "plant.kind": plant,
+        "control.options.redundancy.noise_heave": 1.0,
+        "control.options.redundancy.noise_pitch": 1.0,
+        "control.options.redundancy.noise_roll": 1.0,
+        "control.options.redundancy.noise_attitude": 1e-3,
+        "control.options.redundancy.cusum_threshold": 1e6,
+        "control.options.envelope.enabled": False,
+    }
 
 
 def calibrate(plant: str = "hexapod", workers: int | None = None, progress: Progress = None) -> dict:
     """Noise levels {NOISE_KEYS → value} from the calibration runs: peak residual, floored, two digits up."""
-    specs = [scenario(name).replace({**_unit_noise(plant), "speed": v, "control.preset": preset, **edits})
-             for name, edits in CALIBRATION for v in CALIBRATION_SPEEDS for preset in CALIBRATION_PRESETS]
+    specs = [
+        scenario(name).replace({**_unit_noise(plant), "speed": v, "control.preset": preset, **edits})
+        for name, edits in CALIBRATION
+        for v in CALIBRATION_SPEEDS
+        for preset in CALIBRATION_PRESETS
+    ]
     runs = run_batch(specs, workers, progress) if plant == "hexapod" else run_many(specs, workers, progress)
     peak = {k: 0.0 for k in FLOORS}
     for run in runs:
@@ -77,8 +89,9 @@ def _round_up(x: float) -> float:
 
 
 def _spec(plant: str, faults: list, preset: str = "vtfic", **edits) -> Scenario:
-    return scenario("single-slope").replace({"plant.kind": plant, "speed": 1.0, "control.preset": preset,
-                                             "faults": faults, **edits})
+    return scenario("single-slope").replace(
+        {"plant.kind": plant, "speed": 1.0, "control.preset": preset, "faults": faults, **edits}
+    )
 
 
 def _found(run, onset: float, reasons: tuple[str, ...]) -> tuple[float | None, str | None]:
@@ -89,8 +102,12 @@ def _found(run, onset: float, reasons: tuple[str, ...]) -> tuple[float | None, s
     return None, None
 
 
-WRONG = ("force reading wrong (body residuals)", "force sensor dead (reads no contact while the foot descends)",
-         "force sensor lost", "force sensor stuck")
+WRONG = (
+    "force reading wrong (body residuals)",
+    "force sensor dead (reads no contact while the foot descends)",
+    "force sensor lost",
+    "force sensor stuck",
+)
 IMU = ("IMU judged wrong (attitude from the legs)",)
 
 
@@ -98,17 +115,28 @@ def fault_cases(plant: str = "hexapod", workers: int | None = None, progress: Pr
     """Detection latency, isolation and effect of the issue's fault cases (see the module docstring)."""
     cases: dict[str, tuple[list, str, tuple]] = {"baseline": ([], "", ())}
     end = 10.0
-    cases["RM force sensor dead"] = ([{"kind": "force-dropout", "leg": "RM", "start": FAULT_ONSET, "end": end}],
-                                     "RM", WRONG)
+    cases["RM force sensor dead"] = (
+        [{"kind": "force-dropout", "leg": "RM", "start": FAULT_ONSET, "end": end}],
+        "RM",
+        WRONG,
+    )
     for leg in LEGS:
-        cases[f"200 N bias {leg}"] = ([{"kind": "force-bias", "leg": leg, "bias": 200.0, "start": FAULT_ONSET,
-                                        "end": end}], leg, WRONG)
-    cases["500 N/s drift RM"] = ([{"kind": "force-drift", "leg": "RM", "rate": 500.0, "start": FAULT_ONSET,
-                                   "end": end}], "RM", WRONG)
-    cases["2° IMU roll bias"] = ([{"kind": "imu-bias", "roll_deg": 2.0, "start": FAULT_ONSET, "end": end}], "IMU",
-                                 IMU)
-    cases["0.6 m/s² accelerometer bias"] = ([{"kind": "imu-bias", "roll_deg": 0.0, "heave": 0.6,
-                                              "start": FAULT_ONSET, "end": end}], "IMU", IMU)
+        cases[f"200 N bias {leg}"] = (
+            [{"kind": "force-bias", "leg": leg, "bias": 200.0, "start": FAULT_ONSET, "end": end}],
+            leg,
+            WRONG,
+        )
+    cases["500 N/s drift RM"] = (
+        [{"kind": "force-drift", "leg": "RM", "rate": 500.0, "start": FAULT_ONSET, "end": end}],
+        "RM",
+        WRONG,
+    )
+    cases["2° IMU roll bias"] = ([{"kind": "imu-bias", "roll_deg": 2.0, "start": FAULT_ONSET, "end": end}], "IMU", IMU)
+    cases["0.6 m/s² accelerometer bias"] = (
+        [{"kind": "imu-bias", "roll_deg": 0.0, "heave": 0.6, "start": FAULT_ONSET, "end": end}],
+        "IMU",
+        IMU,
+    )
     names = list(cases)
     runs = dict(zip(names, run_many([_spec(plant, cases[n][0]) for n in names], workers, progress)))
     base = runs["baseline"].metrics
@@ -116,18 +144,23 @@ def fault_cases(plant: str = "hexapod", workers: int | None = None, progress: Pr
     for name in names:
         run = runs[name]
         m = run.metrics
-        row = {"monitor": run.result.counters["monitor"], "mode_changes": len(m["mode_changes"]),
-               "peak_attitude_deg": max(m["max_abs_roll_deg"], m["max_abs_pitch_deg"]),
-               "guard_trips": sum(m["guard_trips"].values()) if isinstance(m["guard_trips"], dict)
-               else m["guard_trips"]}
+        row = {
+            "monitor": run.result.counters["monitor"],
+            "mode_changes": len(m["mode_changes"]),
+            "peak_attitude_deg": max(m["max_abs_roll_deg"], m["max_abs_pitch_deg"]),
+            "guard_trips": sum(m["guard_trips"].values()) if isinstance(m["guard_trips"], dict) else m["guard_trips"],
+        }
         if name != "baseline":
             faulty, _, reasons = cases[name]
             row["latency_s"], row["named"] = _found(run, FAULT_ONSET, reasons)
             row["expected"] = cases[name][1]
             row["isolated"] = row["named"] == row["expected"]
             others = [leg for leg in LEGS if leg != faulty[0].get("leg")]
-            row["other_legs_dev_ratio"] = {leg: round(m["dev_f"][leg]["all"] / base["dev_f"][leg]["all"], 3)
-                                           for leg in others if base["dev_f"][leg]["all"] > 1e-6}
+            row["other_legs_dev_ratio"] = {
+                leg: round(m["dev_f"][leg]["all"] / base["dev_f"][leg]["all"], 3)
+                for leg in others
+                if base["dev_f"][leg]["all"] > 1e-6
+            }
             row["max_mode"] = max((e["to"] for e in m["mode_changes"]), key=_severity, default="vtfic")
         out[name] = row
     return out
@@ -135,11 +168,13 @@ def fault_cases(plant: str = "hexapod", workers: int | None = None, progress: Pr
 
 def _severity(mode: str) -> int:
     from ..interfaces import MODE_NAMES
+
     return MODE_NAMES.index(mode)
 
 
-def false_detection_specs(plant: str, presets: tuple[str, ...], speeds=SPEEDS, classes=ROAD_CLASSES,
-                          seeds=SEEDS, scenarios=SCENARIOS) -> list[tuple[str, Scenario]]:
+def false_detection_specs(
+    plant: str, presets: tuple[str, ...], speeds=SPEEDS, classes=ROAD_CLASSES, seeds=SEEDS, scenarios=SCENARIOS
+) -> list[tuple[str, Scenario]]:
     """(label, scenario) of every fault-free run the sweep makes."""
     out = []
     for preset in presets:
@@ -148,18 +183,37 @@ def false_detection_specs(plant: str, presets: tuple[str, ...], speeds=SPEEDS, c
                 if name == "iso8608-road":
                     for c in classes:
                         for seed in seeds:
-                            out.append((f"{name} {c}{seed} {preset} {v:g}",
-                                        scenario(name).replace({"plant.kind": plant, "speed": v, "seed": seed,
-                                                                "terrain.road_class": c,
-                                                                "control.preset": preset})))
+                            out.append(
+                                (
+                                    f"{name} {c}{seed} {preset} {v:g}",
+                                    scenario(name).replace(
+                                        {
+                                            "plant.kind": plant,
+                                            "speed": v,
+                                            "seed": seed,
+                                            "terrain.road_class": c,
+                                            "control.preset": preset,
+                                        }
+                                    ),
+                                )
+                            )
                 else:
-                    out.append((f"{name} {preset} {v:g}", scenario(name).replace(
-                        {"plant.kind": plant, "speed": v, "control.preset": preset})))
+                    out.append(
+                        (
+                            f"{name} {preset} {v:g}",
+                            scenario(name).replace({"plant.kind": plant, "speed": v, "control.preset": preset}),
+                        )
+                    )
     return out
 
 
-def false_detections(plant: str = "hexapod", presets: tuple[str, ...] = ("vtfic", "ic"), workers: int | None = None,
-                     progress: Progress = None, **grid) -> dict:
+def false_detections(
+    plant: str = "hexapod",
+    presets: tuple[str, ...] = ("vtfic", "ic"),
+    workers: int | None = None,
+    progress: Progress = None,
+    **grid,
+) -> dict:
     """The fault-free sweep: per run, the monitor's alarms and envelope activations; totals and the margins."""
     labelled = false_detection_specs(plant, presets, **grid)
     specs = [s for _, s in labelled]
@@ -168,23 +222,32 @@ def false_detections(plant: str = "hexapod", presets: tuple[str, ...] = ("vtfic"
     for (label, _), run in zip(labelled, runs):
         mon = run.result.counters["monitor"]
         m = run.metrics
-        rows[label] = {"detections": mon["detections"], "envelope": mon["envelope"],
-                       "peak_residual": max(mon["peak_residuals"].values()),
-                       "peak_attitude_deg": round(max(m["max_abs_roll_deg"], m["max_abs_pitch_deg"]), 3),
-                       "mode_changes": len(m["mode_changes"])}
-    return {"runs": len(rows), "detections": sum(r["detections"] for r in rows.values()),
-            "envelope": sum(r["envelope"] for r in rows.values()),
-            "runs_with_detections": sorted(k for k, r in rows.items() if r["detections"]),
-            "runs_with_envelope": sorted(k for k, r in rows.items() if r["envelope"]),
-            "peak_residual": max(r["peak_residual"] for r in rows.values()),
-            "peak_attitude_deg": max(r["peak_attitude_deg"] for r in rows.values()), "rows": rows}
+        rows[label] = {
+            "detections": mon["detections"],
+            "envelope": mon["envelope"],
+            "peak_residual": max(mon["peak_residuals"].values()),
+            "peak_attitude_deg": round(max(m["max_abs_roll_deg"], m["max_abs_pitch_deg"]), 3),
+            "mode_changes": len(m["mode_changes"]),
+        }
+    return {
+        "runs": len(rows),
+        "detections": sum(r["detections"] for r in rows.values()),
+        "envelope": sum(r["envelope"] for r in rows.values()),
+        "runs_with_detections": sorted(k for k, r in rows.items() if r["detections"]),
+        "runs_with_envelope": sorted(k for k, r in rows.items() if r["envelope"]),
+        "peak_residual": max(r["peak_residual"] for r in rows.values()),
+        "peak_attitude_deg": max(r["peak_attitude_deg"] for r in rows.values()),
+        "rows": rows,
+    }
 
 
-def redundancy_experiment(fast: bool = False, progress: Progress = None, workers: int | None = None,
-                          plant: str = "hexapod") -> tuple[dict, dict]:
+def redundancy_experiment(
+    fast: bool = False, progress: Progress = None, workers: int | None = None, plant: str = "hexapod"
+) -> tuple[dict, dict]:
     """Calibration check, fault cases and the false-detection sweep (``fast``: 1 and 2 m/s, classes C–E, one
     seed, ``vtfic`` and ``ic``; else every preset, 0.5–2 m/s, A–E × 5 seeds)."""
     from ..control.presets import PRESET_OPTIONS
+
     res: dict = {"plant": plant, "calibration": calibrate(plant, workers, progress)}
     res["cases"] = fault_cases(plant, workers, progress)
     presets: tuple[str, ...]

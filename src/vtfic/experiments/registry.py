@@ -20,6 +20,7 @@ def leaderboard(fast: bool, progress, workers, plants: tuple[str, ...], out: Pat
     """The leaderboard's fast set on ``plants`` (with ``fast``, the reproduction's own fast mode: the single
     slope with three presets on the reduced robot), into ``out/leaderboard/``."""
     from .. import leaderboard as lb
+
     if fast:
         plants, small = plants[:1], {"only": ("single-slope",), "presets": ("ic", "vtfic", "recommended")}
     else:
@@ -27,29 +28,56 @@ def leaderboard(fast: bool, progress, workers, plants: tuple[str, ...], out: Pat
     res = lb.run(Path(out) / "leaderboard", plants, fast=True, workers=workers, progress=progress, **small)
     from ..report.leaderboard import ratio_grids
     from ..report.sweep import heat_map
+
     return res, {f"leaderboard_{plant}.png": heat_map(ratio_grids(res, plant)) for plant in res["plants"]}
 
 
 #: name → (results key, description, function)
 EXPERIMENTS: dict[str, tuple[str, str, Callable]] = {
-    "single-slope": ("hexapod_single_slope", "six-leg robot, single slope, every preset × 4 speeds "
-                     "(Tables 2–3, Figs. 17–19)", hexapod.single_slope),
-    "muddy-road": ("hexapod_muddy_road", "six-leg robot, muddy road with/without event trigger (Figs. 13–14)",
-                   hexapod.muddy_road),
-    "multi-slope": ("hexapod_multi_slope", "six-leg robot, multi-slope course at 1 m/s (Table 4, Figs. 21–23)",
-                    hexapod.multi_slope),
-    "literal-failure": ("literal_failure", "single leg: the paper-literal FDFE beside IC, and the flaw isolated",
-                        single_leg.literal_failure),
-    "slope-table": ("slope_table", "single leg: every preset × speed × contact model on the single slope",
-                    single_leg.slope_table),
+    "single-slope": (
+        "hexapod_single_slope",
+        "six-leg robot, single slope, every preset × 4 speeds (Tables 2–3, Figs. 17–19)",
+        hexapod.single_slope,
+    ),
+    "muddy-road": (
+        "hexapod_muddy_road",
+        "six-leg robot, muddy road with/without event trigger (Figs. 13–14)",
+        hexapod.muddy_road,
+    ),
+    "multi-slope": (
+        "hexapod_multi_slope",
+        "six-leg robot, multi-slope course at 1 m/s (Table 4, Figs. 21–23)",
+        hexapod.multi_slope,
+    ),
+    "literal-failure": (
+        "literal_failure",
+        "single leg: the paper-literal FDFE beside IC, and the flaw isolated",
+        single_leg.literal_failure,
+    ),
+    "slope-table": (
+        "slope_table",
+        "single leg: every preset × speed × contact model on the single slope",
+        single_leg.slope_table,
+    ),
     "fcac": ("fcac", "single leg: FCAC comparison, 600 N step from zero (C8)", single_leg.fcac_comparison),
-    "faults": ("faults", "six-leg robot: sensor, link and actuator faults, degraded modes, SIGKILL test "
-               "(`vtfic experiment faults` runs every fault in every phase)", faults.faults_experiment),
-    "leaderboard": ("leaderboard", "every preset on the leaderboard's terrains, on the six-leg plants "
-                    "(`vtfic leaderboard --fast`; docs/leaderboard.md)", leaderboard),
-    "redundancy": ("redundancy", "six-leg robot: the body monitor's calibration, fault isolation and "
-                   "false-detection sweep (docs/redundancy.md; not part of `vtfic reproduce`)",
-                   redundancy.redundancy_experiment),
+    "faults": (
+        "faults",
+        "six-leg robot: sensor, link and actuator faults, degraded modes, SIGKILL test "
+        "(`vtfic experiment faults` runs every fault in every phase)",
+        faults.faults_experiment,
+    ),
+    "leaderboard": (
+        "leaderboard",
+        "every preset on the leaderboard's terrains, on the six-leg plants "
+        "(`vtfic leaderboard --fast`; docs/leaderboard.md)",
+        leaderboard,
+    ),
+    "redundancy": (
+        "redundancy",
+        "six-leg robot: the body monitor's calibration, fault isolation and "
+        "false-detection sweep (docs/redundancy.md; not part of `vtfic reproduce`)",
+        redundancy.redundancy_experiment,
+    ),
 }
 #: experiments beyond the paper that `vtfic reproduce` leaves out (run them with `vtfic experiment NAME`)
 BEYOND_REPRODUCTION = ("redundancy",)
@@ -105,10 +133,10 @@ def _run_experiments(names, out, fast, progress, workers, fault_matrix, six_leg_
     results, figures, walls = {}, {}, {}
     for name in names:
         key, _, fn = EXPERIMENTS[name]
-        for pl in (six_leg_plants if name in SIX_LEG else ("hexapod",)):
+        for pl in six_leg_plants if name in SIX_LEG else ("hexapod",):
             t1 = time.perf_counter()
             extra = {"matrix": fault_matrix} if name == "faults" else {}
-            if name == "leaderboard":   # it runs on every six-leg plant itself
+            if name == "leaderboard":  # it runs on every six-leg plant itself
                 extra = {"plants": six_leg_plants, "out": out}
             if name in SIX_LEG:
                 extra["plant"] = pl
@@ -121,6 +149,7 @@ def _run_experiments(names, out, fast, progress, workers, fault_matrix, six_leg_
                 progress(f"{label} done in {walls[label]:.1f} s")
     if "mujoco" in six_leg_plants:
         from . import mujoco as mj
+
         t1 = time.perf_counter()
         results["mujoco_backend"], figs = mj.backend(fast, progress, workers)
         figures.update(figs)
@@ -132,9 +161,16 @@ def _run_experiments(names, out, fast, progress, workers, fault_matrix, six_leg_
     return results, figures, walls
 
 
-def run(names: list[str], out: Path, fast: bool = False, progress: Callable[[str], None] | None = None,
-        command: str = "reproduce", workers: int | None = None, fault_matrix: bool = False,
-        plant: str = "hexapod") -> Path:
+def run(
+    names: list[str],
+    out: Path,
+    fast: bool = False,
+    progress: Callable[[str], None] | None = None,
+    command: str = "reproduce",
+    workers: int | None = None,
+    fault_matrix: bool = False,
+    plant: str = "hexapod",
+) -> Path:
     """Run the named experiments and write the report into ``out`` (``fault_matrix``: faults × phases).
 
     ``plant``: the six-leg experiments run on the reduced ``hexapod``, on ``mujoco``, or on ``both``
@@ -142,12 +178,12 @@ def run(names: list[str], out: Path, fast: bool = False, progress: Callable[[str
     """
     if plant not in PLANT_CHOICES:
         from ..validation import ConfigError
+
         raise ConfigError(f"plant = {plant!r}: must be one of {', '.join(PLANT_CHOICES)}")
     t0 = time.perf_counter()
     six_leg_plants = {"hexapod": ("hexapod",), "mujoco": ("mujoco",), "both": ("hexapod", "mujoco")}[plant]
-    with plots.deferred():   # every figure is rendered at the end, on every core
-        results, figures, walls = _run_experiments(names, out, fast, progress, workers, fault_matrix,
-                                                   six_leg_plants)
+    with plots.deferred():  # every figure is rendered at the end, on every core
+        results, figures, walls = _run_experiments(names, out, fast, progress, workers, fault_matrix, six_leg_plants)
     t1 = time.perf_counter()
     traces = plots.interactive(figures)
     figures = plots.render(figures, workers)
@@ -160,7 +196,13 @@ def run(names: list[str], out: Path, fast: bool = False, progress: Callable[[str
         results["mujoco_claims"] = claims.evaluate(as_hexapod(results))
         results["mujoco_false_mode_changes"] = false_mode_changes(as_hexapod(results))
     results["false_mode_changes"] = false_mode_changes(results)
-    meta = {"command": command, "version": __version__, "fast": fast, "wall_s": time.perf_counter() - t0,
-            "experiment_wall_s": walls,
-            "python": platform.python_version(), "machine": platform.machine()}
+    meta = {
+        "command": command,
+        "version": __version__,
+        "fast": fast,
+        "wall_s": time.perf_counter() - t0,
+        "experiment_wall_s": walls,
+        "python": platform.python_version(),
+        "machine": platform.machine(),
+    }
     return report.write(out, results, figures, meta, traces)

@@ -65,7 +65,7 @@ def fcac_comparison(fast: bool = False, progress: Progress = None, workers: int 
     """
     duration = 1.5
     grid_n = 5 if fast else 9
-    keys: list[tuple[str, str | float]]   # (case, "paper" or the K tried)
+    keys: list[tuple[str, str | float]]  # (case, "paper" or the K tried)
     specs, keys = [], []
     for name, case in FCAC_CASES.items():
         form, m, K = case if case else (None, 0.0, 0.0)
@@ -74,7 +74,7 @@ def fcac_comparison(fast: bool = False, progress: Progress = None, workers: int 
         if case is None:
             continue
         # K whose feed at e = 600 N spans 1e-2 … 1e2 times the error itself
-        scale = 600.0 / (np.log1p(600.0) if form == "log" else 600.0 ** m)
+        scale = 600.0 / (np.log1p(600.0) if form == "log" else 600.0**m)
         for k_try in scale * np.logspace(-2, 2, grid_n):
             specs.append(_fcac_spec(form, m, float(k_try), duration))
             keys.append((name, float(k_try)))
@@ -82,13 +82,16 @@ def fcac_comparison(fast: bool = False, progress: Progress = None, workers: int 
         progress(f"fcac: {len(specs)} runs")
     runs = run_many(specs, workers, progress)
     results: dict = {"paper_K": {}, "tuned_K": {}, "duration_s": duration, "chatter_extrema": CHATTER_EXTREMA}
-    best: dict[str, tuple[str | float, float, Any]]   # case → (K, settling [s], run)
+    best: dict[str, tuple[str | float, float, Any]]  # case → (K, settling [s], run)
     curves_paper, curves_tuned, best = {}, {}, {}
     for (name, which), run in zip(keys, runs):
         # FCAC_CASES[name]: not None where indexed (the condition)
-        entry = {"K": cast(tuple, FCAC_CASES[name])[2] if FCAC_CASES[name] else None,
-                 "settling_s": run.metrics["settling_s"],
-                 "overshoot_pct": run.metrics["overshoot_pct"], "chatter": _chatter(run)}
+        entry = {
+            "K": cast(tuple, FCAC_CASES[name])[2] if FCAC_CASES[name] else None,
+            "settling_s": run.metrics["settling_s"],
+            "overshoot_pct": run.metrics["overshoot_pct"],
+            "chatter": _chatter(run),
+        }
         if which == "paper":
             results["paper_K"][name] = entry
             curves_paper[name] = (run.result.time, run.result.leg("F_e", "RM"))
@@ -104,16 +107,22 @@ def fcac_comparison(fast: bool = False, progress: Progress = None, workers: int 
             curves_tuned[name] = curves_paper[name]
         elif name in best:
             k, s, run = best[name]
-            results["tuned_K"][name] = {"K": k, "settling_s": s, "overshoot_pct": run.metrics["overshoot_pct"],
-                                        "chatter": False}
+            results["tuned_K"][name] = {
+                "K": k,
+                "settling_s": s,
+                "overshoot_pct": run.metrics["overshoot_pct"],
+                "chatter": False,
+            }
             curves_tuned[name] = (run.result.time, run.result.leg("F_e", "RM"))
         else:
             results["tuned_K"][name] = {"K": None, "settling_s": None, "overshoot_pct": None, "chatter": True}
     figs = {
-        "fcac_paper_K.png": plots.overlay(curves_paper, "time [s]", "$F^e$ [N]",
-                                          "FCAC step 0 → 600 N, paper's K", 600.0, 60.0),
-        "fcac_tuned_K.png": plots.overlay(curves_tuned, "time [s]", "$F^e$ [N]",
-                                          "FCAC step 0 → 600 N, K tuned per case", 600.0, 60.0),
+        "fcac_paper_K.png": plots.overlay(
+            curves_paper, "time [s]", "$F^e$ [N]", "FCAC step 0 → 600 N, paper's K", 600.0, 60.0
+        ),
+        "fcac_tuned_K.png": plots.overlay(
+            curves_tuned, "time [s]", "$F^e$ [N]", "FCAC step 0 → 600 N, K tuned per case", 600.0, 60.0
+        ),
     }
     results["paper_fig10_s"] = paper.FIG10_SETTLING
     results["paper_fig11_s"] = {str(k): v for k, v in paper.FIG11_SETTLING.items()}
@@ -124,8 +133,12 @@ def slope_table(fast: bool = False, progress: Progress = None, workers: int | No
     """Claims C1–C3 on one leg: every preset × speed × contact model on the single slope, dev_f per phase."""
     speeds = (1.0, 2.0) if fast else SPEEDS
     keys = [(cm, v, name) for cm in CONTACT_MODELS for v in speeds for name in PRESETS]
-    specs = [scenario("single-slope").replace({"speed": v, "plant.kind": "leg", "plant.contact_model": cm,
-                                                "control.preset": name}) for cm, v, name in keys]
+    specs = [
+        scenario("single-slope").replace(
+            {"speed": v, "plant.kind": "leg", "plant.contact_model": cm, "control.preset": name}
+        )
+        for cm, v, name in keys
+    ]
     if progress:
         progress(f"single-leg slope table: {len(specs)} runs")
     runs = dict(zip(keys, run_many(specs, workers, progress)))
@@ -134,23 +147,30 @@ def slope_table(fast: bool = False, progress: Progress = None, workers: int | No
     for (cm, v, name), run in runs.items():
         m = run.metrics
         row = results["table"].setdefault(cm, {}).setdefault(str(v), {})
-        row[name] = {"dev_f": m["dev_f"]["RM"], "suspension_s": m["suspension_s"]["RM"],
-                     "max_pos_err_m": m["max_pos_err_m"]["RM"], "non_finite_commands": m["non_finite_commands"],
-                     "max_abs_cmd_velocity": m["max_abs_cmd_velocity"]}
+        row[name] = {
+            "dev_f": m["dev_f"]["RM"],
+            "suspension_s": m["suspension_s"]["RM"],
+            "max_pos_err_m": m["max_pos_err_m"]["RM"],
+            "non_finite_commands": m["non_finite_commands"],
+            "max_abs_cmd_velocity": m["max_abs_cmd_velocity"],
+        }
         if cm == "P1" and v in (1.0, 2.0) and name in ("ic", "vtfic", "vtfic-ff"):
             tag = f"{name}_{v:g}mps"
             sc = run.scenario
-            figs[f"slope_force_{tag}.png"] = plots.force_tracking(run.result, "RM",
-                                                                  f"single slope, {name}, {v:g} m/s (P1)")
+            figs[f"slope_force_{tag}.png"] = plots.force_tracking(
+                run.result, "RM", f"single slope, {name}, {v:g} m/s (P1)"
+            )
             figs[f"slope_position_{tag}.png"] = plots.foot_position(
-                run.result, "RM", sc.plant.k_e, sc.control.target_force, f"single slope, {name}, {v:g} m/s (P1)")
+                run.result, "RM", sc.plant.k_e, sc.control.target_force, f"single slope, {name}, {v:g} m/s (P1)"
+            )
     for by_speed in results["table"].values():
         for row in by_speed.values():
             ic = row["ic"]["dev_f"]
             for name in PRESETS:
                 row[name]["ratio_to_ic"] = {ph: ratio(row[name]["dev_f"][ph], ic[ph]) for ph in paper.PHASES}
-    results["paper_table2"] = {str(v): {k: dict(zip(paper.PHASES, vals)) for k, vals in d.items()}
-                               for v, d in paper.TABLE2.items()}
+    results["paper_table2"] = {
+        str(v): {k: dict(zip(paper.PHASES, vals)) for k, vals in d.items()} for v, d in paper.TABLE2.items()
+    }
     return results, figs
 
 
@@ -165,23 +185,34 @@ def literal_failure(fast: bool = False, progress: Progress = None, workers: int 
     speed v0·sinθ − Ẋ^a·cosθ is zero by construction, leaving FCAC to do the work.
     """
     foot_path = {"slope": {"source": "foot-path"}}
-    cases = {"ic": ("ic", {}), "vtfic-paper": ("vtfic-paper", {}),
-             "foot-path + printed form": ("vtfic", {"fdfe": {**foot_path, "force_form": "printed"}}),
-             "foot-path + relative impact": ("vtfic", {"fdfe": foot_path})}
+    cases = {
+        "ic": ("ic", {}),
+        "vtfic-paper": ("vtfic-paper", {}),
+        "foot-path + printed form": ("vtfic", {"fdfe": {**foot_path, "force_form": "printed"}}),
+        "foot-path + relative impact": ("vtfic", {"fdfe": foot_path}),
+    }
     results, figs = {}, {}
-    specs = [scenario("single-slope").replace({"speed": 1.0, "plant.kind": "leg", "control.preset": name,
-                                                "control.options": options}) for name, options in cases.values()]
+    specs = [
+        scenario("single-slope").replace(
+            {"speed": 1.0, "plant.kind": "leg", "control.preset": name, "control.options": options}
+        )
+        for name, options in cases.values()
+    ]
     if progress:
         progress(f"literal failure: {len(specs)} runs")
     for (label, (name, _)), run in zip(cases.items(), run_many(specs, workers, progress)):
         sc = run.scenario
         m = run.metrics
-        results[label] = {"dev_f": m["dev_f"]["RM"], "suspension_s": m["suspension_s"]["RM"],
-                          "max_pos_err_m": m["max_pos_err_m"]["RM"],
-                          "max_abs_cmd_velocity": m["max_abs_cmd_velocity"]}
+        results[label] = {
+            "dev_f": m["dev_f"]["RM"],
+            "suspension_s": m["suspension_s"]["RM"],
+            "max_pos_err_m": m["max_pos_err_m"]["RM"],
+            "max_abs_cmd_velocity": m["max_abs_cmd_velocity"],
+        }
         if name != "ic":
             slug = label.replace(" + ", "_").replace(" ", "-")
             figs[f"literal_force_{slug}.png"] = plots.force_tracking(run.result, "RM", f"{label}, 1 m/s (P1)")
             figs[f"literal_position_{slug}.png"] = plots.foot_position(
-                run.result, "RM", sc.plant.k_e, sc.control.target_force, f"{label}, 1 m/s (P1)")
+                run.result, "RM", sc.plant.k_e, sc.control.target_force, f"{label}, 1 m/s (P1)"
+            )
     return results, figs

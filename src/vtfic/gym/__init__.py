@@ -17,7 +17,7 @@ from __future__ import annotations
 
 try:
     import gymnasium
-except ImportError as exc:   # one line, not a traceback, for a user without the extra
+except ImportError as exc:  # one line, not a traceback, for a user without the extra
     raise ImportError(f"vtfic.gym needs the gym extra: pip install 'vtfic[gym]' ({exc})") from None
 
 from .config import EnvConfig, RewardWeights
@@ -30,8 +30,12 @@ def register_envs() -> None:
     """Register vtfic's environments with Gymnasium (idempotent)."""
     for env_id, kwargs in ENVIRONMENTS.items():
         if env_id not in gymnasium.registry:
-            gymnasium.register(id=env_id, entry_point="vtfic.gym.env:VtficEnv",
-                               vector_entry_point="vtfic.gym.env:VtficVectorEnv", kwargs=dict(kwargs))
+            gymnasium.register(
+                id=env_id,
+                entry_point="vtfic.gym.env:VtficEnv",
+                vector_entry_point="vtfic.gym.env:VtficVectorEnv",
+                kwargs=dict(kwargs),
+            )
 
 
 register_envs()

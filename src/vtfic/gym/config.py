@@ -62,13 +62,13 @@ ACTION_LEVEL = {"target": 3, "velocity": 2, "impedance": 4}
 #: at M = 0.5·2, B = 2·500 it holds with 1.9 ms), so a policy cannot destabilise the law it tunes
 IMPEDANCE_RANGE = {"M_d": (0.5, 4.0), "B_d": (0.25, 2.0), "K_d": (0.0, 4.0)}
 #: the observation's scales (module docstring)
-HEIGHT_SCALE = 0.05       # [m] foot and body height
-ANGLE_SCALE = 0.05        # [rad] pitch, roll
-RATE_SCALE = 0.5          # [rad/s]
-SPEED_SCALE = 2.0         # [m/s]
-THETA_SCALE = 0.2         # [rad] θ̂
-AHEAD_SCALE = 0.1         # [m] terrain ahead
-K_E_SCALE, B_E_SCALE = 5000.0, 4000.0   # [N/m], [N·s/m]
+HEIGHT_SCALE = 0.05  # [m] foot and body height
+ANGLE_SCALE = 0.05  # [rad] pitch, roll
+RATE_SCALE = 0.5  # [rad/s]
+SPEED_SCALE = 2.0  # [m/s]
+THETA_SCALE = 0.2  # [rad] θ̂
+AHEAD_SCALE = 0.1  # [m] terrain ahead
+K_E_SCALE, B_E_SCALE = 5000.0, 4000.0  # [N/m], [N·s/m]
 DEFAULT_AHEAD = (0.02, 0.05, 0.1, 0.2, 0.4)
 
 
@@ -86,15 +86,21 @@ class EnvConfig(Params):
     plant: Literal["hexapod", "mujoco", "leg"] = field("hexapod", doc="the plant every episode runs on")
     scenario: str = field("single-slope", doc="a built-in scenario or a YAML path: what an episode runs")
     set: dict[str, Any] = field({}, doc="dotted scenario keys set for every episode, as vtfic run --set")
-    action: Literal["target", "velocity", "impedance"] = field("target",
-                                                               doc="what the action commands (module docstring)")
-    base: str = field("recommended", doc="the preset whose chain and stack the target and impedance actions "
-                                         "act through")
-    max_offset: float | None = field(None, unit="N", gt=0, le=1e5,
-                                     doc="the target action's bound; None: half the nominal target F^d")
+    action: Literal["target", "velocity", "impedance"] = field(
+        "target", doc="what the action commands (module docstring)"
+    )
+    base: str = field(
+        "recommended", doc="the preset whose chain and stack the target and impedance actions act through"
+    )
+    max_offset: float | None = field(
+        None, unit="N", gt=0, le=1e5, doc="the target action's bound; None: half the nominal target F^d"
+    )
     periods_per_step: int = field(1, unit="periods", ge=1, le=1000, doc="control periods per env step")
-    randomize: dict[str, Any] = field({}, doc="per-episode draws: dotted key → [low, high] (uniform) or a "
-                                             "list of choices; key 'scenario': a list of scenarios")
+    randomize: dict[str, Any] = field(
+        {},
+        doc="per-episode draws: dotted key → [low, high] (uniform) or a "
+        "list of choices; key 'scenario': a list of scenarios",
+    )
     reward: RewardWeights = field(RewardWeights(), doc="the reward's weights")
     attitude_scale_deg: float = field(2.0, unit="deg", gt=0, le=90, doc="θ_0 of the reward's attitude term")
     tip_limit_deg: float = field(15.0, unit="deg", gt=0, le=90, doc="|pitch| or |roll| that ends an episode")
@@ -102,8 +108,9 @@ class EnvConfig(Params):
     privileged: bool = field(False, doc="a dict observation with the true terrain ahead and ground")
     ahead: tuple[float, ...] = field(DEFAULT_AHEAD, unit="m", doc="distances of the privileged terrain view")
     record: bool = field(False, doc="log the episode as a run does; its metrics in the last step's info")
-    backend: Literal["numba", "numpy"] = field("numba", doc="numpy: the kernels run uncompiled, for debugging (needs "
-                                                 "NUMBA_DISABLE_JIT=1 in the process)")
+    backend: Literal["numba", "numpy"] = field(
+        "numba", doc="numpy: the kernels run uncompiled, for debugging (needs NUMBA_DISABLE_JIT=1 in the process)"
+    )
 
     def model_post_init(self, _context: Any) -> None:
         """Check what the field types do not: ``base`` must be one of ``PRESET_OPTIONS`` and each ``ahead`` distance
@@ -115,8 +122,12 @@ class EnvConfig(Params):
 
 
 def _draw(key: str, spec: Any, rng: np.random.Generator) -> Any:
-    if isinstance(spec, (list, tuple)) and len(spec) == 2 and all(isinstance(v, (int, float)) for v in spec) \
-            and not all(isinstance(v, bool) for v in spec):
+    if (
+        isinstance(spec, (list, tuple))
+        and len(spec) == 2
+        and all(isinstance(v, (int, float)) for v in spec)
+        and not all(isinstance(v, bool) for v in spec)
+    ):
         lo, hi = float(spec[0]), float(spec[1])
         if not lo <= hi:
             raise ConfigError(f"randomize.{key} = {list(spec)}: low must not exceed high")
@@ -132,30 +143,30 @@ def draw_scenario(cfg: EnvConfig, rng: np.random.Generator, fixed: dict[str, Any
     ``fixed`` (``reset(options={"set": …})``); validated as a whole, so a bad key is one line naming it."""
     draws = {k: _draw(k, v, rng) for k, v in cfg.randomize.items()}
     name = draws.pop("scenario", cfg.scenario)
-    stack = "ic" if cfg.action == "velocity" else cfg.base   # a velocity-level controller's stack is IC's
-    changes: dict[str, Any] = {"plant.kind": cfg.plant, "control.preset": stack,
-                               "seed": int(rng.integers(2**31 - 1))}
+    stack = "ic" if cfg.action == "velocity" else cfg.base  # a velocity-level controller's stack is IC's
+    changes: dict[str, Any] = {"plant.kind": cfg.plant, "control.preset": stack, "seed": int(rng.integers(2**31 - 1))}
     changes.update(cfg.set)
     changes.update(draws)
     changes.update(fixed or {})
     sc = load(str(name)).replace(changes)
     if cfg.action == "velocity" and "enabled" not in sc.control.options.get("attitude", {}):
-        sc = sc.replace({"control.options.attitude.enabled": False})   # the policy owns the foot
+        sc = sc.replace({"control.options.attitude.enabled": False})  # the policy owns the foot
     if cfg.action == "impedance" and sc.controller_params().impedance.discretisation != "euler":
-        raise ConfigError("action = 'impedance' runs the law (17) in its 'euler' form: "
-                          "control.options.impedance.discretisation must be 'euler'")
+        raise ConfigError(
+            "action = 'impedance' runs the law (17) in its 'euler' form: "
+            "control.options.impedance.discretisation must be 'euler'"
+        )
     return sc
 
 
 class Layout:
     """The spaces of an environment of ``n_legs`` legs, and its observation and reward from batch arrays."""
 
-    def __init__(self, cfg: EnvConfig, n_legs: int, target_force: float, velocity_limit: float,
-                 impedance: Any = None):
+    def __init__(self, cfg: EnvConfig, n_legs: int, target_force: float, velocity_limit: float, impedance: Any = None):
         self.cfg, self.n = cfg, n_legs
         self.f0, self.vlim = float(target_force), float(velocity_limit)
         self.six = n_legs == 6
-        if cfg.action == "impedance":   # ``impedance``: the base's ImpedanceParams
+        if cfg.action == "impedance":  # ``impedance``: the base's ImpedanceParams
             nominal = [getattr(impedance, k) for k in IMPEDANCE_RANGE]
             low = np.repeat([v * IMPEDANCE_RANGE[k][0] for k, v in zip(IMPEDANCE_RANGE, nominal)], n_legs)
             high = np.repeat([v * IMPEDANCE_RANGE[k][1] for k, v in zip(IMPEDANCE_RANGE, nominal)], n_legs)
@@ -171,7 +182,8 @@ class Layout:
         if cfg.privileged:
             self.view_size = n_legs * len(cfg.ahead) + 2
             self.observation_space: spaces.Space = spaces.Dict(
-                {"policy": policy, "privileged": spaces.Box(-np.inf, np.inf, (self.view_size,), np.float32)})
+                {"policy": policy, "privileged": spaces.Box(-np.inf, np.inf, (self.view_size,), np.float32)}
+            )
         else:
             self.observation_space = policy
         self.att_scale = math.radians(cfg.attitude_scale_deg)
@@ -183,12 +195,40 @@ class Layout:
         """The scales, weights and limits of the compiled outcome (:func:`vtfic.sim.compiled.outcome`, which
         computes the observation, reward and end this module's docstring defines)."""
         from ..sim import compiled as k
+
         op = np.zeros(k.OP_SIZE)
         w = self.cfg.reward
-        op[[k.OP_F0, k.OP_VLIM, k.OP_DIAG, k.OP_W_FORCE, k.OP_W_ATTITUDE, k.OP_W_EFFORT, k.OP_ATT_SCALE, k.OP_TIP,
-            k.OP_HEIGHT, k.OP_ANGLE, k.OP_RATE, k.OP_SPEED, k.OP_THETA]] = [
-            self.f0, self.vlim, float(self.cfg.diagnostics), w.force, w.attitude, w.effort, self.att_scale, self.tip,
-            HEIGHT_SCALE, ANGLE_SCALE, RATE_SCALE, SPEED_SCALE, THETA_SCALE]
+        op[
+            [
+                k.OP_F0,
+                k.OP_VLIM,
+                k.OP_DIAG,
+                k.OP_W_FORCE,
+                k.OP_W_ATTITUDE,
+                k.OP_W_EFFORT,
+                k.OP_ATT_SCALE,
+                k.OP_TIP,
+                k.OP_HEIGHT,
+                k.OP_ANGLE,
+                k.OP_RATE,
+                k.OP_SPEED,
+                k.OP_THETA,
+            ]
+        ] = [
+            self.f0,
+            self.vlim,
+            float(self.cfg.diagnostics),
+            w.force,
+            w.attitude,
+            w.effort,
+            self.att_scale,
+            self.tip,
+            HEIGHT_SCALE,
+            ANGLE_SCALE,
+            RATE_SCALE,
+            SPEED_SCALE,
+            THETA_SCALE,
+        ]
         return op
 
     def observation(self, rb) -> Any:
@@ -197,6 +237,7 @@ class Layout:
         policy = rb.obs.copy()
         if not self.cfg.privileged:
             return policy
-        view = np.concatenate([rb.view.reshape(len(policy), -1) / AHEAD_SCALE,
-                               np.stack([rb.k_e / K_E_SCALE, rb.b_e / B_E_SCALE], 1)], 1).astype(np.float32)
+        view = np.concatenate(
+            [rb.view.reshape(len(policy), -1) / AHEAD_SCALE, np.stack([rb.k_e / K_E_SCALE, rb.b_e / B_E_SCALE], 1)], 1
+        ).astype(np.float32)
         return {"policy": policy, "privileged": view}

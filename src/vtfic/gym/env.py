@@ -27,7 +27,7 @@ from .robots import PlantLoop, ReducedBatch, engine_for
 def _config(options: dict[str, Any]) -> EnvConfig:
     try:
         return validated(EnvConfig, options)
-    except ConfigError as exc:   # one line naming the option, the value and what is allowed
+    except ConfigError as exc:  # one line naming the option, the value and what is allowed
         raise ConfigError(f"vtfic environment: {exc}") from None
 
 
@@ -41,8 +41,13 @@ class _Common:
         self.cfg = _config(options)
         probe = self._build(np.random.default_rng(0), None)
         r = probe.resolved
-        self.layout = Layout(self.cfg, len(probe.plant.leg_names), r.params.target_force,
-                             r.params.impedance.velocity_limit, r.params.impedance)
+        self.layout = Layout(
+            self.cfg,
+            len(probe.plant.leg_names),
+            r.params.target_force,
+            r.params.impedance.velocity_limit,
+            r.params.impedance,
+        )
         return probe
 
     def _build(self, rng: np.random.Generator, fixed: dict | None) -> Built:
@@ -54,8 +59,10 @@ class _Common:
         options = dict(options or {})
         fixed = options.pop("set", None)
         if options:
-            raise ConfigError(f"reset options: {sorted(options)[0]!r} is not an option (allowed: 'set', a dict of "
-                              "dotted scenario keys)")
+            raise ConfigError(
+                f"reset options: {sorted(options)[0]!r} is not an option (allowed: 'set', a dict of "
+                "dotted scenario keys)"
+            )
         return fixed
 
 
@@ -111,7 +118,7 @@ class VtficEnv(_Common, gym.Env):
             raise RuntimeError("call reset() before step()")
         engine = self.engine
         periods = self.cfg.periods_per_step
-        if self.cfg.record:   # a recorded episode ends with the run's last row, not past it
+        if self.cfg.record:  # a recorded episode ends with the run's last row, not past it
             periods = max(1, min(periods, self.total - self.periods))
         engine.step(action, periods)
         self.periods += periods
@@ -147,23 +154,32 @@ class VtficVectorEnv(_Common, VectorEnv):
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP}
 
-    def __init__(self, num_envs: int = 1, threads: int | None = None,
-                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP, **options: Any):
+    def __init__(
+        self,
+        num_envs: int = 1,
+        threads: int | None = None,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        **options: Any,
+    ):
         if not isinstance(num_envs, int) or not 1 <= num_envs <= 1_000_000:
             raise ConfigError(f"num_envs = {num_envs!r}: must be an integer within [1, 1000000]")
         modes = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
         mode = next((m for m in modes if autoreset_mode in (m, m.value, m.name)), None)
         if mode is None:
-            raise ConfigError(f"autoreset_mode = {autoreset_mode!r}: must be one of "
-                              f"{', '.join(m.value for m in modes)}")
+            raise ConfigError(
+                f"autoreset_mode = {autoreset_mode!r}: must be one of {', '.join(m.value for m in modes)}"
+            )
         self.metadata = {**type(self).metadata, "autoreset_mode": mode}
         probe = self._setup(options)
         if self.cfg.record:
             raise ConfigError("record = True: a vector environment does not log episodes; use VtficEnv")
         if not probe.compiled_loop:
-            raise ConfigError("the vector environment runs reduced, fault-free robots on the numba backend "
-                              f"(plant = {self.cfg.plant!r}); use gymnasium.vector.SyncVectorEnv over VtficEnv")
+            raise ConfigError(
+                "the vector environment runs reduced, fault-free robots on the numba backend "
+                f"(plant = {self.cfg.plant!r}); use gymnasium.vector.SyncVectorEnv over VtficEnv"
+            )
         import os
+
         self.num_envs = num_envs
         self.threads = threads or max(1, min(os.cpu_count() or 1, num_envs // 64 or 1))
         self.single_observation_space = self.layout.observation_space
@@ -197,7 +213,7 @@ class VtficVectorEnv(_Common, VectorEnv):
             self._rngs = [seeding.np_random(s)[0] for s in seeds]
         self._start(np.arange(self.num_envs), self._fixed(options))
         self._autoreset[:] = False
-        assert self.engine is not None   # _start just above made it (or kept the one there)
+        assert self.engine is not None  # _start just above made it (or kept the one there)
         return self.layout.observation(self.engine), self.engine.info()
 
     def step(self, actions):
@@ -222,7 +238,7 @@ class VtficVectorEnv(_Common, VectorEnv):
             info.update(final_obs=final_obs, _final_obs=ended, final_info=final_info, _final_info=ended)
             return self.layout.observation(engine), reward, terminated, truncated, info
         restart = np.flatnonzero(self._autoreset)
-        if len(restart):   # the robots whose episode ended last step start again (their step above is void)
+        if len(restart):  # the robots whose episode ended last step start again (their step above is void)
             self._start(restart, None)
             reward[restart] = 0.0
             terminated[restart] = truncated[restart] = False

@@ -44,6 +44,7 @@ STAMP_KEY = "vtfic.env"
 def stamp(path: str | Path, config: EnvConfig | dict) -> None:
     """Record the environment options a policy was trained with in its ONNX file (rewritten atomically)."""
     import onnx
+
     _write(onnx.load(str(path)), config, Path(path))
 
 
@@ -56,14 +57,20 @@ def _write(model: Any, config: EnvConfig | dict, path: Path) -> None:
     write_atomic(path, model.SerializeToString())
 
 
-def export_mlp(path: str | Path, layers: list[tuple[np.ndarray, np.ndarray]], config: EnvConfig | dict,
-               activation: str = "tanh", scale: float | np.ndarray = 1.0) -> None:
+def export_mlp(
+    path: str | Path,
+    layers: list[tuple[np.ndarray, np.ndarray]],
+    config: EnvConfig | dict,
+    activation: str = "tanh",
+    scale: float | np.ndarray = 1.0,
+) -> None:
     """Write a multilayer perceptron as a stamped ONNX model: ``action = scale · L_k(σ(… σ(L_1(obs))))``, each
     ``L_i(x) = W_i x + b_i`` (``layers``: (W_i, b_i), W_i of shape (out, in)), σ ``"tanh"`` or ``"relu"``
     between the layers, none after the last.  A stable-baselines3 ``MlpPolicy``'s deterministic action is
     its ``mlp_extractor.policy_net`` then its ``action_net`` (``examples/rl/``): no PyTorch exporter needed."""
     import onnx
     from onnx import TensorProto, helper, numpy_helper
+
     if activation not in ("tanh", "relu"):
         raise ConfigError(f"activation = {activation!r}: must be 'tanh' or 'relu'")
     nodes, inits = [], []
@@ -81,9 +88,13 @@ def export_mlp(path: str | Path, layers: list[tuple[np.ndarray, np.ndarray]], co
     inits.append(numpy_helper.from_array(np.broadcast_to(np.asarray(scale, np.float32), (1, n_out)).copy(), "scale"))
     nodes.append(helper.make_node("Mul", [x, "scale"], ["action"]))
     n_in = np.shape(layers[0][0])[1]
-    graph = helper.make_graph(nodes, "vtfic_policy",
-                              [helper.make_tensor_value_info("obs", TensorProto.FLOAT, [1, n_in])],
-                              [helper.make_tensor_value_info("action", TensorProto.FLOAT, [1, n_out])], inits)
+    graph = helper.make_graph(
+        nodes,
+        "vtfic_policy",
+        [helper.make_tensor_value_info("obs", TensorProto.FLOAT, [1, n_in])],
+        [helper.make_tensor_value_info("action", TensorProto.FLOAT, [1, n_out])],
+        inits,
+    )
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
     onnx.checker.check_model(model)
     _write(model, config, Path(path))
@@ -98,6 +109,7 @@ def export_linear(path: str | Path, weight: np.ndarray, bias: np.ndarray, config
 def load_config(path: str | Path) -> EnvConfig:
     """The environment options stamped in a policy's ONNX file; one line naming the file where absent."""
     import onnx
+
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"control.options.model = {str(path)!r}: no such file")
@@ -106,8 +118,10 @@ def load_config(path: str | Path) -> EnvConfig:
     except Exception as exc:
         raise ConfigError(f"control.options.model = {str(path)!r}: not an ONNX model ({exc})") from None
     if STAMP_KEY not in meta:
-        raise ConfigError(f"control.options.model = {str(path)!r}: has no {STAMP_KEY} metadata; stamp it with "
-                          "vtfic.gym.policy.stamp(path, env_options)")
+        raise ConfigError(
+            f"control.options.model = {str(path)!r}: has no {STAMP_KEY} metadata; stamp it with "
+            "vtfic.gym.policy.stamp(path, env_options)"
+        )
     return validated(EnvConfig, json.loads(meta[STAMP_KEY]), "vtfic.env")
 
 
@@ -117,12 +131,16 @@ def deployable(path: str | Path) -> EnvConfig:
     or where its action has no level of the API (the impedance, three values per leg)."""
     cfg = load_config(path)
     if cfg.action not in ("target", "velocity"):
-        raise ConfigError(f"control.options.model = {str(path)!r}: a policy of action {cfg.action!r}, which no "
-                          "level of the controller API takes yet (target and velocity policies run as controllers)")
+        raise ConfigError(
+            f"control.options.model = {str(path)!r}: a policy of action {cfg.action!r}, which no "
+            "level of the controller API takes yet (target and velocity policies run as controllers)"
+        )
     if cfg.privileged or cfg.diagnostics:
-        raise ConfigError(f"control.options.model = {str(path)!r}: its observation has "
-                          f"{'the privileged view' if cfg.privileged else 'the base chain diagnostics'}, "
-                          "which a deployed controller does not have")
+        raise ConfigError(
+            f"control.options.model = {str(path)!r}: its observation has "
+            f"{'the privileged view' if cfg.privileged else 'the base chain diagnostics'}, "
+            "which a deployed controller does not have"
+        )
     return cfg
 
 
@@ -139,29 +157,41 @@ class _Onnx:
     @classmethod
     def init(cls, params, plant, obs):
         import onnxruntime
+
         cfg = deployable(params.model)
         if cfg.action != cls.action:
-            raise ConfigError(f"control.options.model = {params.model!r}: a policy of action {cfg.action!r}; run it "
-                              f"with the controller onnx-{'residual' if cfg.action == 'target' else 'velocity'}")
+            raise ConfigError(
+                f"control.options.model = {params.model!r}: a policy of action {cfg.action!r}; run it "
+                f"with the controller onnx-{'residual' if cfg.action == 'target' else 'velocity'}"
+            )
         if (cfg.plant == "leg") != (plant.n_legs == 1):
-            raise ConfigError(f"control.options.model = {params.model!r}: a policy of plant {cfg.plant!r} "
-                              f"({'one leg' if cfg.plant == 'leg' else 'six legs'}); this robot has {plant.n_legs}")
+            raise ConfigError(
+                f"control.options.model = {params.model!r}: a policy of plant {cfg.plant!r} "
+                f"({'one leg' if cfg.plant == 'leg' else 'six legs'}); this robot has {plant.n_legs}"
+            )
         if cls.action == "target" and cfg.base != params.base:
-            raise ConfigError(f"control.options.base = {params.base!r}: the policy was trained on base "
-                              f"{cfg.base!r}")
+            raise ConfigError(f"control.options.base = {params.base!r}: the policy was trained on base {cfg.base!r}")
         layout = Layout(cfg, plant.n_legs, plant.target_force, plant.velocity_limit)
         options = onnxruntime.SessionOptions()
-        options.intra_op_num_threads = options.inter_op_num_threads = 1   # one robot, one period: no pool
+        options.intra_op_num_threads = options.inter_op_num_threads = 1  # one robot, one period: no pool
         session = onnxruntime.InferenceSession(str(params.model), options, providers=["CPUExecutionProvider"])
         n = plant.n_legs
-        return {"session": session, "input": session.get_inputs()[0].name, "layout": layout,
-                "op": layout.outcome_parameters(), "n": n, "six": n == 6,
-                "rel0": np.asarray(obs.foot_height, float).reshape(n).copy(),
-                "z0": float(obs.body_height) if obs.body_height is not None else 0.0,
-                "obs": np.zeros((1, layout.size), np.float32), "scratch": (np.zeros((1, 3)), np.zeros(1),
-                                                                            np.zeros(1, bool)),
-                "diag": np.zeros((len(DIAGNOSTICS), 1, n)), "every": cfg.periods_per_step, "period": 0,
-                "action": np.zeros(n)}
+        return {
+            "session": session,
+            "input": session.get_inputs()[0].name,
+            "layout": layout,
+            "op": layout.outcome_parameters(),
+            "n": n,
+            "six": n == 6,
+            "rel0": np.asarray(obs.foot_height, float).reshape(n).copy(),
+            "z0": float(obs.body_height) if obs.body_height is not None else 0.0,
+            "obs": np.zeros((1, layout.size), np.float32),
+            "scratch": (np.zeros((1, 3)), np.zeros(1), np.zeros(1, bool)),
+            "diag": np.zeros((len(DIAGNOSTICS), 1, n)),
+            "every": cfg.periods_per_step,
+            "period": 0,
+            "action": np.zeros(n),
+        }
 
     @staticmethod
     def step(params, state, obs):
@@ -174,14 +204,28 @@ class _Onnx:
         n = state["n"]
         body = np.empty(0)
         if state["six"]:
-            body = np.array([obs.body_height, obs.pitch, obs.roll, obs.pitch_rate or 0.0, obs.roll_rate or 0.0],
-                            float)
+            body = np.array([obs.body_height, obs.pitch, obs.roll, obs.pitch_rate or 0.0, obs.roll_rate or 0.0], float)
         sums, reward, done = state["scratch"]
-        kernels.outcome(0, state["op"], np.asarray(obs.force, float).reshape(n),
-                        np.asarray(obs.foot_height, float).reshape(n), state["rel0"],
-                        np.asarray(obs.foot_velocity, float).reshape(n), np.asarray(obs.modes).reshape(n), body,
-                        state["z0"], float(np.asarray(obs.speed).reshape(-1)[0]), float(obs.target_force),
-                        state["diag"], False, sums, 1, state["obs"], reward, done)
+        kernels.outcome(
+            0,
+            state["op"],
+            np.asarray(obs.force, float).reshape(n),
+            np.asarray(obs.foot_height, float).reshape(n),
+            state["rel0"],
+            np.asarray(obs.foot_velocity, float).reshape(n),
+            np.asarray(obs.modes).reshape(n),
+            body,
+            state["z0"],
+            float(np.asarray(obs.speed).reshape(-1)[0]),
+            float(obs.target_force),
+            state["diag"],
+            False,
+            sums,
+            1,
+            state["obs"],
+            reward,
+            done,
+        )
         action = state["session"].run(None, {state["input"]: state["obs"]})[0]
         low, high = state["layout"].bounds
         state["action"] = np.clip(np.asarray(action, float).reshape(n), low, high)
@@ -223,12 +267,18 @@ def _controller_class(path: str, mtime_ns: int) -> type:
     if cfg.action == "target":
         defaults["base"] = cfg.base
     # the fields' descriptions and the classes' docstrings are strings: OnnxResidual's and OnnxVelocity's, above
-    params = type("Params", (base.Params,), {"__annotations__": {k: str for k in defaults},
-                                              **{k: field(v, doc=cast(str, base.Params.model_fields[k].description))
-                                                 for k, v in defaults.items()}})
+    params = type(
+        "Params",
+        (base.Params,),
+        {
+            "__annotations__": {k: str for k in defaults},
+            **{k: field(v, doc=cast(str, base.Params.model_fields[k].description)) for k, v in defaults.items()},
+        },
+    )
     name = "".join(c if c.isalnum() else "_" for c in Path(path).stem) or "policy"
-    return type(name, (base,), {"Params": params,
-                                 "__doc__": f"{cast(str, base.__doc__).rstrip('.')}: {Path(path).name}."})
+    return type(
+        name, (base,), {"Params": params, "__doc__": f"{cast(str, base.__doc__).rstrip('.')}: {Path(path).name}."}
+    )
 
 
 def controller_for(path: str | Path) -> type:

@@ -71,10 +71,10 @@ class _Batch:
         B, n = self.B, self.n
         self.m = core.measurement_buffers(B, n)
         self.out = core.new_outputs(B, n)
-        self.work: tuple = ()   # the step's work buffers, once the state's predictor order is known
-        self.ext = np.zeros((B, layout.action_space.shape[0]))   # (B, n), or (B, 3n) for the impedance
-        self.target = np.empty(B)        # F^d over the step [N]
-        self.obs_target = np.empty(B)    # F^d at the time the step ends at (the observation's) [N]
+        self.work: tuple = ()  # the step's work buffers, once the state's predictor order is known
+        self.ext = np.zeros((B, layout.action_space.shape[0]))  # (B, n), or (B, 3n) for the impedance
+        self.target = np.empty(B)  # F^d over the step [N]
+        self.obs_target = np.empty(B)  # F^d at the time the step ends at (the observation's) [N]
         self.sig = np.zeros((B, 3, n))
         # what a robot's first observation shows of the diagnostics: no step yet, F^di at the target
         self.reset_diag = np.zeros((len(core.DIAGNOSTICS), B, n))
@@ -85,13 +85,14 @@ class _Batch:
         self.view = np.zeros((B, n, len(self.ahead)))
         self.rel0, self.z0 = np.zeros((B, n)), np.zeros(B)
         self.k_e, self.b_e = np.zeros(B), np.zeros(B)
-        self.f0 = np.zeros(B)                # [N] each robot's nominal target
-        self.stepped = np.zeros(0, int)      # the robots whose scenario steps its target
+        self.f0 = np.zeros(B)  # [N] each robot's nominal target
+        self.stepped = np.zeros(0, int)  # the robots whose scenario steps its target
         self.builts: list[Built] = list(builts)
         self.cs: core.ControllerState | None = None
         self.log: dict[str, list] | None = None
 
-    if TYPE_CHECKING:   # what each engine (ReducedBatch, PlantLoop) provides: its plants' state, its view ahead
+    if TYPE_CHECKING:  # what each engine (ReducedBatch, PlantLoop) provides: its plants' state, its view ahead
+
         @property
         def time(self) -> np.ndarray:
             """Each robot's plant time [s], ``(B,)``."""
@@ -124,9 +125,11 @@ class _Batch:
         if built.resolved.params != self.params:
             mine, theirs = flat(self.params.model_dump()), flat(built.resolved.params.model_dump())
             key = next(k for k in mine if mine[k] != theirs.get(k))
-            raise ConfigError(f"randomize: scenario {built.scenario.name!r} gives the controller {key} = {theirs[key]} "
-                              f"where the batch's is {mine[key]}; every robot of a batch shares one controller "
-                              "parameter set (draw plant, terrain and speed keys)")
+            raise ConfigError(
+                f"randomize: scenario {built.scenario.name!r} gives the controller {key} = {theirs[key]} "
+                f"where the batch's is {mine[key]}; every robot of a batch shares one controller "
+                "parameter set (draw plant, terrain and speed keys)"
+            )
 
     def init_rows(self, rows: np.ndarray, measurements: list) -> None:
         """Each row's controller state from its plant's first measurement (``VTFICController.reset``)."""
@@ -134,7 +137,7 @@ class _Batch:
         for row, m in zip(rows, measurements):
             has_body = core.load_measurement(m, one)
             state = core.init(self.packed, one, has_body)
-            if self.cs is None:   # the first reset: the batch's state, every row then set below
+            if self.cs is None:  # the first reset: the batch's state, every row then set below
                 self.cs = core.init(self.packed, core.measurement_buffers(self.B, self.n), has_body)
                 self.work = core.scratch(self.n, self.cs.pred_w.shape[2])
             _rows(self.cs, state, np.array([row]))
@@ -147,7 +150,7 @@ class _Batch:
         self.stepped = np.array([b for b, built in enumerate(self.builts) if built.resolved.target_steps], int)
         self.set_targets()
         self.sums[rows] = 0.0
-        for row in rows:   # the first observation of each restarted robot, and its view ahead
+        for row in rows:  # the first observation of each restarted robot, and its view ahead
             self.reset_diag[:, row] = 0.0
             self.reset_diag[core.DIAGNOSTICS.index("F_di"), row] = self.obs_target[row]
             self.outcome(row, 1, self.reset_diag)
@@ -158,11 +161,26 @@ class _Batch:
         """Robot ``row``'s observation, reward and end from its plant's measurement now (the compiled
         :func:`vtfic.sim.compiled.outcome`)."""
         body = self.body[row] if self.n == 6 else np.empty(0)
-        sc_mod.outcome(row, self.op, np.ascontiguousarray(self.force[row]), np.ascontiguousarray(self.rel[row]),
-                       self.rel0[row], np.ascontiguousarray(self.vel[row]),
-                       cast(core.ControllerState, self.cs).mode[row],   # init_rows set it (every constructor runs it)
-                       np.ascontiguousarray(body), self.z0[row], float(self.speed[row]), float(self.obs_target[row]),
-                       diag, bool(self.stop[row]), self.sums, periods, self.obs, self.reward, self.done)
+        sc_mod.outcome(
+            row,
+            self.op,
+            np.ascontiguousarray(self.force[row]),
+            np.ascontiguousarray(self.rel[row]),
+            self.rel0[row],
+            np.ascontiguousarray(self.vel[row]),
+            cast(core.ControllerState, self.cs).mode[row],  # init_rows set it (every constructor runs it)
+            np.ascontiguousarray(body),
+            self.z0[row],
+            float(self.speed[row]),
+            float(self.obs_target[row]),
+            diag,
+            bool(self.stop[row]),
+            self.sums,
+            periods,
+            self.obs,
+            self.reward,
+            self.done,
+        )
 
     def view_row(self, row: int, tables, foot_x: np.ndarray, here: np.ndarray) -> None:
         """Robot ``row``'s privileged view: the terrain ``ahead`` of each foot, relative to the terrain under it
@@ -181,6 +199,7 @@ class _Batch:
         (a NaN stays NaN: the safety layer's to handle; maximum and minimum, about half np.clip's cost)."""
         np.maximum(np.asarray(actions).reshape(self.ext.shape), self.low, out=self.ext)
         np.minimum(self.ext, self.high, out=self.ext)
+
     # -- what the environments read -----------------------------------------------------------------------------
     @property
     def stop(self) -> np.ndarray:
@@ -194,7 +213,7 @@ class _Batch:
     def set_targets(self, periods: int = 0) -> None:
         """F^d(t) of each robot [N] now, and ``periods`` control periods on: the nominal target, and the
         scenario's target steps where it has them (``Resolved.target``, robot by robot: few have any)."""
-        if not len(self.stepped):   # no robot's target moves: init_rows set them once
+        if not len(self.stepped):  # no robot's target moves: init_rows set them once
             return
         for b in self.stepped:
             resolved, t = self.builts[b].resolved, float(self.time[b])
@@ -203,10 +222,15 @@ class _Batch:
 
     def info(self, row: int | None = None) -> dict[str, Any]:
         """The environments' ``info``: arrays over the robots, or robot ``row``'s values."""
-        s = cast(core.ControllerState, self.cs)   # init_rows set it (every engine's constructor runs it)
-        values = {"time": self.time, "modes": s.mode, "guard_trips": s.guard_trips,
-                  "non_finite_commands": s.non_finite_commands, "mode_changes": s.n_events,
-                  "rejected_samples": s.rejected_samples}
+        s = cast(core.ControllerState, self.cs)  # init_rows set it (every engine's constructor runs it)
+        values = {
+            "time": self.time,
+            "modes": s.mode,
+            "guard_trips": s.guard_trips,
+            "non_finite_commands": s.non_finite_commands,
+            "mode_changes": s.n_events,
+            "rejected_samples": s.rejected_samples,
+        }
         if row is None:
             return {k: v.copy() for k, v in values.items()}
         return {k: v[row].copy() if k in _ROW_ARRAYS else v[row].item() for k, v in values.items()}
@@ -242,13 +266,18 @@ class _Batch:
 
     def result(self, plant: Any, faults_injected: int = 0) -> Result:
         """The logged episode of robot 0 as a run's trajectory."""
-        log = cast("dict[str, list]", self.log)   # start_log made it (a recorded episode: EnvConfig.record)
+        log = cast("dict[str, list]", self.log)  # start_log made it (a recorded episode: EnvConfig.record)
         signals = {name: np.array(log[name]) for name in SIGNALS}
         body = {name: np.array(log[name]) for name in ("body_height", "pitch", "roll")} if self.n == 6 else {}
-        robot = core.CompiledController(self.params, (self.n,), self.leg_names)   # its counters, on robot 0's rows
+        robot = core.CompiledController(self.params, (self.n,), self.leg_names)  # its counters, on robot 0's rows
         robot.state = _shard(self.cs, 0, 1)
-        return Result(time=np.array(log["time"]), leg_names=self.leg_names, signals=signals,
-                      counters=run_counters(robot, plant, faults_injected), body=body)
+        return Result(
+            time=np.array(log["time"]),
+            leg_names=self.leg_names,
+            signals=signals,
+            counters=run_counters(robot, plant, faults_injected),
+            body=body,
+        )
 
 
 class ReducedBatch(_Batch):
@@ -273,8 +302,9 @@ class ReducedBatch(_Batch):
         self._cuts = np.linspace(0, B, self.threads + 1).astype(int)
         # each thread its own diagnostics, contiguous (a slice of the batch's would compile anew), kept across
         # restarts
-        self._diag = [np.zeros((len(core.DIAGNOSTICS), hi - lo, self.n))
-                      for lo, hi in zip(self._cuts[:-1], self._cuts[1:])]
+        self._diag = [
+            np.zeros((len(core.DIAGNOSTICS), hi - lo, self.n)) for lo, hi in zip(self._cuts[:-1], self._cuts[1:])
+        ]
         self.reset_rows(np.arange(B), builts)
 
     def reset_rows(self, rows, builts: list[Built]) -> None:
@@ -293,7 +323,7 @@ class ReducedBatch(_Batch):
                 f = plant.faults
                 self.stuck[row], self.no_contact[row] = f.stuck, f.no_contact
                 self.vlimit[row] = np.asarray(f.velocity_limit, float)
-                plant.sc, plant.legs = self.sc[row], self.legs[row]   # the plant reads the batch's rows
+                plant.sc, plant.legs = self.sc[row], self.legs[row]  # the plant reads the batch's rows
             else:
                 self.sc[row], self.lp[row] = plant.sc, plant.lp
                 plant.sc = self.sc[row]
@@ -320,18 +350,61 @@ class ReducedBatch(_Batch):
             o = (*(a[rows] for a in self.out[:4]), diag)
             # the state: init_rows set it just before (reset_rows)
             work = core.scratch(self.n, cast(core.ControllerState, self.cs).pred_w.shape[2]) if lo else self.work
-            toff, ioff = self.toff[lo:hi + 1], self.ioff[lo:hi + 1]
+            toff, ioff = self.toff[lo : hi + 1], self.ioff[lo : hi + 1]
             common = (self.packed.f, self.packed.i, cs, self.sc[rows])
-            tail = (work, self.sig[rows], self.sums[rows], self.op, 1, self.rel0[rows], self.z0[rows],
-                    self.obs_target[rows], self.obs[rows], self.reward[rows], self.done[rows], self.ahead,
-                    self.view[rows])
+            tail = (
+                work,
+                self.sig[rows],
+                self.sums[rows],
+                self.op,
+                1,
+                self.rel0[rows],
+                self.z0[rows],
+                self.obs_target[rows],
+                self.obs[rows],
+                self.reward[rows],
+                self.done[rows],
+                self.ahead,
+                self.view[rows],
+            )
             if self.six:
-                args = common + (self.legs[rows], self.hp[rows], self.px, self.py, self.tf, self.ti, toff, ioff,
-                                 self.target[rows], self.ext[rows], self.level, self.period, 1, self.stuck[rows],
-                                 self.vlimit[rows], self.no_contact[rows], *m, *o, *tail)
+                args = common + (
+                    self.legs[rows],
+                    self.hp[rows],
+                    self.px,
+                    self.py,
+                    self.tf,
+                    self.ti,
+                    toff,
+                    ioff,
+                    self.target[rows],
+                    self.ext[rows],
+                    self.level,
+                    self.period,
+                    1,
+                    self.stuck[rows],
+                    self.vlimit[rows],
+                    self.no_contact[rows],
+                    *m,
+                    *o,
+                    *tail,
+                )
             else:
-                args = common + (self.lp[rows], self.tf, self.ti, toff, ioff, self.target[rows], self.ext[rows],
-                                 self.level, self.period, 1, *m, *o, *tail)
+                args = common + (
+                    self.lp[rows],
+                    self.tf,
+                    self.ti,
+                    toff,
+                    ioff,
+                    self.target[rows],
+                    self.ext[rows],
+                    self.level,
+                    self.period,
+                    1,
+                    *m,
+                    *o,
+                    *tail,
+                )
             out.append(list(args))
         kernel = sc_mod.hex_batch if self.six else sc_mod.leg_batch
         # entry_point only iterates its arguments: a list does (its annotation in kernels.py says tuple)
@@ -375,7 +448,7 @@ class ReducedBatch(_Batch):
 
     def _run(self, periods: int, reward_periods: int) -> None:
         k, r = self._PERIODS[self.six], self._REWARD_PERIODS[self.six]
-        for args in self._shards:   # the shards' argument lists, the two counts set in place
+        for args in self._shards:  # the shards' argument lists, the two counts set in place
             args[k], args[r] = periods, reward_periods
         if self._pool is None:
             self._kernel(*self._shards[0])
@@ -402,18 +475,21 @@ class ReducedBatch(_Batch):
     @property
     def force(self) -> np.ndarray:
         """Contact forces F^e [N], ``(B, n)``."""
-        return self.legs[:, 2] if self.six else self.sc[:, sc_mod.L_F:sc_mod.L_F + 1]
+        return self.legs[:, 2] if self.six else self.sc[:, sc_mod.L_F : sc_mod.L_F + 1]
 
     @property
     def rel(self) -> np.ndarray:
         """Foot heights [m], ``(B, n)``: six legs u − r relative to the hip plane, one leg the foot's world height."""
-        return self.legs[:, 0] - self.hp[:, sc_mod.HP_R:sc_mod.HP_R + 1] if self.six \
-            else self.sc[:, sc_mod.L_Z:sc_mod.L_Z + 1]
+        return (
+            self.legs[:, 0] - self.hp[:, sc_mod.HP_R : sc_mod.HP_R + 1]
+            if self.six
+            else self.sc[:, sc_mod.L_Z : sc_mod.L_Z + 1]
+        )
 
     @property
     def vel(self) -> np.ndarray:
         """Foot velocities [m/s], ``(B, n)``."""
-        return self.legs[:, 1] if self.six else self.sc[:, sc_mod.L_ZD:sc_mod.L_ZD + 1]
+        return self.legs[:, 1] if self.six else self.sc[:, sc_mod.L_ZD : sc_mod.L_ZD + 1]
 
     @property
     def body(self) -> np.ndarray:
@@ -463,23 +539,49 @@ class PlantLoop(_Batch):
             has_body = core.load_measurement(seen, self.m)
             sig = self.plant.signals()
             self.sig[0] = np.array([sig["foot_height"], sig["terrain_height"], sig["foot_x"]])
-            args = (self.packed.f, self.packed.i, self.cs, *self.m, self.target, has_body, v, x, a, stop, diag,
-                    self.work, self.ext, (self.level, 0))
+            args = (
+                self.packed.f,
+                self.packed.i,
+                self.cs,
+                *self.m,
+                self.target,
+                has_body,
+                v,
+                x,
+                a,
+                stop,
+                diag,
+                self.work,
+                self.ext,
+                (self.level, 0),
+            )
             if self._step is None:
                 self._step = entry_point(core.step_with, args)
             self._step(*args)
-            true = self.meas   # the reward's terms are the robot's, not what a faulty sensor shows
-            sc_mod.step_sums(self.sums, 0, np.asarray(true.force, float), self.target[0], v[0],
-                             float(true.pitch or 0.0), float(true.roll or 0.0), self.op)
+            true = self.meas  # the reward's terms are the robot's, not what a faulty sensor shows
+            sc_mod.step_sums(
+                self.sums,
+                0,
+                np.asarray(true.force, float),
+                self.target[0],
+                v[0],
+                float(true.pitch or 0.0),
+                float(true.roll or 0.0),
+                self.op,
+            )
             if self.log is not None:
                 self.log_period()
-            cmd = Command(velocity=v.reshape(self.n).copy(), position=x.reshape(self.n).copy(),
-                          acceleration=a.reshape(self.n).copy(), stop=bool(stop.any()))
+            cmd = Command(
+                velocity=v.reshape(self.n).copy(),
+                position=x.reshape(self.n).copy(),
+                acceleration=a.reshape(self.n).copy(),
+                stop=bool(stop.any()),
+            )
             period = self.period if self.faults is None else self.faults.period_for(t)
             self.meas = self.plant.step(cmd, period)
         if len(self.ahead):
             self.look_ahead(0)
-        self.set_targets()   # the observation's F^d: now's
+        self.set_targets()  # the observation's F^d: now's
         self.outcome(0, periods, diag)
 
     def true_force(self) -> np.ndarray:
@@ -496,8 +598,12 @@ class PlantLoop(_Batch):
         """Robot ``row``'s privileged view from the plant's signals: the terrain ``ahead`` [m] of each foot x,
         relative to the terrain under it."""
         sig = self.plant.signals()
-        self.view_row(row, self.tables, np.asarray(sig["foot_x"], float).reshape(-1),
-                      np.asarray(sig["terrain_height"], float).reshape(-1))
+        self.view_row(
+            row,
+            self.tables,
+            np.asarray(sig["foot_x"], float).reshape(-1),
+            np.asarray(sig["terrain_height"], float).reshape(-1),
+        )
 
     def close(self) -> None:
         """Close the plant (its end-of-run checks and outputs, e.g. a MuJoCo video)."""
@@ -543,7 +649,7 @@ def _terrain_of(plant: Any):
     if getattr(plant, "tt", None) is not None:
         return plant.tt
     terrain = plant.terrain
-    if isinstance(terrain, TrackProfile):   # the single leg's reference plant
+    if isinstance(terrain, TrackProfile):  # the single leg's reference plant
         return terrain_tables(terrain.terrain, np.array([terrain.y]), ROAD_INTERP)
     return terrain_tables(terrain, np.asarray(plant.py, float), ROAD_SAMPLER)
 
@@ -554,8 +660,10 @@ def engine_for(builts: list[Built], layout: Layout) -> ReducedBatch | PlantLoop:
     if all(b.compiled_loop for b in builts):
         return ReducedBatch(builts, layout)
     if len(builts) != 1:
-        raise ConfigError("a vector environment runs reduced, fault-free robots on the numba backend; use "
-                          "gymnasium.vector.SyncVectorEnv for MuJoCo or faults")
+        raise ConfigError(
+            "a vector environment runs reduced, fault-free robots on the numba backend; use "
+            "gymnasium.vector.SyncVectorEnv for MuJoCo or faults"
+        )
     return PlantLoop(builts[0], layout)
 
 

@@ -20,7 +20,7 @@ from .env import VtficEnv, VtficVectorEnv
 
 
 def _median(fn, repeats: int) -> float:
-    fn()   # untimed: compiles or loads what it needs
+    fn()  # untimed: compiles or loads what it needs
     walls = []
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -35,7 +35,7 @@ def single_step_us(repeats: int, steps: int = 2000, plant: str = "hexapod") -> f
     # the action space is a Box (Layout.action_space): its shape is a tuple
     actions = [np.zeros(cast(tuple[int, ...], env.action_space.shape), np.float32) for _ in range(steps)]
     walls = []
-    for _ in range(repeats + 1):   # the first: compiles or loads the kernels
+    for _ in range(repeats + 1):  # the first: compiles or loads the kernels
         env.reset(seed=0)
         t0 = time.perf_counter()
         for a in actions:
@@ -52,7 +52,7 @@ def vector_steps_per_s(robots: int, repeats: int, steps: int = 100, threads: int
     env = VtficVectorEnv(robots, threads=threads)
     rng = np.random.default_rng(0)
     actions = [rng.uniform(-50, 50, (robots, 6)).astype(np.float32) for _ in range(steps)]
-    env.reset(seed=1)   # untimed: compiles or loads the kernels
+    env.reset(seed=1)  # untimed: compiles or loads the kernels
     t0 = time.perf_counter()
     env.reset(seed=0)
     reset_ms = (time.perf_counter() - t0) / robots * 1e3
@@ -60,21 +60,27 @@ def vector_steps_per_s(robots: int, repeats: int, steps: int = 100, threads: int
     def run():
         for a in actions:
             env.step(a)
-    wall = _median(run, repeats)   # 2.42 s episodes: 100·(repeats + 1) steps end none of them
+
+    wall = _median(run, repeats)  # 2.42 s episodes: 100·(repeats + 1) steps end none of them
     env.close()
-    return {"robots": robots, "threads": env.threads, "env_steps_per_s": robots * steps / wall,
-            "reset_ms_per_robot": reset_ms}
+    return {
+        "robots": robots,
+        "threads": env.threads,
+        "env_steps_per_s": robots * steps / wall,
+        "reset_ms_per_robot": reset_ms,
+    }
 
 
 def mujoco_step_ratio(repeats: int) -> dict | None:
     """The MuJoCo env's time per step against a plain MuJoCo closed-loop run's time per period (the same
     scenario and preset), both in this process."""
     import importlib.util
+
     if importlib.util.find_spec("mujoco") is None:
         return None
     env = VtficEnv(plant="mujoco", set={"run.x_end": 0.5})
     env.reset(seed=0)
-    assert env.built is not None   # reset just above built it
+    assert env.built is not None  # reset just above built it
     sc = env.built.scenario
     periods = env.total
     zero = np.zeros(6, np.float32)
@@ -83,10 +89,15 @@ def mujoco_step_ratio(repeats: int) -> dict | None:
         env.reset(seed=0)
         for _ in range(periods):
             env.step(zero)
+
     env_s = _median(episode, repeats)
     run_s = _median(lambda: run_scenario(sc), repeats)
-    return {"periods": periods, "env_step_us": env_s / periods * 1e6, "run_period_us": run_s / periods * 1e6,
-            "ratio": env_s / run_s}
+    return {
+        "periods": periods,
+        "env_step_us": env_s / periods * 1e6,
+        "run_period_us": run_s / periods * 1e6,
+        "ratio": env_s / run_s,
+    }
 
 
 def onnx_policy_cost(repeats: int) -> dict:
@@ -95,6 +106,7 @@ def onnx_policy_cost(repeats: int) -> dict:
     import onnxruntime
 
     from .policy import export_linear
+
     env = VtficEnv()
     # the default options' observation space is a Box (not privileged): its shape is a tuple
     size = cast(tuple[int, ...], env.observation_space.shape)[0]
@@ -105,13 +117,16 @@ def onnx_policy_cost(repeats: int) -> dict:
         x = np.zeros((1, size), np.float32)
         inference = _median(lambda: [session.run(None, {"obs": x}) for _ in range(1000)], repeats) / 1000 * 1e6
         env.reset(seed=0)
-        assert env.built is not None   # reset just above built it
+        assert env.built is not None  # reset just above built it
         sc = env.built.scenario
         periods = env.total
         policy = _median(lambda: run_scenario(sc.replace({"control.preset": str(path)})), repeats)
         preset = _median(lambda: run_scenario(sc), repeats)
-    return {"inference_us": inference, "controller_period_us": policy / periods * 1e6,
-            "recommended_period_us": preset / periods * 1e6}
+    return {
+        "inference_us": inference,
+        "controller_period_us": policy / periods * 1e6,
+        "recommended_period_us": preset / periods * 1e6,
+    }
 
 
 def figures(repeats: int, quick: bool) -> dict:
@@ -119,11 +134,12 @@ def figures(repeats: int, quick: bool) -> dict:
     over 256 robots (and 1024, and 1024 on one thread, unless ``quick``), the ONNX policy's cost and the MuJoCo ratio
     (None without MuJoCo); Gymnasium's warnings silenced."""
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore")   # Gymnasium's advice on unbounded boxes
+        warnings.simplefilter("ignore")  # Gymnasium's advice on unbounded boxes
         out: dict[str, Any] = {
             "single_step_us": {"hexapod": single_step_us(repeats), "leg": single_step_us(repeats, plant="leg")},
             "vector": [vector_steps_per_s(n, repeats) for n in ((256,) if quick else (256, 1024))],
-            "onnx_policy": onnx_policy_cost(max(1, min(repeats, 3)))}
+            "onnx_policy": onnx_policy_cost(max(1, min(repeats, 3))),
+        }
         if not quick:
             out["vector_one_thread"] = vector_steps_per_s(1024, repeats, threads=1)
         out["mujoco"] = mujoco_step_ratio(max(1, min(repeats, 3)))
@@ -132,18 +148,27 @@ def figures(repeats: int, quick: bool) -> dict:
 
 def table(g: dict) -> list[str]:
     """The figures of :func:`figures` as lines of the bench's text report."""
-    lines = ["", "Gymnasium environments (vtfic.gym)",
-             "  one env step from Python: " + ", ".join(f"{k} {v:.1f} µs" for k, v in g["single_step_us"].items())]
+    lines = [
+        "",
+        "Gymnasium environments (vtfic.gym)",
+        "  one env step from Python: " + ", ".join(f"{k} {v:.1f} µs" for k, v in g["single_step_us"].items()),
+    ]
     for v in g["vector"] + ([g["vector_one_thread"]] if "vector_one_thread" in g else []):
-        lines.append(f"  vector env, {v['robots']} reduced six-leg robots, {v['threads']} threads: "
-                     f"{v['env_steps_per_s']:.3g} env-steps/s; a robot's episode start "
-                     f"{v['reset_ms_per_robot']:.2f} ms")
+        lines.append(
+            f"  vector env, {v['robots']} reduced six-leg robots, {v['threads']} threads: "
+            f"{v['env_steps_per_s']:.3g} env-steps/s; a robot's episode start "
+            f"{v['reset_ms_per_robot']:.2f} ms"
+        )
     o = g["onnx_policy"]
-    lines.append(f"  ONNX policy as a controller: inference {o['inference_us']:.1f} µs a period; whole controller "
-                 f"{o['controller_period_us']:.1f} µs a period against recommended's "
-                 f"{o['recommended_period_us']:.1f} µs")
+    lines.append(
+        f"  ONNX policy as a controller: inference {o['inference_us']:.1f} µs a period; whole controller "
+        f"{o['controller_period_us']:.1f} µs a period against recommended's "
+        f"{o['recommended_period_us']:.1f} µs"
+    )
     m = g.get("mujoco")
     if m:
-        lines.append(f"  MuJoCo env step {m['env_step_us']:.0f} µs against a plain closed-loop run's "
-                     f"{m['run_period_us']:.0f} µs a period ({m['ratio']:.2f}×)")
+        lines.append(
+            f"  MuJoCo env step {m['env_step_us']:.0f} µs against a plain closed-loop run's "
+            f"{m['run_period_us']:.0f} µs a period ({m['ratio']:.2f}×)"
+        )
     return lines

@@ -39,6 +39,7 @@ class SimulatedDrive:
 
     def __init__(self, network, node_id: int, cfg: c.CanConfig):
         import canopen
+
         self.cfg = cfg
         self.node = canopen.LocalNode(node_id, c.leg_drive_od(node_id, cfg))
         network.add_node(self.node)
@@ -46,13 +47,13 @@ class SimulatedDrive:
         self.state = c.SWITCH_ON_DISABLED
         self.controlword = 0
         self.mode = 0
-        self.velocity = 0.0   # [m/s] what the leg was last told to do
+        self.velocity = 0.0  # [m/s] what the leg was last told to do
         self.fault_code = 0
         self.emcy_sent: list[int] = []
         self.master_seen: float | None = None
-        self.consumer: tuple[int, float] | None = None   # (node id, time-out [s]) from 0x1016
+        self.consumer: tuple[int, float] | None = None  # (node id, time-out [s]) from 0x1016
         self.mapped = False
-        self.node.nmt.state = "PRE-OPERATIONAL"   # boot-up; starts the heartbeat producer (0x1017)
+        self.node.nmt.state = "PRE-OPERATIONAL"  # boot-up; starts the heartbeat producer (0x1017)
 
     # -- the state machine --------------------------------------------------------------------------
     def apply(self, controlword: int) -> None:
@@ -68,10 +69,15 @@ class SimulatedDrive:
         if cmd == "disable voltage":
             self.state = c.SWITCH_ON_DISABLED
         elif cmd == "quick stop":
-            self.state = c.QUICK_STOP_ACTIVE if s == c.OPERATION_ENABLED or s == c.QUICK_STOP_ACTIVE \
-                else c.SWITCH_ON_DISABLED
-        elif cmd == "shutdown" and s in (c.SWITCH_ON_DISABLED, c.READY_TO_SWITCH_ON, c.SWITCHED_ON,
-                                         c.OPERATION_ENABLED):
+            self.state = (
+                c.QUICK_STOP_ACTIVE if s == c.OPERATION_ENABLED or s == c.QUICK_STOP_ACTIVE else c.SWITCH_ON_DISABLED
+            )
+        elif cmd == "shutdown" and s in (
+            c.SWITCH_ON_DISABLED,
+            c.READY_TO_SWITCH_ON,
+            c.SWITCHED_ON,
+            c.OPERATION_ENABLED,
+        ):
             self.state = c.READY_TO_SWITCH_ON
         elif cmd == "switch on" and s in (c.READY_TO_SWITCH_ON, c.SWITCHED_ON, c.OPERATION_ENABLED):
             self.state = c.SWITCHED_ON
@@ -85,7 +91,7 @@ class SimulatedDrive:
         if self.state in (c.FAULT, c.FAULT_REACTION_ACTIVE):
             return
         self.state, self.fault_code = c.FAULT_REACTION_ACTIVE, code
-        self.node.emcy.send(code, 0x01)   # error register bit 0: generic error
+        self.node.emcy.send(code, 0x01)  # error register bit 0: generic error
         self.emcy_sent.append(code)
 
     def _quick_stop_option(self) -> int:
@@ -93,7 +99,7 @@ class SimulatedDrive:
 
     def statusword(self) -> int:
         """The CiA 402 statusword (0x6041) of :attr:`state`, with bit 9 (remote) set."""
-        return c.STATUS[self.state][1] | 0x0200   # bit 9: remote (controlled over the bus)
+        return c.STATUS[self.state][1] | 0x0200  # bit 9: remote (controlled over the bus)
 
     def _on_sdo_write(self, index: int, subindex: int, od, data: bytes) -> None:
         if index == c.CONTROLWORD:
@@ -110,7 +116,7 @@ class SimulatedDrive:
         """Apply this cycle's RPDO, watch the host's heartbeat; the leg's velocity [m/s] for the plant."""
         node = self.node
         if not self.mapped and node.nmt.state == "OPERATIONAL":
-            node.rpdo.read()   # the mapping the host wrote by SDO (local: no bus traffic)
+            node.rpdo.read()  # the mapping the host wrote by SDO (local: no bus traffic)
             node.tpdo.read()
             self.mapped = True
         if self.state == c.FAULT_REACTION_ACTIVE:
@@ -121,10 +127,10 @@ class SimulatedDrive:
         if self.consumer is not None and self.master_seen is not None and now - self.master_seen > self.consumer[1]:
             if self.state == c.OPERATION_ENABLED:
                 self.state = c.QUICK_STOP_ACTIVE
-                node.emcy.send(c.EMCY_HEARTBEAT, 0x10)   # error register bit 4: communication
+                node.emcy.send(c.EMCY_HEARTBEAT, 0x10)  # error register bit 4: communication
                 self.emcy_sent.append(c.EMCY_HEARTBEAT)
         if self.state != c.OPERATION_ENABLED or self.mode != c.CSV or rp is None or not rp.is_received:
-            self.velocity = 0.0   # the leg holds
+            self.velocity = 0.0  # the leg holds
         else:
             self.velocity = int(rp["Target velocity"].raw) * self.cfg.units.velocity
         return self.velocity
@@ -152,14 +158,15 @@ class VirtualRobot:
         import canopen
 
         from ..sim.scenario import build
+
         built = build(scenario)
         if len(built.plant.leg_names) != 6:
             raise ValueError(f"the virtual robot is a six-leg plant, not {scenario.plant.kind!r}")
         self.plant, self.cfg = built.plant, cfg
-        self.injector = built.faults   # the scenario's faults, injected here as the fake hardware does
+        self.injector = built.faults  # the scenario's faults, injected here as the fake hardware does
         self.period = built.resolved.params.period
         self.network = canopen.Network()
-        self.network.NOTIFIER_CYCLE = 0.05   # [s] the receive thread's poll: a quick disconnect
+        self.network.NOTIFIER_CYCLE = 0.05  # [s] the receive thread's poll: a quick disconnect
         self.network.connect(interface=interface, channel=channel, receive_own_messages=False)
         self.drives = [SimulatedDrive(self.network, nid, cfg) for nid in cfg.leg_node_ids]
         self.imu = canopen.LocalNode(cfg.imu_node_id, c.imu_od(cfg))
@@ -167,10 +174,10 @@ class VirtualRobot:
         self.imu.nmt.state = "PRE-OPERATIONAL"
         self.imu_mapped = False
         self._lock = threading.Lock()
-        self.started = False          # all six drives enabled once: the plant's clock runs
+        self.started = False  # all six drives enabled once: the plant's clock runs
         self.steps = 0
         self.measurement: Measurement = self.plant.reset()
-        self.plant.step(Command(np.zeros(6), np.zeros(6), np.zeros(6)), self.period)   # load the kernels
+        self.plant.step(Command(np.zeros(6), np.zeros(6), np.zeros(6)), self.period)  # load the kernels
         self.measurement = self.plant.reset()
         self.network.subscribe(0x80, self._on_sync)
         self.network.subscribe(0x700 + cfg.master_node_id, self._on_master_heartbeat)
@@ -188,12 +195,14 @@ class VirtualRobot:
                 held = np.array([d.state != c.OPERATION_ENABLED for d in self.drives])
                 if self.injector is not None:
                     self.injector.apply_plant(self.steps * self.period, self.plant)
-                m = self.plant.step(Command(velocity=velocity, position=np.zeros(6), acceleration=np.zeros(6),
-                                            stop=bool(held.all())), self.period)
+                m = self.plant.step(
+                    Command(velocity=velocity, position=np.zeros(6), acceleration=np.zeros(6), stop=bool(held.all())),
+                    self.period,
+                )
                 self.measurement = m if self.injector is None else self.injector.measure(m)
                 self.steps += 1
             elif all(d.state == c.OPERATION_ENABLED for d in self.drives):
-                self.started = True   # from the next SYNC on: this one's state is still the reset one
+                self.started = True  # from the next SYNC on: this one's state is still the reset one
             m = self.measurement
             for j, d in enumerate(self.drives):
                 d.send_state(float(m.foot_height[j]), float(m.foot_velocity[j]), float(m.force[j]))
@@ -208,10 +217,17 @@ class VirtualRobot:
             self.imu_mapped = True
         u = self.cfg.units
         f = np.full(3, np.nan) if m.specific_force is None else np.reshape(m.specific_force, 3)
-        values = {"roll": (m.roll, u.angle), "pitch": (m.pitch, u.angle), "roll_rate": (m.roll_rate, u.rate),
-                  "pitch_rate": (m.pitch_rate, u.rate), "height": (m.body_height, u.length),
-                  "speed": (m.speed, u.speed), "f_x": (f[0], u.acceleration), "f_y": (f[1], u.acceleration),
-                  "f_z": (f[2], u.acceleration)}
+        values = {
+            "roll": (m.roll, u.angle),
+            "pitch": (m.pitch, u.angle),
+            "roll_rate": (m.roll_rate, u.rate),
+            "pitch_rate": (m.pitch_rate, u.rate),
+            "height": (m.body_height, u.length),
+            "speed": (m.speed, u.speed),
+            "f_x": (f[0], u.acceleration),
+            "f_y": (f[1], u.acceleration),
+            "f_z": (f[2], u.acceleration),
+        }
         for k, group in enumerate(c.IMU_FIELDS, start=1):
             tp = imu.tpdo[k]
             for name in group:

@@ -41,11 +41,14 @@ import numpy as np
 
 from ..interfaces import LEGS, Command, Measurement
 
-try:   # the hw extra; without it, parse_url still answers and the plant says what to install
+try:  # the hw extra; without it, parse_url still answers and the plant says what to install
     from canopen.objectdictionary import ObjectDictionaryError
 except ImportError:  # pragma: no cover
-    class ObjectDictionaryError(Exception):   # type: ignore[no-redef]
+
+    class ObjectDictionaryError(Exception):  # type: ignore[no-redef]
         """Stands in for canopen's (never raised without it)."""
+
+
 from ..validation import ConfigError
 from . import cia402 as c
 from .plant import HardwarePlant
@@ -58,26 +61,31 @@ def parse_url(url: str) -> tuple[str, str]:
     """(``canopen`` or ``canopen+virtual``, channel) of a ``--hw`` URL."""
     u = urlparse(url)
     if u.scheme not in ("canopen", "canopen+virtual") or not (u.netloc or u.path.strip("/")):
-        raise ConfigError(f"--hw = {url!r}: a CANopen bus is canopen://CHANNEL (a real interface) or "
-                          "canopen+virtual://CHANNEL (python-can's virtual bus with simulated drives)")
+        raise ConfigError(
+            f"--hw = {url!r}: a CANopen bus is canopen://CHANNEL (a real interface) or "
+            "canopen+virtual://CHANNEL (python-can's virtual bus with simulated drives)"
+        )
     return u.scheme, (u.netloc + u.path).strip("/")
 
 
 class CanopenPlant(HardwarePlant):
     """The CANopen master as a plant (see the module docstring)."""
 
-    def __init__(self, resolved, cfg: c.CanConfig, channel: str, interface: str, realtime: bool = False,
-                 deadline: float = 1.0):
+    def __init__(
+        self, resolved, cfg: c.CanConfig, channel: str, interface: str, realtime: bool = False, deadline: float = 1.0
+    ):
         import canopen
+
         super().__init__(resolved, realtime)
         self.cfg = cfg
-        self.deadline = deadline                   # [s] a period's TPDOs may take (not real time)
+        self.deadline = deadline  # [s] a period's TPDOs may take (not real time)
         self.network = canopen.Network()
-        self.network.NOTIFIER_CYCLE = 0.05   # [s] the receive thread's poll: a quick disconnect
+        self.network.NOTIFIER_CYCLE = 0.05  # [s] the receive thread's poll: a quick disconnect
         try:
-            self.network.connect(interface=interface, channel=channel,
-                                 **({} if interface == "virtual" else {"bitrate": cfg.bitrate}))
-        except Exception as exc:   # python-can raises its own errors and OSError by interface
+            self.network.connect(
+                interface=interface, channel=channel, **({} if interface == "virtual" else {"bitrate": cfg.bitrate})
+            )
+        except Exception as exc:  # python-can raises its own errors and OSError by interface
             raise ConfigError(f"--hw: cannot open CAN channel {channel!r} on interface {interface!r}: {exc}") from None
         self.drives = [self.network.add_node(nid, c.leg_drive_od(nid, cfg)) for nid in cfg.leg_node_ids]
         self.imu = self.network.add_node(cfg.imu_node_id, c.imu_od(cfg))
@@ -87,18 +95,24 @@ class CanopenPlant(HardwarePlant):
         self._expected = {(j, k) for j in range(6) for k in (1, 2)} | {(6, k) for k in self._imu_pdos}
         self.heartbeat_seen = [time.monotonic()] * 7
         self.fault_codes = [0] * 6
-        self.counters = {"sync": 0, "missed_cycles": 0, "emcy": 0, "heartbeat_losses": 0, "legs_invalid": 0,
-                         "malformed_frames": 0}
+        self.counters = {
+            "sync": 0,
+            "missed_cycles": 0,
+            "emcy": 0,
+            "heartbeat_losses": 0,
+            "legs_invalid": 0,
+            "malformed_frames": 0,
+        }
         self.first_malformed: str | None = None
-        self._good: dict[tuple[int, int], bytes] = {}   # each TPDO's last data of the right length
+        self._good: dict[tuple[int, int], bytes] = {}  # each TPDO's last data of the right length
         self._notify = self.network.notify
         # replaced on purpose: the listener looks it up per frame
-        self.network.notify = self._dispatch   # type: ignore[method-assign]  # on purpose
+        self.network.notify = self._dispatch  # type: ignore[method-assign]  # on purpose
         self._lost = [False] * 7
         self._reset_requested = [False] * 6
         self._heartbeat_task: PeriodicMessageTask | None = None
         self._closed = False
-        for j, node in enumerate(self.drives + [self.imu]):   # heartbeats and EMCY are watched from the start
+        for j, node in enumerate(self.drives + [self.imu]):  # heartbeats and EMCY are watched from the start
             # mypy cannot infer a lambda with a default (j=j); both match their callback types (false positives)
             node.nmt.add_heartbeat_callback(lambda _s, j=j: self._heartbeat(j))  # type: ignore[misc]  # j=j
             if j < 6:
@@ -109,7 +123,7 @@ class CanopenPlant(HardwarePlant):
         (module docstring)."""
         try:
             self._notify(can_id, data, timestamp)
-        except Exception as exc:   # noqa: BLE001 - any parse error of a foreign frame, in the receive thread
+        except Exception as exc:  # noqa: BLE001 - any parse error of a foreign frame, in the receive thread
             self.counters["malformed_frames"] += 1
             if self.first_malformed is None:
                 self.first_malformed = f"id 0x{can_id:03X}, {len(data)} bytes: {type(exc).__name__}: {exc}"
@@ -117,7 +131,7 @@ class CanopenPlant(HardwarePlant):
     # -- set-up (blocking services allowed) ---------------------------------------------------------
     def _configure(self) -> None:
         cfg = self.cfg
-        self.network.nmt.state = "PRE-OPERATIONAL"   # broadcast
+        self.network.nmt.state = "PRE-OPERATIONAL"  # broadcast
         consumer = (cfg.master_node_id << 16) | cfg.heartbeat_timeout_ms
         for node in self.drives:
             node.sdo[c.MODES_OF_OPERATION].raw = c.CSV
@@ -125,15 +139,18 @@ class CanopenPlant(HardwarePlant):
             node.sdo[0x1016][1].raw = consumer
             node.sdo[0x1017].raw = cfg.heartbeat_ms
             for number, entries in ((1, (c.CONTROLWORD, c.TARGET_VELOCITY)),):
-                self._map(node.rpdo[number], 0x200 + cast(int, node.id), entries)   # added with its id (__init__)
+                self._map(node.rpdo[number], 0x200 + cast(int, node.id), entries)  # added with its id (__init__)
             self._map(node.tpdo[1], 0x180 + cast(int, node.id), (c.STATUSWORD, c.VELOCITY_ACTUAL))
             self._map(node.tpdo[2], 0x280 + cast(int, node.id), (c.POSITION_ACTUAL, cfg.force_object))
             if node.sdo[c.MODES_DISPLAY].raw != c.CSV:
                 raise ConfigError(f"leg drive {node.id}: refused CSV mode (0x6061 = {node.sdo[c.MODES_DISPLAY].raw})")
         objs = cfg.imu_objects
         for k, pair in enumerate(c.IMU_FIELDS, start=1):
-            self._map(self.imu.tpdo[k], 0x80 + 0x100 * k + cast(int, self.imu.id),   # added with its id (__init__)
-                      tuple(getattr(objs, n) for n in pair))
+            self._map(
+                self.imu.tpdo[k],
+                0x80 + 0x100 * k + cast(int, self.imu.id),  # added with its id (__init__)
+                tuple(getattr(objs, n) for n in pair),
+            )
         for j, node in enumerate(self.drives):
             node.tpdo[1].add_callback(lambda m, j=j: self._arrived(j, 1, m))
             node.tpdo[2].add_callback(lambda m, j=j: self._arrived(j, 2, m))
@@ -141,9 +158,11 @@ class CanopenPlant(HardwarePlant):
             self.imu.tpdo[k].add_callback(lambda m, k=k: self._arrived(6, k, m))
         self.network.nmt.state = "OPERATIONAL"
         # canopen annotates data as bytes, but hands it to can.Message, which takes a list of ints too
-        self._heartbeat_task = self.network.send_periodic(0x700 + cfg.master_node_id,
-                                                          [0x05],  # type: ignore[arg-type]  # the stub (above)
-                                                          cfg.heartbeat_ms / 1e3)
+        self._heartbeat_task = self.network.send_periodic(
+            0x700 + cfg.master_node_id,
+            [0x05],  # type: ignore[arg-type]  # the stub (above)
+            cfg.heartbeat_ms / 1e3,
+        )
 
     @staticmethod
     def _map(pdo, cob_id: int, indices: tuple[int, ...]) -> None:
@@ -162,8 +181,10 @@ class CanopenPlant(HardwarePlant):
         while not all(self._state(j) == c.OPERATION_ENABLED for j in range(6)):
             if time.monotonic() > end:
                 states = {LEGS[j]: self._state(j) for j in range(6)}
-                raise ConfigError(f"--hw: the leg drives did not reach OPERATION ENABLED within "
-                                  f"{3 * self.cfg.state_timeout_s:g} s: {states}")
+                raise ConfigError(
+                    f"--hw: the leg drives did not reach OPERATION ENABLED within "
+                    f"{3 * self.cfg.state_timeout_s:g} s: {states}"
+                )
             self._cycle(np.zeros(6), stop=False)
         self._start_odometry()
         m = self._measurement()
@@ -202,7 +223,7 @@ class CanopenPlant(HardwarePlant):
         tp = self.drives[leg].tpdo[1]
         try:
             return c.state_of(int(tp["Statusword"].raw)) if tp.is_received else c.NOT_READY
-        except (ObjectDictionaryError, struct.error, ValueError):   # see _measurement
+        except (ObjectDictionaryError, struct.error, ValueError):  # see _measurement
             return c.FAULT
 
     def _controlword(self, leg: int, stop: bool) -> int:
@@ -216,10 +237,14 @@ class CanopenPlant(HardwarePlant):
             return c.CW_DISABLE_VOLTAGE
         if stop:
             return c.CW_QUICK_STOP
-        return {c.SWITCH_ON_DISABLED: c.CW_SHUTDOWN, c.NOT_READY: c.CW_SHUTDOWN,
-                c.READY_TO_SWITCH_ON: c.CW_SWITCH_ON, c.SWITCHED_ON: c.CW_ENABLE_OPERATION,
-                c.OPERATION_ENABLED: c.CW_ENABLE_OPERATION,
-                c.QUICK_STOP_ACTIVE: c.CW_QUICK_STOP}.get(state, c.CW_DISABLE_VOLTAGE)
+        return {
+            c.SWITCH_ON_DISABLED: c.CW_SHUTDOWN,
+            c.NOT_READY: c.CW_SHUTDOWN,
+            c.READY_TO_SWITCH_ON: c.CW_SWITCH_ON,
+            c.SWITCHED_ON: c.CW_ENABLE_OPERATION,
+            c.OPERATION_ENABLED: c.CW_ENABLE_OPERATION,
+            c.QUICK_STOP_ACTIVE: c.CW_QUICK_STOP,
+        }.get(state, c.CW_DISABLE_VOLTAGE)
 
     def _cycle(self, velocity: np.ndarray, stop: bool, end: float | None = None) -> bool:
         """RPDOs, SYNC, and the wait for every TPDO until ``end``; whether all arrived."""
@@ -265,8 +290,7 @@ class CanopenPlant(HardwarePlant):
             if lost and not self._lost[j]:
                 self.counters["heartbeat_losses"] += 1
             self._lost[j] = lost
-            valid = ((j, 1) in fresh and (j, 2) in fresh and not lost
-                     and self._state(j) == c.OPERATION_ENABLED)
+            valid = (j, 1) in fresh and (j, 2) in fresh and not lost and self._state(j) == c.OPERATION_ENABLED
             velocity[j] = int(t1["Velocity actual value"].raw) * u.velocity
             height[j] = int(t2["Position actual value"].raw) * u.position
             force[j] = int(t2["Foot force"].raw) * u.force if valid else math.nan
@@ -275,13 +299,19 @@ class CanopenPlant(HardwarePlant):
         imu_ok = all((6, k) in fresh for k in self._imu_pdos) and now - self.heartbeat_seen[6] <= timeout
         nan = math.nan
         f = np.array([imu[n] * u.acceleration for n in c.ACCELEROMETER]) if imu_ok else None
-        return Measurement(force=force, foot_height=height, foot_velocity=velocity,
-                           speed=imu["speed"] * u.speed if imu_ok else nan, time=self.t,
-                           body_height=imu["height"] * u.length if imu_ok else nan,
-                           pitch=imu["pitch"] * u.angle if imu_ok else nan,
-                           roll=imu["roll"] * u.angle if imu_ok else nan,
-                           pitch_rate=imu["pitch_rate"] * u.rate if imu_ok else nan,
-                           roll_rate=imu["roll_rate"] * u.rate if imu_ok else nan, specific_force=f)
+        return Measurement(
+            force=force,
+            foot_height=height,
+            foot_velocity=velocity,
+            speed=imu["speed"] * u.speed if imu_ok else nan,
+            time=self.t,
+            body_height=imu["height"] * u.length if imu_ok else nan,
+            pitch=imu["pitch"] * u.angle if imu_ok else nan,
+            roll=imu["roll"] * u.angle if imu_ok else nan,
+            pitch_rate=imu["pitch_rate"] * u.rate if imu_ok else nan,
+            roll_rate=imu["roll_rate"] * u.rate if imu_ok else nan,
+            specific_force=f,
+        )
 
     def step(self, command: Command, period: float) -> Measurement:
         """One control period of ``period`` [s]: each drive's RPDO1 (its controlword, the quick stop on the
@@ -295,14 +325,14 @@ class CanopenPlant(HardwarePlant):
         self.steps += 1
         self.t = self.steps * period
         m = self._measurement() if complete else None
-        self.hold_stop(stop, m is not None)   # a dead bus: the stop is held, then the run ends
+        self.hold_stop(stop, m is not None)  # a dead bus: the stop is held, then the run ends
         if self.pacer is not None:
             if m is None:
                 self.pacer.missed += 1
             self.pacer.returned()
-        if m is None:   # nothing whole arrived: the last measurement again, with its old time stamp
+        if m is None:  # nothing whole arrived: the last measurement again, with its old time stamp
             self.counters["missed_cycles"] += 1
-            return cast(Measurement, self._meas)   # set by reset(), which comes first (the plant protocol)
+            return cast(Measurement, self._meas)  # set by reset(), which comes first (the plant protocol)
         self._advance_odometry(m, period)
         self._meas = m
         return m
@@ -313,9 +343,15 @@ class CanopenPlant(HardwarePlant):
         ``realtime: false`` when not in real time)."""
         timing = self.pacer.timing() if self.pacer is not None else {"realtime": False}
         states = {LEGS[j]: self._state(j) for j in range(6)}
-        return {"can": {**self.counters, "first_malformed": self.first_malformed,
-                        "fault_codes": dict(zip(LEGS, self.fault_codes)), "states": states},
-                "timing": timing}
+        return {
+            "can": {
+                **self.counters,
+                "first_malformed": self.first_malformed,
+                "fault_codes": dict(zip(LEGS, self.fault_codes)),
+                "states": states,
+            },
+            "timing": timing,
+        }
 
     def close(self) -> None:
         """One last cycle of quick stop to every drive (the legs hold), then the host's heartbeat stops and

@@ -39,23 +39,30 @@ CONTROLWORD, STATUSWORD = 0x6040, 0x6041
 QUICK_STOP_OPTION, MODES_OF_OPERATION, MODES_DISPLAY = 0x605A, 0x6060, 0x6061
 POSITION_ACTUAL, VELOCITY_ACTUAL, TARGET_VELOCITY = 0x6064, 0x606C, 0x60FF
 ERROR_CODE = 0x603F
-CSV = 9   # cyclic synchronous velocity
+CSV = 9  # cyclic synchronous velocity
 
 NOT_READY, SWITCH_ON_DISABLED, READY_TO_SWITCH_ON = "NOT READY TO SWITCH ON", "SWITCH ON DISABLED", "READY TO SWITCH ON"
 SWITCHED_ON, OPERATION_ENABLED, QUICK_STOP_ACTIVE = "SWITCHED ON", "OPERATION ENABLED", "QUICK STOP ACTIVE"
 FAULT_REACTION_ACTIVE, FAULT = "FAULT REACTION ACTIVE", "FAULT"
 
 #: state → (mask, value) of the statusword, and the statusword the simulated drive reports in it
-STATUS = {NOT_READY: (0x4F, 0x00), SWITCH_ON_DISABLED: (0x4F, 0x40), READY_TO_SWITCH_ON: (0x6F, 0x21),
-          SWITCHED_ON: (0x6F, 0x23), OPERATION_ENABLED: (0x6F, 0x27), QUICK_STOP_ACTIVE: (0x6F, 0x07),
-          FAULT_REACTION_ACTIVE: (0x4F, 0x0F), FAULT: (0x4F, 0x08)}
+STATUS = {
+    NOT_READY: (0x4F, 0x00),
+    SWITCH_ON_DISABLED: (0x4F, 0x40),
+    READY_TO_SWITCH_ON: (0x6F, 0x21),
+    SWITCHED_ON: (0x6F, 0x23),
+    OPERATION_ENABLED: (0x6F, 0x27),
+    QUICK_STOP_ACTIVE: (0x6F, 0x07),
+    FAULT_REACTION_ACTIVE: (0x4F, 0x0F),
+    FAULT: (0x4F, 0x08),
+}
 
 #: controlword commands
 CW_SHUTDOWN, CW_SWITCH_ON, CW_ENABLE_OPERATION = 0x06, 0x07, 0x0F
 CW_QUICK_STOP, CW_DISABLE_VOLTAGE, CW_FAULT_RESET = 0x02, 0x00, 0x80
 
 #: EMCY error codes (CiA 301 / 402) the simulated drives send
-EMCY_HEARTBEAT = 0x8130       # life guard or heartbeat error
+EMCY_HEARTBEAT = 0x8130  # life guard or heartbeat error
 EMCY_FOLLOWING_ERROR = 0x8611
 
 
@@ -87,7 +94,7 @@ def command_of(controlword: int) -> str | None:
     if controlword & 0x0F == 0x06:
         return "shutdown"
     if controlword & 0x0F == 0x07:
-        return "switch on"     # also "disable operation" from OPERATION ENABLED
+        return "switch on"  # also "disable operation" from OPERATION ENABLED
     if controlword & 0x0F == 0x0F:
         return "enable operation"
     return None
@@ -125,15 +132,17 @@ class CanConfig(Params):
     interface: str = field("socketcan", doc="python-can interface of a real bus (canopen://CHANNEL)")
     bitrate: int = field(1_000_000, unit="bit/s", gt=0, le=1_000_000, doc="classic CAN")
     master_node_id: int = field(127, ge=1, le=127)
-    leg_node_ids: tuple[int, int, int, int, int, int] = field((1, 2, 3, 4, 5, 6),
-                                                              doc="node id per leg, in LF LM LH RH RM RF order")
+    leg_node_ids: tuple[int, int, int, int, int, int] = field(
+        (1, 2, 3, 4, 5, 6), doc="node id per leg, in LF LM LH RH RM RF order"
+    )
     imu_node_id: int = field(16, ge=1, le=127)
     force_object: int = field(0x2000, ge=0x2000, le=0x5FFF, doc="INTEGER32, the foot's vertical force")
     imu_objects: ImuObjects = ImuObjects()
     units: Units = Units()
     heartbeat_ms: int = field(10, unit="ms", ge=1, le=1000, doc="every node's producer time (0x1017)")
-    heartbeat_timeout_ms: int = field(50, unit="ms", ge=2, le=5000,
-                                      doc="a node silent this long is lost (host side, and 0x1016 on the drives)")
+    heartbeat_timeout_ms: int = field(
+        50, unit="ms", ge=2, le=5000, doc="a node silent this long is lost (host side, and 0x1016 on the drives)"
+    )
     quick_stop_option: int = field(6, ge=0, le=8, doc="0x605A; 5–8 stay in QUICK STOP ACTIVE")
     state_timeout_s: float = field(2.0, unit="s", gt=0, le=60, doc="set-up: time allowed for one state change")
     allow_overload: bool = field(False, doc="run a real bus even if the cycle's frames exceed its capacity")
@@ -142,13 +151,17 @@ class CanConfig(Params):
     def _distinct(self):
         ids = list(self.leg_node_ids) + [self.imu_node_id, self.master_node_id]
         if len(set(ids)) != len(ids):
-            raise ValueError(f"node ids must be distinct: legs {list(self.leg_node_ids)}, imu {self.imu_node_id}, "
-                             f"master {self.master_node_id}")
+            raise ValueError(
+                f"node ids must be distinct: legs {list(self.leg_node_ids)}, imu {self.imu_node_id}, "
+                f"master {self.master_node_id}"
+            )
         if any(not 1 <= i <= 127 for i in self.leg_node_ids):
             raise ValueError(f"leg_node_ids = {list(self.leg_node_ids)}: each must be in [1, 127]")
         if self.heartbeat_timeout_ms <= self.heartbeat_ms:
-            raise ValueError(f"heartbeat_timeout_ms = {self.heartbeat_timeout_ms} must exceed heartbeat_ms = "
-                             f"{self.heartbeat_ms} [ms]")
+            raise ValueError(
+                f"heartbeat_timeout_ms = {self.heartbeat_timeout_ms} must exceed heartbeat_ms = "
+                f"{self.heartbeat_ms} [ms]"
+            )
         return self
 
 
@@ -186,10 +199,12 @@ def check_bus_load(cfg: CanConfig, period: float) -> float:
     load = cycle_bits()[1] / (cfg.bitrate * period)
     if load > 1.0 and not cfg.allow_overload:
         lo, hi = cycle_bits()
-        raise ConfigError(f"control.period = {period * 1e3:g} ms: one cycle is {lo}–{hi} bits on the bus, "
-                          f"{100 * load:.0f} % of {cfg.bitrate} bit/s; allowed: period ≥ "
-                          f"{1e3 * hi / cfg.bitrate:.2f} ms on classic CAN (or CAN FD, two buses, or a loop "
-                          "closed on the leg computer: docs/hardware.md)")
+        raise ConfigError(
+            f"control.period = {period * 1e3:g} ms: one cycle is {lo}–{hi} bits on the bus, "
+            f"{100 * load:.0f} % of {cfg.bitrate} bit/s; allowed: period ≥ "
+            f"{1e3 * hi / cfg.bitrate:.2f} ms on classic CAN (or CAN FD, two buses, or a loop "
+            "closed on the leg computer: docs/hardware.md)"
+        )
     return load
 
 
@@ -197,6 +212,7 @@ def check_bus_load(cfg: CanConfig, period: float) -> float:
 def _od():
     import canopen
     from canopen.objectdictionary import ODArray, ODRecord, ODVariable
+
     return canopen.objectdictionary, ODVariable, ODRecord, ODArray
 
 
@@ -222,8 +238,18 @@ def _pdo_records(od, kind: str, number: int, cob_id: int, mapping: list[tuple[in
     mp.add_member(_var(od_mod, ODVariable, "Number of entries", mp.index, 0, od_mod.UNSIGNED8, "rw", len(mapping)))
     for k in range(1, 9):
         idx, sub, bits = mapping[k - 1] if k <= len(mapping) else (0, 0, 0)
-        mp.add_member(_var(od_mod, ODVariable, f"Mapped object {k}", mp.index, k, od_mod.UNSIGNED32, "rw",
-                           (idx << 16) | (sub << 8) | bits))
+        mp.add_member(
+            _var(
+                od_mod,
+                ODVariable,
+                f"Mapped object {k}",
+                mp.index,
+                k,
+                od_mod.UNSIGNED32,
+                "rw",
+                (idx << 16) | (sub << 8) | bits,
+            )
+        )
     od.add_object(mp)
 
 
@@ -231,8 +257,9 @@ def _common(od, node_id: int, cfg: CanConfig) -> None:
     od_mod, ODVariable, ODRecord, ODArray = _od()
     od.add_object(_var(od_mod, ODVariable, "Device type", 0x1000, 0, od_mod.UNSIGNED32, "ro", 0x00020192))
     od.add_object(_var(od_mod, ODVariable, "Error register", 0x1001, 0, od_mod.UNSIGNED8, "ro", 0))
-    od.add_object(_var(od_mod, ODVariable, "Producer heartbeat time", 0x1017, 0, od_mod.UNSIGNED16, "rw",
-                       cfg.heartbeat_ms))
+    od.add_object(
+        _var(od_mod, ODVariable, "Producer heartbeat time", 0x1017, 0, od_mod.UNSIGNED16, "rw", cfg.heartbeat_ms)
+    )
     hb = ODArray("Consumer heartbeat time", 0x1016)
     hb.add_member(_var(od_mod, ODVariable, "Number of entries", 0x1016, 0, od_mod.UNSIGNED8, "ro", 1))
     hb.add_member(_var(od_mod, ODVariable, "Consumer heartbeat time 1", 0x1016, 1, od_mod.UNSIGNED32, "rw", 0))
@@ -245,18 +272,30 @@ def leg_drive_od(node_id: int, cfg: CanConfig):
     od_mod, ODVariable, _, _ = _od()
     od = od_mod.ObjectDictionary()
     _common(od, node_id, cfg)
-    for name, index, dt, access in (("Controlword", CONTROLWORD, od_mod.UNSIGNED16, "rw"),
-                                    ("Statusword", STATUSWORD, od_mod.UNSIGNED16, "ro"),
-                                    ("Error code", ERROR_CODE, od_mod.UNSIGNED16, "ro"),
-                                    ("Quick stop option code", QUICK_STOP_OPTION, od_mod.INTEGER16, "rw"),
-                                    ("Modes of operation", MODES_OF_OPERATION, od_mod.INTEGER8, "rw"),
-                                    ("Modes of operation display", MODES_DISPLAY, od_mod.INTEGER8, "ro"),
-                                    ("Position actual value", POSITION_ACTUAL, od_mod.INTEGER32, "ro"),
-                                    ("Velocity actual value", VELOCITY_ACTUAL, od_mod.INTEGER32, "ro"),
-                                    ("Target velocity", TARGET_VELOCITY, od_mod.INTEGER32, "rw"),
-                                    ("Foot force", cfg.force_object, od_mod.INTEGER32, "ro")):
-        od.add_object(_var(od_mod, ODVariable, name, index, 0, dt, access,
-                           cfg.quick_stop_option if index == QUICK_STOP_OPTION else 0))
+    for name, index, dt, access in (
+        ("Controlword", CONTROLWORD, od_mod.UNSIGNED16, "rw"),
+        ("Statusword", STATUSWORD, od_mod.UNSIGNED16, "ro"),
+        ("Error code", ERROR_CODE, od_mod.UNSIGNED16, "ro"),
+        ("Quick stop option code", QUICK_STOP_OPTION, od_mod.INTEGER16, "rw"),
+        ("Modes of operation", MODES_OF_OPERATION, od_mod.INTEGER8, "rw"),
+        ("Modes of operation display", MODES_DISPLAY, od_mod.INTEGER8, "ro"),
+        ("Position actual value", POSITION_ACTUAL, od_mod.INTEGER32, "ro"),
+        ("Velocity actual value", VELOCITY_ACTUAL, od_mod.INTEGER32, "ro"),
+        ("Target velocity", TARGET_VELOCITY, od_mod.INTEGER32, "rw"),
+        ("Foot force", cfg.force_object, od_mod.INTEGER32, "ro"),
+    ):
+        od.add_object(
+            _var(
+                od_mod,
+                ODVariable,
+                name,
+                index,
+                0,
+                dt,
+                access,
+                cfg.quick_stop_option if index == QUICK_STOP_OPTION else 0,
+            )
+        )
     _pdo_records(od, "rpdo", 1, 0x200 + node_id, [(CONTROLWORD, 0, 16), (TARGET_VELOCITY, 0, 32)])
     _pdo_records(od, "tpdo", 1, 0x180 + node_id, [(STATUSWORD, 0, 16), (VELOCITY_ACTUAL, 0, 32)])
     _pdo_records(od, "tpdo", 2, 0x280 + node_id, [(POSITION_ACTUAL, 0, 32), (cfg.force_object, 0, 32)])
@@ -265,7 +304,7 @@ def leg_drive_od(node_id: int, cfg: CanConfig):
 
 #: the IMU's TPDOs 1…4, each a group of readings
 IMU_FIELDS = (("roll", "pitch"), ("roll_rate", "pitch_rate"), ("height", "speed"), ("f_x", "f_y", "f_z"))
-IMU_BITS = {"f_x": 16, "f_y": 16, "f_z": 16}   # the rest are INTEGER32
+IMU_BITS = {"f_x": 16, "f_y": 16, "f_z": 16}  # the rest are INTEGER32
 ACCELEROMETER = ("f_x", "f_y", "f_z")
 
 
@@ -279,6 +318,11 @@ def imu_od(cfg: CanConfig):
         datatype = od_mod.INTEGER16 if IMU_BITS.get(name) == 16 else od_mod.INTEGER32
         od.add_object(_var(od_mod, ODVariable, name, getattr(objs, name), 0, datatype, "ro", 0))
     for k, group in enumerate(IMU_FIELDS, start=1):
-        _pdo_records(od, "tpdo", k, (0x80 + 0x100 * k) + cfg.imu_node_id,
-                     [(getattr(objs, n), 0, IMU_BITS.get(n, 32)) for n in group])
+        _pdo_records(
+            od,
+            "tpdo",
+            k,
+            (0x80 + 0x100 * k) + cfg.imu_node_id,
+            [(getattr(objs, n), 0, IMU_BITS.get(n, 32)) for n in group],
+        )
     return od

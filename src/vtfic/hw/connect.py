@@ -38,36 +38,50 @@ def read_key(path: Path):
     """The :class:`~vtfic.hw.protocol.Auth` of a key file: its bytes (trailing white space dropped), at least
     :data:`MIN_KEY_BYTES`; e.g. ``head -c 32 /dev/urandom | base64 > robot.key``."""
     from .protocol import Auth
+
     try:
         key = Path(path).read_bytes().rstrip()
     except OSError as exc:
         raise ConfigError(f"--key = {str(path)!r}: cannot read it ({exc.strerror or exc})") from None
     if len(key) < MIN_KEY_BYTES:
-        raise ConfigError(f"--key = {str(path)!r}: {len(key)} bytes, must be at least {MIN_KEY_BYTES} "
-                          "(e.g. head -c 32 /dev/urandom | base64 > robot.key)")
+        raise ConfigError(
+            f"--key = {str(path)!r}: {len(key)} bytes, must be at least {MIN_KEY_BYTES} "
+            "(e.g. head -c 32 /dev/urandom | base64 > robot.key)"
+        )
     if Path(path).stat().st_mode & 0o077:
         print(f"warning: --key {path}: others may read it (chmod 600 {path})", file=sys.stderr)
     return Auth(key)
 
 
-def udp_link(bind: tuple[str, int] = ("127.0.0.1", 0), peer: tuple[str, int] | None = None,
-             key: Path | None = None, insecure: bool = False, option: str = "--hw"):
+def udp_link(
+    bind: tuple[str, int] = ("127.0.0.1", 0),
+    peer: tuple[str, int] | None = None,
+    key: Path | None = None,
+    insecure: bool = False,
+    option: str = "--hw",
+):
     """A :class:`~vtfic.hw.transport.Link` on UDP under the address policy (module docstring)."""
     from .protocol import ProtocolError
     from .transport import Link, UdpTransport, is_loopback
+
     try:
         remote = [host for host in (bind[0], peer[0] if peer else None) if host and not is_loopback(host)]
     except ProtocolError as exc:
         raise ConfigError(f"{option}: {exc}") from None
     if peer is not None and not is_loopback(peer[0]) and bind[0] == "127.0.0.1":
-        bind = ("0.0.0.0", bind[1])   # a robot elsewhere is reached from this machine's network address
+        bind = ("0.0.0.0", bind[1])  # a robot elsewhere is reached from this machine's network address
     auth = None if key is None else read_key(key)
     if remote and auth is None:
         if not insecure:
-            raise ConfigError(f"{option}: {remote[0]} is not a loopback address, so the frames must be "
-                              "authenticated: give --key FILE (the same file on both sides), or --insecure")
-        print(f"warning: {option} {remote[0]} with --insecure: anyone on that network can send this side "
-              "well-formed frames, commands to the legs included", file=sys.stderr)
+            raise ConfigError(
+                f"{option}: {remote[0]} is not a loopback address, so the frames must be "
+                "authenticated: give --key FILE (the same file on both sides), or --insecure"
+            )
+        print(
+            f"warning: {option} {remote[0]} with --insecure: anyone on that network can send this side "
+            "well-formed frames, commands to the legs included",
+            file=sys.stderr,
+        )
     try:
         return Link(UdpTransport(bind, peer, allow_remote=bool(remote)), auth=auth)
     except (ProtocolError, OSError) as exc:
@@ -75,8 +89,9 @@ def udp_link(bind: tuple[str, int] = ("127.0.0.1", 0), peer: tuple[str, int] | N
 
 
 @contextmanager
-def hardware(url: str, realtime: bool = False, hw_config: Path | None = None, key: Path | None = None,
-             insecure: bool = False):
+def hardware(
+    url: str, realtime: bool = False, hw_config: Path | None = None, key: Path | None = None, insecure: bool = False
+):
     """A factory ``resolved → plant`` for :func:`vtfic.hw.lockstep.run_against`; what it opened is closed
     on exit.  ``key``, ``insecure``: the UDP link's (:func:`udp_link`)."""
     if hw_config is not None and not url.startswith("canopen"):
@@ -86,6 +101,7 @@ def hardware(url: str, realtime: bool = False, hw_config: Path | None = None, ke
     opened = []
     if url.startswith("udp://"):
         from .lockstep import HostPlant
+
         link = udp_link(peer=udp_address(url), key=key, insecure=insecure)
         opened.append(link)
 
@@ -94,12 +110,14 @@ def hardware(url: str, realtime: bool = False, hw_config: Path | None = None, ke
     elif url.startswith("canopen"):
         from . import cia402
         from .canopen_plant import CanopenPlant, parse_url
+
         scheme, channel = parse_url(url)
         cfg = cia402.load_config(hw_config)
 
         def make(r):
             if scheme == "canopen+virtual":
                 from .can_sim import VirtualRobot
+
                 opened.append(VirtualRobot(r.scenario, cfg, channel))
                 return CanopenPlant(r, cfg, channel, "virtual", realtime)
             cia402.check_bus_load(cfg, r.params.period)
@@ -119,11 +137,15 @@ def spawn_fake(sets: list[str], mode: str, tmp: Path, env: dict | None = None):
     import os
     import subprocess
     import time
+
     port_file = Path(tmp) / "port"
     port_file.unlink(missing_ok=True)
-    fake = subprocess.Popen([sys.executable, "-m", "vtfic.cli", "fake-hw", *sets, f"--{mode}", "--port-file",
-                             str(port_file)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            env=None if env is None else {**os.environ, **env})
+    fake = subprocess.Popen(
+        [sys.executable, "-m", "vtfic.cli", "fake-hw", *sets, f"--{mode}", "--port-file", str(port_file)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env=None if env is None else {**os.environ, **env},
+    )
     while not port_file.exists() and fake.poll() is None:
         time.sleep(0.05)
     if not port_file.exists():

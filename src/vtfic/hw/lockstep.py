@@ -42,8 +42,8 @@ LINK_FAULTS = {"packet-loss", "packet-delay", "jitter"}
 STATUS_ENABLED = 0x27  # CiA 402 "operation enabled"
 
 
-MISMATCH_WAIT_S = 2.0   # [s] after a configuration mismatch: how long a side waits for the peer's values
-HELLO_REPEAT_S = 0.25   # [s] the host repeats its Hello this often until it is answered
+MISMATCH_WAIT_S = 2.0  # [s] after a configuration mismatch: how long a side waits for the peer's values
+HELLO_REPEAT_S = 0.25  # [s] the host repeats its Hello this often until it is answered
 
 
 def config_data(scenario) -> dict:
@@ -73,10 +73,10 @@ class Greeting:
         self.hash = _digest(self.data)
         self.sections = sorted(self.data)
         if len(self.sections) > p.MAX_SECTIONS:
-            raise p.ProtocolError(f"the configuration has {len(self.sections)} sections, Hello carries at most "
-                                  f"{p.MAX_SECTIONS}")
-        self.digests = [int.from_bytes(_digest(self.data[name])[:4], "little")
-                        for name in self.sections]
+            raise p.ProtocolError(
+                f"the configuration has {len(self.sections)} sections, Hello carries at most {p.MAX_SECTIONS}"
+            )
+        self.digests = [int.from_bytes(_digest(self.data[name])[:4], "little") for name in self.sections]
 
     def opening(self) -> p.Hello:
         """The host's first Hello, with a fresh session nonce."""
@@ -90,9 +90,16 @@ class Greeting:
         link = self.link
         digests = tuple(self.digests) + (0,) * (p.MAX_SECTIONS - len(self.digests))
         # link.nonce: drawn by open_session (opening) or on the peer's opening Hello (greet) before any Hello
-        return p.Hello(p.VERSION, p.OLDEST, self.role, len(self.sections), self.hash, cast(bytes, link.nonce),
-                       link.peer_nonce if link.peer_nonce is not None and self.role != ROLE_HOST else NO_NONCE,
-                       digests)
+        return p.Hello(
+            p.VERSION,
+            p.OLDEST,
+            self.role,
+            len(self.sections),
+            self.hash,
+            cast(bytes, link.nonce),
+            link.peer_nonce if link.peer_nonce is not None and self.role != ROLE_HOST else NO_NONCE,
+            digests,
+        )
 
     def differing(self, hello: p.Hello) -> list[str]:
         """The sections whose digests differ (all of them when the peer has other sections)."""
@@ -114,8 +121,7 @@ class Greeting:
                 current = {}
             current[key] = value
         chunks.append(current)
-        return [p.ConfigValues(json.dumps({"values": c, "final": k == len(chunks) - 1}))
-                for k, c in enumerate(chunks)]
+        return [p.ConfigValues(json.dumps({"values": c, "final": k == len(chunks) - 1})) for k, c in enumerate(chunks)]
 
     def refuse(self, hello: p.Hello, peer: str, pending: Sequence[p.Frame] = ()) -> p.ProtocolError:
         """After a Hello with another configuration hash: send our values of the differing sections, take the
@@ -135,20 +141,26 @@ class Greeting:
                         values = chunk["values"]
                         final = final or chunk["final"] is True
                     except (ValueError, KeyError, TypeError):
-                        continue   # not ours to trust: the keys below say what could be compared
+                        continue  # not ours to trust: the keys below say what could be compared
                     if isinstance(values, dict):
                         theirs.update((k, v) for k, v in values.items() if isinstance(k, str))
             batch = []
-        advice = ("give both sides the same scenario and --set keys; the controller and its options may differ")
+        advice = "give both sides the same scenario and --set keys; the controller and its options may differ"
         if not theirs:
-            return p.ProtocolError(f"Hello: the configuration differs from the {peer}'s in {', '.join(sections)} "
-                                   f"(it sent no values); {advice}")
+            return p.ProtocolError(
+                f"Hello: the configuration differs from the {peer}'s in {', '.join(sections)} "
+                f"(it sent no values); {advice}"
+            )
         ours = flat({name: self.data[name] for name in sections})
-        lines = [f"{key} = {json.dumps(ours.get(key))} here, {json.dumps(theirs.get(key))} at the {peer}"
-                 for key in sorted(set(ours) | set(theirs)) if ours.get(key, ()) != theirs.get(key, ())]
+        lines = [
+            f"{key} = {json.dumps(ours.get(key))} here, {json.dumps(theirs.get(key))} at the {peer}"
+            for key in sorted(set(ours) | set(theirs))
+            if ours.get(key, ()) != theirs.get(key, ())
+        ]
         shown = "; ".join(lines[:8]) + (f"; and {len(lines) - 8} more" if len(lines) > 8 else "")
-        return p.ProtocolError(f"Hello: the configuration differs from the {peer}'s: {shown or ', '.join(sections)}; "
-                               f"{advice}")
+        return p.ProtocolError(
+            f"Hello: the configuration differs from the {peer}'s: {shown or ', '.join(sections)}; {advice}"
+        )
 
 
 def _states(m: Measurement) -> list[tuple[p.Message, int]]:
@@ -156,39 +168,63 @@ def _states(m: Measurement) -> list[tuple[p.Message, int]]:
     out: list[tuple[p.Message, int]] = []
     for j in range(6):
         force = float(m.force[j])
-        out.append((p.LegState(force, float(m.foot_height[j]), float(m.foot_velocity[j]), (0.0,) * 6, (0.0,) * 6,
-                               (STATUS_ENABLED,) * 6, 0, int(force > 0.0)), j))
+        out.append(
+            (
+                p.LegState(
+                    force,
+                    float(m.foot_height[j]),
+                    float(m.foot_velocity[j]),
+                    (0.0,) * 6,
+                    (0.0,) * 6,
+                    (STATUS_ENABLED,) * 6,
+                    0,
+                    int(force > 0.0),
+                ),
+                j,
+            )
+        )
     f = m.specific_force
     measured = f is not None and bool(np.all(np.isfinite(f)))
     # a six-leg plant (the fake serves no other) reports its attitude and height; f is not None when measured
-    out.append((p.BodyState(float(cast(float, m.roll)), float(cast(float, m.pitch)), float(m.roll_rate or 0.0),
-                            float(m.pitch_rate or 0.0), float(cast(float, m.body_height)), float(m.speed),
-                            tuple(float(v) for v in np.reshape(cast(np.ndarray, f), 3)) if measured
-                            else (0.0, 0.0, 0.0),
-                            int(measured)), p.BODY_LEG))
+    out.append(
+        (
+            p.BodyState(
+                float(cast(float, m.roll)),
+                float(cast(float, m.pitch)),
+                float(m.roll_rate or 0.0),
+                float(m.pitch_rate or 0.0),
+                float(cast(float, m.body_height)),
+                float(m.speed),
+                tuple(float(v) for v in np.reshape(cast(np.ndarray, f), 3)) if measured else (0.0, 0.0, 0.0),
+                int(measured),
+            ),
+            p.BODY_LEG,
+        )
+    )
     return out
 
 
 class FakeHardware:
     """A scenario's six-leg plant served over a link, one period per round of commands."""
 
-    answered: int   # the command rounds answered in real time: set by serve_realtime (vtfic.hw.realtime)
+    answered: int  # the command rounds answered in real time: set by serve_realtime (vtfic.hw.realtime)
 
     def __init__(self, scenario, link: Link, plant_kind: str | None = None, log=None):
         from ..sim.scenario import build
+
         built = build(scenario, plant_kind)
         if len(built.plant.leg_names) != 6:
             raise p.ProtocolError(f"the fake hardware serves a six-leg plant, not {built.scenario.plant.kind!r}")
         self.plant, self.resolved, self.link = built.plant, built.resolved, link
-        self.injector = built.faults   # the scenario's faults: the fake injects them, never the host
+        self.injector = built.faults  # the scenario's faults: the fake injects them, never the host
         self.greeting = Greeting(scenario, ROLE_FAKE, link)
         self._greeted_nonce: bytes | None = None
         self._first_sent: Measurement | None = None
-        self.commanded = False   # a command has come since the last greeting
+        self.commanded = False  # a command has come since the last greeting
         self.period = self.resolved.params.period
         self.periods = int(round(self.resolved.duration / self.period))
         self.steps = 0
-        self.plant.reset()   # load the compiled kernels now: a first call later would stall the clock
+        self.plant.reset()  # load the compiled kernels now: a first call later would stall the clock
         self.plant.step(Command(np.zeros(6), np.zeros(6), np.zeros(6)), self.period)
         self.log = None if log is None else _FakeRows(self, log)
 
@@ -238,6 +274,7 @@ class FakeHardware:
     def serve_realtime(self, **kw) -> str:
         """The plant on its own clock with the leg-side watchdog (:func:`vtfic.hw.realtime.serve_realtime`)."""
         from .realtime import serve_realtime
+
         return serve_realtime(self, **kw)
 
     def serve(self, silence: float = 10.0, first_contact: float = 120.0) -> str:
@@ -246,8 +283,11 @@ class FakeHardware:
         link_faults = sorted({f.kind for f in (self.injector.faults if self.injector else [])} & LINK_FAULTS)
         if link_faults:
             from ..validation import ConfigError
-            raise ConfigError(f"faults: {', '.join(link_faults)} act on timing and packets; in lockstep every "
-                              "period waits for its answer, so they need fake-hw --realtime")
+
+            raise ConfigError(
+                f"faults: {', '.join(link_faults)} act on timing and packets; in lockstep every "
+                "period waits for its answer, so they need fake-hw --realtime"
+            )
         pending: dict[int, p.LegCommand] = {}
         started = False
         now = 0.0
@@ -260,7 +300,7 @@ class FakeHardware:
                 msg = frame.message
                 if isinstance(msg, p.Hello):
                     first = self.greet(msg)
-                    if first is not None:   # a new session: nothing of an earlier one's round counts
+                    if first is not None:  # a new session: nothing of an earlier one's round counts
                         now, started = first.time, True
                         pending.clear()
                 elif isinstance(msg, p.Heartbeat) and msg.state == p.GOODBYE:
@@ -270,10 +310,12 @@ class FakeHardware:
                     pending[frame.header.leg] = msg
                     if len(pending) == 6:
                         cmds = [pending[j] for j in range(6)]
-                        command = Command(velocity=np.array([c.velocity for c in cmds]),
-                                          position=np.array([c.position for c in cmds]),
-                                          acceleration=np.array([c.acceleration for c in cmds]),
-                                          stop=any(c.mode == p.MODE_QUICK_STOP for c in cmds))
+                        command = Command(
+                            velocity=np.array([c.velocity for c in cmds]),
+                            position=np.array([c.position for c in cmds]),
+                            acceleration=np.array([c.acceleration for c in cmds]),
+                            stop=any(c.mode == p.MODE_QUICK_STOP for c in cmds),
+                        )
                         pending.clear()
                         m = self.advance(command, self.period, now)
                         now += self.period
@@ -290,7 +332,8 @@ class _FakeRows:
 
     def __init__(self, fake: FakeHardware, log):
         from ..mcap_log import ROW_LEG
-        n = fake.periods + int(2.0 / fake.period) + 2   # the run, and the margin a real-time fake may serve
+
+        n = fake.periods + int(2.0 / fake.period) + 2  # the run, and the margin a real-time fake may serve
         self.log, self.fake, self.n, self.k = log, fake, n, 0
         self.time = log.allocate("time", (n,))
         self.rows = {f: log.allocate(f, (n, 6)) for f in ROW_LEG}
@@ -318,7 +361,8 @@ class _FakeRows:
 
     def finish(self) -> object | None:
         from types import SimpleNamespace
-        done = SimpleNamespace(time=self.time[:self.k], counters={"periods": self.k})
+
+        done = SimpleNamespace(time=self.time[: self.k], counters={"periods": self.k})
         return self.log.finish(done, {"link": self.fake.link.counters})
 
 
@@ -328,7 +372,7 @@ class HostPlant(HardwarePlant):
     def __init__(self, link: Link, resolved, deadline: float = 5.0, realtime: bool = False):
         super().__init__(resolved, realtime)
         self.link = link
-        self.deadline = deadline                      # [s] a measurement may take before it counts as missed
+        self.deadline = deadline  # [s] a measurement may take before it counts as missed
         self.greeting = Greeting(resolved.scenario, ROLE_HOST, link)
         self.missed = 0
         self.stale_answers = 0
@@ -343,7 +387,7 @@ class HostPlant(HardwarePlant):
         complete: tuple[dict, p.BodyState] | None = None
         polled = False
         while complete is None and (not polled or time.monotonic() < end):
-            polled = True   # a deadline already passed still takes what has arrived
+            polled = True  # a deadline already passed still takes what has arrived
             frames = self.link.receive(end)
             for k, frame in enumerate(frames):
                 msg = frame.message
@@ -352,26 +396,36 @@ class HostPlant(HardwarePlant):
                     continue
                 if isinstance(msg, p.LegState) and 0 <= frame.header.leg < 6:
                     legs[frame.header.leg] = msg
-                elif isinstance(msg, p.BodyState):   # the last frame of a cycle: the set is whole or dropped
+                elif isinstance(msg, p.BodyState):  # the last frame of a cycle: the set is whole or dropped
                     if len(legs) == 6:
-                        complete = (legs, msg)       # a newer whole set in the same batch replaces it
+                        complete = (legs, msg)  # a newer whole set in the same batch replaces it
                     legs = {}
-                elif isinstance(msg, p.Hello):   # the answer to ours (the link drops any other)
+                elif isinstance(msg, p.Hello):  # the answer to ours (the link drops any other)
                     p.negotiate(msg)
                     if msg.config_hash != self.greeting.hash:
-                        raise self.greeting.refuse(msg, "robot", frames[k + 1:])
+                        raise self.greeting.refuse(msg, "robot", frames[k + 1 :])
                     if self.resolved.scenario.faults and msg.role != ROLE_FAKE:
-                        raise p.ProtocolError("the scenario injects faults (faults:), and only the fake hardware "
-                                              f"injects them; the peer is role {msg.role}, not the fake")
+                        raise p.ProtocolError(
+                            "the scenario injects faults (faults:), and only the fake hardware "
+                            f"injects them; the peer is role {msg.role}, not the fake"
+                        )
         if complete is None:
             return None
         legs, body = complete
         ls = [legs[j] for j in range(6)]
-        return Measurement(force=np.array([s.force for s in ls]), foot_height=np.array([s.foot_position for s in ls]),
-                           foot_velocity=np.array([s.foot_velocity for s in ls]), speed=body.speed,
-                           time=self.t, body_height=body.height, pitch=body.pitch, roll=body.roll,
-                           pitch_rate=body.pitch_rate, roll_rate=body.roll_rate,
-                           specific_force=np.array(body.specific_force) if body.accelerometer else None)
+        return Measurement(
+            force=np.array([s.force for s in ls]),
+            foot_height=np.array([s.foot_position for s in ls]),
+            foot_velocity=np.array([s.foot_velocity for s in ls]),
+            speed=body.speed,
+            time=self.t,
+            body_height=body.height,
+            pitch=body.pitch,
+            roll=body.roll,
+            pitch_rate=body.pitch_rate,
+            roll_rate=body.roll_rate,
+            specific_force=np.array(body.specific_force) if body.accelerometer else None,
+        )
 
     def reset(self) -> Measurement:
         """The handshake and the first measurement.  The Hello is sent again every :data:`HELLO_REPEAT_S`
@@ -405,18 +459,21 @@ class HostPlant(HardwarePlant):
         end = self.answer_due(period)
         since = self.link.sequence
         for j in range(6):
-            self.link.send(p.LegCommand(mode, float(v[j]), float(x[j]), float(a[j]), limit, 10 * period),
-                           leg=j, flags=p.FLAG_ENABLE)
+            self.link.send(
+                p.LegCommand(mode, float(v[j]), float(x[j]), float(a[j]), limit, 10 * period),
+                leg=j,
+                flags=p.FLAG_ENABLE,
+            )
         self.steps += 1
         self.t = self.steps * period
         m = self._collect(end, since)
         self.hold_stop(stop, m is not None)
-        if m is None:   # missed: the last measurement again, with its old time stamp (a stale sample)
+        if m is None:  # missed: the last measurement again, with its old time stamp (a stale sample)
             self.missed += 1
             if self.pacer is not None:
                 self.pacer.missed += 1
                 self.pacer.returned()
-            return cast(Measurement, self._meas)   # set by reset(), which comes first (the plant protocol)
+            return cast(Measurement, self._meas)  # set by reset(), which comes first (the plant protocol)
         self._advance_odometry(m, period)
         self._meas = m
         if self.pacer is not None:
@@ -428,13 +485,15 @@ class HostPlant(HardwarePlant):
         measurements and the stale answers) and the ``timing`` block (:meth:`Pacer.timing
         <vtfic.hw.realtime.Pacer.timing>`, or only ``realtime: false`` when not in real time)."""
         timing = self.pacer.timing() if self.pacer is not None else {"realtime": False}
-        return {"link": {**self.link.counters, "missed_measurements": self.missed,
-                         "stale_answers": self.stale_answers}, "timing": timing}
+        return {
+            "link": {**self.link.counters, "missed_measurements": self.missed, "stale_answers": self.stale_answers},
+            "timing": timing,
+        }
 
     def close(self) -> None:
         """Say goodbye (``Heartbeat`` state :data:`~vtfic.hw.protocol.GOODBYE`; with a key only within a session)
         and close the pacer (scheduler and garbage collector restored); the link itself is not closed."""
-        if self.link.auth is None or self.link.auth.in_session:   # nothing is sent outside a session
+        if self.link.auth is None or self.link.auth.in_session:  # nothing is sent outside a session
             self.link.send(p.Heartbeat(p.GOODBYE))
         if self.pacer is not None:
             self.pacer.close()
@@ -442,8 +501,18 @@ class HostPlant(HardwarePlant):
 
 def _warm_up(controller) -> None:
     """Load the controller's compiled kernels (a first call takes a few 100 ms), then reset it."""
-    m = Measurement(force=np.full(6, 600.0), foot_height=np.full(6, -1.0), foot_velocity=np.zeros(6), speed=1.0,
-                    time=0.0, body_height=0.0, pitch=0.0, roll=0.0, pitch_rate=0.0, roll_rate=0.0)
+    m = Measurement(
+        force=np.full(6, 600.0),
+        foot_height=np.full(6, -1.0),
+        foot_velocity=np.zeros(6),
+        speed=1.0,
+        time=0.0,
+        body_height=0.0,
+        pitch=0.0,
+        roll=0.0,
+        pitch_rate=0.0,
+        roll_rate=0.0,
+    )
     controller.reset(m)
     controller.step(m)
 
@@ -467,16 +536,17 @@ def run_against(scenario, make_plant, observer=None, linger: float | None = None
     from ..sim.runner import simulate
     from ..sim.scenario import Built, controller_for, resolve
     from .plant import operator_stop
-    r, controller = controller_for(resolve(scenario))   # the facts of the scenario's six-leg plant
-    _warm_up(controller)   # before the first exchange: the leg side's clock starts with it
+
+    r, controller = controller_for(resolve(scenario))  # the facts of the scenario's six-leg plant
+    _warm_up(controller)  # before the first exchange: the leg side's clock starts with it
     plant = make_plant(r)
     if linger is not None:
         plant.linger = linger
     try:
         with operator_stop(plant):
-            result = simulate(plant, controller, r.duration, r.target, observer=observer)   # closes the plant
+            result = simulate(plant, controller, r.duration, r.target, observer=observer)  # closes the plant
     except BaseException:
-        plant.close()   # the far side learns that the host is gone; buses and clocks are released
+        plant.close()  # the far side learns that the host is gone; buses and clocks are released
         raise
     run = measure_run(Built(plant, controller, r), result)
     stopped = np.nonzero((result.signals["mode"] == STOP).any(axis=1))[0]

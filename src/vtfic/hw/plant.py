@@ -27,8 +27,8 @@ from typing import cast
 from ..interfaces import LEGS, Measurement, leg_positions
 from ..plants.base import PlantBase, PlantFaults
 
-STOP_LINGER_S = 0.5   # [s] a lost link's stop is held this long (wall clock), then the run ends
-ANSWER_WITHIN = 0.8   # real time: the robot's answer is due within this fraction of the period
+STOP_LINGER_S = 0.5  # [s] a lost link's stop is held this long (wall clock), then the run ends
+ANSWER_WITHIN = 0.8  # real time: the robot's answer is due within this fraction of the period
 SILENT_WAIT_S = 0.005  # [s] not real time: the wait for a measurement once the robot has missed a whole deadline
 
 
@@ -39,11 +39,13 @@ class HardwarePlant(PlantBase):
 
     def __init__(self, resolved, realtime: bool = False):
         from ..terrain.field import LegSampler
+
         self.resolved = resolved
-        self.period = self.dt = resolved.params.period   # one exchange per control period
+        self.period = self.dt = resolved.params.period  # one exchange per control period
         self.pacer = None
-        if realtime:   # each period starts on the clock; its measurement must arrive before the next one
+        if realtime:  # each period starts on the clock; its measurement must arrive before the next one
             from .realtime import Pacer
+
             self.pacer = Pacer(self.period)
         sc = resolved.scenario
         self.k_e = resolved.k_e
@@ -54,12 +56,12 @@ class HardwarePlant(PlantBase):
         self.t = 0.0
         self._meas: Measurement | None = None
         self.linger = STOP_LINGER_S
-        self.silent = 0                       # control periods without a measurement, in a row
-        self.ended: dict | None = None     # why the run ends early (the runner reads it), or None
+        self.silent = 0  # control periods without a measurement, in a row
+        self.ended: dict | None = None  # why the run ends early (the runner reads it), or None
         self._stop_wall: float | None = None
         self._stop_t = 0.0
-        self.interrupted: tuple[float, float] | None = None   # an operator's stop: (wall clock, host time)
-        self.announce = False   # say on stderr, after the first exchange, that the run is live (operator_stop)
+        self.interrupted: tuple[float, float] | None = None  # an operator's stop: (wall clock, host time)
+        self.announce = False  # say on stderr, after the first exchange, that the run is live (operator_stop)
 
     def interrupt(self) -> None:
         """The operator's stop (the first Ctrl-C): every leg quick-stops from the next period on."""
@@ -77,13 +79,18 @@ class HardwarePlant(PlantBase):
         self.silent = 0 if fresh else self.silent + 1
         if self.announce:
             self.announce = False
-            print("the hardware run is live: Ctrl-C stops the robot, a second Ctrl-C quits at once",
-                  file=sys.stderr, flush=True)
+            print(
+                "the hardware run is live: Ctrl-C stops the robot, a second Ctrl-C quits at once",
+                file=sys.stderr,
+                flush=True,
+            )
         if self.interrupted is not None:
             wall, t = self.interrupted
             if time.monotonic() - wall >= self.linger:
-                self.ended = {"reason": f"operator stop (Ctrl-C): every leg quick-stopped, held {self.linger:g} s",
-                              "time_s": t}
+                self.ended = {
+                    "reason": f"operator stop (Ctrl-C): every leg quick-stopped, held {self.linger:g} s",
+                    "time_s": t,
+                }
             return
         if not (stop and self.silent):
             self._stop_wall = None
@@ -92,8 +99,11 @@ class HardwarePlant(PlantBase):
         if self._stop_wall is None:
             self._stop_wall, self._stop_t = now, self.t
         elif now - self._stop_wall >= self.linger:
-            self.ended = {"reason": f"link lost: no measurement for {self.silent} periods; the robot's stop was "
-                                    f"held {self.linger:g} s", "time_s": self._stop_t}
+            self.ended = {
+                "reason": f"link lost: no measurement for {self.silent} periods; the robot's stop was "
+                f"held {self.linger:g} s",
+                "time_s": self._stop_t,
+            }
 
     def answer_due(self, period: float) -> float | None:
         """When this period's measurement is due (``time.monotonic()``), or None for the plant's own deadline.
@@ -119,14 +129,24 @@ class HardwarePlant(PlantBase):
         """The host's view for the logs, per leg (6,) unless noted: foot x [m] from odometry, the terrain height
         under it [m], the foot's height in the world from the last measurement (body height, attitude and the foot
         in the leg frame) [m], and the body's height [m], pitch and roll [rad] (scalars)."""
-        m = cast(Measurement, self._meas)   # set by reset(), which comes first (the plant protocol)
+        m = cast(Measurement, self._meas)  # set by reset(), which comes first (the plant protocol)
         foot_x = self.xb + self.px
         h, _, _ = self.sampler.sample(foot_x)
         # the hardware always reports the body's attitude (HostPlant, CanopenPlant: a float, NaN when missing)
-        world = (m.body_height + self.px * math.sin(cast(float, m.pitch)) + self.py * math.sin(cast(float, m.roll))
-                 + m.foot_height)
-        return {"foot_x": foot_x, "terrain_height": h, "foot_height": world, "body_height": m.body_height,
-                "pitch": m.pitch, "roll": m.roll}
+        world = (
+            m.body_height
+            + self.px * math.sin(cast(float, m.pitch))
+            + self.py * math.sin(cast(float, m.roll))
+            + m.foot_height
+        )
+        return {
+            "foot_x": foot_x,
+            "terrain_height": h,
+            "foot_height": world,
+            "body_height": m.body_height,
+            "pitch": m.pitch,
+            "roll": m.roll,
+        }
 
 
 @contextmanager
@@ -141,8 +161,12 @@ def operator_stop(plant: HardwarePlant):
         if plant.interrupted is not None:
             raise KeyboardInterrupt
         plant.interrupt()
-        print(f"stopping the robot (every leg quick-stops, held {plant.linger:g} s); Ctrl-C again to quit at once",
-              file=sys.stderr, flush=True)
+        print(
+            f"stopping the robot (every leg quick-stops, held {plant.linger:g} s); Ctrl-C again to quit at once",
+            file=sys.stderr,
+            flush=True,
+        )
+
     previous = signal.signal(signal.SIGINT, on_sigint)
     plant.announce = True
     try:

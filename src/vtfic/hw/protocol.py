@@ -40,21 +40,21 @@ from dataclasses import dataclass, fields
 from typing import Any, ClassVar, cast
 
 MAGIC = b"VTFC"
-VERSION = 2              # the newest protocol this side speaks (2: accelerometer, negotiation, tags)
-OLDEST = 2               # the oldest it still accepts: 1 has no accelerometer, so the body monitor is off
-TAG_SIZE = 16            # [bytes] truncated HMAC-SHA256
-MAX_TEXT = 1024          # [bytes] the longest ConfigValues text
+VERSION = 2  # the newest protocol this side speaks (2: accelerometer, negotiation, tags)
+OLDEST = 2  # the oldest it still accepts: 1 has no accelerometer, so the body monitor is off
+TAG_SIZE = 16  # [bytes] truncated HMAC-SHA256
+MAX_TEXT = 1024  # [bytes] the longest ConfigValues text
 HEADER = struct.Struct("<4sBBBBIIQHH")
 TRAILER = struct.Struct("<I")
-HEADER_SIZE, TRAILER_SIZE = HEADER.size, TRAILER.size   # 28, 4
-BODY_LEG = 0xFF          # ``leg`` of a frame that is not about one leg
+HEADER_SIZE, TRAILER_SIZE = HEADER.size, TRAILER.size  # 28, 4
+BODY_LEG = 0xFF  # ``leg`` of a frame that is not about one leg
 LEGS_PER_ROBOT = 6
 
 # flags
-FLAG_ENABLE = 0x01       # the sender's drives are (to be) enabled
-FLAG_ESTOP = 0x02        # an emergency stop is latched at the sender
-FLAG_FAILSAFE = 0x04     # the sender is applying its fail-safe command (watchdog)
-FLAG_TAG = 0x80          # an authentication tag follows the payload
+FLAG_ENABLE = 0x01  # the sender's drives are (to be) enabled
+FLAG_ESTOP = 0x02  # an emergency stop is latched at the sender
+FLAG_FAILSAFE = 0x04  # the sender is applying its fail-safe command (watchdog)
+FLAG_TAG = 0x80  # an authentication tag follows the payload
 
 # LegCommand.mode
 MODE_IDLE, MODE_VELOCITY, MODE_HOLD, MODE_QUICK_STOP = 0, 1, 2, 3
@@ -68,47 +68,50 @@ class ProtocolError(ValueError):
 class LegCommand:
     """The host's command to one leg: velocity-level, with position and acceleration for the drive's
     feed-forward, a velocity limit, and an expiry after which the leg holds."""
+
     TYPE: ClassVar[int] = 1
     FORMAT: ClassVar[str] = "<B3xfffff"
-    mode: int                 # MODE_*
-    velocity: float           # commanded foot velocity Ẋ^c [m/s]
-    position: float           # commanded foot position X^c [m]
-    acceleration: float       # Ẍ^c [m/s²]
-    velocity_limit: float     # [m/s]
-    expiry: float             # [s] after its time stamp the command is stale
+    mode: int  # MODE_*
+    velocity: float  # commanded foot velocity Ẋ^c [m/s]
+    position: float  # commanded foot position X^c [m]
+    acceleration: float  # Ẍ^c [m/s²]
+    velocity_limit: float  # [m/s]
+    expiry: float  # [s] after its time stamp the command is stale
 
 
 @dataclass(frozen=True)
 class LegState:
     """One leg's measurement: foot force and motion, the six cylinders, drive status and faults."""
+
     TYPE: ClassVar[int] = 2
     FORMAT: ClassVar[str] = "<fff6f6f6HIB3x"
-    GROUPS: ClassVar[dict] = {"lengths": 6, "length_rates": 6, "status": 6}   # fields sent as 6 values
-    force: float                      # vertical foot force F^e [N]
-    foot_position: float              # foot height in the leg frame [m]
-    foot_velocity: float              # [m/s]
-    lengths: tuple[float, ...]        # the six cylinder lengths [m]
-    length_rates: tuple[float, ...]   # their velocities [m/s]
-    status: tuple[int, ...]           # the six drives' CiA 402 status words
-    faults: int                       # fault bits (EMCY and watchdog)
-    contact: int                      # 1: the wheel touches the ground
+    GROUPS: ClassVar[dict] = {"lengths": 6, "length_rates": 6, "status": 6}  # fields sent as 6 values
+    force: float  # vertical foot force F^e [N]
+    foot_position: float  # foot height in the leg frame [m]
+    foot_velocity: float  # [m/s]
+    lengths: tuple[float, ...]  # the six cylinder lengths [m]
+    length_rates: tuple[float, ...]  # their velocities [m/s]
+    status: tuple[int, ...]  # the six drives' CiA 402 status words
+    faults: int  # fault bits (EMCY and watchdog)
+    contact: int  # 1: the wheel touches the ground
 
 
 @dataclass(frozen=True)
 class BodyState:
     """The IMU: attitude, rates, height and the accelerometer's specific force; and the forward speed from
     the wheels' odometry (the estimator needs v0, and no other message carries it)."""
+
     TYPE: ClassVar[int] = 3
     FORMAT: ClassVar[str] = "<6f3fB3x"
     GROUPS: ClassVar[dict] = {"specific_force": 3}
-    roll: float               # [rad]
-    pitch: float              # [rad]
-    roll_rate: float          # [rad/s]
-    pitch_rate: float         # [rad/s]
-    height: float             # [m]
-    speed: float              # forward speed [m/s]
-    specific_force: tuple[float, ...]   # (f_x, f_y, f_z) in body axes [m/s²], a − g: ≈ (0, 0, 9.81) at rest
-    accelerometer: int = 1    # 1: specific_force is measured; 0: this robot has none (sent as zeros)
+    roll: float  # [rad]
+    pitch: float  # [rad]
+    roll_rate: float  # [rad/s]
+    pitch_rate: float  # [rad/s]
+    height: float  # [m]
+    speed: float  # forward speed [m/s]
+    specific_force: tuple[float, ...]  # (f_x, f_y, f_z) in body axes [m/s²], a − g: ≈ (0, 0, 9.81) at rest
+    accelerometer: int = 1  # 1: specific_force is measured; 0: this robot has none (sent as zeros)
 
 
 #: ``Heartbeat.state`` 3: the sender has stopped; a host's goodbye (the fake then stops serving)
@@ -118,23 +121,26 @@ GOODBYE = 3
 @dataclass(frozen=True)
 class Heartbeat:
     """The sender's state (type 4, 4-byte payload); :data:`GOODBYE` from the host ends the fake hardware's serving."""
+
     TYPE: ClassVar[int] = 4
     FORMAT: ClassVar[str] = "<B3x"
-    state: int                # the sender's state (0 idle, 1 running, 2 fail-safe, 3 stopped)
+    state: int  # the sender's state (0 idle, 1 running, 2 fail-safe, 3 stopped)
 
 
 @dataclass(frozen=True)
 class EStop:
     """An emergency stop with its ``reason`` (type 5, 4-byte payload); the real-time leg side latches a quick stop on
     it until :class:`Reset`."""
+
     TYPE: ClassVar[int] = 5
     FORMAT: ClassVar[str] = "<B3x"
-    reason: int               # 0 operator, 1 host watchdog, 2 leg watchdog, 3 fault
+    reason: int  # 0 operator, 1 host watchdog, 2 leg watchdog, 3 fault
 
 
 @dataclass(frozen=True)
 class Reset:
     """Clears a latched emergency stop (nothing queued before it is replayed)."""
+
     TYPE: ClassVar[int] = 6
     FORMAT: ClassVar[str] = "<"
 
@@ -149,16 +155,17 @@ class Hello:
 
     The host's ``peer_nonce`` is zeros; the robot's answer echoes the host's nonce there, so a recorded
     answer from an earlier session is told apart (and dropped)."""
+
     TYPE: ClassVar[int] = 7
     FORMAT: ClassVar[str] = "<HHBBxx32s16s16s16I"
     GROUPS: ClassVar[dict] = {"digests": MAX_SECTIONS}
-    protocol: int             # the newest VERSION the sender speaks
-    oldest: int               # the oldest it accepts
-    role: int                 # 0 host, 1 leg computer, 2 fake hardware
-    sections: int             # how many configuration sections ``digests`` covers
-    config_hash: bytes        # 32 bytes
-    nonce: bytes              # 16 random bytes of the sender, new each session
-    peer_nonce: bytes         # the nonce of the Hello this one answers (zeros for the first)
+    protocol: int  # the newest VERSION the sender speaks
+    oldest: int  # the oldest it accepts
+    role: int  # 0 host, 1 leg computer, 2 fake hardware
+    sections: int  # how many configuration sections ``digests`` covers
+    config_hash: bytes  # 32 bytes
+    nonce: bytes  # 16 random bytes of the sender, new each session
+    peer_nonce: bytes  # the nonce of the Hello this one answers (zeros for the first)
     digests: tuple[int, ...]  # the first 4 bytes of each section's SHA-256, sections in sorted order; 0 past them
 
 
@@ -166,14 +173,16 @@ class Hello:
 class ConfigValues:
     """After a configuration mismatch: the sender's resolved values of the sections that differ, as a JSON
     object of dotted key → value (several frames when long; ``final`` marks the last)."""
+
     TYPE: ClassVar[int] = 8
-    FORMAT: ClassVar[str] = ""   # variable: the UTF-8 text, at most MAX_TEXT bytes
+    FORMAT: ClassVar[str] = ""  # variable: the UTF-8 text, at most MAX_TEXT bytes
     text: str
 
 
 Message = LegCommand | LegState | BodyState | Heartbeat | EStop | Reset | Hello | ConfigValues
-MESSAGES: dict[int, type[Message]] = {m.TYPE: m for m in (LegCommand, LegState, BodyState, Heartbeat, EStop, Reset,
-                                                            Hello, ConfigValues)}
+MESSAGES: dict[int, type[Message]] = {
+    m.TYPE: m for m in (LegCommand, LegState, BodyState, Heartbeat, EStop, Reset, Hello, ConfigValues)
+}
 _PAYLOAD = {t: struct.Struct(m.FORMAT) for t, m in MESSAGES.items() if m.FORMAT}
 TEXT_TYPES = {ConfigValues.TYPE}
 
@@ -231,17 +240,19 @@ class Auth:
 class Header:
     """A decoded frame's header fields; the magic, version, payload length and reserved field were checked and
     are not kept."""
+
     type: int
     leg: int
     flags: int
     sequence: int
-    echo: int                 # the last sequence number received from the peer
-    stamp_ns: int             # sender's monotonic clock [ns]
+    echo: int  # the last sequence number received from the peer
+    stamp_ns: int  # sender's monotonic clock [ns]
 
 
 @dataclass(frozen=True)
 class Frame:
     """One accepted frame: its :class:`Header` and its message."""
+
     header: Header
     message: Message
 
@@ -272,7 +283,7 @@ def _unflatten(kind: type, values: tuple) -> Message:
     for f in fields(kind):
         n = groups.get(f.name)
         if n:
-            args.append(tuple(values[k:k + n]))
+            args.append(tuple(values[k : k + n]))
             k += n
         else:
             args.append(values[k])
@@ -280,12 +291,12 @@ def _unflatten(kind: type, values: tuple) -> Message:
     return kind(*args)
 
 
-_BYTES = {"config_hash": 32, "nonce": 16, "peer_nonce": 16}   # Hello's byte fields and their sizes
+_BYTES = {"config_hash": 32, "nonce": 16, "peer_nonce": 16}  # Hello's byte fields and their sizes
 
 
 def _payload(message: Message) -> bytes:
     if message.TYPE in TEXT_TYPES:
-        text = cast(ConfigValues, message).text.encode("utf-8")   # TEXT_TYPES holds only ConfigValues.TYPE
+        text = cast(ConfigValues, message).text.encode("utf-8")  # TEXT_TYPES holds only ConfigValues.TYPE
         if len(text) > MAX_TEXT:
             raise ProtocolError(f"{type(message).__name__}.text: {len(text)} bytes, at most {MAX_TEXT}")
         return text
@@ -303,8 +314,16 @@ def _payload(message: Message) -> bytes:
         raise ProtocolError(f"{type(message).__name__}: {exc}") from None
 
 
-def encode(message: Message, *, sequence: int, echo: int = 0, stamp_ns: int = 0, leg: int = BODY_LEG,
-           flags: int = 0, auth: Auth | None = None) -> bytes:
+def encode(
+    message: Message,
+    *,
+    sequence: int,
+    echo: int = 0,
+    stamp_ns: int = 0,
+    leg: int = BODY_LEG,
+    flags: int = 0,
+    auth: Auth | None = None,
+) -> bytes:
     """One frame, tagged when ``auth`` is given.  Raises :class:`ProtocolError` for a value that cannot be
     sent (non-finite, out of its field's range, a wrong-length byte field, a text too long; with ``auth``,
     anything but a Hello before the session), so nothing unusable ever leaves."""
@@ -313,8 +332,18 @@ def encode(message: Message, *, sequence: int, echo: int = 0, stamp_ns: int = 0,
     payload = _payload(message)
     flags = (flags | FLAG_TAG) if auth is not None else (flags & ~FLAG_TAG)
     try:
-        header = HEADER.pack(MAGIC, VERSION, message.TYPE, leg, flags, sequence & 0xFFFFFFFF,
-                             echo & 0xFFFFFFFF, stamp_ns, len(payload), 0)
+        header = HEADER.pack(
+            MAGIC,
+            VERSION,
+            message.TYPE,
+            leg,
+            flags,
+            sequence & 0xFFFFFFFF,
+            echo & 0xFFFFFFFF,
+            stamp_ns,
+            len(payload),
+            0,
+        )
     except struct.error as exc:
         raise ProtocolError(f"{type(message).__name__}: {exc}") from None
     body = header + payload
@@ -326,8 +355,20 @@ def encode(message: Message, *, sequence: int, echo: int = 0, stamp_ns: int = 0,
     return body + TRAILER.pack(zlib.crc32(body))
 
 
-REJECTIONS = ("truncated", "bad_magic", "bad_version", "bad_type", "bad_length", "bad_crc", "bad_reserved",
-              "non_finite", "bad_text", "no_tag", "bad_tag", "unexpected_tag")
+REJECTIONS = (
+    "truncated",
+    "bad_magic",
+    "bad_version",
+    "bad_type",
+    "bad_length",
+    "bad_crc",
+    "bad_reserved",
+    "non_finite",
+    "bad_text",
+    "no_tag",
+    "bad_tag",
+    "unexpected_tag",
+)
 
 
 class Decoder:
@@ -365,9 +406,10 @@ class Decoder:
         size = HEADER_SIZE + length + tag + TRAILER_SIZE
         if len(data) != size:
             return self._reject(  # type: ignore[func-returns-value]  # None on purpose
-                "truncated" if len(data) < size else "bad_length")
+                "truncated" if len(data) < size else "bad_length"
+            )
         (crc,) = TRAILER.unpack_from(data, size - TRAILER_SIZE)
-        if crc != zlib.crc32(data[:size - TRAILER_SIZE]):
+        if crc != zlib.crc32(data[: size - TRAILER_SIZE]):
             return self._reject("bad_crc")  # type: ignore[func-returns-value]  # None on purpose
         if reserved != 0:
             return self._reject("bad_reserved")  # type: ignore[func-returns-value]  # None on purpose
@@ -377,13 +419,16 @@ class Decoder:
         elif not tag:
             return self._reject("no_tag")  # type: ignore[func-returns-value]  # None on purpose
         else:
-            expected = self.auth.tag(kind, data[:HEADER_SIZE + length], sending=False)
-            if expected is None or not hmac.compare_digest(expected, data[HEADER_SIZE + length:size - TRAILER_SIZE]):
+            expected = self.auth.tag(kind, data[: HEADER_SIZE + length], sending=False)
+            if expected is None or not hmac.compare_digest(expected, data[HEADER_SIZE + length : size - TRAILER_SIZE]):
                 return self._reject("bad_tag")  # type: ignore[func-returns-value]  # None on purpose
         if kind in TEXT_TYPES:
             try:
-                message: Message = cast("type[ConfigValues]", MESSAGES[kind])(   # TEXT_TYPES: ConfigValues only
-                    data[HEADER_SIZE:HEADER_SIZE + length].decode("utf-8"))
+                message: Message = cast(
+                    "type[ConfigValues]", MESSAGES[kind]
+                )(  # TEXT_TYPES: ConfigValues only
+                    data[HEADER_SIZE : HEADER_SIZE + length].decode("utf-8")
+                )
             except UnicodeDecodeError:
                 return self._reject("bad_text")  # type: ignore[func-returns-value]  # None on purpose
         else:
@@ -399,8 +444,10 @@ def negotiate(hello: Hello) -> int:
     """The version both sides speak (the newest both know); :class:`ProtocolError` when there is none."""
     agreed = min(VERSION, hello.protocol)
     if agreed < max(OLDEST, hello.oldest):
-        raise ProtocolError(f"Hello: the peer speaks protocol {_versions(hello.oldest, hello.protocol)}, this side "
-                            f"{_versions(OLDEST, VERSION)}: update the older side")
+        raise ProtocolError(
+            f"Hello: the peer speaks protocol {_versions(hello.oldest, hello.protocol)}, this side "
+            f"{_versions(OLDEST, VERSION)}: update the older side"
+        )
     return agreed
 
 
@@ -408,8 +455,10 @@ def refuse_foreign(decoder: Decoder) -> None:
     """Raise the clear message for a peer whose Hello was dropped for its version (it cannot read ours)."""
     v = decoder.foreign_version
     if v is not None:
-        raise ProtocolError(f"Hello: the peer speaks protocol {v}, this side {_versions(OLDEST, VERSION)} "
-                            f"(protocol 2 carries the accelerometer for the body monitor): update the older side")
+        raise ProtocolError(
+            f"Hello: the peer speaks protocol {v}, this side {_versions(OLDEST, VERSION)} "
+            f"(protocol 2 carries the accelerometer for the body monitor): update the older side"
+        )
 
 
 def _versions(lo: int, hi: int) -> str:

@@ -31,10 +31,10 @@ import numpy as np
 from ..interfaces import Command, Measurement
 from . import protocol as p
 
-SPIN = 150e-6      # [s] spun at the end of each wait (sleep is too coarse below this)
-SILENCE = 0.05     # [s] without a frame from the host: quick stop
+SPIN = 150e-6  # [s] spun at the end of each wait (sleep is too coarse below this)
+SILENCE = 0.05  # [s] without a frame from the host: quick stop
 FIFO_PRIORITY = 50
-RUN_MARGIN = 2.0   # [s] the fake runs this long past the scenario's end unless the host says goodbye first
+RUN_MARGIN = 2.0  # [s] the fake runs this long past the scenario's end unless the host says goodbye first
 
 
 def fifo_wanted() -> bool:
@@ -50,7 +50,7 @@ class RealtimeThread:
         self.fifo, self.note, self._old_policy = False, "not asked", None
         self._gc_was_enabled = gc.isenabled()
         gc.collect()
-        gc.freeze()     # what exists now is never scanned again
+        gc.freeze()  # what exists now is never scanned again
         gc.disable()
         if not fifo:
             self.note = "normal scheduler (SCHED_FIFO not asked)"
@@ -72,7 +72,7 @@ class RealtimeThread:
             policy, param = self._old_policy
             os.sched_setscheduler(0, policy, param)
             self.fifo = False
-        gc.unfreeze()   # frozen at the start whatever the collector's state
+        gc.unfreeze()  # frozen at the start whatever the collector's state
         if self._gc_was_enabled and not gc.isenabled():
             gc.enable()
 
@@ -125,14 +125,27 @@ class Pacer:
         """The ``timing`` block of metrics.json: ``realtime: true``, the scheduler note, the number of periods, the
         lateness percentiles (p50, p99, p99.9, max) [µs], the missed deadlines and the controller's time between
         two periods (p50, p99, max) [µs]; a percentile of no samples is None."""
+
         def pct(values, q):
             return float(np.percentile(values, q)) * 1e6 if values else None
-        return {"realtime": True, "scheduler": self.fifo_note, "periods": len(self.lateness),
-                "lateness_us": {"p50": pct(self.lateness, 50), "p99": pct(self.lateness, 99),
-                                "p99.9": pct(self.lateness, 99.9), "max": pct(self.lateness, 100)},
-                "missed_deadlines": self.missed,
-                "controller_us": {"p50": pct(self.controller, 50), "p99": pct(self.controller, 99),
-                                  "max": pct(self.controller, 100)}}
+
+        return {
+            "realtime": True,
+            "scheduler": self.fifo_note,
+            "periods": len(self.lateness),
+            "lateness_us": {
+                "p50": pct(self.lateness, 50),
+                "p99": pct(self.lateness, 99),
+                "p99.9": pct(self.lateness, 99.9),
+                "max": pct(self.lateness, 100),
+            },
+            "missed_deadlines": self.missed,
+            "controller_us": {
+                "p50": pct(self.controller, 50),
+                "p99": pct(self.controller, 99),
+                "max": pct(self.controller, 100),
+            },
+        }
 
 
 class _LegSide:
@@ -140,23 +153,23 @@ class _LegSide:
 
     def __init__(self, fake) -> None:
         self.fake, self.link = fake, fake.link
-        self.newest: dict[int, tuple[p.LegCommand, float]] = {}   # leg → (command, arrival time)
-        self.round: set[int] = set()      # legs heard since the last answer
-        self.latest: Measurement | None = None   # the newest measurement: the answer to a whole round
+        self.newest: dict[int, tuple[p.LegCommand, float]] = {}  # leg → (command, arrival time)
+        self.round: set[int] = set()  # legs heard since the last answer
+        self.latest: Measurement | None = None  # the newest measurement: the answer to a whole round
         self.flags = p.FLAG_ENABLE
         self.estop = self.started = False
         self.last_heard = time.monotonic()
         self.begin, self.k = time.monotonic(), 0
         self.ended: str | None = None
-        self.now = 0.0                    # the plant's time [s]
-        self.lost = False                 # the newest period's state was lost (a link fault)
+        self.now = 0.0  # the plant's time [s]
+        self.lost = False  # the newest period's state was lost (a link fault)
 
     def handle(self, frame: p.Frame) -> None:
         fake, msg = self.fake, frame.message
         self.last_heard = time.monotonic()
         if isinstance(msg, p.Hello):
             first = fake.greet(msg)
-            if first is None:   # the same Hello again: answered again, the clock runs on
+            if first is None:  # the same Hello again: answered again, the clock runs on
                 return
             self.latest = first
             self.now = self.latest.time
@@ -169,15 +182,15 @@ class _LegSide:
             self.estop = True
         elif isinstance(msg, p.Reset):
             self.estop = False
-            self.newest.clear()   # nothing queued before the reset is replayed
+            self.newest.clear()  # nothing queued before the reset is replayed
         elif isinstance(msg, p.LegCommand) and 0 <= frame.header.leg < 6:
             fake.commanded = True
             if not self.estop:
                 self.newest[frame.header.leg] = (msg, self.last_heard)
             self.round.add(frame.header.leg)
-            if len(self.round) == 6 and self.latest is not None:   # a whole round: answer at once
+            if len(self.round) == 6 and self.latest is not None:  # a whole round: answer at once
                 self.round.clear()
-                if self.lost:   # the link fault lost this period's state: no answer
+                if self.lost:  # the link fault lost this period's state: no answer
                     self.lost = False
                     return
                 fake.answered += 1
@@ -192,7 +205,7 @@ def serve_realtime(fake, silence: float = SILENCE, idle_timeout: float = 120.0) 
     period = fake.period
     leg = _LegSide(fake)
     fake.actions, fake.answered = [], 0
-    rt = RealtimeThread(fifo_wanted())   # the leg side keeps its own clock: it gets the same priority
+    rt = RealtimeThread(fifo_wanted())  # the leg side keeps its own clock: it gets the same priority
     fake.scheduler = rt.note
     try:
         return _serve(fake, leg, period, silence, idle_timeout)
@@ -203,7 +216,7 @@ def serve_realtime(fake, silence: float = SILENCE, idle_timeout: float = 120.0) 
 def _serve(fake, leg: _LegSide, period: float, silence: float, idle_timeout: float) -> str:
     while True:
         target = leg.begin + leg.k * period
-        while True:   # sleep in select() until shortly before the period's start, handling frames as they come
+        while True:  # sleep in select() until shortly before the period's start, handling frames as they come
             deadline = target - SPIN if leg.started else time.monotonic() + idle_timeout
             for frame in fake.link.receive(deadline):
                 leg.handle(frame)
@@ -218,7 +231,7 @@ def _serve(fake, leg: _LegSide, period: float, silence: float, idle_timeout: flo
             if time.monotonic() - leg.last_heard > idle_timeout:
                 return "no host" + fake.link.why_silent("host")
             continue
-        while time.monotonic() < target:   # the last SPIN seconds: spin
+        while time.monotonic() < target:  # the last SPIN seconds: spin
             pass
         now = time.monotonic()
         silent = now - leg.last_heard > silence
@@ -227,23 +240,23 @@ def _serve(fake, leg: _LegSide, period: float, silence: float, idle_timeout: flo
         for j in range(6):
             entry = leg.newest.get(j)
             if entry is None or now - entry[1] > entry[0].expiry:
-                held = True       # the fail-safe: hold this leg
+                held = True  # the fail-safe: hold this leg
                 continue
             c = entry[0]
             velocity[j], position[j], acceleration[j] = c.velocity, c.position, c.acceleration
         stop = leg.estop or silent or any(e[0].mode == p.MODE_QUICK_STOP for e in leg.newest.values())
         fake.actions.append("stop" if stop else ("hold" if held else "command"))
         inj = fake.injector
-        step = inj.period_for(leg.now) if inj is not None else period   # jitter: a period of whole plant steps
+        step = inj.period_for(leg.now) if inj is not None else period  # jitter: a period of whole plant steps
         state = fake.advance(Command(velocity, position, acceleration, stop=stop), step, leg.now)
         leg.now += step
-        leg.lost = state is None   # a lost packet: the host gets nothing for this period
+        leg.lost = state is None  # a lost packet: the host gets nothing for this period
         if state is not None:
             leg.latest = state
         leg.flags = p.FLAG_ENABLE | (p.FLAG_FAILSAFE if held or silent else 0) | (p.FLAG_ESTOP if leg.estop else 0)
         fake.steps += 1
         leg.k += 1
-        if fake.steps > fake.periods + int(round(RUN_MARGIN / period)):   # the host starts later than we do
+        if fake.steps > fake.periods + int(round(RUN_MARGIN / period)):  # the host starts later than we do
             return "the run ended"
         if silent and now - leg.last_heard > idle_timeout:
             return "the host fell silent"

@@ -28,15 +28,22 @@ from typing import cast
 
 import numpy as np
 
-SEGMENT_S = 60.0     # [s] of real time per segment
-STALL_S = 0.020      # [s]
+SEGMENT_S = 60.0  # [s] of real time per segment
+STALL_S = 0.020  # [s]
 
 
 class FaultyTransport:
     """A transport with a bad network in front of it (module docstring); ``counts`` says what it did."""
 
-    def __init__(self, inner, rng: random.Random, loss: float, reorder: float = 0.01, duplicate: float = 0.01,
-                 stall_every: tuple[float, float] = (1.0, 3.0)):
+    def __init__(
+        self,
+        inner,
+        rng: random.Random,
+        loss: float,
+        reorder: float = 0.01,
+        duplicate: float = 0.01,
+        stall_every: tuple[float, float] = (1.0, 3.0),
+    ):
         self.inner, self.rng = inner, rng
         self.loss, self.reorder, self.duplicate, self.stall_every = loss, reorder, duplicate, stall_every
         self.counts = {"dropped": 0, "reordered": 0, "duplicated": 0, "stalls": 0}
@@ -68,8 +75,8 @@ class FaultyTransport:
                 continue
             else:
                 out.append(frame)
-            if self._held[way] is not None:   # the held frame goes after the one that overtook it
-                out.append(cast(bytes, self._held[way]))   # not None: checked just above
+            if self._held[way] is not None:  # the held frame goes after the one that overtook it
+                out.append(cast(bytes, self._held[way]))  # not None: checked just above
                 self._held[way] = None
         return out
 
@@ -86,7 +93,7 @@ class FaultyTransport:
     def receive(self, deadline: float) -> list[bytes]:
         """During a stall, sleep until its end or ``deadline`` (``time.monotonic()`` [s]) and return nothing (the
         frames wait in the socket); otherwise the inner transport's frames through the faults of the way in."""
-        if self._stalled():   # nothing passes: what arrives waits in the socket until the stall ends
+        if self._stalled():  # nothing passes: what arrives waits in the socket until the stall ends
             time.sleep(max(0.0, min(deadline, self._stall_end) - time.monotonic()))
             return []
         return self._mangle(self.inner.receive(deadline), "in")
@@ -108,6 +115,7 @@ def _mcap_periods(path: Path) -> int | None:
     """How many ``/body`` messages (one per period) the MCAP file holds; None when it has no summary or no
     statistics to count them from (a log cut short: the soak reports it as incomplete)."""
     from mcap.reader import make_reader
+
     with open(path, "rb") as fh:
         summary = make_reader(fh).get_summary()
     if summary is None or summary.statistics is None:
@@ -116,8 +124,7 @@ def _mcap_periods(path: Path) -> int | None:
     return sum(n for cid, n in summary.statistics.channel_message_counts.items() if channels.get(cid) == "/body")
 
 
-def soak(minutes: float, seed: int = 0, segment_s: float = SEGMENT_S,
-         echo: Callable[[str], None] = print) -> dict:
+def soak(minutes: float, seed: int = 0, segment_s: float = SEGMENT_S, echo: Callable[[str], None] = print) -> dict:
     """The soak of the module docstring, ``minutes`` of real time in all; returns its figures."""
     import importlib.util
     import tempfile
@@ -126,15 +133,29 @@ def soak(minutes: float, seed: int = 0, segment_s: float = SEGMENT_S,
     from .connect import spawn_fake
     from .lockstep import HostPlant, run_against
     from .transport import Link, UdpTransport
+
     rng = random.Random(seed)
     segments = max(1, int(round(minutes * 60.0 / segment_s)))
     sets = ["--set", "run.x_end=null", "--set", f"run.duration={segment_s:g}"]
     sc = load_scenario("flat", [s for s in sets if s != "--set"]).with_plant("hexapod")
     mcap = importlib.util.find_spec("foxglove") is not None and importlib.util.find_spec("mcap") is not None
-    out: dict = {"minutes": minutes, "segments": segments, "segment_s": segment_s, "seed": seed,
-                 "unsafe_commands": 0, "largest_velocity_jump_m_s": 0.0, "missed_deadlines": 0, "periods": 0,
-                 "missed_measurements": 0, "faults": {}, "link": {}, "mode_changes": 0, "stopped_segments": 0,
-                 "mcap_complete": [] if mcap else None, "memory_mib": {}}
+    out: dict = {
+        "minutes": minutes,
+        "segments": segments,
+        "segment_s": segment_s,
+        "seed": seed,
+        "unsafe_commands": 0,
+        "largest_velocity_jump_m_s": 0.0,
+        "missed_deadlines": 0,
+        "periods": 0,
+        "missed_measurements": 0,
+        "faults": {},
+        "link": {},
+        "mode_changes": 0,
+        "stopped_segments": 0,
+        "mcap_complete": [] if mcap else None,
+        "memory_mib": {},
+    }
     with tempfile.TemporaryDirectory() as tmp:
         for k in range(segments):
             if k == 1:
@@ -144,6 +165,7 @@ def soak(minutes: float, seed: int = 0, segment_s: float = SEGMENT_S,
             live = None
             if mcap:
                 from ..mcap_log import LiveLog
+
                 live = LiveLog(resolve(sc), Path(tmp) / f"segment-{k}.mcap")
             try:
                 link = Link(faulty)
@@ -157,8 +179,9 @@ def soak(minutes: float, seed: int = 0, segment_s: float = SEGMENT_S,
                 out["mcap_complete"].append(_mcap_periods(Path(cast(Path, path))) == len(run.result.time))
             v = run.result.signals["cmd_velocity"]
             out["unsafe_commands"] += run.metrics["commands_beyond_limits"] + run.metrics["non_finite_commands"]
-            out["largest_velocity_jump_m_s"] = max(out["largest_velocity_jump_m_s"],
-                                                   float(np.max(np.abs(np.diff(v, axis=0)), initial=0.0)))
+            out["largest_velocity_jump_m_s"] = max(
+                out["largest_velocity_jump_m_s"], float(np.max(np.abs(np.diff(v, axis=0)), initial=0.0))
+            )
             out["missed_deadlines"] += run.metrics["timing"]["missed_deadlines"]
             out["periods"] += len(run.result.time)
             out["missed_measurements"] += run.metrics["link"]["missed_measurements"]
@@ -168,9 +191,11 @@ def soak(minutes: float, seed: int = 0, segment_s: float = SEGMENT_S,
                 out["faults"][name] = out["faults"].get(name, 0) + n
             for name, n in run.metrics["link"].items():
                 out["link"][name] = out["link"].get(name, 0) + n
-            echo(f"soak segment {k + 1}/{segments}: {len(run.result.time)} periods, loss {faulty.loss:.1%}, "
-                 f"{run.metrics['timing']['missed_deadlines']} missed deadlines, "
-                 f"{len(run.metrics['mode_changes'])} mode changes, memory {resident_mib():.0f} MiB")
+            echo(
+                f"soak segment {k + 1}/{segments}: {len(run.result.time)} periods, loss {faulty.loss:.1%}, "
+                f"{run.metrics['timing']['missed_deadlines']} missed deadlines, "
+                f"{len(run.metrics['mode_changes'])} mode changes, memory {resident_mib():.0f} MiB"
+            )
     out["memory_mib"]["end"] = resident_mib()
     if "start" in out["memory_mib"]:
         out["memory_mib"]["growth"] = out["memory_mib"]["end"] / out["memory_mib"]["start"] - 1.0

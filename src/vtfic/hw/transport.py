@@ -115,8 +115,9 @@ class UdpTransport:
     MAX_FRAME = 2048
     MAX_BATCH = 256
 
-    def __init__(self, bind: tuple[str, int] = ("127.0.0.1", 0), peer: tuple[str, int] | None = None,
-                 allow_remote: bool = False):
+    def __init__(
+        self, bind: tuple[str, int] = ("127.0.0.1", 0), peer: tuple[str, int] | None = None, allow_remote: bool = False
+    ):
         _check_address(bind[0], allow_remote, "bind")
         if peer is not None:
             _check_address(peer[0], allow_remote, "peer")
@@ -125,7 +126,7 @@ class UdpTransport:
         self.sock.bind(bind)
         self.address = self.sock.getsockname()
         self.peer = peer
-        self.senders: list = []   # the sender of each datagram of the last receive
+        self.senders: list = []  # the sender of each datagram of the last receive
         self.send_errors = 0
 
     def adopt(self, index: int) -> None:
@@ -137,10 +138,10 @@ class UdpTransport:
         """Send ``frame`` to the peer as one datagram; nothing before there is a peer, and a frame that cannot be
         sent is counted in ``send_errors``."""
         if self.peer is None:
-            return   # nobody has opened a session yet
+            return  # nobody has opened a session yet
         try:
             self.sock.sendto(frame, self.peer)
-        except OSError:   # full buffer, peer not listening, network down: lost, as on a wire
+        except OSError:  # full buffer, peer not listening, network down: lost, as on a wire
             self.send_errors += 1
 
     def receive(self, deadline: float) -> list[bytes]:
@@ -161,7 +162,7 @@ class UdpTransport:
                 if not ready:
                     return out
                 continue
-            except ConnectionRefusedError:   # an ICMP error from an earlier send
+            except ConnectionRefusedError:  # an ICMP error from an earlier send
                 continue
             out.append(data)
             self.senders.append(sender)
@@ -180,7 +181,7 @@ def older(sequence: int, than: int) -> bool:
     return (sequence - than) & 0xFFFFFFFF >= 0x80000000
 
 
-SESSION_HOLD_S = 1.0   # [s] while the session's peer was heard this recently, no opening Hello replaces it
+SESSION_HOLD_S = 1.0  # [s] while the session's peer was heard this recently, no opening Hello replaces it
 
 
 class Link:
@@ -191,13 +192,13 @@ class Link:
         self.transport, self.max_age, self.auth = transport, max_age, auth
         self.decoder = p.Decoder(auth)
         self.sequence = 0
-        self.last_received: int | None = None   # the newest sequence number taken from the peer
+        self.last_received: int | None = None  # the newest sequence number taken from the peer
         self.counts = dict.fromkeys(("received", "sent", "out_of_order", "late", "lost", "replayed"), 0)
-        self.nonce: bytes | None = None         # this side's nonce of the session
-        self.peer_nonce: bytes | None = None    # the peer's (None: no session yet)
-        self._seen: set[bytes] = set()             # the nonces of every opening Hello taken
-        self._opener = False                       # this side opens sessions (the host): it answers none
-        self._heard = -float("inf")                # when the last frame was taken [monotonic s]
+        self.nonce: bytes | None = None  # this side's nonce of the session
+        self.peer_nonce: bytes | None = None  # the peer's (None: no session yet)
+        self._seen: set[bytes] = set()  # the nonces of every opening Hello taken
+        self._opener = False  # this side opens sessions (the host): it answers none
+        self._heard = -float("inf")  # when the last frame was taken [monotonic s]
 
     def open_session(self) -> bytes:
         """A fresh nonce for this side's opening Hello (the host); the session begins with the answer."""
@@ -209,30 +210,37 @@ class Link:
         opening Hello is refused by a side that opens sessions itself, when its nonce was seen before, and
         while the current session's peer is still heard (a recorded Hello must not cut a live session).  The
         current session's own opening Hello again passes, and leaves the session as it is."""
-        if hello.peer_nonce == NO_NONCE:   # an opening Hello: this side answers it with a nonce of its own
+        if hello.peer_nonce == NO_NONCE:  # an opening Hello: this side answers it with a nonce of its own
             if hello.nonce == self.peer_nonce and not self._opener:
-                return True   # the same Hello repeated (our answer may be lost): the session stays
+                return True  # the same Hello repeated (our answer may be lost): the session stays
             live = self.peer_nonce is not None and time.monotonic() - self._heard < SESSION_HOLD_S
             if self._opener or live or hello.nonce in self._seen:
                 return False
             self._seen.add(hello.nonce)
             self.peer_nonce, self.nonce = hello.nonce, os.urandom(16)
             host, robot, we_host = hello.nonce, self.nonce, False
-        else:                              # an answer: only to this side's newest opening Hello, once
+        else:  # an answer: only to this side's newest opening Hello, once
             if self.nonce is None or self.peer_nonce is not None or hello.peer_nonce != self.nonce:
                 return False
             self.peer_nonce = hello.nonce
             host, robot, we_host = self.nonce, hello.nonce, True
         if self.auth is not None:
             self.auth.begin(host, robot, we_host)
-        self.last_received = None   # the session's numbering starts with this Hello
+        self.last_received = None  # the session's numbering starts with this Hello
         return True
 
     def send(self, message: p.Message, leg: int = p.BODY_LEG, flags: int = 0) -> None:
         """Encode ``message`` about ``leg`` with ``flags``, this link's next sequence number (u32, wrapping), the
         last one received and the monotonic clock [ns], tagged with ``auth``; send it and count it."""
-        frame = p.encode(message, sequence=self.sequence, echo=self.last_received or 0,
-                         stamp_ns=time.monotonic_ns(), leg=leg, flags=flags, auth=self.auth)
+        frame = p.encode(
+            message,
+            sequence=self.sequence,
+            echo=self.last_received or 0,
+            stamp_ns=time.monotonic_ns(),
+            leg=leg,
+            flags=flags,
+            auth=self.auth,
+        )
         self.sequence = (self.sequence + 1) & 0xFFFFFFFF
         self.transport.send(frame)
         self.counts["sent"] += 1
@@ -259,11 +267,11 @@ class Link:
                     self.counts["replayed"] += 1
                     continue
                 if frame.message.peer_nonce == NO_NONCE and hasattr(self.transport, "adopt"):
-                    self.transport.adopt(index)   # answer the one who opened the session
+                    self.transport.adopt(index)  # answer the one who opened the session
             seq = frame.header.sequence
             if self.last_received is not None:
                 gap = (seq - self.last_received) & 0xFFFFFFFF
-                if gap == 0 or older(seq, self.last_received):   # not newer than the newest: stale or reordered
+                if gap == 0 or older(seq, self.last_received):  # not newer than the newest: stale or reordered
                     self.counts["out_of_order"] += 1
                     continue
                 self.counts["lost"] += gap - 1
@@ -283,12 +291,17 @@ class Link:
 
         def frames(n: int) -> str:
             return f"{n} frame{'' if n == 1 else 's'}"
+
         if rejected["unexpected_tag"]:
-            return (f": {frames(rejected['unexpected_tag'])} from the {peer} carried an authentication tag; give "
-                    "this side the same --key")
+            return (
+                f": {frames(rejected['unexpected_tag'])} from the {peer} carried an authentication tag; give "
+                "this side the same --key"
+            )
         if rejected["no_tag"] or rejected["bad_tag"]:
-            return (f": {frames(rejected['no_tag'] + rejected['bad_tag'])} from the {peer} failed authentication; "
-                    "give both sides the same --key")
+            return (
+                f": {frames(rejected['no_tag'] + rejected['bad_tag'])} from the {peer} failed authentication; "
+                "give both sides the same --key"
+            )
         if peer == "host":
             return ""
         return " (is the fake hardware running, with the same scenario and the same --key?)"

@@ -108,7 +108,7 @@ def _rotate(w, R, big, scratch):
         _mm3(G, R, RRt)
         for r in range(3):
             for c in range(3):
-                RRt[r, c] += R[r, c]      # R + (wx + ½wx²)·R
+                RRt[r, c] += R[r, c]  # R + (wx + ½wx²)·R
         for r in range(3):
             for c in range(3):
                 G[r, c] = RRt[r, 0] * RRt[c, 0] + RRt[r, 1] * RRt[c, 1] + RRt[r, 2] * RRt[c, 2]
@@ -199,8 +199,29 @@ def quat_to_matrix(q, R):
 
 
 @kernel
-def sense(sd, xpos, adr, force_adr, wheel_bodies, R, p, base, plate, fork, r, tt, J, R_WB, foot, rate, force,
-          hub_x, h, s, body):
+def sense(
+    sd,
+    xpos,
+    adr,
+    force_adr,
+    wheel_bodies,
+    R,
+    p,
+    base,
+    plate,
+    fork,
+    r,
+    tt,
+    J,
+    R_WB,
+    foot,
+    rate,
+    force,
+    hub_x,
+    h,
+    s,
+    body,
+):
     """One measurement of the robot from MuJoCo's sensor data ``sd`` and body positions ``xpos``
     (MujocoPlant._measure): the plates' poses (R, p, in place) and J by forward kinematics, foot heights
     [m], plate vertical velocities [m/s], wheel forces along the body's z [N], hub x [m] with the terrain
@@ -209,12 +230,12 @@ def sense(sd, xpos, adr, force_adr, wheel_bodies, R, p, base, plate, fork, r, tt
 
     Returns the Newton iterations, or ``NOT_CONVERGED`` / ``SINGULAR``."""
     length0, rate0, quat0, gyro0, pos0, vel0 = adr[0], adr[1], adr[2], adr[3], adr[4], adr[5]
-    lengths = sd[length0:length0 + 36].reshape(6, 6)
-    rates = sd[rate0:rate0 + 36].reshape(6, 6)
+    lengths = sd[length0 : length0 + 36].reshape(6, 6)
+    rates = sd[rate0 : rate0 + 36].reshape(6, 6)
     it = forward_legs(lengths, rates, R, p, base, plate, 1e-7, 20, J, rate)
     if it < 0:
         return it
-    quat_to_matrix(sd[quat0:quat0 + 4], R_WB)
+    quat_to_matrix(sd[quat0 : quat0 + 4], R_WB)
     for leg in range(6):
         foot[leg] = p[leg, 2] - fork * R[leg, 2, 2] - r
         a = force_adr[leg]

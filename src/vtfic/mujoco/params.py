@@ -30,8 +30,9 @@ class ServoParams(Params):
     kv: float = field(1.7e4, unit="N·s/m", ge=0, le=1e8, doc="pd: velocity gain")
     bandwidth_hz: float = field(15.0, unit="Hz", gt=0, le=200, doc="adrc: closed-loop bandwidth ω_c/2π")
     observer_ratio: float = field(5.0, unit="-", ge=1, le=20, doc="adrc: ω_o / ω_c")
-    effective_mass: float = field(35.0, unit="kg", gt=0, le=1e4,
-                                  doc="adrc: b0 = 1/m, the mass one strut moves (armature + its share of the load)")
+    effective_mass: float = field(
+        35.0, unit="kg", gt=0, le=1e4, doc="adrc: b0 = 1/m, the mass one strut moves (armature + its share of the load)"
+    )
     force_limit: float = field(6000.0, unit="N", gt=0, le=1e6, doc="cylinder force limit")
 
 
@@ -56,9 +57,14 @@ class MujocoParams(Params):
     contact_solref: float = field(0.004, unit="s", ge=0.001, le=0.1, doc="wheel–ground contact time constant")
     friction: float = field(1.0, unit="-", gt=0, le=5, doc="wheel–ground sliding friction")
     wheel_gain: float = field(300.0, unit="N·m·s/rad", gt=0, le=1e5, doc="wheel velocity actuator gain")
-    cylinder_armature: float = field(30.0, unit="kg", ge=0, le=1e4,
-                                     doc="reflected inertia of each cylinder's motor and screw along its stroke "
-                                     "(rotor 0.75e-4 kg·m², 10 mm lead: J·(2π/lead)² ≈ 30 kg)")
+    cylinder_armature: float = field(
+        30.0,
+        unit="kg",
+        ge=0,
+        le=1e4,
+        doc="reflected inertia of each cylinder's motor and screw along its stroke "
+        "(rotor 0.75e-4 kg·m², 10 mm lead: J·(2π/lead)² ≈ 30 kg)",
+    )
     housing_mass: float = field(1.2, unit="kg", gt=0, le=100, doc="per cylinder housing")
     rod_mass: float = field(0.8, unit="kg", gt=0, le=100, doc="per cylinder rod")
     plate_mass: float = field(4.0, unit="kg", gt=0, le=500)
@@ -68,5 +74,5 @@ class MujocoParams(Params):
 
     @model_validator(mode="after")
     def _fits(self):
-        self.geometry.level_depth_range()   # raises on a stroke the anchors cannot reach
+        self.geometry.level_depth_range()  # raises on a stroke the anchors cannot reach
         return self

@@ -42,9 +42,9 @@ from .servo import ADRC
 if TYPE_CHECKING:
     from .video import Recorder
 
-CLOSURE_EVERY = 10   # control periods between loop-closure residual samples
-WARNING_EVERY = 10   # control periods between checks of MuJoCo's (cumulative) warning counters
-SETTLE_TIME = 0.3    # [s] at rest before t = 0, so the run starts from a static state
+CLOSURE_EVERY = 10  # control periods between loop-closure residual samples
+WARNING_EVERY = 10  # control periods between checks of MuJoCo's (cumulative) warning counters
+SETTLE_TIME = 0.3  # [s] at rest before t = 0, so the run starts from a static state
 
 
 class MujocoWarning(RuntimeError):
@@ -69,36 +69,62 @@ class MujocoPlant(PlantBase):
     leg_names = LEGS
     supports_video = True
 
-    def __init__(self, terrain: TrackTerrain, speed: float, *, params: MujocoParams | None = None,
-                 mass: float = 367.1, spacing: float = 1.2, wheel_radius: float = 0.2, k_e: float = 5000.0,
-                 b_e: float = 4000.0, dt: float = 1e-3, x_start: float = 0.0, x_end: float = 5.0,
-                 velocity_limit: float = 1.0, bandwidth_hz: float | None = 50.0,
-                 initial_force: float | None = None, period: float = 1e-3, backend: str = "numba",
-                 centre_path_slope: bool = False):
+    def __init__(
+        self,
+        terrain: TrackTerrain,
+        speed: float,
+        *,
+        params: MujocoParams | None = None,
+        mass: float = 367.1,
+        spacing: float = 1.2,
+        wheel_radius: float = 0.2,
+        k_e: float = 5000.0,
+        b_e: float = 4000.0,
+        dt: float = 1e-3,
+        x_start: float = 0.0,
+        x_end: float = 5.0,
+        velocity_limit: float = 1.0,
+        bandwidth_hz: float | None = 50.0,
+        initial_force: float | None = None,
+        period: float = 1e-3,
+        backend: str = "numba",
+        centre_path_slope: bool = False,
+    ):
         self.terrain, self.nominal_speed = terrain, float(speed)
         self.params = params = params if params is not None else MujocoParams()
-        self.k_e, self.b_e = k_e, b_e   # as given: sim.scenario.resolve applies a terrain's soft ground
+        self.k_e, self.b_e = k_e, b_e  # as given: sim.scenario.resolve applies a terrain's soft ground
         self.r, self.dt, self.x_start, self.mass = wheel_radius, dt, x_start, mass
         self.velocity_limit = velocity_limit
         self.bandwidth = bandwidth_hz
-        self._lag_period: float | None   # the period the lag was computed for (None: not yet)
+        self._lag_period: float | None  # the period the lag was computed for (None: not yet)
         self._lag_period, self._lag = None, 0.0
         self.initial_force = mass * GRAVITY / 6.0 if initial_force is None else initial_force
         self.px, self.py = leg_positions(spacing)
         self.kin = StewartKinematics(params.geometry)
         self.fork = params.geometry.fork_length
         dmin, dmax = params.geometry.level_depth_range()
-        self.foot_range = (-(dmax + self.fork + self.r), -(dmin + self.fork + self.r))   # foot in the leg frame
-        self.spec = M.build_spec(params, terrain, (x_start, x_end), mass=mass, leg_x=self.px, leg_y=self.py,
-                                 wheel_radius=wheel_radius, k_e=self.k_e, b_e=self.b_e, dt=dt)
+        self.foot_range = (-(dmax + self.fork + self.r), -(dmin + self.fork + self.r))  # foot in the leg frame
+        self.spec = M.build_spec(
+            params,
+            terrain,
+            (x_start, x_end),
+            mass=mass,
+            leg_x=self.px,
+            leg_y=self.py,
+            wheel_radius=wheel_radius,
+            k_e=self.k_e,
+            b_e=self.b_e,
+            dt=dt,
+        )
         self.model = self.spec.compile()
         self.data = mujoco.MjData(self.model)
         self.layout = M.layout(self.model)
         self.sampler = LegSampler(terrain, self.py)
         # the oracle's Measurement.terrain_slope: the wheel centre's path under each hub, not the profile's slope
         # there (the rolling wheel touches the profile ahead of or behind the hub; docs/controller.md, oracle)
-        self.centre_path = WheelCentrePath(terrain, self.py, wheel_radius, (x_start, x_end)) \
-            if centre_path_slope else None
+        self.centre_path = (
+            WheelCentrePath(terrain, self.py, wheel_radius, (x_start, x_end)) if centre_path_slope else None
+        )
         # numba: the measurement (forward kinematics, plate twist, forces, attitude, terrain under the hubs)
         # is one kernel (mujoco.compiled.sense), equal to the numpy path to round-off
         if backend not in ("numba", "numpy"):
@@ -108,14 +134,15 @@ class MujocoPlant(PlantBase):
             self._tables = terrain_tables(terrain, self.py, ROAD_SAMPLER)
             self._J = np.empty((6, 6, 6))
             lay = self.layout
-            self._adr = np.array([lay.length_adr, lay.rate_adr, lay.quat_adr, lay.gyro_adr, lay.pos_adr,
-                                  lay.linvel_adr], np.int64)
+            self._adr = np.array(
+                [lay.length_adr, lay.rate_adr, lay.quat_adr, lay.gyro_adr, lay.pos_adr, lay.linvel_adr], np.int64
+            )
         self.closed = params.legs == "closed"
         self.adrc = ADRC(params.servo, period, 36) if params.servo.kind == "adrc" else None
         self.period = period
         self.video: Recorder | None = None
         self.reset()
-        inertia = M.composite_inertia(self.model, self.data)   # level, at rest, after the reset's settling
+        inertia = M.composite_inertia(self.model, self.data)  # level, at rest, after the reset's settling
         self.body_inertia = (float(inertia[0, 0]), float(inertia[1, 1]))
         self.leg_mass = M.moving_leg_mass(self.model)
         mass = self.model.body_mass[1:]
@@ -139,7 +166,7 @@ class MujocoPlant(PlantBase):
         m.geom_conaffinity[lay.wheel_geoms] = 1
         h, _, _ = self.sampler.sample(self.x_start + self.px)
         unsprung = (self.params.carrier_mass + self.params.wheel_mass) * GRAVITY
-        d0 = max(self.initial_force - unsprung, 0.0) / self.k_e   # the spring carries all but the wheel
+        d0 = max(self.initial_force - unsprung, 0.0) / self.k_e  # the spring carries all but the wheel
         depth0 = self.params.geometry.nominal_depth
         z0 = float(np.mean(h)) + self.r + self.fork + depth0 - d0
         d.qpos[:3] = [self.x_start, 0.0, z0]
@@ -161,7 +188,7 @@ class MujocoPlant(PlantBase):
         # ground's damper b^e turns into a force kick of a few 100 N in the first milliseconds.
         n = substeps(self.period, self.dt)
         for _ in range(int(round(SETTLE_TIME / self.period))):
-            self._servo(0.0)       # the ADRC needs its updates; the PD set-points stay
+            self._servo(0.0)  # the ADRC needs its updates; the PD set-points stay
             for _ in range(n):
                 mujoco.mj_step(m, d)
         d.qpos[0] = self.x_start
@@ -190,11 +217,11 @@ class MujocoPlant(PlantBase):
     # -- sensors --------------------------------------------------------------------------
     def _lengths(self) -> np.ndarray:
         a = self.layout.length_adr
-        return self.data.sensordata[a:a + 36].reshape(6, 6)
+        return self.data.sensordata[a : a + 36].reshape(6, 6)
 
     def _rates(self) -> np.ndarray:
         a = self.layout.rate_adr
-        return self.data.sensordata[a:a + 36].reshape(6, 6)
+        return self.data.sensordata[a : a + 36].reshape(6, 6)
 
     def _foot_from_pose(self) -> np.ndarray:
         """Foot height in the leg frame [m]: plate centre, fork along the plate's −z, minus r."""
@@ -209,22 +236,31 @@ class MujocoPlant(PlantBase):
         rate = self.kin.twist(J, self._rates())[:, 2]
         foot = self._foot_from_pose()
         R_WB: np.ndarray = np.zeros(9)
-        mujoco.mju_quat2Mat(R_WB, sd[lay.quat_adr:lay.quat_adr + 4])
+        mujoco.mju_quat2Mat(R_WB, sd[lay.quat_adr : lay.quat_adr + 4])
         R_WB = R_WB.reshape(3, 3)
-        force_w = sd[lay.force_adr[:, None] + np.arange(3)]           # (6, 3) ground push on each wheel
+        force_w = sd[lay.force_adr[:, None] + np.arange(3)]  # (6, 3) ground push on each wheel
         force = force_w @ R_WB[:, 2]
-        gyro = sd[lay.gyro_adr:lay.gyro_adr + 3]
+        gyro = sd[lay.gyro_adr : lay.gyro_adr + 3]
         self._R_WB = R_WB
         hub_x = d.xpos[lay.wheel_bodies, 0]
         h, s, _ = self.sampler.sample(hub_x)
         if self.centre_path is not None:
             s = self.centre_path.slope(hub_x)
         self._h, self._hub_x = h, hub_x
-        return Measurement(force=force, foot_height=foot, foot_velocity=rate,
-                           speed=float(sd[lay.linvel_adr]), time=self.t, terrain_slope=s,
-                           body_height=float(sd[lay.pos_adr + 2]), pitch=math.asin(R_WB[2, 0]),
-                           roll=math.asin(R_WB[2, 1]), pitch_rate=-float(gyro[1]), roll_rate=float(gyro[0]),
-                           specific_force=sd[lay.acc_adr:lay.acc_adr + 3].copy())
+        return Measurement(
+            force=force,
+            foot_height=foot,
+            foot_velocity=rate,
+            speed=float(sd[lay.linvel_adr]),
+            time=self.t,
+            terrain_slope=s,
+            body_height=float(sd[lay.pos_adr + 2]),
+            pitch=math.asin(R_WB[2, 0]),
+            roll=math.asin(R_WB[2, 1]),
+            pitch_rate=-float(gyro[1]),
+            roll_rate=float(gyro[0]),
+            specific_force=sd[lay.acc_adr : lay.acc_adr + 3].copy(),
+        )
 
     def _measure_compiled(self) -> Measurement:
         """:meth:`_measure` as one kernel (mujoco.compiled.sense); a failed forward kinematics is re-run on
@@ -233,18 +269,52 @@ class MujocoPlant(PlantBase):
         foot, rate, force, hub_x, h, s = (np.empty(6) for _ in range(6))
         body, R_WB = np.empty(6), np.empty((3, 3))
         R0, p0 = self._R.copy(), self._p.copy()
-        if sense(d.sensordata, d.xpos, self._adr, lay.force_adr, lay.wheel_bodies, self._R, self._p, kin.p_LA_L,
-                 kin.p_PB_P, self.fork, self.r, self._tables, self._J, R_WB, foot, rate, force, hub_x, h, s,
-                 body) < 0:
-            kin.forward(self._lengths(), R0, p0)   # raises KinematicsError
+        if (
+            sense(
+                d.sensordata,
+                d.xpos,
+                self._adr,
+                lay.force_adr,
+                lay.wheel_bodies,
+                self._R,
+                self._p,
+                kin.p_LA_L,
+                kin.p_PB_P,
+                self.fork,
+                self.r,
+                self._tables,
+                self._J,
+                R_WB,
+                foot,
+                rate,
+                force,
+                hub_x,
+                h,
+                s,
+                body,
+            )
+            < 0
+        ):
+            kin.forward(self._lengths(), R0, p0)  # raises KinematicsError
             raise AssertionError("the compiled forward kinematics failed where the numpy one converged")
         self._R_WB, self._h, self._hub_x = R_WB, h, hub_x
         if self.centre_path is not None:
             s = self.centre_path.slope(hub_x)
         speed, height, pitch, roll, pitch_rate, roll_rate = body.tolist()
-        return Measurement(force=force, foot_height=foot, foot_velocity=rate, speed=speed, time=self.t,
-                           terrain_slope=s, body_height=height, pitch=pitch, roll=roll, pitch_rate=pitch_rate,
-                           roll_rate=roll_rate, specific_force=d.sensordata[lay.acc_adr:lay.acc_adr + 3].copy())
+        return Measurement(
+            force=force,
+            foot_height=foot,
+            foot_velocity=rate,
+            speed=speed,
+            time=self.t,
+            terrain_slope=s,
+            body_height=height,
+            pitch=pitch,
+            roll=roll,
+            pitch_rate=pitch_rate,
+            roll_rate=roll_rate,
+            specific_force=d.sensordata[lay.acc_adr : lay.acc_adr + 3].copy(),
+        )
 
     def signals(self) -> dict:
         """Plant-side values to log: hub x [m], the true terrain height under each hub [m] and the foot's world
@@ -255,8 +325,14 @@ class MujocoPlant(PlantBase):
         axis_z = d.xmat[lay.carrier_bodies, 8]
         foot_world = d.xpos[lay.carrier_bodies, 2] - deflection * axis_z - self.r
         m = self._meas
-        return {"foot_x": self._hub_x.copy(), "terrain_height": self._h.copy(), "foot_height": foot_world,
-                "body_height": m.body_height, "pitch": m.pitch, "roll": m.roll}
+        return {
+            "foot_x": self._hub_x.copy(),
+            "terrain_height": self._h.copy(),
+            "foot_height": foot_world,
+            "body_height": m.body_height,
+            "pitch": m.pitch,
+            "roll": m.roll,
+        }
 
     def closure_residual(self) -> float:
         """Largest distance [m] between a strut's rod end and its ball on the plate, now (closed legs)."""
@@ -289,8 +365,7 @@ class MujocoPlant(PlantBase):
         if self.adrc is None:
             d.ctrl[lay.strut_actuators] = (ell_ref + (p.kv / p.kp) * rate_ref).ravel()
         else:
-            d.ctrl[lay.strut_actuators] = self.adrc.update(self._lengths().ravel(), ell_ref.ravel(),
-                                                           rate_ref.ravel())
+            d.ctrl[lay.strut_actuators] = self.adrc.update(self._lengths().ravel(), ell_ref.ravel(), rate_ref.ravel())
 
     def _apply_faults(self) -> None:
         f, lay, m = self.faults, self.layout, self.model
@@ -314,7 +389,7 @@ class MujocoPlant(PlantBase):
         faulty = flt.stuck.any() or np.isfinite(flt.velocity_limit).any()
         if faulty:
             v = np.where(flt.stuck, 0.0, np.clip(v, -flt.velocity_limit, flt.velocity_limit))
-        if self.bandwidth is not None:   # the leg's velocity follows the command through a first-order lag
+        if self.bandwidth is not None:  # the leg's velocity follows the command through a first-order lag
             if period != self._lag_period:
                 self._lag_period, self._lag = period, 1.0 - math.exp(-2 * math.pi * self.bandwidth * period)
             v = self.ref_rate + self._lag * (v - self.ref_rate)
@@ -353,14 +428,16 @@ class MujocoPlant(PlantBase):
         if np.any(counts != self._warnings):
             names = warning_names(len(counts))
             new = [names[k] for k in np.nonzero(counts != self._warnings)[0]]
-            raise MujocoWarning(f"MuJoCo warning at t = {self.t:.3f} s: {', '.join(new)} "
-                                f"(the run fails on any MuJoCo warning)")
+            raise MujocoWarning(
+                f"MuJoCo warning at t = {self.t:.3f} s: {', '.join(new)} (the run fails on any MuJoCo warning)"
+            )
 
     # -- video ------------------------------------------------------------------------------------
     def attach_video(self, path: Path, fps: float = 30.0, width: int = 640, height: int = 480) -> None:
         """Record the run to ``path`` (MP4, or GIF by its suffix) at ``fps`` [frames/s], ``width`` × ``height`` [px];
         the first frame is captured now, the file written by :meth:`close`."""
         from .video import Recorder
+
         self.video = Recorder(self, Path(path), fps, width, height)
 
     def close(self) -> None:

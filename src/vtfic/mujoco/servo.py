@@ -38,9 +38,9 @@ class ADRC:
         wo = p.observer_ratio * self.wc
         self.u_max = p.force_limit
         A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]])
-        L = np.array([3 * wo, 3 * wo ** 2, wo ** 3])
+        L = np.array([3 * wo, 3 * wo**2, wo**3])
         Ao = A - np.outer(L, [1.0, 0.0, 0.0])
-        Bo = np.column_stack([[0.0, self.b0, 0.0], L])        # inputs (u, ℓ)
+        Bo = np.column_stack([[0.0, self.b0, 0.0], L])  # inputs (u, ℓ)
         # ZOH: [Φ Γ; 0 I] = expm([[Ao, Bo], [0, 0]]·h)
         M = np.zeros((5, 5))
         M[:3, :3], M[:3, 3:] = Ao, Bo

@@ -19,9 +19,10 @@ import numpy as np
 
 from .engine import mujoco
 
-FULL_SCALE = 1200.0   # [N] bar height
-COLOURS = np.array([[230, 80, 60], [240, 160, 40], [220, 210, 60], [80, 190, 90], [60, 150, 230], [170, 90, 220]],
-                   np.uint8)
+FULL_SCALE = 1200.0  # [N] bar height
+COLOURS = np.array(
+    [[230, 80, 60], [240, 160, 40], [220, 210, 60], [80, 190, 90], [60, 150, 230], [170, 90, 220]], np.uint8
+)
 
 
 class Recorder:
@@ -57,21 +58,22 @@ class Recorder:
     @staticmethod
     def _bars(img: np.ndarray, force: np.ndarray) -> None:
         h, w, _ = img.shape
-        bar_w, top, bottom = w // 24, 6, int(h * 0.24)   # top-left corner, over the sky
+        bar_w, top, bottom = w // 24, 6, int(h * 0.24)  # top-left corner, over the sky
         span = bottom - top
         for i, f in enumerate(np.nan_to_num(force)):
             x0 = int(w * 0.03) + i * int(bar_w * 1.5)
             height = int(np.clip(f / FULL_SCALE, 0, 1) * span)
-            img[top:bottom, x0:x0 + bar_w] = (img[top:bottom, x0:x0 + bar_w] * 0.4 + 30).astype(np.uint8)
+            img[top:bottom, x0 : x0 + bar_w] = (img[top:bottom, x0 : x0 + bar_w] * 0.4 + 30).astype(np.uint8)
             if height:
-                img[bottom - height:bottom, x0:x0 + bar_w] = COLOURS[i]
+                img[bottom - height : bottom, x0 : x0 + bar_w] = COLOURS[i]
             tick = bottom - int(600.0 / FULL_SCALE * span)
-            img[tick:tick + 2, x0 - 2:x0 + bar_w + 2] = 255
+            img[tick : tick + 2, x0 - 2 : x0 + bar_w + 2] = 255
 
     def finish(self) -> None:
         """Write the frames to ``path`` (a GIF by its suffix, else an MP4) through imageio, into a temporary file
         renamed into place, and close the renderer."""
         import imageio.v2 as imageio
+
         self.path.parent.mkdir(parents=True, exist_ok=True)
         tmp = self.path.with_name(self.path.name + ".part" + self.path.suffix)
         # imageio's stub types the frames as list[ArrayLike], and a list is invariant: a list of arrays is refused

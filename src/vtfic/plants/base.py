@@ -83,8 +83,10 @@ def substeps(period: float, dt: float) -> int:
         raise ConfigError(f"control period = {period} s and plant step = {dt} s must both be > 0")
     n = round(period / dt)
     if n < 1 or abs(n * dt - period) > 1e-9 * period:
-        raise ConfigError(f"control period = {period * 1e3:g} ms is not a whole multiple of the plant "
-                          f"step = {dt * 1e3:g} ms (allowed: period = n·step, n ≥ 1) [ms]")
+        raise ConfigError(
+            f"control period = {period * 1e3:g} ms is not a whole multiple of the plant "
+            f"step = {dt * 1e3:g} ms (allowed: period = n·step, n ≥ 1) [ms]"
+        )
     return n
 
 

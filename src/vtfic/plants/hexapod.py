@@ -46,12 +46,27 @@ class HexapodPlant(PlantBase):
 
     leg_names = LEGS
 
-    def __init__(self, terrain: TrackTerrain, speed: float, *, mass: float = 400.0, inertia_roll: float = 70.0,
-                 inertia_pitch: float = 125.0, spacing: float = 1.2, wheel_radius: float = 0.2,
-                 k_e: float = 5000.0, b_e: float = 4000.0, dt: float = 5e-4, x_start: float = 0.0,
-                 bandwidth_hz: float | None = 50.0, velocity_limit: float = 1.0,
-                 stroke: tuple[float, float] = (0.5, 1.1), leg_length: float = 0.8,
-                 initial_force: float | None = None, initial_attitude: tuple[float, float] = (0.0, 0.0)):
+    def __init__(
+        self,
+        terrain: TrackTerrain,
+        speed: float,
+        *,
+        mass: float = 400.0,
+        inertia_roll: float = 70.0,
+        inertia_pitch: float = 125.0,
+        spacing: float = 1.2,
+        wheel_radius: float = 0.2,
+        k_e: float = 5000.0,
+        b_e: float = 4000.0,
+        dt: float = 5e-4,
+        x_start: float = 0.0,
+        bandwidth_hz: float | None = 50.0,
+        velocity_limit: float = 1.0,
+        stroke: tuple[float, float] = (0.5, 1.1),
+        leg_length: float = 0.8,
+        initial_force: float | None = None,
+        initial_attitude: tuple[float, float] = (0.0, 0.0),
+    ):
         self.terrain, self.nominal_speed = terrain, float(speed)
         self.mass, self.i_roll, self.i_pitch = mass, inertia_roll, inertia_pitch
         self.body_inertia = (inertia_roll, inertia_pitch)
@@ -89,7 +104,7 @@ class HexapodPlant(PlantBase):
         d0 = self.initial_force / self.k_e
         tilt = self.px * math.sin(self.pitch) + self.py * math.sin(self.roll)
         self.z = float(np.mean(h - d0 + self.r + self.leg_length - tilt))
-        self.u = (h - d0) + self.r - self.z - tilt          # hub relative to the hip plane, Z up
+        self.u = (h - d0) + self.r - self.z - tilt  # hub relative to the hip plane, Z up
         self.ud = np.zeros(6)
         self.stroke_hits = 0
         self._update_force()
@@ -99,8 +114,12 @@ class HexapodPlant(PlantBase):
         return self.z + self.px * math.sin(self.pitch) + self.py * math.sin(self.roll) + self.u - self.r
 
     def _foot_world_rate(self) -> np.ndarray:
-        return (self.z_rate + self.px * math.cos(self.pitch) * self.pitch_rate
-                + self.py * math.cos(self.roll) * self.roll_rate + self.ud)
+        return (
+            self.z_rate
+            + self.px * math.cos(self.pitch) * self.pitch_rate
+            + self.py * math.cos(self.roll) * self.roll_rate
+            + self.ud
+        )
 
     def _update_force(self) -> None:
         h, s, _ = self.sampler.sample(self.foot_x)
@@ -110,17 +129,32 @@ class HexapodPlant(PlantBase):
         self.force = np.where((delta > 0.0) & ~self.faults.no_contact, np.maximum(f, 0.0), 0.0)
 
     def _measurement(self) -> Measurement:
-        return Measurement(force=self.force.copy(), foot_height=self.u - self.r, foot_velocity=self.ud.copy(),
-                           speed=self.speed, time=self.t, terrain_slope=self._s.copy(),
-                           body_height=self.z, pitch=self.pitch, roll=self.roll,
-                           pitch_rate=self.pitch_rate, roll_rate=self.roll_rate,
-                           specific_force=np.array([0.0, 0.0, float(np.sum(self.force)) / self.mass]))
+        return Measurement(
+            force=self.force.copy(),
+            foot_height=self.u - self.r,
+            foot_velocity=self.ud.copy(),
+            speed=self.speed,
+            time=self.t,
+            terrain_slope=self._s.copy(),
+            body_height=self.z,
+            pitch=self.pitch,
+            roll=self.roll,
+            pitch_rate=self.pitch_rate,
+            roll_rate=self.roll_rate,
+            specific_force=np.array([0.0, 0.0, float(np.sum(self.force)) / self.mass]),
+        )
 
     def signals(self) -> dict:
         """Plant-side values to log: foot x [m], the true terrain height under each foot [m] and the foot's world
         height X^a [m], each ``(6,)``; body height z [m], pitch β and roll α [rad]."""
-        return {"foot_x": self.foot_x, "terrain_height": self._h.copy(), "foot_height": self._foot_world(),
-                "body_height": self.z, "pitch": self.pitch, "roll": self.roll}
+        return {
+            "foot_x": self.foot_x,
+            "terrain_height": self._h.copy(),
+            "foot_height": self._foot_world(),
+            "body_height": self.z,
+            "pitch": self.pitch,
+            "roll": self.roll,
+        }
 
     # -- dynamics ---------------------------------------------------------------
     def step(self, command: Command, period: float) -> Measurement:

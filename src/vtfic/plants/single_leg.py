@@ -44,11 +44,25 @@ class SingleLegPlant(PlantBase):
 
     leg_names = ("RM",)
 
-    def __init__(self, terrain: Profile | TrackProfile, speed: float, *, contact_model: str = "P1", m_e: float = 66.7,
-                 b_e: float = 4000.0, k_e: float = 5000.0, dt: float = 2.5e-4, x_start: float = 0.0,
-                 actuator: str = "ideal", bandwidth_hz: float = 20.0, damping_ratio: float = 0.9,
-                 velocity_limit: float = 1.0, body_height: float = 0.8, stroke: tuple[float, float] = (0.4, 1.2),
-                 initial_force: float = 600.0):
+    def __init__(
+        self,
+        terrain: Profile | TrackProfile,
+        speed: float,
+        *,
+        contact_model: str = "P1",
+        m_e: float = 66.7,
+        b_e: float = 4000.0,
+        k_e: float = 5000.0,
+        dt: float = 2.5e-4,
+        x_start: float = 0.0,
+        actuator: str = "ideal",
+        bandwidth_hz: float = 20.0,
+        damping_ratio: float = 0.9,
+        velocity_limit: float = 1.0,
+        body_height: float = 0.8,
+        stroke: tuple[float, float] = (0.4, 1.2),
+        initial_force: float = 600.0,
+    ):
         self.terrain, self.nominal_speed = terrain, float(speed)
         self.contact_model = contact_model
         self.m_e, self.b_e, self.k_e = m_e, b_e, k_e
@@ -102,16 +116,24 @@ class SingleLegPlant(PlantBase):
 
     def _measurement(self) -> Measurement:
         x = np.array(self.x)
-        return Measurement(force=np.array([self._force]), foot_height=np.array([self.z]),
-                           foot_velocity=np.array([self.zd]), speed=self.speed, time=self.t,
-                           terrain_slope=np.array([float(self.terrain.slope(x))]))
+        return Measurement(
+            force=np.array([self._force]),
+            foot_height=np.array([self.z]),
+            foot_velocity=np.array([self.zd]),
+            speed=self.speed,
+            time=self.t,
+            terrain_slope=np.array([float(self.terrain.slope(x))]),
+        )
 
     def signals(self) -> dict:
         """Plant-side values to log, each ``(1,)``: foot x [m], the true terrain height under the foot [m] and the
         foot height X^a [m]."""
         x = np.array(self.x)
-        return {"foot_x": np.array([self.x]), "terrain_height": np.array([float(self.terrain.height(x))]),
-                "foot_height": np.array([self.z])}
+        return {
+            "foot_x": np.array([self.x]),
+            "terrain_height": np.array([float(self.terrain.height(x))]),
+            "foot_height": np.array([self.z]),
+        }
 
     # -- dynamics --------------------------------------------------------
     def _advance(self, n: int, dt: float, stop: bool) -> None:

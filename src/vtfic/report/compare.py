@@ -65,8 +65,15 @@ def page(records) -> str:
     import plotly.graph_objects as go
     from markupsafe import Markup
     from plotly.offline import get_plotlyjs
-    runs = [{"path": str(r.path), "label": f"{r.scenario['name']} / {r.scenario['control']['preset']} at "
-             f"{r.scenario['speed']:g} m/s on {r.scenario['plant']['kind']}"} for r in records]
+
+    runs = [
+        {
+            "path": str(r.path),
+            "label": f"{r.scenario['name']} / {r.scenario['control']['preset']} at "
+            f"{r.scenario['speed']:g} m/s on {r.scenario['plant']['kind']}",
+        }
+        for r in records
+    ]
     flats = [_numbers(r.metrics) for r in records]
     names = sorted(set().union(*flats))
     metrics = []
@@ -79,7 +86,7 @@ def page(records) -> str:
             cells.append((_fmt(v), ratio))
         metrics.append((name, cells))
     series = [read_timeseries(r.path) for r in records]
-    legs = [k[len("F_e_"):] for k in series[0] if k.startswith("F_e_")]
+    legs = [k[len("F_e_") :] for k in series[0] if k.startswith("F_e_")]
     figures = []
     for leg in legs:
         fig = go.Figure()
@@ -88,13 +95,19 @@ def page(records) -> str:
                 continue
             for signal, line in (("F_e", {}), ("F_d", {"dash": "dot"})):
                 x, y = decimate(s["time"], s[f"{signal}_{leg}"], MAX_POINTS)
-                fig.add_trace(go.Scatter(x=x, y=y, mode="lines", line=line,
-                                         name=f"run {i + 1} {signal.replace('_', '^')}"))
-        fig.update_layout(title=f"leg {leg}: contact force and target [N]", xaxis_title="time [s]",
-                          yaxis_title="force [N]", height=360, margin={"l": 50, "r": 20, "t": 40, "b": 40})
+                fig.add_trace(
+                    go.Scatter(x=x, y=y, mode="lines", line=line, name=f"run {i + 1} {signal.replace('_', '^')}")
+                )
+        fig.update_layout(
+            title=f"leg {leg}: contact force and target [N]",
+            xaxis_title="time [s]",
+            yaxis_title="force [N]",
+            height=360,
+            margin={"l": 50, "r": 20, "t": 40, "b": 40},
+        )
         figures.append(fig.to_html(full_html=False, include_plotlyjs=False))
     # a controller of the API's own diagnostics (diag.<name>_<leg> columns): one figure per name, every run's legs
-    names = sorted({k[len("diag."):].rpartition("_")[0] for s in series for k in s if k.startswith("diag.")})
+    names = sorted({k[len("diag.") :].rpartition("_")[0] for s in series for k in s if k.startswith("diag.")})
     for name in names:
         fig = go.Figure()
         for i, s in enumerate(series):
@@ -103,23 +116,30 @@ def page(records) -> str:
                 if column in s:
                     x, y = decimate(s["time"], s[column], MAX_POINTS)
                     fig.add_trace(go.Scatter(x=x, y=y, mode="lines", name=f"run {i + 1} {leg}"))
-        fig.update_layout(title=f"controller diagnostic diag.{name} (its own unit)", xaxis_title="time [s]",
-                          height=360, margin={"l": 50, "r": 20, "t": 40, "b": 40})
+        fig.update_layout(
+            title=f"controller diagnostic diag.{name} (its own unit)",
+            xaxis_title="time [s]",
+            height=360,
+            margin={"l": 50, "r": 20, "t": 40, "b": 40},
+        )
         figures.append(fig.to_html(full_html=False, include_plotlyjs=False))
     base = yaml.safe_dump(records[0].scenario, sort_keys=True).splitlines()
     diffs = []
     for i, r in enumerate(records[1:], start=2):
         text = yaml.safe_dump(r.scenario, sort_keys=True).splitlines()
-        diffs.append({"index": i, "diff": "\n".join(difflib.unified_diff(base, text, "run 1", f"run {i}",
-                                                                         lineterm=""))})
+        diffs.append(
+            {"index": i, "diff": "\n".join(difflib.unified_diff(base, text, "run 1", f"run {i}", lineterm=""))}
+        )
     env = jinja2.Environment(autoescape=jinja2.select_autoescape(default=True))
     template = env.from_string(TEMPLATE)
-    return template.render(runs=runs, metrics=metrics, figures=[Markup(f) for f in figures], diffs=diffs,
-                           plotly_js=Markup(get_plotlyjs()))   # our own figures and Plotly's script: trusted
+    return template.render(
+        runs=runs, metrics=metrics, figures=[Markup(f) for f in figures], diffs=diffs, plotly_js=Markup(get_plotlyjs())
+    )  # our own figures and Plotly's script: trusted
 
 
 def write(records, out: Path) -> Path:
     """Write :func:`page` of ``records`` to ``out`` atomically; returns the path."""
     from ..io import write_atomic
+
     write_atomic(Path(out), page(records))
     return Path(out)

@@ -15,18 +15,25 @@ def label(name: str) -> str:
 
 def markdown(res: dict, heading: str = "#") -> str:
     """The leaderboard's tables: one per plant, presets ranked by score, the paper's row last."""
-    lines = [f"{heading} Leaderboard" + (" (fast)" if res["fast"] else ""), "",
-             f"Score: {res['score']} (lower is better; docs/leaderboard.md). dev_f [N] is the six-leg mean "
-             "over the run, averaged over the terrains; RM's columns are flat1 / upslope / downslope / flat2 "
-             "on the single slope; attitude [deg]; heave [m/s²]; lift-off: the longest time a wheel was off the "
-             "ground [s]; effort: RMS commanded acceleration [m/s²]; robustness: dev_f on the single slope "
-             "with the ground's k^e, b^e halved and doubled.", ""]
+    lines = [
+        f"{heading} Leaderboard" + (" (fast)" if res["fast"] else ""),
+        "",
+        f"Score: {res['score']} (lower is better; docs/leaderboard.md). dev_f [N] is the six-leg mean "
+        "over the run, averaged over the terrains; RM's columns are flat1 / upslope / downslope / flat2 "
+        "on the single slope; attitude [deg]; heave [m/s²]; lift-off: the longest time a wheel was off the "
+        "ground [s]; effort: RMS commanded acceleration [m/s²]; robustness: dev_f on the single slope "
+        "with the ground's k^e, b^e halved and doubled.",
+        "",
+    ]
     for plant, data in res["plants"].items():
         t = data["table"]
-        lines += [f"{heading}# {plant} ({len(data['terrains'])} terrains)", "",
-                  "| rank | preset | score | dev_f | front / hind | RM 1 m/s | RM 2 m/s | dev roll / pitch | peak att. "
-                  "| heave | lift-off | stroke max [m] | effort | guard trips | robustness dev_f | gap to oracle |",
-                  "|" + "---|" * 16]
+        lines += [
+            f"{heading}# {plant} ({len(data['terrains'])} terrains)",
+            "",
+            "| rank | preset | score | dev_f | front / hind | RM 1 m/s | RM 2 m/s | dev roll / pitch | peak att. "
+            "| heave | lift-off | stroke max [m] | effort | guard trips | robustness dev_f | gap to oracle |",
+            "|" + "---|" * 16,
+        ]
         # the order and the bound are the leaderboard's (vtfic.leaderboard.ranking); results written before
         # they existed are ranked by score alone
         ranked = data.get("ranking") or sorted(t, key=lambda p: (t[p]["score"] is None, t[p]["score"] or 0.0))
@@ -35,29 +42,38 @@ def markdown(res: dict, heading: str = "#") -> str:
             r = t[p]
             unsafe = r.get("unsafe_runs") or []
             name = label(p) + (f" **unsafe** ({len(unsafe)} runs > {bound:g}°)" if unsafe else "")
-            lines.append(f"| {'—' if unsafe else rank} | {name} | {_f(r['score'], '.3f')} | {_f(r['dev_f_mean_N'])} | "
-                         f"{_f(r['dev_f_front_N'])} / {_f(r['dev_f_hind_N'])} | "
-                         f"{' / '.join(_f(v, '.0f') for v in r['RM_1mps'])} | "
-                         f"{' / '.join(_f(v, '.0f') for v in r['RM_2mps'])} | "
-                         f"{_f(r['dev_roll_deg'], '.3f')} / {_f(r['dev_pitch_deg'], '.3f')} | "
-                         f"{_f(r['peak_attitude_deg'], '.2f')} | {_f(r['rms_heave_acc'], '.3f')} | "
-                         f"{_f(r['liftoff_s'], '.3f')} | {_f(r['stroke_max_m'], '.3f')} | "
-                         f"{_f(r['rms_cmd_acc'], '.2f')} | "
-                         f"{r['guard_trips']} | {_f(r['robust_dev_f_mean_N'])} | {_f(r['oracle_gap'], '.2f')} |")
+            lines.append(
+                f"| {'—' if unsafe else rank} | {name} | {_f(r['score'], '.3f')} | {_f(r['dev_f_mean_N'])} | "
+                f"{_f(r['dev_f_front_N'])} / {_f(r['dev_f_hind_N'])} | "
+                f"{' / '.join(_f(v, '.0f') for v in r['RM_1mps'])} | "
+                f"{' / '.join(_f(v, '.0f') for v in r['RM_2mps'])} | "
+                f"{_f(r['dev_roll_deg'], '.3f')} / {_f(r['dev_pitch_deg'], '.3f')} | "
+                f"{_f(r['peak_attitude_deg'], '.2f')} | {_f(r['rms_heave_acc'], '.3f')} | "
+                f"{_f(r['liftoff_s'], '.3f')} | {_f(r['stroke_max_m'], '.3f')} | "
+                f"{_f(r['rms_cmd_acc'], '.2f')} | "
+                f"{r['guard_trips']} | {_f(r['robust_dev_f_mean_N'])} | {_f(r['oracle_gap'], '.2f')} |"
+            )
         pr = res["paper"]
-        lines.append(f"| — | paper's VTFIC (printed) | — | multi-slope {pr['multi_slope_dev_f_N']:g} | — | "
-                     f"{' / '.join(f'{v:g}' for v in pr['RM_1mps'])} | {' / '.join(f'{v:g}' for v in pr['RM_2mps'])} "
-                     "| — | — | — | — | — | — | — | — | — |")
+        lines.append(
+            f"| — | paper's VTFIC (printed) | — | multi-slope {pr['multi_slope_dev_f_N']:g} | — | "
+            f"{' / '.join(f'{v:g}' for v in pr['RM_1mps'])} | {' / '.join(f'{v:g}' for v in pr['RM_2mps'])} "
+            "| — | — | — | — | — | — | — | — | — |"
+        )
         lines.append("")
         if data.get("best") is not None:
-            lines += [f"Best on {plant}: **{label(data['best'])}**, the best score among the deployable presets with "
-                      f"no run above {bound:g}° of roll or pitch (unsafe presets are ranked below, unnumbered).",
-                      ""]
+            lines += [
+                f"Best on {plant}: **{label(data['best'])}**, the best score among the deployable presets with "
+                f"no run above {bound:g}° of roll or pitch (unsafe presets are ranked below, unnumbered).",
+                "",
+            ]
         for p in ranked:
             if t[p].get("unsafe_runs"):
                 shown = t[p]["unsafe_runs"]
-                lines.append(f"- {label(p)} is unsafe on {plant}: " + "; ".join(shown[:6])
-                             + (f"; and {len(shown) - 6} more" if len(shown) > 6 else ""))
+                lines.append(
+                    f"- {label(p)} is unsafe on {plant}: "
+                    + "; ".join(shown[:6])
+                    + (f"; and {len(shown) - 6} more" if len(shown) > 6 else "")
+                )
         if any(t[p].get("unsafe_runs") for p in ranked):
             lines.append("")
         if "goals" in data:
@@ -81,7 +97,20 @@ def ratio_grids(res: dict, plant: str) -> dict:
     for name in names:
         cells = data["terrains"][name]["presets"]
         ic = cells.get("ic", {}).get("summary.dev_f_mean_N")
-        z.append([None if ic is None or cells.get(p, {}).get("summary.dev_f_mean_N") is None
-                  else (cells[p]["summary.dev_f_mean_N"] + 1.0) / (ic + 1.0) for p in presets])
-    return {"kind": "heatmap", "x": [label(p) for p in presets], "y": names, "xlabel": "preset", "ylabel": "terrain",
-            "zlabel": "dev_f / IC's", "panels": [{"title": f"{plant}: six-leg dev_f against IC's", "z": z}]}
+        z.append(
+            [
+                None
+                if ic is None or cells.get(p, {}).get("summary.dev_f_mean_N") is None
+                else (cells[p]["summary.dev_f_mean_N"] + 1.0) / (ic + 1.0)
+                for p in presets
+            ]
+        )
+    return {
+        "kind": "heatmap",
+        "x": [label(p) for p in presets],
+        "y": names,
+        "xlabel": "preset",
+        "ylabel": "terrain",
+        "zlabel": "dev_f / IC's",
+        "panels": [{"title": f"{plant}: six-leg dev_f against IC's", "z": z}],
+    }

@@ -68,8 +68,15 @@ TEMPLATE = """<!doctype html>
 </main></body></html>
 """
 
-_STYLE_COLORS = {"k": "black", "b": "#1f77b4", "r": "#d62728", "g": "#2ca02c", "c": "#17becf",
-                 "m": "#9467bd", "y": "#bcbd22"}
+_STYLE_COLORS = {
+    "k": "black",
+    "b": "#1f77b4",
+    "r": "#d62728",
+    "g": "#2ca02c",
+    "c": "#17becf",
+    "m": "#9467bd",
+    "y": "#bcbd22",
+}
 _STYLE_DASHES = {"-": "solid", "--": "dash", ":": "dot", "-.": "dashdot"}
 
 
@@ -81,12 +88,14 @@ def slug(text: str) -> str:
 
 def plain(label: str) -> str:
     """A matplotlib mathtext label (``$F^{df}$``) as Plotly's HTML subset (``F<sup>df</sup>``)."""
+
     def math(m):
         t = m.group(1).replace(r"\Gamma", "Γ").replace(" - ", " − ")
         t = re.sub(r"\^\{([^}]*)\}", r"<sup>\1</sup>", t)
         t = re.sub(r"\^(\w)", r"<sup>\1</sup>", t)
         t = re.sub(r"_\{([^}]*)\}", r"<sub>\1</sub>", t)
         return re.sub(r"_(\w)", r"<sub>\1</sub>", t)
+
     return re.sub(r"\$([^$]*)\$", math, label)
 
 
@@ -120,17 +129,30 @@ def _heat_map(traces: dict):
     one colour scale, a cell's value on hover and written in it."""
     import plotly.graph_objects as go
     from plotly.subplots import make_subplots
+
     panels = traces["panels"]
     z = [[[np.nan if v is None else v for v in row] for row in p["z"]] for p in panels]
     finite = [v for grid in z for row in grid for v in row if np.isfinite(v)]
     lo, hi = (min(finite), max(finite)) if finite else (0.0, 1.0)
     fig = make_subplots(rows=1, cols=len(panels), subplot_titles=[p["title"] for p in panels])
     for k, grid in enumerate(z, start=1):
-        fig.add_trace(go.Heatmap(z=grid, x=traces["x"], y=traces["y"], zmin=lo, zmax=hi, colorscale="Viridis",
-                                 showscale=k == 1, colorbar={"title": {"text": traces["zlabel"]}},
-                                 texttemplate="%{z:.3g}", hovertemplate=f"{traces['xlabel']} = %{{x}}<br>"
-                                 f"{traces['ylabel']} = %{{y}}<br>{traces['zlabel']} = %{{z:.4g}}<extra></extra>"),
-                      row=1, col=k)
+        fig.add_trace(
+            go.Heatmap(
+                z=grid,
+                x=traces["x"],
+                y=traces["y"],
+                zmin=lo,
+                zmax=hi,
+                colorscale="Viridis",
+                showscale=k == 1,
+                colorbar={"title": {"text": traces["zlabel"]}},
+                texttemplate="%{z:.3g}",
+                hovertemplate=f"{traces['xlabel']} = %{{x}}<br>"
+                f"{traces['ylabel']} = %{{y}}<br>{traces['zlabel']} = %{{z:.4g}}<extra></extra>",
+            ),
+            row=1,
+            col=k,
+        )
         fig.update_xaxes(title_text=traces["xlabel"], type="category", row=1, col=k)
         fig.update_yaxes(title_text=traces["ylabel"] if k == 1 else None, type="category", row=1, col=k)
     fig.update_layout(height=460, margin={"l": 60, "r": 20, "t": 40, "b": 60}, template="plotly_white")
@@ -142,44 +164,74 @@ def figure_html(name: str, traces: dict) -> str:
     (:func:`vtfic.report.plots.panels`) one panel per row, sharing x, with the reference lines of the
     PNG; for a heat map (``"kind": "heatmap"``) one panel per facet."""
     if traces.get("kind") == "heatmap":
-        return _heat_map(traces).to_html(full_html=False, include_plotlyjs=False, div_id="plot-" + slug(name),
-                                         config={"displaylogo": False, "responsive": True})
+        return _heat_map(traces).to_html(
+            full_html=False,
+            include_plotlyjs=False,
+            div_id="plot-" + slug(name),
+            config={"displaylogo": False, "responsive": True},
+        )
     import plotly.graph_objects as go
     from plotly.subplots import make_subplots
+
     rows = traces["rows"]
-    fig = make_subplots(rows=len(rows), cols=1, shared_xaxes=True, vertical_spacing=0.12 / max(1, len(rows) - 1)
-                        if len(rows) > 1 else 0.0, subplot_titles=[plain(r["title"]) for r in rows])
+    fig = make_subplots(
+        rows=len(rows),
+        cols=1,
+        shared_xaxes=True,
+        vertical_spacing=0.12 / max(1, len(rows) - 1) if len(rows) > 1 else 0.0,
+        subplot_titles=[plain(r["title"]) for r in rows],
+    )
     lines, shown = _lines(rows), set()
     for i, row in enumerate(rows, start=1):
         for curve in row["curves"]:
             label = curve["label"]
-            fig.add_trace(go.Scatter(x=_array(curve["x"]), y=_array(curve["y"]), mode="lines", name=plain(label),
-                                     legendgroup=label, showlegend=label not in shown, line=lines[label]),
-                          row=i, col=1)
+            fig.add_trace(
+                go.Scatter(
+                    x=_array(curve["x"]),
+                    y=_array(curve["y"]),
+                    mode="lines",
+                    name=plain(label),
+                    legendgroup=label,
+                    showlegend=label not in shown,
+                    line=lines[label],
+                ),
+                row=i,
+                col=1,
+            )
             shown.add(label)
         fig.update_yaxes(title_text=plain(traces["ylabel"]), row=i, col=1)
         if traces.get("hline") is not None:
             fig.add_hline(y=traces["hline"], line={"color": "black", "dash": "dash", "width": 0.8}, row=i, col=1)
         for label, xv in traces.get("vlines", {}).items():
-            fig.add_vline(x=xv, line={"dash": "dot", "width": 1}, row=i, col=1,
-                          annotation_text=plain(label) if i == 1 else None)
+            fig.add_vline(
+                x=xv, line={"dash": "dot", "width": 1}, row=i, col=1, annotation_text=plain(label) if i == 1 else None
+            )
     fig.update_xaxes(title_text=plain(traces["xlabel"]), row=len(rows), col=1)
-    fig.update_layout(height=90 + 230 * len(rows), margin={"l": 60, "r": 20, "t": 40, "b": 45},
-                      legend={"orientation": "h", "y": 1.0 + 40 / (90 + 230 * len(rows)), "x": 0,
-                              "yanchor": "bottom"}, template="plotly_white")
-    return fig.to_html(full_html=False, include_plotlyjs=False, div_id="plot-" + slug(name),
-                       config={"displaylogo": False, "responsive": True})
+    fig.update_layout(
+        height=90 + 230 * len(rows),
+        margin={"l": 60, "r": 20, "t": 40, "b": 45},
+        legend={"orientation": "h", "y": 1.0 + 40 / (90 + 230 * len(rows)), "x": 0, "yanchor": "bottom"},
+        template="plotly_white",
+    )
+    return fig.to_html(
+        full_html=False,
+        include_plotlyjs=False,
+        div_id="plot-" + slug(name),
+        config={"displaylogo": False, "responsive": True},
+    )
 
 
 def has_plotly() -> bool:
     """Whether Plotly (the ``report`` extra) is installed; without it the page shows the PNGs."""
     import importlib.util
+
     return importlib.util.find_spec("plotly") is not None
 
 
 def plotly_script() -> str:
     """Plotly's JavaScript, to embed once in a page (needs the ``report`` extra: :func:`has_plotly`)."""
     from plotly.offline import get_plotlyjs
+
     return get_plotlyjs()
 
 
@@ -192,6 +244,7 @@ class _Renderer:
 
     def __init__(self, figures: dict[str, bytes], traces: dict[str, dict]):
         from markdown_it import MarkdownIt
+
         self.md = MarkdownIt("commonmark", {"html": False}).enable("table")
         self.figures, self.traces = figures, traces
         self.interactive = bool(traces) and has_plotly()
@@ -206,8 +259,10 @@ class _Renderer:
         alt = "".join(t.content for t in (token.children or [])) or token.content
         traces = self.traces.get(name.removesuffix(".png") + ".json") if self.interactive else None
         if traces is not None:
-            return (f'<div class="plot">{figure_html(name.removesuffix(".png"), traces)}'
-                    f'<a class="png-link" href="{src}">PNG: {name}</a></div>')
+            return (
+                f'<div class="plot">{figure_html(name.removesuffix(".png"), traces)}'
+                f'<a class="png-link" href="{src}">PNG: {name}</a></div>'
+            )
         if name in self.figures:
             return f'<img alt="{self.md.utils.escapeHtml(alt)}" src="{_data_uri(self.figures[name])}">'
         return renderer.image(tokens, idx, options, env)
@@ -232,18 +287,26 @@ class _Renderer:
                 tok.attrSet("id", anchor)
                 if toc:
                     self.toc.append({"level": int(tok.tag[1]), "id": anchor, "text": re.sub(r"[`*]", "", title)})
-            elif (tok.type == "inline" and tok.children and len(tok.children) == 1
-                  and tok.children[0].type == "image" and i and tokens[i - 1].type == "paragraph_open"):
-                tokens[i - 1].hidden = tokens[i + 1].hidden = True   # a figure is a block, not a paragraph
+            elif (
+                tok.type == "inline"
+                and tok.children
+                and len(tok.children) == 1
+                and tok.children[0].type == "image"
+                and i
+                and tokens[i - 1].type == "paragraph_open"
+            ):
+                tokens[i - 1].hidden = tokens[i + 1].hidden = True  # a figure is a block, not a paragraph
         return self.md.renderer.render(tokens, self.md.options, {})
 
 
-def render(sections: list[tuple[str, str]], claims: dict | None, figures: dict[str, bytes],
-           traces: dict[str, dict], title: str) -> str:
+def render(
+    sections: list[tuple[str, str]], claims: dict | None, figures: dict[str, bytes], traces: dict[str, dict], title: str
+) -> str:
     """The page.  ``sections``: (anchor, Markdown) in order, the first the report's title and introduction;
     ``claims``: the claims table (:func:`vtfic.report.reproduction.claims_table`) or None."""
     import jinja2
     from markupsafe import Markup
+
     r = _Renderer(figures, traces)
     (_, intro_md), rest = sections[0], sections[1:]
     intro = r.section("top", intro_md, toc=False)
@@ -253,9 +316,16 @@ def render(sections: list[tuple[str, str]], claims: dict | None, figures: dict[s
         claims = {**claims, "intro": Markup(r.md.render(claims["intro"]))}
     body = [Markup(r.section(key, text)) for key, text in rest]
     if traces and not r.interactive:
-        intro += ("<p><em>The figures are static: install the <code>report</code> extra "
-                  "(<code>pip install 'vtfic[report]'</code>) for interactive ones.</em></p>")
+        intro += (
+            "<p><em>The figures are static: install the <code>report</code> extra "
+            "(<code>pip install 'vtfic[report]'</code>) for interactive ones.</em></p>"
+        )
     env = jinja2.Environment(autoescape=True)
     return env.from_string(TEMPLATE).render(
-        title=title, intro=Markup(intro), toc=r.toc, claims=claims, sections=body,
-        plotly_js=Markup(plotly_script()) if r.interactive else "")   # our own HTML, Plotly's script: trusted
+        title=title,
+        intro=Markup(intro),
+        toc=r.toc,
+        claims=claims,
+        sections=body,
+        plotly_js=Markup(plotly_script()) if r.interactive else "",
+    )  # our own HTML, Plotly's script: trusted

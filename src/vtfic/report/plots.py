@@ -32,7 +32,7 @@ class PendingFigure:
         self.traces = traces
 
 
-_pending: list | None = None   # inside deferred(): the figures still to render
+_pending: list | None = None  # inside deferred(): the figures still to render
 
 
 def png(fig, traces: dict | None = None):
@@ -52,7 +52,7 @@ def deferred():
     global _pending
     outer, _pending = _pending, []
     try:
-        with matplotlib.rc_context({"figure.max_open_warning": 0}):   # they stay open until render()
+        with matplotlib.rc_context({"figure.max_open_warning": 0}):  # they stay open until render()
             yield
     finally:
         _pending = outer
@@ -74,7 +74,7 @@ _to_render: list = []
 
 
 def _render_one(index: int) -> bytes:
-    return _render(_to_render[index].fig)   # a forked worker sees the parent's figures
+    return _render(_to_render[index].fig)  # a forked worker sees the parent's figures
 
 
 def render(figures: dict, workers: int | None = None) -> dict:
@@ -119,8 +119,11 @@ def _round(values: np.ndarray) -> list:
 def interactive(figures: dict) -> dict[str, dict]:
     """name → traces of every figure in ``figures`` drawn with its data kept (:func:`panels`), with
     ``.json`` in place of ``.png``: what the report's interactive figures are drawn from."""
-    return {name.removesuffix(".png") + ".json": v.traces for name, v in figures.items()
-            if isinstance(v, PendingFigure) and v.traces is not None}
+    return {
+        name.removesuffix(".png") + ".json": v.traces
+        for name, v in figures.items()
+        if isinstance(v, PendingFigure) and v.traces is not None
+    }
 
 
 def force_tracking(result, leg: str, title: str = "") -> bytes:
@@ -152,8 +155,9 @@ def foot_position(result, leg: str, k_e: float, target_force: float, title: str 
     x = result.leg("foot_x", leg)
     fig, ax = plt.subplots(figsize=(8, 3.2))
     ax.plot(x, result.leg("terrain_height", leg), "k-", label="terrain $X^e$", lw=1.2)
-    ax.plot(x, result.leg("terrain_height", leg) - target_force / k_e, "k:",
-            label="ideal foot path ($X^e - F^d/k^e$)", lw=1)
+    ax.plot(
+        x, result.leg("terrain_height", leg) - target_force / k_e, "k:", label="ideal foot path ($X^e - F^d/k^e$)", lw=1
+    )
     ax.plot(x, result.leg("foot_height", leg), label="foot $X^a$", lw=1.4)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("height [m]")
@@ -203,8 +207,14 @@ def run_overview(result, k_e: float, target_force: float, title: str = "") -> by
     return png(fig)
 
 
-def overlay(curves: dict[str, tuple[np.ndarray, np.ndarray]], xlabel: str, ylabel: str, title: str,
-            hline: float | None = None, band: float | None = None) -> bytes:
+def overlay(
+    curves: dict[str, tuple[np.ndarray, np.ndarray]],
+    xlabel: str,
+    ylabel: str,
+    title: str,
+    hline: float | None = None,
+    band: float | None = None,
+) -> bytes:
     """Several labelled curves on one axis (e.g. FCAC orders)."""
     fig, ax = plt.subplots(figsize=(8, 3.6))
     for label, (x, y) in curves.items():
@@ -221,9 +231,14 @@ def overlay(curves: dict[str, tuple[np.ndarray, np.ndarray]], xlabel: str, ylabe
     return png(fig)
 
 
-def panels(rows: list[tuple[str, dict[str, tuple[np.ndarray, np.ndarray]]]], xlabel: str, ylabel: str,
-           hline: float | None = None, styles: dict[str, str] | None = None,
-           vlines: dict[str, float] | None = None) -> bytes:
+def panels(
+    rows: list[tuple[str, dict[str, tuple[np.ndarray, np.ndarray]]]],
+    xlabel: str,
+    ylabel: str,
+    hline: float | None = None,
+    styles: dict[str, str] | None = None,
+    vlines: dict[str, float] | None = None,
+) -> bytes:
     """Stacked panels sharing x, each with labelled curves (paper-style comparison figures)."""
     fig, axes = plt.subplots(len(rows), 1, figsize=(8, 2.3 * len(rows) + 0.6), sharex=True, squeeze=False)
     for ax, (title, curves) in zip(axes[:, 0], rows):
@@ -239,9 +254,24 @@ def panels(rows: list[tuple[str, dict[str, tuple[np.ndarray, np.ndarray]]]], xla
         ax.legend(fontsize=7, ncol=3)
     axes[-1, 0].set_xlabel(xlabel)
     fig.tight_layout()
-    traces = {"xlabel": xlabel, "ylabel": ylabel, "hline": hline, "vlines": vlines or {},
-              "rows": [{"title": title, "curves": [
-                  {"label": label, "style": (styles or {}).get(label, "-"),
-                   **dict(zip(("x", "y"), map(_round, decimate(np.asarray(x), np.asarray(y)))))}
-                  for label, (x, y) in curves.items()]} for title, curves in rows]}
+    traces = {
+        "xlabel": xlabel,
+        "ylabel": ylabel,
+        "hline": hline,
+        "vlines": vlines or {},
+        "rows": [
+            {
+                "title": title,
+                "curves": [
+                    {
+                        "label": label,
+                        "style": (styles or {}).get(label, "-"),
+                        **dict(zip(("x", "y"), map(_round, decimate(np.asarray(x), np.asarray(y))))),
+                    }
+                    for label, (x, y) in curves.items()
+                ],
+            }
+            for title, curves in rows
+        ],
+    }
     return png(fig, traces)

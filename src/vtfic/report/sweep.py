@@ -43,7 +43,7 @@ def metric_against_key(rows: list[dict], metric: str, key: str) -> bytes:
         groups = defaultdict(list)
         for x, y in zip(xs, ys):
             groups[x].append(y)
-        if len(groups) < len(xs):   # repeated values: a grid key, show the mean per value
+        if len(groups) < len(xs):  # repeated values: a grid key, show the mean per value
             gx = sorted(groups)
             ax.plot(gx, [float(np.mean(groups[x])) for x in gx], "o-", label="mean")
         ax.legend(fontsize=8)
@@ -61,11 +61,11 @@ def heat_map_grids(rows: list[dict], metric: str, x: str, y: str, facets: Sequen
     """The mean of ``metric`` in each (x, y) cell, one grid per combination of the ``facets`` keys' values
     (the other grid keys, e.g. one per preset): what the PNG and the interactive heat map show."""
     ok = [r for r in rows if r["status"] == "ok" and isinstance(r.get(metric), (int, float))]
-    order = lambda v: (str(type(v)), v)   # noqa: E731
+    order = lambda v: (str(type(v)), v)  # noqa: E731
     xs = sorted({r[x] for r in ok}, key=order)
     ys = sorted({r[y] for r in ok}, key=order)
     groups = sorted({tuple(r[f] for f in facets) for r in ok}, key=lambda t: tuple(map(order, t))) or [()]
-    label = lambda v: f"{v:g}" if isinstance(v, float) else str(v)   # noqa: E731
+    label = lambda v: f"{v:g}" if isinstance(v, float) else str(v)  # noqa: E731
     panels = []
     for g in groups:
         cells = defaultdict(list)
@@ -75,17 +75,30 @@ def heat_map_grids(rows: list[dict], metric: str, x: str, y: str, facets: Sequen
         grid = np.full((len(ys), len(xs)), np.nan)
         for (a, b), vals in cells.items():
             grid[ys.index(b), xs.index(a)] = float(np.mean(vals))
-        panels.append({"title": ", ".join(f"{f} = {label(v)}" for f, v in zip(facets, g)) or f"mean {metric}",
-                       "z": [[None if not np.isfinite(v) else float(v) for v in row] for row in grid]})
-    return {"kind": "heatmap", "x": [label(v) for v in xs], "y": [label(v) for v in ys], "xlabel": x,
-            "ylabel": y, "zlabel": f"mean {metric}", "panels": panels}
+        panels.append(
+            {
+                "title": ", ".join(f"{f} = {label(v)}" for f, v in zip(facets, g)) or f"mean {metric}",
+                "z": [[None if not np.isfinite(v) else float(v) for v in row] for row in grid],
+            }
+        )
+    return {
+        "kind": "heatmap",
+        "x": [label(v) for v in xs],
+        "y": [label(v) for v in ys],
+        "xlabel": x,
+        "ylabel": y,
+        "zlabel": f"mean {metric}",
+        "panels": panels,
+    }
 
 
 def heat_map(grids: dict) -> bytes:
     """The PNG of :func:`heat_map_grids`: one panel per facet, every cell's value written in it."""
     xs, ys, panels = grids["x"], grids["y"], grids["panels"]
-    arrays = [np.array([[np.nan if v is None else v for v in row] for row in p["z"]], float).reshape(len(ys), len(xs))
-              for p in panels]
+    arrays = [
+        np.array([[np.nan if v is None else v for v in row] for row in p["z"]], float).reshape(len(ys), len(xs))
+        for p in panels
+    ]
     finite = [v for grid in arrays for v in grid[np.isfinite(grid)]]
     lo, hi = (min(finite), max(finite)) if finite else (0.0, 1.0)
     fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels) + 0.8, 4.2), squeeze=False)
@@ -101,7 +114,7 @@ def heat_map(grids: dict) -> bytes:
         ax.set_ylabel(grids["ylabel"])
         ax.set_title(panel["title"], fontsize=9)
     fig.colorbar(im, ax=list(axes[0]), label=grids["zlabel"])
-    return plots.png(fig, grids)   # inside plots.deferred() the grids come along for the interactive page
+    return plots.png(fig, grids)  # inside plots.deferred() the grids come along for the interactive page
 
 
 def write_summary(out: Path, spec, rows: list[dict], requests: Sequence[tuple[str, ...]] = ()) -> None:
@@ -110,10 +123,16 @@ def write_summary(out: Path, spec, rows: list[dict], requests: Sequence[tuple[st
     out = Path(out)
     ok = [r for r in rows if r["status"] == "ok"]
     failed = [r for r in rows if r["status"] != "ok"]
-    lines = [f"# Sweep of `{spec.scenario}`", "",
-             f"{len(rows)} runs: {len(ok)} ok, {len(failed)} failed.  Swept: "
-             + (", ".join(f"`{k}`" for k in spec.swept) or "nothing") + ".  Rows: `runs.csv`, `runs.parquet`.",
-             "", "| metric | min | median | max |", "|---|---|---|---|"]
+    lines = [
+        f"# Sweep of `{spec.scenario}`",
+        "",
+        f"{len(rows)} runs: {len(ok)} ok, {len(failed)} failed.  Swept: "
+        + (", ".join(f"`{k}`" for k in spec.swept) or "nothing")
+        + ".  Rows: `runs.csv`, `runs.parquet`.",
+        "",
+        "| metric | min | median | max |",
+        "|---|---|---|---|",
+    ]
     for m in spec.metrics:
         vals = [r[m] for r in ok if isinstance(r.get(m), (int, float))]
         if vals:

@@ -51,27 +51,37 @@ def _fmt(v) -> str:
     return f"{v:.4g}" if isinstance(v, float) else str(v)
 
 
-def write_report(out: Path, spec, rows: list[dict], best, first, start: dict, validation: dict | None,
-                 importance: dict) -> None:
+def write_report(
+    out: Path, spec, rows: list[dict], best, first, start: dict, validation: dict | None, importance: dict
+) -> None:
     """``validation``: {"rows": [(label, preset objective, best objective)], "notes": [...]}, or None."""
     out = Path(out)
     done = [r for r in rows if r["state"] == "complete"]
     unstable = sum(1 for r in rows if r["unstable"])
     violated = sum(1 for r in rows if r["violated"])
     over = ", ".join(f"`{s}`" if isinstance(s, str) else s.label() for s in spec.scenarios)
-    lines = [f"# Tune of `{spec.controller}` over {over}", "",
-             f"{len(rows)} trials: {len(done)} complete, {unstable} pruned as unstable (FCAC gain beyond "
-             f"K_max), {violated} pruned for a broken constraint.", "",
-             f"Objective (minimised): `{spec.objective}`"
-             + (f"; constraints: {', '.join(f'`{c}`' for c in spec.constraints)}" if spec.constraints else "")
-             + ".", "",
-             "| | objective | " + " | ".join(f"`{k}`" for k in spec.params) + " |",
-             "|---|---|" + "---|" * len(spec.params),
-             f"| the preset (trial {first.number}) | {_fmt(first.value)} | "
-             + " | ".join(_fmt(start[k]) for k in spec.params) + " |",
-             f"| best (trial {best.number}) | {_fmt(best.value)} | "
-             + " | ".join(_fmt(best.params[k]) for k in spec.params) + " |", "",
-             "`best.yaml` holds the first scenario with the best values: `vtfic run best.yaml --out DIR`.", ""]
+    lines = [
+        f"# Tune of `{spec.controller}` over {over}",
+        "",
+        f"{len(rows)} trials: {len(done)} complete, {unstable} pruned as unstable (FCAC gain beyond "
+        f"K_max), {violated} pruned for a broken constraint.",
+        "",
+        f"Objective (minimised): `{spec.objective}`"
+        + (f"; constraints: {', '.join(f'`{c}`' for c in spec.constraints)}" if spec.constraints else "")
+        + ".",
+        "",
+        "| | objective | " + " | ".join(f"`{k}`" for k in spec.params) + " |",
+        "|---|---|" + "---|" * len(spec.params),
+        f"| the preset (trial {first.number}) | {_fmt(first.value)} | "
+        + " | ".join(_fmt(start[k]) for k in spec.params)
+        + " |",
+        f"| best (trial {best.number}) | {_fmt(best.value)} | "
+        + " | ".join(_fmt(best.params[k]) for k in spec.params)
+        + " |",
+        "",
+        "`best.yaml` holds the first scenario with the best values: `vtfic run best.yaml --out DIR`.",
+        "",
+    ]
     figures = {"tune_history.png": history(rows)}
     if "error" in importance:
         lines.append(f"Parameter importances: not available ({importance['error']}).")
@@ -86,4 +96,3 @@ def write_report(out: Path, spec, rows: list[dict], best, first, start: dict, va
     for name, data in figures.items():
         write_atomic(out / "figures" / name, data)
     write_atomic(out / "report.md", "\n".join(lines) + "\n")
-

@@ -40,9 +40,14 @@ def step_of(scenario: Scenario) -> tuple[float, float, float] | None:
     return None
 
 
-def run_scenario(scenario: Scenario, plant: str | None = None,
-                 progress: Callable[[float], None] | None = None, video: Path | None = None,
-                 backend: str | None = None, observer=None) -> Run:
+def run_scenario(
+    scenario: Scenario,
+    plant: str | None = None,
+    progress: Callable[[float], None] | None = None,
+    video: Path | None = None,
+    backend: str | None = None,
+    observer=None,
+) -> Run:
     """Build, simulate and measure a scenario.
 
     ``plant`` overrides the scenario's plant kind, ``backend`` its ``run.backend``;
@@ -53,6 +58,7 @@ def run_scenario(scenario: Scenario, plant: str | None = None,
     """
     from .. import kernels
     from .scenario import backend_of
+
     if backend_of(scenario, backend) == "numpy" and kernels.compiled():
         if observer is not None:
             raise ConfigError("an observed run on the numpy backend needs NUMBA_DISABLE_JIT=1 in this process")
@@ -60,14 +66,16 @@ def run_scenario(scenario: Scenario, plant: str | None = None,
     built = build(scenario, plant, backend)
     if video is not None:
         if not built.plant.supports_video:
-            raise ConfigError(f"--video {video}: only the mujoco plant renders video (plant = "
-                              f"{built.scenario.plant.kind!r})")
+            raise ConfigError(
+                f"--video {video}: only the mujoco plant renders video (plant = {built.scenario.plant.kind!r})"
+            )
         built.plant.attach_video(Path(video))
     r = built.resolved
     if built.compiled_loop and observer is None:
         from .compiled import run_compiled
+
         result = run_compiled(built.plant, built.controller, r, progress)
-    else:   # the reference loop (numpy, MuJoCo, and every run with injected faults)
+    else:  # the reference loop (numpy, MuJoCo, and every run with injected faults)
         result = simulate(built.plant, built.controller, r.duration, r.target, progress, built.faults, observer)
     return measure_run(built, result)
 
@@ -76,15 +84,33 @@ def measure_run(built: Built, result: Result) -> Run:
     """The run of a simulated trajectory: its metrics (and the plant's own) beside the resolved scenario."""
     r = built.resolved
     cp = r.params
-    if result.failure is not None:   # a controller that failed: what happened, not metrics of a part-run
-        return Run(r, result, {"controller_failure": result.failure, "periods_run": len(result.time),
-                               "non_finite_commands": result.counters.get("non_finite_commands", 0)})
-    metrics = metrics_mod.compute(result, r.terrain, r.x_range, cp.target_force, r.k_e, step_of(r.scenario),
-                                  cp.impedance.velocity_limit, cp.safety.stroke)
+    if result.failure is not None:  # a controller that failed: what happened, not metrics of a part-run
+        return Run(
+            r,
+            result,
+            {
+                "controller_failure": result.failure,
+                "periods_run": len(result.time),
+                "non_finite_commands": result.counters.get("non_finite_commands", 0),
+            },
+        )
+    metrics = metrics_mod.compute(
+        result,
+        r.terrain,
+        r.x_range,
+        cp.target_force,
+        r.k_e,
+        step_of(r.scenario),
+        cp.impedance.velocity_limit,
+        cp.safety.stroke,
+    )
     metrics.update(built.plant.extra_metrics())
-    if result.stopped is not None:   # the run ended early: these metrics cover the periods before the stop
-        metrics["stopped"] = {**result.stopped, "periods_run": len(result.time),
-                              "metrics_cover": "the periods before the stop only"}
+    if result.stopped is not None:  # the run ended early: these metrics cover the periods before the stop
+        metrics["stopped"] = {
+            **result.stopped,
+            "periods_run": len(result.time),
+            "metrics_cover": "the periods before the stop only",
+        }
     return Run(r, result, metrics)
 
 
@@ -92,8 +118,9 @@ def _run_one(scenario: Scenario) -> Run:
     return run_scenario(scenario)
 
 
-def run_many(scenarios: list[Scenario], workers: int | None = None,
-             progress: Callable[[str], None] | None = None) -> list[Run]:
+def run_many(
+    scenarios: list[Scenario], workers: int | None = None, progress: Callable[[str], None] | None = None
+) -> list[Run]:
     """Run independent simulations, in parallel processes when ``workers`` > 1 (default: CPU count, ≤ 4).
 
     Results come back in the order of ``scenarios``; each run is deterministic, so the
@@ -103,6 +130,7 @@ def run_many(scenarios: list[Scenario], workers: int | None = None,
     """
     from .. import kernels
     from .scenario import backend_of
+
     scenarios = list(scenarios)
     uncompiled = [i for i, sc in enumerate(scenarios) if backend_of(sc) == "numpy"] if kernels.compiled() else []
     if uncompiled:
@@ -118,14 +146,16 @@ def run_many(scenarios: list[Scenario], workers: int | None = None,
     def report(done: int) -> None:
         if progress and (done % 5 == 0 or done == total):
             progress(f"{done}/{total} runs")
+
     return parallel_map(_run_one, scenarios, workers, report)
 
 
-BATCH_GROUP = 256   # robots built and logged at a time (a six-leg robot's log is ~0.3 MB per simulated second)
+BATCH_GROUP = 256  # robots built and logged at a time (a six-leg robot's log is ~0.3 MB per simulated second)
 
 
-def run_batch(scenarios: list[Scenario], workers: int | None = None,
-              progress: Callable[[str], None] | None = None) -> list[Run]:
+def run_batch(
+    scenarios: list[Scenario], workers: int | None = None, progress: Callable[[str], None] | None = None
+) -> list[Run]:
     """Run many scenarios, the reduced-plant ones as batched compiled loops; results in input order.
 
     Scenarios may differ in anything (speed, terrain, seed, gains, plant kind, faults).  Those that are one
@@ -138,6 +168,7 @@ def run_batch(scenarios: list[Scenario], workers: int | None = None,
     import os
 
     from .compiled import finish, prepare, run_robots
+
     scenarios = list(scenarios)
     workers = workers if workers is not None else (os.cpu_count() or 1)
     out: list[Run | None] = [None] * len(scenarios)
@@ -156,7 +187,7 @@ def run_batch(scenarios: list[Scenario], workers: int | None = None,
             rest.append(i)
     for idx in by_kind.values():
         for g in range(0, len(idx), BATCH_GROUP):
-            part = idx[g:g + BATCH_GROUP]
+            part = idx[g : g + BATCH_GROUP]
             builts = [build(scenarios[i]) for i in part]
             robots = [prepare(b.plant, b.controller, b.resolved) for b in builts]
             run_robots(robots, workers)
@@ -169,5 +200,4 @@ def run_batch(scenarios: list[Scenario], workers: int | None = None,
             out[i] = run
         done += len(rest)
         report()
-    return cast(list[Run], out)   # every index filled: each scenario is in by_kind or in rest
-
+    return cast(list[Run], out)  # every index filled: each scenario is in by_kind or in rest

@@ -74,7 +74,7 @@ def hex_step(sc, legs, hp, px, py, tt, v_in, stop, period, stuck, vlimit, no_con
         fsum = 0.0
         for j in range(6):
             fsum += f[j]
-        mx = np.dot(px, f)     # BLAS, as the reference's px @ f (the same rounding)
+        mx = np.dot(px, f)  # BLAS, as the reference's px @ f (the same rounding)
         my = np.dot(py, f)
         sc[H_ZR] += dt * (fsum / hp[HP_MASS] - GRAVITY)
         sc[H_PR] += dt * mx / hp[HP_IP]
@@ -160,8 +160,8 @@ def leg_step(sc, lp, tt, v_in, p_in, stop, period, stuck, vlimit, no_contact):
 class _Compiled(PlantBase):
     """A reference plant whose steps run compiled; ``reset`` (once per run) stays the reference's."""
 
-    HITS: int          # the stroke-hit counter's slot in ``sc`` (each subclass's)
-    sc: np.ndarray     # the plant's state, set by each subclass's reset()
+    HITS: int  # the stroke-hit counter's slot in ``sc`` (each subclass's)
+    sc: np.ndarray  # the plant's state, set by each subclass's reset()
 
     def __init__(self, ref):
         self.ref = ref
@@ -184,9 +184,21 @@ class CompiledHexapod(_Compiled):
     def __init__(self, ref: HexapodPlant):
         super().__init__(ref)
         self.tt = terrain_tables(ref.terrain, ref.py, ROAD_SAMPLER)
-        self.hp = np.array([ref.mass, ref.i_roll, ref.i_pitch, ref.r, ref.k_e, ref.b_e, ref.dt,
-                            np.nan if ref.bandwidth is None else ref.bandwidth, ref.velocity_limit,
-                            -ref.stroke[1], -ref.stroke[0]])
+        self.hp = np.array(
+            [
+                ref.mass,
+                ref.i_roll,
+                ref.i_pitch,
+                ref.r,
+                ref.k_e,
+                ref.b_e,
+                ref.dt,
+                np.nan if ref.bandwidth is None else ref.bandwidth,
+                ref.velocity_limit,
+                -ref.stroke[1],
+                -ref.stroke[0],
+            ]
+        )
         self.px, self.py = ref.px.copy(), ref.py.copy()
 
     def reset(self) -> Measurement:
@@ -194,27 +206,48 @@ class CompiledHexapod(_Compiled):
         r = self.ref
         r.reset()
         self.faults = r.faults
-        self.sc = np.array([r.t, r.speed, r.xb, r.z, r.z_rate, r.pitch, r.pitch_rate, r.roll, r.roll_rate,
-                            r.stroke_hits], float)
+        self.sc = np.array(
+            [r.t, r.speed, r.xb, r.z, r.z_rate, r.pitch, r.pitch_rate, r.roll, r.roll_rate, r.stroke_hits], float
+        )
         self.legs = np.array([r.u, r.ud, r.force, r._h, r._s], float)
         return self._measurement()
 
     def _measurement(self) -> Measurement:
         sc, legs = self.sc, self.legs
-        return Measurement(force=legs[2].copy(), foot_height=legs[0] - self.hp[HP_R], foot_velocity=legs[1].copy(),
-                           speed=float(sc[H_SPEED]), time=float(sc[H_T]), terrain_slope=legs[4].copy(),
-                           body_height=float(sc[H_Z]), pitch=float(sc[H_PITCH]), roll=float(sc[H_ROLL]),
-                           pitch_rate=float(sc[H_PR]), roll_rate=float(sc[H_RR]),
-                           specific_force=np.array([0.0, 0.0, float(np.sum(legs[2])) / self.hp[HP_MASS]]))
+        return Measurement(
+            force=legs[2].copy(),
+            foot_height=legs[0] - self.hp[HP_R],
+            foot_velocity=legs[1].copy(),
+            speed=float(sc[H_SPEED]),
+            time=float(sc[H_T]),
+            terrain_slope=legs[4].copy(),
+            body_height=float(sc[H_Z]),
+            pitch=float(sc[H_PITCH]),
+            roll=float(sc[H_ROLL]),
+            pitch_rate=float(sc[H_PR]),
+            roll_rate=float(sc[H_RR]),
+            specific_force=np.array([0.0, 0.0, float(np.sum(legs[2])) / self.hp[HP_MASS]]),
+        )
 
     def step(self, command, period: float) -> Measurement:
         """One control period [s] (a whole number of plant steps) under the command's foot velocities [m/s]
         and stop flag, with the plant's faults; returns the measurement at its end."""
         substeps(period, self.dt)
         f = self.faults
-        hex_step(self.sc, self.legs, self.hp, self.px, self.py, self.tt,
-                 np.ascontiguousarray(np.asarray(command.velocity, float).reshape(6)), bool(command.stop), period,
-                 f.stuck, np.asarray(f.velocity_limit, float), f.no_contact)
+        hex_step(
+            self.sc,
+            self.legs,
+            self.hp,
+            self.px,
+            self.py,
+            self.tt,
+            np.ascontiguousarray(np.asarray(command.velocity, float).reshape(6)),
+            bool(command.stop),
+            period,
+            f.stuck,
+            np.asarray(f.velocity_limit, float),
+            f.no_contact,
+        )
         return self._measurement()
 
     def signals(self) -> dict:
@@ -222,8 +255,14 @@ class CompiledHexapod(_Compiled):
         wheel's lowest point, world) [m]; the body's ``body_height`` [m], ``pitch`` and ``roll`` [rad]."""
         sc, legs = self.sc, self.legs
         world = sc[H_Z] + self.px * math.sin(sc[H_PITCH]) + self.py * math.sin(sc[H_ROLL]) + legs[0] - self.hp[HP_R]
-        return {"foot_x": sc[H_XB] + self.px, "terrain_height": legs[3].copy(), "foot_height": world,
-                "body_height": float(sc[H_Z]), "pitch": float(sc[H_PITCH]), "roll": float(sc[H_ROLL])}
+        return {
+            "foot_x": sc[H_XB] + self.px,
+            "terrain_height": legs[3].copy(),
+            "foot_height": world,
+            "body_height": float(sc[H_Z]),
+            "pitch": float(sc[H_PITCH]),
+            "roll": float(sc[H_ROLL]),
+        }
 
 
 class CompiledSingleLeg(_Compiled):
@@ -239,9 +278,23 @@ class CompiledSingleLeg(_Compiled):
         if not isinstance(prof, TrackProfile):
             raise TypeError("the numba single-leg plant samples a TrackTerrain along one track (TrackProfile)")
         self.tt = terrain_tables(prof.terrain, np.array([prof.y]), ROAD_INTERP)
-        self.lp = np.array([ref.k_e, ref.b_e, ref.m_e, ref.contact_model == "P1", ref.dt, ref.actuator == "servo",
-                            ref.omega, ref.zeta, ref.velocity_limit, ref.body_height, ref.stroke[0], ref.stroke[1]],
-                           float)
+        self.lp = np.array(
+            [
+                ref.k_e,
+                ref.b_e,
+                ref.m_e,
+                ref.contact_model == "P1",
+                ref.dt,
+                ref.actuator == "servo",
+                ref.omega,
+                ref.zeta,
+                ref.velocity_limit,
+                ref.body_height,
+                ref.stroke[0],
+                ref.stroke[1],
+            ],
+            float,
+        )
 
     def reset(self) -> Measurement:
         """Reset the reference plant, copy its state into ``sc`` and return the first measurement."""
@@ -258,9 +311,14 @@ class CompiledSingleLeg(_Compiled):
 
     def _measurement(self) -> Measurement:
         sc = self.sc
-        return Measurement(force=np.array([sc[L_F]]), foot_height=np.array([sc[L_Z]]),
-                           foot_velocity=np.array([sc[L_ZD]]), speed=float(sc[L_SPEED]), time=float(sc[L_T]),
-                           terrain_slope=np.array([self._terrain()[1]]))
+        return Measurement(
+            force=np.array([sc[L_F]]),
+            foot_height=np.array([sc[L_Z]]),
+            foot_velocity=np.array([sc[L_ZD]]),
+            speed=float(sc[L_SPEED]),
+            time=float(sc[L_T]),
+            terrain_slope=np.array([self._terrain()[1]]),
+        )
 
     def step(self, command, period: float) -> Measurement:
         """One control period [s] (a whole number of plant steps) under the command's foot velocity [m/s],
@@ -268,17 +326,29 @@ class CompiledSingleLeg(_Compiled):
         its end."""
         substeps(period, self.dt)
         f = self.faults
-        leg_step(self.sc, self.lp, self.tt, float(np.asarray(command.velocity).reshape(-1)[0]),
-                 float(np.asarray(command.position).reshape(-1)[0]), bool(command.stop), period,
-                 bool(f.stuck[0]), float(f.velocity_limit[0]), bool(f.no_contact[0]))
+        leg_step(
+            self.sc,
+            self.lp,
+            self.tt,
+            float(np.asarray(command.velocity).reshape(-1)[0]),
+            float(np.asarray(command.position).reshape(-1)[0]),
+            bool(command.stop),
+            period,
+            bool(f.stuck[0]),
+            float(f.velocity_limit[0]),
+            bool(f.no_contact[0]),
+        )
         return self._measurement()
 
     def signals(self) -> dict:
         """The plant's logged signals now, each (1,): ``foot_x``, ``terrain_height`` under the foot and
         ``foot_height`` (world) [m]."""
         sc = self.sc
-        return {"foot_x": np.array([sc[L_XB]]), "terrain_height": np.array([self._terrain()[0]]),
-                "foot_height": np.array([sc[L_Z]])}
+        return {
+            "foot_x": np.array([sc[L_XB]]),
+            "terrain_height": np.array([self._terrain()[0]]),
+            "foot_height": np.array([sc[L_Z]]),
+        }
 
 
 def compiled_plant(ref):
@@ -291,8 +361,25 @@ def compiled_plant(ref):
 
 
 # -- one compiled closed loop -----------------------------------------------------------------------------------
-LOG_ORDER = ("F_e", "F_d", "F_df", "F_di", "F_dis", "theta", "theta_hat", "gamma", "contact", "foot_height",
-             "terrain_height", "foot_x", "cmd_velocity", "cmd_position", "F_sensor", "mode", "rejected")
+LOG_ORDER = (
+    "F_e",
+    "F_d",
+    "F_df",
+    "F_di",
+    "F_dis",
+    "theta",
+    "theta_hat",
+    "gamma",
+    "contact",
+    "foot_height",
+    "terrain_height",
+    "foot_x",
+    "cmd_velocity",
+    "cmd_position",
+    "F_sensor",
+    "mode",
+    "rejected",
+)
 assert set(LOG_ORDER) == set(SIGNALS)
 _DIAG_ROWS = {name: core.DIAGNOSTICS.index(name) for name in core.DIAGNOSTICS}
 
@@ -313,16 +400,16 @@ def _log_common(k, log, time, t, force, f_d, v, x, diag):
     for j in range(n):
         log[0, k, j] = force[j]
         log[1, k, j] = f_d
-        log[2, k, j] = diag[4, 0, j]     # F_df
-        log[3, k, j] = diag[5, 0, j]     # F_di
-        log[4, k, j] = diag[2, 0, j]     # F_dis
-        log[5, k, j] = diag[0, 0, j]     # theta
-        log[6, k, j] = diag[1, 0, j]     # theta_hat
-        log[7, k, j] = diag[3, 0, j]     # gamma
-        log[8, k, j] = diag[6, 0, j]     # contact
+        log[2, k, j] = diag[4, 0, j]  # F_df
+        log[3, k, j] = diag[5, 0, j]  # F_di
+        log[4, k, j] = diag[2, 0, j]  # F_dis
+        log[5, k, j] = diag[0, 0, j]  # theta
+        log[6, k, j] = diag[1, 0, j]  # theta_hat
+        log[7, k, j] = diag[3, 0, j]  # gamma
+        log[8, k, j] = diag[6, 0, j]  # contact
         log[12, k, j] = v[0, j]
         log[13, k, j] = x[0, j]
-        log[14, k, j] = force[j]         # no faults in the compiled loop: the reading is the force
+        log[14, k, j] = force[j]  # no faults in the compiled loop: the reading is the force
         log[15, k, j] = diag[7, 0, j]
         log[16, k, j] = diag[8, 0, j]
 
@@ -331,15 +418,45 @@ def _log_common(k, log, time, t, force, f_d, v, x, diag):
 def _loop_buffers(n, order):
     """One robot's measurement, target, output and work buffers for a compiled loop over n legs
     (the body measurement starts at zero: the single leg never fills it)."""
-    m = (np.empty((1, n)), np.empty((1, n)), np.empty((1, n)), np.empty((1, n)), np.empty(1), np.zeros((1, 8)),
-         np.empty(1), np.empty(1))
+    m = (
+        np.empty((1, n)),
+        np.empty((1, n)),
+        np.empty((1, n)),
+        np.empty((1, n)),
+        np.empty(1),
+        np.zeros((1, 8)),
+        np.empty(1),
+        np.empty(1),
+    )
     out = (np.empty((1, n)), np.empty((1, n)), np.empty((1, n)), np.zeros(1, dtype=np.bool_), np.empty((9, 1, n)))
     return m + out + (core.scratch(n, order),)
 
 
 @kernel
-def hex_loop(k0, k1, n_total, cf, ci, cs, sc, legs, hp, px, py, tt, f0, step_t, step_d, period, log, body_log,
-             time, stuck, vlimit, no_contact):
+def hex_loop(
+    k0,
+    k1,
+    n_total,
+    cf,
+    ci,
+    cs,
+    sc,
+    legs,
+    hp,
+    px,
+    py,
+    tt,
+    f0,
+    step_t,
+    step_d,
+    period,
+    log,
+    body_log,
+    time,
+    stuck,
+    vlimit,
+    no_contact,
+):
     """Control periods k0…k1−1 of a fault-free six-leg run (runner.simulate, compiled)."""
     force, rel, vel, slope, speed, body, tm, tgt, v, x, a, stop, diag, work = _loop_buffers(6, cs.pred_w.shape[2])
     for k in range(k0, k1):
@@ -348,14 +465,39 @@ def hex_loop(k0, k1, n_total, cf, ci, cs, sc, legs, hp, px, py, tt, f0, step_t, 
         for j in range(6):
             force[0, j], rel[0, j], vel[0, j], slope[0, j] = legs[2, j], legs[0, j] - hp[HP_R], legs[1, j], legs[4, j]
         speed[0] = sc[H_SPEED]
-        body[0, 0], body[0, 1], body[0, 2], body[0, 3], body[0, 4] = sc[H_Z], sc[H_PITCH], sc[H_ROLL], sc[H_PR], \
-            sc[H_RR]
-        body[0, 5], body[0, 6] = 0.0, 0.0   # the ideal accelerometer (HexapodPlant._measurement)
+        body[0, 0], body[0, 1], body[0, 2], body[0, 3], body[0, 4] = (
+            sc[H_Z],
+            sc[H_PITCH],
+            sc[H_ROLL],
+            sc[H_PR],
+            sc[H_RR],
+        )
+        body[0, 5], body[0, 6] = 0.0, 0.0  # the ideal accelerometer (HexapodPlant._measurement)
         body[0, 7] = np.sum(legs[2]) / hp[HP_MASS]
         tm[0] = t
         tgt[0] = f_d
-        core.step_with(cf, ci, cs, force, rel, vel, slope, speed, body, tm, tgt, True, v, x, a, stop, diag, work,
-                       core.NO_EXTERNAL, None)
+        core.step_with(
+            cf,
+            ci,
+            cs,
+            force,
+            rel,
+            vel,
+            slope,
+            speed,
+            body,
+            tm,
+            tgt,
+            True,
+            v,
+            x,
+            a,
+            stop,
+            diag,
+            work,
+            core.NO_EXTERNAL,
+            None,
+        )
         _log_common(k, log, time, t, force[0], f_d, v, x, diag)
         sp, sr = math.sin(sc[H_PITCH]), math.sin(sc[H_ROLL])
         for j in range(6):
@@ -380,8 +522,28 @@ def leg_loop(k0, k1, n_total, cf, ci, cs, sc, lp, tt, f0, step_t, step_d, period
         speed[0] = sc[L_SPEED]
         tm[0] = t
         tgt[0] = f_d
-        core.step_with(cf, ci, cs, force, rel, vel, slope, speed, body, tm, tgt, False, v, x, a, stop, diag, work,
-                       core.NO_EXTERNAL, None)
+        core.step_with(
+            cf,
+            ci,
+            cs,
+            force,
+            rel,
+            vel,
+            slope,
+            speed,
+            body,
+            tm,
+            tgt,
+            False,
+            v,
+            x,
+            a,
+            stop,
+            diag,
+            work,
+            core.NO_EXTERNAL,
+            None,
+        )
         _log_common(k, log, time, t, force[0], f_d, v, x, diag)
         log[9, k, 0] = sc[L_Z]
         log[10, k, 0] = tmp[0]
@@ -390,11 +552,12 @@ def leg_loop(k0, k1, n_total, cf, ci, cs, sc, lp, tt, f0, step_t, step_d, period
             leg_step(sc, lp, tt, v[0, 0], x[0, 0], stop[0], period, False, np.inf, False)
 
 
-CHUNK = 500   # control periods between progress reports
+CHUNK = 500  # control periods between progress reports
 
 
 class HexRobot(NamedTuple):
     """Everything one six-leg robot's compiled loop reads and writes (the arguments of :func:`hex_loop`)."""
+
     n: int
     cf: np.ndarray
     ci: np.ndarray
@@ -419,6 +582,7 @@ class HexRobot(NamedTuple):
 
 class LegRobot(NamedTuple):
     """Everything one single-leg compiled loop reads and writes (the arguments of :func:`leg_loop`)."""
+
     n: int
     cf: np.ndarray
     ci: np.ndarray
@@ -437,8 +601,30 @@ class LegRobot(NamedTuple):
 @kernel(nogil=True)
 def hex_span(r, k0, k1):
     """Periods k0 … k1 − 1 of a six-leg robot's run (the GIL released, so a batch's threads share the cores)."""
-    hex_loop(k0, k1, r.n, r.cf, r.ci, r.cs, r.sc, r.legs, r.hp, r.px, r.py, r.tt, r.f0, r.step_t, r.step_d,
-             r.period, r.log, r.body_log, r.time, r.stuck, r.vlimit, r.no_contact)
+    hex_loop(
+        k0,
+        k1,
+        r.n,
+        r.cf,
+        r.ci,
+        r.cs,
+        r.sc,
+        r.legs,
+        r.hp,
+        r.px,
+        r.py,
+        r.tt,
+        r.f0,
+        r.step_t,
+        r.step_d,
+        r.period,
+        r.log,
+        r.body_log,
+        r.time,
+        r.stuck,
+        r.vlimit,
+        r.no_contact,
+    )
 
 
 @kernel(nogil=True)
@@ -464,9 +650,28 @@ def prepare(plant: CompiledHexapod | CompiledSingleLeg, controller, resolved) ->
     cf, ci, cs = controller.packed.f, controller.packed.i, controller.state
     if isinstance(plant, CompiledHexapod):
         f = plant.faults
-        return HexRobot(n, cf, ci, cs, plant.sc, plant.legs, plant.hp, plant.px, plant.py, plant.tt, f0, step_t,
-                        step_d, period, log, np.empty((3, n)), time,
-                        f.stuck, np.asarray(f.velocity_limit, float), f.no_contact)
+        return HexRobot(
+            n,
+            cf,
+            ci,
+            cs,
+            plant.sc,
+            plant.legs,
+            plant.hp,
+            plant.px,
+            plant.py,
+            plant.tt,
+            f0,
+            step_t,
+            step_d,
+            period,
+            log,
+            np.empty((3, n)),
+            time,
+            f.stuck,
+            np.asarray(f.velocity_limit, float),
+            f.no_contact,
+        )
     return LegRobot(n, cf, ci, cs, plant.sc, plant.lp, plant.tt, f0, step_t, step_d, period, log, time)
 
 
@@ -477,8 +682,13 @@ def finish(robot: HexRobot | LegRobot, plant: _Compiled, controller) -> Result:
     six = isinstance(robot, HexRobot)
     # six: robot is a HexRobot
     body = {name: cast(HexRobot, robot).body_log[i] for i, name in enumerate(BODY_SIGNALS)} if six else {}
-    return Result(time=robot.time, leg_names=tuple(plant.leg_names), signals=signals,
-                  counters=run_counters(controller, plant, 0), body=body)
+    return Result(
+        time=robot.time,
+        leg_names=tuple(plant.leg_names),
+        signals=signals,
+        counters=run_counters(controller, plant, 0),
+        body=body,
+    )
 
 
 def run_compiled(plant: CompiledHexapod | CompiledSingleLeg, controller, resolved, progress=None) -> Result:
@@ -510,10 +720,12 @@ def run_robots(robots: list, workers: int = 1) -> None:
     def share(first: int) -> None:
         for r in robots[first::workers]:
             span(r, 0, r.n)
+
     if workers == 1:
         share(0)
         return
     from concurrent.futures import ThreadPoolExecutor
+
     with ThreadPoolExecutor(workers) as pool:
         for fut in [pool.submit(share, w) for w in range(workers)]:
             fut.result()
@@ -525,14 +737,28 @@ def run_robots(robots: list, workers: int = 1) -> None:
 #: a batch's per-robot sums over the periods of one step (the reward's terms)
 (SUM_FORCE, SUM_ATTITUDE, SUM_EFFORT) = range(3)
 #: the parameters of a step's outcome (vtfic.gym.config.Layout.outcome_parameters: scales, weights, limits)
-(OP_F0, OP_VLIM, OP_DIAG, OP_W_FORCE, OP_W_ATTITUDE, OP_W_EFFORT, OP_ATT_SCALE, OP_TIP, OP_HEIGHT, OP_ANGLE,
- OP_RATE, OP_SPEED, OP_THETA, OP_SIZE) = range(14)
+(
+    OP_F0,
+    OP_VLIM,
+    OP_DIAG,
+    OP_W_FORCE,
+    OP_W_ATTITUDE,
+    OP_W_EFFORT,
+    OP_ATT_SCALE,
+    OP_TIP,
+    OP_HEIGHT,
+    OP_ANGLE,
+    OP_RATE,
+    OP_SPEED,
+    OP_THETA,
+    OP_SIZE,
+) = range(14)
 
 
 @kernel
 def _robot_terrain(tf, ti, toff, ioff, b):
     """Robot ``b``'s terrain tables out of a batch's concatenated ones."""
-    return TerrainTables(tf[toff[b]:toff[b + 1]], ti[ioff[b]:ioff[b + 1]])
+    return TerrainTables(tf[toff[b] : toff[b + 1]], ti[ioff[b] : ioff[b + 1]])
 
 
 @kernel
@@ -553,8 +779,7 @@ def step_sums(sums, b, force, f_d, v, pitch, roll, op):
 
 
 @kernel
-def outcome(b, op, force, rel, rel0, vel, modes, body, z0, speed, target, diag, stop, sums, periods, obs, reward,
-            done):
+def outcome(b, op, force, rel, rel0, vel, modes, body, z0, speed, target, diag, stop, sums, periods, obs, reward, done):
     """Robot ``b``'s observation row, reward and end after a step (the layout of vtfic.gym.config's docstring).
 
     ``body`` (5,): z, β, α, β̇, α̇ (empty for the single leg); ``diag`` the controller's diagnostics (9, B, n);
@@ -585,16 +810,65 @@ def outcome(b, op, force, rel, rel0, vel, modes, body, z0, speed, target, diag, 
             obs[b, k + j] = (diag[5, b, j] - target) / target
             obs[b, k + n + j] = diag[2, b, j] / target
             obs[b, k + 2 * n + j] = diag[1, b, j] / op[OP_THETA]
-    reward[b] = -(op[OP_W_FORCE] * sums[b, SUM_FORCE] + op[OP_W_ATTITUDE] * sums[b, SUM_ATTITUDE]
-                  + op[OP_W_EFFORT] * sums[b, SUM_EFFORT]) / periods
+    reward[b] = (
+        -(
+            op[OP_W_FORCE] * sums[b, SUM_FORCE]
+            + op[OP_W_ATTITUDE] * sums[b, SUM_ATTITUDE]
+            + op[OP_W_EFFORT] * sums[b, SUM_EFFORT]
+        )
+        / periods
+    )
     done[b] = stop or tipped
 
 
 @kernel(nogil=True)
-def hex_batch(cf, ci, cs, sc, legs, hp, px, py, tf, ti, toff, ioff, target, ext, level, period, periods, stuck,
-              vlimit, no_contact, m_force, m_rel, m_vel, m_slope, m_speed, m_body, m_time, out_v, out_x, out_a,
-              out_stop, diag, work, sig, sums, op, reward_periods, rel0, z0, obs_target, obs, reward, done, ahead,
-              view):
+def hex_batch(
+    cf,
+    ci,
+    cs,
+    sc,
+    legs,
+    hp,
+    px,
+    py,
+    tf,
+    ti,
+    toff,
+    ioff,
+    target,
+    ext,
+    level,
+    period,
+    periods,
+    stuck,
+    vlimit,
+    no_contact,
+    m_force,
+    m_rel,
+    m_vel,
+    m_slope,
+    m_speed,
+    m_body,
+    m_time,
+    out_v,
+    out_x,
+    out_a,
+    out_stop,
+    diag,
+    work,
+    sig,
+    sums,
+    op,
+    reward_periods,
+    rel0,
+    z0,
+    obs_target,
+    obs,
+    reward,
+    done,
+    ahead,
+    view,
+):
     """``periods`` control periods of B six-leg robots: each period one batch step of the controller, whose
     per-leg output ``ext`` (B, 6) enters at ``level`` (2 foot velocities, 3 target offsets; see
     :func:`vtfic.control.compiled.step_with`), then each robot's plant step (:func:`hex_step`); then each
@@ -615,7 +889,7 @@ def hex_batch(cf, ci, cs, sc, legs, hp, px, py, tf, ti, toff, ioff, target, ext,
             m_speed[b] = sc[b, H_SPEED]
             m_body[b, 0], m_body[b, 1], m_body[b, 2] = sc[b, H_Z], sc[b, H_PITCH], sc[b, H_ROLL]
             m_body[b, 3], m_body[b, 4] = sc[b, H_PR], sc[b, H_RR]
-            m_body[b, 5], m_body[b, 6] = 0.0, 0.0   # the ideal accelerometer (HexapodPlant._measurement)
+            m_body[b, 5], m_body[b, 6] = 0.0, 0.0  # the ideal accelerometer (HexapodPlant._measurement)
             m_body[b, 7] = np.sum(legs[b, 2]) / hp[b, HP_MASS]
             m_time[b] = sc[b, H_T]
             sp, sr = math.sin(sc[b, H_PITCH]), math.sin(sc[b, H_ROLL])
@@ -623,21 +897,76 @@ def hex_batch(cf, ci, cs, sc, legs, hp, px, py, tf, ti, toff, ioff, target, ext,
                 sig[b, SIG_FOOT_HEIGHT, j] = sc[b, H_Z] + px[j] * sp + py[j] * sr + legs[b, 0, j] - hp[b, HP_R]
                 sig[b, SIG_TERRAIN, j] = legs[b, 3, j]
                 sig[b, SIG_FOOT_X, j] = sc[b, H_XB] + px[j]
-        core.step_with(cf, ci, cs, m_force, m_rel, m_vel, m_slope, m_speed, m_body, m_time, target, True, out_v,
-                       out_x, out_a, out_stop, diag, work, ext, (level, 0))
+        core.step_with(
+            cf,
+            ci,
+            cs,
+            m_force,
+            m_rel,
+            m_vel,
+            m_slope,
+            m_speed,
+            m_body,
+            m_time,
+            target,
+            True,
+            out_v,
+            out_x,
+            out_a,
+            out_stop,
+            diag,
+            work,
+            ext,
+            (level, 0),
+        )
         for b in range(B):
             step_sums(sums, b, m_force[b], target[b], out_v[b], m_body[b, 1], m_body[b, 2], op)
-            hex_step(sc[b], legs[b], hp[b], px, py, _robot_terrain(tf, ti, toff, ioff, b), out_v[b], out_stop[b],
-                     period, stuck[b], vlimit[b], no_contact[b])
+            hex_step(
+                sc[b],
+                legs[b],
+                hp[b],
+                px,
+                py,
+                _robot_terrain(tf, ti, toff, ioff, b),
+                out_v[b],
+                out_stop[b],
+                period,
+                stuck[b],
+                vlimit[b],
+                no_contact[b],
+            )
     rel = np.empty(6)
     body = np.empty(5)
     for b in range(B):
         for j in range(6):
             rel[j] = legs[b, 0, j] - hp[b, HP_R]
-        body[0], body[1], body[2], body[3], body[4] = sc[b, H_Z], sc[b, H_PITCH], sc[b, H_ROLL], sc[b, H_PR], \
-            sc[b, H_RR]
-        outcome(b, op, legs[b, 2], rel, rel0[b], legs[b, 1], cs.mode[b], body, z0[b], sc[b, H_SPEED],
-                obs_target[b], diag, out_stop[b], sums, reward_periods, obs, reward, done)
+        body[0], body[1], body[2], body[3], body[4] = (
+            sc[b, H_Z],
+            sc[b, H_PITCH],
+            sc[b, H_ROLL],
+            sc[b, H_PR],
+            sc[b, H_RR],
+        )
+        outcome(
+            b,
+            op,
+            legs[b, 2],
+            rel,
+            rel0[b],
+            legs[b, 1],
+            cs.mode[b],
+            body,
+            z0[b],
+            sc[b, H_SPEED],
+            obs_target[b],
+            diag,
+            out_stop[b],
+            sums,
+            reward_periods,
+            obs,
+            reward,
+            done,
+        )
         tt = _robot_terrain(tf, ti, toff, ioff, b)
         for j in range(6):
             x = sc[b, H_XB] + px[j]
@@ -647,9 +976,47 @@ def hex_batch(cf, ci, cs, sc, legs, hp, px, py, tf, ti, toff, ioff, target, ext,
 
 
 @kernel(nogil=True)
-def leg_batch(cf, ci, cs, sc, lp, tf, ti, toff, ioff, target, ext, level, period, periods, m_force, m_rel, m_vel,
-              m_slope, m_speed, m_body, m_time, out_v, out_x, out_a, out_stop, diag, work, sig, sums, op,
-              reward_periods, rel0, z0, obs_target, obs, reward, done, ahead, view):
+def leg_batch(
+    cf,
+    ci,
+    cs,
+    sc,
+    lp,
+    tf,
+    ti,
+    toff,
+    ioff,
+    target,
+    ext,
+    level,
+    period,
+    periods,
+    m_force,
+    m_rel,
+    m_vel,
+    m_slope,
+    m_speed,
+    m_body,
+    m_time,
+    out_v,
+    out_x,
+    out_a,
+    out_stop,
+    diag,
+    work,
+    sig,
+    sums,
+    op,
+    reward_periods,
+    rel0,
+    z0,
+    obs_target,
+    obs,
+    reward,
+    done,
+    ahead,
+    view,
+):
     """:func:`hex_batch` for B single-leg robots (no body: no attitude term, no tipping)."""
     B = sc.shape[0]
     tmp = np.empty(3)
@@ -661,19 +1028,67 @@ def leg_batch(cf, ci, cs, sc, lp, tf, ti, toff, ioff, target, ext, level, period
             m_speed[b] = sc[b, L_SPEED]
             m_time[b] = sc[b, L_T]
             sig[b, SIG_FOOT_HEIGHT, 0], sig[b, SIG_TERRAIN, 0], sig[b, SIG_FOOT_X, 0] = sc[b, L_Z], tmp[0], sc[b, L_XB]
-        core.step_with(cf, ci, cs, m_force, m_rel, m_vel, m_slope, m_speed, m_body, m_time, target, False, out_v,
-                       out_x, out_a, out_stop, diag, work, ext, (level, 0))
+        core.step_with(
+            cf,
+            ci,
+            cs,
+            m_force,
+            m_rel,
+            m_vel,
+            m_slope,
+            m_speed,
+            m_body,
+            m_time,
+            target,
+            False,
+            out_v,
+            out_x,
+            out_a,
+            out_stop,
+            diag,
+            work,
+            ext,
+            (level, 0),
+        )
         for b in range(B):
             step_sums(sums, b, m_force[b], target[b], out_v[b], 0.0, 0.0, op)
-            leg_step(sc[b], lp[b], _robot_terrain(tf, ti, toff, ioff, b), out_v[b, 0], out_x[b, 0], out_stop[b],
-                     period, False, np.inf, False)
+            leg_step(
+                sc[b],
+                lp[b],
+                _robot_terrain(tf, ti, toff, ioff, b),
+                out_v[b, 0],
+                out_x[b, 0],
+                out_stop[b],
+                period,
+                False,
+                np.inf,
+                False,
+            )
     one = np.empty(1)
     no_body = np.empty(0)
     for b in range(B):
         force, rel, vel = one.copy(), one.copy(), one.copy()
         force[0], rel[0], vel[0] = sc[b, L_F], sc[b, L_Z], sc[b, L_ZD]
-        outcome(b, op, force, rel, rel0[b], vel, cs.mode[b], no_body, z0[b], sc[b, L_SPEED], obs_target[b], diag,
-                out_stop[b], sums, reward_periods, obs, reward, done)
+        outcome(
+            b,
+            op,
+            force,
+            rel,
+            rel0[b],
+            vel,
+            cs.mode[b],
+            no_body,
+            z0[b],
+            sc[b, L_SPEED],
+            obs_target[b],
+            diag,
+            out_stop[b],
+            sums,
+            reward_periods,
+            obs,
+            reward,
+            done,
+        )
         tt = _robot_terrain(tf, ti, toff, ioff, b)
         sample(tt, 0, sc[b, L_XB], tmp)
         here = tmp[0]

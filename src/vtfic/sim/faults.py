@@ -49,7 +49,7 @@ class _LegFault(_Fault):
 class ForceDropout(_LegFault):
     """``force-dropout``: the leg's force reading is 0 N during the window (a dead sensor)."""
 
-    kind: Literal["force-dropout"] = "force-dropout"   # a dead sensor reads 0 N
+    kind: Literal["force-dropout"] = "force-dropout"  # a dead sensor reads 0 N
 
 
 class ForceNaN(_LegFault):
@@ -71,7 +71,7 @@ class ForceStuck(_LegFault):
     """``force-stuck``: the leg's force reading stays at its value of the window's first period (after the faults
     listed before this one)."""
 
-    kind: Literal["force-stuck"] = "force-stuck"       # reading frozen at the onset value
+    kind: Literal["force-stuck"] = "force-stuck"  # reading frozen at the onset value
 
 
 class ForceBias(_LegFault):
@@ -166,15 +166,46 @@ class ActuatorStuck(_LegFault):
 class Hole(_LegFault):
     """``hole``: the ground under the leg drops away, so the plant gives it no contact force."""
 
-    kind: Literal["hole"] = "hole"                     # sudden loss of contact
+    kind: Literal["hole"] = "hole"  # sudden loss of contact
 
 
-FaultSpec = Annotated[ForceDropout | ForceNaN | ForceSpike | ForceStuck | ForceBias | ForceDrift | ForceNoise | ImuBias
-                      | ImuDrift | ImuNaN | PacketLoss | PacketDelay | Jitter | ActuatorSaturation | ActuatorStuck
-                      | Hole, Field(discriminator="kind")]
-FAULT_KINDS = ("force-dropout", "force-nan", "force-spike", "force-stuck", "force-bias", "force-drift",
-               "force-noise", "imu-bias", "imu-drift", "imu-nan", "packet-loss", "packet-delay", "jitter",
-               "actuator-saturation", "actuator-stuck", "hole")
+FaultSpec = Annotated[
+    ForceDropout
+    | ForceNaN
+    | ForceSpike
+    | ForceStuck
+    | ForceBias
+    | ForceDrift
+    | ForceNoise
+    | ImuBias
+    | ImuDrift
+    | ImuNaN
+    | PacketLoss
+    | PacketDelay
+    | Jitter
+    | ActuatorSaturation
+    | ActuatorStuck
+    | Hole,
+    Field(discriminator="kind"),
+]
+FAULT_KINDS = (
+    "force-dropout",
+    "force-nan",
+    "force-spike",
+    "force-stuck",
+    "force-bias",
+    "force-drift",
+    "force-noise",
+    "imu-bias",
+    "imu-drift",
+    "imu-nan",
+    "packet-loss",
+    "packet-delay",
+    "jitter",
+    "actuator-saturation",
+    "actuator-stuck",
+    "hole",
+)
 
 
 class FaultInjector:
@@ -213,8 +244,9 @@ class FaultInjector:
             if f.kind == "actuator-stuck":
                 flt.stuck |= self._mask(f)
             elif f.kind == "actuator-saturation":
-                flt.velocity_limit = np.where(self._mask(f), np.minimum(flt.velocity_limit, f.velocity_limit),
-                                              flt.velocity_limit)
+                flt.velocity_limit = np.where(
+                    self._mask(f), np.minimum(flt.velocity_limit, f.velocity_limit), flt.velocity_limit
+                )
             elif f.kind == "hole":
                 flt.no_contact |= self._mask(f)
             else:

@@ -55,8 +55,9 @@ def _under(key: str, keys: set[str]) -> bool:
     return any(".".join(parts[:i]) in keys for i in range(1, len(parts) + 1))
 
 
-def explain(source: str, sets: tuple[str, ...] = (), controller: str | None = None,
-            plant: str | None = None) -> dict[str, dict[str, tuple[Any, str]]]:
+def explain(
+    source: str, sets: tuple[str, ...] = (), controller: str | None = None, plant: str | None = None
+) -> dict[str, dict[str, tuple[Any, str]]]:
     """The resolved configuration of a run of ``source`` with these overrides, by section, each leaf
     ``(value, source)``: ``scenario`` (the validated scenario), ``controller`` (the safety stack's and the
     built-in chain's :class:`ControllerParams`), ``options`` (a controller of the API's own ``Params``) and
@@ -81,20 +82,28 @@ def explain(source: str, sets: tuple[str, ...] = (), controller: str | None = No
     out["scenario"] = {k: (v, scenario_source(k)) for k, v in flat(sc.model_dump(mode="json")).items()}
 
     ref = sc.control.controller
-    before = resolve(sc)                        # the stack's parameters from the scenario alone
-    built = build(sc)                           # … completed by the built plant's facts, as a run has them
+    before = resolve(sc)  # the stack's parameters from the scenario alone
+    built = build(sc)  # … completed by the built plant's facts, as a run has them
     after = built.resolved
     final = flat(after.params.model_dump(mode="json"))
     first = flat(before.params.model_dump(mode="json"))
     defaults = flat(ControllerParams().model_dump(mode="json"))
     name = sc.stack_preset()
     preset_keys = set(flat(PRESET_OPTIONS[name]))
-    stack_options = set(flat({k: v for k, v in sc.control.options.items()
-                              if ref.builtin or k not in ref.cls.Params.model_fields}))
-    from_plant = {"period": "control.period_ms", "target_force": "control.target_force",
-                  "geometry.spacing": "plant.spacing"}
-    filled = {f"{section}.{k}" for section, ks in PLANT_FACT_KEYS.items() for k in ks
-              if (section != "attitude.lqr" or after.params.attitude.lqr.enabled) and sc.plant.kind != "leg"}
+    stack_options = set(
+        flat({k: v for k, v in sc.control.options.items() if ref.builtin or k not in ref.cls.Params.model_fields})
+    )
+    from_plant = {
+        "period": "control.period_ms",
+        "target_force": "control.target_force",
+        "geometry.spacing": "plant.spacing",
+    }
+    filled = {
+        f"{section}.{k}"
+        for section, ks in PLANT_FACT_KEYS.items()
+        for k in ks
+        if (section != "attitude.lqr" or after.params.attitude.lqr.enabled) and sc.plant.kind != "leg"
+    }
     rows: dict[str, tuple[Any, str]] = {}
     for key, value in final.items():
         if value != first.get(key) or (key in filled and not _under(key, stack_options)):
@@ -115,20 +124,28 @@ def explain(source: str, sets: tuple[str, ...] = (), controller: str | None = No
     out["controller"] = rows
     if not ref.builtin:
         own = sc.controller_options()
-        out["options"] = {k: (v, scenario_source(f"control.options.{k}") if k in given(own) else "default")
-                          for k, v in flat(own.model_dump(mode="json")).items()}
+        out["options"] = {
+            k: (v, scenario_source(f"control.options.{k}") if k in given(own) else "default")
+            for k, v in flat(own.model_dump(mode="json")).items()
+        }
     ps = sc.plant
     bp = built.plant
-    facts = {"k_e": (after.k_e, "terrain" if getattr(after.terrain.ground, "k_e", None) is not None
-                     else scenario_source("plant.k_e")),
-             "b_e": (after.b_e, "terrain" if getattr(after.terrain.ground, "b_e", None) is not None
-                     else scenario_source("plant.b_e")),
-             "mass": (after.mass, scenario_source("plant.mass") if ps.mass is not None else "6·F^d/g"),
-             "duration": (after.duration, "run.duration" if sc.run.duration is not None else "run.x_end / speed"),
-             "backend": (after.backend, "run.backend or VTFIC_BACKEND"),
-             "body_inertia": (list(bp.body_inertia) if bp.body_inertia else None, "plant facts"),
-             "leg_mass": (bp.leg_mass, "plant facts"),
-             "contact_depth": (bp.contact_depth, "plant facts")}
+    facts = {
+        "k_e": (
+            after.k_e,
+            "terrain" if getattr(after.terrain.ground, "k_e", None) is not None else scenario_source("plant.k_e"),
+        ),
+        "b_e": (
+            after.b_e,
+            "terrain" if getattr(after.terrain.ground, "b_e", None) is not None else scenario_source("plant.b_e"),
+        ),
+        "mass": (after.mass, scenario_source("plant.mass") if ps.mass is not None else "6·F^d/g"),
+        "duration": (after.duration, "run.duration" if sc.run.duration is not None else "run.x_end / speed"),
+        "backend": (after.backend, "run.backend or VTFIC_BACKEND"),
+        "body_inertia": (list(bp.body_inertia) if bp.body_inertia else None, "plant facts"),
+        "leg_mass": (bp.leg_mass, "plant facts"),
+        "contact_depth": (bp.contact_depth, "plant facts"),
+    }
     out["resolved"] = facts
     bp.close()
     return out

@@ -63,9 +63,17 @@ def start_run(out: Path, scenario_dict: dict) -> dict:
     old = out / MANIFEST
     if old.exists():  # an earlier run's files must not pass as this run's
         old.unlink()
-    manifest = {"format": 1, "status": "running", "scenario_sha256": scenario_hash(scenario_dict),
-                "seed": scenario_dict.get("seed"), "versions": versions(), "started": utc_now(), "ended": None,
-                "files": {}, "counters": {}}
+    manifest = {
+        "format": 1,
+        "status": "running",
+        "scenario_sha256": scenario_hash(scenario_dict),
+        "seed": scenario_dict.get("seed"),
+        "versions": versions(),
+        "started": utc_now(),
+        "ended": None,
+        "files": {},
+        "counters": {},
+    }
     write_json(out / MANIFEST, manifest)
     return manifest
 
@@ -73,37 +81,54 @@ def start_run(out: Path, scenario_dict: dict) -> dict:
 def interrupt_run(out: Path, manifest: dict, reason: str) -> None:
     """Mark the run in ``out`` as interrupted before it had results (status ``interrupted``, never read as
     complete)."""
-    write_json(Path(out) / MANIFEST, {**manifest, "status": "interrupted", "ended": utc_now(),
-                                      "stop": {"reason": reason}})
+    write_json(
+        Path(out) / MANIFEST, {**manifest, "status": "interrupted", "ended": utc_now(), "stop": {"reason": reason}}
+    )
 
 
-def write_run(out: Path, scenario_dict: dict, metrics: dict, result: Result, figures: dict[str, bytes],
-              manifest: dict | None = None, csv: bool = False) -> None:
+def write_run(
+    out: Path,
+    scenario_dict: dict,
+    metrics: dict,
+    result: Result,
+    figures: dict[str, bytes],
+    manifest: dict | None = None,
+    csv: bool = False,
+) -> None:
     """Write every output file atomically, then the completed manifest (last); the time series as
     Parquet, or as CSV with ``csv``."""
     out = Path(out)
     manifest = manifest or start_run(out, scenario_dict)
-    series = {TIMESERIES_CSV: timeseries_csv(result).encode()} if csv else \
-        {TIMESERIES_PARQUET: timeseries_parquet(result)}
-    files = {"scenario.yaml": yaml.safe_dump(scenario_dict, sort_keys=False, allow_unicode=True).encode(),
-             **series,
-             "metrics.json": (json.dumps(metrics, indent=2) + "\n").encode(), **figures}
+    series = (
+        {TIMESERIES_CSV: timeseries_csv(result).encode()} if csv else {TIMESERIES_PARQUET: timeseries_parquet(result)}
+    )
+    files = {
+        "scenario.yaml": yaml.safe_dump(scenario_dict, sort_keys=False, allow_unicode=True).encode(),
+        **series,
+        "metrics.json": (json.dumps(metrics, indent=2) + "\n").encode(),
+        **figures,
+    }
     for name, data in files.items():
         write_atomic(out / name, data)
-    stale = TIMESERIES_PARQUET if csv else TIMESERIES_CSV   # an earlier run's, in the other format
+    stale = TIMESERIES_PARQUET if csv else TIMESERIES_CSV  # an earlier run's, in the other format
     (out / stale).unlink(missing_ok=True)
     failure, stopped = metrics.get("controller_failure"), metrics.get("stopped")
     status = "failed" if failure is not None else "stopped" if stopped is not None else "complete"
-    if failure is not None:   # the run stopped early: the manifest says why, and it never reads as complete
+    if failure is not None:  # the run stopped early: the manifest says why, and it never reads as complete
         manifest["failure"] = failure
     if stopped is not None:
         manifest["stop"] = stopped
-    manifest.update(status=status, ended=utc_now(),
-                    files={name: {"bytes": len(data), "sha256": sha256(data)} for name, data in files.items()},
-                    counters={"faults_injected": metrics.get("faults_injected", 0),
-                              "mode_changes": len(metrics.get("mode_changes", [])),
-                              "guard_trips": metrics.get("guard_trips", 0),
-                              "non_finite_commands": metrics.get("non_finite_commands", 0)})
+    manifest.update(
+        status=status,
+        ended=utc_now(),
+        files={name: {"bytes": len(data), "sha256": sha256(data)} for name, data in files.items()},
+        counters={
+            "faults_injected": metrics.get("faults_injected", 0),
+            "mode_changes": len(metrics.get("mode_changes", [])),
+            "guard_trips": metrics.get("guard_trips", 0),
+            "non_finite_commands": metrics.get("non_finite_commands", 0),
+        },
+    )
     write_json(out / MANIFEST, manifest)
 
 
@@ -118,7 +143,7 @@ class RunRecord:
     where they could not be, or were not verified)."""
 
     path: Path
-    status: str                 # complete | incomplete | corrupt
+    status: str  # complete | incomplete | corrupt
     reason: str = ""
     manifest: dict = field(default_factory=dict)
     metrics: dict = field(default_factory=dict)
@@ -140,15 +165,14 @@ def load_run(path: Path) -> RunRecord:
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         return RunRecord(path, "corrupt", f"manifest.json unreadable: {exc}")
     if manifest.get("status") == "failed":
-        return RunRecord(path, "incomplete", f"status 'failed': {manifest.get('failure', {}).get('message')}",
-                         manifest)
+        return RunRecord(path, "incomplete", f"status 'failed': {manifest.get('failure', {}).get('message')}", manifest)
     if manifest.get("status") == "stopped":
         stop = manifest.get("stop", {})
-        return RunRecord(path, "incomplete", f"status 'stopped' at {stop.get('time_s')} s: {stop.get('reason')}",
-                         manifest)
+        return RunRecord(
+            path, "incomplete", f"status 'stopped' at {stop.get('time_s')} s: {stop.get('reason')}", manifest
+        )
     if manifest.get("status") != "complete":
-        return RunRecord(path, "incomplete", f"status {manifest.get('status')!r} (the run did not finish)",
-                         manifest)
+        return RunRecord(path, "incomplete", f"status {manifest.get('status')!r} (the run did not finish)", manifest)
     for name, info in manifest.get("files", {}).items():
         f = path / name
         if not f.exists():

@@ -17,9 +17,15 @@ from ..plants.base import Plant, substeps
 from ..trajectory import BODY_SIGNALS, SIGNALS, Result
 
 
-def simulate(plant: Plant, controller: VTFICController, duration: float,
-             target: Callable[[float], float] | None = None,
-             progress: Callable[[float], None] | None = None, faults=None, observer=None) -> Result:
+def simulate(
+    plant: Plant,
+    controller: VTFICController,
+    duration: float,
+    target: Callable[[float], float] | None = None,
+    progress: Callable[[float], None] | None = None,
+    faults=None,
+    observer=None,
+) -> Result:
     """Run ``duration`` [s] of closed loop; ``target(t)`` gives F^d [N] (default: the params' F^d).
 
     ``faults`` (a :class:`vtfic.sim.faults.FaultInjector`) sits between plant and controller.
@@ -46,7 +52,7 @@ def simulate(plant: Plant, controller: VTFICController, duration: float,
     failure = None
     try:
         controller.reset(meas)
-    except ControllerFailure as exc:   # its init failed: nothing runs
+    except ControllerFailure as exc:  # its init failed: nothing runs
         failure, n = _failure(exc), 0
     if observer is not None:
         observer.start(time, log, body, tuple(plant.leg_names))
@@ -68,7 +74,7 @@ def simulate(plant: Plant, controller: VTFICController, duration: float,
             break
         diag = controller.diagnostics
         if k == 0:
-            extra = {name[len("diag."):]: np.full((n, legs), np.nan) for name in diag if name.startswith("diag.")}
+            extra = {name[len("diag.") :]: np.full((n, legs), np.nan) for name in diag if name.startswith("diag.")}
         for name, arr in extra.items():
             arr[k] = diag["diag." + name]
         time[k] = t
@@ -91,17 +97,25 @@ def simulate(plant: Plant, controller: VTFICController, duration: float,
             progress(k / n)
         if k < n - 1:
             meas = plant.step(cmd, period if faults is None else faults.period_for(t))
-            stopped = getattr(plant, "ended", None)   # the hardware ended the run (a lost link's held stop)
+            stopped = getattr(plant, "ended", None)  # the hardware ended the run (a lost link's held stop)
             if stopped is not None:
                 n = k + 1
                 break
-    plant.close()   # a plant's end-of-run checks and outputs (MuJoCo: warnings, video)
+    plant.close()  # a plant's end-of-run checks and outputs (MuJoCo: warnings, video)
     counters = run_counters(controller, plant, 0 if faults is None else faults.injected)
-    if failure is not None or stopped is not None:   # the rows written before the failure or the end
+    if failure is not None or stopped is not None:  # the rows written before the failure or the end
         time, log, body = time[:n], {k: v[:n] for k, v in log.items()}, {k: v[:n] for k, v in body.items()}
         extra = {k: v[:n] for k, v in extra.items()}
-    return Result(time=time, leg_names=tuple(plant.leg_names), signals=log, counters=counters, body=body,
-                  diagnostics=extra, failure=failure, stopped=stopped)
+    return Result(
+        time=time,
+        leg_names=tuple(plant.leg_names),
+        signals=log,
+        counters=counters,
+        body=body,
+        diagnostics=extra,
+        failure=failure,
+        stopped=stopped,
+    )
 
 
 def period_count(duration: float, period: float) -> int:
@@ -115,11 +129,13 @@ def _failure(exc: ControllerFailure) -> dict:
 
 def run_counters(controller, plant, faults_injected: int) -> dict:
     """The counters of a finished run (the controller's, the plant's end stops, the faults injected)."""
-    return {"non_finite_commands": controller.non_finite_commands,
-            "rejected_samples": controller.rejected_samples,
-            "stroke_hits": int(plant.stroke_hits),
-            "mode_changes": controller.mode_changes,
-            "guard_trips": controller.guard_trips,
-            "guard_log": controller.guard_log,
-            "monitor": controller.monitor,
-            "faults_injected": faults_injected}
+    return {
+        "non_finite_commands": controller.non_finite_commands,
+        "rejected_samples": controller.rejected_samples,
+        "stroke_hits": int(plant.stroke_hits),
+        "mode_changes": controller.mode_changes,
+        "guard_trips": controller.guard_trips,
+        "guard_log": controller.guard_log,
+        "monitor": controller.monitor,
+        "faults_injected": faults_injected,
+    }

@@ -38,8 +38,10 @@ class ActuatorSpec(Params):
     damping ratio [-], the plant's velocity limit [m/s] and the leg length range ``stroke_mm`` [mm]."""
 
     kind: Literal["ideal", "servo"] | None = field(
-        None, doc="ideal velocity follower, or servo (leg: 2nd-order position servo; hexapod: first-order "
-        "velocity lag); null: ideal on the leg, servo on the hexapod")
+        None,
+        doc="ideal velocity follower, or servo (leg: 2nd-order position servo; hexapod: first-order "
+        "velocity lag); null: ideal on the leg, servo on the hexapod",
+    )
     bandwidth_hz: float = field(50.0, unit="Hz", gt=0, le=1000)
     damping_ratio: float = field(0.9, unit="-", gt=0, le=5)
     velocity_limit: float = field(1.0, unit="m/s", gt=0, le=10)
@@ -59,21 +61,31 @@ class PlantSpec(Params):
 
     kind: Literal["leg", "hexapod", "mujoco"] = field("hexapod", doc="plant; `--plant` on the CLI overrides it")
     contact_model: Literal["P1", "P2"] | None = field(
-        None, doc="P1 with the m^e term (single leg only), P2 spring-damper; null: P1 on the leg, P2 on the "
-        "hexapod (whose body mass is explicit)")
+        None,
+        doc="P1 with the m^e term (single leg only), P2 spring-damper; null: P1 on the leg, P2 on the "
+        "hexapod (whose body mass is explicit)",
+    )
     m_e: float = field(66.7, unit="kg", ge=0, le=1e4, doc="P1 mass term (single leg)")
     b_e: float = field(4000.0, unit="N·s/m", gt=0, le=1e7)
     k_e: float = field(5000.0, unit="N/m", gt=0, le=1e8)
-    step_ms: float | None = field(None, unit="ms", gt=0, le=10, doc="integration step; null: 0.25 ms (leg), "
-                                     "0.5 ms (hexapod); the control period must be a whole multiple of it")
+    step_ms: float | None = field(
+        None,
+        unit="ms",
+        gt=0,
+        le=10,
+        doc="integration step; null: 0.25 ms (leg), "
+        "0.5 ms (hexapod); the control period must be a whole multiple of it",
+    )
     body_height: float = field(0.8, unit="m", gt=0, le=5, doc="single leg: hip height")
     actuator: ActuatorSpec = ActuatorSpec()
-    mass: float | None = field(None, unit="kg", gt=0, le=1e5,
-                                  doc="hexapod body mass; null: m = 6·F^d/g so that Σ F^d = m·g")
+    mass: float | None = field(
+        None, unit="kg", gt=0, le=1e5, doc="hexapod body mass; null: m = 6·F^d/g so that Σ F^d = m·g"
+    )
     inertia_roll: float = field(70.0, unit="kg·m²", gt=0, le=1e5)
     inertia_pitch: float = field(125.0, unit="kg·m²", gt=0, le=1e5)
-    spacing: float = field(DEFAULT_SPACING, unit="m", gt=0, le=10,
-                           doc="front–hind leg spacing l (also sets RM's track)")
+    spacing: float = field(
+        DEFAULT_SPACING, unit="m", gt=0, le=10, doc="front–hind leg spacing l (also sets RM's track)"
+    )
     wheel_radius: float = field(0.2, unit="m", ge=0, le=2)
     leg_length: float = field(0.8, unit="m", gt=0, le=5, doc="hexapod nominal leg length")
     mujoco: MujocoParams = field(MujocoParams(), doc="the MuJoCo robot (kind: mujoco), docs/mujoco.md")
@@ -81,8 +93,10 @@ class PlantSpec(Params):
     @model_validator(mode="after")
     def _consistent(self):
         if self.kind != "leg" and self.contact_model == "P1":
-            raise ValueError(f"contact_model = 'P1' with kind = {self.kind!r}: the m^e term double-counts the "
-                             "explicit body mass; use 'P2' or null")
+            raise ValueError(
+                f"contact_model = 'P1' with kind = {self.kind!r}: the m^e term double-counts the "
+                "explicit body mass; use 'P2' or null"
+            )
         return self
 
     def resolved_contact(self) -> str:
@@ -102,13 +116,18 @@ class ControlSpec(Params):
     """The controller (``control``): a preset or a controller of the API, the control period T ``period_ms``
     [ms], the nominal target force F^d [N] and ``options`` over the preset's."""
 
-    preset: str = field("vtfic", doc="the controller (key `preset` or `controller`): a preset ("
-                        + ", ".join(PRESET_OPTIONS) + "), an installed controller (entry point group "
-                        "vtfic.controllers), module:Class or file.py:Class (vtfic.control.api; docs/controllers.md)")
+    preset: str = field(
+        "vtfic",
+        doc="the controller (key `preset` or `controller`): a preset ("
+        + ", ".join(PRESET_OPTIONS)
+        + "), an installed controller (entry point group "
+        "vtfic.controllers), module:Class or file.py:Class (vtfic.control.api; docs/controllers.md)",
+    )
     period_ms: float = field(1.0, unit="ms", gt=0, le=100)
     target_force: float = field(600.0, unit="N", gt=0, le=1e5, doc="nominal F^d")
-    options: dict[str, Any] = field({}, doc="nested ControllerParams overrides (impedance, fdfe, fcac), and a "
-                                    "controller of the API's own fields")
+    options: dict[str, Any] = field(
+        {}, doc="nested ControllerParams overrides (impedance, fdfe, fcac), and a controller of the API's own fields"
+    )
 
     @model_validator(mode="before")
     @classmethod
@@ -146,13 +165,17 @@ class RunSpec(Params):
     x_end: float | None = field(None, unit="m", doc="stop when the foot reaches this x")
     duration: float | None = field(None, unit="s", gt=0, le=600, doc="or stop after this time")
     initial_contact: Literal["settled", "touching"] = field(
-        "settled", doc="'settled': start at the static deflection that carries F^d; "
-        "'touching': foot on the surface with zero contact force")
+        "settled",
+        doc="'settled': start at the static deflection that carries F^d; "
+        "'touching': foot on the surface with zero contact force",
+    )
     backend: Literal["numpy", "numba"] = field(
-        "numba", doc="'numba': controller, reduced plants and terrain compiled, one compiled loop per run "
+        "numba",
+        doc="'numba': controller, reduced plants and terrain compiled, one compiled loop per run "
         "(the default); 'numpy': the same kernels run uncompiled (NUMBA_DISABLE_JIT=1) in the runner's Python "
         "loop, with the reduced plants' numpy code, for debugging (docs/backends.md). MuJoCo always steps its "
-        "own physics")
+        "own physics",
+    )
 
 
 class Scenario(Params):
@@ -186,9 +209,11 @@ class Scenario(Params):
         if self.plant.kind != "leg" and self.plant.mass is not None:
             weight = self.plant.mass * GRAVITY
             if abs(6 * self.control.target_force - weight) > 1e-6 * weight:
-                raise ValueError(f"control.target_force = {self.control.target_force} N: six legs carry "
-                                 f"{6 * self.control.target_force:.1f} N but plant.mass = {self.plant.mass} kg "
-                                 f"weighs {weight:.1f} N; Σ F^d must equal m·g (set plant.mass: null to derive it) [N]")
+                raise ValueError(
+                    f"control.target_force = {self.control.target_force} N: six legs carry "
+                    f"{6 * self.control.target_force:.1f} N but plant.mass = {self.plant.mass} kg "
+                    f"weighs {weight:.1f} N; Σ F^d must equal m·g (set plant.mass: null to derive it) [N]"
+                )
         try:
             substeps(period, self.plant.step())
         except ConfigError as exc:
@@ -197,23 +222,26 @@ class Scenario(Params):
         level = self.control.target_force
         for i, st in enumerate(self.target_steps):
             if st.time > total:
-                raise ValueError(f"target_steps.{i}.time = {st.time}: must be ≤ the run's duration "
-                                 f"{total:.3f} s [s]")
+                raise ValueError(f"target_steps.{i}.time = {st.time}: must be ≤ the run's duration {total:.3f} s [s]")
             level += st.delta
             if level <= 0:
-                raise ValueError(f"target_steps.{i}.delta = {st.delta}: the target force would reach "
-                                 f"{level} N, must stay > 0 [N]")
+                raise ValueError(
+                    f"target_steps.{i}.delta = {st.delta}: the target force would reach {level} N, must stay > 0 [N]"
+                )
         legs = ("RM", "all") if self.plant.kind == "leg" else ("LF", "LM", "LH", "RH", "RM", "RF", "all")
         for i, f in enumerate(self.faults):
             if f.start >= total:
-                raise ValueError(f"faults.{i}.start = {f.start}: the fault window must begin inside the run "
-                                 f"(duration {total:.3f} s) [s]")
+                raise ValueError(
+                    f"faults.{i}.start = {f.start}: the fault window must begin inside the run "
+                    f"(duration {total:.3f} s) [s]"
+                )
             if getattr(f, "leg", "all") not in legs:
-                raise ValueError(f"faults.{i}.leg = {f.leg!r}: the {self.plant.kind} plant has legs "
-                                 f"{', '.join(legs)}")
+                raise ValueError(f"faults.{i}.leg = {f.leg!r}: the {self.plant.kind} plant has legs {', '.join(legs)}")
             if f.kind == "jitter" and f.max_steps >= round(self.control.period_ms / (self.plant.step() * 1e3)):
-                raise ValueError(f"faults.{i}.max_steps = {f.max_steps}: must be below the plant steps per "
-                                 f"control period ({round(self.control.period_ms / (self.plant.step() * 1e3))})")
+                raise ValueError(
+                    f"faults.{i}.max_steps = {f.max_steps}: must be below the plant steps per "
+                    f"control period ({round(self.control.period_ms / (self.plant.step() * 1e3))})"
+                )
         return self
 
     def replace(self, changes: dict[str, Any] | None = None, **nested: Any) -> Scenario:
@@ -248,14 +276,14 @@ class Scenario(Params):
     def _stroke(self) -> list[float]:
         """The commanded foot position range in the controller's frame [m], from the leg's stroke."""
         lo, hi = (v * 1e-3 for v in self.plant.actuator.stroke_mm)
-        if self.plant.kind == "leg":   # world foot height = hip height − leg length
+        if self.plant.kind == "leg":  # world foot height = hip height − leg length
             return [self.plant.body_height - hi, self.plant.body_height - lo]
-        if self.plant.kind == "mujoco":   # the Stewart leg's level-plate range, not actuator.stroke_mm
+        if self.plant.kind == "mujoco":  # the Stewart leg's level-plate range, not actuator.stroke_mm
             geo = self.plant.mujoco.geometry
             dmin, dmax = geo.level_depth_range()
             off = geo.fork_length + self.plant.wheel_radius
             return [-(dmax + off), -(dmin + off)]
-        r = self.plant.wheel_radius    # foot relative to the hip plane = −leg length − r
+        r = self.plant.wheel_radius  # foot relative to the hip plane = −leg length − r
         return [-hi - r, -lo - r]
 
     def _body_equations(self) -> dict:
@@ -273,19 +301,34 @@ class Scenario(Params):
         ref = c.controller
         _, options = api.split_options(ref, c.options)
         if not ref.builtin and ref.level == "velocity" and "enabled" not in options.get("attitude", {}):
-            options = merge(options, {"attitude": {"enabled": False}})   # the controller owns the foot
+            options = merge(options, {"attitude": {"enabled": False}})  # the controller owns the foot
         geo = options.get("geometry", {}) if isinstance(options.get("geometry", {}), dict) else {}
         if "spacing" in geo and geo["spacing"] != self.plant.spacing:
-            raise ConfigError(f"control.options.geometry.spacing = {geo['spacing']}: must equal plant.spacing "
-                              f"= {self.plant.spacing} (it is taken from the plant) [m]")
+            raise ConfigError(
+                f"control.options.geometry.spacing = {geo['spacing']}: must equal plant.spacing "
+                f"= {self.plant.spacing} (it is taken from the plant) [m]"
+            )
         try:
-            return preset(self.stack_preset(), **merge(options, {
-                "period": c.period_ms * 1e-3, "target_force": c.target_force,
-                "geometry": {"spacing": self.plant.spacing},
-                "safety": {"stroke": self._stroke(), **options.get("safety", {})},
-                "redundancy": {**self._body_equations(), **options.get("redundancy", {})},
-                "fdfe": {"slope": {"observer_model": options.get("fdfe", {}).get("slope", {}).get(
-                    "observer_model", self.plant.resolved_contact())}}}))
+            return preset(
+                self.stack_preset(),
+                **merge(
+                    options,
+                    {
+                        "period": c.period_ms * 1e-3,
+                        "target_force": c.target_force,
+                        "geometry": {"spacing": self.plant.spacing},
+                        "safety": {"stroke": self._stroke(), **options.get("safety", {})},
+                        "redundancy": {**self._body_equations(), **options.get("redundancy", {})},
+                        "fdfe": {
+                            "slope": {
+                                "observer_model": options.get("fdfe", {})
+                                .get("slope", {})
+                                .get("observer_model", self.plant.resolved_contact())
+                            }
+                        },
+                    },
+                ),
+            )
         except ConfigError as exc:
             raise ConfigError(f"control.options: {exc}") from None
 
@@ -311,10 +354,14 @@ class Scenario(Params):
 #: reduced plant; MuJoCo's unsprung wheels and tilted contact normals at the terrain's kinks — are spread
 #: by a slow filter below a persistent fault's level.
 REDUNDANCY = {
-    "hexapod": {"filter_hz": 20.0, "noise_heave": 6.0, "noise_pitch": 4.0, "noise_roll": 4.0,
-                "noise_attitude": 0.005},
-    "mujoco": {"filter_hz": 3.0, "noise_heave": 89.0, "noise_pitch": 140.0, "noise_roll": 83.0,
-               "noise_attitude": 0.005},
+    "hexapod": {"filter_hz": 20.0, "noise_heave": 6.0, "noise_pitch": 4.0, "noise_roll": 4.0, "noise_attitude": 0.005},
+    "mujoco": {
+        "filter_hz": 3.0,
+        "noise_heave": 89.0,
+        "noise_pitch": 140.0,
+        "noise_roll": 83.0,
+        "noise_attitude": 0.005,
+    },
 }
 
 
@@ -333,17 +380,19 @@ def _read_yaml(source: str) -> dict:
         text = path.read_text()
     else:
         import difflib
+
         near = difflib.get_close_matches(source, builtin_names(), n=1, cutoff=0.6)
         hint = f"; did you mean {near[0]!r}?" if near else ""
-        raise ConfigError(f"scenario = {source!r}: not a built-in scenario ({', '.join(builtin_names())}) "
-                          f"nor an existing .yaml file{hint}")
+        raise ConfigError(
+            f"scenario = {source!r}: not a built-in scenario ({', '.join(builtin_names())}) "
+            f"nor an existing .yaml file{hint}"
+        )
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise ConfigError(f"scenario {source!r}: malformed YAML: {exc}") from None
     if not isinstance(data, dict):
-        raise ConfigError(f"scenario {source!r}: the top level must be a mapping of keys, got "
-                          f"{type(data).__name__}")
+        raise ConfigError(f"scenario {source!r}: the top level must be a mapping of keys, got {type(data).__name__}")
     return data
 
 
@@ -402,14 +451,14 @@ class Resolved:
     scenario: Scenario
     params: ControllerParams
     terrain: Any
-    k_e: float                       # [N/m] ground stiffness under the wheels
-    b_e: float                       # [N·s/m] ground damping
-    mass: float                      # [kg] six-leg body mass (m = 6·F^d/g unless given)
-    initial_force: float             # [N] per leg at t = 0 (F^d when settled, 0 when touching)
-    stroke: tuple[float, float]      # [m] leg length range (min, max)
-    duration: float                  # [s]
-    x_range: tuple[float, float]     # [m] foot x of the reference leg at start and end
-    target_steps: tuple[tuple[float, float], ...]   # (time [s], ΔF^d [N]), sorted
+    k_e: float  # [N/m] ground stiffness under the wheels
+    b_e: float  # [N·s/m] ground damping
+    mass: float  # [kg] six-leg body mass (m = 6·F^d/g unless given)
+    initial_force: float  # [N] per leg at t = 0 (F^d when settled, 0 when touching)
+    stroke: tuple[float, float]  # [m] leg length range (min, max)
+    duration: float  # [s]
+    x_range: tuple[float, float]  # [m] foot x of the reference leg at start and end
+    target_steps: tuple[tuple[float, float], ...]  # (time [s], ΔF^d [N]), sorted
     backend: str
 
     def target(self, t: float) -> float:
@@ -420,6 +469,7 @@ class Resolved:
 def backend_of(scenario: Scenario, backend: str | None = None) -> str:
     """The backend a scenario runs on: ``backend`` if given, else ``VTFIC_BACKEND``, else ``run.backend``."""
     import os
+
     backend = backend or os.environ.get("VTFIC_BACKEND") or scenario.run.backend
     if backend not in BACKENDS:
         raise ConfigError(f"backend = {backend!r}: must be one of {', '.join(BACKENDS)}")
@@ -430,8 +480,12 @@ def one_compiled_loop(scenario: Scenario, backend: str | None = None) -> bool:
     """Whether a run of ``scenario`` is one compiled loop: a reduced plant on ``numba`` without faults and
     with a built-in controller (a fault injector is Python, so a faulty run is the runner's loop over compiled
     parts; a controller of the API steps in Python between the compiled stages)."""
-    return (backend_of(scenario, backend) == "numba" and scenario.plant.kind != "mujoco" and not scenario.faults
-            and scenario.control.controller.builtin)
+    return (
+        backend_of(scenario, backend) == "numba"
+        and scenario.plant.kind != "mujoco"
+        and not scenario.faults
+        and scenario.control.controller.builtin
+    )
 
 
 def resolve(scenario: Scenario, backend: str | None = None) -> Resolved:
@@ -453,29 +507,65 @@ def resolve(scenario: Scenario, backend: str | None = None) -> Resolved:
     duration = scenario.duration()
     x_start = scenario.run.x_start
     steps = tuple(sorted((float(s.time), float(s.delta)) for s in scenario.target_steps))
-    return Resolved(scenario, params, terrain, float(k_e), float(b_e), float(mass), f0, (lo * 1e-3, hi * 1e-3),
-                    duration, (x_start, x_start + scenario.speed * duration), steps, backend)
+    return Resolved(
+        scenario,
+        params,
+        terrain,
+        float(k_e),
+        float(b_e),
+        float(mass),
+        f0,
+        (lo * 1e-3, hi * 1e-3),
+        duration,
+        (x_start, x_start + scenario.speed * duration),
+        steps,
+        backend,
+    )
 
 
 def _leg_plant(r: Resolved):
     sc, ps = r.scenario, r.scenario.plant
     act = ps.actuator
     return SingleLegPlant(
-        TrackProfile(r.terrain, track_y("RM", ps.spacing)), sc.speed, contact_model=ps.resolved_contact(),
-        m_e=ps.m_e, b_e=r.b_e, k_e=r.k_e, dt=ps.step(), x_start=sc.run.x_start, actuator=act.kind or "ideal",
-        bandwidth_hz=act.bandwidth_hz, damping_ratio=act.damping_ratio, velocity_limit=act.velocity_limit,
-        body_height=ps.body_height, stroke=r.stroke, initial_force=r.initial_force)
+        TrackProfile(r.terrain, track_y("RM", ps.spacing)),
+        sc.speed,
+        contact_model=ps.resolved_contact(),
+        m_e=ps.m_e,
+        b_e=r.b_e,
+        k_e=r.k_e,
+        dt=ps.step(),
+        x_start=sc.run.x_start,
+        actuator=act.kind or "ideal",
+        bandwidth_hz=act.bandwidth_hz,
+        damping_ratio=act.damping_ratio,
+        velocity_limit=act.velocity_limit,
+        body_height=ps.body_height,
+        stroke=r.stroke,
+        initial_force=r.initial_force,
+    )
 
 
 def _hexapod_plant(r: Resolved):
     sc, ps = r.scenario, r.scenario.plant
     act = ps.actuator
     return HexapodPlant(
-        r.terrain, sc.speed, mass=r.mass, inertia_roll=ps.inertia_roll, inertia_pitch=ps.inertia_pitch,
-        spacing=ps.spacing, wheel_radius=ps.wheel_radius, k_e=r.k_e, b_e=r.b_e, dt=ps.step(),
-        x_start=sc.run.x_start, bandwidth_hz=None if act.kind == "ideal" else act.bandwidth_hz,
-        velocity_limit=act.velocity_limit, stroke=r.stroke, leg_length=ps.leg_length,
-        initial_force=r.initial_force)
+        r.terrain,
+        sc.speed,
+        mass=r.mass,
+        inertia_roll=ps.inertia_roll,
+        inertia_pitch=ps.inertia_pitch,
+        spacing=ps.spacing,
+        wheel_radius=ps.wheel_radius,
+        k_e=r.k_e,
+        b_e=r.b_e,
+        dt=ps.step(),
+        x_start=sc.run.x_start,
+        bandwidth_hz=None if act.kind == "ideal" else act.bandwidth_hz,
+        velocity_limit=act.velocity_limit,
+        stroke=r.stroke,
+        leg_length=ps.leg_length,
+        initial_force=r.initial_force,
+    )
 
 
 def _mujoco_plant(r: Resolved):
@@ -486,16 +576,28 @@ def _mujoco_plant(r: Resolved):
     sc, ps = r.scenario, r.scenario.plant
     act = ps.actuator
     return MujocoPlant(
-        r.terrain, sc.speed, params=ps.mujoco, mass=r.mass, spacing=ps.spacing, wheel_radius=ps.wheel_radius,
-        k_e=r.k_e, b_e=r.b_e, dt=ps.step(), x_start=sc.run.x_start, x_end=r.x_range[1],
-        velocity_limit=act.velocity_limit, bandwidth_hz=None if act.kind == "ideal" else act.bandwidth_hz,
-        initial_force=r.initial_force, period=r.params.period, backend=r.backend,
-        centre_path_slope=r.params.fdfe.enabled and r.params.fdfe.slope.source == "oracle")
+        r.terrain,
+        sc.speed,
+        params=ps.mujoco,
+        mass=r.mass,
+        spacing=ps.spacing,
+        wheel_radius=ps.wheel_radius,
+        k_e=r.k_e,
+        b_e=r.b_e,
+        dt=ps.step(),
+        x_start=sc.run.x_start,
+        x_end=r.x_range[1],
+        velocity_limit=act.velocity_limit,
+        bandwidth_hz=None if act.kind == "ideal" else act.bandwidth_hz,
+        initial_force=r.initial_force,
+        period=r.params.period,
+        backend=r.backend,
+        centre_path_slope=r.params.fdfe.enabled and r.params.fdfe.slope.source == "oracle",
+    )
 
 
 #: the one plant registry: kind → builder from the resolved scenario
-PLANTS: dict[str, Callable[[Resolved], Any]] = {"leg": _leg_plant, "hexapod": _hexapod_plant,
-                                                "mujoco": _mujoco_plant}
+PLANTS: dict[str, Callable[[Resolved], Any]] = {"leg": _leg_plant, "hexapod": _hexapod_plant, "mujoco": _mujoco_plant}
 
 
 class ResolvedView:
@@ -529,7 +631,7 @@ class Built(ResolvedView):
     controller: Any
     resolved: Resolved
     faults: FaultInjector | None = None
-    compiled_loop: bool = False   # the run is one compiled loop (:func:`one_compiled_loop`)
+    compiled_loop: bool = False  # the run is one compiled loop (:func:`one_compiled_loop`)
 
 
 def _plant_facts(r: Resolved, section: str, facts: dict) -> Resolved:
@@ -551,17 +653,29 @@ def plant_facts(r: Resolved, plant=None) -> api.PlantFacts:
     inertia = getattr(plant, "body_inertia", None) or ((ps.inertia_roll, ps.inertia_pitch) if six else None)
     x, y = leg_positions(ps.spacing) if six else (np.zeros(1), np.zeros(1))
     return api.PlantFacts(
-        leg_names=LEGS if six else ("RM",), leg_x=x, leg_y=y, period=cp.period, target_force=cp.target_force,
-        mass=r.mass, inertia_roll=inertia[0] if inertia else None, inertia_pitch=inertia[1] if inertia else None,
-        com_height=float(getattr(plant, "contact_depth", 0.0) or 0.0), velocity_limit=cp.impedance.velocity_limit,
+        leg_names=LEGS if six else ("RM",),
+        leg_x=x,
+        leg_y=y,
+        period=cp.period,
+        target_force=cp.target_force,
+        mass=r.mass,
+        inertia_roll=inertia[0] if inertia else None,
+        inertia_pitch=inertia[1] if inertia else None,
+        com_height=float(getattr(plant, "contact_depth", 0.0) or 0.0),
+        velocity_limit=cp.impedance.velocity_limit,
         acceleration_limit=cp.safety.acceleration_limit,
         stroke=cast(tuple[float, float], tuple(cp.safety.stroke)) if cp.safety.stroke is not None else None,
-        ground_stiffness=cp.fdfe.contact.k_e, ground_damping=cp.fdfe.contact.b_e, stack_params=cp)
+        ground_stiffness=cp.fdfe.contact.k_e,
+        ground_damping=cp.fdfe.contact.b_e,
+        stack_params=cp,
+    )
 
 
 #: the stack's keys the built plant's facts fill in unless the scenario gives them (:func:`controller_for`)
-PLANT_FACT_KEYS = {"redundancy": ("inertia_roll", "inertia_pitch", "leg_mass", "contact_depth"),
-                   "attitude.lqr": ("roll_inertia", "pitch_inertia", "mass", "com_height")}
+PLANT_FACT_KEYS = {
+    "redundancy": ("inertia_roll", "inertia_pitch", "leg_mass", "contact_depth"),
+    "attitude.lqr": ("roll_inertia", "pitch_inertia", "mass", "com_height"),
+}
 
 
 def controller_for(r: Resolved, plant=None) -> tuple[Resolved, Any]:
@@ -574,18 +688,23 @@ def controller_for(r: Resolved, plant=None) -> tuple[Resolved, Any]:
     facts = plant_facts(r, plant)
     inertia = (facts.inertia_roll, facts.inertia_pitch) if facts.inertia_roll is not None else ()
     body = dict(zip(("inertia_roll", "inertia_pitch"), inertia))
-    r = _plant_facts(r, "redundancy", dict(body, leg_mass=getattr(plant, "leg_mass", 0.0),
-                                           contact_depth=facts.com_height))
+    r = _plant_facts(
+        r, "redundancy", dict(body, leg_mass=getattr(plant, "leg_mass", 0.0), contact_depth=facts.com_height)
+    )
     if r.params.attitude.lqr.enabled and inertia:
-        r = _plant_facts(r, "attitude.lqr", dict(zip(("roll_inertia", "pitch_inertia"), inertia),
-                                                 mass=r.mass, com_height=facts.com_height))
+        r = _plant_facts(
+            r,
+            "attitude.lqr",
+            dict(zip(("roll_inertia", "pitch_inertia"), inertia), mass=r.mass, com_height=facts.com_height),
+        )
     legs = facts.leg_names
     ref = r.scenario.control.controller
     if ref.builtin:
         return r, VTFICController(r.params, (len(legs),), legs)
     # the facts with the stack as completed above (the plant's facts touch no other value they hold)
-    return r, api.Wrapped(ref, r.scenario.controller_options(), r.params,
-                          dataclasses.replace(facts, stack_params=r.params))
+    return r, api.Wrapped(
+        ref, r.scenario.controller_options(), r.params, dataclasses.replace(facts, stack_params=r.params)
+    )
 
 
 def build(scenario: Scenario, plant_kind: str | None = None, backend: str | None = None) -> Built:
@@ -594,17 +713,21 @@ def build(scenario: Scenario, plant_kind: str | None = None, backend: str | None
         scenario = scenario.with_plant(plant_kind)
     r = resolve(scenario, backend)
     if r.backend == "numpy" and kernels.compiled():
-        raise ConfigError("run.backend = numpy is the kernels' one source run uncompiled, which needs "
-                          "NUMBA_DISABLE_JIT=1 before Python starts: the CLI's --backend numpy sets it, and "
-                          "vtfic.sim.api.run_scenario runs such a scenario in an uncompiled child process")
+        raise ConfigError(
+            "run.backend = numpy is the kernels' one source run uncompiled, which needs "
+            "NUMBA_DISABLE_JIT=1 before Python starts: the CLI's --backend numpy sets it, and "
+            "vtfic.sim.api.run_scenario runs such a scenario in an uncompiled child process"
+        )
     compiled = r.backend == "numba" and scenario.plant.kind != "mujoco"
     if compiled:
         from .compiled import compiled_plant
+
         plant = compiled_plant(PLANTS[scenario.plant.kind](r))
     else:
         plant = PLANTS[scenario.plant.kind](r)
     r, controller = controller_for(r, plant)
     legs = tuple(plant.leg_names)
-    injector = (FaultInjector(scenario.faults, scenario.seed, legs, r.params.period, plant.dt)
-                if scenario.faults else None)
+    injector = (
+        FaultInjector(scenario.faults, scenario.seed, legs, r.params.period, plant.dt) if scenario.faults else None
+    )
     return Built(plant, controller, r, injector, one_compiled_loop(scenario, r.backend))

@@ -40,8 +40,9 @@ class FlatSpec(Params):
     def build(self, spacing: float, rng: np.random.Generator) -> TrackTerrain:
         """The flat terrain: one feature ``level`` [m] high across the whole robot (none at level 0), phases on RM's
         track; ``rng`` is unused."""
-        return TrackTerrain(features=(Feature(Flat(self.level), 0.0, WIDE),) if self.level else (),
-                            reference_y=track_y("RM", spacing))
+        return TrackTerrain(
+            features=(Feature(Flat(self.level), 0.0, WIDE),) if self.level else (), reference_y=track_y("RM", spacing)
+        )
 
 
 class SingleSlopeSpec(_Band):
@@ -57,8 +58,9 @@ class SingleSlopeSpec(_Band):
     @model_validator(mode="after")
     def _fits(self):
         if self.leave_x - self.meet_x < self.length:
-            raise ValueError(f"leave_x − meet_x = {self.leave_x - self.meet_x:.3f} m must be ≥ length "
-                             f"= {self.length} m [m]")
+            raise ValueError(
+                f"leave_x − meet_x = {self.leave_x - self.meet_x:.3f} m must be ≥ length = {self.length} m [m]"
+            )
         return self
 
     def build(self, spacing: float, rng: np.random.Generator) -> TrackTerrain:
@@ -82,8 +84,7 @@ class RidgeSpec(_Band):
     def build(self, spacing: float, rng: np.random.Generator) -> TrackTerrain:
         """The ridge (:func:`~vtfic.terrain.ridge`) on the band, phases on RM's track for the hexagon ``spacing``
         [m]; ``rng`` is unused."""
-        return self._terrain(ridge(self.start, self.length, self.height, self.base_radius, self.apex_radius),
-                             spacing)
+        return self._terrain(ridge(self.start, self.length, self.height, self.base_radius, self.apex_radius), spacing)
 
 
 class TrapezoidSpec(_Band):
@@ -101,8 +102,9 @@ class TrapezoidSpec(_Band):
     def build(self, spacing: float, rng: np.random.Generator) -> TrackTerrain:
         """The trapezoid (:func:`~vtfic.terrain.trapezoid`) on the band, phases on RM's track for the hexagon
         ``spacing`` [m]; ``rng`` is unused."""
-        return self._terrain(trapezoid(self.start, self.rise, self.top, self.fall, self.height,
-                                       self.corner_radius), spacing)
+        return self._terrain(
+            trapezoid(self.start, self.rise, self.top, self.fall, self.height, self.corner_radius), spacing
+        )
 
 
 class CosineSpec(_Band):
@@ -144,17 +146,28 @@ class MultiSlopeSpec(Params):
     """
 
     kind: Literal["multi-slope"] = "multi-slope"
-    bumps: list[BumpSpec] = field([BumpSpec(leg="RM", meet_x=0.4, height=0.12),
-                                   BumpSpec(leg="RF", meet_x=1.56, height=0.07),
-                                   BumpSpec(leg="LM", meet_x=2.38, height=0.12)])
+    bumps: list[BumpSpec] = field(
+        [
+            BumpSpec(leg="RM", meet_x=0.4, height=0.12),
+            BumpSpec(leg="RF", meet_x=1.56, height=0.07),
+            BumpSpec(leg="LM", meet_x=2.38, height=0.12),
+        ]
+    )
     reference_leg: Literal["LF", "LM", "LH", "RH", "RM", "RF"] = field("RM", doc="leg whose bump defines the phases")
 
     def build(self, spacing: float, rng: np.random.Generator) -> TrackTerrain:
         """One rounded slope per bump (:func:`~vtfic.terrain.paper_single_slope`: met at ``meet_x``, flat again at
         ``meet_x + contact_length`` [m]) on its leg's track (hexagon ``spacing`` [m]), phases from
         ``reference_leg``'s track; ``rng`` is unused."""
-        feats = tuple(Feature(paper_single_slope(b.height, b.length, b.meet_x, b.meet_x + b.contact_length),
-                              track_y(b.leg, spacing), b.width, name=f"bump {b.leg}") for b in self.bumps)
+        feats = tuple(
+            Feature(
+                paper_single_slope(b.height, b.length, b.meet_x, b.meet_x + b.contact_length),
+                track_y(b.leg, spacing),
+                b.width,
+                name=f"bump {b.leg}",
+            )
+            for b in self.bumps
+        )
         return TrackTerrain(features=feats, reference_y=track_y(self.reference_leg, spacing))
 
 
@@ -188,10 +201,18 @@ class MuddyRoadSpec(Params):
             count = rng.poisson(self.stones_per_m * (x1 - x0))
             for _ in range(count):
                 length = rng.uniform(*self.length_range)
-                feats.append(Feature(CosineBump(rng.uniform(x0, x1 - length), length, rng.uniform(*self.height_range)),
-                                     float(y), 0.2, name="stone", defines_phases=False))
-        return TrackTerrain(features=tuple(feats), ground=Ground(self.k_e, self.b_e),
-                            reference_y=track_y("RM", spacing))
+                feats.append(
+                    Feature(
+                        CosineBump(rng.uniform(x0, x1 - length), length, rng.uniform(*self.height_range)),
+                        float(y),
+                        0.2,
+                        name="stone",
+                        defines_phases=False,
+                    )
+                )
+        return TrackTerrain(
+            features=tuple(feats), ground=Ground(self.k_e, self.b_e), reference_y=track_y("RM", spacing)
+        )
 
 
 class ISO8608Spec(Params):
@@ -216,12 +237,15 @@ class ISO8608Spec(Params):
         (:func:`vtfic.terrain.iso8608.correlated_tracks`), as a road that starts 2 m behind x = 0 [m]; no features,
         so one flat phase."""
         ys = list(leg_positions(spacing)[1])
-        x, tracks = iso8608.correlated_tracks(self.road_class, ys, self.length, self.dx, rng,
-                                              self.correlation_length, n_min=self.n_min, n_max=self.n_max)
+        x, tracks = iso8608.correlated_tracks(
+            self.road_class, ys, self.length, self.dx, rng, self.correlation_length, n_min=self.n_min, n_max=self.n_max
+        )
         return TrackTerrain(road=TrackRoad(x - 2.0, tracks), reference_y=track_y("RM", spacing))
 
 
-TerrainSpec = Annotated[FlatSpec | SingleSlopeSpec | RidgeSpec | TrapezoidSpec | CosineSpec | MultiSlopeSpec
-                        | MuddyRoadSpec | ISO8608Spec, Field(discriminator="kind")]
+TerrainSpec = Annotated[
+    FlatSpec | SingleSlopeSpec | RidgeSpec | TrapezoidSpec | CosineSpec | MultiSlopeSpec | MuddyRoadSpec | ISO8608Spec,
+    Field(discriminator="kind"),
+]
 TERRAIN_KINDS = ("flat", "single-slope", "ridge", "trapezoid", "cosine", "multi-slope", "muddy-road", "iso8608")
 __all__ = ["TerrainSpec", "TERRAIN_KINDS", "LEGS"]

@@ -2,5 +2,4 @@
 
 from .profiles import CosineBump, FilletedPolyline, Flat, Phase, Profile, paper_single_slope, ridge, trapezoid
 
-__all__ = ["CosineBump", "FilletedPolyline", "Flat", "Phase", "Profile", "paper_single_slope", "ridge",
-           "trapezoid"]
+__all__ = ["CosineBump", "FilletedPolyline", "Flat", "Phase", "Profile", "paper_single_slope", "ridge", "trapezoid"]

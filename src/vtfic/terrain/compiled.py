@@ -33,13 +33,14 @@ class TerrainTables(NamedTuple):
     ``f`` (float64): per feature ``par[3]`` (cosine: start, length, height; flat: level); per segment
     ``start`` (the first is −inf) and ``par[4]`` (line: x0, y0, k; arc: cx, cy, r, sign); the road's x
     grid (nx); the road heights under each leg's track (n × nx).  ``F`` features, ``S`` segments."""
+
     f: np.ndarray
     i: np.ndarray
 
 
-HEADER = 5                # F, n, S, nx, road_mode
-FEATURE_INTS = 3          # kind, seg0, nseg (then the n covers)
-SEGMENT_FLOATS = 5        # start, par[4]
+HEADER = 5  # F, n, S, nx, road_mode
+FEATURE_INTS = 3  # kind, seg0, nseg (then the n covers)
+SEGMENT_FLOATS = 5  # start, par[4]
 
 
 def terrain_tables(terrain: TrackTerrain, ys: np.ndarray, road_mode: int) -> TerrainTables:
@@ -48,7 +49,7 @@ def terrain_tables(terrain: TrackTerrain, ys: np.ndarray, road_mode: int) -> Ter
     n = len(ys)
     features: list[tuple[int, int, int, np.ndarray, list[float]]]
     segments: list[tuple[int, float, list[float]]]
-    features, segments = [], []   # (kind, seg0, nseg, cover, par), (kind, start, par)
+    features, segments = [], []  # (kind, seg0, nseg, cover, par), (kind, start, par)
     for f in terrain.features:
         cov = f.covers(ys)
         if not cov.any():
@@ -66,7 +67,7 @@ def terrain_tables(terrain: TrackTerrain, ys: np.ndarray, road_mode: int) -> Ter
         elif isinstance(prof, Flat):
             kind = FLAT
             par[0] = prof.level
-        else:   # a new profile kind needs its compiled form here
+        else:  # a new profile kind needs its compiled form here
             raise TypeError(f"the numba backend has no compiled form of terrain profile {type(prof).__name__}")
         features.append((kind, s0, len(segments) - s0, cov, par))
     road = terrain.road
@@ -109,7 +110,7 @@ def sample(tt, j, x, out):
             h += fa[z0 + k] + frac * (fa[z0 + k + 1] - fa[z0 + k])
             s += (fa[z0 + k + 1] - fa[z0 + k]) / dx
         else:
-            h += np.interp(x, fa[xs0:xs0 + nx], fa[z0:z0 + nx])
+            h += np.interp(x, fa[xs0 : xs0 + nx], fa[z0 : z0 + nx])
             k = int(min(max((x - fa[xs0]) // dx, 0), nx - 2))
             s += (fa[z0 + k + 1] - fa[z0 + k]) / dx
     for fi in range(n_features):
@@ -133,7 +134,7 @@ def sample(tt, j, x, out):
                 root = math.sqrt(max(r * r - d * d, 1e-18))
                 h += fa[p + 1] - sign * root
                 s += sign * d / root
-                c += sign * r * r / root ** 3
+                c += sign * r * r / root**3
         elif kind == COSINE:
             start, length, height = fa[3 * fi], fa[3 * fi + 1], fa[3 * fi + 2]
             if start <= x <= start + length:

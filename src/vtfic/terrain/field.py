@@ -25,10 +25,10 @@ class Feature:
     False for clutter (stones) that must not set a run's phases."""
 
     profile: Profile
-    y_center: float   # [m]
-    width: float      # [m]
+    y_center: float  # [m]
+    width: float  # [m]
     name: str = "feature"
-    defines_phases: bool = True   # False for clutter such as stones
+    defines_phases: bool = True  # False for clutter such as stones
 
     def covers(self, y: np.ndarray) -> np.ndarray:
         """Whether each lateral position ``y`` [m] lies on the band (a bool array of y's shape)."""
@@ -40,7 +40,7 @@ class TrackRoad:
     """Random base profiles, one per track y, sampled on a common x grid [m]."""
 
     x: np.ndarray
-    tracks: dict[float, np.ndarray]   # y → heights on x
+    tracks: dict[float, np.ndarray]  # y → heights on x
 
     def _for(self, y: float) -> np.ndarray:
         key = min(self.tracks, key=lambda k: abs(k - y))
@@ -49,8 +49,9 @@ class TrackRoad:
     def height(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Road height [m] at each (x, y) [m], linearly interpolated on the track nearest y (constant beyond the
         grid's ends)."""
-        return np.array([np.interp(xi, self.x, self._for(yi)) for xi, yi in zip(np.ravel(x), np.ravel(y))]
-                        ).reshape(np.shape(x))
+        return np.array([np.interp(xi, self.x, self._for(yi)) for xi, yi in zip(np.ravel(x), np.ravel(y))]).reshape(
+            np.shape(x)
+        )
 
     def slope(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Road slope dh/dx [-] at each (x, y) [m]: the difference quotient of the grid interval holding x on the
@@ -72,8 +73,8 @@ class TrackRoad:
 class Ground:
     """Contact parameters of soft ground (None: the plant's own)."""
 
-    k_e: float | None = None   # [N/m]
-    b_e: float | None = None   # [N·s/m]
+    k_e: float | None = None  # [N/m]
+    b_e: float | None = None  # [N·s/m]
 
 
 @dataclass(frozen=True)
@@ -85,13 +86,13 @@ class TrackTerrain:
     features: tuple[Feature, ...] = ()
     road: TrackRoad | None = None
     ground: Ground = field(default_factory=Ground)
-    reference_y: float = 0.0      # track whose features define the phases [m]
+    reference_y: float = 0.0  # track whose features define the phases [m]
 
     def _sum(self, what: str, x, y) -> np.ndarray:
         """Base road plus every feature covering y, for one of height / slope / curvature."""
         x = np.asarray(x, float)
         y = np.broadcast_to(np.asarray(y, float), x.shape)
-        road = self.road is not None and what != "curvature"   # the road's curvature is not modelled
+        road = self.road is not None and what != "curvature"  # the road's curvature is not modelled
         out = getattr(self.road, what)(x, y) if road else np.zeros(x.shape)
         for f in self.features:
             cov = f.covers(y)
@@ -120,8 +121,12 @@ class TrackTerrain:
 
     def mirrored(self) -> TrackTerrain:
         """The same terrain reflected left-to-right (y → −y)."""
-        return replace(self, features=tuple(replace(f, y_center=-f.y_center) for f in self.features),
-                       road=None if self.road is None else self.road.mirrored(), reference_y=-self.reference_y)
+        return replace(
+            self,
+            features=tuple(replace(f, y_center=-f.y_center) for f in self.features),
+            road=None if self.road is None else self.road.mirrored(),
+            reference_y=-self.reference_y,
+        )
 
 
 class LegSampler:
@@ -166,15 +171,16 @@ class WheelCentrePath:
     arc of radius r, where the profile itself turns within a point.  ``slope(x)`` gives dc/dx [−] at the
     legs' hubs, interpolated on a grid of ``dx`` over ``x_range`` (built once, vectorised)."""
 
-    def __init__(self, terrain: TrackTerrain, ys: np.ndarray, radius: float, x_range: tuple[float, float],
-                 dx: float = 2e-3):
+    def __init__(
+        self, terrain: TrackTerrain, ys: np.ndarray, radius: float, x_range: tuple[float, float], dx: float = 2e-3
+    ):
         if not radius > 0:
             raise ValueError(f"wheel radius = {radius}: must be > 0 [m]")
         self.ys = np.asarray(ys, float)
         lo, hi = x_range[0] - 2 * radius, x_range[1] + 2 * radius
         self.x = np.arange(lo, hi + dx, dx)
         u = np.arange(-radius, radius + dx / 2, dx)
-        rim = np.sqrt(np.clip(radius ** 2 - u ** 2, 0.0, None)) - radius
+        rim = np.sqrt(np.clip(radius**2 - u**2, 0.0, None)) - radius
         self.centre = np.empty((len(self.ys), len(self.x)))
         for k, y in enumerate(self.ys):
             h = terrain.height(self.x, np.full_like(self.x, y))

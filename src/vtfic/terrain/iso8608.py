@@ -24,8 +24,15 @@ def target_psd(road_class: str, n: np.ndarray, waviness: float = 2.0) -> np.ndar
     return CLASS_GD0[road_class] * (np.asarray(n, float) / N0) ** (-waviness)
 
 
-def profile(road_class: str, length: float, dx: float, rng: np.random.Generator, n_min: float = 0.02,
-            n_max: float = 5.0, waviness: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
+def profile(
+    road_class: str,
+    length: float,
+    dx: float,
+    rng: np.random.Generator,
+    n_min: float = 0.02,
+    n_max: float = 5.0,
+    waviness: float = 2.0,
+) -> tuple[np.ndarray, np.ndarray]:
     """(x, z) of one random profile [m] with the class's PSD on [n_min, n_max]."""
     if road_class not in CLASS_GD0:
         raise ValueError(f"ISO 8608 class = {road_class!r}: must be one of {', '.join(CLASS_GD0)}")
@@ -41,8 +48,15 @@ def profile(road_class: str, length: float, dx: float, rng: np.random.Generator,
     return np.arange(m) * dx, z
 
 
-def correlated_tracks(road_class: str, ys: list[float], length: float, dx: float, rng: np.random.Generator,
-                      correlation_length: float = 1.0, **kw) -> tuple[np.ndarray, dict[float, np.ndarray]]:
+def correlated_tracks(
+    road_class: str,
+    ys: list[float],
+    length: float,
+    dx: float,
+    rng: np.random.Generator,
+    correlation_length: float = 1.0,
+    **kw,
+) -> tuple[np.ndarray, dict[float, np.ndarray]]:
     """Profiles for each lateral position in ``ys``, same PSD, correlated laterally."""
     ys = sorted(set(float(y) for y in ys))
     base = [profile(road_class, length, dx, rng, **kw) for _ in ys]
@@ -57,5 +71,6 @@ def correlated_tracks(road_class: str, ys: list[float], length: float, dx: float
 def welch_psd(z: np.ndarray, dx: float, segment: int = 4096) -> tuple[np.ndarray, np.ndarray]:
     """One-sided PSD estimate [m³] (Hann-windowed, 50 % overlap) — used to validate profiles."""
     from scipy.signal import welch
+
     n, p = welch(z, fs=1.0 / dx, nperseg=min(segment, len(z)), detrend="constant")
     return n, p

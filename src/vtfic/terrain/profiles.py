@@ -30,7 +30,7 @@ class Phase:
 
     name: str
     x_start: float  # [m], inclusive
-    x_end: float    # [m], exclusive
+    x_end: float  # [m], exclusive
 
 
 class Profile:
@@ -111,7 +111,7 @@ class FilletedPolyline(Profile):
         for c, d in zip(corners[:-1], corners[1:]):
             if c[1][0] > d[0][0] + 1e-12:
                 raise ValueError("terrain fillet radii too large: rounded corners overlap")
-        segs: list[tuple[float, str, tuple[float, ...]]] = []   # (start, "line" | "arc", its parameters)
+        segs: list[tuple[float, str, tuple[float, ...]]] = []  # (start, "line" | "arc", its parameters)
         start = -math.inf
         for p1, p2, cx, cy, r, sign, a_in in corners:
             segs.append((start, "line", (p1[0], p1[1], math.tan(a_in))))
@@ -173,17 +173,16 @@ class FilletedPolyline(Profile):
         return [Phase(n, lo, hi) for n, lo, hi in zip(self.phase_names, edges[:-1], edges[1:])]
 
 
-def ridge(start: float, length: float, height: float, base_radius: float, apex_radius: float
-          ) -> FilletedPolyline:
+def ridge(start: float, length: float, height: float, base_radius: float, apex_radius: float) -> FilletedPolyline:
     """A symmetric ridge (up-slope then down-slope) whose ramps join vertices ``length`` apart."""
     half = length / 2.0
     verts = [(start, 0.0), (start + half, height), (start + length, 0.0)]
-    return FilletedPolyline(verts, [base_radius, apex_radius, base_radius],
-                    ["flat1", "upslope", "downslope", "flat2"])
+    return FilletedPolyline(verts, [base_radius, apex_radius, base_radius], ["flat1", "upslope", "downslope", "flat2"])
 
 
-def paper_single_slope(height: float = 0.1, length: float = 0.725, meet_x: float = 0.57,
-                       leave_x: float = 1.42, apex_radius: float = 0.1) -> FilletedPolyline:
+def paper_single_slope(
+    height: float = 0.1, length: float = 0.725, meet_x: float = 0.57, leave_x: float = 1.42, apex_radius: float = 0.1
+) -> FilletedPolyline:
     """The paper's single slope, rounded so the foot meets it at ``meet_x`` and leaves at ``leave_x``.
 
     The vertex height is raised so the rounded peak is exactly ``height``
@@ -195,7 +194,7 @@ def paper_single_slope(height: float = 0.1, length: float = 0.725, meet_x: float
     peak = height
     for _ in range(50):
         phi = math.atan(peak / (length / 2.0))
-        sag = apex_radius * (1.0 / math.cos(phi) - 1.0)   # turn 2φ at the apex
+        sag = apex_radius * (1.0 / math.cos(phi) - 1.0)  # turn 2φ at the apex
         peak_new = height + sag
         if abs(peak_new - peak) < 1e-13:
             break
@@ -205,11 +204,11 @@ def paper_single_slope(height: float = 0.1, length: float = 0.725, meet_x: float
     return ridge(meet_x + lead, length, peak, base_radius, apex_radius)
 
 
-def trapezoid(start: float, rise: float, top: float, fall: float, height: float,
-              corner_radius: float = 0.0) -> FilletedPolyline:
+def trapezoid(
+    start: float, rise: float, top: float, fall: float, height: float, corner_radius: float = 0.0
+) -> FilletedPolyline:
     """A trapezoidal bump: ramps ``rise``/``fall`` long and a flat top ``top`` long [m]."""
-    verts = [(start, 0.0), (start + rise, height), (start + rise + top, height),
-             (start + rise + top + fall, 0.0)]
+    verts = [(start, 0.0), (start + rise, height), (start + rise + top, height), (start + rise + top + fall, 0.0)]
     return FilletedPolyline(verts, [corner_radius] * 4, ["flat1", "upslope", "top", "downslope", "flat2"])
 
 
