@@ -41,6 +41,7 @@ nav:
       - Body monitor: redundancy.md
       - Leaderboard: leaderboard.md
       - Reports and the CLI: report.md
+      - Benchmarks: benchmarks.md
   - Tutorials:
       - Write your own controller: controllers.md
       - Sweeps and tuning: sweeps.md

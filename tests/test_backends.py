@@ -65,7 +65,7 @@ def test_every_preset_and_scenario_equal_on_both_backends(name, plant):
     scs = [_short(scenario(name).replace({"plant.kind": plant, "control.preset": preset}))
            for preset in PRESET_OPTIONS]
     for a, b in _both(scs):
-        assert_metrics_equal(a.metrics, b.metrics)
+        assert_metrics_equal(a.metrics.to_json(), b.metrics.to_json())
         np.testing.assert_allclose(b.result.signals["F_e"], a.result.signals["F_e"], rtol=1e-7, atol=1e-6)
         assert b.result.counters["mode_changes"] == a.result.counters["mode_changes"]
 
@@ -75,8 +75,8 @@ def test_every_fault_kind_equal_on_both_backends():
     scs = [scenario("single-slope").replace({"run.x_end": 1.4, "control.preset": "vtfic",
                                              "faults": [fault_case(kind, 0.6)]}) for kind in FAULT_KINDS]
     for kind, (a, b) in zip(FAULT_KINDS, _both(scs)):
-        assert a.metrics["faults_injected"] > 0, kind
-        assert_metrics_equal(a.metrics, b.metrics)
+        assert a.metrics.faults_injected > 0, kind
+        assert_metrics_equal(a.metrics.to_json(), b.metrics.to_json())
         assert b.result.counters["mode_changes"] == a.result.counters["mode_changes"], kind
 
 
@@ -107,10 +107,12 @@ def test_the_numpy_backend_is_the_same_kernels_uncompiled():
     from vtfic.control import compiled as core
     from vtfic.sim.scenario import build
     from vtfic.validation import ConfigError
-    code = ("from vtfic.cli import _use_backend; _use_backend('numpy'); "
+    code = ("import sys, tempfile\nfrom vtfic.cli import main\n"
+            "main(['run', 'single-slope', '--plant', 'leg', '--backend', 'numpy', '--set', 'run.x_end=0.1', '--quiet',"
+            " '--out', tempfile.mkdtemp()], standalone_mode=False)\n"
             "from vtfic import kernels; print(kernels.compiled())")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    assert out.strip() == "False"
+    assert out.strip().splitlines()[-1] == "False"   # the command itself ran uncompiled, in its own process
     assert kernels.compiled() and not kernels.uncompiled(kernels.compiled)
     assert kernels.uncompiled(_is_plain_function, "step_with") and not _is_plain_function("step_with")
     assert hasattr(core.step_with, "py_func")

@@ -72,8 +72,8 @@ def test_recommended_beats_the_papers_table2_at_1_mps_on_the_reduced_robot():
     run = run_scenario(scenario("single-slope").replace({"plant.kind": "hexapod", "control.preset": "recommended"}))
     m = run.metrics
     for phase, printed in zip(paper.PHASES, paper.TABLE2[1.0]["vtfic"]):
-        assert m["dev_f"]["RM"][phase] < printed, phase
-    assert m["summary"]["liftoff_s"] == 0.0 and m["guard_trips"] == 0 and m["summary"]["mode_changes"] == 0
+        assert m.dev_f["RM"][phase] < printed, phase
+    assert m.summary.liftoff_s == 0.0 and m.guard_trips == 0 and m.summary.mode_changes == 0
 
 
 def test_the_heave_skyhook_takes_its_damping_force_off_every_target():
@@ -97,8 +97,8 @@ def test_skyhook_lowers_the_bodys_motion_against_ic_on_the_single_slope():
     runs = {name: run_scenario(scenario("single-slope").replace({"plant.kind": "hexapod", "control.preset": name}))
             for name in ("ic", "skyhook")}
     ic, sky = runs["ic"].metrics, runs["skyhook"].metrics
-    assert sky["dev_roll_deg"]["all"] < 0.9 * ic["dev_roll_deg"]["all"]
-    assert sky["summary"]["peak_attitude_deg"] < ic["summary"]["peak_attitude_deg"]
+    assert sky.dev_roll_deg["all"] < 0.9 * ic.dev_roll_deg["all"]
+    assert sky.summary.peak_attitude_deg < ic.summary.peak_attitude_deg
 
 
 def test_the_linear_loop_refuses_what_is_not_linear():

@@ -11,6 +11,9 @@ import pytest
 import browser
 from click.testing import CliRunner
 
+from vtfic.analysis.tables.hexapod import MultiSlope, SingleSlope
+from vtfic.analysis.tables.mujoco import Clip, MujocoBackend
+from vtfic.analysis.tables.single_leg import FcacComparison, LiteralFailure, SlopeTable
 from vtfic.cli import main
 from vtfic.sim.results import load_run
 from vtfic.trajectory import read_timeseries
@@ -39,7 +42,7 @@ def test_run_writes_a_complete_result_directory(tmp_path):
     metrics = json.loads((out / "metrics.json").read_text())
     assert set(metrics) >= {"dev_f", "settling_s", "overshoot_pct", "suspension_s", "max_pos_err_m",
                             "non_finite_commands", "max_abs_cmd_velocity"}
-    assert metrics["max_abs_cmd_velocity"] <= 1.0
+    assert metrics["max_abs_cmd_velocity"] <= 1.0 and metrics["schema_version"] == 1
     header = list(read_timeseries(out))
     for col in ("time", "F_e_RM", "F_d_RM", "F_df_RM", "F_di_RM", "F_dis_RM", "theta_RM", "theta_hat_RM",
                 "gamma_RM", "foot_height_RM", "terrain_height_RM", "cmd_velocity_RM"):
@@ -83,7 +86,8 @@ def test_experiment_fast(tmp_path):
     r = invoke("experiment", "literal-failure", "--out", str(tmp_path / "e"), "--fast")
     assert r.exit_code == 0, r.output
     res = json.loads((tmp_path / "e" / "results.json").read_text())
-    assert res["literal_failure"]["vtfic-paper"]["dev_f"]["downslope"] > res["literal_failure"]["ic"]["dev_f"]["downslope"]
+    lf = LiteralFailure.model_validate(res["literal_failure"]).cases
+    assert lf["vtfic-paper"].dev_f["downslope"] > lf["ic"].dev_f["downslope"]
 
 
 @pytest.mark.slow
@@ -96,17 +100,18 @@ def test_reproduce_fast_report_agrees_with_results(tmp_path):
     report = (out / "report.md").read_text()
     res = json.loads((out / "results.json").read_text())
     # single leg, Table 2 row
-    row = res["slope_table"]["table"]["P1"]["1.0"]["ic"]["dev_f"]
+    row = SlopeTable.model_validate(res["slope_table"]).table["P1"][1.0]["ic"].dev_f
     assert f"| 1 | ic | {row['flat1']:.1f} | {row['upslope']:.1f} | {row['downslope']:.1f} | {row['flat2']:.1f} |" in report
     # six legs, Table 2 and Table 4 rows
-    hx = res["hexapod_single_slope"]["table"]["2.0"]["vtfic"]["dev_f"]["RM"]
+    ss = SingleSlope.model_validate(res["hexapod_single_slope"])
+    hx = ss.table[2.0]["vtfic"].dev_f["RM"]
     assert f"| 2 | vtfic | {hx['flat1']:.1f} | {hx['upslope']:.1f} | {hx['downslope']:.1f} | {hx['flat2']:.1f} |" in report
-    rec = res["hexapod_single_slope"]["table"]["2.0"]["recommended"]["dev_f"]["RM"]   # beside the paper's row
+    rec = ss.table[2.0]["recommended"].dev_f["RM"]   # beside the paper's row
     assert f"| 2 | recommended | {rec['flat1']:.1f} | {rec['upslope']:.1f} |" in report
     assert f"| 2 | recommended | 25.8 / {rec['flat1']:.1f} | 91.7 / {rec['upslope']:.1f} |" in report
-    t4 = res["hexapod_multi_slope"]["table"]["vtfic"]
-    assert f"| vtfic | {t4['dev_roll_deg']['all']:.3f} | {t4['dev_pitch_deg']['all']:.3f} | {t4['mean_dev_f_N']:.1f} |" in report
-    cubic = res["fcac"]["paper_K"]["cubic (m=3)"]["settling_s"]
+    t4 = MultiSlope.model_validate(res["hexapod_multi_slope"]).table["vtfic"]
+    assert f"| vtfic | {t4.dev_roll_deg['all']:.3f} | {t4.dev_pitch_deg['all']:.3f} | {t4.mean_dev_f_N:.1f} |" in report
+    cubic = FcacComparison.model_validate(res["fcac"]).paper_K["cubic (m=3)"].settling_s
     assert f"| {cubic:.3f} |" in report
     # one claims row per claim, each with a verdict
     assert [c["id"] for c in res["claims"]] == [f"C{i}" for i in range(1, 12)]
@@ -126,13 +131,13 @@ def test_reproduce_fast_report_agrees_with_results(tmp_path):
     for c in res["claims"]:
         if c["id"] in mj:
             assert f"| {c['id']} | {c['claim']} |" in report and f"**{mj[c['id']]['verdict']}**" in report
-    mx = res["mujoco_single_slope"]["table"]["2.0"]["vtfic"]["dev_f"]["RM"]
+    mx = SingleSlope.model_validate(res["mujoco_single_slope"]).table[2.0]["vtfic"].dev_f["RM"]
     assert f"| 2 | vtfic | {mx['flat1']:.1f} | {mx['upslope']:.1f} | {mx['downslope']:.1f} | {mx['flat2']:.1f} |" in report
     assert "## MuJoCo, multi-slope course" in report and "## MuJoCo backend" in report
     for fig in ("mj_hex_fig14_muddy.png", "mj_hex_fig23_attitude.png", "mj_servo_response.png"):
         assert (out / "figures" / fig).stat().st_size > 0
-    clip = res["mujoco_backend"]["clip"]
-    assert "path" in clip, clip
+    clip = MujocoBackend.model_validate(res["mujoco_backend"]).clip
+    assert isinstance(clip, Clip), clip
     assert (out / "figures" / "mj_clip_single_slope_vtfic_1mps.mp4").stat().st_size > 10_000
     assert "(figures/mj_clip_single_slope_vtfic_1mps.mp4)" in report
     # the page in headless Chromium: every figure drawn, every image decoded, every claim linked

@@ -129,7 +129,7 @@ def test_a_non_finite_output_hands_its_leg_to_ic_and_never_reaches_the_command()
     assert np.all(np.isfinite(v))
     modes = run.result.signals["mode"]
     assert np.all(modes[:, [0, 2]] == 1) and np.all(modes[:, [1, 3, 4, 5]] == 0)
-    assert run.metrics["non_finite_commands"] == 0
+    assert run.metrics.non_finite_commands == 0
 
 
 @pytest.mark.parametrize("name", ["HugeVelocity", "HugeTarget"])
@@ -137,7 +137,7 @@ def test_the_guard_keeps_any_output_within_the_limits(name):
     run = run_scenario(with_controller(faulty(name)))
     limit = run.resolved.params.impedance.velocity_limit
     assert np.max(np.abs(run.result.signals["cmd_velocity"])) <= limit + 1e-12
-    assert run.metrics["commands_beyond_limits"] == 0
+    assert run.metrics.commands_beyond_limits == 0
 
 
 # -- a failing controller --------------------------------------------------------------------------------------------
@@ -190,7 +190,7 @@ def test_a_residual_controller_with_zero_offsets_runs_its_base_preset_exactly(ba
     offset = run_scenario(slope.replace({"control.preset": faulty("ZeroResidual"), "control.options.offset": 30.0}))
     # the first period sees the same measurement: the target differs by the offset alone
     np.testing.assert_allclose(offset.result.signals["F_di"][0] - preset.result.signals["F_di"][0], 30.0, atol=1e-9)
-    assert offset.metrics["dev_f"] != preset.metrics["dev_f"]
+    assert offset.metrics.dev_f != preset.metrics.dev_f
 
 
 def test_a_residual_controller_needs_a_base_preset():

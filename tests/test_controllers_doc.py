@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 
+from vtfic.analysis.tables.leaderboard import Leaderboard
 from vtfic.trajectory import read_timeseries
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -63,9 +64,9 @@ def test_the_three_examples_are_ranked_on_both_plants(tmp_path):
         args += ["--controller", str(examples / name)]
     r = CliRunner().invoke(main, args, catch_exceptions=False)
     assert r.exit_code == 0, r.output
-    res = json.loads((tmp_path / "leaderboard.json").read_text())
+    res = Leaderboard.model_validate(json.loads((tmp_path / "leaderboard.json").read_text()))
     for plant in ("hexapod", "mujoco"):
-        table = res["plants"][plant]["table"]
+        table = res.plants[plant].table
         for name in names:
             row = table[str(examples / name)]
-            assert row["score"] is not None and row["guard_trips"] is not None, (plant, name)
+            assert row.score is not None and row.guard_trips is not None, (plant, name)

@@ -59,7 +59,7 @@ def test_a_residual_changes_the_run():
     env = gymnasium.make("vtfic/Hexapod-v0", record=True).unwrapped
     _, info, _ = _episode(env, np.array([0, 0, 0, 0, 50, 0], np.float32), seed=3)
     run = run_scenario(env.built.scenario)
-    assert info["metrics"]["dev_f"] != run.metrics["dev_f"]
+    assert info["metrics"].dev_f != run.metrics.dev_f
 
 
 def test_n_single_envs_equal_the_vector_env():
@@ -222,7 +222,7 @@ def test_an_onnx_policy_runs_as_a_controller_exactly_as_in_its_env(tmp_path, act
     run = run_scenario(env.built.scenario.replace({"control.preset": str(tmp_path / "policy.onnx")}))
     assert info["metrics"] == run.metrics
     base = run_scenario(env.built.scenario)
-    assert run.metrics["dev_f"] != base.metrics["dev_f"]   # the policy acted
+    assert run.metrics.dev_f != base.metrics.dev_f   # the policy acted
 
 
 def test_a_policy_file_is_refused_with_one_line_when_it_cannot_run(tmp_path):
@@ -299,7 +299,7 @@ def test_a_policy_drives_the_fake_hardware_through_the_same_safety_layer(tmp_pat
         fake_end.close()
         host_end.close()
     assert why == ["goodbye"]
-    assert "controller_failure" not in run.metrics and run.metrics["link"]["missed_measurements"] == 0
+    assert run.metrics.controller_failure is None and run.metrics.link["missed_measurements"] == 0
     assert np.all(np.abs(run.result.signals["cmd_velocity"]) <= run.resolved.params.impedance.velocity_limit)
 
 
@@ -334,7 +334,7 @@ def test_the_base_presets_impedance_as_action_runs_the_preset_exactly():
     softer = nominal.copy()
     softer[6:12] *= 0.5   # half B^d on every leg
     _, info_soft, _ = _episode(env, softer, seed=3)
-    assert info_soft["metrics"]["dev_f"] != info["metrics"]["dev_f"]
+    assert info_soft["metrics"].dev_f != info["metrics"].dev_f
 
 
 def test_an_impedance_that_is_none_hands_its_leg_to_ic():
@@ -353,7 +353,7 @@ def test_the_shipped_example_policy_runs_as_a_controller(tmp_path):
     policy = ROOT / "examples" / "rl" / "policy.onnx"
     assert load_config(policy).periods_per_step == 10
     run = run_scenario(scenario("single-slope").replace({"control.preset": str(policy), "run.x_end": 0.3}))
-    assert "controller_failure" not in run.metrics and np.isfinite(run.metrics["summary"]["dev_f_mean_N"])
+    assert run.metrics.controller_failure is None and np.isfinite(run.metrics.summary.dev_f_mean_N)
 
 
 def test_a_faulty_episode_runs_through_the_fault_injector_as_vtfic_run_does():

@@ -126,8 +126,8 @@ def test_every_builtin_scenario_runs_on_every_plant(plant, scenario):
     run = run_scenario(load_scenario(scenario, sets), plant=plant)
     n = 1 if plant == "leg" else 6
     assert run.result.signals["F_e"].shape[1] == n
-    assert run.metrics["non_finite_commands"] == 0
-    assert run.metrics["max_abs_cmd_velocity"] <= 1.0 + 1e-12
+    assert run.metrics.non_finite_commands == 0
+    assert run.metrics.max_abs_cmd_velocity <= 1.0 + 1e-12
     assert np.all(run.result.signals["F_e"] >= 0)
 
 

@@ -151,9 +151,9 @@ def test_a_silent_drive_makes_its_leg_hold_in_a_run():
         run = run_against(sc, lambda r: SilencedAt(r, CFG, channel, "virtual"))
     finally:
         robot.close()
-    changes = [(m["leg"], m["to"]) for m in run.metrics["mode_changes"]]
+    changes = [(m["leg"], m["to"]) for m in run.metrics.mode_changes]
     assert ("RM", "estimated") in changes and all(leg == "RM" for leg, _ in changes), changes
-    assert run.metrics["can"]["heartbeat_losses"] == 1 and run.metrics["non_finite_commands"] == 0
+    assert run.metrics.can["heartbeat_losses"] == 1 and run.metrics.non_finite_commands == 0
 
 
 def test_a_dead_bus_ends_the_run_after_the_held_stop():
@@ -177,7 +177,7 @@ def test_a_dead_bus_ends_the_run_after_the_held_stop():
     stop = run.result.stopped
     assert stop is not None and "link lost" in stop["reason"], stop
     assert ended - died[0] < 1.0 + STOP_LINGER_S + 2.0    # one whole deadline, the linger, slack
-    assert run.result.time[-1] < 1.0 and run.metrics["stopped_at_s"] is not None
+    assert run.result.time[-1] < 1.0 and run.metrics.stopped_at_s is not None
 
 
 def test_the_cyclic_path_never_calls_a_blocking_sdo_service(bus, monkeypatch):
@@ -199,13 +199,13 @@ def test_a_run_on_the_virtual_bus_matches_the_in_process_run():
     with hardware(f"canopen+virtual://eq-{uuid.uuid4().hex[:8]}") as make_plant:
         can = run_against(sc, make_plant)
     ref = run_scenario(sc)
-    assert can.metrics["can"]["missed_cycles"] == 0 and can.metrics["can"]["legs_invalid"] == 0
-    assert can.metrics["mode_changes"] == [] and can.metrics["stopped_at_s"] is None
-    for leg, phases in ref.metrics["dev_f"].items():
+    assert can.metrics.can["missed_cycles"] == 0 and can.metrics.can["legs_invalid"] == 0
+    assert can.metrics.mode_changes == [] and can.metrics.stopped_at_s is None
+    for leg, phases in ref.metrics.dev_f.items():
         for ph, v in phases.items():
             if v is not None:
-                assert can.metrics["dev_f"][leg][ph] == pytest.approx(v, rel=0.02, abs=0.05), (leg, ph)
-    assert can.metrics["max_abs_roll_deg"] == pytest.approx(ref.metrics["max_abs_roll_deg"], rel=0.02)
+                assert can.metrics.dev_f[leg][ph] == pytest.approx(v, rel=0.02, abs=0.05), (leg, ph)
+    assert can.metrics.max_abs_roll_deg == pytest.approx(ref.metrics.max_abs_roll_deg, rel=0.02)
 
 
 def test_a_real_bus_must_fit_its_cycle_into_the_period():

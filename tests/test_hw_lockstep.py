@@ -74,7 +74,7 @@ def test_a_lockstep_run_equals_the_in_process_run_through_float32():
         fake_end.close()
         host_end.close()
     assert why == ["goodbye"]
-    link = run.metrics["link"]
+    link = run.metrics.link
     assert link["missed_measurements"] == 0 and link["lost"] == 0 and link["bad_crc"] == 0
     b = build(SC)
     wire = Float32Wire(b.plant, b.resolved.params.period)
@@ -150,7 +150,7 @@ def test_the_fake_injects_the_scenarios_sensor_faults():
     diff = b.result.signals["F_sensor"][:, rm] - a.result.signals["F_sensor"][:, rm]
     assert onset > 0 and np.all(diff[:onset] == 0)
     assert np.isclose(diff[onset], 200.0, atol=1e-3)   # the reading the host gets carries the bias
-    assert b.metrics["link"]["missed_measurements"] == 0
+    assert b.metrics.link["missed_measurements"] == 0
 
 
 def test_link_faults_need_the_real_time_fake_and_only_the_fake_injects():
@@ -213,8 +213,8 @@ def test_a_lost_link_ends_the_run_after_the_held_stop_and_the_run_says_so(tmp_pa
     assert ended - died[0] < 0.5 + STOP_LINGER_S + 2.0           # the first miss's deadline, the linger, slack
     stop = run.result.stopped
     assert stop is not None and "link lost" in stop["reason"]
-    assert run.metrics["stopped_at_s"] is not None and stop["time_s"] >= run.metrics["stopped_at_s"]
-    assert run.result.time[-1] < 19.0 and run.metrics["stopped"]["metrics_cover"].startswith("the periods before")
+    assert run.metrics.stopped_at_s is not None and stop["time_s"] >= run.metrics.stopped_at_s
+    assert run.result.time[-1] < 19.0 and run.metrics.stopped["metrics_cover"].startswith("the periods before")
     assert (run.result.signals["mode"][-1] == STOP).all()       # every leg held in STOP at the end
     write_run_dir(run, tmp_path / "run")
     record = load_run(tmp_path / "run")
@@ -241,7 +241,7 @@ def test_a_controller_of_the_api_drives_the_fake():
     from pathlib import Path
     pd = f"{Path(__file__).resolve().parents[1] / 'examples' / 'controllers' / 'force_pd.py'}:ForcePD"
     run = _lockstep(SC.replace({"run.x_end": 0.3, "control.preset": pd}))
-    assert run.metrics["link"]["lost"] == 0 and run.result.failure is None and run.result.stopped is None
+    assert run.metrics.link["lost"] == 0 and run.result.failure is None and run.result.stopped is None
     assert run.result.diagnostics["shift"].shape == run.result.signals["F_e"].shape
 
 

@@ -48,7 +48,7 @@ def test_a_paced_run_against_the_real_time_fake_reports_its_timing(tmp_path):
         run = run_on_host(_scenario(0.4), Link(UdpTransport(peer=("127.0.0.1", port))), realtime=True)
     finally:
         proc.wait(20)
-    t = run.metrics["timing"]
+    t = run.metrics.timing
     assert t["realtime"] is True and t["periods"] == len(run.result.time) - 1
     lat = t["lateness_us"]
     assert 0 <= lat["p50"] <= lat["p99"] <= lat["p99.9"] <= lat["max"] < 1e6
@@ -57,7 +57,7 @@ def test_a_paced_run_against_the_real_time_fake_reports_its_timing(tmp_path):
     granted = f"SCHED_FIFO priority {FIFO_PRIORITY}" if _fifo_permitted() else "SCHED_FIFO refused"
     assert t["scheduler"].startswith(granted), t["scheduler"]
     assert os.sched_getscheduler(0) != os.SCHED_FIFO   # given back after the run
-    assert run.metrics["link"]["received"] > 0
+    assert run.metrics.link["received"] > 0
 
 
 def _warm_host():
@@ -84,7 +84,7 @@ def test_killing_the_fake_mid_run_stops_the_robot_within_the_stall_time(tmp_path
     stale = np.concatenate([[False], np.diff(t) == 0])          # period k brought no fresh measurement
     fresh = np.nonzero(~stale)[0]
     assert 0.1 < fresh[-1] * 1e-3 < 1.9 and stale[fresh[-1] + 1:].all()   # the link died mid-run, for good
-    stop = run.metrics["stopped_at_s"]
+    stop = run.metrics.stopped_at_s
     assert stop is not None
     k = int(round(stop / 1e-3))
     # STOP comes with the first stretch of stale samples the supervisor will not bridge: every leg's force

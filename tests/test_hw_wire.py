@@ -71,7 +71,7 @@ def test_an_authenticated_run_equals_the_plain_one_and_rejects_nothing():
     np.testing.assert_array_equal(tagged.result.signals["F_e"], plain.result.signals["F_e"])
     rejected = {k: v for k, v in fake.link.decoder.rejected.items() if v}
     assert rejected == {} and fake.link.counts["replayed"] == 0
-    assert tagged.metrics["link"]["bad_tag"] == 0 and tagged.metrics["link"]["missed_measurements"] == 0
+    assert tagged.metrics.link["bad_tag"] == 0 and tagged.metrics.link["missed_measurements"] == 0
 
 
 def test_a_host_with_another_key_or_none_is_told_so_in_one_line():
@@ -268,7 +268,7 @@ class _SlowStart:
 def test_a_repeated_hello_is_answered_once_more_and_never_puts_the_host_a_period_behind():
     plain, _, _ = _lockstep(SC)
     late, why, fake = _lockstep(SC, wrap=_SlowStart)
-    assert why == "goodbye" and late.metrics["link"]["replayed"] >= 1   # the answer to the repeat, dropped
+    assert why == "goodbye" and late.metrics.link["replayed"] >= 1   # the answer to the repeat, dropped
     np.testing.assert_array_equal(late.result.signals["F_e"], plain.result.signals["F_e"])
 
 

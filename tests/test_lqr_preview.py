@@ -161,20 +161,20 @@ def test_the_preview_and_body_lqr_compiled_equal_them_uncompiled_through_a_whole
     sc = scenario("muddy-road").replace({"plant.kind": "hexapod", "control.preset": "lqr-preview",
                                          "speed": 2.0, "run.x_end": 2.4})
     a, b = run_scenario(sc, backend="numpy"), run_scenario(sc, backend="numba")   # numpy: an uncompiled child
-    assert_metrics_equal(a.metrics, b.metrics)
+    assert_metrics_equal(a.metrics.to_json(), b.metrics.to_json())
     own = run_scenario(sc.replace({"control.options": {"fdfe": {"preview": {"enabled": False}}}}), backend="numba")
-    assert own.metrics["dev_f"]["RH"]["all"] != pytest.approx(b.metrics["dev_f"]["RH"]["all"], rel=1e-3)   # it took over
-    assert own.metrics["dev_f"]["RM"]["all"] == pytest.approx(b.metrics["dev_f"]["RM"]["all"], rel=0.05)
+    assert own.metrics.dev_f["RH"]["all"] != pytest.approx(b.metrics.dev_f["RH"]["all"], rel=1e-3)   # it took over
+    assert own.metrics.dev_f["RM"]["all"] == pytest.approx(b.metrics.dev_f["RM"]["all"], rel=0.05)
 
 
 @pytest.mark.slow
 def test_preview_lowers_the_hind_legs_force_deviation_and_the_lqr_the_roll_on_the_muddy_road():
     runs = {name: run_scenario(scenario("muddy-road").replace({"plant.kind": "hexapod", "control.preset": name}))
             for name in ("recommended", "lqr-preview")}
-    rec, lqrp = (runs[k].metrics["summary"] for k in ("recommended", "lqr-preview"))
-    assert lqrp["dev_f_hind_N"] < 0.6 * rec["dev_f_hind_N"]
-    assert lqrp["dev_f_front_N"] == pytest.approx(rec["dev_f_front_N"], rel=0.05)
-    assert lqrp["peak_attitude_deg"] < rec["peak_attitude_deg"]
+    rec, lqrp = (runs[k].metrics.summary for k in ("recommended", "lqr-preview"))
+    assert lqrp.dev_f_hind_N < 0.6 * rec.dev_f_hind_N
+    assert lqrp.dev_f_front_N == pytest.approx(rec.dev_f_front_N, rel=0.05)
+    assert lqrp.peak_attitude_deg < rec.peak_attitude_deg
 
 
 def test_stability_reports_both_loops_of_a_preview_leg_and_the_body_lqr():

@@ -150,14 +150,14 @@ def test_cross_check_with_the_reduced_plant_on_flat_ground_and_the_single_slope(
     """
     from vtfic.experiments.mujoco import cross_check
     res = cross_check(workers=1)
-    for name, case in res["cases"].items():
-        assert case["static_load_rel_diff"] < 0.03, name
+    for name, case in res.cases.items():
+        assert case.static_load_rel_diff < 0.03, name
         if name.startswith("single-slope"):
             for phase in ("upslope", "downslope"):
-                assert 1 / 1.6 < case["dev_f_ratio"][phase] < 1.6, (name, phase, case["dev_f_ratio"])
-            h, j = case["hexapod"], case["mujoco"]
-            assert 0.5 < j["max_abs_roll_deg"] / h["max_abs_roll_deg"] < 2.0, name
-            assert j["max_abs_pitch_deg"] < 1.0, name
+                assert 1 / 1.6 < case.dev_f_ratio[phase] < 1.6, (name, phase, case.dev_f_ratio)
+            h, j = case.hexapod, case.mujoco
+            assert 0.5 < j.max_abs_roll_deg / h.max_abs_roll_deg < 2.0, name
+            assert j.max_abs_pitch_deg < 1.0, name
 
 
 @pytest.mark.slow
@@ -211,9 +211,9 @@ def test_servo_bandwidths():
     freqs = (5.0, 15.0, 30.0, 40.0, 60.0, 80.0, 120.0)
     pd = servo_response("tendon", "pd", freqs)
     adrc = servo_response("tendon", "adrc", freqs)
-    assert pd["bandwidth_hz"] is not None and pd["bandwidth_hz"] > 40.0
-    assert adrc["bandwidth_hz"] is not None and adrc["bandwidth_hz"] > 15.0
-    assert max(pd["gain"]) < 1.5 and max(adrc["gain"]) < 1.5
+    assert pd.bandwidth_hz is not None and pd.bandwidth_hz > 40.0
+    assert adrc.bandwidth_hz is not None and adrc.bandwidth_hz > 15.0
+    assert max(pd.gain) < 1.5 and max(adrc.gain) < 1.5
 
 
 @pytest.mark.parametrize("scenario,sets", [("single-slope", ["speed=2.0"]), ("muddy-road", ["run.x_end=2.0"])])
@@ -223,10 +223,10 @@ def test_adrc_servo_holds_the_legs_like_the_pd_servo(scenario, sets):
     for servo in ("pd", "adrc"):
         r = run_scenario(load_scenario(scenario, sets + ["plant.kind=mujoco", f"plant.mujoco.servo.kind={servo}"]))
         out[servo] = r.metrics
-    assert sum(out["adrc"]["guard_trips_by_kind"].values()) == 0
-    for phase, v in out["pd"]["dev_f"]["RM"].items():
+    assert sum(out["adrc"].guard_trips_by_kind.values()) == 0
+    for phase, v in out["pd"].dev_f["RM"].items():
         if v is not None and v > 20:
-            assert out["adrc"]["dev_f"]["RM"][phase] == pytest.approx(v, rel=0.2), phase
+            assert out["adrc"].dev_f["RM"][phase] == pytest.approx(v, rel=0.2), phase
 
 
 @pytest.mark.slow
@@ -257,5 +257,5 @@ def test_the_envelope_catches_the_paper_literal_preset_on_a_class_e_road():
                                                       "terrain.road_class=E", "speed=1.0", "seed=2",
                                                       "run.x_end=2.0"]))
     m = run.metrics
-    assert m["monitor"]["envelope"] >= 1
-    assert max(m["max_abs_pitch_deg"], m["max_abs_roll_deg"]) < 5.0
+    assert m.monitor.envelope >= 1
+    assert max(m.max_abs_pitch_deg, m.max_abs_roll_deg) < 5.0

@@ -74,4 +74,4 @@ def test_the_spectral_radius_predicts_which_q_filter_oscillates_on_flat_ground()
         run = run_scenario(sc)
         cp = run.resolved.params
         assert (loop_radius(cp, run.resolved.k_e, run.resolved.b_e, 0.0, 50.0) > 1.0) is unstable, omega
-        assert (run.metrics["guard_trips"] > 0) is unstable, omega
+        assert (run.metrics.guard_trips > 0) is unstable, omega

@@ -95,14 +95,14 @@ def test_force_step_matches_analytic_discrete_and_continuous_response():
 def test_ic_converges_to_target_in_permanent_contact():
     run = run_scenario(load_scenario("force-step", ["run.duration=10"]))
     assert run.result.leg("F_e", "RM")[-1] == pytest.approx(700.0, abs=0.5)
-    assert run.metrics["settling_s"] is not None and run.metrics["overshoot_pct"] > 0
+    assert run.metrics.settling_s is not None and run.metrics.overshoot_pct > 0
 
 
 def test_fcac_step_overshoot_from_the_creep_mode():
     """Reconstruction §4: ≈ 9 % overshoot for every order, settling far faster than the paper's seconds."""
     run = run_scenario(load_scenario("fcac-step", ["run.duration=3"]))
-    assert 5.0 < run.metrics["overshoot_pct"] < 15.0
-    assert run.metrics["settling_s"] < 1.0
+    assert 5.0 < run.metrics.overshoot_pct < 15.0
+    assert run.metrics.settling_s < 1.0
 
 
 def test_servo_actuator_respects_stroke_and_velocity():
@@ -121,8 +121,8 @@ def test_runs_are_deterministic_and_single_slope_metrics_complete():
     for name in a.result.signals:
         np.testing.assert_array_equal(a.result.signals[name], b.result.signals[name])
     m = a.metrics
-    assert set(m["dev_f"]["RM"]) == {"flat1", "upslope", "downslope", "flat2", "all"}
-    assert m["non_finite_commands"] == 0 and m["max_abs_cmd_velocity"] <= 1.0
+    assert set(m.dev_f["RM"]) == {"flat1", "upslope", "downslope", "flat2", "all"}
+    assert m.non_finite_commands == 0 and m.max_abs_cmd_velocity <= 1.0
 
 
 def test_paper_literal_fails_and_repairs_beat_ic_on_the_slope():
@@ -131,7 +131,7 @@ def test_paper_literal_fails_and_repairs_beat_ic_on_the_slope():
     for name in ("ic", "vtfic-paper", "vtfic", "vtfic-ff"):
         sc = load_scenario("single-slope", ["plant.kind=leg", "plant.contact_model=P2"],
                            control={"preset": name})
-        devs[name] = run_scenario(sc).metrics["dev_f"]["RM"]
+        devs[name] = run_scenario(sc).metrics.dev_f["RM"]
     for ph in ("upslope", "downslope"):
         assert devs["vtfic-paper"][ph] > devs["ic"][ph]
         assert devs["vtfic"][ph] < 0.5 * devs["ic"][ph]

@@ -36,24 +36,24 @@ def cases():
 def test_a_200N_bias_on_each_leg_is_isolated_to_that_leg_within_200ms(cases):
     for leg in LEGS:
         row = cases[f"200 N bias {leg}"]
-        assert row["named"] == leg, row
-        assert row["latency_s"] <= 0.2, row
-        assert row["max_mode"] == "estimated"
+        assert row.named == leg, row
+        assert row.latency_s <= 0.2, row
+        assert row.max_mode == "estimated"
 
 
 def test_a_500Nps_drift_within_500ms_and_a_2deg_imu_bias_within_300ms_are_named(cases):
     drift, imu = cases["500 N/s drift RM"], cases["2° IMU roll bias"]
-    assert drift["named"] == "RM" and drift["latency_s"] <= 0.5
-    assert imu["named"] == "IMU" and imu["latency_s"] <= 0.3
-    assert imu["max_mode"] == "ic"            # every leg to IC, none held
-    assert cases["0.6 m/s² accelerometer bias"]["named"] == "IMU"   # signature (1, 0, 0): no leg has it
-    assert cases["baseline"]["monitor"]["detections"] == 0
+    assert drift.named == "RM" and drift.latency_s <= 0.5
+    assert imu.named == "IMU" and imu.latency_s <= 0.3
+    assert imu.max_mode == "ic"            # every leg to IC, none held
+    assert cases["0.6 m/s² accelerometer bias"].named == "IMU"   # signature (1, 0, 0): no leg has it
+    assert cases["baseline"].monitor.detections == 0
 
 
 def test_a_dead_force_sensor_stays_compliant_and_costs_the_other_legs_at_most_25_percent(cases):
     row = cases["RM force sensor dead"]
-    assert row["named"] == "RM" and row["max_mode"] == "estimated"   # never hold
-    assert max(row["other_legs_dev_ratio"].values()) <= 1.25, row["other_legs_dev_ratio"]
+    assert row.named == "RM" and row.max_mode == "estimated"   # never hold
+    assert max(row.other_legs_dev_ratio.values()) <= 1.25, row.other_legs_dev_ratio
 
 
 def test_without_the_monitor_the_dead_sensor_holds_its_leg_and_the_others_pay():
@@ -61,8 +61,8 @@ def test_without_the_monitor_the_dead_sensor_holds_its_leg_and_the_others_pay():
     dead = [{"kind": "force-dropout", "leg": "RM", "start": ONSET, "end": 10.0}]
     off = {"control.options.redundancy.enabled": False}
     base, faulty = run_many([_slope([], **off), _slope(dead, **off)])
-    assert any(e["to"] == "hold" for e in faulty.metrics["mode_changes"])
-    ratio = max(faulty.metrics["dev_f"][leg]["all"] / base.metrics["dev_f"][leg]["all"] for leg in LEGS if leg != "RM")
+    assert any(e["to"] == "hold" for e in faulty.metrics.mode_changes)
+    ratio = max(faulty.metrics.dev_f[leg]["all"] / base.metrics.dev_f[leg]["all"] for leg in LEGS if leg != "RM")
     assert ratio > 1.25
 
 
@@ -70,7 +70,7 @@ def test_an_imu_judged_wrong_gives_the_controller_the_legs_attitude():
     bias = [{"kind": "imu-bias", "roll_deg": 2.0, "start": ONSET, "end": 10.0}]
     on, off = run_many([_slope(bias), _slope(bias, **{"control.options.redundancy.enabled": False})])
     assert _first(on, exp.IMU)[1] == "IMU"
-    assert on.metrics["max_abs_roll_deg"] < 0.6 * off.metrics["max_abs_roll_deg"]
+    assert on.metrics.max_abs_roll_deg < 0.6 * off.metrics.max_abs_roll_deg
 
 
 def test_two_legs_estimated_keep_going_and_a_third_stops_the_robot():
@@ -289,7 +289,7 @@ def test_the_monitor_kernel_compiled_equals_it_run_uncompiled():
 
 @pytest.mark.slow
 def test_the_stored_noise_levels_are_what_the_calibration_measures():
-    measured = exp.calibrate("hexapod")
+    measured = exp.calibrate("hexapod").to_json()
     assert measured == {k: REDUNDANCY["hexapod"][k] for k in measured}
 
 
@@ -311,7 +311,7 @@ def test_constant_biases_above_the_detectable_size_are_isolated_and_below_it_nev
     run = run_scenario(sc.replace({"faults": fault}))
     named = _named(run)
     if factor < 0.7:
-        assert run.result.counters["monitor"]["detections"] == 0, size
+        assert run.metrics.monitor.detections == 0, size
     else:
         assert named == LEGS[leg], (size, run.result.counters["mode_changes"][:3])
 
@@ -325,8 +325,8 @@ def test_no_false_detection_in_the_fault_free_sweep_of_the_reduced_plant():
     """Every built-in six-leg scenario and ISO 8608 A–E × 5 seeds at 0.5–2 m/s, with vtfic and ic: no alarm
     anywhere, no envelope activation on the paper's scenarios, nothing past 8°."""
     res = exp.false_detections("hexapod", ("vtfic", "ic"))
-    assert res["runs"] == 2 * 4 * (6 + 25)
-    assert res["detections"] == 0, res["runs_with_detections"][:10]
+    assert res.runs == 2 * 4 * (6 + 25)
+    assert res.detections == 0, res.runs_with_detections[:10]
     paper = ("single-slope", "multi-slope", "muddy-road")
-    assert not [k for k in res["runs_with_envelope"] if k.split()[0] in paper]
-    assert res["peak_attitude_deg"] <= 8.0
+    assert not [k for k in res.runs_with_envelope if k.split()[0] in paper]
+    assert res.peak_attitude_deg <= 8.0

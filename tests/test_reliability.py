@@ -138,7 +138,7 @@ def test_stop_decelerates_the_robot():
     x = run.result.leg("foot_x", "RM")
     speed_end = (x[-1] - x[-101]) / 0.1
     assert speed_end < 0.05
-    assert any(e["to"] == "stop" for e in run.metrics["mode_changes"])
+    assert any(e["to"] == "stop" for e in run.metrics.mode_changes)
 
 
 def test_no_false_mode_changes_in_fault_free_runs():
@@ -146,8 +146,8 @@ def test_no_false_mode_changes_in_fault_free_runs():
              for p in ("ic", "vtfic", "vtfic-ff")]
     specs += [scenario(s).replace(control={"preset": p}) for s in ("multi-slope", "muddy-road") for p in ("ic", "vtfic")]
     for spec, run in zip(specs, run_many(specs)):
-        assert run.metrics["mode_changes"] == [], spec
-        assert run.metrics["commands_beyond_limits"] == 0
+        assert run.metrics.mode_changes == [], spec
+        assert run.metrics.commands_beyond_limits == 0
 
 
 # -- the fault matrix: each fault × each terrain phase ------------------------------------
@@ -162,15 +162,15 @@ def test_fault_matrix(kind, phase):
     end = min(2.42, f["end"] + 0.3)
     run = run_scenario(load_scenario("single-slope", [f"run.x_end={end}"], faults=[f]))
     m = run.metrics
-    assert m["non_finite_commands"] == 0
-    assert m["commands_beyond_limits"] == 0
-    assert m["faults_injected"] > 0
+    assert m.non_finite_commands == 0
+    assert m.commands_beyond_limits == 0
+    assert m.faults_injected > 0
     assert np.all(np.isfinite(run.result.signals["cmd_velocity"]))
     det = detection(run, f)
     if kind in SAME_CYCLE or kind == "force-spike":
-        assert det["latency_s"] is not None and det["latency_s"] <= 1e-3 + 1e-9
+        assert det.latency_s is not None and det.latency_s <= 1e-3 + 1e-9
     if kind in ("force-stuck",) and phase in ("upslope", "downslope"):
-        assert det["latency_s"] is not None and det["latency_s"] < WINDOW  # the foot moves: stuck is seen
+        assert det.latency_s is not None and det.latency_s < WINDOW  # the foot moves: stuck is seen
 
 
 # -- results that are never lost ---------------------------------------------------------------
@@ -178,7 +178,7 @@ def test_manifest_verifies_and_detects_corruption(tmp_path):
     out = tmp_path / "run"
     run_to_dir(load_scenario("single-slope", ["run.x_end=0.5"]), out)
     rec = load_run(out)
-    assert rec.ok and rec.manifest["status"] == "complete" and rec.metrics["dev_f"]
+    assert rec.ok and rec.manifest["status"] == "complete" and rec.metrics.dev_f
     assert set(rec.manifest["files"]) >= {"metrics.json", "timeseries.parquet", "scenario.yaml"}
     assert rec.manifest["versions"]["numpy"] and rec.manifest["seed"] == 0
     data = (out / "timeseries.parquet").read_bytes()
@@ -216,5 +216,5 @@ def test_a_kill_while_a_result_file_is_written_leaves_an_incomplete_run(tmp_path
 
 def test_random_kills_never_leave_a_corrupt_run_that_loads():
     res = kill_test(trials=2, seed=5)
-    assert res["corrupt"] == 0
-    assert res["complete"] + res["incomplete"] == 2
+    assert res.corrupt == 0
+    assert res.complete + res.incomplete == 2

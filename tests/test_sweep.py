@@ -117,7 +117,7 @@ def test_local_rows_equal_single_runs_and_every_output_is_written(tmp_path):
     for row, run in zip(rows, run_many(scenarios, workers=1)):
         assert row["status"] == "ok" and row["error"] == ""
         for m in spec.metrics:
-            assert row[m] == sweep._csv_value(sweep.metric(run.metrics, m))   # repr round-trips: exact
+            assert row[m] == sweep._csv_value(sweep.metric(run.metrics.to_json(), m))   # repr round-trips: exact
     import pyarrow.parquet as pq
     table = pq.read_table(out / "runs.parquet").to_pylist()
     assert [t["run_id"] for t in table] == [r["run_id"] for r in rows]

@@ -99,8 +99,8 @@ def compare(policy: Path) -> dict:
     for name in SCENARIOS:
         for speed in (1.0, 2.0):
             sc = scenario(name).replace({"speed": speed, "control.preset": "recommended"})
-            mine = run_scenario(sc.replace({"control.preset": str(policy)})).metrics["summary"]["dev_f_mean_N"]
-            base = run_scenario(sc).metrics["summary"]["dev_f_mean_N"]
+            mine = run_scenario(sc.replace({"control.preset": str(policy)})).metrics.summary.dev_f_mean_N
+            base = run_scenario(sc).metrics.summary.dev_f_mean_N
             out[f"{name}@{speed:g}"] = {"policy": mine, "recommended": base, "ratio": mine / base}
     return out
 

@@ -52,21 +52,39 @@ from __future__ import annotations
 
 import datetime
 import functools
+import importlib.util
 import os
 import platform
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, cast
 
+import numba
 import numpy as np
 
-from . import kernels
-from .control import PRESET_OPTIONS, Measurement, VTFICController, preset
+from . import kernels, sweep, tune
+from .analysis import arima_oracle
+from .analysis.stability import ic_loop
+from .control import PRESET_OPTIONS, Measurement, PredictorParams, VTFICController, preset
 from .control import compiled as core
+from .control.compiled import copy_state
+from .experiments import mujoco as mujoco_experiment
+from .hw import protocol
+from .hw.connect import hardware, spawn_fake
+from .hw.lockstep import run_against, run_on_host
+from .hw.transport import Link, UdpTransport
 from .io import write_json
+from .mcap_log import LiveLog, write_run
+from .sim.api import run_scenario
+from .sim.compiled import HexRobot, prepare, run_compiled, run_robots
+from .sim.runner import simulate
+from .sim.scenario import build, load_scenario, resolve, scenario
 
 
 def _median_us(fn: Callable[[], object], repeats: int, inner: int) -> float:
@@ -166,8 +184,6 @@ def machine() -> dict:
                 break
     except OSError:
         pass
-    import numba
-
     return {
         "cpu": cpu,
         "cores": os.cpu_count(),
@@ -252,10 +268,6 @@ def batch_robots(n: int, workers: int) -> list:
 
     Each robot has its own controller and plant state; robots that one thread runs share a log buffer
     (what they write there is not read), so 10,000 robots fit in memory."""
-    from .control.compiled import copy_state
-    from .sim.compiled import HexRobot, prepare
-    from .sim.scenario import build, scenario
-
     b = build(
         scenario("single-slope").replace(
             {
@@ -287,8 +299,6 @@ def batch_robots(n: int, workers: int) -> list:
 def batch_throughput(repeats: int, quick: bool) -> dict:
     """Robot·periods per second of whole six-leg runs (plant, controller, logging) batched in one compiled
     loop, on one and on two cores (``batch_robot_periods_per_s.<cores>.<N>``)."""
-    from .sim.compiled import run_robots
-
     out: dict = {}
     run_robots(batch_robots(2, 2), 2)  # load the kernels before timing
     for workers in (1, 2):
@@ -330,9 +340,6 @@ def realtime_factors(repeats: int, quick: bool) -> tuple[dict, dict]:
 def _backend_rtf(
     backend: str, repeats: int, presets: tuple[str, ...], plants: tuple[str, ...] = PLANTS
 ) -> tuple[dict, dict]:
-    from .sim.api import run_scenario
-    from .sim.scenario import scenario
-
     out: dict = {}
     startup: dict = {}
     for plant in plants:
@@ -360,9 +367,6 @@ def user_controllers(repeats: int) -> dict | None:
     checks and stages), beside the built-in ``ic`` through the same Python loop (the ``numba`` backend with
     a fault-free injector-less ``simulate``) and through its compiled loop.  None outside a source checkout
     (the examples are not installed)."""
-    from .sim.runner import simulate
-    from .sim.scenario import build, scenario
-
     examples = Path(__file__).resolve().parents[2] / "examples" / "controllers"
     if not examples.is_dir():
         return None
@@ -375,8 +379,6 @@ def user_controllers(repeats: int) -> dict | None:
             b = build(sc)
             t0 = time.perf_counter()
             if compiled:
-                from .sim.compiled import run_compiled
-
                 run_compiled(b.plant, b.controller, b.resolved, None)
             else:
                 simulate(b.plant, b.controller, b.resolved.duration, b.resolved.target)
@@ -392,9 +394,6 @@ def user_controllers(repeats: int) -> dict | None:
 def predictor_peer(repeats: int) -> dict:
     """``peers.predictor``: one update of the online ``arima-rls`` predictor (8) against statsmodels' ``extend()``
     and one-step forecast of an ARIMA(2,1,0) fitted to the same 600-sample series [µs per call], and their ratio."""
-    from .analysis import arima_oracle
-    from .control import PredictorParams
-
     rng = np.random.default_rng(1)
     series = np.cumsum(np.cumsum(rng.normal(scale=1e-4, size=600)))
     predictor = core.SlopePredictor(PredictorParams(kind="arima-rls"))
@@ -412,15 +411,9 @@ def ic_loop_peer(repeats: int) -> dict | None:
     """python-control's ``forced_response`` of the sampled IC loop (``analysis.stability.ic_loop``) against
     our run of the same loop (``force-step``: 4 s, 4001 periods, one leg); the two trajectories are equal
     to 1e-9 (tests/test_oracles.py).  None without python-control."""
-    import importlib.util
-
     if importlib.util.find_spec("control") is None:
         return None
     import control
-
-    from .analysis.stability import ic_loop
-    from .sim.api import run_scenario
-    from .sim.scenario import scenario
 
     sc = scenario("force-step")
     run = run_scenario(sc)
@@ -428,9 +421,9 @@ def ic_loop_peer(repeats: int) -> dict | None:
     t = run.result.time
     u = np.vstack([[r.target(tk) for tk in t], np.zeros_like(t)])
     z0 = -cp.target_force / r.k_e
-    sys = control.ss(*ic_loop(cp.impedance, r.k_e, r.b_e, cp.period), dt=cp.period)
+    loop = control.ss(*ic_loop(cp.impedance, r.k_e, r.b_e, cp.period), dt=cp.period)
     ours = _median_us(lambda: run_scenario(sc), repeats, 3)
-    theirs = _median_us(lambda: control.forced_response(sys, T=t, U=u, X0=[z0, 0, 0, z0, 0]), repeats, 3)
+    theirs = _median_us(lambda: control.forced_response(loop, T=t, U=u, X0=[z0, 0, 0, z0, 0]), repeats, 3)
     return {
         "periods": len(t),
         "python_control_forced_response_ms": theirs / 1e3,
@@ -443,15 +436,11 @@ def mujoco_factors(repeats: int) -> dict | None:
     """``mujoco.<legs>``: per leg model, the real-time factors of MuJoCo's step, of the plant and of the closed
     loops with ic and vtfic, where one vtfic period goes [µs] and the loop's time beyond ``mj_step`` [%];
     None without the MuJoCo extra."""
-    import importlib.util
-
     if importlib.util.find_spec("mujoco") is None:
         return None
-    from .experiments.mujoco import realtime_factors as mj
-    from .experiments.mujoco import step_profile
 
-    med = mj(1.0, repeats)
-    parts = step_profile(1.0, repeats)
+    med = mujoco_experiment.realtime_factors(1.0, repeats)
+    parts = mujoco_experiment.step_profile(1.0, repeats)
     return {
         legs: {
             "step": r["mujoco_step"],
@@ -470,10 +459,6 @@ TUNE_TRIALS = 200
 
 
 def _sweep_wall(spec, workers: int, ray: str | None = None) -> float:
-    import tempfile
-
-    from . import sweep
-
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         res = sweep.run(spec, Path(tmp) / "out", workers, ray)
@@ -486,11 +471,6 @@ def _sweep_wall(spec, workers: int, ray: str | None = None) -> float:
 def sweep_figures(workers: int = 2) -> dict:
     """``sweep.*``: the 10⁴-run sweep on the local engine and on a two-worker local Ray instance, the
     per-run overhead outside the simulation, and a 200-trial tune over two scenarios (``--sweeps``)."""
-    import importlib.util
-    import tempfile
-
-    from . import sweep, tune
-
     base: dict[str, Any] = {
         "scenario": "single-slope",
         "plant": "hexapod",
@@ -542,20 +522,18 @@ def sweep_figures(workers: int = 2) -> dict:
 def frame_costs(repeats: int, inner: int = 20000) -> dict:
     """``hw.frame_us``: one LegCommand encoded and decoded [µs], untagged and with the authentication tag,
     measured side by side; ``tag`` is their difference (the HMAC-SHA256 on both sides)."""
-    from .hw import protocol as p
-
-    auth, robot = p.Auth(bytes(range(32))), p.Auth(bytes(range(32)))
+    auth, robot = protocol.Auth(bytes(range(32))), protocol.Auth(bytes(range(32)))
     auth.begin(bytes(16), bytes(range(16)), host=True)
     robot.begin(bytes(16), bytes(range(16)), host=False)
-    plain_decoder, tagged_decoder = p.Decoder(), p.Decoder(robot)
-    command = p.LegCommand(p.MODE_VELOCITY, 0.01, -0.9, 0.5, 1.0, 0.01)
+    plain_decoder, tagged_decoder = protocol.Decoder(), protocol.Decoder(robot)
+    command = protocol.LegCommand(protocol.MODE_VELOCITY, 0.01, -0.9, 0.5, 1.0, 0.01)
     sequence = iter(range(10**9))
 
     def plain() -> None:
-        plain_decoder.decode(p.encode(command, sequence=next(sequence), leg=3))
+        plain_decoder.decode(protocol.encode(command, sequence=next(sequence), leg=3))
 
     def tagged() -> None:
-        tagged_decoder.decode(p.encode(command, sequence=next(sequence), leg=3, auth=auth))
+        tagged_decoder.decode(protocol.encode(command, sequence=next(sequence), leg=3, auth=auth))
 
     out = {"plain": _median_us(plain, repeats, inner), "tagged": _median_us(tagged, repeats, inner)}
     out["tag"] = out["tagged"] - out["plain"]
@@ -567,14 +545,6 @@ def hw_figures(repeats: int = 3) -> dict | None:
     UDP) and a run on the CANopen virtual bus, as simulated ÷ wall time; the MCAP log's cost per control
     period: in the loop (the time of each ``LiveLog.period`` call: percentiles
     of the calls in a run paced at real time) and in the writer process (a finished run replayed)."""
-    import importlib.util
-    import tempfile
-
-    from .hw.connect import spawn_fake
-    from .hw.lockstep import run_on_host
-    from .hw.transport import Link, UdpTransport
-    from .sim.scenario import scenario
-
     out: dict = {"frame_us": frame_costs(repeats)}
     sc = scenario("single-slope").replace({"plant.kind": "hexapod", "run.x_end": 1.0})
     with tempfile.TemporaryDirectory() as tmp:
@@ -588,18 +558,11 @@ def hw_figures(repeats: int = 3) -> dict | None:
         finally:
             fake.wait(30)
         if importlib.util.find_spec("canopen") is not None:
-            from .hw.connect import hardware
-            from .hw.lockstep import run_against
-
             with hardware("canopen+virtual://vtfic-bench") as make_plant:
                 t0 = time.perf_counter()
                 run_against(sc, make_plant)
                 out["canopen_virtual_rtf"] = sc.duration() / (time.perf_counter() - t0)
         if importlib.util.find_spec("foxglove") is not None:
-            from .mcap_log import LiveLog, write_run
-            from .sim.api import run_scenario
-            from .sim.scenario import resolve
-
             t0 = time.perf_counter()
             write_run(Path(tmp) / "run.mcap", run)
             out["mcap_writer_us_per_period"] = 1e6 * (time.perf_counter() - t0) / len(run.result.time)
@@ -643,13 +606,6 @@ def hw_realtime(seconds: float) -> dict:
     """``hw_realtime``: a real-time run of ``seconds`` at 1 kHz against ``vtfic fake-hw --realtime`` over
     loopback UDP, with SCHED_FIFO asked for on both sides and without (``VTFIC_SCHED_FIFO=0``): the
     host's timing block (lateness percentiles, missed deadlines, controller time) for each."""
-    import tempfile
-
-    from .hw.connect import spawn_fake
-    from .hw.lockstep import run_on_host
-    from .hw.transport import Link, UdpTransport
-    from .sim.scenario import load_scenario
-
     sets = ["--set", "run.x_end=null", "--set", f"run.duration={seconds:g}"]
     sc = load_scenario("flat", [s for s in sets if s != "--set"]).with_plant("hexapod")
     out = {}
@@ -670,7 +626,10 @@ def hw_realtime(seconds: float) -> dict:
                 os.environ.pop("VTFIC_SCHED_FIFO", None)
             else:
                 os.environ["VTFIC_SCHED_FIFO"] = old
-        out[label] = {**run.metrics["timing"], "missed_measurements": run.metrics["link"]["missed_measurements"]}
+        out[label] = {
+            **(run.metrics.timing or {}),
+            "missed_measurements": (run.metrics.link or {})["missed_measurements"],
+        }
     return out
 
 
@@ -679,10 +638,6 @@ def command_walls(repeats: int) -> dict:
     files), medians over ``repeats``: the single slope on six legs (2.42 s simulated), the same with
     ``run.x_end=62.42`` (60 s more), and both on one leg; ``extra_60s_s``: what the 60 s more cost, and
     ``extra_rtf``: 60 s over it.  A first, untimed run of each loads the kernels from the cache."""
-    import subprocess
-    import sys
-    import tempfile
-
     out: dict = {}
     cases = {"hexapod": (), "leg": ("--plant", "leg")}
     with tempfile.TemporaryDirectory() as tmp:
@@ -722,8 +677,6 @@ def command_walls(repeats: int) -> dict:
 
 def gym_figures(repeats: int, quick: bool) -> dict | None:
     """The Gymnasium environments' costs (:mod:`vtfic.gym.timing`), where the gym extra is installed."""
-    import importlib.util
-
     if importlib.util.find_spec("gymnasium") is None or importlib.util.find_spec("onnxruntime") is None:
         return None
     from .gym.timing import figures
@@ -762,10 +715,6 @@ def run(
     if sweeps:
         res["sweep"] = sweep_figures()
     if reproduce:
-        import subprocess
-        import sys
-        import tempfile
-
         with tempfile.TemporaryDirectory() as tmp:
             t1 = time.perf_counter()
             subprocess.run(
@@ -910,3 +859,76 @@ def table(res: dict) -> str:
     if "reproduce_wall_s" in res:
         lines += ["", f"vtfic reproduce: {res['reproduce_wall_s']:.1f} s"]
     return "\n".join(lines)
+
+
+#: what docs/benchmarks.md says each block of the table measures (the JSON's keys in brackets)
+FIGURES_EXPLAINED = (
+    (
+        "controller step",
+        "`controller_step_us`: one period of each preset's controller, uncompiled (`numpy`) and "
+        "compiled (`numba`), for one robot (`6`) and a batch of 1000 (`1000x6`) [µs]; `controller_call_us`: the "
+        "same through the Python object, as `vtfic run` calls it",
+    ),
+    (
+        "real-time factors",
+        "`rtf.<plant>.<preset>.<backend>`: simulated time over wall time of the single slope, "
+        "in one process; `startup_s`: the first run's extra time (kernels loaded from the cache)",
+    ),
+    (
+        "batches",
+        "`controller_batch_robot_periods_per_s`, `batch_robot_periods_per_s`: robot·periods per second of "
+        "whole runs batched in one compiled loop, on 1 and 2 cores; `monitor_cost`: the body monitor on against off",
+    ),
+    (
+        "peers",
+        "`peers.predictor`: the online ARIMA predictor against statsmodels' `extend`; `peers.ic_loop`: the "
+        "IC loop against python-control's `forced_response` (the same linear loop)",
+    ),
+    (
+        "MuJoCo",
+        "`mujoco.<legs>`: real-time factors of `mj_step` alone, the plant with a zero command and the "
+        "closed loop with IC and VTFIC; `loop_overhead_pct`: the closed loop's time beyond `mj_step`; `profile_us`: "
+        "where a period goes",
+    ),
+    (
+        "hardware",
+        "`hw.frame_us`: a wire frame encoded and decoded, with and without its authentication tag; "
+        "`lockstep_rtf`, `canopen_virtual_rtf`: runs against the fake robot; the MCAP writer's cost per period",
+    ),
+    (
+        "commands",
+        "`run_wall_s`: `vtfic run single-slope` timed as a user runs it (a new process), and with 60 s more simulated",
+    ),
+    (
+        "gym",
+        "`gym`: one environment step, the vector environment's env-steps per second, an ONNX policy as a "
+        "controller, the MuJoCo environment's step against the run's period",
+    ),
+)
+
+
+def markdown(res: dict) -> str:
+    """docs/benchmarks.md from a ``vtfic bench --out`` JSON: the machine and the date, :func:`table` and what
+    each block measures.  Generated, never written by hand (``vtfic bench --from JSON --docs PAGE``)."""
+    m = res["machine"]
+    lines = [
+        "# Benchmarks",
+        "",
+        "<!-- generated by `vtfic bench --from docs/data/bench.json --docs docs/benchmarks.md` from the JSON that "
+        "`vtfic bench --out docs/data/bench.json` wrote; edit neither by hand -->",
+        "",
+        f"Measured on {m['date']} on a shared {m['cpu']} with {m['cores']} cores (Python {m['python']}, numpy "
+        f"{m['numpy']}, numba {m['numba']}), {'`--quick`' if res.get('quick') else 'the full set'}, medians of "
+        f"{res['repeats']} in one run of `vtfic bench` ({res.get('bench_wall_s', 0):.0f} s). Such machines are "
+        "noisy: compare the figures of one run side by side, as ratios; the numbers are in "
+        "[data/bench.json](data/bench.json).",
+        "",
+        "```text",
+        table(res),
+        "```",
+        "",
+        "## What each block measures",
+        "",
+    ]
+    lines += [f"- **{name}**: {text}." for name, text in FIGURES_EXPLAINED]
+    return "\n".join(lines) + "\n"

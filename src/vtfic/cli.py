@@ -2,18 +2,27 @@
 
 from __future__ import annotations
 
+import difflib
+import importlib.util
 import json
+import os
 import sys
 import time
+from datetime import UTC, datetime
+from importlib import metadata
 from pathlib import Path
 from typing import TYPE_CHECKING, cast
 
 import click
+from click.shell_completion import CompletionItem
 
+from .io import write_atomic, write_json
 from .validation import ConfigError
 
 if TYPE_CHECKING:
     from tqdm import tqdm
+
+    from .analysis.metrics import RunMetrics
 
 
 def _progress(msg: str) -> None:
@@ -66,33 +75,35 @@ class _Group(click.Group):
     """The commands, with every foreseen error as one line on stderr and its exit code, never a traceback."""
 
     def invoke(self, ctx):
-        from .control.api import ControllerFailure
-        from .hw.protocol import ProtocolError
-
         try:
             return super().invoke(ctx)
         except ConfigError as exc:
             click.echo(f"error: {exc}", err=True)
             sys.exit(EXIT_BAD_INPUT)
-        except ControllerFailure as exc:
-            click.echo(f"error: {exc}", err=True)
-            sys.exit(EXIT_CONTROLLER_FAILED)
-        except ProtocolError as exc:
-            click.echo(f"error: {exc}", err=True)
-            sys.exit(EXIT_PROTOCOL)
         except KeyboardInterrupt:
             click.echo(
                 "interrupted: quit at once (a robot on --plant hw was sent its stop and the link closed)", err=True
             )
             sys.exit(EXIT_INTERRUPTED)
+        except Exception as exc:
+            # imported only now: importing them first would load numba before --backend numpy chose to
+            # disable it (_use_backend)
+            from .control.api import ControllerFailure
+            from .hw.protocol import ProtocolError
+
+            if isinstance(exc, ControllerFailure):
+                click.echo(f"error: {exc}", err=True)
+                sys.exit(EXIT_CONTROLLER_FAILED)
+            if isinstance(exc, ProtocolError):
+                click.echo(f"error: {exc}", err=True)
+                sys.exit(EXIT_PROTOCOL)
+            raise
 
 
 def _print_versions(ctx, _param, value) -> None:
     """``--version``: vtfic and the dependencies that change results (numpy, numba, MuJoCo)."""
     if not value or ctx.resilient_parsing:
         return
-    from importlib import metadata
-
     parts = []
     for name in ("vtfic", "numpy", "numba", "mujoco"):
         try:
@@ -105,8 +116,6 @@ def _print_versions(ctx, _param, value) -> None:
 
 def _complete_scenario(ctx, param, incomplete: str):
     """Shell completion of a scenario argument: the built-in names, then YAML files."""
-    from click.shell_completion import CompletionItem
-
     from .sim.scenario import builtin_names
 
     names = [CompletionItem(n) for n in builtin_names() if n.startswith(incomplete)]
@@ -213,9 +222,6 @@ def _use_backend(backend: str | None) -> None:
     numpy is the kernels run uncompiled: before numba is first imported, ``NUMBA_DISABLE_JIT=1`` makes this
     whole process tree uncompiled; after it (the CLI called in-process), each run goes to an uncompiled
     child (:func:`vtfic.sim.api.run_scenario`)."""
-    import os
-    import sys
-
     if backend:
         os.environ["VTFIC_BACKEND"] = backend
     if backend == "numpy" and "numba" not in sys.modules:  # numba reads it when first imported
@@ -354,17 +360,15 @@ def run(
     backend: str | None,
 ) -> None:
     """Run SCENARIO (a built-in name or a YAML path) and write a result directory."""
+    _use_backend(backend)  # before any import that loads numba
     from .runs import run_to_dir
     from .sim.scenario import load_scenario
 
     overrides = {"control": {"preset": preset}} if preset else {}
     if backend:
         overrides["run"] = {"backend": backend}
-        _use_backend(backend)
     sc = load_scenario(scenario, sets, **overrides)  # first: a misspelt scenario is the first error
     if out is None:
-        from datetime import UTC, datetime
-
         stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
         out = Path("runs") / f"{sc.name}-{sc.control.controller.label}-{stamp}"
     t0 = time.perf_counter()
@@ -430,15 +434,15 @@ def run(
         from .mcap_log import write_run
 
         click.echo(f"  MCAP: {write_run(mcap_path, r)}")
-    for leg, phases in r.metrics["dev_f"].items():
+    for leg, phases in r.metrics.dev_f.items():
         click.echo(f"  dev_f {leg}: " + ", ".join(f"{k} {v:.1f} N" for k, v in phases.items() if v is not None))
-    if r.metrics["settling_s"] is not None or r.metrics["overshoot_pct"] is not None:
-        ts, ov = r.metrics["settling_s"], r.metrics["overshoot_pct"]
+    if r.metrics.settling_s is not None or r.metrics.overshoot_pct is not None:
+        ts, ov = r.metrics.settling_s, r.metrics.overshoot_pct
         settling = "none (never within 10 % of the step)" if ts is None else f"{ts:.3f} s"
         overshoot = "—" if ov is None else f"{ov:.2f} %"
         click.echo(f"  settling {settling}, overshoot {overshoot}")
-    if r.metrics["non_finite_commands"]:
-        click.echo(f"  non-finite commands: {r.metrics['non_finite_commands']}", err=True)
+    if r.metrics.non_finite_commands:
+        click.echo(f"  non-finite commands: {r.metrics.non_finite_commands}", err=True)
         sys.exit(1)
     if r.result.stopped is not None:
         sys.exit(EXIT_STOPPED)
@@ -462,13 +466,13 @@ def resolve_cmd(scenario: str, plant: str | None, controller: str | None, sets: 
     click.echo(to_yaml(explain(scenario, sets, controller, plant)), nl=False)
 
 
-def _timing_line(metrics: dict) -> str:
-    t = metrics["timing"]
-    if "link" in metrics:
-        link = metrics["link"]
+def _timing_line(metrics: RunMetrics) -> str:
+    t = metrics.timing or {}
+    if metrics.link is not None:
+        link = metrics.link
         line = f"  link: {link['received']} frames in, {link['lost']} lost, {link['missed_measurements']} missed"
     else:
-        can = metrics["can"]
+        can = metrics.can or {}
         line = (
             f"  CAN: {can['sync']} SYNC, {can['missed_cycles']} missed cycles, {can['emcy']} EMCY, "
             f"{can['heartbeat_losses']} heartbeat losses"
@@ -479,8 +483,8 @@ def _timing_line(metrics: dict) -> str:
             f"; lateness p50 {lat['p50']:.0f} µs, p99 {lat['p99']:.0f} µs, p99.9 {lat['p99.9']:.0f} µs, "
             f"max {lat['max']:.0f} µs; {t['missed_deadlines']} missed deadlines ({t['scheduler']})"
         )
-    if metrics.get("stopped_at_s") is not None:
-        line += f"; the robot stopped at {metrics['stopped_at_s']:.3f} s"
+    if metrics.stopped_at_s is not None:
+        line += f"; the robot stopped at {metrics.stopped_at_s:.3f} s"
     return line
 
 
@@ -527,7 +531,6 @@ def fake_hw(
     """Serve SCENARIO's robot over the wire protocol (docs/hardware.md) until the host says goodbye."""
     from .hw.connect import udp_address, udp_link
     from .hw.lockstep import FakeHardware
-    from .io import write_atomic
     from .sim.scenario import load_scenario
 
     if mode is None:
@@ -585,12 +588,10 @@ def experiment(
     name: str, out: Path, fast: bool, plant: str, workers: int | None, backend: str | None, quiet: bool
 ) -> None:
     """Run one experiment (see `vtfic list`) and write its report."""
+    _use_backend(backend)  # before any import that loads numba
     from .experiments import registry
 
-    _use_backend(backend)
     if name not in registry.EXPERIMENTS:
-        import difflib
-
         near = difflib.get_close_matches(name, list(registry.EXPERIMENTS), n=1)
         raise ConfigError(
             f"experiment = {name!r}: must be one of {', '.join(registry.EXPERIMENTS)}"
@@ -612,8 +613,6 @@ def experiment(
 
 def _default_plant() -> str:
     """'both' when the MuJoCo extra is installed, else 'hexapod'."""
-    import importlib.util
-
     return "both" if importlib.util.find_spec("mujoco") is not None else "hexapod"
 
 
@@ -635,9 +634,9 @@ _SIX_LEG_PLANT = click.option(
 @click.option("--quiet", is_flag=True, help="no progress")
 def reproduce(out: Path, fast: bool, plant: str | None, workers: int | None, backend: str | None, quiet: bool) -> None:
     """Run every experiment of the paper; write report.md, report.html, results.json and figures/."""
+    _use_backend(backend)  # before any import that loads numba
     from .experiments import registry
 
-    _use_backend(backend)
     t0 = time.perf_counter()
     names = [n for n in registry.EXPERIMENTS if n not in registry.BEYOND_REPRODUCTION]
     plant = plant or _default_plant()
@@ -664,18 +663,32 @@ def reproduce(out: Path, fast: bool, plant: str | None, workers: int | None, bac
     metavar="RESULTS_JSON",
     help="re-render a reproduction's report.md and report.html from its results.json and figures/",
 )
+@click.option(
+    "--readme",
+    type=click.Path(path_type=Path),
+    default=None,
+    metavar="README_MD",
+    help="with --from: write the README's generated figures from the results instead (between its markers)",
+)
 @click.option("--allow-incomplete", is_flag=True, help="list incomplete or corrupt runs instead of refusing")
-def report_cmd(runs: tuple[Path, ...], out: Path | None, from_results: Path | None, allow_incomplete: bool) -> None:
+def report_cmd(
+    runs: tuple[Path, ...], out: Path | None, from_results: Path | None, readme: Path | None, allow_incomplete: bool
+) -> None:
     """Verify run directories (manifest, checksums) and summarise their metrics in one table; or, with
-    --from, re-render a reproduction's report without simulating."""
-    from .io import write_atomic
+    --from, re-render a reproduction's report without simulating (with --readme: the README's figures)."""
     from .sim.results import load_run
 
+    if readme is not None and from_results is None:
+        raise ConfigError("report: --readme needs --from RESULTS_JSON (the reproduction it shows)")
     if from_results is not None:
         if runs:
             raise ConfigError("report: give either RUNS or --from RESULTS_JSON, not both")
-        from .report import reproduction
+        from .analysis.tables.reproduction import load
+        from .report import front, reproduction
 
+        if readme is not None:
+            click.echo(f"report: the figures of {front.write_readme(load(from_results), readme)} written")
+            return
         path = reproduction.render_from(from_results, out)
         click.echo(
             f"report: {path} (and {path.with_suffix('.html')}, {path.with_suffix('.html').stat().st_size / 1e6:.1f} MB)"
@@ -700,12 +713,12 @@ def report_cmd(runs: tuple[Path, ...], out: Path | None, from_results: Path | No
             lines.append(f"| {r.path} | {r.status}: {r.reason} |" + " |" * 8)
             continue
         m, sc = r.metrics, r.scenario
-        dev = m["dev_f"].get("RM", next(iter(m["dev_f"].values())))["all"]
-        roll = m.get("max_abs_roll_deg")
+        dev = m.dev_f.get("RM", next(iter(m.dev_f.values())))["all"]
+        roll = m.max_abs_roll_deg
         lines.append(
             f"| {r.path} | complete | {sc['name']} | {sc['control']['preset']} | {sc['speed']:g} | "
-            f"{dev:.1f} | {'—' if roll is None else f'{roll:.2f}'} | {len(m['mode_changes'])} | "
-            f"{m['guard_trips']} | {m['faults_injected']} |"
+            f"{dev:.1f} | {'—' if roll is None else f'{roll:.2f}'} | {len(m.mode_changes)} | "
+            f"{m.guard_trips} | {m.faults_injected} |"
         )
     write_atomic(out, "\n".join(lines) + "\n")
     click.echo(f"{len(records) - len(bad)} complete run(s) summarised in {out}")
@@ -772,36 +785,37 @@ def stability(periods, error, power, gains, preset_name, as_json) -> None:
         raise ConfigError(f"--power = {power}: must be ≥ 0")
     cp = preset(preset_name) if preset_name else None
     imp = cp.impedance if cp else ImpedanceParams()
-    res = st.analysis_table(imp, ContactModelParams(), [p * 1e-3 for p in periods], gains, error, power)
+    table = st.analysis_table(imp, ContactModelParams(), [p * 1e-3 for p in periods], gains, error, power)
     linear = cp is not None and st.is_linear(cp)
-    if linear:
-        res["preset_loop"] = st.preset_loops(cp)
+    preset_loop = st.preset_loops(cp) if linear and cp is not None else None
+    body_lqr = None
     if cp is not None and cp.attitude.lqr.enabled:
         from .control.lqr import closed_loop_radius, lqr_gains
 
-        res["body_lqr"] = {
+        body_lqr = {
             "gains": lqr_gains(cp.attitude.lqr, cp.period).tolist(),
             "rho": closed_loop_radius(cp.attitude.lqr, cp.period),
         }
     if as_json:
-        click.echo(json.dumps(res, indent=2))
+        extra = {"preset_loop": preset_loop, "body_lqr": body_lqr}
+        click.echo(json.dumps({**table.to_json(), **{k: v for k, v in extra.items() if v is not None}}, indent=2))
         return
     for model in ("P1", "P2"):
-        pop = res["popov"][model]
+        pop = table.popov[model]
         click.echo(
-            f"{model}: continuous poles {res['continuous'][model]} 1/s; Popov holds: {pop['holds']} "
-            f"(q = {pop['q']:.3g}); circle: {pop['circle_holds']}"
+            f"{model}: continuous poles {table.continuous[model]} 1/s; Popov holds: {pop.holds} "
+            f"(q = {pop.q:.3g}); circle: {pop.circle_holds}"
         )
     click.echo(
         f"{'contact':8s}{'disc.':7s}{'T [ms]':>8s}"
         + "".join(f"{'rho(g=' + format(g, 'g') + ')':>14s}" for g in gains)
         + f"{'g_max':>12s}{'K_max':>12s}"
     )
-    for row in res["sampled"]:
+    for row in table.sampled:
         click.echo(
-            f"{row['model']:8s}{row['discretisation']:7s}{row['period_s'] * 1e3:8g}"
-            + "".join(f"{row['rho'][str(g)]:14.4f}" for g in gains)
-            + f"{row['g_max']:12.4g}{row['K_max']:12.3g}"
+            f"{row.model:8s}{row.discretisation:7s}{row.period_s * 1e3:8g}"
+            + "".join(f"{row.rho[g]:14.4f}" for g in gains)
+            + f"{row.g_max:12.4g}{row.K_max:12.3g}"
         )
     click.echo(f"(K_max at |e| = {error:g} N, m = {power:g})")
     if cp is not None and not linear:
@@ -810,20 +824,19 @@ def stability(periods, error, power, gains, preset_name, as_json) -> None:
             f"{'on' if cp.fdfe.trigger.enabled else 'off'}) switches on the slope estimate or the event "
             "trigger; its whole loop is not linear and is not analysed"
         )
-    if linear:
-        assert cp is not None  # linear implies it (linear = cp is not None and …)
+    if preset_loop is not None and cp is not None:
         click.echo(
             f"{preset_name}: the whole loop at T = {cp.period * 1e3:g} ms on P2 ground (single leg, "
             "hip fixed); spectral radius < 1 is stable"
         )
-        for row in res["preset_loop"]:
+        for loop in preset_loop:
             click.echo(
-                f"  {row['legs']:21s} {row['actuator']:27s} k^e {row['k_e']:7g} N/m, b^e {row['b_e']:7g} N·s/m, "
-                f"FCAC error {row['fcac_error']:5g} N: rho = {row['rho']:.5f}"
-                + ("" if row["rho"] < 1 else "  UNSTABLE")
+                f"  {loop['legs']:21s} {loop['actuator']:27s} k^e {loop['k_e']:7g} N/m, b^e {loop['b_e']:7g} N·s/m, "
+                f"FCAC error {loop['fcac_error']:5g} N: rho = {loop['rho']:.5f}"
+                + ("" if loop["rho"] < 1 else "  UNSTABLE")
             )
-    if "body_lqr" in res:
-        body = res["body_lqr"]
+    if body_lqr is not None:
+        body = body_lqr
         click.echo(
             f"{preset_name}: body LQR (rigid body, ideal force loops), gains [q, q̇, ∫q] heave "
             + ", pitch ".join(" ".join(f"{g:.4g}" for g in row) for row in body["gains"][:2])
@@ -836,6 +849,21 @@ def stability(periods, error, power, gains, preset_name, as_json) -> None:
 
 @main.command()
 @click.option("--out", type=click.Path(path_type=Path), default=None, help="write the figures as JSON")
+@click.option(
+    "--docs",
+    type=click.Path(path_type=Path),
+    default=None,
+    metavar="PAGE_MD",
+    help="also write the figures as the benchmarks page (docs/benchmarks.md)",
+)
+@click.option(
+    "--from",
+    "from_json",
+    type=click.Path(path_type=Path, exists=True, dir_okay=False),
+    default=None,
+    metavar="BENCH_JSON",
+    help="measure nothing: render --docs from an earlier --out JSON",
+)
 @click.option("--quick", is_flag=True, help="fewer presets and repeats (a minute)")
 @click.option("--reproduce", "with_reproduce", is_flag=True, help="also time one `vtfic reproduce`")
 @click.option("--repeats", type=click.IntRange(1, 100), default=None, help="repeats per figure (median)")
@@ -859,6 +887,8 @@ def stability(periods, error, power, gains, preset_name, as_json) -> None:
 )
 def bench(
     out: Path | None,
+    docs: Path | None,
+    from_json: Path | None,
     quick: bool,
     with_reproduce: bool,
     repeats: int | None,
@@ -868,11 +898,8 @@ def bench(
 ) -> None:
     """Benchmark: controller steps, real-time factors, batches, MuJoCo, peers (medians, side by side)."""
     if soak_minutes is not None:
-        import json
-
         from .bench import machine
         from .hw.soak import soak
-        from .io import write_json
 
         res = {"machine": machine(), "soak": soak(soak_minutes, echo=lambda line: click.echo(line, err=True))}
         click.echo(json.dumps(res, indent=1))
@@ -881,7 +908,18 @@ def bench(
         return
     from . import bench as b
 
-    b.run(out, quick, with_reproduce, repeats, echo=click.echo, sweeps=sweeps, hw_realtime_s=hw_realtime_s)
+    if from_json is not None:
+        if docs is None:
+            raise ConfigError("bench: --from BENCH_JSON renders --docs PAGE_MD; give --docs")
+        try:
+            res = json.loads(from_json.read_text())
+        except ValueError as exc:
+            raise ConfigError(f"bench: --from = {str(from_json)!r}: not a bench JSON ({exc})") from None
+    else:
+        res = b.run(out, quick, with_reproduce, repeats, echo=click.echo, sweeps=sweeps, hw_realtime_s=hw_realtime_s)
+    if docs is not None:
+        write_atomic(docs, b.markdown(res))
+        click.echo(f"bench: {docs} written")
 
 
 @main.command()
@@ -934,7 +972,7 @@ def leaderboard(
     from .report.leaderboard import markdown
 
     click.echo(markdown(res))
-    click.echo(f"leaderboard in {res['wall_s']:.1f} s: {out / 'leaderboard.md'}, {out / 'leaderboard.json'}")
+    click.echo(f"leaderboard in {res.wall_s:.1f} s: {out / 'leaderboard.md'}, {out / 'leaderboard.json'}")
 
 
 @main.command()

@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import signal
 import tempfile
 from pathlib import Path
 
@@ -55,8 +56,6 @@ def _on_temporary_open(tmp: str) -> None:
     """
     target = os.environ.get("VTFIC_KILL_ON_WRITE")
     if target and Path(tmp).name.startswith(f".{target}."):
-        import signal
-
         os.kill(os.getpid(), signal.SIGKILL)
 
 

@@ -16,10 +16,14 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from numba import njit
+from numba import config, njit
 from numba.core import caching
+from numba.core.typing.typeof import Purpose, typeof
 
 ROOT = Path(__file__).parent
 #: every module that defines a kernel (a kernel may call any other): one stamp covers them all
@@ -109,15 +113,11 @@ def entry_point(dispatcher, args: tuple):
     caller guarantees the types: the same buffers, or fresh arrays of the same dtype, rank and layout."""
     if not compiled():  # NUMBA_DISABLE_JIT=1: the kernels are the plain Python functions (for debugging)
         return dispatcher
-    from numba.core.typing.typeof import Purpose, typeof
-
     return dispatcher.compile(tuple(typeof(a, Purpose.argument) for a in args))
 
 
 def compiled() -> bool:
     """Whether this process compiles its kernels (False under ``NUMBA_DISABLE_JIT=1``)."""
-    from numba import config
-
     return not config.DISABLE_JIT  # type: ignore[attr-defined]  # set at import: mypy does not see it
 
 
@@ -126,10 +126,6 @@ def uncompiled(fn, *args):
     (``NUMBA_DISABLE_JIT=1``, read by numba when it is imported): the ``numpy`` backend, which is the
     kernels' one source run uncompiled.  ``fn`` must be a module-level function and its arguments and
     result picklable; an exception in the child is raised here."""
-    import multiprocessing
-    import os
-    from concurrent.futures import ProcessPoolExecutor
-
     with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
         saved = os.environ.get("NUMBA_DISABLE_JIT")
         os.environ["NUMBA_DISABLE_JIT"] = "1"  # the child inherits it: it is started within submit()

@@ -23,9 +23,15 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from . import reference as paper
+from . import sweep
+from .analysis.tables.leaderboard import Goal, Goals, Leaderboard, PaperRow, PlantBoard, PresetRow, Terrain
 from .io import write_atomic, write_json
+from .report.leaderboard import markdown
+from .sim.scenario import scenario
+from .validation import ConfigError
 
 PRESETS = ("ic", "ic-adaptive", "skyhook", "lqr-preview", "fcac", "vtfic", "vtfic-ff", "dob", "recommended", "oracle")
 #: the bound holds only where the foot is a point: on MuJoCo the ff form does not model the leg's response
@@ -133,10 +139,6 @@ def _scenario_file(family: dict, folder: Path) -> str:
     a terrain of another kind cannot be set key by key over the built-in one's."""
     if "terrain" not in family:
         return family["scenario"]
-    import yaml
-
-    from .sim.scenario import scenario
-
     data = scenario(family["scenario"]).model_dump(mode="json")
     data.update(name=f"leaderboard-{family['id']}", terrain=family["terrain"])
     path = folder / f"{family['id']}.yaml"
@@ -144,11 +146,9 @@ def _scenario_file(family: dict, folder: Path) -> str:
     return str(path)
 
 
-def _spec(family: dict, plant: str, presets: tuple[str, ...], base: str):
-    from .sweep import SweepSpec
-
+def _spec(family: dict, plant: str, presets: tuple[str, ...], base: str) -> sweep.SweepSpec:
     # pydantic checks plant (a Literal) at run time; its __init__ signature, as mypy reads it, wants the Literal
-    return SweepSpec(
+    return sweep.SweepSpec(
         scenario=base,
         plant=plant,  # type: ignore[arg-type]
         set=family.get("set", {}),
@@ -177,26 +177,16 @@ def run(
     presets: tuple[str, ...] = PRESETS,
     progress: Callable[[str], None] | None = None,
     only: tuple[str, ...] | None = None,
-) -> dict:
+) -> Leaderboard:
     """Run (or resume: each family is a resumable sweep) the leaderboard into ``out``; returns its results,
     also written as ``leaderboard.json`` and ``leaderboard.md``.  ``only``: these families' ids alone."""
     if "ic" not in presets:
-        from .validation import ConfigError
-
         raise ConfigError(f"presets = {list(presets)}: must include 'ic', the score's reference")
-    from . import sweep
-
     out = Path(out)
     t0 = time.perf_counter()
-    res: dict = {
-        "fast": fast,
-        "presets": list(presets),
-        "plants": {},
-        "unsafe_deg": UNSAFE_DEG,
-        "score": f"geometric mean over terrains of (dev_f_mean + {FLOOR_N:g} N) / (IC's + {FLOOR_N:g} N)",
-    }
+    boards: dict[str, PlantBoard] = {}
     for plant in plants:
-        terrains: dict = {}
+        terrains: dict[str, Terrain] = {}
         here = tuple(p for p in presets if p != "oracle" or plant in BOUND_PLANTS)
         for fam in (f for f in families(fast) if only is None or f["id"] in only):
             spec = _spec(fam, plant, here, _scenario_file(fam, out / "scenarios"))
@@ -204,29 +194,33 @@ def run(
             for row in _rows(out / plant / fam["id"] / "runs.csv"):
                 key = {k: row[k] for k in fam["grid"]}
                 name = fam["label"](key)
-                entry = terrains.setdefault(
-                    name, {"family": fam["id"], "robustness": fam.get("robustness", False), "presets": {}}
-                )
-                entry["presets"][row["control.preset"]] = {k: row.get(k) for k in spec.metrics} | {
+                if name not in terrains:
+                    terrains[name] = Terrain(family=fam["id"], robustness=fam.get("robustness", False), presets={})
+                terrains[name].presets[row["control.preset"]] = {k: row.get(k) for k in spec.metrics} | {
                     "status": row["status"]
                 }
             if progress:
                 progress(f"leaderboard {plant}: {fam['id']} done")
         table = _table(terrains, here)
-        safe = [p for p in ranking(table) if not table[p]["unsafe_runs"] and table[p]["score"] is not None]
-        res["plants"][plant] = {
-            "terrains": terrains,
-            "table": table,
-            "ranking": ranking(table),
-            "best": next((p for p in safe if p != "oracle"), None),
-        }
-        if GOAL_PRESET in here:
-            res["plants"][plant]["goals"] = goals(terrains, res["plants"][plant]["table"], GOAL_PRESET)
-    res["paper"] = paper_row()
-    res["wall_s"] = time.perf_counter() - t0
-    write_json(out / "leaderboard.json", res)
-    from .report.leaderboard import markdown
-
+        order = ranking(table)
+        safe = [p for p in order if not table[p].unsafe_runs and table[p].score is not None]
+        boards[plant] = PlantBoard(
+            terrains=terrains,
+            table=table,
+            ranking=order,
+            best=next((p for p in safe if p != "oracle"), None),
+            goals=goals(terrains, table, GOAL_PRESET) if GOAL_PRESET in here else None,
+        )
+    res = Leaderboard(
+        fast=fast,
+        presets=list(presets),
+        plants=boards,
+        unsafe_deg=UNSAFE_DEG,
+        score=f"geometric mean over terrains of (dev_f_mean + {FLOOR_N:g} N) / (IC's + {FLOOR_N:g} N)",
+        paper=paper_row(),
+        wall_s=time.perf_counter() - t0,
+    )
+    write_json(out / "leaderboard.json", res.to_json())
     write_atomic(out / "leaderboard.md", markdown(res))
     return res
 
@@ -235,45 +229,45 @@ def _mean(values: list) -> float | None:
     return float(np.mean(values)) if values else None
 
 
-def _table(terrains: dict, presets: tuple[str, ...]) -> dict:
+def _cell(terrain: Terrain | None, preset: str, path: str) -> float | None:
+    """``preset``'s figure on ``terrain`` (:meth:`Terrain.metric`); None also where there is no such terrain."""
+    return None if terrain is None else terrain.metric(preset, path)
+
+
+def _table(terrains: dict[str, Terrain], presets: tuple[str, ...]) -> dict[str, PresetRow]:
     """Per preset: the score and the columns aggregated over the (non-robustness) terrains."""
-    main = {n: t for n, t in terrains.items() if not t["robustness"]}
-    robust = {n: t for n, t in terrains.items() if t["robustness"]}
+    main = {n: t for n, t in terrains.items() if not t.robustness}
+    robust = {n: t for n, t in terrains.items() if t.robustness}
     table = {}
     for p in presets:
 
-        def values(key, pool=main, p=p):
-            return [
-                t["presets"][p].get(key)
-                for t in pool.values()
-                if p in t["presets"] and t["presets"][p].get(key) is not None
-            ]
+        def values(path: str, pool: dict[str, Terrain] = main, p: str = p) -> list[float]:
+            return [v for t in pool.values() if (v := t.metric(p, path)) is not None]
 
         ratios = _ratios(main, p, "ic")
         gap = _ratios(main, p, "oracle")
-        slope2 = main.get("single slope 2 m/s", {}).get("presets", {}).get(p, {})
-        slope1 = main.get("single slope 1 m/s", {}).get("presets", {}).get(p, {})
-        table[p] = {
-            "score": float(math.exp(np.mean(np.log(ratios)))) if ratios else None,
-            "dev_f_mean_N": _mean(values("summary.dev_f_mean_N")),
-            "dev_f_front_N": _mean(values("summary.dev_f_front_N")),
-            "dev_f_hind_N": _mean(values("summary.dev_f_hind_N")),
-            "RM_1mps": [slope1.get(f"dev_f.RM.{ph}") for ph in paper.PHASES],
-            "RM_2mps": [slope2.get(f"dev_f.RM.{ph}") for ph in paper.PHASES],
-            "dev_roll_deg": _mean(values("dev_roll_deg.all")),
-            "dev_pitch_deg": _mean(values("dev_pitch_deg.all")),
-            "peak_attitude_deg": max(values("summary.peak_attitude_deg"), default=None),
-            "rms_heave_acc": _mean(values("summary.rms_heave_acc")),
-            "liftoff_s": max(values("summary.liftoff_s"), default=None),
-            "stroke_max_m": max(values("summary.stroke_max_m"), default=None),
-            "stroke_end_s": _sum_or_none(values("summary.stroke_end_s")),
-            "rms_cmd_acc": _mean(values("summary.rms_cmd_acc")),
-            "power_abs_J": _mean(values("summary.power_abs_J")),
-            "guard_trips": int(np.sum(values("guard_trips"))),
-            "robust_dev_f_mean_N": _mean(values("summary.dev_f_mean_N", robust)),
-            "oracle_gap": float(math.exp(np.mean(np.log(gap)))) if gap else None,
-            "unsafe_runs": unsafe_runs(terrains, p),
-        }
+        slope1, slope2 = main.get("single slope 1 m/s"), main.get("single slope 2 m/s")
+        table[p] = PresetRow(
+            score=float(math.exp(np.mean(np.log(ratios)))) if ratios else None,
+            dev_f_mean_N=_mean(values("summary.dev_f_mean_N")),
+            dev_f_front_N=_mean(values("summary.dev_f_front_N")),
+            dev_f_hind_N=_mean(values("summary.dev_f_hind_N")),
+            RM_1mps=[_cell(slope1, p, f"dev_f.RM.{ph}") for ph in paper.PHASES],
+            RM_2mps=[_cell(slope2, p, f"dev_f.RM.{ph}") for ph in paper.PHASES],
+            dev_roll_deg=_mean(values("dev_roll_deg.all")),
+            dev_pitch_deg=_mean(values("dev_pitch_deg.all")),
+            peak_attitude_deg=max(values("summary.peak_attitude_deg"), default=None),
+            rms_heave_acc=_mean(values("summary.rms_heave_acc")),
+            liftoff_s=max(values("summary.liftoff_s"), default=None),
+            stroke_max_m=max(values("summary.stroke_max_m"), default=None),
+            stroke_end_s=_sum_or_none(values("summary.stroke_end_s")),
+            rms_cmd_acc=_mean(values("summary.rms_cmd_acc")),
+            power_abs_J=_mean(values("summary.power_abs_J")),
+            guard_trips=int(np.sum(values("guard_trips"))),
+            robust_dev_f_mean_N=_mean(values("summary.dev_f_mean_N", robust)),
+            oracle_gap=float(math.exp(np.mean(np.log(gap)))) if gap else None,
+            unsafe_runs=unsafe_runs(terrains, p),
+        )
     return table
 
 
@@ -281,39 +275,34 @@ def _sum_or_none(v: list) -> float | None:
     return float(np.sum(v)) if v else None
 
 
-def _ratios(terrains: dict, preset: str, reference: str) -> list[float]:
+def _ratios(terrains: dict[str, Terrain], preset: str, reference: str) -> list[float]:
     """(dev_f + 1 N)/(the reference's + 1 N) on every terrain where both ran."""
-    key = "summary.dev_f_mean_N"
+    path = "summary.dev_f_mean_N"
     return [
-        (t["presets"][preset][key] + FLOOR_N) / (t["presets"][reference][key] + FLOOR_N)
+        (mine + FLOOR_N) / (ref + FLOOR_N)
         for t in terrains.values()
-        if preset in t["presets"]
-        and reference in t["presets"]
-        and t["presets"][preset].get(key) is not None
-        and t["presets"][reference].get(key) is not None
+        if (mine := t.metric(preset, path)) is not None and (ref := t.metric(reference, path)) is not None
     ]
 
 
 UNSAFE_DEG = 5.0  # [deg] a run whose peak roll or pitch exceeds this is unsafe (issue 25)
 
 
-def unsafe_runs(terrains: dict, preset: str) -> list[str]:
+def unsafe_runs(terrains: dict[str, Terrain], preset: str) -> list[str]:
     """The terrains (every one, the robustness family's too) on which ``preset``'s peak attitude exceeded
-    :data:`UNSAFE_DEG`, each with its peak."""
+    :data:`UNSAFE_DEG`, each with its peak [deg]."""
     out = []
     for name, t in terrains.items():
-        peak = t["presets"].get(preset, {}).get("summary.peak_attitude_deg")
+        peak = t.metric(preset, "summary.peak_attitude_deg")
         if peak is not None and peak > UNSAFE_DEG:
             out.append(f"{name} {peak:.1f}°")
     return out
 
 
-def ranking(table: dict) -> list[str]:
+def ranking(table: dict[str, PresetRow]) -> list[str]:
     """The presets in the leaderboard's order: those without an unsafe run by score, then the unsafe ones by
     score (never "best", whatever their score)."""
-    return sorted(
-        table, key=lambda p: (bool(table[p]["unsafe_runs"]), table[p]["score"] is None, table[p]["score"] or 0.0)
-    )
+    return sorted(table, key=lambda p: (bool(table[p].unsafe_runs), table[p].score is None, table[p].score or 0.0))
 
 
 GOAL_PRESET = "recommended"
@@ -330,9 +319,9 @@ GOAL_TEXT = {
 }
 
 
-def goals(terrains: dict, table: dict, preset: str) -> dict:
-    """issue 11's goals for ``preset`` on one plant, each {"goal": GOAL_TEXT's line, "met": bool,
-    "misses": [what missed, with figures]}.
+def goals(terrains: dict[str, Terrain], table: dict[str, PresetRow], preset: str) -> Goals:
+    """issue 11's goals for ``preset`` on one plant, each with GOAL_TEXT's line, whether it is met and what
+    missed, with figures.
 
     * ``beats_ic``: below IC's dev_f in every non-flat phase (RM's upslope and downslope on the single
       slope, where the phases are defined) and the six-leg mean elsewhere, on every terrain but the
@@ -343,52 +332,62 @@ def goals(terrains: dict, table: dict, preset: str) -> dict:
       Table 4's mean force deviation on the multi-slope course;
     * ``oracle``: the gap to ``oracle`` (the score's geometric mean of dev_f ratios) at most
       ORACLE_GAP_GOAL, where the oracle ran."""
-    out = {k: {"goal": text, "met": True, "misses": []} for k, text in GOAL_TEXT.items()}
 
-    def miss(key, text):
-        out[key]["met"] = False
-        out[key]["misses"].append(text)
+    def goal(key: str) -> Goal:
+        return Goal(goal=GOAL_TEXT[key], met=True, misses=[])
+
+    out = Goals(
+        beats_ic=goal("beats_ic"),
+        attitude=goal("attitude"),
+        quiet=goal("quiet"),
+        paper=goal("paper"),
+        oracle=goal("oracle"),
+    )
+
+    def miss(g: Goal, text: str) -> None:
+        g.met = False
+        g.misses.append(text)
 
     for name, t in terrains.items():
-        if t["robustness"] or preset not in t["presets"] or "ic" not in t["presets"]:
+        if t.robustness or preset not in t.presets or "ic" not in t.presets:
             continue
-        me, ic = t["presets"][preset], t["presets"]["ic"]
-        keys = (
+        paths = (
             [f"dev_f.RM.{ph}" for ph in ("upslope", "downslope")]
-            if t["family"] == "single-slope"
+            if t.family == "single-slope"
             else ["summary.dev_f_mean_N"]
         )
-        for k in keys:
-            if me.get(k) is not None and ic.get(k) is not None and not me[k] < ic[k]:
-                miss("beats_ic", f"{name}: {k} {me[k]:.1f} N ≥ IC's {ic[k]:.1f} N")
-        a, b = me.get("summary.peak_attitude_deg"), ic.get("summary.peak_attitude_deg")
+        for path in paths:
+            mine, ic = t.metric(preset, path), t.metric("ic", path)
+            if mine is not None and ic is not None and not mine < ic:
+                miss(out.beats_ic, f"{name}: {path} {mine:.1f} N ≥ IC's {ic:.1f} N")
+        a, b = t.metric(preset, "summary.peak_attitude_deg"), t.metric("ic", "summary.peak_attitude_deg")
         if a is not None and b is not None and a > b + ATTITUDE_MARGIN_DEG:
-            miss("attitude", f"{name}: peak {a:.2f}° > IC's {b:.2f}° + {ATTITUDE_MARGIN_DEG:g}°")
-        for k, what in (("guard_trips", "guard trips"), ("summary.mode_changes", "mode changes")):
-            if me.get(k):
-                miss("quiet", f"{name}: {int(me[k])} {what} (IC: {int(ic.get(k) or 0)})")
-    for speed in (1.0, 2.0):
-        ours = table[preset][f"RM_{speed:g}mps"]
+            miss(out.attitude, f"{name}: peak {a:.2f}° > IC's {b:.2f}° + {ATTITUDE_MARGIN_DEG:g}°")
+        for path, what in (("guard_trips", "guard trips"), ("summary.mode_changes", "mode changes")):
+            count = t.metric(preset, path)
+            if count:
+                miss(out.quiet, f"{name}: {int(count)} {what} (IC: {int(t.metric('ic', path) or 0)})")
+    row = table[preset]
+    for speed, ours in ((1.0, row.RM_1mps), (2.0, row.RM_2mps)):
         for ph, mine, printed in zip(paper.PHASES, ours, paper.TABLE2[speed]["vtfic"]):
             if mine is not None and not mine < printed:
-                miss("paper", f"single slope {speed:g} m/s, RM {ph}: {mine:.1f} N ≥ the paper's {printed:g} N")
-    multi = terrains.get("multi-slope course", {}).get("presets", {}).get(preset, {}).get("summary.dev_f_mean_N")
+                miss(out.paper, f"single slope {speed:g} m/s, RM {ph}: {mine:.1f} N ≥ the paper's {printed:g} N")
+    multi = _cell(terrains.get("multi-slope course"), preset, "summary.dev_f_mean_N")
     if multi is not None and not multi < paper.TABLE4["vtfic"]["dev_f_N"]:
-        miss("paper", f"multi-slope mean dev_f {multi:.1f} N ≥ the paper's {paper.TABLE4['vtfic']['dev_f_N']:g} N")
-    gap = table[preset].get("oracle_gap")
-    if gap is None:
-        out["oracle"].update(met=None, misses=["no oracle on this plant"])
-    elif gap > ORACLE_GAP_GOAL:
-        miss("oracle", f"gap to oracle {gap:.2f} > {ORACLE_GAP_GOAL:g}")
+        miss(out.paper, f"multi-slope mean dev_f {multi:.1f} N ≥ the paper's {paper.TABLE4['vtfic']['dev_f_N']:g} N")
+    if row.oracle_gap is None:
+        out.oracle.met, out.oracle.misses = None, ["no oracle on this plant"]
+    elif row.oracle_gap > ORACLE_GAP_GOAL:
+        miss(out.oracle, f"gap to oracle {row.oracle_gap:.2f} > {ORACLE_GAP_GOAL:g}")
     return out
 
 
-def paper_row() -> dict:
+def paper_row() -> PaperRow:
     """The paper's printed VTFIC row: RM's force deviation dev_f [N] per phase (flat1, upslope, downslope,
     flat2) on the single slope at 1 and 2 m/s (Table 2) and the six legs' mean dev_f [N] on the multi-slope
     course (Table 4)."""
-    return {
-        "RM_1mps": list(paper.TABLE2[1.0]["vtfic"]),
-        "RM_2mps": list(paper.TABLE2[2.0]["vtfic"]),
-        "multi_slope_dev_f_N": paper.TABLE4["vtfic"]["dev_f_N"],
-    }
+    return PaperRow(
+        RM_1mps=list(paper.TABLE2[1.0]["vtfic"]),
+        RM_2mps=list(paper.TABLE2[2.0]["vtfic"]),
+        multi_slope_dev_f_N=paper.TABLE4["vtfic"]["dev_f_N"],
+    )

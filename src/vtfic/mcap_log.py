@@ -28,12 +28,24 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import mmap
+import multiprocessing as mp
 import os
+import tempfile
 import time as _time
 from pathlib import Path
 from typing import cast
 
 import numpy as np
+import yaml
+
+from . import __version__
+from .analysis.metrics import RunMetrics
+from .interfaces import leg_positions
+from .io import json_hash
+from .sim.scenario import Scenario, resolve
+from .terrain.field import LegSampler
+from .validation import validated
 
 LEG_SCHEMA = {
     "type": "object",
@@ -66,9 +78,6 @@ ROW_LEG = (*LEG_FIELDS, "foot_x", "foot_height")
 def _shared(shape: tuple[int, ...], dtype=np.float64) -> tuple[np.ndarray, str]:
     """An array in a file-backed shared mapping (in /dev/shm where it exists) and the file's path.  The
     array keeps its mapping alive however long it lives, after the file is unlinked too."""
-    import mmap
-    import tempfile
-
     folder = "/dev/shm" if os.path.isdir("/dev/shm") else None
     fd, path = tempfile.mkstemp(prefix="vtfic-log-", dir=folder)
     size = max(8, np.dtype(dtype).itemsize * int(np.prod(shape)))
@@ -81,8 +90,6 @@ def _shared(shape: tuple[int, ...], dtype=np.float64) -> tuple[np.ndarray, str]:
 
 
 def _attach(path: str, shape: tuple[int, ...], dtype=np.float64) -> np.ndarray:
-    import mmap
-
     with open(path, "r+b") as fh:
         mapping = mmap.mmap(fh.fileno(), 0)
     return np.frombuffer(mapping, dtype=dtype, count=int(np.prod(shape))).reshape(shape)
@@ -104,8 +111,6 @@ class LiveLog:
     POLL = 1e-3  # [s] the writer's look at the counter
 
     def __init__(self, resolved, path: Path | None = None, serve_port: int | None = None, pace: bool = False):
-        import multiprocessing as mp
-
         if path is None and serve_port is None:
             raise ValueError("a LiveLog needs a file, a server port, or both")
         self.path = None if path is None else Path(path)
@@ -165,7 +170,7 @@ class LiveLog:
             t0, times = self._clock
             _time.sleep(max(0.0, t0 + float(times[k]) - _time.monotonic()))
 
-    def finish(self, result, metrics: dict) -> Path | None:
+    def finish(self, result, metrics: RunMetrics) -> Path | None:
         """Mode changes, counters and the end; then the file gets its name.  Returns the file's path."""
         end = int(round(float(result.time[-1]) * 1e9)) if len(result.time) else 0
         for change in result.counters.get("mode_changes", []):
@@ -177,9 +182,10 @@ class LiveLog:
                 )
             )
         summary = {k: v for k, v in result.counters.items() if k not in ("mode_changes", "guard_log")}
+        hardware = metrics.to_json()  # the blocks a hardware run has, as metrics.json holds them
         for key in ("timing", "link", "can", "stopped_at_s"):
-            if key in metrics:
-                summary[key] = metrics[key]
+            if key in hardware:
+                summary[key] = hardware[key]
         self._pipe.send(("timing", end, json.loads(json.dumps(summary, default=float))))
         self._pipe.send(("log", end, ("Info", "run complete")))
         return self.close()
@@ -264,10 +270,6 @@ class _Writer:
     def __init__(self, scenario: dict, path: str | None, serve_port: int | None):
         import foxglove
         from foxglove import channels
-
-        from .interfaces import leg_positions
-        from .sim.scenario import Scenario, resolve
-        from .validation import validated
 
         self.scenario = validated(Scenario, scenario)
         self.resolved = resolve(self.scenario)
@@ -361,11 +363,6 @@ class _Writer:
             self.tmp.unlink(missing_ok=True)
 
     def close(self) -> str | None:
-        import yaml
-
-        from . import __version__
-        from .io import json_hash
-
         if self.server is not None:
             self.server.stop()
         if self.writer is None:
@@ -400,8 +397,6 @@ def _scene(resolved, legs, px, py, points: int = 1500):
     """The terrain under each track over the run (lines in the world frame, sampled from the scenario's
     terrain) and the robot (a body box, a wheel per foot)."""
     from foxglove import messages as fm
-
-    from .terrain.field import LegSampler
 
     x0, x1 = resolved.x_range
     sampler = LegSampler(resolved.terrain, np.asarray(py[: len(legs)]))

@@ -15,6 +15,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
+from .hw.connect import hardware
+from .hw.lockstep import run_against
 from .sim.api import Run, run_scenario
 from .sim.results import interrupt_run, start_run, write_run
 from .sim.scenario import Scenario
@@ -57,9 +59,6 @@ def run_hw_to_dir(
     """The controller against the hardware at ``url`` (:mod:`vtfic.hw.connect`, with ``key`` and
     ``insecure`` for a UDP link) and the run directory ``out``, as for any plant; ``observer``: a live log
     (:class:`vtfic.mcap_log.LiveLog`)."""
-    from .hw.connect import hardware
-    from .hw.lockstep import run_against
-
     out = Path(out)
     sc = scenario.with_plant("hexapod")  # the controller's and the metrics' six-leg geometry
     with hardware(url, realtime, hw_config, key, insecure) as make_plant:
@@ -79,7 +78,7 @@ def write_run_dir(run: Run, out: Path, manifest: dict | None = None, plots: bool
     sc = run.scenario
     figs = {}
     if plots and run.result.failure is None:
-        from .report.plots import run_overview  # matplotlib only when a figure is asked for
+        from .report.plots import run_overview  # noqa: PLC0415  # matplotlib (0.5 s) only when a figure is asked for
 
         title = f"{sc.name}, {sc.control.controller.label}, {sc.speed:g} m/s"
         figs["overview.png"] = run_overview(run.result, run.k_e, run.target_force, title)

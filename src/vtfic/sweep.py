@@ -42,10 +42,15 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import math
+import multiprocessing as mp
 import os
+import sys
 import time
 from collections.abc import Callable, Iterator
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any, Literal, cast
 
@@ -53,8 +58,14 @@ import numpy as np
 import yaml
 from pydantic import field_validator, model_validator
 
+from .control.api import canonical, option_bounds
 from .io import json_hash, sha256, write_atomic, write_json
-from .validation import ConfigError, Params, field, validated
+from .report.sweep import write_summary
+from .runs import write_run_dir
+from .sim import api as sim_api
+from .sim.results import utc_now, versions
+from .sim.scenario import Scenario, scenario
+from .validation import ConfigError, Params, field, field_bounds, validated
 
 DISTRIBUTIONS = ("uniform", "loguniform", "integers", "choice", "range")
 #: ``{range: [uniform|loguniform|integers]}``: a field's own declared range as the bounds (:func:`with_ranges`)
@@ -177,8 +188,6 @@ def load_spec(path: Path) -> SweepSpec:
         beside = path.parent / data["scenario"]  # a scenario path is relative to the spec
         if beside.suffix in (".yaml", ".yml") and beside.exists():
             data["scenario"] = str(beside.resolve())
-    from .control.api import canonical
-
     for key in ("control.controller", "control.preset"):  # a controller file too is relative to the spec
         if isinstance(data.get("set"), dict) and isinstance(data["set"].get(key), str):
             data["set"][key] = canonical(data["set"][key], path.parent)
@@ -215,10 +224,6 @@ def with_ranges(params: dict, bounds, where: str = "") -> dict:
 def scenario_bounds(base, key: str) -> tuple[float, float]:
     """The declared range of a scenario key: a controller option's (:func:`vtfic.control.api.option_bounds`)
     or a scenario field's."""
-    from .control.api import option_bounds
-    from .sim.scenario import Scenario
-    from .validation import field_bounds
-
     prefix = "control.options."
     if key.startswith(prefix):
         return option_bounds(base.control.controller, key[len(prefix) :])
@@ -264,8 +269,6 @@ def values(spec: SweepSpec, index: int) -> dict:
 
 def base_scenario(spec: SweepSpec):
     """The spec's scenario with its ``plant`` and its fixed ``set`` overrides (validated): every run's base."""
-    from .sim.scenario import scenario
-
     base = scenario(spec.scenario)
     if spec.plant is not None:
         base = base.with_plant(spec.plant)
@@ -296,12 +299,10 @@ PROBE_S = 0.05  # [s] simulated by the run whose metrics show which metric paths
 def probe_metrics(scenario) -> dict:
     """The metrics of a 50 ms run of ``scenario``: which paths a spec may name.  Run through ``run_batch``,
     so that it also loads the batch kernels before any worker process forks."""
-    from .sim.api import run_batch
-
     short = (
         scenario.replace({"run.x_end": None, "run.duration": PROBE_S}) if scenario.duration() > PROBE_S else scenario
     )
-    return run_batch([short], workers=1)[0].metrics
+    return sim_api.run_batch([short], workers=1)[0].metrics.to_json()
 
 
 def check(spec: SweepSpec) -> None:
@@ -350,8 +351,6 @@ def run_chunk(job: dict) -> list[dict]:
     """Rows of one chunk of runs (a task: module-level, so it pickles to a worker process or Ray).
 
     ``job``: the spec's dict, the run indices, the total, and whether to return the runs themselves."""
-    from .sim.api import run_batch
-
     _die_once_for_tests(job)
     spec = SweepSpec(**job["spec"])
     base = base_scenario(spec)
@@ -378,27 +377,27 @@ def run_chunk(job: dict) -> list[dict]:
         ready.append((index, sc, vals))
     runs: dict[int, Any] = {}
     try:
-        for (index, _, _), run in zip(ready, run_batch([sc for _, sc, _ in ready], workers=1)):
+        for (index, _, _), run in zip(ready, sim_api.run_batch([sc for _, sc, _ in ready], workers=1)):
             runs[index] = run
     except Exception:  # one run raised inside the batch: run them one by one to find it
-        from .sim.api import run_scenario
-
         for index, sc, _ in ready:
             if index in runs:
                 continue
             try:
-                runs[index] = run_scenario(sc)
+                runs[index] = sim_api.run_scenario(sc)
             except Exception as exc:
                 rows[index]["error"] = f"{type(exc).__name__}: {exc}"
     wall = (time.perf_counter() - t0) / max(1, len(job["indices"]))
     for index, run in runs.items():
         row = rows[index]
-        if "controller_failure" in run.metrics:  # a controller of the API failed: its message is the error
-            row["error"] = run.metrics["controller_failure"]["message"]
+        failure = run.metrics.controller_failure
+        if failure is not None:  # a controller of the API failed: its message is the error
+            row["error"] = failure["message"]
             continue
+        measured = run.metrics.to_json()  # metric paths name its keys, as metrics.json holds them
         try:
             for path in spec.metrics:
-                row[path] = metric(run.metrics, path)
+                row[path] = metric(measured, path)
             row["status"], row["error"] = "ok", None
         except KeyError as exc:
             row["error"] = f"metric {exc.args[0]!r} missing from this run's metrics"
@@ -417,10 +416,6 @@ RETRIES = 3  # a chunk whose worker process dies is run again, at most this many
 def _local(jobs: list[dict], workers: int) -> Iterator[list]:
     """Chunks on ``workers`` forked processes, as they finish.  A worker that dies (killed, out of
     memory) breaks the pool: the chunks without a result go to a fresh pool, up to RETRIES times."""
-    import multiprocessing as mp
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-    from concurrent.futures.process import BrokenProcessPool
-
     if workers <= 1 or len(jobs) <= 1:
         for job in jobs:
             yield run_chunk(job)
@@ -468,8 +463,6 @@ def ray_init(address: str, workers: int) -> bool:
     if address != "auto" and ":" not in address:
         raise ConfigError(f"--ray {address!r}: expected auto or HOST:PORT")
     if address == "auto":
-        import sys
-
         name, value = LOCAL_ONLY_ENV
         os.environ[name] = value  # read by ray at import, and by the processes it starts
         if "ray._private.ray_constants" in sys.modules:  # (a plain ModuleType to mypy: cast)
@@ -504,8 +497,6 @@ def _chunk_name(indices: list[int], total: int) -> str:
 
 
 def _done_rows(out: Path) -> dict[str, dict]:
-    import json
-
     rows: dict[str, dict] = {}
     for path in sorted((out / "chunks").glob("*.json")):
         for row in json.loads(path.read_text())["rows"]:
@@ -548,8 +539,6 @@ def run(
         manifest.unlink()
     write_atomic(old, text.encode())
     total = spec.size()
-    from .sim.results import utc_now
-
     started = utc_now()
     done = _done_rows(out)
     before = len(done)
@@ -577,8 +566,6 @@ def run(
     rows = [done[run_id(i, total)] for i in range(total)]
     failed = sum(r["status"] != "ok" for r in rows)
     _write_tables(out, spec, rows)
-    from .report.sweep import write_summary
-
     write_summary(out, spec, rows, requests)
     write_manifest(out, "sweep", text, started, {"runs": total, "failed": failed}, skip=("chunks", "runs"))
     return {"runs": total, "failed": failed, "done_before": before, "wall_s": time.perf_counter() - t0}
@@ -590,8 +577,6 @@ def _collect(
     """Store each finished chunk's rows (and kept run directories) as it arrives."""
     for chunk in results:
         if spec.keep == "run":
-            from .runs import write_run_dir
-
             for item in chunk:
                 if item["run"] is not None:
                     write_run_dir(item["run"], out / "runs" / item["row"]["run_id"])
@@ -663,8 +648,6 @@ def write_manifest(out: Path, kind: str, spec_text: str, started: str, counts: d
     """``manifest.json`` of a sweep or tune directory, written last: its kind, the spec's SHA-256, the
     counts, versions, times, and every file's size and SHA-256 except those under the top-level names in
     ``skip`` (a kept run directory has its own manifest; chunks and studies are working state)."""
-    from .sim.results import utc_now, versions
-
     files = {}
     for path in sorted(out.rglob("*")):
         rel = path.relative_to(out)

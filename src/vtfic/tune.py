@@ -41,6 +41,7 @@ against the preset, the validation runs), and ``manifest.json``.
 from __future__ import annotations
 
 import ast
+import itertools
 import re
 import time
 from pathlib import Path
@@ -49,8 +50,15 @@ from typing import Any
 import yaml
 from pydantic import field_validator, model_validator
 
+from .analysis.stability import fcac_error_bound, is_linear, k_max, loop_radius
+from .control import api, preset
 from .io import write_atomic
-from .sweep import RandomSpec, metric, probe_metrics, read_spec, with_ranges, write_manifest
+from .parallel import parallel_map
+from .report.tune import write_report
+from .sim import api as sim_api
+from .sim.results import utc_now
+from .sim.scenario import resolve, scenario
+from .sweep import RandomSpec, metric, probe_metrics, ray_init, read_spec, with_ranges, write_manifest
 from .validation import ConfigError, Params, field, validated
 
 FUNCTIONS = {"mean": lambda v: sum(v) / len(v), "min": min, "max": max, "sum": sum, "abs": abs}
@@ -230,8 +238,6 @@ class TuneSpec(Params):
     @field_validator("controller")
     @classmethod
     def _controller(cls, name: str) -> str:
-        from .control import api
-
         return api.checked_name(name)
 
     @model_validator(mode="after")
@@ -245,8 +251,6 @@ class TuneSpec(Params):
 def load_spec(path: Path) -> TuneSpec:
     """A validated tune spec from a YAML file: a controller file taken beside the spec where it exists there,
     and each ``{range: [kind]}`` replaced by the option's declared bounds (:func:`vtfic.sweep.with_ranges`)."""
-    from .control import api
-
     data = read_spec(path, "tune")
     if isinstance(data.get("controller"), str):  # a controller file is relative to the spec, as a sweep's scenario
         data["controller"] = api.canonical(data["controller"], Path(path).parent)
@@ -260,8 +264,6 @@ def load_spec(path: Path) -> TuneSpec:
 
 # -- cases and trials ---------------------------------------------------------------------------------------
 def _base(spec: TuneSpec, name: str, extra: dict | None = None):
-    from .sim.scenario import scenario
-
     sc = scenario(name)
     if spec.plant is not None:
         sc = sc.with_plant(spec.plant)
@@ -271,8 +273,6 @@ def _base(spec: TuneSpec, name: str, extra: dict | None = None):
 
 def cases(spec: TuneSpec) -> list:
     """The base scenarios of every trial: each scenario × each grid point."""
-    import itertools
-
     points = [dict(zip(spec.grid, p)) for p in itertools.product(*spec.grid.values())] or [{}]
     return [
         _base(spec, case.scenario, {**case.set, **point})
@@ -291,8 +291,6 @@ def with_options(sc, options: dict):
 def preset_values(spec: TuneSpec) -> dict:
     """The controller's own value of every tuned key (the first trial): the preset's, or for a controller
     of the API its ``Params`` defaults and the stack's values (``ic``'s, or a residual one's base preset's)."""
-    from .control import api, preset
-
     ref = api.find(spec.controller)
     own = ref.cls.Params() if not ref.builtin else None
     p = preset(api.stack_preset(ref, own))
@@ -310,8 +308,6 @@ def preset_values(spec: TuneSpec) -> dict:
 def unstable_gain(sc) -> str | None:
     """Why the scenario's FCAC gain makes the sampled loop unstable (K > K_max(T, e)), or its whole loop
     is (:func:`unstable_loop`), or None."""
-    from .analysis.stability import fcac_error_bound, k_max
-
     if not sc.control.controller.builtin:  # a controller of the API: the models below are the built-ins'
         return None
     p = sc.controller_params()
@@ -330,9 +326,6 @@ def unstable_loop(sc) -> str | None:
     """Why the scenario's whole controller loop is unstable on its plant's contact (spectral radius ≥ 1 of
     the linearised sampled loop at FCAC errors 0 and its saturation), or None; None too where the loop is
     not linear (FDFE's slope-triggered forms)."""
-    from .analysis.stability import fcac_error_bound, is_linear, loop_radius
-    from .sim.scenario import resolve
-
     p = sc.controller_params()
     if not is_linear(p):
         return None
@@ -353,8 +346,6 @@ def unstable_loop(sc) -> str | None:
 
 def evaluate(spec: TuneSpec, options: dict, scenarios: list | None = None) -> dict:
     """Run one trial's runs: {"objective", "violated", "unstable", "runs": [metrics …]}."""
-    from .sim.api import run_batch
-
     objective = Expression(spec.objective, "objective")
     constraints = [Expression(c, f"constraints.{i}", comparison=True) for i, c in enumerate(spec.constraints)]
     scs = [with_options(sc, options) for sc in (scenarios if scenarios is not None else cases(spec))]
@@ -362,21 +353,21 @@ def evaluate(spec: TuneSpec, options: dict, scenarios: list | None = None) -> di
         why = unstable_gain(sc)
         if why:
             return {"objective": None, "violated": [], "unstable": why, "runs": []}
-    runs = run_batch(scs, workers=1)
-    failed = [run.metrics["controller_failure"]["message"] for run in runs if "controller_failure" in run.metrics]
+    runs = sim_api.run_batch(scs, workers=1)
+    failed = [run.metrics.controller_failure["message"] for run in runs if run.metrics.controller_failure is not None]
     if failed:  # a controller of the API that fails on a trial's gains: pruned, with why
         return {"objective": None, "violated": [], "unstable": failed[0], "runs": []}
     values, violated = [], []
     for run in runs:
-        values.append(objective.value(run.metrics))
+        values.append(objective.value(run.metrics.to_json()))
         for c in constraints:
-            if not c.value(run.metrics) and c.text not in violated:
+            if not c.value(run.metrics.to_json()) and c.text not in violated:
                 violated.append(c.text)
     return {
         "objective": sum(values) / len(values),
         "violated": violated,
         "unstable": None,
-        "runs": [run.metrics for run in runs],
+        "runs": [run.metrics.to_json() for run in runs],
     }
 
 
@@ -477,8 +468,6 @@ def run(
     if (out / "manifest.json").exists():
         (out / "manifest.json").unlink()
     write_atomic(old, text.encode())
-    from .sim.results import utc_now
-
     started = utc_now()
     study = _study(spec, out)
     if not study.trials:
@@ -498,8 +487,6 @@ def run(
             if n
         ]
         if ray is not None:
-            from .sweep import ray_init
-
             ray_started = ray_init(ray, workers)  # whether this tune started Ray (and so stops it)
             import ray as ray_module
 
@@ -517,8 +504,6 @@ def run(
                 callbacks=[lambda s, t: progress(len(s.trials), target)] if progress else None,
             )
         else:
-            from .parallel import parallel_map
-
             parallel_map(_worker, jobs, len(jobs))
     study = _study(spec, out)
     complete = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
@@ -566,8 +551,6 @@ def _write_outputs(out: Path, spec: TuneSpec, study, best) -> None:
     sc = best_scenario(spec, best.params)
     write_atomic(out / "best.yaml", yaml.safe_dump(sc.model_dump(mode="json"), sort_keys=False))
     start = preset_values(spec)
-    from .report.tune import write_report
-
     write_report(
         out, spec, rows, best, study.trials[0], start, _validation(spec, start, best.params), _importances(study)
     )

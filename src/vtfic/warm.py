@@ -16,11 +16,15 @@ stamp matches (idempotent).
 
 from __future__ import annotations
 
+import importlib.util
 import sys
 from pathlib import Path
 
 import numpy as np
 
+from .kernels import sources_stamp
+from .sim.api import run_batch, run_scenario
+from .sim.scenario import scenario
 from .validation import Params
 
 
@@ -48,21 +52,15 @@ class NominalTargets:
 
 def _short():
     """The single slope cut to 50 ms: long enough to reach every compiled path."""
-    from .sim.scenario import scenario
-
     return scenario("single-slope").replace({"run.x_end": 0.05})
 
 
 def warm() -> None:
     """Run every compiled path of the tools once on a short scenario (the results are discarded)."""
-    from .sim.api import run_batch, run_scenario
-
     short = _short()
     for plant in ("leg", "hexapod"):
         run_scenario(short.replace({"plant.kind": plant}), backend="numba")
     run_batch([short, short.replace({"speed": 1.5})], workers=1)
-    import importlib.util
-
     if importlib.util.find_spec("mujoco") is None:  # the MuJoCo extra is not installed
         return
     run_scenario(short.replace({"plant.kind": "mujoco"}), backend="numba")
@@ -70,15 +68,11 @@ def warm() -> None:
 
 def warm_tests() -> None:
     """The compiled paths the test suite takes beyond :func:`warm`'s."""
-    from .sim.api import run_scenario
-
     short = _short()
     fault = [{"kind": "force-dropout", "leg": "RM", "start": 0.01, "end": 0.03}]
     for plant in ("leg", "hexapod"):
         run_scenario(short.replace({"plant.kind": plant, "faults": fault}), backend="numba")
     run_scenario(short.replace({"control.preset": f"{__name__}:NominalTargets"}), backend="numba")
-    import importlib.util
-
     if importlib.util.find_spec("gymnasium") is None:  # the gym extra is not installed
         return
     from .gym import VtficEnv
@@ -92,8 +86,6 @@ def warm_tests() -> None:
 def main(argv: list[str]) -> int:
     """Run :func:`warm` (or :func:`warm_tests` with ``--tests``) unless the marker file, the first other
     argument, already holds the current stamp of the kernel sources; then write the stamp there.  Returns 0."""
-    from .kernels import sources_stamp
-
     tests = "--tests" in argv
     rest = [a for a in argv if a != "--tests"]
     marker = Path(rest[0]) if rest else None

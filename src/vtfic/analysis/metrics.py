@@ -21,10 +21,12 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
 from ..trajectory import Result
+from .tables import Table
 
 
 def dev(x: np.ndarray, ref: float) -> float:
@@ -64,8 +66,9 @@ def compute(
     step: tuple[float, float, float] | None = None,
     velocity_limit: float = np.inf,
     stroke: tuple[float, float] | None = None,
-) -> dict:
-    """All metrics of one run.  ``step`` = (t_step, F_before, F_after) for step scenarios.
+) -> RunMetrics:
+    """All metrics of one run (:class:`RunMetrics`, with the fields this run has).  ``step`` = (t_step,
+    F_before, F_after) for step scenarios.
 
     ``commands_beyond_limits`` counts logged commands with |Ẋ^c| above ``velocity_limit`` [m/s]
     or X^c outside ``stroke`` [m] (the output guard should make it 0).
@@ -121,7 +124,7 @@ def compute(
         beyond |= (x < stroke[0] - 1e-9) | (x > stroke[1] + 1e-9)
     out["commands_beyond_limits"] = int(np.count_nonzero(beyond))
     out["summary"] = summary(result, out, period, stroke)
-    return _finite_or_none(out)
+    return RunMetrics.model_validate(_finite_or_none(out))
 
 
 FRONT, HIND = ("LF", "RF"), ("LH", "RH")
@@ -182,3 +185,120 @@ def ratio(num: float | None, den: float | None, floor: float = 1e-6) -> float | 
     if num is None or den is None or abs(den) < floor:
         return None
     return num / den
+
+
+def largest(values) -> float | None:
+    """The largest of ``values``, or None where any is missing (a figure of a diverged run, stored as null)."""
+    values = list(values)
+    return None if any(v is None for v in values) else max(values)
+
+
+def mean(values) -> float | None:
+    """The mean of ``values``, or None where any is missing."""
+    values = list(values)
+    return None if not values or any(v is None for v in values) else float(np.mean(values))
+
+
+def rounded(x: float | None, digits: int = 3) -> float | None:
+    """``x`` rounded to ``digits`` decimals; None stays None."""
+    return None if x is None else round(x, digits)
+
+
+#: the layout version of ``metrics.json`` (:class:`RunMetrics`); files without one are version 1
+METRICS_SCHEMA_VERSION = 1
+
+#: phase → value (a phase's name, or ``all`` for the whole run); None for an empty window
+PhaseValues = dict[str, float | None]
+
+
+class SummaryFigures(Table):
+    """The leaderboard's figures of one run (:func:`summary`).  The six-leg figures are absent on one leg.
+
+    ``dev_f_mean_N``, ``dev_f_front_N``, ``dev_f_hind_N`` [N]; ``peak_attitude_deg`` [deg];
+    ``rms_heave_acc`` [m/s²]; ``liftoff_s`` [s]; ``mode_changes`` (count); ``stroke_max_m`` [m];
+    ``stroke_end_s`` [s]; ``rms_cmd_acc`` [m/s²]; ``power_abs_J`` [J]."""
+
+    dev_f_mean_N: float | None = None
+    dev_f_front_N: float | None = None
+    dev_f_hind_N: float | None = None
+    peak_attitude_deg: float | None = None
+    rms_heave_acc: float | None = None
+    liftoff_s: float | None = None
+    mode_changes: int = 0
+    stroke_max_m: float | None = None
+    stroke_end_s: float | None = None
+    rms_cmd_acc: float | None = None
+    power_abs_J: float | None = None
+
+    def to_json(self) -> dict:
+        """The figures this run has (those a plant does not give stay absent, as :func:`summary` left them)."""
+        return self.model_dump(exclude_unset=True)
+
+
+class MonitorCounts(Table):
+    """The body monitor's counters over one run (:func:`vtfic.control.redundancy.summary`)."""
+
+    #: alarms
+    detections: int
+    #: attitude-envelope activations
+    envelope: int
+    #: alarms that named a sensor
+    isolated: int
+    #: residual (:data:`vtfic.control.redundancy.RESIDUALS`) → its peak [noise levels]
+    peak_residuals: dict[str, float]
+
+
+class RunMetrics(Table):
+    """The metrics of one run (``metrics.json``; the module docstring defines each, with its unit).
+
+    A run whose controller failed holds only ``controller_failure``, ``periods_run`` and
+    ``non_finite_commands``; the plant's own blocks (``loop_closure_m`` on MuJoCo, ``link``/``timing`` behind
+    the wire protocol, ``can``/``timing`` on CANopen) and ``stopped``/``stopped_at_s`` are present only where
+    they apply.  :meth:`to_json` writes exactly the fields a run has, and ``schema_version``."""
+
+    schema_version: int = METRICS_SCHEMA_VERSION
+    dev_f: dict[str, PhaseValues] = {}
+    suspension_s: dict[str, PhaseValues] = {}
+    max_pos_err_m: dict[str, float | None] = {}
+    target_swing_N: dict[str, float | None] = {}
+    #: six legs only (empty on one leg)
+    dev_roll_deg: PhaseValues = {}
+    dev_pitch_deg: PhaseValues = {}
+    max_abs_roll_deg: float | None = None
+    max_abs_pitch_deg: float | None = None
+    settling_s: float | None = None
+    overshoot_pct: float | None = None
+    non_finite_commands: int = 0
+    max_abs_cmd_velocity: float | None = None
+    mode_changes: list[dict[str, Any]] = []
+    guard_trips: int = 0
+    guard_trips_by_kind: dict[str, int] = {}
+    guard_trip_log: list[dict[str, Any]] = []
+    faults_injected: int = 0
+    rejected_samples: int = 0
+    #: the body monitor's counters and peak residuals (six legs; None on one leg)
+    monitor: MonitorCounts | None = None
+    commands_beyond_limits: int = 0
+    summary: SummaryFigures | None = None
+    #: MuJoCo's closed-chain legs: the loop-closure residual's mean and max [m]
+    loop_closure_m: dict[str, float] | None = None
+    #: behind the wire protocol: the link's counters, missed measurements and stale answers
+    link: dict[str, Any] | None = None
+    #: on hardware: the real-time loop's timing (``realtime: false`` when not in real time)
+    timing: dict[str, Any] | None = None
+    #: on CANopen: the bus's counters, the first malformed frame, each leg's EMCY code and CiA 402 state
+    can: dict[str, Any] | None = None
+    #: a run that ended early (a lost link): why and when; the metrics cover the periods before it
+    stopped: dict[str, Any] | None = None
+    #: on hardware: when the first leg reached STOP [s], None when none did
+    stopped_at_s: float | None = None
+    #: a controller of the API that failed: its message and period (no other metric then)
+    controller_failure: dict[str, Any] | None = None
+    periods_run: int | None = None
+
+    def to_json(self) -> dict:
+        """The JSON of ``metrics.json``: ``schema_version`` and the fields this run has."""
+        out = self.model_dump(exclude_unset=True, exclude={"schema_version", "summary"})
+        if "summary" in self.model_fields_set and self.summary is not None:
+            out["summary"] = self.summary.to_json()
+        return {"schema_version": self.schema_version, **out}

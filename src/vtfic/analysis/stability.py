@@ -21,8 +21,11 @@ from typing import cast
 
 import numpy as np
 
+from ..control.fcac import feed_slope
+from ..control.fdfe import TerrainObserver
 from ..control.impedance import discrete_matrices
-from ..control.params import ContactModelParams, ImpedanceParams
+from ..control.params import ContactModelParams, ControllerParams, ImpedanceParams
+from .tables.single_leg import PopovCheck, SampledLoop, StabilityTable
 
 
 def _mass(contact: ContactModelParams, model: str) -> float:
@@ -152,8 +155,6 @@ def ic_loop(
     State (X^c, Ẋ^c, Ẍ^c, X^a, Ẋ^a) [m, m/s, m/s², m, m/s]; inputs (F^d [N], ground height h [m]);
     output F^e = k^e·(h − X^a) − b^e·Ẋ^a [N] at the sample.  The oracle of ``tests/test_oracles.py``
     (python-control's ``forced_response`` against the simulation) and of the bench's peer."""
-    from ..control.params import ControllerParams
-
     return force_loop(
         ControllerParams(impedance=imp.model_copy(update={"discretisation": discretisation}), period=period), k_e, b_e
     )
@@ -203,9 +204,6 @@ def force_loop(
     at e = 0 the cubic power form adds nothing); and the adaptive force tracking's Φ_F.  The other FDFE
     forms switch on through the slope estimate and the event trigger and are not linear: refused.
     States: those of :data:`LOOP_STATES` that apply, in that order; inputs (F^d, h); output F^e."""
-    from ..control.fcac import feed_slope
-    from ..control.fdfe import TerrainObserver
-
     fd, T = cp.fdfe, cp.period
     dob = fd.enabled
     if not is_linear(cp):
@@ -309,25 +307,31 @@ def preset_loops(cp, k_e: float = 5000.0, b_e: float = 4000.0) -> list[dict]:
     return out
 
 
-def analysis_table(imp, contact, periods, gains, error: float, power: float) -> dict:
-    """Everything the ``vtfic stability`` command prints, as a dict (JSON-ready)."""
-    out: dict = {"continuous": {}, "popov": {}, "sampled": []}
+def analysis_table(imp, contact, periods, gains, error: float, power: float) -> StabilityTable:
+    """Everything the ``vtfic stability`` command prints: per contact model the continuous poles [1/s] and
+    the Popov check, and per model, discretisation and control period in ``periods`` [s] the spectral
+    radius at each frozen gain in ``gains`` [-], g_max, and K_max at FCAC error ``error`` [N] and power
+    ``power`` [-] (both recorded in the table)."""
+    continuous: dict[str, list[float | str]] = {}
+    checks: dict[str, PopovCheck] = {}
     for model in ("P1", "P2"):
-        out["continuous"][model] = [
+        # a complex pole has no JSON number: it is stored as its text
+        continuous[model] = [
             complex(p).real if abs(complex(p).imag) < 1e-9 else str(p)
             for p in continuous_poles(imp, contact, 1.0, model)
         ]
-        out["popov"][model] = popov(imp, contact, model)
-    for model in ("P1", "P2"):
-        for disc in ("euler", "zoh"):
-            for T in periods:
-                row = {
-                    "model": model,
-                    "discretisation": disc,
-                    "period_s": T,
-                    "rho": {str(g): spectral_radius(imp, contact, T, g, model, disc) for g in gains},
-                    "g_max": max_stable_gain(imp, contact, T, model, disc),
-                    "K_max": k_max(imp, contact, T, error, power, model, disc),
-                }
-                out["sampled"].append(row)
-    return out
+        checks[model] = PopovCheck(**popov(imp, contact, model))
+    sampled = [
+        SampledLoop(
+            model=model,
+            discretisation=disc,
+            period_s=T,
+            rho={g: spectral_radius(imp, contact, T, g, model, disc) for g in gains},
+            g_max=max_stable_gain(imp, contact, T, model, disc),
+            K_max=k_max(imp, contact, T, error, power, model, disc),
+        )
+        for model in ("P1", "P2")
+        for disc in ("euler", "zoh")
+        for T in periods
+    ]
+    return StabilityTable(continuous=continuous, popov=checks, sampled=sampled, error_N=error, power=power)

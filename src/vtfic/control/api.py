@@ -57,8 +57,9 @@ from pydantic import BaseModel
 
 from ..interfaces import LEGS, MODE_NAMES, Command, Measurement
 from ..kernels import entry_point
-from ..validation import ConfigError
+from ..validation import ConfigError, field_bounds, merge, validated
 from . import compiled as core
+from .controller import VTFICController
 from .params import ControllerParams
 from .presets import PRESET_OPTIONS
 
@@ -317,8 +318,6 @@ def option_bounds(ref: ControllerRef, key: str) -> tuple[float, float]:
     """The declared range of the option ``control.options.<key>``: a field of the controller's own
     ``Params``, else of the stack (:class:`ControllerParams`); for ``{range: [uniform]}`` in a sweep or a
     tune."""
-    from ..validation import field_bounds
-
     own = ref.cls.Params if not ref.builtin and key.split(".")[0] in ref.cls.Params.model_fields else None
     return field_bounds(own or ControllerParams, key, f"control.options.{key}")
 
@@ -496,9 +495,6 @@ class BuiltinTargets:
     velocity, which the stack of the wrapping controller owns."""
 
     def __init__(self, name: str, plant: PlantFacts, **options: Any):
-        from ..validation import merge, validated
-        from .controller import VTFICController
-
         if name not in PRESET_OPTIONS:
             raise ConfigError(f"BuiltinTargets: preset = {name!r}: must be one of {', '.join(PRESET_OPTIONS)}")
         stack = plant.stack_params or ControllerParams()

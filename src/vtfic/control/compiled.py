@@ -29,7 +29,7 @@ from typing import NamedTuple, cast
 
 import numpy as np
 
-from ..interfaces import ESTIMATED, GRAVITY, HOLD, IC, MODE_NAMES, STOP, VTFIC, leg_positions
+from ..interfaces import ESTIMATED, GRAVITY, HOLD, IC, MODE_NAMES, STOP, VTFIC, Command, leg_positions
 from ..kernels import entry_point, kernel
 from . import redundancy as rd
 from .fdfe import TerrainObserver, impact_coefficient
@@ -1498,8 +1498,6 @@ class CompiledController:
         (default ``params.target_force``): the state advances in place (:func:`step_into`) and ``diagnostics``
         holds the period's named diagnostics; returns the command (foot velocity [m/s], position [m],
         acceleration [m/s²], each of ``shape``; ``stop`` if any robot stops)."""
-        from ..interfaces import Command
-
         if self.needs_slope and m.terrain_slope is None:
             raise ValueError("fdfe.slope.source = 'oracle' needs Measurement.terrain_slope")
         has_body = load_measurement(m, self._in)

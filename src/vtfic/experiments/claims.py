@@ -6,8 +6,9 @@ A claim names its text, the paper's figure and the results key of the experiment
 experiment's results and returns what we measured, the verdict and why, so a verdict can be checked
 against the numbers in ``results.json``.  Claims are judged on the six-leg plant with the project's default
 repair ``vtfic`` (``vtfic-paper`` is the literal reading, which fails).  Verdicts: ``holds``, ``partly``,
-``does not hold``.  ``results.json`` stores each verdict as :meth:`Verdict.to_dict`; the report reads them
-back as :class:`~vtfic.analysis.verdict.Verdict` objects (:meth:`Verdict.from_dict`).
+``does not hold``.  ``results.json`` stores each verdict as :meth:`Verdict.to_dict`
+(:class:`~vtfic.analysis.tables.reproduction.Reproduction`'s ``claims``); the report reads them back as
+:class:`~vtfic.analysis.verdict.Verdict` objects.
 """
 
 from __future__ import annotations
@@ -18,6 +19,10 @@ from dataclasses import dataclass
 from typing import Any, cast
 
 from .. import reference as paper
+from ..analysis.tables import Table
+from ..analysis.tables.hexapod import MuddyRoad, MultiSlope, SingleSlope, SingleSlopeRow
+from ..analysis.tables.reproduction import Reproduction
+from ..analysis.tables.single_leg import FcacCase, FcacComparison, StabilityTable
 from ..analysis.verdict import Verdict
 from ..control.params import ControllerParams
 
@@ -39,13 +44,13 @@ class Claim:
     text: str
     paper: str
     evidence: str
-    rule: Callable[[dict], Judgement]
+    rule: Callable[[Any], Judgement]
 
-    def evaluate(self, results: dict) -> Verdict | None:
-        """This claim judged on the reproduction's ``results`` (results.json's keys); None when its
-        experiment is not among them."""
-        data = results.get(self.evidence)
-        if not data:
+    def evaluate(self, results: Reproduction) -> Verdict | None:
+        """This claim judged on the reproduction's ``results`` (the table named by ``evidence``); None when
+        its experiment did not run."""
+        data: Table | None = getattr(results, self.evidence)
+        if data is None:
             return None
         ours, verdict, why = self.rule(data)
         return Verdict(self.id, self.text, self.paper, ours, verdict, why, self.evidence)
@@ -58,22 +63,23 @@ CLAIMS: dict[str, Claim] = {}
 def claim(cid: str, text: str, paper_value: str, evidence: str):
     """Register the decorated rule as claim ``cid`` (its text, the paper's figure, its evidence's key)."""
 
-    def register(rule: Callable[[dict], Judgement]) -> Callable[[dict], Judgement]:
+    def register(rule: Callable[[Any], Judgement]) -> Callable[[Any], Judgement]:
         CLAIMS[cid] = Claim(cid, text, paper_value, evidence, rule)
         return rule
 
     return register
 
 
-def verdicts(results: dict) -> list[Verdict]:
+def verdicts(results: Reproduction) -> list[Verdict]:
     """Every claim whose experiment is in ``results``, judged, in the order C1 → C11."""
     out = [c.evaluate(results) for c in CLAIMS.values()]
     return sorted((v for v in out if v is not None), key=lambda v: int(v.id[1:]))
 
 
-def evaluate(results: dict) -> list[dict]:
-    """:func:`verdicts` as the rows ``results.json`` stores (:meth:`Verdict.to_dict`)."""
-    return [v.to_dict() for v in verdicts(results)]
+def _value(x: float | None) -> float:
+    """A figure a rule compares: a missing one (a diverged run's, stored as null) is NaN, so that every
+    comparison with it fails and the claim is not judged to hold on it."""
+    return math.nan if x is None else x
 
 
 def _grade(full: bool, part: bool) -> str:
@@ -81,8 +87,8 @@ def _grade(full: bool, part: bool) -> str:
 
 
 # -- the single slope (six legs): C1–C6 ------------------------------------------------------------------------
-def _rm(tab: dict, speed: str, preset: str) -> dict:
-    return tab[speed][preset]["dev_f"]["RM"]
+def _rm(tab: dict[float, dict[str, SingleSlopeRow]], speed: float, preset: str) -> dict[str, float | None]:
+    return tab[speed][preset].dev_f["RM"]
 
 
 @claim(
@@ -91,24 +97,24 @@ def _rm(tab: dict, speed: str, preset: str) -> dict:
     "1 m/s IC 34.7/166.3/553.1/181.3, VTFIC 25.6/71.2/104.2/66.3",
     "hexapod_single_slope",
 )
-def _table2(ss: dict) -> Judgement:
+def _table2(ss: SingleSlope) -> Judgement:
     """C1: at least 75 % of the Table 2 cells we have lie within 0.5–2× the paper's, and VTFIC < IC in every
     non-flat phase at every speed (partly: the second alone)."""
-    tab = ss["table"]
+    tab = ss.table
     ratios = [
-        _rm(tab, str(v), k)[ph] / d[k][i]
+        cast(float, _rm(tab, v, k)[ph]) / d[k][i]
         for v, d in paper.TABLE2.items()
-        if str(v) in tab
+        if v in tab
         for k in ("ic", "vtfic")
         for i, ph in enumerate(paper.PHASES)
-        if _rm(tab, str(v), k)[ph] is not None
+        if _rm(tab, v, k)[ph] is not None
     ]
     within = sum(0.5 <= r <= 2.0 for r in ratios) / len(ratios) if ratios else 0.0
     pairs = [(_rm(tab, v, "vtfic")[ph], _rm(tab, v, "ic")[ph]) for v in tab for ph in NON_FLAT]
     better = all(a is not None and b is not None and a < b for a, b in pairs)
     ic1: Any  # the 1 m/s rows, None without; vt1 is read only where ic1 is not None
     vt1: Any
-    ic1, vt1 = (tab["1.0"][k]["dev_f"]["RM"] if "1.0" in tab else None for k in ("ic", "vtfic"))
+    ic1, vt1 = (tab[1.0][k].dev_f["RM"] if 1.0 in tab else None for k in ("ic", "vtfic"))
     ours = (
         (
             "1 m/s IC "
@@ -130,14 +136,14 @@ def _table2(ss: dict) -> Judgement:
     )
 
 
-def _ratios(tab: dict) -> dict[tuple[str, str], float | None]:
-    return {(v, ph): tab[v]["vtfic"]["ratio_to_ic"][ph] for v in tab for ph in paper.PHASES}
+def _ratios(tab: dict[float, dict[str, SingleSlopeRow]]) -> dict[tuple[float, str], float | None]:
+    return {(v, ph): tab[v]["vtfic"].ratio_to_ic[ph] for v in tab for ph in paper.PHASES}
 
 
 @claim("C2", "VTFIC/IC < 0.8 in every phase and speed", "< 0.8 everywhere", "hexapod_single_slope")
-def _ratio_below(ss: dict) -> Judgement:
+def _ratio_below(ss: SingleSlope) -> Judgement:
     """C2: every VTFIC/IC ratio defined and below 0.8 (partly: in every non-flat phase)."""
-    rat = _ratios(ss["table"])
+    rat = _ratios(ss.table)
     defined = {k: r for k, r in rat.items() if r is not None}
     disturbed = [r for (v, ph), r in defined.items() if ph != "flat1"]
     flat1 = [r for (v, ph), r in defined.items() if ph == "flat1"]
@@ -162,15 +168,15 @@ def _ratio_below(ss: dict) -> Judgement:
 
 
 @claim("C3", "largest gain on the downslope at 1 m/s", "VTFIC/IC = 18.8 %", "hexapod_single_slope")
-def _largest_gain(ss: dict) -> Judgement:
+def _largest_gain(ss: SingleSlope) -> Judgement:
     """C3: the smallest VTFIC/IC ratio over phases and speeds is the downslope's at 1 m/s (partly: the
     smallest at 1 m/s over the non-flat phases)."""
-    rat = _ratios(ss["table"])
+    rat = _ratios(ss.table)
     defined = {k: r for k, r in rat.items() if r is not None}
     # key=defined.get: called on defined's own keys alone, never None (mypy sees get's Optional overload)
     best = min(defined, key=defined.get) if defined else None  # type: ignore[arg-type]
-    down1 = rat.get(("1.0", "downslope"))
-    at_1 = [rat[("1.0", p)] for p in NON_FLAT if rat.get(("1.0", p)) is not None]
+    down1 = rat.get((1.0, "downslope"))
+    at_1 = [rat[(1.0, p)] for p in NON_FLAT if rat.get((1.0, p)) is not None]
     ours = (
         f"downslope 1 m/s {100 * down1:.1f} %; best {best[1]} {best[0]} m/s {100 * defined[best]:.1f} %"
         if down1 is not None and best
@@ -179,7 +185,7 @@ def _largest_gain(ss: dict) -> Judgement:
     # at_1: the defined ratios alone (filtered above)
     return (
         ours,
-        _grade(best == ("1.0", "downslope"), down1 is not None and down1 == min(cast(list[float], at_1))),
+        _grade(best == (1.0, "downslope"), down1 is not None and down1 == min(cast(list[float], at_1))),
         "smallest VTFIC/IC ratio over phases and speeds",
     )
 
@@ -190,14 +196,14 @@ def _largest_gain(ss: dict) -> Judgement:
     "qualitative",
     "hexapod_single_slope",
 )
-def _suspension(ss: dict) -> Judgement:
+def _suspension(ss: SingleSlope) -> Judgement:
     """C4: IC's downslope suspension grows with speed and is non-zero, and at the highest speed IC's flat
     road 2 deviation is over twice VTFIC's (partly: any suspension at the highest speed)."""
-    tab = ss["table"]
+    tab = ss.table
     speeds = list(tab)
-    susp = [tab[v]["ic"]["suspension_s"]["RM"]["downslope"] for v in speeds]
+    susp = [_value(tab[v]["ic"].suspension_s["RM"]["downslope"]) for v in speeds]
     grows = all(b >= a for a, b in zip(susp, susp[1:])) and susp[-1] > 0
-    fl2 = (_rm(tab, speeds[-1], "ic")["flat2"], _rm(tab, speeds[-1], "vtfic")["flat2"])
+    fl2 = (_value(_rm(tab, speeds[-1], "ic")["flat2"]), _value(_rm(tab, speeds[-1], "vtfic")["flat2"]))
     ours = (
         "IC downslope suspension "
         + "/".join(f"{s:.3f}" for s in susp)
@@ -216,15 +222,15 @@ def _suspension(ss: dict) -> Judgement:
     "IC beyond ±5°, VTFIC within ±1.82°; dev_α IC ≥ 1.7°, VTFIC < 0.7°",
     "hexapod_single_slope",
 )
-def _attitude(ss: dict) -> Judgement:
+def _attitude(ss: SingleSlope) -> Judgement:
     """C5: IC's peak attitude beyond 5° and VTFIC's within 1.82° (partly: VTFIC's peak below IC's)."""
-    tab = ss["table"]
+    rows = ss.table.values()
 
     def peak(k):
-        return max(max(tab[v][k]["max_abs_roll_deg"], tab[v][k]["max_abs_pitch_deg"]) for v in tab)
+        return max(max(_value(row[k].max_abs_roll_deg), _value(row[k].max_abs_pitch_deg)) for row in rows)
 
     def dev(k):
-        return max(max(tab[v][k][f"dev_{a}_deg"]["all"] for a in ("roll", "pitch")) for v in tab)
+        return max(max(_value(row[k].dev_roll_deg["all"]), _value(row[k].dev_pitch_deg["all"])) for row in rows)
 
     ic_peak, vt_peak = peak("ic"), peak("vtfic")
     ours = f"peak IC {ic_peak:.2f}°, VTFIC {vt_peak:.2f}°; dev_α IC ≤ {dev('ic'):.2f}°, VTFIC ≤ {dev('vtfic'):.2f}°"
@@ -243,12 +249,11 @@ def _attitude(ss: dict) -> Judgement:
     "qualitative",
     "hexapod_single_slope",
 )
-def _position(ss: dict) -> Judgement:
+def _position(ss: SingleSlope) -> Judgement:
     """C6: VTFIC's largest foot error below IC's at every speed, and IC's growing with speed (partly: the
     first alone)."""
-    tab = ss["table"]
-    ic_err = [tab[v]["ic"]["max_pos_err_m"]["RM"] for v in tab]
-    vt_err = [tab[v]["vtfic"]["max_pos_err_m"]["RM"] for v in tab]
+    ic_err = [_value(row["ic"].max_pos_err_m["RM"]) for row in ss.table.values()]
+    vt_err = [_value(row["vtfic"].max_pos_err_m["RM"]) for row in ss.table.values()]
     ok = all(b < a for a, b in zip(ic_err, vt_err))
     grows = all(b >= a for a, b in zip(ic_err, ic_err[1:]))
     ours = (
@@ -268,10 +273,11 @@ def _position(ss: dict) -> Judgement:
     "±500 N without, small with",
     "hexapod_muddy_road",
 )
-def _trigger(mud: dict) -> Judgement:
+def _trigger(mud: MuddyRoad) -> Judgement:
     """C7: without the trigger the target swings at least twice as much as with it, and at least the
     paper's Fig. 14 swing (partly: 10 % more)."""
-    on, off = mud["vtfic, trigger on"]["max_target_swing_N"], mud["vtfic, trigger off"]["max_target_swing_N"]
+    on = _value(mud.cases["vtfic, trigger on"].max_target_swing_N)
+    off = _value(mud.cases["vtfic, trigger off"].max_target_swing_N)
     verdict = _grade(off >= 2 * on and off >= paper.FIG14_SWING_N, off > 1.1 * on)
     why = (
         "swing removed"
@@ -283,29 +289,29 @@ def _trigger(mud: dict) -> Judgement:
 
 
 # -- FCAC's settling: C8 -------------------------------------------------------------------------------------------
-def _fastest(cases: dict) -> str | None:
-    settled = {k: v["settling_s"] for k, v in cases.items() if v["settling_s"] is not None and k != "none"}
+def _fastest(cases: dict[str, FcacCase]) -> str | None:
+    settled = {k: v.settling_s for k, v in cases.items() if v.settling_s is not None and k != "none"}
     # key=settled.get: called on settled's own keys alone, never None (mypy sees get's Optional overload)
     return min(settled, key=settled.get) if settled else None  # type: ignore[arg-type]
 
 
 @claim("C8", "FCAC: m = 3 fastest, no overshoot (Figs. 10–11)", "1.3 s for m = 3 vs 6.3 s without", "fcac")
-def _fcac(fc: dict) -> Judgement:
+def _fcac(fc: FcacComparison) -> Judgement:
     """C8: the cubic feed settles fastest both at the paper's K and with K tuned per order, with under 1 %
     overshoot (partly: fastest at the paper's K)."""
-    pk, tk = fc["paper_K"], fc["tuned_K"]
+    pk, tk = fc.paper_K, fc.tuned_K
     fp, ft = _fastest(pk), _fastest(tk)
     cubic = pk["cubic (m=3)"]
-    tuned = f"fastest {ft} {tk[ft]['settling_s']:.3f} s" if ft else "none settles"
-    none = pk["none"]["settling_s"]
+    tuned = f"fastest {ft} {tk[ft].settling_s:.3f} s" if ft else "none settles"
+    none = pk["none"].settling_s
     ours = (
-        f"paper K: m = 3 {cubic['settling_s']:.3f} s ({cubic['overshoot_pct']:.1f} % overshoot), none "
+        f"paper K: m = 3 {cubic.settling_s:.3f} s ({cubic.overshoot_pct:.1f} % overshoot), none "
         + (f"{none:.3f} s" if none is not None else "does not settle")
         + f"; tuned K: {tuned}"
     )
     return (
         ours,
-        _grade(fp == ft == "cubic (m=3)" and cubic["overshoot_pct"] < 1, fp == "cubic (m=3)"),
+        _grade(fp == ft == "cubic (m=3)" and (cubic.overshoot_pct or 0.0) < 1, fp == "cubic (m=3)"),
         (
             "with K tuned per order another feed-forward is faster; ≈ 9 % overshoot from the terrain's creep mode; "
             "settling 10–50× shorter than printed (the paper's plant held something slower)"
@@ -315,21 +321,21 @@ def _fcac(fc: dict) -> Judgement:
 
 # -- the stability analysis: C9 ------------------------------------------------------------------------------------
 @claim("C9", "global asymptotic stability of the FCAC loop by Lyapunov (19)–(22)", "proof", "stability")
-def _stability(st: dict) -> Judgement:
+def _stability(st: StabilityTable) -> Judgement:
     """C9: holds if the Popov criterion holds on every contact model and no sampling bound limits the gain
     at the paper's period; partly if Popov holds but sampling bounds K (global in continuous time, not at
     T = 1 ms), with the paper's K under every bound; does not hold if Popov fails or the paper's K is
     beyond a bound.  The Lyapunov argument itself (22) is invalid, V̇ being indefinite
     (:mod:`vtfic.analysis.stability`); the verdict judges the conclusion."""
-    popov = all(m["holds"] for m in st["popov"].values())
+    popov = all(m.holds for m in st.popov.values())
     bounds = {
-        r["model"]: r["K_max"]
-        for r in st["sampled"]
-        if r["discretisation"] == "euler" and r["period_s"] == PERIOD_S and r["K_max"] is not None
+        r.model: r.K_max
+        for r in st.sampled
+        if r.discretisation == "euler" and r.period_s == PERIOD_S and r.K_max is not None
     }
     bounded = [k for k in bounds.values() if math.isfinite(k)]
     under = all(paper.PAPER_K < k for k in bounded)
-    ours = f"Popov holds: {popov}; sampled K_max({st['error_N']:.0f} N, {PERIOD_S * 1e3:g} ms) = " + (
+    ours = f"Popov holds: {popov}; sampled K_max({st.error_N:.0f} N, {PERIOD_S * 1e3:g} ms) = " + (
         ", ".join(f"{m} {k:.2e}" for m, k in bounds.items()) or "—"
     )
     verdict = "does not hold" if not (popov and under) else ("partly" if bounded else "holds")
@@ -351,20 +357,19 @@ def _stability(st: dict) -> Judgement:
     "pos err IC 0.02 m vs VTFIC 0.0038 m; IC > 1000 N with > 0.2 s suspensions, VTFIC within 650 ± 200 N",
     "hexapod_multi_slope",
 )
-def _multi_errors(ms: dict) -> Judgement:
+def _multi_errors(ms: MultiSlope) -> Judgement:
     """C10: VTFIC's bump-leg position error at most 0.3 of IC's, and IC's force error over 1000 N where
     VTFIC's stays under 200 N (partly: VTFIC better on both)."""
-    ic, vt = ms["table"]["ic"], ms["table"]["vtfic"]
-    pos_ok = vt["max_pos_err_bump_legs_m"] <= 0.3 * ic["max_pos_err_bump_legs_m"]
-    force_ok = ic["max_abs_force_error_N"] > 1000 and vt["max_abs_force_error_N"] < 200
-    better = (
-        vt["max_pos_err_bump_legs_m"] < ic["max_pos_err_bump_legs_m"]
-        and vt["max_abs_force_error_N"] < ic["max_abs_force_error_N"]
-    )
+    ic, vt = ms.table["ic"], ms.table["vtfic"]
+    pos_ic, pos_vt = _value(ic.max_pos_err_bump_legs_m), _value(vt.max_pos_err_bump_legs_m)
+    force_ic, force_vt = _value(ic.max_abs_force_error_N), _value(vt.max_abs_force_error_N)
+    pos_ok = pos_vt <= 0.3 * pos_ic
+    force_ok = force_ic > 1000 and force_vt < 200
+    better = pos_vt < pos_ic and force_vt < force_ic
     ours = (
-        f"pos err IC {ic['max_pos_err_bump_legs_m']:.4f} m vs VTFIC {vt['max_pos_err_bump_legs_m']:.4f} m; "
-        f"max |F^e − F^d| IC {ic['max_abs_force_error_N']:.0f} N (susp. {ic['max_suspension_s']:.2f} s) "
-        f"vs VTFIC {vt['max_abs_force_error_N']:.0f} N"
+        f"pos err IC {pos_ic:.4f} m vs VTFIC {pos_vt:.4f} m; "
+        f"max |F^e − F^d| IC {force_ic:.0f} N (susp. {_value(ic.max_suspension_s):.2f} s) "
+        f"vs VTFIC {force_vt:.0f} N"
     )
     why = (
         "as printed"
@@ -382,16 +387,16 @@ def _multi_errors(ms: dict) -> Judgement:
     "roll 2.55→0.92°, pitch 1.65→0.45°, force 333.1→122.6 N (36.8 %), peak 7.67→2.2° (28.7 %)",
     "hexapod_multi_slope",
 )
-def _multi_table(ms: dict) -> Judgement:
+def _multi_table(ms: MultiSlope) -> Judgement:
     """C11: every VTFIC/IC ratio of Table 4 below 0.5 (partly: below 1)."""
-    ic, vt = ms["table"]["ic"], ms["table"]["vtfic"]
-    r = vt["ratio_to_ic"]
-    vals = [r["dev_roll_deg"], r["dev_pitch_deg"], r["mean_dev_f_N"], r["peak_attitude_deg"]]
+    ic, vt = ms.table["ic"], ms.table["vtfic"]
+    r = vt.ratio_to_ic
+    vals = [_value(x) for x in (r.dev_roll_deg, r.dev_pitch_deg, r.mean_dev_f_N, r.peak_attitude_deg)]
     ours = (
-        f"roll {ic['dev_roll_deg']['all']:.2f}→{vt['dev_roll_deg']['all']:.2f}°, pitch "
-        f"{ic['dev_pitch_deg']['all']:.2f}→{vt['dev_pitch_deg']['all']:.2f}°, force "
-        f"{ic['mean_dev_f_N']:.1f}→{vt['mean_dev_f_N']:.1f} N ({100 * r['mean_dev_f_N']:.1f} %), peak "
-        f"{ic['peak_attitude_deg']:.2f}→{vt['peak_attitude_deg']:.2f}° ({100 * r['peak_attitude_deg']:.1f} %)"
+        f"roll {ic.dev_roll_deg['all']:.2f}→{vt.dev_roll_deg['all']:.2f}°, pitch "
+        f"{ic.dev_pitch_deg['all']:.2f}→{vt.dev_pitch_deg['all']:.2f}°, force "
+        f"{ic.mean_dev_f_N:.1f}→{vt.mean_dev_f_N:.1f} N ({100 * vals[2]:.1f} %), peak "
+        f"{ic.peak_attitude_deg:.2f}→{vt.peak_attitude_deg:.2f}° ({100 * vals[3]:.1f} %)"
     )
     holds = all(x < 0.5 for x in vals)
     why = "every VTFIC/IC ratio below 0.5" if holds else "VTFIC/IC ratios " + ", ".join(f"{x:.2f}" for x in vals)

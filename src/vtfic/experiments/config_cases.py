@@ -5,6 +5,7 @@ Used by the tests and by the faults experiment (which reports the share rejected
 
 from __future__ import annotations
 
+from ..analysis.tables.faults import ConfigRejection, RejectionFailure
 from ..sim.scenario import load_scenario
 from ..validation import ConfigError
 
@@ -54,15 +55,15 @@ CASES = [
 ]
 
 
-def run_catalogue() -> dict:
+def run_catalogue() -> ConfigRejection:
     """Try every case; returns counts and the cases whose message missed a needle (or were accepted)."""
     failures = []
     for override, needles in CASES:
         try:
             load_scenario("single-slope", [override])
-            failures.append({"override": override, "problem": "accepted"})
+            failures.append(RejectionFailure(override=override, problem="accepted"))
         except ConfigError as exc:
             missing = [n for n in needles if n not in str(exc)]
             if missing:
-                failures.append({"override": override, "problem": f"message lacks {missing}: {exc}"})
-    return {"cases": len(CASES), "rejected_with_key": len(CASES) - len(failures), "failures": failures}
+                failures.append(RejectionFailure(override=override, problem=f"message lacks {missing}: {exc}"))
+    return ConfigRejection(cases=len(CASES), rejected_with_key=len(CASES) - len(failures), failures=failures)

@@ -19,10 +19,22 @@ import sys
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, cast
 
 import numpy as np
 
+from ..analysis.tables.faults import (
+    Detection,
+    FaultRow,
+    Faults,
+    KillTest,
+    KillTrial,
+    RunRow,
+    SensorDead,
+    SensorFailed,
+    SweepPoint,
+    Sweeps,
+    Totals,
+)
 from ..report import plots
 from ..sim.api import run_many
 from ..sim.faults import FAULT_KINDS
@@ -53,7 +65,7 @@ def case_spec(faults: list[dict], preset: str = "vtfic", edits: dict | None = No
     return scenario("single-slope").replace({"speed": 1.0, "control.preset": preset, "faults": faults, **(edits or {})})
 
 
-def detection(run, fault: dict) -> dict:
+def detection(run, fault: dict) -> Detection:
     """Detection latency and recovery of one fault case, from the logged flags and modes."""
     r = run.result
     legs = r.leg_names
@@ -68,19 +80,19 @@ def detection(run, fault: dict) -> dict:
     back = np.nonzero(end & (mode == 0))[0]
     degraded = bool((mode > 0).any())
     recovery = (float(t[back[0]] - fault["end"]) if back.size else None) if degraded else 0.0
-    return {
-        "latency_s": latency,
-        "recovery_s": recovery,
-        "degraded": degraded,
-        "max_mode": int(r.signals["mode"].max()),
-        "named": named(run, fault["start"]),
-    }
+    return Detection(
+        latency_s=latency,
+        recovery_s=recovery,
+        degraded=degraded,
+        max_mode=int(r.signals["mode"].max()),
+        named=named(run, fault["start"]),
+    )
 
 
 def named(run, onset: float) -> str:
     """What the first mode change after ``onset`` blames: a leg, 'IMU', 'robot' (a robot-wide fallback such
     as the envelope or a lost link), or '—' (nothing changed mode)."""
-    for e in run.result.counters["mode_changes"]:
+    for e in run.metrics.mode_changes:
         if e["time"] >= onset - 1e-9:
             if e["reason"].startswith("IMU"):
                 return "IMU"
@@ -99,37 +111,43 @@ def named(run, onset: float) -> str:
 def others_ratio(run, base, leg: str = "RM") -> float | None:
     """The worst ratio of another leg's dev_f to the fault-free run's."""
     ratios = [
-        run.metrics["dev_f"][k]["all"] / base.metrics["dev_f"][k]["all"]
-        for k in run.metrics["dev_f"]
-        if k != leg and base.metrics["dev_f"][k]["all"] > 1e-6
+        run.metrics.dev_f[k]["all"] / base.metrics.dev_f[k]["all"]
+        for k in run.metrics.dev_f
+        if k != leg and base.metrics.dev_f[k]["all"] > 1e-6
     ]
     return max(ratios) if ratios else None
 
 
-def _row(run, fault: dict | None) -> dict:
+def _row(run) -> RunRow:
+    """One run's figures over the whole run (the baseline's row)."""
     m = run.metrics
-    row = {
-        "non_finite_commands": m["non_finite_commands"],
-        "commands_beyond_limits": m["commands_beyond_limits"],
-        "guard_trips": m["guard_trips"],
-        "mode_changes": len(m["mode_changes"]),
-        "max_abs_roll_deg": m["max_abs_roll_deg"],
-        "max_abs_pitch_deg": m["max_abs_pitch_deg"],
-        "dev_f_RM_N": m["dev_f"]["RM"]["all"],
-        "faults_injected": m["faults_injected"],
-        "dev_f_N": {leg: d["all"] for leg, d in m["dev_f"].items()},
-        "dev_roll_deg": m["dev_roll_deg"]["all"],
-        "completed": True,
-    }
-    if fault is not None:
-        row.update(detection(run, fault))
-    return row
+    return RunRow(
+        non_finite_commands=m.non_finite_commands,
+        commands_beyond_limits=m.commands_beyond_limits,
+        guard_trips=m.guard_trips,
+        mode_changes=len(m.mode_changes),
+        max_abs_roll_deg=m.max_abs_roll_deg,
+        max_abs_pitch_deg=m.max_abs_pitch_deg,
+        dev_f_RM_N=m.dev_f["RM"]["all"],
+        faults_injected=m.faults_injected,
+        dev_f_N={leg: d["all"] for leg, d in m.dev_f.items()},
+        dev_roll_deg=m.dev_roll_deg["all"],
+        completed=True,
+    )
 
 
-def kill_test(trials: int = 4, seed: int = 11) -> dict:
+def _fault_row(run, fault: dict, base) -> FaultRow:
+    """A fault case's row: the run's figures, the fault's detection, the other legs' dev_f against ``base``'s."""
+    return FaultRow(
+        **dict(_row(run)), **dict(detection(run, fault)), others_dev_ratio=others_ratio(run, base, fault.get("leg", ""))
+    )
+
+
+def kill_test(trials: int = 4, seed: int = 11) -> KillTest:
     """Start ``vtfic run`` in a subprocess, SIGKILL it at a random moment, verify what it left."""
     rng = random.Random(seed)
-    outcome: dict[str, Any] = {"complete": 0, "incomplete": 0, "corrupt": 0, "trials": trials, "details": []}
+    counts = {"complete": 0, "incomplete": 0, "corrupt": 0}  # status → runs
+    details = []
     for _i in range(trials):
         with tempfile.TemporaryDirectory() as tmp:
             out = Path(tmp) / "run"
@@ -145,15 +163,16 @@ def kill_test(trials: int = 4, seed: int = 11) -> dict:
                 proc.send_signal(signal.SIGKILL)
                 proc.wait()
             rec = load_run(out)
-            outcome[rec.status] += 1
-            outcome["details"].append({"kill_after_s": round(delay, 2), "status": rec.status, "reason": rec.reason})
-    return outcome
+            counts[rec.status] += 1
+            details.append(KillTrial(kill_after_s=round(delay, 2), status=rec.status, reason=rec.reason))
+    return KillTest(**counts, trials=trials, details=details)
 
 
 def faults_experiment(
     fast: bool = False, progress: Progress = None, workers: int | None = None, matrix: bool = False
-) -> tuple[dict, dict]:
-    """``matrix``: every fault in every terrain phase (else each fault once, on the upslope)."""
+) -> tuple[Faults, dict[str, bytes]]:
+    """The table and the fault timelines (figure name → PNG); ``matrix``: every fault in every terrain phase
+    (else each fault once, on the upslope)."""
     kinds = FAULT_KINDS
     phases = tuple(PHASE_ONSET) if matrix else ("upslope",)
     keys: list[tuple[str, dict | None]]  # (case name, its fault: None for none)
@@ -171,7 +190,8 @@ def faults_experiment(
     keys.append(("RM force sensor dead", dead))
     rates = (0.0, 0.1, 0.2)
     jitters = (0, 1, 2)
-    for preset in ("ic", "vtfic"):
+    presets = ("ic", "vtfic")
+    for preset in presets:
         for rate in rates:
             fl = [fault_case("packet-loss", 0.0, 10.0, rate=rate)] if rate else []
             specs.append(case_spec(fl, preset))
@@ -183,73 +203,67 @@ def faults_experiment(
     if progress:
         progress(f"faults: {len(specs)} runs")
     runs = dict(zip([k for k, _ in keys], run_many(specs, workers, progress)))
-    faults_of = dict(keys)
-    res: dict = {"cases": {}, "sweeps": {"packet_loss": {}, "jitter": {}}}
-    for name, run in runs.items():
-        if name.startswith(("loss ", "jitter ")):
-            continue
-        res["cases"][name] = _row(run, faults_of[name])
-        if faults_of[name] is not None:  # (so the cast below holds)
-            res["cases"][name]["others_dev_ratio"] = others_ratio(
-                run, runs["baseline"], cast(dict, faults_of[name]).get("leg", "")
-            )
-    base, failed_row = res["cases"]["baseline"], res["cases"]["RM force sensor failed"]
-    others = [leg for leg in base["dev_f_N"] if leg != "RM"]
-    dead_row = res["cases"]["RM force sensor dead"]
-    res["sensor_dead"] = {
-        "max_abs_attitude_deg": max(dead_row["max_abs_roll_deg"], dead_row["max_abs_pitch_deg"]),
-        "worst_mode": dead_row["max_mode"],
-        "other_legs_dev_ratio": dead_row["others_dev_ratio"],
-    }
-    res["sensor_failed"] = {
-        "completed": True,
-        "max_abs_attitude_deg": max(failed_row["max_abs_roll_deg"], failed_row["max_abs_pitch_deg"]),
-        "other_legs_dev_ratio": {
-            leg: failed_row["dev_f_N"][leg] / base["dev_f_N"][leg] if base["dev_f_N"][leg] > 1e-6 else None
-            for leg in others
-        },
-    }
+    faults_of = {name: f for name, f in keys if f is not None}
+    base = _row(runs["baseline"])
+    faulty = {name: _fault_row(runs[name], f, runs["baseline"]) for name, f in faults_of.items()}
+    failed_row, dead_row = faulty["RM force sensor failed"], faulty["RM force sensor dead"]
+    others = [leg for leg in base.dev_f_N if leg != "RM"]
 
-    def swept(name: str) -> dict:
+    def swept(name: str) -> SweepPoint:
         m = runs[name].metrics
-        return {"dev_f_RM_N": m["dev_f"]["RM"]["all"], "dev_roll_deg": m["dev_roll_deg"]["all"]}
+        return SweepPoint(dev_f_RM_N=m.dev_f["RM"]["all"], dev_roll_deg=m.dev_roll_deg["all"])
 
-    for preset in ("ic", "vtfic"):
-        res["sweeps"]["packet_loss"][preset] = {str(r): swept(f"loss {r:g} {preset}") for r in rates}
-        res["sweeps"]["jitter"][preset] = {str(j): swept(f"jitter {j} {preset}") for j in jitters}
-    fault_rows = [r for n, r in res["cases"].items() if n != "baseline"]
-    res["totals"] = {
-        "cases": len(fault_rows),
-        "non_finite_commands": sum(r["non_finite_commands"] for r in fault_rows),
-        "commands_beyond_limits": sum(r["commands_beyond_limits"] for r in fault_rows),
-        "all_completed": all(r["completed"] for r in fault_rows),
-    }
+    # the loss rates key by float, the jitters by int: JSON writes "0.1" and "1", as str() did before
+    sweeps = Sweeps(
+        packet_loss={p: {r: swept(f"loss {r:g} {p}") for r in rates} for p in presets},
+        jitter={p: {j: swept(f"jitter {j} {p}") for j in jitters} for p in presets},
+    )
     if progress:
         progress("faults: config rejection catalogue")
-    res["config_rejection"] = run_catalogue()
+    config_rejection = run_catalogue()
     if progress:
         progress("faults: SIGKILL test")
-    res["kill_test"] = kill_test(trials=2)
+    res = Faults(
+        cases={"baseline": base, **faulty},
+        sweeps=sweeps,
+        sensor_dead=SensorDead(
+            max_abs_attitude_deg=max(dead_row.max_abs_roll_deg, dead_row.max_abs_pitch_deg),
+            worst_mode=dead_row.max_mode,
+            other_legs_dev_ratio=dead_row.others_dev_ratio,
+        ),
+        sensor_failed=SensorFailed(
+            completed=True,
+            max_abs_attitude_deg=max(failed_row.max_abs_roll_deg, failed_row.max_abs_pitch_deg),
+            other_legs_dev_ratio={
+                leg: failed_row.dev_f_N[leg] / base.dev_f_N[leg] if base.dev_f_N[leg] > 1e-6 else None for leg in others
+            },
+        ),
+        totals=Totals(
+            cases=len(faulty),
+            non_finite_commands=sum(r.non_finite_commands for r in faulty.values()),
+            commands_beyond_limits=sum(r.commands_beyond_limits for r in faulty.values()),
+            all_completed=all(r.completed for r in faulty.values()),
+        ),
+        config_rejection=config_rejection,
+        kill_test=kill_test(trials=2),
+    )
     figs = {}
     for name in ("force-nan@upslope", "force-stuck@upslope", "force-dropout@upslope", "imu-nan@upslope"):
-        if name in runs:
-            # a fault case of one fault: faults_of[name] is not None
-            figs[f"faults_timeline_{name.split('@')[0]}.png"] = timeline(
-                runs[name], cast(dict, faults_of[name]), res["cases"][name]
-            )
+        if name in faulty:
+            figs[f"faults_timeline_{name.split('@')[0]}.png"] = timeline(runs[name], faults_of[name], faulty[name])
     return res, figs
 
 
-def timeline(run, fault: dict, row: dict) -> bytes:
+def timeline(run, fault: dict, row: Detection) -> bytes:
     """Force (true, reading, target), mode, command and roll of the faulty leg, with onset/detection/recovery."""
     r = run.result
     leg = fault.get("leg", "RM")
     t = r.time
     marks = {"onset": fault["start"], "end": fault["end"]}
-    if row.get("latency_s") is not None:
-        marks["detected"] = fault["start"] + row["latency_s"]
-    if row.get("recovery_s"):
-        marks["recovered"] = fault["end"] + row["recovery_s"]
+    if row.latency_s is not None:
+        marks["detected"] = fault["start"] + row.latency_s
+    if row.recovery_s:
+        marks["recovered"] = fault["end"] + row.recovery_s
     reading = np.where(np.isfinite(r.leg("F_sensor", leg)), r.leg("F_sensor", leg), np.nan)
     return plots.panels(
         [

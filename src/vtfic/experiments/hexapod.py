@@ -12,7 +12,19 @@ from collections.abc import Callable
 import numpy as np
 
 from .. import reference as paper
-from ..analysis.metrics import ratio
+from ..analysis.metrics import largest, mean, ratio
+from ..analysis.tables.hexapod import (
+    AttitudeRatios,
+    MuddyRoad,
+    MuddyRow,
+    MultiSlope,
+    MultiSlopeRatios,
+    MultiSlopeRow,
+    PaperTable4Row,
+    RunSummary,
+    SingleSlope,
+    SingleSlopeRow,
+)
 from ..report import plots
 from ..sim.api import run_many
 from ..sim.scenario import scenario
@@ -25,27 +37,36 @@ SPEEDS = (0.5, 1.0, 1.5, 2.0)
 NO_ATTITUDE = ("ic", "vtfic", "vtfic-ff")
 
 
-def _summary(run, legs=("RM",)) -> dict:
+def _summary(run, legs=("RM",)) -> RunSummary:
+    """One run's :class:`RunSummary`, its per-leg figures for ``legs``."""
     m = run.metrics
-    out = {
-        k: m[k]
-        for k in (
-            "dev_roll_deg",
-            "dev_pitch_deg",
-            "max_abs_roll_deg",
-            "max_abs_pitch_deg",
-            "non_finite_commands",
-            "max_abs_cmd_velocity",
-        )
-    }
-    out["dev_f"] = {leg: m["dev_f"][leg] for leg in legs}
-    out["suspension_s"] = {leg: m["suspension_s"][leg] for leg in legs}
-    out["max_pos_err_m"] = {leg: m["max_pos_err_m"][leg] for leg in legs}
-    out["target_swing_N"] = {leg: m["target_swing_N"][leg] for leg in legs}
-    out["mode_changes"] = len(m["mode_changes"])
-    out["guard_trips"] = m["guard_trips"]
-    out["commands_beyond_limits"] = m["commands_beyond_limits"]
-    return out
+    return RunSummary(
+        dev_roll_deg=m.dev_roll_deg,
+        dev_pitch_deg=m.dev_pitch_deg,
+        max_abs_roll_deg=m.max_abs_roll_deg,
+        max_abs_pitch_deg=m.max_abs_pitch_deg,
+        non_finite_commands=m.non_finite_commands,
+        max_abs_cmd_velocity=m.max_abs_cmd_velocity,
+        dev_f={leg: m.dev_f[leg] for leg in legs},
+        suspension_s={leg: m.suspension_s[leg] for leg in legs},
+        max_pos_err_m={leg: m.max_pos_err_m[leg] for leg in legs},
+        target_swing_N={leg: m.target_swing_N[leg] for leg in legs},
+        mode_changes=len(m.mode_changes),
+        guard_trips=m.guard_trips,
+        commands_beyond_limits=m.commands_beyond_limits,
+    )
+
+
+def _slope_row(s: RunSummary, ic: RunSummary) -> SingleSlopeRow:
+    """A single-slope row: ``s`` and its ratios to IC's summary ``ic`` at the same speed."""
+    return SingleSlopeRow(
+        **dict(s),
+        ratio_to_ic={ph: ratio(s.dev_f["RM"][ph], ic.dev_f["RM"][ph]) for ph in paper.PHASES},
+        attitude_ratio_to_ic=AttitudeRatios(
+            roll=ratio(s.dev_roll_deg["all"], ic.dev_roll_deg["all"], 1e-9),
+            pitch=ratio(s.dev_pitch_deg["all"], ic.dev_pitch_deg["all"], 1e-9),
+        ),
+    )
 
 
 def _plant(plant: str) -> tuple[dict, str]:
@@ -55,7 +76,7 @@ def _plant(plant: str) -> tuple[dict, str]:
 
 def single_slope(
     fast: bool = False, progress: Progress = None, workers: int | None = None, plant: str = "hexapod"
-) -> tuple[dict, dict]:
+) -> tuple[SingleSlope, dict[str, bytes]]:
     """Tables 2 and 3 on a six-leg plant: every preset × speed, plus attitude control off at 1 m/s."""
     speeds = (1.0, 2.0) if fast else SPEEDS
     extra, fig = _plant(plant)
@@ -74,21 +95,12 @@ def single_slope(
     if progress:
         progress(f"six-leg single slope ({plant}): {len(specs)} runs")
     runs = run_many(specs, workers, progress)
-    res: dict = {"speeds": list(speeds), "presets": list(PRESETS), "table": {}, "no_attitude": {}}
     by_key = dict(zip(keys, runs))
-    for (v, name, att), run in by_key.items():
-        target = res["table"].setdefault(str(v), {}) if att else res["no_attitude"]
-        target[name] = _summary(run, run.result.leg_names)
-    for v in speeds:
-        row = res["table"][str(v)]
-        ic = row["ic"]
-        for name in PRESETS:
-            row[name]["ratio_to_ic"] = {
-                ph: ratio(row[name]["dev_f"]["RM"][ph], ic["dev_f"]["RM"][ph]) for ph in paper.PHASES
-            }
-            row[name]["attitude_ratio_to_ic"] = {
-                a: ratio(row[name][f"dev_{a}_deg"]["all"], ic[f"dev_{a}_deg"]["all"], 1e-9) for a in ("roll", "pitch")
-            }
+    summaries = {key: _summary(run, run.result.leg_names) for key, run in by_key.items()}
+    table = {
+        v: {name: _slope_row(summaries[(v, name, True)], summaries[(v, "ic", True)]) for name in PRESETS}
+        for v in speeds
+    }
     figs = {}
     for v in speeds:
         ic, vt = by_key[(v, "ic", True)].result, by_key[(v, "vtfic", True)].result
@@ -156,15 +168,19 @@ def single_slope(
         "roll [deg]",
         hline=0.0,
     )
-    res["paper_table2"] = {
-        str(v): {k: dict(zip(paper.PHASES, vals)) for k, vals in d.items()} for v, d in paper.TABLE2.items()
-    }
+    res = SingleSlope(
+        speeds=list(speeds),
+        presets=list(PRESETS),
+        table=table,
+        no_attitude={name: summaries[(1.0, name, False)] for name in NO_ATTITUDE},
+        paper_table2={v: {k: dict(zip(paper.PHASES, vals)) for k, vals in d.items()} for v, d in paper.TABLE2.items()},
+    )
     return res, figs
 
 
 def muddy_road(
     fast: bool = False, progress: Progress = None, workers: int | None = None, plant: str = "hexapod"
-) -> tuple[dict, dict]:
+) -> tuple[MuddyRoad, dict[str, bytes]]:
     """Figs. 13–14: VTFIC on the muddy road at 1 m/s with and without the event trigger (and IC)."""
     cases = {"vtfic, trigger on": ("vtfic", True), "vtfic, trigger off": ("vtfic", False), "ic": ("ic", True)}
     extra, fig = _plant(plant)
@@ -175,12 +191,16 @@ def muddy_road(
     if progress:
         progress("muddy road: 3 runs")
     runs = run_many(specs, workers, progress)
-    res = {}
-    for label, run in zip(cases, runs):
-        s = _summary(run, run.result.leg_names)
-        s["max_target_swing_N"] = max(run.metrics["target_swing_N"].values())
-        s["mean_dev_f_N"] = float(np.mean([d["all"] for d in run.metrics["dev_f"].values()]))
-        res[label] = s
+    res = MuddyRoad(
+        cases={
+            label: MuddyRow(
+                **dict(_summary(run, run.result.leg_names)),
+                max_target_swing_N=largest(run.metrics.target_swing_N.values()),
+                mean_dev_f_N=mean(d["all"] for d in run.metrics.dev_f.values()),
+            )
+            for label, run in zip(cases, runs)
+        }
+    )
     on, off = runs[0].result, runs[1].result
     figs = {
         f"{fig}hex_fig14_muddy.png": plots.panels(
@@ -196,34 +216,56 @@ def muddy_road(
     return res, figs
 
 
+def _course_row(run, ic: MultiSlopeRow | None = None) -> MultiSlopeRow:
+    """A multi-slope row of one run, its ratios to IC's row ``ic`` (to its own figures where ``ic`` is None:
+    IC's row itself)."""
+    m, r = run.metrics, run.result
+    s = _summary(run, r.leg_names)
+    mean_dev_f = mean(m.dev_f[leg]["all"] for leg in r.leg_names)
+    bump_err = largest(m.max_pos_err_m[leg] for leg in ("RM", "RF", "LM"))
+    peak = largest((m.max_abs_roll_deg, m.max_abs_pitch_deg))
+    own = (mean_dev_f, peak, bump_err, s.dev_roll_deg["all"], s.dev_pitch_deg["all"])
+    ref = (
+        own
+        if ic is None
+        else (
+            ic.mean_dev_f_N,
+            ic.peak_attitude_deg,
+            ic.max_pos_err_bump_legs_m,
+            ic.dev_roll_deg["all"],
+            ic.dev_pitch_deg["all"],
+        )
+    )
+    q = [ratio(a, b, 1e-9) for a, b in zip(own, ref)]
+    return MultiSlopeRow(
+        **dict(s),
+        mean_dev_f_N=mean_dev_f,
+        max_pos_err_bump_legs_m=bump_err,
+        max_abs_force_error_N=float(np.max(np.abs(r.signals["F_e"] - 650.0))),
+        max_suspension_s=max(m.suspension_s[leg]["all"] for leg in r.leg_names),
+        peak_attitude_deg=peak,
+        ratio_to_ic=MultiSlopeRatios(
+            mean_dev_f_N=q[0],
+            peak_attitude_deg=q[1],
+            max_pos_err_bump_legs_m=q[2],
+            dev_roll_deg=q[3],
+            dev_pitch_deg=q[4],
+        ),
+    )
+
+
 def multi_slope(
     fast: bool = False, progress: Progress = None, workers: int | None = None, plant: str = "hexapod"
-) -> tuple[dict, dict]:
+) -> tuple[MultiSlope, dict[str, bytes]]:
     """Table 4, Figs. 21–23: the multi-slope course at 1 m/s, F^d = 650 N, every preset."""
     extra, fig = _plant(plant)
     specs = [scenario("multi-slope").replace({**extra, "control.preset": name}) for name in PRESETS]
     if progress:
         progress(f"multi-slope: {len(specs)} runs")
     runs = run_many(specs, workers, progress)
-    res: dict = {"table": {}}
     by = dict(zip(PRESETS, runs))
-    for name, run in by.items():
-        m, r = run.metrics, run.result
-        s = _summary(run, r.leg_names)
-        s["mean_dev_f_N"] = float(np.mean([m["dev_f"][leg]["all"] for leg in r.leg_names]))
-        s["max_pos_err_bump_legs_m"] = max(m["max_pos_err_m"][leg] for leg in ("RM", "RF", "LM"))
-        s["max_abs_force_error_N"] = float(np.max(np.abs(r.signals["F_e"] - 650.0)))
-        s["max_suspension_s"] = max(m["suspension_s"][leg]["all"] for leg in r.leg_names)
-        s["peak_attitude_deg"] = max(m["max_abs_roll_deg"], m["max_abs_pitch_deg"])
-        res["table"][name] = s
-    ic = res["table"]["ic"]
-    for name in PRESETS:
-        t = res["table"][name]
-        t["ratio_to_ic"] = {
-            k: ratio(t[k], ic[k], 1e-9) for k in ("mean_dev_f_N", "peak_attitude_deg", "max_pos_err_bump_legs_m")
-        }
-        for a in ("dev_roll_deg", "dev_pitch_deg"):
-            t["ratio_to_ic"][a] = ratio(t[a]["all"], ic[a]["all"], 1e-9)
+    ic = _course_row(by["ic"])
+    table = {name: ic if name == "ic" else _course_row(run, ic) for name, run in by.items()}
     ic_r, vt_r = by["ic"].result, by["vtfic"].result
     figs = {
         f"{fig}hex_fig21_positions.png": plots.panels(
@@ -262,5 +304,4 @@ def multi_slope(
             hline=0.0,
         ),
     }
-    res["paper_table4"] = paper.TABLE4
-    return res, figs
+    return MultiSlope(table=table, paper_table4={k: PaperTable4Row(**row) for k, row in paper.TABLE4.items()}), figs

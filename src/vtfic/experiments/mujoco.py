@@ -8,8 +8,27 @@ import time
 
 import numpy as np
 
-from ..control import Command
+from ..analysis.tables.mujoco import (
+    Clip,
+    ClipError,
+    CrossCheck,
+    CrossCheckCase,
+    CrossCheckRun,
+    LegModelRun,
+    LoopClosure,
+    MujocoBackend,
+    RealtimeFactor,
+    ServoError,
+    ServoResponse,
+)
+from ..control import Command, VTFICController
+from ..mujoco.params import MujocoParams
 from ..parallel import parallel_map
+from ..report import plots
+from ..sim.api import run_many, run_scenario
+from ..sim.runner import simulate
+from ..sim.scenario import build, scenario
+from ..terrain.field import TrackTerrain
 
 BANDWIDTH_FREQS = (2.0, 5.0, 10.0, 15.0, 20.0, 30.0, 40.0, 60.0, 80.0, 120.0, 160.0, 200.0)  # [Hz]
 
@@ -20,17 +39,14 @@ def servo_response(
     freqs=BANDWIDTH_FREQS,
     amplitude: float = 0.002,
     servo_options: dict | None = None,
-) -> dict:
+) -> ServoResponse:
     """Gain and phase of the measured foot height (FK of the sensed cylinder lengths) against a
     sinusoidal foot reference of ``amplitude`` [m], all six legs at once, robot standing on flat
     ground (the legs loaded by the ground's spring-damper), at each frequency [Hz].
 
-    Returns {"freq_hz", "gain", "phase_deg", "bandwidth_hz"} with the −3 dB bandwidth
-    interpolated (None if the gain stays above 1/√2).
+    Returns the gains, phases and the −3 dB bandwidth, interpolated (None if the gain stays above 1/√2).
     """
-    from ..mujoco.params import MujocoParams
     from ..mujoco.plant import MujocoPlant
-    from ..terrain.field import TrackTerrain
 
     # pydantic validates legs (a Literal) and builds ServoParams from the dict at run time; its __init__
     # signature, as mypy reads it, types each field as the model does
@@ -62,24 +78,27 @@ def servo_response(
             g0, g1 = gains[k - 1], gains[k]
             bw = freqs[k - 1] + (g0 - 1 / math.sqrt(2)) / (g0 - g1) * (freqs[k] - freqs[k - 1])
             break
-    return {"freq_hz": list(freqs), "gain": gains, "phase_deg": phases, "bandwidth_hz": bw}
+    return ServoResponse(freq_hz=list(freqs), gain=gains, phase_deg=phases, bandwidth_hz=bw)
 
 
-def _servo_or_error(config: tuple) -> dict:
+def _servo_or_error(config: tuple) -> ServoResponse | ServoError:
     """servo_response(legs, servo, freqs), or the error of an unstable servo (reported, not hidden)."""
     legs, servo, freqs = config
     try:
         return servo_response(legs, servo, freqs)
     except Exception as exc:
-        return {"error": f"{type(exc).__name__}: {exc}"}
+        return ServoError(error=f"{type(exc).__name__}: {exc}")
 
 
-def cross_check(progress=None, workers: int | None = None) -> dict:
+def _loop_closure(value: dict | None) -> LoopClosure | None:
+    """A run's ``loop_closure_m`` metric (absent on the reduced plant) as its table."""
+    return None if value is None else LoopClosure.model_validate(value)
+
+
+def cross_check(progress=None, workers: int | None = None) -> CrossCheck:
     """The same scenarios and controllers on the reduced hexapod (given MuJoCo's composite inertia) and on
     MuJoCo: flat ground and the single slope at 0.5 m/s, IC and VTFIC."""
     from ..mujoco import model as M
-    from ..sim.api import run_many
-    from ..sim.scenario import build, scenario
 
     probe = build(scenario("flat").with_plant("mujoco")).plant
     inertia = np.diag(M.composite_inertia(probe.model, probe.data))
@@ -102,37 +121,40 @@ def cross_check(progress=None, workers: int | None = None) -> dict:
     if progress:
         progress(f"MuJoCo cross-check: {len(specs)} runs")
     runs = run_many(specs, workers, progress)
-    out: dict = {"composite_inertia_kgm2": inertia.tolist(), "cases": {}}
+    by_case: dict[str, dict[str, CrossCheckRun]] = {}
     for (sc, pr, plant), run in zip(cases, runs):
         m, r = run.metrics, run.result
-        out["cases"].setdefault(f"{sc} {pr}", {})[plant] = {
-            "static_load_N": r.signals["F_e"][-300:].mean(0).tolist(),
-            "dev_f_RM": m["dev_f"]["RM"],
-            "max_abs_roll_deg": m["max_abs_roll_deg"],
-            "max_abs_pitch_deg": m["max_abs_pitch_deg"],
-            "dev_roll_deg": m["dev_roll_deg"]["all"],
-            "dev_pitch_deg": m["dev_pitch_deg"]["all"],
-            "loop_closure_m": m.get("loop_closure_m"),
-        }
-    for case in out["cases"].values():
-        h, j = case["hexapod"], case["mujoco"]
-        case["static_load_rel_diff"] = float(
-            np.max(np.abs(np.subtract(j["static_load_N"], h["static_load_N"])) / np.asarray(h["static_load_N"]))
+        by_case.setdefault(f"{sc} {pr}", {})[plant] = CrossCheckRun(
+            static_load_N=r.signals["F_e"][-300:].mean(0).tolist(),
+            dev_f_RM=m.dev_f["RM"],
+            max_abs_roll_deg=m.max_abs_roll_deg,
+            max_abs_pitch_deg=m.max_abs_pitch_deg,
+            dev_roll_deg=m.dev_roll_deg["all"],
+            dev_pitch_deg=m.dev_pitch_deg["all"],
+            loop_closure_m=_loop_closure(m.loop_closure_m),
         )
-        # a ratio only where the reduced plant deviates at all (≥ 1 N; flat ground is exactly quiet there)
-        case["dev_f_ratio"] = {
-            ph: j["dev_f_RM"][ph] / h["dev_f_RM"][ph]
-            for ph in h["dev_f_RM"]
-            if h["dev_f_RM"][ph] is not None and h["dev_f_RM"][ph] >= 1.0
-        }
+    out = CrossCheck(composite_inertia_kgm2=inertia.tolist(), cases={})
+    for name, runs_of_case in by_case.items():
+        h, j = runs_of_case["hexapod"], runs_of_case["mujoco"]
+        out.cases[name] = CrossCheckCase(
+            hexapod=h,
+            mujoco=j,
+            static_load_rel_diff=float(
+                np.max(np.abs(np.subtract(j.static_load_N, h.static_load_N)) / np.asarray(h.static_load_N))
+            ),
+            # a ratio only where the reduced plant deviates at all (≥ 1 N; flat ground is exactly quiet there)
+            dev_f_ratio={
+                ph: mine / ref
+                for ph, ref in h.dev_f_RM.items()
+                if ref is not None and ref >= 1.0 and (mine := j.dev_f_RM[ph]) is not None
+            },
+        )
     return out
 
 
-def leg_models(progress=None, workers: int | None = None) -> dict:
-    """Closed-chain against tendon legs: single slope, VTFIC, 1 m/s — RM's dev_f, attitude, loop closure."""
-    from ..sim.api import run_many
-    from ..sim.scenario import scenario
-
+def leg_models(progress=None, workers: int | None = None) -> dict[str, LegModelRun]:
+    """Closed-chain against tendon legs: single slope, VTFIC, 1 m/s — RM's dev_f, attitude, loop closure;
+    leg model (``closed``, ``tendon``) → its run."""
     specs = [
         scenario("single-slope").replace({"plant.kind": "mujoco", "plant.mujoco.legs": legs})
         for legs in ("closed", "tendon")
@@ -142,12 +164,12 @@ def leg_models(progress=None, workers: int | None = None) -> dict:
     out = {}
     for legs, run in zip(("closed", "tendon"), run_many(specs, workers, progress)):
         m = run.metrics
-        out[legs] = {
-            "dev_f_RM": m["dev_f"]["RM"],
-            "max_abs_roll_deg": m["max_abs_roll_deg"],
-            "max_abs_pitch_deg": m["max_abs_pitch_deg"],
-            "loop_closure_m": m.get("loop_closure_m"),
-        }
+        out[legs] = LegModelRun(
+            dev_f_RM=m.dev_f["RM"],
+            max_abs_roll_deg=m.max_abs_roll_deg,
+            max_abs_pitch_deg=m.max_abs_pitch_deg,
+            loop_closure_m=_loop_closure(m.loop_closure_m),
+        )
     return out
 
 
@@ -157,11 +179,9 @@ def realtime_factors(duration: float = 1.0, repeats: int = 3) -> dict:
 
     Median over ``repeats``, the leg models interleaved within each repeat (the machine is shared and noisy).
     The closed loop's time excludes the plant's settling (a reset of the same model, timed apart and
-    subtracted)."""
-    from ..control import VTFICController
+    subtracted).  Leg model → {"mujoco_step", "plant", "closed_loop_ic", "closed_loop_vtfic"} (the fields of
+    :class:`~vtfic.analysis.tables.mujoco.RealtimeFactor`; ``vtfic bench`` reads them too)."""
     from ..mujoco.engine import mujoco
-    from ..sim.runner import simulate
-    from ..sim.scenario import build, scenario
 
     n = int(round(duration / 1e-3))
     builds = {
@@ -243,8 +263,6 @@ def step_profile(duration: float = 1.0, repeats: int = 3, preset: str = "vtfic")
     wrapping its function (about 0.3 µs each); ``total`` is the loop's wall time per period, settling
     excluded.  Medians over ``repeats``."""
     from ..mujoco import plant as plant_module
-    from ..sim.runner import simulate
-    from ..sim.scenario import build, scenario
 
     n = int(round(duration / 1e-3))
     samples: dict = {}
@@ -297,40 +315,43 @@ def step_profile(duration: float = 1.0, repeats: int = 3, preset: str = "vtfic")
     return out
 
 
-def clip(path, name: str = "single-slope", preset: str = "vtfic") -> dict:
-    """Render a short clip of a MuJoCo run; returns {"path", "frames"} or {"error"} when no OpenGL is available."""
-    from ..sim.api import run_scenario
-    from ..sim.scenario import scenario
-
+def clip(path, name: str = "single-slope", preset: str = "vtfic") -> Clip | ClipError:
+    """Render a short clip of a MuJoCo run into ``path`` (MP4); the error instead when no OpenGL is available."""
     try:
         run_scenario(scenario(name).replace({"plant.kind": "mujoco", "control.preset": preset}), video=path)
     except Exception as exc:  # no EGL/OSMesa on this machine: the report says so
-        return {"error": f"{type(exc).__name__}: {exc}"}
-    return {"path": str(path)}
+        return ClipError(error=f"{type(exc).__name__}: {exc}")
+    return Clip(path=str(path))
 
 
-def backend(fast: bool = False, progress=None, workers: int | None = None) -> tuple[dict, dict]:
-    """The MuJoCo backend's own figures: servo frequency responses, cross-check, real-time factors."""
-    from ..report import plots
-
-    res: dict = {"servo": {}}
+def backend(fast: bool = False, progress=None, workers: int | None = None) -> tuple[MujocoBackend, dict[str, bytes]]:
+    """The MuJoCo backend's own figures: servo frequency responses, cross-check, leg models, real-time factors
+    (no clip: :func:`clip` renders it apart)."""
     freqs = BANDWIDTH_FREQS[::2] if fast else BANDWIDTH_FREQS
     configs = [("tendon", "pd", freqs), ("closed", "pd", freqs), ("tendon", "adrc", freqs), ("closed", "adrc", freqs)]
     if progress:
         progress(f"servo responses: {len(configs)} leg and servo models")
-    for (legs, servo, _), response in zip(configs, parallel_map(_servo_or_error, configs, workers)):
-        res["servo"][f"{legs} {servo}"] = response
-    res["cross_check"] = cross_check(progress, workers)
-    res["leg_models"] = leg_models(progress, workers)
+    servo = {
+        f"{legs} {kind}": response
+        for (legs, kind, _), response in zip(configs, parallel_map(_servo_or_error, configs, workers))
+    }
+    cross = cross_check(progress, workers)
+    legs_run = leg_models(progress, workers)
     if progress:
         progress("real-time factors")
-    res["realtime_factor"] = realtime_factors(0.5 if fast else 1.0, 1 if fast else 3)
-    ok = {k: v for k, v in res["servo"].items() if "gain" in v}
+    rtf = realtime_factors(0.5 if fast else 1.0, 1 if fast else 3)
+    res = MujocoBackend(
+        servo=servo,
+        cross_check=cross,
+        leg_models=legs_run,
+        realtime_factor={legs: RealtimeFactor.model_validate(r) for legs, r in rtf.items()},
+    )
+    ok = {k: v for k, v in servo.items() if isinstance(v, ServoResponse)}
     figs = {
         "mj_servo_response.png": plots.panels(
             [
-                ("gain of the foot height", {k: (v["freq_hz"], v["gain"]) for k, v in ok.items()}),
-                ("phase [deg]", {k: (v["freq_hz"], v["phase_deg"]) for k, v in ok.items()}),
+                ("gain of the foot height", {k: (np.asarray(v.freq_hz), np.asarray(v.gain)) for k, v in ok.items()}),
+                ("phase [deg]", {k: (np.asarray(v.freq_hz), np.asarray(v.phase_deg)) for k, v in ok.items()}),
             ],
             "frequency [Hz]",
             "gain [-] / phase [deg]",

@@ -18,10 +18,20 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import Any
+from typing import Any, cast
 
+from ..analysis.metrics import MonitorCounts, largest, ratio, rounded
+from ..analysis.tables.faults import (
+    FalseDetectionRow,
+    FalseDetections,
+    MonitorFaultRow,
+    MonitorRow,
+    NoiseLevels,
+    Redundancy,
+)
+from ..control.presets import PRESET_OPTIONS
 from ..control.redundancy import RESIDUALS
-from ..interfaces import LEGS
+from ..interfaces import LEGS, MODE_NAMES
 from ..sim.api import run_batch, run_many
 from ..sim.scenario import Scenario, scenario
 
@@ -65,8 +75,8 @@ def _unit_noise(plant: str) -> dict:
     }
 
 
-def calibrate(plant: str = "hexapod", workers: int | None = None, progress: Progress = None) -> dict:
-    """Noise levels {NOISE_KEYS → value} from the calibration runs: peak residual, floored, two digits up."""
+def calibrate(plant: str = "hexapod", workers: int | None = None, progress: Progress = None) -> NoiseLevels:
+    """The noise levels (:data:`NOISE_KEYS`) from the calibration runs: peak residual, floored, two digits up."""
     specs = [
         scenario(name).replace({**_unit_noise(plant), "speed": v, "control.preset": preset, **edits})
         for name, edits in CALIBRATION
@@ -77,9 +87,11 @@ def calibrate(plant: str = "hexapod", workers: int | None = None, progress: Prog
     peak = {k: 0.0 for k in FLOORS}
     for run in runs:
         for res, key in zip(RESIDUALS, NOISE_KEYS):
-            value = run.result.counters["monitor"]["peak_residuals"][res] * (1e-3 if key == "noise_attitude" else 1)
+            value = cast(MonitorCounts, run.metrics.monitor).peak_residuals[res] * (
+                1e-3 if key == "noise_attitude" else 1
+            )
             peak[key] = max(peak[key], value)
-    return {k: _round_up(max(v, FLOORS[k])) for k, v in peak.items()}
+    return NoiseLevels(**{k: _round_up(max(v, FLOORS[k])) for k, v in peak.items()})
 
 
 def _round_up(x: float) -> float:
@@ -96,7 +108,7 @@ def _spec(plant: str, faults: list, preset: str = "vtfic", **edits) -> Scenario:
 
 def _found(run, onset: float, reasons: tuple[str, ...]) -> tuple[float | None, str | None]:
     """(latency [s], what was named) of the first mode change after onset for one of ``reasons``."""
-    for e in run.result.counters["mode_changes"]:
+    for e in run.metrics.mode_changes:
         if e["time"] >= onset - 1e-9 and e["reason"] in reasons:
             return round(e["time"] - onset, 4), ("IMU" if e["reason"].startswith("IMU") else e["leg"])
     return None, None
@@ -111,8 +123,11 @@ WRONG = (
 IMU = ("IMU judged wrong (attitude from the legs)",)
 
 
-def fault_cases(plant: str = "hexapod", workers: int | None = None, progress: Progress = None) -> dict:
-    """Detection latency, isolation and effect of the issue's fault cases (see the module docstring)."""
+def fault_cases(
+    plant: str = "hexapod", workers: int | None = None, progress: Progress = None
+) -> dict[str, MonitorFaultRow | MonitorRow]:
+    """Detection latency, isolation and effect of the issue's fault cases (see the module docstring), by case
+    name; the ``baseline`` (no fault) is a plain :class:`MonitorRow`."""
     cases: dict[str, tuple[list, str, tuple]] = {"baseline": ([], "", ())}
     end = 10.0
     cases["RM force sensor dead"] = (
@@ -140,35 +155,39 @@ def fault_cases(plant: str = "hexapod", workers: int | None = None, progress: Pr
     names = list(cases)
     runs = dict(zip(names, run_many([_spec(plant, cases[n][0]) for n in names], workers, progress)))
     base = runs["baseline"].metrics
-    out = {}
+    out: dict[str, MonitorFaultRow | MonitorRow] = {}
     for name in names:
         run = runs[name]
         m = run.metrics
-        row = {
-            "monitor": run.result.counters["monitor"],
-            "mode_changes": len(m["mode_changes"]),
-            "peak_attitude_deg": max(m["max_abs_roll_deg"], m["max_abs_pitch_deg"]),
-            "guard_trips": sum(m["guard_trips"].values()) if isinstance(m["guard_trips"], dict) else m["guard_trips"],
-        }
-        if name != "baseline":
-            faulty, _, reasons = cases[name]
-            row["latency_s"], row["named"] = _found(run, FAULT_ONSET, reasons)
-            row["expected"] = cases[name][1]
-            row["isolated"] = row["named"] == row["expected"]
-            others = [leg for leg in LEGS if leg != faulty[0].get("leg")]
-            row["other_legs_dev_ratio"] = {
-                leg: round(m["dev_f"][leg]["all"] / base["dev_f"][leg]["all"], 3)
+        row = MonitorRow(
+            monitor=cast(MonitorCounts, run.metrics.monitor),  # six legs: the monitor ran
+            mode_changes=len(m.mode_changes),
+            peak_attitude_deg=largest((m.max_abs_roll_deg, m.max_abs_pitch_deg)),
+            guard_trips=m.guard_trips,
+        )
+        if name == "baseline":
+            out[name] = row
+            continue
+        faulty, expected, reasons = cases[name]
+        latency, named = _found(run, FAULT_ONSET, reasons)
+        others = [leg for leg in LEGS if leg != faulty[0].get("leg")]
+        out[name] = MonitorFaultRow(
+            **dict(row),
+            latency_s=latency,
+            named=named,
+            expected=expected,
+            isolated=named == expected,
+            other_legs_dev_ratio={
+                leg: rounded(ratio(m.dev_f[leg]["all"], base.dev_f[leg]["all"]))
                 for leg in others
-                if base["dev_f"][leg]["all"] > 1e-6
-            }
-            row["max_mode"] = max((e["to"] for e in m["mode_changes"]), key=_severity, default="vtfic")
-        out[name] = row
+                if ratio(m.dev_f[leg]["all"], base.dev_f[leg]["all"]) is not None
+            },
+            max_mode=max((e["to"] for e in m.mode_changes), key=_severity, default="vtfic"),
+        )
     return out
 
 
 def _severity(mode: str) -> int:
-    from ..interfaces import MODE_NAMES
-
     return MODE_NAMES.index(mode)
 
 
@@ -213,43 +232,41 @@ def false_detections(
     workers: int | None = None,
     progress: Progress = None,
     **grid,
-) -> dict:
+) -> FalseDetections:
     """The fault-free sweep: per run, the monitor's alarms and envelope activations; totals and the margins."""
     labelled = false_detection_specs(plant, presets, **grid)
     specs = [s for _, s in labelled]
     runs = run_batch(specs, workers, progress) if plant == "hexapod" else run_many(specs, workers, progress)
     rows = {}
     for (label, _), run in zip(labelled, runs):
-        mon = run.result.counters["monitor"]
         m = run.metrics
-        rows[label] = {
-            "detections": mon["detections"],
-            "envelope": mon["envelope"],
-            "peak_residual": max(mon["peak_residuals"].values()),
-            "peak_attitude_deg": round(max(m["max_abs_roll_deg"], m["max_abs_pitch_deg"]), 3),
-            "mode_changes": len(m["mode_changes"]),
-        }
-    return {
-        "runs": len(rows),
-        "detections": sum(r["detections"] for r in rows.values()),
-        "envelope": sum(r["envelope"] for r in rows.values()),
-        "runs_with_detections": sorted(k for k, r in rows.items() if r["detections"]),
-        "runs_with_envelope": sorted(k for k, r in rows.items() if r["envelope"]),
-        "peak_residual": max(r["peak_residual"] for r in rows.values()),
-        "peak_attitude_deg": max(r["peak_attitude_deg"] for r in rows.values()),
-        "rows": rows,
-    }
+        mon = cast(MonitorCounts, m.monitor)  # six legs: the monitor ran
+        rows[label] = FalseDetectionRow(
+            detections=mon.detections,
+            envelope=mon.envelope,
+            peak_residual=max(mon.peak_residuals.values()),
+            peak_attitude_deg=rounded(largest((m.max_abs_roll_deg, m.max_abs_pitch_deg))),
+            mode_changes=len(m.mode_changes),
+        )
+    return FalseDetections(
+        runs=len(rows),
+        detections=sum(r.detections for r in rows.values()),
+        envelope=sum(r.envelope for r in rows.values()),
+        runs_with_detections=sorted(k for k, r in rows.items() if r.detections),
+        runs_with_envelope=sorted(k for k, r in rows.items() if r.envelope),
+        peak_residual=max(r.peak_residual for r in rows.values()),
+        peak_attitude_deg=largest(r.peak_attitude_deg for r in rows.values()),
+        rows=rows,
+    )
 
 
 def redundancy_experiment(
     fast: bool = False, progress: Progress = None, workers: int | None = None, plant: str = "hexapod"
-) -> tuple[dict, dict]:
+) -> tuple[Redundancy, dict[str, bytes]]:
     """Calibration check, fault cases and the false-detection sweep (``fast``: 1 and 2 m/s, classes C–E, one
-    seed, ``vtfic`` and ``ic``; else every preset, 0.5–2 m/s, A–E × 5 seeds)."""
-    from ..control.presets import PRESET_OPTIONS
-
-    res: dict = {"plant": plant, "calibration": calibrate(plant, workers, progress)}
-    res["cases"] = fault_cases(plant, workers, progress)
+    seed, ``vtfic`` and ``ic``; else every preset, 0.5–2 m/s, A–E × 5 seeds); no figures."""
+    calibration = calibrate(plant, workers, progress)
+    cases = fault_cases(plant, workers, progress)
     presets: tuple[str, ...]
     if fast:
         grid = {"speeds": (1.0, 2.0), "classes": ("C", "E"), "seeds": (1,)}
@@ -257,5 +274,10 @@ def redundancy_experiment(
     else:
         grid = {}
         presets = tuple(p for p in PRESET_OPTIONS if not (p == "oracle" and plant == "mujoco"))
-    res["false_detections"] = false_detections(plant, presets, workers, progress, **grid)
+    res = Redundancy(
+        plant=plant,
+        calibration=calibration,
+        cases=cases,
+        false_detections=false_detections(plant, presets, workers, progress, **grid),
+    )
     return res, {}

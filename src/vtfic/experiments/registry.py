@@ -8,28 +8,30 @@ from collections.abc import Callable
 from pathlib import Path
 
 from .. import __version__
+from .. import leaderboard as lb
 from ..analysis import stability
+from ..analysis.tables.leaderboard import Leaderboard
+from ..analysis.tables.reproduction import MUJOCO_KEYS, Meta, Reproduction
+from ..analysis.tables.single_leg import StabilityTable
 from ..control import ContactModelParams, ImpedanceParams
 from ..report import plots
 from ..report import reproduction as report
-from ..report.reproduction import mujoco_key
+from ..report.leaderboard import ratio_grids
+from ..report.sweep import heat_map
+from ..validation import ConfigError
 from . import claims, faults, hexapod, redundancy, single_leg
+from . import mujoco as mj
 
 
-def leaderboard(fast: bool, progress, workers, plants: tuple[str, ...], out: Path) -> tuple[dict, dict]:
+def leaderboard(fast: bool, progress, workers, plants: tuple[str, ...], out: Path) -> tuple[Leaderboard, dict]:
     """The leaderboard's fast set on ``plants`` (with ``fast``, the reproduction's own fast mode: the single
     slope with three presets on the reduced robot), into ``out/leaderboard/``."""
-    from .. import leaderboard as lb
-
     if fast:
         plants, small = plants[:1], {"only": ("single-slope",), "presets": ("ic", "vtfic", "recommended")}
     else:
         small = {}
     res = lb.run(Path(out) / "leaderboard", plants, fast=True, workers=workers, progress=progress, **small)
-    from ..report.leaderboard import ratio_grids
-    from ..report.sweep import heat_map
-
-    return res, {f"leaderboard_{plant}.png": heat_map(ratio_grids(res, plant)) for plant in res["plants"]}
+    return res, {f"leaderboard_{plant}.png": heat_map(ratio_grids(res, plant)) for plant in res.plants}
 
 
 #: name → (results key, description, function)
@@ -85,39 +87,33 @@ BEYOND_REPRODUCTION = ("redundancy",)
 STABILITY_PERIODS = (1e-3, 2e-3, 5e-3, 7e-3, 10e-3)
 
 
-def stability_results(error: float = 600.0, power: float = 3.0) -> dict:
+def stability_results(error: float = 600.0, power: float = 3.0) -> StabilityTable:
     """:func:`vtfic.analysis.stability.analysis_table` for the default impedance and contact parameters at
-    :data:`STABILITY_PERIODS` [s] and gain 1, K_max at FCAC error ``error`` [N] and power ``power``; both are
-    recorded in the dict (``error_N``, ``power``)."""
-    res = stability.analysis_table(ImpedanceParams(), ContactModelParams(), STABILITY_PERIODS, (1.0,), error, power)
-    res["error_N"], res["power"] = error, power
-    return res
+    :data:`STABILITY_PERIODS` [s] and gain 1, K_max at FCAC error ``error`` [N] and power ``power``."""
+    return stability.analysis_table(ImpedanceParams(), ContactModelParams(), STABILITY_PERIODS, (1.0,), error, power)
 
 
-def false_mode_changes(results: dict) -> dict:
-    """Mode changes in the fault-free runs of every paper scenario and speed, per preset (should be 0)."""
-    out: dict = {}
-    ss = results.get("hexapod_single_slope", {})
-    for _v, row in ss.get("table", {}).items():
-        for name, r in row.items():
-            out.setdefault(name, 0)
-            out[name] += r.get("mode_changes", 0)
-    for name, r in results.get("hexapod_multi_slope", {}).get("table", {}).items():
-        out[name] = out.get(name, 0) + r.get("mode_changes", 0)
-    for label, r in results.get("hexapod_muddy_road", {}).items():
-        key = label.split(",")[0]
-        out[key] = out.get(key, 0) + r.get("mode_changes", 0)
+def false_mode_changes(results: Reproduction) -> dict[str, int]:
+    """Mode changes in the fault-free runs of every paper scenario and speed, per preset (should be 0); the
+    muddy road's cases count for the preset before the comma of their label."""
+    out: dict[str, int] = {}
+
+    def add(name: str, count: int) -> None:
+        out[name] = out.get(name, 0) + count
+
+    for speed_row in results.hexapod_single_slope.table.values() if results.hexapod_single_slope else ():
+        for name, ss_row in speed_row.items():
+            add(name, ss_row.mode_changes)
+    for name, ms_row in results.hexapod_multi_slope.table.items() if results.hexapod_multi_slope else ():
+        add(name, ms_row.mode_changes)
+    for label, mud_row in results.hexapod_muddy_road.cases.items() if results.hexapod_muddy_road else ():
+        add(label.split(",")[0], mud_row.mode_changes)
     return out
 
 
 #: six-leg experiments that also run on MuJoCo; their results key there is ``mujoco_…``
 SIX_LEG = ("single-slope", "muddy-road", "multi-slope", "redundancy")
 PLANT_CHOICES = ("hexapod", "mujoco", "both")
-
-
-def as_hexapod(results: dict) -> dict:
-    """The MuJoCo results under the reduced plant's keys (so the same claim rules judge them)."""
-    return {key: results[mujoco_key(key)] for key, _, _ in EXPERIMENTS.values() if mujoco_key(key) in results}
 
 
 def step_count(names: list[str], plant: str) -> int:
@@ -128,8 +124,11 @@ def step_count(names: list[str], plant: str) -> int:
     return n + (1 if plant in ("mujoco", "both") else 0) + 1
 
 
-def _run_experiments(names, out, fast, progress, workers, fault_matrix, six_leg_plants):
-    """(results, figures, wall times) of the named experiments, on each six-leg plant asked for."""
+def _run_experiments(
+    names, out, fast, progress, workers, fault_matrix, six_leg_plants
+) -> tuple[Reproduction, dict, dict]:
+    """(results, figures, wall times) of the named experiments, on each six-leg plant asked for, and of the
+    MuJoCo backend's own section where MuJoCo is one of them."""
     results, figures, walls = {}, {}, {}
     for name in names:
         key, _, fn = EXPERIMENTS[name]
@@ -140,25 +139,24 @@ def _run_experiments(names, out, fast, progress, workers, fault_matrix, six_leg_
                 extra = {"plants": six_leg_plants, "out": out}
             if name in SIX_LEG:
                 extra["plant"] = pl
-            rkey = mujoco_key(key) if pl == "mujoco" else key
+            rkey = MUJOCO_KEYS[key] if pl == "mujoco" else key
             results[rkey], figs = fn(fast=fast, progress=progress, workers=workers, **extra)
             label = f"{name} ({pl})" if name in SIX_LEG else name
             walls[label] = time.perf_counter() - t1
             figures.update(figs)
             if progress:
                 progress(f"{label} done in {walls[label]:.1f} s")
+    backend = None
     if "mujoco" in six_leg_plants:
-        from . import mujoco as mj
-
         t1 = time.perf_counter()
-        results["mujoco_backend"], figs = mj.backend(fast, progress, workers)
+        backend, figs = mj.backend(fast, progress, workers)
         figures.update(figs)
         clip_path = Path(out) / "figures" / "mj_clip_single_slope_vtfic_1mps.mp4"
-        results["mujoco_backend"]["clip"] = mj.clip(clip_path)
+        backend = backend.model_copy(update={"clip": mj.clip(clip_path)})
         walls["mujoco backend"] = time.perf_counter() - t1
         if progress:
             progress(f"mujoco backend done in {walls['mujoco backend']:.1f} s")
-    return results, figures, walls
+    return Reproduction(**results, mujoco_backend=backend), figures, walls
 
 
 def run(
@@ -177,32 +175,30 @@ def run(
     (the report then has a MuJoCo column and the MuJoCo backend's own section).
     """
     if plant not in PLANT_CHOICES:
-        from ..validation import ConfigError
-
         raise ConfigError(f"plant = {plant!r}: must be one of {', '.join(PLANT_CHOICES)}")
     t0 = time.perf_counter()
     six_leg_plants = {"hexapod": ("hexapod",), "mujoco": ("mujoco",), "both": ("hexapod", "mujoco")}[plant]
     with plots.deferred():  # every figure is rendered at the end, on every core
-        results, figures, walls = _run_experiments(names, out, fast, progress, workers, fault_matrix, six_leg_plants)
+        rep, figures, walls = _run_experiments(names, out, fast, progress, workers, fault_matrix, six_leg_plants)
     t1 = time.perf_counter()
     traces = plots.interactive(figures)
     figures = plots.render(figures, workers)
     walls["figures"] = time.perf_counter() - t1
     if progress:
         progress(f"figures done in {walls['figures']:.1f} s")
-    results["stability"] = stability_results()
-    results["claims"] = claims.evaluate({k: v for k, v in results.items() if not k.startswith("mujoco_")})
+    rep.stability = stability_results()
+    rep.claims = claims.verdicts(rep)
+    rep.false_mode_changes = false_mode_changes(rep)
     if "mujoco" in six_leg_plants:
-        results["mujoco_claims"] = claims.evaluate(as_hexapod(results))
-        results["mujoco_false_mode_changes"] = false_mode_changes(as_hexapod(results))
-    results["false_mode_changes"] = false_mode_changes(results)
-    meta = {
-        "command": command,
-        "version": __version__,
-        "fast": fast,
-        "wall_s": time.perf_counter() - t0,
-        "experiment_wall_s": walls,
-        "python": platform.python_version(),
-        "machine": platform.machine(),
-    }
-    return report.write(out, results, figures, meta, traces)
+        rep.mujoco_claims = claims.verdicts(rep.on_mujoco())
+        rep.mujoco_false_mode_changes = false_mode_changes(rep.on_mujoco())
+    rep.meta = Meta(
+        command=command,
+        version=__version__,
+        fast=fast,
+        wall_s=time.perf_counter() - t0,
+        experiment_wall_s=walls,
+        python=platform.python_version(),
+        machine=platform.machine(),
+    )
+    return report.write(out, rep, figures, traces)

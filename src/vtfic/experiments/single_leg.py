@@ -1,19 +1,20 @@
 """Single-leg experiments of the paper: FCAC comparison (C8), slope table (C1–C3), literal failure.
 
-Each function runs its simulations and returns ``(results, figures)``: a
-JSON-ready dict and {file name → PNG bytes}.  ``fast=True`` shrinks the sweep
+Each function runs its simulations and returns ``(results, figures)``: its typed table
+(:mod:`vtfic.analysis.tables.single_leg`) and {file name → PNG bytes}.  ``fast=True`` shrinks the sweep
 for CI (fewer speeds and K values), never the physics.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 
 from .. import reference as paper
-from ..analysis.metrics import ratio
+from ..analysis.metrics import RunMetrics, ratio
+from ..analysis.tables.single_leg import FcacCase, FcacComparison, LegMetrics, LiteralFailure, SlopeCell, SlopeTable
 from ..control import PRESET_OPTIONS
 from ..report import plots
 from ..sim.api import run_many
@@ -54,7 +55,9 @@ def _chatter(run) -> bool:
     return bool(np.count_nonzero(np.diff(np.sign(d))) > CHATTER_EXTREMA)
 
 
-def fcac_comparison(fast: bool = False, progress: Progress = None, workers: int | None = None) -> tuple[dict, dict]:
+def fcac_comparison(
+    fast: bool = False, progress: Progress = None, workers: int | None = None
+) -> tuple[FcacComparison, dict]:
     """Claim C8: settling to the 10 % band, target 600 N from zero, each feed-forward.
 
     Once with the paper's K for every power (the log case has no K in the paper:
@@ -65,12 +68,12 @@ def fcac_comparison(fast: bool = False, progress: Progress = None, workers: int 
     """
     duration = 1.5
     grid_n = 5 if fast else 9
-    keys: list[tuple[str, str | float]]  # (case, "paper" or the K tried)
+    keys: list[tuple[str, float | None]]  # (case, the K tried; None: the paper's)
     specs, keys = [], []
     for name, case in FCAC_CASES.items():
         form, m, K = case if case else (None, 0.0, 0.0)
         specs.append(_fcac_spec(form, m, K, duration))
-        keys.append((name, "paper"))
+        keys.append((name, None))
         if case is None:
             continue
         # K whose feed at e = 600 N spans 1e-2 … 1e2 times the error itself
@@ -81,41 +84,34 @@ def fcac_comparison(fast: bool = False, progress: Progress = None, workers: int 
     if progress:
         progress(f"fcac: {len(specs)} runs")
     runs = run_many(specs, workers, progress)
-    results: dict = {"paper_K": {}, "tuned_K": {}, "duration_s": duration, "chatter_extrema": CHATTER_EXTREMA}
-    best: dict[str, tuple[str | float, float, Any]]  # case → (K, settling [s], run)
+    paper_K: dict[str, FcacCase] = {}
+    tuned_K: dict[str, FcacCase] = {}
+    best: dict[str, tuple[float, float, Any]]  # case → (K, settling [s], run)
     curves_paper, curves_tuned, best = {}, {}, {}
-    for (name, which), run in zip(keys, runs):
-        # FCAC_CASES[name]: not None where indexed (the condition)
-        entry = {
-            "K": cast(tuple, FCAC_CASES[name])[2] if FCAC_CASES[name] else None,
-            "settling_s": run.metrics["settling_s"],
-            "overshoot_pct": run.metrics["overshoot_pct"],
-            "chatter": _chatter(run),
-        }
-        if which == "paper":
-            results["paper_K"][name] = entry
+    for (name, k_tried), run in zip(keys, runs):
+        chatter = _chatter(run)
+        s = run.metrics.settling_s
+        if k_tried is None:
+            case = FCAC_CASES[name]
+            paper_K[name] = FcacCase(
+                K=case[2] if case else None, settling_s=s, overshoot_pct=run.metrics.overshoot_pct, chatter=chatter
+            )
             curves_paper[name] = (run.result.time, run.result.leg("F_e", "RM"))
             continue
-        s = entry["settling_s"]
-        if entry["chatter"] or s is None or run.metrics["non_finite_commands"]:
+        if chatter or s is None or run.metrics.non_finite_commands:
             continue
         if name not in best or s < best[name][1]:
-            best[name] = (which, s, run)
-    for name in FCAC_CASES:
-        if FCAC_CASES[name] is None:
-            results["tuned_K"][name] = results["paper_K"][name]
+            best[name] = (k_tried, s, run)
+    for name, case in FCAC_CASES.items():
+        if case is None:
+            tuned_K[name] = paper_K[name]
             curves_tuned[name] = curves_paper[name]
         elif name in best:
             k, s, run = best[name]
-            results["tuned_K"][name] = {
-                "K": k,
-                "settling_s": s,
-                "overshoot_pct": run.metrics["overshoot_pct"],
-                "chatter": False,
-            }
+            tuned_K[name] = FcacCase(K=k, settling_s=s, overshoot_pct=run.metrics.overshoot_pct, chatter=False)
             curves_tuned[name] = (run.result.time, run.result.leg("F_e", "RM"))
         else:
-            results["tuned_K"][name] = {"K": None, "settling_s": None, "overshoot_pct": None, "chatter": True}
+            tuned_K[name] = FcacCase(K=None, settling_s=None, overshoot_pct=None, chatter=True)
     figs = {
         "fcac_paper_K.png": plots.overlay(
             curves_paper, "time [s]", "$F^e$ [N]", "FCAC step 0 → 600 N, paper's K", 600.0, 60.0
@@ -124,12 +120,28 @@ def fcac_comparison(fast: bool = False, progress: Progress = None, workers: int 
             curves_tuned, "time [s]", "$F^e$ [N]", "FCAC step 0 → 600 N, K tuned per case", 600.0, 60.0
         ),
     }
-    results["paper_fig10_s"] = paper.FIG10_SETTLING
-    results["paper_fig11_s"] = {str(k): v for k, v in paper.FIG11_SETTLING.items()}
+    results = FcacComparison(
+        paper_K=paper_K,
+        tuned_K=tuned_K,
+        duration_s=duration,
+        chatter_extrema=CHATTER_EXTREMA,
+        paper_fig10_s=paper.FIG10_SETTLING,
+        paper_fig11_s=paper.FIG11_SETTLING,
+    )
     return results, figs
 
 
-def slope_table(fast: bool = False, progress: Progress = None, workers: int | None = None) -> tuple[dict, dict]:
+def _leg_metrics(m: RunMetrics) -> dict:
+    """RM's figures of a run's metrics ``m``: the fields of :class:`LegMetrics`."""
+    return {
+        "dev_f": m.dev_f["RM"],
+        "suspension_s": m.suspension_s["RM"],
+        "max_pos_err_m": m.max_pos_err_m["RM"],
+        "max_abs_cmd_velocity": m.max_abs_cmd_velocity,
+    }
+
+
+def slope_table(fast: bool = False, progress: Progress = None, workers: int | None = None) -> tuple[SlopeTable, dict]:
     """Claims C1–C3 on one leg: every preset × speed × contact model on the single slope, dev_f per phase."""
     speeds = (1.0, 2.0) if fast else SPEEDS
     keys = [(cm, v, name) for cm in CONTACT_MODELS for v in speeds for name in PRESETS]
@@ -142,18 +154,8 @@ def slope_table(fast: bool = False, progress: Progress = None, workers: int | No
     if progress:
         progress(f"single-leg slope table: {len(specs)} runs")
     runs = dict(zip(keys, run_many(specs, workers, progress)))
-    results: dict = {"speeds": list(speeds), "presets": list(PRESETS), "table": {}}
     figs: dict = {}
     for (cm, v, name), run in runs.items():
-        m = run.metrics
-        row = results["table"].setdefault(cm, {}).setdefault(str(v), {})
-        row[name] = {
-            "dev_f": m["dev_f"]["RM"],
-            "suspension_s": m["suspension_s"]["RM"],
-            "max_pos_err_m": m["max_pos_err_m"]["RM"],
-            "non_finite_commands": m["non_finite_commands"],
-            "max_abs_cmd_velocity": m["max_abs_cmd_velocity"],
-        }
         if cm == "P1" and v in (1.0, 2.0) and name in ("ic", "vtfic", "vtfic-ff"):
             tag = f"{name}_{v:g}mps"
             sc = run.scenario
@@ -163,18 +165,32 @@ def slope_table(fast: bool = False, progress: Progress = None, workers: int | No
             figs[f"slope_position_{tag}.png"] = plots.foot_position(
                 run.result, "RM", sc.plant.k_e, sc.control.target_force, f"single slope, {name}, {v:g} m/s (P1)"
             )
-    for by_speed in results["table"].values():
-        for row in by_speed.values():
-            ic = row["ic"]["dev_f"]
+    table: dict[str, dict[float, dict[str, SlopeCell]]] = {}
+    for cm in CONTACT_MODELS:
+        for v in speeds:
+            ic = runs[(cm, v, "ic")].metrics.dev_f["RM"]
+            row = {}
             for name in PRESETS:
-                row[name]["ratio_to_ic"] = {ph: ratio(row[name]["dev_f"][ph], ic[ph]) for ph in paper.PHASES}
-    results["paper_table2"] = {
-        str(v): {k: dict(zip(paper.PHASES, vals)) for k, vals in d.items()} for v, d in paper.TABLE2.items()
-    }
+                m = runs[(cm, v, name)].metrics
+                dev_f = m.dev_f["RM"]
+                row[name] = SlopeCell(
+                    **_leg_metrics(m),
+                    non_finite_commands=m.non_finite_commands,
+                    ratio_to_ic={ph: ratio(dev_f[ph], ic[ph]) for ph in paper.PHASES},
+                )
+            table.setdefault(cm, {})[v] = row
+    results = SlopeTable(
+        speeds=list(speeds),
+        presets=list(PRESETS),
+        table=table,
+        paper_table2={v: {k: dict(zip(paper.PHASES, vals)) for k, vals in d.items()} for v, d in paper.TABLE2.items()},
+    )
     return results, figs
 
 
-def literal_failure(fast: bool = False, progress: Progress = None, workers: int | None = None) -> tuple[dict, dict]:
+def literal_failure(
+    fast: bool = False, progress: Progress = None, workers: int | None = None
+) -> tuple[LiteralFailure, dict]:
     """The paper-literal FDFE at 1 m/s (P1) beside IC and the foot-path slope alone.
 
     ``vtfic-paper`` is the paper as printed.  ``foot-path + printed form`` isolates
@@ -191,7 +207,8 @@ def literal_failure(fast: bool = False, progress: Progress = None, workers: int 
         "foot-path + printed form": ("vtfic", {"fdfe": {**foot_path, "force_form": "printed"}}),
         "foot-path + relative impact": ("vtfic", {"fdfe": foot_path}),
     }
-    results, figs = {}, {}
+    rows: dict[str, LegMetrics] = {}
+    figs: dict = {}
     specs = [
         scenario("single-slope").replace(
             {"speed": 1.0, "plant.kind": "leg", "control.preset": name, "control.options": options}
@@ -202,17 +219,11 @@ def literal_failure(fast: bool = False, progress: Progress = None, workers: int 
         progress(f"literal failure: {len(specs)} runs")
     for (label, (name, _)), run in zip(cases.items(), run_many(specs, workers, progress)):
         sc = run.scenario
-        m = run.metrics
-        results[label] = {
-            "dev_f": m["dev_f"]["RM"],
-            "suspension_s": m["suspension_s"]["RM"],
-            "max_pos_err_m": m["max_pos_err_m"]["RM"],
-            "max_abs_cmd_velocity": m["max_abs_cmd_velocity"],
-        }
+        rows[label] = LegMetrics(**_leg_metrics(run.metrics))
         if name != "ic":
             slug = label.replace(" + ", "_").replace(" ", "-")
             figs[f"literal_force_{slug}.png"] = plots.force_tracking(run.result, "RM", f"{label}, 1 m/s (P1)")
             figs[f"literal_position_{slug}.png"] = plots.foot_position(
                 run.result, "RM", sc.plant.k_e, sc.control.target_force, f"{label}, 1 m/s (P1)"
             )
-    return results, figs
+    return LiteralFailure(cases=rows), figs

@@ -51,6 +51,7 @@ import numpy as np
 from gymnasium import spaces
 
 from ..control import PRESET_OPTIONS
+from ..sim import compiled as sim_kernels
 from ..sim.scenario import Scenario
 from ..sim.scenario import scenario as load
 from ..validation import ConfigError, Params, field
@@ -194,25 +195,23 @@ class Layout:
     def outcome_parameters(self) -> np.ndarray:
         """The scales, weights and limits of the compiled outcome (:func:`vtfic.sim.compiled.outcome`, which
         computes the observation, reward and end this module's docstring defines)."""
-        from ..sim import compiled as k
-
-        op = np.zeros(k.OP_SIZE)
+        op = np.zeros(sim_kernels.OP_SIZE)
         w = self.cfg.reward
         op[
             [
-                k.OP_F0,
-                k.OP_VLIM,
-                k.OP_DIAG,
-                k.OP_W_FORCE,
-                k.OP_W_ATTITUDE,
-                k.OP_W_EFFORT,
-                k.OP_ATT_SCALE,
-                k.OP_TIP,
-                k.OP_HEIGHT,
-                k.OP_ANGLE,
-                k.OP_RATE,
-                k.OP_SPEED,
-                k.OP_THETA,
+                sim_kernels.OP_F0,
+                sim_kernels.OP_VLIM,
+                sim_kernels.OP_DIAG,
+                sim_kernels.OP_W_FORCE,
+                sim_kernels.OP_W_ATTITUDE,
+                sim_kernels.OP_W_EFFORT,
+                sim_kernels.OP_ATT_SCALE,
+                sim_kernels.OP_TIP,
+                sim_kernels.OP_HEIGHT,
+                sim_kernels.OP_ANGLE,
+                sim_kernels.OP_RATE,
+                sim_kernels.OP_SPEED,
+                sim_kernels.OP_THETA,
             ]
         ] = [
             self.f0,

@@ -8,6 +8,7 @@ its module's (``docs/gym.md``).
 
 from __future__ import annotations
 
+import os
 from typing import Any, cast
 
 import gymnasium as gym
@@ -178,8 +179,6 @@ class VtficVectorEnv(_Common, VectorEnv):
                 "the vector environment runs reduced, fault-free robots on the numba backend "
                 f"(plant = {self.cfg.plant!r}); use gymnasium.vector.SyncVectorEnv over VtficEnv"
             )
-        import os
-
         self.num_envs = num_envs
         self.threads = threads or max(1, min(os.cpu_count() or 1, num_envs // 64 or 1))
         self.single_observation_space = self.layout.observation_space

@@ -6,6 +6,7 @@ where it has one; the actions are fresh arrays from Python at every step, as a p
 
 from __future__ import annotations
 
+import importlib.util
 import statistics
 import tempfile
 import time
@@ -17,6 +18,7 @@ import numpy as np
 
 from ..sim.api import run_scenario
 from .env import VtficEnv, VtficVectorEnv
+from .policy import export_linear
 
 
 def _median(fn, repeats: int) -> float:
@@ -74,8 +76,6 @@ def vector_steps_per_s(robots: int, repeats: int, steps: int = 100, threads: int
 def mujoco_step_ratio(repeats: int) -> dict | None:
     """The MuJoCo env's time per step against a plain MuJoCo closed-loop run's time per period (the same
     scenario and preset), both in this process."""
-    import importlib.util
-
     if importlib.util.find_spec("mujoco") is None:
         return None
     env = VtficEnv(plant="mujoco", set={"run.x_end": 0.5})
@@ -104,8 +104,6 @@ def onnx_policy_cost(repeats: int) -> dict:
     """A linear residual policy exported as ONNX and run as a controller: onnxruntime's inference per period
     [µs] and the whole controller's cost per period against ``recommended``'s, on the reduced robot."""
     import onnxruntime
-
-    from .policy import export_linear
 
     env = VtficEnv()
     # the default options' observation space is a Box (not privileged): its shape is a tuple

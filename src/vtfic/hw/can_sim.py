@@ -31,6 +31,7 @@ import time
 import numpy as np
 
 from ..interfaces import Command, Measurement
+from ..sim.scenario import build
 from . import cia402 as c
 
 
@@ -156,8 +157,6 @@ class VirtualRobot:
 
     def __init__(self, scenario, cfg: c.CanConfig, channel: str, interface: str = "virtual"):
         import canopen
-
-        from ..sim.scenario import build
 
         built = build(scenario)
         if len(built.plant.leg_names) != 6:

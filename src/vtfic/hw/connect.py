@@ -16,11 +16,19 @@ command the robot.
 
 from __future__ import annotations
 
+import os
+import subprocess
 import sys
+import time
 from contextlib import contextmanager
 from pathlib import Path
 
 from ..validation import ConfigError
+from . import cia402
+from .can_sim import VirtualRobot
+from .lockstep import HostPlant
+from .protocol import Auth, ProtocolError
+from .transport import Link, UdpTransport, is_loopback
 
 MIN_KEY_BYTES = 16
 
@@ -37,8 +45,6 @@ def udp_address(url: str, option: str = "--hw") -> tuple[str, int]:
 def read_key(path: Path):
     """The :class:`~vtfic.hw.protocol.Auth` of a key file: its bytes (trailing white space dropped), at least
     :data:`MIN_KEY_BYTES`; e.g. ``head -c 32 /dev/urandom | base64 > robot.key``."""
-    from .protocol import Auth
-
     try:
         key = Path(path).read_bytes().rstrip()
     except OSError as exc:
@@ -61,9 +67,6 @@ def udp_link(
     option: str = "--hw",
 ):
     """A :class:`~vtfic.hw.transport.Link` on UDP under the address policy (module docstring)."""
-    from .protocol import ProtocolError
-    from .transport import Link, UdpTransport, is_loopback
-
     try:
         remote = [host for host in (bind[0], peer[0] if peer else None) if host and not is_loopback(host)]
     except ProtocolError as exc:
@@ -100,15 +103,12 @@ def hardware(
         raise ConfigError("--key and --insecure are the UDP link's: they go with --hw udp://…")
     opened = []
     if url.startswith("udp://"):
-        from .lockstep import HostPlant
-
         link = udp_link(peer=udp_address(url), key=key, insecure=insecure)
         opened.append(link)
 
         def make(r):
             return HostPlant(link, r, realtime=realtime)
     elif url.startswith("canopen"):
-        from . import cia402
         from .canopen_plant import CanopenPlant, parse_url
 
         scheme, channel = parse_url(url)
@@ -116,8 +116,6 @@ def hardware(
 
         def make(r):
             if scheme == "canopen+virtual":
-                from .can_sim import VirtualRobot
-
                 opened.append(VirtualRobot(r.scenario, cfg, channel))
                 return CanopenPlant(r, cfg, channel, "virtual", realtime)
             cia402.check_bus_load(cfg, r.params.period)
@@ -134,10 +132,6 @@ def hardware(
 def spawn_fake(sets: list[str], mode: str, tmp: Path, env: dict | None = None):
     """``vtfic fake-hw SCENARIO …`` (``sets``: the scenario and its ``--set`` pairs) in another process, in
     ``mode`` lockstep or realtime, on a free loopback port; returns (process, port) once it listens."""
-    import os
-    import subprocess
-    import time
-
     port_file = Path(tmp) / "port"
     port_file.unlink(missing_ok=True)
     fake = subprocess.Popen(

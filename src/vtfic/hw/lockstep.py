@@ -26,15 +26,22 @@ import hashlib
 import json
 import time
 from collections.abc import Sequence
+from types import SimpleNamespace
 from typing import Any, cast
 
 import numpy as np
 
-from ..interfaces import LEGS, Command, Measurement
+from ..analysis.metrics import RunMetrics
+from ..interfaces import LEGS, STOP, Command, Measurement
 from ..io import json_hash
-from ..validation import flat
+from ..mcap_log import ROW_LEG
+from ..sim.api import measure_run
+from ..sim.runner import simulate
+from ..sim.scenario import Built, build, controller_for, resolve
+from ..validation import ConfigError, flat
 from . import protocol as p
-from .plant import HardwarePlant
+from .plant import HardwarePlant, operator_stop
+from .realtime import serve_realtime
 from .transport import NO_NONCE, Link, older
 
 ROLE_HOST, ROLE_LEG, ROLE_FAKE = 0, 1, 2
@@ -210,8 +217,6 @@ class FakeHardware:
     answered: int  # the command rounds answered in real time: set by serve_realtime (vtfic.hw.realtime)
 
     def __init__(self, scenario, link: Link, plant_kind: str | None = None, log=None):
-        from ..sim.scenario import build
-
         built = build(scenario, plant_kind)
         if len(built.plant.leg_names) != 6:
             raise p.ProtocolError(f"the fake hardware serves a six-leg plant, not {built.scenario.plant.kind!r}")
@@ -273,8 +278,6 @@ class FakeHardware:
 
     def serve_realtime(self, **kw) -> str:
         """The plant on its own clock with the leg-side watchdog (:func:`vtfic.hw.realtime.serve_realtime`)."""
-        from .realtime import serve_realtime
-
         return serve_realtime(self, **kw)
 
     def serve(self, silence: float = 10.0, first_contact: float = 120.0) -> str:
@@ -282,8 +285,6 @@ class FakeHardware:
         before the first Hello: a host may be compiling its kernels); returns why."""
         link_faults = sorted({f.kind for f in (self.injector.faults if self.injector else [])} & LINK_FAULTS)
         if link_faults:
-            from ..validation import ConfigError
-
             raise ConfigError(
                 f"faults: {', '.join(link_faults)} act on timing and packets; in lockstep every "
                 "period waits for its answer, so they need fake-hw --realtime"
@@ -331,8 +332,6 @@ class _FakeRows:
     and attitude, and the commands it applied; the controller's own signals are the host's (NaN here)."""
 
     def __init__(self, fake: FakeHardware, log):
-        from ..mcap_log import ROW_LEG
-
         n = fake.periods + int(2.0 / fake.period) + 2  # the run, and the margin a real-time fake may serve
         self.log, self.fake, self.n, self.k = log, fake, n, 0
         self.time = log.allocate("time", (n,))
@@ -360,10 +359,8 @@ class _FakeRows:
         self.k += 1
 
     def finish(self) -> object | None:
-        from types import SimpleNamespace
-
         done = SimpleNamespace(time=self.time[: self.k], counters={"periods": self.k})
-        return self.log.finish(done, {"link": self.fake.link.counters})
+        return self.log.finish(done, RunMetrics(link=self.fake.link.counters))
 
 
 class HostPlant(HardwarePlant):
@@ -531,12 +528,6 @@ def run_against(scenario, make_plant, observer=None, linger: float | None = None
     :class:`~vtfic.hw.realtime.Pacer`) and ``stopped_at_s``: when the first leg reached STOP [s, the host's
     clock k·T], or None.  ``observer``: :func:`vtfic.sim.runner.simulate`'s (a live log).  ``linger``: how long a
     lost link's stop is held before the run ends [s] (default :data:`vtfic.hw.plant.STOP_LINGER_S`)."""
-    from ..interfaces import STOP
-    from ..sim.api import measure_run
-    from ..sim.runner import simulate
-    from ..sim.scenario import Built, controller_for, resolve
-    from .plant import operator_stop
-
     r, controller = controller_for(resolve(scenario))  # the facts of the scenario's six-leg plant
     _warm_up(controller)  # before the first exchange: the leg side's clock starts with it
     plant = make_plant(r)
@@ -551,5 +542,5 @@ def run_against(scenario, make_plant, observer=None, linger: float | None = None
     run = measure_run(Built(plant, controller, r), result)
     stopped = np.nonzero((result.signals["mode"] == STOP).any(axis=1))[0]
     # on the host's clock (k·T): a stale sample keeps the time stamp of the last fresh one
-    run.metrics["stopped_at_s"] = float(stopped[0] * r.params.period) if stopped.size else None
+    run.metrics.stopped_at_s = float(stopped[0] * r.params.period) if stopped.size else None
     return run

@@ -26,6 +26,8 @@ from typing import cast
 
 from ..interfaces import LEGS, Measurement, leg_positions
 from ..plants.base import PlantBase, PlantFaults
+from ..terrain.field import LegSampler
+from .realtime import Pacer
 
 STOP_LINGER_S = 0.5  # [s] a lost link's stop is held this long (wall clock), then the run ends
 ANSWER_WITHIN = 0.8  # real time: the robot's answer is due within this fraction of the period
@@ -38,14 +40,10 @@ class HardwarePlant(PlantBase):
     leg_names = LEGS
 
     def __init__(self, resolved, realtime: bool = False):
-        from ..terrain.field import LegSampler
-
         self.resolved = resolved
         self.period = self.dt = resolved.params.period  # one exchange per control period
         self.pacer = None
         if realtime:  # each period starts on the clock; its measurement must arrive before the next one
-            from .realtime import Pacer
-
             self.pacer = Pacer(self.period)
         sc = resolved.scenario
         self.k_e = resolved.k_e

@@ -20,13 +20,21 @@ MCAP log of each segment holds every period.
 
 from __future__ import annotations
 
+import importlib.util
 import random
+import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import cast
 
 import numpy as np
+
+from ..mcap_log import LiveLog
+from ..sim.scenario import load_scenario, resolve
+from .connect import spawn_fake
+from .lockstep import HostPlant, run_against
+from .transport import Link, UdpTransport
 
 SEGMENT_S = 60.0  # [s] of real time per segment
 STALL_S = 0.020  # [s]
@@ -126,14 +134,6 @@ def _mcap_periods(path: Path) -> int | None:
 
 def soak(minutes: float, seed: int = 0, segment_s: float = SEGMENT_S, echo: Callable[[str], None] = print) -> dict:
     """The soak of the module docstring, ``minutes`` of real time in all; returns its figures."""
-    import importlib.util
-    import tempfile
-
-    from ..sim.scenario import load_scenario, resolve
-    from .connect import spawn_fake
-    from .lockstep import HostPlant, run_against
-    from .transport import Link, UdpTransport
-
     rng = random.Random(seed)
     segments = max(1, int(round(minutes * 60.0 / segment_s)))
     sets = ["--set", "run.x_end=null", "--set", f"run.duration={segment_s:g}"]
@@ -164,8 +164,6 @@ def soak(minutes: float, seed: int = 0, segment_s: float = SEGMENT_S, echo: Call
             faulty = FaultyTransport(UdpTransport(peer=("127.0.0.1", port)), rng, loss=rng.uniform(0.01, 0.05))
             live = None
             if mcap:
-                from ..mcap_log import LiveLog
-
                 live = LiveLog(resolve(sc), Path(tmp) / f"segment-{k}.mcap")
             try:
                 link = Link(faulty)
@@ -178,23 +176,25 @@ def soak(minutes: float, seed: int = 0, segment_s: float = SEGMENT_S, echo: Call
                 # a LiveLog with a file: finish returns the file's path
                 out["mcap_complete"].append(_mcap_periods(Path(cast(Path, path))) == len(run.result.time))
             v = run.result.signals["cmd_velocity"]
-            out["unsafe_commands"] += run.metrics["commands_beyond_limits"] + run.metrics["non_finite_commands"]
+            m = run.metrics
+            timing, link_counts = m.timing or {}, m.link or {}
+            out["unsafe_commands"] += m.commands_beyond_limits + m.non_finite_commands
             out["largest_velocity_jump_m_s"] = max(
                 out["largest_velocity_jump_m_s"], float(np.max(np.abs(np.diff(v, axis=0)), initial=0.0))
             )
-            out["missed_deadlines"] += run.metrics["timing"]["missed_deadlines"]
+            out["missed_deadlines"] += timing["missed_deadlines"]
             out["periods"] += len(run.result.time)
-            out["missed_measurements"] += run.metrics["link"]["missed_measurements"]
-            out["mode_changes"] += len(run.metrics["mode_changes"])
-            out["stopped_segments"] += int(run.metrics["stopped_at_s"] is not None)
+            out["missed_measurements"] += link_counts["missed_measurements"]
+            out["mode_changes"] += len(m.mode_changes)
+            out["stopped_segments"] += int(m.stopped_at_s is not None)
             for name, n in faulty.counts.items():
                 out["faults"][name] = out["faults"].get(name, 0) + n
-            for name, n in run.metrics["link"].items():
+            for name, n in link_counts.items():
                 out["link"][name] = out["link"].get(name, 0) + n
             echo(
                 f"soak segment {k + 1}/{segments}: {len(run.result.time)} periods, loss {faulty.loss:.1%}, "
-                f"{run.metrics['timing']['missed_deadlines']} missed deadlines, "
-                f"{len(run.metrics['mode_changes'])} mode changes, memory {resident_mib():.0f} MiB"
+                f"{timing['missed_deadlines']} missed deadlines, "
+                f"{len(m.mode_changes)} mode changes, memory {resident_mib():.0f} MiB"
             )
     out["memory_mib"]["end"] = resident_mib()
     if "start" in out["memory_mib"]:

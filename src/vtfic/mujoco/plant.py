@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, cast
+from typing import Any, cast
 
 import numpy as np
 
@@ -38,9 +38,7 @@ from .compiled import sense
 from .engine import mujoco
 from .params import MujocoParams
 from .servo import ADRC
-
-if TYPE_CHECKING:
-    from .video import Recorder
+from .video import Recorder
 
 CLOSURE_EVERY = 10  # control periods between loop-closure residual samples
 WARNING_EVERY = 10  # control periods between checks of MuJoCo's (cumulative) warning counters
@@ -436,8 +434,6 @@ class MujocoPlant(PlantBase):
     def attach_video(self, path: Path, fps: float = 30.0, width: int = 640, height: int = 480) -> None:
         """Record the run to ``path`` (MP4, or GIF by its suffix) at ``fps`` [frames/s], ``width`` × ``height`` [px];
         the first frame is captured now, the file written by :meth:`close`."""
-        from .video import Recorder
-
         self.video = Recorder(self, Path(path), fps, width, height)
 
     def close(self) -> None:

@@ -21,7 +21,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.linalg import expm
 
 from .params import ServoParams
 
@@ -33,6 +32,8 @@ class ADRC:
     ``(n,)`` the last force command [N]."""
 
     def __init__(self, p: ServoParams, period: float, n: int):
+        from scipy.linalg import expm
+
         self.b0 = 1.0 / p.effective_mass
         self.wc = 2 * math.pi * p.bandwidth_hz
         wo = p.observer_ratio * self.wc

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import yaml
 
+from ..io import write_atomic
 from ..trajectory import read_timeseries
 from ..validation import flat
 from .plots import decimate
@@ -74,7 +75,7 @@ def page(records) -> str:
         }
         for r in records
     ]
-    flats = [_numbers(r.metrics) for r in records]
+    flats = [_numbers(r.metrics.to_json()) for r in records]
     names = sorted(set().union(*flats))
     metrics = []
     for name in names:
@@ -139,7 +140,5 @@ def page(records) -> str:
 
 def write(records, out: Path) -> Path:
     """Write :func:`page` of ``records`` to ``out`` atomically; returns the path."""
-    from ..io import write_atomic
-
     write_atomic(Path(out), page(records))
     return Path(out)

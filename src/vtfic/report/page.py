@@ -20,6 +20,7 @@ as a data URI, and nothing is fetched from a network.  Links to files that the p
 from __future__ import annotations
 
 import base64
+import importlib.util
 import re
 from pathlib import PurePosixPath
 
@@ -223,8 +224,6 @@ def figure_html(name: str, traces: dict) -> str:
 
 def has_plotly() -> bool:
     """Whether Plotly (the ``report`` extra) is installed; without it the page shows the PNGs."""
-    import importlib.util
-
     return importlib.util.find_spec("plotly") is not None
 
 

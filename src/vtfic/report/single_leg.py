@@ -1,33 +1,15 @@
-"""Single-leg sections of the reproduction report (Markdown).  Never runs a simulation."""
+"""Single-leg sections of the reproduction report (Markdown), each from its experiment's typed table
+(:mod:`vtfic.analysis.tables.single_leg`).  Never runs a simulation."""
 
 from __future__ import annotations
 
 from .. import reference as paper
+from ..analysis.tables.single_leg import FcacComparison, LiteralFailure, SlopeTable, StabilityTable
+from .markdown import cell_text as _f
+from .markdown import table as _table
 
 
-def _f(x, fmt: str = ".1f") -> str:
-    """A table cell: None → "—", bools → yes/no, numbers with ``fmt`` (large ones in %g)."""
-    if x is None:
-        return "—"
-    if isinstance(x, bool):
-        return "yes" if x else "no"
-    if isinstance(x, float):
-        return f"{x:.3g}" if abs(x) >= 1e4 else format(x, fmt)
-    return str(x)
-
-
-def _cell(c) -> str:
-    text = _f(c) if not isinstance(c, str) else c
-    return text.replace("|", "\\|")  # a literal pipe must not split the Markdown row
-
-
-def _table(header: list[str], rows: list[list]) -> str:
-    out = ["| " + " | ".join(_cell(h) for h in header) + " |", "|" + "---|" * len(header)]
-    out += ["| " + " | ".join(_cell(c) for c in r) + " |" for r in rows]
-    return "\n".join(out)
-
-
-def slope_section(res: dict) -> str:
+def slope_section(res: SlopeTable) -> str:
     """The single-leg slope table (Markdown): per contact model, RM's dev_f [N] and its ratio to IC per phase,
     speed and preset, with the non-finite commands; then the P1 rows beside the paper's Table 2."""
     lines = [
@@ -41,18 +23,17 @@ def slope_section(res: dict) -> str:
         "(`vtfic stability --preset recommended`, docs/controller.md).",
         "",
     ]
-    for cm, by_speed in res["table"].items():
+    for cm, by_speed in res.table.items():
         lines.append(f"### Contact model {cm}")
         lines.append("")
-        rows = []
+        rows: list[list] = []
         for v, row in by_speed.items():
             for name, r in row.items():
-                d, q = r["dev_f"], r["ratio_to_ic"]
                 rows.append(
-                    [f"{float(v):g}", name]
-                    + [d[p] for p in paper.PHASES]
-                    + [_f(q[p], ".2f") for p in paper.PHASES]
-                    + [r["non_finite_commands"]]
+                    [f"{v:g}", name]
+                    + [r.dev_f[p] for p in paper.PHASES]
+                    + [_f(r.ratio_to_ic[p], ".2f") for p in paper.PHASES]
+                    + [r.non_finite_commands]
                 )
         lines.append(
             _table(
@@ -67,21 +48,21 @@ def slope_section(res: dict) -> str:
     lines += ["### Beside the paper's Table 2 (P1)", ""]
     rows = []
     for v, d in paper.TABLE2.items():
-        ours = res["table"]["P1"].get(str(v))
+        ours = res.table["P1"].get(v)
         if ours is None:
             continue
         for ours_name in ("ic", "vtfic", "vtfic-ff"):
             paper_vals = d["ic"] if ours_name == "ic" else d["vtfic"]
             rows.append(
                 [f"{v:g}", ours_name]
-                + [f"{paper_vals[i]:.1f} / {_f(ours[ours_name]['dev_f'][p])}" for i, p in enumerate(paper.PHASES)]
+                + [f"{paper_vals[i]:.1f} / {_f(ours[ours_name].dev_f[p])}" for i, p in enumerate(paper.PHASES)]
             )
     lines.append(_table(["v0 [m/s]", "ours (paper: IC or VTFIC)"] + [f"{p}: paper / ours" for p in paper.PHASES], rows))
     lines.append("")
     return "\n".join(lines)
 
 
-def fcac_section(res: dict) -> str:
+def fcac_section(res: FcacComparison) -> str:
     """The FCAC section (Markdown, claim C8): per feed-forward the paper's settling time [s] beside ours at the
     paper's K (settling [s], overshoot [%], chatter) and at the tuned K (K, settling [s], overshoot [%]); links
     to the two figures."""
@@ -90,7 +71,7 @@ def fcac_section(res: dict) -> str:
         "",
         "Settling time to the 10 % band (±60 N), overshoot in % of the step. Paper's K = 4.5e-5 "
         "for every power (log: K = 1, the paper prints no K); tuned K: fastest settling on a log "
-        f"grid without chatter (at most {res['chatter_extrema']} local extrema of F^e in the last second).",
+        f"grid without chatter (at most {res.chatter_extrema} local extrema of F^e in the last second).",
         "",
     ]
     paper_map = {
@@ -103,18 +84,18 @@ def fcac_section(res: dict) -> str:
         "m=0 (relay)": "6.3 (Fig. 11)",
     }
     rows = []
-    for name in res["paper_K"]:
-        a, b = res["paper_K"][name], res["tuned_K"][name]
+    for name, a in res.paper_K.items():
+        b = res.tuned_K[name]
         rows.append(
             [
                 name,
                 paper_map.get(name, "—"),
-                _f(a["settling_s"], ".3f"),
-                a["overshoot_pct"],
-                a["chatter"],
-                _f(b["K"], ".3g"),
-                _f(b["settling_s"], ".3f"),
-                b["overshoot_pct"],
+                _f(a.settling_s, ".3f"),
+                a.overshoot_pct,
+                a.chatter,
+                _f(b.K, ".3g"),
+                _f(b.settling_s, ".3f"),
+                b.overshoot_pct,
             ]
         )
     lines.append(
@@ -137,8 +118,8 @@ def fcac_section(res: dict) -> str:
     return "\n".join(lines)
 
 
-def stability_section(st: dict) -> str:
-    """The stability section (Markdown, claim C9) of :func:`vtfic.analysis.stability.analysis_table`'s dict:
+def stability_section(st: StabilityTable) -> str:
+    """The stability section (Markdown, claim C9) of :func:`vtfic.analysis.stability.analysis_table`'s table:
     the continuous poles [1/s] and the Popov and circle checks per contact model, then per model, discretisation
     and period [ms] the spectral radius at g = 1, g_max and K_max."""
     lines = [
@@ -148,24 +129,24 @@ def stability_section(st: dict) -> str:
         "nevertheless stable for every K ≥ 0 (Popov), and the real limit is the sampling.",
         "",
     ]
-    for model, poles in st["continuous"].items():
-        pop = st["popov"][model]
+    for model, poles in st.continuous.items():
+        pop = st.popov[model]
         shown = ", ".join(_f(p, ".3f") if isinstance(p, float) else p for p in poles)
         lines.append(
             f"- {model}: continuous poles {shown} "
-            f"1/s; Popov holds: {_f(pop['holds'])} (q = {pop['q']:.3g}), circle: {_f(pop['circle_holds'])}"
+            f"1/s; Popov holds: {_f(pop.holds)} (q = {pop.q:.3g}), circle: {_f(pop.circle_holds)}"
         )
     lines.append("")
     rows = [
         [
-            r["model"],
-            r["discretisation"],
-            f"{r['period_s'] * 1e3:g}",
-            _f(r["rho"].get("1.0"), ".4f"),
-            _f(r["g_max"], ".4g"),
-            _f(r["K_max"], ".3g"),
+            r.model,
+            r.discretisation,
+            f"{r.period_s * 1e3:g}",
+            _f(r.rho.get(1.0), ".4f"),
+            _f(r.g_max, ".4g"),
+            _f(r.K_max, ".3g"),
         ]
-        for r in st["sampled"]
+        for r in st.sampled
     ]
     lines.append(
         _table(
@@ -175,7 +156,7 @@ def stability_section(st: dict) -> str:
                 "T [ms]",
                 "spectral radius (g = 1)",
                 "g_max",
-                f"K_max (|e| = {st['error_N']:g} N, m = {st['power']:g})",
+                f"K_max (|e| = {st.error_N:g} N, m = {st.power:g})",
             ],
             rows,
         )
@@ -184,7 +165,7 @@ def stability_section(st: dict) -> str:
     return "\n".join(lines)
 
 
-def literal_section(res: dict) -> str:
+def literal_section(res: LiteralFailure) -> str:
     """The paper-literal FDFE section (Markdown): per controller dev_f [N] per phase, the total suspension [s]
     and the largest foot position error [m]; links to the two figures."""
     lines = [
@@ -200,10 +181,8 @@ def literal_section(res: dict) -> str:
         "",
     ]
     rows = [
-        [label]
-        + [r["dev_f"][p] for p in paper.PHASES]
-        + [_f(sum(r["suspension_s"].values()), ".3f"), _f(r["max_pos_err_m"], ".3f")]
-        for label, r in res.items()
+        [label] + [r.dev_f[p] for p in paper.PHASES] + [_f(r.suspension_s["all"], ".3f"), _f(r.max_pos_err_m, ".3f")]
+        for label, r in res.cases.items()
     ]
     lines.append(
         _table(["controller"] + [f"dev_f {p} [N]" for p in paper.PHASES] + ["suspension [s]", "max pos err [m]"], rows)

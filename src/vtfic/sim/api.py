@@ -2,17 +2,21 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import cast
 
+from .. import kernels
 from ..analysis import metrics as metrics_mod
+from ..analysis.metrics import RunMetrics
 from ..parallel import parallel_map
 from ..trajectory import Result
 from ..validation import ConfigError
+from . import compiled
 from .runner import simulate
-from .scenario import Built, Resolved, ResolvedView, Scenario, build, one_compiled_loop
+from .scenario import Built, Resolved, ResolvedView, Scenario, backend_of, build, one_compiled_loop
 
 
 @dataclass
@@ -21,7 +25,7 @@ class Run(ResolvedView):
 
     resolved: Resolved
     result: Result
-    metrics: dict
+    metrics: RunMetrics
 
     @property
     def target_force(self) -> float:
@@ -56,9 +60,6 @@ def run_scenario(
     On the ``numpy`` backend in a process that compiles its kernels, the run happens in an uncompiled child
     process (:func:`vtfic.kernels.uncompiled`), without ``progress``.
     """
-    from .. import kernels
-    from .scenario import backend_of
-
     if backend_of(scenario, backend) == "numpy" and kernels.compiled():
         if observer is not None:
             raise ConfigError("an observed run on the numpy backend needs NUMBA_DISABLE_JIT=1 in this process")
@@ -72,9 +73,7 @@ def run_scenario(
         built.plant.attach_video(Path(video))
     r = built.resolved
     if built.compiled_loop and observer is None:
-        from .compiled import run_compiled
-
-        result = run_compiled(built.plant, built.controller, r, progress)
+        result = compiled.run_compiled(built.plant, built.controller, r, progress)
     else:  # the reference loop (numpy, MuJoCo, and every run with injected faults)
         result = simulate(built.plant, built.controller, r.duration, r.target, progress, built.faults, observer)
     return measure_run(built, result)
@@ -88,11 +87,11 @@ def measure_run(built: Built, result: Result) -> Run:
         return Run(
             r,
             result,
-            {
-                "controller_failure": result.failure,
-                "periods_run": len(result.time),
-                "non_finite_commands": result.counters.get("non_finite_commands", 0),
-            },
+            RunMetrics(
+                controller_failure=result.failure,
+                periods_run=len(result.time),
+                non_finite_commands=result.counters.get("non_finite_commands", 0),
+            ),
         )
     metrics = metrics_mod.compute(
         result,
@@ -104,13 +103,14 @@ def measure_run(built: Built, result: Result) -> Run:
         cp.impedance.velocity_limit,
         cp.safety.stroke,
     )
-    metrics.update(built.plant.extra_metrics())
+    extra = built.plant.extra_metrics()
     if result.stopped is not None:  # the run ended early: these metrics cover the periods before the stop
-        metrics["stopped"] = {
+        extra["stopped"] = {
             **result.stopped,
             "periods_run": len(result.time),
             "metrics_cover": "the periods before the stop only",
         }
+    metrics = RunMetrics.model_validate({**metrics.model_dump(exclude_unset=True), **extra}) if extra else metrics
     return Run(r, result, metrics)
 
 
@@ -128,9 +128,6 @@ def run_many(
     scenarios on the ``numpy`` backend go together to one uncompiled child process
     (:func:`vtfic.kernels.uncompiled`), which runs them on ``workers`` processes of its own.
     """
-    from .. import kernels
-    from .scenario import backend_of
-
     scenarios = list(scenarios)
     uncompiled = [i for i, sc in enumerate(scenarios) if backend_of(sc) == "numpy"] if kernels.compiled() else []
     if uncompiled:
@@ -165,10 +162,6 @@ def run_batch(
     Python) go to :func:`run_many`'s process pool.  Each result equals :func:`run_scenario` of the same
     scenario exactly (``tests/test_batch.py``): a robot's loop is the single run's loop.
     """
-    import os
-
-    from .compiled import finish, prepare, run_robots
-
     scenarios = list(scenarios)
     workers = workers if workers is not None else (os.cpu_count() or 1)
     out: list[Run | None] = [None] * len(scenarios)
@@ -189,10 +182,10 @@ def run_batch(
         for g in range(0, len(idx), BATCH_GROUP):
             part = idx[g : g + BATCH_GROUP]
             builts = [build(scenarios[i]) for i in part]
-            robots = [prepare(b.plant, b.controller, b.resolved) for b in builts]
-            run_robots(robots, workers)
+            robots = [compiled.prepare(b.plant, b.controller, b.resolved) for b in builts]
+            compiled.run_robots(robots, workers)
             for i, b, robot in zip(part, builts, robots):
-                out[i] = measure_run(b, finish(robot, b.plant, b.controller))
+                out[i] = measure_run(b, compiled.finish(robot, b.plant, b.controller))
             done += len(part)
             report()
     if rest:

@@ -18,6 +18,7 @@ The terrain under the wheels comes from :mod:`vtfic.terrain.compiled`.
 from __future__ import annotations
 
 import math
+from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple, cast
 
 import numpy as np
@@ -724,8 +725,6 @@ def run_robots(robots: list, workers: int = 1) -> None:
     if workers == 1:
         share(0)
         return
-    from concurrent.futures import ThreadPoolExecutor
-
     with ThreadPoolExecutor(workers) as pool:
         for fut in [pool.submit(share, w) for w in range(workers)]:
             fut.result()

@@ -26,6 +26,7 @@ from pathlib import Path
 
 import yaml
 
+from ..analysis.metrics import RunMetrics
 from ..io import json_hash, sha256, write_atomic, write_json
 from ..trajectory import TIMESERIES_CSV, TIMESERIES_PARQUET, Result, timeseries_csv, timeseries_parquet
 
@@ -89,7 +90,7 @@ def interrupt_run(out: Path, manifest: dict, reason: str) -> None:
 def write_run(
     out: Path,
     scenario_dict: dict,
-    metrics: dict,
+    metrics: RunMetrics,
     result: Result,
     figures: dict[str, bytes],
     manifest: dict | None = None,
@@ -105,14 +106,14 @@ def write_run(
     files = {
         "scenario.yaml": yaml.safe_dump(scenario_dict, sort_keys=False, allow_unicode=True).encode(),
         **series,
-        "metrics.json": (json.dumps(metrics, indent=2) + "\n").encode(),
+        "metrics.json": (json.dumps(metrics.to_json(), indent=2) + "\n").encode(),
         **figures,
     }
     for name, data in files.items():
         write_atomic(out / name, data)
     stale = TIMESERIES_PARQUET if csv else TIMESERIES_CSV  # an earlier run's, in the other format
     (out / stale).unlink(missing_ok=True)
-    failure, stopped = metrics.get("controller_failure"), metrics.get("stopped")
+    failure, stopped = metrics.controller_failure, metrics.stopped
     status = "failed" if failure is not None else "stopped" if stopped is not None else "complete"
     if failure is not None:  # the run stopped early: the manifest says why, and it never reads as complete
         manifest["failure"] = failure
@@ -123,10 +124,10 @@ def write_run(
         ended=utc_now(),
         files={name: {"bytes": len(data), "sha256": sha256(data)} for name, data in files.items()},
         counters={
-            "faults_injected": metrics.get("faults_injected", 0),
-            "mode_changes": len(metrics.get("mode_changes", [])),
-            "guard_trips": metrics.get("guard_trips", 0),
-            "non_finite_commands": metrics.get("non_finite_commands", 0),
+            "faults_injected": metrics.faults_injected,
+            "mode_changes": len(metrics.mode_changes),
+            "guard_trips": metrics.guard_trips,
+            "non_finite_commands": metrics.non_finite_commands,
         },
     )
     write_json(out / MANIFEST, manifest)
@@ -146,7 +147,7 @@ class RunRecord:
     status: str  # complete | incomplete | corrupt
     reason: str = ""
     manifest: dict = field(default_factory=dict)
-    metrics: dict = field(default_factory=dict)
+    metrics: RunMetrics = field(default_factory=RunMetrics)
     scenario: dict = field(default_factory=dict)
 
     @property
@@ -181,7 +182,7 @@ def load_run(path: Path) -> RunRecord:
         if len(data) != info.get("bytes") or sha256(data) != info.get("sha256"):
             return RunRecord(path, "corrupt", f"{name} does not match its checksum", manifest)
     try:
-        metrics = json.loads((path / "metrics.json").read_text())
+        metrics = RunMetrics.model_validate_json((path / "metrics.json").read_bytes())
         scenario = yaml.safe_load((path / "scenario.yaml").read_text())
     except Exception as exc:  # checksums matched, so this is a writer bug: report, do not crash
         return RunRecord(path, "corrupt", f"unreadable after verification: {exc}", manifest)

@@ -8,6 +8,8 @@ edited by people; values are converted to SI here, at the edge.
 from __future__ import annotations
 
 import dataclasses
+import difflib
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
@@ -28,6 +30,7 @@ from ..plants.hexapod import HexapodPlant
 from ..plants.single_leg import SingleLegPlant
 from ..terrain.field import TrackProfile
 from ..validation import ConfigError, Params, field, merge, nest, validated
+from .compiled import compiled_plant
 from .faults import FaultInjector, FaultSpec
 from .terrain_specs import FlatSpec, TerrainSpec
 
@@ -379,8 +382,6 @@ def _read_yaml(source: str) -> dict:
     elif path.suffix in (".yaml", ".yml") and path.exists():
         text = path.read_text()
     else:
-        import difflib
-
         near = difflib.get_close_matches(source, builtin_names(), n=1, cutoff=0.6)
         hint = f"; did you mean {near[0]!r}?" if near else ""
         raise ConfigError(
@@ -468,8 +469,6 @@ class Resolved:
 
 def backend_of(scenario: Scenario, backend: str | None = None) -> str:
     """The backend a scenario runs on: ``backend`` if given, else ``VTFIC_BACKEND``, else ``run.backend``."""
-    import os
-
     backend = backend or os.environ.get("VTFIC_BACKEND") or scenario.run.backend
     if backend not in BACKENDS:
         raise ConfigError(f"backend = {backend!r}: must be one of {', '.join(BACKENDS)}")
@@ -720,8 +719,6 @@ def build(scenario: Scenario, plant_kind: str | None = None, backend: str | None
         )
     compiled = r.backend == "numba" and scenario.plant.kind != "mujoco"
     if compiled:
-        from .compiled import compiled_plant
-
         plant = compiled_plant(PLANTS[scenario.plant.kind](r))
     else:
         plant = PLANTS[scenario.plant.kind](r)

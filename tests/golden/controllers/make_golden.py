@@ -41,7 +41,7 @@ def scenarios():
 def figures(run) -> dict:
     """What is compared: dev_f per leg and phase [N], the peak pitch and roll [deg], the largest position
     error [m], the guard trips, the mode changes and the last command [m/s]."""
-    m = run.metrics
+    m = run.metrics.to_json()
     out = {k: m[k] for k in FIGURES if k in m}
     out["mode_changes"] = len(run.result.counters["mode_changes"])
     out["final_velocity"] = [float(v) for v in run.result.signals["cmd_velocity"][-1]]
