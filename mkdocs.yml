@@ -50,6 +50,8 @@ nav:
   - API reference:
       - Controllers: api/control.md
       - Simulation: api/simulation.md
+      - MuJoCo: api/mujoco.md
+      - Experiments, reports, CLI: api/experiments.md
       - Sweeps, tuning, analysis: api/tools.md
       - Gymnasium: api/gym.md
       - Hardware: api/hardware.md

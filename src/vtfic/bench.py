@@ -37,10 +37,10 @@ JSON keys (``--out FILE.json``):
 * ``hw_realtime`` (``--hw-realtime SECONDS``): a real-time run against ``vtfic fake-hw --realtime``,
   with SCHED_FIFO and without: lateness percentiles, missed deadlines;
 * ``user_controllers_rtf``: real-time factors of the example controllers of the API beside ``ic`` in the
-  same Python loop and in its compiled loop (:func:`user_controllers`);
+  same Python loop and in its compiled loop (`user_controllers`);
 * ``hw.frame_us``: a wire frame encoded and decoded, with and without its authentication tag;
 * ``gym``: the Gymnasium environments' costs (one step, the vector env's env-steps/s, an ONNX policy as a
-  controller; :mod:`vtfic.gym.timing`);
+  controller; `vtfic.gym.timing`);
 * ``run_wall_s.<hexapod|leg>``: ``vtfic run single-slope`` as a user runs it, a new process each time
   (``single_slope_s``), with 60 s more simulated (``single_slope_60s_more_s``), the difference
   (``extra_60s_s``) and its real-time factor (``extra_rtf``);
@@ -155,7 +155,7 @@ def python_call_us(name: str, repeats: int, inner: int) -> float:
 
 def uncompiled_step_us(repeats: int, inner: int) -> dict[str, float]:
     """Every preset's step on one robot with the kernels run uncompiled (the ``numpy`` backend) [µs per
-    call]; in this process if it runs uncompiled, else in an uncompiled child (:func:`vtfic.kernels.uncompiled`)."""
+    call]; in this process if it runs uncompiled, else in an uncompiled child (`vtfic.kernels.uncompiled`)."""
     if kernels.compiled():
         return kernels.uncompiled(uncompiled_step_us, repeats, inner)
     ms = _measurements(1)
@@ -357,7 +357,7 @@ def _backend_rtf(
     return out, startup
 
 
-#: the controllers of the API timed by :func:`user_controllers` (examples/controllers, from a source checkout)
+#: the controllers of the API timed by `user_controllers` (examples/controllers, from a source checkout)
 USER_EXAMPLES = ("force_pd.py:ForcePD", "admittance.py:Admittance", "extend_vtfic.py:VTFICPlusPitchDamping")
 
 
@@ -676,7 +676,7 @@ def command_walls(repeats: int) -> dict:
 
 
 def gym_figures(repeats: int, quick: bool) -> dict | None:
-    """The Gymnasium environments' costs (:mod:`vtfic.gym.timing`), where the gym extra is installed."""
+    """The Gymnasium environments' costs (`vtfic.gym.timing`), where the gym extra is installed."""
     if importlib.util.find_spec("gymnasium") is None or importlib.util.find_spec("onnxruntime") is None:
         return None
     from .gym.timing import figures
@@ -694,7 +694,7 @@ def run(
     hw_realtime_s: float | None = None,
 ) -> dict:
     """Run the benchmark (the keys of the module docstring; ``sweeps``, ``reproduce`` and ``hw_realtime_s``
-    [s] add theirs), print :func:`table` of it through ``echo`` and write it as JSON to ``out`` when given;
+    [s] add theirs), print `table` of it through ``echo`` and write it as JSON to ``out`` when given;
     returns the results.  ``repeats``: default 3 with ``quick``, else 5."""
     repeats = repeats or (3 if quick else 5)
     res: dict = {"machine": machine(), "quick": quick, "repeats": repeats}
@@ -729,7 +729,7 @@ def run(
 
 
 def table(res: dict) -> str:
-    """The results of :func:`run` as the text table ``vtfic bench`` prints."""
+    """The results of `run` as the text table ``vtfic bench`` prints."""
     m = res["machine"]
     lines = [
         f"vtfic bench — {m['date']}, {m['cpu']}, {m['cores']} cores, Python {m['python']}, "
@@ -908,7 +908,7 @@ FIGURES_EXPLAINED = (
 
 
 def markdown(res: dict) -> str:
-    """docs/benchmarks.md from a ``vtfic bench --out`` JSON: the machine and the date, :func:`table` and what
+    """docs/benchmarks.md from a ``vtfic bench --out`` JSON: the machine and the date, `table` and what
     each block measures.  Generated, never written by hand (``vtfic bench --from JSON --docs PAGE``)."""
     m = res["machine"]
     lines = [

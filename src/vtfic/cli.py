@@ -221,7 +221,7 @@ def _use_backend(backend: str | None) -> None:
 
     numpy is the kernels run uncompiled: before numba is first imported, ``NUMBA_DISABLE_JIT=1`` makes this
     whole process tree uncompiled; after it (the CLI called in-process), each run goes to an uncompiled
-    child (:func:`vtfic.sim.api.run_scenario`)."""
+    child (`vtfic.sim.api.run_scenario`)."""
     if backend:
         os.environ["VTFIC_BACKEND"] = backend
     if backend == "numpy" and "numba" not in sys.modules:  # numba reads it when first imported

@@ -1,6 +1,6 @@
 """The messages that cross the controller/plant boundary, and the robot's leg layout.
 
-A leaf module: numpy only.  :mod:`vtfic.control` and every plant (the reduced
+A leaf module: numpy only.  `vtfic.control` and every plant (the reduced
 plants, MuJoCo, later hardware) meet here, so neither imports the other
 (layer table in ``shared/spec/architecture.md``, enforced by ``tests/test_layers.py``).
 
@@ -32,7 +32,7 @@ DEFAULT_SPACING = 1.2  # [m], frontâ€“hind spacing l (not given in the paper; â‰
 
 #: supervisor modes, in order of severity (a leg array of these is the ``mode`` diagnostic).  ESTIMATED:
 #: the leg's force reading is judged wrong and replaced by the body equations' estimate; the leg stays in
-#: force control (IC's law) rather than holding its position (:mod:`vtfic.control.redundancy`)
+#: force control (IC's law) rather than holding its position (`vtfic.control.redundancy`)
 VTFIC, IC, ESTIMATED, HOLD, STOP = 0, 1, 2, 3, 4
 MODE_NAMES = ("vtfic", "ic", "estimated", "hold", "stop")
 

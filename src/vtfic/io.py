@@ -1,6 +1,6 @@
 """Atomic file writing and content hashes (a leaf module: the standard library only).
 
-Every result file of the project goes through :func:`write_atomic`: a temporary
+Every result file of the project goes through `write_atomic`: a temporary
 file in the same folder, flushed, fsynced and renamed over the target, so a
 reader (or a run killed at any moment) never sees a half-written file.
 """
@@ -60,7 +60,7 @@ def _on_temporary_open(tmp: str) -> None:
 
 
 def write_json(path: Path, obj) -> None:
-    """Write ``obj`` as JSON (indented by 2, keys in their own order, a final newline) via :func:`write_atomic`."""
+    """Write ``obj`` as JSON (indented by 2, keys in their own order, a final newline) via `write_atomic`."""
     write_atomic(path, json.dumps(obj, indent=2, sort_keys=False) + "\n")
 
 

@@ -3,7 +3,7 @@
 numba keys a cached function on the content of the one file that defines it.  A compiled caller
 carries its callees' machine code, so after an edit of ``control/compiled.py`` the cached loops of
 ``sim/compiled.py`` would go on running the old controller step, silently.  Every vtfic kernel is
-therefore cached under one stamp, the SHA-256 of all the kernel sources (:data:`SOURCES`) together:
+therefore cached under one stamp, the SHA-256 of all the kernel sources (`SOURCES`) together:
 editing any of them recompiles them all on next use (about 20 s on the 2-core machine), and an
 installed package compiles once.
 
@@ -81,7 +81,7 @@ class _Impl(caching.CompileResultCacheImpl):
 
 
 class KernelCache(caching.FunctionCache):
-    """numba's on-disk function cache, keyed on the joint stamp of every kernel source (:func:`sources_stamp`)."""
+    """numba's on-disk function cache, keyed on the joint stamp of every kernel source (`sources_stamp`)."""
 
     _impl_class = _Impl
 

@@ -15,7 +15,7 @@ kinematics inverts this by Newton's method; the Jacobian maps the plate's
 twist (linear velocity v, angular velocity ω, both in L) to strut rates:
 ``ℓ̇_j = n_jᵀ·v + (R_LP·b_j × n_j)ᵀ·ω`` with ``n_j`` the strut's unit vector.
 
-The paper's Table 1 (leg geometry) is lost; :class:`StewartGeometry` holds the
+The paper's Table 1 (leg geometry) is lost; `StewartGeometry` holds the
 one set of numbers every module uses, with the reasoning in its docstring and
 in ``docs/mujoco.md``.  Arrays broadcast over leading axes (``(..., 6)`` for
 six struts; six legs at once is ``(6, 6)``).
@@ -180,7 +180,7 @@ class StewartKinematics:
         return np.sqrt(self._offset2 + np.asarray(depth, float)[..., None] ** 2)
 
     def check_workspace(self, R_LP: np.ndarray, p_LP_L: np.ndarray, legs: tuple[str, ...] | None = None) -> np.ndarray:
-        """Strut lengths of a commanded pose, or :class:`WorkspaceError` naming the strut outside the stroke."""
+        """Strut lengths of a commanded pose, or `WorkspaceError` naming the strut outside the stroke."""
         lengths = self.inverse(R_LP, p_LP_L)
         lo, hi = self.stroke
         bad = np.argwhere((lengths < lo) | (lengths > hi))
@@ -204,7 +204,7 @@ class StewartKinematics:
         It stops when max|ℓ − ℓ(X)| ≤ ``tol`` [m], or after a step with max|Δ| ≤ ``tol``
         (Newton's error after such a step is O(|Δ|²), far below tol: warm-started at
         1 kHz this is the usual single iteration).  Returns (R_LP, p_LP_L, iterations,
-        J) with J the Jacobian of the last iteration; raises :class:`KinematicsError`
+        J) with J the Jacobian of the last iteration; raises `KinematicsError`
         after ``max_iter`` iterations, or at a singular Jacobian.
         """
         lengths = np.asarray(lengths, float)
@@ -234,5 +234,5 @@ class StewartKinematics:
         )
 
     def twist(self, J: np.ndarray, rates: np.ndarray) -> np.ndarray:
-        """The plate's twist [v; ω] [m/s, rad/s], (..., 6), from strut rates ℓ̇ [m/s] and the Jacobian J."""
+        """The plate's twist (v; ω) [m/s, rad/s], (..., 6), from strut rates ℓ̇ [m/s] and the Jacobian J."""
         return np.linalg.solve(J, np.asarray(rates, float)[..., None])[..., 0]

@@ -1,6 +1,6 @@
 """``vtfic leaderboard``: every preset on a family of terrains, through the sweep engine (docs/leaderboard.md).
 
-Each terrain family is one sweep (:mod:`vtfic.sweep`) whose grid holds the presets, so every preset
+Each terrain family is one sweep (`vtfic.sweep`) whose grid holds the presets, so every preset
 meets exactly the same terrains, seeds and speeds; the random family is one sweep per draw for the
 same reason.  The leaderboard reads the sweeps' rows back and aggregates them per plant and preset.
 
@@ -230,7 +230,7 @@ def _mean(values: list) -> float | None:
 
 
 def _cell(terrain: Terrain | None, preset: str, path: str) -> float | None:
-    """``preset``'s figure on ``terrain`` (:meth:`Terrain.metric`); None also where there is no such terrain."""
+    """``preset``'s figure on ``terrain`` (`Terrain.metric`); None also where there is no such terrain."""
     return None if terrain is None else terrain.metric(preset, path)
 
 
@@ -290,7 +290,7 @@ UNSAFE_DEG = 5.0  # [deg] a run whose peak roll or pitch exceeds this is unsafe 
 
 def unsafe_runs(terrains: dict[str, Terrain], preset: str) -> list[str]:
     """The terrains (every one, the robustness family's too) on which ``preset``'s peak attitude exceeded
-    :data:`UNSAFE_DEG`, each with its peak [deg]."""
+    `UNSAFE_DEG`, each with its peak [deg]."""
     out = []
     for name, t in terrains.items():
         peak = t.metric(preset, "summary.peak_attitude_deg")

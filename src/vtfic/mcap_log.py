@@ -14,13 +14,13 @@ Channels (``docs/hardware.md`` lists them with their schemas):
 
 Metadata record ``vtfic``: the resolved scenario (YAML), its SHA-256, the seed and the version.
 
-:class:`LiveLog` is the runner's observer (``simulate(…, observer=…)``): the trajectory's arrays live in
+`LiveLog` is the runner's observer (``simulate(…, observer=…)``): the trajectory's arrays live in
 shared memory, the loop writes its row as always and then stores the row count in a shared counter; a
 writer process reads the new rows, encodes and writes (a file, a live WebSocket server on 127.0.0.1, or
 both: one foxglove context feeds them).  The loop shares neither a thread nor the interpreter lock
 with it, and pays one integer store per period.  The file is written beside its final name and renamed when
 complete, so a killed run never leaves a half-written file under the name asked for.
-:func:`write_run` replays a finished run through the same logger (the compiled loops have no observer).
+`write_run` replays a finished run through the same logger (the compiled loops have no observer).
 """
 
 from __future__ import annotations
@@ -153,7 +153,7 @@ class LiveLog:
         return array
 
     def start(self, time, log: dict, body: dict, leg_names: tuple[str, ...]) -> None:
-        """The runner's arrays (from :meth:`allocate`), before its first period."""
+        """The runner's arrays (from `allocate`), before its first period."""
         names = {"time": "time", **{f"leg:{f}": f for f in ROW_LEG}, **{f"body:{b}": b for b in body}}
         missing = sorted(n for n in names.values() if n not in self._blocks)
         if missing:
@@ -444,7 +444,7 @@ def _scene(resolved, legs, px, py, points: int = 1500):
 
 def write_run(path: Path, run) -> Path:
     """A finished run (``vtfic.sim.api.Run``) as an MCAP file at ``path``: its rows replayed through
-    :class:`LiveLog`."""
+    `LiveLog`."""
     result = run.result
     log = LiveLog(run.resolved, path)
     time = log.allocate("time", result.time.shape)

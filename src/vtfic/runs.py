@@ -4,7 +4,7 @@
 first (``status: running``), then ``scenario.yaml``, ``metrics.json`` and
 ``timeseries.parquet`` (``timeseries.csv`` with ``csv``), with ``plots`` the one
 figure ``overview.png``, each written atomically, and the completed manifest last
-(:mod:`vtfic.sim.results`).
+(`vtfic.sim.results`).
 
 Figures are opt-in: drawing them took most of a run's wall time (12 PNGs, 5 s of a 6 s run), and
 the report, ``compare`` and Foxglove draw from the time series anyway.
@@ -34,7 +34,7 @@ def run_to_dir(
     csv: bool = False,
 ) -> Run:
     """Simulate ``scenario`` and write its result directory ``out``; returns the run (``observer``:
-    :func:`vtfic.sim.api.run_scenario`; ``plots``, ``csv``: :func:`write_run_dir`)."""
+    `vtfic.sim.api.run_scenario`; ``plots``, ``csv``: `write_run_dir`)."""
     out = Path(out)
     resolved = scenario if plant is None else scenario.with_plant(plant)
     manifest = start_run(out, resolved.model_dump(mode="json"))
@@ -56,9 +56,9 @@ def run_hw_to_dir(
     plots: bool = False,
     csv: bool = False,
 ) -> Run:
-    """The controller against the hardware at ``url`` (:mod:`vtfic.hw.connect`, with ``key`` and
+    """The controller against the hardware at ``url`` (`vtfic.hw.connect`, with ``key`` and
     ``insecure`` for a UDP link) and the run directory ``out``, as for any plant; ``observer``: a live log
-    (:class:`vtfic.mcap_log.LiveLog`)."""
+    (`vtfic.mcap_log.LiveLog`)."""
     out = Path(out)
     sc = scenario.with_plant("hexapod")  # the controller's and the metrics' six-leg geometry
     with hardware(url, realtime, hw_config, key, insecure) as make_plant:

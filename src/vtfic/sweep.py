@@ -1,7 +1,7 @@
 """``vtfic sweep SPEC.yaml --out DIR``: many runs of one scenario over a grid and Monte Carlo draws.
 
-The spec (:class:`SweepSpec`, validated like a scenario: unknown keys, wrong types and bad ranges are a
-:class:`~vtfic.validation.ConfigError` naming the key, CLI exit code 2)::
+The spec (`SweepSpec`, validated like a scenario: unknown keys, wrong types and bad ranges are a
+`ConfigError` naming the key, CLI exit code 2)::
 
     scenario: single-slope        # built-in name or a path
     plant: hexapod                # optional; overrides the scenario's plant
@@ -32,7 +32,7 @@ different spec in the same directory is refused.  A sweep killed at any moment a
 same ``runs.csv`` as an uninterrupted one, apart from ``wall_s``.
 
 Engines: local (default), chunks of runs on ``workers`` processes (a chunk whose worker dies is run
-again), each chunk through :func:`vtfic.sim.api.run_batch` (one compiled loop for the reduced-plant
+again), each chunk through `vtfic.sim.api.run_batch` (one compiled loop for the reduced-plant
 runs); or Ray
 (``ray="auto"``: a local instance bound to 127.0.0.1 with the dashboard off; ``"HOST:PORT"``: a running
 cluster), one task per chunk, retried when its worker dies; the driver alone writes files.
@@ -68,7 +68,7 @@ from .sim.scenario import Scenario, scenario
 from .validation import ConfigError, Params, field, field_bounds, validated
 
 DISTRIBUTIONS = ("uniform", "loguniform", "integers", "choice", "range")
-#: ``{range: [uniform|loguniform|integers]}``: a field's own declared range as the bounds (:func:`with_ranges`)
+#: ``{range: [uniform|loguniform|integers]}``: a field's own declared range as the bounds (`with_ranges`)
 RANGE_KINDS = ("uniform", "loguniform", "integers")
 SPEC_FILE, MANIFEST = "sweep.yaml", "manifest.json"
 ROW_FIXED = ("run_id", "scenario_sha256")
@@ -160,7 +160,7 @@ class SweepSpec(Params):
         return self.random.samples if self.random else 1
 
     def size(self) -> int:
-        """The number of runs: the grid's points times :attr:`samples`."""
+        """The number of runs: the grid's points times `samples`."""
         return math.prod(len(v) for v in self.grid.values()) * self.samples
 
 
@@ -181,7 +181,7 @@ def read_spec(path: Path, what: str) -> dict:
 def load_spec(path: Path) -> SweepSpec:
     """A validated sweep spec from a YAML file: a relative scenario path, and a controller file in ``set`` or
     ``grid``, taken beside the spec where such a file exists there, and each ``{range: [kind]}`` replaced by
-    the field's declared bounds (:func:`with_ranges`)."""
+    the field's declared bounds (`with_ranges`)."""
     path = Path(path)
     data = read_spec(path, "sweep")
     if isinstance(data.get("scenario"), str) and not os.path.isabs(data["scenario"]):
@@ -222,7 +222,7 @@ def with_ranges(params: dict, bounds, where: str = "") -> dict:
 
 
 def scenario_bounds(base, key: str) -> tuple[float, float]:
-    """The declared range of a scenario key: a controller option's (:func:`vtfic.control.api.option_bounds`)
+    """The declared range of a scenario key: a controller option's (`vtfic.control.api.option_bounds`)
     or a scenario field's."""
     prefix = "control.options."
     if key.startswith(prefix):
@@ -519,7 +519,7 @@ def run(
     """Run (or resume) a sweep into ``out``; returns {"runs", "failed", "done_before", "wall_s"}.
 
     ``progress(done, failed, total)`` after every chunk; ``plots``: the figures to draw
-    (:func:`plot_requests`; none by default)."""
+    (`plot_requests`; none by default)."""
     out = Path(out)
     t0 = time.perf_counter()
     workers = workers or (os.cpu_count() or 1)

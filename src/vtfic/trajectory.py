@@ -1,8 +1,8 @@
 """A simulated (or recorded) trajectory: the type every metric, report and run directory reads.
 
 A leaf module (numpy only; pyarrow lazily, for the Parquet time series), so analysis and reports do not
-depend on the simulator.  It also owns the time series' file formats (:func:`timeseries_parquet`,
-:func:`timeseries_csv`, :func:`read_timeseries`), so that writers and readers of run directories share them.
+depend on the simulator.  It also owns the time series' file formats (`timeseries_parquet`,
+`timeseries_csv`, `read_timeseries`), so that writers and readers of run directories share them.
 """
 
 from __future__ import annotations
@@ -63,7 +63,7 @@ class Result:
     stopped: dict | None = None
 
     def leg(self, name: str, leg: str) -> np.ndarray:
-        """The signal ``name`` of the leg named ``leg``, (N,), in the signal's unit (:data:`SIGNALS`)."""
+        """The signal ``name`` of the leg named ``leg``, (N,), in the signal's unit (`SIGNALS`)."""
         return self.signals[name][:, self.leg_names.index(leg)]
 
 
@@ -73,7 +73,7 @@ TIMESERIES_CSV = "timeseries.csv"
 
 def timeseries_columns(result: Result) -> dict[str, np.ndarray]:
     """A run's time series as named columns: ``time`` [s], then ``<signal>_<leg>`` (SI units,
-    :data:`vtfic.trajectory.SIGNALS`), the body signals, and an API controller's diagnostics
+    `vtfic.trajectory.SIGNALS`), the body signals, and an API controller's diagnostics
     ``diag.<name>_<leg>`` (its own units)."""
     cols = {"time": result.time}
     for name in SIGNALS:

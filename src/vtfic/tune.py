@@ -1,6 +1,6 @@
 """``vtfic tune SPEC.yaml --out DIR``: controller gains by Optuna, over several scenarios at once.
 
-The spec (:class:`TuneSpec`)::
+The spec (`TuneSpec`)::
 
     scenarios: [single-slope, multi-slope]     # every trial runs all of them (× the grid points)
     plant: hexapod                             # optional, as in a sweep
@@ -18,7 +18,7 @@ The spec (:class:`TuneSpec`)::
     trials: 100
     seed: 0
 
-Expressions (:class:`Expression`) are arithmetic (``+ - * / **``, unary minus, numbers) over metric
+Expressions (`Expression`) are arithmetic (``+ - * / **``, unary minus, numbers) over metric
 paths (dotted paths into ``metrics.json``; ``*`` matches every key at its level, e.g. every leg) and
 ``mean``, ``min``, ``max``, ``sum``, ``abs``; a path with ``*`` gives a list and must sit inside one of
 the reducing functions.  A constraint is one comparison (``< <= > >= == !=``).  Nothing else is
@@ -27,9 +27,9 @@ evaluated: the expression is parsed into a tree and walked, never passed to ``ev
 The study lives in ``DIR/study.db`` (SQLite), so a killed tune resumes and several processes share it.
 Its first trial is the preset's own values, so the best trial is never worse than the start.  Each
 trial's FCAC gain is checked first against the sampled loop's bound ``K_max(T, e)``
-(:func:`vtfic.analysis.stability.k_max`, with e the FCAC error saturation): a gain beyond it is
+(`vtfic.analysis.stability.k_max`, with e the FCAC error saturation): a gain beyond it is
 pruned and recorded as unstable, not simulated; so is a trial whose whole linearised loop
-(:func:`vtfic.analysis.stability.loop_radius`: the ``'dob'`` form's observer and Q filter, FCAC, the
+(`vtfic.analysis.stability.loop_radius`: the ``'dob'`` form's observer and Q filter, FCAC, the
 adaptive tracking, the plant's actuator) has a spectral radius ≥ 1, since a training course can
 happen not to excite a growing mode (a Q filter at ω_q = 1272 rad/s passed the single slope and
 oscillates on flat ground).  A trial that breaks a constraint is pruned with the
@@ -203,7 +203,7 @@ class ValidateCase(Params):
 class TuneSpec(Params):
     """A tune's spec (the module docstring): the scenarios and grid every trial runs, the controller and its
     tuned ``params`` (keys under ``control.options``, the sweep's distributions), the objective and the
-    constraints (parsed as :class:`Expression`), the held-out runs, the number of trials and the sampler's
+    constraints (parsed as `Expression`), the held-out runs, the number of trials and the sampler's
     seed."""
 
     scenarios: list[str | ValidateCase] = field(
@@ -250,7 +250,7 @@ class TuneSpec(Params):
 
 def load_spec(path: Path) -> TuneSpec:
     """A validated tune spec from a YAML file: a controller file taken beside the spec where it exists there,
-    and each ``{range: [kind]}`` replaced by the option's declared bounds (:func:`vtfic.sweep.with_ranges`)."""
+    and each ``{range: [kind]}`` replaced by the option's declared bounds (`vtfic.sweep.with_ranges`)."""
     data = read_spec(path, "tune")
     if isinstance(data.get("controller"), str):  # a controller file is relative to the spec, as a sweep's scenario
         data["controller"] = api.canonical(data["controller"], Path(path).parent)
@@ -307,7 +307,7 @@ def preset_values(spec: TuneSpec) -> dict:
 
 def unstable_gain(sc) -> str | None:
     """Why the scenario's FCAC gain makes the sampled loop unstable (K > K_max(T, e)), or its whole loop
-    is (:func:`unstable_loop`), or None."""
+    is (`unstable_loop`), or None."""
     if not sc.control.controller.builtin:  # a controller of the API: the models below are the built-ins'
         return None
     p = sc.controller_params()

@@ -1,8 +1,8 @@
 """Validated, frozen parameter models and readable errors.
 
-Every parameter model in vtfic derives from :class:`Params`: frozen, unknown
+Every parameter model in vtfic derives from `Params`: frozen, unknown
 keys forbidden, values checked on construction.  A field declares its unit with
-``field(default, unit=..., ...)``; when validation fails, :func:`format_errors`
+``field(default, unit=..., ...)``; when validation fails, `format_errors`
 turns pydantic's errors into one line per problem naming the key path, the
 value given, the allowed range or choices, and the unit, e.g.::
 
@@ -44,7 +44,7 @@ class Params(BaseModel):
 
 
 def flat(data: Any, prefix: str = "") -> dict[str, Any]:
-    """The inverse of :func:`nest`: a nested dict's leaves under dotted keys (a list or an empty dict is one
+    """The inverse of `nest`: a nested dict's leaves under dotted keys (a list or an empty dict is one
     leaf)."""
     if not isinstance(data, dict) or not data:
         return {prefix: data} if prefix else {}
@@ -74,7 +74,7 @@ def merge(base: dict, changes: dict) -> dict:
 
 
 def validated(model: type[BaseModel], data: Any, prefix: str = "") -> Any:
-    """``model.model_validate(data)`` with errors rewritten as :class:`ConfigError`."""
+    """``model.model_validate(data)`` with errors rewritten as `ConfigError`."""
     try:
         return model.model_validate(data)
     except ValidationError as exc:
@@ -130,7 +130,7 @@ def _tag_of(model: Any) -> Any:
 
 def field_bounds(model: type[BaseModel], dotted: str, where: str = "") -> tuple[float, float]:
     """A numeric field's declared range ``(low, high)`` (its ``ge``/``gt`` and ``le``/``lt``), for a sweep or
-    a tune that searches a field over its own range; a :class:`ConfigError` naming ``where`` if the key is
+    a tune that searches a field over its own range; a `ConfigError` naming ``where`` if the key is
     not a field of ``model`` or the field has no finite range on both sides."""
     _, info = _walk(model, tuple(dotted.split(".")))
     where = where or dotted

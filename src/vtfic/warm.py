@@ -2,7 +2,7 @@
 (``scripts/setup-venv.sh``; ``scripts/test.sh`` adds ``--tests``).
 
 The first use of each kernel after an install or an edit of a kernel source compiles it (about a minute
-and a half on the 2-core machine, for every path below); the cache is on disk (:mod:`vtfic.kernels`).
+and a half on the 2-core machine, for every path below); the cache is on disk (`vtfic.kernels`).
 This runs the compiled paths the tools use on tiny inputs — the single-leg and six-leg fused loops, a
 batch of robots, the MuJoCo loop with its compiled measurement and the controller called from Python,
 when the extra is installed — so that the first reproduction does not pay the compile inside its own
@@ -67,7 +67,7 @@ def warm() -> None:
 
 
 def warm_tests() -> None:
-    """The compiled paths the test suite takes beyond :func:`warm`'s."""
+    """The compiled paths the test suite takes beyond `warm`'s."""
     short = _short()
     fault = [{"kind": "force-dropout", "leg": "RM", "start": 0.01, "end": 0.03}]
     for plant in ("leg", "hexapod"):
@@ -84,7 +84,7 @@ def warm_tests() -> None:
 
 
 def main(argv: list[str]) -> int:
-    """Run :func:`warm` (or :func:`warm_tests` with ``--tests``) unless the marker file, the first other
+    """Run `warm` (or `warm_tests` with ``--tests``) unless the marker file, the first other
     argument, already holds the current stamp of the kernel sources; then write the stamp there.  Returns 0."""
     tests = "--tests" in argv
     rest = [a for a in argv if a != "--tests"]

@@ -1,7 +1,7 @@
 """statsmodels ARIMA as the offline oracle for the online slope predictors (tests, benchmark).
 
 Too slow for the 1 kHz loop (a refit costs tens of ms, ``extend()`` milliseconds),
-which is why the controller predicts online (:func:`vtfic.control.compiled._predict`).
+which is why the controller predicts online (`vtfic.control.compiled._predict`).
 """
 
 from __future__ import annotations

@@ -67,7 +67,7 @@ def compute(
     velocity_limit: float = np.inf,
     stroke: tuple[float, float] | None = None,
 ) -> RunMetrics:
-    """All metrics of one run (:class:`RunMetrics`, with the fields this run has).  ``step`` = (t_step,
+    """All metrics of one run (`RunMetrics`, with the fields this run has).  ``step`` = (t_step,
     F_before, F_after) for step scenarios.
 
     ``commands_beyond_limits`` counts logged commands with |Ẋ^c| above ``velocity_limit`` [m/s]
@@ -204,7 +204,7 @@ def rounded(x: float | None, digits: int = 3) -> float | None:
     return None if x is None else round(x, digits)
 
 
-#: the layout version of ``metrics.json`` (:class:`RunMetrics`); files without one are version 1
+#: the layout version of ``metrics.json`` (`RunMetrics`); files without one are version 1
 METRICS_SCHEMA_VERSION = 1
 
 #: phase → value (a phase's name, or ``all`` for the whole run); None for an empty window
@@ -212,7 +212,7 @@ PhaseValues = dict[str, float | None]
 
 
 class SummaryFigures(Table):
-    """The leaderboard's figures of one run (:func:`summary`).  The six-leg figures are absent on one leg.
+    """The leaderboard's figures of one run (`summary`).  The six-leg figures are absent on one leg.
 
     ``dev_f_mean_N``, ``dev_f_front_N``, ``dev_f_hind_N`` [N]; ``peak_attitude_deg`` [deg];
     ``rms_heave_acc`` [m/s²]; ``liftoff_s`` [s]; ``mode_changes`` (count); ``stroke_max_m`` [m];
@@ -231,12 +231,12 @@ class SummaryFigures(Table):
     power_abs_J: float | None = None
 
     def to_json(self) -> dict:
-        """The figures this run has (those a plant does not give stay absent, as :func:`summary` left them)."""
+        """The figures this run has (those a plant does not give stay absent, as `summary` left them)."""
         return self.model_dump(exclude_unset=True)
 
 
 class MonitorCounts(Table):
-    """The body monitor's counters over one run (:func:`vtfic.control.redundancy.summary`)."""
+    """The body monitor's counters over one run (`vtfic.control.redundancy.summary`)."""
 
     #: alarms
     detections: int
@@ -244,7 +244,7 @@ class MonitorCounts(Table):
     envelope: int
     #: alarms that named a sensor
     isolated: int
-    #: residual (:data:`vtfic.control.redundancy.RESIDUALS`) → its peak [noise levels]
+    #: residual (`vtfic.control.redundancy.RESIDUALS`) → its peak [noise levels]
     peak_residuals: dict[str, float]
 
 
@@ -254,7 +254,7 @@ class RunMetrics(Table):
     A run whose controller failed holds only ``controller_failure``, ``periods_run`` and
     ``non_finite_commands``; the plant's own blocks (``loop_closure_m`` on MuJoCo, ``link``/``timing`` behind
     the wire protocol, ``can``/``timing`` on CANopen) and ``stopped``/``stopped_at_s`` are present only where
-    they apply.  :meth:`to_json` writes exactly the fields a run has, and ``schema_version``."""
+    they apply.  `to_json` writes exactly the fields a run has, and ``schema_version``."""
 
     schema_version: int = METRICS_SCHEMA_VERSION
     dev_f: dict[str, PhaseValues] = {}

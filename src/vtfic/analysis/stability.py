@@ -11,7 +11,7 @@ Lyapunov argument (22) is invalid (V̇ is indefinite); the conclusion holds in
 continuous time — every frozen gain g = 1 + 3K·x3² gives a Hurwitz matrix and
 the Popov criterion holds — and the real limit is the sampling: the discrete
 loop ``s⁺ = (Φ + g·γ·c)·s`` with the impedance discretisation (Φ, γ) of
-:mod:`vtfic.control.impedance` and F^e = c·s, c = [−k^e, −b^e, −m^e] on the
+`vtfic.control.impedance` and F^e = c·s, c = [−k^e, −b^e, −m^e] on the
 state s = (X, Ẋ, Ẍ) (deviations from equilibrium).
 """
 
@@ -94,8 +94,8 @@ def sampled_matrix(
     imp, contact, period: float, gain: float = 1.0, model: str = "P1", discretisation: str = "euler"
 ) -> np.ndarray:
     """The sampled loop's 3×3 matrix Φ + g·γ·c on s = (X, Ẋ, Ẍ) (module docstring): the impedance's (Φ, γ)
-    (:func:`vtfic.control.impedance.discrete_matrices`) at control period ``period`` [s], frozen gain ``gain``,
-    and c = [−k^e, −b^e, −m^e] [N/m, N·s/m, kg] (m^e = 0 for P2)."""
+    (`vtfic.control.impedance.discrete_matrices`) at control period ``period`` [s], frozen gain ``gain``,
+    and c = (−k^e, −b^e, −m^e) [N/m, N·s/m, kg] (m^e = 0 for P2)."""
     phi, gamma = discrete_matrices(imp, period, discretisation)
     c = np.array([-contact.k_e, -contact.b_e, -_mass(contact, model)])
     return phi + gain * np.outer(gamma, c)
@@ -160,7 +160,7 @@ def ic_loop(
     )
 
 
-#: the states :func:`force_loop` adds to :func:`ic_loop`'s five, in order, where the controller has them
+#: the states `force_loop` adds to `ic_loop`'s five, in order, where the controller has them
 LOOP_STATES = (
     "X_c",
     "V_c",
@@ -183,7 +183,7 @@ def fcac_error_bound(cp) -> float:
 
 
 def is_linear(cp) -> bool:
-    """Whether :func:`force_loop` covers the controller: FDFE off, or the ``'dob'`` form without the event
+    """Whether `force_loop` covers the controller: FDFE off, or the ``'dob'`` form without the event
     trigger (the other forms switch on the slope estimate and the trigger)."""
     fd = cp.fdfe
     return not fd.enabled or (fd.force_form == "dob" and not fd.trigger.enabled)
@@ -192,18 +192,18 @@ def is_linear(cp) -> bool:
 def force_loop(
     cp, k_e: float, b_e: float, fcac_error: float = 0.0, actuator_hz: float | None = None, substep: float = 5e-4
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(A, B, C, D) of the sampled loop of a controller (:class:`ControllerParams` ``cp``) on the single leg
-    of :func:`ic_loop` (flat ground, P2 contact k^e, b^e), linearised in contact with no limit reached.
+    """(A, B, C, D) of the sampled loop of a controller (`ControllerParams` ``cp``) on the single leg
+    of `ic_loop` (flat ground, P2 contact k^e, b^e), linearised in contact with no limit reached.
     The actuator is ideal (the single leg's), or with ``actuator_hz`` the reduced robot's: the foot
     velocity follows the command through a first-order lag, integrated on ``substep`` [s] as
-    :class:`~vtfic.plants.hexapod.HexapodPlant` does (its hip held still: the body is 6 legs' mass).
+    `HexapodPlant` does (its hip held still: the body is 6 legs' mass).
 
     Beyond IC it carries what closes a loop through the measured force: the ``'dob'`` form's terrain
     observer (δ̂, its rate and the previous force sample) and Q filter (y, ẏ), F^dis = K^d·(v̂ + τ·â) + B^d·â;
     FCAC frozen at the error ``fcac_error`` [N] (slope m·K·|e|^{m−1} for the power form, K for ``linear``;
     at e = 0 the cubic power form adds nothing); and the adaptive force tracking's Φ_F.  The other FDFE
     forms switch on through the slope estimate and the event trigger and are not linear: refused.
-    States: those of :data:`LOOP_STATES` that apply, in that order; inputs (F^d, h); output F^e."""
+    States: those of `LOOP_STATES` that apply, in that order; inputs (F^d, h); output F^e."""
     fd, T = cp.fdfe, cp.period
     dob = fd.enabled
     if not is_linear(cp):
@@ -274,14 +274,14 @@ def force_loop(
 
 
 def loop_radius(cp, k_e: float, b_e: float, fcac_error: float = 0.0, actuator_hz: float | None = None) -> float:
-    """Spectral radius of :func:`force_loop`'s A (< 1: the sampled loop is stable), without the chain's
+    """Spectral radius of `force_loop`'s A (< 1: the sampled loop is stable), without the chain's
     position X^c: nothing feeds it back (the law commands velocity), so its eigenvalue 1 says nothing."""
     A = force_loop(cp, k_e, b_e, fcac_error, actuator_hz)[0][1:, 1:]
     return float(np.max(np.abs(np.linalg.eigvals(A))))
 
 
 def preset_loops(cp, k_e: float = 5000.0, b_e: float = 4000.0) -> list[dict]:
-    """The spectral radius of a preset's whole loop (:func:`loop_radius`) on both actuators, at the nominal
+    """The spectral radius of a preset's whole loop (`loop_radius`) on both actuators, at the nominal
     ground and at k^e, b^e × 0.5 and × 2, with FCAC frozen at e = 0 and at its error saturation.  With the
     wheelbase preview the leg behind, while it takes the leg ahead's terrain, has no observer in its loop:
     those rows (``legs``: 'preview (leg behind)') are the loop without FDFE; the rest are 'own estimate'."""

@@ -1,5 +1,5 @@
-"""A claim of the paper judged (:class:`Verdict`): the typed row the reproduction stores in ``results.json``
-and the report reads back.  The claims and their rules are :mod:`vtfic.experiments.claims`; this module is
+"""A claim of the paper judged (`Verdict`): the typed row the reproduction stores in ``results.json``
+and the report reads back.  The claims and their rules are `vtfic.experiments.claims`; this module is
 below both, so the report needs no experiment to read a verdict."""
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ VERDICTS = ("holds", "partly", "does not hold")
 @dataclass(frozen=True)
 class Verdict:
     """One claim judged: its ``id``, text (``claim``), the paper's figure, ours, the ``verdict`` (one of
-    :data:`VERDICTS`), ``why``, and the results key of its ``evidence``."""
+    `VERDICTS`), ``why``, and the results key of its ``evidence``."""
 
     id: str
     claim: str
@@ -33,5 +33,5 @@ class Verdict:
 
     @classmethod
     def from_dict(cls, row: dict) -> Verdict:
-        """A stored row as a verdict (the keys of :meth:`to_dict`)."""
+        """A stored row as a verdict (the keys of `to_dict`)."""
         return cls(**{f.name: row[f.name] for f in dataclasses.fields(cls)})

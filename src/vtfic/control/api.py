@@ -3,8 +3,8 @@
 A controller is a class with four things (see ``docs/controllers.md`` for a tutorial):
 
 ``Params``
-    a parameter model, a subclass of :class:`vtfic.validation.Params` (pydantic), whose fields carry
-    their units and ranges with :func:`vtfic.validation.field`.  ``--set control.options.<field>=…``
+    a parameter model, a subclass of `vtfic.validation.Params` (pydantic), whose fields carry
+    their units and ranges with `vtfic.validation.field`.  ``--set control.options.<field>=…``
     sets them, ``vtfic sweep`` and ``vtfic tune`` search over them, and a bad value is refused with the
     field, the value, the range and the unit.
 ``level``
@@ -14,13 +14,13 @@ A controller is a class with four things (see ``docs/controllers.md`` for a tuto
     preset's chain, the one its ``Params`` field ``base`` names (a residual policy); the stack is then that
     preset's, so zero offsets run the preset exactly.
 ``init(params, plant, observation) -> state``
-    the state at the start of a run from the plant's facts (:class:`PlantFacts`) and the first
-    (checked) :class:`Observation`.  The state is anything the controller likes (a dict, an array).
+    the state at the start of a run from the plant's facts (`PlantFacts`) and the first
+    (checked) `Observation`.  The state is anything the controller likes (a dict, an array).
 ``step(params, state, observation) -> (state, output, diagnostics)``
     one control period: ``output`` is one value per leg (shape ``(n_legs,)``), ``diagnostics`` a dict of
     named per-leg arrays (or scalars), logged with the run (``diag.<name>`` in ``timeseries``).
 
-The safety layer wraps every controller, whoever wrote it (:class:`Wrapped`): the measurement checks and
+The safety layer wraps every controller, whoever wrote it (`Wrapped`): the measurement checks and
 the body monitor run before the step, so it sees checked values; the supervisor's degraded modes, the
 attitude envelope, the body terms of the shared stack and the output guard run after it.  A leg the
 supervisor has taken out of normal mode runs IC's law with the nominal target (or holds), whatever the
@@ -29,15 +29,15 @@ within the velocity, acceleration and stroke limits.  So a controller can never 
 limits, and never emits NaN.
 
 The stack's own options (``safety``, ``redundancy``, ``envelope``, ``attitude``, ``impedance``, …: the
-sections of :class:`vtfic.control.params.ControllerParams`) are set beside the controller's own fields in
+sections of `vtfic.control.params.ControllerParams`) are set beside the controller's own fields in
 ``control.options``; a controller field may not take one of their names.  At the ``"velocity"`` level the
 stack's attitude correction is off unless ``attitude.enabled`` is given: the controller owns the foot.
 
 A controller is named where a preset is named (``--controller``, ``control.controller`` in a scenario):
 ``package.module:Class``, ``path/to/file.py:Class``, the name of an entry point of the group
-``vtfic.controllers`` (:func:`find`), or a file that a loader of the group ``vtfic.controller_files``
+``vtfic.controllers`` (`find`), or a file that a loader of the group ``vtfic.controller_files``
 (keyed by the file's suffix) turns into a controller class: ``policy.onnx``, a trained policy
-(:mod:`vtfic.gym.policy`, the gym extra).
+(`vtfic.gym.policy`, the gym extra).
 """
 
 from __future__ import annotations
@@ -111,10 +111,10 @@ class PlantFacts:
 
 @dataclass(frozen=True)
 class Observation(Measurement):
-    """What a controller sees each period: the :class:`~vtfic.interfaces.Measurement` after the safety
+    """What a controller sees each period: the `Measurement` after the safety
     layer's checks (a rejected sample replaced by the last good value, a force judged wrong by the body
     monitor by its estimate), with the nominal target F^d(t) [N] and the legs' supervisor modes of the last
-    period (:data:`vtfic.interfaces.MODE_NAMES`: 0 normal, 1 IC, 2 estimated, 3 hold, 4 stop)."""
+    period (`vtfic.interfaces.MODE_NAMES`: 0 normal, 1 IC, 2 estimated, 3 hold, 4 stop)."""
 
     target_force: float = 0.0
     modes: np.ndarray | None = None
@@ -222,7 +222,7 @@ def canonical(name: str, beside: Path | None = None) -> str:
 
 def find(name: str) -> ControllerRef:
     """The controller a name gives: a preset, ``module:Class``, ``file.py:Class`` or an entry point's name;
-    a one-line :class:`ConfigError` naming ``control.controller`` otherwise."""
+    a one-line `ConfigError` naming ``control.controller`` otherwise."""
     try:
         return lookup(name)
     except ConfigError as exc:
@@ -230,7 +230,7 @@ def find(name: str) -> ControllerRef:
 
 
 def checked_name(name: str) -> str:
-    """A model validator's check of a controller name: the name as a scenario keeps it (:func:`canonical`),
+    """A model validator's check of a controller name: the name as a scenario keeps it (`canonical`),
     or a ``ValueError`` with the reason alone (the model adds the field)."""
     name = canonical(name)
     try:
@@ -241,7 +241,7 @@ def checked_name(name: str) -> str:
 
 
 def lookup(name: str) -> ControllerRef:
-    """:func:`find` with the reason alone (a scenario's validator adds the field)."""
+    """`find` with the reason alone (a scenario's validator adds the field)."""
     if name in PRESET_OPTIONS:
         return ControllerRef(name)
     suffix = _loaded_suffix(name)
@@ -316,7 +316,7 @@ def stack_preset(ref: ControllerRef, own: BaseModel | None) -> str:
 
 def option_bounds(ref: ControllerRef, key: str) -> tuple[float, float]:
     """The declared range of the option ``control.options.<key>``: a field of the controller's own
-    ``Params``, else of the stack (:class:`ControllerParams`); for ``{range: [uniform]}`` in a sweep or a
+    ``Params``, else of the stack (`ControllerParams`); for ``{range: [uniform]}`` in a sweep or a
     tune."""
     own = ref.cls.Params if not ref.builtin and key.split(".")[0] in ref.cls.Params.model_fields else None
     return field_bounds(own or ControllerParams, key, f"control.options.{key}")
@@ -331,11 +331,11 @@ def _as_leg_array(value: Any, n: int) -> np.ndarray | None:
 
 class Wrapped:
     """A controller of the API inside the safety layer, with the interface every runner drives
-    (:class:`vtfic.control.VTFICController`'s: ``reset``, ``step(m, target_force) -> Command``,
+    (`vtfic.control.VTFICController`'s: ``reset``, ``step(m, target_force) -> Command``,
     ``diagnostics`` and the counters).
 
     The stages around the controller's step are the compiled step the built-ins run
-    (:func:`vtfic.control.compiled.step_with`): its phase 1 (the checks) before the controller's step, its
+    (`vtfic.control.compiled.step_with`): its phase 1 (the checks) before the controller's step, its
     phase 2 (modes, body terms, law, guard) after it, on one robot; the step itself runs in Python."""
 
     def __init__(self, ref: ControllerRef, params: BaseModel, stack: ControllerParams, facts: PlantFacts):
@@ -422,7 +422,7 @@ class Wrapped:
     def reset(self, m: Measurement) -> None:
         """Start a run at the first measurement: reset the safety layer, check ``m`` and give the controller's
         ``init`` the plant's facts and the checked observation (its exception becomes a
-        :class:`ControllerFailure`)."""
+        `ControllerFailure`)."""
         self.inner.reset(m)
         assert self.inner.state is not None  # inner.reset(m) just above set it
         self._work = core.scratch(self.n, self.inner.state.pred_w.shape[2])

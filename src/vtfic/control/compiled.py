@@ -1,25 +1,25 @@
 """The compiled controller: one step of IC/FCAC/VTFIC (every preset and option) over explicit, typed state.
 
-:class:`ControllerState` holds every piece of the controller's state as a named
+`ControllerState` holds every piece of the controller's state as a named
 array — the impedance chain, the FDFE estimator and predictor, the attitude
 integrators, and the supervisor's last good values, counters, budgets, modes and
 logs — shaped ``(B, n_legs)`` (or ``(B,)`` for body-level values) for a batch of
-B robots.  :func:`init` builds it from a first measurement, :func:`step` is the
+B robots.  `init` builds it from a first measurement, `step` is the
 pure step ``(params, state, measurement, target) -> (state, command, diagnostics)``;
-the loops use :func:`step_into`, which advances the state in place.
+the loops use `step_into`, which advances the state in place.
 
-This is the controllers' one source: :class:`~vtfic.control.controller.VTFICController` is
-:class:`CompiledController`, and the ``numpy`` backend runs these same functions uncompiled
-(``NUMBA_DISABLE_JIT=1``, :func:`vtfic.kernels.uncompiled`).  The model constants come from
-:mod:`.fdfe`, :mod:`.impedance`, :mod:`.lqr` and :mod:`.preview`; the tests check each piece against an
+This is the controllers' one source: `VTFICController` is
+`CompiledController`, and the ``numpy`` backend runs these same functions uncompiled
+(``NUMBA_DISABLE_JIT=1``, `vtfic.kernels.uncompiled`).  The model constants come from
+`.fdfe`, `.impedance`, `.lqr` and `.preview`; the tests check each piece against an
 independent oracle (hand values, ``expm``, statsmodels, python-control, ``numpy.polyfit``).  Every batch
 row is an independent robot (its own stale counter and logs).
 
 Options are packed once into a float vector and an integer vector
-(:class:`Packed`); strings become the integer codes below.  Mode changes and
+(`Packed`); strings become the integer codes below.  Mode changes and
 guard trips are written into fixed-size logs (``EVENT_MAX`` / ``GUARD_LOG_MAX``
-per robot; the counts cover everything) and turned into dictionaries by :func:`events` and
-:func:`guard_log`.
+per robot; the counts cover everything) and turned into dictionaries by `events` and
+`guard_log`.
 """
 
 from __future__ import annotations
@@ -84,7 +84,7 @@ DIAGNOSTICS = ("theta", "theta_hat", "F_dis", "gamma", "F_df", "F_di", "contact"
 
 
 class _Derivation(NamedTuple):
-    """What several derived slots read, computed once per :func:`pack`."""
+    """What several derived slots read, computed once per `pack`."""
 
     n: int  # legs
     observer: TerrainObserver  # the terrain observer's discrete filter
@@ -115,8 +115,8 @@ def _derivation(p: ControllerParams, n: int) -> _Derivation:
 
 
 #: the kernels' parameters: every scalar option of ControllerParams by its path (``FP.FDFE_DOB_OMEGA``,
-#: ``IP.FDFE_FORCE_FORM``), then what the step needs computed from them (:mod:`.packing`; ``d`` is the
-#: :class:`_Derivation` of the parameters)
+#: ``IP.FDFE_FORCE_FORM``), then what the step needs computed from them (`.packing`; ``d`` is the
+#: `_Derivation` of the parameters)
 LAYOUT = Layout(
     "Controller",
     ControllerParams,
@@ -163,7 +163,7 @@ FCAC_ERROR = LAYOUT.codes("fcac.error")
 
 
 class Packed(NamedTuple):
-    """A :class:`ControllerParams` as the kernel reads it: floats ``f`` and integer codes ``i`` (:data:`LAYOUT`)."""
+    """A `ControllerParams` as the kernel reads it: floats ``f`` and integer codes ``i`` (`LAYOUT`)."""
 
     f: np.ndarray
     i: np.ndarray
@@ -346,7 +346,7 @@ def init(packed: Packed, m: MeasurementArrays, has_body: bool) -> ControllerStat
 
 def copy_state(s: ControllerState) -> ControllerState:
     """An independent copy of ``s``: every array copied, the body monitor's state by
-    :func:`vtfic.control.redundancy.copy`."""
+    `vtfic.control.redundancy.copy`."""
     # mypy cannot know the starred generator's length (every field but the last, rd)
     return ControllerState(*(a.copy() for a in s[:-1]), rd.copy(s.rd))  # type: ignore[call-arg, arg-type]
 
@@ -578,7 +578,7 @@ def _dob_force(f, v, a):
 @kernel
 def _preview_force(f, buf, ok, b, k, centre, w, length, T, own):
     """F^dis from the quadratic fit to leg k's terrain samples centre − w … centre + w; ``own`` where a sample
-    was not valid (:mod:`.preview`; the fit's sums are packed, :func:`.preview.fit_sums`)."""
+    was not valid (`.preview`; the fit's sums are packed, `.preview.fit_sums`)."""
     s2, mean, s4 = f[FP.PREVIEW_SUMS], f[FP.PREVIEW_SUMS + 1], f[FP.PREVIEW_SUMS + 2]
     slope, curve, valid = 0.0, 0.0, True
     for i in range(-w, w + 1):
@@ -596,7 +596,7 @@ def _preview_force(f, buf, ok, b, k, centre, w, length, T, own):
 @kernel
 def _feed(f, ip, error):
     """FCAC's Feed(e) [N] of eq. (18) for the force error e [N]: K·sign(e)·|e|^m ('power'), K·sign(e)·ln(1 + |e|)
-    ('log') or K·e ('linear'), e first saturated at ``error_saturation`` where set (:mod:`.fcac`)."""
+    ('log') or K·e ('linear'), e first saturated at ``error_saturation`` where set (`.fcac`)."""
     e = error
     if ip[IP.FCAC_SATURATED]:
         e = _clip(e, -f[FP.FCAC_ERROR_SATURATION], f[FP.FCAC_ERROR_SATURATION])
@@ -625,14 +625,14 @@ def scratch(n, p):
 
 
 def checked_inputs(work):
-    """What phase 1 of :func:`step_with` left in its work buffers (one robot): the checked forces, foot
+    """What phase 1 of `step_with` left in its work buffers (one robot): the checked forces, foot
     heights and foot velocities (n,), the body measurement (8,) and the checked speed [m/s]."""
     legs, body, flags = work[0], work[4], work[7]
     return legs[0], legs[1], legs[2], body, flags[0]
 
 
 def named_diagnostics(diag, shape):
-    """The step's diagnostics (9, B, n) by name (:data:`DIAGNOSTICS`), each shaped ``shape``."""
+    """The step's diagnostics (9, B, n) by name (`DIAGNOSTICS`), each shaped ``shape``."""
     return {k: diag[i].reshape(shape) for i, k in enumerate(DIAGNOSTICS)}
 
 
@@ -687,7 +687,7 @@ def step_into(
 
 @kernel
 def _external(b, f_d, level, ext, st_force, force, rej, ok, f_di, f_d_leg, diag):
-    """Stages 1–4 for a controller of the API (:mod:`vtfic.control.api`) whose output for robot ``b`` is
+    """Stages 1–4 for a controller of the API (`vtfic.control.api`) whose output for robot ``b`` is
     ``ext[b]``: per-leg target forces [N] (``level`` 1, tracked by the impedance law) or foot velocities
     [m/s] (``level`` 2, which replace the law).  A non-finite output marks its leg's estimate invalid, so the
     modes stage hands that leg to IC in the same period and the value never reaches the law."""
@@ -727,11 +727,11 @@ def step_with(
     ext,
     stage,
 ):
-    """:func:`step_into` with the work buffers of :func:`scratch` passed in; the stages in order.
+    """`step_into` with the work buffers of `scratch` passed in; the stages in order.
 
     ``stage`` None: a built-in's whole step, stages 1–4 its FDFE and FCAC.  ``(level, phase)``: a controller
-    of the API (:mod:`vtfic.control.api`) whose output ``ext`` (B, n) replaces stages 1–4
-    (:func:`_external`; ``level`` 1 targets, 2 foot velocities) or, ``level`` 3, is added to their target F^di
+    of the API (`vtfic.control.api`) whose output ``ext`` (B, n) replaces stages 1–4
+    (`_external`; ``level`` 1 targets, 2 foot velocities) or, ``level`` 3, is added to their target F^di
     [N] (a residual on the built-in chain), or, ``level`` 4, gives each leg's impedance ``ext[b, j]``,
     ``ext[b, n + j]``, ``ext[b, 2n + j]`` = (M^d, B^d, K^d) for the law in its 'euler' form (a variable
     impedance; ``ext`` (B, 3n)); ``phase`` 0 runs every stage, 1 only stage
@@ -1385,7 +1385,7 @@ def _per_robot(v):
 
 
 def load_measurement(m, out: MeasurementArrays) -> bool:
-    """Copy a :class:`~vtfic.interfaces.Measurement` into kernel arrays (legs broadcast to ``(B, n)``, robot
+    """Copy a `Measurement` into kernel arrays (legs broadcast to ``(B, n)``, robot
     values to ``(B,)``); returns whether it has a body.  A rate the plant does not report (None) reads as
     0, as in the reference."""
     out.force[...] = m.force
@@ -1413,14 +1413,14 @@ def load_measurement(m, out: MeasurementArrays) -> bool:
 
 
 def measurement_arrays(m, batch: int, n: int) -> tuple[MeasurementArrays, bool]:
-    """A :class:`~vtfic.interfaces.Measurement` as new kernel arrays; and whether it has a body."""
+    """A `Measurement` as new kernel arrays; and whether it has a body."""
     out = measurement_buffers(batch, n)
     return out, load_measurement(m, out)
 
 
 class SlopePredictor:
     """The slope predictor (8) of ``n`` legs on its own: ``update(θ_t)`` [rad] returns θ̂_{t+1} [rad], by the
-    step's own :func:`_predict` called from Python (the oracle tests against statsmodels, the benchmark)."""
+    step's own `_predict` called from Python (the oracle tests against statsmodels, the benchmark)."""
 
     def __init__(self, p: PredictorParams, n: int = 1):
         self.n = n
@@ -1469,7 +1469,7 @@ class SlopePredictor:
 
 
 class CompiledController:
-    """Every built-in controller on the kernels of this module (:class:`~vtfic.control.controller.VTFICController`
+    """Every built-in controller on the kernels of this module (`VTFICController`
     is this class with default leg names): ``reset(m)``, ``step(m, target_force) -> Command``, the counters,
     ``snapshot``/``restore``; ``shape`` (n_legs,) or (batch, n_legs)."""
 
@@ -1488,14 +1488,14 @@ class CompiledController:
         self._step_into = None  # step_into's entry point for these buffers' types (kernels.entry_point)
 
     def reset(self, m) -> None:
-        """Start a run from the first measurement ``m``: the state of :func:`init`, the diagnostics at zero."""
+        """Start a run from the first measurement ``m``: the state of `init`, the diagnostics at zero."""
         has_body = load_measurement(m, self._in)
         self.state = init(self.packed, self._in, has_body)
         self.diagnostics = {k: np.zeros(self.shape) for k in DIAGNOSTICS}
 
     def step(self, m, target_force=None):
         """One control period on the measurement ``m`` for the nominal target F^d(t) ``target_force`` [N]
-        (default ``params.target_force``): the state advances in place (:func:`step_into`) and ``diagnostics``
+        (default ``params.target_force``): the state advances in place (`step_into`) and ``diagnostics``
         holds the period's named diagnostics; returns the command (foot velocity [m/s], position [m],
         acceleration [m/s²], each of ``shape``; ``stop`` if any robot stops)."""
         if self.needs_slope and m.terrain_slope is None:
@@ -1527,31 +1527,31 @@ class CompiledController:
 
     @property
     def guard_trips(self) -> dict[str, int]:
-        """The guard's trips by kind (:data:`GUARD_KINDS`), summed over the batch."""
+        """The guard's trips by kind (`GUARD_KINDS`), summed over the batch."""
         # self.state: set by reset()
         return {k: int(cast(ControllerState, self.state).guard_trips[:, i].sum()) for i, k in enumerate(GUARD_KINDS)}
 
     @property
     def mode_changes(self) -> list[dict]:
-        """The logged mode changes (:func:`events`) of every robot, one robot after another."""
+        """The logged mode changes (`events`) of every robot, one robot after another."""
         # self.state: set by reset()
         return [e for b in range(self.batch) for e in events(cast(ControllerState, self.state), b, self.leg_names)]
 
     @property
     def monitor(self) -> dict:
-        """The body monitor's counters and peak residuals (:func:`vtfic.control.redundancy.summary`)."""
+        """The body monitor's counters and peak residuals (`vtfic.control.redundancy.summary`)."""
         return rd.summary(cast(ControllerState, self.state).rd)  # set by reset()
 
     @property
     def guard_log(self) -> list[dict]:
-        """The logged guard trips (:func:`guard_log`) of every robot, one robot after another."""
+        """The logged guard trips (`guard_log`) of every robot, one robot after another."""
         # self.state: set by reset()
         return [e for b in range(self.batch) for e in guard_log(cast(ControllerState, self.state), b, self.leg_names)]
 
     def snapshot(self) -> ControllerState:
-        """A copy of the state, for :meth:`restore`."""
+        """A copy of the state, for `restore`."""
         return copy_state(cast(ControllerState, self.state))  # set by reset()
 
     def restore(self, snap: ControllerState) -> None:
-        """Go back to a :meth:`snapshot` (a copy of it: the snapshot stays reusable)."""
+        """Go back to a `snapshot` (a copy of it: the snapshot stays reusable)."""
         self.state = copy_state(snap)

@@ -1,9 +1,9 @@
 """The composed VTFIC-family controller: checks → FDFE → FCAC → impedance law (eq. 17) → guard.
 
 ``VTFICController(params, shape)`` runs every built-in preset (IC, FCAC and every VTFIC variant, chosen
-by :class:`ControllerParams`) on one source, the kernels of :mod:`vtfic.control.compiled`.  ``shape``
+by `ControllerParams`) on one source, the kernels of `vtfic.control.compiled`.  ``shape``
 is ``(n_legs,)`` or ``(batch, n_legs)``.  ``reset(measurement)`` starts it from a measurement;
-``step(measurement, target_force)`` returns a :class:`Command` whose arrays are fresh each period (a
+``step(measurement, target_force)`` returns a `Command` whose arrays are fresh each period (a
 caller may keep them).  ``snapshot()``/``restore()`` copy the state.  ``diagnostics`` holds θ, θ̂,
 F^dis, Γ, F^df, F^di, q^f, the mode and the rejected-sample flags of the last step.
 
@@ -19,7 +19,7 @@ law sees it without an extra period of delay):
 1. contact q^f (6); slope θ_t from the chosen source (4)/(7), gated by q^f;
 2. θ̂_{t+1} from the predictor (8);
 3. F^dis (9)–(15) or the 'ff'/'dob' form (with ``fdfe.preview``, a leg behind another on its track
-   fits it from that leg's terrain estimate instead: :mod:`.preview`); gated by q^f; event trigger Γ (16);
+   fits it from that leg's terrain estimate instead: `.preview`); gated by q^f; event trigger Γ (16);
 4. F^df = F^d ∓ Γ·F^dis; F^di = F^df + Feed(e) (18);
 5. degraded modes: a leg in ``ic`` uses F^di = F^d, a leg in ``hold`` (or the robot in ``stop``)
    holds its position; a leg handed from VTFIC's law to IC's starts IC's law at rest;
@@ -42,8 +42,8 @@ def default_leg_names(n: int) -> tuple[str, ...]:
 
 
 class VTFICController(CompiledController):
-    """IC, FCAC and every VTFIC variant, chosen by :class:`ControllerParams`; ``shape`` ``(n_legs,)`` or
-    ``(batch, n_legs)``, ``leg_names`` the legs' names (default :func:`default_leg_names`)."""
+    """IC, FCAC and every VTFIC variant, chosen by `ControllerParams`; ``shape`` ``(n_legs,)`` or
+    ``(batch, n_legs)``, ``leg_names`` the legs' names (default `default_leg_names`)."""
 
     def __init__(
         self, params: ControllerParams, shape: tuple[int, ...] = (1,), leg_names: tuple[str, ...] | None = None

@@ -2,7 +2,7 @@
 
 The impact model's coefficient (9)–(11) and the terrain observer's discrete filter, computed once per
 parameter set; the per-period arithmetic (slope, predictor, F^dis, trigger) is the compiled step's
-(:mod:`vtfic.control.compiled`), and :mod:`vtfic.analysis.stability` reads the same constants.
+(`vtfic.control.compiled`), and `vtfic.analysis.stability` reads the same constants.
 Equation numbers refer to the paper; the corrections are derived in ``docs/controller.md``.
 """
 

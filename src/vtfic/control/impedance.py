@@ -26,7 +26,7 @@ from .params import ImpedanceParams
 def expm(a: np.ndarray) -> np.ndarray:
     """Matrix exponential of a small square matrix (scaling and squaring, Taylor order 18).
 
-    numpy-only so that :mod:`vtfic.control` needs no SciPy; checked against
+    numpy-only so that `vtfic.control` needs no SciPy; checked against
     ``scipy.linalg.expm`` in the tests.
     """
     a = np.asarray(a, dtype=float)

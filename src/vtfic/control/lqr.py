@@ -5,7 +5,7 @@ target shifts give (``AttitudeParams``: ΔF_i = −M_β·x_i/Σx² − M_α·y_i
 I·q̈ = −u + k_tip·q (u acts against q: a positive F_z is taken off the targets).  The force loops are taken
 as ideal.  With state x = [q, q̇, ∫q] sampled at T (zero-order hold on u; ∫q summed as the controller
 sums it, ∫⁺ = ∫ + T·q), the law u = K·x with K from the discrete algebraic Riccati equation minimises
-Σ xᵀQx + uᵀRu, Q and R from Bryson's rule (:class:`~vtfic.control.params.BodyLQRParams`).
+Σ xᵀQx + uᵀRu, Q and R from Bryson's rule (`BodyLQRParams`).
 
 With R = r·I on the six leg forces the six-input problem separates: the optimal ΔF is the minimum-norm
 allocation of the modal wrench, which is the least-squares allocation the controller already applies,
@@ -47,7 +47,7 @@ def mode_weights(p: BodyLQRParams, mode: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def mode_models(p: BodyLQRParams, period: float) -> list[tuple[np.ndarray, np.ndarray]]:
-    """The discrete (A, B) of heave, pitch and roll (:func:`mode_model`) at the period [s]: heave on the body
+    """The discrete (A, B) of heave, pitch and roll (`mode_model`) at the period [s]: heave on the body
     mass [kg] with no tipping stiffness, pitch and roll on their inertias [kg·m²], each with the tipping
     stiffness m·g·h [N·m/rad] of the centre of mass at ``com_height`` [m] above the contacts."""
     tip = p.mass * GRAVITY * p.com_height

@@ -8,14 +8,14 @@ arrays far better than over objects.  Nothing here is numbered by hand:
   None) in the float vector; an int, a bool or a ``Literal`` (its index among the Literal's values) in
   the integer vector.  A new option in the model is packed without a line here;
 * what a kernel needs computed from the options (a discretised matrix, the legs' positions) is a named
-  :class:`Derived` slot of a given size, beside the leaves;
-* the slots' offsets are an :class:`enum.IntEnum` (``F.FDFE_TRIGGER_DELTA_F_MAX``), which numba reads as a
+  `Derived` slot of a given size, beside the leaves;
+* the slots' offsets are an `enum.IntEnum` (``F.FDFE_TRIGGER_DELTA_F_MAX``), which numba reads as a
   compile-time constant, so ``f[F.NAME]`` costs what ``f[17]`` does;
-* each ``Literal`` leaf also gets an IntEnum of its codes (:meth:`Layout.codes`:
+* each ``Literal`` leaf also gets an IntEnum of its codes (`Layout.codes`:
   ``FORM.DOB == 3``), so the kernels compare against a name, never a bare number.
 
 Because the offsets are baked into the compiled kernels, the modules that define a layout's models are in
-:data:`vtfic.kernels.SOURCES`: editing them recompiles every kernel.
+`vtfic.kernels.SOURCES`: editing them recompiles every kernel.
 """
 
 from __future__ import annotations
@@ -90,7 +90,7 @@ class Layout:
 
     ``skip``: sections (dotted paths) whose leaves are not packed; ``sections``: if given, only the leaves
     under these are (``()``: none, the derived slots alone).  ``F`` and ``I`` are the IntEnums of the two
-    vectors' offsets; :meth:`pack` fills them."""
+    vectors' offsets; `pack` fills them."""
 
     def __init__(
         self,

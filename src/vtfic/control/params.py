@@ -160,7 +160,7 @@ class DobParams(Params):
 
 
 class PreviewParams(Params):
-    """Wheelbase preview (the ``lqr-preview`` preset; :mod:`vtfic.control.preview`): a leg with a leg ahead on
+    """Wheelbase preview (the ``lqr-preview`` preset; `vtfic.control.preview`): a leg with a leg ahead on
     its track takes the terrain that leg's observer has seen (X̂^e), delayed by their x offset at the measured
     speed less a lead, and differentiates it by a zero-phase quadratic fit over a window of the past.
 
@@ -286,7 +286,7 @@ class GeometryParams(Params):
 
 class BodyLQRParams(Params):
     """Full-body LQR with integral action for the force-level body terms (the ``lqr-preview`` preset;
-    :mod:`vtfic.control.lqr`).
+    `vtfic.control.lqr`).
 
     Each body mode — heave z, pitch β, roll α — is a mass (or inertia) driven by the wrench the six target
     shifts give, I·q̈ = u + k_tip·q, with state [q, q̇, ∫q], sampled at the control period (zero-order hold
@@ -484,7 +484,7 @@ class RedundancyParams(Params):
     each; the IMU's angles against its own integrated rates give two more.  An
     alarm is isolated to the leg whose signature (1, x_i, y_i) fits the residual
     best and clearly better than the next (``isolation_ratio``), or to the IMU.
-    Details and the derivation: ``docs/redundancy.md``; code: :mod:`vtfic.control.redundancy`.
+    Details and the derivation: ``docs/redundancy.md``; code: `vtfic.control.redundancy`.
 
     The noise levels are the peak residuals of fault-free motion on a plant, not a
     per-scenario tuning: a scenario sets them, and the filter, from its plant kind
@@ -594,7 +594,7 @@ class EnvelopeParams(Params):
 
 
 class ControllerParams(Params):
-    """Everything a VTFIC-family controller needs.  Presets live in :mod:`vtfic.control.presets`."""
+    """Everything a VTFIC-family controller needs.  Presets live in `vtfic.control.presets`."""
 
     target_force: float = field(600.0, unit="N", gt=0, doc="nominal target F^d")
     period: float = field(1e-3, unit="s", gt=0, le=0.1, doc="control period T")

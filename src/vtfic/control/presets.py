@@ -1,5 +1,5 @@
-"""Named controller presets, each a documented set of options over :class:`ControllerParams` (a
-:class:`Preset`: data, which may extend another preset, its ``base``).
+"""Named controller presets, each a documented set of options over `ControllerParams` (a
+`Preset`: data, which may extend another preset, its ``base``).
 
 ``ic``           plain impedance control: FDFE and FCAC off.
 ``fcac``         IC plus the power feed-forward (18) only.
@@ -9,8 +9,8 @@
                  the body wrench allocated to the six targets by least squares and tracked by per-leg
                  IC, beside the attitude controller's height and attitude PI (docs/controller.md).
 ``lqr-preview``  baseline (issue 11): ``recommended``'s leg chain, the body's force-level terms from a full-body
-                 LQR with integral action (:mod:`.lqr`), and wheelbase preview: RH and LH take the terrain RF
-                 and LF saw, delayed by l/v0 less a lead, differentiated by a zero-phase fit (:mod:`.preview`).
+                 LQR with integral action (`.lqr`), and wheelbase preview: RH and LH take the terrain RF
+                 and LF saw, delayed by l/v0 less a lead, differentiated by a zero-phase fit (`.preview`).
 ``vtfic-paper``  the paper as printed, only made finite: slope of the foot's own
                  path (7), v_hit0 = v0/sinθ (guarded), the m^e·g·cosθ feed-through
                  of (10), the printed force form (15)/(17) with K^d·Ẋ^a, an
@@ -53,7 +53,7 @@ from .params import ControllerParams
 
 @dataclass(frozen=True)
 class Preset:
-    """A named set of options over :class:`ControllerParams`: data, not code.  ``base``: the preset whose
+    """A named set of options over `ControllerParams`: data, not code.  ``base``: the preset whose
     options these extend (merged under them), so a preset built on another never copies its options."""
 
     summary: str
@@ -155,7 +155,7 @@ PRESET_SUMMARY: dict[str, str] = {name: p.summary for name, p in PRESETS.items()
 
 
 def preset(name: str, **overrides: Any) -> ControllerParams:
-    """The :class:`ControllerParams` of a named preset, with nested ``overrides`` applied."""
+    """The `ControllerParams` of a named preset, with nested ``overrides`` applied."""
     if name not in PRESET_OPTIONS:
         raise ConfigError(f"controller preset = {name!r}: must be one of {', '.join(PRESET_OPTIONS)}")
     return validated(ControllerParams, merge(merge(ControllerParams().model_dump(), PRESET_OPTIONS[name]), overrides))

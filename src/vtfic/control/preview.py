@@ -15,7 +15,7 @@ the leg's own causal Q filter cannot do.  On MuJoCo the force signal carries eac
 The leg keeps its own F^dis when a sample of its window was not valid, when v0 < ``min_speed``, or when
 the window does not fit in the buffer's past (d − w < 1 or d + w ≥ L).  This module gives the layout
 (legs ahead, buffer length, window, the fit's sums); the compiled step does the per-period work
-(:func:`vtfic.control.compiled._preview_force`).
+(`vtfic.control.compiled._preview_force`).
 """
 
 from __future__ import annotations

@@ -70,8 +70,8 @@ wheel does not tilt the estimate at once.  The gyro's rates are kept: the fault
 the IMU residual finds is in the angles.
 
 The monitor is one kernel, which the controller's step calls inside its loop
-(:mod:`vtfic.control.compiled`).  Its parameters travel as one float vector
-(:func:`pack`).
+(`vtfic.control.compiled`).  Its parameters travel as one float vector
+(`pack`).
 """
 
 from __future__ import annotations
@@ -89,14 +89,14 @@ from .params import ControllerParams
 #: the filters start from the first sample, whose body accelerations they cannot know: nothing is judged for
 #: this many filter time constants
 WARMUP_TIME_CONSTANTS = 5.0
-#: the residuals, in the order of :attr:`MonitorState.res` (normalised by their noise levels)
+#: the residuals, in the order of `MonitorState.res` (normalised by their noise levels)
 RESIDUALS = ("heave", "pitch", "roll", "imu_pitch", "imu_roll")
 #: what isolation can name besides a leg
 ACCELEROMETER = -2
 NOBODY = -1
 
 
-#: the monitor's parameters as the kernel reads them (:mod:`.packing`: named slots, generated offsets;
+#: the monitor's parameters as the kernel reads them (`.packing`: named slots, generated offsets;
 #: ``ctx`` is the number of legs, and the monitor is off unless six)
 LAYOUT = Layout(
     "Monitor",
@@ -314,7 +314,7 @@ def monitor(rp, s, b, force, rel, vel, body, usable, lost, est):
 
 @kernel
 def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
-    """Steps 1–6 of the module docstring (:func:`monitor`'s arguments)."""
+    """Steps 1–6 of the module docstring (`monitor`'s arguments)."""
     n = force.shape[0]
     for j in range(n):
         est[j] = force[j]

@@ -1,14 +1,14 @@
-"""The paper's claims C1–C11 as data: each a registered :class:`Claim` whose rule judges the reproduction's
-numbers and returns a :class:`Verdict`.
+"""The paper's claims C1–C11 as data: each a registered `Claim` whose rule judges the reproduction's
+numbers and returns a `Verdict`.
 
 A claim names its text, the paper's figure and the results key of the experiment that holds its evidence
 (the report links the claim there); its rule, the function registered under it below, reads only that
 experiment's results and returns what we measured, the verdict and why, so a verdict can be checked
 against the numbers in ``results.json``.  Claims are judged on the six-leg plant with the project's default
 repair ``vtfic`` (``vtfic-paper`` is the literal reading, which fails).  Verdicts: ``holds``, ``partly``,
-``does not hold``.  ``results.json`` stores each verdict as :meth:`Verdict.to_dict`
-(:class:`~vtfic.analysis.tables.reproduction.Reproduction`'s ``claims``); the report reads them back as
-:class:`~vtfic.analysis.verdict.Verdict` objects.
+``does not hold``.  ``results.json`` stores each verdict as `Verdict.to_dict`
+(`Reproduction`'s ``claims``); the report reads them back as
+`Verdict` objects.
 """
 
 from __future__ import annotations
@@ -56,7 +56,7 @@ class Claim:
         return Verdict(self.id, self.text, self.paper, ours, verdict, why, self.evidence)
 
 
-#: every claim, C1 → C11, registered by :func:`claim`
+#: every claim, C1 → C11, registered by `claim`
 CLAIMS: dict[str, Claim] = {}
 
 
@@ -326,7 +326,7 @@ def _stability(st: StabilityTable) -> Judgement:
     at the paper's period; partly if Popov holds but sampling bounds K (global in continuous time, not at
     T = 1 ms), with the paper's K under every bound; does not hold if Popov fails or the paper's K is
     beyond a bound.  The Lyapunov argument itself (22) is invalid, V̇ being indefinite
-    (:mod:`vtfic.analysis.stability`); the verdict judges the conclusion."""
+    (`vtfic.analysis.stability`); the verdict judges the conclusion."""
     popov = all(m.holds for m in st.popov.values())
     bounds = {
         r.model: r.K_max

@@ -51,7 +51,7 @@ ROBOT_WIDE = ("imu-bias", "imu-drift", "imu-nan", "packet-loss", "packet-delay",
 
 def fault_case(kind: str, start: float, duration: float = WINDOW, leg: str = "RM", **params) -> dict:
     """One entry of a scenario's ``faults:``: ``kind`` from ``start`` [s] for ``duration`` [s], on ``leg`` unless
-    the kind is robot-wide (:data:`ROBOT_WIDE`), with ``params``; a packet loss defaults to ``rate`` 0.2."""
+    the kind is robot-wide (`ROBOT_WIDE`), with ``params``; a packet loss defaults to ``rate`` 0.2."""
     f = {"kind": kind, "start": start, "end": start + duration, **params}
     if kind not in ROBOT_WIDE:
         f["leg"] = leg

@@ -38,7 +38,7 @@ NO_ATTITUDE = ("ic", "vtfic", "vtfic-ff")
 
 
 def _summary(run, legs=("RM",)) -> RunSummary:
-    """One run's :class:`RunSummary`, its per-leg figures for ``legs``."""
+    """One run's `RunSummary`, its per-leg figures for ``legs``."""
     m = run.metrics
     return RunSummary(
         dev_roll_deg=m.dev_roll_deg,

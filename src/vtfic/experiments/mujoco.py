@@ -180,7 +180,7 @@ def realtime_factors(duration: float = 1.0, repeats: int = 3) -> dict:
     Median over ``repeats``, the leg models interleaved within each repeat (the machine is shared and noisy).
     The closed loop's time excludes the plant's settling (a reset of the same model, timed apart and
     subtracted).  Leg model → {"mujoco_step", "plant", "closed_loop_ic", "closed_loop_vtfic"} (the fields of
-    :class:`~vtfic.analysis.tables.mujoco.RealtimeFactor`; ``vtfic bench`` reads them too)."""
+    `RealtimeFactor`; ``vtfic bench`` reads them too)."""
     from ..mujoco.engine import mujoco
 
     n = int(round(duration / 1e-3))
@@ -326,7 +326,7 @@ def clip(path, name: str = "single-slope", preset: str = "vtfic") -> Clip | Clip
 
 def backend(fast: bool = False, progress=None, workers: int | None = None) -> tuple[MujocoBackend, dict[str, bytes]]:
     """The MuJoCo backend's own figures: servo frequency responses, cross-check, leg models, real-time factors
-    (no clip: :func:`clip` renders it apart)."""
+    (no clip: `clip` renders it apart)."""
     freqs = BANDWIDTH_FREQS[::2] if fast else BANDWIDTH_FREQS
     configs = [("tendon", "pd", freqs), ("closed", "pd", freqs), ("tendon", "adrc", freqs), ("closed", "adrc", freqs)]
     if progress:

@@ -1,13 +1,13 @@
 """The redundancy experiment (``vtfic experiment redundancy``): the body monitor's calibration, its fault
 cases and its false-detection sweep, on one six-leg plant.
 
-* :func:`calibrate` — the noise levels of the five residuals: their peaks over the fault-free
-  calibration runs (:data:`CALIBRATION`), with the floors of :data:`FLOORS`.  These are what
+* `calibrate` — the noise levels of the five residuals: their peaks over the fault-free
+  calibration runs (`CALIBRATION`), with the floors of `FLOORS`.  These are what
   ``vtfic.sim.scenario.REDUNDANCY`` holds; ``tests/test_redundancy.py`` re-measures them.
-* :func:`fault_cases` — RM's force sensor dead from 0.3 s, a 200 N bias on each leg, a 500 N/s drift on
+* `fault_cases` — RM's force sensor dead from 0.3 s, a 200 N bias on each leg, a 500 N/s drift on
   RM, a 2° IMU roll bias and a 0.6 m/s² accelerometer bias (≈ 220 N of weight), all on the single slope
   at 1 m/s with ``vtfic``: when the fault is detected, what is named, and what it costs the other legs.
-* :func:`false_detections` — every fault-free run of a set of presets over the built-in six-leg
+* `false_detections` — every fault-free run of a set of presets over the built-in six-leg
   scenarios at 0.5–2 m/s and ISO 8608 roads A–E with five seeds: alarms, envelope activations, the
   largest residual [noise levels] and the peak attitude.
 
@@ -76,7 +76,7 @@ def _unit_noise(plant: str) -> dict:
 
 
 def calibrate(plant: str = "hexapod", workers: int | None = None, progress: Progress = None) -> NoiseLevels:
-    """The noise levels (:data:`NOISE_KEYS`) from the calibration runs: peak residual, floored, two digits up."""
+    """The noise levels (`NOISE_KEYS`) from the calibration runs: peak residual, floored, two digits up."""
     specs = [
         scenario(name).replace({**_unit_noise(plant), "speed": v, "control.preset": preset, **edits})
         for name, edits in CALIBRATION
@@ -127,7 +127,7 @@ def fault_cases(
     plant: str = "hexapod", workers: int | None = None, progress: Progress = None
 ) -> dict[str, MonitorFaultRow | MonitorRow]:
     """Detection latency, isolation and effect of the issue's fault cases (see the module docstring), by case
-    name; the ``baseline`` (no fault) is a plain :class:`MonitorRow`."""
+    name; the ``baseline`` (no fault) is a plain `MonitorRow`."""
     cases: dict[str, tuple[list, str, tuple]] = {"baseline": ([], "", ())}
     end = 10.0
     cases["RM force sensor dead"] = (

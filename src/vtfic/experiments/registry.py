@@ -88,8 +88,8 @@ STABILITY_PERIODS = (1e-3, 2e-3, 5e-3, 7e-3, 10e-3)
 
 
 def stability_results(error: float = 600.0, power: float = 3.0) -> StabilityTable:
-    """:func:`vtfic.analysis.stability.analysis_table` for the default impedance and contact parameters at
-    :data:`STABILITY_PERIODS` [s] and gain 1, K_max at FCAC error ``error`` [N] and power ``power``."""
+    """`vtfic.analysis.stability.analysis_table` for the default impedance and contact parameters at
+    `STABILITY_PERIODS` [s] and gain 1, K_max at FCAC error ``error`` [N] and power ``power``."""
     return stability.analysis_table(ImpedanceParams(), ContactModelParams(), STABILITY_PERIODS, (1.0,), error, power)
 
 

@@ -1,7 +1,7 @@
 """Single-leg experiments of the paper: FCAC comparison (C8), slope table (C1–C3), literal failure.
 
 Each function runs its simulations and returns ``(results, figures)``: its typed table
-(:mod:`vtfic.analysis.tables.single_leg`) and {file name → PNG bytes}.  ``fast=True`` shrinks the sweep
+(`vtfic.analysis.tables.single_leg`) and {file name → PNG bytes}.  ``fast=True`` shrinks the sweep
 for CI (fewer speeds and K values), never the physics.
 """
 
@@ -132,7 +132,7 @@ def fcac_comparison(
 
 
 def _leg_metrics(m: RunMetrics) -> dict:
-    """RM's figures of a run's metrics ``m``: the fields of :class:`LegMetrics`."""
+    """RM's figures of a run's metrics ``m``: the fields of `LegMetrics`."""
     return {
         "dev_f": m.dev_f["RM"],
         "suspension_s": m.suspension_s["RM"],

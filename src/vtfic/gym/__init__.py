@@ -7,9 +7,9 @@ Importing this package registers, in the ``vtfic/`` namespace:
 * ``vtfic/Leg-v0``: the single leg.
 
 ``gymnasium.make("vtfic/Hexapod-v0", action="target", base="recommended")`` gives one robot
-(:class:`VtficEnv`); ``gymnasium.make_vec("vtfic/Hexapod-v0", num_envs=1024,
-vectorization_mode="vector_entry_point")`` the native vector environment (:class:`VtficVectorEnv`).  The
-options are :class:`EnvConfig`'s.  Without the import, ``gymnasium.make("vtfic.gym:vtfic/Hexapod-v0")``
+(`VtficEnv`); ``gymnasium.make_vec("vtfic/Hexapod-v0", num_envs=1024,
+vectorization_mode="vector_entry_point")`` the native vector environment (`VtficVectorEnv`).  The
+options are `EnvConfig`'s.  Without the import, ``gymnasium.make("vtfic.gym:vtfic/Hexapod-v0")``
 imports it first (Gymnasium's ``module:id`` form).
 """
 

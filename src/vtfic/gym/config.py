@@ -1,15 +1,15 @@
-"""What a vtfic environment is made of: its options (:class:`EnvConfig`), the scenario each episode runs
-(:func:`draw_scenario`), its spaces, observation and reward (``docs/gym.md``).
+"""What a vtfic environment is made of: its options (`EnvConfig`), the scenario each episode runs
+(`draw_scenario`), its spaces, observation and reward (``docs/gym.md``).
 
 Everything here works on batches, shape ``(B, …)``: the single environment is a batch of one, so the single
 and the vector environment compute their observations and rewards with the same code.
 
-**Actions** (per leg, the controller API's levels, :mod:`vtfic.control.api`):
+**Actions** (per leg, the controller API's levels, `vtfic.control.api`):
 
 * ``"target"``: offsets [N] on the target force F^di of the ``base`` preset's chain, within
   ``±max_offset`` (a residual policy; zero offsets run the preset exactly);
 * ``"impedance"``: per-leg impedance parameters, ``[M^d × n, B^d × n, K^d × n]`` of the law (17) in its
-  printed 'euler' form, within :data:`IMPEDANCE_RANGE` of the base preset's (a variable impedance, as
+  printed 'euler' form, within `IMPEDANCE_RANGE` of the base preset's (a variable impedance, as
   robosuite's ``variable``; the base preset's values run it exactly).  Only the law takes them: FDFE's
   disturbance force (eq. 11) keeps the base's B^d and K^d, the impedance the chain was designed for;
 * ``"velocity"``: foot velocity commands Ẋ^c [m/s] (Z up) within the guard's velocity limit, which replace
@@ -115,7 +115,7 @@ class EnvConfig(Params):
 
     def model_post_init(self, _context: Any) -> None:
         """Check what the field types do not: ``base`` must be one of ``PRESET_OPTIONS`` and each ``ahead`` distance
-        within [0, 5] [m]; a :class:`ConfigError` otherwise."""
+        within 0–5 m; a `ConfigError` otherwise."""
         if self.base not in PRESET_OPTIONS:
             raise ConfigError(f"base = {self.base!r}: must be one of {', '.join(PRESET_OPTIONS)}")
         if any(not (0.0 <= d <= 5.0) for d in self.ahead):
@@ -193,7 +193,7 @@ class Layout:
         self.bounds = (self.action_space.low.astype(float), self.action_space.high.astype(float))
 
     def outcome_parameters(self) -> np.ndarray:
-        """The scales, weights and limits of the compiled outcome (:func:`vtfic.sim.compiled.outcome`, which
+        """The scales, weights and limits of the compiled outcome (`vtfic.sim.compiled.outcome`, which
         computes the observation, reward and end this module's docstring defines)."""
         op = np.zeros(sim_kernels.OP_SIZE)
         w = self.cfg.reward
@@ -231,7 +231,7 @@ class Layout:
         return op
 
     def observation(self, rb) -> Any:
-        """The batch's observations from an engine ``rb`` (:mod:`vtfic.gym.robots`) after its step: its
+        """The batch's observations from an engine ``rb`` (`vtfic.gym.robots`) after its step: its
         compiled rows, with the privileged view beside them where asked for (copies: the buffers are reused)."""
         policy = rb.obs.copy()
         if not self.cfg.privileged:

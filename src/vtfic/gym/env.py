@@ -1,8 +1,8 @@
-"""vtfic's Gymnasium environments: :class:`VtficEnv` (one robot) and :class:`VtficVectorEnv` (N reduced robots
+"""vtfic's Gymnasium environments: `VtficEnv` (one robot) and `VtficVectorEnv` (N reduced robots
 in one compiled call per step), over the same plants, scenarios and safety layer as ``vtfic run``.
 
 Registered as ``vtfic/Hexapod-v0`` (six legs: ``plant="hexapod"`` or ``"mujoco"``) and ``vtfic/Leg-v0``
-(the single leg); the options are :class:`vtfic.gym.config.EnvConfig`'s, the spaces, observation and reward
+(the single leg); the options are `vtfic.gym.config.EnvConfig`'s, the spaces, observation and reward
 its module's (``docs/gym.md``).
 """
 
@@ -69,9 +69,9 @@ class _Common:
 
 class VtficEnv(_Common, gym.Env):
     """One robot (module docstring).  Reduced fault-free robots step compiled; MuJoCo, faults and the numpy
-    backend step through the plant in Python (:class:`vtfic.gym.robots.PlantLoop`).
+    backend step through the plant in Python (`vtfic.gym.robots.PlantLoop`).
 
-    ``info`` each step: ``time`` [s], ``modes`` (per leg, :data:`vtfic.interfaces.MODE_NAMES`), the guard's
+    ``info`` each step: ``time`` [s], ``modes`` (per leg, `vtfic.interfaces.MODE_NAMES`), the guard's
     trips by kind (``guard_trips``: non-finite, velocity, acceleration, stroke), ``mode_changes``,
     ``non_finite_commands`` and ``rejected_samples`` (counts since reset); with ``record=True``, the last
     step's ``metrics`` are ``vtfic run``'s for the episode (its last step then runs only the scenario's
@@ -114,7 +114,7 @@ class VtficEnv(_Common, gym.Env):
     def step(self, action):
         """Run ``periods_per_step`` control periods with ``action`` (per leg, clipped to the action box; with
         ``record=True`` no further than the run's last row) and return ``(observation, reward, terminated, truncated,
-        info)``, the reward averaged over the step's periods.  A :class:`RuntimeError` before :meth:`reset`."""
+        info)``, the reward averaged over the step's periods.  A `RuntimeError` before `reset`."""
         if self.engine is None:
             raise RuntimeError("call reset() before step()")
         engine = self.engine
@@ -143,10 +143,10 @@ class VtficEnv(_Common, gym.Env):
 class VtficVectorEnv(_Common, VectorEnv):
     """N reduced robots stepping in one compiled call (on ``threads`` threads; default: one per 64 robots, at
     most the machine's cores), each with its own drawn scenario.  Sub-environment i is seeded ``seed + i``
-    (SyncVectorEnv's convention), so N :class:`VtficEnv` reset with those seeds run the same robots.
+    (SyncVectorEnv's convention), so N `VtficEnv` reset with those seeds run the same robots.
 
     ``autoreset_mode`` (declared in ``metadata``): ``NEXT_STEP`` (default, as
-    :class:`gymnasium.vector.SyncVectorEnv`): the step after an episode's end resets that robot and returns
+    `gymnasium.vector.SyncVectorEnv`): the step after an episode's end resets that robot and returns
     its first observation with reward 0; ``SAME_STEP``: the step that ends an episode returns the next
     episode's first observation, the last one in ``info["final_obs"]`` (masked by ``info["_final_obs"]``),
     as stable-baselines3's vector environments expect.
@@ -203,7 +203,7 @@ class VtficVectorEnv(_Common, VectorEnv):
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
         """Start every robot's episode: ``seed`` an int (robot i gets ``seed + i``) or one seed per robot (None: the
-        robots' generators go on), ``options`` as :meth:`VtficEnv.reset`'s.  Returns the batched observations and
+        robots' generators go on), ``options`` as `VtficEnv.reset`'s.  Returns the batched observations and
         ``info``."""
         if seed is not None:
             seeds = [seed + i for i in range(self.num_envs)] if isinstance(seed, int) else list(seed)
@@ -218,7 +218,7 @@ class VtficVectorEnv(_Common, VectorEnv):
     def step(self, actions):
         """Run ``periods_per_step`` control periods of every robot with ``actions`` (one row per robot, clipped to
         the action box) and return the batched ``(observations, rewards, terminated, truncated, info)``; ended robots
-        restart as ``autoreset_mode`` says (class docstring).  A :class:`RuntimeError` before :meth:`reset`."""
+        restart as ``autoreset_mode`` says (class docstring).  A `RuntimeError` before `reset`."""
         if self.engine is None:
             raise RuntimeError("call reset() before step()")
         engine = self.engine

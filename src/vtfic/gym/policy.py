@@ -2,17 +2,17 @@
 environment's observation to its action — so a policy trained in ``vtfic/Hexapod-v0`` is ranked on the
 leaderboard, compared in the report and driven against the (fake) hardware like any controller.
 
-The model's file carries the environment options it was trained with (:func:`stamp`, in the ONNX
+The model's file carries the environment options it was trained with (`stamp`, in the ONNX
 metadata under ``vtfic.env``); the controller rebuilds the same observation from the API's
-:class:`~vtfic.control.api.Observation` with the same compiled code (:func:`vtfic.sim.compiled.outcome`),
+`Observation` with the same compiled code (`vtfic.sim.compiled.outcome`),
 and clips the model's output to the same action box.  So, while the safety checks change no value (a
 fault-free run), the controller's run and the environment's episode of the same scenario are one and the
 same (``tests/test_gym.py``): the environment observes the plant's raw measurement, the controller the
 checked one.
 
-* :class:`OnnxResidual` (entry point ``onnx-residual``): an ``action="target"`` policy, a residual on its
+* `OnnxResidual` (entry point ``onnx-residual``): an ``action="target"`` policy, a residual on its
   base preset (level ``residual``);
-* :class:`OnnxVelocity` (``onnx-velocity``): an ``action="velocity"`` policy (level ``velocity``).
+* `OnnxVelocity` (``onnx-velocity``): an ``action="velocity"`` policy (level ``velocity``).
 
 ``vtfic run single-slope --controller policy.onnx`` (or ``--controller onnx-residual --set
 control.options.model=policy.onnx``); ``vtfic leaderboard --fast --controller policy.onnx``.  A policy
@@ -49,7 +49,7 @@ def stamp(path: str | Path, config: EnvConfig | dict) -> None:
 
 
 def _write(model: Any, config: EnvConfig | dict, path: Path) -> None:
-    """``model`` stamped with ``config`` (its metadata ``vtfic.env``), written atomically (:func:`write_atomic`)."""
+    """``model`` stamped with ``config`` (its metadata ``vtfic.env``), written atomically (`write_atomic`)."""
     cfg = config if isinstance(config, EnvConfig) else validated(EnvConfig, config)
     del model.metadata_props[:]
     entry = model.metadata_props.add()
@@ -282,8 +282,8 @@ def _controller_class(path: str, mtime_ns: int) -> type:
 
 
 def controller_for(path: str | Path) -> type:
-    """The controller class of a policy file (``--controller policy.onnx``): :class:`OnnxResidual` or
-    :class:`OnnxVelocity` by the stamped action, with ``model`` (and ``base``) defaulting to the file's."""
+    """The controller class of a policy file (``--controller policy.onnx``): `OnnxResidual` or
+    `OnnxVelocity` by the stamped action, with ``model`` (and ``base``) defaulting to the file's."""
     path = Path(path).resolve()
     return _controller_class(str(path), path.stat().st_mtime_ns)
 

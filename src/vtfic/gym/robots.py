@@ -1,16 +1,16 @@
 """The robots behind vtfic's environments: B robots stepped a few control periods at a time, with a policy's
 per-leg output entering the controller of each (its safety layer included) at one of the API's levels.
 
-* :class:`ReducedBatch`: B reduced robots (six legs or one) in one compiled call per step
-  (:func:`vtfic.sim.compiled.hex_batch` / ``leg_batch``), shared across ``threads`` threads, each robot with
+* `ReducedBatch`: B reduced robots (six legs or one) in one compiled call per step
+  (`vtfic.sim.compiled.hex_batch` / ``leg_batch``), shared across ``threads`` threads, each robot with
   its own scenario (terrain, speed, ground) and one controller parameter set for all;
-* :class:`PlantLoop`: one robot on any plant object (MuJoCo, or a reduced plant with a fault injector),
+* `PlantLoop`: one robot on any plant object (MuJoCo, or a reduced plant with a fault injector),
   the plant in Python and the controller's compiled step called once a period.
 
-Both are built from the :class:`~vtfic.sim.scenario.Built` simulations of their robots, so an episode runs
+Both are built from the `Built` simulations of their robots, so an episode runs
 exactly what ``vtfic run`` builds for its scenario; both expose the same batch arrays (``force``, ``rel``,
-``vel``, ``body``, ``speed``, ``modes``, ``target``, …) that :class:`vtfic.gym.config.Layout` reads, and can
-log an episode as a run does (:meth:`_Batch.result`).
+``vel``, ``body``, ``speed``, ``modes``, ``target``, …) that `vtfic.gym.config.Layout` reads, and can
+log an episode as a run does (`_Batch.result`).
 """
 
 from __future__ import annotations
@@ -159,7 +159,7 @@ class _Batch:
 
     def outcome(self, row: int, periods: int, diag: np.ndarray) -> None:
         """Robot ``row``'s observation, reward and end from its plant's measurement now (the compiled
-        :func:`vtfic.sim.compiled.outcome`)."""
+        `vtfic.sim.compiled.outcome`)."""
         body = self.body[row] if self.n == 6 else np.empty(0)
         sc_mod.outcome(
             row,
@@ -500,7 +500,7 @@ class ReducedBatch(_Batch):
 
 class PlantLoop(_Batch):
     """One robot on a plant object (MuJoCo, or a reduced plant with faults): the plant steps in Python, the
-    controller's compiled step once a period with the policy's output, as :func:`vtfic.sim.runner.simulate`
+    controller's compiled step once a period with the policy's output, as `vtfic.sim.runner.simulate`
     runs a scenario."""
 
     def __init__(self, built: Built, layout: Layout):

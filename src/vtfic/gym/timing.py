@@ -32,7 +32,7 @@ def _median(fn, repeats: int) -> float:
 
 
 def single_step_us(repeats: int, steps: int = 2000, plant: str = "hexapod") -> float:
-    """One :class:`VtficEnv` step from Python [µs] (the reduced robot, a residual over recommended)."""
+    """One `VtficEnv` step from Python [µs] (the reduced robot, a residual over recommended)."""
     env = VtficEnv(plant=plant)
     # the action space is a Box (Layout.action_space): its shape is a tuple
     actions = [np.zeros(cast(tuple[int, ...], env.action_space.shape), np.float32) for _ in range(steps)]
@@ -48,7 +48,7 @@ def single_step_us(repeats: int, steps: int = 2000, plant: str = "hexapod") -> f
 
 
 def vector_steps_per_s(robots: int, repeats: int, steps: int = 100, threads: int | None = None) -> dict:
-    """Env-steps/s of :class:`VtficVectorEnv` over ``robots`` reduced six-leg robots (no episode ends inside
+    """Env-steps/s of `VtficVectorEnv` over ``robots`` reduced six-leg robots (no episode ends inside
     the timed steps), and the cost of starting a robot's episode (its scenario built, plant and controller
     reset) [ms]."""
     env = VtficVectorEnv(robots, threads=threads)
@@ -145,7 +145,7 @@ def figures(repeats: int, quick: bool) -> dict:
 
 
 def table(g: dict) -> list[str]:
-    """The figures of :func:`figures` as lines of the bench's text report."""
+    """The figures of `figures` as lines of the bench's text report."""
     lines = [
         "",
         "Gymnasium environments (vtfic.gym)",

@@ -1,7 +1,7 @@
 """Simulated CiA 402 leg drives and an IMU node on a CAN bus, with the robot's plant behind them.
 
-:class:`VirtualRobot` puts six :class:`SimulatedDrive` (canopen ``LocalNode`` s with the object
-dictionary of :func:`vtfic.hw.cia402.leg_drive_od`) and an IMU node on a bus (python-can's ``virtual``
+`VirtualRobot` puts six `SimulatedDrive` (canopen ``LocalNode`` s with the object
+dictionary of `vtfic.hw.cia402.leg_drive_od`) and an IMU node on a bus (python-can's ``virtual``
 interface for ``--hw canopen+virtual://CHANNEL``, in the host's process) and runs a scenario's six-leg
 plant.  Each SYNC advances the plant one control period with every drive's target velocity, then every
 node sends its synchronous TPDOs.  Until all six drives have been enabled for the first time the robot
@@ -12,7 +12,7 @@ A drive follows the CiA 402 state machine on its controlword (by RPDO at each SY
   other state the leg holds (velocity 0);
 - quick stop (controlword 0x0002) holds the leg; with 0x605A in 5–8 it stays in QUICK STOP ACTIVE
   until "enable operation" or "disable voltage";
-- a fault (:meth:`SimulatedDrive.inject_fault`) sends EMCY (0x80 + id) with its code, passes through
+- a fault (`SimulatedDrive.inject_fault`) sends EMCY (0x80 + id) with its code, passes through
   FAULT REACTION ACTIVE to FAULT, and holds until a fault reset (rising edge of bit 7) takes it to
   SWITCH ON DISABLED;
 - its heartbeat consumer (0x1016: the host's node id and time-out, written by the host at set-up)
@@ -58,7 +58,7 @@ class SimulatedDrive:
 
     # -- the state machine --------------------------------------------------------------------------
     def apply(self, controlword: int) -> None:
-        """One controlword, as CiA 402's device control: a transition of :attr:`state`."""
+        """One controlword, as CiA 402's device control: a transition of `state`."""
         rising_reset = controlword & 0x80 and not self.controlword & 0x80
         self.controlword = controlword
         cmd = c.command_of(controlword)
@@ -99,7 +99,7 @@ class SimulatedDrive:
         return int.from_bytes(self.node.get_data(c.QUICK_STOP_OPTION, 0), "little", signed=True)
 
     def statusword(self) -> int:
-        """The CiA 402 statusword (0x6041) of :attr:`state`, with bit 9 (remote) set."""
+        """The CiA 402 statusword (0x6041) of `state`, with bit 9 (remote) set."""
         return c.STATUS[self.state][1] | 0x0200  # bit 9: remote (controlled over the bus)
 
     def _on_sdo_write(self, index: int, subindex: int, od, data: bytes) -> None:
@@ -138,7 +138,7 @@ class SimulatedDrive:
 
     def send_state(self, foot_height: float, foot_velocity: float, force: float) -> None:
         """Transmit TPDO1 (statusword, velocity actual value) and TPDO2 (position actual value, foot force) of a
-        foot height [m], velocity [m/s] and force [N] in the drive's units (:class:`~vtfic.hw.cia402.Units`);
+        foot height [m], velocity [m/s] and force [N] in the drive's units (`Units`);
         nothing before the host's mapping has been read."""
         if not self.mapped:
             return

@@ -1,9 +1,9 @@
 """The host's side of CANopen as a plant: ``--plant hw --hw canopen://CHANNEL`` or ``canopen+virtual://CHANNEL``.
 
-:class:`CanopenPlant` is the CANopen master of the six leg drives and the IMU (:mod:`vtfic.hw.cia402`)
+`CanopenPlant` is the CANopen master of the six leg drives and the IMU (`vtfic.hw.cia402`)
 behind the plant protocol, so the one runner, the controller and the supervisor drive it as any plant.
 
-Set-up (:meth:`CanopenPlant.reset`; blocking SDO and NMT services are allowed here and only here):
+Set-up (`CanopenPlant.reset`; blocking SDO and NMT services are allowed here and only here):
 1. every node to PRE-OPERATIONAL; on each drive by SDO: CSV mode (0x6060 = 9), the quick-stop option
    (0x605A), the heartbeat consumer of the host (0x1016) and the producer time (0x1017);
 2. the PDO mappings written by SDO (RPDO1, TPDO1, TPDO2; the IMU's four TPDOs), all synchronous;
@@ -11,7 +11,7 @@ Set-up (:meth:`CanopenPlant.reset`; blocking SDO and NMT services are allowed he
 4. the enable sequence (shutdown → switch on → enable operation), one step per SYNC, driven by the
    same cyclic state machine as the run, until every drive reports OPERATION ENABLED.
 
-Each control period (:meth:`CanopenPlant.step`, which never calls a blocking helper): each drive's
+Each control period (`CanopenPlant.step`, which never calls a blocking helper): each drive's
 RPDO1 (controlword and target velocity) is sent, then SYNC; the drives' and the IMU's TPDOs are
 awaited until the period's deadline.  A leg whose drive is not OPERATION ENABLED (quick stop, fault),
 whose TPDOs did not arrive, or whose heartbeat is older than ``heartbeat_timeout_ms`` reports a NaN
@@ -19,11 +19,11 @@ force: the supervisor rejects it and, after ``hold_cycles``, holds the leg.  A p
 arrived repeats the last measurement with its old time stamp (a stale sample, as over UDP).  EMCY
 frames set the leg's fault bits (the last error code per leg in ``metrics.json`` → ``can``).
 ``Command.stop`` sends quick stop to every drive.  A drive in FAULT stays there until
-:meth:`CanopenPlant.fault_reset`.
+`CanopenPlant.fault_reset`.
 
 A frame that the canopen library cannot parse (an NMT command without its two bytes, a PDO shorter than
 its mapping…) raises inside the bus's receive thread, and an exception there would end that thread: every
-later frame would be lost.  So each frame's dispatch is guarded (:meth:`CanopenPlant._dispatch`): such a
+later frame would be lost.  So each frame's dispatch is guarded (`CanopenPlant._dispatch`): such a
 frame is dropped and counted (``can.malformed_frames``, with the first error), as the wire's decoder
 counts its rejections.  The fuzzer (``tests/fuzz/fuzz_wire.py canopen``) found this.
 """
@@ -174,7 +174,7 @@ class CanopenPlant(HardwarePlant):
         pdo.save()
 
     def reset(self) -> Measurement:
-        """The set-up of the module docstring (steps 1–4), then the first measurement; :class:`ConfigError` when
+        """The set-up of the module docstring (steps 1–4), then the first measurement; `ConfigError` when
         the drives do not all reach OPERATION ENABLED within 3 × ``state_timeout_s`` [s] or nothing came."""
         self._configure()
         end = time.monotonic() + self.cfg.state_timeout_s * 3
@@ -268,7 +268,7 @@ class CanopenPlant(HardwarePlant):
 
     def _measurement(self) -> Measurement | None:
         """This cycle's measurement, or None (a stale sample) when none came or a map could not be decoded
-        (a malformed TPDO read in the instant before :meth:`_arrived` restored it)."""
+        (a malformed TPDO read in the instant before `_arrived` restored it)."""
         try:
             return self._decode_measurement()
         except (ObjectDictionaryError, struct.error, ValueError):
@@ -316,7 +316,7 @@ class CanopenPlant(HardwarePlant):
     def step(self, command: Command, period: float) -> Measurement:
         """One control period of ``period`` [s]: each drive's RPDO1 (its controlword, the quick stop on the
         controller's or the operator's stop, and the commanded foot velocity [m/s]), SYNC, and the wait for every
-        TPDO until :meth:`~vtfic.hw.plant.HardwarePlant.answer_due` (else ``deadline`` [s] after the SYNC).
+        TPDO until `answer_due` (else ``deadline`` [s] after the SYNC).
         When not all of them arrived (or a map could not be decoded), the last measurement again with its old
         time stamp (``missed_cycles``)."""
         end = self.answer_due(period)
@@ -339,7 +339,7 @@ class CanopenPlant(HardwarePlant):
 
     def extra_metrics(self) -> dict:
         """The ``can`` block (the counters, the first malformed frame, each leg's last EMCY code and CiA 402
-        state) and the ``timing`` block (:meth:`Pacer.timing <vtfic.hw.realtime.Pacer.timing>`, or only
+        state) and the ``timing`` block (`Pacer.timing`, or only
         ``realtime: false`` when not in real time)."""
         timing = self.pacer.timing() if self.pacer is not None else {"realtime": False}
         states = {LEGS[j]: self._state(j) for j in range(6)}

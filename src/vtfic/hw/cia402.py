@@ -1,6 +1,6 @@
 """CANopen for the leg drives: the CiA 402 profile, the object dictionary and the bus configuration.
 
-The robot's CAN layout is not known, so everything vendor-specific lives in a :class:`CanConfig`
+The robot's CAN layout is not known, so everything vendor-specific lives in a `CanConfig`
 (YAML, default ``canopen.yaml`` beside this module; ``vtfic run … --hw-config FILE``): node ids,
 unit scalings, the objects that carry the foot force and the IMU's readings, heartbeat times.
 
@@ -21,7 +21,7 @@ Every TPDO is synchronous (transmission type 1: sent after each SYNC) and every 
 next SYNC.
 
 The drive state machine (CiA 402, Fig. "state machine"): statusword masks and controlword commands
-are below; :func:`state_of` decodes a statusword.
+are below; `state_of` decodes a statusword.
 """
 
 from __future__ import annotations
@@ -309,7 +309,7 @@ ACCELEROMETER = ("f_x", "f_y", "f_z")
 
 
 def imu_od(cfg: CanConfig):
-    """The IMU node's object dictionary: the readings of :data:`IMU_FIELDS` in four synchronous TPDOs."""
+    """The IMU node's object dictionary: the readings of `IMU_FIELDS` in four synchronous TPDOs."""
     od_mod, ODVariable, _, _ = _od()
     od = od_mod.ObjectDictionary()
     _common(od, cfg.imu_node_id, cfg)

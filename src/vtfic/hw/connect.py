@@ -2,15 +2,15 @@
 
 | URL | plant |
 |---|---|
-| ``udp://HOST:PORT`` | :class:`~vtfic.hw.lockstep.HostPlant`, the wire protocol to a leg side (``vtfic fake-hw``) |
-| ``canopen://CHANNEL`` | :class:`~vtfic.hw.canopen_plant.CanopenPlant` on a real CAN interface
+| ``udp://HOST:PORT`` | `HostPlant`, the wire protocol to a leg side (``vtfic fake-hw``) |
+| ``canopen://CHANNEL`` | `CanopenPlant` on a real CAN interface
   (``interface`` of the config) |
 | ``canopen+virtual://CHANNEL`` | the same master on python-can's virtual bus, with the simulated drives
-  and the plant of :class:`~vtfic.hw.can_sim.VirtualRobot` in this process |
+  and the plant of `VirtualRobot` in this process |
 
-The UDP link's address policy (:func:`udp_link`, both sides): the loopback needs nothing; any other
+The UDP link's address policy (`udp_link`, both sides): the loopback needs nothing; any other
 address needs a key file (``--key FILE``, the same on both sides: every frame is then authenticated,
-:mod:`vtfic.hw.protocol`), or ``--insecure``, which says in a warning that anyone on the network can
+`vtfic.hw.protocol`), or ``--insecure``, which says in a warning that anyone on the network can
 command the robot.
 """
 
@@ -43,8 +43,8 @@ def udp_address(url: str, option: str = "--hw") -> tuple[str, int]:
 
 
 def read_key(path: Path):
-    """The :class:`~vtfic.hw.protocol.Auth` of a key file: its bytes (trailing white space dropped), at least
-    :data:`MIN_KEY_BYTES`; e.g. ``head -c 32 /dev/urandom | base64 > robot.key``."""
+    """The `Auth` of a key file: its bytes (trailing white space dropped), at least
+    `MIN_KEY_BYTES`; e.g. ``head -c 32 /dev/urandom | base64 > robot.key``."""
     try:
         key = Path(path).read_bytes().rstrip()
     except OSError as exc:
@@ -66,7 +66,7 @@ def udp_link(
     insecure: bool = False,
     option: str = "--hw",
 ):
-    """A :class:`~vtfic.hw.transport.Link` on UDP under the address policy (module docstring)."""
+    """A `Link` on UDP under the address policy (module docstring)."""
     try:
         remote = [host for host in (bind[0], peer[0] if peer else None) if host and not is_loopback(host)]
     except ProtocolError as exc:
@@ -95,8 +95,8 @@ def udp_link(
 def hardware(
     url: str, realtime: bool = False, hw_config: Path | None = None, key: Path | None = None, insecure: bool = False
 ):
-    """A factory ``resolved → plant`` for :func:`vtfic.hw.lockstep.run_against`; what it opened is closed
-    on exit.  ``key``, ``insecure``: the UDP link's (:func:`udp_link`)."""
+    """A factory ``resolved → plant`` for `vtfic.hw.lockstep.run_against`; what it opened is closed
+    on exit.  ``key``, ``insecure``: the UDP link's (`udp_link`)."""
     if hw_config is not None and not url.startswith("canopen"):
         raise ConfigError("--hw-config is the CAN configuration: it goes with --hw canopen://…")
     if (key is not None or insecure) and not url.startswith("udp://"):

@@ -1,6 +1,6 @@
 """A plant behind the wire protocol, in lockstep: the fake hardware and the host's plant.
 
-:class:`FakeHardware` serves a simulated robot (a scenario's plant) over a :class:`~vtfic.hw.transport.Link`:
+`FakeHardware` serves a simulated robot (a scenario's plant) over a `Link`:
 after the host's ``Hello`` it answers with its own ``Hello`` and, when protocol and configuration hash
 agree, the first measurement (six ``LegState`` and a ``BodyState``), then advances one control period
 for each full round of six ``LegCommand`` and answers with the next measurement.  A ``Heartbeat`` with
@@ -8,16 +8,16 @@ state 3 (goodbye) ends it, as does the end of the scenario's run or a silent hos
 
 When the configurations differ, each side finds the differing sections from the Hellos' digests, sends
 its values of them (``ConfigValues``), and both stop with one line naming each key that differs and
-its two values (:class:`Greeting`).
+its two values (`Greeting`).
 
-:class:`HostPlant` is the host's side: the plant protocol (``reset``, ``step``, ``signals``…) over the same
+`HostPlant` is the host's side: the plant protocol (``reset``, ``step``, ``signals``…) over the same
 link, so the one runner, the controller and the supervisor drive it as any plant.  A measurement that does
 not arrive by the deadline is the previous one again, with its old time stamp: the supervisor sees a
 stale sample, which leads to hold and then stop.
 
 Values cross the wire as float32, so a lockstep run equals the in-process run to float32 rounding
 (``tests/test_hw_lockstep.py``).  With ``realtime=True`` the host paces its periods on the clock and the
-fake runs on its own (:mod:`vtfic.hw.realtime`, with the leg-side watchdog).
+fake runs on its own (`vtfic.hw.realtime`, with the leg-side watchdog).
 """
 
 from __future__ import annotations
@@ -63,7 +63,7 @@ def config_data(scenario) -> dict:
 
 
 def config_hash(scenario) -> bytes:
-    """SHA-256 of :func:`config_data`'s canonical JSON."""
+    """SHA-256 of `config_data`'s canonical JSON."""
     return _digest(config_data(scenario))
 
 
@@ -132,7 +132,7 @@ class Greeting:
 
     def refuse(self, hello: p.Hello, peer: str, pending: Sequence[p.Frame] = ()) -> p.ProtocolError:
         """After a Hello with another configuration hash: send our values of the differing sections, take the
-        peer's (from ``pending``, the frames that came after its Hello, then up to :data:`MISMATCH_WAIT_S`),
+        peer's (from ``pending``, the frames that came after its Hello, then up to `MISMATCH_WAIT_S`),
         and return the error that names each key that differs."""
         sections = self.differing(hello)
         for message in self.values(sections):
@@ -250,7 +250,7 @@ class FakeHardware:
 
     def greet(self, hello: p.Hello) -> Measurement | None:
         """Answer a host's Hello with ours; unless protocol and configuration match, stop with the reason
-        (:class:`~vtfic.hw.protocol.ProtocolError`).  Then a reset plant, its first state sent (through the
+        (`ProtocolError`).  Then a reset plant, its first state sent (through the
         sensor faults); returns the plant's own first measurement.
 
         The same Hello again (the host repeats it until answered: a lossy link may have lost our answer) is
@@ -277,7 +277,7 @@ class FakeHardware:
             self.link.send(message, leg=leg, flags=flags)
 
     def serve_realtime(self, **kw) -> str:
-        """The plant on its own clock with the leg-side watchdog (:func:`vtfic.hw.realtime.serve_realtime`)."""
+        """The plant on its own clock with the leg-side watchdog (`vtfic.hw.realtime.serve_realtime`)."""
         return serve_realtime(self, **kw)
 
     def serve(self, silence: float = 10.0, first_contact: float = 120.0) -> str:
@@ -425,7 +425,7 @@ class HostPlant(HardwarePlant):
         )
 
     def reset(self) -> Measurement:
-        """The handshake and the first measurement.  The Hello is sent again every :data:`HELLO_REPEAT_S`
+        """The handshake and the first measurement.  The Hello is sent again every `HELLO_REPEAT_S`
         until the answer comes or the deadline passes (on a lossy link one Hello may be lost)."""
         self._start_odometry()
         hello = self.greeting.opening()
@@ -445,7 +445,7 @@ class HostPlant(HardwarePlant):
         """One control period of ``period`` [s]: six ``LegCommand`` frames (velocity [m/s], position [m],
         acceleration [m/s²], the impedance's velocity limit [m/s], expiry 10 periods [s]; quick stop on the
         controller's or the operator's stop), then the next whole measurement by
-        :meth:`~vtfic.hw.plant.HardwarePlant.answer_due` (else ``deadline`` [s]).  A missed one is the previous
+        `answer_due` (else ``deadline`` [s]).  A missed one is the previous
         measurement again, with its old time stamp (``missed_measurements``)."""
         v = np.asarray(command.velocity, float).reshape(6)
         x = np.asarray(command.position, float).reshape(6)
@@ -478,9 +478,8 @@ class HostPlant(HardwarePlant):
         return m
 
     def extra_metrics(self) -> dict:
-        """The ``link`` block (:attr:`Link.counters <vtfic.hw.transport.Link.counters>`, the missed
-        measurements and the stale answers) and the ``timing`` block (:meth:`Pacer.timing
-        <vtfic.hw.realtime.Pacer.timing>`, or only ``realtime: false`` when not in real time)."""
+        """The ``link`` block (`Link.counters`, the missed measurements and the stale answers) and the
+        ``timing`` block (`Pacer.timing`, or only ``realtime: false`` when not in real time)."""
         timing = self.pacer.timing() if self.pacer is not None else {"realtime": False}
         return {
             "link": {**self.link.counters, "missed_measurements": self.missed, "stale_answers": self.stale_answers},
@@ -488,7 +487,7 @@ class HostPlant(HardwarePlant):
         }
 
     def close(self) -> None:
-        """Say goodbye (``Heartbeat`` state :data:`~vtfic.hw.protocol.GOODBYE`; with a key only within a session)
+        """Say goodbye (``Heartbeat`` state `GOODBYE`; with a key only within a session)
         and close the pacer (scheduler and garbage collector restored); the link itself is not closed."""
         if self.link.auth is None or self.link.auth.in_session:  # nothing is sent outside a session
             self.link.send(p.Heartbeat(p.GOODBYE))
@@ -515,19 +514,19 @@ def _warm_up(controller) -> None:
 
 
 def run_on_host(scenario, link: Link, deadline: float = 5.0, realtime: bool = False):
-    """The scenario's controller against the plant on the far side of ``link`` (:func:`run_against`)."""
+    """The scenario's controller against the plant on the far side of ``link`` (`run_against`)."""
     return run_against(scenario, lambda r: HostPlant(link, r, deadline, realtime))
 
 
 def run_against(scenario, make_plant, observer=None, linger: float | None = None):
     """The scenario's controller against ``make_plant(resolved)``, a plant on real or fake hardware
-    (:class:`HostPlant` over a link, :class:`~vtfic.hw.canopen_plant.CanopenPlant` on a CAN bus);
-    returns the :class:`Run`.
+    (`HostPlant` over a link, `CanopenPlant` on a CAN bus);
+    returns the `Run`.
 
     Its metrics gain the plant's own blocks (``link`` or ``can``; ``timing``, real-time figures of
-    :class:`~vtfic.hw.realtime.Pacer`) and ``stopped_at_s``: when the first leg reached STOP [s, the host's
-    clock k·T], or None.  ``observer``: :func:`vtfic.sim.runner.simulate`'s (a live log).  ``linger``: how long a
-    lost link's stop is held before the run ends [s] (default :data:`vtfic.hw.plant.STOP_LINGER_S`)."""
+    `Pacer`) and ``stopped_at_s``: when the first leg reached STOP [s, the host's
+    clock k·T], or None.  ``observer``: `vtfic.sim.runner.simulate`'s (a live log).  ``linger``: how long a
+    lost link's stop is held before the run ends [s] (default `vtfic.hw.plant.STOP_LINGER_S`)."""
     r, controller = controller_for(resolve(scenario))  # the facts of the scenario's six-leg plant
     _warm_up(controller)  # before the first exchange: the leg side's clock starts with it
     plant = make_plant(r)

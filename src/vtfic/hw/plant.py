@@ -4,12 +4,12 @@ The hardware reports forces, the feet under the hips and the body's attitude, he
 runner's logs also want each foot's x and the terrain under it, which only the host can know, from
 odometry (the speed integrated) and the scenario's terrain.
 
-It also ends a run whose link is lost (:meth:`HardwarePlant.hold_stop`): once the supervisor has stopped
+It also ends a run whose link is lost (`HardwarePlant.hold_stop`): once the supervisor has stopped
 the robot and no measurement comes, the host holds the stop for ``linger`` seconds (default
-:data:`STOP_LINGER_S`), then says why in ``ended``; the runner ends the run there and the run directory
+`STOP_LINGER_S`), then says why in ``ended``; the runner ends the run there and the run directory
 records the stop.
 
-An operator's Ctrl-C stops the robot the same way (:func:`operator_stop`): the first commands the quick
+An operator's Ctrl-C stops the robot the same way (`operator_stop`): the first commands the quick
 stop to every leg, holds it for ``linger`` and ends the run, recorded as stopped; a second one is
 honoured at once (``KeyboardInterrupt``: the plant closes, which stops the robot and says goodbye).
 """
@@ -35,7 +35,7 @@ SILENT_WAIT_S = 0.005  # [s] not real time: the wait for a measurement once the 
 
 
 class HardwarePlant(PlantBase):
-    """Base of :class:`~vtfic.hw.lockstep.HostPlant` and :class:`~vtfic.hw.canopen_plant.CanopenPlant`."""
+    """Base of `HostPlant` and `CanopenPlant`."""
 
     leg_names = LEGS
 
@@ -106,8 +106,8 @@ class HardwarePlant(PlantBase):
     def answer_due(self, period: float) -> float | None:
         """When this period's measurement is due (``time.monotonic()``), or None for the plant's own deadline.
         Real time: the period starts on the clock (the pacer waits for it) and the answer is due within
-        :data:`ANSWER_WITHIN` of it.  Otherwise, once the robot has been silent for a whole deadline it is
-        gone: :data:`SILENT_WAIT_S`, so that the supervisor's stop and the linger come in seconds, not minutes."""
+        `ANSWER_WITHIN` of it.  Otherwise, once the robot has been silent for a whole deadline it is
+        gone: `SILENT_WAIT_S`, so that the supervisor's stop and the linger come in seconds, not minutes."""
         if self.pacer is not None:
             return self.pacer.wait() + ANSWER_WITHIN * period
         if self.silent:

@@ -15,15 +15,15 @@ monitor's input); ``Hello`` negotiates the version, carries a per-session nonce 
 configuration section; ``ConfigValues`` lets both sides name the keys that differ; frames may carry an
 authentication tag.  A peer that speaks only protocol 1 is refused with a message that says so.
 
-**Authentication** (:class:`Auth`, optional; a key file given on both sides): the tag is HMAC-SHA256
+**Authentication** (`Auth`, optional; a key file given on both sides): the tag is HMAC-SHA256
 truncated to 16 bytes over header and payload.  A ``Hello`` is tagged with the key itself; every other
 frame with the session key of its direction, HMAC(key, "vtfic host to robot" ‖ host nonce ‖ robot nonce)
 or HMAC(key, "vtfic robot to host" ‖ …), so frames recorded in an earlier session fail their tag in this
 one, a frame sent back to its sender fails it there, and within a session the link drops any sequence
-number not newer than the newest (:mod:`vtfic.hw.transport`).  A CRC protects against noise; the tag against
+number not newer than the newest (`vtfic.hw.transport`).  A CRC protects against noise; the tag against
 a sender that does not hold the key.
 
-:class:`Decoder` never raises on bad input: a frame that is truncated, has a wrong magic or version,
+`Decoder` never raises on bad input: a frame that is truncated, has a wrong magic or version,
 an unknown type, a payload of the wrong length, a bad CRC, a non-zero reserved field, a non-finite
 value, a text that is not UTF-8, or (with a key) a missing or wrong tag is rejected, counted by
 reason, and never returned.
@@ -120,7 +120,7 @@ GOODBYE = 3
 
 @dataclass(frozen=True)
 class Heartbeat:
-    """The sender's state (type 4, 4-byte payload); :data:`GOODBYE` from the host ends the fake hardware's serving."""
+    """The sender's state (type 4, 4-byte payload); `GOODBYE` from the host ends the fake hardware's serving."""
 
     TYPE: ClassVar[int] = 4
     FORMAT: ClassVar[str] = "<B3x"
@@ -130,7 +130,7 @@ class Heartbeat:
 @dataclass(frozen=True)
 class EStop:
     """An emergency stop with its ``reason`` (type 5, 4-byte payload); the real-time leg side latches a quick stop on
-    it until :class:`Reset`."""
+    it until `Reset`."""
 
     TYPE: ClassVar[int] = 5
     FORMAT: ClassVar[str] = "<B3x"
@@ -205,7 +205,7 @@ class _Hmac:
 
 
 class Auth:
-    """The tags of one side (module docstring): the shared ``key`` tags Hellos; :meth:`begin` derives the
+    """The tags of one side (module docstring): the shared ``key`` tags Hellos; `begin` derives the
     session's two keys from both nonces, one per direction, which tag everything else.  Two keys, so that a
     frame sent back to its own sender (reflected) fails its tag there."""
 
@@ -226,7 +226,7 @@ class Auth:
 
     @property
     def in_session(self) -> bool:
-        """Whether :meth:`begin` has derived the session keys."""
+        """Whether `begin` has derived the session keys."""
         return self.sending is not None
 
     def tag(self, kind: int, data: bytes, sending: bool = True) -> bytes | None:
@@ -251,7 +251,7 @@ class Header:
 
 @dataclass(frozen=True)
 class Frame:
-    """One accepted frame: its :class:`Header` and its message."""
+    """One accepted frame: its `Header` and its message."""
 
     header: Header
     message: Message
@@ -324,7 +324,7 @@ def encode(
     flags: int = 0,
     auth: Auth | None = None,
 ) -> bytes:
-    """One frame, tagged when ``auth`` is given.  Raises :class:`ProtocolError` for a value that cannot be
+    """One frame, tagged when ``auth`` is given.  Raises `ProtocolError` for a value that cannot be
     sent (non-finite, out of its field's range, a wrong-length byte field, a text too long; with ``auth``,
     anything but a Hello before the session), so nothing unusable ever leaves."""
     if not 0 <= leg <= 0xFF:
@@ -441,7 +441,7 @@ class Decoder:
 
 
 def negotiate(hello: Hello) -> int:
-    """The version both sides speak (the newest both know); :class:`ProtocolError` when there is none."""
+    """The version both sides speak (the newest both know); `ProtocolError` when there is none."""
     agreed = min(VERSION, hello.protocol)
     if agreed < max(OLDEST, hello.oldest):
         raise ProtocolError(

@@ -1,6 +1,6 @@
 """Real time: the host's paced loop and the fake hardware on its own clock, with the leg-side watchdog.
 
-Host side (:class:`Pacer`, used by :class:`~vtfic.hw.lockstep.HostPlant` with ``realtime=True``): each
+Host side (`Pacer`, used by `HostPlant` with ``realtime=True``): each
 control period starts at ``t0 + k·T`` on the monotonic clock.  The pacer sleeps until shortly before,
 then spins for the last ``SPIN`` seconds, and records how late the period started.  It asks for
 SCHED_FIFO (priority 50) and falls back to the normal scheduler, saying so, where that is refused.  The
@@ -8,7 +8,7 @@ SCHED_FIFO (priority 50) and falls back to the normal scheduler, saying so, wher
 period that started more than a period late, or whose measurement did not arrive in time) and the time
 the controller and runner take between two periods.
 
-Leg side (:meth:`FakeHardware.serve_realtime <vtfic.hw.realtime.serve_realtime>`): the plant advances
+Leg side (`FakeHardware.serve_realtime`): the plant advances
 one period every T on its own clock and applies the newest command of each leg; a whole round of six
 commands is answered at once with the newest state (so the two clocks need no common phase).  The
 watchdog:
@@ -44,7 +44,7 @@ def fifo_wanted() -> bool:
 
 class RealtimeThread:
     """The calling thread at SCHED_FIFO (where permitted) with Python's cyclic garbage collector paused (a
-    collection is a pause of milliseconds); :meth:`close` restores both.  ``note`` says what was granted."""
+    collection is a pause of milliseconds); `close` restores both.  ``note`` says what was granted."""
 
     def __init__(self, fifo: bool = True):
         self.fifo, self.note, self._old_policy = False, "not asked", None
@@ -118,7 +118,7 @@ class Pacer:
         self._returned = time.monotonic()
 
     def close(self) -> None:
-        """Give back the real-time settings (:meth:`RealtimeThread.close`)."""
+        """Give back the real-time settings (`RealtimeThread.close`)."""
         self.rt.close()
 
     def timing(self) -> dict:

@@ -1,10 +1,10 @@
 """The soak: the host against ``vtfic fake-hw --realtime`` in real time for many minutes, over a link that
 loses, reorders, duplicates and stalls frames (``vtfic bench --soak MINUTES``).
 
-The run is cut into segments of :data:`SEGMENT_S` (one fake process and one host run each, back to back in
+The run is cut into segments of `SEGMENT_S` (one fake process and one host run each, back to back in
 this process), so that the host's memory can be compared between the start of the second segment (every
 cache warm, every per-run array allocated and touched once) and the end of the last: a leak grows it, the
-run's own arrays do not.  Each segment draws its faults (:class:`FaultyTransport`, on the host's socket, both
+run's own arrays do not.  Each segment draws its faults (`FaultyTransport`, on the host's socket, both
 directions):
 
 - a loss rate of 1–5 % per frame;

@@ -1,22 +1,22 @@
 """Transports behind one interface, and the link that numbers, checks and counts frames.
 
-A :class:`Transport` moves whole frames (bytes): ``send(frame)`` never blocks, ``receive(deadline)``
+A `Transport` moves whole frames (bytes): ``send(frame)`` never blocks, ``receive(deadline)``
 returns the frames that arrived by ``deadline`` (a ``time.monotonic()`` value; a deadline in the past
 polls).  Two transports exist so far:
 
-* :class:`InprocTransport` — a connected pair in one process, for unit tests;
-* :class:`UdpTransport` — a non-blocking UDP socket; a local endpoint must be on the loopback unless
+* `InprocTransport` — a connected pair in one process, for unit tests;
+* `UdpTransport` — a non-blocking UDP socket; a local endpoint must be on the loopback unless
   asked otherwise (``allow_remote``), and nothing is ever sent to a multicast address.
 
-A :class:`Link` sits on a transport: it stamps outgoing frames with its sequence number, the last
+A `Link` sits on a transport: it stamps outgoing frames with its sequence number, the last
 sequence it received and the monotonic clock, and it decodes incoming ones.  It drops what must not
-be used and counts it: frames that fail to decode (by reason, :data:`protocol.REJECTIONS`), frames
+be used and counts it: frames that fail to decode (by reason, `protocol.REJECTIONS`), frames
 older than the newest one seen (``out_of_order``: stale, reordered, duplicated or replayed), frames
 older than ``max_age`` (``late``), the sequence numbers never seen (``lost``), and Hellos that open no
 new session (``replayed``: a nonce seen before, or an answer to a Hello this side did not send).
 
-The link also keeps the session (:mod:`vtfic.hw.protocol`, "Authentication"): the host draws a nonce
-for its opening Hello (:meth:`Link.open_session`); the side that receives an opening Hello draws its
+The link also keeps the session (`vtfic.hw.protocol`, "Authentication"): the host draws a nonce
+for its opening Hello (`Link.open_session`); the side that receives an opening Hello draws its
 own and answers with both; from then on both sides know both nonces, and with a key (``auth``) every
 frame after the Hellos carries the session's tag.  Frames are decoded one by one, so a measurement in
 the same datagram batch as the Hello that starts its session is already checked with the session key.
@@ -36,7 +36,7 @@ from . import protocol as p
 
 
 class Transport(Protocol):
-    """What moves whole frames (bytes) for a :class:`Link` (module docstring)."""
+    """What moves whole frames (bytes) for a `Link` (module docstring)."""
 
     def send(self, frame: bytes) -> None:
         """Send one frame without blocking; a frame that cannot be sent is lost."""
@@ -52,7 +52,7 @@ class Transport(Protocol):
 
 
 class InprocTransport:
-    """One end of an in-process pair (:meth:`pair`)."""
+    """One end of an in-process pair (`pair`)."""
 
     def __init__(self) -> None:
         self._inbox: deque[bytes] = deque()
@@ -82,7 +82,7 @@ class InprocTransport:
 
 
 def is_loopback(host: str) -> bool:
-    """Whether ``host`` (an IP address) is this machine's loopback; :class:`ProtocolError` for a name or a
+    """Whether ``host`` (an IP address) is this machine's loopback; `ProtocolError` for a name or a
     multicast address (never used)."""
     try:
         ip = ipaddress.ip_address(host)
@@ -107,10 +107,10 @@ def _check_address(host: str, allow_remote: bool, what: str) -> None:
 class UdpTransport:
     """A non-blocking UDP endpoint bound to ``bind`` = (host, port); frames go to ``peer``.  With ``peer``
     None (the fake hardware's side) they go to whoever sent the opening Hello the link accepted
-    (:meth:`adopt`), never merely to the first datagram's sender: anyone may send a datagram.
+    (`adopt`), never merely to the first datagram's sender: anyone may send a datagram.
 
     A frame that cannot be sent (a full buffer, a peer not listening, a network that is down) is lost, as
-    on a wire, and counted in ``send_errors``.  One receive takes at most :data:`MAX_BATCH` datagrams."""
+    on a wire, and counted in ``send_errors``.  One receive takes at most `MAX_BATCH` datagrams."""
 
     MAX_FRAME = 2048
     MAX_BATCH = 256
@@ -145,7 +145,7 @@ class UdpTransport:
             self.send_errors += 1
 
     def receive(self, deadline: float) -> list[bytes]:
-        """The datagrams (at most :data:`MAX_BATCH`, each up to :data:`MAX_FRAME` bytes) waiting now, or else the
+        """The datagrams (at most `MAX_BATCH`, each up to `MAX_FRAME` bytes) waiting now, or else the
         first ones to come by ``deadline`` (``time.monotonic()`` [s]); their senders go to ``senders``."""
         out: list[bytes]
         out, self.senders = [], []

@@ -1,9 +1,9 @@
 """The MuJoCo plant's own arithmetic, compiled (``run.backend: numba``): the six legs' forward
 kinematics (warm-started Newton), the plates' twist from the strut rates, and the whole measurement
-(:func:`sense`: feet, wheel forces, attitude, the terrain under the hubs).
+(`sense`: feet, wheel forces, attitude, the terrain under the hubs).
 
-:func:`forward_legs` is :meth:`vtfic.kinematics.StewartKinematics.forward` followed by
-:meth:`~vtfic.kinematics.StewartKinematics.twist` for the ``(6, 6)`` batch of a robot, transcribed
+`forward_legs` is `vtfic.kinematics.StewartKinematics.forward` followed by
+`twist` for the ``(6, 6)`` batch of a robot, transcribed
 step for step: the same residual, the same stopping rules over all legs together, the same rotation
 update (first order plus one Newton–Schulz step below 0.05 rad, Rodrigues above).  The 6 × 6 systems
 are solved by Gaussian elimination with partial pivoting, as LAPACK's ``gesv`` does, so the two agree

@@ -1,14 +1,14 @@
 """The MuJoCo model of the six-leg robot, built in code with ``mujoco.MjSpec``.
 
 One free-floating trunk; on each of the six hexagon positions
-(:func:`vtfic.interfaces.leg_positions`) an inverted Stewart leg (:mod:`vtfic.kinematics`)
+(`vtfic.interfaces.leg_positions`) an inverted Stewart leg (`vtfic.kinematics`)
 carries a lower plate; below the plate a vertical *passive slide* with
 stiffness k^e and damping b^e (the paper's soft ground, made explicit because
 MuJoCo's contact parameters cannot express it), a carrier, and a wheel on a
 velocity-driven hinge.  The wheel's collision shape is a thin ellipsoid (radius r
 in the rolling plane, half the wheel's width across: one contact point, the foot;
 a cylinder is drawn).  Terrain comes from
-the same :class:`~vtfic.terrain.field.TrackTerrain` as the reduced plant: each
+the same `TrackTerrain` as the reduced plant: each
 feature becomes a row of thin boxes whose top faces follow the profile every
 ``terrain_dx`` (the rounded corners included); a random road becomes a
 heightfield.  See ``src/vtfic/mujoco/README.md`` for the counts and derivation.
@@ -163,7 +163,7 @@ def build_spec(
     (leg_x, leg_y) [m], soft ground k^e [N/m], b^e [N·s/m], time step ``dt`` [s].
 
     The trunk's inertia is a solid box of its mass; the legs add theirs, so the
-    whole robot's inertia (:func:`composite_inertia`) is larger than the reduced
+    whole robot's inertia (`composite_inertia`) is larger than the reduced
     plant's default — the cross-check runs the reduced plant with this one.
     """
     geo = p.geometry
@@ -409,7 +409,7 @@ def _actuators_and_sensors(spec: mujoco.MjSpec, p: MujocoParams, closed: bool, w
 
 
 def layout(m: mujoco.MjModel) -> Layout:
-    """The :class:`Layout` of a model compiled from :func:`build_spec`: actuator, sensor, joint, body and geom ids
+    """The `Layout` of a model compiled from `build_spec`: actuator, sensor, joint, body and geom ids
     looked up by name (each force address past its contact sensor's 'found' entry; rod bodies only for closed legs,
     ``m.neq > 0``)."""
 

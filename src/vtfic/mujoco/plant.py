@@ -1,4 +1,4 @@
-"""The MuJoCo plant: the :class:`~vtfic.plants.base.Plant` protocol over the 3D model.
+"""The MuJoCo plant: the `Plant` protocol over the 3D model.
 
 Each control period the leg's commanded vertical foot velocity Ẋ^c is
 integrated into a foot reference (as on the reduced plant, which follows the
@@ -15,8 +15,8 @@ The foot is the *undeflected* wheel's lowest point, as on the reduced plant:
 the soft ground's deflection δ lives in the passive slide below the plate, so
 ``foot_height`` (world) = carrier height − slide deflection − r lies δ below
 the ground under load.  Any MuJoCo warning (solver, contact buffer, bad qacc, …)
-raises :class:`MujocoWarning`: the cumulative counters are checked every
-``WARNING_EVERY`` periods and in :meth:`close` (the runner's end), so a warning
+raises `MujocoWarning`: the cumulative counters are checked every
+``WARNING_EVERY`` periods and in `close` (the runner's end), so a warning
 is reported at most 10 ms after it appeared and never missed.
 """
 
@@ -261,7 +261,7 @@ class MujocoPlant(PlantBase):
         )
 
     def _measure_compiled(self) -> Measurement:
-        """:meth:`_measure` as one kernel (mujoco.compiled.sense); a failed forward kinematics is re-run on
+        """`_measure` as one kernel (mujoco.compiled.sense); a failed forward kinematics is re-run on
         the numpy path from the same warm start, which raises its own error."""
         d, lay, kin = self.data, self.layout, self.kin
         foot, rate, force, hub_x, h, s = (np.empty(6) for _ in range(6))
@@ -433,7 +433,7 @@ class MujocoPlant(PlantBase):
     # -- video ------------------------------------------------------------------------------------
     def attach_video(self, path: Path, fps: float = 30.0, width: int = 640, height: int = 480) -> None:
         """Record the run to ``path`` (MP4, or GIF by its suffix) at ``fps`` [frames/s], ``width`` × ``height`` [px];
-        the first frame is captured now, the file written by :meth:`close`."""
+        the first frame is captured now, the file written by `close`."""
         self.video = Recorder(self, Path(path), fps, width, height)
 
     def close(self) -> None:

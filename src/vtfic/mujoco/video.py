@@ -7,7 +7,7 @@ arrows and, in the top-left corner, one bar per leg (LF … RF) whose height is 
 (the full bar is 2·F^d ≈ 1200 N; the white tick marks 600 N).  Frames go to an
 MP4 (or GIF, by the suffix) through imageio, written to a temporary file and
 renamed, so a half-written video never appears.  ``MUJOCO_GL`` is set by
-:mod:`vtfic.mujoco` before MuJoCo is imported.
+`vtfic.mujoco` before MuJoCo is imported.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ COLOURS = np.array(
 
 class Recorder:
     """Frames of a MuJoCo plant's run at ``fps`` [frames/s], ``width`` × ``height`` [px], from a camera tracking the
-    trunk from the right (RM's side), kept in memory until :meth:`finish` writes them to ``path``; the first frame is
+    trunk from the right (RM's side), kept in memory until `finish` writes them to ``path``; the first frame is
     captured on construction."""
 
     def __init__(self, plant, path: Path, fps: float, width: int, height: int):

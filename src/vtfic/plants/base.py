@@ -16,7 +16,7 @@ class Plant(Protocol):
     ``dt`` is the integration step [s]; ``leg_names`` names the leg axis; ``k_e`` is
     the ground stiffness the plant simulates [N/m]; ``stroke_hits`` counts the
     integration steps a leg spent against an end stop; ``faults`` is the plant-side
-    fault state (:class:`PlantFaults`) the fault injector sets.  ``reset()`` returns
+    fault state (`PlantFaults`) the fault injector sets.  ``reset()`` returns
     the first measurement; ``step(command, period)`` advances by one control period
     (a whole number of ``dt``) and returns the next one.  ``signals()`` gives
     plant-side values to log (true terrain height under each foot, foot x, …) as
@@ -24,7 +24,7 @@ class Plant(Protocol):
     outputs; ``extra_metrics()`` adds plant-specific metrics; ``supports_video``
     says whether ``attach_video(path)`` renders the run.  ``body_inertia`` is the
     six-leg body's (roll, pitch) inertia about its centre of mass [kg·m²] for the
-    controller's body equations (:mod:`vtfic.control.redundancy`), None without a body;
+    controller's body equations (`vtfic.control.redundancy`), None without a body;
     ``leg_mass`` the mass that moves with each foot relative to the body [kg];
     ``contact_depth`` the wheel contacts' depth below the centre of mass [m].
     """
@@ -62,7 +62,7 @@ class Plant(Protocol):
 
 
 class PlantBase:
-    """Defaults of the optional parts of :class:`Plant`: nothing to close, no extra metrics, no video."""
+    """Defaults of the optional parts of `Plant`: nothing to close, no extra metrics, no video."""
 
     supports_video = False
     body_inertia: tuple[float, float] | None = None
@@ -94,7 +94,7 @@ STOP_DECELERATION = 2.0  # [m/s²] forward deceleration of a controlled stop
 
 
 class PlantFaults:
-    """Plant-side fault state, set by :mod:`vtfic.sim.faults` (everything off by default).
+    """Plant-side fault state, set by `vtfic.sim.faults` (everything off by default).
 
     ``stuck``: the leg's actuator does not move; ``velocity_limit``: a saturated
     actuator's reduced limit [m/s] (inf: none); ``no_contact``: the ground under

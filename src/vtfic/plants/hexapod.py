@@ -6,7 +6,7 @@ dynamics (docs/equations.md §3)::
     m·z̈ = Σ F_i − m·g,   I_pitch·β̈ = Σ x_i·F_i,   I_roll·α̈ = Σ y_i·F_i
 
 (x forward, y left, β nose-up, α left-up).  Leg i sits at (x_i, y_i) on the
-hexagon (:func:`vtfic.interfaces.leg_positions`).  Each leg is a vertical actuator: its
+hexagon (`vtfic.interfaces.leg_positions`).  Each leg is a vertical actuator: its
 foot position relative to the hip, u_i (Z up, u = −leg length), follows the
 commanded velocity through a first-order lag of ``bandwidth_hz`` (None: ideal,
 the velocity ramps to the command within a period as on the single leg), with a
@@ -22,7 +22,7 @@ Semi-implicit Euler on ``dt``.
 Measurements: force F_i, foot_height = u_i − r (relative to the hip plane),
 foot_velocity = u̇_i, body_height z, pitch β, roll α (and their rates), an ideal
 accelerometer's specific force (0, 0, z̈ + g = Σ F_i / m) (the body equation itself:
-on this plant the heave residual of :mod:`vtfic.control.redundancy` is exactly the
+on this plant the heave residual of `vtfic.control.redundancy` is exactly the
 sensor error), the terrain slope under each foot (oracle only).
 """
 

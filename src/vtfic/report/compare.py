@@ -6,7 +6,7 @@ The page holds:
 - the differences of the runs' resolved scenarios, as unified diffs of their YAML against the first.
 
 Plotly's JavaScript is embedded once, so the page works offline.  The traces are decimated (peaks kept,
-:func:`vtfic.report.plots.decimate`) to at most ``MAX_POINTS`` points for display; the run directories
+`vtfic.report.plots.decimate`) to at most ``MAX_POINTS`` points for display; the run directories
 keep the full data.  The page is rendered from the run directories alone (a Jinja2 template), never by simulating.
 """
 
@@ -139,6 +139,6 @@ def page(records) -> str:
 
 
 def write(records, out: Path) -> Path:
-    """Write :func:`page` of ``records`` to ``out`` atomically; returns the path."""
+    """Write `page` of ``records`` to ``out`` atomically; returns the path."""
     write_atomic(Path(out), page(records))
     return Path(out)

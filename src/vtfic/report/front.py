@@ -1,8 +1,8 @@
 """The README's generated block: the headline figure and a short leaderboard, from a reproduction's
-typed results (:class:`~vtfic.analysis.tables.reproduction.Reproduction`).  Never runs a simulation.
+typed results (`Reproduction`).  Never runs a simulation.
 
 ``vtfic report --from results.json --readme README.md`` writes it between the README's
-:data:`BEGIN` and :data:`END` markers; ``docs/data/reproduction.json`` holds the results it was made from,
+`BEGIN` and `END` markers; ``docs/data/reproduction.json`` holds the results it was made from,
 and a test checks that the README's block is exactly what those results give.
 """
 
@@ -93,7 +93,7 @@ def block(rep: Reproduction) -> str:
 
 
 def write_readme(rep: Reproduction, readme: Path) -> Path:
-    """Replace the block between :data:`BEGIN` and :data:`END` in ``readme`` with :func:`block`."""
+    """Replace the block between `BEGIN` and `END` in ``readme`` with `block`."""
     text = Path(readme).read_text()
     start, end = text.find(BEGIN), text.find(END)
     if start < 0 or end < start:

@@ -1,5 +1,5 @@
 """The six-leg sections of the reproduction report (Markdown): single slope, muddy road, multi-slope course,
-on either six-leg plant, each from its experiment's typed table (:mod:`vtfic.analysis.tables.hexapod`).
+on either six-leg plant, each from its experiment's typed table (`vtfic.analysis.tables.hexapod`).
 Never runs a simulation."""
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """The leaderboard's Markdown (``leaderboard.md`` and the reproduction report's section).  Never runs a
-simulation: it formats :func:`vtfic.leaderboard.run`'s results."""
+simulation: it formats `vtfic.leaderboard.run`'s results."""
 
 from __future__ import annotations
 

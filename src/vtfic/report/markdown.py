@@ -20,7 +20,7 @@ def _cell(c) -> str:
 
 
 def table(header: list[str], rows: list[list]) -> str:
-    """A Markdown table: cells as :func:`cell_text` gives them (strings as they are), pipes escaped."""
+    """A Markdown table: cells as `cell_text` gives them (strings as they are), pipes escaped."""
     out = ["| " + " | ".join(_cell(h) for h in header) + " |", "|" + "---|" * len(header)]
     out += ["| " + " | ".join(_cell(c) for c in r) + " |" for r in rows]
     return "\n".join(out)

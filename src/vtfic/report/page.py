@@ -2,7 +2,7 @@
 
 The page is rendered from the report's Markdown sections (markdown-it-py, with tables) inside a Jinja2
 template, and from nothing else the reproduction wrote: ``results.json`` (for the claims table), the
-PNG figures and the figures' traces (``figures/NAME.json``, written by :func:`vtfic.report.plots.panels`).
+PNG figures and the figures' traces (``figures/NAME.json``, written by `vtfic.report.plots.panels`).
 It never runs a simulation.
 
 What the page adds to ``report.md``:
@@ -162,7 +162,7 @@ def _heat_map(traces: dict):
 
 def figure_html(name: str, traces: dict) -> str:
     """One interactive figure (a Plotly ``<div>`` and its script) of a figure's traces: for curves
-    (:func:`vtfic.report.plots.panels`) one panel per row, sharing x, with the reference lines of the
+    (`vtfic.report.plots.panels`) one panel per row, sharing x, with the reference lines of the
     PNG; for a heat map (``"kind": "heatmap"``) one panel per facet."""
     if traces.get("kind") == "heatmap":
         return _heat_map(traces).to_html(
@@ -228,7 +228,7 @@ def has_plotly() -> bool:
 
 
 def plotly_script() -> str:
-    """Plotly's JavaScript, to embed once in a page (needs the ``report`` extra: :func:`has_plotly`)."""
+    """Plotly's JavaScript, to embed once in a page (needs the ``report`` extra: `has_plotly`)."""
     from plotly.offline import get_plotlyjs
 
     return get_plotlyjs()
@@ -302,7 +302,7 @@ def render(
     sections: list[tuple[str, str]], claims: dict | None, figures: dict[str, bytes], traces: dict[str, dict], title: str
 ) -> str:
     """The page.  ``sections``: (anchor, Markdown) in order, the first the report's title and introduction;
-    ``claims``: the claims table (:func:`vtfic.report.reproduction.claims_table`) or None."""
+    ``claims``: the claims table (`vtfic.report.reproduction.claims_table`) or None."""
     import jinja2
     from markupsafe import Markup
 

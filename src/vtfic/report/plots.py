@@ -22,9 +22,9 @@ def _render(fig) -> bytes:
 
 
 class PendingFigure:
-    """A figure drawn inside :func:`deferred`, its PNG rendered later with the others (:func:`render`).
+    """A figure drawn inside `deferred`, its PNG rendered later with the others (`render`).
 
-    ``traces``: the figure's data for an interactive version (:func:`interactive`), or None.
+    ``traces``: the figure's data for an interactive version (`interactive`), or None.
     """
 
     def __init__(self, fig, traces: dict | None = None):
@@ -36,7 +36,7 @@ _pending: list | None = None  # inside deferred(): the figures still to render
 
 
 def png(fig, traces: dict | None = None):
-    """The figure's PNG bytes; inside :func:`deferred`, a :class:`PendingFigure` for :func:`render` that also
+    """The figure's PNG bytes; inside `deferred`, a `PendingFigure` for `render` that also
     keeps ``traces`` (the data behind the figure, for the report's interactive version)."""
     if _pending is None:
         return _render(fig)
@@ -47,7 +47,7 @@ def png(fig, traces: dict | None = None):
 
 @contextmanager
 def deferred():
-    """Figures drawn in this block are rendered by :func:`render`, on every core at once: saving a PNG is
+    """Figures drawn in this block are rendered by `render`, on every core at once: saving a PNG is
     most of a figure's cost (about 0.2 s), and the reproduction draws about 60."""
     global _pending
     outer, _pending = _pending, []
@@ -60,7 +60,7 @@ def deferred():
 
 @contextmanager
 def immediate():
-    """Figures drawn in this block are rendered at once, even inside :func:`deferred` (a sweep run by an
+    """Figures drawn in this block are rendered at once, even inside `deferred` (a sweep run by an
     experiment writes its own files)."""
     global _pending
     outer, _pending = _pending, None
@@ -78,7 +78,7 @@ def _render_one(index: int) -> bytes:
 
 
 def render(figures: dict, workers: int | None = None) -> dict:
-    """``figures`` with every :class:`PendingFigure` rendered to PNG bytes (in worker processes)."""
+    """``figures`` with every `PendingFigure` rendered to PNG bytes (in worker processes)."""
     global _to_render
     names = [k for k, v in figures.items() if isinstance(v, PendingFigure)]
     _to_render = [figures[k] for k in names]
@@ -117,7 +117,7 @@ def _round(values: np.ndarray) -> list:
 
 
 def interactive(figures: dict) -> dict[str, dict]:
-    """name → traces of every figure in ``figures`` drawn with its data kept (:func:`panels`), with
+    """name → traces of every figure in ``figures`` drawn with its data kept (`panels`), with
     ``.json`` in place of ``.png``: what the report's interactive figures are drawn from."""
     return {
         name.removesuffix(".png") + ".json": v.traces
@@ -171,7 +171,7 @@ def run_overview(result, k_e: float, target_force: float, title: str = "") -> by
     """One compact figure of a whole run (``vtfic run --plots``): per leg a row of two panels, the contact
     force F^e with its targets F^d and F^di [N] against time [s], and the foot height against the terrain
     and the ideal path X^e − F^d/k^e [m] against the foot's x [m]; then the body's pitch and roll [°] when
-    the plant has a body.  Curves are decimated for display (:func:`decimate`, peaks kept)."""
+    the plant has a body.  Curves are decimated for display (`decimate`, peaks kept)."""
     t, has_body = result.time, "pitch" in result.body
     rows = len(result.leg_names) + (1 if has_body else 0)
     fig, axes = plt.subplots(rows, 2, figsize=(11, 1.55 * rows + 0.7), squeeze=False)

@@ -39,7 +39,7 @@ def _claims_intro(mujoco: bool) -> str:
 
 
 def claims_section(verdicts: list[Verdict], mujoco: list[Verdict] | None = None) -> str:
-    """report.md's claims section: one table row per :class:`~vtfic.experiments.claims.Verdict`, with the
+    """report.md's claims section: one table row per `Verdict`, with the
     MuJoCo robot's result and verdict beside the reduced plant's when ``mujoco`` is given."""
     lines = [f"## {CLAIMS_HEADING}", "", _claims_intro(mujoco is not None), ""]
     if mujoco is None:
@@ -83,7 +83,7 @@ def claims_section(verdicts: list[Verdict], mujoco: list[Verdict] | None = None)
 
 
 def claims_table(verdicts: list[Verdict], mujoco: list[Verdict] | None = None) -> dict:
-    """The claims table of report.html (:mod:`vtfic.report.page`): per claim its verdict on each plant and
+    """The claims table of report.html (`vtfic.report.page`): per claim its verdict on each plant and
     the anchor of the section with the evidence (the experiment's results key)."""
     mj = {v.id: v for v in mujoco or []}
     out = []
@@ -188,12 +188,12 @@ def sections(results: Reproduction, figures: dict) -> list[tuple[str, str]]:
 
 
 def markdown(results: Reproduction, figures: dict) -> str:
-    """report.md: every section of :func:`sections`, in order."""
+    """report.md: every section of `sections`, in order."""
     return "\n".join(text for _, text in sections(results, figures))
 
 
 def html(results: Reproduction, figures: dict[str, bytes], traces: dict[str, dict]) -> str:
-    """report.html (:mod:`vtfic.report.page`): the sections with a table of contents, the claims table with
+    """report.html (`vtfic.report.page`): the sections with a table of contents, the claims table with
     verdict badges, interactive figures where traces exist."""
     parts = [s for s in sections(results, figures) if s[0] != "claims"]
     claims = claims_table(results.claims, results.mujoco_claims) if results.claims else None
@@ -202,7 +202,7 @@ def html(results: Reproduction, figures: dict[str, bytes], traces: dict[str, dic
 
 def write(out: Path, results: Reproduction, figures: dict[str, bytes], traces: dict[str, dict] | None = None) -> Path:
     """Write figures/ (the PNGs and, for figures drawn with their data, NAME.json traces), results.json,
-    then report.md and report.html rendered from them (:func:`render_from`)."""
+    then report.md and report.html rendered from them (`render_from`)."""
     out = Path(out)
     data: bytes | dict  # a figure's PNG, then a trace
     for name, data in figures.items():
@@ -215,7 +215,7 @@ def write(out: Path, results: Reproduction, figures: dict[str, bytes], traces: d
 
 def render_from(results_path: Path, out: Path | None = None) -> Path:
     """report.md and report.html from a results.json (read and checked by
-    :func:`vtfic.analysis.tables.reproduction.load`) and the figures beside it; never simulates.
+    `vtfic.analysis.tables.reproduction.load`) and the figures beside it; never simulates.
 
     ``out``: the folder to write them into (default: the results' own); figures are copied there so
     that report.md's links hold.  Returns the path of report.md.

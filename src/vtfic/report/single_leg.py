@@ -1,5 +1,5 @@
 """Single-leg sections of the reproduction report (Markdown), each from its experiment's typed table
-(:mod:`vtfic.analysis.tables.single_leg`).  Never runs a simulation."""
+(`vtfic.analysis.tables.single_leg`).  Never runs a simulation."""
 
 from __future__ import annotations
 
@@ -119,7 +119,7 @@ def fcac_section(res: FcacComparison) -> str:
 
 
 def stability_section(st: StabilityTable) -> str:
-    """The stability section (Markdown, claim C9) of :func:`vtfic.analysis.stability.analysis_table`'s table:
+    """The stability section (Markdown, claim C9) of `vtfic.analysis.stability.analysis_table`'s table:
     the continuous poles [1/s] and the Popov and circle checks per contact model, then per model, discretisation
     and period [ms] the spectral radius at g = 1, g_max and K_max."""
     lines = [

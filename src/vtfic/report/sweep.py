@@ -5,7 +5,7 @@ Renders from the rows alone (never runs a simulation).  A numeric key is the x a
 every ok run with the mean per value on top; a key of names (a preset) gets one box per value.  A heat
 map (``--plot METRIC:X:Y``) shows the mean of the metric over the runs in each (X, Y) cell, one panel per
 value of the other grid keys (say, one per preset).  ``summary.html`` is the same summary as one
-self-contained page (:mod:`vtfic.report.page`) whose heat maps are interactive (hover for a cell's value),
+self-contained page (`vtfic.report.page`) whose heat maps are interactive (hover for a cell's value),
 drawn from ``figures/heat_….json``.
 """
 
@@ -93,7 +93,7 @@ def heat_map_grids(rows: list[dict], metric: str, x: str, y: str, facets: Sequen
 
 
 def heat_map(grids: dict) -> bytes:
-    """The PNG of :func:`heat_map_grids`: one panel per facet, every cell's value written in it."""
+    """The PNG of `heat_map_grids`: one panel per facet, every cell's value written in it."""
     xs, ys, panels = grids["x"], grids["y"], grids["panels"]
     arrays = [
         np.array([[np.nan if v is None else v for v in row] for row in p["z"]], float).reshape(len(ys), len(xs))
@@ -119,7 +119,7 @@ def heat_map(grids: dict) -> bytes:
 
 def write_summary(out: Path, spec, rows: list[dict], requests: Sequence[tuple[str, ...]] = ()) -> None:
     """``summary.md`` and ``figures/`` of a finished sweep (every file written atomically); ``requests``:
-    ``(METRIC, KEY)`` and ``(METRIC, X, Y)`` requests (:func:`vtfic.sweep.plot_requests`)."""
+    ``(METRIC, KEY)`` and ``(METRIC, X, Y)`` requests (`vtfic.sweep.plot_requests`)."""
     out = Path(out)
     ok = [r for r in rows if r["status"] == "ok"]
     failed = [r for r in rows if r["status"] != "ok"]

@@ -1,3 +1,3 @@
-"""vtfic.sim — simulation: scenarios and how to build a run from one (:mod:`.scenario`), running them
-(:mod:`.api`, :mod:`.runner`, the compiled loops of :mod:`.compiled`), injected faults (:mod:`.faults`) and
-run directories (:mod:`.results`)."""
+"""vtfic.sim — simulation: scenarios and how to build a run from one (`.scenario`), running them
+(`.api`, `.runner`, the compiled loops of `.compiled`), injected faults (`.faults`) and
+run directories (`.results`)."""

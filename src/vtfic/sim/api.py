@@ -1,4 +1,4 @@
-"""Run a scenario end to end: build, simulate, measure.  Writing a run directory is :mod:`vtfic.runs`."""
+"""Run a scenario end to end: build, simulate, measure.  Writing a run directory is `vtfic.runs`."""
 
 from __future__ import annotations
 
@@ -56,9 +56,9 @@ def run_scenario(
 
     ``plant`` overrides the scenario's plant kind, ``backend`` its ``run.backend``;
     ``video`` (MuJoCo plant only): an MP4/GIF path; ``observer``: watches every period as it is
-    computed (:class:`vtfic.mcap_log.LiveLog`; the run then takes the reference loop, which has the hook).
+    computed (`vtfic.mcap_log.LiveLog`; the run then takes the reference loop, which has the hook).
     On the ``numpy`` backend in a process that compiles its kernels, the run happens in an uncompiled child
-    process (:func:`vtfic.kernels.uncompiled`), without ``progress``.
+    process (`vtfic.kernels.uncompiled`), without ``progress``.
     """
     if backend_of(scenario, backend) == "numpy" and kernels.compiled():
         if observer is not None:
@@ -126,7 +126,7 @@ def run_many(
     Results come back in the order of ``scenarios``; each run is deterministic, so the
     output does not depend on the number of workers.  In a process that compiles its kernels, the
     scenarios on the ``numpy`` backend go together to one uncompiled child process
-    (:func:`vtfic.kernels.uncompiled`), which runs them on ``workers`` processes of its own.
+    (`vtfic.kernels.uncompiled`), which runs them on ``workers`` processes of its own.
     """
     scenarios = list(scenarios)
     uncompiled = [i for i, sc in enumerate(scenarios) if backend_of(sc) == "numpy"] if kernels.compiled() else []
@@ -159,7 +159,7 @@ def run_batch(
     compiled loop (leg or hexapod plant, ``numba`` backend, no ``faults:``) are built and run
     ``BATCH_GROUP`` at a time per plant kind, each group one compiled loop over its robots on ``workers``
     threads (default: every core).  The rest (MuJoCo, ``numpy``, injected faults, whose fault injector is
-    Python) go to :func:`run_many`'s process pool.  Each result equals :func:`run_scenario` of the same
+    Python) go to `run_many`'s process pool.  Each result equals `run_scenario` of the same
     scenario exactly (``tests/test_batch.py``): a robot's loop is the single run's loop.
     """
     scenarios = list(scenarios)

@@ -1,18 +1,18 @@
 """The compiled backend of the reduced plants: terrain look-up, single-leg and six-leg plant steps, and
 one compiled closed loop per run.
 
-The arithmetic is the reference plants' (:mod:`vtfic.plants.single_leg`, :mod:`vtfic.plants.hexapod`,
-:class:`vtfic.terrain.field.LegSampler` and :class:`~vtfic.terrain.field.TrackTerrain`), transcribed in
+The arithmetic is the reference plants' (`vtfic.plants.single_leg`, `vtfic.plants.hexapod`,
+`vtfic.terrain.field.LegSampler` and `TrackTerrain`), transcribed in
 the same order of operations; ``tests/test_backends.py`` checks every preset, plant, built-in scenario
 and fault kind against the numpy backend.
 
-* :func:`compiled_plant` wraps a reference plant: its ``reset`` (run once) sets the initial state, then
+* `compiled_plant` wraps a reference plant: its ``reset`` (run once) sets the initial state, then
   every ``step`` is one kernel call.  With faults, the runner's Python loop drives this plant and the
   compiled controller (the fault injector stays the reference one).
-* :func:`run_compiled` runs a whole fault-free run as one compiled loop: plant, controller, target
+* `run_compiled` runs a whole fault-free run as one compiled loop: plant, controller, target
   schedule and logging (in chunks, so progress can be reported).
 
-The terrain under the wheels comes from :mod:`vtfic.terrain.compiled`.
+The terrain under the wheels comes from `vtfic.terrain.compiled`.
 """
 
 from __future__ import annotations
@@ -176,8 +176,8 @@ class _Compiled(PlantBase):
 
 
 class CompiledHexapod(_Compiled):
-    """The six-leg reduced plant (:class:`~vtfic.plants.hexapod.HexapodPlant`) with its steps compiled
-    (:func:`hex_step`): the body's state in ``sc``, the legs' in ``legs`` (5, 6), the terrain as tables along
+    """The six-leg reduced plant (`HexapodPlant`) with its steps compiled
+    (`hex_step`): the body's state in ``sc``, the legs' in ``legs`` (5, 6), the terrain as tables along
     the six legs' tracks."""
 
     HITS = H_HITS
@@ -267,9 +267,9 @@ class CompiledHexapod(_Compiled):
 
 
 class CompiledSingleLeg(_Compiled):
-    """The single-leg plant (:class:`~vtfic.plants.single_leg.SingleLegPlant`) with its steps compiled
-    (:func:`leg_step`): its state in ``sc``, the terrain as tables along the one track of its
-    :class:`~vtfic.terrain.field.TrackProfile`."""
+    """The single-leg plant (`SingleLegPlant`) with its steps compiled
+    (`leg_step`): its state in ``sc``, the terrain as tables along the one track of its
+    `TrackProfile`."""
 
     HITS = L_HITS
 
@@ -557,7 +557,7 @@ CHUNK = 500  # control periods between progress reports
 
 
 class HexRobot(NamedTuple):
-    """Everything one six-leg robot's compiled loop reads and writes (the arguments of :func:`hex_loop`)."""
+    """Everything one six-leg robot's compiled loop reads and writes (the arguments of `hex_loop`)."""
 
     n: int
     cf: np.ndarray
@@ -582,7 +582,7 @@ class HexRobot(NamedTuple):
 
 
 class LegRobot(NamedTuple):
-    """Everything one single-leg compiled loop reads and writes (the arguments of :func:`leg_loop`)."""
+    """Everything one single-leg compiled loop reads and writes (the arguments of `leg_loop`)."""
 
     n: int
     cf: np.ndarray
@@ -630,7 +630,7 @@ def hex_span(r, k0, k1):
 
 @kernel(nogil=True)
 def leg_span(r, k0, k1):
-    """:func:`hex_span` for a single-leg robot."""
+    """`hex_span` for a single-leg robot."""
     leg_loop(k0, k1, r.n, r.cf, r.ci, r.cs, r.sc, r.lp, r.tt, r.f0, r.step_t, r.step_d, r.period, r.log, r.time)
 
 
@@ -870,8 +870,8 @@ def hex_batch(
 ):
     """``periods`` control periods of B six-leg robots: each period one batch step of the controller, whose
     per-leg output ``ext`` (B, 6) enters at ``level`` (2 foot velocities, 3 target offsets; see
-    :func:`vtfic.control.compiled.step_with`), then each robot's plant step (:func:`hex_step`); then each
-    robot's :func:`outcome` (its reward over ``reward_periods`` periods of ``sums``, which this adds to; its
+    `vtfic.control.compiled.step_with`), then each robot's plant step (`hex_step`); then each
+    robot's `outcome` (its reward over ``reward_periods`` periods of ``sums``, which this adds to; its
     observation against the target ``obs_target`` (B,) [N] of the time it ends at).
 
     The measurement buffers ``m_*`` hold what the controller last saw, ``sig`` (B, 3, 6) the foot's world
@@ -1016,7 +1016,7 @@ def leg_batch(
     ahead,
     view,
 ):
-    """:func:`hex_batch` for B single-leg robots (no body: no attitude term, no tipping)."""
+    """`hex_batch` for B single-leg robots (no body: no attitude term, no tipping)."""
     B = sc.shape[0]
     tmp = np.empty(3)
     for _ in range(periods):

@@ -4,7 +4,7 @@ The configuration a run uses is the scenario (a built-in or a YAML file, then ``
 options), the controller's preset or its own ``Params``, the safety stack's parameters derived from the
 plant (period, target, leg spacing, stroke, the body monitor's equations, the contact model), and the
 facts of the built plant (its body inertia, leg mass and contact depth; MuJoCo computes them from its
-model).  :func:`explain` resolves it exactly as a run does (:func:`vtfic.sim.scenario.build`) and gives
+model).  `explain` resolves it exactly as a run does (`vtfic.sim.scenario.build`) and gives
 every leaf value with one of these sources:
 
 ``user``
@@ -12,11 +12,11 @@ every leaf value with one of these sources:
 ``scenario``
     written in the scenario (a field the scenario model was given: pydantic's ``model_fields_set``);
 ``preset <name>``
-    the controller preset's options (:data:`vtfic.control.presets.PRESET_OPTIONS`);
+    the controller preset's options (`vtfic.control.presets.PRESET_OPTIONS`);
 ``plant``
-    derived from the scenario's plant section by :meth:`~vtfic.sim.scenario.Scenario.controller_params`;
+    derived from the scenario's plant section by `controller_params`;
 ``plant facts``
-    taken from the built plant by :func:`~vtfic.sim.scenario.controller_for`;
+    taken from the built plant by `controller_for`;
 ``controller level``
     a velocity-level controller of the API turns the stack's attitude correction off;
 ``default``
@@ -60,7 +60,7 @@ def explain(
 ) -> dict[str, dict[str, tuple[Any, str]]]:
     """The resolved configuration of a run of ``source`` with these overrides, by section, each leaf
     ``(value, source)``: ``scenario`` (the validated scenario), ``controller`` (the safety stack's and the
-    built-in chain's :class:`ControllerParams`), ``options`` (a controller of the API's own ``Params``) and
+    built-in chain's `ControllerParams`), ``options`` (a controller of the API's own ``Params``) and
     ``resolved`` (what the run derives: ground, mass, duration, backend, the plant's facts)."""
     overrides: dict[str, Any] = {"control": {"preset": controller}} if controller else {}
     written = load_scenario(source)

@@ -2,7 +2,7 @@
 
 Layout of ``DIR``: ``scenario.yaml`` (resolved), ``metrics.json``,
 ``timeseries.parquet`` (``time`` then ``<signal>_<leg>`` columns, SI units, see
-:func:`timeseries_columns`; ``timeseries.csv`` instead when asked for), the figure ``overview.png`` when
+`timeseries_columns`; ``timeseries.csv`` instead when asked for), the figure ``overview.png`` when
 asked for, and ``manifest.json``.
 
 The manifest is written first with ``status: running`` (before simulating) and
@@ -12,7 +12,7 @@ package and dependency versions, start and end time, every output file with
 its size and SHA-256, and the counters (faults injected, mode changes, guard
 trips).  A run killed at any point therefore leaves either a complete,
 verifiable directory or one whose manifest says it is not complete;
-:func:`load_run` checks all of it and never returns a corrupt run as good.
+`load_run` checks all of it and never returns a corrupt run as good.
 """
 
 from __future__ import annotations
@@ -35,13 +35,13 @@ DEPENDENCIES = ("numpy", "scipy", "pydantic", "pyyaml", "click", "matplotlib", "
 
 
 def scenario_hash(scenario_dict: dict) -> str:
-    """The SHA-256 of a resolved scenario's canonical JSON (:func:`vtfic.io.json_hash`): the manifest's
+    """The SHA-256 of a resolved scenario's canonical JSON (`vtfic.io.json_hash`): the manifest's
     ``scenario_sha256``."""
     return json_hash(scenario_dict)
 
 
 def versions() -> dict:
-    """The versions of Python, vtfic and each of :data:`DEPENDENCIES` (None where one is not installed), for
+    """The versions of Python, vtfic and each of `DEPENDENCIES` (None where one is not installed), for
     the manifest."""
     out: dict[str, str | None] = {"python": platform.python_version()}
     for name in ("vtfic",) + DEPENDENCIES:
@@ -139,7 +139,7 @@ class RunError(Exception):
 
 @dataclass
 class RunRecord:
-    """A run directory as :func:`load_run` found it: ``status`` ``complete``, ``incomplete`` or ``corrupt``,
+    """A run directory as `load_run` found it: ``status`` ``complete``, ``incomplete`` or ``corrupt``,
     with the ``reason`` where it is not complete; ``manifest``, ``metrics`` and ``scenario`` as read (empty
     where they could not be, or were not verified)."""
 

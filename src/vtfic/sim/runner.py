@@ -28,12 +28,12 @@ def simulate(
 ) -> Result:
     """Run ``duration`` [s] of closed loop; ``target(t)`` gives F^d [N] (default: the params' F^d).
 
-    ``faults`` (a :class:`vtfic.sim.faults.FaultInjector`) sits between plant and controller.
-    ``observer`` (a :class:`vtfic.mcap_log.LiveLog`) may provide the trajectory's arrays (``allocate``),
+    ``faults`` (a `vtfic.sim.faults.FaultInjector`) sits between plant and controller.
+    ``observer`` (a `vtfic.mcap_log.LiveLog`) may provide the trajectory's arrays (``allocate``),
     is shown them at the start (``start``) and is told each row's index once it is written (``period``).
 
     A controller of the API's own diagnostics (``diag.<name>`` in its ``diagnostics``) are logged in
-    ``Result.diagnostics``.  A controller that fails (:class:`vtfic.control.api.ControllerFailure`: it
+    ``Result.diagnostics``.  A controller that fails (`vtfic.control.api.ControllerFailure`: it
     raised, or returned the wrong shape) stops the run: the result holds the periods before the failure
     and ``failure`` says what happened, so that the run directory records the stop.  A plant that ends the
     run early (``plant.ended``: the hardware, once a lost link's stop has been held) gives ``stopped``.

@@ -149,7 +149,7 @@ class ControlSpec(Params):
 
     @property
     def controller(self) -> api.ControllerRef:
-        """The controller this names (:func:`vtfic.control.api.find`)."""
+        """The controller this names (`vtfic.control.api.find`)."""
         return api.find(self.preset)
 
 
@@ -162,7 +162,7 @@ class TargetStep(Params):
 
 class RunSpec(Params):
     """Where a run starts and when it ends (``run``): the foot's start x [m], an end x [m] or a duration [s]
-    (exactly one, checked by :class:`Scenario`), the initial contact and the backend."""
+    (exactly one, checked by `Scenario`), the initial contact and the backend."""
 
     x_start: float = field(0.0, unit="m", ge=-10, le=100, doc="foot x at t = 0")
     x_end: float | None = field(None, unit="m", doc="stop when the foot reaches this x")
@@ -252,7 +252,7 @@ class Scenario(Params):
 
         ``sc.replace(speed=1.5, control={"preset": "ic"})`` or ``sc.replace({"plant.kind": "mujoco"})``;
         the result is validated as a whole (controller options included), so a bad edit raises
-        :class:`ConfigError` naming the key.
+        `ConfigError` naming the key.
         """
         data = self.model_dump()
         for key, value in (changes or {}).items():
@@ -291,14 +291,14 @@ class Scenario(Params):
 
     def _body_equations(self) -> dict:
         """The body monitor's mass, filter and noise levels (``REDUNDANCY``); its inertias come from the built
-        plant (:func:`build`)."""
+        plant (`build`)."""
         if self.plant.kind == "leg":
             return {}
         return {"mass": self.plant.mass, **REDUNDANCY[self.plant.kind]}
 
     def controller_params(self) -> ControllerParams:
         """The safety stack's and the built-in chain's parameters: the preset's (``ic``'s under a controller of
-        the API, whose own fields are :meth:`controller_options`) with ``control.options`` and the plant's
+        the API, whose own fields are `controller_options`) with ``control.options`` and the plant's
         geometry, stroke, contact model and body equations."""
         c = self.control
         ref = c.controller
@@ -370,7 +370,7 @@ REDUNDANCY = {
 
 # -- loading ------------------------------------------------------------------------
 def builtin_names() -> list[str]:
-    """The built-in scenarios' names, sorted: the ``.yaml`` files of :mod:`vtfic.scenarios` without the suffix."""
+    """The built-in scenarios' names, sorted: the ``.yaml`` files of `vtfic.scenarios` without the suffix."""
     files = resources.files("vtfic.scenarios")
     return sorted(p.name[:-5] for p in files.iterdir() if p.name.endswith(".yaml"))
 
@@ -417,7 +417,7 @@ def _builtin(name: str) -> Scenario:
 
 
 def scenario(source: str) -> Scenario:
-    """A validated scenario by built-in name or YAML path, to edit with :meth:`Scenario.replace`."""
+    """A validated scenario by built-in name or YAML path, to edit with `Scenario.replace`."""
     return _builtin(source) if source in builtin_names() else load_scenario(source)
 
 
@@ -600,7 +600,7 @@ PLANTS: dict[str, Callable[[Resolved], Any]] = {"leg": _leg_plant, "hexapod": _h
 
 
 class ResolvedView:
-    """What a built simulation and a finished run both expose from their :class:`Resolved`."""
+    """What a built simulation and a finished run both expose from their `Resolved`."""
 
     resolved: Resolved
 
@@ -622,15 +622,15 @@ class ResolvedView:
 
 @dataclass
 class Built(ResolvedView):
-    """A simulation ready to run (:func:`build`): the plant, the controller (a built-in's
-    :class:`VTFICController` or a :class:`~vtfic.control.api.Wrapped`), the resolved scenario completed by
+    """A simulation ready to run (`build`): the plant, the controller (a built-in's
+    `VTFICController` or a `Wrapped`), the resolved scenario completed by
     the plant's facts, the fault injector (None without ``faults:``) and whether the run is one compiled loop."""
 
     plant: Any
     controller: Any
     resolved: Resolved
     faults: FaultInjector | None = None
-    compiled_loop: bool = False  # the run is one compiled loop (:func:`one_compiled_loop`)
+    compiled_loop: bool = False  # the run is one compiled loop (`one_compiled_loop`)
 
 
 def _plant_facts(r: Resolved, section: str, facts: dict) -> Resolved:
@@ -644,7 +644,7 @@ def _plant_facts(r: Resolved, section: str, facts: dict) -> Resolved:
 
 
 def plant_facts(r: Resolved, plant=None) -> api.PlantFacts:
-    """What a controller may know of its robot (:class:`vtfic.control.api.PlantFacts`): the built plant's own
+    """What a controller may know of its robot (`vtfic.control.api.PlantFacts`): the built plant's own
     body inertia and contact depth where it has them (MuJoCo computes them from its model), else the
     scenario's plant section (the reduced robot, and the hardware, which reports none)."""
     ps, cp = r.scenario.plant, r.params
@@ -670,7 +670,7 @@ def plant_facts(r: Resolved, plant=None) -> api.PlantFacts:
     )
 
 
-#: the stack's keys the built plant's facts fill in unless the scenario gives them (:func:`controller_for`)
+#: the stack's keys the built plant's facts fill in unless the scenario gives them (`controller_for`)
 PLANT_FACT_KEYS = {
     "redundancy": ("inertia_roll", "inertia_pitch", "leg_mass", "contact_depth"),
     "attitude.lqr": ("roll_inertia", "pitch_inertia", "mass", "com_height"),
@@ -679,7 +679,7 @@ PLANT_FACT_KEYS = {
 
 def controller_for(r: Resolved, plant=None) -> tuple[Resolved, Any]:
     """The resolved scenario completed by its plant's facts, and its controller: the one place where both
-    simulation (:func:`build`) and the hardware host (:func:`vtfic.hw.lockstep.run_against`) get them.
+    simulation (`build`) and the hardware host (`vtfic.hw.lockstep.run_against`) get them.
 
     The body equations take the plant's inertia, leg mass and contact depth unless the scenario gives them;
     so does the body LQR's model, with the resolved mass.  ``plant`` None (the hardware host, before the

@@ -1,4 +1,4 @@
-"""Terrain entries of a scenario (``terrain: {kind: …}``), each building a :class:`TrackTerrain`.
+"""Terrain entries of a scenario (``terrain: {kind: …}``), each building a `TrackTerrain`.
 
 Lateral placement: a feature lies on the band ``|y − lateral| ≤ width/2``;
 ``lateral: null`` (default) centres it on the track of leg RM (on the hexagon
@@ -64,7 +64,7 @@ class SingleSlopeSpec(_Band):
         return self
 
     def build(self, spacing: float, rng: np.random.Generator) -> TrackTerrain:
-        """The rounded single slope (:func:`~vtfic.terrain.paper_single_slope`) on the band, phases on RM's track
+        """The rounded single slope (`paper_single_slope`) on the band, phases on RM's track
         for the hexagon ``spacing`` [m]; ``rng`` is unused."""
         prof = paper_single_slope(self.height, self.length, self.meet_x, self.leave_x, self.apex_radius)
         return self._terrain(prof, spacing)
@@ -82,7 +82,7 @@ class RidgeSpec(_Band):
     apex_radius: float = field(0.0, unit="m", ge=0, le=5)
 
     def build(self, spacing: float, rng: np.random.Generator) -> TrackTerrain:
-        """The ridge (:func:`~vtfic.terrain.ridge`) on the band, phases on RM's track for the hexagon ``spacing``
+        """The ridge (`ridge`) on the band, phases on RM's track for the hexagon ``spacing``
         [m]; ``rng`` is unused."""
         return self._terrain(ridge(self.start, self.length, self.height, self.base_radius, self.apex_radius), spacing)
 
@@ -100,7 +100,7 @@ class TrapezoidSpec(_Band):
     corner_radius: float = field(0.05, unit="m", ge=0, le=5)
 
     def build(self, spacing: float, rng: np.random.Generator) -> TrackTerrain:
-        """The trapezoid (:func:`~vtfic.terrain.trapezoid`) on the band, phases on RM's track for the hexagon
+        """The trapezoid (`trapezoid`) on the band, phases on RM's track for the hexagon
         ``spacing`` [m]; ``rng`` is unused."""
         return self._terrain(
             trapezoid(self.start, self.rise, self.top, self.fall, self.height, self.corner_radius), spacing
@@ -109,7 +109,7 @@ class TrapezoidSpec(_Band):
 
 class CosineSpec(_Band):
     """A cosine bump on a band: ``height`` [m] over ``length`` [m] from ``start`` [m]
-    (:class:`~vtfic.terrain.CosineBump`)."""
+    (`CosineBump`)."""
 
     kind: Literal["cosine"] = "cosine"
     start: float = field(0.5, unit="m", ge=0, le=50)
@@ -156,7 +156,7 @@ class MultiSlopeSpec(Params):
     reference_leg: Literal["LF", "LM", "LH", "RH", "RM", "RF"] = field("RM", doc="leg whose bump defines the phases")
 
     def build(self, spacing: float, rng: np.random.Generator) -> TrackTerrain:
-        """One rounded slope per bump (:func:`~vtfic.terrain.paper_single_slope`: met at ``meet_x``, flat again at
+        """One rounded slope per bump (`paper_single_slope`: met at ``meet_x``, flat again at
         ``meet_x + contact_length`` [m]) on its leg's track (hexagon ``spacing`` [m]), phases from
         ``reference_leg``'s track; ``rng`` is unused."""
         feats = tuple(
@@ -216,7 +216,7 @@ class MuddyRoadSpec(Params):
 
 
 class ISO8608Spec(Params):
-    """ISO 8608 random road, classes A–E, correlated tracks (see :mod:`vtfic.terrain.iso8608`)."""
+    """ISO 8608 random road, classes A–E, correlated tracks (see `vtfic.terrain.iso8608`)."""
 
     kind: Literal["iso8608"] = "iso8608"
     road_class: Literal["A", "B", "C", "D", "E"] = "C"
@@ -234,7 +234,7 @@ class ISO8608Spec(Params):
 
     def build(self, spacing: float, rng: np.random.Generator) -> TrackTerrain:
         """Correlated ISO 8608 profiles drawn from ``rng``, one per distinct leg track
-        (:func:`vtfic.terrain.iso8608.correlated_tracks`), as a road that starts 2 m behind x = 0 [m]; no features,
+        (`vtfic.terrain.iso8608.correlated_tracks`), as a road that starts 2 m behind x = 0 [m]; no features,
         so one flat phase."""
         ys = list(leg_positions(spacing)[1])
         x, tracks = iso8608.correlated_tracks(

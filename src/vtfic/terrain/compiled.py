@@ -1,9 +1,9 @@
-"""The terrain look-up, compiled: a :class:`~vtfic.terrain.field.TrackTerrain` packed into flat tables
-(:class:`TerrainTables`) and :func:`sample`, the height, slope and curvature under one leg.
+"""The terrain look-up, compiled: a `TrackTerrain` packed into flat tables
+(`TerrainTables`) and `sample`, the height, slope and curvature under one leg.
 
 The tables hold the features (filleted polylines, cosine bumps, flat levels) with the legs they cover,
 and the random road's rows, one per leg, in two flat arrays.  The arithmetic is that of
-:class:`~vtfic.terrain.field.LegSampler` (``ROAD_SAMPLER``) or of ``TrackTerrain.height`` (``ROAD_INTERP``,
+`LegSampler` (``ROAD_SAMPLER``) or of ``TrackTerrain.height`` (``ROAD_INTERP``,
 ``np.interp``), in the same order of operations.
 """
 

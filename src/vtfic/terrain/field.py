@@ -1,11 +1,11 @@
 """Terrain as a height field over (x, y): a base ground plus features that each lie on a lateral band.
 
 Legs keep a constant lateral position y, so every query is "height and dh/dx at
-(x_i, y_i)".  A feature is a 1-D :class:`~vtfic.terrain.profiles.Profile` along x
+(x_i, y_i)".  A feature is a 1-D `Profile` along x
 applied on the band ``|y − y_c| ≤ width/2`` (sharp lateral edges: on the hexagon
 a 0.3 m or 0.42 m wide feature lies under one track only, see
 docs/equations.md §3).  The base ground is flat or a set of random road
-profiles, one per track, interpolated on a grid (ISO 8608, :mod:`vtfic.terrain.iso8608`).
+profiles, one per track, interpolated on a grid (ISO 8608, `vtfic.terrain.iso8608`).
 
 ``ground`` optionally overrides the contact stiffness/damping (the muddy road).
 """
@@ -203,7 +203,7 @@ class WheelCentrePath:
 
 
 class TrackProfile:
-    """A :class:`TrackTerrain` seen along one track y, with the 1-D profile interface (single-leg plant)."""
+    """A `TrackTerrain` seen along one track y, with the 1-D profile interface (single-leg plant)."""
 
     def __init__(self, terrain: TrackTerrain, y: float):
         self.terrain, self.y = terrain, float(y)
@@ -221,6 +221,6 @@ class TrackProfile:
         return self.terrain.curvature(x, self.y)
 
     def phases(self, x_start: float, x_end: float):
-        """The terrain's phases between ``x_start`` and ``x_end`` [m] (:meth:`TrackTerrain.phases`: along its
+        """The terrain's phases between ``x_start`` and ``x_end`` [m] (`TrackTerrain.phases`: along its
         reference track, not necessarily this one)."""
         return self.terrain.phases(x_start, x_end)

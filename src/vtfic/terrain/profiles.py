@@ -167,7 +167,7 @@ class FilletedPolyline(Profile):
         return [self.tangents[0][0]] + inner + [self.tangents[-1][1]]
 
     def phases(self, x_start: float, x_end: float) -> list[Phase]:
-        """``phase_names`` over the intervals between ``x_start``, the :meth:`feature_breaks` and ``x_end`` [m]."""
+        """``phase_names`` over the intervals between ``x_start``, the `feature_breaks` and ``x_end`` [m]."""
         b = self.feature_breaks()
         edges = [x_start] + b + [x_end]
         return [Phase(n, lo, hi) for n, lo, hi in zip(self.phase_names, edges[:-1], edges[1:])]

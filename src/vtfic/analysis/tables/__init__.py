@@ -1,6 +1,6 @@
-"""Typed results: every experiment's table is a :class:`Table` with named fields.
+"""Typed results: every experiment's table is a `Table` with named fields.
 
-A table serialises to the plain JSON of ``results.json`` (``model_dump()``, then :func:`vtfic.io.write_json`)
+A table serialises to the plain JSON of ``results.json`` (``model_dump()``, then `vtfic.io.write_json`)
 and back (``Model.model_validate(json.loads(...))``) without loss.  Fields hold the structure; mappings hold
 only data dimensions (a speed [m/s], a preset, a leg, a phase, a fault case), so code reads
 ``table.table[1.0]["vtfic"].dev_f["RM"]["upslope"]`` and never a string path of field names.
@@ -9,8 +9,8 @@ Speeds key their mappings as floats; JSON writes them as ``"1.0"`` (what ``str(1
 every earlier ``results.json``) and reading converts them back.  Missing figures (an empty window, a
 ratio to zero) are ``None``, as JSON's ``null``.
 
-The layout of ``results.json`` as a whole, with its :data:`~vtfic.analysis.tables.reproduction.SCHEMA_VERSION`,
-is :class:`~vtfic.analysis.tables.reproduction.Reproduction`.
+The layout of ``results.json`` as a whole, with its `SCHEMA_VERSION`,
+is `Reproduction`.
 """
 
 from __future__ import annotations

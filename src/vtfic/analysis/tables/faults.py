@@ -1,5 +1,5 @@
-"""The reliability experiments' tables: :class:`Faults` (results key ``faults``, ``vtfic experiment faults``)
-and :class:`Redundancy` (results key ``redundancy``, ``mujoco_redundancy`` on MuJoCo: the body monitor).
+"""The reliability experiments' tables: `Faults` (results key ``faults``, ``vtfic experiment faults``)
+and `Redundancy` (results key ``redundancy``, ``mujoco_redundancy`` on MuJoCo: the body monitor).
 
 Every run is the single slope at 1 m/s (``docs/faults.md``, ``docs/redundancy.md``).  Mappings are keyed by
 data only: a fault case's name, a preset, a leg (``LF`` … ``RF``), a residual, a loss rate or a jitter.
@@ -15,7 +15,7 @@ from . import Table
 
 class RunRow(Table):
     """One run's figures over the whole run: the fault-free ``baseline`` row, and the start of every
-    :class:`FaultRow`."""
+    `FaultRow`."""
 
     #: commands that were NaN or ±inf before the output guard
     non_finite_commands: int
@@ -42,7 +42,7 @@ class RunRow(Table):
 
 
 class Detection(Table):
-    """How the supervisor saw one fault (:func:`vtfic.experiments.faults.detection`)."""
+    """How the supervisor saw one fault (`vtfic.experiments.faults.detection`)."""
 
     #: first rejected sample or mode change of the faulty leg (every leg for a robot-wide fault) after onset
     #: [s]; None: never detected
@@ -51,14 +51,14 @@ class Detection(Table):
     recovery_s: float | None
     #: the faulty leg left ``vtfic`` at some time
     degraded: bool
-    #: the worst mode of any leg over the run, an index of :data:`vtfic.interfaces.MODE_NAMES`
+    #: the worst mode of any leg over the run, an index of `vtfic.interfaces.MODE_NAMES`
     max_mode: int
     #: what the first mode change after onset blames: a leg, ``IMU``, ``robot`` (robot-wide) or ``—`` (none)
     named: str
 
 
 class FaultRow(Detection, RunRow):
-    """One fault case: the run's figures (:class:`RunRow`), its :class:`Detection`, and the other legs' cost."""
+    """One fault case: the run's figures (`RunRow`), its `Detection`, and the other legs' cost."""
 
     #: the worst other leg's dev_f over its fault-free dev_f (a ratio); None: no other leg had a dev_f
     others_dev_ratio: float | None
@@ -87,7 +87,7 @@ class SensorDead(Table):
 
     #: peak |roll| or |pitch| [deg]
     max_abs_attitude_deg: float
-    #: the worst mode of any leg, an index of :data:`vtfic.interfaces.MODE_NAMES`
+    #: the worst mode of any leg, an index of `vtfic.interfaces.MODE_NAMES`
     worst_mode: int
     #: the worst other leg's dev_f over its fault-free dev_f (a ratio); None: no other leg had a dev_f
     other_legs_dev_ratio: float | None
@@ -127,7 +127,7 @@ class RejectionFailure(Table):
 
 
 class ConfigRejection(Table):
-    """The config rejection catalogue (:data:`vtfic.experiments.config_cases.CASES`)."""
+    """The config rejection catalogue (`vtfic.experiments.config_cases.CASES`)."""
 
     #: bad overrides tried
     cases: int
@@ -142,7 +142,7 @@ class KillTrial(Table):
 
     #: when it was killed, after its start [s]
     kill_after_s: float
-    #: what :func:`vtfic.sim.results.load_run` found: ``complete``, ``incomplete`` or ``corrupt``
+    #: what `vtfic.sim.results.load_run` found: ``complete``, ``incomplete`` or ``corrupt``
     status: str
     #: why it is not complete ("" when it is)
     reason: str
@@ -168,7 +168,7 @@ class Faults(Table):
     failed, the totals, the config rejection catalogue and the SIGKILL test."""
 
     #: case name (``baseline``, ``<kind>@<phase>``, ``RM force sensor failed``, ``RM force sensor dead``) → its
-    #: row; the baseline alone is a plain :class:`RunRow`
+    #: row; the baseline alone is a plain `RunRow`
     cases: dict[str, FaultRow | RunRow]
     sweeps: Sweeps
     sensor_dead: SensorDead
@@ -197,7 +197,7 @@ class NoiseLevels(Table):
 
 class MonitorRow(Table):
     """One run of the redundancy experiment's fault cases: the fault-free ``baseline`` row, and the start of
-    every :class:`MonitorFaultRow`."""
+    every `MonitorFaultRow`."""
 
     monitor: MonitorCounts
     #: mode changes the supervisor logged
@@ -221,7 +221,7 @@ class MonitorFaultRow(MonitorRow):
     isolated: bool
     #: other leg → its dev_f over its fault-free dev_f (a ratio, 3 decimals); legs with ~0 N left out
     other_legs_dev_ratio: dict[str, float | None]
-    #: the worst mode any leg reached, a name of :data:`vtfic.interfaces.MODE_NAMES`
+    #: the worst mode any leg reached, a name of `vtfic.interfaces.MODE_NAMES`
     max_mode: str
 
 
@@ -268,6 +268,6 @@ class Redundancy(Table):
     plant: str
     #: the noise levels re-measured over the calibration runs
     calibration: NoiseLevels
-    #: case name → its row; the ``baseline`` alone is a plain :class:`MonitorRow`
+    #: case name → its row; the ``baseline`` alone is a plain `MonitorRow`
     cases: dict[str, MonitorFaultRow | MonitorRow]
     false_detections: FalseDetections

@@ -1,11 +1,11 @@
-"""The six-leg experiments' tables (:mod:`vtfic.experiments.hexapod`): the single slope (Tables 2 and 3), the
+"""The six-leg experiments' tables (`vtfic.experiments.hexapod`): the single slope (Tables 2 and 3), the
 muddy road (Figs. 13–14) and the multi-slope course (Table 4), on the reduced hexapod or on MuJoCo.
 
-Results key → model: ``hexapod_single_slope`` and ``mujoco_single_slope`` → :class:`SingleSlope`,
-``hexapod_muddy_road`` and ``mujoco_muddy_road`` → :class:`MuddyRoad`, ``hexapod_multi_slope`` and
-``mujoco_multi_slope`` → :class:`MultiSlope`.
+Results key → model: ``hexapod_single_slope`` and ``mujoco_single_slope`` → `SingleSlope`,
+``hexapod_muddy_road`` and ``mujoco_muddy_road`` → `MuddyRoad`, ``hexapod_multi_slope`` and
+``mujoco_multi_slope`` → `MultiSlope`.
 
-Each run is summarised by one :class:`RunSummary` (the fields every six-leg table shares); a table's row adds
+Each run is summarised by one `RunSummary` (the fields every six-leg table shares); a table's row adds
 the figures its experiment judges.  Mappings are keyed by data alone: a speed [m/s] (a float), a preset, a leg
 (``LF`` … ``RH``), a phase (``flat1``, ``upslope``, ``downslope``, ``flat2`` on the slopes, ``flat`` on the
 muddy road, ``all`` for the whole run) or a case label.
@@ -20,7 +20,7 @@ Phases = dict[str, float | None]
 
 
 class RunSummary(Table):
-    """One run's figures on a six-leg plant (:func:`vtfic.analysis.metrics.compute`'s, for the legs kept).
+    """One run's figures on a six-leg plant (`vtfic.analysis.metrics.compute`'s, for the legs kept).
     Every measured figure may be ``None``: the metrics write a non-finite value (a run that diverged) as null.
 
     * ``dev_roll_deg``, ``dev_pitch_deg``: phase → RMS of the body's roll, pitch against 0 [deg], eq. (24);
@@ -60,11 +60,11 @@ class AttitudeRatios(Table):
 
 
 class SingleSlopeRow(RunSummary):
-    """One preset at one speed on the single slope: the :class:`RunSummary` (all six legs) and
+    """One preset at one speed on the single slope: the `RunSummary` (all six legs) and
 
     * ``ratio_to_ic``: phase (``flat1`` … ``flat2``) → RM's dev_f over IC's at the same speed (dimensionless);
       ``None`` where IC's is below 1e-6 N (a quiet phase);
-    * ``attitude_ratio_to_ic``: the attitude deviations over IC's (:class:`AttitudeRatios`).
+    * ``attitude_ratio_to_ic``: the attitude deviations over IC's (`AttitudeRatios`).
     """
 
     ratio_to_ic: Phases
@@ -77,8 +77,8 @@ class SingleSlope(Table):
 
     * ``speeds``: the speeds run [m/s];
     * ``presets``: the presets run, in the report's order;
-    * ``table``: speed [m/s] → preset → :class:`SingleSlopeRow` (attitude control on);
-    * ``no_attitude``: preset → :class:`RunSummary` at 1 m/s with attitude control off;
+    * ``table``: speed [m/s] → preset → `SingleSlopeRow` (attitude control on);
+    * ``no_attitude``: preset → `RunSummary` at 1 m/s with attitude control off;
     * ``paper_table2``: speed [m/s] → ``ic``/``vtfic`` → phase → the paper's dev_f of RM [N] (Table 2).
     """
 
@@ -90,7 +90,7 @@ class SingleSlope(Table):
 
 
 class MuddyRow(RunSummary):
-    """One controller on the muddy road: the :class:`RunSummary` (all six legs) and
+    """One controller on the muddy road: the `RunSummary` (all six legs) and
 
     * ``max_target_swing_N``: the largest target swing (max − min of F^df) over the legs [N];
     * ``mean_dev_f_N``: the mean over the six legs of the whole run's dev_f [N].
@@ -104,7 +104,7 @@ class MuddyRoad(CaseTable):
     """The muddy road at 1 m/s (Figs. 13–14); results key ``hexapod_muddy_road`` (``mujoco_muddy_road``).
 
     * ``cases``: case label (``vtfic, trigger on``, ``vtfic, trigger off``, ``ic``; the preset before the
-      comma) → :class:`MuddyRow`.
+      comma) → `MuddyRow`.
 
     In ``results.json`` the cases are the table itself (``{"ic": {...}, ...}``, no ``cases`` key): reading
     nests them, writing unnests them.
@@ -116,7 +116,7 @@ class MuddyRoad(CaseTable):
 class MultiSlopeRatios(Table):
     """A preset's figures on the multi-slope course over IC's (dimensionless), each ``None`` where IC's is
     below 1e-9: ``mean_dev_f_N``, ``peak_attitude_deg``, ``max_pos_err_bump_legs_m`` (the
-    :class:`MultiSlopeRow` fields of those names) and ``dev_roll_deg``, ``dev_pitch_deg`` (whole run)."""
+    `MultiSlopeRow` fields of those names) and ``dev_roll_deg``, ``dev_pitch_deg`` (whole run)."""
 
     mean_dev_f_N: float | None
     peak_attitude_deg: float | None
@@ -126,14 +126,14 @@ class MultiSlopeRatios(Table):
 
 
 class MultiSlopeRow(RunSummary):
-    """One preset on the multi-slope course: the :class:`RunSummary` (all six legs) and
+    """One preset on the multi-slope course: the `RunSummary` (all six legs) and
 
     * ``mean_dev_f_N``: the mean over the six legs of the whole run's dev_f [N];
     * ``max_pos_err_bump_legs_m``: the largest foot error of the bump legs RM, RF, LM [m];
     * ``max_abs_force_error_N``: the largest |F^e − F^d| over legs and samples [N];
     * ``max_suspension_s``: the longest whole-run suspension over the legs [s];
     * ``peak_attitude_deg``: the larger of max |roll| and max |pitch| [deg];
-    * ``ratio_to_ic``: those figures over IC's (:class:`MultiSlopeRatios`).
+    * ``ratio_to_ic``: those figures over IC's (`MultiSlopeRatios`).
     """
 
     mean_dev_f_N: float | None
@@ -159,8 +159,8 @@ class MultiSlope(Table):
     """The multi-slope course at 1 m/s, F^d = 650 N (Table 4, Figs. 21–23); results key
     ``hexapod_multi_slope`` (``mujoco_multi_slope``).
 
-    * ``table``: preset → :class:`MultiSlopeRow`;
-    * ``paper_table4``: ``ic``/``vtfic`` → the paper's row (:class:`PaperTable4Row`).
+    * ``table``: preset → `MultiSlopeRow`;
+    * ``paper_table4``: ``ic``/``vtfic`` → the paper's row (`PaperTable4Row`).
     """
 
     table: dict[str, MultiSlopeRow]

@@ -1,10 +1,10 @@
-"""The leaderboard's tables (:func:`vtfic.leaderboard.run`), as ``results.json`` and ``leaderboard.json`` store
+"""The leaderboard's tables (`vtfic.leaderboard.run`), as ``results.json`` and ``leaderboard.json`` store
 them (docs/leaderboard.md).
 
-Results key → model: ``leaderboard`` → :class:`Leaderboard`, which is also the whole of ``vtfic leaderboard``'s
-own ``leaderboard.json``.  A terrain's cell is the sweep's row of one run as it is (:data:`SweepRow`): metric
+Results key → model: ``leaderboard`` → `Leaderboard`, which is also the whole of ``vtfic leaderboard``'s
+own ``leaderboard.json``.  A terrain's cell is the sweep's row of one run as it is (`SweepRow`): metric
 paths are the sweep's own language (docs/sweep.md).  RM's phase lists are in the order of
-:data:`vtfic.reference.PHASES` (flat1, upslope, downslope, flat2).
+`vtfic.reference.PHASES` (flat1, upslope, downslope, flat2).
 """
 
 from __future__ import annotations
@@ -95,7 +95,7 @@ class Goal(Table):
 
 
 class Goals(Table):
-    """Issue 11's goals for the ``recommended`` preset on one plant (:func:`vtfic.leaderboard.goals`)."""
+    """Issue 11's goals for the ``recommended`` preset on one plant (`vtfic.leaderboard.goals`)."""
 
     #: below IC in every non-flat phase of every terrain
     beats_ic: Goal
@@ -120,7 +120,7 @@ class PlantBoard(Table):
     terrains: dict[str, Terrain]
     #: preset → its row
     table: dict[str, PresetRow]
-    #: the presets in the leaderboard's order (:func:`vtfic.leaderboard.ranking`)
+    #: the presets in the leaderboard's order (`vtfic.leaderboard.ranking`)
     ranking: list[str]
     #: the best-scoring deployable preset with no unsafe run; None if there is none
     best: str | None

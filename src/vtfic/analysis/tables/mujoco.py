@@ -1,8 +1,8 @@
-"""The MuJoCo backend's own tables (:mod:`vtfic.experiments.mujoco`), as ``results.json`` stores them.
+"""The MuJoCo backend's own tables (`vtfic.experiments.mujoco`), as ``results.json`` stores them.
 
-Results key → model: ``mujoco_backend`` → :class:`MujocoBackend` (servo frequency responses, the cross-check
+Results key → model: ``mujoco_backend`` → `MujocoBackend` (servo frequency responses, the cross-check
 against the reduced plant, the two leg models, the real-time factors, and the clip that
-:func:`vtfic.experiments.mujoco.clip` renders).  Phases are ``flat1``, ``upslope``, ``downslope``, ``flat2``
+`vtfic.experiments.mujoco.clip` renders).  Phases are ``flat1``, ``upslope``, ``downslope``, ``flat2``
 (``flat`` on flat ground), with ``all`` beside them.
 """
 
@@ -135,6 +135,6 @@ class MujocoBackend(Table):
     leg_models: dict[str, LegModelRun]
     #: leg model (``closed``, ``tendon``) → its real-time factors
     realtime_factor: dict[str, RealtimeFactor]
-    #: the clip, rendered apart (:mod:`vtfic.experiments.registry` adds it); None (no ``clip`` key written)
+    #: the clip, rendered apart (`vtfic.experiments.registry` adds it); None (no ``clip`` key written)
     #: where none was asked for
     clip: Clip | ClipError | None = Field(default=None, exclude_if=lambda v: v is None)

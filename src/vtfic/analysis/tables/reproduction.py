@@ -1,10 +1,10 @@
-"""The layout of a reproduction's ``results.json`` (:class:`Reproduction`): its schema version, the run's
+"""The layout of a reproduction's ``results.json`` (`Reproduction`): its schema version, the run's
 ``meta``, one typed table per experiment under the experiment's results key, the claims' verdicts and the
 fault-free mode changes.
 
-``schema_version`` is :data:`SCHEMA_VERSION`.  A file without one was written before the version existed,
+``schema_version`` is `SCHEMA_VERSION`.  A file without one was written before the version existed,
 in the same layout (version 1).  A file from a newer layout is refused with one line that says so
-(:func:`load`), never half-read.
+(`load`), never half-read.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from .leaderboard import Leaderboard
 from .mujoco import MujocoBackend
 from .single_leg import FcacComparison, LiteralFailure, SlopeTable, StabilityTable
 
-#: the layout version :class:`Reproduction` reads and writes
+#: the layout version `Reproduction` reads and writes
 SCHEMA_VERSION = 1
 
 #: a six-leg experiment's results key on the reduced robot → its key on MuJoCo
@@ -54,7 +54,7 @@ class Reproduction(Table):
 
     The six-leg experiments have one table per plant (``hexapod_…`` on the reduced robot, ``mujoco_…`` on
     MuJoCo); ``claims`` are judged on the reduced robot's tables and ``mujoco_claims`` on MuJoCo's
-    (:meth:`on_mujoco`); ``false_mode_changes`` counts, per preset, the mode changes of the fault-free runs
+    (`on_mujoco`); ``false_mode_changes`` counts, per preset, the mode changes of the fault-free runs
     (0 expected)."""
 
     schema_version: int = SCHEMA_VERSION
@@ -86,7 +86,7 @@ class Reproduction(Table):
 
     def to_json(self) -> dict:
         """The JSON of ``results.json``: ``schema_version``, ``meta``, then every table that ran (an absent
-        experiment has no key), each as its own :meth:`Table.to_json` gives it."""
+        experiment has no key), each as its own `Table.to_json` gives it."""
         out: dict = {"schema_version": self.schema_version, "meta": self.meta.to_json()}
         for name in type(self).model_fields:
             value = getattr(self, name)
@@ -103,7 +103,7 @@ class Reproduction(Table):
 
 def load(path: Path) -> Reproduction:
     """Read and check a reproduction's ``results.json``; a file that is not one, or not of this layout, is
-    refused with one line (:class:`~vtfic.validation.ConfigError`) naming the file and what is wrong."""
+    refused with one line (`ConfigError`) naming the file and what is wrong."""
     path = Path(path)
     try:
         data = json.loads(path.read_text())

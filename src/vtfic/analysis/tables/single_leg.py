@@ -1,9 +1,9 @@
-"""The single-leg experiments' tables (:mod:`vtfic.experiments.single_leg`) and the stability analysis
-(:func:`vtfic.analysis.stability.analysis_table`), as ``results.json`` stores them.
+"""The single-leg experiments' tables (`vtfic.experiments.single_leg`) and the stability analysis
+(`vtfic.analysis.stability.analysis_table`), as ``results.json`` stores them.
 
-Results key → model: ``literal_failure`` → :class:`LiteralFailure`, ``slope_table`` → :class:`SlopeTable`,
-``fcac`` → :class:`FcacComparison`, ``stability`` → :class:`StabilityTable`.  Every figure is of leg RM, the
-single leg.  Phases are ``flat1``, ``upslope``, ``downslope``, ``flat2`` (:data:`vtfic.reference.PHASES`),
+Results key → model: ``literal_failure`` → `LiteralFailure`, ``slope_table`` → `SlopeTable`,
+``fcac`` → `FcacComparison`, ``stability`` → `StabilityTable`.  Every figure is of leg RM, the
+single leg.  Phases are ``flat1``, ``upslope``, ``downslope``, ``flat2`` (`vtfic.reference.PHASES`),
 with ``all`` beside them where a metric has it.
 """
 
@@ -13,7 +13,7 @@ from . import CaseTable, Table
 
 
 class LegMetrics(Table):
-    """RM's figures of one single-leg run on the single slope (:mod:`vtfic.analysis.metrics`)."""
+    """RM's figures of one single-leg run on the single slope (`vtfic.analysis.metrics`)."""
 
     #: phase (and ``all``) → deviation of F^e from F^d [N] (eq. 23); None for an empty window
     dev_f: dict[str, float | None]
