@@ -1,6 +1,8 @@
 """vtfic.gym: the environments follow Gymnasium's API, run what `vtfic run` runs, and keep the safety layer
 between the action and the legs."""
 
+import subprocess
+import sys
 import warnings
 from pathlib import Path
 
@@ -252,6 +254,11 @@ def test_vtfic_run_and_list_take_a_policy_file(tmp_path):
     assert r.exit_code == 0, r.output
     r = CliRunner().invoke(main, ["list"])
     assert "onnx-residual" in r.output and "onnx-velocity" in r.output
+    # under python -OO (no docstrings) too: the policy's class was once built from its base's docstring
+    cmd = [sys.executable, "-OO", "-m", "vtfic.cli", "run", "flat", "--set", "run.duration=0.2", "--set",
+           "run.x_end=null", "--controller", str(tmp_path / "mine.onnx"), "--out", str(tmp_path / "oo"), "--quiet"]
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-2000:]
 
 
 def test_same_step_autoreset_equals_sync_vector_envs_same_step():

@@ -133,6 +133,44 @@ def test_the_legs_hold_after_the_expiry_then_quick_stop_after_silence():
     assert fake.plant.sc[1] < sc.speed   # the quick stop slowed the robot
 
 
+def test_the_lockstep_fake_latches_an_estop_until_a_reset_too():
+    """The lockstep fake once ignored EStop and Reset: a round after an EStop is a quick stop, and its
+    states carry the EStop flag, until a Reset."""
+    sc = _scenario(0.2)
+    fake_end = UdpTransport()
+    fake = FakeHardware(sc, Link(fake_end))
+    stops: list[bool] = []
+    advance = fake.advance
+    fake.advance = lambda command, *args: (stops.append(command.stop), advance(command, *args))[1]
+    server = threading.Thread(target=lambda: fake.serve(silence=2.0))
+    server.start()
+    host = _manual_host(fake_end.address)
+    flags: list[int] = []
+
+    def round_of_commands():
+        for j in range(6):
+            host.send(p.LegCommand(p.MODE_VELOCITY, 0.0, -0.9, 0.0, 1.0, 1.0), leg=j)
+        time.sleep(0.05)
+        flags.append(max(f.header.flags for f in host.receive(time.monotonic() + 0.2)))
+    try:
+        host.send(Greeting(sc, ROLE_HOST, host).opening())
+        time.sleep(0.05)
+        host.receive(time.monotonic() + 0.2)   # the fake's Hello and its first measurement
+        round_of_commands()
+        host.send(p.EStop(0))
+        round_of_commands()
+        round_of_commands()   # fresh commands do not lift it
+        host.send(p.Reset())
+        round_of_commands()
+        host.send(p.Heartbeat(p.GOODBYE))
+    finally:
+        server.join(20)
+        fake_end.close()
+        host.close()
+    assert stops == [False, True, True, False]
+    assert [bool(f & p.FLAG_ESTOP) for f in flags] == [False, True, True, False]
+
+
 def test_an_estop_is_latched_until_a_reset_that_replays_nothing():
     sc = _scenario(0.2)
     fake_end = UdpTransport()

@@ -268,7 +268,9 @@ class _SlowStart:
 def test_a_repeated_hello_is_answered_once_more_and_never_puts_the_host_a_period_behind():
     plain, _, _ = _lockstep(SC)
     late, why, fake = _lockstep(SC, wrap=_SlowStart)
-    assert why == "goodbye" and late.metrics.link["replayed"] >= 1   # the answer to the repeat, dropped
+    link = late.metrics.link
+    # the answer to the repeat is dropped as a duplicate (it once counted as a replay)
+    assert why == "goodbye" and link["out_of_order"] >= 1 and link["replayed"] == 0
     np.testing.assert_array_equal(late.result.signals["F_e"], plain.result.signals["F_e"])
 
 

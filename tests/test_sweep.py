@@ -259,3 +259,11 @@ def test_a_local_worker_that_dies_mid_task_has_its_chunk_retried(tmp_path, monke
     sweep.run(_spec(), tmp_path / "out", workers=2)
     assert (tmp_path / "died").exists()
     assert _rows(tmp_path / "out" / "runs.csv") == _rows(tmp_path / "ref" / "runs.csv")
+
+
+def test_an_unresolved_range_is_refused_not_drawn_as_a_choice():
+    """A spec built in code keeps `{range: [uniform]}` as it is; drawing from it once picked the word
+    "uniform" as a choice.  load_spec resolves the range to the field's bounds."""
+    spec = _spec(random={"samples": 1, "params": {"plant.k_e": {"range": ["uniform"]}}})
+    with pytest.raises(ConfigError, match=r"random.params.plant.k_e .*range is not resolved"):
+        sweep.draw(spec, 0)

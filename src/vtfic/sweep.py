@@ -250,6 +250,11 @@ def draw(spec: SweepSpec, index: int) -> dict:
             out[key] = float(math.exp(rng.uniform(math.log(arg[0]), math.log(arg[1]))))
         elif kind == "integers":
             out[key] = int(rng.integers(int(arg[0]), int(arg[1]) + 1))
+        elif kind == "range":  # a spec built in code, not by load_spec: its bounds were never looked up
+            raise ConfigError(
+                f"random.params.{key} = {dist!r}: the field's range is not resolved; build the spec with "
+                "load_spec, or pass it through with_ranges first"
+            )
         else:
             choice = arg[int(rng.integers(len(arg)))]
             out[key] = choice.item() if isinstance(choice, np.generic) else choice

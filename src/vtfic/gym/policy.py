@@ -276,9 +276,9 @@ def _controller_class(path: str, mtime_ns: int) -> type:
         },
     )
     name = "".join(c if c.isalnum() else "_" for c in Path(path).stem) or "policy"
-    return type(
-        name, (base,), {"Params": params, "__doc__": f"{cast(str, base.__doc__).rstrip('.')}: {Path(path).name}."}
-    )
+    # python -OO strips docstrings: the class is then named by its base's name alone
+    summary = (base.__doc__ or base.__name__).rstrip(".")
+    return type(name, (base,), {"Params": params, "__doc__": f"{summary}: {Path(path).name}."})
 
 
 def controller_for(path: str | Path) -> type:

@@ -290,7 +290,7 @@ class FakeHardware:
                 "period waits for its answer, so they need fake-hw --realtime"
             )
         pending: dict[int, p.LegCommand] = {}
-        started = False
+        started = estop = False  # an EStop latches a quick stop until a Reset, as on the real-time side
         now = 0.0
         while True:
             frames = self.link.receive(time.monotonic() + (silence if started else first_contact))
@@ -306,6 +306,11 @@ class FakeHardware:
                         pending.clear()
                 elif isinstance(msg, p.Heartbeat) and msg.state == p.GOODBYE:
                     return "goodbye"
+                elif isinstance(msg, p.EStop):
+                    estop = True
+                elif isinstance(msg, p.Reset):
+                    estop = False
+                    pending.clear()  # nothing heard before the reset is applied after it
                 elif isinstance(msg, p.LegCommand) and started and 0 <= frame.header.leg < 6:
                     self.commanded = True
                     pending[frame.header.leg] = msg
@@ -315,13 +320,13 @@ class FakeHardware:
                             velocity=np.array([c.velocity for c in cmds]),
                             position=np.array([c.position for c in cmds]),
                             acceleration=np.array([c.acceleration for c in cmds]),
-                            stop=any(c.mode == p.MODE_QUICK_STOP for c in cmds),
+                            stop=estop or any(c.mode == p.MODE_QUICK_STOP for c in cmds),
                         )
                         pending.clear()
                         m = self.advance(command, self.period, now)
                         now += self.period
                         # link faults are refused above, so no state is lost: advance returns one
-                        self.send_states(cast(Measurement, m))
+                        self.send_states(cast(Measurement, m), p.FLAG_ENABLE | (p.FLAG_ESTOP if estop else 0))
                         self.steps += 1
                         if self.steps > self.periods + 1:
                             return "the run ended"

@@ -263,10 +263,16 @@ class Link:
             if frame is None:
                 continue
             if isinstance(frame.message, p.Hello):
-                if not self._greeted(frame.message):
+                hello = frame.message
+                # this session's answer again, to our repeated Hello: a duplicate, not a replay
+                answer_again = self._opener and self.peer_nonce is not None
+                if answer_again and hello.nonce == self.peer_nonce and hello.peer_nonce == self.nonce:
+                    self.counts["out_of_order"] += 1
+                    continue
+                if not self._greeted(hello):
                     self.counts["replayed"] += 1
                     continue
-                if frame.message.peer_nonce == NO_NONCE and hasattr(self.transport, "adopt"):
+                if hello.peer_nonce == NO_NONCE and hasattr(self.transport, "adopt"):
                     self.transport.adopt(index)  # answer the one who opened the session
             seq = frame.header.sequence
             if self.last_received is not None:
