@@ -230,10 +230,6 @@ class SummaryFigures(Table):
     rms_cmd_acc: float | None = None
     power_abs_J: float | None = None
 
-    def to_json(self) -> dict:
-        """The figures this run has (those a plant does not give stay absent, as `summary` left them)."""
-        return self.model_dump(exclude_unset=True)
-
 
 class MonitorCounts(Table):
     """The body monitor's counters over one run (`vtfic.control.redundancy.summary`)."""
@@ -298,7 +294,8 @@ class RunMetrics(Table):
 
     def to_json(self) -> dict:
         """The JSON of ``metrics.json``: ``schema_version`` and the fields this run has."""
-        out = self.model_dump(exclude_unset=True, exclude={"schema_version", "summary"})
-        if "summary" in self.model_fields_set and self.summary is not None:
-            out["summary"] = self.summary.to_json()
-        return {"schema_version": self.schema_version, **out}
+        # exclude_unset reaches into the summary too: the figures a plant does not give stay absent there
+        return {
+            "schema_version": self.schema_version,
+            **self.model_dump(exclude_unset=True, exclude={"schema_version"}),
+        }

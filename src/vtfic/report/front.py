@@ -8,6 +8,7 @@ and a test checks that the README's block is exactly what those results give.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 from .. import reference as paper
@@ -24,41 +25,37 @@ ROWS = ("oracle", "recommended", "lqr-preview", "dob", "vtfic", "ic")
 SLOPES = ("upslope", "downslope")
 
 
-def _slopes(values: list[float | None] | None) -> str:
+def _slope_cells(values: Sequence[float | None], fmt: str) -> list[str]:
     """RM's dev_f on the upslope and the downslope [N], from a per-phase list in the paper's phase order."""
-    if values is None:
-        return "—"
     by_phase = dict(zip(paper.PHASES, values))
-    return " / ".join(cell_text(by_phase[p], ".0f") for p in SLOPES)
+    return [cell_text(by_phase[p], fmt) for p in SLOPES]
 
 
-def _row(board: PlantBoard | None, preset: str) -> tuple[str, str]:
+def _cells(board: PlantBoard | None, preset: str) -> tuple[str, str]:
+    """(score, RM's "up / down" at 2 m/s) of ``preset`` on ``board``; "—" where it did not run there."""
     row = board.table.get(preset) if board is not None else None
-    return (cell_text(row.score, ".3f") if row else "—", _slopes(row.RM_2mps) if row else "—")
+    if row is None:
+        return "—", "—"
+    return cell_text(row.score, ".3f"), " / ".join(_slope_cells(row.RM_2mps, ".0f"))
 
 
 def block(rep: Reproduction) -> str:
     """The README's figures (Markdown): RM's force deviation on the single slope at 2 m/s for IC, the paper's
     printed VTFIC, ``recommended`` and the ``oracle`` bound on both robots, then the leaderboard's short table."""
-    if rep.leaderboard is None or rep.hexapod_single_slope is None:
-        raise ConfigError("--readme: the results hold no leaderboard or no single slope (run `vtfic reproduce`)")
-    boards = rep.leaderboard.plants
-    reduced, mujoco = boards.get("hexapod"), boards.get("mujoco")
-    printed = dict(zip(paper.PHASES, paper.TABLE2[2.0]["vtfic"]))
-    headline = [
-        ["the paper's VTFIC (printed, Table 2)"] + [cell_text(printed[p], ".1f") for p in SLOPES] + ["(same)"],
-    ] + [
-        [f"`{name}`"]
-        + [cell_text(dict(zip(paper.PHASES, reduced.table[name].RM_2mps))[p], ".1f") for p in SLOPES]
-        + [_row(mujoco, name)[1]]
+    reduced = rep.leaderboard.plants.get("hexapod") if rep.leaderboard is not None else None
+    if rep.leaderboard is None or reduced is None:
+        raise ConfigError("--readme: the results hold no leaderboard on the reduced robot (run `vtfic reproduce`)")
+    mujoco = rep.leaderboard.plants.get("mujoco")
+    headline = [["the paper's VTFIC (printed, Table 2)", *_slope_cells(paper.TABLE2[2.0]["vtfic"], ".1f"), "(same)"]]
+    headline += [
+        [f"`{name}`", *_slope_cells(reduced.table[name].RM_2mps, ".1f"), _cells(mujoco, name)[1]]
         for name in ("ic", "recommended", "oracle")
-        if reduced is not None and name in reduced.table
+        if name in reduced.table
     ]
-    board_rows = [
-        [f"`{name}`", *_row(reduced, name)[:1], *_row(mujoco, name)[:1], _row(reduced, name)[1], _row(mujoco, name)[1]]
-        for name in ROWS
-        if reduced is not None and name in reduced.table
-    ]
+    board_rows = []
+    for name in (n for n in ROWS if n in reduced.table):
+        (score, slopes), (mj_score, mj_slopes) = _cells(reduced, name), _cells(mujoco, name)
+        board_rows.append([f"`{name}`", score, mj_score, slopes, mj_slopes])
     meta = rep.meta
     return "\n".join(
         [
