@@ -34,8 +34,9 @@ def test_bench_quick_runs_and_keeps_its_keys(tmp_path):
         assert steps["numba"]["6"] > 0 and steps["numba"]["1000x6"] > 0
         assert set(steps["numpy"]) == {"6"} and steps["numpy"]["6"] > 0   # uncompiled: one robot only
     assert all(math.isfinite(v) for v in _numbers(res["rtf"]))
-    assert set(res["user_controllers_rtf"]) >= {"ic_python_loop", "ForcePD", "Admittance", "VTFICPlusPitchDamping"}
-    assert "controllers of the API in plain Python" in r.stdout
+    assert set(res["user_controllers_rtf"]) >= {"ic_python_loop", "ForcePD", "Admittance", "VTFICPlusPitchDamping",
+                                                "ForcePDNumba", "ForcePDNumba_python_loop"}
+    assert "controllers of the API (plain Python" in r.stdout
     for plant in ("hexapod", "leg"):   # a run as a user runs it, short and 60 s longer: both timed
         w = res["run_wall_s"][plant]
         # no order between the two is asserted: under the suite's other workers a longer run can time

@@ -123,8 +123,9 @@ def test_it_sees_the_checked_measurement_and_the_plants_facts():
     assert facts.inertia_pitch == r.scenario.plant.inertia_pitch and facts.leg_x[0] > 0 > facts.leg_x[2]
 
 
-def test_a_non_finite_output_hands_its_leg_to_ic_and_never_reaches_the_command():
-    run = run_scenario(with_controller(faulty("NaNVelocity")))
+@pytest.mark.parametrize("name", ["NaNVelocity", "CompiledNaNVelocity"])
+def test_a_non_finite_output_hands_its_leg_to_ic_and_never_reaches_the_command(name):
+    run = run_scenario(with_controller(faulty(name)))
     v = run.result.signals["cmd_velocity"]
     assert np.all(np.isfinite(v))
     modes = run.result.signals["mode"]
@@ -132,7 +133,7 @@ def test_a_non_finite_output_hands_its_leg_to_ic_and_never_reaches_the_command()
     assert run.metrics.non_finite_commands == 0
 
 
-@pytest.mark.parametrize("name", ["HugeVelocity", "HugeTarget"])
+@pytest.mark.parametrize("name", ["HugeVelocity", "HugeTarget", "CompiledHugeVelocity", "CompiledHugeTarget"])
 def test_the_guard_keeps_any_output_within_the_limits(name):
     run = run_scenario(with_controller(faulty(name)))
     limit = run.resolved.params.impedance.velocity_limit
@@ -145,6 +146,8 @@ def test_the_guard_keeps_any_output_within_the_limits(name):
     ("RaisesAt", 50, "step raised ZeroDivisionError: boom"),
     ("WrongShape", 0, "output of shape (3,), expected (6,)"),
     ("InitRaises", 0, "init raised RuntimeError: no start"),
+    ("CompiledBadState", 0, "init returned a state of shape (2, 2): a compiled step's is 1-D"),
+    ("CompiledRaisesAt", 50, "step raised ValueError: boom (in the compiled loop)"),
 ])
 def test_a_failing_controller_is_named_with_its_period_and_the_run_directory_records_the_stop(tmp_path, name,
                                                                                            period, needle):

@@ -53,12 +53,13 @@ def test_the_tutorial_runs(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.timeout(900)   # a leaderboard on both plants: about 4 min alone, more beside the other slow tests
-def test_the_three_examples_are_ranked_on_both_plants(tmp_path):
+def test_the_examples_are_ranked_on_both_plants(tmp_path):
     pytest.importorskip("mujoco")
     from click.testing import CliRunner
     from vtfic.cli import main
     examples = ROOT / "examples" / "controllers"
-    names = ("force_pd.py:ForcePD", "admittance.py:Admittance", "extend_vtfic.py:VTFICPlusPitchDamping")
+    names = ("force_pd.py:ForcePD", "admittance.py:Admittance", "extend_vtfic.py:VTFICPlusPitchDamping",
+             "force_pd_numba.py:ForcePDNumba")
     args = ["leaderboard", "--fast", "--plant", "both", "--preset", "ic", "--out", str(tmp_path), "--quiet"]
     for name in names:
         args += ["--controller", str(examples / name)]

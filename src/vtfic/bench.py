@@ -359,14 +359,18 @@ def _backend_rtf(
 
 #: the controllers of the API timed by `user_controllers` (examples/controllers, from a source checkout)
 USER_EXAMPLES = ("force_pd.py:ForcePD", "admittance.py:Admittance", "extend_vtfic.py:VTFICPlusPitchDamping")
+#: the example with a compiled step (`vtfic.control.api.compiled_step`): timed in its compiled loop and from
+#: the Python loop
+COMPILED_EXAMPLE = "force_pd_numba.py:ForcePDNumba"
 
 
 def user_controllers(repeats: int) -> dict | None:
     """``user_controllers_rtf``: real-time factors of the single slope at 1 m/s on the reduced six-leg robot for
     the plain-Python example controllers (their step in the runner's Python loop, between the compiled
     checks and stages), beside the built-in ``ic`` through the same Python loop (the ``numba`` backend with
-    a fault-free injector-less ``simulate``) and through its compiled loop.  None outside a source checkout
-    (the examples are not installed)."""
+    a fault-free injector-less ``simulate``) and through its compiled loop, and for the example with a
+    compiled step in its compiled loop (``ForcePDNumba``) and from the Python loop (``…_python_loop``).
+    None outside a source checkout (the examples are not installed)."""
     examples = Path(__file__).resolve().parents[2] / "examples" / "controllers"
     if not examples.is_dir():
         return None
@@ -388,6 +392,9 @@ def user_controllers(repeats: int) -> dict | None:
     out = {"ic_compiled_loop": rtf("ic", compiled=True), "ic_python_loop": rtf("ic")}
     for name in USER_EXAMPLES:
         out[name.split(":")[1]] = rtf(str(examples / name))
+    numba_example = str(examples / COMPILED_EXAMPLE)
+    out[COMPILED_EXAMPLE.split(":")[1]] = rtf(numba_example, compiled=True)
+    out[COMPILED_EXAMPLE.split(":")[1] + "_python_loop"] = rtf(numba_example)
     return out
 
 
@@ -779,7 +786,8 @@ def table(res: dict) -> str:
     if u:
         lines += [
             "",
-            "controllers of the API in plain Python, single slope 1 m/s, reduced six-leg robot [× real time]",
+            "controllers of the API (plain Python; ForcePDNumba a compiled step), single slope 1 m/s, reduced six-leg"
+            " robot [× real time]",
             "  " + ", ".join(f"{k} {v:.1f}×" for k, v in u.items()),
         ]
     p = res["peers"]["predictor"]

@@ -2,6 +2,7 @@
 
 import numpy as np
 
+from vtfic.control.api import compiled_step
 from vtfic.validation import Params, field
 
 
@@ -155,3 +156,57 @@ class Scripted(_Stateless):
         k = 0 if k is None else k
         out = Scripted.outputs[k] if k < len(Scripted.outputs) else np.zeros(plant_legs(obs))
         return k + 1, np.asarray(out, float), {}
+
+
+# -- compiled steps (vtfic.control.api.compiled_step): the same misbehaviour inside the compiled loop --------
+class CompiledNaNVelocity(_Stateless):
+    """Emits NaN on legs 0 and 2, zero elsewhere, from the compiled loop."""
+
+    level = "velocity"
+    diagnostics = ()
+
+    @compiled_step
+    def step(p, state, force, height, velocity, body, info, modes, out, diag):
+        for j in range(out.shape[0]):
+            out[j] = 0.0
+        out[0] = np.nan
+        out[2] = np.nan
+
+
+class CompiledHugeTarget(_Stateless):
+    level = "target"
+    diagnostics = ()
+
+    @compiled_step
+    def step(p, state, force, height, velocity, body, info, modes, out, diag):
+        for j in range(out.shape[0]):
+            out[j] = 1e9
+
+
+class CompiledHugeVelocity(_Stateless):
+    level = "velocity"
+    diagnostics = ()
+
+    @compiled_step
+    def step(p, state, force, height, velocity, body, info, modes, out, diag):
+        for j in range(out.shape[0]):
+            out[j] = 1e6
+
+
+class CompiledBadState(CompiledHugeTarget):
+    """Its init returns a 2-D state, which a compiled step cannot take."""
+
+    @staticmethod
+    def init(params, plant, obs):
+        return np.zeros((2, 2))
+
+
+class CompiledRaisesAt(CompiledHugeTarget):
+    """Its compiled step raises from 50 ms on (period 50 at 1 ms), inside the compiled loop."""
+
+    @compiled_step
+    def step(p, state, force, height, velocity, body, info, modes, out, diag):
+        if info[1] > 0.0495:
+            raise ValueError("boom")
+        for j in range(out.shape[0]):
+            out[j] = info[2]

@@ -33,6 +33,19 @@ sections of `vtfic.control.params.ControllerParams`) are set beside the controll
 ``control.options``; a controller field may not take one of their names.  At the ``"velocity"`` level the
 stack's attitude correction is off unless ``attitude.enabled`` is given: the controller owns the foot.
 
+**A compiled step.**  A step written in numba-compatible numpy and marked `compiled_step` runs inside the
+compiled loop of the reduced plants, one run as a batch of them (``vtfic sweep``, ``leaderboard``),
+instead of the runner's Python loop; on MuJoCo and the hardware the same compiled function is called from
+the Python loop.  Its form is fixed, so that one compiled loop serves every such controller
+(`STEP_SIGNATURE`): ``step(p, state, force, height, velocity, body, info, modes, out, diag)``, arrays only,
+returning nothing.  ``p`` holds the ``Params``' fields as floats in their declared order (`param_slots`
+names them), ``state`` is the 1-D float array ``init`` returned (changed in place), ``body`` the body
+measurement (8,) (zeros on the single leg), ``info`` (speed [m/s], time [s], nominal target F^d [N]), ``out``
+the output per leg, ``diag`` (k, n) the diagnostics the class names in ``diagnostics``.  A step that raises
+stops its run at that period, inside the compiled loop too (`vtfic.sim.compiled.STEP_EXCEPTIONS`); an index
+out of range is not checked; a NaN output hands its leg to IC, as everywhere.
+``examples/controllers/force_pd_numba.py`` is one; ``NUMBA_DISABLE_JIT=1`` runs it as Python.
+
 A controller is named where a preset is named (``--controller``, ``control.controller`` in a scenario):
 ``package.module:Class``, ``path/to/file.py:Class``, the name of an entry point of the group
 ``vtfic.controllers`` (`find`), or a file that a loader of the group ``vtfic.controller_files``
@@ -47,12 +60,18 @@ import importlib
 import importlib.metadata
 import importlib.util
 import sys
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
+from enum import IntEnum
 from pathlib import Path
 from typing import Any, cast
 
+import numba
 import numpy as np
+from numba import types
+from numba.core.errors import NumbaExperimentalFeatureWarning
+from numba.experimental.function_type import _get_wrapper_address
 from pydantic import BaseModel
 
 from ..interfaces import LEGS, MODE_NAMES, Command, Measurement
@@ -69,6 +88,78 @@ ENTRY_POINT_GROUP = "vtfic.controllers"
 FILE_LOADER_GROUP = "vtfic.controller_files"
 #: the stack's option sections (ControllerParams' fields): a controller's own field may not take one
 STACK_SECTIONS = tuple(ControllerParams.model_fields)
+
+
+#: a compiled step's form (`compiled_step`): (p, state, force, height, velocity, body, info, modes, out, diag)
+STEP_SIGNATURE = types.void(
+    *(types.float64[::1],) * 7,
+    types.int64[::1],
+    types.float64[::1],
+    types.float64[:, ::1],
+)
+# the compiled loops take a compiled step as a first-class function, one loop for every such step
+warnings.filterwarnings("ignore", category=NumbaExperimentalFeatureWarning, message=".*[Ff]irst-class function")
+
+
+class CompiledStep(types.WrapperAddressProtocol):
+    """A controller's step compiled by numba with `STEP_SIGNATURE` (`compiled_step`).
+
+    The compiled loops take it as a first-class function (numba's wrapper-address protocol), so the loop
+    is compiled, and cached, once for every compiled controller; calling it from Python calls the compiled
+    function (under ``NUMBA_DISABLE_JIT=1``, the plain Python one)."""
+
+    def __init__(self, fn: Callable[..., None]):
+        self.py_func = fn
+        self.__doc__, self.__name__, self.__qualname__ = fn.__doc__, fn.__name__, fn.__qualname__
+        try:
+            self.dispatcher = numba.njit(STEP_SIGNATURE, cache=True)(fn)
+        except numba.core.errors.NumbaError as exc:
+            lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+            raise ConfigError(
+                f"compiled_step {fn.__qualname__}: numba cannot compile it: {' '.join(lines[:3])} "
+                "(NUMBA_DISABLE_JIT=1 runs it as Python, to debug it)"
+            ) from None
+        # the runner's own calls pass arrays of exactly the signature's types: skip the dispatcher's typing
+        overloads = getattr(self.dispatcher, "overloads", None)  # None under NUMBA_DISABLE_JIT=1
+        self.entry = overloads[STEP_SIGNATURE.args].entry_point if overloads is not None else fn
+
+    def __wrapper_address__(self) -> int:
+        return _get_wrapper_address(self.dispatcher, STEP_SIGNATURE)
+
+    def signature(self):
+        """`STEP_SIGNATURE`."""
+        return STEP_SIGNATURE
+
+    def __call__(self, *args: Any) -> None:
+        self.dispatcher(*args)
+
+
+def compiled_step(fn: Callable[..., None]) -> CompiledStep:
+    """Mark a controller's ``step`` as numba-compatible: it is compiled now with `STEP_SIGNATURE`, and runs
+    inside the compiled loops (the module docstring gives its arguments)."""
+    return CompiledStep(fn)
+
+
+def param_slots(params: type[BaseModel]) -> type[IntEnum]:
+    """The slots of a ``Params`` model's fields in a compiled step's ``p``: ``P = param_slots(MyParams)``,
+    then ``p[P.k_pitch]`` (numba compiles an IntEnum's members in as constants)."""
+    # the functional API returns the class; mypy types the call as an instance
+    return cast(type[IntEnum], IntEnum(f"{params.__name__}Slots", list(params.model_fields), start=0))
+
+
+def packed_params(params: BaseModel) -> np.ndarray:
+    """A ``Params`` instance as a compiled step's ``p``: its fields as floats, in their declared order; a
+    field that is not a number is refused in one line."""
+    values = []
+    for name in type(params).model_fields:
+        value = getattr(params, name)
+        if isinstance(value, bool | int | float):
+            values.append(float(value))
+        else:
+            raise ConfigError(
+                f"{type(params).__qualname__}.{name} = {value!r}: a compiled step's parameters must be numbers"
+            )
+    return np.array(values, dtype=float)
 
 
 class ControllerFailure(RuntimeError):
@@ -144,6 +235,11 @@ class ControllerRef:
         (its class's ``level``)."""
         return "target" if self.cls is None else self.cls.level
 
+    @property
+    def compiled(self) -> bool:
+        """Whether the class's step is a `compiled_step` (it then runs inside the compiled loops)."""
+        return self.cls is not None and isinstance(self.cls.step, CompiledStep)
+
 
 def _check_class(cls: Any) -> Any:
     if not isinstance(cls, type):
@@ -159,6 +255,10 @@ def _check_class(cls: Any) -> Any:
             raise ConfigError(f"the class needs a method {method}(params, …)")
     if level == "residual" and "base" not in params.model_fields:
         raise ConfigError("a residual controller's Params needs a field base: the preset whose targets it offsets")
+    if isinstance(getattr(cls, "step"), CompiledStep):  # noqa: B009 (cls is a type: mypy sees no step)
+        names = getattr(cls, "diagnostics", ())
+        if not (isinstance(names, tuple) and all(isinstance(k, str) for k in names)):
+            raise ConfigError("a compiled step's class needs diagnostics: a tuple of the names of diag's rows")
     clash = sorted(set(params.model_fields) & set(STACK_SECTIONS))
     if clash:
         raise ConfigError(
@@ -349,6 +449,12 @@ class Wrapped:
         self.diagnostics: dict[str, np.ndarray] = {}
         self.state: Any = None
         self.periods = 0
+        self.compiled = ref.compiled  # its step is a compiled_step: arrays in, arrays out
+        if self.compiled:
+            self.diagnostic_names = tuple(ref.cls.diagnostics)
+            self._p = packed_params(params)
+            self._info = np.zeros(3)  # speed [m/s], time [s], nominal target [N]
+            self._udiag = np.zeros((len(self.diagnostic_names), self.n))
         self._ext = np.zeros((1, self.n))
         self._out = core.new_outputs(1, self.n)  # phase 1 writes no output: a scratch set
         self._work: tuple = ()
@@ -406,6 +512,7 @@ class Wrapped:
             self._work,
             self._ext,
             (self.level, phase),
+            None,  # the step runs in Python between the phases
         )
         if self._step_with is None:
             self._step_with = entry_point(core.step_with, args)
@@ -433,10 +540,44 @@ class Wrapped:
             self.state = self.ref.cls.init(self.user_params, self.facts, obs)
         except Exception as exc:
             raise self._fail(f"init raised {type(exc).__name__}: {exc}") from exc
+        if self.compiled:
+            state = np.asarray(self.state, dtype=float) if self.state is not None else np.zeros(0)
+            if state.ndim != 1:
+                raise self._fail(f"init returned a state of shape {state.shape}: a compiled step's is 1-D")
+            self.state = np.array(state, dtype=float, order="C")  # a copy the step owns
+            self._udiag[:] = 0.0
+        self._ext[:] = 0.0
         self.inner.reset(m)  # the checks' counters start from the first step, as for a built-in
         self.diagnostics = {k: np.zeros(self.n) for k in core.DIAGNOSTICS}
 
+    def _compiled_step(self, obs: Observation) -> tuple[np.ndarray, dict]:
+        """A compiled step called from Python on the checked measurement in the work buffers, with the
+        arrays the compiled loop passes it (`vtfic.control.compiled._compiled_user`)."""
+        force, height, velocity, body, speed = core.checked_inputs(self._work)
+        self._info[0], self._info[1], self._info[2] = speed, obs.time, obs.target_force
+        mode = cast(core.ControllerState, self.inner.state).mode[0]
+        try:
+            self.ref.cls.step.entry(
+                self._p, self.state, force, height, velocity, body, self._info, mode, self._ext[0], self._udiag
+            )
+        except Exception as exc:
+            raise self._fail(f"step raised {type(exc).__name__}: {exc}") from exc
+        return self._ext[0], dict(zip(self.diagnostic_names, self._udiag.copy()))
+
+    def compiled_loop(self, periods: int) -> tuple:
+        """What a compiled loop takes to run this controller's compiled step (`vtfic.sim.compiled.hex_loop`):
+        its output buffer, the stage, the step with its buffers, and a diagnostics log (k, periods, n)."""
+        assert self.compiled, "only a compiled_step runs in a compiled loop (scenario.one_compiled_loop)"
+        user = (self.ref.cls.step, self._p, self.state, self._udiag, self._info)
+        return self._ext, (self.level, 0), user, np.zeros((len(self.diagnostic_names), periods, self.n))
+
+    def logged_diagnostics(self, log: np.ndarray) -> dict[str, np.ndarray]:
+        """A compiled loop's diagnostics log (k, periods, n) by name (the trajectory's ``diagnostics``)."""
+        return {name: log[i] for i, name in enumerate(self.diagnostic_names)}
+
     def _user_step(self, obs: Observation) -> tuple[np.ndarray, dict]:
+        if self.compiled:
+            return self._compiled_step(obs)
         try:
             state, output, diag = self.ref.cls.step(self.user_params, self.state, obs)
         except Exception as exc:
@@ -514,11 +655,14 @@ class BuiltinTargets:
 def describe(ref: ControllerRef) -> str:
     """One line for ``vtfic list``."""
     doc = (ref.cls.__doc__ or "").strip().splitlines()
-    return f"{ref.level}-level controller ({ref.source}){': ' + doc[0] if doc else ''}"
+    kind = f"{ref.source}, compiled step" if ref.compiled else ref.source
+    return f"{ref.level}-level controller ({kind}){': ' + doc[0] if doc else ''}"
 
 
 __all__ = [
+    "STEP_SIGNATURE",
     "BuiltinTargets",
+    "CompiledStep",
     "ControllerFailure",
     "ControllerRef",
     "LEGS",
@@ -528,11 +672,14 @@ __all__ = [
     "Wrapped",
     "canonical",
     "checked_name",
+    "compiled_step",
     "describe",
     "entry_points",
     "find",
     "lookup",
     "option_bounds",
+    "packed_params",
+    "param_slots",
     "split_options",
     "stack_preset",
 ]

@@ -682,6 +682,7 @@ def step_into(
         scratch(s.x.shape[1], s.pred_w.shape[2]),
         NO_EXTERNAL,
         None,
+        None,
     )
 
 
@@ -702,6 +703,22 @@ def _external(b, f_d, level, ext, st_force, force, rej, ok, f_di, f_d_leg, diag)
         diag[4, b, j] = f_di[j]
         diag[6, b, j] = 1.0 if force[j] > 0.0 else 0.0
         diag[8, b, j] = 1.0 if rej[j] else 0.0
+
+
+@kernel
+def _compiled_user(user, b, speed, time, f_d, force, rel, vel, body, mode, ext):
+    """A compiled controller of the API (`vtfic.control.api.compiled_step`) steps robot ``b`` here, between
+    the checks and the modes, on the checked measurement; its output goes to ``ext[b]``.  ``user`` None: the
+    built-ins and the API's Python steps (numba prunes the body by the argument's type).
+
+    ``user`` = (step, p, state, diag, info): the step (a first-class function of `STEP_SIGNATURE
+    <vtfic.control.api.STEP_SIGNATURE>`), its packed parameters, its state, its diagnostics (k, n) and the
+    (3,) buffer it reads the speed [m/s], the time [s] and the nominal target F^d [N] from."""
+    if user is None:
+        return
+    step, p, state, udiag, info = user
+    info[0], info[1], info[2] = speed, time, f_d
+    step(p, state, force, rel, vel, body, info, mode[b], ext[b], udiag)
 
 
 @kernel(inline="always")
@@ -726,6 +743,7 @@ def step_with(
     work,
     ext,
     stage,
+    user,
 ):
     """`step_into` with the work buffers of `scratch` passed in; the stages in order.
 
@@ -737,9 +755,11 @@ def step_with(
     impedance; ``ext`` (B, 3n)); ``phase`` 0 runs every stage, 1 only stage
     0 (the checks: the checked values stay in ``work``, the speed and whether an estimate stands in go to
     its last buffer), 2 the rest, so that the controller's step in Python runs between them on the checked
-    measurement (one robot).  ``stage`` is None or a tuple by type, so numba compiles the built-ins' step
-    without the API's branches.  One function, not one per stage: numba increfs the state's ~60 arrays at
-    every call of a function that takes it, which costs a stage split about 1–2 µs a step today.  For the
+    measurement (one robot).  ``user``: a compiled controller of the API, whose step runs between stage 0
+    and stage 1 with ``stage`` = (level, 0) (`_compiled_user`); None otherwise.  ``stage`` is None or a
+    tuple by type, so numba compiles the built-ins' step without the API's branches.  One function, not one
+    per stage: numba increfs the state's ~60 arrays at every call of a function that takes it, which costs
+    a stage split about 1–2 µs a step today.  For the
     same reason it is inlined into the compiled loops (``inline="always"``): with the API's phases it grew
     past what LLVM inlines by itself, and a call per period cost the built-ins 15–35 % of their step
     (2-core EPYC, 2026-12-20); inlined, they run as before, for about a minute more of compiling."""
@@ -920,6 +940,7 @@ def step_with(
         if phase == 2:
             speed, estimable = flags[0], flags[1] > 0.5
         f_d = target[b]
+        _compiled_user(user, b, speed, time, f_d, force, rel, vel, body, st_mode, ext)
         if level == 1 or level == 2:
             _external(b, f_d, level, ext, s.force, force, rej, ok, f_di, f_d_leg, diag)
         else:
@@ -1337,6 +1358,7 @@ def repeated_steps(f, ip, s, force, rel, vel, slope, speed, body, target, count,
             diag,
             work,
             NO_EXTERNAL,
+            None,
             None,
         )
 

@@ -554,6 +554,7 @@ class PlantLoop(_Batch):
                 self.work,
                 self.ext,
                 (self.level, 0),
+                None,
             )
             if self._step is None:
                 self._step = entry_point(core.step_with, args)

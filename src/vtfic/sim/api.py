@@ -11,6 +11,7 @@ from typing import cast
 from .. import kernels
 from ..analysis import metrics as metrics_mod
 from ..analysis.metrics import RunMetrics
+from ..control.api import ControllerFailure
 from ..parallel import parallel_map
 from ..trajectory import Result
 from ..validation import ConfigError
@@ -181,10 +182,15 @@ def run_batch(
     for idx in by_kind.values():
         for g in range(0, len(idx), BATCH_GROUP):
             part = idx[g : g + BATCH_GROUP]
-            builts = [build(scenarios[i]) for i in part]
-            robots = [compiled.prepare(b.plant, b.controller, b.resolved) for b in builts]
-            compiled.run_robots(robots, workers)
-            for i, b, robot in zip(part, builts, robots):
+            prepared = []
+            for i in part:
+                b = build(scenarios[i])
+                try:
+                    prepared.append((i, b, compiled.prepare(b.plant, b.controller, b.resolved)))
+                except ControllerFailure:  # a controller of the API whose init failed: recorded as one run's
+                    out[i] = measure_run(b, compiled.run_compiled(b.plant, b.controller, b.resolved))
+            compiled.run_robots([robot for _, _, robot in prepared], workers)
+            for i, b, robot in prepared:
                 out[i] = measure_run(b, compiled.finish(robot, b.plant, b.controller))
             done += len(part)
             report()

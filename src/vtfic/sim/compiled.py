@@ -18,21 +18,24 @@ The terrain under the wheels comes from `vtfic.terrain.compiled`.
 from __future__ import annotations
 
 import math
+import sys
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple, cast
 
 import numpy as np
 
 from ..control import compiled as core
+from ..control.api import ControllerFailure
 from ..interfaces import GRAVITY, Measurement
 from ..kernels import kernel
-from ..plants.base import STOP_DECELERATION, PlantBase, substeps
+from ..plants.base import STOP_DECELERATION, Plant, PlantBase, substeps
 from ..plants.hexapod import HexapodPlant
 from ..plants.single_leg import SingleLegPlant
 from ..terrain.compiled import ROAD_INTERP, ROAD_SAMPLER, TerrainTables, sample, terrain_tables
 from ..terrain.field import TrackProfile
 from ..trajectory import BODY_SIGNALS, SIGNALS, Result
-from .runner import period_count, run_counters
+from .runner import failure_record, period_count, run_counters, simulate
 
 # -- six-leg reduced plant ---------------------------------------------------------------------------------
 (H_T, H_SPEED, H_XB, H_Z, H_ZR, H_PITCH, H_PR, H_ROLL, H_RR, H_HITS) = range(10)
@@ -416,6 +419,18 @@ def _log_common(k, log, time, t, force, f_d, v, x, diag):
 
 
 @kernel
+def _log_user(k, user_log, user):
+    """Period k's diagnostics of a compiled controller of the API (``user[3]``, (n_diag, n)) into
+    ``user_log`` (n_diag, periods, n); nothing for a built-in (``user`` None)."""
+    if user is None:
+        return
+    udiag = user[3]
+    for i in range(udiag.shape[0]):
+        for j in range(udiag.shape[1]):
+            user_log[i, k, j] = udiag[i, j]
+
+
+@kernel
 def _loop_buffers(n, order):
     """One robot's measurement, target, output and work buffers for a compiled loop over n legs
     (the body measurement starts at zero: the single leg never fills it)."""
@@ -457,8 +472,15 @@ def hex_loop(
     stuck,
     vlimit,
     no_contact,
+    ext,
+    stage,
+    user,
+    user_log,
 ):
-    """Control periods k0…k1−1 of a fault-free six-leg run (runner.simulate, compiled)."""
+    """Control periods k0…k1−1 of a fault-free six-leg run (runner.simulate, compiled).  ``ext``, ``stage``,
+    ``user``: a compiled controller of the API (`vtfic.control.compiled.step_with`), whose diagnostics each
+    period go to ``user_log`` (k, n, 6); `vtfic.control.compiled.NO_EXTERNAL`, None, None, None for a
+    built-in."""
     force, rel, vel, slope, speed, body, tm, tgt, v, x, a, stop, diag, work = _loop_buffers(6, cs.pred_w.shape[2])
     for k in range(k0, k1):
         t = sc[H_T]
@@ -496,10 +518,12 @@ def hex_loop(
             stop,
             diag,
             work,
-            core.NO_EXTERNAL,
-            None,
+            ext,
+            stage,
+            user,
         )
         _log_common(k, log, time, t, force[0], f_d, v, x, diag)
+        _log_user(k, user_log, user)
         sp, sr = math.sin(sc[H_PITCH]), math.sin(sc[H_ROLL])
         for j in range(6):
             log[9, k, j] = sc[H_Z] + px[j] * sp + py[j] * sr + legs[0, j] - hp[HP_R]
@@ -511,8 +535,11 @@ def hex_loop(
 
 
 @kernel
-def leg_loop(k0, k1, n_total, cf, ci, cs, sc, lp, tt, f0, step_t, step_d, period, log, time):
-    """Control periods k0…k1−1 of a fault-free single-leg run (runner.simulate, compiled)."""
+def leg_loop(
+    k0, k1, n_total, cf, ci, cs, sc, lp, tt, f0, step_t, step_d, period, log, time, ext, stage, user, user_log
+):
+    """Control periods k0…k1−1 of a fault-free single-leg run (runner.simulate, compiled); ``ext`` …
+    ``user_log`` as in `hex_loop`."""
     force, rel, vel, slope, speed, body, tm, tgt, v, x, a, stop, diag, work = _loop_buffers(1, cs.pred_w.shape[2])
     tmp = np.empty(3)
     for k in range(k0, k1):
@@ -542,10 +569,12 @@ def leg_loop(k0, k1, n_total, cf, ci, cs, sc, lp, tt, f0, step_t, step_d, period
             stop,
             diag,
             work,
-            core.NO_EXTERNAL,
-            None,
+            ext,
+            stage,
+            user,
         )
         _log_common(k, log, time, t, force[0], f_d, v, x, diag)
+        _log_user(k, user_log, user)
         log[9, k, 0] = sc[L_Z]
         log[10, k, 0] = tmp[0]
         log[11, k, 0] = sc[L_XB]
@@ -579,6 +608,10 @@ class HexRobot(NamedTuple):
     stuck: np.ndarray
     vlimit: np.ndarray
     no_contact: np.ndarray
+    ext: np.ndarray
+    stage: tuple | None
+    user: tuple | None
+    user_log: np.ndarray | None
 
 
 class LegRobot(NamedTuple):
@@ -597,6 +630,10 @@ class LegRobot(NamedTuple):
     period: float
     log: np.ndarray
     time: np.ndarray
+    ext: np.ndarray
+    stage: tuple | None
+    user: tuple | None
+    user_log: np.ndarray | None
 
 
 @kernel(nogil=True)
@@ -625,13 +662,37 @@ def hex_span(r, k0, k1):
         r.stuck,
         r.vlimit,
         r.no_contact,
+        r.ext,
+        r.stage,
+        r.user,
+        r.user_log,
     )
 
 
 @kernel(nogil=True)
 def leg_span(r, k0, k1):
     """`hex_span` for a single-leg robot."""
-    leg_loop(k0, k1, r.n, r.cf, r.ci, r.cs, r.sc, r.lp, r.tt, r.f0, r.step_t, r.step_d, r.period, r.log, r.time)
+    leg_loop(
+        k0,
+        k1,
+        r.n,
+        r.cf,
+        r.ci,
+        r.cs,
+        r.sc,
+        r.lp,
+        r.tt,
+        r.f0,
+        r.step_t,
+        r.step_d,
+        r.period,
+        r.log,
+        r.time,
+        r.ext,
+        r.stage,
+        r.user,
+        r.user_log,
+    )
 
 
 def prepare(plant: CompiledHexapod | CompiledSingleLeg, controller, resolved) -> HexRobot | LegRobot:
@@ -648,7 +709,11 @@ def prepare(plant: CompiledHexapod | CompiledSingleLeg, controller, resolved) ->
     step_t = np.array([s[0] for s in steps], float)
     step_d = np.array([s[1] for s in steps], float)
     f0 = float(resolved.params.target_force)
-    cf, ci, cs = controller.packed.f, controller.packed.i, controller.state
+    # a compiled controller of the API (api.Wrapped) runs its safety stack's kernels with its own step
+    stack = getattr(controller, "inner", controller)
+    cf, ci, cs = stack.packed.f, stack.packed.i, stack.state
+    api = getattr(controller, "compiled_loop", None)
+    ext, stage, user, user_log = (core.NO_EXTERNAL, None, None, None) if api is None else api(n)
     if isinstance(plant, CompiledHexapod):
         f = plant.faults
         return HexRobot(
@@ -672,34 +737,102 @@ def prepare(plant: CompiledHexapod | CompiledSingleLeg, controller, resolved) ->
             f.stuck,
             np.asarray(f.velocity_limit, float),
             f.no_contact,
+            ext,
+            stage,
+            user,
+            user_log,
         )
-    return LegRobot(n, cf, ci, cs, plant.sc, plant.lp, plant.tt, f0, step_t, step_d, period, log, time)
+    return LegRobot(
+        n, cf, ci, cs, plant.sc, plant.lp, plant.tt, f0, step_t, step_d, period, log, time, ext, stage, user, user_log
+    )
+
+
+class _StepExceptions:
+    """The first exception a compiled step (`vtfic.control.api.compiled_step`) raised in each robot's loop.
+
+    numba's call of a first-class function cannot pass an exception up: it hands it to
+    ``sys.unraisablehook`` and goes on.  While loops run (``with STEP_EXCEPTIONS:``), the hook keeps, for
+    the robot the calling thread runs (`running`), the first exception with the time of its period (the
+    step's ``info[1]``, set for that period); `finish` turns it into the run's failure."""
+
+    def __init__(self) -> None:
+        self.first: dict[int, tuple[float, BaseException | None]] = {}
+        self._local = threading.local()
+        self._previous = sys.unraisablehook
+        self._depth = 0
+
+    def running(self, robot) -> None:
+        """The robot this thread runs next."""
+        self._local.robot = robot
+
+    def _hook(self, unraisable) -> None:
+        robot = getattr(self._local, "robot", None)
+        if robot is None or robot.user is None:
+            self._previous(unraisable)
+            return
+        self.first.setdefault(id(robot), (float(robot.user[4][1]), unraisable.exc_value))
+
+    def __enter__(self):
+        if self._depth == 0:  # a nested block (a batch's fallback run) keeps the outer one's hook
+            self._previous, sys.unraisablehook = sys.unraisablehook, self._hook
+        self._depth += 1
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._depth -= 1
+        if self._depth == 0:
+            sys.unraisablehook = self._previous
+
+
+STEP_EXCEPTIONS = _StepExceptions()
 
 
 def finish(robot: HexRobot | LegRobot, plant: _Compiled, controller) -> Result:
-    """The trajectory of a run whose loop has finished (``simulate``'s end)."""
+    """The trajectory of a run whose loop has finished (``simulate``'s end).  A compiled step that raised
+    (`STEP_EXCEPTIONS`) fails the run at its period, as the runner's loop does: the rows before it, and the
+    failure."""
     plant.close()
-    signals = {name: robot.log[i] for i, name in enumerate(LOG_ORDER)}
+    n = robot.n
+    failure = None
+    raised = STEP_EXCEPTIONS.first.pop(id(robot), None)
+    if raised is not None:
+        t, exc = raised
+        n = int(round((t - robot.time[0]) / robot.period))
+        why = f"step raised {type(exc).__name__}: {exc} (in the compiled loop)"
+        failure = failure_record(ControllerFailure(controller.name, n, t, why))
+    signals = {name: robot.log[i][:n] for i, name in enumerate(LOG_ORDER)}
     six = isinstance(robot, HexRobot)
     # six: robot is a HexRobot
-    body = {name: cast(HexRobot, robot).body_log[i] for i, name in enumerate(BODY_SIGNALS)} if six else {}
+    body = {name: cast(HexRobot, robot).body_log[i][:n] for i, name in enumerate(BODY_SIGNALS)} if six else {}
+    diagnostics = controller.logged_diagnostics(robot.user_log) if robot.user is not None else {}
     return Result(
-        time=robot.time,
+        time=robot.time[:n],
         leg_names=tuple(plant.leg_names),
         signals=signals,
         counters=run_counters(controller, plant, 0),
         body=body,
+        diagnostics={name: values[:n] for name, values in diagnostics.items()},
+        failure=failure,
     )
 
 
 def run_compiled(plant: CompiledHexapod | CompiledSingleLeg, controller, resolved, progress=None) -> Result:
-    """A fault-free run as one compiled loop (equal to ``simulate`` with the same plant and controller)."""
-    robot = prepare(plant, controller, resolved)
+    """A fault-free run as one compiled loop (equal to ``simulate`` with the same plant and controller).  A
+    controller of the API whose ``init`` fails goes to ``simulate``, which records the failure as for any run."""
+    try:
+        robot = prepare(plant, controller, resolved)
+    except ControllerFailure:
+        # a compiled plant is a Plant (PlantBase): mypy does not match the protocol's attributes on it
+        return simulate(cast(Plant, plant), controller, resolved.duration, resolved.target)
     span = hex_span if isinstance(robot, HexRobot) else leg_span
-    for k0 in range(0, robot.n, CHUNK):
-        span(robot, k0, min(robot.n, k0 + CHUNK))
-        if progress is not None:
-            progress(k0 / robot.n)
+    with STEP_EXCEPTIONS:
+        STEP_EXCEPTIONS.running(robot)
+        for k0 in range(0, robot.n, CHUNK):
+            span(robot, k0, min(robot.n, k0 + CHUNK))
+            if id(robot) in STEP_EXCEPTIONS.first:  # a compiled step raised: the run stops there
+                break
+            if progress is not None:
+                progress(k0 / robot.n)
     return finish(robot, plant, controller)
 
 
@@ -720,14 +853,16 @@ def run_robots(robots: list, workers: int = 1) -> None:
 
     def share(first: int) -> None:
         for r in robots[first::workers]:
+            STEP_EXCEPTIONS.running(r)
             span(r, 0, r.n)
 
-    if workers == 1:
-        share(0)
-        return
-    with ThreadPoolExecutor(workers) as pool:
-        for fut in [pool.submit(share, w) for w in range(workers)]:
-            fut.result()
+    with STEP_EXCEPTIONS:
+        if workers == 1:
+            share(0)
+            return
+        with ThreadPoolExecutor(workers) as pool:
+            for fut in [pool.submit(share, w) for w in range(workers)]:
+                fut.result()
 
 
 # -- a batch of robots stepped from outside (vtfic.gym) -----------------------------------------------------------
@@ -917,6 +1052,7 @@ def hex_batch(
             work,
             ext,
             (level, 0),
+            None,
         )
         for b in range(B):
             step_sums(sums, b, m_force[b], target[b], out_v[b], m_body[b, 1], m_body[b, 2], op)
@@ -1048,6 +1184,7 @@ def leg_batch(
             work,
             ext,
             (level, 0),
+            None,
         )
         for b in range(B):
             step_sums(sums, b, m_force[b], target[b], out_v[b], 0.0, 0.0, op)

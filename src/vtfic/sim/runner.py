@@ -53,7 +53,7 @@ def simulate(
     try:
         controller.reset(meas)
     except ControllerFailure as exc:  # its init failed: nothing runs
-        failure, n = _failure(exc), 0
+        failure, n = failure_record(exc), 0
     if observer is not None:
         observer.start(time, log, body, tuple(plant.leg_names))
     f_d0 = controller.params.target_force
@@ -70,7 +70,7 @@ def simulate(
         try:
             cmd = controller.step(seen, f_d)
         except ControllerFailure as exc:
-            failure, n = _failure(exc), k
+            failure, n = failure_record(exc), k
             break
         diag = controller.diagnostics
         if k == 0:
@@ -123,7 +123,8 @@ def period_count(duration: float, period: float) -> int:
     return int(round(duration / period)) + 1
 
 
-def _failure(exc: ControllerFailure) -> dict:
+def failure_record(exc: ControllerFailure) -> dict:
+    """A controller's failure as a run records it (``Result.failure``, the manifest's ``failure``)."""
     return {"controller": exc.controller, "period": exc.period, "time_s": exc.time, "message": str(exc)}
 
 

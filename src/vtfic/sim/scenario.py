@@ -477,13 +477,15 @@ def backend_of(scenario: Scenario, backend: str | None = None) -> str:
 
 def one_compiled_loop(scenario: Scenario, backend: str | None = None) -> bool:
     """Whether a run of ``scenario`` is one compiled loop: a reduced plant on ``numba`` without faults and
-    with a built-in controller (a fault injector is Python, so a faulty run is the runner's loop over compiled
-    parts; a controller of the API steps in Python between the compiled stages)."""
+    with a built-in controller or a controller of the API with a compiled step (a fault injector is Python, so
+    a faulty run is the runner's loop over compiled parts; a controller of the API with a Python step steps in
+    Python between the compiled stages)."""
+    ref = scenario.control.controller
     return (
         backend_of(scenario, backend) == "numba"
         and scenario.plant.kind != "mujoco"
         and not scenario.faults
-        and scenario.control.controller.builtin
+        and (ref.builtin or ref.compiled)
     )
 
 
