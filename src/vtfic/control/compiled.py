@@ -25,7 +25,8 @@ per robot; the counts cover everything) and turned into dictionaries by `events`
 from __future__ import annotations
 
 import math
-from typing import NamedTuple, cast
+from enum import IntEnum
+from typing import Any, NamedTuple, cast
 
 import numpy as np
 
@@ -174,77 +175,138 @@ def pack(p: ControllerParams, n_legs: int = 6) -> Packed:
     return Packed(*LAYOUT.pack(p, _derivation(p, n_legs)))
 
 
-class ControllerState(NamedTuple):
-    """Every piece of the controller's state; leg arrays ``(B, n)``, body arrays ``(B,)``."""
+class _Row:
+    """One named row of a state block (`ControllerState`): ``state.x`` is the view ``state.leg_f[:, LF.X]``,
+    (B, n) for a leg block, (B,) for a robot block.  Each subclass is one block; the rows are numbered in the
+    order the fields are declared, and the offsets (`LF`, `LI`, `LB`, `RF`, `RI`) are generated from them."""
 
-    # impedance chain and command
-    x: np.ndarray  # X^c of the impedance chain [m]
-    v: np.ndarray  # Ẋ^c [m/s]
-    a: np.ndarray  # Ẍ^c [m/s²]
-    x_out: np.ndarray  # commanded position after attitude and guard [m]
-    v_out: np.ndarray  # commanded velocity after attitude and guard [m/s]
-    # FDFE
-    force: np.ndarray  # last checked F^e [N]
-    height: np.ndarray  # last foot world height [m]
-    deflection: np.ndarray  # δ̂ [m]
-    deflection_rate: np.ndarray  # δ̂̇ [m/s]
-    terrain_est: np.ndarray  # X̂^e [m]
-    dob_y: np.ndarray  # the 'dob' Q filter: filtered X̂^e [m]
-    dob_v: np.ndarray  # its velocity [m/s]
-    adapt: np.ndarray  # Φ_F of the adaptive force tracking [N]
-    law_weight: np.ndarray  # VTFIC's share of the target, 0 in IC's law, ramped back (safety.handback_ramp)
-    contact: np.ndarray  # q^f (bool)
-    theta: np.ndarray  # θ_t [rad]
-    counter: np.ndarray  # event-trigger window counter (int)
-    pred_last: np.ndarray  # predictor: last θ [rad]
-    pred_started: np.ndarray  # predictor has a previous sample (bool)
-    pred_level: np.ndarray  # kalman level [rad]
-    pred_rate: np.ndarray  # kalman rate [rad/step]
+    block: str
+    names: list[str]
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.index = len(type(self).names)
+        type(self).names.append(name)
+
+    def __get__(self, state: Any, owner: Any = None) -> np.ndarray:
+        return getattr(state, self.block)[:, self.index]
+
+
+class _LegF(_Row):
+    block, names = "leg_f", []
+
+
+class _LegI(_Row):
+    block, names = "leg_i", []
+
+
+class _LegB(_Row):
+    block, names = "leg_b", []
+
+
+class _RobotF(_Row):
+    block, names = "robot_f", []
+
+
+class _RobotI(_Row):
+    block, names = "robot_i", []
+
+
+class _StateArrays(NamedTuple):
+    """The controller's state as the kernels take it: five blocks of named rows and the arrays of other
+    shapes.  A call from Python unboxes every array of its arguments, about 0.1 µs apiece on the 2-core
+    EPYC: the state's ~60 separate arrays were most of a call's cost (``vtfic bench``'s
+    ``controller_call_us``).  Batch first, so that a robot's rows are ``block[b]``."""
+
+    leg_f: np.ndarray  # (B, len(LF), n) float
+    leg_i: np.ndarray  # (B, len(LI), n) int64
+    leg_b: np.ndarray  # (B, len(LB), n) bool
+    robot_f: np.ndarray  # (B, len(RF)) float
+    robot_i: np.ndarray  # (B, len(RI)) int64
     pred_w: np.ndarray  # AR coefficients (B, n, p)
     pred_lags: np.ndarray  # [Δθ_t, Δθ_{t−1}, …] (B, n, p)
     pred_P: np.ndarray  # RLS or Kalman covariance (B, n, q, q)
-    # wheelbase preview (control.preview)
     preview_terrain: np.ndarray  # ring buffer of every leg's terrain estimate X̂^e (B, n, L) [m]
     preview_ok: np.ndarray  # whether that sample was valid (B, n, L) bool
-    preview_at: np.ndarray  # (B,) int: the slot written this period
-    # attitude (body)
-    att: np.ndarray  # ΔX^att per leg [m]
-    att_v: np.ndarray  # its velocity over the last period [m/s]
-    z_ref: np.ndarray  # body height at reset [m] (B,)
-    int_z: np.ndarray  # ∫ height error [m·s] (B,)
-    int_b: np.ndarray  # ∫ pitch [rad·s] (B,)
-    int_a: np.ndarray  # ∫ roll [rad·s] (B,)
-    z_last: np.ndarray  # body height of the last period [m] (B,): the heave-rate filter
-    z_rate: np.ndarray  # filtered ż [m/s] (B,)
-    # supervisor: last good values
-    last_force: np.ndarray
-    last_rel: np.ndarray
-    last_vel: np.ndarray
-    last_speed: np.ndarray  # (B,)
     last_body: np.ndarray  # (B, 8): z, pitch, roll, pitch rate, roll rate, f_x, f_y, f_z
-    # supervisor: budgets and detectors
-    bad_force: np.ndarray  # consecutive rejected force samples (int)
-    bad_foot: np.ndarray  # consecutive rejected foot samples (int)
-    bad_body: np.ndarray  # (B,) int
-    bad_speed: np.ndarray  # (B,) int
-    same: np.ndarray  # identical force readings in a row (int)
-    motion: np.ndarray  # foot travel during them [m]
-    stuck: np.ndarray  # bool
-    drop: np.ndarray  # descent while reading no contact [m]
-    dead: np.ndarray  # bool
-    mode: np.ndarray  # VTFIC / IC / ESTIMATED / HOLD / STOP (int)
-    good_run: np.ndarray  # cycles the inputs have been good (int)
-    stale: np.ndarray  # (B,) int: periods without a fresh sample
-    last_time: np.ndarray  # (B,) [s]
-    # counters and logs
-    rejected_samples: np.ndarray  # (B,) int
-    non_finite_commands: np.ndarray  # (B,) int
     guard_trips: np.ndarray  # (B, 4) int, GUARD_KINDS
-    n_events: np.ndarray  # (B,) int (may exceed EVENT_MAX: the log keeps the first ones)
     event_log: np.ndarray  # (B, EVENT_MAX, EVENT_COLUMNS): time, leg, from, to, reason, residuals
-    n_guard_log: np.ndarray  # (B,) int
     guard_log_buf: np.ndarray  # (B, GUARD_LOG_MAX + n, 3): time, leg, kind
     rd: rd.MonitorState  # the body monitor (redundancy.MonitorState)
+
+
+class ControllerState(_StateArrays):
+    """Every piece of the controller's state; leg rows ``(B, n)``, robot rows ``(B,)``: each a named view into
+    its block (`_Row`), read and written as one array."""
+
+    __slots__ = ()
+    # impedance chain and command
+    x = _LegF()  # X^c of the impedance chain [m]
+    v = _LegF()  # Ẋ^c [m/s]
+    a = _LegF()  # Ẍ^c [m/s²]
+    x_out = _LegF()  # commanded position after attitude and guard [m]
+    v_out = _LegF()  # commanded velocity after attitude and guard [m/s]
+    # FDFE
+    force = _LegF()  # last checked F^e [N]
+    height = _LegF()  # last foot world height [m]
+    deflection = _LegF()  # δ̂ [m]
+    deflection_rate = _LegF()  # δ̂̇ [m/s]
+    terrain_est = _LegF()  # X̂^e [m]
+    dob_y = _LegF()  # the 'dob' Q filter: filtered X̂^e [m]
+    dob_v = _LegF()  # its velocity [m/s]
+    adapt = _LegF()  # Φ_F of the adaptive force tracking [N]
+    law_weight = _LegF()  # VTFIC's share of the target, 0 in IC's law, ramped back (safety.handback_ramp)
+    contact = _LegB()  # q^f (bool)
+    theta = _LegF()  # θ_t [rad]
+    counter = _LegI()  # event-trigger window counter (int)
+    pred_last = _LegF()  # predictor: last θ [rad]
+    pred_started = _LegB()  # predictor has a previous sample (bool)
+    pred_level = _LegF()  # kalman level [rad]
+    pred_rate = _LegF()  # kalman rate [rad/step]
+    # wheelbase preview (control.preview)
+    preview_at = _RobotI()  # (B,) int: the slot written this period
+    # attitude (body)
+    att = _LegF()  # ΔX^att per leg [m]
+    att_v = _LegF()  # its velocity over the last period [m/s]
+    z_ref = _RobotF()  # body height at reset [m] (B,)
+    int_z = _RobotF()  # ∫ height error [m·s] (B,)
+    int_b = _RobotF()  # ∫ pitch [rad·s] (B,)
+    int_a = _RobotF()  # ∫ roll [rad·s] (B,)
+    z_last = _RobotF()  # body height of the last period [m] (B,): the heave-rate filter
+    z_rate = _RobotF()  # filtered ż [m/s] (B,)
+    # supervisor: last good values
+    last_force = _LegF()
+    last_rel = _LegF()
+    last_vel = _LegF()
+    last_speed = _RobotF()  # (B,)
+    # supervisor: budgets and detectors
+    bad_force = _LegI()  # consecutive rejected force samples (int)
+    bad_foot = _LegI()  # consecutive rejected foot samples (int)
+    bad_body = _RobotI()  # (B,) int
+    bad_speed = _RobotI()  # (B,) int
+    same = _LegI()  # identical force readings in a row (int)
+    motion = _LegF()  # foot travel during them [m]
+    stuck = _LegB()  # bool
+    drop = _LegF()  # descent while reading no contact [m]
+    dead = _LegB()  # bool
+    mode = _LegI()  # VTFIC / IC / ESTIMATED / HOLD / STOP (int)
+    good_run = _LegI()  # cycles the inputs have been good (int)
+    stale = _RobotI()  # (B,) int: periods without a fresh sample
+    last_time = _RobotF()  # (B,) [s]
+    # counters and logs
+    rejected_samples = _RobotI()  # (B,) int
+    non_finite_commands = _RobotI()  # (B,) int
+    n_events = _RobotI()  # (B,) int (may exceed EVENT_MAX: the log keeps the first ones)
+    n_guard_log = _RobotI()  # (B,) int
+
+
+#: the rows' offsets in their blocks, generated from the declarations above (numba compiles them in)
+def _offsets(name: str, rows: type[_Row]) -> Any:
+    # Any: mypy cannot know a functional enum's members (the kernels read LF.X and the like)
+    return IntEnum(name, [row.upper() for row in rows.names], start=0)  # type: ignore[misc]
+
+
+LF, LI, LB = _offsets("LF", _LegF), _offsets("LI", _LegI), _offsets("LB", _LegB)
+RF, RI = _offsets("RF", _RobotF), _offsets("RI", _RobotI)
 
 
 class MeasurementArrays(NamedTuple):
@@ -272,76 +334,40 @@ def init(packed: Packed, m: MeasurementArrays, has_body: bool) -> ControllerStat
     if has_body:
         lx, sy = f[FP.LEG_X : FP.LEG_X + n], f[FP.SLOPE_Y : FP.SLOPE_Y + n]
         height = rel + body[:, 0:1] + lx * np.sin(body[:, 1:2]) + sy * np.sin(body[:, 2:3])
-    z = np.zeros((B, n))
-    zi = np.zeros((B, n), dtype=np.int64)
-    zb = np.zeros((B, n), dtype=bool)
     order = int(i[IP.FDFE_PREDICTOR_AR_ORDER]) if i[IP.FDFE_PREDICTOR_KIND] == PREDICTOR.ARIMA_RLS else 1
     q = order if i[IP.FDFE_PREDICTOR_KIND] == PREDICTOR.ARIMA_RLS else 2
     P0 = f[FP.FDFE_PREDICTOR_INITIAL_COVARIANCE] if i[IP.FDFE_PREDICTOR_KIND] == PREDICTOR.ARIMA_RLS else 1.0
     k_e = f[FP.FDFE_CONTACT_K_E]
-    return ControllerState(
-        x=rel.copy(),
-        v=z.copy(),
-        a=z.copy(),
-        x_out=rel.copy(),
-        v_out=z.copy(),
-        force=force,
-        height=height,
-        deflection=force / k_e,
-        deflection_rate=z.copy(),
-        terrain_est=height + force / k_e,
-        dob_y=height + force / k_e,
-        dob_v=z.copy(),
-        adapt=z.copy(),
-        law_weight=np.ones((B, n)),
-        contact=force > f[FP.FDFE_SLOPE_CONTACT_THRESHOLD],
-        theta=z.copy(),
-        counter=zi.copy(),
-        pred_last=z.copy(),
-        pred_started=zb.copy(),
-        pred_level=z.copy(),
-        pred_rate=z.copy(),
+    L = int(i[IP.PREVIEW_LENGTH])
+    s = ControllerState(
+        leg_f=np.zeros((B, len(LF), n)),
+        leg_i=np.zeros((B, len(LI), n), dtype=np.int64),
+        leg_b=np.zeros((B, len(LB), n), dtype=bool),
+        robot_f=np.zeros((B, len(RF))),
+        robot_i=np.zeros((B, len(RI)), dtype=np.int64),
         pred_w=np.zeros((B, n, order)),
         pred_lags=np.zeros((B, n, order)),
         pred_P=np.broadcast_to(np.eye(q) * P0, (B, n, q, q)).copy(),
-        preview_terrain=np.zeros((B, n, int(i[IP.PREVIEW_LENGTH]))),
-        preview_ok=np.zeros((B, n, int(i[IP.PREVIEW_LENGTH])), dtype=bool),
-        preview_at=np.zeros(B, dtype=np.int64),
-        att=z.copy(),
-        att_v=z.copy(),
-        z_ref=body[:, 0].copy(),
-        int_z=np.zeros(B),  # (body: zeros without one)
-        int_b=np.zeros(B),
-        int_a=np.zeros(B),
-        z_last=body[:, 0].copy(),
-        z_rate=np.zeros(B),
-        last_force=force.copy(),
-        last_rel=rel.copy(),
-        last_vel=vel.copy(),
-        last_speed=np.nan_to_num(np.asarray(m.speed, float)).copy(),
+        preview_terrain=np.zeros((B, n, L)),
+        preview_ok=np.zeros((B, n, L), dtype=bool),
         last_body=body.copy(),
-        bad_force=zi.copy(),
-        bad_foot=zi.copy(),
-        bad_body=np.zeros(B, dtype=np.int64),
-        bad_speed=np.zeros(B, dtype=np.int64),
-        same=zi.copy(),
-        motion=z.copy(),
-        stuck=zb.copy(),
-        drop=z.copy(),
-        dead=zb.copy(),
-        mode=zi.copy(),
-        good_run=zi.copy(),
-        stale=np.zeros(B, dtype=np.int64),
-        last_time=np.full(B, -np.inf),
-        rejected_samples=np.zeros(B, dtype=np.int64),
-        non_finite_commands=np.zeros(B, dtype=np.int64),
         guard_trips=np.zeros((B, 4), dtype=np.int64),
-        n_events=np.zeros(B, dtype=np.int64),
         event_log=np.zeros((B, EVENT_MAX, EVENT_COLUMNS)),
-        n_guard_log=np.zeros(B, dtype=np.int64),
         guard_log_buf=np.zeros((B, GUARD_LOG_MAX + n, 3)),
         rd=rd.init_state(B, n),
     )
+    # every other row starts at zero
+    s.x[:], s.x_out[:], s.last_rel[:], s.last_vel[:] = rel, rel, rel, vel
+    s.force[:], s.last_force[:], s.height[:] = force, force, height
+    s.deflection[:] = force / k_e
+    s.terrain_est[:] = height + force / k_e
+    s.dob_y[:] = height + force / k_e
+    s.law_weight[:] = 1.0
+    s.contact[:] = force > f[FP.FDFE_SLOPE_CONTACT_THRESHOLD]
+    s.z_ref[:], s.z_last[:] = body[:, 0], body[:, 0]  # (body: zeros without one)
+    s.last_speed[:] = np.nan_to_num(np.asarray(m.speed, float))
+    s.last_time[:] = -np.inf
+    return s
 
 
 def copy_state(s: ControllerState) -> ControllerState:
@@ -380,7 +406,7 @@ def _clip(x, lo, hi):
 
 @kernel
 def _log_event(s, b, time, leg, old, new, reason):
-    k = s.n_events[b]
+    k = s.robot_i[b, RI.N_EVENTS]
     if k < EVENT_MAX:
         s.event_log[b, k, 0] = time
         s.event_log[b, k, 1] = leg
@@ -389,7 +415,7 @@ def _log_event(s, b, time, leg, old, new, reason):
         s.event_log[b, k, 4] = reason
         for r in range(EVENT_COLUMNS - 5):
             s.event_log[b, k, 5 + r] = s.rd.res[b, r]
-    s.n_events[b] = k + 1
+    s.robot_i[b, RI.N_EVENTS] = k + 1
 
 
 @kernel
@@ -526,10 +552,10 @@ def _predict(
 
 @kernel
 def _reset_predictor(f, ip, s, b, j):
-    s.pred_last[b, j] = 0.0
-    s.pred_started[b, j] = False
-    s.pred_level[b, j] = 0.0
-    s.pred_rate[b, j] = 0.0
+    s.leg_f[b, LF.PRED_LAST, j] = 0.0
+    s.leg_b[b, LB.PRED_STARTED, j] = False
+    s.leg_f[b, LF.PRED_LEVEL, j] = 0.0
+    s.leg_f[b, LF.PRED_RATE, j] = 0.0
     q = s.pred_P.shape[2]
     p0 = f[FP.FDFE_PREDICTOR_INITIAL_COVARIANCE] if ip[IP.FDFE_PREDICTOR_KIND] == PREDICTOR.ARIMA_RLS else 1.0
     for r in range(s.pred_w.shape[2]):
@@ -679,7 +705,7 @@ def step_into(
         out_a,
         out_stop,
         diag,
-        scratch(s.x.shape[1], s.pred_w.shape[2]),
+        scratch(s.leg_f.shape[2], s.pred_w.shape[2]),
         NO_EXTERNAL,
         None,
         None,
@@ -706,7 +732,7 @@ def _external(b, f_d, level, ext, st_force, force, rej, ok, f_di, f_d_leg, diag)
 
 
 @kernel
-def _compiled_user(user, b, speed, time, f_d, force, rel, vel, body, mode, ext):
+def _compiled_user(user, b, speed, time, f_d, force, rel, vel, body, leg_i, ext):
     """A compiled controller of the API (`vtfic.control.api.compiled_step`) steps robot ``b`` here, between
     the checks and the modes, on the checked measurement; its output goes to ``ext[b]``.  ``user`` None: the
     built-ins and the API's Python steps (numba prunes the body by the argument's type).
@@ -718,7 +744,7 @@ def _compiled_user(user, b, speed, time, f_d, force, rel, vel, body, mode, ext):
         return
     step, p, state, udiag, info = user
     info[0], info[1], info[2] = speed, time, f_d
-    step(p, state, force, rel, vel, body, info, mode[b], ext[b], udiag)
+    step(p, state, force, rel, vel, body, info, leg_i[b, LI.MODE], ext[b], udiag)
 
 
 @kernel(inline="always")
@@ -763,71 +789,68 @@ def step_with(
     same reason it is inlined into the compiled loops (``inline="always"``): with the API's phases it grew
     past what LLVM inlines by itself, and a call per period cost the built-ins 15–35 % of their step
     (2-core EPYC, 2026-12-20); inlined, they run as before, for about a minute more of compiling."""
-    # the state's arrays, bound once: an array taken from the state tuple costs numba a reference
-    # count at every use, a local one only once per call
-    (
-        st_x,
-        st_v,
-        st_a,
-        st_x_out,
-        st_v_out,
-        st_force,
-        st_height,
-        st_deflection,
-        st_deflection_rate,
-        st_terrain_est,
-        st_dob_y,
-        st_dob_v,
-        st_adapt,
-        st_law_weight,
-        st_contact,
-        st_theta,
-        st_counter,
-        st_pred_last,
-        st_pred_started,
-        st_pred_level,
-        st_pred_rate,
-        st_pred_w,
-        st_pred_lags,
-        st_pred_P,
-        st_preview_terrain,
-        st_preview_ok,
-        st_preview_at,
-        st_att,
-        st_att_v,
-        st_z_ref,
-        st_int_z,
-        st_int_b,
-        st_int_a,
-        st_z_last,
-        st_z_rate,
-        st_last_force,
-        st_last_rel,
-        st_last_vel,
-        st_last_speed,
-        st_last_body,
-        st_bad_force,
-        st_bad_foot,
-        st_bad_body,
-        st_bad_speed,
-        st_same,
-        st_motion,
-        st_stuck,
-        st_drop,
-        st_dead,
-        st_mode,
-        st_good_run,
-        st_stale,
-        st_last_time,
-        st_rejected_samples,
-        st_non_finite_commands,
-        st_guard_trips,
-        st_n_events,
-        st_event_log,
-        st_n_guard_log,
-        st_guard_log_buf,
-        st_rd,
-    ) = s
+    # the state's rows, bound once: a row taken from its block costs numba a view at every use, a local one
+    # only once per call
+    lf, li, lb, rf, ri = s.leg_f, s.leg_i, s.leg_b, s.robot_f, s.robot_i
+    st_x = lf[:, LF.X]
+    st_v = lf[:, LF.V]
+    st_a = lf[:, LF.A]
+    st_x_out = lf[:, LF.X_OUT]
+    st_v_out = lf[:, LF.V_OUT]
+    st_force = lf[:, LF.FORCE]
+    st_height = lf[:, LF.HEIGHT]
+    st_deflection = lf[:, LF.DEFLECTION]
+    st_deflection_rate = lf[:, LF.DEFLECTION_RATE]
+    st_terrain_est = lf[:, LF.TERRAIN_EST]
+    st_dob_y = lf[:, LF.DOB_Y]
+    st_dob_v = lf[:, LF.DOB_V]
+    st_adapt = lf[:, LF.ADAPT]
+    st_law_weight = lf[:, LF.LAW_WEIGHT]
+    st_contact = lb[:, LB.CONTACT]
+    st_theta = lf[:, LF.THETA]
+    st_counter = li[:, LI.COUNTER]
+    st_pred_last = lf[:, LF.PRED_LAST]
+    st_pred_started = lb[:, LB.PRED_STARTED]
+    st_pred_level = lf[:, LF.PRED_LEVEL]
+    st_pred_rate = lf[:, LF.PRED_RATE]
+    st_pred_w = s.pred_w
+    st_pred_lags = s.pred_lags
+    st_pred_P = s.pred_P
+    st_preview_terrain = s.preview_terrain
+    st_preview_ok = s.preview_ok
+    st_preview_at = ri[:, RI.PREVIEW_AT]
+    st_att = lf[:, LF.ATT]
+    st_att_v = lf[:, LF.ATT_V]
+    st_z_ref = rf[:, RF.Z_REF]
+    st_int_z = rf[:, RF.INT_Z]
+    st_int_b = rf[:, RF.INT_B]
+    st_int_a = rf[:, RF.INT_A]
+    st_z_last = rf[:, RF.Z_LAST]
+    st_z_rate = rf[:, RF.Z_RATE]
+    st_last_force = lf[:, LF.LAST_FORCE]
+    st_last_rel = lf[:, LF.LAST_REL]
+    st_last_vel = lf[:, LF.LAST_VEL]
+    st_last_speed = rf[:, RF.LAST_SPEED]
+    st_last_body = s.last_body
+    st_bad_force = li[:, LI.BAD_FORCE]
+    st_bad_foot = li[:, LI.BAD_FOOT]
+    st_bad_body = ri[:, RI.BAD_BODY]
+    st_bad_speed = ri[:, RI.BAD_SPEED]
+    st_same = li[:, LI.SAME]
+    st_motion = lf[:, LF.MOTION]
+    st_stuck = lb[:, LB.STUCK]
+    st_drop = lf[:, LF.DROP]
+    st_dead = lb[:, LB.DEAD]
+    st_mode = li[:, LI.MODE]
+    st_good_run = li[:, LI.GOOD_RUN]
+    st_stale = ri[:, RI.STALE]
+    st_last_time = rf[:, RF.LAST_TIME]
+    st_rejected_samples = ri[:, RI.REJECTED_SAMPLES]
+    st_non_finite_commands = ri[:, RI.NON_FINITE_COMMANDS]
+    st_guard_trips = s.guard_trips
+    st_n_guard_log = ri[:, RI.N_GUARD_LOG]
+    st_guard_log_buf = s.guard_log_buf
+    st_rd = s.rd
     B, n = st_x.shape
     if stage is None:  # pruned on the argument's type: level and phase are constants below
         level, phase = 0, 0
@@ -940,9 +963,9 @@ def step_with(
         if phase == 2:
             speed, estimable = flags[0], flags[1] > 0.5
         f_d = target[b]
-        _compiled_user(user, b, speed, time, f_d, force, rel, vel, body, st_mode, ext)
+        _compiled_user(user, b, speed, time, f_d, force, rel, vel, body, li, ext)
         if level == 1 or level == 2:
-            _external(b, f_d, level, ext, s.force, force, rej, ok, f_di, f_d_leg, diag)
+            _external(b, f_d, level, ext, st_force, force, rej, ok, f_di, f_d_leg, diag)
         else:
             # -- 1.–4. FDFE and FCAC, per leg ------------------------------------------------------------------------
             for j in range(n):
@@ -1334,10 +1357,10 @@ def step_with(
 def repeated_steps(f, ip, s, force, rel, vel, slope, speed, body, target, count, v, x, a, stop, diag):
     """``count`` steps as the compiled loops run them, fresh time stamps and the measurements ``force``,
     ``rel`` (k, B, n) cycled: what ``vtfic bench`` times as the compiled step (``kernel_step_us``)."""
-    work = scratch(s.x.shape[1], s.pred_w.shape[2])
+    work = scratch(s.leg_f.shape[2], s.pred_w.shape[2])
     tm = np.empty(speed.shape[0])
     for k in range(count):
-        tm[:] = 1e-3 * (k + 1) + s.last_time[0]
+        tm[:] = 1e-3 * (k + 1) + s.robot_f[0, RF.LAST_TIME]
         step_with(
             f,
             ip,
