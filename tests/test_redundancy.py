@@ -283,8 +283,8 @@ def test_the_monitor_kernel_compiled_equals_it_run_uncompiled():
         np.testing.assert_allclose(body_a, body_b, rtol=1e-12, atol=1e-12)
     for a, b in zip(fast_state, slow_state):
         np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
-    final = dict(zip(rd.MonitorState._fields, fast_state))
-    assert final["wrong"][0, 2] and final["counts"][0, 2] == 1     # LH named
+    final = rd.MonitorState(*fast_state)
+    assert final.wrong[0, 2] and final.counts[0, 2] == 1     # LH named
 
 
 @pytest.mark.slow

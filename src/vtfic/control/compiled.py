@@ -25,8 +25,7 @@ per robot; the counts cover everything) and turned into dictionaries by `events`
 from __future__ import annotations
 
 import math
-from enum import IntEnum
-from typing import Any, NamedTuple, cast
+from typing import NamedTuple, cast
 
 import numpy as np
 
@@ -36,7 +35,7 @@ from . import redundancy as rd
 from .fdfe import TerrainObserver, impact_coefficient
 from .impedance import discrete_matrices
 from .lqr import body_gains
-from .packing import Derived, Layout, cycles
+from .packing import Derived, Layout, Row, cycles, offsets
 from .params import ControllerParams, PredictorParams
 from .preview import fit_sums, half_window, legs_ahead, preview_length
 
@@ -175,42 +174,6 @@ def pack(p: ControllerParams, n_legs: int = 6) -> Packed:
     return Packed(*LAYOUT.pack(p, _derivation(p, n_legs)))
 
 
-class _Row:
-    """One named row of a state block (`ControllerState`): ``state.x`` is the view ``state.leg_f[:, LF.X]``,
-    (B, n) for a leg block, (B,) for a robot block.  Each subclass is one block; the rows are numbered in the
-    order the fields are declared, and the offsets (`LF`, `LI`, `LB`, `RF`, `RI`) are generated from them."""
-
-    block: str
-    names: list[str]
-
-    def __set_name__(self, owner: type, name: str) -> None:
-        self.index = len(type(self).names)
-        type(self).names.append(name)
-
-    def __get__(self, state: Any, owner: Any = None) -> np.ndarray:
-        return getattr(state, self.block)[:, self.index]
-
-
-class _LegF(_Row):
-    block, names = "leg_f", []
-
-
-class _LegI(_Row):
-    block, names = "leg_i", []
-
-
-class _LegB(_Row):
-    block, names = "leg_b", []
-
-
-class _RobotF(_Row):
-    block, names = "robot_f", []
-
-
-class _RobotI(_Row):
-    block, names = "robot_i", []
-
-
 class _StateArrays(NamedTuple):
     """The controller's state as the kernels take it: five blocks of named rows and the arrays of other
     shapes.  A call from Python unboxes every array of its arguments, about 0.1 µs apiece on the 2-core
@@ -236,77 +199,74 @@ class _StateArrays(NamedTuple):
 
 class ControllerState(_StateArrays):
     """Every piece of the controller's state; leg rows ``(B, n)``, robot rows ``(B,)``: each a named view into
-    its block (`_Row`), read and written as one array."""
+    its block (`vtfic.control.packing.Row`), read and written as one array."""
 
     __slots__ = ()
     # impedance chain and command
-    x = _LegF()  # X^c of the impedance chain [m]
-    v = _LegF()  # Ẋ^c [m/s]
-    a = _LegF()  # Ẍ^c [m/s²]
-    x_out = _LegF()  # commanded position after attitude and guard [m]
-    v_out = _LegF()  # commanded velocity after attitude and guard [m/s]
+    x = Row("leg_f")  # X^c of the impedance chain [m]
+    v = Row("leg_f")  # Ẋ^c [m/s]
+    a = Row("leg_f")  # Ẍ^c [m/s²]
+    x_out = Row("leg_f")  # commanded position after attitude and guard [m]
+    v_out = Row("leg_f")  # commanded velocity after attitude and guard [m/s]
     # FDFE
-    force = _LegF()  # last checked F^e [N]
-    height = _LegF()  # last foot world height [m]
-    deflection = _LegF()  # δ̂ [m]
-    deflection_rate = _LegF()  # δ̂̇ [m/s]
-    terrain_est = _LegF()  # X̂^e [m]
-    dob_y = _LegF()  # the 'dob' Q filter: filtered X̂^e [m]
-    dob_v = _LegF()  # its velocity [m/s]
-    adapt = _LegF()  # Φ_F of the adaptive force tracking [N]
-    law_weight = _LegF()  # VTFIC's share of the target, 0 in IC's law, ramped back (safety.handback_ramp)
-    contact = _LegB()  # q^f (bool)
-    theta = _LegF()  # θ_t [rad]
-    counter = _LegI()  # event-trigger window counter (int)
-    pred_last = _LegF()  # predictor: last θ [rad]
-    pred_started = _LegB()  # predictor has a previous sample (bool)
-    pred_level = _LegF()  # kalman level [rad]
-    pred_rate = _LegF()  # kalman rate [rad/step]
+    force = Row("leg_f")  # last checked F^e [N]
+    height = Row("leg_f")  # last foot world height [m]
+    deflection = Row("leg_f")  # δ̂ [m]
+    deflection_rate = Row("leg_f")  # δ̂̇ [m/s]
+    terrain_est = Row("leg_f")  # X̂^e [m]
+    dob_y = Row("leg_f")  # the 'dob' Q filter: filtered X̂^e [m]
+    dob_v = Row("leg_f")  # its velocity [m/s]
+    adapt = Row("leg_f")  # Φ_F of the adaptive force tracking [N]
+    law_weight = Row("leg_f")  # VTFIC's share of the target, 0 in IC's law, ramped back (safety.handback_ramp)
+    contact = Row("leg_b")  # q^f (bool)
+    theta = Row("leg_f")  # θ_t [rad]
+    counter = Row("leg_i")  # event-trigger window counter (int)
+    pred_last = Row("leg_f")  # predictor: last θ [rad]
+    pred_started = Row("leg_b")  # predictor has a previous sample (bool)
+    pred_level = Row("leg_f")  # kalman level [rad]
+    pred_rate = Row("leg_f")  # kalman rate [rad/step]
     # wheelbase preview (control.preview)
-    preview_at = _RobotI()  # (B,) int: the slot written this period
+    preview_at = Row("robot_i")  # (B,) int: the slot written this period
     # attitude (body)
-    att = _LegF()  # ΔX^att per leg [m]
-    att_v = _LegF()  # its velocity over the last period [m/s]
-    z_ref = _RobotF()  # body height at reset [m] (B,)
-    int_z = _RobotF()  # ∫ height error [m·s] (B,)
-    int_b = _RobotF()  # ∫ pitch [rad·s] (B,)
-    int_a = _RobotF()  # ∫ roll [rad·s] (B,)
-    z_last = _RobotF()  # body height of the last period [m] (B,): the heave-rate filter
-    z_rate = _RobotF()  # filtered ż [m/s] (B,)
+    att = Row("leg_f")  # ΔX^att per leg [m]
+    att_v = Row("leg_f")  # its velocity over the last period [m/s]
+    z_ref = Row("robot_f")  # body height at reset [m] (B,)
+    int_z = Row("robot_f")  # ∫ height error [m·s] (B,)
+    int_b = Row("robot_f")  # ∫ pitch [rad·s] (B,)
+    int_a = Row("robot_f")  # ∫ roll [rad·s] (B,)
+    z_last = Row("robot_f")  # body height of the last period [m] (B,): the heave-rate filter
+    z_rate = Row("robot_f")  # filtered ż [m/s] (B,)
     # supervisor: last good values
-    last_force = _LegF()
-    last_rel = _LegF()
-    last_vel = _LegF()
-    last_speed = _RobotF()  # (B,)
+    last_force = Row("leg_f")
+    last_rel = Row("leg_f")
+    last_vel = Row("leg_f")
+    last_speed = Row("robot_f")  # (B,)
     # supervisor: budgets and detectors
-    bad_force = _LegI()  # consecutive rejected force samples (int)
-    bad_foot = _LegI()  # consecutive rejected foot samples (int)
-    bad_body = _RobotI()  # (B,) int
-    bad_speed = _RobotI()  # (B,) int
-    same = _LegI()  # identical force readings in a row (int)
-    motion = _LegF()  # foot travel during them [m]
-    stuck = _LegB()  # bool
-    drop = _LegF()  # descent while reading no contact [m]
-    dead = _LegB()  # bool
-    mode = _LegI()  # VTFIC / IC / ESTIMATED / HOLD / STOP (int)
-    good_run = _LegI()  # cycles the inputs have been good (int)
-    stale = _RobotI()  # (B,) int: periods without a fresh sample
-    last_time = _RobotF()  # (B,) [s]
+    bad_force = Row("leg_i")  # consecutive rejected force samples (int)
+    bad_foot = Row("leg_i")  # consecutive rejected foot samples (int)
+    bad_body = Row("robot_i")  # (B,) int
+    bad_speed = Row("robot_i")  # (B,) int
+    same = Row("leg_i")  # identical force readings in a row (int)
+    motion = Row("leg_f")  # foot travel during them [m]
+    stuck = Row("leg_b")  # bool
+    drop = Row("leg_f")  # descent while reading no contact [m]
+    dead = Row("leg_b")  # bool
+    mode = Row("leg_i")  # VTFIC / IC / ESTIMATED / HOLD / STOP (int)
+    good_run = Row("leg_i")  # cycles the inputs have been good (int)
+    stale = Row("robot_i")  # (B,) int: periods without a fresh sample
+    last_time = Row("robot_f")  # (B,) [s]
     # counters and logs
-    rejected_samples = _RobotI()  # (B,) int
-    non_finite_commands = _RobotI()  # (B,) int
-    n_events = _RobotI()  # (B,) int (may exceed EVENT_MAX: the log keeps the first ones)
-    n_guard_log = _RobotI()  # (B,) int
+    rejected_samples = Row("robot_i")  # (B,) int
+    non_finite_commands = Row("robot_i")  # (B,) int
+    n_events = Row("robot_i")  # (B,) int (may exceed EVENT_MAX: the log keeps the first ones)
+    n_guard_log = Row("robot_i")  # (B,) int
 
 
 #: the rows' offsets in their blocks, generated from the declarations above (numba compiles them in)
-def _offsets(name: str, rows: type[_Row]) -> Any:
-    # Any: mypy cannot know a functional enum's members (the kernels read LF.X and the like)
-    return IntEnum(name, [row.upper() for row in rows.names], start=0)  # type: ignore[misc]
-
-
-LF, LI, LB = _offsets("LF", _LegF), _offsets("LI", _LegI), _offsets("LB", _LegB)
-RF, RI = _offsets("RF", _RobotF), _offsets("RI", _RobotI)
+LF, LI, LB = (
+    offsets(ControllerState, block, name) for block, name in (("leg_f", "LF"), ("leg_i", "LI"), ("leg_b", "LB"))
+)
+RF, RI = offsets(ControllerState, "robot_f", "RF"), offsets(ControllerState, "robot_i", "RI")
 
 
 class MeasurementArrays(NamedTuple):
@@ -414,7 +374,7 @@ def _log_event(s, b, time, leg, old, new, reason):
         s.event_log[b, k, 3] = new
         s.event_log[b, k, 4] = reason
         for r in range(EVENT_COLUMNS - 5):
-            s.event_log[b, k, 5 + r] = s.rd.res[b, r]
+            s.event_log[b, k, 5 + r] = s.rd.robot_f[b, rd.MRF.RES + r]
     s.robot_i[b, RI.N_EVENTS] = k + 1
 
 
@@ -1114,7 +1074,7 @@ def step_with(
                 )
                 diag[8, b, j] = 1.0 if rej[j] else 0.0
         # -- 5. modes (supervisor.update_modes) --------------------------------------------------------------
-        busy = st_rd.imu[b] or st_rd.env[b] or st_rd.alarm[b]
+        busy = st_rd.robot_b[b, rd.MRB.IMU] or st_rd.robot_b[b, rd.MRB.ENV] or st_rd.robot_b[b, rd.MRB.ALARM]
         quiet = st_stale[b] == 0 and st_bad_body[b] == 0 and st_bad_speed[b] == 0 and not busy
         if quiet:
             for j in range(n):
@@ -1125,7 +1085,7 @@ def step_with(
                     or st_dead[b, j]
                     or st_bad_force[b, j] > 0
                     or st_bad_foot[b, j] > 0
-                    or st_rd.wrong[b, j]
+                    or st_rd.leg_b[b, rd.MLB.WRONG, j]
                 ):
                     quiet = False
                     break
@@ -1142,14 +1102,14 @@ def step_with(
                     r, why = IC, WHY_SPEED
                 if st_bad_body[b] > h and IC > r:
                     r, why = IC, WHY_BODY
-                if st_rd.imu[b] and IC > r:
+                if st_rd.robot_b[b, rd.MRB.IMU] and IC > r:
                     r, why = IC, WHY_IMU
-                if st_rd.env[b] and IC > r:
+                if st_rd.robot_b[b, rd.MRB.ENV] and IC > r:
                     r, why = IC, WHY_ENVELOPE
-                if st_rd.alarm[b] and IC > r:
+                if st_rd.robot_b[b, rd.MRB.ALARM] and IC > r:
                     r, why = IC, WHY_ALARM
                 lost[j] = r == IC  # from here on: the leg must run IC's law, whatever its reading
-                if st_rd.wrong[b, j] and lose > r:
+                if st_rd.leg_b[b, rd.MLB.WRONG, j] and lose > r:
                     r, why = lose, WHY_WRONG
                 if st_bad_foot[b, j] > h and HOLD > r:
                     r, why = HOLD, WHY_FOOT

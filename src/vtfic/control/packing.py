@@ -14,6 +14,10 @@ arrays far better than over objects.  Nothing here is numbered by hand:
 * each ``Literal`` leaf also gets an IntEnum of its codes (`Layout.codes`:
   ``FORM.DOB == 3``), so the kernels compare against a name, never a bare number.
 
+The kernels' state is packed the same way (`Row`): a state class declares its named rows, each a view
+into one of a few batch-first blocks, and the blocks' offsets are IntEnums generated from the declarations
+(`offsets`), so a new state field is one line and a call unboxes a few arrays, not one per field.
+
 Because the offsets are baked into the compiled kernels, the modules that define a layout's models are in
 `vtfic.kernels.SOURCES`: editing them recompiles every kernel.
 """
@@ -157,3 +161,41 @@ class Layout:
             vector, at = (i, self.I[d.name]) if d.integer else (f, self.F[d.name])
             vector[at : at + d.size] = d.value(params, ctx)
         return f, i
+
+
+class Row:
+    """One named row of a state block, declared in a subclass of a NamedTuple of blocks:
+    ``x = Row("leg_f")`` makes ``state.x`` the view ``state.leg_f[:, X]`` ((B, n) of a (B, K, n) block, or
+    (B,) of a (B, K) one); ``Row("robot_f", 3)`` a row 3 wide, ``state.robot_f[:, X : X + 3]`` (B, 3).
+
+    The rows of a block are laid out in the order they are declared; `offsets` gives their offsets as an
+    IntEnum for the kernels (``s.leg_f[b, LF.X, j]``), `block_size` the block's size."""
+
+    def __init__(self, block: str, width: int | None = None):
+        self.block, self.width = block, width
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        layout = owner.__dict__.get("_rows")
+        if layout is None:
+            layout = {}
+            owner._rows = layout  # type: ignore[attr-defined]  # the class's own layout, set once
+        rows = layout.setdefault(self.block, [])
+        self.name, self.offset = name, sum(r.width or 1 for r in rows)
+        rows.append(self)
+
+    def __get__(self, state: Any, owner: Any = None) -> np.ndarray:
+        block = getattr(state, self.block)
+        return block[:, self.offset] if self.width is None else block[:, self.offset : self.offset + self.width]
+
+
+def block_size(cls: type, block: str) -> int:
+    """The rows a block of a state class spans (each `Row`'s width, or 1)."""
+    rows: list[Row] = cls._rows[block]  # type: ignore[attr-defined]  # set by Row
+    return sum(r.width or 1 for r in rows)
+
+
+def offsets(cls: type, block: str, name: str) -> Any:
+    """The offsets of a block's rows as an IntEnum named ``name``: each row's name upper-cased (``LF.X``).
+    Any: mypy cannot know a functional enum's members."""
+    members = {r.name.upper(): r.offset for r in cls._rows[block]}  # type: ignore[attr-defined]  # set by Row
+    return enum.IntEnum(name, members)  # type: ignore[misc]

@@ -83,7 +83,7 @@ import numpy as np
 
 from ..interfaces import GRAVITY, leg_positions
 from ..kernels import kernel
-from .packing import Derived, Layout, cycles
+from .packing import Derived, Layout, Row, block_size, cycles, offsets
 from .params import ControllerParams
 
 #: the filters start from the first sample, whose body accelerations they cannot know: nothing is judged for
@@ -166,42 +166,63 @@ def detectable_bias(params: ControllerParams, leg: int) -> float:
     return rd.cusum_drift / gain
 
 
-class MonitorState(NamedTuple):
-    """The monitor's state for a batch of B robots of n legs."""
+class _MonitorBlocks(NamedTuple):
+    """The monitor's state as the kernels take it: six blocks of named rows and the CUSUM sums (a call from
+    Python unboxes each array apiece; `vtfic.control.packing.Row`)."""
 
-    started: np.ndarray  # (B,) bool: the filters hold a first sample
-    lf: np.ndarray  # (B, n) low-passed leg forces [N] (heave equation)
-    lfm: np.ndarray  # (B, n) low-passed mid-period leg forces ½(F_k + F_k−1) [N] (moment equations)
-    prev_force: np.ndarray  # (B, n) last readings [N]
-    lv: np.ndarray  # (B, n) low-passed foot velocities relative to the body [m/s]
-    lu: np.ndarray  # (B, 3) low-passed Σ |a_i|·|ΔF_i| per period, per equation [N, N·m, N·m]
-    prev_vel: np.ndarray  # (B, n) last foot velocities [m/s]
-    lb: np.ndarray  # (B, 3) low-passed m·f [N] (body axes)
-    wf: np.ndarray  # (B, 2) low-passed gyro rates (pitch, roll) [rad/s]
-    prev_rate: np.ndarray  # (B, 2) last gyro rates [rad/s]
-    att_int: np.ndarray  # (B, 2) gyro-integrated attitude [rad]
+    leg_f: np.ndarray  # (B, len(MLF), n) float
+    leg_b: np.ndarray  # (B, len(MLB), n) bool
+    leg_i: np.ndarray  # (B, len(MLI), n) int64
+    robot_f: np.ndarray  # (B, block_size(MonitorState, "robot_f")) float
+    robot_b: np.ndarray  # (B, len(MRB)) bool
+    robot_i: np.ndarray  # (B, block_size(MonitorState, "robot_i")) int64
     g: np.ndarray  # (B, 5, 2) CUSUM sums (+, −) per residual
-    res: np.ndarray  # (B, 5) the latest normalised residuals (RESIDUALS)
-    wrong: np.ndarray  # (B, n) bool: reading judged wrong by the residuals
-    dev: np.ndarray  # (B, n) low-passed reading − estimate of the legs in U [N]
-    good: np.ndarray  # (B, n) periods a wrong leg's reading has agreed with its estimate
-    last_est: np.ndarray  # (B, n) the last estimates [N]
-    imu: np.ndarray  # (B,) bool: the IMU judged wrong
-    imu_good: np.ndarray  # (B,) int
-    imu_kind: np.ndarray  # (B,) int: what was judged wrong — 1 its angles, 2 its accelerometer (0: nothing)
-    imu_ref: np.ndarray  # (B, 2) the gyro's own integral since the IMU was judged wrong [rad]
-    alarm: np.ndarray  # (B,) bool: an alarm no candidate explained
-    alarm_good: np.ndarray  # (B,) int
-    env: np.ndarray  # (B,) bool: the attitude envelope holds every leg in IC
-    env_quiet: np.ndarray  # (B,) int
-    env_age: np.ndarray  # (B,) int: periods the envelope's acceleration filter has run
-    env_rate: np.ndarray  # (B, 2) the last gyro rates the envelope saw (pitch, roll) [rad/s]
-    env_acc: np.ndarray  # (B, 2) low-passed angular accelerations (pitch, roll) [rad/s²]
-    counts: np.ndarray  # (B, 3) int: detections (alarms), envelope activations, legs named
-    estimable: np.ndarray  # (B,) bool: the last usable period's verdict (stands while samples are unusable)
-    peak: np.ndarray  # (B, 5) the largest |normalised residual| so far (calibration, false-alarm margin)
-    age: np.ndarray  # (B,) int: usable periods seen
-    pending: np.ndarray  # (B,) int: periods an alarm has waited for a candidate to stand out (0: none)
+
+
+class MonitorState(_MonitorBlocks):
+    """The monitor's state for a batch of B robots of n legs: each row a named view into its block."""
+
+    __slots__ = ()
+    started = Row("robot_b")  # (B,) bool: the filters hold a first sample
+    lf = Row("leg_f")  # (B, n) low-passed leg forces [N] (heave equation)
+    lfm = Row("leg_f")  # (B, n) low-passed mid-period leg forces ½(F_k + F_k−1) [N] (moment equations)
+    prev_force = Row("leg_f")  # (B, n) last readings [N]
+    lv = Row("leg_f")  # (B, n) low-passed foot velocities relative to the body [m/s]
+    lu = Row("robot_f", 3)  # (B, 3) low-passed Σ |a_i|·|ΔF_i| per period, per equation [N, N·m, N·m]
+    prev_vel = Row("leg_f")  # (B, n) last foot velocities [m/s]
+    lb = Row("robot_f", 3)  # (B, 3) low-passed m·f [N] (body axes)
+    wf = Row("robot_f", 2)  # (B, 2) low-passed gyro rates (pitch, roll) [rad/s]
+    prev_rate = Row("robot_f", 2)  # (B, 2) last gyro rates [rad/s]
+    att_int = Row("robot_f", 2)  # (B, 2) gyro-integrated attitude [rad]
+    res = Row("robot_f", 5)  # (B, 5) the latest normalised residuals (RESIDUALS)
+    wrong = Row("leg_b")  # (B, n) bool: reading judged wrong by the residuals
+    dev = Row("leg_f")  # (B, n) low-passed reading − estimate of the legs in U [N]
+    good = Row("leg_i")  # (B, n) periods a wrong leg's reading has agreed with its estimate
+    last_est = Row("leg_f")  # (B, n) the last estimates [N]
+    imu = Row("robot_b")  # (B,) bool: the IMU judged wrong
+    imu_good = Row("robot_i")  # (B,) int
+    imu_kind = Row("robot_i")  # (B,) int: what was judged wrong — 1 its angles, 2 its accelerometer (0: nothing)
+    imu_ref = Row("robot_f", 2)  # (B, 2) the gyro's own integral since the IMU was judged wrong [rad]
+    alarm = Row("robot_b")  # (B,) bool: an alarm no candidate explained
+    alarm_good = Row("robot_i")  # (B,) int
+    env = Row("robot_b")  # (B,) bool: the attitude envelope holds every leg in IC
+    env_quiet = Row("robot_i")  # (B,) int
+    env_age = Row("robot_i")  # (B,) int: periods the envelope's acceleration filter has run
+    env_rate = Row("robot_f", 2)  # (B, 2) the last gyro rates the envelope saw (pitch, roll) [rad/s]
+    env_acc = Row("robot_f", 2)  # (B, 2) low-passed angular accelerations (pitch, roll) [rad/s²]
+    counts = Row("robot_i", 3)  # (B, 3) int: detections (alarms), envelope activations, legs named
+    estimable = Row("robot_b")  # (B,) bool: the last usable period's verdict (stands while samples are unusable)
+    peak = Row("robot_f", 5)  # (B, 5) the largest |normalised residual| so far (calibration, false-alarm margin)
+    age = Row("robot_i")  # (B,) int: usable periods seen
+    pending = Row("robot_i")  # (B,) int: periods an alarm has waited for a candidate to stand out (0: none)
+
+
+MLF, MLB, MLI = (
+    offsets(MonitorState, block, name) for block, name in (("leg_f", "MLF"), ("leg_b", "MLB"), ("leg_i", "MLI"))
+)
+MRF, MRB, MRI = (
+    offsets(MonitorState, block, name) for block, name in (("robot_f", "MRF"), ("robot_b", "MRB"), ("robot_i", "MRI"))
+)
 
 
 COUNTS = ("detections", "envelope", "isolated")
@@ -211,43 +232,14 @@ def init_state(B: int, n: int) -> MonitorState:
     """The monitor's state before a run's first period for B robots of n legs: every filter, CUSUM, counter and
     flag at zero (not started, nothing judged wrong)."""
 
-    def z(*shape, dtype=float):
-        return np.zeros(shape, dtype=dtype)
-
     return MonitorState(
-        started=z(B, dtype=np.bool_),
-        lf=z(B, n),
-        lfm=z(B, n),
-        prev_force=z(B, n),
-        lv=z(B, n),
-        lu=z(B, 3),
-        prev_vel=z(B, n),
-        lb=z(B, 3),
-        wf=z(B, 2),
-        prev_rate=z(B, 2),
-        att_int=z(B, 2),
-        g=z(B, 5, 2),
-        res=z(B, 5),
-        wrong=z(B, n, dtype=np.bool_),
-        dev=z(B, n),
-        good=z(B, n, dtype=np.int64),
-        last_est=z(B, n),
-        imu=z(B, dtype=np.bool_),
-        imu_good=z(B, dtype=np.int64),
-        imu_kind=z(B, dtype=np.int64),
-        imu_ref=z(B, 2),
-        alarm=z(B, dtype=np.bool_),
-        alarm_good=z(B, dtype=np.int64),
-        env=z(B, dtype=np.bool_),
-        env_quiet=z(B, dtype=np.int64),
-        env_age=z(B, dtype=np.int64),
-        env_rate=z(B, 2),
-        env_acc=z(B, 2),
-        counts=z(B, 3, dtype=np.int64),
-        estimable=z(B, dtype=np.bool_),
-        peak=z(B, 5),
-        age=z(B, dtype=np.int64),
-        pending=z(B, dtype=np.int64),
+        leg_f=np.zeros((B, len(MLF), n)),
+        leg_b=np.zeros((B, len(MLB), n), dtype=np.bool_),
+        leg_i=np.zeros((B, len(MLI), n), dtype=np.int64),
+        robot_f=np.zeros((B, block_size(MonitorState, "robot_f"))),
+        robot_b=np.zeros((B, len(MRB)), dtype=np.bool_),
+        robot_i=np.zeros((B, block_size(MonitorState, "robot_i")), dtype=np.int64),
+        g=np.zeros((B, 5, 2)),
     )
 
 
@@ -322,14 +314,14 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
         return False
     nu = 0
     for j in range(n):
-        if s.wrong[b, j] or lost[j]:
+        if s.leg_b[b, MLB.WRONG, j] or lost[j]:
             nu += 1
     if not (usable and math.isfinite(body[5] + body[6] + body[7])):
         # nothing new to judge: the last estimates stand in
         for j in range(n):
-            if s.wrong[b, j] or lost[j]:
-                est[j] = s.last_est[b, j]
-        return s.estimable[b]
+            if s.leg_b[b, MLB.WRONG, j] or lost[j]:
+                est[j] = s.leg_f[b, MLF.LAST_EST, j]
+        return s.robot_b[b, MRB.ESTIMABLE]
     T, a = rp[RP.PERIOD], rp[RP.ALPHA]
     m, sh, sp, sr, sa = rp[RP.MASS], rp[RP.NOISE_HEAVE], rp[RP.NOISE_PITCH], rp[RP.NOISE_ROLL], rp[RP.NOISE_ATTITUDE]
     nu_d, h = rp[RP.CUSUM_DRIFT], rp[RP.CUSUM_THRESHOLD]
@@ -344,106 +336,106 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
         syr -= y * rel[j]
     kin_p = math.asin(min(max(sxr / sxx, -1.0), 1.0))
     kin_r = math.asin(min(max(syr / syy, -1.0), 1.0))
-    if not s.started[b]:  # the first sample starts every filter: each residual starts at zero
-        s.started[b] = True
+    if not s.robot_b[b, MRB.STARTED]:  # the first sample starts every filter: each residual starts at zero
+        s.robot_b[b, MRB.STARTED] = True
         for j in range(n):
-            s.lf[b, j], s.lfm[b, j], s.prev_force[b, j] = force[j], force[j], force[j]
-            s.lv[b, j], s.prev_vel[b, j] = vel[j], vel[j]
+            s.leg_f[b, MLF.LF, j], s.leg_f[b, MLF.LFM, j], s.leg_f[b, MLF.PREV_FORCE, j] = force[j], force[j], force[j]
+            s.leg_f[b, MLF.LV, j], s.leg_f[b, MLF.PREV_VEL, j] = vel[j], vel[j]
         for k in range(3):
-            s.lb[b, k] = m * body[5 + k]
+            s.robot_f[b, MRF.LB + k] = m * body[5 + k]
         for k in range(2):
-            s.wf[b, k] = body[3 + k]
-            s.prev_rate[b, k] = body[3 + k]
-            s.att_int[b, k] = body[1 + k]
+            s.robot_f[b, MRF.WF + k] = body[3 + k]
+            s.robot_f[b, MRF.PREV_RATE + k] = body[3 + k]
+            s.robot_f[b, MRF.ATT_INT + k] = body[1 + k]
     kin = (kin_p, kin_r)
     # -- the IMU against its own rates
     imu_ok = True  # recovery: the angles agree with the gyro's own integral since the judgement
     for k in range(2):
-        step = 0.5 * T * (body[3 + k] + s.prev_rate[b, k])
-        s.att_int[b, k] += step
-        s.imu_ref[b, k] += step
-        toward = kin[k] if s.imu[b] else body[1 + k]  # a wrong IMU angle no longer anchors the integral
-        s.att_int[b, k] += (T / rp[RP.ATTITUDE_LEAK_TIME]) * (toward - s.att_int[b, k])
-        s.res[b, 3 + k] = (body[1 + k] - s.att_int[b, k]) / sa
-        imu_ok = imu_ok and abs(body[1 + k] - s.imu_ref[b, k]) / sa < nu_d
+        step = 0.5 * T * (body[3 + k] + s.robot_f[b, MRF.PREV_RATE + k])
+        s.robot_f[b, MRF.ATT_INT + k] += step
+        s.robot_f[b, MRF.IMU_REF + k] += step
+        toward = kin[k] if s.robot_b[b, MRB.IMU] else body[1 + k]  # a wrong IMU angle no longer anchors the integral
+        s.robot_f[b, MRF.ATT_INT + k] += (T / rp[RP.ATTITUDE_LEAK_TIME]) * (toward - s.robot_f[b, MRF.ATT_INT + k])
+        s.robot_f[b, MRF.RES + (3 + k)] = (body[1 + k] - s.robot_f[b, MRF.ATT_INT + k]) / sa
+        imu_ok = imu_ok and abs(body[1 + k] - s.robot_f[b, MRF.IMU_REF + k]) / sa < nu_d
     # -- the body equations, filtered
     ml = rp[RP.LEG_MASS]
     leg_h, leg_p, leg_r = 0.0, 0.0, 0.0  # the feet's moving mass: m_l·Σ ü, m_l·Σ x·ü, m_l·Σ y·ü (filtered)
     leg_now = 0.0  # m_l·Σ ü over the last period (the instantaneous estimate's)
     for j in range(n):  # the rates' difference quotient is centred half a period back: so are the moments' forces
-        s.lf[b, j] += a * (force[j] - s.lf[b, j])
-        s.lfm[b, j] += a * (0.5 * (force[j] + s.prev_force[b, j]) - s.lfm[b, j])
-        acc = ml * a * (vel[j] - s.lv[b, j]) / T
-        s.lv[b, j] += a * (vel[j] - s.lv[b, j])
-        leg_now += ml * (vel[j] - s.prev_vel[b, j]) / T
-        s.prev_vel[b, j] = vel[j]
+        s.leg_f[b, MLF.LF, j] += a * (force[j] - s.leg_f[b, MLF.LF, j])
+        s.leg_f[b, MLF.LFM, j] += a * (0.5 * (force[j] + s.leg_f[b, MLF.PREV_FORCE, j]) - s.leg_f[b, MLF.LFM, j])
+        acc = ml * a * (vel[j] - s.leg_f[b, MLF.LV, j]) / T
+        s.leg_f[b, MLF.LV, j] += a * (vel[j] - s.leg_f[b, MLF.LV, j])
+        leg_now += ml * (vel[j] - s.leg_f[b, MLF.PREV_VEL, j]) / T
+        s.leg_f[b, MLF.PREV_VEL, j] = vel[j]
         leg_h += acc
         leg_p += rp[RP.LEG_X + j] * acc
         leg_r += rp[RP.LEG_Y + j] * acc
     for k in range(3):
-        s.lb[b, k] += a * (m * body[5 + k] - s.lb[b, k])
+        s.robot_f[b, MRF.LB + k] += a * (m * body[5 + k] - s.robot_f[b, MRF.LB + k])
     h_c = rp[RP.CONTACT_DEPTH]
-    dp = a * (body[3] - s.wf[b, 0]) / T
-    dr = a * (body[4] - s.wf[b, 1]) / T
-    s.wf[b, 0] += a * (body[3] - s.wf[b, 0])
-    s.wf[b, 1] += a * (body[4] - s.wf[b, 1])
+    dp = a * (body[3] - s.robot_f[b, MRF.WF + 0]) / T
+    dr = a * (body[4] - s.robot_f[b, MRF.WF + 1]) / T
+    s.robot_f[b, MRF.WF + 0] += a * (body[3] - s.robot_f[b, MRF.WF + 0])
+    s.robot_f[b, MRF.WF + 1] += a * (body[4] - s.robot_f[b, MRF.WF + 1])
     e = np.empty(3)
-    e[0] = s.lb[b, 2] + leg_h
-    e[1] = rp[RP.INERTIA_PITCH] * dp - h_c * s.lb[b, 0] + leg_p
-    e[2] = rp[RP.INERTIA_ROLL] * dr - h_c * s.lb[b, 1] + leg_r
+    e[0] = s.robot_f[b, MRF.LB + 2] + leg_h
+    e[1] = rp[RP.INERTIA_PITCH] * dp - h_c * s.robot_f[b, MRF.LB + 0] + leg_p
+    e[2] = rp[RP.INERTIA_ROLL] * dr - h_c * s.robot_f[b, MRF.LB + 1] + leg_r
     G = np.zeros((3, 2))
     cols = np.empty(2, dtype=np.int64)
     c = 0
     for j in range(n):
         x, y = rp[RP.LEG_X + j], rp[RP.LEG_Y + j]
-        if s.wrong[b, j] or lost[j]:
+        if s.leg_b[b, MLB.WRONG, j] or lost[j]:
             if c < 2:
                 G[0, c], G[1, c], G[2, c] = 1.0 / sh, x / sp, y / sr
                 cols[c] = j
             c += 1
         else:
-            e[0] -= s.lf[b, j]
-            e[1] -= x * s.lfm[b, j]
-            e[2] -= y * s.lfm[b, j]
+            e[0] -= s.leg_f[b, MLF.LF, j]
+            e[1] -= x * s.leg_f[b, MLF.LFM, j]
+            e[2] -= y * s.leg_f[b, MLF.LFM, j]
     # what sampling can explain: within a period a force may change by |ΔF|, which the rates' difference
     # quotient sees only in part (a touchdown, a kink); that share of the filtered change is not evidence
     du0, du1, du2 = 0.0, 0.0, 0.0
     for j in range(n):
-        if not (s.wrong[b, j] or lost[j]):
-            step = abs(force[j] - s.prev_force[b, j])
+        if not (s.leg_b[b, MLB.WRONG, j] or lost[j]):
+            step = abs(force[j] - s.leg_f[b, MLF.PREV_FORCE, j])
             du0 += step
             du1 += abs(rp[RP.LEG_X + j]) * step
             du2 += abs(rp[RP.LEG_Y + j]) * step
-        s.prev_force[b, j] = force[j]
-    s.lu[b, 0] += a * (du0 - s.lu[b, 0])
-    s.lu[b, 1] += a * (du1 - s.lu[b, 1])
-    s.lu[b, 2] += a * (du2 - s.lu[b, 2])
+        s.leg_f[b, MLF.PREV_FORCE, j] = force[j]
+    s.robot_f[b, MRF.LU + 0] += a * (du0 - s.robot_f[b, MRF.LU + 0])
+    s.robot_f[b, MRF.LU + 1] += a * (du1 - s.robot_f[b, MRF.LU + 1])
+    s.robot_f[b, MRF.LU + 2] += a * (du2 - s.robot_f[b, MRF.LU + 2])
     for k in range(3):
-        slack = rp[RP.SAMPLING_SLACK] * s.lu[b, k]
+        slack = rp[RP.SAMPLING_SLACK] * s.robot_f[b, MRF.LU + k]
         e[k] = math.copysign(max(abs(e[k]) - slack, 0.0), e[k])
     e[0], e[1], e[2] = e[0] / sh, e[1] / sp, e[2] / sr
     rho = np.empty(3)
     _project(G, min(nu, 2), e, rho)
-    if s.imu[b]:  # an accelerometer judged wrong recovers once the heave equation holds again
-        if s.imu_kind[b] == 2:
+    if s.robot_b[b, MRB.IMU]:  # an accelerometer judged wrong recovers once the heave equation holds again
+        if s.robot_i[b, MRI.IMU_KIND] == 2:
             imu_ok = imu_ok and nu == 0 and abs(e[0]) < nu_d
-        s.imu_good[b] = s.imu_good[b] + 1 if imu_ok else 0
-        if s.imu_good[b] >= recovery:
-            s.imu[b], s.imu_good[b], s.imu_kind[b] = False, 0, 0
-            s.att_int[b, 0], s.att_int[b, 1] = body[1], body[2]
-    s.age[b] += 1
-    warm = s.age[b] > rp[RP.WARMUP]
-    judge = (not s.imu[b]) and nu <= 2 and warm
+        s.robot_i[b, MRI.IMU_GOOD] = s.robot_i[b, MRI.IMU_GOOD] + 1 if imu_ok else 0
+        if s.robot_i[b, MRI.IMU_GOOD] >= recovery:
+            s.robot_b[b, MRB.IMU], s.robot_i[b, MRI.IMU_GOOD], s.robot_i[b, MRI.IMU_KIND] = False, 0, 0
+            s.robot_f[b, MRF.ATT_INT + 0], s.robot_f[b, MRF.ATT_INT + 1] = body[1], body[2]
+    s.robot_i[b, MRI.AGE] += 1
+    warm = s.robot_i[b, MRI.AGE] > rp[RP.WARMUP]
+    judge = (not s.robot_b[b, MRB.IMU]) and nu <= 2 and warm
     for k in range(3):
-        s.res[b, k] = rho[k] if judge else 0.0
+        s.robot_f[b, MRF.RES + k] = rho[k] if judge else 0.0
     # -- CUSUM, then isolation
     body_alarm, imu_alarm = False, False
     for k in range(5):
-        if (k < 3 and not judge) or (k >= 3 and (s.imu[b] or not warm)):
+        if (k < 3 and not judge) or (k >= 3 and (s.robot_b[b, MRB.IMU] or not warm)):
             s.g[b, k, 0], s.g[b, k, 1] = 0.0, 0.0
             continue
-        r = s.res[b, k]
-        s.peak[b, k] = max(s.peak[b, k], abs(r))
+        r = s.robot_f[b, MRF.RES + k]
+        s.robot_f[b, MRF.PEAK + k] = max(s.robot_f[b, MRF.PEAK + k], abs(r))
         s.g[b, k, 0] = max(0.0, s.g[b, k, 0] + r - nu_d)
         s.g[b, k, 1] = max(0.0, s.g[b, k, 1] - r - nu_d)
         if s.g[b, k, 0] > h or s.g[b, k, 1] > h:
@@ -451,20 +443,20 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
                 body_alarm = True
             else:
                 imu_alarm = True
-    if (imu_alarm or body_alarm) and s.pending[b] == 0:
-        s.counts[b, 0] += 1
+    if (imu_alarm or body_alarm) and s.robot_i[b, MRI.PENDING] == 0:
+        s.robot_i[b, MRI.COUNTS + 0] += 1
     named = NOBODY
     if not body_alarm:
-        s.pending[b] = 0  # the residual fell back before anything stood out: that alarm is over
+        s.robot_i[b, MRI.PENDING] = 0  # the residual fell back before anything stood out: that alarm is over
     if body_alarm and not imu_alarm:
         named = _isolate(rp, s, b, lost, G, min(nu, 2), rho, n)
         # the filtered residual turns into the fault's direction over a few filter time constants:
         # an alarm waits up to isolation_time for one candidate to stand out
-        if named == NOBODY and s.pending[b] < rp[RP.ISO_CYCLES]:
-            s.pending[b] += 1
+        if named == NOBODY and s.robot_i[b, MRI.PENDING] < rp[RP.ISO_CYCLES]:
+            s.robot_i[b, MRI.PENDING] += 1
             body_alarm = False
     if imu_alarm or body_alarm:
-        s.pending[b] = 0
+        s.robot_i[b, MRI.PENDING] = 0
         for k in range(5):
             s.g[b, k, 0], s.g[b, k, 1] = 0.0, 0.0
     if imu_alarm:
@@ -473,9 +465,9 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
         if named == ACCELEROMETER:
             _judge_imu(s, b, 2)
         elif named >= 0:
-            s.wrong[b, named] = True
-            s.good[b, named] = 0
-            s.counts[b, 2] += 1
+            s.leg_b[b, MLB.WRONG, named] = True
+            s.leg_i[b, MLI.GOOD, named] = 0
+            s.robot_i[b, MRI.COUNTS + 2] += 1
             if c < 2:
                 x, y = rp[RP.LEG_X + named], rp[RP.LEG_Y + named]
                 G[0, c], G[1, c], G[2, c] = 1.0 / sh, x / sp, y / sr
@@ -483,26 +475,26 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
             c += 1
             nu += 1
         else:
-            s.alarm[b] = True
-        s.alarm_good[b] = 0
-    elif s.alarm[b]:
-        s.alarm_good[b] += 1
-        if s.alarm_good[b] >= recovery:
-            s.alarm[b] = False
+            s.robot_b[b, MRB.ALARM] = True
+        s.robot_i[b, MRI.ALARM_GOOD] = 0
+    elif s.robot_b[b, MRB.ALARM]:
+        s.robot_i[b, MRI.ALARM_GOOD] += 1
+        if s.robot_i[b, MRI.ALARM_GOOD] >= recovery:
+            s.robot_b[b, MRB.ALARM] = False
     # -- estimates of the legs in U: heave instantaneous, moments filtered
-    estimable = nu <= 2 and not s.imu[b]
+    estimable = nu <= 2 and not s.robot_b[b, MRB.IMU]
     if estimable and nu > 0:
         y0 = m * body[7] + leg_now
-        y1 = rp[RP.INERTIA_PITCH] * dp - h_c * s.lb[b, 0] + leg_p
-        y2 = rp[RP.INERTIA_ROLL] * dr - h_c * s.lb[b, 1] + leg_r
+        y1 = rp[RP.INERTIA_PITCH] * dp - h_c * s.robot_f[b, MRF.LB + 0] + leg_p
+        y2 = rp[RP.INERTIA_ROLL] * dr - h_c * s.robot_f[b, MRF.LB + 1] + leg_r
         scale = abs(y0)  # of the heave equation's terms [N]: what its round-off is relative to
         for j in range(n):
-            if not (s.wrong[b, j] or lost[j]):
+            if not (s.leg_b[b, MLB.WRONG, j] or lost[j]):
                 x, y = rp[RP.LEG_X + j], rp[RP.LEG_Y + j]
                 y0 -= force[j]
                 scale += abs(force[j])
-                y1 -= x * s.lfm[b, j]
-                y2 -= y * s.lfm[b, j]
+                y1 -= x * s.leg_f[b, MLF.LFM, j]
+                y2 -= y * s.leg_f[b, MLF.LFM, j]
         v = np.empty(3)
         v[0], v[1], v[2] = y0 / sh, y1 / sp, y2 / sr
         if nu == 1:
@@ -519,21 +511,21 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
             est[j] = min(max(est[j], 0.0), rp[RP.FORCE_MAX])
             if est[j] <= floor:
                 est[j] = 0.0
-            s.dev[b, j] += a * ((force[j] - est[j]) - s.dev[b, j])
-            s.last_est[b, j] = est[j]
-            if s.wrong[b, j]:
-                s.good[b, j] = s.good[b, j] + 1 if abs(s.dev[b, j]) < nu_d * sh else 0
-                if s.good[b, j] >= recovery:
-                    s.wrong[b, j], s.good[b, j], s.dev[b, j] = False, 0, 0.0
+            s.leg_f[b, MLF.DEV, j] += a * ((force[j] - est[j]) - s.leg_f[b, MLF.DEV, j])
+            s.leg_f[b, MLF.LAST_EST, j] = est[j]
+            if s.leg_b[b, MLB.WRONG, j]:
+                s.leg_i[b, MLI.GOOD, j] = s.leg_i[b, MLI.GOOD, j] + 1 if abs(s.leg_f[b, MLF.DEV, j]) < nu_d * sh else 0
+                if s.leg_i[b, MLI.GOOD, j] >= recovery:
+                    s.leg_b[b, MLB.WRONG, j], s.leg_i[b, MLI.GOOD, j], s.leg_f[b, MLF.DEV, j] = False, 0, 0.0
     for j in range(n):
-        if not (s.wrong[b, j] or lost[j]):
-            s.dev[b, j] = 0.0
+        if not (s.leg_b[b, MLB.WRONG, j] or lost[j]):
+            s.leg_f[b, MLF.DEV, j] = 0.0
     for k in range(2):
-        s.prev_rate[b, k] = body[3 + k]
-    s.estimable[b] = estimable
+        s.robot_f[b, MRF.PREV_RATE + k] = body[3 + k]
+    s.robot_b[b, MRB.ESTIMABLE] = estimable
     # -- while the IMU's angles are wrong the attitude is the gyro's integral, anchored to the legs' plane
-    if s.imu[b]:
-        body[1], body[2] = s.att_int[b, 0], s.att_int[b, 1]
+    if s.robot_b[b, MRB.IMU]:
+        body[1], body[2] = s.robot_f[b, MRF.ATT_INT + 0], s.robot_f[b, MRF.ATT_INT + 1]
     return estimable
 
 
@@ -541,8 +533,11 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
 def _judge_imu(s, b, kind):
     """The IMU judged wrong (``kind`` 1: its angles, 2: its accelerometer); the gyro's own integral starts
     from the attitude held so far, for the recovery test."""
-    s.imu[b], s.imu_good[b], s.imu_kind[b] = True, 0, kind
-    s.imu_ref[b, 0], s.imu_ref[b, 1] = s.att_int[b, 0], s.att_int[b, 1]
+    s.robot_b[b, MRB.IMU], s.robot_i[b, MRI.IMU_GOOD], s.robot_i[b, MRI.IMU_KIND] = True, 0, kind
+    s.robot_f[b, MRF.IMU_REF + 0], s.robot_f[b, MRF.IMU_REF + 1] = (
+        s.robot_f[b, MRF.ATT_INT + 0],
+        s.robot_f[b, MRF.ATT_INT + 1],
+    )
 
 
 @kernel
@@ -566,25 +561,27 @@ def _envelope(rp, s, b, body):
     over, under = False, True
     h, h_acc, alpha, T = rp[RP.ENV_HORIZON], rp[RP.ENV_ACC_HORIZON], rp[RP.ENV_ACC_ALPHA], rp[RP.PERIOD]
     # the filter starts from the first rate, so its first time constants are not yet an acceleration
-    settled = alpha > 0.0 and s.env_age[b] * alpha >= WARMUP_TIME_CONSTANTS
+    settled = alpha > 0.0 and s.robot_i[b, MRI.ENV_AGE] * alpha >= WARMUP_TIME_CONSTANTS
     for k in range(2):
         ang, rate = body[1 + k], body[3 + k]
         if alpha > 0.0 and math.isfinite(rate):
-            if s.env_age[b] > 0:
-                s.env_acc[b, k] += alpha * ((rate - s.env_rate[b, k]) / T - s.env_acc[b, k])
-            s.env_rate[b, k] = rate
-        acc = s.env_acc[b, k] if settled else 0.0
+            if s.robot_i[b, MRI.ENV_AGE] > 0:
+                s.robot_f[b, MRF.ENV_ACC + k] += alpha * (
+                    (rate - s.robot_f[b, MRF.ENV_RATE + k]) / T - s.robot_f[b, MRF.ENV_ACC + k]
+                )
+            s.robot_f[b, MRF.ENV_RATE + k] = rate
+        acc = s.robot_f[b, MRF.ENV_ACC + k] if settled else 0.0
         over = over or _reach(ang, rate, acc, h, h_acc) > rp[RP.ENV_BOUND]
         under = under and abs(ang) < rp[RP.ENV_RECOVER]
-    s.env_age[b] += 1
+    s.robot_i[b, MRI.ENV_AGE] += 1
     if over:
-        if not s.env[b]:
-            s.counts[b, 1] += 1
-        s.env[b], s.env_quiet[b] = True, 0
-    elif s.env[b]:
-        s.env_quiet[b] = s.env_quiet[b] + 1 if under else 0
-        if s.env_quiet[b] >= rp[RP.ENV_CYCLES]:
-            s.env[b], s.env_quiet[b] = False, 0
+        if not s.robot_b[b, MRB.ENV]:
+            s.robot_i[b, MRI.COUNTS + 1] += 1
+        s.robot_b[b, MRB.ENV], s.robot_i[b, MRI.ENV_QUIET] = True, 0
+    elif s.robot_b[b, MRB.ENV]:
+        s.robot_i[b, MRI.ENV_QUIET] = s.robot_i[b, MRI.ENV_QUIET] + 1 if under else 0
+        if s.robot_i[b, MRI.ENV_QUIET] >= rp[RP.ENV_CYCLES]:
+            s.robot_b[b, MRB.ENV], s.robot_i[b, MRI.ENV_QUIET] = False, 0
 
 
 @kernel
@@ -600,7 +597,7 @@ def _isolate(rp, s, b, lost, G, nu, rho, n):
         if cand == -1:
             w[0], w[1], w[2] = 1.0 / rp[RP.NOISE_HEAVE], 0.0, 0.0
         else:
-            if s.wrong[b, cand] or lost[cand]:
+            if s.leg_b[b, MLB.WRONG, cand] or lost[cand]:
                 continue
             w[0] = 1.0 / rp[RP.NOISE_HEAVE]
             w[1] = rp[RP.LEG_X + cand] / rp[RP.NOISE_PITCH]
