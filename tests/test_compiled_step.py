@@ -1,6 +1,7 @@
-"""A controller of the API with a compiled step (vtfic.control.api.compiled_step) runs inside the compiled
-loop, one run or a batch, and gives what the same law written in plain Python gives through the runner's
-Python loop: examples/controllers/force_pd_numba.py against force_pd.py, two sources of one law."""
+"""A controller of the API runs inside the compiled loop, one run or a batch: a compiled step
+(vtfic.control.api.compiled_step) in the loop itself, a plain-Python one called back from it
+(api.python_bridge).  examples/controllers/force_pd_numba.py and force_pd.py, two sources of one law, give
+the same run, inside the loop and through the runner's Python loop."""
 
 from pathlib import Path
 
@@ -37,7 +38,7 @@ def assert_same_run(a, b):
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_the_compiled_step_runs_in_the_compiled_loop_and_equals_the_law_in_python(case):
     plain, numba = with_controller(case, PLAIN), with_controller(case, NUMBA)
-    assert build(numba).compiled_loop and not build(plain).compiled_loop
+    assert build(numba).compiled_loop and build(plain).compiled_loop
     a, b = run_scenario(plain), run_scenario(numba)
     assert_same_run(a, b)
     # the law did act: the gain moves the run (a vacuous equality of two idle controllers would not)
@@ -54,10 +55,11 @@ def test_a_batch_of_compiled_steps_equals_its_runs_one_by_one():
         assert_same_run(one, batched)
 
 
-def test_the_same_step_outside_the_compiled_loop_gives_the_same_run():
-    """A fault at the run's end sends it through the runner's Python loop, which calls the compiled function
-    from Python; before the fault, the loop inside numba and the loop in Python agree exactly."""
-    sc = with_controller("hexapod", NUMBA)
+@pytest.mark.parametrize("name", [NUMBA, PLAIN])
+def test_the_same_step_outside_the_compiled_loop_gives_the_same_run(name):
+    """A fault at the run's end sends it through the runner's Python loop, which calls the step from Python;
+    before the fault, the loop inside numba and the loop in Python agree exactly."""
+    sc = with_controller("hexapod", name)
     late = sc.replace({"faults": [{"kind": "force-dropout", "leg": "RM", "start": 0.7, "end": 0.8}]})
     assert not build(late).compiled_loop
     a, b = run_scenario(sc), run_scenario(late)
@@ -110,12 +112,13 @@ def test_on_mujoco_the_compiled_step_runs_from_the_python_loop():
     assert np.max(np.abs(run.result.diagnostics["shift"])) > 0.0
 
 
-def test_a_raising_compiled_step_fails_its_own_run_of_a_batch_at_its_period(capfd):
-    raising = CASES["hexapod"].replace({"control.preset": f"{FAULTY}:CompiledRaisesAt"})
+@pytest.mark.parametrize("name", ["CompiledRaisesAt", "RaisesAt"])
+def test_a_raising_step_fails_its_own_run_of_a_batch_at_its_period(capfd, name):
+    raising = CASES["hexapod"].replace({"control.preset": f"{FAULTY}:{name}"})
     fine = with_controller("hexapod", NUMBA)
     failed, ok = run_batch([raising, fine], workers=2)
     assert failed.result.failure["period"] == 50 and len(failed.result.time) == 50
-    assert "step raised ValueError: boom" in failed.result.failure["message"]
+    assert "step raised" in failed.result.failure["message"] and "boom" in failed.result.failure["message"]
     assert failed.metrics.controller_failure["period"] == 50
     assert ok.result.failure is None
     assert_same_run(ok, run_scenario(fine))

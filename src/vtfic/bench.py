@@ -8,7 +8,7 @@ JSON keys (``--out FILE.json``):
   uncompiled takes about a second); numba: the compiled step as the compiled loops run it (``step_with``
   called from compiled code);
 * ``controller_call_us.<preset>``: the compiled step called from Python on one robot (what a Python loop
-  pays: the dispatch, mostly unboxing the state's ~50 arrays, is most of it);
+  pays: the dispatch, mostly unboxing the arguments' arrays, the state's 20 among them, is most of it);
 * ``controller_batch_robot_periods_per_s.<N>``: robot·periods per second of the compiled vtfic step on
   a batch of N six-leg robots (controller only, one core);
 * ``monitor_cost.<6|1000x6>``: the compiled vtfic step with the body monitor and the attitude envelope
@@ -366,10 +366,12 @@ COMPILED_EXAMPLE = "force_pd_numba.py:ForcePDNumba"
 
 def user_controllers(repeats: int) -> dict | None:
     """``user_controllers_rtf``: real-time factors of the single slope at 1 m/s on the reduced six-leg robot for
-    the plain-Python example controllers (their step in the runner's Python loop, between the compiled
-    checks and stages), beside the built-in ``ic`` through the same Python loop (the ``numba`` backend with
-    a fault-free injector-less ``simulate``) and through its compiled loop, and for the example with a
-    compiled step in its compiled loop (``ForcePDNumba``) and from the Python loop (``…_python_loop``).
+    the plain-Python example controllers in the runner's Python loop (their step between the compiled checks
+    and stages: MuJoCo's, the hardware's and a faulty run's path) and in the compiled loop, which calls their
+    step back (``…_compiled_loop``: what a fault-free reduced run takes), beside the built-in ``ic`` through
+    the same Python loop (the ``numba`` backend with a fault-free injector-less ``simulate``) and through its
+    compiled loop, and for the example with a compiled step in its compiled loop (``ForcePDNumba``) and from
+    the Python loop (``…_python_loop``).
     None outside a source checkout (the examples are not installed)."""
     examples = Path(__file__).resolve().parents[2] / "examples" / "controllers"
     if not examples.is_dir():
@@ -392,6 +394,7 @@ def user_controllers(repeats: int) -> dict | None:
     out = {"ic_compiled_loop": rtf("ic", compiled=True), "ic_python_loop": rtf("ic")}
     for name in USER_EXAMPLES:
         out[name.split(":")[1]] = rtf(str(examples / name))
+        out[name.split(":")[1] + "_compiled_loop"] = rtf(str(examples / name), compiled=True)
     numba_example = str(examples / COMPILED_EXAMPLE)
     out[COMPILED_EXAMPLE.split(":")[1]] = rtf(numba_example, compiled=True)
     out[COMPILED_EXAMPLE.split(":")[1] + "_python_loop"] = rtf(numba_example)

@@ -107,9 +107,10 @@ def entry_point(dispatcher, args: tuple):
     """The compiled function of ``dispatcher`` for the types of ``args`` (compiled, or loaded from the cache,
     now), to be called from Python again and again with arguments of exactly these types.
 
-    A call through the dispatcher types every argument in Python first; for a step that takes the
-    controller's state, a tuple of about 60 arrays, that costs about 14 µs a call on the 2-core EPYC,
-    more than the step itself (``vtfic bench``: ``controller_call_us``).  The entry point skips it.  The
+    A call through the dispatcher types every argument in Python first, array by array; for the step, with
+    the controller's state (about 60 arrays before the state was packed into blocks, 20 since), that cost
+    about 14 µs a call on the 2-core EPYC, more than the step itself (``vtfic bench``:
+    ``controller_call_us``).  The entry point skips it.  The
     caller guarantees the types: the same buffers, or fresh arrays of the same dtype, rank and layout."""
     if not compiled():  # NUMBA_DISABLE_JIT=1: the kernels are the plain Python functions (for debugging)
         return dispatcher

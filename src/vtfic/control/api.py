@@ -55,10 +55,12 @@ A controller is named where a preset is named (``--controller``, ``control.contr
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib
 import importlib.metadata
 import importlib.util
+import itertools
 import sys
 import warnings
 from collections.abc import Callable
@@ -429,6 +431,35 @@ def _as_leg_array(value: Any, n: int) -> np.ndarray | None:
     return arr.reshape(n) if arr.size == n else None
 
 
+#: the plain-Python steps that compiled loops call back (`python_bridge`), by slot
+_BRIDGED: dict[int, Wrapped] = {}
+_BRIDGE_SLOTS = itertools.count(1)
+
+
+def _bridge_slot(controller: Wrapped) -> int:
+    slot = next(_BRIDGE_SLOTS)
+    _BRIDGED[slot] = controller
+    return slot
+
+
+def _call_back(p, state, force, height, velocity, body, info, modes, out, diag) -> None:
+    _BRIDGED[int(p[0])]._bridged(force, height, velocity, body, info, modes, out)
+
+
+def _bridge(p, state, force, height, velocity, body, info, modes, out, diag):
+    with numba.objmode():  # the GIL taken, the arrays boxed: about 3 µs a period on the 2-core EPYC
+        _call_back(p, state, force, height, velocity, body, info, modes, out, diag)
+
+
+@functools.cache
+def python_bridge() -> CompiledStep:
+    """A compiled step that calls a plain-Python step back (`Wrapped._bridged`, the controller in the slot
+    ``p[0]``), so that a controller of the API in plain Python runs inside the compiled loop: the plant, the
+    checks and the stages compiled, only its own step in Python.  An exception there reaches the loop's
+    `vtfic.sim.compiled.STEP_EXCEPTIONS` as any compiled step's does.  Compiled on first use."""
+    return CompiledStep(_bridge)
+
+
 class Wrapped:
     """A controller of the API inside the safety layer, with the interface every runner drives
     (`vtfic.control.VTFICController`'s: ``reset``, ``step(m, target_force) -> Command``,
@@ -450,12 +481,13 @@ class Wrapped:
         self.state: Any = None
         self.periods = 0
         self.compiled = ref.compiled  # its step is a compiled_step: arrays in, arrays out
+        self._info = np.zeros(3)  # speed [m/s], time [s], nominal target [N] (a compiled loop's)
         if self.compiled:
             self.diagnostic_names = tuple(ref.cls.diagnostics)
             self._p = packed_params(params)
-            self._info = np.zeros(3)  # speed [m/s], time [s], nominal target [N]
             self._udiag = np.zeros((len(self.diagnostic_names), self.n))
         self._ext = np.zeros((1, self.n))
+        self._has_body = False
         self._out = core.new_outputs(1, self.n)  # phase 1 writes no output: a scratch set
         self._work: tuple = ()
         self._time = 0.0
@@ -473,6 +505,12 @@ class Wrapped:
     def _observe(self, m: Measurement, target: float, has_body: bool) -> Observation:
         """The checked measurement the stage-0 kernel left in the work buffers."""
         force, height, velocity, body, speed = core.checked_inputs(self._work)
+        modes = cast(core.ControllerState, self.inner.state).mode[0]  # set by inner.reset(m), before any check
+        return self._observation(force, height, velocity, body, speed, m.time, m.terrain_slope, target, modes, has_body)
+
+    @staticmethod
+    def _observation(force, height, velocity, body, speed, time, slope, target, modes, has_body) -> Observation:
+        """An `Observation` of checked values (copies: a controller may keep it)."""
         body_kw: dict[str, Any] = {}
         if has_body:
             z, pitch, roll, pr, rr = (float(v) for v in body[:5])
@@ -490,11 +528,10 @@ class Wrapped:
             foot_height=height.copy(),
             foot_velocity=velocity.copy(),
             speed=float(speed),
-            time=float(m.time),
-            terrain_slope=m.terrain_slope,
+            time=float(time),
+            terrain_slope=slope,
             target_force=float(target),
-            # inner.state: set by inner.reset(m), which reset() runs before the first check
-            modes=cast(core.ControllerState, self.inner.state).mode[0].copy(),
+            modes=modes.copy(),
             **body_kw,
         )
 
@@ -519,7 +556,7 @@ class Wrapped:
         self._step_with(*args)
 
     def _checked(self, m: Measurement, target: float) -> tuple[Observation, bool]:
-        has_body = core.load_measurement(m, self.inner._in)
+        has_body = self._has_body = core.load_measurement(m, self.inner._in)
         self._stages(has_body, self._out, 1)
         return self._observe(m, target, has_body), has_body
 
@@ -564,16 +601,46 @@ class Wrapped:
             raise self._fail(f"step raised {type(exc).__name__}: {exc}") from exc
         return self._ext[0], dict(zip(self.diagnostic_names, self._udiag.copy()))
 
-    def compiled_loop(self, periods: int) -> tuple:
-        """What a compiled loop takes to run this controller's compiled step (`vtfic.sim.compiled.hex_loop`):
-        its output buffer, the stage, the step with its buffers, and a diagnostics log (k, periods, n)."""
-        assert self.compiled, "only a compiled_step runs in a compiled loop (scenario.one_compiled_loop)"
-        user = (self.ref.cls.step, self._p, self.state, self._udiag, self._info)
-        return self._ext, (self.level, 0), user, np.zeros((len(self.diagnostic_names), periods, self.n))
+    def compiled_loop(self, periods: int, slope: Callable[[], np.ndarray | None]) -> tuple:
+        """What a compiled loop takes to run this controller (`vtfic.sim.compiled.hex_loop`): its output
+        buffer, the stage, the step with its buffers, and a diagnostics log (k, periods, n).
+
+        A compiled step runs in the loop itself.  A plain-Python step runs through `python_bridge`, a
+        compiled step that calls back into Python (`_bridged`) with the checked arrays, so that the plant, the
+        checks and the stages stay compiled; its diagnostics, whose names only its first step gives, are
+        logged on the Python side.  ``slope()``: the plant's terrain slope now (``Observation.terrain_slope``,
+        read while the loop calls back)."""
+        if self.compiled:
+            user = (self.ref.cls.step, self._p, self.state, self._udiag, self._info)
+            return self._ext, (self.level, 0), user, np.zeros((len(self.diagnostic_names), periods, self.n))
+        self._slot = _bridge_slot(self)
+        self._bridge_periods, self._slope = periods, slope
+        self._bridge_log: dict[str, np.ndarray] = {}
+        user = (python_bridge(), np.array([float(self._slot)]), np.zeros(0), np.zeros((0, self.n)), self._info)
+        return self._ext, (self.level, 0), user, np.zeros((0, periods, self.n))
+
+    def _bridged(self, force, height, velocity, body, info, modes, out) -> None:
+        """One period of a plain-Python step called back from a compiled loop (`python_bridge`): the same
+        observation, checks of the output and diagnostics as `step`'s; a failure raises `ControllerFailure`."""
+        self._time = float(info[1])
+        obs = self._observation(
+            force, height, velocity, body, info[0], info[1], self._slope(), info[2], modes, self._has_body
+        )
+        output, extra = self._user_step(obs)
+        out[:] = output
+        if self.periods == 0:
+            self._bridge_log = {k: np.full((self._bridge_periods, self.n), np.nan) for k in extra}
+        for name, values in extra.items():
+            self._bridge_log[name][self.periods] = values
+        self.periods += 1
 
     def logged_diagnostics(self, log: np.ndarray) -> dict[str, np.ndarray]:
-        """A compiled loop's diagnostics log (k, periods, n) by name (the trajectory's ``diagnostics``)."""
-        return {name: log[i] for i, name in enumerate(self.diagnostic_names)}
+        """A compiled loop's diagnostics log (k, periods, n) by name (the trajectory's ``diagnostics``); a
+        plain-Python step's come from the Python side (and its bridge slot is freed)."""
+        if self.compiled:
+            return {name: log[i] for i, name in enumerate(self.diagnostic_names)}
+        _BRIDGED.pop(self._slot, None)
+        return self._bridge_log
 
     def _user_step(self, obs: Observation) -> tuple[np.ndarray, dict]:
         if self.compiled:

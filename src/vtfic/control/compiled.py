@@ -177,8 +177,11 @@ def pack(p: ControllerParams, n_legs: int = 6) -> Packed:
 class _StateArrays(NamedTuple):
     """The controller's state as the kernels take it: five blocks of named rows and the arrays of other
     shapes.  A call from Python unboxes every array of its arguments, about 0.1 µs apiece on the 2-core
-    EPYC: the state's ~60 separate arrays were most of a call's cost (``vtfic bench``'s
-    ``controller_call_us``).  Batch first, so that a robot's rows are ``block[b]``."""
+    EPYC, and a compiled call increfs each: the state's 94 separate arrays (the monitor's included) were
+    most of a call's cost.  In blocks (20 arrays), side by side: the step called from Python 24 → 9–17 µs
+    (ic), the compiled step 2.8 → 1.6 µs (ic) and 4.5 → 3.1 µs (vtfic) (``vtfic bench``'s
+    ``controller_call_us``, ``controller_step_us``; 2026-12-24).  Batch first, so that a robot's rows are
+    ``block[b]``."""
 
     leg_f: np.ndarray  # (B, len(LF), n) float
     leg_i: np.ndarray  # (B, len(LI), n) int64
@@ -744,9 +747,9 @@ def step_with(
     measurement (one robot).  ``user``: a compiled controller of the API, whose step runs between stage 0
     and stage 1 with ``stage`` = (level, 0) (`_compiled_user`); None otherwise.  ``stage`` is None or a
     tuple by type, so numba compiles the built-ins' step without the API's branches.  One function, not one
-    per stage: numba increfs the state's ~60 arrays at every call of a function that takes it, which costs
-    a stage split about 1–2 µs a step today.  For the
-    same reason it is inlined into the compiled loops (``inline="always"``): with the API's phases it grew
+    per stage: numba increfs every array of the state at every call of a function that takes it, which cost
+    a stage split about 1–2 µs a step with the state's 94 arrays (20 since the blocks).  For the same
+    reason it is inlined into the compiled loops (``inline="always"``): with the API's phases it grew
     past what LLVM inlines by itself, and a call per period cost the built-ins 15–35 % of their step
     (2-core EPYC, 2026-12-20); inlined, they run as before, for about a minute more of compiling."""
     # the state's rows, bound once: a row taken from its block costs numba a view at every use, a local one

@@ -224,7 +224,7 @@ class CompiledHexapod(_Compiled):
             foot_velocity=legs[1].copy(),
             speed=float(sc[H_SPEED]),
             time=float(sc[H_T]),
-            terrain_slope=legs[4].copy(),
+            terrain_slope=self.terrain_slope(),
             body_height=float(sc[H_Z]),
             pitch=float(sc[H_PITCH]),
             roll=float(sc[H_ROLL]),
@@ -253,6 +253,10 @@ class CompiledHexapod(_Compiled):
             f.no_contact,
         )
         return self._measurement()
+
+    def terrain_slope(self) -> np.ndarray:
+        """The terrain's slope dh/dx under each wheel now (6,) (the measurement's oracle field)."""
+        return self.legs[4].copy()
 
     def signals(self) -> dict:
         """The plant's logged signals now: per leg (6,) ``foot_x``, ``terrain_height`` and ``foot_height`` (the
@@ -313,6 +317,10 @@ class CompiledSingleLeg(_Compiled):
         sample(self.tt, 0, self.sc[L_XB], out)
         return out
 
+    def terrain_slope(self) -> np.ndarray:
+        """The terrain's slope dh/dx under the wheel now (1,) (the measurement's oracle field)."""
+        return np.array([self._terrain()[1]])
+
     def _measurement(self) -> Measurement:
         sc = self.sc
         return Measurement(
@@ -321,7 +329,7 @@ class CompiledSingleLeg(_Compiled):
             foot_velocity=np.array([sc[L_ZD]]),
             speed=float(sc[L_SPEED]),
             time=float(sc[L_T]),
-            terrain_slope=np.array([self._terrain()[1]]),
+            terrain_slope=self.terrain_slope(),
         )
 
     def step(self, command, period: float) -> Measurement:
@@ -713,7 +721,7 @@ def prepare(plant: CompiledHexapod | CompiledSingleLeg, controller, resolved) ->
     stack = getattr(controller, "inner", controller)
     cf, ci, cs = stack.packed.f, stack.packed.i, stack.state
     api = getattr(controller, "compiled_loop", None)
-    ext, stage, user, user_log = (core.NO_EXTERNAL, None, None, None) if api is None else api(n)
+    ext, stage, user, user_log = (core.NO_EXTERNAL, None, None, None) if api is None else api(n, plant.terrain_slope)
     if isinstance(plant, CompiledHexapod):
         f = plant.faults
         return HexRobot(
@@ -797,9 +805,12 @@ def finish(robot: HexRobot | LegRobot, plant: _Compiled, controller) -> Result:
     raised = STEP_EXCEPTIONS.first.pop(id(robot), None)
     if raised is not None:
         t, exc = raised
-        n = int(round((t - robot.time[0]) / robot.period))
-        why = f"step raised {type(exc).__name__}: {exc} (in the compiled loop)"
-        failure = failure_record(ControllerFailure(controller.name, n, t, why))
+        if isinstance(exc, ControllerFailure):  # a plain-Python step's, called back (api.python_bridge)
+            n, failure = exc.period, failure_record(exc)
+        else:
+            n = int(round((t - robot.time[0]) / robot.period))
+            why = f"step raised {type(exc).__name__}: {exc} (in the compiled loop)"
+            failure = failure_record(ControllerFailure(controller.name, n, t, why))
     signals = {name: robot.log[i][:n] for i, name in enumerate(LOG_ORDER)}
     six = isinstance(robot, HexRobot)
     # six: robot is a HexRobot

@@ -476,17 +476,11 @@ def backend_of(scenario: Scenario, backend: str | None = None) -> str:
 
 
 def one_compiled_loop(scenario: Scenario, backend: str | None = None) -> bool:
-    """Whether a run of ``scenario`` is one compiled loop: a reduced plant on ``numba`` without faults and
-    with a built-in controller or a controller of the API with a compiled step (a fault injector is Python, so
-    a faulty run is the runner's loop over compiled parts; a controller of the API with a Python step steps in
-    Python between the compiled stages)."""
-    ref = scenario.control.controller
-    return (
-        backend_of(scenario, backend) == "numba"
-        and scenario.plant.kind != "mujoco"
-        and not scenario.faults
-        and (ref.builtin or ref.compiled)
-    )
+    """Whether a run of ``scenario`` is one compiled loop: a reduced plant on ``numba`` without faults (a
+    fault injector is Python, so a faulty run is the runner's loop over compiled parts).  A controller of the
+    API runs in it too: a compiled step inside it, a plain-Python one called back from it
+    (`vtfic.control.api.python_bridge`)."""
+    return backend_of(scenario, backend) == "numba" and scenario.plant.kind != "mujoco" and not scenario.faults
 
 
 def resolve(scenario: Scenario, backend: str | None = None) -> Resolved:
