@@ -123,3 +123,10 @@ def test_a_raising_step_fails_its_own_run_of_a_batch_at_its_period(capfd, name):
     assert ok.result.failure is None
     assert_same_run(ok, run_scenario(fine))
     assert "Traceback" not in capfd.readouterr().err  # numba's report of the exception is taken over
+
+
+def test_ctrl_c_in_a_called_back_step_interrupts_the_run_instead_of_failing_it():
+    sc = CASES["hexapod"].replace({"control.preset": f"{FAULTY}:InterruptedAt"})
+    assert build(sc).compiled_loop
+    with pytest.raises(KeyboardInterrupt):
+        run_scenario(sc)

@@ -210,3 +210,13 @@ class CompiledRaisesAt(CompiledHugeTarget):
             raise ValueError("boom")
         for j in range(out.shape[0]):
             out[j] = info[2]
+
+
+class InterruptedAt(RaisesAt):
+    """Ctrl-C while its step runs, at a given period."""
+
+    @staticmethod
+    def step(params, k, obs):
+        if k == params.at:
+            raise KeyboardInterrupt
+        return k + 1, np.full(plant_legs(obs), obs.target_force), {}

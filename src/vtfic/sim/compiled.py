@@ -761,7 +761,8 @@ class _StepExceptions:
     numba's call of a first-class function cannot pass an exception up: it hands it to
     ``sys.unraisablehook`` and goes on.  While loops run (``with STEP_EXCEPTIONS:``), the hook keeps, for
     the robot the calling thread runs (`running`), the first exception with the time of its period (the
-    step's ``info[1]``, set for that period); `finish` turns it into the run's failure."""
+    step's ``info[1]``, set for that period); `finish` turns it into the run's failure, or raises it again if
+    it is a ``KeyboardInterrupt`` (Ctrl-C while a plain-Python step was called back)."""
 
     def __init__(self) -> None:
         self.first: dict[int, tuple[float, BaseException | None]] = {}
@@ -805,6 +806,8 @@ def finish(robot: HexRobot | LegRobot, plant: _Compiled, controller) -> Result:
     raised = STEP_EXCEPTIONS.first.pop(id(robot), None)
     if raised is not None:
         t, exc = raised
+        if isinstance(exc, KeyboardInterrupt | SystemExit):  # Ctrl-C in a called-back step: not a failure
+            raise exc
         if isinstance(exc, ControllerFailure):  # a plain-Python step's, called back (api.python_bridge)
             n, failure = exc.period, failure_record(exc)
         else:
