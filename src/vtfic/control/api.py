@@ -467,7 +467,10 @@ class Wrapped:
 
     The stages around the controller's step are the compiled step the built-ins run
     (`vtfic.control.compiled.step_with`): its phase 1 (the checks) before the controller's step, its
-    phase 2 (modes, body terms, law, guard) after it, on one robot; the step itself runs in Python."""
+    phase 2 (modes, body terms, law, guard) after it, on one robot; the step itself runs in Python (a
+    compiled step is called from Python).  In a compiled loop (`compiled_loop`: a fault-free run on a
+    reduced plant) the loop runs those stages itself and calls the step between them: a compiled step
+    directly, a plain-Python one back through `python_bridge` (`_bridged`)."""
 
     def __init__(self, ref: ControllerRef, params: BaseModel, stack: ControllerParams, facts: PlantFacts):
         self.ref, self.user_params, self.params, self.facts = ref, params, stack, facts
