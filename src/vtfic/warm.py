@@ -7,8 +7,8 @@ This runs the compiled paths the tools use on tiny inputs — the single-leg and
 batch of robots, the MuJoCo loop with its compiled measurement and the controller called from Python,
 when the extra is installed — so that the first reproduction does not pay the compile inside its own
 time.  ``--tests`` adds the paths only the test suite takes: the runner's loop over compiled parts (a run
-with a fault), a controller of the API (the wrapped step's two phases, and the compiled loops' variant for a
-compiled step, about a minute more),
+with a fault), a controller of the API (the wrapped step's two phases, and the compiled loops' variant that
+compiled and called-back plain-Python steps share, about a minute more),
 and the Gymnasium environments' batch steps where the extra is installed.  Compiled inside it, they made a
 fresh clone's quick suite take 187 s, against 116–123 s with them compiled first; a reproduction does not
 need them.  Each level writes MARKER with the stamp of the sources it compiled, and does nothing while the
@@ -23,7 +23,6 @@ from pathlib import Path
 
 import numpy as np
 
-from .control.api import compiled_step
 from .kernels import sources_stamp
 from .sim.api import run_batch, run_scenario
 from .sim.scenario import scenario
@@ -52,18 +51,6 @@ class NominalTargets:
         return state, np.full(np.shape(obs.force), obs.target_force), {}
 
 
-class NominalTargetsCompiled(NominalTargets):
-    """`NominalTargets` as a compiled step (warms the compiled loops' variant for compiled steps)."""
-
-    diagnostics = ()
-
-    @compiled_step
-    def step(p, state, force, height, velocity, body, info, modes, out, diag):
-        """The nominal target ``info[2]`` [N] on every leg."""
-        for j in range(out.shape[0]):
-            out[j] = info[2]
-
-
 def _short():
     """The single slope cut to 50 ms: long enough to reach every compiled path."""
     return scenario("single-slope").replace({"run.x_end": 0.05})
@@ -86,10 +73,11 @@ def warm_tests() -> None:
     fault = [{"kind": "force-dropout", "leg": "RM", "start": 0.01, "end": 0.03}]
     for plant in ("leg", "hexapod"):
         run_scenario(short.replace({"plant.kind": plant, "faults": fault}), backend="numba")
-    run_scenario(short.replace({"control.preset": f"{__name__}:NominalTargets"}), backend="numba")
-    for plant in ("leg", "hexapod"):  # the compiled loops' variant for a compiled step (api.compiled_step)
-        compiled = {"control.preset": f"{__name__}:NominalTargetsCompiled", "plant.kind": plant}
-        run_scenario(short.replace(compiled), backend="numba")
+    api_controller = {"control.preset": f"{__name__}:NominalTargets"}
+    # with a fault, the runner's loop: the wrapped step's two phases around the Python step
+    run_scenario(short.replace({**api_controller, "faults": fault}), backend="numba")
+    for plant in ("leg", "hexapod"):  # fault-free, the compiled loops' variant for controllers of the API
+        run_scenario(short.replace({**api_controller, "plant.kind": plant}), backend="numba")
     if importlib.util.find_spec("gymnasium") is None:  # the gym extra is not installed
         return
     from .gym import VtficEnv
