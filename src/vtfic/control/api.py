@@ -558,10 +558,11 @@ class Wrapped:
             self._step_with = entry_point(core.step_with, args)
         self._step_with(*args)
 
-    def _checked(self, m: Measurement, target: float) -> tuple[Observation, bool]:
+    def _check(self, m: Measurement) -> bool:
+        """Load ``m`` and run phase 1 (the checks) on it; returns whether it has a body."""
         has_body = self._has_body = core.load_measurement(m, self.inner._in)
         self._stages(has_body, self._out, 1)
-        return self._observe(m, target, has_body), has_body
+        return has_body
 
     def _fail(self, why: str) -> ControllerFailure:
         return ControllerFailure(self.name, self.periods, self._time, why)
@@ -575,7 +576,7 @@ class Wrapped:
         self._work = core.scratch(self.n, self.inner.state.pred_w.shape[2])
         self.periods, self._time = 0, float(m.time)
         # the checks of the first sample see it twice (reset, then the first step) and accept it
-        obs, _ = self._checked(m, self.facts.target_force)
+        obs = self._observe(m, self.facts.target_force, self._check(m))
         try:
             self.state = self.ref.cls.init(self.user_params, self.facts, obs)
         except Exception as exc:
@@ -590,11 +591,12 @@ class Wrapped:
         self.inner.reset(m)  # the checks' counters start from the first step, as for a built-in
         self.diagnostics = {k: np.zeros(self.n) for k in core.DIAGNOSTICS}
 
-    def _compiled_step(self, obs: Observation) -> tuple[np.ndarray, dict]:
+    def _compiled_step(self, time: float, target: float) -> tuple[np.ndarray, dict]:
         """A compiled step called from Python on the checked measurement in the work buffers, with the
-        arrays the compiled loop passes it (`vtfic.control.compiled._compiled_user`)."""
+        arrays the compiled loop passes it (`vtfic.control.compiled._compiled_user`); ``time`` [s],
+        ``target`` the nominal F^d [N]."""
         force, height, velocity, body, speed = core.checked_inputs(self._work)
-        self._info[0], self._info[1], self._info[2] = speed, obs.time, obs.target_force
+        self._info[0], self._info[1], self._info[2] = speed, time, target
         mode = cast(core.ControllerState, self.inner.state).mode[0]
         try:
             self.ref.cls.step.entry(
@@ -646,8 +648,6 @@ class Wrapped:
         return self._bridge_log
 
     def _user_step(self, obs: Observation) -> tuple[np.ndarray, dict]:
-        if self.compiled:
-            return self._compiled_step(obs)
         try:
             state, output, diag = self.ref.cls.step(self.user_params, self.state, obs)
         except Exception as exc:
@@ -676,9 +676,12 @@ class Wrapped:
         [m/s²] per leg, and the stop flag).  ``target_force``: F^d(t) [N], default the stack's nominal target."""
         target = self.params.target_force if target_force is None else float(target_force)
         self._time = float(m.time)
-        obs, has_body = self._checked(m, target)
+        has_body = self._check(m)
         out: np.ndarray | tuple  # the controller's output, then the step's output buffers
-        out, extra = self._user_step(obs)
+        if self.compiled:  # arrays in, arrays out: no Observation to build
+            out, extra = self._compiled_step(self._time, target)
+        else:
+            out, extra = self._user_step(self._observe(m, target, has_body))
         inner = self.inner
         self._ext[0] = out
         inner._target[0] = target

@@ -717,11 +717,13 @@ def prepare(plant: CompiledHexapod | CompiledSingleLeg, controller, resolved) ->
     step_t = np.array([s[0] for s in steps], float)
     step_d = np.array([s[1] for s in steps], float)
     f0 = float(resolved.params.target_force)
-    # a compiled controller of the API (api.Wrapped) runs its safety stack's kernels with its own step
+    # a controller of the API (api.Wrapped) runs its safety stack's kernels with its own step
     stack = getattr(controller, "inner", controller)
     cf, ci, cs = stack.packed.f, stack.packed.i, stack.state
-    api = getattr(controller, "compiled_loop", None)
-    ext, stage, user, user_log = (core.NO_EXTERNAL, None, None, None) if api is None else api(n, plant.terrain_slope)
+    api_loop = getattr(controller, "compiled_loop", None)
+    ext, stage, user, user_log = (
+        (core.NO_EXTERNAL, None, None, None) if api_loop is None else api_loop(n, plant.terrain_slope)
+    )
     if isinstance(plant, CompiledHexapod):
         f = plant.faults
         return HexRobot(
