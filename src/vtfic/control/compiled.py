@@ -35,7 +35,7 @@ from . import redundancy as rd
 from .fdfe import TerrainObserver, impact_coefficient
 from .impedance import discrete_matrices
 from .lqr import body_gains
-from .packing import Derived, Layout, Row, cycles, offsets
+from .packing import Derived, Layout, Row, cycles, offsets, zero_blocks
 from .params import ControllerParams, PredictorParams
 from .preview import fit_sums, half_window, legs_ahead, preview_length
 
@@ -303,11 +303,7 @@ def init(packed: Packed, m: MeasurementArrays, has_body: bool) -> ControllerStat
     k_e = f[FP.FDFE_CONTACT_K_E]
     L = int(i[IP.PREVIEW_LENGTH])
     s = ControllerState(
-        leg_f=np.zeros((B, len(LF), n)),
-        leg_i=np.zeros((B, len(LI), n), dtype=np.int64),
-        leg_b=np.zeros((B, len(LB), n), dtype=bool),
-        robot_f=np.zeros((B, len(RF))),
-        robot_i=np.zeros((B, len(RI)), dtype=np.int64),
+        **zero_blocks(ControllerState, B, n),
         pred_w=np.zeros((B, n, order)),
         pred_lags=np.zeros((B, n, order)),
         pred_P=np.broadcast_to(np.eye(q) * P0, (B, n, q, q)).copy(),

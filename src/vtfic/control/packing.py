@@ -169,7 +169,7 @@ class Row:
     (B,) of a (B, K) one); ``Row("robot_f", 3)`` a row 3 wide, ``state.robot_f[:, X : X + 3]`` (B, 3).
 
     The rows of a block are laid out in the order they are declared; `offsets` gives their offsets as an
-    IntEnum for the kernels (``s.leg_f[b, LF.X, j]``), `block_size` the block's size."""
+    IntEnum for the kernels (``s.leg_f[b, LF.X, j]``), `block_size` the block's size, `zero_blocks` the blocks."""
 
     def __init__(self, block: str, width: int | None = None):
         self.block, self.width = block, width
@@ -192,6 +192,21 @@ def block_size(cls: type, block: str) -> int:
     """The rows a block of a state class spans (each `Row`'s width, or 1)."""
     rows: list[Row] = cls._rows[block]  # type: ignore[attr-defined]  # set by Row
     return sum(r.width or 1 for r in rows)
+
+
+#: a block's dtype by the last letter of its name (``leg_f``, ``robot_i``, ``leg_b``)
+_BLOCK_DTYPES = {"f": np.float64, "i": np.int64, "b": np.bool_}
+
+
+def zero_blocks(cls: type, B: int, n: int) -> dict[str, np.ndarray]:
+    """Every block of a state class, zeroed, by name: a ``leg_*`` block (B, rows, n), a ``robot_*`` one
+    (B, rows); the name's last letter gives the dtype (``f`` float, ``i`` int64, ``b`` bool)."""
+    out: dict[str, np.ndarray] = {}
+    for block in cls._rows:  # type: ignore[attr-defined]  # set by Row
+        rows = block_size(cls, block)
+        shape = (B, rows, n) if block.startswith("leg_") else (B, rows)
+        out[block] = np.zeros(shape, dtype=_BLOCK_DTYPES[block[-1]])
+    return out
 
 
 def offsets(cls: type, block: str, name: str) -> Any:

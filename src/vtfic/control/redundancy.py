@@ -83,7 +83,7 @@ import numpy as np
 
 from ..interfaces import GRAVITY, leg_positions
 from ..kernels import kernel
-from .packing import Derived, Layout, Row, block_size, cycles, offsets
+from .packing import Derived, Layout, Row, cycles, offsets, zero_blocks
 from .params import ControllerParams
 
 #: the filters start from the first sample, whose body accelerations they cannot know: nothing is judged for
@@ -173,9 +173,9 @@ class _MonitorBlocks(NamedTuple):
     leg_f: np.ndarray  # (B, len(MLF), n) float
     leg_b: np.ndarray  # (B, len(MLB), n) bool
     leg_i: np.ndarray  # (B, len(MLI), n) int64
-    robot_f: np.ndarray  # (B, block_size(MonitorState, "robot_f")) float
+    robot_f: np.ndarray  # (B, rows) float (packing.block_size)
     robot_b: np.ndarray  # (B, len(MRB)) bool
-    robot_i: np.ndarray  # (B, block_size(MonitorState, "robot_i")) int64
+    robot_i: np.ndarray  # (B, rows) int64 (packing.block_size)
     g: np.ndarray  # (B, 5, 2) CUSUM sums (+, −) per residual
 
 
@@ -233,12 +233,7 @@ def init_state(B: int, n: int) -> MonitorState:
     flag at zero (not started, nothing judged wrong)."""
 
     return MonitorState(
-        leg_f=np.zeros((B, len(MLF), n)),
-        leg_b=np.zeros((B, len(MLB), n), dtype=np.bool_),
-        leg_i=np.zeros((B, len(MLI), n), dtype=np.int64),
-        robot_f=np.zeros((B, block_size(MonitorState, "robot_f"))),
-        robot_b=np.zeros((B, len(MRB)), dtype=np.bool_),
-        robot_i=np.zeros((B, block_size(MonitorState, "robot_i")), dtype=np.int64),
+        **zero_blocks(MonitorState, B, n),
         g=np.zeros((B, 5, 2)),
     )
 
