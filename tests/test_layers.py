@@ -18,6 +18,9 @@ FORBIDDEN = {
     "plants": {"control", "sim", "mujoco", "analysis", "experiments", "report", "runs", "cli"},
     "mujoco": {"control", "sim", "plants_except_base", "analysis", "experiments", "report", "runs", "cli"},
     "terrain": {"control", "sim", "plants", "mujoco", "analysis", "experiments", "report", "runs", "cli"},
+    # the forward sensor's model: the plants cast its rays, the controller side's map reads its scans
+    "sensors": {"control", "sim", "plants", "mujoco", "terrain", "analysis", "experiments", "report", "runs", "cli",
+                "hw", "sweep", "tune"},
     "analysis": {"sim", "plants", "mujoco", "experiments", "report", "runs", "cli"},
     "sim": {"experiments", "report", "runs", "cli", "hw", "sweep", "tune"},
     "report": {"sim", "experiments", "runs", "cli", "plants", "mujoco", "control"},
@@ -29,7 +32,7 @@ FORBIDDEN = {
     "gym": {"experiments", "report", "runs", "cli", "sweep", "tune", "hw", "leaderboard"},
 }
 # nothing the environments build on may import them
-for _layer_below in ("control", "plants", "mujoco", "terrain", "analysis", "sim", "report"):
+for _layer_below in ("control", "plants", "mujoco", "terrain", "sensors", "analysis", "sim", "report"):
     FORBIDDEN[_layer_below] = FORBIDDEN[_layer_below] | {"gym"}
 
 

@@ -59,7 +59,8 @@ class Measurement:
     (x forward, y left, z up): a − g, ≈ (0, 0, g) at rest — the contact forces'
     sum divided by the mass.  ``time`` must advance with every fresh sample: a repeated time marks a lost or
     delayed packet.  ``terrain_slope`` (dh/dx under the foot) is read only by the
-    'oracle' slope source; a real robot leaves it None.
+    'oracle' slope source; a real robot leaves it None.  ``scans`` are the forward terrain sensor's
+    (`vtfic.sensors.preview`), empty without one or between its scans.
     """
 
     force: np.ndarray  # F^e [N], compressive > 0
@@ -75,6 +76,7 @@ class Measurement:
     roll_rate: np.ndarray | float | None = None  # [rad/s]
     specific_force: np.ndarray | None = None  # (f_x, f_y, f_z) [m/s²], batch axes first; None: not
     #                                   measured (the body monitor then has no equations to check)
+    scans: tuple = ()  # the forward terrain sensor's scans delivered this period (vtfic.sensors.preview.Scan)
 
 
 @dataclass(frozen=True)

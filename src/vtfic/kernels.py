@@ -29,6 +29,7 @@ ROOT = Path(__file__).parent
 #: every module that defines a kernel (a kernel may call any other): one stamp covers them all
 SOURCES = (
     "terrain/compiled.py",
+    "terrain/raycast.py",
     "control/redundancy.py",
     "control/compiled.py",
     "sim/compiled.py",

@@ -55,6 +55,7 @@ A controller is named where a preset is named (``--controller``, ``control.contr
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
 import importlib
@@ -78,11 +79,13 @@ from pydantic import BaseModel
 
 from ..interfaces import LEGS, MODE_NAMES, Command, Measurement
 from ..kernels import entry_point
+from ..sensors.preview import PreviewSensorSpec, ScanGeometry
 from ..validation import ConfigError, field_bounds, merge, validated
 from . import compiled as core
 from .controller import VTFICController
 from .params import ControllerParams
 from .presets import PRESET_OPTIONS
+from .terrain_map import TerrainMap, TerrainPreview
 
 LEVELS = {"target": 1, "velocity": 2, "residual": 3}
 ENTRY_POINT_GROUP = "vtfic.controllers"
@@ -195,6 +198,11 @@ class PlantFacts:
     ground_stiffness: float  # [N/m] the controller's model of k^e
     ground_damping: float  # [N·s/m] its b^e
     stack_params: ControllerParams | None = None  # the safety stack's resolved parameters (BuiltinTargets)
+    contact_radius: float = 0.0  # [m] the disc the ground's profile is dilated by where the wheel meets it: the
+    #                             wheel's on MuJoCo, 0 on the reduced plants (a point contact under the hub)
+    hip_height: float = 0.0  # [m] the body frame's origin above level ground at the nominal pose
+    preview: PreviewSensorSpec | None = None  # the forward terrain sensor (None: none mounted)
+    scan_geometry: ScanGeometry | None = None  # its beams, one column per track in ``scan_geometry.track_y``
 
     @property
     def n_legs(self) -> int:
@@ -207,10 +215,13 @@ class Observation(Measurement):
     """What a controller sees each period: the `Measurement` after the safety
     layer's checks (a rejected sample replaced by the last good value, a force judged wrong by the body
     monitor by its estimate), with the nominal target F^d(t) [N] and the legs' supervisor modes of the last
-    period (`vtfic.interfaces.MODE_NAMES`: 0 normal, 1 IC, 2 estimated, 3 hold, 4 stop)."""
+    period (`vtfic.interfaces.MODE_NAMES`: 0 normal, 1 IC, 2 estimated, 3 hold, 4 stop).  A controller whose
+    class sets ``reads_preview = True`` also gets ``preview``, the terrain map's ground ahead of each leg
+    (`vtfic.control.terrain_map.TerrainPreview`); the scenario must mount the sensor (``sensors.preview``)."""
 
     target_force: float = 0.0
     modes: np.ndarray | None = None
+    preview: TerrainPreview | None = None
 
 
 @dataclass(frozen=True)
@@ -460,6 +471,25 @@ def python_bridge() -> CompiledStep:
     return CompiledStep(_bridge)
 
 
+def _terrain_map(ref: ControllerRef, facts: PlantFacts) -> TerrainMap | None:
+    """The terrain map of a controller that reads the preview (its class's ``reads_preview``), else None."""
+    if not getattr(ref.cls, "reads_preview", False):
+        return None
+    if facts.preview is None or facts.scan_geometry is None:
+        raise ConfigError(
+            f"control.controller = {ref.name}: it reads the terrain preview, so the scenario must mount the "
+            "forward sensor: sensors.preview.enabled = true (allowed: true, false)"
+        )
+    if ref.compiled:
+        raise ConfigError(
+            f"control.controller = {ref.name}: a compiled step cannot read the terrain preview yet "
+            "(allowed: a plain-Python step with reads_preview = True)"
+        )
+    geometry = facts.scan_geometry
+    track = np.array([int(np.argmin(np.abs(geometry.track_y - y))) for y in facts.leg_y], dtype=np.int64)
+    return TerrainMap(facts.preview, geometry, facts.leg_x, track, facts.contact_radius, facts.period, facts.hip_height)
+
+
 class Wrapped:
     """A controller of the API inside the safety layer, with the interface every runner drives
     (`vtfic.control.VTFICController`'s: ``reset``, ``step(m, target_force) -> Command``,
@@ -491,6 +521,7 @@ class Wrapped:
             self._udiag = np.zeros((len(self.diagnostic_names), self.n))
         self._ext = np.zeros((1, self.n))
         self._has_body = False
+        self.terrain_map = _terrain_map(ref, facts)
         self._out = core.new_outputs(1, self.n)  # phase 1 writes no output: a scratch set
         self._work: tuple = ()
         self._time = 0.0
@@ -509,7 +540,10 @@ class Wrapped:
         """The checked measurement the stage-0 kernel left in the work buffers."""
         force, height, velocity, body, speed = core.checked_inputs(self._work)
         modes = cast(core.ControllerState, self.inner.state).mode[0]  # set by inner.reset(m), before any check
-        return self._observation(force, height, velocity, body, speed, m.time, m.terrain_slope, target, modes, has_body)
+        obs = self._observation(force, height, velocity, body, speed, m.time, m.terrain_slope, target, modes, has_body)
+        if self.terrain_map is None:
+            return obs
+        return dataclasses.replace(obs, preview=self.terrain_map.preview(float(m.time)))
 
     @staticmethod
     def _observation(force, height, velocity, body, speed, time, slope, target, modes, has_body) -> Observation:
@@ -575,6 +609,8 @@ class Wrapped:
         assert self.inner.state is not None  # inner.reset(m) just above set it
         self._work = core.scratch(self.n, self.inner.state.pred_w.shape[2])
         self.periods, self._time = 0, float(m.time)
+        if self.terrain_map is not None:
+            self.terrain_map.reset(m)
         # the checks of the first sample see it twice (reset, then the first step) and accept it
         obs = self._observe(m, self.facts.target_force, self._check(m))
         try:
@@ -677,6 +713,8 @@ class Wrapped:
         target = self.params.target_force if target_force is None else float(target_force)
         self._time = float(m.time)
         has_body = self._check(m)
+        if self.terrain_map is not None and self.periods > 0:  # reset fused the first measurement's scans
+            self.terrain_map.update(m)
         out: np.ndarray | tuple  # the controller's output, then the step's output buffers
         if self.compiled:  # arrays in, arrays out: no Observation to build
             out, extra = self._compiled_step(self._time, target)

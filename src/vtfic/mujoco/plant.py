@@ -22,6 +22,7 @@ is reported at most 10 ms after it appeared and never missed.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 from typing import Any, cast
@@ -197,12 +198,53 @@ class MujocoPlant(PlantBase):
         d.time = 0.0
         mujoco.mj_forward(m, d)
         self.stroke_hits = 0
+        self._trunk = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "trunk")
+        if self.preview_sensor is not None:
+            self.preview_sensor.reset()
         self._steps = 0
         self.closure_max = 0.0
         self._closure_sum, self._closure_n = 0.0, 0
         self._warnings = np.zeros(len(self.data.warning), int)
-        self._meas = self._measure()
+        self._meas = self._with_scans(self._measure())
         return self._meas
+
+    def preview_caster(self, geometry, reach: float):
+        """The forward sensor's rays cast against the scene (``mj_multiRay``) from the data's current state:
+        the ground, the features and the robot's own legs and wheels (which occlude), the trunk it sits on
+        excluded; inf where a ray meets nothing within ``reach`` [m] (`vtfic.sensors.preview.Caster`)."""
+        trunk = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "trunk")
+        count = geometry.directions.shape[0] * geometry.directions.shape[1]
+        geomid, dist = np.empty(count, np.int32), np.empty(count)
+
+        def cast(origin: np.ndarray, directions: np.ndarray) -> np.ndarray:
+            vec = np.ascontiguousarray(directions, dtype=float).reshape(-1)
+            mujoco.mj_multiRay(
+                self.model,
+                self.data,
+                np.ascontiguousarray(origin, dtype=float),
+                vec,
+                None,
+                1,
+                trunk,
+                geomid,
+                dist,
+                None,
+                count,
+                reach,
+            )
+            return np.where(geomid >= 0, dist, np.inf).reshape(directions.shape[:2])
+
+        return cast
+
+    def _with_scans(self, m: Measurement) -> Measurement:
+        """``m`` with the forward sensor's scans now, taken from the trunk's true pose."""
+        if self.preview_sensor is None:
+            return m
+        pitch, roll = cast(float, m.pitch), cast(float, m.roll)  # the MuJoCo plant always measures both
+        # the trunk where the sensors (and the scene mj_multiRay casts against) last saw it: mj_step computes
+        # both before it integrates, so qpos is one plant step ahead of them
+        trunk = self.data.xpos[self._trunk].copy()
+        return dataclasses.replace(m, scans=self._scans(self.t, trunk, pitch, roll, float(np.mean(m.speed))))
 
     def _static_strut_forces(self) -> np.ndarray:
         """Strut forces [N] (6, 6) that hold each leg's share of the weight at the current pose."""
@@ -416,7 +458,7 @@ class MujocoPlant(PlantBase):
             self.closure_max = max(self.closure_max, c)
             self._closure_sum += c
             self._closure_n += 1
-        self._meas = self._measure()
+        self._meas = self._with_scans(self._measure())
         if self.video is not None:
             self.video.maybe_capture(self)
         return self._meas

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -68,6 +68,17 @@ class PlantBase:
     body_inertia: tuple[float, float] | None = None
     leg_mass = 0.0
     contact_depth = 0.0
+    #: the forward terrain sensor (`vtfic.sensors.preview.PreviewSensor`), mounted by the scenario's
+    #: ``sensors.preview``; None: none, and the measurements carry no scans
+    preview_sensor: Any = None
+
+    def _scans(self, time: float, position: np.ndarray, pitch: float, roll: float, speed: float) -> tuple:
+        """The forward sensor's scans delivered at ``time`` [s], taken from the body's true pose (its
+        centre's world ``position`` (3,) [m], ``pitch``, ``roll`` [rad]) moving at ``speed`` [m/s]; () without
+        a sensor."""
+        if self.preview_sensor is None:
+            return ()
+        return self.preview_sensor.poll(time, position, pitch, roll, speed)
 
     def close(self) -> None:
         """Nothing to check or write at the end of a run."""

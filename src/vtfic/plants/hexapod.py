@@ -107,6 +107,8 @@ class HexapodPlant(PlantBase):
         self.u = (h - d0) + self.r - self.z - tilt  # hub relative to the hip plane, Z up
         self.ud = np.zeros(6)
         self.stroke_hits = 0
+        if self.preview_sensor is not None:
+            self.preview_sensor.reset()
         self._update_force()
         return self._measurement()
 
@@ -142,6 +144,7 @@ class HexapodPlant(PlantBase):
             pitch_rate=self.pitch_rate,
             roll_rate=self.roll_rate,
             specific_force=np.array([0.0, 0.0, float(np.sum(self.force)) / self.mass]),
+            scans=self._scans(self.t, np.array([self.xb, 0.0, self.z]), self.pitch, self.roll, self.speed),
         )
 
     def signals(self) -> dict:

@@ -93,6 +93,8 @@ class SingleLegPlant(PlantBase):
         self.zdd = 0.0
         self.cmd_pos = self.z
         self.stroke_hits = 0
+        if self.preview_sensor is not None:
+            self.preview_sensor.reset()
         self._force = self._contact_force(x, self.z, self.zd, self.zdd)
         return self._measurement()
 
@@ -123,6 +125,7 @@ class SingleLegPlant(PlantBase):
             speed=self.speed,
             time=self.t,
             terrain_slope=np.array([float(self.terrain.slope(x))]),
+            scans=self._scans(self.t, np.array([self.xb, 0.0, self.body_height]), 0.0, 0.0, self.speed),
         )
 
     def signals(self) -> dict:

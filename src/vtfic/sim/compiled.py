@@ -210,6 +210,8 @@ class CompiledHexapod(_Compiled):
         r = self.ref
         r.reset()
         self.faults = r.faults
+        if self.preview_sensor is not None:
+            self.preview_sensor.reset()
         self.sc = np.array(
             [r.t, r.speed, r.xb, r.z, r.z_rate, r.pitch, r.pitch_rate, r.roll, r.roll_rate, r.stroke_hits], float
         )
@@ -231,6 +233,13 @@ class CompiledHexapod(_Compiled):
             pitch_rate=float(sc[H_PR]),
             roll_rate=float(sc[H_RR]),
             specific_force=np.array([0.0, 0.0, float(np.sum(legs[2])) / self.hp[HP_MASS]]),
+            scans=self._scans(
+                float(sc[H_T]),
+                np.array([sc[H_XB], 0.0, sc[H_Z]]),
+                float(sc[H_PITCH]),
+                float(sc[H_ROLL]),
+                float(sc[H_SPEED]),
+            ),
         )
 
     def step(self, command, period: float) -> Measurement:
@@ -309,6 +318,8 @@ class CompiledSingleLeg(_Compiled):
         r = self.ref
         r.reset()
         self.faults = r.faults
+        if self.preview_sensor is not None:
+            self.preview_sensor.reset()
         self.sc = np.array([r.t, r.speed, r.xb, r.z, r.zd, r.zdd, r.cmd_pos, r._force, r.stroke_hits], float)
         return self._measurement()
 
@@ -330,6 +341,7 @@ class CompiledSingleLeg(_Compiled):
             speed=float(sc[L_SPEED]),
             time=float(sc[L_T]),
             terrain_slope=self.terrain_slope(),
+            scans=self._scans(float(sc[L_T]), np.array([sc[L_XB], 0.0, self.lp[9]]), 0.0, 0.0, float(sc[L_SPEED])),
         )
 
     def step(self, command, period: float) -> Measurement:

@@ -28,7 +28,9 @@ from ..mujoco.params import MujocoParams
 from ..plants.base import substeps
 from ..plants.hexapod import HexapodPlant
 from ..plants.single_leg import SingleLegPlant
+from ..sensors.preview import PreviewSensor, PreviewSensorSpec, ScanGeometry
 from ..terrain.field import TrackProfile
+from ..terrain.raycast import TerrainCaster
 from ..validation import ConfigError, Params, field, merge, nest, validated
 from .compiled import compiled_plant
 from .faults import FaultInjector, FaultSpec
@@ -181,6 +183,12 @@ class RunSpec(Params):
     )
 
 
+class SensorsSpec(Params):
+    """Sensors beyond the legs' own: the forward terrain sensor (docs/preview.md)."""
+
+    preview: PreviewSensorSpec = field(PreviewSensorSpec(), doc="the forward terrain sensor and its map")
+
+
 class Scenario(Params):
     """A whole scenario: seed, forward speed v0 [m/s], plant, terrain, controller, run, steps of F^d and
     injected faults, validated together (one of ``run.x_end`` and ``run.duration``; on six legs
@@ -197,6 +205,7 @@ class Scenario(Params):
     run: RunSpec = RunSpec()
     target_steps: list[TargetStep] = field([], doc="steps of F^d during the run")
     faults: list[FaultSpec] = field([], doc="injected faults (docs/faults.md); none by default")
+    sensors: SensorsSpec = SensorsSpec()
 
     @model_validator(mode="after")
     def _consistent(self):
@@ -480,7 +489,12 @@ def one_compiled_loop(scenario: Scenario, backend: str | None = None) -> bool:
     fault injector is Python, so a faulty run is the runner's loop over compiled parts).  A controller of the
     API runs in it too: a compiled step inside it, a plain-Python one called back from it
     (`vtfic.control.api.python_bridge`)."""
-    return backend_of(scenario, backend) == "numba" and scenario.plant.kind != "mujoco" and not scenario.faults
+    return (
+        backend_of(scenario, backend) == "numba"
+        and scenario.plant.kind != "mujoco"
+        and not scenario.faults
+        and not scenario.sensors.preview.enabled  # the sensor and its map run in Python, period by period
+    )
 
 
 def resolve(scenario: Scenario, backend: str | None = None) -> Resolved:
@@ -646,7 +660,8 @@ def plant_facts(r: Resolved, plant=None) -> api.PlantFacts:
     ps, cp = r.scenario.plant, r.params
     six = ps.kind != "leg"
     inertia = getattr(plant, "body_inertia", None) or ((ps.inertia_roll, ps.inertia_pitch) if six else None)
-    x, y = leg_positions(ps.spacing) if six else (np.zeros(1), np.zeros(1))
+    x, y = leg_positions(ps.spacing) if six else (np.zeros(1), np.array([track_y("RM", ps.spacing)]))
+    sensor = r.scenario.sensors.preview
     return api.PlantFacts(
         leg_names=LEGS if six else ("RM",),
         leg_x=x,
@@ -663,7 +678,44 @@ def plant_facts(r: Resolved, plant=None) -> api.PlantFacts:
         ground_stiffness=cp.fdfe.contact.k_e,
         ground_damping=cp.fdfe.contact.b_e,
         stack_params=cp,
+        contact_radius=ps.wheel_radius if ps.kind == "mujoco" else 0.0,
+        hip_height=hip_height(r.scenario),
+        preview=sensor if sensor.enabled else None,
+        scan_geometry=scan_geometry(r.scenario) if sensor.enabled else None,
     )
+
+
+def hip_height(sc: Scenario) -> float:
+    """The hip plane's (the body frame's origin's) nominal height above level ground [m]: the single leg's
+    hip, the hexapod's leg length and wheel, the MuJoCo trunk's nominal depth, fork and wheel."""
+    ps = sc.plant
+    if ps.kind == "leg":
+        return ps.body_height
+    if ps.kind == "mujoco":
+        return ps.mujoco.geometry.nominal_depth + ps.mujoco.geometry.fork_length + ps.wheel_radius
+    return ps.leg_length + ps.wheel_radius
+
+
+def scan_geometry(sc: Scenario) -> ScanGeometry:
+    """The forward sensor's beams (`ScanGeometry`), one column per distinct leg track."""
+    ps = sc.plant
+    ys = leg_positions(ps.spacing)[1] if ps.kind != "leg" else np.array([track_y("RM", ps.spacing)])
+    return ScanGeometry.of(sc.sensors.preview, np.unique(ys), hip_height(sc))
+
+
+def mount_preview_sensor(r: Resolved, plant) -> None:
+    """The scenario's forward sensor on ``plant``, casting its rays against the plant's own ground (the
+    terrain library on the reduced plants, the scene on MuJoCo), its errors drawn from the run's seed."""
+    spec = r.scenario.sensors.preview
+    if not spec.enabled:
+        return
+    geometry = scan_geometry(r.scenario)
+    caster = plant.preview_caster(geometry, spec.range_max * 1.5) if hasattr(plant, "preview_caster") else None
+    if caster is None:
+        lo, hi = r.x_range
+        caster = TerrainCaster(r.terrain, geometry.track_y, (lo - 2.0, hi + spec.map_ahead + 2.0), spec.range_max * 1.5)
+    seed = np.random.SeedSequence([r.scenario.seed, 0x5E])  # its own stream: the faults' draws stay as they were
+    plant.preview_sensor = PreviewSensor(spec, geometry, caster, np.random.default_rng(seed))
 
 
 #: the stack's keys the built plant's facts fill in unless the scenario gives them (`controller_for`)
@@ -718,6 +770,7 @@ def build(scenario: Scenario, plant_kind: str | None = None, backend: str | None
         plant = compiled_plant(PLANTS[scenario.plant.kind](r))
     else:
         plant = PLANTS[scenario.plant.kind](r)
+    mount_preview_sensor(r, plant)
     r, controller = controller_for(r, plant)
     legs = tuple(plant.leg_names)
     injector = (
