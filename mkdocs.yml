@@ -39,6 +39,7 @@ nav:
       - Metrics: metrics.md
       - Reliability: faults.md
       - Body monitor: redundancy.md
+      - Terrain preview: preview.md
       - Leaderboard: leaderboard.md
       - Reports and the CLI: report.md
       - Benchmarks: benchmarks.md

@@ -209,3 +209,38 @@ def test_bad_sensor_settings_are_refused_in_one_line():
     with pytest.raises(ConfigError, match="sensors.preview.pitch"):
         load_scenario("single-slope", ["sensors.preview.pitch=95"])
     assert math.isfinite(PreviewSensorSpec().noise_std(1.0))
+
+
+@pytest.mark.mujoco
+def test_on_mujoco_the_map_is_the_scene_s_wheel_centre_path():
+    """The sensor on the MuJoCo robot casts against the scene (mj_multiRay): driven over the single slope, the
+    map under RM matches the wheel-centre path of the true profile to within the scene's own approximation of
+    it (the slope's fillets are boxes there: about a millimetre)."""
+    from vtfic.interfaces import Command
+    from vtfic.sim.scenario import build, plant_facts
+
+    sc = load_scenario("single-slope", [
+        "sensors.preview.enabled=true", "speed=2.0", "sensors.preview.noise_a_mm=0.001",
+        "sensors.preview.noise_b_mm=0", "sensors.preview.lateral_noise=0", "sensors.preview.dropout=0",
+        "sensors.preview.bias_std_mm=0", "sensors.preview.odometry_slip=0"])
+    built = build(sc, "mujoco")
+    plant = built.plant
+    facts = plant_facts(built.resolved, plant)
+    geo = facts.scan_geometry
+    track = np.array([int(np.argmin(np.abs(geo.track_y - y))) for y in facts.leg_y])
+    tmap = TerrainMap(facts.preview, geo, facts.leg_x, track, facts.contact_radius, 1e-3, facts.hip_height)
+    m = plant.reset()
+    tmap.reset(m)
+    hold = Command(np.zeros(6), np.zeros(6), np.zeros(6))
+    for _ in range(300):  # 0.3 s: RM's hub at 0.6 m, on the slope's foot
+        m = plant.step(hold, 1e-3)
+        tmap.update(m)
+    view = tmap.preview(m.time)
+    hub = plant.signals()["foot_x"]
+    rm = 4
+    path = WheelCentrePath(built.terrain, facts.leg_y, RADIUS, (0.0, 3.0), dx=5e-4)
+    truth = np.interp(hub[rm] + view.offsets, path.x, path.centre[rm])
+    assert view.valid[rm].all()
+    # the map's x is the odometry's: x̂ = x − x_start, the true hub at x_start + x̂ + 0 (RM sits at x = 0)
+    np.testing.assert_allclose(view.height[rm], truth, atol=2.5e-3)
+    assert np.ptp(view.height[rm]) > 0.02  # on the slope, not flat ground

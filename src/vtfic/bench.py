@@ -45,6 +45,10 @@ JSON keys (``--out FILE.json``):
   (``single_slope_s``), with 60 s more simulated (``single_slope_60s_more_s``), the difference
   (``extra_60s_s``) and its real-time factor (``extra_rtf``);
 * ``reproduce_wall_s`` (``--reproduce``): one ``vtfic reproduce`` (both plants where MuJoCo is installed);
+* ``preview``: the forward terrain sensor and its map on the reduced six-leg robot (`preview_cost`): one
+  scan cast and noised (``scan_us``), fused into the map (``fuse_us``), the map read for every leg
+  (``read_us``), all three per control period at the sensor's default rate (``per_period_us``), and
+  ``map_preview_rtf``, the real-time factor of ``map-preview`` over the single slope at 1 m/s (Python loop);
 * ``machine``: CPU model, core count, Python, numpy and numba versions, date.
 """
 
@@ -685,6 +689,32 @@ def command_walls(repeats: int) -> dict:
     return out
 
 
+def preview_cost(repeats: int) -> dict:
+    """The forward sensor's and the terrain map's costs (module docstring, ``preview``)."""
+    sets = ["sensors.preview.enabled=true", "control.controller=vtfic.control.map_preview:MapPreview"]
+    sc = load_scenario("single-slope", sets)
+    built = build(sc, "hexapod")
+    meas = built.plant.reset()
+    built.controller.reset(meas)
+    sensor, tmap = built.plant.preview_sensor, built.controller.terrain_map
+    pose = (np.array([0.0, 0.0, float(cast(float, meas.body_height))]), 0.0, 0.0)
+    scan = sensor.scan(0.0, *pose)
+    scan_us = _median_us(lambda: sensor.scan(0.0, *pose), repeats, 200)
+    fuse_us = _median_us(lambda: tmap.fuse(scan), repeats, 200)
+    read_us = _median_us(lambda: tmap.preview(0.0), repeats, 200)
+    per_scan = sc.control.period_ms * 1e-3 * sc.sensors.preview.rate_hz  # scans per control period
+    t0 = time.perf_counter()
+    run = run_scenario(sc)
+    wall = time.perf_counter() - t0
+    return {
+        "scan_us": scan_us,
+        "fuse_us": fuse_us,
+        "read_us": read_us,
+        "per_period_us": per_scan * (scan_us + fuse_us) + read_us,
+        "map_preview_rtf": float(run.result.time[-1]) / wall,
+    }
+
+
 def gym_figures(repeats: int, quick: bool) -> dict | None:
     """The Gymnasium environments' costs (`vtfic.gym.timing`), where the gym extra is installed."""
     if importlib.util.find_spec("gymnasium") is None or importlib.util.find_spec("onnxruntime") is None:
@@ -720,6 +750,7 @@ def run(
     res["hw"] = hw_figures(repeats)
     res["run_wall_s"] = command_walls(max(1, min(repeats, 3)))
     res["gym"] = gym_figures(repeats, quick)
+    res["preview"] = preview_cost(repeats)
     if hw_realtime_s:
         res["hw_realtime"] = hw_realtime(hw_realtime_s)
     if sweeps:
@@ -867,6 +898,14 @@ def table(res: dict) -> str:
         from .gym.timing import table as gym_table
 
         lines += gym_table(res["gym"])
+    pv = res.get("preview")
+    if pv:
+        lines += [
+            "",
+            f"forward terrain sensor and map, reduced six-leg robot: scan {pv['scan_us']:.1f} µs, fuse "
+            f"{pv['fuse_us']:.1f} µs, read {pv['read_us']:.1f} µs; {pv['per_period_us']:.1f} µs per control "
+            f"period at the default rate; map-preview over the single slope {pv['map_preview_rtf']:.1f}× real time",
+        ]
     if "reproduce_wall_s" in res:
         lines += ["", f"vtfic reproduce: {res['reproduce_wall_s']:.1f} s"]
     return "\n".join(lines)
@@ -909,6 +948,11 @@ FIGURES_EXPLAINED = (
     (
         "commands",
         "`run_wall_s`: `vtfic run single-slope` timed as a user runs it (a new process), and with 60 s more simulated",
+    ),
+    (
+        "preview",
+        "`preview`: the forward terrain sensor's scan (ray cast and noise), its fusion into the terrain map and "
+        "the map read for every leg [µs], their cost per control period, and map-preview's real-time factor",
     ),
     (
         "gym",

@@ -32,6 +32,7 @@ SOURCES = (
     "terrain/raycast.py",
     "control/redundancy.py",
     "control/compiled.py",
+    "control/map_read.py",
     "sim/compiled.py",
     "mujoco/compiled.py",
     # no kernels, but the packed parameters' offsets, which the kernels compile in (control.packing)

@@ -33,11 +33,14 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from ..interfaces import Measurement
+from ..kernels import entry_point
 from ..sensors.preview import PreviewSensorSpec, Scan, ScanGeometry, body_to_world
+from .map_read import read
 
 
 @dataclass(frozen=True)
@@ -49,7 +52,9 @@ class TerrainPreview:
     robot measures them); ``std`` (n, K) [m] its uncertainty; ``age`` (n, K) [s] since the least recent
     cell under the wheel was seen; ``travel`` (n, K) [m] the odometry's distance since then (its registration
     error grows with it: ``spec.odometry_std``·travel); ``valid`` (n, K) whether every cell under the wheel
-    is valid."""
+    is valid; ``newest`` [s] the stamp of the newest scan fused (−inf: none yet); ``repeated`` whether that
+    scan repeated the one before it point for point (a frozen driver); ``rejected`` whether it failed the
+    innovation test against the map and was left out."""
 
     offsets: np.ndarray
     height: np.ndarray
@@ -57,6 +62,9 @@ class TerrainPreview:
     age: np.ndarray
     travel: np.ndarray
     valid: np.ndarray
+    newest: float = -np.inf
+    repeated: bool = False
+    rejected: bool = False
 
 
 class TerrainMap:
@@ -89,14 +97,17 @@ class TerrainMap:
         self.key = np.full((tracks, self.size), np.iinfo(np.int64).min, dtype=np.int64)
         behind = math.floor(spec.look_behind / spec.cell + 1e-9)
         self.offsets = spec.cell * np.arange(-behind, math.floor(spec.look_ahead / spec.cell + 1e-9) + 1)
-        reach = int(math.floor(self.radius / spec.cell)) + 1
-        self._disc = np.arange(-reach, reach + 1)  # cells about a sample's own
         self._history: deque[tuple[float, float, float, float, float]] = deque()
         keep = spec.latency_ms * 1e-3 + 2.0 / spec.rate_hz + 0.1
         self._history_length = int(math.ceil(keep / self.period)) + 2
         self.x = 0.0  # the body centre in the odometry frame [m]
         self.time = -np.inf
         self._first_speed = 0.0
+        self._read: Any = None
+        self.newest = -np.inf  # the stamp of the newest scan fused [s]
+        self.repeated = False  # the newest scan repeated the one before, point for point
+        self.rejected = False  # the newest scan failed the innovation test (`_inconsistent`)
+        self._last_points: np.ndarray | None = None
 
     def reset(self, m: Measurement) -> None:
         """Start a run at ``m``: an empty map, the odometry at 0."""
@@ -105,6 +116,7 @@ class TerrainMap:
         self.key[:] = np.iinfo(np.int64).min
         self._history.clear()
         self.x, self.time = 0.0, float(m.time)
+        self.newest, self.repeated, self.rejected, self._last_points = -np.inf, False, False, None
         self._first_speed = float(np.mean(m.speed))
         self._remember(m)
         self._fuse_all(m)
@@ -144,8 +156,32 @@ class TerrainMap:
                 return tuple(p + w * (q - p) for p, q in zip(a, b))  # type: ignore[return-value]
         return h[-1][1:]
 
+    def _inconsistent(self, height, info, track, slot, fresh) -> bool:
+        """Whether a scan disagrees with the map it lands on (the innovation test; then it is not fused, and
+        ``rejected`` says so): on any track, over its returns into cells already known (``innovation_count``
+        at least), the mean of (z − mean)²/σ² above ``innovation_gate``, σ² the return's variance, the
+        cell's, and ``innovation_floor_mm``² for what a cell does not resolve (the ground's slope within it,
+        the odometry).  Per track, because a fault may show only where the ground is not flat, which may be
+        one track's ground.  A biased, shifted or frozen sensor's scan fails it where the ground it lands on
+        is known and not flat."""
+        spec = self.spec
+        known = ~fresh & np.isfinite(self.var[track, slot])
+        t, sl = track[known], slot[known]
+        var = 1.0 / info[known] + self.var[t, sl] + (1e-3 * spec.innovation_floor_mm) ** 2
+        score = (height[known] - self.mean[t, sl]) ** 2 / var
+        tracks = self.mean.shape[0]
+        count = np.bincount(t, minlength=tracks)
+        total = np.bincount(t, score, minlength=tracks)
+        tested = count >= spec.innovation_count
+        self.rejected = bool(np.any(total[tested] / count[tested] > spec.innovation_gate))
+        return self.rejected
+
     def fuse(self, scan: Scan) -> None:
         """A scan's returns into their cells, registered by the odometry at ``scan.time``."""
+        self.newest = max(self.newest, scan.time)
+        # a driver that repeats itself: a real scan's noise never returns the same points twice
+        self.repeated = self._last_points is not None and np.array_equal(scan.points, self._last_points, equal_nan=True)
+        self._last_points = scan.points
         x, z, pitch, roll = self._pose_at(scan.time)
         pts = scan.points
         rel = pts - self.geometry.origin
@@ -162,10 +198,15 @@ class TerrainMap:
         info = 1.0 / self.spec.noise_std(depth[good]) ** 2
         slot = key % self.size
         fresh = self.key[track, slot] != key
+        if self._inconsistent(wz[good], info, track, slot, fresh):
+            return
         # a reused cell forgets the ground it held; then information-form fusion of every return
         self.var[track[fresh], slot[fresh]] = np.inf
         self.key[track, slot] = key
         prior_info = np.where(np.isfinite(self.var[track, slot]), 1.0 / self.var[track, slot], 0.0)
+        # what a cell knows fades over map_memory: a sensor that changes (a bias, a shift) shows in the map
+        # within that time, not diluted by every return the cell ever had
+        prior_info *= np.exp(-np.maximum(scan.time - self.stamp[track, slot], 0.0) / self.spec.map_memory)
         flat = track * self.size + slot
         cells, first = np.unique(flat, return_index=True)
         sum_info = np.bincount(flat, info, minlength=self.mean.size)[cells]
@@ -181,51 +222,33 @@ class TerrainMap:
         self.seen_at.reshape(-1)[cells] = x
 
     def preview(self, time: float) -> TerrainPreview:
-        """Each leg's wheel-centre path ahead of its hub at ``time`` [s] (module docstring); for a point
-        contact (a radius below half a cell), the profile itself, interpolated between cell centres."""
-        spec, c = self.spec, self.cell
-        xs = self.x + self.leg_x[:, None] + self.offsets[None, :]  # (n, K) sample x in the odometry frame
-        track = self.leg_track[:, None, None]
-        if self.radius < 0.5 * c:
-            below = np.floor(xs / c - 0.5).astype(np.int64)
-            keys = below[..., None] + np.arange(2)  # the two cell centres about each sample
-            frac = xs / c - 0.5 - below
-            weights = np.stack([1.0 - frac, frac], axis=-1)
-        else:
-            keys = np.floor(xs / c).astype(np.int64)[..., None] + self._disc  # (n, K, D)
-        slot = keys % self.size
-        seen = self.key[track, slot] == keys
-        age = np.where(seen, time - self.stamp[track, slot], np.inf)
-        travel = np.where(seen, self.x - self.seen_at[track, slot], np.inf)
-        var = np.where(seen, self.var[track, slot], np.inf)
-        ok = seen & (age <= spec.max_age) & (var <= (1e-3 * spec.max_std_mm) ** 2)
-        mean = np.where(seen, self.mean[track, slot], np.nan)
-        if self.radius < 0.5 * c:
-            height = np.sum(weights * mean, axis=2)
-            std = np.sqrt(np.sum(weights**2 * var, axis=2))
-            valid = np.all(ok, axis=2)
-            oldest, farthest = np.max(age, axis=2), np.max(travel, axis=2)
-        else:
-            # the disc over the profile interpolated linearly between cell centres, maximised exactly: at the
-            # centres, and inside each segment where the rim's slope equals the segment's (a wheel on a
-            # piecewise-linear profile touches a facet at u* = r·m/√(1 + m²)); a maximum over the centres
-            # alone scallops the path by c²/8r, whose curvature a feed-forward would read as terrain
-            r = self.radius
-            u = (keys + 0.5) * c - xs[..., None]
-            inside = np.abs(u) <= r
-            known = inside & seen
-            lift = np.sqrt(np.clip(r * r - u * u, 0.0, None)) - r
-            rim = np.where(known, mean + lift, -np.inf)
-            m = (mean[..., 1:] - mean[..., :-1]) / c  # each segment's slope
-            touch = r * m / np.sqrt(1.0 + m * m)
-            within = known[..., 1:] & known[..., :-1] & (touch >= u[..., :-1]) & (touch <= u[..., 1:])
-            facet = mean[..., :-1] + m * (touch - u[..., :-1]) + np.sqrt(np.clip(r * r - touch**2, 0.0, None)) - r
-            facet = np.where(within, facet, -np.inf)
-            height = np.maximum(np.max(rim, axis=2), np.max(facet, axis=2))
-            best = np.argmax(rim, axis=2)[..., None]
-            std = np.sqrt(np.take_along_axis(var, best, axis=2)[..., 0])
-            valid = np.all(ok | ~inside, axis=2)
-            oldest = np.max(np.where(inside, age, -np.inf), axis=2)
-            farthest = np.max(np.where(inside, travel, -np.inf), axis=2)
-        height = np.where(valid, height, np.nan)
-        return TerrainPreview(self.offsets, height, std, oldest, farthest, valid)
+        """Each leg's path ahead of its hub at ``time`` [s] (module docstring; `read`)."""
+        n, k = len(self.leg_x), len(self.offsets)
+        height, std, age, travel = (np.empty((n, k)) for _ in range(4))
+        valid = np.empty((n, k), dtype=np.bool_)
+        spec = self.spec
+        args = (
+            self.mean,
+            self.var,
+            self.stamp,
+            self.seen_at,
+            self.key,
+            self.cell,
+            self.radius,
+            self.x,
+            self.leg_x,
+            self.leg_track,
+            self.offsets,
+            float(time),
+            spec.max_age,
+            (1e-3 * spec.max_std_mm) ** 2,
+            height,
+            std,
+            age,
+            travel,
+            valid,
+        )
+        if self._read is None:  # the compiled function for these types: no argument typing per call
+            self._read = entry_point(read, args)
+        self._read(*args)
+        return TerrainPreview(self.offsets, height, std, age, travel, valid, self.newest, self.repeated, self.rejected)

@@ -68,6 +68,18 @@ class PreviewSensorSpec(Params):
     cell: float = field(0.005, unit="m", gt=0, le=0.5, doc="terrain map cell along the track")
     map_behind: float = field(1.2, unit="m", gt=0, le=20, doc="map extent behind the body centre")
     map_ahead: float = field(3.0, unit="m", gt=0, le=50, doc="map extent ahead of the body centre")
+    map_memory: float = field(
+        0.2, unit="s", gt=0, le=60, doc="a cell's earlier returns fade with this time constant as new ones arrive"
+    )
+    innovation_gate: float = field(
+        9.0, unit="", gt=0, le=1e6, doc="a scan whose mean normalised innovation² exceeds this is not fused"
+    )
+    innovation_floor_mm: float = field(
+        1.0, unit="mm", ge=0, le=1000, doc="what a cell does not resolve, in the innovation's variance"
+    )
+    innovation_count: int = field(
+        8, unit="", ge=1, le=100000, doc="returns into known cells of a track the test needs there"
+    )
     max_age: float = field(2.0, unit="s", gt=0, le=60, doc="a cell older than this is not valid")
     max_std_mm: float = field(15.0, unit="mm", gt=0, le=1000, doc="a cell less certain than this is not valid")
     odometry_slip: float = field(
@@ -158,14 +170,25 @@ class PreviewSensor:
     """The sensor of ``spec`` with ``geometry``, taking its scans through a plant's ``caster``.
 
     `poll` each control period with the body's true pose; it returns the scans delivered since the last
-    call.  The errors are drawn from ``rng`` (the run's seed)."""
+    call.  The errors are drawn from ``rng`` (the run's seed).  ``approach_caster`` (default ``caster``) casts
+    the approach's scans: on MuJoCo the terrain library, since the scene has the robot standing where the
+    approach looks."""
 
-    def __init__(self, spec: PreviewSensorSpec, geometry: ScanGeometry, caster: Caster, rng: np.random.Generator):
+    def __init__(
+        self,
+        spec: PreviewSensorSpec,
+        geometry: ScanGeometry,
+        caster: Caster,
+        rng: np.random.Generator,
+        approach_caster: Caster | None = None,
+    ):
         if spec.range_min >= spec.range_max:
             raise ValueError(
                 f"sensors.preview.range_min = {spec.range_min}: must be < range_max = {spec.range_max} [m]"
             )
         self.spec, self.geometry, self.caster, self.rng = spec, geometry, caster, rng
+        # the approach's scans see the ground without the robot on it (MuJoCo's scene has the robot ahead)
+        self.approach_caster = approach_caster or caster
         self.interval = 1.0 / spec.rate_hz
         self.latency = 1e-3 * spec.latency_ms
         self.reset()
@@ -187,7 +210,7 @@ class PreviewSensor:
         for k in range(count, 0, -1):
             t = time - k * self.interval
             where = np.asarray(position, float) - np.array([speed * (time - t), 0.0, 0.0])
-            self.pending.append((t + self.latency, self.scan(t, where, pitch, roll)))
+            self.pending.append((t + self.latency, self.scan(t, where, pitch, roll, self.approach_caster)))
 
     def poll(self, time: float, position: np.ndarray, pitch: float, roll: float, speed: float) -> tuple[Scan, ...]:
         """Take the scans due at ``time`` [s] from the body's true pose (its centre's world ``position`` (3,)
@@ -205,12 +228,13 @@ class PreviewSensor:
             out.append(self.pending.popleft()[1])
         return tuple(out)
 
-    def scan(self, time: float, position: np.ndarray, pitch: float, roll: float) -> Scan:
-        """One scan from the true pose, with the sensor's errors (module docstring)."""
+    def scan(self, time: float, position: np.ndarray, pitch: float, roll: float, caster: Caster | None = None) -> Scan:
+        """One scan from the true pose, with the sensor's errors (module docstring), cast by ``caster``
+        (default the plant's)."""
         g, spec = self.geometry, self.spec
         rot = body_to_world(pitch, roll)
         origin = np.asarray(position, float) + rot @ g.origin
-        true_range = self.caster(origin, g.directions @ rot.T)
+        true_range = (caster or self.caster)(origin, g.directions @ rot.T)
         depth = true_range * (g.directions @ g.axis)
         shape = true_range.shape
         with np.errstate(invalid="ignore"):

@@ -10,7 +10,8 @@ Sensor faults change what the controller *sees* (the true contact force is
 still logged as ``F_e``, the reading as ``F_sensor``); link faults lose or
 delay whole measurement packets (a lost packet repeats the last one, with its
 old time stamp); ``jitter`` varies the real control period by whole plant
-steps; actuator and ``hole`` faults act inside the plant.
+steps; actuator and ``hole`` faults act inside the plant; ``preview-*`` faults change the forward terrain
+sensor's scans (docs/preview.md).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from ..interfaces import Measurement
+from ..sensors.preview import Scan
 from ..validation import Params, field
 
 LEG = Literal["LF", "LM", "LH", "RH", "RM", "RF", "all"]
@@ -169,6 +171,42 @@ class Hole(_LegFault):
     kind: Literal["hole"] = "hole"  # sudden loss of contact
 
 
+class PreviewFrozen(_Fault):
+    """``preview-frozen``: the forward sensor's driver repeats the last scan it delivered before the window,
+    stamped afresh (its output frozen, its clock running: the map cannot tell by the stamps)."""
+
+    kind: Literal["preview-frozen"] = "preview-frozen"
+
+
+class PreviewBias(_Fault):
+    """``preview-bias``: ``bias_mm`` [mm] is added to the height of every point the forward sensor returns."""
+
+    kind: Literal["preview-bias"] = "preview-bias"
+    bias_mm: float = field(20.0, unit="mm", ge=-1000, le=1000)
+
+
+class PreviewDropout(_Fault):
+    """``preview-dropout``: no scan of the forward sensor arrives (100 % dropout)."""
+
+    kind: Literal["preview-dropout"] = "preview-dropout"
+
+
+class PreviewLatency(_Fault):
+    """``preview-latency``: each scan of the forward sensor arrives ``latency_ms`` [ms] later than its own
+    latency, its stamp kept."""
+
+    kind: Literal["preview-latency"] = "preview-latency"
+    latency_ms: float = field(200.0, unit="ms", gt=0, le=5000)
+
+
+class PreviewMisregistration(_Fault):
+    """``preview-misregistration``: every point the forward sensor returns lies ``shift`` [m] further forward
+    than the ground it saw (a calibration or a time-stamp error)."""
+
+    kind: Literal["preview-misregistration"] = "preview-misregistration"
+    shift: float = field(0.05, unit="m", ge=-2, le=2)
+
+
 FaultSpec = Annotated[
     ForceDropout
     | ForceNaN
@@ -185,7 +223,12 @@ FaultSpec = Annotated[
     | Jitter
     | ActuatorSaturation
     | ActuatorStuck
-    | Hole,
+    | Hole
+    | PreviewFrozen
+    | PreviewBias
+    | PreviewDropout
+    | PreviewLatency
+    | PreviewMisregistration,
     Field(discriminator="kind"),
 ]
 FAULT_KINDS = (
@@ -206,6 +249,14 @@ FAULT_KINDS = (
     "actuator-stuck",
     "hole",
 )
+#: the forward terrain sensor's faults (they need ``sensors.preview``; the preview faults experiment runs them)
+PREVIEW_FAULT_KINDS = (
+    "preview-frozen",
+    "preview-bias",
+    "preview-dropout",
+    "preview-latency",
+    "preview-misregistration",
+)
 
 
 class FaultInjector:
@@ -221,6 +272,8 @@ class FaultInjector:
         self._history: deque = deque(maxlen=1024)
         self._last_seen: Measurement | None = None
         self._in_burst = False
+        self._late_scans: deque = deque()  # (delivery time [s], scan) held back by preview-latency
+        self._last_scan: Scan | None = None  # the last scan delivered unfrozen (preview-frozen repeats it)
 
     def _mask(self, f) -> np.ndarray:
         n = len(self.leg_names)
@@ -299,7 +352,7 @@ class FaultInjector:
                 if heave and accel is not None:
                     accel = np.asarray(accel, float) + np.array([0.0, 0.0, heave])
                 self.injected += 1
-        seen = replace(m, force=force, roll=roll, pitch=pitch, specific_force=accel)
+        seen = replace(m, force=force, roll=roll, pitch=pitch, specific_force=accel, scans=self._scans(t, m.scans))
         self._history.append(seen)
         for f in self.faults:
             if f.active(t) and f.kind == "packet-delay":
@@ -314,6 +367,38 @@ class FaultInjector:
                     return self._last_seen
         self._last_seen = seen
         return seen
+
+    def _scans(self, t: float, scans: tuple) -> tuple:
+        """The forward sensor's scans the robot receives at ``t`` [s] under the active ``preview-*`` faults."""
+        active = [f for f in self.faults if f.kind.startswith("preview-") and f.active(t)]
+        for f in active:
+            if f.kind == "preview-latency":
+                self._late_scans.extend((t + 1e-3 * f.latency_ms, scan) for scan in scans)
+                scans = ()
+        while self._late_scans and self._late_scans[0][0] <= t + 1e-12:
+            scans = (*scans, self._late_scans.popleft()[1])
+        out = []
+        for scan in scans:
+            points = scan.points
+            for f in active:
+                if f.kind == "preview-dropout":
+                    points = None
+                    break
+                if f.kind == "preview-frozen" and self._last_scan is not None:
+                    points = self._last_scan.points
+                elif f.kind == "preview-bias":
+                    points = points + np.array([0.0, 0.0, 1e-3 * f.bias_mm])
+                elif f.kind == "preview-misregistration":
+                    points = points + np.array([f.shift, 0.0, 0.0])
+            if points is None:
+                self.injected += 1
+                continue
+            if points is not scan.points:
+                self.injected += 1
+            if not any(f.kind == "preview-frozen" for f in active):
+                self._last_scan = scan
+            out.append(Scan(scan.time, points))
+        return tuple(out)
 
     def _lost(self, f) -> bool:
         """Gilbert model: bursts of mean length L with long-run loss fraction ``rate``."""

@@ -705,17 +705,17 @@ def scan_geometry(sc: Scenario) -> ScanGeometry:
 
 def mount_preview_sensor(r: Resolved, plant) -> None:
     """The scenario's forward sensor on ``plant``, casting its rays against the plant's own ground (the
-    terrain library on the reduced plants, the scene on MuJoCo), its errors drawn from the run's seed."""
+    terrain library on the reduced plants, the scene on MuJoCo; the approach's against the library on both),
+    its errors drawn from the run's seed."""
     spec = r.scenario.sensors.preview
     if not spec.enabled:
         return
     geometry = scan_geometry(r.scenario)
-    caster = plant.preview_caster(geometry, spec.range_max * 1.5) if hasattr(plant, "preview_caster") else None
-    if caster is None:
-        lo, hi = r.x_range
-        caster = TerrainCaster(r.terrain, geometry.track_y, (lo - 2.0, hi + spec.map_ahead + 2.0), spec.range_max * 1.5)
+    lo, hi = r.x_range
+    library = TerrainCaster(r.terrain, geometry.track_y, (lo - 2.0, hi + spec.map_ahead + 2.0), spec.range_max * 1.5)
+    scene = plant.preview_caster(geometry, spec.range_max * 1.5) if hasattr(plant, "preview_caster") else None
     seed = np.random.SeedSequence([r.scenario.seed, 0x5E])  # its own stream: the faults' draws stay as they were
-    plant.preview_sensor = PreviewSensor(spec, geometry, caster, np.random.default_rng(seed))
+    plant.preview_sensor = PreviewSensor(spec, geometry, scene or library, np.random.default_rng(seed), library)
 
 
 #: the stack's keys the built plant's facts fill in unless the scenario gives them (`controller_for`)

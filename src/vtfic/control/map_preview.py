@@ -1,0 +1,236 @@
+"""``map-preview``: a built-in chain of the ``dob`` form whose legs read the terrain's motion from the
+terrain map ahead of them, falling back to their own reactive estimate wherever the map is not valid.
+
+A controller of the API (`vtfic.control.api`) at the ``"residual"`` level over its ``base`` preset (default
+``recommended``): the stack and the chain are the base's, and the step adds to each leg's target F^di the
+difference between the map's feed-forward and the chain's own, so that where the map is valid the leg's
+F^dis is
+
+    F^dis = K^d·(v̂ + τ·â) + B^d·â,   v̂ = v0·c'(s*),  â = v0²·c''(s*),   s* = v0·lead
+
+(the ``'dob'`` form's, `vtfic.control.compiled._dob_force`, with its saturations), where c is the leg's
+wheel-centre path from the map (`vtfic.control.terrain_map.TerrainPreview`) and c', c'' come from a
+least-squares quadratic over the samples within ``window`` of s* (a zero-phase fit: the map is already in
+the leg's future, so the smoothing costs no lag).  ``lead`` [s] is how far ahead the leg reads: the chain's
+own lag (measurement, M^d/B^d and the actuator: about 8 ms with ``recommended``, docs/preview.md).
+
+The chain's own F^dis comes from a twin of the base chain (`vtfic.control.api.BuiltinTargets`) that sees
+the same checked observations, so it equals the wrapped chain's period by period.  A leg keeps its own
+estimate when a sample of its window is not valid (unseen, stale or too uncertain: the map's gates), when
+the fitted curvature is within ``significance`` standard errors of zero (propagated from the map's cells: on
+flat ground and along straight slopes the map's noise is not fed forward), or when v0 is below
+``min_speed``.  The ``preview_used`` diagnostic says which legs read the map in each period.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..validation import Params, field
+from .api import BuiltinTargets, Observation, PlantFacts
+
+
+def fit_motion(offsets: np.ndarray, heights: np.ndarray, std: np.ndarray, centre, half_width: float):
+    """(c', c'', σ of c', σ of c'') per leg (n,) of a weighted least-squares quadratic in s about ``centre`` [m]
+    (a number, or one per leg) over the samples of ``heights`` (n, K) [m] at ``offsets`` (K,) [m] within
+    ``half_width`` [m] of it, each weighted by the map's own σ ``std`` (n, K) [m], the σs of the fit
+    propagated from them; NaN where a sample of the window is missing or fewer than four lie in it."""
+    n = heights.shape[0]
+    centre = np.broadcast_to(np.asarray(centre, float), (n,))
+    s = offsets[None, :] - centre[:, None]  # (n, K)
+    near = np.abs(s) <= half_width + 1e-12
+    usable = np.isfinite(heights) & np.isfinite(std) & (std > 0)
+    complete = np.all(usable | ~near, axis=1) & (near.sum(axis=1) >= 4)
+    weight = np.where(near & usable, 1.0 / np.where(usable, std, 1.0) ** 2, 0.0)
+    basis = np.stack([np.ones_like(s), s, s * s], axis=2)  # (n, K, 3)
+    normal = np.einsum("jm,jma,jmb->jab", weight, basis, basis)
+    normal[~complete] = np.eye(3)  # no fit: any invertible matrix, its result masked below
+    rhs = np.einsum("jm,jma,jm->ja", weight, basis, np.where(usable, heights, 0.0))
+    cov = np.linalg.inv(normal)
+    coef = np.einsum("jab,jb->ja", cov, rhs)
+    out = (coef[:, 1], 2.0 * coef[:, 2], np.sqrt(cov[:, 1, 1]), 2.0 * np.sqrt(cov[:, 2, 2]))
+    return tuple(np.where(complete, v, np.nan) for v in out)
+
+
+def _feed(params, constants, view, speed: float, centre: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The map's F^dis [N] per leg read at ``centre`` (n,) [m] ahead of each hub (the 'dob' form with its
+    saturations), and its σ [N] from the cells' noise (module docstring)."""
+    k_d, b_d, tau, v_max, a_max = constants
+    slope, curvature, slope_std, curvature_std = fit_motion(view.offsets, view.height, view.std, centre, params.window)
+    # the curvature shrunk towards zero by `significance` of its σ: flat ground's noise feeds nothing
+    shrunk = np.sign(curvature) * np.maximum(np.abs(curvature) - params.significance * curvature_std, 0.0)
+    v = np.clip(speed * slope, -v_max, v_max)
+    a = np.clip(speed * speed * shrunk, -a_max, a_max)
+    noise = np.hypot(k_d * speed * slope_std, (b_d + k_d * tau) * speed * speed * curvature_std)
+    return k_d * (v + tau * a) + b_d * a, noise
+
+
+def _check_map(params, state, view, chain, time: float) -> np.ndarray:
+    """The legs' verdict on the map (0: trusted; 1: a leg's own terrain estimate under its hub disagrees with
+    it; 2: the sensor is silent, its newest scan overdue; 3: the sensor repeats itself, a frozen driver; 4: its
+    newest scan failed the map's innovation test), the filtered differences updated in ``state``.  The verdict
+    is the robot's, for every leg: a sensor's fault is every track's, and a front leg meets the faulty ground
+    before the legs behind it."""
+    at = int(np.argmin(np.abs(view.offsets)))
+    own = chain.controller.state.terrain_est[0]  # X̂^e under each foot: the twin chain's terrain observer
+    difference = view.height[:, at] - own
+    seen = np.isfinite(difference)
+    first = seen & ~np.isfinite(state["offset"])
+    state["offset"] = np.where(first, difference, state["offset"])
+    state["difference"] = np.where(first, difference, state["difference"])
+    # the fast difference against its slow mean: a plant's constant offset between the ground and what the
+    # leg's observer calls terrain (MuJoCo's wheel and soft ground) is no fault, a change of it is
+    state["difference"] = np.where(
+        seen, state["difference"] + state["alpha"] * (difference - state["difference"]), state["difference"]
+    )
+    state["offset"] = np.where(
+        seen, state["offset"] + state["alpha_slow"] * (difference - state["offset"]), state["offset"]
+    )
+    size = np.abs(state["difference"] - state["offset"])
+    size = np.where(np.isfinite(size), size, 0.0)
+    state["distrust"] = np.where(state["distrust"], size > 0.5 * params.consistency, size > params.consistency)
+    verdict = 1.0 if state["distrust"].any() else 0.0
+    if time - view.newest > state["overdue"]:
+        verdict = 2.0
+    if view.repeated:
+        verdict = 3.0
+    if view.rejected:
+        verdict = 4.0
+    # a verdict holds until the map has been trusted for `recovery_time`: a fault's ground stays in the map
+    if verdict > 0:
+        state["latched"], state["since"] = verdict, time
+    elif state["latched"] > 0 and time - state["since"] < params.recovery_time:
+        verdict = state["latched"]
+    else:
+        state["latched"] = 0.0
+    return np.full(own.shape, verdict)
+
+
+class MapPreview:
+    """``recommended``'s chain, each leg's feed-forward read from the terrain map where that is good enough
+    (module docstring; docs/preview.md)."""
+
+    level = "residual"
+    reads_preview = True
+
+    class Params(Params):
+        """The map preview's own options; the chain's are the base preset's (``control.options``)."""
+
+        base: str = field("recommended", doc="the built-in preset of the 'dob' form whose chain it extends")
+        lead: float | None = field(
+            None,
+            unit="s",
+            ge=0,
+            le=0.1,
+            doc="read the map v0·lead ahead of the hub; None: 4 ms on a point contact (the reduced plants), "
+            "2 ms under a wheel (MuJoCo)",
+        )
+        window: float | None = field(
+            None,
+            unit="m",
+            gt=0,
+            le=0.5,
+            doc="half-width of the quadratic fit along the path; None: 25 mm on a point contact, 15 mm under a "
+            "wheel (whose dilated path has no sharper feature than its rim)",
+        )
+        significance: float = field(
+            2.0,
+            unit="",
+            ge=0,
+            le=100,
+            doc="the map's curvature is shrunk towards zero by this many of its standard errors (soft "
+            "thresholding: noise on flat ground is not fed forward)",
+        )
+        relative_std: float = field(
+            0.5,
+            unit="",
+            ge=0,
+            le=10,
+            doc="and a σ up to this fraction of the map's F^dis itself (a kink's feed is large and its timing "
+            "uncertain: a half-right kick beats a late one)",
+        )
+        min_speed: float = field(0.05, unit="m/s", ge=0, le=10, doc="below this v0 every leg stays reactive")
+        consistency: float = field(
+            0.008,
+            unit="m",
+            gt=0,
+            le=1,
+            doc="the map under a hub may differ from the leg's own terrain estimate by this much (filtered over "
+            "consistency_time); beyond it the leg distrusts the map until the difference halves",
+        )
+        consistency_time: float = field(0.02, unit="s", gt=0, le=1, doc="the difference's low-pass time constant")
+        consistency_memory: float = field(
+            1.0, unit="s", gt=0, le=600, doc="the time constant of its slow mean, the plant's own offset"
+        )
+        recovery_time: float = field(
+            0.5, unit="s", ge=0, le=60, doc="a fault's verdict holds until the map has been trusted this long"
+        )
+        max_force_std: float = field(
+            25.0,
+            unit="N",
+            gt=0,
+            le=1e5,
+            doc="a leg reads the map only where the map's F^dis is this certain (σ propagated from the cells); "
+            "elsewhere it keeps its own estimate",
+        )
+
+    @staticmethod
+    def init(params, plant: PlantFacts, obs: Observation):
+        """The base chain's twin, and the stack's dob constants."""
+        stack = plant.stack_params
+        assert stack is not None  # the wrapper always gives the resolved stack
+        dob, imp = stack.fdfe.dob, stack.impedance
+        wheel = plant.contact_radius > 0
+        resolved = {
+            "lead": params.lead if params.lead is not None else (0.002 if wheel else 0.004),
+            "window": params.window if params.window is not None else (0.015 if wheel else 0.025),
+        }
+        return {
+            "params": params.model_copy(update=resolved),
+            "chain": BuiltinTargets(params.base, plant),
+            "constants": (imp.K_d, imp.B_d, dob.lead, dob.velocity_max, dob.acceleration_max),
+            "sign": -1.0 if stack.fdfe.target_sign == "minus" else 1.0,
+            "odometry_std": plant.preview.odometry_std if plant.preview is not None else 0.0,
+            # a scan is overdue once older than the sensor's latency and three of its intervals
+            "overdue": (1e-3 * plant.preview.latency_ms + 3.0 / plant.preview.rate_hz) if plant.preview else np.inf,
+            "difference": np.zeros(plant.n_legs),  # the map less the leg's own estimate, filtered [m]
+            "offset": np.full(plant.n_legs, np.nan),  # its slow mean [m] (consistency_memory)
+            "alpha_slow": min(1.0, plant.period / params.consistency_memory),
+            "distrust": np.zeros(plant.n_legs, dtype=bool),
+            "alpha": min(1.0, plant.period / params.consistency_time),
+            "latched": 0.0,  # the last fault's verdict, held for recovery_time [s] after it last held
+            "since": -np.inf,
+        }
+
+    @staticmethod
+    def step(params, state, obs: Observation):
+        """Offsets on the base chain's F^di [N]: the map's F^dis in place of the chain's own, where valid."""
+        params = state["params"]  # with the plant's lead and window (init)
+        chain = state["chain"]
+        chain.targets(obs)
+        diag = chain.controller.diagnostics
+        sign = state["sign"]
+        own = (diag["F_df"] - obs.target_force) / sign  # the F^dis the chain applied
+        n = own.shape[0]
+        offsets = np.zeros(n)
+        used = np.zeros(n)
+        view = obs.preview
+        speed = float(np.mean(obs.speed))
+        fault = np.zeros(n)
+        if view is not None:
+            fault = _check_map(params, state, view, chain, obs.time)
+        if view is not None and speed >= params.min_speed:
+            centre = np.full(n, speed * params.lead)
+            mine, noise = _feed(params, state["constants"], view, speed, centre)
+            # the registration: the ground may lie σ_x = odometry_std·travel off; the feed's spread over ±σ_x
+            at = np.argmin(np.abs(view.offsets - speed * params.lead))
+            sigma_x = state["odometry_std"] * np.nan_to_num(view.travel[:, at], nan=1e3, posinf=1e3)
+            ahead, _ = _feed(params, state["constants"], view, speed, centre + sigma_x)
+            behind, _ = _feed(params, state["constants"], view, speed, centre - sigma_x)
+            spread = 0.5 * np.abs(ahead - behind)
+            # the cells' noise must be small outright; the timing's may grow with the feed (a kink's is large)
+            timing = params.max_force_std + params.relative_std * np.abs(mine)
+            ok = (noise <= params.max_force_std) & (spread <= timing) & (diag["contact"] > 0.5) & (fault == 0)
+            offsets = np.where(ok, sign * (mine - own), 0.0)
+            used = ok.astype(float)
+        return state, offsets, {"preview_used": used, "own_F_dis": own, "preview_fault": fault}
