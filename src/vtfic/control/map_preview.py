@@ -53,10 +53,18 @@ def fit_motion(offsets: np.ndarray, heights: np.ndarray, std: np.ndarray, centre
 
 
 def _feed(params, constants, view, speed: float, centre: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The map's F^dis [N] per leg read at ``centre`` (n,) [m] ahead of each hub (the 'dob' form with its
-    saturations), and its σ [N] from the cells' noise (module docstring)."""
+    """The map's F^dis [N] per leg read at ``centre`` (m, n) [m] ahead of each hub (m readings of every leg,
+    fitted in one call; the 'dob' form with its saturations), and its σ [N] from the cells' noise (module
+    docstring); both (m, n)."""
     k_d, b_d, tau, v_max, a_max = constants
-    slope, curvature, slope_std, curvature_std = fit_motion(view.offsets, view.height, view.std, centre, params.window)
+    m, n = centre.shape
+    tile = (m, 1)
+    slope, curvature, slope_std, curvature_std = (
+        v.reshape(m, n)
+        for v in fit_motion(
+            view.offsets, np.tile(view.height, tile), np.tile(view.std, tile), centre.reshape(-1), params.window
+        )
+    )
     # the curvature shrunk towards zero by `significance` of its σ: flat ground's noise feeds nothing
     shrunk = np.sign(curvature) * np.maximum(np.abs(curvature) - params.significance * curvature_std, 0.0)
     v = np.clip(speed * slope, -v_max, v_max)
@@ -220,14 +228,15 @@ class MapPreview:
         if view is not None:
             fault = _check_map(params, state, view, chain, obs.time)
         if view is not None and speed >= params.min_speed:
-            centre = np.full(n, speed * params.lead)
-            mine, noise = _feed(params, state["constants"], view, speed, centre)
+            centre = speed * params.lead
             # the registration: the ground may lie σ_x = odometry_std·travel off; the feed's spread over ±σ_x
-            at = np.argmin(np.abs(view.offsets - speed * params.lead))
+            at = np.argmin(np.abs(view.offsets - centre))
             sigma_x = state["odometry_std"] * np.nan_to_num(view.travel[:, at], nan=1e3, posinf=1e3)
-            ahead, _ = _feed(params, state["constants"], view, speed, centre + sigma_x)
-            behind, _ = _feed(params, state["constants"], view, speed, centre - sigma_x)
-            spread = 0.5 * np.abs(ahead - behind)
+            feeds, noises = _feed(
+                params, state["constants"], view, speed, centre + np.stack([np.zeros(n), sigma_x, -sigma_x])
+            )
+            mine, noise = feeds[0], noises[0]
+            spread = 0.5 * np.abs(feeds[1] - feeds[2])
             # the cells' noise must be small outright; the timing's may grow with the feed (a kink's is large)
             timing = params.max_force_std + params.relative_std * np.abs(mine)
             ok = (noise <= params.max_force_std) & (spread <= timing) & (diag["contact"] > 0.5) & (fault == 0)
