@@ -660,7 +660,7 @@ def plant_facts(r: Resolved, plant=None) -> api.PlantFacts:
     ps, cp = r.scenario.plant, r.params
     six = ps.kind != "leg"
     inertia = getattr(plant, "body_inertia", None) or ((ps.inertia_roll, ps.inertia_pitch) if six else None)
-    x, y = leg_positions(ps.spacing) if six else (np.zeros(1), np.array([track_y("RM", ps.spacing)]))
+    x, y = leg_layout(ps)
     sensor = r.scenario.sensors.preview
     return api.PlantFacts(
         leg_names=LEGS if six else ("RM",),
@@ -696,11 +696,16 @@ def hip_height(sc: Scenario) -> float:
     return ps.leg_length + ps.wheel_radius
 
 
+def leg_layout(ps: PlantSpec) -> tuple[np.ndarray, np.ndarray]:
+    """The legs' (x, y) [m] in the body frame: the hexagon's six, or the single leg at RM's track."""
+    if ps.kind == "leg":
+        return np.zeros(1), np.array([track_y("RM", ps.spacing)])
+    return leg_positions(ps.spacing)
+
+
 def scan_geometry(sc: Scenario) -> ScanGeometry:
     """The forward sensor's beams (`ScanGeometry`), one column per distinct leg track."""
-    ps = sc.plant
-    ys = leg_positions(ps.spacing)[1] if ps.kind != "leg" else np.array([track_y("RM", ps.spacing)])
-    return ScanGeometry.of(sc.sensors.preview, np.unique(ys), hip_height(sc))
+    return ScanGeometry.of(sc.sensors.preview, np.unique(leg_layout(sc.plant)[1]), hip_height(sc))
 
 
 def mount_preview_sensor(r: Resolved, plant) -> None:
