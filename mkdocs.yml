@@ -40,6 +40,7 @@ nav:
       - Reliability: faults.md
       - Body monitor: redundancy.md
       - Terrain preview: preview.md
+      - MuJoCo bound: bound.md
       - Leaderboard: leaderboard.md
       - Reports and the CLI: report.md
       - Benchmarks: benchmarks.md

@@ -55,12 +55,12 @@ def test_the_goals_name_each_miss_with_its_figures():
     good = {"single slope 1 m/s": _terrain("single-slope", recommended=_cell(), ic=_cell(50, 200, 300)),
             "single slope 2 m/s": _terrain("single-slope", recommended=_cell(), ic=_cell(50, 200, 300)),
             "muddy road": _terrain("muddy-road", recommended=_cell(), ic=_cell(50))}
-    table = lb._table(good, ("ic", "recommended"))
+    table = lb._table(good, ("ic", "recommended"), "oracle")
     res = lb.goals(good, table, "recommended")
     assert all(g.met for g in (res.beats_ic, res.attitude, res.quiet, res.paper)) and res.oracle.met is None
     bad = {**good, "muddy road": _terrain("muddy-road", recommended=_cell(60, peak=1.6, trips=3), ic=_cell(50))}
     bad["single slope 2 m/s"] = _terrain("single-slope", recommended=_cell(up=95.0), ic=_cell(50, 200, 300))
-    res = lb.goals(bad, lb._table(bad, ("ic", "recommended")), "recommended")
+    res = lb.goals(bad, lb._table(bad, ("ic", "recommended"), "oracle"), "recommended")
     assert res.beats_ic.misses == ["muddy road: summary.dev_f_mean_N 60.0 N ≥ IC's 50.0 N"]
     assert res.attitude.misses == ["muddy road: peak 1.60° > IC's 1.00° + 0.5°"]
     assert res.quiet.misses == ["muddy road: 3 guard trips (IC: 0)"]
@@ -73,7 +73,7 @@ def test_a_preset_with_a_run_above_5_degrees_is_marked_unsafe_and_never_best():
     from vtfic.report.leaderboard import markdown
     terrains = {"single slope 1 m/s": _terrain("single-slope", ic=_cell(50), vtfic=_cell(20), fcac=_cell(5)),
                 "iso road D": _terrain("iso-road", ic=_cell(50), vtfic=_cell(20), fcac=_cell(5, peak=6.2))}
-    table = lb._table(terrains, ("ic", "vtfic", "fcac"))
+    table = lb._table(terrains, ("ic", "vtfic", "fcac"), "oracle")
     assert table["fcac"].score < table["vtfic"].score < table["ic"].score
     assert table["fcac"].unsafe_runs == ["iso road D 6.2°"] and table["vtfic"].unsafe_runs == []
     assert lb.ranking(table) == ["vtfic", "ic", "fcac"]

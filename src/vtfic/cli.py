@@ -1002,6 +1002,64 @@ def tune(spec: Path, out: Path, trials: int | None, workers: int, ray_address: s
 
 
 @main.command()
+@click.argument("scenario", required=False)
+@click.option("--out", type=click.Path(path_type=Path), required=True, help="result directory (resumable)")
+@click.option("--set", "sets", multiple=True, metavar="KEY=VALUE", help="override a scenario key, as vtfic run's")
+@click.option(
+    "--option",
+    "options",
+    multiple=True,
+    metavar="KEY=VALUE",
+    help="an optimiser setting (docs/bound.md: samples, iterations, horizon_ms, knot_ms, replan_ms, sigma, "
+    "shrink, seed, warm_start), e.g. samples=96",
+)
+@click.option("--standard", is_flag=True, help="the bounds the leaderboard uses, instead of SCENARIO")
+@click.option("--threads", type=int, default=None, help="MuJoCo rollout threads (default: every core)")
+@click.option("--quiet", is_flag=True, help="no progress bar")
+def bound(
+    scenario: str | None,
+    out: Path,
+    sets: tuple[str, ...],
+    options: tuple[str, ...],
+    standard: bool,
+    threads: int | None,
+    quiet: bool,
+) -> None:
+    """The MuJoCo bound: the best foot-force deviation a clairvoyant optimiser finds on SCENARIO (docs/bound.md)."""
+    from . import bound as bounds
+    from .sim.scenario import load_scenario, parse_set
+    from .validation import merge, validated
+
+    if standard == (scenario is not None):
+        raise ConfigError("vtfic bound: name a SCENARIO or give --standard (not both)")
+    if standard and sets:
+        raise ConfigError("vtfic bound --standard: its scenarios are fixed; --set goes with a SCENARIO")
+    changes: dict = {}
+    for o in options:
+        changes = merge(changes, parse_set(o))
+    settings = validated(bounds.BoundSettings, changes, "bound")
+    with _Bar("%", quiet) as bar:
+        if standard:
+            table = bounds.standard(out, settings, threads, lambda label, done: bar.show(int(done * 100), 100))
+        else:
+            sc = load_scenario(cast(str, scenario), sets)  # given: checked above
+            table = {sc.name: bounds.optimise(sc, settings, out, threads, lambda done: bar.show(int(done * 100), 100))}
+    for label, res in table.items():
+        b, w = res["bound"], res["warm_start"]
+        rm = ", ".join(
+            f"{ph} {b['dev_f_RM_N'][ph]:.1f} N ({w['dev_f_RM_N'][ph]:.1f})"
+            for ph in b["dev_f_RM_N"]
+            if b["dev_f_RM_N"][ph] is not None  # a phase the run does not reach
+        )
+        click.echo(
+            f"bound {label} at {res['speed']:g} m/s: dev_f mean {b['dev_f_mean_N']:.1f} N "
+            f"({res['settings']['warm_start']}: {w['dev_f_mean_N']:.1f}); RM {rm}; "
+            f"replay match {res['replay_match']:.1e}; {res['wall_s']:.0f} s"
+        )
+    click.echo(f"results: {out}")
+
+
+@main.command()
 @click.argument("spec", type=click.Path(path_type=Path))
 @click.option("--out", type=click.Path(path_type=Path), required=True, help="sweep directory (resumable)")
 @click.option("--workers", type=int, default=None, help="processes (local) or CPUs (--ray auto); default: every core")

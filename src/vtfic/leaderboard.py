@@ -10,8 +10,9 @@ deviation over the whole run; lower is better, IC scores 1.  The 1 N keeps a qui
 road where both are near 0 N) from deciding the rank.  The paper's reported VTFIC is a fixed row with
 the numbers it printed (RM's phases on the single slope at 1 and 2 m/s, Table 2; the multi-slope mean
 force deviation, Table 4); it has no score, since it printed nothing else.  The **gap to oracle** is
-the same geometric mean against the ``oracle`` preset instead of IC (the reduced plant only: there the
-oracle's terrain is exact).
+the same geometric mean against each plant's bound instead of IC: on the reduced plant the ``oracle``
+preset (its terrain is exact), on MuJoCo the stored MuJoCo bound (`vtfic.bound`, a clairvoyant
+optimiser's best found, on the terrains it was run on: `vtfic.bound.STANDARD`).
 """
 
 from __future__ import annotations
@@ -25,9 +26,19 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from . import bound as bounds
 from . import reference as paper
 from . import sweep
-from .analysis.tables.leaderboard import Goal, Goals, Leaderboard, PaperRow, PlantBoard, PresetRow, Terrain
+from .analysis.tables.leaderboard import (
+    BoundRow,
+    Goal,
+    Goals,
+    Leaderboard,
+    PaperRow,
+    PlantBoard,
+    PresetRow,
+    Terrain,
+)
 from .io import write_atomic, write_json
 from .report.leaderboard import markdown
 from .sim.scenario import scenario
@@ -37,6 +48,8 @@ PRESETS = ("ic", "ic-adaptive", "skyhook", "lqr-preview", "fcac", "vtfic", "vtfi
 #: the bound holds only where the foot is a point: on MuJoCo the ff form does not model the leg's response
 #: (docs/controller.md, "The bound `oracle`")
 BOUND_PLANTS = ("hexapod",)
+#: the MuJoCo bound's figures in a terrain's presets, beside the presets' own (`mujoco_bound`)
+MUJOCO_BOUND = "mujoco-bound"
 SUMMARY = (
     "dev_f_mean_N",
     "dev_f_front_N",
@@ -201,7 +214,8 @@ def run(
                 }
             if progress:
                 progress(f"leaderboard {plant}: {fam['id']} done")
-        table = _table(terrains, here)
+        bound = oracle_bound(terrains) if plant in BOUND_PLANTS else mujoco_bound(terrains)
+        table = _table(terrains, here, bound.reference)
         order = ranking(table)
         safe = [p for p in order if not table[p].unsafe_runs and table[p].score is not None]
         boards[plant] = PlantBoard(
@@ -210,6 +224,7 @@ def run(
             ranking=order,
             best=next((p for p in safe if p != "oracle"), None),
             goals=goals(terrains, table, GOAL_PRESET) if GOAL_PRESET in here else None,
+            bound=bound,
         )
     res = Leaderboard(
         fast=fast,
@@ -234,8 +249,45 @@ def _cell(terrain: Terrain | None, preset: str, path: str) -> float | None:
     return None if terrain is None else terrain.metric(preset, path)
 
 
-def _table(terrains: dict[str, Terrain], presets: tuple[str, ...]) -> dict[str, PresetRow]:
-    """Per preset: the score and the columns aggregated over the (non-robustness) terrains."""
+def oracle_bound(terrains: dict[str, Terrain]) -> BoundRow:
+    """The reduced plant's bound: the ``oracle`` preset, on every terrain it ran on."""
+    slope1, slope2 = terrains.get("single slope 1 m/s"), terrains.get("single slope 2 m/s")
+    return BoundRow(
+        reference="oracle",
+        source="the oracle preset (the exact terrain ahead; docs/controller.md)",
+        terrains=[n for n, t in terrains.items() if not t.robustness and "oracle" in t.presets],
+        stale=[],
+        RM_1mps=[_cell(slope1, "oracle", f"dev_f.RM.{ph}") for ph in paper.PHASES],
+        RM_2mps=[_cell(slope2, "oracle", f"dev_f.RM.{ph}") for ph in paper.PHASES],
+    )
+
+
+def mujoco_bound(terrains: dict[str, Terrain]) -> BoundRow:
+    """MuJoCo's bound: the stored bounds (`vtfic.bound`) of these terrains whose scenario is
+    unchanged, put into each terrain's presets as `MUJOCO_BOUND`."""
+    fresh, stale = bounds.current(set(terrains))
+    for label, res in fresh.items():
+        b = res["bound"]
+        terrains[label].presets[MUJOCO_BOUND] = {
+            "summary.dev_f_mean_N": b["dev_f_mean_N"],
+            "summary.peak_attitude_deg": b["peak_attitude_deg"],
+            **{f"dev_f.RM.{ph}": v for ph, v in b["dev_f_RM_N"].items()},
+            "status": "bound",
+        }
+    slope1, slope2 = terrains.get("single slope 1 m/s"), terrains.get("single slope 2 m/s")
+    return BoundRow(
+        reference=MUJOCO_BOUND,
+        source="the MuJoCo bound (vtfic bound --standard: a clairvoyant optimiser's best found; docs/bound.md)",
+        terrains=sorted(fresh),
+        stale=sorted(stale),
+        RM_1mps=[_cell(slope1, MUJOCO_BOUND, f"dev_f.RM.{ph}") for ph in paper.PHASES],
+        RM_2mps=[_cell(slope2, MUJOCO_BOUND, f"dev_f.RM.{ph}") for ph in paper.PHASES],
+    )
+
+
+def _table(terrains: dict[str, Terrain], presets: tuple[str, ...], bound: str) -> dict[str, PresetRow]:
+    """Per preset: the score and the columns aggregated over the (non-robustness) terrains, and the gap to the
+    plant's ``bound`` (a key of the terrains' presets)."""
     main = {n: t for n, t in terrains.items() if not t.robustness}
     robust = {n: t for n, t in terrains.items() if t.robustness}
     table = {}
@@ -245,7 +297,7 @@ def _table(terrains: dict[str, Terrain], presets: tuple[str, ...]) -> dict[str, 
             return [v for t in pool.values() if (v := t.metric(p, path)) is not None]
 
         ratios = _ratios(main, p, "ic")
-        gap = _ratios(main, p, "oracle")
+        gap = _ratios(main, p, bound)
         slope1, slope2 = main.get("single slope 1 m/s"), main.get("single slope 2 m/s")
         table[p] = PresetRow(
             score=float(math.exp(np.mean(np.log(ratios)))) if ratios else None,
@@ -265,7 +317,7 @@ def _table(terrains: dict[str, Terrain], presets: tuple[str, ...]) -> dict[str, 
             power_abs_J=_mean(values("summary.power_abs_J")),
             guard_trips=int(np.sum(values("guard_trips"))),
             robust_dev_f_mean_N=_mean(values("summary.dev_f_mean_N", robust)),
-            oracle_gap=float(math.exp(np.mean(np.log(gap)))) if gap else None,
+            oracle_gap=float(math.exp(np.mean(np.log(gap)))) if gap and p != bound else None,
             unsafe_runs=unsafe_runs(terrains, p),
         )
     return table
@@ -307,7 +359,7 @@ def ranking(table: dict[str, PresetRow]) -> list[str]:
 
 GOAL_PRESET = "recommended"
 ATTITUDE_MARGIN_DEG = 0.5  # [deg] how far the goal lets its peak attitude exceed IC's
-ORACLE_GAP_GOAL = 1.5
+BOUND_GAP_GOAL = 1.5
 
 
 GOAL_TEXT = {
@@ -315,7 +367,7 @@ GOAL_TEXT = {
     "attitude": f"peak attitude within {ATTITUDE_MARGIN_DEG:g}° of IC's",
     "quiet": "no guard trips, no mode changes",
     "paper": "below the paper's printed VTFIC (Table 2 at 1 and 2 m/s, Table 4)",
-    "oracle": f"within {ORACLE_GAP_GOAL:g}× of the oracle's dev_f",
+    "oracle": f"within {BOUND_GAP_GOAL:g}× of the plant's bound's dev_f (oracle; on MuJoCo the MuJoCo bound)",
 }
 
 
@@ -330,8 +382,8 @@ def goals(terrains: dict[str, Terrain], table: dict[str, PresetRow], preset: str
     * ``quiet``: no guard trips and no mode changes on them (all fault-free);
     * ``paper``: below the paper's printed VTFIC in every phase of Table 2 at 1 and 2 m/s, and below
       Table 4's mean force deviation on the multi-slope course;
-    * ``oracle``: the gap to ``oracle`` (the score's geometric mean of dev_f ratios) at most
-      ORACLE_GAP_GOAL, where the oracle ran."""
+    * ``oracle``: the gap to the plant's bound (the score's geometric mean of dev_f ratios, over the terrains
+      where the bound ran) at most BOUND_GAP_GOAL."""
 
     def goal(key: str) -> Goal:
         return Goal(goal=GOAL_TEXT[key], met=True, misses=[])
@@ -376,9 +428,9 @@ def goals(terrains: dict[str, Terrain], table: dict[str, PresetRow], preset: str
     if multi is not None and not multi < paper.TABLE4["vtfic"]["dev_f_N"]:
         miss(out.paper, f"multi-slope mean dev_f {multi:.1f} N ≥ the paper's {paper.TABLE4['vtfic']['dev_f_N']:g} N")
     if row.oracle_gap is None:
-        out.oracle.met, out.oracle.misses = None, ["no oracle on this plant"]
-    elif row.oracle_gap > ORACLE_GAP_GOAL:
-        miss(out.oracle, f"gap to oracle {row.oracle_gap:.2f} > {ORACLE_GAP_GOAL:g}")
+        out.oracle.met, out.oracle.misses = None, ["no bound on this plant's terrains"]
+    elif row.oracle_gap > BOUND_GAP_GOAL:
+        miss(out.oracle, f"gap to the bound {row.oracle_gap:.2f} > {BOUND_GAP_GOAL:g}")
     return out
 
 

@@ -10,5 +10,6 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import mujoco  # noqa: E402
+from mujoco import rollout  # noqa: E402  # the bound's rollouts on every core (vtfic.mujoco.bound)
 
-__all__ = ["mujoco"]
+__all__ = ["mujoco", "rollout"]

@@ -56,6 +56,24 @@ def warning_names(count: int) -> list[str]:
     return sorted(members, key=lambda k: int(members[k]))[:count]
 
 
+def advance_reference(
+    foot: np.ndarray, rate: np.ndarray, period: float, foot_range: tuple[float, float]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One ``period`` [s] of the foot references [m] at ``rate`` [m/s], both ``(..., 6)``, within ``foot_range``
+    [m]: (new reference, its rate, zero where it met an end, and where it did (bool)).  The plant's step and the
+    MuJoCo bound's rollouts (`vtfic.mujoco.bound`) share it."""
+    ref = foot + rate * period
+    lo, hi = foot_range
+    hit = (ref < lo) | (ref > hi)
+    return np.clip(ref, lo, hi), np.where(hit, 0.0, rate), hit
+
+
+def pd_setpoints(lengths: np.ndarray, rates: np.ndarray, servo) -> np.ndarray:
+    """The ``pd`` servos' position set-points [m] for reference lengths [m] and rates [m/s]: the rate enters as
+    a lead of kv/kp on the position (MuJoCo's position actuator has no velocity input; `ServoParams`)."""
+    return lengths + (servo.kv / servo.kp) * rates
+
+
 class MujocoPlant(PlantBase):
     """The six-leg robot on MuJoCo (module docstring), moving at ``speed`` [m/s] from ``x_start`` over ``terrain``
     built up to ``x_end`` [m]: total ``mass`` [kg], hexagon ``spacing`` [m], ``wheel_radius`` [m], soft ground
@@ -398,14 +416,33 @@ class MujocoPlant(PlantBase):
         """Cylinder set-points from the foot reference: level plate → IK lengths; the rates are the
         change of those lengths over the period (exact for the piecewise-linear reference)."""
         d, lay, p = self.data, self.layout, self.params.servo
-        depth = -(self.ref_foot + self.r + self.fork)
-        ell_ref = self.kin.level_lengths(depth)
+        ell_ref = self.strut_lengths(self.ref_foot)
         rate_ref = np.zeros_like(ell_ref) if period == 0 else (ell_ref - self._ell_ref) / period
         self._ell_ref = ell_ref
         if self.adrc is None:
-            d.ctrl[lay.strut_actuators] = (ell_ref + (p.kv / p.kp) * rate_ref).ravel()
+            d.ctrl[lay.strut_actuators] = pd_setpoints(ell_ref, rate_ref, p).reshape(-1)
         else:
             d.ctrl[lay.strut_actuators] = self.adrc.update(self._lengths().ravel(), ell_ref.ravel(), rate_ref.ravel())
+
+    def lag(self, period: float) -> float:
+        """The foot reference's first-order lag over one ``period`` [s]: the fraction of the step from its last rate
+        to the new command it takes (1 without a lag)."""
+        if self.bandwidth is None:
+            return 1.0
+        if period != self._lag_period:
+            self._lag_period, self._lag = period, 1.0 - math.exp(-2 * math.pi * self.bandwidth * period)
+        return self._lag
+
+    @property
+    def servo_lengths(self) -> np.ndarray:
+        """The struts' reference lengths [m] (6, 6) of the last period, from which the next period's set-point rates
+        are taken."""
+        return cast(np.ndarray, self._ell_ref)
+
+    def strut_lengths(self, foot: np.ndarray) -> np.ndarray:
+        """The six struts' lengths [m], ``(..., 6, 6)``, that put each level plate where its foot is at ``foot`` [m]
+        in the leg frame, ``(..., 6)``."""
+        return self.kin.level_lengths(-(np.asarray(foot) + self.r + self.fork))
 
     def _apply_faults(self) -> None:
         f, lay, m = self.faults, self.layout, self.model
@@ -430,19 +467,11 @@ class MujocoPlant(PlantBase):
         if faulty:
             v = np.where(flt.stuck, 0.0, np.clip(v, -flt.velocity_limit, flt.velocity_limit))
         if self.bandwidth is not None:  # the leg's velocity follows the command through a first-order lag
-            if period != self._lag_period:
-                self._lag_period, self._lag = period, 1.0 - math.exp(-2 * math.pi * self.bandwidth * period)
-            v = self.ref_rate + self._lag * (v - self.ref_rate)
+            v = self.ref_rate + self.lag(period) * (v - self.ref_rate)
             if faulty:
                 v = np.where(flt.stuck, 0.0, v)
-        self.ref_rate = v
-        ref = self.ref_foot + v * period
-        lo, hi = self.foot_range
-        hit = (ref < lo) | (ref > hi)
-        if hit.any():
-            self.stroke_hits += int(hit.sum())
-            ref, self.ref_rate = np.clip(ref, lo, hi), np.where(hit, 0.0, v)
-        self.ref_foot = ref
+        self.ref_foot, self.ref_rate, hit = advance_reference(self.ref_foot, v, period, self.foot_range)
+        self.stroke_hits += int(np.count_nonzero(hit))
         self._servo(period)
         if command.stop:
             self.speed_ref = max(0.0, self.speed_ref - STOP_DECELERATION * period)

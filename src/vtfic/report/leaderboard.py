@@ -34,7 +34,7 @@ def markdown(res: Leaderboard, heading: str = "#") -> str:
             f"{heading}# {plant} ({len(data.terrains)} terrains)",
             "",
             "| rank | preset | score | dev_f | front / hind | RM 1 m/s | RM 2 m/s | dev roll / pitch | peak att. "
-            "| heave | lift-off | stroke max [m] | effort | guard trips | robustness dev_f | gap to oracle |",
+            "| heave | lift-off | stroke max [m] | effort | guard trips | robustness dev_f | gap to bound |",
             "|" + "---|" * 16,
         ]
         # the order is the leaderboard's (vtfic.leaderboard.ranking)
@@ -59,7 +59,22 @@ def markdown(res: Leaderboard, heading: str = "#") -> str:
             f"{' / '.join(f'{v:g}' for v in pr.RM_1mps)} | {' / '.join(f'{v:g}' for v in pr.RM_2mps)} "
             "| — | — | — | — | — | — | — | — | — |"
         )
+        b = data.bound
+        if b is not None and b.reference not in data.table and b.terrains:
+            lines.append(
+                f"| — | bound (best found) | — | — | — | {' / '.join(_f(v, '.0f') for v in b.RM_1mps)} | "
+                f"{' / '.join(_f(v, '.0f') for v in b.RM_2mps)} | — | — | — | — | — | — | — | — | — |"
+            )
         lines.append("")
+        if b is not None:
+            where = ", ".join(b.terrains) if b.terrains else "no terrain of this leaderboard"
+            lines += [f"The bound on {plant}: {b.source}; it ran on {where}, the gap's terrains."]
+            if b.stale:
+                lines.append(
+                    f"Stale, left out (their scenario changed since the bound was found; rerun `vtfic bound "
+                    f"--standard`): {', '.join(b.stale)}."
+                )
+            lines.append("")
         if data.best is not None:
             lines += [
                 f"Best on {plant}: **{label(data.best)}**, the best score among the deployable presets with "

@@ -75,8 +75,10 @@ class PresetRow(Table):
     guard_trips: int
     #: the six legs' mean dev_f on the robustness terrains, averaged [N]
     robust_dev_f_mean_N: float | None
-    #: the same geometric mean as the score, against the ``oracle`` preset instead of IC [-]; None without
-    #: an oracle
+    #: the same geometric mean as the score, against the plant's bound instead of IC, over the terrains where
+    #: the bound ran (`BoundRow`): the ``oracle`` preset on the reduced plant, the stored MuJoCo bound on MuJoCo
+    #: (the key keeps the name it had when the oracle was the only bound) [-]; None without a bound (and for
+    #: the bound itself)
     oracle_gap: float | None
     #: the terrains (the robustness family's too) where the peak attitude exceeded the unsafe bound, each as
     #: "terrain peak°"
@@ -105,12 +107,29 @@ class Goals(Table):
     quiet: Goal
     #: below the paper's printed VTFIC
     paper: Goal
-    #: within the goal's factor of the oracle's dev_f
+    #: within the goal's factor of the plant's bound's dev_f (the key named when the oracle was the only bound)
     oracle: Goal
 
     def in_order(self) -> tuple[Goal, ...]:
         """The goals in the order the leaderboard lists them."""
         return (self.beats_ic, self.attitude, self.quiet, self.paper, self.oracle)
+
+
+class BoundRow(Table):
+    """A plant's bound: what the gap to the bound is measured against."""
+
+    #: its key in the terrains' presets: ``oracle`` (the reduced plant) or ``mujoco-bound``
+    reference: str
+    #: what it is, in words
+    source: str
+    #: the (non-robustness) terrains where it ran, the gap's terrains
+    terrains: list[str]
+    #: terrains whose stored bound was found on a scenario since changed (left out; rerun it)
+    stale: list[str]
+    #: RM's dev_f per phase on the single slope at 1 m/s [N]; None where the bound did not run
+    RM_1mps: list[float | None]
+    #: RM's dev_f per phase on the single slope at 2 m/s [N]
+    RM_2mps: list[float | None]
 
 
 class PlantBoard(Table):
@@ -126,6 +145,8 @@ class PlantBoard(Table):
     best: str | None
     #: the ``recommended`` preset's goals; None (no ``goals`` key written) where it did not run
     goals: Goals | None = Field(default=None, exclude_if=lambda v: v is None)
+    #: the plant's bound (`BoundRow`); None in a leaderboard written before the bounds
+    bound: BoundRow | None = Field(default=None, exclude_if=lambda v: v is None)
 
 
 class PaperRow(Table):

@@ -1,0 +1,184 @@
+"""The MuJoCo bound's rollouts: the commands' way to MuJoCo's controls, candidates rolled out on every core, and one
+window's search (the method and its checks: `vtfic.bound`, docs/bound.md)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..interfaces import Command
+from .engine import mujoco, rollout
+from .plant import MujocoPlant, advance_reference, pd_setpoints
+
+
+@dataclass
+class Chain:
+    """The commands' way to MuJoCo's controls from the plant's state now: the guard's limits, the lag, the depth
+    range and the servos' set-points (`MujocoPlant.step`), vectorised over candidates."""
+
+    plant: MujocoPlant
+    velocity_limit: float  # [m/s] the guard's |Ẋ^c| limit
+    step_limit: float  # [m/s] the guard's |ΔẊ^c| per period (acceleration limit × T)
+    period: float  # [s]
+
+    def project(self, u: np.ndarray, previous: np.ndarray) -> np.ndarray:
+        """``u`` (..., periods, 6) [m/s] within the guard's velocity and acceleration limits, period by period
+        from the command ``previous`` (6,) before it: the guard leaves the result unchanged."""
+        out = np.empty_like(u)
+        prev = np.broadcast_to(previous, u[..., 0, :].shape)
+        for k in range(u.shape[-2]):
+            v = np.clip(u[..., k, :], -self.velocity_limit, self.velocity_limit)
+            prev = out[..., k, :] = np.clip(v, prev - self.step_limit, prev + self.step_limit)
+        return out
+
+    def controls(self, u: np.ndarray) -> np.ndarray:
+        """MuJoCo's ``ctrl`` (candidates, periods, nu) for the commands ``u`` (candidates, periods, 6) [m/s]
+        applied from the plant's state now, exactly as ``plant.step`` would set it (the ``pd`` servos)."""
+        p, lay = self.plant, self.plant.layout
+        n, periods = u.shape[:2]
+        ctrl = np.broadcast_to(p.data.ctrl, (n, periods, p.model.nu)).copy()
+        foot = np.broadcast_to(p.ref_foot, (n, 6)).copy()
+        rate = np.broadcast_to(p.ref_rate, (n, 6)).copy()
+        lengths = np.broadcast_to(p.servo_lengths, (n, 6, 6))
+        lag = p.lag(self.period)
+        for k in range(periods):
+            v = rate + lag * (np.clip(u[:, k], -p.velocity_limit, p.velocity_limit) - rate)
+            foot, rate, _ = advance_reference(foot, v, self.period, p.foot_range)
+            new = p.strut_lengths(foot)
+            ctrl[:, k, lay.strut_actuators] = pd_setpoints(new, (new - lengths) / self.period, p.params.servo).reshape(
+                n, 36
+            )
+            lengths = new
+        ctrl[:, :, lay.wheel_actuators] = p.speed_ref / p.r
+        return ctrl
+
+
+def contact_forces(plant: MujocoPlant, sensordata: np.ndarray) -> np.ndarray:
+    """The legs' measured foot forces F^e [N], (..., 6), from MuJoCo sensor rows (..., nsensordata): each wheel's
+    contact force along the body's z axis (the IMU quaternion's third column), as `MujocoPlant` measures it."""
+    lay = plant.layout
+    w, x, y, z = (sensordata[..., lay.quat_adr + i] for i in range(4))
+    axis = np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], axis=-1)
+    force = sensordata[..., lay.force_adr[:, None] + np.arange(3)]  # (..., 6, 3) the ground's push
+    return np.einsum("...lc,...c->...l", force, axis)
+
+
+def attitude_deg(plant: MujocoPlant, sensordata: np.ndarray) -> np.ndarray:
+    """The body's (pitch, roll) [deg], (..., 2), from MuJoCo sensor rows (..., nsensordata): asin of the IMU
+    rotation's third row, as `MujocoPlant` measures them."""
+    lay = plant.layout
+    w, x, y, z = (sensordata[..., lay.quat_adr + i] for i in range(4))
+    third_row = np.stack([2 * (x * z - w * y), 2 * (y * z + w * x)], axis=-1)
+    return np.degrees(np.arcsin(np.clip(third_row, -1.0, 1.0)))
+
+
+class Rollouts:
+    """Candidates rolled out from the plant's state now with ``mujoco.rollout`` on ``threads`` threads; each
+    candidate's cost Σ (F^e − F^d)² [N²] over its periods."""
+
+    def __init__(self, plant: MujocoPlant, target_force: float, threads: int):
+        self.plant, self.target = plant, target_force
+        self.datas = [mujoco.MjData(plant.model) for _ in range(threads)]
+        self.spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        self.state = np.empty(mujoco.mj_stateSize(plant.model, self.spec))
+
+    def costs(self, ctrl: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """For each candidate's controls ``ctrl`` (candidates, periods, nu), one plant step a period: its
+        Σ (F^e − F^d)² [N²] per leg (candidates, 6), its Σ (pitch² + roll²) [deg²] and its peak |pitch|, |roll|
+        [deg] (candidates,)."""
+        p = self.plant
+        mujoco.mj_getState(p.model, p.data, self.state, self.spec)
+        _, sensordata = rollout.rollout(
+            p.model,
+            self.datas,
+            self.state[None],
+            ctrl,
+            initial_warmstart=p.data.qacc_warmstart[None],
+            persistent_pool=True,
+        )
+        att = attitude_deg(p, sensordata)
+        forces = np.sum((contact_forces(p, sensordata) - self.target) ** 2, axis=1)
+        return forces, np.sum(att * att, axis=(1, 2)), np.max(np.abs(att), axis=(1, 2))
+
+
+def perturbations(rng: np.random.Generator, samples: int, periods: int, knot: int, sigma: float) -> np.ndarray:
+    """(samples, periods, 6) [m/s]: independent N(0, sigma²) values at knots every ``knot`` periods (the first at
+    period 0, the last at or after the end), linear between them; sample 0 is zero (the incumbent)."""
+    knots = np.arange(0, periods + knot, knot)
+    values = rng.normal(0.0, sigma, (samples, knots.size, 6))
+    values[0] = 0.0
+    k = np.arange(periods)
+    i = np.minimum(k // knot, knots.size - 2)
+    frac = ((k - knots[i]) / knot)[None, :, None]
+    return values[:, i] * (1 - frac) + values[:, i + 1] * frac
+
+
+@dataclass
+class Search:
+    """One pass's receding-horizon search (`vtfic.bound`) on ``plant``, through ``chain`` and ``rollouts``: each
+    window ``iterations`` rounds of ``samples`` candidates, perturbed by N(0, ``sigma``²) [m/s] at knots every
+    ``knot`` periods over ``horizon`` periods, ``sigma`` times ``shrink`` from one round to the next, drawn from
+    the stream ``seed`` and the window's first period.  A period's cost: the legs' weighted squared force
+    errors [N²] and ``attitude_weight`` [N²/deg²] × (pitch² + roll²) [deg²]; a candidate whose |pitch| or |roll|
+    exceeds ``attitude_limit`` [deg] is taken only where every one does."""
+
+    plant: MujocoPlant
+    chain: Chain
+    rollouts: Rollouts
+    target_force: float  # [N]
+    horizon: int  # [periods]
+    knot: int  # [periods]
+    samples: int
+    iterations: int
+    sigma: float  # [m/s]
+    shrink: float
+    seed: int
+    attitude_weight: float  # [N²/deg²]
+    attitude_limit: float  # [deg]
+
+    def _total(self, costs: tuple[np.ndarray, np.ndarray, np.ndarray], weights: np.ndarray) -> np.ndarray:
+        forces, attitude, peak = costs
+        return forces @ weights + self.attitude_weight * attitude + np.where(peak > self.attitude_limit, 1e30, 0.0)
+
+    def window(self, u: np.ndarray, t0: int, steps: int, weights: np.ndarray) -> np.ndarray:
+        """The best plan found for the periods from ``t0`` (at most the horizon, within ``steps``), from the
+        incumbent ``u[t0:]``, with the plant at period ``t0``."""
+        h = min(self.horizon, steps - t0)
+        previous = u[t0 - 1] if t0 else np.zeros(6)
+        plan = self.chain.project(u[t0 : t0 + h][None], previous)[0]
+        best = float(self._total(self.rollouts.costs(self.chain.controls(plan[None])), weights)[0])
+        rng = np.random.default_rng((self.seed, t0))
+        sigma = self.sigma
+        for _ in range(self.iterations):
+            cands = self.chain.project(plan[None] + perturbations(rng, self.samples, h, self.knot, sigma), previous)
+            found = self.rollouts.costs(self.chain.controls(cands))
+            # the legs interact only through the body, weakly: each leg's best perturbation, from whichever
+            # candidate it came, makes one more candidate (so a round searches each leg's space, not only the
+            # product space's few samples)
+            mixed = self.chain.project(cands[np.argmin(found[0], axis=0), :, np.arange(6)].T[None], previous)
+            cands = np.concatenate([cands, mixed])
+            costs = np.concatenate(
+                [self._total(found, weights), self._total(self.rollouts.costs(self.chain.controls(mixed)), weights)]
+            )
+            i = int(np.argmin(costs))
+            if costs[i] < best:
+                plan, best = cands[i], float(costs[i])
+            sigma *= self.shrink
+        return plan
+
+    def commit(self, u: np.ndarray, start: int, stop: int, weights: np.ndarray) -> float:
+        """Step the plant through ``u[start:stop]``; the periods' weighted cost."""
+        cost = 0.0
+        for k in range(start, stop):
+            m = self.plant.step(command(u[k]), self.chain.period)
+            attitude = np.degrees(np.array([m.pitch or 0.0, m.roll or 0.0]))
+            cost += float(((m.force - self.target_force) ** 2) @ weights) + self.attitude_weight * float(
+                attitude @ attitude
+            )
+        return cost
+
+
+def command(v: np.ndarray) -> Command:
+    """A plain velocity command (the plant reads only the velocity and the stop flag)."""
+    return Command(velocity=v, position=np.zeros(6), acceleration=np.zeros(6))
