@@ -196,10 +196,10 @@ def test_quiet_silences_an_experiments_progress_and_steps_are_counted(tmp_path):
     assert len(done) == registry.step_count(["fcac"], "hexapod") == 2
     assert "[step 1/2, " in done[0] and done[1].endswith("about 0 s left]")   # the count and the ETA
     assert "…" not in quiet.output and "report:" in quiet.output
-    # the reproduction: three six-leg experiments on two plants, five others (the leaderboard runs its plants
+    # the reproduction: four six-leg experiments on two plants, five others (the leaderboard runs its plants
     # itself), the MuJoCo backend, the figures; the redundancy experiment is beyond it
     names = [n for n in registry.EXPERIMENTS if n not in registry.BEYOND_REPRODUCTION]
-    assert registry.step_count(names, "both") == 3 * 2 + 5 + 1 + 1
+    assert registry.step_count(names, "both") == 4 * 2 + 5 + 1 + 1
     assert registry.step_count(["redundancy"], "both") == 2 + 1 + 1
 
 

@@ -70,6 +70,32 @@ def test_a_noisy_map_is_not_fed_forward(recommended):
         assert dev[phase] == pytest.approx(recommended[phase], rel=1e-9, abs=1e-9), phase
 
 
+@pytest.mark.parametrize("slip", [0.01, 0.03])
+def test_an_odometry_believed_to_drift_is_not_fed_forward(recommended, slip):
+    """max_shift: ground seen a metre ago with an odometry of 1 % drift may lie 10 mm off, most of the chain's
+    own lag at 2 m/s; such a feed costs more than it gives (1.25× recommended's dev_f at 1 %, measured without
+    the gate), so RM, whose ground was seen a metre before it, keeps its own estimate (a front leg's ground is
+    younger), and RM's figures are recommended's."""
+    drift = [f"sensors.preview.odometry_slip={slip}", f"sensors.preview.odometry_std={slip}"]
+    dev, diag = _rm([CONTROLLER, "sensors.preview.enabled=true", *CLEAN, *drift])
+    assert diag["preview_used"][:, 4].max() == 0.0
+    for phase in ("upslope", "downslope"):
+        assert dev[phase] == pytest.approx(recommended[phase], rel=0.01), phase
+
+
+def test_the_preview_experiment_s_rows_never_cost_more_than_recommended():
+    """experiments.preview.robustness (the report's table): every sensor setting costs at most recommended's
+    dev_f without the sensor (to 1 %), and the clean sensor saves a fifth of it."""
+    from vtfic.experiments.preview import robustness
+
+    rows = {r["setting"]: r for r in robustness("hexapod", 2.0, fast=True, workers=2)}
+    assert rows["recommended, no sensor"]["cost"] == 1.0
+    assert rows["clean sensor, 0.2 % slip"]["cost"] < 0.8 and rows["clean sensor, 0.2 % slip"]["preview_used_RM"] > 0.5
+    worst = max(r["cost"] for r in rows.values())
+    assert worst <= 1.01, rows
+    assert set(rows) >= {"default sensor", "noise × 3", "latency 100 ms", "drift 3 %"}
+
+
 def test_reading_the_preview_needs_the_sensor():
     with pytest.raises(ConfigError, match="sensors.preview.enabled"):
         run_scenario(load_scenario("single-slope", [CONTROLLER]))

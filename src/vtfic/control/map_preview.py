@@ -158,6 +158,15 @@ class MapPreview:
             "uncertain: a half-right kick beats a late one)",
         )
         min_speed: float = field(0.05, unit="m/s", ge=0, le=10, doc="below this v0 every leg stays reactive")
+        max_shift: float = field(
+            0.005,
+            unit="m",
+            gt=0,
+            le=1,
+            doc="a leg reads the map only where the registration's σ (the odometry's believed σ × the travel since "
+            "the ground was seen) is within this: a feed-forward misplaced by more than a fraction of the chain's "
+            "own lag (v0 × 8 ms = 16 mm at 2 m/s) costs more than it gives",
+        )
         consistency: float = field(
             0.008,
             unit="m",
@@ -239,7 +248,8 @@ class MapPreview:
             spread = 0.5 * np.abs(feeds[1] - feeds[2])
             # the cells' noise must be small outright; the timing's may grow with the feed (a kink's is large)
             timing = params.max_force_std + params.relative_std * np.abs(mine)
-            ok = (noise <= params.max_force_std) & (spread <= timing) & (diag["contact"] > 0.5) & (fault == 0)
+            ok = (noise <= params.max_force_std) & (spread <= timing) & (sigma_x <= params.max_shift)
+            ok &= (diag["contact"] > 0.5) & (fault == 0)
             offsets = np.where(ok, sign * (mine - own), 0.0)
             used = ok.astype(float)
         return state, offsets, {"preview_used": used, "own_F_dis": own, "preview_fault": fault}

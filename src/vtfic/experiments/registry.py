@@ -19,7 +19,7 @@ from ..report import reproduction as report
 from ..report.leaderboard import ratio_grids
 from ..report.sweep import heat_map
 from ..validation import ConfigError
-from . import claims, faults, hexapod, redundancy, single_leg
+from . import claims, faults, hexapod, preview, redundancy, single_leg
 from . import mujoco as mj
 
 
@@ -68,6 +68,12 @@ EXPERIMENTS: dict[str, tuple[str, str, Callable]] = {
         "(`vtfic experiment faults` runs every fault in every phase)",
         faults.faults_experiment,
     ),
+    "preview": (
+        "preview",
+        "six-leg robot: terrain preview (map-preview) against the forward sensor's noise, latency and drift, "
+        "and its faults (docs/preview.md)",
+        preview.preview_experiment,
+    ),
     "leaderboard": (
         "leaderboard",
         "every preset on the leaderboard's terrains, on the six-leg plants "
@@ -112,7 +118,7 @@ def false_mode_changes(results: Reproduction) -> dict[str, int]:
 
 
 #: six-leg experiments that also run on MuJoCo; their results key there is ``mujoco_…``
-SIX_LEG = ("single-slope", "muddy-road", "multi-slope", "redundancy")
+SIX_LEG = ("single-slope", "muddy-road", "multi-slope", "redundancy", "preview")
 PLANT_CHOICES = ("hexapod", "mujoco", "both")
 
 

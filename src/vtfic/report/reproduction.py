@@ -21,6 +21,7 @@ from .hexapod import hex_single_slope_section, muddy_section, multi_section
 from .leaderboard import markdown as leaderboard_markdown
 from .markdown import table as _table
 from .mujoco import mujoco_backend_section
+from .preview import preview_section
 
 CLAIMS_HEADING = "Claims of the paper (C1–C11)"
 
@@ -155,6 +156,9 @@ def sections(results: Reproduction, figures: dict) -> list[tuple[str, str]]:
     for key, redundancy in (("redundancy", results.redundancy), ("mujoco_redundancy", results.mujoco_redundancy)):
         if redundancy is not None:
             out.append((key, redundancy_section(redundancy)))
+    for key, prev in (("preview", results.preview), ("mujoco_preview", results.mujoco_preview)):
+        if prev is not None:
+            out.append((key, preview_section(prev)))
     if results.mujoco_backend is not None:
         out.append(("mujoco_backend", mujoco_backend_section(results.mujoco_backend)))
     for key, _, table, section in six_leg:

@@ -21,6 +21,7 @@ from .faults import Faults, Redundancy
 from .hexapod import MuddyRoad, MultiSlope, SingleSlope
 from .leaderboard import Leaderboard
 from .mujoco import MujocoBackend
+from .preview import PreviewResults
 from .single_leg import FcacComparison, LiteralFailure, SlopeTable, StabilityTable
 
 #: the layout version `Reproduction` reads and writes
@@ -32,6 +33,7 @@ MUJOCO_KEYS = {
     "hexapod_muddy_road": "mujoco_muddy_road",
     "hexapod_multi_slope": "mujoco_multi_slope",
     "redundancy": "mujoco_redundancy",
+    "preview": "mujoco_preview",
 }
 
 
@@ -72,6 +74,8 @@ class Reproduction(Table):
     leaderboard: Leaderboard | None = None
     redundancy: Redundancy | None = None
     mujoco_redundancy: Redundancy | None = None
+    preview: PreviewResults | None = None
+    mujoco_preview: PreviewResults | None = None
     mujoco_backend: MujocoBackend | None = None
     stability: StabilityTable | None = None
     claims: list[Verdict] | None = None
