@@ -38,7 +38,8 @@ def test_replay_refuses_a_bad_file_in_one_line(tmp_path):
 def test_a_rollout_gives_the_plant_s_own_forces_to_the_last_bit():
     """The bound's chain and mujoco.rollout against MujocoPlant.step from the same state: the same per-leg cost
     (to round-off), so the optimiser optimises the plant the runner runs."""
-    from vtfic.mujoco.bound import Chain, Rollouts, command
+    from vtfic.interfaces import Command
+    from vtfic.mujoco.bound import Chain, Rollouts
     from vtfic.sim.scenario import build
 
     built = build(_short())
@@ -49,9 +50,9 @@ def test_a_rollout_gives_the_plant_s_own_forces_to_the_last_bit():
     u = chain.project(u[None], np.zeros(6))[0]
     plant.reset()
     for k in range(100):
-        plant.step(command(u[k]), period)
-    forces, attitude, peak = Rollouts(plant, 600.0, 2).costs(chain.controls(u[None, 100:200]))
-    seen = [plant.step(command(u[k]), period) for k in range(100, 200)]
+        plant.step(Command.of_velocity(u[k]), period)
+    forces, attitude, peak, *_ = Rollouts(plant, 600.0, 2).costs(chain.controls(u[None, 100:200]))
+    seen = [plant.step(Command.of_velocity(u[k]), period) for k in range(100, 200)]
     theirs = np.sum((np.array([m.force for m in seen]) - 600.0) ** 2, axis=0)
     np.testing.assert_allclose(forces[0], theirs, rtol=1e-12)
     angles = np.degrees([[m.pitch, m.roll] for m in seen])
@@ -92,6 +93,7 @@ def test_the_bound_improves_on_its_warm_start_and_its_replay_reproduces_it(tmp_p
     settings = bounds.BoundSettings(samples=8, iterations=2, passes=1, horizon_ms=60)
     res = bounds.optimise(_short(), settings, tmp_path)
     assert res["guard_trips"] == 0 and res["replay_match"] < 1e-9
+    assert res["improved"] and res["bound"] == res["search"]
     assert res["bound"]["dev_f_mean_N"] < 0.97 * res["warm_start"]["dev_f_mean_N"]
     assert (tmp_path / "run" / "metrics.json").is_file()
     assert json.loads((tmp_path / "bound.json").read_text())["bound"] == res["bound"]
@@ -164,3 +166,16 @@ def test_every_standard_bound_is_a_terrain_of_the_fast_leaderboard():
             row = {k: float(v) if isinstance(v, int | float) else v for k, v in zip(keys, values)}
             labels.add(fam["label"](row))
     assert {label for label, _, _ in bounds.STANDARD} <= labels
+
+
+def test_the_command_refuses_a_bad_request_in_one_line(tmp_path):
+    from click.testing import CliRunner
+
+    from vtfic.cli import main
+
+    for args, words in ((["single-slope", "--standard"], "not both"), ([], "name a SCENARIO"),
+                        (["single-slope", "--option", "passes=0"], "bound.passes = 0"),
+                        (["--standard", "--set", "speed=2"], "--set goes with a SCENARIO")):
+        res = CliRunner().invoke(main, ["bound", "--out", str(tmp_path), *args])
+        assert res.exit_code != 0 and words in res.output and "Traceback" not in res.output, res.output
+        assert len(res.output.strip().splitlines()) == 1, res.output

@@ -83,6 +83,7 @@ def test_an_odometry_believed_to_drift_is_not_fed_forward(recommended, slip):
         assert dev[phase] == pytest.approx(recommended[phase], rel=0.01), phase
 
 
+@pytest.mark.slow
 def test_the_preview_experiment_s_rows_never_cost_more_than_recommended():
     """experiments.preview.robustness (the report's table): every sensor setting costs at most recommended's
     dev_f without the sensor (to 1 %), and the clean sensor saves a fifth of it."""

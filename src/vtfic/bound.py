@@ -45,6 +45,7 @@ afresh.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import hashlib
 import io
@@ -54,10 +55,11 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 import numpy as np
 
+from .interfaces import Command
 from .io import write_atomic, write_json
 from .runs import write_run_dir
 from .sim.api import run_scenario
@@ -94,6 +96,14 @@ class BoundSettings(Params):
     )
     attitude_limit: float = field(
         5.0, unit="deg", gt=0, le=45, doc="a candidate beyond this |pitch| or |roll| is taken only if all are"
+    )
+    terminal_ms: float = field(
+        300.0,
+        unit="ms",
+        ge=0,
+        le=10000,
+        doc="each window's end state (its last tenth's mean cost) is charged as if held this long: what the "
+        "horizon cannot see of a leg left too long or the body left tilted",
     )
     passes: int = field(2, unit="passes", ge=1, le=20, doc="searches of the whole run, each from the last's commands")
     checkpoint_s: float = field(10.0, unit="s", gt=0, doc="wall time between progress files")
@@ -246,6 +256,7 @@ def optimise(
         settings.seed,
         settings.attitude_weight,
         settings.attitude_limit,
+        settings.terminal_ms * 1e-3 / period,
     )
     commands = out / "commands.npy"
 
@@ -267,8 +278,10 @@ def optimise(
     )
     steps = len(warm.result.time) - 1  # commands that move the plant: the last row's is never applied
     t_resume = time.perf_counter() - state.wall_s
+    follower = Follower(plant, built.controller, r.params.target_force, period)
+    search.proposal, search.observe = follower.proposal, follower.observe
     while True:
-        plant.reset()
+        follower.reset()
         search.commit(state.commands, 0, state.committed, state.weights)  # back where it stood (deterministic)
         last_save = time.perf_counter()
         while state.committed < steps:
@@ -298,8 +311,13 @@ def optimise(
         )
         state.save(out / "progress.npz", key)
     result = replay(state.commands)
-    write_run_dir(result, out / "run")
     replay_cost = _cost(result, r.params.target_force, state.weights, settings.attitude_weight)
+    # the best found is the best run tried: the warm start is one, so where the search ends above it (it has
+    # not converged), the bound is the warm start's run, and says so
+    warm_cost = _cost(warm, r.params.target_force, state.weights, settings.attitude_weight)
+    improved = replay_cost < warm_cost
+    best = result if improved else warm
+    write_run_dir(best, out / "run")
     summary = {
         "scenario": sc.name,
         "speed": sc.speed,
@@ -313,12 +331,48 @@ def optimise(
         "replay_cost": replay_cost,
         "replay_match": abs(replay_cost - state.cost) / max(state.cost, 1e-12),
         "guard_trips": sum(result.result.counters["guard_trips"].values()),
+        "warm_start_cost": warm_cost,
+        "improved": improved,
         "warm_start": _figures(warm),
-        "bound": _figures(result),
+        "bound": _figures(best),
+        "search": _figures(result),
         "passes": [*state.history, _figures(result) | {"wall_s": state.wall_s}],
     }
     write_json(out / "bound.json", summary)
     return summary
+
+
+@dataclass
+class Follower:
+    """The warm-start ``controller`` following the committed run on ``plant`` (it sees every measurement, its own
+    commands discarded), and run closed-loop from there for a look-ahead that leaves no trace (`proposal`)."""
+
+    plant: Any
+    controller: Any
+    target_force: float  # [N]
+    period: float  # [s]
+    last: np.ndarray | None = None  # its command for the period now [m/s]
+
+    def reset(self) -> None:
+        """The plant back to t = 0, the controller reset on its first measurement and stepped on it."""
+        first = self.plant.reset()
+        self.controller.reset(first)
+        self.observe(first)
+
+    def observe(self, measurement) -> None:
+        """One committed period's measurement."""
+        self.last = self.controller.step(measurement, self.target_force).velocity.copy()
+
+    def proposal(self, periods: int) -> np.ndarray:
+        """The controller's commands (periods, 6) [m/s] from now, closed-loop on the plant, which is put back."""
+        snapshot, controller = self.plant.snapshot(), copy.deepcopy(self.controller)
+        out = np.empty((periods, 6))
+        out[0] = cast(np.ndarray, self.last)
+        for k in range(1, periods):
+            measurement = self.plant.step(Command.of_velocity(out[k - 1]), self.period)
+            out[k] = controller.step(measurement, self.target_force).velocity
+        self.plant.restore(snapshot)
+        return out
 
 
 def _cost(run, target_force: float, weights: np.ndarray, attitude_weight: float) -> float:

@@ -1010,8 +1010,8 @@ def tune(spec: Path, out: Path, trials: int | None, workers: int, ray_address: s
     "options",
     multiple=True,
     metavar="KEY=VALUE",
-    help="an optimiser setting (docs/bound.md: samples, iterations, horizon_ms, knot_ms, replan_ms, sigma, "
-    "shrink, seed, warm_start), e.g. samples=96",
+    help="an optimiser setting, a field of vtfic.bound.BoundSettings (docs/bound.md: samples, iterations, passes, "
+    "horizon_ms, objective, attitude_weight, …), e.g. samples=96; repeatable",
 )
 @click.option("--standard", is_flag=True, help="the bounds the leaderboard uses, instead of SCENARIO")
 @click.option("--threads", type=int, default=None, help="MuJoCo rollout threads (default: every core)")
@@ -1055,6 +1055,7 @@ def bound(
             f"bound {label} at {res['speed']:g} m/s: dev_f mean {b['dev_f_mean_N']:.1f} N "
             f"({res['settings']['warm_start']}: {w['dev_f_mean_N']:.1f}); RM {rm}; "
             f"replay match {res['replay_match']:.1e}; {res['wall_s']:.0f} s"
+            + ("" if res["improved"] else "; the search ended above its warm start, which is the bound here")
         )
     click.echo(f"results: {out}")
 

@@ -87,3 +87,9 @@ class Command:
     position: np.ndarray  # X^c [m]
     acceleration: np.ndarray  # Ẍ^c [m/s²]
     stop: bool = False  # controlled stop of the robot requested
+
+    @classmethod
+    def of_velocity(cls, velocity: np.ndarray) -> Command:
+        """A command of foot velocities [m/s] alone, position and acceleration zero: what a plant steps on (it
+        reads only the velocity and the stop flag)."""
+        return cls(velocity=velocity, position=np.zeros_like(velocity), acceleration=np.zeros_like(velocity))

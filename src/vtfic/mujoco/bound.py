@@ -3,11 +3,12 @@ window's search (the method and its checks: `vtfic.bound`, docs/bound.md)."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
-from ..interfaces import Command
+from ..interfaces import Command, Measurement
 from .engine import mujoco, rollout
 from .plant import MujocoPlant, advance_reference, pd_setpoints
 
@@ -83,10 +84,12 @@ class Rollouts:
         self.spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         self.state = np.empty(mujoco.mj_stateSize(plant.model, self.spec))
 
-    def costs(self, ctrl: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def costs(
+        self, ctrl: np.ndarray, tail: int = 1
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """For each candidate's controls ``ctrl`` (candidates, periods, nu), one plant step a period: its
         Σ (F^e − F^d)² [N²] per leg (candidates, 6), its Σ (pitch² + roll²) [deg²] and its peak |pitch|, |roll|
-        [deg] (candidates,)."""
+        [deg] (candidates,), and the same two sums' means over the last ``tail`` periods (the state it ends in)."""
         p = self.plant
         mujoco.mj_getState(p.model, p.data, self.state, self.spec)
         _, sensordata = rollout.rollout(
@@ -99,7 +102,9 @@ class Rollouts:
         )
         att = attitude_deg(p, sensordata)
         forces = np.sum((contact_forces(p, sensordata) - self.target) ** 2, axis=1)
-        return forces, np.sum(att * att, axis=(1, 2)), np.max(np.abs(att), axis=(1, 2))
+        square = (contact_forces(p, sensordata[:, -tail:]) - self.target) ** 2
+        end = (np.mean(square, axis=1), np.mean(np.sum(att[:, -tail:] ** 2, axis=2), axis=1))
+        return forces, np.sum(att * att, axis=(1, 2)), np.max(np.abs(att), axis=(1, 2)), *end
 
 
 def perturbations(rng: np.random.Generator, samples: int, periods: int, knot: int, sigma: float) -> np.ndarray:
@@ -136,10 +141,25 @@ class Search:
     seed: int
     attitude_weight: float  # [N²/deg²]
     attitude_limit: float  # [deg]
+    terminal: float  # [periods] how long the terminal cost holds a window's end state
+    #: the warm-start controller run closed-loop from the plant's state now: its commands (h, 6) [m/s] for the
+    #: next h periods (None: the incumbent alone)
+    proposal: Callable[[int], np.ndarray] | None = None
+    #: told of each committed period's measurement (the warm-start controller follows the committed run)
+    observe: Callable[[Measurement], None] | None = None
 
-    def _total(self, costs: tuple[np.ndarray, np.ndarray, np.ndarray], weights: np.ndarray) -> np.ndarray:
-        forces, attitude, peak = costs
-        return forces @ weights + self.attitude_weight * attitude + np.where(peak > self.attitude_limit, 1e30, 0.0)
+    def _total(self, costs: tuple[np.ndarray, ...], weights: np.ndarray) -> np.ndarray:
+        forces, attitude, peak, end_forces, end_attitude = costs
+        stage = forces @ weights + self.attitude_weight * attitude
+        # the terminal cost: the state the window ends in, held for `terminal` periods (an offset the horizon
+        # cannot see the end of, a leg left too long or the body left tilted, is paid for as it persists)
+        terminal = self.terminal * (end_forces @ weights + self.attitude_weight * end_attitude)
+        return stage + terminal + np.where(peak > self.attitude_limit, 1e30, 0.0)
+
+    def _costs(self, u: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(total cost, per-leg force sums) of candidates ``u`` (candidates, periods, 6)."""
+        found = self.rollouts.costs(self.chain.controls(u), max(1, u.shape[1] // 10))
+        return self._total(found, weights), found[0]
 
     def window(self, u: np.ndarray, t0: int, steps: int, weights: np.ndarray) -> np.ndarray:
         """The best plan found for the periods from ``t0`` (at most the horizon, within ``steps``), from the
@@ -147,20 +167,23 @@ class Search:
         h = min(self.horizon, steps - t0)
         previous = u[t0 - 1] if t0 else np.zeros(6)
         plan = self.chain.project(u[t0 : t0 + h][None], previous)[0]
-        best = float(self._total(self.rollouts.costs(self.chain.controls(plan[None])), weights)[0])
+        best = float(self._costs(plan[None], weights)[0][0])
+        if self.proposal is not None:  # an open-loop incumbent drifts once the state has left its run: feedback
+            alt = self.chain.project(self.proposal(h)[None], previous)[0]
+            cost = float(self._costs(alt[None], weights)[0][0])
+            if cost < best:
+                plan, best = alt, cost
         rng = np.random.default_rng((self.seed, t0))
         sigma = self.sigma
         for _ in range(self.iterations):
             cands = self.chain.project(plan[None] + perturbations(rng, self.samples, h, self.knot, sigma), previous)
-            found = self.rollouts.costs(self.chain.controls(cands))
+            costs, per_leg = self._costs(cands, weights)
             # the legs interact only through the body, weakly: each leg's best perturbation, from whichever
             # candidate it came, makes one more candidate (so a round searches each leg's space, not only the
             # product space's few samples)
-            mixed = self.chain.project(cands[np.argmin(found[0], axis=0), :, np.arange(6)].T[None], previous)
+            mixed = self.chain.project(cands[np.argmin(per_leg, axis=0), :, np.arange(6)].T[None], previous)
             cands = np.concatenate([cands, mixed])
-            costs = np.concatenate(
-                [self._total(found, weights), self._total(self.rollouts.costs(self.chain.controls(mixed)), weights)]
-            )
+            costs = np.concatenate([costs, self._costs(mixed, weights)[0]])
             i = int(np.argmin(costs))
             if costs[i] < best:
                 plan, best = cands[i], float(costs[i])
@@ -171,14 +194,11 @@ class Search:
         """Step the plant through ``u[start:stop]``; the periods' weighted cost."""
         cost = 0.0
         for k in range(start, stop):
-            m = self.plant.step(command(u[k]), self.chain.period)
+            m = self.plant.step(Command.of_velocity(u[k]), self.chain.period)
+            if self.observe is not None:
+                self.observe(m)
             attitude = np.degrees(np.array([m.pitch or 0.0, m.roll or 0.0]))
             cost += float(((m.force - self.target_force) ** 2) @ weights) + self.attitude_weight * float(
                 attitude @ attitude
             )
         return cost
-
-
-def command(v: np.ndarray) -> Command:
-    """A plain velocity command (the plant reads only the velocity and the stop flag)."""
-    return Command(velocity=v, position=np.zeros(6), acceleration=np.zeros(6))

@@ -22,6 +22,7 @@ is reported at most 10 ms after it appeared and never missed.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 from pathlib import Path
@@ -432,6 +433,27 @@ class MujocoPlant(PlantBase):
         if period != self._lag_period:
             self._lag_period, self._lag = period, 1.0 - math.exp(-2 * math.pi * self.bandwidth * period)
         return self._lag
+
+    #: the plant's own state beside MuJoCo's, what `snapshot` saves and `restore` puts back
+    SNAPSHOT = (
+        "t", "speed_ref", "ref_foot", "ref_rate", "_ell_ref", "_R", "_p", "_meas", "_steps", "stroke_hits", "_R_WB",
+        "_h", "_hub_x", "closure_max", "_closure_sum", "_closure_n", "_warnings", "_no_contact", "_lag_period", "_lag",
+    )  # fmt: skip
+
+    def snapshot(self) -> tuple[np.ndarray, dict]:
+        """The whole state now: MuJoCo's (``mjSTATE_INTEGRATION``: physics, controls, the solver's warm start) and
+        the plant's own (`SNAPSHOT`), for `restore` (a look-ahead that leaves no trace; the ``pd`` servos)."""
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        state = np.empty(mujoco.mj_stateSize(self.model, spec))
+        mujoco.mj_getState(self.model, self.data, state, spec)
+        return state, copy.deepcopy({k: getattr(self, k) for k in self.SNAPSHOT})
+
+    def restore(self, snapshot: tuple[np.ndarray, dict]) -> None:
+        """Back to a `snapshot`."""
+        state, own = snapshot
+        mujoco.mj_setState(self.model, self.data, state, mujoco.mjtState.mjSTATE_INTEGRATION)
+        for k, v in copy.deepcopy(own).items():
+            setattr(self, k, v)
 
     @property
     def servo_lengths(self) -> np.ndarray:

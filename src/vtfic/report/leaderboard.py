@@ -67,8 +67,11 @@ def markdown(res: Leaderboard, heading: str = "#") -> str:
             )
         lines.append("")
         if b is not None:
-            where = ", ".join(b.terrains) if b.terrains else "no terrain of this leaderboard"
-            lines += [f"The bound on {plant}: {b.source}; it ran on {where}, the gap's terrains."]
+            if b.terrains:
+                over = ", ".join(b.terrains) if len(b.terrains) <= 4 else f"{len(b.terrains)} terrains"
+                lines.append(f"The bound on {plant}: {b.source}; the gap to it is over {over}.")
+            else:
+                lines.append(f"The bound on {plant}: {b.source}; none ran on this leaderboard's terrains: no gap.")
             if b.stale:
                 lines.append(
                     f"Stale, left out (their scenario changed since the bound was found; rerun `vtfic bound "
