@@ -5,27 +5,30 @@ MuJoCo itself as its model (docs/bound.md).
 the whole run.  They pass through the same chain as any controller's: the output guard's velocity and
 acceleration limits (here a projection, so the guard never trips on them), the plant's first-order lag,
 the depth range and the level-plate inverse kinematics to the 36 servo set-points (`MujocoPlant.step`, whose
-functions `advance_reference` and `pd_setpoints` the rollouts share).  The objective is the run's
-Σ_legs Σ_periods (F^e − F^d)², the square of eq. (23)'s dev_f summed over the legs, with F^e the wheel's
-contact force along the body's z axis as the plant measures it.
+functions `advance_reference` and `pd_setpoints` the rollouts share).  A period's cost is the legs' squared
+force errors F^e − F^d (eq. 23's, F^e the wheel's contact force along the body's z axis as the plant measures
+it), each leg weighted by ``objective``, plus ``attitude_weight`` × (pitch² + roll²); a window also pays its
+end state as if held ``terminal_ms``, and a candidate beyond ``attitude_limit`` is taken only if all are.
 
 **How: receding-horizon predictive sampling** (a sampling-based MPC in the manner of Howell et al. 2022,
 "Predictive Sampling: Real-time Behaviour Synthesis with MuJoCo"). Every ``replan_ms`` the optimiser is at the
 exact MuJoCo state (its full physics state and the chain's own) and searches the commands of the next
-``horizon_ms``: ``samples`` candidates, each the incumbent plan plus a perturbation drawn at knots every
-``knot_ms`` and interpolated linearly, rolled out from that state with ``mujoco.rollout`` on every core; the
-best of incumbent and candidates becomes the plan, for ``iterations`` rounds with the perturbation shrinking by
-``shrink``. The first ``replan_ms`` of the plan are then committed through the plant itself. The incumbent is
-always a candidate, so a window's cost never rises; the search starts from the commands of ``warm_start`` (a
-preset run on the same scenario), so the bound starts at that controller's figures and only improves on them. It
-searches the whole run ``passes`` times, each pass from the last one's commands, with each leg's weight in the
-objective renewed from the last pass's dev_f (``objective``); ``bound.json`` lists every pass's figures, so it
-shows how far the search was from converging. It is clairvoyant: it knows the terrain and the state exactly, and
-it sees ``horizon_ms`` ahead.
+``horizon_ms``. It starts from the better of two incumbents: the plan so far (at first the commands of
+``warm_start``'s run on the same scenario) and ``warm_start`` itself run closed-loop from the state now (the
+controller follows the committed run: `Follower`). Then ``iterations`` rounds of ``samples`` candidates, each
+the incumbent plus a perturbation drawn at knots every ``knot_ms`` and interpolated linearly, and one candidate
+mixing each leg's best perturbation, are rolled out with ``mujoco.rollout`` on every core; the best so far
+stays the incumbent, the perturbation shrinking by ``shrink``. The first ``replan_ms`` of the plan are then
+committed through the plant itself. It searches the whole run ``passes`` times, each pass from the last one's
+commands, with the legs' weights renewed from its dev_f; ``bound.json`` lists every pass's figures, so it
+shows how far the search was from converging. It is clairvoyant: it knows the terrain and the state exactly,
+and it sees ``horizon_ms`` ahead.
 
 **Best found, not optimal.**  It is a bound in the sense of the best any controller is known to reach
-under these limits, not a proven minimum.  If a deployable controller ever beats it, the optimiser has
-not converged there: raise ``samples``, ``iterations`` or ``horizon_ms`` and rerun.
+under these limits, not a proven minimum.  The warm start's run is one of the runs tried: where the search
+ends above it by the objective, the bound is that run (``improved: false``).  If a deployable controller
+ever beats the bound, the optimiser has not converged there: raise ``samples``, ``iterations``, ``passes``
+or ``horizon_ms`` and rerun.
 
 **Checked twice.**  The committed commands are saved (``commands.npy``) and replayed through the ordinary
 runner by the `replay` controller, so the bound's figures come from the same metrics code as every
