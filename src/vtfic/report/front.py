@@ -52,6 +52,17 @@ def block(rep: Reproduction) -> str:
         for name in ("ic", "recommended", "oracle")
         if name in reduced.table
     ]
+    # MuJoCo's own bound, where one is stored for the single slope at 2 m/s (vtfic.bound)
+    mj_bound = mujoco.bound if mujoco is not None else None
+    if mj_bound is not None and any(v is not None for v in mj_bound.RM_2mps):
+        headline.append(
+            [
+                "the MuJoCo bound (`vtfic bound`, best found)",
+                "—",
+                "—",
+                " / ".join(_slope_cells(mj_bound.RM_2mps, ".0f")),
+            ]
+        )
     board_rows = []
     for name in (n for n in ROWS if n in reduced.table):
         (score, slopes), (mj_score, mj_slopes) = _cells(reduced, name), _cells(mujoco, name)
@@ -71,7 +82,8 @@ def block(rep: Reproduction) -> str:
             table(["preset", "score, reduced", "score, MuJoCo", "RM 2 m/s up / down, reduced", "MuJoCo"], board_rows),
             "",
             "`oracle` is not deployable: it reads the true terrain at the foot, a bound on the reduced robot "
-            "(on MuJoCo it is not one). "
+            "(on MuJoCo it is not one; there the bound is a clairvoyant optimiser's best found, "
+            "[docs/bound.md](docs/bound.md)). "
             + "".join(
                 f"`{name}` is unsafe on {plant} (peak attitude beyond {rep.leaderboard.unsafe_deg:g}° on "
                 f"{len(board.table[name].unsafe_runs)} terrain(s)). "
