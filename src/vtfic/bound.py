@@ -379,10 +379,11 @@ class Follower:
 
 
 def _cost(run, target_force: float, weights: np.ndarray, attitude_weight: float) -> float:
-    """A run's cost as the search counts it (`vtfic.mujoco.bound.Search`), over the periods after the first."""
-    forces = np.sum(((run.result.signals["F_e"][1:] - target_force) ** 2) @ weights)
-    attitude = np.degrees(np.stack([run.result.body["pitch"][1:], run.result.body["roll"][1:]]))
-    return float(forces + attitude_weight * np.sum(attitude * attitude))
+    """A run's cost as the search counts it (`vtfic.mujoco.bound.stage_cost`), over the periods after the first."""
+    from .mujoco.bound import stage_cost  # noqa: PLC0415  # the mujoco extra
+
+    angles = np.degrees(np.column_stack([run.result.body["pitch"][1:], run.result.body["roll"][1:]]))
+    return stage_cost(run.result.signals["F_e"][1:], angles, target_force, weights, attitude_weight)
 
 
 def objective_weights(objective: str, warm, legs: tuple[str, ...]) -> np.ndarray:

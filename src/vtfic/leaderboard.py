@@ -244,6 +244,12 @@ def _mean(values: list) -> float | None:
     return float(np.mean(values)) if values else None
 
 
+def _rm_phases(terrains: dict[str, Terrain], speed: float, preset: str) -> list[float | None]:
+    """``preset``'s RM dev_f [N] per phase (`vtfic.reference.PHASES`) on the single slope at ``speed`` [m/s]."""
+    slope = terrains.get(f"single slope {speed:g} m/s")
+    return [_cell(slope, preset, f"dev_f.RM.{ph}") for ph in paper.PHASES]
+
+
 def _cell(terrain: Terrain | None, preset: str, path: str) -> float | None:
     """``preset``'s figure on ``terrain`` (`Terrain.metric`); None also where there is no such terrain."""
     return None if terrain is None else terrain.metric(preset, path)
@@ -251,14 +257,13 @@ def _cell(terrain: Terrain | None, preset: str, path: str) -> float | None:
 
 def oracle_bound(terrains: dict[str, Terrain]) -> BoundRow:
     """The reduced plant's bound: the ``oracle`` preset, on every terrain it ran on."""
-    slope1, slope2 = terrains.get("single slope 1 m/s"), terrains.get("single slope 2 m/s")
     return BoundRow(
         reference="oracle",
         source="the oracle preset (the exact terrain ahead; docs/controller.md)",
         terrains=[n for n, t in terrains.items() if not t.robustness and "oracle" in t.presets],
         stale=[],
-        RM_1mps=[_cell(slope1, "oracle", f"dev_f.RM.{ph}") for ph in paper.PHASES],
-        RM_2mps=[_cell(slope2, "oracle", f"dev_f.RM.{ph}") for ph in paper.PHASES],
+        RM_1mps=_rm_phases(terrains, 1.0, "oracle"),
+        RM_2mps=_rm_phases(terrains, 2.0, "oracle"),
     )
 
 
@@ -274,14 +279,13 @@ def mujoco_bound(terrains: dict[str, Terrain]) -> BoundRow:
             **{f"dev_f.RM.{ph}": v for ph, v in b["dev_f_RM_N"].items()},
             "status": "bound",
         }
-    slope1, slope2 = terrains.get("single slope 1 m/s"), terrains.get("single slope 2 m/s")
     return BoundRow(
         reference=MUJOCO_BOUND,
         source="the MuJoCo bound (vtfic bound --standard: a clairvoyant optimiser's best found; docs/bound.md)",
         terrains=sorted(fresh),
         stale=sorted(stale),
-        RM_1mps=[_cell(slope1, MUJOCO_BOUND, f"dev_f.RM.{ph}") for ph in paper.PHASES],
-        RM_2mps=[_cell(slope2, MUJOCO_BOUND, f"dev_f.RM.{ph}") for ph in paper.PHASES],
+        RM_1mps=_rm_phases(terrains, 1.0, MUJOCO_BOUND),
+        RM_2mps=_rm_phases(terrains, 2.0, MUJOCO_BOUND),
     )
 
 
@@ -298,14 +302,13 @@ def _table(terrains: dict[str, Terrain], presets: tuple[str, ...], bound: str) -
 
         ratios = _ratios(main, p, "ic")
         gap = _ratios(main, p, bound)
-        slope1, slope2 = main.get("single slope 1 m/s"), main.get("single slope 2 m/s")
         table[p] = PresetRow(
             score=float(math.exp(np.mean(np.log(ratios)))) if ratios else None,
             dev_f_mean_N=_mean(values("summary.dev_f_mean_N")),
             dev_f_front_N=_mean(values("summary.dev_f_front_N")),
             dev_f_hind_N=_mean(values("summary.dev_f_hind_N")),
-            RM_1mps=[_cell(slope1, p, f"dev_f.RM.{ph}") for ph in paper.PHASES],
-            RM_2mps=[_cell(slope2, p, f"dev_f.RM.{ph}") for ph in paper.PHASES],
+            RM_1mps=_rm_phases(main, 1.0, p),
+            RM_2mps=_rm_phases(main, 2.0, p),
             dev_roll_deg=_mean(values("dev_roll_deg.all")),
             dev_pitch_deg=_mean(values("dev_pitch_deg.all")),
             peak_attitude_deg=max(values("summary.peak_attitude_deg"), default=None),

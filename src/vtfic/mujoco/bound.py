@@ -101,10 +101,10 @@ class Rollouts:
             persistent_pool=True,
         )
         att = attitude_deg(p, sensordata)
-        forces = np.sum((contact_forces(p, sensordata) - self.target) ** 2, axis=1)
-        square = (contact_forces(p, sensordata[:, -tail:]) - self.target) ** 2
-        end = (np.mean(square, axis=1), np.mean(np.sum(att[:, -tail:] ** 2, axis=2), axis=1))
-        return forces, np.sum(att * att, axis=(1, 2)), np.max(np.abs(att), axis=(1, 2)), *end
+        square = (contact_forces(p, sensordata) - self.target) ** 2  # (candidates, periods, 6)
+        tilt = np.sum(att * att, axis=2)  # (candidates, periods)
+        end = (np.mean(square[:, -tail:], axis=1), np.mean(tilt[:, -tail:], axis=1))
+        return np.sum(square, axis=1), np.sum(tilt, axis=1), np.max(np.abs(att), axis=(1, 2)), *end
 
 
 def perturbations(rng: np.random.Generator, samples: int, periods: int, knot: int, sigma: float) -> np.ndarray:
@@ -191,14 +191,20 @@ class Search:
         return plan
 
     def commit(self, u: np.ndarray, start: int, stop: int, weights: np.ndarray) -> float:
-        """Step the plant through ``u[start:stop]``; the periods' weighted cost."""
-        cost = 0.0
+        """Step the plant through ``u[start:stop]``; the periods' weighted cost (`stage_cost`)."""
+        forces, angles = np.empty((stop - start, 6)), np.empty((stop - start, 2))
         for k in range(start, stop):
             m = self.plant.step(Command.of_velocity(u[k]), self.chain.period)
             if self.observe is not None:
                 self.observe(m)
-            attitude = np.degrees(np.array([m.pitch or 0.0, m.roll or 0.0]))
-            cost += float(((m.force - self.target_force) ** 2) @ weights) + self.attitude_weight * float(
-                attitude @ attitude
-            )
-        return cost
+            forces[k - start], angles[k - start] = m.force, (m.pitch, m.roll)
+        return stage_cost(forces, np.degrees(angles), self.target_force, weights, self.attitude_weight)
+
+
+def stage_cost(
+    forces: np.ndarray, angles: np.ndarray, target_force: float, weights: np.ndarray, attitude_weight: float
+) -> float:
+    """The search's cost of measured periods: Σ over periods of the legs' weighted (F^e − F^d)² [N²], from
+    ``forces`` (periods, 6) [N], plus ``attitude_weight`` [N²/deg²] × (pitch² + roll²) from ``angles``
+    (periods, 2) [deg] (`Search`; the terminal cost is the search's alone, not a period's)."""
+    return float(np.sum(((forces - target_force) ** 2) @ weights) + attitude_weight * np.sum(angles * angles))
