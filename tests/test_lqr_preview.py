@@ -200,3 +200,37 @@ def test_a_scenario_gives_the_body_lqr_its_plants_mass_and_inertia_unless_told()
     assert lq.mass == pytest.approx(6 * 600.0 / 9.80665)
     told = sc.replace({"control.options": {"attitude": {"lqr": {"pitch_inertia": 90.0}}}})
     assert build(told).controller.params.attitude.lqr.pitch_inertia == 90.0
+
+
+def _roll_reversal(anti_windup: bool) -> np.ndarray:
+    """The six shifts F^di − F^d of IC with the body LQR: the body held at a 3° roll (left side up) for
+    0.5 s, then at −0.5° for 0.1 s; one row per period of the second part."""
+    c = VTFICController(preset("ic", attitude={"lqr": {"enabled": True, "anti_windup": anti_windup}}), (6,))
+    zero = np.zeros(6)
+
+    def measured(i: int, roll: float) -> Measurement:
+        force = 600.0 + 0.1 * np.sin(np.arange(6) + i)   # a ripple, so that no reading looks stuck
+        return Measurement(force=force, foot_height=zero, foot_velocity=zero, speed=1.0, time=i * T,
+                           body_height=0.0, pitch=0.0, roll=roll, pitch_rate=0.0, roll_rate=0.0)
+
+    c.reset(measured(0, 0.0))
+    shifts = []
+    for i in range(1, 601):
+        c.step(measured(i, np.radians(3.0 if i <= 500 else -0.5)))
+        if i > 500:
+            shifts.append(c.diagnostics["F_di"] - c.params.target_force)
+    return np.array(shifts)
+
+
+def test_the_body_lqrs_integral_does_not_wind_up_while_the_clip_holds_its_wrench():
+    """3° asks a roll moment far beyond what the 150 N clip gives, so the shifts sit at the clip: left
+    legs (y > 0) −150 N.  With anti-windup the integral stays where it was, and when the roll reverses
+    the shifts reverse within a few periods; without it 0.5 s of 3° have wound up an integral that holds
+    the old shifts through the whole 0.1 s of the reversed roll (what rolled MuJoCo's robot past 20° on
+    class E roads)."""
+    left = leg_positions()[1] > 0
+    held = _roll_reversal(anti_windup=True)
+    assert (held[5:, left] > 100).all() and (held[5:, ~left] < -100).all()
+    wound = _roll_reversal(anti_windup=False)
+    np.testing.assert_allclose(wound[:, left], -150.0)
+    np.testing.assert_allclose(wound[:, ~left], 150.0)

@@ -145,6 +145,7 @@ LAYOUT = Layout(
         Derived("HAS_STROKE", lambda p, d: p.safety.stroke is not None, integer=True),
         Derived("MOMENT_ON", lambda p, d: p.attitude.moment_on, integer=True),
         Derived("HEAVE_ON", lambda p, d: p.attitude.heave_on, integer=True),
+        Derived("BODY_ANTI_WINDUP", lambda p, d: p.attitude.lqr.enabled and p.attitude.lqr.anti_windup, integer=True),
         Derived("PREVIEW_ON", lambda p, d: p.fdfe.preview.enabled and p.fdfe.enabled, integer=True),
         Derived("PREVIEW_LENGTH", lambda p, d: preview_length(p), integer=True),
         Derived("PREVIEW_HALF_WINDOW", lambda p, d: d.window, integer=True),
@@ -238,6 +239,9 @@ class ControllerState(_StateArrays):
     int_b = Row("robot_f")  # ∫ pitch [rad·s] (B,)
     int_a = Row("robot_f")  # ∫ roll [rad·s] (B,)
     z_last = Row("robot_f")  # body height of the last period [m] (B,): the heave-rate filter
+    body_int_z = Row("robot_f")  # ∫(z − z_ref) of the force-level heave term [m·s] (B,)
+    body_int_b = Row("robot_f")  # ∫ pitch of the force-level moment term [rad·s] (B,)
+    body_int_a = Row("robot_f")  # ∫ roll of the force-level moment term [rad·s] (B,)
     z_rate = Row("robot_f")  # filtered ż [m/s] (B,)
     # supervisor: last good values
     last_force = Row("leg_f")
@@ -361,6 +365,13 @@ def _runs_ic_law(mode, ic_required):
 @kernel
 def _clip(x, lo, hi):
     return min(max(x, lo), hi)
+
+
+@kernel
+def _wrench_shift(f, j, n, m_b, m_a, f_z):
+    """Leg j's target shift ΔF_j [N] before the clip: the least-squares allocation of the body wrench
+    (F_z [N], M_β, M_α [N·m]) over the n legs, ΔF_j = −M_β·x_j/Σx² − M_α·y_j/Σy² − F_z/n (`AttitudeParams`)."""
+    return -m_b * f[FP.LEG_X + j] / f[FP.SUM_X2] - m_a * f[FP.LEG_Y + j] / f[FP.SUM_Y2] - f_z / n
 
 
 @kernel
@@ -785,6 +796,9 @@ def step_with(
     st_int_b = rf[:, RF.INT_B]
     st_int_a = rf[:, RF.INT_A]
     st_z_last = rf[:, RF.Z_LAST]
+    st_body_int_z = rf[:, RF.BODY_INT_Z]
+    st_body_int_b = rf[:, RF.BODY_INT_B]
+    st_body_int_a = rf[:, RF.BODY_INT_A]
     st_z_rate = rf[:, RF.Z_RATE]
     st_last_force = lf[:, LF.LAST_FORCE]
     st_last_rel = lf[:, LF.LAST_REL]
@@ -1162,21 +1176,37 @@ def step_with(
         m_b = 0.0
         m_a = 0.0
         moment = has_body and ip[IP.MOMENT_ON]
+        g = FP.BODY_GAINS
         if moment:  # the integrals as they stood before this period
-            m_b = f[FP.BODY_GAINS + 3] * body[1] + f[FP.BODY_GAINS + 4] * body[3] + f[FP.BODY_GAINS + 5] * st_int_b[b]
-            m_a = f[FP.BODY_GAINS + 6] * body[2] + f[FP.BODY_GAINS + 7] * body[4] + f[FP.BODY_GAINS + 8] * st_int_a[b]
+            m_b = f[g + 3] * body[1] + f[g + 4] * body[3] + f[g + 5] * st_body_int_b[b]
+            m_a = f[g + 6] * body[2] + f[g + 7] * body[4] + f[g + 8] * st_body_int_a[b]
         heave = has_body and ip[IP.HEAVE_ON]
         f_z = 0.0
         if heave:
             rate = st_z_rate[b] + T / (f[FP.ATTITUDE_HEAVE_RATE_FILTER] + T) * (
                 (body[0] - st_z_last[b]) / T - st_z_rate[b]
             )
-            f_z = (
-                f[FP.BODY_GAINS] * (body[0] - st_z_ref[b])
-                + f[FP.BODY_GAINS + 1] * rate
-                + f[FP.BODY_GAINS + 2] * st_int_z[b]
-            )
+            f_z = f[g] * (body[0] - st_z_ref[b]) + f[g + 1] * rate + f[g + 2] * st_body_int_z[b]
             st_z_last[b], st_z_rate[b] = body[0], rate
+        if moment or heave:
+            # the force-level terms' own integrals, so that their anti-windup (attitude.lqr.anti_windup) leaves
+            # the position-level attitude's alone: while the clip holds the wrench, a mode's integral does not
+            # grow where its error pushes the wrench further into the clip
+            hold_z, hold_b, hold_a = False, False, False
+            if ip[IP.BODY_ANTI_WINDUP]:
+                clip = f[FP.ATTITUDE_MOMENT_FORCE_LIMIT]
+                for j in range(n):
+                    if abs(_wrench_shift(f, j, n, m_b, m_a, f_z)) > clip:
+                        hold_z = (body[0] - st_z_ref[b]) * f_z > 0.0
+                        hold_b = body[1] * m_b > 0.0
+                        hold_a = body[2] * m_a > 0.0
+                        break
+            if not hold_z:
+                st_body_int_z[b] += T * (body[0] - st_z_ref[b])
+            if not hold_b:
+                st_body_int_b[b] += T * body[1]
+            if not hold_a:
+                st_body_int_a[b] += T * body[2]
         attitude = has_body and ip[IP.ATTITUDE_ENABLED]
         c_z, c_b, c_a = 0.0, 0.0, 0.0  # defined on every path: step_with is inlined into loops without a body
         if attitude:
@@ -1204,12 +1234,8 @@ def step_with(
                 if w < 1.0:
                     fi = f_d_leg[j] + w * (fi - f_d_leg[j])
             shift = 0.0
-            if moment or heave:
-                df = 0.0
-                if moment:
-                    df = -m_b * f[FP.LEG_X + j] / f[FP.SUM_X2] - m_a * f[FP.LEG_Y + j] / f[FP.SUM_Y2]
-                if heave:
-                    df = df - f_z / n
+            if moment or heave:  # (m_b, m_a: 0 without the moment term; f_z: 0 without heave)
+                df = _wrench_shift(f, j, n, m_b, m_a, f_z)
                 shift = _clip(df, -f[FP.ATTITUDE_MOMENT_FORCE_LIMIT], f[FP.ATTITUDE_MOMENT_FORCE_LIMIT])
                 fi = fi + shift
             # Φ_F⁺ = clip(Φ_F + η·(F^e − F^d − ΔF^att)), held in flight: against the target the attitude

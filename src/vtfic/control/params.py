@@ -295,7 +295,11 @@ class BodyLQRParams(Params):
     python-control's ``dlqr`` is the oracle in the tests).  The legs' force tracking is taken as ideal:
     the wrench is delivered through the per-leg force loops.  With equal weight on each leg's force the
     optimal allocation of the wrench over the legs is the least-squares one the moment and heave terms use,
-    so the six-input LQR is these three modal problems.  It replaces the moment_*/heave_* gains."""
+    so the six-input LQR is these three modal problems.  It replaces the moment_*/heave_* gains.
+
+    Its one model of the limits is the per-leg clip: the gain is designed unconstrained, and
+    ``anti_windup`` keeps the integral action from winding up while the clip holds the wrench
+    (docs/controller.md, "lqr-preview")."""
 
     enabled: bool = field(False, doc="on: the moment and heave gains come from the LQR")
     mass: float = field(400.0, unit="kg", gt=0, le=1e5, doc="body mass (the reduced robot's)")
@@ -317,6 +321,13 @@ class BodyLQRParams(Params):
     max_angle_integral: float = field(0.002, unit="rad·s", gt=0, le=10)
     max_force: float = field(300.0, unit="N", gt=0, le=1e5, doc="Bryson weight: the heave force F_z")
     max_moment: float = field(300.0, unit="N·m", gt=0, le=1e5, doc="Bryson weight: the moments M_β, M_α")
+    anti_windup: bool = field(
+        True,
+        doc="conditional integration: while the wrench's shifts exceed the per-leg clip "
+        "(``moment_force_limit``), a mode's ∫q does not grow in the direction that pushes its wrench further "
+        "into the clip (off: the integral runs on, as before 2026-12-24; on MuJoCo's class E roads it then "
+        "winds up and rolls the body past 20°)",
+    )
 
 
 class AttitudeParams(Params):
