@@ -22,6 +22,7 @@ def _numbers(node):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(1200)  # its subprocess's own limit: 163 s alone, over 300 s beside the slow set's other worker
 def test_bench_quick_runs_and_keeps_its_keys(tmp_path):
     out = tmp_path / "bench.json"
     r = subprocess.run([sys.executable, "-m", "vtfic.cli", "bench", "--quick", "--out", str(out)],
