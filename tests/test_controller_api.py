@@ -141,6 +141,24 @@ def test_the_guard_keeps_any_output_within_the_limits(name):
     assert run.metrics.commands_beyond_limits == 0
 
 
+@pytest.mark.parametrize("name", ["HugeTarget", "CompiledHugeTarget"])
+def test_a_runaway_target_hands_its_leg_to_ics_law_in_the_same_period(name):
+    """A target beyond ±safety.target_limit (1e9 N here) never reaches the law: every leg runs IC's law
+    from the first period, exactly as the `ic` preset commands it, and the mode change names the check.
+    Without the check (null), the same controller drives the legs at the velocity limit."""
+    run = run_scenario(with_controller(faulty(name)))
+    ic = run_scenario(with_controller("ic"))
+    assert np.all(run.result.signals["mode"] == 1)
+    events = run.metrics.mode_changes
+    assert len(events) == 6 and {e["reason"] for e in events} == {"target force implausible (beyond safety.target_limit)"}
+    assert all(e["time"] == 0.0 for e in events)
+    np.testing.assert_array_equal(run.result.signals["cmd_velocity"], ic.result.signals["cmd_velocity"])
+    off = run_scenario(with_controller(faulty(name), safety={"target_limit": None}))
+    assert np.all(off.result.signals["mode"] == 0)
+    limit = off.resolved.params.impedance.velocity_limit
+    assert np.max(np.abs(off.result.signals["cmd_velocity"])) == pytest.approx(limit)
+
+
 # -- a failing controller --------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("name, period, needle", [
     ("RaisesAt", 50, "step raised ZeroDivisionError: boom"),

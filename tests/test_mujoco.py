@@ -248,14 +248,21 @@ def test_every_builtin_scenario_and_preset_runs_on_mujoco():
             assert np.all(np.isfinite(res.signals["F_e"])), (name, name_of_preset)
 
 
-def test_the_envelope_catches_the_paper_literal_preset_on_a_class_e_road():
-    """``vtfic-paper`` on MuJoCo's class E road at 1 m/s (seed 2): its first periods' targets of ±10 kN tip
-    the body.  The envelope hands every leg to IC within milliseconds; with the failed law's leg velocities
-    inherited, IC ran the legs into their stroke limits and the body reached 25°.  IC's law now starts at
-    rest, and the peak stays below the 5° leaderboard mark (docs/redundancy.md)."""
-    run = run_scenario(load_scenario("iso8608-road", ["plant.kind=mujoco", "control.preset=vtfic-paper",
-                                                      "terrain.road_class=E", "speed=1.0", "seed=2",
-                                                      "run.x_end=2.0"]))
+@pytest.mark.parametrize("check", [True, False])
+def test_the_safety_layer_catches_the_paper_literal_preset_on_a_class_e_road(check):
+    """``vtfic-paper`` on MuJoCo's class E road at 1 m/s (seed 2): its targets run away (1e9 N within a
+    period).  The target check (``safety.target_limit``) hands each leg to IC's law in the period its target
+    leaves ±10⁶ N, before the body moves, and the envelope has nothing to do.  Without the check the
+    envelope must catch the body: it hands every leg to IC within milliseconds; with the failed law's leg
+    velocities inherited, IC ran the legs into their stroke limits and the body reached 25°.  IC's law now
+    starts at rest, and the peak stays below the 5° leaderboard mark (docs/redundancy.md)."""
+    edits = ["plant.kind=mujoco", "control.preset=vtfic-paper", "terrain.road_class=E", "speed=1.0", "seed=2",
+             "run.x_end=2.0"] + ([] if check else ["control.options.safety.target_limit=null"])
+    run = run_scenario(load_scenario("iso8608-road", edits))
     m = run.metrics
-    assert m.monitor.envelope >= 1
-    assert max(m.max_abs_pitch_deg, m.max_abs_roll_deg) < 5.0
+    reasons = {e["reason"] for e in m.mode_changes}
+    if check:
+        assert reasons == {"target force implausible (beyond safety.target_limit)"} and m.monitor.envelope == 0
+    else:
+        assert m.monitor.envelope >= 1 and "target force implausible (beyond safety.target_limit)" not in reasons
+    assert max(m.max_abs_pitch_deg, m.max_abs_roll_deg) < (1.0 if check else 5.0)

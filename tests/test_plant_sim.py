@@ -126,11 +126,12 @@ def test_runs_are_deterministic_and_single_slope_metrics_complete():
 
 
 def test_paper_literal_fails_and_repairs_beat_ic_on_the_slope():
-    """Claims C1/C2 in the single-leg model: the literal FDFE is worse than IC; the repairs are better."""
+    """Claims C1/C2 in the single-leg model: the literal FDFE is worse than IC; the repairs are better.  The
+    laws themselves, without the safety layer's target check (which hands a runaway leg to IC's law)."""
     devs = {}
     for name in ("ic", "vtfic-paper", "vtfic", "vtfic-ff"):
         sc = load_scenario("single-slope", ["plant.kind=leg", "plant.contact_model=P2"],
-                           control={"preset": name})
+                           control={"preset": name, "options": {"safety": {"target_limit": None}}})
         devs[name] = run_scenario(sc).metrics.dev_f["RM"]
     for ph in ("upslope", "downslope"):
         assert devs["vtfic-paper"][ph] > devs["ic"][ph]

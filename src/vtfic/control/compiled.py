@@ -60,6 +60,7 @@ REASONS = (
     "IMU judged wrong (attitude from the legs)",
     "attitude envelope",
     "body residual alarm, no candidate isolated",
+    "target force implausible (beyond safety.target_limit)",  # weighed with the estimator's, appended: ids kept
 )
 (
     WHY_RECOVERED,
@@ -78,7 +79,8 @@ REASONS = (
     WHY_IMU,
     WHY_ENVELOPE,
     WHY_ALARM,
-) = range(16)
+    WHY_TARGET,
+) = range(17)
 EVENT_COLUMNS = 5 + len(rd.RESIDUALS)  # time, leg, from, to, reason, then the monitor's residuals
 DIAGNOSTICS = ("theta", "theta_hat", "F_dis", "gamma", "F_df", "F_di", "contact", "mode", "rejected")
 
@@ -134,6 +136,7 @@ LAYOUT = Layout(
         Derived("SUM_Y2", lambda p, d: float(d.y @ d.y)),
         Derived("BODY_GAINS", lambda p, d: body_gains(p.attitude, p.period).ravel(), 9),  # rows heave / pitch / roll
         Derived("STROKE", lambda p, d: p.safety.stroke if p.safety.stroke is not None else (-np.inf, np.inf), 2),
+        Derived("TARGET_LIMIT", lambda p, d: np.inf if p.safety.target_limit is None else p.safety.target_limit),
         Derived("PREVIEW_DX", lambda p, d: d.dx, 6),  # x to the leg ahead [m]
         Derived("PREVIEW_SUMS", lambda p, d: fit_sums(d.window), 3),  # the fit's Σi², mean i², Σ(i² − mean)²
         Derived("MONITOR", lambda p, d: rd.pack(p, d.n), rd.N_R),  # the body monitor's own vector (redundancy.pack)
@@ -610,7 +613,7 @@ def scratch(n, p):
     """Work buffers of one step for n legs and a predictor of order p (allocated once per loop)."""
     return (
         np.empty((6, n)),
-        np.empty((4, n), dtype=np.bool_),
+        np.empty((5, n), dtype=np.bool_),
         np.empty((2, n), dtype=np.int64),
         np.empty((n, 4), dtype=np.bool_),
         np.zeros(8),
@@ -683,14 +686,16 @@ def step_into(
 
 
 @kernel
-def _external(b, f_d, level, ext, st_force, force, rej, ok, f_di, f_d_leg, diag):
+def _external(b, f_d, level, ext, st_force, force, rej, ok, wild, limit, f_di, f_d_leg, diag):
     """Stages 1–4 for a controller of the API (`vtfic.control.api`) whose output for robot ``b`` is
     ``ext[b]``: per-leg target forces [N] (``level`` 1, tracked by the impedance law) or foot velocities
-    [m/s] (``level`` 2, which replace the law).  A non-finite output marks its leg's estimate invalid, so the
-    modes stage hands that leg to IC in the same period and the value never reaches the law."""
+    [m/s] (``level`` 2, which replace the law).  A non-finite output marks its leg's estimate invalid, and a
+    target beyond ±``limit`` [N] (safety.target_limit) its target implausible (``wild``), so the modes
+    stage hands that leg to IC in the same period and the value never reaches the law."""
     for j in range(force.shape[0]):
         out = ext[b, j]
-        good = math.isfinite(out)
+        wild[j] = level == 1 and math.isfinite(out) and abs(out) > limit
+        good = math.isfinite(out) and not wild[j]
         ok[j] = good
         f_di[j] = out if (good and level == 1) else f_d
         f_d_leg[j] = f_d
@@ -833,7 +838,8 @@ def step_with(
     h = ip[IP.SAFETY_HOLD_CYCLES]
     fl, bl, il, tripped, body, pv, pm, flags = work
     force, rel, vel, f_di, f_d_leg, est = fl[0], fl[1], fl[2], fl[3], fl[4], fl[5]
-    rej, ok, frozen, lost = bl[0], bl[1], bl[2], bl[3]
+    rej, ok, frozen, lost, wild = bl[0], bl[1], bl[2], bl[3], bl[4]
+    target_limit = f[FP.TARGET_LIMIT]
     rp = f[FP.MONITOR :]
     req, reason = il[0], il[1]
     p_phi, w_new = pv[0], pv[1]
@@ -938,7 +944,7 @@ def step_with(
         f_d = target[b]
         _compiled_user(user, b, speed, time, f_d, force, rel, vel, body, li, ext)
         if level == 1 or level == 2:
-            _external(b, f_d, level, ext, st_force, force, rej, ok, f_di, f_d_leg, diag)
+            _external(b, f_d, level, ext, st_force, force, rej, ok, wild, target_limit, f_di, f_d_leg, diag)
         else:
             # -- 1.–4. FDFE and FCAC, per leg ------------------------------------------------------------------------
             for j in range(n):
@@ -955,6 +961,7 @@ def step_with(
                 gamma = 0.0
                 f_df = f_d
                 ok[j] = True
+                wild[j] = False
                 if ip[IP.FDFE_ENABLED]:
                     contact = fv > f[FP.FDFE_SLOPE_CONTACT_THRESHOLD]
                     was = st_contact[b, j]
@@ -1074,6 +1081,8 @@ def step_with(
                     m_d, b_d, k_d = ext[b, j], ext[b, n + j], ext[b, 2 * n + j]
                     if not (math.isfinite(m_d + b_d + k_d) and m_d > 0.0 and b_d > 0.0 and k_d >= 0.0):
                         ok[j] = False
+                if math.isfinite(fi) and abs(fi) > target_limit:  # a runaway law: IC's for the leg (safety)
+                    ok[j], wild[j] = False, True
                 f_di[j] = fi
                 f_d_leg[j] = f_d
                 st_force[b, j] = fv
@@ -1110,7 +1119,7 @@ def step_with(
             for j in range(n):
                 r, why = VTFIC, WHY_RECOVERED
                 if (not ok[j]) and IC > r:
-                    r, why = IC, WHY_ESTIMATOR
+                    r, why = IC, (WHY_TARGET if wild[j] else WHY_ESTIMATOR)
                 if st_bad_speed[b] > h and IC > r:
                     r, why = IC, WHY_SPEED
                 if st_bad_body[b] > h and IC > r:

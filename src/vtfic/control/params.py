@@ -435,7 +435,7 @@ class SafetyParams(Params):
     Every cycle, per leg: a non-finite or out-of-range sample is rejected before
     anything else uses it (clamping would not remove NaN); the last good value
     stands in for at most ``hold_cycles``, then the leg degrades:
-    VTFIC → IC (estimator inputs lost: attitude, speed) → hold position (force or
+    VTFIC → IC (estimator inputs lost: attitude, speed; or a target beyond ``target_limit``) → hold position (force or
     foot position lost) → controlled stop of the robot (more than
     ``max_legs_in_hold`` legs in hold, or no fresh measurement for ``stall_time``).
     A leg steps back up one mode after its inputs are good for ``recovery_time``;
@@ -466,6 +466,15 @@ class SafetyParams(Params):
         gt=0,
         doc="a reading of no contact while the foot descends more "
         "than this is a dead sensor (56 fault-free runs of every scenario never exceeded 0.08 m)",
+    )
+    target_limit: float | None = field(
+        1e6,
+        unit="N",
+        gt=0,
+        doc="a target force F^di beyond ±this is a runaway law, not a demand: the leg runs IC's law from that "
+        "period until its targets are plausible for recovery_time (null: no check).  The default lies far "
+        "above what a working law asks for (the built-ins' transients in flight peak at 4.2e5 N, vtfic-ff's "
+        "on one leg over the single slope, P1, 1 m/s) and far below a runaway (vtfic-paper's 1e9 N within a period)",
     )
     hold_cycles: int = field(20, unit="cycles", ge=0, doc="how long the last good value may stand in")
     recovery_time: float = field(0.2, unit="s", ge=0)

@@ -199,13 +199,18 @@ def literal_failure(
     positive velocity feedback.  ``foot-path + relative impact`` shows why the
     relative form is no repair on its own: with the foot-path slope its approach
     speed v0·sinθ − Ẋ^a·cosθ is zero by construction, leaving FCAC to do the work.
+    The three run without the safety layer's target check (``safety.target_limit`` null), so that the
+    section shows the laws, not the safety layer's hand-over to IC.
     """
     foot_path = {"slope": {"source": "foot-path"}}
+    # the laws themselves: without the safety layer's target check, which would hand a runaway leg to IC's law
+    # in the period its target leaves ±safety.target_limit
+    law = {"safety": {"target_limit": None}}
     cases = {
         "ic": ("ic", {}),
-        "vtfic-paper": ("vtfic-paper", {}),
-        "foot-path + printed form": ("vtfic", {"fdfe": {**foot_path, "force_form": "printed"}}),
-        "foot-path + relative impact": ("vtfic", {"fdfe": foot_path}),
+        "vtfic-paper": ("vtfic-paper", law),
+        "foot-path + printed form": ("vtfic", {**law, "fdfe": {**foot_path, "force_form": "printed"}}),
+        "foot-path + relative impact": ("vtfic", {**law, "fdfe": foot_path}),
     }
     rows: dict[str, LegMetrics] = {}
     figs: dict = {}

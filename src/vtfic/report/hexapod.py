@@ -11,6 +11,15 @@ from .markdown import cell_text as _f
 from .markdown import plant_title as _title
 from .markdown import table as _table
 
+#: why ``vtfic-paper``'s six-leg rows show no runaway: the safety layer wraps the literal law as it wraps every
+#: controller (docs/faults.md, target check)
+LITERAL_IN_THE_SAFETY_LAYER = (
+    "`vtfic-paper` runs inside the safety layer, as every controller does: its literal law's targets run away "
+    "(10⁹ N within a period), and the target check (`safety.target_limit`, 10⁶ N) hands each leg to IC's law "
+    "in that period, so its rows show IC's law (with a period of the literal law at each hand-back), not the "
+    "runaway. The law's own failure is in the section on the paper-literal FDFE (one leg, the check off)."
+)
+
 
 def hex_single_slope_section(res: SingleSlope, plant: str = "hexapod") -> str:
     """The six-leg single-slope section (Markdown) on ``plant`` (``hexapod`` or ``mujoco``): RM's dev_f [N] and
@@ -24,6 +33,8 @@ def hex_single_slope_section(res: SingleSlope, plant: str = "hexapod") -> str:
         "ratio = preset/IC.",
         "",
     ]
+    if "vtfic-paper" in res.presets:
+        lines += [LITERAL_IN_THE_SAFETY_LAYER, ""]
     rows: list[list] = []
     for v, row in res.table.items():
         for name in res.presets:
@@ -161,6 +172,8 @@ def multi_section(res: MultiSlope, plant: str = "hexapod") -> str:
         "say which bump has which height. dev over the whole run; force dev = mean of the six legs' dev_f.",
         "",
     ]
+    if "vtfic-paper" in res.table:
+        lines += [LITERAL_IN_THE_SAFETY_LAYER, ""]
     rows = []
     for name, r in res.table.items():
         q = r.ratio_to_ic

@@ -177,7 +177,10 @@ def literal_section(res: LiteralFailure) -> str:
         "away to kilonewtons and the foot is driven into the terrain; `foot-path + printed form` isolates "
         "the flaw (v0·sinθ, no feed-through, only the slope source left literal) and is worse than IC in "
         "every non-flat phase; `foot-path + relative impact` has an approach speed of zero by construction, "
-        "so F^dis ≈ 0 and FCAC alone does the work (compare the `fcac` rows below).",
+        "so F^dis ≈ 0 and FCAC alone does the work (compare the `fcac` rows below). These three run without "
+        "the safety layer's target check (`safety.target_limit`, 10⁶ N), to show the laws themselves: "
+        "with it, the default everywhere else, a leg whose target leaves ±10⁶ N runs IC's law from that "
+        "period until its targets are plausible for `safety.recovery_time`.",
         "",
     ]
     rows = [
