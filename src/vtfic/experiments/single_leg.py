@@ -41,7 +41,9 @@ CHATTER_EXTREMA = 10
 
 
 def _fcac_spec(form: str | None, m: float, K: float, duration: float) -> Scenario:
-    edits = {"run.duration": duration, "control.preset": "ic"}
+    # the feed-forward laws themselves: without the safety layer's target check, which would hand a runaway
+    # law (m = 4 at the paper's K) to IC's and let it pass for one that settles
+    edits = {"run.duration": duration, "control.preset": "ic", "control.options.safety.target_limit": None}
     if form is not None:
         edits["control.options.fcac"] = {"enabled": True, "form": form, "m": m, "K": K}
     return scenario("fcac-step").replace(edits)

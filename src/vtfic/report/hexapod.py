@@ -6,19 +6,10 @@ from __future__ import annotations
 
 from .. import reference as paper
 from ..analysis.tables.hexapod import MuddyRoad, MultiSlope, SingleSlope
-from .markdown import PLANT_TEXT
+from .markdown import LITERAL_IN_THE_SAFETY_LAYER, PLANT_TEXT
 from .markdown import cell_text as _f
 from .markdown import plant_title as _title
 from .markdown import table as _table
-
-#: why ``vtfic-paper``'s six-leg rows show no runaway: the safety layer wraps the literal law as it wraps every
-#: controller (docs/faults.md, target check)
-LITERAL_IN_THE_SAFETY_LAYER = (
-    "`vtfic-paper` runs inside the safety layer, as every controller does: its literal law's targets run away "
-    "(10⁹ N within a period), and the target check (`safety.target_limit`, 10⁶ N) hands each leg to IC's law "
-    "in that period, so its rows show IC's law (with a period of the literal law at each hand-back), not the "
-    "runaway. The law's own failure is in the section on the paper-literal FDFE (one leg, the check off)."
-)
 
 
 def hex_single_slope_section(res: SingleSlope, plant: str = "hexapod") -> str:

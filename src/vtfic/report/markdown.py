@@ -26,6 +26,16 @@ def table(header: list[str], rows: list[list]) -> str:
     return "\n".join(out)
 
 
+#: why ``vtfic-paper``'s rows in the controller tables show no runaway: the safety layer wraps the literal law
+#: as it wraps every controller (docs/faults.md, target check)
+LITERAL_IN_THE_SAFETY_LAYER = (
+    "`vtfic-paper` runs inside the safety layer, as every controller does: its literal law's targets run away "
+    "(10⁹ N within a period), and the target check (`safety.target_limit`, 10⁶ N) hands each leg to IC's law "
+    "in that period, so its rows show IC's law (with a period of the literal law at each hand-back), not the "
+    "runaway. The law's own failure is in the section on the paper-literal FDFE (one leg, the check off)."
+)
+
+
 #: six-leg plant → (figure-name prefix, the description the six-leg sections open with)
 PLANT_TEXT = {
     "hexapod": (

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from .. import reference as paper
 from ..analysis.tables.single_leg import FcacComparison, LiteralFailure, SlopeTable, StabilityTable
+from .markdown import LITERAL_IN_THE_SAFETY_LAYER
 from .markdown import cell_text as _f
 from .markdown import table as _table
 
@@ -21,6 +22,8 @@ def slope_section(res: SlopeTable) -> str:
         "`lqr-preview` (`recommended`'s legs) and `oracle` are made for the six-leg robots' P2 contact: on "
         "P1 their FCAC gain exceeds the sampled loop's K_max, and their P1 rows show it "
         "(`vtfic stability --preset recommended`, docs/controller.md).",
+        "",
+        LITERAL_IN_THE_SAFETY_LAYER,
         "",
     ]
     for cm, by_speed in res.table.items():
