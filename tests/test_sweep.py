@@ -144,6 +144,31 @@ def test_local_rows_equal_single_runs_and_every_output_is_written(tmp_path):
         assert found["figures"] == 1
 
 
+def test_a_resumed_sweep_does_again_the_runs_that_other_code_made(tmp_path):
+    out = tmp_path / "out"
+    spec = _spec(grid={"control.preset": ["ic"]}, random={"samples": 2, "params": {}}, chunk=1)
+    sweep.run(spec, out, workers=1)
+    first = _rows(out / "runs.csv")
+    older = out / "chunks" / "0-0.json"                      # as if an earlier vtfic had made run 0
+    chunk = json.loads(older.read_text())
+    assert chunk["code_sha256"] == sweep.code_sha256()
+    chunk["code_sha256"], chunk["rows"][0]["dev_f.RM.all"] = "0" * 64, 12345.0
+    older.write_text(json.dumps(chunk))
+    res = sweep.run(spec, out, workers=1)
+    assert (res["done_before"], res["stale"]) == (1, 1)
+    assert _rows(out / "runs.csv") == first                  # the old row is gone, run 0 made again
+    assert json.loads(older.read_text())["code_sha256"] == sweep.code_sha256()
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["code_sha256"] == sweep.code_sha256()
+
+
+def test_a_worker_with_other_code_refuses_its_chunk():
+    job = {"spec": _spec().model_dump(mode="json"), "indices": [0], "total": 8, "keep_runs": False,
+           "code_sha256": "0" * 64}
+    with pytest.raises(ConfigError, match="worker runs other vtfic code .*install the same vtfic on every node"):
+        sweep.run_chunk(job)
+
+
 @pytest.mark.slow
 def test_the_same_spec_resumes_and_another_is_refused(tmp_path):
     out = tmp_path / "out"

@@ -1091,8 +1091,9 @@ def sweep(
         res = sweeps.run(
             parsed, out, workers, ray_address, lambda done, failed, total: bar.show(done, total, failed=failed), figures
         )
+    again = f", {res['stale']} made by other code done again" if res["stale"] else ""
     click.echo(
-        f"{res['runs']} runs ({res['done_before']} from before), {res['failed']} failed, "
+        f"{res['runs']} runs ({res['done_before']} from before{again}), {res['failed']} failed, "
         f"{res['wall_s']:.1f} s; table: {out / 'runs.csv'}, summary: {out / 'summary.md'}"
     )
     if res["failed"]:

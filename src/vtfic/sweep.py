@@ -28,7 +28,10 @@ Files in ``DIR``, each written atomically: ``sweep.yaml`` (the resolved spec, fi
 (the rows of each finished chunk of runs, as soon as it finishes), then ``runs.csv`` and
 ``runs.parquet`` (one row per run, sorted by id), ``summary.md`` with its figures, and
 ``manifest.json`` (last).  Running the same command again does only the runs that have no row; a
-different spec in the same directory is refused.  A sweep killed at any moment and resumed gives the
+different spec in the same directory is refused.  Each chunk file records the SHA-256 of the code that made
+it (`vtfic.sim.results.code_sha256`): a chunk made by other code (an edit, an upgrade) is deleted and its
+runs are done again, so a resumed sweep never mixes two versions' rows; a worker whose code differs from
+the driver's (a Ray node with another install) refuses its chunk.  A sweep killed at any moment and resumed gives the
 same ``runs.csv`` as an uninterrupted one, apart from ``wall_s``.
 
 Engines: local (default), chunks of runs on ``workers`` processes (a chunk whose worker dies is run
@@ -63,7 +66,7 @@ from .io import json_hash, sha256, write_atomic, write_json
 from .report.sweep import write_summary
 from .runs import write_run_dir
 from .sim import api as sim_api
-from .sim.results import utc_now, versions
+from .sim.results import code_sha256, utc_now, versions
 from .sim.scenario import Scenario, scenario
 from .validation import ConfigError, Params, field, field_bounds, validated
 
@@ -355,8 +358,14 @@ def _die_once_for_tests(job: dict) -> None:
 def run_chunk(job: dict) -> list[dict]:
     """Rows of one chunk of runs (a task: module-level, so it pickles to a worker process or Ray).
 
-    ``job``: the spec's dict, the run indices, the total, and whether to return the runs themselves."""
+    ``job``: the spec's dict, the run indices, the total, whether to return the runs themselves, and the
+    driver's `code_sha256` (refused if this worker's differs)."""
     _die_once_for_tests(job)
+    if job["code_sha256"] != code_sha256():
+        raise ConfigError(
+            f"this sweep's worker runs other vtfic code (code_sha256 {code_sha256()[:12]}…, the driver's "
+            f"{job['code_sha256'][:12]}…): install the same vtfic on every node"
+        )
     spec = SweepSpec(**job["spec"])
     base = base_scenario(spec)
     rows: dict[int, dict] = {}
@@ -501,12 +510,20 @@ def _chunk_name(indices: list[int], total: int) -> str:
     return f"{run_id(indices[0], total)}-{run_id(indices[-1], total)}.json"
 
 
-def _done_rows(out: Path) -> dict[str, dict]:
+def _done_rows(out: Path, code: str) -> tuple[dict[str, dict], int]:
+    """The rows of the stored chunks that ``code`` made, by run id, and how many rows were dropped (their
+    chunk files deleted) because other code made them."""
     rows: dict[str, dict] = {}
+    stale = 0
     for path in sorted((out / "chunks").glob("*.json")):
-        for row in json.loads(path.read_text())["rows"]:
+        chunk = json.loads(path.read_text())
+        if chunk.get("code_sha256") != code:
+            stale += len(chunk["rows"])
+            path.unlink()
+            continue
+        for row in chunk["rows"]:
             rows[row["run_id"]] = row
-    return rows
+    return rows, stale
 
 
 def _resolved_text(spec: SweepSpec) -> str:
@@ -521,7 +538,8 @@ def run(
     progress: Callable[[int, int, int], None] | None = None,
     plots: tuple[str, ...] = (),
 ) -> dict:
-    """Run (or resume) a sweep into ``out``; returns {"runs", "failed", "done_before", "wall_s"}.
+    """Run (or resume) a sweep into ``out``; returns {"runs", "failed", "done_before", "stale", "wall_s"}
+    (``stale``: stored runs made by other code, done again).
 
     ``progress(done, failed, total)`` after every chunk; ``plots``: the figures to draw
     (`plot_requests`; none by default)."""
@@ -545,7 +563,8 @@ def run(
     write_atomic(old, text.encode())
     total = spec.size()
     started = utc_now()
-    done = _done_rows(out)
+    code = code_sha256()
+    done, stale = _done_rows(out, code)
     before = len(done)
     todo = [i for i in range(total) if run_id(i, total) not in done]
     jobs = [
@@ -554,6 +573,7 @@ def run(
             "indices": todo[k : k + spec.chunk],
             "total": total,
             "keep_runs": spec.keep == "run",
+            "code_sha256": code,
         }
         for k in range(0, len(todo), spec.chunk)
     ]
@@ -562,7 +582,9 @@ def run(
         progress(len(done), failed, total)
     started_ray = ray_init(ray, workers) if ray is not None else False
     try:
-        _collect(_ray(jobs) if ray is not None else _local(jobs, workers), spec, out, total, done, failed, progress)
+        _collect(
+            _ray(jobs) if ray is not None else _local(jobs, workers), spec, out, total, code, done, failed, progress
+        )
     finally:
         if started_ray:
             import ray as ray_module
@@ -573,11 +595,17 @@ def run(
     _write_tables(out, spec, rows)
     write_summary(out, spec, rows, requests)
     write_manifest(out, "sweep", text, started, {"runs": total, "failed": failed}, skip=("chunks", "runs"))
-    return {"runs": total, "failed": failed, "done_before": before, "wall_s": time.perf_counter() - t0}
+    return {
+        "runs": total,
+        "failed": failed,
+        "done_before": before,
+        "stale": stale,
+        "wall_s": time.perf_counter() - t0,
+    }
 
 
 def _collect(
-    results: Iterator[list], spec: SweepSpec, out: Path, total: int, done: dict, failed: int, progress
+    results: Iterator[list], spec: SweepSpec, out: Path, total: int, code: str, done: dict, failed: int, progress
 ) -> None:
     """Store each finished chunk's rows (and kept run directories) as it arrives."""
     for chunk in results:
@@ -587,7 +615,7 @@ def _collect(
                     write_run_dir(item["run"], out / "runs" / item["row"]["run_id"])
             chunk = [item["row"] for item in chunk]
         ids = [int(r["run_id"]) for r in chunk]
-        write_json(out / "chunks" / _chunk_name(ids, total), {"rows": chunk})
+        write_json(out / "chunks" / _chunk_name(ids, total), {"code_sha256": code, "rows": chunk})
         for r in chunk:
             done[r["run_id"]] = r
             failed += r["status"] != "ok"
@@ -667,6 +695,7 @@ def write_manifest(out: Path, kind: str, spec_text: str, started: str, counts: d
             "spec_sha256": sha256(spec_text.encode()),
             **counts,
             "versions": versions(),
+            "code_sha256": code_sha256(),
             "started": started,
             "ended": utc_now(),
             "files": files,

@@ -8,7 +8,7 @@ asked for, and ``manifest.json``.
 The manifest is written first with ``status: running`` (before simulating) and
 last with ``status: complete`` (or ``failed``, with the ``failure``, when the controller stopped the run;
 ``stopped``, with the ``stop``, when the hardware's link was lost): resolved scenario and its SHA-256, seed,
-package and dependency versions, start and end time, every output file with
+package and dependency versions, the code's SHA-256 (`code_sha256`), start and end time, every output file with
 its size and SHA-256, and the counters (faults injected, mode changes, guard
 trips).  A run killed at any point therefore leaves either a complete,
 verifiable directory or one whose manifest says it is not complete;
@@ -17,6 +17,8 @@ verifiable directory or one whose manifest says it is not complete;
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import json
 import platform
 from dataclasses import dataclass, field
@@ -52,6 +54,21 @@ def versions() -> dict:
     return out
 
 
+@functools.cache
+def code_sha256() -> str:
+    """The SHA-256 of the installed vtfic package's files (each relative path, then its bytes, in sorted
+    order; compiled caches left out): which code made a result, in every manifest, and what a sweep's
+    stored chunks are resumed under, since a version number does not change with each edit.  Computed
+    once per process (a few milliseconds)."""
+    root = Path(__file__).resolve().parents[1]
+    digest = hashlib.sha256()
+    for path in sorted(root.rglob("*")):
+        if path.is_file() and "__pycache__" not in path.parts and path.suffix not in {".pyc", ".nbi", ".nbc"}:
+            digest.update(path.relative_to(root).as_posix().encode() + b"\0")
+            digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
 def utc_now() -> str:
     """The current UTC time, ISO 8601 with milliseconds (manifests)."""
     return datetime.now(UTC).isoformat(timespec="milliseconds")
@@ -70,6 +87,7 @@ def start_run(out: Path, scenario_dict: dict) -> dict:
         "scenario_sha256": scenario_hash(scenario_dict),
         "seed": scenario_dict.get("seed"),
         "versions": versions(),
+        "code_sha256": code_sha256(),
         "started": utc_now(),
         "ended": None,
         "files": {},
