@@ -179,3 +179,12 @@ def test_the_command_refuses_a_bad_request_in_one_line(tmp_path):
         res = CliRunner().invoke(main, ["bound", "--out", str(tmp_path), *args])
         assert res.exit_code != 0 and words in res.output and "Traceback" not in res.output, res.output
         assert len(res.output.strip().splitlines()) == 1, res.output
+
+
+def test_a_progress_file_made_by_other_code_is_not_resumed(tmp_path, monkeypatch):
+    sc, settings = _short().model_dump(mode="json"), bounds.BoundSettings()
+    path = tmp_path / "progress.npz"
+    bounds.Progress(0, np.zeros((3, 6)), 1, 2.0, np.ones(6), 0.5, []).save(path, bounds.progress_key(sc, settings))
+    assert bounds.Progress.load(path, bounds.progress_key(sc, settings)).cost == 2.0
+    monkeypatch.setattr(bounds, "code_sha256", lambda: "f" * 64)
+    assert bounds.Progress.load(path, bounds.progress_key(sc, settings)) is None

@@ -186,3 +186,19 @@ def test_the_whole_loop_is_checked_when_fcac_is_off_too():
                     {"plant.k_e": 2500.0, "plant.b_e": 2000.0})
     assert tune.unstable_gain(tune.with_options(sc, {"adaptive.eta": 0.05})) is None
     assert "spectral radius" in tune.unstable_gain(tune.with_options(sc, {"adaptive.eta": 0.3}))
+
+
+def test_a_study_begun_by_other_code_is_refused_not_resumed(tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    tune.run(_spec(validate=[]), out, trials=2)
+    monkeypatch.setattr(tune, "code_sha256", lambda: "f" * 64)
+    with pytest.raises(ConfigError, match="begun by other vtfic code"):
+        tune.run(_spec(validate=[]), out, trials=3)
+    assert len(tune._study(_spec(validate=[]), out).trials) == 2   # nothing added, nothing discarded
+
+
+def test_a_tune_worker_with_other_code_refuses_its_share(tmp_path):
+    job = {"spec": _spec().model_dump(mode="json", by_alias=True), "out": str(tmp_path), "trials": 1,
+           "worker": 0, "code_sha256": "0" * 64}
+    with pytest.raises(ConfigError, match="worker runs other vtfic code"):
+        tune._worker(job)

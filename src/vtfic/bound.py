@@ -43,7 +43,8 @@ fingerprint, and names the stale ones.
 **Restarts.**  ``progress.npz`` holds the plan and the periods committed, written atomically after each
 ``checkpoint_s`` of work; a rerun with the same scenario and settings replays the committed commands to
 the same state (MuJoCo is deterministic) and goes on from there.  A changed scenario or setting starts
-afresh.
+afresh, and so does other code (`progress_key` holds `vtfic.sim.results.code_sha256`): the committed cost
+and the passes' history of two versions are never summed into one bound.
 """
 
 from __future__ import annotations
@@ -66,6 +67,7 @@ from .interfaces import Command
 from .io import write_atomic, write_json
 from .runs import write_run_dir
 from .sim.api import run_scenario
+from .sim.results import code_sha256
 from .sim.scenario import build, load_scenario
 from .validation import ConfigError, Params, field
 
@@ -113,11 +115,18 @@ class BoundSettings(Params):
 
 
 def fingerprint(scenario_json: dict, settings: BoundSettings) -> str:
-    """A hash of the scenario and the settings that shape the search: what a progress file belongs to (``passes``
-    and ``checkpoint_s`` left out, so that a finished search can be given more passes and go on)."""
+    """A hash of the scenario and the settings that shape the search (``bound.json``'s ``fingerprint``; with the
+    code, what a progress file belongs to: `progress_key`).  ``passes`` and ``checkpoint_s`` are left out, so
+    that a finished search can be given more passes and go on."""
     search = settings.model_dump(mode="json", exclude={"passes", "checkpoint_s"})
     blob = json.dumps({"scenario": scenario_json, "settings": search}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def progress_key(scenario_json: dict, settings: BoundSettings) -> str:
+    """What a progress file belongs to: the search's `fingerprint` and the code's `code_sha256` (a restart by
+    other code starts afresh)."""
+    return f"{fingerprint(scenario_json, settings)}:{code_sha256()}"
 
 
 #: the bounds the package stores (`STORE`), which the leaderboard reads on MuJoCo: each a leaderboard terrain's
@@ -232,7 +241,7 @@ def optimise(
         raise ConfigError("faults: the bound is of the fault-free robot; remove the scenario's faults")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    key = fingerprint(sc_json, settings)
+    key = progress_key(sc_json, settings)
     threads = threads or os.cpu_count() or 1
     t_start = time.perf_counter()
     warm = run_scenario(sc.replace(control={"preset": settings.warm_start}))
@@ -324,7 +333,7 @@ def optimise(
     summary = {
         "scenario": sc.name,
         "speed": sc.speed,
-        "fingerprint": key,
+        "fingerprint": fingerprint(sc_json, settings),
         "scenario_fingerprint": scenario_fingerprint(sc_json),
         "settings": settings.model_dump(mode="json"),
         "threads": threads,

@@ -355,17 +355,23 @@ def _die_once_for_tests(job: dict) -> None:
     os._exit(17)
 
 
+def same_code_as_driver(driver_code: str, kind: str) -> None:
+    """Refuse, in a worker, to run a ``kind`` (sweep, tune) whose driver runs other code (``driver_code``, its
+    `code_sha256`): the rows or trials of two versions would be mixed."""
+    if driver_code != code_sha256():
+        raise ConfigError(
+            f"this {kind}'s worker runs other vtfic code (code_sha256 {code_sha256()[:12]}…, the driver's "
+            f"{driver_code[:12]}…): install the same vtfic on every node"
+        )
+
+
 def run_chunk(job: dict) -> list[dict]:
     """Rows of one chunk of runs (a task: module-level, so it pickles to a worker process or Ray).
 
     ``job``: the spec's dict, the run indices, the total, whether to return the runs themselves, and the
     driver's `code_sha256` (refused if this worker's differs)."""
     _die_once_for_tests(job)
-    if job["code_sha256"] != code_sha256():
-        raise ConfigError(
-            f"this sweep's worker runs other vtfic code (code_sha256 {code_sha256()[:12]}…, the driver's "
-            f"{job['code_sha256'][:12]}…): install the same vtfic on every node"
-        )
+    same_code_as_driver(job["code_sha256"], "sweep")
     spec = SweepSpec(**job["spec"])
     base = base_scenario(spec)
     rows: dict[int, dict] = {}

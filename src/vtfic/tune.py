@@ -25,6 +25,11 @@ the reducing functions.  A constraint is one comparison (``< <= > >= == !=``).  
 evaluated: the expression is parsed into a tree and walked, never passed to ``eval``.
 
 The study lives in ``DIR/study.db`` (SQLite), so a killed tune resumes and several processes share it.
+The study records the SHA-256 of the code that began it (`vtfic.sim.results.code_sha256`, a study
+attribute): a tune run again by other code (an edit, an upgrade) is refused rather than resumed, since its
+trials' values would mix two versions, and so is a worker whose code differs from the driver's.  Unlike a
+sweep's chunks, a study is not discarded for the user: delete ``study.db`` (or use a new directory) to begin
+again.
 Its first trial is the preset's own values, so the best trial is never worse than the start.  Each
 trial's FCAC gain is checked first against the sampled loop's bound ``K_max(T, e)``
 (`vtfic.analysis.stability.k_max`, with e the FCAC error saturation): a gain beyond it is
@@ -56,9 +61,18 @@ from .io import write_atomic
 from .parallel import parallel_map
 from .report.tune import write_report
 from .sim import api as sim_api
-from .sim.results import utc_now
+from .sim.results import code_sha256, utc_now
 from .sim.scenario import resolve, scenario
-from .sweep import RandomSpec, metric, probe_metrics, ray_init, read_spec, with_ranges, write_manifest
+from .sweep import (
+    RandomSpec,
+    metric,
+    probe_metrics,
+    ray_init,
+    read_spec,
+    same_code_as_driver,
+    with_ranges,
+    write_manifest,
+)
 from .validation import ConfigError, Params, field, validated
 
 FUNCTIONS = {"mean": lambda v: sum(v) / len(v), "min": min, "max": max, "sum": sum, "abs": abs}
@@ -436,8 +450,21 @@ def _study(spec: TuneSpec, out: Path, worker: int = 0):
     )
 
 
+def _same_code(study, code: str, out: Path) -> None:
+    """Refuse a study that other code began (``code_sha256`` attribute absent or different)."""
+    made_by = study.user_attrs.get("code_sha256")
+    if made_by != code:
+        by = f"code_sha256 {made_by[:12]}…" if made_by else "code that did not record its SHA-256"
+        raise ConfigError(
+            f"--out {str(out)!r} holds a study begun by other vtfic code ({by}, this code's {code[:12]}…): "
+            "its trials would mix two versions; use a new directory, or delete study.db to begin again"
+        )
+
+
 def _worker(job: dict) -> int:
-    """One process's share of the trials on the shared study (module-level: it pickles to a pool)."""
+    """One process's share of the trials on the shared study (module-level: it pickles to a pool); refused
+    when this worker's code differs from the driver's (``job["code_sha256"]``)."""
+    same_code_as_driver(job["code_sha256"], "tune")
     spec = TuneSpec(**job["spec"])
     study = _study(spec, Path(job["out"]), job["worker"])
     study.optimize(_objective(spec, cases(spec)), n_trials=job["trials"], catch=(ValueError,))
@@ -464,12 +491,16 @@ def run(
             "directory, or the same spec to resume"
         )
     check(spec)
+    code = code_sha256()
     out.mkdir(parents=True, exist_ok=True)
+    study = _study(spec, out)
+    if not study.trials:  # nothing to mix yet: this code begins the study
+        study.set_user_attr("code_sha256", code)
+    _same_code(study, code, out)
     if (out / "manifest.json").exists():
         (out / "manifest.json").unlink()
     write_atomic(old, text.encode())
     started = utc_now()
-    study = _study(spec, out)
     if not study.trials:
         study.enqueue_trial(preset_values(spec), user_attrs={"start": "the preset's own values"})
     target = trials if trials is not None else spec.trials
@@ -482,7 +513,13 @@ def run(
     if todo:
         shares = [todo // workers + (1 if i < todo % workers else 0) for i in range(max(1, workers))]
         jobs = [
-            {"spec": spec.model_dump(mode="json", by_alias=True), "out": str(out), "trials": n, "worker": k}
+            {
+                "spec": spec.model_dump(mode="json", by_alias=True),
+                "out": str(out),
+                "trials": n,
+                "worker": k,
+                "code_sha256": code,
+            }
             for k, n in enumerate(shares)
             if n
         ]
