@@ -266,6 +266,11 @@ def test_a_local_ray_instance_gives_the_local_rows_retries_a_dead_worker_and_lis
         assert opened, "Ray listens somewhere"
         loopback = {"127.0.0.1", "::1", "::ffff:127.0.0.1"}
         assert {ip for ip, _ in opened} <= loopback, sorted(opened)
+        other = {"spec": _spec().model_dump(mode="json"), "indices": [0], "total": _spec().size(),
+                 "keep_runs": False, "code_sha256": "0" * 64}
+        with pytest.raises(ConfigError) as refused:   # as itself, in one line: not Ray's wrapped traceback
+            sweep.ray_get(ray.remote(sweep.run_chunk).remote(other))
+        assert "worker runs other vtfic code" in str(refused.value) and "\n" not in str(refused.value)
     finally:
         ray.shutdown()
         os.environ.pop(sweep.DIE_ONCE_ENV, None)

@@ -500,6 +500,20 @@ def ray_init(address: str, workers: int) -> bool:
     return True
 
 
+def ray_get(refs):
+    """``ray.get(refs)``, with a task's `ConfigError` raised as itself: Ray wraps a task's exception in a
+    ``RayTaskError`` whose message carries the worker's traceback, and bad input must reach the user as one
+    line."""
+    import ray
+
+    try:
+        return ray.get(refs)
+    except ray.exceptions.RayTaskError as error:
+        if isinstance(error.cause, ConfigError):
+            raise error.cause from None
+        raise
+
+
 def _ray(jobs: list[dict]) -> Iterator[list]:
     import ray
 
@@ -508,7 +522,7 @@ def _ray(jobs: list[dict]) -> Iterator[list]:
     while pending:
         done, pending = ray.wait(pending, num_returns=1)
         for ref in done:
-            yield ray.get(ref)
+            yield ray_get(ref)
 
 
 # -- the sweep ----------------------------------------------------------------------------------------------

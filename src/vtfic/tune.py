@@ -67,6 +67,7 @@ from .sweep import (
     RandomSpec,
     metric,
     probe_metrics,
+    ray_get,
     ray_init,
     read_spec,
     same_code_as_driver,
@@ -529,7 +530,7 @@ def run(
 
             try:
                 task = ray_module.remote(max_retries=3)(_worker)
-                ray_module.get([task.remote(job) for job in jobs])
+                ray_get([task.remote(job) for job in jobs])
             finally:
                 if ray_started:
                     ray_module.shutdown()
