@@ -205,8 +205,6 @@ def literal_failure(
     section shows the laws, not the safety layer's hand-over to IC.
     """
     foot_path = {"slope": {"source": "foot-path"}}
-    # the laws themselves: without the safety layer's target check, which would hand a runaway leg to IC's law
-    # in the period its target leaves ±safety.target_limit
     law = {"safety": {"target_limit": None}}
     cases = {
         "ic": ("ic", {}),
