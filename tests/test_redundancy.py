@@ -13,7 +13,7 @@ from vtfic.control import VTFICController, preset
 from vtfic.control import redundancy as rd
 from vtfic.experiments import redundancy as exp
 from vtfic.interfaces import ESTIMATED, IC, LEGS, STOP, Measurement
-from vtfic.sim.api import run_many, run_scenario
+from vtfic.sim.api import run_batch, run_many, run_scenario
 from vtfic.sim.scenario import REDUNDANCY, scenario
 from vtfic.validation import ConfigError
 
@@ -54,6 +54,26 @@ def test_a_dead_force_sensor_stays_compliant_and_costs_the_other_legs_at_most_25
     row = cases["RM force sensor dead"]
     assert row.named == "RM" and row.max_mode == "estimated"   # never hold
     assert max(row.other_legs_dev_ratio.values()) <= 1.25, row.other_legs_dev_ratio
+
+
+def test_a_middle_sensor_dying_at_a_kink_is_named_not_taken_for_the_accelerometer():
+    """A middle leg (x = 0) whose force steps within a period leaves, once the sampling slack is taken off, a
+    heave-only residual, the accelerometer's signature: before isolation took its second look (the residual
+    with the slack in it) RM dying at 0.62 s, as it met the slope, judged the IMU wrong and every leg ran IC
+    with RM at 0 N.  Every onset around both kinks, 10 ms apart: the dead leg is named first, and once its
+    reading is back it returns to VTFIC straight from `estimated`, never through IC's law."""
+    onsets = [round(t, 2) for t in np.arange(0.55, 0.70, 0.01)] + [round(t, 2) for t in np.arange(0.95, 1.10, 0.01)]
+    keys = [(leg, t) for leg in ("RM", "LM") for t in onsets]
+    specs = [
+        _slope([{"kind": "force-dropout", "leg": leg, "start": t, "end": t + 0.3}]) for leg, t in keys
+    ]
+    for (leg, t), run in zip(keys, run_batch(specs)):
+        changes = [e for e in run.metrics.mode_changes if e["time"] >= t - 1e-9]
+        assert changes and changes[0]["leg"] == leg, (leg, t, changes[:1])
+        assert changes[0]["reason"] in exp.WRONG, (leg, t, changes[0])
+        own = [(e["from"], e["to"]) for e in changes if e["leg"] == leg]
+        assert own == [("vtfic", "estimated"), ("estimated", "vtfic")], (leg, t, own)
+        assert all(e["leg"] == leg for e in changes), (leg, t)   # no other leg changed mode
 
 
 def test_without_the_monitor_the_dead_sensor_holds_its_leg_and_the_others_pay():

@@ -1162,6 +1162,10 @@ def step_with(
                 new = req[j] if req[j] > old else (old - 1 if up else old)
                 if new == ESTIMATED and req[j] < ESTIMATED and old > ESTIMATED:
                     new = IC  # a held leg whose reading is good again has nothing to estimate
+                if old == ESTIMATED and up:
+                    # an estimated leg ran the law it had on its estimate: with its reading good again it
+                    # goes back to what is asked of it, not through IC's law (two law switches, each a jolt)
+                    new = req[j]
                 st_good_run[b, j] = 0 if new != old else gr
                 if new != old:
                     _log_event(s, b, time, j, old, new, reason[j] if new > old else WHY_RECOVERED)

@@ -36,7 +36,10 @@ Analytical redundancy in the style of flight controllers.  Each period, for one 
 4. **Isolation.**  The residual is projected onto the parity space left once the
    legs already judged wrong (set U) are fitted out.  Each candidate — a leg
    outside U, or the accelerometer, signature (1, 0, 0) — is fitted to it; the best
-   is named when its misfit is below ``isolation_ratio`` of the next one's; an
+   is named when its misfit is below ``isolation_ratio`` of the next one's, and
+   when it is also the one so named with the sampling slack left in the residual
+   (the slack can take a whole component: a middle leg's force stepping within a
+   period leaves a heave-only residual, the accelerometer's signature); an
    alarm waits up to ``isolation_time`` for that (the filtered residual turns into
    the fault's direction over a few filter time constants), the readings still in
    use.  An alarm of the IMU's own residuals names the IMU.  An alarm that no
@@ -405,6 +408,8 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
     s.robot_f[b, MRF.LU + 0] += a * (du0 - s.robot_f[b, MRF.LU + 0])
     s.robot_f[b, MRF.LU + 1] += a * (du1 - s.robot_f[b, MRF.LU + 1])
     s.robot_f[b, MRF.LU + 2] += a * (du2 - s.robot_f[b, MRF.LU + 2])
+    e_full = np.empty(3)  # the residual with what sampling can explain still in it: isolation's second look
+    e_full[0], e_full[1], e_full[2] = e[0] / sh, e[1] / sp, e[2] / sr
     for k in range(3):
         slack = rp[RP.SAMPLING_SLACK] * s.robot_f[b, MRF.LU + k]
         e[k] = math.copysign(max(abs(e[k]) - slack, 0.0), e[k])
@@ -445,6 +450,13 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
         s.robot_i[b, MRI.PENDING] = 0  # the residual fell back before anything stood out: that alarm is over
     if body_alarm and not imu_alarm:
         named = _isolate(rp, s, b, lost, G, min(nu, 2), rho, n)
+        if named != NOBODY:
+            # the slack may have taken a whole component (a step within a period: the middle leg's roll
+            # equals the accelerometer's heave-only signature then): a candidate is named only if it also
+            # explains the residual with that part left in
+            _project(G, min(nu, 2), e_full, e_full)
+            if _isolate(rp, s, b, lost, G, min(nu, 2), e_full, n) != named:
+                named = NOBODY
         # the filtered residual turns into the fault's direction over a few filter time constants:
         # an alarm waits up to isolation_time for one candidate to stand out
         if named == NOBODY and s.robot_i[b, MRI.PENDING] < rp[RP.ISO_CYCLES]:
