@@ -76,6 +76,25 @@ def test_a_middle_sensor_dying_at_a_kink_is_named_not_taken_for_the_acceleromete
         assert all(e["leg"] == leg for e in changes), (leg, t)   # no other leg changed mode
 
 
+def test_after_an_imu_fault_the_robot_is_back_in_vtfic_within_two_recovery_times_with_no_alarm_of_its_own():
+    """An IMU NaN (an outage: the monitor's filters restart after it, `redundancy._restart`) and a 2° roll bias
+    (judged wrong; the envelope is held meanwhile and its filter starts afresh), 0.3 s each on the upslope.
+    Before, the outage's first sample read as a step of every rate (a 212-noise-level roll residual): the IMU
+    was judged wrong against a stale integral and the robot ran IC's law to the end; and the bias's end fired
+    the envelope on a stale rate, which held IC's law for 0.5 s more."""
+    from vtfic.experiments.faults import PHASE_ONSET, detection, fault_case
+
+    faults = [fault_case(kind, PHASE_ONSET["upslope"], roll_deg=2.0) if kind == "imu-bias"
+              else fault_case(kind, PHASE_ONSET["upslope"]) for kind in ("imu-nan", "imu-bias")]
+    nan_run, bias_run = run_many([_slope([f]) for f in faults])
+    recovery = 2 * 0.2 + 0.01   # the IMU's own test, then the supervisor's recovery time [s]
+    for run, fault in ((nan_run, faults[0]), (bias_run, faults[1])):
+        d = detection(run, fault)
+        assert d.degraded and d.recovery_s is not None and d.recovery_s <= recovery, (fault["kind"], d)
+        assert run.metrics.monitor.envelope == 0, fault["kind"]
+    assert nan_run.metrics.monitor.detections == 0   # the outage alone: nothing judged
+
+
 def test_without_the_monitor_the_dead_sensor_holds_its_leg_and_the_others_pay():
     """The guarantee the previous test checks, removed: the old rigid hold comes back."""
     dead = [{"kind": "force-dropout", "leg": "RM", "start": ONSET, "end": 10.0}]

@@ -55,8 +55,9 @@ Analytical redundancy in the style of flight controllers.  Each period, for one 
    once its angles agree for as long with the gyro's own integral since it was
    judged wrong (and, if its accelerometer was named, once the heave equation
    holds again).
-7. **Attitude envelope.**  |angle| > bound, or the attitude projected ``horizon``
-   ahead from its rate and angular acceleration (the largest |angle + rate·t +
+7. **Attitude envelope** (held while the IMU is judged wrong: every leg runs IC's law then, and
+   the legs' plane standing in for the angles tilts with the ground).  |angle| > bound, or the
+   attitude projected ``horizon`` ahead from its rate and angular acceleration (the largest |angle + rate·t +
    ½·acc·t²| for t ≤ h, the acceleration kept for ``acceleration_horizon``, then
    the rate it reached) beyond the bound, for roll or pitch, puts every leg in IC (the attitude
    controller stays on); it clears after both angles stayed below the recovery
@@ -134,6 +135,7 @@ LAYOUT = Layout(
         ),
         Derived("ENV_ACC_HORIZON", lambda p, n: min(p.envelope.acceleration_horizon, p.envelope.horizon)),
         Derived("RECOVERY", lambda p, n: cycles(p.safety.recovery_time, p.period)),
+        Derived("RESTART_GAP", lambda p, n: p.safety.hold_cycles),
         Derived("FORCE_MAX", lambda p, n: p.safety.force_max),
         Derived("PERIOD", lambda p, n: p.period),
         Derived("LEG_MASS", lambda p, n: p.redundancy.leg_mass),
@@ -218,6 +220,7 @@ class MonitorState(_MonitorBlocks):
     peak = Row("robot_f", 5)  # (B, 5) the largest |normalised residual| so far (calibration, false-alarm margin)
     age = Row("robot_i")  # (B,) int: usable periods seen
     pending = Row("robot_i")  # (B,) int: periods an alarm has waited for a candidate to stand out (0: none)
+    gap = Row("robot_i")  # (B,) int: periods since the last sample the equations could use
 
 
 MLF, MLB, MLI = (
@@ -296,10 +299,33 @@ def monitor(rp, s, b, force, rel, vel, body, usable, lost, est):
     ``lost`` (n,) bool: readings the supervisor rejects.  ``est`` (n,) receives
     the force each leg should use: its reading, or for a leg in U its estimate.
     """
+    if usable and math.isfinite(body[5] + body[6] + body[7]):
+        if s.robot_i[b, MRI.GAP] > rp[RP.RESTART_GAP]:
+            _restart(s, b)
+        s.robot_i[b, MRI.GAP] = 0
+    else:
+        s.robot_i[b, MRI.GAP] += 1
     ok = _equations(rp, s, b, force, rel, vel, body, usable, lost, est)
-    if usable and rp[RP.ENVELOPE] != 0.0:  # the envelope needs the angles only, not the accelerometer
+    # the envelope needs the angles only, not the accelerometer; while the IMU is judged wrong every leg runs
+    # IC's law already, and the legs' plane that stands in for the angles tilts with the ground under them
+    if s.robot_b[b, MRB.IMU]:
+        s.robot_i[b, MRI.ENV_AGE] = 0  # its acceleration filter starts afresh once the IMU is good again
+    elif usable and rp[RP.ENVELOPE] != 0.0:
         _envelope(rp, s, b, body)
     return ok
+
+
+@kernel
+def _restart(s, b):
+    """After a gap longer than the supervisor's hold budget (an IMU outage), the filters hold the body as it
+    was before it: they start again from the next sample, with the start's warm-up, as at a run's start.  (Kept,
+    the first sample after an outage read as a step of every rate and angle: after a 0.3 s IMU NaN on the
+    upslope its roll residual reached 212 noise levels, the IMU was judged wrong against a stale integral,
+    and the robot stayed in IC to the end of the run.)  A judgement of the IMU stands."""
+    s.robot_b[b, MRB.STARTED] = False
+    s.robot_i[b, MRI.AGE], s.robot_i[b, MRI.ENV_AGE], s.robot_i[b, MRI.PENDING] = 0, 0, 0
+    for k in range(5):
+        s.g[b, k, 0], s.g[b, k, 1] = 0.0, 0.0
 
 
 @kernel
@@ -344,7 +370,11 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
         for k in range(2):
             s.robot_f[b, MRF.WF + k] = body[3 + k]
             s.robot_f[b, MRF.PREV_RATE + k] = body[3 + k]
-            s.robot_f[b, MRF.ATT_INT + k] = body[1 + k]
+            if s.robot_b[b, MRB.IMU]:  # a restart while the IMU is judged wrong: the legs' plane, not its angles
+                s.robot_f[b, MRF.ATT_INT + k] = kin_p if k == 0 else kin_r
+                s.robot_f[b, MRF.IMU_REF + k] = s.robot_f[b, MRF.ATT_INT + k]
+            else:
+                s.robot_f[b, MRF.ATT_INT + k] = body[1 + k]
     kin = (kin_p, kin_r)
     # -- the IMU against its own rates
     imu_ok = True  # recovery: the angles agree with the gyro's own integral since the judgement
