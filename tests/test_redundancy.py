@@ -95,6 +95,19 @@ def test_after_an_imu_fault_the_robot_is_back_in_vtfic_within_two_recovery_times
     assert nan_run.metrics.monitor.detections == 0   # the outage alone: nothing judged
 
 
+@pytest.mark.parametrize("rate", [0.1, 0.2])
+def test_lost_packets_are_bridged_not_read_as_a_fault(rate):
+    """A lost packet leaves the monitor a period with no sample: its filters, the rates' difference quotient
+    and the gyro's integral must span the time that passed.  Taken as one period, 20 % loss on the single
+    slope read as a roll residual of 10-21 noise levels at the apex: the IMU judged wrong, or an alarm naming
+    nobody, and every leg in IC's law for 0.4-0.7 s, with no sensor at fault."""
+    loss = [{"kind": "packet-loss", "rate": rate, "start": 0.0, "end": 10.0}]
+    (run,) = run_many([_slope(loss, **{"control.preset": "vtfic"})])
+    assert run.metrics.monitor.detections == 0, run.metrics.monitor
+    assert run.metrics.mode_changes == []
+    assert max(run.metrics.monitor.peak_residuals.values()) < 1.0   # the CUSUM's drift is 1.5
+
+
 def test_without_the_monitor_the_dead_sensor_holds_its_leg_and_the_others_pay():
     """The guarantee the previous test checks, removed: the old rigid hold comes back."""
     dead = [{"kind": "force-dropout", "leg": "RM", "start": ONSET, "end": 10.0}]

@@ -220,7 +220,7 @@ class MonitorState(_MonitorBlocks):
     peak = Row("robot_f", 5)  # (B, 5) the largest |normalised residual| so far (calibration, false-alarm margin)
     age = Row("robot_i")  # (B,) int: usable periods seen
     pending = Row("robot_i")  # (B,) int: periods an alarm has waited for a candidate to stand out (0: none)
-    gap = Row("robot_i")  # (B,) int: periods since the last sample the equations could use
+    gap = Row("robot_i")  # (B,) int: periods since the last sample the equations used (lost, stale, NaN)
 
 
 MLF, MLB, MLI = (
@@ -299,13 +299,11 @@ def monitor(rp, s, b, force, rel, vel, body, usable, lost, est):
     ``lost`` (n,) bool: readings the supervisor rejects.  ``est`` (n,) receives
     the force each leg should use: its reading, or for a leg in U its estimate.
     """
-    if usable and math.isfinite(body[5] + body[6] + body[7]):
-        if s.robot_i[b, MRI.GAP] > rp[RP.RESTART_GAP]:
-            _restart(s, b)
-        s.robot_i[b, MRI.GAP] = 0
-    else:
-        s.robot_i[b, MRI.GAP] += 1
+    fresh = usable and math.isfinite(body[5] + body[6] + body[7])
+    if fresh and s.robot_i[b, MRI.GAP] > rp[RP.RESTART_GAP]:
+        _restart(s, b)
     ok = _equations(rp, s, b, force, rel, vel, body, usable, lost, est)
+    s.robot_i[b, MRI.GAP] = 0 if fresh else s.robot_i[b, MRI.GAP] + 1
     # the envelope needs the angles only, not the accelerometer; while the IMU is judged wrong every leg runs
     # IC's law already, and the legs' plane that stands in for the angles tilts with the ground under them
     if s.robot_b[b, MRB.IMU]:
@@ -324,6 +322,7 @@ def _restart(s, b):
     and the robot stayed in IC to the end of the run.)  A judgement of the IMU stands."""
     s.robot_b[b, MRB.STARTED] = False
     s.robot_i[b, MRI.AGE], s.robot_i[b, MRI.ENV_AGE], s.robot_i[b, MRI.PENDING] = 0, 0, 0
+    s.robot_i[b, MRI.GAP] = 0
     for k in range(5):
         s.g[b, k, 0], s.g[b, k, 1] = 0.0, 0.0
 
@@ -346,7 +345,11 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
             if s.leg_b[b, MLB.WRONG, j] or lost[j]:
                 est[j] = s.leg_f[b, MLF.LAST_EST, j]
         return s.robot_b[b, MRB.ESTIMABLE]
-    T, a = rp[RP.PERIOD], rp[RP.ALPHA]
+    # the time since the last sample used, and the filter's gain over it: a lost packet's period is bridged (the
+    # rates' integral and difference quotients over one period where two had passed gave a false alarm at 20 %
+    # packet loss)
+    steps = s.robot_i[b, MRI.GAP] + 1
+    T, a = rp[RP.PERIOD] * steps, 1.0 - (1.0 - rp[RP.ALPHA]) ** steps
     m, sh, sp, sr, sa = rp[RP.MASS], rp[RP.NOISE_HEAVE], rp[RP.NOISE_PITCH], rp[RP.NOISE_ROLL], rp[RP.NOISE_ATTITUDE]
     nu_d, h = rp[RP.CUSUM_DRIFT], rp[RP.CUSUM_THRESHOLD]
     recovery = int(rp[RP.RECOVERY])
