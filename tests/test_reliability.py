@@ -173,6 +173,25 @@ def test_fault_matrix(kind, phase):
         assert det.latency_s is not None and det.latency_s < WINDOW  # the foot moves: stuck is seen
 
 
+FORCE_FAULTS = ("force-dropout", "force-nan", "force-stuck", "force-bias", "force-drift")
+
+
+@pytest.mark.parametrize("phase", ["flat1", "upslope", "downslope"])
+def test_a_force_sensor_fault_and_its_recovery_cost_the_other_legs_at_most_10_percent(phase):
+    """RM's force sensor failing for 0.3 s in each phase: the other legs' dev_f over the whole run, and from the
+    fault's end on (the recovery: estimated back to VTFIC), within 1.1x of the fault-free run's.  Before the
+    monitor's second look, RM dying on the upslope was taken for the accelerometer (61x), and before estimated
+    legs went straight back, the detour through IC's law cost 1.75-1.79x.  (On flat2 the fault-free deviation
+    after the fault is under 1 N, 0.1 % of the target; ratios of it up to 2x are sub-newton, so not checked.)"""
+    from vtfic.experiments.faults import case_spec, others_ratio, others_ratio_after
+
+    faults = [fault_case(kind, PHASE_ONSET[phase]) for kind in FORCE_FAULTS]
+    base, *runs = run_many([case_spec([])] + [case_spec([f]) for f in faults])
+    for f, run in zip(faults, runs):
+        assert others_ratio(run, base, "RM") <= 1.1, f
+        assert others_ratio_after(run, base, f) <= 1.1, f
+
+
 # -- results that are never lost ---------------------------------------------------------------
 def test_manifest_verifies_and_detects_corruption(tmp_path):
     out = tmp_path / "run"

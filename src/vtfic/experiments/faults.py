@@ -118,6 +118,23 @@ def others_ratio(run, base, leg: str = "RM") -> float | None:
     return max(ratios) if ratios else None
 
 
+def others_ratio_after(run, base, fault: dict) -> float | None:
+    """`others_ratio` over the window from the fault's end to the run's end: what the recovery, and whatever
+    the fault left behind, cost the other legs (dev_f, eq. 23, from the logged F^e and F^d)."""
+    r, b = run.result, base.result
+    after = r.time >= fault["end"] - 1e-12
+    if not after.any():
+        return None
+
+    def dev(res, i: int) -> float:
+        e = res.signals["F_e"][after, i] - res.signals["F_d"][after, i]
+        return float(np.sqrt(np.mean(e * e)))
+
+    legs = r.leg_names
+    ratios = [dev(r, i) / dev(b, i) for i, leg in enumerate(legs) if leg != fault.get("leg") and dev(b, i) > 1e-6]
+    return max(ratios) if ratios else None
+
+
 def _row(run) -> RunRow:
     """One run's figures over the whole run (the baseline's row)."""
     m = run.metrics
@@ -139,7 +156,10 @@ def _row(run) -> RunRow:
 def _fault_row(run, fault: dict, base) -> FaultRow:
     """A fault case's row: the run's figures, the fault's detection, the other legs' dev_f against ``base``'s."""
     return FaultRow(
-        **dict(_row(run)), **dict(detection(run, fault)), others_dev_ratio=others_ratio(run, base, fault.get("leg", ""))
+        **dict(_row(run)),
+        **dict(detection(run, fault)),
+        others_dev_ratio=others_ratio(run, base, fault.get("leg", "")),
+        others_dev_ratio_after=others_ratio_after(run, base, fault),
     )
 
 

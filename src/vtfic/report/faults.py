@@ -66,6 +66,7 @@ def faults_section(res: Faults, false_modes: dict[str, int]) -> str:
                 _f(r.max_abs_roll_deg, ".2f"),
                 r.dev_f_RM_N,
                 _f(d.others_dev_ratio if d else None, ".2f"),
+                _f(d.others_dev_ratio_after if d else None, ".2f"),
             ]
         )
     lines.append(
@@ -82,6 +83,7 @@ def faults_section(res: Faults, false_modes: dict[str, int]) -> str:
                 "max |roll| [deg]",
                 "dev_f RM [N]",
                 "other legs' dev_f × (worst)",
+                "… after the fault's end",
             ],
             rows,
         )
@@ -89,7 +91,9 @@ def faults_section(res: Faults, false_modes: dict[str, int]) -> str:
     lines += [
         "",
         "Named: what the first mode change blames (a leg, the IMU, or the whole robot); the body monitor "
-        "(docs/redundancy.md) names biased, drifting and dead sensors the supervisor alone cannot see.",
+        "(docs/redundancy.md) names biased, drifting and dead sensors the supervisor alone cannot see. "
+        "Other legs' dev_f ×: the worst other leg's dev_f over the fault-free run's, over the whole run and "
+        "from the fault's end on (the recovery's cost, against the same window without the fault).",
         "",
         "### Packet loss and control-period jitter",
         "",

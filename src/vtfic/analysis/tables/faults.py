@@ -62,6 +62,9 @@ class FaultRow(Detection, RunRow):
 
     #: the worst other leg's dev_f over its fault-free dev_f (a ratio); None: no other leg had a dev_f
     others_dev_ratio: float | None
+    #: the same from the fault's end to the run's end (the recovery and what follows it), against the
+    #: fault-free run over the same window; None: nothing after the fault, or no other leg had a dev_f
+    others_dev_ratio_after: float | None
 
 
 class SweepPoint(Table):
