@@ -41,6 +41,16 @@ def test_a_200N_bias_on_each_leg_is_isolated_to_that_leg_within_200ms(cases):
         assert row.max_mode == "estimated"
 
 
+def test_an_alarm_that_acts_is_counted_once_and_the_envelope_is_not_an_alarm():
+    """`redundancy.acted`: a bias named (one leg estimated) and an IMU judged wrong (six legs to IC at one
+    time) are one alarm each that acted; a fault-free run has none."""
+    bias = [{"kind": "force-bias", "leg": "LF", "bias": 200.0, "start": ONSET, "end": 10.0}]
+    imu = [{"kind": "imu-bias", "roll_deg": 2.0, "start": ONSET, "end": 10.0}]
+    clean, biased, tilted = run_many([_slope([]), _slope(bias), _slope(imu)])
+    assert [exp.acted(r) for r in (clean, biased, tilted)] == [0, 1, 1]
+    assert len(tilted.metrics.mode_changes) >= 6
+
+
 def test_a_500Nps_drift_within_500ms_and_a_2deg_imu_bias_within_300ms_are_named(cases):
     drift, imu = cases["500 N/s drift RM"], cases["2° IMU roll bias"]
     assert drift.named == "RM" and drift.latency_s <= 0.5
@@ -379,6 +389,7 @@ def test_no_false_detection_in_the_fault_free_sweep_of_the_reduced_plant():
     res = exp.false_detections("hexapod", ("vtfic", "ic"))
     assert res.runs == 2 * 4 * (6 + 25)
     assert res.detections == 0, res.runs_with_detections[:10]
+    assert res.acted == 0
     paper = ("single-slope", "multi-slope", "muddy-road")
     assert not [k for k in res.runs_with_envelope if k.split()[0] in paper]
     assert res.peak_attitude_deg <= 8.0

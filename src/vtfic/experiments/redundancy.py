@@ -191,6 +191,16 @@ def _severity(mode: str) -> int:
     return MODE_NAMES.index(mode)
 
 
+#: the mode-change reasons of the monitor's own findings (the envelope's is counted apart)
+MONITOR_REASONS = WRONG[:1] + IMU + ("body residual alarm, no candidate isolated",)
+
+
+def acted(run) -> int:
+    """How many of the monitor's alarms changed a mode: the distinct times of mode changes for the monitor's
+    own reasons (`MONITOR_REASONS`; an alarm that hands every leg to IC logs six changes at one time)."""
+    return len({e["time"] for e in run.metrics.mode_changes if e["reason"] in MONITOR_REASONS})
+
+
 def false_detection_specs(
     plant: str, presets: tuple[str, ...], speeds=SPEEDS, classes=ROAD_CLASSES, seeds=SEEDS, scenarios=SCENARIOS
 ) -> list[tuple[str, Scenario]]:
@@ -243,6 +253,7 @@ def false_detections(
         mon = cast(MonitorCounts, m.monitor)  # six legs: the monitor ran
         rows[label] = FalseDetectionRow(
             detections=mon.detections,
+            acted=acted(run),
             envelope=mon.envelope,
             peak_residual=max(mon.peak_residuals.values()),
             peak_attitude_deg=rounded(largest((m.max_abs_roll_deg, m.max_abs_pitch_deg))),
@@ -251,6 +262,7 @@ def false_detections(
     return FalseDetections(
         runs=len(rows),
         detections=sum(r.detections for r in rows.values()),
+        acted=sum(r.acted for r in rows.values()),
         envelope=sum(r.envelope for r in rows.values()),
         runs_with_detections=sorted(k for k, r in rows.items() if r.detections),
         runs_with_envelope=sorted(k for k, r in rows.items() if r.envelope),

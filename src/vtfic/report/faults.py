@@ -158,7 +158,7 @@ def redundancy_section(res: Redundancy) -> str:
     lines += [
         "",
         f"Fault-free sweep: {fd.runs} runs, {fd.detections} alarms "
-        f"({len(fd.runs_with_detections)} runs), {fd.envelope} envelope activations "
+        f"({len(fd.runs_with_detections)} runs; {fd.acted} changed a mode), {fd.envelope} envelope activations "
         f"({len(fd.runs_with_envelope)} runs), largest residual {fd.peak_residual:.2f} noise levels, "
         f"peak attitude {fd.peak_attitude_deg:.1f}°.",
         "",

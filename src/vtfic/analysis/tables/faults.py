@@ -231,8 +231,11 @@ class MonitorFaultRow(MonitorRow):
 class FalseDetectionRow(Table):
     """One fault-free run of the false-detection sweep."""
 
-    #: alarms
+    #: alarms (CUSUM crossings)
     detections: int
+    #: the alarms that changed a mode: a reading or the IMU judged wrong, or no candidate found in time (an
+    #: alarm whose residual fell back within the isolation window changed nothing)
+    acted: int
     #: attitude-envelope activations
     envelope: int
     #: the largest residual [noise levels]
@@ -250,6 +253,8 @@ class FalseDetections(Table):
     runs: int
     #: alarms, all runs
     detections: int
+    #: alarms that changed a mode, all runs
+    acted: int
     #: envelope activations, all runs
     envelope: int
     #: labels of the runs with an alarm, sorted
