@@ -118,6 +118,23 @@ def test_lost_packets_are_bridged_not_read_as_a_fault(rate):
     assert max(run.metrics.monitor.peak_residuals.values()) < 1.0   # the CUSUM's drift is 1.5
 
 
+@pytest.mark.slow
+def test_on_mujoco_a_dead_sensor_is_bridged_from_its_first_period_and_costs_the_others_at_most_25_percent():
+    """MuJoCo's 3 Hz residual filter takes the CUSUM 19-23 ms to name a dead RM; the heave equation's share
+    stands in from the first period (`redundancy._stand_in`).  Before, RM's law read 0 N meanwhile, asked for
+    6 kN and pressed the wheel to 1.27 kN, and the other legs paid 1.55x.  The fault-free run's one-period
+    contact bounce (0.919 s, RM's contact force 0 N for 1 ms) is read again at once and changes no mode."""
+    dead = [{"kind": "force-dropout", "leg": "RM", "start": ONSET, "end": 10.0}]
+    base, run = run_many([exp._spec("mujoco", []), exp._spec("mujoco", dead)])
+    assert base.metrics.mode_changes == []
+    assert _first(run, exp.WRONG)[1] == "RM"
+    ratio = max(run.metrics.dev_f[leg]["all"] / base.metrics.dev_f[leg]["all"] for leg in LEGS if leg != "RM")
+    assert ratio <= 1.25, ratio
+    t, rm = run.result.time, run.result.leg_names.index("RM")
+    window = (t >= ONSET) & (t < ONSET + 0.1)
+    assert run.result.signals["F_e"][window, rm].max() < 1.5 * 600.0
+
+
 def test_without_the_monitor_the_dead_sensor_holds_its_leg_and_the_others_pay():
     """The guarantee the previous test checks, removed: the old rigid hold comes back."""
     dead = [{"kind": "force-dropout", "leg": "RM", "start": ONSET, "end": 10.0}]

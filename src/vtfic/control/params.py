@@ -569,6 +569,16 @@ class RedundancyParams(Params):
     attitude_leak_time: float = field(
         1.0, unit="s", gt=0, le=100, doc="τ of the gyro-integrated attitude's pull towards the IMU's angle"
     )
+    dead_share: float | None = field(
+        0.5,
+        unit="-",
+        gt=0,
+        le=1,
+        doc="a reading that falls to no contact (≤ safety.stuck_min_force) within one period while the heave "
+        "equation, unfiltered, still puts more than this share of a leg's share of the weight (m·g/6) on the "
+        "leg is suspect: the equation's share stands in for it while both hold, until the CUSUM judges it "
+        "(null: the reading is used until then)",
+    )
 
 
 class EnvelopeParams(Params):

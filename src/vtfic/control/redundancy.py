@@ -45,7 +45,9 @@ Analytical redundancy in the style of flight controllers.  Each period, for one 
    use.  An alarm of the IMU's own residuals names the IMU.  An alarm that no
    candidate explains in time leaves every leg in IC until it has stayed quiet for
    the recovery time.
-5. **Estimates.**  A leg in U (judged wrong here, or rejected by the supervisor:
+5. **Estimates.**  A reading fallen to no contact in one period while the unfiltered heave
+   equation still loads the leg is suspect: the equation's share stands in for it (`_stand_in`)
+   until the CUSUM judges it.  A leg in U (judged wrong here, or rejected by the supervisor:
    stuck, dead, lost) gets its force from the equations and the other legs, by
    weighted least squares: with one leg from the heave equation alone (exact and
    instantaneous), with two from the heave and the filtered moment equations.
@@ -136,6 +138,8 @@ LAYOUT = Layout(
         Derived("ENV_ACC_HORIZON", lambda p, n: min(p.envelope.acceleration_horizon, p.envelope.horizon)),
         Derived("RECOVERY", lambda p, n: cycles(p.safety.recovery_time, p.period)),
         Derived("RESTART_GAP", lambda p, n: p.safety.hold_cycles),
+        Derived("NO_CONTACT", lambda p, n: p.safety.stuck_min_force),
+        Derived("DEAD_SHARE", lambda p, n: p.redundancy.dead_share if p.redundancy.dead_share is not None else -1.0),
         Derived("FORCE_MAX", lambda p, n: p.safety.force_max),
         Derived("PERIOD", lambda p, n: p.period),
         Derived("LEG_MASS", lambda p, n: p.redundancy.leg_mass),
@@ -201,6 +205,7 @@ class MonitorState(_MonitorBlocks):
     att_int = Row("robot_f", 2)  # (B, 2) gyro-integrated attitude [rad]
     res = Row("robot_f", 5)  # (B, 5) the latest normalised residuals (RESIDUALS)
     wrong = Row("leg_b")  # (B, n) bool: reading judged wrong by the residuals
+    suspect = Row("leg_b")  # (B, n) bool: reading fell to no contact while the heave equation still loads the leg
     dev = Row("leg_f")  # (B, n) low-passed reading − estimate of the legs in U [N]
     good = Row("leg_i")  # (B, n) periods a wrong leg's reading has agreed with its estimate
     last_est = Row("leg_f")  # (B, n) the last estimates [N]
@@ -431,8 +436,11 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
     # what sampling can explain: within a period a force may change by |ΔF|, which the rates' difference
     # quotient sees only in part (a touchdown, a kink); that share of the filtered change is not evidence
     du0, du1, du2 = 0.0, 0.0, 0.0
+    dropped, drops = NOBODY, 0  # a reading fallen to no contact in this period
     for j in range(n):
         if not (s.leg_b[b, MLB.WRONG, j] or lost[j]):
+            if force[j] <= rp[RP.NO_CONTACT] < s.leg_f[b, MLF.PREV_FORCE, j]:
+                dropped, drops = j, drops + 1
             step = abs(force[j] - s.leg_f[b, MLF.PREV_FORCE, j])
             du0 += step
             du1 += abs(rp[RP.LEG_X + j]) * step
@@ -505,14 +513,7 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
         if named == ACCELEROMETER:
             _judge_imu(s, b, 2)
         elif named >= 0:
-            s.leg_b[b, MLB.WRONG, named] = True
-            s.leg_i[b, MLI.GOOD, named] = 0
-            s.robot_i[b, MRI.COUNTS + 2] += 1
-            if c < 2:
-                x, y = rp[RP.LEG_X + named], rp[RP.LEG_Y + named]
-                G[0, c], G[1, c], G[2, c] = 1.0 / sh, x / sp, y / sr
-                cols[c] = named
-            c += 1
+            c = _judge_leg(rp, s, b, named, G, cols, c)
             nu += 1
         else:
             s.robot_b[b, MRB.ALARM] = True
@@ -523,6 +524,7 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
             s.robot_b[b, MRB.ALARM] = False
     # -- estimates of the legs in U: heave instantaneous, moments filtered
     estimable = nu <= 2 and not s.robot_b[b, MRB.IMU]
+    _stand_in(rp, s, b, force, lost, est, dropped, drops, judge and nu == 0, m * body[7] + leg_now)
     if estimable and nu > 0:
         y0 = m * body[7] + leg_now
         y1 = rp[RP.INERTIA_PITCH] * dp - h_c * s.robot_f[b, MRF.LB + 0] + leg_p
@@ -567,6 +569,58 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
     if s.robot_b[b, MRB.IMU]:
         body[1], body[2] = s.robot_f[b, MRF.ATT_INT + 0], s.robot_f[b, MRF.ATT_INT + 1]
     return estimable
+
+
+@kernel
+def _stand_in(rp, s, b, force, lost, est, dropped, drops, able, heave):
+    """A reading that fell to no contact (``dropped``, the only one this period) while the heave equation,
+    unfiltered, still puts more than ``dead_share`` of a leg's share of the weight on the leg is suspect: the
+    equation's share stands in for it (``est``) for as long as both hold; the CUSUM judges the reading meanwhile.
+    A dead sensor is bridged from its first period, where the CUSUM of the filtered residual takes 19 ms on
+    MuJoCo's 3 Hz filter (the leg's law, reading 0 N, asked for 6 kN and pressed the wheel to 1.3 kN); a wheel
+    that really lifts leaves the equation ≈ 0 on it; one that bounces for a period on MuJoCo's soft ground
+    (the contact force 0 N for 1 ms, the wheel's 8 kg on the slide spring still pressing the leg) reads its
+    load again at once.  ``able``: the equations are judged this period and no leg is in U; ``heave``
+    [N]: m·f_z + m_l·Σü, what the six forces sum to."""
+    n = force.shape[0]
+    for j in range(n):
+        if s.leg_b[b, MLB.SUSPECT, j] and (force[j] > rp[RP.NO_CONTACT] or s.leg_b[b, MLB.WRONG, j] or lost[j]):
+            s.leg_b[b, MLB.SUSPECT, j] = False
+    if drops == 1 and not (s.leg_b[b, MLB.WRONG, dropped] or lost[dropped]):
+        s.leg_b[b, MLB.SUSPECT, dropped] = True
+    count, sus = 0, NOBODY
+    for j in range(n):
+        if s.leg_b[b, MLB.SUSPECT, j]:
+            count, sus = count + 1, j
+    if count == 0:
+        return
+    if count > 1 or not able or rp[RP.DEAD_SHARE] <= 0.0:  # the equation cannot give one leg's share
+        for j in range(n):
+            s.leg_b[b, MLB.SUSPECT, j] = False
+        return
+    carried = heave
+    for j in range(n):
+        if j != sus:
+            carried -= force[j]
+    if carried > rp[RP.DEAD_SHARE] * rp[RP.MASS] * GRAVITY / n:
+        est[sus] = min(carried, rp[RP.FORCE_MAX])
+    else:
+        s.leg_b[b, MLB.SUSPECT, sus] = False  # the equation agrees: the wheel is off the ground
+
+
+@kernel
+def _judge_leg(rp, s, b, j, G, cols, c):
+    """Leg ``j``'s reading judged wrong: into U, its signature the next column of G (two at most are kept);
+    returns the count of legs in U with columns."""
+    s.leg_b[b, MLB.WRONG, j] = True
+    s.leg_i[b, MLI.GOOD, j] = 0
+    s.robot_i[b, MRI.COUNTS + 2] += 1
+    if c < 2:
+        G[0, c] = 1.0 / rp[RP.NOISE_HEAVE]
+        G[1, c] = rp[RP.LEG_X + j] / rp[RP.NOISE_PITCH]
+        G[2, c] = rp[RP.LEG_Y + j] / rp[RP.NOISE_ROLL]
+        cols[c] = j
+    return c + 1
 
 
 @kernel
