@@ -307,7 +307,7 @@ def monitor(rp, s, b, force, rel, vel, body, usable, lost, est):
     fresh = usable and math.isfinite(body[5] + body[6] + body[7])
     if fresh and s.robot_i[b, MRI.GAP] > rp[RP.RESTART_GAP]:
         _restart(s, b)
-    ok = _equations(rp, s, b, force, rel, vel, body, usable, lost, est)
+    ok = _equations(rp, s, b, force, rel, vel, body, fresh, lost, est)
     s.robot_i[b, MRI.GAP] = 0 if fresh else s.robot_i[b, MRI.GAP] + 1
     # the envelope needs the angles only, not the accelerometer; while the IMU is judged wrong every leg runs
     # IC's law already, and the legs' plane that stands in for the angles tilts with the ground under them
@@ -333,8 +333,9 @@ def _restart(s, b):
 
 
 @kernel
-def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
-    """Steps 1–6 of the module docstring (`monitor`'s arguments)."""
+def _equations(rp, s, b, force, rel, vel, body, fresh, lost, est):
+    """Steps 1–6 of the module docstring (`monitor`'s arguments; ``fresh``: usable, with a finite
+    accelerometer)."""
     n = force.shape[0]
     for j in range(n):
         est[j] = force[j]
@@ -344,7 +345,7 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
     for j in range(n):
         if s.leg_b[b, MLB.WRONG, j] or lost[j]:
             nu += 1
-    if not (usable and math.isfinite(body[5] + body[6] + body[7])):
+    if not fresh:
         # nothing new to judge: the last estimates stand in
         for j in range(n):
             if s.leg_b[b, MLB.WRONG, j] or lost[j]:
@@ -449,8 +450,8 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
     s.robot_f[b, MRF.LU + 0] += a * (du0 - s.robot_f[b, MRF.LU + 0])
     s.robot_f[b, MRF.LU + 1] += a * (du1 - s.robot_f[b, MRF.LU + 1])
     s.robot_f[b, MRF.LU + 2] += a * (du2 - s.robot_f[b, MRF.LU + 2])
-    e_full = np.empty(3)  # the residual with what sampling can explain still in it: isolation's second look
-    e_full[0], e_full[1], e_full[2] = e[0] / sh, e[1] / sp, e[2] / sr
+    # the residual with what sampling can explain still in it: isolation's second look
+    full0, full1, full2 = e[0] / sh, e[1] / sp, e[2] / sr
     for k in range(3):
         slack = rp[RP.SAMPLING_SLACK] * s.robot_f[b, MRF.LU + k]
         e[k] = math.copysign(max(abs(e[k]) - slack, 0.0), e[k])
@@ -495,8 +496,10 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
             # the slack may have taken a whole component (a step within a period: the middle leg's roll
             # equals the accelerometer's heave-only signature then): a candidate is named only if it also
             # explains the residual with that part left in
-            _project(G, min(nu, 2), e_full, e_full)
-            if _isolate(rp, s, b, lost, G, min(nu, 2), e_full, n) != named:
+            full = np.empty(3)
+            full[0], full[1], full[2] = full0, full1, full2
+            _project(G, min(nu, 2), full, full)
+            if _isolate(rp, s, b, lost, G, min(nu, 2), full, n) != named:
                 named = NOBODY
         # the filtered residual turns into the fault's direction over a few filter time constants:
         # an alarm waits up to isolation_time for one candidate to stand out
@@ -524,9 +527,10 @@ def _equations(rp, s, b, force, rel, vel, body, usable, lost, est):
             s.robot_b[b, MRB.ALARM] = False
     # -- estimates of the legs in U: heave instantaneous, moments filtered
     estimable = nu <= 2 and not s.robot_b[b, MRB.IMU]
-    _stand_in(rp, s, b, force, lost, est, dropped, drops, judge and nu == 0, m * body[7] + leg_now)
+    heave = m * body[7] + leg_now  # what the six forces sum to, this period [N]
+    _stand_in(rp, s, b, force, lost, est, dropped, drops, judge and nu == 0, heave)
     if estimable and nu > 0:
-        y0 = m * body[7] + leg_now
+        y0 = heave
         y1 = rp[RP.INERTIA_PITCH] * dp - h_c * s.robot_f[b, MRF.LB + 0] + leg_p
         y2 = rp[RP.INERTIA_ROLL] * dr - h_c * s.robot_f[b, MRF.LB + 1] + leg_r
         scale = abs(y0)  # of the heave equation's terms [N]: what its round-off is relative to
@@ -582,6 +586,8 @@ def _stand_in(rp, s, b, force, lost, est, dropped, drops, able, heave):
     (the contact force 0 N for 1 ms, the wheel's 8 kg on the slide spring still pressing the leg) reads its
     load again at once.  ``able``: the equations are judged this period and no leg is in U; ``heave``
     [N]: m·f_z + m_l·Σü, what the six forces sum to."""
+    if rp[RP.DEAD_SHARE] <= 0.0:  # off: nothing is ever suspect
+        return
     n = force.shape[0]
     for j in range(n):
         if s.leg_b[b, MLB.SUSPECT, j] and (force[j] > rp[RP.NO_CONTACT] or s.leg_b[b, MLB.WRONG, j] or lost[j]):
@@ -594,7 +600,7 @@ def _stand_in(rp, s, b, force, lost, est, dropped, drops, able, heave):
             count, sus = count + 1, j
     if count == 0:
         return
-    if count > 1 or not able or rp[RP.DEAD_SHARE] <= 0.0:  # the equation cannot give one leg's share
+    if count > 1 or not able:  # the equation cannot give one leg's share
         for j in range(n):
             s.leg_b[b, MLB.SUSPECT, j] = False
         return

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..analysis.metrics import dev
 from ..analysis.tables.faults import (
     Detection,
     FaultRow,
@@ -126,12 +127,14 @@ def others_ratio_after(run, base, fault: dict) -> float | None:
     if not after.any():
         return None
 
-    def dev(res, i: int) -> float:
-        e = res.signals["F_e"][after, i] - res.signals["F_d"][after, i]
-        return float(np.sqrt(np.mean(e * e)))
+    def after_dev(res, i: int) -> float:
+        return dev(res.signals["F_e"][after, i] - res.signals["F_d"][after, i], 0.0)
 
-    legs = r.leg_names
-    ratios = [dev(r, i) / dev(b, i) for i, leg in enumerate(legs) if leg != fault.get("leg") and dev(b, i) > 1e-6]
+    ratios = []
+    for i, leg in enumerate(r.leg_names):
+        fault_free = after_dev(b, i)
+        if leg != fault.get("leg") and fault_free > 1e-6:
+            ratios.append(after_dev(r, i) / fault_free)
     return max(ratios) if ratios else None
 
 

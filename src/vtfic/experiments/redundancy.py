@@ -29,6 +29,7 @@ from ..analysis.tables.faults import (
     NoiseLevels,
     Redundancy,
 )
+from ..control.compiled import REASONS, WHY_ALARM, WHY_IMU, WHY_WRONG
 from ..control.presets import PRESET_OPTIONS
 from ..control.redundancy import RESIDUALS
 from ..interfaces import LEGS, MODE_NAMES
@@ -192,7 +193,7 @@ def _severity(mode: str) -> int:
 
 
 #: the mode-change reasons of the monitor's own findings (the envelope's is counted apart)
-MONITOR_REASONS = WRONG[:1] + IMU + ("body residual alarm, no candidate isolated",)
+MONITOR_REASONS = tuple(REASONS[k] for k in (WHY_WRONG, WHY_IMU, WHY_ALARM))
 
 
 def acted(run) -> int:
