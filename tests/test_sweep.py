@@ -297,3 +297,26 @@ def test_an_unresolved_range_is_refused_not_drawn_as_a_choice():
     spec = _spec(random={"samples": 1, "params": {"plant.k_e": {"range": ["uniform"]}}})
     with pytest.raises(ConfigError, match=r"random.params.plant.k_e .*range is not resolved"):
         sweep.draw(spec, 0)
+
+
+def test_a_sweep_of_fewer_chunks_than_workers_runs_each_chunk_on_every_worker(tmp_path, monkeypatch):
+    """The leaderboard's families are one chunk each: a chunk run as one pool task ran its batch on one core
+    (MuJoCo's runs one after another, the other core idle).  Such a chunk's batch now gets every worker."""
+    from vtfic.sim import api as sim_api
+
+    seen: list[int | None] = []
+    real = sim_api.run_batch
+
+    def spy(scenarios, workers=None, progress=None):
+        if len(scenarios) > 1:   # not the spec check's one-run probe
+            seen.append(workers)
+        return real(scenarios, workers, progress)
+
+    monkeypatch.setattr(sim_api, "run_batch", spy)
+    one = _spec(chunk=10_000)   # every run in one chunk
+    sweep.run(one, tmp_path / "one", workers=2)
+    assert seen == [2]
+    seen.clear()
+    sweep.run(one, tmp_path / "ref", workers=1)
+    assert seen == [1]
+    assert _rows(tmp_path / "one" / "runs.csv") == _rows(tmp_path / "ref" / "runs.csv")

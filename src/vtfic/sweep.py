@@ -368,8 +368,9 @@ def same_code_as_driver(driver_code: str, kind: str) -> None:
 def run_chunk(job: dict) -> list[dict]:
     """Rows of one chunk of runs (a task: module-level, so it pickles to a worker process or Ray).
 
-    ``job``: the spec's dict, the run indices, the total, whether to return the runs themselves, and the
-    driver's `code_sha256` (refused if this worker's differs)."""
+    ``job``: the spec's dict, the run indices, the total, whether to return the runs themselves, the
+    driver's `code_sha256` (refused if this worker's differs) and, optionally, ``workers`` for the chunk's
+    batch (default 1: the chunk is one of a pool's tasks)."""
     _die_once_for_tests(job)
     same_code_as_driver(job["code_sha256"], "sweep")
     spec = SweepSpec(**job["spec"])
@@ -397,7 +398,8 @@ def run_chunk(job: dict) -> list[dict]:
         ready.append((index, sc, vals))
     runs: dict[int, Any] = {}
     try:
-        for (index, _, _), run in zip(ready, sim_api.run_batch([sc for _, sc, _ in ready], workers=1)):
+        batch = sim_api.run_batch([sc for _, sc, _ in ready], workers=job.get("workers", 1))
+        for (index, _, _), run in zip(ready, batch):
             runs[index] = run
     except Exception:  # one run raised inside the batch: run them one by one to find it
         for index, sc, _ in ready:
@@ -435,10 +437,14 @@ RETRIES = 3  # a chunk whose worker process dies is run again, at most this many
 
 def _local(jobs: list[dict], workers: int) -> Iterator[list]:
     """Chunks on ``workers`` forked processes, as they finish.  A worker that dies (killed, out of
-    memory) breaks the pool: the chunks without a result go to a fresh pool, up to RETRIES times."""
-    if workers <= 1 or len(jobs) <= 1:
+    memory) breaks the pool: the chunks without a result go to a fresh pool, up to RETRIES times.
+
+    Fewer chunks than workers (a small sweep, or the leaderboard's families of a few MuJoCo runs in one
+    chunk each) run here one after another, each chunk's batch on every worker (`run_batch`: threads for
+    the reduced plants' compiled loops, processes for the rest), so that no core idles."""
+    if workers <= 1 or len(jobs) < workers:
         for job in jobs:
-            yield run_chunk(job)
+            yield run_chunk({**job, "workers": workers})
         return
     ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else mp.get_context()
     todo = list(range(len(jobs)))
