@@ -5,7 +5,7 @@ MuJoCo itself as its model (docs/bound.md).
 the whole run.  They pass through the same chain as any controller's: the output guard's velocity and
 acceleration limits (here a projection, so the guard never trips on them), the plant's first-order lag,
 the depth range and the level-plate inverse kinematics to the 36 servo set-points (`MujocoPlant.step`, whose
-functions `advance_reference` and `pd_setpoints` the rollouts share).  A period's cost is the legs' squared
+kernel `vtfic.mujoco.compiled.drive` the rollouts share).  A period's cost is the legs' squared
 force errors F^e − F^d (eq. 23's, F^e the wheel's contact force along the body's z axis as the plant measures
 it), each leg weighted by ``objective``, plus ``attitude_weight`` × (pitch² + roll²); a window also pays its
 end state as if held ``terminal_ms``, and a candidate beyond ``attitude_limit`` is taken only if all are.

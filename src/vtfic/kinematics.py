@@ -145,7 +145,7 @@ class StewartKinematics:
         self.p_LA_L = self.geometry.base_anchors()  # (6, 3)
         self.p_PB_P = self.geometry.plate_anchors()  # (6, 3)
         self.stroke = self.geometry.stroke
-        self._offset2 = np.sum((self.p_PB_P - self.p_LA_L)[:, :2] ** 2, axis=-1)  # (6,) [m²]
+        self.offset2 = np.sum((self.p_PB_P - self.p_LA_L)[:, :2] ** 2, axis=-1)  # (6,) [m²]
 
     # -- inverse kinematics, Jacobian ---------------------------------------------------
     def _plate_anchors_L(self, R_LP: np.ndarray) -> np.ndarray:
@@ -177,7 +177,7 @@ class StewartKinematics:
     def level_lengths(self, depth: np.ndarray) -> np.ndarray:
         """Strut lengths [m], (..., 6), of a level plate ``depth`` [m] below the hip: √(r_j² + depth²)
         with r_j the horizontal anchor offset (the inverse kinematics' level-plate case, no matrices)."""
-        return np.sqrt(self._offset2 + np.asarray(depth, float)[..., None] ** 2)
+        return np.sqrt(self.offset2 + np.asarray(depth, float)[..., None] ** 2)
 
     def check_workspace(self, R_LP: np.ndarray, p_LP_L: np.ndarray, legs: tuple[str, ...] | None = None) -> np.ndarray:
         """Strut lengths of a commanded pose, or `WorkspaceError` naming the strut outside the stroke."""

@@ -9,8 +9,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..interfaces import Command, Measurement
+from .compiled import drive
 from .engine import mujoco, rollout
-from .plant import MujocoPlant, advance_reference, pd_setpoints
+from .plant import MujocoPlant
 
 
 @dataclass
@@ -35,23 +36,33 @@ class Chain:
 
     def controls(self, u: np.ndarray) -> np.ndarray:
         """MuJoCo's ``ctrl`` (candidates, periods, nu) for the commands ``u`` (candidates, periods, 6) [m/s]
-        applied from the plant's state now, exactly as ``plant.step`` would set it (the ``pd`` servos)."""
+        applied from the plant's state now, exactly as ``plant.step`` sets it (`drive`, the ``pd`` servos)."""
         p, lay = self.plant, self.plant.layout
         n, periods = u.shape[:2]
         ctrl = np.broadcast_to(p.data.ctrl, (n, periods, p.model.nu)).copy()
-        foot = np.broadcast_to(p.ref_foot, (n, 6)).copy()
-        rate = np.broadcast_to(p.ref_rate, (n, 6)).copy()
-        lengths = np.broadcast_to(p.servo_lengths, (n, 6, 6))
-        lag = p.lag(self.period)
-        for k in range(periods):
-            v = rate + lag * (np.clip(u[:, k], -p.velocity_limit, p.velocity_limit) - rate)
-            foot, rate, _ = advance_reference(foot, v, self.period, p.foot_range)
-            new = p.strut_lengths(foot)
-            ctrl[:, k, lay.strut_actuators] = pd_setpoints(new, (new - lengths) / self.period, p.params.servo).reshape(
-                n, 36
-            )
-            lengths = new
         ctrl[:, :, lay.wheel_actuators] = p.speed_ref / p.r
+        limited = np.clip(u, -p.velocity_limit, p.velocity_limit)
+        lag, lead, free = p.lag(self.period), p.params.servo.kv / p.params.servo.kp, np.zeros(6, bool)
+        for c in range(n):
+            foot, rate, lengths = p.ref_foot.copy(), p.ref_rate.copy(), p.servo_lengths.copy()
+            for k in range(periods):
+                drive(
+                    foot,
+                    rate,
+                    lengths,
+                    limited[c, k],
+                    free,
+                    self.period,
+                    lag,
+                    *p.foot_range,
+                    p.kin.offset2,
+                    p.r,
+                    p.fork,
+                    lead,
+                    ctrl[c, k],
+                    lay.strut_actuators,
+                    True,
+                )
         return ctrl
 
 

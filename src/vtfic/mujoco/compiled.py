@@ -21,6 +21,8 @@ from ..terrain.compiled import sample
 
 #: forward_legs's return codes below zero
 NOT_CONVERGED, SINGULAR = -1, -2
+CLOSURE_EVERY = 10  # control periods between loop-closure residual samples
+WARNING_EVERY = 10  # control periods between checks of MuJoCo's (cumulative) warning counters
 
 
 @kernel
@@ -252,3 +254,62 @@ def sense(
     body[B_PITCH_RATE] = -sd[gyro0 + 1]
     body[B_ROLL_RATE] = sd[gyro0]
     return it
+
+
+@kernel
+def drive(foot, rate, lengths, v, stuck, period, lag, lo, hi, offset2, r, fork, lead, ctrl, actuators, set_ctrl):
+    """One control period of the six legs' foot references (`MujocoPlant.step`, the fused MuJoCo loop and the
+    bound's rollouts), in place.
+
+    ``v`` (6,) [m/s]: the commanded foot velocities, already within the velocity limits.  Each leg's velocity
+    follows it through the actuator's first-order lag (``lag``: the fraction of the step taken per period; 1:
+    no lag), is zero where ``stuck``, and moves the reference ``foot`` (6,) [m] over ``period`` [s] within
+    [``lo``, ``hi``] [m]; a reference that meets an end stops there with its ``rate`` (6,) [m/s] zero.  The level
+    plates' strut ``lengths`` (6, 6) [m] follow by the inverse kinematics, √(offset2 + (foot + r + fork)²) with
+    the wheel radius ``r`` and the fork's length ``fork`` [m]; with ``set_ctrl`` the ``pd`` servos get the
+    position set-points length + lead·rate [m] in ``ctrl[actuators]`` (lead = kv/kp [s]: MuJoCo's position
+    actuator has no velocity input), the rate being the length's change over the period.  Returns how many
+    references met an end."""
+    hits = 0
+    for leg in range(6):
+        w = v[leg]
+        if stuck[leg]:
+            w = 0.0
+        elif lag < 1.0:
+            w = rate[leg] + lag * (w - rate[leg])
+        ref = foot[leg] + w * period
+        if ref < lo or ref > hi:
+            hits += 1
+            foot[leg] = min(max(ref, lo), hi)
+            rate[leg] = 0.0
+        else:
+            foot[leg] = ref
+            rate[leg] = w
+        depth = -(foot[leg] + r + fork)
+        for j in range(6):
+            new = math.sqrt(offset2[j] + depth * depth)
+            if set_ctrl:
+                ctrl[actuators[6 * leg + j]] = new + lead * ((new - lengths[leg, j]) / period)
+            lengths[leg, j] = new
+    return hits
+
+
+@kernel
+def closure(xpos, xmat, rod_bodies, plate_bodies, plate_anchors):
+    """Largest distance [m] between a strut's rod end (``xpos[rod_bodies]``, leg-major) and its ball on the
+    plate (the plate body's position plus its rotation ``xmat`` times the ball's ``plate_anchors`` (6, 3)),
+    over the 36 struts (`MujocoPlant.closure_residual`)."""
+    worst = 0.0
+    for leg in range(6):
+        b = plate_bodies[leg]
+        for j in range(6):
+            rod = rod_bodies[6 * leg + j]
+            sq = 0.0
+            for c in range(3):
+                ball = xpos[b, c]
+                for e in range(3):
+                    ball += xmat[b, 3 * c + e] * plate_anchors[j, e]
+                gap = xpos[rod, c] - ball
+                sq += gap * gap
+            worst = max(worst, math.sqrt(sq))
+    return worst

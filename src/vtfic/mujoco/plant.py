@@ -36,14 +36,12 @@ from ..plants.base import STOP_DECELERATION, PlantBase, PlantFaults, substeps
 from ..terrain.compiled import ROAD_SAMPLER, terrain_tables
 from ..terrain.field import LegSampler, TrackTerrain, WheelCentrePath
 from . import model as M
-from .compiled import sense
+from .compiled import CLOSURE_EVERY, WARNING_EVERY, closure, drive, sense
 from .engine import mujoco
 from .params import MujocoParams
 from .servo import ADRC
 from .video import Recorder
 
-CLOSURE_EVERY = 10  # control periods between loop-closure residual samples
-WARNING_EVERY = 10  # control periods between checks of MuJoCo's (cumulative) warning counters
 SETTLE_TIME = 0.3  # [s] at rest before t = 0, so the run starts from a static state
 
 
@@ -55,24 +53,6 @@ def warning_names(count: int) -> list[str]:
     """Names of MuJoCo's warning counters, in the order of ``MjData.warning`` (its first ``count``)."""
     members = mujoco.mjtWarning.__members__
     return sorted(members, key=lambda k: int(members[k]))[:count]
-
-
-def advance_reference(
-    foot: np.ndarray, rate: np.ndarray, period: float, foot_range: tuple[float, float]
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """One ``period`` [s] of the foot references [m] at ``rate`` [m/s], both ``(..., 6)``, within ``foot_range``
-    [m]: (new reference, its rate, zero where it met an end, and where it did (bool)).  The plant's step and the
-    MuJoCo bound's rollouts (`vtfic.mujoco.bound`) share it."""
-    ref = foot + rate * period
-    lo, hi = foot_range
-    hit = (ref < lo) | (ref > hi)
-    return np.clip(ref, lo, hi), np.where(hit, 0.0, rate), hit
-
-
-def pd_setpoints(lengths: np.ndarray, rates: np.ndarray, servo) -> np.ndarray:
-    """The ``pd`` servos' position set-points [m] for reference lengths [m] and rates [m/s]: the rate enters as
-    a lead of kv/kp on the position (MuJoCo's position actuator has no velocity input; `ServoParams`)."""
-    return lengths + (servo.kv / servo.kp) * rates
 
 
 class MujocoPlant(PlantBase):
@@ -198,15 +178,14 @@ class MujocoPlant(PlantBase):
         self.ref_rate = np.zeros(6)
         if self.adrc is not None:
             self.adrc.reset(lengths.ravel(), self._static_strut_forces().ravel())
-        self._ell_ref: np.ndarray | None = None
-        self._servo(0.0)
+        self._hold()
         # settle at rest with the servos holding the nominal legs, then start at v0 from x_start at
         # t = 0.  The settled trunk keeps a tilt of a few 0.01° (stiff legs on the ground share the load
         # unevenly); the controller's attitude loop answers it with a 1 ms velocity blip that the
         # ground's damper b^e turns into a force kick of a few 100 N in the first milliseconds.
         n = substeps(self.period, self.dt)
         for _ in range(int(round(SETTLE_TIME / self.period))):
-            self._servo(0.0)  # the ADRC needs its updates; the PD set-points stay
+            self._hold()  # the ADRC needs its updates; the PD set-points stay
             for _ in range(n):
                 mujoco.mj_step(m, d)
         d.qpos[0] = self.x_start
@@ -398,10 +377,7 @@ class MujocoPlant(PlantBase):
         if not self.closed:
             return 0.0
         d, lay = self.data, self.layout
-        rods = d.xpos[lay.rod_bodies].reshape(6, 6, 3)
-        plate_R = d.xmat[lay.plate_bodies].reshape(6, 3, 3)
-        balls = d.xpos[lay.plate_bodies][:, None, :] + np.einsum("lij,kj->lki", plate_R, self.kin.p_PB_P)
-        return float(np.max(np.linalg.norm(rods - balls, axis=-1)))
+        return float(closure(d.xpos, d.xmat, lay.rod_bodies, lay.plate_bodies, self.kin.p_PB_P))
 
     def closure_stats(self) -> dict:
         """Loop-closure residual over the run so far: mean and max [m]."""
@@ -413,17 +389,16 @@ class MujocoPlant(PlantBase):
         return {"loop_closure_m": self.closure_stats()}
 
     # -- control ------------------------------------------------------------------------------
-    def _servo(self, period: float) -> None:
-        """Cylinder set-points from the foot reference: level plate → IK lengths; the rates are the
-        change of those lengths over the period (exact for the piecewise-linear reference)."""
-        d, lay, p = self.data, self.layout, self.params.servo
-        ell_ref = self.strut_lengths(self.ref_foot)
-        rate_ref = np.zeros_like(ell_ref) if period == 0 else (ell_ref - self._ell_ref) / period
-        self._ell_ref = ell_ref
+    def _hold(self) -> None:
+        """Cylinder set-points that hold the foot reference at rest (the reset's settling): the level plates' IK
+        lengths, at zero rate; each period's set-points come from `drive` (`step`)."""
+        d, lay = self.data, self.layout
+        self._ell_ref = self.strut_lengths(self.ref_foot)
         if self.adrc is None:
-            d.ctrl[lay.strut_actuators] = pd_setpoints(ell_ref, rate_ref, p).reshape(-1)
+            d.ctrl[lay.strut_actuators] = self._ell_ref.reshape(-1)
         else:
-            d.ctrl[lay.strut_actuators] = self.adrc.update(self._lengths().ravel(), ell_ref.ravel(), rate_ref.ravel())
+            zero = np.zeros(36)
+            d.ctrl[lay.strut_actuators] = self.adrc.update(self._lengths().ravel(), self._ell_ref.ravel(), zero)
 
     def lag(self, period: float) -> float:
         """The foot reference's first-order lag over one ``period`` [s]: the fraction of the step from its last rate
@@ -485,16 +460,30 @@ class MujocoPlant(PlantBase):
         self._apply_faults()
         vl = self.velocity_limit
         v = np.minimum(np.maximum(np.asarray(command.velocity, float).reshape(6), -vl), vl)
-        faulty = flt.stuck.any() or np.isfinite(flt.velocity_limit).any()
-        if faulty:
-            v = np.where(flt.stuck, 0.0, np.clip(v, -flt.velocity_limit, flt.velocity_limit))
-        if self.bandwidth is not None:  # the leg's velocity follows the command through a first-order lag
-            v = self.ref_rate + self.lag(period) * (v - self.ref_rate)
-            if faulty:
-                v = np.where(flt.stuck, 0.0, v)
-        self.ref_foot, self.ref_rate, hit = advance_reference(self.ref_foot, v, period, self.foot_range)
-        self.stroke_hits += int(np.count_nonzero(hit))
-        self._servo(period)
+        if np.isfinite(flt.velocity_limit).any():
+            v = np.clip(v, -flt.velocity_limit, flt.velocity_limit)
+        old = self._ell_ref.copy() if self.adrc is not None else self._ell_ref
+        self.stroke_hits += drive(
+            self.ref_foot,
+            self.ref_rate,
+            self._ell_ref,
+            v,
+            flt.stuck,
+            period,
+            self.lag(period),
+            *self.foot_range,
+            self.kin.offset2,
+            self.r,
+            self.fork,
+            self.params.servo.kv / self.params.servo.kp,
+            d.ctrl,
+            lay.strut_actuators,
+            self.adrc is None,
+        )
+        if self.adrc is not None:
+            rates = (self._ell_ref - old) / period
+            lengths = self._lengths().ravel()
+            d.ctrl[lay.strut_actuators] = self.adrc.update(lengths, self._ell_ref.ravel(), rates.ravel())
         if command.stop:
             self.speed_ref = max(0.0, self.speed_ref - STOP_DECELERATION * period)
         d.ctrl[lay.wheel_actuators] = self.speed_ref / self.r
