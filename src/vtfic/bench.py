@@ -21,9 +21,12 @@ JSON keys (``--out FILE.json``):
   ``--quick``: ``ic`` on the six legs);
   ``startup_s.numba``: the first run's extra time (loading the
   compiled functions from the on-disk cache, or compiling them when it is cold);
-* ``mujoco.<legs>.<step|plant|closed_loop_ic|closed_loop_vtfic>``: MuJoCo real-time factors;
-  ``mujoco.<legs>.profile_us.<part>``: where one vtfic period goes (``experiments.mujoco.step_profile``);
-  ``mujoco.<legs>.loop_overhead_pct``: the closed loop's time beyond ``mj_step``, in % of ``mj_step``;
+* ``mujoco.<legs>.<step|plant|closed_loop_ic|closed_loop_vtfic>``: MuJoCo real-time factors (the closed loops
+  as a fault-free run takes them: compiled, ``vtfic.sim.mujoco_loop``); ``runner_loop_vtfic``: VTFIC through the
+  runner's loop (faults, the forward sensor, video, adrc); ``mujoco.<legs>.profile_us.<part>``: where one
+  vtfic period of the runner's loop goes (``experiments.mujoco.step_profile``);
+  ``mujoco.<legs>.loop_overhead_pct``: the compiled closed loop's time (VTFIC) beyond ``mj_step``'s, in % of
+  ``mj_step``'s; ``runner_overhead_pct``: the same for the runner's loop;
 * ``peers.predictor``: statsmodels ``extend()`` against the online predictor on the same series;
   ``peers.ic_loop``: python-control ``forced_response`` against our run of the same linear IC loop;
 * ``sweep`` (``--sweeps``): ``local_s`` and ``ray_s`` of a sweep of 10⁴ six-leg single-slope runs on two
@@ -461,7 +464,10 @@ def mujoco_factors(repeats: int) -> dict | None:
             "plant": r["plant"],
             "closed_loop_ic": r["closed_loop_ic"],
             "closed_loop_vtfic": r["closed_loop_vtfic"],
-            "loop_overhead_pct": parts[legs].pop("overhead_pct"),
+            "runner_loop_vtfic": r["runner_loop_vtfic"],
+            # real-time factors are inverse times: time beyond mj_step's / mj_step's = step / loop − 1
+            "loop_overhead_pct": 100.0 * (r["mujoco_step"] / r["closed_loop_vtfic"] - 1.0),
+            "runner_overhead_pct": parts[legs].pop("overhead_pct"),
             "profile_us": parts[legs],
         }
         for legs, r in med.items()
@@ -838,14 +844,19 @@ def table(res: dict) -> str:
             f"{q['vtfic_run_ms']:.1f} ms ({q['ratio']:.1f}×)"
         )
     if res.get("mujoco"):
-        lines += ["", "MuJoCo real-time factor (single slope 1 m/s)   step     plant   loop IC  loop VTFIC"]
+        runner = all("runner_loop_vtfic" in r for r in res["mujoco"].values())  # not in older JSON
+        lines += [
+            "",
+            "MuJoCo real-time factor (single slope 1 m/s)   step     plant   loop IC  loop VTFIC"
+            + ("  runner VTFIC" if runner else ""),
+        ]
         for legs, r in res["mujoco"].items():
             lines.append(
                 f"  {legs:44s}{r['step']:6.1f}×{r['plant']:8.1f}×{r['closed_loop_ic']:8.1f}×"
-                f"{r['closed_loop_vtfic']:9.1f}×"
+                f"{r['closed_loop_vtfic']:9.1f}×" + (f"{r['runner_loop_vtfic']:11.1f}×" if runner else "")
             )
         lines.append(
-            "  one vtfic period [µs]: "
+            "  one vtfic period of the runner's loop [µs]: "
             + "; ".join(
                 f"{legs} " + ", ".join(f"{k} {v:.0f}" for k, v in r["profile_us"].items())
                 for legs, r in res["mujoco"].items()
@@ -853,7 +864,11 @@ def table(res: dict) -> str:
         )
         lines.append(
             "  the loop beyond mj_step: "
-            + "; ".join(f"{legs} {r['loop_overhead_pct']:.0f} % of mj_step" for legs, r in res["mujoco"].items())
+            + "; ".join(
+                f"{legs} {r['loop_overhead_pct']:.0f} % of mj_step"
+                + (f" (the runner's loop {r['runner_overhead_pct']:.0f} %)" if "runner_overhead_pct" in r else "")
+                for legs, r in res["mujoco"].items()
+            )
         )
     if res.get("hw"):
         h = res["hw"]
@@ -936,9 +951,9 @@ FIGURES_EXPLAINED = (
     ),
     (
         "MuJoCo",
-        "`mujoco.<legs>`: real-time factors of `mj_step` alone, the plant with a zero command and the "
-        "closed loop with IC and VTFIC; `loop_overhead_pct`: the closed loop's time beyond `mj_step`; `profile_us`: "
-        "where a period goes",
+        "`mujoco.<legs>`: real-time factors of `mj_step` alone, the plant with a zero command, the compiled "
+        "closed loop with IC and VTFIC and the runner's loop with VTFIC; `loop_overhead_pct` (`runner_overhead_pct`):"
+        " the compiled (runner's) loop's time beyond `mj_step`; `profile_us`: where a period of the runner's loop goes",
     ),
     (
         "hardware",

@@ -34,6 +34,7 @@ SOURCES = (
     "control/compiled.py",
     "control/map_read.py",
     "sim/compiled.py",
+    "sim/mujoco_loop.py",
     "mujoco/compiled.py",
     # no kernels, but the packed parameters' offsets, which the kernels compile in (control.packing)
     "control/params.py",

@@ -1,18 +1,18 @@
 """``python -m vtfic.warm [--tests] MARKER``: compile and cache the numba kernels once, as part of setting up
 (``scripts/setup-venv.sh``; ``scripts/test.sh`` adds ``--tests``).
 
-The first use of each kernel after an install or an edit of a kernel source compiles it (about a minute
-and a half on the 2-core machine, for every path below); the cache is on disk (`vtfic.kernels`).
-This runs the compiled paths the tools use on tiny inputs — the single-leg and six-leg fused loops, a
-batch of robots, the MuJoCo loop with its compiled measurement and the controller called from Python,
-when the extra is installed — so that the first reproduction does not pay the compile inside its own
-time.  ``--tests`` adds the paths only the test suite takes: the runner's loop over compiled parts (a run
-with a fault), a controller of the API (the wrapped step's two phases, and the compiled loops' variant that
-compiled and called-back plain-Python steps share, about a minute more),
-and the Gymnasium environments' batch steps where the extra is installed.  Compiled inside it, they made a
-fresh clone's quick suite take 187 s, against 116–123 s with them compiled first; a reproduction does not
-need them.  Each level writes MARKER with the stamp of the sources it compiled, and does nothing while the
-stamp matches (idempotent).
+The first use of each kernel after an install or an edit of a kernel source compiles it (about a minute and a
+half on the 2-core machine, for every path below); the cache is on disk (`vtfic.kernels`). This runs the
+compiled paths the tools use on tiny inputs — the single-leg and six-leg fused loops, a batch of robots, the
+compiled MuJoCo loop and the runner's MuJoCo loop (with the forward sensor: its compiled measurement and the
+controller called from Python), when the extra is installed — so that the first reproduction does not pay the
+compile inside its own time. ``--tests`` adds the paths only the test suite takes: the runner's loop over
+compiled parts (a run with a fault), a controller of the API (the wrapped step's two phases, and the compiled
+loops' variant that compiled and called-back plain-Python steps share, about a minute more), and the Gymnasium
+environments' batch steps where the extra is installed. Compiled inside it, they made a fresh clone's quick
+suite take 187 s, against 116–123 s with them compiled first; a reproduction does not need them. Each level
+writes MARKER with the stamp of the sources it compiled, and does nothing while the stamp matches
+(idempotent).
 """
 
 from __future__ import annotations
@@ -64,7 +64,10 @@ def warm() -> None:
     run_batch([short, short.replace({"speed": 1.5})], workers=1)
     if importlib.util.find_spec("mujoco") is None:  # the MuJoCo extra is not installed
         return
-    run_scenario(short.replace({"plant.kind": "mujoco"}), backend="numba")
+    mujoco = short.replace({"plant.kind": "mujoco"})
+    run_scenario(mujoco, backend="numba")  # fault-free: the compiled MuJoCo loop (vtfic.sim.mujoco_loop)
+    # with the forward sensor: the runner's loop, the measurement and the controller called from Python
+    run_scenario(mujoco.replace({"sensors.preview.enabled": True}), backend="numba")
 
 
 def warm_tests() -> None:
@@ -76,7 +79,8 @@ def warm_tests() -> None:
     api_controller = {"control.preset": f"{__name__}:NominalTargets"}
     # with a fault, the runner's loop: the wrapped step's two phases around the Python step
     run_scenario(short.replace({**api_controller, "faults": fault}), backend="numba")
-    for plant in ("leg", "hexapod"):  # fault-free, the compiled loops' variant for controllers of the API
+    plants = ("leg", "hexapod", "mujoco") if importlib.util.find_spec("mujoco") is not None else ("leg", "hexapod")
+    for plant in plants:  # fault-free, the compiled loops' variant for controllers of the API
         run_scenario(short.replace({**api_controller, "plant.kind": plant}), backend="numba")
     if importlib.util.find_spec("gymnasium") is None:  # the gym extra is not installed
         return

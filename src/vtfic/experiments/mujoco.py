@@ -26,6 +26,7 @@ from ..mujoco.params import MujocoParams
 from ..parallel import parallel_map
 from ..report import plots
 from ..sim.api import run_many, run_scenario
+from ..sim.mujoco_loop import run_mujoco
 from ..sim.runner import simulate
 from ..sim.scenario import build, scenario
 from ..terrain.field import TrackTerrain
@@ -175,12 +176,13 @@ def leg_models(progress=None, workers: int | None = None) -> dict[str, LegModelR
 
 def realtime_factors(duration: float = 1.0, repeats: int = 3) -> dict:
     """Real-time factor (simulated / wall time) on the single slope at 1 m/s, per leg model: MuJoCo's step
-    alone, the plant (MuJoCo + IK/FK/servo/sensors, zero command), and the closed loop with IC and VTFIC.
+    alone, the plant (MuJoCo + IK/FK/servo/sensors, zero command), the closed loop with IC and VTFIC as a
+    fault-free run takes it (`vtfic.sim.mujoco_loop`, compiled), and with VTFIC through the runner's loop.
 
     Median over ``repeats``, the leg models interleaved within each repeat (the machine is shared and noisy).
     The closed loop's time excludes the plant's settling (a reset of the same model, timed apart and
-    subtracted).  Leg model → {"mujoco_step", "plant", "closed_loop_ic", "closed_loop_vtfic"} (the fields of
-    `RealtimeFactor`; ``vtfic bench`` reads them too)."""
+    subtracted).  Leg model → {"mujoco_step", "plant", "closed_loop_ic", "closed_loop_vtfic",
+    "runner_loop_vtfic"} (the fields of `RealtimeFactor`; ``vtfic bench`` reads them too)."""
     from ..mujoco.engine import mujoco
 
     n = int(round(duration / 1e-3))
@@ -216,8 +218,13 @@ def realtime_factors(duration: float = 1.0, repeats: int = 3) -> dict:
                 b = builds[(legs, preset)]
                 ctl = VTFICController(b.controller.params, (6,), b.plant.leg_names)
                 t0 = time.perf_counter()
-                simulate(b.plant, ctl, duration, b.resolved.target)
+                run_mujoco(b.plant, ctl, b.resolved, duration=duration)  # the compiled loop a run takes
                 row.setdefault(f"closed_loop_{preset}", []).append(duration / (time.perf_counter() - t0 - settle))
+            b = builds[(legs, "vtfic")]
+            ctl = VTFICController(b.controller.params, (6,), b.plant.leg_names)
+            t0 = time.perf_counter()
+            simulate(b.plant, ctl, duration, b.resolved.target)  # the runner's loop (faults, sensor, video, adrc)
+            row.setdefault("runner_loop_vtfic", []).append(duration / (time.perf_counter() - t0 - settle))
     return {legs: {k: statistics.median(v) for k, v in row.items()} for legs, row in samples.items()}
 
 

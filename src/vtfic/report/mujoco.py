@@ -122,9 +122,20 @@ def mujoco_backend_section(res: MujocoBackend) -> str:
     ]
     lines.append(
         _table(
-            ["legs", "MuJoCo step alone", "plant (zero command)", "closed loop, IC", "closed loop, VTFIC"],
             [
-                [legs, *(f"{x:.2f}×" for x in (r.mujoco_step, r.plant, r.closed_loop_ic, r.closed_loop_vtfic))]
+                "legs",
+                "MuJoCo step alone",
+                "plant (zero command)",
+                "closed loop, IC",
+                "closed loop, VTFIC",
+                "VTFIC, runner's loop",
+            ],
+            [
+                [
+                    legs,
+                    *(f"{x:.2f}×" for x in (r.mujoco_step, r.plant, r.closed_loop_ic, r.closed_loop_vtfic)),
+                    "—" if r.runner_loop_vtfic is None else f"{r.runner_loop_vtfic:.2f}×",
+                ]
                 for legs, r in rtf.items()
             ],
         )

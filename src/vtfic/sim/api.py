@@ -15,7 +15,7 @@ from ..control.api import ControllerFailure
 from ..parallel import parallel_map
 from ..trajectory import Result
 from ..validation import ConfigError
-from . import compiled
+from . import compiled, mujoco_loop
 from .runner import simulate
 from .scenario import Built, Resolved, ResolvedView, Scenario, backend_of, build, one_compiled_loop
 
@@ -75,7 +75,9 @@ def run_scenario(
     r = built.resolved
     if built.compiled_loop and observer is None:
         result = compiled.run_compiled(built.plant, built.controller, r, progress)
-    else:  # the reference loop (numpy, MuJoCo, and every run with injected faults)
+    elif built.faults is None and observer is None and mujoco_loop.loop_compiles(built.plant):
+        result = mujoco_loop.run_mujoco(built.plant, built.controller, r, progress)
+    else:  # the reference loop (numpy, MuJoCo's exceptions to its compiled loop, every run with injected faults)
         result = simulate(built.plant, built.controller, r.duration, r.target, progress, built.faults, observer)
     return measure_run(built, result)
 

@@ -810,7 +810,7 @@ class _StepExceptions:
 STEP_EXCEPTIONS = _StepExceptions()
 
 
-def finish(robot: HexRobot | LegRobot, plant: _Compiled, controller) -> Result:
+def finish(robot, plant, controller) -> Result:
     """The trajectory of a run whose loop has finished (``simulate``'s end).  A compiled step that raised
     (`STEP_EXCEPTIONS`) fails the run at its period, as the runner's loop does: the rows before it, and the
     failure."""
@@ -829,8 +829,8 @@ def finish(robot: HexRobot | LegRobot, plant: _Compiled, controller) -> Result:
             why = f"step raised {type(exc).__name__}: {exc} (in the compiled loop)"
             failure = failure_record(ControllerFailure(controller.name, n, t, why))
     signals = {name: robot.log[i][:n] for i, name in enumerate(LOG_ORDER)}
-    six = isinstance(robot, HexRobot)
-    # six: robot is a HexRobot
+    six = hasattr(robot, "body_log")  # a six-leg robot (HexRobot, vtfic.sim.mujoco_loop.MujocoRobot)
+    # six: robot has a body log
     body = {name: cast(HexRobot, robot).body_log[i][:n] for i, name in enumerate(BODY_SIGNALS)} if six else {}
     diagnostics = controller.logged_diagnostics(robot.user_log) if robot.user is not None else {}
     return Result(

@@ -104,10 +104,13 @@ class RealtimeFactor(Table):
     mujoco_step: float
     #: the plant (MuJoCo + IK/FK/servo/sensors), zero command [-]
     plant: float
-    #: the closed loop with IC, the plant's settling excluded [-]
+    #: the closed loop with IC as a fault-free run takes it (compiled, `vtfic.sim.mujoco_loop`), the plant's
+    #: settling excluded [-]
     closed_loop_ic: float
-    #: the closed loop with VTFIC, the plant's settling excluded [-]
+    #: the same with VTFIC [-]
     closed_loop_vtfic: float
+    #: the closed loop with VTFIC through the runner's loop (faults, the forward sensor, video, adrc) [-]
+    runner_loop_vtfic: float | None = None
 
 
 class Clip(Table):

@@ -1,0 +1,81 @@
+"""The compiled MuJoCo loop (`vtfic.sim.mujoco_loop`) against the runner's loop (`vtfic.sim.runner.simulate`) over
+the same plant step: every logged signal, the body, the counters and the plant's own numbers equal, bit for bit.
+
+The two loops share the per-period kernels (the measurement, the controller's step, the legs' `drive`); what
+is compared is everything around them: the order of a period's work, the time, the logging, the stop's
+deceleration, the warning and loop-closure checks, and ``mj_step`` called from compiled code."""
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytestmark = [pytest.mark.mujoco,
+              pytest.mark.skipif(importlib.util.find_spec("mujoco") is None,
+                                 reason="MuJoCo is not installed (pip install 'vtfic[mujoco]')")]
+
+from vtfic.sim import mujoco_loop  # noqa: E402
+from vtfic.sim.api import run_scenario  # noqa: E402
+from vtfic.sim.runner import simulate  # noqa: E402
+from vtfic.sim.scenario import build, load_scenario  # noqa: E402
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "controllers"
+
+
+def _both(name: str, sets: list[str]):
+    """(compiled loop, runner's loop) results and plants of one scenario, each from a fresh build."""
+    sc = load_scenario(name, ["plant.kind=mujoco", *sets])
+    fused, ref = build(sc), build(sc)
+    assert mujoco_loop.loop_compiles(fused.plant)
+    a = mujoco_loop.run_mujoco(fused.plant, fused.controller, fused.resolved)
+    b = simulate(ref.plant, ref.controller, ref.resolved.duration, ref.resolved.target)
+    return (a, fused.plant), (b, ref.plant)
+
+
+def _assert_same(a, b):
+    assert a.failure is None and b.failure is None
+    assert np.array_equal(a.time, b.time)
+    for group in ("signals", "body", "diagnostics"):
+        x, y = getattr(a, group), getattr(b, group)
+        assert set(x) == set(y), group
+        for k in x:
+            assert np.array_equal(x[k], y[k], equal_nan=True), f"{group}.{k}: max |Δ| {np.nanmax(np.abs(x[k] - y[k]))}"
+    assert a.counters == b.counters
+
+
+@pytest.mark.parametrize("sets", [
+    ["control.preset=vtfic", "speed=2.0"],                                    # guard trips, mode changes
+    ["control.preset=recommended", "plant.mujoco.legs=tendon"],               # the body terms, tendon legs
+    ["control.preset=lqr-preview", "plant.actuator.kind=ideal", "run.x_end=1.6"],   # no lag
+    [f"control.controller={EXAMPLES / 'force_pd_numba.py'}:ForcePDNumba", "run.x_end=1.6"],   # compiled, of the API
+    [f"control.controller={EXAMPLES / 'force_pd.py'}:ForcePD", "run.x_end=1.2"],   # plain Python, called back
+], ids=["vtfic-2mps", "recommended-tendon", "lqr-ideal", "api-numba", "api-python"])
+def test_the_compiled_mujoco_loop_equals_the_runner_s_loop_bit_for_bit(sets):
+    (a, pa), (b, pb) = _both("single-slope", sets)
+    _assert_same(a, b)
+    assert pa.t == pb.t and pa.speed_ref == pb.speed_ref and pa._steps == pb._steps
+    assert pa.closure_stats() == pb.closure_stats()
+    assert np.array_equal(pa.data.qpos, pb.data.qpos)
+
+
+def test_a_stop_decelerates_the_wheels_in_the_compiled_loop_as_in_the_runner_s():
+    """A controlled stop (``command.stop``) brings the wheels' speed reference down at the stop's deceleration in
+    both loops.  To stop a fault-free run, readings above 700 N are taken as invalid and no leg may be held:
+    at 2 m/s the legs' forces pass 700 N on the slope."""
+    sets = ["speed=2.0", "control.options.safety.force_max=700", "control.options.safety.max_legs_in_hold=0"]
+    (a, pa), (b, pb) = _both("single-slope", sets)
+    _assert_same(a, b)
+    assert any(e["to"] == "stop" for e in a.counters["mode_changes"])
+    assert pa.speed_ref < 1.0, "the run stopped the robot"
+    assert pa.speed_ref == pb.speed_ref
+
+
+def test_runs_the_compiled_loop_cannot_take_go_to_the_runner_s():
+    """Faults, the forward sensor, video and the adrc servos keep the runner's loop (Python between the
+    kernels); such a run still gives its result."""
+    sc = load_scenario("single-slope", ["plant.kind=mujoco", "plant.mujoco.servo.kind=adrc", "run.x_end=0.8"])
+    assert not mujoco_loop.loop_compiles(build(sc).plant)
+    assert run_scenario(sc).metrics.dev_f["RM"]["all"] > 0
+    previewed = load_scenario("single-slope", ["plant.kind=mujoco", "sensors.preview.enabled=true"])
+    assert not mujoco_loop.loop_compiles(build(previewed).plant)
