@@ -250,3 +250,20 @@ def test_stability_takes_a_presets_impedance():
     assert k_max("--preset", "oracle") < preset("oracle").fcac.K < k_max()
     r = CliRunner().invoke(main, ["stability", "--preset", "nope"])
     assert r.exit_code == 2 and "nope" in r.output
+
+
+def test_the_eta_weighs_the_steps_by_their_expected_sizes(monkeypatch, capsys):
+    """A reproduction's steps differ 30-fold in size: after a small first step, the time left is its time
+    scaled by the expected sizes of the steps still to come, not by their count."""
+    import vtfic.cli as cli
+    from vtfic.experiments import registry
+
+    clock = iter([0.0, 2.0, 2.0])
+    monkeypatch.setattr(cli.time, "perf_counter", lambda: next(clock))
+    steps = cli._Steps(3, quiet=False, weights=[1.0, 6.0, 3.0])
+    steps.bar.quiet = True   # lines, as on a pipe
+    steps("a done in 2.0 s")
+    assert "about 18 s left]" in capsys.readouterr().err   # 2 s × (6 + 3) / 1
+    names = [n for n in registry.EXPERIMENTS if n not in registry.BEYOND_REPRODUCTION]
+    weights = registry.step_weights(names, "both")
+    assert len(weights) == registry.step_count(names, "both") and max(weights) > 10 * min(weights)

@@ -32,12 +32,17 @@ def _progress(msg: str) -> None:
 class _Steps:
     """Progress of an experiment or the reproduction: a bar over its steps (each "… done" message), with
     the latest message and tqdm's remaining time beside it, on a terminal; elsewhere the messages as lines,
-    each finished step with the count and an ETA (the mean step so far times the steps left: the steps differ
-    in size, so it is a rough one); nothing when quiet."""
+    each finished step with the count and an ETA; nothing when quiet.
 
-    def __init__(self, total: int, quiet: bool):
+    The ETA is the time so far scaled by the steps' expected sizes, ``weights`` (one per step, in order; the
+    reproduction's: `vtfic.experiments.registry.step_weights`): the time left is elapsed × (the weights
+    still to come) / (the weights done), so a machine twice as slow gets an ETA twice as long.  Without
+    weights every step counts the same."""
+
+    def __init__(self, total: int, quiet: bool, weights: list[float] | None = None):
         self.bar = _Bar("step", quiet)
         self.total, self.done, self.quiet = total, 0, quiet
+        self.weights = weights if weights is not None and len(weights) == total else [1.0] * total
         self.t0 = time.perf_counter()
 
     def __call__(self, msg: str) -> None:
@@ -49,7 +54,8 @@ class _Steps:
                 return
             if finished:
                 elapsed = time.perf_counter() - self.t0
-                left = elapsed / self.done * max(0, self.total - self.done)
+                done = sum(self.weights[: self.done])
+                left = elapsed * sum(self.weights[self.done :]) / done if done > 0 else 0.0
                 msg += f" [step {self.done}/{self.total}, {elapsed:.0f} s so far, about {left:.0f} s left]"
             _progress(msg)
             return
@@ -597,7 +603,7 @@ def experiment(
             f"experiment = {name!r}: must be one of {', '.join(registry.EXPERIMENTS)}"
             + (f"; did you mean {near[0]!r}?" if near else "")
         )
-    with _Steps(registry.step_count([name], plant), quiet) as steps:
+    with _Steps(registry.step_count([name], plant), quiet, registry.step_weights([name], plant)) as steps:
         path = registry.run(
             [name],
             out,
@@ -640,7 +646,7 @@ def reproduce(out: Path, fast: bool, plant: str | None, workers: int | None, bac
     t0 = time.perf_counter()
     names = [n for n in registry.EXPERIMENTS if n not in registry.BEYOND_REPRODUCTION]
     plant = plant or _default_plant()
-    with _Steps(registry.step_count(names, plant), quiet) as steps:
+    with _Steps(registry.step_count(names, plant), quiet, registry.step_weights(names, plant)) as steps:
         path = registry.run(names, out, fast, steps, command="reproduce", workers=workers, plant=plant)
     click.echo(
         f"reproduction finished in {time.perf_counter() - t0:.1f} s; report: {path} (and {path.with_suffix('.html')})"

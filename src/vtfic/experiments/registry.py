@@ -122,12 +122,48 @@ SIX_LEG = ("single-slope", "muddy-road", "multi-slope", "redundancy", "preview")
 PLANT_CHOICES = ("hexapod", "mujoco", "both")
 
 
+#: each step's wall time [s] in `vtfic reproduce` on the 2-core EPYC (docs/data/reproduction.json's
+#: ``meta.experiment_wall_s``, 2026-12-25): the steps' relative sizes, for the ETA (`step_weights`)
+STEP_WALL_S = {
+    "single-slope (hexapod)": 3.9,
+    "single-slope (mujoco)": 7.3,
+    "muddy-road (hexapod)": 1.3,
+    "muddy-road (mujoco)": 2.3,
+    "multi-slope (hexapod)": 2.0,
+    "multi-slope (mujoco)": 2.9,
+    "literal-failure": 1.7,
+    "slope-table": 2.1,
+    "fcac": 1.9,
+    "faults": 7.8,
+    "preview (hexapod)": 13.6,
+    "preview (mujoco)": 30.5,
+    "leaderboard": 39.0,
+    "mujoco backend": 11.7,
+    "figures": 5.6,
+}
+
+
+def step_labels(names: list[str], plant: str) -> list[str]:
+    """The steps ``run`` takes, in order, by the label of their "… done" progress message: one per experiment
+    and six-leg plant, one for the MuJoCo backend's own section, one for the figures."""
+    plants = {"hexapod": ("hexapod",), "mujoco": ("mujoco",), "both": ("hexapod", "mujoco")}[plant]
+    labels = [step_label(name, pl) for name in names for pl in (plants if name in SIX_LEG else ("hexapod",))]
+    return labels + (["mujoco backend"] if "mujoco" in plants else []) + ["figures"]
+
+
+def step_label(name: str, plant: str) -> str:
+    """An experiment's step on a plant, as its progress message names it."""
+    return f"{name} ({plant})" if name in SIX_LEG else name
+
+
 def step_count(names: list[str], plant: str) -> int:
-    """How many "… done" progress messages ``run`` sends: one per experiment and six-leg plant, one for the
-    MuJoCo backend's own section, one for the figures."""
-    plants = 2 if plant == "both" else 1
-    n = sum(plants if name in SIX_LEG else 1 for name in names)
-    return n + (1 if plant in ("mujoco", "both") else 0) + 1
+    """How many "… done" progress messages ``run`` sends (`step_labels`)."""
+    return len(step_labels(names, plant))
+
+
+def step_weights(names: list[str], plant: str) -> list[float]:
+    """Each step's expected share of the time, in order (`STEP_WALL_S`; a step it does not list counts as 2 s)."""
+    return [STEP_WALL_S.get(label, 2.0) for label in step_labels(names, plant)]
 
 
 def _run_experiments(
@@ -147,7 +183,7 @@ def _run_experiments(
                 extra["plant"] = pl
             rkey = MUJOCO_KEYS[key] if pl == "mujoco" else key
             results[rkey], figs = fn(fast=fast, progress=progress, workers=workers, **extra)
-            label = f"{name} ({pl})" if name in SIX_LEG else name
+            label = step_label(name, pl)
             walls[label] = time.perf_counter() - t1
             figures.update(figs)
             if progress:
