@@ -24,6 +24,9 @@ if [ ! -x .uv/bin/uv ] || [ "$(.uv/bin/uv --version | cut -d' ' -f2)" != "$UV_VE
   .uv/bin/python -m pip install -q --disable-pip-version-check "uv==$UV_VERSION" 2> >(grep -v "^WARNING: Location" >&2)
 fi
 # a .venv made by pip (before the lock) is synced in place; uv never downloads a Python of its own here
-UV_PYTHON_DOWNLOADS=never .uv/bin/uv sync --quiet --frozen --extra test --extra mujoco --python "$PY"
+# --compile-bytecode: every package's .pyc written at install (about 15 s once, 0.5 s when up to date), so that no
+# process compiles them at start-up where bytecode is not written (PYTHONDONTWRITEBYTECODE, a read-only
+# venv): without them `vtfic run` took 3.0 s here, 1.6 s of it compiling sources
+UV_PYTHON_DOWNLOADS=never .uv/bin/uv sync --quiet --frozen --compile-bytecode --extra test --extra mujoco --python "$PY"
 # compile the numba kernels once (cached on disk; skipped while the kernel sources are unchanged)
 .venv/bin/python -m vtfic.warm .venv/.vtfic-kernels

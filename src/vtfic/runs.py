@@ -15,8 +15,6 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
-from .hw.connect import hardware
-from .hw.lockstep import run_against
 from .sim.api import Run, run_scenario
 from .sim.results import interrupt_run, start_run, write_run
 from .sim.scenario import Scenario
@@ -59,6 +57,10 @@ def run_hw_to_dir(
     """The controller against the hardware at ``url`` (`vtfic.hw.connect`, with ``key`` and
     ``insecure`` for a UDP link) and the run directory ``out``, as for any plant; ``observer``: a live log
     (`vtfic.mcap_log.LiveLog`)."""
+    # the hardware path's modules (python-can, canopen: 1.5 s of imports) only for a hardware run
+    from .hw.connect import hardware  # noqa: PLC0415
+    from .hw.lockstep import run_against  # noqa: PLC0415
+
     out = Path(out)
     sc = scenario.with_plant("hexapod")  # the controller's and the metrics' six-leg geometry
     with hardware(url, realtime, hw_config, key, insecure) as make_plant:
