@@ -28,5 +28,7 @@ fi
 # process compiles them at start-up where bytecode is not written (PYTHONDONTWRITEBYTECODE, a read-only
 # venv): without them `vtfic run` took 3.0 s here, 1.6 s of it compiling sources
 UV_PYTHON_DOWNLOADS=never .uv/bin/uv sync --quiet --frozen --compile-bytecode --extra test --extra mujoco --python "$PY"
+# and vtfic's own (an editable install, which uv leaves out; a file edited since is compiled afresh, as always)
+.venv/bin/python -m compileall -q -j 0 src/vtfic > /dev/null
 # compile the numba kernels once (cached on disk; skipped while the kernel sources are unchanged)
 .venv/bin/python -m vtfic.warm .venv/.vtfic-kernels
