@@ -62,10 +62,42 @@ def test_the_warm_up_compiles_once_per_stamp_of_the_kernel_sources(tmp_path, mon
     setup, and again only when a kernel source changed (the marker holds the stamp)."""
     from vtfic import kernels, warm
     calls = []
-    monkeypatch.setattr(warm, "warm", lambda: calls.append(1))
+    monkeypatch.setattr(warm, "warm", lambda tests=False: calls.append(1))
     marker = tmp_path / "marker"
     assert warm.main([str(marker)]) == 0 and calls == [1]
     assert marker.read_text().strip() == kernels.sources_stamp()
     assert warm.main([str(marker)]) == 0 and calls == [1]   # unchanged sources: nothing to do
     marker.write_text("an older stamp\n")
     assert warm.main([str(marker)]) == 0 and calls == [1, 1]
+
+
+def test_the_warm_up_runs_every_path_once_on_two_processes(monkeypatch):
+    """The warm-up's paths run on two worker processes (each compiles what its paths take): every path once,
+    and the tests' paths apart from the tools'."""
+    from vtfic import warm
+    tools, tests = warm.paths(), warm.paths(tests=True)
+    assert len({(f, a) for f, a in tools}) == len(tools) and not set(tools) & set(tests)
+    names = {f.__name__ for f, _ in tools}
+    assert {"_leg", "_hexapod"} <= names
+    seen = []
+
+    class FakePool:   # the pool's map, in this process: what the two workers would be given
+        def __init__(self, n):
+            seen.append(("workers", n))
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        def map(self, fn, items, chunksize=1):
+            seen.extend(items)
+
+    class FakeContext:
+        Pool = FakePool
+
+    monkeypatch.setattr(warm.mp, "get_context", lambda *a: FakeContext())
+    monkeypatch.setattr(warm.os, "cpu_count", lambda: 2)
+    warm.warm()
+    assert seen[0] == ("workers", 2) and seen[1:] == tools

@@ -27,7 +27,7 @@ def _both(name: str, sets: list[str]):
     """(compiled loop, runner's loop) results and plants of one scenario, each from a fresh build."""
     sc = load_scenario(name, ["plant.kind=mujoco", *sets])
     fused, ref = build(sc), build(sc)
-    assert mujoco_loop.loop_compiles(fused.plant)
+    assert mujoco_loop.loop_compiles(fused.plant, fused.controller)
     a = mujoco_loop.run_mujoco(fused.plant, fused.controller, fused.resolved)
     b = simulate(ref.plant, ref.controller, ref.resolved.duration, ref.resolved.target)
     return (a, fused.plant), (b, ref.plant)
@@ -48,9 +48,7 @@ def _assert_same(a, b):
     ["control.preset=vtfic", "speed=2.0"],                                    # guard trips, mode changes
     ["control.preset=recommended", "plant.mujoco.legs=tendon"],               # the body terms, tendon legs
     ["control.preset=lqr-preview", "plant.actuator.kind=ideal", "run.x_end=1.6"],   # no lag
-    [f"control.controller={EXAMPLES / 'force_pd_numba.py'}:ForcePDNumba", "run.x_end=1.6"],   # compiled, of the API
-    [f"control.controller={EXAMPLES / 'force_pd.py'}:ForcePD", "run.x_end=1.2"],   # plain Python, called back
-], ids=["vtfic-2mps", "recommended-tendon", "lqr-ideal", "api-numba", "api-python"])
+], ids=["vtfic-2mps", "recommended-tendon", "lqr-ideal"])
 def test_the_compiled_mujoco_loop_equals_the_runner_s_loop_bit_for_bit(sets):
     (a, pa), (b, pb) = _both("single-slope", sets)
     _assert_same(a, b)
@@ -72,10 +70,32 @@ def test_a_stop_decelerates_the_wheels_in_the_compiled_loop_as_in_the_runner_s()
 
 
 def test_runs_the_compiled_loop_cannot_take_go_to_the_runner_s():
-    """Faults, the forward sensor, video and the adrc servos keep the runner's loop (Python between the
-    kernels); such a run still gives its result."""
+    """The forward sensor, the adrc servos and a controller of the API keep the runner's loop (Python between
+    the kernels); such a run still gives its result."""
     sc = load_scenario("single-slope", ["plant.kind=mujoco", "plant.mujoco.servo.kind=adrc", "run.x_end=0.8"])
-    assert not mujoco_loop.loop_compiles(build(sc).plant)
+    b = build(sc)
+    assert not mujoco_loop.loop_compiles(b.plant, b.controller)
     assert run_scenario(sc).metrics.dev_f["RM"]["all"] > 0
-    previewed = load_scenario("single-slope", ["plant.kind=mujoco", "sensors.preview.enabled=true"])
-    assert not mujoco_loop.loop_compiles(build(previewed).plant)
+    for sets in (["sensors.preview.enabled=true"], [f"control.controller={EXAMPLES / 'force_pd.py'}:ForcePD"]):
+        b = build(load_scenario("single-slope", ["plant.kind=mujoco", *sets]))
+        assert not mujoco_loop.loop_compiles(b.plant, b.controller), sets
+
+
+def test_a_mujoco_warning_in_the_compiled_loop_fails_the_run_at_the_next_check(monkeypatch):
+    """MuJoCo's warning counters are compared every 10 periods, as the plant's step does: a counter that moved
+    since the reset raises `MujocoWarning` at that period (here the counters seen at the reset are made to
+    differ from MuJoCo's, which reads as a warning counted in the first 10 ms)."""
+    from vtfic.mujoco.plant import MujocoWarning
+
+    sc = load_scenario("single-slope", ["plant.kind=mujoco", "run.x_end=0.5"])
+    b = build(sc)
+    real = mujoco_loop.prepare
+
+    def seen_otherwise(*args, **kwargs):
+        robot = real(*args, **kwargs)
+        robot.warnings_seen[:] = -1
+        return robot
+
+    monkeypatch.setattr(mujoco_loop, "prepare", seen_otherwise)
+    with pytest.raises(MujocoWarning, match=r"t = 0\.010 s"):
+        mujoco_loop.run_mujoco(b.plant, b.controller, b.resolved)

@@ -18,7 +18,10 @@ writes MARKER with the stamp of the sources it compiled, and does nothing while 
 from __future__ import annotations
 
 import importlib.util
+import multiprocessing as mp
+import os
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -56,44 +59,96 @@ def _short():
     return scenario("single-slope").replace({"run.x_end": 0.05})
 
 
-def warm() -> None:
-    """Run every compiled path of the tools once on a short scenario (the results are discarded)."""
+FAULT = [{"kind": "force-dropout", "leg": "RM", "start": 0.01, "end": 0.03}]
+API_CONTROLLER = {"control.preset": f"{__name__}:NominalTargets"}
+
+
+def _has(extra_module: str) -> bool:
+    return importlib.util.find_spec(extra_module) is not None
+
+
+def _leg() -> None:
+    run_scenario(_short().replace({"plant.kind": "leg"}), backend="numba")
+
+
+def _hexapod() -> None:
     short = _short()
-    for plant in ("leg", "hexapod"):
-        run_scenario(short.replace({"plant.kind": plant}), backend="numba")
+    run_scenario(short.replace({"plant.kind": "hexapod"}), backend="numba")
     run_batch([short, short.replace({"speed": 1.5})], workers=1)
-    if importlib.util.find_spec("mujoco") is None:  # the MuJoCo extra is not installed
-        return
-    mujoco = short.replace({"plant.kind": "mujoco"})
-    run_scenario(mujoco, backend="numba")  # fault-free: the compiled MuJoCo loop (vtfic.sim.mujoco_loop)
-    # with the forward sensor: the runner's loop, the measurement and the controller called from Python
-    run_scenario(mujoco.replace({"sensors.preview.enabled": True}), backend="numba")
 
 
-def warm_tests() -> None:
-    """The compiled paths the test suite takes beyond `warm`'s."""
-    short = _short()
-    fault = [{"kind": "force-dropout", "leg": "RM", "start": 0.01, "end": 0.03}]
-    for plant in ("leg", "hexapod"):
-        run_scenario(short.replace({"plant.kind": plant, "faults": fault}), backend="numba")
-    api_controller = {"control.preset": f"{__name__}:NominalTargets"}
-    # with a fault, the runner's loop: the wrapped step's two phases around the Python step
-    run_scenario(short.replace({**api_controller, "faults": fault}), backend="numba")
-    plants = ("leg", "hexapod", "mujoco") if importlib.util.find_spec("mujoco") is not None else ("leg", "hexapod")
-    for plant in plants:  # fault-free, the compiled loops' variant for controllers of the API
-        run_scenario(short.replace({**api_controller, "plant.kind": plant}), backend="numba")
-    if importlib.util.find_spec("gymnasium") is None:  # the gym extra is not installed
-        return
+def _mujoco_loop() -> None:
+    """Fault-free: the compiled MuJoCo loop (`vtfic.sim.mujoco_loop`)."""
+    run_scenario(_short().replace({"plant.kind": "mujoco"}), backend="numba")
+
+
+def _mujoco_runner() -> None:
+    """With the forward sensor: the runner's loop, the measurement and the controller called from Python."""
+    run_scenario(_short().replace({"plant.kind": "mujoco", "sensors.preview.enabled": True}), backend="numba")
+
+
+def _faulty(plant: str) -> None:
+    """The runner's loop over compiled parts (a fault's injector is Python)."""
+    run_scenario(_short().replace({"plant.kind": plant, "faults": FAULT}), backend="numba")
+
+
+def _api_faulty() -> None:
+    """With a fault, the runner's loop: the wrapped step's two phases around the Python step."""
+    run_scenario(_short().replace({**API_CONTROLLER, "faults": FAULT}), backend="numba")
+
+
+def _api(plant: str) -> None:
+    """Fault-free, the compiled loops' variant for controllers of the API."""
+    run_scenario(_short().replace({**API_CONTROLLER, "plant.kind": plant}), backend="numba")
+
+
+def _gym(plant: str) -> None:
+    """The environments' batch steps."""
     from .gym import VtficEnv
 
-    for plant in ("leg", "hexapod"):  # the environments' batch steps
-        env = VtficEnv(plant=plant, set={"run.x_end": 0.05})
-        env.reset(seed=0)
-        env.step(np.zeros(env.action_space.shape, np.float32))
+    env = VtficEnv(plant=plant, set={"run.x_end": 0.05})
+    env.reset(seed=0)
+    env.step(np.zeros(env.action_space.shape, np.float32))
+
+
+def paths(tests: bool = False) -> list[tuple[Callable, tuple]]:
+    """The compiled paths to run once: the tools' (`warm`), or those the test suite takes beyond them
+    (``tests``), each a module-level function and its arguments, the longest compiles first."""
+    if not tests:
+        tools: list[tuple[Callable, tuple]] = (
+            [(_mujoco_loop, ()), (_hexapod, ())] if _has("mujoco") else [(_hexapod, ())]
+        )
+        return tools + [(_leg, ())] + ([(_mujoco_runner, ())] if _has("mujoco") else [])
+    # on MuJoCo a controller of the API takes the runner's loop (vtfic.sim.mujoco_loop): no variant of its own
+    out: list[tuple[Callable, tuple]] = [(_api, (plant,)) for plant in ("hexapod", "leg")]
+    out += [(_faulty, ("hexapod",)), (_faulty, ("leg",)), (_api_faulty, ())]
+    return out + ([(_gym, (plant,)) for plant in ("leg", "hexapod")] if _has("gymnasium") else [])
+
+
+def _call(item: tuple[Callable, tuple]) -> None:
+    fn, args = item
+    fn(*args)
+
+
+def warm(tests: bool = False, workers: int | None = None) -> None:
+    """Run every compiled path (`paths`) once on a short scenario, the results discarded; on ``workers``
+    processes (default: two where there are two cores), each compiling and caching the kernels its paths
+    take.  The paths share the controller's step, which each loop compiles into itself (numba optimises a
+    caller with its callees), so two processes do little twice: on the 2-core EPYC, from a cold cache, the
+    tools' paths took 170 s one after another and 85 s on two processes, the tests' 75 s more (2026-12-25)."""
+    items = paths(tests)
+    n = min(workers if workers is not None else 2, os.cpu_count() or 1, len(items))
+    if n <= 1:
+        for item in items:
+            _call(item)
+        return
+    ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else mp.get_context()
+    with ctx.Pool(n) as pool:
+        pool.map(_call, items, chunksize=1)
 
 
 def main(argv: list[str]) -> int:
-    """Run `warm` (or `warm_tests` with ``--tests``) unless the marker file, the first other
+    """Run `warm` (the tests' paths with ``--tests``) unless the marker file, the first other
     argument, already holds the current stamp of the kernel sources; then write the stamp there.  Returns 0."""
     tests = "--tests" in argv
     rest = [a for a in argv if a != "--tests"]
@@ -101,10 +156,7 @@ def main(argv: list[str]) -> int:
     stamp = sources_stamp()
     if marker is not None and marker.exists() and marker.read_text().strip() == stamp:
         return 0
-    if tests:
-        warm_tests()
-    else:
-        warm()
+    warm(tests)
     if marker is not None:
         marker.write_text(stamp + "\n")
     return 0

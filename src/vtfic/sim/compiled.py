@@ -832,7 +832,9 @@ def finish(robot, plant, controller) -> Result:
     six = hasattr(robot, "body_log")  # a six-leg robot (HexRobot, vtfic.sim.mujoco_loop.MujocoRobot)
     # six: robot has a body log
     body = {name: cast(HexRobot, robot).body_log[i][:n] for i, name in enumerate(BODY_SIGNALS)} if six else {}
-    diagnostics = controller.logged_diagnostics(robot.user_log) if robot.user is not None else {}
+    # a controller of the API's own diagnostics (the MuJoCo loop runs built-ins only: no user)
+    user = getattr(robot, "user", None)
+    diagnostics = controller.logged_diagnostics(robot.user_log) if user is not None else {}
     return Result(
         time=robot.time[:n],
         leg_names=tuple(plant.leg_names),

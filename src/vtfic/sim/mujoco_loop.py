@@ -4,17 +4,20 @@ controller (``tests/test_mujoco_loop.py``).
 Why: the runner's loop (`vtfic.sim.runner.simulate`) spends more time in Python between two ``mj_step`` calls
 than MuJoCo spends in them: the controller's call, the measurement's, the plant's step in numpy and the
 logging, about 120 % of ``mj_step`` on the 2-core EPYC (docs/mujoco.md).  Here every period is compiled: the
-measurement (`vtfic.mujoco.compiled.sense`), the controller's step (`vtfic.control.compiled.step_with`, a
-compiled controller of the API's too), the log, the legs' references and servo set-points
+measurement (`vtfic.mujoco.compiled.sense`), the controller's step (`vtfic.control.compiled.step_with`), the
+log, the legs' references and servo set-points
 (`vtfic.mujoco.compiled.drive`, `MujocoPlant.step`'s own kernel) and ``mj_step`` itself, which the loop calls
 through MuJoCo's C library (``ctypes``: the model's and data's addresses, ``MjModel._address``).  MuJoCo's
 warning counters and the closed legs' loop closure are checked every ``WARNING_EVERY`` periods, as
 `MujocoPlant.step` does.
 
-What still takes the runner's loop (`loop_compiles` is False): injected faults, the forward sensor, video,
-the ``adrc`` servos, the oracle's wheel-centre slopes, a live log, and a plant whose MuJoCo library ctypes
-cannot open.  A MuJoCo *error* (not a warning) inside the loop ends the process (MuJoCo's error handler
-cannot unwind through compiled code); the sweep engine runs a chunk whose worker died again, then says so.
+What still takes the runner's loop (`loop_compiles` is False): injected faults, the forward sensor, video, the
+``adrc`` servos, the oracle's wheel-centre slopes, a live log, a plant whose MuJoCo library ctypes cannot
+open, and a controller of the API. The last is a choice: this loop's variant for such a controller would be
+one more compile of the controller's step (about 50 s on the 2-core machine, in every fresh install that runs
+one), and a plain-Python step costs more than the runner's loop around it. A MuJoCo *error* (not a warning)
+inside the loop ends the process (MuJoCo's error handler cannot unwind through compiled code); the sweep
+engine runs a chunk whose worker died again, then says so.
 """
 
 from __future__ import annotations
@@ -43,7 +46,7 @@ from ..mujoco.compiled import (
 )
 from ..plants.base import STOP_DECELERATION, substeps
 from ..terrain.compiled import TerrainTables
-from .compiled import CHUNK, LOG_ORDER, STEP_EXCEPTIONS, _log_common, _log_user, _loop_buffers, _target, finish
+from .compiled import CHUNK, LOG_ORDER, _log_common, _loop_buffers, _target, finish
 from .runner import period_count
 
 if TYPE_CHECKING:  # MuJoCo is an extra: this module imports it only when a MuJoCo run asks for it
@@ -140,10 +143,6 @@ class MujocoRobot(NamedTuple):
     log: np.ndarray
     body_log: np.ndarray
     time: np.ndarray
-    ext: np.ndarray
-    stage: tuple | None
-    user: tuple | None
-    user_log: np.ndarray | None
 
 
 @kernel
@@ -151,13 +150,6 @@ def mj_span(rb, mj_step, k0, k1):
     """Control periods k0 … k1 − 1 of a fault-free MuJoCo run (`runner.simulate` with `MujocoPlant.step`,
     compiled; module docstring).  Returns `MJ_DONE`, `MJ_WARNING` (MuJoCo counted a warning: the caller raises
     it) or `sense`'s code of a failed forward kinematics, each right after the period where it happened."""
-    # a controller of the API's parts as arguments: numba prunes a built-in's None branches of arguments only
-    return _periods(rb, mj_step, k0, k1, rb.ext, rb.stage, rb.user, rb.user_log)
-
-
-@kernel
-def _periods(rb, mj_step, k0, k1, ext, stage, user, user_log):
-    """`mj_span`'s periods."""
     force, rel, vel, slope, speed, body, tm, tgt, v, x, a, stop, diag, work = _loop_buffers(6, rb.cs.pred_w.shape[2])
     sc, log, sd, ctrl = rb.sc, rb.log, rb.sd, rb.ctrl
     cmd = np.empty(6)
@@ -192,12 +184,11 @@ def _periods(rb, mj_step, k0, k1, ext, stage, user, user_log):
             stop,
             diag,
             work,
-            ext,
-            stage,
-            user,
+            core.NO_EXTERNAL,
+            None,
+            None,
         )
         _log_common(k, log, rb.time, t, force[0], f_d, v, x, diag)
-        _log_user(k, user_log, user)
         for j in range(6):  # MujocoPlant.signals: the foot's world height, the terrain and the hub under it
             c = rb.carrier_bodies[j]
             log[9, k, j] = rb.xpos[c, 2] - rb.qpos[rb.carrier_qpos[j]] * rb.xmat[c, 8] - rb.r
@@ -277,10 +268,11 @@ def _periods(rb, mj_step, k0, k1, ext, stage, user, user_log):
     return MJ_DONE
 
 
-def loop_compiles(plant) -> bool:
-    """Whether a fault-free run on ``plant`` can be one compiled loop (module docstring)."""
+def loop_compiles(plant, controller) -> bool:
+    """Whether a fault-free run of ``controller`` on ``plant`` can be one compiled loop (module docstring)."""
     return (
         type(plant).__name__ == "MujocoPlant"
+        and not hasattr(controller, "compiled_loop")  # a controller of the API (vtfic.control.api.Wrapped)
         and plant.compiled
         and plant.adrc is None
         and plant.preview_sensor is None
@@ -298,21 +290,15 @@ def prepare(plant: MujocoPlant, controller, resolved, duration: float | None = N
     n = period_count(resolved.duration if duration is None else duration, period)
     meas = plant.reset()
     controller.reset(meas)
-    stack = getattr(controller, "inner", controller)  # a controller of the API runs its safety stack's kernels
-    api_loop = getattr(controller, "compiled_loop", None)
-    slope = np.array(meas.terrain_slope, float)  # sense's, in place: a plain-Python step called back reads it
-    ext, stage, user, user_log = (
-        (core.NO_EXTERNAL, None, None, None) if api_loop is None else api_loop(n, lambda: slope.copy())
-    )
     d, lay, kin = plant.data, plant.layout, plant.kin
     body = np.array([meas.speed, meas.body_height, meas.pitch, meas.roll, meas.pitch_rate, meas.roll_rate], float)
     sc = np.zeros(7)
     sc[M_T], sc[M_SPEED_REF] = plant.t, plant.speed_ref
     return MujocoRobot(
         n=n,
-        cf=stack.packed.f,
-        ci=stack.packed.i,
-        cs=stack.state,
+        cf=controller.packed.f,
+        ci=controller.packed.i,
+        cs=controller.state,
         model=plant.model._address,
         data=d._address,
         substeps=n_sub,
@@ -362,7 +348,7 @@ def prepare(plant: MujocoPlant, controller, resolved, duration: float | None = N
         force=np.array(meas.force, float),
         hub_x=plant._hub_x,
         h=plant._h,
-        s=slope,
+        s=np.array(meas.terrain_slope, float),
         body=body,
         sc=sc,
         f0=float(resolved.params.target_force),
@@ -371,10 +357,6 @@ def prepare(plant: MujocoPlant, controller, resolved, duration: float | None = N
         log=np.empty((len(LOG_ORDER), n, 6)),
         body_log=np.empty((3, n)),
         time=np.empty(n),
-        ext=ext,
-        stage=stage,
-        user=user,
-        user_log=user_log,
     )
 
 
@@ -395,19 +377,15 @@ def run_mujoco(plant: MujocoPlant, controller, resolved, progress=None, duration
     scenario's); the trajectory as ``simulate`` gives it."""
     robot = prepare(plant, controller, resolved, duration)
     step = mj_step_function()
-    with STEP_EXCEPTIONS:
-        STEP_EXCEPTIONS.running(robot)
-        for k0 in range(0, robot.n, CHUNK):
-            code = mj_span(robot, step, k0, min(robot.n, k0 + CHUNK))
-            if code != MJ_DONE:
-                _hand_back(robot, plant)
-                if code == MJ_WARNING:
-                    plant._check_warnings()  # raises MujocoWarning, at the period MuJoCo counted it
-                plant.kin.forward(plant._lengths(), plant._R, plant._p)  # raises the KinematicsError
-                raise AssertionError("the compiled forward kinematics failed where the numpy one converged")
-            if id(robot) in STEP_EXCEPTIONS.first:  # a compiled step raised: the run stops there
-                break
-            if progress is not None:
-                progress(k0 / robot.n)
+    for k0 in range(0, robot.n, CHUNK):
+        code = mj_span(robot, step, k0, min(robot.n, k0 + CHUNK))
+        if code != MJ_DONE:
+            _hand_back(robot, plant)
+            if code == MJ_WARNING:
+                plant._check_warnings()  # raises MujocoWarning, at the period MuJoCo counted it
+            plant.kin.forward(plant._lengths(), plant._R, plant._p)  # raises the KinematicsError
+            raise AssertionError("the compiled forward kinematics failed where the numpy one converged")
+        if progress is not None:
+            progress(k0 / robot.n)
     _hand_back(robot, plant)
     return finish(robot, plant, controller)
