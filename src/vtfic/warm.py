@@ -4,8 +4,9 @@
 The first use of each kernel after an install or an edit of a kernel source compiles it (about a minute and a
 half on the 2-core machine, for every path below); the cache is on disk (`vtfic.kernels`). This runs the
 compiled paths the tools use on tiny inputs — the single-leg and six-leg fused loops, a batch of robots, the
-compiled MuJoCo loop and the runner's MuJoCo loop (with the forward sensor: its compiled measurement and the
-controller called from Python), when the extra is installed — so that the first reproduction does not pay the
+runner's loop with the forward sensor (the reduced plant's compiled steps, the map's kernels and the
+controller called from Python), and the compiled MuJoCo loop and the runner's MuJoCo loop when the extra is
+installed — so that the first reproduction does not pay the
 compile inside its own time. ``--tests`` adds the paths only the test suite takes: the runner's loop over
 compiled parts (a run with a fault), a controller of the API (the wrapped step's two phases, and the compiled
 loops' variant that compiled and called-back plain-Python steps share, about a minute more), and the Gymnasium
@@ -77,6 +78,11 @@ def _hexapod() -> None:
     run_batch([short, short.replace({"speed": 1.5})], workers=1)
 
 
+def _hexapod_runner() -> None:
+    """With the forward sensor: the runner's loop over the reduced plant's compiled steps, the map's kernels."""
+    run_scenario(_short().replace({"plant.kind": "hexapod", "sensors.preview.enabled": True}), backend="numba")
+
+
 def _mujoco_loop() -> None:
     """Fault-free: the compiled MuJoCo loop (`vtfic.sim.mujoco_loop`)."""
     run_scenario(_short().replace({"plant.kind": "mujoco"}), backend="numba")
@@ -118,7 +124,7 @@ def paths(tests: bool = False) -> list[tuple[Callable, tuple]]:
         tools: list[tuple[Callable, tuple]] = (
             [(_mujoco_loop, ()), (_hexapod, ())] if _has("mujoco") else [(_hexapod, ())]
         )
-        return tools + [(_leg, ())] + ([(_mujoco_runner, ())] if _has("mujoco") else [])
+        return tools + [(_leg, ()), (_hexapod_runner, ())] + ([(_mujoco_runner, ())] if _has("mujoco") else [])
     # on MuJoCo a controller of the API takes the runner's loop (vtfic.sim.mujoco_loop): no variant of its own
     out: list[tuple[Callable, tuple]] = [(_api, (plant,)) for plant in ("hexapod", "leg")]
     out += [(_faulty, ("hexapod",)), (_faulty, ("leg",)), (_api_faulty, ())]

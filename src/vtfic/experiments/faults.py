@@ -36,6 +36,7 @@ from ..analysis.tables.faults import (
     Sweeps,
     Totals,
 )
+from ..control.compiled import REASONS, WHY_ALARM, WHY_BODY, WHY_ENVELOPE, WHY_IMU, WHY_SPEED, WHY_STALE, WHY_STALLED
 from ..report import plots
 from ..sim.api import run_many
 from ..sim.faults import FAULT_KINDS
@@ -95,18 +96,14 @@ def named(run, onset: float) -> str:
     as the envelope or a lost link), or '—' (nothing changed mode)."""
     for e in run.metrics.mode_changes:
         if e["time"] >= onset - 1e-9:
-            if e["reason"].startswith("IMU"):
+            if e["reason"] == REASONS[WHY_IMU]:
                 return "IMU"
-            robot_wide = e["reason"] in (
-                "attitude envelope",
-                "body residual alarm, no candidate isolated",
-                "speed measurement lost",
-                "attitude sensor lost",
-                "measurements stale (link)",
-                "supervisor stalled: no fresh data",
-            )
-            return "robot" if robot_wide else e["leg"]
+            return "robot" if e["reason"] in EVERY_LEG_AT_ONCE else e["leg"]
     return "—"
+
+
+#: the mode changes that hand every leg over at once: no one leg is named
+EVERY_LEG_AT_ONCE = tuple(REASONS[k] for k in (WHY_ENVELOPE, WHY_ALARM, WHY_SPEED, WHY_BODY, WHY_STALE, WHY_STALLED))
 
 
 def others_ratio(run, base, leg: str = "RM") -> float | None:

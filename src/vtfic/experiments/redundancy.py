@@ -29,7 +29,7 @@ from ..analysis.tables.faults import (
     NoiseLevels,
     Redundancy,
 )
-from ..control.compiled import REASONS, WHY_ALARM, WHY_IMU, WHY_WRONG
+from ..control.compiled import REASONS, WHY_ALARM, WHY_DEAD, WHY_FORCE_LOST, WHY_IMU, WHY_STUCK, WHY_WRONG
 from ..control.presets import PRESET_OPTIONS
 from ..control.redundancy import RESIDUALS
 from ..interfaces import LEGS, MODE_NAMES
@@ -111,17 +111,13 @@ def _found(run, onset: float, reasons: tuple[str, ...]) -> tuple[float | None, s
     """(latency [s], what was named) of the first mode change after onset for one of ``reasons``."""
     for e in run.metrics.mode_changes:
         if e["time"] >= onset - 1e-9 and e["reason"] in reasons:
-            return round(e["time"] - onset, 4), ("IMU" if e["reason"].startswith("IMU") else e["leg"])
+            return round(e["time"] - onset, 4), ("IMU" if e["reason"] in IMU else e["leg"])
     return None, None
 
 
-WRONG = (
-    "force reading wrong (body residuals)",
-    "force sensor dead (reads no contact while the foot descends)",
-    "force sensor lost",
-    "force sensor stuck",
-)
-IMU = ("IMU judged wrong (attitude from the legs)",)
+#: the mode changes that name a leg's force sensor, and the IMU
+WRONG = tuple(REASONS[k] for k in (WHY_WRONG, WHY_DEAD, WHY_FORCE_LOST, WHY_STUCK))
+IMU = (REASONS[WHY_IMU],)
 
 
 def fault_cases(
