@@ -44,13 +44,15 @@ def _assert_same(a, b):
     assert a.counters == b.counters
 
 
-@pytest.mark.parametrize("sets", [
-    ["control.preset=vtfic", "speed=2.0"],                                    # guard trips, mode changes
-    ["control.preset=recommended", "plant.mujoco.legs=tendon"],               # the body terms, tendon legs
-    ["control.preset=lqr-preview", "plant.actuator.kind=ideal", "run.x_end=1.6"],   # no lag
-], ids=["vtfic-2mps", "recommended-tendon", "lqr-ideal"])
-def test_the_compiled_mujoco_loop_equals_the_runner_s_loop_bit_for_bit(sets):
-    (a, pa), (b, pb) = _both("single-slope", sets)
+@pytest.mark.parametrize("name, sets", [
+    ("single-slope", ["control.preset=vtfic", "speed=2.0"]),                  # guard trips, mode changes
+    ("single-slope", ["control.preset=recommended", "plant.mujoco.legs=tendon"]),   # the body terms, tendon legs
+    ("single-slope", ["control.preset=lqr-preview", "plant.actuator.kind=ideal", "run.x_end=1.6"]),   # no lag
+    ("single-slope", ["control.period_ms=2", "run.x_end=1.2"]),               # two MuJoCo steps a period
+    ("force-step", ["run.duration=0.8"]),                                     # a step of the target force
+], ids=["vtfic-2mps", "recommended-tendon", "lqr-ideal", "period-2ms", "force-step"])
+def test_the_compiled_mujoco_loop_equals_the_runner_s_loop_bit_for_bit(name, sets):
+    (a, pa), (b, pb) = _both(name, sets)
     _assert_same(a, b)
     assert pa.t == pb.t and pa.speed_ref == pb.speed_ref and pa._steps == pb._steps
     assert pa.closure_stats() == pb.closure_stats()
