@@ -78,9 +78,14 @@ def _hexapod() -> None:
     run_batch([short, short.replace({"speed": 1.5})], workers=1)
 
 
+#: the forward sensor read by map-preview (a controller of the API over a built-in chain), as the preview
+#: experiment runs it: the runner's loop, the map's kernels and the wrapped built-in step
+PREVIEWED = {"sensors.preview.enabled": True, "control.preset": "map-preview"}
+
+
 def _hexapod_runner() -> None:
-    """With the forward sensor: the runner's loop over the reduced plant's compiled steps, the map's kernels."""
-    run_scenario(_short().replace({"plant.kind": "hexapod", "sensors.preview.enabled": True}), backend="numba")
+    """The runner's loop over the reduced plant's compiled steps, with the forward sensor (`PREVIEWED`)."""
+    run_scenario(_short().replace({"plant.kind": "hexapod", **PREVIEWED}), backend="numba")
 
 
 def _mujoco_loop() -> None:
@@ -89,8 +94,9 @@ def _mujoco_loop() -> None:
 
 
 def _mujoco_runner() -> None:
-    """With the forward sensor: the runner's loop, the measurement and the controller called from Python."""
-    run_scenario(_short().replace({"plant.kind": "mujoco", "sensors.preview.enabled": True}), backend="numba")
+    """The runner's MuJoCo loop with the forward sensor (`PREVIEWED`): the measurement and the controller called
+    from Python."""
+    run_scenario(_short().replace({"plant.kind": "mujoco", **PREVIEWED}), backend="numba")
 
 
 def _faulty(plant: str) -> None:
