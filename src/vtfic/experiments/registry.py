@@ -137,10 +137,12 @@ STEP_WALL_S = {
     "faults": 7.8,
     "preview (hexapod)": 13.6,
     "preview (mujoco)": 30.5,
-    "leaderboard": 39.0,
     "mujoco backend": 11.7,
     "figures": 5.6,
 }
+#: the leaderboard runs every six-leg plant in one step: its share per plant [s] (the same machine; the
+#: reduced robot's from `vtfic reproduce --plant hexapod`)
+LEADERBOARD_WALL_S = {"hexapod": 6.5, "mujoco": 32.5}
 
 
 def step_labels(names: list[str], plant: str) -> list[str]:
@@ -162,8 +164,11 @@ def step_count(names: list[str], plant: str) -> int:
 
 
 def step_weights(names: list[str], plant: str) -> list[float]:
-    """Each step's expected share of the time, in order (`STEP_WALL_S`; a step it does not list counts as 2 s)."""
-    return [STEP_WALL_S.get(label, 2.0) for label in step_labels(names, plant)]
+    """Each step's expected share of the time, in order (`STEP_WALL_S`, `LEADERBOARD_WALL_S`; a step they do not
+    list counts as 2 s)."""
+    plants = ("hexapod", "mujoco") if plant == "both" else (plant,)
+    board = sum(LEADERBOARD_WALL_S[p] for p in plants)
+    return [board if label == "leaderboard" else STEP_WALL_S.get(label, 2.0) for label in step_labels(names, plant)]
 
 
 def _run_experiments(
