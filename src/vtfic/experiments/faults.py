@@ -17,6 +17,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -164,19 +165,24 @@ def _fault_row(run, fault: dict, base) -> FaultRow:
 
 
 def kill_test(trials: int = 4, seed: int = 11) -> KillTest:
-    """Start ``vtfic run`` in a subprocess, SIGKILL it at a random moment, verify what it left."""
+    """Start ``vtfic run`` in a subprocess, SIGKILL it at a random moment, verify what it left.
+
+    The moments are drawn between 0.3 s and the length of one unkilled run of the same command, timed first
+    (at least 1 s): a fixed window of 0.3–3 s outlived the run once it got faster (about 1.3 s on the 2-core
+    machine), and the trials found runs that had already finished."""
     rng = random.Random(seed)
     counts = {"complete": 0, "incomplete": 0, "corrupt": 0}  # status → runs
     details = []
+    command = [sys.executable, "-m", "vtfic.cli", "run", "single-slope", "--set", "run.x_end=1.2", "--out"]
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        subprocess.run([*command, str(Path(tmp) / "run")], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        length = max(1.0, time.perf_counter() - t0)
     for _i in range(trials):
         with tempfile.TemporaryDirectory() as tmp:
             out = Path(tmp) / "run"
-            proc = subprocess.Popen(
-                [sys.executable, "-m", "vtfic.cli", "run", "single-slope", "--out", str(out), "--set", "run.x_end=1.2"],
-                stdout=subprocess.DEVNULL,
-                stderr=subprocess.DEVNULL,
-            )
-            delay = rng.uniform(0.3, 3.0)
+            proc = subprocess.Popen([*command, str(out)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            delay = rng.uniform(0.3, length)
             try:
                 proc.wait(timeout=delay)
             except subprocess.TimeoutExpired:
