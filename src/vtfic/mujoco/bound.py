@@ -42,7 +42,7 @@ class Chain:
         ctrl = np.broadcast_to(p.data.ctrl, (n, periods, p.model.nu)).copy()
         ctrl[:, :, lay.wheel_actuators] = p.speed_ref / p.r
         limited = np.clip(u, -p.velocity_limit, p.velocity_limit)
-        lag, lead, free = p.lag(self.period), p.params.servo.kv / p.params.servo.kp, np.zeros(6, bool)
+        constants, free = p.drive_constants(self.period), np.zeros(6, bool)
         for c in range(n):
             foot, rate, lengths = p.ref_foot.copy(), p.ref_rate.copy(), p.servo_lengths.copy()
             for k in range(periods):
@@ -53,12 +53,7 @@ class Chain:
                     limited[c, k],
                     free,
                     self.period,
-                    lag,
-                    *p.foot_range,
-                    p.kin.offset2,
-                    p.r,
-                    p.fork,
-                    lead,
+                    *constants,
                     ctrl[c, k],
                     lay.strut_actuators,
                     True,

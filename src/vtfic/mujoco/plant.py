@@ -400,6 +400,15 @@ class MujocoPlant(PlantBase):
             zero = np.zeros(36)
             d.ctrl[lay.strut_actuators] = self.adrc.update(self._lengths().ravel(), self._ell_ref.ravel(), zero)
 
+    def drive_constants(self, period: float) -> tuple:
+        """`drive`'s arguments that stay the same from period to period, in its order after ``period``: the lag
+        over one ``period`` [s], the foot range (lo, hi) [m], the IK's ``offset2`` [m²], the wheel radius and the
+        fork [m], and the pd servos' lead kv/kp [s] (the plant's step, the compiled loop and the bound's
+        rollouts all call `drive` with them)."""
+        lo, hi = self.foot_range
+        servo = self.params.servo
+        return self.lag(period), lo, hi, self.kin.offset2, self.r, self.fork, servo.kv / servo.kp
+
     def lag(self, period: float) -> float:
         """The foot reference's first-order lag over one ``period`` [s]: the fraction of the step from its last rate
         to the new command it takes (1 without a lag)."""
@@ -470,12 +479,7 @@ class MujocoPlant(PlantBase):
             v,
             flt.stuck,
             period,
-            self.lag(period),
-            *self.foot_range,
-            self.kin.offset2,
-            self.r,
-            self.fork,
-            self.params.servo.kv / self.params.servo.kp,
+            *self.drive_constants(period),
             d.ctrl,
             lay.strut_actuators,
             self.adrc is None,

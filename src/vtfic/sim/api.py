@@ -75,7 +75,12 @@ def run_scenario(
     r = built.resolved
     if built.compiled_loop and observer is None:
         result = compiled.run_compiled(built.plant, built.controller, r, progress)
-    elif built.faults is None and observer is None and mujoco_loop.loop_compiles(built.plant, built.controller):
+    elif (
+        built.scenario.plant.kind == "mujoco"
+        and built.faults is None
+        and observer is None
+        and mujoco_loop.loop_compiles(built.plant, built.controller)
+    ):
         result = mujoco_loop.run_mujoco(built.plant, built.controller, r, progress)
     else:  # the reference loop (numpy, MuJoCo's exceptions to its compiled loop, every run with injected faults)
         result = simulate(built.plant, built.controller, r.duration, r.target, progress, built.faults, observer)

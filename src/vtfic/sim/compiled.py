@@ -715,6 +715,17 @@ def leg_span(r, k0, k1):
     )
 
 
+def targets(resolved) -> tuple[float, np.ndarray, np.ndarray]:
+    """The nominal target force F^d [N] and its steps' times [s] and sizes [N], as the compiled loops' `_target`
+    reads them."""
+    steps = resolved.target_steps
+    return (
+        float(resolved.params.target_force),
+        np.array([s[0] for s in steps], float),
+        np.array([s[1] for s in steps], float),
+    )
+
+
 def prepare(plant: CompiledHexapod | CompiledSingleLeg, controller, resolved) -> HexRobot | LegRobot:
     """Reset a compiled plant and controller and allocate the logs of one run (``simulate``'s start)."""
     period = controller.params.period
@@ -725,10 +736,7 @@ def prepare(plant: CompiledHexapod | CompiledSingleLeg, controller, resolved) ->
     legs = len(plant.leg_names)
     log = np.empty((len(LOG_ORDER), n, legs))
     time = np.empty(n)
-    steps = resolved.target_steps
-    step_t = np.array([s[0] for s in steps], float)
-    step_d = np.array([s[1] for s in steps], float)
-    f0 = float(resolved.params.target_force)
+    f0, step_t, step_d = targets(resolved)
     # a controller of the API (api.Wrapped) runs its safety stack's kernels with its own step
     stack = getattr(controller, "inner", controller)
     cf, ci, cs = stack.packed.f, stack.packed.i, stack.state
@@ -811,9 +819,10 @@ STEP_EXCEPTIONS = _StepExceptions()
 
 
 def finish(robot, plant, controller) -> Result:
-    """The trajectory of a run whose loop has finished (``simulate``'s end).  A compiled step that raised
-    (`STEP_EXCEPTIONS`) fails the run at its period, as the runner's loop does: the rows before it, and the
-    failure."""
+    """The trajectory of a run whose loop has finished (``simulate``'s end); ``robot``: a `HexRobot`, a
+    `LegRobot` or a `vtfic.sim.mujoco_loop.MujocoRobot` (untyped here: that module imports this one).  A
+    compiled step that raised (`STEP_EXCEPTIONS`) fails the run at its period, as the runner's loop does: the
+    rows before it, and the failure."""
     plant.close()
     n = robot.n
     failure = None
@@ -829,12 +838,10 @@ def finish(robot, plant, controller) -> Result:
             why = f"step raised {type(exc).__name__}: {exc} (in the compiled loop)"
             failure = failure_record(ControllerFailure(controller.name, n, t, why))
     signals = {name: robot.log[i][:n] for i, name in enumerate(LOG_ORDER)}
-    six = hasattr(robot, "body_log")  # a six-leg robot (HexRobot, vtfic.sim.mujoco_loop.MujocoRobot)
-    # six: robot has a body log
-    body = {name: cast(HexRobot, robot).body_log[i][:n] for i, name in enumerate(BODY_SIGNALS)} if six else {}
-    # a controller of the API's own diagnostics (the MuJoCo loop runs built-ins only: no user)
-    user = getattr(robot, "user", None)
-    diagnostics = controller.logged_diagnostics(robot.user_log) if user is not None else {}
+    body = {} if isinstance(robot, LegRobot) else {name: robot.body_log[i][:n] for i, name in enumerate(BODY_SIGNALS)}
+    diagnostics: dict[str, np.ndarray] = {}  # a controller of the API's own (the MuJoCo loop runs built-ins only)
+    if isinstance(robot, HexRobot | LegRobot) and robot.user is not None:
+        diagnostics = controller.logged_diagnostics(robot.user_log)
     return Result(
         time=robot.time[:n],
         leg_names=tuple(plant.leg_names),

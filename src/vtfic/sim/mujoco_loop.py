@@ -46,7 +46,7 @@ from ..mujoco.compiled import (
 )
 from ..plants.base import STOP_DECELERATION, substeps
 from ..terrain.compiled import TerrainTables
-from .compiled import CHUNK, LOG_ORDER, _log_common, _loop_buffers, _target, finish
+from .compiled import CHUNK, LOG_ORDER, _log_common, _loop_buffers, _target, finish, targets
 from .runner import period_count
 
 if TYPE_CHECKING:  # MuJoCo is an extra: this module imports it only when a MuJoCo run asks for it
@@ -268,11 +268,11 @@ def mj_span(rb, mj_step, k0, k1):
     return MJ_DONE
 
 
-def loop_compiles(plant, controller) -> bool:
-    """Whether a fault-free run of ``controller`` on ``plant`` can be one compiled loop (module docstring)."""
+def loop_compiles(plant: MujocoPlant, controller) -> bool:
+    """Whether a fault-free run of ``controller`` on the MuJoCo ``plant`` can be one compiled loop (module
+    docstring)."""
     return (
-        type(plant).__name__ == "MujocoPlant"
-        and not hasattr(controller, "compiled_loop")  # a controller of the API (vtfic.control.api.Wrapped)
+        not hasattr(controller, "compiled_loop")  # a controller of the API (vtfic.control.api.Wrapped)
         and plant.compiled
         and plant.adrc is None
         and plant.preview_sensor is None
@@ -294,6 +294,8 @@ def prepare(plant: MujocoPlant, controller, resolved, duration: float | None = N
     body = np.array([meas.speed, meas.body_height, meas.pitch, meas.roll, meas.pitch_rate, meas.roll_rate], float)
     sc = np.zeros(7)
     sc[M_T], sc[M_SPEED_REF] = plant.t, plant.speed_ref
+    lag, lo, hi, offset2, r, fork, lead = plant.drive_constants(period)
+    f0, step_t, step_d = targets(resolved)
     return MujocoRobot(
         n=n,
         cf=controller.packed.f,
@@ -329,19 +331,19 @@ def prepare(plant: MujocoPlant, controller, resolved, duration: float | None = N
         plate=kin.p_PB_P,
         J=plant._J,
         R_WB=plant._R_WB,
-        fork=float(plant.fork),
-        r=float(plant.r),
+        fork=float(fork),
+        r=float(r),
         tt=plant._tables,
         closed=bool(plant.closed),
         ref_foot=plant.ref_foot,
         ref_rate=plant.ref_rate,
         lengths=plant.servo_lengths,
         stuck=np.zeros(6, np.bool_),
-        lag=float(plant.lag(period)),
-        foot_lo=float(plant.foot_range[0]),
-        foot_hi=float(plant.foot_range[1]),
-        offset2=kin.offset2,
-        lead=float(plant.params.servo.kv / plant.params.servo.kp),
+        lag=float(lag),
+        foot_lo=float(lo),
+        foot_hi=float(hi),
+        offset2=offset2,
+        lead=float(lead),
         velocity_limit=float(plant.velocity_limit),
         foot=np.array(meas.foot_height, float),
         rate=np.array(meas.foot_velocity, float),
@@ -351,9 +353,9 @@ def prepare(plant: MujocoPlant, controller, resolved, duration: float | None = N
         s=np.array(meas.terrain_slope, float),
         body=body,
         sc=sc,
-        f0=float(resolved.params.target_force),
-        step_t=np.array([s[0] for s in resolved.target_steps], float),
-        step_d=np.array([s[1] for s in resolved.target_steps], float),
+        f0=f0,
+        step_t=step_t,
+        step_d=step_d,
         log=np.empty((len(LOG_ORDER), n, 6)),
         body_log=np.empty((3, n)),
         time=np.empty(n),
