@@ -28,28 +28,21 @@ import numpy as np
 
 from ..validation import Params, field
 from .api import BuiltinTargets, Observation, PlantFacts
+from .map_read import fit
 
 
 def fit_motion(offsets: np.ndarray, heights: np.ndarray, std: np.ndarray, centre, half_width: float):
-    """(c', c'', σ of c', σ of c'') per leg (n,) of a weighted least-squares quadratic in s about ``centre`` [m]
-    (a number, or one per leg) over the samples of ``heights`` (n, K) [m] at ``offsets`` (K,) [m] within
-    ``half_width`` [m] of it, each weighted by the map's own σ ``std`` (n, K) [m], the σs of the fit
-    propagated from them; NaN where a sample of the window is missing or fewer than four lie in it."""
+    """(c', c'', σ of c', σ of c'') per leg (n,), or (m, n) for a ``centre`` of m rows, of a weighted
+    least-squares quadratic in s about ``centre`` [m] (a number, one per leg, or (m, n)) over the samples of
+    ``heights`` (n, K) [m] at ``offsets`` (K,) [m] within ``half_width`` [m] of it, each weighted by the map's
+    own σ ``std`` (n, K) [m], the σs of the fit propagated from them; NaN where a sample of the window is
+    missing or fewer than four lie in it (compiled: `vtfic.control.map_read.fit`)."""
     n = heights.shape[0]
-    centre = np.broadcast_to(np.asarray(centre, float), (n,))
-    s = offsets[None, :] - centre[:, None]  # (n, K)
-    near = np.abs(s) <= half_width + 1e-12
-    usable = np.isfinite(heights) & np.isfinite(std) & (std > 0)
-    complete = np.all(usable | ~near, axis=1) & (near.sum(axis=1) >= 4)
-    weight = np.where(near & usable, 1.0 / np.where(usable, std, 1.0) ** 2, 0.0)
-    basis = np.stack([np.ones_like(s), s, s * s], axis=2)  # (n, K, 3)
-    normal = np.einsum("jm,jma,jmb->jab", weight, basis, basis)
-    normal[~complete] = np.eye(3)  # no fit: any invertible matrix, its result masked below
-    rhs = np.einsum("jm,jma,jm->ja", weight, basis, np.where(usable, heights, 0.0))
-    cov = np.linalg.inv(normal)
-    coef = np.einsum("jab,jb->ja", cov, rhs)
-    out = (coef[:, 1], 2.0 * coef[:, 2], np.sqrt(cov[:, 1, 1]), 2.0 * np.sqrt(cov[:, 2, 2]))
-    return tuple(np.where(complete, v, np.nan) for v in out)
+    centres = np.asarray(centre, float)
+    rows = np.ascontiguousarray(np.broadcast_to(centres, (centres.shape[0] if centres.ndim == 2 else 1, n)))
+    out = np.empty((4, *rows.shape))
+    fit(offsets, heights, std, rows, float(half_width), out)
+    return tuple(v if centres.ndim == 2 else v[0] for v in out)
 
 
 def _feed(params, constants, view, speed: float, centre: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -57,14 +50,7 @@ def _feed(params, constants, view, speed: float, centre: np.ndarray) -> tuple[np
     fitted in one call; the 'dob' form with its saturations), and its σ [N] from the cells' noise (module
     docstring); both (m, n)."""
     k_d, b_d, tau, v_max, a_max = constants
-    m, n = centre.shape
-    tile = (m, 1)
-    slope, curvature, slope_std, curvature_std = (
-        v.reshape(m, n)
-        for v in fit_motion(
-            view.offsets, np.tile(view.height, tile), np.tile(view.std, tile), centre.reshape(-1), params.window
-        )
-    )
+    slope, curvature, slope_std, curvature_std = fit_motion(view.offsets, view.height, view.std, centre, params.window)
     # the curvature shrunk towards zero by `significance` of its σ: flat ground's noise feeds nothing
     shrunk = np.sign(curvature) * np.maximum(np.abs(curvature) - params.significance * curvature_std, 0.0)
     v = np.clip(speed * slope, -v_max, v_max)
