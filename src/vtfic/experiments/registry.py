@@ -122,27 +122,27 @@ SIX_LEG = ("single-slope", "muddy-road", "multi-slope", "redundancy", "preview")
 PLANT_CHOICES = ("hexapod", "mujoco", "both")
 
 
-#: each step's wall time [s] in `vtfic reproduce` on the 2-core EPYC (docs/data/reproduction.json's
-#: ``meta.experiment_wall_s``, 2026-12-25): the steps' relative sizes, for the ETA (`step_weights`)
+#: each step's wall time [s] in one warm `vtfic reproduce` on the 2-core EPYC (its ``meta.experiment_wall_s``,
+#: 2026-12-25, after the compiled map read and fit): the steps' relative sizes, for the ETA (`step_weights`)
 STEP_WALL_S = {
-    "single-slope (hexapod)": 3.9,
-    "single-slope (mujoco)": 7.3,
-    "muddy-road (hexapod)": 1.3,
-    "muddy-road (mujoco)": 2.3,
-    "multi-slope (hexapod)": 2.0,
-    "multi-slope (mujoco)": 2.9,
-    "literal-failure": 1.7,
-    "slope-table": 2.1,
-    "fcac": 1.9,
-    "faults": 7.8,
-    "preview (hexapod)": 13.6,
-    "preview (mujoco)": 30.5,
-    "mujoco backend": 11.7,
-    "figures": 5.6,
+    "single-slope (hexapod)": 2.7,
+    "single-slope (mujoco)": 5.9,
+    "muddy-road (hexapod)": 0.5,
+    "muddy-road (mujoco)": 1.5,
+    "multi-slope (hexapod)": 1.3,
+    "multi-slope (mujoco)": 3.0,
+    "literal-failure": 0.5,
+    "slope-table": 1.3,
+    "fcac": 1.0,
+    "faults": 6.3,
+    "preview (hexapod)": 7.8,
+    "preview (mujoco)": 16.0,
+    "mujoco backend": 12.2,
+    "figures": 5.5,
 }
 #: the leaderboard runs every six-leg plant in one step: its share per plant [s] (the same machine; the
 #: reduced robot's from `vtfic reproduce --plant hexapod`)
-LEADERBOARD_WALL_S = {"hexapod": 6.5, "mujoco": 32.5}
+LEADERBOARD_WALL_S = {"hexapod": 5.0, "mujoco": 31.0}
 
 
 def step_labels(names: list[str], plant: str) -> list[str]:
