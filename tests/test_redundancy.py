@@ -135,6 +135,21 @@ def test_on_mujoco_a_dead_sensor_is_bridged_from_its_first_period_and_costs_the_
     assert run.result.signals["F_e"][window, rm].max() < 1.5 * 600.0
 
 
+def test_on_mujoco_legs_driven_into_their_stroke_ends_brake_keep_their_wheels_down_and_raise_no_alarm():
+    """force-step asks 100 N more of every leg than the robot weighs, so ic-adaptive's adaptation extends all
+    six to their stroke ends.  With the guard's braking (`safety.stroke_braking` at g/2, an option: off by
+    default, docs/faults.md) the wheels stay on the ground and the body monitor stays quiet.  Without it the
+    legs stop within a period from 0.5 m/s, the robot leaves the ground for 80 ms and the stop's impulse
+    reaches the heave residual at 2.3 noise levels: an alarm with no fault, every leg in IC's law for 0.4 s."""
+    sc = scenario("force-step").replace({"plant.kind": "mujoco", "control.preset": "ic-adaptive", "speed": 1.0})
+    braked, unbraked = run_many([sc.replace({"control.options": {"safety": {"stroke_braking": 4.9}}}), sc])
+    for run in (braked, unbraked):
+        assert run.metrics.summary.stroke_end_s is not None  # both reach their ends
+    assert braked.metrics.monitor.detections == 0 and braked.metrics.mode_changes == []
+    assert braked.metrics.summary.liftoff_s == 0.0
+    assert unbraked.metrics.monitor.detections >= 1 and unbraked.metrics.summary.liftoff_s > 0.05
+
+
 def test_without_the_monitor_the_dead_sensor_holds_its_leg_and_the_others_pay():
     """The guarantee the previous test checks, removed: the old rigid hold comes back."""
     dead = [{"kind": "force-dropout", "leg": "RM", "start": ONSET, "end": 10.0}]

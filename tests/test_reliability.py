@@ -49,6 +49,38 @@ def test_the_guard_keeps_any_velocity_command_finite_and_within_every_limit(outp
         v_prev = v
 
 
+def _drive_into_the_end(braking):
+    """A velocity-level controller asking +1 m/s of every leg from X^c = −1.0 m towards the stroke's end at
+    −0.6 m, with ``safety.stroke_braking`` = ``braking``: the guard's commands (velocity, position) per period."""
+    sc = scenario("flat").replace({"control.preset": SCRIPTED, "control.options": {
+        "safety": {"stroke": (-1.4, -0.6), "acceleration_limit": 200.0, "stroke_braking": braking}}})
+    api.find(SCRIPTED).cls.outputs = [np.ones(6)] * 700
+    _, c = controller_for(resolve(sc))
+    m = Measurement(force=np.full(6, 600.0), foot_height=np.full(6, -1.0), foot_velocity=np.zeros(6), speed=1.0,
+                    time=0.0, body_height=0.9, pitch=0.0, roll=0.0, pitch_rate=0.0, roll_rate=0.0)
+    c.reset(m)
+    commands = [c.step(Measurement(**{**m.__dict__, "time": 1e-3 * (k + 1)})) for k in range(700)]
+    return np.array([cmd.velocity[0] for cmd in commands]), np.array([cmd.position[0] for cmd in commands])
+
+
+def test_the_guard_brakes_a_leg_into_its_stroke_end_within_the_acceleration_limit():
+    """Towards an end the command stays within √(2·a·room) (a = stroke_braking, room what is left of the stroke
+    before the period), changing by at most a_max·T a period, and the leg crosses the end's last millimetre at
+    under √(2·a·1 mm) ≈ 0.1 m/s, over 10 ms or more; without braking (null) it runs into the end at 1 m/s and stops there within
+    one period, 5× beyond the acceleration limit (the behaviour before the braking)."""
+    a, dv, T = 4.9, 0.2, 1e-3
+    v, x = _drive_into_the_end(a)
+    room = -0.6 - np.concatenate([[-1.0], x[:-1]])
+    assert np.all(v <= np.sqrt(2 * a * np.maximum(room, 0.0)) + 1e-12)
+    assert np.all(np.abs(np.diff(np.concatenate([[0.0], v]))) <= dv + 1e-12)
+    assert x[-1] == pytest.approx(-0.6, abs=1e-3) and np.all(x <= -0.6)  # it does reach the end
+    last_mm = room <= 1e-3
+    assert v[last_mm].max() <= np.sqrt(2 * a * 1e-3) and last_mm[v > 0].sum() >= 10  # ≥ 10 ms to cross it
+    v_off, x_off = _drive_into_the_end(None)
+    stop = int(np.argmax(v_off == 0.0))
+    assert v_off[stop - 1] == pytest.approx(1.0) and np.all(x_off <= -0.6)
+
+
 @settings(max_examples=40, deadline=None)
 @given(seq=st.lists(st.tuples(floats, floats, floats, floats, floats), min_size=1, max_size=30),
        name=st.sampled_from(["ic", "vtfic", "vtfic-ff", "vtfic-paper"]))

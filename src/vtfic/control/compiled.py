@@ -1333,7 +1333,17 @@ def step_with(
             out = False
             if ip[IP.HAS_STROKE]:
                 lo, hi = f[FP.STROKE], f[FP.STROKE + 1]
-                out = xg < lo or xg > hi
+                braked = False
+                braking = f[FP.SAFETY_STROKE_BRAKING]  # NaN (None): no braking
+                if braking > 0.0 and vg != 0.0:
+                    up = vg > 0.0
+                    room = max(hi - x_prev if up else x_prev - lo, 0.0)
+                    cap = math.sqrt(2.0 * braking * room)
+                    if abs(vg) > cap:  # the acceleration limit still binds: the clip to the end below takes the rest
+                        braked = True
+                        vg = max(cap, v_prev - dv) if up else min(-cap, v_prev + dv)
+                        xg = min(xg, x_prev + T * vg) if up else max(xg, x_prev + T * vg)
+                out = braked or xg < lo or xg > hi
                 if (xg < lo and vg < 0) or (xg > hi and vg > 0):
                     vg = 0.0
                 xg = _clip(xg, lo, hi)

@@ -489,6 +489,18 @@ class SafetyParams(Params):
     max_legs_in_hold: int = field(2, unit="legs", ge=0)
     stall_time: float = field(0.05, unit="s", gt=0, doc="no fresh measurement for this long: stop")
     acceleration_limit: float = field(200.0, unit="m/s²", gt=0, doc="|ΔẊ^c|/T limit of the output guard")
+    stroke_braking: float | None = field(
+        None,
+        unit="m/s²",
+        gt=0,
+        le=1e4,
+        doc="the output guard brakes a leg into either end of its stroke at this deceleration: a command "
+        "towards an end is at most √(2·a·room), the room being what is left of the stroke.  null (the "
+        "default): no braking, a leg that meets its end stops there within a period.  Off by default because "
+        "its effect on MuJoCo was mixed (docs/faults.md): at 4.9 m/s² (g/2) it keeps force-step's robot on "
+        "its wheels and its body monitor quiet, but on the leaderboard's softest and stiffest grounds it "
+        "costs recommended and raises alarms of its own",
+    )
     stroke: tuple[float, float] | None = field(
         None, unit="m", doc="commanded foot position range (leg frame); null: unlimited. Set from the plant"
     )
