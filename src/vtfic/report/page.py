@@ -20,7 +20,9 @@ as a data URI, and nothing is fetched from a network.  Links to files that the p
 from __future__ import annotations
 
 import base64
+import functools
 import importlib.util
+import json
 import re
 from pathlib import PurePosixPath
 
@@ -171,55 +173,129 @@ def figure_html(name: str, traces: dict) -> str:
             div_id="plot-" + slug(name),
             config={"displaylogo": False, "responsive": True},
         )
-    import plotly.graph_objects as go
-    from plotly.subplots import make_subplots
-
     rows = traces["rows"]
-    fig = make_subplots(
-        rows=len(rows),
-        cols=1,
-        shared_xaxes=True,
-        vertical_spacing=0.12 / max(1, len(rows) - 1) if len(rows) > 1 else 0.0,
-        subplot_titles=[plain(r["title"]) for r in rows],
-    )
-    lines, shown = _lines(rows), set()
+    n = len(rows)
+    layout = _rows_layout(n)
+    for annotation, row in zip(layout["annotations"], rows):
+        annotation["text"] = plain(row["title"])
+    shapes: list[dict] = []
+    lines, shown, data = _lines(rows), set(), []
     for i, row in enumerate(rows, start=1):
+        axis = "" if i == 1 else str(i)
         for curve in row["curves"]:
             label = curve["label"]
-            fig.add_trace(
-                go.Scatter(
-                    x=_array(curve["x"]),
-                    y=_array(curve["y"]),
-                    mode="lines",
-                    name=plain(label),
-                    legendgroup=label,
-                    showlegend=label not in shown,
-                    line=lines[label],
-                ),
-                row=i,
-                col=1,
+            data.append(
+                {
+                    "type": "scatter",
+                    "x": _typed(curve["x"]),
+                    "y": _typed(curve["y"]),
+                    "mode": "lines",
+                    "name": plain(label),
+                    "legendgroup": label,
+                    "showlegend": label not in shown,
+                    "line": lines[label],
+                    "xaxis": "x" + axis,
+                    "yaxis": "y" + axis,
+                }
             )
             shown.add(label)
-        fig.update_yaxes(title_text=plain(traces["ylabel"]), row=i, col=1)
+        layout["yaxis" + axis]["title"] = {"text": plain(traces["ylabel"])}
         if traces.get("hline") is not None:
-            fig.add_hline(y=traces["hline"], line={"color": "black", "dash": "dash", "width": 0.8}, row=i, col=1)
-        for label, xv in traces.get("vlines", {}).items():
-            fig.add_vline(
-                x=xv, line={"dash": "dot", "width": 1}, row=i, col=1, annotation_text=plain(label) if i == 1 else None
+            shapes.append(
+                {
+                    "type": "line",
+                    "line": {"color": "black", "dash": "dash", "width": 0.8},
+                    "xref": f"x{axis} domain",
+                    "x0": 0,
+                    "x1": 1,
+                    "yref": "y" + axis,
+                    "y0": traces["hline"],
+                    "y1": traces["hline"],
+                }
             )
-    fig.update_xaxes(title_text=plain(traces["xlabel"]), row=len(rows), col=1)
-    fig.update_layout(
-        height=90 + 230 * len(rows),
-        margin={"l": 60, "r": 20, "t": 40, "b": 45},
-        legend={"orientation": "h", "y": 1.0 + 40 / (90 + 230 * len(rows)), "x": 0, "yanchor": "bottom"},
-        template="plotly_white",
-    )
-    return fig.to_html(
+        for label, xv in traces.get("vlines", {}).items():
+            shapes.append(
+                {
+                    "type": "line",
+                    "line": {"dash": "dot", "width": 1},
+                    "xref": "x" + axis,
+                    "x0": xv,
+                    "x1": xv,
+                    "yref": f"y{axis} domain",
+                    "y0": 0,
+                    "y1": 1,
+                }
+            )
+            if i == 1:  # the mark's name once, at the top of the first panel
+                layout["annotations"].append(
+                    {
+                        "text": plain(label),
+                        "showarrow": False,
+                        "xref": "x",
+                        "x": xv,
+                        "xanchor": "left",
+                        "yref": "y domain",
+                        "y": 1,
+                        "yanchor": "top",
+                    }
+                )
+    layout["xaxis" + ("" if n == 1 else str(n))]["title"] = {"text": plain(traces["xlabel"])}
+    height = 90 + 230 * n
+    if shapes:
+        layout["shapes"] = shapes
+    layout |= {
+        "height": height,
+        "margin": {"l": 60, "r": 20, "t": 40, "b": 45},
+        "legend": {"orientation": "h", "y": 1.0 + 40 / height, "x": 0, "yanchor": "bottom"},
+        "template": _white_template(),
+    }
+    import plotly.io as pio
+
+    return pio.to_html(
+        {"data": data, "layout": layout},
+        validate=False,
         full_html=False,
         include_plotlyjs=False,
         div_id="plot-" + slug(name),
         config={"displaylogo": False, "responsive": True},
     )
+
+
+def _typed(values: list) -> dict:
+    """A curve's values (`_array`) as Plotly's typed-array spec: float32, base64 (as the figure objects embed
+    them, 4 bytes a value)."""
+    return {"dtype": "f4", "bdata": base64.b64encode(_array(values).tobytes()).decode()}
+
+
+@functools.cache
+def _rows_layout_cached(n: int) -> str:
+    from plotly.subplots import make_subplots
+
+    fig = make_subplots(
+        rows=n,
+        cols=1,
+        shared_xaxes=True,
+        vertical_spacing=0.12 / max(1, n - 1) if n > 1 else 0.0,
+        subplot_titles=[f"row {i}" for i in range(n)],
+    )
+    layout = fig.to_plotly_json()["layout"]
+    layout.pop("template", None)
+    return json.dumps(layout)
+
+
+def _rows_layout(n: int) -> dict:
+    """A fresh copy of Plotly's layout of ``n`` panels in a column sharing x (make_subplots': the axes'
+    domains, the shared x, each panel's title annotation, to be given its text).  Built once per n: the figure
+    objects validate every property as it is set, which cost the report 3 s for its 50 figures."""
+    return json.loads(_rows_layout_cached(n))
+
+
+@functools.cache
+def _white_template() -> dict:
+    """Plotly's ``plotly_white`` template as the figure's JSON carries it."""
+    import plotly.io as pio
+
+    return pio.templates["plotly_white"].to_plotly_json()
 
 
 def has_plotly() -> bool:
