@@ -10,7 +10,7 @@ from vtfic.sim.api import run_scenario
 from vtfic.sim.runner import simulate
 from vtfic.sim.scenario import build, builtin_names, load_scenario
 from vtfic.terrain import iso8608, paper_single_slope
-from vtfic.terrain.field import Feature, TrackTerrain
+from vtfic.terrain.field import Feature, TrackRoad, TrackTerrain
 from vtfic.validation import ConfigError
 
 MIRROR = [LEGS.index(n) for n in ("RF", "RM", "RH", "LH", "LM", "LF")]
@@ -105,6 +105,24 @@ def test_iso8608_tracks_are_laterally_correlated():
     rho = np.corrcoef(tracks[0.35], tracks[-0.35])[0, 1]
     assert rho == pytest.approx(np.exp(-0.7), abs=0.1)
     assert np.std(tracks[0.69]) == pytest.approx(np.std(tracks[-0.35]), rel=0.25)
+
+
+def test_a_road_s_height_and_slope_are_those_of_the_nearest_track_point_by_point():
+    """The road's vectorised height and slope against the definition taken one point at a time: np.interp on
+    the track nearest y (the first of equals: y = 0 lies midway between two), the grid interval's quotient."""
+    x, tracks = iso8608.correlated_tracks("E", [-0.35, 0.35, 0.69], 60.0, 0.02, np.random.default_rng(4))
+    road = TrackRoad(x, tracks)
+    rng = np.random.default_rng(5)
+    xs = np.concatenate([rng.uniform(-2.0, 62.0, 400), [x[0], x[-1], x[7]]])
+    ys = np.concatenate([rng.choice([-0.4, 0.0, 0.3, 0.7, 2.0], 400), [0.0, 0.35, -0.35]])
+    keys = list(tracks)
+    dx = x[1] - x[0]
+    for xi, yi, h, g in zip(xs, ys, road.height(xs, ys), road.slope(xs, ys)):
+        z = tracks[min(keys, key=lambda k: abs(k - yi))]
+        assert h == np.interp(xi, x, z)
+        k = min(max(int((xi - x[0]) // dx), 0), len(x) - 2)
+        assert g == (z[k + 1] - z[k]) / dx
+    assert road.track(0.0) is tracks[-0.35] and road.height(1.0, 0.35).shape == ()
 
 
 def test_weight_must_be_carried():

@@ -72,7 +72,7 @@ def terrain_tables(terrain: TrackTerrain, ys: np.ndarray, road_mode: int) -> Ter
         features.append((kind, s0, len(segments) - s0, cov, par))
     road = terrain.road
     if road is not None:
-        rows = np.array([road._for(y) for y in ys], float)
+        rows = np.array([road.track(y) for y in ys], float)
         road_x = np.asarray(road.x, float)
     else:
         rows, road_x = np.zeros((n, 0)), np.zeros(0)

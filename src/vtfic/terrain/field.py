@@ -42,27 +42,37 @@ class TrackRoad:
     x: np.ndarray
     tracks: dict[float, np.ndarray]  # y → heights on x
 
-    def _for(self, y: float) -> np.ndarray:
-        key = min(self.tracks, key=lambda k: abs(k - y))
-        return self.tracks[key]
+    def _nearest(self, y) -> tuple[list[np.ndarray], np.ndarray]:
+        """The tracks' heights in key order, and the index of the track nearest each y (the first of equals)."""
+        keys = np.array(list(self.tracks), float)
+        return list(self.tracks.values()), np.argmin(np.abs(np.ravel(y)[:, None] - keys[None, :]), axis=1)
+
+    def track(self, y: float) -> np.ndarray:
+        """The heights on ``x`` of the track nearest ``y`` [m] (the first of equals, in the tracks' order)."""
+        tracks, nearest = self._nearest(np.array([y], float))
+        return tracks[int(nearest[0])]
 
     def height(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Road height [m] at each (x, y) [m], linearly interpolated on the track nearest y (constant beyond the
         grid's ends)."""
-        return np.array([np.interp(xi, self.x, self._for(yi)) for xi, yi in zip(np.ravel(x), np.ravel(y))]).reshape(
-            np.shape(x)
-        )
+        xs, out = np.ravel(np.asarray(x, float)), np.empty(np.size(x))
+        tracks, nearest = self._nearest(y)
+        for k, z in enumerate(tracks):
+            on = nearest == k
+            out[on] = np.interp(xs[on], self.x, z)
+        return out.reshape(np.shape(x))
 
     def slope(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Road slope dh/dx [-] at each (x, y) [m]: the difference quotient of the grid interval holding x on the
         track nearest y (the end interval's beyond the grid)."""
         dx = self.x[1] - self.x[0]
-        out = []
-        for xi, yi in zip(np.ravel(x), np.ravel(y)):
-            z = self._for(yi)
-            k = int(np.clip((xi - self.x[0]) // dx, 0, len(self.x) - 2))
-            out.append((z[k + 1] - z[k]) / dx)
-        return np.array(out).reshape(np.shape(x))
+        xs, out = np.ravel(np.asarray(x, float)), np.empty(np.size(x))
+        at = np.clip((xs - self.x[0]) // dx, 0, len(self.x) - 2).astype(np.int64)
+        tracks, nearest = self._nearest(y)
+        for k, z in enumerate(tracks):
+            on = nearest == k
+            out[on] = (z[at[on] + 1] - z[at[on]]) / dx
+        return out.reshape(np.shape(x))
 
     def mirrored(self) -> TrackRoad:
         """The same road reflected left-to-right (track y → −y)."""
@@ -140,7 +150,7 @@ class LegSampler:
         if road is not None:
             self._x0 = float(road.x[0])
             self._dx = float(road.x[1] - road.x[0])
-            self._z = np.array([road._for(y) for y in self.ys])
+            self._z = np.array([road.track(y) for y in self.ys])
             self._rows = np.arange(len(self.ys))
         self.road = road
 
