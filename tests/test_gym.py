@@ -1,6 +1,7 @@
 """vtfic.gym: the environments follow Gymnasium's API, run what `vtfic run` runs, and keep the safety layer
 between the action and the legs."""
 
+import os
 import subprocess
 import sys
 import warnings
@@ -254,10 +255,12 @@ def test_vtfic_run_and_list_take_a_policy_file(tmp_path):
     assert r.exit_code == 0, r.output
     r = CliRunner().invoke(main, ["list"])
     assert "onnx-residual" in r.output and "onnx-velocity" in r.output
-    # under python -OO (no docstrings) too: the policy's class was once built from its base's docstring
+    # under python -OO (no docstrings) too: the policy's class was once built from its base's docstring.  Its
+    # kernels run uncompiled there (NUMBA_DISABLE_JIT): numba keys its cache by the bytecode, which -OO changes,
+    # so a compiling -OO process compiled 32 kernels afresh, about 70 s of a fresh clone's quick suite
     cmd = [sys.executable, "-OO", "-m", "vtfic.cli", "run", "flat", "--set", "run.duration=0.2", "--set",
            "run.x_end=null", "--controller", str(tmp_path / "mine.onnx"), "--out", str(tmp_path / "oo"), "--quiet"]
-    done = subprocess.run(cmd, capture_output=True, text=True)
+    done = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, "NUMBA_DISABLE_JIT": "1"})
     assert done.returncode == 0, done.stderr[-2000:]
 
 
