@@ -275,7 +275,7 @@ def _rows_layout_cached(n: int) -> str:
         rows=n,
         cols=1,
         shared_xaxes=True,
-        vertical_spacing=0.12 / max(1, n - 1) if n > 1 else 0.0,
+        vertical_spacing=0.12 / (n - 1) if n > 1 else 0.0,
         subplot_titles=[f"row {i}" for i in range(n)],
     )
     layout = fig.to_plotly_json()["layout"]
