@@ -44,6 +44,9 @@ def test_bench_quick_runs_and_keeps_its_keys(tmp_path):
         # shorter (CI, 2026-12-24: 2.97 s against 3.45 s); the figure is the bench's, never a test's
         assert w["single_slope_60s_more_s"] > 0 and w["single_slope_s"] > 0
         assert w["extra_rtf"] is None or w["extra_rtf"] > 0
+    mpc = res["preview_mpc"]  # the mpc extra is in the test extra
+    assert 0 < mpc["solve_us_p50"] <= mpc["solve_us_p99"] <= mpc["solve_us_max"] and mpc["rtf"] > 0
+    assert "preview-mpc, reduced six-leg robot" in r.stdout
     g = res["gym"]
     assert g["single_step_us"]["hexapod"] > 0 and g["vector"][0]["env_steps_per_s"] > 0
     assert g["onnx_policy"]["inference_us"] > 0 and "Gymnasium environments" in r.stdout

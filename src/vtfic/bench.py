@@ -52,6 +52,10 @@ JSON keys (``--out FILE.json``):
   scan cast and noised (``scan_us``), fused into the map (``fuse_us``), the map read for every leg
   (``read_us``), all three per control period at the sensor's default rate (``per_period_us``), and
   ``map_preview_rtf``, the real-time factor of ``map-preview`` over the single slope at 1 m/s (Python loop);
+* ``preview_mpc``: ``preview-mpc`` over the single slope at 2 m/s on the reduced six-leg robot with the
+  forward sensor at its defaults (`mpc_cost`): OSQP's solve time per period (``solve_us_p50``, ``_p99``,
+  ``_max``, OSQP's own clock), its iterations (``iterations_p50``), the whole period's wall time in the Python
+  loop (``period_us``: the plant, the map, the stack and the program's update) and the real-time factor (``rtf``);
 * ``machine``: CPU model, core count, Python, numpy and numba versions, date.
 """
 
@@ -721,6 +725,31 @@ def preview_cost(repeats: int) -> dict:
     }
 
 
+def mpc_cost(repeats: int) -> dict | None:
+    """``preview-mpc``'s solve times and cost per period (module docstring, ``preview_mpc``): the median over
+    ``repeats`` runs of each figure; None without OSQP (the mpc extra)."""
+    if importlib.util.find_spec("osqp") is None:
+        return None
+    sc = load_scenario("single-slope", ["speed=2.0", "sensors.preview.enabled=true", "control.controller=preview-mpc"])
+    figures: dict[str, list[float]] = {}
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        run = run_scenario(sc)
+        wall = time.perf_counter() - t0
+        solve = run.result.diagnostics["solve_us"][:, 0]  # one program for the six legs: the same in every column
+        periods = solve.size
+        for key, value in {
+            "solve_us_p50": np.percentile(solve, 50),
+            "solve_us_p99": np.percentile(solve, 99),
+            "solve_us_max": np.max(solve),
+            "iterations_p50": np.median(run.result.diagnostics["iterations"][:, 0]),
+            "period_us": 1e6 * wall / periods,
+            "rtf": float(run.result.time[-1]) / wall,
+        }.items():
+            figures.setdefault(key, []).append(float(value))
+    return {key: float(np.median(values)) for key, values in figures.items()}
+
+
 def gym_figures(repeats: int, quick: bool) -> dict | None:
     """The Gymnasium environments' costs (`vtfic.gym.timing`), where the gym extra is installed."""
     if importlib.util.find_spec("gymnasium") is None or importlib.util.find_spec("onnxruntime") is None:
@@ -757,6 +786,7 @@ def run(
     res["run_wall_s"] = command_walls(max(1, min(repeats, 3)))
     res["gym"] = gym_figures(repeats, quick)
     res["preview"] = preview_cost(repeats)
+    res["preview_mpc"] = mpc_cost(repeats)
     if hw_realtime_s:
         res["hw_realtime"] = hw_realtime(hw_realtime_s)
     if sweeps:
@@ -921,6 +951,14 @@ def table(res: dict) -> str:
             f"{pv['fuse_us']:.1f} µs, read {pv['read_us']:.1f} µs; {pv['per_period_us']:.1f} µs per control "
             f"period at the default rate; map-preview over the single slope {pv['map_preview_rtf']:.1f}× real time",
         ]
+    mpc = res.get("preview_mpc")
+    if mpc:
+        lines += [
+            "",
+            f"preview-mpc, reduced six-leg robot, single slope at 2 m/s: OSQP solve p50 {mpc['solve_us_p50']:.0f} µs, "
+            f"p99 {mpc['solve_us_p99']:.0f} µs, max {mpc['solve_us_max']:.0f} µs ({mpc['iterations_p50']:.0f} "
+            f"iterations); {mpc['period_us']:.0f} µs per period in the Python loop, {mpc['rtf']:.2f}× real time",
+        ]
     if "reproduce_wall_s" in res:
         lines += ["", f"vtfic reproduce: {res['reproduce_wall_s']:.1f} s"]
     return "\n".join(lines)
@@ -968,6 +1006,11 @@ FIGURES_EXPLAINED = (
         "preview",
         "`preview`: the forward terrain sensor's scan (ray cast and noise), its fusion into the terrain map and "
         "the map read for every leg [µs], their cost per control period, and map-preview's real-time factor",
+    ),
+    (
+        "preview-mpc",
+        "`preview_mpc`: preview-mpc's quadratic program, OSQP's solve time per 1 ms period (p50, p99, max) and "
+        "iterations, the whole period's wall time in the Python loop and the real-time factor",
     ),
     (
         "gym",

@@ -31,7 +31,9 @@ limits, and never emits NaN.
 The stack's own options (``safety``, ``redundancy``, ``envelope``, ``attitude``, ``impedance``, …: the
 sections of `vtfic.control.params.ControllerParams`) are set beside the controller's own fields in
 ``control.options``; a controller field may not take one of their names.  At the ``"velocity"`` level the
-stack's attitude correction is off unless ``attitude.enabled`` is given: the controller owns the foot.
+stack's attitude correction is off unless ``attitude.enabled`` is given: the controller owns the foot; a class
+that sets ``attitude_correction = True`` keeps it on (``preview-mpc``, a per-leg plan that leaves the body's
+height and attitude to the stack).
 
 **A compiled step.**  A step written in numba-compatible numpy and marked `compiled_step` runs inside the
 compiled loop of the reduced plants, one run as a batch of them (``vtfic sweep``, ``leaderboard``),
@@ -201,6 +203,8 @@ class PlantFacts:
     contact_radius: float = 0.0  # [m] the disc the ground's profile is dilated by where the wheel meets it: the
     #                             wheel's on MuJoCo, 0 on the reduced plants (a point contact under the hub)
     hip_height: float = 0.0  # [m] the body frame's origin above level ground at the nominal pose
+    actuator_lag: float = 0.0  # [s] the time constant of the foot's first-order lag behind its velocity command
+    #                           (plant.actuator's bandwidth: 1/(2π·f)); 0: the foot follows within the period
     preview: PreviewSensorSpec | None = None  # the forward terrain sensor (None: none mounted)
     scan_geometry: ScanGeometry | None = None  # its beams, one column per track in ``scan_geometry.track_y``
 
@@ -217,7 +221,8 @@ class Observation(Measurement):
     monitor by its estimate), with the nominal target F^d(t) [N] and the legs' supervisor modes of the last
     period (`vtfic.interfaces.MODE_NAMES`: 0 normal, 1 IC, 2 estimated, 3 hold, 4 stop).  A controller whose
     class sets ``reads_preview = True`` also gets ``preview``, the terrain map's ground ahead of each leg
-    (`vtfic.control.terrain_map.TerrainPreview`); the scenario must mount the sensor (``sensors.preview``)."""
+    (`vtfic.control.terrain_map.TerrainPreview`); the scenario must mount the sensor (``sensors.preview``),
+    unless the class also sets ``preview_optional = True``: its ``preview`` is then None without a sensor."""
 
     target_force: float = 0.0
     modes: np.ndarray | None = None
@@ -476,6 +481,8 @@ def _terrain_map(ref: ControllerRef, facts: PlantFacts) -> TerrainMap | None:
     if not getattr(ref.cls, "reads_preview", False):
         return None
     if facts.preview is None or facts.scan_geometry is None:
+        if getattr(ref.cls, "preview_optional", False):  # it plans without the map where none is mounted
+            return None
         raise ConfigError(
             f"control.controller = {ref.name}: it reads the terrain preview, so the scenario must mount the "
             "forward sensor: sensors.preview.enabled = true (allowed: true, false)"

@@ -59,7 +59,7 @@ def _feed(params, constants, view, speed: float, centre: np.ndarray) -> tuple[np
     return k_d * (v + tau * a) + b_d * a, noise
 
 
-def _check_map(params, state, view, chain, time: float) -> np.ndarray:
+def check_map(params, state, view, chain, time: float) -> np.ndarray:
     """The legs' verdict on the map (0: trusted; 1: a leg's own terrain estimate under its hub disagrees with
     it; 2: the sensor is silent, its newest scan overdue; 3: the sensor repeats itself, a frozen driver; 4: its
     newest scan failed the map's innovation test), the filtered differences updated in ``state``.  The verdict
@@ -100,6 +100,42 @@ def _check_map(params, state, view, chain, time: float) -> np.ndarray:
     return np.full(own.shape, verdict)
 
 
+class MapCheckParams(Params):
+    """The legs' check of the map against their own terrain estimates (`check_map`), shared by the
+    controllers that read the map."""
+
+    consistency: float = field(
+        0.008,
+        unit="m",
+        gt=0,
+        le=1,
+        doc="the map under a hub may differ from the leg's own terrain estimate by this much (filtered over "
+        "consistency_time); beyond it the leg distrusts the map until the difference halves",
+    )
+    consistency_time: float = field(0.02, unit="s", gt=0, le=1, doc="the difference's low-pass time constant")
+    consistency_memory: float = field(
+        1.0, unit="s", gt=0, le=600, doc="the time constant of its slow mean, the plant's own offset"
+    )
+    recovery_time: float = field(
+        0.5, unit="s", ge=0, le=60, doc="a fault's verdict holds until the map has been trusted this long"
+    )
+
+
+def check_state(params, plant: PlantFacts) -> dict:
+    """`check_map`'s state at the start of a run."""
+    return {
+        # a scan is overdue once older than the sensor's latency and three of its intervals
+        "overdue": (1e-3 * plant.preview.latency_ms + 3.0 / plant.preview.rate_hz) if plant.preview else np.inf,
+        "difference": np.zeros(plant.n_legs),  # the map less the leg's own estimate, filtered [m]
+        "offset": np.full(plant.n_legs, np.nan),  # its slow mean [m] (consistency_memory)
+        "alpha_slow": min(1.0, plant.period / params.consistency_memory),
+        "distrust": np.zeros(plant.n_legs, dtype=bool),
+        "alpha": min(1.0, plant.period / params.consistency_time),
+        "latched": 0.0,  # the last fault's verdict, held for recovery_time [s] after it last held
+        "since": -np.inf,
+    }
+
+
 class MapPreview:
     """``recommended``'s chain, each leg's feed-forward read from the terrain map where that is good enough
     (module docstring; docs/preview.md)."""
@@ -107,7 +143,7 @@ class MapPreview:
     level = "residual"
     reads_preview = True
 
-    class Params(Params):
+    class Params(MapCheckParams):
         """The map preview's own options; the chain's are the base preset's (``control.options``)."""
 
         base: str = field("recommended", doc="the built-in preset of the 'dob' form whose chain it extends")
@@ -153,21 +189,6 @@ class MapPreview:
             "the ground was seen) is within this: a feed-forward misplaced by more than a fraction of the chain's "
             "own lag (v0 × 8 ms = 16 mm at 2 m/s) costs more than it gives",
         )
-        consistency: float = field(
-            0.008,
-            unit="m",
-            gt=0,
-            le=1,
-            doc="the map under a hub may differ from the leg's own terrain estimate by this much (filtered over "
-            "consistency_time); beyond it the leg distrusts the map until the difference halves",
-        )
-        consistency_time: float = field(0.02, unit="s", gt=0, le=1, doc="the difference's low-pass time constant")
-        consistency_memory: float = field(
-            1.0, unit="s", gt=0, le=600, doc="the time constant of its slow mean, the plant's own offset"
-        )
-        recovery_time: float = field(
-            0.5, unit="s", ge=0, le=60, doc="a fault's verdict holds until the map has been trusted this long"
-        )
         max_force_std: float = field(
             25.0,
             unit="N",
@@ -194,16 +215,7 @@ class MapPreview:
             "constants": (imp.K_d, imp.B_d, dob.lead, dob.velocity_max, dob.acceleration_max),
             "sign": -1.0 if stack.fdfe.target_sign == "minus" else 1.0,
             "odometry_std": plant.preview.odometry_std if plant.preview is not None else 0.0,
-            # a scan is overdue once older than the sensor's latency and three of its intervals
-            "overdue": (1e-3 * plant.preview.latency_ms + 3.0 / plant.preview.rate_hz) if plant.preview else np.inf,
-            "difference": np.zeros(plant.n_legs),  # the map less the leg's own estimate, filtered [m]
-            "offset": np.full(plant.n_legs, np.nan),  # its slow mean [m] (consistency_memory)
-            "alpha_slow": min(1.0, plant.period / params.consistency_memory),
-            "distrust": np.zeros(plant.n_legs, dtype=bool),
-            "alpha": min(1.0, plant.period / params.consistency_time),
-            "latched": 0.0,  # the last fault's verdict, held for recovery_time [s] after it last held
-            "since": -np.inf,
-        }
+        } | check_state(params, plant)
 
     @staticmethod
     def step(params, state, obs: Observation):
@@ -221,7 +233,7 @@ class MapPreview:
         speed = float(np.mean(obs.speed))
         fault = np.zeros(n)
         if view is not None:
-            fault = _check_map(params, state, view, chain, obs.time)
+            fault = check_map(params, state, view, chain, obs.time)
         if view is not None and speed >= params.min_speed:
             centre = speed * params.lead
             # the registration: the ground may lie σ_x = odometry_std·travel off; the feed's spread over ±σ_x

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import math
 import os
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -312,7 +313,8 @@ class Scenario(Params):
         c = self.control
         ref = c.controller
         _, options = api.split_options(ref, c.options)
-        if not ref.builtin and ref.level == "velocity" and "enabled" not in options.get("attitude", {}):
+        owns_foot = not ref.builtin and ref.level == "velocity" and not getattr(ref.cls, "attitude_correction", False)
+        if owns_foot and "enabled" not in options.get("attitude", {}):
             options = merge(options, {"attitude": {"enabled": False}})  # the controller owns the foot
         geo = options.get("geometry", {}) if isinstance(options.get("geometry", {}), dict) else {}
         if "spacing" in geo and geo["spacing"] != self.plant.spacing:
@@ -680,9 +682,19 @@ def plant_facts(r: Resolved, plant=None) -> api.PlantFacts:
         stack_params=cp,
         contact_radius=ps.wheel_radius if ps.kind == "mujoco" else 0.0,
         hip_height=hip_height(r.scenario),
+        actuator_lag=actuator_lag(ps),
         preview=sensor if sensor.enabled else None,
         scan_geometry=scan_geometry(r.scenario) if sensor.enabled else None,
     )
+
+
+def actuator_lag(ps: PlantSpec) -> float:
+    """The time constant [s] of the legs' velocity lag (``plant.actuator``): the hexapod's and MuJoCo's
+    first-order lag unless ``kind: ideal``; the single leg's ideal follower (its servo, a second-order position
+    loop, approximated by the same time constant); 0 where the foot follows within the period."""
+    act = ps.actuator
+    ideal = act.kind == "ideal" or (ps.kind == "leg" and act.kind != "servo")
+    return 0.0 if ideal else 1.0 / (2.0 * math.pi * act.bandwidth_hz)
 
 
 def hip_height(sc: Scenario) -> float:
