@@ -18,6 +18,7 @@ optimiser's best found, on the terrains it was run on: `vtfic.bound.STANDARD`).
 from __future__ import annotations
 
 import csv
+import importlib.util
 import math
 import time
 from collections.abc import Callable
@@ -44,7 +45,20 @@ from .report.leaderboard import markdown
 from .sim.scenario import scenario
 from .validation import ConfigError
 
-PRESETS = ("ic", "ic-adaptive", "skyhook", "lqr-preview", "fcac", "vtfic", "vtfic-ff", "dob", "recommended", "oracle")
+#: the built-in presets, and the controllers of the API that vtfic ships and ranks: preview-mpc where its
+#: solver is installed (the mpc extra; it plans without the forward sensor, which the leaderboard does not mount)
+PRESETS = (
+    "ic",
+    "ic-adaptive",
+    "skyhook",
+    "lqr-preview",
+    "fcac",
+    "vtfic",
+    "vtfic-ff",
+    "dob",
+    "recommended",
+    "oracle",
+) + (("preview-mpc",) if importlib.util.find_spec("osqp") is not None else ())
 #: the bound holds only where the foot is a point: on MuJoCo the ff form does not model the leg's response
 #: (docs/controller.md, "The bound `oracle`")
 BOUND_PLANTS = ("hexapod",)

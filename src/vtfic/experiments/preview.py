@@ -4,9 +4,10 @@ where it stops, and the sensor's faults.
 **Robustness** (`robustness`): ``map-preview`` with the forward sensor against ``recommended`` without it, on the
 single slope, over the sensor's settings one at a time: the depth camera's noise scaled from 0 to 3× its
 default, the latency, and the odometry's drift (slip), each from the clean sensor (`CLEAN`), and the default
-sensor itself.  Each row gives RM's dev_f on the slope, the six legs' mean against ``recommended``'s and
-the fraction of periods RM read the map: where the map is too noisy to trust, the legs stay reactive and
-preview costs nothing (ratio 1); preview must never do worse than that.
+sensor itself; then ``preview-mpc`` with the default and the clean sensor (`MPC_ROWS`).  Each row gives RM's
+dev_f on the slope, the six legs' mean against ``recommended``'s and the fraction of periods RM read the map:
+where the map is too noisy to trust, the legs stay reactive and map-preview costs nothing (ratio 1); preview
+must never do worse than that.
 
 **Faults** (`preview_faults`):
 
@@ -117,13 +118,28 @@ def settings_grid(fast: bool) -> list[tuple[str, dict]]:
     return rows
 
 
+#: the rows of ``preview-mpc`` (`vtfic.control.preview_mpc`) after map-preview's: (label, sensor edits)
+MPC_ROWS: tuple[tuple[str, dict], ...] = (
+    ("preview-mpc, default sensor", {}),
+    ("preview-mpc, clean sensor", CLEAN),
+)
+
+
 def robustness_specs(plant: str, speed: float, fast: bool = False) -> list[Scenario]:
-    """``recommended`` without the sensor, then ``map-preview`` with the sensor at each `settings_grid` row."""
+    """``recommended`` without the sensor, then ``map-preview`` with the sensor at each `settings_grid` row,
+    then ``preview-mpc`` at each `MPC_ROWS` row."""
     base = scenario("single-slope").replace({"speed": speed, "plant.kind": plant})
-    return [base.replace({"control.preset": "recommended"})] + [
-        base.replace({"control.preset": CONTROLLER, "sensors.preview.enabled": True, **edits})
-        for _, edits in settings_grid(fast)
-    ]
+    return (
+        [base.replace({"control.preset": "recommended"})]
+        + [
+            base.replace({"control.preset": CONTROLLER, "sensors.preview.enabled": True, **edits})
+            for _, edits in settings_grid(fast)
+        ]
+        + [
+            base.replace({"control.preset": "preview-mpc", "sensors.preview.enabled": True, **edits})
+            for _, edits in MPC_ROWS
+        ]
+    )
 
 
 def robustness(plant: str, speed: float, fast: bool = False, workers: int | None = None) -> list[dict]:
@@ -133,7 +149,7 @@ def robustness(plant: str, speed: float, fast: bool = False, workers: int | None
 
 
 def _labelled(runs, fast: bool) -> list[dict]:
-    labels = ["recommended, no sensor", *(g[0] for g in settings_grid(fast))]
+    labels = ["recommended, no sensor", *(g[0] for g in settings_grid(fast)), *(m[0] for m in MPC_ROWS)]
     reference = _mean_dev(runs[0])
     rows = [figures(run, reference) | {"setting": label} for label, run in zip(labels, runs)]
     for row in rows:
