@@ -196,7 +196,9 @@ class PreviewMPC:
         estimator: str = field(
             "recommended", doc="the built-in preset whose disturbance estimator (FDFE) gives each leg's δ̂̇"
         )
-        horizon: float = field(0.1, unit="s", ge=0.05, le=0.3, doc="the plan's length, N·node_spacing")
+        horizon: float = field(
+            0.05, unit="s", ge=0.05, le=0.3, doc="the plan's length: one period, then node_spacing steps"
+        )
         node_spacing: float = field(0.01, unit="s", ge=0.001, le=0.05, doc="Δ: the plan's step")
         window: float | None = field(
             None,
