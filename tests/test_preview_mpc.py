@@ -66,10 +66,10 @@ def test_the_ground_deviation_integrates_the_slopes():
 LAG, K_E, B_E = 0.0032, 5000.0, 4000.0
 
 
-def _program():
+def _program(limits):
     params = PreviewMPC.Params().model_copy(update={"force_band": 150.0, "acceleration_cost": 2.0})
     times = node_times(0.001, 0.06, 0.01)
-    return ProgramLayout(2, times, LAG, K_E, B_E, params, True), params
+    return ProgramLayout(2, times, LAG, K_E, B_E, params, limits[:4]), params
 
 
 def _solve_osqp(layout, q, low, up):
@@ -140,9 +140,8 @@ def _reference_plan(params, times, ground, target, last, v0, u0, limits):
 
 @pytest.mark.parametrize("case", ["free", "band and velocity limit", "stroke"])
 def test_the_program_is_the_plan_an_independent_solver_finds(case):
-    layout, params = _program()
-    times = layout.times
     target, last, v0, u0 = 600.0, np.array([0.05, 0.0]), np.array([0.05, 0.0]), np.array([-0.6, -0.6])
+    times = node_times(0.001, 0.06, 0.01)
     limits = (1.0, 200.0, -1.2, -0.4, 0.001)
     # the force the ground alone would give (before the foot's own motion): rising, and oscillating
     ground = np.stack([600.0 + 2e4 * times, 600.0 + 800.0 * np.sin(40 * times)])
@@ -151,8 +150,9 @@ def test_the_program_is_the_plan_an_independent_solver_finds(case):
     if case == "stroke":
         u0 = np.array([-0.4005, -1.1995])
         ground = np.stack([600.0 + 5e4 * times, 600.0 - 5e4 * times])
+    layout, params = _program(limits)
     phi = ground - layout.force_v * v0[:, None]  # the layout's φ: the foot's present velocity included
-    plan = _solve_osqp(layout, *layout.vectors(phi, target, last, v0, u0, limits))
+    plan = _solve_osqp(layout, *layout.vectors(phi, target, last, v0, u0))
     active = False
     for leg in range(2):
         w = plan[leg, : layout.N]

@@ -120,11 +120,14 @@ class ProgramLayout:
     Variables per leg: [w (N) [m/s], s (N), s' (N) [FORCE_UNIT]].  Rows per leg: command (N), its change (N),
     stroke (N, with a stroke), min force (N), the band's upper and lower sides (N each), the slacks (2N).
     ``P`` and ``A`` are scipy CSC matrices, fixed for a run; ``force_rows`` (N, N) [N per m/s] is M in
-    F_j = φ_j − (M·w)_j."""
+    F_j = φ_j − (M·w)_j.  ``limits``: the guard's (velocity [m/s], acceleration [m/s²], stroke low, high [m]),
+    the stroke ±inf where there is none."""
 
-    def __init__(self, n: int, times: np.ndarray, lag: float, k_e: float, b_e: float, params, has_stroke: bool):
+    def __init__(self, n: int, times: np.ndarray, lag: float, k_e: float, b_e: float, params, limits: tuple):
         n_nodes = times.size
-        self.n, self.N, self.has_stroke, self.times = n, n_nodes, has_stroke, times
+        vlim, alim, lo, hi = limits
+        has_stroke = bool(np.isfinite(lo) or np.isfinite(hi))
+        self.n, self.N, self.has_stroke, self.times, self.stroke = n, n_nodes, has_stroke, times, (lo, hi)
         self.pos_w, self.pos_v, self.vel_w, self.vel_v = foot_matrices(times, lag)
         self.force_rows = k_e * self.pos_w + b_e * self.vel_w
         self.force_v = k_e * self.pos_v + b_e * self.vel_v  # the force's part from v0 [N per m/s]
@@ -144,38 +147,43 @@ class ProgramLayout:
         rows += [[-m, eye, zero], [m, zero, eye], [-m, zero, eye], [zero, eye, zero], [zero, zero, eye]]
         self.P = sp.block_diag([sp.csc_matrix(np.triu(2.0 * leg_p))] * n, format="csc")
         self.A = sp.block_diag([sp.csc_matrix(np.block(rows))] * n, format="csc")
-        self.slack_q = np.full(2 * n_nodes, params.slack_cost / FORCE_UNIT)  # slack_cost per N, in FORCE_UNIT²
-        self.rate_first = rate[0, 0]
         self.min_force, self.band = params.min_force, params.force_band
+        # the buffers of `vectors`, their constant parts filled here: rows as blocks (n, block, N)
+        blocks = len(rows)
+        self._m = m
+        self._first_weight = 2.0 * self.rate_weight * rate[0, 0] ** 2
+        self._step0 = alim * self.lengths[0]  # the guard's largest change of the command over each interval
+        self._drift_v = times + self.pos_v  # u0 + v0·(t + F_v): where the foot goes without a command
+        self._q = np.empty((n, 3 * n_nodes))
+        self._q[:, n_nodes:] = params.slack_cost / FORCE_UNIT  # slack_cost per N, in FORCE_UNIT²
+        self._low = np.zeros((n, blocks, n_nodes))
+        self._up = np.full((n, blocks, n_nodes), np.inf)
+        self._low[:, 0], self._up[:, 0] = -vlim, vlim
+        self._low[:, 1], self._up[:, 1] = -alim * self.lengths, alim * self.lengths
 
-    def vectors(self, phi: np.ndarray, target: float, last: np.ndarray, v0: np.ndarray, u0: np.ndarray, limits):
+    def vectors(self, phi: np.ndarray, target: float, last: np.ndarray, v0: np.ndarray, u0: np.ndarray):
         """(q, l, u) for the forces predicted without a command φ (n, N) [N] (the foot's own present velocity
         included), the target F^d [N], each leg's last command ``last``, foot velocity v0 [m/s] and position
-        u0 [m] (n,), and ``limits`` (velocity [m/s], acceleration [m/s²], stroke low and high [m], period [s]):
-        the only parts of the program that change from period to period."""
-        n, big_n = self.n, self.N
-        vlim, alim, lo, hi, period = limits
+        u0 [m] (n,): the only parts of the program that change from period to period (written into buffers
+        whose constant parts `__init__` filled; the caller hands them to OSQP, which copies them)."""
+        big_n = self.N
         error = (phi - target) / FORCE_UNIT  # (n, N): the force error without a command
-        q = np.empty((n, 3 * big_n))
-        q[:, :big_n] = -2.0 * error @ (self.force_rows / FORCE_UNIT)  # ∂/∂w of Σ(e − M·w)²: −2·Mᵀe
+        q, low, up = self._q, self._low, self._up
+        q[:, :big_n] = -2.0 * error @ self._m  # ∂/∂w of Σ(e − M·w)²: −2·Mᵀe
         # the first change is from the last command: its cost's linear part, of (rate·(w_0 − last))²
-        q[:, 0] -= 2.0 * self.rate_weight * self.rate_first**2 * last
-        q[:, big_n:] = self.slack_q
-        inf = np.full((n, big_n), np.inf)
-        zero = np.zeros((n, big_n))
-        step = alim * self.lengths  # the guard's largest change of the command over each interval [m/s]
-        first = np.zeros((n, big_n))
-        first[:, 0] = last
-        low = [zero - vlim, first - step]
-        up = [zero + vlim, first + step]
+        q[:, 0] -= self._first_weight * last
+        low[:, 1, 0] = last - self._step0
+        up[:, 1, 0] = last + self._step0
+        at = 2
         if self.has_stroke:
-            drift = u0[:, None] + v0[:, None] * self.times + v0[:, None] * self.pos_v
-            low.append((lo - drift) / POSITION_UNIT)
-            up.append((hi - drift) / POSITION_UNIT)
-        floor, band = self.min_force / FORCE_UNIT, self.band / FORCE_UNIT
-        low += [floor - phi / FORCE_UNIT, error - band, -band - error, zero, zero]
-        up += [inf, inf, inf, inf, inf]
-        return q.reshape(-1), np.concatenate(low, axis=1).reshape(-1), np.concatenate(up, axis=1).reshape(-1)
+            drift = u0[:, None] + v0[:, None] * self._drift_v
+            low[:, 2] = (self.stroke[0] - drift) / POSITION_UNIT
+            up[:, 2] = (self.stroke[1] - drift) / POSITION_UNIT
+            at = 3
+        low[:, at] = (self.min_force - phi) / FORCE_UNIT
+        low[:, at + 1] = error - self.band / FORCE_UNIT
+        low[:, at + 2] = -self.band / FORCE_UNIT - error
+        return q.reshape(-1), low.reshape(-1), up.reshape(-1)
 
 
 class PreviewMPC:
@@ -258,14 +266,12 @@ class PreviewMPC:
         times = node_times(plant.period, params.horizon, params.node_spacing)
         lag = params.actuator_lag if params.actuator_lag is not None else plant.actuator_lag
         layout = ProgramLayout(
-            plant.n_legs, times, lag, plant.ground_stiffness, plant.ground_damping, params, plant.stroke is not None
+            plant.n_legs, times, lag, plant.ground_stiffness, plant.ground_damping, params, _limits(plant)
         )
         solver = _osqp().OSQP()
         v0 = np.asarray(obs.foot_velocity, float)
         still = np.full((plant.n_legs, times.size), plant.target_force)
-        q, low, up = layout.vectors(
-            still, plant.target_force, v0, v0, np.asarray(obs.foot_height, float), _limits(plant)
-        )
+        q, low, up = layout.vectors(still, plant.target_force, v0, v0, np.asarray(obs.foot_height, float))
         solver.setup(
             layout.P,
             q,
@@ -283,7 +289,6 @@ class PreviewMPC:
             "params": params,
             "layout": layout,
             "solver": solver,
-            "limits": _limits(plant),
             "chain": BuiltinTargets(params.estimator, plant),
             "last": np.asarray(obs.foot_velocity, float).copy(),  # the last velocity command [m/s]
             "period": plant.period,
@@ -324,9 +329,7 @@ class PreviewMPC:
         times = layout.times[None, :]
         force = np.asarray(obs.force, float)[:, None]
         phi = force + k_e * (rate[:, None] * times + g) + b_e * g_rate - layout.force_v * v0[:, None]
-        q, low, up = layout.vectors(
-            phi, obs.target_force, last, v0, np.asarray(obs.foot_height, float), state["limits"]
-        )
+        q, low, up = layout.vectors(phi, obs.target_force, last, v0, np.asarray(obs.foot_height, float))
         solver = state["solver"]
         solver.update(q=q, l=low, u=up)
         result = solver.solve(raise_error=False)  # an unsolved program is reported (diag.solved), not raised
@@ -348,8 +351,7 @@ class PreviewMPC:
         )
 
 
-def _limits(plant: PlantFacts) -> tuple[float, float, float, float, float]:
-    """(velocity [m/s], acceleration [m/s²], stroke low, high [m]) of the guard, which the plan respects, and
-    the control period [s]."""
+def _limits(plant: PlantFacts) -> tuple[float, float, float, float]:
+    """(velocity [m/s], acceleration [m/s²], stroke low, high [m]) of the guard, which the plan respects."""
     lo, hi = plant.stroke if plant.stroke is not None else (-np.inf, np.inf)
-    return plant.velocity_limit, plant.acceleration_limit, lo, hi, plant.period
+    return plant.velocity_limit, plant.acceleration_limit, lo, hi
