@@ -284,6 +284,9 @@ class PreviewMPC:
             eps_abs=1e-3,
             eps_rel=1e-4,
             max_iter=params.max_iterations,
+            # warm-started from the last period, it converges in about 10 iterations: checked every 5 (OSQP's
+            # default, 25, made every solve run 25; the plans are the same, the solve half as long)
+            check_termination=5,
         )
         return {
             "params": params,

@@ -167,7 +167,8 @@ def run_batch(
     compiled loop (leg or hexapod plant, ``numba`` backend, no ``faults:``) are built and run
     ``BATCH_GROUP`` at a time per plant kind, each group one compiled loop over its robots on ``workers``
     threads (default: every core).  The rest (MuJoCo, ``numpy``, injected faults, whose fault injector is
-    Python) go to `run_many`'s process pool.  Each result equals `run_scenario` of the same
+    Python, and a controller of the API with a plain-Python step, which holds the GIL in every period it is
+    called back, so that robots of it on two threads take turns) go to `run_many`'s process pool.  Each result equals `run_scenario` of the same
     scenario exactly (``tests/test_batch.py``): a robot's loop is the single run's loop.
     """
     scenarios = list(scenarios)
@@ -182,7 +183,8 @@ def run_batch(
     by_kind: dict[str, list[int]] = {}
     rest: list[int] = []
     for i, sc in enumerate(scenarios):
-        if one_compiled_loop(sc):
+        ref = sc.control.controller
+        if one_compiled_loop(sc) and (ref.builtin or ref.compiled):
             by_kind.setdefault(sc.plant.kind, []).append(i)
         else:
             rest.append(i)
