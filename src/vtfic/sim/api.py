@@ -168,8 +168,9 @@ def run_batch(
     ``BATCH_GROUP`` at a time per plant kind, each group one compiled loop over its robots on ``workers``
     threads (default: every core).  The rest (MuJoCo, ``numpy``, injected faults, whose fault injector is
     Python, and a controller of the API with a plain-Python step, which holds the GIL in every period it is
-    called back, so that robots of it on two threads take turns) go to `run_many`'s process pool.  Each result equals `run_scenario` of the same
-    scenario exactly (``tests/test_batch.py``): a robot's loop is the single run's loop.
+    called back, so that robots of it on two threads take turns) go to `run_many`'s process pool.  Each result
+    equals `run_scenario` of the same scenario exactly (``tests/test_batch.py``): a robot's loop is the single
+    run's loop.
     """
     scenarios = list(scenarios)
     workers = workers if workers is not None else (os.cpu_count() or 1)
