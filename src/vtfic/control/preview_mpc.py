@@ -39,7 +39,8 @@ the last solution.  The command is the first period of the plan, v + a_0·T.
 
 **Where the map is not used.**  A leg plans on flat ground ahead (g = ġ = 0: the ground moving on at its
 present velocity, a reactive MPC) when a sample of its fit is missing, the fit's σ on the slope gives a
-force σ b^e·v0·σ(c') above ``max_force_std``, v0 is below ``min_speed``, or the map is distrusted (the same
+force σ b^e·v0·σ(c') above ``max_force_std``, the registration's σ is above ``max_shift``, v0 is below
+``min_speed``, or the map is distrusted (the same
 checks as ``map-preview``'s, `vtfic.control.map_preview.check_map`).  ``diag.preview_used`` says which legs
 read the map; ``diag.solve_us`` the program's solve time [µs] (OSQP's own); ``diag.iterations`` its
 iterations; ``diag.solved`` whether OSQP reached its tolerances (a leg keeps the last iterate, finite, when
@@ -246,6 +247,15 @@ class PreviewMPC:
             doc="a leg reads the map only where the force σ of the fitted slopes, b^e·v0·σ(c'), is within this",
         )
         min_speed: float = field(0.05, unit="m/s", ge=0, le=10, doc="below this v0 every leg plans on flat ground")
+        max_shift: float = field(
+            0.005,
+            unit="m",
+            gt=0,
+            le=1,
+            doc="a leg reads the map only where the registration's σ (the odometry's believed σ × the travel since "
+            "the ground ahead was seen) is within this, as map-preview's (without it 3 % of drift cost the reduced "
+            "robot 17 % of RM's dev_f at 2 m/s against planning on flat ground)",
+        )
         max_iterations: int = field(200, unit="", ge=10, le=100000, doc="OSQP's iteration limit per period")
 
     @staticmethod
@@ -295,7 +305,10 @@ class PreviewMPC:
             "chain": BuiltinTargets(params.estimator, plant),
             "last": np.asarray(obs.foot_velocity, float).copy(),  # the last velocity command [m/s]
             "period": plant.period,
-            "ground": (plant.ground_stiffness, plant.ground_damping),  # the model's k^e [N/m], b^e [N·s/m]
+            "ground": (plant.ground_stiffness, plant.ground_damping),
+            "odometry_std": plant.preview.odometry_std
+            if plant.preview is not None
+            else 0.0,  # the model's k^e [N/m], b^e [N·s/m]
             "nodes": np.concatenate([[0.0], times]),  # t_0 = 0, t_1 … t_N [s]
         } | check_state(params, plant)
 
@@ -322,7 +335,11 @@ class PreviewMPC:
             slopes, _, slope_std, _ = fit_motion(view.offsets, view.height, view.std, centres, params.window)
             # each leg's worst force σ [N] over its nodes from the fitted slopes' σ: b^e·v0·σ(c')
             noise = state["ground"][1] * speed * np.max(np.nan_to_num(slope_std, nan=np.inf), axis=0)
+            # the registration: the ground at the plan's far end may lie σ_x = odometry_std·travel off
+            far = int(np.argmin(np.abs(view.offsets - centres[-1, 0])))
+            sigma_x = state["odometry_std"] * np.nan_to_num(view.travel[:, far], nan=1e3, posinf=1e3)
             ok = np.all(np.isfinite(slopes), axis=0) & (noise <= params.max_force_std) & (fault == 0)
+            ok &= sigma_x <= params.max_shift
             if ok.any():
                 g_all, rate_all = ground_deviation(np.where(ok, slopes, 0.0), speed, layout.times)
                 g, g_rate = np.where(ok[:, None], g_all, 0.0), np.where(ok[:, None], rate_all, 0.0)

@@ -4,7 +4,7 @@ where it stops, and the sensor's faults.
 **Robustness** (`robustness`): ``map-preview`` with the forward sensor against ``recommended`` without it, on the
 single slope, over the sensor's settings one at a time: the depth camera's noise scaled from 0 to 3× its
 default, the latency, and the odometry's drift (slip), each from the clean sensor (`CLEAN`), and the default
-sensor itself; then ``preview-mpc`` with the default and the clean sensor (`MPC_ROWS`).  Each row gives RM's
+sensor itself; then ``preview-mpc`` with the default, the clean and the worst sensor (`MPC_ROWS`).  Each row gives RM's
 dev_f on the slope, the six legs' mean against ``recommended``'s and the fraction of periods RM read the map:
 where the map is too noisy to trust, the legs stay reactive and map-preview costs nothing (ratio 1); preview
 must never do worse than that.
@@ -97,6 +97,19 @@ def preview_faults(
 #: the sensor's default depth noise: σ(d) = a + b·(d − d₀)², and the lateral σ_l = c·d (`PreviewSensorSpec`)
 NOISE_DEFAULTS = {"noise_a_mm": 2.4, "noise_b_mm": 6.6, "lateral_noise": 0.0022}
 
+#: the rows of ``preview-mpc`` (`vtfic.control.preview_mpc`) after map-preview's: (label, sensor edits): the
+#: default and the clean sensor, then the worst sensor of issue 23's goal, one setting at a time
+MPC_ROWS: tuple[tuple[str, dict], ...] = (
+    ("preview-mpc, default sensor", {}),
+    ("preview-mpc, clean sensor", CLEAN),
+    ("preview-mpc, noise × 3", {f"sensors.preview.{key}": 3 * v for key, v in NOISE_DEFAULTS.items()}),
+    ("preview-mpc, clean, latency 100 ms", CLEAN | {"sensors.preview.latency_ms": 100.0}),
+    (
+        "preview-mpc, clean, drift 3 %",
+        CLEAN | {"sensors.preview.odometry_slip": 0.03, "sensors.preview.odometry_std": 0.03},
+    ),
+)
+
 
 def settings_grid(fast: bool) -> list[tuple[str, dict]]:
     """(label, sensor edits) of the robustness rows: the default sensor, the clean one, the noise scaled, the
@@ -116,13 +129,6 @@ def settings_grid(fast: bool) -> list[tuple[str, dict]]:
             )
         )
     return rows
-
-
-#: the rows of ``preview-mpc`` (`vtfic.control.preview_mpc`) after map-preview's: (label, sensor edits)
-MPC_ROWS: tuple[tuple[str, dict], ...] = (
-    ("preview-mpc, default sensor", {}),
-    ("preview-mpc, clean sensor", CLEAN),
-)
 
 
 def robustness_specs(plant: str, speed: float, fast: bool = False) -> list[Scenario]:

@@ -29,7 +29,7 @@ def preview_section(res: PreviewResults) -> str:
         "Single slope; each setting is changed alone from the clean sensor (noise-free, 0.2 % slip), but the "
         "first, which is the sensor at its defaults (the D435-type noise model, 30 ms, 1 % slip). Cost: the "
         "six legs' mean dev_f over `recommended`'s without the sensor; RM reads the map in the last column's "
-        "share of periods. The last two rows are `preview-mpc`, a per-leg MPC over the same map, solved by OSQP "
+        "share of periods. The last rows are `preview-mpc`, a per-leg MPC over the same map, solved by OSQP "
         "every period (docs/preview.md).",
         "",
     ]
