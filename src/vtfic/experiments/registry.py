@@ -123,7 +123,7 @@ PLANT_CHOICES = ("hexapod", "mujoco", "both")
 
 
 #: each step's wall time [s] in one warm `vtfic reproduce` on the 2-core EPYC (its ``meta.experiment_wall_s``,
-#: 2026-12-25, after the compiled map read and fit): the steps' relative sizes, for the ETA (`step_weights`)
+#: 2026-12-25; the preview steps with preview-mpc's rows): the steps' relative sizes, for the ETA (`step_weights`)
 STEP_WALL_S = {
     "single-slope (hexapod)": 2.7,
     "single-slope (mujoco)": 5.9,
@@ -135,14 +135,15 @@ STEP_WALL_S = {
     "slope-table": 1.3,
     "fcac": 1.0,
     "faults": 6.3,
-    "preview (hexapod)": 7.8,
-    "preview (mujoco)": 16.0,
+    "preview (hexapod)": 14.9,
+    "preview (mujoco)": 29.6,
     "mujoco backend": 12.2,
     "figures": 5.5,
 }
-#: the leaderboard runs every six-leg plant in one step: its share per plant [s] (the same machine; the
-#: reduced robot's from `vtfic reproduce --plant hexapod`)
-LEADERBOARD_WALL_S = {"hexapod": 5.0, "mujoco": 31.0}
+#: the leaderboard runs every six-leg plant in one step: its share per plant [s] (the same machine; the whole
+#: step took 104 s with preview-mpc, of which about 20 s on the reduced robot: `vtfic leaderboard --fast`
+#: with and without it)
+LEADERBOARD_WALL_S = {"hexapod": 20.0, "mujoco": 84.0}
 
 
 def step_labels(names: list[str], plant: str) -> list[str]:
