@@ -209,3 +209,33 @@ def test_on_the_reduced_robot_it_beats_recommended_and_the_paper_with_the_defaul
     # the program keeps the contact force it plans above its minimum, and the guard never had to act
     assert np.min(diag["planned_force"]) >= PreviewMPC.Params().min_force - 1.0
     assert mpc.metrics.guard_trips == 0
+
+
+def test_it_drives_the_fake_hardware_as_it_drives_the_simulation():
+    """Over UDP in lockstep with the fake robot (the wire's float32 values, the host's own loop), its run
+    is the simulation's to within the wire's rounding, and still below the paper's printed figures."""
+    import threading
+
+    from vtfic.hw.lockstep import FakeHardware, run_on_host
+    from vtfic.hw.transport import Link, UdpTransport
+    from vtfic.sim.scenario import scenario
+
+    sc = scenario("single-slope").replace({"plant.kind": "hexapod", "control.preset": "preview-mpc"})
+    fake_end = UdpTransport()
+    host_end = UdpTransport(peer=fake_end.address)
+    server = threading.Thread(target=FakeHardware(sc, Link(fake_end)).serve, kwargs={"silence": 10.0})
+    server.start()
+    try:
+        hw = run_on_host(sc, Link(host_end))
+    finally:
+        server.join(20)
+        fake_end.close()
+        host_end.close()
+    sim = run_scenario(sc)
+    assert hw.metrics.link["lost"] == 0 and hw.result.failure is None and hw.result.stopped is None
+    assert np.all(hw.result.diagnostics["solved"] == 1.0)
+    paper = reference.TABLE2[1.0]["vtfic"]
+    for k, phase in enumerate(("upslope", "downslope")):
+        ours, theirs = hw.metrics.dev_f["RM"][phase], sim.metrics.dev_f["RM"][phase]
+        assert ours == pytest.approx(theirs, rel=0.05), phase  # measured: 19.9 / 19.5 against 20.2 / 19.2
+        assert ours < paper[1 + k], phase
