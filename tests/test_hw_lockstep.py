@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from conftest import lockstep_run
 from vtfic.cli import main
 from vtfic.trajectory import read_timeseries
 from vtfic.control import VTFICController
@@ -128,17 +129,7 @@ def test_fake_hw_and_run_with_the_hw_plant_from_the_command_line(tmp_path):
 
 
 def _lockstep(sc):
-    fake_end = UdpTransport()
-    host_end = UdpTransport(peer=fake_end.address)
-    fake = FakeHardware(sc, Link(fake_end))
-    server = threading.Thread(target=fake.serve, kwargs={"silence": 10.0})
-    server.start()
-    try:
-        return run_on_host(sc, Link(host_end))
-    finally:
-        server.join(20)
-        fake_end.close()
-        host_end.close()
+    return lockstep_run(sc)
 
 
 def test_the_fake_injects_the_scenarios_sensor_faults():

@@ -8,11 +8,12 @@ import numpy as np
 import pytest
 from scipy.optimize import LinearConstraint, minimize
 
+from conftest import lockstep_run
 from vtfic import reference
 from vtfic.control import preview_mpc
 from vtfic.control.preview_mpc import PreviewMPC, ProgramLayout, foot_matrices, ground_deviation, node_times
 from vtfic.sim.api import run_scenario
-from vtfic.sim.scenario import load_scenario
+from vtfic.sim.scenario import load_scenario, scenario
 from vtfic.validation import ConfigError
 
 pytest.importorskip("osqp")
@@ -214,23 +215,8 @@ def test_on_the_reduced_robot_it_beats_recommended_and_the_paper_with_the_defaul
 def test_it_drives_the_fake_hardware_as_it_drives_the_simulation():
     """Over UDP in lockstep with the fake robot (the wire's float32 values, the host's own loop), its run
     is the simulation's to within the wire's rounding, and still below the paper's printed figures."""
-    import threading
-
-    from vtfic.hw.lockstep import FakeHardware, run_on_host
-    from vtfic.hw.transport import Link, UdpTransport
-    from vtfic.sim.scenario import scenario
-
     sc = scenario("single-slope").replace({"plant.kind": "hexapod", "control.preset": "preview-mpc"})
-    fake_end = UdpTransport()
-    host_end = UdpTransport(peer=fake_end.address)
-    server = threading.Thread(target=FakeHardware(sc, Link(fake_end)).serve, kwargs={"silence": 10.0})
-    server.start()
-    try:
-        hw = run_on_host(sc, Link(host_end))
-    finally:
-        server.join(20)
-        fake_end.close()
-        host_end.close()
+    hw = lockstep_run(sc)
     sim = run_scenario(sc)
     assert hw.metrics.link["lost"] == 0 and hw.result.failure is None and hw.result.stopped is None
     assert np.all(hw.result.diagnostics["solved"] == 1.0)

@@ -100,9 +100,36 @@ def check_map(params, state, view, chain, time: float) -> np.ndarray:
     return np.full(own.shape, verdict)
 
 
-class MapCheckParams(Params):
-    """The legs' check of the map against their own terrain estimates (`check_map`), shared by the
-    controllers that read the map."""
+class MapReadParams(Params):
+    """How a controller's legs read the terrain map, and check it against their own terrain estimates
+    (`check_map`): the options shared by the controllers that read the map."""
+
+    window: float | None = field(
+        None,
+        unit="m",
+        gt=0,
+        le=0.5,
+        doc="half-width of the quadratic fit along the path; None: 25 mm on a point contact, 15 mm under a "
+        "wheel (whose dilated path has no sharper feature than its rim)",
+    )
+    min_speed: float = field(0.05, unit="m/s", ge=0, le=10, doc="below this v0 every leg stays reactive")
+    max_shift: float = field(
+        0.005,
+        unit="m",
+        gt=0,
+        le=1,
+        doc="a leg reads the map only where the registration's σ (the odometry's believed σ × the travel since "
+        "the ground was seen) is within this: a feed-forward misplaced by more than a fraction of the chain's "
+        "own lag (v0 × 8 ms = 16 mm at 2 m/s) costs more than it gives",
+    )
+    max_force_std: float = field(
+        25.0,
+        unit="N",
+        gt=0,
+        le=1e5,
+        doc="a leg reads the map only where the force the map's noise feeds (σ propagated from the cells "
+        "through the fit) is within this; elsewhere it stays reactive",
+    )
 
     consistency: float = field(
         0.008,
@@ -143,7 +170,7 @@ class MapPreview:
     level = "residual"
     reads_preview = True
 
-    class Params(MapCheckParams):
+    class Params(MapReadParams):
         """The map preview's own options; the chain's are the base preset's (``control.options``)."""
 
         base: str = field("recommended", doc="the built-in preset of the 'dob' form whose chain it extends")
@@ -154,14 +181,6 @@ class MapPreview:
             le=0.1,
             doc="read the map v0·lead ahead of the hub; None: 4 ms on a point contact (the reduced plants), "
             "2 ms under a wheel (MuJoCo)",
-        )
-        window: float | None = field(
-            None,
-            unit="m",
-            gt=0,
-            le=0.5,
-            doc="half-width of the quadratic fit along the path; None: 25 mm on a point contact, 15 mm under a "
-            "wheel (whose dilated path has no sharper feature than its rim)",
         )
         significance: float = field(
             2.0,
@@ -178,24 +197,6 @@ class MapPreview:
             le=10,
             doc="and a σ up to this fraction of the map's F^dis itself (a kink's feed is large and its timing "
             "uncertain: a half-right kick beats a late one)",
-        )
-        min_speed: float = field(0.05, unit="m/s", ge=0, le=10, doc="below this v0 every leg stays reactive")
-        max_shift: float = field(
-            0.005,
-            unit="m",
-            gt=0,
-            le=1,
-            doc="a leg reads the map only where the registration's σ (the odometry's believed σ × the travel since "
-            "the ground was seen) is within this: a feed-forward misplaced by more than a fraction of the chain's "
-            "own lag (v0 × 8 ms = 16 mm at 2 m/s) costs more than it gives",
-        )
-        max_force_std: float = field(
-            25.0,
-            unit="N",
-            gt=0,
-            le=1e5,
-            doc="a leg reads the map only where the map's F^dis is this certain (σ propagated from the cells); "
-            "elsewhere it keeps its own estimate",
         )
 
     @staticmethod

@@ -56,7 +56,7 @@ import scipy.sparse as sp
 
 from ..validation import ConfigError, field
 from .api import BuiltinTargets, Observation, PlantFacts
-from .map_preview import MapCheckParams, check_map, check_state, fit_motion
+from .map_preview import MapReadParams, check_map, check_state, fit_motion
 
 
 def _osqp() -> Any:
@@ -199,7 +199,7 @@ class PreviewMPC:
     #: wherever the body's weight is not shared equally (on MuJoCo, 0.1 m/s within 2 s)
     attitude_correction = True
 
-    class Params(MapCheckParams):
+    class Params(MapReadParams):
         """The MPC's options; the safety stack's are ``ic``'s, set beside them in ``control.options``."""
 
         estimator: str = field(
@@ -209,13 +209,6 @@ class PreviewMPC:
             0.05, unit="s", ge=0.05, le=0.3, doc="the plan's length: one period, then node_spacing steps"
         )
         node_spacing: float = field(0.01, unit="s", ge=0.001, le=0.05, doc="Δ: the plan's step")
-        window: float | None = field(
-            None,
-            unit="m",
-            gt=0,
-            le=0.5,
-            doc="half-width of the fit of the path's slope; None: 25 mm on a point contact, 15 mm under a wheel",
-        )
         acceleration_cost: float | None = field(
             None,
             unit="N/(m/s²)",
@@ -239,23 +232,6 @@ class PreviewMPC:
             None, unit="N", gt=0, le=1e5, doc="|F − F^d| the plan allows (soft); None: the stack's per-leg clip"
         )
         slack_cost: float = field(1e3, unit="", gt=0, le=1e9, doc="the L1 weight of a soft constraint's violation")
-        max_force_std: float = field(
-            25.0,
-            unit="N",
-            gt=0,
-            le=1e5,
-            doc="a leg reads the map only where the force σ of the fitted slopes, b^e·v0·σ(c'), is within this",
-        )
-        min_speed: float = field(0.05, unit="m/s", ge=0, le=10, doc="below this v0 every leg plans on flat ground")
-        max_shift: float = field(
-            0.005,
-            unit="m",
-            gt=0,
-            le=1,
-            doc="a leg reads the map only where the registration's σ (the odometry's believed σ × the travel since "
-            "the ground ahead was seen) is within this, as map-preview's (without it 3 % of drift cost the reduced "
-            "robot 17 % of RM's dev_f at 2 m/s against planning on flat ground)",
-        )
         max_iterations: int = field(200, unit="", ge=10, le=100000, doc="OSQP's iteration limit per period")
 
     @staticmethod
