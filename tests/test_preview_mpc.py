@@ -1,8 +1,9 @@
 """``preview-mpc`` (issue 23, item 3): the per-leg MPC over the terrain map, solved by OSQP.
 
-Its model against a brute-force integration of the actuator's lag; its program against scipy's SLSQP on
-the same objective and constraints written from that integration (an independent solver on an independent
-statement of the problem); its closed loop on the reduced robot against ``recommended`` and the paper."""
+Its model against a brute-force integration of the actuator's lag; its program against scipy's trust-region
+interior-point method on the same objective and constraints written from that integration (an independent
+solver on an independent statement of the problem); its closed loop on the reduced robot and the single leg
+against ``recommended``, IC and the paper; what it does where no plan exists."""
 
 import numpy as np
 import pytest
@@ -45,13 +46,19 @@ def _simulate(times, lag, commands, v0, dt=1e-5):
 def test_the_foot_model_is_the_lag_integrated(lag):
     times = node_times(0.001, 0.05, 0.01)
     assert times[0] == pytest.approx(0.001) and times[-1] == pytest.approx(0.051)
-    pos_w, pos_v, vel_w, vel_v = foot_matrices(times, lag)
+    pos_w, pos_v, vel_w, vel_v, acc_w, acc_v = foot_matrices(times, lag)
     rng = np.random.default_rng(1)
     commands, v0 = 0.3 * rng.standard_normal(times.size), 0.2
     sim = _simulate(times, lag, commands, v0, dt=1e-5 if lag else 1e-3)
     # the matrices give the deviation from moving on at v0
     assert pos_w @ commands + pos_v * v0 == pytest.approx(sim[:, 0] - v0 * times, abs=1e-9)
     assert vel_w @ commands + vel_v * v0 == pytest.approx(sim[:, 1] - v0, abs=1e-9)
+    if lag > 0:  # the lag's own law at each node's end
+        assert acc_w @ commands + acc_v * v0 == pytest.approx((commands - sim[:, 1]) / lag, abs=1e-6)
+    else:  # the ideal ramp: the first period's, then none within the longer intervals
+        expected = np.zeros(times.size)
+        expected[0] = (commands[0] - v0) / times[0]
+        assert acc_w @ commands + acc_v * v0 == pytest.approx(expected, abs=1e-9)
 
 
 def test_the_ground_deviation_integrates_the_slopes():
@@ -70,7 +77,7 @@ LAG, K_E, B_E = 0.0032, 5000.0, 4000.0
 def _program(limits):
     params = PreviewMPC.Params().model_copy(update={"force_band": 150.0, "acceleration_cost": 2.0})
     times = node_times(0.001, 0.06, 0.01)
-    return ProgramLayout(2, times, LAG, K_E, B_E, params, limits[:4]), params
+    return ProgramLayout(2, times, LAG, (K_E, B_E, 0.0), params, limits[:4]), params
 
 
 def _solve_osqp(layout, q, low, up):
@@ -90,7 +97,6 @@ def _reference_plan(params, times, ground, target, last, v0, u0, limits):
     lengths = np.diff(np.concatenate([[0.0], times]))
     free = _simulate(times, LAG, np.zeros(n), v0)
     response = np.array([_simulate(times, LAG, np.eye(n)[k], 0.0) for k in range(n)])  # (k, node, [u, v])
-    position = free[:, 0] + response[:, :, 0].T  # u(w) = free + R_u·w, written as an affine map
     r_u, r_v = response[:, :, 0].T, response[:, :, 1].T
     f0 = ground - K_E * (free[:, 0] - v0 * times) - B_E * (free[:, 1] - v0)
     gain = -K_E * r_u - B_E * r_v  # F = f0 + gain·w
@@ -126,7 +132,6 @@ def _reference_plan(params, times, ground, target, last, v0, u0, limits):
         LinearConstraint(np.hstack([zero, eye, zero]), 0, np.inf),
         LinearConstraint(np.hstack([zero, zero, eye]), 0, np.inf),
     ]
-    del position
     best = minimize(
         cost,
         np.concatenate([np.full(n, last), np.ones(2 * n)]),
@@ -139,7 +144,7 @@ def _reference_plan(params, times, ground, target, last, v0, u0, limits):
     return best.x[:n], cost(best.x)
 
 
-@pytest.mark.parametrize("case", ["free", "band and velocity limit", "stroke"])
+@pytest.mark.parametrize("case", ["free", "band and velocity limit", "stroke", "acceleration limit, no stroke"])
 def test_the_program_is_the_plan_an_independent_solver_finds(case):
     target, last, v0, u0 = 600.0, np.array([0.05, 0.0]), np.array([0.05, 0.0]), np.array([-0.6, -0.6])
     times = node_times(0.001, 0.06, 0.01)
@@ -151,6 +156,8 @@ def test_the_program_is_the_plan_an_independent_solver_finds(case):
     if case == "stroke":
         u0 = np.array([-0.4005, -1.1995])
         ground = np.stack([600.0 + 5e4 * times, 600.0 - 5e4 * times])
+    if case == "acceleration limit, no stroke":
+        ground, limits = np.stack([600.0 + 2e5 * times, 600.0 - 2e5 * times]), (1.0, 5.0, -np.inf, np.inf, 0.001)
     layout, params = _program(limits)
     phi = ground - layout.force_v * v0[:, None]  # the layout's φ: the foot's present velocity included
     plan = _solve_osqp(layout, *layout.vectors(phi, target, last, v0, u0))
@@ -207,9 +214,56 @@ def test_on_the_reduced_robot_it_beats_recommended_and_the_paper_with_the_defaul
         assert ours < 0.8 * rec.metrics.dev_f["RM"][phase], phase
     diag = mpc.result.diagnostics
     assert np.all(diag["solved"] == 1.0)
-    # the program keeps the contact force it plans above its minimum, and the guard never had to act
-    assert np.min(diag["planned_force"]) >= PreviewMPC.Params().min_force - 1.0
+    assert np.all(diag["preview_used"] == 0.0)  # the default sensor's map is too noisy to read: a reactive plan
+    # every wheel keeps a contact force above the plan's minimum, and the guard never had to act
+    assert np.min(mpc.result.signals["F_e"]) >= PreviewMPC.Params().min_force  # measured: 501, 278 N
     assert mpc.metrics.guard_trips == 0
+
+
+CLEAN = [
+    "sensors.preview.noise_a_mm=0.001",
+    "sensors.preview.noise_b_mm=0",
+    "sensors.preview.lateral_noise=0",
+    "sensors.preview.odometry_slip=0.002",
+    "sensors.preview.odometry_std=0.002",
+]
+
+
+def test_with_a_clean_map_the_legs_read_it_and_do_better_than_planning_on_flat_ground():
+    sets = ["control.controller=preview-mpc", "sensors.preview.enabled=true"]
+    clean, default = _run(2.0, sets + CLEAN), _run(2.0, sets)
+    rm = clean.result.leg_names.index("RM")
+    assert np.mean(clean.result.diagnostics["preview_used"][:, rm]) > 0.5  # measured: 0.87
+    for phase in ("upslope", "downslope"):  # measured: 53.4 / 50.4 against 79.5 / 84.7
+        assert clean.metrics.dev_f["RM"][phase] < 0.8 * default.metrics.dev_f["RM"][phase], phase
+
+
+def test_on_the_single_leg_its_model_counts_the_ground_s_mass_and_the_loop_is_stable():
+    """The single leg's P1 contact has m^e = 66.7 kg: a change of command changes the force by m^e·Δw/T, 17
+    times b^e·Δw; a model without it rang and diverged (2529 N of dev_f)."""
+    mpc = _run(1.0, ["plant.kind=leg", "control.controller=preview-mpc"])
+    ic = _run(1.0, ["plant.kind=leg", "control.preset=ic"])
+    paper = reference.TABLE2[1.0]["vtfic"]
+    for k, phase in enumerate(("upslope", "downslope")):  # measured: 34.6 / 38.1; IC 427.9 / 541.9
+        assert mpc.metrics.dev_f["RM"][phase] < paper[1 + k], phase
+        assert mpc.metrics.dev_f["RM"][phase] < 0.2 * ic.metrics.dev_f["RM"][phase], phase
+    assert np.all(mpc.result.diagnostics["solved"] == 1.0)
+
+
+def test_a_foot_beyond_its_stroke_is_not_asked_the_impossible():
+    """The stroke narrowed so that every foot starts beyond it: the stroke's bounds admit holding the last
+    command, so every program is solved and every command stays within the limits (an infeasible program once
+    returned 2·10⁹ m/s and poisoned every later one)."""
+    run = _run(1.0, ["control.controller=preview-mpc", "control.options.safety.stroke=[-0.86,-0.74]"])
+    diag, signals = run.result.diagnostics, run.result.signals
+    assert run.result.failure is None and len(run.result.time) > 2000
+    assert np.mean(diag["solved"][:, 0]) > 0.99  # measured: 0.999
+    assert np.all(np.isfinite(signals["cmd_velocity"])) and np.max(np.abs(signals["cmd_velocity"])) <= 1.0
+
+
+def test_an_estimator_without_a_disturbance_estimator_is_refused_in_one_line():
+    r = _run(1.0, ["control.controller=preview-mpc", "control.options.estimator=ic"])
+    assert r.result.failure is not None and "FDFE) is off" in r.result.failure["message"]
 
 
 def test_it_drives_the_fake_hardware_as_it_drives_the_simulation():

@@ -203,6 +203,7 @@ class PlantFacts:
     contact_radius: float = 0.0  # [m] the disc the ground's profile is dilated by where the wheel meets it: the
     #                             wheel's on MuJoCo, 0 on the reduced plants (a point contact under the hub)
     hip_height: float = 0.0  # [m] the body frame's origin above level ground at the nominal pose
+    ground_mass: float = 0.0  # [kg] its m^e: the single leg's P1 contact (eq. 2), 0 under the others' P2
     actuator_lag: float = 0.0  # [s] the time constant of the foot's first-order lag behind its velocity command
     #                           (plant.actuator's bandwidth: 1/(2π·f)); 0: the foot follows within the period
     preview: PreviewSensorSpec | None = None  # the forward terrain sensor (None: none mounted)

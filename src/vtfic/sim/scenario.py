@@ -679,6 +679,7 @@ def plant_facts(r: Resolved, plant=None) -> api.PlantFacts:
         stroke=cast(tuple[float, float], tuple(cp.safety.stroke)) if cp.safety.stroke is not None else None,
         ground_stiffness=cp.fdfe.contact.k_e,
         ground_damping=cp.fdfe.contact.b_e,
+        ground_mass=cp.fdfe.contact.m_e if ps.resolved_contact() == "P1" else 0.0,
         stack_params=cp,
         contact_radius=ps.wheel_radius if ps.kind == "mujoco" else 0.0,
         hip_height=hip_height(r.scenario),
@@ -689,9 +690,10 @@ def plant_facts(r: Resolved, plant=None) -> api.PlantFacts:
 
 
 def actuator_lag(ps: PlantSpec) -> float:
-    """The time constant [s] of the legs' velocity lag (``plant.actuator``): the hexapod's and MuJoCo's
-    first-order lag unless ``kind: ideal``; the single leg's ideal follower (its servo, a second-order position
-    loop, approximated by the same time constant); 0 where the foot follows within the period."""
+    """The time constant [s] of the legs' velocity lag (``plant.actuator``): 1/(2π·``bandwidth_hz``) for the
+    hexapod's and MuJoCo's first-order lag and for the single leg's servo (a second-order position loop,
+    taken as that lag), unless ``kind: ideal``; 0 for the single leg's default, the ideal actuator, whose
+    velocity ramps to the command within the period."""
     act = ps.actuator
     ideal = act.kind == "ideal" or (ps.kind == "leg" and act.kind != "servo")
     return 0.0 if ideal else 1.0 / (2.0 * math.pi * act.bandwidth_hz)
