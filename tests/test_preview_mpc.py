@@ -13,6 +13,7 @@ from conftest import lockstep_run
 from vtfic import reference
 from vtfic.control import preview_mpc
 from vtfic.control.preview_mpc import PreviewMPC, ProgramLayout, foot_matrices, ground_deviation, node_times
+from vtfic.experiments.preview import CLEAN as CLEAN_SENSOR
 from vtfic.sim.api import run_scenario
 from vtfic.sim.scenario import load_scenario, scenario
 from vtfic.validation import ConfigError
@@ -220,13 +221,8 @@ def test_on_the_reduced_robot_it_beats_recommended_and_the_paper_with_the_defaul
     assert mpc.metrics.guard_trips == 0
 
 
-CLEAN = [
-    "sensors.preview.noise_a_mm=0.001",
-    "sensors.preview.noise_b_mm=0",
-    "sensors.preview.lateral_noise=0",
-    "sensors.preview.odometry_slip=0.002",
-    "sensors.preview.odometry_std=0.002",
-]
+#: the clean sensor of the preview experiment, as --set items
+CLEAN = [f"{key}={value}" for key, value in CLEAN_SENSOR.items()]
 
 
 def test_with_a_clean_map_the_legs_read_it_and_do_better_than_planning_on_flat_ground():
