@@ -24,6 +24,10 @@ from vtfic.sim.runner import simulate
 from vtfic.sim.scenario import build, scenario
 
 SC = scenario("single-slope").replace({"plant.kind": "hexapod", "run.x_end": 0.7})
+#: the in-process UDP lockstep runs on one xdist worker, one after another (with tests/test_preview_mpc.py's):
+#: CI once lost a loopback frame here (2026-12-25, link "lost" 1) after preview-mpc's CPU-heavy lockstep test
+#: was added; whether the two ran at once is not known, so they no longer can
+pytestmark = pytest.mark.xdist_group("udp-lockstep")
 
 
 def f32(v):

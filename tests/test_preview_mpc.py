@@ -262,6 +262,7 @@ def test_an_estimator_without_a_disturbance_estimator_is_refused_in_one_line():
     assert r.result.failure is not None and "FDFE) is off" in r.result.failure["message"]
 
 
+@pytest.mark.xdist_group("udp-lockstep")  # with tests/test_hw_lockstep.py's lockstep runs, one at a time
 def test_it_drives_the_fake_hardware_as_it_drives_the_simulation():
     """Over UDP in lockstep with the fake robot (the wire's float32 values, the host's own loop), its run
     is the simulation's to within the wire's rounding, and still below the paper's printed figures."""
