@@ -132,14 +132,10 @@ def test_fake_hw_and_run_with_the_hw_plant_from_the_command_line(tmp_path):
     assert host[1:] == pytest.approx(fake_side, rel=1e-6)              # what the fake sent, as float32
 
 
-def _lockstep(sc):
-    return lockstep_run(sc)
-
-
 def test_the_fake_injects_the_scenarios_sensor_faults():
     from vtfic.experiments.faults import fault_case
     biased = SC.replace(faults=[fault_case("force-bias", 0.3, duration=10.0, bias=200.0)])
-    a, b = _lockstep(SC), _lockstep(biased)
+    a, b = lockstep_run(SC), lockstep_run(biased)
     rm = LEGS.index("RM")
     onset = int(np.argmax(a.result.time >= 0.3 - 1e-9))
     diff = b.result.signals["F_sensor"][:, rm] - a.result.signals["F_sensor"][:, rm]
@@ -235,7 +231,7 @@ def test_a_controller_of_the_api_drives_the_fake():
     """The fake knows no controller (the Hello's hash leaves it out): a user's controller drives it."""
     from pathlib import Path
     pd = f"{Path(__file__).resolve().parents[1] / 'examples' / 'controllers' / 'force_pd.py'}:ForcePD"
-    run = _lockstep(SC.replace({"run.x_end": 0.3, "control.preset": pd}))
+    run = lockstep_run(SC.replace({"run.x_end": 0.3, "control.preset": pd}))
     assert run.metrics.link["lost"] == 0 and run.result.failure is None and run.result.stopped is None
     assert run.result.diagnostics["shift"].shape == run.result.signals["F_e"].shape
 

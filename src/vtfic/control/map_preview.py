@@ -148,9 +148,24 @@ class MapReadParams(Params):
     )
 
 
+def read_window(params: MapReadParams, plant: PlantFacts) -> float:
+    """The fit's half-width [m]: ``params.window``, else 15 mm under a wheel (MuJoCo), 25 mm on a point contact."""
+    if params.window is not None:
+        return params.window
+    return 0.015 if plant.contact_radius > 0 else 0.025
+
+
+def registration_std(state: dict, view, ahead: float) -> np.ndarray:
+    """Each leg's registration σ [m] of the ground ``ahead`` [m] of its hub: the odometry's believed σ × the
+    travel since that ground was seen (1 km where it never was)."""
+    at = int(np.argmin(np.abs(view.offsets - ahead)))
+    return state["odometry_std"] * np.nan_to_num(view.travel[:, at], nan=1e3, posinf=1e3)
+
+
 def check_state(params, plant: PlantFacts) -> dict:
-    """`check_map`'s state at the start of a run."""
+    """`check_map`'s state at the start of a run, with the odometry's believed σ (`registration_std`)."""
     return {
+        "odometry_std": plant.preview.odometry_std if plant.preview is not None else 0.0,
         # a scan is overdue once older than the sensor's latency and three of its intervals
         "overdue": (1e-3 * plant.preview.latency_ms + 3.0 / plant.preview.rate_hz) if plant.preview else np.inf,
         "difference": np.zeros(plant.n_legs),  # the map less the leg's own estimate, filtered [m]
@@ -208,14 +223,13 @@ class MapPreview:
         wheel = plant.contact_radius > 0
         resolved = {
             "lead": params.lead if params.lead is not None else (0.002 if wheel else 0.004),
-            "window": params.window if params.window is not None else (0.015 if wheel else 0.025),
+            "window": read_window(params, plant),
         }
         return {
             "params": params.model_copy(update=resolved),
             "chain": BuiltinTargets(params.base, plant),
             "constants": (imp.K_d, imp.B_d, dob.lead, dob.velocity_max, dob.acceleration_max),
             "sign": -1.0 if stack.fdfe.target_sign == "minus" else 1.0,
-            "odometry_std": plant.preview.odometry_std if plant.preview is not None else 0.0,
         } | check_state(params, plant)
 
     @staticmethod
@@ -238,8 +252,7 @@ class MapPreview:
         if view is not None and speed >= params.min_speed:
             centre = speed * params.lead
             # the registration: the ground may lie σ_x = odometry_std·travel off; the feed's spread over ±σ_x
-            at = np.argmin(np.abs(view.offsets - centre))
-            sigma_x = state["odometry_std"] * np.nan_to_num(view.travel[:, at], nan=1e3, posinf=1e3)
+            sigma_x = registration_std(state, view, centre)
             feeds, noises = _feed(
                 params, state["constants"], view, speed, centre + np.stack([np.zeros(n), sigma_x, -sigma_x])
             )

@@ -65,7 +65,7 @@ import scipy.sparse as sp
 
 from ..validation import ConfigError, field
 from .api import BuiltinTargets, Observation, PlantFacts
-from .map_preview import MapReadParams, check_map, check_state, fit_motion
+from .map_preview import MapReadParams, check_map, check_state, fit_motion, read_window, registration_std
 
 
 def _osqp() -> Any:
@@ -176,8 +176,7 @@ class ProgramLayout:
         blocks = len(rows)
         self._m = m
         self._first_weight = 2.0 * self.rate_weight * rate[0, 0] ** 2
-        self._step0 = alim * self.lengths[0]  # the guard's largest change of the command over each interval
-        self.acceleration_step = self._step0  # … over one control period [m/s]
+        self.acceleration_step = alim * self.lengths[0]  # the guard's largest change of the command in a period
         self._drift_v = times + self.pos_v  # u0 + v0·(t + F_v): where the foot goes without a command
         self._pos_rows = (self.pos_w / POSITION_UNIT).T  # commands (n, N) @ this: the stroke rows' values
         self._reach = alim * np.cumsum(self.lengths)  # the largest change of the command by each interval [m/s]
@@ -200,8 +199,8 @@ class ProgramLayout:
         q[:, :big_n] = -2.0 * error @ self._m  # ∂/∂w of Σ(e − M·w)²: −2·Mᵀe
         # the first change is from the last command: its cost's linear part, of (rate·(w_0 − last))²
         q[:, 0] -= self._first_weight * last
-        low[:, 1, 0] = last - self._step0
-        up[:, 1, 0] = last + self._step0
+        low[:, 1, 0] = last - self.acceleration_step
+        up[:, 1, 0] = last + self.acceleration_step
         at = 2
         if self.has_stroke:
             drift = u0[:, None] + v0[:, None] * self._drift_v
@@ -275,7 +274,7 @@ class PreviewMPC:
         stack = plant.stack_params
         assert stack is not None  # the wrapper always gives the resolved stack
         resolved = {
-            "window": params.window if params.window is not None else (0.015 if plant.contact_radius > 0 else 0.025),
+            "window": read_window(params, plant),
             "force_band": params.force_band if params.force_band is not None else stack.attitude.moment_force_limit,
             "acceleration_cost": (
                 params.acceleration_cost
@@ -324,7 +323,6 @@ class PreviewMPC:
             "velocity": v0.copy(),  # the foot's velocity a period ago [m/s], for its acceleration
             "period": plant.period,
             "ground": ground,  # the model's k^e [N/m], b^e [N·s/m], m^e [kg]
-            "odometry_std": plant.preview.odometry_std if plant.preview is not None else 0.0,
             "nodes": np.concatenate([[0.0], times]),  # t_0 = 0, t_1 … t_N [s]
         } | check_state(params, plant)
 
@@ -353,8 +351,7 @@ class PreviewMPC:
             # each leg's worst force σ [N] over its nodes from the fitted slopes' σ: b^e·v0·σ(c')
             noise = state["ground"][1] * speed * np.max(np.nan_to_num(slope_std, nan=np.inf), axis=0)
             # the registration: the ground at the plan's far end may lie σ_x = odometry_std·travel off
-            far = int(np.argmin(np.abs(view.offsets - centres[-1, 0])))
-            sigma_x = state["odometry_std"] * np.nan_to_num(view.travel[:, far], nan=1e3, posinf=1e3)
+            sigma_x = registration_std(state, view, centres[-1, 0])
             ok = np.all(np.isfinite(slopes), axis=0) & (noise <= params.max_force_std) & (fault == 0)
             ok &= sigma_x <= params.max_shift
             if ok.any():

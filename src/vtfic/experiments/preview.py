@@ -97,12 +97,18 @@ def preview_faults(
 #: the sensor's default depth noise: σ(d) = a + b·(d − d₀)², and the lateral σ_l = c·d (`PreviewSensorSpec`)
 NOISE_DEFAULTS = {"noise_a_mm": 2.4, "noise_b_mm": 6.6, "lateral_noise": 0.0022}
 
+
+def scaled_noise(k: float) -> dict:
+    """The sensor's depth and lateral noise at ``k`` times their defaults, as scenario edits."""
+    return {f"sensors.preview.{key}": v * k for key, v in NOISE_DEFAULTS.items()}
+
+
 #: the rows of ``preview-mpc`` (`vtfic.control.preview_mpc`) after map-preview's: (label, sensor edits): the
 #: default and the clean sensor, then the worst sensor of issue 23's goal, one setting at a time
 MPC_ROWS: tuple[tuple[str, dict], ...] = (
     ("preview-mpc, default sensor", {}),
     ("preview-mpc, clean sensor", CLEAN),
-    ("preview-mpc, noise × 3", {f"sensors.preview.{key}": 3 * v for key, v in NOISE_DEFAULTS.items()}),
+    ("preview-mpc, noise × 3", scaled_noise(3.0)),
     ("preview-mpc, clean, latency 100 ms", CLEAN | {"sensors.preview.latency_ms": 100.0}),
     (
         "preview-mpc, clean, drift 3 %",
@@ -117,8 +123,7 @@ def settings_grid(fast: bool) -> list[tuple[str, dict]]:
     scales = (0.001, 0.01, 1.0, 3.0) if fast else (0.001, 0.003, 0.01, 0.03, 0.1, 0.3, 1.0, 3.0)
     rows: list[tuple[str, dict]] = [("default sensor", {}), ("clean sensor, 0.2 % slip", dict(CLEAN))]
     for k in scales:
-        noise = {f"sensors.preview.{key}": v * k for key, v in NOISE_DEFAULTS.items()}
-        rows.append((f"noise × {k:g}", CLEAN | noise))
+        rows.append((f"noise × {k:g}", CLEAN | scaled_noise(k)))
     for ms in (100.0,) if fast else (100.0, 200.0):
         rows.append((f"latency {ms:g} ms", CLEAN | {"sensors.preview.latency_ms": ms}))
     for slip in (0.01, 0.03):
