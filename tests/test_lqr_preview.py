@@ -18,16 +18,93 @@ control = pytest.importorskip("control")
 T = 1e-3
 
 
+@pytest.mark.parametrize("bandwidth", [None, 9.5])
 @pytest.mark.parametrize("com_height", [0.0, 0.9])
-def test_each_modal_gain_is_python_controls_dlqr(com_height):
+def test_each_modal_gain_is_python_controls_dlqr(com_height, bandwidth):
     p = BodyLQRParams(enabled=True, com_height=com_height)
-    gains = lqr.lqr_gains(p, T)
-    for mode, (A, B) in enumerate(lqr.mode_models(p, T)):
-        Q, R = lqr.mode_weights(p, mode)
+    gains = lqr.lqr_gains(p, T, bandwidth)
+    for mode, (A, B) in enumerate(lqr.mode_models(p, T, bandwidth)):
+        Q, R = lqr.mode_weights(p, mode, bandwidth is not None)
         K, _, poles = control.dlqr(A, B, Q, R)
         np.testing.assert_allclose(gains[mode], -np.asarray(K)[0], rtol=1e-8)
         assert np.max(np.abs(poles)) < 1
-    assert lqr.closed_loop_radius(p, T) < 1
+    assert lqr.closed_loop_radius(p, T, bandwidth) < 1
+
+
+def _lag_model_by_hand(inertia: float, w: float) -> tuple[np.ndarray, np.ndarray]:
+    """One mode with the force loops' lag, discretised by python-control (zero-order hold) from the
+    continuous [q, q̇, u_a], the integral row appended as the controller sums it."""
+    sys = control.ss([[0, 1, 0], [0, 0, -1 / inertia], [0, 0, -w]], [[0], [0], [w]], np.eye(3), np.zeros((3, 1)))
+    d = control.c2d(sys, T, method="zoh")
+    A = np.zeros((4, 4))
+    A[np.ix_([0, 1, 3], [0, 1, 3])] = d.A
+    A[2] = (T, 0, 1, 0)
+    B = np.zeros((4, 1))
+    B[[0, 1, 3]] = d.B
+    return A, B
+
+
+def test_the_lag_model_is_python_controls_zero_order_hold():
+    p = BodyLQRParams(enabled=True)
+    for (A, B), inertia in zip(lqr.mode_models(p, T, 9.5), (p.mass, p.pitch_inertia, p.roll_inertia)):
+        A_ref, B_ref = _lag_model_by_hand(inertia, 9.5)
+        np.testing.assert_allclose(A, A_ref, rtol=1e-10, atol=1e-15)
+        np.testing.assert_allclose(B, B_ref, rtol=1e-10, atol=1e-15)
+
+
+def test_the_force_loop_bandwidth_is_the_minus_3_db_point_of_the_impedance_law_on_the_contact():
+    """scipy.signal's frequency response of F^e/F^d = (k^e + b^e·s)/(M^d·s³ + B^d·s² + (K^d + b^e)·s + k^e)
+    is the oracle; at the defaults the loop's bandwidth is about 1.5 Hz."""
+    from scipy import signal
+
+    from vtfic.control.params import ContactModelParams, ImpedanceParams
+
+    for imp, contact in [
+        (ImpedanceParams(), ContactModelParams()),
+        (ImpedanceParams(B_d=200.0), ContactModelParams(k_e=20000.0, b_e=1000.0)),
+    ]:
+        w = lqr.force_loop_bandwidth(imp, contact)
+        num = [contact.b_e, contact.k_e]
+        den = [imp.M_d, imp.B_d, imp.K_d + contact.b_e, contact.k_e]
+        grid = np.linspace(0.01, w, 5000)
+        _, h = signal.freqs(num, den, worN=np.append(grid, w * 1.001))
+        assert np.abs(h[-2]) == pytest.approx(1 / np.sqrt(2), rel=1e-6)
+        assert (np.abs(h[:-2]) > 1 / np.sqrt(2)).all()  # the first crossing
+        assert np.abs(h[-1]) < 1 / np.sqrt(2)
+    assert lqr.force_loop_bandwidth(ImpedanceParams(), ContactModelParams()) / (2 * np.pi) == pytest.approx(1.51, abs=0.01)
+
+
+def test_the_ideal_loops_design_is_unstable_on_the_lagged_loops_and_the_lag_design_is_not():
+    """Why ``force_loop: lag`` is the default: the gains designed for instantaneous force loops, run on
+    the same modes with the loops' 1.5 Hz lag, have pitch and roll eigenvalues outside the unit circle."""
+    p = BodyLQRParams(enabled=True)
+    w = lqr.force_loop_bandwidth(*_defaults())
+    ideal = lqr.lqr_gains(p, T)
+    for m, (A, B) in enumerate(lqr.mode_models(p, T, w)):
+        g_ideal = np.append(ideal[m], 0.0)[None, :]
+        radius_ideal = np.max(np.abs(np.linalg.eigvals(A + B @ g_ideal)))
+        if m > 0:
+            assert radius_ideal > 1
+    assert lqr.closed_loop_radius(p, T, w) < 1
+
+
+def _defaults():
+    from vtfic.control.params import ContactModelParams, ImpedanceParams
+
+    return ImpedanceParams(), ContactModelParams()
+
+
+def test_the_force_loop_option_resolves_to_a_bandwidth_and_the_ideal_gains_stay_as_designed():
+    cp = preset("lqr-preview")
+    assert lqr.loop_bandwidth(cp) == pytest.approx(lqr.force_loop_bandwidth(cp.impedance, cp.fdfe.contact))
+    given = preset("lqr-preview", attitude={"lqr": {"force_loop_bandwidth": 3.0}})
+    assert lqr.loop_bandwidth(given) == pytest.approx(2 * np.pi * 3.0)
+    ideal = preset("lqr-preview", attitude={"lqr": {"force_loop": "ideal"}})
+    assert lqr.loop_bandwidth(ideal) is None and lqr.wrench_lag(ideal) == 1.0
+    np.testing.assert_array_equal(lqr.body_gains(ideal)[:, :3], lqr.lqr_gains(ideal.attitude.lqr, T))
+    np.testing.assert_array_equal(lqr.body_gains(ideal)[:, 3], 0.0)
+    assert lqr.wrench_lag(cp) == pytest.approx(np.exp(-lqr.loop_bandwidth(cp) * T))
+    assert lqr.wrench_lag(preset("recommended")) == 1.0  # no LQR: no wrench fed back
 
 
 def test_the_modal_gains_allocated_over_the_legs_are_the_six_input_full_body_lqr():
@@ -187,7 +264,10 @@ def test_stability_reports_both_loops_of_a_preview_leg_and_the_body_lqr():
     robot = [row for row in res["preset_loop"] if row["actuator"].startswith("50 Hz")]
     assert {row["legs"] for row in robot} == {"own estimate", "preview (leg behind)"}
     assert max(row["rho"] for row in robot) < 1
-    np.testing.assert_allclose(res["body_lqr"]["gains"], lqr.lqr_gains(BodyLQRParams(enabled=True), T))
+    cp = preset("lqr-preview")
+    w = lqr.loop_bandwidth(cp)
+    np.testing.assert_allclose(res["body_lqr"]["gains"], lqr.lqr_gains(BodyLQRParams(enabled=True), T, w))
+    assert res["body_lqr"]["force_loop_bandwidth_hz"] == pytest.approx(w / (2 * np.pi))
     assert res["body_lqr"]["rho"] < 1
 
 
@@ -202,10 +282,11 @@ def test_a_scenario_gives_the_body_lqr_its_plants_mass_and_inertia_unless_told()
     assert build(told).controller.params.attitude.lqr.pitch_inertia == 90.0
 
 
-def _roll_reversal(anti_windup: bool) -> np.ndarray:
+def _roll_reversal(anti_windup: bool, force_loop: str = "lag") -> np.ndarray:
     """The six shifts F^di − F^d of IC with the body LQR: the body held at a 3° roll (left side up) for
     0.5 s, then at −0.5° for 0.1 s; one row per period of the second part."""
-    c = VTFICController(preset("ic", attitude={"lqr": {"enabled": True, "anti_windup": anti_windup}}), (6,))
+    lq = {"enabled": True, "anti_windup": anti_windup, "force_loop": force_loop}
+    c = VTFICController(preset("ic", attitude={"lqr": lq}), (6,))
     zero = np.zeros(6)
 
     def measured(i: int, roll: float) -> Measurement:
@@ -222,15 +303,53 @@ def _roll_reversal(anti_windup: bool) -> np.ndarray:
     return np.array(shifts)
 
 
-def test_the_body_lqrs_integral_does_not_wind_up_while_the_clip_holds_its_wrench():
+@pytest.mark.parametrize("force_loop", ["ideal", "lag"])
+def test_the_body_lqrs_integral_does_not_wind_up_while_the_clip_holds_its_wrench(force_loop):
     """3° asks a roll moment far beyond what the 150 N clip gives, so the shifts sit at the clip: left
     legs (y > 0) −150 N.  With anti-windup the integral stays where it was, and when the roll reverses
     the shifts reverse within a few periods; without it 0.5 s of 3° have wound up an integral that holds
     the old shifts through the whole 0.1 s of the reversed roll (what rolled MuJoCo's robot past 20° on
-    class E roads)."""
+    class E roads).  With the force loops' lag the reversed shifts are smaller (the applied wrench's
+    feedback divides the static gain), so only their sign is asked of it."""
     left = leg_positions()[1] > 0
-    held = _roll_reversal(anti_windup=True)
-    assert (held[5:, left] > 100).all() and (held[5:, ~left] < -100).all()
-    wound = _roll_reversal(anti_windup=False)
+    held = _roll_reversal(anti_windup=True, force_loop=force_loop)
+    least = 100 if force_loop == "ideal" else 0
+    assert (held[5:, left] > least).all() and (held[5:, ~left] < -least).all()
+    wound = _roll_reversal(anti_windup=False, force_loop=force_loop)
     np.testing.assert_allclose(wound[:, left], -150.0)
     np.testing.assert_allclose(wound[:, ~left], 150.0)
+
+
+def test_the_compiled_lqr_feeds_back_the_lagged_wrench_its_clipped_shifts_applied():
+    """IC with the body LQR under a small rolling motion (no shift reaches the clip): every period's six
+    shifts F^di − F^d are −M_α·y/Σy² with M_α = G·[α, α̇, ∫α, u_a] from `lqr.body_gains`, u_a the lag
+    u_a⁺ = λ·u_a + (1 − λ)·(−Σ y·ΔF) of the shifts already applied, λ = `lqr.wrench_lag`, ∫α summed after
+    the period's moment.  Worked out here from the recorded shifts; leaving u_a out misses them."""
+    cp = preset("ic", attitude={"lqr": {"enabled": True}})
+    c = VTFICController(cp, (6,))
+    x, y = leg_positions()
+    G, lam = lqr.body_gains(c.params)[2], lqr.wrench_lag(c.params)
+    assert G[3] != 0.0 and 0.0 < lam < 1.0
+    zero = np.zeros(6)
+
+    def measured(i: int) -> Measurement:
+        roll, rate = 0.003 * np.sin(8.0 * i * T), 0.003 * 8.0 * np.cos(8.0 * i * T)
+        force = 600.0 + 0.1 * np.sin(np.arange(6) + i)
+        return Measurement(force=force, foot_height=zero, foot_velocity=zero, speed=1.0, time=i * T,
+                           body_height=0.0, pitch=0.0, roll=roll, pitch_rate=0.0, roll_rate=rate)
+
+    c.reset(measured(0))
+    applied, integral, worst, worst_without = 0.0, 0.0, 0.0, 0.0
+    for i in range(1, 400):
+        m = measured(i)
+        c.step(m)
+        shifts = c.diagnostics["F_di"] - c.params.target_force
+        assert np.abs(shifts).max() < c.params.attitude.moment_force_limit
+        moment = G[0] * m.roll + G[1] * m.roll_rate + G[2] * integral
+        expected = -(moment + G[3] * applied) * y / float(y @ y)
+        worst = max(worst, np.abs(shifts - expected).max() / np.abs(shifts).max())
+        worst_without = max(worst_without, np.abs(shifts + moment * y / float(y @ y)).max() / np.abs(shifts).max())
+        integral += T * m.roll
+        applied = lam * applied + (1 - lam) * float(-(y @ shifts))
+    assert worst < 1e-9
+    assert worst_without > 1e-3

@@ -5,6 +5,7 @@ from __future__ import annotations
 import difflib
 import importlib.util
 import json
+import math
 import os
 import sys
 import time
@@ -796,11 +797,13 @@ def stability(periods, error, power, gains, preset_name, as_json) -> None:
     preset_loop = st.preset_loops(cp) if linear and cp is not None else None
     body_lqr = None
     if cp is not None and cp.attitude.lqr.enabled:
-        from .control.lqr import closed_loop_radius, lqr_gains
+        from .control.lqr import closed_loop_radius, loop_bandwidth, lqr_gains
 
+        w = loop_bandwidth(cp)
         body_lqr = {
-            "gains": lqr_gains(cp.attitude.lqr, cp.period).tolist(),
-            "rho": closed_loop_radius(cp.attitude.lqr, cp.period),
+            "gains": lqr_gains(cp.attitude.lqr, cp.period, w).tolist(),
+            "rho": closed_loop_radius(cp.attitude.lqr, cp.period, w),
+            "force_loop_bandwidth_hz": None if w is None else w / (2 * math.pi),
         }
     if as_json:
         extra = {"preset_loop": preset_loop, "body_lqr": body_lqr}
@@ -843,8 +846,12 @@ def stability(periods, error, power, gains, preset_name, as_json) -> None:
             )
     if body_lqr is not None:
         body = body_lqr
+        bw = body["force_loop_bandwidth_hz"]
+        loops, cols = (
+            ("ideal force loops", "[q, q̇, ∫q]") if bw is None else (f"force loops a {bw:.3g} Hz lag", "[q, q̇, ∫q, u_a]")
+        )
         click.echo(
-            f"{preset_name}: body LQR (rigid body, ideal force loops), gains [q, q̇, ∫q] heave "
+            f"{preset_name}: body LQR (rigid body, {loops}), gains {cols} heave "
             + ", pitch ".join(" ".join(f"{g:.4g}" for g in row) for row in body["gains"][:2])
             + ", roll "
             + " ".join(f"{g:.4g}" for g in body["gains"][2])

@@ -34,7 +34,7 @@ from ..kernels import entry_point, kernel
 from . import redundancy as rd
 from .fdfe import TerrainObserver, impact_coefficient
 from .impedance import discrete_matrices
-from .lqr import body_gains
+from .lqr import body_gains, wrench_lag
 from .packing import Derived, Layout, Row, cycles, offsets, zero_blocks
 from .params import ControllerParams, PredictorParams
 from .preview import fit_sums, half_window, legs_ahead, preview_length
@@ -134,7 +134,9 @@ LAYOUT = Layout(
         Derived("SLOPE_Y", lambda p, d: leg_positions(p.geometry.spacing, p.geometry.q_alpha)[1], 6),
         Derived("SUM_X2", lambda p, d: float(d.x @ d.x)),  # Σx², Σy² over the legs
         Derived("SUM_Y2", lambda p, d: float(d.y @ d.y)),
-        Derived("BODY_GAINS", lambda p, d: body_gains(p.attitude, p.period).ravel(), 9),  # rows heave / pitch / roll
+        Derived("BODY_GAINS", lambda p, d: body_gains(p).ravel(), 12),  # rows heave / pitch / roll, 4 columns each
+        Derived("BODY_LAG", lambda p, d: wrench_lag(p)),  # the applied wrench's decay per period (lqr.wrench_lag)
+        Derived("BODY_LAG_ON", lambda p, d: wrench_lag(p) < 1.0, integer=True),
         Derived("STROKE", lambda p, d: p.safety.stroke if p.safety.stroke is not None else (-np.inf, np.inf), 2),
         Derived("TARGET_LIMIT", lambda p, d: np.inf if p.safety.target_limit is None else p.safety.target_limit),
         Derived("PREVIEW_DX", lambda p, d: d.dx, 6),  # x to the leg ahead [m]
@@ -245,6 +247,9 @@ class ControllerState(_StateArrays):
     body_int_z = Row("robot_f")  # ∫(z − z_ref) of the force-level heave term [m·s] (B,)
     body_int_b = Row("robot_f")  # ∫ pitch of the force-level moment term [rad·s] (B,)
     body_int_a = Row("robot_f")  # ∫ roll of the force-level moment term [rad·s] (B,)
+    applied_z = Row("robot_f")  # the LQR's model of the applied heave force u_a [N] (B,): lqr.wrench_lag
+    applied_b = Row("robot_f")  # … of the applied pitch moment [N·m] (B,)
+    applied_a = Row("robot_f")  # … of the applied roll moment [N·m] (B,)
     z_rate = Row("robot_f")  # filtered ż [m/s] (B,)
     # supervisor: last good values
     last_force = Row("leg_f")
@@ -804,6 +809,9 @@ def step_with(
     st_body_int_z = rf[:, RF.BODY_INT_Z]
     st_body_int_b = rf[:, RF.BODY_INT_B]
     st_body_int_a = rf[:, RF.BODY_INT_A]
+    st_applied_z = rf[:, RF.APPLIED_Z]
+    st_applied_b = rf[:, RF.APPLIED_B]
+    st_applied_a = rf[:, RF.APPLIED_A]
     st_z_rate = rf[:, RF.Z_RATE]
     st_last_force = lf[:, LF.LAST_FORCE]
     st_last_rel = lf[:, LF.LAST_REL]
@@ -1190,9 +1198,13 @@ def step_with(
         m_a = 0.0
         moment = has_body and ip[IP.MOMENT_ON]
         g = FP.BODY_GAINS
+        lagged = ip[IP.BODY_LAG_ON]  # the LQR feeds back its model of the applied wrench (lqr.wrench_lag)
         if moment:  # the integrals as they stood before this period
-            m_b = f[g + 3] * body[1] + f[g + 4] * body[3] + f[g + 5] * st_body_int_b[b]
-            m_a = f[g + 6] * body[2] + f[g + 7] * body[4] + f[g + 8] * st_body_int_a[b]
+            m_b = f[g + 4] * body[1] + f[g + 5] * body[3] + f[g + 6] * st_body_int_b[b]
+            m_a = f[g + 8] * body[2] + f[g + 9] * body[4] + f[g + 10] * st_body_int_a[b]
+            if lagged:
+                m_b += f[g + 7] * st_applied_b[b]
+                m_a += f[g + 11] * st_applied_a[b]
         heave = has_body and ip[IP.HEAVE_ON]
         f_z = 0.0
         if heave:
@@ -1200,6 +1212,8 @@ def step_with(
                 (body[0] - st_z_last[b]) / T - st_z_rate[b]
             )
             f_z = f[g] * (body[0] - st_z_ref[b]) + f[g + 1] * rate + f[g + 2] * st_body_int_z[b]
+            if lagged:
+                f_z += f[g + 3] * st_applied_z[b]
             st_z_last[b], st_z_rate[b] = body[0], rate
         if moment or heave:
             # the force-level terms' own integrals, so that their anti-windup (attitude.lqr.anti_windup) leaves
@@ -1234,6 +1248,7 @@ def step_with(
         att_dv = f[FP.ATTITUDE_ACCELERATION_LIMIT] * T
         vlim = f[FP.IMPEDANCE_VELOCITY_LIMIT]
         dv = f[FP.SAFETY_ACCELERATION_LIMIT] * T
+        sent_z, sent_b, sent_a = 0.0, 0.0, 0.0  # the wrench the clipped shifts apply (F_z = −ΣΔF, M_β = −Σx·ΔF, …)
         for j in range(n):
             fi = f_di[j]
             ic_law = degraded and _runs_ic_law(st_mode[b, j], lost[j])
@@ -1251,6 +1266,9 @@ def step_with(
                 df = _wrench_shift(f, j, n, m_b, m_a, f_z)
                 shift = _clip(df, -f[FP.ATTITUDE_MOMENT_FORCE_LIMIT], f[FP.ATTITUDE_MOMENT_FORCE_LIMIT])
                 fi = fi + shift
+                sent_z -= shift
+                sent_b -= shift * f[FP.LEG_X + j]
+                sent_a -= shift * f[FP.LEG_Y + j]
             # Φ_F⁺ = clip(Φ_F + η·(F^e − F^d − ΔF^att)), held in flight: against the target the attitude
             # moment shifted (docs/controller.md, ic-adaptive)
             if ip[IP.ADAPTIVE_ENABLED]:
@@ -1356,6 +1374,11 @@ def step_with(
             st_att_v[b, j] = (att - att_old) / T
             st_x_out[b, j], st_v_out[b, j] = xg, vg
             out_v[b, j], out_x[b, j], out_a[b, j] = vg, xg, an
+        if lagged and (moment or heave):  # u_a⁺ = e^{−ω_c·T}·u_a + (1 − e^{−ω_c·T})·u, lqr.mode_model's hold
+            lag = f[FP.BODY_LAG]
+            st_applied_z[b] = lag * st_applied_z[b] + (1.0 - lag) * sent_z
+            st_applied_b[b] = lag * st_applied_b[b] + (1.0 - lag) * sent_b
+            st_applied_a[b] = lag * st_applied_a[b] + (1.0 - lag) * sent_a
         _log_trips(st_guard_trips, st_n_guard_log, st_guard_log_buf, b, tripped, time)
         if ip[IP.PREVIEW_ON]:
             st_preview_at[b] = (st_preview_at[b] + 1) % ip[IP.PREVIEW_LENGTH]

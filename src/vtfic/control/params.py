@@ -292,12 +292,15 @@ class BodyLQRParams(Params):
     shifts give, I·q̈ = u + k_tip·q, with state [q, q̇, ∫q], sampled at the control period (zero-order hold
     on u, the integral summed as the controller sums it).  The gain minimises Σ xᵀQx + uᵀRu with Bryson's
     weights Q = diag(1/q_max², 1/q̇_max², 1/∫q_max²), R = 1/u_max² (``scipy.linalg.solve_discrete_are``;
-    python-control's ``dlqr`` is the oracle in the tests).  The legs' force tracking is taken as ideal:
-    the wrench is delivered through the per-leg force loops.  With equal weight on each leg's force the
-    optimal allocation of the wrench over the legs is the least-squares one the moment and heave terms use,
-    so the six-input LQR is these three modal problems.  It replaces the moment_*/heave_* gains.
+    python-control's ``dlqr`` is the oracle in the tests).  The wrench is delivered through the per-leg
+    force loops, which ``force_loop`` models: 'lag' (the default) as a first-order lag at their bandwidth,
+    so the state gains the applied wrench u_a and the law is u = G·[q, q̇, ∫q, u_a]; 'ideal' takes them as
+    instantaneous (as before 2026-12-25; at the default impedance its pitch and roll loops are then
+    unstable once the 1.5 Hz loops are put back, `vtfic.control.lqr`).  With equal weight on each leg's
+    force the optimal allocation of the wrench over the legs is the least-squares one the moment and heave
+    terms use, so the six-input LQR is these three modal problems.  It replaces the moment_*/heave_* gains.
 
-    Its one model of the limits is the per-leg clip: the gain is designed unconstrained, and
+    The per-leg clip is modelled twice: the applied wrench u_a is built from the clipped shifts, and
     ``anti_windup`` keeps the integral action from winding up while the clip holds the wrench
     (docs/controller.md, "lqr-preview")."""
 
@@ -327,6 +330,20 @@ class BodyLQRParams(Params):
         "(``moment_force_limit``), a mode's ∫q does not grow in the direction that pushes its wrench further "
         "into the clip (off: the integral runs on, as before 2026-12-24; on MuJoCo's class E roads it then "
         "winds up and rolls the body past 20°)",
+    )
+    force_loop: Literal["ideal", "lag"] = field(
+        "lag",
+        doc="the legs' force loops in the LQR's model: 'lag', a first-order lag at ``force_loop_bandwidth``; "
+        "'ideal', instantaneous (the design before 2026-12-25)",
+    )
+    force_loop_bandwidth: float | None = field(
+        None,
+        unit="Hz",
+        gt=0,
+        le=1000,
+        doc="the force loops' bandwidth in the 'lag' model; null (the default): the −3 dB frequency of a "
+        "leg's force loop, the impedance law on the contact model k^e, b^e (`vtfic.control.lqr."
+        "force_loop_bandwidth`; 1.5 Hz at the defaults)",
     )
 
 

@@ -2,6 +2,7 @@
 controller's behaviour in a refactor (tests/test_golden.py).
 
     python tests/golden/controllers/make_golden.py
+    python tests/golden/controllers/make_golden.py PRESET "why"   # that preset's cases only
 
 Rerun it only for a change of behaviour that is meant, and say why in the commit.  The file records the
 commit it was made at and the package versions (numpy, numba: round-off may differ across them).
@@ -9,6 +10,7 @@ commit it was made at and the package versions (numpy, numba: round-off may diff
 
 import json
 import subprocess
+import sys
 from pathlib import Path
 
 import numba
@@ -48,7 +50,23 @@ def figures(run) -> dict:
     return out
 
 
+def remake(preset: str, why: str) -> None:
+    """Rerun one preset's cases and store them over the old ones, with ``why`` in the file's "remade"."""
+    data = json.loads((HERE / "runs.json").read_text())
+    cases = [(key, sc) for key, sc in scenarios() if key.endswith(f"/{preset}")]
+    if not cases:
+        raise SystemExit(f"no preset {preset!r} among {sorted(PRESET_OPTIONS)}")
+    runs = run_batch([sc for _, sc in cases], workers=1)
+    data["runs"].update({key: figures(run) for (key, _), run in zip(cases, runs)})
+    data.setdefault("remade", {})[f"*/{preset}"] = why
+    (HERE / "runs.json").write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
+    print(f"{len(cases)} runs of {preset} rewritten in {HERE / 'runs.json'}")
+
+
 if __name__ == "__main__":
+    if len(sys.argv) == 3:  # make_golden.py PRESET "why": that preset's cases only
+        remake(sys.argv[1], sys.argv[2])
+        raise SystemExit
     cases = scenarios()
     runs = run_batch([sc for _, sc in cases], workers=1)
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
