@@ -53,6 +53,13 @@ class ActuatorSpec(Params):
     velocity_limit: float = field(1.0, unit="m/s", gt=0, le=10)
     stroke_mm: tuple[float, float] = field((400.0, 1200.0), unit="mm", doc="leg length range (min, max)")
 
+    def lag_bandwidth(self, plant_kind: str) -> float | None:
+        """The bandwidth [Hz] of the legs' lag behind their commands on a plant of ``plant_kind``, or None for
+        an ideal actuator: ``kind: ideal``, or the single leg's default (null), which is ideal there and a
+        servo on the other plants."""
+        ideal = self.kind == "ideal" or (plant_kind == "leg" and self.kind != "servo")
+        return None if ideal else self.bandwidth_hz
+
     @model_validator(mode="after")
     def _stroke(self):
         lo, hi = self.stroke_mm
@@ -571,7 +578,7 @@ def _hexapod_plant(r: Resolved):
         b_e=r.b_e,
         dt=ps.step(),
         x_start=sc.run.x_start,
-        bandwidth_hz=None if act.kind == "ideal" else act.bandwidth_hz,
+        bandwidth_hz=act.lag_bandwidth(ps.kind),
         velocity_limit=act.velocity_limit,
         stroke=r.stroke,
         leg_length=ps.leg_length,
@@ -599,7 +606,7 @@ def _mujoco_plant(r: Resolved):
         x_start=sc.run.x_start,
         x_end=r.x_range[1],
         velocity_limit=act.velocity_limit,
-        bandwidth_hz=None if act.kind == "ideal" else act.bandwidth_hz,
+        bandwidth_hz=act.lag_bandwidth(ps.kind),
         initial_force=r.initial_force,
         period=r.params.period,
         backend=r.backend,
@@ -694,9 +701,8 @@ def actuator_lag(ps: PlantSpec) -> float:
     hexapod's and MuJoCo's first-order lag and for the single leg's servo (a second-order position loop,
     taken as that lag), unless ``kind: ideal``; 0 for the single leg's default, the ideal actuator, whose
     velocity ramps to the command within the period."""
-    act = ps.actuator
-    ideal = act.kind == "ideal" or (ps.kind == "leg" and act.kind != "servo")
-    return 0.0 if ideal else 1.0 / (2.0 * math.pi * act.bandwidth_hz)
+    bandwidth = ps.actuator.lag_bandwidth(ps.kind)
+    return 0.0 if bandwidth is None else 1.0 / (2.0 * math.pi * bandwidth)
 
 
 def hip_height(sc: Scenario) -> float:
