@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 
 from vtfic.control import VTFICController, preset
 from vtfic.control import redundancy as rd
+from vtfic.control.compiled import REASONS, WHY_IMU
 from vtfic.experiments import redundancy as exp
 from vtfic.interfaces import ESTIMATED, IC, LEGS, STOP, Measurement
 from vtfic.sim.api import run_batch, run_many, run_scenario
@@ -425,3 +426,18 @@ def test_no_false_detection_in_the_fault_free_sweep_of_the_reduced_plant():
     paper = ("single-slope", "multi-slope", "muddy-road")
     assert not [k for k in res.runs_with_envelope if k.split()[0] in paper]
     assert res.peak_attitude_deg <= 8.0
+
+
+def test_an_imu_judged_wrong_leaves_every_leg_its_law_on_the_legs_attitude():
+    """`redundancy.imu_fault_law`: a 2° roll bias for 0.3 s on the upslope.  With 'vtfic' every leg goes to
+    `estimated` for the IMU and keeps VTFIC's law on the attitude from the legs, which costs RM less than
+    half of what IC's law for every leg costs it ('ic', the default), and no leg runs IC."""
+    from vtfic.experiments.faults import PHASE_ONSET, fault_case
+
+    bias = [fault_case("imu-bias", PHASE_ONSET["upslope"], roll_deg=2.0)]
+    keep, ic = run_many([_slope(bias, **{"control.options.redundancy.imu_fault_law": "vtfic"}), _slope(bias)])
+    imu = REASONS[WHY_IMU]
+    assert {(e["to"], e["reason"]) for e in keep.metrics.mode_changes if e["reason"] == imu} == {("estimated", imu)}
+    assert IC not in keep.result.signals["mode"]
+    assert {e["to"] for e in ic.metrics.mode_changes if e["reason"] == imu} == {"ic"}
+    assert keep.metrics.dev_f["RM"]["all"] < 0.5 * ic.metrics.dev_f["RM"]["all"]

@@ -136,6 +136,7 @@ LAYOUT = Layout(
         Derived("SUM_Y2", lambda p, d: float(d.y @ d.y)),
         Derived("BODY_GAINS", lambda p, d: body_gains(p).ravel(), 12),  # rows heave / pitch / roll, 4 columns each
         Derived("BODY_LAG", lambda p, d: wrench_lag(p)),  # the applied wrench's decay per period (lqr.wrench_lag)
+        Derived("IMU_KEEPS_LAW", lambda p, d: p.redundancy.imu_fault_law == "vtfic", integer=True),
         Derived("BODY_LAG_ON", lambda p, d: wrench_lag(p) < 1.0, integer=True),
         Derived("STROKE", lambda p, d: p.safety.stroke if p.safety.stroke is not None else (-np.inf, np.inf), 2),
         Derived("TARGET_LIMIT", lambda p, d: np.inf if p.safety.target_limit is None else p.safety.target_limit),
@@ -1132,13 +1133,16 @@ def step_with(
                     r, why = IC, WHY_SPEED
                 if st_bad_body[b] > h and IC > r:
                     r, why = IC, WHY_BODY
-                if st_rd.robot_b[b, rd.MRB.IMU] and IC > r:
+                imu_wrong = st_rd.robot_b[b, rd.MRB.IMU]
+                if imu_wrong and not ip[IP.IMU_KEEPS_LAW] and IC > r:
                     r, why = IC, WHY_IMU
                 if st_rd.robot_b[b, rd.MRB.ENV] and IC > r:
                     r, why = IC, WHY_ENVELOPE
                 if st_rd.robot_b[b, rd.MRB.ALARM] and IC > r:
                     r, why = IC, WHY_ALARM
                 lost[j] = r == IC  # from here on: the leg must run IC's law, whatever its reading
+                if imu_wrong and ip[IP.IMU_KEEPS_LAW] and ESTIMATED > r:  # its law on the legs' attitude
+                    r, why = ESTIMATED, WHY_IMU
                 if st_rd.leg_b[b, rd.MLB.WRONG, j] and lose > r:
                     r, why = lose, WHY_WRONG
                 if st_bad_foot[b, j] > h and HOLD > r:

@@ -598,6 +598,15 @@ class RedundancyParams(Params):
     attitude_leak_time: float = field(
         1.0, unit="s", gt=0, le=100, doc="τ of the gyro-integrated attitude's pull towards the IMU's angle"
     )
+    imu_fault_law: Literal["ic", "vtfic"] = field(
+        "ic",
+        doc="the legs' law while the IMU is judged wrong: 'ic' (the default), every leg runs IC's law; 'vtfic', "
+        "every leg goes to `estimated` and keeps the law it had on the legs' attitude (the plane through the "
+        "feet through the gyro's integral).  'vtfic' costs the legs far less on the single slope (a 2° roll "
+        "bias on the upslope: RM's dev_f 65 against 204 N) but, with the attitude envelope held while the IMU "
+        "is wrong, pitched MuJoCo's robot to 5.7° on a class E road where 'ic' stays at 3.7° "
+        "(docs/redundancy.md)",
+    )
     dead_share: float | None = field(
         0.5,
         unit="-",
