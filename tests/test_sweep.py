@@ -320,3 +320,30 @@ def test_a_sweep_of_fewer_chunks_than_workers_runs_each_chunk_on_every_worker(tm
     sweep.run(one, tmp_path / "ref", workers=1)
     assert seen == [1]
     assert _rows(tmp_path / "one" / "runs.csv") == _rows(tmp_path / "ref" / "runs.csv")
+
+
+def test_sweeps_run_together_give_each_its_own_rows_in_one_batch_and_resume(tmp_path, monkeypatch):
+    """`sweep.run_together` (the leaderboard's families): each sweep's directory holds what `sweep.run` would
+    write there, all their runs went through one `run_batch`, and a second call finds every run done."""
+    from vtfic.sim import api as sim_api
+
+    specs = [_spec(), _spec(grid={"speed": [1.5], "control.preset": ["ic", "recommended"]})]
+    for k, spec in enumerate(specs):
+        sweep.run(spec, tmp_path / f"alone{k}", workers=1)
+    sizes: list[int] = []
+    real = sim_api.run_batch
+
+    def spy(scenarios, workers=None, progress=None):
+        if len(scenarios) > 1:   # not the spec check's one-run probe
+            sizes.append(len(scenarios))
+        return real(scenarios, workers, progress)
+
+    monkeypatch.setattr(sim_api, "run_batch", spy)
+    res = sweep.run_together([(spec, tmp_path / f"together{k}") for k, spec in enumerate(specs)], workers=2)
+    assert [r["runs"] for r in res] == [8, 4] and [r["done_before"] for r in res] == [0, 0]
+    assert sizes == [12]
+    for k in range(2):
+        assert _rows(tmp_path / f"together{k}" / "runs.csv") == _rows(tmp_path / f"alone{k}" / "runs.csv")
+        assert json.loads((tmp_path / f"together{k}" / "manifest.json").read_text())["status"] == "complete"
+    again = sweep.run_together([(spec, tmp_path / f"together{k}") for k, spec in enumerate(specs)], workers=2)
+    assert [r["done_before"] for r in again] == [8, 4] and sizes == [12]

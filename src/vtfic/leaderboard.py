@@ -215,9 +215,13 @@ def run(
     for plant in plants:
         terrains: dict[str, Terrain] = {}
         here = tuple(p for p in presets if p != "oracle" or plant in BOUND_PLANTS)
-        for fam in (f for f in families(fast) if only is None or f["id"] in only):
-            spec = _spec(fam, plant, here, _scenario_file(fam, out / "scenarios"))
-            sweep.run(spec, out / plant / fam["id"], workers)
+        chosen = [f for f in families(fast) if only is None or f["id"] in only]
+        specs = [_spec(fam, plant, here, _scenario_file(fam, out / "scenarios")) for fam in chosen]
+        if progress:
+            progress(f"leaderboard {plant}: {len(chosen)} families in one batch")
+        # the plant's families in one batch (sweep.run_together): one after another each left a core idle
+        sweep.run_together([(spec, out / plant / fam["id"]) for fam, spec in zip(chosen, specs)], workers)
+        for fam, spec in zip(chosen, specs):
             for row in _rows(out / plant / fam["id"] / "runs.csv"):
                 key = {k: row[k] for k in fam["grid"]}
                 name = fam["label"](key)

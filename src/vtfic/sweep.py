@@ -54,6 +54,7 @@ import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal, cast
 
@@ -371,13 +372,43 @@ def run_chunk(job: dict) -> list[dict]:
     ``job``: the spec's dict, the run indices, the total, whether to return the runs themselves, the
     driver's `code_sha256` (refused if this worker's differs) and, optionally, ``workers`` for the chunk's
     batch (default 1: the chunk is one of a pool's tasks)."""
+    return run_chunks([job], job.get("workers", 1))[0]
+
+
+def run_chunks(jobs: list[dict], workers: int) -> list[list[dict]]:
+    """`run_chunk` of every job, their runs in one `run_batch` on ``workers``: the reduced plants' compiled
+    runs of every job in one batch, the rest in one process pool, so that the jobs' tails do not add up (the
+    leaderboard's families, `run_together`).  Where a run raises inside the batch, the runs are run again one
+    by one, to find it."""
+    t0 = time.perf_counter()
+    prepared = [_prepared(job) for job in jobs]
+    ready = [sc for _, _, scs in prepared for _, sc in scs]
+    try:
+        batch = iter(sim_api.run_batch(ready, workers=workers))
+        runs = [{index: next(batch) for index, _ in scs} for _, _, scs in prepared]
+    except Exception:  # one run raised inside the batch: run them one by one to find it
+        runs = []
+        for _, rows, scs in prepared:
+            found: dict[int, Any] = {}
+            for index, sc in scs:
+                try:
+                    found[index] = sim_api.run_scenario(sc)
+                except Exception as exc:
+                    rows[index]["error"] = f"{type(exc).__name__}: {exc}"
+            runs.append(found)
+    wall = (time.perf_counter() - t0) / max(1, sum(len(job["indices"]) for job in jobs))
+    return [_measured(job, spec, rows, found, wall) for job, (spec, rows, _), found in zip(jobs, prepared, runs)]
+
+
+def _prepared(job: dict) -> tuple[SweepSpec, dict[int, dict], list[tuple[int, Any]]]:
+    """A job's spec, its rows (each failed until measured) by run index, and the scenarios of the runs whose
+    scenario validates, (index, scenario)."""
     _die_once_for_tests(job)
     same_code_as_driver(job["code_sha256"], "sweep")
     spec = SweepSpec(**job["spec"])
     base = base_scenario(spec)
     rows: dict[int, dict] = {}
-    ready: list[tuple[int, Any, dict]] = []
-    t0 = time.perf_counter()
+    ready: list[tuple[int, Any]] = []
     for index in job["indices"]:
         vals = values(spec, index)
         rows[index] = {
@@ -395,21 +426,12 @@ def run_chunk(job: dict) -> list[dict]:
             rows[index]["error"] = f"{type(exc).__name__}: {exc}"
             continue
         rows[index]["scenario_sha256"] = json_hash(sc.model_dump(mode="json"))
-        ready.append((index, sc, vals))
-    runs: dict[int, Any] = {}
-    try:
-        batch = sim_api.run_batch([sc for _, sc, _ in ready], workers=job.get("workers", 1))
-        for (index, _, _), run in zip(ready, batch):
-            runs[index] = run
-    except Exception:  # one run raised inside the batch: run them one by one to find it
-        for index, sc, _ in ready:
-            if index in runs:
-                continue
-            try:
-                runs[index] = sim_api.run_scenario(sc)
-            except Exception as exc:
-                rows[index]["error"] = f"{type(exc).__name__}: {exc}"
-    wall = (time.perf_counter() - t0) / max(1, len(job["indices"]))
+        ready.append((index, sc))
+    return spec, rows, ready
+
+
+def _measured(job: dict, spec: SweepSpec, rows: dict[int, dict], runs: dict[int, Any], wall: float) -> list:
+    """A job's rows in its order, each with its run's metrics (``wall``: the seconds per run of the batch)."""
     for index, run in runs.items():
         row = rows[index]
         failure = run.metrics.controller_failure
@@ -569,9 +591,59 @@ def run(
 
     ``progress(done, failed, total)`` after every chunk; ``plots``: the figures to draw
     (`plot_requests`; none by default)."""
-    out = Path(out)
-    t0 = time.perf_counter()
     workers = workers or (os.cpu_count() or 1)
+    sw = _begin(spec, Path(out), plots)
+    if progress:
+        progress(len(sw.done), sw.failed, sw.total)
+    started_ray = ray_init(ray, workers) if ray is not None else False
+    try:
+        results = _ray(sw.jobs) if ray is not None else _local(sw.jobs, workers)
+        _collect(results, spec, sw.out, sw.total, sw.code, sw.done, sw.failed, progress)
+    finally:
+        if started_ray:
+            import ray as ray_module
+
+            ray_module.shutdown()
+    return _end(sw)
+
+
+def run_together(sweeps: list[tuple[SweepSpec, Path]], workers: int | None = None) -> list[dict]:
+    """Run (or resume) several sweeps, each into its own directory as `run` would, their runs in one batch
+    (`run_chunks`) on ``workers`` (default: every core); `run`'s result for each.  For many small sweeps, such
+    as the leaderboard's families: each sweep alone leaves a core idle at its end, and a family's one run of a
+    plain-Python controller ran alone beside its compiled batch."""
+    workers = workers or (os.cpu_count() or 1)
+    begun = [_begin(spec, Path(out), ()) for spec, out in sweeps]
+    results = iter(run_chunks([job for sw in begun for job in sw.jobs], workers))
+    for sw in begun:
+        chunks = [next(results) for _ in sw.jobs]
+        _collect(iter(chunks), sw.spec, sw.out, sw.total, sw.code, sw.done, sw.failed, None)
+    return [_end(sw) for sw in begun]
+
+
+@dataclass
+class _Sweep:
+    """A sweep between `_begin` and `_end`: its directory checked and claimed, its stored rows read."""
+
+    spec: SweepSpec
+    out: Path
+    text: str
+    requests: Any
+    started: str
+    code: str
+    done: dict[str, dict]
+    stale: int
+    before: int
+    total: int
+    jobs: list[dict]
+    failed: int
+    t0: float
+
+
+def _begin(spec: SweepSpec, out: Path, plots: tuple[str, ...]) -> _Sweep:
+    """Check ``spec`` and the directory ``out`` (another spec's refused), claim it, read the rows this code
+    made there before, and chunk the runs still to do into jobs."""
+    t0 = time.perf_counter()
     text = _resolved_text(spec)
     old = out / SPEC_FILE
     if old.exists() and old.read_text() != text:
@@ -591,7 +663,6 @@ def run(
     started = utc_now()
     code = code_sha256()
     done, stale = _done_rows(out, code)
-    before = len(done)
     todo = [i for i in range(total) if run_id(i, total) not in done]
     jobs = [
         {
@@ -604,29 +675,22 @@ def run(
         for k in range(0, len(todo), spec.chunk)
     ]
     failed = sum(r["status"] != "ok" for r in done.values())
-    if progress:
-        progress(len(done), failed, total)
-    started_ray = ray_init(ray, workers) if ray is not None else False
-    try:
-        _collect(
-            _ray(jobs) if ray is not None else _local(jobs, workers), spec, out, total, code, done, failed, progress
-        )
-    finally:
-        if started_ray:
-            import ray as ray_module
+    return _Sweep(spec, out, text, requests, started, code, done, stale, len(done), total, jobs, failed, t0)
 
-            ray_module.shutdown()
-    rows = [done[run_id(i, total)] for i in range(total)]
+
+def _end(sw: _Sweep) -> dict:
+    """Write a finished sweep's tables, summary and manifest; `run`'s result."""
+    rows = [sw.done[run_id(i, sw.total)] for i in range(sw.total)]
     failed = sum(r["status"] != "ok" for r in rows)
-    _write_tables(out, spec, rows)
-    write_summary(out, spec, rows, requests)
-    write_manifest(out, "sweep", text, started, {"runs": total, "failed": failed}, skip=("chunks", "runs"))
+    _write_tables(sw.out, sw.spec, rows)
+    write_summary(sw.out, sw.spec, rows, sw.requests)
+    write_manifest(sw.out, "sweep", sw.text, sw.started, {"runs": sw.total, "failed": failed}, skip=("chunks", "runs"))
     return {
-        "runs": total,
+        "runs": sw.total,
         "failed": failed,
-        "done_before": before,
-        "stale": stale,
-        "wall_s": time.perf_counter() - t0,
+        "done_before": sw.before,
+        "stale": sw.stale,
+        "wall_s": time.perf_counter() - sw.t0,
     }
 
 

@@ -140,10 +140,10 @@ STEP_WALL_S = {
     "mujoco backend": 12.2,
     "figures": 5.5,
 }
-#: the leaderboard runs every six-leg plant in one step: its share per plant [s] (the same machine; the whole
-#: step took 104 s with preview-mpc, of which about 20 s on the reduced robot: `vtfic leaderboard --fast`
-#: with and without it)
-LEADERBOARD_WALL_S = {"hexapod": 20.0, "mujoco": 84.0}
+#: the leaderboard runs every six-leg plant in one step: its share per plant [s] (the same machine, each plant's
+#: families in one batch: `leaderboard.run(…, plants=(PLANT,), fast=True)` took 12.6–13.7 s on the reduced robot
+#: and 44–51 s on MuJoCo, 2026-12-25)
+LEADERBOARD_WALL_S = {"hexapod": 13.0, "mujoco": 50.0}
 
 
 def step_labels(names: list[str], plant: str) -> list[str]:

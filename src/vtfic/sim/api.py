@@ -155,6 +155,14 @@ def run_many(
     return parallel_map(_run_one, scenarios, workers, report)
 
 
+def _expected_cost(sc: Scenario) -> float:
+    """A run's rough cost for ordering a pool's work: its simulated time [s], four times as much for a
+    controller whose step is plain Python (preview-mpc's 1.5× real time against MuJoCo's compiled loop's
+    5–7×, 2-core EPYC)."""
+    ref = sc.control.controller
+    return sc.duration() * (1.0 if ref.builtin or ref.compiled else 4.0)
+
+
 BATCH_GROUP = 256  # robots built and logged at a time (a six-leg robot's log is ~0.3 MB per simulated second)
 
 
@@ -205,6 +213,8 @@ def run_batch(
             done += len(part)
             report()
     if rest:
+        # the longest first, so that the pool does not end on one long run with the other workers idle
+        rest.sort(key=lambda i: -_expected_cost(scenarios[i]))
         for i, run in zip(rest, run_many([scenarios[i] for i in rest], workers)):
             out[i] = run
         done += len(rest)
