@@ -31,10 +31,11 @@ def test_each_modal_gain_is_python_controls_dlqr(com_height, bandwidth):
     assert lqr.closed_loop_radius(p, T, bandwidth) < 1
 
 
-def _lag_model_by_hand(inertia: float, w: float) -> tuple[np.ndarray, np.ndarray]:
+def _lag_model_by_hand(inertia: float, tip: float, w: float) -> tuple[np.ndarray, np.ndarray]:
     """One mode with the force loops' lag, discretised by python-control (zero-order hold) from the
     continuous [q, q̇, u_a], the integral row appended as the controller sums it."""
-    sys = control.ss([[0, 1, 0], [0, 0, -1 / inertia], [0, 0, -w]], [[0], [0], [w]], np.eye(3), np.zeros((3, 1)))
+    sys = control.ss([[0, 1, 0], [tip / inertia, 0, -1 / inertia], [0, 0, -w]], [[0], [0], [w]], np.eye(3),
+                     np.zeros((3, 1)))
     d = control.c2d(sys, T, method="zoh")
     A = np.zeros((4, 4))
     A[np.ix_([0, 1, 3], [0, 1, 3])] = d.A
@@ -44,10 +45,12 @@ def _lag_model_by_hand(inertia: float, w: float) -> tuple[np.ndarray, np.ndarray
     return A, B
 
 
-def test_the_lag_model_is_python_controls_zero_order_hold():
-    p = BodyLQRParams(enabled=True)
-    for (A, B), inertia in zip(lqr.mode_models(p, T, 9.5), (p.mass, p.pitch_inertia, p.roll_inertia)):
-        A_ref, B_ref = _lag_model_by_hand(inertia, 9.5)
+@pytest.mark.parametrize("com_height", [0.0, 0.9])
+def test_the_lag_model_is_python_controls_zero_order_hold(com_height):
+    p = BodyLQRParams(enabled=True, com_height=com_height)
+    tip = p.mass * 9.80665 * com_height
+    for (A, B), inertia, k in zip(lqr.mode_models(p, T, 9.5), (p.mass, p.pitch_inertia, p.roll_inertia), (0, tip, tip)):
+        A_ref, B_ref = _lag_model_by_hand(inertia, k, 9.5)
         np.testing.assert_allclose(A, A_ref, rtol=1e-10, atol=1e-15)
         np.testing.assert_allclose(B, B_ref, rtol=1e-10, atol=1e-15)
 

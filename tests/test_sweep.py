@@ -347,3 +347,9 @@ def test_sweeps_run_together_give_each_its_own_rows_in_one_batch_and_resume(tmp_
         assert json.loads((tmp_path / f"together{k}" / "manifest.json").read_text())["status"] == "complete"
     again = sweep.run_together([(spec, tmp_path / f"together{k}") for k, spec in enumerate(specs)], workers=2)
     assert [r["done_before"] for r in again] == [8, 4] and sizes == [12]
+    monkeypatch.setattr(sweep, "TOGETHER_MAX", 8)   # whole chunks (3, 3, 2 | 3, 1 runs) up to 8 runs a batch
+    sizes.clear()
+    sweep.run_together([(spec, tmp_path / f"grouped{k}") for k, spec in enumerate(specs)], workers=2)
+    assert sizes == [8, 4]
+    for k in range(2):
+        assert _rows(tmp_path / f"grouped{k}" / "runs.csv") == _rows(tmp_path / f"alone{k}" / "runs.csv")

@@ -378,24 +378,26 @@ def run_chunk(job: dict) -> list[dict]:
 def run_chunks(jobs: list[dict], workers: int) -> list[list[dict]]:
     """`run_chunk` of every job, their runs in one `run_batch` on ``workers``: the reduced plants' compiled
     runs of every job in one batch, the rest in one process pool, so that the jobs' tails do not add up (the
-    leaderboard's families, `run_together`).  Where a run raises inside the batch, the runs are run again one
-    by one, to find it."""
+    leaderboard's families, `run_together`).  Where a run raises inside the batch, each job is run again in
+    a batch of its own, and within the job that raises again its runs one by one, to find it.  ``wall_s`` of
+    a row: the seconds per run of its batch."""
     t0 = time.perf_counter()
     prepared = [_prepared(job) for job in jobs]
     ready = [sc for _, _, scs in prepared for _, sc in scs]
     try:
         batch = iter(sim_api.run_batch(ready, workers=workers))
         runs = [{index: next(batch) for index, _ in scs} for _, _, scs in prepared]
-    except Exception:  # one run raised inside the batch: run them one by one to find it
-        runs = []
-        for _, rows, scs in prepared:
-            found: dict[int, Any] = {}
-            for index, sc in scs:
-                try:
-                    found[index] = sim_api.run_scenario(sc)
-                except Exception as exc:
-                    rows[index]["error"] = f"{type(exc).__name__}: {exc}"
-            runs.append(found)
+    except Exception:
+        if len(jobs) > 1:  # one job's run raised: the others keep their batches
+            return [run_chunks([job], workers)[0] for job in jobs]
+        _, rows, scs = prepared[0]  # one run raised inside the batch: run them one by one to find it
+        found: dict[int, Any] = {}
+        for index, sc in scs:
+            try:
+                found[index] = sim_api.run_scenario(sc)
+            except Exception as exc:
+                rows[index]["error"] = f"{type(exc).__name__}: {exc}"
+        runs = [found]
     wall = (time.perf_counter() - t0) / max(1, sum(len(job["indices"]) for job in jobs))
     return [_measured(job, spec, rows, found, wall) for job, (spec, rows, _), found in zip(jobs, prepared, runs)]
 
@@ -607,17 +609,28 @@ def run(
     return _end(sw)
 
 
+#: the most runs `run_together` batches at once: their runs and logs are held until the batch ends, and a
+#: killed sweep redoes the batch it was in (the reduced robot's fast leaderboard is one batch of 187 runs)
+TOGETHER_MAX = 256
+
+
 def run_together(sweeps: list[tuple[SweepSpec, Path]], workers: int | None = None) -> list[dict]:
-    """Run (or resume) several sweeps, each into its own directory as `run` would, their runs in one batch
-    (`run_chunks`) on ``workers`` (default: every core); `run`'s result for each.  For many small sweeps, such
-    as the leaderboard's families: each sweep alone leaves a core idle at its end, and a family's one run of a
-    plain-Python controller ran alone beside its compiled batch."""
+    """Run (or resume) several sweeps, each into its own directory as `run` would, their chunks batched
+    together (`run_chunks`, whole chunks up to `TOGETHER_MAX` runs a batch) on ``workers`` (default: every
+    core); `run`'s result for each.  For many small sweeps, such as the leaderboard's families: each sweep
+    alone left a core idle at its end, and a family's one run of a plain-Python controller ran alone beside
+    its compiled batch.  Each batch's chunks are stored as it ends, so a killed call resumes from there."""
     workers = workers or (os.cpu_count() or 1)
     begun = [_begin(spec, Path(out), ()) for spec, out in sweeps]
-    results = iter(run_chunks([job for sw in begun for job in sw.jobs], workers))
-    for sw in begun:
-        chunks = [next(results) for _ in sw.jobs]
-        _collect(iter(chunks), sw.spec, sw.out, sw.total, sw.code, sw.done, sw.failed, None)
+    pending = [(sw, job) for sw in begun for job in sw.jobs]
+    while pending:
+        size, take = 0, 0
+        while take < len(pending) and (take == 0 or size + len(pending[take][1]["indices"]) <= TOGETHER_MAX):
+            size += len(pending[take][1]["indices"])
+            take += 1
+        group, pending = pending[:take], pending[take:]
+        for (sw, _), rows in zip(group, run_chunks([job for _, job in group], workers)):
+            _collect(iter([rows]), sw.spec, sw.out, sw.total, sw.code, sw.done, sw.failed, None)
     return [_end(sw) for sw in begun]
 
 

@@ -34,7 +34,7 @@ from ..kernels import entry_point, kernel
 from . import redundancy as rd
 from .fdfe import TerrainObserver, impact_coefficient
 from .impedance import discrete_matrices
-from .lqr import body_gains, wrench_lag
+from .lqr import body_gains, loop_bandwidth, wrench_lag
 from .packing import Derived, Layout, Row, cycles, offsets, zero_blocks
 from .params import ControllerParams, PredictorParams
 from .preview import fit_sums, half_window, legs_ahead, preview_length
@@ -137,7 +137,7 @@ LAYOUT = Layout(
         Derived("BODY_GAINS", lambda p, d: body_gains(p).ravel(), 12),  # rows heave / pitch / roll, 4 columns each
         Derived("BODY_LAG", lambda p, d: wrench_lag(p)),  # the applied wrench's decay per period (lqr.wrench_lag)
         Derived("IMU_KEEPS_LAW", lambda p, d: p.redundancy.imu_fault_law == "vtfic", integer=True),
-        Derived("BODY_LAG_ON", lambda p, d: wrench_lag(p) < 1.0, integer=True),
+        Derived("BODY_LAG_ON", lambda p, d: p.attitude.lqr.enabled and loop_bandwidth(p) is not None, integer=True),
         Derived("STROKE", lambda p, d: p.safety.stroke if p.safety.stroke is not None else (-np.inf, np.inf), 2),
         Derived("TARGET_LIMIT", lambda p, d: np.inf if p.safety.target_limit is None else p.safety.target_limit),
         Derived("PREVIEW_DX", lambda p, d: d.dx, 6),  # x to the leg ahead [m]
@@ -1141,8 +1141,8 @@ def step_with(
                 if st_rd.robot_b[b, rd.MRB.ALARM] and IC > r:
                     r, why = IC, WHY_ALARM
                 lost[j] = r == IC  # from here on: the leg must run IC's law, whatever its reading
-                if imu_wrong and ip[IP.IMU_KEEPS_LAW] and ESTIMATED > r:  # its law on the legs' attitude
-                    r, why = ESTIMATED, WHY_IMU
+                if imu_wrong and ip[IP.IMU_KEEPS_LAW] and r == VTFIC:  # its law on the legs' attitude, unless
+                    r, why = ESTIMATED, WHY_IMU  # something above demands IC's (which keeps its own reason)
                 if st_rd.leg_b[b, rd.MLB.WRONG, j] and lose > r:
                     r, why = lose, WHY_WRONG
                 if st_bad_foot[b, j] > h and HOLD > r:

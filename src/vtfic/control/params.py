@@ -289,16 +289,16 @@ class BodyLQRParams(Params):
     `vtfic.control.lqr`).
 
     Each body mode — heave z, pitch β, roll α — is a mass (or inertia) driven by the wrench the six target
-    shifts give, I·q̈ = u + k_tip·q, with state [q, q̇, ∫q], sampled at the control period (zero-order hold
-    on u, the integral summed as the controller sums it).  The gain minimises Σ xᵀQx + uᵀRu with Bryson's
-    weights Q = diag(1/q_max², 1/q̇_max², 1/∫q_max²), R = 1/u_max² (``scipy.linalg.solve_discrete_are``;
-    python-control's ``dlqr`` is the oracle in the tests).  The wrench is delivered through the per-leg
-    force loops, which ``force_loop`` models: 'lag' (the default) as a first-order lag at their bandwidth,
-    so the state gains the applied wrench u_a and the law is u = G·[q, q̇, ∫q, u_a]; 'ideal' takes them as
-    instantaneous (as before 2026-12-25; at the default impedance its pitch and roll loops are then
-    unstable once the 1.5 Hz loops are put back, `vtfic.control.lqr`).  With equal weight on each leg's
-    force the optimal allocation of the wrench over the legs is the least-squares one the moment and heave
-    terms use, so the six-input LQR is these three modal problems.  It replaces the moment_*/heave_* gains.
+    shifts give, I·q̈ = −u + k_tip·q (u opposes q), with state [q, q̇, ∫q], sampled at the control period
+    (zero-order hold on u, the integral summed as the controller sums it).  The gain minimises Σ xᵀQx + uᵀRu
+    with Bryson's weights Q = diag(1/q_max², 1/q̇_max², 1/∫q_max²), R = 1/u_max²
+    (``scipy.linalg.solve_discrete_are``; python-control's ``dlqr`` is the oracle in the tests).  The wrench is
+    delivered through the per-leg force loops, which ``force_loop`` models: 'lag' (the default) as a first-order
+    lag at their bandwidth, so the state gains the applied wrench u_a and the law is u = G·[q, q̇, ∫q, u_a];
+    'ideal' takes them as instantaneous (as before 2026-12-25; at the default impedance its pitch and roll loops
+    are then unstable once the 1.5 Hz loops are put back, `vtfic.control.lqr`).  With equal weight on each leg's
+    force the optimal allocation of the wrench over the legs is the least-squares one the moment and heave terms
+    use, so the six-input LQR is these three modal problems.  It replaces the moment_*/heave_* gains.
 
     The per-leg clip is modelled twice: the applied wrench u_a is built from the clipped shifts, and
     ``anti_windup`` keeps the integral action from winding up while the clip holds the wrench
@@ -604,7 +604,7 @@ class RedundancyParams(Params):
         "every leg goes to `estimated` and keeps the law it had on the legs' attitude (the plane through the "
         "feet through the gyro's integral).  'vtfic' costs the legs far less on the single slope (a 2° roll "
         "bias on the upslope: RM's dev_f 65 against 204 N) but, with the attitude envelope held while the IMU "
-        "is wrong, pitched MuJoCo's robot to 5.7° on a class E road where 'ic' stays at 3.7° "
+        "is wrong, tipped MuJoCo's robot to a peak attitude of 5.65° on a class E road where 'ic' stays at 3.73° "
         "(docs/redundancy.md)",
     )
     dead_share: float | None = field(

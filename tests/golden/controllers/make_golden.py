@@ -58,7 +58,7 @@ def remake(preset: str, why: str) -> None:
         raise SystemExit(f"no preset {preset!r} among {sorted(PRESET_OPTIONS)}")
     runs = run_batch([sc for _, sc in cases], workers=1)
     data["runs"].update({key: figures(run) for (key, _), run in zip(cases, runs)})
-    data.setdefault("remade", {})[f"*/{preset}"] = why
+    data.setdefault("remade", {})[f"*/{preset}"] = f"{why} (numpy {np.__version__}, numba {numba.__version__})"
     (HERE / "runs.json").write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
     print(f"{len(cases)} runs of {preset} rewritten in {HERE / 'runs.json'}")
 
