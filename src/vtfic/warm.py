@@ -5,12 +5,12 @@ The first use of each kernel after an install or an edit of a kernel source comp
 half on the 2-core machine, for every path below); the cache is on disk (`vtfic.kernels`). This runs the
 compiled paths the tools use on tiny inputs — the single-leg and six-leg fused loops, a batch of robots, the
 runner's loop with the forward sensor (the reduced plant's compiled steps, the map's kernels and the
-controller called from Python), and the compiled MuJoCo loop and the runner's MuJoCo loop when the extra is
-installed — so that the first reproduction does not pay the
-compile inside its own time. ``--tests`` adds the paths only the test suite takes: the runner's loop over
-compiled parts (a run with a fault), a controller of the API (the wrapped step's two phases, and the compiled
-loops' variant that compiled and called-back plain-Python steps share, about a minute more), and the Gymnasium
-environments' batch steps where the extra is installed. Compiled inside it, they made a fresh clone's quick
+controller called from Python), the six-leg loop's variant that compiled and called-back plain-Python steps of
+the API share (the leaderboard's preview-mpc), and the compiled MuJoCo loop and the runner's MuJoCo loop when
+the extra is installed — so that the first reproduction does not pay the compile inside its own time.
+``--tests`` adds the paths only the test suite takes: the runner's loop over compiled parts (a run with a
+fault), a controller of the API (the wrapped step's two phases, and the single leg's variant for it), and the
+Gymnasium environments' batch steps where the extra is installed. Compiled inside it, they made a fresh clone's quick
 suite take 187 s, against 116–123 s with them compiled first; a reproduction does not need them. Each level
 writes MARKER with the stamp of the sources it compiled, and does nothing while the stamp matches
 (idempotent).
@@ -130,9 +130,12 @@ def paths(tests: bool = False) -> list[tuple[Callable, tuple]]:
         tools: list[tuple[Callable, tuple]] = (
             [(_mujoco_loop, ()), (_hexapod, ())] if _has("mujoco") else [(_hexapod, ())]
         )
-        return tools + [(_leg, ()), (_hexapod_runner, ())] + ([(_mujoco_runner, ())] if _has("mujoco") else [])
+        # the six-leg loop's variant for controllers of the API: the leaderboard's preview-mpc runs take it (in
+        # a fresh clone's first reproduction it compiled inside the leaderboard's time, about 50 s of it)
+        tools += [(_api, ("hexapod",)), (_leg, ()), (_hexapod_runner, ())]
+        return tools + ([(_mujoco_runner, ())] if _has("mujoco") else [])
     # on MuJoCo a controller of the API takes the runner's loop (vtfic.sim.mujoco_loop): no variant of its own
-    out: list[tuple[Callable, tuple]] = [(_api, (plant,)) for plant in ("hexapod", "leg")]
+    out: list[tuple[Callable, tuple]] = [(_api, ("leg",))]
     out += [(_faulty, ("hexapod",)), (_faulty, ("leg",)), (_api_faulty, ())]
     return out + ([(_gym, (plant,)) for plant in ("leg", "hexapod")] if _has("gymnasium") else [])
 
