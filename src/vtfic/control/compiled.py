@@ -34,7 +34,7 @@ from ..kernels import entry_point, kernel
 from . import redundancy as rd
 from .fdfe import TerrainObserver, impact_coefficient
 from .impedance import discrete_matrices
-from .lqr import body_gains, loop_bandwidth, wrench_lag
+from .lqr import body_gains, wrench_bandwidth, wrench_lag
 from .packing import Derived, Layout, Row, cycles, offsets, zero_blocks
 from .params import ControllerParams, PredictorParams
 from .preview import fit_sums, half_window, legs_ahead, preview_length
@@ -137,7 +137,7 @@ LAYOUT = Layout(
         Derived("BODY_GAINS", lambda p, d: body_gains(p).ravel(), 12),  # rows heave / pitch / roll, 4 columns each
         Derived("BODY_LAG", lambda p, d: wrench_lag(p)),  # the applied wrench's decay per period (lqr.wrench_lag)
         Derived("IMU_KEEPS_LAW", lambda p, d: p.redundancy.imu_fault_law == "vtfic", integer=True),
-        Derived("BODY_LAG_ON", lambda p, d: p.attitude.lqr.enabled and loop_bandwidth(p) is not None, integer=True),
+        Derived("BODY_LAG_ON", lambda p, d: wrench_bandwidth(p) is not None, integer=True),
         Derived("STROKE", lambda p, d: p.safety.stroke if p.safety.stroke is not None else (-np.inf, np.inf), 2),
         Derived("TARGET_LIMIT", lambda p, d: np.inf if p.safety.target_limit is None else p.safety.target_limit),
         Derived("PREVIEW_DX", lambda p, d: d.dx, 6),  # x to the leg ahead [m]
@@ -1270,9 +1270,10 @@ def step_with(
                 df = _wrench_shift(f, j, n, m_b, m_a, f_z)
                 shift = _clip(df, -f[FP.ATTITUDE_MOMENT_FORCE_LIMIT], f[FP.ATTITUDE_MOMENT_FORCE_LIMIT])
                 fi = fi + shift
-                sent_z -= shift
-                sent_b -= shift * f[FP.LEG_X + j]
-                sent_a -= shift * f[FP.LEG_Y + j]
+                if lagged:
+                    sent_z -= shift
+                    sent_b -= shift * f[FP.LEG_X + j]
+                    sent_a -= shift * f[FP.LEG_Y + j]
             # Φ_F⁺ = clip(Φ_F + η·(F^e − F^d − ΔF^att)), held in flight: against the target the attitude
             # moment shifted (docs/controller.md, ic-adaptive)
             if ip[IP.ADAPTIVE_ENABLED]:

@@ -158,9 +158,14 @@ def body_gains(p: ControllerParams) -> np.ndarray:
     return gains
 
 
+def wrench_bandwidth(p: ControllerParams) -> float | None:
+    """ω_c [rad/s] of the applied wrench the controller models and feeds back, or None where it feeds none
+    back: the LQR off, or its force loops ideal."""
+    return loop_bandwidth(p) if p.attitude.lqr.enabled else None
+
+
 def wrench_lag(p: ControllerParams) -> float:
     """The applied wrench's decay per period, e^{−ω_c·T} (`mode_model`'s zero-order hold of the lag): the
-    controller's u_a⁺ = e^{−ω_c·T}·u_a + (1 − e^{−ω_c·T})·u; 1 where the LQR's force loops are ideal or it
-    is off (the wrench is then not fed back)."""
-    w = loop_bandwidth(p) if p.attitude.lqr.enabled else None
+    controller's u_a⁺ = e^{−ω_c·T}·u_a + (1 − e^{−ω_c·T})·u; 1 where `wrench_bandwidth` is None."""
+    w = wrench_bandwidth(p)
     return 1.0 if w is None else float(np.exp(-w * p.period))
