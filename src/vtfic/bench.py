@@ -46,7 +46,8 @@ JSON keys (``--out FILE.json``):
   controller; `vtfic.gym.timing`);
 * ``run_wall_s.<hexapod|leg>``: ``vtfic run single-slope`` as a user runs it, a new process each time
   (``single_slope_s``), with 60 s more simulated (``single_slope_60s_more_s``), the difference
-  (``extra_60s_s``) and its real-time factor (``extra_rtf``);
+  (``extra_60s_s``) and its real-time factor (``extra_rtf``); ``--quick`` times each once, after the untimed
+  run that loads the kernels (three times each, 16 processes, took 34 of its 93 s on the 2-core EPYC);
 * ``reproduce_wall_s`` (``--reproduce``): one ``vtfic reproduce`` (both plants where MuJoCo is installed);
 * ``preview``: the forward terrain sensor and its map on the reduced six-leg robot (`preview_cost`): one
   scan cast and noised (``scan_us``), fused into the map (``fuse_us``), the map read for every leg
@@ -783,7 +784,7 @@ def run(
     res["peers"] = {"predictor": predictor_peer(repeats), "ic_loop": ic_loop_peer(repeats)}
     res["mujoco"] = mujoco_factors(max(1, min(repeats, 3)))
     res["hw"] = hw_figures(repeats)
-    res["run_wall_s"] = command_walls(max(1, min(repeats, 3)))
+    res["run_wall_s"] = command_walls(1 if quick else max(1, min(repeats, 3)))
     res["gym"] = gym_figures(repeats, quick)
     res["preview"] = preview_cost(repeats)
     res["preview_mpc"] = mpc_cost(repeats)
