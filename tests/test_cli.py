@@ -267,3 +267,7 @@ def test_the_eta_weighs_the_steps_by_their_expected_sizes(monkeypatch, capsys):
     names = [n for n in registry.EXPERIMENTS if n not in registry.BEYOND_REPRODUCTION]
     weights = registry.step_weights(names, "both")
     assert len(weights) == registry.step_count(names, "both") and max(weights) > 10 * min(weights)
+    # --fast has its own sizes: its leaderboard is three presets on one terrain, not the fast set on both plants
+    fast = registry.step_weights(names, "both", fast=True)
+    board = registry.step_labels(names, "both").index("leaderboard")
+    assert len(fast) == len(weights) and fast[board] < weights[board] / 10

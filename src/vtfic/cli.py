@@ -604,7 +604,7 @@ def experiment(
             f"experiment = {name!r}: must be one of {', '.join(registry.EXPERIMENTS)}"
             + (f"; did you mean {near[0]!r}?" if near else "")
         )
-    with _Steps(registry.step_count([name], plant), quiet, registry.step_weights([name], plant)) as steps:
+    with _Steps(registry.step_count([name], plant), quiet, registry.step_weights([name], plant, fast)) as steps:
         path = registry.run(
             [name],
             out,
@@ -647,7 +647,7 @@ def reproduce(out: Path, fast: bool, plant: str | None, workers: int | None, bac
     t0 = time.perf_counter()
     names = [n for n in registry.EXPERIMENTS if n not in registry.BEYOND_REPRODUCTION]
     plant = plant or _default_plant()
-    with _Steps(registry.step_count(names, plant), quiet, registry.step_weights(names, plant)) as steps:
+    with _Steps(registry.step_count(names, plant), quiet, registry.step_weights(names, plant, fast)) as steps:
         path = registry.run(names, out, fast, steps, command="reproduce", workers=workers, plant=plant)
     click.echo(
         f"reproduction finished in {time.perf_counter() - t0:.1f} s; report: {path} (and {path.with_suffix('.html')})"

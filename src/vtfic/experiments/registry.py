@@ -144,6 +144,27 @@ STEP_WALL_S = {
 #: families in one batch: `leaderboard.run(…, plants=(PLANT,), fast=True)` took 12.6–13.7 s on the reduced robot
 #: and 44–51 s on MuJoCo, 2026-12-25)
 LEADERBOARD_WALL_S = {"hexapod": 13.0, "mujoco": 50.0}
+#: the same for ``--fast`` (one `vtfic reproduce --fast`, the same machine, 2026-12-25): its steps' sizes differ
+#: from the full run's, above all the leaderboard's (three presets on the single slope of the first plant only:
+#: 1.2 s, against 63 s in full), so the full run's weights gave a fast run ETAs of two to three times the time
+#: it had left
+STEP_WALL_S_FAST = {
+    "single-slope (hexapod)": 2.2,
+    "single-slope (mujoco)": 4.0,
+    "muddy-road (hexapod)": 1.0,
+    "muddy-road (mujoco)": 1.8,
+    "multi-slope (hexapod)": 1.8,
+    "multi-slope (mujoco)": 2.9,
+    "literal-failure": 1.2,
+    "slope-table": 2.3,
+    "fcac": 0.8,
+    "faults": 8.1,
+    "preview (hexapod)": 8.5,
+    "preview (mujoco)": 10.5,
+    "leaderboard": 1.2,
+    "mujoco backend": 12.2,
+    "figures": 5.4,
+}
 
 
 def step_labels(names: list[str], plant: str) -> list[str]:
@@ -164,9 +185,11 @@ def step_count(names: list[str], plant: str) -> int:
     return len(step_labels(names, plant))
 
 
-def step_weights(names: list[str], plant: str) -> list[float]:
-    """Each step's expected share of the time, in order (`STEP_WALL_S`, `LEADERBOARD_WALL_S`; a step they do not
-    list counts as 2 s)."""
+def step_weights(names: list[str], plant: str, fast: bool = False) -> list[float]:
+    """Each step's expected share of the time, in order (`STEP_WALL_S`, `LEADERBOARD_WALL_S`; with ``fast``,
+    `STEP_WALL_S_FAST`; a step they do not list counts as 2 s)."""
+    if fast:
+        return [STEP_WALL_S_FAST.get(label, 2.0) for label in step_labels(names, plant)]
     plants = ("hexapod", "mujoco") if plant == "both" else (plant,)
     board = sum(LEADERBOARD_WALL_S[p] for p in plants)
     return [board if label == "leaderboard" else STEP_WALL_S.get(label, 2.0) for label in step_labels(names, plant)]
